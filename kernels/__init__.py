@@ -1,0 +1,1 @@
+"""Warp kernels of particledyn, one module per family (installed as particledyn.kernels)."""

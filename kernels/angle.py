@@ -1,0 +1,81 @@
+"""Angle-spring kernels: an n-ary (three-particle) force, one thread per element.
+
+Element (a, b, c) with b the vertex; theta is the angle between u = x_a - x_b and w = x_c - x_b.
+E = 1/2 k (theta - theta0)^2 and f = -(k (theta - theta0) + kd dtheta/dt) grad theta, with
+  grad_a theta = -(n x u_hat) / |u|,   grad_c theta = -(w_hat x n) / |w|,   grad_b = -(grad_a + grad_c),
+n the unit normal of the plane of u and w. Slots 3e, 3e + 1, 3e + 2 hold the forces on a, b, c.
+"""
+
+from typing import Any
+
+import warp as wp
+
+_EPS = 1.0e-9
+
+
+@wp.func
+def angle_of(u: Any, w: Any):
+    return wp.atan2(wp.length(wp.cross(u, w)), wp.dot(u, w))
+
+
+# f = -(k (theta - theta0) + kd thetadot) grad theta  on the three particles
+@wp.kernel
+def angle_forces(
+    # Model:
+    elems: wp.array(dtype=wp.vec3i),
+    k: wp.array(dtype=Any),
+    kd: wp.array(dtype=Any),
+    theta0: wp.array(dtype=Any),
+    # State in:
+    x: wp.array(dtype=Any),
+    v: wp.array(dtype=Any),
+    # out:
+    slot_f_out: wp.array(dtype=Any),
+):
+    e = wp.tid()
+    ia = elems[e][0]
+    ib = elems[e][1]
+    ic = elems[e][2]
+    u = x[ia] - x[ib]
+    w = x[ic] - x[ib]
+    lu = wp.length(u)
+    lw = wp.length(w)
+    zero = type(lu)(0.0)
+    fa = type(u)()
+    fc = type(u)()
+    if lu > type(lu)(_EPS) and lw > type(lu)(_EPS):
+        uh = u / lu
+        wh = w / lw
+        nn = wp.cross(uh, wh)
+        sn = wp.length(nn)
+        if sn > type(lu)(_EPS):
+            n = nn / sn
+            theta = wp.atan2(sn, wp.dot(uh, wh))
+            ga = -wp.cross(n, uh) / lu
+            gc = -wp.cross(wh, n) / lw
+            gb = -(ga + gc)
+            thetadot = wp.dot(ga, v[ia]) + wp.dot(gb, v[ib]) + wp.dot(gc, v[ic])
+            mag = k[e] * (theta - theta0[e]) + kd[e] * thetadot
+            fa = -mag * ga
+            fc = -mag * gc
+    slot_f_out[3 * e] = fa
+    slot_f_out[3 * e + 1] = -(fa + fc)
+    slot_f_out[3 * e + 2] = fc
+
+
+# e_e = 1/2 k (theta - theta0)^2
+@wp.kernel
+def angle_energy(
+    # Model:
+    elems: wp.array(dtype=wp.vec3i),
+    k: wp.array(dtype=Any),
+    theta0: wp.array(dtype=Any),
+    # State in:
+    x: wp.array(dtype=Any),
+    # out:
+    e_out: wp.array(dtype=Any),
+):
+    e = wp.tid()
+    xb = x[elems[e][1]]
+    d = angle_of(x[elems[e][0]] - xb, x[elems[e][2]] - xb) - theta0[e]
+    e_out[e] = type(d)(0.5) * k[e] * d * d

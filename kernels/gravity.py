@@ -1,0 +1,34 @@
+"""Gravity kernels (Witkin: f_grav = m G)."""
+
+from typing import Any
+
+import warp as wp
+
+
+# f_i += m_i G
+@wp.kernel
+def gravity_forces(
+    # Model:
+    mass: wp.array(dtype=Any),
+    g: wp.array(dtype=Any),
+    # out:
+    f_out: wp.array(dtype=Any),
+):
+    i = wp.tid()
+    f_out[i] = f_out[i] + mass[i] * g[0]
+
+
+# e_i = -m_i G . x_i  (free particles only; nailed ones add a constant)
+@wp.kernel
+def gravity_energy(
+    # Model:
+    mass: wp.array(dtype=Any),
+    free: wp.array(dtype=Any),
+    g: wp.array(dtype=Any),
+    # State in:
+    x: wp.array(dtype=Any),
+    # out:
+    e_out: wp.array(dtype=Any),
+):
+    i = wp.tid()
+    e_out[i] = -mass[i] * free[i] * wp.dot(g[0], x[i])

@@ -1,0 +1,77 @@
+"""Damped spring kernels (Witkin's force law), one thread per spring.
+
+Each spring writes its two end forces into slots 2s (particle a) and 2s + 1 (particle b); a CSR
+gather (``state.gather_incident``) then sums them per particle, with no float atomics, so the
+result is bit-identical run after run on every device.
+"""
+
+from typing import Any
+
+import warp as wp
+
+# Below this length [m] a spring's direction is undefined and a fallback direction is used.
+_EPS_LENGTH = 1.0e-9
+
+
+@wp.func
+def fallback_direction(s: int, ldot: Any):
+    # Coincident ends: push apart along the relative velocity if there is one, else along a
+    # pseudo-random direction that depends only on the spring index (deterministic).
+    speed = wp.length(ldot)
+    if speed > type(speed)(_EPS_LENGTH):
+        return ldot / speed
+    state = wp.rand_init(1234567, s)
+    d = wp.sample_unit_sphere_surface(state)
+    return type(ldot)(type(speed)(d[0]), type(speed)(d[1]), type(speed)(d[2]))
+
+
+# f_a = -[ks (|l| - r) + kd (ldot . l)/|l|] l/|l|,  f_b = -f_a,  l = x_a - x_b;  r = 0: f_a = -ks l - kd ldot
+@wp.kernel
+def spring_forces(
+    # Model:
+    ends: wp.array(dtype=wp.vec2i),
+    ks: wp.array(dtype=Any),
+    kd: wp.array(dtype=Any),
+    rest: wp.array(dtype=Any),
+    # State in:
+    x: wp.array(dtype=Any),
+    v: wp.array(dtype=Any),
+    # out:
+    slot_f_out: wp.array(dtype=Any),
+):
+    s = wp.tid()
+    a = ends[s][0]
+    b = ends[s][1]
+    l = x[a] - x[b]
+    ldot = v[a] - v[b]
+    r = rest[s]
+    length = wp.length(l)
+    zero = type(length)(0.0)
+    if r == zero:
+        fa = -ks[s] * l - kd[s] * ldot
+    else:
+        lh = l
+        if length > type(length)(_EPS_LENGTH):
+            lh = l / length
+        else:
+            lh = fallback_direction(s, ldot)
+        fa = -(ks[s] * (length - r) + kd[s] * wp.dot(ldot, lh)) * lh
+    slot_f_out[2 * s] = fa
+    slot_f_out[2 * s + 1] = -fa
+
+
+# e_s = 1/2 ks (|l| - r)^2
+@wp.kernel
+def spring_energy(
+    # Model:
+    ends: wp.array(dtype=wp.vec2i),
+    ks: wp.array(dtype=Any),
+    rest: wp.array(dtype=Any),
+    # State in:
+    x: wp.array(dtype=Any),
+    # out:
+    e_out: wp.array(dtype=Any),
+):
+    s = wp.tid()
+    stretch = wp.length(x[ends[s][0]] - x[ends[s][1]]) - rest[s]
+    e_out[s] = type(stretch)(0.5) * ks[s] * stretch * stretch

@@ -1,0 +1,10 @@
+"""Force objects: each adds its own forces into the accumulator during ``deriv_eval``."""
+
+from .angle import AngleSprings
+from .base import Force
+from .drag import Drag
+from .fields import Attractor, Field, Vortex, Wind
+from .gravity import Gravity
+from .springs import Springs
+
+__all__ = ["Force", "Gravity", "Drag", "Springs", "AngleSprings", "Field", "Wind", "Attractor", "Vortex"]

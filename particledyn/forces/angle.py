@@ -1,0 +1,98 @@
+"""Angle springs: an n-ary force over particle triples (a, b, c), b the vertex."""
+
+from __future__ import annotations
+
+import numpy as np
+import warp as wp
+
+from ..errors import SceneError
+from ..kernels import angle as kernels
+from .base import Force, Incidence
+from .springs import check_nonnegative
+
+__all__ = ["AngleSprings", "angles_of"]
+
+
+def angles_of(positions: np.ndarray, elems: np.ndarray) -> np.ndarray:
+    """Angle [rad] at b between (a - b) and (c - b), for elements of shape [count, 3]."""
+    u = positions[elems[:, 0]] - positions[elems[:, 1]]
+    w = positions[elems[:, 2]] - positions[elems[:, 1]]
+    return np.arctan2(np.linalg.norm(np.cross(u, w), axis=1), np.einsum("ij,ij->i", u, w))
+
+
+class AngleSprings(Force):
+    """Springs on the angle at the middle particle of each triple (bending of ropes and hair).
+
+    E = 1/2 k (theta - theta0)^2,  f = -(k (theta - theta0) + kd dtheta/dt) grad theta.
+
+    Args:
+        elems: Particle indices (a, b, c), shape [count, 3]; b is the vertex.
+        stiffness: k [N m/rad], shape [count].
+        damping: kd [N m s/rad], shape [count].
+        rest_angle: theta0 [rad] in [0, pi], shape [count].
+    """
+
+    name = "angle_springs"
+
+    def __init__(self, elems, stiffness, damping, rest_angle):
+        self.elems = np.ascontiguousarray(elems, dtype=np.int32).reshape(-1, 3)
+        m = len(self.elems)
+        self.k = np.broadcast_to(np.asarray(stiffness, dtype=np.float64), (m,)).copy()
+        self.kd = np.broadcast_to(np.asarray(damping, dtype=np.float64), (m,)).copy()
+        self.rest_angle = np.broadcast_to(np.asarray(rest_angle, dtype=np.float64), (m,)).copy()
+        self._lengths = None
+
+    @property
+    def count(self) -> int:
+        return len(self.elems)
+
+    def validate(self, particle_count):
+        e = self.elems
+        bad = ((e < 0) | (e >= particle_count)).any(axis=1)
+        if bad.any():
+            k = int(np.argmax(bad))
+            raise SceneError(f"angle spring {k} uses particles {tuple(e[k])}, "
+                             f"but there are only {particle_count} particles")
+        dup = (e[:, 0] == e[:, 1]) | (e[:, 1] == e[:, 2]) | (e[:, 0] == e[:, 2])
+        if dup.any():
+            k = int(np.argmax(dup))
+            raise SceneError(f"angle spring {k} uses particles {tuple(e[k])}: they must be distinct")
+        check_nonnegative("angle spring", "stiffness", self.k)
+        check_nonnegative("angle spring", "damping", self.kd)
+        check_nonnegative("angle spring", "rest angle", self.rest_angle)
+        if (self.rest_angle > np.pi).any():
+            k = int(np.argmax(self.rest_angle > np.pi))
+            raise SceneError(f"angle spring {k} has rest angle {self.rest_angle[k]!r} (must be <= pi)")
+
+    def _bind(self, system):
+        p, dev = system.precision, system.device
+        self._elems = wp.array(self.elems, dtype=wp.vec3i, device=dev)
+        self._k = wp.array(self.k, dtype=p.scalar, device=dev)
+        self._kd = wp.array(self.kd, dtype=p.scalar, device=dev)
+        self._theta0 = wp.array(self.rest_angle, dtype=p.scalar, device=dev)
+        self._slot_f = wp.empty(3 * self.count, dtype=p.vec3, device=dev)
+        self.incidence = Incidence(self.elems, system.particle_count, dev)
+        x = system.positions()
+        self._arm = np.minimum(np.linalg.norm(x[self.elems[:, 0]] - x[self.elems[:, 1]], axis=1),
+                               np.linalg.norm(x[self.elems[:, 2]] - x[self.elems[:, 1]], axis=1))
+
+    def apply(self, system, x, v, t, f_out):
+        wp.launch(kernels.angle_forces, dim=self.count,
+                  inputs=[self._elems, self._k, self._kd, self._theta0, x, v],
+                  outputs=[self._slot_f], device=system.device)
+        self.incidence.gather(system, self._slot_f, f_out)
+
+    def potential_energy(self, system, x):
+        e = system.scratch_scalars("angle_energy", self.count)
+        wp.launch(kernels.angle_energy, dim=self.count, inputs=[self._elems, self._k, self._theta0, x],
+                  outputs=[e], device=system.device)
+        return system.sum(e)
+
+    def stiffness_bound(self, system):
+        # Linearized: a torque spring k acts like a linear spring k / arm^2 on the end particles,
+        # and on the vertex with up to twice that.
+        n = system.particle_count
+        ke = self.k / np.maximum(self._arm, 1e-12) ** 2
+        e = self.elems
+        return (np.bincount(e[:, 0], weights=ke, minlength=n) + np.bincount(e[:, 2], weights=ke, minlength=n)
+                + np.bincount(e[:, 1], weights=4.0 * ke, minlength=n))

@@ -1,0 +1,81 @@
+"""The force-object protocol (Witkin: forces are heterogeneous black boxes)."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import warp as wp
+
+from ..kernels import state as state_kernels
+
+__all__ = ["Force", "Incidence"]
+
+
+class Force:
+    """A force object: points to the particles it influences and adds in its own forces.
+
+    A force is described by the user (host-side parameters) and bound to a system at build time;
+    binding makes a copy that owns the device arrays. ``apply`` is invoked by the system's
+    derivative loop in its "accumulate" phase and must only *add* to ``f_out``.
+    """
+
+    #: Short name used in logs and summaries.
+    name = "force"
+
+    def bind(self, system) -> "Force":
+        """Returns a copy of this force with its parameters on the system's device and precision."""
+        bound = copy.copy(self)
+        bound._bind(system)
+        return bound
+
+    def _bind(self, system) -> None:
+        pass
+
+    def validate(self, particle_count: int) -> None:
+        """Raises SceneError if the force refers to particles that do not exist or has bad parameters."""
+
+    def apply(self, system, x: wp.array, v: wp.array, t: float, f_out: wp.array) -> None:
+        """Adds this force's forces [N] to ``f_out``, shape [particle_count] of vec3."""
+        raise NotImplementedError
+
+    def potential_energy(self, system, x: wp.array) -> float:
+        """Potential energy [J] of the conservative part of the force at positions ``x``."""
+        return 0.0
+
+    def stiffness_bound(self, system) -> np.ndarray | None:
+        """Per-particle upper bound of the summed stiffness acting on it [N/m], or None.
+
+        The system turns these into the Gershgorin bound omega_max^2 <= max_i 2 S_i / m_i.
+        """
+        return None
+
+
+class Incidence:
+    """CSR map from particles to the element slots that act on them.
+
+    Element ``e`` of arity ``k`` writes the force on its ``s``-th particle into slot ``k e + s``;
+    the gather sums, for each particle, its slots in a fixed order: no atomics, deterministic.
+    """
+
+    def __init__(self, elements: np.ndarray, particle_count: int, device):
+        elements = np.asarray(elements, dtype=np.int64)
+        flat = elements.reshape(-1)
+        order = np.argsort(flat, kind="stable").astype(np.int32)
+        counts = np.bincount(flat, minlength=particle_count)
+        offsets = np.zeros(particle_count + 1, dtype=np.int32)
+        np.cumsum(counts, out=offsets[1:])
+        self.slot_count = flat.size
+        self.max_degree = int(counts.max()) if counts.size else 0
+        self.offsets = wp.array(offsets, dtype=wp.int32, device=device)
+        self.slots = wp.array(order, dtype=wp.int32, device=device)
+
+    def gather(self, system, slot_f: wp.array, f_out: wp.array) -> None:
+        """f_out[i] += sum of slot_f over the slots of particle i."""
+        wp.launch(
+            state_kernels.gather_incident,
+            dim=system.particle_count,
+            inputs=[self.offsets, self.slots, slot_f],
+            outputs=[f_out],
+            device=system.device,
+        )

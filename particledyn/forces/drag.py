@@ -1,0 +1,35 @@
+"""Viscous drag (Witkin: f_drag = -k_drag v)."""
+
+from __future__ import annotations
+
+import math
+
+import warp as wp
+
+from ..errors import SceneError
+from ..kernels import drag as kernels
+from .base import Force
+
+__all__ = ["Drag"]
+
+
+class Drag(Force):
+    """Linear viscous drag on every particle.
+
+    Args:
+        k: Drag coefficient [N s/m] (= [kg/s]); f = -k v.
+    """
+
+    name = "drag"
+
+    def __init__(self, k: float):
+        self.k = float(k)
+        if not math.isfinite(self.k) or self.k < 0.0:
+            raise SceneError(f"drag coefficient must be finite and >= 0, got {k!r}")
+
+    def _bind(self, system):
+        self._k = wp.array([self.k], dtype=system.precision.scalar, device=system.device)
+
+    def apply(self, system, x, v, t, f_out):
+        wp.launch(kernels.drag_forces, dim=system.particle_count, inputs=[self._k, v],
+                  outputs=[f_out], device=system.device)

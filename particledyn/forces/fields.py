@@ -1,0 +1,173 @@
+"""Position-, velocity- and time-dependent force fields acting on every particle."""
+
+from __future__ import annotations
+
+import typing
+
+import numpy as np
+import warp as wp
+
+from ..errors import SceneError
+from ..kernels import fields as kernels
+from .base import Force
+
+__all__ = ["Field", "Wind", "Attractor", "Vortex"]
+
+
+def _vec3(value, what: str) -> np.ndarray:
+    a = np.asarray(value, dtype=np.float64).reshape(-1)
+    if a.shape != (3,) or not np.all(np.isfinite(a)):
+        raise SceneError(f"{what} must be a finite 3-vector, got {value!r}")
+    return a
+
+
+def _scalar(value, what: str, minimum: float | None = None) -> float:
+    try:
+        a = float(value)
+    except (TypeError, ValueError):
+        raise SceneError(f"{what} must be a number, got {value!r}") from None
+    if not np.isfinite(a) or (minimum is not None and a < minimum):
+        raise SceneError(f"{what} must be finite{'' if minimum is None else f' and >= {minimum}'}, got {value!r}")
+    return a
+
+
+_F32 = (wp.vec3f, wp.float32)
+_F64 = (wp.vec3d, wp.float64)
+
+
+def _written_for(fn) -> tuple | None:
+    """The (vec3, scalar) types a user field function was annotated with, or None if generic."""
+    x_type = fn.input_types.get("x", next(iter(fn.input_types.values()), typing.Any))
+    if x_type is typing.Any:
+        return None
+    if x_type in (wp.vec3f,):
+        return _F32
+    if x_type in (wp.vec3d,):
+        return _F64
+    raise SceneError(f"field function {fn.key!r} must take (x: vec3, v: vec3, t: float) or typing.Any "
+                     f"arguments, got {x_type}")
+
+
+class Field(Force):
+    """A user force field: ``fn`` is a ``@wp.func (x, v, t) -> vec3`` giving the force [N].
+
+    Annotate the arguments with ``typing.Any`` for a field that runs in the system's precision
+    (float32 or float64); a function annotated ``wp.vec3`` / ``float`` computes in float32, and in
+    a float64 system its inputs and result are cast.
+
+    Example::
+
+        @wp.func
+        def swirl(x: wp.vec3, v: wp.vec3, t: float):
+            return wp.vec3(-x[2], 0.0, x[0]) * wp.sin(t)
+
+        b.add_force(pd.Field(swirl))
+    """
+
+    name = "field"
+
+    def __init__(self, fn):
+        if not isinstance(fn, wp.context.Function):
+            raise SceneError(f"Field needs a @wp.func (x, v, t) -> vec3, got {fn!r}")
+        if len(fn.input_types) != 3:
+            raise SceneError(f"field function {fn.key!r} must take three arguments (x, v, t), "
+                             f"it takes {len(fn.input_types)}")
+        self.fn = fn
+        self.name = f"field:{fn.key}"
+        self._kernels = {}  # shared by the bound copies: one compiled kernel per cast
+
+    def _bind(self, system):
+        written = _written_for(self.fn)
+        cast = None if written is None or written[0] is system.precision.vec3 else written
+        if cast not in self._kernels:
+            self._kernels[cast] = kernels.make_field_kernel(self.fn, cast)
+        self._kernel = self._kernels[cast]
+
+    def apply(self, system, x, v, t, f_out):
+        wp.launch(self._kernel, dim=system.particle_count, inputs=[x, v, system.scalar(t)],
+                  outputs=[f_out], device=system.device)
+
+
+class Wind(Force):
+    """Uniform wind: linear air drag relative to moving air, f = c (w - v).
+
+    Args:
+        velocity: Wind velocity w [m/s].
+        coefficient: c [N s/m].
+    """
+
+    name = "wind"
+
+    def __init__(self, velocity, coefficient: float = 1.0):
+        self.velocity = _vec3(velocity, "wind velocity")
+        self.coefficient = _scalar(coefficient, "wind coefficient", 0.0)
+
+    def _bind(self, system):
+        p, dev = system.precision, system.device
+        self._w = wp.array([self.velocity], dtype=p.vec3, device=dev)
+        self._c = wp.array([self.coefficient], dtype=p.scalar, device=dev)
+
+    def apply(self, system, x, v, t, f_out):
+        wp.launch(kernels.wind_forces, dim=system.particle_count, inputs=[self._w, self._c, v],
+                  outputs=[f_out], device=system.device)
+
+
+class Attractor(Force):
+    """A point attractor (softened inverse square): f = s (c - x) / (|c - x|^2 + eps^2)^(3/2).
+
+    Args:
+        center: Attracting point c [m].
+        strength: s [N m^2]; negative repels.
+        softening: eps [m], keeps the force finite at the center.
+    """
+
+    name = "attractor"
+
+    def __init__(self, center, strength: float, softening: float = 0.05):
+        self.center = _vec3(center, "attractor center")
+        self.strength = _scalar(strength, "attractor strength")
+        self.softening = _scalar(softening, "attractor softening", 0.0)
+
+    def _bind(self, system):
+        p, dev = system.precision, system.device
+        self._c = wp.array([self.center], dtype=p.vec3, device=dev)
+        self._s = wp.array([self.strength], dtype=p.scalar, device=dev)
+        self._eps = wp.array([self.softening], dtype=p.scalar, device=dev)
+
+    def apply(self, system, x, v, t, f_out):
+        wp.launch(kernels.attractor_forces, dim=system.particle_count, inputs=[self._c, self._s, self._eps, x],
+                  outputs=[f_out], device=system.device)
+
+
+class Vortex(Force):
+    """A vortex about an axis through ``center``: f = s (a x r) / (|r_perp|^2 + eps^2), r = x - c.
+
+    Args:
+        center: A point on the axis [m].
+        axis: Axis direction (normalized here).
+        strength: s [N m].
+        softening: eps [m].
+    """
+
+    name = "vortex"
+
+    def __init__(self, center, axis=(0.0, 1.0, 0.0), strength: float = 1.0, softening: float = 0.05):
+        self.center = _vec3(center, "vortex center")
+        axis = _vec3(axis, "vortex axis")
+        norm = np.linalg.norm(axis)
+        if norm == 0.0:
+            raise SceneError("vortex axis must be non-zero")
+        self.axis = axis / norm
+        self.strength = _scalar(strength, "vortex strength")
+        self.softening = _scalar(softening, "vortex softening", 0.0)
+
+    def _bind(self, system):
+        p, dev = system.precision, system.device
+        self._c = wp.array([self.center], dtype=p.vec3, device=dev)
+        self._a = wp.array([self.axis], dtype=p.vec3, device=dev)
+        self._s = wp.array([self.strength], dtype=p.scalar, device=dev)
+        self._eps = wp.array([self.softening], dtype=p.scalar, device=dev)
+
+    def apply(self, system, x, v, t, f_out):
+        wp.launch(kernels.vortex_forces, dim=system.particle_count, inputs=[self._c, self._a, self._s, self._eps, x],
+                  outputs=[f_out], device=system.device)

@@ -1,0 +1,40 @@
+"""Constant gravity (Witkin: f_grav = m G)."""
+
+from __future__ import annotations
+
+import numpy as np
+import warp as wp
+
+from ..errors import SceneError
+from ..kernels import gravity as kernels
+from .base import Force
+
+__all__ = ["Gravity"]
+
+
+class Gravity(Force):
+    """Uniform gravitational acceleration.
+
+    Args:
+        g: Acceleration of gravity [m/s^2], a 3-vector; y is up in the built-in scenes.
+    """
+
+    name = "gravity"
+
+    def __init__(self, g=(0.0, -9.81, 0.0)):
+        self.g = np.asarray(g, dtype=np.float64).reshape(-1)
+        if self.g.shape != (3,) or not np.all(np.isfinite(self.g)):
+            raise SceneError(f"gravity must be a finite 3-vector, got {g!r}")
+
+    def _bind(self, system):
+        self._g = wp.array([self.g], dtype=system.precision.vec3, device=system.device)
+
+    def apply(self, system, x, v, t, f_out):
+        wp.launch(kernels.gravity_forces, dim=system.particle_count, inputs=[system.mass, self._g],
+                  outputs=[f_out], device=system.device)
+
+    def potential_energy(self, system, x):
+        e = system.scratch_scalars("energy", system.particle_count)
+        wp.launch(kernels.gravity_energy, dim=system.particle_count,
+                  inputs=[system.mass, system.free, self._g, x], outputs=[e], device=system.device)
+        return system.sum(e)

@@ -1,0 +1,87 @@
+"""Damped springs (Witkin's binary force), over whole spring arrays."""
+
+from __future__ import annotations
+
+import numpy as np
+import warp as wp
+
+from ..errors import SceneError
+from ..kernels import springs as kernels
+from .base import Force, Incidence
+
+__all__ = ["Springs", "check_nonnegative"]
+
+
+def check_nonnegative(what: str, name: str, values: np.ndarray) -> None:
+    """Raises SceneError naming the first element whose ``name`` is negative or not finite."""
+    bad = ~np.isfinite(values) | (values < 0)
+    if bad.any():
+        k = int(np.argmax(bad))
+        raise SceneError(f"{what} {k} has {name} {values[k]!r} (must be finite and >= 0)")
+
+
+class Springs(Force):
+    """A set of damped springs between particle pairs.
+
+    f_a = -[ks (|l| - r) + kd (ldot . l)/|l|] l/|l|,  f_b = -f_a,  with l = x_a - x_b.
+
+    Args:
+        ends: Particle indices, shape [spring_count, 2].
+        stiffness: ks [N/m], shape [spring_count].
+        damping: kd [N s/m], shape [spring_count].
+        rest_length: r [m], shape [spring_count].
+    """
+
+    name = "springs"
+
+    def __init__(self, ends, stiffness, damping, rest_length):
+        self.ends = np.ascontiguousarray(ends, dtype=np.int32).reshape(-1, 2)
+        m = len(self.ends)
+        self.stiffness = np.broadcast_to(np.asarray(stiffness, dtype=np.float64), (m,)).copy()
+        self.damping = np.broadcast_to(np.asarray(damping, dtype=np.float64), (m,)).copy()
+        self.rest_length = np.broadcast_to(np.asarray(rest_length, dtype=np.float64), (m,)).copy()
+
+    @property
+    def spring_count(self) -> int:
+        return len(self.ends)
+
+    def validate(self, particle_count):
+        a, b = self.ends[:, 0], self.ends[:, 1]
+        bad = (a < 0) | (a >= particle_count) | (b < 0) | (b >= particle_count)
+        if bad.any():
+            s = int(np.argmax(bad))
+            raise SceneError(f"spring {s} joins particle {a[s]} to particle {b[s]}, "
+                             f"but there are only {particle_count} particles")
+        same = a == b
+        if same.any():
+            s = int(np.argmax(same))
+            raise SceneError(f"spring {s} joins particle {a[s]} to particle {b[s]}")
+        check_nonnegative("spring", "stiffness", self.stiffness)
+        check_nonnegative("spring", "damping", self.damping)
+        check_nonnegative("spring", "rest length", self.rest_length)
+
+    def _bind(self, system):
+        p, dev = system.precision, system.device
+        self._ends = wp.array(self.ends, dtype=wp.vec2i, device=dev)
+        self._ks = wp.array(self.stiffness, dtype=p.scalar, device=dev)
+        self._kd = wp.array(self.damping, dtype=p.scalar, device=dev)
+        self._rest = wp.array(self.rest_length, dtype=p.scalar, device=dev)
+        self._slot_f = wp.empty(2 * self.spring_count, dtype=p.vec3, device=dev)
+        self.incidence = Incidence(self.ends, system.particle_count, dev)
+
+    def apply(self, system, x, v, t, f_out):
+        wp.launch(kernels.spring_forces, dim=self.spring_count,
+                  inputs=[self._ends, self._ks, self._kd, self._rest, x, v],
+                  outputs=[self._slot_f], device=system.device)
+        self.incidence.gather(system, self._slot_f, f_out)
+
+    def potential_energy(self, system, x):
+        e = system.scratch_scalars("spring_energy", self.spring_count)
+        wp.launch(kernels.spring_energy, dim=self.spring_count,
+                  inputs=[self._ends, self._ks, self._rest, x], outputs=[e], device=system.device)
+        return system.sum(e)
+
+    def stiffness_bound(self, system):
+        n = system.particle_count
+        return (np.bincount(self.ends[:, 0], weights=self.stiffness, minlength=n)
+                + np.bincount(self.ends[:, 1], weights=self.stiffness, minlength=n))

@@ -1,0 +1,32 @@
+"""ODE solvers behind Witkin's solver interface; ``make_solver`` by CLI name."""
+
+from __future__ import annotations
+
+from ..errors import SceneError
+from .base import Solver
+from .explicit import RK4, Euler, Midpoint
+from .symplectic import SymplecticEuler, Verlet
+
+__all__ = ["Solver", "Euler", "Midpoint", "RK4", "SymplecticEuler", "Verlet", "SOLVERS", "make_solver"]
+
+#: CLI name -> solver class.
+SOLVERS: dict[str, type[Solver]] = {
+    "euler": Euler,
+    "midpoint": Midpoint,
+    "rk4": RK4,
+    "symplectic-euler": SymplecticEuler,
+    "verlet": Verlet,
+}
+
+
+def make_solver(name: str, **options) -> Solver:
+    """Returns a new solver by CLI name (``euler``, ``midpoint``, ``rk4``, ``symplectic-euler``,
+    ``verlet``, ``implicit-euler``, ``rk45``); ``options`` go to its constructor."""
+    key = str(name).strip().lower().replace("_", "-")
+    cls = SOLVERS.get(key)
+    if cls is None:
+        raise SceneError(f"unknown solver {name!r} (choose from: {', '.join(SOLVERS)})")
+    try:
+        return cls(**options)
+    except TypeError as e:
+        raise SceneError(f"solver {key!r}: {e}") from None

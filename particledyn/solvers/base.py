@@ -1,0 +1,56 @@
+"""The solver base: a solver sees only Witkin's solver interface of a system."""
+
+from __future__ import annotations
+
+import math
+
+import warp as wp
+
+from ..errors import SceneError
+
+__all__ = ["Solver"]
+
+
+class Solver:
+    """Advances a system by ``dt`` through ``dim`` / ``get_state`` / ``set_state`` / ``deriv_eval``.
+
+    Subclasses implement :meth:`advance`; :meth:`step` wraps it with the system's step hooks
+    (collider response, time, watchdog). Scratch arrays live on the device between steps.
+    """
+
+    #: CLI name.
+    name = "solver"
+    #: Order of accuracy.
+    order = 1
+    #: deriv_eval calls per step.
+    evals_per_step = 1
+    #: Stability limit theta = omega dt on an undamped spring (0: never stable, inf: always).
+    stability_limit = 0.0
+
+    def __init__(self):
+        self._buffer_key = None
+        self._buffers = []
+
+    def step(self, system, dt: float) -> None:
+        """Advances ``system`` by ``dt`` [s]."""
+        dt = float(dt)
+        if not math.isfinite(dt) or dt <= 0.0:
+            raise SceneError(f"time step dt must be finite and > 0, got {dt!r}")
+        system.begin_step()
+        self.advance(system, dt)
+        system.end_step(dt)
+
+    def advance(self, system, dt: float) -> None:
+        raise NotImplementedError
+
+    def buffers(self, system, count: int) -> list[wp.array]:
+        """``count`` scratch arrays shaped like the state, allocated once per system."""
+        key = (id(system), system.dim)
+        if key != self._buffer_key or len(self._buffers) < count:
+            template = system.get_state()
+            self._buffers = [template] + [wp.empty_like(template) for _ in range(count - 1)]
+            self._buffer_key = key
+        return self._buffers[:count]
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}()"

@@ -1,0 +1,342 @@
+"""The particle system: Witkin's solver interface over Warp arrays.
+
+A solver sees only ``dim``, ``get_state``, ``set_state`` and ``deriv_eval`` (plus the documented
+state layout ``[x_0 .. x_{n-1}, v_0 .. v_{n-1}]``); forces see only positions, velocities, time
+and the force accumulator.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import warp as wp
+
+from .errors import InstabilityError, SceneError
+from .kernels import state as kernels
+from .precision import Precision
+
+__all__ = ["ParticleSystem"]
+
+
+class ParticleSystem:
+    """Particles in phase space, their force objects and colliders, on one device.
+
+    Built by :meth:`particledyn.Builder.build`; not constructed directly.
+
+    Model (static) arrays: ``mass``, ``inv_mass`` and ``free`` (1 for a free particle, 0 for a
+    nailed one), each shape [particle_count]. State: the flat phase-space vector of length ``dim``
+    and ``time`` [s].
+    """
+
+    def __init__(self, *, positions: np.ndarray, velocities: np.ndarray, masses: np.ndarray,
+                 nailed: np.ndarray, forces: list, colliders: list, device, precision: Precision,
+                 triangles: np.ndarray | None = None):
+        self.device = device
+        self.precision = precision
+        n = len(positions)
+        self.particle_count = n
+        p = precision
+        free = (~nailed).astype(np.float64)
+        inv_mass = np.where(nailed, 0.0, 1.0 / np.where(nailed, 1.0, masses))
+        self.mass = wp.array(np.where(nailed & ~np.isfinite(masses), 0.0, masses), dtype=p.scalar, device=device)
+        self.inv_mass = wp.array(inv_mass, dtype=p.scalar, device=device)
+        self.free = wp.array(free, dtype=p.scalar, device=device)
+        self._nailed = nailed.copy()
+        self._nailed_idx = wp.array(np.flatnonzero(nailed).astype(np.int32), dtype=wp.int32, device=device)
+        self._masses = masses.copy()
+        #: Triangles of cloth surfaces [count, 3] (for recorders), or None.
+        self.triangles = triangles
+
+        y = np.concatenate([positions, np.where(nailed[:, None], 0.0, velocities)]).reshape(-1)
+        self._y = wp.array(y, dtype=p.scalar, device=device)
+        self._f = wp.zeros(n, dtype=p.vec3, device=device)
+        self._ydot = wp.zeros(6 * n, dtype=p.scalar, device=device)
+        self._views = {}
+        self._scratch = {}
+        self._bad = wp.zeros(1, dtype=wp.int32, device=device)
+
+        #: Simulated time [s].
+        self.time = 0.0
+        #: Steps taken by solvers.
+        self.step_count = 0
+        #: Counts calls of deriv_eval (force evaluations).
+        self.eval_count = 0
+        #: Check the state for NaN/Inf every this many steps (0 disables the watchdog).
+        self.watchdog_every = 1
+        #: A state component beyond this magnitude counts as a blow-up.
+        self.blowup_limit = 1.0e12
+        self._version = 0
+
+        self.forces = [f.bind(self) for f in forces]
+        self.colliders = [c.bind(self) for c in colliders]
+        self._x_prev = wp.empty(n, dtype=p.vec3, device=device) if self.colliders else None
+
+    # --- Witkin's solver interface ---------------------------------------------------------
+
+    @property
+    def dim(self) -> int:
+        """Dim(State): length of the phase-space vector, 6 * particle_count."""
+        return 6 * self.particle_count
+
+    def get_state(self, out: wp.array | None = None) -> wp.array:
+        """Returns a copy of the phase-space state [x, v], shape [dim], as a Warp array.
+
+        Args:
+            out: Optional array of shape [dim] (same dtype and device) to copy into.
+        """
+        if out is None:
+            return wp.clone(self._y)
+        wp.copy(out, self._y)
+        return out
+
+    def set_state(self, state) -> None:
+        """Sets the phase-space state from a Warp or NumPy array, flat [dim] or [2n, 3].
+
+        Nailed particles keep a zero velocity.
+        """
+        if isinstance(state, wp.array):
+            if state.size != self.dim:
+                raise SceneError(f"set_state: state has {state.size} values, the system needs dim = {self.dim}")
+            if state.dtype is self.precision.scalar and state.device == self.device and state.is_contiguous:
+                if state.ptr != self._y.ptr:
+                    wp.copy(self._y, state.flatten() if state.ndim > 1 else state)
+            else:
+                self._y.assign(state.numpy().reshape(-1))
+        else:
+            a = np.asarray(state, dtype=np.float64)
+            if a.size != self.dim:
+                raise SceneError(f"set_state: state has {a.size} values, the system needs dim = {self.dim}")
+            self._y.assign(a.reshape(-1).astype(self.precision.np_dtype))
+        if self._nailed_idx.size:
+            wp.launch(kernels.zero_at, dim=self._nailed_idx.size, inputs=[self._nailed_idx],
+                      outputs=[self._v_view()], device=self.device)
+        self._version += 1
+
+    def deriv_eval(self, state: wp.array | None = None, t: float | None = None,
+                   out: wp.array | None = None) -> wp.array:
+        """Deriv Eval: returns [v, f/m], shape [dim], for ``state`` at time ``t``.
+
+        Runs the notes' loop, each phase a kernel over whole arrays: clear the force
+        accumulators, accumulate every force object (and contact forces), gather.
+
+        Args:
+            state: Phase-space state, shape [dim]; the system's own state if None.
+            t: Time [s]; the system's time if None.
+            out: Array of shape [dim] to write into; an internal buffer if None (overwritten by
+                the next call).
+        """
+        x, v = self.views(self._y if state is None else state)
+        t = self.time if t is None else t
+        out = self._ydot if out is None else out
+        self.clear_forces()
+        self.accumulate_forces(x, v, t)
+        xdot, vdot = self.views(out)
+        self.gather(v, xdot, vdot)
+        self.eval_count += 1
+        return out
+
+    # --- the three phases --------------------------------------------------------------------
+
+    def clear_forces(self) -> None:
+        """Phase 1: zero the force accumulators."""
+        wp.launch(kernels.clear_forces, dim=self.particle_count, outputs=[self._f], device=self.device)
+
+    def accumulate_forces(self, x: wp.array, v: wp.array, t: float) -> None:
+        """Phase 2: invoke each force object, then the colliders' contact forces."""
+        for force in self.forces:
+            force.apply(self, x, v, t, self._f)
+        for collider in self.colliders:
+            collider.apply_contact(self, x, v, t, self._f)
+
+    def gather(self, v: wp.array, xdot_out: wp.array, vdot_out: wp.array) -> None:
+        """Phase 3: copy v and f/m into the derivative."""
+        wp.launch(kernels.gather, dim=self.particle_count, inputs=[self.inv_mass, self.free, v, self._f],
+                  outputs=[xdot_out, vdot_out], device=self.device)
+
+    @property
+    def forces_accumulated(self) -> wp.array:
+        """The force accumulator [N], shape [particle_count] of vec3 (valid after deriv_eval)."""
+        return self._f
+
+    # --- views and helpers -------------------------------------------------------------------
+
+    def views(self, flat: wp.array) -> tuple[wp.array, wp.array]:
+        """(x, v) views of a flat phase-space array: two vec3 arrays of shape [particle_count]."""
+        if flat.size != self.dim or flat.dtype is not self.precision.scalar or flat.device != self.device:
+            raise SceneError(f"expected a {self.precision.name} state of length {self.dim} on {self.device}, "
+                             f"got {flat.dtype.__name__}[{flat.size}] on {flat.device}")
+        key = (flat.ptr, flat.size)
+        hit = self._views.get(key)
+        if hit is None or hit[0] is not flat:
+            n = self.particle_count
+            both = wp.array(ptr=flat.ptr, dtype=self.precision.vec3, shape=(2 * n,), device=self.device, copy=False)
+            hit = (flat, both[:n], both[n:])
+            if len(self._views) > 32:
+                self._views.clear()
+            self._views[key] = hit
+        return hit[1], hit[2]
+
+    def _x_view(self) -> wp.array:
+        return self.views(self._y)[0]
+
+    def _v_view(self) -> wp.array:
+        return self.views(self._y)[1]
+
+    def scalar(self, value: float):
+        """``value`` as the system's scalar type (for kernel arguments)."""
+        return self.precision.scalar(value)
+
+    def scratch_scalars(self, name: str, count: int) -> wp.array:
+        """A reusable device array of ``count`` scalars (diagnostics, not the hot path)."""
+        a = self._scratch.get(name)
+        if a is None or a.size != count:
+            a = wp.empty(count, dtype=self.precision.scalar, device=self.device)
+            self._scratch[name] = a
+        return a
+
+    def sum(self, values: wp.array) -> float:
+        """Sum of a scalar device array, as a Python float (synchronizes)."""
+        if values.size == 0:
+            return 0.0
+        return float(wp.utils.array_sum(values))
+
+    # --- user-facing accessors -----------------------------------------------------------------
+
+    def positions(self) -> np.ndarray:
+        """Particle positions [m], a fresh NumPy array of shape [particle_count, 3]."""
+        return np.array(self._x_view().numpy(), copy=True)
+
+    def velocities(self) -> np.ndarray:
+        """Particle velocities [m/s], a fresh NumPy array of shape [particle_count, 3]."""
+        return np.array(self._v_view().numpy(), copy=True)
+
+    @property
+    def masses(self) -> np.ndarray:
+        """Particle masses [kg], shape [particle_count] (nailed ones as given)."""
+        return self._masses.copy()
+
+    @property
+    def nailed(self) -> np.ndarray:
+        """Boolean mask of nailed particles, shape [particle_count]."""
+        return self._nailed.copy()
+
+    def kinetic_energy(self) -> float:
+        """Kinetic energy [J] of the free particles."""
+        e = self.scratch_scalars("energy", self.particle_count)
+        wp.launch(kernels.kinetic_energy, dim=self.particle_count, inputs=[self.mass, self.free, self._v_view()],
+                  outputs=[e], device=self.device)
+        return self.sum(e)
+
+    def potential_energy(self) -> float:
+        """Potential energy [J] of the conservative forces (gravity, springs, angle springs)."""
+        x = self._x_view()
+        return float(sum(f.potential_energy(self, x) for f in self.forces))
+
+    def energy(self) -> float:
+        """Total mechanical energy [J]: kinetic plus potential."""
+        return self.kinetic_energy() + self.potential_energy()
+
+    # --- stability ---------------------------------------------------------------------------
+
+    def omega_max(self) -> float:
+        """Gershgorin bound on the highest angular frequency [rad/s]: sqrt(max_i 2 S_i / m_i).
+
+        S_i is the summed stiffness that the force objects report for particle i; nailed
+        particles are excluded.
+        """
+        total = np.zeros(self.particle_count)
+        for force in self.forces:
+            s = force.stiffness_bound(self)
+            if s is not None:
+                total += s
+        free = ~self._nailed
+        if not free.any():
+            return 0.0
+        return float(math.sqrt(np.max(2.0 * total[free] / self._masses[free])))
+
+    def max_stable_dt(self, solver) -> float:
+        """Largest step [s] at which ``solver`` is stable on the undamped system (inf if unconditional)."""
+        theta = getattr(solver, "stability_limit", 0.0)
+        w = self.omega_max()
+        if theta == math.inf or w == 0.0:
+            return math.inf
+        return theta / w
+
+    # --- watchdog ----------------------------------------------------------------------------
+
+    def check_finite(self) -> None:
+        """Raises InstabilityError if any state component is NaN, Inf or beyond ``blowup_limit``."""
+        self._bad.fill_(2**31 - 1)
+        wp.launch(kernels.find_nonfinite, dim=self.dim, inputs=[self._y, self.scalar(self.blowup_limit)],
+                  outputs=[self._bad], device=self.device)
+        bad = int(self._bad.numpy()[0])
+        if bad != 2**31 - 1:
+            n3 = 3 * self.particle_count
+            what = "position" if bad < n3 else "velocity"
+            particle = (bad % n3) // 3
+            value = float(self._y[bad : bad + 1].numpy()[0])
+            raise InstabilityError(
+                f"simulation blew up at step {self.step_count} (t = {self.time:.6g} s): particle {particle} "
+                f"has {what} component {value!r}; reduce dt (estimated stable limit: see max_stable_dt) or "
+                f"use a more stable solver",
+                step=self.step_count, time=self.time, particle=particle)
+
+    # --- hooks for solvers: what happens around a step ----------------------------------------
+
+    def begin_step(self) -> None:
+        """Called by solvers before a step: remembers positions for the colliders' crossing test."""
+        if self._x_prev is not None:
+            wp.copy(self._x_prev, self._x_view())
+
+    def end_step(self, dt: float) -> None:
+        """Called by solvers after a step: advances time, lets colliders respond, runs the watchdog."""
+        self.time += dt
+        self.step_count += 1
+        for collider in self.colliders:
+            collider.respond(self, self._x_prev, dt)
+        if self.colliders:
+            self._version += 1
+        if self.watchdog_every and self.step_count % self.watchdog_every == 0:
+            self.check_finite()
+
+    @property
+    def state_version(self) -> int:
+        """Changes whenever the state is set from outside a solver's own update (for caches)."""
+        return self._version
+
+    # --- edits between steps ------------------------------------------------------------------
+
+    def nail(self, idx) -> None:
+        """Nails particles in place (zero derivative) from now on; idx: int or index array."""
+        self._set_nailed(idx, True)
+
+    def unnail(self, idx) -> None:
+        """Frees nailed particles (they need a finite positive mass)."""
+        idx = np.atleast_1d(np.asarray(idx, dtype=np.int64))
+        bad = ~(np.isfinite(self._masses[idx]) & (self._masses[idx] > 0))
+        if bad.any():
+            raise SceneError(f"particle {idx[np.argmax(bad)]} cannot be unnailed: it has no finite positive mass")
+        self._set_nailed(idx, False)
+
+    def _set_nailed(self, idx, value: bool) -> None:
+        idx = np.atleast_1d(np.asarray(idx, dtype=np.int64))
+        if idx.size and (idx.min() < 0 or idx.max() >= self.particle_count):
+            k = idx[(idx < 0) | (idx >= self.particle_count)][0]
+            raise SceneError(f"particle {k} does not exist (particle_count = {self.particle_count})")
+        self._nailed[idx] = value
+        nailed = self._nailed
+        m = self._masses
+        self.free.assign((~nailed).astype(self.precision.np_dtype))
+        self.inv_mass.assign(np.where(nailed, 0.0, 1.0 / np.where(nailed, 1.0, m)).astype(self.precision.np_dtype))
+        self.mass.assign(np.where(nailed & ~np.isfinite(m), 0.0, m).astype(self.precision.np_dtype))
+        self._nailed_idx = wp.array(np.flatnonzero(nailed).astype(np.int32), dtype=wp.int32, device=self.device)
+        if value:
+            v = self.velocities()
+            v[idx] = 0.0
+            self._v_view().assign(v.astype(self.precision.np_dtype))
+        self._version += 1
+
+    def __repr__(self) -> str:
+        return (f"ParticleSystem(particles={self.particle_count}, forces={[f.name for f in self.forces]}, "
+                f"colliders={len(self.colliders)}, device={self.device}, precision={self.precision.name})")

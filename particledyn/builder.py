@@ -153,7 +153,7 @@ class Builder:
         bad = ~np.isfinite(values) | (values < 0)
         if bad.any():
             k = _first_bad(bad)
-            raise SceneError(f"{what} {first + k} has {name} {values[k]!r} (must be finite and >= 0)")
+            raise SceneError(f"{what} {first + k} has {name} {float(values[k])!r} (must be finite and >= 0)")
 
     # --- cloth -----------------------------------------------------------------------------
 
@@ -245,11 +245,11 @@ class Builder:
             bad = ~np.isfinite(arr).all(axis=1)
             if bad.any():
                 k = _first_bad(bad)
-                raise SceneError(f"particle {k} has a non-finite {what} {tuple(arr[k])}")
+                raise SceneError(f"particle {k} has a non-finite {what} {tuple(float(c) for c in arr[k])}")
         bad = np.isnan(m) | (m < 0) | (~nailed & ~(np.isfinite(m) & (m > 0)))
         if bad.any():
             k = _first_bad(bad)
-            raise SceneError(f"particle {k} has mass {m[k]!r} (must be finite and > 0, or the particle nailed)")
+            raise SceneError(f"particle {k} has mass {float(m[k])!r} (must be finite and > 0, or the particle nailed)")
 
         forces: list[Force] = []
         if self._spring_count:

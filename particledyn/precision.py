@@ -40,7 +40,7 @@ def resolve_precision(precision: str | Precision) -> Precision:
         raise SceneError(f"unknown precision {precision!r} (choose float32 or float64)") from None
 
 
-def resolve_device(device) -> wp.context.Device:
+def resolve_device(device) -> wp.Device:
     """Returns the Warp device for ``"cpu"``, ``"cuda"`` or ``"cuda:N"``, or raises SceneError."""
     try:
         return wp.get_device(device)

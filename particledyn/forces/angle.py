@@ -62,7 +62,7 @@ class AngleSprings(Force):
         check_nonnegative("angle spring", "rest angle", self.rest_angle)
         if (self.rest_angle > np.pi).any():
             k = int(np.argmax(self.rest_angle > np.pi))
-            raise SceneError(f"angle spring {k} has rest angle {self.rest_angle[k]!r} (must be <= pi)")
+            raise SceneError(f"angle spring {k} has rest angle {float(self.rest_angle[k])!r} (must be <= pi)")
 
     def _bind(self, system):
         p, dev = system.precision, system.device

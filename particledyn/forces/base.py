@@ -50,6 +50,40 @@ class Force:
         """
         return None
 
+    # --- Jacobians, for implicit solvers (optional) ---------------------------------------------
+
+    #: True if the force supplies its Jacobian products below (or has a zero Jacobian, like
+    #: gravity). A force with ``has_jacobian = False`` is treated explicitly by implicit solvers:
+    #: its forces enter the right-hand side at the start of the step, but not the system matrix.
+    has_jacobian = False
+
+    def add_jacobian_product(self, system, x: wp.array, v: wp.array, p: wp.array, kx: float, kv: float,
+                             out: wp.array) -> None:
+        """Adds (kx df/dx + kv df/dv) p to ``out``, at the state (x, v).
+
+        Args:
+            x, v: Positions [m] and velocities [m/s], shape [particle_count] of vec3.
+            p: The vector multiplied, shape [particle_count] of vec3.
+            kx, kv: Weights of the position and velocity Jacobians (an implicit Euler step uses
+                kx = -h^2, kv = -h).
+            out: Accumulator, shape [particle_count] of vec3; only added to.
+        """
+
+    def add_jacobian_diagonal(self, system, x: wp.array, v: wp.array, kx: float, kv: float,
+                              out: wp.array) -> None:
+        """Adds the particles' 3x3 diagonal blocks of (kx df/dx + kv df/dv) to ``out``.
+
+        ``out`` has shape [particle_count] of mat33 (for block-Jacobi preconditioners).
+        """
+
+    def add_dfdx_product(self, system, x: wp.array, v: wp.array, dx: wp.array, out: wp.array) -> None:
+        """Adds (df/dx) dx to ``out`` [N] (shapes [particle_count] of vec3)."""
+        self.add_jacobian_product(system, x, v, dx, 1.0, 0.0, out)
+
+    def add_dfdv_product(self, system, x: wp.array, v: wp.array, dv: wp.array, out: wp.array) -> None:
+        """Adds (df/dv) dv to ``out`` [N] (shapes [particle_count] of vec3)."""
+        self.add_jacobian_product(system, x, v, dv, 0.0, 1.0, out)
+
 
 class Incidence:
     """CSR map from particles to the element slots that act on them.
@@ -71,7 +105,7 @@ class Incidence:
         self.slots = wp.array(order, dtype=wp.int32, device=device)
 
     def gather(self, system, slot_f: wp.array, f_out: wp.array) -> None:
-        """f_out[i] += sum of slot_f over the slots of particle i."""
+        """f_out[i] += sum of slot_f over the slots of particle i (vec3 or mat33 slots)."""
         wp.launch(
             state_kernels.gather_incident,
             dim=system.particle_count,

@@ -21,6 +21,7 @@ class Drag(Force):
     """
 
     name = "drag"
+    has_jacobian = True  # df/dv = -k I, df/dx = 0
 
     def __init__(self, k: float):
         self.k = float(k)
@@ -33,3 +34,11 @@ class Drag(Force):
     def apply(self, system, x, v, t, f_out):
         wp.launch(kernels.drag_forces, dim=system.particle_count, inputs=[self._k, v],
                   outputs=[f_out], device=system.device)
+
+    def add_jacobian_product(self, system, x, v, p, kx, kv, out):
+        wp.launch(kernels.drag_jacobian_product, dim=system.particle_count, inputs=[self._k, p, system.scalar(kv)],
+                  outputs=[out], device=system.device)
+
+    def add_jacobian_diagonal(self, system, x, v, kx, kv, out):
+        wp.launch(kernels.drag_jacobian_diagonal, dim=system.particle_count, inputs=[self._k, system.scalar(kv)],
+                  outputs=[out], device=system.device)

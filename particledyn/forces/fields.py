@@ -8,6 +8,7 @@ import numpy as np
 import warp as wp
 
 from ..errors import SceneError
+from ..kernels import drag as drag_kernels
 from ..kernels import fields as kernels
 from .base import Force
 
@@ -67,7 +68,7 @@ class Field(Force):
     name = "field"
 
     def __init__(self, fn):
-        if not isinstance(fn, wp.context.Function):
+        if not isinstance(fn, wp.Function):
             raise SceneError(f"Field needs a @wp.func (x, v, t) -> vec3, got {fn!r}")
         if len(fn.input_types) != 3:
             raise SceneError(f"field function {fn.key!r} must take three arguments (x, v, t), "
@@ -97,6 +98,7 @@ class Wind(Force):
     """
 
     name = "wind"
+    has_jacobian = True  # df/dv = -c I, df/dx = 0
 
     def __init__(self, velocity, coefficient: float = 1.0):
         self.velocity = _vec3(velocity, "wind velocity")
@@ -110,6 +112,15 @@ class Wind(Force):
     def apply(self, system, x, v, t, f_out):
         wp.launch(kernels.wind_forces, dim=system.particle_count, inputs=[self._w, self._c, v],
                   outputs=[f_out], device=system.device)
+
+    def add_jacobian_product(self, system, x, v, p, kx, kv, out):
+        # linear air drag: the same Jacobian as viscous drag with k = c
+        wp.launch(drag_kernels.drag_jacobian_product, dim=system.particle_count,
+                  inputs=[self._c, p, system.scalar(kv)], outputs=[out], device=system.device)
+
+    def add_jacobian_diagonal(self, system, x, v, kx, kv, out):
+        wp.launch(drag_kernels.drag_jacobian_diagonal, dim=system.particle_count, inputs=[self._c, system.scalar(kv)],
+                  outputs=[out], device=system.device)
 
 
 class Attractor(Force):

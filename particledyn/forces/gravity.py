@@ -20,6 +20,7 @@ class Gravity(Force):
     """
 
     name = "gravity"
+    has_jacobian = True  # constant: zero Jacobian, nothing to add
 
     def __init__(self, g=(0.0, -9.81, 0.0)):
         self.g = np.asarray(g, dtype=np.float64).reshape(-1)

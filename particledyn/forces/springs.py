@@ -17,7 +17,7 @@ def check_nonnegative(what: str, name: str, values: np.ndarray) -> None:
     bad = ~np.isfinite(values) | (values < 0)
     if bad.any():
         k = int(np.argmax(bad))
-        raise SceneError(f"{what} {k} has {name} {values[k]!r} (must be finite and >= 0)")
+        raise SceneError(f"{what} {k} has {name} {float(values[k])!r} (must be finite and >= 0)")
 
 
 class Springs(Force):
@@ -30,9 +30,14 @@ class Springs(Force):
         stiffness: ks [N/m], shape [spring_count].
         damping: kd [N s/m], shape [spring_count].
         rest_length: r [m], shape [spring_count].
+
+    Implicit solvers get the Jacobians of Baraff & Witkin, df_a/dx_a = -ks [lh lh^T + c (I - lh lh^T)]
+    with c = max(1 - r/|l|, 0) (clamped under compression, which keeps the system definite) and
+    df_a/dv_a = -kd lh lh^T; the damping force's x-derivative is dropped.
     """
 
     name = "springs"
+    has_jacobian = True
 
     def __init__(self, ends, stiffness, damping, rest_length):
         self.ends = np.ascontiguousarray(ends, dtype=np.int32).reshape(-1, 2)
@@ -74,6 +79,20 @@ class Springs(Force):
                   inputs=[self._ends, self._ks, self._kd, self._rest, x, v],
                   outputs=[self._slot_f], device=system.device)
         self.incidence.gather(system, self._slot_f, f_out)
+
+    def add_jacobian_product(self, system, x, v, p, kx, kv, out):
+        wp.launch(kernels.spring_jacobian_products, dim=self.spring_count,
+                  inputs=[self._ends, self._ks, self._kd, self._rest, x, v, p, system.scalar(kx), system.scalar(kv)],
+                  outputs=[self._slot_f], device=system.device)
+        self.incidence.gather(system, self._slot_f, out)
+
+    def add_jacobian_diagonal(self, system, x, v, kx, kv, out):
+        if getattr(self, "_slot_j", None) is None:
+            self._slot_j = wp.empty(2 * self.spring_count, dtype=system.precision.mat33, device=system.device)
+        wp.launch(kernels.spring_jacobian_diagonal, dim=self.spring_count,
+                  inputs=[self._ends, self._ks, self._kd, self._rest, x, v, system.scalar(kx), system.scalar(kv)],
+                  outputs=[self._slot_j], device=system.device)
+        self.incidence.gather(system, self._slot_j, out)
 
     def potential_energy(self, system, x):
         e = system.scratch_scalars("spring_energy", self.spring_count)

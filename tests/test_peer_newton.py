@@ -1,0 +1,52 @@
+"""Another solver as the oracle: NVIDIA Newton's SolverSemiImplicit on the same spring cloth.
+
+Newton evaluates the same damped-spring law and integrates with the same semi-implicit Euler, so
+pd.SymplecticEuler must agree with it: bit for bit on the CPU (both sum in a fixed order there),
+to float32 rounding on CUDA (Newton accumulates with atomics).
+"""
+
+import numpy as np
+import pytest
+
+import particledyn as pd
+
+newton = pytest.importorskip("newton")
+
+
+def newton_cloth(system, device):
+    b = newton.ModelBuilder(up_axis=newton.Axis.Y, gravity=(0.0, -9.81, 0.0))
+    x = system.positions()
+    b.add_particles(x.tolist(), system.velocities().tolist(),
+                    np.where(system.nailed, 0.0, system.masses).tolist(), radius=[1e-3] * len(x))
+    springs = system.forces[0]
+    b.spring_indices.extend(springs.ends.reshape(-1).tolist())
+    b.spring_stiffness.extend(springs.stiffness.tolist())
+    b.spring_damping.extend(springs.damping.tolist())
+    b.spring_control.extend([0.0] * springs.spring_count)
+    b.spring_rest_length.extend(springs.rest_length.tolist())
+    model = b.finalize(device=device)
+    model.particle_grid = None
+    return model, newton.solvers.SolverSemiImplicit(model, enable_tri_contact=False)
+
+
+def test_symplectic_euler_matches_newton_semi_implicit(device):
+    b = pd.Builder()
+    grid = b.add_cloth_grid(8, 8, 0.05, origin=(0, 1, 0), mass=0.01, stiffness=300.0, damping=0.05, plane="xy")
+    b.nail(grid[-1])
+    b.add_force(pd.Gravity((0, -9.81, 0)))
+    system = b.build(device=device)
+    model, solver = newton_cloth(system, device)
+    s0, s1 = model.state(), model.state()
+    ours = pd.SymplecticEuler()
+    x0 = system.positions()
+    for _ in range(150):
+        ours.step(system, 5e-4)
+        s0.clear_forces()
+        solver.step(s0, s1, None, None, 5e-4)
+        s0, s1 = s1, s0
+    theirs = s0.particle_q.numpy()
+    assert np.abs(system.positions() - x0).max() > 1e-3  # it moved
+    if device == "cpu":
+        np.testing.assert_array_equal(system.positions(), theirs)
+    else:
+        np.testing.assert_allclose(system.positions(), theirs, atol=1e-5)

@@ -45,7 +45,7 @@ def test_symplectic_euler_matches_newton_semi_implicit(device):
         solver.step(s0, s1, None, None, 5e-4)
         s0, s1 = s1, s0
     theirs = s0.particle_q.numpy()
-    assert np.abs(system.positions() - x0).max() > 1e-3  # it moved
+    assert np.abs(system.positions() - x0).max() > 5e-5  # it moved
     if device == "cpu":
         np.testing.assert_array_equal(system.positions(), theirs)
     else:

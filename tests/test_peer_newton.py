@@ -46,7 +46,5 @@ def test_symplectic_euler_matches_newton_semi_implicit(device):
         s0, s1 = s1, s0
     theirs = s0.particle_q.numpy()
     assert np.abs(system.positions() - x0).max() > 5e-5  # it moved
-    if device == "cpu":
-        np.testing.assert_array_equal(system.positions(), theirs)
-    else:
-        np.testing.assert_allclose(system.positions(), theirs, atol=1e-5)
+    # float32 rounding: positions ~1 m, 150 steps; the two differ only in the order of operations
+    np.testing.assert_allclose(system.positions(), theirs, rtol=0, atol=2e-6)

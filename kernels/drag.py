@@ -17,3 +17,32 @@ def drag_forces(
 ):
     i = wp.tid()
     f_out[i] = f_out[i] - k_drag[0] * v[i]
+
+
+# Jacobian product (implicit solvers): out_i += kv (df/dv) p_i = -kv k_drag p_i  (df/dx = 0)
+@wp.kernel
+def drag_jacobian_product(
+    # Model:
+    k_drag: wp.array(dtype=Any),
+    # State in:
+    p: wp.array(dtype=Any),
+    kv: Any,
+    # out:
+    out: wp.array(dtype=Any),
+):
+    i = wp.tid()
+    out[i] = out[i] - (kv * k_drag[0]) * p[i]
+
+
+# Jacobian diagonal blocks: out_i += -kv k_drag I
+@wp.kernel
+def drag_jacobian_diagonal(
+    # Model:
+    k_drag: wp.array(dtype=Any),
+    kv: Any,
+    # out:
+    out: wp.array(dtype=Any),
+):
+    i = wp.tid()
+    c = -kv * k_drag[0]
+    out[i] = out[i] + wp.diag(wp.vector(c, c, c))

@@ -75,3 +75,74 @@ def spring_energy(
     s = wp.tid()
     stretch = wp.length(x[ends[s][0]] - x[ends[s][1]]) - rest[s]
     e_out[s] = type(stretch)(0.5) * ks[s] * stretch * stretch
+
+
+# --- Jacobians (for implicit solvers): Baraff & Witkin, with the compression clamp ---------------
+
+
+# J = kx df_a/dx_a + kv df_a/dv_a;  df_a/dx_a = -ks [lh lh^T + max(1 - r/|l|, 0) (I - lh lh^T)],
+# df_a/dv_a = -kd lh lh^T  (r = 0: -ks I and -kd I).  The damping term's x-derivative is dropped.
+@wp.func
+def spring_jacobian(s: int, l: Any, ldot: Any, ks: Any, kd: Any, r: Any, kx: Any, kv: Any):
+    one = type(ks)(1.0)
+    eye = wp.diag(type(l)(one, one, one))
+    if r == type(ks)(0.0):
+        return -(kx * ks + kv * kd) * eye
+    length = wp.length(l)
+    lh = l
+    if length > type(length)(_EPS_LENGTH):
+        lh = l / length
+    else:
+        lh = fallback_direction(s, ldot)
+    c = wp.max(one - r / wp.max(length, type(length)(_EPS_LENGTH)), type(ks)(0.0))
+    ll = wp.outer(lh, lh)
+    return -(kx * ks + kv * kd) * ll - (kx * ks * c) * (eye - ll)
+
+
+# slot_a = J (p_a - p_b),  slot_b = -slot_a   (df_b/dx_b = df_a/dx_a, df_a/dx_b = -df_a/dx_a)
+@wp.kernel
+def spring_jacobian_products(
+    # Model:
+    ends: wp.array(dtype=wp.vec2i),
+    ks: wp.array(dtype=Any),
+    kd: wp.array(dtype=Any),
+    rest: wp.array(dtype=Any),
+    # State in:
+    x: wp.array(dtype=Any),
+    v: wp.array(dtype=Any),
+    p: wp.array(dtype=Any),
+    kx: Any,
+    kv: Any,
+    # out:
+    slot_out: wp.array(dtype=Any),
+):
+    s = wp.tid()
+    a = ends[s][0]
+    b = ends[s][1]
+    jab = spring_jacobian(s, x[a] - x[b], v[a] - v[b], ks[s], kd[s], rest[s], kx, kv) * (p[a] - p[b])
+    slot_out[2 * s] = jab
+    slot_out[2 * s + 1] = -jab
+
+
+# slot_a = slot_b = J   (each end's 3x3 diagonal block)
+@wp.kernel
+def spring_jacobian_diagonal(
+    # Model:
+    ends: wp.array(dtype=wp.vec2i),
+    ks: wp.array(dtype=Any),
+    kd: wp.array(dtype=Any),
+    rest: wp.array(dtype=Any),
+    # State in:
+    x: wp.array(dtype=Any),
+    v: wp.array(dtype=Any),
+    kx: Any,
+    kv: Any,
+    # out:
+    slot_out: wp.array(dtype=Any),
+):
+    s = wp.tid()
+    a = ends[s][0]
+    b = ends[s][1]
+    j = spring_jacobian(s, x[a] - x[b], v[a] - v[b], ks[s], kd[s], rest[s], kx, kv)
+    slot_out[2 * s] = j
+    slot_out[2 * s + 1] = j

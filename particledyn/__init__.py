@@ -14,10 +14,12 @@
 """
 
 from .builder import Builder
+from .colliders import Planes
 from .errors import InstabilityError, SceneError
 from .forces import AngleSprings, Attractor, Drag, Field, Force, Gravity, Springs, Vortex, Wind
 from .precision import Precision
-from .solvers import RK4, SOLVERS, Euler, Midpoint, Solver, SymplecticEuler, Verlet, make_solver
+from .solvers import (RK4, RK45, SOLVERS, ConvergenceError, Euler, ImplicitEuler, Midpoint, Solver,
+                      SymplecticEuler, Verlet, make_solver)
 from .system import ParticleSystem
 
 __version__ = "0.1.0"
@@ -28,6 +30,7 @@ __all__ = [
     "SceneError",
     "InstabilityError",
     "Precision",
+    "Planes",
     "Force",
     "Gravity",
     "Drag",
@@ -43,6 +46,9 @@ __all__ = [
     "RK4",
     "SymplecticEuler",
     "Verlet",
+    "ImplicitEuler",
+    "RK45",
+    "ConvergenceError",
     "SOLVERS",
     "make_solver",
 ]

@@ -5,9 +5,12 @@ from __future__ import annotations
 from ..errors import SceneError
 from .base import Solver
 from .explicit import RK4, Euler, Midpoint
+from .implicit import ConvergenceError, ImplicitEuler
+from .rk45 import RK45
 from .symplectic import SymplecticEuler, Verlet
 
-__all__ = ["Solver", "Euler", "Midpoint", "RK4", "SymplecticEuler", "Verlet", "SOLVERS", "make_solver"]
+__all__ = ["Solver", "Euler", "Midpoint", "RK4", "SymplecticEuler", "Verlet", "ImplicitEuler", "RK45",
+           "ConvergenceError", "SOLVERS", "make_solver"]
 
 #: CLI name -> solver class.
 SOLVERS: dict[str, type[Solver]] = {
@@ -16,6 +19,8 @@ SOLVERS: dict[str, type[Solver]] = {
     "rk4": RK4,
     "symplectic-euler": SymplecticEuler,
     "verlet": Verlet,
+    "implicit-euler": ImplicitEuler,
+    "rk45": RK45,
 }
 
 

@@ -118,10 +118,10 @@ class ImplicitEuler(Solver):
         wp.launch(kernels.block_jacobi, dim=n, inputs=[system.mass, system.free, w["diag"]],
                   outputs=[w["pinv"]], device=dev)
 
-        def matvec(p, q):  # q = A p (the filter is applied by the CG update)
-            wp.launch(kernels.mass_product, dim=n, inputs=[system.mass, p], outputs=[q], device=dev)
+        def matvec():  # q = A p = M p - h df/dv p - h^2 df/dx p on the workspace's p, q (S: in the CG update)
+            w["launches"]["mass"].launch()
             for force in implicit:
-                force.add_jacobian_product(system, x, v, p, -h * h, -h, q)
+                force.add_jacobian_product(system, x, v, w["p"], -h * h, -h, w["q"])
 
         self._pcg(system, matvec, w)
         wp.launch(kernels.implicit_update, dim=n, inputs=[w["dv"], system.scalar(h)], outputs=[x, v], device=dev)
@@ -138,13 +138,31 @@ class ImplicitEuler(Solver):
             self._work["pinv"] = wp.zeros(n, dtype=p.mat33, device=dev)
             self._work["scal"] = wp.zeros(cg.SCALAR_COUNT, dtype=p.scalar, device=dev)
             self._work["flags"] = wp.zeros(2, dtype=wp.int32, device=dev)
+            self._work["launches"] = self._record_launches(system, self._work)
             self._work_key = key
         return self._work
+
+    @staticmethod
+    def _record_launches(system, w) -> dict:
+        """The CG loop's own launches, recorded once (their arguments never change)."""
+        dev, n = system.device, system.particle_count
+        scal, flags, free, pinv = w["scal"], w["flags"], system.free, w["pinv"]
+
+        def record(kernel, dim, inputs=(), outputs=()):
+            return wp.launch(kernel, dim=dim, inputs=list(inputs), outputs=list(outputs), device=dev, record_cmd=True)
+
+        return {
+            "mass": record(kernels.mass_product, n, [system.mass, w["p"]], [w["q"]]),
+            "alpha": record(cg.cg_alpha, 1, outputs=[scal, flags]),
+            "update": record(cg.cg_update, n, [scal, flags, free, pinv, w["p"], w["q"]], [w["dv"], w["r"], w["z"]]),
+            "beta": record(cg.cg_beta, 1, outputs=[scal, flags]),
+            "direction": record(cg.cg_direction, n, [scal, flags, w["z"]], [w["p"]]),
+        }
 
     def _pcg(self, system, matvec, w) -> None:
         dev, n = system.device, system.particle_count
         free, pinv, b, x, r, z, p, q = system.free, w["pinv"], w["b"], w["dv"], w["r"], w["z"], w["p"], w["q"]
-        scal, flags = w["scal"], w["flags"]
+        scal, flags, launches = w["scal"], w["flags"], w["launches"]
 
         def inner(a, c, index):
             wp.utils.array_inner(a, c, out=scal[index : index + 1])
@@ -157,14 +175,14 @@ class ImplicitEuler(Solver):
         done, run = int(flags.numpy()[cg.DONE]), 0
         while not done and run < self.max_iter:
             for _ in range(min(every, self.max_iter - run)):
-                matvec(p, q)
+                matvec()
                 inner(p, q, cg.PQ)
-                wp.launch(cg.cg_alpha, dim=1, outputs=[scal, flags], device=dev)
-                wp.launch(cg.cg_update, dim=n, inputs=[scal, flags, free, pinv, p, q], outputs=[x, r, z], device=dev)
+                launches["alpha"].launch()      # alpha = r.z / p.Ap
+                launches["update"].launch()     # x += alpha p, r -= alpha S q, z = P r
                 inner(r, z, cg.RZ_NEW)
                 inner(r, r, cg.RR)
-                wp.launch(cg.cg_beta, dim=1, outputs=[scal, flags], device=dev)
-                wp.launch(cg.cg_direction, dim=n, inputs=[scal, flags, z], outputs=[p], device=dev)
+                launches["beta"].launch()       # beta = r.z new / old; converged?
+                launches["direction"].launch()  # p = z + beta p
             run += every
             done = int(flags.numpy()[cg.DONE])
         iterations, s = int(flags.numpy()[cg.ITER]), scal.numpy()

@@ -1,0 +1,447 @@
+"""Scene files in TOML: particles, cloth grids, springs, forces, planes, nails and run settings.
+
+    scene = load_scene("examples/scenes/cloth.toml")
+    system = scene.builder(seed=0).build(device="cpu")
+
+The format is documented in docs/scene-format.md. Every error is a :class:`SceneError` naming the
+file and the key at fault, e.g. ``cloth.toml: [[springs]][2].stiffness must be >= 0``; tables of
+an array (``[[springs]]``) are counted from 0.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+from .builder import Builder
+from .errors import SceneError
+from .forces import Attractor, Drag, Gravity, Vortex, Wind
+from .scenes import Scene
+
+__all__ = ["load_scene", "parse_scene"]
+
+_TOP_KEYS = ("scene", "particles", "grids", "springs", "forces", "planes", "nails")
+_SCENE_KEYS = ("name", "description", "solver", "dt", "duration", "steps", "every", "seed", "body")
+_GRID_NAILS = ("none", "first-row", "last-row", "corners", "first-corners")
+
+
+class _Table:
+    """A TOML table with its place in the file, and typed, checked getters that name the key."""
+
+    def __init__(self, data, where: str, file: str):
+        self.file, self.where = file, where
+        if not isinstance(data, dict):
+            self.fail(f"{where} must be a table", key=None)
+        self.data = data
+
+    def fail(self, message: str, key: str | None = None):
+        """Raises SceneError: ``<file>: <where>.<key> <message>``."""
+        at = ".".join(part for part in (self.where, key) if part)
+        raise SceneError(f"{self.file}: {at} {message}" if at else f"{self.file}: {message}")
+
+    def check_keys(self, allowed) -> None:
+        for key in self.data:
+            if key not in allowed:
+                near = difflib.get_close_matches(key, allowed, n=1)
+                hint = f" (did you mean {near[0]!r}?)" if near else f" (allowed: {', '.join(allowed)})"
+                self.fail(f"is not a known key{hint}", key)
+
+    def has(self, key: str) -> bool:
+        return key in self.data
+
+    def number(self, key: str, default=None, *, minimum=None, positive=False, maximum=None) -> float:
+        if key not in self.data:
+            if default is None:
+                self.fail("is required", key)
+            return default
+        value = self.data[key]
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            self.fail(f"must be a number, got {value!r}", key)
+        value = float(value)
+        if not math.isfinite(value):
+            self.fail(f"must be finite, got {value!r}", key)
+        if positive and value <= 0:
+            self.fail(f"must be > 0, got {value!r}", key)
+        if minimum is not None and value < minimum:
+            self.fail(f"must be >= {minimum:g}, got {value!r}", key)
+        if maximum is not None and value > maximum:
+            self.fail(f"must be <= {maximum:g}, got {value!r}", key)
+        return value
+
+    def integer(self, key: str, default=None, *, minimum=None) -> int:
+        if key not in self.data:
+            if default is None:
+                self.fail("is required", key)
+            return default
+        value = self.data[key]
+        if isinstance(value, bool) or not isinstance(value, int):
+            self.fail(f"must be an integer, got {value!r}", key)
+        if minimum is not None and value < minimum:
+            self.fail(f"must be >= {minimum}, got {value!r}", key)
+        return int(value)
+
+    def boolean(self, key: str, default: bool) -> bool:
+        value = self.data.get(key, default)
+        if not isinstance(value, bool):
+            self.fail(f"must be true or false, got {value!r}", key)
+        return value
+
+    def string(self, key: str, default=None, choices=None) -> str:
+        if key not in self.data:
+            if default is None:
+                self.fail("is required", key)
+            return default
+        value = self.data[key]
+        if not isinstance(value, str):
+            self.fail(f"must be a string, got {value!r}", key)
+        if choices is not None and value not in choices:
+            self.fail(f"must be one of {', '.join(map(repr, choices))}, got {value!r}", key)
+        return value
+
+    def vec3(self, key: str, default=None) -> np.ndarray:
+        if key not in self.data:
+            if default is None:
+                self.fail("is required", key)
+            return np.asarray(default, dtype=np.float64)
+        return self._array(key, self.data[key], (3,))
+
+    def vec3s(self, key: str) -> np.ndarray:
+        value = self.data[key]
+        a = self._array(key, value, (-1, 3))
+        if len(a) == 0:
+            self.fail("must not be empty", key)
+        return a
+
+    def numbers(self, key: str, *, minimum=None, positive=False) -> np.ndarray:
+        """A number or a list of numbers, as a 1-D array."""
+        value = self.data[key]
+        a = np.atleast_1d(self._array(key, value, None))
+        if a.ndim != 1:
+            self.fail(f"must be a number or a list of numbers, got {value!r}", key)
+        if positive and (a <= 0).any():
+            self.fail(f"must be > 0, got {a[np.argmax(a <= 0)]!r}", key)
+        if minimum is not None and (a < minimum).any():
+            self.fail(f"must be >= {minimum:g}, got {a[np.argmax(a < minimum)]!r}", key)
+        return a
+
+    def indices(self, key: str) -> np.ndarray:
+        """An integer or a list of integers, as a 1-D int64 array."""
+        value = self.data[key]
+        items = value if isinstance(value, list) else [value]
+        if not items or any(isinstance(v, bool) or not isinstance(v, int) for v in items):
+            self.fail(f"must be an integer or a non-empty list of integers, got {value!r}", key)
+        return np.asarray(items, dtype=np.int64)
+
+    def table(self, key: str) -> "_Table":
+        return _Table(self.data[key], f"{self.where}.{key}" if self.where else key, self.file)
+
+    def _array(self, key, value, shape) -> np.ndarray:
+        try:
+            a = np.asarray(value, dtype=np.float64)
+        except (TypeError, ValueError):
+            self.fail(f"must be {_shape_words(shape)}, got {_short(value)}", key)
+        if shape is not None and (a.ndim != len(shape) or any(s not in (-1, d) for s, d in zip(shape, a.shape))):
+            self.fail(f"must be {_shape_words(shape)}, got {_short(value)}", key)
+        if not np.all(np.isfinite(a)):
+            self.fail(f"must be finite, got {_short(value)}", key)
+        return a
+
+
+def _shape_words(shape) -> str:
+    if shape == (3,):
+        return "a 3-vector [x, y, z]"
+    if shape == (-1, 3):
+        return "a list of 3-vectors [[x, y, z], ...]"
+    return "a number or a list of numbers"
+
+
+def _short(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _tables(root: _Table, key: str) -> list[_Table]:
+    if key not in root.data:
+        return []
+    value = root.data[key]
+    if not isinstance(value, list):
+        root.fail(f"must be an array of tables: write [[{key}]]", key)
+    return [_Table(item, f"[[{key}]][{k}]", root.file) for k, item in enumerate(value)]
+
+
+class _Blocks:
+    """Named blocks of particles: name -> (first index, count, grid shape or None)."""
+
+    def __init__(self):
+        self.by_name: dict[str, tuple[int, int, tuple | None]] = {}
+
+    def add(self, t: _Table, first: int, count: int, shape=None) -> None:
+        if t.has("name"):
+            name = t.string("name")
+            if name in self.by_name:
+                t.fail(f"{name!r} is already the name of another block", "name")
+            self.by_name[name] = (first, count, shape)
+
+    def resolve(self, t: _Table, key: str, builder: Builder) -> np.ndarray:
+        """Global particle indices for ``key`` (relative to block ``of`` when given), range-checked."""
+        idx = t.indices(key)
+        if t.has("of"):
+            name = t.string("of")
+            if name not in self.by_name:
+                t.fail(f"names no particle block (known: {', '.join(self.by_name) or 'none'})", "of")
+            first, count, _ = self.by_name[name]
+            bad = (idx < 0) | (idx >= count)
+            if bad.any():
+                t.fail(f"index {idx[np.argmax(bad)]} is outside block {name!r} of {count} particles", key)
+            return idx + first
+        bad = (idx < 0) | (idx >= builder.particle_count)
+        if bad.any():
+            t.fail(f"particle {idx[np.argmax(bad)]} does not exist (the scene has {builder.particle_count} "
+                   f"particles)", key)
+        return idx
+
+
+def _add_particles(b: Builder, t: _Table, rng, blocks: _Blocks) -> None:
+    t.check_keys(("name", "positions", "position", "line", "random", "velocities", "velocity",
+                  "random_velocity", "mass", "masses", "nail", "chain"))
+    shapes = [k for k in ("positions", "position", "line", "random") if t.has(k)]
+    if len(shapes) != 1:
+        t.fail("needs exactly one of positions, position, line or random" +
+               (f" (got {', '.join(shapes)})" if shapes else ""))
+    if t.has("positions"):
+        x = t.vec3s("positions")
+    elif t.has("position"):
+        x = t.vec3("position")[None, :]
+    elif t.has("line"):
+        line = t.table("line")
+        line.check_keys(("start", "end", "count"))
+        count = line.integer("count", minimum=2)
+        x = np.linspace(line.vec3("start"), line.vec3("end"), count)
+    else:
+        box = t.table("random")
+        box.check_keys(("count", "low", "high"))
+        count = box.integer("count", minimum=1)
+        low, high = box.vec3("low"), box.vec3("high")
+        if (high < low).any():
+            box.fail("must be >= low in every component", "high")
+        x = low + rng.random((count, 3)) * (high - low)
+    n = len(x)
+    if sum(t.has(k) for k in ("velocities", "velocity", "random_velocity")) > 1:
+        t.fail("takes one of velocities, velocity or random_velocity")
+    v = np.zeros((n, 3))
+    if t.has("velocities"):
+        v = t.vec3s("velocities")
+        if len(v) != n:
+            t.fail(f"has {len(v)} velocities for {n} particles", "velocities")
+    elif t.has("velocity"):
+        v = np.broadcast_to(t.vec3("velocity"), (n, 3))
+    elif t.has("random_velocity"):
+        rv = t.table("random_velocity")
+        rv.check_keys(("low", "high"))
+        low, high = rv.vec3("low"), rv.vec3("high")
+        v = low + rng.random((n, 3)) * (high - low)
+    if t.has("mass") and t.has("masses"):
+        t.fail("takes mass or masses, not both")
+    if t.has("masses"):
+        m = t.numbers("masses", positive=True)
+        if len(m) != n:
+            t.fail(f"has {len(m)} masses for {n} particles", "masses")
+    else:
+        m = t.number("mass", 1.0, positive=True)
+    first = b.particle_count
+    idx = b.add_particles(x, v, m)
+    blocks.add(t, first, n)
+    if t.has("nail"):
+        if t.data["nail"] is True:
+            b.nail(idx)
+        elif t.data["nail"] is not False:
+            local = t.indices("nail")
+            bad = (local < 0) | (local >= n)
+            if bad.any():
+                t.fail(f"index {local[np.argmax(bad)]} is outside this block of {n} particles", "nail")
+            b.nail(idx[local])
+    if t.has("chain"):
+        c = t.table("chain")
+        c.check_keys(("stiffness", "damping", "bend_stiffness", "bend_damping"))
+        if n < 2:
+            c.fail("needs at least 2 particles")
+        b.add_springs(idx[:-1], idx[1:], c.number("stiffness", minimum=0.0), c.number("damping", 0.0, minimum=0.0))
+        if c.has("bend_stiffness") and n >= 3:
+            b.add_angle_springs(idx[:-2], idx[1:-1], idx[2:], c.number("bend_stiffness", minimum=0.0),
+                                c.number("bend_damping", 0.0, minimum=0.0))
+
+
+def _add_grid(b: Builder, t: _Table, blocks: _Blocks) -> None:
+    t.check_keys(("name", "nx", "ny", "spacing", "origin", "plane", "mass", "stiffness", "damping", "shear",
+                  "bend", "shear_stiffness", "bend_stiffness", "nail"))
+    nx, ny = t.integer("nx", minimum=2), t.integer("ny", minimum=2)
+    first = b.particle_count
+    options = {}
+    for key in ("shear_stiffness", "bend_stiffness"):
+        if t.has(key):
+            options[key] = t.number(key, minimum=0.0)
+    grid = b.add_cloth_grid(nx, ny, t.number("spacing", positive=True), origin=t.vec3("origin", (0, 0, 0)),
+                            mass=t.number("mass", 0.01, positive=True), stiffness=t.number("stiffness", 1000.0, minimum=0.0),
+                            damping=t.number("damping", 0.1, minimum=0.0), shear=t.boolean("shear", True),
+                            bend=t.boolean("bend", True), plane=t.string("plane", "xz", ("xz", "xy", "yz")), **options)
+    blocks.add(t, first, nx * ny, (ny, nx))
+    if not t.has("nail"):
+        return
+    value = t.data["nail"]
+    if isinstance(value, str):
+        which = t.string("nail", choices=_GRID_NAILS)
+        pick = {"none": [], "first-row": grid[0], "last-row": grid[-1],
+                "corners": [grid[0, 0], grid[0, -1], grid[-1, 0], grid[-1, -1]],
+                "first-corners": [grid[0, 0], grid[0, -1]]}[which]
+        if len(pick):
+            b.nail(np.asarray(pick))
+        return
+    rc = np.asarray(value) if isinstance(value, list) else None
+    if rc is None or rc.ndim != 2 or rc.shape[1] != 2 or rc.dtype.kind not in "iu":
+        t.fail(f"must be one of {', '.join(map(repr, _GRID_NAILS))} or a list of [row, column] pairs", "nail")
+    bad = (rc[:, 0] < 0) | (rc[:, 0] >= ny) | (rc[:, 1] < 0) | (rc[:, 1] >= nx)
+    if bad.any():
+        t.fail(f"[row, column] {rc[np.argmax(bad)].tolist()} is outside the {ny} x {nx} grid", "nail")
+    b.nail(grid[rc[:, 0], rc[:, 1]])
+
+
+def _add_springs(b: Builder, t: _Table, blocks: _Blocks) -> None:
+    t.check_keys(("i", "j", "of", "stiffness", "damping", "rest_length"))
+    i, j = blocks.resolve(t, "i", b), blocks.resolve(t, "j", b)
+    if len(i) != len(j):
+        t.fail(f"has {len(i)} indices in i and {len(j)} in j")
+    same = i == j
+    if same.any():
+        t.fail(f"joins particle {i[np.argmax(same)]} to itself", "j")
+    if not t.has("stiffness"):
+        t.fail("is required", "stiffness")
+    ks = t.numbers("stiffness", minimum=0.0)
+    kd = t.numbers("damping", minimum=0.0) if t.has("damping") else 0.0
+    rest = t.numbers("rest_length", minimum=0.0) if t.has("rest_length") else None
+    for key, value in (("stiffness", ks), ("damping", kd), ("rest_length", rest)):
+        if value is not None and np.ndim(value) and len(value) not in (1, len(i)):
+            t.fail(f"has {len(value)} values for {len(i)} springs", key)
+    b.add_springs(i, j, ks if np.size(ks) > 1 else float(np.ravel(ks)[0]),
+                  kd if np.size(kd) > 1 else float(np.ravel(kd)[0]), rest)
+
+
+def _add_force(b: Builder, t: _Table) -> None:
+    kind = t.string("type", choices=("gravity", "drag", "wind", "attractor", "vortex"))
+    if kind == "gravity":
+        t.check_keys(("type", "g"))
+        b.add_force(Gravity(t.vec3("g", (0.0, -9.81, 0.0))))
+    elif kind == "drag":
+        t.check_keys(("type", "k"))
+        b.add_force(Drag(t.number("k", minimum=0.0)))
+    elif kind == "wind":
+        t.check_keys(("type", "velocity", "coefficient"))
+        b.add_force(Wind(t.vec3("velocity"), t.number("coefficient", 1.0, minimum=0.0)))
+    elif kind == "attractor":
+        t.check_keys(("type", "center", "strength", "softening"))
+        b.add_force(Attractor(t.vec3("center"), t.number("strength"), t.number("softening", 0.05, minimum=0.0)))
+    else:
+        t.check_keys(("type", "center", "axis", "strength", "softening"))
+        axis = t.vec3("axis", (0.0, 1.0, 0.0))
+        if not np.any(axis):
+            t.fail("must be non-zero", "axis")
+        b.add_force(Vortex(t.vec3("center"), axis, t.number("strength", 1.0),
+                           t.number("softening", 0.05, minimum=0.0)))
+
+
+def _add_plane(b: Builder, t: _Table) -> None:
+    t.check_keys(("point", "normal", "restitution", "friction"))
+    normal = t.vec3("normal")
+    if not np.any(normal):
+        t.fail("must be non-zero", "normal")
+    if not hasattr(b, "add_plane"):
+        t.fail("needs Builder.add_plane, which this version of particledyn lacks")
+    b.add_plane(t.vec3("point", (0.0, 0.0, 0.0)), normal, t.number("restitution", 0.5, minimum=0.0, maximum=1.0),
+                t.number("friction", 0.0, minimum=0.0))
+
+
+def _build(root: _Table, seed: int) -> Builder:
+    """A Builder holding the file's scene; particles first, then grids, then everything that refers to them."""
+    b = Builder()
+    rng = np.random.default_rng(seed)
+    blocks = _Blocks()
+    for t in _tables(root, "particles"):
+        _guard(t, _add_particles, b, t, rng, blocks)
+    for t in _tables(root, "grids"):
+        _guard(t, _add_grid, b, t, blocks)
+    if b.particle_count == 0:
+        root.fail("the scene has no particles: add a [[particles]] or [[grids]] table")
+    for t in _tables(root, "springs"):
+        _guard(t, _add_springs, b, t, blocks)
+    for t in _tables(root, "nails"):
+        t.check_keys(("i", "of"))
+        b.nail(blocks.resolve(t, "i", b))
+    for t in _tables(root, "forces"):
+        _guard(t, _add_force, b, t)
+    for t in _tables(root, "planes"):
+        _guard(t, _add_plane, b, t)
+    return b
+
+
+def _guard(t: _Table, fn, *args) -> None:
+    """Runs ``fn``; a SceneError from the builder or a force gets the file and table in front."""
+    try:
+        fn(*args)
+    except SceneError as e:
+        text = str(e)
+        if text.startswith(f"{t.file}: "):
+            raise
+        raise SceneError(f"{t.file}: {t.where}: {text}") from None
+
+
+def parse_scene(data: dict, file: str = "<scene>") -> Scene:
+    """Returns the :class:`Scene` described by parsed TOML ``data``; ``file`` names it in errors."""
+    root = _Table(data, "", file)
+    root.check_keys(_TOP_KEYS)
+    meta = _Table(data.get("scene", {}), "[scene]", file)
+    meta.check_keys(_SCENE_KEYS)
+    stem = Path(file).stem
+    solver = meta.string("solver", "verlet")
+    from .solvers import SOLVERS
+
+    if solver.strip().lower().replace("_", "-") not in SOLVERS:
+        meta.fail(f"names no solver (choose from: {', '.join(SOLVERS)}), got {solver!r}", "solver")
+    if meta.has("duration") and meta.has("steps"):
+        meta.fail("takes duration or steps, not both")
+    seed = meta.integer("seed", 0, minimum=0)
+    _build(root, seed)  # validate the whole file now, so errors surface at load time
+    return Scene(
+        name=meta.string("name", stem),
+        description=meta.string("description", f"scene file {Path(file).name}"),
+        build=lambda size, seed: _build(root, seed),
+        solver=solver,
+        dt=meta.number("dt", 1.0e-3, positive=True),
+        duration=meta.number("duration", 2.0, positive=True),
+        steps=meta.integer("steps", minimum=1) if meta.has("steps") else None,
+        every=meta.integer("every", minimum=1) if meta.has("every") else None,
+        seed=seed,
+        body=meta.string("body", "body"),
+        size=1,
+        sized=False,
+        source=str(file),
+    )
+
+
+def load_scene(path) -> Scene:
+    """Reads a TOML scene file; raises SceneError naming the file and the key at fault."""
+    path = Path(path)
+    name = path.name
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except FileNotFoundError:
+        raise SceneError(f"{path}: no such scene file") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise SceneError(f"{path}: cannot read the scene file ({e})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise SceneError(f"{name}: invalid TOML: {e}") from None
+    return parse_scene(data, name)

@@ -29,7 +29,7 @@ import uuid
 import numpy as np
 import warp as wp
 
-__all__ = ["Recorder", "plane_quads", "vertex_normals"]
+__all__ = ["Recorder", "vertex_normals"]
 
 _SURFACE_COLOR = (90, 150, 220, 255)
 _SPRING_COLOR = (200, 200, 200, 255)
@@ -38,26 +38,16 @@ _NAILED_COLOR = (220, 40, 40, 255)
 _PLANE_COLOR = (120, 120, 120, 110)
 
 
-def plane_quads(points: np.ndarray, normals: np.ndarray, half_size: float) -> tuple[np.ndarray, np.ndarray]:
-    """Square quads for planes: vertices [4 k, 3] and triangles [2 k, 3] (uint32).
-
-    Args:
-        points: A point on each plane [m], shape [k, 3].
-        normals: Plane normals, shape [k, 3] (any length > 0).
-        half_size: Half the side of each square [m].
-    """
-    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    nrm = np.asarray(normals, dtype=np.float64).reshape(-1, 3)
-    nrm = nrm / np.linalg.norm(nrm, axis=1, keepdims=True)
-    helper = np.where(np.abs(nrm[:, [0]]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 0.0, 1.0]])
-    u = np.cross(nrm, helper)
-    u /= np.linalg.norm(u, axis=1, keepdims=True)
-    w = np.cross(nrm, u)
-    corners = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], dtype=np.float64) * half_size
-    verts = p[:, None, :] + corners[None, :, 0, None] * u[:, None, :] + corners[None, :, 1, None] * w[:, None, :]
-    base = 4 * np.arange(len(p), dtype=np.uint32)[:, None]
-    tris = np.concatenate([base + np.array([0, 1, 2], dtype=np.uint32), base + np.array([0, 2, 3], dtype=np.uint32)])
-    return verts.reshape(-1, 3).astype(np.float32), tris
+def _quad(point: np.ndarray, normal: np.ndarray, half_box: np.ndarray) -> np.ndarray:
+    """Corners [4, 3] (float32) of a square patch of the plane (point, unit normal) that covers a box
+    of half-extents ``half_box`` [m] seen along the normal."""
+    helper = np.array([1.0, 0.0, 0.0]) if abs(normal[0]) < 0.9 else np.array([0.0, 0.0, 1.0])
+    u = np.cross(normal, helper)
+    u /= np.linalg.norm(u)
+    w = np.cross(normal, u)
+    hu, hw = np.abs(u) @ half_box, np.abs(w) @ half_box
+    corners = [(-1, -1), (1, -1), (1, 1), (-1, 1)]
+    return np.array([point + a * hu * u + b * hw * w for a, b in corners], dtype=np.float32)
 
 
 def vertex_normals(x: np.ndarray, triangles: np.ndarray) -> np.ndarray:
@@ -192,7 +182,7 @@ class Recorder:
             self._ends = ends
             rec.log(f"{root}/springs", rr.LineStrips3D.from_fields(radii=np.float32(0.2 * radius),
                                                                    colors=_SPRING_COLOR), static=True)
-        self._log_colliders(system, x0, scale)
+        self._log_colliders(system, x0)
         for name in ("kinetic", "potential", "total"):
             rec.log(f"/metrics/energy/{name}", rr.SeriesLines(names=name), static=True)
         rec.log("/timing/step_ms", rr.SeriesLines(names="wall time per step"), static=True)
@@ -205,7 +195,8 @@ class Recorder:
     def log_frame(self, system) -> None:
         """Logs the system's current positions (and energies, step time) as the next frame.
 
-        The step time is the wall time since the previous frame divided by the steps taken.
+        The step time is the wall time since the previous frame divided by the steps taken
+        (not logged for frame 1, whose steps include compiling or loading the kernels).
         """
         wp.synchronize_device(system.device)  # the steps since the last frame are done
         now = time.perf_counter()
@@ -213,7 +204,7 @@ class Recorder:
         frame = self.frame_count
         steps = system.step_count - self._last_step
         step_ms = None
-        if self._last_wall is not None and steps > 0:
+        if self._last_wall is not None and steps > 0 and frame > 1:  # frame 1 includes the kernels' compile
             step_ms = 1e3 * (now - self._last_wall) / steps
         rec.set_time("frame", sequence=frame)
         rec.set_time("sim_time", duration=float(system.time))
@@ -279,34 +270,35 @@ class Recorder:
             typical = float(np.median(np.linalg.norm(x0[sample[:, 0]] - x0[sample[:, 1]], axis=1)))
             if typical > 0:
                 return 0.1 * typical
-        return max(0.005, 0.01 * scale)
+        return max(0.005, 0.02 * scale)
 
     @staticmethod
     def _spring_ends(system) -> np.ndarray | None:
         ends = [f.ends for f in system.forces if getattr(f, "name", "") == "springs" and hasattr(f, "ends")]
         return np.concatenate(ends) if ends else None
 
-    def _log_colliders(self, system, x0: np.ndarray, scale: float) -> None:
+    def _log_colliders(self, system, x0: np.ndarray) -> None:
+        """Draws plane colliders as translucent quads sized to the scene (static)."""
         rr = self._rr
-        k = 0
-        center = 0.5 * (x0.min(axis=0) + x0.max(axis=0))
-        half = max(1.0, 1.5 * scale)
-        for collider in getattr(system, "colliders", []):
-            planes = _collider_planes(collider)
-            if planes is None:
-                continue
-            points, normals = planes
-            n = normals / np.linalg.norm(normals, axis=1, keepdims=True)
-            # centre each quad under the scene: project the scene's centre onto the plane
-            foot = center - np.sum((center - points) * n, axis=1, keepdims=True) * n
-            verts, _ = plane_quads(foot, n, half)
-            quad = np.array([[0, 1, 2], [0, 2, 3]], dtype=np.uint32)
-            for i in range(len(points)):  # a loop over planes (a handful), not particles
-                self.rec.log(f"/world/colliders/plane_{k}", rr.Mesh3D(
-                    vertex_positions=verts[4 * i: 4 * i + 4], triangle_indices=quad,
-                    vertex_normals=np.repeat(n[i: i + 1].astype(np.float32), 4, axis=0),
-                    albedo_factor=_PLANE_COLOR), static=True)
-                k += 1
+        planes = [p for p in (_collider_planes(c) for c in getattr(system, "colliders", [])) if p is not None]
+        if not planes:
+            return
+        points = np.concatenate([p for p, _ in planes])
+        normals = np.concatenate([n for _, n in planes])
+        normals = normals / np.linalg.norm(normals, axis=1, keepdims=True)
+        # the region to show: the particles and the planes' points, grown a little
+        lo = np.minimum(x0.min(axis=0), points.min(axis=0))
+        hi = np.maximum(x0.max(axis=0), points.max(axis=0))
+        half_box = 0.5 * (hi - lo) + np.maximum(0.1 * (hi - lo).max(), 0.25)
+        center = 0.5 * (lo + hi)
+        quad = np.array([[0, 1, 2], [0, 2, 3]], dtype=np.uint32)
+        for k, (p, n) in enumerate(zip(points, normals)):  # a loop over planes (a handful), not particles
+            foot = center - np.dot(center - p, n) * n
+            verts = _quad(foot, n, half_box)
+            self.rec.log(f"/world/colliders/plane_{k}", rr.Mesh3D(
+                vertex_positions=verts, triangle_indices=quad,
+                vertex_normals=np.repeat(n[None, :].astype(np.float32), 4, axis=0),
+                albedo_factor=_PLANE_COLOR), static=True)
 
     def _add_series(self, entity: str, value: float, frame: int, t: float) -> None:
         frames, times, values = self._series.setdefault(entity, ([], [], []))

@@ -123,9 +123,9 @@ class _Table:
         if a.ndim != 1:
             self.fail(f"must be a number or a list of numbers, got {value!r}", key)
         if positive and (a <= 0).any():
-            self.fail(f"must be > 0, got {a[np.argmax(a <= 0)]!r}", key)
+            self.fail(f"must be > 0, got {float(a[np.argmax(a <= 0)])!r}", key)
         if minimum is not None and (a < minimum).any():
-            self.fail(f"must be >= {minimum:g}, got {a[np.argmax(a < minimum)]!r}", key)
+            self.fail(f"must be >= {minimum:g}, got {float(a[np.argmax(a < minimum)])!r}", key)
         return a
 
     def indices(self, key: str) -> np.ndarray:

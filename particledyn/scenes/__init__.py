@@ -141,14 +141,16 @@ def _register_builtins() -> None:
                    "neighbours) hanging from its top layer", builtin.spring_network, solver="verlet",
                    dt=2.0e-3, duration=2.0, size=2000, size_help="particles", body="network"))
     # Scenes whose builders live in modules written alongside (imported on first use).
-    register(Scene("cloth-drop", "a cloth dropped onto the ground plane", "collisions:cloth_drop",
-                   solver="verlet", dt=1.0e-3, duration=2.0, size=24, size_help="particles per side",
+    register(Scene("cloth-drop", "a cloth dropped onto the floor beside a ramp: it lands on both and folds",
+                   "collisions:cloth_drop",
+                   solver="verlet", dt=1.0e-3, duration=2.0, size=20, size_help="particles per side",
                    body="cloth"))
-    register(Scene("bouncing-balls", "balls bouncing on the ground plane with restitution",
-                   "collisions:bouncing_balls", solver="verlet", dt=1.0e-3, duration=3.0, size=16,
+    register(Scene("bouncing-balls", "balls thrown about in a closed box of six planes, settling on the floor",
+                   "collisions:bouncing_balls", solver="verlet", dt=1.0e-3, duration=3.0, size=64,
                    size_help="balls", body="balls"))
-    register(Scene("stiff-cloth", "a very stiff cloth (k/m >= 1e6) for implicit Euler",
-                   "stiff:stiff_cloth", solver="implicit-euler", dt=5.0e-3, duration=2.0, size=16,
+    register(Scene("stiff-cloth", "a very stiff cloth (ks/m = 2e6) pinned at two corners, one implicit "
+                   "Euler step per frame",
+                   "stiff:stiff_cloth", solver="implicit-euler", dt=1.0 / 60.0, duration=2.0, size=32,
                    size_help="particles per side", body="cloth"))
 
 

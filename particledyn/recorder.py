@@ -264,13 +264,19 @@ class Recorder:
 
     @staticmethod
     def _particle_radius(system, x0: np.ndarray, scale: float) -> float:
+        """A drawing radius [m]: a tenth of the typical spring length, or of the mean spacing."""
         ends = Recorder._spring_ends(system)
         if ends is not None and len(ends):
             sample = ends[:: max(1, len(ends) // 4096)]
             typical = float(np.median(np.linalg.norm(x0[sample[:, 0]] - x0[sample[:, 1]], axis=1)))
             if typical > 0:
                 return 0.1 * typical
-        return max(0.005, 0.02 * scale)
+        extents = np.ptp(x0, axis=0) if len(x0) > 1 else np.zeros(3)
+        spread = extents[extents > 1e-9]
+        if not len(spread):
+            return 0.02
+        spacing = float(np.prod(spread) / len(x0)) ** (1.0 / len(spread))
+        return max(1e-4, min(0.1 * spacing, 0.02 * scale))
 
     @staticmethod
     def _spring_ends(system) -> np.ndarray | None:

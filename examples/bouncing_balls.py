@@ -1,0 +1,67 @@
+"""Bouncing balls: point masses thrown about in a box of five planes (a floor and four walls).
+
+    python examples/bouncing_balls.py --out bouncing_balls.rrd
+
+With restitution k_r < 1 each bounce keeps a fraction k_r of the normal speed, so the balls
+lose energy at every bounce and come to rest on the floor (apex heights fall as k_r^(2k)).
+"""
+
+import argparse
+
+import numpy as np
+import warp as wp
+
+import particledyn as pd
+from particledyn.recorder import Recorder
+
+
+class Example:
+    def __init__(self, size: int = 32, device=None, precision: str = "float32", out: str | None = None,
+                 seed: int = 0):
+        rng = np.random.default_rng(seed)
+        h = 0.5  # half the box's width [m]
+        x = rng.uniform([-h + 0.05, 0.3, -h + 0.05], [h - 0.05, 1.5, h - 0.05], size=(size, 3))
+        v = rng.normal(0.0, 1.5, size=(size, 3))
+        b = pd.Builder()
+        b.add_particles(x, v, masses=rng.uniform(0.05, 0.2, size=size))
+        b.add_force(pd.Gravity((0.0, -9.81, 0.0)))
+        b.add_plane((0.0, 0.0, 0.0), (0.0, 1.0, 0.0), restitution=0.8, friction=0.1)
+        for normal in ((1, 0, 0), (-1, 0, 0), (0, 0, 1), (0, 0, -1)):
+            b.add_plane(-h * np.array(normal, dtype=float), normal, restitution=0.9)
+        self.system = b.build(device=device, precision=precision)
+        self.solver = pd.SymplecticEuler()
+        self.substeps, self.dt = 16, 1.0 / 60.0 / 16  # no springs: dt is set by how fine the bounces are
+        self.recorder = Recorder(out, body="balls").open(self.system) if out else None
+
+    def step(self):
+        for _ in range(self.substeps):
+            self.solver.step(self.system, self.dt)
+
+    def render(self):
+        if self.recorder is not None:
+            self.recorder.log_frame(self.system)
+
+    def close(self):
+        if self.recorder is not None:
+            self.recorder.close()
+
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0],
+                                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    parser.add_argument("--device", default=None, help="Warp device (default: Warp's default device)")
+    parser.add_argument("--num-frames", type=int, default=240, help="frames of 1/60 s to simulate")
+    parser.add_argument("--out", default="bouncing_balls.rrd", help="Rerun recording to write ('' for none)")
+    parser.add_argument("--size", type=int, default=32, help="balls")
+    parser.add_argument("--seed", type=int, default=0, help="random seed of positions and velocities")
+    args = parser.parse_args()
+
+    with wp.ScopedDevice(args.device):
+        example = Example(size=args.size, device=args.device, out=args.out or None, seed=args.seed)
+        for _ in range(args.num_frames):
+            example.step()
+            example.render()
+        example.close()
+    s = example.system
+    print(f"{s.step_count} steps ({s.time:.3g} s simulated) of {s.particle_count} balls; kinetic energy "
+          f"{s.kinetic_energy():.4g} J" + (f"; wrote {args.out}" if args.out else ""))

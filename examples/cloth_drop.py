@@ -1,0 +1,66 @@
+"""Cloth drop: a cloth falls onto a floor plane, lands, slides a little and comes to rest.
+
+    python examples/cloth_drop.py --out cloth_drop.rrd
+
+Planes (``Builder.add_plane``) are colliders: they push back with a contact force while a
+particle rests on them and reflect its normal velocity (restitution) when it hits them.
+"""
+
+import argparse
+import math
+
+import warp as wp
+
+import particledyn as pd
+from particledyn.recorder import Recorder
+
+
+class Example:
+    def __init__(self, size: int = 20, device=None, precision: str = "float32", out: str | None = None):
+        b = pd.Builder()
+        width = 1.0
+        b.add_cloth_grid(size, size, width / (size - 1), origin=(-0.5 * width, 0.5, -0.5 * width),
+                         mass=0.25 / size**2, stiffness=200.0, damping=0.02, bend_stiffness=20.0)
+        b.add_force(pd.Gravity((0.0, -9.81, 0.0)))
+        b.add_force(pd.Drag(0.005))
+        b.add_plane((0.0, 0.0, 0.0), (0.0, 1.0, 0.0), restitution=0.1, friction=0.5)  # the floor
+        # a tilted stick-out under one corner, so that the cloth folds as it lands
+        b.add_plane((0.3, 0.15, 0.3), (-0.3, 1.0, -0.3), restitution=0.1, friction=0.5)
+        self.system = b.build(device=device, precision=precision)
+        self.solver = pd.Verlet()
+        frame_dt = 1.0 / 60.0
+        self.substeps = max(1, math.ceil(frame_dt / (0.8 * self.system.max_stable_dt(self.solver))))
+        self.dt = frame_dt / self.substeps
+        self.recorder = Recorder(out, body="cloth").open(self.system) if out else None
+
+    def step(self):
+        for _ in range(self.substeps):
+            self.solver.step(self.system, self.dt)
+
+    def render(self):
+        if self.recorder is not None:
+            self.recorder.log_frame(self.system)
+
+    def close(self):
+        if self.recorder is not None:
+            self.recorder.close()
+
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0],
+                                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    parser.add_argument("--device", default=None, help="Warp device (default: Warp's default device)")
+    parser.add_argument("--num-frames", type=int, default=120, help="frames of 1/60 s to simulate")
+    parser.add_argument("--out", default="cloth_drop.rrd", help="Rerun recording to write ('' for none)")
+    parser.add_argument("--size", type=int, default=20, help="particles per side")
+    args = parser.parse_args()
+
+    with wp.ScopedDevice(args.device):
+        example = Example(size=args.size, device=args.device, out=args.out or None)
+        for _ in range(args.num_frames):
+            example.step()
+            example.render()
+        example.close()
+    s = example.system
+    print(f"{s.step_count} steps ({s.time:.3g} s simulated) of {s.particle_count} particles; "
+          f"lowest particle at y = {s.positions()[:, 1].min():.4f} m" + (f"; wrote {args.out}" if args.out else ""))

@@ -1,0 +1,69 @@
+"""Hanging cloth: a square cloth pinned at two corners swings down under gravity.
+
+    python examples/hanging_cloth.py --out hanging_cloth.rrd
+    rerun hanging_cloth.rrd
+
+Shows the basic pipeline: a Builder with a cloth grid, nails and forces, a system built on a
+device, a solver stepping it (several substeps per frame, below the stability limit), and a
+Rerun recording of every frame.
+"""
+
+import argparse
+import math
+
+import warp as wp
+
+import particledyn as pd
+from particledyn.recorder import Recorder
+
+
+class Example:
+    """Builds the scene; ``step`` advances one frame (1/60 s), ``render`` records it."""
+
+    def __init__(self, size: int = 20, device=None, precision: str = "float32", out: str | None = None):
+        b = pd.Builder()
+        width = 1.0
+        grid = b.add_cloth_grid(size, size, width / (size - 1), origin=(-0.5 * width, 1.5, -0.5 * width),
+                                mass=0.25 / size**2, stiffness=200.0, damping=0.02, bend_stiffness=20.0)
+        b.nail([grid[0, 0], grid[0, -1]])  # the two corners of the far edge
+        b.add_force(pd.Gravity((0.0, -9.81, 0.0)))
+        b.add_force(pd.Drag(0.005))
+        self.system = b.build(device=device, precision=precision)
+        self.solver = pd.Verlet()
+        frame_dt = 1.0 / 60.0
+        # substeps: stay below 80% of the solver's estimated stable step
+        self.substeps = max(1, math.ceil(frame_dt / (0.8 * self.system.max_stable_dt(self.solver))))
+        self.dt = frame_dt / self.substeps
+        self.recorder = Recorder(out, body="cloth").open(self.system) if out else None
+
+    def step(self):
+        for _ in range(self.substeps):
+            self.solver.step(self.system, self.dt)
+
+    def render(self):
+        if self.recorder is not None:
+            self.recorder.log_frame(self.system)
+
+    def close(self):
+        if self.recorder is not None:
+            self.recorder.close()
+
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0],
+                                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    parser.add_argument("--device", default=None, help="Warp device (default: Warp's default device)")
+    parser.add_argument("--num-frames", type=int, default=120, help="frames of 1/60 s to simulate")
+    parser.add_argument("--out", default="hanging_cloth.rrd", help="Rerun recording to write ('' for none)")
+    parser.add_argument("--size", type=int, default=20, help="particles per side")
+    args = parser.parse_args()
+
+    with wp.ScopedDevice(args.device):
+        example = Example(size=args.size, device=args.device, out=args.out or None)
+        for _ in range(args.num_frames):
+            example.step()
+            example.render()
+        example.close()
+    s = example.system
+    print(f"{s.step_count} steps ({s.time:.3g} s simulated) of {s.particle_count} particles"
+          + (f"; wrote {args.out}" if args.out else ""))

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .colliders import Planes
 from .errors import SceneError
 from .forces import AngleSprings, Force, Springs
 from .forces.angle import angles_of
@@ -222,6 +223,22 @@ class Builder:
         """Adds a collider object (see ``add_plane``); returns it."""
         self._colliders.append(collider)
         return collider
+
+    def add_plane(self, point, normal, restitution: float = 0.5, friction: float = 0.0) -> int:
+        """Adds an infinite plane collider; returns its index among the scene's planes.
+
+        Particles stay on the side ``normal`` points to, bounce off with restitution k_r
+        (V' = V_T - k_r V_N), rest on the plane when pushed into it, and feel Coulomb friction
+        ``friction`` (mu) while on it. All planes share one :class:`Planes` collider.
+
+        Args:
+            point: A point on the plane [m]. normal: Its normal (any non-zero length).
+            restitution: k_r in [0, 1]. friction: mu >= 0.
+        """
+        planes = next((c for c in self._colliders if isinstance(c, Planes)), None)
+        if planes is None:
+            planes = self.add_collider(Planes())
+        return planes.add(point, normal, restitution, friction)
 
     # --- build -----------------------------------------------------------------------------
 

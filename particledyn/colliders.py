@@ -1,0 +1,142 @@
+"""Colliders (Witkin, "Bouncing off the Walls"): simple point-plane collisions and contact.
+
+A collider acts in two places, through the system's hooks (so it works with every solver):
+
+- inside ``deriv_eval`` (``apply_contact``): the **contact force**. A particle on the wall, moving
+  along it and pushed into it gets F' = F_T: the wall cancels the normal component of the applied
+  force (plus Coulomb friction);
+- after each step (``respond``): **collision detection and response**. A particle within eps of
+  the wall and heading in, (X - P).N < eps and N.V < 0, gets V' = V_T - k_r V_N; one that crossed
+  the wall during the step is put where the bounce would have taken it, so that none ends a step
+  behind a wall.
+
+See docs/collisions.md for the contact model.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import warp as wp
+
+from .errors import SceneError
+from .kernels import collisions as kernels
+
+__all__ = ["Planes"]
+
+
+class Planes:
+    """Infinite planes that particles bounce off and rest on, all planes in one set of arrays.
+
+    Plane k is a point P_k [m] and a unit normal N_k; particles are kept on the side the normal
+    points to, (X - P_k) . N_k >= 0. ``Builder.add_plane`` creates one ``Planes`` collider on its
+    first call and adds later planes to it.
+
+    Args:
+        contact_distance: eps [m]: a particle closer to a wall than this is "on the wall".
+        contact_speed: eps_v [m/s]: a normal speed below this is "moving along the wall"; a
+            particle that is on the wall, moving along it and pushed into it rests on it.
+    """
+
+    name = "planes"
+    #: Passes over the planes after a step: the first responds to every plane a particle is near;
+    #: the others re-project particles that a later plane's correction put behind an earlier
+    #: plane (an acute corner between two planes).
+    sweeps = 4
+
+    def __init__(self, *, contact_distance: float = 1.0e-5, contact_speed: float = 1.0e-3):
+        for what, value in (("contact_distance", contact_distance), ("contact_speed", contact_speed)):
+            if not np.isfinite(value) or value <= 0.0:
+                raise SceneError(f"planes: {what} must be finite and > 0, got {value!r}")
+        self.contact_distance = float(contact_distance)
+        self.contact_speed = float(contact_speed)
+        #: Points on the planes [m], shape [plane_count, 3].
+        self.points = np.zeros((0, 3))
+        #: Unit normals, shape [plane_count, 3].
+        self.normals = np.zeros((0, 3))
+        #: Restitution k_r of each plane, shape [plane_count].
+        self.restitution = np.zeros(0)
+        #: Coulomb friction coefficient mu of each plane, shape [plane_count].
+        self.friction = np.zeros(0)
+
+    @property
+    def plane_count(self) -> int:
+        return len(self.points)
+
+    def add(self, point, normal, restitution: float = 0.5, friction: float = 0.0) -> int:
+        """Adds a plane through ``point`` [m] with ``normal`` (any length > 0); returns its index.
+
+        Args:
+            restitution: k_r in [0, 1]: the fraction of normal velocity kept by a bounce.
+            friction: Coulomb coefficient mu >= 0 (kinetic while sliding, static when at rest).
+
+        Raises:
+            SceneError: naming the plane, for a non-finite point, a zero or non-finite normal,
+                restitution outside [0, 1] or a negative friction.
+        """
+        k = self.plane_count
+        p = np.asarray(point, dtype=np.float64).reshape(-1)
+        nrm = np.asarray(normal, dtype=np.float64).reshape(-1)
+        if p.shape != (3,) or not np.all(np.isfinite(p)):
+            raise SceneError(f"plane {k} has point {point!r} (must be a finite 3-vector)")
+        length = float(np.linalg.norm(nrm)) if nrm.shape == (3,) else 0.0
+        if nrm.shape != (3,) or not np.isfinite(length) or length < 1e-12:
+            raise SceneError(f"plane {k} has normal {normal!r} (must be a finite, non-zero 3-vector)")
+        e, mu = float(restitution), float(friction)
+        if not (0.0 <= e <= 1.0):
+            raise SceneError(f"plane {k} has restitution {restitution!r} (must be in [0, 1])")
+        if not (np.isfinite(mu) and mu >= 0.0):
+            raise SceneError(f"plane {k} has friction {friction!r} (must be finite and >= 0)")
+        self.points = np.vstack([self.points, p])
+        self.normals = np.vstack([self.normals, nrm / length])
+        self.restitution = np.append(self.restitution, e)
+        self.friction = np.append(self.friction, mu)
+        return k
+
+    # --- the collider protocol --------------------------------------------------------------
+
+    def validate(self, particle_count: int) -> None:
+        """Planes refer to no particles; parameters were checked by :meth:`add`."""
+
+    def bind(self, system) -> "Planes":
+        """Returns a copy holding the planes on the system's device, in its precision."""
+        bound = copy.copy(self)
+        p, dev = system.precision, system.device
+        bound._points = wp.array(self.points, dtype=p.vec3, device=dev)
+        bound._normals = wp.array(self.normals, dtype=p.vec3, device=dev)
+        bound._restitution = wp.array(self.restitution, dtype=p.scalar, device=dev)
+        bound._friction = wp.array(self.friction, dtype=p.scalar, device=dev)
+        bound._push = None
+        return bound
+
+    def _push_array(self, system) -> wp.array:
+        # Normal push [m/s^2] the contact force cancelled, per particle and plane, from the last deriv_eval.
+        size = system.particle_count * self.plane_count
+        if self._push is None or self._push.size != size:
+            self._push = wp.zeros(size, dtype=system.precision.scalar, device=system.device)
+        return self._push
+
+    def apply_contact(self, system, x: wp.array, v: wp.array, t: float, f_out: wp.array) -> None:
+        """Contact force: F' = F_T (plus friction) for particles on a wall, moving along it, pushed in."""
+        if not self.plane_count:
+            return
+        wp.launch(kernels.plane_contact_forces, dim=system.particle_count,
+                  inputs=[self._points, self._normals, self._friction, system.scalar(self.contact_distance),
+                          system.scalar(self.contact_speed), system.free, system.inv_mass, x, v],
+                  outputs=[f_out, self._push_array(system)], device=system.device)
+
+    def respond(self, system, x_prev: wp.array, dt: float) -> None:
+        """Collision response after a step of ``dt`` [s] from positions ``x_prev``."""
+        if not self.plane_count:
+            return
+        x, v = system.views(system._y)
+        wp.launch(kernels.plane_respond, dim=system.particle_count,
+                  inputs=[self._points, self._normals, self._restitution, self._friction,
+                          system.scalar(self.contact_distance), system.scalar(self.contact_speed), self.sweeps,
+                          system.free, system.inv_mass, x_prev, system.forces_accumulated, self._push_array(system),
+                          system.scalar(dt)],
+                  outputs=[x, v], device=system.device)
+
+    def __repr__(self) -> str:
+        return f"Planes(plane_count={self.plane_count})"

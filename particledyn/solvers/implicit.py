@@ -138,6 +138,7 @@ class ImplicitEuler(Solver):
             self._work["pinv"] = wp.zeros(n, dtype=p.mat33, device=dev)
             self._work["scal"] = wp.zeros(cg.SCALAR_COUNT, dtype=p.scalar, device=dev)
             self._work["flags"] = wp.zeros(2, dtype=wp.int32, device=dev)
+            self._work["slots"] = [self._work["scal"][i : i + 1] for i in range(cg.SCALAR_COUNT)]
             self._work["launches"] = self._record_launches(system, self._work)
             self._work_key = key
         return self._work
@@ -164,8 +165,8 @@ class ImplicitEuler(Solver):
         free, pinv, b, x, r, z, p, q = system.free, w["pinv"], w["b"], w["dv"], w["r"], w["z"], w["p"], w["q"]
         scal, flags, launches = w["scal"], w["flags"], w["launches"]
 
-        def inner(a, c, index):
-            wp.utils.array_inner(a, c, out=scal[index : index + 1])
+        def inner(a, c, index):  # scal[index] = a . c, on the device (a deterministic reduction)
+            wp.utils.array_inner(a, c, out=w["slots"][index])
 
         wp.launch(cg.cg_init, dim=n, inputs=[b, free, pinv], outputs=[x, r, z, p], device=dev)
         inner(r, z, cg.RZ)

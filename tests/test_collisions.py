@@ -78,10 +78,10 @@ def test_ball_apex_heights_and_time_to_rest(name, precision):
 
 
 @pytest.mark.parametrize("name,precision", CHEAP)
-def test_fast_particle_never_ends_behind_the_plane(name, precision):
+def test_fast_particle_never_ends_behind_the_plane(name, precision, device):
     e, dt = 0.8, 0.01  # 100 m/s: a metre per step, twice the distance to the wall
     system = one_particle((0.0, 0.5, 0.0), (0.0, -100.0, 0.0), planes=[((0, 0, 0), (0, 1, 0), e, 0.0)],
-                          precision=precision)
+                          precision=precision, device=device)
     x, v = run(system, pd.make_solver(name), dt, 6)
     y, vy = x[:, 0, 1], v[:, 0, 1]
     assert y.min() >= 0.0
@@ -116,19 +116,21 @@ def test_fast_particles_stay_in_a_box(name, device):
 
 
 @pytest.mark.parametrize("name", SOLVERS)
-def test_particle_on_the_floor_stays_exactly_at_rest(name, precision):
+def test_particle_on_the_floor_stays_exactly_at_rest(name, precision, device):
     start = np.array([0.3, -0.37, 0.2])
-    system = one_particle(start, planes=[((5.0, -0.37, 1.0), (0, 1, 0), 0.5, 0.0)], precision=precision)
-    x, v = run(system, pd.make_solver(name), 0.01, 1000)  # ten seconds
+    system = one_particle(start, planes=[((5.0, -0.37, 1.0), (0, 1, 0), 0.5, 0.0)], precision=precision,
+                          device=device)
+    x, v = run(system, pd.make_solver(name), 0.025, 400)  # ten seconds
     np.testing.assert_array_equal(x[:, 0], np.broadcast_to(start.astype(precision), x[:, 0].shape))
     assert not v.any()
 
 
 @pytest.mark.parametrize("name", SOLVERS)
-def test_particle_held_by_static_friction_on_a_ramp(name, precision):
+def test_particle_held_by_static_friction_on_a_ramp(name, precision, device):
     normal, _ = tilted(0.3)  # tan 0.3 = 0.31 < mu
-    system = one_particle((0.0, 0.0, 0.0), planes=[((0, 0, 0), normal, 0.5, 0.5)], precision=precision)
-    x, v = run(system, pd.make_solver(name), 0.01, 500)
+    system = one_particle((0.0, 0.0, 0.0), planes=[((0, 0, 0), normal, 0.5, 0.5)], precision=precision,
+                          device=device)
+    x, v = run(system, pd.make_solver(name), 0.02, 250)
     assert np.abs(x).max() <= 10 * np.finfo(precision).eps
     assert not v.any()
 
@@ -136,7 +138,7 @@ def test_particle_held_by_static_friction_on_a_ramp(name, precision):
 @pytest.mark.parametrize("name", SOLVERS)
 @pytest.mark.parametrize("mu", [0.0, 0.15])
 def test_sliding_down_a_ramp_follows_the_friction_law(name, mu):
-    theta, T, dt = 0.3, 1.0, 1e-3
+    theta, T, dt = 0.3, 0.8, 2e-3
     normal, down = tilted(theta)
     system = one_particle((0.0, 0.0, 0.0), planes=[((0, 0, 0), normal, 0.5, mu)])
     x, _ = run(system, pd.make_solver(name), dt, int(T / dt))

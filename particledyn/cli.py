@@ -282,7 +282,10 @@ def _cmd_run(args) -> int:
             progress.close()
         if recorder is not None:
             recorder.log_error(str(e))
-            recorder.close()
+            try:
+                recorder.close()
+            except RuntimeError:
+                pass  # the file is closed; the blow-up is the error to report
         limit = system.max_stable_dt(solver)
         hint = (f"; estimated largest stable dt for {solver.name}: {limit:.3g} s" if 0 < limit < math.inf else "")
         saved = f"; {args.out} holds the {recorder.frame_count} frames before it" if args.out else ""
@@ -291,14 +294,20 @@ def _cmd_run(args) -> int:
         if progress is not None:
             progress.close()
         if recorder is not None:
-            recorder.close()
+            try:
+                recorder.close()
+            except RuntimeError:
+                pass
         print(f"{PROG}: interrupted at step {stats.steps or system.step_count}"
               + (f"; {args.out} holds the frames so far" if args.out else ""), file=sys.stderr)
         return 130
     if progress is not None:
         progress.close()
     if recorder is not None:
-        recorder.close()
+        try:
+            recorder.close()
+        except RuntimeError as e:
+            raise SceneError(str(e)) from None
     if not args.quiet:
         _print_summary(scene, system, solver, dt, stats, args, recorder)
     return 0

@@ -90,6 +90,8 @@ class Recorder:
         springs: Draw springs as line segments: True, False, or None for "when there is no
             surface mesh and at most ``max_springs`` springs".
         energy: Log kinetic, potential and total energy each frame (a few kernel launches).
+        normals: Log vertex normals of the surface mesh each frame (shading): True, False, or None
+            for "up to ``max_normals`` vertices" (they cost about 0.3 s per million vertices).
         max_springs: Limit for ``springs=None``.
         flush_every: Send the buffered time series every this many frames.
         application_id, recording_id: Rerun identifiers (a fresh recording id if None).
@@ -97,6 +99,7 @@ class Recorder:
 
     def __init__(self, path=None, *, body: str = "body", spawn: bool = False, connect: str | None = None,
                  springs: bool | None = None, energy: bool = True, max_springs: int = 200_000,
+                 normals: bool | None = None, max_normals: int = 250_000,
                  flush_every: int = 64, application_id: str = "particledyn", recording_id: str | None = None):
         import rerun as rr
 
@@ -108,6 +111,9 @@ class Recorder:
         self.springs = springs
         self.energy = energy
         self.max_springs = int(max_springs)
+        self.normals = normals
+        self.max_normals = int(max_normals)
+        self._log_normals = False
         self.flush_every = max(1, int(flush_every))
         #: Frames logged so far (the next frame's index on the "frame" timeline).
         self.frame_count = 0
@@ -131,6 +137,7 @@ class Recorder:
             self.rec.spawn(connect=False)
             sinks.append(rr.GrpcSink())
         if connect:
+            _check_reachable(connect)
             sinks.append(rr.GrpcSink(connect))
         if len(sinks) == 1 and self.path is not None:
             self.rec.save(self.path, default_blueprint=self.blueprint)
@@ -172,6 +179,7 @@ class Recorder:
         self._has_surface = triangles is not None and len(triangles) > 0
         if self._has_surface:
             self._triangles = np.ascontiguousarray(triangles, dtype=np.int64)
+            self._log_normals = self.normals if self.normals is not None else n <= self.max_normals
             rec.log(f"{root}/surface", rr.Mesh3D.from_fields(
                 triangle_indices=np.ascontiguousarray(triangles, dtype=np.uint32), albedo_factor=_SURFACE_COLOR),
                 static=True)
@@ -212,8 +220,8 @@ class Recorder:
         x = np.ascontiguousarray(system.positions(), dtype=np.float32)  # a fresh copy, never a live buffer
         rec.log(f"{root}/particles", rr.Points3D.from_fields(positions=x))
         if self._has_surface:
-            rec.log(f"{root}/surface", rr.Mesh3D.from_fields(vertex_positions=x,
-                                                             vertex_normals=vertex_normals(x, self._triangles)))
+            normals = vertex_normals(x, self._triangles) if self._log_normals else None
+            rec.log(f"{root}/surface", rr.Mesh3D.from_fields(vertex_positions=x, vertex_normals=normals))
         if self._ends is not None:
             rec.log(f"{root}/springs", rr.LineStrips3D.from_fields(strips=_segments(x, self._ends)))
         t = float(system.time)
@@ -239,15 +247,26 @@ class Recorder:
         self.rec.log("/log", self._rr.TextLog(str(message), level=self._rr.TextLogLevel.ERROR))
 
     def close(self) -> None:
-        """Sends buffered time series and closes the recording (writes the file's footer)."""
+        """Sends buffered time series and closes the recording (writes the file's footer).
+
+        Raises:
+            RuntimeError: if a live viewer could not be reached; the file is closed all the same.
+        """
         if self.closed:
             return
         t0 = time.perf_counter()
-        self._flush_series()
-        self.rec.flush()
-        self.rec.disconnect()
-        self.closed = True
-        self.log_seconds += time.perf_counter() - t0
+        error = None
+        try:
+            self._flush_series()
+            self.rec.flush()
+        except RuntimeError as e:  # a gRPC sink that never connected
+            error = e
+        finally:
+            self.rec.disconnect()
+            self.closed = True
+            self.log_seconds += time.perf_counter() - t0
+        if error is not None:
+            raise RuntimeError(f"streaming to the Rerun viewer failed: {error}") from None
 
     def __enter__(self) -> "Recorder":
         return self
@@ -327,6 +346,21 @@ class Recorder:
             )
             frames.clear(), times.clear(), values.clear()
         self._buffered = 0
+
+
+def _check_reachable(url: str, timeout: float = 2.0) -> None:
+    """Raises ConnectionError unless something listens at the host and port of a gRPC URL."""
+    import socket
+    from urllib.parse import urlsplit
+
+    parts = urlsplit(url.split("+", 1)[1] if url.startswith("rerun+") else url)
+    host, port = parts.hostname, parts.port or (443 if parts.scheme == "https" else 9876)
+    if host is None:
+        raise ConnectionError(f"{url!r} is not a gRPC URL such as rerun+http://127.0.0.1:9876/proxy")
+    try:
+        socket.create_connection((host, port), timeout=timeout).close()
+    except OSError as e:
+        raise ConnectionError(f"no Rerun viewer or server listens at {url} ({e.strerror or e})") from None
 
 
 def _segments(x: np.ndarray, ends: np.ndarray):

@@ -240,6 +240,14 @@ def test_instability_leaves_a_valid_recording(tmp_path):
     assert "/log" in store.schema().entity_paths()
 
 
+def test_positions_are_fresh_copies():
+    system = get_scene("rope").builder(4, 0).build()
+    a, b = system.positions(), system.positions()
+    assert not np.shares_memory(a, b) and not np.shares_memory(a, system.get_state().numpy())
+    a[:] = 123.0
+    assert not np.any(system.positions() == 123.0)
+
+
 def test_vertex_normals_of_a_flat_grid():
     b = pd.Builder()
     b.add_cloth_grid(3, 3, 0.1)

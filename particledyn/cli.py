@@ -96,6 +96,13 @@ def _make_parser() -> argparse.ArgumentParser:
                      "(e.g. rerun+http://127.0.0.1:9876/proxy)")
     run.add_argument("--quiet", "-q", action="store_true", help="no progress bar and no summary")
     run.add_argument("--verbose", action="store_true", help="show Warp's messages (initialization, compiles)")
+
+    from .bench import build_parser as _bench_parser
+
+    bench = sub.add_parser("bench", help="benchmarks: throughput, accuracy (work-precision) or stability",
+                           description="Benchmark tables (and CSV files with --out); see particledyn/bench.py.")
+    _bench_parser(bench)
+    bench.add_argument("--verbose", action="store_true", help="show Warp's messages (initialization, compiles)")
     return parser
 
 
@@ -345,6 +352,11 @@ def main(argv=None) -> int:
     try:
         if args.command == "scenes":
             return _cmd_scenes(args)
+        if args.command == "bench":
+            from . import bench
+
+            _init_warp(args.verbose)
+            return bench.run(args)
         return _cmd_run(args)
     except (SceneError, InstabilityError) as e:
         message = " ".join(str(e).split())  # one line, whatever the message held

@@ -1,8 +1,12 @@
-"""Damped spring kernels (Witkin's force law), one thread per spring.
+"""Damped spring kernels (Witkin's force law).
 
-Each spring writes its two end forces into slots 2s (particle a) and 2s + 1 (particle b); a CSR
-gather (``state.gather_incident``) then sums them per particle, with no float atomics, so the
-result is bit-identical run after run on every device.
+Forces: one thread per particle walks the particle's springs in a CSR adjacency (in spring
+order) and sums Witkin's force law with the particle as end a: no float atomics and no
+per-spring intermediate array, so the result is bit-identical run after run on every device
+(the two ends compute exactly negated forces: x_b - x_a = -(x_a - x_b) in floating point).
+
+Energies and Jacobian products: one thread per spring writes slots 2s (end a) and 2s + 1
+(end b); a CSR gather (``state.gather_incident``) sums them per particle.
 """
 
 from typing import Any
@@ -16,7 +20,8 @@ _EPS_LENGTH = 1.0e-9
 @wp.func
 def fallback_direction(s: int, ldot: Any):
     # Coincident ends: push apart along the relative velocity if there is one, else along a
-    # pseudo-random direction that depends only on the spring index (deterministic).
+    # pseudo-random direction that depends only on the spring index (deterministic), as seen
+    # from end a (end b negates it).
     speed = wp.length(ldot)
     if speed > type(speed)(_EPS_LENGTH):
         return ldot / speed
@@ -25,39 +30,51 @@ def fallback_direction(s: int, ldot: Any):
     return type(ldot)(type(speed)(d[0]), type(speed)(d[1]), type(speed)(d[2]))
 
 
-# f_a = -[ks (|l| - r) + kd (ldot . l)/|l|] l/|l|,  f_b = -f_a,  l = x_a - x_b;  r = 0: f_a = -ks l - kd ldot
+@wp.func
+def spring_force_on_a(s: int, l: Any, ldot: Any, ks: Any, kd: Any, r: Any, b_end: bool):
+    # Witkin's force on end a of spring s, l = x_a - x_b (with b_end: the caller is end b and
+    # passed l = x_b - x_a, so the random fallback direction is negated)
+    if r == type(r)(0.0):
+        return -ks * l - kd * ldot
+    length = wp.length(l)
+    lh = l
+    if length > type(length)(_EPS_LENGTH):
+        lh = l / length
+    else:
+        lh = fallback_direction(s, ldot)
+        if b_end and wp.length(ldot) <= type(length)(_EPS_LENGTH):
+            lh = -lh
+    return -(ks * (length - r) + kd * wp.dot(ldot, lh)) * lh
+
+
+# f_i += sum over the springs s at i of -[ks (|l| - r) + kd (ldot . l)/|l|] l/|l|,  l = x_i - x_other
 @wp.kernel
-def spring_forces(
+def spring_forces_gather(
     # Model:
-    ends: wp.array(dtype=wp.vec2i),
-    ks: wp.array(dtype=Any),
-    kd: wp.array(dtype=Any),
-    rest: wp.array(dtype=Any),
+    offsets: wp.array(dtype=wp.int32),
+    slot_spring: wp.array(dtype=wp.int32),
+    slot_other: wp.array(dtype=wp.int32),
+    slot_ks: wp.array(dtype=Any),
+    slot_kd: wp.array(dtype=Any),
+    slot_rest: wp.array(dtype=Any),
     # State in:
     x: wp.array(dtype=Any),
     v: wp.array(dtype=Any),
     # out:
-    slot_f_out: wp.array(dtype=Any),
+    f_out: wp.array(dtype=Any),
 ):
-    s = wp.tid()
-    a = ends[s][0]
-    b = ends[s][1]
-    l = x[a] - x[b]
-    ldot = v[a] - v[b]
-    r = rest[s]
-    length = wp.length(l)
-    zero = type(length)(0.0)
-    if r == zero:
-        fa = -ks[s] * l - kd[s] * ldot
-    else:
-        lh = l
-        if length > type(length)(_EPS_LENGTH):
-            lh = l / length
-        else:
-            lh = fallback_direction(s, ldot)
-        fa = -(ks[s] * (length - r) + kd[s] * wp.dot(ldot, lh)) * lh
-    slot_f_out[2 * s] = fa
-    slot_f_out[2 * s + 1] = -fa
+    i = wp.tid()
+    xi = x[i]
+    vi = v[i]
+    acc = f_out[i]
+    for k in range(offsets[i], offsets[i + 1]):
+        j = slot_other[k]
+        code = slot_spring[k]  # s at end a, -(s + 1) at end b
+        s = code
+        if code < 0:
+            s = -code - 1
+        acc = acc + spring_force_on_a(s, xi - x[j], vi - v[j], slot_ks[k], slot_kd[k], slot_rest[k], code < 0)
+    f_out[i] = acc
 
 
 # e_s = 1/2 ks (|l| - r)^2

@@ -99,6 +99,8 @@ class Incidence:
         counts = np.bincount(flat, minlength=particle_count)
         offsets = np.zeros(particle_count + 1, dtype=np.int32)
         np.cumsum(counts, out=offsets[1:])
+        #: Slot indices in CSR order (NumPy), shape [slot_count]: slot k * arity + end.
+        self.order = order
         self.slot_count = flat.size
         self.max_degree = int(counts.max()) if counts.size else 0
         self.offsets = wp.array(offsets, dtype=wp.int32, device=device)

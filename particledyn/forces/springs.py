@@ -73,12 +73,21 @@ class Springs(Force):
         self._rest = wp.array(self.rest_length, dtype=p.scalar, device=dev)
         self._slot_f = wp.empty(2 * self.spring_count, dtype=p.vec3, device=dev)
         self.incidence = Incidence(self.ends, system.particle_count, dev)
+        # The per-particle adjacency that the force kernel walks: for CSR slot k, the spring
+        # (negative at end b), the other end and the spring's parameters, in CSR order.
+        order = self.incidence.order
+        spring, end = order // 2, order % 2
+        self._slot_spring = wp.array(np.where(end == 0, spring, -spring - 1).astype(np.int32), dtype=wp.int32, device=dev)
+        self._slot_other = wp.array(self.ends[spring, 1 - end], dtype=wp.int32, device=dev)
+        self._slot_ks = wp.array(self.stiffness[spring], dtype=p.scalar, device=dev)
+        self._slot_kd = wp.array(self.damping[spring], dtype=p.scalar, device=dev)
+        self._slot_rest = wp.array(self.rest_length[spring], dtype=p.scalar, device=dev)
 
     def apply(self, system, x, v, t, f_out):
-        wp.launch(kernels.spring_forces, dim=self.spring_count,
-                  inputs=[self._ends, self._ks, self._kd, self._rest, x, v],
-                  outputs=[self._slot_f], device=system.device)
-        self.incidence.gather(system, self._slot_f, f_out)
+        wp.launch(kernels.spring_forces_gather, dim=system.particle_count,
+                  inputs=[self.incidence.offsets, self._slot_spring, self._slot_other, self._slot_ks, self._slot_kd,
+                          self._slot_rest, x, v],
+                  outputs=[f_out], device=system.device)
 
     def add_jacobian_product(self, system, x, v, p, kx, kv, out):
         wp.launch(kernels.spring_jacobian_products, dim=self.spring_count,

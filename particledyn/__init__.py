@@ -13,6 +13,33 @@
 ``import particledyn`` does not import Rerun: recordings import it on demand.
 """
 
+
+def _find_kernels() -> None:
+    """Makes ``particledyn.kernels`` importable when running from a source checkout.
+
+    An install (regular or editable) maps the top-level ``kernels/`` folder to
+    ``particledyn.kernels``. A Python started in the checkout's root imports ``particledyn`` from
+    the folder beside it instead, which has no ``kernels`` inside: load the checkout's
+    ``kernels/`` under that name then.
+    """
+    import importlib.util
+    import os
+    import sys
+
+    if importlib.util.find_spec(__name__ + ".kernels") is not None:
+        return
+    src = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "kernels")
+    init = os.path.join(src, "__init__.py")
+    if not os.path.isfile(init):
+        return
+    spec = importlib.util.spec_from_file_location(__name__ + ".kernels", init, submodule_search_locations=[src])
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+
+
+_find_kernels()
+
 from .builder import Builder
 from .colliders import Planes
 from .errors import InstabilityError, SceneError

@@ -353,7 +353,8 @@ def test_quiet_prints_nothing(capsys):
     (["run", "hanging-cloth", "--steps", "3", "--duration", "1"], "not allowed with argument"),
     (["run", "hanging-cloth", "--precision", "float16"], "unknown precision"),
     (["run", "{good}", "--size", "3"], "--size applies to built-in scenes"),
-    (["bench"], "invalid choice"),
+    (["bench", "speed"], "invalid choice"),
+    (["bench"], "arguments are required: kind"),
 ])
 def test_errors_are_one_line_and_exit_2(tmp_path, args, message):
     (tmp_path / "bad.toml").write_text("[[particles]\nposition = [0, 0, 0]\n")

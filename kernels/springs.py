@@ -5,8 +5,11 @@ order) and sums Witkin's force law with the particle as end a: no float atomics 
 per-spring intermediate array, so the result is bit-identical run after run on every device
 (the two ends compute exactly negated forces: x_b - x_a = -(x_a - x_b) in floating point).
 
-Energies and Jacobian products: one thread per spring writes slots 2s (end a) and 2s + 1
-(end b); a CSR gather (``state.gather_incident``) sums them per particle.
+Jacobian products and diagonal blocks (implicit solvers) walk the same adjacency. J_s depends
+on l only through lh lh^T and |l|, so both ends see the same J_s.
+
+Energies: one thread per spring writes slots 2s (end a) and 2s + 1 (end b); a CSR gather
+(``state.gather_incident``) sums them per particle.
 """
 
 from typing import Any
@@ -116,14 +119,16 @@ def spring_jacobian(s: int, l: Any, ldot: Any, ks: Any, kd: Any, r: Any, kx: Any
     return -(kx * ks + kv * kd) * ll - (kx * ks * c) * (eye - ll)
 
 
-# slot_a = J (p_a - p_b),  slot_b = -slot_a   (df_b/dx_b = df_a/dx_a, df_a/dx_b = -df_a/dx_a)
+# out_i += sum over the springs s at i of J_s (p_i - p_other)   (df_i/dx_other = -df_i/dx_i)
 @wp.kernel
-def spring_jacobian_products(
+def spring_jacobian_products_gather(
     # Model:
-    ends: wp.array(dtype=wp.vec2i),
-    ks: wp.array(dtype=Any),
-    kd: wp.array(dtype=Any),
-    rest: wp.array(dtype=Any),
+    offsets: wp.array(dtype=wp.int32),
+    slot_spring: wp.array(dtype=wp.int32),
+    slot_other: wp.array(dtype=wp.int32),
+    slot_ks: wp.array(dtype=Any),
+    slot_kd: wp.array(dtype=Any),
+    slot_rest: wp.array(dtype=Any),
     # State in:
     x: wp.array(dtype=Any),
     v: wp.array(dtype=Any),
@@ -131,35 +136,42 @@ def spring_jacobian_products(
     kx: Any,
     kv: Any,
     # out:
-    slot_out: wp.array(dtype=Any),
+    out: wp.array(dtype=Any),
 ):
-    s = wp.tid()
-    a = ends[s][0]
-    b = ends[s][1]
-    jab = spring_jacobian(s, x[a] - x[b], v[a] - v[b], ks[s], kd[s], rest[s], kx, kv) * (p[a] - p[b])
-    slot_out[2 * s] = jab
-    slot_out[2 * s + 1] = -jab
+    i = wp.tid()
+    xi = x[i]
+    vi = v[i]
+    pi = p[i]
+    acc = out[i]
+    for k in range(offsets[i], offsets[i + 1]):
+        j = slot_other[k]
+        s = wp.max(slot_spring[k], -slot_spring[k] - 1)  # s at end a, -(s + 1) at end b
+        acc = acc + spring_jacobian(s, xi - x[j], vi - v[j], slot_ks[k], slot_kd[k], slot_rest[k], kx, kv) * (pi - p[j])
+    out[i] = acc
 
 
-# slot_a = slot_b = J   (each end's 3x3 diagonal block)
+# diag_i += sum over the springs s at i of J_s   (each particle's 3x3 diagonal block)
 @wp.kernel
-def spring_jacobian_diagonal(
+def spring_jacobian_diagonal_gather(
     # Model:
-    ends: wp.array(dtype=wp.vec2i),
-    ks: wp.array(dtype=Any),
-    kd: wp.array(dtype=Any),
-    rest: wp.array(dtype=Any),
+    offsets: wp.array(dtype=wp.int32),
+    slot_spring: wp.array(dtype=wp.int32),
+    slot_other: wp.array(dtype=wp.int32),
+    slot_ks: wp.array(dtype=Any),
+    slot_kd: wp.array(dtype=Any),
+    slot_rest: wp.array(dtype=Any),
     # State in:
     x: wp.array(dtype=Any),
     v: wp.array(dtype=Any),
     kx: Any,
     kv: Any,
     # out:
-    slot_out: wp.array(dtype=Any),
+    diag_out: wp.array(dtype=Any),
 ):
-    s = wp.tid()
-    a = ends[s][0]
-    b = ends[s][1]
-    j = spring_jacobian(s, x[a] - x[b], v[a] - v[b], ks[s], kd[s], rest[s], kx, kv)
-    slot_out[2 * s] = j
-    slot_out[2 * s + 1] = j
+    i = wp.tid()
+    acc = diag_out[i]
+    for k in range(offsets[i], offsets[i + 1]):
+        j = slot_other[k]
+        s = wp.max(slot_spring[k], -slot_spring[k] - 1)
+        acc = acc + spring_jacobian(s, x[i] - x[j], v[i] - v[j], slot_ks[k], slot_kd[k], slot_rest[k], kx, kv)
+    diag_out[i] = acc

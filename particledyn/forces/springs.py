@@ -71,7 +71,6 @@ class Springs(Force):
         self._ks = wp.array(self.stiffness, dtype=p.scalar, device=dev)
         self._kd = wp.array(self.damping, dtype=p.scalar, device=dev)
         self._rest = wp.array(self.rest_length, dtype=p.scalar, device=dev)
-        self._slot_f = wp.empty(2 * self.spring_count, dtype=p.vec3, device=dev)
         self.incidence = Incidence(self.ends, system.particle_count, dev)
         # The per-particle adjacency that the force kernel walks: for CSR slot k, the spring
         # (negative at end b), the other end and the spring's parameters, in CSR order.
@@ -89,19 +88,19 @@ class Springs(Force):
                           self._slot_rest, x, v],
                   outputs=[f_out], device=system.device)
 
+    def _adjacency(self):
+        return [self.incidence.offsets, self._slot_spring, self._slot_other, self._slot_ks, self._slot_kd,
+                self._slot_rest]
+
     def add_jacobian_product(self, system, x, v, p, kx, kv, out):
-        wp.launch(kernels.spring_jacobian_products, dim=self.spring_count,
-                  inputs=[self._ends, self._ks, self._kd, self._rest, x, v, p, system.scalar(kx), system.scalar(kv)],
-                  outputs=[self._slot_f], device=system.device)
-        self.incidence.gather(system, self._slot_f, out)
+        wp.launch(kernels.spring_jacobian_products_gather, dim=system.particle_count,
+                  inputs=[*self._adjacency(), x, v, p, system.scalar(kx), system.scalar(kv)],
+                  outputs=[out], device=system.device)
 
     def add_jacobian_diagonal(self, system, x, v, kx, kv, out):
-        if getattr(self, "_slot_j", None) is None:
-            self._slot_j = wp.empty(2 * self.spring_count, dtype=system.precision.mat33, device=system.device)
-        wp.launch(kernels.spring_jacobian_diagonal, dim=self.spring_count,
-                  inputs=[self._ends, self._ks, self._kd, self._rest, x, v, system.scalar(kx), system.scalar(kv)],
-                  outputs=[self._slot_j], device=system.device)
-        self.incidence.gather(system, self._slot_j, out)
+        wp.launch(kernels.spring_jacobian_diagonal_gather, dim=system.particle_count,
+                  inputs=[*self._adjacency(), x, v, system.scalar(kx), system.scalar(kv)],
+                  outputs=[out], device=system.device)
 
     def potential_energy(self, system, x):
         e = system.scratch_scalars("spring_energy", self.spring_count)

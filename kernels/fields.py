@@ -42,6 +42,24 @@ def attractor_forces(
     f_out[i] = f_out[i] + strength[0] * d / (r2 * wp.sqrt(r2))
 
 
+# Attractor potential: e_i = -s / sqrt(|c - x_i|^2 + eps^2)  (f = -grad e; free particles only)
+@wp.kernel
+def attractor_energy(
+    # Model:
+    center: wp.array(dtype=Any),
+    strength: wp.array(dtype=Any),
+    softening: wp.array(dtype=Any),
+    free: wp.array(dtype=Any),
+    # State in:
+    x: wp.array(dtype=Any),
+    # out:
+    e_out: wp.array(dtype=Any),
+):
+    i = wp.tid()
+    d = center[0] - x[i]
+    e_out[i] = -free[i] * strength[0] / wp.sqrt(wp.dot(d, d) + softening[0] * softening[0])
+
+
 # Vortex about an axis through c: f_i += s (a x r) / (|r_perp|^2 + eps^2),  r = x_i - c
 @wp.kernel
 def vortex_forces(

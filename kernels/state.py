@@ -19,7 +19,8 @@ def clear_forces(
     f_out[i] = type(f_out[i])()
 
 
-# Phase 3, "gather": [xdot, vdot]_i = [v_i, f_i / m_i]; nailed particles (free = 0, inv_mass = 0) get 0
+# Phase 3, "gather": [xdot, vdot]_i = [v_i, f_i / m_i]; nailed particles (free = 0) get exactly 0,
+# whatever force acts on them
 @wp.kernel
 def gather(
     # Model:
@@ -33,8 +34,12 @@ def gather(
     vdot_out: wp.array(dtype=Any),
 ):
     i = wp.tid()
-    xdot_out[i] = v[i] * free[i]
-    vdot_out[i] = f[i] * inv_mass[i]
+    if free[i] == type(free[i])(0.0):
+        xdot_out[i] = type(v[i])()
+        vdot_out[i] = type(v[i])()
+    else:
+        xdot_out[i] = v[i]
+        vdot_out[i] = f[i] * inv_mass[i]
 
 
 # f_i += sum over the element slots incident to particle i (a CSR gather: no atomics, fixed order)

@@ -42,6 +42,18 @@ def _first_bad(mask: np.ndarray) -> int:
     return int(np.argmax(mask))
 
 
+def _indices(values, what: str) -> np.ndarray:
+    """Particle indices as a flat int64 array; floats must be whole numbers, bools are refused."""
+    a = np.atleast_1d(np.asarray(values))
+    if a.dtype.kind == "f":
+        whole = np.isfinite(a) & (a == np.floor(a))
+        if not whole.all():
+            raise SceneError(f"{what} must be integers, got {float(a.reshape(-1)[_first_bad(~whole.reshape(-1))])!r}")
+    elif a.dtype.kind not in "iu" and a.size:
+        raise SceneError(f"{what} must be integers, got {a.reshape(-1)[0]!r}")
+    return a.astype(np.int64).reshape(-1)
+
+
 class Builder:
     """Collects a scene and builds a :class:`ParticleSystem` on a device in a precision."""
 
@@ -85,7 +97,7 @@ class Builder:
 
     def nail(self, i) -> None:
         """Pins particle(s) in place: an index or an index array."""
-        idx = np.atleast_1d(np.asarray(i)).astype(np.int64).reshape(-1)
+        idx = _indices(i, "nail: particle indices")
         bad = (idx < 0) | (idx >= self._count)
         if bad.any():
             raise SceneError(f"cannot nail particle {idx[_first_bad(bad)]}: it does not exist "
@@ -108,8 +120,8 @@ class Builder:
 
         Returns the spring indices. ``rest_length=None`` takes the current distances.
         """
-        a = np.asarray(i).astype(np.int64).reshape(-1)
-        b = np.asarray(j).astype(np.int64).reshape(-1)
+        a = _indices(i, "add_springs: i")
+        b = _indices(j, "add_springs: j")
         if a.shape != b.shape:
             raise SceneError(f"add_springs: i has {a.size} indices and j has {b.size}")
         m = a.size
@@ -144,8 +156,17 @@ class Builder:
             stiffness: k [N m/rad]. damping: kd [N m s/rad].
             rest_angle: theta0 [rad]; the current angle if None.
         """
-        e = np.stack([np.asarray(q).astype(np.int64).reshape(-1) for q in (a, b, c)], axis=1)
+        abc = [_indices(q, f"add_angle_springs: {name}") for q, name in ((a, "a"), (b, "b"), (c, "c"))]
+        if not (len(abc[0]) == len(abc[1]) == len(abc[2])):
+            raise SceneError(f"add_angle_springs: a, b and c have {len(abc[0])}, {len(abc[1])} and {len(abc[2])} indices")
+        e = np.stack(abc, axis=1)
         m = len(e)
+        first = sum(len(chunk[0]) for chunk in self._angle)
+        bad = ((e < 0) | (e >= self._count)).any(axis=1)
+        if bad.any():
+            k = _first_bad(bad)
+            raise SceneError(f"angle spring {first + k} uses particles {tuple(int(q) for q in e[k])}, "
+                             f"but there are only {self._count} particles")
         self._angle.append((e, _per_item(stiffness, m, "stiffness"), _per_item(damping, m, "damping"),
                             None if rest_angle is None else _per_item(rest_angle, m, "rest_angle")))
 

@@ -362,6 +362,16 @@ def main(argv=None) -> int:
         message = " ".join(str(e).split())  # one line, whatever the message held
         print(f"{PROG}: error: {message}", file=sys.stderr)
         return 2
+    except MemoryError:
+        print(f"{PROG}: error: out of memory: the scene is too large for this machine (try a smaller --size)",
+              file=sys.stderr)
+        return 2
+    except BrokenPipeError:  # e.g. `particledyn run ... | head -1`
+        try:
+            sys.stdout = open(os.devnull, "w")  # no second error while Python flushes at exit
+        except OSError:
+            pass
+        return 0
 
 
 if __name__ == "__main__":  # pragma: no cover

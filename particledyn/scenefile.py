@@ -53,6 +53,12 @@ class _Table:
     def has(self, key: str) -> bool:
         return key in self.data
 
+    def required(self, key: str):
+        """The value of a key that must be present."""
+        if key not in self.data:
+            self.fail("is required", key)
+        return self.data[key]
+
     def number(self, key: str, default=None, *, minimum=None, positive=False, maximum=None) -> float:
         if key not in self.data:
             if default is None:
@@ -107,10 +113,10 @@ class _Table:
             if default is None:
                 self.fail("is required", key)
             return np.asarray(default, dtype=np.float64)
-        return self._array(key, self.data[key], (3,))
+        return self._array(key, self.required(key), (3,))
 
     def vec3s(self, key: str) -> np.ndarray:
-        value = self.data[key]
+        value = self.required(key)
         a = self._array(key, value, (-1, 3))
         if len(a) == 0:
             self.fail("must not be empty", key)
@@ -118,7 +124,7 @@ class _Table:
 
     def numbers(self, key: str, *, minimum=None, positive=False) -> np.ndarray:
         """A number or a list of numbers, as a 1-D array."""
-        value = self.data[key]
+        value = self.required(key)
         a = np.atleast_1d(self._array(key, value, None))
         if a.ndim != 1:
             self.fail(f"must be a number or a list of numbers, got {value!r}", key)
@@ -130,14 +136,14 @@ class _Table:
 
     def indices(self, key: str) -> np.ndarray:
         """An integer or a list of integers, as a 1-D int64 array."""
-        value = self.data[key]
+        value = self.required(key)
         items = value if isinstance(value, list) else [value]
         if not items or any(isinstance(v, bool) or not isinstance(v, int) for v in items):
             self.fail(f"must be an integer or a non-empty list of integers, got {value!r}", key)
         return np.asarray(items, dtype=np.int64)
 
     def table(self, key: str) -> "_Table":
-        return _Table(self.data[key], f"{self.where}.{key}" if self.where else key, self.file)
+        return _Table(self.required(key), f"{self.where}.{key}" if self.where else key, self.file)
 
     def _array(self, key, value, shape) -> np.ndarray:
         try:
@@ -300,7 +306,10 @@ def _add_grid(b: Builder, t: _Table, blocks: _Blocks) -> None:
         if len(pick):
             b.nail(np.asarray(pick))
         return
-    rc = np.asarray(value) if isinstance(value, list) else None
+    try:
+        rc = np.asarray(value) if isinstance(value, list) else None
+    except ValueError:  # ragged lists
+        rc = None
     if rc is None or rc.ndim != 2 or rc.shape[1] != 2 or rc.dtype.kind not in "iu":
         t.fail(f"must be one of {', '.join(map(repr, _GRID_NAILS))} or a list of [row, column] pairs", "nail")
     bad = (rc[:, 0] < 0) | (rc[:, 0] >= ny) | (rc[:, 1] < 0) | (rc[:, 1] >= nx)
@@ -378,7 +387,7 @@ def _build(root: _Table, seed: int) -> Builder:
         _guard(t, _add_springs, b, t, blocks)
     for t in _tables(root, "nails"):
         t.check_keys(("i", "of"))
-        b.nail(blocks.resolve(t, "i", b))
+        _guard(t, lambda: b.nail(blocks.resolve(t, "i", b)))
     for t in _tables(root, "forces"):
         _guard(t, _add_force, b, t)
     for t in _tables(root, "planes"):

@@ -96,17 +96,22 @@ class ParticleSystem:
         Nailed particles keep a zero velocity.
         """
         if isinstance(state, wp.array):
-            if state.size != self.dim:
-                raise SceneError(f"set_state: state has {state.size} values, the system needs dim = {self.dim}")
+            values = state.size * getattr(state.dtype, "_length_", 1)
+            if values != self.dim:
+                raise SceneError(f"set_state: state has {values} values, the system needs dim = {self.dim}")
             if state.dtype is self.precision.scalar and state.device == self.device and state.is_contiguous:
                 if state.ptr != self._y.ptr:
                     wp.copy(self._y, state.flatten() if state.ndim > 1 else state)
             else:
-                self._y.assign(state.numpy().reshape(-1))
+                self._y.assign(np.asarray(state.numpy(), dtype=self.precision.np_dtype).reshape(-1))
         else:
             a = np.asarray(state, dtype=np.float64)
             if a.size != self.dim:
                 raise SceneError(f"set_state: state has {a.size} values, the system needs dim = {self.dim}")
+            if not np.all(np.isfinite(a)):
+                k = int(np.argmax(~np.isfinite(a.reshape(-1))))
+                raise SceneError(f"set_state: component {k} (particle {(k % (3 * self.particle_count)) // 3}) "
+                                 f"is not finite")
             self._y.assign(a.reshape(-1).astype(self.precision.np_dtype))
         if self._nailed_idx.size:
             wp.launch(kernels.zero_at, dim=self._nailed_idx.size, inputs=[self._nailed_idx],
@@ -229,7 +234,7 @@ class ParticleSystem:
         return self.sum(e)
 
     def potential_energy(self) -> float:
-        """Potential energy [J] of the conservative forces (gravity, springs, angle springs)."""
+        """Potential energy [J] of the conservative forces (gravity, springs, angle springs, attractors)."""
         x = self._x_view()
         return float(sum(f.potential_energy(self, x) for f in self.forces))
 

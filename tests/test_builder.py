@@ -138,11 +138,28 @@ def test_nail_and_unnail_between_steps():
     assert s.positions()[0, 1] < y[0, 1]
 
 
-def test_large_cloth_builds_without_python_loops():
-    # 256 x 256: ~0.4 M springs; vectorized building keeps this well under a second or two
+def test_large_cloth_spring_counts_and_build():
+    # 256 x 256: ~0.4 M springs (build time is measured by benchmarks, not asserted here)
     b = pd.Builder()
-    b.add_cloth_grid(256, 256, 0.01)
+    grid = b.add_cloth_grid(256, 256, 0.01)
+    b.nail(grid[0])
     assert b.spring_count == 2 * 256 * 255 + 2 * 255 * 255 + 2 * 256 * 254
+    s = b.build()
+    assert s.particle_count == 256 * 256 and s.forces[0].spring_count == b.spring_count
+    assert s.forces[0].incidence.max_degree == 12  # 4 structural + 4 shear + 4 bend around an inner particle
+
+
+def test_non_integer_indices_are_refused():
+    b = pd.Builder()
+    b.add_particles(np.eye(3))
+    with pytest.raises(pd.SceneError, match="add_springs: i must be integers, got 0.5"):
+        b.add_springs([0.5], [1], 1.0)
+    with pytest.raises(pd.SceneError, match="must be integers, got 1.5"):
+        b.nail(1.5)
+    with pytest.raises(pd.SceneError, match=r"angle spring 0 uses particles \(0, 1, 9\), but there are only 3"):
+        b.add_angle_springs([0], [1], [9], 1.0)
+    b.add_springs(np.array([0.0]), np.array([2.0]), 1.0)  # whole floats are fine
+    assert b.spring_count == 1
 
 
 def test_import_does_not_import_rerun_and_no_top_level_kernels(tmp_path):

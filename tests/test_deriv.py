@@ -81,6 +81,13 @@ def test_state_interface_roundtrip(device, precision):
     np.testing.assert_array_equal(system.get_state().numpy(), s.numpy())
     with pytest.raises(pd.SceneError, match="dim = 24"):
         system.set_state(np.zeros(5))
+    vec = wp.array(new, dtype=system.precision.vec3, device=device)  # (2n,) of vec3
+    system.set_state(vec)
+    np.testing.assert_allclose(system.velocities(), new[4:], rtol=1e-6)
+    with pytest.raises(pd.SceneError, match="particle 2 is not finite|particle 2"):
+        bad = new.copy()
+        bad[2, 1] = np.nan
+        system.set_state(bad)
 
 
 def test_positions_are_copies_not_views():
@@ -181,3 +188,36 @@ def test_angle_spring_damping_opposes_bending_rate():
     # theta increases at rate |v|/|u| = 1 rad/s: force on particle 0 is +kd * 1 * (grad theta = -y/1) -> +y
     np.testing.assert_allclose(f[0], [0, 2.0, 0], atol=1e-12)
     np.testing.assert_allclose(f.sum(0), 0, atol=1e-12)
+
+
+def test_attractor_force_is_minus_gradient_of_its_energy():
+    rng = np.random.default_rng(6)
+    x = rng.uniform(-1, 1, (5, 3))
+    c, s, eps = np.array([0.2, -0.1, 0.3]), 0.7, 0.2
+
+    def energy(x):
+        return float(np.sum(-s / np.sqrt(((c - x) ** 2).sum(1) + eps**2)))
+
+    b = pd.Builder()
+    b.add_particles(x, None, 1.0)
+    b.add_force(pd.Attractor(c, s, eps))
+    system = b.build(precision="float64")
+    assert system.potential_energy() == pytest.approx(energy(x), rel=1e-12)
+    h, grad = 1e-6, np.zeros_like(x)
+    for p in range(5):  # finite differences on a 5-particle oracle scene
+        for k in range(3):
+            d = np.zeros_like(x)
+            d[p, k] = h
+            grad[p, k] = (energy(x + d) - energy(x - d)) / (2 * h)
+    np.testing.assert_allclose(system.deriv_eval().numpy()[15:].reshape(5, 3), -grad, rtol=1e-6, atol=1e-8)
+
+
+def test_nailed_particle_derivative_is_zero_even_under_a_singular_force():
+    b = pd.Builder()
+    b.add_particle((0, 0, 0))
+    b.add_particle((1, 0, 0))
+    b.nail(0)
+    b.add_force(pd.Attractor((0, 0, 0), 1.0, softening=0.0))  # infinite at particle 0
+    d = b.build().deriv_eval().numpy()
+    np.testing.assert_array_equal(d[[0, 1, 2, 6, 7, 8]], 0.0)
+    assert np.all(np.isfinite(d))

@@ -204,7 +204,8 @@ def test_stability_estimate_and_solver_limits():
 
 def test_make_solver_names_and_errors():
     for name, cls in [("euler", pd.Euler), ("midpoint", pd.Midpoint), ("rk4", pd.RK4),
-                      ("symplectic-euler", pd.SymplecticEuler), ("verlet", pd.Verlet)]:
+                      ("symplectic-euler", pd.SymplecticEuler), ("verlet", pd.Verlet),
+                      ("implicit-euler", pd.ImplicitEuler), ("rk45", pd.RK45)]:
         assert isinstance(pd.make_solver(name), cls)
     with pytest.raises(pd.SceneError, match="unknown solver 'rk5'"):
         pd.make_solver("rk5")

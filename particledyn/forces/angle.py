@@ -51,12 +51,12 @@ class AngleSprings(Force):
         bad = ((e < 0) | (e >= particle_count)).any(axis=1)
         if bad.any():
             k = int(np.argmax(bad))
-            raise SceneError(f"angle spring {k} uses particles {tuple(e[k])}, "
+            raise SceneError(f"angle spring {k} uses particles {tuple(int(q) for q in e[k])}, "
                              f"but there are only {particle_count} particles")
         dup = (e[:, 0] == e[:, 1]) | (e[:, 1] == e[:, 2]) | (e[:, 0] == e[:, 2])
         if dup.any():
             k = int(np.argmax(dup))
-            raise SceneError(f"angle spring {k} uses particles {tuple(e[k])}: they must be distinct")
+            raise SceneError(f"angle spring {k} uses particles {tuple(int(q) for q in e[k])}: they must be distinct")
         check_nonnegative("angle spring", "stiffness", self.k)
         check_nonnegative("angle spring", "damping", self.kd)
         check_nonnegative("angle spring", "rest angle", self.rest_angle)

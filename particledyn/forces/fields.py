@@ -149,6 +149,13 @@ class Attractor(Force):
         wp.launch(kernels.attractor_forces, dim=system.particle_count, inputs=[self._c, self._s, self._eps, x],
                   outputs=[f_out], device=system.device)
 
+    def potential_energy(self, system, x):
+        # E = -s / sqrt(|c - x|^2 + eps^2): the attractor is conservative
+        e = system.scratch_scalars("energy", system.particle_count)
+        wp.launch(kernels.attractor_energy, dim=system.particle_count,
+                  inputs=[self._c, self._s, self._eps, system.free, x], outputs=[e], device=system.device)
+        return system.sum(e)
+
 
 class Vortex(Force):
     """A vortex about an axis through ``center``: f = s (a x r) / (|r_perp|^2 + eps^2), r = x - c.

@@ -10,6 +10,9 @@ from typing import Any
 
 import warp as wp
 
+# Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
+wp.set_module_options({"enable_backward": False})
+
 _EPS = 1.0e-9
 
 

@@ -11,6 +11,9 @@ from typing import Any
 
 import warp as wp
 
+# Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
+wp.set_module_options({"enable_backward": False})
+
 # indices into scal
 RZ = 0      # r . z
 PQ = 1      # p . A p

@@ -19,6 +19,9 @@ from typing import Any
 
 import warp as wp
 
+# Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
+wp.set_module_options({"enable_backward": False})
+
 
 # Coulomb friction while in contact: kinetic -mu Fn V_T/|V_T| while sliding; at rest, static
 # friction cancels F_T up to mu Fn (beyond that it slides: -mu Fn F_T/|F_T|)

@@ -8,6 +8,9 @@ from typing import Any
 
 import warp as wp
 
+# Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
+wp.set_module_options({"enable_backward": False})
+
 
 # Uniform wind: f_i += c (w - v_i)   (linear air drag relative to the moving air)
 @wp.kernel
@@ -90,7 +93,7 @@ def make_field_kernel(fn, cast_to=None):
     """
     if cast_to is None:
 
-        @wp.kernel(module="unique")
+        @wp.kernel(enable_backward=False, module="unique")
         def field_forces(
             x: wp.array(dtype=Any),
             v: wp.array(dtype=Any),
@@ -105,7 +108,7 @@ def make_field_kernel(fn, cast_to=None):
 
     vec_t, scalar_t = cast_to
 
-    @wp.kernel(module="unique")
+    @wp.kernel(enable_backward=False, module="unique")
     def field_forces_cast(
         x: wp.array(dtype=Any),
         v: wp.array(dtype=Any),

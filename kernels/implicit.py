@@ -9,6 +9,9 @@ from typing import Any
 
 import warp as wp
 
+# Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
+wp.set_module_options({"enable_backward": False})
+
 
 # q_i = m_i p_i   (the mass term of the system matrix)
 @wp.kernel

@@ -8,6 +8,9 @@ from typing import Any
 
 import warp as wp
 
+# Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
+wp.set_module_options({"enable_backward": False})
+
 
 # out = y + h (a1 k1 + a2 k2 + ... + a6 k6)   (a stage's argument, or the 5th-order solution)
 @wp.kernel

@@ -16,6 +16,9 @@ from typing import Any
 
 import warp as wp
 
+# Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
+wp.set_module_options({"enable_backward": False})
+
 # Below this length [m] a spring's direction is undefined and a fallback direction is used.
 _EPS_LENGTH = 1.0e-9
 

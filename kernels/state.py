@@ -8,6 +8,9 @@ from typing import Any
 
 import warp as wp
 
+# Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
+wp.set_module_options({"enable_backward": False})
+
 
 # Phase 1, "clear forces": f_i = 0
 @wp.kernel

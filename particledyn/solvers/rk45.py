@@ -128,7 +128,7 @@ class RK45(Solver):
                 h = hs * max(self.min_factor, min(1.0, factor))
                 self.rejected_steps += 1
                 rejected_last = True
-            if attempts >= self.max_steps or h <= 4.0 * np.finfo(np.float64).eps * max(abs(t), dt):
+            if elapsed < dt and (attempts >= self.max_steps or h <= 4.0 * np.finfo(np.float64).eps * max(abs(t), dt)):
                 self._fail(system, w, attempts, h, t)
         self.step_size = h
         system.set_state(y)

@@ -286,3 +286,21 @@ def test_options_are_checked():
     for bad in ({"tol": 0.0}, {"tol": 2.0}, {"max_iter": 0}, {"check_every": 0}):
         with pytest.raises(pd.SceneError):
             pd.make_solver("implicit-euler", **bad)
+
+
+def test_batched_convergence_checks_give_the_same_bits(device):
+    # The CUDA default reads convergence back every 10 iterations; iterations past convergence
+    # within a batch must do nothing, so any batch size gives the same state bit for bit.
+    from particledyn.scenes.stiff import stiff_cloth
+
+    results = []
+    for every in (1, 7):
+        system = stiff_cloth(8).build(device=device)
+        solver = pd.ImplicitEuler(tol=1e-5, check_every=every)
+        iterations = []
+        for _ in range(3):
+            solver.step(system, 1 / 60)
+            iterations.append(solver.last_iterations)
+        results.append((system.get_state().numpy(), iterations))
+    np.testing.assert_array_equal(results[0][0], results[1][0])
+    assert results[0][1] == results[1][1]

@@ -291,8 +291,6 @@ def test_options_are_checked():
 def test_batched_convergence_checks_give_the_same_bits(device):
     # The CUDA default reads convergence back every 10 iterations; iterations past convergence
     # within a batch must do nothing, so any batch size gives the same state bit for bit.
-    from particledyn.scenes.stiff import stiff_cloth
-
     results = []
     for every in (1, 7):
         system = stiff_cloth(8).build(device=device)

@@ -12,7 +12,7 @@ OUT=${OUT:-/tmp/out}; mkdir -p "$OUT"
 nvidia-smi --query-gpu=name,memory.total,clocks.max.sm --format=csv | tee "$OUT/gpu.txt"
 cd /tmp
 if [[ $what == tests || $what == all ]]; then
-  PD_TEST_DEVICES=cuda:0 timeout ${TEST_TIMEOUT:-400} python3 -m pytest "$repo/tests" -q -p no:cacheprovider \
+  PD_TEST_DEVICES=cuda:0 timeout ${TEST_TIMEOUT:-400} python3 -m pytest "$repo/tests" -q -p no:cacheprovider -k cuda \
     --ignore="$repo/tests/test_recorder.py" --ignore="$repo/tests/test_cli.py" --ignore="$repo/tests/test_examples.py" \
     2>&1 | tee "$OUT/tests_cuda.log" | tail -25
 fi

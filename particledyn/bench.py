@@ -50,6 +50,7 @@ def time_steps(system, solver, dt: float, steps: int, repeats: int, warmup: int 
     """Wall seconds of ``steps`` steps, ``repeats`` times, after ``warmup`` steps (compile, allocate)."""
     for _ in range(warmup):
         solver.step(system, dt)
+    system.check_finite()  # the watchdog's kernel is compiled here, not inside a timed run
     wp.synchronize_device(system.device)
     times = []
     for _ in range(repeats):

@@ -294,7 +294,8 @@ def _cmd_run(args) -> int:
             except RuntimeError:
                 pass  # the file is closed; the blow-up is the error to report
         limit = system.max_stable_dt(solver)
-        hint = (f"; estimated largest stable dt for {solver.name}: {limit:.3g} s" if 0 < limit < math.inf else "")
+        hint = (f"; estimated largest stable dt for {solver.name}: {limit:.3g} s "
+                f"(omega_max {system.omega_max():.4g} rad/s)" if 0 < limit < math.inf else "")
         saved = f"; {args.out} holds the {recorder.frame_count} frames before it" if args.out else ""
         raise InstabilityError(f"{e}{hint}{saved}", step=e.step, time=e.time, particle=e.particle) from None
     except KeyboardInterrupt:

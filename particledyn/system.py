@@ -283,7 +283,7 @@ class ParticleSystem:
             value = float(self._y[bad : bad + 1].numpy()[0])
             raise InstabilityError(
                 f"simulation blew up at step {self.step_count} (t = {self.time:.6g} s): particle {particle} "
-                f"has {what} component {value!r}; reduce dt (estimated stable limit: see max_stable_dt) or "
+                f"has {what} component {value!r}; reduce dt (see system.max_stable_dt(solver)) or "
                 f"use a more stable solver",
                 step=self.step_count, time=self.time, particle=particle)
 

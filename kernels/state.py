@@ -118,6 +118,21 @@ def drift(
     x_out[i] = x_out[i] + h * v[i]
 
 
+# Symplectic Euler, both halves in one pass: v += h vdot; x += h v   (on the flat x and v halves)
+@wp.kernel
+def kick_drift(
+    vdot: wp.array(dtype=Any),
+    h: Any,
+    # out:
+    x_out: wp.array(dtype=Any),
+    v_out: wp.array(dtype=Any),
+):
+    i = wp.tid()
+    v1 = v_out[i] + h * vdot[i]
+    v_out[i] = v1
+    x_out[i] = x_out[i] + h * v1
+
+
 # v_i = 0 for the nailed particles listed in idx
 @wp.kernel
 def zero_at(

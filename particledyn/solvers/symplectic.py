@@ -37,8 +37,7 @@ class SymplecticEuler(Solver):
         system.get_state(y)
         d = system.deriv_eval(y, system.time)
         x, v = _halves(y)
-        _kick(v, _halves(d)[1], dt)
-        _drift(x, v, dt)
+        wp.launch(kernels.kick_drift, dim=v.size, inputs=[_halves(d)[1], y.dtype(dt)], outputs=[x, v], device=y.device)
         system.set_state(y)
 
 

@@ -22,27 +22,12 @@ import numpy as np
 import warp as wp
 
 import particledyn as pd
-from particledyn.bench import cloth_scene, device_name
+from particledyn.bench import cloth_scene, device_name, newton_peer
 
 
 def build_newton(system, device):
-    import newton
-
-    b = newton.ModelBuilder(up_axis=newton.Axis.Y, gravity=(0.0, -9.81, 0.0))
-    x = system.positions()
-    mass = np.where(system.nailed, 0.0, system.masses)  # Newton: zero mass = kinematic
-    b.add_particles(x.tolist(), np.zeros_like(x).tolist(), mass.tolist(), radius=[1e-3] * len(x))
-    springs = system.forces[0]
-    b.spring_indices.extend(springs.ends.reshape(-1).tolist())
-    b.spring_stiffness.extend(springs.stiffness.tolist())
-    b.spring_damping.extend(springs.damping.tolist())
-    b.spring_control.extend([0.0] * springs.spring_count)
-    b.spring_rest_length.extend(springs.rest_length.tolist())
-    model = b.finalize(device=device)
-    model.particle_grid = None  # no particle-particle contact: springs and gravity only
-    solver = newton.solvers.SolverSemiImplicit(model, enable_tri_contact=False)
-    s0, s1 = model.state(), model.state()
-    state = {"a": s0, "b": s1}
+    model, solver = newton_peer(system, device)
+    state = {"a": model.state(), "b": model.state()}
 
     def step(dt):
         state["a"].clear_forces()

@@ -41,6 +41,32 @@ def cloth_scene(size: int, *, stiffness: float = 500.0, mass: float = 0.01, damp
     return b
 
 
+def newton_peer(system, device):
+    """The same springs, masses and nails as a Newton 1.8 model with its SolverSemiImplicit.
+
+    Newton is not a dependency: this imports it on demand. Gravity is -9.81 along y; nailed
+    particles get zero mass (Newton's kinematic particles); particle contact is off.
+
+    Returns:
+        (model, solver)
+    """
+    import newton
+
+    b = newton.ModelBuilder(up_axis=newton.Axis.Y, gravity=(0.0, -9.81, 0.0))
+    x = system.positions()
+    b.add_particles(x.tolist(), system.velocities().tolist(),
+                    np.where(system.nailed, 0.0, system.masses).tolist(), radius=[1e-3] * len(x))
+    springs = next(f for f in system.forces if hasattr(f, "spring_count"))
+    b.spring_indices.extend(springs.ends.reshape(-1).tolist())
+    b.spring_stiffness.extend(springs.stiffness.tolist())
+    b.spring_damping.extend(springs.damping.tolist())
+    b.spring_control.extend([0.0] * springs.spring_count)
+    b.spring_rest_length.extend(springs.rest_length.tolist())
+    model = b.finalize(device=device)
+    model.particle_grid = None  # no particle-particle contact: springs and gravity only
+    return model, newton.solvers.SolverSemiImplicit(model, enable_tri_contact=False)
+
+
 def device_name(device) -> str:
     d = wp.get_device(device)
     return d.name if d.is_cuda else f"cpu ({os.cpu_count()} cores)"

@@ -9,24 +9,9 @@ import numpy as np
 import pytest
 
 import particledyn as pd
+from particledyn.bench import newton_peer
 
 newton = pytest.importorskip("newton")
-
-
-def newton_cloth(system, device):
-    b = newton.ModelBuilder(up_axis=newton.Axis.Y, gravity=(0.0, -9.81, 0.0))
-    x = system.positions()
-    b.add_particles(x.tolist(), system.velocities().tolist(),
-                    np.where(system.nailed, 0.0, system.masses).tolist(), radius=[1e-3] * len(x))
-    springs = system.forces[0]
-    b.spring_indices.extend(springs.ends.reshape(-1).tolist())
-    b.spring_stiffness.extend(springs.stiffness.tolist())
-    b.spring_damping.extend(springs.damping.tolist())
-    b.spring_control.extend([0.0] * springs.spring_count)
-    b.spring_rest_length.extend(springs.rest_length.tolist())
-    model = b.finalize(device=device)
-    model.particle_grid = None
-    return model, newton.solvers.SolverSemiImplicit(model, enable_tri_contact=False)
 
 
 def test_symplectic_euler_matches_newton_semi_implicit(device):
@@ -35,7 +20,7 @@ def test_symplectic_euler_matches_newton_semi_implicit(device):
     b.nail(grid[-1])
     b.add_force(pd.Gravity((0, -9.81, 0)))
     system = b.build(device=device)
-    model, solver = newton_cloth(system, device)
+    model, solver = newton_peer(system, device)
     s0, s1 = model.state(), model.state()
     ours = pd.SymplecticEuler()
     x0 = system.positions()

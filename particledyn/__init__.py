@@ -43,10 +43,11 @@ _find_kernels()
 from .builder import Builder
 from .colliders import Planes
 from .errors import InstabilityError, SceneError
-from .forces import AngleSprings, Attractor, Drag, Field, Force, Gravity, Springs, Vortex, Wind
+from .forces import AngleSprings, Attractor, Drag, Field, Force, Gravity, MouseSpring, Springs, Vortex, Wind
 from .precision import Precision
 from .solvers import (RK4, RK45, SOLVERS, ConvergenceError, Euler, ImplicitEuler, Midpoint, Solver,
                       SymplecticEuler, Verlet, make_solver)
+from .interactive import Sandbox
 from .system import ParticleSystem
 
 __version__ = "0.1.0"
@@ -67,6 +68,8 @@ __all__ = [
     "Wind",
     "Attractor",
     "Vortex",
+    "MouseSpring",
+    "Sandbox",
     "Solver",
     "Euler",
     "Midpoint",

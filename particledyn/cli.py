@@ -3,6 +3,7 @@
     particledyn scenes
     particledyn run hanging-cloth --out cloth.rrd
     particledyn run examples/scenes/rope_wind.toml --solver rk4 --duration 5 --out rope.rrd
+    particledyn interact --port 8765
 
 Bad input (SceneError), a blow-up (InstabilityError) and bad option values are reported as one
 line on stderr with exit status 2, never a traceback.
@@ -62,6 +63,16 @@ def _seed(text: str) -> int:
     return value
 
 
+def _port(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if not 0 <= value <= 65535:
+        raise argparse.ArgumentTypeError(f"must be in 0..65535, got {text}")
+    return value
+
+
 def _make_parser() -> argparse.ArgumentParser:
     from . import __version__
 
@@ -96,6 +107,20 @@ def _make_parser() -> argparse.ArgumentParser:
                      "(e.g. rerun+http://127.0.0.1:9876/proxy)")
     run.add_argument("--quiet", "-q", action="store_true", help="no progress bar and no summary")
     run.add_argument("--verbose", action="store_true", help="show Warp's messages (initialization, compiles)")
+
+    inter = sub.add_parser("interact", help="the 2-D interactive simulator in a web browser",
+                           description="Serve the 2-D interactive simulator (Create, Attach, Drag, Nail) "
+                           "on http://127.0.0.1:PORT/ until Ctrl-C.")
+    inter.add_argument("--port", type=_port, default=8765, help="TCP port on 127.0.0.1 (default: 8765; "
+                       "0 picks a free one)")
+    inter.add_argument("--device", default="cpu", help="Warp device: cpu, cuda, cuda:N (default: cpu)")
+    inter.add_argument("--precision", default="float32", help="float32 (default) or float64")
+    inter.add_argument("--solver", default="symplectic-euler", help="solver (default: symplectic-euler)")
+    bound = inter.add_mutually_exclusive_group()
+    bound.add_argument("--duration", type=_positive_float, help="stop after this many wall-clock seconds")
+    bound.add_argument("--max-frames", type=_positive_int, help="stop after this many simulated frames")
+    inter.add_argument("--open", action="store_true", help="open the page in a web browser")
+    inter.add_argument("--verbose", action="store_true", help="show Warp's messages (initialization, compiles)")
 
     from .bench import build_parser as _bench_parser
 
@@ -358,6 +383,12 @@ def main(argv=None) -> int:
 
             _init_warp(args.verbose)
             return bench.run(args)
+        if args.command == "interact":
+            from .interact import serve
+
+            _init_warp(args.verbose)
+            return serve(port=args.port, device=args.device, precision=args.precision, solver=args.solver,
+                         duration=args.duration, max_frames=args.max_frames, open_browser=args.open)
         return _cmd_run(args)
     except (SceneError, InstabilityError) as e:
         message = " ".join(str(e).split())  # one line, whatever the message held

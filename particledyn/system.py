@@ -312,6 +312,11 @@ class ParticleSystem:
 
     # --- edits between steps ------------------------------------------------------------------
 
+    def mark_changed(self) -> None:
+        """Tells solvers that forces or state changed between steps (e.g. an interactive mouse
+        spring moved), so nothing cached from the last step (Verlet's acceleration) is reused."""
+        self._version += 1
+
     def nail(self, idx) -> None:
         """Nails particles in place (zero derivative) from now on; idx: int or index array."""
         self._set_nailed(idx, True)

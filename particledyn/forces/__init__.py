@@ -5,6 +5,7 @@ from .base import Force
 from .drag import Drag
 from .fields import Attractor, Field, Vortex, Wind
 from .gravity import Gravity
+from .mouse import MouseSpring
 from .springs import Springs
 
-__all__ = ["Force", "Gravity", "Drag", "Springs", "AngleSprings", "Field", "Wind", "Attractor", "Vortex"]
+__all__ = ["Force", "Gravity", "Drag", "Springs", "AngleSprings", "Field", "Wind", "Attractor", "Vortex", "MouseSpring"]

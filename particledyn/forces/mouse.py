@@ -1,0 +1,108 @@
+"""The mouse spring of Witkin's "Basic 2-D Interaction" slide (Drag).
+
+A damped zero-rest-length spring from one particle to the cursor point. The grabbed particle,
+the cursor and the spring constants live in small device arrays, so grabbing, moving the cursor
+and letting go are array writes between steps: no rebuild and no recompile.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import warp as wp
+
+from ..errors import SceneError
+from ..kernels import mouse as kernels
+from .base import Force
+
+__all__ = ["MouseSpring"]
+
+
+class MouseSpring(Force):
+    """f_p = -ks (x_p - c) - kd v_p on the grabbed particle p, toward the cursor c; nothing when released.
+
+    Args:
+        stiffness: ks [N/m]. damping: kd [N s/m] (on the particle's velocity).
+
+    The bound copy (in ``system.forces``) is driven with :meth:`grab`, :meth:`move` and
+    :meth:`release`; its host-side ``particle`` (-1 when released) and ``target`` carry over when
+    a system is rebuilt from it.
+    """
+
+    name = "mouse-spring"
+
+    def __init__(self, stiffness: float = 50.0, damping: float = 2.0):
+        self.stiffness, self.damping = float(stiffness), float(damping)
+        for what, value in (("stiffness", self.stiffness), ("damping", self.damping)):
+            if not math.isfinite(value) or value < 0.0:
+                raise SceneError(f"mouse spring {what} must be finite and >= 0, got {value!r}")
+        #: Grabbed particle index, -1 when released.
+        self.particle = -1
+        #: Cursor position [m], a 3-vector.
+        self.target = np.zeros(3)
+        self._count = None
+
+    @property
+    def active(self) -> bool:
+        return self.particle >= 0
+
+    def validate(self, particle_count):
+        if self.particle >= particle_count:
+            raise SceneError(f"mouse spring holds particle {self.particle}, but there are only "
+                             f"{particle_count} particles")
+
+    def _bind(self, system):
+        p, dev = system.precision, system.device
+        self._count = system.particle_count
+        self._particle = wp.array([self.particle], dtype=wp.int32, device=dev)
+        self._target = wp.array([self.target], dtype=p.vec3, device=dev)
+        self._ks_kd = wp.array([self.stiffness, self.damping], dtype=p.scalar, device=dev)
+        self._vec3_dtype = p.np_dtype
+
+    # --- edits between steps (bound copy only) ---------------------------------------------------
+
+    def grab(self, i: int, target) -> None:
+        """Attaches the spring to particle ``i`` with the cursor at ``target`` [m]."""
+        if self._count is None:
+            raise SceneError("mouse spring: grab needs the bound copy from system.forces")
+        i = int(i)
+        if not 0 <= i < self._count:
+            raise SceneError(f"cannot drag particle {i}: it does not exist (particle_count = {self._count})")
+        self.particle = i
+        self._particle.assign(np.array([i], dtype=np.int32))
+        self.move(target)
+
+    def move(self, target) -> None:
+        """Moves the cursor end of the spring to ``target`` [m] (a 3-vector)."""
+        c = np.asarray(target, dtype=np.float64).reshape(-1)
+        if c.shape != (3,) or not np.all(np.isfinite(c)):
+            raise SceneError(f"mouse spring target must be a finite 3-vector, got {target!r}")
+        self.target = c
+        self._target.assign(c.reshape(1, 3).astype(self._vec3_dtype))
+
+    def release(self) -> None:
+        """Lets go: the spring adds no force (and no kernel is launched) until the next grab."""
+        self.particle = -1
+        if self._count is not None:
+            self._particle.assign(np.array([-1], dtype=np.int32))
+
+    # --- the force -------------------------------------------------------------------------------
+
+    def apply(self, system, x, v, t, f_out):
+        if self.particle < 0:
+            return
+        wp.launch(kernels.mouse_spring_force, dim=1, inputs=[self._particle, self._target, self._ks_kd, x, v],
+                  outputs=[f_out], device=system.device)
+
+    def potential_energy(self, system, x):
+        if self.particle < 0:
+            return 0.0
+        d = x[self.particle : self.particle + 1].numpy()[0].astype(np.float64) - self.target
+        return 0.5 * self.stiffness * float(d @ d)
+
+    def stiffness_bound(self, system):
+        s = np.zeros(system.particle_count)
+        if self.particle >= 0:
+            s[self.particle] = self.stiffness
+        return s

@@ -1,0 +1,362 @@
+"""The 2-D interactive simulator: Sandbox physics against oracles, and the HTTP API on loopback."""
+
+import json
+import math
+import socket
+import urllib.error
+import urllib.request
+
+import numpy as np
+import pytest
+
+import particledyn as pd
+from particledyn.cli import main
+from particledyn.interact import SandboxServer
+from particledyn.interactive import Sandbox
+
+G = 9.81
+
+
+def state_of(sb):
+    """The system's phase-space state as a NumPy array (its own precision, no conversion)."""
+    return sb.system.get_state().numpy()
+
+
+# --- Create: free fall ------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+def test_created_particle_falls_with_g_symplectic_euler(precision):
+    sb = Sandbox(gravity=G, drag=0.0, floor=None, substeps=10, precision=precision)
+    i = sb.create(0.3, 2.0)
+    frames = 30
+    for _ in range(frames):
+        sb.step_frame()
+    n, h = frames * sb.substeps, sb.dt
+    t = n * h
+    assert sb.time == pytest.approx(t, rel=1e-12)
+    x, y = sb.state()["positions"][i]
+    # symplectic Euler under constant g: v_n = -g n h, y_n = y0 - g h^2 n (n + 1) / 2 (exact sum)
+    tol = 1e-12 if precision == "float64" else 2e-6
+    assert y == pytest.approx(2.0 - G * h * h * n * (n + 1) / 2, abs=tol)
+    assert sb.state()["velocities"][i][1] == pytest.approx(-G * t, abs=tol * 10)
+    # ... which is y0 - g t^2 / 2 to the integrator's first-order accuracy, g h t / 2
+    assert abs(y - (2.0 - G * t * t / 2)) == pytest.approx(G * h * t / 2, rel=1e-3)
+    assert x == pytest.approx(0.3, abs=tol)
+
+
+def test_created_particle_falls_with_g_verlet_exactly():
+    sb = Sandbox(gravity=G, drag=0.0, floor=None, solver="verlet", precision="float64")
+    sb.create(0.0, 2.0)
+    for _ in range(20):
+        sb.step_frame()
+    t = sb.time
+    assert sb.state()["positions"][0][1] == pytest.approx(2.0 - G * t * t / 2, abs=1e-12)  # exact for constant g
+
+
+def test_floor_stops_a_falling_particle():
+    sb = Sandbox(gravity=G, floor=0.0, restitution=0.0)
+    sb.create(0.0, 0.5)
+    for _ in range(90):
+        sb.step_frame()
+    x, y = sb.state()["positions"][0]
+    assert -1e-4 <= y < 1e-3 and abs(sb.state()["velocities"][0][1]) < 1e-2
+
+
+# --- Attach -------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+def test_attach_rests_at_the_current_distance(precision):
+    sb = Sandbox(gravity=0.0, drag=0.0, floor=None, precision=precision)
+    pts = [(0.0, 1.0), (0.7, 1.2), (0.2, 1.9)]
+    for p in pts:
+        sb.create(*p)
+    assert [sb.attach(0, 1), sb.attach(1, 2), sb.attach(2, 0, stiffness=500.0)] == [0, 1, 2]
+    springs = next(f for f in sb.system.forces if isinstance(f, pd.Springs))
+    want = [math.dist(pts[0], pts[1]), math.dist(pts[1], pts[2]), math.dist(pts[2], pts[0])]
+    np.testing.assert_allclose(springs.rest_length, want, rtol=1e-6)
+    x0 = np.array(sb.state()["positions"])
+    for _ in range(60):
+        sb.step_frame()
+    tol = 1e-6 if precision == "float32" else 1e-13
+    np.testing.assert_allclose(sb.state()["positions"], x0, atol=tol)
+    assert sb.state()["springs"] == [[0, 1], [1, 2], [2, 0]]
+
+
+def test_a_stretched_attachment_pulls_back_like_a_spring():
+    sb = Sandbox(gravity=0.0, drag=0.0, floor=None, stiffness=50.0, damping=0.0, precision="float64")
+    a, b = sb.create(0.0, 1.0), sb.create(1.0, 1.0)
+    sb.nail(a)
+    sb.attach(a, b)
+    sb.drag(b, 1.5, 1.0)  # stretch it, then let go: it oscillates about x = 1 with omega = sqrt(k/m)
+    for _ in range(120):
+        sb.step_frame()
+    sb.release()
+    x_start = sb.state()["positions"][b][0]
+    assert x_start > 1.05
+    xs = []
+    for _ in range(120):
+        sb.step_frame()
+        xs.append(sb.state()["positions"][b][0])
+    assert min(xs) < 1.0 < max(xs)
+    assert max(xs) <= max(x_start, 2.0 - min(xs)) + 1e-2  # no energy gained
+
+
+# --- Nail -------------------------------------------------------------------------------------------------
+
+
+def test_nail_keeps_a_particle_exactly_put_and_unnail_releases_it():
+    sb = Sandbox(gravity=G, floor=None)
+    a, b = sb.create(0.0, 2.0), sb.create(0.5, 2.0)
+    sb.nail(a)
+    sb.attach(a, b)  # the rebuild keeps the nail
+    x0 = state_of(sb)[:3].copy()
+    for _ in range(30):
+        sb.step_frame()
+    assert np.array_equal(state_of(sb)[:3], x0)
+    assert sb.state()["nailed"] == [True, False]
+    assert sb.toggle_nail(a) is False
+    for _ in range(10):
+        sb.step_frame()
+    assert sb.state()["positions"][a][1] < 2.0 - 1e-3
+    assert sb.toggle_nail(b) is True
+    assert sb.state()["velocities"][b] == [0.0, 0.0]
+    xb = state_of(sb)[3:6].copy()
+    sb.step_frame()
+    assert np.array_equal(state_of(sb)[3:6], xb)
+
+
+# --- Drag ---------------------------------------------------------------------------------------------------
+
+
+def test_drag_follows_the_damped_mouse_spring_and_release_stops_it():
+    ks, kd, m = 40.0, 4.0, 1.0
+    sb = Sandbox(gravity=0.0, drag=0.0, floor=None, mouse_stiffness=ks, mouse_damping=kd, mass=m,
+                 precision="float64", substeps=20)
+    sb.create(0.0, 1.0)
+    other = sb.create(-1.0, 1.0)
+    sb.drag(0, 1.0, 1.0)
+    assert sb.state()["drag"] == {"particle": 0, "target": [1.0, 1.0]}
+    w0, zeta = math.sqrt(ks / m), kd / (2.0 * math.sqrt(ks * m))
+    wd = w0 * math.sqrt(1.0 - zeta * zeta)
+    for _ in range(30):
+        sb.step_frame()
+        t = sb.time
+        # underdamped oscillator from rest at distance 1: x(t) = 1 - e^{-zeta w0 t} (cos wd t + zeta w0/wd sin wd t)
+        want = 1.0 - math.exp(-zeta * w0 * t) * (math.cos(wd * t) + zeta * w0 / wd * math.sin(wd * t))
+        x, y = sb.state()["positions"][0]
+        assert x == pytest.approx(want, abs=1e-2)
+        assert y == pytest.approx(1.0, abs=1e-12)
+    assert sb.state()["positions"][other] == [-1.0, 1.0]  # the mouse spring acts on one particle only
+    sb.drag(0, 1.0, 2.0)  # moving the cursor pulls toward the new point
+    sb.step_frame()
+    assert sb.state()["velocities"][0][1] > 0.0
+    sb.release()
+    assert sb.state()["drag"] is None
+    v = state_of(sb)[6:9].copy()
+    for _ in range(10):
+        sb.step_frame()
+    assert np.array_equal(state_of(sb)[6:9], v)  # no force left: velocity constant, bit for bit
+
+
+def test_drag_survives_a_rebuild():
+    sb = Sandbox(gravity=0.0, drag=0.0, floor=None)
+    sb.create(0.0, 1.0)
+    sb.drag(0, 1.0, 1.0)
+    sb.create(-1.0, 1.0)
+    assert sb.state()["drag"] == {"particle": 0, "target": [1.0, 1.0]}
+    sb.step_frame()
+    assert sb.state()["positions"][0][0] > 0.0
+
+
+# --- edits while running ------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+def test_create_and_attach_while_running_preserve_the_state_bit_exactly(precision):
+    sb = Sandbox(gravity=G, floor=0.0, precision=precision)
+    for p in [(0.0, 2.0), (0.4, 2.0), (0.8, 2.1), (1.2, 1.9)]:
+        sb.create(*p)
+    sb.nail(0)
+    for k in range(3):
+        sb.attach(k, k + 1)
+    solver, t0 = sb.solver, None
+    for _ in range(20):
+        sb.step_frame()
+    before, t0, steps = state_of(sb), sb.time, sb.system.step_count
+    n = 4
+    j = sb.create(-1.0, 1.5, vx=0.5)
+    after = state_of(sb)
+    assert j == 4 and sb.solver is solver and sb.time == t0 and sb.system.step_count == steps
+    assert np.array_equal(after[: 3 * n], before[: 3 * n])                # positions
+    assert np.array_equal(after[3 * (n + 1) : 3 * (n + 1) + 3 * n], before[3 * n :])  # velocities
+    assert after[3 * n : 3 * n + 3].tolist() == [-1.0, 1.5, 0.0]
+    sb.step_frame()
+    before = state_of(sb)
+    sb.attach(3, j)
+    assert np.array_equal(state_of(sb), before)
+    assert sb.state()["nailed"] == [True, False, False, False, False]
+
+
+def test_creating_a_particle_does_not_perturb_the_others():
+    def chain():
+        sb = Sandbox(gravity=G, floor=None)
+        for p in [(0.0, 2.0), (0.4, 2.0), (0.8, 2.1)]:
+            sb.create(*p)
+        sb.nail(0)
+        sb.attach(0, 1)
+        sb.attach(1, 2)
+        return sb
+
+    plain, grown = chain(), chain()
+    for k in range(40):
+        if k == 10:
+            grown.create(3.0, 3.0)  # unconnected: the chain must evolve bit for bit as without it
+        plain.step_frame()
+        grown.step_frame()
+    assert np.array_equal(state_of(grown)[:9], state_of(plain)[:9])
+    assert np.array_equal(state_of(grown)[12:21], state_of(plain)[9:])
+
+
+def test_pick_finds_the_nearest_particle_within_the_radius():
+    sb = Sandbox(gravity=0.0)
+    assert sb.pick(0.0, 0.0) is None
+    for p in [(0.0, 1.0), (0.3, 1.0), (1.0, 2.0)]:
+        sb.create(*p)
+    assert sb.pick(0.2, 1.01, radius=0.15) == 1
+    assert sb.pick(0.1, 1.0, radius=0.15) == 0
+    assert sb.pick(0.5, 1.5, radius=0.15) is None
+    assert sb.pick(0.5, 1.5, radius=10.0) == 1
+
+
+def test_clear_empties_the_scene():
+    sb = Sandbox()
+    sb.create(0.0, 1.0)
+    sb.step_frame()
+    sb.clear()
+    assert sb.particle_count == 0 and sb.time == 0.0 and sb.state()["positions"] == []
+    sb.step_frame()  # an empty scene only advances its clock
+    assert sb.time == pytest.approx(sb.frame_dt)
+
+
+def test_bad_edits_are_scene_errors():
+    sb = Sandbox()
+    with pytest.raises(pd.SceneError, match="particle 0 does not exist"):
+        sb.nail(0)
+    sb.create(0.0, 1.0)
+    sb.create(1.0, 1.0)
+    for call, match in [
+        (lambda: sb.attach(0, 5), "particle 5 does not exist"),
+        (lambda: sb.attach(1, 1), "particle 1 to itself"),
+        (lambda: sb.attach(0, 1, stiffness=-1.0), "stiffness"),
+        (lambda: sb.attach("a", 1), "must be an integer"),
+        (lambda: sb.nail(-1), "particle -1 does not exist"),
+        (lambda: sb.unnail(2), "particle 2 does not exist"),
+        (lambda: sb.drag(7, 0.0, 0.0), "particle 7 does not exist"),
+        (lambda: sb.drag(0, float("nan"), 0.0), "drag: x"),
+        (lambda: sb.create(float("inf"), 0.0), "create: x"),
+        (lambda: sb.create(0.0, 0.0, mass=0.0), "mass"),
+    ]:
+        with pytest.raises(pd.SceneError, match=match):
+            call()
+    assert sb.particle_count == 2 and sb.spring_count == 0  # nothing half-applied
+    with pytest.raises(pd.SceneError, match="substeps"):
+        Sandbox(substeps=0)
+    with pytest.raises(pd.SceneError, match="mouse spring stiffness"):
+        Sandbox(mouse_stiffness=-1.0)
+
+
+# --- the web app -----------------------------------------------------------------------------------------------
+
+
+def call(server, path, body=None):
+    """(status, JSON) of one API call on loopback."""
+    data = None if body is None else (body if isinstance(body, bytes) else json.dumps(body).encode())
+    req = urllib.request.Request(server.url.rstrip("/") + path, data=data, method="GET" if data is None else "POST")
+    try:
+        with urllib.request.urlopen(req, timeout=10) as r:
+            return r.status, json.loads(r.read())
+    except urllib.error.HTTPError as e:
+        return e.code, json.loads(e.read())
+
+
+def test_http_api_end_to_end():
+    sandbox = Sandbox(gravity=0.0, drag=0.0, floor=None)
+    with SandboxServer(sandbox, port=0) as server:
+        assert server.port > 0 and server.url.startswith("http://127.0.0.1:")
+        server.start()
+        with urllib.request.urlopen(server.url, timeout=10) as r:
+            page = r.read().decode()
+        assert r.status == 200 and "<canvas" in page and "/api/create" in page
+        assert call(server, "/api/create", {"x": 0.0, "y": 1.0}) == (200, {"index": 0})
+        assert call(server, "/api/create", {"x": 0.5, "y": 1.0}) == (200, {"index": 1})
+        assert call(server, "/api/create", {"x": 1.0, "y": 1.0}) == (200, {"index": 2})
+        assert call(server, "/api/attach", {"i": 0, "j": 1}) == (200, {"spring": 0})
+        assert call(server, "/api/nail", {"i": 0}) == (200, {"nailed": True})
+        assert call(server, "/api/pick", {"x": 0.98, "y": 1.0, "radius": 0.1}) == (200, {"index": 2})
+        assert call(server, "/api/drag", {"i": 2, "x": 2.0, "y": 1.0}) == (200, {"ok": True})
+        status, state = call(server, "/api/state")
+        assert status == 200 and len(state["positions"]) == 3 and state["springs"] == [[0, 1]]
+        assert state["nailed"] == [True, False, False] and state["drag"] == {"particle": 2, "target": [2.0, 1.0]}
+        assert state["paused"] is False and state["error"] is None
+        # the simulation thread runs: the dragged particle moves toward the cursor
+        deadline = server.sandbox.time + 0.2
+        for _ in range(200):
+            if call(server, "/api/state")[1]["time"] > deadline:
+                break
+            server.wait(0.02)
+        status, state = call(server, "/api/state")
+        assert state["positions"][2][0] > 1.0 and state["positions"][0] == [0.0, 1.0]
+        assert call(server, "/api/release", {}) == (200, {"ok": True})
+        assert call(server, "/api/state")[1]["drag"] is None
+        # pause stops the clock
+        assert call(server, "/api/pause", {"paused": True}) == (200, {"paused": True})
+        t = call(server, "/api/state")[1]["time"]
+        server.wait(0.1)
+        assert call(server, "/api/state")[1]["time"] == t
+        # errors: one JSON message each
+        status, reply = call(server, "/api/attach", {"i": 0, "j": 9})
+        assert status == 400 and "particle 9 does not exist" in reply["error"]
+        assert call(server, "/api/create", {"x": "a", "y": 1})[0] == 400
+        assert call(server, "/api/create", b"not json")[0] == 400
+        assert call(server, "/api/nope", {})[0] == 404
+        assert call(server, "/api/clear", {}) == (200, {"ok": True})
+        assert call(server, "/api/state")[1]["positions"] == []
+    assert not any(t.is_alive() for t in server._threads)
+
+
+def test_cli_interact_serves_and_stops(capsys):
+    assert main(["interact", "--port", "0", "--max-frames", "3"]) == 0
+    assert "http://127.0.0.1:" in capsys.readouterr().out
+
+
+def test_cli_interact_occupied_port_is_one_line_error(capsys):
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        port = s.getsockname()[1]
+        assert main(["interact", "--port", str(port), "--max-frames", "1"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"cannot serve on 127.0.0.1:{port}" in err
+    with pytest.raises(SystemExit) as e:
+        main(["interact", "--port", "70000"])
+    assert e.value.code == 2
+
+
+def test_a_blow_up_pauses_the_server_with_its_message():
+    sandbox = Sandbox(gravity=0.0, floor=None)
+    a, b = sandbox.create(0.0, 1.0), sandbox.create(0.5, 1.0)
+    sandbox.attach(a, b, stiffness=1e9)
+    sandbox.drag(b, 2.0, 1.0)  # omega dt ~ 75: far past symplectic Euler's limit of 2
+    with SandboxServer(sandbox, port=0) as server:
+        server.start()
+        for _ in range(250):
+            if server.error:
+                break
+            server.wait(0.02)
+        status, state = call(server, "/api/state")
+        assert state["paused"] is True and "blew up" in state["error"] and "\n" not in state["error"]
+        assert call(server, "/api/clear", {}) == (200, {"ok": True})
+        state = call(server, "/api/state")[1]
+        assert state["paused"] is False and state["error"] is None and state["positions"] == []

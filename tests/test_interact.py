@@ -360,3 +360,23 @@ def test_a_blow_up_pauses_the_server_with_its_message():
         assert call(server, "/api/clear", {}) == (200, {"ok": True})
         state = call(server, "/api/state")[1]
         assert state["paused"] is False and state["error"] is None and state["positions"] == []
+
+
+def test_moving_the_cursor_invalidates_verlets_cached_acceleration():
+    sb = Sandbox(gravity=G, drag=0.0, floor=None, solver="verlet", substeps=1)
+    sb.create(0.0, 1.0)
+    sb.drag(0, 1.0, 1.0)
+    sb.step_frame()
+    y1 = state_of(sb)
+    sb.drag(0, -1.0, 3.0)
+    sb.step_frame()
+    # oracle: a fresh system and a fresh Verlet (no cache) from the same state and cursor
+    b = pd.Builder()
+    b.add_particle(y1[:3], y1[3:6])
+    b.add_force(pd.Gravity((0.0, -G, 0.0)))
+    b.add_force(pd.MouseSpring(sb.mouse.stiffness, sb.mouse.damping))
+    ref = b.build()
+    next(f for f in ref.forces if isinstance(f, pd.MouseSpring)).grab(0, (-1.0, 3.0, 0.0))
+    ref.time = sb.time - sb.dt
+    pd.Verlet().step(ref, sb.dt)
+    assert np.array_equal(state_of(sb), ref.get_state().numpy())

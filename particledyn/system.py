@@ -260,13 +260,37 @@ class ParticleSystem:
             return 0.0
         return float(math.sqrt(np.max(2.0 * total[free] / self._masses[free])))
 
+    def damping_rate_max(self) -> float:
+        """Bound on the fastest velocity decay rate [1/s]: c_max = max_i D_i / m_i over free particles.
+
+        D_i is the summed damping the force objects report for particle i (drag, wind, spring
+        damping as Gershgorin row sums).
+        """
+        total = np.zeros(self.particle_count)
+        for force in self.forces:
+            d = force.damping_bound(self)
+            if d is not None:
+                total += d
+        free = ~self._nailed
+        return float(np.max(total[free] / self._masses[free])) if free.any() else 0.0
+
     def max_stable_dt(self, solver) -> float:
-        """Largest step [s] at which ``solver`` is stable on the undamped system (inf if unconditional)."""
+        """Estimated largest step [s] at which ``solver`` is stable (inf if unconditional).
+
+        The smaller of the oscillation limit ``solver.stability_limit / omega_max`` and the
+        damping limit ``solver.damping_limit / c_max`` (see :meth:`omega_max`,
+        :meth:`damping_rate_max`). Both are safe bounds taken apart; a spring that is both stiff
+        and strongly damped can need a little less (numerics: symplectic Euler is stable for
+        theta < 2 (sqrt(1 + zeta^2) - zeta)).
+        """
         theta = getattr(solver, "stability_limit", 0.0)
-        w = self.omega_max()
-        if theta == math.inf or w == 0.0:
+        if theta == math.inf:
             return math.inf
-        return theta / w
+        w = self.omega_max()
+        c = self.damping_rate_max()
+        limits = [theta / w if w > 0.0 else math.inf,
+                  getattr(solver, "damping_limit", 2.0) / c if c > 0.0 else math.inf]
+        return min(limits)
 
     # --- watchdog ----------------------------------------------------------------------------
 

@@ -79,3 +79,25 @@ def test_below_the_limit_stays_bounded_above_it_refuses_clearly():
             solver.step(wild, 3.0 * dt)
     assert info.value.particle % 2 == 1  # a light particle runs away first
     assert "blew up at step" in str(info.value)
+
+
+@pytest.mark.parametrize("name,limit", [("euler", 2.0), ("symplectic-euler", 2.0), ("rk4", 2.785)])
+def test_strong_drag_sets_the_explicit_step_limit(name, limit):
+    # pure drag v' = -(k/m) v: explicit methods are stable for h k/m below the method's real-axis limit
+    m, k = 0.01, 5.0
+    solver = pd.make_solver(name)
+
+    def run(dt):
+        b = pd.Builder()
+        b.add_particle((0, 0, 0), (1.0, 0, 0), m)
+        b.add_force(pd.Drag(k))
+        system = b.build(precision="float64")
+        for _ in range(400):
+            solver.step(system, dt)
+        return system
+
+    dt = run(1e-3).max_stable_dt(solver)
+    assert dt == pytest.approx(limit * m / k)
+    assert abs(run(0.95 * dt).velocities()[0, 0]) < 1.0  # decays
+    with pytest.raises(pd.InstabilityError):
+        run(1.1 * dt)  # grows by |1 - h c| > 1 per step until the watchdog stops it

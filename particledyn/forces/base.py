@@ -50,6 +50,14 @@ class Force:
         """
         return None
 
+    def damping_bound(self, system) -> np.ndarray | None:
+        """Per-particle upper bound of the summed damping acting on it [N s/m], or None.
+
+        The system turns these into c_max = max_i D_i / m_i, the fastest velocity decay rate,
+        which limits explicit steps too (h c < 2 for Euler).
+        """
+        return None
+
     # --- Jacobians, for implicit solvers (optional) ---------------------------------------------
 
     #: True if the force supplies its Jacobian products below (or has a zero Jacobian, like

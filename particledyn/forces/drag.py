@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import warp as wp
 
 from ..errors import SceneError
@@ -30,6 +31,9 @@ class Drag(Force):
 
     def _bind(self, system):
         self._k = wp.array([self.k], dtype=system.precision.scalar, device=system.device)
+
+    def damping_bound(self, system):
+        return np.full(system.particle_count, self.k)
 
     def apply(self, system, x, v, t, f_out):
         wp.launch(kernels.drag_forces, dim=system.particle_count, inputs=[self._k, v],

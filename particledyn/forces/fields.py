@@ -109,6 +109,9 @@ class Wind(Force):
         self._w = wp.array([self.velocity], dtype=p.vec3, device=dev)
         self._c = wp.array([self.coefficient], dtype=p.scalar, device=dev)
 
+    def damping_bound(self, system):
+        return np.full(system.particle_count, self.coefficient)
+
     def apply(self, system, x, v, t, f_out):
         wp.launch(kernels.wind_forces, dim=system.particle_count, inputs=[self._w, self._c, v],
                   outputs=[f_out], device=system.device)

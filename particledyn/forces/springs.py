@@ -108,6 +108,12 @@ class Springs(Force):
                   inputs=[self._ends, self._ks, self._rest, x], outputs=[e], device=system.device)
         return system.sum(e)
 
+    def damping_bound(self, system):
+        # Gershgorin, as for the stiffness: the damping matrix's row sums, 2 sum_j kd_ij per row
+        n = system.particle_count
+        return 2.0 * (np.bincount(self.ends[:, 0], weights=self.damping, minlength=n)
+                      + np.bincount(self.ends[:, 1], weights=self.damping, minlength=n))
+
     def stiffness_bound(self, system):
         n = system.particle_count
         return (np.bincount(self.ends[:, 0], weights=self.stiffness, minlength=n)

@@ -26,6 +26,8 @@ class Solver:
     evals_per_step = 1
     #: Stability limit theta = omega dt on an undamped spring (0: never stable, inf: always).
     stability_limit = 0.0
+    #: Stability limit c dt on pure damping x' = -c x (the negative real axis).
+    damping_limit = 2.0
 
     def __init__(self):
         self._buffer_key = None

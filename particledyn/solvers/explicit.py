@@ -58,6 +58,7 @@ class RK4(Solver):
     order = 4
     evals_per_step = 4
     stability_limit = 2.0 * math.sqrt(2.0)
+    damping_limit = 2.785  # RK4's stability region on the negative real axis
 
     def advance(self, system, dt):
         y, tmp, k1, k2, k3, k4 = self.buffers(system, 6)

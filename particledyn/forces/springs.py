@@ -69,7 +69,6 @@ class Springs(Force):
         p, dev = system.precision, system.device
         self._ends = wp.array(self.ends, dtype=wp.vec2i, device=dev)
         self._ks = wp.array(self.stiffness, dtype=p.scalar, device=dev)
-        self._kd = wp.array(self.damping, dtype=p.scalar, device=dev)
         self._rest = wp.array(self.rest_length, dtype=p.scalar, device=dev)
         self.incidence = Incidence(self.ends, system.particle_count, dev)
         # The per-particle adjacency that the force kernel walks: for CSR slot k, the spring

@@ -112,7 +112,16 @@ class Incidence:
         self.slot_count = flat.size
         self.max_degree = int(counts.max()) if counts.size else 0
         self.offsets = wp.array(offsets, dtype=wp.int32, device=device)
-        self.slots = wp.array(order, dtype=wp.int32, device=device)
+        self._device = device
+        self._slots = None
+
+    @property
+    def slots(self) -> wp.array:
+        """The slot indices in CSR order on the device, uploaded on first use (forces that walk
+        their own per-particle adjacency, like springs, never need them)."""
+        if self._slots is None:
+            self._slots = wp.array(self.order, dtype=wp.int32, device=self._device)
+        return self._slots
 
     def gather(self, system, slot_f: wp.array, f_out: wp.array) -> None:
         """f_out[i] += sum of slot_f over the slots of particle i (vec3 or mat33 slots)."""

@@ -47,7 +47,7 @@ from .forces import AngleSprings, Attractor, Drag, Field, Force, Gravity, MouseS
 from .precision import Precision
 from .solvers import (RK4, RK45, SOLVERS, ConvergenceError, Euler, ImplicitEuler, Midpoint, Solver,
                       SymplecticEuler, Verlet, make_solver)
-from .interactive import Sandbox
+from .sandbox import Sandbox
 from .system import ParticleSystem
 
 __version__ = "0.1.0"

@@ -384,7 +384,7 @@ def main(argv=None) -> int:
             _init_warp(args.verbose)
             return bench.run(args)
         if args.command == "interact":
-            from .interact import serve
+            from .webapp import serve
 
             _init_warp(args.verbose)
             return serve(port=args.port, device=args.device, precision=args.precision, solver=args.solver,

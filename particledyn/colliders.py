@@ -21,7 +21,7 @@ import numpy as np
 import warp as wp
 
 from .errors import SceneError
-from .kernels import collisions as kernels
+from .kernels import colliders as kernels
 
 __all__ = ["Planes"]
 

@@ -13,7 +13,7 @@ import numpy as np
 import warp as wp
 
 from .errors import InstabilityError, SceneError
-from .kernels import state as kernels
+from .kernels import system as kernels
 from .precision import Precision
 
 __all__ = ["ParticleSystem"]

@@ -163,7 +163,7 @@ def test_non_integer_indices_are_refused():
 
 
 def test_import_does_not_import_rerun_and_no_top_level_kernels(tmp_path):
-    code = ("import sys, importlib.util, particledyn, particledyn.kernels.springs; "
+    code = ("import sys, importlib.util, particledyn, particledyn.kernels.forces.springs; "
             "assert 'rerun' not in sys.modules, 'rerun imported'; "
             "assert importlib.util.find_spec('kernels') is None, 'top-level kernels importable'; print('ok')")
     out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True,

@@ -301,10 +301,10 @@ def test_scene_without_planes_launches_no_collision_kernel(monkeypatch):
     assert plain.colliders == [] and plain._x_prev is None
     for name in ("rk4", "verlet"):
         pd.make_solver(name).step(plain, 1e-3)
-    assert launched and not any("collisions" in m for m in launched)
+    assert launched and not any("colliders" in m for m in launched)
     b.add_plane((0, -1, 0), (0, 1, 0))
     pd.RK4().step(b.build(), 1e-3)
-    assert any("collisions" in m for m in launched)  # the spy does see them when there are planes
+    assert any("colliders" in m for m in launched)  # the spy does see them when there are planes
 
 
 @pytest.mark.parametrize("scene,size", [(cloth_drop, 5), (bouncing_balls, 24)])

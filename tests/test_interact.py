@@ -11,8 +11,8 @@ import pytest
 
 import particledyn as pd
 from particledyn.cli import main
-from particledyn.interact import SandboxServer
-from particledyn.interactive import Sandbox
+from particledyn.webapp import SandboxServer
+from particledyn.sandbox import Sandbox
 
 G = 9.81
 

@@ -6,7 +6,7 @@ import numpy as np
 import warp as wp
 
 from ..errors import SceneError
-from ..kernels import angle as kernels
+from ..kernels.forces import angle as kernels
 from .base import Force, Incidence
 from .springs import check_nonnegative
 

@@ -7,7 +7,7 @@ import copy
 import numpy as np
 import warp as wp
 
-from ..kernels import state as state_kernels
+from ..kernels.forces import base as state_kernels
 
 __all__ = ["Force", "Incidence"]
 

@@ -8,7 +8,7 @@ import numpy as np
 import warp as wp
 
 from ..errors import SceneError
-from ..kernels import drag as kernels
+from ..kernels.forces import drag as kernels
 from .base import Force
 
 __all__ = ["Drag"]

@@ -8,8 +8,8 @@ import numpy as np
 import warp as wp
 
 from ..errors import SceneError
-from ..kernels import drag as drag_kernels
-from ..kernels import fields as kernels
+from ..kernels.forces import drag as drag_kernels
+from ..kernels.forces import fields as kernels
 from .base import Force
 
 __all__ = ["Field", "Wind", "Attractor", "Vortex"]

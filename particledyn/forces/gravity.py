@@ -6,7 +6,7 @@ import numpy as np
 import warp as wp
 
 from ..errors import SceneError
-from ..kernels import gravity as kernels
+from ..kernels.forces import gravity as kernels
 from .base import Force
 
 __all__ = ["Gravity"]

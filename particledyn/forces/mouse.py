@@ -13,7 +13,7 @@ import numpy as np
 import warp as wp
 
 from ..errors import SceneError
-from ..kernels import mouse as kernels
+from ..kernels.forces import mouse as kernels
 from .base import Force
 
 __all__ = ["MouseSpring"]

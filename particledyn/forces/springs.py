@@ -6,7 +6,7 @@ import numpy as np
 import warp as wp
 
 from ..errors import SceneError
-from ..kernels import springs as kernels
+from ..kernels.forces import springs as kernels
 from .base import Force, Incidence
 
 __all__ = ["Springs", "check_nonnegative"]

@@ -6,7 +6,7 @@ import math
 
 import warp as wp
 
-from ..kernels import state as kernels
+from ..kernels.solvers import explicit as kernels
 from .base import Solver
 
 __all__ = ["Euler", "Midpoint", "RK4"]

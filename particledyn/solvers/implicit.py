@@ -8,8 +8,8 @@ import numpy as np
 import warp as wp
 
 from ..errors import InstabilityError, SceneError
-from ..kernels import cg
-from ..kernels import implicit as kernels
+from ..kernels.solvers import cg
+from ..kernels.solvers import implicit as kernels
 from .base import Solver
 
 __all__ = ["ImplicitEuler", "ConvergenceError"]

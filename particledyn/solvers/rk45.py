@@ -8,7 +8,7 @@ import numpy as np
 import warp as wp
 
 from ..errors import InstabilityError, SceneError
-from ..kernels import rk45 as kernels
+from ..kernels.solvers import rk45 as kernels
 from .base import Solver
 
 __all__ = ["RK45"]

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import warp as wp
 
-from ..kernels import state as kernels
+from ..kernels.solvers import symplectic as kernels
 from .base import Solver
 
 __all__ = ["SymplecticEuler", "Verlet"]

@@ -1,7 +1,7 @@
 """``particledyn interact``: the 2-D interactive simulator in a browser, standard library only.
 
 A :class:`SandboxServer` serves one self-contained page (canvas + JavaScript) and a small JSON
-API on 127.0.0.1, while a simulation thread steps a :class:`~particledyn.interactive.Sandbox` at
+API on 127.0.0.1, while a simulation thread steps a :class:`~particledyn.sandbox.Sandbox` at
 about 60 frames/s. One lock guards the sandbox: API edits land between frames.
 
 API (JSON bodies; errors are ``{"error": message}`` with status 400 or 404):
@@ -25,7 +25,7 @@ import time
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 from .errors import SceneError
-from .interactive import Sandbox
+from .sandbox import Sandbox
 
 __all__ = ["SandboxServer", "PAGE"]
 

@@ -17,7 +17,7 @@ floor, and a system and solver stepping at a fixed dt. Edits arrive between fram
     sb.step_frame()                     # 1/60 s in `substeps` solver steps
     sb.drag(b, 1.0, 1.0); sb.step_frame(); sb.release()
 
-The web front end is :mod:`particledyn.interact` (``particledyn interact``).
+The web front end is :mod:`particledyn.webapp` (``particledyn interact``).
 """
 
 from __future__ import annotations

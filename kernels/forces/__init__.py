@@ -1,0 +1,1 @@
+"""Kernels of the force objects (particledyn/forces/), one module per force family."""

@@ -1,0 +1,1 @@
+"""Kernels of the solvers (particledyn/solvers/), one module per solver family."""

@@ -1,0 +1,84 @@
+"""Kernels of the particle system (particledyn/system.py): the three phases of Witkin's derivative
+loop, the nailed-particle filter, the watchdog and the kinetic energy.
+
+All kernels are generic over precision (float32 / float64); literals are cast with
+``type(x)(...)`` so that one source serves both.
+"""
+
+from typing import Any
+
+import warp as wp
+
+# Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
+wp.set_module_options({"enable_backward": False})
+
+
+# Phase 1, "clear forces": f_i = 0
+@wp.kernel
+def clear_forces(
+    # out:
+    f_out: wp.array(dtype=Any),
+):
+    i = wp.tid()
+    f_out[i] = type(f_out[i])()
+
+
+# Phase 3, "gather": [xdot, vdot]_i = [v_i, f_i / m_i]; nailed particles (free = 0) get exactly 0,
+# whatever force acts on them
+@wp.kernel
+def gather(
+    # Model:
+    inv_mass: wp.array(dtype=Any),
+    free: wp.array(dtype=Any),
+    # State in:
+    v: wp.array(dtype=Any),
+    f: wp.array(dtype=Any),
+    # out:
+    xdot_out: wp.array(dtype=Any),
+    vdot_out: wp.array(dtype=Any),
+):
+    i = wp.tid()
+    if free[i] == type(free[i])(0.0):
+        xdot_out[i] = type(v[i])()
+        vdot_out[i] = type(v[i])()
+    else:
+        xdot_out[i] = v[i]
+        vdot_out[i] = f[i] * inv_mass[i]
+
+
+# v_i = 0 for the nailed particles listed in idx
+@wp.kernel
+def zero_at(
+    idx: wp.array(dtype=wp.int32),
+    # out:
+    v_out: wp.array(dtype=Any),
+):
+    k = wp.tid()
+    v_out[idx[k]] = type(v_out[0])()
+
+
+# Watchdog: bad_out[0] = smallest index of a component that is not finite or exceeds limit
+@wp.kernel
+def find_nonfinite(
+    y: wp.array(dtype=Any),
+    limit: Any,
+    # out:
+    bad_out: wp.array(dtype=wp.int32),
+):
+    i = wp.tid()
+    a = y[i]
+    if not wp.isfinite(a) or wp.abs(a) > limit:
+        wp.atomic_min(bad_out, 0, i)
+
+
+# Kinetic energy per particle: e_i = 1/2 m_i |v_i|^2
+@wp.kernel
+def kinetic_energy(
+    mass: wp.array(dtype=Any),
+    free: wp.array(dtype=Any),
+    v: wp.array(dtype=Any),
+    # out:
+    e_out: wp.array(dtype=Any),
+):
+    i = wp.tid()
+    e_out[i] = type(mass[i])(0.5) * mass[i] * free[i] * wp.dot(v[i], v[i])

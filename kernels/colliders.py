@@ -5,8 +5,7 @@ d = (X - P) . N is its distance to the wall, vn = N . V its normal velocity.
 
 - ``plane_contact_forces`` runs inside ``deriv_eval``: on the wall, moving along it and pushed into
   it, the contact force cancels the normal component of the applied force (F' = F_T) and adds
-  Coulomb friction. It records, per particle and plane, the normal push it cancelled (as an
-  acceleration [m/s^2]) for the response after the step.
+  Coulomb friction.
 - ``plane_respond`` runs after a step: particles on or behind a wall and heading in bounce,
   V' = V_T - k_r V_N; particles that crossed a wall within the step are put where the bounce would
   have taken them; particles that cannot leave the wall come to rest on it.
@@ -38,8 +37,7 @@ def coulomb_friction(f_t: Any, v_t: Any, push: Any, mu: Any):
     return -(cap / pull) * f_t
 
 
-# Contact force (Witkin): |(X - P).N| < eps (or behind), |N.V| < eps_v, F.N < 0  =>  F' = F_T + friction;
-# push_out[i m + k] = -F.N / m_i (0 when not in contact with plane k)
+# Contact force (Witkin): |(X - P).N| < eps (or behind), |N.V| < eps_v, F.N < 0  =>  F' = F_T + friction
 @wp.kernel
 def plane_contact_forces(
     # Model:
@@ -55,7 +53,6 @@ def plane_contact_forces(
     v: wp.array(dtype=Any),
     # out:
     f_out: wp.array(dtype=Any),
-    push_out: wp.array(dtype=Any),
 ):
     i = wp.tid()
     m = points.shape[0]
@@ -64,13 +61,10 @@ def plane_contact_forces(
     for k in range(m):
         n = normals[k]
         fn = wp.dot(f, n)
-        push = zero
         if free[i] > zero and wp.dot(x[i] - points[k], n) < eps and wp.abs(wp.dot(v[i], n)) < eps_v and fn < zero:
             f_t = f - fn * n
             v_t = v[i] - wp.dot(v[i], n) * n
             f = f_t + coulomb_friction(f_t, v_t, -fn, friction[k])
-            push = -fn * inv_mass[i]
-        push_out[i * m + k] = push
     f_out[i] = f
 
 
@@ -101,12 +95,12 @@ def plane_bounce(d: Any, vn: Any, d0: Any, a: Any, e: Any, eps: Any, dt: Any):
 # left behind the wall; pushed in (a < 0) and |N.V'| < eps_v - a dt => at rest on it (d = 0, vn = 0), and
 # stuck (V = 0) when friction would stop it within a step or its tangential velocity reversed.
 @wp.func
-def respond_to_plane(xi: Any, vi: Any, x0: Any, p: Any, n: Any, e: Any, mu: Any, push: Any, a_f: Any,
+def respond_to_plane(xi: Any, vi: Any, x0: Any, p: Any, n: Any, e: Any, mu: Any, a0: Any,
                      eps: Any, eps_v: Any, dt: Any):
     zero = type(dt)(0.0)
     d = wp.dot(xi - p, n)
     vn = wp.dot(vi, n)
-    a = wp.dot(a_f, n) - push  # applied normal acceleration (the contact force taken out)
+    a = wp.dot(a0, n)  # applied normal acceleration at the start of the step (no contact force in it)
     d_new, vn_new = plane_bounce(d, vn, wp.dot(x0 - p, n), a, e, eps, dt)
     # pushed in and too slow to leave the wall for a step (or to reach the contact band from any
     # stage state of a solver): at rest on it
@@ -138,11 +132,9 @@ def plane_respond(
     eps_v: Any,
     sweeps: int,
     free: wp.array(dtype=Any),
-    inv_mass: wp.array(dtype=Any),
-    # State in:
+    # State in (at the start of the step):
     x_prev: wp.array(dtype=Any),
-    f: wp.array(dtype=Any),
-    push: wp.array(dtype=Any),
+    a_prev: wp.array(dtype=Any),
     dt: Any,
     # out:
     x_out: wp.array(dtype=Any),
@@ -155,14 +147,14 @@ def plane_respond(
     m = points.shape[0]
     xi = x_out[i]
     vi = v_out[i]
-    a_f = f[i] * inv_mass[i]
+    a0 = a_prev[i]
     limit = eps
     for sweep in range(sweeps):
         touched = int(0)
         for k in range(m):
             if wp.dot(xi - points[k], normals[k]) < limit:
                 xi, vi = respond_to_plane(xi, vi, x_prev[i], points[k], normals[k], restitution[k], friction[k],
-                                          push[i * m + k], a_f, eps, eps_v, dt)
+                                          a0, eps, eps_v, dt)
                 touched += 1
         if touched == 0:
             break

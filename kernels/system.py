@@ -46,6 +46,21 @@ def gather(
         vdot_out[i] = f[i] * inv_mass[i]
 
 
+# a_i = f_i / m_i for free particles, 0 for nailed ones
+@wp.kernel
+def accelerations(
+    # Model:
+    inv_mass: wp.array(dtype=Any),
+    free: wp.array(dtype=Any),
+    # State in:
+    f: wp.array(dtype=Any),
+    # out:
+    a_out: wp.array(dtype=Any),
+):
+    i = wp.tid()
+    a_out[i] = f[i] * (inv_mass[i] * free[i])
+
+
 # v_i = 0 for the nailed particles listed in idx
 @wp.kernel
 def zero_at(

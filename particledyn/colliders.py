@@ -107,15 +107,7 @@ class Planes:
         bound._normals = wp.array(self.normals, dtype=p.vec3, device=dev)
         bound._restitution = wp.array(self.restitution, dtype=p.scalar, device=dev)
         bound._friction = wp.array(self.friction, dtype=p.scalar, device=dev)
-        bound._push = None
         return bound
-
-    def _push_array(self, system) -> wp.array:
-        # Normal push [m/s^2] the contact force cancelled, per particle and plane, from the last deriv_eval.
-        size = system.particle_count * self.plane_count
-        if self._push is None or self._push.size != size:
-            self._push = wp.zeros(size, dtype=system.precision.scalar, device=system.device)
-        return self._push
 
     def apply_contact(self, system, x: wp.array, v: wp.array, t: float, f_out: wp.array) -> None:
         """Contact force: F' = F_T (plus friction) for particles on a wall, moving along it, pushed in."""
@@ -124,19 +116,19 @@ class Planes:
         wp.launch(kernels.plane_contact_forces, dim=system.particle_count,
                   inputs=[self._points, self._normals, self._friction, system.scalar(self.contact_distance),
                           system.scalar(self.contact_speed), system.free, system.inv_mass, x, v],
-                  outputs=[f_out, self._push_array(system)], device=system.device)
+                  outputs=[f_out], device=system.device)
 
-    def respond(self, system, x_prev: wp.array, dt: float) -> None:
-        """Collision response after a step of ``dt`` [s] from positions ``x_prev``."""
+    def respond(self, system, x0: wp.array, v0: wp.array, a0: wp.array, dt: float) -> None:
+        """Collision response after a step of ``dt`` [s] that started at positions ``x0`` [m] and
+        velocities ``v0`` [m/s] with applied (non-contact) accelerations ``a0`` [m/s^2]; acts on the
+        system's current state (``system.x``, ``system.v``)."""
         if not self.plane_count:
             return
-        x, v = system.views(system._y)
         wp.launch(kernels.plane_respond, dim=system.particle_count,
                   inputs=[self._points, self._normals, self._restitution, self._friction,
                           system.scalar(self.contact_distance), system.scalar(self.contact_speed), self.sweeps,
-                          system.free, system.inv_mass, x_prev, system.forces_accumulated, self._push_array(system),
-                          system.scalar(dt)],
-                  outputs=[x, v], device=system.device)
+                          system.free, x0, a0, system.scalar(dt)],
+                  outputs=[system.x, system.v], device=system.device)
 
     def __repr__(self) -> str:
         return f"Planes(plane_count={self.plane_count})"

@@ -70,7 +70,9 @@ class ParticleSystem:
 
         self.forces = [f.bind(self) for f in forces]
         self.colliders = [c.bind(self) for c in colliders]
-        self._x_prev = wp.empty(n, dtype=p.vec3, device=device) if self.colliders else None
+        # The start of the current step, for the colliders' response: x0, v0 and the applied
+        # (non-contact) acceleration a0 (allocated only for scenes with colliders).
+        self._start = ([wp.empty(n, dtype=p.vec3, device=device) for _ in range(3)] if self.colliders else None)
 
     # --- Witkin's solver interface ---------------------------------------------------------
 
@@ -182,11 +184,21 @@ class ParticleSystem:
             self._views[key] = hit
         return hit[1], hit[2]
 
-    def _x_view(self) -> wp.array:
+    @property
+    def x(self) -> wp.array:
+        """The current positions [m]: a device view of the state, shape [particle_count] of vec3."""
         return self.views(self._y)[0]
 
-    def _v_view(self) -> wp.array:
+    @property
+    def v(self) -> wp.array:
+        """The current velocities [m/s]: a device view of the state, shape [particle_count] of vec3."""
         return self.views(self._y)[1]
+
+    def _x_view(self) -> wp.array:
+        return self.x
+
+    def _v_view(self) -> wp.array:
+        return self.v
 
     def scalar(self, value: float):
         """``value`` as the system's scalar type (for kernel arguments)."""
@@ -314,20 +326,49 @@ class ParticleSystem:
     # --- hooks for solvers: what happens around a step ----------------------------------------
 
     def begin_step(self) -> None:
-        """Called by solvers before a step: remembers positions for the colliders' crossing test."""
-        if self._x_prev is not None:
-            wp.copy(self._x_prev, self._x_view())
+        """Called by solvers before a step: remembers the start of the step for the colliders (the
+        positions, velocities and applied accelerations that their response works from)."""
+        if self._start is not None:
+            x0, v0, a0 = self._start
+            wp.copy(x0, self.x)
+            wp.copy(v0, self.v)
+            self.applied_acceleration(x0, v0, self.time, a0)
+
+    def applied_acceleration(self, x: wp.array, v: wp.array, t: float, out: wp.array) -> wp.array:
+        """f/m of the force objects alone (no contact forces) at (x, v, t), 0 for nailed particles;
+        shape [particle_count] of vec3 [m/s^2]."""
+        self.clear_forces()
+        for force in self.forces:
+            force.apply(self, x, v, t, self._f)
+        wp.launch(kernels.accelerations, dim=self.particle_count, inputs=[self.inv_mass, self.free, self._f],
+                  outputs=[out], device=self.device)
+        return out
 
     def end_step(self, dt: float) -> None:
         """Called by solvers after a step: advances time, lets colliders respond, runs the watchdog."""
         self.time += dt
         self.step_count += 1
-        for collider in self.colliders:
-            collider.respond(self, self._x_prev, dt)
+        if self._start is not None:
+            for collider in self.colliders:
+                collider.respond(self, *self._start, dt)
         if self.colliders:
             self._version += 1
         if self.watchdog_every and self.step_count % self.watchdog_every == 0:
             self.check_finite()
+
+    # --- many steps ------------------------------------------------------------------------------
+
+    def run(self, solver, dt: float, steps: int) -> None:
+        """Advances ``steps`` steps of ``dt`` [s] with ``solver``: the one home of the step loop.
+
+        The CLI, the examples, the recorder, the benchmarks and the interactive simulator step
+        through this. Raises InstabilityError as ``solver.step`` does.
+        """
+        steps = int(steps)
+        if steps < 0:
+            raise SceneError(f"run: steps must be >= 0, got {steps}")
+        for _ in range(steps):
+            solver.step(self, dt)
 
     @property
     def state_version(self) -> int:

@@ -298,7 +298,7 @@ def test_scene_without_planes_launches_no_collision_kernel(monkeypatch):
     b.add_particles(np.zeros((4, 3)))
     b.add_force(pd.Gravity())
     plain = b.build()
-    assert plain.colliders == [] and plain._x_prev is None
+    assert plain.colliders == [] and plain._start is None
     for name in ("rk4", "verlet"):
         pd.make_solver(name).step(plain, 1e-3)
     assert launched and not any("colliders" in m for m in launched)

@@ -1,4 +1,4 @@
-"""The fast path's building blocks: force and collider terms that generated kernels compose.
+"""The fast path's building blocks: force and collider terms, composed into generated code.
 
 A force (or collider) supplies its physics once, as ``@wp.func`` terms; its own reference kernel
 (the Witkin loop's "accumulate" phase) and the fused kernels generated per (force set, solver,
@@ -16,17 +16,34 @@ kind are fixed:
 - ``"respond"``: ``(i: int, x0: vec3, v0: vec3, a0: vec3, xi: vec3, vi: vec3, free: scalar, dt: scalar)``
   returns ``(x, v)`` after the collider's response to a step of ``dt`` that started at ``(x0, v0)``
   with applied (non-contact) acceleration ``a0``.
-- ``"scatter"`` (CPU kernels, whose launches run on one thread): ``(e: int, x: array(vec3),
-  v: array(vec3), t: scalar, f: array(vec3))`` adds element ``e``'s forces into ``f``; ``count``
-  elements. A force with a scatter term computes each element once there, where a per-particle
-  gather computes each pair twice.
+- ``"scatter"`` (CPU kernels, whose launches run one thread at a time, in order): ``(e: int,
+  x: array(vec3), v: array(vec3), t: scalar, f: array(vec3))`` adds element ``e``'s forces into
+  ``f``; ``count`` elements. A force with a scatter term computes each element once there, where
+  a per-particle gather computes each pair twice.
+
+:func:`compose` turns a system's forces and colliders into a :class:`Composition`: one Warp
+struct type holding every term's parameters and four generated functions (``particle_force``,
+``contact``, ``respond``, ``scatter``) that call the terms in the system's force order. The
+fused solver kernels (``kernels/solvers/*.py``) take the struct and call those functions, so a
+solver kernel is written once and specialized per scene: what a scene does not have is not in its
+kernel. Generated code is cached by its source text and the identity of the term functions, so
+systems with the same kinds of forces share compiled kernels.
 """
 
 from __future__ import annotations
 
+import hashlib
+import itertools
+import linecache
 from dataclasses import dataclass, field
 
-__all__ = ["Param", "Term"]
+import warp as wp
+
+__all__ = ["Param", "Term", "Composition", "compose", "NotFusable"]
+
+
+class NotFusable(Exception):
+    """The scene has a part (a collider without fused terms) that the fast path cannot compose."""
 
 
 @dataclass(frozen=True)
@@ -36,7 +53,7 @@ class Param:
     Args:
         name: An identifier, unique within its term.
         dtype: The Warp type of the argument: an array type (``wp.array(dtype=wp.int32)``), a
-            scalar (``wp.float32``) or a vector type (``wp.vec3f``).
+            scalar (``wp.float32``, ``wp.int32``) or a vector type (``wp.vec3f``).
         value: The device array or the value passed.
     """
 
@@ -53,3 +70,179 @@ class Term:
     params: tuple = field(default_factory=tuple)
     kind: str = "particle"
     count: int = 0
+
+
+_STATE_ARGS = {
+    "particle": "i, x, v, xi, vi, m, t",
+    "contact": "i, xi, vi, f, inv_m, free",
+    "respond": "i, x0, v0, a0, xi, vi, free, dt",
+    "scatter": "e, x, v, t, f",
+}
+
+
+@dataclass
+class Composition:
+    """The generated code of one system's force and collider set.
+
+    Attributes:
+        struct: The Warp struct type holding every term's parameters.
+        value: An instance of ``struct`` filled with this system's arrays and values.
+        particle_force, contact, respond, scatter: Generated ``@wp.func`` s taking the struct first:
+            ``particle_force(F, i, x, v, xi, vi, m, t, f0) -> vec3`` (``f0`` plus the particle terms,
+            added in the system's force order),
+            ``contact(F, i, xi, vi, f, inv_m, free) -> vec3``,
+            ``respond(F, i, x0, v0, a0, xi, vi, free, dt) -> (vec3, vec3)``,
+            ``scatter(F, e, x, v, t, f)`` (adds element ``e`` of every scatter term with more than
+            ``e`` elements into ``f``; a CPU kernel runs it over ``scatter_count`` elements).
+        has_contact, has_respond, has_scatter: Whether the scene has terms of that kind (the
+            kernels leave the calls out otherwise).
+        external: Forces without fused terms: the fast path calls their ``apply`` into an extra
+            force array before each evaluation.
+        key: Identifies the generated code (equal keys share compiled kernels).
+        source: The generated Python source (for reading and debugging).
+    """
+
+    struct: type
+    value: object
+    particle_force: object
+    contact: object
+    respond: object
+    scatter: object
+    has_contact: bool
+    has_respond: bool
+    has_scatter: bool
+    scatter_count: int
+    external: list
+    key: str
+    source: str
+
+
+_generated: dict = {}
+_serial = itertools.count()
+
+
+def _annotation(dtype, names: dict) -> str:
+    """The source text of a Warp type, registering it in the generated code's namespace."""
+    if isinstance(dtype, wp.array):
+        name = f"T{len(names)}"
+        names[name] = dtype.dtype
+        return f"wp.array(dtype={name}, ndim={dtype.ndim})"
+    for k, v in names.items():
+        if v is dtype:
+            return k
+    name = f"T{len(names)}"
+    names[name] = dtype
+    return name
+
+
+def _identity(func) -> tuple:
+    """A Warp function's name, and those of the functions and types its closure holds (for the
+    user field terms that wrap a user's function)."""
+    python = getattr(func, "func", None)
+    cells = getattr(python, "__closure__", None) or ()
+    inner = []
+    for cell in cells:
+        c = cell.cell_contents
+        inner.append(_identity(c) if isinstance(c, wp.Function) else repr(c))
+    return (getattr(python, "__module__", ""), getattr(func, "key", repr(func)), tuple(inner))
+
+
+def compose(system) -> Composition:
+    """Generates (or reuses) the fused code for ``system``'s forces and colliders."""
+    p = system.precision
+    terms: list[Term] = []
+    external = []
+    for force in system.forces:
+        got = force.fused_terms(system)
+        if got is None:
+            external.append(force)
+        else:
+            terms += list(got)
+    for collider in system.colliders:
+        make = getattr(collider, "fused_terms", None)
+        got = make(system) if make is not None else None
+        if got is None:
+            raise NotFusable(f"collider {collider!r} has no fused terms")
+        terms += list(got.values()) if isinstance(got, dict) else list(got)
+
+    types: dict = {"vec3": p.vec3, "scalar": p.scalar}
+    funcs: dict = {}
+    fields, values = [], []
+    calls = {kind: [] for kind in _STATE_ARGS}
+    scatter_count = 0
+    for k, term in enumerate(terms):
+        if term.kind not in _STATE_ARGS:
+            raise ValueError(f"term {term.func} has unknown kind {term.kind!r}")
+        fname = f"term{k}"
+        funcs[fname] = term.func
+        args = []
+        for prm in term.params:
+            fields.append(f"    t{k}_{prm.name}: {_annotation(prm.dtype, types)}")
+            values.append((f"t{k}_{prm.name}", prm.value))
+            args.append(f"F.t{k}_{prm.name}")
+        if term.kind == "scatter":
+            fields.append(f"    t{k}_count: int")
+            values.append((f"t{k}_count", int(term.count)))
+            scatter_count = max(scatter_count, int(term.count))
+        calls[term.kind].append((fname, ", ".join(args + [_STATE_ARGS[term.kind]]), k))
+
+    def body(kind: str) -> str:
+        if kind == "particle":
+            lines = [f"    f = f + {fn}({a})" for fn, a, _ in calls[kind]]
+            return "    f = f0\n" + "".join(line + "\n" for line in lines) + "    return f\n"
+        if kind == "contact":
+            lines = [f"    f = {fn}({a})" for fn, a, _ in calls[kind]]
+            return "".join(line + "\n" for line in lines) + "    return f\n"
+        if kind == "respond":
+            lines = [f"    xi, vi = {fn}({a})" for fn, a, _ in calls[kind]]
+            return "".join(line + "\n" for line in lines) + "    return xi, vi\n"
+        lines = [f"    if e < F.t{k}_count:\n        {fn}({a})" for fn, a, k in calls[kind]]
+        return "".join(line + "\n" for line in lines) + "    return 0\n"
+
+    arrays = "x: wp.array(dtype=vec3), v: wp.array(dtype=vec3)"
+    template = (
+        "@wp.struct\nclass Forces:\n{fields}\n\n\n"
+        "@wp.func\ndef particle_force(F: Forces, i: int, {arrays}, xi: vec3, vi: vec3, m: scalar, t: scalar, f0: vec3):\n"
+        "{particle}\n\n"
+        "@wp.func\ndef contact(F: Forces, i: int, xi: vec3, vi: vec3, f: vec3, inv_m: scalar, free: scalar):\n"
+        "{contact}\n\n"
+        "@wp.func\ndef respond(F: Forces, i: int, x0: vec3, v0: vec3, a0: vec3, xi: vec3, vi: vec3, free: scalar,"
+        " dt: scalar):\n"
+        "{respond}\n\n"
+        "@wp.func\ndef scatter(F: Forces, e: int, {arrays}, t: scalar, f: wp.array(dtype=vec3)):\n"
+        "{scatter}"
+    )
+    source = template.format(fields="\n".join(fields) or "    unused: int", arrays=arrays,
+                             particle=body("particle"), contact=body("contact"), respond=body("respond"),
+                             scatter=body("scatter"))
+    # Named by content (stable from run to run, so Warp's kernel cache on disk finds them again);
+    # a different function under the same name (a user's field redefined) gets a new suffix.
+    identity = (source, tuple(sorted((k, _identity(v)) for k, v in funcs.items())),
+                tuple(sorted((k, repr(v)) for k, v in types.items())))
+    digest = hashlib.sha1(repr(identity).encode()).hexdigest()[:12]
+    objects = tuple(sorted((k, id(v)) for k, v in funcs.items()))
+    made = _generated.get(digest)
+    if made is not None and made[0] != objects:
+        digest = f"{digest}_{next(_serial)}"
+        made = None
+    if made is None:
+        # Unique names per generated module, so that Warp keys its structs and functions apart.
+        named = source.replace("Forces", f"Forces_{digest}")
+        for name in ("particle_force", "contact", "respond", "scatter"):
+            named = named.replace(f"def {name}(", f"def {name}_{digest}(")
+        filename = f"<particledyn-fused-{digest}-{next(_serial)}>"
+        linecache.cache[filename] = (len(named), None, named.splitlines(True), filename)
+        namespace = {"wp": wp, **types, **funcs, "__name__": f"particledyn.fused.generated_{digest}"}
+        exec(compile(named, filename, "exec", dont_inherit=True), namespace)
+        made = (objects, funcs) + tuple(namespace[f"{name}_{digest}"] for name in ("Forces", "particle_force",
+                                                                                 "contact", "respond", "scatter"))
+        _generated[digest] = made
+    struct, particle_force, contact, respond, scatter = made[2:]
+    value = struct()
+    for name, v in values:
+        setattr(value, name, v)
+    return Composition(struct=struct, value=value, particle_force=particle_force, contact=contact,
+                       respond=respond, scatter=scatter, has_contact=bool(calls["contact"]),
+                       has_respond=bool(calls["respond"]), has_scatter=bool(calls["scatter"]),
+                       scatter_count=scatter_count,
+                       external=external, key=digest, source=source)

@@ -67,6 +67,9 @@ class ParticleSystem:
         #: A state component beyond this magnitude counts as a blow-up.
         self.blowup_limit = 1.0e12
         self._version = 0
+        #: Changes when forces, colliders or their arrays are replaced (the fast path rebuilds).
+        self.model_version = 0
+        self._steppers = {}
 
         self.forces = [f.bind(self) for f in forces]
         self.colliders = [c.bind(self) for c in colliders]
@@ -362,13 +365,30 @@ class ParticleSystem:
         """Advances ``steps`` steps of ``dt`` [s] with ``solver``: the one home of the step loop.
 
         The CLI, the examples, the recorder, the benchmarks and the interactive simulator step
-        through this. Raises InstabilityError as ``solver.step`` does.
+        through this. It runs on the fast path (particledyn.stepper: kernels generated for the
+        scene, device-resident time and watchdog, CUDA graph replay) where the solver has one,
+        else the solver's own ``step``. The physics is the same as ``solver.step`` (the Witkin
+        loop, kept as the reference): bit-identical where the arithmetic is the same, otherwise
+        equal to rounding (tests/test_fastpath.py).
+
+        Raises:
+            InstabilityError: a blow-up (NaN, Inf or beyond ``blowup_limit``); the system then holds
+                the last good state.
         """
-        steps = int(steps)
-        if steps < 0:
-            raise SceneError(f"run: steps must be >= 0, got {steps}")
-        for _ in range(steps):
-            solver.step(self, dt)
+        from .stepper import Stepper
+
+        key = (solver, float(dt))
+        stepper = self._steppers.get(key)
+        if stepper is None:
+            if len(self._steppers) >= 4:
+                self._steppers.pop(next(iter(self._steppers)))
+            stepper = self._steppers[key] = Stepper(self, solver, dt)
+        stepper.run(steps)
+
+    def stepper(self, solver, dt: float):
+        """The :class:`particledyn.stepper.Stepper` that ``run(solver, dt, ...)`` uses."""
+        self.run(solver, dt, 0)
+        return self._steppers[(solver, float(dt))]
 
     @property
     def state_version(self) -> int:
@@ -376,6 +396,10 @@ class ParticleSystem:
         return self._version
 
     # --- edits between steps ------------------------------------------------------------------
+
+    def mark_state_changed(self) -> None:
+        """Records that the state was set from outside a solver's own update (caches are stale)."""
+        self._version += 1
 
     def mark_changed(self) -> None:
         """Tells solvers that forces or state changed between steps (e.g. an interactive mouse

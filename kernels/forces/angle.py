@@ -21,21 +21,17 @@ def angle_of(u: Any, w: Any):
     return wp.atan2(wp.length(wp.cross(u, w)), wp.dot(u, w))
 
 
-# f = -(k (theta - theta0) + kd thetadot) grad theta  on the three particles
-@wp.kernel
-def angle_forces(
-    # Model:
+# f = -(k (theta - theta0) + kd thetadot) grad theta  on the three particles (a, b, c) of element e
+@wp.func
+def angle_element_forces(
+    e: int,
     elems: wp.array(dtype=wp.vec3i),
     k: wp.array(dtype=Any),
     kd: wp.array(dtype=Any),
     theta0: wp.array(dtype=Any),
-    # State in:
     x: wp.array(dtype=Any),
     v: wp.array(dtype=Any),
-    # out:
-    slot_f_out: wp.array(dtype=Any),
 ):
-    e = wp.tid()
     ia = elems[e][0]
     ib = elems[e][1]
     ic = elems[e][2]
@@ -43,7 +39,6 @@ def angle_forces(
     w = x[ic] - x[ib]
     lu = wp.length(u)
     lw = wp.length(w)
-    zero = type(lu)(0.0)
     fa = type(u)()
     fc = type(u)()
     if lu > type(lu)(_EPS) and lw > type(lu)(_EPS):
@@ -61,8 +56,82 @@ def angle_forces(
             mag = k[e] * (theta - theta0[e]) + kd[e] * thetadot
             fa = -mag * ga
             fc = -mag * gc
+    return fa, -(fa + fc), fc
+
+
+# Fast-path particle term: f_i = sum over the elements at i (CSR slots 3 e + role) of its role's force
+@wp.func
+def angle_gather(
+    # Model:
+    offsets: wp.array(dtype=wp.int32),
+    slots: wp.array(dtype=wp.int32),
+    elems: wp.array(dtype=wp.vec3i),
+    k: wp.array(dtype=Any),
+    kd: wp.array(dtype=Any),
+    theta0: wp.array(dtype=Any),
+    # State in:
+    i: int,
+    x: wp.array(dtype=Any),
+    v: wp.array(dtype=Any),
+    xi: Any,
+    vi: Any,
+    m: Any,
+    t: Any,
+):
+    acc = type(xi)()
+    for s in range(offsets[i], offsets[i + 1]):
+        e = slots[s] // 3
+        role = slots[s] - 3 * e
+        fa, fb, fc = angle_element_forces(e, elems, k, kd, theta0, x, v)
+        if role == 0:
+            acc = acc + fa
+        elif role == 1:
+            acc = acc + fb
+        else:
+            acc = acc + fc
+    return acc
+
+
+# Fast-path scatter term (CPU): element e computed once, added to its three particles
+@wp.func
+def angle_scatter(
+    # Model:
+    elems: wp.array(dtype=wp.vec3i),
+    k: wp.array(dtype=Any),
+    kd: wp.array(dtype=Any),
+    theta0: wp.array(dtype=Any),
+    # State in:
+    e: int,
+    x: wp.array(dtype=Any),
+    v: wp.array(dtype=Any),
+    t: Any,
+    # out:
+    f: wp.array(dtype=Any),
+):
+    fa, fb, fc = angle_element_forces(e, elems, k, kd, theta0, x, v)
+    f[elems[e][0]] = f[elems[e][0]] + fa
+    f[elems[e][1]] = f[elems[e][1]] + fb
+    f[elems[e][2]] = f[elems[e][2]] + fc
+
+
+# Reference kernel: the three forces of element e into slots 3e, 3e + 1, 3e + 2 (then a CSR gather)
+@wp.kernel
+def angle_forces(
+    # Model:
+    elems: wp.array(dtype=wp.vec3i),
+    k: wp.array(dtype=Any),
+    kd: wp.array(dtype=Any),
+    theta0: wp.array(dtype=Any),
+    # State in:
+    x: wp.array(dtype=Any),
+    v: wp.array(dtype=Any),
+    # out:
+    slot_f_out: wp.array(dtype=Any),
+):
+    e = wp.tid()
+    fa, fb, fc = angle_element_forces(e, elems, k, kd, theta0, x, v)
     slot_f_out[3 * e] = fa
-    slot_f_out[3 * e + 1] = -(fa + fc)
+    slot_f_out[3 * e + 1] = fb
     slot_f_out[3 * e + 2] = fc
 
 

@@ -8,18 +8,38 @@ import warp as wp
 wp.set_module_options({"enable_backward": False})
 
 
-# f_i += -k_drag v_i
+# Fast-path particle term: f_i = -k_drag v_i
+@wp.func
+def drag_term(
+    # Model:
+    k_drag: wp.array(dtype=Any),
+    # State in:
+    i: int,
+    x: wp.array(dtype=Any),
+    v: wp.array(dtype=Any),
+    xi: Any,
+    vi: Any,
+    m: Any,
+    t: Any,
+):
+    return -k_drag[0] * vi
+
+
+# Reference "accumulate" kernel: f_i += -k_drag v_i
 @wp.kernel
 def drag_forces(
     # Model:
     k_drag: wp.array(dtype=Any),
     # State in:
+    x: wp.array(dtype=Any),
     v: wp.array(dtype=Any),
+    t: Any,
     # out:
     f_out: wp.array(dtype=Any),
 ):
     i = wp.tid()
-    f_out[i] = f_out[i] - k_drag[0] * v[i]
+    zero = type(k_drag[0])(0.0)  # m: the drag term does not use it
+    f_out[i] = f_out[i] + drag_term(k_drag, i, x, v, x[i], v[i], zero, t)
 
 
 # Jacobian product (implicit solvers): out_i += kv (df/dv) p_i = -kv k_drag p_i  (df/dx = 0)

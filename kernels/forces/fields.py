@@ -12,22 +12,85 @@ import warp as wp
 wp.set_module_options({"enable_backward": False})
 
 
-# Uniform wind: f_i += c (w - v_i)   (linear air drag relative to the moving air)
+# Uniform wind: f_i = c (w - v_i)   (linear air drag relative to the moving air)
+@wp.func
+def wind_term(
+    # Model:
+    wind: wp.array(dtype=Any),
+    coeff: wp.array(dtype=Any),
+    # State in:
+    i: int,
+    x: wp.array(dtype=Any),
+    v: wp.array(dtype=Any),
+    xi: Any,
+    vi: Any,
+    m: Any,
+    t: Any,
+):
+    return coeff[0] * (wind[0] - vi)
+
+
+# Point attractor: f_i = s (c - x_i) / (|c - x_i|^2 + eps^2)^(3/2)   (softened inverse square)
+@wp.func
+def attractor_term(
+    # Model:
+    center: wp.array(dtype=Any),
+    strength: wp.array(dtype=Any),
+    softening: wp.array(dtype=Any),
+    # State in:
+    i: int,
+    x: wp.array(dtype=Any),
+    v: wp.array(dtype=Any),
+    xi: Any,
+    vi: Any,
+    m: Any,
+    t: Any,
+):
+    d = center[0] - xi
+    r2 = wp.dot(d, d) + softening[0] * softening[0]
+    return strength[0] * d / (r2 * wp.sqrt(r2))
+
+
+# Vortex about an axis a through c: f_i = s (a x r) / (|r_perp|^2 + eps^2),  r = x_i - c
+@wp.func
+def vortex_term(
+    # Model:
+    center: wp.array(dtype=Any),
+    axis: wp.array(dtype=Any),
+    strength: wp.array(dtype=Any),
+    softening: wp.array(dtype=Any),
+    # State in:
+    i: int,
+    x: wp.array(dtype=Any),
+    v: wp.array(dtype=Any),
+    xi: Any,
+    vi: Any,
+    m: Any,
+    t: Any,
+):
+    a = axis[0]
+    r = xi - center[0]
+    rp = r - wp.dot(r, a) * a
+    return strength[0] * wp.cross(a, r) / (wp.dot(rp, rp) + softening[0] * softening[0])
+
+
+# Reference "accumulate" kernels: f_i += term(i)
 @wp.kernel
 def wind_forces(
     # Model:
     wind: wp.array(dtype=Any),
     coeff: wp.array(dtype=Any),
     # State in:
+    x: wp.array(dtype=Any),
     v: wp.array(dtype=Any),
+    t: Any,
     # out:
     f_out: wp.array(dtype=Any),
 ):
     i = wp.tid()
-    f_out[i] = f_out[i] + coeff[0] * (wind[0] - v[i])
+    f_out[i] = f_out[i] + wind_term(wind, coeff, i, x, v, x[i], v[i], t, t)
 
 
-# Point attractor: f_i += s (c - x_i) / (|c - x_i|^2 + eps^2)^(3/2)   (softened inverse square)
 @wp.kernel
 def attractor_forces(
     # Model:
@@ -36,13 +99,31 @@ def attractor_forces(
     softening: wp.array(dtype=Any),
     # State in:
     x: wp.array(dtype=Any),
+    v: wp.array(dtype=Any),
+    t: Any,
     # out:
     f_out: wp.array(dtype=Any),
 ):
     i = wp.tid()
-    d = center[0] - x[i]
-    r2 = wp.dot(d, d) + softening[0] * softening[0]
-    f_out[i] = f_out[i] + strength[0] * d / (r2 * wp.sqrt(r2))
+    f_out[i] = f_out[i] + attractor_term(center, strength, softening, i, x, v, x[i], v[i], t, t)
+
+
+@wp.kernel
+def vortex_forces(
+    # Model:
+    center: wp.array(dtype=Any),
+    axis: wp.array(dtype=Any),
+    strength: wp.array(dtype=Any),
+    softening: wp.array(dtype=Any),
+    # State in:
+    x: wp.array(dtype=Any),
+    v: wp.array(dtype=Any),
+    t: Any,
+    # out:
+    f_out: wp.array(dtype=Any),
+):
+    i = wp.tid()
+    f_out[i] = f_out[i] + vortex_term(center, axis, strength, softening, i, x, v, x[i], v[i], t, t)
 
 
 # Attractor potential: e_i = -s / sqrt(|c - x_i|^2 + eps^2)  (f = -grad e; free particles only)
@@ -63,28 +144,8 @@ def attractor_energy(
     e_out[i] = -free[i] * strength[0] / wp.sqrt(wp.dot(d, d) + softening[0] * softening[0])
 
 
-# Vortex about an axis through c: f_i += s (a x r) / (|r_perp|^2 + eps^2),  r = x_i - c
-@wp.kernel
-def vortex_forces(
-    # Model:
-    center: wp.array(dtype=Any),
-    axis: wp.array(dtype=Any),
-    strength: wp.array(dtype=Any),
-    softening: wp.array(dtype=Any),
-    # State in:
-    x: wp.array(dtype=Any),
-    # out:
-    f_out: wp.array(dtype=Any),
-):
-    i = wp.tid()
-    a = axis[0]
-    r = x[i] - center[0]
-    rp = r - wp.dot(r, a) * a
-    f_out[i] = f_out[i] + strength[0] * wp.cross(a, r) / (wp.dot(rp, rp) + softening[0] * softening[0])
-
-
-def make_field_kernel(fn, cast_to=None):
-    """Returns a kernel ``f_i += fn(x_i, v_i, t)`` for a user ``@wp.func``.
+def make_field_term(fn, cast_to=None):
+    """Returns the particle term ``f_i = fn(x_i, v_i, t)`` of a user ``@wp.func``.
 
     Args:
         fn: A Warp function ``(x: vec3, v: vec3, t: float) -> vec3`` giving a force [N].
@@ -93,23 +154,26 @@ def make_field_kernel(fn, cast_to=None):
     """
     if cast_to is None:
 
-        @wp.kernel(enable_backward=False, module="unique")
-        def field_forces(
-            x: wp.array(dtype=Any),
-            v: wp.array(dtype=Any),
-            t: Any,
-            # out:
-            f_out: wp.array(dtype=Any),
-        ):
-            i = wp.tid()
-            f_out[i] = f_out[i] + type(f_out[i])(fn(x[i], v[i], t))
+        @wp.func
+        def field_term(i: int, x: wp.array(dtype=Any), v: wp.array(dtype=Any), xi: Any, vi: Any, m: Any, t: Any):
+            return type(xi)(fn(xi, vi, t))
 
-        return field_forces
+        return field_term
 
     vec_t, scalar_t = cast_to
 
+    @wp.func
+    def field_term_cast(i: int, x: wp.array(dtype=Any), v: wp.array(dtype=Any), xi: Any, vi: Any, m: Any, t: Any):
+        return type(xi)(fn(vec_t(xi), vec_t(vi), scalar_t(t)))
+
+    return field_term_cast
+
+
+def make_field_kernel(term):
+    """Returns the reference kernel ``f_i += term(i)`` of a user field's term (its own module)."""
+
     @wp.kernel(enable_backward=False, module="unique")
-    def field_forces_cast(
+    def field_forces(
         x: wp.array(dtype=Any),
         v: wp.array(dtype=Any),
         t: Any,
@@ -117,6 +181,6 @@ def make_field_kernel(fn, cast_to=None):
         f_out: wp.array(dtype=Any),
     ):
         i = wp.tid()
-        f_out[i] = f_out[i] + type(f_out[i])(fn(vec_t(x[i]), vec_t(v[i]), scalar_t(t)))
+        f_out[i] = f_out[i] + term(i, x, v, x[i], v[i], t, t)
 
-    return field_forces_cast
+    return field_forces

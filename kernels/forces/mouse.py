@@ -8,7 +8,54 @@ import warp as wp
 wp.set_module_options({"enable_backward": False})
 
 
-# f_p += -ks (x_p - c) - kd v_p   for the grabbed particle p and cursor c (one thread; none when p < 0)
+# The mouse spring's force on the grabbed particle p: -ks (x_p - c) - kd v_p
+@wp.func
+def mouse_force(target: wp.array(dtype=Any), ks_kd: wp.array(dtype=Any), xp: Any, vp: Any):
+    return -ks_kd[0] * (xp - target[0]) - ks_kd[1] * vp
+
+
+# Fast-path particle term: the force above on particle i if it is the grabbed one, else 0
+@wp.func
+def mouse_term(
+    # Model:
+    particle: wp.array(dtype=wp.int32),
+    target: wp.array(dtype=Any),
+    ks_kd: wp.array(dtype=Any),
+    # State in:
+    i: int,
+    x: wp.array(dtype=Any),
+    v: wp.array(dtype=Any),
+    xi: Any,
+    vi: Any,
+    m: Any,
+    t: Any,
+):
+    if i != particle[0]:
+        return type(xi)()
+    return mouse_force(target, ks_kd, xi, vi)
+
+
+# Fast-path scatter term (CPU): one element, the grabbed particle (none when p < 0)
+@wp.func
+def mouse_scatter(
+    # Model:
+    particle: wp.array(dtype=wp.int32),
+    target: wp.array(dtype=Any),
+    ks_kd: wp.array(dtype=Any),
+    # State in:
+    e: int,
+    x: wp.array(dtype=Any),
+    v: wp.array(dtype=Any),
+    t: Any,
+    # out:
+    f: wp.array(dtype=Any),
+):
+    p = particle[0]
+    if p >= 0:
+        f[p] = f[p] + mouse_force(target, ks_kd, x[p], v[p])
+
+
+# Reference kernel: f_p += the mouse force, for the grabbed particle p (one thread; none when p < 0)
 @wp.kernel
 def mouse_spring_force(
     # Model:
@@ -24,4 +71,4 @@ def mouse_spring_force(
     p = particle[0]
     if p < 0:
         return
-    f_out[p] = f_out[p] - ks_kd[0] * (x[p] - target[0]) - ks_kd[1] * v[p]
+    f_out[p] = f_out[p] + mouse_force(target, ks_kd, x[p], v[p])

@@ -1,15 +1,19 @@
-"""Damped spring kernels (Witkin's force law).
+"""Damped spring kernels (Witkin's force law), over a compact per-particle adjacency.
 
-Forces: one thread per particle walks the particle's springs in a CSR adjacency (in spring
-order) and sums Witkin's force law with the particle as end a: no float atomics and no
-per-spring intermediate array, so the result is bit-identical run after run on every device
-(the two ends compute exactly negated forces: x_b - x_a = -(x_a - x_b) in floating point).
+Witkin's law is written once, in :func:`spring_force`; everything else calls it:
+
+- :func:`spring_gather` (a fast-path "particle" term, and the reference kernel
+  :func:`spring_forces_gather`): one thread per particle walks the particle's springs in a CSR
+  adjacency (in spring order) and sums the force on it. Each slot holds only the other end
+  (int32) and the spring's parameter class (int32 into small ks / kd / rest tables: a cloth has
+  three or four classes), no per-slot float copies. No float atomics, so the result is
+  bit-identical run after run on every device (the two ends compute exactly negated forces:
+  x_b - x_a = -(x_a - x_b) in floating point).
+- :func:`spring_scatter` (the fast path's "scatter" term on the CPU, whose launches run on one
+  thread): one spring at a time, computed once and added to both ends.
 
 Jacobian products and diagonal blocks (implicit solvers) walk the same adjacency. J_s depends
 on l only through lh lh^T and |l|, so both ends see the same J_s.
-
-Energies: one thread per spring writes slots 2s (end a) and 2s + 1 (end b); a CSR gather
-(``state.gather_incident``) sums them per particle.
 """
 
 from typing import Any
@@ -24,45 +28,98 @@ _EPS_LENGTH = 1.0e-9
 
 
 @wp.func
-def fallback_direction(s: int, ldot: Any):
-    # Coincident ends: push apart along the relative velocity if there is one, else along a
-    # pseudo-random direction that depends only on the spring index (deterministic), as seen
-    # from end a (end b negates it).
+def fallback_direction(i: int, j: int, ldot: Any):
+    # Coincident ends i, j: push apart along the relative velocity if there is one, else along a
+    # pseudo-random direction that depends only on the pair (deterministic), as seen from the
+    # lower-indexed end (the other end negates it).
     speed = wp.length(ldot)
     if speed > type(speed)(_EPS_LENGTH):
         return ldot / speed
-    state = wp.rand_init(1234567, s)
+    state = wp.rand_init(wp.min(i, j) * 7919 + 1234567, wp.max(i, j))
     d = wp.sample_unit_sphere_surface(state)
-    return type(ldot)(type(speed)(d[0]), type(speed)(d[1]), type(speed)(d[2]))
+    lh = type(ldot)(type(speed)(d[0]), type(speed)(d[1]), type(speed)(d[2]))
+    if i > j:
+        lh = -lh
+    return lh
 
 
+# Witkin's force on end i of a spring to j:  f_i = -[ks (|l| - r) + kd (ldot . l)/|l|] l/|l|,
+# l = x_i - x_j;  rest r = 0: f_i = -ks l - kd ldot (smooth at l = 0)
 @wp.func
-def spring_force_on_a(s: int, l: Any, ldot: Any, ks: Any, kd: Any, r: Any, b_end: bool):
-    # Witkin's force on end a of spring s, l = x_a - x_b (with b_end: the caller is end b and
-    # passed l = x_b - x_a, so the random fallback direction is negated)
+def spring_force(i: int, j: int, l: Any, ldot: Any, ks: Any, kd: Any, r: Any):
     if r == type(r)(0.0):
         return -ks * l - kd * ldot
     length = wp.length(l)
     lh = l
     if length > type(length)(_EPS_LENGTH):
-        lh = l / length
+        lh = l * (type(length)(1.0) / length)
     else:
-        lh = fallback_direction(s, ldot)
-        if b_end and wp.length(ldot) <= type(length)(_EPS_LENGTH):
-            lh = -lh
+        lh = fallback_direction(i, j, ldot)
     return -(ks * (length - r) + kd * wp.dot(ldot, lh)) * lh
 
 
-# f_i += sum over the springs s at i of -[ks (|l| - r) + kd (ldot . l)/|l|] l/|l|,  l = x_i - x_other
+# Fast-path particle term: f_i = sum over the springs at i (CSR slots offsets[i] .. offsets[i+1])
+@wp.func
+def spring_gather(
+    # Model:
+    offsets: wp.array(dtype=wp.int32),
+    other: wp.array(dtype=wp.int32),
+    cls: wp.array(dtype=wp.int32),
+    ks: wp.array(dtype=Any),
+    kd: wp.array(dtype=Any),
+    rest: wp.array(dtype=Any),
+    # State in:
+    i: int,
+    x: wp.array(dtype=Any),
+    v: wp.array(dtype=Any),
+    xi: Any,
+    vi: Any,
+    m: Any,
+    t: Any,
+):
+    acc = type(xi)()
+    for k in range(offsets[i], offsets[i + 1]):
+        j = other[k]
+        c = cls[k]
+        acc = acc + spring_force(i, j, xi - x[j], vi - v[j], ks[c], kd[c], rest[c])
+    return acc
+
+
+# Fast-path scatter term (CPU): spring e computed once, f_a += f, f_b -= f
+@wp.func
+def spring_scatter(
+    # Model:
+    ends: wp.array(dtype=wp.vec2i),
+    cls: wp.array(dtype=wp.int32),
+    ks: wp.array(dtype=Any),
+    kd: wp.array(dtype=Any),
+    rest: wp.array(dtype=Any),
+    # State in:
+    e: int,
+    x: wp.array(dtype=Any),
+    v: wp.array(dtype=Any),
+    t: Any,
+    # out:
+    f: wp.array(dtype=Any),
+):
+    a = ends[e][0]
+    b = ends[e][1]
+    c = cls[e]
+    fa = spring_force(a, b, x[a] - x[b], v[a] - v[b], ks[c], kd[c], rest[c])
+    f[a] = f[a] + fa
+    f[b] = f[b] - fa
+
+
+# Reference "accumulate" kernel: f_i += spring_gather(i)
 @wp.kernel
 def spring_forces_gather(
     # Model:
     offsets: wp.array(dtype=wp.int32),
-    slot_spring: wp.array(dtype=wp.int32),
-    slot_other: wp.array(dtype=wp.int32),
-    slot_ks: wp.array(dtype=Any),
-    slot_kd: wp.array(dtype=Any),
-    slot_rest: wp.array(dtype=Any),
+    other: wp.array(dtype=wp.int32),
+    cls: wp.array(dtype=wp.int32),
+    ks: wp.array(dtype=Any),
+    kd: wp.array(dtype=Any),
+    rest: wp.array(dtype=Any),
     # State in:
     x: wp.array(dtype=Any),
     v: wp.array(dtype=Any),
@@ -71,16 +128,8 @@ def spring_forces_gather(
 ):
     i = wp.tid()
     xi = x[i]
-    vi = v[i]
-    acc = f_out[i]
-    for k in range(offsets[i], offsets[i + 1]):
-        j = slot_other[k]
-        code = slot_spring[k]  # s at end a, -(s + 1) at end b
-        s = code
-        if code < 0:
-            s = -code - 1
-        acc = acc + spring_force_on_a(s, xi - x[j], vi - v[j], slot_ks[k], slot_kd[k], slot_rest[k], code < 0)
-    f_out[i] = acc
+    zero = type(xi[0])(0.0)  # m and t: the spring term uses neither
+    f_out[i] = f_out[i] + spring_gather(offsets, other, cls, ks, kd, rest, i, x, v, xi, v[i], zero, zero)
 
 
 # e_s = 1/2 ks (|l| - r)^2
@@ -88,6 +137,7 @@ def spring_forces_gather(
 def spring_energy(
     # Model:
     ends: wp.array(dtype=wp.vec2i),
+    cls: wp.array(dtype=wp.int32),
     ks: wp.array(dtype=Any),
     rest: wp.array(dtype=Any),
     # State in:
@@ -96,17 +146,18 @@ def spring_energy(
     e_out: wp.array(dtype=Any),
 ):
     s = wp.tid()
-    stretch = wp.length(x[ends[s][0]] - x[ends[s][1]]) - rest[s]
-    e_out[s] = type(stretch)(0.5) * ks[s] * stretch * stretch
+    c = cls[s]
+    stretch = wp.length(x[ends[s][0]] - x[ends[s][1]]) - rest[c]
+    e_out[s] = type(stretch)(0.5) * ks[c] * stretch * stretch
 
 
 # --- Jacobians (for implicit solvers): Baraff & Witkin, with the compression clamp ---------------
 
 
-# J = kx df_a/dx_a + kv df_a/dv_a;  df_a/dx_a = -ks [lh lh^T + max(1 - r/|l|, 0) (I - lh lh^T)],
-# df_a/dv_a = -kd lh lh^T  (r = 0: -ks I and -kd I).  The damping term's x-derivative is dropped.
+# J = kx df_i/dx_i + kv df_i/dv_i;  df_i/dx_i = -ks [lh lh^T + max(1 - r/|l|, 0) (I - lh lh^T)],
+# df_i/dv_i = -kd lh lh^T  (r = 0: -ks I and -kd I).  The damping term's x-derivative is dropped.
 @wp.func
-def spring_jacobian(s: int, l: Any, ldot: Any, ks: Any, kd: Any, r: Any, kx: Any, kv: Any):
+def spring_jacobian(i: int, j: int, l: Any, ldot: Any, ks: Any, kd: Any, r: Any, kx: Any, kv: Any):
     one = type(ks)(1.0)
     eye = wp.diag(type(l)(one, one, one))
     if r == type(ks)(0.0):
@@ -116,22 +167,48 @@ def spring_jacobian(s: int, l: Any, ldot: Any, ks: Any, kd: Any, r: Any, kx: Any
     if length > type(length)(_EPS_LENGTH):
         lh = l / length
     else:
-        lh = fallback_direction(s, ldot)
+        lh = fallback_direction(i, j, ldot)
     c = wp.max(one - r / wp.max(length, type(length)(_EPS_LENGTH)), type(ks)(0.0))
     ll = wp.outer(lh, lh)
     return -(kx * ks + kv * kd) * ll - (kx * ks * c) * (eye - ll)
 
 
-# out_i += sum over the springs s at i of J_s (p_i - p_other)   (df_i/dx_other = -df_i/dx_i)
+# out_i += sum over the springs at i of J_s (p_i - p_j)   (df_i/dx_j = -df_i/dx_i)
+@wp.func
+def spring_jacobian_product(
+    offsets: wp.array(dtype=wp.int32),
+    other: wp.array(dtype=wp.int32),
+    cls: wp.array(dtype=wp.int32),
+    ks: wp.array(dtype=Any),
+    kd: wp.array(dtype=Any),
+    rest: wp.array(dtype=Any),
+    i: int,
+    x: wp.array(dtype=Any),
+    v: wp.array(dtype=Any),
+    p: wp.array(dtype=Any),
+    kx: Any,
+    kv: Any,
+):
+    xi = x[i]
+    vi = v[i]
+    pi = p[i]
+    acc = type(xi)()
+    for k in range(offsets[i], offsets[i + 1]):
+        j = other[k]
+        c = cls[k]
+        acc = acc + spring_jacobian(i, j, xi - x[j], vi - v[j], ks[c], kd[c], rest[c], kx, kv) * (pi - p[j])
+    return acc
+
+
 @wp.kernel
 def spring_jacobian_products_gather(
     # Model:
     offsets: wp.array(dtype=wp.int32),
-    slot_spring: wp.array(dtype=wp.int32),
-    slot_other: wp.array(dtype=wp.int32),
-    slot_ks: wp.array(dtype=Any),
-    slot_kd: wp.array(dtype=Any),
-    slot_rest: wp.array(dtype=Any),
+    other: wp.array(dtype=wp.int32),
+    cls: wp.array(dtype=wp.int32),
+    ks: wp.array(dtype=Any),
+    kd: wp.array(dtype=Any),
+    rest: wp.array(dtype=Any),
     # State in:
     x: wp.array(dtype=Any),
     v: wp.array(dtype=Any),
@@ -142,27 +219,19 @@ def spring_jacobian_products_gather(
     out: wp.array(dtype=Any),
 ):
     i = wp.tid()
-    xi = x[i]
-    vi = v[i]
-    pi = p[i]
-    acc = out[i]
-    for k in range(offsets[i], offsets[i + 1]):
-        j = slot_other[k]
-        s = wp.max(slot_spring[k], -slot_spring[k] - 1)  # s at end a, -(s + 1) at end b
-        acc = acc + spring_jacobian(s, xi - x[j], vi - v[j], slot_ks[k], slot_kd[k], slot_rest[k], kx, kv) * (pi - p[j])
-    out[i] = acc
+    out[i] = out[i] + spring_jacobian_product(offsets, other, cls, ks, kd, rest, i, x, v, p, kx, kv)
 
 
-# diag_i += sum over the springs s at i of J_s   (each particle's 3x3 diagonal block)
+# diag_i += sum over the springs at i of J_s   (each particle's 3x3 diagonal block)
 @wp.kernel
 def spring_jacobian_diagonal_gather(
     # Model:
     offsets: wp.array(dtype=wp.int32),
-    slot_spring: wp.array(dtype=wp.int32),
-    slot_other: wp.array(dtype=wp.int32),
-    slot_ks: wp.array(dtype=Any),
-    slot_kd: wp.array(dtype=Any),
-    slot_rest: wp.array(dtype=Any),
+    other: wp.array(dtype=wp.int32),
+    cls: wp.array(dtype=wp.int32),
+    ks: wp.array(dtype=Any),
+    kd: wp.array(dtype=Any),
+    rest: wp.array(dtype=Any),
     # State in:
     x: wp.array(dtype=Any),
     v: wp.array(dtype=Any),
@@ -173,8 +242,10 @@ def spring_jacobian_diagonal_gather(
 ):
     i = wp.tid()
     acc = diag_out[i]
+    xi = x[i]
+    vi = v[i]
     for k in range(offsets[i], offsets[i + 1]):
-        j = slot_other[k]
-        s = wp.max(slot_spring[k], -slot_spring[k] - 1)
-        acc = acc + spring_jacobian(s, x[i] - x[j], v[i] - v[j], slot_ks[k], slot_kd[k], slot_rest[k], kx, kv)
+        j = other[k]
+        c = cls[k]
+        acc = acc + spring_jacobian(i, j, xi - x[j], vi - v[j], ks[c], kd[c], rest[c], kx, kv)
     diag_out[i] = acc

@@ -5,6 +5,8 @@ from typing import Any
 
 import warp as wp
 
+from .. import stepper
+
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
 
@@ -46,3 +48,172 @@ def kick_drift(
     v1 = v_out[i] + h * vdot[i]
     v_out[i] = v1
     x_out[i] = x_out[i] + h * v1
+
+
+# --- fused steps (the fast path): one kernel factory per solver, specialized per scene -----------
+# ev: a kernels.stepper.Evaluation (the scene's applied / contact / respond functions). One thread
+# per particle; on the CPU a scatter launch (each spring once) runs before each evaluation.
+
+
+def make_symplectic_euler_step(ev):
+    """Symplectic Euler in one launch: v1 = v0 + h f(x0, v0)/m; x1 = x0 + h v1; collisions; watchdog."""
+    S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
+    applied, contact, respond, has_respond = ev.applied, ev.contact, ev.respond, ev.has_respond
+
+    @wp.kernel(module="unique", module_options=stepper.KERNEL_OPTIONS)
+    def symplectic_euler_step(
+        # Model:
+        F: S,
+        mass: wp.array(dtype=scalar),
+        inv_mass: wp.array(dtype=scalar),
+        free: wp.array(dtype=scalar),
+        # State in:
+        x_in: wp.array(dtype=vec3),
+        v_in: wp.array(dtype=vec3),
+        clock_in: wp.array(dtype=wp.float64),
+        ext: wp.array(dtype=vec3),
+        h: scalar,
+        dt: wp.float64,
+        limit: scalar,
+        # out:
+        acc: wp.array(dtype=vec3),
+        flag: wp.array(dtype=wp.int32),
+        x_out: wp.array(dtype=vec3),
+        v_out: wp.array(dtype=vec3),
+        clock_out: wp.array(dtype=wp.float64),
+    ):
+        i = wp.tid()
+        if flag[0] != stepper.NO_BLOWUP:
+            return
+        if i == 0:
+            stepper.advance_clock(clock_in, dt, clock_out)
+        xi = x_in[i]
+        vi = v_in[i]
+        if free[i] == scalar(0.0):  # nailed: exactly still
+            x_out[i] = xi
+            v_out[i] = vi
+            return
+        f0 = applied(F, i, x_in, v_in, mass[i], scalar(clock_in[0]), ext, acc)
+        f = contact(F, i, xi, vi, f0, inv_mass[i], free[i])
+        v1 = vi + h * (f * inv_mass[i])
+        x1 = xi + h * v1
+        if wp.static(has_respond):
+            x1, v1 = respond(F, i, xi, vi, f0 * (inv_mass[i] * free[i]), x1, v1, free[i], h)
+        if stepper.blew_up(x1, v1, limit):
+            stepper.raise_flag(flag, int(clock_in[1]), i)
+        x_out[i] = x1
+        v_out[i] = v1
+
+    return symplectic_euler_step
+
+
+def make_verlet_steps(ev):
+    """Velocity Verlet in two launches (kick-drift, then evaluate-kick), as solvers/symplectic.py's
+    Verlet: a0 is the last step's end acceleration (or evaluated afresh: first step, colliders).
+
+    Returns:
+        (begin, end) kernels.
+    """
+    S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
+    applied, contact, respond, has_respond = ev.applied, ev.contact, ev.respond, ev.has_respond
+
+    # v_half = v0 + h/2 a0; x1 = x0 + h v_half; v_pred = v_half + h/2 a0   (x1, v_pred: where the
+    # end of the step is evaluated; v_half kept in v_out)
+    @wp.kernel(module="unique", module_options=stepper.KERNEL_OPTIONS)
+    def verlet_begin(
+        # Model:
+        F: S,
+        mass: wp.array(dtype=scalar),
+        inv_mass: wp.array(dtype=scalar),
+        free: wp.array(dtype=scalar),
+        # State in:
+        x_in: wp.array(dtype=vec3),
+        v_in: wp.array(dtype=vec3),
+        clock_in: wp.array(dtype=wp.float64),
+        ext: wp.array(dtype=vec3),
+        fresh: int,
+        h: scalar,
+        hh: scalar,
+        # out:
+        acc: wp.array(dtype=vec3),
+        a_cache: wp.array(dtype=vec3),
+        a0_out: wp.array(dtype=vec3),
+        flag: wp.array(dtype=wp.int32),
+        x_pred: wp.array(dtype=vec3),
+        v_pred: wp.array(dtype=vec3),
+        v_out: wp.array(dtype=vec3),
+    ):
+        i = wp.tid()
+        if flag[0] != stepper.NO_BLOWUP:
+            return
+        xi = x_in[i]
+        vi = v_in[i]
+        if free[i] == scalar(0.0):
+            x_pred[i] = xi
+            v_pred[i] = vi
+            v_out[i] = vi
+            return
+        a = vec3()
+        if fresh != 0 or wp.static(has_respond):
+            f0 = applied(F, i, x_in, v_in, mass[i], scalar(clock_in[0]), ext, acc)
+            if wp.static(has_respond):
+                a0_out[i] = f0 * (inv_mass[i] * free[i])
+            a = contact(F, i, xi, vi, f0, inv_mass[i], free[i]) * inv_mass[i]
+        else:
+            a = a_cache[i]
+        vh = vi + hh * a
+        x_pred[i] = xi + h * vh
+        v_pred[i] = vh + hh * a
+        v_out[i] = vh
+
+    # a1 = f(x1, v_pred)/m; v1 = v_half + h/2 a1; collisions; watchdog
+    @wp.kernel(module="unique", module_options=stepper.KERNEL_OPTIONS)
+    def verlet_end(
+        # Model:
+        F: S,
+        mass: wp.array(dtype=scalar),
+        inv_mass: wp.array(dtype=scalar),
+        free: wp.array(dtype=scalar),
+        # State in:
+        x_in: wp.array(dtype=vec3),
+        v_in: wp.array(dtype=vec3),
+        clock_in: wp.array(dtype=wp.float64),
+        ext: wp.array(dtype=vec3),
+        x_pred: wp.array(dtype=vec3),
+        v_pred: wp.array(dtype=vec3),
+        a0: wp.array(dtype=vec3),
+        h: scalar,
+        hh: scalar,
+        dt: wp.float64,
+        limit: scalar,
+        # out:
+        acc: wp.array(dtype=vec3),
+        a_cache: wp.array(dtype=vec3),
+        flag: wp.array(dtype=wp.int32),
+        x_out: wp.array(dtype=vec3),
+        v_out: wp.array(dtype=vec3),
+        clock_out: wp.array(dtype=wp.float64),
+    ):
+        i = wp.tid()
+        if flag[0] != stepper.NO_BLOWUP:
+            return
+        if i == 0:
+            stepper.advance_clock(clock_in, dt, clock_out)
+        x1 = x_pred[i]
+        if free[i] == scalar(0.0):
+            x_out[i] = x1
+            a_cache[i] = vec3()
+            return
+        vp = v_pred[i]
+        f0 = applied(F, i, x_pred, v_pred, mass[i], scalar(clock_in[0] + dt), ext, acc)
+        a1 = contact(F, i, x1, vp, f0, inv_mass[i], free[i]) * inv_mass[i]
+        v1 = v_out[i] + hh * a1
+        a_cache[i] = a1
+        if wp.static(has_respond):
+            x1, v1 = respond(F, i, x_in[i], v_in[i], a0[i], x1, v1, free[i], h)
+        if stepper.blew_up(x1, v1, limit):
+            stepper.raise_flag(flag, int(clock_in[1]), i)
+        x_out[i] = x1
+        v_out[i] = v1
+
+    return verlet_begin, verlet_end

@@ -7,6 +7,7 @@ import warp as wp
 
 from ..errors import SceneError
 from ..kernels.forces import angle as kernels
+from ..fused import Param, Term
 from .base import Force, Incidence
 from .springs import check_nonnegative
 
@@ -81,6 +82,17 @@ class AngleSprings(Force):
                   inputs=[self._elems, self._k, self._kd, self._theta0, x, v],
                   outputs=[self._slot_f], device=system.device)
         self.incidence.gather(system, self._slot_f, f_out)
+
+    def fused_terms(self, system):
+        p = system.precision
+        params = (Param("elems", wp.array(dtype=wp.vec3i), self._elems), Param("k", wp.array(dtype=p.scalar), self._k),
+                  Param("kd", wp.array(dtype=p.scalar), self._kd),
+                  Param("theta0", wp.array(dtype=p.scalar), self._theta0))
+        if system.device.is_cpu:  # one thread runs the launch: compute each element once
+            return [Term(kernels.angle_scatter, params, kind="scatter", count=self.count)]
+        ints = wp.array(dtype=wp.int32)
+        return [Term(kernels.angle_gather, (Param("offsets", ints, self.incidence.offsets),
+                                            Param("slots", ints, self.incidence.slots), *params))]
 
     def potential_energy(self, system, x):
         e = system.scratch_scalars("angle_energy", self.count)

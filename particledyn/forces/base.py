@@ -39,6 +39,16 @@ class Force:
         """Adds this force's forces [N] to ``f_out``, shape [particle_count] of vec3."""
         raise NotImplementedError
 
+    def fused_terms(self, system) -> list | None:
+        """The force's physics as fast-path terms (:class:`particledyn.fused.Term`), or None.
+
+        The terms call the same ``@wp.func`` s as :meth:`apply`'s kernels, so the force law exists
+        once. A force that returns None (the default, e.g. a hand-written force with only
+        ``apply``) still runs on the fast path: its ``apply`` adds into an extra force array
+        before each fused evaluation (and the step loop is not graph-captured).
+        """
+        return None
+
     def potential_energy(self, system, x: wp.array) -> float:
         """Potential energy [J] of the conservative part of the force at positions ``x``."""
         return 0.0

@@ -9,6 +9,7 @@ import warp as wp
 
 from ..errors import SceneError
 from ..kernels.forces import drag as kernels
+from ..fused import Param, Term
 from .base import Force
 
 __all__ = ["Drag"]
@@ -36,8 +37,11 @@ class Drag(Force):
         return np.full(system.particle_count, self.k)
 
     def apply(self, system, x, v, t, f_out):
-        wp.launch(kernels.drag_forces, dim=system.particle_count, inputs=[self._k, v],
+        wp.launch(kernels.drag_forces, dim=system.particle_count, inputs=[self._k, x, v, system.scalar(t)],
                   outputs=[f_out], device=system.device)
+
+    def fused_terms(self, system):
+        return [Term(kernels.drag_term, (Param("k", wp.array(dtype=system.precision.scalar), self._k),))]
 
     def add_jacobian_product(self, system, x, v, p, kx, kv, out):
         wp.launch(kernels.drag_jacobian_product, dim=system.particle_count, inputs=[self._k, p, system.scalar(kv)],

@@ -10,6 +10,7 @@ import warp as wp
 from ..errors import SceneError
 from ..kernels.forces import drag as drag_kernels
 from ..kernels.forces import fields as kernels
+from ..fused import Param, Term
 from .base import Force
 
 __all__ = ["Field", "Wind", "Attractor", "Vortex"]
@@ -75,18 +76,22 @@ class Field(Force):
                              f"it takes {len(fn.input_types)}")
         self.fn = fn
         self.name = f"field:{fn.key}"
-        self._kernels = {}  # shared by the bound copies: one compiled kernel per cast
+        self._made = {}  # shared by the bound copies: (term, reference kernel) per cast
 
     def _bind(self, system):
         written = _written_for(self.fn)
         cast = None if written is None or written[0] is system.precision.vec3 else written
-        if cast not in self._kernels:
-            self._kernels[cast] = kernels.make_field_kernel(self.fn, cast)
-        self._kernel = self._kernels[cast]
+        if cast not in self._made:
+            term = kernels.make_field_term(self.fn, cast)
+            self._made[cast] = (term, kernels.make_field_kernel(term))
+        self._term, self._kernel = self._made[cast]
 
     def apply(self, system, x, v, t, f_out):
         wp.launch(self._kernel, dim=system.particle_count, inputs=[x, v, system.scalar(t)],
                   outputs=[f_out], device=system.device)
+
+    def fused_terms(self, system):
+        return [Term(self._term)]
 
 
 class Wind(Force):
@@ -113,8 +118,13 @@ class Wind(Force):
         return np.full(system.particle_count, self.coefficient)
 
     def apply(self, system, x, v, t, f_out):
-        wp.launch(kernels.wind_forces, dim=system.particle_count, inputs=[self._w, self._c, v],
+        wp.launch(kernels.wind_forces, dim=system.particle_count, inputs=[self._w, self._c, x, v, system.scalar(t)],
                   outputs=[f_out], device=system.device)
+
+    def fused_terms(self, system):
+        p = system.precision
+        return [Term(kernels.wind_term, (Param("wind", wp.array(dtype=p.vec3), self._w),
+                                         Param("coeff", wp.array(dtype=p.scalar), self._c)))]
 
     def add_jacobian_product(self, system, x, v, p, kx, kv, out):
         # linear air drag: the same Jacobian as viscous drag with k = c
@@ -149,8 +159,14 @@ class Attractor(Force):
         self._eps = wp.array([self.softening], dtype=p.scalar, device=dev)
 
     def apply(self, system, x, v, t, f_out):
-        wp.launch(kernels.attractor_forces, dim=system.particle_count, inputs=[self._c, self._s, self._eps, x],
-                  outputs=[f_out], device=system.device)
+        wp.launch(kernels.attractor_forces, dim=system.particle_count,
+                  inputs=[self._c, self._s, self._eps, x, v, system.scalar(t)], outputs=[f_out], device=system.device)
+
+    def fused_terms(self, system):
+        p = system.precision
+        return [Term(kernels.attractor_term, (Param("center", wp.array(dtype=p.vec3), self._c),
+                                              Param("strength", wp.array(dtype=p.scalar), self._s),
+                                              Param("softening", wp.array(dtype=p.scalar), self._eps)))]
 
     def potential_energy(self, system, x):
         # E = -s / sqrt(|c - x|^2 + eps^2): the attractor is conservative
@@ -190,5 +206,13 @@ class Vortex(Force):
         self._eps = wp.array([self.softening], dtype=p.scalar, device=dev)
 
     def apply(self, system, x, v, t, f_out):
-        wp.launch(kernels.vortex_forces, dim=system.particle_count, inputs=[self._c, self._a, self._s, self._eps, x],
-                  outputs=[f_out], device=system.device)
+        wp.launch(kernels.vortex_forces, dim=system.particle_count,
+                  inputs=[self._c, self._a, self._s, self._eps, x, v, system.scalar(t)], outputs=[f_out],
+                  device=system.device)
+
+    def fused_terms(self, system):
+        p = system.precision
+        return [Term(kernels.vortex_term, (Param("center", wp.array(dtype=p.vec3), self._c),
+                                           Param("axis", wp.array(dtype=p.vec3), self._a),
+                                           Param("strength", wp.array(dtype=p.scalar), self._s),
+                                           Param("softening", wp.array(dtype=p.scalar), self._eps)))]

@@ -7,6 +7,7 @@ import warp as wp
 
 from ..errors import SceneError
 from ..kernels.forces import gravity as kernels
+from ..fused import Param, Term
 from .base import Force
 
 __all__ = ["Gravity"]
@@ -31,8 +32,11 @@ class Gravity(Force):
         self._g = wp.array([self.g], dtype=system.precision.vec3, device=system.device)
 
     def apply(self, system, x, v, t, f_out):
-        wp.launch(kernels.gravity_forces, dim=system.particle_count, inputs=[system.mass, self._g],
-                  outputs=[f_out], device=system.device)
+        wp.launch(kernels.gravity_forces, dim=system.particle_count,
+                  inputs=[system.mass, self._g, x, v, system.scalar(t)], outputs=[f_out], device=system.device)
+
+    def fused_terms(self, system):
+        return [Term(kernels.gravity_term, (Param("g", wp.array(dtype=system.precision.vec3), self._g),))]
 
     def potential_energy(self, system, x):
         e = system.scratch_scalars("energy", system.particle_count)

@@ -14,6 +14,7 @@ import warp as wp
 
 from ..errors import SceneError
 from ..kernels.forces import mouse as kernels
+from ..fused import Param, Term
 from .base import Force
 
 __all__ = ["MouseSpring"]
@@ -94,6 +95,15 @@ class MouseSpring(Force):
             return
         wp.launch(kernels.mouse_spring_force, dim=1, inputs=[self._particle, self._target, self._ks_kd, x, v],
                   outputs=[f_out], device=system.device)
+
+    def fused_terms(self, system):
+        p = system.precision
+        params = (Param("particle", wp.array(dtype=wp.int32), self._particle),
+                  Param("target", wp.array(dtype=p.vec3), self._target),
+                  Param("ks_kd", wp.array(dtype=p.scalar), self._ks_kd))
+        if system.device.is_cpu:
+            return [Term(kernels.mouse_scatter, params, kind="scatter", count=1)]
+        return [Term(kernels.mouse_term, params)]
 
     def potential_energy(self, system, x):
         if self.particle < 0:

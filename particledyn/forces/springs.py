@@ -7,6 +7,7 @@ import warp as wp
 
 from ..errors import SceneError
 from ..kernels.forces import springs as kernels
+from ..fused import Param, Term
 from .base import Force, Incidence
 
 __all__ = ["Springs", "check_nonnegative"]
@@ -67,29 +68,48 @@ class Springs(Force):
 
     def _bind(self, system):
         p, dev = system.precision, system.device
-        self._ends = wp.array(self.ends, dtype=wp.vec2i, device=dev)
-        self._ks = wp.array(self.stiffness, dtype=p.scalar, device=dev)
-        self._rest = wp.array(self.rest_length, dtype=p.scalar, device=dev)
+        # Parameter classes: the distinct (ks, kd, rest) triples; a cloth has three or four.
+        table, spring_class = np.unique(np.stack([self.stiffness, self.damping, self.rest_length], axis=1),
+                                        axis=0, return_inverse=True)
+        spring_class = spring_class.reshape(-1).astype(np.int32)
+        self.class_count = len(table)
+        self._ks = wp.array(table[:, 0], dtype=p.scalar, device=dev)
+        self._kd = wp.array(table[:, 1], dtype=p.scalar, device=dev)
+        self._rest = wp.array(table[:, 2], dtype=p.scalar, device=dev)
+        self._cls = wp.array(spring_class, dtype=wp.int32, device=dev)
         self.incidence = Incidence(self.ends, system.particle_count, dev)
-        # The per-particle adjacency that the force kernel walks: for CSR slot k, the spring
-        # (negative at end b), the other end and the spring's parameters, in CSR order.
+        # The compact per-particle adjacency that the gather walks: for CSR slot k, the other end
+        # and the spring's parameter class, in CSR (spring) order.
         order = self.incidence.order
         spring, end = order // 2, order % 2
-        self._slot_spring = wp.array(np.where(end == 0, spring, -spring - 1).astype(np.int32), dtype=wp.int32, device=dev)
         self._slot_other = wp.array(self.ends[spring, 1 - end], dtype=wp.int32, device=dev)
-        self._slot_ks = wp.array(self.stiffness[spring], dtype=p.scalar, device=dev)
-        self._slot_kd = wp.array(self.damping[spring], dtype=p.scalar, device=dev)
-        self._slot_rest = wp.array(self.rest_length[spring], dtype=p.scalar, device=dev)
-
-    def apply(self, system, x, v, t, f_out):
-        wp.launch(kernels.spring_forces_gather, dim=system.particle_count,
-                  inputs=[self.incidence.offsets, self._slot_spring, self._slot_other, self._slot_ks, self._slot_kd,
-                          self._slot_rest, x, v],
-                  outputs=[f_out], device=system.device)
+        self._slot_cls = wp.array(spring_class[spring], dtype=wp.int32, device=dev)
+        self._ends = None  # per-spring end pairs: uploaded on first use (energies, the CPU scatter)
 
     def _adjacency(self):
-        return [self.incidence.offsets, self._slot_spring, self._slot_other, self._slot_ks, self._slot_kd,
-                self._slot_rest]
+        return [self.incidence.offsets, self._slot_other, self._slot_cls, self._ks, self._kd, self._rest]
+
+    def _ends_array(self, system) -> wp.array:
+        if self._ends is None:
+            self._ends = wp.array(self.ends, dtype=wp.vec2i, device=system.device)
+        return self._ends
+
+    def apply(self, system, x, v, t, f_out):
+        wp.launch(kernels.spring_forces_gather, dim=system.particle_count, inputs=[*self._adjacency(), x, v],
+                  outputs=[f_out], device=system.device)
+
+    def fused_terms(self, system):
+        p = system.precision
+        table = [Param("ks", wp.array(dtype=p.scalar), self._ks), Param("kd", wp.array(dtype=p.scalar), self._kd),
+                 Param("rest", wp.array(dtype=p.scalar), self._rest)]
+        if system.device.is_cpu:  # one thread runs the launch: compute each spring once
+            return [Term(kernels.spring_scatter, (Param("ends", wp.array(dtype=wp.vec2i), self._ends_array(system)),
+                                                  Param("cls", wp.array(dtype=wp.int32), self._cls), *table),
+                         kind="scatter", count=self.spring_count)]
+        ints = wp.array(dtype=wp.int32)
+        return [Term(kernels.spring_gather, (Param("offsets", ints, self.incidence.offsets),
+                                             Param("other", ints, self._slot_other),
+                                             Param("cls", ints, self._slot_cls), *table))]
 
     def add_jacobian_product(self, system, x, v, p, kx, kv, out):
         wp.launch(kernels.spring_jacobian_products_gather, dim=system.particle_count,
@@ -104,7 +124,7 @@ class Springs(Force):
     def potential_energy(self, system, x):
         e = system.scratch_scalars("spring_energy", self.spring_count)
         wp.launch(kernels.spring_energy, dim=self.spring_count,
-                  inputs=[self._ends, self._ks, self._rest, x], outputs=[e], device=system.device)
+                  inputs=[self._ends_array(system), self._cls, self._ks, self._rest, x], outputs=[e], device=system.device)
         return system.sum(e)
 
     def damping_bound(self, system):

@@ -5,6 +5,7 @@ from __future__ import annotations
 import warp as wp
 
 from ..kernels.solvers import symplectic as kernels
+from ..kernels.stepper import cached_kernel
 from .base import Solver
 
 __all__ = ["SymplecticEuler", "Verlet"]
@@ -40,6 +41,9 @@ class SymplecticEuler(Solver):
         wp.launch(kernels.kick_drift, dim=v.size, inputs=[_halves(d)[1], y.dtype(dt)], outputs=[x, v], device=y.device)
         system.set_state(y)
 
+    def fused_step(self, stepper):
+        return _FusedSymplecticEuler(stepper)
+
 
 class Verlet(Solver):
     """Velocity Verlet (kick-drift-kick). Order 2; stable for omega dt < 2; one deriv_eval per step.
@@ -74,3 +78,49 @@ class Verlet(Solver):
         _kick(v, a_v, 0.5 * dt)                   # v1
         system.set_state(y)
         self._cache = (id(system), system.state_version, t + dt)
+
+    def fused_step(self, stepper):
+        return _FusedVerlet(stepper)
+
+
+class _FusedSymplecticEuler:
+    """The fast path of :class:`SymplecticEuler`: one launch per step (kernels/solvers/symplectic.py)."""
+
+    def __init__(self, stepper):
+        self.stepper = stepper
+        self.kernel = cached_kernel(kernels.make_symplectic_euler_step, stepper.evaluation)
+
+    def launches(self, src, dst, first: bool) -> list:
+        st = self.stepper
+        s = st.precision.scalar
+        step = st.record(self.kernel, [*st.common(), src.x, src.v, src.clock, st.ext, s(st.dt), wp.float64(st.dt),
+                                       st.limit, st.acc, st.flag, dst.x, dst.v, dst.clock])
+        return [*st.before_evaluation(src.x, src.v, src.clock, 0.0), step]
+
+
+class _FusedVerlet:
+    """The fast path of :class:`Verlet`: two launches per step (kernels/solvers/symplectic.py).
+
+    Like the reference, the acceleration at the end of a step starts the next one, unless the
+    state was set from outside (``first``) or the scene has colliders (whose response changes the
+    state after the step): then the step starts with a fresh evaluation.
+    """
+
+    def __init__(self, stepper):
+        self.stepper = stepper
+        self.begin, self.end = cached_kernel(kernels.make_verlet_steps, stepper.evaluation)
+        p, dev, n = stepper.precision, stepper.device, stepper.system.particle_count
+        self.x_pred, self.v_pred, self.a_cache = (wp.zeros(n, dtype=p.vec3, device=dev) for _ in range(3))
+        self.a0 = wp.zeros(n if stepper.evaluation.has_respond else 1, dtype=p.vec3, device=dev)
+
+    def launches(self, src, dst, first: bool) -> list:
+        st = self.stepper
+        s, h = st.precision.scalar, st.dt
+        fresh = first or st.evaluation.has_respond
+        begin = st.record(self.begin, [*st.common(), src.x, src.v, src.clock, st.ext, int(fresh), s(h), s(0.5 * h),
+                                       st.acc, self.a_cache, self.a0, st.flag, self.x_pred, self.v_pred, dst.v])
+        end = st.record(self.end, [*st.common(), src.x, src.v, src.clock, st.ext, self.x_pred, self.v_pred, self.a0,
+                                   s(h), s(0.5 * h), wp.float64(h), st.limit, st.acc, self.a_cache, st.flag, dst.x,
+                                   dst.v, dst.clock])
+        out = st.before_evaluation(src.x, src.v, src.clock, 0.0) if fresh else []
+        return [*out, begin, *st.before_evaluation(self.x_pred, self.v_pred, src.clock, h), end]

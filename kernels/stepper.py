@@ -1,0 +1,144 @@
+"""Kernels of the stepper (particledyn/stepper.py): the pieces every fused solver kernel shares.
+
+A fused solver kernel is written once in ``kernels/solvers/<solver>.py`` as a factory over a
+:class:`particledyn.fused.Composition` (the scene's generated force, contact and response
+functions); :func:`make_evaluation` gives it the functions below, specialized to the scene:
+
+- ``applied(F, i, x, v, m, t, ext, acc)``: the force [N] on particle i from the force objects (no
+  contact forces): what the CPU's scatter pass put into ``acc``, plus the external forces ``ext``,
+  plus the particle terms;
+- ``contact(F, i, xi, vi, f, inv_m, free)``: the force after the colliders' contact forces;
+- ``respond(F, i, x0, v0, a0, xi, vi, free, dt)``: the colliders' response after a step;
+- on the CPU, :func:`make_scatter_kernel`'s pass runs before each evaluation (one launch over the
+  elements of the scatter terms: each spring computed once).
+
+Simulated time and the step counter live on the device in a ``clock`` array (float64: time [s],
+step), double-buffered with the state; the watchdog raises a flag (step, particle) that the host
+reads every few steps, and once it is raised every later launch does nothing, so the state
+before the bad step stays intact for the host to restore.
+"""
+
+from typing import Any
+
+import warp as wp
+
+# Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
+wp.set_module_options({"enable_backward": False})
+
+#: Module options of the fused kernels (each in its own module): forward only, -O3 on the CPU.
+KERNEL_OPTIONS = {"enable_backward": False, "optimization_level": 3}
+
+#: The watchdog flag's value while nothing blew up.
+NO_BLOWUP = 2**31 - 1
+
+
+# The watchdog: a state component that is NaN, infinite or beyond limit (NaN fails every comparison)
+@wp.func
+def blew_up(x: Any, v: Any, limit: Any):
+    return not (wp.abs(x[0]) <= limit and wp.abs(x[1]) <= limit and wp.abs(x[2]) <= limit
+                and wp.abs(v[0]) <= limit and wp.abs(v[1]) <= limit and wp.abs(v[2]) <= limit)
+
+
+# flag = (the first bad step, the smallest bad particle in it): integer atomics, deterministic
+@wp.func
+def raise_flag(flag: wp.array(dtype=wp.int32), step: int, i: int):
+    wp.atomic_min(flag, 0, step)
+    wp.atomic_min(flag, 1, i)
+
+
+# clock_out = clock_in + (dt, 1 step)   (one thread: i == 0)
+@wp.func
+def advance_clock(clock_in: wp.array(dtype=wp.float64), dt: wp.float64, clock_out: wp.array(dtype=wp.float64)):
+    clock_out[0] = clock_in[0] + dt
+    clock_out[1] = clock_in[1] + wp.float64(1.0)
+
+
+class Evaluation:
+    """The scene-specialized functions a fused solver kernel calls (see the module docstring).
+
+    Attributes:
+        comp: The composition it was made for; ``F`` in the kernels is ``comp.struct`` (each system
+            passes its own ``comp.value``).
+        vec3, scalar: The precision's types.
+        cpu: Whether the kernels run on the CPU: then the scatter terms run first, in their own
+            launch (:func:`make_scatter_kernel`), into an accumulator the particle kernels read.
+        has_external, has_contact, has_respond, has_scatter: What the scene has.
+    """
+
+    def __init__(self, comp, precision, cpu: bool):
+        self.comp = comp
+        self.vec3, self.scalar = precision.vec3, precision.scalar
+        self.cpu = cpu
+        self.has_external = bool(comp.external)
+        self.has_contact, self.has_respond, self.has_scatter = comp.has_contact, comp.has_respond, comp.has_scatter
+        self.key = (comp.key, precision.name, cpu, self.has_external)
+        S, vec3, scalar = comp.struct, self.vec3, self.scalar
+        particle_force, contact_fn, respond_fn = comp.particle_force, comp.contact, comp.respond
+        has_contact, has_respond, has_external = self.has_contact, self.has_respond, self.has_external
+        has_scatter = cpu and self.has_scatter
+
+        # The force from the force objects on particle i (no contact forces), after what the CPU's
+        # scatter pass put into acc[i] (reset to 0 for the next evaluation) and the external forces.
+        @wp.func
+        def applied(F: S, i: int, x: wp.array(dtype=vec3), v: wp.array(dtype=vec3), m: scalar, t: scalar,
+                    ext: wp.array(dtype=vec3), acc: wp.array(dtype=vec3)):
+            pre = vec3()
+            if wp.static(has_scatter):
+                pre = acc[i]
+                acc[i] = vec3()
+            if wp.static(has_external):
+                pre = pre + ext[i]
+            return particle_force(F, i, x, v, x[i], v[i], m, t, pre)
+
+        @wp.func
+        def contact(F: S, i: int, xi: vec3, vi: vec3, f: vec3, inv_m: scalar, free: scalar):
+            if wp.static(has_contact):
+                return contact_fn(F, i, xi, vi, f, inv_m, free)
+            return f
+
+        @wp.func
+        def respond(F: S, i: int, x0: vec3, v0: vec3, a0: vec3, xi: vec3, vi: vec3, free: scalar, dt: scalar):
+            if wp.static(has_respond):
+                return respond_fn(F, i, x0, v0, a0, xi, vi, free, dt)
+            return xi, vi
+
+        self.applied, self.contact, self.respond = applied, contact, respond
+
+
+def make_scatter_kernel(ev: Evaluation):
+    """The CPU's scatter pass: acc += each scatter term's element e, at time clock + t_offset."""
+    S, vec3, scalar, scatter = ev.comp.struct, ev.vec3, ev.scalar, ev.comp.scatter
+
+    @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
+    def scatter_forces(F: S, x: wp.array(dtype=vec3), v: wp.array(dtype=vec3), clock: wp.array(dtype=wp.float64),
+                       t_offset: wp.float64, flag: wp.array(dtype=wp.int32), acc: wp.array(dtype=vec3)):
+        e = wp.tid()
+        if flag[0] != NO_BLOWUP:
+            return
+        scatter(F, e, x, v, scalar(clock[0] + t_offset), acc)
+
+    return scatter_forces
+
+
+_cache: dict = {}
+
+
+def cached_kernel(factory, ev: Evaluation, *extra):
+    """``factory(ev, *extra)``, made once per (factory, generated code, precision, device kind)."""
+    key = (factory.__module__, factory.__qualname__, ev.key, extra)
+    kernel = _cache.get(key)
+    if kernel is None:
+        kernel = _cache[key] = factory(ev, *extra)
+    return kernel
+
+
+_evaluations: dict = {}
+
+
+def evaluation(comp, precision, cpu: bool) -> Evaluation:
+    """The :class:`Evaluation` of a composition, made once per generated code."""
+    key = (comp.key, precision.name, cpu, bool(comp.external))
+    ev = _evaluations.get(key)
+    if ev is None:
+        ev = _evaluations[key] = Evaluation(comp, precision, cpu)
+    return ev

@@ -163,6 +163,7 @@ class Sandbox:
             b.add_plane((0.0, self.floor, 0.0), (0.0, 1.0, 0.0), self.restitution, self.friction)
         old = self.system  # kept alive until the new one exists, so solver caches keyed by id() miss
         system = b.build(device=self.device, precision=self.precision)
+        system.check_stability = False  # interactive edits can make any dt unstable: the watchdog pauses it
         if old is not None:
             system.time, system.step_count = old.time, old.step_count
         else:

@@ -150,6 +150,7 @@ class Stepper:
         steps = int(steps)
         if steps < 0:
             raise SceneError(f"run: steps must be >= 0, got {steps}")
+        system.preflight(self.solver, self.dt)
         if self._model_version != system.model_version:
             self._build()
         if not self.fused:

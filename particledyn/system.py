@@ -70,6 +70,12 @@ class ParticleSystem:
         #: Changes when forces, colliders or their arrays are replaced (the fast path rebuilds).
         self.model_version = 0
         self._steppers = {}
+        self._nail_version = 0
+        self._param_version = 0
+        self._bounds = {}
+        self._preflights = {}
+        #: Refuse, before the first step, a dt beyond the solver's estimated stability limit.
+        self.check_stability = True
 
         self.forces = [f.bind(self) for f in forces]
         self.colliders = [c.bind(self) for c in colliders]
@@ -265,15 +271,7 @@ class ParticleSystem:
         S_i is the summed stiffness that the force objects report for particle i; nailed
         particles are excluded.
         """
-        total = np.zeros(self.particle_count)
-        for force in self.forces:
-            s = force.stiffness_bound(self)
-            if s is not None:
-                total += s
-        free = ~self._nailed
-        if not free.any():
-            return 0.0
-        return float(math.sqrt(np.max(2.0 * total[free] / self._masses[free])))
+        return self._bound("omega_max", lambda: self._max_over_free("stiffness_bound", lambda s: np.sqrt(2.0 * s)))
 
     def damping_rate_max(self) -> float:
         """Bound on the fastest velocity decay rate [1/s]: c_max = max_i D_i / m_i over free particles.
@@ -281,31 +279,87 @@ class ParticleSystem:
         D_i is the summed damping the force objects report for particle i (drag, wind, spring
         damping as Gershgorin row sums).
         """
+        return self._bound("damping_max", lambda: self._max_over_free("damping_bound", lambda s: s))
+
+    def damping_floor(self) -> tuple[float, float]:
+        """The least damping every mode is guaranteed: (c, r) with modal damping c + r omega^2.
+
+        c [1/s]: the smallest viscous damping per mass (drag, wind) over free particles; r [s]: the
+        smallest damping per stiffness (kd / ks) over the elastic elements (0 if any is undamped).
+        """
+        def floor():
+            free = ~self._nailed
+            if not free.any():
+                return (0.0, 0.0)
+            viscous = np.zeros(self.particle_count)
+            ratios = []
+            for force in self.forces:
+                c = force.viscous_damping(self)
+                if c is not None:
+                    viscous += c
+                r = force.stiffness_damping_ratio(self)
+                if r is not None:
+                    ratios.append(r)
+            return (float(np.min(viscous[free] / self._masses[free])), float(min(ratios)) if ratios else 0.0)
+
+        return self._bound("damping_floor", floor)
+
+    def _max_over_free(self, method: str, transform) -> float:
         total = np.zeros(self.particle_count)
         for force in self.forces:
-            d = force.damping_bound(self)
-            if d is not None:
-                total += d
+            s = getattr(force, method)(self)
+            if s is not None:
+                total += s
         free = ~self._nailed
-        return float(np.max(total[free] / self._masses[free])) if free.any() else 0.0
+        if not free.any():
+            return 0.0
+        return float(np.max(transform(total[free] / self._masses[free])))
+
+    def _bound(self, name: str, compute):
+        # the bounds depend on the forces' parameters, the masses and the nails: cached until those change
+        key = (name, self.model_version, self._nail_version, self._param_version)
+        hit = self._bounds.get(key)
+        if hit is None:
+            hit = self._bounds[key] = compute()
+        return hit
 
     def max_stable_dt(self, solver) -> float:
-        """Estimated largest step [s] at which ``solver`` is stable (inf if unconditional).
+        """Estimated largest step [s] at which ``solver`` is stable (inf if unconditional, 0 if none):
+        ``solver.max_stable_dt(system)``, from the bounds above (see solvers/stability.py)."""
+        return float(solver.max_stable_dt(self))
 
-        The smaller of the oscillation limit ``solver.stability_limit / omega_max`` and the
-        damping limit ``solver.damping_limit / c_max`` (see :meth:`omega_max`,
-        :meth:`damping_rate_max`). Both are safe bounds taken apart; a spring that is both stiff
-        and strongly damped can need a little less (numerics: symplectic Euler is stable for
-        theta < 2 (sqrt(1 + zeta^2) - zeta)).
+    def preflight(self, solver, dt: float) -> None:
+        """Refuses a step ``dt`` [s] beyond ``solver``'s estimated stability limit on this scene, before
+        the first step (``check_stability = False`` opts out, for experiments).
+
+        Raises:
+            InstabilityError: naming dt, omega_max and the largest stable dt (or, when no dt is
+                stable, the solvers that can run the scene).
         """
-        theta = getattr(solver, "stability_limit", 0.0)
-        if theta == math.inf:
-            return math.inf
-        w = self.omega_max()
-        c = self.damping_rate_max()
-        limits = [theta / w if w > 0.0 else math.inf,
-                  getattr(solver, "damping_limit", 2.0) / c if c > 0.0 else math.inf]
-        return min(limits)
+        if not self.check_stability:
+            return
+        key = (type(solver), getattr(solver, "stability_limit", None), float(dt), self.model_version,
+               self._nail_version, self._param_version)
+        if key in self._preflights:
+            return
+        limit = self.max_stable_dt(solver)
+        if dt > limit:
+            from .solvers import SOLVERS
+
+            w = self.omega_max()
+            if limit == 0.0:
+                able = [name for name, cls in SOLVERS.items() if self.max_stable_dt(cls()) > 0.0]
+                why = (f"{solver.name} is unstable at every dt on this scene (omega_max = {w:.4g} rad/s with too "
+                       f"little damping); solvers that can run it: {', '.join(able)}")
+            else:
+                why = (f"dt = {dt:.4g} s is beyond {solver.name}'s stability limit on this scene: omega_max = "
+                       f"{w:.4g} rad/s, damping rate up to {self.damping_rate_max():.4g} 1/s, largest stable dt "
+                       f"{limit:.4g} s; use dt <= {limit:.4g} s or a more stable solver")
+            raise InstabilityError(f"refused before the first step: {why} (or set system.check_stability = False "
+                                   f"to run anyway)", step=self.step_count, time=self.time, particle=-1)
+        if len(self._preflights) > 64:
+            self._preflights.clear()
+        self._preflights[key] = True
 
     # --- watchdog ----------------------------------------------------------------------------
 
@@ -403,8 +457,10 @@ class ParticleSystem:
 
     def mark_changed(self) -> None:
         """Tells solvers that forces or state changed between steps (e.g. an interactive mouse
-        spring moved), so nothing cached from the last step (Verlet's acceleration) is reused."""
+        spring moved), so nothing cached from the last step (Verlet's acceleration, the stability
+        bounds) is reused."""
         self._version += 1
+        self._param_version += 1
 
     def nail(self, idx) -> None:
         """Nails particles in place (zero derivative) from now on; idx: int or index array."""
@@ -430,6 +486,7 @@ class ParticleSystem:
         self.inv_mass.assign(np.where(nailed, 0.0, 1.0 / np.where(nailed, 1.0, m)).astype(self.precision.np_dtype))
         self.mass.assign(np.where(nailed & ~np.isfinite(m), 0.0, m).astype(self.precision.np_dtype))
         self._nailed_idx = wp.array(np.flatnonzero(nailed).astype(np.int32), dtype=wp.int32, device=self.device)
+        self._nail_version += 1
         if value:
             v = self.velocities()
             v[idx] = 0.0

@@ -348,7 +348,7 @@ def test_quiet_prints_nothing(capsys):
     (["run", "{neg}"], "[[particles]][0].mass must be > 0"),
     (["run", "hanging-cloth", "--size", "3", "--solver", "leapfrog"], "unknown solver 'leapfrog'"),
     (["run", "hanging-cloth", "--size", "4", "--solver", "euler", "--dt", "0.05", "--steps", "400"],
-     "simulation blew up at step"),
+     "refused before the first step"),
     (["run", "hanging-cloth", "--dt", "-1"], "argument --dt"),
     (["run", "hanging-cloth", "--steps", "3", "--duration", "1"], "not allowed with argument"),
     (["run", "hanging-cloth", "--precision", "float16"], "unknown precision"),

@@ -226,6 +226,7 @@ def test_planes_drawn_on_their_planes(tmp_path):
 def test_instability_leaves_a_valid_recording(tmp_path):
     sc = get_scene("hanging-cloth")
     system = sc.builder(4, 0).build()
+    system.check_stability = False  # past the limit on purpose: the watchdog stops it mid-recording
     path = tmp_path / "blowup.rrd"
     with pytest.raises(pd.InstabilityError):
         with Recorder(path, body="cloth") as rec:

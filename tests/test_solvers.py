@@ -29,6 +29,7 @@ def test_observed_order_on_harmonic_oscillator(name):
     errors, dts = [], []
     for steps in (50, 100, 200, 400):
         system = oscillator(k, m, x0, v0)
+        system.check_stability = False  # Euler and midpoint are unstable on an undamped spring: short runs
         solver = pd.make_solver(name)
         dt = T / steps
         for _ in range(steps):
@@ -112,6 +113,7 @@ def free_network(rng, precision="float64", device="cpu"):
 @pytest.mark.parametrize("name", EXPLICIT)
 def test_internal_forces_conserve_linear_momentum(name, device):
     system = free_network(np.random.default_rng(7), device=device)
+    system.check_stability = False  # an invariant of every method, stable or not at this dt
     mass = system.masses[:, None]
     p0 = (mass * system.velocities()).sum(0)
     solver = pd.make_solver(name)
@@ -186,6 +188,7 @@ def test_deterministic_bits():
 
 def test_blow_up_raises_instability_error():
     system = oscillator(k=1e6, m=1e-3)
+    system.check_stability = False  # past the limit on purpose: the watchdog must stop it
     solver = pd.Euler()
     with pytest.raises(pd.InstabilityError) as info:
         for _ in range(2000):
@@ -193,6 +196,36 @@ def test_blow_up_raises_instability_error():
     e = info.value
     assert e.particle == 1 and e.step > 0 and e.time == pytest.approx(e.step * 1e-2)
     assert f"step {e.step}" in str(e) and "particle 1" in str(e)
+
+
+def test_a_step_past_the_stability_limit_is_refused_up_front():
+    system = oscillator(k=1e6, m=1e-3)
+    limit = system.max_stable_dt(pd.Verlet())
+    for step in (lambda dt: pd.Verlet().step(system, dt), lambda dt: system.run(pd.Verlet(), dt, 10)):
+        with pytest.raises(pd.InstabilityError, match=r"refused before the first step: dt = 0\.01 s is beyond verlet"):
+            step(1e-2)
+    assert system.step_count == 0 and f"{limit:.4g} s" in str(pytest.raises(pd.InstabilityError, step, 1e-2).value)
+    with pytest.raises(pd.InstabilityError, match="euler is unstable at every dt on this scene.*symplectic-euler"):
+        pd.Euler().step(system, 1e-6)  # an undamped spring: explicit Euler cannot be stable
+    system.run(pd.Verlet(), 0.9 * limit, 10)  # below the limit it runs
+    assert system.step_count == 10
+
+
+def test_euler_is_stable_on_a_damped_spring_below_its_estimate():
+    # explicit Euler on a damped spring (zeta < 1): stable for h < 2 zeta / omega = kd / k (Rayleigh damping)
+    k, kd, m = 100.0, 0.5, 1.0
+    b = pd.Builder()
+    anchor = b.add_particle((0, 0, 0), mass=1.0)
+    p = b.add_particle((0.1, 0, 0), (0.0, 0.3, 0.0), m)
+    b.nail(anchor)
+    b.add_spring(anchor, p, k, kd, rest_length=0.0)
+    system = b.build(precision="float64")
+    limit = system.max_stable_dt(pd.Euler())
+    # the Gershgorin omega_max (sqrt(2) omega here) only tightens it; the exact limit is kd / k
+    assert 0.5 * kd / k < limit <= kd / k * (1 + 1e-9)
+    e0 = system.energy()
+    system.run(pd.Euler(), 0.99 * limit, 2000)
+    assert system.energy() < e0  # decays
 
 
 def test_stability_estimate_and_solver_limits():

@@ -72,6 +72,10 @@ def test_below_the_limit_stays_bounded_above_it_refuses_clearly():
     assert np.abs(safe.positions()).max() < 20.0 and np.isfinite(safe.energy())
 
     wild = mass_ratio_chain()
+    with pytest.raises(pd.InstabilityError, match=r"refused before the first step: dt = .* largest stable dt"):
+        pd.Verlet().step(wild, 3.0 * dt)  # the pre-flight check refuses it up front
+    assert wild.step_count == 0
+    wild.check_stability = False  # an experiment past the limit: the watchdog stops it
     wild.blowup_limit = 1e6
     solver = pd.Verlet()
     with pytest.raises(pd.InstabilityError) as info:
@@ -81,7 +85,7 @@ def test_below_the_limit_stays_bounded_above_it_refuses_clearly():
     assert "blew up at step" in str(info.value)
 
 
-@pytest.mark.parametrize("name,limit", [("euler", 2.0), ("symplectic-euler", 2.0), ("rk4", 2.785)])
+@pytest.mark.parametrize("name,limit", [("euler", 2.0), ("symplectic-euler", 2.0), ("rk4", 2.785294)])
 def test_strong_drag_sets_the_explicit_step_limit(name, limit):
     # pure drag v' = -(k/m) v: explicit methods are stable for h k/m below the method's real-axis limit
     m, k = 0.01, 5.0
@@ -92,12 +96,13 @@ def test_strong_drag_sets_the_explicit_step_limit(name, limit):
         b.add_particle((0, 0, 0), (1.0, 0, 0), m)
         b.add_force(pd.Drag(k))
         system = b.build(precision="float64")
+        system.check_stability = False  # 1.1x the limit below: the watchdog, not the pre-flight check
         for _ in range(400):
             solver.step(system, dt)
         return system
 
     dt = run(1e-3).max_stable_dt(solver)
-    assert dt == pytest.approx(limit * m / k)
+    assert dt == pytest.approx(limit * m / k, rel=1e-6)
     assert abs(run(0.95 * dt).velocities()[0, 0]) < 1.0  # decays
     with pytest.raises(pd.InstabilityError):
         run(1.1 * dt)  # grows by |1 - h c| > 1 per step until the watchdog stops it

@@ -4,6 +4,8 @@ from typing import Any
 
 import warp as wp
 
+from .. import stepper
+
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
 
@@ -36,3 +38,90 @@ def rk4_combine(
     i = wp.tid()
     two = type(h)(2.0)
     out[i] = y[i] + (h / type(h)(6.0)) * (k1[i] + two * k2[i] + two * k3[i] + k4[i])
+
+
+# --- fused stages (the fast path): one launch per stage, evaluation and update together ----------
+# ev: a kernels.stepper.Evaluation (the scene's applied / contact / respond functions).
+
+
+def make_rk_stage(ev):
+    """One stage of an explicit Runge-Kutta method whose stage j + 1 depends only on stage j (Euler,
+    midpoint, RK4), evaluation and update fused: k_j = f(Y_j) at t + c_j h, then either the next
+    stage's argument Y_{j+1} = y + (a_{j+1,j} h) k_j, or (last stage) y1 = y + hb sum_l w_l k_l with
+    the colliders' response and the watchdog. The weighted sum is carried in acc (RK4: k1 + 2 k2 +
+    2 k3 + k4, added in that order, as the reference kernel rk4_combine does)."""
+    S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
+    applied, contact, respond, has_respond = ev.applied, ev.contact, ev.respond, ev.has_respond
+
+    @wp.kernel(module="unique", module_options=stepper.KERNEL_OPTIONS)
+    def rk_stage(
+        # Model:
+        F: S,
+        mass: wp.array(dtype=scalar),
+        inv_mass: wp.array(dtype=scalar),
+        free: wp.array(dtype=scalar),
+        # State in:
+        y_x: wp.array(dtype=vec3),
+        y_v: wp.array(dtype=vec3),
+        arg_x: wp.array(dtype=vec3),
+        arg_v: wp.array(dtype=vec3),
+        clock_in: wp.array(dtype=wp.float64),
+        ext: wp.array(dtype=vec3),
+        # The stage: its time offset, weight, next-stage coefficient; first / last; the final factor
+        t_offset: wp.float64,
+        w: scalar,
+        coef: scalar,
+        first: int,
+        last: int,
+        hb: scalar,
+        h: scalar,
+        dt: wp.float64,
+        limit: scalar,
+        # out:
+        acc: wp.array(dtype=vec3),
+        sum_x: wp.array(dtype=vec3),
+        sum_v: wp.array(dtype=vec3),
+        a0: wp.array(dtype=vec3),
+        flag: wp.array(dtype=wp.int32),
+        out_x: wp.array(dtype=vec3),
+        out_v: wp.array(dtype=vec3),
+        clock_out: wp.array(dtype=wp.float64),
+    ):
+        i = wp.tid()
+        if flag[0] != stepper.NO_BLOWUP:
+            return
+        if last != 0 and i == 0:
+            stepper.advance_clock(clock_in, dt, clock_out)
+        if free[i] == scalar(0.0):  # nailed: k = 0, every stage argument is y
+            out_x[i] = y_x[i]
+            out_v[i] = y_v[i]
+            return
+        xi = arg_x[i]
+        vi = arg_v[i]
+        f0 = applied(F, i, arg_x, arg_v, mass[i], scalar(clock_in[0] + t_offset), ext, acc)
+        kv = contact(F, i, xi, vi, f0, inv_mass[i], free[i]) * inv_mass[i]
+        kx = vi
+        if wp.static(has_respond):
+            if first != 0:
+                a0[i] = f0 * (inv_mass[i] * free[i])
+        sx = w * kx
+        sv = w * kv
+        if first == 0:
+            sx = sum_x[i] + sx
+            sv = sum_v[i] + sv
+        if last == 0:
+            sum_x[i] = sx
+            sum_v[i] = sv
+            out_x[i] = y_x[i] + coef * kx
+            out_v[i] = y_v[i] + coef * kv
+            return
+        x1 = y_x[i] + hb * sx
+        v1 = y_v[i] + hb * sv
+        if wp.static(has_respond):
+            x1, v1 = respond(F, i, y_x[i], y_v[i], a0[i], x1, v1, free[i], h)
+        if stepper.blew_up(x1, v1, limit):
+            stepper.raise_flag(flag, int(clock_in[1]), i)
+        out_x[i] = x1
+        out_v[i] = v1
+
+    return rk_stage

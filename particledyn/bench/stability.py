@@ -25,6 +25,7 @@ def stability_limits(args) -> list[dict]:
             def stable(dt):
                 system = b.build(device=args.device, precision=args.precision)
                 system.blowup_limit = 1e3  # a cloth of size 1 m leaving a 1 km box has blown up
+                system.check_stability = False  # measured, not refused up front
                 system.watchdog_every = 10
                 s = make_solver(name)
                 try:

@@ -27,7 +27,11 @@ def throughput(args) -> list[dict]:
             system = b.build(device=args.device, precision=args.precision)
             system.watchdog_every = args.watchdog_every
             solver = make_solver(name)
-            dt = 0.5 * min(system.max_stable_dt(make_solver("verlet")), 1e-3)
+            limit = system.max_stable_dt(solver)
+            if limit == 0.0:  # unstable at every dt here: timed anyway, over a few steps
+                system.check_stability = False
+                limit = system.max_stable_dt(make_solver("verlet"))
+            dt = 0.5 * min(limit, 1e-3)
             steps = max(2, int(args.steps))
             times = time_steps(system, solver, dt, steps, args.repeats)
             med = statistics.median(times) / steps

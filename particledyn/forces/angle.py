@@ -100,6 +100,10 @@ class AngleSprings(Force):
                   outputs=[e], device=system.device)
         return system.sum(e)
 
+    def stiffness_damping_ratio(self, system):
+        elastic = self.k > 0.0
+        return float(np.min(self.kd[elastic] / self.k[elastic])) if elastic.any() else None
+
     def stiffness_bound(self, system):
         # Linearized: a torque spring k acts like a linear spring k / arm^2 on the end particles,
         # and on the vertex with up to twice that.

@@ -68,6 +68,17 @@ class Force:
         """
         return None
 
+    def viscous_damping(self, system) -> np.ndarray | None:
+        """Per-particle coefficient c_i [N s/m] of a viscous force -c_i v_i that this force applies
+        (drag, wind), or None. The system's damping floor (the least damping of every mode, which
+        explicit Euler and midpoint need to be stable at all) comes from these."""
+        return None
+
+    def stiffness_damping_ratio(self, system) -> float | None:
+        """The smallest kd / ks [s] over this force's elastic elements (damped springs), or None if it
+        has none: with it, the modal damping of a mode of frequency omega is at least r omega^2."""
+        return None
+
     # --- Jacobians, for implicit solvers (optional) ---------------------------------------------
 
     #: True if the force supplies its Jacobian products below (or has a zero Jacobian, like

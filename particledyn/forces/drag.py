@@ -36,6 +36,9 @@ class Drag(Force):
     def damping_bound(self, system):
         return np.full(system.particle_count, self.k)
 
+    def viscous_damping(self, system):
+        return np.full(system.particle_count, self.k)
+
     def apply(self, system, x, v, t, f_out):
         wp.launch(kernels.drag_forces, dim=system.particle_count, inputs=[self._k, x, v, system.scalar(t)],
                   outputs=[f_out], device=system.device)

@@ -117,6 +117,9 @@ class Wind(Force):
     def damping_bound(self, system):
         return np.full(system.particle_count, self.coefficient)
 
+    def viscous_damping(self, system):
+        return np.full(system.particle_count, self.coefficient)
+
     def apply(self, system, x, v, t, f_out):
         wp.launch(kernels.wind_forces, dim=system.particle_count, inputs=[self._w, self._c, x, v, system.scalar(t)],
                   outputs=[f_out], device=system.device)

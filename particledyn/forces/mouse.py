@@ -111,6 +111,9 @@ class MouseSpring(Force):
         d = x[self.particle : self.particle + 1].numpy()[0].astype(np.float64) - self.target
         return 0.5 * self.stiffness * float(d @ d)
 
+    def stiffness_damping_ratio(self, system):
+        return self.damping / self.stiffness if self.particle >= 0 and self.stiffness > 0.0 else None
+
     def stiffness_bound(self, system):
         s = np.zeros(system.particle_count)
         if self.particle >= 0:

@@ -133,6 +133,10 @@ class Springs(Force):
         return 2.0 * (np.bincount(self.ends[:, 0], weights=self.damping, minlength=n)
                       + np.bincount(self.ends[:, 1], weights=self.damping, minlength=n))
 
+    def stiffness_damping_ratio(self, system):
+        elastic = self.stiffness > 0.0
+        return float(np.min(self.damping[elastic] / self.stiffness[elastic])) if elastic.any() else None
+
     def stiffness_bound(self, system):
         n = system.particle_count
         return (np.bincount(self.ends[:, 0], weights=self.stiffness, minlength=n)

@@ -33,11 +33,31 @@ class Solver:
         self._buffer_key = None
         self._buffers = []
 
+    def max_stable_dt(self, system) -> float:
+        """Estimated largest stable step [s] on ``system`` (inf: unconditional, 0: none).
+
+        The default: omega_max dt < ``stability_limit`` and c_max dt < ``damping_limit``, from the
+        system's Gershgorin bounds; explicit Runge-Kutta and symplectic solvers refine it
+        (solvers/stability.py).
+        """
+        theta = self.stability_limit
+        if theta == math.inf:
+            return math.inf
+        w, c = system.omega_max(), system.damping_rate_max()
+        return min(theta / w if w > 0.0 else math.inf, self.damping_limit / c if c > 0.0 else math.inf)
+
     def step(self, system, dt: float) -> None:
-        """Advances ``system`` by ``dt`` [s]."""
+        """Advances ``system`` by ``dt`` [s] (the Witkin loop: the reference path).
+
+        Raises:
+            InstabilityError: before the first step, if dt is beyond the solver's estimated
+                stability limit on the scene (``system.check_stability = False`` opts out); or a
+                blow-up caught by the watchdog.
+        """
         dt = float(dt)
         if not math.isfinite(dt) or dt <= 0.0:
             raise SceneError(f"time step dt must be finite and > 0, got {dt!r}")
+        system.preflight(self, dt)
         system.begin_step()
         self.advance(system, dt)
         system.end_step(dt)

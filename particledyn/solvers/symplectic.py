@@ -7,6 +7,7 @@ import warp as wp
 from ..kernels.solvers import symplectic as kernels
 from ..kernels.stepper import cached_kernel
 from .base import Solver
+from .stability import symplectic_max_stable_dt
 
 __all__ = ["SymplecticEuler", "Verlet"]
 
@@ -25,7 +26,15 @@ def _drift(x: wp.array, v: wp.array, h: float) -> None:
     wp.launch(kernels.drift, dim=x.size, inputs=[v, x.dtype(h)], outputs=[x], device=x.device)
 
 
-class SymplecticEuler(Solver):
+class _Symplectic(Solver):
+    stability_limit = 2.0
+
+    def max_stable_dt(self, system) -> float:
+        return symplectic_max_stable_dt(self.stability_limit, system.omega_max(), system.damping_rate_max(),
+                                        self.damping_limit)
+
+
+class SymplecticEuler(_Symplectic):
     """Semi-implicit Euler: v1 = v0 + h f(x0, v0)/m; x1 = x0 + h v1. Order 1; stable for omega dt < 2."""
 
     name = "symplectic-euler"
@@ -45,7 +54,7 @@ class SymplecticEuler(Solver):
         return _FusedSymplecticEuler(stepper)
 
 
-class Verlet(Solver):
+class Verlet(_Symplectic):
     """Velocity Verlet (kick-drift-kick). Order 2; stable for omega dt < 2; one deriv_eval per step.
 
     The acceleration at the end of a step is reused at the start of the next one while nothing

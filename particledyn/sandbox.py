@@ -4,9 +4,10 @@ Drag, Nail, while the simulation runs.
 A :class:`Sandbox` owns a scene in the z = 0 plane (y up) under gravity and drag, with an optional
 floor, and a system and solver stepping at a fixed dt. Edits arrive between frames:
 
-- ``create`` and ``attach`` grow the scene: the :class:`ParticleSystem` is rebuilt from the
-  accumulated arrays (vectorized) with the current positions, velocities, nails and time carried
-  over bit for bit; the solver object stays the same;
+- ``create`` / ``create_many`` and ``attach`` / ``attach_many`` grow the scene: the
+  :class:`ParticleSystem` is rebuilt from the accumulated arrays (vectorized) with the current
+  positions, velocities, nails and time carried over bit for bit; the solver object stays the
+  same; an edit that fails leaves the scene as it was;
 - ``nail`` / ``unnail`` flip a particle's free flag in place (``ParticleSystem.nail``);
 - ``drag`` / ``release`` move a :class:`~particledyn.forces.mouse.MouseSpring` whose particle and
   cursor live in device arrays: no rebuild.
@@ -14,7 +15,8 @@ floor, and a system and solver stepping at a fixed dt. Edits arrive between fram
     sb = Sandbox()
     a = sb.create(0.0, 2.0); sb.nail(a)
     b = sb.create(0.5, 2.0); sb.attach(a, b)
-    sb.step_frame()                     # 1/60 s in `substeps` solver steps
+    sb.create_many([[1.0, 2.0], [1.5, 2.0]])   # many particles, one rebuild
+    sb.step_frame()                     # 1/60 s: system.run(solver, dt, substeps)
     sb.drag(b, 1.0, 1.0); sb.step_frame(); sb.release()
 
 The web front end is :mod:`particledyn.webapp` (``particledyn interact``).
@@ -27,19 +29,25 @@ import math
 import numpy as np
 
 from .builder import Builder
-from .errors import SceneError
+from .errors import InstabilityError, SceneError
 from .forces import Drag, Gravity
 from .forces.mouse import MouseSpring
+from .precision import resolve_precision
 from .solvers import Solver, make_solver
 
 __all__ = ["Sandbox"]
 
 
+# Local input checks (to be replaced by particledyn.validate once it lands).
+
+
 def _finite(value, what: str) -> float:
+    if isinstance(value, (bool, np.bool_)) or isinstance(value, str):
+        raise SceneError(f"{what} must be a number, got {value!r}")
     try:
         f = float(value)
-    except (TypeError, ValueError):
-        raise SceneError(f"{what} must be a number, got {value!r}") from None
+    except (TypeError, ValueError, OverflowError):
+        raise SceneError(f"{what} must be a finite number, got {value!r}") from None
     if not math.isfinite(f):
         raise SceneError(f"{what} must be finite, got {value!r}")
     return f
@@ -50,6 +58,44 @@ def _positive(value, what: str) -> float:
     if f <= 0.0:
         raise SceneError(f"{what} must be > 0, got {value!r}")
     return f
+
+
+def _non_negative(value, what: str) -> float:
+    f = _finite(value, what)
+    if f < 0.0:
+        raise SceneError(f"{what} must be >= 0, got {value!r}")
+    return f
+
+
+def _finite_array(value, what: str, shape: tuple) -> np.ndarray:
+    """``value`` as a float64 array of ``shape`` (-1: any length), finite numbers only (no bools or strings)."""
+    try:
+        a = np.asarray(value)
+    except ValueError:  # ragged nested lists
+        a = np.asarray(value, dtype=object)
+    if a.size == 0 and shape and shape[0] == -1:
+        a = np.zeros((0,) + tuple(shape[1:]))
+    if a.dtype.kind not in "iuf":
+        raise SceneError(f"{what} must be numbers, got {value!r:.60}")
+    a = a.astype(np.float64)
+    if a.ndim != len(shape) or any(want not in (-1, got) for want, got in zip(shape, a.shape)):
+        want = " x ".join("n" if d == -1 else str(d) for d in shape) or "()"
+        raise SceneError(f"{what} must have shape {want}, got {a.shape}")
+    bad = ~np.isfinite(a)
+    if bad.any():
+        k = np.unravel_index(int(np.argmax(bad)), a.shape)
+        raise SceneError(f"{what}: item {k[0] if k else 0} is not finite ({a[k]!r})")
+    return a
+
+
+def _representable(a: np.ndarray, dtype, what: str) -> np.ndarray:
+    """``a`` unchanged if every value stays finite in ``dtype`` (float32 overflows beyond ~3.4e38)."""
+    with np.errstate(over="ignore"):
+        bad = ~np.isfinite(a.astype(dtype))
+    if bad.any():
+        k = np.unravel_index(int(np.argmax(bad)), a.shape)
+        raise SceneError(f"{what}: item {k[0] if k else 0} is beyond {np.dtype(dtype).name}'s range ({a[k]!r})")
+    return a
 
 
 class Sandbox:
@@ -79,15 +125,16 @@ class Sandbox:
         self.restitution, self.friction = _finite(restitution, "restitution"), _finite(friction, "friction")
         self.mass = _positive(mass, "mass")
         self.stiffness = _positive(stiffness, "stiffness")
-        self.damping = _finite(damping, "damping")
+        self.damping = _non_negative(damping, "damping")
         self.frame_dt = _positive(frame_dt, "frame_dt")
-        if int(substeps) < 1:
-            raise SceneError(f"substeps must be >= 1, got {substeps!r}")
+        if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
+            raise SceneError(f"substeps must be an integer >= 1, got {substeps!r}")
         self.substeps = int(substeps)
         #: Solver step [s].
         self.dt = self.frame_dt / self.substeps
         self.solver = make_solver(solver) if isinstance(solver, str) else solver
         self.device, self.precision = device, precision
+        self._dtype = resolve_precision(precision).np_dtype
         self._mouse_proto = MouseSpring(mouse_stiffness, mouse_damping)
         # Validate the floor and force parameters once, up front.
         Builder().add_plane((0, 0, 0), (0, 1, 0), self.restitution, self.friction)
@@ -128,16 +175,24 @@ class Sandbox:
         """The mouse spring (the system's bound copy once there is a system)."""
         return self._mouse
 
+    def _check_particles(self, idx, what: str) -> np.ndarray:
+        """Particle indices (an int or an integer array) as int64, each one existing."""
+        a = np.asarray(idx)
+        if a.dtype.kind not in "iu" and not (a.size == 0 and a.dtype.kind == "f"):
+            raise SceneError(f"{what}: particle index must be an integer, got {idx!r}")
+        a = a.astype(np.int64)
+        bad = (a < 0) | (a >= self.particle_count)
+        if bad.any():
+            k = int(a.reshape(-1)[np.argmax(bad.reshape(-1))])
+            raise SceneError(f"{what}: particle {k} does not exist (particle_count = {self.particle_count})")
+        return a
+
     def _check_particle(self, i, what: str) -> int:
-        if isinstance(i, bool) or not isinstance(i, (int, np.integer)):
-            if isinstance(i, float) and i.is_integer():
-                i = int(i)
-            else:
-                raise SceneError(f"{what}: particle index must be an integer, got {i!r}")
-        i = int(i)
+        if isinstance(i, (bool, np.bool_)) or not isinstance(i, (int, np.integer)):
+            raise SceneError(f"{what}: particle index must be an integer, got {i!r}")
         if not 0 <= i < self.particle_count:
             raise SceneError(f"{what}: particle {i} does not exist (particle_count = {self.particle_count})")
-        return i
+        return int(i)
 
     def _current(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Positions, velocities (in the system's precision) and the nailed mask, now."""
@@ -146,14 +201,15 @@ class Sandbox:
         y = self.system.get_state().numpy().reshape(2, -1, 3)
         return y[0], y[1], self.system.nailed
 
-    def _rebuild(self, x: np.ndarray, v: np.ndarray, nailed: np.ndarray) -> None:
-        """Builds a new system from the accumulated arrays with state (x, v), nails and time kept."""
+    def _rebuild(self, x: np.ndarray, v: np.ndarray, nailed: np.ndarray, mass: np.ndarray, ends: np.ndarray,
+                 ks: np.ndarray, kd: np.ndarray, rest: np.ndarray) -> None:
+        """Builds a new system from these arrays, with the time kept; commits them only if it builds."""
         b = Builder()
-        b.add_particles(x, v, self._mass)
+        b.add_particles(x, v, mass)
         if nailed.any():
             b.nail(np.flatnonzero(nailed))
-        if len(self._ends):
-            b.add_springs(self._ends[:, 0], self._ends[:, 1], self._ks, self._kd, self._rest)
+        if len(ends):
+            b.add_springs(ends[:, 0], ends[:, 1], ks, kd, rest)
         if self.gravity:
             b.add_force(Gravity((0.0, -self.gravity, 0.0)))
         if self.drag_k:
@@ -161,13 +217,14 @@ class Sandbox:
         b.add_force(self._mouse)  # bound again: its grabbed particle and cursor carry over
         if self.floor is not None:
             b.add_plane((0.0, self.floor, 0.0), (0.0, 1.0, 0.0), self.restitution, self.friction)
-        old = self.system  # kept alive until the new one exists, so solver caches keyed by id() miss
-        system = b.build(device=self.device, precision=self.precision)
+        old = self.system  # kept alive until the new one exists
+        system = b.build(device=self.device, precision=self.precision)  # raises SceneError: nothing changed
         if old is not None:
             system.time, system.step_count = old.time, old.step_count
         else:
             system.time, system.step_count = self._time, self._steps
         self.system = system
+        self._mass, self._ends, self._ks, self._kd, self._rest = mass, ends, ks, kd, rest
         self._mouse = next(f for f in system.forces if isinstance(f, MouseSpring))
         del old
 
@@ -175,13 +232,42 @@ class Sandbox:
 
     def create(self, x: float, y: float, vx: float = 0.0, vy: float = 0.0, mass: float | None = None) -> int:
         """Create: adds a particle at (x, y) [m] with velocity (vx, vy) [m/s]; returns its index."""
-        p = np.array([[_finite(x, "create: x"), _finite(y, "create: y"), 0.0]])
-        u = np.array([[_finite(vx, "create: vx"), _finite(vy, "create: vy"), 0.0]])
-        m = self.mass if mass is None else _positive(mass, "create: mass")
-        xs, vs, nailed = self._current()
-        self._mass = np.append(self._mass, m)
-        self._rebuild(np.concatenate([xs, p]), np.concatenate([vs, u]), np.append(nailed, False))
-        return self.particle_count - 1
+        p = [[_finite(x, "create: x"), _finite(y, "create: y")]]
+        u = [[_finite(vx, "create: vx"), _finite(vy, "create: vy")]]
+        m = None if mass is None else _positive(mass, "create: mass")
+        return int(self.create_many(p, u, m)[0])
+
+    def create_many(self, points, velocities=None, masses=None) -> np.ndarray:
+        """Create, many at once (one rebuild): particles at ``points`` [m], shape [n, 2].
+
+        Args:
+            points: (x, y) positions [m], shape [n, 2].
+            velocities: (vx, vy) [m/s], shape [n, 2], or None for rest.
+            masses: [kg], a scalar or shape [n]; the sandbox's ``mass`` if None.
+
+        Returns:
+            The new particles' indices, shape [n].
+        """
+        p = _representable(_finite_array(points, "create: points", (-1, 2)), self._dtype, "create: points")
+        n = len(p)
+        u = np.zeros((n, 2)) if velocities is None else _representable(
+            _finite_array(velocities, "create: velocities", (n, 2)), self._dtype, "create: velocities")
+        if masses is None:
+            m = np.full(n, self.mass)
+        else:
+            m = np.broadcast_to(_finite_array(masses, "create: masses", (n,) if np.ndim(masses) else ()), (n,)).copy()
+            if (m <= 0.0).any():
+                k = int(np.argmax(m <= 0.0))
+                raise SceneError(f"create: mass of particle {k} must be > 0, got {m[k]!r}")
+            _representable(m, self._dtype, "create: masses")
+        start = self.particle_count
+        if n:
+            xs, vs, nailed = self._current()
+            pad = np.zeros((n, 1))
+            self._rebuild(np.concatenate([xs, np.hstack([p, pad])]), np.concatenate([vs, np.hstack([u, pad])]),
+                          np.concatenate([nailed, np.zeros(n, dtype=bool)]), np.concatenate([self._mass, m]),
+                          self._ends, self._ks, self._kd, self._rest)
+        return np.arange(start, start + n, dtype=np.int64)
 
     def attach(self, i: int, j: int, stiffness: float | None = None, damping: float | None = None) -> int:
         """Attach: joins particles i and j with a damped spring resting at their current distance.
@@ -190,18 +276,33 @@ class Sandbox:
         sandbox's.
         """
         i, j = self._check_particle(i, "attach"), self._check_particle(j, "attach")
-        if i == j:
-            raise SceneError(f"attach: cannot join particle {i} to itself")
+        return int(self.attach_many([[i, j]], stiffness, damping)[0])
+
+    def attach_many(self, pairs, stiffness: float | None = None, damping: float | None = None) -> np.ndarray:
+        """Attach, many at once (one rebuild): a spring per row (i, j) of ``pairs``, shape [m, 2].
+
+        Each rests at its particles' current distance; returns the springs' indices, shape [m].
+        """
+        ends = self._check_particles(pairs, "attach")
+        if ends.ndim != 2 or ends.shape[1] != 2:
+            if ends.size == 0:
+                ends = ends.reshape(0, 2)
+            else:
+                raise SceneError(f"attach: pairs must have shape m x 2, got {ends.shape}")
+        same = ends[:, 0] == ends[:, 1]
+        if same.any():
+            raise SceneError(f"attach: cannot join particle {ends[np.argmax(same), 0]} to itself")
         ks = self.stiffness if stiffness is None else _positive(stiffness, "attach: stiffness")
-        kd = self.damping if damping is None else _finite(damping, "attach: damping")
-        if kd < 0:
-            raise SceneError(f"attach: damping must be >= 0, got {damping!r}")
-        xs, vs, nailed = self._current()
-        rest = float(np.linalg.norm(xs[i].astype(np.float64) - xs[j].astype(np.float64)))
-        self._ends = np.concatenate([self._ends, [[i, j]]])
-        self._ks, self._kd, self._rest = np.append(self._ks, ks), np.append(self._kd, kd), np.append(self._rest, rest)
-        self._rebuild(xs, vs, nailed)
-        return self.spring_count - 1
+        kd = self.damping if damping is None else _non_negative(damping, "attach: damping")
+        m, start = len(ends), self.spring_count
+        if m:
+            xs, vs, nailed = self._current()
+            d = xs[ends[:, 0]].astype(np.float64) - xs[ends[:, 1]].astype(np.float64)
+            rest = np.sqrt(np.sum(d * d, axis=1))
+            self._rebuild(xs, vs, nailed, self._mass, np.concatenate([self._ends, ends]),
+                          np.append(self._ks, np.full(m, ks)), np.append(self._kd, np.full(m, kd)),
+                          np.append(self._rest, rest))
+        return np.arange(start, start + m, dtype=np.int64)
 
     def nail(self, i: int) -> None:
         """Nail: pins particle i where it is (its velocity becomes 0)."""
@@ -242,8 +343,9 @@ class Sandbox:
             self.system.mark_changed()
 
     def pick(self, x: float, y: float, radius: float = 0.1) -> int | None:
-        """The particle nearest to (x, y) [m] within ``radius`` [m], or None."""
-        x, y, radius = _finite(x, "pick: x"), _finite(y, "pick: y"), _finite(radius, "pick: radius")
+        """The particle nearest to (x, y) [m] within ``radius`` [m] (>= 0), or None."""
+        x, y = _finite(x, "pick: x"), _finite(y, "pick: y")
+        radius = _non_negative(radius, "pick: radius")
         if self.particle_count == 0:
             return None
         p = self._current()[0][:, :2].astype(np.float64)
@@ -254,17 +356,28 @@ class Sandbox:
     # --- time ------------------------------------------------------------------------------------------
 
     def step_frame(self) -> None:
-        """Advances one frame: ``substeps`` solver steps of ``dt`` (just the clock with no particles).
+        """Advances one frame: ``system.run(solver, dt, substeps)`` (just the clock with no particles).
+
+        On a blow-up the scene goes back to the start of the frame (every position finite, as
+        shown last) and the error is raised.
 
         Raises:
             InstabilityError: if the state blew up (the system's watchdog).
         """
-        self.frame += 1
         if self.system is None:
+            self.frame += 1
             self._time += self.frame_dt
             return
-        for _ in range(self.substeps):
-            self.solver.step(self.system, self.dt)
+        system = self.system
+        start, t0, steps0 = system.get_state(), system.time, system.step_count
+        try:
+            system.run(self.solver, self.dt, self.substeps)
+            system.check_finite()  # however often the watchdog runs: every frame shown is finite
+        except InstabilityError:
+            system.set_state(start)
+            system.time, system.step_count = t0, steps0
+            raise
+        self.frame += 1
 
     def state(self) -> dict:
         """The scene for a UI: plain lists (JSON-ready).

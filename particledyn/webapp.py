@@ -1,36 +1,86 @@
 """``particledyn interact``: the 2-D interactive simulator in a browser, standard library only.
 
-A :class:`SandboxServer` serves one self-contained page (canvas + JavaScript) and a small JSON
-API on 127.0.0.1, while a simulation thread steps a :class:`~particledyn.sandbox.Sandbox` at
+A :class:`SandboxServer` serves one page (``webapp.html``: a canvas and JavaScript) and a small
+JSON API on 127.0.0.1, while a simulation thread steps a :class:`~particledyn.sandbox.Sandbox` at
 about 60 frames/s. One lock guards the sandbox: API edits land between frames.
 
-API (JSON bodies; errors are ``{"error": message}`` with status 400 or 404):
+Who may drive it: only someone holding the per-launch token of the printed URL
+``http://127.0.0.1:PORT/?token=...`` (as Jupyter does). Every API call carries it, as the
+``token`` query parameter or an ``Authorization: Bearer`` header; the page reads it from its own
+address. Other web pages the user has open cannot drive the server:
 
-    GET  /api/state                         the scene (Sandbox.state()) plus "paused", "error"
-    POST /api/create   {"x", "y"}           -> {"index"}
-    POST /api/attach   {"i", "j"}           -> {"spring"}
-    POST /api/nail     {"i", "nailed"?}     -> {"nailed"}   (toggles without "nailed")
+- the ``Host`` header must name 127.0.0.1, localhost or [::1] with the port (DNS rebinding: 403);
+- an ``Origin`` header, when present, must be one of those (cross-site requests: 403);
+- a POST body must be ``Content-Type: application/json`` (415; no cross-site "simple" POST),
+  at most ``max_body`` bytes (413), and arrive within ``timeout`` seconds (408); a negative or
+  malformed ``Content-Length`` gets 400;
+- JSON is strict both ways: NaN, Infinity and numbers beyond float range are refused (400), and
+  replies never hold them;
+- at most ``workers`` requests are served at once; the others wait in a listen backlog of
+  ``backlog`` connections; a client that goes away costs nothing but its own thread.
+
+API (JSON bodies; replies are JSON objects, errors ``{"error": message}`` with a 4xx status):
+
+    GET  /api/state                         the scene (Sandbox.state()) plus "paused", "error",
+                                            "dt", "substeps", "solver", "limits"
+    POST /api/create   {"x", "y", "vx"?, "vy"?}          -> {"index"}
+                       {"points": [[x, y], ...], "velocities"?: [[vx, vy], ...]} -> {"indices"}
+    POST /api/attach   {"i", "j"}                        -> {"spring"}
+                       {"pairs": [[i, j], ...]}          -> {"springs"}
+    POST /api/nail     {"i", "nailed"?: bool}            -> {"nailed"}   (toggles without "nailed")
     POST /api/drag     {"i", "x", "y"}      grab / move the mouse spring
     POST /api/release  {}                   let go
     POST /api/pick     {"x", "y", "radius"?} -> {"index"} (null when none)
-    POST /api/pause    {"paused"?}          -> {"paused"}   (toggles without "paused")
+    POST /api/pause    {"paused"?: bool}    -> {"paused"}   (toggles without "paused")
     POST /api/clear    {}                   remove everything
+
+Statuses: 400 bad input (the message names the field), 403 no or wrong token, foreign Host or
+Origin, 404 no such endpoint, 408 body too slow, 411 chunked body, 413 body too large, 415 not
+JSON, 422 over the particle or spring limit (the message names the limit; ``"limit"`` holds it).
 """
 
 from __future__ import annotations
 
+import functools
+import hmac
 import json
+import math
+import re
+import secrets
+import socket
+import sys
 import threading
 import time
+from http import HTTPStatus
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from importlib import resources
+from urllib.parse import parse_qs, urlsplit
+
+import numpy as np
 
 from .errors import SceneError
 from .sandbox import Sandbox
 
-__all__ = ["SandboxServer", "PAGE"]
+__all__ = ["SandboxServer", "serve", "page"]
 
-#: World shown by the page [m]: x in [-VIEW_W/2, VIEW_W/2], y in [-0.1, VIEW_H - 0.1].
-VIEW_W, VIEW_H = 4.0, 3.0
+#: Largest request body [bytes].
+MAX_BODY = 64 * 1024
+#: Most particles and springs a served sandbox may hold.
+MAX_PARTICLES, MAX_SPRINGS = 10_000, 100_000
+
+
+@functools.cache
+def page() -> bytes:
+    """The web page (``particledyn/webapp.html``), UTF-8."""
+    return resources.files(__package__).joinpath("webapp.html").read_bytes()
+
+
+class _Refused(Exception):
+    """A request answered with an HTTP error status and a one-line message."""
+
+    def __init__(self, status: int, message: str, **extra):
+        super().__init__(message)
+        self.status, self.message, self.extra = int(status), message, extra
 
 
 class SandboxServer:
@@ -40,34 +90,69 @@ class SandboxServer:
         sandbox: The scene to serve (a default Sandbox if None).
         host, port: Address to bind (port 0 picks a free one; see :attr:`port`).
         fps: Frames per wall-clock second the simulation thread aims for.
+        token: The secret every API call must carry (a fresh random one if None).
+        max_particles, max_springs: Most particles and springs the scene may grow to (422 beyond).
+        max_body: Largest request body [bytes] (413 beyond).
+        timeout: Socket read timeout [s]: a request or body slower than this is dropped (408).
+        workers: Most requests served at once (threads).
+        backlog: Listen backlog: connections that wait for a worker.
+        log: Called with one line for each unexpected server error (default: print to stderr).
 
     Raises:
-        SceneError: if the address cannot be bound (e.g. the port is in use).
+        SceneError: if the address cannot be bound (e.g. the port is in use) or an option is bad.
     """
 
     def __init__(self, sandbox: Sandbox | None = None, *, host: str = "127.0.0.1", port: int = 8765,
-                 fps: float = 60.0):
+                 fps: float = 60.0, token: str | None = None, max_particles: int = MAX_PARTICLES,
+                 max_springs: int = MAX_SPRINGS, max_body: int = MAX_BODY, timeout: float = 5.0,
+                 workers: int = 32, backlog: int = 128, log=None):
         self.sandbox = sandbox if sandbox is not None else Sandbox()
         self.lock = threading.Lock()
         self.fps = float(fps)
+        if token is not None and (not isinstance(token, str) or not token or not token.isascii()):
+            raise SceneError("interact: token must be a non-empty ASCII string")
+        #: The per-launch secret of the API.
+        self.token = token if token is not None else secrets.token_urlsafe(32)
+        self._token = self.token.encode()
+        for what, value in (("max_particles", max_particles), ("max_springs", max_springs),
+                            ("max_body", max_body), ("workers", workers), ("backlog", backlog)):
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise SceneError(f"interact: {what} must be an integer >= 1, got {value!r}")
+        if not (isinstance(timeout, (int, float)) and math.isfinite(timeout) and timeout > 0):
+            raise SceneError(f"interact: timeout must be a finite number of seconds > 0, got {timeout!r}")
+        self.max_particles, self.max_springs, self.max_body = max_particles, max_springs, max_body
+        self.timeout = float(timeout)
+        self.log = log if log is not None else (lambda line: print(line, file=sys.stderr, flush=True))
         self.paused = False
         #: The last blow-up message (the simulation pauses on one), or None.
         self.error: str | None = None
         self._stop = threading.Event()
         self._threads: list[threading.Thread] = []
         try:
-            self.httpd = ThreadingHTTPServer((host, int(port)), _handler(self))
+            self.httpd = _HTTPServer((host, int(port)), _handler(self), workers=workers, backlog=backlog,
+                                     log=self.log)
         except OSError as e:
             raise SceneError(f"cannot serve on {host}:{port}: {e.strerror or e}") from None
-        self.httpd.daemon_threads = True
+        port = self.port
+        names = ["127.0.0.1", "localhost", "[::1]"]
+        hosts = {f"{h}:{port}" for h in names} | (set(names) if port == 80 else set())
+        #: Host headers accepted (DNS rebinding defence) and Origin headers accepted.
+        self.allowed_hosts = frozenset(hosts)
+        self.allowed_origins = frozenset(f"http://{h}" for h in hosts)
 
     @property
     def port(self) -> int:
         return self.httpd.server_address[1]
 
     @property
+    def base_url(self) -> str:
+        """``http://HOST:PORT`` (no token)."""
+        return f"http://{self.httpd.server_address[0]}:{self.port}"
+
+    @property
     def url(self) -> str:
-        return f"http://{self.httpd.server_address[0]}:{self.port}/"
+        """The address to open: ``http://HOST:PORT/?token=...``."""
+        return f"{self.base_url}/?token={self.token}"
 
     # --- lifecycle ---------------------------------------------------------------------------------
 
@@ -86,14 +171,16 @@ class SandboxServer:
         return self._stop.wait(timeout)
 
     def stop(self) -> None:
-        """Stops both threads and closes the socket."""
+        """Stops the simulation, the server and every request thread, and closes the socket."""
         self._stop.set()
+        self.httpd.closing.set()
         for t in self._threads:
             if t.name == "particledyn-http" and t.is_alive():
                 self.httpd.shutdown()
         for t in self._threads:
             if t is not threading.current_thread():
                 t.join(timeout=5.0)
+        self.httpd.close_requests(timeout=5.0)
         self.httpd.server_close()
 
     def __enter__(self):
@@ -125,29 +212,70 @@ class SandboxServer:
             else:
                 next_t = time.perf_counter()  # running behind: do not try to catch up
 
+    # --- who may call -------------------------------------------------------------------------------
+
+    def check_request(self, host: str | None, origin: str | None, query_token: str | None,
+                      authorization: str | None) -> None:
+        """Raises _Refused(403) unless Host and Origin are local and the token is right."""
+        self.check_host(host)
+        if origin is not None and origin.lower() not in self.allowed_origins:
+            raise _Refused(403, f"cross-origin request from {origin[:100]!r} refused")
+        given = [query_token]
+        if authorization:
+            scheme, _, value = authorization.strip().partition(" ")
+            if scheme.lower() == "bearer":
+                given.append(value.strip())
+        ok = False
+        for g in given:  # constant-time compare, every candidate
+            if g is not None:
+                ok |= hmac.compare_digest(g.encode("utf-8", "surrogateescape"), self._token)
+        if not ok:
+            raise _Refused(403, "missing or wrong token: open the address that particledyn interact printed "
+                                "(http://127.0.0.1:PORT/?token=...)")
+
+    def check_host(self, host: str | None) -> None:
+        """Raises _Refused(403) unless the Host header names this server on loopback."""
+        if host is None or host.strip().lower() not in self.allowed_hosts:
+            raise _Refused(403, f"host {host[:100] if host else host!r} refused: use http://127.0.0.1:{self.port}/")
+
     # --- the API -------------------------------------------------------------------------------------
 
     def handle(self, method: str, path: str, body: dict) -> tuple[int, dict]:
-        """Runs one API call under the lock; returns (HTTP status, JSON reply)."""
+        """Runs one (authorized) API call under the lock; returns (HTTP status, JSON reply)."""
         sb = self.sandbox
         with self.lock:
             if method == "GET" and path == "/api/state":
                 state = sb.state()
                 state.update(paused=self.paused, error=self.error, dt=sb.dt, substeps=sb.substeps,
-                             solver=sb.solver.name)
+                             solver=sb.solver.name,
+                             limits={"particles": self.max_particles, "springs": self.max_springs,
+                                     "body_bytes": self.max_body})
                 return 200, state
             if method != "POST":
                 return 404, {"error": f"no such endpoint: {method} {path}"}
             if path == "/api/create":
-                return 200, {"index": sb.create(_num(body, "x"), _num(body, "y"))}
+                if "points" in body:
+                    points = _array(body, "points", float)
+                    velocities = _array(body, "velocities", float) if "velocities" in body else None
+                    self._check_limit("particles", sb.particle_count, len(points), self.max_particles)
+                    return 200, {"indices": sb.create_many(points, velocities).tolist()}
+                self._check_limit("particles", sb.particle_count, 1, self.max_particles)
+                return 200, {"index": sb.create(_num(body, "x"), _num(body, "y"), _num(body, "vx", 0.0),
+                                                _num(body, "vy", 0.0))}
             if path == "/api/attach":
+                if "pairs" in body:
+                    pairs = _array(body, "pairs", int)
+                    self._check_limit("springs", sb.spring_count, len(pairs), self.max_springs)
+                    return 200, {"springs": sb.attach_many(pairs).tolist()}
+                self._check_limit("springs", sb.spring_count, 1, self.max_springs)
                 return 200, {"spring": sb.attach(_get(body, "i"), _get(body, "j"))}
             if path == "/api/nail":
                 i = _get(body, "i")
                 if "nailed" not in body:
                     return 200, {"nailed": sb.toggle_nail(i)}
-                (sb.nail if body["nailed"] else sb.unnail)(i)
-                return 200, {"nailed": bool(body["nailed"])}
+                nailed = _bool(body, "nailed")
+                (sb.nail if nailed else sb.unnail)(i)
+                return 200, {"nailed": nailed}
             if path == "/api/drag":
                 sb.drag(_get(body, "i"), _num(body, "x"), _num(body, "y"))
                 return 200, {"ok": True}
@@ -155,9 +283,9 @@ class SandboxServer:
                 sb.release()
                 return 200, {"ok": True}
             if path == "/api/pick":
-                return 200, {"index": sb.pick(_num(body, "x"), _num(body, "y"), body.get("radius", 0.1))}
+                return 200, {"index": sb.pick(_num(body, "x"), _num(body, "y"), _num(body, "radius", 0.1))}
             if path == "/api/pause":
-                self.paused = (not self.paused) if "paused" not in body else bool(body["paused"])
+                self.paused = (not self.paused) if "paused" not in body else _bool(body, "paused")
                 return 200, {"paused": self.paused}
             if path == "/api/clear":
                 sb.clear()
@@ -166,6 +294,15 @@ class SandboxServer:
                 return 200, {"ok": True}
             return 404, {"error": f"no such endpoint: {method} {path}"}
 
+    @staticmethod
+    def _check_limit(what: str, have: int, more: int, limit: int) -> None:
+        if have + more > limit:
+            raise _Refused(422, f"too many {what}: {have} + {more} would exceed the limit of {limit} {what}",
+                           limit=limit)
+
+
+# --- the fields of a JSON body ---------------------------------------------------------------------
+
 
 def _get(body: dict, key: str):
     if key not in body:
@@ -173,53 +310,264 @@ def _get(body: dict, key: str):
     return body[key]
 
 
-def _num(body: dict, key: str) -> float:
+def _num(body: dict, key: str, default: float | None = None) -> float:
+    if default is not None and key not in body:
+        return default
     value = _get(body, key)
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise SceneError(f"field {key!r} must be a number, got {value!r}")
-    return float(value)
+        raise SceneError(f"field {key!r} must be a number, got {value!r:.60}")
+    try:
+        return float(value)
+    except OverflowError:
+        raise SceneError(f"field {key!r} is out of range: {value!r:.60}") from None
 
 
-def _handler(server: SandboxServer):
+def _bool(body: dict, key: str) -> bool:
+    value = _get(body, key)
+    if not isinstance(value, bool):
+        raise SceneError(f"field {key!r} must be true or false, got {value!r:.60}")
+    return value
+
+
+def _array(body: dict, key: str, kind: type) -> np.ndarray:
+    """Field ``key`` as an array of rows of two numbers (``kind`` float) or integers (``kind`` int)."""
+    value = _get(body, key)
+    what = "[x, y] rows of numbers" if kind is float else "[i, j] rows of integers"
+    if not isinstance(value, list):
+        raise SceneError(f"field {key!r} must be a list of {what}")
+    a = np.array(value, dtype=object).reshape(-1, 2) if not value else np.array(value, dtype=object)
+    if a.ndim != 2 or a.shape[1] != 2:  # ragged rows, rows of another length, or not rows at all
+        raise SceneError(f"field {key!r} must be a list of {what}")
+    types = np.frompyfunc(type, 1, 1)(a)
+    ok = (types == int) | (types == float) if kind is float else (types == int)
+    if not np.all(ok):
+        row = int(np.argmax(~ok.all(axis=1)))
+        raise SceneError(f"field {key!r}: row {row} is {value[row]!r:.60}, not two {what.split(' of ')[1]}")
+    try:
+        return a.astype(np.float64 if kind is float else np.int64)
+    except OverflowError:
+        raise SceneError(f"field {key!r}: a value is out of range") from None
+
+
+def _finite_float(text: str) -> float:
+    f = float(text)
+    if not math.isfinite(f):
+        raise ValueError(f"number {text[:40]} is out of range")
+    return f
+
+
+def _no_constant(name: str):
+    raise ValueError(f"{name} is not JSON")
+
+
+def _loads(raw: bytes) -> dict:
+    """A request body as a JSON object, strictly (no NaN, no Infinity, no numbers out of range)."""
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError:
+        raise _Refused(400, "the request body must be UTF-8 JSON") from None
+    if not text.strip():
+        return {}
+    try:
+        body = json.loads(text, parse_constant=_no_constant, parse_float=_finite_float)
+    except (ValueError, RecursionError) as e:
+        raise _Refused(400, f"the request body is not strict JSON: {' '.join(str(e).split())[:200]}") from None
+    if not isinstance(body, dict):
+        raise _Refused(400, "the request body must be a JSON object")
+    return body
+
+
+def _dumps(reply: dict) -> bytes:
+    return json.dumps(reply, allow_nan=False, separators=(",", ":")).encode()
+
+
+# --- HTTP ---------------------------------------------------------------------------------------------
+
+
+class _HTTPServer(ThreadingHTTPServer):
+    """A threading HTTP server with at most ``workers`` request threads and a listen backlog.
+
+    The accept loop waits for a free worker, so a burst waits in the kernel's backlog instead of
+    starting a thread per connection; a client that disconnects is dropped without a traceback.
+    """
+
+    daemon_threads = True
+
+    def __init__(self, address, handler, *, workers: int, backlog: int, log):
+        self.request_queue_size = backlog
+        self.log = log
+        self.closing = threading.Event()
+        self._slots = threading.BoundedSemaphore(workers)
+        self._live: dict[threading.Thread, socket.socket] = {}
+        self._live_lock = threading.Lock()
+        #: The most requests served at once so far.
+        self.peak_workers = 0
+        super().__init__(address, handler)
+
+    def process_request(self, request, client_address):
+        while not self._slots.acquire(timeout=0.05):
+            if self.closing.is_set():
+                self.shutdown_request(request)
+                return
+        t = threading.Thread(target=self._work, args=(request, client_address), name="particledyn-http-worker",
+                             daemon=True)
+        with self._live_lock:
+            self._live[t] = request
+            self.peak_workers = max(self.peak_workers, len(self._live))
+        try:
+            t.start()
+        except RuntimeError:  # cannot start a thread: drop this connection
+            with self._live_lock:
+                self._live.pop(t, None)
+            self._slots.release()
+            self.shutdown_request(request)
+
+    def _work(self, request, client_address):
+        try:
+            self.finish_request(request, client_address)
+        except Exception:
+            self.handle_error(request, client_address)
+        finally:
+            self.shutdown_request(request)
+            with self._live_lock:
+                self._live.pop(threading.current_thread(), None)
+            self._slots.release()
+
+    def handle_error(self, request, client_address):
+        exc = sys.exc_info()[1]
+        if isinstance(exc, (ConnectionError, TimeoutError)):  # the client went away or stalled: its loss
+            return
+        self.log(f"particledyn interact: error serving {client_address[0]}: {type(exc).__name__}: "
+                 f"{' '.join(str(exc).split())[:300]}")
+
+    def close_requests(self, timeout: float) -> None:
+        """Ends every connection in progress (their reads fail at once) and joins their threads."""
+        with self._live_lock:
+            live = list(self._live.items())
+        for _, request in live:
+            try:
+                request.shutdown(socket.SHUT_RDWR)
+            except OSError:
+                pass
+        deadline = time.monotonic() + timeout
+        for t, _ in live:
+            t.join(max(0.0, deadline - time.monotonic()))
+
+
+_LENGTH = re.compile(r"-?[0-9]{1,19}")
+
+
+def _handler(app: SandboxServer):
     class Handler(BaseHTTPRequestHandler):
         protocol_version = "HTTP/1.1"
+        server_version = "particledyn"
+        sys_version = ""
+        timeout = app.timeout  # every socket read: a stalled client frees its worker
 
         def log_message(self, format, *args):  # quiet: the page polls many times a second
             pass
 
-        def _reply(self, status: int, payload: bytes, content_type: str) -> None:
+        def _send(self, status: int, payload: bytes, content_type: str, headers: dict | None = None) -> None:
             self.send_response(status)
             self.send_header("Content-Type", content_type)
             self.send_header("Content-Length", str(len(payload)))
             self.send_header("Cache-Control", "no-store")
+            self.send_header("X-Content-Type-Options", "nosniff")
+            for k, v in (headers or {}).items():
+                self.send_header(k, v)
+            if self.close_connection:
+                self.send_header("Connection", "close")
             self.end_headers()
-            self.wfile.write(payload)
+            if self.command != "HEAD":
+                self.wfile.write(payload)
 
-        def _api(self, method: str, body: dict) -> None:
+        def _send_json(self, status: int, reply: dict) -> None:
             try:
-                status, reply = server.handle(method, self.path.split("?", 1)[0], body)
+                payload = _dumps(reply)
+            except ValueError:  # a non-finite number: never send it, say so
+                status, payload = 500, _dumps({"error": "the reply held a non-finite number (NaN or Infinity)"})
+            self._send(status, payload, "application/json")
+
+        def send_error(self, code, message=None, explain=None):
+            """http.server's own refusals (bad request line, headers too long, method) as JSON."""
+            self.close_connection = True
+            try:
+                phrase = HTTPStatus(code).phrase
+            except ValueError:
+                phrase = "error"
+            self._send_json(code, {"error": message or phrase})
+
+        def _body(self) -> dict:
+            """The POST body: JSON, within the size limit, within the read timeout."""
+            ctype = self.headers.get_content_type()
+            if self.headers.get("Content-Type") is None or ctype != "application/json":
+                raise _Refused(415, f"Content-Type must be application/json, got "
+                                    f"{(self.headers.get('Content-Type') or 'none')[:100]!r}")
+            if self.headers.get("Transfer-Encoding") is not None:
+                raise _Refused(411, "chunked bodies are not accepted: send a Content-Length")
+            lengths = self.headers.get_all("Content-Length") or []
+            if len(lengths) > 1:
+                raise _Refused(400, "more than one Content-Length header")
+            length = 0
+            if lengths:
+                if not _LENGTH.fullmatch(lengths[0].strip()):
+                    raise _Refused(400, f"Content-Length must be an integer, got {lengths[0][:40]!r}")
+                length = int(lengths[0])
+                if length < 0:
+                    raise _Refused(400, f"Content-Length must be >= 0, got {length}")
+                if length > app.max_body:
+                    raise _Refused(413, f"request body of {length} bytes exceeds the limit of {app.max_body} bytes",
+                                   limit=app.max_body)
+            try:
+                raw = self.rfile.read(length) if length else b""
+            except TimeoutError:
+                raise _Refused(408, f"request body not received within {app.timeout:g} s "
+                                    f"(Content-Length {length})") from None
+            if len(raw) != length:
+                raise _Refused(400, f"request body ended after {len(raw)} of {length} bytes")
+            self._body_read = True
+            return _loads(raw)
+
+        def _serve(self, method: str) -> None:
+            self._body_read = method != "POST"
+            url = urlsplit(self.path)
+            try:
+                if method == "GET" and url.path in ("/", "/index.html"):
+                    app.check_host(self.headers.get("Host"))
+                    self._send(200, page(), "text/html; charset=utf-8", {
+                        "X-Frame-Options": "DENY", "Referrer-Policy": "no-referrer",
+                        "Content-Security-Policy": "default-src 'none'; script-src 'unsafe-inline'; "
+                        "style-src 'unsafe-inline'; connect-src 'self'; frame-ancestors 'none'"})
+                    return
+                try:
+                    query = parse_qs(url.query, max_num_fields=16)
+                except ValueError:
+                    raise _Refused(400, "too many query parameters") from None
+                app.check_request(self.headers.get("Host"), self.headers.get("Origin"),
+                                  (query.get("token") or [None])[0], self.headers.get("Authorization"))
+                if not url.path.startswith("/api/"):
+                    raise _Refused(404, f"no such page: {url.path[:100]}")
+                body = self._body() if method == "POST" else {}
+                status, reply = app.handle(method, url.path, body)
+            except _Refused as e:
+                status, reply = e.status, {"error": e.message, **e.extra}
             except SceneError as e:
-                status, reply = 400, {"error": str(e)}
-            self._reply(status, json.dumps(reply).encode(), "application/json")
+                status, reply = 400, {"error": " ".join(str(e).split())}
+            except (ConnectionError, TimeoutError):
+                raise
+            except Exception as e:  # a bug: one line, never a traceback
+                app.log(f"particledyn interact: {method} {url.path[:100]} failed: {type(e).__name__}: "
+                        f"{' '.join(str(e).split())[:300]}")
+                status, reply = 500, {"error": f"internal error: {type(e).__name__}: {' '.join(str(e).split())[:300]}"}
+            if not self._body_read:  # the body is still on the wire: do not read it, hang up after replying
+                self.close_connection = True
+            self._send_json(status, reply)
 
         def do_GET(self):
-            if self.path in ("/", "/index.html"):
-                self._reply(200, PAGE.encode(), "text/html; charset=utf-8")
-            else:
-                self._api("GET", {})
+            self._serve("GET")
 
         def do_POST(self):
-            length = int(self.headers.get("Content-Length") or 0)
-            raw = self.rfile.read(length) if length else b""
-            try:
-                body = json.loads(raw) if raw.strip() else {}
-            except ValueError:
-                body = None
-            if not isinstance(body, dict):
-                self._reply(400, json.dumps({"error": "the request body must be a JSON object"}).encode(),
-                            "application/json")
-                return
-            self._api("POST", body)
+            self._serve("POST")
 
     return Handler
 
@@ -227,9 +575,10 @@ def _handler(server: SandboxServer):
 def serve(*, port: int = 8765, device="cpu", precision="float32", solver: str = "symplectic-euler",
           duration: float | None = None, max_frames: int | None = None, open_browser: bool = False,
           out=None) -> int:
-    """Runs ``particledyn interact``: serves until Ctrl-C, ``duration`` wall seconds or ``max_frames`` frames."""
-    import sys
+    """Runs ``particledyn interact``: serves until Ctrl-C, ``duration`` wall seconds or ``max_frames`` frames.
 
+    Prints the address to open, ``http://127.0.0.1:PORT/?token=...`` (a fresh token each launch).
+    """
     out = sys.stdout if out is None else out
     sandbox = Sandbox(device=device, precision=precision, solver=solver)
     a, b = sandbox.create(0.0, 1.0), sandbox.create(0.5, 1.0)  # compile (or load) every kernel before the
@@ -251,108 +600,3 @@ def serve(*, port: int = 8765, device="cpu", precision="float32", solver: str = 
     finally:
         server.stop()
     return 0
-
-
-PAGE = """<!DOCTYPE html>
-<html lang="en"><head><meta charset="utf-8"><title>particledyn interact</title>
-<style>
- body { font: 14px system-ui, sans-serif; margin: 12px; background: #f4f4f2; color: #222; }
- canvas { background: #fff; border: 1px solid #bbb; display: block; cursor: crosshair; }
- #bar { margin: 8px 0; } button { margin-right: 6px; } #err { color: #b00; }
- kbd { border: 1px solid #aaa; border-radius: 3px; padding: 0 3px; background: #fff; }
-</style></head><body>
-<div id="bar"><button id="pause">Pause</button><button id="clear">Clear</button>
- <span id="info"></span> <span id="err"></span></div>
-<canvas id="c" width="800" height="600"></canvas>
-<p>Click empty space: <b>create</b> a particle. Drag a particle: <b>drag</b> it with a mouse spring.
- <kbd>Shift</kbd>-click two particles: <b>attach</b> a spring. Right-click or <kbd>n</kbd> over a
- particle: <b>nail</b> / un-nail. <kbd>Space</kbd>: pause.</p>
-<script>
-"use strict";
-const VIEW_W = %(w)s, VIEW_H = %(h)s;
-const cv = document.getElementById("c"), ctx = cv.getContext("2d");
-const S = cv.width / VIEW_W;                       // pixels per metre
-const toWorld = (px, py) => [px / S - VIEW_W / 2, (cv.height - py) / S - 0.1];
-const toPx = (x, y) => [(x + VIEW_W / 2) * S, cv.height - (y + 0.1) * S];
-const PICK = 12 / S;                               // pick radius [m]
-let state = null, dragging = null, first = null, hover = [0, 0], sending = false, pendingMove = null;
-
-async function api(path, body) {
-  const r = await fetch(path, body === undefined ? {} :
-    {method: "POST", headers: {"Content-Type": "application/json"}, body: JSON.stringify(body)});
-  const j = await r.json();
-  document.getElementById("err").textContent = j.error || (state && state.error) || "";
-  return j;
-}
-function mouse(e) { const b = cv.getBoundingClientRect(); return toWorld(e.clientX - b.left, e.clientY - b.top); }
-async function pickAt(p) { return (await api("/api/pick", {x: p[0], y: p[1], radius: PICK})).index; }
-
-cv.addEventListener("contextmenu", e => e.preventDefault());
-cv.addEventListener("mousedown", async e => {
-  const p = mouse(e), i = await pickAt(p);
-  if (e.button === 2) { if (i !== null) await api("/api/nail", {i}); return; }
-  if (e.button !== 0) return;
-  if (e.shiftKey) {
-    if (i === null) { first = null; return; }
-    if (first === null || first === i) { first = i; return; }
-    await api("/api/attach", {i: first, j: i}); first = null; return;
-  }
-  first = null;
-  if (i === null) { await api("/api/create", {x: p[0], y: p[1]}); return; }
-  dragging = i; await api("/api/drag", {i, x: p[0], y: p[1]});
-});
-cv.addEventListener("mousemove", async e => {
-  hover = mouse(e);
-  if (dragging === null) return;
-  pendingMove = hover;
-  if (sending) return;
-  sending = true;
-  while (pendingMove !== null && dragging !== null) {
-    const q = pendingMove; pendingMove = null;
-    await api("/api/drag", {i: dragging, x: q[0], y: q[1]});
-  }
-  sending = false;
-});
-window.addEventListener("mouseup", async e => {
-  if (e.button === 0 && dragging !== null) { dragging = null; await api("/api/release", {}); }
-});
-window.addEventListener("keydown", async e => {
-  if (e.key === "n") { const i = await pickAt(hover); if (i !== null) await api("/api/nail", {i}); }
-  if (e.key === " ") { e.preventDefault(); await api("/api/pause", {}); }
-});
-document.getElementById("pause").onclick = () => api("/api/pause", {});
-document.getElementById("clear").onclick = () => { first = null; dragging = null; api("/api/clear", {}); };
-
-function draw() {
-  ctx.clearRect(0, 0, cv.width, cv.height);
-  const [, fy] = toPx(0, 0);
-  ctx.fillStyle = "#ddd"; ctx.fillRect(0, fy, cv.width, cv.height - fy);
-  if (!state) return;
-  const P = state.positions.map(p => toPx(p[0], p[1]));
-  ctx.strokeStyle = "#357"; ctx.lineWidth = 2; ctx.beginPath();
-  for (const [i, j] of state.springs) { ctx.moveTo(...P[i]); ctx.lineTo(...P[j]); }
-  ctx.stroke();
-  if (state.drag) {
-    const t = toPx(...state.drag.target);
-    ctx.strokeStyle = "#c60"; ctx.setLineDash([4, 4]); ctx.beginPath();
-    ctx.moveTo(...P[state.drag.particle]); ctx.lineTo(...t); ctx.stroke(); ctx.setLineDash([]);
-  }
-  P.forEach((p, i) => {
-    ctx.beginPath();
-    if (state.nailed[i]) { ctx.fillStyle = "#c22"; ctx.rect(p[0] - 6, p[1] - 6, 12, 12); }
-    else { ctx.fillStyle = i === first ? "#0a0" : "#222"; ctx.arc(p[0], p[1], 5, 0, 2 * Math.PI); }
-    ctx.fill();
-  });
-  document.getElementById("pause").textContent = state.paused ? "Resume" : "Pause";
-  document.getElementById("info").textContent =
-    `t = ${state.time.toFixed(2)} s · ${state.positions.length} particles · ${state.springs.length} springs · ` +
-    `${state.solver}, dt = ${(state.dt * 1000).toFixed(2)} ms`;
-}
-async function poll() {
-  try { state = await api("/api/state"); } catch (err) { document.getElementById("err").textContent = "server gone"; }
-  draw();
-  requestAnimationFrame(poll);
-}
-poll();
-</script></body></html>
-""" % {"w": VIEW_W, "h": VIEW_H}

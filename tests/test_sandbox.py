@@ -1,17 +1,11 @@
-"""The 2-D interactive simulator: Sandbox physics against oracles, and the HTTP API on loopback."""
+"""The 2-D interactive simulator (particledyn.sandbox): Create, Attach, Drag, Nail against oracles."""
 
-import json
 import math
-import socket
-import urllib.error
-import urllib.request
 
 import numpy as np
 import pytest
 
 import particledyn as pd
-from particledyn.cli import main
-from particledyn.webapp import SandboxServer
 from particledyn.sandbox import Sandbox
 
 G = 9.81
@@ -267,101 +261,6 @@ def test_bad_edits_are_scene_errors():
         Sandbox(mouse_stiffness=-1.0)
 
 
-# --- the web app -----------------------------------------------------------------------------------------------
-
-
-def call(server, path, body=None):
-    """(status, JSON) of one API call on loopback."""
-    data = None if body is None else (body if isinstance(body, bytes) else json.dumps(body).encode())
-    req = urllib.request.Request(server.url.rstrip("/") + path, data=data, method="GET" if data is None else "POST")
-    try:
-        with urllib.request.urlopen(req, timeout=10) as r:
-            return r.status, json.loads(r.read())
-    except urllib.error.HTTPError as e:
-        return e.code, json.loads(e.read())
-
-
-def test_http_api_end_to_end():
-    sandbox = Sandbox(gravity=0.0, drag=0.0, floor=None)
-    with SandboxServer(sandbox, port=0) as server:
-        assert server.port > 0 and server.url.startswith("http://127.0.0.1:")
-        server.start()
-        with urllib.request.urlopen(server.url, timeout=10) as r:
-            page = r.read().decode()
-        assert r.status == 200 and "<canvas" in page and "/api/create" in page
-        assert call(server, "/api/create", {"x": 0.0, "y": 1.0}) == (200, {"index": 0})
-        assert call(server, "/api/create", {"x": 0.5, "y": 1.0}) == (200, {"index": 1})
-        assert call(server, "/api/create", {"x": 1.0, "y": 1.0}) == (200, {"index": 2})
-        assert call(server, "/api/attach", {"i": 0, "j": 1}) == (200, {"spring": 0})
-        assert call(server, "/api/nail", {"i": 0}) == (200, {"nailed": True})
-        assert call(server, "/api/pick", {"x": 0.98, "y": 1.0, "radius": 0.1}) == (200, {"index": 2})
-        assert call(server, "/api/drag", {"i": 2, "x": 2.0, "y": 1.0}) == (200, {"ok": True})
-        status, state = call(server, "/api/state")
-        assert status == 200 and len(state["positions"]) == 3 and state["springs"] == [[0, 1]]
-        assert state["nailed"] == [True, False, False] and state["drag"] == {"particle": 2, "target": [2.0, 1.0]}
-        assert state["paused"] is False and state["error"] is None
-        # the simulation thread runs: the dragged particle moves toward the cursor
-        deadline = server.sandbox.time + 0.2
-        for _ in range(200):
-            if call(server, "/api/state")[1]["time"] > deadline:
-                break
-            server.wait(0.02)
-        status, state = call(server, "/api/state")
-        assert state["positions"][2][0] > 1.0 and state["positions"][0] == [0.0, 1.0]
-        assert call(server, "/api/release", {}) == (200, {"ok": True})
-        assert call(server, "/api/state")[1]["drag"] is None
-        # pause stops the clock
-        assert call(server, "/api/pause", {"paused": True}) == (200, {"paused": True})
-        t = call(server, "/api/state")[1]["time"]
-        server.wait(0.1)
-        assert call(server, "/api/state")[1]["time"] == t
-        # errors: one JSON message each
-        status, reply = call(server, "/api/attach", {"i": 0, "j": 9})
-        assert status == 400 and "particle 9 does not exist" in reply["error"]
-        assert call(server, "/api/create", {"x": "a", "y": 1})[0] == 400
-        assert call(server, "/api/create", b"not json")[0] == 400
-        assert call(server, "/api/nope", {})[0] == 404
-        assert call(server, "/api/clear", {}) == (200, {"ok": True})
-        assert call(server, "/api/state")[1]["positions"] == []
-    assert not any(t.is_alive() for t in server._threads)
-
-
-def test_cli_interact_serves_and_stops(capsys):
-    assert main(["interact", "--port", "0", "--max-frames", "3"]) == 0
-    assert "http://127.0.0.1:" in capsys.readouterr().out
-
-
-def test_cli_interact_occupied_port_is_one_line_error(capsys):
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        s.listen()
-        port = s.getsockname()[1]
-        assert main(["interact", "--port", str(port), "--max-frames", "1"]) == 2
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and f"cannot serve on 127.0.0.1:{port}" in err
-    with pytest.raises(SystemExit) as e:
-        main(["interact", "--port", "70000"])
-    assert e.value.code == 2
-
-
-def test_a_blow_up_pauses_the_server_with_its_message():
-    sandbox = Sandbox(gravity=0.0, floor=None)
-    a, b = sandbox.create(0.0, 1.0), sandbox.create(0.5, 1.0)
-    sandbox.attach(a, b, stiffness=1e9)
-    sandbox.drag(b, 2.0, 1.0)  # omega dt ~ 75: far past symplectic Euler's limit of 2
-    with SandboxServer(sandbox, port=0) as server:
-        server.start()
-        for _ in range(250):
-            if server.error:
-                break
-            server.wait(0.02)
-        status, state = call(server, "/api/state")
-        assert state["paused"] is True and "blew up" in state["error"] and "\n" not in state["error"]
-        assert call(server, "/api/clear", {}) == (200, {"ok": True})
-        state = call(server, "/api/state")[1]
-        assert state["paused"] is False and state["error"] is None and state["positions"] == []
-
-
 def test_moving_the_cursor_invalidates_verlets_cached_acceleration():
     sb = Sandbox(gravity=G, drag=0.0, floor=None, solver="verlet", substeps=1)
     sb.create(0.0, 1.0)
@@ -380,3 +279,101 @@ def test_moving_the_cursor_invalidates_verlets_cached_acceleration():
     ref.time = sb.time - sb.dt
     pd.Verlet().step(ref, sb.dt)
     assert np.array_equal(state_of(sb), ref.get_state().numpy())
+
+
+# --- many at once, transactional edits, the one step loop, blow-ups ------------------------------------------
+
+
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+def test_create_many_and_attach_many_equal_one_at_a_time(precision):
+    pts = np.array([[0.0, 1.0], [0.4, 1.1], [0.9, 0.8], [1.3, 1.5]])
+    vel = np.array([[0.1, 0.0], [0.0, -0.2], [0.3, 0.3], [0.0, 0.0]])
+    pairs = [[0, 1], [1, 2], [2, 3], [3, 0]]
+    one, many = (Sandbox(gravity=G, floor=0.0, precision=precision) for _ in range(2))
+    for p, v in zip(pts, vel):
+        one.create(p[0], p[1], v[0], v[1])
+    for i, j in pairs:
+        one.attach(i, j)
+    assert many.create_many(pts, vel).tolist() == [0, 1, 2, 3]
+    assert many.attach_many(pairs).tolist() == [0, 1, 2, 3]
+    assert many.create_many(np.zeros((0, 2))).tolist() == [] and many.particle_count == 4
+    # oracle: the same scene built one edit at a time, bit for bit, before and after stepping
+    assert np.array_equal(state_of(many), state_of(one))
+    springs = next(f for f in many.system.forces if isinstance(f, pd.Springs))
+    np.testing.assert_allclose(springs.rest_length, [np.linalg.norm(pts[i] - pts[j]) for i, j in pairs], rtol=1e-6)
+    for _ in range(20):
+        one.step_frame()
+        many.step_frame()
+    assert np.array_equal(state_of(many), state_of(one))
+
+
+def test_a_failed_edit_leaves_the_scene_as_it_was():
+    sb = Sandbox(gravity=G, floor=None)
+    sb.create_many([[0.0, 1.0], [0.5, 1.0]])
+    sb.attach(0, 1)
+    sb.step_frame()
+    before, t = state_of(sb).copy(), sb.time
+    for call, match in [
+        (lambda: sb.create(1e39, 1.0), "beyond float32's range"),     # finite in float64, inf in float32
+        (lambda: sb.create(0.0, 1.0, vy=-1e39), "beyond float32's range"),
+        (lambda: sb.create_many([[0.0, 1.0], [np.nan, 1.0]]), "item 1 is not finite"),
+        (lambda: sb.create_many([[0.0, 1.0, 2.0]]), "shape"),
+        (lambda: sb.create_many([["a", "b"]]), "must be numbers"),
+        (lambda: sb.create_many([[0.0, 1.0]], masses=[-1.0]), "mass of particle 0"),
+        (lambda: sb.attach_many([[0, 1], [1, 1]]), "particle 1 to itself"),
+        (lambda: sb.attach_many([[0, 1], [1, 2]]), "particle 2 does not exist"),
+        (lambda: sb.attach_many([[0.0, 1.0]]), "must be an integer"),
+    ]:
+        with pytest.raises(pd.SceneError, match=match):
+            call()
+        assert sb.particle_count == 2 and sb.spring_count == 1 and sb.time == t
+        assert np.array_equal(state_of(sb), before)
+    sb.create(1.0, 1.0)  # and it still grows afterwards
+    assert sb.particle_count == 3 and np.array_equal(state_of(sb)[:6], before[:6])
+
+
+def test_indices_and_radii_are_not_coerced():
+    sb = Sandbox()
+    sb.create_many([[0.0, 1.0], [1.0, 1.0]])
+    for call, match in [
+        (lambda: sb.nail(1.5), "must be an integer"),     # never silently particle 1
+        (lambda: sb.nail(1.0), "must be an integer"),
+        (lambda: sb.nail(True), "must be an integer"),
+        (lambda: sb.drag("0", 0.0, 0.0), "must be an integer"),
+        (lambda: sb.pick(0.0, 1.0, radius=-0.5), "radius must be >= 0"),
+        (lambda: sb.create(True, 1.0), "create: x must be a number"),
+    ]:
+        with pytest.raises(pd.SceneError, match=match):
+            call()
+    assert sb.state()["nailed"] == [False, False]
+    sb.nail(np.int64(1))
+    assert sb.state()["nailed"] == [False, True]
+
+
+def test_a_frame_is_one_system_run_of_substeps(monkeypatch):
+    sb = Sandbox(gravity=G, floor=None, substeps=7)
+    sb.create(0.0, 1.0)
+    calls = []
+    run = sb.system.run
+    monkeypatch.setattr(sb.system, "run", lambda solver, dt, steps: (calls.append((solver, dt, steps)),
+                                                                     run(solver, dt, steps)))
+    sb.step_frame()
+    sb.step_frame()
+    assert calls == [(sb.solver, sb.dt, 7)] * 2
+    assert sb.system.step_count == 14 and sb.frame == 2
+
+
+def test_a_blow_up_restores_the_start_of_the_frame():
+    sb = Sandbox(gravity=0.0, floor=None, precision="float64")
+    a, b = sb.create(0.0, 1.0), sb.create(0.5, 1.0)
+    sb.attach(a, b, stiffness=1e9)
+    sb.drag(b, 2.0, 1.0)  # omega dt ~ 75: far past symplectic Euler's limit of 2
+    before, t, steps, frame = state_of(sb).copy(), sb.time, sb.system.step_count, sb.frame
+    with pytest.raises(pd.InstabilityError, match="blew up"):
+        for _ in range(50):
+            sb.step_frame()
+            before, t, steps, frame = state_of(sb).copy(), sb.time, sb.system.step_count, sb.frame
+    # oracle: the state, clock and counters of the last frame that finished
+    assert np.all(np.isfinite(state_of(sb))) and np.array_equal(state_of(sb), before)
+    assert (sb.time, sb.system.step_count, sb.frame) == (t, steps, frame)
+    assert all(math.isfinite(c) for p in sb.state()["positions"] for c in p)

@@ -497,8 +497,8 @@ def _handler(app: SandboxServer):
                 phrase = "error"
             self._send_json(code, {"error": message or phrase})
 
-        def _body(self) -> dict:
-            """The POST body: JSON, within the size limit, within the read timeout."""
+        def _declared_length(self) -> int:
+            """The POST body's length, once its Content-Type and Content-Length pass (raises _Refused)."""
             ctype = self.headers.get_content_type()
             if self.headers.get("Content-Type") is None or ctype != "application/json":
                 raise _Refused(415, f"Content-Type must be application/json, got "
@@ -508,45 +508,70 @@ def _handler(app: SandboxServer):
             lengths = self.headers.get_all("Content-Length") or []
             if len(lengths) > 1:
                 raise _Refused(400, "more than one Content-Length header")
-            length = 0
-            if lengths:
-                if not _LENGTH.fullmatch(lengths[0].strip()):
-                    raise _Refused(400, f"Content-Length must be an integer, got {lengths[0][:40]!r}")
-                length = int(lengths[0])
-                if length < 0:
-                    raise _Refused(400, f"Content-Length must be >= 0, got {length}")
-                if length > app.max_body:
-                    raise _Refused(413, f"request body of {length} bytes exceeds the limit of {app.max_body} bytes",
-                                   limit=app.max_body)
+            if not lengths:
+                return 0
+            if not _LENGTH.fullmatch(lengths[0].strip()):
+                raise _Refused(400, f"Content-Length must be an integer, got {lengths[0][:40]!r}")
+            length = int(lengths[0])
+            if length < 0:
+                raise _Refused(400, f"Content-Length must be >= 0, got {length}")
+            if length > app.max_body:
+                raise _Refused(413, f"request body of {length} bytes exceeds the limit of {app.max_body} bytes",
+                               limit=app.max_body)
+            return length
+
+        def handle_expect_100(self):
+            """``Expect: 100-continue``: invites the body only if it will be read; else the refusal comes first."""
+            try:
+                self._declared_length()
+            except _Refused:
+                return True
+            return super().handle_expect_100()
+
+        def _body(self) -> dict:
+            """The POST body: JSON, within the size limit, within the read timeout."""
+            length = self._declared_length()
             try:
                 raw = self.rfile.read(length) if length else b""
             except TimeoutError:
                 raise _Refused(408, f"request body not received within {app.timeout:g} s "
                                     f"(Content-Length {length})") from None
+            self._body_read = True
             if len(raw) != length:
                 raise _Refused(400, f"request body ended after {len(raw)} of {length} bytes")
-            self._body_read = True
             return _loads(raw)
+
+        def _drain(self) -> None:
+            """After refusing an unread body: hang up our side, then read (and drop) a little of theirs, so
+            the client sees the reply instead of a reset. Bounded: 1 MiB, a quarter second per read."""
+            try:
+                self.connection.shutdown(socket.SHUT_WR)
+                self.connection.settimeout(0.25)
+                left = 1 << 20
+                while left > 0 and (chunk := self.connection.recv(min(left, 65536))):
+                    left -= len(chunk)
+            except OSError:
+                pass
 
         def _serve(self, method: str) -> None:
             self._body_read = method != "POST"
             url = urlsplit(self.path)
             try:
+                app.check_host(self.headers.get("Host"))
                 if method == "GET" and url.path in ("/", "/index.html"):
-                    app.check_host(self.headers.get("Host"))
                     self._send(200, page(), "text/html; charset=utf-8", {
                         "X-Frame-Options": "DENY", "Referrer-Policy": "no-referrer",
                         "Content-Security-Policy": "default-src 'none'; script-src 'unsafe-inline'; "
                         "style-src 'unsafe-inline'; connect-src 'self'; frame-ancestors 'none'"})
                     return
+                if not url.path.startswith("/api/"):
+                    raise _Refused(404, f"no such page: {url.path[:100]}")
                 try:
                     query = parse_qs(url.query, max_num_fields=16)
                 except ValueError:
                     raise _Refused(400, "too many query parameters") from None
                 app.check_request(self.headers.get("Host"), self.headers.get("Origin"),
                                   (query.get("token") or [None])[0], self.headers.get("Authorization"))
-                if not url.path.startswith("/api/"):
-                    raise _Refused(404, f"no such page: {url.path[:100]}")
                 body = self._body() if method == "POST" else {}
                 status, reply = app.handle(method, url.path, body)
             except _Refused as e:
@@ -559,9 +584,12 @@ def _handler(app: SandboxServer):
                 app.log(f"particledyn interact: {method} {url.path[:100]} failed: {type(e).__name__}: "
                         f"{' '.join(str(e).split())[:300]}")
                 status, reply = 500, {"error": f"internal error: {type(e).__name__}: {' '.join(str(e).split())[:300]}"}
-            if not self._body_read:  # the body is still on the wire: do not read it, hang up after replying
+            if self._body_read:
+                self._send_json(status, reply)
+            else:  # the body is still on the wire and will not be read: reply, then hang up
                 self.close_connection = True
-            self._send_json(status, reply)
+                self._send_json(status, reply)
+                self._drain()
 
         def do_GET(self):
             self._serve("GET")

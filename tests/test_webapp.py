@@ -208,7 +208,7 @@ def test_every_api_call_needs_the_launch_token(serve):
     endpoints = [("/api/state", None), ("/api/create", {"x": 0, "y": 1}), ("/api/attach", {"i": 0, "j": 1}),
                  ("/api/nail", {"i": 0}), ("/api/drag", {"i": 0, "x": 0, "y": 0}), ("/api/release", {}),
                  ("/api/pick", {"x": 0, "y": 0}), ("/api/pause", {}), ("/api/clear", {}), ("/api/nope", {})]
-    wrong = ["", "x", other.token, server.token[:-1] + ("A" if server.token[-1] != "A" else "B"), server.token + "x"]
+    wrong = ["", "x", other.token, server.token[:20], server.token[:-1] + ("A" if server.token[-1] != "A" else "B"), server.token + "x"]
     for path, body in endpoints:
         for token in [None] + wrong:
             status, reply = call(server, path, body, token=token)
@@ -277,7 +277,19 @@ def test_a_body_over_64_kib_is_refused_unread(serve):
     body += b" " * (MAX_BODY - len(body))
     assert call(server, "/api/create", body) == (200, {"index": 0})
     assert call(server, "/api/create", body + b" ")[0] == 413
-    assert server.sandbox.particle_count == 1
+    # a client that sends an over-limit body anyway still reads its 413 (not a reset)
+    status, reply = exchange(server, post_head(server, 2 * MAX_BODY) + b" " * (2 * MAX_BODY))
+    assert status == 413
+    # Expect: 100-continue: no invitation for a body that would be refused, one for a body that will be read
+    expect = b"Expect: 100-continue\r\n"
+    status, reply = exchange(server, post_head(server, 64 * 1024 * 1024, extra=expect))
+    assert status == 413
+    with socket.create_connection(("127.0.0.1", server.port), timeout=10) as s:
+        s.sendall(post_head(server, 16, extra=expect))
+        assert s.recv(25) == b"HTTP/1.1 100 Continue\r\n\r\n"
+        s.sendall(b'{"x": 0, "y": 1}')
+        assert s.recv(15) == b"HTTP/1.1 200 OK"
+    assert server.sandbox.particle_count == 2
 
 
 def test_a_lying_content_length_never_holds_a_worker(serve):

@@ -110,7 +110,7 @@ def _make_parser() -> argparse.ArgumentParser:
 
     inter = sub.add_parser("interact", help="the 2-D interactive simulator in a web browser",
                            description="Serve the 2-D interactive simulator (Create, Attach, Drag, Nail) "
-                           "on http://127.0.0.1:PORT/ until Ctrl-C.")
+                           "on http://127.0.0.1:PORT/?token=... (a fresh secret token each launch) until Ctrl-C.")
     inter.add_argument("--port", type=_port, default=8765, help="TCP port on 127.0.0.1 (default: 8765; "
                        "0 picks a free one)")
     inter.add_argument("--device", default="cpu", help="Warp device: cpu, cuda, cuda:N (default: cpu)")

@@ -214,10 +214,10 @@ class SandboxServer:
 
     # --- who may call -------------------------------------------------------------------------------
 
-    def check_request(self, host: str | None, origin: str | None, query_token: str | None,
+    def _check_request(self, host: str | None, origin: str | None, query_token: str | None,
                       authorization: str | None) -> None:
         """Raises _Refused(403) unless Host and Origin are local and the token is right."""
-        self.check_host(host)
+        self._check_host(host)
         if origin is not None and origin.lower() not in self.allowed_origins:
             raise _Refused(403, f"cross-origin request from {origin[:100]!r} refused")
         given = [query_token]
@@ -233,7 +233,7 @@ class SandboxServer:
             raise _Refused(403, "missing or wrong token: open the address that particledyn interact printed "
                                 "(http://127.0.0.1:PORT/?token=...)")
 
-    def check_host(self, host: str | None) -> None:
+    def _check_host(self, host: str | None) -> None:
         """Raises _Refused(403) unless the Host header names this server on loopback."""
         if host is None or host.strip().lower() not in self.allowed_hosts:
             raise _Refused(403, f"host {host[:100] if host else host!r} refused: use http://127.0.0.1:{self.port}/")
@@ -460,8 +460,9 @@ _LENGTH = re.compile(r"-?[0-9]{1,19}")
 def _handler(app: SandboxServer):
     class Handler(BaseHTTPRequestHandler):
         protocol_version = "HTTP/1.1"
-        server_version = "particledyn"
-        sys_version = ""
+
+        def version_string(self):
+            return "particledyn"
         timeout = app.timeout  # every socket read: a stalled client frees its worker
 
         def log_message(self, format, *args):  # quiet: the page polls many times a second
@@ -557,7 +558,7 @@ def _handler(app: SandboxServer):
             self._body_read = method != "POST"
             url = urlsplit(self.path)
             try:
-                app.check_host(self.headers.get("Host"))
+                app._check_host(self.headers.get("Host"))
                 if method == "GET" and url.path in ("/", "/index.html"):
                     self._send(200, page(), "text/html; charset=utf-8", {
                         "X-Frame-Options": "DENY", "Referrer-Policy": "no-referrer",
@@ -570,7 +571,7 @@ def _handler(app: SandboxServer):
                     query = parse_qs(url.query, max_num_fields=16)
                 except ValueError:
                     raise _Refused(400, "too many query parameters") from None
-                app.check_request(self.headers.get("Host"), self.headers.get("Origin"),
+                app._check_request(self.headers.get("Host"), self.headers.get("Origin"),
                                   (query.get("token") or [None])[0], self.headers.get("Authorization"))
                 body = self._body() if method == "POST" else {}
                 status, reply = app.handle(method, url.path, body)

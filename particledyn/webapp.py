@@ -610,8 +610,12 @@ def serve(*, port: int = 8765, device="cpu", precision="float32", solver: str = 
     """
     out = sys.stdout if out is None else out
     sandbox = Sandbox(device=device, precision=precision, solver=solver)
-    a, b = sandbox.create(0.0, 1.0), sandbox.create(0.5, 1.0)  # compile (or load) every kernel before the
-    sandbox.attach(a, b)                                         # first click, then start empty
+    # Compile (or load) the kernels of both scenes a user makes (particles alone, then with springs
+    # and the mouse spring pulling) before the first click, then start empty.
+    a = sandbox.create(0.0, 1.0)
+    sandbox.step_frame()
+    b = sandbox.create(0.5, 1.0)
+    sandbox.attach(a, b)
     sandbox.drag(b, 1.0, 1.0)
     sandbox.step_frame()
     sandbox.clear()

@@ -363,11 +363,12 @@ def test_a_frame_is_one_system_run_of_substeps(monkeypatch):
     assert sb.system.step_count == 14 and sb.frame == 2
 
 
-def test_a_blow_up_restores_the_start_of_the_frame():
-    sb = Sandbox(gravity=0.0, floor=None, precision="float64")
+@pytest.mark.parametrize("solver", ["symplectic-euler", "rk4"])  # the fast path and the Witkin loop
+def test_a_blow_up_restores_the_start_of_the_frame(solver):
+    sb = Sandbox(gravity=0.0, floor=None, precision="float64", solver=solver)
     a, b = sb.create(0.0, 1.0), sb.create(0.5, 1.0)
     sb.attach(a, b, stiffness=1e9)
-    sb.drag(b, 2.0, 1.0)  # omega dt ~ 75: far past symplectic Euler's limit of 2
+    sb.drag(b, 2.0, 1.0)  # omega dt ~ 75: far past symplectic Euler's limit of 2 and RK4's of 2.8
     before, t, steps, frame = state_of(sb).copy(), sb.time, sb.system.step_count, sb.frame
     with pytest.raises(pd.InstabilityError, match="blew up"):
         for _ in range(50):

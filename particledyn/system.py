@@ -7,7 +7,6 @@ and the force accumulator.
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 import warp as wp

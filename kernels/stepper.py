@@ -142,3 +142,52 @@ def evaluation(comp, precision, cpu: bool) -> Evaluation:
     if ev is None:
         ev = _evaluations[key] = Evaluation(comp, precision, cpu)
     return ev
+
+
+def make_derivative_kernel(ev: Evaluation):
+    """The fused derivative (issue 8's "fused deriv_eval"): [xdot, vdot]_i = [v_i, F'_i / m_i] in one
+    pass over the particles, F' the force objects' forces after the colliders' contact forces, the
+    same as the Witkin loop's clear / accumulate / gather (nailed particles: exactly 0)."""
+    S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
+    applied, contact = ev.applied, ev.contact
+
+    @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
+    def derivative(
+        # Model:
+        F: S,
+        mass: wp.array(dtype=scalar),
+        inv_mass: wp.array(dtype=scalar),
+        free: wp.array(dtype=scalar),
+        # State in:
+        x: wp.array(dtype=vec3),
+        v: wp.array(dtype=vec3),
+        t: scalar,
+        ext: wp.array(dtype=vec3),
+        # out:
+        acc: wp.array(dtype=vec3),
+        xdot_out: wp.array(dtype=vec3),
+        vdot_out: wp.array(dtype=vec3),
+    ):
+        i = wp.tid()
+        if free[i] == scalar(0.0):
+            xdot_out[i] = vec3()
+            vdot_out[i] = vec3()
+            return
+        f0 = applied(F, i, x, v, mass[i], t, ext, acc)
+        xdot_out[i] = v[i]
+        vdot_out[i] = contact(F, i, x[i], v[i], f0, inv_mass[i], free[i]) * inv_mass[i]
+
+    return derivative
+
+
+def make_scatter_at_kernel(ev: Evaluation):
+    """The CPU's scatter pass at a given time (for the fused derivative): acc += each scatter term's
+    element e."""
+    S, vec3, scalar, scatter = ev.comp.struct, ev.vec3, ev.scalar, ev.comp.scatter
+
+    @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
+    def scatter_forces_at(F: S, x: wp.array(dtype=vec3), v: wp.array(dtype=vec3), t: scalar,
+                          acc: wp.array(dtype=vec3)):
+        scatter(F, wp.tid(), x, v, t, acc)
+
+    return scatter_forces_at

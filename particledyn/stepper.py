@@ -28,7 +28,7 @@ import numpy as np
 import warp as wp
 
 from .errors import InstabilityError, SceneError
-from .fused import NotFusable, compose
+from .fused import NotFusable
 from .kernels import stepper as kernels
 
 __all__ = ["Stepper", "Buffers"]
@@ -82,7 +82,7 @@ class Stepper:
             self.fused, self.reason = False, f"{self.solver.name} has no fused step"
             return
         try:
-            self.comp = compose(system)
+            self.comp = system.composition()
         except NotFusable as e:
             self.fused, self.reason = False, str(e)
             return
@@ -105,7 +105,13 @@ class Stepper:
             self.fused, self.reason = False, f"{self.solver.name} has no fused step for this scene"
             return
         self.fused, self.reason = True, ""
-        self._capturable = dev.is_cuda and self.graph_steps > 0 and not self.comp.external
+
+    @property
+    def capturable(self) -> bool:
+        """Whether steps are replayed from captured CUDA graphs (CUDA, graph_steps > 0, and no forces
+        that run through their own ``apply``, whose host-side time a graph cannot follow)."""
+        return (self.fused and self.device.is_cuda and self.graph_steps > 0 and self.graph_steps % 2 == 0
+                and not self.comp.external)
 
     def buffers(self, k: int) -> Buffers:
         y = self._ys[k]
@@ -171,7 +177,7 @@ class Stepper:
         self._host_time = system.time
         left = steps
         while left:
-            if self._capturable and not fresh and left >= self.graph_steps:
+            if self.capturable and not fresh and left >= self.graph_steps:
                 wp.capture_launch(self._graph(cur))
                 left -= self.graph_steps
                 continue

@@ -69,6 +69,8 @@ class ParticleSystem:
         #: Changes when forces, colliders or their arrays are replaced (the fast path rebuilds).
         self.model_version = 0
         self._steppers = {}
+        self._comp = None
+        self._fast = None
         self._nail_version = 0
         self._param_version = 0
         self._bounds = {}
@@ -149,6 +151,75 @@ class ParticleSystem:
         xdot, vdot = self.views(out)
         self.gather(v, xdot, vdot)
         self.eval_count += 1
+        return out
+
+    def derivative(self, state: wp.array | None = None, t: float | None = None,
+                   out: wp.array | None = None) -> wp.array:
+        """The fast path's Deriv Eval: the same [v, f/m] as :meth:`deriv_eval`, from one kernel
+        generated for the scene's forces and colliders (particledyn.fused), reading x and v once
+        (on the CPU, one more launch first: the springs' scatter pass). Same arguments as
+        ``deriv_eval``; bit-identical to it where the arithmetic is the same (the CPU), equal to
+        rounding otherwise. Forces without fused terms run their ``apply`` into an extra array.
+        """
+        state = self._y if state is None else state
+        t = self.time if t is None else t
+        out = self._ydot if out is None else out
+        x, v = self.views(state)
+        xdot, vdot = self.views(out)
+        fast = self._fast_derivative()
+        key = (x.ptr, out.ptr)
+        launches = fast["launches"].get(key)
+        if launches is None:
+            if len(fast["launches"]) > 16:
+                fast["launches"].clear()
+            launches = fast["launches"][key] = self._record_derivative(fast, x, v, xdot, vdot)
+        st = self.scalar(t)
+        if fast["comp"].external:
+            fast["ext"].zero_()
+            for force in fast["comp"].external:
+                force.apply(self, x, v, t, fast["ext"])
+        for launch in launches:
+            launch.set_param_by_name("t", st)
+            launch.launch()
+        self.eval_count += 1
+        return out
+
+    def composition(self):
+        """The scene's generated fast-path code (:class:`particledyn.fused.Composition`), made once
+        per model version."""
+        from .fused import compose
+
+        if self._comp is None or self._comp[0] != self.model_version:
+            self._comp = (self.model_version, compose(self))
+        return self._comp[1]
+
+    def _fast_derivative(self) -> dict:
+        from .kernels import stepper as fast_kernels
+
+        comp = self.composition()
+        if self._fast is None or self._fast["comp"] is not comp:
+            cpu = self.device.is_cpu
+            ev = fast_kernels.evaluation(comp, self.precision, cpu)
+            scatters = cpu and comp.has_scatter
+            n, p = self.particle_count, self.precision
+            self._fast = {
+                "comp": comp, "ev": ev, "launches": {},
+                "kernel": fast_kernels.cached_kernel(fast_kernels.make_derivative_kernel, ev),
+                "scatter": (fast_kernels.cached_kernel(fast_kernels.make_scatter_at_kernel, ev) if scatters else None),
+                "acc": wp.zeros(n if scatters else 1, dtype=p.vec3, device=self.device),
+                "ext": wp.zeros(n if comp.external else 1, dtype=p.vec3, device=self.device),
+            }
+        return self._fast
+
+    def _record_derivative(self, fast, x, v, xdot, vdot) -> list:
+        comp, t0 = fast["comp"], self.scalar(0.0)
+        out = []
+        if fast["scatter"] is not None:
+            out.append(wp.launch(fast["scatter"], dim=comp.scatter_count, inputs=[comp.value, x, v, t0, fast["acc"]],
+                                 device=self.device, record_cmd=True))
+        out.append(wp.launch(fast["kernel"], dim=self.particle_count,
+                             inputs=[comp.value, self.mass, self.inv_mass, self.free, x, v, t0, fast["ext"],
+                                     fast["acc"], xdot, vdot], device=self.device, record_cmd=True))
         return out
 
     # --- the three phases --------------------------------------------------------------------

@@ -85,15 +85,13 @@ def spring_gather(
     return acc
 
 
-# Fast-path scatter term (CPU): spring e computed once, f_a += f, f_b -= f
+# Fast-path scatter term (CPU): spring e computed once, f_a += f, f_b -= f   (params[e] = (ks, kd, r):
+# one load per spring, where the CPU pays an index computation per array access)
 @wp.func
 def spring_scatter(
     # Model:
     ends: wp.array(dtype=wp.vec2i),
-    cls: wp.array(dtype=wp.int32),
-    ks: wp.array(dtype=Any),
-    kd: wp.array(dtype=Any),
-    rest: wp.array(dtype=Any),
+    params: wp.array(dtype=Any),
     # State in:
     e: int,
     x: wp.array(dtype=Any),
@@ -104,10 +102,10 @@ def spring_scatter(
 ):
     a = ends[e][0]
     b = ends[e][1]
-    c = cls[e]
-    fa = spring_force(a, b, x[a] - x[b], v[a] - v[b], ks[c], kd[c], rest[c])
-    f[a] = f[a] + fa
-    f[b] = f[b] - fa
+    q = params[e]
+    fa = spring_force(a, b, x[a] - x[b], v[a] - v[b], q[0], q[1], q[2])
+    wp.atomic_add(f, a, fa)  # on the CPU a plain add (one index computation), in launch order
+    wp.atomic_sub(f, b, fa)
 
 
 # Reference "accumulate" kernel: f_i += spring_gather(i)

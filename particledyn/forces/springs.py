@@ -85,6 +85,7 @@ class Springs(Force):
         self._slot_other = wp.array(self.ends[spring, 1 - end], dtype=wp.int32, device=dev)
         self._slot_cls = wp.array(spring_class[spring], dtype=wp.int32, device=dev)
         self._ends = None  # per-spring end pairs: uploaded on first use (energies, the CPU scatter)
+        self._params = None  # per-spring (ks, kd, rest): the CPU scatter
 
     def _adjacency(self):
         return [self.incidence.offsets, self._slot_other, self._slot_cls, self._ks, self._kd, self._rest]
@@ -103,8 +104,11 @@ class Springs(Force):
         table = [Param("ks", wp.array(dtype=p.scalar), self._ks), Param("kd", wp.array(dtype=p.scalar), self._kd),
                  Param("rest", wp.array(dtype=p.scalar), self._rest)]
         if system.device.is_cpu:  # one thread runs the launch: compute each spring once
+            if self._params is None:
+                self._params = wp.array(np.stack([self.stiffness, self.damping, self.rest_length], axis=1),
+                                        dtype=p.vec3, device=system.device)
             return [Term(kernels.spring_scatter, (Param("ends", wp.array(dtype=wp.vec2i), self._ends_array(system)),
-                                                  Param("cls", wp.array(dtype=wp.int32), self._cls), *table),
+                                                  Param("params", wp.array(dtype=p.vec3), self._params)),
                          kind="scatter", count=self.spring_count)]
         ints = wp.array(dtype=wp.int32)
         return [Term(kernels.spring_gather, (Param("offsets", ints, self.incidence.offsets),

@@ -1,0 +1,347 @@
+"""Input checks: the one validation layer of particledyn.
+
+Every check of user input lives here, raises :class:`~particledyn.SceneError` (a ``ValueError``)
+naming the item and its value, and is vectorized (NumPy over whole arrays, no Python loop over
+particles or springs). ``what`` names the item in the message: ``"drag coefficient"`` gives
+``drag coefficient must be finite and >= 0, got -1.0``.
+
+Types are strict, never coerced: an index or a count is an integer (a float, even ``2.0``, a bool
+or a string is refused: ``nail(1.5)`` must not nail particle 1, ``nail(True)`` not particle 1); a
+flag is ``True`` or ``False`` (the string ``"false"`` is not); a number is an ``int`` or a
+``float`` (Python or NumPy), never a bool or a string; integers beyond int64 are refused (TOML
+and Python integers are unbounded).
+
+Which layer checks what (so that no message is written twice):
+
+- **Builder, at add time** (``add_particles``, ``add_springs``, ``add_cloth_grid``, ``nail``,
+  ``add_plane``, ...): every argument's type and shape, index ranges against the particles added
+  so far, parameters that need no other part of the scene (stiffness >= 0, spacing > 0), and the
+  memory a requested size needs (:func:`memory`), before anything is allocated.
+- **Builder, at build**: what only the whole scene or the precision knows: masses against nails,
+  finite positions and velocities (named by global particle index), every value within the
+  precision's range (:func:`in_range`: 1e39 does not fit float32), coordinates that the precision
+  resolves at the scene's shortest spring (:func:`resolution`), the total memory.
+- **Force and collider constructors** (``Gravity(g)``, ``Drag(k)``, ``Planes.add``, ...): their own
+  parameters, since a force is an object in its own right and is made before any builder sees it.
+- **``Force.validate(particle_count)``**: only what a hand-built force needs and its constructor
+  cannot know, the particles it refers to (``Springs(ends, ...)`` made without a builder); for
+  forces the builder made, these checks pass by construction.
+- **Scene files** (``scenefile.py``): the TOML's structure, key names and value types (a TOML
+  integer where a count goes, a boolean where a flag goes), mapping each key to a builder call,
+  whose checks give the values' messages (prefixed with the file and the table).
+- **The system between steps** (``nail``, ``unnail``, ``set_state``): the same functions.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+
+from .errors import SceneError
+
+__all__ = ["number", "finite", "scalar", "non_negative", "positive", "boolean", "count", "vec3", "vec3s",
+           "reals", "each", "indices", "in_range", "resolution", "RESOLUTION", "memory", "memory_estimate",
+           "physical_memory", "PARTICLE_BYTES", "SPRING_BYTES", "finite_state"]
+
+_INT64 = np.iinfo(np.int64)
+
+
+def _short(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _fail(what: str, message: str):
+    raise SceneError(f"{what} {message}")
+
+
+def _is_bool(value) -> bool:
+    return isinstance(value, (bool, np.bool_))
+
+
+def _item(value):
+    """A 0-d array's element; anything else unchanged."""
+    return value[()] if isinstance(value, np.ndarray) and value.ndim == 0 else value
+
+
+# --- scalars ------------------------------------------------------------------------------------
+
+def number(value, what: str) -> float:
+    """``value`` as a float: an int or float (Python or NumPy); bools, strings and None refused."""
+    value = _item(value)
+    if _is_bool(value) or not isinstance(value, (int, float, np.integer, np.floating)):
+        _fail(what, f"must be a number, got {_short(value)}")
+    try:
+        return float(value)
+    except OverflowError:
+        _fail(what, f"must be a finite number, got {_short(value)}")
+
+
+def finite(value, what: str) -> float:
+    """A finite number (see :func:`number`)."""
+    x = number(value, what)
+    if not math.isfinite(x):
+        _fail(what, f"must be finite, got {_short(value)}")
+    return x
+
+
+def scalar(value, what: str, minimum: float | None = None, maximum: float | None = None) -> float:
+    """A finite number within [minimum, maximum] (either bound optional)."""
+    x = number(value, what)
+    if not math.isfinite(x) or (minimum is not None and x < minimum) or (maximum is not None and x > maximum):
+        bounds = ["finite"] + ([f">= {minimum:g}"] if minimum is not None else []) + \
+                 ([f"<= {maximum:g}"] if maximum is not None else [])
+        _fail(what, f"must be {' and '.join(bounds)}, got {_short(value)}")
+    return x
+
+
+def non_negative(value, what: str) -> float:
+    """A finite number >= 0."""
+    return scalar(value, what, minimum=0.0)
+
+
+def positive(value, what: str) -> float:
+    """A finite number > 0."""
+    x = number(value, what)
+    if not (math.isfinite(x) and x > 0.0):
+        _fail(what, f"must be finite and > 0, got {_short(value)}")
+    return x
+
+
+def boolean(value, what: str) -> bool:
+    """``True`` or ``False`` (Python or NumPy); ``"false"``, ``0`` and ``None`` refused."""
+    value = _item(value)
+    if not _is_bool(value):
+        _fail(what, f"must be true or false, got {_short(value)}")
+    return bool(value)
+
+
+def count(value, what: str, minimum: int = 0, maximum: int | None = None) -> int:
+    """An integer count (Python or NumPy int, within int64) >= ``minimum``; floats and bools refused."""
+    value = _item(value)
+    if _is_bool(value) or not isinstance(value, (int, np.integer)):
+        _fail(what, f"must be an integer, got {_short(value)}")
+    n = int(value)
+    if not _INT64.min <= n <= _INT64.max:
+        _fail(what, f"is beyond the 64-bit integer range, got {_short(n)}")
+    if n < minimum:
+        _fail(what, f"must be >= {minimum}, got {n}")
+    if maximum is not None and n > maximum:
+        _fail(what, f"must be <= {maximum}, got {n}")
+    return n
+
+
+# --- arrays -------------------------------------------------------------------------------------
+
+def _has_bools(values) -> bool:
+    """True if a Python list or tuple holds a bool anywhere (NumPy would promote it to 1 or 1.0)."""
+    if not isinstance(values, (list, tuple)):
+        return False
+    objects = np.asarray(values, dtype=object)
+    return bool(np.frompyfunc(_is_bool, 1, 1)(objects).astype(bool).any())
+
+
+def _array(values, what: str, words: str) -> np.ndarray:
+    """``values`` as an array of ints or floats; bools, strings, objects and ragged lists refused."""
+    try:
+        a = np.asarray(values)
+    except (TypeError, ValueError):  # ragged nesting
+        _fail(what, f"must be {words}, got {_short(values)}")
+    if a.dtype.kind not in "iuf" or _has_bools(values):
+        _fail(what, f"must be {words}, got {_short(values)}")
+    return a
+
+
+def vec3(value, what: str, *, nonzero: bool = False) -> np.ndarray:
+    """A finite 3-vector [x, y, z] as float64, shape [3] (``nonzero``: not all zeros)."""
+    a = _array(value, what, "a finite 3-vector")
+    if a.shape != (3,) or not np.isfinite(a).all():
+        _fail(what, f"must be a finite 3-vector, got {_short(value)}")
+    if nonzero and not a.any():
+        _fail(what, f"must be a non-zero 3-vector, got {_short(value)}")
+    return a.astype(np.float64)
+
+
+def vec3s(values, count: int | None, what: str, *, finite: bool = True) -> np.ndarray:
+    """3-vectors as float64, shape [count, 3] (any count if None; one vector is broadcast to
+    ``count``). ``finite=False`` leaves finiteness to the caller (the builder names the particle)."""
+    want = f"({count}, 3)" if count is not None else "(n, 3)"
+    a = _array(values, what, f"an array of 3-vectors of shape {want}")
+    if a.shape == (3,) and count is not None:
+        a = np.broadcast_to(a, (count, 3))
+    if a.ndim != 2 or a.shape[1] != 3 or (count is not None and a.shape[0] != count):
+        _fail(what, f"must have shape {want}, got {np.shape(values)}")
+    if finite and not np.isfinite(a).all():
+        k = int(np.argmax(~np.isfinite(a).all(axis=1)))
+        _fail(what, f"must be finite, got {tuple(float(c) for c in a[k])} at row {k}")
+    return np.array(a, dtype=np.float64)
+
+
+def reals(values, count: int, what: str) -> np.ndarray:
+    """A number or ``count`` numbers as float64, shape [count] (values checked by :func:`each`)."""
+    a = _array(values, what, f"a number or {count} numbers")
+    if a.ndim > 1 or a.size not in (1, count):
+        _fail(what, f"must be a number or have {count} values, got shape {a.shape}")
+    return np.array(np.broadcast_to(a.astype(np.float64).reshape(-1), (count,)))
+
+
+def each(values: np.ndarray, item: str, name: str, *, first: int = 0, minimum: float = 0.0,
+         strict: bool = False, maximum: float | None = None) -> None:
+    """Raises SceneError naming the first element of ``values`` that is not finite and >= minimum
+    (> with ``strict``; <= ``maximum`` if given): ``spring 17 has stiffness -5.0 (must be ...)``.
+    ``first`` is the index of the first element (items are numbered across calls)."""
+    v = np.asarray(values, dtype=np.float64)
+    bad = ~np.isfinite(v) | ((v <= minimum) if strict else (v < minimum))
+    if maximum is not None:
+        bad |= v > maximum
+    if bad.any():
+        k = int(np.argmax(bad))
+        rule = f"{'>' if strict else '>='} {minimum:g}" + (f" and <= {maximum:g}" if maximum is not None else "")
+        raise SceneError(f"{item} {first + k} has {name} {float(v[k])!r} (must be finite and {rule})")
+
+
+def indices(values, what: str, count: int | None = None, *, item: str = "particle") -> np.ndarray:
+    """Indices as a flat int64 array, shape [n]; with ``count``, each in [0, count).
+
+    Only integers (Python or NumPy, within int64) pass: floats (even whole ones), bools and
+    strings are refused. An out-of-range index gives ``<what>: particle 9 does not exist
+    (particle_count = 3)``.
+    """
+    try:
+        a = np.asarray(values)
+    except (TypeError, ValueError):  # ragged nesting
+        _fail(what, f"must be integers, got {_short(values)}")
+    flat = a.reshape(-1)
+    if a.dtype.kind == "O" and flat.size and all(type(v) is int for v in flat):  # (error path only)
+        _fail(what, f"are beyond the 64-bit integer range, got {_short(values)}")
+    if a.dtype.kind not in "iu" and flat.size:
+        _fail(what, f"must be integers, got {_short(flat[0].item() if isinstance(flat[0], np.generic) else flat[0])}")
+    if _has_bools(values):
+        mask = np.frompyfunc(_is_bool, 1, 1)(np.asarray(values, dtype=object)).astype(bool).reshape(-1)
+        _fail(what, f"must be integers, got {flat[int(np.argmax(mask))].item() != 0}")
+    if a.dtype.kind == "u" and flat.size and a.max() > _INT64.max:
+        _fail(what, f"are beyond the 64-bit integer range, got {int(a.max())}")
+    idx = flat.astype(np.int64)
+    if count is not None:
+        out = (idx < 0) | (idx >= count)
+        if out.any():
+            raise SceneError(f"{what}: {item} {idx[int(np.argmax(out))]} does not exist ({item}_count = {count})")
+    return idx
+
+
+# --- the precision ------------------------------------------------------------------------------
+
+def in_range(values, precision, item: str | None, name: str) -> None:
+    """Refuses magnitudes beyond the precision's largest finite value (they would become inf).
+
+    Names ``<item> <k> has <name> <value>`` (k the first index along axis 0) or, without an item,
+    ``<name> <value>``.
+    """
+    big = float(np.finfo(precision.np_dtype).max)
+    a = np.asarray(values, dtype=np.float64)
+    bad = np.abs(a) > big
+    if bad.any():
+        flat = int(np.argmax(bad.reshape(-1)))
+        value = float(a.reshape(-1)[flat])
+        where = f"{item} {np.unravel_index(flat, a.shape)[0]} has {name}" if item and a.ndim else name
+        raise SceneError(f"{where} {value!r}, beyond {precision.name}'s range (|value| <= {big:.3g}): "
+                         f"use precision='float64' or other units")
+
+
+#: Coordinates must resolve this fraction of the shortest spring: the precision's spacing at the
+#: particle furthest from the origin must be <= RESOLUTION * the shortest rest length.
+RESOLUTION = 1.0e-3
+
+
+def resolution(positions: np.ndarray, length: float, precision) -> None:
+    """Refuses a scene placed so far from the origin that the precision cannot resolve its springs.
+
+    Criterion: ``spacing(max_i |x_i|_inf) <= RESOLUTION * length``, where ``spacing`` is the
+    distance between adjacent numbers of the precision there (``np.spacing``: 1 m at 1e7 m in
+    float32) and ``length`` the scene's shortest positive spring rest length [m]. float32 at 1e7 m
+    with 0.1 m springs fails (1 m > 1e-4 m); at 10 m it passes (9.5e-7 m).
+
+    Args:
+        positions: Particle positions [m], shape [n, 3].
+        length: The shortest length the scene must resolve [m] (no check if not > 0).
+        precision: The :class:`~particledyn.precision.Precision`.
+    """
+    if not length > 0.0 or positions.size == 0:
+        return
+    far = np.abs(positions).max(axis=1)
+    k = int(np.argmax(far))
+    step = float(np.spacing(precision.np_dtype(far[k])))
+    if step > RESOLUTION * length:
+        raise SceneError(
+            f"particle {k} is {float(far[k]):.3g} m from the origin, where {precision.name} resolves only "
+            f"{step:.3g} m, more than {RESOLUTION:g} of the shortest spring ({length:.3g} m): "
+            f"use precision='float64' or move the origin closer to the scene")
+
+
+# --- sizes --------------------------------------------------------------------------------------
+
+#: Host memory a particle [bytes] takes while its scene is built and simulated (positions,
+#: velocities and masses in float64 in the builder and their concatenation, the state and
+#: derivative on the device, solver scratch states); an estimate from below.
+PARTICLE_BYTES = 256
+#: Host memory a spring [bytes] takes while built (ends, ks, kd, rest in the builder and their
+#: concatenation, the CSR adjacency and its sort, the device copies); an estimate from below.
+SPRING_BYTES = 160
+
+
+def physical_memory() -> int | None:
+    """This machine's physical memory [bytes], or None where the system does not say."""
+    try:
+        return int(os.sysconf("SC_PHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE"))
+    except (AttributeError, ValueError, OSError):
+        return None
+
+
+def memory_estimate(particles: int, springs: int = 0) -> int:
+    """Bytes a scene of ``particles`` particles and ``springs`` springs needs (Python ints: exact)."""
+    return int(particles) * PARTICLE_BYTES + int(springs) * SPRING_BYTES
+
+
+def memory(what: str, particles: int, springs: int = 0, limit: int | None = None) -> None:
+    """Refuses, before allocation, a size whose memory estimate exceeds ``limit`` [bytes].
+
+    Args:
+        what: The item requested, e.g. ``"cloth grid 1000000 x 1000000"``.
+        particles, springs: What it would add.
+        limit: Bytes available; the machine's physical memory if None (no check if unknown).
+    """
+    limit = physical_memory() if limit is None else int(limit)
+    need = memory_estimate(particles, springs)
+    if limit is not None and need > limit:
+        raise SceneError(f"{what}: {int(particles):,} particles and {int(springs):,} springs need about "
+                         f"{need / 1e9:.3g} GB, more than the {limit / 1e9:.3g} GB of memory available")
+
+
+# --- states -------------------------------------------------------------------------------------
+
+def finite_state(state, what: str, particle_count: int) -> None:
+    """Refuses a phase-space state [x, v] (NumPy or Warp array, flat) with a NaN or an infinity,
+    naming the component and its particle. A Warp array is checked on its device."""
+    import warp as wp
+
+    if isinstance(state, wp.array) and state.dtype in (wp.float32, wp.float64):
+        from .kernels import system as kernels
+
+        flat = state.flatten() if state.ndim > 1 else state
+        bad = wp.full(1, 2**31 - 1, dtype=wp.int32, device=flat.device)
+        big = flat.dtype(float(np.finfo(np.float32 if flat.dtype is wp.float32 else np.float64).max))
+        wp.launch(kernels.find_nonfinite, dim=flat.size, inputs=[flat, big], outputs=[bad], device=flat.device)
+        k = int(bad.numpy()[0])
+        if k == 2**31 - 1:
+            return
+    else:
+        a = np.asarray(state.numpy() if isinstance(state, wp.array) else state).reshape(-1)
+        ok = np.isfinite(a)
+        if ok.all():
+            return
+        k = int(np.argmax(~ok))
+    n3 = 3 * particle_count
+    raise SceneError(f"{what}: component {k} (the {'position' if k < n3 else 'velocity'} of particle "
+                     f"{(k % n3) // 3}) is not finite")

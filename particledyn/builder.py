@@ -14,44 +14,34 @@ from .forces import AngleSprings, Force, Springs
 from .forces.angle import angles_of
 from .precision import resolve_device, resolve_precision
 from .system import ParticleSystem
+from . import validate
 
 __all__ = ["Builder"]
 
 _PLANES = {"xz": (0, 2), "xy": (0, 1), "yz": (1, 2)}
 
 
-def _as_vec3s(values, count: int | None, what: str) -> np.ndarray:
-    a = np.asarray(values, dtype=np.float64)
-    if a.ndim == 1 and a.shape == (3,) and count is not None:
-        a = np.broadcast_to(a, (count, 3))
-    if a.ndim != 2 or a.shape[1] != 3 or (count is not None and a.shape[0] != count):
-        want = f"({count}, 3)" if count is not None else "(n, 3)"
-        raise SceneError(f"{what} must have shape {want}, got {np.shape(values)}")
-    return np.array(a)
-
-
-def _per_item(values, count: int, what: str) -> np.ndarray:
-    a = np.asarray(values, dtype=np.float64)
-    try:
-        return np.array(np.broadcast_to(a, (count,)))
-    except ValueError:
-        raise SceneError(f"{what} must be a scalar or have {count} values, got shape {a.shape}") from None
-
-
 def _first_bad(mask: np.ndarray) -> int:
     return int(np.argmax(mask))
 
 
-def _indices(values, what: str) -> np.ndarray:
-    """Particle indices as a flat int64 array; floats must be whole numbers, bools are refused."""
-    a = np.atleast_1d(np.asarray(values))
-    if a.dtype.kind == "f":
-        whole = np.isfinite(a) & (a == np.floor(a))
-        if not whole.all():
-            raise SceneError(f"{what} must be integers, got {float(a.reshape(-1)[_first_bad(~whole.reshape(-1))])!r}")
-    elif a.dtype.kind not in "iu" and a.size:
-        raise SceneError(f"{what} must be integers, got {a.reshape(-1)[0]!r}")
-    return a.astype(np.int64).reshape(-1)
+def _parameters_in_range(part, precision) -> None:
+    """Refuses a force's or collider's float parameters (its public float and float-array
+    attributes) that the precision cannot hold: ``gravity g 1e+39, beyond float32's range``."""
+    for key, value in vars(part).items():
+        if not key.startswith("_") and (isinstance(value, float) or
+                                        isinstance(value, np.ndarray) and value.dtype.kind == "f"):
+            validate.in_range(value, precision, None, f"{getattr(part, 'name', type(part).__name__)} {key}")
+
+
+def _cloth_springs(nx: int, ny: int, shear: bool, bend: bool) -> int:
+    """Springs of an nx x ny cloth grid (Python ints: exact at any size)."""
+    count = (nx - 1) * ny + nx * (ny - 1)
+    if shear:
+        count += 2 * (nx - 1) * (ny - 1)
+    if bend:
+        count += max(nx - 2, 0) * ny + nx * max(ny - 2, 0)
+    return count
 
 
 class Builder:
@@ -80,14 +70,18 @@ class Builder:
 
     def add_particle(self, position=(0.0, 0.0, 0.0), velocity=(0.0, 0.0, 0.0), mass: float = 1.0) -> int:
         """Adds one particle; returns its index. Position [m], velocity [m/s], mass [kg]."""
-        return int(self.add_particles([position], [velocity], mass)[0])
+        x = validate.vec3s(position, 1, "add_particle: position", finite=False)
+        v = validate.vec3s(velocity, 1, "add_particle: velocity", finite=False)
+        return int(self.add_particles(x, v, validate.number(mass, "add_particle: mass"))[0])
 
     def add_particles(self, positions, velocities=None, masses=1.0) -> np.ndarray:
         """Adds particles from arrays of shape (n, 3); returns their indices, shape (n,)."""
-        x = _as_vec3s(positions, None, "positions")
+        x = validate.vec3s(positions, None, "add_particles: positions", finite=False)
         n = len(x)
-        v = np.zeros((n, 3)) if velocities is None else _as_vec3s(velocities, n, "velocities")
-        m = _per_item(masses, n, "masses")
+        validate.memory(f"add_particles: {n:,} particles", self._count + n, self._spring_count)
+        v = np.zeros((n, 3)) if velocities is None else validate.vec3s(velocities, n, "add_particles: velocities",
+                                                                        finite=False)
+        m = validate.reals(masses, n, "add_particles: masses")
         self._pos.append(x)
         self._vel.append(v)
         self._mass.append(m)
@@ -97,12 +91,7 @@ class Builder:
 
     def nail(self, i) -> None:
         """Pins particle(s) in place: an index or an index array."""
-        idx = _indices(i, "nail: particle indices")
-        bad = (idx < 0) | (idx >= self._count)
-        if bad.any():
-            raise SceneError(f"cannot nail particle {idx[_first_bad(bad)]}: it does not exist "
-                             f"(particle_count = {self._count})")
-        self._nails.append(idx)
+        self._nails.append(validate.indices(i, "nail", self._count))
 
     # --- springs ---------------------------------------------------------------------------
 
@@ -113,35 +102,31 @@ class Builder:
             stiffness: ks [N/m]. damping: kd [N s/m].
             rest_length: r [m]; the current distance between the particles if None.
         """
-        return int(self.add_springs([i], [j], stiffness, damping, None if rest_length is None else [rest_length])[0])
+        rest = None if rest_length is None else [validate.number(rest_length, "add_spring: rest_length")]
+        return int(self.add_springs([validate.count(i, "add_spring: i")], [validate.count(j, "add_spring: j")],
+                                    validate.number(stiffness, "add_spring: stiffness"),
+                                    validate.number(damping, "add_spring: damping"), rest)[0])
 
     def add_springs(self, i, j, stiffness, damping=0.0, rest_length=None) -> np.ndarray:
         """Adds springs between particle arrays i and j; parameters are scalars or arrays.
 
         Returns the spring indices. ``rest_length=None`` takes the current distances.
         """
-        a = _indices(i, "add_springs: i")
-        b = _indices(j, "add_springs: j")
+        a = validate.indices(i, "add_springs: i")
+        b = validate.indices(j, "add_springs: j")
         if a.shape != b.shape:
             raise SceneError(f"add_springs: i has {a.size} indices and j has {b.size}")
         m = a.size
         first = self._spring_count
-        bad = (a < 0) | (a >= self._count) | (b < 0) | (b >= self._count)
-        if bad.any():
-            s = _first_bad(bad)
-            raise SceneError(f"spring {first + s} joins particle {a[s]} to particle {b[s]}, "
-                             f"but there are only {self._count} particles")
-        same = a == b
-        if same.any():
-            s = _first_bad(same)
-            raise SceneError(f"spring {first + s} joins particle {a[s]} to particle {b[s]}")
-        rest = np.full(m, np.nan) if rest_length is None else _per_item(rest_length, m, "rest_length")
+        validate.memory(f"add_springs: {m:,} springs", self._count, first + m)
+        validate.elements(np.stack([a, b], axis=1), self._count, "spring", first=first)
+        rest = np.full(m, np.nan) if rest_length is None else validate.reals(rest_length, m, "add_springs: rest_length")
         if rest_length is not None:
-            self._check_nonneg("spring", first, "rest length", rest)
-        ks = _per_item(stiffness, m, "stiffness")
-        kd = _per_item(damping, m, "damping")
-        self._check_nonneg("spring", first, "stiffness", ks)
-        self._check_nonneg("spring", first, "damping", kd)
+            validate.each(rest, "spring", "rest length", first=first)
+        ks = validate.reals(stiffness, m, "add_springs: stiffness")
+        kd = validate.reals(damping, m, "add_springs: damping")
+        validate.each(ks, "spring", "stiffness", first=first)
+        validate.each(kd, "spring", "damping", first=first)
         self._spring_ends.append(np.stack([a, b], axis=1))
         self._spring_ks.append(ks)
         self._spring_kd.append(kd)
@@ -156,26 +141,22 @@ class Builder:
             stiffness: k [N m/rad]. damping: kd [N m s/rad].
             rest_angle: theta0 [rad]; the current angle if None.
         """
-        abc = [_indices(q, f"add_angle_springs: {name}") for q, name in ((a, "a"), (b, "b"), (c, "c"))]
+        abc = [validate.indices(q, f"add_angle_springs: {name}") for q, name in ((a, "a"), (b, "b"), (c, "c"))]
         if not (len(abc[0]) == len(abc[1]) == len(abc[2])):
             raise SceneError(f"add_angle_springs: a, b and c have {len(abc[0])}, {len(abc[1])} and {len(abc[2])} indices")
         e = np.stack(abc, axis=1)
         m = len(e)
         first = sum(len(chunk[0]) for chunk in self._angle)
-        bad = ((e < 0) | (e >= self._count)).any(axis=1)
-        if bad.any():
-            k = _first_bad(bad)
-            raise SceneError(f"angle spring {first + k} uses particles {tuple(int(q) for q in e[k])}, "
-                             f"but there are only {self._count} particles")
-        self._angle.append((e, _per_item(stiffness, m, "stiffness"), _per_item(damping, m, "damping"),
-                            None if rest_angle is None else _per_item(rest_angle, m, "rest_angle")))
-
-    @staticmethod
-    def _check_nonneg(what, first, name, values):
-        bad = ~np.isfinite(values) | (values < 0)
-        if bad.any():
-            k = _first_bad(bad)
-            raise SceneError(f"{what} {first + k} has {name} {float(values[k])!r} (must be finite and >= 0)")
+        validate.elements(e, self._count, "angle spring", first=first)
+        k = validate.reals(stiffness, m, "add_angle_springs: stiffness")
+        kd = validate.reals(damping, m, "add_angle_springs: damping")
+        validate.each(k, "angle spring", "stiffness", first=first)
+        validate.each(kd, "angle spring", "damping", first=first)
+        rest = None
+        if rest_angle is not None:
+            rest = validate.reals(rest_angle, m, "add_angle_springs: rest_angle")
+            validate.each(rest, "angle spring", "rest angle", first=first, maximum=np.pi)
+        self._angle.append((e, k, kd, rest))
 
     # --- cloth -----------------------------------------------------------------------------
 
@@ -199,34 +180,40 @@ class Builder:
                 the same damping, and ``shear_stiffness`` / ``bend_stiffness`` or ``stiffness``).
             plane: "xz", "xy" or "yz".
         """
-        if int(nx) < 2 or int(ny) < 2:
-            raise SceneError(f"cloth grid needs nx, ny >= 2, got {nx} x {ny}")
-        if not np.isfinite(spacing) or spacing <= 0:
-            raise SceneError(f"cloth grid spacing must be > 0, got {spacing!r}")
-        if plane not in _PLANES:
+        nx = validate.count(nx, "cloth grid nx", minimum=2)
+        ny = validate.count(ny, "cloth grid ny", minimum=2)
+        spacing = validate.positive(spacing, "cloth grid spacing")
+        origin = validate.vec3(origin, "cloth grid origin")
+        shear = validate.boolean(shear, "cloth grid shear")
+        bend = validate.boolean(bend, "cloth grid bend")
+        if not isinstance(plane, str) or plane not in _PLANES:
             raise SceneError(f"cloth grid plane must be one of {sorted(_PLANES)}, got {plane!r}")
-        nx, ny = int(nx), int(ny)
+        ks = {"stiffness": stiffness, "shear_stiffness": stiffness if shear_stiffness is None else shear_stiffness,
+              "bend_stiffness": stiffness if bend_stiffness is None else bend_stiffness, "damping": damping}
+        ks = {key: validate.non_negative(value, f"cloth grid {key}") for key, value in ks.items()}
+        mass = validate.number(mass, "cloth grid mass")
+        validate.memory(f"cloth grid {nx} x {ny}", self._count + nx * ny,
+                        self._spring_count + _cloth_springs(nx, ny, shear, bend))
         ax0, ax1 = _PLANES[plane]
         cols, rows = np.meshgrid(np.arange(nx), np.arange(ny))
         pos = np.zeros((ny * nx, 3))
         pos[:, ax0] = cols.reshape(-1) * spacing
         pos[:, ax1] = rows.reshape(-1) * spacing
-        pos += np.asarray(origin, dtype=np.float64)
+        pos += origin
         grid = self.add_particles(pos, None, mass).reshape(ny, nx)
 
         def join(a, b, k, rest):
-            self.add_springs(a.reshape(-1), b.reshape(-1), k, damping, rest)
+            self.add_springs(a.reshape(-1), b.reshape(-1), k, ks["damping"], rest)
 
-        join(grid[:, :-1], grid[:, 1:], stiffness, spacing)
-        join(grid[:-1, :], grid[1:, :], stiffness, spacing)
+        join(grid[:, :-1], grid[:, 1:], ks["stiffness"], spacing)
+        join(grid[:-1, :], grid[1:, :], ks["stiffness"], spacing)
         if shear:
-            ks = stiffness if shear_stiffness is None else shear_stiffness
-            join(grid[:-1, :-1], grid[1:, 1:], ks, spacing * np.sqrt(2.0))
-            join(grid[:-1, 1:], grid[1:, :-1], ks, spacing * np.sqrt(2.0))
+            join(grid[:-1, :-1], grid[1:, 1:], ks["shear_stiffness"], spacing * np.sqrt(2.0))
+            join(grid[:-1, 1:], grid[1:, :-1], ks["shear_stiffness"], spacing * np.sqrt(2.0))
         if bend and nx > 2:
-            join(grid[:, :-2], grid[:, 2:], stiffness if bend_stiffness is None else bend_stiffness, 2 * spacing)
+            join(grid[:, :-2], grid[:, 2:], ks["bend_stiffness"], 2 * spacing)
         if bend and ny > 2:
-            join(grid[:-2, :], grid[2:, :], stiffness if bend_stiffness is None else bend_stiffness, 2 * spacing)
+            join(grid[:-2, :], grid[2:, :], ks["bend_stiffness"], 2 * spacing)
         q = grid[:-1, :-1].reshape(-1), grid[:-1, 1:].reshape(-1), grid[1:, :-1].reshape(-1), grid[1:, 1:].reshape(-1)
         self._triangles.append(np.concatenate([np.stack([q[0], q[2], q[1]], 1), np.stack([q[1], q[2], q[3]], 1)]))
         return grid
@@ -284,29 +271,47 @@ class Builder:
             if bad.any():
                 k = _first_bad(bad)
                 raise SceneError(f"particle {k} has a non-finite {what} {tuple(float(c) for c in arr[k])}")
+            validate.in_range(arr, prec, "particle", what)
         bad = np.isnan(m) | (m < 0) | (~nailed & ~(np.isfinite(m) & (m > 0)))
         if bad.any():
             k = _first_bad(bad)
             raise SceneError(f"particle {k} has mass {float(m[k])!r} (must be finite and > 0, or the particle nailed)")
+        free = np.where(nailed, 1.0, m)
+        validate.in_range(free, prec, "particle", "mass")
+        validate.in_range(1.0 / free, prec, "particle", "inverse mass")
+        if dev.is_cuda:
+            validate.memory("the scene", self._count, self._spring_count, limit=dev.total_memory, where="GPU memory",
+                            particle_bytes=validate.DEVICE_PARTICLE_SCALARS * np.dtype(prec.np_dtype).itemsize,
+                            spring_bytes=validate.DEVICE_SPRING_BYTES)
 
         forces: list[Force] = []
+        shortest = 0.0
         if self._spring_count:
             ends = np.concatenate(self._spring_ends)
             rest = np.concatenate(self._spring_rest)
             unset = np.isnan(rest)
             if unset.any():
                 rest[unset] = np.linalg.norm(x[ends[unset, 0]] - x[ends[unset, 1]], axis=1)
-            forces.append(Springs(ends, np.concatenate(self._spring_ks), np.concatenate(self._spring_kd), rest))
+            ks, kd = np.concatenate(self._spring_ks), np.concatenate(self._spring_kd)
+            for values, name in ((ks, "stiffness"), (kd, "damping"), (rest, "rest length")):
+                validate.in_range(values, prec, "spring", name)
+            shortest = float(rest[rest > 0].min()) if (rest > 0).any() else 0.0
+            forces.append(Springs(ends, ks, kd, rest))
         if self._angle:
             elems = np.concatenate([e for e, *_ in self._angle])
             rest = np.concatenate([angles_of(x, e) if r is None else r for e, _, _, r in self._angle])
-            forces.append(AngleSprings(elems, np.concatenate([k for _, k, _, _ in self._angle]),
-                                       np.concatenate([kd for _, _, kd, _ in self._angle]), rest))
+            k, kd = np.concatenate([k for _, k, _, _ in self._angle]), np.concatenate([kd for _, _, kd, _ in self._angle])
+            for values, name in ((k, "stiffness"), (kd, "damping")):
+                validate.in_range(values, prec, "angle spring", name)
+            forces.append(AngleSprings(elems, k, kd, rest))
+        validate.resolution(x, shortest, prec)
         forces += self._forces
         for force in forces:
             force.validate(self._count)
         for collider in self._colliders:
             collider.validate(self._count)
+        for part in self._forces + self._colliders:
+            _parameters_in_range(part, prec)
         triangles = np.concatenate(self._triangles).astype(np.int32) if self._triangles else None
         return ParticleSystem(positions=x, velocities=v, masses=m, nailed=nailed, forces=forces,
                               colliders=list(self._colliders), device=dev, precision=prec, triangles=triangles)

@@ -42,8 +42,8 @@ import numpy as np
 from .errors import SceneError
 
 __all__ = ["number", "finite", "scalar", "non_negative", "positive", "boolean", "count", "vec3", "vec3s",
-           "reals", "each", "indices", "in_range", "resolution", "RESOLUTION", "memory", "memory_estimate",
-           "physical_memory", "PARTICLE_BYTES", "SPRING_BYTES", "finite_state"]
+           "reals", "each", "indices", "elements", "in_range", "resolution", "RESOLUTION", "memory", "physical_memory",
+           "PARTICLE_BYTES", "SPRING_BYTES", "DEVICE_PARTICLE_SCALARS", "DEVICE_SPRING_BYTES", "finite_state"]
 
 _INT64 = np.iinfo(np.int64)
 
@@ -89,11 +89,11 @@ def finite(value, what: str) -> float:
 
 def scalar(value, what: str, minimum: float | None = None, maximum: float | None = None) -> float:
     """A finite number within [minimum, maximum] (either bound optional)."""
-    x = number(value, what)
-    if not math.isfinite(x) or (minimum is not None and x < minimum) or (maximum is not None and x > maximum):
-        bounds = ["finite"] + ([f">= {minimum:g}"] if minimum is not None else []) + \
-                 ([f"<= {maximum:g}"] if maximum is not None else [])
-        _fail(what, f"must be {' and '.join(bounds)}, got {_short(value)}")
+    x = finite(value, what)
+    if minimum is not None and x < minimum:
+        _fail(what, f"must be >= {minimum:g}, got {_short(value)}")
+    if maximum is not None and x > maximum:
+        _fail(what, f"must be <= {maximum:g}, got {_short(value)}")
     return x
 
 
@@ -104,9 +104,9 @@ def non_negative(value, what: str) -> float:
 
 def positive(value, what: str) -> float:
     """A finite number > 0."""
-    x = number(value, what)
-    if not (math.isfinite(x) and x > 0.0):
-        _fail(what, f"must be finite and > 0, got {_short(value)}")
+    x = finite(value, what)
+    if x <= 0.0:
+        _fail(what, f"must be > 0, got {_short(value)}")
     return x
 
 
@@ -156,11 +156,13 @@ def _array(values, what: str, words: str) -> np.ndarray:
 
 def vec3(value, what: str, *, nonzero: bool = False) -> np.ndarray:
     """A finite 3-vector [x, y, z] as float64, shape [3] (``nonzero``: not all zeros)."""
-    a = _array(value, what, "a finite 3-vector")
-    if a.shape != (3,) or not np.isfinite(a).all():
-        _fail(what, f"must be a finite 3-vector, got {_short(value)}")
+    a = _array(value, what, "a 3-vector [x, y, z]")
+    if a.shape != (3,):
+        _fail(what, f"must be a 3-vector [x, y, z], got {_short(value)}")
+    if not np.isfinite(a).all():
+        _fail(what, f"must be finite, got {_short(value)}")
     if nonzero and not a.any():
-        _fail(what, f"must be a non-zero 3-vector, got {_short(value)}")
+        _fail(what, f"must be non-zero, got {_short(value)}")
     return a.astype(np.float64)
 
 
@@ -231,6 +233,25 @@ def indices(values, what: str, count: int | None = None, *, item: str = "particl
     return idx
 
 
+def elements(elems: np.ndarray, particle_count: int, item: str, *, first: int = 0) -> None:
+    """Refuses elements (springs: shape [m, 2]; angle springs: [m, 3]) that use a particle that does
+    not exist or one particle twice, naming the element: ``spring 17 joins particle 3 to particle 3``.
+    ``first`` is the index of the first element."""
+    e = np.asarray(elems).reshape(len(elems), -1)
+
+    def name(k: int) -> str:
+        if e.shape[1] == 2:
+            return f"{item} {first + k} joins particle {e[k, 0]} to particle {e[k, 1]}"
+        return f"{item} {first + k} uses particles {tuple(int(q) for q in e[k])}"
+
+    out = ((e < 0) | (e >= particle_count)).any(axis=1)
+    if out.any():
+        raise SceneError(f"{name(int(np.argmax(out)))}, but there are only {particle_count} particles")
+    same = (e[:, :, None] == e[:, None, :]).sum(axis=(1, 2)) > e.shape[1]
+    if same.any():
+        raise SceneError(f"{name(int(np.argmax(same)))}: they must be distinct")
+
+
 # --- the precision ------------------------------------------------------------------------------
 
 def in_range(values, precision, item: str | None, name: str) -> None:
@@ -282,13 +303,19 @@ def resolution(positions: np.ndarray, length: float, precision) -> None:
 
 # --- sizes --------------------------------------------------------------------------------------
 
-#: Host memory a particle [bytes] takes while its scene is built and simulated (positions,
-#: velocities and masses in float64 in the builder and their concatenation, the state and
-#: derivative on the device, solver scratch states); an estimate from below.
+#: Host memory a particle takes while its scene is built and simulated [bytes] (positions,
+#: velocities and masses in float64 in the builder and their concatenation, the state and its
+#: derivative, solver scratch states): an estimate from below (measured: ~300 B on this CPU).
 PARTICLE_BYTES = 256
-#: Host memory a spring [bytes] takes while built (ends, ks, kd, rest in the builder and their
-#: concatenation, the CSR adjacency and its sort, the device copies); an estimate from below.
+#: Host memory a spring takes while built [bytes] (ends, ks, kd, rest in the builder and their
+#: concatenation, the CSR adjacency and its sort, the simulation's copies): an estimate from below
+#: (measured: ~210 B).
 SPRING_BYTES = 160
+#: Device memory of a particle, in scalars of the precision (state, derivative, force
+#: accumulator, masses, two solver scratch states), and of a spring [bytes] (ends, class and two
+#: CSR slots): estimates from below for :func:`memory` against a GPU's memory.
+DEVICE_PARTICLE_SCALARS = 30
+DEVICE_SPRING_BYTES = 24
 
 
 def physical_memory() -> int | None:
@@ -299,24 +326,24 @@ def physical_memory() -> int | None:
         return None
 
 
-def memory_estimate(particles: int, springs: int = 0) -> int:
-    """Bytes a scene of ``particles`` particles and ``springs`` springs needs (Python ints: exact)."""
-    return int(particles) * PARTICLE_BYTES + int(springs) * SPRING_BYTES
-
-
-def memory(what: str, particles: int, springs: int = 0, limit: int | None = None) -> None:
+def memory(what: str, particles: int, springs: int = 0, *, limit: int | None = None,
+           particle_bytes: int = PARTICLE_BYTES, spring_bytes: int = SPRING_BYTES, where: str = "memory") -> None:
     """Refuses, before allocation, a size whose memory estimate exceeds ``limit`` [bytes].
+
+    The estimate is ``particles * particle_bytes + springs * spring_bytes`` in Python integers
+    (exact at any size).
 
     Args:
         what: The item requested, e.g. ``"cloth grid 1000000 x 1000000"``.
-        particles, springs: What it would add.
+        particles, springs: The scene's counts with the item added.
         limit: Bytes available; the machine's physical memory if None (no check if unknown).
+        where: What the limit is, in the message (``"memory"``, ``"GPU memory"``).
     """
     limit = physical_memory() if limit is None else int(limit)
-    need = memory_estimate(particles, springs)
+    need = int(particles) * particle_bytes + int(springs) * spring_bytes
     if limit is not None and need > limit:
         raise SceneError(f"{what}: {int(particles):,} particles and {int(springs):,} springs need about "
-                         f"{need / 1e9:.3g} GB, more than the {limit / 1e9:.3g} GB of memory available")
+                         f"{need / 1e9:.3g} GB, more than the {limit / 1e9:.3g} GB of {where} available")
 
 
 # --- states -------------------------------------------------------------------------------------

@@ -101,7 +101,7 @@ def test_bad_springs_raise_scene_error():
         b.add_springs([0], [2], -5.0)
     with pytest.raises(pd.SceneError, match="spring 2 has rest length nan"):
         b.add_springs([0], [2], 1.0, rest_length=np.nan)
-    with pytest.raises(pd.SceneError, match="cannot nail particle 9"):
+    with pytest.raises(pd.SceneError, match=r"nail: particle 9 does not exist \(particle_count = 3\)"):
         b.nail(9)
     with pytest.raises(pd.SceneError):
         pd.Drag(-1.0)
@@ -158,7 +158,9 @@ def test_non_integer_indices_are_refused():
         b.nail(1.5)
     with pytest.raises(pd.SceneError, match=r"angle spring 0 uses particles \(0, 1, 9\), but there are only 3"):
         b.add_angle_springs([0], [1], [9], 1.0)
-    b.add_springs(np.array([0.0]), np.array([2.0]), 1.0)  # whole floats are fine
+    with pytest.raises(pd.SceneError, match="add_springs: i must be integers, got 0.0"):
+        b.add_springs(np.array([0.0]), np.array([2.0]), 1.0)  # no float, not even a whole one (issue 10)
+    b.add_springs(np.array([0], dtype=np.int32), np.array([2], dtype=np.uint8), 1.0)  # any integer dtype
     assert b.spring_count == 1
 
 

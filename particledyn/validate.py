@@ -204,8 +204,10 @@ def each(values: np.ndarray, item: str, name: str, *, first: int = 0, minimum: f
         raise SceneError(f"{item} {first + k} has {name} {float(v[k])!r} (must be finite and {rule})")
 
 
-def indices(values, what: str, count: int | None = None, *, item: str = "particle") -> np.ndarray:
-    """Indices as a flat int64 array, shape [n]; with ``count``, each in [0, count).
+def indices(values, what: str, count: int | None = None, *, item: str = "particle",
+            shape: tuple | None = None) -> np.ndarray:
+    """Indices as a flat int64 array, shape [n] (or ``shape``, e.g. ``(-1, 2)`` for pairs); with
+    ``count``, each in [0, count).
 
     Only integers (Python or NumPy, within int64) pass: floats (even whole ones), bools and
     strings are refused. An out-of-range index gives ``<what>: particle 9 does not exist
@@ -226,6 +228,10 @@ def indices(values, what: str, count: int | None = None, *, item: str = "particl
     if a.dtype.kind == "u" and flat.size and a.max() > _INT64.max:
         _fail(what, f"are beyond the 64-bit integer range, got {int(a.max())}")
     idx = flat.astype(np.int64)
+    if shape is not None:
+        if a.ndim != len(shape) or any(s not in (-1, d) for s, d in zip(shape, a.shape)):
+            _fail(what, f"must have shape ({', '.join('n' if s == -1 else str(s) for s in shape)}), got {a.shape}")
+        idx = idx.reshape(a.shape)
     if count is not None:
         out = (idx < 0) | (idx >= count)
         if out.any():

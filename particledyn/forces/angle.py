@@ -5,11 +5,10 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
-from ..errors import SceneError
+from .. import validate
 from ..kernels.forces import angle as kernels
 from ..fused import Param, Term
 from .base import Force, Incidence
-from .springs import check_nonnegative
 
 __all__ = ["AngleSprings", "angles_of"]
 
@@ -36,11 +35,11 @@ class AngleSprings(Force):
     name = "angle_springs"
 
     def __init__(self, elems, stiffness, damping, rest_angle):
-        self.elems = np.ascontiguousarray(elems, dtype=np.int32).reshape(-1, 3)
+        self.elems = validate.indices(elems, "angle springs: elems", shape=(-1, 3)).astype(np.int32)
         m = len(self.elems)
-        self.k = np.broadcast_to(np.asarray(stiffness, dtype=np.float64), (m,)).copy()
-        self.kd = np.broadcast_to(np.asarray(damping, dtype=np.float64), (m,)).copy()
-        self.rest_angle = np.broadcast_to(np.asarray(rest_angle, dtype=np.float64), (m,)).copy()
+        self.k = validate.reals(stiffness, m, "angle springs: stiffness")
+        self.kd = validate.reals(damping, m, "angle springs: damping")
+        self.rest_angle = validate.reals(rest_angle, m, "angle springs: rest_angle")
         self._lengths = None
 
     @property
@@ -48,22 +47,10 @@ class AngleSprings(Force):
         return len(self.elems)
 
     def validate(self, particle_count):
-        e = self.elems
-        bad = ((e < 0) | (e >= particle_count)).any(axis=1)
-        if bad.any():
-            k = int(np.argmax(bad))
-            raise SceneError(f"angle spring {k} uses particles {tuple(int(q) for q in e[k])}, "
-                             f"but there are only {particle_count} particles")
-        dup = (e[:, 0] == e[:, 1]) | (e[:, 1] == e[:, 2]) | (e[:, 0] == e[:, 2])
-        if dup.any():
-            k = int(np.argmax(dup))
-            raise SceneError(f"angle spring {k} uses particles {tuple(int(q) for q in e[k])}: they must be distinct")
-        check_nonnegative("angle spring", "stiffness", self.k)
-        check_nonnegative("angle spring", "damping", self.kd)
-        check_nonnegative("angle spring", "rest angle", self.rest_angle)
-        if (self.rest_angle > np.pi).any():
-            k = int(np.argmax(self.rest_angle > np.pi))
-            raise SceneError(f"angle spring {k} has rest angle {float(self.rest_angle[k])!r} (must be <= pi)")
+        validate.elements(self.elems, particle_count, "angle spring")
+        validate.each(self.k, "angle spring", "stiffness")
+        validate.each(self.kd, "angle spring", "damping")
+        validate.each(self.rest_angle, "angle spring", "rest angle", maximum=np.pi)
 
     def _bind(self, system):
         p, dev = system.precision, system.device

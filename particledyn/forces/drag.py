@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import warp as wp
 
-from ..errors import SceneError
+from .. import validate
 from ..kernels.forces import drag as kernels
 from ..fused import Param, Term
 from .base import Force
@@ -26,9 +24,7 @@ class Drag(Force):
     has_jacobian = True  # df/dv = -k I, df/dx = 0
 
     def __init__(self, k: float):
-        self.k = float(k)
-        if not math.isfinite(self.k) or self.k < 0.0:
-            raise SceneError(f"drag coefficient must be finite and >= 0, got {k!r}")
+        self.k = validate.non_negative(k, "drag coefficient")
 
     def _bind(self, system):
         self._k = wp.array([self.k], dtype=system.precision.scalar, device=system.device)

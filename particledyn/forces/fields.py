@@ -7,6 +7,7 @@ import typing
 import numpy as np
 import warp as wp
 
+from .. import validate
 from ..errors import SceneError
 from ..kernels.forces import drag as drag_kernels
 from ..kernels.forces import fields as kernels
@@ -14,23 +15,6 @@ from ..fused import Param, Term
 from .base import Force
 
 __all__ = ["Field", "Wind", "Attractor", "Vortex"]
-
-
-def _vec3(value, what: str) -> np.ndarray:
-    a = np.asarray(value, dtype=np.float64).reshape(-1)
-    if a.shape != (3,) or not np.all(np.isfinite(a)):
-        raise SceneError(f"{what} must be a finite 3-vector, got {value!r}")
-    return a
-
-
-def _scalar(value, what: str, minimum: float | None = None) -> float:
-    try:
-        a = float(value)
-    except (TypeError, ValueError):
-        raise SceneError(f"{what} must be a number, got {value!r}") from None
-    if not np.isfinite(a) or (minimum is not None and a < minimum):
-        raise SceneError(f"{what} must be finite{'' if minimum is None else f' and >= {minimum}'}, got {value!r}")
-    return a
 
 
 _F32 = (wp.vec3f, wp.float32)
@@ -106,8 +90,8 @@ class Wind(Force):
     has_jacobian = True  # df/dv = -c I, df/dx = 0
 
     def __init__(self, velocity, coefficient: float = 1.0):
-        self.velocity = _vec3(velocity, "wind velocity")
-        self.coefficient = _scalar(coefficient, "wind coefficient", 0.0)
+        self.velocity = validate.vec3(velocity, "wind velocity")
+        self.coefficient = validate.non_negative(coefficient, "wind coefficient")
 
     def _bind(self, system):
         p, dev = system.precision, system.device
@@ -151,9 +135,9 @@ class Attractor(Force):
     name = "attractor"
 
     def __init__(self, center, strength: float, softening: float = 0.05):
-        self.center = _vec3(center, "attractor center")
-        self.strength = _scalar(strength, "attractor strength")
-        self.softening = _scalar(softening, "attractor softening", 0.0)
+        self.center = validate.vec3(center, "attractor center")
+        self.strength = validate.finite(strength, "attractor strength")
+        self.softening = validate.non_negative(softening, "attractor softening")
 
     def _bind(self, system):
         p, dev = system.precision, system.device
@@ -192,14 +176,11 @@ class Vortex(Force):
     name = "vortex"
 
     def __init__(self, center, axis=(0.0, 1.0, 0.0), strength: float = 1.0, softening: float = 0.05):
-        self.center = _vec3(center, "vortex center")
-        axis = _vec3(axis, "vortex axis")
-        norm = np.linalg.norm(axis)
-        if norm == 0.0:
-            raise SceneError("vortex axis must be non-zero")
-        self.axis = axis / norm
-        self.strength = _scalar(strength, "vortex strength")
-        self.softening = _scalar(softening, "vortex softening", 0.0)
+        self.center = validate.vec3(center, "vortex center")
+        axis = validate.vec3(axis, "vortex axis", nonzero=True)
+        self.axis = axis / np.linalg.norm(axis)
+        self.strength = validate.finite(strength, "vortex strength")
+        self.softening = validate.non_negative(softening, "vortex softening")
 
     def _bind(self, system):
         p, dev = system.precision, system.device

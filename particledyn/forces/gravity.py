@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
-from ..errors import SceneError
+from .. import validate
 from ..kernels.forces import gravity as kernels
 from ..fused import Param, Term
 from .base import Force
@@ -24,9 +24,7 @@ class Gravity(Force):
     has_jacobian = True  # constant: zero Jacobian, nothing to add
 
     def __init__(self, g=(0.0, -9.81, 0.0)):
-        self.g = np.asarray(g, dtype=np.float64).reshape(-1)
-        if self.g.shape != (3,) or not np.all(np.isfinite(self.g)):
-            raise SceneError(f"gravity must be a finite 3-vector, got {g!r}")
+        self.g = validate.vec3(g, "gravity")
 
     def _bind(self, system):
         self._g = wp.array([self.g], dtype=system.precision.vec3, device=system.device)

@@ -7,11 +7,10 @@ and letting go are array writes between steps: no rebuild and no recompile.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import warp as wp
 
+from .. import validate
 from ..errors import SceneError
 from ..kernels.forces import mouse as kernels
 from ..fused import Param, Term
@@ -34,10 +33,8 @@ class MouseSpring(Force):
     name = "mouse-spring"
 
     def __init__(self, stiffness: float = 50.0, damping: float = 2.0):
-        self.stiffness, self.damping = float(stiffness), float(damping)
-        for what, value in (("stiffness", self.stiffness), ("damping", self.damping)):
-            if not math.isfinite(value) or value < 0.0:
-                raise SceneError(f"mouse spring {what} must be finite and >= 0, got {value!r}")
+        self.stiffness = validate.non_negative(stiffness, "mouse spring stiffness")
+        self.damping = validate.non_negative(damping, "mouse spring damping")
         #: Grabbed particle index, -1 when released.
         self.particle = -1
         #: Cursor position [m], a 3-vector.
@@ -67,18 +64,14 @@ class MouseSpring(Force):
         """Attaches the spring to particle ``i`` with the cursor at ``target`` [m]."""
         if self._count is None:
             raise SceneError("mouse spring: grab needs the bound copy from system.forces")
-        i = int(i)
-        if not 0 <= i < self._count:
-            raise SceneError(f"cannot drag particle {i}: it does not exist (particle_count = {self._count})")
+        i = int(validate.indices(validate.count(i, "mouse spring: grab"), "mouse spring: grab", self._count)[0])
         self.particle = i
         self._particle.assign(np.array([i], dtype=np.int32))
         self.move(target)
 
     def move(self, target) -> None:
         """Moves the cursor end of the spring to ``target`` [m] (a 3-vector)."""
-        c = np.asarray(target, dtype=np.float64).reshape(-1)
-        if c.shape != (3,) or not np.all(np.isfinite(c)):
-            raise SceneError(f"mouse spring target must be a finite 3-vector, got {target!r}")
+        c = validate.vec3(target, "mouse spring target")
         self.target = c
         self._target.assign(c.reshape(1, 3).astype(self._vec3_dtype))
 

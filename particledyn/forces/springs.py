@@ -5,20 +5,12 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
-from ..errors import SceneError
+from .. import validate
 from ..kernels.forces import springs as kernels
 from ..fused import Param, Term
 from .base import Force, Incidence
 
-__all__ = ["Springs", "check_nonnegative"]
-
-
-def check_nonnegative(what: str, name: str, values: np.ndarray) -> None:
-    """Raises SceneError naming the first element whose ``name`` is negative or not finite."""
-    bad = ~np.isfinite(values) | (values < 0)
-    if bad.any():
-        k = int(np.argmax(bad))
-        raise SceneError(f"{what} {k} has {name} {float(values[k])!r} (must be finite and >= 0)")
+__all__ = ["Springs"]
 
 
 class Springs(Force):
@@ -41,30 +33,21 @@ class Springs(Force):
     has_jacobian = True
 
     def __init__(self, ends, stiffness, damping, rest_length):
-        self.ends = np.ascontiguousarray(ends, dtype=np.int32).reshape(-1, 2)
+        self.ends = validate.indices(ends, "springs: ends", shape=(-1, 2)).astype(np.int32)
         m = len(self.ends)
-        self.stiffness = np.broadcast_to(np.asarray(stiffness, dtype=np.float64), (m,)).copy()
-        self.damping = np.broadcast_to(np.asarray(damping, dtype=np.float64), (m,)).copy()
-        self.rest_length = np.broadcast_to(np.asarray(rest_length, dtype=np.float64), (m,)).copy()
+        self.stiffness = validate.reals(stiffness, m, "springs: stiffness")
+        self.damping = validate.reals(damping, m, "springs: damping")
+        self.rest_length = validate.reals(rest_length, m, "springs: rest_length")
 
     @property
     def spring_count(self) -> int:
         return len(self.ends)
 
     def validate(self, particle_count):
-        a, b = self.ends[:, 0], self.ends[:, 1]
-        bad = (a < 0) | (a >= particle_count) | (b < 0) | (b >= particle_count)
-        if bad.any():
-            s = int(np.argmax(bad))
-            raise SceneError(f"spring {s} joins particle {a[s]} to particle {b[s]}, "
-                             f"but there are only {particle_count} particles")
-        same = a == b
-        if same.any():
-            s = int(np.argmax(same))
-            raise SceneError(f"spring {s} joins particle {a[s]} to particle {b[s]}")
-        check_nonnegative("spring", "stiffness", self.stiffness)
-        check_nonnegative("spring", "damping", self.damping)
-        check_nonnegative("spring", "rest length", self.rest_length)
+        validate.elements(self.ends, particle_count, "spring")
+        validate.each(self.stiffness, "spring", "stiffness")
+        validate.each(self.damping, "spring", "damping")
+        validate.each(self.rest_length, "spring", "rest length")
 
     def _bind(self, system):
         p, dev = system.precision, system.device

@@ -11,12 +11,13 @@ an array (``[[springs]]``) are counted from 0.
 from __future__ import annotations
 
 import difflib
-import math
+import inspect
 import tomllib
 from pathlib import Path
 
 import numpy as np
 
+from . import validate
 from .builder import Builder
 from .errors import SceneError
 from .forces import Attractor, Drag, Gravity, Vortex, Wind
@@ -25,8 +26,10 @@ from .scenes import Scene
 __all__ = ["load_scene", "parse_scene"]
 
 _TOP_KEYS = ("scene", "particles", "grids", "springs", "forces", "planes", "nails")
-_SCENE_KEYS = ("name", "description", "solver", "dt", "duration", "steps", "every", "seed", "body")
+_SCENE_KEYS = ("name", "description", "solver", "rtol", "atol", "dt", "duration", "steps", "every", "seed", "body")
+_SOLVER_KEYS = ("rtol", "atol")  # options of the scene's solver, passed to make_solver
 _GRID_NAILS = ("none", "first-row", "last-row", "corners", "first-corners")
+_INT64_MIN = int(np.iinfo(np.int64).min)
 
 
 class _Table:
@@ -59,110 +62,78 @@ class _Table:
             self.fail("is required", key)
         return self.data[key]
 
-    def number(self, key: str, default=None, *, minimum=None, positive=False, maximum=None) -> float:
+    def name(self, key: str | None) -> str:
+        """``<file>: <where>.<key>``: the key in messages."""
+        at = ".".join(part for part in (self.where, key) if part)
+        return f"{self.file}: {at}" if at else self.file
+
+    def _value(self, key: str, default):
+        """The key's value, the default when absent, or SceneError when it is required."""
         if key not in self.data:
             if default is None:
                 self.fail("is required", key)
+            return None
+        return self.data[key]
+
+    def number(self, key: str, default=None, *, minimum=None, positive=False, maximum=None) -> float:
+        value = self._value(key, default)
+        if value is None:
             return default
-        value = self.data[key]
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            self.fail(f"must be a number, got {value!r}", key)
-        value = float(value)
-        if not math.isfinite(value):
-            self.fail(f"must be finite, got {value!r}", key)
-        if positive and value <= 0:
-            self.fail(f"must be > 0, got {value!r}", key)
-        if minimum is not None and value < minimum:
-            self.fail(f"must be >= {minimum:g}, got {value!r}", key)
-        if maximum is not None and value > maximum:
-            self.fail(f"must be <= {maximum:g}, got {value!r}", key)
-        return value
+        if positive:
+            return validate.positive(value, self.name(key))
+        return validate.scalar(value, self.name(key), minimum, maximum)
 
     def integer(self, key: str, default=None, *, minimum=None) -> int:
-        if key not in self.data:
-            if default is None:
-                self.fail("is required", key)
+        value = self._value(key, default)
+        if value is None:
             return default
-        value = self.data[key]
-        if isinstance(value, bool) or not isinstance(value, int):
-            self.fail(f"must be an integer, got {value!r}", key)
-        if minimum is not None and value < minimum:
-            self.fail(f"must be >= {minimum}, got {value!r}", key)
-        return int(value)
+        return validate.count(value, self.name(key), minimum=_INT64_MIN if minimum is None else minimum)
 
     def boolean(self, key: str, default: bool) -> bool:
-        value = self.data.get(key, default)
-        if not isinstance(value, bool):
-            self.fail(f"must be true or false, got {value!r}", key)
-        return value
+        return validate.boolean(self.data.get(key, default), self.name(key))
 
     def string(self, key: str, default=None, choices=None) -> str:
-        if key not in self.data:
-            if default is None:
-                self.fail("is required", key)
+        value = self._value(key, default)
+        if value is None:
             return default
-        value = self.data[key]
         if not isinstance(value, str):
-            self.fail(f"must be a string, got {value!r}", key)
+            self.fail(f"must be a string, got {_short(value)}", key)
         if choices is not None and value not in choices:
-            self.fail(f"must be one of {', '.join(map(repr, choices))}, got {value!r}", key)
+            self.fail(f"must be one of {', '.join(map(repr, choices))}, got {_short(value)}", key)
         return value
 
-    def vec3(self, key: str, default=None) -> np.ndarray:
-        if key not in self.data:
-            if default is None:
-                self.fail("is required", key)
+    def vec3(self, key: str, default=None, *, nonzero: bool = False) -> np.ndarray:
+        value = self._value(key, default)
+        if value is None:
             return np.asarray(default, dtype=np.float64)
-        return self._array(key, self.required(key), (3,))
+        return validate.vec3(value, self.name(key), nonzero=nonzero)
 
     def vec3s(self, key: str) -> np.ndarray:
-        value = self.required(key)
-        a = self._array(key, value, (-1, 3))
+        a = validate.vec3s(self.required(key), None, self.name(key))
         if len(a) == 0:
             self.fail("must not be empty", key)
         return a
 
     def numbers(self, key: str, *, minimum=None, positive=False) -> np.ndarray:
-        """A number or a list of numbers, as a 1-D array."""
-        value = self.required(key)
-        a = np.atleast_1d(self._array(key, value, None))
-        if a.ndim != 1:
-            self.fail(f"must be a number or a list of numbers, got {value!r}", key)
-        if positive and (a <= 0).any():
-            self.fail(f"must be > 0, got {float(a[np.argmax(a <= 0)])!r}", key)
-        if minimum is not None and (a < minimum).any():
-            self.fail(f"must be >= {minimum:g}, got {float(a[np.argmax(a < minimum)])!r}", key)
+        """A number or a list of numbers, as a 1-D array; the first offending value gets the
+        message a single number would."""
+        a, what = validate.reals(self.required(key), None, self.name(key)), self.name(key)
+        for bad, check in ((~np.isfinite(a), validate.finite), (a <= 0 if positive else None, validate.positive),
+                           (a < minimum if minimum is not None else None, lambda x, w: validate.scalar(x, w, minimum))):
+            if bad is not None and bad.any():
+                check(float(a[np.argmax(bad)]), what)
         return a
 
     def indices(self, key: str) -> np.ndarray:
         """An integer or a list of integers, as a 1-D int64 array."""
         value = self.required(key)
-        items = value if isinstance(value, list) else [value]
-        if not items or any(isinstance(v, bool) or not isinstance(v, int) for v in items):
-            self.fail(f"must be an integer or a non-empty list of integers, got {value!r}", key)
-        return np.asarray(items, dtype=np.int64)
+        idx = validate.indices(value, self.name(key))
+        if idx.size == 0:
+            self.fail("must be an integer or a non-empty list of integers, got []", key)
+        return idx
 
     def table(self, key: str) -> "_Table":
         return _Table(self.required(key), f"{self.where}.{key}" if self.where else key, self.file)
-
-    def _array(self, key, value, shape) -> np.ndarray:
-        try:
-            a = np.asarray(value, dtype=np.float64)
-        except (TypeError, ValueError):
-            self.fail(f"must be {_shape_words(shape)}, got {_short(value)}", key)
-        if shape is not None and (a.ndim != len(shape) or any(s not in (-1, d) for s, d in zip(shape, a.shape))):
-            self.fail(f"must be {_shape_words(shape)}, got {_short(value)}", key)
-        if not np.all(np.isfinite(a)):
-            self.fail(f"must be finite, got {_short(value)}", key)
-        return a
-
-
-def _shape_words(shape) -> str:
-    if shape == (3,):
-        return "a 3-vector [x, y, z]"
-    if shape == (-1, 3):
-        return "a list of 3-vectors [[x, y, z], ...]"
-    return "a number or a list of numbers"
 
 
 def _short(value) -> str:
@@ -226,11 +197,13 @@ def _add_particles(b: Builder, t: _Table, rng, blocks: _Blocks) -> None:
         line = t.table("line")
         line.check_keys(("start", "end", "count"))
         count = line.integer("count", minimum=2)
+        validate.memory(f"{line.name('count')} = {count:,}", b.particle_count + count, b.spring_count)
         x = np.linspace(line.vec3("start"), line.vec3("end"), count)
     else:
         box = t.table("random")
         box.check_keys(("count", "low", "high"))
         count = box.integer("count", minimum=1)
+        validate.memory(f"{box.name('count')} = {count:,}", b.particle_count + count, b.spring_count)
         low, high = box.vec3("low"), box.vec3("high")
         if (high < low).any():
             box.fail("must be >= low in every component", "high")
@@ -264,7 +237,7 @@ def _add_particles(b: Builder, t: _Table, rng, blocks: _Blocks) -> None:
     if t.has("nail"):
         if t.data["nail"] is True:
             b.nail(idx)
-        elif t.data["nail"] is not False:
+        elif t.data["nail"] is not False:  # a list of indices (a string or a float is refused there)
             local = t.indices("nail")
             bad = (local < 0) | (local >= n)
             if bad.any():
@@ -306,12 +279,9 @@ def _add_grid(b: Builder, t: _Table, blocks: _Blocks) -> None:
         if len(pick):
             b.nail(np.asarray(pick))
         return
-    try:
-        rc = np.asarray(value) if isinstance(value, list) else None
-    except ValueError:  # ragged lists
-        rc = None
-    if rc is None or rc.ndim != 2 or rc.shape[1] != 2 or rc.dtype.kind not in "iu":
+    if not isinstance(value, list):
         t.fail(f"must be one of {', '.join(map(repr, _GRID_NAILS))} or a list of [row, column] pairs", "nail")
+    rc = validate.indices(value, f"{t.name('nail')} [row, column] pairs", shape=(-1, 2))
     bad = (rc[:, 0] < 0) | (rc[:, 0] >= ny) | (rc[:, 1] < 0) | (rc[:, 1] >= nx)
     if bad.any():
         t.fail(f"[row, column] {rc[np.argmax(bad)].tolist()} is outside the {ny} x {nx} grid", "nail")
@@ -354,18 +324,14 @@ def _add_force(b: Builder, t: _Table) -> None:
         b.add_force(Attractor(t.vec3("center"), t.number("strength"), t.number("softening", 0.05, minimum=0.0)))
     else:
         t.check_keys(("type", "center", "axis", "strength", "softening"))
-        axis = t.vec3("axis", (0.0, 1.0, 0.0))
-        if not np.any(axis):
-            t.fail("must be non-zero", "axis")
+        axis = t.vec3("axis", (0.0, 1.0, 0.0), nonzero=True)
         b.add_force(Vortex(t.vec3("center"), axis, t.number("strength", 1.0),
                            t.number("softening", 0.05, minimum=0.0)))
 
 
 def _add_plane(b: Builder, t: _Table) -> None:
     t.check_keys(("point", "normal", "restitution", "friction"))
-    normal = t.vec3("normal")
-    if not np.any(normal):
-        t.fail("must be non-zero", "normal")
+    normal = t.vec3("normal", nonzero=True)
     if not hasattr(b, "add_plane"):
         t.fail("needs Builder.add_plane, which this version of particledyn lacks")
     b.add_plane(t.vec3("point", (0.0, 0.0, 0.0)), normal, t.number("restitution", 0.5, minimum=0.0, maximum=1.0),
@@ -406,6 +372,24 @@ def _guard(t: _Table, fn, *args) -> None:
         raise SceneError(f"{t.file}: {t.where}: {text}") from None
 
 
+def _solver_options(meta: _Table, solver: str) -> dict:
+    """The [scene] table's options of its solver (rtol, atol), checked by making the solver once."""
+    from .solvers import SOLVERS, make_solver
+
+    cls = SOLVERS[solver.strip().lower().replace("_", "-")]
+    takes = [name for name, c in SOLVERS.items() if "rtol" in inspect.signature(c).parameters]
+    options = {}
+    for key in _SOLVER_KEYS:
+        if meta.has(key):
+            if key not in inspect.signature(cls).parameters:
+                meta.fail(f"does not apply to solver {solver!r} (rtol and atol are the tolerances of the "
+                          f"adaptive solvers: {', '.join(takes)})", key)
+            options[key] = meta.number(key, minimum=0.0)
+    if options:
+        _guard(meta, lambda: make_solver(solver, **options))
+    return options
+
+
 def parse_scene(data: dict, file: str = "<scene>") -> Scene:
     """Returns the :class:`Scene` described by parsed TOML ``data``; ``file`` names it in errors."""
     root = _Table(data, "", file)
@@ -418,6 +402,7 @@ def parse_scene(data: dict, file: str = "<scene>") -> Scene:
 
     if solver.strip().lower().replace("_", "-") not in SOLVERS:
         meta.fail(f"names no solver (choose from: {', '.join(SOLVERS)}), got {solver!r}", "solver")
+    options = _solver_options(meta, solver)
     if meta.has("duration") and meta.has("steps"):
         meta.fail("takes duration or steps, not both")
     seed = meta.integer("seed", 0, minimum=0)
@@ -427,6 +412,7 @@ def parse_scene(data: dict, file: str = "<scene>") -> Scene:
         description=meta.string("description", f"scene file {Path(file).name}"),
         build=lambda size, seed: _build(root, seed),
         solver=solver,
+        solver_options=options,
         dt=meta.number("dt", 1.0e-3, positive=True),
         duration=meta.number("duration", 2.0, positive=True),
         steps=meta.integer("steps", minimum=1) if meta.has("steps") else None,

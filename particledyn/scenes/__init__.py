@@ -44,6 +44,8 @@ class Scene:
         steps: Default number of steps (overrides ``duration`` when set).
         seed: Default random seed.
         source: Where the scene comes from ("built-in" or a file name).
+        solver_options: Options of the default solver, for ``make_solver(solver, **solver_options)``
+            (a scene file's ``rtol`` and ``atol``); they apply to the scene's own solver only.
     """
 
     name: str
@@ -60,6 +62,7 @@ class Scene:
     steps: int | None = None
     seed: int = 0
     source: str = field(default="built-in", compare=False)
+    solver_options: dict = field(default_factory=dict, compare=False)
 
     def builder(self, size: int | None = None, seed: int = 0) -> Builder:
         """Returns a fresh :class:`~particledyn.Builder` holding the scene at ``size``."""

@@ -279,7 +279,8 @@ def _cmd_run(args) -> int:
     builder = scene.builder(args.size, seed)
     _init_warp(args.verbose)
     system = builder.build(device=args.device, precision=args.precision)
-    solver = make_solver(args.solver or scene.solver)
+    own = args.solver is None or args.solver.strip().lower().replace("_", "-") == scene.solver
+    solver = make_solver(args.solver or scene.solver, **(scene.solver_options if own else {}))
     dt = args.dt if args.dt is not None else (default_dt(scene, system, solver) if scene.sized else scene.dt)
     if args.steps is not None:
         steps = args.steps

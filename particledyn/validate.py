@@ -181,12 +181,15 @@ def vec3s(values, count: int | None, what: str, *, finite: bool = True) -> np.nd
     return np.array(a, dtype=np.float64)
 
 
-def reals(values, count: int, what: str) -> np.ndarray:
-    """A number or ``count`` numbers as float64, shape [count] (values checked by :func:`each`)."""
-    a = _array(values, what, f"a number or {count} numbers")
-    if a.ndim > 1 or a.size not in (1, count):
-        _fail(what, f"must be a number or have {count} values, got shape {a.shape}")
-    return np.array(np.broadcast_to(a.astype(np.float64).reshape(-1), (count,)))
+def reals(values, count: int | None, what: str) -> np.ndarray:
+    """A number or ``count`` numbers as float64, shape [count] (values checked by :func:`each`);
+    with ``count`` None, a number or a list of any length, shape [n]."""
+    a = _array(values, what, "a number or a list of numbers" if count is None else f"a number or {count} numbers")
+    if a.ndim > 1 or (count is not None and a.size not in (1, count)):
+        _fail(what, f"must be a number or have {count} values, got shape {a.shape}" if count is not None else
+              f"must be a number or a list of numbers, got {_short(values)}")
+    a = a.astype(np.float64).reshape(-1)
+    return np.array(a if count is None else np.broadcast_to(a, (count,)))
 
 
 def each(values: np.ndarray, item: str, name: str, *, first: int = 0, minimum: float = 0.0,

@@ -20,6 +20,7 @@ import copy
 import numpy as np
 import warp as wp
 
+from . import validate
 from .errors import SceneError
 from .kernels import colliders as kernels
 
@@ -76,18 +77,13 @@ class Planes:
                 restitution outside [0, 1] or a negative friction.
         """
         k = self.plane_count
-        p = np.asarray(point, dtype=np.float64).reshape(-1)
-        nrm = np.asarray(normal, dtype=np.float64).reshape(-1)
-        if p.shape != (3,) or not np.all(np.isfinite(p)):
-            raise SceneError(f"plane {k} has point {point!r} (must be a finite 3-vector)")
-        length = float(np.linalg.norm(nrm)) if nrm.shape == (3,) else 0.0
-        if nrm.shape != (3,) or not np.isfinite(length) or length < 1e-12:
-            raise SceneError(f"plane {k} has normal {normal!r} (must be a finite, non-zero 3-vector)")
-        e, mu = float(restitution), float(friction)
-        if not (0.0 <= e <= 1.0):
-            raise SceneError(f"plane {k} has restitution {restitution!r} (must be in [0, 1])")
-        if not (np.isfinite(mu) and mu >= 0.0):
-            raise SceneError(f"plane {k} has friction {friction!r} (must be finite and >= 0)")
+        p = validate.vec3(point, f"plane {k}: point")
+        nrm = validate.vec3(normal, f"plane {k}: normal", nonzero=True)
+        length = float(np.linalg.norm(nrm))
+        if not (np.isfinite(length) and length > 0.0):  # components near float64's limits
+            raise SceneError(f"plane {k}: normal must have a finite, non-zero length, got {normal!r}")
+        e = validate.scalar(restitution, f"plane {k}: restitution", minimum=0.0, maximum=1.0)
+        mu = validate.non_negative(friction, f"plane {k}: friction")
         self.points = np.vstack([self.points, p])
         self.normals = np.vstack([self.normals, nrm / length])
         self.restitution = np.append(self.restitution, e)

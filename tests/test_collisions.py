@@ -271,13 +271,13 @@ def test_add_plane_makes_one_planes_collider_and_checks_input():
     np.testing.assert_allclose(planes.restitution, [0.5, 1.0])
     np.testing.assert_allclose(planes.friction, [0.0, 0.2])
     for args, kwargs, words in [
-        (((0, np.nan, 0), (0, 1, 0)), {}, "plane 2 has point"),
-        (((0, 0, 0), (0, 0, 0)), {}, "plane 2 has normal"),
-        (((0, 0, 0), (0, np.inf, 0)), {}, "plane 2 has normal"),
-        (((0, 0, 0), (0, 1)), {}, "plane 2 has normal"),
-        (((0, 0, 0), (0, 1, 0)), {"restitution": 1.5}, "plane 2 has restitution"),
-        (((0, 0, 0), (0, 1, 0)), {"restitution": -0.1}, "plane 2 has restitution"),
-        (((0, 0, 0), (0, 1, 0)), {"friction": -1.0}, "plane 2 has friction"),
+        (((0, np.nan, 0), (0, 1, 0)), {}, "plane 2: point"),
+        (((0, 0, 0), (0, 0, 0)), {}, "plane 2: normal"),
+        (((0, 0, 0), (0, np.inf, 0)), {}, "plane 2: normal"),
+        (((0, 0, 0), (0, 1)), {}, "plane 2: normal"),
+        (((0, 0, 0), (0, 1, 0)), {"restitution": 1.5}, "plane 2: restitution"),
+        (((0, 0, 0), (0, 1, 0)), {"restitution": -0.1}, "plane 2: restitution"),
+        (((0, 0, 0), (0, 1, 0)), {"friction": -1.0}, "plane 2: friction"),
     ]:
         with pytest.raises(pd.SceneError, match=words):
             b.add_plane(*args, **kwargs)

@@ -357,9 +357,10 @@ def memory(what: str, particles: int, springs: int = 0, *, limit: int | None = N
 
 # --- states -------------------------------------------------------------------------------------
 
-def finite_state(state, what: str, particle_count: int) -> None:
-    """Refuses a phase-space state [x, v] (NumPy or Warp array, flat) with a NaN or an infinity,
-    naming the component and its particle. A Warp array is checked on its device."""
+def finite_state(state, what: str, particle_count: int, precision=None) -> None:
+    """Refuses a phase-space state [x, v] (NumPy or Warp array) with a NaN or an infinity (or,
+    given the ``precision``, a value beyond its range), naming the component and its particle. A
+    Warp array of scalars is checked on its device (one small kernel and a 4-byte read back)."""
     import warp as wp
 
     if isinstance(state, wp.array) and state.dtype in (wp.float32, wp.float64):
@@ -372,12 +373,16 @@ def finite_state(state, what: str, particle_count: int) -> None:
         k = int(bad.numpy()[0])
         if k == 2**31 - 1:
             return
+        value = float(flat[k : k + 1].numpy()[0])
     else:
-        a = np.asarray(state.numpy() if isinstance(state, wp.array) else state).reshape(-1)
-        ok = np.isfinite(a)
+        a = np.asarray(state.numpy() if isinstance(state, wp.array) else state, dtype=np.float64).reshape(-1)
+        big = np.inf if precision is None else float(np.finfo(precision.np_dtype).max)
+        ok = np.abs(a) <= big
         if ok.all():
             return
         k = int(np.argmax(~ok))
+        value = float(a[k])
     n3 = 3 * particle_count
+    beyond = "" if not math.isfinite(value) else f" in {precision.name}" if precision is not None else ""
     raise SceneError(f"{what}: component {k} (the {'position' if k < n3 else 'velocity'} of particle "
-                     f"{(k % n3) // 3}) is not finite")
+                     f"{(k % n3) // 3}) is not finite{beyond}, got {value!r}")

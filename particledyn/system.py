@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
+from . import validate
 from .errors import InstabilityError, SceneError
 from .kernels import system as kernels
 from .precision import Precision
@@ -75,6 +76,7 @@ class ParticleSystem:
         self._preflights = {}
         #: Refuse, before the first step, a dt beyond the solver's estimated stability limit.
         self.check_stability = True
+        self._in_step = False  # between begin_step and end_step: the watchdog checks set_state
 
         self.forces = [f.bind(self) for f in forces]
         self.colliders = [c.bind(self) for c in colliders]
@@ -103,7 +105,9 @@ class ParticleSystem:
     def set_state(self, state) -> None:
         """Sets the phase-space state from a Warp or NumPy array, flat [dim] or [2n, 3].
 
-        Nailed particles keep a zero velocity.
+        Nailed particles keep a zero velocity. A state with a NaN, an infinity or a value beyond the
+        precision's range is refused (SceneError); inside a solver's step (between ``begin_step``
+        and ``end_step``) the watchdog checks the solver's states instead (InstabilityError).
         """
         if isinstance(state, wp.array):
             values = state.size * getattr(state.dtype, "_length_", 1)
@@ -111,17 +115,18 @@ class ParticleSystem:
                 raise SceneError(f"set_state: state has {values} values, the system needs dim = {self.dim}")
             if state.dtype is self.precision.scalar and state.device == self.device and state.is_contiguous:
                 if state.ptr != self._y.ptr:
+                    if not self._in_step:
+                        validate.finite_state(state, "set_state", self.particle_count)
                     wp.copy(self._y, state.flatten() if state.ndim > 1 else state)
             else:
-                self._y.assign(np.asarray(state.numpy(), dtype=self.precision.np_dtype).reshape(-1))
+                a = state.numpy()
+                validate.finite_state(a, "set_state", self.particle_count, self.precision)
+                self._y.assign(np.asarray(a, dtype=self.precision.np_dtype).reshape(-1))
         else:
             a = np.asarray(state, dtype=np.float64)
             if a.size != self.dim:
                 raise SceneError(f"set_state: state has {a.size} values, the system needs dim = {self.dim}")
-            if not np.all(np.isfinite(a)):
-                k = int(np.argmax(~np.isfinite(a.reshape(-1))))
-                raise SceneError(f"set_state: component {k} (particle {(k % (3 * self.particle_count)) // 3}) "
-                                 f"is not finite")
+            validate.finite_state(a, "set_state", self.particle_count, self.precision)
             self._y.assign(a.reshape(-1).astype(self.precision.np_dtype))
         if self._nailed_idx.size:
             wp.launch(kernels.zero_at, dim=self._nailed_idx.size, inputs=[self._nailed_idx],
@@ -384,6 +389,7 @@ class ParticleSystem:
     def begin_step(self) -> None:
         """Called by solvers before a step: remembers the start of the step for the colliders (the
         positions, velocities and applied accelerations that their response works from)."""
+        self._in_step = True
         if self._start is not None:
             x0, v0, a0 = self._start
             wp.copy(x0, self.x)
@@ -402,6 +408,7 @@ class ParticleSystem:
 
     def end_step(self, dt: float) -> None:
         """Called by solvers after a step: advances time, lets colliders respond, runs the watchdog."""
+        self._in_step = False
         self.time += dt
         self.step_count += 1
         if self._start is not None:
@@ -467,17 +474,14 @@ class ParticleSystem:
 
     def unnail(self, idx) -> None:
         """Frees nailed particles (they need a finite positive mass)."""
-        idx = np.atleast_1d(np.asarray(idx, dtype=np.int64))
+        idx = validate.indices(idx, "unnail", self.particle_count)
         bad = ~(np.isfinite(self._masses[idx]) & (self._masses[idx] > 0))
         if bad.any():
             raise SceneError(f"particle {idx[np.argmax(bad)]} cannot be unnailed: it has no finite positive mass")
         self._set_nailed(idx, False)
 
     def _set_nailed(self, idx, value: bool) -> None:
-        idx = np.atleast_1d(np.asarray(idx, dtype=np.int64))
-        if idx.size and (idx.min() < 0 or idx.max() >= self.particle_count):
-            k = idx[(idx < 0) | (idx >= self.particle_count)][0]
-            raise SceneError(f"particle {k} does not exist (particle_count = {self.particle_count})")
+        idx = validate.indices(idx, "nail" if value else "unnail", self.particle_count)
         self._nailed[idx] = value
         nailed = self._nailed
         m = self._masses

@@ -305,9 +305,9 @@ class Builder:
                 validate.in_range(values, prec, "angle spring", name)
             forces.append(AngleSprings(elems, k, kd, rest))
         validate.resolution(x, shortest, prec)
-        forces += self._forces
-        for force in forces:
+        for force in self._forces:  # the springs made here were checked as they were added
             force.validate(self._count)
+        forces += self._forces
         for collider in self._colliders:
             collider.validate(self._count)
         for part in self._forces + self._colliders:

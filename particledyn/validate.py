@@ -256,7 +256,10 @@ def elements(elems: np.ndarray, particle_count: int, item: str, *, first: int = 
     out = ((e < 0) | (e >= particle_count)).any(axis=1)
     if out.any():
         raise SceneError(f"{name(int(np.argmax(out)))}, but there are only {particle_count} particles")
-    same = (e[:, :, None] == e[:, None, :]).sum(axis=(1, 2)) > e.shape[1]
+    same = np.zeros(len(e), dtype=bool)
+    for p in range(e.shape[1]):  # over the element's arity (2 or 3), not over elements
+        for q in range(p + 1, e.shape[1]):
+            same |= e[:, p] == e[:, q]
     if same.any():
         raise SceneError(f"{name(int(np.argmax(same)))}: they must be distinct")
 

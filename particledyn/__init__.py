@@ -41,7 +41,7 @@ def _find_kernels() -> None:
 _find_kernels()
 
 from .builder import Builder
-from .colliders import Planes
+from .colliders import Collider, Planes
 from .errors import InstabilityError, SceneError
 from .forces import AngleSprings, Attractor, Drag, Field, Force, Gravity, MouseSpring, Springs, Vortex, Wind
 from .precision import Precision
@@ -58,6 +58,7 @@ __all__ = [
     "SceneError",
     "InstabilityError",
     "Precision",
+    "Collider",
     "Planes",
     "Force",
     "Gravity",

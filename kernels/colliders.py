@@ -1,17 +1,21 @@
-"""Point-plane collision kernels (Witkin, "Bouncing off the Walls"), one thread per particle.
+"""Point-plane collision physics (Witkin, "Bouncing off the Walls"), one thread per particle.
 
 A plane k is a point P_k and a unit normal N_k; the allowed side is (X - P) . N >= 0. Per particle:
 d = (X - P) . N is its distance to the wall, vn = N . V its normal velocity.
 
-- ``plane_contact_forces`` runs inside ``deriv_eval``: on the wall, moving along it and pushed into
-  it, the contact force cancels the normal component of the applied force (F' = F_T) and adds
-  Coulomb friction.
-- ``plane_respond`` runs after a step: particles on or behind a wall and heading in bounce,
-  V' = V_T - k_r V_N; particles that crossed a wall within the step are put where the bounce would
-  have taken them; particles that cannot leave the wall come to rest on it.
+The physics is written once, as two ``@wp.func`` s that the reference kernels at the end of this
+file and the fast path's generated kernels (particledyn.fused) both call:
 
-Each thread writes only its own particle (and its own contact slots): no atomics, deterministic.
-Generic over precision: literals are cast with ``type(x)(...)``.
+- ``planes_contact`` (inside ``deriv_eval``): on the wall, moving along it and pushed into it, the
+  contact force cancels the normal component of the applied force: F' = F_T.
+- ``planes_respond`` (after a step, from the start of the step x0, v0 and the applied acceleration
+  a0): particles on or behind a wall and heading in bounce, V' = V_T - k_r V_N, where the bounce
+  would have taken them (several bounces a step, over several sweeps, and a clamp into the planes
+  as the last resort); particles that cannot leave the wall come to rest on it, and Coulomb
+  friction acts on them over the step, never reversing their motion.
+
+Each thread writes only its own particle: no atomics, deterministic. Generic over precision:
+literals are cast with ``type(x)(...)``.
 """
 
 from typing import Any
@@ -22,50 +26,30 @@ import warp as wp
 wp.set_module_options({"enable_backward": False})
 
 
-# Coulomb friction while in contact: kinetic -mu Fn V_T/|V_T| while sliding; at rest, static
-# friction cancels F_T up to mu Fn (beyond that it slides: -mu Fn F_T/|F_T|)
+# Contact force (Witkin), each plane in turn: (X - P).N < eps (or behind), |N.V| < eps_v, F.N < 0
+# => F' = F_T = F - (F.N) N
 @wp.func
-def coulomb_friction(f_t: Any, v_t: Any, push: Any, mu: Any):
-    cap = mu * push
-    speed = wp.length(v_t)
-    zero = type(speed)(0.0)
-    if speed > zero:
-        return -(cap / speed) * v_t
-    pull = wp.length(f_t)
-    if pull <= cap:
-        return -f_t
-    return -(cap / pull) * f_t
-
-
-# Contact force (Witkin): |(X - P).N| < eps (or behind), |N.V| < eps_v, F.N < 0  =>  F' = F_T + friction
-@wp.kernel
-def plane_contact_forces(
+def planes_contact(
     # Model:
     points: wp.array(dtype=Any),
     normals: wp.array(dtype=Any),
-    friction: wp.array(dtype=Any),
     eps: Any,
     eps_v: Any,
-    free: wp.array(dtype=Any),
-    inv_mass: wp.array(dtype=Any),
     # State in:
-    x: wp.array(dtype=Any),
-    v: wp.array(dtype=Any),
-    # out:
-    f_out: wp.array(dtype=Any),
+    i: int,
+    xi: Any,
+    vi: Any,
+    f: Any,
+    inv_m: Any,
+    free: Any,
 ):
-    i = wp.tid()
-    m = points.shape[0]
-    f = f_out[i]
     zero = type(eps)(0.0)
-    for k in range(m):
+    for k in range(points.shape[0]):
         n = normals[k]
         fn = wp.dot(f, n)
-        if free[i] > zero and wp.dot(x[i] - points[k], n) < eps and wp.abs(wp.dot(v[i], n)) < eps_v and fn < zero:
-            f_t = f - fn * n
-            v_t = v[i] - wp.dot(v[i], n) * n
-            f = f_t + coulomb_friction(f_t, v_t, -fn, friction[k])
-    f_out[i] = f
+        if free > zero and wp.dot(xi - points[k], n) < eps and wp.abs(wp.dot(vi, n)) < eps_v and fn < zero:
+            f = f - fn * n
+    return f
 
 
 # Normal response to one plane: (d, vn) -> (d', vn').  d0: distance at the start of the step;
@@ -91,17 +75,53 @@ def plane_bounce(d: Any, vn: Any, d0: Any, a: Any, e: Any, eps: Any, dt: Any):
     return d_after, vn_after
 
 
-# Collision response for one plane (Witkin): (X - P).N < eps and N.V < 0  =>  V' = V_T - k_r V_N, not
-# left behind the wall; pushed in (a < 0) and |N.V'| < eps_v - a dt => at rest on it (d = 0, vn = 0), and
-# stuck (V = 0) when friction would stop it within a step or its tangential velocity reversed.
+# Coulomb friction over a step of a particle at rest on a plane (normal N), from the start of the step:
+# tangential applied acceleration a_t, kinetic deceleration c = mu x (normal push) opposite the motion,
+# both constant over the step.  u = V_T/|V_T| at the start, s0 = |V_T|:
+# - s0 <= (c - a_t.u) dt: it stops after t_s = s0 / (c - a_t.u), having moved t_s/2 (V_T + a_perp t_s)
+#   (forward along u, exactly s0^2 / (2 (c - a_t.u)): never past the stop, never back); then it stays
+#   (|a_t| <= c, static friction) or slides from rest along a_t at |a_t| - c for the rest of the step;
+# - at rest (s0 = 0) and |a_t| <= c: it stays where it started (static friction);
+# - else it slides the whole step: the step's own (frictionless) motion less c dt (dt/2, 1) along the
+#   mid-step sliding direction V_T + a_t dt/2.
+# x_on, v_on: the step's end state on the wall; x0_on: the start of the step on the wall.
 @wp.func
-def respond_to_plane(xi: Any, vi: Any, x0: Any, p: Any, n: Any, e: Any, mu: Any, a0: Any,
+def friction_over_step(x_on: Any, v_on: Any, x0_on: Any, v0: Any, a0: Any, n: Any, c: Any, dt: Any):
+    zero = type(c)(0.0)
+    half = type(c)(0.5)
+    v0_t = v0 - wp.dot(v0, n) * n
+    a_t = a0 - wp.dot(a0, n) * n
+    s0 = wp.length(v0_t)
+    pull = wp.length(a_t)
+    if s0 > zero:
+        u = v0_t / s0
+        decel = c - wp.dot(a_t, u)
+        if decel > zero and s0 <= decel * dt:
+            t_s = s0 / decel
+            x_stop = x0_on + (half * t_s) * (v0_t + t_s * (a_t - wp.dot(a_t, u) * u))
+            if pull <= c:
+                return x_stop, type(v0)()
+            r = dt - t_s
+            w = a_t / pull
+            return x_stop + (half * (pull - c) * r * r) * w, ((pull - c) * r) * w
+    elif pull <= c:
+        return x0_on, type(v0)()
+    u = wp.normalize(v0_t + (half * dt) * a_t)
+    return x_on - (half * c * dt * dt) * u, v_on - (c * dt) * u
+
+
+# Collision response for one plane (Witkin): (X - P).N < eps and N.V < 0  =>  V' = V_T - k_r V_N, not
+# left behind the wall; pushed in (a < 0) and |N.V'| < eps_v - a dt => at rest on it (d = 0, vn = 0),
+# with Coulomb friction mu over the step (normal push -a).
+@wp.func
+def respond_to_plane(xi: Any, vi: Any, x0: Any, v0: Any, a0: Any, p: Any, n: Any, e: Any, mu: Any,
                      eps: Any, eps_v: Any, dt: Any):
     zero = type(dt)(0.0)
     d = wp.dot(xi - p, n)
     vn = wp.dot(vi, n)
+    d0 = wp.dot(x0 - p, n)
     a = wp.dot(a0, n)  # applied normal acceleration at the start of the step (no contact force in it)
-    d_new, vn_new = plane_bounce(d, vn, wp.dot(x0 - p, n), a, e, eps, dt)
+    d_new, vn_new = plane_bounce(d, vn, d0, a, e, eps, dt)
     # pushed in and too slow to leave the wall for a step (or to reach the contact band from any
     # stage state of a solver): at rest on it
     rest = a < zero and d_new < eps and wp.abs(vn_new) < eps_v - a * dt
@@ -111,16 +131,106 @@ def respond_to_plane(xi: Any, vi: Any, x0: Any, p: Any, n: Any, e: Any, mu: Any,
     x_new = xi + (d_new - d) * n
     v_new = vi + (vn_new - vn) * n
     if rest and mu > zero:
-        v_t = v_new - wp.dot(v_new, n) * n
-        moved = x_new - x0
-        reversed = wp.dot(moved - wp.dot(moved, n) * n, v_t) < zero
-        if reversed or wp.length(v_t) <= -mu * a * dt:
-            v_new = type(vi)()  # at rest on the wall and stuck: exactly still
+        return friction_over_step(x_new, v_new, x0 + (zero - d0) * n, v0, a0, n, -mu * a, dt)
     return x_new, v_new
 
 
-# After a step: each plane's response in turn (d < eps); then, where a later plane's correction put the
-# particle behind an earlier one (an acute corner), sweeps again over the planes it is behind.
+# Last resort, when a particle bounced more often within the step than the sweeps follow: onto each
+# plane it is still behind, X' = P + (R - (R.N) N) with R = X - P (exact for axis-aligned planes), and
+# heading out (vn < 0) it bounces, vn' = -k_r vn; passes until it is inside all planes.
+@wp.func
+def clamp_into_planes(points: wp.array(dtype=Any), normals: wp.array(dtype=Any), restitution: wp.array(dtype=Any),
+                      limit: Any, passes: Any, xi: Any, vi: Any):
+    zero = type(limit)(0.0)
+    one = type(limit)(1.0)
+    for sweep in range(passes):
+        moved = int(0)
+        for k in range(points.shape[0]):
+            n = normals[k]
+            r = xi - points[k]
+            d = wp.dot(r, n)
+            if d < limit:
+                xi = points[k] + (r - d * n)
+                vn = wp.dot(vi, n)
+                if vn < zero:
+                    vi = vi - ((one + restitution[k]) * vn) * n
+                moved += 1
+        if moved == 0:
+            break
+    return xi, vi
+
+
+# After a step: each plane's response in turn (d < eps), friction once; then, while a correction or a
+# bounce put the particle behind a plane (an acute corner, several bounces in a box within one step),
+# sweeps again over the planes it is behind; still behind one after `sweeps` sweeps: clamped into them.
+@wp.func
+def planes_respond(
+    # Model:
+    points: wp.array(dtype=Any),
+    normals: wp.array(dtype=Any),
+    restitution: wp.array(dtype=Any),
+    friction: wp.array(dtype=Any),
+    eps: Any,
+    eps_v: Any,
+    sweeps: Any,
+    # State in (the start of the step, then the end of the step before the response):
+    i: int,
+    x0: Any,
+    v0: Any,
+    a0: Any,
+    xi: Any,
+    vi: Any,
+    free: Any,
+    dt: Any,
+):
+    zero = type(dt)(0.0)
+    if free == zero:
+        return xi, vi
+    limit = eps
+    inside = int(0)
+    for sweep in range(sweeps):
+        touched = int(0)
+        for k in range(points.shape[0]):
+            if wp.dot(xi - points[k], normals[k]) < limit:
+                mu = friction[k]
+                if sweep > 0:
+                    mu = zero  # friction acts once per step
+                xi, vi = respond_to_plane(xi, vi, x0, v0, a0, points[k], normals[k], restitution[k], mu,
+                                          eps, eps_v, dt)
+                touched += 1
+        limit = type(dt)(-0.01) * eps  # later sweeps: only the planes it was put behind
+        if touched == 0:
+            inside = 1
+            break
+    if inside == 0:
+        xi, vi = clamp_into_planes(points, normals, restitution, limit, sweeps, xi, vi)
+    return xi, vi
+
+
+# --- the reference kernels: thin wrappers over the physics above ------------------------------------
+
+
+# f_out[i] = planes_contact(f_out[i]): F' = F_T on the walls a particle rests on
+@wp.kernel
+def plane_contact_forces(
+    # Model:
+    points: wp.array(dtype=Any),
+    normals: wp.array(dtype=Any),
+    eps: Any,
+    eps_v: Any,
+    free: wp.array(dtype=Any),
+    inv_mass: wp.array(dtype=Any),
+    # State in:
+    x: wp.array(dtype=Any),
+    v: wp.array(dtype=Any),
+    # out:
+    f_out: wp.array(dtype=Any),
+):
+    i = wp.tid()
+    f_out[i] = planes_contact(points, normals, eps, eps_v, i, x[i], v[i], f_out[i], inv_mass[i], free[i])
+
+
+# (x, v)_out[i] = planes_respond(start of the step, (x, v)_out[i])
 @wp.kernel
 def plane_respond(
     # Model:
@@ -130,34 +240,19 @@ def plane_respond(
     friction: wp.array(dtype=Any),
     eps: Any,
     eps_v: Any,
-    sweeps: int,
+    sweeps: Any,
     free: wp.array(dtype=Any),
     # State in (at the start of the step):
-    x_prev: wp.array(dtype=Any),
-    a_prev: wp.array(dtype=Any),
+    x_start: wp.array(dtype=Any),
+    v_start: wp.array(dtype=Any),
+    a_start: wp.array(dtype=Any),
     dt: Any,
     # out:
     x_out: wp.array(dtype=Any),
     v_out: wp.array(dtype=Any),
 ):
     i = wp.tid()
-    zero = type(dt)(0.0)
-    if free[i] == zero:
-        return
-    m = points.shape[0]
-    xi = x_out[i]
-    vi = v_out[i]
-    a0 = a_prev[i]
-    limit = eps
-    for sweep in range(sweeps):
-        touched = int(0)
-        for k in range(m):
-            if wp.dot(xi - points[k], normals[k]) < limit:
-                xi, vi = respond_to_plane(xi, vi, x_prev[i], points[k], normals[k], restitution[k], friction[k],
-                                          a0, eps, eps_v, dt)
-                touched += 1
-        if touched == 0:
-            break
-        limit = type(dt)(-0.01) * eps  # later sweeps: only the planes it was put behind
+    xi, vi = planes_respond(points, normals, restitution, friction, eps, eps_v, sweeps, i, x_start[i], v_start[i],
+                            a_start[i], x_out[i], v_out[i], free[i], dt)
     x_out[i] = xi
     v_out[i] = vi

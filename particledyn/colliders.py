@@ -1,14 +1,15 @@
-"""Colliders (Witkin, "Bouncing off the Walls"): simple point-plane collisions and contact.
+"""Colliders (Witkin, "Bouncing off the Walls"): the collider protocol and point-plane collisions.
 
 A collider acts in two places, through the system's hooks (so it works with every solver):
 
 - inside ``deriv_eval`` (``apply_contact``): the **contact force**. A particle on the wall, moving
   along it and pushed into it gets F' = F_T: the wall cancels the normal component of the applied
-  force (plus Coulomb friction);
-- after each step (``respond``): **collision detection and response**. A particle within eps of
-  the wall and heading in, (X - P).N < eps and N.V < 0, gets V' = V_T - k_r V_N; one that crossed
-  the wall during the step is put where the bounce would have taken it, so that none ends a step
-  behind a wall.
+  force;
+- after each step (``respond``): **collision detection and response**, from the start of the step.
+  A particle within eps of the wall and heading in, (X - P).N < eps and N.V < 0, gets
+  V' = V_T - k_r V_N; one that crossed the wall during the step is put where the bounce (or bounces)
+  would have taken it, so that none ends a step behind a wall; one at rest on the wall feels
+  Coulomb friction over the step, which stops it where it stops and never turns it back.
 
 See docs/collisions.md for the contact model.
 """
@@ -21,12 +22,64 @@ import numpy as np
 import warp as wp
 
 from .errors import SceneError
+from .fused import Param, Term
 from .kernels import colliders as kernels
 
-__all__ = ["Planes"]
+__all__ = ["Collider", "Planes"]
 
 
-class Planes:
+class Collider:
+    """A collider object: detects and responds to collisions, and holds particles resting on it.
+
+    Like a :class:`particledyn.Force`, a collider is described by the user (host-side parameters)
+    and bound to a system at build time; binding makes a copy that owns the device arrays. The
+    system calls it at two points of every step, whatever the solver:
+
+    - :meth:`apply_contact` inside ``deriv_eval``, after every force object has added its forces
+      (Witkin's contact force: it may change ``f_out`` of the particles touching it);
+    - :meth:`respond` after the solver's update, with the start of the step (``x0``, ``v0`` and the
+      applied, non-contact acceleration ``a0``), acting on ``system.x`` / ``system.v``. It works
+      from these alone, never from whichever evaluation the solver happened to run last, so the
+      response of a step does not depend on the solver's stages; it must not touch ``system._y``.
+
+    :meth:`fused_terms` hands the same physics to the fast path as ``@wp.func`` terms.
+    """
+
+    #: Short name used in logs and summaries.
+    name = "collider"
+
+    def bind(self, system) -> "Collider":
+        """Returns a copy of this collider with its parameters on the system's device and precision."""
+        bound = copy.copy(self)
+        bound._bind(system)
+        return bound
+
+    def _bind(self, system) -> None:
+        pass
+
+    def validate(self, particle_count: int) -> None:
+        """Raises SceneError if the collider refers to particles that do not exist or has bad parameters."""
+
+    def apply_contact(self, system, x: wp.array, v: wp.array, t: float, f_out: wp.array) -> None:
+        """Contact forces at positions ``x`` [m], velocities ``v`` [m/s] and time ``t`` [s]: may change
+        ``f_out`` [N] (shape [particle_count] of vec3, holding every force object's forces). None
+        by default."""
+
+    def respond(self, system, x0: wp.array, v0: wp.array, a0: wp.array, dt: float) -> None:
+        """Collision response after a step of ``dt`` [s] that started at positions ``x0`` [m] and
+        velocities ``v0`` [m/s] with applied (non-contact) accelerations ``a0`` [m/s^2] (each shape
+        [particle_count] of vec3); acts on the system's current state, ``system.x`` and ``system.v``."""
+        raise NotImplementedError
+
+    def fused_terms(self, system) -> dict | None:
+        """The collider's physics for the fast path: ``{"contact": Term, "respond": Term}`` (either
+        may be left out), :class:`particledyn.fused.Term` s of kinds ``"contact"`` and ``"respond"``
+        that call the same ``@wp.func`` s as :meth:`apply_contact` and :meth:`respond`; None (the
+        default) if the collider has none."""
+        return None
+
+
+class Planes(Collider):
     """Infinite planes that particles bounce off and rest on, all planes in one set of arrays.
 
     Plane k is a point P_k [m] and a unit normal N_k; particles are kept on the side the normal
@@ -40,17 +93,21 @@ class Planes:
     """
 
     name = "planes"
-    #: Passes over the planes after a step: the first responds to every plane a particle is near;
-    #: the others re-project particles that a later plane's correction put behind an earlier
-    #: plane (an acute corner between two planes).
-    sweeps = 4
 
-    def __init__(self, *, contact_distance: float = 1.0e-5, contact_speed: float = 1.0e-3):
+    def __init__(self, *, contact_distance: float = 1.0e-5, contact_speed: float = 1.0e-3, sweeps: int = 8):
         for what, value in (("contact_distance", contact_distance), ("contact_speed", contact_speed)):
-            if not np.isfinite(value) or value <= 0.0:
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
+                    or not np.isfinite(value) or value <= 0.0:
                 raise SceneError(f"planes: {what} must be finite and > 0, got {value!r}")
+        if isinstance(sweeps, bool) or not isinstance(sweeps, (int, np.integer)) or not 1 <= sweeps <= 2**31 - 1:
+            raise SceneError(f"planes: sweeps must be an integer >= 1, got {sweeps!r}")
         self.contact_distance = float(contact_distance)
         self.contact_speed = float(contact_speed)
+        #: Passes over the planes after a step: the first responds to every plane a particle is
+        #: near; the others follow the bounces that the first put behind another plane (an acute
+        #: corner, or a fast particle bouncing between walls several times within a step). A
+        #: particle still behind a plane after them is clamped into the planes.
+        self.sweeps = int(sweeps)
         #: Points on the planes [m], shape [plane_count, 3].
         self.points = np.zeros((0, 3))
         #: Unit normals, shape [plane_count, 3].
@@ -99,36 +156,56 @@ class Planes:
     def validate(self, particle_count: int) -> None:
         """Planes refer to no particles; parameters were checked by :meth:`add`."""
 
-    def bind(self, system) -> "Planes":
-        """Returns a copy holding the planes on the system's device, in its precision."""
-        bound = copy.copy(self)
+    def _bind(self, system) -> None:
+        """Holds the planes on the system's device, in its precision."""
         p, dev = system.precision, system.device
-        bound._points = wp.array(self.points, dtype=p.vec3, device=dev)
-        bound._normals = wp.array(self.normals, dtype=p.vec3, device=dev)
-        bound._restitution = wp.array(self.restitution, dtype=p.scalar, device=dev)
-        bound._friction = wp.array(self.friction, dtype=p.scalar, device=dev)
-        return bound
+        self._points = wp.array(self.points, dtype=p.vec3, device=dev)
+        self._normals = wp.array(self.normals, dtype=p.vec3, device=dev)
+        self._restitution = wp.array(self.restitution, dtype=p.scalar, device=dev)
+        self._friction = wp.array(self.friction, dtype=p.scalar, device=dev)
+
+    def _contact_params(self, system) -> list:
+        return [self._points, self._normals, system.scalar(self.contact_distance), system.scalar(self.contact_speed)]
+
+    def _respond_params(self, system) -> list:
+        return [self._points, self._normals, self._restitution, self._friction, system.scalar(self.contact_distance),
+                system.scalar(self.contact_speed), wp.int32(self.sweeps)]
 
     def apply_contact(self, system, x: wp.array, v: wp.array, t: float, f_out: wp.array) -> None:
-        """Contact force: F' = F_T (plus friction) for particles on a wall, moving along it, pushed in."""
+        """Contact force: F' = F_T for particles on a wall, moving along it and pushed into it."""
         if not self.plane_count:
             return
         wp.launch(kernels.plane_contact_forces, dim=system.particle_count,
-                  inputs=[self._points, self._normals, self._friction, system.scalar(self.contact_distance),
-                          system.scalar(self.contact_speed), system.free, system.inv_mass, x, v],
+                  inputs=[*self._contact_params(system), system.free, system.inv_mass, x, v],
                   outputs=[f_out], device=system.device)
 
     def respond(self, system, x0: wp.array, v0: wp.array, a0: wp.array, dt: float) -> None:
-        """Collision response after a step of ``dt`` [s] that started at positions ``x0`` [m] and
-        velocities ``v0`` [m/s] with applied (non-contact) accelerations ``a0`` [m/s^2]; acts on the
-        system's current state (``system.x``, ``system.v``)."""
+        """Bounces, rest and friction after a step of ``dt`` [s] that started at positions ``x0`` [m]
+        and velocities ``v0`` [m/s] with applied (non-contact) accelerations ``a0`` [m/s^2]; acts
+        on the system's current state (``system.x``, ``system.v``)."""
         if not self.plane_count:
             return
         wp.launch(kernels.plane_respond, dim=system.particle_count,
-                  inputs=[self._points, self._normals, self._restitution, self._friction,
-                          system.scalar(self.contact_distance), system.scalar(self.contact_speed), self.sweeps,
-                          system.free, x0, a0, system.scalar(dt)],
+                  inputs=[*self._respond_params(system), system.free, x0, v0, a0, system.scalar(dt)],
                   outputs=[system.x, system.v], device=system.device)
+
+    def fused_terms(self, system) -> dict:
+        """``{"contact": Term(planes_contact, ...), "respond": Term(planes_respond, ...)}``: the
+        functions :meth:`apply_contact` and :meth:`respond` launch, with this collider's arrays and
+        values (no terms for a collider without planes)."""
+        if not self.plane_count:
+            return {}
+        p = system.precision
+        vecs, scalars = wp.array(dtype=p.vec3), wp.array(dtype=p.scalar)
+        points, normals, restitution, friction, eps, eps_v, sweeps = self._respond_params(system)
+        shared = (Param("points", vecs, points), Param("normals", vecs, normals))
+        tolerances = (Param("eps", p.scalar, eps), Param("eps_v", p.scalar, eps_v))
+        return {
+            "contact": Term(kernels.planes_contact, shared + tolerances, kind="contact"),
+            "respond": Term(kernels.planes_respond,
+                            shared + (Param("restitution", scalars, restitution), Param("friction", scalars, friction))
+                            + tolerances + (Param("sweeps", wp.int32, sweeps),), kind="respond"),
+        }
 
     def __repr__(self) -> str:
         return f"Planes(plane_count={self.plane_count})"

@@ -6,6 +6,7 @@ x = 1/2 g (sin th - mu cos th) t^2; frictionless contact leaves tangential momen
 notes' contact rule F' = F_T written in NumPy.
 """
 
+import linecache
 import math
 
 import numpy as np
@@ -112,6 +113,52 @@ def test_fast_particles_stay_in_a_box(name, device):
     assert floor.min() >= -1e-6  # float32 rounding of a tilted plane
 
 
+def closed_box(speed, rotated, precision, n=48, seed=0, device="cpu"):
+    """A 1 m box (six planes, restitution 1, 0.5 and 0.9 by axis; rotated and shifted or not), with n
+    particles inside at ``speed`` in random directions, under gravity."""
+    rng = np.random.default_rng(seed)
+    frame = np.linalg.qr(rng.normal(size=(3, 3)))[0] if rotated else np.eye(3)
+    centre = np.array([0.3, -0.2, 0.1]) if rotated else np.full(3, 0.5)
+    directions = rng.normal(size=(n, 3))
+    b = pd.Builder()
+    b.add_particles(centre + rng.uniform(-0.49, 0.49, (n, 3)) @ frame.T,
+                    speed * directions / np.linalg.norm(directions, axis=1)[:, None])
+    b.add_force(pd.Gravity((0.0, -G, 0.0)))
+    for axis, e in enumerate((1.0, 0.5, 0.9)):
+        for sign in (1.0, -1.0):
+            normal = sign * frame[:, axis]
+            b.add_plane(centre - 0.5 * normal, normal, restitution=e)
+    return b.build(device=device, precision=precision)
+
+
+@pytest.mark.parametrize("name", SOLVERS)
+def test_closed_box_holds_at_any_speed_and_dt(name, precision):
+    # Issue 10: at 1e6 m/s a particle between a floor and a ceiling 1 m apart ended ~992 m below the
+    # floor. No particle ends a step outside any of the six planes, at up to 1e9 m/s (1e8 m a step:
+    # thousands of bounces, beyond what the sweeps follow, so the clamp holds it), and none gains
+    # speed beyond what gravity gives. Distances are measured in float64 against the planes as the
+    # kernels hold them (in the system's precision). The bound: 0 for axis-aligned planes; for a
+    # rotated box the rounding band the sweeps accept, 0.01 contact_distance (1e-7 m), plus two
+    # roundings of a coordinate of the 1 m box.
+    for rotated in (False, True):
+        for speed in (1.0, 1e3, 1e6, 1e9):
+            for dt in (1e-3, 1 / 60, 0.1):
+                system = closed_box(speed, rotated, precision)
+                planes = system.colliders[0]
+                points = planes._points.numpy().astype(np.float64)
+                normals = planes._normals.numpy().astype(np.float64)
+                bound = 0.01 * planes.contact_distance + 2 * np.finfo(precision).eps if rotated else 0.0
+                solver = pd.make_solver(name)
+                for step in range(1, 5):
+                    solver.step(system, dt)
+                    x = system.positions().astype(np.float64)
+                    d = np.einsum("nkj,kj->nk", x[:, None, :] - points[None], normals)
+                    where = f"rotated = {rotated}, {speed:g} m/s, dt = {dt:.4g}, step {step}"
+                    assert d.min() >= -bound, (where, d.min())
+                    speeds = np.linalg.norm(system.velocities(), axis=1)
+                    assert speeds.max() <= (speed + G * step * dt) * (1 + 1e-5), where
+
+
 # --- resting contact -------------------------------------------------------------------------------
 
 
@@ -166,6 +213,65 @@ def test_friction_stops_a_sliding_particle_after_v2_over_2_mu_g(name, precision)
     assert np.all(x[still:, 0] == x[-1, 0]) and not x[:, 0, 1].any()  # stopped for good, no creep
 
 
+@pytest.mark.parametrize("name", SOLVERS)
+@pytest.mark.parametrize("precision", ["float64", "float32"])
+def test_friction_stops_a_particle_without_turning_it_back(name, precision):
+    # Issue 10: 5 cm/s on a floor with mu = 1 and dt = 1/60 s ended at -1.9 mm under symplectic
+    # Euler (the answer is +0.127 mm), and metres behind its start at mu = 1e6. The particle
+    # stops after v^2 / (2 mu g) for every mu, dt and solver, and never moves backwards.
+    v0, direction = 0.05, np.array([0.6, 0.0, 0.8])
+    rtol = 1e-5 if precision == "float32" else 1e-9
+    for mu in (0.1, 1.0, 1.0e6):
+        stop, t_stop = v0**2 / (2 * mu * G), v0 / (mu * G)
+        for dt in (1e-3, 1 / 60, 0.1):
+            system = one_particle((0.0, 0.0, 0.0), v0 * direction, planes=[((0, 0, 0), (0, 1, 0), 0.5, mu)],
+                                  precision=precision)
+            steps = math.ceil(t_stop / dt) + 3
+            x, v = run(system, pd.make_solver(name), dt, steps)
+            along = x[:, 0] @ direction
+            where = f"mu = {mu}, dt = {dt:.4g}"
+            assert np.all(np.diff(np.concatenate([[0.0], along])) >= 0.0), where  # never backwards
+            assert along.max() <= stop * (1 + rtol), where  # never past the stop
+            assert along[-1] == pytest.approx(stop, rel=rtol), where
+            np.testing.assert_allclose(x[-1, 0, [0, 2]] / along[-1], [0.6, 0.8], rtol=rtol)  # straight
+            assert not x[:, 0, 1].any(), where  # on the floor throughout
+            assert not v[math.ceil(t_stop / dt) - 1 :].any(), where  # still from the step it stops in
+    if name == "symplectic-euler":
+        system = one_particle((0.0, 0.0, 0.0), (v0, 0.0, 0.0), planes=[((0, 0, 0), (0, 1, 0), 0.5, 1.0)])
+        x, _ = run(system, pd.SymplecticEuler(), 1 / 60, 60)
+        assert x[-1, 0, 0] == pytest.approx(1.2742e-4, rel=1e-4)  # the issue's case: +0.127 mm
+
+
+@pytest.mark.parametrize("name", SOLVERS)
+@pytest.mark.parametrize("theta,mu", [(0.3, 0.5), (0.5, 0.2)])
+def test_thrown_up_a_ramp_it_stops_then_stays_or_slides_back(name, theta, mu):
+    # Up the slope it decelerates at g (sin th + mu cos th) and stops after v^2 / (2 g (sin th + mu cos th));
+    # then static friction holds it (tan th <= mu) or it slides back at g (sin th - mu cos th).
+    v0, dt = 1.5, 1 / 60
+    normal, down = tilted(theta)
+    up = -down
+    system = one_particle((0.0, 0.0, 0.0), v0 * up, planes=[((0, 0, 0), normal, 0.5, mu)])
+    decel = G * (math.sin(theta) + mu * math.cos(theta))
+    t_stop, stop = v0 / decel, v0**2 / (2 * decel)
+    steps = math.ceil(2 * t_stop / dt)
+    x, v = run(system, pd.make_solver(name), dt, steps)
+    along, off = x[:, 0] @ up, x[:, 0] @ normal
+    t = dt * np.arange(1, steps + 1)
+    back = max(G * (math.sin(theta) - mu * math.cos(theta)), 0.0)
+    expected = np.where(t < t_stop, v0 * t - 0.5 * decel * t * t, stop - 0.5 * back * (t - t_stop) ** 2)
+    tol = decel * t_stop * dt if name in FIRST_ORDER else 1e-9  # first order: their own error while sliding
+    np.testing.assert_allclose(along, expected, atol=tol)
+    assert np.abs(off).max() < 1e-12
+    rising = t < t_stop
+    assert np.all(np.diff(along[rising]) >= 0.0) and along.max() <= stop + tol  # never past the stop
+    if back == 0.0:
+        stopped = np.flatnonzero(t >= t_stop)
+        # held for good: exactly still (after one step that settles the stop onto the tilted plane's rounding)
+        assert not v[stopped].any() and np.all(x[stopped[1:]] == x[-1])
+    else:
+        assert np.all(np.diff(along[~rising]) <= 0.0) and v[-1] @ down > 0
+
+
 # --- cloth -----------------------------------------------------------------------------------------
 
 
@@ -208,22 +314,16 @@ def test_frictionless_contact_leaves_tangential_momentum_alone(name):
     assert np.abs((system.positions() @ normal)).max() < 1e-12
 
 
-# --- the contact force against NumPy ---------------------------------------------------------------
+# --- the contact force and the friction response against NumPy ------------------------------------
 
 
-def contact_reference(x, v, f, points, normals, mu, eps, eps_v):
-    """The notes' contact force for each plane in turn: F' = F_T plus Coulomb friction."""
+def contact_reference(x, v, f, points, normals, eps, eps_v):
+    """The notes' contact force for each plane in turn: F' = F_T on the wall, moving along it, pushed in."""
     f = f.copy()
-    for p, n, m in zip(points, normals, mu):
+    for p, n in zip(points, normals):
         fn = f @ n
         on = ((x - p) @ n < eps) & (np.abs(v @ n) < eps_v) & (fn < 0)
-        f_t = f - fn[:, None] * n
-        v_t = v - (v @ n)[:, None] * n
-        speed, pull = np.linalg.norm(v_t, axis=1), np.linalg.norm(f_t, axis=1)
-        cap = -m * fn
-        kinetic = -(cap / np.where(speed > 0, speed, 1))[:, None] * v_t
-        static = np.where((pull <= cap)[:, None], -f_t, -(cap / np.where(pull > 0, pull, 1))[:, None] * f_t)
-        f = np.where(on[:, None], f_t + np.where((speed > 0)[:, None], kinetic, static), f)
+        f = np.where(on[:, None], f - fn[:, None] * n, f)
     return f
 
 
@@ -240,20 +340,228 @@ def test_contact_force_matches_numpy(device, precision):
     b = pd.Builder()
     b.add_particles(x, v, rng.uniform(0.5, 2.0, n))
     b.add_force(pd.Gravity((0.3, -G, 0.1)))
-    b.add_plane((0, 0, 0), normals[0], friction=0.02)  # too little to hold the sideways pull: slides
-    b.add_plane((0, 0, 0), normals[1], friction=2.0)
+    b.add_plane((0, 0, 0), normals[0], friction=0.02)
+    b.add_plane((0, 0, 0), normals[1], friction=2.0)  # friction acts in the response, not here
     system = b.build(device=device, precision=precision)
     planes = system.colliders[0]
     m = system.masses
     xs, vs = system.positions(), system.velocities()
     f = np.broadcast_to(m[:, None] * np.array([0.3, -G, 0.1]), (n, 3))
     expected = contact_reference(xs.astype(np.float64), vs.astype(np.float64), f, planes.points, planes.normals,
-                                 planes.friction, planes.contact_distance, planes.contact_speed)
+                                 planes.contact_distance, planes.contact_speed)
     vdot = system.deriv_eval().numpy().reshape(2, n, 3)[1]
     tol = 1e-5 if precision == "float32" else 1e-12
     np.testing.assert_allclose(vdot, expected / m[:, None], atol=tol * G, rtol=tol)
     touching = (np.abs(expected - f) > 1e-3).any(axis=1)
     assert 50 < touching.sum() < n  # the test exercises contact and free particles
+
+
+def friction_reference(x_on, v_on, x0_on, v0, a0, n, c, dt):
+    """Coulomb friction over a step at rest on a plane (docs/collisions.md), in NumPy, per particle [k, 3]."""
+    dot = lambda a, b: np.einsum("ij,ij->i", a, b)[:, None]
+    v0_t, a_t = v0 - dot(v0, n) * n, a0 - dot(a0, n) * n
+    s0, pull = np.linalg.norm(v0_t, axis=1)[:, None], np.linalg.norm(a_t, axis=1)[:, None]
+    u = v0_t / np.where(s0 > 0, s0, 1.0)
+    decel = c - dot(a_t, u)
+    stops = (s0 > 0) & (decel > 0) & (s0 <= decel * dt)
+    t_s = s0 / np.where(decel > 0, decel, 1.0)
+    x_stop = x0_on + 0.5 * t_s * (v0_t + t_s * (a_t - dot(a_t, u) * u))
+    w = a_t / np.where(pull > 0, pull, 1.0)
+    r = dt - t_s
+    held = pull <= c
+    mid = v0_t + 0.5 * dt * a_t
+    mid = mid / np.where(np.linalg.norm(mid, axis=1)[:, None] > 0, np.linalg.norm(mid, axis=1)[:, None], 1.0)
+    x = np.where(stops, np.where(held, x_stop, x_stop + 0.5 * (pull - c) * r * r * w),
+                 np.where((s0 == 0) & held, x0_on, x_on - 0.5 * c * dt * dt * mid))
+    v = np.where(stops, np.where(held, 0.0, (pull - c) * r * w),
+                 np.where((s0 == 0) & held, 0.0, v_on - c * dt * mid))
+    kind = np.where(stops[:, 0], np.where(held[:, 0], "stops", "stops, slides on"),
+                    np.where(((s0 == 0) & held)[:, 0], "held", "slides"))
+    return x, v, kind
+
+
+def test_friction_response_matches_numpy(device, precision):
+    # Particles at rest on a tilted floor, each with its own start velocity along it and applied
+    # acceleration (pushed in, pulled along at up to twice what friction holds), after a
+    # frictionless step of the solver; the response applies Coulomb friction over the step.
+    rng = np.random.default_rng(11)
+    k, dt, mu = 600, 0.02, 0.6
+    normal, _ = tilted(0.25)
+    n = np.broadcast_to(normal, (k, 3))
+    tangent = lambda a: a - (a @ normal)[:, None] * normal
+    x0 = tangent(rng.uniform(-1, 1, (k, 3)))
+    a0 = tangent(rng.normal(0, 1, (k, 3)))
+    push = rng.uniform(1.0, 15.0, (k, 1))
+    a0 *= rng.uniform(0.0, 2.0, (k, 1)) * mu * push / np.linalg.norm(a0, axis=1)[:, None]
+    a0 -= push * normal
+    v0 = tangent(rng.normal(0, 1, (k, 3))) * rng.choice([0.0, 0.02, 0.1, 0.5], (k, 1))
+    x1, v1 = x0 + v0 * dt + 0.5 * tangent(a0) * dt * dt, v0 + tangent(a0) * dt  # a frictionless step
+    b = pd.Builder()
+    b.add_particles(x1, v1)
+    b.add_plane((0, 0, 0), normal, friction=mu)
+    system = b.build(device=device, precision=precision)
+    cast = lambda a: wp.array(a.astype(precision), dtype=system.precision.vec3, device=device)
+    system.colliders[0].respond(system, cast(x0), cast(v0), cast(a0), dt)
+    as_stored = lambda a: a.astype(precision).astype(np.float64)
+    x0s, v0s, a0s, x1s, v1s = (as_stored(a) for a in (x0, v0, a0, x1, v1))
+    ns = system.colliders[0]._normals.numpy().astype(np.float64)[:1]
+    on = lambda a: a - (a @ ns[0])[:, None] * ns[0]  # the plane is through the origin
+    c = -mu * (a0s @ ns[0])[:, None]
+    x_ref, v_ref, kind = friction_reference(on(x1s), on(v1s), on(x0s), v0s, a0s, ns, c, dt)
+    tol = 2e-5 if precision == "float32" else 1e-11
+    np.testing.assert_allclose(system.positions(), x_ref, atol=tol, rtol=tol)
+    np.testing.assert_allclose(system.velocities(), v_ref, atol=tol, rtol=tol)
+    still = kind == "held"
+    np.testing.assert_array_equal(system.velocities()[still | (kind == "stops")], 0.0)  # exactly still
+    assert set(kind) == {"stops", "stops, slides on", "held", "slides"}, np.unique(kind, return_counts=True)
+    assert min(np.unique(kind, return_counts=True)[1]) >= 10
+
+
+# --- the collider interface: the response works from the start of the step; fused terms -------------
+
+
+def contact_scene(device, precision, n=300, seed=5):
+    """Particles near a floor, a tilted wall and a ceiling (on them, just off them, behind them, far),
+    at rest, slow and fast, some nailed; gravity and a sideways pull; friction on every plane."""
+    rng = np.random.default_rng(seed)
+    wall, _ = tilted(1.2)
+    planes = [((0.0, 0.0, 0.0), (0.0, 1.0, 0.0)), ((0.8, 0.0, 0.0), -wall), ((0.0, 2.0, 0.0), (0.0, -1.0, 0.0))]
+    x = rng.uniform(-1, 1, (n, 3)) + np.array([0.0, 1.0, 0.0])
+    which = rng.integers(0, 3, n)
+    gap = rng.choice([-3e-5, -5e-6, 0.0, 5e-6, 3e-5, 0.3], n)
+    for k, (p, nrm) in enumerate(planes):
+        sel = which == k
+        x[sel] -= np.outer((x[sel] - p) @ np.asarray(nrm) - gap[sel], nrm)
+    v = rng.normal(0, 1, (n, 3)) * rng.choice([0.0, 1e-4, 0.05, 3.0], (n, 1))
+    b = pd.Builder()
+    b.add_particles(x, v, rng.uniform(0.5, 2.0, n))
+    b.nail(np.arange(0, n, 17))
+    b.add_force(pd.Gravity((0.4, -G, -0.2)))
+    for (p, nrm), e, mu in zip(planes, (0.5, 0.9, 0.2), (0.6, 0.1, 2.0)):
+        b.add_plane(p, nrm, restitution=e, friction=mu)
+    return b.build(device=device, precision=precision), rng
+
+
+def test_response_does_not_depend_on_the_last_evaluation(device, precision):
+    # The response reads the start of the step (x0, v0, a0) and the state after it, nothing a
+    # solver's evaluations leave behind: the same inputs give the same bits whatever was evaluated
+    # last (another state, contact forces, the accumulator full of NaN).
+    system, rng = contact_scene(device, precision)
+    planes, dt, n = system.colliders[0], 0.01, system.particle_count
+    vec = lambda a: wp.array(a.astype(precision), dtype=system.precision.vec3, device=device)
+    x0, v0 = vec(system.positions()), vec(system.velocities())
+    a0 = system.applied_acceleration(x0, v0, 0.0, wp.empty_like(x0))
+    end = np.concatenate([system.positions() + rng.normal(0, 0.02, (n, 3)), system.velocities()
+                          + rng.normal(0, 0.5, (n, 3))])
+    others = [system.get_state(), wp.array(rng.normal(0, 3, 6 * n).astype(precision), device=device)]
+    results = []
+    for before in [None, *others, "nan"]:
+        if before == "nan":
+            system.forces_accumulated.fill_(float("nan"))
+        elif before is not None:
+            system.deriv_eval(before, 0.37)
+        system.set_state(end)
+        planes.respond(system, x0, v0, a0, dt)
+        results.append(system.get_state().numpy())
+    for got in results[1:]:
+        np.testing.assert_array_equal(got, results[0])
+    assert not np.array_equal(results[0], end.astype(precision).reshape(-1))  # it did respond
+
+    # The same through whole steps: a solver whose last evaluation is somewhere else entirely
+    class Detour(pd.SymplecticEuler):
+        def advance(self, system, dt):
+            super().advance(system, dt)
+            system.deriv_eval(others[1], 12.0)
+
+    runs = []
+    for solver in (pd.SymplecticEuler(), Detour()):
+        system, _ = contact_scene(device, precision)
+        x, v = run(system, solver, dt, 30)
+        runs.append(np.concatenate([x, v]))
+    np.testing.assert_array_equal(runs[0], runs[1])
+
+
+def through_term(term, state, body, tag):
+    """A kernel that takes ``term``'s parameters first (their names and Warp types, from the Term),
+    then ``state`` arguments, and runs ``body`` (which calls ``term_func({params}, ...)``): the way a
+    generated fast-path kernel calls the term."""
+    names = {"wp": wp, "term_func": term.func}
+    signature = []
+    for k, prm in enumerate(term.params):
+        names[f"T{k}"] = prm.dtype
+        signature.append(f"{prm.name}: T{k}")
+    for k, (arg, dtype) in enumerate(state):
+        names[f"S{k}"] = dtype
+        signature.append(f"{arg}: S{k}")
+    params = ", ".join(prm.name for prm in term.params)
+    source = (f"@wp.kernel\ndef through_{tag}({', '.join(signature)}):\n    i = wp.tid()\n"
+              + body.format(params=params))
+    filename = f"<test_collisions-{tag}>"
+    linecache.cache[filename] = (len(source), None, source.splitlines(True), filename)
+    namespace = {**names, "__name__": f"test_collisions_through_{tag}"}
+    exec(compile(source, filename, "exec"), namespace)
+    return namespace[f"through_{tag}"]
+
+
+def test_fused_terms_call_the_reference_physics_bit_for_bit(device, precision):
+    # Planes.fused_terms hands the fast path the same @wp.func s the reference kernels call: a kernel
+    # that calls them through the Terms (parameters in the Terms' order and types) gives the same bits.
+    system, rng = contact_scene(device, precision)
+    planes, n, p = system.colliders[0], system.particle_count, system.precision
+    terms = planes.fused_terms(system)
+    assert set(terms) == {"contact", "respond"}
+    assert terms["contact"].kind == "contact" and terms["respond"].kind == "respond"
+    assert terms["contact"].func is pd.kernels.colliders.planes_contact
+    assert terms["respond"].func is pd.kernels.colliders.planes_respond
+    for term in terms.values():
+        assert len({prm.name for prm in term.params}) == len(term.params)
+    vecs, scalars = wp.array(dtype=p.vec3), wp.array(dtype=p.scalar)
+    vec = lambda a: wp.array(a.astype(precision), dtype=p.vec3, device=device)
+    x, v = system.x, system.v
+    tag = f"{precision}_{str(device).replace(':', '')}"
+
+    f = vec(system.masses[:, None] * np.array([0.4, -G, -0.2]) + rng.normal(0, 2, (n, 3)))
+    contact = through_term(terms["contact"], [("x", vecs), ("v", vecs), ("f", vecs), ("inv_mass", scalars),
+                                              ("free", scalars), ("f_out", vecs)],
+                           "    f_out[i] = term_func({params}, i, x[i], v[i], f[i], inv_mass[i], free[i])\n", f"contact_{tag}")
+    fused = wp.empty_like(f)
+    wp.launch(contact, dim=n, inputs=[*(prm.value for prm in terms["contact"].params), x, v, f, system.inv_mass,
+                                      system.free, fused], device=device)
+    reference = wp.clone(f)
+    planes.apply_contact(system, x, v, 0.0, reference)
+    np.testing.assert_array_equal(fused.numpy(), reference.numpy())
+    assert not np.array_equal(reference.numpy(), f.numpy())
+
+    dt = 0.02
+    x0, v0 = wp.clone(x), wp.clone(v)
+    a0 = system.applied_acceleration(x0, v0, 0.0, wp.empty_like(x0))
+    end = np.concatenate([system.positions() + rng.normal(0, 0.05, (n, 3)),
+                          system.velocities() + rng.normal(0, 1.0, (n, 3))])
+    system.set_state(end)
+    respond = through_term(terms["respond"], [("x0", vecs), ("v0", vecs), ("a0", vecs), ("x", vecs), ("v", vecs),
+                                              ("free", scalars), ("dt", p.scalar), ("x_out", vecs), ("v_out", vecs)],
+                           "    xi, vi = term_func({params}, i, x0[i], v0[i], a0[i], x[i], v[i], free[i], dt)\n"
+                           "    x_out[i] = xi\n    v_out[i] = vi\n", f"respond_{tag}")
+    x_f, v_f = wp.empty_like(x0), wp.empty_like(x0)
+    wp.launch(respond, dim=n, inputs=[*(prm.value for prm in terms["respond"].params), x0, v0, a0, system.x,
+                                      system.v, system.free, p.scalar(dt), x_f, v_f], device=device)
+    planes.respond(system, x0, v0, a0, dt)
+    np.testing.assert_array_equal(x_f.numpy(), system.positions())
+    np.testing.assert_array_equal(v_f.numpy(), system.velocities())
+    assert not np.array_equal(system.positions(), end[:n].astype(precision))
+
+
+def test_collider_protocol_is_written_down():
+    # Planes is a Collider; a collider needs only respond (and may add contact forces and fused terms)
+    assert issubclass(pd.Planes, pd.Collider) and "Collider" in pd.__all__
+    base = pd.Collider()
+    assert base.bind(None) is not base and base.fused_terms(None) is None
+    with pytest.raises(NotImplementedError):
+        base.respond(None, None, None, None, 0.01)
+    assert pd.Planes().fused_terms(one_particle((0, 1, 0))) == {} and not pd.Planes().plane_count
+    for bad in (0, -1, 2.5, True, "4"):
+        with pytest.raises(pd.SceneError, match="sweeps"):
+            pd.Planes(sweeps=bad)
 
 
 # --- the collider object, scenes, and what a scene without planes runs -----------------------------

@@ -1,9 +1,11 @@
 """Colliders ("Bouncing off the Walls") against closed forms, invariants and a NumPy oracle.
 
 Oracles: apex heights e^(2k) H0 and rest time sqrt(2 H0/g)(1+e)/(1-e) of a bouncing ball; e^2 of the
-normal energy kept by a bounce; Coulomb stopping distance v^2/(2 mu g) and the ramp law
-x = 1/2 g (sin th - mu cos th) t^2; frictionless contact leaves tangential momentum alone; the
-notes' contact rule F' = F_T written in NumPy.
+normal energy kept by a bounce; Coulomb stopping distance v^2/(2 mu g) (any mu, dt, solver) and the
+ramp laws x = 1/2 g (sin th -+ mu cos th) t^2; monotone position while friction stops a particle;
+containment in a closed box and no speed gained; frictionless contact leaves tangential momentum
+alone; the notes' contact rule F' = F_T and the friction response written in NumPy; invariance of
+the response under the solver's other evaluations; the fused terms against the reference kernels.
 """
 
 import linecache

@@ -553,6 +553,26 @@ def test_fused_terms_call_the_reference_physics_bit_for_bit(device, precision):
     assert not np.array_equal(system.positions(), end[:n].astype(precision))
 
 
+@pytest.mark.parametrize("name", ["symplectic-euler", "verlet"])
+def test_fast_path_with_planes_matches_the_reference_step(name, device, precision):
+    # system.run composes the planes' terms into the fused step kernels: the same bits as the Witkin
+    # loop (solver.step), bouncing, resting, sliding with friction and clamped in a box at 1e6 m/s.
+    scenes = [lambda: contact_scene(device, precision)[0], lambda: closed_box(1e6, True, precision, device=device),
+              lambda: one_particle((0, 0, 0), (0.05, 0, 0), planes=[((0, 0, 0), (0, 1, 0), 0.5, 1.0)],
+                                   precision=precision, device=device)]
+    for make in scenes:
+        fast, reference = make(), make()
+        solver = pd.make_solver(name)
+        if hasattr(fast, "stepper"):
+            assert fast.stepper(solver, 1e-3).fused
+        fast.run(solver, 1e-3, 120)
+        step = pd.make_solver(name)
+        for _ in range(120):
+            step.step(reference, 1e-3)
+        np.testing.assert_array_equal(fast.positions(), reference.positions())
+        np.testing.assert_array_equal(fast.velocities(), reference.velocities())
+
+
 def test_collider_protocol_is_written_down():
     # Planes is a Collider; a collider needs only respond (and may add contact forces and fused terms)
     assert issubclass(pd.Planes, pd.Collider) and "Collider" in pd.__all__

@@ -79,6 +79,7 @@ class ParticleSystem:
         #: Refuse, before the first step, a dt beyond the solver's estimated stability limit.
         self.check_stability = True
         self._in_step = False  # between begin_step and end_step: the watchdog checks set_state
+        self._good = None  # [state, time, step] at the last passed watchdog check
 
         self.forces = [f.bind(self) for f in forces]
         self.colliders = [c.bind(self) for c in colliders]
@@ -439,21 +440,43 @@ class ParticleSystem:
     # --- watchdog ----------------------------------------------------------------------------
 
     def check_finite(self) -> None:
-        """Raises InstabilityError if any state component is NaN, Inf or beyond ``blowup_limit``."""
+        """Raises InstabilityError if any state component is NaN, Inf or beyond ``blowup_limit``.
+
+        The state found good is remembered; after a blow-up the system goes back to it (the last
+        good state: the previous check's, ``watchdog_every`` steps back at most).
+        """
         self._bad.fill_(2**31 - 1)
         wp.launch(kernels.find_nonfinite, dim=self.dim, inputs=[self._y, self.scalar(self.blowup_limit)],
                   outputs=[self._bad], device=self.device)
         bad = int(self._bad.numpy()[0])
-        if bad != 2**31 - 1:
-            n3 = 3 * self.particle_count
-            what = "position" if bad < n3 else "velocity"
-            particle = (bad % n3) // 3
-            value = float(self._y[bad : bad + 1].numpy()[0])
-            raise InstabilityError(
-                f"simulation blew up at step {self.step_count} (t = {self.time:.6g} s): particle {particle} "
-                f"has {what} component {value!r}; reduce dt (see system.max_stable_dt(solver)) or "
-                f"use a more stable solver",
-                step=self.step_count, time=self.time, particle=particle)
+        if bad == 2**31 - 1:
+            self._remember_good()
+            return
+        n3 = 3 * self.particle_count
+        what = "position" if bad < n3 else "velocity"
+        particle = (bad % n3) // 3
+        value = float(self._y[bad : bad + 1].numpy()[0])
+        step, time = self.step_count, self.time
+        good = self._restore_good()
+        raise InstabilityError(
+            f"simulation blew up at step {step} (t = {time:.6g} s): particle {particle} has {what} component "
+            f"{value!r}; the system holds the last good state ({good}); reduce dt (see "
+            f"system.max_stable_dt(solver)) or use a more stable solver",
+            step=step, time=time, particle=particle)
+
+    def _remember_good(self) -> None:
+        if self._good is None:
+            self._good = [wp.empty_like(self._y), 0.0, 0]
+        wp.copy(self._good[0], self._y)
+        self._good[1], self._good[2] = self.time, self.step_count
+
+    def _restore_good(self) -> str:
+        if self._good is None:  # no check passed yet: the state as built
+            return "none was checked"
+        wp.copy(self._y, self._good[0])
+        self.time, self.step_count = self._good[1], self._good[2]
+        self.mark_state_changed()
+        return f"step {self.step_count}, t = {self.time:.6g} s"
 
     # --- hooks for solvers: what happens around a step ----------------------------------------
 
@@ -508,6 +531,7 @@ class ParticleSystem:
         """
         from .stepper import Stepper
 
+        steps = validate.count(steps, "run: steps")
         key = (solver, float(dt))
         stepper = self._steppers.get(key)
         if stepper is None:

@@ -10,7 +10,21 @@ from ..kernels.forces import springs as kernels
 from ..fused import Param, Term
 from .base import Force, Incidence
 
-__all__ = ["Springs"]
+__all__ = ["Springs", "parameter_classes"]
+
+
+def parameter_classes(*columns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The distinct rows of the given per-spring columns, and each spring's row: (table [classes,
+    len(columns)], class [springs] as int32). Vectorized: each column's distinct values first, then
+    the distinct combinations of their codes (np.unique on rows, axis=0, is ~10x slower)."""
+    codes = np.zeros(len(columns[0]), dtype=np.int64)
+    for col in columns:
+        values, code = np.unique(col, return_inverse=True)
+        # renumbered after each column, so the codes stay below the spring count squared
+        codes = np.unique(codes * len(values) + code.reshape(-1), return_inverse=True)[1].reshape(-1)
+    _, first, spring_class = np.unique(codes, return_index=True, return_inverse=True)
+    table = np.stack([col[first] for col in columns], axis=1)
+    return table, spring_class.reshape(-1).astype(np.int32)
 
 
 class Springs(Force):
@@ -52,9 +66,7 @@ class Springs(Force):
     def _bind(self, system):
         p, dev = system.precision, system.device
         # Parameter classes: the distinct (ks, kd, rest) triples; a cloth has three or four.
-        table, spring_class = np.unique(np.stack([self.stiffness, self.damping, self.rest_length], axis=1),
-                                        axis=0, return_inverse=True)
-        spring_class = spring_class.reshape(-1).astype(np.int32)
+        table, spring_class = parameter_classes(self.stiffness, self.damping, self.rest_length)
         self.class_count = len(table)
         self._ks = wp.array(table[:, 0], dtype=p.scalar, device=dev)
         self._kd = wp.array(table[:, 1], dtype=p.scalar, device=dev)

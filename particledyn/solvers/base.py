@@ -59,7 +59,11 @@ class Solver:
             raise SceneError(f"time step dt must be finite and > 0, got {dt!r}")
         system.preflight(self, dt)
         system.begin_step()
-        self.advance(system, dt)
+        try:
+            self.advance(system, dt)
+        except BaseException:
+            system._in_step = False  # the step did not happen: the state is the one before it
+            raise
         system.end_step(dt)
 
     def advance(self, system, dt: float) -> None:

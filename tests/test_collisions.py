@@ -389,7 +389,6 @@ def test_friction_response_matches_numpy(device, precision):
     rng = np.random.default_rng(11)
     k, dt, mu = 600, 0.02, 0.6
     normal, _ = tilted(0.25)
-    n = np.broadcast_to(normal, (k, 3))
     tangent = lambda a: a - (a @ normal)[:, None] * normal
     x0 = tangent(rng.uniform(-1, 1, (k, 3)))
     a0 = tangent(rng.normal(0, 1, (k, 3)))

@@ -3,10 +3,11 @@
 The scene is a size x size spring cloth (structural, shear and bend springs, as
 ``Builder.add_cloth_grid`` makes it) hanging from one row under gravity, stepped with the same
 method in both: semi-implicit (symplectic) Euler, Newton's ``SolverSemiImplicit`` against
-``pd.SymplecticEuler``. Both are timed eagerly and replaying a CUDA graph of K steps (on CUDA);
-compile and allocation are excluded; median of --repeats. After the timing both simulate the same
-duration from the same start, and the table reports how far apart their final states are (same
-method, so they should agree to float32 rounding).
+``pd.SymplecticEuler`` on particledyn's fast path (``system.run``: the fused kernel; on CUDA the
+stepper replays its own captured graphs). Both are timed eagerly and replaying CUDA graphs of K
+steps; compile, allocation and capture are excluded; median of --repeats. After the timing both
+simulate the same duration from the same start, and the table reports how far apart their final
+states are (same method, so they should agree to float32 rounding).
 
     pip install newton==1.8.0   # not a dependency of particledyn
     python benchmarks/newton_peer.py --device cuda:0 --sizes 64,256,1024
@@ -68,7 +69,7 @@ def main(argv=None):
     p.add_argument("--sizes", default="32,64")
     p.add_argument("--steps", type=int, default=50)
     p.add_argument("--repeats", type=int, default=5)
-    p.add_argument("--graph-k", type=int, default=50)
+    p.add_argument("--graph-k", type=int, default=64)
     p.add_argument("--dt", type=float, default=2e-4)
     args = p.parse_args(argv)
     wp.config.quiet = True
@@ -82,9 +83,15 @@ def main(argv=None):
         n_step, n_pos, model = build_newton(system, args.device)
         dt = args.dt
 
-        def pd_steps(k):
-            for _ in range(k):
-                solver.step(system, dt)
+        stepper = system.stepper(solver, dt)
+
+        def pd_steps(k):  # eager: the fused kernel launched step by step
+            stepper.graph_steps = 0
+            system.run(solver, dt, k)
+
+        def pd_graph(k):  # the stepper's own graphs of graph_k steps
+            stepper.graph_steps = args.graph_k
+            system.run(solver, dt, k)
 
         def nt_steps(k):
             for _ in range(k):
@@ -94,8 +101,7 @@ def main(argv=None):
         r["pd_ms"], r["pd_spread"] = timed(pd_steps, args.steps, args.repeats, dev)
         r["newton_ms"], r["newton_spread"] = timed(nt_steps, args.steps, args.repeats, dev)
         if dev.is_cuda:
-            r["pd_graph_ms"], _ = timed(graphed(lambda: solver.step(system, dt), args.graph_k, dev),
-                                        args.graph_k, args.repeats, dev)
+            r["pd_graph_ms"], _ = timed(pd_graph, 8 * args.graph_k, args.repeats, dev)
             r["newton_graph_ms"], _ = timed(graphed(lambda: n_step(dt), args.graph_k, dev),
                                             args.graph_k, args.repeats, dev)
         for k in [k for k in list(r) if k.endswith("_ms")]:
@@ -105,13 +111,10 @@ def main(argv=None):
             r["speedup_graph"] = r["newton_graph_ms"] / r["pd_graph_ms"]
         # agreement: the same duration from the same start
         fresh = b.build(device=args.device)
-        fresh.watchdog_every = 0
-        s2 = pd.SymplecticEuler()
         n_step2, n_pos2, _ = build_newton(fresh, args.device)
+        fresh.run(pd.SymplecticEuler(), dt, 200)
         for _ in range(200):
-            s2.step(fresh, dt)
             n_step2(dt)
-        fresh.check_finite()
         r["max_diff_m"] = float(np.abs(fresh.positions() - n_pos2()).max())
         rows.append(r)
     print(f"\nparticledyn vs Newton (semi-implicit Euler, float32) on {device_name(args.device)}, "

@@ -50,16 +50,18 @@ def throughput(args) -> list[dict]:
     rows = []
     device = wp.get_device(args.device)
     for size in args.sizes:
-        b = cloth_scene(size)
+        system = cloth_scene(size).build(device=args.device, precision=args.precision)
+        start = system.get_state()  # each (solver, mode) starts here: one build per size
         for name in args.solvers:
             modes = [("graph", 64)] if device.is_cuda else []
             modes += [("eager", 0), ("reference", None)]
             for mode, graph_steps in modes:
-                system = b.build(device=args.device, precision=args.precision)
+                system.set_state(start)
+                system.time, system.step_count = 0.0, 0
                 solver = make_solver(name)
                 limit = system.max_stable_dt(solver)
+                system.check_stability = limit > 0.0
                 if limit == 0.0:  # unstable at every dt on this cloth: timed anyway, over a few steps
-                    system.check_stability = False
                     limit = system.max_stable_dt(make_solver("verlet"))
                 dt = 0.5 * min(limit, 1e-3)
                 steps = max(2, int(args.steps))
@@ -89,4 +91,5 @@ def throughput(args) -> list[dict]:
                                  mparticle_steps_per_s=system.particle_count / med / 1e6,
                                  spread=(max(times) - min(times)) / med, floor_bytes_per_step=floor,
                                  achieved_gb_s=floor / med / 1e9))
+                system._steppers.clear()  # free this solver's buffers before the next
     return rows

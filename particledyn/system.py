@@ -8,6 +8,8 @@ and the force accumulator.
 from __future__ import annotations
 
 
+import itertools
+
 import numpy as np
 import warp as wp
 
@@ -17,6 +19,8 @@ from .kernels import system as kernels
 from .precision import Precision
 
 __all__ = ["ParticleSystem"]
+
+_uids = itertools.count(1)
 
 
 class ParticleSystem:
@@ -34,6 +38,8 @@ class ParticleSystem:
                  triangles: np.ndarray | None = None):
         self.device = device
         self.precision = precision
+        #: A number no other system of this process has (caches key on it: an id() can be reused).
+        self.uid = next(_uids)
         n = len(positions)
         self.particle_count = n
         p = precision

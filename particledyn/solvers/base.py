@@ -71,7 +71,7 @@ class Solver:
 
     def buffers(self, system, count: int) -> list[wp.array]:
         """``count`` scratch arrays shaped like the state, allocated once per system."""
-        key = (id(system), system.dim)
+        key = (system.uid, system.dim)
         if key != self._buffer_key or len(self._buffers) < count:
             template = system.get_state()
             self._buffers = [template] + [wp.empty_like(template) for _ in range(count - 1)]

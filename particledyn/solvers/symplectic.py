@@ -75,7 +75,7 @@ class Verlet(_Symplectic):
         y, pred, a = self.buffers(system, 3)
         t = system.time
         system.get_state(y)
-        if self._cache != (id(system), system.state_version, t):
+        if self._cache != (system.uid, system.state_version, t):
             system.deriv_eval(y, t, out=a)
         x, v = _halves(y)
         _, a_v = _halves(a)
@@ -86,7 +86,7 @@ class Verlet(_Symplectic):
         system.deriv_eval(pred, t + dt, out=a)
         _kick(v, a_v, 0.5 * dt)                   # v1
         system.set_state(y)
-        self._cache = (id(system), system.state_version, t + dt)
+        self._cache = (system.uid, system.state_version, t + dt)
 
     def fused_step(self, stepper):
         return _FusedVerlet(stepper)

@@ -12,7 +12,7 @@ kind are fixed:
   returns the force [N] on particle ``i`` (``x``, ``v`` are the whole state being evaluated,
   ``xi``, ``vi`` its own entries, ``m`` its mass, ``t`` the time).
 - ``"contact"``: ``(i: int, xi: vec3, vi: vec3, f: vec3, inv_m: scalar, free: scalar)`` returns the
-  force after the collider's contact forces (Witkin's F' = F_T, friction).
+  force after the collider's contact forces (Witkin's F' = F_T; friction acts in the response).
 - ``"respond"``: ``(i: int, x0: vec3, v0: vec3, a0: vec3, xi: vec3, vi: vec3, free: scalar, dt: scalar)``
   returns ``(x, v)`` after the collider's response to a step of ``dt`` that started at ``(x0, v0)``
   with applied (non-contact) acceleration ``a0``.

@@ -173,12 +173,17 @@ class ParticleSystem:
         ``deriv_eval``; bit-identical to it where the arithmetic is the same (the CPU), equal to
         rounding otherwise. Forces without fused terms run their ``apply`` into an extra array.
         """
+        from .fused import NotFusable
+
+        try:
+            fast = self._fast_derivative()
+        except NotFusable:  # a collider without fused terms: the Witkin loop
+            return self.deriv_eval(state, t, out)
         state = self._y if state is None else state
         t = self.time if t is None else t
         out = self._ydot if out is None else out
         x, v = self.views(state)
         xdot, vdot = self.views(out)
-        fast = self._fast_derivative()
         key = (x.ptr, out.ptr)
         launches = fast["launches"].get(key)
         if launches is None:

@@ -108,10 +108,10 @@ class Stepper:
 
     @property
     def capturable(self) -> bool:
-        """Whether steps are replayed from captured CUDA graphs (CUDA, graph_steps > 0, and no forces
-        that run through their own ``apply``, whose host-side time a graph cannot follow)."""
-        return (self.fused and self.device.is_cuda and self.graph_steps > 0 and self.graph_steps % 2 == 0
-                and not self.comp.external)
+        """Whether steps are replayed from captured graphs (graph_steps > 0, even, and no forces that
+        run through their own ``apply``, whose host-side time a graph cannot follow). CUDA graphs on
+        a GPU; on the CPU Warp's own graphs, which replay a step's launches without Python."""
+        return self.fused and self.graph_steps > 0 and self.graph_steps % 2 == 0 and not self.comp.external
 
     def buffers(self, k: int) -> Buffers:
         y = self._ys[k]

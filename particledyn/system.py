@@ -262,6 +262,49 @@ class ParticleSystem:
         """The force accumulator [N], shape [particle_count] of vec3 (valid after deriv_eval)."""
         return self._f
 
+    # --- Jacobians: Baraff & Witkin's extension of the solver interface (implicit solvers) ----
+    # An implicit solver needs df/dx and df/dv, not as matrices but as products and 3x3 diagonal
+    # blocks. The system loops over the forces that have Jacobians (force.has_jacobian); the others
+    # are explicit for implicit solvers (in the forces, not in the matrix).
+
+    def jacobian_product(self, state: wp.array, p: wp.array, kx: float, kv: float, out: wp.array) -> wp.array:
+        """Adds (kx df/dx + kv df/dv) p to ``out``, the Jacobians taken at the phase-space ``state``.
+
+        Args:
+            state: Phase-space state, shape [dim] (the layout of ``get_state``).
+            p: The vector multiplied, shape [particle_count] of vec3.
+            kx, kv: Weights of the position [N/m] and velocity [N s/m] Jacobians (a backward Euler
+                step of h uses kx = -h^2, kv = -h).
+            out: Accumulator, shape [particle_count] of vec3; only added to (returned).
+        """
+        x, v = self.views(state)
+        for force in self.forces:
+            if force.has_jacobian:
+                force.add_jacobian_product(self, x, v, p, kx, kv, out)
+        return out
+
+    def jacobian_diagonal(self, state: wp.array, kx: float, kv: float, out: wp.array) -> wp.array:
+        """Adds the particles' 3x3 diagonal blocks of (kx df/dx + kv df/dv) at ``state`` to ``out``,
+        shape [particle_count] of mat33 (for block-Jacobi preconditioners); returns ``out``."""
+        x, v = self.views(state)
+        for force in self.forces:
+            if force.has_jacobian:
+                force.add_jacobian_diagonal(self, x, v, kx, kv, out)
+        return out
+
+    def jacobian_terms(self) -> list | None:
+        """The fast path's Jacobian terms of the forces that have Jacobians, in force order (each
+        force's ``jacobian_terms``: the functions its ``add_jacobian_*`` kernels call), or None if
+        one of them has no terms (the implicit step then runs on the reference path)."""
+        terms = []
+        for force in self.forces:
+            if force.has_jacobian:
+                got = force.jacobian_terms(self)
+                if got is None:
+                    return None
+                terms += list(got)
+        return terms
+
     # --- views and helpers -------------------------------------------------------------------
 
     def views(self, flat: wp.array) -> tuple[wp.array, wp.array]:

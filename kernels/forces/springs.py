@@ -150,54 +150,92 @@ def spring_energy(
 
 
 # --- Jacobians (for implicit solvers): Baraff & Witkin, with the compression clamp ---------------
+# The law is written once, in spring_jacobian; the Jacobian terms (fast-path functions of kind
+# "jacobian_product" / "jacobian_diagonal", see particledyn/solvers/implicit.py) and the
+# reference kernels below call it. Both ends of a spring see the same J_s.
 
 
-# J = kx df_i/dx_i + kv df_i/dv_i;  df_i/dx_i = -ks [lh lh^T + max(1 - r/|l|, 0) (I - lh lh^T)],
-# df_i/dv_i = -kd lh lh^T  (r = 0: -ks I and -kd I).  The damping term's x-derivative is dropped.
+# J_s = kx df_i/dx_i + kv df_i/dv_i = a lh lh^T + c (I - lh lh^T),  with
+#   a = -(kx ks + kv kd),  c = -kx ks max(1 - r/|l|, 0)   (clamped under compression: definite);
+#   r = 0: J_s = a I (returned as lh = 0, c = a).  df_i/dx_j = -df_i/dx_i; the damping term's
+#   x-derivative is dropped. v[j] is read only for coincident ends (the fallback direction).
 @wp.func
-def spring_jacobian(i: int, j: int, l: Any, ldot: Any, ks: Any, kd: Any, r: Any, kx: Any, kv: Any):
-    one = type(ks)(1.0)
-    eye = wp.diag(type(l)(one, one, one))
+def spring_jacobian(i: int, j: int, l: Any, vi: Any, v: wp.array(dtype=Any), ks: Any, kd: Any, r: Any,
+                    kx: Any, kv: Any):
+    a = -(kx * ks + kv * kd)
     if r == type(ks)(0.0):
-        return -(kx * ks + kv * kd) * eye
+        return type(l)(), a, a
     length = wp.length(l)
     lh = l
     if length > type(length)(_EPS_LENGTH):
         lh = l / length
     else:
-        lh = fallback_direction(i, j, ldot)
-    c = wp.max(one - r / wp.max(length, type(length)(_EPS_LENGTH)), type(ks)(0.0))
-    ll = wp.outer(lh, lh)
-    return -(kx * ks + kv * kd) * ll - (kx * ks * c) * (eye - ll)
+        lh = fallback_direction(i, j, vi - v[j])
+    c = -(kx * ks) * wp.max(type(ks)(1.0) - r / wp.max(length, type(length)(_EPS_LENGTH)), type(ks)(0.0))
+    return lh, a, c
 
 
-# out_i += sum over the springs at i of J_s (p_i - p_j)   (df_i/dx_j = -df_i/dx_i)
+# Jacobian product term: sum over the springs at i of J_s (p_i - p_j),
+#   J_s d = c d + (a - c) (lh . d) lh
 @wp.func
 def spring_jacobian_product(
+    # Model:
     offsets: wp.array(dtype=wp.int32),
     other: wp.array(dtype=wp.int32),
     cls: wp.array(dtype=wp.int32),
     ks: wp.array(dtype=Any),
     kd: wp.array(dtype=Any),
     rest: wp.array(dtype=Any),
+    # State in:
     i: int,
     x: wp.array(dtype=Any),
     v: wp.array(dtype=Any),
     p: wp.array(dtype=Any),
+    xi: Any,
+    vi: Any,
+    pi: Any,
     kx: Any,
     kv: Any,
 ):
-    xi = x[i]
-    vi = v[i]
-    pi = p[i]
     acc = type(xi)()
     for k in range(offsets[i], offsets[i + 1]):
         j = other[k]
-        c = cls[k]
-        acc = acc + spring_jacobian(i, j, xi - x[j], vi - v[j], ks[c], kd[c], rest[c], kx, kv) * (pi - p[j])
+        s = cls[k]
+        lh, a, c = spring_jacobian(i, j, xi - x[j], vi, v, ks[s], kd[s], rest[s], kx, kv)
+        d = pi - p[j]
+        acc = acc + (c * d + ((a - c) * wp.dot(lh, d)) * lh)
     return acc
 
 
+# Jacobian diagonal term: sum over the springs at i of J_s = c I + (a - c) lh lh^T
+@wp.func
+def spring_jacobian_diagonal(
+    # Model:
+    offsets: wp.array(dtype=wp.int32),
+    other: wp.array(dtype=wp.int32),
+    cls: wp.array(dtype=wp.int32),
+    ks: wp.array(dtype=Any),
+    kd: wp.array(dtype=Any),
+    rest: wp.array(dtype=Any),
+    # State in:
+    i: int,
+    x: wp.array(dtype=Any),
+    v: wp.array(dtype=Any),
+    xi: Any,
+    vi: Any,
+    kx: Any,
+    kv: Any,
+):
+    acc = wp.diag(type(xi)())
+    for k in range(offsets[i], offsets[i + 1]):
+        j = other[k]
+        s = cls[k]
+        lh, a, c = spring_jacobian(i, j, xi - x[j], vi, v, ks[s], kd[s], rest[s], kx, kv)
+        acc = acc + (wp.diag(type(xi)(c, c, c)) + (a - c) * wp.outer(lh, lh))
+    return acc
+
+
+# Reference kernel: out_i += spring_jacobian_product(i)   ((kx df/dx + kv df/dv) p)
 @wp.kernel
 def spring_jacobian_products_gather(
     # Model:
@@ -217,10 +255,10 @@ def spring_jacobian_products_gather(
     out: wp.array(dtype=Any),
 ):
     i = wp.tid()
-    out[i] = out[i] + spring_jacobian_product(offsets, other, cls, ks, kd, rest, i, x, v, p, kx, kv)
+    out[i] = out[i] + spring_jacobian_product(offsets, other, cls, ks, kd, rest, i, x, v, p, x[i], v[i], p[i], kx, kv)
 
 
-# diag_i += sum over the springs at i of J_s   (each particle's 3x3 diagonal block)
+# Reference kernel: diag_i += spring_jacobian_diagonal(i)   (each particle's 3x3 diagonal block)
 @wp.kernel
 def spring_jacobian_diagonal_gather(
     # Model:
@@ -239,11 +277,4 @@ def spring_jacobian_diagonal_gather(
     diag_out: wp.array(dtype=Any),
 ):
     i = wp.tid()
-    acc = diag_out[i]
-    xi = x[i]
-    vi = v[i]
-    for k in range(offsets[i], offsets[i + 1]):
-        j = other[k]
-        c = cls[k]
-        acc = acc + spring_jacobian(i, j, xi - x[j], vi - v[j], ks[c], kd[c], rest[c], kx, kv)
-    diag_out[i] = acc
+    diag_out[i] = diag_out[i] + spring_jacobian_diagonal(offsets, other, cls, ks, kd, rest, i, x, v, x[i], v[i], kx, kv)

@@ -105,6 +105,19 @@ class Force:
         ``out`` has shape [particle_count] of mat33 (for block-Jacobi preconditioners).
         """
 
+    def jacobian_terms(self, system) -> list | None:
+        """The Jacobian's fast-path terms (:class:`particledyn.fused.Term`), or None if it has none.
+
+        Two terms, of kinds ``"jacobian_product"``, a ``@wp.func (params..., i, x, v, p, xi, vi, pi,
+        kx, kv) -> vec3`` giving particle i's row of (kx df/dx + kv df/dv) p, and
+        ``"jacobian_diagonal"``, ``(params..., i, x, v, xi, vi, kx, kv) -> mat33`` its 3x3 diagonal
+        block; :meth:`add_jacobian_product` and :meth:`add_jacobian_diagonal` launch kernels that
+        call the same functions (one copy of the Jacobian). An empty list: the Jacobian is zero
+        (gravity). None (the default): the fused implicit step is not available for the scene,
+        which then runs on the reference path.
+        """
+        return None
+
     def add_dfdx_product(self, system, x: wp.array, v: wp.array, dx: wp.array, out: wp.array) -> None:
         """Adds (df/dx) dx to ``out`` [N] (shapes [particle_count] of vec3)."""
         self.add_jacobian_product(system, x, v, dx, 1.0, 0.0, out)

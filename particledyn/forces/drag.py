@@ -42,10 +42,15 @@ class Drag(Force):
     def fused_terms(self, system):
         return [Term(kernels.drag_term, (Param("k", wp.array(dtype=system.precision.scalar), self._k),))]
 
+    def jacobian_terms(self, system):
+        k = Param("k", wp.array(dtype=system.precision.scalar), self._k)
+        return [Term(kernels.drag_jacobian_product, (k,), kind="jacobian_product"),
+                Term(kernels.drag_jacobian_diagonal, (k,), kind="jacobian_diagonal")]
+
     def add_jacobian_product(self, system, x, v, p, kx, kv, out):
-        wp.launch(kernels.drag_jacobian_product, dim=system.particle_count, inputs=[self._k, p, system.scalar(kv)],
-                  outputs=[out], device=system.device)
+        wp.launch(kernels.drag_jacobian_products, dim=system.particle_count,
+                  inputs=[self._k, x, v, p, system.scalar(kx), system.scalar(kv)], outputs=[out], device=system.device)
 
     def add_jacobian_diagonal(self, system, x, v, kx, kv, out):
-        wp.launch(kernels.drag_jacobian_diagonal, dim=system.particle_count, inputs=[self._k, system.scalar(kv)],
-                  outputs=[out], device=system.device)
+        wp.launch(kernels.drag_jacobian_diagonals, dim=system.particle_count,
+                  inputs=[self._k, x, v, system.scalar(kx), system.scalar(kv)], outputs=[out], device=system.device)

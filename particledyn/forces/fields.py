@@ -113,14 +113,19 @@ class Wind(Force):
         return [Term(kernels.wind_term, (Param("wind", wp.array(dtype=p.vec3), self._w),
                                          Param("coeff", wp.array(dtype=p.scalar), self._c)))]
 
+    # linear air drag: the same Jacobian as viscous drag with k = c
+    def jacobian_terms(self, system):
+        c = Param("coeff", wp.array(dtype=system.precision.scalar), self._c)
+        return [Term(drag_kernels.drag_jacobian_product, (c,), kind="jacobian_product"),
+                Term(drag_kernels.drag_jacobian_diagonal, (c,), kind="jacobian_diagonal")]
+
     def add_jacobian_product(self, system, x, v, p, kx, kv, out):
-        # linear air drag: the same Jacobian as viscous drag with k = c
-        wp.launch(drag_kernels.drag_jacobian_product, dim=system.particle_count,
-                  inputs=[self._c, p, system.scalar(kv)], outputs=[out], device=system.device)
+        wp.launch(drag_kernels.drag_jacobian_products, dim=system.particle_count,
+                  inputs=[self._c, x, v, p, system.scalar(kx), system.scalar(kv)], outputs=[out], device=system.device)
 
     def add_jacobian_diagonal(self, system, x, v, kx, kv, out):
-        wp.launch(drag_kernels.drag_jacobian_diagonal, dim=system.particle_count, inputs=[self._c, system.scalar(kv)],
-                  outputs=[out], device=system.device)
+        wp.launch(drag_kernels.drag_jacobian_diagonals, dim=system.particle_count,
+                  inputs=[self._c, x, v, system.scalar(kx), system.scalar(kv)], outputs=[out], device=system.device)
 
 
 class Attractor(Force):

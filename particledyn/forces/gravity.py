@@ -35,6 +35,9 @@ class Gravity(Force):
     def fused_terms(self, system):
         return [Term(kernels.gravity_term, (Param("g", wp.array(dtype=system.precision.vec3), self._g),))]
 
+    def jacobian_terms(self, system):
+        return []  # constant: a zero Jacobian
+
     def potential_energy(self, system, x):
         e = system.scratch_scalars("energy", system.particle_count)
         wp.launch(kernels.gravity_energy, dim=system.particle_count,

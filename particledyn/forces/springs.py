@@ -110,6 +110,14 @@ class Springs(Force):
                                              Param("other", ints, self._slot_other),
                                              Param("cls", ints, self._slot_cls), *table))]
 
+    def jacobian_terms(self, system):
+        ints, table = wp.array(dtype=wp.int32), wp.array(dtype=system.precision.scalar)
+        adjacency = (Param("offsets", ints, self.incidence.offsets), Param("other", ints, self._slot_other),
+                     Param("cls", ints, self._slot_cls), Param("ks", table, self._ks), Param("kd", table, self._kd),
+                     Param("rest", table, self._rest))
+        return [Term(kernels.spring_jacobian_product, adjacency, kind="jacobian_product"),
+                Term(kernels.spring_jacobian_diagonal, adjacency, kind="jacobian_diagonal")]
+
     def add_jacobian_product(self, system, x, v, p, kx, kv, out):
         wp.launch(kernels.spring_jacobian_products_gather, dim=system.particle_count,
                   inputs=[*self._adjacency(), x, v, p, system.scalar(kx), system.scalar(kv)],

@@ -109,9 +109,11 @@ class Stepper:
     @property
     def capturable(self) -> bool:
         """Whether steps are replayed from captured graphs (graph_steps > 0, even, and no forces that
-        run through their own ``apply``, whose host-side time a graph cannot follow). CUDA graphs on
-        a GPU; on the CPU Warp's own graphs, which replay a step's launches without Python."""
-        return self.fused and self.graph_steps > 0 and self.graph_steps % 2 == 0 and not self.comp.external
+        run through their own ``apply``, whose host-side time a graph cannot follow; a fused step may
+        refuse, e.g. one whose loop needs graph features the device lacks). CUDA graphs on a GPU; on
+        the CPU Warp's own graphs, which replay a step's launches without Python."""
+        return (self.fused and self.graph_steps > 0 and self.graph_steps % 2 == 0 and not self.comp.external
+                and getattr(self._step, "capturable", True))
 
     def buffers(self, k: int) -> Buffers:
         y = self._ys[k]
@@ -211,6 +213,9 @@ class Stepper:
 
     def _finish(self, start_step: int, start_cur: int, cur: int, steps: int) -> None:
         system = self.system
+        synced = getattr(self._step, "synced", None)  # a fused step's own counts (e.g. CG iterations)
+        if synced is not None:
+            synced()
         flag = self.flag.numpy()
         if flag[0] != kernels.NO_BLOWUP:
             self._blew_up(int(flag[0]), int(flag[1]), start_step, start_cur)
@@ -230,6 +235,10 @@ class Stepper:
         system.mark_state_changed()
         self.flag.fill_(kernels.NO_BLOWUP)
         self._fresh_state = None
+        failure = getattr(self._step, "failure", None)  # a fused step's own report (e.g. a failed solve)
+        error = failure() if failure is not None else None
+        if error is not None:
+            raise error
         x = broken.x[particle : particle + 1].numpy()[0]
         v = broken.v[particle : particle + 1].numpy()[0]
         what, value = next(((w, float(c)) for w, vec in (("position", x), ("velocity", v)) for c in vec

@@ -1,138 +1,289 @@
-"""Preconditioned conjugate gradients on vec3 arrays, with a filter and 3x3 block-Jacobi blocks.
+"""Kernels of the modified PCG (particledyn/solvers/cg.py): conjugate gradients on vec3 arrays with
+Baraff & Witkin's filter S and a 3x3 block-Jacobi preconditioner P, every scalar on the device.
 
-The "modified PCG" of Baraff & Witkin: the filter S (``free``: 1 for a free particle, 0 for a
-nailed one) projects every residual, so iterates stay in the free subspace. Scalars live on the
-device (``scal``, indices below) and the iteration's state in ``flags``, so a run of iterations
-needs no host synchronization; once ``flags[DONE]`` is set, further iterations do nothing.
-Dot products are computed by ``wp.utils.array_inner`` (a fixed-order reduction, deterministic).
+The filter S (``free``: 1 for a free particle, 0 for a nailed one) zeroes the nailed rows of every
+residual, so iterates stay in the free subspace. One iteration, as the driver launches it (the
+product q = A p is the caller's: a reference launch sequence or a scene's fused kernel):
+
+    product:    q = A p;  partial sums of p . q
+    alpha:      alpha = (r . z) / (p . q)          (stops if p . q <= 0: A is not definite)
+    update:     dv += alpha p;  r -= alpha S q;  z = P r;  partial sums of r . z, r . r
+    beta:       beta = (r . z)_new / (r . z);  converged if r . r <= tol^2 |S b|^2
+    direction:  p = z + beta p
+
+Dot products are a deterministic two-level reduction, never float atomics: each block of
+``BLOCK`` particles writes its partial sum (a tile reduction in a fixed order; on the CPU, whose
+launches run one thread per block, each particle is its own block), then a one-block kernel sums
+the partials, each thread a fixed strided subset, then the block in a fixed order. Once
+``flags[DONE]`` is set every kernel does nothing, so iterations after convergence are free of
+effect, and ``cond[0]`` (1 while running) drives a CUDA graph's conditional while node.
+
+The kernels are made per (precision, device kind) by :func:`make_pcg_kernels`.
 """
 
-from typing import Any
+from types import SimpleNamespace
 
 import warp as wp
 
-# Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
-wp.set_module_options({"enable_backward": False})
+from .. import stepper
 
 # indices into scal
 RZ = 0      # r . z
 PQ = 1      # p . A p
-RZ_NEW = 2  # r . z after the update
-RR = 3      # r . r
-TOL2 = 4    # (tol |b|)^2
-RR0 = 5     # |b|^2
-ALPHA = 6
-BETA = 7
-SCALAR_COUNT = 8
+RR = 2      # r . r
+TOL2 = 3    # tol^2 |S b|^2
+RR0 = 4     # |S b|^2
+ALPHA = 5
+BETA = 6
+SCALAR_COUNT = 7
 # indices into flags
 ITER = 0
-DONE = 1    # 0 running, 1 converged, 2 broke down (p . A p <= 0 or not finite)
+DONE = 1
+FLAG_COUNT = 2
+# values of flags[DONE]
+RUNNING = 0
+CONVERGED = 1
+BROKE_DOWN = 2    # p . A p <= 0 or not finite
+MAX_ITER = 3      # max_iter iterations without converging
+
+#: Particles per block of the partial sums on CUDA (the launch's block_dim).
+BLOCK = 256
+#: Threads of the one-block kernels that sum the partials on CUDA.
+REDUCE_BLOCK = 256
+
+#: Module options of the PCG kernels (each factory's kernels in their own module).
+KERNEL_OPTIONS = stepper.KERNEL_OPTIONS
 
 
-# r = S b,  z = P r,  p = z,  x = 0
-@wp.kernel
-def cg_init(
-    b: wp.array(dtype=Any),
-    free: wp.array(dtype=Any),
-    pinv: wp.array(dtype=Any),
-    # out:
-    x_out: wp.array(dtype=Any),
-    r_out: wp.array(dtype=Any),
-    z_out: wp.array(dtype=Any),
-    p_out: wp.array(dtype=Any),
-):
-    i = wp.tid()
-    r = free[i] * b[i]
-    z = pinv[i] * r
-    x_out[i] = type(r)()
-    r_out[i] = r
-    z_out[i] = z
-    p_out[i] = z
+def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
+    """The PCG kernels and the functions the fused kernels share with them, for one precision and
+    device kind (``cpu``: one thread per block).
+
+    Returns:
+        A namespace with the functions ``partial_sum``, ``filter_init`` and the kernels ``init``,
+        ``dot``, ``start``, ``alpha``, ``update``, ``beta``, ``direction``.
+    """
+    scalar, vec3, mat33 = precision.scalar, precision.vec3, precision.mat33
+    block, reduce_block = (1, 1) if cpu else (BLOCK, REDUCE_BLOCK)
+
+    # partials[i / block] = sum over particle i's block of value   (a fixed-order tile reduction)
+    @wp.func
+    def partial_sum(value: scalar, i: int, partials: wp.array(dtype=scalar)):
+        if wp.static(cpu):
+            partials[i] = value
+        else:
+            wp.tile_store(partials, wp.tile_sum(wp.tile(value)), offset=i // wp.static(block))
+
+    # total = sum of partials: thread t sums partials t, t + B, ... in order, then the block in order
+    @wp.func
+    def block_total(t: int, partials: wp.array(dtype=scalar)):
+        s = scalar(0.0)
+        for k in range(t, partials.shape[0], wp.static(reduce_block)):
+            s = s + partials[k]
+        if wp.static(cpu):
+            return s
+        else:
+            return wp.tile_sum(wp.tile(s))[0]
+
+    # r = S b,  z = P r
+    @wp.func
+    def filter_init(free: scalar, pinv: mat33, b: vec3):
+        r = vec3()
+        if free != scalar(0.0):
+            r = b
+        return r, pinv * r
+
+    # r = S b, z = P r, p = z, dv = 0;  partial sums of r . z and r . r
+    @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
+    def init(
+        n: int,
+        # Model:
+        free: wp.array(dtype=scalar),
+        # State in:
+        pinv: wp.array(dtype=mat33),
+        b: wp.array(dtype=vec3),
+        # out:
+        dv_out: wp.array(dtype=vec3),
+        r_out: wp.array(dtype=vec3),
+        z_out: wp.array(dtype=vec3),
+        p_out: wp.array(dtype=vec3),
+        rz_part: wp.array(dtype=scalar),
+        rr_part: wp.array(dtype=scalar),
+    ):
+        i = wp.tid()
+        rz = scalar(0.0)
+        rr = scalar(0.0)
+        if i < n:
+            r, z = filter_init(free[i], pinv[i], b[i])
+            dv_out[i] = vec3()
+            r_out[i] = r
+            z_out[i] = z
+            p_out[i] = z
+            rz = wp.dot(r, z)
+            rr = wp.dot(r, r)
+        partial_sum(rz, i, rz_part)
+        partial_sum(rr, i, rr_part)
+
+    # partial sums of p . q   (the dot of a product computed by separate launches)
+    @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
+    def dot(
+        n: int,
+        p: wp.array(dtype=vec3),
+        q: wp.array(dtype=vec3),
+        # out:
+        pq_part: wp.array(dtype=scalar),
+    ):
+        i = wp.tid()
+        pq = scalar(0.0)
+        if i < n:
+            pq = wp.dot(p[i], q[i])
+        partial_sum(pq, i, pq_part)
+
+    # rz = r . z,  rr0 = r . r,  tol2 = tol^2 rr0;  done if rr0 <= tol2;  nothing after a blow-up
+    @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
+    def start(
+        tol: scalar,
+        blowup: wp.array(dtype=wp.int32),
+        rz_part: wp.array(dtype=scalar),
+        rr_part: wp.array(dtype=scalar),
+        # out:
+        scal: wp.array(dtype=scalar),
+        flags: wp.array(dtype=wp.int32),
+        cond: wp.array(dtype=wp.int32),
+    ):
+        t = wp.tid()
+        if blowup[0] != stepper.NO_BLOWUP:  # an earlier step blew up: keep its solve for the report
+            if t == 0:
+                cond[0] = 0
+            return
+        rz = block_total(t, rz_part)
+        rr = block_total(t, rr_part)
+        if t == 0:
+            scal[RZ] = rz
+            scal[RR] = rr
+            scal[RR0] = rr
+            scal[TOL2] = tol * tol * rr
+            flags[ITER] = 0
+            flags[DONE] = RUNNING
+            if rr <= tol * tol * rr:
+                flags[DONE] = CONVERGED
+            cond[0] = int(flags[DONE] == RUNNING)
+
+    # alpha = (r . z) / (p . q), or stop if p . q <= 0 or not finite (A is not positive definite)
+    @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
+    def alpha(
+        pq_part: wp.array(dtype=scalar),
+        # out:
+        scal: wp.array(dtype=scalar),
+        flags: wp.array(dtype=wp.int32),
+        cond: wp.array(dtype=wp.int32),
+    ):
+        t = wp.tid()
+        if flags[DONE] != RUNNING:
+            return
+        pq = block_total(t, pq_part)
+        if t == 0:
+            scal[PQ] = pq
+            if pq > scalar(0.0) and wp.isfinite(pq):
+                scal[ALPHA] = scal[RZ] / pq
+            else:
+                flags[DONE] = BROKE_DOWN
+                cond[0] = 0
+
+    # dv += alpha p,  r -= alpha S q,  z = P r;  partial sums of r . z and r . r
+    @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
+    def update(
+        n: int,
+        scal: wp.array(dtype=scalar),
+        flags: wp.array(dtype=wp.int32),
+        # Model:
+        free: wp.array(dtype=scalar),
+        # State in:
+        pinv: wp.array(dtype=mat33),
+        p: wp.array(dtype=vec3),
+        q: wp.array(dtype=vec3),
+        # out:
+        dv_out: wp.array(dtype=vec3),
+        r_out: wp.array(dtype=vec3),
+        z_out: wp.array(dtype=vec3),
+        rz_part: wp.array(dtype=scalar),
+        rr_part: wp.array(dtype=scalar),
+    ):
+        i = wp.tid()
+        if flags[DONE] != RUNNING:
+            return
+        rz = scalar(0.0)
+        rr = scalar(0.0)
+        if i < n:
+            a = scal[ALPHA]
+            dv_out[i] = dv_out[i] + a * p[i]
+            r = r_out[i]
+            if free[i] != scalar(0.0):
+                r = r - a * q[i]
+            z = pinv[i] * r
+            r_out[i] = r
+            z_out[i] = z
+            rz = wp.dot(r, z)
+            rr = wp.dot(r, r)
+        partial_sum(rz, i, rz_part)
+        partial_sum(rr, i, rr_part)
+
+    # beta = (r . z)_new / (r . z);  one more iteration;  converged if r . r <= tol2, else give up at
+    # max_iter
+    @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
+    def beta(
+        max_iter: int,
+        rz_part: wp.array(dtype=scalar),
+        rr_part: wp.array(dtype=scalar),
+        # out:
+        scal: wp.array(dtype=scalar),
+        flags: wp.array(dtype=wp.int32),
+        cond: wp.array(dtype=wp.int32),
+    ):
+        t = wp.tid()
+        if flags[DONE] != RUNNING:
+            return
+        rz = block_total(t, rz_part)
+        rr = block_total(t, rr_part)
+        if t == 0:
+            count = flags[ITER] + 1
+            flags[ITER] = count
+            scal[BETA] = rz / scal[RZ]
+            scal[RZ] = rz
+            scal[RR] = rr
+            if rr <= scal[TOL2]:
+                flags[DONE] = CONVERGED
+            elif count >= max_iter:
+                flags[DONE] = MAX_ITER
+            cond[0] = int(flags[DONE] == RUNNING)
+
+    # p = z + beta p
+    @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
+    def direction(
+        n: int,
+        scal: wp.array(dtype=scalar),
+        flags: wp.array(dtype=wp.int32),
+        z: wp.array(dtype=vec3),
+        # out:
+        p_out: wp.array(dtype=vec3),
+    ):
+        i = wp.tid()
+        if flags[DONE] != RUNNING or i >= n:
+            return
+        p_out[i] = z[i] + scal[BETA] * p_out[i]
+
+    return SimpleNamespace(partial_sum=partial_sum, block_total=block_total, filter_init=filter_init, init=init,
+                           dot=dot, start=start, alpha=alpha, update=update, beta=beta, direction=direction,
+                           block=block, reduce_block=reduce_block)
 
 
-# tol2 = tol^2 |r0|^2;  done = |r0|^2 <= tol2
-@wp.kernel
-def cg_start(
-    tol: Any,
-    # out:
-    scal_out: wp.array(dtype=Any),
-    flags_out: wp.array(dtype=wp.int32),
-):
-    rr = scal_out[RR]
-    scal_out[RR0] = rr
-    scal_out[TOL2] = tol * tol * rr
-    flags_out[ITER] = 0
-    flags_out[DONE] = 0
-    if rr <= tol * tol * rr:
-        flags_out[DONE] = 1
+_made: dict = {}
 
 
-# alpha = (r . z) / (p . A p), or stop if p . A p <= 0 (the matrix is not positive definite)
-@wp.kernel
-def cg_alpha(
-    # out:
-    scal_out: wp.array(dtype=Any),
-    flags_out: wp.array(dtype=wp.int32),
-):
-    if flags_out[DONE] != 0:
-        return
-    pq = scal_out[PQ]
-    if not (pq > type(pq)(0.0)) or not wp.isfinite(pq):
-        flags_out[DONE] = 2
-        return
-    scal_out[ALPHA] = scal_out[RZ] / pq
-
-
-# x += alpha p,  r -= alpha S q,  z = P r
-@wp.kernel
-def cg_update(
-    scal: wp.array(dtype=Any),
-    flags: wp.array(dtype=wp.int32),
-    free: wp.array(dtype=Any),
-    pinv: wp.array(dtype=Any),
-    p: wp.array(dtype=Any),
-    q: wp.array(dtype=Any),
-    # out:
-    x_out: wp.array(dtype=Any),
-    r_out: wp.array(dtype=Any),
-    z_out: wp.array(dtype=Any),
-):
-    i = wp.tid()
-    if flags[DONE] != 0:
-        return
-    alpha = scal[ALPHA]
-    x_out[i] = x_out[i] + alpha * p[i]
-    r = r_out[i] - (alpha * free[i]) * q[i]
-    r_out[i] = r
-    z_out[i] = pinv[i] * r
-
-
-# beta = (r . z)_new / (r . z);  one more iteration done;  converged if r . r <= tol2
-@wp.kernel
-def cg_beta(
-    # out:
-    scal_out: wp.array(dtype=Any),
-    flags_out: wp.array(dtype=wp.int32),
-):
-    if flags_out[DONE] != 0:
-        return
-    flags_out[ITER] = flags_out[ITER] + 1
-    scal_out[BETA] = scal_out[RZ_NEW] / scal_out[RZ]
-    scal_out[RZ] = scal_out[RZ_NEW]
-    if scal_out[RR] <= scal_out[TOL2]:
-        flags_out[DONE] = 1
-
-
-# p = z + beta p
-@wp.kernel
-def cg_direction(
-    scal: wp.array(dtype=Any),
-    flags: wp.array(dtype=wp.int32),
-    z: wp.array(dtype=Any),
-    # out:
-    p_out: wp.array(dtype=Any),
-):
-    i = wp.tid()
-    if flags[DONE] != 0:
-        return
-    p_out[i] = z[i] + scal[BETA] * p_out[i]
+def pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
+    """:func:`make_pcg_kernels`, made once per (precision, device kind)."""
+    key = (precision.name, bool(cpu))
+    got = _made.get(key)
+    if got is None:
+        got = _made[key] = make_pcg_kernels(precision, bool(cpu))
+    return got

@@ -1,19 +1,52 @@
-"""Kernels of Baraff & Witkin's linearized backward Euler step (the pieces around the CG solve).
+"""Kernels of Baraff & Witkin's linearized backward Euler step (particledyn/solvers/implicit.py).
 
-System: (M - h df/dv - h^2 df/dx) dv = h (f0 + h df/dx v0);  v1 = v0 + dv;  x1 = x0 + h v1.
-The force objects add their own Jacobian products and diagonal blocks; these kernels add the
-mass term, build the right-hand side and the block-Jacobi preconditioner, and apply the update.
+System: (M - h df/dv - h^2 df/dx) dv = h (f0 + h df/dx v0);  v1 = v0 + dv;  x1 = x0 + h v1, solved
+by the modified PCG (kernels/solvers/cg.py). The forces' Jacobian terms supply df/dx and df/dv;
+these kernels add the mass term, build the right-hand side and the block-Jacobi preconditioner,
+and apply the update: the reference kernels one idea each, the fused kernels (the fast path) one
+launch per phase of the step, calling the same functions, so both compute the same bits where
+the arithmetic is the same.
 """
 
 from typing import Any
 
 import warp as wp
 
+from .. import stepper
+from .cg import CONVERGED, DONE, ITER, RUNNING
+
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
 
 
-# q_i = m_i p_i   (the mass term of the system matrix)
+# P_i = (m_i I + D_i)^-1 for a free particle, 0 for a nailed one  (D_i: the Jacobians' diagonal block)
+@wp.func
+def block_jacobi_at(m: Any, free: Any, d: Any):
+    a = d + wp.diag(wp.vector(m, m, m))
+    if free == type(m)(0.0):
+        return type(a)()
+    return wp.inverse(a)
+
+
+# --- reference kernels (the Witkin path) -----------------------------------------------------------
+
+
+# b_i = h m_i a_i   (a = f/m from deriv_eval; the Jacobian product then adds h^2 df/dx v0)
+@wp.kernel
+def scaled_momentum(
+    # Model:
+    mass: wp.array(dtype=Any),
+    # State in:
+    a: wp.array(dtype=Any),
+    h: Any,
+    # out:
+    b_out: wp.array(dtype=Any),
+):
+    i = wp.tid()
+    b_out[i] = h * (mass[i] * a[i])
+
+
+# q_i = m_i p_i   (the mass term of the system matrix; the Jacobian product then adds the rest)
 @wp.kernel
 def mass_product(
     # Model:
@@ -27,20 +60,7 @@ def mass_product(
     q_out[i] = mass[i] * p[i]
 
 
-# b_i = h f_i   (the forces' products then add h^2 df/dx v0)
-@wp.kernel
-def scaled_forces(
-    # State in:
-    f: wp.array(dtype=Any),
-    h: Any,
-    # out:
-    b_out: wp.array(dtype=Any),
-):
-    i = wp.tid()
-    b_out[i] = h * f[i]
-
-
-# P_i = (m_i I + D_i)^-1 for free particles, 0 for nailed ones  (D_i: the forces' diagonal blocks)
+# P_i = block_jacobi_at(m_i, free_i, D_i)
 @wp.kernel
 def block_jacobi(
     # Model:
@@ -52,12 +72,7 @@ def block_jacobi(
     pinv_out: wp.array(dtype=Any),
 ):
     i = wp.tid()
-    m = mass[i]
-    a = diag[i] + wp.diag(wp.vector(m, m, m))
-    if free[i] > type(m)(0.0):
-        pinv_out[i] = wp.inverse(a)
-    else:
-        pinv_out[i] = type(a)()
+    pinv_out[i] = block_jacobi_at(mass[i], free[i], diag[i])
 
 
 # v1 = v0 + dv;  x1 = x0 + h v1   (nailed particles: dv = 0, v0 = 0)
@@ -73,3 +88,182 @@ def implicit_update(
     v1 = v_out[i] + dv[i]
     v_out[i] = v1
     x_out[i] = x_out[i] + h * v1
+
+
+# --- fused kernels (the fast path): factories over the scene's Evaluation (kernels/stepper.py), its
+# Jacobian composition jac (particledyn/solvers/implicit.py: jac.struct, jac.product, jac.diagonal)
+# and the PCG functions pcg (kernels/solvers/cg.py). One thread per particle, padded to whole blocks.
+
+
+def make_implicit_prepare(ev, jac, pcg):
+    """The start of a step in one launch: the forces f0 (and a0 for the colliders), b, the
+    preconditioner, and the PCG's first residual with its partial sums."""
+    S, J, vec3, scalar, mat33 = ev.comp.struct, jac.struct, ev.vec3, ev.scalar, jac.mat33
+    applied, contact, has_respond = ev.applied, ev.contact, ev.has_respond
+    product, diagonal = jac.product, jac.diagonal
+    partial_sum, filter_init = pcg.partial_sum, pcg.filter_init
+
+    # b = h m a + h^2 df/dx v0  (a = contact(f0)/m);  P = (M - h df/dv - h^2 df/dx)_ii^-1;
+    # r = S b, z = P r, p = z, dv = 0;  partial sums of r . z, r . r
+    @wp.kernel(module="unique", module_options=stepper.KERNEL_OPTIONS)
+    def implicit_prepare(
+        # Model:
+        F: S,
+        mass: wp.array(dtype=scalar),
+        inv_mass: wp.array(dtype=scalar),
+        free: wp.array(dtype=scalar),
+        jacobians: J,
+        n: int,
+        # State in:
+        x: wp.array(dtype=vec3),
+        v: wp.array(dtype=vec3),
+        clock: wp.array(dtype=wp.float64),
+        ext: wp.array(dtype=vec3),
+        h: scalar,
+        hh: scalar,
+        # out:
+        acc: wp.array(dtype=vec3),
+        flag: wp.array(dtype=wp.int32),
+        a0_out: wp.array(dtype=vec3),
+        pinv_out: wp.array(dtype=mat33),
+        dv_out: wp.array(dtype=vec3),
+        r_out: wp.array(dtype=vec3),
+        z_out: wp.array(dtype=vec3),
+        p_out: wp.array(dtype=vec3),
+        rz_part: wp.array(dtype=scalar),
+        rr_part: wp.array(dtype=scalar),
+    ):
+        i = wp.tid()
+        if flag[0] != stepper.NO_BLOWUP:  # an earlier step blew up: keep its solve for the report
+            return
+        rz = scalar(0.0)
+        rr = scalar(0.0)
+        if i < n:
+            r = vec3()
+            z = vec3()
+            pinv = mat33()
+            if free[i] != scalar(0.0):  # nailed rows are filtered out: r = z = 0, P = 0
+                xi = x[i]
+                vi = v[i]
+                m = mass[i]
+                f0 = applied(F, i, x, v, m, scalar(clock[0]), ext, acc)
+                if wp.static(has_respond):
+                    a0_out[i] = f0 * (inv_mass[i] * free[i])
+                a = contact(F, i, xi, vi, f0, inv_mass[i], free[i]) * inv_mass[i]
+                b = product(jacobians, i, x, v, v, xi, vi, vi, hh, scalar(0.0), h * (m * a))
+                d = diagonal(jacobians, i, x, v, xi, vi, -hh, -h, mat33())
+                pinv = block_jacobi_at(m, free[i], d)
+                r, z = filter_init(free[i], pinv, b)
+            pinv_out[i] = pinv
+            dv_out[i] = vec3()
+            r_out[i] = r
+            z_out[i] = z
+            p_out[i] = z
+            rz = wp.dot(r, z)
+            rr = wp.dot(r, r)
+        partial_sum(rz, i, rz_part)
+        partial_sum(rr, i, rr_part)
+
+    return implicit_prepare
+
+
+def make_implicit_product(ev, jac, pcg):
+    """The PCG's matrix-free product in one launch: q = A p for every force with a Jacobian and the
+    mass term together, and the partial sums of p . q."""
+    J, vec3, scalar = jac.struct, ev.vec3, ev.scalar
+    product, partial_sum = jac.product, pcg.partial_sum
+
+    # q = M p - h df/dv p - h^2 df/dx p  (nailed rows: 0, filtered out);  partial sums of p . q
+    @wp.kernel(module="unique", module_options=stepper.KERNEL_OPTIONS)
+    def implicit_product(
+        # Model:
+        mass: wp.array(dtype=scalar),
+        free: wp.array(dtype=scalar),
+        jacobians: J,
+        n: int,
+        # State in:
+        flags: wp.array(dtype=wp.int32),
+        x: wp.array(dtype=vec3),
+        v: wp.array(dtype=vec3),
+        p: wp.array(dtype=vec3),
+        kx: scalar,
+        kv: scalar,
+        # out:
+        q_out: wp.array(dtype=vec3),
+        pq_part: wp.array(dtype=scalar),
+    ):
+        i = wp.tid()
+        if flags[DONE] != RUNNING:
+            return
+        pq = scalar(0.0)
+        if i < n:
+            q = vec3()
+            if free[i] != scalar(0.0):
+                pi = p[i]
+                q = product(jacobians, i, x, v, p, x[i], v[i], pi, kx, kv, mass[i] * pi)
+                pq = wp.dot(pi, q)
+            q_out[i] = q
+        partial_sum(pq, i, pq_part)
+
+    return implicit_product
+
+
+def make_implicit_finish(ev):
+    """The end of a step in one launch: v1 = v0 + dv, x1 = x0 + h v1, the colliders' response and the
+    watchdog; a solve that did not converge raises the watchdog flag (the host then reports it)."""
+    S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
+    respond, has_respond = ev.respond, ev.has_respond
+
+    # v1 = v0 + dv;  x1 = x0 + h v1;  collisions;  watchdog;  total iterations += this step's
+    @wp.kernel(module="unique", module_options=stepper.KERNEL_OPTIONS)
+    def implicit_finish(
+        # Model:
+        F: S,
+        mass: wp.array(dtype=scalar),
+        inv_mass: wp.array(dtype=scalar),
+        free: wp.array(dtype=scalar),
+        # State in:
+        x_in: wp.array(dtype=vec3),
+        v_in: wp.array(dtype=vec3),
+        clock_in: wp.array(dtype=wp.float64),
+        a0: wp.array(dtype=vec3),
+        dv: wp.array(dtype=vec3),
+        flags: wp.array(dtype=wp.int32),
+        h: scalar,
+        dt: wp.float64,
+        limit: scalar,
+        # out:
+        total_iterations: wp.array(dtype=wp.int64),
+        flag: wp.array(dtype=wp.int32),
+        x_out: wp.array(dtype=vec3),
+        v_out: wp.array(dtype=vec3),
+        clock_out: wp.array(dtype=wp.float64),
+    ):
+        i = wp.tid()
+        if flag[0] != stepper.NO_BLOWUP:
+            return
+        converged = flags[DONE] == CONVERGED
+        if i == 0:
+            total_iterations[0] = total_iterations[0] + wp.int64(flags[ITER])
+            if converged:
+                stepper.advance_clock(clock_in, dt, clock_out)
+            else:  # the step is not taken: the host finds the flag and raises ConvergenceError
+                stepper.raise_flag(flag, int(clock_in[1]), 0)
+        if not converged:
+            return
+        xi = x_in[i]
+        vi = v_in[i]
+        if free[i] == scalar(0.0):  # nailed: exactly still
+            x_out[i] = xi
+            v_out[i] = vi
+            return
+        v1 = vi + dv[i]
+        x1 = xi + h * v1
+        if wp.static(has_respond):
+            x1, v1 = respond(F, i, xi, vi, a0[i], x1, v1, free[i], h)
+        if stepper.blew_up(x1, v1, limit):
+            stepper.raise_flag(flag, int(clock_in[1]), i)
+        x_out[i] = x1
+        v_out[i] = v1
+
+    return implicit_finish

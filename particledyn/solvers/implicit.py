@@ -1,18 +1,23 @@
-"""Baraff & Witkin's linearized backward Euler, solved matrix-free by preconditioned CG."""
+"""Baraff & Witkin's linearized backward Euler, solved matrix-free by the modified PCG (solvers/cg.py)."""
 
 from __future__ import annotations
 
+import hashlib
+import itertools
+import linecache
 import math
+import weakref
+from dataclasses import dataclass
 
-import numpy as np
 import warp as wp
 
 from ..errors import InstabilityError, SceneError
-from ..kernels.solvers import cg
+from ..kernels.solvers import cg as cg_kernels
 from ..kernels.solvers import implicit as kernels
 from .base import Solver
+from .cg import PCG, conditional_graphs
 
-__all__ = ["ImplicitEuler", "ConvergenceError"]
+__all__ = ["ImplicitEuler", "ConvergenceError", "compose_jacobians"]
 
 
 class ConvergenceError(InstabilityError):
@@ -40,35 +45,40 @@ class ImplicitEuler(Solver):
 
         (M - h df/dv - h^2 df/dx) dv = h (f0 + h df/dx v0);   v1 = v0 + dv;   x1 = x0 + h v1
 
-    by conjugate gradients, matrix-free: each force object adds its own Jacobian products
-    (``Force.add_jacobian_product``) and 3x3 diagonal blocks (for the block-Jacobi
-    preconditioner). Nailed particles are filtered out of the system (the paper's modified PCG).
-    On a linear spring it multiplies the phase-space norm sqrt(omega^2 x^2 + v^2) by exactly
-    1 / sqrt(1 + (omega h)^2) per step.
+    by conjugate gradients, matrix-free: the system supplies the Jacobian products and 3x3 diagonal
+    blocks (``system.jacobian_product``, ``system.jacobian_diagonal``: Baraff & Witkin's extension
+    of Witkin's solver interface) for the block-Jacobi preconditioner. Nailed particles are
+    filtered out of the system (the paper's modified PCG, solvers/cg.py). On a linear spring it
+    multiplies the phase-space norm sqrt(omega^2 x^2 + v^2) by exactly 1 / sqrt(1 + (omega h)^2)
+    per step.
 
     Forces without a Jacobian (``has_jacobian = False``: user ``Field`` s, ``Attractor``,
     ``Vortex``, ``AngleSprings``) and colliders' contact forces are treated explicitly: they are
     in f0 but not in the matrix, so they keep their own explicit step limits. Springs use the
     compression clamp that keeps the matrix definite, and drop the damping force's x-derivative.
 
-    Beyond the four interface calls the solver uses the documented state layout and views
-    (``system.views``), the force accumulator after ``deriv_eval`` (``system.forces_accumulated``),
-    the bound force objects (``system.forces``) and the model arrays ``mass`` and ``free``.
+    The solver uses the solver interface (``get_state``, ``set_state``, ``deriv_eval``: f0 = m
+    vdot), the documented state layout and views (``system.views``), the Jacobian calls and the
+    model arrays ``mass`` and ``free``.
 
-    On CUDA the CG loop keeps its scalars on the device and reads convergence back only every
-    ``check_every`` iterations; the iterations after convergence within a batch do nothing.
+    On the fast path (``system.run``) a step is a few launches: one for f0, b and the
+    preconditioner, then the CG loop (per iteration one launch for the product q = A p of every
+    force and the mass term together with p . q, two for the vector updates, two one-block
+    reductions), then one for the update. The loop runs on the device without host reads (a CUDA
+    graph's while node, CUDA 12.4+), so the stepper captures many steps in one graph; a solve that
+    does not converge stops the run at the next host read with the system at its last good state.
 
     Args:
         tol: Relative residual |b - A dv| / |b| (recursive CG residual) at which the solve stops.
         max_iter: Most CG iterations per step; a solve that has not converged by then raises
             :class:`ConvergenceError` (the state is left at the start of the step).
-        check_every: Iterations between convergence checks on the host; None: 1 on the CPU,
-            10 on CUDA.
+        check_every: Iterations between convergence checks on the host (``step``, and the fast
+            path where CUDA has no conditional graph nodes); None: 1 on the CPU, 10 on CUDA.
 
     Attributes:
-        last_iterations: CG iterations of the last step.
+        last_iterations: CG iterations of the last step (fast path: read from the device on access).
         last_residual: Relative residual reached in the last step.
-        total_iterations: CG iterations of all steps so far.
+        total_iterations: CG iterations of all steps so far, on either path.
     """
 
     name = "implicit-euler"
@@ -88,122 +98,289 @@ class ImplicitEuler(Solver):
         self.tol = tol
         self.max_iter = int(max_iter)
         self.check_every = None if check_every is None else int(check_every)
-        self.last_iterations = 0
-        self.last_residual = 0.0
-        self.total_iterations = 0
-        self._work_key = None
+        self._last_iterations = 0
+        self._last_residual = 0.0
+        self._total_iterations = 0
+        self._last_fused = None   # the fused step that ran last (its counts are on the device)
+        self._unread = {}         # fused steps whose device counts are not folded in yet
+        self._work = None
 
     def __repr__(self) -> str:
         return f"ImplicitEuler(tol={self.tol:g}, max_iter={self.max_iter})"
 
-    # --- step ----------------------------------------------------------------------------------
+    # --- reporting ---------------------------------------------------------------------------------
+
+    @property
+    def last_iterations(self) -> int:
+        self._read_device()
+        return self._last_iterations
+
+    @property
+    def last_residual(self) -> float:
+        self._read_device()
+        return self._last_residual
+
+    @property
+    def total_iterations(self) -> int:
+        self._read_device()
+        return self._total_iterations
+
+    def _read_device(self) -> None:
+        unread, self._unread = self._unread, {}
+        for fused in unread.values():
+            total, iterations, residual = fused.counts()
+            self._total_iterations += total - fused.counted
+            fused.counted = total
+            if fused is self._last_fused:
+                self._last_iterations, self._last_residual = iterations, residual
+
+    def _ran_fused(self, fused) -> None:
+        """A fused step's run ended (the stepper's host read): its counts are read on demand."""
+        self._unread[id(fused)] = fused
+        self._last_fused = fused
+
+    # --- step (the reference path) ------------------------------------------------------------------
 
     def advance(self, system, dt):
         (y,) = self.buffers(system, 1)
-        w = self._workspace(system)
+        pcg, diag = self._workspace(system)
         dev, n, h = system.device, system.particle_count, dt
         system.get_state(y)
         x, v = system.views(y)
-        system.deriv_eval(y, system.time)
-        implicit = [f for f in system.forces if f.has_jacobian]
-        # right-hand side b = h f0 + h^2 df/dx v0
-        wp.launch(kernels.scaled_forces, dim=n, inputs=[system.forces_accumulated, system.scalar(h)],
-                  outputs=[w["b"]], device=dev)
-        for force in implicit:
-            force.add_jacobian_product(system, x, v, v, h * h, 0.0, w["b"])
+        _, a = system.views(system.deriv_eval(y, system.time))   # f0 / m at the start of the step
+        # right-hand side b = h M a + h^2 df/dx v0
+        wp.launch(kernels.scaled_momentum, dim=n, inputs=[system.mass, a, system.scalar(h)], outputs=[pcg.b],
+                  device=dev)
+        system.jacobian_product(y, v, h * h, 0.0, pcg.b)
         # block-Jacobi preconditioner: inverse 3x3 diagonal blocks of A = M - h df/dv - h^2 df/dx
-        w["diag"].zero_()
-        for force in implicit:
-            force.add_jacobian_diagonal(system, x, v, -h * h, -h, w["diag"])
-        wp.launch(kernels.block_jacobi, dim=n, inputs=[system.mass, system.free, w["diag"]],
-                  outputs=[w["pinv"]], device=dev)
+        diag.zero_()
+        system.jacobian_diagonal(y, -h * h, -h, diag)
+        wp.launch(kernels.block_jacobi, dim=n, inputs=[system.mass, system.free, diag], outputs=[pcg.pinv],
+                  device=dev)
 
-        def matvec():  # q = A p = M p - h df/dv p - h^2 df/dx p on the workspace's p, q (S: in the CG update)
-            w["launches"]["mass"].launch()
-            for force in implicit:
-                force.add_jacobian_product(system, x, v, w["p"], -h * h, -h, w["q"])
+        def product():  # q = A p = M p - h df/dv p - h^2 df/dx p, and the partial sums of p . q
+            wp.launch(kernels.mass_product, dim=n, inputs=[system.mass, pcg.p], outputs=[pcg.q], device=dev)
+            system.jacobian_product(y, pcg.p, -h * h, -h, pcg.q)
+            pcg.dot_launch()
 
-        self._pcg(system, matvec, w)
-        wp.launch(kernels.implicit_update, dim=n, inputs=[w["dv"], system.scalar(h)], outputs=[x, v], device=dev)
+        pcg.init_launch()
+        pcg.start_launch()()
+        pcg.run_host(pcg.iteration([product]), self.check_every or (1 if dev.is_cpu else 10))
+        status, iterations, residual = pcg.result()
+        self._read_device()
+        self._last_fused = None
+        self._last_iterations, self._last_residual = iterations, residual
+        self._total_iterations += iterations
+        if status != cg_kernels.CONVERGED:
+            raise self.convergence_error(system, pcg, status, iterations, residual)
+        wp.launch(kernels.implicit_update, dim=n, inputs=[pcg.dv, system.scalar(h)], outputs=[x, v], device=dev)
         system.set_state(y)
 
-    # --- the modified PCG ----------------------------------------------------------------------
+    def _workspace(self, system) -> tuple[PCG, wp.array]:
+        w = self._work
+        if w is None or w[0]() is not system or w[1] != (system.particle_count, system.precision.name):
+            p, n = system.precision, system.particle_count
+            pcg = PCG(n, system.device, p, free=system.free, tol=self.tol, max_iter=self.max_iter)
+            diag = wp.zeros(n, dtype=p.mat33, device=system.device)
+            w = self._work = (weakref.ref(system), (n, p.name), pcg, diag)
+        return w[2], w[3]
 
-    def _workspace(self, system) -> dict:
-        key = (id(system), system.particle_count, system.precision.name)
-        if key != self._work_key:
-            p, dev, n = system.precision, system.device, system.particle_count
-            self._work = {name: wp.zeros(n, dtype=p.vec3, device=dev) for name in ("b", "dv", "r", "z", "p", "q")}
-            self._work["diag"] = wp.zeros(n, dtype=p.mat33, device=dev)
-            self._work["pinv"] = wp.zeros(n, dtype=p.mat33, device=dev)
-            self._work["scal"] = wp.zeros(cg.SCALAR_COUNT, dtype=p.scalar, device=dev)
-            self._work["flags"] = wp.zeros(2, dtype=wp.int32, device=dev)
-            self._work["slots"] = [self._work["scal"][i : i + 1] for i in range(cg.SCALAR_COUNT)]
-            self._work["launches"] = self._record_launches(system, self._work)
-            self._work_key = key
-        return self._work
-
-    @staticmethod
-    def _record_launches(system, w) -> dict:
-        """The CG loop's own launches, recorded once (their arguments never change)."""
-        dev, n = system.device, system.particle_count
-        scal, flags, free, pinv = w["scal"], w["flags"], system.free, w["pinv"]
-
-        def record(kernel, dim, inputs=(), outputs=()):
-            return wp.launch(kernel, dim=dim, inputs=list(inputs), outputs=list(outputs), device=dev, record_cmd=True)
-
-        return {
-            "mass": record(kernels.mass_product, n, [system.mass, w["p"]], [w["q"]]),
-            "alpha": record(cg.cg_alpha, 1, outputs=[scal, flags]),
-            "update": record(cg.cg_update, n, [scal, flags, free, pinv, w["p"], w["q"]], [w["dv"], w["r"], w["z"]]),
-            "beta": record(cg.cg_beta, 1, outputs=[scal, flags]),
-            "direction": record(cg.cg_direction, n, [scal, flags, w["z"]], [w["p"]]),
-        }
-
-    def _pcg(self, system, matvec, w) -> None:
-        dev, n = system.device, system.particle_count
-        free, pinv, b, x, r, z, p, q = system.free, w["pinv"], w["b"], w["dv"], w["r"], w["z"], w["p"], w["q"]
-        scal, flags, launches = w["scal"], w["flags"], w["launches"]
-
-        def inner(a, c, index):  # scal[index] = a . c, on the device (a deterministic reduction)
-            wp.utils.array_inner(a, c, out=w["slots"][index])
-
-        wp.launch(cg.cg_init, dim=n, inputs=[b, free, pinv], outputs=[x, r, z, p], device=dev)
-        inner(r, z, cg.RZ)
-        inner(r, r, cg.RR)
-        wp.launch(cg.cg_start, dim=1, inputs=[system.scalar(self.tol)], outputs=[scal, flags], device=dev)
-        every = self.check_every or (1 if dev.is_cpu else 10)
-        done, run = int(flags.numpy()[cg.DONE]), 0
-        while not done and run < self.max_iter:
-            for _ in range(min(every, self.max_iter - run)):
-                matvec()
-                inner(p, q, cg.PQ)
-                launches["alpha"].launch()      # alpha = r.z / p.Ap
-                launches["update"].launch()     # x += alpha p, r -= alpha S q, z = P r
-                inner(r, z, cg.RZ_NEW)
-                inner(r, r, cg.RR)
-                launches["beta"].launch()       # beta = r.z new / old; converged?
-                launches["direction"].launch()  # p = z + beta p
-            run += every
-            done = int(flags.numpy()[cg.DONE])
-        iterations, s = int(flags.numpy()[cg.ITER]), scal.numpy()
-        residual = math.sqrt(s[cg.RR] / s[cg.RR0]) if s[cg.RR0] > 0.0 else 0.0
-        self.last_iterations, self.last_residual = iterations, float(residual)
-        self.total_iterations += iterations
-        if done != 1:
-            self._fail(system, done, iterations, float(residual), r)
-
-    def _fail(self, system, status, iterations, residual, r) -> None:
-        rn = np.linalg.norm(np.nan_to_num(r.numpy(), nan=np.inf), axis=1)
-        particle = int(np.argmax(rn)) if rn.size else 0
+    def convergence_error(self, system, pcg: PCG, status: int, iterations: int, residual: float):
+        """The :class:`ConvergenceError` of a solve that stopped with ``status`` at the system's
+        current step (the step that was not taken)."""
+        particle = pcg.largest_residual()
         where = f"step {system.step_count} (t = {system.time:.6g} s)"
-        if status == 2:
+        if status == cg_kernels.BROKE_DOWN:
             why = ("the system matrix stopped being positive definite or finite (p . A p <= 0 or NaN; "
                    "check the state and the forces' Jacobians)")
         else:
-            why = f"relative residual {residual:.3g} > tol {self.tol:g} after {iterations} iterations " \
-                  f"(max_iter = {self.max_iter})"
-        raise ConvergenceError(
+            why = (f"relative residual {residual:.3g} > tol {self.tol:g} after {iterations} iterations "
+                   f"(max_iter = {self.max_iter})")
+        return ConvergenceError(
             f"implicit-euler: conjugate gradients did not converge at {where}: {why}; largest residual at "
             f"particle {particle}; raise max_iter, loosen tol or reduce dt",
             step=system.step_count, time=system.time, particle=particle, iterations=iterations, residual=residual)
+
+    # --- the fast path -------------------------------------------------------------------------------
+
+    def fused_step(self, stepper):
+        jac = compose_jacobians(stepper.system)
+        if jac is None:  # a force with a Jacobian but no Jacobian terms: the reference step
+            return None
+        return _FusedImplicitEuler(stepper, self, jac)
+
+
+class _FusedImplicitEuler:
+    """The fast path of :class:`ImplicitEuler` (kernels/solvers/implicit.py, kernels/solvers/cg.py):
+
+    ``prepare`` (f0, b, P, the first residual), ``start``, the CG loop (each iteration: the fused
+    product, alpha, update, beta, direction), ``finish`` (the update, colliders, watchdog). The
+    same functions as the reference step, so the same bits on the CPU.
+
+    Attributes:
+        capturable: Whether the stepper may capture the steps in a CUDA graph (the loop needs
+            conditional graph nodes there).
+        counted: Total iterations already folded into the solver's ``total_iterations``.
+    """
+
+    def __init__(self, stepper, solver: ImplicitEuler, jac):
+        self.stepper, self.solver, self.jac = stepper, solver, jac
+        system, ev = stepper.system, stepper.evaluation
+        p, dev, n = stepper.precision, stepper.device, system.particle_count
+        self.pcg = PCG(n, dev, p, free=system.free, tol=solver.tol, max_iter=solver.max_iter)
+        k = self.pcg.k
+        self.prepare = _cached(kernels.make_implicit_prepare, ev, jac, k)
+        self.product = _cached(kernels.make_implicit_product, ev, jac, k)
+        self.finish = _cached(kernels.make_implicit_finish, ev)
+        self.a0 = wp.zeros(n if ev.has_respond else 1, dtype=p.vec3, device=dev)
+        self.total = wp.zeros(1, dtype=wp.int64, device=dev)
+        self.counted = 0
+        self.capturable = dev.is_cpu or conditional_graphs(dev)
+        self._start = self.pcg.start_launch(stepper.flag)
+
+    def launches(self, src, dst, first: bool) -> list:
+        st, pcg, system = self.stepper, self.pcg, self.stepper.system
+        s, h, n = st.precision.scalar, st.dt, system.particle_count
+        prepare = pcg.record(self.prepare, [*st.common(), self.jac.value, n, src.x, src.v, src.clock, st.ext, s(h),
+                                            s(h * h), st.acc, st.flag, self.a0, pcg.pinv, pcg.dv, pcg.r, pcg.z,
+                                            pcg.p, pcg.rz_part, pcg.rr_part])
+        product = pcg.record(self.product, [system.mass, system.free, self.jac.value, n, pcg.flags, src.x, src.v,
+                                            pcg.p, s(-h * h), s(-h), pcg.q, pcg.pq_part])
+        loop = pcg.loop(pcg.iteration([product]), every=self.solver.check_every or 10)
+        finish = st.record(self.finish, [*st.common(), src.x, src.v, src.clock, self.a0, pcg.dv, pcg.flags, s(h),
+                                         wp.float64(h), st.limit, self.total, st.flag, dst.x, dst.v, dst.clock])
+        return [*st.before_evaluation(src.x, src.v, src.clock, 0.0), prepare, self._start, loop, finish]
+
+    # --- the stepper's host reads --------------------------------------------------------------------
+
+    def synced(self) -> None:
+        """Called by the stepper after each run: the iteration counts are read when asked for."""
+        self.solver._ran_fused(self)
+
+    def counts(self) -> tuple[int, int, float]:
+        """(total iterations, last step's iterations, last step's relative residual), from the device."""
+        _, iterations, residual = self.pcg.result()
+        return int(self.total.numpy()[0]), iterations, residual
+
+    def failure(self) -> ConvergenceError | None:
+        """Called by the stepper when its watchdog flag was raised, with the system restored to the last
+        good state: the ConvergenceError if the flagged step's solve failed, else None (a blow-up)."""
+        status, iterations, residual = self.pcg.result()
+        if status == cg_kernels.CONVERGED:
+            return None
+        return self.solver.convergence_error(self.stepper.system, self.pcg, status, iterations, residual)
+
+
+_kernels: dict = {}
+
+
+def _cached(factory, ev, *parts):
+    """``factory(ev, *parts)``, made once per (factory, generated code, precision, device kind)."""
+    key = (factory.__qualname__, ev.key, tuple(getattr(x, "key", None) or id(x) for x in parts))
+    kernel = _kernels.get(key)
+    if kernel is None:
+        kernel = _kernels[key] = factory(ev, *parts)
+    return kernel
+
+
+# --- the Jacobians of a force set, composed into generated functions (for the fused kernels) ---------
+
+#: The state arguments that the generated code passes to each kind of Jacobian term.
+_JACOBIAN_ARGS = {"jacobian_product": "i, x, v, p, xi, vi, pi, kx, kv", "jacobian_diagonal": "i, x, v, xi, vi, kx, kv"}
+
+
+@dataclass
+class JacobianComposition:
+    """The generated Jacobian code of one system's force set (see :func:`compose_jacobians`).
+
+    Attributes:
+        struct: The Warp struct type holding every term's parameters; ``value`` this system's.
+        product: ``@wp.func (J, i, x, v, p, xi, vi, pi, kx, kv, q0) -> vec3``: q0 plus particle i's
+            row of (kx df/dx + kv df/dv) p, the forces' terms added in force order.
+        diagonal: ``@wp.func (J, i, x, v, xi, vi, kx, kv, d0) -> mat33``: d0 plus particle i's 3x3
+            diagonal block of (kx df/dx + kv df/dv).
+        mat33: The precision's matrix type.
+        key: Identifies the generated code (equal keys share compiled kernels).
+        source: The generated source (for reading and debugging).
+    """
+
+    struct: type
+    value: object
+    product: object
+    diagonal: object
+    mat33: type
+    key: str
+    source: str
+
+
+_generated: dict = {}
+_serial = itertools.count()
+
+
+def _annotation(dtype, names: dict) -> str:
+    """The source text of a Warp type, registering it in the generated code's namespace."""
+    if isinstance(dtype, wp.array):
+        name = f"T{len(names)}"
+        names[name] = dtype.dtype
+        return f"wp.array(dtype={name}, ndim={dtype.ndim})"
+    name = next((k for k, v in names.items() if v is dtype), None)
+    if name is None:
+        name = f"T{len(names)}"
+        names[name] = dtype
+    return name
+
+
+def compose_jacobians(system) -> JacobianComposition | None:
+    """Generates (or reuses) the Jacobian functions of ``system``'s forces from their terms
+    (``system.jacobian_terms()``), or None if a force with a Jacobian has no terms. The generated
+    functions add the terms in force order, as ``system.jacobian_product`` / ``jacobian_diagonal``
+    add the forces' reference kernels, so both paths compute the same bits."""
+    terms = system.jacobian_terms()
+    if terms is None:
+        return None
+    p = system.precision
+    types: dict = {"vec3": p.vec3, "scalar": p.scalar, "mat33": p.mat33}
+    funcs, fields, values = {}, [], []
+    calls = {kind: [] for kind in _JACOBIAN_ARGS}
+    for k, term in enumerate(terms):
+        if term.kind not in _JACOBIAN_ARGS:
+            raise ValueError(f"Jacobian term {term.func} has kind {term.kind!r} (expected one of {list(_JACOBIAN_ARGS)})")
+        funcs[f"term{k}"] = term.func
+        args = []
+        for prm in term.params:
+            fields.append(f"    t{k}_{prm.name}: {_annotation(prm.dtype, types)}")
+            values.append((f"t{k}_{prm.name}", prm.value))
+            args.append(f"J.t{k}_{prm.name}")
+        calls[term.kind].append(f"    out = out + term{k}({', '.join(args + [_JACOBIAN_ARGS[term.kind]])})\n")
+    arrays = "x: wp.array(dtype=vec3), v: wp.array(dtype=vec3)"
+    source = (
+        f"@wp.struct\nclass Jacobians:\n{chr(10).join(fields) or '    unused: int'}\n\n\n"
+        f"@wp.func\ndef jacobian_product(J: Jacobians, i: int, {arrays}, p: wp.array(dtype=vec3), xi: vec3, vi: vec3,"
+        f" pi: vec3, kx: scalar, kv: scalar, q0: vec3):\n    out = q0\n{''.join(calls['jacobian_product'])}"
+        f"    return out\n\n\n"
+        f"@wp.func\ndef jacobian_diagonal(J: Jacobians, i: int, {arrays}, xi: vec3, vi: vec3, kx: scalar, kv: scalar,"
+        f" d0: mat33):\n    out = d0\n{''.join(calls['jacobian_diagonal'])}    return out\n"
+    )
+    identity = (source, tuple(sorted((k, getattr(f.func, "__module__", ""), f.key) for k, f in funcs.items())),
+                tuple(sorted((k, repr(v)) for k, v in types.items())))
+    digest = hashlib.sha1(repr(identity).encode()).hexdigest()[:12]
+    objects = tuple(sorted((k, id(v)) for k, v in funcs.items()))
+    made = _generated.get(digest)
+    if made is not None and made[0] != objects:
+        digest, made = f"{digest}_{next(_serial)}", None
+    if made is None:
+        named = (source.replace("Jacobians", f"Jacobians_{digest}")
+                 .replace("def jacobian_product(", f"def jacobian_product_{digest}(")
+                 .replace("def jacobian_diagonal(", f"def jacobian_diagonal_{digest}("))
+        filename = f"<particledyn-jacobians-{digest}-{next(_serial)}>"
+        linecache.cache[filename] = (len(named), None, named.splitlines(True), filename)
+        namespace = {"wp": wp, **types, **funcs, "__name__": f"particledyn.solvers.implicit.generated_{digest}"}
+        exec(compile(named, filename, "exec", dont_inherit=True), namespace)
+        made = _generated[digest] = (objects, funcs, namespace[f"Jacobians_{digest}"],
+                                     namespace[f"jacobian_product_{digest}"], namespace[f"jacobian_diagonal_{digest}"])
+    struct, product, diagonal = made[2:]
+    value = struct()
+    for name, v in values:
+        setattr(value, name, v)
+    return JacobianComposition(struct=struct, value=value, product=product, diagonal=diagonal, mat33=p.mat33,
+                               key=digest, source=source)

@@ -1,6 +1,8 @@
-"""ImplicitEuler (Baraff & Witkin) against closed forms, a dense NumPy solve and finite differences."""
+"""ImplicitEuler (Baraff & Witkin) against closed forms, a dense NumPy solve and finite differences; its
+fast path (system.run: fused kernels, the CG loop on the device) against its reference step."""
 
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -9,6 +11,7 @@ import warp as wp
 import particledyn as pd
 import reference as ref
 from particledyn.scenes.stiff import stiff_cloth
+from particledyn.stepper import Stepper
 
 
 def anchored_spring(x0, v0, k=100.0, m=1.0, kd=0.0, rest=0.0, precision="float64", device="cpu"):
@@ -163,6 +166,7 @@ def test_jacobian_products_match_finite_differences():
     b.add_force(pd.Wind((1.0, 0.0, 0.5), 0.4))
     b.add_force(pd.Gravity())
     system = b.build(precision="float64")
+    assert all(force.has_jacobian for force in system.forces)
     n = len(x)
     p = np.random.default_rng(1).normal(size=(n, 3))
     eps = 1e-6
@@ -174,22 +178,14 @@ def test_jacobian_products_match_finite_differences():
         fd = (forces_at(system, wp.array(plus.reshape(-1), dtype=wp.float64))
               - forces_at(system, wp.array(minus.reshape(-1), dtype=wp.float64))) / (2 * eps)
         state = wp.array(y.reshape(-1), dtype=wp.float64)
-        xs, vs = system.views(state)
-        out = wp.zeros(n, dtype=wp.vec3d)
-        for force in system.forces:
-            assert force.has_jacobian
-            force.add_jacobian_product(system, xs, vs, wp.array(p, dtype=wp.vec3d), kx, kv, out)
+        out = system.jacobian_product(state, wp.array(p, dtype=wp.vec3d), kx, kv, wp.zeros(n, dtype=wp.vec3d))
         np.testing.assert_allclose(out.numpy(), fd, rtol=1e-6, atol=1e-6 * np.abs(fd).max())
         # the diagonal blocks are the same Jacobian's blocks: check them against unit probes of particle 0
-        diag = wp.zeros(n, dtype=wp.mat33d)
-        for force in system.forces:
-            force.add_jacobian_diagonal(system, xs, vs, kx, kv, diag)
+        diag = system.jacobian_diagonal(state, kx, kv, wp.zeros(n, dtype=wp.mat33d))
         for axis in range(3):
             probe = np.zeros((n, 3))
             probe[0, axis] = 1.0
-            col = wp.zeros(n, dtype=wp.vec3d)
-            for force in system.forces:
-                force.add_jacobian_product(system, xs, vs, wp.array(probe, dtype=wp.vec3d), kx, kv, col)
+            col = system.jacobian_product(state, wp.array(probe, dtype=wp.vec3d), kx, kv, wp.zeros(n, dtype=wp.vec3d))
             np.testing.assert_allclose(diag.numpy()[0][:, axis], col.numpy()[0], rtol=1e-12, atol=1e-12)
 
 
@@ -302,3 +298,210 @@ def test_batched_convergence_checks_give_the_same_bits(device):
         results.append((system.get_state().numpy(), iterations))
     np.testing.assert_array_equal(results[0][0], results[1][0])
     assert results[0][1] == results[1][1]
+
+
+# --- the fast path (system.run) against the reference step -------------------------------------------
+# On the CPU the fused kernels do the reference's arithmetic in the same order: bit-equal. Not the same
+# arithmetic, so equal to rounding propagated through the CG solves (within 1e-4 of the state's
+# magnitude after 6 steps in float32 at tol 1e-5, 1e-9 in float64 at tol 1e-10):
+# - on CUDA, where the compiler may contract a * b + c into an FMA differently in the fused and the
+#   reference kernels;
+# - with a force that has no fused terms (an external force): the fast path adds its force first, the
+#   reference in force order.
+
+
+@wp.func
+def swirl(x: Any, v: Any, t: Any):
+    return type(x)(-x[2], type(t)(0.3) * x[1], x[0]) * (type(t)(1.0) + t)
+
+
+class ExternalDrag(pd.Drag):
+    """Drag without fused terms: on the fast path its force is an external force (applied from the host)."""
+
+    def fused_terms(self, system):
+        return None
+
+
+class OldStyleDrag(pd.Drag):
+    """Drag with Jacobian products but no Jacobian terms: the implicit step stays on the reference path."""
+
+    def jacobian_terms(self, system):
+        return None
+
+
+def network_scene():
+    x, v, ends, ks, kd, rest, m, nailed = random_network()
+    b = pd.Builder()
+    b.add_particles(x, v, m)
+    b.add_springs(ends[:, 0], ends[:, 1], ks, kd, rest)
+    b.nail(np.flatnonzero(nailed))
+    b.add_force(pd.Gravity())
+    b.add_force(pd.Drag(0.3))
+    b.add_force(pd.Wind((1.0, 0.0, 0.5), 0.2))
+    b.add_force(pd.Field(swirl))       # no Jacobian: explicit
+    return b
+
+
+def external_scene():
+    b = stiff_cloth(size=5)
+    b.add_force(ExternalDrag(0.002))
+    return b
+
+
+SCENES = {"stiff-cloth": lambda: stiff_cloth(size=6), "network": network_scene, "external-force": external_scene}
+
+
+def close_states(a, b, device, precision, same_arithmetic=True):
+    """a == b bit for bit on the CPU where the arithmetic is the same, else to rounding (the bound above)."""
+    if device == "cpu" and same_arithmetic:
+        np.testing.assert_array_equal(a, b)
+    else:
+        bound = 1e-4 if precision == "float32" else 1e-9
+        np.testing.assert_allclose(a, b, rtol=0.0, atol=bound * max(np.abs(b).max(), 1.0))
+
+
+def solver_for(precision, **options):
+    return pd.ImplicitEuler(tol=1e-5 if precision == "float32" else 1e-10, **options)
+
+
+@pytest.mark.parametrize("scene", list(SCENES))
+def test_fused_step_matches_reference(device, precision, scene):
+    dt, steps = 1.0 / 60.0, 6
+    reference = SCENES[scene]().build(device=device, precision=precision)
+    fused = SCENES[scene]().build(device=device, precision=precision)
+    ref_solver, fused_solver = solver_for(precision), solver_for(precision)
+    iterations = []
+    for _ in range(steps):
+        ref_solver.step(reference, dt)
+        iterations.append(ref_solver.last_iterations)
+    fused.run(fused_solver, dt, 2)
+    fused.run(fused_solver, dt, steps - 2)
+    stepper = fused.stepper(fused_solver, dt)
+    assert stepper.fused, stepper.reason
+    same = scene != "external-force"
+    close_states(fused.get_state().numpy(), reference.get_state().numpy(), device, precision, same)
+    assert (fused.time, fused.step_count) == (reference.time, reference.step_count)
+    assert min(iterations) >= 1
+    if device == "cpu" and same:   # the iteration counts are read back from the device
+        assert fused_solver.total_iterations == ref_solver.total_iterations == sum(iterations)
+        assert fused_solver.last_iterations == ref_solver.last_iterations
+        assert fused_solver.last_residual == ref_solver.last_residual
+    else:
+        assert abs(fused_solver.total_iterations - sum(iterations)) <= steps
+    assert 0.0 < fused_solver.last_residual <= fused_solver.tol
+
+
+def test_fused_runs_are_deterministic(device):
+    runs = []
+    for _ in range(2):
+        system = stiff_cloth(size=6).build(device=device)
+        solver = solver_for("float32")
+        system.run(solver, 1 / 60, 5)
+        runs.append((system.get_state().numpy(), solver.total_iterations))
+    np.testing.assert_array_equal(runs[0][0], runs[1][0])
+    assert runs[0][1] == runs[1][1]
+
+
+def test_fused_cg_matches_dense_solve(device, precision):
+    x, v, ends, ks, kd, rest, m, nailed = random_network()
+    k_drag, g, h = 0.3, np.array([0.0, -9.81, 0.0]), 0.05
+    b = pd.Builder()
+    b.add_particles(x, v, m)
+    b.add_springs(ends[:, 0], ends[:, 1], ks, kd, rest)
+    b.nail(np.flatnonzero(nailed))
+    b.add_force(pd.Gravity(g))
+    b.add_force(pd.Drag(k_drag))
+    system = b.build(device=device, precision=precision)
+    solver = pd.ImplicitEuler(tol=tight(precision))
+    system.run(solver, h, 1)
+    assert system.stepper(solver, h).fused
+    x1, v1 = dense_backward_euler(x, v, ends, ks, kd, rest, m, nailed, k_drag, g, h)
+    tol = 1e-9 if precision == "float64" else 2e-4
+    np.testing.assert_allclose(system.velocities(), v1, rtol=tol, atol=tol * np.abs(v1).max())
+    np.testing.assert_allclose(system.positions(), x1, rtol=tol, atol=tol)
+    assert 1 <= solver.last_iterations <= 3 * (~nailed).sum()
+
+
+def first_rise(counts, after):
+    """The first step k >= after whose iteration count exceeds every earlier step's."""
+    return next(k for k in range(after, len(counts)) if counts[k] > max(counts[:k]))
+
+
+@pytest.mark.parametrize("graph_steps", [0, 4])
+def test_fused_non_convergence_keeps_the_last_good_state(device, graph_steps):
+    if graph_steps and device == "cpu":
+        pytest.skip("CUDA graphs: CUDA only")
+    dt = 1 / 60
+    # the reference's iteration counts grow as the cloth swings: a max_iter below a later step's count
+    # lets the first steps converge and stops the run at that step
+    reference = stiff_cloth(size=6).build(device=device, precision="float64")
+    solver = pd.ImplicitEuler(tol=1e-6)
+    counts, states = [], [reference.get_state().numpy()]
+    for _ in range(12):
+        solver.step(reference, dt)
+        counts.append(solver.last_iterations)
+        states.append(reference.get_state().numpy())
+    bad = first_rise(counts, 6)
+    max_iter = counts[bad] - 1
+
+    system = stiff_cloth(size=6).build(device=device, precision="float64")
+    fused = pd.ImplicitEuler(tol=1e-6, max_iter=max_iter)
+    stepper = Stepper(system, fused, dt, graph_steps=graph_steps)
+    with pytest.raises(pd.ConvergenceError, match="did not converge") as info:
+        stepper.run(12)
+    assert stepper.fused
+    e = info.value
+    assert isinstance(e, pd.InstabilityError)
+    assert e.step == system.step_count == bad and e.time == system.time == pytest.approx(bad * dt)
+    assert e.iterations == max_iter == fused.last_iterations and e.residual > 1e-6
+    assert 0 <= e.particle < system.particle_count
+    close_states(system.get_state().numpy(), states[bad], device, "float64")   # the step was not taken
+    # the reference raises the same error at the same step
+    again = stiff_cloth(size=6).build(device=device, precision="float64")
+    capped = pd.ImplicitEuler(tol=1e-6, max_iter=max_iter)
+    for _ in range(bad):
+        capped.step(again, dt)
+    with pytest.raises(pd.ConvergenceError) as ref_info:
+        capped.step(again, dt)
+    r = ref_info.value
+    assert (r.step, r.time, r.iterations) == (e.step, e.time, e.iterations)
+    if device == "cpu":
+        assert (r.particle, r.residual, str(r)) == (e.particle, e.residual, str(e))
+        assert fused.total_iterations == capped.total_iterations
+    # the system goes on from there with a solver that can
+    system.run(pd.ImplicitEuler(tol=1e-6), dt, 2)
+    close_states(system.get_state().numpy(), states[bad + 2], device, "float64")
+
+
+def test_fused_graph_replay_matches_reference(device, precision):
+    if device == "cpu":
+        pytest.skip("CUDA graphs: CUDA only")
+    dt, steps = 1 / 60, 13   # one eager step, then three graphs of four steps
+    reference = stiff_cloth(size=6).build(device=device, precision=precision)
+    system = stiff_cloth(size=6).build(device=device, precision=precision)
+    ref_solver, solver = solver_for(precision), solver_for(precision)
+    for _ in range(steps):
+        ref_solver.step(reference, dt)
+    stepper = Stepper(system, solver, dt, graph_steps=4)
+    stepper.run(steps)
+    assert stepper.fused
+    close_states(system.get_state().numpy(), reference.get_state().numpy(), device, precision)
+    assert system.step_count == steps
+    assert abs(solver.total_iterations - ref_solver.total_iterations) <= steps
+
+
+def test_forces_without_jacobian_terms_stay_on_the_reference_path(device):
+    def scene():
+        b = stiff_cloth(size=5)
+        b.add_force(OldStyleDrag(0.002))
+        return b
+
+    a, b = scene().build(device=device), scene().build(device=device)
+    sa, sb = solver_for("float32"), solver_for("float32")
+    for _ in range(3):
+        sa.step(a, 1 / 60)
+    b.run(sb, 1 / 60, 3)
+    stepper = b.stepper(sb, 1 / 60)
+    assert not stepper.fused and "no fused step" in stepper.reason
+    np.testing.assert_array_equal(a.get_state().numpy(), b.get_state().numpy())
+    assert sb.total_iterations == sa.total_iterations

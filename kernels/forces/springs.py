@@ -162,16 +162,19 @@ def spring_energy(
 @wp.func
 def spring_jacobian(i: int, j: int, l: Any, vi: Any, v: wp.array(dtype=Any), ks: Any, kd: Any, r: Any,
                     kx: Any, kv: Any):
+    one = type(ks)(1.0)
     a = -(kx * ks + kv * kd)
     if r == type(ks)(0.0):
         return type(l)(), a, a
     length = wp.length(l)
     lh = l
+    inv = one / type(ks)(_EPS_LENGTH)
     if length > type(length)(_EPS_LENGTH):
-        lh = l / length
+        inv = one / length
+        lh = l * inv
     else:
         lh = fallback_direction(i, j, vi - v[j])
-    c = -(kx * ks) * wp.max(type(ks)(1.0) - r / wp.max(length, type(length)(_EPS_LENGTH)), type(ks)(0.0))
+    c = -(kx * ks) * wp.max(one - r * inv, type(ks)(0.0))
     return lh, a, c
 
 

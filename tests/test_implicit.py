@@ -505,3 +505,33 @@ def test_forces_without_jacobian_terms_stay_on_the_reference_path(device):
     assert not stepper.fused and "no fused step" in stepper.reason
     np.testing.assert_array_equal(a.get_state().numpy(), b.get_state().numpy())
     assert sb.total_iterations == sa.total_iterations
+
+
+def test_the_cuda_reductions_run_on_cpu_blocks(monkeypatch):
+    # The CUDA variant of the PCG kernels sums each block of 256 particles with a tile reduction; Warp's
+    # cooperative CPU blocks run it here: fused and reference agree bit for bit, and the solve matches
+    # the CPU variant's (one partial per particle) to rounding.
+    from particledyn.kernels.solvers import cg as cg_kernels
+
+    def run():
+        out = []
+        for path in ("reference", "fused"):
+            system = stiff_cloth(size=23).build(precision="float64")  # 529 particles: two whole blocks and a part
+            solver = pd.ImplicitEuler(tol=1e-8)
+            if path == "reference":
+                for _ in range(3):
+                    solver.step(system, 1 / 60)
+            else:
+                system.run(solver, 1 / 60, 3)
+            out.append((system.get_state().numpy(), solver.total_iterations, solver.last_residual))
+        return out
+
+    (cpu_ref, cpu_fused) = run()
+    make = cg_kernels.pcg_kernels
+    monkeypatch.setattr(wp.config, "enable_cpu_blocks", True)
+    monkeypatch.setattr(cg_kernels, "pcg_kernels", lambda precision, cpu: make(precision, False))
+    (tile_ref, tile_fused) = run()
+    np.testing.assert_array_equal(tile_fused[0], tile_ref[0])
+    assert tile_fused[1:] == tile_ref[1:]
+    assert tile_ref[2] != cpu_ref[2]   # another summation order: the tile path did run
+    np.testing.assert_allclose(tile_ref[0], cpu_ref[0], rtol=0.0, atol=1e-9)

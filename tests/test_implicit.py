@@ -422,6 +422,18 @@ def test_fused_cg_matches_dense_solve(device, precision):
     assert 1 <= solver.last_iterations <= 3 * (~nailed).sum()
 
 
+def graph_stepper(system, solver, dt, graph_steps):
+    """A stepper that replays graphs of ``graph_steps`` steps (0: none). The stepper captures only on
+    CUDA; on the CPU this switches its capture on (Warp's CPU graphs replay the same launches, CG
+    while loops included), so the graph path runs here too."""
+    stepper = Stepper(system, solver, dt, graph_steps=graph_steps)
+    if graph_steps and wp.get_device(system.device).is_cpu:
+        stepper.run(0)   # builds it
+        assert stepper.fused
+        stepper._capturable = True
+    return stepper
+
+
 def first_rise(counts, after):
     """The first step k >= after whose iteration count exceeds every earlier step's."""
     return next(k for k in range(after, len(counts)) if counts[k] > max(counts[:k]))
@@ -429,8 +441,6 @@ def first_rise(counts, after):
 
 @pytest.mark.parametrize("graph_steps", [0, 4])
 def test_fused_non_convergence_keeps_the_last_good_state(device, graph_steps):
-    if graph_steps and device == "cpu":
-        pytest.skip("CUDA graphs: CUDA only")
     dt = 1 / 60
     # the reference's iteration counts grow as the cloth swings: a max_iter below a later step's count
     # lets the first steps converge and stops the run at that step
@@ -446,10 +456,10 @@ def test_fused_non_convergence_keeps_the_last_good_state(device, graph_steps):
 
     system = stiff_cloth(size=6).build(device=device, precision="float64")
     fused = pd.ImplicitEuler(tol=1e-6, max_iter=max_iter)
-    stepper = Stepper(system, fused, dt, graph_steps=graph_steps)
+    stepper = graph_stepper(system, fused, dt, graph_steps)
     with pytest.raises(pd.ConvergenceError, match="did not converge") as info:
         stepper.run(12)
-    assert stepper.fused
+    assert stepper.fused and bool(stepper._graphs) == bool(graph_steps)
     e = info.value
     assert isinstance(e, pd.InstabilityError)
     assert e.step == system.step_count == bad and e.time == system.time == pytest.approx(bad * dt)
@@ -474,20 +484,22 @@ def test_fused_non_convergence_keeps_the_last_good_state(device, graph_steps):
 
 
 def test_fused_graph_replay_matches_reference(device, precision):
-    if device == "cpu":
-        pytest.skip("CUDA graphs: CUDA only")
     dt, steps = 1 / 60, 13   # one eager step, then three graphs of four steps
     reference = stiff_cloth(size=6).build(device=device, precision=precision)
     system = stiff_cloth(size=6).build(device=device, precision=precision)
     ref_solver, solver = solver_for(precision), solver_for(precision)
     for _ in range(steps):
         ref_solver.step(reference, dt)
-    stepper = Stepper(system, solver, dt, graph_steps=4)
+    stepper = graph_stepper(system, solver, dt, 4)
     stepper.run(steps)
-    assert stepper.fused
+    assert stepper.fused and stepper._graphs   # the graphs did run
     close_states(system.get_state().numpy(), reference.get_state().numpy(), device, precision)
-    assert system.step_count == steps
-    assert abs(solver.total_iterations - ref_solver.total_iterations) <= steps
+    assert (system.step_count, system.time) == (reference.step_count, reference.time)
+    if device == "cpu":
+        assert solver.total_iterations == ref_solver.total_iterations
+        assert solver.last_iterations == ref_solver.last_iterations
+    else:
+        assert abs(solver.total_iterations - ref_solver.total_iterations) <= steps
 
 
 def test_forces_without_jacobian_terms_stay_on_the_reference_path(device):

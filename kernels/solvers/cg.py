@@ -27,6 +27,9 @@ import warp as wp
 
 from .. import stepper
 
+# Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
+wp.set_module_options({"enable_backward": False})
+
 # indices into scal
 RZ = 0      # r . z
 PQ = 1      # p . A p
@@ -53,6 +56,20 @@ REDUCE_BLOCK = 256
 
 #: Module options of the PCG kernels (each factory's kernels in their own module).
 KERNEL_OPTIONS = stepper.KERNEL_OPTIONS
+
+
+# count += 1;  cond = count < target   (a probe of graph while loops: particledyn/solvers/cg.py)
+@wp.kernel
+def count_to(
+    target: int,
+    # out:
+    count: wp.array(dtype=wp.int32),
+    cond: wp.array(dtype=wp.int32),
+):
+    count[0] = count[0] + 1
+    cond[0] = 0
+    if count[0] < target:
+        cond[0] = 1
 
 
 def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:

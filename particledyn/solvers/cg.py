@@ -5,9 +5,9 @@ positive definite on the free subspace, given matrix-free by the caller as launc
 q = A p into ``pcg.q`` and the partial sums of p . q into ``pcg.pq_part`` (or ``dot_launch``).
 Every scalar lives on the device, so the loop needs no host read:
 
-- on CUDA with conditional graph nodes (CUDA 12.4+), the loop is a graph's while node: inside the
-  stepper's capture of many steps it becomes part of that graph, outside one it is its own small
-  graph, captured once and launched (:meth:`PCG.loop`);
+- where graphs have while nodes (CUDA 12.4+; Warp's CPU graphs, which replay in C++), the loop
+  is a graph's while node: inside the stepper's capture of many steps it becomes part of that
+  graph, outside one it is its own small graph, captured once and launched (:meth:`PCG.loop`);
 - otherwise the host loops, reading ``cond`` every few iterations; iterations after convergence
   do nothing, so the batch size does not change a bit of the result.
 """
@@ -25,9 +25,35 @@ from ..kernels.stepper import NO_BLOWUP
 __all__ = ["PCG", "conditional_graphs"]
 
 
+_while_graphs: dict = {}
+
+
 def conditional_graphs(device) -> bool:
-    """Whether CUDA graphs with conditional nodes (a device-side while loop) work on ``device``."""
-    return wp.get_device(device).is_cuda and wp.is_conditional_graph_supported()
+    """Whether graphs with a while node (a loop without host reads) work on ``device``: on CUDA, the
+    driver and toolkit support conditional nodes (12.4+); on the CPU, this Warp captures a while loop
+    into a CPU graph (tried once: a loop that must run three times)."""
+    device = wp.get_device(device)
+    if device.is_cuda:
+        return wp.is_conditional_graph_supported()
+    got = _while_graphs.get(device.alias)
+    if got is None:
+        got = _while_graphs[device.alias] = _cpu_while_graph_works(device)
+    return got
+
+
+def _cpu_while_graph_works(device) -> bool:
+    try:
+        cond = wp.ones(1, dtype=wp.int32, device=device)
+        count = wp.zeros(1, dtype=wp.int32, device=device)
+        body = wp.launch(kernels.count_to, dim=1, inputs=[3], outputs=[count, cond], device=device, record_cmd=True)
+        with wp.ScopedCapture(device=device, force_module_load=False) as capture:
+            wp.capture_while(cond, body.launch)
+        count.zero_()
+        cond.fill_(1)
+        wp.capture_launch(capture.graph)
+        return int(count.numpy()[0]) == 3 and int(cond.numpy()[0]) == 0
+    except Exception:  # an older Warp: no CPU graphs, or none with while loops
+        return False
 
 
 class PCG:
@@ -120,8 +146,8 @@ class PCG:
                     launch()
 
     def loop(self, body: list, *, every: int = 10) -> callable:
-        """The whole loop as one callable without host reads where the device allows it: a
-        conditional while node on CUDA (12.4+), else the host loop of :meth:`run_host`."""
+        """The whole loop as one callable without host reads where the device allows it (a graph's
+        while node, :func:`conditional_graphs`), else the host loop of :meth:`run_host`."""
         device = self.device
         if not conditional_graphs(device):
             every = 1 if self.cpu else int(every)

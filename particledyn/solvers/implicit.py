@@ -64,9 +64,10 @@ class ImplicitEuler(Solver):
     On the fast path (``system.run``) a step is a few launches: one for f0, b and the
     preconditioner, then the CG loop (per iteration one launch for the product q = A p of every
     force and the mass term together with p . q, two for the vector updates, two one-block
-    reductions), then one for the update. The loop runs on the device without host reads (a CUDA
-    graph's while node, CUDA 12.4+), so the stepper captures many steps in one graph; a solve that
-    does not converge stops the run at the next host read with the system at its last good state.
+    reductions), then one for the update. The loop runs without host reads (a graph's while node:
+    CUDA 12.4+, and Warp's CPU graphs), so the stepper captures many steps in one graph; a solve
+    that does not converge stops the run at the next host read with the system at its last good
+    state.
 
     Args:
         tol: Relative residual |b - A dv| / |b| (recursive CG residual) at which the solve stops.
@@ -218,8 +219,8 @@ class _FusedImplicitEuler:
     same functions as the reference step, so the same bits on the CPU.
 
     Attributes:
-        capturable: Whether the stepper may capture the steps in a CUDA graph (the loop needs
-            conditional graph nodes there).
+        capturable: Whether the stepper may capture the steps in a graph (the CG loop needs graphs
+            with while nodes: CUDA 12.4+, or Warp's CPU graphs).
         counted: Total iterations already folded into the solver's ``total_iterations``.
     """
 
@@ -235,7 +236,7 @@ class _FusedImplicitEuler:
         self.a0 = wp.zeros(n if ev.has_respond else 1, dtype=p.vec3, device=dev)
         self.total = wp.zeros(1, dtype=wp.int64, device=dev)
         self.counted = 0
-        self.capturable = dev.is_cpu or conditional_graphs(dev)
+        self.capturable = conditional_graphs(dev)
         self._start = self.pcg.start_launch(stepper.flag)
 
     def launches(self, src, dst, first: bool) -> list:

@@ -348,7 +348,14 @@ def external_scene():
     return b
 
 
-SCENES = {"stiff-cloth": lambda: stiff_cloth(size=6), "network": network_scene, "external-force": external_scene}
+def floor_scene():
+    b = stiff_cloth(size=6)                      # swings down onto a floor: contact, bounces, friction
+    b.add_plane((0.0, 0.9, 0.0), (0.0, 1.0, 0.0), restitution=0.3, friction=0.4)
+    return b
+
+
+SCENES = {"stiff-cloth": lambda: stiff_cloth(size=6), "network": network_scene, "external-force": external_scene,
+          "floor": floor_scene}
 
 
 def close_states(a, b, device, precision, same_arithmetic=True):
@@ -366,7 +373,7 @@ def solver_for(precision, **options):
 
 @pytest.mark.parametrize("scene", list(SCENES))
 def test_fused_step_matches_reference(device, precision, scene):
-    dt, steps = 1.0 / 60.0, 6
+    dt, steps = 1.0 / 60.0, 6 if scene != "floor" else 20
     reference = SCENES[scene]().build(device=device, precision=precision)
     fused = SCENES[scene]().build(device=device, precision=precision)
     ref_solver, fused_solver = solver_for(precision), solver_for(precision)
@@ -389,6 +396,11 @@ def test_fused_step_matches_reference(device, precision, scene):
     else:
         assert abs(fused_solver.total_iterations - sum(iterations)) <= steps
     assert 0.0 < fused_solver.last_residual <= fused_solver.tol
+    if scene == "floor":   # the floor holds, where the cloth alone would have gone through it
+        assert fused.positions()[:, 1].min() >= 0.9 - 1e-5
+        alone = stiff_cloth(size=6).build(device=device, precision=precision)
+        alone.run(solver_for(precision), dt, steps)
+        assert alone.positions()[:, 1].min() < 0.88
 
 
 def test_fused_runs_are_deterministic(device):
@@ -422,16 +434,19 @@ def test_fused_cg_matches_dense_solve(device, precision):
     assert 1 <= solver.last_iterations <= 3 * (~nailed).sum()
 
 
+class GraphStepper(Stepper):
+    """The stepper captures graphs only on CUDA; this one captures on the CPU too (Warp's CPU graphs
+    replay the same launches, CG while loops included), so the graph path runs here as well."""
+
+    @property
+    def capturable(self) -> bool:
+        return self.fused and self.graph_steps > 0 and getattr(self._step, "capturable", True) and (
+            self.device.is_cpu or Stepper.capturable.fget(self))
+
+
 def graph_stepper(system, solver, dt, graph_steps):
-    """A stepper that replays graphs of ``graph_steps`` steps (0: none). The stepper captures only on
-    CUDA; on the CPU this switches its capture on (Warp's CPU graphs replay the same launches, CG
-    while loops included), so the graph path runs here too."""
-    stepper = Stepper(system, solver, dt, graph_steps=graph_steps)
-    if graph_steps and wp.get_device(system.device).is_cpu:
-        stepper.run(0)   # builds it
-        assert stepper.fused
-        stepper._capturable = True
-    return stepper
+    """A stepper that replays graphs of ``graph_steps`` steps (0: none), on the CPU too."""
+    return GraphStepper(system, solver, dt, graph_steps=graph_steps)
 
 
 def first_rise(counts, after):

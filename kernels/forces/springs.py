@@ -178,8 +178,13 @@ def spring_jacobian(i: int, j: int, l: Any, vi: Any, v: wp.array(dtype=Any), ks:
     return lh, a, c
 
 
-# Jacobian product term: sum over the springs at i of J_s (p_i - p_j),
-#   J_s d = c d + (a - c) (lh . d) lh
+# J_s d = c d + (a - c) (lh . d) lh
+@wp.func
+def spring_jacobian_times(lh: Any, a: Any, c: Any, d: Any):
+    return c * d + ((a - c) * wp.dot(lh, d)) * lh
+
+
+# Jacobian product term: sum over the springs at i of J_s (p_i - p_j)
 @wp.func
 def spring_jacobian_product(
     # Model:
@@ -205,9 +210,35 @@ def spring_jacobian_product(
         j = other[k]
         s = cls[k]
         lh, a, c = spring_jacobian(i, j, xi - x[j], vi, v, ks[s], kd[s], rest[s], kx, kv)
-        d = pi - p[j]
-        acc = acc + (c * d + ((a - c) * wp.dot(lh, d)) * lh)
+        acc = acc + spring_jacobian_times(lh, a, c, pi - p[j])
     return acc
+
+
+# Jacobian scatter term (CPU, whose launches run one thread at a time, in order): spring e computed
+# once, acc_a += J_s (p_a - p_b), acc_b -= J_s (p_a - p_b): the gather's sums, in the same (spring)
+# order, with the other end's exactly negated terms, so the same bits at half the work
+@wp.func
+def spring_jacobian_scatter(
+    # Model:
+    ends: wp.array(dtype=wp.vec2i),
+    params: wp.array(dtype=Any),
+    # State in:
+    e: int,
+    x: wp.array(dtype=Any),
+    v: wp.array(dtype=Any),
+    p: wp.array(dtype=Any),
+    kx: Any,
+    kv: Any,
+    # out:
+    acc: wp.array(dtype=Any),
+):
+    a = ends[e][0]
+    b = ends[e][1]
+    q = params[e]
+    lh, ca, cc = spring_jacobian(a, b, x[a] - x[b], v[a], v, q[0], q[1], q[2], kx, kv)
+    y = spring_jacobian_times(lh, ca, cc, p[a] - p[b])
+    acc[a] = acc[a] + y
+    acc[b] = acc[b] - y
 
 
 # Jacobian diagonal term: sum over the springs at i of J_s = c I + (a - c) lh lh^T

@@ -167,6 +167,33 @@ def make_implicit_prepare(ev, jac, pcg):
     return implicit_prepare
 
 
+def make_jacobian_scatter(ev, jac):
+    """The pass of the Jacobian scatter terms (the CPU's: one thread runs the launch, each element
+    computed once), before each product that reads their accumulators."""
+    J, vec3, scalar, scatter = jac.struct, ev.vec3, ev.scalar, jac.scatter
+
+    # acc += each scatter term's element e of (kx df/dx + kv df/dv) p   (nothing unless guard[0] == go)
+    @wp.kernel(module="unique", module_options=stepper.KERNEL_OPTIONS)
+    def jacobian_scatter(
+        # Model:
+        jacobians: J,
+        guard: wp.array(dtype=wp.int32),
+        go: int,
+        # State in:
+        x: wp.array(dtype=vec3),
+        v: wp.array(dtype=vec3),
+        p: wp.array(dtype=vec3),
+        kx: scalar,
+        kv: scalar,
+    ):
+        e = wp.tid()
+        if guard[0] != go:
+            return
+        scatter(jacobians, e, x, v, p, kx, kv)
+
+    return jacobian_scatter
+
+
 def make_implicit_product(ev, jac, pcg):
     """The PCG's matrix-free product in one launch: q = A p for every force with a Jacobian and the
     mass term together, and the partial sums of p . q."""

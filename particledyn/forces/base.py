@@ -112,7 +112,10 @@ class Force:
         kx, kv) -> vec3`` giving particle i's row of (kx df/dx + kv df/dv) p, and
         ``"jacobian_diagonal"``, ``(params..., i, x, v, xi, vi, kx, kv) -> mat33`` its 3x3 diagonal
         block; :meth:`add_jacobian_product` and :meth:`add_jacobian_diagonal` launch kernels that
-        call the same functions (one copy of the Jacobian). An empty list: the Jacobian is zero
+        call the same functions (one copy of the Jacobian). On the CPU, a ``"jacobian_scatter"``
+        term ``(params..., e, x, v, p, kx, kv, acc)`` may take the product's place: it adds element
+        e's products into ``acc`` (``count`` elements, launched in order), each element computed once
+        where a per-particle gather computes it at each end. An empty list: the Jacobian is zero
         (gravity). None (the default): the fused implicit step is not available for the scene,
         which then runs on the reference path.
         """

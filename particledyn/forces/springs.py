@@ -111,12 +111,21 @@ class Springs(Force):
                                              Param("cls", ints, self._slot_cls), *table))]
 
     def jacobian_terms(self, system):
-        ints, table = wp.array(dtype=wp.int32), wp.array(dtype=system.precision.scalar)
+        p = system.precision
+        ints, table = wp.array(dtype=wp.int32), wp.array(dtype=p.scalar)
         adjacency = (Param("offsets", ints, self.incidence.offsets), Param("other", ints, self._slot_other),
                      Param("cls", ints, self._slot_cls), Param("ks", table, self._ks), Param("kd", table, self._kd),
                      Param("rest", table, self._rest))
-        return [Term(kernels.spring_jacobian_product, adjacency, kind="jacobian_product"),
-                Term(kernels.spring_jacobian_diagonal, adjacency, kind="jacobian_diagonal")]
+        diagonal = Term(kernels.spring_jacobian_diagonal, adjacency, kind="jacobian_diagonal")
+        if system.device.is_cpu:  # one thread runs the launch: compute each spring's product once
+            if self._params is None:
+                self._params = wp.array(np.stack([self.stiffness, self.damping, self.rest_length], axis=1),
+                                        dtype=p.vec3, device=system.device)
+            return [Term(kernels.spring_jacobian_scatter, (Param("ends", wp.array(dtype=wp.vec2i),
+                                                                 self._ends_array(system)),
+                                                           Param("params", wp.array(dtype=p.vec3), self._params)),
+                         kind="jacobian_scatter", count=self.spring_count), diagonal]
+        return [Term(kernels.spring_jacobian_product, adjacency, kind="jacobian_product"), diagonal]
 
     def add_jacobian_product(self, system, x, v, p, kx, kv, out):
         wp.launch(kernels.spring_jacobian_products_gather, dim=system.particle_count,

@@ -14,6 +14,7 @@ import warp as wp
 from ..errors import InstabilityError, SceneError
 from ..kernels.solvers import cg as cg_kernels
 from ..kernels.solvers import implicit as kernels
+from ..kernels.stepper import NO_BLOWUP
 from .base import Solver
 from .cg import PCG, conditional_graphs
 
@@ -233,6 +234,7 @@ class _FusedImplicitEuler:
         self.prepare = _cached(kernels.make_implicit_prepare, ev, jac, k)
         self.product = _cached(kernels.make_implicit_product, ev, jac, k)
         self.finish = _cached(kernels.make_implicit_finish, ev)
+        self.scatter = _cached(kernels.make_jacobian_scatter, ev, jac) if jac.scatter_count else None
         self.a0 = wp.zeros(n if ev.has_respond else 1, dtype=p.vec3, device=dev)
         self.total = wp.zeros(1, dtype=wp.int64, device=dev)
         self.counted = 0
@@ -247,10 +249,23 @@ class _FusedImplicitEuler:
                                             pcg.p, pcg.rz_part, pcg.rr_part])
         product = pcg.record(self.product, [system.mass, system.free, self.jac.value, n, pcg.flags, src.x, src.v,
                                             pcg.p, s(-h * h), s(-h), pcg.q, pcg.pq_part])
-        loop = pcg.loop(pcg.iteration([product]), every=self.solver.check_every or 10)
+        # the scatter terms' passes (CPU): h^2 df/dx v0 before prepare, A p before each product
+        rhs = self._scatter(src, src.v, s(h * h), s(0.0), st.flag, NO_BLOWUP)
+        matrix = self._scatter(src, pcg.p, s(-h * h), s(-h), pcg.flags[cg_kernels.DONE:], cg_kernels.RUNNING)
+        loop = pcg.loop(pcg.iteration([*matrix, product]), every=self.solver.check_every or 10)
         finish = st.record(self.finish, [*st.common(), src.x, src.v, src.clock, self.a0, pcg.dv, pcg.flags, s(h),
                                          wp.float64(h), st.limit, self.total, st.flag, dst.x, dst.v, dst.clock])
-        return [*st.before_evaluation(src.x, src.v, src.clock, 0.0), prepare, self._start, loop, finish]
+        return [*st.before_evaluation(src.x, src.v, src.clock, 0.0), *rhs, prepare, self._start, loop, finish]
+
+    def _scatter(self, src, p, kx, kv, guard, go) -> list:
+        """The launches of the Jacobian scatter terms' pass (zero the accumulators, then every
+        element), doing nothing unless guard[0] == go; none without scatter terms."""
+        if self.scatter is None:
+            return []
+        launch = wp.launch(self.scatter, dim=self.jac.scatter_count, inputs=[self.jac.value, guard, go, src.x, src.v,
+                                                                             p, kx, kv],
+                           device=self.stepper.device, record_cmd=True).launch
+        return [acc.zero_ for acc in self.jac.accumulators] + [launch]
 
     # --- the stepper's host reads --------------------------------------------------------------------
 
@@ -287,7 +302,8 @@ def _cached(factory, ev, *parts):
 # --- the Jacobians of a force set, composed into generated functions (for the fused kernels) ---------
 
 #: The state arguments that the generated code passes to each kind of Jacobian term.
-_JACOBIAN_ARGS = {"jacobian_product": "i, x, v, p, xi, vi, pi, kx, kv", "jacobian_diagonal": "i, x, v, xi, vi, kx, kv"}
+_JACOBIAN_ARGS = {"jacobian_product": "i, x, v, p, xi, vi, pi, kx, kv", "jacobian_diagonal": "i, x, v, xi, vi, kx, kv",
+                  "jacobian_scatter": "e, x, v, p, kx, kv"}
 
 
 @dataclass
@@ -300,6 +316,9 @@ class JacobianComposition:
             row of (kx df/dx + kv df/dv) p, the forces' terms added in force order.
         diagonal: ``@wp.func (J, i, x, v, xi, vi, kx, kv, d0) -> mat33``: d0 plus particle i's 3x3
             diagonal block of (kx df/dx + kv df/dv).
+        scatter: ``@wp.func (J, e, x, v, p, kx, kv)``: element e of every scatter term adds its
+            products into the term's accumulator (``accumulators``, zeroed before each pass over the
+            ``scatter_count`` elements), which ``product`` then adds in the term's place.
         mat33: The precision's matrix type.
         key: Identifies the generated code (equal keys share compiled kernels).
         source: The generated source (for reading and debugging).
@@ -309,6 +328,9 @@ class JacobianComposition:
     value: object
     product: object
     diagonal: object
+    scatter: object
+    scatter_count: int
+    accumulators: list
     mat33: type
     key: str
     source: str
@@ -341,8 +363,9 @@ def compose_jacobians(system) -> JacobianComposition | None:
         return None
     p = system.precision
     types: dict = {"vec3": p.vec3, "scalar": p.scalar, "mat33": p.mat33}
-    funcs, fields, values = {}, [], []
+    funcs, fields, values, accumulators = {}, [], [], []
     calls = {kind: [] for kind in _JACOBIAN_ARGS}
+    scatter_count = 0
     for k, term in enumerate(terms):
         if term.kind not in _JACOBIAN_ARGS:
             raise ValueError(f"Jacobian term {term.func} has kind {term.kind!r} (expected one of {list(_JACOBIAN_ARGS)})")
@@ -352,7 +375,17 @@ def compose_jacobians(system) -> JacobianComposition | None:
             fields.append(f"    t{k}_{prm.name}: {_annotation(prm.dtype, types)}")
             values.append((f"t{k}_{prm.name}", prm.value))
             args.append(f"J.t{k}_{prm.name}")
-        calls[term.kind].append(f"    out = out + term{k}({', '.join(args + [_JACOBIAN_ARGS[term.kind]])})\n")
+        call = f"term{k}({', '.join(args + [_JACOBIAN_ARGS[term.kind]])}"
+        if term.kind == "jacobian_scatter":  # its products land in an accumulator, added in its place
+            acc = wp.zeros(system.particle_count, dtype=p.vec3, device=system.device)
+            accumulators.append(acc)
+            fields += [f"    t{k}_count: int", f"    t{k}_acc: wp.array(dtype=vec3)"]
+            values += [(f"t{k}_count", int(term.count)), (f"t{k}_acc", acc)]
+            scatter_count = max(scatter_count, int(term.count))
+            calls["jacobian_scatter"].append(f"    if e < J.t{k}_count:\n        {call}, J.t{k}_acc)\n")
+            calls["jacobian_product"].append(f"    out = out + J.t{k}_acc[i]\n")
+        else:
+            calls[term.kind].append(f"    out = out + {call})\n")
     arrays = "x: wp.array(dtype=vec3), v: wp.array(dtype=vec3)"
     source = (
         f"@wp.struct\nclass Jacobians:\n{chr(10).join(fields) or '    unused: int'}\n\n\n"
@@ -360,7 +393,9 @@ def compose_jacobians(system) -> JacobianComposition | None:
         f" pi: vec3, kx: scalar, kv: scalar, q0: vec3):\n    out = q0\n{''.join(calls['jacobian_product'])}"
         f"    return out\n\n\n"
         f"@wp.func\ndef jacobian_diagonal(J: Jacobians, i: int, {arrays}, xi: vec3, vi: vec3, kx: scalar, kv: scalar,"
-        f" d0: mat33):\n    out = d0\n{''.join(calls['jacobian_diagonal'])}    return out\n"
+        f" d0: mat33):\n    out = d0\n{''.join(calls['jacobian_diagonal'])}    return out\n\n\n"
+        f"@wp.func\ndef jacobian_scatter(J: Jacobians, e: int, {arrays}, p: wp.array(dtype=vec3), kx: scalar,"
+        f" kv: scalar):\n{''.join(calls['jacobian_scatter'])}    return 0\n"
     )
     identity = (source, tuple(sorted((k, getattr(f.func, "__module__", ""), f.key) for k, f in funcs.items())),
                 tuple(sorted((k, repr(v)) for k, v in types.items())))
@@ -370,18 +405,20 @@ def compose_jacobians(system) -> JacobianComposition | None:
     if made is not None and made[0] != objects:
         digest, made = f"{digest}_{next(_serial)}", None
     if made is None:
-        named = (source.replace("Jacobians", f"Jacobians_{digest}")
-                 .replace("def jacobian_product(", f"def jacobian_product_{digest}(")
-                 .replace("def jacobian_diagonal(", f"def jacobian_diagonal_{digest}("))
+        named = source.replace("Jacobians", f"Jacobians_{digest}")
+        for name in ("jacobian_product", "jacobian_diagonal", "jacobian_scatter"):
+            named = named.replace(f"def {name}(", f"def {name}_{digest}(")
         filename = f"<particledyn-jacobians-{digest}-{next(_serial)}>"
         linecache.cache[filename] = (len(named), None, named.splitlines(True), filename)
         namespace = {"wp": wp, **types, **funcs, "__name__": f"particledyn.solvers.implicit.generated_{digest}"}
         exec(compile(named, filename, "exec", dont_inherit=True), namespace)
-        made = _generated[digest] = (objects, funcs, namespace[f"Jacobians_{digest}"],
-                                     namespace[f"jacobian_product_{digest}"], namespace[f"jacobian_diagonal_{digest}"])
-    struct, product, diagonal = made[2:]
+        made = _generated[digest] = (objects, funcs) + tuple(
+            namespace[f"{name}_{digest}"] for name in ("Jacobians", "jacobian_product", "jacobian_diagonal",
+                                                       "jacobian_scatter"))
+    struct, product, diagonal, scatter = made[2:]
     value = struct()
     for name, v in values:
         setattr(value, name, v)
-    return JacobianComposition(struct=struct, value=value, product=product, diagonal=diagonal, mat33=p.mat33,
-                               key=digest, source=source)
+    return JacobianComposition(struct=struct, value=value, product=product, diagonal=diagonal, scatter=scatter,
+                               scatter_count=scatter_count, accumulators=accumulators, mat33=p.mat33, key=digest,
+                               source=source)

@@ -80,7 +80,7 @@ def measure(size: int, args, graph_steps: int) -> dict:
         solver = pd.ImplicitEuler(tol=tol, max_iter=args.max_iter)
         steps = graph_steps if graph_steps else args.steps
         points.append((tol, *timed_run(system, solver, args.dt, steps, args.repeats, graph_steps)))
-    (tol_a, t_a, k_a), (tol_b, t_b, k_b) = points[0], points[-1]
+    (_, t_a, k_a), (_, t_b, k_b) = points[0], points[-1]
     t_iter = (t_b - t_a) / (k_b - k_a) if k_b != k_a else math.nan
     t0 = t_a - k_a * t_iter
     per_iter, rest = floor_bytes(system)

@@ -434,19 +434,10 @@ def test_fused_cg_matches_dense_solve(device, precision):
     assert 1 <= solver.last_iterations <= 3 * (~nailed).sum()
 
 
-class GraphStepper(Stepper):
-    """The stepper captures graphs only on CUDA; this one captures on the CPU too (Warp's CPU graphs
-    replay the same launches, CG while loops included), so the graph path runs here as well."""
-
-    @property
-    def capturable(self) -> bool:
-        return self.fused and self.graph_steps > 0 and getattr(self._step, "capturable", True) and (
-            self.device.is_cpu or Stepper.capturable.fget(self))
-
-
 def graph_stepper(system, solver, dt, graph_steps):
-    """A stepper that replays graphs of ``graph_steps`` steps (0: none), on the CPU too."""
-    return GraphStepper(system, solver, dt, graph_steps=graph_steps)
+    """A stepper that replays graphs of ``graph_steps`` steps (0: none): CUDA graphs on a GPU, Warp's
+    CPU graphs on the CPU, the CG loops as while nodes inside them."""
+    return Stepper(system, solver, dt, graph_steps=graph_steps)
 
 
 def first_rise(counts, after):

@@ -4,9 +4,9 @@ The scene is the benchmark cloth (``bench.cloth_scene``: size x size, structural
 springs, top row nailed, gravity), made stiff like ``scenes/stiff.py``: ks / m = 2e6, damping
 ratio 0.05. Each configuration is timed through ``system.run`` (the fast path: one launch for
 f0, b and the preconditioner, the CG loop on the device, one launch for the update), eagerly
-(``Stepper(graph_steps=0)``: the CG loop is still one graph launch on CUDA) and, on CUDA,
-replaying CUDA graphs of 64 steps; compile, allocation and capture are excluded; median of
---repeats.
+(``Stepper(graph_steps=0)``: the CG loop is still one graph launch where graphs have while nodes)
+and replaying graphs of 64 steps (CUDA graphs; Warp's CPU graphs on the CPU); compile, allocation
+and capture are excluded; median of --repeats.
 
 A step costs T = T0 + k t_iter for k CG iterations. The script times the same scene at two
 tolerances (different k), reads the iterations from ``solver.total_iterations``, and fits t_iter
@@ -102,8 +102,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     args.sizes = [int(s) for s in args.sizes.split(",") if s.strip()]
     args.tols = [float(t) for t in args.tols.split(",") if t.strip()]
-    device = wp.get_device(args.device)
-    modes = [0, 64] if device.is_cuda else [0]
+    modes = [0, 64]  # eager; graphs of 64 steps (CUDA graphs, or Warp's CPU graphs)
     print(f"implicit Euler on the stiff bench cloth (ks/m = {STIFFNESS_PER_MASS:g}), {args.precision}, "
           f"dt = {args.dt:g} s, on {device_name(args.device)}, warp {wp.config.version}")
     print("| size | particles | mode | iterations / step at tol | ms / step | us / CG iteration | "

@@ -22,6 +22,8 @@ from typing import Any
 
 import warp as wp
 
+from .system import blew_up  # noqa: F401  (the fused kernels' watchdog: the system's own criterion)
+
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
 
@@ -30,13 +32,6 @@ KERNEL_OPTIONS = {"enable_backward": False, "optimization_level": 3}
 
 #: The watchdog flag's value while nothing blew up.
 NO_BLOWUP = 2**31 - 1
-
-
-# The watchdog: a state component that is NaN, infinite or beyond limit (NaN fails every comparison)
-@wp.func
-def blew_up(x: Any, v: Any, limit: Any):
-    return not (wp.abs(x[0]) <= limit and wp.abs(x[1]) <= limit and wp.abs(x[2]) <= limit
-                and wp.abs(v[0]) <= limit and wp.abs(v[1]) <= limit and wp.abs(v[2]) <= limit)
 
 
 # flag = (the first bad step, the smallest bad particle in it): integer atomics, deterministic
@@ -102,7 +97,15 @@ class Evaluation:
                 return respond_fn(F, i, x0, v0, a0, xi, vi, free, dt)
             return xi, vi
 
-        self.applied, self.contact, self.respond = applied, contact, respond
+        # A nailed particle's kernel branch skips `applied`: its scatter sum is dropped here instead
+        # (else it would carry every evaluation's forces into the first one after an unnail).
+        @wp.func
+        def discard(i: int, acc: wp.array(dtype=vec3)):
+            if wp.static(has_scatter):
+                acc[i] = vec3()
+            return 0
+
+        self.applied, self.contact, self.respond, self.discard = applied, contact, respond, discard
 
 
 def make_scatter_kernel(ev: Evaluation):
@@ -149,7 +152,7 @@ def make_derivative_kernel(ev: Evaluation):
     pass over the particles, F' the force objects' forces after the colliders' contact forces, the
     same as the Witkin loop's clear / accumulate / gather (nailed particles: exactly 0)."""
     S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
-    applied, contact = ev.applied, ev.contact
+    applied, contact, discard = ev.applied, ev.contact, ev.discard
 
     @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
     def derivative(
@@ -170,6 +173,7 @@ def make_derivative_kernel(ev: Evaluation):
     ):
         i = wp.tid()
         if free[i] == scalar(0.0):
+            discard(i, acc)
             xdot_out[i] = vec3()
             vdot_out[i] = vec3()
             return

@@ -86,6 +86,29 @@ def find_nonfinite(
         wp.atomic_min(bad_out, 0, i)
 
 
+# The watchdog's criterion: a state component that is NaN, infinite or beyond limit (NaN fails every
+# comparison). The reference watchdog and the fused step kernels both use it.
+@wp.func
+def blew_up(x: Any, v: Any, limit: Any):
+    return not (wp.abs(x[0]) <= limit and wp.abs(x[1]) <= limit and wp.abs(x[2]) <= limit
+                and wp.abs(v[0]) <= limit and wp.abs(v[1]) <= limit and wp.abs(v[2]) <= limit)
+
+
+# The watchdog: bad_out[0] = the smallest particle whose state blew up
+@wp.kernel
+def find_blown_up(
+    # State in:
+    x: wp.array(dtype=Any),
+    v: wp.array(dtype=Any),
+    limit: Any,
+    # out:
+    bad_out: wp.array(dtype=wp.int32),
+):
+    i = wp.tid()
+    if blew_up(x[i], v[i], limit):
+        wp.atomic_min(bad_out, 0, i)
+
+
 # Kinetic energy per particle: e_i = 1/2 m_i |v_i|^2
 @wp.kernel
 def kinetic_energy(

@@ -28,6 +28,7 @@ import numpy as np
 import warp as wp
 
 from .errors import InstabilityError, SceneError
+from .system import blown_up_component
 from .fused import NotFusable
 from .kernels import stepper as kernels
 
@@ -171,21 +172,27 @@ class Stepper:
         if system._y is not self._ys[cur]:  # the system's state array was replaced: start over
             self._build()
             cur = 0
-        fresh = self._fresh_state != (system.state_version, system.step_count)
+        if self.limit != self.precision.scalar(system.blowup_limit):  # baked into the launches: record again
+            self.limit = self.precision.scalar(system.blowup_limit)
+            self._recorded.clear()
+            self._graphs.clear()
+        fresh = self._fresh_state != self._state_key()
         if fresh:  # set from outside (or first run): the device clock follows the host
             self._clocks[cur].assign(np.array([system.time, float(system.step_count)]))
             self.acc.zero_()
+        start = getattr(self._step, "start", None)  # a fused step's own view of the first step (Verlet's cache)
+        first = start(fresh) if start is not None else fresh
         start_step, start_cur = system.step_count, cur
         self._host_time = system.time
         left = steps
         while left:
-            if self.capturable and not fresh and left >= self.graph_steps:
+            if self.capturable and not first and left >= self.graph_steps:
                 wp.capture_launch(self._graph(cur))
                 left -= self.graph_steps
                 continue
-            for launch in self._launches(cur, fresh):
+            for launch in self._launches(cur, first):
                 launch()
-            fresh = False
+            first = False
             cur = 1 - cur
             left -= 1
             if self.comp.external:
@@ -211,6 +218,11 @@ class Stepper:
             graph = self._graphs[cur] = capture.graph
         return graph
 
+    def _state_key(self) -> tuple:
+        """What an outside change alters: the state (set_state, nails), time, the step count."""
+        s = self.system
+        return (s.state_version, s.step_count, s.time, s._nail_version)
+
     def _finish(self, start_step: int, start_cur: int, cur: int, steps: int) -> None:
         system = self.system
         synced = getattr(self._step, "synced", None)  # a fused step's own counts (e.g. CG iterations)
@@ -223,7 +235,10 @@ class Stepper:
         system._y = self._ys[cur]
         system.time, system.step_count = float(clock[0]), int(clock[1])
         system.eval_count += steps * self.solver.evals_per_step
-        self._fresh_state = (system.state_version, system.step_count)
+        self._fresh_state = self._state_key()
+        finished = getattr(self._step, "finished", None)  # a good run's end (Verlet's shared cache)
+        if finished is not None:
+            finished()
 
     def _blew_up(self, bad: int, particle: int, start_step: int, start_cur: int) -> None:
         system = self.system
@@ -239,10 +254,7 @@ class Stepper:
         error = failure() if failure is not None else None
         if error is not None:
             raise error
-        x = broken.x[particle : particle + 1].numpy()[0]
-        v = broken.v[particle : particle + 1].numpy()[0]
-        what, value = next(((w, float(c)) for w, vec in (("position", x), ("velocity", v)) for c in vec
-                            if not abs(c) <= system.blowup_limit), ("position", float(x[0])))
+        what, value = blown_up_component(broken.x, broken.v, particle, system.blowup_limit)
         t_bad = system.time + self.dt
         raise InstabilityError(
             f"simulation blew up at step {bad + 1} (t = {t_bad:.6g} s): particle {particle} has {what} "

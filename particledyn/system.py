@@ -18,7 +18,16 @@ from .errors import InstabilityError, SceneError
 from .kernels import system as kernels
 from .precision import Precision
 
-__all__ = ["ParticleSystem"]
+__all__ = ["ParticleSystem", "blown_up_component"]
+
+
+def blown_up_component(x: wp.array, v: wp.array, particle: int, limit: float) -> tuple[str, float]:
+    """("position" or "velocity", the value) of particle's first component that is NaN, infinite or
+    beyond ``limit`` (for the watchdogs' messages)."""
+    xs = x[particle : particle + 1].numpy()[0]
+    vs = v[particle : particle + 1].numpy()[0]
+    return next(((what, float(c)) for what, vec in (("position", xs), ("velocity", vs)) for c in vec
+                 if not abs(c) <= limit), ("position", float(xs[0])))
 
 _uids = itertools.count(1)
 
@@ -500,16 +509,13 @@ class ParticleSystem:
         good state: the previous check's, ``watchdog_every`` steps back at most).
         """
         self._bad.fill_(2**31 - 1)
-        wp.launch(kernels.find_nonfinite, dim=self.dim, inputs=[self._y, self.scalar(self.blowup_limit)],
+        wp.launch(kernels.find_blown_up, dim=self.particle_count, inputs=[self.x, self.v, self.scalar(self.blowup_limit)],
                   outputs=[self._bad], device=self.device)
-        bad = int(self._bad.numpy()[0])
-        if bad == 2**31 - 1:
+        particle = int(self._bad.numpy()[0])
+        if particle == 2**31 - 1:
             self._remember_good()
             return
-        n3 = 3 * self.particle_count
-        what = "position" if bad < n3 else "velocity"
-        particle = (bad % n3) // 3
-        value = float(self._y[bad : bad + 1].numpy()[0])
+        what, value = blown_up_component(self.x, self.v, particle, self.blowup_limit)
         step, time = self.step_count, self.time
         good = self._restore_good()
         raise InstabilityError(
@@ -518,15 +524,18 @@ class ParticleSystem:
             f"system.max_stable_dt(solver)) or use a more stable solver",
             step=step, time=time, particle=particle)
 
+    def _good_key(self) -> tuple:
+        return (self.state_version, self.step_count, self.time)
+
     def _remember_good(self) -> None:
         if self._good is None:
-            self._good = [wp.empty_like(self._y), 0.0, 0]
+            self._good = [wp.empty_like(self._y), 0.0, 0, None]
         wp.copy(self._good[0], self._y)
-        self._good[1], self._good[2] = self.time, self.step_count
+        self._good[1], self._good[2], self._good[3] = self.time, self.step_count, self._good_key()
 
     def _restore_good(self) -> str:
-        if self._good is None:  # no check passed yet: the state as built
-            return "none was checked"
+        if self._good is None:  # checked before any step: nothing earlier to go back to
+            return "none: no step was taken"
         wp.copy(self._y, self._good[0])
         self.time, self.step_count = self._good[1], self._good[2]
         self.mark_state_changed()
@@ -536,7 +545,11 @@ class ParticleSystem:
 
     def begin_step(self) -> None:
         """Called by solvers before a step: remembers the start of the step for the colliders (the
-        positions, velocities and applied accelerations that their response works from)."""
+        positions, velocities and applied accelerations that their response works from), and, when
+        the state is not the one the watchdog last found good (the first step, a set_state), that
+        state as the last good one."""
+        if self.watchdog_every and (self._good is None or self._good[3] != self._good_key()):
+            self._remember_good()
         self._in_step = True
         if self._start is not None:
             x0, v0, a0 = self._start

@@ -52,6 +52,7 @@ def make_rk_stage(ev):
     2 k3 + k4, added in that order, as the reference kernel rk4_combine does)."""
     S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
     applied, contact, respond, has_respond = ev.applied, ev.contact, ev.respond, ev.has_respond
+    discard = ev.discard
 
     @wp.kernel(module="unique", module_options=stepper.KERNEL_OPTIONS)
     def rk_stage(
@@ -93,6 +94,7 @@ def make_rk_stage(ev):
         if last != 0 and i == 0:
             stepper.advance_clock(clock_in, dt, clock_out)
         if free[i] == scalar(0.0):  # nailed: k = 0, every stage argument is y
+            discard(i, acc)
             out_x[i] = y_x[i]
             out_v[i] = y_v[i]
             return

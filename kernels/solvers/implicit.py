@@ -99,7 +99,7 @@ def make_implicit_prepare(ev, jac, pcg):
     """The start of a step in one launch: the forces f0 (and a0 for the colliders), b, the
     preconditioner, and the PCG's first residual with its partial sums."""
     S, J, vec3, scalar, mat33 = ev.comp.struct, jac.struct, ev.vec3, ev.scalar, jac.mat33
-    applied, contact, has_respond = ev.applied, ev.contact, ev.has_respond
+    applied, contact, has_respond, discard = ev.applied, ev.contact, ev.has_respond, ev.discard
     product, diagonal = jac.product, jac.diagonal
     partial_sum, filter_init = pcg.partial_sum, pcg.filter_init
 
@@ -154,6 +154,8 @@ def make_implicit_prepare(ev, jac, pcg):
                 d = diagonal(jacobians, i, x, v, xi, vi, -hh, -h, mat33())
                 pinv = block_jacobi_at(m, free[i], d)
                 r, z = filter_init(free[i], pinv, b)
+            else:
+                discard(i, acc)
             pinv_out[i] = pinv
             dv_out[i] = vec3()
             r_out[i] = r

@@ -59,6 +59,7 @@ def make_symplectic_euler_step(ev):
     """Symplectic Euler in one launch: v1 = v0 + h f(x0, v0)/m; x1 = x0 + h v1; collisions; watchdog."""
     S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
     applied, contact, respond, has_respond = ev.applied, ev.contact, ev.respond, ev.has_respond
+    discard = ev.discard
 
     @wp.kernel(module="unique", module_options=stepper.KERNEL_OPTIONS)
     def symplectic_euler_step(
@@ -90,6 +91,7 @@ def make_symplectic_euler_step(ev):
         xi = x_in[i]
         vi = v_in[i]
         if free[i] == scalar(0.0):  # nailed: exactly still
+            discard(i, acc)
             x_out[i] = xi
             v_out[i] = vi
             return
@@ -116,6 +118,7 @@ def make_verlet_steps(ev):
     """
     S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
     applied, contact, respond, has_respond = ev.applied, ev.contact, ev.respond, ev.has_respond
+    discard = ev.discard
 
     # v_half = v0 + h/2 a0; x1 = x0 + h v_half; v_pred = v_half + h/2 a0   (x1, v_pred: where the
     # end of the step is evaluated; v_half kept in v_out)
@@ -149,6 +152,8 @@ def make_verlet_steps(ev):
         xi = x_in[i]
         vi = v_in[i]
         if free[i] == scalar(0.0):
+            if fresh != 0 or wp.static(has_respond):
+                discard(i, acc)
             x_pred[i] = xi
             v_pred[i] = vi
             v_out[i] = vi
@@ -201,6 +206,7 @@ def make_verlet_steps(ev):
             stepper.advance_clock(clock_in, dt, clock_out)
         x1 = x_pred[i]
         if free[i] == scalar(0.0):
+            discard(i, acc)
             x_out[i] = x1
             a_cache[i] = vec3()
             return

@@ -69,14 +69,34 @@ class Verlet(_Symplectic):
 
     def __init__(self):
         super().__init__()
-        self._cache = None  # (system id, state_version, time) for which buffer `a` holds vdot
+        # The acceleration that starts the next step, shared by the reference step and the fast
+        # path (so that mixing them, or changing dt, reuses it as one loop would):
+        # (key, vec3 array [particle_count]); key = (system uid, state_version, time, step_count).
+        self._accel = None
+
+    @staticmethod
+    def _key(system):
+        return (system.uid, system.state_version, system.time, system.step_count)
+
+    def cached_acceleration(self, system):
+        """The end-of-step acceleration of the last step if it still starts this one, else None."""
+        if self._accel is not None and self._accel[0] == self._key(system):
+            return self._accel[1]
+        return None
+
+    def remember_acceleration(self, system, a: wp.array) -> None:
+        self._accel = (self._key(system), a)
 
     def advance(self, system, dt):
         y, pred, a = self.buffers(system, 3)
         t = system.time
         system.get_state(y)
-        if self._cache != (system.uid, system.state_version, t):
+        cached = self.cached_acceleration(system)
+        a_vec = system.views(a)[1]
+        if cached is None:
             system.deriv_eval(y, t, out=a)
+        elif cached is not a_vec:  # the fast path's
+            wp.copy(a_vec, cached)
         x, v = _halves(y)
         _, a_v = _halves(a)
         _kick(v, a_v, 0.5 * dt)                  # v_half
@@ -86,7 +106,7 @@ class Verlet(_Symplectic):
         system.deriv_eval(pred, t + dt, out=a)
         _kick(v, a_v, 0.5 * dt)                   # v1
         system.set_state(y)
-        self._cache = (system.uid, system.state_version, t + dt)
+        self._accel = ((system.uid, system.state_version, t + dt, system.step_count + 1), a_vec)
 
     def fused_step(self, stepper):
         return _FusedVerlet(stepper)
@@ -121,6 +141,22 @@ class _FusedVerlet:
         p, dev, n = stepper.precision, stepper.device, stepper.system.particle_count
         self.x_pred, self.v_pred, self.a_cache = (wp.zeros(n, dtype=p.vec3, device=dev) for _ in range(3))
         self.a0 = wp.zeros(n if stepper.evaluation.has_respond else 1, dtype=p.vec3, device=dev)
+
+    def start(self, fresh: bool) -> bool:
+        """Whether the first step of a run evaluates its starting acceleration: not when the solver's
+        shared cache (a step's or a run's, at any dt) still starts it."""
+        st = self.stepper
+        cached = st.solver.cached_acceleration(st.system)
+        if cached is None:
+            return True
+        if cached is not self.a_cache:
+            wp.copy(self.a_cache, cached)
+        return False
+
+    def finished(self) -> None:
+        st = self.stepper
+        if not st.evaluation.has_respond:
+            st.solver.remember_acceleration(st.system, self.a_cache)
 
     def launches(self, src, dst, first: bool) -> list:
         st = self.stepper

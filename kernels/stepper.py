@@ -18,7 +18,6 @@ reads every few steps, and once it is raised every later launch does nothing, so
 before the bad step stays intact for the host to restore.
 """
 
-from typing import Any
 
 import warp as wp
 

@@ -46,6 +46,11 @@ class AngleSprings(Force):
     def count(self) -> int:
         return len(self.elems)
 
+    def segments(self) -> np.ndarray:
+        """Particle index pairs to draw as lines (the drawing protocol): both arms (a, b) and (b, c)
+        of each angle, shape [2 count, 2]."""
+        return np.concatenate([self.elems[:, [0, 1]], self.elems[:, [1, 2]]])
+
     def validate(self, particle_count):
         validate.elements(self.elems, particle_count, "angle spring")
         validate.each(self.k, "angle spring", "stiffness")

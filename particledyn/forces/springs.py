@@ -57,6 +57,20 @@ class Springs(Force):
     def spring_count(self) -> int:
         return len(self.ends)
 
+    # --- the drawing protocol (recorder, benchmarks) ---------------------------------------------
+
+    def segments(self) -> np.ndarray:
+        """Particle index pairs to draw as lines: the springs' ends, shape [spring_count, 2]."""
+        return self.ends
+
+    def strain(self, positions: np.ndarray) -> np.ndarray:
+        """Engineering strain (|x_a - x_b| - r) / r of each spring at ``positions`` [m], shape
+        [particle_count, 3]; 0 for springs of zero rest length. Shape [spring_count], float64."""
+        x = np.asarray(positions)
+        length = np.linalg.norm(x[self.ends[:, 0]] - x[self.ends[:, 1]], axis=1)
+        r = self.rest_length
+        return np.divide(length - r, r, out=np.zeros(len(r)), where=r > 0)
+
     def validate(self, particle_count):
         validate.elements(self.ends, particle_count, "spring")
         validate.each(self.stiffness, "spring", "stiffness")

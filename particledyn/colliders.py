@@ -17,6 +17,7 @@ See docs/collisions.md for the contact model.
 from __future__ import annotations
 
 import copy
+from typing import NamedTuple
 
 import numpy as np
 import warp as wp
@@ -26,7 +27,19 @@ from .errors import SceneError
 from .fused import Param, Term
 from .kernels import colliders as kernels
 
-__all__ = ["Collider", "Planes"]
+__all__ = ["Collider", "Planes", "PlaneOutline"]
+
+
+class PlaneOutline(NamedTuple):
+    """What to draw for a set of infinite planes (the drawing protocol: ``collider.outline()``).
+
+    Attributes:
+        points: A point on each plane [m], shape [plane_count, 3].
+        normals: Unit normals, pointing to the side particles are kept on, shape [plane_count, 3].
+    """
+
+    points: np.ndarray
+    normals: np.ndarray
 
 
 class Collider:
@@ -146,6 +159,11 @@ class Planes(Collider):
         self.restitution = np.append(self.restitution, e)
         self.friction = np.append(self.friction, mu)
         return k
+
+    def outline(self) -> list[PlaneOutline]:
+        """What to draw (the drawing protocol of recorders and benchmarks): the planes, as one
+        :class:`PlaneOutline`."""
+        return [PlaneOutline(self.points.copy(), self.normals.copy())]
 
     # --- the collider protocol --------------------------------------------------------------
 

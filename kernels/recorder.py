@@ -1,0 +1,192 @@
+"""Drawing kernels of the recorder: what a frame shows, computed on the simulation's device.
+
+A recording stores each frame's positions once; what is drawn from them (a surface's shading,
+colours by spring strain or particle speed) is computed here, one thread per vertex, spring or
+segment, so that only positions and 4-byte colours travel to the host and the logging thread has
+no array work to do (NumPy indexing would hold Python's GIL and stall the next steps).
+
+No atomics: the colour scale's maximum is found in two deterministic passes (strided partial
+maxima, then one thread). Positions and velocities are generic over precision; drawn values,
+normals and colours are float32 / uint8.
+"""
+
+from typing import Any
+
+import warp as wp
+
+# Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
+wp.set_module_options({"enable_backward": False})
+
+
+# n_i = normalize(sum over the triangles (a, b, c) at vertex i of (x_b - x_a) x (x_c - x_a)): area weighted
+@wp.kernel
+def vertex_normals(
+    # Model:
+    offsets: wp.array(dtype=wp.int32),
+    items: wp.array(dtype=wp.int32),
+    triangles: wp.array(dtype=wp.vec3i),
+    # State in:
+    x: wp.array(dtype=Any),
+    # out:
+    normals_out: wp.array(dtype=wp.vec3),
+):
+    i = wp.tid()
+    n = wp.vec3(0.0)
+    for k in range(offsets[i], offsets[i + 1]):
+        t = triangles[items[k]]
+        a = x[t[0]]
+        f = wp.cross(x[t[1]] - a, x[t[2]] - a)
+        n += wp.vec3(wp.float32(f[0]), wp.float32(f[1]), wp.float32(f[2]))
+    length = wp.length(n)
+    if length > 0.0:
+        n = n / length
+    normals_out[i] = n
+
+
+# eps_s = (|x_a - x_b| - r_s) / r_s  (0 for a zero rest length)
+@wp.kernel
+def spring_strain(
+    # Model:
+    ends: wp.array(dtype=wp.vec2i),
+    rest: wp.array(dtype=wp.float32),
+    # State in:
+    x: wp.array(dtype=Any),
+    # out:
+    strain_out: wp.array(dtype=wp.float32),
+):
+    s = wp.tid()
+    e = ends[s]
+    r = rest[s]
+    eps = wp.float32(0.0)
+    if r > 0.0:
+        eps = (wp.float32(wp.length(x[e[0]] - x[e[1]])) - r) / r
+    strain_out[s] = eps
+
+
+# |v_i|
+@wp.kernel
+def particle_speed(
+    # State in:
+    v: wp.array(dtype=Any),
+    # out:
+    speed_out: wp.array(dtype=wp.float32),
+):
+    i = wp.tid()
+    speed_out[i] = wp.float32(wp.length(v[i]))
+
+
+# m_i = mean of values over the items at particle i (CSR), 0 where there are none
+@wp.kernel
+def incident_mean(
+    # Model:
+    offsets: wp.array(dtype=wp.int32),
+    items: wp.array(dtype=wp.int32),
+    # State in:
+    values: wp.array(dtype=wp.float32),
+    # out:
+    mean_out: wp.array(dtype=wp.float32),
+):
+    i = wp.tid()
+    start = offsets[i]
+    end = offsets[i + 1]
+    total = wp.float32(0.0)
+    for k in range(start, end):
+        total += values[items[k]]
+    if end > start:
+        total = total / wp.float32(end - start)
+    mean_out[i] = total
+
+
+# m_s = (values_a + values_b) / 2 over the segment (a, b)
+@wp.kernel
+def segment_mean(
+    # Model:
+    pairs: wp.array(dtype=wp.vec2i),
+    # State in:
+    values: wp.array(dtype=wp.float32),
+    # out:
+    mean_out: wp.array(dtype=wp.float32),
+):
+    s = wp.tid()
+    p = pairs[s]
+    mean_out[s] = 0.5 * (values[p[0]] + values[p[1]])
+
+
+# partial_k = max |values_j| over j = k, k + B, k + 2B, ... (B = the number of partials)
+@wp.kernel
+def abs_max_partial(
+    # State in:
+    values: wp.array(dtype=wp.float32),
+    # out:
+    partial_out: wp.array(dtype=wp.float32),
+):
+    k = wp.tid()
+    stride = partial_out.shape[0]
+    m = wp.float32(0.0)
+    for j in range(k, values.shape[0], stride):
+        m = wp.max(m, wp.abs(values[j]))
+    partial_out[k] = m
+
+
+# max_out = max_k partial_k; with grow: scale = max(scale, max_out) (the colour scale only grows)
+@wp.kernel
+def reduce_max(
+    # State in:
+    partial: wp.array(dtype=wp.float32),
+    grow: int,
+    # out:
+    scale_inout: wp.array(dtype=wp.float32),
+    max_out: wp.array(dtype=wp.float32),
+):
+    m = wp.float32(0.0)
+    for k in range(partial.shape[0]):
+        m = wp.max(m, partial[k])
+    max_out[0] = m
+    if grow != 0:
+        scale_inout[0] = wp.max(scale_inout[0], m)
+
+
+# colour_i = lut[255 (value_i - lo) / (hi - lo)] (or base), times shade = 0.35 + 0.65 |n_i . L| (baked light);
+# the range is [lo, hi] or, with auto_range, [-s, s] (symmetric) or [0, s], s = max(running scale, floor)
+@wp.kernel
+def colorize(
+    # Model:
+    lut: wp.array(dtype=wp.vec3),
+    base: wp.vec3,
+    lo: float,
+    hi: float,
+    auto_range: int,
+    floor: float,
+    symmetric: int,
+    scale: wp.array(dtype=wp.float32),
+    light: wp.vec3,
+    marked: wp.array(dtype=wp.int32),
+    mark: wp.vec3,
+    # State in:
+    values: wp.array(dtype=wp.float32),
+    normals: wp.array(dtype=wp.vec3),
+    # out:
+    colors_out: wp.array2d(dtype=wp.uint8),
+):
+    i = wp.tid()
+    c = base
+    if values.shape[0] > 0:
+        low = lo
+        high = hi
+        if auto_range != 0:
+            s = wp.max(scale[0], floor)
+            high = s
+            low = 0.0
+            if symmetric != 0:
+                low = -s
+        k = wp.clamp((values[i] - low) * (255.0 / (high - low)), 0.0, 255.0)
+        c = lut[int(k)]
+    if marked.shape[0] > 0:
+        if marked[i] != 0:
+            c = mark
+    if normals.shape[0] > 0:
+        c = c * (0.35 + 0.65 * wp.abs(wp.dot(normals[i], light)))
+    colors_out[i, 0] = wp.uint8(int(wp.clamp(c[0], 0.0, 255.0)))
+    colors_out[i, 1] = wp.uint8(int(wp.clamp(c[1], 0.0, 255.0)))
+    colors_out[i, 2] = wp.uint8(int(wp.clamp(c[2], 0.0, 255.0)))
+    colors_out[i, 3] = wp.uint8(255)

@@ -45,6 +45,7 @@ from .colliders import Collider, Planes
 from .errors import InstabilityError, SceneError
 from .forces import AngleSprings, Attractor, Drag, Field, Force, Gravity, MouseSpring, Springs, Vortex, Wind
 from .precision import Precision
+from .recorder import Recorder, RecordingError, record  # imports Rerun only when a recording starts
 from .solvers import (RK4, RK45, SOLVERS, ConvergenceError, Euler, ImplicitEuler, Midpoint, Solver,
                       SymplecticEuler, Verlet, make_solver)
 from .sandbox import Sandbox
@@ -59,6 +60,9 @@ __all__ = [
     "InstabilityError",
     "Precision",
     "Collider",
+    "Recorder",
+    "RecordingError",
+    "record",
     "Planes",
     "Force",
     "Gravity",

@@ -1,41 +1,134 @@
-"""Rerun recordings of a running simulation (``.rrd`` files, or a live viewer).
+"""Rerun recordings of a running simulation (``.rrd`` files, a live viewer, or both).
 
-    from particledyn.recorder import Recorder
-    with Recorder("cloth.rrd", body="cloth") as rec:
-        rec.open(system)                       # static topology, colliders, frame 0
-        for frame in range(1, 101):
-            for _ in range(10):
-                solver.step(system, dt)
-            rec.log_frame(system)              # positions on the "frame" and "sim_time" timelines
+    import particledyn as pd
+    with pd.Recorder("run.rrd", system) as rec:      # static topology, colliders and frame 0
+        for _ in range(100):
+            system.run(solver, dt, 10)
+            rec.log()                                 # one frame: the state after these steps
 
-Entities: ``/world`` (y up), ``/world/<body>/particles`` (Points3D), ``/world/<body>/surface``
-(Mesh3D: static triangles, per-frame vertex positions) when the system has ``triangles``,
-``/world/<body>/springs`` (LineStrips3D segments) when it has springs and no surface (or on
-request), ``/world/colliders/plane_<k>`` (static quads), ``/metrics/energy/{kinetic,potential,
-total}`` [J], ``/timing/step_ms`` and ``/timing/log_ms`` [ms]. The default blueprint puts a 3-D
-view beside the time series.
+or in one call, ``pd.record(system, solver, dt, steps, "run.rrd", every=10)``.
 
-Rerun is imported when a recorder is created, never by ``import particledyn``. Every frame logs
-fresh copies of the simulation's arrays (``system.positions()`` copies): the Rerun batcher keeps
-references to logged NumPy buffers until it flushes, so logging a live buffer would corrupt
-earlier frames.
+**Off the simulation's critical path.** ``rec.log()`` runs a few small drawing kernels on the
+simulation's device (a surface's shading, colours by strain or speed: ``kernels/recorder.py``),
+copies the positions and colours to host memory and returns; a background thread hands the
+copies to Rerun, whose own threads encode and write them, while the next ``system.run`` goes on.
+The thread does no array work of its own (NumPy indexing would hold Python's GIL and stall the
+next steps). On a CUDA device the copy is a device-side snapshot followed by an asynchronous copy
+into pinned host memory on a stream of its own, so ``log()`` does not wait for the GIL-free GPU
+work either. At most ``queue_size`` frames wait; a ``log()`` beyond that waits for the oldest
+(memory stays bounded when logging cannot keep up). Energies, when logged, are computed in
+``log()`` itself (a few kernels and a read-back).
+
+**Failures surface at once, in the caller's thread.** The file is written by this module from a
+pipe that Rerun writes into, so a failed write (a full disk, ``/dev/full``, a file too large)
+is seen with its cause; it, and any failure of the logging thread, is raised as
+:class:`RecordingError` (a ``RuntimeError`` naming the file and the cause) by the next
+``log()``, by :meth:`Recorder.check`, or by ``close()``, each failure once.
+
+**Each frame stores the positions once**, as ``Points3D:positions`` of ``/world/<body>/particles``.
+A body with a surface (a cloth's ``system.triangles``) is drawn from the same data: its static
+``Mesh3D`` triangles sit on the same entity, and the default blueprint maps the mesh's vertex
+positions to the points' positions (a visualizer component mapping, Rerun >= 0.28). The surface
+is shaded by baked vertex colours (4 bytes a vertex; ``shading="normals"`` logs true normals, 12
+bytes a vertex, ``shading=None`` flat). ``color_by="strain"`` or ``"speed"`` colours the
+surface, the springs or the particles by spring strain (|l| - r) / r or particle speed [m/s].
+
+Entities: ``/world`` (y up); ``/world/<body>/particles`` (Points3D, and the Mesh3D surface);
+``/world/<body>/springs`` (LineStrips3D segments, when drawn); ``/world/colliders/plane_<k>``
+(static quads); ``/metrics/energy/{kinetic,potential,total}`` [J]; ``/timing/step_ms`` (time per
+step between frames) and ``/timing/log_ms`` (time spent in ``log()``) [ms];
+``/coloring/max_<color_by>`` (the largest strain or speed of each frame); ``/log`` (errors).
+
+**What to draw** is found through a small drawing protocol, never by names: a force with a
+``segments()`` method (:class:`DrawsSegments`: ``Springs``, ``AngleSprings``) contributes the
+particle index pairs it joins; a collider with an ``outline()`` method (:class:`DrawsOutline`)
+returns shapes such as :class:`particledyn.colliders.PlaneOutline`, drawn by type.
+
+**Quiet.** Rerun is imported when a recorder is created, never by ``import particledyn``; if
+this module imports it first, Rerun's own log output is switched off (``RUST_LOG=off`` for the
+import, unless ``RUST_LOG`` is set), so nothing Rerun logs reaches the terminal.
 """
 
 from __future__ import annotations
 
+import atexit
+import os
+import queue
+import sys
+import threading
 import time
 import uuid
+import weakref
+from typing import NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 import warp as wp
 
-__all__ = ["Recorder", "vertex_normals"]
+from .colliders import PlaneOutline
+from .forces.springs import Springs
+
+__all__ = ["Recorder", "RecordingError", "record", "vertex_normals", "DrawsSegments", "DrawsOutline"]
 
 _SURFACE_COLOR = (90, 150, 220, 255)
 _SPRING_COLOR = (200, 200, 200, 255)
 _PARTICLE_COLOR = (240, 160, 60, 255)
 _NAILED_COLOR = (220, 40, 40, 255)
 _PLANE_COLOR = (120, 120, 120, 110)
+_LIGHT = np.array([0.3, 1.0, 0.5]) / np.linalg.norm([0.3, 1.0, 0.5])  # baked shading: light from above
+
+# Colour maps as anchor colours, interpolated to 256 entries: viridis (speed), coolwarm (strain).
+_VIRIDIS = [(68, 1, 84), (59, 82, 139), (33, 145, 140), (94, 201, 98), (253, 231, 37)]
+_COOLWARM = [(59, 76, 192), (144, 178, 254), (221, 221, 221), (245, 156, 125), (180, 4, 38)]
+COLOR_BY = ("strain", "speed")
+#: The automatic colour scale never goes below these (0.1 % strain, 1 mm/s): rounding noise stays neutral.
+COLOR_FLOOR = {"strain": 1.0e-3, "speed": 1.0e-3}
+
+
+class RecordingError(RuntimeError):
+    """A recording could not be written or streamed: names the file (or viewer) and the cause.
+
+    Attributes:
+        path: The ``.rrd`` file (or viewer URL) concerned, or None.
+        cause: The underlying exception (e.g. an ``OSError`` with ``errno`` ENOSPC), or None.
+    """
+
+    def __init__(self, message: str, *, path: str | None = None, cause: BaseException | None = None):
+        super().__init__(message)
+        self.path = path
+        self.cause = cause
+
+
+# --- the drawing protocol ------------------------------------------------------------------------
+
+
+@runtime_checkable
+class DrawsSegments(Protocol):
+    """A force that is drawn as lines between particles (``Springs``, ``AngleSprings``)."""
+
+    def segments(self) -> np.ndarray:
+        """Particle index pairs, shape [count, 2]."""
+
+
+@runtime_checkable
+class DrawsOutline(Protocol):
+    """A collider that can be drawn: ``outline()`` returns shapes such as ``PlaneOutline``."""
+
+    def outline(self) -> list:
+        """The shapes to draw (static)."""
+
+
+def drawn_segments(system) -> np.ndarray:
+    """The unique particle index pairs that a system's forces ask to draw, shape [count, 2] (int64)."""
+    parts = [np.asarray(f.segments(), dtype=np.int64).reshape(-1, 2) for f in system.forces
+             if isinstance(f, DrawsSegments)]
+    if not parts:
+        return np.zeros((0, 2), dtype=np.int64)
+    pairs = np.sort(np.concatenate(parts), axis=1)  # (a, b) and (b, a) are the same line
+    _, first = np.unique(pairs, axis=0, return_index=True)
+    return pairs[np.sort(first)]  # in the forces' order (springs first), each once
+
+
+# --- geometry helpers ----------------------------------------------------------------------------
 
 
 def _quad(point: np.ndarray, normal: np.ndarray, half_box: np.ndarray) -> np.ndarray:
@@ -64,229 +157,806 @@ def vertex_normals(x: np.ndarray, triangles: np.ndarray) -> np.ndarray:
     return out / np.where(norm > 0, norm, 1.0)
 
 
-def _collider_planes(collider) -> tuple[np.ndarray, np.ndarray] | None:
-    """(points, normals) of a plane collider as NumPy arrays [k, 3], or None if it is not one."""
-    for pts, nrm in (("points", "normals"), ("plane_points", "plane_normals"), ("point", "normal")):
-        if hasattr(collider, pts) and hasattr(collider, nrm):
-            p, n = getattr(collider, pts), getattr(collider, nrm)
-            p = p.numpy() if hasattr(p, "numpy") else p
-            n = n.numpy() if hasattr(n, "numpy") else n
-            p = np.array(p, dtype=np.float64).reshape(-1, 3)
-            n = np.array(n, dtype=np.float64).reshape(-1, 3)
-            if len(p) == len(n) and len(p):
-                return p, n
-    return None
+def _colormap(anchors) -> np.ndarray:
+    """A [256, 3] uint8 lookup table interpolated through the anchor colours."""
+    anchors = np.asarray(anchors, dtype=np.float64)
+    s = np.linspace(0.0, 1.0, len(anchors))
+    t = np.linspace(0.0, 1.0, 256)
+    return np.stack([np.interp(t, s, anchors[:, c]) for c in range(3)], axis=1).round().astype(np.uint8)
+
+
+# --- what a frame shows, computed on the device -----------------------------------------------------
+
+
+def _csr(items_of: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray]:
+    """CSR of a [k, arity] index array: offsets [count + 1] and the row of each slot, both int32."""
+    flat = np.asarray(items_of, dtype=np.int64).reshape(-1)
+    order = np.argsort(flat, kind="stable")
+    offsets = np.zeros(count + 1, dtype=np.int32)
+    np.cumsum(np.bincount(flat, minlength=count), out=offsets[1:])
+    return offsets, (order // items_of.shape[1]).astype(np.int32)
+
+
+class _Drawing:
+    """Per-frame drawing data (kernels in ``kernels/recorder.py``), launched on the simulation's
+    stream: surface shading, strain or speed, colours. ``fields`` names what each frame copies
+    to the host: name -> (Warp dtype, shape)."""
+
+    def __init__(self, system, *, triangles, segments, springs, color_by, color_range, shading, lut):
+        from .kernels import recorder as kernels
+
+        self.k = kernels
+        dev = self.device = system.device
+        n = self.count = system.particle_count
+        self.color_by, self.shading = color_by, shading
+        self.surface = triangles is not None
+        self.lines = segments is not None
+        f32, vec3 = wp.float32, wp.vec3
+        self._empty_f = wp.empty(0, dtype=f32, device=dev)
+        self._empty_v = wp.empty(0, dtype=vec3, device=dev)
+        self._empty_i = wp.empty(0, dtype=wp.int32, device=dev)
+        self.fields = {"x": (system.precision.vec3, (n,))}
+        if self.surface:
+            offsets, items = _csr(triangles, n)
+            self._tri = (wp.array(offsets, dtype=wp.int32, device=dev), wp.array(items, dtype=wp.int32, device=dev),
+                         wp.array(triangles.astype(np.int32), dtype=wp.vec3i, device=dev))
+            if shading == "normals":
+                self.fields["normals"] = (vec3, (n,))
+            else:
+                self._normals = wp.empty(n, dtype=vec3, device=dev) if shading == "baked" else self._empty_v
+            if shading == "baked" or color_by is not None:
+                self.fields["vertex_colors"] = (wp.uint8, (n, 4))
+        self._range = color_range
+        self._scale = self._empty_f  # the colour scale's running maximum
+        if color_by is None:
+            return
+        self.fields["max"] = (f32, (1,))
+        if not self.surface:
+            self.fields["point_colors"] = (wp.uint8, (n, 4))
+            self._nailed = wp.array(system.nailed.astype(np.int32), dtype=wp.int32, device=dev)
+        m = len(segments) if self.lines else 0
+        if self.lines:
+            self.fields["line_colors"] = (wp.uint8, (m, 4))
+            self._pairs = wp.array(segments.astype(np.int32), dtype=wp.vec2i, device=dev)
+            self._segment_values = wp.empty(m, dtype=f32, device=dev)
+        if color_by == "strain":
+            ends = np.concatenate([f.ends for f in springs]).astype(np.int32)
+            rest = np.concatenate([f.rest_length for f in springs])
+            self._springs = (wp.array(ends, dtype=wp.vec2i, device=dev), wp.array(rest, dtype=f32, device=dev))
+            self._strain = wp.empty(len(ends), dtype=f32, device=dev)
+            offsets, items = _csr(ends, n)
+            self._incident = (wp.array(offsets, dtype=wp.int32, device=dev), wp.array(items, dtype=wp.int32, device=dev))
+            if self.lines:  # a segment's rest length: its spring's, or its length at the start (angle arms)
+                x0 = system.positions()
+                self._segment_rest = wp.array(_segment_rest(segments, ends, rest, x0), dtype=f32, device=dev)
+        self._particle_values = wp.empty(n, dtype=f32, device=dev)
+        self._scale = wp.zeros(1, dtype=f32, device=dev)
+        self._partial = wp.empty(1024, dtype=f32, device=dev)
+        self._frame_max = wp.empty(1, dtype=f32, device=dev)
+        self._lut = wp.array(lut.astype(np.float32), dtype=vec3, device=dev)
+
+    def compute(self, system, out: dict) -> None:
+        """Launches the kernels of one frame, writing the fields (but "x") into ``out``."""
+        k, dev, n = self.k, self.device, self.count
+        x = system.x
+        normals = self._empty_v
+        if self.surface and self.shading is not None:
+            normals = out["normals"] if self.shading == "normals" else self._normals
+            wp.launch(k.vertex_normals, dim=n, inputs=[*self._tri, x], outputs=[normals], device=dev)
+            if self.shading == "normals":
+                normals = self._empty_v  # the viewer lights the mesh: no baked shade
+        if self.color_by is None:
+            if "vertex_colors" in out:
+                self._colorize(self._empty_f, normals, self._empty_i, out["vertex_colors"], n)
+            return
+        values, scale_of = self._values(system, x)
+        self._max(scale_of, grow=True)
+        self._max(values, grow=False, out=out["max"])
+        if self.surface:
+            self._colorize(self._particle_values, normals, self._empty_i, out["vertex_colors"], n)
+        else:
+            self._colorize(self._particle_values, self._empty_v, self._nailed, out["point_colors"], n)
+        if self.lines:
+            self._colorize(self._segment_values, self._empty_v, self._empty_i, out["line_colors"],
+                           self._segment_values.shape[0])
+
+    def _values(self, system, x):
+        """Fills the drawn values; returns (the frame's values for the series, what the scale follows)."""
+        k, dev, n = self.k, self.device, self.count
+        if self.color_by == "speed":
+            wp.launch(k.particle_speed, dim=n, inputs=[system.v], outputs=[self._particle_values], device=dev)
+            if self.lines:
+                wp.launch(k.segment_mean, dim=self._segment_values.shape[0], inputs=[self._pairs, self._particle_values],
+                          outputs=[self._segment_values], device=dev)
+            return self._particle_values, self._particle_values
+        wp.launch(k.spring_strain, dim=self._strain.shape[0], inputs=[*self._springs, x], outputs=[self._strain],
+                  device=dev)
+        wp.launch(k.incident_mean, dim=n, inputs=[*self._incident, self._strain], outputs=[self._particle_values],
+                  device=dev)
+        if self.lines:
+            wp.launch(k.spring_strain, dim=self._segment_values.shape[0], inputs=[self._pairs, self._segment_rest, x],
+                      outputs=[self._segment_values], device=dev)
+        # the scale follows what is shown: a surface's vertex means, else the lines, else the particles
+        shown = self._particle_values if self.surface or not self.lines else self._segment_values
+        return self._strain, shown
+
+    def _max(self, values, *, grow: bool, out=None) -> None:
+        k, dev = self.k, self.device
+        parts = self._partial[: max(1, min(self._partial.shape[0], values.shape[0]))]
+        wp.launch(k.abs_max_partial, dim=parts.shape[0], inputs=[values], outputs=[parts], device=dev)
+        wp.launch(k.reduce_max, dim=1, inputs=[parts, int(grow)],
+                  outputs=[self._scale, self._frame_max if out is None else out], device=dev)
+
+    def _colorize(self, values, normals, marked, colors_out, count: int) -> None:
+        auto = self._range is None
+        lo, hi = (0.0, 1.0) if auto else self._range
+        base = _SURFACE_COLOR[:3] if self.surface else _PARTICLE_COLOR[:3]
+        wp.launch(self.k.colorize, dim=count,
+                  inputs=[self._lut if self.color_by is not None else self._empty_v, wp.vec3(*base), float(lo),
+                          float(hi), int(auto), COLOR_FLOOR.get(self.color_by, 1.0), int(self.color_by == "strain"),
+                          self._scale, wp.vec3(*_LIGHT),
+                          marked, wp.vec3(*_NAILED_COLOR[:3]), values, normals],
+                  outputs=[colors_out], device=self.device)
+
+
+def _segment_rest(segments: np.ndarray, ends: np.ndarray, rest: np.ndarray, x0: np.ndarray) -> np.ndarray:
+    """Rest length of each drawn segment [m]: its spring's (the first between the same particles), or
+    for a segment that is no spring (an angle spring's arm) its length in ``x0``."""
+    n = int(max(segments.max(initial=0), ends.max(initial=0))) + 1
+    keys = np.sort(ends.astype(np.int64), axis=1) @ np.array([n, 1])
+    order = np.argsort(keys, kind="stable")
+    seg = np.sort(segments, axis=1) @ np.array([n, 1])
+    pos = np.clip(np.searchsorted(keys[order], seg), 0, len(keys) - 1)
+    found = keys[order][pos] == seg
+    length = np.linalg.norm(x0[segments[:, 0]] - x0[segments[:, 1]], axis=1)
+    return np.where(found, rest[order[pos]], length)
+
+
+# --- host copies of each frame ---------------------------------------------------------------------
+
+
+class _Slot(NamedTuple):
+    device: dict  # name -> device array, written on the simulation's stream
+    host: dict  # name -> pinned host array, filled on the copy stream
+    done: wp.Event  # recorded on the copy stream after the copies
+
+
+class _HostCopies:
+    """Each frame's positions and drawing fields, as NumPy arrays of their own for the logging thread.
+
+    CPU: the drawing kernels run, then ``take`` copies (memcpy). CUDA: ``take`` snapshots the
+    positions and runs the drawing kernels into a slot's device arrays on the simulation's stream
+    (ordered before the next steps), then copies the slot into pinned host memory on a stream of
+    its own, which overlaps the next steps; ``wait`` (in the logging thread) waits for that copy.
+    At most ``slots`` frames are in flight; ``take`` waits for a free slot beyond that.
+    """
+
+    def __init__(self, system, drawing: _Drawing, *, slots: int):
+        self.device = wp.get_device(system.device)
+        self.drawing = drawing
+        fields = drawing.fields
+        self._free = None
+        if not self.device.is_cuda:
+            self._out = {name: wp.empty(shape, dtype=dtype, device=self.device) for name, (dtype, shape) in fields.items()
+                         if name != "x"}
+            return
+        self._stream = wp.Stream(self.device)
+        self._free = queue.Queue()
+        for _ in range(slots):
+            dev = {name: wp.empty(shape, dtype=dtype, device=self.device) for name, (dtype, shape) in fields.items()}
+            host = {name: wp.empty(shape, dtype=dtype, device="cpu", pinned=True) for name, (dtype, shape) in fields.items()}
+            self._free.put(_Slot(dev, host, wp.Event(self.device)))
+
+    def take(self, system):
+        """Draws the current state and starts copying it; returns a ticket for :meth:`wait`."""
+        if self._free is None:
+            self.drawing.compute(system, self._out)
+            copies = {name: np.array(a.numpy(), copy=True) for name, a in self._out.items()}
+            copies["x"] = np.array(system.x.numpy(), copy=True)  # a fresh copy, never a live buffer
+            return copies
+        slot = self._free.get()  # waits while every slot is still being logged
+        main = wp.get_stream(self.device)
+        wp.copy(slot.device["x"], system.x, stream=main)
+        self.drawing.compute(system, slot.device)
+        self._stream.wait_stream(main)
+        for name, a in slot.device.items():
+            wp.copy(slot.host[name], a, stream=self._stream)
+        self._stream.record_event(slot.done)
+        return slot
+
+    def wait(self, ticket) -> dict:
+        """The NumPy arrays of a ticket (each its own copy)."""
+        if self._free is None:
+            return ticket
+        wp.synchronize_event(ticket.done)
+        copies = {name: np.array(a.numpy(), copy=True) for name, a in ticket.host.items()}
+        self._free.put(ticket)
+        return copies
+
+
+# --- the file writer: Rerun writes into a pipe, this module into the file ----------------------------
+
+
+class _FileWriter:
+    """Copies what Rerun's file sink writes into a pipe to the file, so that a failed write is an
+    ``OSError`` seen here (with its errno), not a line that Rerun prints. After a failure the pipe is
+    still drained (Rerun never blocks), and the failure is kept in ``error``."""
+
+    def __init__(self, path: str):
+        self.path = path
+        self.error: OSError | None = None
+        self.bytes_written = 0
+        self._file = open(path, "wb", buffering=0)  # noqa: SIM115 (closed by the pump)
+        self._read_fd, self.write_fd = os.pipe()
+        self.sink_path = f"/dev/fd/{self.write_fd}"
+        self._thread = threading.Thread(target=self._pump, name=f"particledyn-rrd-writer:{path}", daemon=True)
+        self._thread.start()
+
+    @staticmethod
+    def available() -> bool:
+        return os.name == "posix" and os.path.isdir("/dev/fd")
+
+    def _pump(self) -> None:
+        try:
+            while True:
+                data = os.read(self._read_fd, 1 << 20)
+                if not data:
+                    break
+                if self.error is None:
+                    try:
+                        view = memoryview(data)
+                        while view:
+                            view = view[self._file.write(view):]
+                        self.bytes_written += len(data)
+                    except OSError as e:
+                        self.error = e
+        finally:
+            os.close(self._read_fd)
+            try:
+                self._file.close()
+            except OSError as e:
+                self.error = self.error or e
+
+    def finish(self, timeout: float = 60.0) -> None:
+        """Closes the write end (after Rerun closed its own) and waits for the rest to be written."""
+        if self.write_fd is not None:
+            os.close(self.write_fd)
+            self.write_fd = None
+        self._thread.join(timeout)
+
+
+def _describe(error: BaseException) -> str:
+    if isinstance(error, OSError) and error.strerror:
+        return error.strerror
+    return f"{type(error).__name__}: {error}"
+
+
+_RERUN = None
+
+
+def _import_rerun():
+    """Imports Rerun with its own log output off (unless RUST_LOG says otherwise)."""
+    global _RERUN
+    if _RERUN is None:
+        quiet = "rerun" not in sys.modules and "RUST_LOG" not in os.environ
+        if quiet:
+            os.environ["RUST_LOG"] = "off"  # Rerun sets up its logging when it is imported
+        try:
+            import rerun
+            import rerun.blueprint  # noqa: F401
+        finally:
+            if quiet:
+                del os.environ["RUST_LOG"]
+        _RERUN = rerun
+    return _RERUN
+
+
+_OPEN: "weakref.WeakSet[Recorder]" = weakref.WeakSet()
+
+
+@atexit.register
+def _close_open_recorders() -> None:
+    """Closes recordings left open at exit, so that their files are complete (footer written)."""
+    for rec in list(_OPEN):
+        try:
+            rec.close()
+        except Exception:
+            pass
+
+
+# --- what the logging thread does --------------------------------------------------------------------
+
+
+class _Frame(NamedTuple):
+    index: int
+    time: float  # simulated time [s]
+    ticket: object  # from _HostCopies.take
+    energies: tuple[float, float] | None  # kinetic, potential [J]
+    step_ms: float | None  # wall time per step since the last frame (CPU) [ms]
+    log_ms: float | None  # time spent in log() [ms]
+    events: tuple | None  # CUDA timing events (previous frame's, this frame's) and the steps between
+
+
+class _Message(NamedTuple):
+    text: str
 
 
 class Recorder:
     """Writes a simulation into a Rerun recording: a file, a live viewer, or both.
 
     Args:
-        path: ``.rrd`` file to write, or None.
+        path: ``.rrd`` file to write, or None (then ``spawn`` or ``connect``).
+        system: The system to record. Given here, the recording opens at once (static data and
+            frame 0: see :meth:`open`); otherwise call :meth:`open` before logging.
         body: Name of the simulated body: entities go under ``/world/<body>/``.
-        spawn: Also stream to a newly spawned Rerun viewer.
+        spawn: Also stream to a newly spawned Rerun viewer (needs a display).
         connect: Also stream to a running viewer at this gRPC URL
             (e.g. ``rerun+http://127.0.0.1:9876/proxy``).
-        springs: Draw springs as line segments: True, False, or None for "when there is no
-            surface mesh and at most ``max_springs`` springs".
-        energy: Log kinetic, potential and total energy each frame (a few kernel launches).
-        normals: Log vertex normals of the surface mesh each frame (shading): True, False, or None
-            for "up to ``max_normals`` vertices" (they cost about 0.3 s per million vertices).
+        color_by: ``"strain"`` (of the springs, (|l| - r) / r; a surface vertex gets the mean of
+            its springs), ``"speed"`` (of the particles [m/s]) or None (fixed colours).
+        color_range: (low, high) values mapped to the ends of the colour scale, or None for
+            automatic: 0 to the largest speed so far, or +-the largest |strain| so far (a
+            surface's vertex means), at least ``COLOR_FLOOR`` (1 mm/s, 0.1 % strain).
+        springs: Draw springs (the forces' ``segments()``) as lines: True, False, or None for "when
+            there is no surface and at most ``max_springs`` segments". Lines store both ends.
+        shading: How a surface is shaded: ``"baked"`` (vertex colours lit from above, 4 bytes a
+            vertex and frame), ``"normals"`` (vertex normals for the viewer's lighting, 12 bytes),
+            or None (flat).
+        energy: Log kinetic, potential and total energy each frame (a few kernels per frame).
+        queue_size: Frames that may wait for the logging thread before ``log()`` waits.
         max_springs: Limit for ``springs=None``.
         flush_every: Send the buffered time series every this many frames.
+        normals, max_normals: Older options: ``normals=True`` is ``shading="normals"``,
+            ``normals=False`` is ``shading=None``; ``max_normals`` is ignored.
         application_id, recording_id: Rerun identifiers (a fresh recording id if None).
+
+    Raises:
+        RecordingError: the file cannot be created, no viewer can be spawned (no display) or
+            none listens at ``connect``.
+        ValueError: no destination, or an unknown ``color_by`` or ``shading``.
     """
 
-    def __init__(self, path=None, *, body: str = "body", spawn: bool = False, connect: str | None = None,
-                 springs: bool | None = None, energy: bool = True, max_springs: int = 200_000,
-                 normals: bool | None = None, max_normals: int = 250_000,
-                 flush_every: int = 64, application_id: str = "particledyn", recording_id: str | None = None):
-        import rerun as rr
-
+    def __init__(self, path=None, system=None, *, body: str = "body", spawn: bool = False,
+                 connect: str | None = None, color_by: str | None = None, color_range=None,
+                 springs: bool | None = None, shading: str | None = "baked", energy: bool = True,
+                 queue_size: int = 4, max_springs: int = 200_000, flush_every: int = 64,
+                 normals: bool | None = None, max_normals: int | None = None,
+                 application_id: str = "particledyn", recording_id: str | None = None):
+        if path is not None and not str(path):
+            raise ValueError("Recorder: path is empty (give a .rrd file name, or None with spawn/connect)")
         if path is None and not spawn and not connect:
             raise ValueError("Recorder needs a path, spawn=True or a connect URL")
+        if color_by is not None and color_by not in COLOR_BY:
+            raise ValueError(f"Recorder: color_by must be one of {COLOR_BY} or None, got {color_by!r}")
+        if normals is not None:
+            shading = "normals" if normals else None
+        if shading not in ("baked", "normals", None):
+            raise ValueError(f"Recorder: shading must be 'baked', 'normals' or None, got {shading!r}")
+        if color_range is not None:
+            lo, hi = (float(v) for v in color_range)
+            if not (np.isfinite(lo) and np.isfinite(hi) and hi > lo):
+                raise ValueError(f"Recorder: color_range must be finite (low, high) with high > low, "
+                                 f"got {color_range!r}")
+            color_range = (lo, hi)
+        rr = _import_rerun()
         self._rr = rr
         self.path = None if path is None else str(path)
         self.body = str(body).strip("/") or "body"
+        self.color_by = color_by
+        self.color_range = color_range
         self.springs = springs
+        self.shading = shading
         self.energy = energy
         self.max_springs = int(max_springs)
-        self.normals = normals
-        self.max_normals = int(max_normals)
-        self._log_normals = False
         self.flush_every = max(1, int(flush_every))
+        self.queue_size = max(1, int(queue_size))
+        #: The system being recorded (set by :meth:`open`).
+        self.system = None
         #: Frames logged so far (the next frame's index on the "frame" timeline).
         self.frame_count = 0
-        #: Wall time spent inside the recorder [s].
+        #: Wall time spent in the caller's thread inside the recorder [s] (what the simulation pays).
         self.log_seconds = 0.0
+        #: Wall time the logging thread spent turning frames into Rerun data [s] (overlapped).
+        self.background_seconds = 0.0
         self.closed = False
+        self._error: RecordingError | None = None
+        self._reported = False
         self._series = {}  # entity -> (frames, times, values), sent in batches
         self._buffered = 0
         self._last_wall = None
         self._last_step = 0
-        self._ends = None
-        self._has_surface = False
-        self._triangles = None
+        self._last_event = None
+        self._queue: queue.Queue | None = None
+        self._worker: threading.Thread | None = None
+        self._writer: _FileWriter | None = None
+        self._grpc = bool(spawn or connect)
 
-        self.blueprint = self.default_blueprint()
         self.rec = rr.RecordingStream(application_id, recording_id=recording_id or str(uuid.uuid4()))
         sinks = []
-        if self.path is not None:
-            sinks.append(rr.FileSink(self.path))
-        if spawn:
+        try:
+            if self.path is not None:
+                if _FileWriter.available():
+                    self._writer = _FileWriter(self.path)
+                    sinks.append(rr.FileSink(self._writer.sink_path))
+                else:
+                    sinks.append(rr.FileSink(self.path))
+            if spawn:
+                self._spawn_viewer()
+                sinks.append(rr.GrpcSink())
+            if connect:
+                _check_reachable(connect)
+                sinks.append(rr.GrpcSink(connect))
+            self.rec.set_sinks(*sinks)
+        except OSError as e:
+            self._abandon()
+            raise RecordingError(f"cannot create the recording {self.path}: {_describe(e)}", path=self.path,
+                                 cause=e) from None
+        except (RecordingError, ConnectionError) as e:
+            self._abandon()
+            if isinstance(e, RecordingError):
+                raise
+            raise RecordingError(str(e), path=connect, cause=e) from None
+        except Exception as e:
+            self._abandon()
+            raise RecordingError(f"cannot start the recording {self.path or connect or 'viewer'}: {e}",
+                                 path=self.path, cause=e) from None
+        _OPEN.add(self)
+        if system is not None:
+            try:
+                self.open(system)
+            except BaseException:
+                try:
+                    self.close()
+                except RecordingError:
+                    pass
+                raise
+
+    def _spawn_viewer(self) -> None:
+        """Starts a Rerun viewer, failing at once where it cannot show a window."""
+        if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+            raise RecordingError("cannot spawn a Rerun viewer: no display (neither DISPLAY nor WAYLAND_DISPLAY "
+                                 "is set); record to a file and open it elsewhere, or connect to a running viewer")
+        env_set = "RUST_LOG" not in os.environ
+        if env_set:
+            os.environ["RUST_LOG"] = "off"  # the viewer process inherits this: no log lines on our terminal
+        try:
             self.rec.spawn(connect=False)
-            sinks.append(rr.GrpcSink())
-        if connect:
-            _check_reachable(connect)
-            sinks.append(rr.GrpcSink(connect))
-        if len(sinks) == 1 and self.path is not None:
-            self.rec.save(self.path, default_blueprint=self.blueprint)
-        else:
-            self.rec.set_sinks(*sinks, default_blueprint=self.blueprint)
+        except RuntimeError as e:
+            raise RecordingError(f"cannot spawn a Rerun viewer: {str(e).strip().splitlines()[0]}", cause=e) from None
+        finally:
+            if env_set:
+                del os.environ["RUST_LOG"]
 
-    def default_blueprint(self):
-        """The default layout: the 3-D scene beside energy and step-time plots."""
-        import rerun.blueprint as rrb
+    def _abandon(self) -> None:
+        """Undoes a half-made start: closes the stream and the file writer."""
+        self.closed = True
+        try:
+            self.rec.disconnect()
+        except Exception:
+            pass
+        if self._writer is not None:
+            self._writer.finish(timeout=5.0)
 
+    def default_blueprint(self, surface_entity: str | None = None, coloring: bool = False):
+        """The default layout: the 3-D scene beside energy and step-time plots.
+
+        Args:
+            surface_entity: An entity holding Points3D positions and a static Mesh3D: its mesh
+                takes its vertex positions from the points' positions (stored once).
+            coloring: Also plot the colour scale's ``/coloring`` series.
+        """
+        rr = self._rr
+        rrb = rr.blueprint
+        overrides = None
+        if surface_entity is not None:
+            mapping = rrb.encodings.VisualizerComponentMapping(
+                target="Mesh3D:vertex_positions", source_kind=rrb.encodings.ComponentSourceKind.SourceComponent,
+                source_component="Points3D:positions")
+            overrides = {surface_entity: [rr.Points3D.from_fields().visualizer(),
+                                          rr.Mesh3D.from_fields().visualizer(mappings=[mapping])]}
+        plots = [rrb.TimeSeriesView(origin="/metrics", name="energy [J]"),
+                 rrb.TimeSeriesView(origin="/timing", name="time [ms]")]
+        if coloring:
+            plots.append(rrb.TimeSeriesView(origin="/coloring", name=f"largest {self.color_by}"))
         return rrb.Blueprint(
-            rrb.Horizontal(
-                rrb.Spatial3DView(origin="/world", name="scene"),
-                rrb.Vertical(rrb.TimeSeriesView(origin="/metrics", name="energy [J]"),
-                             rrb.TimeSeriesView(origin="/timing", name="time per step [ms]")),
-                column_shares=[3, 2],
-            ),
+            rrb.Horizontal(rrb.Spatial3DView(origin="/world", name="scene", overrides=overrides),
+                           rrb.Vertical(*plots), column_shares=[3, 2]),
             collapse_panels=True,
         )
 
     # --- the recording's life ----------------------------------------------------------------
 
     def open(self, system, *, log_first_frame: bool = True) -> "Recorder":
-        """Logs static data (view coordinates, topology, colliders) and, by default, frame 0."""
+        """Logs static data (view coordinates, topology, colliders, the blueprint) and, by default,
+        frame 0 (the current state); starts the logging thread. Returns the recorder."""
+        if self.system is not None:
+            raise RuntimeError("Recorder.open: this recording is already open")
+        if self.closed:
+            raise RecordingError(f"the recording {self.path} is closed", path=self.path)
+        spring_forces = [f for f in system.forces if isinstance(f, Springs) and f.spring_count]
+        if self.color_by == "strain" and not spring_forces:
+            raise ValueError("Recorder: color_by='strain' needs springs, and the system has none")
         rr, rec = self._rr, self.rec
         t0 = time.perf_counter()
+        self.system = system
         root = f"/world/{self.body}"
-        rec.log("/world", rr.ViewCoordinates.RIGHT_HAND_Y_UP, static=True)
+        self._particles = f"{root}/particles"
         n = system.particle_count
-        nailed = system.nailed
-        colors = np.tile(np.array(_PARTICLE_COLOR, dtype=np.uint8), (n, 1))
-        colors[nailed] = _NAILED_COLOR
+        self._count = n
         x0 = system.positions()
-        scale = float(np.max(np.ptp(x0, axis=0))) if n > 1 else 1.0
-        triangles = getattr(system, "triangles", None)
-        radius = self._particle_radius(system, x0, scale) * (0.5 if triangles is not None else 1.0)
-        rec.log(f"{root}/particles", rr.Points3D.from_fields(radii=np.float32(radius), colors=colors), static=True)
+        triangles = system.triangles
+        self._triangles = (np.ascontiguousarray(triangles, dtype=np.int64)
+                           if triangles is not None and len(triangles) else None)
+        surface = self._triangles is not None
+        segments = drawn_segments(system)
+        draw = self.springs if self.springs is not None else (not surface and len(segments) <= self.max_springs)
+        self._segments = segments if draw and len(segments) else None
+        self._nailed = system.nailed
 
-        self._has_surface = triangles is not None and len(triangles) > 0
-        if self._has_surface:
-            self._triangles = np.ascontiguousarray(triangles, dtype=np.int64)
-            self._log_normals = self.normals if self.normals is not None else n <= self.max_normals
-            rec.log(f"{root}/surface", rr.Mesh3D.from_fields(
-                triangle_indices=np.ascontiguousarray(triangles, dtype=np.uint32), albedo_factor=_SURFACE_COLOR),
-                static=True)
-        ends = self._spring_ends(system)
-        draw = self.springs if self.springs is not None else (
-            not self._has_surface and ends is not None and len(ends) <= self.max_springs)
-        if draw and ends is not None and len(ends):
-            self._ends = ends
-            rec.log(f"{root}/springs", rr.LineStrips3D.from_fields(radii=np.float32(0.2 * radius),
-                                                                   colors=_SPRING_COLOR), static=True)
+        rec.send_blueprint(self.default_blueprint(self._particles if surface else None, self.color_by is not None),
+                           make_active=False, make_default=True)
+        rec.log("/world", rr.ViewCoordinates.RIGHT_HAND_Y_UP, static=True)
+        scale = float(np.max(np.ptp(x0, axis=0))) if n > 1 else 1.0
+        radius = self._particle_radius(x0, scale, segments) * (0.5 if surface else 1.0)
+        colors = np.tile(np.array(_PARTICLE_COLOR, dtype=np.uint8), (n, 1))
+        colors[self._nailed] = _NAILED_COLOR
+        per_frame_point_colors = self.color_by is not None and not surface
+        rec.log(self._particles, rr.Points3D.from_fields(
+            radii=np.float32(radius), colors=None if per_frame_point_colors else colors), static=True)
+        if surface:  # per-frame vertex colours (baked shading, colouring) carry the colour themselves
+            tinted = self.shading != "baked" and self.color_by is None
+            rec.log(self._particles, rr.Mesh3D.from_fields(
+                triangle_indices=np.ascontiguousarray(self._triangles, dtype=np.uint32),
+                albedo_factor=_SURFACE_COLOR if tinted else None), static=True)
+        if self._segments is not None:
+            per_frame_line_colors = self.color_by is not None
+            rec.log(f"{root}/springs", rr.LineStrips3D.from_fields(
+                radii=np.float32(0.2 * radius), colors=None if per_frame_line_colors else _SPRING_COLOR), static=True)
         self._log_colliders(system, x0)
         for name in ("kinetic", "potential", "total"):
             rec.log(f"/metrics/energy/{name}", rr.SeriesLines(names=name), static=True)
         rec.log("/timing/step_ms", rr.SeriesLines(names="wall time per step"), static=True)
-        rec.log("/timing/log_ms", rr.SeriesLines(names="logging per frame"), static=True)
+        rec.log("/timing/log_ms", rr.SeriesLines(names="in log() per frame"), static=True)
+        if self.color_by is not None:
+            unit = "" if self.color_by == "strain" else " [m/s]"
+            rec.log(f"/coloring/max_{self.color_by}", rr.SeriesLines(names=f"largest {self.color_by}{unit}"),
+                    static=True)
+
+        drawing = _Drawing(system, triangles=self._triangles, segments=self._segments, springs=spring_forces,
+                           color_by=self.color_by, color_range=self.color_range, shading=self.shading,
+                           lut=_colormap(_COOLWARM if self.color_by == "strain" else _VIRIDIS))
+        self._copies = _HostCopies(system, drawing, slots=self.queue_size + 1)
+        self._cuda = self._copies.device.is_cuda
+        self._queue = queue.Queue(maxsize=self.queue_size)
+        self._worker = threading.Thread(target=self._work, name=f"particledyn-recorder:{self.path}", daemon=True)
+        self._worker.start()
+        self._last_step = system.step_count
         self.log_seconds += time.perf_counter() - t0
         if log_first_frame:
-            self.log_frame(system)
+            self.log()
         return self
 
-    def log_frame(self, system) -> None:
-        """Logs the system's current positions (and energies, step time) as the next frame.
+    def log(self, system=None) -> None:
+        """Logs the system's current state as the next frame, on the "frame" and "sim_time" timelines.
 
-        The step time is the wall time since the previous frame divided by the steps taken
-        (not logged for frame 1, whose steps include compiling or loading the kernels).
+        Returns once the state is copied (and the energies computed); the rest happens in the
+        background. The step time logged is the wall time per step since the previous frame
+        (not for frame 1, whose steps include compiling or loading the kernels).
+
+        Raises:
+            RecordingError: an earlier frame could not be written (the file and the cause).
         """
-        wp.synchronize_device(system.device)  # the steps since the last frame are done
+        self.check()
+        if self.system is None:
+            raise RuntimeError("Recorder.log: call open(system) first (or pass the system to Recorder)")
+        if self.closed:
+            raise RecordingError(f"the recording {self.path} is closed", path=self.path)
+        system = self.system if system is None else system
+        if system.particle_count != self._count:
+            raise ValueError(f"Recorder.log: the system has {system.particle_count} particles, the recording "
+                             f"{self._count}; start a new recording for a changed scene")
         now = time.perf_counter()
-        rr, rec = self._rr, self.rec
         frame = self.frame_count
         steps = system.step_count - self._last_step
-        step_ms = None
-        if self._last_wall is not None and steps > 0 and frame > 1:  # frame 1 includes the kernels' compile
+        step_ms = events = None
+        if self._cuda:
+            event = wp.Event(self._copies.device, enable_timing=True)
+            wp.get_stream(self._copies.device).record_event(event)
+            if self._last_event is not None and steps > 0 and frame > 1:
+                events = (self._last_event, event, steps)
+            self._last_event = event
+        elif self._last_wall is not None and steps > 0 and frame > 1:  # frame 1: the kernels' compile
             step_ms = 1e3 * (now - self._last_wall) / steps
-        rec.set_time("frame", sequence=frame)
-        rec.set_time("sim_time", duration=float(system.time))
-        root = f"/world/{self.body}"
-        x = np.ascontiguousarray(system.positions(), dtype=np.float32)  # a fresh copy, never a live buffer
-        rec.log(f"{root}/particles", rr.Points3D.from_fields(positions=x))
-        if self._has_surface:
-            normals = vertex_normals(x, self._triangles) if self._log_normals else None
-            rec.log(f"{root}/surface", rr.Mesh3D.from_fields(vertex_positions=x, vertex_normals=normals))
-        if self._ends is not None:
-            rec.log(f"{root}/springs", rr.LineStrips3D.from_fields(strips=_segments(x, self._ends)))
-        t = float(system.time)
-        if self.energy:
-            ke, pe = system.kinetic_energy(), system.potential_energy()
-            self._add_series("/metrics/energy/kinetic", ke, frame, t)
-            self._add_series("/metrics/energy/potential", pe, frame, t)
-            self._add_series("/metrics/energy/total", ke + pe, frame, t)
-        if step_ms is not None:
-            self._add_series("/timing/step_ms", step_ms, frame, t)
-        self.frame_count += 1
+        energies = (system.kinetic_energy(), system.potential_energy()) if self.energy else None
+        ticket = self._copies.take(system)
         self._last_step = system.step_count
-        if self._buffered >= 5 * self.flush_every:
-            self._flush_series()
         end = time.perf_counter()
-        if frame > 0:  # frame 0's logging includes compiling the energy kernels
-            self._add_series("/timing/log_ms", 1e3 * (end - now), frame, t)
+        log_ms = 1e3 * (end - now) if frame > 0 else None  # frame 0's includes compiling the energy kernels
+        self._put(_Frame(frame, float(system.time), ticket, energies, step_ms, log_ms, events))
+        self.frame_count += 1
+        end = time.perf_counter()
         self.log_seconds += end - now
         self._last_wall = end
 
+    def log_frame(self, system=None) -> None:
+        """The same as :meth:`log` (the older name)."""
+        self.log(system)
+
+    def run(self, solver, dt: float, steps: int, *, every: int = 1) -> None:
+        """Takes ``steps`` steps of ``dt`` [s] through ``system.run``, logging a frame after every
+        ``every`` steps and after the last one."""
+        if self.system is None:
+            raise RuntimeError("Recorder.run: call open(system) first (or pass the system to Recorder)")
+        every = int(every)
+        if every < 1:
+            raise ValueError(f"Recorder.run: every must be >= 1, got {every}")
+        done, steps = 0, int(steps)
+        while done < steps:
+            chunk = min(every, steps - done)
+            self.system.run(solver, dt, chunk)
+            done += chunk
+            self.log()
+
     def log_error(self, message: str) -> None:
-        """Logs an error message (e.g. an InstabilityError) at the current time under ``/log``."""
-        self.rec.log("/log", self._rr.TextLog(str(message), level=self._rr.TextLogLevel.ERROR))
+        """Logs an error message (e.g. an InstabilityError) under ``/log``, at the last frame's time."""
+        if self._worker is None or self.closed:
+            self.rec.log("/log", self._rr.TextLog(str(message), level=self._rr.TextLogLevel.ERROR))
+        else:
+            self._put(_Message(str(message)))
+
+    def check(self) -> None:
+        """Raises :class:`RecordingError` if writing the recording has failed since the last check
+        (the background threads keep the failure until it is raised here, by ``log`` or ``close``)."""
+        if self._reported:
+            return
+        if self._error is None and self._writer is not None and self._writer.error is not None:
+            e = self._writer.error
+            self._error = RecordingError(f"cannot write the recording {self.path}: {_describe(e)}",
+                                         path=self.path, cause=e)
+        if self._error is not None:
+            self._reported = True
+            raise self._error
 
     def close(self) -> None:
-        """Sends buffered time series and closes the recording (writes the file's footer).
+        """Writes every queued frame, sends the buffered time series and closes the recording (the
+        file's footer); waits for the file to be complete.
 
         Raises:
-            RuntimeError: if a live viewer could not be reached; the file is closed all the same.
+            RecordingError: writing failed (and was not yet raised), or a live viewer could not be
+                reached; the file is closed all the same.
         """
         if self.closed:
             return
         t0 = time.perf_counter()
-        error = None
         try:
-            self._flush_series()
-            self.rec.flush()
-        except RuntimeError as e:  # a gRPC sink that never connected
-            error = e
+            if self._worker is not None:
+                self._queue.put(None)
+                self._worker.join()
+            if self._error is None:
+                try:
+                    self._flush_series()
+                except Exception as e:
+                    self._fail("sending the time series", e)
+            if self._grpc:
+                try:
+                    self.rec.flush(timeout_sec=10.0)
+                except Exception as e:  # a gRPC sink that never connected
+                    if self._error is None:
+                        self._error = RecordingError(f"streaming to the Rerun viewer failed: {e}", cause=e)
         finally:
-            self.rec.disconnect()
             self.closed = True
-            self.log_seconds += time.perf_counter() - t0
-        if error is not None:
-            raise RuntimeError(f"streaming to the Rerun viewer failed: {error}") from None
+            _OPEN.discard(self)
+            try:
+                self.rec.disconnect()  # writes the footer
+            finally:
+                if self._writer is not None:
+                    self._writer.finish()
+                self.log_seconds += time.perf_counter() - t0
+        self.check()
 
     def __enter__(self) -> "Recorder":
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:
-        if exc is not None and not self.closed:
+        if exc is None:
+            self.close()
+            return
+        if not self.closed and not isinstance(exc, RecordingError):
             try:
                 self.log_error(f"{type(exc).__name__}: {exc}")
             except Exception:
                 pass
-        self.close()
+        try:
+            self.close()
+        except RecordingError:
+            pass  # the exception in flight is the one to see
+
+    # --- the logging thread --------------------------------------------------------------------------
+
+    def _put(self, item) -> None:
+        while True:  # wait for room, but not forever if the logging thread has died
+            try:
+                self._queue.put(item, timeout=0.5)
+                return
+            except queue.Full:
+                if not self._worker.is_alive():
+                    self.check()
+                    raise RecordingError(f"the recording {self.path}: the logging thread stopped", path=self.path)
+
+    def _work(self) -> None:
+        while True:
+            item = self._queue.get()
+            if item is None:
+                return
+            if self._error is not None:
+                if isinstance(item, _Frame):
+                    self._copies.wait(item.ticket)  # gives a CUDA slot back
+                continue  # keep draining: the caller learns of the failure from log() or check()
+            t0 = time.perf_counter()
+            try:
+                if isinstance(item, _Message):
+                    self.rec.log("/log", self._rr.TextLog(item.text, level=self._rr.TextLogLevel.ERROR))
+                else:
+                    self._write_frame(item)
+            except Exception as e:
+                self._fail(f"logging frame {getattr(item, 'index', '?')}", e)
+            self.background_seconds += time.perf_counter() - t0
+
+    def _fail(self, what: str, e: BaseException) -> None:
+        if self._error is None:
+            if self._writer is not None and self._writer.error is not None:
+                e = self._writer.error
+                self._error = RecordingError(f"cannot write the recording {self.path}: {_describe(e)}",
+                                             path=self.path, cause=e)
+            else:
+                self._error = RecordingError(f"the recording {self.path or 'stream'}: {what} failed: {_describe(e)}",
+                                             path=self.path, cause=e)
+
+    def _write_frame(self, frame: _Frame) -> None:
+        rr, rec = self._rr, self.rec
+        a = self._copies.wait(frame.ticket)
+        x = a["x"] if a["x"].dtype == np.float32 else a["x"].astype(np.float32)
+        t = frame.time
+        rec.set_time("frame", sequence=frame.index)
+        rec.set_time("sim_time", duration=t)
+        rec.log(self._particles, rr.Points3D.from_fields(positions=x, colors=a.get("point_colors")))
+        if "vertex_colors" in a or "normals" in a:
+            rec.log(self._particles, rr.Mesh3D.from_fields(vertex_colors=a.get("vertex_colors"),
+                                                           vertex_normals=a.get("normals")))
+        if self._segments is not None:
+            rec.log(f"{self.body_root}/springs", rr.LineStrips3D.from_fields(
+                strips=_segments(x, self._segments), colors=a.get("line_colors")))
+        if "max" in a:
+            self._add_series(f"/coloring/max_{self.color_by}", float(a["max"][0]), frame.index, t)
+        if frame.energies is not None:
+            ke, pe = frame.energies
+            self._add_series("/metrics/energy/kinetic", ke, frame.index, t)
+            self._add_series("/metrics/energy/potential", pe, frame.index, t)
+            self._add_series("/metrics/energy/total", ke + pe, frame.index, t)
+        step_ms = frame.step_ms
+        if frame.events is not None:
+            start, end, steps = frame.events
+            step_ms = wp.get_event_elapsed_time(start, end, synchronize=True) / steps
+        if step_ms is not None:
+            self._add_series("/timing/step_ms", step_ms, frame.index, t)
+        if frame.log_ms is not None:
+            self._add_series("/timing/log_ms", frame.log_ms, frame.index, t)
+        if self._buffered >= 5 * self.flush_every:
+            self._flush_series()
+        if self._writer is not None and self._writer.error is not None:
+            raise self._writer.error
+
+    @property
+    def body_root(self) -> str:
+        return f"/world/{self.body}"
 
     # --- helpers ---------------------------------------------------------------------------------
 
     @staticmethod
-    def _particle_radius(system, x0: np.ndarray, scale: float) -> float:
-        """A drawing radius [m]: a tenth of the typical spring length, or of the mean spacing."""
-        ends = Recorder._spring_ends(system)
-        if ends is not None and len(ends):
-            sample = ends[:: max(1, len(ends) // 4096)]
+    def _particle_radius(x0: np.ndarray, scale: float, segments: np.ndarray) -> float:
+        """A drawing radius [m]: a tenth of the typical segment length, or of the mean spacing."""
+        if len(segments):
+            sample = segments[:: max(1, len(segments) // 4096)]
             typical = float(np.median(np.linalg.norm(x0[sample[:, 0]] - x0[sample[:, 1]], axis=1)))
             if typical > 0:
                 return 0.1 * typical
@@ -297,19 +967,15 @@ class Recorder:
         spacing = float(np.prod(spread) / len(x0)) ** (1.0 / len(spread))
         return max(1e-4, min(0.1 * spacing, 0.02 * scale))
 
-    @staticmethod
-    def _spring_ends(system) -> np.ndarray | None:
-        ends = [f.ends for f in system.forces if getattr(f, "name", "") == "springs" and hasattr(f, "ends")]
-        return np.concatenate(ends) if ends else None
-
     def _log_colliders(self, system, x0: np.ndarray) -> None:
-        """Draws plane colliders as translucent quads sized to the scene (static)."""
+        """Draws the colliders' outlines: planes as translucent quads sized to the scene (static)."""
         rr = self._rr
-        planes = [p for p in (_collider_planes(c) for c in getattr(system, "colliders", [])) if p is not None]
+        shapes = [s for c in system.colliders if isinstance(c, DrawsOutline) for s in c.outline()]
+        planes = [s for s in shapes if isinstance(s, PlaneOutline) and len(s.points)]
         if not planes:
             return
-        points = np.concatenate([p for p, _ in planes])
-        normals = np.concatenate([n for _, n in planes])
+        points = np.concatenate([np.asarray(p.points, dtype=np.float64).reshape(-1, 3) for p in planes])
+        normals = np.concatenate([np.asarray(p.normals, dtype=np.float64).reshape(-1, 3) for p in planes])
         normals = normals / np.linalg.norm(normals, axis=1, keepdims=True)
         # the region to show: the particles and the planes' points, grown a little
         lo = np.minimum(x0.min(axis=0), points.min(axis=0))
@@ -319,9 +985,8 @@ class Recorder:
         quad = np.array([[0, 1, 2], [0, 2, 3]], dtype=np.uint32)
         for k, (p, n) in enumerate(zip(points, normals)):  # a loop over planes (a handful), not particles
             foot = center - np.dot(center - p, n) * n
-            verts = _quad(foot, n, half_box)
             self.rec.log(f"/world/colliders/plane_{k}", rr.Mesh3D(
-                vertex_positions=verts, triangle_indices=quad,
+                vertex_positions=_quad(foot, n, half_box), triangle_indices=quad,
                 vertex_normals=np.repeat(n[None, :].astype(np.float32), 4, axis=0),
                 albedo_factor=_PLANE_COLOR), static=True)
 
@@ -348,6 +1013,16 @@ class Recorder:
         self._buffered = 0
 
 
+def record(system, solver, dt: float, steps: int, path=None, *, every: int = 1, **options) -> Recorder:
+    """Records ``steps`` steps of ``dt`` [s] of ``system`` with ``solver`` into ``path`` (a ``.rrd``
+    file, or None with ``spawn=True`` / ``connect=URL``): frame 0 and a frame after every ``every``
+    steps and after the last. ``options`` go to :class:`Recorder`. Returns the closed recorder
+    (``frame_count``, ``log_seconds``)."""
+    with Recorder(path, system, **options) as rec:
+        rec.run(solver, dt, steps, every=every)
+    return rec
+
+
 def _check_reachable(url: str, timeout: float = 2.0) -> None:
     """Raises ConnectionError unless something listens at the host and port of a gRPC URL."""
     import socket
@@ -364,12 +1039,12 @@ def _check_reachable(url: str, timeout: float = 2.0) -> None:
 
 
 def _segments(x: np.ndarray, ends: np.ndarray):
-    """LineStrips3D strips for springs, built as one Arrow array (no Python loop per spring)."""
+    """LineStrips3D strips for segments (particle index pairs), built as one Arrow array of Rerun's
+    ``LineStrip3D`` layout, list<fixed_size_list<float32, 3>> (no Python loop per segment)."""
     import pyarrow as pa
-    import rerun as rr
 
     seg = x[ends.reshape(-1)]  # [2 m, 3] float32, a fresh array
-    inner = pa.FixedSizeListArray.from_arrays(
-        pa.array(seg.reshape(-1), type=pa.float32()), type=pa.list_(pa.field("item", pa.float32(), nullable=False), 3))
+    point = pa.list_(pa.field("item", pa.float32(), nullable=False), 3)
+    inner = pa.FixedSizeListArray.from_arrays(pa.array(seg.reshape(-1), type=pa.float32()), type=point)
     offsets = pa.array(np.arange(0, len(seg) + 1, 2, dtype=np.int32))
-    return pa.ListArray.from_arrays(offsets, inner, type=rr.components.LineStrip3DBatch._ARROW_DATATYPE)
+    return pa.ListArray.from_arrays(offsets, inner, type=pa.list_(pa.field("item", point, nullable=False)))

@@ -1,0 +1,123 @@
+"""What recording costs: wall time of a cloth run with and without ``pd.Recorder``.
+
+    python benchmarks/recording_overhead.py                       # 256 x 256 cloth, a frame every 10 steps
+    python benchmarks/recording_overhead.py --size 128 --every 1 --frames 60 --device cuda:0
+
+The same system is stepped ``frames * every`` steps through ``system.run`` (the fast path), once
+plain and once per recorder variant, alternating, ``--repeats`` times; each run's wall time
+includes the recorder's ``close()`` (every frame written, the file's footer). The table gives
+the median of each variant, its overhead over the plain run, the time the caller spent inside
+``rec.log()`` (the critical path) and the time the logging thread spent (overlapped with the
+next steps), and the file size. The target of issue 12: <= 25 % for a 256 x 256 cloth recorded
+every 10th step on the CPU.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import tempfile
+import time
+
+os.environ.setdefault("RERUN_ANALYTICS", "0")
+
+VARIANTS = {
+    "recorded (defaults)": {},
+    "color_by=strain": {"color_by": "strain"},
+    "color_by=speed": {"color_by": "speed"},
+    "energy=False": {"energy": False},
+    "shading=None": {"shading": None},
+}
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--size", type=int, default=256, help="cloth particles per side")
+    parser.add_argument("--every", type=int, default=10, help="steps between recorded frames")
+    parser.add_argument("--frames", type=int, default=30, help="frames recorded per run")
+    parser.add_argument("--repeats", type=int, default=3, help="runs of each variant (the median is shown)")
+    parser.add_argument("--device", default="cpu")
+    parser.add_argument("--solver", default="verlet")
+    parser.add_argument("--variants", default=",".join(VARIANTS),
+                        help="comma-separated subset of: " + ", ".join(VARIANTS))
+    parser.add_argument("--verbose", action="store_true", help="show Warp's messages")
+    args = parser.parse_args(argv)
+    for what in ("size", "every", "frames", "repeats"):
+        if getattr(args, what) < (2 if what == "size" else 1):
+            parser.error(f"--{what} must be >= {2 if what == 'size' else 1}")
+    chosen = [v.strip() for v in args.variants.split(",") if v.strip()]
+    unknown = [v for v in chosen if v not in VARIANTS]
+    if unknown:
+        parser.error(f"unknown variant(s) {unknown}; choose from {list(VARIANTS)}")
+
+    import warp as wp
+
+    if not args.verbose:
+        wp.config.quiet = True
+        if hasattr(wp, "LOG_WARNING"):
+            wp.config.log_level = wp.LOG_WARNING
+    import particledyn as pd
+    from particledyn.scenes import default_dt, get_scene
+
+    scene = get_scene("hanging-cloth")
+    system = scene.builder(args.size, 0).build(device=args.device)
+    solver = pd.make_solver(args.solver)
+    dt = default_dt(scene, system, solver)
+    steps = args.frames * args.every
+    springs = sum(len(f.segments()) for f in system.forces if isinstance(f, pd.Springs))
+    print(f"hanging-cloth {args.size} x {args.size}: {system.particle_count:,} particles, {springs:,} springs, "
+          f"{args.solver}, dt = {dt:.3g} s, {system.device}; {args.frames} frames x {args.every} steps "
+          f"per run, median of {args.repeats}", flush=True)
+
+    tmp = tempfile.mkdtemp(prefix="particledyn-bench-")
+    # warm up: kernels compiled or loaded, the recorder's code paths run once
+    system.run(solver, dt, 2)
+    pd.record(system, solver, dt, 2, os.path.join(tmp, "warmup.rrd"), every=1, body="cloth", color_by="strain")
+    pd.record(system, solver, dt, 2, os.path.join(tmp, "warmup.rrd"), every=1, body="cloth", color_by="speed")
+    wp.synchronize_device(system.device)
+
+    def plain() -> dict:
+        t0 = time.perf_counter()
+        for _ in range(args.frames):
+            system.run(solver, dt, args.every)
+        wp.synchronize_device(system.device)
+        return {"wall": time.perf_counter() - t0}
+
+    def recorded(options) -> dict:
+        path = os.path.join(tmp, "run.rrd")
+        t0 = time.perf_counter()
+        with pd.Recorder(path, system, body="cloth", **options) as rec:
+            for _ in range(args.frames):
+                system.run(solver, dt, args.every)
+                rec.log()
+        wall = time.perf_counter() - t0
+        return {"wall": wall, "log": rec.log_seconds, "background": rec.background_seconds,
+                "mb": os.path.getsize(path) / 1e6}
+
+    results = {"plain": []} | {v: [] for v in chosen}
+    for r in range(args.repeats):
+        results["plain"].append(plain())
+        for v in chosen:
+            results[v].append(recorded(VARIANTS[v]))
+        print(f"  repeat {r + 1}/{args.repeats} done", file=sys.stderr, flush=True)
+
+    base = statistics.median(x["wall"] for x in results["plain"])
+    print()
+    print(f"| {'run':<28} | wall [s] | overhead | in log() [s] | logging thread [s] | file [MB] |")
+    print(f"| {'-' * 28} | -------: | -------: | -----------: | -----------------: | --------: |")
+    print(f"| {'plain (no recording)':<28} | {base:8.3f} | {'-':>8} | {'-':>12} | {'-':>18} | {'-':>9} |")
+    for v in chosen:
+        rows = results[v]
+        wall = statistics.median(x["wall"] for x in rows)
+        log = statistics.median(x["log"] for x in rows)
+        bg = statistics.median(x["background"] for x in rows)
+        mb = rows[-1]["mb"]
+        print(f"| {v:<28} | {wall:8.3f} | {100 * (wall / base - 1):+7.1f}% | {log:12.3f} | {bg:18.3f} | {mb:9.1f} |")
+    print(f"\nsteps per run {steps:,}; plain runs {[round(x['wall'], 3) for x in results['plain']]} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

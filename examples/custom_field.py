@@ -8,12 +8,13 @@ swirls them around it and lifts them in pulses.
 """
 
 import argparse
+import os
+import sys
 
 import numpy as np
 import warp as wp
 
 import particledyn as pd
-from particledyn.recorder import Recorder
 
 RING_RADIUS = wp.constant(0.5)  # [m]
 
@@ -39,19 +40,39 @@ class Example:
         self.system = b.build(device=device, precision=precision)
         self.solver = pd.RK4()
         self.substeps, self.dt = 4, 1.0 / 60.0 / 4
-        self.recorder = Recorder(out, body="swarm").open(self.system) if out else None
+        self.recorder = pd.Recorder(out, self.system, body="swarm") if out else None
 
     def step(self):
-        for _ in range(self.substeps):
-            self.solver.step(self.system, self.dt)
+        """One frame: ``substeps`` steps through the system's step loop."""
+        self.system.run(self.solver, self.dt, self.substeps)
 
     def render(self):
+        """Records the frame (returns at once: the recording is written in the background)."""
         if self.recorder is not None:
-            self.recorder.log_frame(self.system)
+            self.recorder.log()
 
     def close(self):
         if self.recorder is not None:
             self.recorder.close()
+
+
+def quiet_warp(verbose: bool) -> None:
+    """Initializes Warp; unless ``verbose`` without its banner, module-load lines and no-GPU warning
+    (which its native code writes straight to file descriptor 2), as the ``particledyn`` CLI does."""
+    if verbose:
+        wp.init()
+        return
+    wp.config.quiet = True
+    wp.config.log_level = wp.LOG_WARNING
+    sys.stderr.flush()
+    saved = os.dup(2)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 2)
+            wp.init()
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
 
 
 if __name__ == "__main__":
@@ -61,14 +82,21 @@ if __name__ == "__main__":
     parser.add_argument("--num-frames", type=int, default=300, help="frames of 1/60 s to simulate")
     parser.add_argument("--out", default="custom_field.rrd", help="Rerun recording to write ('' for none)")
     parser.add_argument("--size", type=int, default=500, help="particles")
+    parser.add_argument("--verbose", action="store_true", help="show Warp's messages (initialization, module loads)")
     args = parser.parse_args()
+    quiet_warp(args.verbose)
 
-    with wp.ScopedDevice(args.device):
-        example = Example(size=args.size, device=args.device, out=args.out or None)
-        for _ in range(args.num_frames):
-            example.step()
-            example.render()
-        example.close()
+    try:
+        with wp.ScopedDevice(args.device):
+            example = Example(size=args.size, device=args.device, out=args.out or None)
+            try:
+                for _ in range(args.num_frames):
+                    example.step()
+                    example.render()
+            finally:
+                example.close()
+    except (pd.SceneError, pd.InstabilityError, pd.RecordingError) as e:
+        sys.exit(f"error: {e}")
     x = example.system.positions()
     r = np.hypot(x[:, 0], x[:, 2])
     print(f"{example.system.step_count} steps; mean distance from the ring {np.mean(np.abs(r - 0.5)):.3f} m"

@@ -15,8 +15,11 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import time
+
+import warp as wp
 
 import particledyn as pd
 from particledyn.scenes.stiff import stiff_cloth
@@ -34,7 +37,8 @@ class Example:
         self.frame = 0
 
     def step(self):
-        self.solver.step(self.system, self.dt)
+        """One frame: one step of ``dt`` through the system's step loop."""
+        self.system.run(self.solver, self.dt, 1)
         self.frame += 1
 
     def summary(self) -> str:
@@ -45,6 +49,25 @@ class Example:
         if isinstance(self.solver, pd.RK45):
             line += f"  internal steps {self.solver.accepted_steps} accepted, {self.solver.rejected_steps} rejected"
         return line
+
+
+def quiet_warp(verbose: bool) -> None:
+    """Initializes Warp; unless ``verbose`` without its banner, module-load lines and no-GPU warning
+    (which its native code writes straight to file descriptor 2), as the ``particledyn`` CLI does."""
+    if verbose:
+        wp.init()
+        return
+    wp.config.quiet = True
+    wp.config.log_level = wp.LOG_WARNING
+    sys.stderr.flush()
+    saved = os.dup(2)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 2)
+            wp.init()
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
 
 
 def main(argv=None) -> int:
@@ -58,7 +81,9 @@ def main(argv=None) -> int:
     parser.add_argument("--precision", default="float32", choices=["float32", "float64"])
     parser.add_argument("--allow-unstable", action="store_true",
                         help="run an explicit solver beyond its stable step anyway (to watch it blow up)")
+    parser.add_argument("--verbose", action="store_true", help="show Warp's messages (initialization, module loads)")
     args = parser.parse_args(argv)
+    quiet_warp(args.verbose)
 
     try:
         example = Example(device=args.device, size=args.size, solver=args.solver, dt=args.dt,
@@ -77,30 +102,32 @@ def main(argv=None) -> int:
               f"use --solver implicit-euler (or --allow-unstable to watch it blow up)", file=sys.stderr)
         return 2
 
-    recorder = None
-    if args.out:
-        try:
-            from particledyn.recorder import Recorder
-        except ImportError:
-            print("error: --out needs particledyn.recorder (Rerun recordings), which this install lacks",
-                  file=sys.stderr)
-            return 2
-        recorder = Recorder(args.out, body="cloth").open(system)
+    try:
+        recorder = pd.Recorder(args.out, system, body="cloth") if args.out else None
+    except pd.RecordingError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
 
     start = time.perf_counter()
+    error = None
     try:
         for _ in range(args.num_frames):
             example.step()
             if recorder is not None:
-                recorder.log_frame(system)
+                recorder.log()
             if example.frame % 20 == 0 or example.frame == args.num_frames:
                 print(example.summary())
-    except pd.InstabilityError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+    except (pd.InstabilityError, pd.RecordingError) as e:
+        error = e
     finally:
         if recorder is not None:
-            recorder.close()
+            try:
+                recorder.close()
+            except pd.RecordingError as e:
+                error = error or e
+    if error is not None:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
     wall = time.perf_counter() - start
     print(f"{args.num_frames} frames in {wall:.2f} s wall ({1e3 * wall / max(1, args.num_frames):.1f} ms per frame)"
           + (f"; recording: {args.out}" if args.out else ""))

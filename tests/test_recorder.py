@@ -145,19 +145,22 @@ def test_import_particledyn_does_not_import_rerun():
 
 
 def test_readme_example_works_as_written(tmp_path, monkeypatch):
-    system = _system("hanging-cloth", 4)
-    solver, dt = pd.Verlet(), 1e-3
+    """The README's "Recording from Python" example, run verbatim."""
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    section = readme.split("## Recording from Python", 1)[1]
+    code = section.split("```python\n", 1)[1].split("```", 1)[0]
+    assert "pd.Recorder(" in code and "rec.log()" in code
     monkeypatch.chdir(tmp_path)
-    # the README's example, verbatim
-    with pd.Recorder("run.rrd", system) as rec:
-        for _ in range(100):
-            system.run(solver, dt, 10)
-            rec.log()
+    scope = {}
+    exec(compile(code, "README.md", "exec"), scope)
+    system, rec = scope["system"], scope["rec"]
     path = tmp_path / "run.rrd"
     verify(path)
     points, _ = frames_of(path, "/world/body/particles", "Points3D:positions")
     assert sorted(points) == list(range(101))  # frame 0 (the initial state) and one per log()
-    assert rec.frame_count == 101 and system.step_count == 1000
+    assert rec.closed and rec.frame_count == 101 and system.step_count == 1000
     np.testing.assert_array_equal(points[100], system.positions().astype(np.float32))
 
 

@@ -14,10 +14,10 @@ copies the positions and colours to host memory and returns; a background thread
 copies to Rerun, whose own threads encode and write them, while the next ``system.run`` goes on.
 The thread does no array work of its own (NumPy indexing would hold Python's GIL and stall the
 next steps). On a CUDA device the copy is a device-side snapshot followed by an asynchronous copy
-into pinned host memory on a stream of its own, so ``log()`` does not wait for the GIL-free GPU
-work either. At most ``queue_size`` frames wait; a ``log()`` beyond that waits for the oldest
-(memory stays bounded when logging cannot keep up). Energies, when logged, are computed in
-``log()`` itself (a few kernels and a read-back).
+into pinned host memory on a stream of its own, so ``log()`` does not wait for the GPU either.
+At most ``queue_size`` frames wait; a ``log()`` beyond that waits for the oldest (memory stays
+bounded when logging cannot keep up). Energies, when logged, are computed in ``log()`` itself
+(a few kernels and a read-back).
 
 **Failures surface at once, in the caller's thread.** The file is written by this module from a
 pipe that Rerun writes into, so a failed write (a full disk, ``/dev/full``, a file too large)
@@ -386,6 +386,7 @@ class _FileWriter:
         self.path = path
         self.error: OSError | None = None
         self.bytes_written = 0
+        self._created = not os.path.exists(path)
         self._file = open(path, "wb", buffering=0)  # noqa: SIM115 (closed by the pump)
         self._read_fd, self.write_fd = os.pipe()
         self.sink_path = f"/dev/fd/{self.write_fd}"
@@ -423,6 +424,16 @@ class _FileWriter:
             os.close(self.write_fd)
             self.write_fd = None
         self._thread.join(timeout)
+
+    def discard(self) -> None:
+        """Finishes, and removes the file if this writer created it and nothing was written (a
+        recording that never started leaves nothing behind)."""
+        self.finish(timeout=5.0)
+        if self._created and self.bytes_written == 0 and os.path.isfile(self.path):
+            try:
+                os.remove(self.path)
+            except OSError:
+                pass
 
 
 def _describe(error: BaseException) -> str:
@@ -635,7 +646,7 @@ class Recorder:
         except Exception:
             pass
         if self._writer is not None:
-            self._writer.finish(timeout=5.0)
+            self._writer.discard()
 
     def default_blueprint(self, surface_entity: str | None = None, coloring: bool = False):
         """The default layout: the 3-D scene beside energy and step-time plots.
@@ -829,8 +840,8 @@ class Recorder:
             return
         t0 = time.perf_counter()
         try:
-            if self._worker is not None:
-                self._queue.put(None)
+            if self._worker is not None and self._worker.is_alive():
+                self._put(None)
                 self._worker.join()
             if self._error is None:
                 try:

@@ -695,3 +695,14 @@ def test_spawn_without_a_display_fails_at_once(monkeypatch):
     with pytest.raises(RecordingError, match="no display"):
         Recorder(None, spawn=True)
     assert time.monotonic() - t0 < 5  # fails before starting a viewer that could not show a window
+
+
+def test_a_recording_that_cannot_start_leaves_no_file(tmp_path, monkeypatch):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    if not sys.platform.startswith("linux"):
+        pytest.skip("the display check is for Linux")
+    path = tmp_path / "never.rrd"
+    with pytest.raises(RecordingError, match="no display"):
+        Recorder(path, spawn=True)
+    assert not path.exists()

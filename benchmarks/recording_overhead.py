@@ -6,9 +6,10 @@
 The same system is stepped ``frames * every`` steps through ``system.run`` (the fast path), once
 plain and once per recorder variant, alternating, ``--repeats`` times; each run's wall time
 includes the recorder's ``close()`` (every frame written, the file's footer). The table gives
-the median of each variant, its overhead over the plain run, the time the caller spent inside
+each variant's wall time, its overhead over the plain run, the time the caller spent inside
 ``rec.log()`` (the critical path) and the time the logging thread spent (overlapped with the
-next steps), and the file size. The target of issue 12: <= 25 % for a 256 x 256 cloth recorded
+next steps), and the file size. Best (least disturbed) and median runs: on a shared machine the
+best is the fairer comparison. The target of issue 12: <= 25 % for a 256 x 256 cloth recorded
 every 10th step on the CPU.
 """
 
@@ -37,7 +38,7 @@ def main(argv=None) -> int:
     parser.add_argument("--size", type=int, default=256, help="cloth particles per side")
     parser.add_argument("--every", type=int, default=10, help="steps between recorded frames")
     parser.add_argument("--frames", type=int, default=30, help="frames recorded per run")
-    parser.add_argument("--repeats", type=int, default=3, help="runs of each variant (the median is shown)")
+    parser.add_argument("--repeats", type=int, default=5, help="runs of each variant, interleaved")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--solver", default="verlet")
     parser.add_argument("--variants", default=",".join(VARIANTS),
@@ -69,7 +70,7 @@ def main(argv=None) -> int:
     springs = sum(len(f.segments()) for f in system.forces if isinstance(f, pd.Springs))
     print(f"hanging-cloth {args.size} x {args.size}: {system.particle_count:,} particles, {springs:,} springs, "
           f"{args.solver}, dt = {dt:.3g} s, {system.device}; {args.frames} frames x {args.every} steps "
-          f"per run, median of {args.repeats}", flush=True)
+          f"per run, {args.repeats} runs each (best and median)", flush=True)
 
     tmp = tempfile.mkdtemp(prefix="particledyn-bench-")
     # warm up: kernels compiled or loaded, the recorder's code paths run once
@@ -103,18 +104,24 @@ def main(argv=None) -> int:
             results[v].append(recorded(VARIANTS[v]))
         print(f"  repeat {r + 1}/{args.repeats} done", file=sys.stderr, flush=True)
 
-    base = statistics.median(x["wall"] for x in results["plain"])
+    def best(rows, key="wall"):
+        return min(x[key] for x in rows)
+
+    def median(rows, key="wall"):
+        return statistics.median(x[key] for x in rows)
+
+    base, base_median = best(results["plain"]), median(results["plain"])
     print()
-    print(f"| {'run':<28} | wall [s] | overhead | in log() [s] | logging thread [s] | file [MB] |")
-    print(f"| {'-' * 28} | -------: | -------: | -----------: | -----------------: | --------: |")
-    print(f"| {'plain (no recording)':<28} | {base:8.3f} | {'-':>8} | {'-':>12} | {'-':>18} | {'-':>9} |")
+    print(f"| {'run':<22} | best [s] | overhead | median [s] | overhead | in log() [s] | logging thread [s] | file [MB] |")
+    print(f"| {'-' * 22} | -------: | -------: | ---------: | -------: | -----------: | -----------------: | --------: |")
+    print(f"| {'plain (no recording)':<22} | {base:8.3f} | {'-':>8} | {base_median:10.3f} | {'-':>8} | {'-':>12} | "
+          f"{'-':>18} | {'-':>9} |")
     for v in chosen:
         rows = results[v]
-        wall = statistics.median(x["wall"] for x in rows)
-        log = statistics.median(x["log"] for x in rows)
-        bg = statistics.median(x["background"] for x in rows)
-        mb = rows[-1]["mb"]
-        print(f"| {v:<28} | {wall:8.3f} | {100 * (wall / base - 1):+7.1f}% | {log:12.3f} | {bg:18.3f} | {mb:9.1f} |")
+        wall, wall_median = best(rows), median(rows)
+        print(f"| {v:<22} | {wall:8.3f} | {100 * (wall / base - 1):+7.1f}% | {wall_median:10.3f} | "
+              f"{100 * (wall_median / base_median - 1):+7.1f}% | {median(rows, 'log'):12.3f} | "
+              f"{median(rows, 'background'):18.3f} | {rows[-1]['mb']:9.1f} |")
     print(f"\nsteps per run {steps:,}; plain runs {[round(x['wall'], 3) for x in results['plain']]} s")
     return 0
 

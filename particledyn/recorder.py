@@ -368,7 +368,8 @@ class _HostCopies:
         """The NumPy arrays of a ticket (each its own copy)."""
         if self._free is None:
             return ticket
-        wp.synchronize_event(ticket.done)
+        with wp.ScopedDevice(self.device):  # this thread's CUDA context
+            wp.synchronize_event(ticket.done)
         copies = {name: np.array(a.numpy(), copy=True) for name, a in ticket.host.items()}
         self._free.put(ticket)
         return copies
@@ -947,7 +948,8 @@ class Recorder:
         step_ms = frame.step_ms
         if frame.events is not None:
             start, end, steps = frame.events
-            step_ms = wp.get_event_elapsed_time(start, end, synchronize=True) / steps
+            with wp.ScopedDevice(self._copies.device):
+                step_ms = wp.get_event_elapsed_time(start, end, synchronize=True) / steps
         if step_ms is not None:
             self._add_series("/timing/step_ms", step_ms, frame.index, t)
         if frame.log_ms is not None:

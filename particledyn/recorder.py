@@ -460,13 +460,14 @@ def _import_rerun():
             if quiet:
                 del os.environ["RUST_LOG"]
         _RERUN = rerun
+        # after Rerun's own exit handler is registered, so that this one runs first (last in, first out)
+        atexit.register(_close_open_recorders)
     return _RERUN
 
 
 _OPEN: "weakref.WeakSet[Recorder]" = weakref.WeakSet()
 
 
-@atexit.register
 def _close_open_recorders() -> None:
     """Closes recordings left open at exit, so that their files are complete (footer written)."""
     for rec in list(_OPEN):

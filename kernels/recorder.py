@@ -7,7 +7,7 @@ no array work to do (NumPy indexing would hold Python's GIL and stall the next s
 
 No atomics: the colour scale's maximum is found in two deterministic passes (strided partial
 maxima, then one thread). Positions and velocities are generic over precision; drawn values,
-normals and colours are float32 / uint8.
+normals and colours are float32 / packed uint32 (Rerun's 0xRRGGBBAA).
 """
 
 from typing import Any
@@ -18,25 +18,38 @@ import warp as wp
 wp.set_module_options({"enable_backward": False})
 
 
-# n_i = normalize(sum over the triangles (a, b, c) at vertex i of (x_b - x_a) x (x_c - x_a)): area weighted
+# n_t = (x_b - x_a) x (x_c - x_a) of triangle t = (a, b, c): twice its area along its normal
 @wp.kernel
-def vertex_normals(
+def face_normals(
     # Model:
-    offsets: wp.array(dtype=wp.int32),
-    items: wp.array(dtype=wp.int32),
     triangles: wp.array(dtype=wp.vec3i),
     # State in:
     x: wp.array(dtype=Any),
     # out:
     normals_out: wp.array(dtype=wp.vec3),
 ):
+    t = wp.tid()
+    f = triangles[t]
+    a = x[f[0]]
+    n = wp.cross(x[f[1]] - a, x[f[2]] - a)
+    normals_out[t] = wp.vec3(wp.float32(n[0]), wp.float32(n[1]), wp.float32(n[2]))
+
+
+# n_i = normalize(sum of n_t over the triangles t at vertex i (CSR)): area weighted
+@wp.kernel
+def vertex_normals(
+    # Model:
+    offsets: wp.array(dtype=wp.int32),
+    items: wp.array(dtype=wp.int32),
+    # State in:
+    face: wp.array(dtype=wp.vec3),
+    # out:
+    normals_out: wp.array(dtype=wp.vec3),
+):
     i = wp.tid()
     n = wp.vec3(0.0)
     for k in range(offsets[i], offsets[i + 1]):
-        t = triangles[items[k]]
-        a = x[t[0]]
-        f = wp.cross(x[t[1]] - a, x[t[2]] - a)
-        n += wp.vec3(wp.float32(f[0]), wp.float32(f[1]), wp.float32(f[2]))
+        n += face[items[k]]
     length = wp.length(n)
     if length > 0.0:
         n = n / length
@@ -146,8 +159,9 @@ def reduce_max(
         scale_inout[0] = wp.max(scale_inout[0], m)
 
 
-# colour_i = lut[255 (value_i - lo) / (hi - lo)] (or base), times shade = 0.35 + 0.65 |n_i . L| (baked light);
-# the range is [lo, hi] or, with auto_range, [-s, s] (symmetric) or [0, s], s = max(running scale, floor)
+# colour_i = lut[255 (value_i - lo) / (hi - lo)] (or base), times shade = 0.35 + 0.65 |n_i . L| (baked light),
+# packed as Rerun's 0xRRGGBBAA; the range is [lo, hi] or, with auto_range, [-s, s] (symmetric) or [0, s],
+# s = max(running scale, floor)
 @wp.kernel
 def colorize(
     # Model:
@@ -166,7 +180,7 @@ def colorize(
     values: wp.array(dtype=wp.float32),
     normals: wp.array(dtype=wp.vec3),
     # out:
-    colors_out: wp.array2d(dtype=wp.uint8),
+    colors_out: wp.array(dtype=wp.uint32),
 ):
     i = wp.tid()
     c = base
@@ -186,7 +200,7 @@ def colorize(
             c = mark
     if normals.shape[0] > 0:
         c = c * (0.35 + 0.65 * wp.abs(wp.dot(normals[i], light)))
-    colors_out[i, 0] = wp.uint8(int(wp.clamp(c[0], 0.0, 255.0)))
-    colors_out[i, 1] = wp.uint8(int(wp.clamp(c[1], 0.0, 255.0)))
-    colors_out[i, 2] = wp.uint8(int(wp.clamp(c[2], 0.0, 255.0)))
-    colors_out[i, 3] = wp.uint8(255)
+    r = wp.uint32(int(wp.clamp(c[0], 0.0, 255.0)))
+    g = wp.uint32(int(wp.clamp(c[1], 0.0, 255.0)))
+    b = wp.uint32(int(wp.clamp(c[2], 0.0, 255.0)))
+    colors_out[i] = (r << wp.uint32(24)) | (g << wp.uint32(16)) | (b << wp.uint32(8)) | wp.uint32(255)

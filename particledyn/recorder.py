@@ -198,25 +198,26 @@ class _Drawing:
         self.fields = {"x": (system.precision.vec3, (n,))}
         if self.surface:
             offsets, items = _csr(triangles, n)
-            self._tri = (wp.array(offsets, dtype=wp.int32, device=dev), wp.array(items, dtype=wp.int32, device=dev),
-                         wp.array(triangles.astype(np.int32), dtype=wp.vec3i, device=dev))
+            self._tri = (wp.array(offsets, dtype=wp.int32, device=dev), wp.array(items, dtype=wp.int32, device=dev))
+            self._triangles = wp.array(triangles.astype(np.int32), dtype=wp.vec3i, device=dev)
+            self._face = wp.empty(len(triangles), dtype=vec3, device=dev)
             if shading == "normals":
                 self.fields["normals"] = (vec3, (n,))
             else:
                 self._normals = wp.empty(n, dtype=vec3, device=dev) if shading == "baked" else self._empty_v
             if shading == "baked" or color_by is not None:
-                self.fields["vertex_colors"] = (wp.uint8, (n, 4))
+                self.fields["vertex_colors"] = (wp.uint32, (n,))
         self._range = color_range
         self._scale = self._empty_f  # the colour scale's running maximum
         if color_by is None:
             return
         self.fields["max"] = (f32, (1,))
         if not self.surface:
-            self.fields["point_colors"] = (wp.uint8, (n, 4))
+            self.fields["point_colors"] = (wp.uint32, (n,))
             self._nailed = wp.array(system.nailed.astype(np.int32), dtype=wp.int32, device=dev)
         m = len(segments) if self.lines else 0
         if self.lines:
-            self.fields["line_colors"] = (wp.uint8, (m, 4))
+            self.fields["line_colors"] = (wp.uint32, (m,))
             self._pairs = wp.array(segments.astype(np.int32), dtype=wp.vec2i, device=dev)
             self._segment_values = wp.empty(m, dtype=f32, device=dev)
         if color_by == "strain":
@@ -242,7 +243,9 @@ class _Drawing:
         normals = self._empty_v
         if self.surface and self.shading is not None:
             normals = out["normals"] if self.shading == "normals" else self._normals
-            wp.launch(k.vertex_normals, dim=n, inputs=[*self._tri, x], outputs=[normals], device=dev)
+            wp.launch(k.face_normals, dim=self._face.shape[0], inputs=[self._triangles, x], outputs=[self._face],
+                      device=dev)
+            wp.launch(k.vertex_normals, dim=n, inputs=[*self._tri, self._face], outputs=[normals], device=dev)
             if self.shading == "normals":
                 normals = self._empty_v  # the viewer lights the mesh: no baked shade
         if self.color_by is None:

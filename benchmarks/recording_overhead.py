@@ -123,6 +123,30 @@ def main(argv=None) -> int:
               f"{100 * (wall_median / base_median - 1):+7.1f}% | {median(rows, 'log'):12.3f} | "
               f"{median(rows, 'background'):18.3f} | {rows[-1]['mb']:9.1f} |")
     print(f"\nsteps per run {steps:,}; plain runs {[round(x['wall'], 3) for x in results['plain']]} s")
+
+    # what one frame costs the caller's thread, piece by piece (best of 30: the least disturbed)
+    pieces = {"one step (system.run)": lambda: system.run(solver, dt, 1),
+              "energies (kinetic + potential)": lambda: (system.kinetic_energy(), system.potential_energy())}
+    open_recorders = []
+    for v in chosen:
+        rec = pd.Recorder(os.path.join(tmp, "pieces.rrd"), system, body="cloth", **(VARIANTS[v] | {"energy": False}))
+        open_recorders.append(rec)
+        pieces[f"drawing + copies: {v}"] = (lambda r: lambda: r._copies.take(system))(rec)  # the part of log() after the energies
+    best = {name: float("inf") for name in pieces}
+    for _ in range(30):
+        for name, fn in pieces.items():
+            t0 = time.perf_counter()
+            fn()
+            wp.synchronize_device(system.device)
+            best[name] = min(best[name], time.perf_counter() - t0)
+    for rec in open_recorders:
+        rec.close()
+    step = best["one step (system.run)"]
+    print(f"\n| per frame, in the caller's thread (best of 30) | {'[ms]':>7} | per {args.every} steps |")
+    print(f"| {'-' * 46} | ------: | ------------: |")
+    for name, t in best.items():
+        share = "" if name.startswith("one step") else f"{100 * t / (args.every * step):+12.1f}%"
+        print(f"| {name:<46} | {1e3 * t:7.2f} | {share:>13} |")
     return 0
 
 

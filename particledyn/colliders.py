@@ -92,6 +92,11 @@ class Collider:
         default) if the collider has none."""
         return None
 
+    def outline(self) -> list:
+        """What to draw (the drawing protocol of recorders and benchmarks): shapes such as
+        :class:`PlaneOutline`; none by default."""
+        return []
+
 
 class Planes(Collider):
     """Infinite planes that particles bounce off and rest on, all planes in one set of arrays.

@@ -522,6 +522,7 @@ def test_fixed_color_range(tmp_path):
 
 
 def test_drawing_protocol_of_the_built_in_forces_and_colliders():
+    assert pd.Collider().outline() == []  # a collider draws nothing unless it says what
     b = pd.Builder()
     idx = b.add_particles(np.array([[0.0, 1, 0], [1, 1, 0], [2, 1, 0]]))
     b.add_springs(idx[:-1], idx[1:], 10.0)
@@ -550,17 +551,8 @@ class _Tether(Force):
         return np.array([[0, 2]])
 
 
-class _Wall:
+class _Wall(pd.Collider):
     """A collider of this test's own that only draws (no physics)."""
-
-    def bind(self, system):
-        return self
-
-    def validate(self, particle_count):
-        pass
-
-    def apply_contact(self, system, x, v, t, f_out):
-        pass
 
     def respond(self, system, x0, v0, a0, dt):
         pass

@@ -88,26 +88,42 @@ def particle_speed(
     speed_out[i] = wp.float32(wp.length(v[i]))
 
 
-# m_i = mean of values over the items at particle i (CSR), 0 where there are none
+# m_i = mean and M_i = max |eps_s| over the springs s at particle i (CSR), eps_s = (|x_i - x_j| - r_s) / r_s;
+# 0 for a particle without springs (the same eps_s at both ends: x_j - x_i = -(x_i - x_j) exactly)
 @wp.kernel
-def incident_mean(
+def incident_strain(
     # Model:
     offsets: wp.array(dtype=wp.int32),
     items: wp.array(dtype=wp.int32),
+    ends: wp.array(dtype=wp.vec2i),
+    rest: wp.array(dtype=wp.float32),
     # State in:
-    values: wp.array(dtype=wp.float32),
+    x: wp.array(dtype=Any),
     # out:
     mean_out: wp.array(dtype=wp.float32),
+    max_out: wp.array(dtype=wp.float32),
 ):
     i = wp.tid()
     start = offsets[i]
     end = offsets[i + 1]
     total = wp.float32(0.0)
+    largest = wp.float32(0.0)
     for k in range(start, end):
-        total += values[items[k]]
+        s = items[k]
+        e = ends[s]
+        j = e[0]
+        if j == i:
+            j = e[1]
+        r = rest[s]
+        eps = wp.float32(0.0)
+        if r > 0.0:
+            eps = (wp.float32(wp.length(x[i] - x[j])) - r) / r
+        total += eps
+        largest = wp.max(largest, wp.abs(eps))
     if end > start:
         total = total / wp.float32(end - start)
     mean_out[i] = total
+    max_out[i] = largest
 
 
 # m_s = (values_a + values_b) / 2 over the segment (a, b)

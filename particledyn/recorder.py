@@ -224,7 +224,7 @@ class _Drawing:
             ends = np.concatenate([f.ends for f in springs]).astype(np.int32)
             rest = np.concatenate([f.rest_length for f in springs])
             self._springs = (wp.array(ends, dtype=wp.vec2i, device=dev), wp.array(rest, dtype=f32, device=dev))
-            self._strain = wp.empty(len(ends), dtype=f32, device=dev)
+            self._strain_max = wp.empty(n, dtype=f32, device=dev)  # the largest |strain| at each particle
             offsets, items = _csr(ends, n)
             self._incident = (wp.array(offsets, dtype=wp.int32, device=dev), wp.array(items, dtype=wp.int32, device=dev))
             if self.lines:  # a segment's rest length: its spring's, or its length at the start (angle arms)
@@ -272,16 +272,14 @@ class _Drawing:
                 wp.launch(k.segment_mean, dim=self._segment_values.shape[0], inputs=[self._pairs, self._particle_values],
                           outputs=[self._segment_values], device=dev)
             return self._particle_values, self._particle_values
-        wp.launch(k.spring_strain, dim=self._strain.shape[0], inputs=[*self._springs, x], outputs=[self._strain],
-                  device=dev)
-        wp.launch(k.incident_mean, dim=n, inputs=[*self._incident, self._strain], outputs=[self._particle_values],
-                  device=dev)
+        wp.launch(k.incident_strain, dim=n, inputs=[*self._incident, *self._springs, x],
+                  outputs=[self._particle_values, self._strain_max], device=dev)
         if self.lines:
             wp.launch(k.spring_strain, dim=self._segment_values.shape[0], inputs=[self._pairs, self._segment_rest, x],
                       outputs=[self._segment_values], device=dev)
         # the scale follows what is shown: a surface's vertex means, else the lines, else the particles
         shown = self._particle_values if self.surface or not self.lines else self._segment_values
-        return self._strain, shown
+        return self._strain_max, shown  # the largest |strain| of any spring is the largest of the particles
 
     def _max(self, values, *, grow: bool, out=None) -> None:
         k, dev = self.k, self.device

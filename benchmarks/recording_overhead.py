@@ -3,14 +3,15 @@
     python benchmarks/recording_overhead.py                       # 256 x 256 cloth, a frame every 10 steps
     python benchmarks/recording_overhead.py --size 128 --every 1 --frames 60 --device cuda:0
 
-The same system is stepped ``frames * every`` steps through ``system.run`` (the fast path), once
-plain and once per recorder variant, alternating, ``--repeats`` times; each run's wall time
-includes the recorder's ``close()`` (every frame written, the file's footer). The table gives
-each variant's wall time, its overhead over the plain run, the time the caller spent inside
-``rec.log()`` (the critical path) and the time the logging thread spent (overlapped with the
-next steps), and the file size. Best (least disturbed) and median runs: on a shared machine the
-best is the fairer comparison. The target of issue 12: <= 25 % for a 256 x 256 cloth recorded
-every 10th step on the CPU.
+The same system is stepped ``frames * every`` steps through ``system.run`` (the fast path), in
+pairs: a plain run, then the same run recorded by one recorder variant, ``--repeats`` pairs per
+variant; each recorded run's wall time includes the recorder's ``close()`` (every frame written,
+the file's footer). The first table gives the overhead of each pair (median and range: on a
+shared machine the load changes between runs), the time the caller spent inside ``rec.log()``
+(the critical path), the time the logging thread spent (overlapped with the next steps) and the
+file size. The second gives what one frame costs the caller's thread, piece by piece (best of
+30, the least disturbed), against the steps between frames. The target of issue 12: <= 25 % for
+a 256 x 256 cloth recorded every 10th step on the CPU.
 """
 
 from __future__ import annotations
@@ -70,7 +71,7 @@ def main(argv=None) -> int:
     springs = sum(len(f.segments()) for f in system.forces if isinstance(f, pd.Springs))
     print(f"hanging-cloth {args.size} x {args.size}: {system.particle_count:,} particles, {springs:,} springs, "
           f"{args.solver}, dt = {dt:.3g} s, {system.device}; {args.frames} frames x {args.every} steps "
-          f"per run, {args.repeats} runs each (best and median)", flush=True)
+          f"per run, {args.repeats} pairs per variant", flush=True)
 
     tmp = tempfile.mkdtemp(prefix="particledyn-bench-")
     # warm up: kernels compiled or loaded, the recorder's code paths run once
@@ -97,32 +98,31 @@ def main(argv=None) -> int:
         return {"wall": wall, "log": rec.log_seconds, "background": rec.background_seconds,
                 "mb": os.path.getsize(path) / 1e6}
 
-    results = {"plain": []} | {v: [] for v in chosen}
+    # pairs: each recorded run right after a plain run of its own, so that a change in the machine's
+    # load between runs cancels out of the ratio
+    pairs = {v: [] for v in chosen}
     for r in range(args.repeats):
-        results["plain"].append(plain())
         for v in chosen:
-            results[v].append(recorded(VARIANTS[v]))
+            base = plain()
+            pairs[v].append((base, recorded(VARIANTS[v])))
         print(f"  repeat {r + 1}/{args.repeats} done", file=sys.stderr, flush=True)
 
-    def best(rows, key="wall"):
-        return min(x[key] for x in rows)
-
-    def median(rows, key="wall"):
-        return statistics.median(x[key] for x in rows)
-
-    base, base_median = best(results["plain"]), median(results["plain"])
+    frames = args.frames + 1
     print()
-    print(f"| {'run':<22} | best [s] | overhead | median [s] | overhead | in log() [s] | logging thread [s] | file [MB] |")
-    print(f"| {'-' * 22} | -------: | -------: | ---------: | -------: | -----------: | -----------------: | --------: |")
-    print(f"| {'plain (no recording)':<22} | {base:8.3f} | {'-':>8} | {base_median:10.3f} | {'-':>8} | {'-':>12} | "
-          f"{'-':>18} | {'-':>9} |")
+    print(f"| {'run':<22} | overhead (median) | overhead (range) | plain [s] | recorded [s] | in log() [ms/frame] "
+          f"| logging thread [ms/frame] | file [MB] |")
+    print(f"| {'-' * 22} | ----------------: | ---------------: | --------: | -----------: | ------------------: "
+          f"| ------------------------: | --------: |")
     for v in chosen:
-        rows = results[v]
-        wall, wall_median = best(rows), median(rows)
-        print(f"| {v:<22} | {wall:8.3f} | {100 * (wall / base - 1):+7.1f}% | {wall_median:10.3f} | "
-              f"{100 * (wall_median / base_median - 1):+7.1f}% | {median(rows, 'log'):12.3f} | "
-              f"{median(rows, 'background'):18.3f} | {rows[-1]['mb']:9.1f} |")
-    print(f"\nsteps per run {steps:,}; plain runs {[round(x['wall'], 3) for x in results['plain']]} s")
+        ratios = [100 * (rec["wall"] / base["wall"] - 1) for base, rec in pairs[v]]
+        plain_s = statistics.median(base["wall"] for base, _ in pairs[v])
+        rec_s = statistics.median(rec["wall"] for _, rec in pairs[v])
+        log_ms = 1e3 * statistics.median(rec["log"] for _, rec in pairs[v]) / frames
+        bg_ms = 1e3 * statistics.median(rec["background"] for _, rec in pairs[v]) / frames
+        spread = f"{min(ratios):+.1f} .. {max(ratios):+.1f}%"
+        print(f"| {v:<22} | {statistics.median(ratios):+16.1f}% | {spread:>16} | "
+              f"{plain_s:9.3f} | {rec_s:12.3f} | {log_ms:19.2f} | {bg_ms:25.2f} | {pairs[v][-1][1]['mb']:9.1f} |")
+    print(f"\n{steps:,} steps per run; overhead = recorded / plain - 1 over {args.repeats} adjacent pairs")
 
     # what one frame costs the caller's thread, piece by piece (best of 30: the least disturbed)
     pieces = {"one step (system.run)": lambda: system.run(solver, dt, 1),

@@ -6,10 +6,12 @@
 The same system is stepped ``frames * every`` steps through ``system.run`` (the fast path), in
 pairs: a plain run, then the same run recorded by one recorder variant, ``--repeats`` pairs per
 variant; each recorded run's wall time includes the recorder's ``close()`` (every frame written,
-the file's footer). The first table gives the overhead of each pair (median and range: on a
-shared machine the load changes between runs), the time the caller spent inside ``rec.log()``
-(the critical path), the time the logging thread spent (overlapped with the next steps) and the
-file size. The second gives what one frame costs the caller's thread, piece by piece (best of
+the file's footer). The first table gives the overhead of each pair: of the wall time (median
+and range: on a shared machine the load changes between runs), of the CPU time of the thread
+that simulates (the work on the critical path; on an idle machine with a core to spare for the
+background threads, the wall-time overhead) and of the whole process (all the work), then the
+time the caller spent inside ``rec.log()``, the time the logging thread spent (overlapped with
+the next steps) and the file size. The second gives what one frame costs the caller's thread, piece by piece (best of
 30, the least disturbed), against the steps between frames. The target of issue 12: <= 25 % for
 a 256 x 256 cloth recorded every 10th step on the CPU.
 """
@@ -80,23 +82,30 @@ def main(argv=None) -> int:
     pd.record(system, solver, dt, 2, os.path.join(tmp, "warmup.rrd"), every=1, body="cloth", color_by="speed")
     wp.synchronize_device(system.device)
 
+    def clocks() -> tuple[float, float, float]:
+        """Wall time, this (the simulating) thread's CPU time and the whole process's CPU time [s]."""
+        return time.perf_counter(), time.thread_time(), time.process_time()
+
+    def elapsed(t0) -> dict:
+        t1 = clocks()
+        return {"wall": t1[0] - t0[0], "main_cpu": t1[1] - t0[1], "cpu": t1[2] - t0[2]}
+
     def plain() -> dict:
-        t0 = time.perf_counter()
+        t0 = clocks()
         for _ in range(args.frames):
             system.run(solver, dt, args.every)
         wp.synchronize_device(system.device)
-        return {"wall": time.perf_counter() - t0}
+        return elapsed(t0)
 
     def recorded(options) -> dict:
         path = os.path.join(tmp, "run.rrd")
-        t0 = time.perf_counter()
+        t0 = clocks()
         with pd.Recorder(path, system, body="cloth", **options) as rec:
             for _ in range(args.frames):
                 system.run(solver, dt, args.every)
                 rec.log()
-        wall = time.perf_counter() - t0
-        return {"wall": wall, "log": rec.log_seconds, "background": rec.background_seconds,
-                "mb": os.path.getsize(path) / 1e6}
+        return elapsed(t0) | {"log": rec.log_seconds, "background": rec.background_seconds,
+                              "mb": os.path.getsize(path) / 1e6}
 
     # pairs: each recorded run right after a plain run of its own, so that a change in the machine's
     # load between runs cancels out of the ratio
@@ -108,21 +117,27 @@ def main(argv=None) -> int:
         print(f"  repeat {r + 1}/{args.repeats} done", file=sys.stderr, flush=True)
 
     frames = args.frames + 1
+
+    def overhead(v, key):
+        return statistics.median(100 * (rec[key] / base[key] - 1) for base, rec in pairs[v])
+
     print()
-    print(f"| {'run':<22} | overhead (median) | overhead (range) | plain [s] | recorded [s] | in log() [ms/frame] "
-          f"| logging thread [ms/frame] | file [MB] |")
-    print(f"| {'-' * 22} | ----------------: | ---------------: | --------: | -----------: | ------------------: "
-          f"| ------------------------: | --------: |")
+    print(f"| {'run':<22} | wall: median | wall: range | simulating thread CPU | process CPU | plain [s] | "
+          f"in log() [ms/frame] | logging thread [ms/frame] | file [MB] |")
+    print(f"| {'-' * 22} | -----------: | ----------: | --------------------: | ----------: | --------: | "
+          f"------------------: | ------------------------: | --------: |")
     for v in chosen:
         ratios = [100 * (rec["wall"] / base["wall"] - 1) for base, rec in pairs[v]]
         plain_s = statistics.median(base["wall"] for base, _ in pairs[v])
-        rec_s = statistics.median(rec["wall"] for _, rec in pairs[v])
         log_ms = 1e3 * statistics.median(rec["log"] for _, rec in pairs[v]) / frames
         bg_ms = 1e3 * statistics.median(rec["background"] for _, rec in pairs[v]) / frames
-        spread = f"{min(ratios):+.1f} .. {max(ratios):+.1f}%"
-        print(f"| {v:<22} | {statistics.median(ratios):+16.1f}% | {spread:>16} | "
-              f"{plain_s:9.3f} | {rec_s:12.3f} | {log_ms:19.2f} | {bg_ms:25.2f} | {pairs[v][-1][1]['mb']:9.1f} |")
-    print(f"\n{steps:,} steps per run; overhead = recorded / plain - 1 over {args.repeats} adjacent pairs")
+        spread = f"{min(ratios):+.0f} .. {max(ratios):+.0f}%"
+        print(f"| {v:<22} | {statistics.median(ratios):+11.1f}% | {spread:>11} | {overhead(v, 'main_cpu'):+20.1f}% | "
+              f"{overhead(v, 'cpu'):+10.1f}% | {plain_s:9.3f} | {log_ms:19.2f} | {bg_ms:25.2f} | "
+              f"{pairs[v][-1][1]['mb']:9.1f} |")
+    print(f"\n{steps:,} steps per run; overhead = recorded / plain - 1, median over {args.repeats} adjacent pairs: of "
+          f"the wall time, of the CPU time of the thread that simulates (the critical path's work), and of the\n"
+          f"whole process's CPU time (the simulation, the logging thread, Rerun's encoder and the file writer)")
 
     # what one frame costs the caller's thread, piece by piece (best of 30: the least disturbed)
     pieces = {"one step (system.run)": lambda: system.run(solver, dt, 1),

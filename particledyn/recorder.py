@@ -118,14 +118,16 @@ class DrawsOutline(Protocol):
 
 
 def drawn_segments(system) -> np.ndarray:
-    """The unique particle index pairs that a system's forces ask to draw, shape [count, 2] (int64)."""
+    """The unique particle index pairs that a system's forces ask to draw, shape [count, 2] (int64),
+    in the forces' order (springs first), each line once."""
     parts = [np.asarray(f.segments(), dtype=np.int64).reshape(-1, 2) for f in system.forces
              if isinstance(f, DrawsSegments)]
     if not parts:
         return np.zeros((0, 2), dtype=np.int64)
     pairs = np.sort(np.concatenate(parts), axis=1)  # (a, b) and (b, a) are the same line
-    _, first = np.unique(pairs, axis=0, return_index=True)
-    return pairs[np.sort(first)]  # in the forces' order (springs first), each once
+    keys = pairs[:, 0] * max(system.particle_count, 1) + pairs[:, 1]
+    _, first = np.unique(keys, return_index=True)
+    return pairs[np.sort(first)]
 
 
 # --- geometry helpers ----------------------------------------------------------------------------
@@ -702,16 +704,16 @@ class Recorder:
         self._triangles = (np.ascontiguousarray(triangles, dtype=np.int64)
                            if triangles is not None and len(triangles) else None)
         surface = self._triangles is not None
-        segments = drawn_segments(system)
-        draw = self.springs if self.springs is not None else (not surface and len(segments) <= self.max_springs)
-        self._segments = segments if draw and len(segments) else None
+        segments = drawn_segments(system) if self.springs or (self.springs is None and not surface) else None
+        draw = segments is not None and len(segments) and (self.springs or len(segments) <= self.max_springs)
+        self._segments = segments if draw else None
         self._nailed = system.nailed
 
         rec.send_blueprint(self.default_blueprint(self._particles if surface else None, self.color_by is not None),
                            make_active=False, make_default=True)
         rec.log("/world", rr.ViewCoordinates.RIGHT_HAND_Y_UP, static=True)
         scale = float(np.max(np.ptp(x0, axis=0))) if n > 1 else 1.0
-        radius = self._particle_radius(x0, scale, segments) * (0.5 if surface else 1.0)
+        radius = self._particle_radius(x0, scale, system) * (0.5 if surface else 1.0)
         colors = np.tile(np.array(_PARTICLE_COLOR, dtype=np.uint8), (n, 1))
         colors[self._nailed] = _NAILED_COLOR
         per_frame_point_colors = self.color_by is not None and not surface
@@ -968,9 +970,11 @@ class Recorder:
     # --- helpers ---------------------------------------------------------------------------------
 
     @staticmethod
-    def _particle_radius(x0: np.ndarray, scale: float, segments: np.ndarray) -> float:
+    def _particle_radius(x0: np.ndarray, scale: float, system) -> float:
         """A drawing radius [m]: a tenth of the typical segment length, or of the mean spacing."""
-        if len(segments):
+        segments = next((np.asarray(f.segments()).reshape(-1, 2) for f in system.forces
+                         if isinstance(f, DrawsSegments) and len(f.segments())), None)
+        if segments is not None:
             sample = segments[:: max(1, len(segments) // 4096)]
             typical = float(np.median(np.linalg.norm(x0[sample[:, 0]] - x0[sample[:, 1]], axis=1)))
             if typical > 0:

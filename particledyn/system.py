@@ -364,6 +364,8 @@ class ParticleSystem:
         """Sum of a scalar device array, as a Python float (synchronizes)."""
         if values.size == 0:
             return 0.0
+        if self.device.is_cpu:  # the array is host memory: NumPy's pairwise sum, in float64 (~10x faster)
+            return float(np.sum(values.numpy(), dtype=np.float64))
         return float(wp.utils.array_sum(values))
 
     # --- user-facing accessors -----------------------------------------------------------------

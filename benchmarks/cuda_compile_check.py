@@ -1,0 +1,52 @@
+"""Compiles the fast path's CUDA kernels for sm_90 without a GPU (NVRTC), to catch CUDA-only
+compile errors before a GPU session: every fused solver kernel, the fused derivative and the
+scatter-free (gather) force terms, for the every-force scene of benchmarks/gpu_check.py.
+
+    python benchmarks/cuda_compile_check.py
+"""
+
+from __future__ import annotations
+
+import sys
+import types
+
+import warp as wp
+
+sys.path.insert(0, __file__.rsplit("/", 1)[0])
+from gpu_check import scene  # noqa: E402
+
+from particledyn.fused import compose  # noqa: E402
+from particledyn.kernels import stepper as sk  # noqa: E402
+from particledyn.kernels.solvers import explicit, symplectic  # noqa: E402
+
+wp.config.quiet = True
+
+
+def main() -> int:
+    failures = 0
+    for precision in ("float32", "float64"):
+        system = scene(precision, "cpu")
+        # the GPU's terms (gathers, no scatter): ask the forces as if the system lived on a GPU
+        class OnGPU:
+            device = types.SimpleNamespace(is_cpu=False, is_cuda=True)
+
+            def __getattr__(self, name):
+                return getattr(system, name)
+
+        gpu = OnGPU()
+        comp = compose(gpu)
+        ev = sk.Evaluation(comp, system.precision, cpu=False)
+        kernels = [sk.make_derivative_kernel(ev), symplectic.make_symplectic_euler_step(ev),
+                   *symplectic.make_verlet_steps(ev), explicit.make_rk_stage(ev)]
+        for k in kernels:
+            try:
+                wp.compile_aot_module(k.module, arch=90)
+                print(f"{precision} {k.key}: compiled for sm_90")
+            except Exception as e:  # noqa: BLE001
+                failures += 1
+                print(f"{precision} {k.key}: FAILED {type(e).__name__}: {e}")
+    return 1 if failures else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

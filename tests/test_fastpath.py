@@ -1,0 +1,474 @@
+"""The fast path (``system.run``) against the reference path (``solver.step`` in a loop: the Witkin loop).
+
+Oracle: the reference path itself, run on a second copy of the same scene. Where the two paths do
+the same floating-point operations in the same order the states must be equal bit for bit
+(:func:`assert_same`); where they sum the same forces in another order they must agree to
+rounding (:func:`assert_close`, the bound in units of the precision's eps, stated there).
+
+Which scenes are bit-equal (on the CPU), and why:
+
+- :func:`cloth_scene` (springs, incl. a zero rest length and coincident ends, nails, a hand-written
+  force with only ``apply``, gravity, drag, wind, attractor, vortex, a generic and an annotated user
+  field): springs come first in a system's force list, so the fast path's sum (the springs'
+  scatter pass, then the external force, then the particle terms in force order) is the
+  reference's sum, term for term.
+- :func:`cloth_scene` with ``every=True`` adds angle springs and a mouse spring: on the CPU these
+  are scatter terms too, interleaved with the springs element by element in one pass (spring 0,
+  angle 0, mouse, spring 1, angle 1, ...), where the reference sums each force whole; on CUDA the
+  angle springs' gather starts from zero where the reference's CSR gather starts from the forces
+  already accumulated. Same forces, other association: equal to rounding.
+
+On CUDA every comparison is to rounding (the compiler may contract a multiply and an add into an
+FMA differently in a fused kernel than in the reference's separate kernels); determinism and graph
+replay against eager stepping stay bit for bit there.
+
+Kernel compile cost: every distinct (force set, solver, precision) compiles kernel modules, so the
+tests share two cloth scenes (tens of particles, tens of steps) across every solver; the watchdog
+tests (tests/test_fastpath_watchdog.py) reuse them.
+"""
+
+import math
+from typing import Any
+
+import numpy as np
+import pytest
+import warp as wp
+
+import particledyn as pd
+
+#: The solvers with a fused step today (their fast path is generated kernels).
+FUSED = ["symplectic-euler", "verlet", "euler", "midpoint", "rk4"]
+#: Every other registered solver: ``system.run`` falls back to its ``step`` (or fuses it later).
+OTHERS = sorted(set(pd.SOLVERS) - set(FUSED))
+#: Options that keep the adaptive solvers' internal steps few in float32.
+OPTIONS = {"rk45": dict(rtol=1e-4, atol=1e-6), "dop853": dict(rtol=1e-4, atol=1e-6)}
+#: dt [s] of the equivalence tests: 0.42 of the symplectic limit, 0.28 of RK4's on the cloth scenes.
+DT = 2.0e-3
+#: Steps per equivalence run.
+STEPS = 30
+#: Rounding bound, in eps of the precision times the largest state component (>= 1): measured
+#: differences of the every-force scene after 30 steps are <= 20 eps (float32) and <= 12 eps
+#: (float64) on this 2-core CPU.
+ULPS = 256
+
+
+def make_solver(name):
+    return pd.make_solver(name, **OPTIONS.get(name, {}))
+
+
+def other_solvers():
+    """OTHERS, and DOP853 (skipped until it is registered)."""
+    names = [pytest.param(n) for n in OTHERS]
+    if "dop853" not in pd.SOLVERS:
+        names.append(pytest.param("dop853", marks=pytest.mark.skip(reason="DOP853 is not in pd.SOLVERS yet")))
+    return names
+
+
+# --- scene parts: a force with only `apply` (the external path) and two user fields ----------------
+
+
+# f_i = c (1 + y_i) (sin 7t, cos 3t, 0) - c (0, 0, v_i.z); NaN on particle `poison` from t >= nan_after
+@wp.kernel
+def push_forces(
+    x: wp.array(dtype=Any),
+    v: wp.array(dtype=Any),
+    t: Any,
+    c: Any,
+    nan_after: Any,
+    poison: int,
+    # out:
+    f_out: wp.array(dtype=Any),
+):
+    i = wp.tid()
+    xi = x[i]
+    s = c * (type(t)(1.0) + xi[1])
+    f = type(xi)(s * wp.sin(type(t)(7.0) * t), s * wp.cos(type(t)(3.0) * t), -c * v[i][2])
+    if i == poison and t >= nan_after:
+        f = f * type(t)(wp.nan)
+    f_out[i] = f_out[i] + f
+
+
+class Push(pd.Force):
+    """A hand-written force with only ``apply`` (no fused terms): position-, velocity- and
+    time-dependent, so a wrong state or stage time in the fast path's external call shows.
+
+    Args:
+        c: Strength [N]. nan_after: From this time [s] on, particle ``poison`` gets a NaN force
+            (a deterministic blow-up for the watchdog tests).
+    """
+
+    name = "push"
+
+    def __init__(self, c=0.05, nan_after=math.inf, poison=1):
+        self.c, self.nan_after, self.poison = float(c), float(nan_after), int(poison)
+
+    def apply(self, system, x, v, t, f_out):
+        wp.launch(push_forces, dim=system.particle_count,
+                  inputs=[x, v, system.scalar(t), system.scalar(self.c), system.scalar(self.nan_after), self.poison],
+                  outputs=[f_out], device=system.device)
+
+
+# A generic field (runs in the system's precision): f = (0, 0, 0.05 sin 5t) - 0.01 v
+@wp.func
+def gust(x: Any, v: Any, t: Any):
+    return type(x)(type(t)(0.0), type(t)(0.0), type(t)(0.05) * wp.sin(type(t)(5.0) * t)) - type(t)(0.01) * v
+
+
+# A field written for float32 (cast in a float64 system): f = 0.02 (y, 0, -x)
+@wp.func
+def twist(x: wp.vec3, v: wp.vec3, t: float):
+    return wp.vec3(0.02 * x[1], 0.0, -0.02 * x[0])
+
+
+MOUSE_PARTICLE, MOUSE_TARGET = 4, (0.15, 0.9, 0.1)
+
+
+def cloth_scene(device="cpu", precision="float32", *, every=False, push=None):
+    """A 3 x 3 cloth (structural, shear, bend springs; two corners nailed) with extra particles: two
+    at the same point joined by a spring of rest 0.05 (coincident ends), zero-rest-length springs, an
+    infinite-mass nailed anchor; a hand-written force (``push``, first of the user forces), gravity,
+    drag, wind, attractor, vortex and two user fields; a light nailed particle (15) that would set
+    a smaller dt limit if unnailed. ``every=True`` adds angle springs and a mouse spring holding
+    particle 4. 16 particles, 41 springs."""
+    b = pd.Builder()
+    g = b.add_cloth_grid(3, 3, 0.1, origin=(0.0, 1.0, 0.0), mass=0.02, stiffness=200.0, damping=0.05)
+    b.nail([g[0, 0], g[0, 2]])
+    c = b.add_particles([[0.5, 1.0, 0.0], [0.5, 1.0, 0.0]], None, 0.02)
+    b.add_spring(c[0], c[1], 50.0, 0.02, rest_length=0.05)   # coincident ends, pushed apart
+    b.add_spring(g[2, 2], c[0], 50.0, 0.02)
+    z = b.add_particles([[0.3, 0.8, 0.1]], [[0.1, 0.0, -0.2]], 0.03)
+    b.add_spring(g[2, 1], z[0], 80.0, 0.1, rest_length=0.0)    # zero rest length, damped
+    b.add_spring(c[1], z[0], 30.0, 0.0, rest_length=0.0)       # zero rest length, undamped
+    anchor = b.add_particle((0.0, 1.2, 0.3), mass=math.inf)
+    b.nail(anchor)
+    b.add_spring(anchor, g[1, 0], 40.0, 0.05)
+    p = b.add_particles([[0.6, 0.9, 0.2], [0.7, 0.9, 0.2]], [[0.0, 0.3, 0.0], [0.0, 0.0, 0.0]], [0.01, 0.04])
+    b.add_spring(p[0], p[1], 60.0, 0.01)
+    light = b.add_particle((0.1, 0.9, 0.1), mass=1.0e-4)  # nailed; unnailed, it sets a smaller dt limit
+    b.nail(light)
+    b.add_spring(light, g[2, 1], 40.0, 0.05)
+    if every:
+        b.add_angle_springs([g[1, 0], g[2, 0], p[0]], [g[1, 1], g[2, 1], p[1]], [g[1, 2], g[2, 2], z[0]], 0.02, 0.001)
+    b.add_force(push if push is not None else Push())
+    b.add_force(pd.Gravity((0.0, -9.81, 0.0)))
+    b.add_force(pd.Drag(0.01))
+    b.add_force(pd.Wind((1.0, 0.0, 0.5), 0.005))
+    b.add_force(pd.Attractor((0.1, 0.5, 0.2), 0.002, 0.1))
+    b.add_force(pd.Vortex((0.1, 0.0, 0.1), (0.0, 1.0, 0.0), 0.003, 0.1))
+    b.add_force(pd.Field(gust))
+    b.add_force(pd.Field(twist))
+    if every:
+        b.add_force(pd.MouseSpring(5.0, 0.05))
+    system = b.build(device=device, precision=precision)
+    if every:
+        mouse(system).grab(MOUSE_PARTICLE, MOUSE_TARGET)
+        system.mark_changed()
+    return system
+
+
+def mouse(system) -> pd.MouseSpring:
+    return next(f for f in system.forces if isinstance(f, pd.MouseSpring))
+
+
+def prepare(system, name):
+    """Euler and midpoint are unstable at every useful dt on the scene's undamped zero-rest spring
+    (their pre-flight limit is microseconds): 30 steps of 2 ms stay bounded, so let them run."""
+    if name in ("euler", "midpoint"):
+        system.check_stability = False
+    return system
+
+
+# --- comparisons ----------------------------------------------------------------------------------
+
+
+def state(system) -> np.ndarray:
+    return system.get_state().numpy()
+
+
+def assert_same(fast, ref, what=""):
+    """Bit-equal states, and the same time and step count."""
+    a, b = state(ref), state(fast)
+    if a.tobytes() != b.tobytes():
+        k = int(np.argmax(a != b))
+        raise AssertionError(f"{what}: states differ in {int(np.sum(a != b))} of {a.size} components, first at "
+                             f"{k}: reference {a[k]!r}, fast path {b[k]!r} (max |diff| {np.abs(a - b).max():.3g})")
+    assert_clock(fast, ref, what)
+
+
+def assert_close(fast, ref, what="", ulps=ULPS):
+    """States equal to rounding: max |fast - ref| <= ulps * eps * max(1, max |ref|); same clock."""
+    a, b = state(ref), state(fast)
+    assert np.all(np.isfinite(b)), what
+    bound = ulps * np.finfo(a.dtype).eps * max(1.0, float(np.abs(a).max()))
+    err = float(np.abs(a - b).max())
+    assert err <= bound, f"{what}: max |fast - reference| = {err:.3g} > {ulps} eps * scale = {bound:.3g}"
+    assert_clock(fast, ref, what)
+
+
+def assert_clock(fast, ref, what=""):
+    # time is a float64 sum of dt in both paths (host and device clock): bit-equal
+    assert fast.time == ref.time, (what, fast.time, ref.time)
+    assert fast.step_count == ref.step_count, (what, fast.step_count, ref.step_count)
+
+
+def assert_equivalent(fast, ref, exact, what=""):
+    (assert_same if exact else assert_close)(fast, ref, what)
+
+
+def reference(system, solver, dt, steps):
+    for _ in range(steps):
+        solver.step(system, dt)
+
+
+def assert_nailed_still(system, start: np.ndarray):
+    """Nailed particles: positions bit-identical to ``start``, velocities exactly 0."""
+    n = system.particle_count
+    nailed = system.nailed
+    y = state(system).reshape(2, n, 3)
+    x0 = start.reshape(2, n, 3)[0]
+    assert y[0][nailed].tobytes() == x0[nailed].tobytes()
+    assert np.all(y[1][nailed] == 0.0)
+
+
+# --- the scenes are what they claim ----------------------------------------------------------------
+
+
+def test_the_every_force_scene_has_every_force_and_fuses_with_every_fused_solver():
+    system = cloth_scene(every=True)
+    system.check_stability = False  # composition only here (Euler's limit is microseconds)
+    kinds = {type(f) for f in system.forces}
+    every = {getattr(pd, name) for name in pd.__all__
+             if isinstance(getattr(pd, name), type) and issubclass(getattr(pd, name), pd.Force)} - {pd.Force}
+    assert every <= kinds, f"add {sorted(c.__name__ for c in every - kinds)} to cloth_scene(every=True)"
+    springs = next(f for f in system.forces if isinstance(f, pd.Springs))
+    assert (springs.rest_length == 0.0).sum() == 2
+    x = system.positions()
+    assert np.any(np.all(x[springs.ends[:, 0]] == x[springs.ends[:, 1]], axis=1))  # coincident ends
+    for name in FUSED:
+        stepper = system.stepper(make_solver(name), DT)
+        assert stepper.fused, (name, stepper.reason)
+        assert [f.name for f in stepper.comp.external] == ["push"]  # the force with only `apply`
+    for name in OTHERS:
+        stepper = system.stepper(make_solver(name), DT)
+        assert stepper.fused or stepper.reason, name
+
+
+# --- every fused solver: bit-equal scene and every-force scene --------------------------------------
+
+
+@pytest.mark.parametrize("name", FUSED)
+def test_fast_path_is_bit_equal_to_the_reference(device, precision, name):
+    # run split as 7 + 0 + 1 + 22 steps: where a run starts and ends must not matter
+    ref, fast = (prepare(cloth_scene(device, precision), name) for _ in range(2))
+    start = state(fast)
+    reference(ref, make_solver(name), DT, STEPS)
+    solver = make_solver(name)
+    for steps in (7, 0, 1, STEPS - 8):
+        fast.run(solver, DT, steps)
+    assert fast.stepper(solver, DT).fused
+    assert_equivalent(fast, ref, device == "cpu", f"{name} {precision} on {device}")
+    assert_nailed_still(fast, start)
+    assert np.abs(state(fast) - start).max() > 1e-3  # it moved
+
+
+@pytest.mark.parametrize("name", FUSED)
+def test_every_force_scene_matches_the_reference_to_rounding(device, precision, name):
+    # The mouse is moved, let go and grabbed again between runs (as the sandbox does it, with
+    # mark_changed). Two fast copies: one run per segment, and each segment split in three runs
+    # (determinism: the same bits).
+    segments = [(12, None), (8, ("move", (0.3, 1.1, 0.0))), (6, ("release",)), (4, ("grab", 13, (0.5, 0.7, 0.3)))]
+    ref, fast, split = (prepare(cloth_scene(device, precision, every=True), name) for _ in range(3))
+    start = state(fast)
+    solvers = [make_solver(name) for _ in range(3)]
+    for steps, edit in segments:
+        for system in (ref, fast, split):
+            if edit is not None:
+                m = mouse(system)
+                {"move": m.move, "release": m.release, "grab": m.grab}[edit[0]](*edit[1:])
+                system.mark_changed()
+        reference(ref, solvers[0], DT, steps)
+        fast.run(solvers[1], DT, steps)
+        for part in (steps // 2, 0, steps - steps // 2):
+            split.run(solvers[2], DT, part)
+    assert fast.stepper(solvers[1], DT).fused
+    assert_same(split, fast, "split runs against one run per segment")
+    assert_close(fast, ref, f"{name} {precision} on {device}")
+    assert_nailed_still(fast, start)
+
+
+@pytest.mark.parametrize("name", other_solvers())
+def test_other_solvers_through_run_equal_their_step_loop(device, precision, name):
+    ref, fast = cloth_scene(device, precision), cloth_scene(device, precision)
+    reference(ref, make_solver(name), DT, 5)
+    solver = make_solver(name)
+    fast.run(solver, DT, 2)
+    fast.run(solver, DT, 3)
+    stepper = fast.stepper(solver, DT)
+    # falling back to `step` is the same loop (bits); a fused version must agree to rounding
+    assert_equivalent(fast, ref, not stepper.fused, f"{name} (fused: {stepper.fused})")
+
+
+def test_a_scene_without_forces_runs_fused():
+    # the generated force struct of an empty force set has a placeholder field only
+    b = pd.Builder()
+    b.add_particles([[0.0, 0.0, 0.0], [1.0, 2.0, 3.0]], [[1.0, -2.0, 0.5], [0.0, 0.0, 0.0]], [1.0, 2.0])
+    b.nail(1)
+    ref, fast = b.build(), b.build()
+    reference(ref, pd.SymplecticEuler(), DT, 10)
+    solver = pd.SymplecticEuler()
+    fast.run(solver, DT, 10)
+    assert fast.stepper(solver, DT).fused
+    assert_same(fast, ref, "no forces")
+
+
+# --- colliders --------------------------------------------------------------------------------------
+
+
+def planes_scene(device="cpu", precision="float32"):
+    """Two particles on a spring and a third, falling onto a floor with friction and a tilted wall."""
+    b = pd.Builder()
+    b.add_particles([[0.0, 0.05, 0.0], [0.1, 0.02, 0.0], [-0.1, 0.2, 0.05]],
+                    [[0.5, -1.0, 0.0], [0.0, -2.0, 0.3], [-2.0, 0.0, 0.0]], [0.05, 0.05, 0.1])
+    b.add_spring(0, 1, 100.0, 0.1)
+    b.add_force(pd.Gravity((0.0, -9.81, 0.0)))
+    b.add_force(pd.Drag(0.001))
+    b.add_plane((0.0, 0.0, 0.0), (0.0, 1.0, 0.0), restitution=0.6, friction=0.3)
+    b.add_plane((-0.2, 0.0, 0.0), (1.0, 0.3, 0.0), restitution=0.8, friction=0.0)
+    return b.build(device=device, precision=precision)
+
+
+def test_planes_fall_back_to_the_reference_until_they_have_fused_terms():
+    system = planes_scene()
+    stepper = system.stepper(pd.SymplecticEuler(), DT)
+    if getattr(pd.Planes, "fused_terms", None) is None:
+        assert not stepper.fused
+        assert "Planes" in stepper.reason and "fused terms" in stepper.reason, stepper.reason
+    else:
+        assert stepper.fused, stepper.reason
+
+
+@pytest.mark.parametrize("name", FUSED)
+def test_planes_match_the_reference(device, precision, name):
+    ref, fast = planes_scene(device, precision), planes_scene(device, precision)
+    solver = make_solver(name)
+    for system in (ref, fast):
+        system.check_stability = name not in ("euler", "midpoint")
+    stepper = fast.stepper(solver, DT)
+    if not stepper.fused:
+        pytest.skip(f"planes are not on the fast path yet ({stepper.reason}): the reference runs either way")
+    reference(ref, make_solver(name), DT, 60)
+    fast.run(solver, DT, 25)
+    fast.run(solver, DT, 35)
+    assert_close(fast, ref, f"planes, {name} {precision} on {device}")
+    x = fast.positions()
+    assert np.all(x[:, 1] >= -1e-6) and np.all((x - [-0.2, 0.0, 0.0]) @ [1.0, 0.3, 0.0] >= -1e-6)  # no one behind a wall
+
+
+# --- edits between runs: the stepper notices them ----------------------------------------------------
+
+
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.xfail(strict=True, reason=(
+    "fused Verlet keeps its own end-of-step acceleration (stepper.py _FusedVerlet.a_cache) and does not "
+    "share it with Verlet.step's cache (solvers/symplectic.py Verlet._cache / buffer a): after a run, "
+    "step() evaluates a(x, v) afresh where the reference reuses a(x, v_pred); after a step(), run() does the "
+    "same. O(h) differences (4e-3 m here), not rounding"))) if n == "verlet" else n for n in FUSED])
+def test_mixing_step_and_run_equals_the_reference(name):
+    ref, fast = prepare(cloth_scene(), name), prepare(cloth_scene(), name)
+    reference(ref, make_solver(name), DT, 10)
+    solver = make_solver(name)
+    fast.run(solver, DT, 3)
+    reference(fast, solver, DT, 2)
+    fast.run(solver, DT, 4)
+    reference(fast, solver, DT, 1)
+    assert_same(fast, ref, name)
+
+
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.xfail(strict=True, reason=(
+    "each (solver, dt) has its own Stepper, and a new stepper's fused Verlet starts with a fresh "
+    "evaluation a(x, v) (stepper.py: _fresh_state is None, so first=True) where Verlet.step reuses the "
+    "last step's a(x, v_pred) whatever dt is next; 7e-4 m apart after 6 dt changes"))) if n == "verlet" else n
+    for n in FUSED])
+def test_changing_dt_between_runs_equals_the_reference(name):
+    # six runs at five step sizes: more steppers than the system keeps (4), so one is evicted and rebuilt
+    ref, fast = prepare(cloth_scene(), name), prepare(cloth_scene(), name)
+    rs, fs = make_solver(name), make_solver(name)
+    for k, h in enumerate([DT, DT / 2, DT / 3, DT / 4, DT / 5, DT]):
+        reference(ref, rs, h, 2 + k % 2)
+        fast.run(fs, h, 2 + k % 2)
+    assert_same(fast, ref, name)
+
+
+@pytest.mark.parametrize("name", FUSED)
+def test_set_state_nail_and_unnail_between_runs_equal_the_reference(name):
+    ref, fast = prepare(cloth_scene(), name), prepare(cloth_scene(), name)
+    rng = np.random.default_rng(7)
+    other = state(cloth_scene()).reshape(-1, 3) + 0.01 * rng.standard_normal((2 * ref.particle_count, 3))
+    rs, fs = make_solver(name), make_solver(name)
+    for system, advance in ((ref, lambda k: reference(ref, rs, DT, k)), (fast, lambda k: fast.run(fs, DT, k))):
+        advance(4)
+        system.set_state(other)
+        advance(4)
+        system.nail([4, 9])
+        advance(3)
+        system.unnail([0, 4])
+        advance(3)
+    assert_same(fast, ref, name)
+
+
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.xfail(strict=True, reason=(
+    "the stepper notices outside changes by (state_version, step_count) only (stepper.py Stepper.run, "
+    "`fresh`): system.time set between runs is ignored, the device clock goes on from the last run's "
+    "end (time 0.02 s instead of 0.01 s, and time-dependent forces see the wrong t); add system.time to "
+    "_fresh_state"))) for n in ("symplectic-euler", "rk4")])
+def test_setting_the_time_between_runs_equals_the_reference(name):
+    ref, fast = cloth_scene(), cloth_scene()
+    rs, fs = make_solver(name), make_solver(name)
+    for system, advance in ((ref, lambda k: reference(ref, rs, DT, k)), (fast, lambda k: fast.run(fs, DT, k))):
+        advance(5)
+        system.time = 0.0
+        advance(5)
+    assert_same(fast, ref, name)
+
+
+# --- determinism and CUDA graphs ---------------------------------------------------------------------
+
+
+def graph_scene(device, precision):
+    """The cloth with angle springs and a mouse spring, no external force (so it can be captured)."""
+    b = pd.Builder()
+    g = b.add_cloth_grid(4, 3, 0.1, origin=(0.0, 1.0, 0.0), mass=0.02, stiffness=200.0, damping=0.05)
+    b.nail(g[0, 0])
+    b.add_angle_springs(g[1, :-2], g[1, 1:-1], g[1, 2:], 0.02, 0.001)
+    b.add_force(pd.Gravity((0.0, -9.81, 0.0)))
+    b.add_force(pd.MouseSpring(5.0, 0.05))
+    system = b.build(device=device, precision=precision)
+    mouse(system).grab(5, (0.2, 0.9, 0.1))
+    return system
+
+
+@pytest.mark.parametrize("name", ["symplectic-euler", "verlet", "rk4"])
+def test_cuda_graph_replay_equals_eager_stepping(device, precision, name, monkeypatch):
+    if not wp.get_device(device).is_cuda:
+        pytest.skip("CUDA graphs exist on CUDA devices only")
+    captures = []
+    replay = wp.capture_launch
+    monkeypatch.setattr(wp, "capture_launch", lambda graph, *a, **k: (captures.append(graph), replay(graph, *a, **k)))
+    graphed, eager, ref = (graph_scene(device, precision) for _ in range(3))
+    sg, se, sr = make_solver(name), make_solver(name), make_solver(name)
+    k = graphed.stepper(sg, DT).graph_steps
+    assert k >= 2
+    # k + 1, k + 1, k steps: both start buffers get a graph, one is replayed; the mouse moves between runs
+    for steps, target in ((k + 1, None), (k + 1, (0.3, 1.0, 0.0)), (k, (0.1, 0.8, 0.2))):
+        for system in (graphed, eager, ref):
+            if target is not None:
+                mouse(system).move(target)
+        n = len(captures)
+        graphed.run(sg, DT, steps)
+        assert len(captures) > n
+        n = len(captures)
+        for part in (k - 1, steps - (k - 1)):
+            eager.run(se, DT, part)
+        assert len(captures) == n  # no graph for runs shorter than graph_steps
+        reference(ref, sr, DT, steps)
+    assert_same(graphed, eager, f"graph replay against eager, {name} {precision}")
+    assert_close(graphed, ref, f"graph replay against the reference, {name} {precision}")

@@ -1,0 +1,221 @@
+"""The fast path's watchdog and pre-flight check against the reference path's.
+
+Oracle: the reference path (``solver.step`` in a loop) on a copy of the scene. A blow-up inside
+``system.run`` must raise InstabilityError naming the same step, time and particle as the
+reference, and leave the system at the last good state: equal to a reference run stopped one step
+before the blow-up. The pre-flight check (``system.preflight``) must refuse a dt past the solver's
+limit before the first step, in ``run`` and in ``step`` alike, leaving the state untouched.
+
+The scenes and helpers are those of tests/test_fastpath.py (their kernels are shared).
+"""
+
+import numpy as np
+import pytest
+
+import particledyn as pd
+from test_fastpath import (DT, FUSED, Push, assert_clock, assert_equivalent, assert_same, cloth_scene, make_solver,
+                           other_solvers, prepare, reference, state)
+
+
+def blowing_up(device="cpu", precision="float32"):
+    """The cloth scene at 3x RK4's stable dt: it leaves a 1 km box within a few steps."""
+    system = cloth_scene(device, precision)
+    system.check_stability = False
+    system.blowup_limit = 1.0e3
+    return system, 3.0 * system.max_stable_dt(pd.RK4())
+
+
+def reference_blow_up(system, solver, dt, most=200):
+    """Steps until the reference raises; returns (good steps taken, the error)."""
+    for k in range(most):
+        try:
+            solver.step(system, dt)
+        except pd.InstabilityError as e:
+            return k, e
+    raise AssertionError(f"the reference did not blow up in {most} steps")
+
+
+def first_clause(e) -> str:
+    return str(e).split(";")[0]
+
+
+@pytest.mark.parametrize("split", [0, 1])
+@pytest.mark.parametrize("name", FUSED)
+def test_a_blow_up_inside_run_is_named_and_rolled_back_like_the_reference(device, precision, name, split):
+    ref, dt = blowing_up(device, precision)
+    good_steps, expected = reference_blow_up(ref, make_solver(name), dt)
+    good, _ = blowing_up(device, precision)
+    reference(good, make_solver(name), dt, good_steps)  # the reference stopped one step before
+
+    fast, _ = blowing_up(device, precision)
+    start = state(fast)
+    solver = make_solver(name)
+    with pytest.raises(pd.InstabilityError) as info:
+        for steps in (split, 200):  # split = 1: the bad step is in the second run, from the other buffer
+            fast.run(solver, dt, steps)
+    assert fast.stepper(solver, dt).fused
+    e, exact = info.value, device == "cpu"
+    assert (e.step, e.particle) == (expected.step, expected.particle)
+    assert e.time == expected.time
+    if exact:
+        assert first_clause(e) == first_clause(expected)  # "... blew up at step k (t = ...): particle i has ..."
+    assert "last good state" in str(e)
+    assert_equivalent(fast, good, exact, f"held state, {name}")
+    assert np.all(np.isfinite(state(fast)))
+
+    # run again: the same blow-up, the same held state (the watchdog flag was cleared)
+    with pytest.raises(pd.InstabilityError) as again:
+        fast.run(solver, dt, 200)
+    assert (again.value.step, again.value.particle) == (e.step, e.particle)
+    assert_equivalent(fast, good, exact, f"held state after a second blow-up, {name}")
+
+    # and from a sane state at a sane dt it runs like the reference
+    for system in (fast, good):
+        system.set_state(start)
+    fast.run(solver, DT, 10)
+    reference(good, make_solver(name), DT, 10)  # a fresh solver: the held state was set from outside
+    assert_equivalent(fast, good, exact, f"after set_state, {name}")
+
+
+@pytest.mark.parametrize("name", FUSED + other_solvers())
+def test_a_nan_force_inside_run_stops_like_the_reference(device, precision, name):
+    # Particle 1 gets a NaN force from t = 10.5 dt on: the step that first evaluates a force there (a
+    # stage at t + dt/2 for midpoint and RK4, the end of the step for Verlet) must be the one named.
+    def scene():
+        return prepare(cloth_scene(device, precision, push=Push(nan_after=10.5 * DT, poison=1)), name)
+
+    ref = scene()
+    good_steps, expected = reference_blow_up(ref, make_solver(name), DT, most=40)
+    good = scene()
+    reference(good, make_solver(name), DT, good_steps)
+
+    fast = scene()
+    solver = make_solver(name)
+    with pytest.raises(pd.InstabilityError) as info:
+        fast.run(solver, DT, 4)
+        fast.run(solver, DT, 36)
+    e = info.value
+    assert type(e) is type(expected)
+    assert (e.step, e.particle, e.time) == (expected.step, expected.particle, expected.time)
+    stepper = fast.stepper(solver, DT)
+    assert_equivalent(fast, good, device == "cpu" or not stepper.fused, f"held state, {name}")
+
+
+class ReferenceOnly(pd.SymplecticEuler):
+    """Symplectic Euler without a fused step: ``system.run`` falls back to ``step``."""
+
+    fused_step = None
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "system.run's docstring promises the last good state after a blow-up, but where it falls back to "
+    "solver.step (stepper.py Stepper.run, the `if not self.fused` loop: a solver without fused_step, or "
+    "a scene with colliders until Planes.fused_terms lands) the reference's watchdog (system.end_step -> "
+    "check_finite) raises after the bad step was written: the system holds the blown-up state. Fix: in "
+    "the fallback loop keep the state, time and step count before each step (or every watchdog_every "
+    "steps) and restore them on InstabilityError"))
+def test_a_blow_up_in_a_fallback_run_keeps_the_last_good_state():
+    ref, dt = blowing_up()
+    good_steps, expected = reference_blow_up(ref, ReferenceOnly(), dt)
+    good, _ = blowing_up()
+    reference(good, ReferenceOnly(), dt, good_steps)
+    fast, _ = blowing_up()
+    solver = ReferenceOnly()
+    with pytest.raises(pd.InstabilityError) as info:
+        fast.run(solver, dt, 200)
+    assert not fast.stepper(solver, dt).fused
+    assert info.value.step == expected.step
+    assert_same(fast, good, "fallback run: held state")
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "the stepper reads system.blowup_limit once, when it is built (stepper.py Stepper._build: self.limit "
+    "= p.scalar(system.blowup_limit), baked into the recorded launches), so a limit lowered after the "
+    "first run is ignored: the reference raises at step 2, the fast path runs on. Fix: read the limit in "
+    "Stepper.run and rebuild the recorded launches (or keep the limit in a device array) when it changes"))
+def test_a_blowup_limit_lowered_between_runs_takes_effect():
+    ref, fast = cloth_scene(), cloth_scene()
+    rs, fs = pd.SymplecticEuler(), pd.SymplecticEuler()
+    reference(ref, rs, DT, 1)
+    fast.run(fs, DT, 1)
+    for system in (ref, fast):
+        system.blowup_limit = 0.5  # the cloth hangs at y ~ 1 m: beyond it already
+    with pytest.raises(pd.InstabilityError) as expected:
+        reference(ref, rs, DT, 3)
+    with pytest.raises(pd.InstabilityError) as info:
+        fast.run(fs, DT, 3)
+    assert (info.value.step, info.value.particle) == (expected.value.step, expected.value.particle)
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "the two watchdogs name different particles when one particle has only a bad velocity and a "
+    "later one a bad position: the reference (kernels/system.py find_nonfinite, system.check_finite) "
+    "names the first bad component of the flat state [x, v], so any bad position wins (particle 6 "
+    "here); the fast path (kernels/stepper.py raise_flag) names the smallest particle with any bad "
+    "component (particle 1), which is what InstabilityError.particle documents ('the first particle "
+    "whose state is not finite'). Fix: the reference's find_nonfinite could atomic_min the particle "
+    "index (component % 3n) // 3 instead of the component index"))
+def test_the_blown_up_particle_is_named_as_the_reference_names_it():
+    # particle 1 (free) too fast, particle 6 (free) too far: both bad after the first step
+    y = state(cloth_scene()).reshape(2, -1, 3)
+    y[1, 1] = (2.0e3, 0.0, 0.0)
+    y[0, 6] = (0.0, 2.0e3, 0.0)
+    errors = []
+    for advance in (lambda s: reference(s, pd.SymplecticEuler(), DT, 1), lambda s: s.run(pd.SymplecticEuler(), DT, 1)):
+        system = cloth_scene()
+        system.blowup_limit = 1.0e3
+        system.set_state(y)
+        with pytest.raises(pd.InstabilityError) as info:
+            advance(system)
+        errors.append(info.value)
+    assert errors[0].step == errors[1].step == 1
+    assert errors[1].particle == errors[0].particle
+
+
+# --- the pre-flight check ------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("name", FUSED)
+def test_preflight_refuses_a_dt_past_the_limit_in_run_and_in_step(name):
+    system = cloth_scene()
+    solver = make_solver(name)
+    limit = system.max_stable_dt(solver)
+    assert 0.0 < limit < 1.0
+    start = state(system)
+    for advance in (lambda: system.run(solver, 1.01 * limit, 5), lambda: solver.step(system, 1.01 * limit)):
+        with pytest.raises(pd.InstabilityError, match=rf"refused before the first step: dt = .* beyond {name}") as info:
+            advance()
+        assert info.value.particle == -1 and info.value.step == 0
+        assert state(system).tobytes() == start.tobytes() and system.time == 0.0 and system.step_count == 0
+    # below the limit both run, and alike
+    ref = cloth_scene()
+    reference(ref, make_solver(name), 0.99 * limit, 3)
+    system.run(solver, 0.99 * limit, 2)
+    solver.step(system, 0.99 * limit)
+    assert_clock(system, ref)
+    # check_stability = False opts out, in both
+    system.check_stability = False
+    system.run(solver, 1.01 * limit, 2)
+    solver.step(system, 1.01 * limit)
+    assert system.step_count == 6
+
+
+def test_preflight_checks_again_when_the_nails_change():
+    # unnailing the light particle (1e-4 kg on a 40 N/m spring) lowers the limit: a dt that ran is refused
+    system = cloth_scene()
+    solver = pd.SymplecticEuler()
+    before = system.max_stable_dt(solver)
+    freed = cloth_scene()
+    freed.unnail(15)
+    after = freed.max_stable_dt(solver)
+    assert after < 0.8 * before
+    dt = 0.5 * (before + after)
+    system.run(solver, dt, 2)
+    system.unnail(15)
+    start = state(system)
+    for advance in (lambda: system.run(solver, dt, 2), lambda: solver.step(system, dt)):
+        with pytest.raises(pd.InstabilityError, match="refused before the first step"):
+            advance()
+        assert state(system).tobytes() == start.tobytes() and system.step_count == 2
+    system.run(solver, 0.9 * after, 2)
+    assert system.step_count == 4

@@ -100,11 +100,12 @@ class Push(pd.Force):
     name = "push"
 
     def __init__(self, c=0.05, nan_after=math.inf, poison=1):
-        self.c, self.nan_after, self.poison = float(c), float(nan_after), int(poison)
+        # (private: the builder refuses public float attributes beyond the precision's range, inf too)
+        self.c, self._nan_after, self._poison = float(c), float(nan_after), int(poison)
 
     def apply(self, system, x, v, t, f_out):
         wp.launch(push_forces, dim=system.particle_count,
-                  inputs=[x, v, system.scalar(t), system.scalar(self.c), system.scalar(self.nan_after), self.poison],
+                  inputs=[x, v, system.scalar(t), system.scalar(self.c), system.scalar(self._nan_after), self._poison],
                   outputs=[f_out], device=system.device)
 
 
@@ -325,10 +326,11 @@ def test_a_scene_without_forces_runs_fused():
 
 
 def planes_scene(device="cpu", precision="float32"):
-    """Two particles on a spring and a third, falling onto a floor with friction and a tilted wall."""
+    """Particles bouncing off a floor (friction 0.3) and a tilted wall, two of them on a spring, one
+    sliding on the floor until friction stops it."""
     b = pd.Builder()
-    b.add_particles([[0.0, 0.05, 0.0], [0.1, 0.02, 0.0], [-0.1, 0.2, 0.05]],
-                    [[0.5, -1.0, 0.0], [0.0, -2.0, 0.3], [-2.0, 0.0, 0.0]], [0.05, 0.05, 0.1])
+    b.add_particles([[0.0, 0.05, 0.0], [0.1, 0.02, 0.0], [-0.1, 0.2, 0.05], [0.1, 0.0, 0.3]],
+                    [[0.5, -1.0, 0.0], [0.0, -2.0, 0.3], [-2.0, 0.0, 0.0], [0.3, 0.0, 0.0]], [0.05, 0.05, 0.1, 0.05])
     b.add_spring(0, 1, 100.0, 0.1)
     b.add_force(pd.Gravity((0.0, -9.81, 0.0)))
     b.add_force(pd.Drag(0.001))
@@ -337,7 +339,7 @@ def planes_scene(device="cpu", precision="float32"):
     return b.build(device=device, precision=precision)
 
 
-def test_planes_fall_back_to_the_reference_until_they_have_fused_terms():
+def test_planes_are_on_the_fast_path_or_fall_back_with_a_reason():
     system = planes_scene()
     stepper = system.stepper(pd.SymplecticEuler(), DT)
     if getattr(pd.Planes, "fused_terms", None) is None:
@@ -359,9 +361,104 @@ def test_planes_match_the_reference(device, precision, name):
     reference(ref, make_solver(name), DT, 60)
     fast.run(solver, DT, 25)
     fast.run(solver, DT, 35)
-    assert_close(fast, ref, f"planes, {name} {precision} on {device}")
+    assert_equivalent(fast, ref, device == "cpu", f"planes, {name} {precision} on {device}")
+    v = ref.velocities()
+    assert v[0, 1] > 0.0 and v[1, 1] > 0.0 and v[2, 0] > 0.0  # bounced off the floor (0, 1) and the wall (2)
+    assert 0.0 <= v[3, 0] < 0.1  # friction slowed (or stopped) the sliding one
     x = fast.positions()
     assert np.all(x[:, 1] >= -1e-6) and np.all((x - [-0.2, 0.0, 0.0]) @ [1.0, 0.3, 0.0] >= -1e-6)  # no one behind a wall
+
+
+# --- the fused derivative (system.derivative) against deriv_eval ----------------------------------
+
+
+@pytest.mark.parametrize("scene", ["cloth", "every", "planes"])
+def test_fused_derivative_matches_deriv_eval(device, precision, scene):
+    # at a state and time that are not the system's (twice: the recorded launches take the new t), and
+    # at the system's own; planes: particle 3 rests on the floor, pushed into it (the contact force)
+    make = {"cloth": cloth_scene, "every": lambda d, p: cloth_scene(d, p, every=True), "planes": planes_scene}[scene]
+    system = make(device, precision)
+    n = system.particle_count
+    rng = np.random.default_rng(3)
+    y0 = state(system).reshape(-1, 3)
+    exact = device == "cpu" and scene != "every"
+    for k, t in enumerate((0.37, 1.9)):
+        y = y0 if scene == "planes" else y0 + 0.02 * rng.standard_normal(y0.shape)
+        y = wp.array(y.reshape(-1), dtype=system.precision.scalar, device=device)
+        ref = wp.empty_like(y)
+        fast = wp.empty_like(y)
+        count = system.eval_count
+        system.deriv_eval(y, t, out=ref)
+        system.derivative(y, t, out=fast)
+        assert system.eval_count == count + 2
+        a, b = ref.numpy(), fast.numpy()
+        if exact:
+            assert a.tobytes() == b.tobytes(), (scene, t, float(np.abs(a - b).max()))
+        else:
+            np.testing.assert_allclose(b, a, rtol=0, atol=ULPS * np.finfo(a.dtype).eps * np.abs(a).max())
+        free = ~system.nailed
+        assert np.all(b.reshape(2, n, 3)[:, ~free] == 0.0)  # nailed: exactly zero derivative
+    if scene == "planes":
+        f = a.reshape(2, n, 3)[1, 3]
+        assert abs(f[1]) < 1e-6  # resting on the floor: the contact force cancels gravity there
+    own_ref = system.deriv_eval().numpy().copy()
+    own = system.derivative().numpy()
+    (np.testing.assert_array_equal if exact else
+     lambda u, w: np.testing.assert_allclose(u, w, rtol=0, atol=ULPS * np.finfo(w.dtype).eps * np.abs(w).max()))(
+        own, own_ref)
+
+
+def test_fused_derivative_after_unnailing_matches_deriv_eval(device, request):
+    if wp.get_device(device).is_cpu:
+        request.applymarker(pytest.mark.xfail(strict=True, reason=(
+            "CPU: system.derivative's scatter pass (kernels/stepper.py make_scatter_at_kernel) adds the springs' "
+            "forces into acc for every particle, but the derivative kernel returns for a nailed particle before "
+            "`applied` reads and resets acc[i]: a nailed particle's acc keeps every evaluation's spring force, and "
+            "once unnailed its first derivative carries them all (system.derivative never zeroes acc; the stepper "
+            "does, on a fresh start). Fix: reset acc[i] on the nailed branch of the fused kernels (when the scene "
+            "has scatter terms), or zero acc in ParticleSystem.derivative when _nail_version changes")))
+    system = cloth_scene(device)
+    y = state(system).reshape(-1, 3)
+    system.set_state(y + 0.01 * np.random.default_rng(5).standard_normal(y.shape))  # springs at 0 and 2 stretched
+    for _ in range(3):
+        system.derivative()
+    system.unnail([0, 2])
+    ref = system.deriv_eval().numpy().copy()
+    fast = system.derivative().numpy()
+    np.testing.assert_allclose(fast, ref, rtol=0, atol=ULPS * np.finfo(ref.dtype).eps * np.abs(ref).max())
+
+
+# user fields with the same name and signature (one redefined): each system gets its own function
+@wp.func
+def bump(x: Any, v: Any, t: Any):
+    return type(x)(type(t)(1.0), type(t)(0.0), type(t)(0.0))
+
+
+bump_x = bump
+
+
+@wp.func
+def bump(x: Any, v: Any, t: Any):  # noqa: F811 (redefined on purpose)
+    return type(x)(type(t)(0.0), type(t)(0.0), type(t)(5.0))
+
+
+bump_z = bump
+
+
+def test_user_fields_with_the_same_name_keep_their_own_bodies():
+    def build(*fns):
+        b = pd.Builder()
+        b.add_particles([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]], None, [1.0, 2.0])
+        for fn in fns:
+            b.add_force(pd.Field(fn))
+        return b.build()
+
+    for fns, vx, vz in (((bump_x,), 0.3, 0.0), ((bump_z,), 0.0, 1.5), ((bump_x, bump_z), 0.3, 1.5)):
+        ref, fast = build(*fns), build(*fns)
+        reference(ref, pd.SymplecticEuler(), 0.1, 3)
+        fast.run(pd.SymplecticEuler(), 0.1, 3)
+        assert_same(fast, ref, str([f.key for f in fns]))
+        np.testing.assert_allclose(fast.velocities()[0], [vx, 0.0, vz], rtol=1e-6)  # a = f/m, 3 steps of 0.1 s
 
 
 # --- edits between runs: the stepper notices them ----------------------------------------------------

@@ -11,6 +11,7 @@ The scenes and helpers are those of tests/test_fastpath.py (their kernels are sh
 
 import numpy as np
 import pytest
+import warp as wp
 
 import particledyn as pd
 from test_fastpath import (DT, FUSED, Push, assert_clock, assert_equivalent, assert_same, cloth_scene, make_solver,
@@ -101,6 +102,26 @@ def test_a_nan_force_inside_run_stops_like_the_reference(device, precision, name
     assert_equivalent(fast, good, device == "cpu" or not stepper.fused, f"held state, {name}")
 
 
+STUCK_IN_STEP = pytest.mark.xfail(strict=True, reason=(
+    "a solver that raises inside its step (ImplicitEuler's ConvergenceError, RK45's tolerance failure) leaves "
+    "system._in_step True: Solver.step (solvers/base.py) calls begin_step, advance, end_step with no "
+    "try/finally, and only end_step clears the flag; afterwards set_state skips its finiteness check for Warp "
+    "arrays (system.py set_state: `if not self._in_step`) and takes a NaN state silently. Fix: clear "
+    "_in_step in a finally around advance (Solver.step)"))
+
+
+@pytest.mark.parametrize("name", ["symplectic-euler"] + [pytest.param(n, marks=STUCK_IN_STEP)
+                                                         for n in ("implicit-euler", "rk45")])
+def test_set_state_still_checks_after_a_failed_run(name):
+    system = prepare(cloth_scene(push=Push(nan_after=0.0)), name)
+    with pytest.raises(pd.InstabilityError):
+        system.run(make_solver(name), DT, 3)
+    y = state(system)
+    y[5] = np.nan
+    with pytest.raises(pd.SceneError, match="not finite"):
+        system.set_state(wp.array(y, dtype=wp.float32))  # a Warp array: checked on the device
+
+
 class ReferenceOnly(pd.SymplecticEuler):
     """Symplectic Euler without a fused step: ``system.run`` falls back to ``step``."""
 
@@ -110,7 +131,7 @@ class ReferenceOnly(pd.SymplecticEuler):
 @pytest.mark.xfail(strict=True, reason=(
     "system.run's docstring promises the last good state after a blow-up, but where it falls back to "
     "solver.step (stepper.py Stepper.run, the `if not self.fused` loop: a solver without fused_step, or "
-    "a scene with colliders until Planes.fused_terms lands) the reference's watchdog (system.end_step -> "
+    "a scene whose collider has no fused terms) the reference's watchdog (system.end_step -> "
     "check_finite) raises after the bad step was written: the system holds the blown-up state. Fix: in "
     "the fallback loop keep the state, time and step count before each step (or every watchdog_every "
     "steps) and restore them on InstabilityError"))

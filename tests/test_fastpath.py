@@ -12,15 +12,18 @@ Which scenes are bit-equal (on the CPU), and why:
   field): springs come first in a system's force list, so the fast path's sum (the springs'
   scatter pass, then the external force, then the particle terms in force order) is the
   reference's sum, term for term.
-- :func:`cloth_scene` with ``every=True`` adds angle springs and a mouse spring: on the CPU these
+- :func:`cloth_scene` with ``every=True`` adds angle springs and a mouse spring (and drops the
+  hand-written force): on the CPU these
   are scatter terms too, interleaved with the springs element by element in one pass (spring 0,
   angle 0, mouse, spring 1, angle 1, ...), where the reference sums each force whole; on CUDA the
   angle springs' gather starts from zero where the reference's CSR gather starts from the forces
   already accumulated. Same forces, other association: equal to rounding.
 
-On CUDA every comparison is to rounding (the compiler may contract a multiply and an add into an
-FMA differently in a fused kernel than in the reference's separate kernels); determinism and graph
-replay against eager stepping stay bit for bit there.
+On CUDA every comparison with the reference is to rounding (the compiler may contract a multiply and
+an add into an FMA differently in a fused kernel than in the reference's separate kernels);
+determinism and graph replay against eager stepping stay bit for bit there. The every-force scene
+has no force with only ``apply``, so its runs replay captured graphs (on the CPU too); the cloth
+scene's hand-written force keeps it eager.
 
 Kernel compile cost: every distinct (force set, solver, precision) compiles kernel modules, so the
 tests share two cloth scenes (tens of particles, tens of steps) across every solver; the watchdog
@@ -132,10 +135,12 @@ MOUSE_PARTICLE, MOUSE_TARGET = 4, (0.15, 0.9, 0.1)
 def cloth_scene(device="cpu", precision="float32", *, every=False, push=None):
     """A 3 x 3 cloth (structural, shear, bend springs; two corners nailed) with extra particles: two
     at the same point joined by a spring of rest 0.05 (coincident ends), zero-rest-length springs, an
-    infinite-mass nailed anchor; a hand-written force (``push``, first of the user forces), gravity,
-    drag, wind, attractor, vortex and two user fields; a light nailed particle (15) that would set
-    a smaller dt limit if unnailed. ``every=True`` adds angle springs and a mouse spring holding
-    particle 4. 16 particles, 41 springs."""
+    infinite-mass nailed anchor, a light nailed particle (15) that would set a smaller dt limit if
+    unnailed; gravity, drag, wind, attractor, vortex and two user fields. 16 particles, 41 springs.
+
+    ``every=False``: also a hand-written force with only ``apply`` (``push``, default ``Push()``, the
+    first user force), which keeps the scene out of graph capture. ``every=True``: instead angle
+    springs and a mouse spring holding particle 4 (every built-in force; graph-captured)."""
     b = pd.Builder()
     g = b.add_cloth_grid(3, 3, 0.1, origin=(0.0, 1.0, 0.0), mass=0.02, stiffness=200.0, damping=0.05)
     b.nail([g[0, 0], g[0, 2]])
@@ -155,7 +160,8 @@ def cloth_scene(device="cpu", precision="float32", *, every=False, push=None):
     b.add_spring(light, g[2, 1], 40.0, 0.05)
     if every:
         b.add_angle_springs([g[1, 0], g[2, 0], p[0]], [g[1, 1], g[2, 1], p[1]], [g[1, 2], g[2, 2], z[0]], 0.02, 0.001)
-    b.add_force(push if push is not None else Push())
+    if push is not None or not every:
+        b.add_force(push if push is not None else Push())
     b.add_force(pd.Gravity((0.0, -9.81, 0.0)))
     b.add_force(pd.Drag(0.01))
     b.add_force(pd.Wind((1.0, 0.0, 0.5), 0.005))
@@ -250,9 +256,14 @@ def test_the_every_force_scene_has_every_force_and_fuses_with_every_fused_solver
     assert (springs.rest_length == 0.0).sum() == 2
     x = system.positions()
     assert np.any(np.all(x[springs.ends[:, 0]] == x[springs.ends[:, 1]], axis=1))  # coincident ends
+    with_push = cloth_scene()
+    with_push.check_stability = False
     for name in FUSED:
         stepper = system.stepper(make_solver(name), DT)
-        assert stepper.fused, (name, stepper.reason)
+        assert stepper.fused and stepper.capturable, (name, stepper.reason)
+        assert not stepper.comp.external
+        stepper = with_push.stepper(make_solver(name), DT)
+        assert stepper.fused and not stepper.capturable, (name, stepper.reason)
         assert [f.name for f in stepper.comp.external] == ["push"]  # the force with only `apply`
     for name in OTHERS:
         stepper = system.stepper(make_solver(name), DT)
@@ -277,27 +288,41 @@ def test_fast_path_is_bit_equal_to_the_reference(device, precision, name):
     assert np.abs(state(fast) - start).max() > 1e-3  # it moved
 
 
+def count_captures(monkeypatch) -> list:
+    """Records every graph replay (wp.capture_launch) from now on."""
+    captures = []
+    replay = wp.capture_launch
+    monkeypatch.setattr(wp, "capture_launch", lambda graph, *a, **k: (captures.append(graph), replay(graph, *a, **k)))
+    return captures
+
+
 @pytest.mark.parametrize("name", FUSED)
-def test_every_force_scene_matches_the_reference_to_rounding(device, precision, name):
+def test_every_force_scene_matches_the_reference_to_rounding(device, precision, name, monkeypatch):
     # The mouse is moved, let go and grabbed again between runs (as the sandbox does it, with
-    # mark_changed). Two fast copies: one run per segment, and each segment split in three runs
-    # (determinism: the same bits).
-    segments = [(12, None), (8, ("move", (0.3, 1.1, 0.0))), (6, ("release",)), (4, ("grab", 13, (0.5, 0.7, 0.3)))]
-    ref, fast, split = (prepare(cloth_scene(device, precision, every=True), name) for _ in range(3))
+    # mark_changed). Two fast copies: `fast` replays graphs of 4 steps, `eager` runs each segment as
+    # three runs shorter than a graph (0 steps included): graph replay against eager stepping, bits.
+    segments = [(12, None), (8, ("move", (0.3, 1.1, 0.0))), (6, ("release",)), (5, ("grab", 13, (0.5, 0.7, 0.3)))]
+    ref, fast, eager = (prepare(cloth_scene(device, precision, every=True), name) for _ in range(3))
     start = state(fast)
     solvers = [make_solver(name) for _ in range(3)]
+    fast.stepper(solvers[1], DT).graph_steps = 4
+    captures = count_captures(monkeypatch)
     for steps, edit in segments:
-        for system in (ref, fast, split):
+        for system in (ref, fast, eager):
             if edit is not None:
                 m = mouse(system)
                 {"move": m.move, "release": m.release, "grab": m.grab}[edit[0]](*edit[1:])
                 system.mark_changed()
         reference(ref, solvers[0], DT, steps)
+        n = len(captures)
         fast.run(solvers[1], DT, steps)
+        assert len(captures) > n
+        n = len(captures)
         for part in (steps // 2, 0, steps - steps // 2):
-            split.run(solvers[2], DT, part)
+            eager.run(solvers[2], DT, part)
+        assert len(captures) == n
     assert fast.stepper(solvers[1], DT).fused
-    assert_same(split, fast, "split runs against one run per segment")
+    assert_same(eager, fast, "graph replay against eager stepping")
     assert_close(fast, ref, f"{name} {precision} on {device}")
     assert_nailed_still(fast, start)
 
@@ -583,31 +608,16 @@ def test_setting_the_time_between_runs_equals_the_reference(name):
 # --- determinism and CUDA graphs ---------------------------------------------------------------------
 
 
-def graph_scene(device, precision):
-    """The cloth with angle springs and a mouse spring, no external force (so it can be captured)."""
-    b = pd.Builder()
-    g = b.add_cloth_grid(4, 3, 0.1, origin=(0.0, 1.0, 0.0), mass=0.02, stiffness=200.0, damping=0.05)
-    b.nail(g[0, 0])
-    b.add_angle_springs(g[1, :-2], g[1, 1:-1], g[1, 2:], 0.02, 0.001)
-    b.add_force(pd.Gravity((0.0, -9.81, 0.0)))
-    b.add_force(pd.MouseSpring(5.0, 0.05))
-    system = b.build(device=device, precision=precision)
-    mouse(system).grab(5, (0.2, 0.9, 0.1))
-    return system
-
-
 @pytest.mark.parametrize("name", ["symplectic-euler", "verlet", "rk4"])
-def test_cuda_graph_replay_equals_eager_stepping(device, precision, name, monkeypatch):
-    if not wp.get_device(device).is_cuda:
-        pytest.skip("CUDA graphs exist on CUDA devices only")
-    captures = []
-    replay = wp.capture_launch
-    monkeypatch.setattr(wp, "capture_launch", lambda graph, *a, **k: (captures.append(graph), replay(graph, *a, **k)))
-    graphed, eager, ref = (graph_scene(device, precision) for _ in range(3))
+def test_graph_replay_equals_eager_stepping(device, precision, name, monkeypatch):
+    # the default graph_steps (CUDA graphs on a GPU, Warp's graphs on the CPU); the mouse moves between
+    # runs (an array write that the captured graphs read)
+    graphed, eager, ref = (cloth_scene(device, precision, every=True) for _ in range(3))
     sg, se, sr = make_solver(name), make_solver(name), make_solver(name)
     k = graphed.stepper(sg, DT).graph_steps
-    assert k >= 2
-    # k + 1, k + 1, k steps: both start buffers get a graph, one is replayed; the mouse moves between runs
+    assert k >= 2 and graphed.stepper(sg, DT).capturable
+    captures = count_captures(monkeypatch)
+    # k + 1, k + 1, k steps: both start buffers get a graph, one is replayed
     for steps, target in ((k + 1, None), (k + 1, (0.3, 1.0, 0.0)), (k, (0.1, 0.8, 0.2))):
         for system in (graphed, eager, ref):
             if target is not None:

@@ -18,9 +18,10 @@ from test_fastpath import (DT, FUSED, Push, assert_clock, assert_equivalent, ass
                            other_solvers, prepare, reference, state)
 
 
-def blowing_up(device="cpu", precision="float32"):
-    """The cloth scene at 3x RK4's stable dt: it leaves a 1 km box within a few steps."""
-    system = cloth_scene(device, precision)
+def blowing_up(device="cpu", precision="float32", every=False):
+    """The cloth scene at 3x RK4's stable dt: it leaves a 1 km box within a few steps (``every``: the
+    every-force scene, whose runs replay graphs: the blow-up happens inside one)."""
+    system = cloth_scene(device, precision, every=every)
     system.check_stability = False
     system.blowup_limit = 1.0e3
     return system, 3.0 * system.max_stable_dt(pd.RK4())
@@ -41,21 +42,23 @@ def first_clause(e) -> str:
 
 
 @pytest.mark.parametrize("split", [0, 1])
+@pytest.mark.parametrize("scene", ["cloth", "every"])
 @pytest.mark.parametrize("name", FUSED)
-def test_a_blow_up_inside_run_is_named_and_rolled_back_like_the_reference(device, precision, name, split):
-    ref, dt = blowing_up(device, precision)
+def test_a_blow_up_inside_run_is_named_and_rolled_back_like_the_reference(device, precision, name, scene, split):
+    every = scene == "every"
+    ref, dt = blowing_up(device, precision, every)
     good_steps, expected = reference_blow_up(ref, make_solver(name), dt)
-    good, _ = blowing_up(device, precision)
+    good, _ = blowing_up(device, precision, every)
     reference(good, make_solver(name), dt, good_steps)  # the reference stopped one step before
 
-    fast, _ = blowing_up(device, precision)
+    fast, _ = blowing_up(device, precision, every)
     start = state(fast)
     solver = make_solver(name)
     with pytest.raises(pd.InstabilityError) as info:
         for steps in (split, 200):  # split = 1: the bad step is in the second run, from the other buffer
             fast.run(solver, dt, steps)
-    assert fast.stepper(solver, dt).fused
-    e, exact = info.value, device == "cpu"
+    assert fast.stepper(solver, dt).fused and fast.stepper(solver, dt).capturable == every
+    e, exact = info.value, device == "cpu" and not every
     assert (e.step, e.particle) == (expected.step, expected.particle)
     assert e.time == expected.time
     if exact:
@@ -102,17 +105,10 @@ def test_a_nan_force_inside_run_stops_like_the_reference(device, precision, name
     assert_equivalent(fast, good, device == "cpu" or not stepper.fused, f"held state, {name}")
 
 
-STUCK_IN_STEP = pytest.mark.xfail(strict=True, reason=(
-    "a solver that raises inside its step (ImplicitEuler's ConvergenceError, RK45's tolerance failure) leaves "
-    "system._in_step True: Solver.step (solvers/base.py) calls begin_step, advance, end_step with no "
-    "try/finally, and only end_step clears the flag; afterwards set_state skips its finiteness check for Warp "
-    "arrays (system.py set_state: `if not self._in_step`) and takes a NaN state silently. Fix: clear "
-    "_in_step in a finally around advance (Solver.step)"))
-
-
-@pytest.mark.parametrize("name", ["symplectic-euler"] + [pytest.param(n, marks=STUCK_IN_STEP)
-                                                         for n in ("implicit-euler", "rk45")])
+@pytest.mark.parametrize("name", ["symplectic-euler", "implicit-euler", "rk45"])
 def test_set_state_still_checks_after_a_failed_run(name):
+    # implicit Euler and RK45 raise inside their step (a ConvergenceError, a tolerance failure): the
+    # system must not stay "inside a step", where set_state leaves the checking to the watchdog
     system = prepare(cloth_scene(push=Push(nan_after=0.0)), name)
     with pytest.raises(pd.InstabilityError):
         system.run(make_solver(name), DT, 3)
@@ -128,13 +124,6 @@ class ReferenceOnly(pd.SymplecticEuler):
     fused_step = None
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "system.run's docstring promises the last good state after a blow-up, but where it falls back to "
-    "solver.step (stepper.py Stepper.run, the `if not self.fused` loop: a solver without fused_step, or "
-    "a scene whose collider has no fused terms) the reference's watchdog (system.end_step -> "
-    "check_finite) raises after the bad step was written: the system holds the blown-up state. Fix: in "
-    "the fallback loop keep the state, time and step count before each step (or every watchdog_every "
-    "steps) and restore them on InstabilityError"))
 def test_a_blow_up_in_a_fallback_run_keeps_the_last_good_state():
     ref, dt = blowing_up()
     good_steps, expected = reference_blow_up(ref, ReferenceOnly(), dt)
@@ -147,6 +136,37 @@ def test_a_blow_up_in_a_fallback_run_keeps_the_last_good_state():
     assert not fast.stepper(solver, dt).fused
     assert info.value.step == expected.step
     assert_same(fast, good, "fallback run: held state")
+
+
+STALE_GOOD_STATE = pytest.mark.xfail(strict=True, reason=(
+    "the reference path's rollback (system.py check_finite -> _restore_good) goes back to the state of the "
+    "last passed watchdog check: before any check passed it restores nothing (`if self._good is None: "
+    "return 'none was checked'`: the system keeps the blown-up state, step 1), and after set_state it "
+    "restores the check from before set_state (the old trajectory), not the state that was set. Fix: "
+    "remember the state in begin_step when _good is not from the current (state_version, step_count), or "
+    "drop _good in set_state / mark_state_changed / nail and remember at the next begin_step"))
+
+
+@pytest.mark.parametrize("path", ["run", pytest.param("step", marks=STALE_GOOD_STATE),
+                                  pytest.param("run, falling back", marks=STALE_GOOD_STATE)])
+@pytest.mark.parametrize("case", ["at the first step", "right after set_state"])
+def test_a_blow_up_leaves_the_state_before_the_bad_step(path, case):
+    # particle 1 is given 2 km/s (beyond the 1 km/s limit): the next step blows up
+    y = state(cloth_scene()).reshape(2, -1, 3)
+    y[1, 1] = (2.0e3, 0.0, 0.0)
+    system = cloth_scene()
+    system.blowup_limit = 1.0e3
+    solver = ReferenceOnly() if path == "run, falling back" else pd.SymplecticEuler()
+    advance = (lambda k: reference(system, solver, DT, k)) if path == "step" else (lambda k: system.run(solver, DT, k))
+    if case == "right after set_state":
+        advance(5)
+    system.set_state(y)
+    before, t, n = state(system), system.time, system.step_count
+    with pytest.raises(pd.InstabilityError) as info:
+        advance(3)
+    assert info.value.step == n + 1 and info.value.particle == 1
+    assert state(system).tobytes() == before.tobytes(), "the system does not hold the state before the bad step"
+    assert (system.time, system.step_count) == (t, n)
 
 
 @pytest.mark.xfail(strict=True, reason=(

@@ -26,8 +26,8 @@ has no force with only ``apply``, so its runs replay captured graphs (on the CPU
 scene's hand-written force keeps it eager.
 
 Kernel compile cost: every distinct (force set, solver, precision) compiles kernel modules, so the
-tests share two cloth scenes (tens of particles, tens of steps) across every solver; the watchdog
-tests (tests/test_fastpath_watchdog.py) reuse them.
+tests share two cloth scenes (16 particles, tens of steps) across every solver, and one Field object
+per user function (FIELDS); the watchdog tests (tests/test_fastpath_watchdog.py) reuse them.
 """
 
 import math
@@ -39,10 +39,13 @@ import warp as wp
 
 import particledyn as pd
 
-#: The solvers with a fused step today (their fast path is generated kernels).
-FUSED = ["symplectic-euler", "verlet", "euler", "midpoint", "rk4"]
-#: Every other registered solver: ``system.run`` falls back to its ``step`` (or fuses it later).
-OTHERS = sorted(set(pd.SOLVERS) - set(FUSED))
+#: The solvers with a fused step (their fast path is generated kernels): today symplectic Euler,
+#: Verlet, Euler, midpoint, RK4 and implicit Euler.
+FUSED = [name for name, cls in pd.SOLVERS.items() if getattr(cls, "fused_step", None) is not None]
+#: Every other registered solver: ``system.run`` falls back to its ``step`` (today RK45).
+OTHERS = [name for name in pd.SOLVERS if name not in FUSED]
+#: The fused solvers with a finite stability limit (a dt past it blows up; the pre-flight refuses it).
+LIMITED = [name for name in FUSED if math.isfinite(pd.SOLVERS[name].stability_limit)]
 #: Options that keep the adaptive solvers' internal steps few in float32.
 OPTIONS = {"rk45": dict(rtol=1e-4, atol=1e-6), "dop853": dict(rtol=1e-4, atol=1e-6)}
 #: dt [s] of the equivalence tests: 0.42 of the symplectic limit, 0.28 of RK4's on the cloth scenes.
@@ -289,10 +292,13 @@ def test_fast_path_is_bit_equal_to_the_reference(device, precision, name):
 
 
 def count_captures(monkeypatch) -> list:
-    """Records every graph replay (wp.capture_launch) from now on."""
+    """Records every replay of a stepper's K-step graph from now on (Stepper._graph: the graph that
+    ``run`` replays; a solver's own graphs inside a step, like implicit Euler's CG loop, are not counted)."""
+    from particledyn.stepper import Stepper
+
     captures = []
-    replay = wp.capture_launch
-    monkeypatch.setattr(wp, "capture_launch", lambda graph, *a, **k: (captures.append(graph), replay(graph, *a, **k)))
+    graph = Stepper._graph
+    monkeypatch.setattr(Stepper, "_graph", lambda self, cur: (captures.append(cur), graph(self, cur))[1])
     return captures
 
 
@@ -594,9 +600,9 @@ def test_set_state_nail_and_unnail_between_runs_equal_the_reference(name):
     "the stepper notices outside changes by (state_version, step_count) only (stepper.py Stepper.run, "
     "`fresh`): system.time set between runs is ignored, the device clock goes on from the last run's "
     "end (time 0.02 s instead of 0.01 s, and time-dependent forces see the wrong t); add system.time to "
-    "_fresh_state"))) for n in ("symplectic-euler", "rk4")])
+    "_fresh_state"))) for n in FUSED])
 def test_setting_the_time_between_runs_equals_the_reference(name):
-    ref, fast = cloth_scene(), cloth_scene()
+    ref, fast = prepare(cloth_scene(), name), prepare(cloth_scene(), name)
     rs, fs = make_solver(name), make_solver(name)
     for system, advance in ((ref, lambda k: reference(ref, rs, DT, k)), (fast, lambda k: fast.run(fs, DT, k))):
         advance(5)
@@ -608,7 +614,7 @@ def test_setting_the_time_between_runs_equals_the_reference(name):
 # --- determinism and CUDA graphs ---------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("name", ["symplectic-euler", "verlet", "rk4"])
+@pytest.mark.parametrize("name", ["symplectic-euler", "verlet", "rk4", "implicit-euler"])
 def test_graph_replay_equals_eager_stepping(device, precision, name, monkeypatch):
     # the default graph_steps (CUDA graphs on a GPU, Warp's graphs on the CPU); the mouse moves between
     # runs (an array write that the captured graphs read)

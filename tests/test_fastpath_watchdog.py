@@ -14,7 +14,7 @@ import pytest
 import warp as wp
 
 import particledyn as pd
-from test_fastpath import (DT, FUSED, Push, assert_clock, assert_equivalent, assert_same, cloth_scene, make_solver,
+from test_fastpath import (DT, FUSED, LIMITED, Push, assert_clock, assert_equivalent, assert_same, cloth_scene, make_solver,
                            other_solvers, prepare, reference, state)
 
 
@@ -43,7 +43,7 @@ def first_clause(e) -> str:
 
 @pytest.mark.parametrize("split", [0, 1])
 @pytest.mark.parametrize("scene", ["cloth", "every"])
-@pytest.mark.parametrize("name", FUSED)
+@pytest.mark.parametrize("name", LIMITED)
 def test_a_blow_up_inside_run_is_named_and_rolled_back_like_the_reference(device, precision, name, scene, split):
     every = scene == "every"
     ref, dt = blowing_up(device, precision, every)
@@ -216,7 +216,7 @@ def test_the_blown_up_particle_is_named_as_the_reference_names_it():
 # --- the pre-flight check ------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("name", FUSED)
+@pytest.mark.parametrize("name", LIMITED)
 def test_preflight_refuses_a_dt_past_the_limit_in_run_and_in_step(name):
     system = cloth_scene()
     solver = make_solver(name)

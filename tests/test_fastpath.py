@@ -469,15 +469,9 @@ def test_fused_derivative_matches_deriv_eval(device, precision, scene):
         own, own_ref)
 
 
-def test_fused_derivative_after_unnailing_matches_deriv_eval(device, request):
-    if wp.get_device(device).is_cpu:
-        request.applymarker(pytest.mark.xfail(strict=True, reason=(
-            "CPU: system.derivative's scatter pass (kernels/stepper.py make_scatter_at_kernel) adds the springs' "
-            "forces into acc for every particle, but the derivative kernel returns for a nailed particle before "
-            "`applied` reads and resets acc[i]: a nailed particle's acc keeps every evaluation's spring force, and "
-            "once unnailed its first derivative carries them all (system.derivative never zeroes acc; the stepper "
-            "does, on a fresh start). Fix: reset acc[i] on the nailed branch of the fused kernels (when the scene "
-            "has scatter terms), or zero acc in ParticleSystem.derivative when _nail_version changes")))
+def test_fused_derivative_after_unnailing_matches_deriv_eval(device):
+    # on the CPU the scatter pass adds the springs' forces for nailed particles too: a nailed
+    # particle's sum must not carry over into its first derivative once unnailed
     system = cloth_scene(device)
     y = state(system).reshape(-1, 3)
     system.set_state(y + 0.01 * np.random.default_rng(5).standard_normal(y.shape))  # springs at 0 and 2 stretched
@@ -548,12 +542,9 @@ def test_user_fields_with_the_same_name_keep_their_own_bodies():
 # --- edits between runs: the stepper notices them ----------------------------------------------------
 
 
-@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.xfail(strict=True, reason=(
-    "fused Verlet keeps its own end-of-step acceleration (stepper.py _FusedVerlet.a_cache) and does not "
-    "share it with Verlet.step's cache (solvers/symplectic.py Verlet._cache / buffer a): after a run, "
-    "step() evaluates a(x, v) afresh where the reference reuses a(x, v_pred); after a step(), run() does the "
-    "same. O(h) differences (4e-3 m here), not rounding"))) if n == "verlet" else n for n in FUSED])
+@pytest.mark.parametrize("name", FUSED)
 def test_mixing_step_and_run_equals_the_reference(name):
+    # Verlet: the end-of-step acceleration a(x, v_pred) starts the next step in both paths, whichever ran it
     ref, fast = prepare(cloth_scene(), name), prepare(cloth_scene(), name)
     reference(ref, make_solver(name), DT, 10)
     solver = make_solver(name)
@@ -564,12 +555,9 @@ def test_mixing_step_and_run_equals_the_reference(name):
     assert_same(fast, ref, name)
 
 
-@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.xfail(strict=True, reason=(
-    "each (solver, dt) has its own Stepper, and a new stepper's fused Verlet starts with a fresh "
-    "evaluation a(x, v) (stepper.py: _fresh_state is None, so first=True) where Verlet.step reuses the "
-    "last step's a(x, v_pred) whatever dt is next; 7e-4 m apart after 6 dt changes"))) if n == "verlet" else n
-    for n in FUSED])
+@pytest.mark.parametrize("name", FUSED)
 def test_changing_dt_between_runs_equals_the_reference(name):
+    # Verlet: a new dt (a new stepper) still reuses the last step's acceleration, as the step loop does
     # six runs at five step sizes: more steppers than the system keeps (4), so one is evicted and rebuilt
     ref, fast = prepare(cloth_scene(), name), prepare(cloth_scene(), name)
     rs, fs = make_solver(name), make_solver(name)
@@ -596,12 +584,9 @@ def test_set_state_nail_and_unnail_between_runs_equal_the_reference(name):
     assert_same(fast, ref, name)
 
 
-@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.xfail(strict=True, reason=(
-    "the stepper notices outside changes by (state_version, step_count) only (stepper.py Stepper.run, "
-    "`fresh`): system.time set between runs is ignored, the device clock goes on from the last run's "
-    "end (time 0.02 s instead of 0.01 s, and time-dependent forces see the wrong t); add system.time to "
-    "_fresh_state"))) for n in FUSED])
+@pytest.mark.parametrize("name", FUSED)
 def test_setting_the_time_between_runs_equals_the_reference(name):
+    # the device clock follows system.time set from outside (time-dependent forces see it)
     ref, fast = prepare(cloth_scene(), name), prepare(cloth_scene(), name)
     rs, fs = make_solver(name), make_solver(name)
     for system, advance in ((ref, lambda k: reference(ref, rs, DT, k)), (fast, lambda k: fast.run(fs, DT, k))):

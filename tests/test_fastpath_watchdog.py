@@ -138,19 +138,11 @@ def test_a_blow_up_in_a_fallback_run_keeps_the_last_good_state():
     assert_same(fast, good, "fallback run: held state")
 
 
-STALE_GOOD_STATE = pytest.mark.xfail(strict=True, reason=(
-    "the reference path's rollback (system.py check_finite -> _restore_good) goes back to the state of the "
-    "last passed watchdog check: before any check passed it restores nothing (`if self._good is None: "
-    "return 'none was checked'`: the system keeps the blown-up state, step 1), and after set_state it "
-    "restores the check from before set_state (the old trajectory), not the state that was set. Fix: "
-    "remember the state in begin_step when _good is not from the current (state_version, step_count), or "
-    "drop _good in set_state / mark_state_changed / nail and remember at the next begin_step"))
-
-
-@pytest.mark.parametrize("path", ["run", pytest.param("step", marks=STALE_GOOD_STATE),
-                                  pytest.param("run, falling back", marks=STALE_GOOD_STATE)])
+@pytest.mark.parametrize("path", ["run", "step", "run, falling back"])
 @pytest.mark.parametrize("case", ["at the first step", "right after set_state"])
 def test_a_blow_up_leaves_the_state_before_the_bad_step(path, case):
+    # before any watchdog check passed, and right after set_state, the last good state is the one
+    # the step started from (not the blown-up one, not the trajectory from before set_state)
     # particle 1 is given 2 km/s (beyond the 1 km/s limit): the next step blows up
     y = state(cloth_scene()).reshape(2, -1, 3)
     y[1, 1] = (2.0e3, 0.0, 0.0)
@@ -169,34 +161,50 @@ def test_a_blow_up_leaves_the_state_before_the_bad_step(path, case):
     assert (system.time, system.step_count) == (t, n)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "the stepper reads system.blowup_limit once, when it is built (stepper.py Stepper._build: self.limit "
-    "= p.scalar(system.blowup_limit), baked into the recorded launches), so a limit lowered after the "
-    "first run is ignored: the reference raises at step 2, the fast path runs on. Fix: read the limit in "
-    "Stepper.run and rebuild the recorded launches (or keep the limit in a device array) when it changes"))
 def test_a_blowup_limit_lowered_between_runs_takes_effect():
+    # the limit is baked into the recorded launches: lowering it must reach them (particle 1 moves at 50 m/s)
     ref, fast = cloth_scene(), cloth_scene()
     rs, fs = pd.SymplecticEuler(), pd.SymplecticEuler()
     reference(ref, rs, DT, 1)
     fast.run(fs, DT, 1)
+    y = state(ref).reshape(2, -1, 3)
+    y[1, 1] = (50.0, 0.0, 0.0)
     for system in (ref, fast):
-        system.blowup_limit = 0.5  # the cloth hangs at y ~ 1 m: beyond it already
+        system.set_state(y)
+        system.blowup_limit = 10.0  # positions stay below it, particle 1's velocity does not
     with pytest.raises(pd.InstabilityError) as expected:
         reference(ref, rs, DT, 3)
     with pytest.raises(pd.InstabilityError) as info:
         fast.run(fs, DT, 3)
-    assert (info.value.step, info.value.particle) == (expected.value.step, expected.value.particle)
+    assert (info.value.step, info.value.particle) == (expected.value.step, expected.value.particle) == (2, 1)
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "the two watchdogs name different particles when one particle has only a bad velocity and a "
-    "later one a bad position: the reference (kernels/system.py find_nonfinite, system.check_finite) "
-    "names the first bad component of the flat state [x, v], so any bad position wins (particle 6 "
-    "here); the fast path (kernels/stepper.py raise_flag) names the smallest particle with any bad "
-    "component (particle 1), which is what InstabilityError.particle documents ('the first particle "
-    "whose state is not finite'). Fix: the reference's find_nonfinite could atomic_min the particle "
-    "index (component % 3n) // 3 instead of the component index"))
+    "the two watchdogs disagree on nailed particles: the reference's (kernels/system.py find_blown_up, "
+    "called by system.check_finite) checks every particle, so a nailed particle placed beyond "
+    "blowup_limit stops the first step; the fused step kernels return for a nailed particle before "
+    "blew_up (kernels/solvers/*.py: `if free[i] == 0: ... return`), so the fast path never names it. "
+    "Fix: skip nailed particles in find_blown_up (pass system.free: a nailed particle cannot blow up, "
+    "and its position was checked when set), or check them in the fused kernels too"))
+def test_a_nailed_particle_beyond_the_blowup_limit_is_treated_alike():
+    outcomes = []
+    for advance in (lambda s: reference(s, pd.SymplecticEuler(), DT, 3), lambda s: s.run(pd.SymplecticEuler(), DT, 3)):
+        system = cloth_scene()
+        y = state(system).reshape(2, -1, 3)
+        y[0, 13:15] += (0.0, 20.0, 0.0)  # the pair on their own spring, 20 m up (the spring as it was)
+        system.set_state(y)
+        system.nail([13, 14])
+        system.blowup_limit = 10.0  # beyond the nailed pair; the free particles stay below it
+        try:
+            advance(system)
+            outcomes.append(None)
+        except pd.InstabilityError as e:
+            outcomes.append((e.step, e.particle))
+    assert outcomes[0] == outcomes[1]
+
+
 def test_the_blown_up_particle_is_named_as_the_reference_names_it():
+    # both watchdogs name the smallest particle with a bad component, position or velocity
     # particle 1 (free) too fast, particle 6 (free) too far: both bad after the first step
     y = state(cloth_scene()).reshape(2, -1, 3)
     y[1, 1] = (2.0e3, 0.0, 0.0)

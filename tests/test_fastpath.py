@@ -430,6 +430,23 @@ def test_planes_match_the_reference(device, precision, name):
     assert np.all(x[:, 1] >= -1e-6) and np.all((x - [-0.2, 0.0, 0.0]) @ [1.0, 0.3, 0.0] >= -1e-6)  # no one behind a wall
 
 
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.xfail(strict=True, reason=(
+    "system.eval_count after a fused run is steps * evals_per_step (stepper.py Stepper._finish), but a "
+    "Verlet run that starts afresh (the first run, after set_state or any outside change) evaluates the "
+    "forces once more at the start (kernels/solvers/symplectic.py verlet_begin with fresh != 0), as "
+    "Verlet.step counts it (12 evaluations for 10 steps and one set_state here, the fast path says 10): the accuracy bench's "
+    "evaluation counts come out low. Fix: let the fused step add its start evaluation (e.g. a `start` hook "
+    "returning whether it evaluated)"))) if n == "verlet" else n for n in FUSED])
+def test_eval_count_after_run_equals_the_reference(name):
+    ref, fast = prepare(cloth_scene(), name), prepare(cloth_scene(), name)
+    rs, fs = make_solver(name), make_solver(name)
+    for system, advance in ((ref, lambda k: reference(ref, rs, DT, k)), (fast, lambda k: fast.run(fs, DT, k))):
+        advance(6)
+        system.set_state(state(system))
+        advance(4)
+    assert fast.eval_count == ref.eval_count
+
+
 # --- the fused derivative (system.derivative) against deriv_eval ----------------------------------
 
 

@@ -94,9 +94,11 @@ def blew_up(x: Any, v: Any, limit: Any):
                 and wp.abs(v[0]) <= limit and wp.abs(v[1]) <= limit and wp.abs(v[2]) <= limit)
 
 
-# The watchdog: bad_out[0] = the smallest particle whose state blew up
+# The watchdog: bad_out[0] = the smallest free particle whose state blew up (nailed ones do not move)
 @wp.kernel
 def find_blown_up(
+    # Model:
+    free: wp.array(dtype=Any),
     # State in:
     x: wp.array(dtype=Any),
     v: wp.array(dtype=Any),
@@ -105,7 +107,7 @@ def find_blown_up(
     bad_out: wp.array(dtype=wp.int32),
 ):
     i = wp.tid()
-    if blew_up(x[i], v[i], limit):
+    if free[i] != type(free[i])(0.0) and blew_up(x[i], v[i], limit):
         wp.atomic_min(bad_out, 0, i)
 
 

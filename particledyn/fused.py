@@ -221,10 +221,10 @@ def compose(system) -> Composition:
                 tuple(sorted((k, repr(v)) for k, v in types.items())))
     digest = hashlib.sha1(repr(identity).encode()).hexdigest()[:12]
     objects = tuple(sorted((k, id(v)) for k, v in funcs.items()))
-    made = _generated.get(digest)
-    if made is not None and made[0] != objects:
-        digest = f"{digest}_{next(_serial)}"
-        made = None
+    variants = _generated.setdefault(digest, [])
+    made = next((m for m in variants if m[0] == objects), None)
+    if made is None and variants:  # the same names for other functions (a redefined field): a suffix
+        digest = f"{digest}_{len(variants)}"
     if made is None:
         # Unique names per generated module, so that Warp keys its structs and functions apart.
         named = source.replace("Forces", f"Forces_{digest}")
@@ -234,10 +234,12 @@ def compose(system) -> Composition:
         linecache.cache[filename] = (len(named), None, named.splitlines(True), filename)
         namespace = {"wp": wp, **types, **funcs, "__name__": f"particledyn.fused.generated_{digest}"}
         exec(compile(named, filename, "exec", dont_inherit=True), namespace)
-        made = (objects, funcs) + tuple(namespace[f"{name}_{digest}"] for name in ("Forces", "particle_force",
-                                                                                 "contact", "respond", "scatter"))
-        _generated[digest] = made
-    struct, particle_force, contact, respond, scatter = made[2:]
+        made = (objects, funcs, digest) + tuple(namespace[f"{name}_{digest}"] for name in ("Forces", "particle_force",
+                                                                                         "contact", "respond",
+                                                                                         "scatter"))
+        variants.append(made)
+    digest = made[2]
+    struct, particle_force, contact, respond, scatter = made[3:]
     value = struct()
     for name, v in values:
         setattr(value, name, v)

@@ -182,6 +182,7 @@ class Stepper:
             self.acc.zero_()
         start = getattr(self._step, "start", None)  # a fused step's own view of the first step (Verlet's cache)
         first = start(fresh) if start is not None else fresh
+        self._first = first
         start_step, start_cur = system.step_count, cur
         self._host_time = system.time
         left = steps
@@ -234,7 +235,8 @@ class Stepper:
         clock = self._clocks[cur].numpy()
         system._y = self._ys[cur]
         system.time, system.step_count = float(clock[0]), int(clock[1])
-        system.eval_count += steps * self.solver.evals_per_step
+        count = getattr(self._step, "evaluations", None)  # a fused step's own count (Verlet's fresh starts)
+        system.eval_count += count(steps, self._first) if count is not None else steps * self.solver.evals_per_step
         self._fresh_state = self._state_key()
         finished = getattr(self._step, "finished", None)  # a good run's end (Verlet's shared cache)
         if finished is not None:

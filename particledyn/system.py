@@ -511,7 +511,8 @@ class ParticleSystem:
         good state: the previous check's, ``watchdog_every`` steps back at most).
         """
         self._bad.fill_(2**31 - 1)
-        wp.launch(kernels.find_blown_up, dim=self.particle_count, inputs=[self.x, self.v, self.scalar(self.blowup_limit)],
+        wp.launch(kernels.find_blown_up, dim=self.particle_count,
+                  inputs=[self.free, self.x, self.v, self.scalar(self.blowup_limit)],
                   outputs=[self._bad], device=self.device)
         particle = int(self._bad.numpy()[0])
         if particle == 2**31 - 1:

@@ -179,13 +179,6 @@ def test_a_blowup_limit_lowered_between_runs_takes_effect():
     assert (info.value.step, info.value.particle) == (expected.value.step, expected.value.particle) == (2, 1)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "the two watchdogs disagree on nailed particles: the reference's (kernels/system.py find_blown_up, "
-    "called by system.check_finite) checks every particle, so a nailed particle placed beyond "
-    "blowup_limit stops the first step; the fused step kernels return for a nailed particle before "
-    "blew_up (kernels/solvers/*.py: `if free[i] == 0: ... return`), so the fast path never names it. "
-    "Fix: skip nailed particles in find_blown_up (pass system.free: a nailed particle cannot blow up, "
-    "and its position was checked when set), or check them in the fused kernels too"))
 def test_a_nailed_particle_beyond_the_blowup_limit_is_treated_alike():
     outcomes = []
     for advance in (lambda s: reference(s, pd.SymplecticEuler(), DT, 3), lambda s: s.run(pd.SymplecticEuler(), DT, 3)):

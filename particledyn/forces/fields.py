@@ -34,6 +34,9 @@ def _written_for(fn) -> tuple | None:
                      f"arguments, got {x_type}")
 
 
+_FIELD_TERMS: dict = {}
+
+
 class Field(Force):
     """A user force field: ``fn`` is a ``@wp.func (x, v, t) -> vec3`` giving the force [N].
 
@@ -60,15 +63,15 @@ class Field(Force):
                              f"it takes {len(fn.input_types)}")
         self.fn = fn
         self.name = f"field:{fn.key}"
-        self._made = {}  # shared by the bound copies: (term, reference kernel) per cast
 
     def _bind(self, system):
         written = _written_for(self.fn)
         cast = None if written is None or written[0] is system.precision.vec3 else written
-        if cast not in self._made:
+        key = (self.fn, cast)
+        if key not in _FIELD_TERMS:  # one term and reference kernel per (function, cast), for every Field of it
             term = kernels.make_field_term(self.fn, cast)
-            self._made[cast] = (term, kernels.make_field_kernel(term))
-        self._term, self._kernel = self._made[cast]
+            _FIELD_TERMS[key] = (term, kernels.make_field_kernel(term))
+        self._term, self._kernel = _FIELD_TERMS[key]
 
     def apply(self, system, x, v, t, f_out):
         wp.launch(self._kernel, dim=system.particle_count, inputs=[x, v, system.scalar(t)],

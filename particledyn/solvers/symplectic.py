@@ -153,6 +153,13 @@ class _FusedVerlet:
             wp.copy(self.a_cache, cached)
         return False
 
+    def evaluations(self, steps: int, first: bool) -> int:
+        """Force evaluations of a run, as the reference counts them: one per step, one more at a fresh
+        start, and with colliders one more every step (each step starts afresh)."""
+        if self.stepper.evaluation.has_respond:
+            return 2 * steps
+        return steps + int(first)
+
     def finished(self) -> None:
         st = self.stepper
         if not st.evaluation.has_respond:

@@ -9,8 +9,8 @@ functions); :func:`make_evaluation` gives it the functions below, specialized to
   plus the particle terms;
 - ``contact(F, i, xi, vi, f, inv_m, free)``: the force after the colliders' contact forces;
 - ``respond(F, i, x0, v0, a0, xi, vi, free, dt)``: the colliders' response after a step;
-- on the CPU, :func:`make_scatter_kernel`'s pass runs before each evaluation (one launch over the
-  elements of the scatter terms: each spring computed once).
+- on the CPU, :func:`make_scatter_kernel`'s pass runs before each evaluation (one launch per
+  scatter term over its elements: each spring computed once).
 
 Simulated time and the step counter live on the device in a ``clock`` array (float64: time [s],
 step), double-buffered with the state; the watchdog raises a flag (step, particle) that the host
@@ -108,16 +108,17 @@ class Evaluation:
 
 
 def make_scatter_kernel(ev: Evaluation):
-    """The CPU's scatter pass: acc += each scatter term's element e, at time clock + t_offset."""
+    """The CPU's scatter pass: acc += the k-th scatter term's element e, at time clock + t_offset."""
     S, vec3, scalar, scatter = ev.comp.struct, ev.vec3, ev.scalar, ev.comp.scatter
 
     @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
-    def scatter_forces(F: S, x: wp.array(dtype=vec3), v: wp.array(dtype=vec3), clock: wp.array(dtype=wp.float64),
-                       t_offset: wp.float64, flag: wp.array(dtype=wp.int32), acc: wp.array(dtype=vec3)):
+    def scatter_forces(F: S, k: int, x: wp.array(dtype=vec3), v: wp.array(dtype=vec3),
+                       clock: wp.array(dtype=wp.float64), t_offset: wp.float64, flag: wp.array(dtype=wp.int32),
+                       acc: wp.array(dtype=vec3)):
         e = wp.tid()
         if flag[0] != NO_BLOWUP:
             return
-        scatter(F, e, x, v, scalar(clock[0] + t_offset), acc)
+        scatter(F, k, e, x, v, scalar(clock[0] + t_offset), acc)
 
     return scatter_forces
 
@@ -184,13 +185,13 @@ def make_derivative_kernel(ev: Evaluation):
 
 
 def make_scatter_at_kernel(ev: Evaluation):
-    """The CPU's scatter pass at a given time (for the fused derivative): acc += each scatter term's
-    element e."""
+    """The CPU's scatter pass at a given time (for the fused derivative): acc += the k-th scatter
+    term's element e."""
     S, vec3, scalar, scatter = ev.comp.struct, ev.vec3, ev.scalar, ev.comp.scatter
 
     @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
-    def scatter_forces_at(F: S, x: wp.array(dtype=vec3), v: wp.array(dtype=vec3), t: scalar,
+    def scatter_forces_at(F: S, k: int, x: wp.array(dtype=vec3), v: wp.array(dtype=vec3), t: scalar,
                           acc: wp.array(dtype=vec3)):
-        scatter(F, wp.tid(), x, v, t, acc)
+        scatter(F, k, wp.tid(), x, v, t, acc)
 
     return scatter_forces_at

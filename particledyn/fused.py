@@ -76,7 +76,7 @@ _STATE_ARGS = {
     "particle": "i, x, v, xi, vi, m, t",
     "contact": "i, xi, vi, f, inv_m, free",
     "respond": "i, x0, v0, a0, xi, vi, free, dt",
-    "scatter": "e, x, v, t, f",
+    "scatter": "e, x, v, t, f",  # called as scatter(F, k, e, ...): the k-th scatter term's element e
 }
 
 
@@ -92,8 +92,9 @@ class Composition:
             added in the system's force order),
             ``contact(F, i, xi, vi, f, inv_m, free) -> vec3``,
             ``respond(F, i, x0, v0, a0, xi, vi, free, dt) -> (vec3, vec3)``,
-            ``scatter(F, e, x, v, t, f)`` (adds element ``e`` of every scatter term with more than
-            ``e`` elements into ``f``; a CPU kernel runs it over ``scatter_count`` elements).
+            ``scatter(F, k, e, x, v, t, f)`` (adds element ``e`` of the ``k``-th scatter term into
+            ``f``; a CPU launch per term runs it over ``scatter_counts[k]`` elements, term after term
+            in the force order, so the sums are the reference gather's, in the same order).
         has_contact, has_respond, has_scatter: Whether the scene has terms of that kind (the
             kernels leave the calls out otherwise).
         external: Forces without fused terms: the fast path calls their ``apply`` into an extra
@@ -111,7 +112,7 @@ class Composition:
     has_contact: bool
     has_respond: bool
     has_scatter: bool
-    scatter_count: int
+    scatter_counts: list
     external: list
     key: str
     source: str
@@ -169,7 +170,7 @@ def compose(system) -> Composition:
     funcs: dict = {}
     fields, values = [], []
     calls = {kind: [] for kind in _STATE_ARGS}
-    scatter_count = 0
+    scatter_counts = []
     for k, term in enumerate(terms):
         if term.kind not in _STATE_ARGS:
             raise ValueError(f"term {term.func} has unknown kind {term.kind!r}")
@@ -181,9 +182,7 @@ def compose(system) -> Composition:
             values.append((f"t{k}_{prm.name}", prm.value))
             args.append(f"F.t{k}_{prm.name}")
         if term.kind == "scatter":
-            fields.append(f"    t{k}_count: int")
-            values.append((f"t{k}_count", int(term.count)))
-            scatter_count = max(scatter_count, int(term.count))
+            scatter_counts.append(int(term.count))
         calls[term.kind].append((fname, ", ".join(args + [_STATE_ARGS[term.kind]]), k))
 
     def body(kind: str) -> str:
@@ -196,7 +195,7 @@ def compose(system) -> Composition:
         if kind == "respond":
             lines = [f"    xi, vi = {fn}({a})" for fn, a, _ in calls[kind]]
             return "".join(line + "\n" for line in lines) + "    return xi, vi\n"
-        lines = [f"    if e < F.t{k}_count:\n        {fn}({a})" for fn, a, k in calls[kind]]
+        lines = [f"    if k == {j}:\n        {fn}({a})" for j, (fn, a, _) in enumerate(calls[kind])]
         return "".join(line + "\n" for line in lines) + "    return 0\n"
 
     arrays = "x: wp.array(dtype=vec3), v: wp.array(dtype=vec3)"
@@ -209,7 +208,7 @@ def compose(system) -> Composition:
         "@wp.func\ndef respond(F: Forces, i: int, x0: vec3, v0: vec3, a0: vec3, xi: vec3, vi: vec3, free: scalar,"
         " dt: scalar):\n"
         "{respond}\n\n"
-        "@wp.func\ndef scatter(F: Forces, e: int, {arrays}, t: scalar, f: wp.array(dtype=vec3)):\n"
+        "@wp.func\ndef scatter(F: Forces, k: int, e: int, {arrays}, t: scalar, f: wp.array(dtype=vec3)):\n"
         "{scatter}"
     )
     source = template.format(fields="\n".join(fields) or "    unused: int", arrays=arrays,
@@ -246,5 +245,5 @@ def compose(system) -> Composition:
     return Composition(struct=struct, value=value, particle_force=particle_force, contact=contact,
                        respond=respond, scatter=scatter, has_contact=bool(calls["contact"]),
                        has_respond=bool(calls["respond"]), has_scatter=bool(calls["scatter"]),
-                       scatter_count=scatter_count,
+                       scatter_counts=scatter_counts,
                        external=external, key=digest, source=source)

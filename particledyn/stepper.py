@@ -145,10 +145,10 @@ class Stepper:
 
             out.append(apply)
         if self._scatter is not None:
-            count = self.comp.scatter_count
-            out.append(wp.launch(self._scatter, dim=count, inputs=[self.comp.value, x, v, clock, wp.float64(t_offset),
-                                                                  self.flag, self.acc],
-                                 device=self.device, record_cmd=True).launch)
+            for k, count in enumerate(self.comp.scatter_counts):
+                out.append(wp.launch(self._scatter, dim=count, inputs=[self.comp.value, k, x, v, clock,
+                                                                      wp.float64(t_offset), self.flag, self.acc],
+                                     device=self.device, record_cmd=True).launch)
         return out
 
     # --- running ----------------------------------------------------------------------------------

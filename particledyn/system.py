@@ -241,8 +241,9 @@ class ParticleSystem:
         comp, t0 = fast["comp"], self.scalar(0.0)
         out = []
         if fast["scatter"] is not None:
-            out.append(wp.launch(fast["scatter"], dim=comp.scatter_count, inputs=[comp.value, x, v, t0, fast["acc"]],
-                                 device=self.device, record_cmd=True))
+            for k, count in enumerate(comp.scatter_counts):
+                out.append(wp.launch(fast["scatter"], dim=count, inputs=[comp.value, k, x, v, t0, fast["acc"]],
+                                     device=self.device, record_cmd=True))
         out.append(wp.launch(fast["kernel"], dim=self.particle_count,
                              inputs=[comp.value, self.mass, self.inv_mass, self.free, x, v, t0, fast["ext"],
                                      fast["acc"], xdot, vdot], device=self.device, record_cmd=True))

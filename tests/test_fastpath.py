@@ -329,7 +329,10 @@ def test_every_force_scene_matches_the_reference_to_rounding(device, precision, 
         assert len(captures) == n
     assert fast.stepper(solvers[1], DT).fused
     assert_same(eager, fast, "graph replay against eager stepping")
-    assert_close(fast, ref, f"{name} {precision} on {device}")
+    if wp.get_device(device).is_cpu:  # the scatter terms run in the force order: the reference's sums
+        assert_same(fast, ref, f"{name} {precision} on {device}")
+    else:
+        assert_close(fast, ref, f"{name} {precision} on {device}")
     assert_nailed_still(fast, start)
 
 

@@ -35,26 +35,6 @@ def mouse_term(
     return mouse_force(target, ks_kd, xi, vi)
 
 
-# Fast-path scatter term (CPU): one element, the grabbed particle (none when p < 0)
-@wp.func
-def mouse_scatter(
-    # Model:
-    particle: wp.array(dtype=wp.int32),
-    target: wp.array(dtype=Any),
-    ks_kd: wp.array(dtype=Any),
-    # State in:
-    e: int,
-    x: wp.array(dtype=Any),
-    v: wp.array(dtype=Any),
-    t: Any,
-    # out:
-    f: wp.array(dtype=Any),
-):
-    p = particle[0]
-    if p >= 0:
-        f[p] = f[p] + mouse_force(target, ks_kd, x[p], v[p])
-
-
 # Reference kernel: f_p += the mouse force, for the grabbed particle p (one thread; none when p < 0)
 @wp.kernel
 def mouse_spring_force(

@@ -94,9 +94,7 @@ class MouseSpring(Force):
         params = (Param("particle", wp.array(dtype=wp.int32), self._particle),
                   Param("target", wp.array(dtype=p.vec3), self._target),
                   Param("ks_kd", wp.array(dtype=p.scalar), self._ks_kd))
-        if system.device.is_cpu:
-            return [Term(kernels.mouse_scatter, params, kind="scatter", count=1)]
-        return [Term(kernels.mouse_term, params)]
+        return [Term(kernels.mouse_term, params)]  # a particle term everywhere: in force order on the CPU too
 
     def potential_energy(self, system, x):
         if self.particle < 0:

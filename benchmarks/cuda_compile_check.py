@@ -8,13 +8,13 @@ scatter-free (gather) force terms, for the every-force scene of benchmarks/gpu_c
 from __future__ import annotations
 
 import sys
-import types
 
 import warp as wp
 
 sys.path.insert(0, __file__.rsplit("/", 1)[0])
 from gpu_check import scene  # noqa: E402
 
+import particledyn as pd  # noqa: E402
 from particledyn.fused import compose  # noqa: E402
 from particledyn.kernels import stepper as sk  # noqa: E402
 from particledyn.kernels.solvers import explicit, symplectic  # noqa: E402
@@ -26,15 +26,9 @@ def main() -> int:
     failures = 0
     for precision in ("float32", "float64"):
         system = scene(precision, "cpu")
-        # the GPU's terms (gathers, no scatter): ask the forces as if the system lived on a GPU
-        class OnGPU:
-            device = types.SimpleNamespace(is_cpu=False, is_cuda=True)
-
-            def __getattr__(self, name):
-                return getattr(system, name)
-
-        gpu = OnGPU()
-        comp = compose(gpu)
+        # the GPU's terms (gathers, no scatter) on the CPU system, compiled for the GPU
+        pd.Springs.layouts["cpu"], pd.AngleSprings.layouts["cpu"] = pd.Springs.layouts["cuda"], "gather"
+        comp = compose(system)
         ev = sk.Evaluation(comp, system.precision, cpu=False)
         kernels = [sk.make_derivative_kernel(ev), symplectic.make_symplectic_euler_step(ev),
                    *symplectic.make_verlet_steps(ev), explicit.make_rk_stage(ev)]

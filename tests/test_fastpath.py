@@ -627,3 +627,15 @@ def test_graph_replay_equals_eager_stepping(device, precision, name, monkeypatch
         reference(ref, sr, DT, steps)
     assert_same(graphed, eager, f"graph replay against eager, {name} {precision}")
     assert_close(graphed, ref, f"graph replay against the reference, {name} {precision}")
+
+
+@pytest.mark.parametrize("layout", ["scatter", "csr", "ell"])
+def test_every_spring_layout_gives_the_reference_bits(layout, precision, monkeypatch):
+    # the CPU can run each of the springs' fast-path terms (the GPU's gathers included): all three
+    # sum a particle's springs in spring order, so each gives the reference's bits
+    monkeypatch.setitem(pd.Springs.layouts, "cpu", layout)
+    ref, fast = prepare(cloth_scene("cpu", precision), "verlet"), prepare(cloth_scene("cpu", precision), "verlet")
+    reference(ref, make_solver("verlet"), DT, 8)
+    fast.run(make_solver("verlet"), DT, 8)
+    assert_same(fast, ref, f"{layout} layout")
+    np.testing.assert_array_equal(fast.derivative().numpy(), fast.deriv_eval().numpy())

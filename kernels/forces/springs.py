@@ -312,3 +312,35 @@ def spring_jacobian_diagonal_gather(
 ):
     i = wp.tid()
     diag_out[i] = diag_out[i] + spring_jacobian_diagonal(offsets, other, cls, ks, kd, rest, i, x, v, x[i], v[i], kx, kv)
+
+
+# Fast-path particle term on a GPU, ELL layout: slot k of particle i at slots[k n + i] (a warp's
+# 32 particles read 32 consecutive ints per slot), one int32 per slot = neighbour | class << 24,
+# -1 past the particle's last spring; the slots in CSR (spring) order, so the sum is spring_gather's
+@wp.func
+def spring_gather_ell(
+    # Model:
+    width: int,
+    slots: wp.array(dtype=wp.int32),
+    ks: wp.array(dtype=Any),
+    kd: wp.array(dtype=Any),
+    rest: wp.array(dtype=Any),
+    # State in:
+    i: int,
+    x: wp.array(dtype=Any),
+    v: wp.array(dtype=Any),
+    xi: Any,
+    vi: Any,
+    m: Any,
+    t: Any,
+):
+    n = x.shape[0]
+    acc = type(xi)()
+    for k in range(width):
+        s = slots[k * n + i]
+        if s < 0:
+            break
+        j = s & 0xFFFFFF
+        c = s >> 24
+        acc = acc + spring_force(i, j, xi - x[j], vi - v[j], ks[c], kd[c], rest[c])
+    return acc

@@ -14,6 +14,7 @@ import time
 
 import warp as wp
 
+from ..forces import Springs
 from ..solvers import make_solver
 from .common import cloth_scene, device_name
 
@@ -53,9 +54,12 @@ def throughput(args) -> list[dict]:
         system = cloth_scene(size).build(device=args.device, precision=args.precision)
         start = system.get_state()  # each (solver, mode) starts here: one build per size
         for name in args.solvers:
-            modes = [("graph", 64)] if device.is_cuda else []
+            modes = [("graph", 64), ("graph, csr", 64)] if device.is_cuda else []
             modes += [("eager", 0), ("reference", None)]
             for mode, graph_steps in modes:
+                # the springs' GPU adjacency: ELL (the default) against CSR, for the record
+                Springs.layouts["cuda"] = "csr" if mode.endswith("csr") else "ell"
+                system.model_version += 1  # composed again with that layout
                 system.set_state(start)
                 system.time, system.step_count = 0.0, 0
                 solver = make_solver(name)
@@ -92,4 +96,5 @@ def throughput(args) -> list[dict]:
                                  spread=(max(times) - min(times)) / med, floor_bytes_per_step=floor,
                                  achieved_gb_s=floor / med / 1e9))
                 system._steppers.clear()  # free this solver's buffers before the next
+    Springs.layouts["cuda"] = "ell"
     return rows

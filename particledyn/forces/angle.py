@@ -33,6 +33,9 @@ class AngleSprings(Force):
     """
 
     name = "angle_springs"
+    #: The fast path's term per device kind: "scatter" (each element once, added to its three
+    #: particles: the CPU) or "gather" (per particle over its elements: no atomics, for GPUs).
+    layouts = {"cpu": "scatter", "cuda": "gather"}
 
     def __init__(self, elems, stiffness, damping, rest_angle):
         self.elems = validate.indices(elems, "angle springs: elems", shape=(-1, 3)).astype(np.int32)
@@ -80,7 +83,7 @@ class AngleSprings(Force):
         params = (Param("elems", wp.array(dtype=wp.vec3i), self._elems), Param("k", wp.array(dtype=p.scalar), self._k),
                   Param("kd", wp.array(dtype=p.scalar), self._kd),
                   Param("theta0", wp.array(dtype=p.scalar), self._theta0))
-        if system.device.is_cpu:  # one thread runs the launch: compute each element once
+        if self.layouts["cpu" if system.device.is_cpu else "cuda"] == "scatter":  # each element once
             return [Term(kernels.angle_scatter, params, kind="scatter", count=self.count)]
         ints = wp.array(dtype=wp.int32)
         return [Term(kernels.angle_gather, (Param("offsets", ints, self.incidence.offsets),

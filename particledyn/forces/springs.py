@@ -45,6 +45,12 @@ class Springs(Force):
 
     name = "springs"
     has_jacobian = True
+    #: The fast path's spring term per device kind: "scatter" (each spring once, added to both ends:
+    #: the CPU, whose launches run one thread at a time), "ell" (a per-particle gather, slot k of
+    #: particle i at k n + i, one packed int32 per slot: coalesced across a warp, 4 B a slot) or
+    #: "csr" (a per-particle gather over offsets, an int32 neighbour and an int32 class per slot).
+    #: All three sum each particle's springs in spring order: the reference's sums, bit for bit.
+    layouts = {"cpu": "scatter", "cuda": "ell"}
 
     def __init__(self, ends, stiffness, damping, rest_length):
         self.ends = validate.indices(ends, "springs: ends", shape=(-1, 2)).astype(np.int32)
@@ -86,6 +92,8 @@ class Springs(Force):
         self._kd = wp.array(table[:, 1], dtype=p.scalar, device=dev)
         self._rest = wp.array(table[:, 2], dtype=p.scalar, device=dev)
         self._cls = wp.array(spring_class, dtype=wp.int32, device=dev)
+        self._class_of = spring_class
+        self._ell = None
         self.incidence = Incidence(self.ends, system.particle_count, dev)
         # The compact per-particle adjacency that the gather walks: for CSR slot k, the other end
         # and the spring's parameter class, in CSR (spring) order.
@@ -112,7 +120,8 @@ class Springs(Force):
         p = system.precision
         table = [Param("ks", wp.array(dtype=p.scalar), self._ks), Param("kd", wp.array(dtype=p.scalar), self._kd),
                  Param("rest", wp.array(dtype=p.scalar), self._rest)]
-        if system.device.is_cpu:  # one thread runs the launch: compute each spring once
+        layout = self.layouts["cpu" if system.device.is_cpu else "cuda"]
+        if layout == "scatter":  # one thread runs the launch: compute each spring once
             if self._params is None:
                 self._params = wp.array(np.stack([self.stiffness, self.damping, self.rest_length], axis=1),
                                         dtype=p.vec3, device=system.device)
@@ -120,9 +129,33 @@ class Springs(Force):
                                                   Param("params", wp.array(dtype=p.vec3), self._params)),
                          kind="scatter", count=self.spring_count)]
         ints = wp.array(dtype=wp.int32)
+        ell = self._ell_slots(system) if layout == "ell" else None
+        if ell is not None:
+            return [Term(kernels.spring_gather_ell, (Param("width", wp.int32, ell[0]), Param("slots", ints, ell[1]),
+                                                     *table))]
         return [Term(kernels.spring_gather, (Param("offsets", ints, self.incidence.offsets),
                                              Param("other", ints, self._slot_other),
                                              Param("cls", ints, self._slot_cls), *table))]
+
+    def _ell_slots(self, system):
+        """(width, slots) of the ELL layout (see kernels spring_gather_ell), or None where one int32
+        cannot hold a slot (2^24 particles or more, more than 127 parameter classes)."""
+        n = system.particle_count
+        if n >= 1 << 24 or self.class_count > 127:
+            return None
+        if self._ell is None:
+            offsets = self.incidence.offsets.numpy()
+            degree = np.diff(offsets)
+            width = int(degree.max()) if n else 0
+            slots = np.full((width, n), -1, dtype=np.int32)
+            order = self.incidence.order
+            spring, end = order // 2, order % 2
+            packed = (self.ends[spring, 1 - end].astype(np.int64) | (self._class_of[spring].astype(np.int64) << 24))
+            owner = np.repeat(np.arange(n), degree)
+            rank = np.arange(len(order)) - np.repeat(offsets[:-1], degree)
+            slots[rank, owner] = packed.astype(np.int32)
+            self._ell = (width, wp.array(slots.reshape(-1), dtype=wp.int32, device=system.device))
+        return self._ell
 
     def jacobian_terms(self, system):
         p = system.precision

@@ -1,0 +1,32 @@
+#!/usr/bin/env bash
+# The whole GPU session in one call (device time is scarce): after `cp .gpua/* /tmp/stage/` in a
+# first call, this one (carrying .gpub and .gpuc) installs and runs, most valuable first, each part
+# under its own limit and all of it under ~580 s; logs and tables under $OUT.
+set -uo pipefail
+repo=$(pwd)
+cp .gpub/* /tmp/stage/ && bash .gpuc/install.sh >/dev/null || exit 1
+export PYTHONPATH=/tmp/site/project:/tmp/site PYTHONUNBUFFERED=1 RERUN_ANALYTICS=0
+OUT=${OUT:-/tmp/out}; mkdir -p "$OUT"
+nvidia-smi --query-gpu=name,memory.total,clocks.max.sm,driver_version --format=csv,noheader | tee "$OUT/gpu.txt"
+cd /tmp
+q() { grep -v -E "^Module |^Warp |^   " ; }
+left() { echo $(( ${DEADLINE:-580} - SECONDS )); }
+part() {  # part NAME LIMIT COMMAND...: runs COMMAND under min(LIMIT, time left)
+  local name=$1 limit=$2; shift 2
+  local t=$(( $(left) < limit ? $(left) : limit ))
+  if (( t < 15 )); then echo "== $name: skipped (no time left)"; return; fi
+  echo "== $name (limit ${t}s, at ${SECONDS}s)"
+  timeout "$t" "$@" 2>&1 | tee "$OUT/$name.log" | q | tail -${TAILN:-45}
+}
+part check 80 python3 "$repo/benchmarks/gpu_check.py" --device cuda:0
+part bench 160 python3 -m particledyn.bench throughput --device cuda:0 --sizes 256,1024 \
+     --solvers symplectic-euler,verlet,rk4 --steps 64 --repeats 5
+part peer 120 python3 "$repo/benchmarks/newton_peer.py" --device cuda:0 --sizes 64,256,1024
+part implicit 70 python3 "$repo/benchmarks/implicit_scale.py" --device cuda:0 --sizes 256,1024 --repeats 3
+part bench2048 80 python3 -m particledyn.bench throughput --device cuda:0 --sizes 2048 \
+     --solvers symplectic-euler,rk4 --steps 64 --repeats 3
+TAILN=30 PD_TEST_DEVICES=cuda:0 part tests 400 python3 -m pytest -q -x -p no:cacheprovider -k cuda \
+     "$repo/tests/test_fastpath.py" "$repo/tests/test_fastpath_watchdog.py" "$repo/tests/test_implicit.py" \
+     "$repo/tests/test_deriv.py" "$repo/tests/test_collisions.py" "$repo/tests/test_solvers.py"
+part peer2048 80 python3 "$repo/benchmarks/newton_peer.py" --device cuda:0 --sizes 2048 --repeats 3
+echo "== done at ${SECONDS}s"

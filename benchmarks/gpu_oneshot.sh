@@ -25,7 +25,8 @@ part peer 120 python3 "$repo/benchmarks/newton_peer.py" --device cuda:0 --sizes 
 part implicit 70 python3 "$repo/benchmarks/implicit_scale.py" --device cuda:0 --sizes 256,1024 --repeats 3
 part bench2048 80 python3 -m particledyn.bench throughput --device cuda:0 --sizes 2048 \
      --solvers symplectic-euler,rk4 --steps 64 --repeats 3
-TAILN=30 PD_TEST_DEVICES=cuda:0 part tests 400 python3 -m pytest -q -x -p no:cacheprovider -k cuda \
+export PD_TEST_DEVICES=cuda:0 TAILN=30
+part tests 400 python3 -m pytest -q -x -p no:cacheprovider -k cuda \
      "$repo/tests/test_fastpath.py" "$repo/tests/test_fastpath_watchdog.py" "$repo/tests/test_implicit.py" \
      "$repo/tests/test_deriv.py" "$repo/tests/test_collisions.py" "$repo/tests/test_solvers.py"
 part peer2048 80 python3 "$repo/benchmarks/newton_peer.py" --device cuda:0 --sizes 2048 --repeats 3

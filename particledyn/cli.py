@@ -5,25 +5,45 @@
     particledyn run examples/scenes/rope_wind.toml --solver rk4 --duration 5 --out rope.rrd
     particledyn interact --port 8765
 
-Bad input (SceneError), a blow-up (InstabilityError) and bad option values are reported as one
-line on stderr with exit status 2, never a traceback.
+What it promises (docs/robustness.md has the table of cases and their tests):
+
+- Bad input (SceneError), a blow-up (InstabilityError), a bad option value, an output that cannot
+  be written and an unexpected failure are each one line on stderr (exit status 2; 1 for an
+  internal error), never a traceback (``--verbose`` shows the traceback of an internal error).
+- Every option and output path is checked before any work: ``--out`` never replaces an existing
+  file without ``--force``, never the scene file being run, and must name a file in a writable
+  folder.
+- SIGINT (Ctrl-C), SIGTERM and SIGHUP end a command at any moment with one line and exit status
+  128 + the signal number; a recording is closed first, so it verifies.
+- A recording that cannot be written (a full disk) stops the run at once, naming the file and
+  the cause.
+- Warp's and Rerun's own log lines stay off the terminal unless ``--verbose``.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import difflib
+import errno
+import inspect
 import math
 import os
+import signal
 import sys
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 from .errors import InstabilityError, SceneError
 
-__all__ = ["main", "simulate", "RunStats", "resolve_scene"]
+__all__ = ["main", "simulate", "RunStats", "resolve_scene", "check_output_path", "energy_sources", "Interrupted"]
 
 PROG = "particledyn"
+
+#: Most steps one run may take: simulated time (a float64 sum of steps) stops advancing near 2**53 steps.
+MAX_STEPS = 2**52
 
 
 class _Parser(argparse.ArgumentParser):
@@ -33,41 +53,50 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{PROG}: error: {message} (see {self.prog} --help)\n")
 
 
-def _positive_float(text: str) -> float:
+def _number(text: str) -> float:
     try:
-        value = float(text)
+        return float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+
+
+def _positive_float(text: str) -> float:
+    value = _number(text)
     if not math.isfinite(value) or value <= 0:
         raise argparse.ArgumentTypeError(f"must be finite and > 0, got {text}")
     return value
 
 
-def _positive_int(text: str) -> int:
+def _nonnegative_float(text: str) -> float:
+    value = _number(text)
+    if not math.isfinite(value) or value < 0:
+        raise argparse.ArgumentTypeError(f"must be finite and >= 0, got {text}")
+    return value
+
+
+def _integer(text: str) -> int:
     try:
-        value = int(text)
+        return int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+
+
+def _positive_int(text: str) -> int:
+    value = _integer(text)
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be >= 1, got {text}")
     return value
 
 
 def _seed(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    value = _integer(text)
     if value < 0:
         raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
     return value
 
 
 def _port(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    value = _integer(text)
     if not 0 <= value <= 65535:
         raise argparse.ArgumentTypeError(f"must be in 0..65535, got {text}")
     return value
@@ -96,17 +125,22 @@ def _make_parser() -> argparse.ArgumentParser:
     length.add_argument("--duration", type=_positive_float, help="simulated time [s] (default: the scene's)")
     run.add_argument("--device", default="cpu", help="Warp device: cpu, cuda, cuda:N (default: cpu)")
     run.add_argument("--precision", default="float32", help="float32 (default) or float64")
-    run.add_argument("--out", metavar="FILE.rrd", help="write a Rerun recording")
+    run.add_argument("--out", metavar="FILE.rrd", help="write a Rerun recording (never replaces an existing "
+                     "file without --force, never the scene file)")
+    run.add_argument("--force", action="store_true", help="let --out replace an existing file")
     run.add_argument("--every", type=_positive_int, help="steps between recorded frames (default: about 60 "
                      "frames per simulated second)")
     run.add_argument("--seed", type=_seed, help="random seed (default: the scene's, 0)")
     run.add_argument("--size", type=_positive_int, help="scene size, e.g. particles per cloth side "
                      "(built-in scenes; see 'particledyn scenes')")
+    run.add_argument("--rtol", type=_nonnegative_float, help="relative tolerance of an adaptive solver (rk45)")
+    run.add_argument("--atol", type=_nonnegative_float, help="absolute tolerance [m, m/s] of an adaptive solver")
     run.add_argument("--spawn", action="store_true", help="also stream to a newly spawned Rerun viewer")
     run.add_argument("--connect", metavar="URL", help="also stream to a running Rerun viewer "
                      "(e.g. rerun+http://127.0.0.1:9876/proxy)")
     run.add_argument("--quiet", "-q", action="store_true", help="no progress bar and no summary")
-    run.add_argument("--verbose", action="store_true", help="show Warp's messages (initialization, compiles)")
+    run.add_argument("--verbose", action="store_true", help="show Warp's and Rerun's messages (initialization, "
+                     "compiles, logging) and the traceback of an internal error")
 
     inter = sub.add_parser("interact", help="the 2-D interactive simulator in a web browser",
                            description="Serve the 2-D interactive simulator (Create, Attach, Drag, Nail) "
@@ -125,10 +159,467 @@ def _make_parser() -> argparse.ArgumentParser:
     from .bench import build_parser as _bench_parser
 
     bench = sub.add_parser("bench", help="benchmarks: throughput, accuracy (work-precision) or stability",
-                           description="Benchmark tables (and CSV files with --out); see particledyn/bench.py.")
+                           description="Benchmark tables (and CSV files with --out); see particledyn/bench.")
     _bench_parser(bench)
+    if not any("--force" in a.option_strings for a in bench._actions):
+        bench.add_argument("--force", action="store_true", help="let --out replace existing result files")
     bench.add_argument("--verbose", action="store_true", help="show Warp's messages (initialization, compiles)")
     return parser
+
+
+# --- signals ---------------------------------------------------------------------------------
+
+
+_SIGNAL_NAMES = ("SIGINT", "SIGTERM", "SIGHUP")
+
+
+class Interrupted(KeyboardInterrupt):
+    """SIGINT, SIGTERM or SIGHUP, raised in the main thread: a command ends as it does on Ctrl-C.
+
+    A KeyboardInterrupt (a BaseException), so that no library's ``except Exception`` swallows it.
+
+    Attributes:
+        signum: The signal's number; the command exits with status 128 + signum.
+        context: Where the command was (e.g. ``at step 40; run.rrd holds the 3 frames so far``).
+    """
+
+    def __init__(self, signum: int, context: str = ""):
+        super().__init__(signum)
+        self.signum = int(signum)
+        self.context = context
+
+    def __str__(self) -> str:
+        what = "interrupted (Ctrl-C)" if self.signum == signal.SIGINT else f"stopped by {_signal_name(self.signum)}"
+        return f"{what}{' ' + self.context if self.context else ''}"
+
+
+def _signal_name(signum: int) -> str:
+    try:
+        return signal.Signals(signum).name
+    except ValueError:
+        return f"signal {signum}"
+
+
+class _SignalGuard:
+    """Turns SIGINT, SIGTERM and SIGHUP into :class:`Interrupted` in the main thread while entered.
+
+    A signal that the process was started ignoring stays ignored (``nohup`` ignores SIGHUP, a
+    shell's background job SIGINT).
+
+    Inside :meth:`deferred` (opening and closing a recording) a signal is only remembered, so a
+    recording is never left half-written; it is raised when the block ends (``raise_pending``).
+    ``received`` keeps the last signal even when a command caught it (``interact`` stops on
+    Ctrl-C), so that the exit status still tells.
+    """
+
+    def __init__(self):
+        self.received: int | None = None
+        self.pending: int | None = None
+        self._defer = 0
+        self._saved = {}
+
+    def __enter__(self) -> "_SignalGuard":
+        if threading.current_thread() is threading.main_thread():
+            for name in _SIGNAL_NAMES:
+                signum = getattr(signal, name, None)
+                if signum is not None and signal.getsignal(signum) is not signal.SIG_IGN:  # nohup, `cmd &`
+                    self._saved[signum] = signal.signal(signum, self._handle)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for signum, handler in self._saved.items():
+            signal.signal(signum, handler)
+        self._saved.clear()
+
+    def _handle(self, signum, frame) -> None:
+        self.received = signum
+        if self._defer:
+            self.pending = self.pending or signum
+            return
+        raise Interrupted(signum)
+
+    def hold(self) -> None:
+        """From now on signals are only remembered (the command is over and reporting)."""
+        self._defer += 1
+
+    @contextlib.contextmanager
+    def deferred(self, *, raise_pending: bool = True):
+        """Holds signals back for the block; raises the first one afterwards if ``raise_pending``."""
+        self._defer += 1
+        try:
+            yield
+        finally:
+            self._defer -= 1
+        if raise_pending and not self._defer and self.pending is not None:
+            signum, self.pending = self.pending, None
+            raise Interrupted(signum)
+
+
+# --- output paths ----------------------------------------------------------------------------
+
+
+def check_output_path(path, *, force: bool = False, inputs=(), option: str = "--out") -> Path:
+    """Checks an output file before any work; returns it as a Path or raises SceneError.
+
+    Refused: an empty name, a folder, a file in a folder that does not exist or cannot be
+    written, an existing file unless ``force`` (a device or pipe such as ``/dev/null`` is written
+    to, not replaced), and any of ``inputs`` (the scene file being run), even with ``force``
+    (compared as files, so another spelling, a symbolic link or a hard link is caught).
+    """
+    text = "" if path is None else str(path)
+    if not text.strip():
+        raise SceneError(f"{option} is empty: give a file name such as run.rrd")
+    p = Path(text).expanduser()
+    if p.exists():
+        for source in inputs:
+            try:
+                same = os.path.samefile(p, source)
+            except OSError:
+                same = False
+            if same:
+                raise SceneError(f"{option} {text} is the scene file being run: it is never replaced, "
+                                 f"not even with --force")
+        if p.is_dir():
+            raise SceneError(f"{option} {text} is a folder: give a file name (e.g. {p / 'run.rrd'})")
+        if p.is_file():
+            if not force:
+                raise SceneError(f"{option} {text} already exists: add --force to replace it")
+            if not os.access(p, os.W_OK):
+                raise SceneError(f"{option} {text} is not writable")
+        return p
+    if p.is_symlink():
+        raise SceneError(f"{option} {text} is a symbolic link to a file that does not exist: give another name")
+    folder = Path(os.path.abspath(p)).parent
+    if not folder.exists():
+        raise SceneError(f"{option} {text}: folder {folder} does not exist")
+    if not folder.is_dir():
+        raise SceneError(f"{option} {text}: {folder} is not a folder")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise SceneError(f"{option} {text}: folder {folder} is not writable")
+    return p
+
+
+def _check_output_folder(path, files, *, force: bool, option: str = "--out") -> None:
+    """Checks an output folder (created if missing) and the ``files`` to be written in it."""
+    text = str(path)
+    if not text.strip():
+        raise SceneError(f"{option} is empty: give a folder name")
+    p = Path(text).expanduser()
+    if p.exists():
+        if not p.is_dir():
+            raise SceneError(f"{option} {text} is not a folder")
+        if not os.access(p, os.W_OK | os.X_OK):
+            raise SceneError(f"{option} {text}: folder {text} is not writable")
+        for name in files:
+            check_output_path(p / name, force=force, option=option)
+        return
+    ancestor = Path(os.path.abspath(p)).parent
+    while not ancestor.exists():
+        ancestor = ancestor.parent
+    if not ancestor.is_dir() or not os.access(ancestor, os.W_OK | os.X_OK):
+        raise SceneError(f"{option} {text}: cannot create it inside {ancestor} (not a writable folder)")
+
+
+# --- scenes ----------------------------------------------------------------------------------
+
+
+def _is_scene_file(spec: str) -> bool:
+    return spec.lower().endswith(".toml") or os.path.sep in spec or Path(spec).is_file()
+
+
+def resolve_scene(spec: str):
+    """A built-in scene by name (case and ``_``/``-`` do not matter), or a scene file (``*.toml`` or an
+    existing file). An unknown name is refused with the closest names (``did you mean ...``)."""
+    from .scenes import available_scenes, get_scene
+
+    spec = str(spec)
+    if _is_scene_file(spec):
+        from .scenefile import load_scene
+
+        return load_scene(spec)
+    scenes = available_scenes()
+    key = spec.strip().lower().replace("_", "-")
+    for name in scenes:
+        if name.lower() == key:
+            return get_scene(name)
+    near = difflib.get_close_matches(key, list(scenes), n=2, cutoff=0.6)
+    hint = f"did you mean {' or '.join(repr(n) for n in near)}? " if near else ""
+    raise SceneError(f"unknown scene {spec!r} ({hint}built-in scenes: {', '.join(scenes)}; "
+                     f"or give a .toml scene file)")
+
+
+def _smallest_size(scene, seed: int) -> int:
+    """The smallest ``--size`` the scene builds as asked (smaller ones are clamped up by the scene)."""
+    minimum = getattr(scene, "min_size", None)
+    if minimum is not None:
+        return int(minimum)
+    # The scene does not say: clamping shows as the same particle count at two sizes in a row.
+    count = [scene.builder(s, seed).particle_count for s in range(1, 3)]
+    size = 1
+    while size < 32 and count[-2] == count[-1]:
+        size += 1
+        count.append(scene.builder(size + 1, seed).particle_count)
+    return size
+
+
+def _check_size(scene, size: int | None, seed: int) -> None:
+    if size is None:
+        return
+    if not scene.sized:
+        raise SceneError(f"--size applies to built-in scenes; {scene.source} is a scene file")
+    if size < 32:
+        smallest = _smallest_size(scene, seed)
+        if size < smallest:
+            what = f" {scene.size_help}" if scene.size_help else ""
+            raise SceneError(f"--size {size} is too small for {scene.name}: the smallest is --size {smallest}{what}")
+
+
+def _build(scene, size, seed, device, precision):
+    """The scene's system; a size too large for memory or for NumPy is one SceneError."""
+    where = f"{scene.name}" + (f" at --size {size}" if size is not None else "")
+    try:
+        builder = scene.builder(size, seed)
+        return builder.build(device=device, precision=precision)
+    except SceneError:
+        raise
+    except MemoryError as e:
+        detail = f": {e}" if str(e) else ""
+        raise SceneError(f"{where} does not fit in memory{detail} (try a smaller --size)") from None
+    except (OverflowError, ValueError) as e:  # NumPy: "Maximum allowed size exceeded", "array is too big"
+        raise SceneError(f"{where} is too large to build ({e}); try a smaller --size") from None
+
+
+# --- devices, solvers, steps ---------------------------------------------------------------
+
+
+def _init_warp(verbose: bool) -> None:
+    """Initializes Warp, quietly unless ``verbose`` (its native init may write a CUDA-driver warning
+    on machines without a GPU straight to file descriptor 2: that is silenced too)."""
+    import warp as wp
+
+    if verbose:
+        wp.init()
+        return
+    wp.config.quiet = True  # Warp < 1.10
+    if hasattr(wp, "LOG_WARNING"):
+        wp.config.log_level = wp.LOG_WARNING
+    with _silenced_stderr():
+        wp.init()
+
+
+@contextlib.contextmanager
+def _silenced_stderr():
+    """File descriptor 2 to /dev/null for the block (native libraries write there directly)."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 2)
+            yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+
+
+def _check_device(name: str, verbose: bool) -> None:
+    """Refuses a device that is not there in one line, before Warp looks it up (and prints its own errors)."""
+    import warp as wp
+
+    text = str(name).strip()
+    kind, _, index = text.partition(":")
+    if kind == "cuda" or text.startswith("cuda"):
+        if not wp.is_cuda_available():
+            raise SceneError(f"--device {text}: no CUDA device is available on this machine (use --device cpu)")
+        count = wp.get_cuda_device_count()
+        if index and (not index.isdigit() or int(index) >= count):
+            raise SceneError(f"--device {text}: no such CUDA device (this machine has cuda:0 .. cuda:{count - 1})")
+    elif text != "cpu":
+        raise SceneError(f"--device {text!r} is not a device: use cpu, cuda or cuda:N")
+    from .precision import resolve_device
+
+    if verbose:
+        resolve_device(text)
+    else:
+        with _silenced_stderr():
+            resolve_device(text)
+
+
+def _tolerant_solvers() -> list[str]:
+    """CLI names of the solvers that take ``rtol`` and ``atol`` (the adaptive ones)."""
+    from .solvers import SOLVERS
+
+    return [name for name, cls in SOLVERS.items() if "rtol" in inspect.signature(cls).parameters]
+
+
+def _make_solver(name: str, rtol: float | None, atol: float | None, scene=None):
+    """The solver by CLI name with the tolerances given (``--rtol``/``--atol``); a scene's own
+    ``solver_options`` (a scene file's rtol, atol) when it runs the scene's own solver."""
+    from .solvers import SOLVERS, make_solver
+
+    key = str(name).strip().lower().replace("_", "-")
+    if key not in SOLVERS:
+        near = difflib.get_close_matches(key, list(SOLVERS), n=1, cutoff=0.6)
+        hint = f"did you mean {near[0]!r}? " if near else ""
+        raise SceneError(f"unknown solver {name!r} ({hint}choose from: {', '.join(SOLVERS)})")
+    given = {k: v for k, v in (("rtol", rtol), ("atol", atol)) if v is not None}
+    takes = inspect.signature(SOLVERS[key]).parameters
+    for option in given:
+        if option not in takes:
+            raise SceneError(f"--{option} applies to the adaptive solvers ({', '.join(_tolerant_solvers())}); "
+                             f"{key} takes fixed steps and has no tolerance")
+    own = scene is not None and key == scene.solver
+    options = dict(scene.solver_options) if own else {}
+    options.update(given)
+    return make_solver(key, **options)
+
+
+def _check_dt(dt: float, precision) -> None:
+    """Refuses a step that the precision cannot hold (below its smallest normal number or above its range)."""
+    import numpy as np
+
+    info = np.finfo(precision.np_dtype)
+    if dt < float(info.tiny):
+        raise SceneError(f"--dt {dt:g} s is below the smallest normal {precision.name} number "
+                         f"({float(info.tiny):.3g}): the step would be lost to rounding")
+    if dt > float(info.max):
+        raise SceneError(f"--dt {dt:g} s is beyond the {precision.name} range ({float(info.max):.3g})")
+
+
+def _step_count(args, scene, dt: float) -> int:
+    """Steps to take: ``--steps``, else ``--duration`` (or the scene's) over dt; at most MAX_STEPS."""
+    if args.steps is not None:
+        steps, asked = args.steps, f"--steps {args.steps}"
+    elif args.duration is None and scene.steps is not None:
+        steps, asked = int(scene.steps), f"the scene's {scene.steps} steps"
+    else:
+        duration = args.duration if args.duration is not None else scene.duration
+        ratio = duration / dt
+        asked = f"{duration:g} s at dt = {dt:g} s"
+        if not math.isfinite(ratio) or ratio > MAX_STEPS:
+            raise SceneError(f"{asked} would take {ratio:.3g} steps; at most 2^52 = {MAX_STEPS:.3g} "
+                             f"(simulated time stops advancing beyond that)")
+        steps = max(1, round(ratio))
+    if steps > MAX_STEPS:
+        raise SceneError(f"{asked}: at most 2^52 = {MAX_STEPS:.3g} steps (simulated time stops advancing "
+                         f"beyond that)")
+    return steps
+
+
+def _check_spawn() -> None:
+    """``--spawn`` fails at once without a display or without the viewer program (not after minutes)."""
+    import shutil
+
+    if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        raise SceneError("--spawn needs a display (DISPLAY and WAYLAND_DISPLAY are not set): record with "
+                         "--out FILE.rrd and open it with 'rerun FILE.rrd' where there is one, or --connect URL")
+    if shutil.which("rerun") is None:
+        raise SceneError("--spawn: the Rerun viewer 'rerun' is not on PATH (it comes with rerun-sdk: "
+                         "activate the environment that has it)")
+
+
+def _quiet_rerun(verbose: bool) -> None:
+    """Keeps Rerun's own log lines (Rust, with colour codes) off the terminal unless ``verbose``.
+
+    Rerun reads RUST_LOG when it is first imported; so does a viewer that ``--spawn`` starts.
+    """
+    if not verbose:
+        os.environ["RUST_LOG"] = "off"
+
+
+# --- writing the recording -----------------------------------------------------------------
+
+
+class _FileWatch:
+    """Notices that a recording's file stopped being written (a full disk), within about ``interval`` s.
+
+    Rerun writes files on a background thread and reports a failed write only in its own log; what
+    the SDK exposes is a blocking ``flush``, which raises once the writer has stopped. The watch
+    flushes at most every ``interval`` seconds of wall time (with a timeout: a flush racing the
+    writer's end can wait forever) and names the cause from the file system (full, read-only).
+    The recorder reporting its own write failures would replace this.
+    """
+
+    def __init__(self, recorder, path: str, *, interval: float = 1.0, timeout: float = 5.0):
+        self.recorder, self.path = recorder, path
+        self.interval, self.timeout = interval, timeout
+        self.failed: str | None = None
+        self._last = time.perf_counter()
+
+    def check(self, *, now: bool = False) -> None:
+        """Raises SceneError naming the file and the cause once its writer has stopped."""
+        if self.failed is None and (now or time.perf_counter() - self._last >= self.interval):
+            rec = getattr(self.recorder, "rec", None)
+            if rec is None:
+                return
+            try:
+                rec.flush(timeout_sec=self.timeout)
+            except RuntimeError as e:
+                cause = self._cause()
+                if cause is not None or "timed out" not in str(e).lower():  # else a slow disk: look again later
+                    self.failed = cause or f"the Rerun file writer stopped ({e})"
+            self._last = time.perf_counter()
+        if self.failed is not None:
+            raise SceneError(f"cannot write {self.path}: {self.failed}")
+
+    def _cause(self) -> str | None:
+        try:
+            st = os.statvfs(os.path.dirname(os.path.abspath(self.path)))
+        except (OSError, AttributeError):
+            return None
+        if st.f_flag & getattr(os, "ST_RDONLY", 1):
+            return os.strerror(errno.EROFS)
+        free = st.f_bavail * st.f_frsize
+        if free < 16 << 20:
+            return f"{os.strerror(errno.ENOSPC)} ({free / 1024:.0f} KiB free)"
+        return None
+
+
+def _open_recorder(args, scene, system):
+    """The Recorder for ``--out`` / ``--spawn`` / ``--connect``, opened (frame 0 logged), or None."""
+    if not (args.out or args.spawn or args.connect):
+        return None
+    from .recorder import Recorder
+
+    try:
+        recorder = Recorder(args.out, body=scene.body, spawn=args.spawn, connect=args.connect)
+    except (RuntimeError, OSError, ConnectionError) as e:
+        what = f"cannot write {args.out}" if args.out and not (args.spawn or args.connect) else \
+            "cannot start the recording"
+        raise SceneError(f"{what}: {e}") from None
+    try:
+        recorder.open(system)
+    except BaseException:
+        _abandon(recorder)
+        raise
+    return recorder
+
+
+def _abandon(recorder) -> None:
+    """Closes a recording after a failure without waiting on a writer that may never answer."""
+    rec = getattr(recorder, "rec", None)
+    with contextlib.suppress(Exception):
+        if rec is not None:
+            rec.disconnect()
+        recorder.closed = True
+
+
+def _close_recorder(recorder, watch: _FileWatch | None, failing: bool) -> None:
+    """Closes the recording (its file's footer written); raises SceneError if it could not be written."""
+    if watch is not None and watch.failed is None:
+        try:
+            watch.check(now=True)  # everything logged is on disk, or the writer stopped
+        except SceneError:
+            if not failing:
+                _abandon(recorder)
+                raise
+    if watch is not None and watch.failed is not None:
+        _abandon(recorder)
+        return
+    try:
+        recorder.close()
+    except (RuntimeError, OSError) as e:
+        if not failing:
+            raise SceneError(str(e)) from None
 
 
 # --- the simulation loop ---------------------------------------------------------------------
@@ -145,6 +636,7 @@ class RunStats:
         log_seconds: Wall time inside the recorder [s].
         frames: Frames recorded.
         energy_start, energy_end: Total mechanical energy [J] before and after.
+        kinetic_start, kinetic_end, potential_start, potential_end: Its two parts [J].
         finite: Whether the state stayed finite.
         particle_count: Particles simulated.
     """
@@ -157,42 +649,58 @@ class RunStats:
     frames: int = 0
     energy_start: float = math.nan
     energy_end: float = math.nan
+    kinetic_start: float = math.nan
+    kinetic_end: float = math.nan
+    potential_start: float = math.nan
+    potential_end: float = math.nan
     finite: bool = True
     particle_count: int = 0
 
 
 def simulate(system, solver, dt: float, steps: int, *, every: int = 1, recorder=None, progress=None,
-             stats: RunStats | None = None) -> RunStats:
-    """Takes ``steps`` steps of ``dt`` [s]; logs a frame to ``recorder`` every ``every`` steps.
+             stats: RunStats | None = None, on_frame=None) -> RunStats:
+    """Takes ``steps`` steps of ``dt`` [s] through ``system.run``; logs a frame to ``recorder`` every ``every`` steps.
 
     Frame 0 is the initial state (logged by ``recorder.open``) and frame k the state after
-    ``k * every`` steps (plus a last frame at the end when ``steps`` is not a multiple).
-    ``progress`` is a tqdm-like object updated with the steps taken. ``stats`` is filled in as
-    the run goes, so it is meaningful even when an InstabilityError propagates.
+    ``k * every`` steps (plus a last frame at the end when ``steps`` is not a multiple). The first
+    step runs (and is timed) alone: it includes compiling or loading the kernels. Without a
+    recorder, each ``system.run`` call takes a whole number of ``every`` steps, doubled while a call
+    takes under 50 ms (so Ctrl-C and the progress bar stay responsive). ``progress`` is a
+    tqdm-like object updated with the steps taken; ``on_frame(steps_done)`` is called after each
+    frame. ``stats`` is filled in as the run goes, so it is meaningful even when an exception
+    propagates.
     """
     import warp as wp
 
     stats = RunStats() if stats is None else stats
     stats.particle_count = system.particle_count
-    stats.energy_start = system.energy()
+    stats.kinetic_start, stats.potential_start = system.kinetic_energy(), system.potential_energy()
+    stats.energy_start = stats.kinetic_start + stats.potential_start
     log0 = recorder.log_seconds if recorder is not None else 0.0
     start_step = system.step_count
+    every = max(1, int(every))
+    frames_per_call = 1
     t0 = time.perf_counter()
     try:
         done = 0
         while done < steps:
-            chunk = min(every - (done % every), steps - done)
-            if done == 0:  # time the first step apart: it includes compiling or loading the kernels
-                solver.step(system, dt)
+            call = time.perf_counter()
+            if done == 0:
+                system.run(solver, dt, 1)
                 wp.synchronize_device(system.device)
                 stats.first_step_seconds = time.perf_counter() - t0
-                chunk -= 1
-                done += 1
-            for _ in range(chunk):
-                solver.step(system, dt)
-            done += chunk
-            if recorder is not None and (done % every == 0 or done == steps):
-                recorder.log_frame(system)
+                done = 1
+            else:
+                target = min(steps, (done // every + frames_per_call) * every)
+                system.run(solver, dt, target - done)
+                done = target
+                if recorder is None and time.perf_counter() - call < 0.05:
+                    frames_per_call *= 2
+            if done % every == 0 or done == steps:
+                if recorder is not None:
+                    recorder.log_frame(system)
+                if on_frame is not None:
+                    on_frame(done)
             if progress is not None:
                 progress.update(done - progress.n)
         wp.synchronize_device(system.device)
@@ -206,55 +714,106 @@ def simulate(system, solver, dt: float, steps: int, *, every: int = 1, recorder=
         stats.log_seconds = (recorder.log_seconds - log0) if recorder is not None else 0.0
         stats.wall_seconds = elapsed - stats.log_seconds
         stats.frames = recorder.frame_count if recorder is not None else 0
-    stats.energy_end = system.energy()
+    stats.kinetic_end, stats.potential_end = system.kinetic_energy(), system.potential_energy()
+    stats.energy_end = stats.kinetic_end + stats.potential_end
     return stats
 
 
-# --- scenes ----------------------------------------------------------------------------------
+# --- the summary -----------------------------------------------------------------------------
 
 
-def resolve_scene(spec: str):
-    """A built-in scene by name, or a scene file (``*.toml`` or an existing file)."""
-    from .scenes import get_scene
+def energy_sources(system, solver) -> list[str]:
+    """What changes the mechanical energy besides the integrator's error, in words.
 
-    if spec.lower().endswith(".toml") or os.path.sep in spec or Path(spec).is_file():
-        from .scenefile import load_scene
+    Damping (springs, angle springs), drag and wind, forces that do work without a potential
+    (fields, vortices), inelastic bounces and friction on planes, and implicit Euler's numerical
+    damping. An empty list means the scene conserves energy, so a change is the integrator's drift.
+    """
+    import numpy as np
 
-        return load_scene(spec)
-    return get_scene(spec)
+    from .colliders import Planes
+    from .forces import AngleSprings, Force
+    from .solvers import ImplicitEuler
+
+    labels = {"springs": "spring damping", "drag": "drag", "wind": "wind"}
+    found: list[str] = []
+
+    def add(label: str) -> None:
+        if label not in found:
+            found.append(label)
+
+    for force in system.forces:
+        damping = force.damping_bound(system)
+        if damping is not None and np.any(np.asarray(damping) > 0):
+            add(labels.get(force.name, f"{force.name} damping"))
+        elif isinstance(force, AngleSprings) and np.any(force.kd > 0):
+            add("angle-spring damping")
+        elif type(force).potential_energy is Force.potential_energy and force.name not in labels:
+            add(f"work by {force.name}")  # a force without a potential (a field, a vortex)
+    for collider in getattr(system, "colliders", []):
+        if isinstance(collider, Planes):
+            if np.any(np.asarray(collider.restitution) < 1.0):
+                add("inelastic bounces")
+            if np.any(np.asarray(collider.friction) > 0.0):
+                add("friction")
+    if isinstance(solver, ImplicitEuler):
+        add("implicit Euler's numerical damping")
+    return found
 
 
-def _cmd_scenes(args) -> int:
-    from .scenes import available_scenes
+def _energy_lines(stats: RunStats, sources: list[str]) -> list[str]:
+    """The summary's energy lines: "drift" only for a conservative scene; relative figures against a
+    scale that cannot be near zero when anything moves (the largest of |E0|, |E1|, K + |P|)."""
+    e0, e1 = stats.energy_start, stats.energy_end
+    head = f"energy           {e0:.6g} J -> {e1:.6g} J"
+    delta = e1 - e0
+    if not math.isfinite(delta):
+        return [head]
+    scale = max(abs(e0), abs(e1), stats.kinetic_start + abs(stats.potential_start),
+                stats.kinetic_end + abs(stats.potential_end))
+    relative = f", {delta / scale:+.3%} of {scale:.4g} J" if math.isfinite(scale) and scale > 1e-300 else ""
+    if not sources:
+        return [f"{head} (drift {delta:+.3g} J{relative})"]
+    return [f"{head} (change {delta:+.3g} J{relative})",
+            f"                 the change includes {_join(sources)} (not split from the integrator's drift)"]
 
-    scenes = available_scenes()
-    width = max(len(name) for name in scenes)
-    for name, scene in scenes.items():
-        print(f"{name:<{width}}  {scene.description} [--size: {scene.size_help}, default {scene.size}; "
-              f"{scene.solver}]")
-    return 0
+
+def _join(words: list[str]) -> str:
+    return words[0] if len(words) == 1 else f"{', '.join(words[:-1])} and {words[-1]}"
 
 
-def _init_warp(verbose: bool) -> None:
-    """Initializes Warp, quietly unless ``verbose`` (its native init may write a CUDA-driver warning
-    on machines without a GPU straight to file descriptor 2: that is silenced too)."""
-    import warp as wp
+def _choice_reason(scene) -> str | None:
+    """Why the scene runs with its default solver and step, when the scene says."""
+    choice = getattr(scene, "choice", None)
+    reason = getattr(choice, "reason", None) if choice is not None else getattr(scene, "reason", None)
+    return str(reason) if reason else None
 
-    if verbose:
-        wp.init()
-        return
-    wp.config.quiet = True  # Warp < 1.10
-    if hasattr(wp, "LOG_WARNING"):
-        wp.config.log_level = wp.LOG_WARNING
-    sys.stderr.flush()
-    saved = os.dup(2)
-    try:
-        with open(os.devnull, "w") as null:
-            os.dup2(null.fileno(), 2)
-            wp.init()
-    finally:
-        os.dup2(saved, 2)
-        os.close(saved)
+
+def _print_summary(scene, system, solver, dt, stats: RunStats, args, recorder) -> None:
+    wall = stats.wall_seconds
+    rest = stats.steps - 1
+    rate_wall = wall - stats.first_step_seconds
+    steps_per_s = rest / rate_wall if rest > 0 and rate_wall > 0 else (stats.steps / wall if wall > 0 else math.nan)
+    lines = [
+        f"scene            {scene.name} ({system.particle_count:,} particles, {solver.name}, dt = {dt:.3g} s, "
+        f"{system.device}, {system.precision.name})",
+    ]
+    reason = _choice_reason(scene) if args.solver is None and args.dt is None else None
+    if reason:
+        lines.append(f"choice           {reason}")
+    lines += [
+        f"steps            {stats.steps:,}",
+        f"simulated time   {stats.sim_time:.4g} s",
+        f"wall time        {wall:.3g} s (first step, with Warp compile/load: {stats.first_step_seconds:.3g} s)",
+        f"steps/s          {steps_per_s:,.0f}" + (" (after the first step)" if rest > 0 else ""),
+        f"particle-steps/s {steps_per_s * system.particle_count:.3g}",
+        *_energy_lines(stats, energy_sources(system, solver)),
+        f"state            {'finite' if stats.finite else 'NOT finite'}",
+    ]
+    if recorder is not None:
+        where = args.out or "viewer"
+        lines.append(f"logging          {stats.log_seconds:.3g} s ({stats.frames} frames -> {where})")
+    print("\n".join(lines))
 
 
 def _progress(total: int, quiet: bool):
@@ -268,143 +827,202 @@ def _progress(total: int, quiet: bool):
                 dynamic_ncols=True, smoothing=0.1)
 
 
-def _cmd_run(args) -> int:
+# --- commands --------------------------------------------------------------------------------
+
+
+def _cmd_scenes(args) -> int:
+    from .scenes import available_scenes
+
+    scenes = available_scenes()
+    width = max(len(name) for name in scenes)
+    for name, scene in scenes.items():
+        print(f"{name:<{width}}  {scene.description} [--size: {scene.size_help}, default {scene.size}; "
+              f"{scene.solver}]")
+    return 0
+
+
+def _cmd_run(args, signals: _SignalGuard) -> int:
+    from .precision import resolve_precision
     from .scenes import default_dt, default_every
-    from .solvers import make_solver
 
+    # Everything that can be checked without building the scene, first.
+    if args.out is not None:
+        inputs = [args.scene] if _is_scene_file(args.scene) and Path(args.scene).exists() else []
+        check_output_path(args.out, force=args.force, inputs=inputs)
+    if args.spawn:
+        _check_spawn()
+    precision = resolve_precision(args.precision)
+    if args.dt is not None:
+        _check_dt(args.dt, precision)
     scene = resolve_scene(args.scene)
-    if args.size is not None and not scene.sized:
-        raise SceneError(f"--size applies to built-in scenes; {scene.source} is a scene file")
     seed = scene.seed if args.seed is None else args.seed
-    builder = scene.builder(args.size, seed)
+    _check_size(scene, args.size, seed)
+    solver = _make_solver(args.solver or scene.solver, args.rtol, args.atol, scene)
     _init_warp(args.verbose)
-    system = builder.build(device=args.device, precision=args.precision)
-    own = args.solver is None or args.solver.strip().lower().replace("_", "-") == scene.solver
-    solver = make_solver(args.solver or scene.solver, **(scene.solver_options if own else {}))
+    _check_device(args.device, args.verbose)
+
+    system = _build(scene, args.size, seed, args.device, precision.name)
     dt = args.dt if args.dt is not None else (default_dt(scene, system, solver) if scene.sized else scene.dt)
-    if args.steps is not None:
-        steps = args.steps
-    elif args.duration is not None:
-        steps = max(1, round(args.duration / dt))
-    elif scene.steps is not None:
-        steps = scene.steps
-    else:
-        steps = max(1, round(scene.duration / dt))
-    every = args.every or default_every(scene, dt)
+    _check_dt(dt, precision)
+    steps = _step_count(args, scene, dt)
+    every = min(args.every or default_every(scene, dt), steps)
 
-    recorder = None
-    if args.out or args.spawn or args.connect:
-        from .recorder import Recorder
-
-        if args.out:
-            out = Path(args.out)
-            if out.parent and not out.parent.exists():
-                raise SceneError(f"--out {args.out}: folder {out.parent} does not exist")
-        try:
-            recorder = Recorder(args.out, body=scene.body, spawn=args.spawn, connect=args.connect)
-        except Exception as e:  # the viewer could not be spawned or reached, the file not created
-            raise SceneError(f"cannot start the recording: {e}") from None
-        recorder.open(system)
-
-    progress = _progress(steps, args.quiet)
     stats = RunStats()
+    recorder = watch = progress = None
+    failing = True
     try:
-        simulate(system, solver, dt, steps, every=every, recorder=recorder, progress=progress, stats=stats)
+        with signals.deferred():  # a signal while opening would leave a recording that no one closes
+            recorder = _open_recorder(args, scene, system)
+        if recorder is not None and args.out and not (args.spawn or args.connect):
+            watch = _FileWatch(recorder, args.out)
+        progress = _progress(steps, args.quiet)
+        simulate(system, solver, dt, steps, every=every, recorder=recorder, progress=progress, stats=stats,
+                 on_frame=(lambda done: watch.check()) if watch is not None else None)
+        failing = False
     except InstabilityError as e:
-        if progress is not None:
-            progress.close()
         if recorder is not None:
-            recorder.log_error(str(e))
-            try:
-                recorder.close()
-            except RuntimeError:
-                pass  # the file is closed; the blow-up is the error to report
+            with contextlib.suppress(Exception):
+                recorder.log_error(str(e))
         limit = system.max_stable_dt(solver)
         hint = (f"; estimated largest stable dt for {solver.name}: {limit:.3g} s "
-                f"(omega_max {system.omega_max():.4g} rad/s)" if 0 < limit < math.inf else "")
-        saved = f"; {args.out} holds the {recorder.frame_count} frames before it" if args.out else ""
+                f"(omega_max {system.omega_max():.4g} rad/s)" if 0 < limit < math.inf
+                and "stable dt" not in str(e) else "")
+        saved = f"; {args.out} holds the {recorder.frame_count} frames before it" if args.out and recorder else ""
         raise InstabilityError(f"{e}{hint}{saved}", step=e.step, time=e.time, particle=e.particle) from None
-    except KeyboardInterrupt:
-        if progress is not None:
-            progress.close()
-        if recorder is not None:
-            try:
-                recorder.close()
-            except RuntimeError:
-                pass
-        print(f"{PROG}: interrupted at step {stats.steps or system.step_count}"
-              + (f"; {args.out} holds the frames so far" if args.out else ""), file=sys.stderr)
-        return 130
-    if progress is not None:
-        progress.close()
-    if recorder is not None:
-        try:
-            recorder.close()
-        except RuntimeError as e:
-            raise SceneError(str(e)) from None
+    except SceneError as e:
+        if watch is not None and watch.failed is not None:  # the file could not be written: say where we were
+            raise SceneError(f"{e}; the run stopped at step {stats.steps or system.step_count:,} "
+                             f"(t = {system.time:.4g} s)") from None
+        raise
+    except Interrupted as e:
+        at = stats.steps or system.step_count
+        e.context = f"at step {at:,} of {steps:,}" if at else "before the first step"
+        if recorder is not None and args.out:
+            e.context += f"; {args.out} holds the {recorder.frame_count} frames so far"
+        raise
+    finally:
+        with signals.deferred(raise_pending=False):
+            if progress is not None:
+                progress.close()
+            if recorder is not None:
+                _close_recorder(recorder, watch, failing)
     if not args.quiet:
         _print_summary(scene, system, solver, dt, stats, args, recorder)
     return 0
 
 
-def _print_summary(scene, system, solver, dt, stats: RunStats, args, recorder) -> None:
-    wall = stats.wall_seconds
-    rest = stats.steps - 1
-    rate_wall = wall - stats.first_step_seconds
-    steps_per_s = rest / rate_wall if rest > 0 and rate_wall > 0 else (stats.steps / wall if wall > 0 else math.nan)
-    e0, e1 = stats.energy_start, stats.energy_end
-    change = (e1 - e0) / abs(e0) if abs(e0) > 1e-300 else math.nan
-    lines = [
-        f"scene            {scene.name} ({system.particle_count:,} particles, {solver.name}, dt = {dt:.3g} s, "
-        f"{system.device}, {system.precision.name})",
-        f"steps            {stats.steps:,}",
-        f"simulated time   {stats.sim_time:.4g} s",
-        f"wall time        {wall:.3g} s (first step, with Warp compile/load: {stats.first_step_seconds:.3g} s)",
-        f"steps/s          {steps_per_s:,.0f}" + (" (after the first step)" if rest > 0 else ""),
-        f"particle-steps/s {steps_per_s * system.particle_count:.3g}",
-        f"energy           {e0:.6g} J -> {e1:.6g} J (drift {change:+.3%})" if math.isfinite(change)
-        else f"energy           {e0:.6g} J -> {e1:.6g} J",
-        f"state            {'finite' if stats.finite else 'NOT finite'}",
-    ]
-    if recorder is not None:
-        where = args.out or "viewer"
-        lines.append(f"logging          {stats.log_seconds:.3g} s ({stats.frames} frames -> {where})")
-    print("\n".join(lines))
+#: Bench options and their smallest sensible values (checked before any work).
+_BENCH_MINIMA = {"repeats": 1, "steps": 1, "size": 2, "sizes": 2, "levels": 1, "max_steps": 1, "bisections": 0,
+                 "watchdog_every": 0}
+_BENCH_POSITIVE = ("stiffness", "duration", "dt0", "stiffnesses")
+
+
+def _check_bench_args(args) -> None:
+    for name, least in _BENCH_MINIMA.items():
+        value = getattr(args, name, None)
+        for v in value if isinstance(value, list) else [value]:
+            if v is not None and v < least:
+                raise SceneError(f"bench --{name.replace('_', '-')} must be >= {least}, got {v}")
+        if isinstance(value, list) and not value:
+            raise SceneError(f"bench --{name.replace('_', '-')} is empty")
+    for name in _BENCH_POSITIVE:
+        value = getattr(args, name, None)
+        for v in value if isinstance(value, list) else [value]:
+            if v is not None and not (math.isfinite(v) and v > 0):
+                raise SceneError(f"bench --{name.replace('_', '-')} must be finite and > 0, got {v}")
+    if getattr(args, "solvers", None) is not None:
+        for s in args.solvers:
+            _make_solver(s, None, None)
+    if getattr(args, "out", None) is not None:
+        files = [f"{args.kind}.csv"] + (["work_precision.png"] if args.kind == "accuracy" else [])
+        _check_output_folder(args.out, files, force=getattr(args, "force", False))
+
+
+def _cmd_bench(args) -> int:
+    from . import bench
+
+    _check_bench_args(args)
+    _init_warp(args.verbose)
+    _check_device(args.device, args.verbose)
+    return bench.run(args)
+
+
+def _cmd_interact(args) -> int:
+    from .webapp import serve
+
+    _make_solver(args.solver, None, None)
+    _init_warp(args.verbose)
+    _check_device(args.device, args.verbose)
+    return serve(port=args.port, device=args.device, precision=args.precision, solver=args.solver,
+                 duration=args.duration, max_frames=args.max_frames, open_browser=args.open)
+
+
+def _say(line: str) -> None:
+    """One line on stderr (whatever the message held)."""
+    print(f"{PROG}: {' '.join(str(line).split())}", file=sys.stderr, flush=True)
 
 
 def main(argv=None) -> int:
-    """Entry point of the ``particledyn`` console script; returns the exit status."""
-    parser = _make_parser()
-    args = parser.parse_args(argv)
+    """Entry point of the ``particledyn`` console script; returns the exit status.
+
+    0: done; 2: bad input, a blow-up or an output that cannot be written (one line); 1: an
+    internal error (one line; ``--verbose`` adds the traceback); 128 + N: ended by signal N
+    (130 for Ctrl-C), after closing any recording.
+    """
+    saved_rust_log = os.environ.get("RUST_LOG")
     try:
-        if args.command == "scenes":
-            return _cmd_scenes(args)
-        if args.command == "bench":
-            from . import bench
+        with _SignalGuard() as signals:
+            return _main(argv, signals)
+    finally:
+        if saved_rust_log is None:
+            os.environ.pop("RUST_LOG", None)
+        else:
+            os.environ["RUST_LOG"] = saved_rust_log
 
-            _init_warp(args.verbose)
-            return bench.run(args)
-        if args.command == "interact":
-            from .webapp import serve
 
-            _init_warp(args.verbose)
-            return serve(port=args.port, device=args.device, precision=args.precision, solver=args.solver,
-                         duration=args.duration, max_frames=args.max_frames, open_browser=args.open)
-        return _cmd_run(args)
+def _main(argv, signals: _SignalGuard) -> int:
+    verbose = False
+    try:
+        try:
+            args = _make_parser().parse_args(argv)
+            verbose = bool(getattr(args, "verbose", False))
+            _quiet_rerun(verbose)
+            if args.command == "scenes":
+                code = _cmd_scenes(args)
+            elif args.command == "bench":
+                code = _cmd_bench(args)
+            elif args.command == "interact":
+                code = _cmd_interact(args)
+            else:
+                code = _cmd_run(args, signals)
+        finally:
+            signals.hold()  # reporting: a further signal is remembered, never a second exception
+    except KeyboardInterrupt as e:  # Interrupted, or Ctrl-C where no handler could be installed
+        stop = e if isinstance(e, Interrupted) else Interrupted(signal.SIGINT)
+        _say(stop)
+        return 128 + stop.signum
     except (SceneError, InstabilityError) as e:
-        message = " ".join(str(e).split())  # one line, whatever the message held
-        print(f"{PROG}: error: {message}", file=sys.stderr)
+        _say(f"error: {e}")
         return 2
-    except MemoryError:
-        print(f"{PROG}: error: out of memory: the scene is too large for this machine (try a smaller --size)",
-              file=sys.stderr)
+    except MemoryError as e:
+        _say(f"error: out of memory{': ' + str(e) if str(e) else ''}: the scene is too large for this "
+             f"machine (try a smaller --size)")
         return 2
     except BrokenPipeError:  # e.g. `particledyn run ... | head -1`
-        try:
+        with contextlib.suppress(OSError):
             sys.stdout = open(os.devnull, "w")  # no second error while Python flushes at exit
-        except OSError:
-            pass
         return 0
+    except Exception as e:  # a bug: still one line, the traceback on request
+        if verbose:
+            import traceback
+
+            traceback.print_exc()
+        _say(f"internal error: {type(e).__name__}: {e} (a bug; --verbose shows the traceback)")
+        return 1
+    if signals.received is not None:  # a command that stops on Ctrl-C (interact) caught it
+        _say(Interrupted(signals.received))
+        return 128 + signals.received
+    return code
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -479,10 +479,10 @@ def _check_dt(dt: float, precision) -> None:
 
     info = np.finfo(precision.np_dtype)
     if dt < float(info.tiny):
-        raise SceneError(f"--dt {dt:g} s is below the smallest normal {precision.name} number "
+        raise SceneError(f"--dt {dt:.3g} s is below the smallest normal {precision.name} number "
                          f"({float(info.tiny):.3g}): the step would be lost to rounding")
     if dt > float(info.max):
-        raise SceneError(f"--dt {dt:g} s is beyond the {precision.name} range ({float(info.max):.3g})")
+        raise SceneError(f"--dt {dt:.3g} s is beyond the {precision.name} range ({float(info.max):.3g})")
 
 
 def _step_count(args, scene, dt: float) -> int:
@@ -658,7 +658,7 @@ class RunStats:
 
 
 def simulate(system, solver, dt: float, steps: int, *, every: int = 1, recorder=None, progress=None,
-             stats: RunStats | None = None, on_frame=None) -> RunStats:
+             stats: RunStats | None = None, on_frame=None, frame_guard=None) -> RunStats:
     """Takes ``steps`` steps of ``dt`` [s] through ``system.run``; logs a frame to ``recorder`` every ``every`` steps.
 
     Frame 0 is the initial state (logged by ``recorder.open``) and frame k the state after
@@ -667,8 +667,9 @@ def simulate(system, solver, dt: float, steps: int, *, every: int = 1, recorder=
     recorder, each ``system.run`` call takes a whole number of ``every`` steps, doubled while a call
     takes under 50 ms (so Ctrl-C and the progress bar stay responsive). ``progress`` is a
     tqdm-like object updated with the steps taken; ``on_frame(steps_done)`` is called after each
-    frame. ``stats`` is filled in as the run goes, so it is meaningful even when an exception
-    propagates.
+    frame; ``frame_guard()`` is a context manager entered around each logged frame (the command
+    line holds signals back there, so that a recording always ends on a whole frame). ``stats`` is
+    filled in as the run goes, so it is meaningful even when an exception propagates.
     """
     import warp as wp
 
@@ -698,7 +699,8 @@ def simulate(system, solver, dt: float, steps: int, *, every: int = 1, recorder=
                     frames_per_call *= 2
             if done % every == 0 or done == steps:
                 if recorder is not None:
-                    recorder.log_frame(system)
+                    with frame_guard() if frame_guard is not None else contextlib.nullcontext():
+                        recorder.log_frame(system)
                 if on_frame is not None:
                     on_frame(done)
             if progress is not None:
@@ -877,7 +879,7 @@ def _cmd_run(args, signals: _SignalGuard) -> int:
             watch = _FileWatch(recorder, args.out)
         progress = _progress(steps, args.quiet)
         simulate(system, solver, dt, steps, every=every, recorder=recorder, progress=progress, stats=stats,
-                 on_frame=(lambda done: watch.check()) if watch is not None else None)
+                 on_frame=(lambda done: watch.check()) if watch is not None else None, frame_guard=signals.deferred)
         failing = False
     except InstabilityError as e:
         if recorder is not None:

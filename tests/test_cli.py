@@ -1,6 +1,7 @@
 """The command line, the scene registry and scene files."""
 
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -10,6 +11,7 @@ import numpy as np
 import pytest
 
 import particledyn as pd
+import particledyn.cli
 from particledyn.cli import main
 from particledyn.scenefile import load_scene
 from particledyn.scenes import SCENES, available_scenes, default_dt, default_every, get_scene
@@ -390,3 +392,211 @@ def test_console_script():
 def test_python_m_particledyn():
     r = cli("scenes")
     assert r.returncode == 0 and r.stdout.splitlines()[0].startswith(next(iter(available_scenes())))
+
+
+# --- no argument ends in a traceback (issue 10 part 3, issue 12 part 5) -----------------------------
+
+HAS_CUDA = __import__("warp").is_cuda_available()
+HUGE = str(10**21)
+
+
+@pytest.mark.parametrize("args, message", [
+    (["run", "rope", "--dt", "5e-324"], "--dt 4.94e-324 s is below the smallest normal float32 number"),
+    (["run", "rope", "--dt", "1e-320", "--precision", "float64"], "below the smallest normal float64 number"),
+    (["run", "rope", "--dt", "1e300"], "is beyond the float32 range"),
+    (["run", "rope", "--dt", "0"], "argument --dt: must be finite and > 0, got 0"),
+    (["run", "rope", "--dt", "nan"], "argument --dt: must be finite and > 0, got nan"),
+    (["run", "rope", "--dt", "inf"], "argument --dt: must be finite and > 0, got inf"),
+    (["run", "rope", "--dt", "1e-30"], "would take 3e+30 steps; at most 2^52"),
+    (["run", "rope", "--duration", "1e308"], "would take inf steps; at most 2^52"),
+    (["run", "rope", "--steps", "-1"], "argument --steps: must be >= 1, got -1"),
+    (["run", "rope", "--steps", "10**30"], "argument --steps: '10**30' is not an integer"),
+    (["run", "rope", "--steps", str(10**30)], "at most 2^52"),
+    (["run", "rope", "--every", "0"], "argument --every: must be >= 1, got 0"),
+    (["run", "rope", "--seed", "-3"], "argument --seed: must be >= 0"),
+    (["run", "rope", "--size", "1"], "--size 1 is too small for rope: the smallest is --size 3"),
+    (["run", "hanging-cloth", "--size", "1"], "--size 1 is too small for hanging-cloth: the smallest is --size 2"),
+    (["run", "hanging-cloth", "--size", HUGE], f"hanging-cloth at --size {HUGE}"),
+    (["run", "hanging-cloth", "--size", str(10**7)], f"hanging-cloth at --size {10**7}"),
+    pytest.param(["run", "rope", "--device", "cuda"], "--device cuda: no CUDA device is available",
+                 marks=pytest.mark.skipif(HAS_CUDA, reason="this machine has a GPU")),
+    (["run", "rope", "--device", "cuda:99"], "--device cuda:99: no"),
+    (["run", "rope", "--device", "gpu"], "--device 'gpu' is not a device"),
+    (["run", "rope", "--rtol", "1e-3"], "--rtol applies to the adaptive solvers (rk45); verlet takes fixed steps"),
+    (["run", "rope", "--solver", "rk4", "--atol", "1e-6"], "--atol applies to the adaptive solvers"),
+    (["run", "rope", "--solver", "rk45", "--rtol", "nan"], "argument --rtol: must be finite and >= 0"),
+    (["run", "rope", "--solver", "rk45", "--rtol", "0", "--atol", "0"], "rk45: rtol and atol"),
+    (["run", "hangin-cloth"], "unknown scene 'hangin-cloth' (did you mean 'hanging-cloth'"),
+    (["run", "rope", "--solver", "RK-4"], "unknown solver 'RK-4' (did you mean 'rk4'?"),
+    (["bench", "throughput", "--sizes", "1"], "bench --sizes must be >= 2, got 1"),
+    (["bench", "throughput", "--repeats", "0"], "bench --repeats must be >= 1, got 0"),
+    (["bench", "accuracy", "--levels", "0"], "bench --levels must be >= 1, got 0"),
+    (["bench", "stability", "--bisections", "-1"], "bench --bisections must be >= 0, got -1"),
+    (["bench", "accuracy", "--duration", "nan"], "bench --duration must be finite and > 0"),
+    (["bench", "throughput", "--device", "gpu"], "--device 'gpu' is not a device"),
+])
+def test_no_argument_ends_in_a_traceback(args, message):
+    r = cli(*args)
+    assert r.returncode == 2, (r.stdout, r.stderr)
+    lines = r.stderr.splitlines()
+    assert len(lines) == 1 and "Traceback" not in r.stdout + r.stderr, r.stderr  # no Warp error lines either
+    assert lines[0].startswith("particledyn: error: ") and message in lines[0], lines[0]
+    assert r.stdout == ""
+
+
+@pytest.mark.parametrize("name", ["rope", "hanging-cloth"])
+def test_the_smallest_size_named_is_the_smallest_that_runs(name, capsys):
+    """The minimum in the refusal (the scenes' documented ones are in the table above) runs; one below is refused."""
+    assert main(["run", name, "--size", "1", "--steps", "1", "-q"]) == 2
+    smallest = int(re.search(r"the smallest is --size (\d+)", capsys.readouterr().err).group(1))
+    assert main(["run", name, "--size", str(smallest), "--steps", "1", "-q"]) == 0
+    assert main(["run", name, "--size", str(smallest - 1), "--steps", "1", "-q"]) == 2
+
+
+def test_scene_names_ignore_case_and_underscores(capsys):
+    assert main(["run", "Hanging_Cloth", "--size", "3", "--steps", "2"]) == 0
+    assert capsys.readouterr().out.startswith("scene            hanging-cloth (9 particles")
+
+
+def test_rtol_and_atol_reach_the_adaptive_solver(monkeypatch, capsys):
+    from particledyn.solvers.rk45 import RK45
+
+    seen = set()
+    step = RK45.step
+
+    def spy(self, system, dt):
+        seen.add((self.rtol, self.atol))
+        return step(self, system, dt)
+
+    monkeypatch.setattr(RK45, "step", spy)
+    assert main(["run", "rope", "--size", "4", "--steps", "3", "--solver", "rk45", "--rtol", "2.5e-3",
+                 "--atol", "7e-5", "-q"]) == 0
+    assert seen == {(2.5e-3, 7e-5)}
+
+
+def test_every_command_steps_through_system_run(monkeypatch, tmp_path, capsys):
+    """Frames are logged between ``system.run`` calls, which take all the steps; no step outside it."""
+    calls, inside = [], [False]
+    run, step = pd.ParticleSystem.run, pd.Verlet.step
+
+    def run_spy(self, solver, dt, steps):
+        calls.append(steps)
+        inside[0] = True
+        try:
+            return run(self, solver, dt, steps)
+        finally:
+            inside[0] = False
+
+    def step_spy(self, system, dt):
+        assert inside[0], "a step outside system.run"
+        return step(self, system, dt)
+
+    monkeypatch.setattr(pd.ParticleSystem, "run", run_spy)
+    monkeypatch.setattr(pd.Verlet, "step", step_spy)
+    out = tmp_path / "run.rrd"
+    assert main(["run", "rope", "--size", "4", "--steps", "23", "--every", "5", "--out", str(out)]) == 0
+    assert calls == [1, 4, 5, 5, 5, 3]  # the first step alone, then one call per frame
+    assert "(6 frames ->" in capsys.readouterr().out  # frame 0, after 5, 10, 15, 20 and 23 steps
+    calls.clear()
+    assert main(["run", "rope", "--size", "4", "--steps", "400", "--every", "5", "-q"]) == 0
+    ends = np.cumsum(calls)
+    assert ends[-1] == 400 and all(e % 5 == 0 for e in ends[1:-1])  # whole frames per call without a recorder
+
+
+def test_spawn_without_a_display_fails_before_any_work():
+    env = {k: v for k, v in ENV.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    r = subprocess.run([sys.executable, "-m", "particledyn", "run", "rope", "--spawn", "--verbose"],
+                       capture_output=True, text=True, env=env, timeout=120, cwd=ROOT)
+    assert r.returncode == 2 and len(r.stderr.splitlines()) == 1, r.stderr
+    assert r.stderr.startswith("particledyn: error: --spawn needs a display")
+    assert r.stdout == ""  # with --verbose, Warp's banner would be here had anything started
+
+
+def test_warp_is_quiet_unless_verbose():
+    quiet = cli("run", "rope", "--size", "4", "--steps", "2", "-q")
+    loud = cli("run", "rope", "--size", "4", "--steps", "2", "-q", "--verbose")
+    assert quiet.returncode == loud.returncode == 0
+    assert quiet.stdout == quiet.stderr == ""
+    assert "Warp" in loud.stdout  # the banner: what --verbose adds and the default keeps off
+
+
+# --- the summary's energy line (issue 12 part 4) ----------------------------------------------------------
+
+CONSERVATIVE = """
+[scene]
+solver = "verlet"
+dt = 1e-3
+steps = 300
+[[particles]]
+positions = [[0, 1, 0], [0.3, 1, 0]]
+velocities = [[0, 0, 0], [0, 0, 0.5]]
+[[springs]]
+i = 0
+j = 1
+stiffness = 50.0
+rest_length = 0.2
+[[forces]]
+type = "gravity"
+"""
+
+
+def energy_line(text):
+    return [line for line in text.splitlines() if line.startswith("energy")][0]
+
+
+def test_a_conservative_scene_reports_drift_against_a_meaningful_scale(tmp_path, capsys):
+    """No damping, drag, friction or bounces: the change is the integrator's drift, given relative to
+    max(|E0|, |E1|, K + |P|), recomputed here through the API (same scene, solver, dt: same bits)."""
+    path = tmp_path / "c.toml"
+    path.write_text(CONSERVATIVE)
+    assert main(["run", str(path)]) == 0
+    out = capsys.readouterr().out
+    line = energy_line(out)
+    assert "(drift " in line and "includes" not in out, out
+    scale = float(re.search(r"of ([\d.e+-]+) J\)", line).group(1))
+    system = load_scene(path).builder().build()
+    k0, p0 = system.kinetic_energy(), system.potential_energy()
+    system.run(pd.Verlet(), 1e-3, 300)
+    k1, p1 = system.kinetic_energy(), system.potential_energy()
+    expect = max(abs(k0 + p0), abs(k1 + p1), k0 + abs(p0), k1 + abs(p1))
+    assert scale == pytest.approx(expect, rel=1e-3)
+    drift = float(re.search(r"drift ([\d.e+-]+) J", line).group(1))
+    assert drift == pytest.approx((k1 + p1) - (k0 + p0), rel=1e-2, abs=1e-9)
+
+
+def test_a_total_near_zero_gives_no_runaway_percentage(tmp_path, capsys):
+    """E0 = 0 (at rest at y = 0): the old summary divided by |E0|; the scale now is K + |P|."""
+    path = tmp_path / "z.toml"
+    path.write_text(CONSERVATIVE.replace("[[0, 1, 0], [0.3, 1, 0]]", "[[0, 0, 0], [0.2, 0, 0]]")
+                    .replace("[0, 0, 0.5]]", "[0, 0, 0]]"))
+    assert main(["run", str(path)]) == 0
+    line = energy_line(capsys.readouterr().out)
+    assert line.startswith("energy           0 J ->"), line
+    percent = float(re.search(r", ([+-][\d.]+)% of", line).group(1))
+    assert abs(percent) < 1.0, line
+
+
+@pytest.mark.parametrize("extra, words", [
+    ("[[forces]]\ntype = \"drag\"\nk = 0.1\n", "drag"),
+    ("[[planes]]\nnormal = [0, 1, 0]\nrestitution = 0.5\n", "inelastic bounces"),
+    ("[[planes]]\nnormal = [0, 1, 0]\nrestitution = 1.0\nfriction = 0.5\n", "friction"),
+    ("[[forces]]\ntype = \"vortex\"\ncenter = [0, 0, 0]\nstrength = 1.0\n", "work by vortex"),
+])
+def test_a_change_with_dissipation_is_not_called_drift(tmp_path, capsys, extra, words):
+    path = tmp_path / "d.toml"
+    path.write_text(CONSERVATIVE + extra)
+    assert main(["run", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "(change " in energy_line(out) and "drift)" in out and "(drift" not in out
+    assert f"the change includes {words}" in out, out
+
+
+def test_energy_sources_name_what_the_scenes_hold():
+    def sources(name, solver=None):
+        sc = get_scene(name)
+        return pd.cli.energy_sources(sc.builder(TINY[name], 0).build(), pd.make_solver(solver or sc.solver))
+
+    assert {"spring damping", "drag"} <= set(sources("hanging-cloth"))
+    assert "inelastic bounces" in sources("bouncing-balls")
+    assert "implicit Euler's numerical damping" in sources("stiff-cloth")
+    assert "implicit Euler's numerical damping" not in sources("stiff-cloth", "rk4")

@@ -1,0 +1,125 @@
+"""Signals: SIGINT (Ctrl-C), SIGTERM and SIGHUP end a command with one line and exit status
+128 + N, at any moment, after closing the recording so that it verifies."""
+
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from particledyn.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+ENV = dict(os.environ, RERUN_ANALYTICS="0")
+LONG = ["--steps", "100000000"]  # never finishes within a test
+
+
+def start(*args, env=None, **kw):
+    return subprocess.Popen([sys.executable, "-m", "particledyn", *map(str, args)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env or ENV, cwd=ROOT, **kw)
+
+
+def wait_for_size(path: Path, size: int, proc, deadline=240.0):
+    t0 = time.monotonic()
+    while not (path.exists() and path.stat().st_size > size):
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() - t0 < deadline, "the run never started recording"
+        time.sleep(0.05)
+
+
+def verify(path):
+    return subprocess.run([sys.executable, "-m", "rerun", "rrd", "verify", str(path)], capture_output=True, env=ENV)
+
+
+def frames_in(path, body="cloth"):
+    from rerun.chunk import RrdReader
+
+    frames = set()
+    store = RrdReader(str(path)).store()
+    for chunk in store.stream().filter(content=f"/world/{body}/particles", components="Points3D:positions").to_chunks():
+        if not chunk.is_static:
+            frames.update(chunk.to_record_batch().column("frame").to_pylist())
+    return frames
+
+
+@pytest.mark.parametrize("sig, words", [(signal.SIGTERM, "stopped by SIGTERM"), (signal.SIGHUP, "stopped by SIGHUP"),
+                                        (signal.SIGINT, "interrupted (Ctrl-C)")], ids=["TERM", "HUP", "INT"])
+def test_a_signal_ends_a_recording_run_like_ctrl_c(tmp_path, sig, words):
+    out = tmp_path / "run.rrd"
+    proc = start("run", "hanging-cloth", "--size", "6", *LONG, "--every", "3", "--out", out)
+    wait_for_size(out, 30_000, proc)  # several frames in: the run is stepping
+    proc.send_signal(sig)
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 128 + sig
+    lines = stderr.splitlines()
+    assert len(lines) == 1 and "Traceback" not in stderr, stderr
+    assert lines[0].startswith(f"particledyn: {words} at step "), lines[0]
+    assert stdout == ""  # no summary after an interruption
+    assert verify(out).returncode == 0  # the footer was written
+    held = int(re.search(r"holds the (\d+) frames", lines[0]).group(1))
+    step = int(re.search(r"at step ([\d,]+) of", lines[0]).group(1).replace(",", ""))
+    assert frames_in(out) == set(range(held))  # the message tells what the file holds
+    # frame 0 and one every 3 steps (the last one may be the signal's victim, never half of it)
+    assert held in (step // 3, step // 3 + 1)
+
+
+@pytest.mark.parametrize("delay", [0.0, 0.1, 0.4, 1.0, 2.0])
+def test_ctrl_c_at_any_moment_of_start_up_is_one_line_and_130(tmp_path, delay):
+    """From the moment the command line runs: parsing, scene building, Warp's init, kernel loading,
+    the first steps. (The Python import of particledyn before it is outside the command line.)"""
+    code = ("import sys, particledyn.cli as c; print('ready', flush=True); "
+            f"sys.exit(c.main(['run', 'rope', '--size', '6', '--steps', '100000000', '--out', {str(tmp_path / 'r.rrd')!r}]))")
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=ENV, cwd=ROOT)
+    assert proc.stdout.readline().strip() == "ready"
+    time.sleep(delay)
+    proc.send_signal(signal.SIGINT)
+    _, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 130, stderr
+    lines = stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("particledyn: interrupted (Ctrl-C)"), stderr
+    if (tmp_path / "r.rrd").exists():  # the recording had been opened: it is closed and valid
+        assert verify(tmp_path / "r.rrd").returncode == 0
+
+
+def test_ctrl_c_while_warp_compiles_kernels(tmp_path):
+    """A fresh kernel cache: Warp compiles the scene's modules after its init line; Ctrl-C then."""
+    env = dict(ENV, WARP_CACHE_PATH=str(tmp_path / "cache"))
+    proc = start("run", "rope", "--size", "5", *LONG, "--verbose", env=env)
+    for line in proc.stdout:  # with --verbose, Warp's own lines are on stdout
+        if "initialized" in line:
+            break
+    else:
+        pytest.fail(proc.communicate())
+    time.sleep(0.3)
+    proc.send_signal(signal.SIGINT)
+    rest, stderr = proc.communicate(timeout=300)
+    assert proc.returncode == 130, stderr
+    assert "Traceback" not in stderr + rest
+    ours = [line for line in stderr.splitlines() if line.startswith("particledyn:")]
+    assert ours and ours[-1].startswith("particledyn: interrupted (Ctrl-C)") and len(ours) == 1, stderr
+
+
+def test_an_ignored_sighup_stays_ignored(tmp_path):
+    """``nohup particledyn run ...``: the hang-up it was started ignoring does not stop it."""
+    out = tmp_path / "run.rrd"
+    proc = start("run", "hanging-cloth", "--size", "6", *LONG, "--every", "3", "--out", out,
+                 preexec_fn=lambda: signal.signal(signal.SIGHUP, signal.SIG_IGN))
+    wait_for_size(out, 30_000, proc)
+    proc.send_signal(signal.SIGHUP)
+    time.sleep(1.0)
+    assert proc.poll() is None  # still running
+    proc.send_signal(signal.SIGTERM)
+    _, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 128 + signal.SIGTERM and "stopped by SIGTERM" in stderr
+    assert verify(out).returncode == 0
+
+
+def test_main_restores_the_signal_handlers(capsys):
+    before = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
+    assert main(["scenes"]) == 0
+    assert {s: signal.getsignal(s) for s in before} == before

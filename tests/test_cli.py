@@ -600,3 +600,16 @@ def test_energy_sources_name_what_the_scenes_hold():
     assert "inelastic bounces" in sources("bouncing-balls")
     assert "implicit Euler's numerical damping" in sources("stiff-cloth")
     assert "implicit Euler's numerical damping" not in sources("stiff-cloth", "rk4")
+
+
+def test_an_internal_error_is_one_line_and_the_traceback_only_with_verbose(monkeypatch, capsys):
+    def broken(args):
+        raise TypeError("a bug")
+
+    monkeypatch.setattr(particledyn.cli, "resolve_scene", broken)
+    assert main(["run", "rope"]) == 1
+    err = capsys.readouterr().err
+    assert err == "particledyn: internal error: TypeError: a bug (a bug; --verbose shows the traceback)\n"
+    assert main(["run", "rope", "--verbose"]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("Traceback") and err.splitlines()[-1].startswith("particledyn: internal error: TypeError")

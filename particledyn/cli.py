@@ -386,6 +386,8 @@ def _build(scene, size, seed, device, precision):
         detail = f": {e}" if str(e) else ""
         raise SceneError(f"{where} does not fit in memory{detail} (try a smaller --size)") from None
     except (OverflowError, ValueError) as e:  # NumPy: "Maximum allowed size exceeded", "array is too big"
+        if size is None:
+            raise
         raise SceneError(f"{where} is too large to build ({e}); try a smaller --size") from None
 
 
@@ -427,7 +429,7 @@ def _check_device(name: str, verbose: bool) -> None:
 
     text = str(name).strip()
     kind, _, index = text.partition(":")
-    if kind == "cuda" or text.startswith("cuda"):
+    if kind == "cuda":
         if not wp.is_cuda_available():
             raise SceneError(f"--device {text}: no CUDA device is available on this machine (use --device cpu)")
         count = wp.get_cuda_device_count()
@@ -773,7 +775,7 @@ def _energy_lines(stats: RunStats, sources: list[str]) -> list[str]:
         return [head]
     scale = max(abs(e0), abs(e1), stats.kinetic_start + abs(stats.potential_start),
                 stats.kinetic_end + abs(stats.potential_end))
-    relative = f", {delta / scale:+.3%} of {scale:.4g} J" if math.isfinite(scale) and scale > 1e-300 else ""
+    relative = f", {100 * delta / scale:+.3g}% of {scale:.4g} J" if math.isfinite(scale) and scale > 1e-300 else ""
     if not sources:
         return [f"{head} (drift {delta:+.3g} J{relative})"]
     return [f"{head} (change {delta:+.3g} J{relative})",

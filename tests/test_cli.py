@@ -572,7 +572,7 @@ def test_a_total_near_zero_gives_no_runaway_percentage(tmp_path, capsys):
     assert main(["run", str(path)]) == 0
     line = energy_line(capsys.readouterr().out)
     assert line.startswith("energy           0 J ->"), line
-    percent = float(re.search(r", ([+-][\d.]+)% of", line).group(1))
+    percent = float(re.search(r", ([+-][\d.e+-]+)% of", line).group(1))
     assert abs(percent) < 1.0, line
 
 

@@ -135,6 +135,8 @@ def _make_parser() -> argparse.ArgumentParser:
                      "(built-in scenes; see 'particledyn scenes')")
     run.add_argument("--rtol", type=_nonnegative_float, help="relative tolerance of an adaptive solver (rk45)")
     run.add_argument("--atol", type=_nonnegative_float, help="absolute tolerance [m, m/s] of an adaptive solver")
+    run.add_argument("--no-stability-check", action="store_true", help="run even past the solver's estimated "
+                     "stability limit (an experiment: the watchdog still stops a blow-up)")
     run.add_argument("--spawn", action="store_true", help="also stream to a newly spawned Rerun viewer")
     run.add_argument("--connect", metavar="URL", help="also stream to a running Rerun viewer "
                      "(e.g. rerun+http://127.0.0.1:9876/proxy)")
@@ -380,8 +382,10 @@ def _build(scene, size, seed, device, precision):
     try:
         builder = scene.builder(size, seed)
         return builder.build(device=device, precision=precision)
-    except SceneError:
-        raise
+    except SceneError as e:
+        if size is None:
+            raise
+        raise SceneError(f"{where}: {e}") from None
     except MemoryError as e:
         detail = f": {e}" if str(e) else ""
         raise SceneError(f"{where} does not fit in memory{detail} (try a smaller --size)") from None
@@ -505,6 +509,20 @@ def _step_count(args, scene, dt: float) -> int:
         raise SceneError(f"{asked}: at most 2^52 = {MAX_STEPS:.3g} steps (simulated time stops advancing "
                          f"beyond that)")
     return steps
+
+
+def _preflight(system, solver, dt: float, *, check: bool) -> None:
+    """The system's stability check before anything is recorded (``--no-stability-check`` opts out)."""
+    system.check_stability = check
+    if not check:
+        return
+    try:
+        system.preflight(solver, dt)
+    except InstabilityError as e:
+        api = "(or set system.check_stability = False to run anyway)"
+        text = str(e).replace(api, "") if api in str(e) else str(e)
+        raise InstabilityError(f"{text.rstrip()} (or --no-stability-check to run anyway)", step=e.step, time=e.time,
+                               particle=e.particle) from None
 
 
 def _check_spawn() -> None:
@@ -809,7 +827,8 @@ def _print_summary(scene, system, solver, dt, stats: RunStats, args, recorder) -
         f"steps            {stats.steps:,}",
         f"simulated time   {stats.sim_time:.4g} s",
         f"wall time        {wall:.3g} s (first step, with Warp compile/load: {stats.first_step_seconds:.3g} s)",
-        f"steps/s          {steps_per_s:,.0f}" + (" (after the first step)" if rest > 0 else ""),
+        f"steps/s          {f'{steps_per_s:,.0f}' if steps_per_s >= 100 else f'{steps_per_s:.3g}'}"
+        + (" (after the first step)" if rest > 0 else ""),
         f"particle-steps/s {steps_per_s * system.particle_count:.3g}",
         *_energy_lines(stats, energy_sources(system, solver)),
         f"state            {'finite' if stats.finite else 'NOT finite'}",
@@ -870,6 +889,7 @@ def _cmd_run(args, signals: _SignalGuard) -> int:
     _check_dt(dt, precision)
     steps = _step_count(args, scene, dt)
     every = min(args.every or default_every(scene, dt), steps)
+    _preflight(system, solver, dt, check=not args.no_stability_check)
 
     stats = RunStats()
     recorder = watch = progress = None

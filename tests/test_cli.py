@@ -371,11 +371,20 @@ def test_errors_are_one_line_and_exit_2(tmp_path, args, message):
     assert "Traceback" not in r.stdout + r.stderr
 
 
+def test_a_run_refused_before_the_first_step_writes_no_file(tmp_path):
+    out = tmp_path / "refused.rrd"
+    r = cli("run", "hanging-cloth", "--size", "4", "--solver", "euler", "--dt", "0.05", "--steps", "400", "--out", out)
+    assert r.returncode == 2 and len(r.stderr.splitlines()) == 1, r.stderr
+    assert "refused before the first step" in r.stderr and "(or --no-stability-check to run anyway)" in r.stderr
+    assert "system.check_stability" not in r.stderr and not out.exists()
+
+
 def test_blow_up_with_recording_keeps_a_valid_file(tmp_path):
     out = tmp_path / "blow.rrd"
     r = cli("run", "hanging-cloth", "--size", "4", "--solver", "euler", "--dt", "0.05", "--steps", "400",
-            "--every", "1", "--out", out)
+            "--every", "1", "--out", out, "--no-stability-check")
     assert r.returncode == 2 and len(r.stderr.splitlines()) == 1
+    assert "simulation blew up at step" in r.stderr
     assert str(out) in r.stderr and "frames before it" in r.stderr
     v = subprocess.run([sys.executable, "-m", "rerun", "rrd", "verify", str(out)], capture_output=True, env=ENV)
     assert v.returncode == 0

@@ -556,7 +556,7 @@ class _FileWatch:
     the SDK exposes is a blocking ``flush``, which raises once the writer has stopped. The watch
     flushes at most every ``interval`` seconds of wall time (with a timeout: a flush racing the
     writer's end can wait forever) and names the cause from the file system (full, read-only).
-    The recorder reporting its own write failures would replace this.
+    A recorder with its own ``check()`` (reporting its write failures) makes this unnecessary.
     """
 
     def __init__(self, recorder, path: str, *, interval: float = 1.0, timeout: float = 5.0):
@@ -594,52 +594,114 @@ class _FileWatch:
         return None
 
 
-def _open_recorder(args, scene, system):
-    """The Recorder for ``--out`` / ``--spawn`` / ``--connect``, opened (frame 0 logged), or None."""
-    if not (args.out or args.spawn or args.connect):
-        return None
-    from .recorder import Recorder
+class _Recording:
+    """The command line's side of a :class:`~particledyn.recorder.Recorder`.
 
-    try:
-        recorder = Recorder(args.out, body=scene.body, spawn=args.spawn, connect=args.connect)
-    except (RuntimeError, OSError, ConnectionError) as e:
-        what = f"cannot write {args.out}" if args.out and not (args.spawn or args.connect) else \
-            "cannot start the recording"
-        raise SceneError(f"{what}: {e}") from None
-    try:
-        recorder.open(system)
-    except BaseException:
-        _abandon(recorder)
-        raise
-    return recorder
+    Each frame is logged with signals held back (a recording always ends on a whole frame); a
+    failure to write is checked after each frame (``Recorder.check`` where the recorder has it,
+    else :class:`_FileWatch`) and raised as one SceneError naming the file and the cause; closing
+    never waits on a file writer that has stopped. ``frame_count`` and ``log_seconds`` are the
+    recorder's, so :func:`simulate` takes this in place of the recorder.
+    """
 
+    def __init__(self, recorder, path: str | None, signals: _SignalGuard, *, file_only: bool):
+        self.recorder, self.path, self.signals = recorder, path, signals
+        self.failed = False
+        self._own_check = getattr(recorder, "check", None)
+        self._watch = _FileWatch(recorder, path) if file_only and self._own_check is None else None
 
-def _abandon(recorder) -> None:
-    """Closes a recording after a failure without waiting on a writer that may never answer."""
-    rec = getattr(recorder, "rec", None)
-    with contextlib.suppress(Exception):
-        if rec is not None:
-            rec.disconnect()
-        recorder.closed = True
+    @classmethod
+    def open(cls, args, scene, system, signals: _SignalGuard) -> "_Recording | None":
+        """The recording that ``--out`` / ``--spawn`` / ``--connect`` ask for, opened (frame 0), or None."""
+        if not (args.out or args.spawn or args.connect):
+            return None
+        from .recorder import Recorder
 
-
-def _close_recorder(recorder, watch: _FileWatch | None, failing: bool) -> None:
-    """Closes the recording (its file's footer written); raises SceneError if it could not be written."""
-    if watch is not None and watch.failed is None:
         try:
-            watch.check(now=True)  # everything logged is on disk, or the writer stopped
+            recorder = Recorder(args.out, body=scene.body, spawn=args.spawn, connect=args.connect)
+        except (RuntimeError, OSError, ConnectionError) as e:
+            raise SceneError(cls._describe(e, args.out if not (args.spawn or args.connect) else None)) from None
+        recording = cls(recorder, args.out, signals, file_only=bool(args.out) and not (args.spawn or args.connect))
+        try:
+            with recording._failures():
+                recorder.open(system)
+        except BaseException:
+            recording._abandon()
+            raise
+        return recording
+
+    @property
+    def frame_count(self) -> int:
+        return self.recorder.frame_count
+
+    @property
+    def log_seconds(self) -> float:
+        return self.recorder.log_seconds
+
+    def log_frame(self, system) -> None:
+        with self._failures():
+            with self.signals.deferred():
+                self.recorder.log_frame(system)
+            self.check()
+
+    def check(self, *, now: bool = False) -> None:
+        """Raises SceneError once the recording cannot be written."""
+        with self._failures():
+            if self._watch is not None:
+                self._watch.check(now=now)
+            elif self._own_check is not None:
+                self._own_check()
+
+    def log_error(self, message: str) -> None:
+        with contextlib.suppress(Exception):
+            self.recorder.log_error(message)
+
+    def close(self, *, failing: bool) -> None:
+        """Closes the recording (the file's footer written); raises SceneError, unless ``failing`` (another
+        error is being reported), if it could not be written."""
+        with self.signals.deferred(raise_pending=False):
+            try:
+                if not self.failed:
+                    self.check(now=True)  # everything logged is on disk, or the writer has stopped
+            except SceneError:
+                if not failing:
+                    self._abandon()
+                    raise
+            if self.failed and self._watch is not None:
+                self._abandon()
+                return
+            try:
+                with self._failures():
+                    self.recorder.close()
+            except SceneError:
+                if not failing:
+                    raise
+
+    def _abandon(self) -> None:
+        """Closes after a failed write without waiting on a writer that may never answer."""
+        with contextlib.suppress(Exception):
+            rec = getattr(self.recorder, "rec", None)
+            if rec is not None:
+                rec.disconnect()
+            self.recorder.closed = True
+
+    @contextlib.contextmanager
+    def _failures(self):
+        try:
+            yield
         except SceneError:
-            if not failing:
-                _abandon(recorder)
-                raise
-    if watch is not None and watch.failed is not None:
-        _abandon(recorder)
-        return
-    try:
-        recorder.close()
-    except (RuntimeError, OSError) as e:
-        if not failing:
-            raise SceneError(str(e)) from None
+            self.failed = True
+            raise
+        except (RuntimeError, OSError) as e:
+            self.failed = True
+            raise SceneError(self._describe(e, self.path)) from None
+
+    @staticmethod
+    def _describe(error: BaseException, path: str | None) -> str:
+        text = str(error)
+        if path and path in text:
+            return text
+        return f"cannot write {path}: {text}" if path else f"cannot start the recording: {text}"
 
 
 # --- the simulation loop ---------------------------------------------------------------------
@@ -678,7 +740,7 @@ class RunStats:
 
 
 def simulate(system, solver, dt: float, steps: int, *, every: int = 1, recorder=None, progress=None,
-             stats: RunStats | None = None, on_frame=None, frame_guard=None) -> RunStats:
+             stats: RunStats | None = None) -> RunStats:
     """Takes ``steps`` steps of ``dt`` [s] through ``system.run``; logs a frame to ``recorder`` every ``every`` steps.
 
     Frame 0 is the initial state (logged by ``recorder.open``) and frame k the state after
@@ -686,10 +748,8 @@ def simulate(system, solver, dt: float, steps: int, *, every: int = 1, recorder=
     step runs (and is timed) alone: it includes compiling or loading the kernels. Without a
     recorder, each ``system.run`` call takes a whole number of ``every`` steps, doubled while a call
     takes under 50 ms (so Ctrl-C and the progress bar stay responsive). ``progress`` is a
-    tqdm-like object updated with the steps taken; ``on_frame(steps_done)`` is called after each
-    frame; ``frame_guard()`` is a context manager entered around each logged frame (the command
-    line holds signals back there, so that a recording always ends on a whole frame). ``stats`` is
-    filled in as the run goes, so it is meaningful even when an exception propagates.
+    tqdm-like object updated with the steps taken. ``stats`` is filled in as the run goes, so it
+    is meaningful even when an exception propagates.
     """
     import warp as wp
 
@@ -717,12 +777,8 @@ def simulate(system, solver, dt: float, steps: int, *, every: int = 1, recorder=
                 done = target
                 if recorder is None and time.perf_counter() - call < 0.05:
                     frames_per_call *= 2
-            if done % every == 0 or done == steps:
-                if recorder is not None:
-                    with frame_guard() if frame_guard is not None else contextlib.nullcontext():
-                        recorder.log_frame(system)
-                if on_frame is not None:
-                    on_frame(done)
+            if recorder is not None and (done % every == 0 or done == steps):
+                recorder.log_frame(system)
             if progress is not None:
                 progress.update(done - progress.n)
         wp.synchronize_device(system.device)
@@ -892,21 +948,17 @@ def _cmd_run(args, signals: _SignalGuard) -> int:
     _preflight(system, solver, dt, check=not args.no_stability_check)
 
     stats = RunStats()
-    recorder = watch = progress = None
+    recorder = progress = None
     failing = True
     try:
         with signals.deferred():  # a signal while opening would leave a recording that no one closes
-            recorder = _open_recorder(args, scene, system)
-        if recorder is not None and args.out and not (args.spawn or args.connect):
-            watch = _FileWatch(recorder, args.out)
+            recorder = _Recording.open(args, scene, system, signals)
         progress = _progress(steps, args.quiet)
-        simulate(system, solver, dt, steps, every=every, recorder=recorder, progress=progress, stats=stats,
-                 on_frame=(lambda done: watch.check()) if watch is not None else None, frame_guard=signals.deferred)
+        simulate(system, solver, dt, steps, every=every, recorder=recorder, progress=progress, stats=stats)
         failing = False
     except InstabilityError as e:
         if recorder is not None:
-            with contextlib.suppress(Exception):
-                recorder.log_error(str(e))
+            recorder.log_error(str(e))
         limit = system.max_stable_dt(solver)
         hint = (f"; estimated largest stable dt for {solver.name}: {limit:.3g} s "
                 f"(omega_max {system.omega_max():.4g} rad/s)" if 0 < limit < math.inf
@@ -914,7 +966,7 @@ def _cmd_run(args, signals: _SignalGuard) -> int:
         saved = f"; {args.out} holds the {recorder.frame_count} frames before it" if args.out and recorder else ""
         raise InstabilityError(f"{e}{hint}{saved}", step=e.step, time=e.time, particle=e.particle) from None
     except SceneError as e:
-        if watch is not None and watch.failed is not None:  # the file could not be written: say where we were
+        if recorder is not None and recorder.failed:  # the file could not be written: say where the run was
             raise SceneError(f"{e}; the run stopped at step {stats.steps or system.step_count:,} "
                              f"(t = {system.time:.4g} s)") from None
         raise
@@ -929,7 +981,7 @@ def _cmd_run(args, signals: _SignalGuard) -> int:
             if progress is not None:
                 progress.close()
             if recorder is not None:
-                _close_recorder(recorder, watch, failing)
+                recorder.close(failing=failing)
     if not args.quiet:
         _print_summary(scene, system, solver, dt, stats, args, recorder)
     return 0

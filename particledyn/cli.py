@@ -538,11 +538,14 @@ def _check_spawn() -> None:
 
 
 def _quiet_rerun(verbose: bool) -> None:
-    """Keeps Rerun's own log lines (Rust, with colour codes) off the terminal unless ``verbose``.
+    """Keeps Rerun's own log lines (Rust, with colour codes) off the terminal unless ``verbose``
+    (which shows its warnings and errors, or what RUST_LOG asks for).
 
     Rerun reads RUST_LOG when it is first imported; so does a viewer that ``--spawn`` starts.
     """
-    if not verbose:
+    if verbose:
+        os.environ.setdefault("RUST_LOG", "warn")
+    else:
         os.environ["RUST_LOG"] = "off"
 
 

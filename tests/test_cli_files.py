@@ -1,11 +1,14 @@
 """Files: ``--out`` never loses a file, every output path is checked before any work, and a
 recording that cannot be written stops the run at once with one line naming the file and the cause."""
 
+import contextlib
 import os
 import re
 import shutil
+import socket
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 import pytest
@@ -93,20 +96,33 @@ def test_writing_to_a_device_is_not_replacing_it(tmp_path):
 @pytest.mark.skipif(not os.path.exists("/dev/full"), reason="no /dev/full")
 def test_a_full_device_is_one_line_naming_the_file_and_the_cause():
     r = cli("run", "hanging-cloth", "--size", "4", "--steps", "50", "--every", "1", "--out", "/dev/full")
-    line = one_error_line(r, "cannot write /dev/full")
-    assert "No space left on device" in line and "viewer" not in line
+    line = one_error_line(r, "No space left on device")
+    assert line.startswith("particledyn: error: cannot write") and "/dev/full" in line and "viewer" not in line
     assert r.stdout == ""
 
 
-@pytest.mark.skipif(not os.path.exists("/dev/full"), reason="no /dev/full")
 def test_rerun_logs_reach_the_terminal_only_with_verbose():
-    """The same failure with --verbose shows Rerun's own (Rust) log lines: the quiet default is what
-    keeps them off the terminal, not their absence."""
-    r = cli("run", "hanging-cloth", "--size", "4", "--steps", "5", "--out", "/dev/full", "--verbose")
-    assert r.returncode == 2
-    ours = [line for line in r.stderr.splitlines() if line.startswith("particledyn:")]
-    assert len(ours) == 1 and ours[0].startswith("particledyn: error: cannot write /dev/full")
-    assert any("WARN" in line or "ERROR" in line for line in r.stderr.splitlines() if line not in ours), r.stderr
+    """Streaming to something that is not a Rerun viewer (it accepts and hangs up) makes Rerun log
+    errors of its own: by default only the command's line reaches the terminal; --verbose shows
+    Rerun's lines too, so the quiet default is what keeps them off, not their absence."""
+    with socket.socket() as server:
+        server.bind(("127.0.0.1", 0))
+        server.listen(16)
+        port = server.getsockname()[1]
+
+        def hang_up():
+            with contextlib.suppress(OSError):
+                while True:
+                    server.accept()[0].close()
+
+        threading.Thread(target=hang_up, daemon=True).start()
+        url = f"rerun+http://127.0.0.1:{port}/proxy"
+        quiet = cli("run", "rope", "--size", "4", "--steps", "3", "--connect", url)
+        loud = cli("run", "rope", "--size", "4", "--steps", "3", "--connect", url, "--verbose")
+    one_error_line(quiet, "")
+    ours = [line for line in loud.stderr.splitlines() if line.startswith("particledyn:")]
+    assert loud.returncode == 2 and len(ours) == 1, loud.stderr
+    assert any("ERROR" in line or "WARN" in line for line in loud.stderr.splitlines() if line not in ours), loud.stderr
 
 
 def _tiny_filesystem_runner():
@@ -135,7 +151,8 @@ def test_a_full_disk_stops_the_run_at_once(tmp_path):
     command = (f"mount -t tmpfs -o size=64k tmpfs {mnt} && exec {sys.executable} -m particledyn run hanging-cloth "
                f"--size 8 --steps {steps} --every 1 --out {mnt / 'run.rrd'}")
     r = subprocess.run([*TINY_FS, "sh", "-c", command], capture_output=True, text=True, env=ENV, cwd=ROOT, timeout=300)
-    line = one_error_line(r, f"cannot write {mnt / 'run.rrd'}: No space left on device")
+    line = one_error_line(r, f"{mnt / 'run.rrd'}: No space left on device")
+    assert line.startswith("particledyn: error: cannot write")
     assert "viewer" not in line and r.stdout == ""
     stopped = int(re.search(r"the run stopped at step ([\d,]+)", line).group(1).replace(",", ""))
     assert 0 < stopped < steps // 1000

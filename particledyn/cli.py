@@ -863,14 +863,25 @@ def _join(words: list[str]) -> str:
     return words[0] if len(words) == 1 else f"{', '.join(words[:-1])} and {words[-1]}"
 
 
-def _choice_reason(scene) -> str | None:
-    """Why the scene runs with its default solver and step, when the scene says."""
-    choice = getattr(scene, "choice", None)
-    reason = getattr(choice, "reason", None) if choice is not None else getattr(scene, "reason", None)
-    return str(reason) if reason else None
+def _choose(scene, system, solver, *, keep_solver: bool, dt: float | None):
+    """(solver, dt, reason): what the run steps with, and why when it is not the scene's default.
+
+    ``scenes.choose`` decides where the scenes module has it (it may pick implicit Euler for a
+    large scene); else the scene's dt, capped at 0.8 of the solver's stable step for a sized
+    scene. ``keep_solver``: the solver was asked for (``--solver``, tolerances, a scene file's).
+    """
+    from . import scenes
+
+    choose = getattr(scenes, "choose", None)
+    if choose is not None:
+        choice = choose(scene, system, solver if keep_solver else None, dt)
+        return choice.solver, float(choice.dt), choice.reason
+    if dt is None:
+        dt = scenes.default_dt(scene, system, solver) if scene.sized else scene.dt
+    return solver, float(dt), None
 
 
-def _print_summary(scene, system, solver, dt, stats: RunStats, args, recorder) -> None:
+def _print_summary(scene, system, solver, dt, stats: RunStats, args, recorder, reason: str | None) -> None:
     wall = stats.wall_seconds
     rest = stats.steps - 1
     rate_wall = wall - stats.first_step_seconds
@@ -879,7 +890,6 @@ def _print_summary(scene, system, solver, dt, stats: RunStats, args, recorder) -
         f"scene            {scene.name} ({system.particle_count:,} particles, {solver.name}, dt = {dt:.3g} s, "
         f"{system.device}, {system.precision.name})",
     ]
-    reason = _choice_reason(scene) if args.solver is None and args.dt is None else None
     if reason:
         lines.append(f"choice           {reason}")
     lines += [
@@ -925,7 +935,7 @@ def _cmd_scenes(args) -> int:
 
 def _cmd_run(args, signals: _SignalGuard) -> int:
     from .precision import resolve_precision
-    from .scenes import default_dt, default_every
+    from .scenes import default_every
 
     # Everything that can be checked without building the scene, first.
     if args.out is not None:
@@ -944,7 +954,8 @@ def _cmd_run(args, signals: _SignalGuard) -> int:
     _check_device(args.device, args.verbose)
 
     system = _build(scene, args.size, seed, args.device, precision.name)
-    dt = args.dt if args.dt is not None else (default_dt(scene, system, solver) if scene.sized else scene.dt)
+    keep = args.solver is not None or args.rtol is not None or args.atol is not None or not scene.sized
+    solver, dt, reason = _choose(scene, system, solver, keep_solver=keep, dt=args.dt)
     _check_dt(dt, precision)
     steps = _step_count(args, scene, dt)
     every = min(args.every or default_every(scene, dt), steps)
@@ -986,7 +997,7 @@ def _cmd_run(args, signals: _SignalGuard) -> int:
             if recorder is not None:
                 recorder.close(failing=failing)
     if not args.quiet:
-        _print_summary(scene, system, solver, dt, stats, args, recorder)
+        _print_summary(scene, system, solver, dt, stats, args, recorder, reason)
     return 0
 
 

@@ -622,3 +622,24 @@ def test_an_internal_error_is_one_line_and_the_traceback_only_with_verbose(monke
     assert main(["run", "rope", "--verbose"]) == 1
     err = capsys.readouterr().err
     assert err.startswith("Traceback") and err.splitlines()[-1].startswith("particledyn: internal error: TypeError")
+
+
+def test_the_summary_says_why_the_scene_chose_its_solver_and_step(monkeypatch, capsys):
+    """What ``scenes.choose`` decides is what runs, and its reason is printed."""
+    import types
+
+    import particledyn.scenes as scenes
+
+    asked = []
+
+    def choose(scene, system, solver=None, dt=None, **options):
+        asked.append((solver, dt))
+        return types.SimpleNamespace(solver=pd.SymplecticEuler(), dt=2.5e-4, reason="a test's reason")
+
+    monkeypatch.setattr(scenes, "choose", choose, raising=False)
+    assert main(["run", "rope", "--size", "4", "--steps", "3"]) == 0
+    out = capsys.readouterr().out
+    assert "symplectic-euler, dt = 0.00025 s" in out and "choice           a test's reason" in out
+    assert asked == [(None, None)]  # nothing asked for: the scene chooses
+    assert main(["run", "rope", "--size", "4", "--steps", "3", "--solver", "rk4", "--dt", "1e-4"]) == 0
+    assert isinstance(asked[-1][0], pd.RK4) and asked[-1][1] == 1e-4  # asked for: kept

@@ -609,6 +609,7 @@ class _Recording:
 
     def __init__(self, recorder, path: str | None, signals: _SignalGuard, *, file_only: bool):
         self.recorder, self.path, self.signals = recorder, path, signals
+        self.file_only = file_only
         self.failed = False
         self._own_check = getattr(recorder, "check", None)
         self._watch = _FileWatch(recorder, path) if file_only and self._own_check is None else None
@@ -620,13 +621,14 @@ class _Recording:
             return None
         from .recorder import Recorder
 
+        file_only = bool(args.out) and not (args.spawn or args.connect)
         try:
             recorder = Recorder(args.out, body=scene.body, spawn=args.spawn, connect=args.connect)
         except (RuntimeError, OSError, ConnectionError) as e:
-            raise SceneError(cls._describe(e, args.out if not (args.spawn or args.connect) else None)) from None
-        recording = cls(recorder, args.out, signals, file_only=bool(args.out) and not (args.spawn or args.connect))
+            raise SceneError(cls._describe(e, args.out if file_only else None, "cannot start the recording")) from None
+        recording = cls(recorder, args.out, signals, file_only=file_only)
         try:
-            with recording._failures():
+            with recording._failures("cannot start the recording"):
                 recorder.open(system)
         except BaseException:
             recording._abandon()
@@ -689,7 +691,8 @@ class _Recording:
             self.recorder.closed = True
 
     @contextlib.contextmanager
-    def _failures(self):
+    def _failures(self, what: str = "the recording failed"):
+        """Turns the recorder's errors into one SceneError (naming the file when only a file is written)."""
         try:
             yield
         except SceneError:
@@ -697,14 +700,14 @@ class _Recording:
             raise
         except (RuntimeError, OSError) as e:
             self.failed = True
-            raise SceneError(self._describe(e, self.path)) from None
+            raise SceneError(self._describe(e, self.path if self.file_only else None, what)) from None
 
     @staticmethod
-    def _describe(error: BaseException, path: str | None) -> str:
+    def _describe(error: BaseException, path: str | None, what: str) -> str:
         text = str(error)
-        if path and path in text:
-            return text
-        return f"cannot write {path}: {text}" if path else f"cannot start the recording: {text}"
+        if path is None:
+            return f"{what}: {text}"
+        return text if path in text else f"cannot write {path}: {text}"
 
 
 # --- the simulation loop ---------------------------------------------------------------------

@@ -123,3 +123,14 @@ def test_main_restores_the_signal_handlers(capsys):
     before = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
     assert main(["scenes"]) == 0
     assert {s: signal.getsignal(s) for s in before} == before
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["INT", "TERM"])
+def test_interact_stops_on_a_signal_with_one_line(sig):
+    proc = start("interact", "--port", "0")
+    assert proc.stdout.readline().startswith("particledyn interact: open http://127.0.0.1:")  # serving
+    proc.send_signal(sig)
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 128 + sig
+    assert stderr.splitlines() == ["particledyn: interrupted (Ctrl-C)" if sig == signal.SIGINT
+                                   else "particledyn: stopped by SIGTERM"]

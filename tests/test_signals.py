@@ -71,8 +71,8 @@ def test_a_signal_ends_a_recording_run_like_ctrl_c(tmp_path, sig, words):
 def test_ctrl_c_at_any_moment_of_start_up_is_one_line_and_130(tmp_path, delay):
     """From the moment the command line runs: parsing, scene building, Warp's init, kernel loading,
     the first steps. (The Python import of particledyn before it is outside the command line.)"""
-    code = ("import sys, particledyn.cli as c; print('ready', flush=True); "
-            f"sys.exit(c.main(['run', 'rope', '--size', '6', '--steps', '100000000', '--out', {str(tmp_path / 'r.rrd')!r}]))")
+    argv = ["run", "rope", "--size", "6", "--steps", "100000000", "--out", str(tmp_path / "r.rrd")]
+    code = f"import sys, particledyn.cli as c; print('ready', flush=True); sys.exit(c.main({argv!r}))"
     proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env=ENV, cwd=ROOT)
     assert proc.stdout.readline().strip() == "ready"

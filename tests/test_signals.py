@@ -73,12 +73,16 @@ def test_ctrl_c_at_any_moment_of_start_up_is_one_line_and_130(tmp_path, delay):
     the first steps. (The Python import of particledyn before it is outside the command line.)"""
     argv = ["run", "rope", "--size", "6", "--steps", "100000000", "--out", str(tmp_path / "r.rrd")]
     code = f"import sys, particledyn.cli as c; print('ready', flush=True); sys.exit(c.main({argv!r}))"
-    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env=ENV, cwd=ROOT)
-    assert proc.stdout.readline().strip() == "ready"
-    time.sleep(delay)
-    proc.send_signal(signal.SIGINT)
-    _, stderr = proc.communicate(timeout=120)
+    for _ in range(5):
+        proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                text=True, env=ENV, cwd=ROOT)
+        assert proc.stdout.readline().strip() == "ready"
+        time.sleep(delay)
+        proc.send_signal(signal.SIGINT)
+        _, stderr = proc.communicate(timeout=120)
+        if "particledyn" in stderr or proc.returncode != -signal.SIGINT:
+            break
+        # else it landed in this harness, between its print and main() (no particledyn frame): again
     assert proc.returncode == 130, stderr
     lines = stderr.splitlines()
     assert len(lines) == 1 and lines[0].startswith("particledyn: interrupted (Ctrl-C)"), stderr

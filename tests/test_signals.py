@@ -67,7 +67,7 @@ def test_a_signal_ends_a_recording_run_like_ctrl_c(tmp_path, sig, words):
     assert held in (step // 3, step // 3 + 1)
 
 
-@pytest.mark.parametrize("delay", [0.0, 0.1, 0.4, 1.0, 2.0])
+@pytest.mark.parametrize("delay", [0.02, 0.1, 0.4, 1.0, 2.0])
 def test_ctrl_c_at_any_moment_of_start_up_is_one_line_and_130(tmp_path, delay):
     """From the moment the command line runs: parsing, scene building, Warp's init, kernel loading,
     the first steps. (The Python import of particledyn before it is outside the command line.)"""

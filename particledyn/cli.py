@@ -25,7 +25,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import difflib
-import errno
 import inspect
 import math
 import os
@@ -552,67 +551,20 @@ def _quiet_rerun(verbose: bool) -> None:
 # --- writing the recording -----------------------------------------------------------------
 
 
-class _FileWatch:
-    """Notices that a recording's file stopped being written (a full disk), within about ``interval`` s.
-
-    Rerun writes files on a background thread and reports a failed write only in its own log; what
-    the SDK exposes is a blocking ``flush``, which raises once the writer has stopped. The watch
-    flushes at most every ``interval`` seconds of wall time (with a timeout: a flush racing the
-    writer's end can wait forever) and names the cause from the file system (full, read-only).
-    A recorder with its own ``check()`` (reporting its write failures) makes this unnecessary.
-    """
-
-    def __init__(self, recorder, path: str, *, interval: float = 1.0, timeout: float = 5.0):
-        self.recorder, self.path = recorder, path
-        self.interval, self.timeout = interval, timeout
-        self.failed: str | None = None
-        self._last = time.perf_counter()
-
-    def check(self, *, now: bool = False) -> None:
-        """Raises SceneError naming the file and the cause once its writer has stopped."""
-        if self.failed is None and (now or time.perf_counter() - self._last >= self.interval):
-            rec = getattr(self.recorder, "rec", None)
-            if rec is None:
-                return
-            try:
-                rec.flush(timeout_sec=self.timeout)
-            except RuntimeError as e:
-                cause = self._cause()
-                if cause is not None or "timed out" not in str(e).lower():  # else a slow disk: look again later
-                    self.failed = cause or f"the Rerun file writer stopped ({e})"
-            self._last = time.perf_counter()
-        if self.failed is not None:
-            raise SceneError(f"cannot write {self.path}: {self.failed}")
-
-    def _cause(self) -> str | None:
-        try:
-            st = os.statvfs(os.path.dirname(os.path.abspath(self.path)))
-        except (OSError, AttributeError):
-            return None
-        if st.f_flag & getattr(os, "ST_RDONLY", 1):
-            return os.strerror(errno.EROFS)
-        free = st.f_bavail * st.f_frsize
-        if free < 16 << 20:
-            return f"{os.strerror(errno.ENOSPC)} ({free / 1024:.0f} KiB free)"
-        return None
-
-
 class _Recording:
     """The command line's side of a :class:`~particledyn.recorder.Recorder`.
 
-    Each frame is logged with signals held back (a recording always ends on a whole frame); a
-    failure to write is checked after each frame (``Recorder.check`` where the recorder has it,
-    else :class:`_FileWatch`) and raised as one SceneError naming the file and the cause; closing
-    never waits on a file writer that has stopped. ``frame_count`` and ``log_seconds`` are the
-    recorder's, so :func:`simulate` takes this in place of the recorder.
+    Each frame is logged with signals held back, so a recording always ends on a whole frame; the
+    recorder's errors (:class:`~particledyn.recorder.RecordingError`: a write that failed, with
+    its cause, raised by the next frame, ``check`` or ``close``) become one SceneError naming the
+    file. ``frame_count`` and ``log_seconds`` are the recorder's, so :func:`simulate` takes this in
+    place of the recorder.
     """
 
     def __init__(self, recorder, path: str | None, signals: _SignalGuard, *, file_only: bool):
         self.recorder, self.path, self.signals = recorder, path, signals
         self.file_only = file_only
         self.failed = False
-        self._own_check = getattr(recorder, "check", None)
-        self._watch = _FileWatch(recorder, path) if file_only and self._own_check is None else None
 
     @classmethod
     def open(cls, args, scene, system, signals: _SignalGuard) -> "_Recording | None":
@@ -631,7 +583,8 @@ class _Recording:
             with recording._failures("cannot start the recording"):
                 recorder.open(system)
         except BaseException:
-            recording._abandon()
+            with contextlib.suppress(Exception):
+                recorder.close()
             raise
         return recording
 
@@ -644,37 +597,17 @@ class _Recording:
         return self.recorder.log_seconds
 
     def log_frame(self, system) -> None:
-        with self._failures():
-            with self.signals.deferred():
-                self.recorder.log_frame(system)
-            self.check()
-
-    def check(self, *, now: bool = False) -> None:
-        """Raises SceneError once the recording cannot be written."""
-        with self._failures():
-            if self._watch is not None:
-                self._watch.check(now=now)
-            elif self._own_check is not None:
-                self._own_check()
+        with self._failures(), self.signals.deferred():
+            self.recorder.log_frame(system)
 
     def log_error(self, message: str) -> None:
         with contextlib.suppress(Exception):
             self.recorder.log_error(message)
 
     def close(self, *, failing: bool) -> None:
-        """Closes the recording (the file's footer written); raises SceneError, unless ``failing`` (another
-        error is being reported), if it could not be written."""
+        """Closes the recording (the file's footer written); raises SceneError if it could not be
+        written, unless ``failing`` (another error is being reported)."""
         with self.signals.deferred(raise_pending=False):
-            try:
-                if not self.failed:
-                    self.check(now=True)  # everything logged is on disk, or the writer has stopped
-            except SceneError:
-                if not failing:
-                    self._abandon()
-                    raise
-            if self.failed and self._watch is not None:
-                self._abandon()
-                return
             try:
                 with self._failures():
                     self.recorder.close()
@@ -682,22 +615,11 @@ class _Recording:
                 if not failing:
                     raise
 
-    def _abandon(self) -> None:
-        """Closes after a failed write without waiting on a writer that may never answer."""
-        with contextlib.suppress(Exception):
-            rec = getattr(self.recorder, "rec", None)
-            if rec is not None:
-                rec.disconnect()
-            self.recorder.closed = True
-
     @contextlib.contextmanager
     def _failures(self, what: str = "the recording failed"):
         """Turns the recorder's errors into one SceneError (naming the file when only a file is written)."""
         try:
             yield
-        except SceneError:
-            self.failed = True
-            raise
         except (RuntimeError, OSError) as e:
             self.failed = True
             raise SceneError(self._describe(e, self.path if self.file_only else None, what)) from None

@@ -143,8 +143,8 @@ TINY_FS = _tiny_filesystem_runner()
 
 @pytest.mark.skipif(TINY_FS is None, reason="cannot mount a private tmpfs here (needs unshare and mount rights)")
 def test_a_full_disk_stops_the_run_at_once(tmp_path):
-    """A 64 KiB file system fills after a few hundred frames of a 8 x 8 cloth: the run stops there
-    (within about a second of the failed write), not after simulating the 10^8 steps asked for."""
+    """A 64 KiB file system fills after a few hundred frames of a 8 x 8 cloth: the run stops there,
+    not after simulating the 10^8 steps asked for."""
     mnt = tmp_path / "tiny"
     mnt.mkdir()
     steps = 100_000_000

@@ -40,16 +40,40 @@ def _find_kernels() -> None:
 
 _find_kernels()
 
-from .builder import Builder
-from .colliders import Collider, Planes
 from .errors import InstabilityError, SceneError
-from .forces import AngleSprings, Attractor, Drag, Field, Force, Gravity, MouseSpring, Springs, Vortex, Wind
-from .precision import Precision
-from .recorder import Recorder, RecordingError, record  # imports Rerun only when a recording starts
-from .solvers import (RK4, RK45, SOLVERS, ConvergenceError, Euler, ImplicitEuler, Midpoint, Solver,
-                      SymplecticEuler, Verlet, make_solver)
-from .sandbox import Sandbox
-from .system import ParticleSystem
+
+# The public names, imported on first use (PEP 562): `import particledyn` stays light (no Warp
+# until something needs it), so that the command line can set up its signal handling first and a
+# Ctrl-C during start-up is handled like any other.
+_LAZY = {
+    "Builder": "builder",
+    "Collider": "colliders", "Planes": "colliders",
+    "AngleSprings": "forces", "Attractor": "forces", "Drag": "forces", "Field": "forces", "Force": "forces",
+    "Gravity": "forces", "MouseSpring": "forces", "Springs": "forces", "Vortex": "forces", "Wind": "forces",
+    "Precision": "precision",
+    "Recorder": "recorder", "RecordingError": "recorder", "record": "recorder",
+    "RK4": "solvers", "RK45": "solvers", "SOLVERS": "solvers", "ConvergenceError": "solvers", "Euler": "solvers",
+    "ImplicitEuler": "solvers", "Midpoint": "solvers", "Solver": "solvers", "SymplecticEuler": "solvers",
+    "Verlet": "solvers", "make_solver": "solvers",
+    "Sandbox": "sandbox",
+    "ParticleSystem": "system",
+}
+
+
+def __getattr__(name: str):
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'particledyn' has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_LAZY))
+
 
 __version__ = "0.1.0"
 

@@ -95,6 +95,15 @@ class AngleSprings(Force):
                   outputs=[e], device=system.device)
         return system.sum(e)
 
+    def damping_bound(self, system):
+        # Linearized as stiffness_bound: a torque damper kd acts like a linear damper kd / arm^2 on
+        # the end particles, and on the vertex with up to twice that (Gershgorin row sums, 2x)
+        n = system.particle_count
+        cd = self.kd / np.maximum(self._arm, 1e-12) ** 2
+        e = self.elems
+        return 2.0 * (np.bincount(e[:, 0], weights=cd, minlength=n) + np.bincount(e[:, 2], weights=cd, minlength=n)
+                      + np.bincount(e[:, 1], weights=4.0 * cd, minlength=n))
+
     def stiffness_damping_ratio(self, system):
         elastic = self.k > 0.0
         return float(np.min(self.kd[elastic] / self.k[elastic])) if elastic.any() else None

@@ -43,7 +43,7 @@ def test_meets_tolerance_and_works_harder_as_it_tightens():
 
 def test_advances_exactly_dt(device, precision):
     system = damped_spring(precision, device)
-    solver = pd.make_solver("rk45", rtol=1e-9 if precision == "float64" else 1e-5, atol=1e-12)
+    solver = pd.make_solver("rk45", rtol=1e-9 if precision == "float64" else 2e-5, atol=1e-12)
     dt = 0.7364
     solver.step(system, dt)
     assert system.time == dt
@@ -98,3 +98,33 @@ def test_options_are_checked():
     for bad in ({"rtol": -1.0}, {"rtol": 0.0, "atol": 0.0}, {"atol": float("nan")}, {"max_steps": 0}):
         with pytest.raises(pd.SceneError):
             pd.make_solver("rk45", **bad)
+
+
+def _cloth(precision, n=8, ks=200.0):
+    b = pd.Builder()
+    grid = b.add_cloth_grid(n, n, 1.0 / (n - 1), mass=1e-3, stiffness=ks, damping=0.01)
+    b.nail([grid[0, 0], grid[0, -1]])
+    b.add_force(pd.Gravity((0.0, -9.81, 0.0)))
+    return b.build(precision=precision)
+
+
+@pytest.mark.parametrize("name", ["rk45", "dop853"])
+def test_float32_defaults_take_stability_sized_steps_not_rounding_noise_sized(name):
+    system = _cloth("float32")
+    solver = pd.make_solver(name)
+    solver.step(system, 0.05)
+    # stability-limited internal steps are omega_max h ~ 1..6; steps chasing float32 rounding of the
+    # error estimate were ~100x smaller (2.4e-6 s on the default hanging cloth, omega_max h ~ 0.006)
+    assert solver.step_size * system.omega_max() > 0.3, solver.step_size
+    assert solver.rtol >= 100 * np.finfo(np.float32).eps
+    # and the answer agrees with float64 to the float32 tolerance
+    ref = _cloth("float64")
+    pd.make_solver(name, rtol=1e-9, atol=1e-12).step(ref, 0.05)
+    assert np.abs(system.positions() - ref.positions()).max() < 1e-3
+
+
+def test_unresolvable_tolerances_are_refused_before_the_first_step():
+    system = _cloth("float32", n=3)
+    with pytest.raises(pd.SceneError, match=r"rk45: rtol=1e-06, atol=1e-09 are below what float32 resolves"):
+        pd.RK45(rtol=1e-6, atol=1e-9).step(system, 0.01)
+    assert system.time == 0.0 and system.eval_count == 0

@@ -4,12 +4,13 @@ from __future__ import annotations
 
 from ..errors import SceneError
 from .base import Solver
+from .dop853 import DOP853
 from .explicit import RK4, Euler, Midpoint
 from .implicit import ConvergenceError, ImplicitEuler
 from .rk45 import RK45
 from .symplectic import SymplecticEuler, Verlet
 
-__all__ = ["Solver", "Euler", "Midpoint", "RK4", "SymplecticEuler", "Verlet", "ImplicitEuler", "RK45",
+__all__ = ["Solver", "Euler", "Midpoint", "RK4", "SymplecticEuler", "Verlet", "ImplicitEuler", "RK45", "DOP853",
            "ConvergenceError", "SOLVERS", "make_solver"]
 
 #: CLI name -> solver class.
@@ -21,12 +22,13 @@ SOLVERS: dict[str, type[Solver]] = {
     "verlet": Verlet,
     "implicit-euler": ImplicitEuler,
     "rk45": RK45,
+    "dop853": DOP853,
 }
 
 
 def make_solver(name: str, **options) -> Solver:
     """Returns a new solver by CLI name (``euler``, ``midpoint``, ``rk4``, ``symplectic-euler``,
-    ``verlet``, ``implicit-euler``, ``rk45``); ``options`` go to its constructor."""
+    ``verlet``, ``implicit-euler``, ``rk45``, ``dop853``); ``options`` go to its constructor."""
     key = str(name).strip().lower().replace("_", "-")
     cls = SOLVERS.get(key)
     if cls is None:

@@ -11,7 +11,74 @@ from ..errors import InstabilityError, SceneError
 from ..kernels.solvers import rk45 as kernels
 from .base import Solver
 
-__all__ = ["RK45"]
+__all__ = ["RK45", "DEFAULT_TOLERANCES", "RESOLUTION", "check_tolerances", "resolve_tolerances"]
+
+#: Default (rtol, atol) of the adaptive solvers per precision. float64: rtol 1e-6 (4.5e9 eps),
+#: atol 1e-9 [m, m/s]. float32: rtol 1e-4 (840 eps) and atol 1e-6 (8 eps of a 1 m coordinate):
+#: the estimate of a step's error carries the rounding of its stage arguments, h * ks/m * eps |x|,
+#: and a tolerance near eps makes the controller chase that noise with ever smaller steps
+#: (1e-6 took 2.4e-6 s steps on the default hanging cloth).
+DEFAULT_TOLERANCES = {"float32": (1e-4, 1e-6), "float64": (1e-6, 1e-9)}
+#: The tightest tolerance band a precision resolves, in machine epsilons of a component's value
+#: (SciPy raises rtol to this floor, 100 eps, with a warning; particledyn refuses).
+RESOLUTION = 100.0
+
+
+def check_tolerances(name: str, rtol, atol) -> tuple[float | None, float | None]:
+    """Validates tolerances given to a solver's constructor (None: the precision's default).
+
+    Raises:
+        SceneError: a tolerance that is negative or not finite, or both 0.
+    """
+    values = []
+    for what, value in (("rtol", rtol), ("atol", atol)):
+        if value is None:
+            values.append(None)
+            continue
+        try:
+            value = float(value)
+        except (TypeError, ValueError):
+            raise SceneError(f"{name}: {what} must be a number, got {value!r}") from None
+        if not math.isfinite(value) or value < 0.0:
+            raise SceneError(f"{name}: {what} must be finite and >= 0, got {what}={value!r}")
+        values.append(value)
+    if values[0] == 0.0 and values[1] == 0.0:
+        raise SceneError(f"{name}: rtol and atol must not both be 0")
+    return values[0], values[1]
+
+
+def resolve_tolerances(name: str, rtol, atol, precision, y_max: float,
+                       defaults: dict | None = None) -> tuple[float, float]:
+    """The (rtol, atol) a solver uses on a system of ``precision``: the given ones, or the
+    precision's ``defaults`` (:data:`DEFAULT_TOLERANCES` if None) for those not given.
+
+    A tolerance band atol + rtol |y_i| narrower than RESOLUTION eps |y_i| is below what the
+    precision resolves: it holds when rtol >= RESOLUTION eps, or when atol >= RESOLUTION eps
+    y_max for the largest state component ``y_max`` of the free particles.
+
+    Raises:
+        SceneError: tolerances that the precision cannot resolve, with the smallest that it can.
+    """
+    d_rtol, d_atol = (defaults or DEFAULT_TOLERANCES)[precision.name]
+    rtol = d_rtol if rtol is None else rtol
+    atol = d_atol if atol is None else atol
+    if rtol + atol <= 0.0:
+        raise SceneError(f"{name}: rtol and atol must not both be 0")
+    floor = RESOLUTION * precision.eps
+    scale = max(float(y_max), 1e-300)
+    if rtol < floor and atol < floor * scale:
+        raise SceneError(
+            f"{name}: rtol={rtol:g}, atol={atol:g} are below what {precision.name} resolves: {RESOLUTION:g} eps is "
+            f"rtol {floor:.2g} (or atol {floor * scale:.2g} for this state, |y| up to {scale:.3g}); use rtol >= "
+            f"{floor:.2g} (the {precision.name} default is rtol={d_rtol:g}, atol={d_atol:g})"
+            + (" or precision float64" if precision.name == "float32" else ""))
+    return rtol, atol
+
+
+def free_components(system) -> np.ndarray:
+    """Boolean mask of the state components [dim] that belong to free particles."""
+    free = np.repeat(~system.nailed, 3)
+    return np.concatenate([free, free])
 
 # Dormand & Prince (1980) tableau: A[s] are the coefficients of stage s + 2's argument (stage 7's
 # argument is the 5th-order solution, B5); E = B5 - B4 on the stages k1, k3, k4, k5, k6, k7.
@@ -41,14 +108,21 @@ class RK45(Solver):
     the internal steps shrink to about omega_max h ~ 3, which is where an implicit solver pays.
 
     Args:
-        rtol: Relative tolerance per component.
-        atol: Absolute tolerance per component [m or m/s].
+        rtol: Relative tolerance per component; None: the precision's default (1e-6 in float64,
+            1e-4 in float32; see :data:`DEFAULT_TOLERANCES`), resolved when the solver first
+            meets a system. Tolerances the precision cannot resolve are refused (SceneError).
+        atol: Absolute tolerance per component [m or m/s]; None: the precision's default (1e-9
+            in float64, 1e-6 in float32).
         max_steps: Most internal steps (accepted and rejected) per outer step; more raises
             InstabilityError.
+        adaptive: False takes exactly one internal step of ``dt`` per ``step`` with no error
+            control (the fixed-step 5th-order method, for convergence studies); it is then
+            stable for omega dt < 0.997 (imaginary axis) and c dt < 3.31 (real axis).
 
     Attributes:
         accepted_steps, rejected_steps: Internal step counts so far.
         step_size: The internal step size [s] the next step starts from (None before the first).
+        rtol, atol: The tolerances in use (None before the first step when not given).
     """
 
     name = "rk45"
@@ -58,15 +132,21 @@ class RK45(Solver):
     safety = 0.9
     min_factor = 0.2
     max_factor = 5.0
+    #: (rtol, atol) per precision when not given.
+    default_tolerances = DEFAULT_TOLERANCES
 
-    def __init__(self, *, rtol: float = 1e-6, atol: float = 1e-9, max_steps: int = 100_000):
+    def __init__(self, *, rtol: float | None = None, atol: float | None = None, max_steps: int = 100_000,
+                 adaptive: bool = True):
         super().__init__()
-        rtol, atol = float(rtol), float(atol)
-        if not (math.isfinite(rtol) and math.isfinite(atol) and rtol >= 0.0 and atol >= 0.0 and rtol + atol > 0.0):
-            raise SceneError(f"rk45: rtol and atol must be finite, >= 0 and not both 0, got rtol={rtol!r}, atol={atol!r}")
+        self._given = check_tolerances(self.name, rtol, atol)
         if int(max_steps) < 1:
-            raise SceneError(f"rk45: max_steps must be >= 1, got {max_steps!r}")
-        self.rtol, self.atol, self.max_steps = rtol, atol, int(max_steps)
+            raise SceneError(f"{self.name}: max_steps must be >= 1, got {max_steps!r}")
+        self.max_steps = int(max_steps)
+        self.adaptive = bool(adaptive)
+        if not self.adaptive:  # the method's own stability region (|R(z)| <= 1 on the axes)
+            self.stability_limit, self.damping_limit = 0.997, 3.306
+        self.rtol, self.atol = self._given
+        self._resolved_for = None
         self.accepted_steps = 0
         self.rejected_steps = 0
         self.step_size = None
@@ -74,7 +154,19 @@ class RK45(Solver):
         self._coeffs = None  # (device, precision) -> stage and error coefficient arrays
 
     def __repr__(self) -> str:
-        return f"RK45(rtol={self.rtol:g}, atol={self.atol:g})"
+        tol = ", ".join(f"{k}={v:g}" if v is not None else f"{k}=default" for k, v in (("rtol", self.rtol),
+                                                                                        ("atol", self.atol)))
+        return f"{type(self).__name__}({tol}{'' if self.adaptive else ', adaptive=False'})"
+
+    def tolerances(self, system) -> tuple[float, float]:
+        """The (rtol, atol) used on ``system``: resolved for its precision on first meeting it."""
+        key = (id(system), system.precision.name)
+        if self._resolved_for != key:
+            y = np.abs(system.get_state().numpy())[free_components(system)]
+            self.rtol, self.atol = resolve_tolerances(self.name, *self._given, system.precision,
+                                                      float(y.max()) if y.size else 1.0, self.default_tolerances)
+            self._resolved_for = key
+        return self.rtol, self.atol
 
     def _coefficients(self, system):
         key = (system.device, system.precision.name)
@@ -85,6 +177,7 @@ class RK45(Solver):
         return self._coeffs[1], self._coeffs[2]
 
     def advance(self, system, dt):
+        rtol, atol = self.tolerances(system)
         bufs = self.buffers(system, 10)
         y, y1, w, k = bufs[0], bufs[1], bufs[2], bufs[3:]
         stages, e = self._coefficients(system)
@@ -96,7 +189,7 @@ class RK45(Solver):
         if free_components == 0:
             return
         dev, sc = system.device, system.scalar
-        h = dt if self.step_size is None else self.step_size  # clipped to what is left below
+        h = dt if (self.step_size is None or not self.adaptive) else self.step_size  # clipped to what is left below
         elapsed, attempts, rejected_last = 0.0, 0, False
         while elapsed < dt:
             final = elapsed + h * (1.0 + 1e-8) >= dt  # no sliver of a step left over
@@ -108,8 +201,13 @@ class RK45(Solver):
                 wp.launch(kernels.rk_stage, dim=y.size, inputs=[y, *ks, stages[s], sc(hs)], outputs=[target],
                           device=dev)
                 system.deriv_eval(target, t + _C[s + 1] * hs, out=k[s + 1])
+            if not self.adaptive:
+                wp.copy(y, y1)
+                wp.copy(k[0], k[6])
+                self.accepted_steps += 1
+                break
             wp.launch(kernels.rk_error, dim=y.size,
-                      inputs=[y, y1, k[0], k[2], k[3], k[4], k[5], k[6], e, sc(hs), sc(self.atol), sc(self.rtol)],
+                      inputs=[y, y1, k[0], k[2], k[3], k[4], k[5], k[6], e, sc(hs), sc(atol), sc(rtol)],
                       outputs=[w], device=dev)
             err = math.sqrt(system.sum(w) / free_components)
             attempts += 1
@@ -130,7 +228,8 @@ class RK45(Solver):
                 rejected_last = True
             if elapsed < dt and (attempts >= self.max_steps or h <= 4.0 * np.finfo(np.float64).eps * max(abs(t), dt)):
                 self._fail(system, w, attempts, h, t)
-        self.step_size = h
+        if self.adaptive:
+            self.step_size = h
         system.set_state(y)
         self._cache = (id(system), system.state_version, t0 + dt)
 
@@ -138,7 +237,7 @@ class RK45(Solver):
         comp = int(np.argmax(np.nan_to_num(w.numpy(), nan=np.inf)))
         particle = (comp % (3 * system.particle_count)) // 3
         raise InstabilityError(
-            f"rk45: could not meet rtol={self.rtol:g}, atol={self.atol:g} at step {system.step_count} "
+            f"{self.name}: could not meet rtol={self.rtol:g}, atol={self.atol:g} at step {system.step_count} "
             f"(t = {t:.6g} s): {attempts} internal steps, step size down to {h:.3g} s; largest error at particle "
             f"{particle}; loosen the tolerances or use implicit-euler for stiff systems",
             step=system.step_count, time=t, particle=particle)

@@ -1,25 +1,35 @@
 """Benchmarks: throughput, work-precision (error against run time) and stability.
 
     particledyn bench throughput [--device D] [--sizes 32,128,512] [--solvers rk4,verlet] [--out DIR]
-    particledyn bench accuracy   [--device D] [--size 16] [--duration 0.5] [--out DIR]
-    particledyn bench stability  [--device D] [--out DIR]
+    particledyn bench accuracy   [--device D] [--quick] [--problems cloth] [--no-peer] [--out DIR]
+    particledyn bench stability  [--device D] [--quick] [--out DIR]
 
-Each prints a table (and writes CSV under --out). Timings exclude compilation and allocation
-(warm-up steps first), synchronize the device, and take the median of --repeats runs; the device
-name is printed with every table. Compare numbers only within one run on one device.
+Each prints a table (and writes files under --out: CSV; for accuracy also JSON, Markdown and one
+PNG plot per problem). Timings exclude compilation and allocation (warm-up runs first),
+synchronize the device, and take the median of --repeats runs; the device name is printed with
+every table. Compare numbers only within one run on one device. Every run of the accuracy and
+stability benchmarks is capped at --max-run-seconds (a capped run is listed as a timeout) and
+progress goes to stderr. The SciPy peers of the accuracy benchmark need SciPy
+(``pip install 'particledyn[compare]'``), the plots matplotlib (``particledyn[plot]``).
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import math
 import os
+import sys
+import tempfile
 
 import warp as wp
 
-from ..solvers import SOLVERS, make_solver
-from .accuracy import _plot_work_precision, work_precision
+from ..errors import SceneError
+from ..precision import resolve_device
+from ..solvers import SOLVERS
+from .accuracy import output_files, print_summary, work_precision, write_outputs
 from .common import cloth_scene, device_name, newton_peer, time_steps
+from .problems import PROBLEMS
 from .stability import stability_limits
 from .throughput import throughput
 
@@ -29,6 +39,7 @@ __all__ = ["main", "run", "build_parser", "cloth_scene", "newton_peer", "device_
 
 def _print_table(rows: list[dict], title: str) -> None:
     if not rows:
+        print(f"\n{title}\n(no rows)")
         return
     keys = list(rows[0].keys())
     for r in rows:
@@ -37,7 +48,7 @@ def _print_table(rows: list[dict], title: str) -> None:
     def fmt(v):
         if isinstance(v, float):
             return f"{v:.4g}"
-        return str(v)
+        return "" if v is None else str(v)
 
     cells = [[fmt(r.get(k, "")) for k in keys] for r in rows]
     widths = [max(len(k), *(len(c[i]) for c in cells)) for i, k in enumerate(keys)]
@@ -48,8 +59,6 @@ def _print_table(rows: list[dict], title: str) -> None:
 
 
 def _write_csv(rows, path):
-    if not rows:
-        return
     keys = []
     for r in rows:
         keys += [k for k in r if k not in keys]
@@ -59,53 +68,192 @@ def _write_csv(rows, path):
         w.writerows(rows)
 
 
-def _csv_list(kind):
-    return lambda s: [kind(v) for v in s.split(",") if v]
+# --- argument types: every bad value is one line from argparse, never a traceback -----------------
+
+
+def _number(kind, text, what):
+    try:
+        value = kind(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not {what}") from None
+    if kind is float and not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be finite, got {text}")
+    return value
+
+
+def _at_least(kind, low, what="a number"):
+    def parse(text):
+        value = _number(kind, text, what)
+        if value < low:
+            raise argparse.ArgumentTypeError(f"must be >= {low}, got {text}")
+        return value
+    parse.__name__ = f"{kind.__name__} >= {low}"
+    return parse
+
+
+def _positive(text):
+    value = _number(float, text, "a number")
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+    return value
+
+
+def _csv_list(item, what):
+    def parse(text):
+        values = [item(v.strip()) for v in str(text).split(",") if v.strip()]
+        if not values:
+            raise argparse.ArgumentTypeError(f"expected a comma-separated list of {what}, got {text!r}")
+        return values
+    return parse
+
+
+def _solver_name(text):
+    key = text.lower().replace("_", "-")
+    if key not in SOLVERS:
+        raise argparse.ArgumentTypeError(f"unknown solver {text!r} (choose from: {', '.join(SOLVERS)})")
+    return key
+
+
+def _problem_name(text):
+    if text not in PROBLEMS:
+        raise argparse.ArgumentTypeError(f"unknown problem {text!r} (choose from: {', '.join(PROBLEMS)})")
+    return text
+
+
+class _Parser(argparse.ArgumentParser):
+    """Errors are one line on stderr and exit status 2."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
 def build_parser(parser: argparse.ArgumentParser | None = None) -> argparse.ArgumentParser:
-    p = parser or argparse.ArgumentParser(prog="particledyn bench", description=__doc__.split("\n")[0])
+    p = parser or _Parser(prog="particledyn bench", description=__doc__.split("\n")[0])
     p.add_argument("kind", choices=["throughput", "accuracy", "stability"])
     p.add_argument("--device", default="cpu")
-    p.add_argument("--precision", default="float32", choices=["float32", "float64"])
-    p.add_argument("--out", default=None, help="folder for CSV files (and the work-precision plot)")
-    p.add_argument("--solvers", type=_csv_list(str), default=None, help="comma-separated solver names")
-    p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("--precision", default=None, choices=["float32", "float64", "both"],
+                   help="default: both for accuracy, float32 otherwise")
+    p.add_argument("--out", default=None, metavar="DIR", help="folder for the result files (checked before running)")
+    p.add_argument("--force", action="store_true", help="replace result files that already exist under --out")
+    p.add_argument("--solvers", type=_csv_list(_solver_name, "solver names"), default=None,
+                   help="comma-separated solver names (default: all)")
+    p.add_argument("--repeats", type=_at_least(int, 1, "an integer"), default=None,
+                   help="timed runs per point, median taken (default 5; accuracy --quick: 1)")
+    p.add_argument("--quick", action="store_true", help="small problems and few points (accuracy: under a minute)")
+    p.add_argument("--max-run-seconds", type=_positive, default=None,
+                   help="wall-time cap per run (accuracy: default 20 s, --quick 0.5 s; stability: 10 s, --quick 2 s)")
     # throughput
-    p.add_argument("--sizes", type=_csv_list(int), default=[32, 64], help="cloth sizes (throughput)")
-    p.add_argument("--steps", type=int, default=20, help="steps per timed run (throughput)")
-    p.add_argument("--watchdog-every", type=int, default=50, help="finiteness check interval (throughput)")
+    p.add_argument("--sizes", type=_csv_list(_at_least(int, 2, "an integer"), "cloth sizes >= 2"), default=None,
+                   help="cloth sizes, particles per side >= 2 (throughput; default 32,64)")
+    p.add_argument("--steps", type=_at_least(int, 1, "an integer"), default=20, help="steps per timed run (throughput)")
+    p.add_argument("--watchdog-every", type=_at_least(int, 0, "an integer"), default=50,
+                   help="finiteness check interval (throughput)")
     # accuracy
-    p.add_argument("--size", type=int, default=12, help="cloth size (accuracy, stability)")
-    p.add_argument("--stiffness", type=float, default=200.0)
-    p.add_argument("--duration", type=float, default=0.25)
-    p.add_argument("--dt0", type=float, default=4e-3)
-    p.add_argument("--levels", type=int, default=5, help="dt0 / 2^j for j < levels")
+    p.add_argument("--problems", type=_csv_list(_problem_name, "problem names"), default=None,
+                   help=f"accuracy problems (default: all of {', '.join(PROBLEMS)})")
+    p.add_argument("--size", type=_at_least(int, 2, "an integer"), default=None,
+                   help="cloth particles per side (accuracy: the non-stiff cloth, default 32, --quick 8; stability: 12)")
+    p.add_argument("--stiffness", type=_positive, default=None, help="spring stiffness of the non-stiff cloth [N/m] (accuracy)")
+    p.add_argument("--duration", type=_positive, default=None,
+                   help="simulated time [s] (accuracy: the cloths, default 1; stability: 0.25)")
+    p.add_argument("--levels", type=_at_least(int, 1, "an integer"), default=None,
+                   help="most points of a fixed-step sweep dt0 / 2^(j/q), q ~ order/2; a sweep also ends at its "
+                   "error floor or the time cap (accuracy; default 12, --quick 6)")
+    p.add_argument("--tolerances", type=_csv_list(_positive, "tolerances"), default=None,
+                   help="rtol values of the tolerance sweeps (accuracy; default 1e-2 .. 1e-10)")
+    p.add_argument("--no-peer", action="store_true", help="skip the SciPy peers (accuracy)")
+    p.add_argument("--clock", choices=["wall", "cpu"], default="wall",
+                   help="time the summary and plots use: wall time (default) or the process's CPU time (accuracy)")
     # stability
-    p.add_argument("--stiffnesses", type=_csv_list(float), default=[1e2, 1e4])
-    p.add_argument("--max-steps", type=int, default=400)
-    p.add_argument("--bisections", type=int, default=8)
+    p.add_argument("--stiffnesses", type=_csv_list(_positive, "stiffnesses"), default=None,
+                   help="spring stiffnesses [N/m] (stability; default 1e2,1e4)")
+    p.add_argument("--max-steps", type=_at_least(int, 1, "an integer"), default=400,
+                   help="most steps per stability trial")
+    p.add_argument("--bisections", type=_at_least(int, 0, "an integer"), default=8,
+                   help="bisection steps per stability limit (stability)")
     return p
 
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
-    return run(args)
+    try:
+        return run(args)
+    except SceneError as e:
+        print(f"particledyn bench: error: {' '.join(str(e).split())}", file=sys.stderr)
+        return 2
+
+
+def _check_out(args, files: list[str]) -> None:
+    """Refuses an --out folder that cannot be created or written, or that holds result files
+    already (without --force), before any benchmark runs."""
+    if args.out is None:
+        return
+    if args.out == "":
+        raise SceneError("bench: --out is empty (give a folder)")
+    try:
+        os.makedirs(args.out, exist_ok=True)
+    except OSError as e:
+        raise SceneError(f"bench: cannot create the --out folder {args.out!r}: {e.strerror or e}") from None
+    if not os.path.isdir(args.out):
+        raise SceneError(f"bench: --out {args.out!r} is not a folder")
+    try:
+        with tempfile.TemporaryFile(dir=args.out):
+            pass
+    except OSError as e:
+        raise SceneError(f"bench: cannot write into --out {args.out!r}: {e.strerror or e}") from None
+    existing = [f for f in files if os.path.exists(os.path.join(args.out, f))]
+    if existing and not getattr(args, "force", False):
+        raise SceneError(f"bench: {os.path.join(args.out, existing[0])} exists (use --force to replace it)")
+
+
+def _defaults(args) -> None:
+    """Fills in the per-benchmark defaults of the options left unset."""
+    quick = getattr(args, "quick", False)
+    if getattr(args, "solvers", None) is None:
+        args.solvers = list(SOLVERS)
+    if getattr(args, "precision", None) is None and args.kind != "accuracy":
+        args.precision = "float32"
+    if args.kind != "accuracy" and args.precision == "both":
+        raise SceneError(f"bench {args.kind}: --precision both is for accuracy only (choose float32 or float64)")
+    if args.kind == "throughput":
+        args.sizes = args.sizes or ([8, 16] if quick else [32, 64])
+        args.repeats = args.repeats or (2 if quick else 5)
+    if args.kind == "stability":
+        args.size = args.size or (6 if quick else 12)
+        args.duration = args.duration or 0.25
+        args.stiffnesses = args.stiffnesses or ([1e2] if quick else [1e2, 1e4])
+        if quick:
+            args.bisections = min(args.bisections, 4)
+            args.max_steps = min(args.max_steps, 200)
+        if args.max_run_seconds is None:
+            args.max_run_seconds = 2.0 if quick else 10.0
 
 
 def run(args) -> int:
     wp.config.quiet = True
-    if args.solvers is None:
-        args.solvers = [s for s in SOLVERS if s != "rk45"] if args.kind != "stability" else list(SOLVERS)
-    for s in args.solvers:
-        make_solver(s)  # validates names (SceneError)
-    rows = {"throughput": throughput, "accuracy": work_precision, "stability": stability_limits}[args.kind](args)
+    for key, value in dict(quick=False, force=False, no_peer=False, problems=None, tolerances=None,
+                           max_run_seconds=None, levels=None, size=None, duration=None, stiffness=None,
+                           stiffnesses=None, sizes=None, repeats=None, precision=None).items():
+        if not hasattr(args, key):
+            setattr(args, key, value)
+    _defaults(args)
+    resolve_device(args.device)  # a bad device is one line before anything runs
+    if args.kind == "accuracy":
+        names = args.problems or list(PROBLEMS)
+        _check_out(args, output_files(names))
+        study = work_precision(args)
+        print_summary(study)
+        if args.out:
+            for path in write_outputs(study, args.out):
+                print(f"wrote {path}")
+        return 0
+    _check_out(args, [f"{args.kind}.csv"])
+    rows = {"throughput": throughput, "stability": stability_limits}[args.kind](args)
     _print_table(rows, f"{args.kind} on {device_name(args.device)} (warp {wp.config.version})")
     if args.out:
-        os.makedirs(args.out, exist_ok=True)
-        _write_csv(rows, os.path.join(args.out, f"{args.kind}.csv"))
-        if args.kind == "accuracy" and _plot_work_precision(rows, os.path.join(args.out, "work_precision.png")):
-            print(f"plot: {os.path.join(args.out, 'work_precision.png')}")
+        path = os.path.join(args.out, f"{args.kind}.csv")
+        _write_csv(rows, path)
+        print(f"wrote {path}")
     return 0
 
 

@@ -140,3 +140,19 @@ def test_defaults_follow_the_precision_and_unresolvable_tolerances_are_refused()
                 {"first_step": 0.0}, {"rtol": "tight"}):
         with pytest.raises(pd.SceneError):
             pd.make_solver("dop853", **bad)
+
+
+def test_fixed_step_stability_limits_from_the_stability_polynomial():
+    from particledyn.solvers.rk45 import stability_polynomial
+
+    c, a, _ = tableau()
+    r = stability_polynomial(a[:12], a[12])
+    # an order-8 method matches e^z to z^8: r_k = 1/k!
+    np.testing.assert_allclose(r[:9], [1.0 / math.factorial(k) for k in range(9)], rtol=1e-12)
+    system = damped_spring()  # omega = 2 rad/s (Gershgorin bound 2 sqrt 2), lightly damped
+    dt = pd.DOP853(adaptive=False).max_stable_dt(system)
+    assert pd.DOP853().max_stable_dt(system) == math.inf
+    w = system.omega_max()
+    assert 5.0 < dt * w < 6.5  # the imaginary-axis limit 5.96, shifted a little by the damping
+    rk45 = pd.RK45(adaptive=False).max_stable_dt(system)
+    assert 0.9 < rk45 * w < 3.4

@@ -68,6 +68,7 @@ def _simulate(problem, builder, device, precision, make, dt, per_save, max_secon
     """One timed run: ``per_save`` steps of ``dt`` between saves, through ``system.run``."""
     system = builder.build(device=device, precision=precision)
     system.watchdog_every = per_save  # the finiteness check at every save (and at the end)
+    system.check_stability = False    # measured: a dt beyond the stability estimate runs (and may diverge)
     system.blowup_limit = 1e6 * max(problem.scale, 1.0)
     solver = make()
     n = system.particle_count
@@ -120,6 +121,7 @@ def _timed(problem, builder, device, precision, make, dt, per_save, opts) -> dic
 def _warm_up(builder, device, precision, make, dt) -> None:
     """Compiles (or loads) the kernels of a solver on a throwaway system."""
     system = builder.build(device=device, precision=precision)
+    system.check_stability = False
     solver = make()
     system.run(solver, dt, 2)
     system.check_finite()

@@ -10,7 +10,8 @@ import warp as wp
 from ..errors import InstabilityError, SceneError
 from ..kernels.solvers import dop853 as kernels
 from .base import Solver
-from .rk45 import check_tolerances, free_components, resolve_tolerances
+from .rk45 import check_tolerances, free_components, resolve_tolerances, stability_polynomial
+from .stability import rk_max_stable_dt
 
 __all__ = ["DOP853"]
 
@@ -171,6 +172,15 @@ class DOP853(Solver):
         tol = ", ".join(f"{k}={v:g}" if v is not None else f"{k}=default" for k, v in (("rtol", self.rtol),
                                                                                         ("atol", self.atol)))
         return f"DOP853({tol}{'' if self.adaptive else ', adaptive=False'})"
+
+    def max_stable_dt(self, system) -> float:
+        """inf when adaptive (the internal steps adapt); with ``adaptive=False`` the largest dt at
+        which the 8th-order method's stability polynomial holds every mode of the scene."""
+        if self.adaptive:
+            return math.inf
+        _, a, _ = tableau()
+        return rk_max_stable_dt(stability_polynomial(a[:12], a[12]), system.omega_max(), system.damping_floor(),
+                                system.damping_rate_max())
 
     def tolerances(self, system) -> tuple[float, float]:
         """The (rtol, atol) used on ``system``: resolved for its precision on first meeting it."""

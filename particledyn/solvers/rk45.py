@@ -10,8 +10,10 @@ import warp as wp
 from ..errors import InstabilityError, SceneError
 from ..kernels.solvers import rk45 as kernels
 from .base import Solver
+from .stability import rk_max_stable_dt
 
-__all__ = ["RK45", "DEFAULT_TOLERANCES", "RESOLUTION", "check_tolerances", "resolve_tolerances"]
+__all__ = ["RK45", "DEFAULT_TOLERANCES", "RESOLUTION", "check_tolerances", "resolve_tolerances",
+           "stability_polynomial"]
 
 #: Default (rtol, atol) of the adaptive solvers per precision. float64: rtol 1e-6 (4.5e9 eps),
 #: atol 1e-9 [m, m/s]. float32: rtol 1e-4 (840 eps) and atol 1e-6 (8 eps of a 1 m coordinate):
@@ -73,6 +75,17 @@ def resolve_tolerances(name: str, rtol, atol, precision, y_max: float,
             f"{floor:.2g} (the {precision.name} default is rtol={d_rtol:g}, atol={d_atol:g})"
             + (" or precision float64" if precision.name == "float32" else ""))
     return rtol, atol
+
+
+def stability_polynomial(a: np.ndarray, b: np.ndarray) -> tuple[float, ...]:
+    """Coefficients of R(z) = 1 + z b^T (I - z A)^-1 1 = sum_k r_k z^k of an explicit Runge-Kutta
+    method with stage matrix ``a`` [s, s] and weights ``b`` [s]: r_0 = 1, r_k = b^T A^(k-1) 1."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    coeffs, v = [1.0], np.ones(len(b))
+    for _ in range(len(b)):
+        coeffs.append(float(b @ v))
+        v = a @ v
+    return tuple(coeffs)
 
 
 def free_components(system) -> np.ndarray:
@@ -157,6 +170,17 @@ class RK45(Solver):
         tol = ", ".join(f"{k}={v:g}" if v is not None else f"{k}=default" for k, v in (("rtol", self.rtol),
                                                                                         ("atol", self.atol)))
         return f"{type(self).__name__}({tol}{'' if self.adaptive else ', adaptive=False'})"
+
+    def max_stable_dt(self, system) -> float:
+        """inf when adaptive (the internal steps adapt); with ``adaptive=False`` the largest dt at
+        which the 5th-order method's stability polynomial holds every mode of the scene."""
+        if self.adaptive:
+            return math.inf
+        a = np.zeros((6, 6))
+        for s, row in enumerate(_A[:5]):
+            a[s + 1, : len(row)] = row
+        return rk_max_stable_dt(stability_polynomial(a, _A[5]), system.omega_max(), system.damping_floor(),
+                                system.damping_rate_max())
 
     def tolerances(self, system) -> tuple[float, float]:
         """The (rtol, atol) used on ``system``: resolved for its precision on first meeting it."""

@@ -17,7 +17,7 @@ The method of ``shared/notes/numerics.md`` (SciML's DiffEqDevTools, Hairer-Norse
   diverged); evaluations of the right-hand side counted.
 - Fitted orders: the slope of log(error) against log(dt) at fixed steps, over the three smallest
   dt whose error lies between 100x the floor (the reference's error, or eps) and 0.1; a sweep
-  stops once its error reaches that floor.
+  stops once its error reaches that floor or 1e-10.
 - The answer: for each error level 1e-3 .. 1e-9, the time each solver needs to reach it
   (interpolated in log-log along its curve) and which one is fastest.
 """
@@ -295,7 +295,8 @@ def _floor(ref, precision) -> float:
 
 def _fixed_sweep(problem, builder, device, precision, name, ref, opts, log) -> list[dict]:
     """dt0 / 2^(j/q) for j < levels (q = order / 2 rounded, at least 1: the error falls ~4x per
-    level for every order), until the error reaches the floor or a run would pass the cap."""
+    level for every order), until the error reaches the floor (or 1e-10, past the last level) or
+    a run would pass the cap."""
     rows = []
     interval = problem.duration / problem.saves
     options = {"adaptive": False} if name in ADAPTIVE else {}
@@ -322,8 +323,8 @@ def _fixed_sweep(problem, builder, device, precision, name, ref, opts, log) -> l
         _progress(log, row)
         if row["status"] == "ok":
             predicted = 2.0 ** (1.0 / q) * row["wall_s"]
-            if row["error"] < _floor(ref, precision):
-                break  # at the error floor: smaller steps only measure rounding
+            if row["error"] < max(_floor(ref, precision), 0.1 * LEVELS[-1]):
+                break  # at the error floor (smaller steps only measure rounding) or past the last level
         elif row["status"] == "timeout":
             break
     return rows

@@ -203,35 +203,44 @@ class DOP853(Solver):
         return self._coeffs[1], self._coeffs[2]
 
     def _workspace(self, system):
-        """y, y1, the stage argument, the stages k [13, dim] and their rows, the error terms and sums."""
+        """y, y1, the stage argument (flat [dim]), the stages' rows (flat [dim] each, for
+        deriv_eval), 3-vector views [2n] of all of them (for the kernels), the error terms and sums."""
         key = (id(system), system.dim, system.precision.name)
         if self._work is None or self._work[0] != key:
             y, y1, arg = self.buffers(system, 3)
-            p, dev = system.precision, system.device
+            p, dev, m = system.precision, system.device, 2 * system.particle_count
             k = wp.empty((13, system.dim), dtype=p.scalar, device=dev)
+
+            def vectors(a, shape):
+                return wp.array(ptr=a.ptr, dtype=p.vec3, shape=shape, device=dev, copy=False)
+
+            vec = tuple(vectors(a, (m,)) for a in (y, y1, arg)) + (vectors(k, (13, m)),)
             vec2 = wp.vec2d if p.name == "float64" else wp.vec2f
-            w = wp.empty(system.dim, dtype=vec2, device=dev)
+            w = wp.empty(m, dtype=vec2, device=dev)
             sums = wp.empty(1, dtype=vec2, device=dev)
-            self._work = (key, (y, y1, arg, k, [k[j] for j in range(13)], w, sums))
+            self._work = (key, (y, y1, arg, k, [k[j] for j in range(13)], vec, w, sums))
         return self._work[1]
 
     # --- the method -----------------------------------------------------------------------------
 
-    def stages(self, system, y, k, rows, arg, y1, t, h) -> None:
+    def stages(self, system, rows, arg, y1, vec, t, h) -> None:
         """One Runge-Kutta step from (y, t) of size h: the stages k_1 .. k_11 (k_0 = f(y) given),
-        the 8th-order solution y1 and k_12 = f(y1, t + h)."""
+        the 8th-order solution y1 and k_12 = f(y1, t + h). ``vec``: 3-vector views of y, y1, the
+        argument and the stages."""
         a, _ = self._coefficients(system)
         dev, hs = system.device, system.scalar(h)
+        vy, vy1, varg, vk = vec
         for s in range(1, 12):
-            wp.launch(kernels.rk_stage, dim=y.size, inputs=[a, s, s, y, k, hs], outputs=[arg], device=dev)
+            wp.launch(kernels.rk_stage, dim=vy.size, inputs=[a, s, s, vy, vk, hs], outputs=[varg], device=dev)
             system.deriv_eval(arg, t + _C[s] * h, out=rows[s])
-        wp.launch(kernels.rk_stage, dim=y.size, inputs=[a, 12, 12, y, k, hs], outputs=[y1], device=dev)
+        wp.launch(kernels.rk_stage, dim=vy.size, inputs=[a, 12, 12, vy, vk, hs], outputs=[vy1], device=dev)
         system.deriv_eval(y1, t + h, out=rows[12])
 
-    def error_norm(self, system, y, y1, k, w, sums, h, rtol, atol, free_count) -> float:
+    def error_norm(self, system, vec, w, sums, h, rtol, atol, free_count) -> float:
         """Hairer's combined error of the last step, h S5 / sqrt(N (S5 + 0.01 S3))."""
         _, e = self._coefficients(system)
-        wp.launch(kernels.dop853_error, dim=y.size, inputs=[e, y, y1, k, system.scalar(atol), system.scalar(rtol)],
+        vy, vy1, _, vk = vec
+        wp.launch(kernels.dop853_error, dim=vy.size, inputs=[e, vy, vy1, vk, system.scalar(atol), system.scalar(rtol)],
                   outputs=[w], device=system.device)
         wp.utils.array_sum(w, out=sums)
         s5, s3 = (float(v) for v in sums.numpy()[0])
@@ -265,7 +274,7 @@ class DOP853(Solver):
 
     def advance(self, system, dt):
         rtol, atol = self.tolerances(system)
-        y, y1, arg, k, rows, w, sums = self._workspace(system)
+        y, y1, arg, k, rows, vec, w, sums = self._workspace(system)
         t0 = system.time
         system.get_state(y)
         if self._cache != (id(system), system.state_version, t0):
@@ -274,7 +283,7 @@ class DOP853(Solver):
         if free_count == 0:
             return
         if not self.adaptive:
-            self.stages(system, y, k, rows, arg, y1, t0, dt)
+            self.stages(system, rows, arg, y1, vec, t0, dt)
             self._accept(y, y1, rows)
             system.set_state(y)
             self._cache = (id(system), system.state_version, t0 + dt)
@@ -288,8 +297,8 @@ class DOP853(Solver):
             final = elapsed + h * (1.0 + 1e-8) >= dt  # no sliver of a step left over
             hs = dt - elapsed if final else h
             t = t0 + elapsed
-            self.stages(system, y, k, rows, arg, y1, t, hs)
-            err = self.error_norm(system, y, y1, k, w, sums, hs, rtol, atol, free_count)
+            self.stages(system, rows, arg, y1, vec, t, hs)
+            err = self.error_norm(system, vec, w, sums, hs, rtol, atol, free_count)
             attempts += 1
             if err < 1.0:
                 factor = self.max_factor if err == 0.0 else min(self.max_factor, self.safety * err**exponent)
@@ -316,9 +325,8 @@ class DOP853(Solver):
         self.accepted_steps += 1
 
     def _fail(self, system, w, attempts, h, t) -> None:
-        err5 = w.numpy()[:, 0]
-        comp = int(np.argmax(np.nan_to_num(err5, nan=np.inf)))
-        particle = (comp % (3 * system.particle_count)) // 3
+        err5 = w.numpy()[:, 0]  # per 3-vector of the state
+        particle = int(np.argmax(np.nan_to_num(err5, nan=np.inf))) % system.particle_count
         raise InstabilityError(
             f"{self.name}: could not meet rtol={self.rtol:g}, atol={self.atol:g} at step {system.step_count} "
             f"(t = {t:.6g} s): {attempts} internal steps, step size down to {h:.3g} s; largest error at particle "

@@ -152,8 +152,10 @@ def build_parser(parser: argparse.ArgumentParser | None = None) -> argparse.Argu
     p.add_argument("--problems", type=_csv_list(_problem_name, "problem names"), default=None,
                    help=f"accuracy problems (default: all of {', '.join(PROBLEMS)})")
     p.add_argument("--size", type=_at_least(int, 2, "an integer"), default=None,
-                   help="cloth particles per side (accuracy: the non-stiff cloth, default 32, --quick 8; stability: 12)")
-    p.add_argument("--stiffness", type=_positive, default=None, help="spring stiffness of the non-stiff cloth [N/m] (accuracy)")
+                   help="cloth particles per side (accuracy: the non-stiff cloth, default 32, --quick 8; "
+                   "stability: 12)")
+    p.add_argument("--stiffness", type=_positive, default=None,
+                   help="spring stiffness of the non-stiff cloth [N/m] (accuracy; default 50)")
     p.add_argument("--duration", type=_positive, default=None,
                    help="simulated time [s] (accuracy: the cloths, default 1; stability: 0.25)")
     p.add_argument("--levels", type=_at_least(int, 1, "an integer"), default=None,

@@ -528,13 +528,13 @@ def summary_markdown(study) -> str:
                   "ours (f64) / SciPy DOP853 |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]
         for e in [s for s in study["summary"] if s["problem"] == name]:
             lines.append(f"| {e['level']:.0e} | {e.get('fastest', '-')} | {_time(e, 'fastest_s')} | "
-                         f"{e.get('ours', '-')} | {_time(e, 'ours_s')} | {e.get('scipy', '-')} | {_time(e, 'scipy_s')} | "
-                         f"{_g(e.get('ratio_ours_f64_to_scipy_dop853'), '.2f')} |")
+                         f"{e.get('ours', '-')} | {_time(e, 'ours_s')} | {e.get('scipy', '-')} | "
+                         f"{_time(e, 'scipy_s')} | {_g(e.get('ratio_ours_f64_to_scipy_dop853'), '.2f')} |")
         ratios = [e["ratio_ours_f64_to_scipy_dop853"] for e in study["summary"]
                   if e["problem"] == name and "ratio_ours_f64_to_scipy_dop853" in e]
         if ratios:
-            lines.append(f"\nparticledyn (float64) takes <= 1/5 of SciPy DOP853's time at {sum(r <= 0.2 for r in ratios)} "
-                         f"of {len(ratios)} levels (the target of issue 9).")
+            lines.append(f"\nparticledyn (float64) takes <= 1/5 of SciPy DOP853's time at "
+                         f"{sum(r <= 0.2 for r in ratios)} of {len(ratios)} levels (the target of issue 9).")
         floor = info["reference_floor"]
         if floor:
             lines.append(f"\nLevels below 10x the reference's own error ({floor:.1g}) are not claimed.")
@@ -546,8 +546,9 @@ def summary_markdown(study) -> str:
                       "| --- | --- | --- | --- | --- |"]
             for e in needs:
                 measured = _measured_per_eval(study, name, e["needed_by"])
-                lines.append(f"| {e['level']:.0e} | {e['scipy_dop853_s']:.3g} s | {e['needed_s_per_eval'] * 1e6:.0f} us | "
-                             f"{e['needed_by']} | {_g(measured and measured * 1e6, '.0f')} us |")
+                lines.append(f"| {e['level']:.0e} | {e['scipy_dop853_s']:.3g} s | "
+                             f"{e['needed_s_per_eval'] * 1e6:.0f} us | {e['needed_by']} | "
+                             f"{_g(measured and measured * 1e6, '.0f')} us |")
         lines += ["", "Fitted orders: the slope of log error against log dt at fixed dt (RK45 and DOP853 with "
                   "adaptive=False), over the 3 smallest dt whose error lies between 100x the floor (the "
                   "reference's error, or eps) and 0.1:", "",
@@ -575,9 +576,10 @@ def summary_markdown(study) -> str:
 
 
 def _measured_per_eval(study, problem, label):
+    clock = study["meta"]["clock"]
     rows = [r for r in study["runs"] if r["problem"] == problem and _label(r) == label and r["status"] == "ok"
             and r["evals"]]
-    return statistics.median(r["wall_s"] / r["evals"] for r in rows) if rows else None
+    return statistics.median(r[clock] / r["evals"] for r in rows) if rows else None
 
 
 def print_summary(study) -> None:

@@ -60,6 +60,7 @@ class NumpyRHS:
         self._zero_rest = self._rest[:, 0, 0] == 0.0
         self._m_g = (system.masses * free)[:, None] * self._g  # gravity force on free particles [n, 3]
         self._index = np.concatenate([self._a, self._b])
+        self._scatter = {}  # k -> the flat bincount index of the springs' force contributions
         self.calls = 0
 
     def __call__(self, t: float, y: np.ndarray) -> np.ndarray:
@@ -87,11 +88,12 @@ class NumpyRHS:
         if self._zero_rest.any():
             z = self._zero_rest
             fa[z] = -self._ks[z] * l[z] - self._kd[z] * ldot[z]
-        contributions = np.concatenate([fa, -fa]).reshape(len(self._index), 3 * k)
         cols = 3 * k
-        idx = (self._index[:, None] * cols + np.arange(cols)).reshape(-1)
-        f = np.bincount(idx, weights=contributions.reshape(-1), minlength=self.n * cols)
-        return f.reshape(self.n, 3, k)
+        idx = self._scatter.get(k)
+        if idx is None:
+            idx = self._scatter[k] = (self._index[:, None] * cols + np.arange(cols)).reshape(-1)
+        contributions = np.concatenate([fa, -fa]).reshape(-1)
+        return np.bincount(idx, weights=contributions, minlength=self.n * cols).reshape(self.n, 3, k)
 
     def jac_sparsity(self):
         """The sparsity pattern of df/dy [dim, dim] as a SciPy CSR matrix (imports SciPy).

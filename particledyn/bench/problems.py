@@ -135,8 +135,8 @@ def cloth(size: int = 32, duration: float = 1.0, ks: float = 50.0) -> Problem:
     two corners of one edge nailed, gravity, 1 s. Errors: RMS particle distance / 1 m."""
     mass, kd = 1e-3, 0.01
     dt0 = _fixed_dt0(duration, 10, 5.5 / _omega_max(size, mass, ks))
-    return Problem("cloth", f"cloth {size}x{size}, ks/m = {ks / mass:.0e} 1/s^2", _cloth_builder(size, 1.0, mass, ks, kd),
-                   duration, 10, 1.0, dt0,
+    return Problem("cloth", f"cloth {size}x{size}, ks/m = {ks / mass:.0e} 1/s^2",
+                   _cloth_builder(size, 1.0, mass, ks, kd), duration, 10, 1.0, dt0,
                    params=dict(particles=size * size, size=size, ks=ks, kd=kd, m=mass, width=1.0))
 
 

@@ -77,5 +77,5 @@ def run_peer(method: str, system, y0: np.ndarray, save_times: np.ndarray, *, rto
             status = "timeout"
             break
     wall = time.perf_counter() - start
-    return dict(positions=out, wall_s=wall, cpu_s=time.process_time() - cpu, evals=rhs.calls, steps=steps, jac_evals=getattr(solver, "njev", 0),
-                lu=getattr(solver, "nlu", 0), status=status)
+    return dict(positions=out, wall_s=wall, cpu_s=time.process_time() - cpu, evals=rhs.calls, steps=steps,
+                jac_evals=getattr(solver, "njev", 0), lu=getattr(solver, "nlu", 0), status=status)

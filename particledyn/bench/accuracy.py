@@ -189,8 +189,9 @@ def _label(row) -> str:
     return f"{row['solver']} {tag}" + (" (tol)" if row["mode"] == "tolerance" else "")
 
 
-def _cost_per_eval(builder, device, precision, count=50) -> float:
-    """Median wall seconds of one deriv_eval of the problem's initial state."""
+def _cost_per_eval(builder, device, precision, clock, count=50) -> float:
+    """Median seconds (``clock``: time.perf_counter or time.process_time) of one deriv_eval of the
+    problem's initial state."""
     system = builder.build(device=device, precision=precision)
     y = system.get_state()
     out = wp.empty_like(y)
@@ -198,25 +199,25 @@ def _cost_per_eval(builder, device, precision, count=50) -> float:
     wp.synchronize_device(system.device)
     times = []
     for _ in range(5):
-        t0 = time.perf_counter()
+        t0 = clock()
         for _ in range(count):
             system.deriv_eval(y, 0.0, out=out)
         wp.synchronize_device(system.device)
-        times.append((time.perf_counter() - t0) / count)
+        times.append((clock() - t0) / count)
     return statistics.median(times)
 
 
-def _numpy_cost_per_eval(builder, count=50) -> float:
+def _numpy_cost_per_eval(builder, clock, count=50) -> float:
     from .numpy_rhs import NumpyRHS
 
     system = builder.build(precision="float64")
     rhs, y = NumpyRHS(system), system.get_state().numpy()
     times = []
     for _ in range(5):
-        t0 = time.perf_counter()
+        t0 = clock()
         for _ in range(count):
             rhs(0.0, y)
-        times.append((time.perf_counter() - t0) / count)
+        times.append((clock() - t0) / count)
     return statistics.median(times)
 
 
@@ -251,6 +252,7 @@ def work_precision(args, log=_log) -> dict:
         log("SciPy is not installed: the SciPy peers are skipped (pip install 'particledyn[compare]')"
             if not scipy_peer.available() else "SciPy peers skipped (--no-peer)")
     runs, info = [], {}
+    clock = time.process_time if meta["clock"] == "cpu_s" else time.perf_counter
     for problem in chosen:
         builder = problem.build()
         log(f"{problem.name}: {problem.title}, T = {problem.duration:g} s")
@@ -258,8 +260,8 @@ def work_precision(args, log=_log) -> dict:
         info[problem.name] = dict(title=problem.title, duration=problem.duration, saves=problem.saves,
                                   scale=problem.scale, params=problem.params, reference=ref["kind"],
                                   reference_floor=ref["floor"], reference_checks=ref["checks"],
-                                  deriv_eval_s={p: _cost_per_eval(builder, device, p) for p in precisions},
-                                  numpy_rhs_s=_numpy_cost_per_eval(builder))
+                                  deriv_eval_s={p: _cost_per_eval(builder, device, p, clock) for p in precisions},
+                                  numpy_rhs_s=_numpy_cost_per_eval(builder, clock))
         for precision in precisions:
             for name in solvers:
                 runs += _fixed_sweep(problem, builder, device, precision, name, ref, opts, log)
@@ -461,11 +463,14 @@ def _summary(study) -> list[dict]:
                 entry["scipy_dop853_s"] = dop[0]
                 if "ours_f64_s" in entry:
                     entry["ratio_ours_f64_to_scipy_dop853"] = entry["ours_f64_s"] / dop[0]
-                # the deriv_eval cost at which an explicit solver of ours would take 1/5 of SciPy DOP853's time
-                needs = [(dop[0] / 5.0 / v[1], k) for k, v in reach.items()
-                         if " f64" in k and not k.startswith(("implicit", "scipy")) and v[1]]
-                if needs:
-                    entry["needed_s_per_eval"], entry["needed_by"] = max(needs)
+                # the cost per evaluation (with the solver's share of kernels) now, and the one at which
+                # our fastest float64 solver, and our DOP853 (the same steps as SciPy's), would take 1/5
+                # of SciPy DOP853's time
+                for key, label in (("ours_f64", entry.get("ours_f64")), ("dop853", "dop853 f64 (tol)")):
+                    hit = reach.get(label)
+                    if hit and hit[1]:
+                        entry[key + "_s_per_eval"] = hit[0] / hit[1]
+                        entry[key + "_needed_s_per_eval"] = dop[0] / 5.0 / hit[1]
             entry["all"] = {k: v[0] for k, v in sorted(reach.items(), key=lambda kv: kv[1][0])}
             out.append(entry)
     return out
@@ -538,17 +543,20 @@ def summary_markdown(study) -> str:
         floor = info["reference_floor"]
         if floor:
             lines.append(f"\nLevels below 10x the reference's own error ({floor:.1g}) are not claimed.")
-        needs = [e for e in study["summary"] if e["problem"] == name and "needed_s_per_eval" in e]
+        needs = [e for e in study["summary"] if e["problem"] == name and "scipy_dop853_s" in e]
         if needs:
-            lines += ["", "For particledyn (float64) to take <= 1/5 of SciPy DOP853's time, one evaluation (with its "
-                      "share of the solver's kernels) would have to cost at most:", "",
-                      "| error | SciPy DOP853 | needed per evaluation | with | measured per evaluation (that solver) |",
-                      "| --- | --- | --- | --- | --- |"]
+            lines += ["", "Cost per right-hand-side evaluation (time / evaluations, the solver's own kernels "
+                      "included): now, and what would give 1/5 of SciPy DOP853's time at the same number of "
+                      "evaluations:", "",
+                      "| error | SciPy DOP853 | particledyn's fastest (f64) | per evaluation now | needed | "
+                      "particledyn DOP853 per evaluation now | needed |", "| --- | --- | --- | --- | --- | --- | --- |"]
+
+            def us(e, key):
+                return f"{e[key] * 1e6:.0f} us" if key in e else "-"
             for e in needs:
-                measured = _measured_per_eval(study, name, e["needed_by"])
-                lines.append(f"| {e['level']:.0e} | {e['scipy_dop853_s']:.3g} s | "
-                             f"{e['needed_s_per_eval'] * 1e6:.0f} us | {e['needed_by']} | "
-                             f"{_g(measured and measured * 1e6, '.0f')} us |")
+                lines.append(f"| {e['level']:.0e} | {e['scipy_dop853_s']:.3g} s | {e.get('ours_f64', '-')} | "
+                             f"{us(e, 'ours_f64_s_per_eval')} | {us(e, 'ours_f64_needed_s_per_eval')} | "
+                             f"{us(e, 'dop853_s_per_eval')} | {us(e, 'dop853_needed_s_per_eval')} |")
         lines += ["", "Fitted orders: the slope of log error against log dt at fixed dt (RK45 and DOP853 with "
                   "adaptive=False), over the 3 smallest dt whose error lies between 100x the floor (the "
                   "reference's error, or eps) and 0.1:", "",
@@ -573,13 +581,6 @@ def summary_markdown(study) -> str:
                 lines.append(f"- {_label(r)}, {what}: {r['status']}")
         lines.append("")
     return "\n".join(lines)
-
-
-def _measured_per_eval(study, problem, label):
-    clock = study["meta"]["clock"]
-    rows = [r for r in study["runs"] if r["problem"] == problem and _label(r) == label and r["status"] == "ok"
-            and r["evals"]]
-    return statistics.median(r[clock] / r["evals"] for r in rows) if rows else None
 
 
 def print_summary(study) -> None:

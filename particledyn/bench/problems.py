@@ -108,7 +108,7 @@ def projectile(duration: float = 2.0) -> Problem:
 
     scale = float(np.linalg.norm(exact(duration)[0] - x0))
     return Problem("projectile", "projectile with drag (closed form)", build, duration, 10, scale,
-                   _fixed_dt0(duration, 10, 0.1), exact, params=dict(particles=1, m=m, drag=kdrag))
+                   _fixed_dt0(duration, 10, 0.2), exact, params=dict(particles=1, m=m, drag=kdrag))
 
 
 def _cloth_builder(size: int, width: float, mass: float, ks: float, kd: float, drag: float = 0.0):

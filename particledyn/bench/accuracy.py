@@ -341,6 +341,10 @@ def _tolerance_sweep(problem, builder, device, precision, name, ref, opts, log) 
     for rtol in tolerances:
         atol = rtol * problem.scale
         row = _row(problem, precision, "particledyn", name, "tolerance", rtol=rtol, atol=atol)
+        if rtol < 100 * float(np.finfo(precision).eps):
+            row.update(status=f"refused (rtol below 100 eps of {precision}, which the solvers refuse)")
+            rows.append(row)
+            continue
         if last_wall * 1.5 > opts["max_seconds"]:
             row.update(status=f"timeout (not run: predicted > {opts['max_seconds']:g} s)")
             rows.append(row)
@@ -366,6 +370,10 @@ def _peer_sweep(problem, builder, method, ref, opts, log) -> list[dict]:
     for rtol in opts["tolerances"]:
         atol = rtol * problem.scale
         row = _row(problem, "float64", "scipy", method, "tolerance", rtol=rtol, atol=atol)
+        if rtol < 100 * float(np.finfo(np.float64).eps):
+            row.update(status="refused (rtol below 100 eps, which SciPy raises to 100 eps)")
+            rows.append(row)
+            continue
         if last_wall * 1.5 > opts["max_seconds"]:
             row.update(status=f"timeout (not run: predicted > {opts['max_seconds']:g} s)")
             rows.append(row)

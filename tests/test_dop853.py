@@ -156,3 +156,12 @@ def test_fixed_step_stability_limits_from_the_stability_polynomial():
     assert 5.0 < dt * w < 6.5  # the imaginary-axis limit 5.96, shifted a little by the damping
     rk45 = pd.RK45(adaptive=False).max_stable_dt(system)
     assert 0.9 < rk45 * w < 3.4
+
+
+def test_cli_runs_dop853_at_its_defaults(capsys):
+    from particledyn.cli import main
+
+    assert main(["run", "hanging-cloth", "--solver", "dop853", "--steps", "3", "--size", "4", "-q"]) == 0
+    assert main(["run", "hanging-cloth", "--solver", "dop853", "--steps", "3", "--size", "4", "-q",
+                 "--precision", "float64"]) == 0
+    assert "Traceback" not in capsys.readouterr().err

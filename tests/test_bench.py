@@ -128,7 +128,8 @@ def test_quick_bench_writes_its_files_and_lists_diverged_runs(tmp_path):
     # without --force the files are not replaced
     again = subprocess.run([sys.executable, "-m", "particledyn", "bench", "accuracy", "--quick", "--out", str(out)],
                            capture_output=True, text=True, timeout=120)
-    assert again.returncode == 2 and "exists (use --force" in again.stderr and again.stdout == ""
+    assert again.returncode == 2 and "exists" in again.stderr and "--force" in again.stderr and again.stdout == ""
+    assert again.stderr.count("\n") == 1
 
 
 def test_without_scipy_the_peers_are_skipped_and_said_so(monkeypatch):
@@ -199,8 +200,13 @@ def test_bad_bench_arguments_are_one_line_not_a_traceback(argv, says, capsys):
 def test_an_unwritable_out_is_refused_before_the_benchmark_runs(tmp_path, capsys):
     blocker = tmp_path / "a-file"
     blocker.write_text("not a folder")
+    # the benchmark's own check (bench.run from Python, python -m particledyn.bench) ...
+    with pytest.raises(pd.SceneError, match="cannot create the --out folder"):
+        bench.run(_ns(kind="stability", out=str(blocker / "sub")))
+    # ... and the command line's: one line, and nothing ran
     status = cli_main(["bench", "stability", "--out", str(blocker / "sub")])
     captured = capsys.readouterr()
-    assert status == 2 and "cannot create the --out folder" in captured.err and captured.err.count("\n") == 1
-    assert captured.out == ""  # nothing ran
+    assert status == 2 and "--out" in captured.err and "cannot create" in captured.err
+    assert captured.err.count("\n") == 1
+    assert captured.out == ""
     assert blocker.read_text() == "not a folder"

@@ -68,34 +68,19 @@ def _write_csv(rows, path):
         w.writerows(rows)
 
 
-# --- argument types: every bad value is one line from argparse, never a traceback -----------------
+# --- arguments: parsed by argparse (one line for what is not a number), checked by _validate ---------
 
 
-def _number(kind, text, what):
-    try:
-        value = kind(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not {what}") from None
-    if kind is float and not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"must be finite, got {text}")
-    return value
+def _number(kind):
+    what = "an integer" if kind is int else "a number"
 
-
-def _at_least(kind, low, what="a number"):
     def parse(text):
-        value = _number(kind, text, what)
-        if value < low:
-            raise argparse.ArgumentTypeError(f"must be >= {low}, got {text}")
-        return value
-    parse.__name__ = f"{kind.__name__} >= {low}"
+        try:
+            return kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not {what}") from None
+    parse.__name__ = kind.__name__
     return parse
-
-
-def _positive(text):
-    value = _number(float, text, "a number")
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
-    return value
 
 
 def _csv_list(item, what):
@@ -105,6 +90,26 @@ def _csv_list(item, what):
             raise argparse.ArgumentTypeError(f"expected a comma-separated list of {what}, got {text!r}")
         return values
     return parse
+
+
+#: Options and their smallest values; options that must be finite and > 0 (checked before any work).
+_MINIMA = {"repeats": 1, "steps": 1, "size": 2, "sizes": 2, "levels": 1, "max_steps": 1, "bisections": 0,
+           "watchdog_every": 0}
+_POSITIVE = ("stiffness", "duration", "stiffnesses", "tolerances", "max_run_seconds")
+
+
+def _validate(args) -> None:
+    """Raises SceneError (one line) for an option value no benchmark can use."""
+    for name, least in _MINIMA.items():
+        value = getattr(args, name, None)
+        for v in value if isinstance(value, list) else [value]:
+            if v is not None and v < least:
+                raise SceneError(f"bench --{name.replace('_', '-')} must be >= {least}, got {v}")
+    for name in _POSITIVE:
+        value = getattr(args, name, None)
+        for v in value if isinstance(value, list) else [value]:
+            if v is not None and not (math.isfinite(v) and v > 0):
+                raise SceneError(f"bench --{name.replace('_', '-')} must be finite and > 0, got {v}")
 
 
 def _solver_name(text):
@@ -137,41 +142,41 @@ def build_parser(parser: argparse.ArgumentParser | None = None) -> argparse.Argu
     p.add_argument("--force", action="store_true", help="replace result files that already exist under --out")
     p.add_argument("--solvers", type=_csv_list(_solver_name, "solver names"), default=None,
                    help="comma-separated solver names (default: all)")
-    p.add_argument("--repeats", type=_at_least(int, 1, "an integer"), default=None,
+    p.add_argument("--repeats", type=_number(int), default=None,
                    help="timed runs per point, median taken (default 5; accuracy --quick: 1)")
     p.add_argument("--quick", action="store_true", help="small problems and few points (accuracy: under a minute)")
-    p.add_argument("--max-run-seconds", type=_positive, default=None,
+    p.add_argument("--max-run-seconds", type=_number(float), default=None,
                    help="wall-time cap per run (accuracy: default 20 s, --quick 0.5 s; stability: 10 s, --quick 2 s)")
     # throughput
-    p.add_argument("--sizes", type=_csv_list(_at_least(int, 2, "an integer"), "cloth sizes >= 2"), default=None,
+    p.add_argument("--sizes", type=_csv_list(_number(int), "cloth sizes >= 2"), default=None,
                    help="cloth sizes, particles per side >= 2 (throughput; default 32,64)")
-    p.add_argument("--steps", type=_at_least(int, 1, "an integer"), default=20, help="steps per timed run (throughput)")
-    p.add_argument("--watchdog-every", type=_at_least(int, 0, "an integer"), default=50,
+    p.add_argument("--steps", type=_number(int), default=20, help="steps per timed run (throughput)")
+    p.add_argument("--watchdog-every", type=_number(int), default=50,
                    help="finiteness check interval (throughput)")
     # accuracy
     p.add_argument("--problems", type=_csv_list(_problem_name, "problem names"), default=None,
                    help=f"accuracy problems (default: all of {', '.join(PROBLEMS)})")
-    p.add_argument("--size", type=_at_least(int, 2, "an integer"), default=None,
+    p.add_argument("--size", type=_number(int), default=None,
                    help="cloth particles per side (accuracy: the non-stiff cloth, default 32, --quick 8; "
                    "stability: 12)")
-    p.add_argument("--stiffness", type=_positive, default=None,
+    p.add_argument("--stiffness", type=_number(float), default=None,
                    help="spring stiffness of the non-stiff cloth [N/m] (accuracy; default 50)")
-    p.add_argument("--duration", type=_positive, default=None,
+    p.add_argument("--duration", type=_number(float), default=None,
                    help="simulated time [s] (accuracy: the cloths, default 1; stability: 0.25)")
-    p.add_argument("--levels", type=_at_least(int, 1, "an integer"), default=None,
+    p.add_argument("--levels", type=_number(int), default=None,
                    help="most points of a fixed-step sweep dt0 / 2^(j/q), q ~ order/2; a sweep also ends at its "
                    "error floor or the time cap (accuracy; default 12, --quick 6)")
-    p.add_argument("--tolerances", type=_csv_list(_positive, "tolerances"), default=None,
+    p.add_argument("--tolerances", type=_csv_list(_number(float), "tolerances"), default=None,
                    help="rtol values of the tolerance sweeps (accuracy; default 1e-2 .. 1e-10)")
     p.add_argument("--no-peer", action="store_true", help="skip the SciPy peers (accuracy)")
     p.add_argument("--clock", choices=["wall", "cpu"], default="wall",
                    help="time the summary and plots use: wall time (default) or the process's CPU time (accuracy)")
     # stability
-    p.add_argument("--stiffnesses", type=_csv_list(_positive, "stiffnesses"), default=None,
+    p.add_argument("--stiffnesses", type=_csv_list(_number(float), "stiffnesses"), default=None,
                    help="spring stiffnesses [N/m] (stability; default 1e2,1e4)")
-    p.add_argument("--max-steps", type=_at_least(int, 1, "an integer"), default=400,
+    p.add_argument("--max-steps", type=_number(int), default=400,
                    help="most steps per stability trial")
-    p.add_argument("--bisections", type=_at_least(int, 0, "an integer"), default=8,
+    p.add_argument("--bisections", type=_number(int), default=8,
                    help="bisection steps per stability limit (stability)")
     return p
 
@@ -238,6 +243,7 @@ def run(args) -> int:
                            stiffnesses=None, sizes=None, repeats=None, precision=None).items():
         if not hasattr(args, key):
             setattr(args, key, value)
+    _validate(args)
     _defaults(args)
     resolve_device(args.device)  # a bad device is one line before anything runs
     if args.kind == "accuracy":

@@ -431,7 +431,7 @@ HUGE = str(10**21)
                  marks=pytest.mark.skipif(HAS_CUDA, reason="this machine has a GPU")),
     (["run", "rope", "--device", "cuda:99"], "--device cuda:99: no"),
     (["run", "rope", "--device", "gpu"], "--device 'gpu' is not a device"),
-    (["run", "rope", "--rtol", "1e-3"], "--rtol applies to the adaptive solvers (rk45); verlet takes fixed steps"),
+    (["run", "rope", "--rtol", "1e-3"], "--rtol applies to the adaptive solvers (rk45, dop853); verlet takes fixed steps"),
     (["run", "rope", "--solver", "rk4", "--atol", "1e-6"], "--atol applies to the adaptive solvers"),
     (["run", "rope", "--solver", "rk45", "--rtol", "nan"], "argument --rtol: must be finite and >= 0"),
     (["run", "rope", "--solver", "rk45", "--rtol", "0", "--atol", "0"], "rk45: rtol and atol"),

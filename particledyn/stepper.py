@@ -164,7 +164,7 @@ class Stepper:
             self._build()
         if not self.fused:
             for _ in range(steps):
-                self.solver.step(system, self.dt)
+                self.solver.step(system, self.dt, fast=True)
             return
         if steps == 0:
             return

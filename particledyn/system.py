@@ -196,7 +196,7 @@ class ParticleSystem:
         key = (x.ptr, out.ptr)
         launches = fast["launches"].get(key)
         if launches is None:
-            if len(fast["launches"]) > 16:
+            if len(fast["launches"]) > 64:
                 fast["launches"].clear()
             launches = fast["launches"][key] = self._record_derivative(fast, x, v, xdot, vdot)
         st = self.scalar(t)

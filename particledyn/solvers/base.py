@@ -30,6 +30,7 @@ class Solver:
     damping_limit = 2.0
 
     def __init__(self):
+        self._evaluate = None
         self._buffer_key = None
         self._buffers = []
 
@@ -46,8 +47,13 @@ class Solver:
         w, c = system.omega_max(), system.damping_rate_max()
         return min(theta / w if w > 0.0 else math.inf, self.damping_limit / c if c > 0.0 else math.inf)
 
-    def step(self, system, dt: float) -> None:
+    def step(self, system, dt: float, *, fast: bool = False) -> None:
         """Advances ``system`` by ``dt`` [s] (the Witkin loop: the reference path).
+
+        Args:
+            fast: Evaluate the derivative with ``system.derivative`` (one generated kernel, the
+                same [v, f/m] as ``deriv_eval``; bit-identical on the CPU) instead of the Witkin
+                loop. ``system.run`` passes it for solvers without a fused step (RK45, DOP853).
 
         Raises:
             InstabilityError: before the first step, if dt is beyond the solver's estimated
@@ -59,12 +65,20 @@ class Solver:
             raise SceneError(f"time step dt must be finite and > 0, got {dt!r}")
         system.preflight(self, dt)
         system.begin_step()
+        self._evaluate = system.derivative if fast else system.deriv_eval
         try:
             self.advance(system, dt)
         except BaseException:
             system._in_step = False  # the step did not happen: the state is the one before it
             raise
+        finally:
+            self._evaluate = None
         system.end_step(dt)
+
+    def evaluate(self, system, state, t: float, out):
+        """The derivative [v, f/m] of ``state`` at ``t`` into ``out``, for ``advance``: Deriv Eval
+        (``system.deriv_eval``), or its fused twin ``system.derivative`` in a ``fast`` step."""
+        return (self._evaluate or system.deriv_eval)(state, t, out=out)
 
     def advance(self, system, dt: float) -> None:
         raise NotImplementedError

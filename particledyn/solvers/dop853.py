@@ -232,9 +232,9 @@ class DOP853(Solver):
         vy, vy1, varg, vk = vec
         for s in range(1, 12):
             wp.launch(kernels.rk_stage, dim=vy.size, inputs=[a, s, s, vy, vk, hs], outputs=[varg], device=dev)
-            system.deriv_eval(arg, t + _C[s] * h, out=rows[s])
+            self.evaluate(system, arg, t + _C[s] * h, rows[s])
         wp.launch(kernels.rk_stage, dim=vy.size, inputs=[a, 12, 12, vy, vk, hs], outputs=[vy1], device=dev)
-        system.deriv_eval(y1, t + h, out=rows[12])
+        self.evaluate(system, y1, t + h, rows[12])
 
     def error_norm(self, system, vec, w, sums, h, rtol, atol, free_count) -> float:
         """Hairer's combined error of the last step, h S5 / sqrt(N (S5 + 0.01 S3))."""
@@ -264,7 +264,7 @@ class DOP853(Solver):
         h0 = 1e-6 if d0 < 1e-5 or d1 < 1e-5 else 0.01 * d0 / d1
         h0 = min(h0, interval)
         arg.assign((y0 + h0 * f).astype(system.precision.np_dtype))
-        f1 = system.deriv_eval(arg, t + h0, out=out).numpy().astype(np.float64)
+        f1 = self.evaluate(system, arg, t + h0, out).numpy().astype(np.float64)
         d2 = rms(f1[mask] - f[mask]) / h0
         if d1 <= 1e-15 and d2 <= 1e-15:
             h1 = max(1e-6, h0 * 1e-3)
@@ -278,7 +278,7 @@ class DOP853(Solver):
         t0 = system.time
         system.get_state(y)
         if self._cache != (id(system), system.state_version, t0):
-            system.deriv_eval(y, t0, out=rows[0])
+            self.evaluate(system, y, t0, rows[0])
         free_count = 6 * int(np.count_nonzero(~system.nailed))
         if free_count == 0:
             return

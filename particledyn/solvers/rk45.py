@@ -208,7 +208,7 @@ class RK45(Solver):
         t0 = system.time
         system.get_state(y)
         if self._cache != (id(system), system.state_version, t0):
-            system.deriv_eval(y, t0, out=k[0])
+            self.evaluate(system, y, t0, k[0])
         free_components = 6 * int(np.count_nonzero(~system.nailed))
         if free_components == 0:
             return
@@ -224,7 +224,7 @@ class RK45(Solver):
                 target = y1 if s == 5 else w
                 wp.launch(kernels.rk_stage, dim=y.size, inputs=[y, *ks, stages[s], sc(hs)], outputs=[target],
                           device=dev)
-                system.deriv_eval(target, t + _C[s + 1] * hs, out=k[s + 1])
+                self.evaluate(system, target, t + _C[s + 1] * hs, k[s + 1])
             if not self.adaptive:
                 wp.copy(y, y1)
                 wp.copy(k[0], k[6])

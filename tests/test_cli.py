@@ -473,9 +473,9 @@ def test_rtol_and_atol_reach_the_adaptive_solver(monkeypatch, capsys):
     seen = set()
     step = RK45.step
 
-    def spy(self, system, dt):
+    def spy(self, system, dt, **options):
         seen.add((self.rtol, self.atol))
-        return step(self, system, dt)
+        return step(self, system, dt, **options)
 
     monkeypatch.setattr(RK45, "step", spy)
     assert main(["run", "rope", "--size", "4", "--steps", "3", "--solver", "rk45", "--rtol", "2.5e-3",

@@ -26,6 +26,11 @@ wp.set_module_options({"enable_backward": False})
 # Below this length [m] a spring's direction is undefined and a fallback direction is used.
 _EPS_LENGTH = 1.0e-9
 
+# Spring ends are validated 0 <= a < particle count <= 2^31 - 1: masking with this is the identity on
+# them, and it tells the CPU compiler that the index is not negative (Warp's array access otherwise
+# adds the wrap of a negative index to every access through it).
+_INDEX_MASK = wp.constant(0x7FFFFFFF)
+
 
 @wp.func
 def fallback_direction(i: int, j: int, ldot: Any):
@@ -100,8 +105,9 @@ def spring_scatter(
     # out:
     f: wp.array(dtype=Any),
 ):
-    a = ends[e][0]
-    b = ends[e][1]
+    ab = ends[e]
+    a = ab[0] & _INDEX_MASK
+    b = ab[1] & _INDEX_MASK
     q = params[e]
     fa = spring_force(a, b, x[a] - x[b], v[a] - v[b], q[0], q[1], q[2])
     wp.atomic_add(f, a, fa)  # on the CPU a plain add (one index computation), in launch order
@@ -232,8 +238,9 @@ def spring_jacobian_scatter(
     # out:
     acc: wp.array(dtype=Any),
 ):
-    a = ends[e][0]
-    b = ends[e][1]
+    ab = ends[e]
+    a = ab[0] & _INDEX_MASK
+    b = ab[1] & _INDEX_MASK
     q = params[e]
     lh, ca, cc = spring_jacobian(a, b, x[a] - x[b], v[a], v, q[0], q[1], q[2], kx, kv)
     y = spring_jacobian_times(lh, ca, cc, p[a] - p[b])

@@ -64,7 +64,8 @@ def _deriv32():
         s.derivative()
     segments = {"total": (lambda n: [s.derivative() for _ in range(n)], 1, "call", None)}
     fast = s._fast_derivative()
-    launches = next(iter(fast["launches"].values()), None)
+    evaluate = next(iter(fast["launches"].values()), None)  # system._record_derivative's function of t
+    launches = evaluate if isinstance(evaluate, list) else getattr(evaluate, "launches", None)
     if isinstance(launches, list) and all(hasattr(x, "launch") for x in launches):
         names = ["scatter kernel", "particle kernel"] if len(launches) == 2 else [f"kernel {k}" for k in range(len(launches))]
 

@@ -150,9 +150,10 @@ def evaluation(comp, precision, cpu: bool) -> Evaluation:
 def make_derivative_kernel(ev: Evaluation):
     """The fused derivative (issue 8's "fused deriv_eval"): [xdot, vdot]_i = [v_i, F'_i / m_i] in one
     pass over the particles, F' the force objects' forces after the colliders' contact forces, the
-    same as the Witkin loop's clear / accumulate / gather (nailed particles: exactly 0)."""
+    same as the Witkin loop's clear / accumulate / gather (nailed particles: exactly 0). The time: ``t``;
+    on the CPU ``clock[0]`` instead (the host writes it there and replays a graph of the launches)."""
     S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
-    applied, contact, discard = ev.applied, ev.contact, ev.discard
+    applied, contact, discard, cpu = ev.applied, ev.contact, ev.discard, ev.cpu
 
     @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
     def derivative(
@@ -165,6 +166,7 @@ def make_derivative_kernel(ev: Evaluation):
         x: wp.array(dtype=vec3),
         v: wp.array(dtype=vec3),
         t: scalar,
+        clock: wp.array(dtype=wp.float64),
         ext: wp.array(dtype=vec3),
         # out:
         acc: wp.array(dtype=vec3),
@@ -177,7 +179,10 @@ def make_derivative_kernel(ev: Evaluation):
             xdot_out[i] = vec3()
             vdot_out[i] = vec3()
             return
-        f0 = applied(F, i, x, v, mass[i], t, ext, acc)
+        time = t
+        if wp.static(cpu):
+            time = scalar(clock[0])
+        f0 = applied(F, i, x, v, mass[i], time, ext, acc)
         xdot_out[i] = v[i]
         vdot_out[i] = contact(F, i, x[i], v[i], f0, inv_mass[i], free[i]) * inv_mass[i]
 
@@ -185,13 +190,13 @@ def make_derivative_kernel(ev: Evaluation):
 
 
 def make_scatter_at_kernel(ev: Evaluation):
-    """The CPU's scatter pass at a given time (for the fused derivative): acc += the k-th scatter
+    """The CPU's scatter pass for the fused derivative, at the time clock[0]: acc += the k-th scatter
     term's element e."""
     S, vec3, scalar, scatter = ev.comp.struct, ev.vec3, ev.scalar, ev.comp.scatter
 
     @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
-    def scatter_forces_at(F: S, k: int, x: wp.array(dtype=vec3), v: wp.array(dtype=vec3), t: scalar,
-                          acc: wp.array(dtype=vec3)):
-        scatter(F, k, wp.tid(), x, v, t, acc)
+    def scatter_forces_at(F: S, k: int, x: wp.array(dtype=vec3), v: wp.array(dtype=vec3),
+                          clock: wp.array(dtype=wp.float64), acc: wp.array(dtype=vec3)):
+        scatter(F, k, wp.tid(), x, v, scalar(clock[0]), acc)
 
     return scatter_forces_at

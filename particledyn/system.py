@@ -182,31 +182,30 @@ class ParticleSystem:
         ``deriv_eval``; bit-identical to it where the arithmetic is the same (the CPU), equal to
         rounding otherwise. Forces without fused terms run their ``apply`` into an extra array.
         """
-        from .fused import NotFusable
+        fast, comp = self._fast, self._comp
+        if fast is None or comp is None or comp[0] != self.model_version or fast["comp"] is not comp[1]:
+            from .fused import NotFusable  # (made, or remade after a model change: not on every call)
 
-        try:
-            fast = self._fast_derivative()
-        except NotFusable:  # a collider without fused terms: the Witkin loop
-            return self.deriv_eval(state, t, out)
+            try:
+                fast = self._fast_derivative()
+            except NotFusable:  # a collider without fused terms: the Witkin loop
+                return self.deriv_eval(state, t, out)
         state = self._y if state is None else state
         t = self.time if t is None else t
         out = self._ydot if out is None else out
         x, v = self.views(state)
         xdot, vdot = self.views(out)
         key = (x.ptr, out.ptr)
-        launches = fast["launches"].get(key)
-        if launches is None:
+        evaluate = fast["launches"].get(key)
+        if evaluate is None:
             if len(fast["launches"]) > 16:
                 fast["launches"].clear()
-            launches = fast["launches"][key] = self._record_derivative(fast, x, v, xdot, vdot)
-        st = self.scalar(t)
+            evaluate = fast["launches"][key] = self._record_derivative(fast, x, v, xdot, vdot)
         if fast["comp"].external:
             fast["ext"].zero_()
             for force in fast["comp"].external:
                 force.apply(self, x, v, t, fast["ext"])
-        for launch in launches:
-            launch.set_param_by_name("t", st)
-            launch.launch()
+        evaluate(t)
         self.eval_count += 1
         return out
 
@@ -237,17 +236,49 @@ class ParticleSystem:
             }
         return self._fast
 
-    def _record_derivative(self, fast, x, v, xdot, vdot) -> list:
-        comp, t0 = fast["comp"], self.scalar(0.0)
-        out = []
+    def _record_derivative(self, fast, x, v, xdot, vdot):
+        """The fused derivative's launches at (x, v) into (xdot, vdot), as a function of the time t [s].
+
+        On the CPU the launches are captured once in a Warp CPU graph and replayed (one native call:
+        no Python per launch, ~15 us less per call at 32 x 32); the kernels read the time from a clock
+        array that the host writes before each replay. Elsewhere the recorded launches, t set on each.
+        """
+        comp, dev, t0 = fast["comp"], self.device, self.scalar(0.0)
+        if "clock" not in fast:
+            fast["clock"] = wp.zeros(1, dtype=wp.float64, device=dev)
+        clock = fast["clock"]
+        launches = []
         if fast["scatter"] is not None:
             for k, count in enumerate(comp.scatter_counts):
-                out.append(wp.launch(fast["scatter"], dim=count, inputs=[comp.value, k, x, v, t0, fast["acc"]],
-                                     device=self.device, record_cmd=True))
-        out.append(wp.launch(fast["kernel"], dim=self.particle_count,
-                             inputs=[comp.value, self.mass, self.inv_mass, self.free, x, v, t0, fast["ext"],
-                                     fast["acc"], xdot, vdot], device=self.device, record_cmd=True))
-        return out
+                launches.append(wp.launch(fast["scatter"], dim=count, inputs=[comp.value, k, x, v, clock, fast["acc"]],
+                                          device=dev, record_cmd=True))
+        main = wp.launch(fast["kernel"], dim=self.particle_count,
+                         inputs=[comp.value, self.mass, self.inv_mass, self.free, x, v, t0, clock, fast["ext"],
+                                 fast["acc"], xdot, vdot], device=dev, record_cmd=True)
+        launches.append(main)
+
+        def launch_all(t):
+            main.set_param_by_name("t", self.scalar(t))
+            for launch in launches:
+                launch.launch()
+
+        launch_all.launches = launches  # (for benchmarks/cpu_cost.py: each kernel alone)
+        if not dev.is_cpu or dev.is_capturing:
+            return launch_all
+        with wp.ScopedCapture(device=dev, force_module_load=False) as capture:
+            for launch in launches:
+                launch.launch()
+        graph, host_clock = capture.graph, clock.numpy()  # (a view of the CPU array, not a copy)
+
+        def replay(t):
+            host_clock[0] = t
+            if dev.is_capturing:  # inside a caller's capture: record the launches into it
+                launch_all(t)
+            else:
+                wp.capture_launch(graph)
+
+        replay.launches = launches
+        return replay
 
     # --- the three phases --------------------------------------------------------------------
 

@@ -48,12 +48,10 @@ def fallback_direction(i: int, j: int, ldot: Any):
     return lh
 
 
-# Witkin's force on end i of a spring to j:  f_i = -[ks (|l| - r) + kd (ldot . l)/|l|] l/|l|,
-# l = x_i - x_j;  rest r = 0: f_i = -ks l - kd ldot (smooth at l = 0)
+# Witkin's force on end i of a spring to j with rest length r != 0:
+#   f_i = -[ks (|l| - r) + kd (ldot . l)/|l|] l/|l|,  l = x_i - x_j
 @wp.func
-def spring_force(i: int, j: int, l: Any, ldot: Any, ks: Any, kd: Any, r: Any):
-    if r == type(r)(0.0):
-        return -ks * l - kd * ldot
+def spring_force_with_rest(i: int, j: int, l: Any, ldot: Any, ks: Any, kd: Any, r: Any):
     length = wp.length(l)
     lh = l
     if length > type(length)(_EPS_LENGTH):
@@ -61,6 +59,15 @@ def spring_force(i: int, j: int, l: Any, ldot: Any, ks: Any, kd: Any, r: Any):
     else:
         lh = fallback_direction(i, j, ldot)
     return -(ks * (length - r) + kd * wp.dot(ldot, lh)) * lh
+
+
+# Witkin's force on end i of a spring to j: the law above; rest r = 0: f_i = -ks l - kd ldot (smooth
+# at l = 0)
+@wp.func
+def spring_force(i: int, j: int, l: Any, ldot: Any, ks: Any, kd: Any, r: Any):
+    if r == type(r)(0.0):
+        return -ks * l - kd * ldot
+    return spring_force_with_rest(i, j, l, ldot, ks, kd, r)
 
 
 # Fast-path particle term: f_i = sum over the springs at i (CSR slots offsets[i] .. offsets[i+1])
@@ -111,6 +118,30 @@ def spring_scatter(
     q = params[e]
     fa = spring_force(a, b, x[a] - x[b], v[a] - v[b], q[0], q[1], q[2])
     wp.atomic_add(f, a, fa)  # on the CPU a plain add (one index computation), in launch order
+    wp.atomic_sub(f, b, fa)
+
+
+# The scatter term of a spring set without a zero rest length (Springs.fused_terms picks it at bind
+# time): spring_scatter's sums without the test of r per spring
+@wp.func
+def spring_scatter_with_rest(
+    # Model:
+    ends: wp.array(dtype=wp.vec2i),
+    params: wp.array(dtype=Any),
+    # State in:
+    e: int,
+    x: wp.array(dtype=Any),
+    v: wp.array(dtype=Any),
+    t: Any,
+    # out:
+    f: wp.array(dtype=Any),
+):
+    ab = ends[e]
+    a = ab[0] & _INDEX_MASK
+    b = ab[1] & _INDEX_MASK
+    q = params[e]
+    fa = spring_force_with_rest(a, b, x[a] - x[b], v[a] - v[b], q[0], q[1], q[2])
+    wp.atomic_add(f, a, fa)
     wp.atomic_sub(f, b, fa)
 
 

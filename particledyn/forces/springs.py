@@ -125,8 +125,12 @@ class Springs(Force):
             if self._params is None:
                 self._params = wp.array(np.stack([self.stiffness, self.damping, self.rest_length], axis=1),
                                         dtype=p.vec3, device=system.device)
-            return [Term(kernels.spring_scatter, (Param("ends", wp.array(dtype=wp.vec2i), self._ends_array(system)),
-                                                  Param("params", wp.array(dtype=p.vec3), self._params)),
+            # without a zero rest length (in the precision: what the kernel compares), the law's test of
+            # r per spring is left out
+            rest_zero = (self.rest_length.astype(p.np_dtype) == 0.0).any()
+            law = kernels.spring_scatter if rest_zero else kernels.spring_scatter_with_rest
+            return [Term(law, (Param("ends", wp.array(dtype=wp.vec2i), self._ends_array(system)),
+                               Param("params", wp.array(dtype=p.vec3), self._params)),
                          kind="scatter", count=self.spring_count)]
         ints = wp.array(dtype=wp.int32)
         ell = self._ell_slots(system) if layout == "ell" else None

@@ -178,9 +178,10 @@ class ParticleSystem:
                    out: wp.array | None = None) -> wp.array:
         """The fast path's Deriv Eval: the same [v, f/m] as :meth:`deriv_eval`, from one kernel
         generated for the scene's forces and colliders (particledyn.fused), reading x and v once
-        (on the CPU, one more launch first: the springs' scatter pass). Same arguments as
-        ``deriv_eval``; bit-identical to it where the arithmetic is the same (the CPU), equal to
-        rounding otherwise. Forces without fused terms run their ``apply`` into an extra array.
+        (on the CPU, one more launch first: the springs' scatter pass; both replayed from a Warp CPU
+        graph recorded per (state, out) pair). Same arguments as ``deriv_eval``; bit-identical to it
+        where the arithmetic is the same (the CPU), equal to rounding otherwise. Forces without
+        fused terms run their ``apply`` into an extra array.
         """
         fast, comp = self._fast, self._comp
         if fast is None or comp is None or comp[0] != self.model_version or fast["comp"] is not comp[1]:

@@ -124,9 +124,7 @@ CASES = {"deriv32": _deriv32, "step256": _step256, "newton256": _newton256}
 def _worker(case: str, calls: int, lib: str, only: list | None) -> None:
     """Runs under callgrind: each segment's calls between a start and a stop (one dump each); prints
     the segments (JSON: [name, units per call, unit]) in dump order."""
-    import warp as wp
-
-    wp.config.quiet = True
+    _quiet_warp()
     cg = ctypes.CDLL(lib)
     segments = _select(CASES[case](), only)
     for fn, _, _, reset in segments.values():
@@ -137,6 +135,16 @@ def _worker(case: str, calls: int, lib: str, only: list | None) -> None:
         if reset is not None:
             reset()
     print(json.dumps([[name, units, unit] for name, (_, units, unit, _) in segments.items()]))
+
+
+def _quiet_warp():
+    """Warp without its messages (module loads, initialization); returns the module."""
+    import warp as wp
+
+    wp.config.quiet = True
+    if hasattr(wp, "LOG_WARNING"):
+        wp.config.log_level = wp.LOG_WARNING
+    return wp
 
 
 def _select(segments: dict, only: list | None) -> dict:
@@ -242,9 +250,12 @@ def main(argv=None) -> None:
     for c in cases:
         if c not in CASES:
             p.error(f"unknown case {c!r} (known: {', '.join(CASES)})")
-    import warp as wp
-
-    wp.config.quiet = True
+    try:
+        import newton
+    except ImportError:  # not a dependency of particledyn (pip install newton==1.8.0)
+        newton = None
+        cases = [c for c in cases if c != "newton256"]
+    wp = _quiet_warp()
     counts, note = {}, ""
     if not args.no_callgrind:
         with tempfile.TemporaryDirectory() as tmp:
@@ -256,10 +267,9 @@ def main(argv=None) -> None:
                     counts[case] = count_instructions(case, tmp, lib, only)
     built = {} if args.no_time else {case: _select(CASES[case](), only) for case in cases}
     times = process_times(built, args.repeats) if built else {}
-    import newton
-
     print(f"\nCPU cost per unit on this machine ({os.cpu_count()} cores), warp {wp.config.version}, newton "
-          f"{newton.__version__}. Ir: instructions (callgrind); kernels: of which in the JIT-compiled kernels; "
+          f"{newton.__version__ if newton else '(not installed)'}. Ir: instructions (callgrind); kernels: of which "
+          f"in the JIT-compiled kernels; "
           f"time: process time, min of {args.repeats} {note}")
     widths = (10, 16, 5, 12, 12, 10, 10)
     heads = ("case", "segment", "unit", "Ir", "kernels", "other", "time")

@@ -189,6 +189,12 @@ def make_derivative_kernel(ev: Evaluation):
     return derivative
 
 
+# clock[0] = t   (one thread: the fused derivative's time, recorded into a caller's CPU graph)
+@wp.kernel
+def set_time(clock: wp.array(dtype=wp.float64), t: wp.float64):
+    clock[0] = t
+
+
 def make_scatter_at_kernel(ev: Evaluation):
     """The CPU's scatter pass for the fused derivative, at the time clock[0]: acc += the k-th scatter
     term's element e."""

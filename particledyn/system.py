@@ -242,8 +242,12 @@ class ParticleSystem:
 
         On the CPU the launches are captured once in a Warp CPU graph and replayed (one native call:
         no Python per launch, ~15 us less per call at 32 x 32); the kernels read the time from a clock
-        array that the host writes before each replay. Elsewhere the recorded launches, t set on each.
+        array that the host writes before each replay (inside a caller's own capture, a launch that
+        writes it is recorded first, so the caller's graph replays this call's time). Elsewhere the
+        recorded launches, t set on each.
         """
+        from .kernels import stepper as fast_kernels
+
         comp, dev, t0 = fast["comp"], self.device, self.scalar(0.0)
         if "clock" not in fast:
             fast["clock"] = wp.zeros(1, dtype=wp.float64, device=dev)
@@ -258,28 +262,33 @@ class ParticleSystem:
                                  fast["acc"], xdot, vdot], device=dev, record_cmd=True)
         launches.append(main)
 
-        def launch_all(t):
-            main.set_param_by_name("t", self.scalar(t))
-            for launch in launches:
-                launch.launch()
+        if not dev.is_cpu:
+            def evaluate(t):
+                main.set_param_by_name("t", self.scalar(t))
+                for launch in launches:
+                    launch.launch()
 
-        launch_all.launches = launches  # (for benchmarks/cpu_cost.py: each kernel alone)
-        if not dev.is_cpu or dev.is_capturing:
-            return launch_all
-        with wp.ScopedCapture(device=dev, force_module_load=False) as capture:
-            for launch in launches:
-                launch.launch()
-        graph, host_clock = capture.graph, clock.numpy()  # (a view of the CPU array, not a copy)
+            evaluate.launches = launches  # (for benchmarks/cpu_cost.py: each kernel alone)
+            return evaluate
 
-        def replay(t):
+        host_clock, graph = clock.numpy(), []  # (a view of the CPU array, not a copy)
+
+        def evaluate(t):
+            if dev.is_capturing:  # a caller's capture: the time and the launches recorded into it
+                wp.launch(fast_kernels.set_time, dim=1, inputs=[clock, wp.float64(t)], device=dev)
+                for launch in launches:
+                    launch.launch()
+                return
+            if not graph:
+                with wp.ScopedCapture(device=dev, force_module_load=False) as capture:
+                    for launch in launches:
+                        launch.launch()
+                graph.append(capture.graph)
             host_clock[0] = t
-            if dev.is_capturing:  # inside a caller's capture: record the launches into it
-                launch_all(t)
-            else:
-                wp.capture_launch(graph)
+            wp.capture_launch(graph[0])
 
-        replay.launches = launches
-        return replay
+        evaluate.launches = launches
+        return evaluate
 
     # --- the three phases --------------------------------------------------------------------
 

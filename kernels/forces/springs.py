@@ -26,6 +26,11 @@ wp.set_module_options({"enable_backward": False})
 # Below this length [m] a spring's direction is undefined and a fallback direction is used.
 _EPS_LENGTH = 1.0e-9
 
+# Spring ends are validated 0 <= a < particle count <= 2^31 - 1: masking with this is the identity on
+# them, and it tells the CPU compiler that the index is not negative (Warp's array access otherwise
+# adds the wrap of a negative index to every access through it).
+_INDEX_MASK = wp.constant(0x7FFFFFFF)
+
 
 @wp.func
 def fallback_direction(i: int, j: int, ldot: Any):
@@ -43,12 +48,10 @@ def fallback_direction(i: int, j: int, ldot: Any):
     return lh
 
 
-# Witkin's force on end i of a spring to j:  f_i = -[ks (|l| - r) + kd (ldot . l)/|l|] l/|l|,
-# l = x_i - x_j;  rest r = 0: f_i = -ks l - kd ldot (smooth at l = 0)
+# Witkin's force on end i of a spring to j with rest length r != 0:
+#   f_i = -[ks (|l| - r) + kd (ldot . l)/|l|] l/|l|,  l = x_i - x_j
 @wp.func
-def spring_force(i: int, j: int, l: Any, ldot: Any, ks: Any, kd: Any, r: Any):
-    if r == type(r)(0.0):
-        return -ks * l - kd * ldot
+def spring_force_with_rest(i: int, j: int, l: Any, ldot: Any, ks: Any, kd: Any, r: Any):
     length = wp.length(l)
     lh = l
     if length > type(length)(_EPS_LENGTH):
@@ -56,6 +59,15 @@ def spring_force(i: int, j: int, l: Any, ldot: Any, ks: Any, kd: Any, r: Any):
     else:
         lh = fallback_direction(i, j, ldot)
     return -(ks * (length - r) + kd * wp.dot(ldot, lh)) * lh
+
+
+# Witkin's force on end i of a spring to j: the law above; rest r = 0: f_i = -ks l - kd ldot (smooth
+# at l = 0)
+@wp.func
+def spring_force(i: int, j: int, l: Any, ldot: Any, ks: Any, kd: Any, r: Any):
+    if r == type(r)(0.0):
+        return -ks * l - kd * ldot
+    return spring_force_with_rest(i, j, l, ldot, ks, kd, r)
 
 
 # Fast-path particle term: f_i = sum over the springs at i (CSR slots offsets[i] .. offsets[i+1])
@@ -100,11 +112,36 @@ def spring_scatter(
     # out:
     f: wp.array(dtype=Any),
 ):
-    a = ends[e][0]
-    b = ends[e][1]
+    ab = ends[e]
+    a = ab[0] & _INDEX_MASK
+    b = ab[1] & _INDEX_MASK
     q = params[e]
     fa = spring_force(a, b, x[a] - x[b], v[a] - v[b], q[0], q[1], q[2])
     wp.atomic_add(f, a, fa)  # on the CPU a plain add (one index computation), in launch order
+    wp.atomic_sub(f, b, fa)
+
+
+# The scatter term of a spring set without a zero rest length (Springs.fused_terms picks it at bind
+# time): spring_scatter's sums without the test of r per spring
+@wp.func
+def spring_scatter_with_rest(
+    # Model:
+    ends: wp.array(dtype=wp.vec2i),
+    params: wp.array(dtype=Any),
+    # State in:
+    e: int,
+    x: wp.array(dtype=Any),
+    v: wp.array(dtype=Any),
+    t: Any,
+    # out:
+    f: wp.array(dtype=Any),
+):
+    ab = ends[e]
+    a = ab[0] & _INDEX_MASK
+    b = ab[1] & _INDEX_MASK
+    q = params[e]
+    fa = spring_force_with_rest(a, b, x[a] - x[b], v[a] - v[b], q[0], q[1], q[2])
+    wp.atomic_add(f, a, fa)
     wp.atomic_sub(f, b, fa)
 
 
@@ -232,8 +269,9 @@ def spring_jacobian_scatter(
     # out:
     acc: wp.array(dtype=Any),
 ):
-    a = ends[e][0]
-    b = ends[e][1]
+    ab = ends[e]
+    a = ab[0] & _INDEX_MASK
+    b = ab[1] & _INDEX_MASK
     q = params[e]
     lh, ca, cc = spring_jacobian(a, b, x[a] - x[b], v[a], v, q[0], q[1], q[2], kx, kv)
     y = spring_jacobian_times(lh, ca, cc, p[a] - p[b])

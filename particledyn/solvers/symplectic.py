@@ -66,6 +66,9 @@ class Verlet(_Symplectic):
     order = 2
     evals_per_step = 1
     stability_limit = 2.0
+    # On v' = -c v the reused end-of-step acceleration (taken at the predicted velocity) makes the
+    # step map's trace 1 - 1.5 h c and determinant -h c / 2: stable for h c < 1, not 2.
+    damping_limit = 1.0
 
     def __init__(self):
         super().__init__()

@@ -9,7 +9,10 @@ from ..kernels.forces import gravity as kernels
 from ..fused import Param, Term
 from .base import Force
 
-__all__ = ["Gravity"]
+__all__ = ["Gravity", "GRAVITY"]
+
+#: Standard gravity [m/s^2], y up (the built-in scenes and recordings use it).
+GRAVITY = (0.0, -9.81, 0.0)
 
 
 class Gravity(Force):
@@ -22,7 +25,7 @@ class Gravity(Force):
     name = "gravity"
     has_jacobian = True  # constant: zero Jacobian, nothing to add
 
-    def __init__(self, g=(0.0, -9.81, 0.0)):
+    def __init__(self, g=GRAVITY):
         self.g = validate.vec3(g, "gravity")
 
     def _bind(self, system):

@@ -15,7 +15,7 @@ import particledyn.cli
 from particledyn.cli import main
 from particledyn.scenefile import load_scene
 from particledyn.scenes import SCENES, available_scenes, default_dt, default_every, get_scene
-from particledyn.scenes.builtin import knn_pairs
+from particledyn.scenes.network import knn_pairs
 
 ROOT = Path(__file__).resolve().parents[1]
 TOML_EXAMPLES = sorted((ROOT / "examples").rglob("*.toml"))

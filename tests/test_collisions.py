@@ -16,7 +16,7 @@ import pytest
 import warp as wp
 
 import particledyn as pd
-from particledyn.scenes.collisions import bouncing_balls, cloth_drop
+from particledyn.scenes.contact import bouncing_balls, cloth_drop
 
 G = 9.81
 BASE = ["euler", "midpoint", "rk4", "symplectic-euler", "verlet"]

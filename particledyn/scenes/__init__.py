@@ -1,26 +1,66 @@
-"""Built-in scenes: a registry of name -> :class:`Scene` (a builder plus its default run settings).
+"""Built-in scenes: a registry of name -> :class:`Scene` (a builder function plus its run defaults).
 
-    from particledyn.scenes import get_scene
-    scene = get_scene("hanging-cloth")
-    system = scene.builder(size=32, seed=0).build(device="cpu")
+    from particledyn.scenes import choose, get_scene
+    scene = get_scene("hanging-cloth")                  # case-insensitive; "did you mean" on a typo
+    system = scene.builder(size=64).build(device="cpu")
+    choice = choose(scene, system)                      # SceneChoice(solver, dt, reason)
+    system.run(choice.solver, choice.dt, round(scene.duration / choice.dt))
 
-Each built-in scene is sized by one integer (``--size N`` on the command line), so that the same
-scene serves a laptop (the default size) and a GPU (a large size). Scenes from other modules of
-this package are imported only when they are built.
+Each built-in scene is sized by one integer (``--size N`` on the command line) that only sets the
+resolution: the object's size [m], mass [kg], stiffness, damping ratio and drag rate are fixed
+(:mod:`particledyn.scenes.material` says how the spring constants follow), so a larger size is a
+finer model of the same object, for a laptop (the default size) or a GPU (a large size).
+
+The modules, named by what they hold: :mod:`.cloth` (hanging cloth, and the square cloth the
+cloth scenes share), :mod:`.rope`, :mod:`.network` (the random spring network, ``knn_pairs``),
+:mod:`.contact` (cloth-drop, bouncing-balls), :mod:`.stiff` (the stiff cloth).
+
+Choosing the solver and step (the API that the command line calls, after building the system):
+
+- :func:`choose` ``(scene, system, solver=None, dt=None, **options) -> SceneChoice``:
+  ``SceneChoice.solver`` is a :class:`~particledyn.solvers.Solver` object, ``SceneChoice.dt`` the
+  step [s], ``SceneChoice.reason`` a one-line human-readable sentence saying why the choice
+  differs from the scene's defaults (print it in the run summary), or None when it does not.
+  With no ``solver`` the scene's default solver runs at the scene's dt, reduced to 0.8 of its
+  estimated stable step (:func:`default_dt`); where that step would be tiny and implicit Euler
+  at (up to) one step per frame does the duration in 10x fewer steps and less work (e.g.
+  ``hanging-cloth --size 512``: verlet 1.5 million steps of 1.3 us, implicit Euler 590 of 3.4 ms),
+  implicit Euler runs instead. A named ``solver`` (a CLI name, made with ``options``, or a Solver
+  object) is kept, at the scene's dt capped the same way; a given ``dt`` is kept as it is.
+  Scene files (``scene.sized`` False) keep their own solver and dt.
+- :func:`check_solver` ``(scene, system, solver)``: raises :class:`~particledyn.SceneError`
+  before the first step when ``solver`` cannot be stable at any dt on the scene (explicit Euler
+  or midpoint on springs: ``system.max_stable_dt(solver) == 0``), naming the solvers that can
+  run it; :func:`choose` calls it.
 """
 
 from __future__ import annotations
 
-import importlib
-import importlib.util
+import difflib
 import math
 from dataclasses import dataclass, field
 from typing import Callable
 
 from ..builder import Builder
 from ..errors import SceneError
+from . import cloth, contact, network, rope, stiff
+from .material import check_size
 
-__all__ = ["Scene", "SCENES", "register", "get_scene", "available_scenes", "default_dt", "default_every"]
+__all__ = ["Scene", "SceneChoice", "SCENES", "register", "get_scene", "available_scenes", "default_dt",
+           "default_every", "stable_dt", "choose", "check_solver", "capable_solvers", "implicit_step", "FRAME_DT",
+           "IMPLICIT_OMEGA_DT", "CG_ITERATIONS_PER_OMEGA_DT"]
+
+#: The step [s] of a solver that runs one step per frame (60 frames per simulated second).
+FRAME_DT = 1.0 / 60.0
+
+#: Most omega_max * dt that :func:`choose` gives implicit Euler when it picks it instead of the
+#: scene's solver. Its CG iterations per step grow about as 3 omega_max dt (measured on the hanging
+#: cloth, 64 to 256 per side), and a float32 solve to the default tolerance can stall short of it
+#: beyond (hanging-cloth 256: converges at omega_max dt = 200, stalls at 1e-6 from 400 on).
+IMPLICIT_OMEGA_DT = 200.0
+
+#: Implicit Euler's CG iterations per unit of omega_max dt, for :func:`choose`'s work estimate.
+CG_ITERATIONS_PER_OMEGA_DT = 3.0
 
 
 @dataclass(frozen=True)
@@ -30,14 +70,14 @@ class Scene:
     Attributes:
         name: CLI name, e.g. ``"hanging-cloth"``.
         description: One line for ``particledyn scenes``.
-        build: ``(size, seed) -> Builder``, or ``"module:function"`` (a module of
-            ``particledyn.scenes``) imported on first use.
+        build: The builder function, ``(size, seed) -> Builder``.
         solver: Default solver (CLI name).
         dt: Default time step [s] at the default size; a larger size may need a smaller one
-            (see :func:`default_dt`).
+            (see :func:`default_dt` and :func:`choose`).
         duration: Default simulated time [s].
         size: Default size (what it counts is told by ``size_help``).
-        size_help: What ``size`` counts, e.g. ``"particles per cloth side"``.
+        size_help: What ``size`` counts, e.g. ``"particles per side"``.
+        min_size: Smallest size the scene can be built at (a smaller one is refused).
         body: Name of the body in recordings (entities under ``/world/<body>/``).
         every: Steps between recorded frames; None for about 60 frames per simulated second.
         sized: False for scenes that ignore ``size`` (scene files).
@@ -50,12 +90,13 @@ class Scene:
 
     name: str
     description: str
-    build: Callable[[int, int], Builder] | str
+    build: Callable[[int, int], Builder]
     solver: str = "verlet"
     dt: float = 1.0e-3
     duration: float = 2.0
     size: int = 16
     size_help: str = ""
+    min_size: int = 1
     body: str = "body"
     every: int | None = None
     sized: bool = True
@@ -65,30 +106,35 @@ class Scene:
     solver_options: dict = field(default_factory=dict, compare=False)
 
     def builder(self, size: int | None = None, seed: int = 0) -> Builder:
-        """Returns a fresh :class:`~particledyn.Builder` holding the scene at ``size``."""
-        size = self.size if size is None else int(size)
-        if size < 1:
-            raise SceneError(f"scene {self.name!r}: size must be >= 1, got {size}")
-        return self._builder_fn()(size, int(seed))
+        """Returns a fresh :class:`~particledyn.Builder` holding the scene at ``size`` (None: the default).
 
-    def available(self) -> bool:
-        """False when the module providing the scene's builder is not installed."""
-        if callable(self.build):
-            return True
-        module = self.build.split(":")[0]
-        return importlib.util.find_spec(f"{__name__}.{module}") is not None
-
-    def _builder_fn(self) -> Callable[[int, int], Builder]:
-        if callable(self.build):
-            return self.build
-        module, _, fn = self.build.partition(":")
-        if not self.available():
-            raise SceneError(f"scene {self.name!r} is not available (module particledyn.scenes.{module} "
-                             f"is missing)")
-        return getattr(importlib.import_module(f"{__name__}.{module}"), fn)
+        Raises:
+            SceneError: ``size`` is not an integer >= ``min_size``.
+        """
+        if size is None or not self.sized:
+            size = self.size
+        else:
+            size = check_size(size, self.min_size, self.size_help or "size", f"scene {self.name!r}")
+        return self.build(int(size), int(seed))
 
 
-#: Registered scenes by name (use :func:`available_scenes` for those that can be built).
+@dataclass(frozen=True)
+class SceneChoice:
+    """The solver and step that a scene runs with (what :func:`choose` returns).
+
+    Attributes:
+        solver: The solver object.
+        dt: Time step [s].
+        reason: Why this differs from the scene's defaults, one line for the run summary; None
+            when the scene's own solver and dt (or the caller's) are used unchanged.
+    """
+
+    solver: object
+    dt: float
+    reason: str | None = None
+
+
+#: Registered scenes by name.
 SCENES: dict[str, Scene] = {}
 
 
@@ -99,26 +145,59 @@ def register(scene: Scene) -> Scene:
 
 
 def available_scenes() -> dict[str, Scene]:
-    """The registered scenes whose builders can be imported, by name."""
-    return {name: s for name, s in SCENES.items() if s.available()}
+    """The registered scenes, by name (every one can be built)."""
+    return dict(SCENES)
 
 
 def get_scene(name: str) -> Scene:
-    """Returns the built-in scene ``name`` or raises SceneError listing the known ones."""
-    scene = SCENES.get(str(name))
-    if scene is None or not scene.available():
-        known = ", ".join(available_scenes())
-        raise SceneError(f"unknown scene {name!r} (built-in scenes: {known}; or give a .toml scene file)")
-    return scene
+    """Returns the built-in scene ``name`` (case-insensitive; ``_`` for ``-`` accepted).
+
+    Raises:
+        SceneError: No such scene; the message suggests the nearest name and lists them all.
+    """
+    key = str(name).strip().lower().replace("_", "-")
+    by_key = {n.lower(): s for n, s in SCENES.items()}
+    if key in by_key:
+        return by_key[key]
+    near = difflib.get_close_matches(key, list(by_key), n=1)
+    hint = f"did you mean {by_key[near[0]].name!r}? " if near else ""
+    raise SceneError(f"unknown scene {name!r} ({hint}built-in scenes: {', '.join(SCENES)}; "
+                     f"or give a .toml scene file)")
+
+
+def stable_dt(system, solver) -> float:
+    """Estimated largest stable step [s] of ``solver`` on ``system``, oscillation and damping together.
+
+    ``system.max_stable_dt(solver)`` takes the oscillation limit theta / omega_max and the damping
+    limit D / c_max apart (``solver.stability_limit``, ``solver.damping_limit``). Where spring
+    damping is proportional to stiffness (the scenes' Kelvin-Voigt damping), the stiffest mode is
+    also the most damped one, with damping ratio zeta = c_max / (2 omega_max), and both limits
+    bind at once: symplectic Euler, for one, is stable only for h^2 omega^2 + 2 h c < 4. This
+    returns the largest h with (h omega_max / theta)^2 + h c_max / D <= 1, which is that bound for
+    symplectic Euler and Verlet (h^2 omega^2 + 4 h c < 4) and lies inside RK4's stability region
+    for every zeta (checked against each method's step map over zeta in [0, 6]).
+
+    Returns:
+        The step [s]; inf where unconditionally stable, 0 where never (theta = 0 with springs).
+    """
+    limit = system.max_stable_dt(solver)
+    theta = solver.stability_limit
+    if limit in (0.0, math.inf) or theta == math.inf:
+        return limit
+    a = (system.omega_max() / theta) ** 2
+    b = system.damping_rate_max() / solver.damping_limit
+    if a == 0.0:
+        return limit
+    return min(limit, 2.0 / (b + math.sqrt(b * b + 4.0 * a)))  # the root of a h^2 + b h = 1
 
 
 def default_dt(scene: Scene, system, solver) -> float:
-    """The scene's dt, reduced to 0.8 of the solver's estimated stable step (a Gershgorin bound) when that is smaller.
+    """The scene's dt, reduced to 0.8 of the solver's estimated stable step (:func:`stable_dt`) when that is smaller.
 
     Larger sizes of a scene have lighter particles and higher frequencies (omega_max grows with
     resolution), so a fixed dt that suits the default size would blow up at a large one.
     """
-    limit = system.max_stable_dt(solver)
+    limit = stable_dt(system, solver)
     if 0.0 < limit < math.inf:
         return min(scene.dt, 0.8 * limit)
     return scene.dt
@@ -128,33 +207,161 @@ def default_every(scene: Scene, dt: float) -> int:
     """Steps between recorded frames: the scene's ``every``, else about 60 frames per second."""
     if scene.every:
         return int(scene.every)
-    return max(1, round((1.0 / 60.0) / dt))
+    return max(1, round(FRAME_DT / dt))
+
+
+# --- choosing the solver and step -------------------------------------------------------------------
+
+
+def capable_solvers(system) -> list[str]:
+    """CLI names of the solvers that can be stable on ``system`` at some dt (max_stable_dt > 0)."""
+    from ..solvers import SOLVERS
+
+    return [name for name, cls in SOLVERS.items() if system.max_stable_dt(cls()) > 0.0]
+
+
+def check_solver(scene: Scene, system, solver) -> float:
+    """Refuses, before the first step, a solver that cannot be stable at any dt on the scene.
+
+    Args:
+        scene: The scene (for its name in the message).
+        system: The scene, built.
+        solver: A solver object.
+
+    Returns:
+        ``system.max_stable_dt(solver)`` [s] (> 0; inf when unconditionally stable).
+
+    Raises:
+        SceneError: The estimate is 0 (explicit Euler or midpoint on undamped oscillations:
+            their stability regions hold no point of the imaginary axis); the message names the
+            solvers that can run the scene.
+    """
+    limit = system.max_stable_dt(solver)
+    if limit > 0.0:
+        return limit
+    raise SceneError(f"{scene.name}: {solver.name} cannot run this scene at any dt (its stability region "
+                     f"misses the springs' oscillations, omega_max = {system.omega_max():.4g} rad/s); "
+                     f"solvers that can: {', '.join(capable_solvers(system))}")
+
+
+def _explicit_part_dt(system) -> float:
+    """Largest safe implicit-Euler step [s] given the forces it treats explicitly (no Jacobian).
+
+    Implicit Euler keeps forces without a Jacobian (angle springs, fields) in its right-hand
+    side, where they step as in symplectic Euler: stable for omega h < 2 on their own frequency.
+    (``system.max_stable_dt`` reports inf for implicit Euler whatever these forces are.)
+    """
+    total = None
+    for force in system.forces:
+        if force.has_jacobian:
+            continue
+        s = force.stiffness_bound(system)
+        if s is not None:
+            total = s if total is None else total + s
+    free = ~system.nailed
+    if total is None or not free.any():
+        return math.inf
+    w = math.sqrt(float((2.0 * total[free] / system.masses[free]).max()))
+    return 0.8 * 2.0 / w if w > 0.0 else math.inf
+
+
+def implicit_step(system) -> tuple[float, str]:
+    """The step [s] that :func:`choose` gives implicit Euler on ``system``, and what bounds it.
+
+    A frame (:data:`FRAME_DT`), or less where omega_max dt would pass :data:`IMPLICIT_OMEGA_DT`
+    (the CG solve) or where the forces it treats explicitly need less.
+
+    Returns:
+        (dt [s], a few words naming the bound).
+    """
+    w = system.omega_max()
+    return min((FRAME_DT, "one step per frame"),
+               (IMPLICIT_OMEGA_DT / w if w > 0.0 else math.inf,
+                f"omega_max dt <= {IMPLICIT_OMEGA_DT:g}, for the CG solve to converge"),
+               (_explicit_part_dt(system), "0.8 of the stable step of the forces it treats explicitly"))
+
+
+def choose(scene: Scene, system, solver=None, dt: float | None = None, **options) -> SceneChoice:
+    """The solver and step to run ``scene`` with, and why when they are not the scene's defaults.
+
+    With no ``solver`` and no ``dt``, a sized scene runs its default solver at
+    :func:`default_dt`, unless implicit Euler at :func:`implicit_step` takes at least 10 times
+    fewer steps *and* less estimated work: an explicit step costs ``evals_per_step``
+    derivative evaluations, an implicit one 1 + :data:`CG_ITERATIONS_PER_OMEGA_DT` omega_max dt
+    (its CG iterations, each about one evaluation's work). Both grow as omega_max per simulated
+    second, so implicit Euler wins where damping, not oscillation, limits the explicit step
+    (fine cloths: the damping rate grows as size^2, omega_max as size).
+
+    Args:
+        scene: The scene.
+        system: The scene built (at the size and precision it will run at).
+        solver: A CLI solver name, a solver object, or None for the scene's choice.
+        dt: Time step [s], or None for the default.
+        options: Keyword options for :func:`~particledyn.make_solver` when ``solver`` is a name.
+
+    Returns:
+        A :class:`SceneChoice`; its ``reason`` is None when the scene's solver and dt (or the
+        caller's) are used as they are.
+
+    Raises:
+        SceneError: The solver cannot be stable at any dt on this scene (:func:`check_solver`),
+            or is unknown.
+    """
+    from ..solvers import ImplicitEuler, make_solver
+
+    named = solver is not None
+    if solver is None:
+        solver = make_solver(scene.solver)
+    elif isinstance(solver, str):
+        solver = make_solver(solver, **options)
+    check_solver(scene, system, solver)
+    if dt is not None or not scene.sized:
+        return SceneChoice(solver, float(scene.dt if dt is None else dt))
+    if isinstance(solver, ImplicitEuler):
+        step = _explicit_part_dt(system)
+        if step >= scene.dt:
+            return SceneChoice(solver, scene.dt)
+        return SceneChoice(solver, step, f"dt = {step:.3g} s, not the scene's {scene.dt:.3g} s: 0.8 of the stable "
+                                         f"step of the forces that implicit-euler treats explicitly "
+                                         f"({math.ceil(scene.duration / step):,} steps for {scene.duration:g} s)")
+    step = default_dt(scene, system, solver)
+    if step >= scene.dt:
+        return SceneChoice(solver, step)
+    steps = math.ceil(scene.duration / step)
+    limit = stable_dt(system, solver)
+    if not named:
+        h, bound = implicit_step(system)
+        implicit_steps = math.ceil(scene.duration / h)
+        work = implicit_steps * (1.0 + CG_ITERATIONS_PER_OMEGA_DT * system.omega_max() * h)
+        if h >= 10.0 * step and work < steps * solver.evals_per_step:
+            return SceneChoice(ImplicitEuler(), h,
+                               f"{solver.name} is stable only below dt = {limit:.2g} s at this size "
+                               f"({steps:,} steps for {scene.duration:g} s); implicit-euler is stable at any "
+                               f"step: {implicit_steps:,} steps of {h:.3g} s ({bound}), about "
+                               f"{steps * solver.evals_per_step / work:.1f}x less work")
+    return SceneChoice(solver, step, f"dt = {step:.3g} s, not the scene's {scene.dt:g} s: 0.8 of {solver.name}'s "
+                                     f"estimated stable step at this size ({steps:,} steps for {scene.duration:g} s)")
 
 
 def _register_builtins() -> None:
-    from . import builtin
-
     register(Scene("hanging-cloth", "a square cloth pinned at two corners swings down under gravity",
-                   builtin.hanging_cloth, solver="verlet", dt=1.0e-3, duration=2.0, size=20,
-                   size_help="particles per side", body="cloth"))
+                   cloth.hanging_cloth, solver="verlet", dt=5.0e-4, duration=2.0, size=20,
+                   size_help="particles per side", min_size=2, body="cloth"))
     register(Scene("rope", "a rope of springs and angle springs, nailed at one end, falls and swings",
-                   builtin.rope, solver="verlet", dt=1.0e-3, duration=3.0, size=48,
-                   size_help="particles", body="rope"))
+                   rope.rope, solver="verlet", dt=5.0e-4, duration=3.0, size=48,
+                   size_help="particles", min_size=3, body="rope"))
     register(Scene("spring-network", "a large random spring network (approximate k-nearest "
-                   "neighbours) hanging from its top layer", builtin.spring_network, solver="verlet",
-                   dt=2.0e-3, duration=2.0, size=2000, size_help="particles", body="network"))
-    # Scenes whose builders live in modules written alongside (imported on first use).
+                   "neighbours) hanging from its top layer", network.spring_network, solver="verlet",
+                   dt=5.0e-4, duration=2.0, size=2000, size_help="particles", min_size=2, body="network"))
     register(Scene("cloth-drop", "a cloth dropped onto the floor beside a ramp: it lands on both and folds",
-                   "collisions:cloth_drop",
-                   solver="verlet", dt=1.0e-3, duration=2.0, size=20, size_help="particles per side",
-                   body="cloth"))
+                   contact.cloth_drop, solver="verlet", dt=5.0e-4, duration=2.0, size=20,
+                   size_help="particles per side", min_size=2, body="cloth"))
     register(Scene("bouncing-balls", "balls thrown about in a closed box of six planes, settling on the floor",
-                   "collisions:bouncing_balls", solver="verlet", dt=1.0e-3, duration=3.0, size=64,
-                   size_help="balls", body="balls"))
-    register(Scene("stiff-cloth", "a very stiff cloth (ks/m = 2e6) pinned at two corners, one implicit "
-                   "Euler step per frame",
-                   "stiff:stiff_cloth", solver="implicit-euler", dt=1.0 / 60.0, duration=2.0, size=32,
-                   size_help="particles per side", body="cloth"))
+                   contact.bouncing_balls, solver="verlet", dt=1.0e-3, duration=3.0, size=64,
+                   size_help="balls", min_size=1, body="balls"))
+    register(Scene("stiff-cloth", "a very stiff cloth (stretch modulus 6250 N/m) pinned at two corners, one "
+                   "implicit Euler step per frame", stiff.stiff_cloth, solver="implicit-euler", dt=FRAME_DT,
+                   duration=2.0, size=16, size_help="particles per side", min_size=2, body="cloth"))
 
 
 _register_builtins()

@@ -1,38 +1,34 @@
-"""Stiff scenes: cloth whose springs are far too stiff for explicit solvers at frame-sized steps."""
+"""The stiff cloth: a cloth whose springs are far too stiff for explicit solvers at frame-sized steps."""
 
 from __future__ import annotations
 
-import numpy as np
-
 from ..builder import Builder
-from ..forces import Drag, Gravity
+from .cloth import pinned_cloth
 
 __all__ = ["stiff_cloth"]
 
-GRAVITY = (0.0, -9.81, 0.0)
 
+def stiff_cloth(size: int = 16, seed: int = 0, *, width: float = 0.5, total_mass: float = 0.1,
+                stretch_stiffness: float = 6250.0, damping_ratio: float = 0.001, drag: float = 0.5,
+                height: float = 1.0) -> Builder:
+    """A very stiff square cloth pinned at two corners swings down under gravity.
 
-def stiff_cloth(size: int = 32, seed: int = 0, *, width: float = 0.5, total_mass: float = 0.1,
-                stiffness_per_mass: float = 2.0e6, damping_ratio: float = 0.05) -> Builder:
-    """A very stiff square cloth (spring stiffness / particle mass >= 1e6) pinned at two corners.
+    The cloth, ``width`` [m] on a side at ``height`` [m], is pinned at its two far corners;
+    ``size`` particles per side (>= 2) model it, with the springs of
+    :func:`particledyn.scenes.cloth.add_cloth`. Its stretch modulus Y = 6250 N/m (31 times the
+    hanging cloth's, on half the width and less mass) makes spring stiffness / particle mass
+    = Y size^2 / M: 4e6 at size 8 and 1.6e7 at the default 16, where omega_max ~ 1.6e4 rad/s
+    and explicit solvers need dt below about 1e-4 s; implicit Euler runs it at a frame (1/60 s).
 
-    The cloth, ``width`` [m] on a side, starts horizontal at height 1 m and swings down under
-    gravity, pinned at its two far corners; ``size`` particles per side (>= 2). Every spring has
-    ks = ``stiffness_per_mass`` * m [N/m] for the particle mass m = total_mass / size^2, so its
-    omega_max (about sqrt(24 ks / m) ~ 7e3 rad/s at the default) does not depend on the size, and
-    damping kd = 2 ``damping_ratio`` sqrt(ks m) [N s/m]. Explicit solvers need dt of a few
-    1e-4 s; implicit Euler runs it at a frame (1/60 s). ``seed`` is accepted for the scene
-    registry and unused: the scene has no randomness.
+    Args:
+        size: Particles per side.
+        seed: Accepted for the scene registry; the scene has no randomness.
+        width: Side [m].
+        total_mass: Mass of the cloth [kg].
+        stretch_stiffness: 2-D stretch modulus Y [N/m].
+        damping_ratio: Damping ratio of the cloth's stretch mode.
+        drag: Drag rate [1/s]: each particle has drag k = drag * m.
+        height: Initial height [m].
     """
-    n = max(2, int(size))
-    m = total_mass / (n * n)
-    ks = stiffness_per_mass * m
-    kd = 2.0 * damping_ratio * np.sqrt(ks * m)
-    b = Builder()
-    spacing = width / (n - 1)
-    grid = b.add_cloth_grid(n, n, spacing, origin=(-0.5 * width, 1.0, -0.5 * width), mass=m,
-                            stiffness=ks, damping=kd)
-    b.nail([grid[0, 0], grid[0, -1]])
-    b.add_force(Gravity(GRAVITY))
-    b.add_force(Drag(0.01 * total_mass))
-    return b
+    return pinned_cloth(size, width=width, total_mass=total_mass, stretch_stiffness=stretch_stiffness,
+                        damping_ratio=damping_ratio, drag=drag, height=height, where="stiff_cloth")

@@ -9,7 +9,7 @@ __all__ = ["stiff_cloth"]
 
 
 def stiff_cloth(size: int = 16, seed: int = 0, *, width: float = 0.5, total_mass: float = 0.1,
-                stretch_stiffness: float = 6250.0, damping_ratio: float = 0.001, drag: float = 0.5,
+                stretch_stiffness: float = 6250.0, damping_ratio: float = 0.005, drag: float = 0.5,
                 height: float = 1.0) -> Builder:
     """A very stiff square cloth pinned at two corners swings down under gravity.
 

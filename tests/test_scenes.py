@@ -206,7 +206,7 @@ def test_a_fine_cloth_defaults_to_implicit_euler_at_large_steps_and_says_why():
     assert 100 * explicit < choice.dt <= FRAME_DT
     assert system.omega_max() * choice.dt <= IMPLICIT_OMEGA_DT * (1 + 1e-12)
     assert "verlet is stable only below" in choice.reason and "implicit-euler" in choice.reason
-    assert f"{math.ceil(scene.duration / choice.dt):,} steps" in choice.reason
+    assert f"{round(scene.duration / choice.dt):,} steps" in choice.reason
     # at 64 per side Verlet's 15,000 steps are still less work than implicit Euler's CG iterations
     mid = choose(scene, scene.builder(64).build())
     assert mid.solver.name == "verlet" and "0.8 of verlet's estimated stable step" in mid.reason
@@ -234,8 +234,12 @@ def test_a_named_solver_is_kept_at_a_stable_dt_and_a_given_dt_as_it_is():
     assert rk4.reason.startswith(f"dt = {rk4.dt:.3g} s, not the scene's 0.0005 s")
     given = choose(scene, system, pd.SymplecticEuler(), dt=1e-5)
     assert isinstance(given.solver, pd.SymplecticEuler) and given.dt == 1e-5 and given.reason is None
+    implicit = choose(scene, scene.builder().build(), "implicit-euler")  # named for a scene of small steps
+    assert implicit.dt == FRAME_DT and "implicit-euler, one step per frame (120 steps for 2 s)" in implicit.reason
     tuned = choose(scene, system, "rk45", rtol=1e-3)
-    assert tuned.solver.rtol == 1e-3 and tuned.dt == scene.dt  # adaptive: the outer dt is the scene's
+    assert tuned.solver.rtol == 1e-3 and tuned.dt == FRAME_DT  # adaptive: it stops once per frame
+    drop = SCENES["cloth-drop"]
+    assert choose(drop, drop.builder(8).build(), "rk45").dt == drop.dt  # ... unless colliders respond per stop
     with pytest.raises(pd.SceneError, match="unknown solver"):
         choose(scene, system, "leapfrog")
 

@@ -26,8 +26,10 @@ Choosing the solver and step (the API that the command line calls, after buildin
   at (up to) one step per frame does the duration in 10x fewer steps and less work (e.g.
   ``hanging-cloth --size 512``: verlet 1.5 million steps of 1.3 us, implicit Euler 590 of 3.4 ms),
   implicit Euler runs instead. A named ``solver`` (a CLI name, made with ``options``, or a Solver
-  object) is kept, at the scene's dt capped the same way; a given ``dt`` is kept as it is.
-  Scene files (``scene.sized`` False) keep their own solver and dt.
+  object) is kept, at the scene's dt capped the same way, except on scenes without colliders
+  (which respond once per step): implicit Euler named for a scene of explicit steps takes its
+  own large steps (:func:`implicit_step`), and an adaptive solver (rk45) stops once per frame
+  (its error control sets its internal steps). A given ``dt`` is kept as it is. Scene files (``scene.sized`` False) keep their own solver and dt.
 - :func:`check_solver` ``(scene, system, solver)``: raises :class:`~particledyn.SceneError`
   before the first step when ``solver`` cannot be stable at any dt on the scene (explicit Euler
   or midpoint on springs: ``system.max_stable_dt(solver) == 0``), naming the solvers that can
@@ -244,6 +246,11 @@ def check_solver(scene: Scene, system, solver) -> float:
                      f"solvers that can: {', '.join(capable_solvers(system))}")
 
 
+def _steps(scene: Scene, dt: float) -> int:
+    """Steps of ``dt`` [s] in the scene's duration, as the command line counts them."""
+    return max(1, round(scene.duration / dt))
+
+
 def _explicit_part_dt(system) -> float:
     """Largest safe implicit-Euler step [s] given the forces it treats explicitly (no Jacobian).
 
@@ -265,6 +272,9 @@ def _explicit_part_dt(system) -> float:
     return 0.8 * 2.0 / w if w > 0.0 else math.inf
 
 
+_EXPLICIT_PART = "0.8 of the stable step of the forces it treats explicitly"
+
+
 def implicit_step(system) -> tuple[float, str]:
     """The step [s] that :func:`choose` gives implicit Euler on ``system``, and what bounds it.
 
@@ -278,7 +288,7 @@ def implicit_step(system) -> tuple[float, str]:
     return min((FRAME_DT, "one step per frame"),
                (IMPLICIT_OMEGA_DT / w if w > 0.0 else math.inf,
                 f"omega_max dt <= {IMPLICIT_OMEGA_DT:g}, for the CG solve to converge"),
-               (_explicit_part_dt(system), "0.8 of the stable step of the forces it treats explicitly"))
+               (_explicit_part_dt(system), _EXPLICIT_PART))
 
 
 def choose(scene: Scene, system, solver=None, dt: float | None = None, **options) -> SceneChoice:
@@ -318,20 +328,30 @@ def choose(scene: Scene, system, solver=None, dt: float | None = None, **options
     if dt is not None or not scene.sized:
         return SceneChoice(solver, float(scene.dt if dt is None else dt))
     if isinstance(solver, ImplicitEuler):
-        step = _explicit_part_dt(system)
-        if step >= scene.dt:
-            return SceneChoice(solver, scene.dt)
-        return SceneChoice(solver, step, f"dt = {step:.3g} s, not the scene's {scene.dt:.3g} s: 0.8 of the stable "
-                                         f"step of the forces that implicit-euler treats explicitly "
-                                         f"({math.ceil(scene.duration / step):,} steps for {scene.duration:g} s)")
+        if isinstance(make_solver(scene.solver), ImplicitEuler) or system.colliders:
+            # the scene's own solver, or colliders that respond once per step: the scene's dt, where stable
+            step, bound = min((scene.dt, ""), (_explicit_part_dt(system), _EXPLICIT_PART))
+        else:  # named for a scene of small explicit steps: the large steps it is for
+            step, bound = implicit_step(system)
+        if not bound:
+            return SceneChoice(solver, step)
+        return SceneChoice(solver, step, f"dt = {step:.3g} s, not the scene's {scene.dt:g} s: implicit-euler, {bound} "
+                                         f"({_steps(scene, step):,} steps for {scene.duration:g} s)")
+    if solver.stability_limit == math.inf and not system.colliders and scene.dt < FRAME_DT:
+        # adaptive (rk45): its error control sets the internal steps, the outer dt only how often
+        # it stops (colliders respond once per outer step, so scenes with colliders keep their dt)
+        return SceneChoice(solver, FRAME_DT, f"dt = {FRAME_DT:.3g} s, not the scene's {scene.dt:g} s: {solver.name} "
+                                             f"chooses its own internal steps; one outer step per frame")
     step = default_dt(scene, system, solver)
     if step >= scene.dt:
         return SceneChoice(solver, step)
-    steps = math.ceil(scene.duration / step)
+    steps = _steps(scene, step)
     limit = stable_dt(system, solver)
     if not named:
         h, bound = implicit_step(system)
-        implicit_steps = math.ceil(scene.duration / h)
+        if system.colliders and h > scene.dt:
+            h, bound = scene.dt, "the scene's dt: its colliders respond once per step"
+        implicit_steps = _steps(scene, h)
         work = implicit_steps * (1.0 + CG_ITERATIONS_PER_OMEGA_DT * system.omega_max() * h)
         if h >= 10.0 * step and work < steps * solver.evals_per_step:
             return SceneChoice(ImplicitEuler(), h,

@@ -28,8 +28,18 @@ object taken as one spring: stiffness K (Y for a cloth, EA / L for a rope, E L f
 side L) and mass M vibrate at omega = sqrt(K / M), and tau = 2 zeta / omega. Modes of frequency
 w are damped with the ratio tau w / 2 at every resolution; the finest grid modes (w near
 omega_max, which grows as 1 / h) are damped more, as in a real viscoelastic sheet. The cost: the
-explicit damping limit dt < 2 / (tau omega_max^2) shrinks as h^2, one reason why a large scene
-defaults to the implicit solver (see :func:`particledyn.scenes.choose`).
+spring damping rate c_max = tau omega_max^2 grows as 1 / h^2, so the explicit damping limit
+dt < D / c_max (D = ``solver.damping_limit``: 2 for symplectic Euler, 1 for Verlet) shrinks as
+h^2, and as the stiffest mode is also the most damped one, the two limits bind together
+(:func:`particledyn.scenes.stable_dt`); one reason why a large scene may default to the implicit
+solver (:func:`particledyn.scenes.choose`). The built-in scenes keep zeta small: with 1e-3 the
+grid modes of the cloths, rope and network at their default sizes are damped with a ratio of
+about 0.1 (the stiff cloth, 5e-3: about 0.3).
+
+Masses: every particle carries M / count (a cloth's edge particles stand for half a cell but
+carry a whole share: an O(h) error in the mass distribution that refinement removes). Pins are
+single particles, which a membrane resolves ever more sharply as h -> 0, so cloths converge
+more slowly than ropes (see tests/test_scenes.py for the measured rates).
 
 Drag: a drag rate r [1/s] (velocity decays as exp(-r t)) gives each particle k = r m [N s/m],
 so the drag per unit mass, and the motion it damps, do not change with resolution. (A drag

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import particledyn as pd
-from particledyn.scenes import (FRAME_DT, IMPLICIT_OMEGA_DT, SCENES, Scene, available_scenes, capable_solvers,
-                                check_solver, choose, default_dt, get_scene, stable_dt)
+from particledyn.scenes import (FRAME_DT, IMPLICIT_OMEGA_DT, MAX_STEPS, SCENES, Scene, available_scenes,
+                                check_solver, choose, default_dt, get_scene, runnable_solvers)
 from particledyn.scenes.cloth import hanging_cloth
 from particledyn.scenes.network import knn_pairs, spring_network
 from particledyn.scenes.rope import rope
@@ -129,7 +129,7 @@ def test_rope_constants_give_a_rod_of_fixed_EA_and_EI(size):
 
 def _explicit_run(system, duration, what):
     solver = pd.Verlet()
-    return sample(system, solver, min(1e-3, 0.8 * stable_dt(system, solver)), duration, what=what)
+    return sample(system, solver, min(1e-3, 0.8 * system.max_stable_dt(solver)), duration, what=what)
 
 
 def test_hanging_cloth_16_and_64_swing_the_same_within_the_discretization():
@@ -194,7 +194,7 @@ def test_choose_keeps_the_scene_defaults_at_the_default_size(name):
     system = scene.builder().build()
     choice = choose(scene, system)
     assert (choice.solver.name, choice.dt, choice.reason) == (scene.solver, scene.dt, None)
-    assert choice.dt <= 0.8 * stable_dt(system, choice.solver) * (1 + 1e-12)  # the default dt is stable
+    assert choice.dt <= 0.8 * system.max_stable_dt(choice.solver) * (1 + 1e-12)  # the default dt is stable
 
 
 def test_a_fine_cloth_defaults_to_implicit_euler_at_large_steps_and_says_why():
@@ -230,13 +230,13 @@ def test_a_named_solver_is_kept_at_a_stable_dt_and_a_given_dt_as_it_is():
     scene = SCENES["hanging-cloth"]
     system = scene.builder(64).build()
     rk4 = choose(scene, system, "rk4")
-    assert isinstance(rk4.solver, pd.RK4) and rk4.dt == pytest.approx(0.8 * stable_dt(system, rk4.solver))
+    assert isinstance(rk4.solver, pd.RK4) and rk4.dt == pytest.approx(0.8 * system.max_stable_dt(rk4.solver))
     assert rk4.reason.startswith(f"dt = {rk4.dt:.3g} s, not the scene's 0.0005 s")
     given = choose(scene, system, pd.SymplecticEuler(), dt=1e-5)
     assert isinstance(given.solver, pd.SymplecticEuler) and given.dt == 1e-5 and given.reason is None
     implicit = choose(scene, scene.builder().build(), "implicit-euler")  # named for a scene of small steps
     assert implicit.dt == FRAME_DT and "implicit-euler, one step per frame (120 steps for 2 s)" in implicit.reason
-    tuned = choose(scene, system, "rk45", rtol=1e-3)
+    tuned = choose(scene, system, "rk45", options={"rtol": 1e-3})
     assert tuned.solver.rtol == 1e-3 and tuned.dt == FRAME_DT  # adaptive: it stops once per frame
     drop = SCENES["cloth-drop"]
     assert choose(drop, drop.builder(8).build(), "rk45").dt == drop.dt  # ... unless colliders respond per stop
@@ -264,41 +264,58 @@ def test_implicit_euler_is_capped_by_the_forces_it_treats_explicitly():
 
 
 @pytest.mark.parametrize("name", ["verlet", "symplectic-euler", "rk4"])
-def test_stable_dt_bounds_stiffness_and_damping_together(name):
-    # A rope damped in proportion to its stiffness (zeta_grid ~ 0.5 in its stiffest mode): the
-    # estimate holds below 1.1x and fails by 2x; taking the two limits apart (max_stable_dt) would
-    # put symplectic Euler at 1.6x the estimate, where it blows up.
+def test_the_stable_step_holds_where_stiffness_and_damping_bind_together(name):
+    # A rope damped in proportion to its stiffness (Kelvin-Voigt, zeta ~ 0.47 in its stiffest mode):
+    # max_stable_dt holds at 1.1x and fails by 2x. (Taking the two limits apart, omega h < 2 and
+    # c h < 2, Verlet and symplectic Euler blew up at 0.8x of that estimate.)
     def run(dt):
         system = rope(48, damping_ratio=0.005).build(precision="float64")
+        system.check_stability = False
         system.run(pd.make_solver(name), dt, 1500)
         return system
 
-    probe = rope(48, damping_ratio=0.005).build(precision="float64")
-    est = stable_dt(probe, pd.make_solver(name))
+    est = rope(48, damping_ratio=0.005).build(precision="float64").max_stable_dt(pd.make_solver(name))
     assert np.isfinite(run(1.1 * est).positions()).all()
     with pytest.raises(pd.InstabilityError):
         run(2.0 * est)
-    if name == "symplectic-euler":
-        assert probe.max_stable_dt(pd.SymplecticEuler()) > 1.5 * est
-        with pytest.raises(pd.InstabilityError):
-            run(0.8 * probe.max_stable_dt(pd.SymplecticEuler()))
 
 
-@pytest.mark.parametrize("name", [n for n in SMALL if n != "bouncing-balls"])
-def test_euler_and_midpoint_are_refused_on_springs_naming_the_solvers_that_can(name):
+def _undamped(name):
+    """The scene ``name`` with undamped springs and no drag (the cloths, rope and network take both)."""
     scene = SCENES[name]
+    return Scene(name, "undamped", lambda n, seed: scene.build(n, seed, damping_ratio=0.0, drag=0.0),
+                 size=scene.size, min_size=scene.min_size)
+
+
+@pytest.mark.parametrize("name", ["hanging-cloth", "rope", "spring-network", "stiff-cloth", "cloth-drop"])
+def test_euler_and_midpoint_are_refused_on_undamped_springs_naming_the_solvers_that_can(name):
+    scene = _undamped(name)
     system = scene.builder(SMALL[name]).build()
-    for solver in (pd.Euler(), pd.Midpoint()):
-        assert system.max_stable_dt(solver) == 0.0
+    assert system.max_stable_dt(pd.Euler()) == 0.0
+    with pytest.raises(pd.SceneError) as info:
+        check_solver(scene, system, pd.Euler())
+    message = str(info.value)
+    assert message.startswith(f"{name}: euler cannot run this scene at any dt") and "omega_max" in message
+    assert message.split("solvers that can: ")[1].split(", ") == runnable_solvers(scene, system)
+    for solver in ("euler", "midpoint"):  # midpoint's estimate is a rounding-level sliver above 0
+        assert system.max_stable_dt(pd.make_solver(solver)) < scene.duration / MAX_STEPS
         with pytest.raises(pd.SceneError) as info:
-            check_solver(scene, system, solver)
-        message = str(info.value)
-        assert message.startswith(f"{name}: {solver.name} cannot") and "omega_max" in message
-        can = message.split("solvers that can: ")[1].split(", ")
-        assert can == capable_solvers(system) and {"verlet", "rk4", "implicit-euler"} <= set(can)
-        assert "euler" not in can and "midpoint" not in can
-        with pytest.raises(pd.SceneError, match="cannot"):
-            choose(scene, system, solver.name)
+            choose(scene, system, solver)
+        can = str(info.value).split("solvers that can")[1].split(": ")[1].split(" (")[0].split(", ")
+        assert {"verlet", "rk4", "implicit-euler"} <= set(can) and not {"euler", "midpoint"} & set(can)
+
+
+def test_a_stable_step_too_small_to_finish_is_refused_naming_the_solvers_that_can():
+    # The rope's angle springs are undamped: explicit Euler is stable only below 5.5e-8 s there
+    # (the drag alone damps those modes), 68 million steps for the scene's 3 s.
+    scene = SCENES["rope"]
+    system = scene.builder().build()
+    assert 0.0 < system.max_stable_dt(pd.Euler()) < scene.duration / MAX_STEPS
+    with pytest.raises(pd.SceneError, match=r"rope: euler would take [\d,]+ steps of .* the limit is 1,000,000\); "
+                                            r"solvers that can do it in fewer: (\S+, )*verlet"):
+        choose(scene, system, "euler")
+    assert choose(scene, system, "euler", steps=10).solver.name == "euler"  # a fixed step count: no budget
+    assert choose(scene, system, "euler", duration=1e-3).dt == pytest.approx(0.8 * system.max_stable_dt(pd.Euler()))
 
 
 def test_euler_on_undamped_springs_grows_at_any_step():
@@ -329,14 +346,15 @@ def test_every_scene_runs_with_every_solver_or_is_refused_up_front(name, solver_
     options = {}
     if solver_name == "rk45" and precision == "float32":
         options = {"rtol": 1e-4, "atol": 1e-6}  # rk45's default tolerances are below float32's resolution
-    if system.max_stable_dt(pd.make_solver(solver_name)) == 0.0:
-        with pytest.raises(pd.SceneError, match="solvers that can: "):
-            choose(scene, system, solver_name, **options)
+    try:
+        choice = choose(scene, system, solver_name, options=options)
+    except pd.SceneError as e:  # refused: no stable dt, or one that takes more than MAX_STEPS steps
+        limit = system.max_stable_dt(pd.make_solver(solver_name))
+        assert limit == 0.0 or scene.duration / (0.8 * limit) > MAX_STEPS
+        assert "solvers that can" in str(e)
         return
-    choice = choose(scene, system, solver_name, **options)
-    x0 = system.positions()
+    v0 = system.velocities()
     system.run(choice.solver, choice.dt, 3)
     assert system.time == pytest.approx(3 * choice.dt)
-    x = system.positions()
-    assert np.isfinite(x).all() and np.isfinite(system.velocities()).all()
-    assert not np.array_equal(x, x0)  # it moved
+    assert np.isfinite(system.positions()).all() and np.isfinite(system.velocities()).all()
+    assert not np.array_equal(system.velocities(), v0)  # it moves (3 steps of 3e-5 s move no float32 position)

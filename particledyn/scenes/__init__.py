@@ -17,23 +17,28 @@ cloth scenes share), :mod:`.rope`, :mod:`.network` (the random spring network, `
 
 Choosing the solver and step (the API that the command line calls, after building the system):
 
-- :func:`choose` ``(scene, system, solver=None, dt=None, **options) -> SceneChoice``:
-  ``SceneChoice.solver`` is a :class:`~particledyn.solvers.Solver` object, ``SceneChoice.dt`` the
-  step [s], ``SceneChoice.reason`` a one-line human-readable sentence saying why the choice
-  differs from the scene's defaults (print it in the run summary), or None when it does not.
+- :func:`choose` ``(scene, system, solver=None, dt=None, *, duration=None, steps=None,
+  options=None) -> SceneChoice``: ``SceneChoice.solver`` is a solver object,
+  ``SceneChoice.dt`` the step [s], ``SceneChoice.reason`` one human-readable line saying why the
+  choice differs from the scene's defaults (print it in the run summary), or None when it does
+  not. Pass the user's ``--solver`` (a CLI name, made with ``options`` such as ``{"rtol": ...}``)
+  and ``--dt`` (or None), ``duration`` when ``--duration`` is given and ``steps`` when
+  ``--steps`` is.
   With no ``solver`` the scene's default solver runs at the scene's dt, reduced to 0.8 of its
   estimated stable step (:func:`default_dt`); where that step would be tiny and implicit Euler
   at (up to) one step per frame does the duration in 10x fewer steps and less work (e.g.
-  ``hanging-cloth --size 512``: verlet 1.5 million steps of 1.3 us, implicit Euler 590 of 3.4 ms),
-  implicit Euler runs instead. A named ``solver`` (a CLI name, made with ``options``, or a Solver
-  object) is kept, at the scene's dt capped the same way, except on scenes without colliders
-  (which respond once per step): implicit Euler named for a scene of explicit steps takes its
-  own large steps (:func:`implicit_step`), and an adaptive solver (rk45) stops once per frame
-  (its error control sets its internal steps). A given ``dt`` is kept as it is. Scene files (``scene.sized`` False) keep their own solver and dt.
-- :func:`check_solver` ``(scene, system, solver)``: raises :class:`~particledyn.SceneError`
-  before the first step when ``solver`` cannot be stable at any dt on the scene (explicit Euler
-  or midpoint on springs: ``system.max_stable_dt(solver) == 0``), naming the solvers that can
-  run it; :func:`choose` calls it.
+  ``hanging-cloth --size 512``: verlet 630,000 steps of 3.2 us, implicit Euler 594 of 3.4 ms),
+  implicit Euler runs instead. A named ``solver`` is kept, at the scene's dt capped the same
+  way, except on scenes without colliders (which respond once per step): implicit Euler named
+  for a scene of explicit steps takes its own large steps (:func:`implicit_step`), and an
+  adaptive solver (rk45) stops once per frame (its error control sets its internal steps). A
+  given ``dt`` is kept as it is (the stepper's pre-flight check refuses an unstable one).
+  Scene files (``scene.sized`` False) keep their own solver and dt.
+- Refusals, before the first step, as :class:`~particledyn.SceneError`: a solver that cannot be
+  stable at any dt on the scene (:func:`check_solver`: explicit Euler or midpoint on undamped
+  springs, ``system.max_stable_dt(solver) == 0``), and one whose stable step would take more
+  than :data:`MAX_STEPS` steps for the duration (explicit Euler on the rope: 5e-8 s); both
+  messages name the solvers that can run the scene.
 """
 
 from __future__ import annotations
@@ -49,8 +54,8 @@ from . import cloth, contact, network, rope, stiff
 from .material import check_size
 
 __all__ = ["Scene", "SceneChoice", "SCENES", "register", "get_scene", "available_scenes", "default_dt",
-           "default_every", "stable_dt", "choose", "check_solver", "capable_solvers", "implicit_step", "FRAME_DT",
-           "IMPLICIT_OMEGA_DT", "CG_ITERATIONS_PER_OMEGA_DT"]
+           "default_every", "choose", "check_solver", "runnable_solvers", "implicit_step", "FRAME_DT",
+           "IMPLICIT_OMEGA_DT", "CG_ITERATIONS_PER_OMEGA_DT", "MAX_STEPS"]
 
 #: The step [s] of a solver that runs one step per frame (60 frames per simulated second).
 FRAME_DT = 1.0 / 60.0
@@ -63,6 +68,10 @@ IMPLICIT_OMEGA_DT = 200.0
 
 #: Implicit Euler's CG iterations per unit of omega_max dt, for :func:`choose`'s work estimate.
 CG_ITERATIONS_PER_OMEGA_DT = 3.0
+
+#: Most steps :func:`choose` lets a run of the scene's duration take (explicit Euler on a rope,
+#: stable only below 5e-8 s, would take 6e7): beyond, it refuses and names the solvers that can.
+MAX_STEPS = 1_000_000
 
 
 @dataclass(frozen=True)
@@ -119,6 +128,12 @@ class Scene:
             size = check_size(size, self.min_size, self.size_help or "size", f"scene {self.name!r}")
         return self.build(int(size), int(seed))
 
+    def make_solver(self):
+        """A new solver object of the scene's default kind (``solver``), with default options."""
+        from ..solvers import make_solver
+
+        return make_solver(self.solver)
+
 
 @dataclass(frozen=True)
 class SceneChoice:
@@ -167,39 +182,14 @@ def get_scene(name: str) -> Scene:
                      f"or give a .toml scene file)")
 
 
-def stable_dt(system, solver) -> float:
-    """Estimated largest stable step [s] of ``solver`` on ``system``, oscillation and damping together.
-
-    ``system.max_stable_dt(solver)`` takes the oscillation limit theta / omega_max and the damping
-    limit D / c_max apart (``solver.stability_limit``, ``solver.damping_limit``). Where spring
-    damping is proportional to stiffness (the scenes' Kelvin-Voigt damping), the stiffest mode is
-    also the most damped one, with damping ratio zeta = c_max / (2 omega_max), and both limits
-    bind at once: symplectic Euler, for one, is stable only for h^2 omega^2 + 2 h c < 4. This
-    returns the largest h with (h omega_max / theta)^2 + h c_max / D <= 1, which is that bound for
-    symplectic Euler and Verlet (h^2 omega^2 + 4 h c < 4) and lies inside RK4's stability region
-    for every zeta (checked against each method's step map over zeta in [0, 6]).
-
-    Returns:
-        The step [s]; inf where unconditionally stable, 0 where never (theta = 0 with springs).
-    """
-    limit = system.max_stable_dt(solver)
-    theta = solver.stability_limit
-    if limit in (0.0, math.inf) or theta == math.inf:
-        return limit
-    a = (system.omega_max() / theta) ** 2
-    b = system.damping_rate_max() / solver.damping_limit
-    if a == 0.0:
-        return limit
-    return min(limit, 2.0 / (b + math.sqrt(b * b + 4.0 * a)))  # the root of a h^2 + b h = 1
-
-
 def default_dt(scene: Scene, system, solver) -> float:
-    """The scene's dt, reduced to 0.8 of the solver's estimated stable step (:func:`stable_dt`) when that is smaller.
+    """The scene's dt, reduced to 0.8 of the solver's estimated stable step
+    (``system.max_stable_dt(solver)``) when that is smaller.
 
     Larger sizes of a scene have lighter particles and higher frequencies (omega_max grows with
     resolution), so a fixed dt that suits the default size would blow up at a large one.
     """
-    limit = stable_dt(system, solver)
+    limit = system.max_stable_dt(solver)
     if 0.0 < limit < math.inf:
         return min(scene.dt, 0.8 * limit)
     return scene.dt
@@ -215,11 +205,18 @@ def default_every(scene: Scene, dt: float) -> int:
 # --- choosing the solver and step -------------------------------------------------------------------
 
 
-def capable_solvers(system) -> list[str]:
-    """CLI names of the solvers that can be stable on ``system`` at some dt (max_stable_dt > 0)."""
+def runnable_solvers(scene: Scene, system, duration: float | None = None) -> list[str]:
+    """CLI names of the solvers that can run ``scene`` (built as ``system``) for ``duration`` [s]
+    (None: the scene's): stable at some dt, in at most :data:`MAX_STEPS` steps of :func:`choose`'s dt."""
     from ..solvers import SOLVERS
 
-    return [name for name, cls in SOLVERS.items() if system.max_stable_dt(cls()) > 0.0]
+    duration = scene.duration if duration is None else float(duration)
+    able = []
+    for name, cls in SOLVERS.items():
+        solver = cls()
+        if system.max_stable_dt(solver) > 0.0 and duration / _plan(scene, system, solver, True, duration).dt <= MAX_STEPS:
+            able.append(name)
+    return able
 
 
 def check_solver(scene: Scene, system, solver) -> float:
@@ -242,13 +239,8 @@ def check_solver(scene: Scene, system, solver) -> float:
     if limit > 0.0:
         return limit
     raise SceneError(f"{scene.name}: {solver.name} cannot run this scene at any dt (its stability region "
-                     f"misses the springs' oscillations, omega_max = {system.omega_max():.4g} rad/s); "
-                     f"solvers that can: {', '.join(capable_solvers(system))}")
-
-
-def _steps(scene: Scene, dt: float) -> int:
-    """Steps of ``dt`` [s] in the scene's duration, as the command line counts them."""
-    return max(1, round(scene.duration / dt))
+                     f"misses the springs' oscillations, omega_max = {system.omega_max():.4g} rad/s, which "
+                     f"too little damping leaves undamped); solvers that can: {', '.join(runnable_solvers(scene, system))}")
 
 
 def _explicit_part_dt(system) -> float:
@@ -291,44 +283,15 @@ def implicit_step(system) -> tuple[float, str]:
                (_explicit_part_dt(system), _EXPLICIT_PART))
 
 
-def choose(scene: Scene, system, solver=None, dt: float | None = None, **options) -> SceneChoice:
-    """The solver and step to run ``scene`` with, and why when they are not the scene's defaults.
+def _plan(scene: Scene, system, solver, named: bool, duration: float) -> SceneChoice:
+    """:func:`choose` without the step budget (``solver`` a solver object, stable at some dt)."""
+    from ..solvers import ImplicitEuler
 
-    With no ``solver`` and no ``dt``, a sized scene runs its default solver at
-    :func:`default_dt`, unless implicit Euler at :func:`implicit_step` takes at least 10 times
-    fewer steps *and* less estimated work: an explicit step costs ``evals_per_step``
-    derivative evaluations, an implicit one 1 + :data:`CG_ITERATIONS_PER_OMEGA_DT` omega_max dt
-    (its CG iterations, each about one evaluation's work). Both grow as omega_max per simulated
-    second, so implicit Euler wins where damping, not oscillation, limits the explicit step
-    (fine cloths: the damping rate grows as size^2, omega_max as size).
+    def count(dt):
+        return max(1, round(duration / dt))
 
-    Args:
-        scene: The scene.
-        system: The scene built (at the size and precision it will run at).
-        solver: A CLI solver name, a solver object, or None for the scene's choice.
-        dt: Time step [s], or None for the default.
-        options: Keyword options for :func:`~particledyn.make_solver` when ``solver`` is a name.
-
-    Returns:
-        A :class:`SceneChoice`; its ``reason`` is None when the scene's solver and dt (or the
-        caller's) are used as they are.
-
-    Raises:
-        SceneError: The solver cannot be stable at any dt on this scene (:func:`check_solver`),
-            or is unknown.
-    """
-    from ..solvers import ImplicitEuler, make_solver
-
-    named = solver is not None
-    if solver is None:
-        solver = make_solver(scene.solver)
-    elif isinstance(solver, str):
-        solver = make_solver(solver, **options)
-    check_solver(scene, system, solver)
-    if dt is not None or not scene.sized:
-        return SceneChoice(solver, float(scene.dt if dt is None else dt))
     if isinstance(solver, ImplicitEuler):
-        if isinstance(make_solver(scene.solver), ImplicitEuler) or system.colliders:
+        if isinstance(scene.make_solver(), ImplicitEuler) or system.colliders:
             # the scene's own solver, or colliders that respond once per step: the scene's dt, where stable
             step, bound = min((scene.dt, ""), (_explicit_part_dt(system), _EXPLICIT_PART))
         else:  # named for a scene of small explicit steps: the large steps it is for
@@ -336,7 +299,7 @@ def choose(scene: Scene, system, solver=None, dt: float | None = None, **options
         if not bound:
             return SceneChoice(solver, step)
         return SceneChoice(solver, step, f"dt = {step:.3g} s, not the scene's {scene.dt:g} s: implicit-euler, {bound} "
-                                         f"({_steps(scene, step):,} steps for {scene.duration:g} s)")
+                                         f"({count(step):,} steps for {duration:g} s)")
     if solver.stability_limit == math.inf and not system.colliders and scene.dt < FRAME_DT:
         # adaptive (rk45): its error control sets the internal steps, the outer dt only how often
         # it stops (colliders respond once per outer step, so scenes with colliders keep their dt)
@@ -345,22 +308,74 @@ def choose(scene: Scene, system, solver=None, dt: float | None = None, **options
     step = default_dt(scene, system, solver)
     if step >= scene.dt:
         return SceneChoice(solver, step)
-    steps = _steps(scene, step)
-    limit = stable_dt(system, solver)
+    steps = count(step)
+    limit = system.max_stable_dt(solver)
     if not named:
         h, bound = implicit_step(system)
         if system.colliders and h > scene.dt:
             h, bound = scene.dt, "the scene's dt: its colliders respond once per step"
-        implicit_steps = _steps(scene, h)
-        work = implicit_steps * (1.0 + CG_ITERATIONS_PER_OMEGA_DT * system.omega_max() * h)
+        work = count(h) * (1.0 + CG_ITERATIONS_PER_OMEGA_DT * system.omega_max() * h)
         if h >= 10.0 * step and work < steps * solver.evals_per_step:
             return SceneChoice(ImplicitEuler(), h,
                                f"{solver.name} is stable only below dt = {limit:.2g} s at this size "
-                               f"({steps:,} steps for {scene.duration:g} s); implicit-euler is stable at any "
-                               f"step: {implicit_steps:,} steps of {h:.3g} s ({bound}), about "
+                               f"({steps:,} steps for {duration:g} s); implicit-euler is stable at any "
+                               f"step: {count(h):,} steps of {h:.3g} s ({bound}), about "
                                f"{steps * solver.evals_per_step / work:.1f}x less work")
     return SceneChoice(solver, step, f"dt = {step:.3g} s, not the scene's {scene.dt:g} s: 0.8 of {solver.name}'s "
-                                     f"estimated stable step at this size ({steps:,} steps for {scene.duration:g} s)")
+                                     f"estimated stable step at this size ({steps:,} steps for {duration:g} s)")
+
+
+def choose(scene: Scene, system, solver=None, dt: float | None = None, *, duration: float | None = None,
+           steps: int | None = None, options: dict | None = None) -> SceneChoice:
+    """The solver and step to run ``scene`` with, and why when they are not the scene's defaults.
+
+    With no ``solver`` and no ``dt``, a sized scene runs its default solver at
+    :func:`default_dt`, unless implicit Euler at :func:`implicit_step` takes at least 10 times
+    fewer steps *and* less estimated work: an explicit step costs ``evals_per_step``
+    derivative evaluations, an implicit one 1 + :data:`CG_ITERATIONS_PER_OMEGA_DT` omega_max dt
+    (its CG iterations, each about one evaluation's work). Both grow as omega_max per simulated
+    second, so implicit Euler wins where damping, not oscillation, limits the explicit step
+    (fine cloths: the damping rate grows as size^2, omega_max as size). A choice that would take
+    more than :data:`MAX_STEPS` steps for the duration is refused (unless ``steps`` is fixed).
+
+    Args:
+        scene: The scene.
+        system: The scene built (at the size and precision it will run at).
+        solver: A CLI solver name, a solver object, or None for the scene's choice.
+        dt: Time step [s], or None for the default.
+        duration: Simulated time [s] the run will cover (None: ``scene.duration``), for the step
+            counts in ``reason`` and the step budget.
+        steps: The number of steps the run will take, where the caller fixes it (no step budget then).
+        options: Keyword options for :func:`~particledyn.make_solver` when ``solver`` is a name.
+
+    Returns:
+        A :class:`SceneChoice`; its ``reason`` is None when the scene's solver and dt (or the
+        caller's) are used as they are.
+
+    Raises:
+        SceneError: The solver cannot be stable at any dt on this scene (:func:`check_solver`),
+            is unknown, or would need more than :data:`MAX_STEPS` steps.
+    """
+    from ..solvers import make_solver
+
+    named = solver is not None
+    if solver is None:
+        solver = scene.make_solver()
+    elif isinstance(solver, str):
+        solver = make_solver(solver, **(options or {}))
+    check_solver(scene, system, solver)
+    if dt is not None or not scene.sized:
+        return SceneChoice(solver, float(scene.dt if dt is None else dt))
+    duration = scene.duration if duration is None else float(duration)
+    choice = _plan(scene, system, solver, named, duration)
+    count = max(1, round(duration / choice.dt))
+    if steps is not None or count <= MAX_STEPS:
+        return choice
+    able = runnable_solvers(scene, system, duration)
+    raise SceneError(f"{scene.name}: {choice.solver.name} would take {count:,} steps of {choice.dt:.2g} s for "
+                     f"{duration:g} s (its estimated stable step here is {system.max_stable_dt(choice.solver):.2g} s; "
+                     f"the limit is {MAX_STEPS:,}); solvers that can do it in fewer: {', '.join(able) or 'none'} "
+                     f"(or give a dt, a step count or a shorter duration)")
 
 
 def _register_builtins() -> None:

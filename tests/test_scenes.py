@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import particledyn as pd
-from particledyn.scenes import (FRAME_DT, IMPLICIT_OMEGA_DT, MAX_STEPS, SCENES, Scene, available_scenes,
+from particledyn.scenes import (FRAME_DT, IMPLICIT_OMEGA_DT, MAX_EVALUATIONS, SCENES, Scene, available_scenes,
                                 check_solver, choose, default_dt, get_scene, runnable_solvers)
 from particledyn.scenes.cloth import hanging_cloth
 from particledyn.scenes.network import knn_pairs, spring_network
@@ -298,7 +298,7 @@ def test_euler_and_midpoint_are_refused_on_undamped_springs_naming_the_solvers_t
     assert message.startswith(f"{name}: euler cannot run this scene at any dt") and "omega_max" in message
     assert message.split("solvers that can: ")[1].split(", ") == runnable_solvers(scene, system)
     for solver in ("euler", "midpoint"):  # midpoint's estimate is a rounding-level sliver above 0
-        assert system.max_stable_dt(pd.make_solver(solver)) < scene.duration / MAX_STEPS
+        assert system.max_stable_dt(pd.make_solver(solver)) < scene.duration / MAX_EVALUATIONS["cpu"]
         with pytest.raises(pd.SceneError) as info:
             choose(scene, system, solver)
         can = str(info.value).split("solvers that can")[1].split(": ")[1].split(" (")[0].split(", ")
@@ -310,12 +310,13 @@ def test_a_stable_step_too_small_to_finish_is_refused_naming_the_solvers_that_ca
     # (the drag alone damps those modes), 68 million steps for the scene's 3 s.
     scene = SCENES["rope"]
     system = scene.builder().build()
-    assert 0.0 < system.max_stable_dt(pd.Euler()) < scene.duration / MAX_STEPS
-    with pytest.raises(pd.SceneError, match=r"rope: euler would take [\d,]+ steps of .* the limit is 1,000,000\); "
+    assert 0.0 < system.max_stable_dt(pd.Euler()) < scene.duration / MAX_EVALUATIONS["cpu"]
+    with pytest.raises(pd.SceneError, match=r"rope: euler would take [\d,]+ steps of .* the limit on cpu is 100,000\); "
                                             r"solvers that can do it in fewer: (\S+, )*verlet"):
         choose(scene, system, "euler")
     assert choose(scene, system, "euler", steps=10).solver.name == "euler"  # a fixed step count: no budget
     assert choose(scene, system, "euler", duration=1e-3).dt == pytest.approx(0.8 * system.max_stable_dt(pd.Euler()))
+    assert "euler" not in runnable_solvers(scene, system) and "verlet" in runnable_solvers(scene, system)
 
 
 def test_euler_on_undamped_springs_grows_at_any_step():
@@ -348,9 +349,10 @@ def test_every_scene_runs_with_every_solver_or_is_refused_up_front(name, solver_
         options = {"rtol": 1e-4, "atol": 1e-6}  # rk45's default tolerances are below float32's resolution
     try:
         choice = choose(scene, system, solver_name, options=options)
-    except pd.SceneError as e:  # refused: no stable dt, or one that takes more than MAX_STEPS steps
-        limit = system.max_stable_dt(pd.make_solver(solver_name))
-        assert limit == 0.0 or scene.duration / (0.8 * limit) > MAX_STEPS
+    except pd.SceneError as e:  # refused: no stable dt, or one that takes more evaluations than the budget
+        solver = pd.make_solver(solver_name)
+        limit = system.max_stable_dt(solver)
+        assert limit == 0.0 or scene.duration / (0.8 * limit) * solver.evals_per_step > MAX_EVALUATIONS["cpu"]
         assert "solvers that can" in str(e)
         return
     v0 = system.velocities()

@@ -37,8 +37,9 @@ Choosing the solver and step (the API that the command line calls, after buildin
 - Refusals, before the first step, as :class:`~particledyn.SceneError`: a solver that cannot be
   stable at any dt on the scene (:func:`check_solver`: explicit Euler or midpoint on undamped
   springs, ``system.max_stable_dt(solver) == 0``), and one whose stable step would take more
-  than :data:`MAX_STEPS` steps for the duration (explicit Euler on the rope: 5e-8 s); both
-  messages name the solvers that can run the scene.
+  derivative evaluations than :func:`evaluation_budget` allows for the duration (about a minute
+  on a CPU: explicit Euler on the rope, stable below 5.5e-8 s); both messages name the solvers
+  that can run the scene.
 """
 
 from __future__ import annotations
@@ -55,7 +56,7 @@ from .material import check_size
 
 __all__ = ["Scene", "SceneChoice", "SCENES", "register", "get_scene", "available_scenes", "default_dt",
            "default_every", "choose", "check_solver", "runnable_solvers", "implicit_step", "FRAME_DT",
-           "IMPLICIT_OMEGA_DT", "CG_ITERATIONS_PER_OMEGA_DT", "MAX_STEPS"]
+           "IMPLICIT_OMEGA_DT", "CG_ITERATIONS_PER_OMEGA_DT", "MAX_EVALUATIONS", "evaluation_budget"]
 
 #: The step [s] of a solver that runs one step per frame (60 frames per simulated second).
 FRAME_DT = 1.0 / 60.0
@@ -69,9 +70,21 @@ IMPLICIT_OMEGA_DT = 200.0
 #: Implicit Euler's CG iterations per unit of omega_max dt, for :func:`choose`'s work estimate.
 CG_ITERATIONS_PER_OMEGA_DT = 3.0
 
-#: Most steps :func:`choose` lets a run of the scene's duration take (explicit Euler on a rope,
-#: stable only below 5e-8 s, would take 6e7): beyond, it refuses and names the solvers that can.
-MAX_STEPS = 1_000_000
+#: Most derivative evaluations (steps x ``solver.evals_per_step``) that :func:`choose` lets a run
+#: take, by device kind: about a minute on a laptop CPU, far more on a GPU's fast path. Beyond,
+#: it refuses and names the solvers that can (explicit Euler on the rope, stable only below
+#: 5.5e-8 s, would take 6.8e7 steps; midpoint 95,000 steps of two evaluations, 212 s on a
+#: loaded 2-core CPU).
+MAX_EVALUATIONS = {"cpu": 100_000, "cuda": 10_000_000}
+
+
+def evaluation_budget(system) -> int:
+    """:data:`MAX_EVALUATIONS` for the device that ``system`` runs on."""
+    return MAX_EVALUATIONS["cpu" if str(system.device).startswith("cpu") else "cuda"]
+
+
+def _evaluations(solver, duration: float, dt: float) -> int:
+    return max(1, round(duration / dt)) * solver.evals_per_step
 
 
 @dataclass(frozen=True)
@@ -207,14 +220,16 @@ def default_every(scene: Scene, dt: float) -> int:
 
 def runnable_solvers(scene: Scene, system, duration: float | None = None) -> list[str]:
     """CLI names of the solvers that can run ``scene`` (built as ``system``) for ``duration`` [s]
-    (None: the scene's): stable at some dt, in at most :data:`MAX_STEPS` steps of :func:`choose`'s dt."""
+    (None: the scene's): stable at some dt, within :func:`evaluation_budget` at :func:`choose`'s dt."""
     from ..solvers import SOLVERS
 
     duration = scene.duration if duration is None else float(duration)
+    budget = evaluation_budget(system)
     able = []
     for name, cls in SOLVERS.items():
         solver = cls()
-        if system.max_stable_dt(solver) > 0.0 and duration / _plan(scene, system, solver, True, duration).dt <= MAX_STEPS:
+        if (system.max_stable_dt(solver) > 0.0
+                and _evaluations(solver, duration, _plan(scene, system, solver, True, duration).dt) <= budget):
             able.append(name)
     return able
 
@@ -336,7 +351,7 @@ def choose(scene: Scene, system, solver=None, dt: float | None = None, *, durati
     (its CG iterations, each about one evaluation's work). Both grow as omega_max per simulated
     second, so implicit Euler wins where damping, not oscillation, limits the explicit step
     (fine cloths: the damping rate grows as size^2, omega_max as size). A choice that would take
-    more than :data:`MAX_STEPS` steps for the duration is refused (unless ``steps`` is fixed).
+    more than :func:`evaluation_budget` derivative evaluations is refused (unless ``steps`` is fixed).
 
     Args:
         scene: The scene.
@@ -354,7 +369,7 @@ def choose(scene: Scene, system, solver=None, dt: float | None = None, *, durati
 
     Raises:
         SceneError: The solver cannot be stable at any dt on this scene (:func:`check_solver`),
-            is unknown, or would need more than :data:`MAX_STEPS` steps.
+            is unknown, or would need more than :func:`evaluation_budget` evaluations.
     """
     from ..solvers import make_solver
 
@@ -368,14 +383,15 @@ def choose(scene: Scene, system, solver=None, dt: float | None = None, *, durati
         return SceneChoice(solver, float(scene.dt if dt is None else dt))
     duration = scene.duration if duration is None else float(duration)
     choice = _plan(scene, system, solver, named, duration)
-    count = max(1, round(duration / choice.dt))
-    if steps is not None or count <= MAX_STEPS:
+    evaluations, budget = _evaluations(choice.solver, duration, choice.dt), evaluation_budget(system)
+    if steps is not None or evaluations <= budget:
         return choice
     able = runnable_solvers(scene, system, duration)
-    raise SceneError(f"{scene.name}: {choice.solver.name} would take {count:,} steps of {choice.dt:.2g} s for "
-                     f"{duration:g} s (its estimated stable step here is {system.max_stable_dt(choice.solver):.2g} s; "
-                     f"the limit is {MAX_STEPS:,}); solvers that can do it in fewer: {', '.join(able) or 'none'} "
-                     f"(or give a dt, a step count or a shorter duration)")
+    raise SceneError(f"{scene.name}: {choice.solver.name} would take {max(1, round(duration / choice.dt)):,} steps of "
+                     f"{choice.dt:.2g} s for {duration:g} s, {evaluations:,} evaluations (its estimated stable step "
+                     f"here is {system.max_stable_dt(choice.solver):.2g} s; the limit on {system.device} is "
+                     f"{budget:,}); solvers that can do it in fewer: {', '.join(able) or 'none'} (or give a dt, a "
+                     f"step count or a shorter duration)")
 
 
 def _register_builtins() -> None:

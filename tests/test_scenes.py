@@ -120,7 +120,9 @@ def test_rope_constants_give_a_rod_of_fixed_EA_and_EI(size):
     assert system.masses.sum() == pytest.approx(mass)
     np.testing.assert_allclose(springs.stiffness * s, EA)
     np.testing.assert_allclose(angles.k * s, EI)
-    np.testing.assert_allclose(springs.damping, 2 * zeta * math.sqrt(mass * length / EA) * springs.stiffness)
+    tau = 2 * zeta * math.sqrt(mass * length / EA)
+    np.testing.assert_allclose(springs.damping, tau * springs.stiffness)
+    np.testing.assert_allclose(angles.kd, tau * angles.k)
     assert drag.k / system.masses[0] == pytest.approx(rate)
 
 
@@ -306,17 +308,20 @@ def test_euler_and_midpoint_are_refused_on_undamped_springs_naming_the_solvers_t
 
 
 def test_a_stable_step_too_small_to_finish_is_refused_naming_the_solvers_that_can():
-    # The rope's angle springs are undamped: explicit Euler is stable only below 5.5e-8 s there
-    # (the drag alone damps those modes), 68 million steps for the scene's 3 s.
-    scene = SCENES["rope"]
-    system = scene.builder().build()
-    assert 0.0 < system.max_stable_dt(pd.Euler()) < scene.duration / MAX_EVALUATIONS["cpu"]
-    with pytest.raises(pd.SceneError, match=r"rope: euler would take [\d,]+ steps of .* the limit on cpu is 100,000\); "
-                                            r"solvers that can do it in fewer: (\S+, )*verlet"):
-        choose(scene, system, "euler")
-    assert choose(scene, system, "euler", steps=10).solver.name == "euler"  # a fixed step count: no budget
-    assert choose(scene, system, "euler", duration=1e-3).dt == pytest.approx(0.8 * system.max_stable_dt(pd.Euler()))
-    assert "euler" not in runnable_solvers(scene, system) and "verlet" in runnable_solvers(scene, system)
+    # Verlet on a 256 x 256 cloth: its stable step (the damping rate grows as size^2) would take
+    # about 180,000 steps for the scene's 2 s, more than a CPU does in a minute.
+    scene = SCENES["hanging-cloth"]
+    system = scene.builder(256).build()
+    verlet = pd.Verlet()
+    assert scene.duration / (0.8 * system.max_stable_dt(verlet)) > MAX_EVALUATIONS["cpu"]
+    with pytest.raises(pd.SceneError, match=r"hanging-cloth: verlet would take [\d,]+ steps of .* the limit on cpu is "
+                                            r"100,000\); solvers that can do it in fewer: (\S+, )*implicit-euler"):
+        choose(scene, system, "verlet")
+    assert choose(scene, system, "verlet", steps=10).solver.name == "verlet"  # a fixed step count: no budget
+    assert choose(scene, system, "verlet", duration=0.1).dt == pytest.approx(0.8 * system.max_stable_dt(verlet))
+    able = runnable_solvers(scene, system)
+    assert "verlet" not in able and "implicit-euler" in able
+    assert isinstance(choose(scene, system).solver, pd.ImplicitEuler)  # the scene's own choice runs
 
 
 def test_euler_on_undamped_springs_grows_at_any_step():

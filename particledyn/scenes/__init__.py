@@ -49,6 +49,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Callable
 
+import numpy as np
+
 from ..builder import Builder
 from ..errors import SceneError
 from . import cloth, contact, network, rope, stiff
@@ -262,21 +264,25 @@ def _explicit_part_dt(system) -> float:
     """Largest safe implicit-Euler step [s] given the forces it treats explicitly (no Jacobian).
 
     Implicit Euler keeps forces without a Jacobian (angle springs, fields) in its right-hand
-    side, where they step as in symplectic Euler: stable for omega h < 2 on their own frequency.
-    (``system.max_stable_dt`` reports inf for implicit Euler whatever these forces are.)
+    side, where they step as in symplectic Euler: stable for (omega h / 2)^2 + c h / 2 < 1 on
+    their own stiffness and damping bounds. (``system.max_stable_dt`` reports inf for implicit
+    Euler whatever these forces are.) Returns 0.8 of that.
     """
-    total = None
-    for force in system.forces:
-        if force.has_jacobian:
-            continue
-        s = force.stiffness_bound(system)
-        if s is not None:
-            total = s if total is None else total + s
+    from ..solvers.stability import symplectic_max_stable_dt
+
     free = ~system.nailed
-    if total is None or not free.any():
+    explicit = [f for f in system.forces if not f.has_jacobian]
+    if not explicit or not free.any():
         return math.inf
-    w = math.sqrt(float((2.0 * total[free] / system.masses[free]).max()))
-    return 0.8 * 2.0 / w if w > 0.0 else math.inf
+    bounds = []
+    for method in ("stiffness_bound", "damping_bound"):
+        total = np.zeros(system.particle_count)
+        for force in explicit:
+            b = getattr(force, method)(system)
+            if b is not None:
+                total += b
+        bounds.append(float(np.max(total[free] / system.masses[free])))
+    return 0.8 * symplectic_max_stable_dt(2.0, math.sqrt(2.0 * bounds[0]), bounds[1], 2.0)
 
 
 _EXPLICIT_PART = "0.8 of the stable step of the forces it treats explicitly"
@@ -330,12 +336,15 @@ def _plan(scene: Scene, system, solver, named: bool, duration: float) -> SceneCh
         if system.colliders and h > scene.dt:
             h, bound = scene.dt, "the scene's dt: its colliders respond once per step"
         work = count(h) * (1.0 + CG_ITERATIONS_PER_OMEGA_DT * system.omega_max() * h)
-        if h >= 10.0 * step and work < steps * solver.evals_per_step:
+        explicit = steps * solver.evals_per_step
+        over = explicit > evaluation_budget(system) >= count(h)  # only implicit Euler finishes in time
+        if h >= 10.0 * step and (work < explicit or over):
             return SceneChoice(ImplicitEuler(), h,
                                f"{solver.name} is stable only below dt = {limit:.2g} s at this size "
                                f"({steps:,} steps for {duration:g} s); implicit-euler is stable at any "
-                               f"step: {count(h):,} steps of {h:.3g} s ({bound}), about "
-                               f"{steps * solver.evals_per_step / work:.1f}x less work")
+                               f"step: {count(h):,} steps of {h:.3g} s ({bound}), "
+                               + (f"about {explicit / work:.1f}x less work" if work < explicit else
+                                  f"within the {evaluation_budget(system):,}-step budget on {system.device}"))
     return SceneChoice(solver, step, f"dt = {step:.3g} s, not the scene's {scene.dt:g} s: 0.8 of {solver.name}'s "
                                      f"estimated stable step at this size ({steps:,} steps for {duration:g} s)")
 
@@ -346,7 +355,8 @@ def choose(scene: Scene, system, solver=None, dt: float | None = None, *, durati
 
     With no ``solver`` and no ``dt``, a sized scene runs its default solver at
     :func:`default_dt`, unless implicit Euler at :func:`implicit_step` takes at least 10 times
-    fewer steps *and* less estimated work: an explicit step costs ``evals_per_step``
+    fewer steps *and* less estimated work (or is the one that stays within the
+    :func:`evaluation_budget`): an explicit step costs ``evals_per_step``
     derivative evaluations, an implicit one 1 + :data:`CG_ITERATIONS_PER_OMEGA_DT` omega_max dt
     (its CG iterations, each about one evaluation's work). Both grow as omega_max per simulated
     second, so implicit Euler wins where damping, not oscillation, limits the explicit step

@@ -20,9 +20,9 @@ def rope(size: int = 48, seed: int = 0, *, length: float = 1.0, total_mass: floa
     ``size`` particles (>= 3) model a rod ``length`` [m] long at ``height`` [m]: springs between
     neighbours and angle springs (rest angle pi, straight) at every inner particle. For a segment
     length s = length / (size - 1) the springs have ks = EA / s and the angle springs k = EI / s,
-    so the rod's axial stiffness EA and bending stiffness EI do not depend on ``size``; the
-    springs are damped with kd = tau ks, tau = 2 zeta sqrt(M L / EA) (Kelvin-Voigt, see
-    :mod:`particledyn.scenes.material`); the angle springs are undamped.
+    so the rod's axial stiffness EA and bending stiffness EI do not depend on ``size``; springs
+    and angle springs are damped with kd = tau k, tau = 2 zeta sqrt(M L / EA) (Kelvin-Voigt, see
+    :mod:`particledyn.scenes.material`).
 
     Args:
         size: Particles.
@@ -48,7 +48,8 @@ def rope(size: int = 48, seed: int = 0, *, length: float = 1.0, total_mass: floa
     segment = length / (n - 1)
     ks = axial_stiffness / segment
     b.add_springs(idx[:-1], idx[1:], ks, tau * ks)
-    b.add_angle_springs(idx[:-2], idx[1:-1], idx[2:], bending_stiffness / segment, 0.0, np.pi)
+    kb = bending_stiffness / segment
+    b.add_angle_springs(idx[:-2], idx[1:-1], idx[2:], kb, tau * kb, np.pi)
     b.nail(idx[0])
     b.add_force(Gravity(GRAVITY))
     b.add_force(Drag(drag * m))

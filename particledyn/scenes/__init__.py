@@ -1,26 +1,92 @@
-"""Built-in scenes: a registry of name -> :class:`Scene` (a builder plus its default run settings).
+"""Built-in scenes: a registry of name -> :class:`Scene` (a builder function plus its run defaults).
 
-    from particledyn.scenes import get_scene
-    scene = get_scene("hanging-cloth")
-    system = scene.builder(size=32, seed=0).build(device="cpu")
+    from particledyn.scenes import choose, get_scene
+    scene = get_scene("hanging-cloth")                  # case-insensitive; "did you mean" on a typo
+    system = scene.builder(size=64).build(device="cpu")
+    choice = choose(scene, system)                      # SceneChoice(solver, dt, reason)
+    system.run(choice.solver, choice.dt, round(scene.duration / choice.dt))
 
-Each built-in scene is sized by one integer (``--size N`` on the command line), so that the same
-scene serves a laptop (the default size) and a GPU (a large size). Scenes from other modules of
-this package are imported only when they are built.
+Each built-in scene is sized by one integer (``--size N`` on the command line) that only sets the
+resolution: the object's size [m], mass [kg], stiffness, damping ratio and drag rate are fixed
+(:mod:`particledyn.scenes.material` says how the spring constants follow), so a larger size is a
+finer model of the same object, for a laptop (the default size) or a GPU (a large size).
+
+The modules, named by what they hold: :mod:`.cloth` (hanging cloth, and the square cloth the
+cloth scenes share), :mod:`.rope`, :mod:`.network` (the random spring network, ``knn_pairs``),
+:mod:`.contact` (cloth-drop, bouncing-balls), :mod:`.stiff` (the stiff cloth).
+
+Choosing the solver and step (the API that the command line calls, after building the system):
+
+- :func:`choose` ``(scene, system, solver=None, dt=None, *, duration=None, steps=None,
+  options=None) -> SceneChoice``: ``SceneChoice.solver`` is a solver object,
+  ``SceneChoice.dt`` the step [s], ``SceneChoice.reason`` one human-readable line saying why the
+  choice differs from the scene's defaults (print it in the run summary), or None when it does
+  not. Pass the user's ``--solver`` (a CLI name, made with ``options`` such as ``{"rtol": ...}``)
+  and ``--dt`` (or None), ``duration`` when ``--duration`` is given and ``steps`` when
+  ``--steps`` is.
+  With no ``solver`` the scene's default solver runs at the scene's dt, reduced to 0.8 of its
+  estimated stable step (:func:`default_dt`); where that step would be tiny and implicit Euler
+  at (up to) one step per frame does the duration in 10x fewer steps and less work (e.g.
+  ``hanging-cloth --size 512``: verlet 630,000 steps of 3.2 us, implicit Euler 594 of 3.4 ms),
+  implicit Euler runs instead. A named ``solver`` is kept, at the scene's dt capped the same
+  way, except on scenes without colliders (which respond once per step): implicit Euler named
+  for a scene of explicit steps takes its own large steps (:func:`implicit_step`), and an
+  adaptive solver (rk45) stops once per frame (its error control sets its internal steps). A
+  given ``dt`` is kept as it is (the stepper's pre-flight check refuses an unstable one).
+  Scene files (``scene.sized`` False) keep their own solver and dt.
+- Refusals, before the first step, as :class:`~particledyn.SceneError`: a solver that cannot be
+  stable at any dt on the scene (:func:`check_solver`: explicit Euler or midpoint on undamped
+  springs, ``system.max_stable_dt(solver) == 0``), and one whose stable step would take more
+  derivative evaluations than :func:`evaluation_budget` allows for the duration (about a minute
+  on a CPU: explicit Euler on the rope, stable below 5.5e-8 s); both messages name the solvers
+  that can run the scene.
 """
 
 from __future__ import annotations
 
-import importlib
-import importlib.util
+import difflib
 import math
 from dataclasses import dataclass, field
 from typing import Callable
 
+import numpy as np
+
 from ..builder import Builder
 from ..errors import SceneError
+from . import cloth, contact, network, rope, stiff
+from .material import check_size
 
-__all__ = ["Scene", "SCENES", "register", "get_scene", "available_scenes", "default_dt", "default_every"]
+__all__ = ["Scene", "SceneChoice", "SCENES", "register", "get_scene", "available_scenes", "default_dt",
+           "default_every", "choose", "check_solver", "runnable_solvers", "implicit_step", "FRAME_DT",
+           "IMPLICIT_OMEGA_DT", "CG_ITERATIONS_PER_OMEGA_DT", "MAX_EVALUATIONS", "evaluation_budget"]
+
+#: The step [s] of a solver that runs one step per frame (60 frames per simulated second).
+FRAME_DT = 1.0 / 60.0
+
+#: Most omega_max * dt that :func:`choose` gives implicit Euler when it picks it instead of the
+#: scene's solver. Its CG iterations per step grow about as 3 omega_max dt (measured on the hanging
+#: cloth, 64 to 256 per side), and a float32 solve to the default tolerance can stall short of it
+#: beyond (hanging-cloth 256: converges at omega_max dt = 200, stalls at 1e-6 from 400 on).
+IMPLICIT_OMEGA_DT = 200.0
+
+#: Implicit Euler's CG iterations per unit of omega_max dt, for :func:`choose`'s work estimate.
+CG_ITERATIONS_PER_OMEGA_DT = 3.0
+
+#: Most derivative evaluations (steps x ``solver.evals_per_step``) that :func:`choose` lets a run
+#: take, by device kind: about a minute on a laptop CPU, far more on a GPU's fast path. Beyond,
+#: it refuses and names the solvers that can (explicit Euler on the rope, stable only below
+#: 5.5e-8 s, would take 6.8e7 steps; midpoint 95,000 steps of two evaluations, 212 s on a
+#: loaded 2-core CPU).
+MAX_EVALUATIONS = {"cpu": 100_000, "cuda": 10_000_000}
+
+
+def evaluation_budget(system) -> int:
+    """:data:`MAX_EVALUATIONS` for the device that ``system`` runs on."""
+    return MAX_EVALUATIONS["cpu" if str(system.device).startswith("cpu") else "cuda"]
+
+
+def _evaluations(solver, duration: float, dt: float) -> int:
+    return max(1, round(duration / dt)) * solver.evals_per_step
 
 
 @dataclass(frozen=True)
@@ -30,14 +96,14 @@ class Scene:
     Attributes:
         name: CLI name, e.g. ``"hanging-cloth"``.
         description: One line for ``particledyn scenes``.
-        build: ``(size, seed) -> Builder``, or ``"module:function"`` (a module of
-            ``particledyn.scenes``) imported on first use.
+        build: The builder function, ``(size, seed) -> Builder``.
         solver: Default solver (CLI name).
         dt: Default time step [s] at the default size; a larger size may need a smaller one
-            (see :func:`default_dt`).
+            (see :func:`default_dt` and :func:`choose`).
         duration: Default simulated time [s].
         size: Default size (what it counts is told by ``size_help``).
-        size_help: What ``size`` counts, e.g. ``"particles per cloth side"``.
+        size_help: What ``size`` counts, e.g. ``"particles per side"``.
+        min_size: Smallest size the scene can be built at (a smaller one is refused).
         body: Name of the body in recordings (entities under ``/world/<body>/``).
         every: Steps between recorded frames; None for about 60 frames per simulated second.
         sized: False for scenes that ignore ``size`` (scene files).
@@ -50,12 +116,13 @@ class Scene:
 
     name: str
     description: str
-    build: Callable[[int, int], Builder] | str
+    build: Callable[[int, int], Builder]
     solver: str = "verlet"
     dt: float = 1.0e-3
     duration: float = 2.0
     size: int = 16
     size_help: str = ""
+    min_size: int = 1
     body: str = "body"
     every: int | None = None
     sized: bool = True
@@ -65,30 +132,41 @@ class Scene:
     solver_options: dict = field(default_factory=dict, compare=False)
 
     def builder(self, size: int | None = None, seed: int = 0) -> Builder:
-        """Returns a fresh :class:`~particledyn.Builder` holding the scene at ``size``."""
-        size = self.size if size is None else int(size)
-        if size < 1:
-            raise SceneError(f"scene {self.name!r}: size must be >= 1, got {size}")
-        return self._builder_fn()(size, int(seed))
+        """Returns a fresh :class:`~particledyn.Builder` holding the scene at ``size`` (None: the default).
 
-    def available(self) -> bool:
-        """False when the module providing the scene's builder is not installed."""
-        if callable(self.build):
-            return True
-        module = self.build.split(":")[0]
-        return importlib.util.find_spec(f"{__name__}.{module}") is not None
+        Raises:
+            SceneError: ``size`` is not an integer >= ``min_size``.
+        """
+        if size is None or not self.sized:
+            size = self.size
+        else:
+            size = check_size(size, self.min_size, self.size_help or "size", f"scene {self.name!r}")
+        return self.build(int(size), int(seed))
 
-    def _builder_fn(self) -> Callable[[int, int], Builder]:
-        if callable(self.build):
-            return self.build
-        module, _, fn = self.build.partition(":")
-        if not self.available():
-            raise SceneError(f"scene {self.name!r} is not available (module particledyn.scenes.{module} "
-                             f"is missing)")
-        return getattr(importlib.import_module(f"{__name__}.{module}"), fn)
+    def make_solver(self):
+        """A new solver object of the scene's default kind (``solver``), with default options."""
+        from ..solvers import make_solver
+
+        return make_solver(self.solver)
 
 
-#: Registered scenes by name (use :func:`available_scenes` for those that can be built).
+@dataclass(frozen=True)
+class SceneChoice:
+    """The solver and step that a scene runs with (what :func:`choose` returns).
+
+    Attributes:
+        solver: The solver object.
+        dt: Time step [s].
+        reason: Why this differs from the scene's defaults, one line for the run summary; None
+            when the scene's own solver and dt (or the caller's) are used unchanged.
+    """
+
+    solver: object
+    dt: float
+    reason: str | None = None
+
+
+#: Registered scenes by name.
 SCENES: dict[str, Scene] = {}
 
 
@@ -99,21 +177,29 @@ def register(scene: Scene) -> Scene:
 
 
 def available_scenes() -> dict[str, Scene]:
-    """The registered scenes whose builders can be imported, by name."""
-    return {name: s for name, s in SCENES.items() if s.available()}
+    """The registered scenes, by name (every one can be built)."""
+    return dict(SCENES)
 
 
 def get_scene(name: str) -> Scene:
-    """Returns the built-in scene ``name`` or raises SceneError listing the known ones."""
-    scene = SCENES.get(str(name))
-    if scene is None or not scene.available():
-        known = ", ".join(available_scenes())
-        raise SceneError(f"unknown scene {name!r} (built-in scenes: {known}; or give a .toml scene file)")
-    return scene
+    """Returns the built-in scene ``name`` (case-insensitive; ``_`` for ``-`` accepted).
+
+    Raises:
+        SceneError: No such scene; the message suggests the nearest name and lists them all.
+    """
+    key = str(name).strip().lower().replace("_", "-")
+    by_key = {n.lower(): s for n, s in SCENES.items()}
+    if key in by_key:
+        return by_key[key]
+    near = difflib.get_close_matches(key, list(by_key), n=1)
+    hint = f"did you mean {by_key[near[0]].name!r}? " if near else ""
+    raise SceneError(f"unknown scene {name!r} ({hint}built-in scenes: {', '.join(SCENES)}; "
+                     f"or give a .toml scene file)")
 
 
 def default_dt(scene: Scene, system, solver) -> float:
-    """The scene's dt, reduced to 0.8 of the solver's estimated stable step (a Gershgorin bound) when that is smaller.
+    """The scene's dt, reduced to 0.8 of the solver's estimated stable step
+    (``system.max_stable_dt(solver)``) when that is smaller.
 
     Larger sizes of a scene have lighter particles and higher frequencies (omega_max grows with
     resolution), so a fixed dt that suits the default size would blow up at a large one.
@@ -128,33 +214,215 @@ def default_every(scene: Scene, dt: float) -> int:
     """Steps between recorded frames: the scene's ``every``, else about 60 frames per second."""
     if scene.every:
         return int(scene.every)
-    return max(1, round((1.0 / 60.0) / dt))
+    return max(1, round(FRAME_DT / dt))
+
+
+# --- choosing the solver and step -------------------------------------------------------------------
+
+
+def runnable_solvers(scene: Scene, system, duration: float | None = None) -> list[str]:
+    """CLI names of the solvers that can run ``scene`` (built as ``system``) for ``duration`` [s]
+    (None: the scene's): stable at some dt, within :func:`evaluation_budget` at :func:`choose`'s dt."""
+    from ..solvers import SOLVERS
+
+    duration = scene.duration if duration is None else float(duration)
+    budget = evaluation_budget(system)
+    able = []
+    for name, cls in SOLVERS.items():
+        solver = cls()
+        if (system.max_stable_dt(solver) > 0.0
+                and _evaluations(solver, duration, _plan(scene, system, solver, True, duration).dt) <= budget):
+            able.append(name)
+    return able
+
+
+def check_solver(scene: Scene, system, solver) -> float:
+    """Refuses, before the first step, a solver that cannot be stable at any dt on the scene.
+
+    Args:
+        scene: The scene (for its name in the message).
+        system: The scene, built.
+        solver: A solver object.
+
+    Returns:
+        ``system.max_stable_dt(solver)`` [s] (> 0; inf when unconditionally stable).
+
+    Raises:
+        SceneError: The estimate is 0 (explicit Euler or midpoint on undamped oscillations:
+            their stability regions hold no point of the imaginary axis); the message names the
+            solvers that can run the scene.
+    """
+    limit = system.max_stable_dt(solver)
+    if limit > 0.0:
+        return limit
+    raise SceneError(f"{scene.name}: {solver.name} cannot run this scene at any dt (its stability region "
+                     f"misses the springs' oscillations, omega_max = {system.omega_max():.4g} rad/s, which "
+                     f"too little damping leaves undamped); solvers that can: {', '.join(runnable_solvers(scene, system))}")
+
+
+def _explicit_part_dt(system) -> float:
+    """Largest safe implicit-Euler step [s] given the forces it treats explicitly (no Jacobian).
+
+    Implicit Euler keeps forces without a Jacobian (angle springs, fields) in its right-hand
+    side, where they step as in symplectic Euler: stable for (omega h / 2)^2 + c h / 2 < 1 on
+    their own stiffness and damping bounds. (``system.max_stable_dt`` reports inf for implicit
+    Euler whatever these forces are.) Returns 0.8 of that.
+    """
+    from ..solvers.stability import symplectic_max_stable_dt
+
+    free = ~system.nailed
+    explicit = [f for f in system.forces if not f.has_jacobian]
+    if not explicit or not free.any():
+        return math.inf
+    bounds = []
+    for method in ("stiffness_bound", "damping_bound"):
+        total = np.zeros(system.particle_count)
+        for force in explicit:
+            b = getattr(force, method)(system)
+            if b is not None:
+                total += b
+        bounds.append(float(np.max(total[free] / system.masses[free])))
+    return 0.8 * symplectic_max_stable_dt(2.0, math.sqrt(2.0 * bounds[0]), bounds[1], 2.0)
+
+
+_EXPLICIT_PART = "0.8 of the stable step of the forces it treats explicitly"
+
+
+def implicit_step(system) -> tuple[float, str]:
+    """The step [s] that :func:`choose` gives implicit Euler on ``system``, and what bounds it.
+
+    A frame (:data:`FRAME_DT`), or less where omega_max dt would pass :data:`IMPLICIT_OMEGA_DT`
+    (the CG solve) or where the forces it treats explicitly need less.
+
+    Returns:
+        (dt [s], a few words naming the bound).
+    """
+    w = system.omega_max()
+    return min((FRAME_DT, "one step per frame"),
+               (IMPLICIT_OMEGA_DT / w if w > 0.0 else math.inf,
+                f"omega_max dt <= {IMPLICIT_OMEGA_DT:g}, for the CG solve to converge"),
+               (_explicit_part_dt(system), _EXPLICIT_PART))
+
+
+def _plan(scene: Scene, system, solver, named: bool, duration: float) -> SceneChoice:
+    """:func:`choose` without the step budget (``solver`` a solver object, stable at some dt)."""
+    from ..solvers import ImplicitEuler
+
+    def count(dt):
+        return max(1, round(duration / dt))
+
+    if isinstance(solver, ImplicitEuler):
+        if isinstance(scene.make_solver(), ImplicitEuler) or system.colliders:
+            # the scene's own solver, or colliders that respond once per step: the scene's dt, where stable
+            step, bound = min((scene.dt, ""), (_explicit_part_dt(system), _EXPLICIT_PART))
+        else:  # named for a scene of small explicit steps: the large steps it is for
+            step, bound = implicit_step(system)
+        if not bound:
+            return SceneChoice(solver, step)
+        return SceneChoice(solver, step, f"dt = {step:.3g} s, not the scene's {scene.dt:g} s: implicit-euler, {bound} "
+                                         f"({count(step):,} steps for {duration:g} s)")
+    if solver.stability_limit == math.inf and not system.colliders and scene.dt < FRAME_DT:
+        # adaptive (rk45): its error control sets the internal steps, the outer dt only how often
+        # it stops (colliders respond once per outer step, so scenes with colliders keep their dt)
+        return SceneChoice(solver, FRAME_DT, f"dt = {FRAME_DT:.3g} s, not the scene's {scene.dt:g} s: {solver.name} "
+                                             f"chooses its own internal steps; one outer step per frame")
+    step = default_dt(scene, system, solver)
+    if step >= scene.dt:
+        return SceneChoice(solver, step)
+    steps = count(step)
+    limit = system.max_stable_dt(solver)
+    if not named:
+        h, bound = implicit_step(system)
+        if system.colliders and h > scene.dt:
+            h, bound = scene.dt, "the scene's dt: its colliders respond once per step"
+        work = count(h) * (1.0 + CG_ITERATIONS_PER_OMEGA_DT * system.omega_max() * h)
+        explicit = steps * solver.evals_per_step
+        over = explicit > evaluation_budget(system) >= count(h)  # only implicit Euler finishes in time
+        if h >= 10.0 * step and (work < explicit or over):
+            return SceneChoice(ImplicitEuler(), h,
+                               f"{solver.name} is stable only below dt = {limit:.2g} s at this size "
+                               f"({steps:,} steps for {duration:g} s); implicit-euler is stable at any "
+                               f"step: {count(h):,} steps of {h:.3g} s ({bound}), "
+                               + (f"about {explicit / work:.1f}x less work" if work < explicit else
+                                  f"within the {evaluation_budget(system):,}-step budget on {system.device}"))
+    return SceneChoice(solver, step, f"dt = {step:.3g} s, not the scene's {scene.dt:g} s: 0.8 of {solver.name}'s "
+                                     f"estimated stable step at this size ({steps:,} steps for {duration:g} s)")
+
+
+def choose(scene: Scene, system, solver=None, dt: float | None = None, *, duration: float | None = None,
+           steps: int | None = None, options: dict | None = None) -> SceneChoice:
+    """The solver and step to run ``scene`` with, and why when they are not the scene's defaults.
+
+    With no ``solver`` and no ``dt``, a sized scene runs its default solver at
+    :func:`default_dt`, unless implicit Euler at :func:`implicit_step` takes at least 10 times
+    fewer steps *and* less estimated work (or is the one that stays within the
+    :func:`evaluation_budget`): an explicit step costs ``evals_per_step``
+    derivative evaluations, an implicit one 1 + :data:`CG_ITERATIONS_PER_OMEGA_DT` omega_max dt
+    (its CG iterations, each about one evaluation's work). Both grow as omega_max per simulated
+    second, so implicit Euler wins where damping, not oscillation, limits the explicit step
+    (fine cloths: the damping rate grows as size^2, omega_max as size). A choice that would take
+    more than :func:`evaluation_budget` derivative evaluations is refused (unless ``steps`` is fixed).
+
+    Args:
+        scene: The scene.
+        system: The scene built (at the size and precision it will run at).
+        solver: A CLI solver name, a solver object, or None for the scene's choice.
+        dt: Time step [s], or None for the default.
+        duration: Simulated time [s] the run will cover (None: ``scene.duration``), for the step
+            counts in ``reason`` and the step budget.
+        steps: The number of steps the run will take, where the caller fixes it (no step budget then).
+        options: Keyword options for :func:`~particledyn.make_solver` when ``solver`` is a name.
+
+    Returns:
+        A :class:`SceneChoice`; its ``reason`` is None when the scene's solver and dt (or the
+        caller's) are used as they are.
+
+    Raises:
+        SceneError: The solver cannot be stable at any dt on this scene (:func:`check_solver`),
+            is unknown, or would need more than :func:`evaluation_budget` evaluations.
+    """
+    from ..solvers import make_solver
+
+    named = solver is not None
+    if solver is None:
+        solver = scene.make_solver()
+    elif isinstance(solver, str):
+        solver = make_solver(solver, **(options or {}))
+    check_solver(scene, system, solver)
+    if dt is not None or not scene.sized:
+        return SceneChoice(solver, float(scene.dt if dt is None else dt))
+    duration = scene.duration if duration is None else float(duration)
+    choice = _plan(scene, system, solver, named, duration)
+    evaluations, budget = _evaluations(choice.solver, duration, choice.dt), evaluation_budget(system)
+    if steps is not None or evaluations <= budget:
+        return choice
+    able = runnable_solvers(scene, system, duration)
+    raise SceneError(f"{scene.name}: {choice.solver.name} would take {max(1, round(duration / choice.dt)):,} steps of "
+                     f"{choice.dt:.2g} s for {duration:g} s, {evaluations:,} evaluations (its estimated stable step "
+                     f"here is {system.max_stable_dt(choice.solver):.2g} s; the limit on {system.device} is "
+                     f"{budget:,}); solvers that can do it in fewer: {', '.join(able) or 'none'} (or give a dt, a "
+                     f"step count or a shorter duration)")
 
 
 def _register_builtins() -> None:
-    from . import builtin
-
     register(Scene("hanging-cloth", "a square cloth pinned at two corners swings down under gravity",
-                   builtin.hanging_cloth, solver="verlet", dt=1.0e-3, duration=2.0, size=20,
-                   size_help="particles per side", body="cloth"))
+                   cloth.hanging_cloth, solver="verlet", dt=5.0e-4, duration=2.0, size=20,
+                   size_help="particles per side", min_size=2, body="cloth"))
     register(Scene("rope", "a rope of springs and angle springs, nailed at one end, falls and swings",
-                   builtin.rope, solver="verlet", dt=1.0e-3, duration=3.0, size=48,
-                   size_help="particles", body="rope"))
+                   rope.rope, solver="verlet", dt=5.0e-4, duration=3.0, size=48,
+                   size_help="particles", min_size=3, body="rope"))
     register(Scene("spring-network", "a large random spring network (approximate k-nearest "
-                   "neighbours) hanging from its top layer", builtin.spring_network, solver="verlet",
-                   dt=2.0e-3, duration=2.0, size=2000, size_help="particles", body="network"))
-    # Scenes whose builders live in modules written alongside (imported on first use).
+                   "neighbours) hanging from its top layer", network.spring_network, solver="verlet",
+                   dt=5.0e-4, duration=2.0, size=2000, size_help="particles", min_size=2, body="network"))
     register(Scene("cloth-drop", "a cloth dropped onto the floor beside a ramp: it lands on both and folds",
-                   "collisions:cloth_drop",
-                   solver="verlet", dt=1.0e-3, duration=2.0, size=20, size_help="particles per side",
-                   body="cloth"))
+                   contact.cloth_drop, solver="verlet", dt=5.0e-4, duration=2.0, size=20,
+                   size_help="particles per side", min_size=2, body="cloth"))
     register(Scene("bouncing-balls", "balls thrown about in a closed box of six planes, settling on the floor",
-                   "collisions:bouncing_balls", solver="verlet", dt=1.0e-3, duration=3.0, size=64,
-                   size_help="balls", body="balls"))
-    register(Scene("stiff-cloth", "a very stiff cloth (ks/m = 2e6) pinned at two corners, one implicit "
-                   "Euler step per frame",
-                   "stiff:stiff_cloth", solver="implicit-euler", dt=1.0 / 60.0, duration=2.0, size=32,
-                   size_help="particles per side", body="cloth"))
+                   contact.bouncing_balls, solver="verlet", dt=1.0e-3, duration=3.0, size=64,
+                   size_help="balls", min_size=1, body="balls"))
+    register(Scene("stiff-cloth", "a very stiff cloth (stretch modulus 6250 N/m) pinned at two corners, one "
+                   "implicit Euler step per frame", stiff.stiff_cloth, solver="implicit-euler", dt=FRAME_DT,
+                   duration=2.0, size=16, size_help="particles per side", min_size=2, body="cloth"))
 
 
 _register_builtins()

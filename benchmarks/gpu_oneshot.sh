@@ -22,6 +22,8 @@ part check 80 python3 "$repo/benchmarks/gpu_check.py" --device cuda:0
 part bench 160 python3 -m particledyn.bench throughput --device cuda:0 --sizes 256,1024 \
      --solvers symplectic-euler,verlet,rk4 --steps 64 --repeats 5
 part peer 120 python3 "$repo/benchmarks/newton_peer.py" --device cuda:0 --sizes 64,256,1024
+part run64 45 python3 -m particledyn run hanging-cloth --size 64 --device cuda:0 --steps 200000 \
+     --solver symplectic-euler
 part implicit 70 python3 "$repo/benchmarks/implicit_scale.py" --device cuda:0 --sizes 256,1024 --repeats 3
 part bench2048 80 python3 -m particledyn.bench throughput --device cuda:0 --sizes 2048 \
      --solvers symplectic-euler,rk4 --steps 64 --repeats 3

@@ -535,7 +535,7 @@ def test_the_cuda_reductions_run_on_cpu_blocks(monkeypatch):
         out = []
         for path in ("reference", "fused"):
             system = stiff_cloth(size=23).build(precision="float64")  # 529 particles: two whole blocks and a part
-            solver = pd.ImplicitEuler(tol=1e-8)
+            solver = pd.ImplicitEuler(tol=1e-11)
             if path == "reference":
                 for _ in range(3):
                     solver.step(system, 1 / 60)

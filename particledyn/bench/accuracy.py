@@ -189,19 +189,20 @@ def _label(row) -> str:
     return f"{row['solver']} {tag}" + (" (tol)" if row["mode"] == "tolerance" else "")
 
 
-def _cost_per_eval(builder, device, precision, clock, count=50) -> float:
-    """Median seconds (``clock``: time.perf_counter or time.process_time) of one deriv_eval of the
-    problem's initial state."""
+def _cost_per_eval(builder, device, precision, clock, count=50, fast=False) -> float:
+    """Median seconds (``clock``: time.perf_counter or time.process_time) of one deriv_eval (or, with
+    ``fast``, one system.derivative: the fused one the solvers use) of the problem's initial state."""
     system = builder.build(device=device, precision=precision)
     y = system.get_state()
     out = wp.empty_like(y)
-    system.deriv_eval(y, 0.0, out=out)
+    evaluate = system.derivative if fast else system.deriv_eval
+    evaluate(y, 0.0, out=out)
     wp.synchronize_device(system.device)
     times = []
     for _ in range(5):
         t0 = clock()
         for _ in range(count):
-            system.deriv_eval(y, 0.0, out=out)
+            evaluate(y, 0.0, out=out)
         wp.synchronize_device(system.device)
         times.append((clock() - t0) / count)
     return statistics.median(times)
@@ -261,6 +262,8 @@ def work_precision(args, log=_log) -> dict:
                                   scale=problem.scale, params=problem.params, reference=ref["kind"],
                                   reference_floor=ref["floor"], reference_checks=ref["checks"],
                                   deriv_eval_s={p: _cost_per_eval(builder, device, p, clock) for p in precisions},
+                                  derivative_s={p: _cost_per_eval(builder, device, p, clock, fast=True)
+                                                for p in precisions},
                                   numpy_rhs_s=_numpy_cost_per_eval(builder, clock))
         for precision in precisions:
             for name in solvers:
@@ -530,12 +533,15 @@ def summary_markdown(study) -> str:
     for name, info in study["problems"].items():
         lines += [f"## {info['title']}", ""]
         de = ", ".join(f"{p} {v * 1e6:.0f} us" for p, v in info["deriv_eval_s"].items())
+        fd = ", ".join(f"{p} {v * 1e6:.0f} us" for p, v in info.get("derivative_s", {}).items())
         lines += [f"T = {info['duration']:g} s, {info['params'].get('particles')} particles. Reference: "
                   f"{info['reference']}" + ("" if not info["reference_checks"] else
                                             " (its own error: " + ", ".join(
                                                 f"{k} {_g(v, '.2g')}" if isinstance(v, float) else f"{k} {v}"
                                                 for k, v in info["reference_checks"].items()) + ")")
-                  + f". One deriv_eval: {de}; the NumPy right-hand side: {info['numpy_rhs_s'] * 1e6:.0f} us.", "",
+                  + f". One deriv_eval (the reference path): {de}"
+                  + (f"; one system.derivative (the fused one the solvers use): {fd}" if fd else "")
+                  + f"; the NumPy right-hand side: {info['numpy_rhs_s'] * 1e6:.0f} us.", "",
                   f"![work-precision: {name}](accuracy_{name}.png)", "",
                   "| error | fastest | time | particledyn's fastest | time | SciPy's fastest | time | "
                   "ours (f64) / SciPy DOP853 |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]

@@ -949,7 +949,9 @@ def _check_bench_args(args) -> None:
         for s in args.solvers:
             _make_solver(s, None, None)
     if getattr(args, "out", None) is not None:
-        files = [f"{args.kind}.csv"] + (["work_precision.png"] if args.kind == "accuracy" else [])
+        # (the accuracy bench's per-problem plots, accuracy_<problem>.png, are checked by bench.run, which
+        # knows the problems, before any work too)
+        files = ["accuracy.csv", "accuracy.json", "accuracy.md"] if args.kind == "accuracy" else [f"{args.kind}.csv"]
         _check_output_folder(args.out, files, force=getattr(args, "force", False))
 
 

@@ -11,7 +11,6 @@ cloth by how much its springs stretch).
 
 import argparse
 import math
-import os
 import sys
 
 import warp as wp
@@ -53,25 +52,6 @@ class Example:
             self.recorder.close()
 
 
-def quiet_warp(verbose: bool) -> None:
-    """Initializes Warp; unless ``verbose`` without its banner, module-load lines and no-GPU warning
-    (which its native code writes straight to file descriptor 2), as the ``particledyn`` CLI does."""
-    if verbose:
-        wp.init()
-        return
-    wp.config.quiet = True
-    wp.config.log_level = wp.LOG_WARNING
-    sys.stderr.flush()
-    saved = os.dup(2)
-    try:
-        with open(os.devnull, "w") as null:
-            os.dup2(null.fileno(), 2)
-            wp.init()
-    finally:
-        os.dup2(saved, 2)
-        os.close(saved)
-
-
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0],
                                      formatter_class=argparse.ArgumentDefaultsHelpFormatter)
@@ -83,7 +63,7 @@ if __name__ == "__main__":
     parser.add_argument("--color-by", choices=["strain", "speed"], default=None,
                         help="colour the cloth by spring strain or particle speed")
     args = parser.parse_args()
-    quiet_warp(args.verbose)
+    pd.init_warp(verbose=args.verbose)
 
     try:
         with wp.ScopedDevice(args.device):

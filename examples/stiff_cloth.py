@@ -15,11 +15,9 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import sys
 import time
 
-import warp as wp
 
 import particledyn as pd
 from particledyn.scenes.stiff import stiff_cloth
@@ -51,25 +49,6 @@ class Example:
         return line
 
 
-def quiet_warp(verbose: bool) -> None:
-    """Initializes Warp; unless ``verbose`` without its banner, module-load lines and no-GPU warning
-    (which its native code writes straight to file descriptor 2), as the ``particledyn`` CLI does."""
-    if verbose:
-        wp.init()
-        return
-    wp.config.quiet = True
-    wp.config.log_level = wp.LOG_WARNING
-    sys.stderr.flush()
-    saved = os.dup(2)
-    try:
-        with open(os.devnull, "w") as null:
-            os.dup2(null.fileno(), 2)
-            wp.init()
-    finally:
-        os.dup2(saved, 2)
-        os.close(saved)
-
-
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--device", default="cpu", help='"cpu" or "cuda:0"')
@@ -83,7 +62,7 @@ def main(argv=None) -> int:
                         help="run an explicit solver beyond its stable step anyway (to watch it blow up)")
     parser.add_argument("--verbose", action="store_true", help="show Warp's messages (initialization, module loads)")
     args = parser.parse_args(argv)
-    quiet_warp(args.verbose)
+    pd.init_warp(verbose=args.verbose)
 
     try:
         example = Example(device=args.device, size=args.size, solver=args.solver, dt=args.dt,

@@ -6,9 +6,7 @@
     b.nail(grid[0])
     b.add_force(pd.Gravity((0, -9.81, 0)))
     system = b.build(device="cpu", precision="float32")
-    solver = pd.RK4()
-    for _ in range(100):
-        solver.step(system, 1e-3)
+    system.run(pd.RK4(), 1e-3, 100)   # the fast path; pd.RK4().step(system, 1e-3) is the reference
 
 ``import particledyn`` does not import Rerun: recordings import it on demand.
 """
@@ -57,6 +55,7 @@ _LAZY = {
     "ImplicitEuler": "solvers", "Midpoint": "solvers", "Solver": "solvers", "SymplecticEuler": "solvers",
     "Verlet": "solvers", "make_solver": "solvers",
     "Sandbox": "sandbox",
+    "init_warp": "quiet",
     "ParticleSystem": "system",
 }
 

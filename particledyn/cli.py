@@ -36,6 +36,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .errors import InstabilityError, SceneError
+from .quiet import init_warp, silenced_stderr
 
 __all__ = ["main", "simulate", "RunStats", "resolve_scene", "check_output_path", "energy_sources", "Interrupted"]
 
@@ -397,35 +398,6 @@ def _build(scene, size, seed, device, precision):
 # --- devices, solvers, steps ---------------------------------------------------------------
 
 
-def _init_warp(verbose: bool) -> None:
-    """Initializes Warp, quietly unless ``verbose`` (its native init may write a CUDA-driver warning
-    on machines without a GPU straight to file descriptor 2: that is silenced too)."""
-    import warp as wp
-
-    if verbose:
-        wp.init()
-        return
-    wp.config.quiet = True  # Warp < 1.10
-    if hasattr(wp, "LOG_WARNING"):
-        wp.config.log_level = wp.LOG_WARNING
-    with _silenced_stderr():
-        wp.init()
-
-
-@contextlib.contextmanager
-def _silenced_stderr():
-    """File descriptor 2 to /dev/null for the block (native libraries write there directly)."""
-    sys.stderr.flush()
-    saved = os.dup(2)
-    try:
-        with open(os.devnull, "w") as null:
-            os.dup2(null.fileno(), 2)
-            yield
-    finally:
-        os.dup2(saved, 2)
-        os.close(saved)
-
-
 def _check_device(name: str, verbose: bool) -> None:
     """Refuses a device that is not there in one line, before Warp looks it up (and prints its own errors)."""
     import warp as wp
@@ -445,7 +417,7 @@ def _check_device(name: str, verbose: bool) -> None:
     if verbose:
         resolve_device(text)
     else:
-        with _silenced_stderr():
+        with silenced_stderr():
             resolve_device(text)
 
 
@@ -875,7 +847,7 @@ def _cmd_run(args, signals: _SignalGuard) -> int:
     seed = scene.seed if args.seed is None else args.seed
     _check_size(scene, args.size, seed)
     solver = _make_solver(args.solver or scene.solver, args.rtol, args.atol, scene)
-    _init_warp(args.verbose)
+    init_warp(args.verbose)
     _check_device(args.device, args.verbose)
 
     system = _build(scene, args.size, seed, args.device, precision.name)
@@ -959,7 +931,7 @@ def _cmd_bench(args) -> int:
     from . import bench
 
     _check_bench_args(args)
-    _init_warp(args.verbose)
+    init_warp(args.verbose)
     _check_device(args.device, args.verbose)
     return bench.run(args)
 
@@ -968,7 +940,7 @@ def _cmd_interact(args) -> int:
     from .webapp import serve
 
     _make_solver(args.solver, None, None)
-    _init_warp(args.verbose)
+    init_warp(args.verbose)
     _check_device(args.device, args.verbose)
     return serve(port=args.port, device=args.device, precision=args.precision, solver=args.solver,
                  duration=args.duration, max_frames=args.max_frames, open_browser=args.open)

@@ -18,18 +18,17 @@ part() {  # part NAME LIMIT COMMAND...: runs COMMAND under min(LIMIT, time left)
   echo "== $name (limit ${t}s, at ${SECONDS}s)"
   timeout "$t" "$@" 2>&1 | tee "$OUT/$name.log" | q | tail -${TAILN:-45}
 }
-part check 80 python3 "$repo/benchmarks/gpu_check.py" --device cuda:0
-part bench 160 python3 -m particledyn.bench throughput --device cuda:0 --sizes 256,1024 \
+part peer 150 python3 "$repo/benchmarks/newton_peer.py" --device cuda:0 --sizes 256,1024,2048 --repeats 5
+part check 60 python3 "$repo/benchmarks/gpu_check.py" --device cuda:0
+part bench 100 python3 -m particledyn.bench throughput --device cuda:0 --sizes 256,1024 \
      --solvers symplectic-euler,verlet,rk4 --steps 64 --repeats 5
-part peer 120 python3 "$repo/benchmarks/newton_peer.py" --device cuda:0 --sizes 64,256,1024
-part run64 45 python3 -m particledyn run hanging-cloth --size 64 --device cuda:0 --steps 200000 \
+part run64 40 python3 -m particledyn run hanging-cloth --size 64 --device cuda:0 --steps 200000 \
      --solver symplectic-euler
-part implicit 70 python3 "$repo/benchmarks/implicit_scale.py" --device cuda:0 --sizes 256,1024 --repeats 3
-part bench2048 80 python3 -m particledyn.bench throughput --device cuda:0 --sizes 2048 \
-     --solvers symplectic-euler,rk4 --steps 64 --repeats 3
+part implicit 60 python3 "$repo/benchmarks/implicit_scale.py" --device cuda:0 --sizes 1024 --repeats 3
 export PD_TEST_DEVICES=cuda:0 TAILN=30
 part tests 400 python3 -m pytest -q -x -p no:cacheprovider -k cuda \
      "$repo/tests/test_fastpath.py" "$repo/tests/test_fastpath_watchdog.py" "$repo/tests/test_implicit.py" \
      "$repo/tests/test_deriv.py" "$repo/tests/test_collisions.py" "$repo/tests/test_solvers.py"
-part peer2048 80 python3 "$repo/benchmarks/newton_peer.py" --device cuda:0 --sizes 2048 --repeats 3
+part bench2048 80 python3 -m particledyn.bench throughput --device cuda:0 --sizes 2048 \
+     --solvers symplectic-euler,rk4 --steps 64 --repeats 3
 echo "== done at ${SECONDS}s"

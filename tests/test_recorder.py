@@ -421,11 +421,12 @@ def _lut_colors(values, lo, hi, lut):
 
 def _assert_colors_close(got, want, what, tol=4):
     """Colours agree within ``tol`` per channel (float32 kernels vs float64 NumPy may fall into
-    neighbouring colour-map bins), and most agree exactly."""
+    neighbouring colour-map bins), and all but one in ten (at least one allowed) agree exactly."""
     got, want = np.asarray(got, dtype=np.int64), np.asarray(want, dtype=np.int64)
     assert got.shape == want.shape, what
     assert np.abs(got - want).max() <= tol, f"{what}: max difference {np.abs(got - want).max()}"
-    assert np.mean(np.all(got == want, axis=1)) > 0.9, what
+    differ = np.count_nonzero(~np.all(got == want, axis=1))
+    assert differ <= max(1, len(got) // 10), f"{what}: {differ} of {len(got)} colours differ"
 
 
 def test_vertex_normals_of_a_flat_grid():

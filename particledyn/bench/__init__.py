@@ -28,12 +28,12 @@ from ..errors import SceneError
 from ..precision import resolve_device
 from ..solvers import SOLVERS
 from .accuracy import output_files, print_summary, work_precision, write_outputs
-from .common import cloth_scene, device_name, newton_peer, time_steps
+from .common import cloth_scene, device_name, newton_peer
 from .problems import PROBLEMS
 from .stability import stability_limits
 from .throughput import throughput
 
-__all__ = ["main", "run", "build_parser", "cloth_scene", "newton_peer", "device_name", "time_steps", "throughput",
+__all__ = ["main", "run", "build_parser", "cloth_scene", "newton_peer", "device_name", "throughput",
            "work_precision", "stability_limits"]
 
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import time
 
 import numpy as np
 import warp as wp
@@ -11,7 +10,7 @@ import warp as wp
 from ..builder import Builder
 from ..forces import Gravity
 
-__all__ = ["cloth_scene", "newton_peer", "device_name", "time_steps"]
+__all__ = ["cloth_scene", "newton_peer", "device_name"]
 
 
 def cloth_scene(size: int, *, stiffness: float = 500.0, mass: float = 0.01, damping: float = 0.05,
@@ -55,19 +54,3 @@ def newton_peer(system, device):
 def device_name(device) -> str:
     d = wp.get_device(device)
     return d.name if d.is_cuda else f"cpu ({os.cpu_count()} cores)"
-
-
-def time_steps(system, solver, dt: float, steps: int, repeats: int, warmup: int = 3) -> list[float]:
-    """Wall seconds of ``steps`` steps, ``repeats`` times, after ``warmup`` steps (compile, allocate)."""
-    for _ in range(warmup):
-        solver.step(system, dt)
-    system.check_finite()  # the watchdog's kernel is compiled here, not inside a timed run
-    wp.synchronize_device(system.device)
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        for _ in range(steps):
-            solver.step(system, dt)
-        wp.synchronize_device(system.device)
-        times.append(time.perf_counter() - t0)
-    return times

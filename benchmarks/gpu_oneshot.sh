@@ -20,7 +20,7 @@ part() {  # part NAME LIMIT COMMAND...: runs COMMAND under min(LIMIT, time left)
 }
 part peer 150 python3 "$repo/benchmarks/newton_peer.py" --device cuda:0 --sizes 256,1024,2048 --repeats 5
 part check 60 python3 "$repo/benchmarks/gpu_check.py" --device cuda:0
-part bench 100 python3 -m particledyn.bench throughput --device cuda:0 --sizes 256,1024 \
+part bench 100 python3 -m particledyn bench throughput --device cuda:0 --sizes 256,1024 \
      --solvers symplectic-euler,verlet,rk4 --steps 64 --repeats 5
 part run64 40 python3 -m particledyn run hanging-cloth --size 64 --device cuda:0 --steps 200000 \
      --solver symplectic-euler
@@ -29,6 +29,6 @@ export PD_TEST_DEVICES=cuda:0 TAILN=30
 part tests 400 python3 -m pytest -q -x -p no:cacheprovider -k cuda \
      "$repo/tests/test_fastpath.py" "$repo/tests/test_fastpath_watchdog.py" "$repo/tests/test_implicit.py" \
      "$repo/tests/test_deriv.py" "$repo/tests/test_collisions.py" "$repo/tests/test_solvers.py"
-part bench2048 80 python3 -m particledyn.bench throughput --device cuda:0 --sizes 2048 \
+part bench2048 80 python3 -m particledyn bench throughput --device cuda:0 --sizes 2048 \
      --solvers symplectic-euler,rk4 --steps 64 --repeats 3
 echo "== done at ${SECONDS}s"

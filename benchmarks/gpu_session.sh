@@ -15,7 +15,7 @@ for what in "$@"; do
   case $what in
     check) timeout 120 python3 "$repo/benchmarks/gpu_check.py" --device cuda:0 2>&1 | tee "$OUT/check.log" | q ;;
     layouts) timeout 90 python3 "$repo/benchmarks/layouts.py" --sizes 256,1024,2048 2>&1 | tee "$OUT/layouts.log" | q ;;
-    bench) timeout 150 python3 -m particledyn.bench throughput --device cuda:0 --sizes 64,256,1024 \
+    bench) timeout 150 python3 -m particledyn bench throughput --device cuda:0 --sizes 64,256,1024 \
              --solvers symplectic-euler,verlet,rk4 --steps 64 --repeats 5 --out "$OUT/throughput" 2>&1 \
              | tee "$OUT/throughput.log" | q | tail -40 ;;
     peer) timeout 240 python3 "$repo/benchmarks/newton_peer.py" --device cuda:0 --sizes 64,256,1024,2048 2>&1 \

@@ -358,13 +358,31 @@ SCENES = {"stiff-cloth": lambda: stiff_cloth(size=6), "network": network_scene, 
           "floor": floor_scene}
 
 
-def close_states(a, b, device, precision, same_arithmetic=True):
-    """a == b bit for bit on the CPU where the arithmetic is the same, else to rounding (the bound above)."""
+def close_states(a, b, device, precision, same_arithmetic=True, envelope=0.0):
+    """a == b bit for bit on the CPU where the arithmetic is the same, else to rounding: the bound above,
+    or 4x ``envelope`` where larger (how far the scene's own reference run moves when its initial state is
+    perturbed at the precision's rounding level: see ``rounding_envelope``)."""
     if device == "cpu" and same_arithmetic:
         np.testing.assert_array_equal(a, b)
     else:
         bound = 1e-4 if precision == "float32" else 1e-9
-        np.testing.assert_allclose(a, b, rtol=0.0, atol=bound * max(np.abs(b).max(), 1.0))
+        np.testing.assert_allclose(a, b, rtol=0.0, atol=max(bound * max(np.abs(b).max(), 1.0), 4.0 * envelope))
+
+
+def rounding_envelope(scene, device, precision, dt, steps, reference_state):
+    """The largest state difference after ``steps`` reference steps between ``reference_state`` and a run
+    from the same start perturbed by 2 eps relative (eps of ``precision``): what rounding alone does to
+    this scene. Contact and friction amplify it (a particle that touches the floor one step earlier, a
+    friction cone left at another iterate of a CG solve to tol 1e-5): measured on the CPU, the float32
+    floor scene parts by ~7e-2 m/s in 20 steps from a 1e-7 perturbation, the stiff cloth alone by ~8e-5."""
+    system = SCENES[scene]().build(device=device, precision=precision)
+    y = system.get_state().numpy()
+    eps = np.finfo(y.dtype).eps
+    system.set_state(y * (1.0 + 2.0 * eps * np.sin(np.arange(y.size))))
+    solver = solver_for(precision)
+    for _ in range(steps):
+        solver.step(system, dt)
+    return float(np.abs(system.get_state().numpy() - reference_state).max())
 
 
 def solver_for(precision, **options):
@@ -386,7 +404,9 @@ def test_fused_step_matches_reference(device, precision, scene):
     stepper = fused.stepper(fused_solver, dt)
     assert stepper.fused, stepper.reason
     same = scene != "external-force"
-    close_states(fused.get_state().numpy(), reference.get_state().numpy(), device, precision, same)
+    ref_state = reference.get_state().numpy()
+    envelope = 0.0 if device == "cpu" and same else rounding_envelope(scene, device, precision, dt, steps, ref_state)
+    close_states(fused.get_state().numpy(), ref_state, device, precision, same, envelope)
     assert (fused.time, fused.step_count) == (reference.time, reference.step_count)
     assert min(iterations) >= 1
     if device == "cpu" and same:   # the iteration counts are read back from the device

@@ -52,6 +52,7 @@ class Result:
     cpu: float = 0.0  # [s], user + system of the process
     steps: str = ""
     rate: str = ""  # steps/s from the summary
+    energy: str = ""  # the summary's energy, start -> end
     note: str = ""
 
 
@@ -87,6 +88,7 @@ def run_one(scene: str, solver: str, precision: str, timeout: float) -> Result:
     res.steps = _field(out, "steps")
     rate = _field(out, "steps/s")
     res.rate = rate.split(" (")[0] if rate else ""
+    res.energy = _field(out, "energy").split(" (")[0]
     choice = _field(out, "choice")
     state = _field(out, "state")
     last = err.splitlines()[-1] if err else ""
@@ -123,12 +125,12 @@ def table(results: list[Result], machine: str, timeout: float, complete: bool, o
         "",
         f"{len(results)} runs: {counts['ok']} ok, {counts['refused']} refused up front, {counts['failed']} failed.",
         "",
-        "| scene | solver | precision | result | wall [s] | CPU [s] | steps | steps/s | note |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| scene | solver | precision | result | wall [s] | CPU [s] | steps | steps/s | energy | note |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for r in results:
         lines.append(f"| {r.scene} | {r.solver} | {r.precision} | {r.status} | {r.wall:.1f} | {r.cpu:.1f} | "
-                     f"{r.steps} | {r.rate} | {_cell(r.note)} |")
+                     f"{r.steps} | {r.rate} | {r.energy} | {_cell(r.note)} |")
     ran = sorted((r for r in results if r.status != "refused"), key=lambda r: -r.cpu)[:8]
     if ran:
         lines += ["", "Slowest by CPU time:", ""]

@@ -349,11 +349,8 @@ def test_euler_on_undamped_springs_grows_at_any_step():
 def test_every_scene_runs_with_every_solver_or_is_refused_up_front(name, solver_name, precision):
     scene = SCENES[name]
     system = scene.builder(SMALL[name]).build(precision=precision)
-    options = {}
-    if solver_name == "rk45" and precision == "float32":
-        options = {"rtol": 1e-4, "atol": 1e-6}  # rk45's default tolerances are below float32's resolution
     try:
-        choice = choose(scene, system, solver_name, options=options)
+        choice = choose(scene, system, solver_name)  # at the solver's defaults (adaptive tolerances: the precision's)
     except pd.SceneError as e:  # refused: no stable dt, or one that takes more evaluations than the budget
         solver = pd.make_solver(solver_name)
         limit = system.max_stable_dt(solver)
@@ -365,3 +362,9 @@ def test_every_scene_runs_with_every_solver_or_is_refused_up_front(name, solver_
     assert system.time == pytest.approx(3 * choice.dt)
     assert np.isfinite(system.positions()).all() and np.isfinite(system.velocities()).all()
     assert not np.array_equal(system.velocities(), v0)  # it moves (3 steps of 3e-5 s move no float32 position)
+    if solver_name in ("rk45", "dop853"):
+        # default tolerances that the precision resolves: the controller's steps are limited by the
+        # method's stability (or the outer step), not shrunk chasing rounding noise (tolerances near
+        # float32's eps took 2.4e-6 s steps on the hanging cloth, 1e-3 of this bound); measured >= 0.28
+        bound = min(choice.dt, type(choice.solver)(adaptive=False).max_stable_dt(system))
+        assert 3 * choice.dt / choice.solver.accepted_steps >= 0.1 * bound

@@ -117,7 +117,7 @@ def _make_parser() -> argparse.ArgumentParser:
     run.add_argument("scene", metavar="SCENE_OR_TOML", help="a built-in scene name (see 'particledyn scenes') "
                      "or a .toml scene file")
     run.add_argument("--solver", help="solver: euler, midpoint, rk4, symplectic-euler, verlet, implicit-euler, "
-                     "rk45 (default: the scene's)")
+                     "rk45, dop853 (default: the scene's)")
     run.add_argument("--dt", type=_positive_float, help="time step [s] (default: the scene's, reduced when "
                      "the size needs it for stability)")
     length = run.add_mutually_exclusive_group()
@@ -133,7 +133,7 @@ def _make_parser() -> argparse.ArgumentParser:
     run.add_argument("--seed", type=_seed, help="random seed (default: the scene's, 0)")
     run.add_argument("--size", type=_positive_int, help="scene size, e.g. particles per cloth side "
                      "(built-in scenes; see 'particledyn scenes')")
-    run.add_argument("--rtol", type=_nonnegative_float, help="relative tolerance of an adaptive solver (rk45)")
+    run.add_argument("--rtol", type=_nonnegative_float, help="relative tolerance of an adaptive solver (rk45, dop853)")
     run.add_argument("--atol", type=_nonnegative_float, help="absolute tolerance [m, m/s] of an adaptive solver")
     run.add_argument("--no-stability-check", action="store_true", help="run even past the solver's estimated "
                      "stability limit (an experiment: the watchdog still stops a blow-up)")

@@ -6,11 +6,8 @@ With restitution k_r < 1 each bounce keeps a fraction k_r of the normal speed, s
 lose energy at every bounce and come to rest on the floor (apex heights fall as k_r^(2k)).
 """
 
-import argparse
-import sys
 
 import numpy as np
-import warp as wp
 
 import particledyn as pd
 
@@ -48,28 +45,12 @@ class Example:
 
 
 if __name__ == "__main__":
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0],
-                                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    parser.add_argument("--device", default=None, help="Warp device (default: Warp's default device)")
-    parser.add_argument("--num-frames", type=int, default=240, help="frames of 1/60 s to simulate")
-    parser.add_argument("--out", default="bouncing_balls.rrd", help="Rerun recording to write ('' for none)")
-    parser.add_argument("--size", type=int, default=32, help="balls")
+    parser = pd.examples.create_parser(__doc__, frames=240, out="bouncing_balls.rrd",
+                                       size=32, size_help="balls", min_size=1)
     parser.add_argument("--seed", type=int, default=0, help="random seed of positions and velocities")
-    parser.add_argument("--verbose", action="store_true", help="show Warp's messages (initialization, module loads)")
     args = parser.parse_args()
-    pd.init_warp(verbose=args.verbose)
-
-    try:
-        with wp.ScopedDevice(args.device):
-            example = Example(size=args.size, device=args.device, out=args.out or None, seed=args.seed)
-            try:
-                for _ in range(args.num_frames):
-                    example.step()
-                    example.render()
-            finally:
-                example.close()
-    except (pd.SceneError, pd.InstabilityError, pd.RecordingError) as e:
-        sys.exit(f"error: {e}")
+    example = pd.examples.run(
+        lambda: Example(size=args.size, device=args.device, out=args.out or None, seed=args.seed), args)
     s = example.system
     print(f"{s.step_count} steps ({s.time:.3g} s simulated) of {s.particle_count} balls; kinetic energy "
           f"{s.kinetic_energy():.4g} J" + (f"; wrote {args.out}" if args.out else ""))

@@ -6,11 +6,8 @@ Planes (``Builder.add_plane``) are colliders: they push back with a contact forc
 particle rests on them and reflect its normal velocity (restitution) when it hits them.
 """
 
-import argparse
 import math
-import sys
 
-import warp as wp
 
 import particledyn as pd
 
@@ -48,27 +45,10 @@ class Example:
 
 
 if __name__ == "__main__":
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0],
-                                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    parser.add_argument("--device", default=None, help="Warp device (default: Warp's default device)")
-    parser.add_argument("--num-frames", type=int, default=120, help="frames of 1/60 s to simulate")
-    parser.add_argument("--out", default="cloth_drop.rrd", help="Rerun recording to write ('' for none)")
-    parser.add_argument("--size", type=int, default=20, help="particles per side")
-    parser.add_argument("--verbose", action="store_true", help="show Warp's messages (initialization, module loads)")
+    parser = pd.examples.create_parser(__doc__, frames=120, out="cloth_drop.rrd",
+                                       size=20, size_help="particles per side")
     args = parser.parse_args()
-    pd.init_warp(verbose=args.verbose)
-
-    try:
-        with wp.ScopedDevice(args.device):
-            example = Example(size=args.size, device=args.device, out=args.out or None)
-            try:
-                for _ in range(args.num_frames):
-                    example.step()
-                    example.render()
-            finally:
-                example.close()
-    except (pd.SceneError, pd.InstabilityError, pd.RecordingError) as e:
-        sys.exit(f"error: {e}")
+    example = pd.examples.run(lambda: Example(size=args.size, device=args.device, out=args.out or None), args)
     s = example.system
     print(f"{s.step_count} steps ({s.time:.3g} s simulated) of {s.particle_count} particles; "
           f"lowest particle at y = {s.positions()[:, 1].min():.4f} m" + (f"; wrote {args.out}" if args.out else ""))

@@ -7,8 +7,6 @@ returns a force [N] into a force object; here a whirlpool that pulls particles o
 swirls them around it and lifts them in pulses.
 """
 
-import argparse
-import sys
 
 import numpy as np
 import warp as wp
@@ -56,27 +54,10 @@ class Example:
 
 
 if __name__ == "__main__":
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0],
-                                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    parser.add_argument("--device", default=None, help="Warp device (default: Warp's default device)")
-    parser.add_argument("--num-frames", type=int, default=300, help="frames of 1/60 s to simulate")
-    parser.add_argument("--out", default="custom_field.rrd", help="Rerun recording to write ('' for none)")
-    parser.add_argument("--size", type=int, default=500, help="particles")
-    parser.add_argument("--verbose", action="store_true", help="show Warp's messages (initialization, module loads)")
+    parser = pd.examples.create_parser(__doc__, frames=300, out="custom_field.rrd",
+                                       size=500, size_help="particles", min_size=1)
     args = parser.parse_args()
-    pd.init_warp(verbose=args.verbose)
-
-    try:
-        with wp.ScopedDevice(args.device):
-            example = Example(size=args.size, device=args.device, out=args.out or None)
-            try:
-                for _ in range(args.num_frames):
-                    example.step()
-                    example.render()
-            finally:
-                example.close()
-    except (pd.SceneError, pd.InstabilityError, pd.RecordingError) as e:
-        sys.exit(f"error: {e}")
+    example = pd.examples.run(lambda: Example(size=args.size, device=args.device, out=args.out or None), args)
     x = example.system.positions()
     r = np.hypot(x[:, 0], x[:, 2])
     print(f"{example.system.step_count} steps; mean distance from the ring {np.mean(np.abs(r - 0.5)):.3f} m"

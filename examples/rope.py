@@ -7,12 +7,9 @@ resist bending at the middle particle. Resolution-independent parameters (axial 
 bending stiffness EI) give per-segment spring constants ks = EA / s and k = EI / s.
 """
 
-import argparse
 import math
-import sys
 
 import numpy as np
-import warp as wp
 
 import particledyn as pd
 
@@ -53,27 +50,10 @@ class Example:
 
 
 if __name__ == "__main__":
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0],
-                                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    parser.add_argument("--device", default=None, help="Warp device (default: Warp's default device)")
-    parser.add_argument("--num-frames", type=int, default=180, help="frames of 1/60 s to simulate")
-    parser.add_argument("--out", default="rope.rrd", help="Rerun recording to write ('' for none)")
-    parser.add_argument("--size", type=int, default=48, help="particles")
-    parser.add_argument("--verbose", action="store_true", help="show Warp's messages (initialization, module loads)")
+    parser = pd.examples.create_parser(__doc__, frames=180, out="rope.rrd",
+                                       size=48, size_help="particles", min_size=3)
     args = parser.parse_args()
-    pd.init_warp(verbose=args.verbose)
-
-    try:
-        with wp.ScopedDevice(args.device):
-            example = Example(size=args.size, device=args.device, out=args.out or None)
-            try:
-                for _ in range(args.num_frames):
-                    example.step()
-                    example.render()
-            finally:
-                example.close()
-    except (pd.SceneError, pd.InstabilityError, pd.RecordingError) as e:
-        sys.exit(f"error: {e}")
+    example = pd.examples.run(lambda: Example(size=args.size, device=args.device, out=args.out or None), args)
     s = example.system
     print(f"{s.step_count} steps ({s.time:.3g} s simulated) of {s.particle_count} particles"
           + (f"; wrote {args.out}" if args.out else ""))

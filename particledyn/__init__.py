@@ -60,7 +60,15 @@ _LAZY = {
 }
 
 
+#: Submodules reachable as attributes before their first import (``pd.examples.run``).
+_SUBMODULES = {"examples"}
+
+
 def __getattr__(name: str):
+    if name in _SUBMODULES:
+        import importlib
+
+        return importlib.import_module(f"{__name__}.{name}")
     module = _LAZY.get(name)
     if module is None:
         raise AttributeError(f"module 'particledyn' has no attribute {name!r}")
@@ -72,7 +80,7 @@ def __getattr__(name: str):
 
 
 def __dir__():
-    return sorted(set(globals()) | set(_LAZY))
+    return sorted(set(globals()) | set(_LAZY) | _SUBMODULES)
 
 
 __version__ = "0.1.0"

@@ -66,3 +66,10 @@ def test_verbose_shows_warps_messages(tmp_path):
              "--verbose")
     assert r.returncode == 0, r.stderr
     assert "Warp" in r.stdout + r.stderr
+
+
+@pytest.mark.parametrize("args", [["--size", "2"], ["--size", "x"], ["--num-frames", "-1"]], ids=str)
+def test_example_refuses_bad_sizes_in_one_line(args, tmp_path):
+    r = _run(ROOT / "examples" / "rope.py", tmp_path, *args, "--out", "")
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    assert r.stderr.strip().splitlines()[-1].startswith("rope.py: error: argument"), r.stderr

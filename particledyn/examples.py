@@ -1,0 +1,67 @@
+"""What the example scripts in ``examples/`` share: their command line and their frame loop (as
+``newton.examples`` does for Newton's). Each script keeps its own ``Example`` class (the scene, a
+``step`` through ``system.run``, a ``render`` through ``pd.Recorder``), which is the part to read.
+
+    parser = pd.examples.create_parser(__doc__, frames=120, out="cloth.rrd", size=20, size_help="particles per side")
+    args = parser.parse_args()
+    example = pd.examples.run(lambda: Example(size=args.size, device=args.device, out=args.out or None), args)
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+__all__ = ["create_parser", "run"]
+
+
+def create_parser(doc: str, *, frames: int, out: str, size: int, size_help: str,
+                  min_size: int = 2) -> argparse.ArgumentParser:
+    """The options every example takes: ``--device``, ``--num-frames`` (>= 0), ``--out`` ('' for
+    none), ``--size`` (>= ``min_size``) and ``--verbose`` (Warp's own messages; quiet otherwise)."""
+
+    def at_least(least, what):
+        def parse(text):
+            value = int(text)
+            if value < least:
+                raise argparse.ArgumentTypeError(f"{what} must be >= {least}, got {value}")
+            return value
+
+        parse.__name__ = "integer"  # argparse: "invalid integer value: 'x'"
+        return parse
+
+    parser = argparse.ArgumentParser(description=doc.strip().splitlines()[0],
+                                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    parser.add_argument("--device", default=None, help="Warp device (default: Warp's default device)")
+    parser.add_argument("--num-frames", type=at_least(0, "--num-frames"), default=frames,
+                        help="frames of 1/60 s to simulate")
+    parser.add_argument("--out", default=out, help="Rerun recording to write ('' for none)")
+    parser.add_argument("--size", type=at_least(min_size, "--size"), default=size, help=size_help)
+    parser.add_argument("--verbose", action="store_true", help="show Warp's messages (initialization, module loads)")
+    return parser
+
+
+def run(make_example, args):
+    """Initializes Warp (quietly unless ``--verbose``), makes the example on ``--device`` and runs
+    ``--num-frames`` frames of ``example.step()`` then ``example.render()``, closing it at the end
+    (its recording complete). Returns the example; a bad scene, a blow-up or a failed recording
+    ends the script with its one-line message (exit status 1)."""
+    import warp as wp
+
+    from . import InstabilityError, SceneError
+    from .quiet import init_warp
+    from .recorder import RecordingError
+
+    init_warp(verbose=args.verbose)
+    try:
+        with wp.ScopedDevice(args.device):
+            example = make_example()
+            try:
+                for _ in range(args.num_frames):
+                    example.step()
+                    example.render()
+            finally:
+                example.close()
+    except (SceneError, InstabilityError, RecordingError) as e:
+        sys.exit(f"error: {e}")
+    return example

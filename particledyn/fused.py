@@ -39,7 +39,7 @@ from dataclasses import dataclass, field
 
 import warp as wp
 
-__all__ = ["Param", "Term", "Composition", "compose", "NotFusable"]
+__all__ = ["Param", "Term", "Composition", "compose", "NotFusable", "generate", "term_fields", "annotation"]
 
 
 class NotFusable(Exception):
@@ -122,8 +122,8 @@ _generated: dict = {}
 _serial = itertools.count()
 
 
-def _annotation(dtype, names: dict) -> str:
-    """The source text of a Warp type, registering it in the generated code's namespace."""
+def annotation(dtype, names: dict) -> str:
+    """The source text of a Warp type, registering it in the generated code's namespace ``names``."""
     if isinstance(dtype, wp.array):
         name = f"T{len(names)}"
         names[name] = dtype.dtype
@@ -134,6 +134,44 @@ def _annotation(dtype, names: dict) -> str:
     name = f"T{len(names)}"
     names[name] = dtype
     return name
+
+
+def term_fields(k: int, term: Term, types: dict, struct: str) -> tuple[list, list, list]:
+    """Term ``k``'s parameters as generated struct fields: (field lines ``t{k}_{name}: type``, (field
+    name, value) pairs, the call's arguments ``{struct}.t{k}_{name}``)."""
+    fields, values, args = [], [], []
+    for prm in term.params:
+        fields.append(f"    t{k}_{prm.name}: {annotation(prm.dtype, types)}")
+        values.append((f"t{k}_{prm.name}", prm.value))
+        args.append(f"{struct}.t{k}_{prm.name}")
+    return fields, values, args
+
+
+def generate(source: str, names: tuple, funcs: dict, types: dict, tag: str) -> tuple:
+    """Compiles generated code once per content: ``source`` defines the struct ``names[0]`` and the
+    functions ``names[1:]``, calling ``funcs`` (name -> Warp function) with ``types`` in scope.
+    Returns (digest, the struct, the functions). Named by content (stable from run to run, so Warp's
+    kernel cache on disk finds them again); the same source over other function objects (a user's
+    field redefined) gets a suffix; each generation unique names, so Warp keys them apart."""
+    identity = (source, tuple(sorted((k, _identity(v)) for k, v in funcs.items())),
+                tuple(sorted((k, repr(v)) for k, v in types.items())))
+    digest = hashlib.sha1(repr(identity).encode()).hexdigest()[:12]
+    objects = tuple(sorted((k, id(v)) for k, v in funcs.items()))
+    variants = _generated.setdefault((tag, digest), [])
+    made = next((m for m in variants if m[0] == objects), None)
+    if made is None:
+        if variants:
+            digest = f"{digest}_{len(variants)}"
+        named = source.replace(names[0], f"{names[0]}_{digest}")
+        for name in names[1:]:
+            named = named.replace(f"def {name}(", f"def {name}_{digest}(")
+        filename = f"<particledyn-{tag}-{digest}-{next(_serial)}>"
+        linecache.cache[filename] = (len(named), None, named.splitlines(True), filename)
+        namespace = {"wp": wp, **types, **funcs, "__name__": f"particledyn.{tag}.generated_{digest}"}
+        exec(compile(named, filename, "exec", dont_inherit=True), namespace)
+        made = (objects, funcs, digest) + tuple(namespace[f"{name}_{digest}"] for name in names)
+        variants.append(made)
+    return made[2:]
 
 
 def _identity(func) -> tuple:
@@ -176,11 +214,9 @@ def compose(system) -> Composition:
             raise ValueError(f"term {term.func} has unknown kind {term.kind!r}")
         fname = f"term{k}"
         funcs[fname] = term.func
-        args = []
-        for prm in term.params:
-            fields.append(f"    t{k}_{prm.name}: {_annotation(prm.dtype, types)}")
-            values.append((f"t{k}_{prm.name}", prm.value))
-            args.append(f"F.t{k}_{prm.name}")
+        f_lines, f_values, args = term_fields(k, term, types, "F")
+        fields += f_lines
+        values += f_values
         if term.kind == "scatter":
             scatter_counts.append(int(term.count))
         calls[term.kind].append((fname, ", ".join(args + [_STATE_ARGS[term.kind]]), k))
@@ -214,31 +250,8 @@ def compose(system) -> Composition:
     source = template.format(fields="\n".join(fields) or "    unused: int", arrays=arrays,
                              particle=body("particle"), contact=body("contact"), respond=body("respond"),
                              scatter=body("scatter"))
-    # Named by content (stable from run to run, so Warp's kernel cache on disk finds them again);
-    # a different function under the same name (a user's field redefined) gets a new suffix.
-    identity = (source, tuple(sorted((k, _identity(v)) for k, v in funcs.items())),
-                tuple(sorted((k, repr(v)) for k, v in types.items())))
-    digest = hashlib.sha1(repr(identity).encode()).hexdigest()[:12]
-    objects = tuple(sorted((k, id(v)) for k, v in funcs.items()))
-    variants = _generated.setdefault(digest, [])
-    made = next((m for m in variants if m[0] == objects), None)
-    if made is None and variants:  # the same names for other functions (a redefined field): a suffix
-        digest = f"{digest}_{len(variants)}"
-    if made is None:
-        # Unique names per generated module, so that Warp keys its structs and functions apart.
-        named = source.replace("Forces", f"Forces_{digest}")
-        for name in ("particle_force", "contact", "respond", "scatter"):
-            named = named.replace(f"def {name}(", f"def {name}_{digest}(")
-        filename = f"<particledyn-fused-{digest}-{next(_serial)}>"
-        linecache.cache[filename] = (len(named), None, named.splitlines(True), filename)
-        namespace = {"wp": wp, **types, **funcs, "__name__": f"particledyn.fused.generated_{digest}"}
-        exec(compile(named, filename, "exec", dont_inherit=True), namespace)
-        made = (objects, funcs, digest) + tuple(namespace[f"{name}_{digest}"] for name in ("Forces", "particle_force",
-                                                                                         "contact", "respond",
-                                                                                         "scatter"))
-        variants.append(made)
-    digest = made[2]
-    struct, particle_force, contact, respond, scatter = made[3:]
+    digest, struct, particle_force, contact, respond, scatter = generate(
+        source, ("Forces", "particle_force", "contact", "respond", "scatter"), funcs, types, "fused")
     value = struct()
     for name, v in values:
         setattr(value, name, v)

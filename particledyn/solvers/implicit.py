@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import hashlib
-import itertools
-import linecache
 import math
 import weakref
 from dataclasses import dataclass
@@ -12,6 +9,7 @@ from dataclasses import dataclass
 import warp as wp
 
 from ..errors import InstabilityError, SceneError
+from ..fused import generate, term_fields
 from ..kernels.solvers import cg as cg_kernels
 from ..kernels.solvers import implicit as kernels
 from ..kernels.stepper import NO_BLOWUP
@@ -336,23 +334,6 @@ class JacobianComposition:
     source: str
 
 
-_generated: dict = {}
-_serial = itertools.count()
-
-
-def _annotation(dtype, names: dict) -> str:
-    """The source text of a Warp type, registering it in the generated code's namespace."""
-    if isinstance(dtype, wp.array):
-        name = f"T{len(names)}"
-        names[name] = dtype.dtype
-        return f"wp.array(dtype={name}, ndim={dtype.ndim})"
-    name = next((k for k, v in names.items() if v is dtype), None)
-    if name is None:
-        name = f"T{len(names)}"
-        names[name] = dtype
-    return name
-
-
 def compose_jacobians(system) -> JacobianComposition | None:
     """Generates (or reuses) the Jacobian functions of ``system``'s forces from their terms
     (``system.jacobian_terms()``), or None if a force with a Jacobian has no terms. The generated
@@ -370,11 +351,9 @@ def compose_jacobians(system) -> JacobianComposition | None:
         if term.kind not in _JACOBIAN_ARGS:
             raise ValueError(f"Jacobian term {term.func} has kind {term.kind!r} (expected one of {list(_JACOBIAN_ARGS)})")
         funcs[f"term{k}"] = term.func
-        args = []
-        for prm in term.params:
-            fields.append(f"    t{k}_{prm.name}: {_annotation(prm.dtype, types)}")
-            values.append((f"t{k}_{prm.name}", prm.value))
-            args.append(f"J.t{k}_{prm.name}")
+        f_lines, f_values, args = term_fields(k, term, types, "J")
+        fields += f_lines
+        values += f_values
         call = f"term{k}({', '.join(args + [_JACOBIAN_ARGS[term.kind]])}"
         if term.kind == "jacobian_scatter":  # its products land in an accumulator, added in its place
             acc = wp.zeros(system.particle_count, dtype=p.vec3, device=system.device)
@@ -397,25 +376,8 @@ def compose_jacobians(system) -> JacobianComposition | None:
         f"@wp.func\ndef jacobian_scatter(J: Jacobians, e: int, {arrays}, p: wp.array(dtype=vec3), kx: scalar,"
         f" kv: scalar):\n{''.join(calls['jacobian_scatter'])}    return 0\n"
     )
-    identity = (source, tuple(sorted((k, getattr(f.func, "__module__", ""), f.key) for k, f in funcs.items())),
-                tuple(sorted((k, repr(v)) for k, v in types.items())))
-    digest = hashlib.sha1(repr(identity).encode()).hexdigest()[:12]
-    objects = tuple(sorted((k, id(v)) for k, v in funcs.items()))
-    made = _generated.get(digest)
-    if made is not None and made[0] != objects:
-        digest, made = f"{digest}_{next(_serial)}", None
-    if made is None:
-        named = source.replace("Jacobians", f"Jacobians_{digest}")
-        for name in ("jacobian_product", "jacobian_diagonal", "jacobian_scatter"):
-            named = named.replace(f"def {name}(", f"def {name}_{digest}(")
-        filename = f"<particledyn-jacobians-{digest}-{next(_serial)}>"
-        linecache.cache[filename] = (len(named), None, named.splitlines(True), filename)
-        namespace = {"wp": wp, **types, **funcs, "__name__": f"particledyn.solvers.implicit.generated_{digest}"}
-        exec(compile(named, filename, "exec", dont_inherit=True), namespace)
-        made = _generated[digest] = (objects, funcs) + tuple(
-            namespace[f"{name}_{digest}"] for name in ("Jacobians", "jacobian_product", "jacobian_diagonal",
-                                                       "jacobian_scatter"))
-    struct, product, diagonal, scatter = made[2:]
+    digest, struct, product, diagonal, scatter = generate(
+        source, ("Jacobians", "jacobian_product", "jacobian_diagonal", "jacobian_scatter"), funcs, types, "jacobians")
     value = struct()
     for name, v in values:
         setattr(value, name, v)

@@ -10,6 +10,8 @@ from typing import Any
 
 import warp as wp
 
+from .. import stepper
+
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
 
@@ -60,3 +62,117 @@ def dop853_error(
     q5 = wp.cw_div(e5, sc)
     q3 = wp.cw_div(e3, sc)
     w_out[i] = wp.vector(wp.dot(q5, q5), wp.dot(q3, q3))
+
+
+# --- fused stages (the fast path): one launch per stage, evaluation and combination together --------
+# The stage rows of k: stage j's row is j, but the first and the last (FSAL) swap between rows 0 and
+# 12 on each accepted step (r0: the row of stage 0), so no copy passes the last stage on.
+
+
+@wp.func
+def stage_row(j: int, r0: int):
+    if j == 0:
+        return r0
+    if j == 12:
+        return 12 - r0
+    return j
+
+
+# out = y + h[0] a_10 k_0   (stage 1's argument; h read from a device array)
+@wp.kernel
+def first_argument(
+    # Model:
+    a: wp.array2d(dtype=Any),
+    r0: int,
+    # State in:
+    y: wp.array(dtype=Any),
+    k: wp.array2d(dtype=Any),
+    h: wp.array(dtype=Any),
+    # out:
+    out: wp.array(dtype=Any),
+):
+    i = wp.tid()
+    out[i] = y[i] + h[0] * (a[1, 0] * k[r0, i])
+
+
+def make_fused_stage(ev):
+    """Stage s (1 .. 12) of a DOP853 step, fused (ev: a kernels.stepper.Evaluation): the fused
+    derivative k_s = [v, F'/m] at stage s's argument and time clock[0] (the same code as
+    make_derivative_kernel's), then per particle the combination of the next argument, y + h[0]
+    sum_j a_{s+1,j} k_j (rk_stage's summation order; with s = 11 the solution y1 and its error
+    terms, dop853_error's). One thread per particle i: vectors i (x) and n + i (v) of the state."""
+    S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
+    applied, contact, discard = ev.applied, ev.contact, ev.discard
+    vec2 = wp.vec2d if scalar is wp.float64 else wp.vec2f
+
+    # (|err5 / sc|^2, |err3 / sc|^2) of state vector m, as dop853_error
+    @wp.func
+    def error_terms(e: wp.array2d(dtype=scalar), k: wp.array2d(dtype=vec3), r0: int, m: int, y0: vec3, y1: vec3,
+                    atol: scalar, rtol: scalar):
+        e5 = e[0, 0] * k[r0, m]
+        e3 = e[1, 0] * k[r0, m]
+        for j in range(1, 12):
+            e5 = e5 + e[0, j] * k[j, m]
+            e3 = e3 + e[1, j] * k[j, m]
+        sc = rtol * wp.max(wp.abs(y0), wp.abs(y1)) + vec3(atol, atol, atol)
+        q5 = wp.cw_div(e5, sc)
+        q3 = wp.cw_div(e3, sc)
+        return vec2(wp.dot(q5, q5), wp.dot(q3, q3))
+
+    @wp.kernel(module="unique", module_options=stepper.KERNEL_OPTIONS)
+    def dop853_stage(
+        # Model:
+        F: S,
+        mass: wp.array(dtype=scalar),
+        inv_mass: wp.array(dtype=scalar),
+        free: wp.array(dtype=scalar),
+        a: wp.array2d(dtype=scalar),
+        e: wp.array2d(dtype=scalar),
+        # The stage and the FSAL row:
+        s: int,
+        r0: int,
+        # State in:
+        y: wp.array(dtype=vec3),
+        arg_x: wp.array(dtype=vec3),
+        arg_v: wp.array(dtype=vec3),
+        clock: wp.array(dtype=wp.float64),
+        h: wp.array(dtype=scalar),
+        ext: wp.array(dtype=vec3),
+        atol: scalar,
+        rtol: scalar,
+        # out:
+        acc: wp.array(dtype=vec3),
+        k: wp.array2d(dtype=vec3),
+        out: wp.array(dtype=vec3),
+        w_out: wp.array(dtype=vec2),
+    ):
+        i = wp.tid()
+        n = arg_x.shape[0]
+        kx = vec3()
+        kv = vec3()
+        if free[i] == scalar(0.0):
+            discard(i, acc)
+        else:
+            f0 = applied(F, i, arg_x, arg_v, mass[i], scalar(clock[0]), ext, acc)
+            kx = arg_v[i]
+            kv = contact(F, i, arg_x[i], arg_v[i], f0, inv_mass[i], free[i]) * inv_mass[i]
+        k[stage_row(s, r0), i] = kx
+        k[stage_row(s, r0), n + i] = kv
+        if s == 12:
+            return
+        row = s + 1
+        sx = a[row, 0] * k[r0, i]
+        sv = a[row, 0] * k[r0, n + i]
+        for j in range(1, row):
+            sx = sx + a[row, j] * k[j, i]
+            sv = sv + a[row, j] * k[j, n + i]
+        hs = h[0]
+        x1 = y[i] + hs * sx
+        v1 = y[n + i] + hs * sv
+        out[i] = x1
+        out[n + i] = v1
+        if row == 12:
+            w_out[i] = error_terms(e, k, r0, i, y[i], x1, atol, rtol)
+            w_out[n + i] = error_terms(e, k, r0, n + i, y[n + i], v1, atol, rtol)
+
+    return dop853_stage

@@ -10,7 +10,7 @@ import warp as wp
 from ..errors import InstabilityError, SceneError
 from ..kernels.solvers import dop853 as kernels
 from .base import Solver
-from .rk45 import check_tolerances, free_components, resolve_tolerances, stability_polynomial
+from .rk45 import FusedSteps, check_tolerances, free_components, resolve_tolerances, stability_polynomial
 from .stability import rk_max_stable_dt
 
 __all__ = ["DOP853"]
@@ -167,6 +167,7 @@ class DOP853(Solver):
         self._cache = None      # (system id, state_version, time) for which k[0] holds f(y)
         self._coeffs = None     # (device, precision) -> device arrays A [13, 12], E [2, 12]
         self._work = None       # (system id, dim, precision) -> work arrays
+        self._fast = None       # (system and tolerances, FusedSteps or None): the fast path's internal steps
 
     def __repr__(self) -> str:
         tol = ", ".join(f"{k}={v:g}" if v is not None else f"{k}=default" for k, v in (("rtol", self.rtol),
@@ -244,6 +245,11 @@ class DOP853(Solver):
                   outputs=[w], device=system.device)
         wp.utils.array_sum(w, out=sums)
         s5, s3 = (float(v) for v in sums.numpy()[0])
+        return self.combined_error(h, s5, s3, free_count)
+
+    @staticmethod
+    def combined_error(h, s5, s3, free_count) -> float:
+        """h S5 / sqrt(N (S5 + 0.01 S3)) from the sums S5, S3 of the scaled squared error terms."""
         if s5 == 0.0 and s3 == 0.0:
             return 0.0
         return abs(h) * s5 / math.sqrt((s5 + 0.01 * s3) * free_count)
@@ -272,39 +278,84 @@ class DOP853(Solver):
             h1 = (0.01 / max(d1, d2)) ** (1.0 / (self.error_order + 1))
         return min(100.0 * h0, h1, interval)
 
+    def fused(self, system):
+        """The fast path's internal steps (:class:`particledyn.solvers.rk45.FusedSteps`) on ``system``,
+        or None where it does not apply: a reference step (``step`` without ``fast``), or a scene the
+        fast path cannot compose or with forces without fused terms (then the stages go through
+        ``system.derivative`` one call each)."""
+        if self._evaluate is None or self._evaluate != system.derivative:
+            return None
+        from ..fused import NotFusable
+
+        rtol, atol = self.tolerances(system)
+        key = (system.uid, system.model_version, system.dim, system.precision.name, system.device, rtol, atol)
+        if self._fast is None or self._fast[0] != key:
+            try:
+                a, e = self._coefficients(system)
+                vec2 = wp.vec2d if system.precision.name == "float64" else wp.vec2f
+                w = wp.empty(2 * system.particle_count, dtype=vec2, device=system.device)
+                sums = wp.zeros(1, dtype=vec2, device=system.device)
+                fast = FusedSteps(system, kernels.make_fused_stage, kernels.first_argument, a, e, _C + (1.0,), 11,
+                                  w, w, sums, (rtol, atol))
+                fast.host_sums = sums.numpy() if system.device.is_cpu else None  # (a view of host memory)
+            except NotFusable:
+                fast = None
+            self._fast = (key, fast)
+        return self._fast[1]
+
     def advance(self, system, dt):
         rtol, atol = self.tolerances(system)
+        fast = self.fused(system)
         y, y1, arg, k, rows, vec, w, sums = self._workspace(system)
+        if fast is not None:
+            y, w, f0 = fast.y, fast.w, fast.f0
+        else:
+            f0 = rows[0]
         t0 = system.time
         system.get_state(y)
-        if self._cache != (id(system), system.state_version, t0):
-            self.evaluate(system, y, t0, rows[0])
+        if self._cache != (id(system), system.state_version, t0, fast):
+            self.evaluate(system, y, t0, f0)
         free_count = 6 * int(np.count_nonzero(~system.nailed))
         if free_count == 0:
             return
+
+        def attempt(t, hs) -> float | None:  # one internal step's stages, and (adaptive) its error
+            if fast is None:
+                self.stages(system, rows, arg, y1, vec, t, hs)
+                return self.error_norm(system, vec, w, sums, hs, rtol, atol, free_count) if self.adaptive else None
+            fast.step(t, hs)
+            s5, s3 = (float(v) for v in (fast.host_sums if fast.host_sums is not None else fast.sums.numpy())[0])
+            return self.combined_error(hs, s5, s3, free_count)
+
+        def accept():
+            if fast is None:
+                self._accept(y, y1, rows)
+            else:
+                fast.accept()
+                self.accepted_steps += 1
+
         if not self.adaptive:
-            self.stages(system, rows, arg, y1, vec, t0, dt)
-            self._accept(y, y1, rows)
-            system.set_state(y)
-            self._cache = (id(system), system.state_version, t0 + dt)
+            attempt(t0, dt)
+            accept()
+            system.set_state(fast.y if fast is not None else y)
+            self._cache = (id(system), system.state_version, t0 + dt, fast)
             return
         h = self.step_size
         if h is None:
-            h = self.first_step or self.initial_step(system, y, rows[0], arg, rows[1], t0, dt, rtol, atol)
+            h = self.first_step or self.initial_step(system, y, f0, arg, rows[1], t0, dt, rtol, atol)
         exponent = -1.0 / (self.error_order + 1)
         elapsed, attempts, rejected = 0.0, 0, False
         while elapsed < dt:
             final = elapsed + h * (1.0 + 1e-8) >= dt  # no sliver of a step left over
             hs = dt - elapsed if final else h
             t = t0 + elapsed
-            self.stages(system, rows, arg, y1, vec, t, hs)
-            err = self.error_norm(system, vec, w, sums, hs, rtol, atol, free_count)
+            err = attempt(t, hs)
             attempts += 1
             if err < 1.0:
                 factor = self.max_factor if err == 0.0 else min(self.max_factor, self.safety * err**exponent)
                 if rejected:
                     factor = min(1.0, factor)
-                self._accept(y, y1, rows)
+                accept()
                 elapsed = dt if final else elapsed + hs
                 h = max(hs * factor, h) if final else hs * factor  # a step cut short at dt keeps its own size
                 rejected = False
@@ -316,8 +367,8 @@ class DOP853(Solver):
             if elapsed < dt and (attempts >= self.max_steps or h <= 4.0 * np.finfo(np.float64).eps * max(abs(t), dt)):
                 self._fail(system, w, attempts, h, t)
         self.step_size = h
-        system.set_state(y)
-        self._cache = (id(system), system.state_version, t0 + dt)
+        system.set_state(fast.y if fast is not None else y)
+        self._cache = (id(system), system.state_version, t0 + dt, fast)
 
     def _accept(self, y, y1, rows) -> None:
         wp.copy(y, y1)

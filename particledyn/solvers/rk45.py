@@ -8,12 +8,13 @@ import numpy as np
 import warp as wp
 
 from ..errors import InstabilityError, SceneError
+from ..kernels import stepper as fused_kernels
 from ..kernels.solvers import rk45 as kernels
 from .base import Solver
 from .stability import rk_max_stable_dt
 
 __all__ = ["RK45", "DEFAULT_TOLERANCES", "RESOLUTION", "check_tolerances", "resolve_tolerances",
-           "stability_polynomial"]
+           "stability_polynomial", "FusedSteps"]
 
 #: Default (rtol, atol) of the adaptive solvers per precision. float64: rtol 1e-6 (4.5e9 eps),
 #: atol 1e-9 [m, m/s]. float32: rtol 1e-4 (840 eps) and atol 1e-6 (8 eps of a 1 m coordinate):
@@ -93,6 +94,139 @@ def free_components(system) -> np.ndarray:
     free = np.repeat(~system.nailed, 3)
     return np.concatenate([free, free])
 
+
+class FusedSteps:
+    """The fast path of an embedded Runge-Kutta pair (RK45, DOP853): one internal step as one native
+    call, the same arithmetic as the solver's reference step on the fused derivative.
+
+    Each stage is one launch of a kernel generated for the scene (``kernels/solvers/<solver>.py``
+    ``make_fused_stage``: the fused derivative's code at the stage's argument, then per particle the
+    combination forming the next stage's argument, or the solution and its error terms), on the CPU
+    after the springs' scatter pass (as ``system.derivative``); the stage times and the step size
+    are read from small device arrays that the host writes before each step, so the step's launches
+    (and DOP853's error sum) are recorded once per FSAL parity and replayed: on the CPU from a
+    Warp CPU graph (one native call), elsewhere as recorded launches. The first and the last
+    (FSAL) stage swap rows of the stage array on each accepted step (:attr:`parity`), and the
+    solution goes to the other of two state buffers: an accepted step copies nothing.
+
+    Args:
+        system: The particle system (its composition must have no forces without fused terms).
+        make_stage: The stage kernel factory (over a ``kernels.stepper.Evaluation``).
+        first: The kernel of stage 1's argument (``first_argument``).
+        a, e: The tableau's device arrays (the stage kernels' layout). c: The stage times as
+            fractions of h [stages + 1] (float64; c[stages] = 1: the FSAL stage at t + h).
+        error_stage: The stage whose kernel writes the error terms into ``w``.
+        w: The error terms' array; ``w_view`` its view the kernels write; ``sums``: a device array
+            that the error terms are summed into inside the step (None: the caller sums ``w``).
+        tolerances: (rtol, atol), baked into the recorded launches.
+
+    Raises:
+        NotFusable: a scene that the fast path cannot compose, or with forces without fused terms
+            (their ``apply`` runs on the host between launches).
+    """
+
+    def __init__(self, system, make_stage, first, a, e, c, error_stage, w, w_view, sums, tolerances):
+        from ..fused import NotFusable
+
+        comp = system.composition()
+        if comp.external:
+            raise NotFusable("forces without fused terms")
+        p, dev, n = system.precision, system.device, system.particle_count
+        self.system, self.comp, self.tolerances = system, comp, tuple(tolerances)
+        self.cpu = dev.is_cpu
+        ev = fused_kernels.evaluation(comp, p, self.cpu)
+        self.kernel = fused_kernels.cached_kernel(make_stage, ev)
+        self.first = first
+        self.scatter = (fused_kernels.cached_kernel(fused_kernels.make_scatter_at_kernel, ev)
+                        if self.cpu and comp.has_scatter else None)
+        self.acc = wp.zeros(n if self.scatter is not None else 1, dtype=p.vec3, device=dev)
+        self.ext = wp.zeros(1, dtype=p.vec3, device=dev)
+        self.a, self.e, self.c = a, e, np.asarray(c, dtype=np.float64)
+        self.stages = len(self.c) - 1
+        self.error_stage = error_stage
+        self.w, self.w_view, self.sums = w, w_view, sums
+        self.times = wp.zeros(self.stages + 1, dtype=wp.float64, device=dev)
+        self.h = wp.zeros(1, dtype=p.scalar, device=dev)
+        if self.cpu:  # host memory: NumPy views, written in place
+            self.host_times, self.host_h = self.times.numpy(), self.h.numpy()
+        else:
+            self.host_times = wp.zeros(self.stages + 1, dtype=wp.float64, device="cpu", pinned=True)
+            self.host_h = wp.zeros(1, dtype=p.scalar, device="cpu", pinned=True)
+        self.ys = [wp.empty(system.dim, dtype=p.scalar, device=dev) for _ in range(2)]
+        self.args = [wp.empty(system.dim, dtype=p.scalar, device=dev) for _ in range(2)]
+        self.k = wp.empty((self.stages + 1, system.dim), dtype=p.scalar, device=dev)
+        self.rows = [self.k[j] for j in range(self.stages + 1)]
+        self.vk = wp.array(ptr=self.k.ptr, dtype=p.vec3, shape=(self.stages + 1, 2 * n), device=dev, copy=False)
+        #: 0 or 1: the state is ys[parity], stage 0 (f of it) is the stage array's row 0 or the last one.
+        self.parity = 0
+        self._recorded = {}
+
+    def vectors(self, flat):
+        return wp.array(ptr=flat.ptr, dtype=self.system.precision.vec3, shape=(2 * self.system.particle_count,),
+                        device=self.system.device, copy=False)
+
+    @property
+    def y(self):
+        """The state (flat [dim]) the next step starts from."""
+        return self.ys[self.parity]
+
+    @property
+    def f0(self):
+        """Stage 0 (f of the state), flat [dim]."""
+        return self.rows[0 if self.parity == 0 else self.stages]
+
+    def _launches(self, parity: int):
+        system, dev, n = self.system, self.system.device, self.system.particle_count
+        p = system.precision
+        r0 = 0 if parity == 0 else self.stages
+        y, y1 = self.vectors(self.ys[parity]), self.vectors(self.ys[1 - parity])
+        args = [self.vectors(a) for a in self.args]
+        rtol, atol = (p.scalar(v) for v in self.tolerances)
+        common = [self.comp.value, system.mass, system.inv_mass, system.free, self.a, self.e]
+        out = [wp.launch(self.first, dim=2 * n, inputs=[self.a, r0, y, self.vk, self.h], outputs=[args[0]],
+                         device=dev, record_cmd=True).launch]
+        for s in range(1, self.stages + 1):
+            arg = y1 if s == self.stages else args[(s - 1) % 2]
+            target = y1 if s == self.stages - 1 else args[s % 2]
+            ax, av = arg[:n], arg[n:]
+            clock = self.times[s : s + 1]
+            if self.scatter is not None:
+                for j, count in enumerate(self.comp.scatter_counts):
+                    out.append(wp.launch(self.scatter, dim=count, inputs=[self.comp.value, j, ax, av, clock, self.acc],
+                                         device=dev, record_cmd=True).launch)
+            out.append(wp.launch(self.kernel, dim=n, inputs=[*common, s, r0, y, ax, av, clock, self.h, self.ext, atol,
+                                                            rtol, self.acc, self.vk, target, self.w_view],
+                                 device=dev, record_cmd=True).launch)
+        if self.sums is not None:
+            w, sums = self.w, self.sums
+            out.append(lambda: wp.utils.array_sum(w, out=sums))
+        if not self.cpu:
+            return out
+        with wp.ScopedCapture(device=dev, force_module_load=False) as capture:
+            for launch in out:
+                launch()
+        graph = capture.graph
+        return [lambda: wp.capture_launch(graph)]
+
+    def step(self, t: float, h: float) -> None:
+        """The stages of one internal step of size h [s] from (ys[parity], t): the solution into
+        ys[1 - parity], the last stage into the other FSAL row, the error terms into ``w`` (and
+        ``sums``). :meth:`accept` makes it the state."""
+        self.host_times[:] = t + self.c * h  # t + c_s h, as the reference's Python floats
+        self.host_h[0] = h
+        if not self.cpu:
+            wp.copy(self.times, self.host_times)
+            wp.copy(self.h, self.host_h)
+        launches = self._recorded.get(self.parity)
+        if launches is None:
+            launches = self._recorded[self.parity] = self._launches(self.parity)
+        for launch in launches:
+            launch()
+        self.system.eval_count += self.stages
+
+    def accept(self) -> None:
+        self.parity = 1 - self.parity
+
 # Dormand & Prince (1980) tableau: A[s] are the coefficients of stage s + 2's argument (stage 7's
 # argument is the 5th-order solution, B5); E = B5 - B4 on the stages k1, k3, k4, k5, k6, k7.
 _C = (0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0, 1.0)
@@ -165,6 +299,7 @@ class RK45(Solver):
         self.step_size = None
         self._cache = None   # (system id, state_version, time) for which k[0] holds f(y)
         self._coeffs = None  # (device, precision) -> stage and error coefficient arrays
+        self._fast = None    # (system and tolerances, FusedSteps or None): the fast path's internal steps
 
     def __repr__(self) -> str:
         tol = ", ".join(f"{k}={v:g}" if v is not None else f"{k}=default" for k, v in (("rtol", self.rtol),
@@ -200,48 +335,91 @@ class RK45(Solver):
             self._coeffs = (key, [arr(a) for a in _A], arr(_E))
         return self._coeffs[1], self._coeffs[2]
 
+    def fused(self, system):
+        """The fast path's internal steps (:class:`FusedSteps`) on ``system``, or None where it does
+        not apply: a reference step (``step`` without ``fast``), or a scene the fast path cannot
+        compose or with forces without fused terms (then the stages go through ``system.derivative``
+        one call each)."""
+        if self._evaluate is None or self._evaluate != system.derivative:
+            return None
+        from ..fused import NotFusable
+
+        rtol, atol = self.tolerances(system)
+        key = (system.uid, system.model_version, system.dim, system.precision.name, system.device, rtol, atol)
+        if self._fast is None or self._fast[0] != key:
+            try:
+                p, dev = system.precision, system.device
+                a = np.array([list(r) + [0.0] * (6 - len(r)) for r in _A], dtype=p.np_dtype)
+                w = wp.empty(system.dim, dtype=p.scalar, device=dev)
+                fast = FusedSteps(system, kernels.make_fused_stage, kernels.first_argument,
+                                  wp.array(a, dtype=p.scalar, device=dev),
+                                  wp.array(np.array(_E, dtype=p.np_dtype), dtype=p.scalar, device=dev),
+                                  _C, 6, w, None, None, (rtol, atol))
+                fast.w_view = fast.vectors(w)
+            except NotFusable:
+                fast = None
+            self._fast = (key, fast)
+        return self._fast[1]
+
     def advance(self, system, dt):
         rtol, atol = self.tolerances(system)
-        bufs = self.buffers(system, 10)
-        y, y1, w, k = bufs[0], bufs[1], bufs[2], bufs[3:]
-        stages, e = self._coefficients(system)
+        fast = self.fused(system)
+        if fast is not None:
+            y, w, f0 = fast.y, fast.w, fast.f0
+        else:
+            bufs = self.buffers(system, 10)
+            y, y1, w, k = bufs[0], bufs[1], bufs[2], bufs[3:]
+            stages, e = self._coefficients(system)
+            f0 = k[0]
         t0 = system.time
         system.get_state(y)
-        if self._cache != (id(system), system.state_version, t0):
-            self.evaluate(system, y, t0, k[0])
+        if self._cache != (id(system), system.state_version, t0, fast):
+            self.evaluate(system, y, t0, f0)
         free_components = 6 * int(np.count_nonzero(~system.nailed))
         if free_components == 0:
             return
         dev, sc = system.device, system.scalar
-        h = dt if (self.step_size is None or not self.adaptive) else self.step_size  # clipped to what is left below
-        elapsed, attempts, rejected_last = 0.0, 0, False
-        while elapsed < dt:
-            final = elapsed + h * (1.0 + 1e-8) >= dt  # no sliver of a step left over
-            hs = dt - elapsed if final else h
-            t = t0 + elapsed
+
+        def attempt(t, hs):  # the stages of one internal step (no error estimate when not adaptive)
+            if fast is not None:
+                fast.step(t, hs)
+                return
             for s in range(6):  # stages 2..7; stage 7's argument y1 is the 5th-order solution
                 ks = list(k[: s + 1]) + [k[0]] * (5 - s)
                 target = y1 if s == 5 else w
                 wp.launch(kernels.rk_stage, dim=y.size, inputs=[y, *ks, stages[s], sc(hs)], outputs=[target],
                           device=dev)
                 self.evaluate(system, target, t + _C[s + 1] * hs, k[s + 1])
-            if not self.adaptive:
+            if self.adaptive:
+                wp.launch(kernels.rk_error, dim=y.size,
+                          inputs=[y, y1, k[0], k[2], k[3], k[4], k[5], k[6], e, sc(hs), sc(atol), sc(rtol)],
+                          outputs=[w], device=dev)
+
+        def accept():
+            if fast is not None:
+                fast.accept()
+            else:
                 wp.copy(y, y1)
-                wp.copy(k[0], k[6])
-                self.accepted_steps += 1
+                wp.copy(k[0], k[6])  # FSAL: the last stage is f at the new state
+            self.accepted_steps += 1
+
+        h = dt if (self.step_size is None or not self.adaptive) else self.step_size  # clipped to what is left below
+        elapsed, attempts, rejected_last = 0.0, 0, False
+        while elapsed < dt:
+            final = elapsed + h * (1.0 + 1e-8) >= dt  # no sliver of a step left over
+            hs = dt - elapsed if final else h
+            t = t0 + elapsed
+            attempt(t, hs)
+            if not self.adaptive:
+                accept()
                 break
-            wp.launch(kernels.rk_error, dim=y.size,
-                      inputs=[y, y1, k[0], k[2], k[3], k[4], k[5], k[6], e, sc(hs), sc(atol), sc(rtol)],
-                      outputs=[w], device=dev)
             err = math.sqrt(system.sum(w) / free_components)
             attempts += 1
             if err <= 1.0:
                 factor = self.max_factor if err == 0.0 else self.safety * err ** -0.2
                 factor = min(factor, 1.0 if rejected_last else self.max_factor)
                 h_next = hs * max(self.min_factor, factor)
-                wp.copy(y, y1)
-                wp.copy(k[0], k[6])  # FSAL: the last stage is f at the new state
-                self.accepted_steps += 1
+                accept()
                 elapsed = dt if final else elapsed + hs
                 h = max(h_next, h) if final else h_next  # a step cut short at dt keeps its own size
                 rejected_last = False
@@ -254,8 +432,8 @@ class RK45(Solver):
                 self._fail(system, w, attempts, h, t)
         if self.adaptive:
             self.step_size = h
-        system.set_state(y)
-        self._cache = (id(system), system.state_version, t0 + dt)
+        system.set_state(fast.y if fast is not None else y)
+        self._cache = (id(system), system.state_version, t0 + dt, fast)
 
     def _fail(self, system, w, attempts, h, t) -> None:
         comp = int(np.argmax(np.nan_to_num(w.numpy(), nan=np.inf)))

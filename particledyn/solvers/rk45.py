@@ -125,6 +125,9 @@ class FusedSteps:
             (their ``apply`` runs on the host between launches).
     """
 
+    #: 3-vectors of padding after each row of the state and stage arrays.
+    PAD = 16
+
     def __init__(self, system, make_stage, first, a, e, c, error_stage, w, w_view, sums, tolerances):
         from ..fused import NotFusable
 
@@ -152,11 +155,18 @@ class FusedSteps:
         else:
             self.host_times = wp.zeros(self.stages + 1, dtype=wp.float64, device="cpu", pinned=True)
             self.host_h = wp.zeros(1, dtype=p.scalar, device="cpu", pinned=True)
+        # The stages: rows of one array, each padded by PAD 3-vectors: a kernel thread reads particle i
+        # of every row, and rows a multiple of 4 KiB apart (2n 3-vectors of 24 B at n = 1024) fall
+        # into the same sets of the L1 cache. (One allocation per array: a CPU graph resolves each
+        # pointer it records within the allocation it first saw at that address.)
         self.ys = [wp.empty(system.dim, dtype=p.scalar, device=dev) for _ in range(2)]
         self.args = [wp.empty(system.dim, dtype=p.scalar, device=dev) for _ in range(2)]
-        self.k = wp.empty((self.stages + 1, system.dim), dtype=p.scalar, device=dev)
-        self.rows = [self.k[j] for j in range(self.stages + 1)]
-        self.vk = wp.array(ptr=self.k.ptr, dtype=p.vec3, shape=(self.stages + 1, 2 * n), device=dev, copy=False)
+        flat = wp.empty((self.stages + 1, system.dim + 3 * self.PAD), dtype=p.scalar, device=dev)
+        self.k = wp.array(ptr=flat.ptr, dtype=p.vec3, shape=(self.stages + 1, 2 * n + self.PAD), device=dev,
+                          copy=False)
+        self._flat = flat  # (the owner of the stages' memory)
+        self.rows = [flat[j][: system.dim] for j in range(self.stages + 1)]
+        self.vk = self.k[:, : 2 * n]
         #: 0 or 1: the state is ys[parity], stage 0 (f of it) is the stage array's row 0 or the last one.
         self.parity = 0
         self._recorded = {}

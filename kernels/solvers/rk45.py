@@ -14,7 +14,8 @@ from .. import stepper
 wp.set_module_options({"enable_backward": False})
 
 
-# out = y + h (a1 k1 + a2 k2 + ... + a6 k6)   (a stage's argument, or the 5th-order solution)
+# out = y + h (a1 k1 + a2 k2 + ... + a6 k6)   (a stage's argument, or the 5th-order solution; the terms
+# with a_j = 0 for j > 1 left out: the unused slots and B5's zero)
 @wp.kernel
 def rk_stage(
     y: wp.array(dtype=Any),
@@ -30,7 +31,18 @@ def rk_stage(
     out: wp.array(dtype=Any),
 ):
     i = wp.tid()
-    s = a[0] * k1[i] + a[1] * k2[i] + a[2] * k3[i] + a[3] * k4[i] + a[4] * k5[i] + a[5] * k6[i]
+    zero = type(h)(0.0)
+    s = a[0] * k1[i]
+    if a[1] != zero:
+        s = s + a[1] * k2[i]
+    if a[2] != zero:
+        s = s + a[2] * k3[i]
+    if a[3] != zero:
+        s = s + a[3] * k4[i]
+    if a[4] != zero:
+        s = s + a[4] * k5[i]
+    if a[5] != zero:
+        s = s + a[5] * k6[i]
     out[i] = y[i] + h * s
 
 
@@ -75,7 +87,7 @@ def stage_row(j: int, r0: int):
     return j
 
 
-# out = y + h[0] (a_00 k_0 + a_01 k_0 + ... + a_05 k_0)   (stage 1's argument, rk_stage's sum)
+# out = y + h[0] (a_00 k_0 + a_01 k_0 + ... + a_05 k_0)   (stage 1's argument, rk_stage's sum: zero terms left out)
 @wp.kernel
 def first_argument(
     # Model:
@@ -91,7 +103,8 @@ def first_argument(
     i = wp.tid()
     s = a[0, 0] * k[r0, i]
     for q in range(1, 6):
-        s = s + a[0, q] * k[r0, i]
+        if a[0, q] != type(a[0, 0])(0.0):
+            s = s + a[0, q] * k[r0, i]
     out[i] = y[i] + h[0] * s
 
 
@@ -99,7 +112,7 @@ def make_fused_stage(ev):
     """Stage m (1 .. 6) of an RK45 step, fused (ev: a kernels.stepper.Evaluation): the fused
     derivative k_m = [v, F'/m] at stage m's argument and time clock[0] (the code of
     make_derivative_kernel), then per particle either (m < 6) stage m + 1's argument y + h[0]
-    sum_q a_mq K_q (rk_stage's sum; m = 5: the solution y1), or (m = 6, the FSAL stage at y1) the
+    sum_q a_mq K_q (rk_stage's sum, its zero terms left out; m = 5: the solution y1), or (m = 6, the FSAL stage at y1) the
     scaled squared error terms of rk_error. One thread per particle i: vectors i (x) and n + i (v)."""
     S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
     applied, contact, discard = ev.applied, ev.contact, ev.discard
@@ -110,10 +123,11 @@ def make_fused_stage(ev):
                     h: scalar):
         s = a[m, 0] * k[r0, j]
         for q in range(1, 6):
-            row = r0
-            if q <= m:
-                row = q
-            s = s + a[m, q] * k[row, j]
+            if a[m, q] != scalar(0.0):
+                row = r0
+                if q <= m:
+                    row = q
+                s = s + a[m, q] * k[row, j]
         return y + h * s
 
     # (h sum_q e_q k_q / (atol + rtol max(|y0|, |y1|)))^2 componentwise, over k_0, k_2 .. k_6

@@ -91,6 +91,15 @@ def tableau() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return np.array(_C), a, e
 
 
+def pattern() -> tuple:
+    """The tableau's non-zero pattern for the fused stages' generated sums: (rows, e5, e3), rows[s]
+    the columns j > 0 with A[s, j] != 0 (rows 0 .. 12), e5 / e3 those of E5 / E3 (the columns with a
+    coefficient 0 in the system's precision too: none of the non-zero entries rounds to 0 in float32)."""
+    _, a, e = tableau()
+    rows = tuple(tuple(int(j) for j in np.flatnonzero(a[s, 1:s]) + 1) for s in range(13))
+    return (rows,) + tuple(tuple(int(j) for j in np.flatnonzero(e[r, 1:]) + 1) for r in range(2))
+
+
 class DOP853(Solver):
     """Dormand-Prince 8(5,3): adaptive explicit Runge-Kutta of order 8 (Hairer's DOP853).
 
@@ -296,7 +305,7 @@ class DOP853(Solver):
                 w = wp.empty(2 * system.particle_count, dtype=vec2, device=system.device)
                 sums = wp.zeros(1, dtype=vec2, device=system.device)
                 fast = FusedSteps(system, kernels.make_fused_stage, kernels.first_argument, a, e, _C + (1.0,), 11,
-                                  w, w, sums, (rtol, atol))
+                                  w, w, sums, (rtol, atol), pattern())
                 fast.host_sums = sums.numpy() if system.device.is_cpu else None  # (a view of host memory)
             except NotFusable:
                 fast = None

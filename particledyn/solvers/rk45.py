@@ -119,6 +119,7 @@ class FusedSteps:
         w: The error terms' array; ``w_view`` its view the kernels write; ``sums``: a device array
             that the error terms are summed into inside the step (None: the caller sums ``w``).
         tolerances: (rtol, atol), baked into the recorded launches.
+        extra: More arguments of ``make_stage`` (hashable: kernels are cached by them).
 
     Raises:
         NotFusable: a scene that the fast path cannot compose, or with forces without fused terms
@@ -128,7 +129,8 @@ class FusedSteps:
     #: 3-vectors of padding after each row of the state and stage arrays.
     PAD = 16
 
-    def __init__(self, system, make_stage, first, a, e, c, error_stage, w, w_view, sums, tolerances):
+    def __init__(self, system, make_stage, first, a, e, c, error_stage, w, w_view, sums, tolerances,
+                 extra: tuple = ()):
         from ..fused import NotFusable
 
         comp = system.composition()
@@ -138,7 +140,7 @@ class FusedSteps:
         self.system, self.comp, self.tolerances = system, comp, tuple(tolerances)
         self.cpu = dev.is_cpu
         ev = fused_kernels.evaluation(comp, p, self.cpu)
-        self.kernel = fused_kernels.cached_kernel(make_stage, ev)
+        self.kernel = fused_kernels.cached_kernel(make_stage, ev, *extra)
         self.first = first
         self.scatter = (fused_kernels.cached_kernel(fused_kernels.make_scatter_at_kernel, ev)
                         if self.cpu and comp.has_scatter else None)

@@ -304,8 +304,8 @@ class DOP853(Solver):
                 vec2 = wp.vec2d if system.precision.name == "float64" else wp.vec2f
                 w = wp.empty(2 * system.particle_count, dtype=vec2, device=system.device)
                 sums = wp.zeros(1, dtype=vec2, device=system.device)
-                fast = FusedSteps(system, kernels.make_fused_stage, kernels.first_argument, a, e, _C + (1.0,), 11,
-                                  w, w, sums, (rtol, atol), pattern())
+                fast = FusedSteps(system, kernels.make_fused_stage, kernels.first_argument, a, e, _C + (1.0,), w, sums,
+                                  (rtol, atol), pattern())
                 fast.host_sums = sums.numpy() if system.device.is_cpu else None  # (a view of host memory)
             except NotFusable:
                 fast = None

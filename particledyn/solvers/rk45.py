@@ -115,9 +115,9 @@ class FusedSteps:
         first: The kernel of stage 1's argument (``first_argument``).
         a, e: The tableau's device arrays (the stage kernels' layout). c: The stage times as
             fractions of h [stages + 1] (float64; c[stages] = 1: the FSAL stage at t + h).
-        error_stage: The stage whose kernel writes the error terms into ``w``.
-        w: The error terms' array; ``w_view`` its view the kernels write; ``sums``: a device array
-            that the error terms are summed into inside the step (None: the caller sums ``w``).
+        w: The error terms' array that the last stages write (RK45: flat [dim], written through its
+            3-vector view; DOP853: [2n] of vec2). sums: A device array that the error terms are summed
+            into inside the step (None: the caller sums ``w``).
         tolerances: (rtol, atol), baked into the recorded launches.
         extra: More arguments of ``make_stage`` (hashable: kernels are cached by them).
 
@@ -129,8 +129,7 @@ class FusedSteps:
     #: 3-vectors of padding after each row of the state and stage arrays.
     PAD = 16
 
-    def __init__(self, system, make_stage, first, a, e, c, error_stage, w, w_view, sums, tolerances,
-                 extra: tuple = ()):
+    def __init__(self, system, make_stage, first, a, e, c, w, sums, tolerances, extra: tuple = ()):
         from ..fused import NotFusable
 
         comp = system.composition()
@@ -148,19 +147,19 @@ class FusedSteps:
         self.ext = wp.zeros(1, dtype=p.vec3, device=dev)
         self.a, self.e, self.c = a, e, np.asarray(c, dtype=np.float64)
         self.stages = len(self.c) - 1
-        self.error_stage = error_stage
-        self.w, self.w_view, self.sums = w, w_view, sums
+        self.w, self.sums = w, sums
+        self.w_view = self.vectors(w) if w.dtype is p.scalar else w
         self.times = wp.zeros(self.stages + 1, dtype=wp.float64, device=dev)
         self.h = wp.zeros(1, dtype=p.scalar, device=dev)
-        if self.cpu:  # host memory: NumPy views, written in place
-            self.host_times, self.host_h = self.times.numpy(), self.h.numpy()
-        else:
-            self.host_times = wp.zeros(self.stages + 1, dtype=wp.float64, device="cpu", pinned=True)
-            self.host_h = wp.zeros(1, dtype=p.scalar, device="cpu", pinned=True)
-        # The stages: rows of one array, each padded by PAD 3-vectors: a kernel thread reads particle i
-        # of every row, and rows a multiple of 4 KiB apart (2n 3-vectors of 24 B at n = 1024) fall
-        # into the same sets of the L1 cache. (One allocation per array: a CPU graph resolves each
-        # pointer it records within the allocation it first saw at that address.)
+        # The host writes them through NumPy views: of the arrays themselves on the CPU, else of host
+        # arrays copied over before each step (pageable memory: reusable as soon as the copy returns).
+        self._host = None if self.cpu else (wp.zeros_like(self.times, device="cpu"), wp.zeros_like(self.h, device="cpu"))
+        self.host_times, self.host_h = (a.numpy() for a in (self._host or (self.times, self.h)))
+        # The stages: rows of one array, each padded by PAD 3-vectors (a kernel thread reads particle i
+        # of every row, and rows a multiple of 4 KiB apart, 2n 3-vectors of 24 B at n = 1024, fall
+        # into the same sets of the L1 cache; measured: no faster at 32 x 32, within the noise). One
+        # allocation per array: a CPU graph resolves each pointer it records within the allocation it
+        # first saw at that address.
         self.ys = [wp.empty(system.dim, dtype=p.scalar, device=dev) for _ in range(2)]
         self.args = [wp.empty(system.dim, dtype=p.scalar, device=dev) for _ in range(2)]
         flat = wp.empty((self.stages + 1, system.dim + 3 * self.PAD), dtype=p.scalar, device=dev)
@@ -226,9 +225,9 @@ class FusedSteps:
         ``sums``). :meth:`accept` makes it the state."""
         self.host_times[:] = t + self.c * h  # t + c_s h, as the reference's Python floats
         self.host_h[0] = h
-        if not self.cpu:
-            wp.copy(self.times, self.host_times)
-            wp.copy(self.h, self.host_h)
+        if self._host is not None:
+            wp.copy(self.times, self._host[0])
+            wp.copy(self.h, self._host[1])
         launches = self._recorded.get(self.parity)
         if launches is None:
             launches = self._recorded[self.parity] = self._launches(self.parity)
@@ -362,12 +361,10 @@ class RK45(Solver):
             try:
                 p, dev = system.precision, system.device
                 a = np.array([list(r) + [0.0] * (6 - len(r)) for r in _A], dtype=p.np_dtype)
-                w = wp.empty(system.dim, dtype=p.scalar, device=dev)
                 fast = FusedSteps(system, kernels.make_fused_stage, kernels.first_argument,
                                   wp.array(a, dtype=p.scalar, device=dev),
                                   wp.array(np.array(_E, dtype=p.np_dtype), dtype=p.scalar, device=dev),
-                                  _C, 6, w, None, None, (rtol, atol))
-                fast.w_view = fast.vectors(w)
+                                  _C, wp.empty(system.dim, dtype=p.scalar, device=dev), None, (rtol, atol))
             except NotFusable:
                 fast = None
             self._fast = (key, fast)

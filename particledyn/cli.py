@@ -958,15 +958,20 @@ def main(argv=None) -> int:
     internal error (one line; ``--verbose`` adds the traceback); 128 + N: ended by signal N
     (130 for Ctrl-C), after closing any recording.
     """
-    saved_rust_log = os.environ.get("RUST_LOG")
     try:
-        with _SignalGuard() as signals:
-            return _main(argv, signals)
-    finally:
-        if saved_rust_log is None:
-            os.environ.pop("RUST_LOG", None)
-        else:
-            os.environ["RUST_LOG"] = saved_rust_log
+        saved_rust_log = os.environ.get("RUST_LOG")
+        try:
+            with _SignalGuard() as signals:
+                return _main(argv, signals)
+        finally:
+            if saved_rust_log is None:
+                os.environ.pop("RUST_LOG", None)
+            else:
+                os.environ["RUST_LOG"] = saved_rust_log
+    except KeyboardInterrupt:  # Ctrl-C before the guard's handlers were in place, or as they came off
+        stop = Interrupted(signal.SIGINT)
+        _say(stop)
+        return 128 + stop.signum
 
 
 def _main(argv, signals: _SignalGuard) -> int:

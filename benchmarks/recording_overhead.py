@@ -146,7 +146,10 @@ def main(argv=None) -> int:
     for v in chosen:
         rec = pd.Recorder(os.path.join(tmp, "pieces.rrd"), system, body="cloth", **(VARIANTS[v] | {"energy": False}))
         open_recorders.append(rec)
-        pieces[f"drawing + copies: {v}"] = (lambda r: lambda: r._copies.take(system))(rec)  # the part of log() after the energies
+        # the part of log() after the energies, in the caller (on the CPU after the first frame: copying
+        # x and v for the logging thread), and all of the frame's drawing and copies wherever they run
+        pieces[f"caller's take(): {v}"] = (lambda r: lambda: r._copies.release(r._copies.take(system)))(rec)
+        pieces[f"drawing + copies: {v}"] = (lambda r: lambda: r._copies.wait(r._copies.take(system)))(rec)
     best = {name: float("inf") for name in pieces}
     for _ in range(30):
         for name, fn in pieces.items():
@@ -157,7 +160,7 @@ def main(argv=None) -> int:
     for rec in open_recorders:
         rec.close()
     step = best["one step (system.run)"]
-    print(f"\n| per frame, in the caller's thread (best of 30) | {'[ms]':>7} | per {args.every} steps |")
+    print(f"\n| per frame, piece by piece (best of 30)        | {'[ms]':>7} | per {args.every} steps |")
     print(f"| {'-' * 46} | ------: | ------------: |")
     for name, t in best.items():
         share = "" if name.startswith("one step") else f"{100 * t / (args.every * step):+12.1f}%"

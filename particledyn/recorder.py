@@ -324,40 +324,78 @@ class _Slot(NamedTuple):
     done: wp.Event  # recorded on the copy stream after the copies
 
 
+class _CpuSlot(NamedTuple):
+    x: wp.array  # the frame's positions and velocities, copied by the caller
+    v: wp.array
+    out: dict  # name -> the drawing's output arrays, filled by the logging thread
+
+
+class _CpuTicket(NamedTuple):
+    slot: _CpuSlot
+    system: object
+    energies: bool  # the logging thread computes the frame's energies from the snapshot
+
+
+class _Snapshot(NamedTuple):  # what the drawing kernels read of a system
+    x: wp.array
+    v: wp.array
+
+
 class _HostCopies:
     """Each frame's positions and drawing fields, as NumPy arrays of their own for the logging thread.
 
-    CPU: the drawing kernels run, then ``take`` copies (memcpy). CUDA: ``take`` snapshots the
-    positions and runs the drawing kernels into a slot's device arrays on the simulation's stream
-    (ordered before the next steps), then copies the slot into pinned host memory on a stream of
-    its own, which overlaps the next steps; ``wait`` (in the logging thread) waits for that copy.
-    At most ``slots`` frames are in flight; ``take`` waits for a free slot beyond that.
+    CPU: the first frame is drawn by the caller (which loads the drawing and energy kernels); after
+    that ``take`` only copies x and v into a free slot (two memcpys) and the logging thread runs the
+    drawing kernels (and, if asked, the energies) on that snapshot while the next steps run on the
+    other core. CUDA: ``take`` snapshots the positions and runs the drawing kernels into a slot's
+    device arrays on the simulation's stream (ordered before the next steps), then copies the slot
+    into pinned host memory on a stream of its own, which overlaps the next steps; ``wait`` (in the
+    logging thread) waits for that copy. At most ``slots`` frames are in flight; ``take`` waits for a
+    free slot beyond that.
     """
 
     def __init__(self, system, drawing: _Drawing, *, slots: int):
         self.device = wp.get_device(system.device)
         self.drawing = drawing
+        self.warm = False  # CPU: the first frame was drawn by the caller
         fields = drawing.fields
-        self._free = None
+        self._free = queue.Queue()
         if not self.device.is_cuda:
-            self._out = {name: wp.empty(shape, dtype=dtype, device=self.device) for name, (dtype, shape) in fields.items()
-                         if name != "x"}
+            def outputs():
+                return {name: wp.empty(shape, dtype=dtype, device=self.device) for name, (dtype, shape) in fields.items()
+                        if name != "x"}
+
+            self._out = outputs()
+            for _ in range(slots):
+                self._free.put(_CpuSlot(wp.empty_like(system.x), wp.empty_like(system.v), outputs()))
             return
         self._stream = wp.Stream(self.device)
-        self._free = queue.Queue()
         for _ in range(slots):
             dev = {name: wp.empty(shape, dtype=dtype, device=self.device) for name, (dtype, shape) in fields.items()}
             host = {name: wp.empty(shape, dtype=dtype, device="cpu", pinned=True) for name, (dtype, shape) in fields.items()}
             self._free.put(_Slot(dev, host, wp.Event(self.device)))
 
-    def take(self, system):
-        """Draws the current state and starts copying it; returns a ticket for :meth:`wait`."""
-        if self._free is None:
-            self.drawing.compute(system, self._out)
-            copies = {name: np.array(a.numpy(), copy=True) for name, a in self._out.items()}
-            copies["x"] = np.array(system.x.numpy(), copy=True)  # a fresh copy, never a live buffer
-            return copies
-        slot = self._free.get()  # waits while every slot is still being logged
+    @property
+    def deferred(self) -> bool:
+        """Whether the next ``take`` leaves the drawing (and the energies) to the logging thread."""
+        return not self.device.is_cuda and self.warm
+
+    def take(self, system, *, energies: bool = False):
+        """Draws the current state and starts copying it (CPU after the first frame: copies the state
+        for the logging thread to draw, and with ``energies`` to compute the energies of); returns a
+        ticket for :meth:`wait`."""
+        if not self.device.is_cuda:
+            if not self.warm:
+                self.drawing.compute(system, self._out)
+                copies = {name: np.array(a.numpy(), copy=True) for name, a in self._out.items()}
+                copies["x"] = np.array(system.x.numpy(), copy=True)  # a fresh copy, never a live buffer
+                self.warm = True
+                return copies
+            slot = self._free.get()  # waits while every slot is still being logged
+            wp.copy(slot.x, system.x)
+            wp.copy(slot.v, system.v)
+            return _CpuTicket(slot, system, energies)
+        slot = self._free.get()
         main = wp.get_stream(self.device)
         wp.copy(slot.device["x"], system.x, stream=main)
         self.drawing.compute(system, slot.device)
@@ -368,14 +406,35 @@ class _HostCopies:
         return slot
 
     def wait(self, ticket) -> dict:
-        """The NumPy arrays of a ticket (each its own copy)."""
-        if self._free is None:
+        """The NumPy arrays of a ticket (each its own copy; "energies": (kinetic, potential) [J] when
+        the logging thread computed them)."""
+        if isinstance(ticket, dict):
             return ticket
+        if isinstance(ticket, _CpuTicket):
+            slot, system = ticket.slot, ticket.system
+            try:
+                self.drawing.compute(_Snapshot(slot.x, slot.v), slot.out)
+                copies = {name: np.array(a.numpy(), copy=True) for name, a in slot.out.items()}
+                copies["x"] = np.array(slot.x.numpy(), copy=True)
+                if ticket.energies:
+                    copies["energies"] = (system.kinetic_energy(slot.v), system.potential_energy(slot.x))
+            finally:
+                self._free.put(slot)
+            return copies
         with wp.ScopedDevice(self.device):  # this thread's CUDA context
             wp.synchronize_event(ticket.done)
         copies = {name: np.array(a.numpy(), copy=True) for name, a in ticket.host.items()}
         self._free.put(ticket)
         return copies
+
+    def release(self, ticket) -> None:
+        """Gives a ticket's slot back without drawing or copying (a frame that will not be written)."""
+        if isinstance(ticket, _CpuTicket):
+            self._free.put(ticket.slot)
+        elif isinstance(ticket, _Slot):
+            with wp.ScopedDevice(self.device):
+                wp.synchronize_event(ticket.done)
+            self._free.put(ticket)
 
 
 # --- the file writer: Rerun writes into a pipe, this module into the file ----------------------------
@@ -783,8 +842,9 @@ class Recorder:
             self._last_event = event
         elif self._last_wall is not None and steps > 0 and frame > 1:  # frame 1: the kernels' compile
             step_ms = 1e3 * (now - self._last_wall) / steps
-        energies = (system.kinetic_energy(), system.potential_energy()) if self.energy else None
-        ticket = self._copies.take(system)
+        deferred = self._copies.deferred  # CPU: the logging thread draws and computes the energies
+        energies = (system.kinetic_energy(), system.potential_energy()) if self.energy and not deferred else None
+        ticket = self._copies.take(system, energies=self.energy and deferred)
         self._last_step = system.step_count
         end = time.perf_counter()
         log_ms = 1e3 * (end - now) if frame > 0 else None  # frame 0's includes compiling the energy kernels
@@ -906,7 +966,7 @@ class Recorder:
                 return
             if self._error is not None:
                 if isinstance(item, _Frame):
-                    self._copies.wait(item.ticket)  # gives a CUDA slot back
+                    self._copies.release(item.ticket)  # gives its slot back
                 continue  # keep draining: the caller learns of the failure from log() or check()
             t0 = time.perf_counter()
             try:
@@ -944,8 +1004,9 @@ class Recorder:
                 strips=_segments(x, self._segments), colors=a.get("line_colors")))
         if "max" in a:
             self._add_series(f"/coloring/max_{self.color_by}", float(a["max"][0]), frame.index, t)
-        if frame.energies is not None:
-            ke, pe = frame.energies
+        energies = frame.energies if frame.energies is not None else a.get("energies")
+        if energies is not None:
+            ke, pe = energies
             self._add_series("/metrics/energy/kinetic", ke, frame.index, t)
             self._add_series("/metrics/energy/potential", pe, frame.index, t)
             self._add_series("/metrics/energy/total", ke + pe, frame.index, t)

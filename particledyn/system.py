@@ -9,6 +9,7 @@ from __future__ import annotations
 
 
 import itertools
+import threading
 
 import numpy as np
 import warp as wp
@@ -69,6 +70,8 @@ class ParticleSystem:
         self._ydot = wp.zeros(6 * n, dtype=p.scalar, device=device)
         self._views = {}
         self._scratch = {}
+        # the diagnostics' scratch arrays are shared: a recorder's logging thread computes energies too
+        self._diagnostics_lock = threading.RLock()
         self._bad = wp.zeros(1, dtype=wp.int32, device=device)
 
         #: Simulated time [s].
@@ -430,17 +433,22 @@ class ParticleSystem:
         """Boolean mask of nailed particles, shape [particle_count]."""
         return self._nailed.copy()
 
-    def kinetic_energy(self) -> float:
-        """Kinetic energy [J] of the free particles."""
-        e = self.scratch_scalars("energy", self.particle_count)
-        wp.launch(kernels.kinetic_energy, dim=self.particle_count, inputs=[self.mass, self.free, self._v_view()],
-                  outputs=[e], device=self.device)
-        return self.sum(e)
+    def kinetic_energy(self, v: wp.array | None = None) -> float:
+        """Kinetic energy [J] of the free particles, at velocities ``v`` (vec3 [particle_count] on the
+        system's device; the current ones if None)."""
+        v = self._v_view() if v is None else v
+        with self._diagnostics_lock:
+            e = self.scratch_scalars("energy", self.particle_count)
+            wp.launch(kernels.kinetic_energy, dim=self.particle_count, inputs=[self.mass, self.free, v],
+                      outputs=[e], device=self.device)
+            return self.sum(e)
 
-    def potential_energy(self) -> float:
-        """Potential energy [J] of the conservative forces (gravity, springs, angle springs, attractors)."""
-        x = self._x_view()
-        return float(sum(f.potential_energy(self, x) for f in self.forces))
+    def potential_energy(self, x: wp.array | None = None) -> float:
+        """Potential energy [J] of the conservative forces (gravity, springs, angle springs, attractors),
+        at positions ``x`` (vec3 [particle_count] on the system's device; the current ones if None)."""
+        x = self._x_view() if x is None else x
+        with self._diagnostics_lock:
+            return float(sum(f.potential_energy(self, x) for f in self.forces))
 
     def energy(self) -> float:
         """Total mechanical energy [J]: kinetic plus potential."""

@@ -7,10 +7,9 @@ import math
 import numpy as np
 import warp as wp
 
-from ..errors import InstabilityError, SceneError
+from ..errors import SceneError
 from ..kernels.solvers import dop853 as kernels
-from .base import Solver
-from .rk45 import FusedSteps, check_tolerances, free_components, resolve_tolerances, stability_polynomial
+from .rk45 import AdaptiveRungeKutta, FusedSteps, _Internal, free_components, stability_polynomial
 from .stability import rk_max_stable_dt
 
 __all__ = ["DOP853"]
@@ -100,7 +99,7 @@ def pattern() -> tuple:
     return (rows,) + tuple(tuple(int(j) for j in np.flatnonzero(e[r, 1:]) + 1) for r in range(2))
 
 
-class DOP853(Solver):
+class DOP853(AdaptiveRungeKutta):
     """Dormand-Prince 8(5,3): adaptive explicit Runge-Kutta of order 8 (Hairer's DOP853).
 
     12 stages, the last the first of the next step (FSAL: 12 deriv_eval calls per internal step).
@@ -143,9 +142,6 @@ class DOP853(Solver):
     name = "dop853"
     order = 8
     evals_per_step = 12
-    stability_limit = math.inf
-    safety = 0.9
-    min_factor = 0.2
     max_factor = 10.0
     #: err ~ h^(error_order + 1): the controller's exponent is -1 / 8.
     error_order = 7
@@ -155,33 +151,15 @@ class DOP853(Solver):
     #: (on the hanging cloth, 1e-6 took 21x the steps of 1e-4 for the same error, 5e-7 m).
     default_tolerances = {"float32": (1e-4, 1e-4), "float64": (1e-6, 1e-9)}
 
+    fixed_limits = (5.96, 6.39)
+
     def __init__(self, *, rtol: float | None = None, atol: float | None = None, max_steps: int = 100_000,
                  first_step: float | None = None, adaptive: bool = True):
-        super().__init__()
-        self._given = check_tolerances(self.name, rtol, atol)
-        if int(max_steps) < 1:
-            raise SceneError(f"{self.name}: max_steps must be >= 1, got {max_steps!r}")
+        super().__init__(rtol=rtol, atol=atol, max_steps=max_steps, adaptive=adaptive)
         if first_step is not None and not (math.isfinite(float(first_step)) and float(first_step) > 0.0):
             raise SceneError(f"{self.name}: first_step must be finite and > 0, got {first_step!r}")
-        self.max_steps = int(max_steps)
         self.first_step = None if first_step is None else float(first_step)
-        self.adaptive = bool(adaptive)
-        if not self.adaptive:  # the method's own stability region (|R(z)| <= 1 on the axes)
-            self.stability_limit, self.damping_limit = 5.96, 6.39
-        self.rtol, self.atol = self._given
-        self._resolved_for = None
-        self.accepted_steps = 0
-        self.rejected_steps = 0
-        self.step_size = None
-        self._cache = None      # (system id, state_version, time) for which k[0] holds f(y)
-        self._coeffs = None     # (device, precision) -> device arrays A [13, 12], E [2, 12]
         self._work = None       # (system id, dim, precision) -> work arrays
-        self._fast = None       # (system and tolerances, FusedSteps or None): the fast path's internal steps
-
-    def __repr__(self) -> str:
-        tol = ", ".join(f"{k}={v:g}" if v is not None else f"{k}=default" for k, v in (("rtol", self.rtol),
-                                                                                        ("atol", self.atol)))
-        return f"DOP853({tol}{'' if self.adaptive else ', adaptive=False'})"
 
     def max_stable_dt(self, system) -> float:
         """inf when adaptive (the internal steps adapt); with ``adaptive=False`` the largest dt at
@@ -191,16 +169,6 @@ class DOP853(Solver):
         _, a, _ = tableau()
         return rk_max_stable_dt(stability_polynomial(a[:12], a[12]), system.omega_max(), system.damping_floor(),
                                 system.damping_rate_max())
-
-    def tolerances(self, system) -> tuple[float, float]:
-        """The (rtol, atol) used on ``system``: resolved for its precision on first meeting it."""
-        key = (id(system), system.precision.name)
-        if self._resolved_for != key:
-            y = np.abs(system.get_state().numpy())[free_components(system)]
-            self.rtol, self.atol = resolve_tolerances(self.name, *self._given, system.precision,
-                                                      float(y.max()) if y.size else 1.0, self.default_tolerances)
-            self._resolved_for = key
-        return self.rtol, self.atol
 
     # --- device arrays ------------------------------------------------------------------------
 
@@ -287,108 +255,47 @@ class DOP853(Solver):
             h1 = (0.01 / max(d1, d2)) ** (1.0 / (self.error_order + 1))
         return min(100.0 * h0, h1, interval)
 
-    def fused(self, system):
-        """The fast path's internal steps (:class:`particledyn.solvers.rk45.FusedSteps`) on ``system``,
-        or None where it does not apply: a reference step (``step`` without ``fast``), or a scene the
-        fast path cannot compose or with forces without fused terms (then the stages go through
-        ``system.derivative`` one call each)."""
-        if self._evaluate is None or self._evaluate != system.derivative:
-            return None
-        from ..fused import NotFusable
+    def _make_fused(self, system, rtol, atol) -> FusedSteps:
+        a, e = self._coefficients(system)
+        vec2 = wp.vec2d if system.precision.name == "float64" else wp.vec2f
+        w = wp.empty(2 * system.particle_count, dtype=vec2, device=system.device)
+        sums = wp.zeros(1, dtype=vec2, device=system.device)
+        fast = FusedSteps(system, kernels.make_fused_stage, kernels.first_argument, a, e, _C + (1.0,), w, sums,
+                          (rtol, atol), pattern())
+        fast.host_sums = sums.numpy() if system.device.is_cpu else None  # (a view of host memory)
+        return fast
 
-        rtol, atol = self.tolerances(system)
-        key = (system.uid, system.model_version, system.dim, system.precision.name, system.device, rtol, atol)
-        if self._fast is None or self._fast[0] != key:
-            try:
-                a, e = self._coefficients(system)
-                vec2 = wp.vec2d if system.precision.name == "float64" else wp.vec2f
-                w = wp.empty(2 * system.particle_count, dtype=vec2, device=system.device)
-                sums = wp.zeros(1, dtype=vec2, device=system.device)
-                fast = FusedSteps(system, kernels.make_fused_stage, kernels.first_argument, a, e, _C + (1.0,), w, sums,
-                                  (rtol, atol), pattern())
-                fast.host_sums = sums.numpy() if system.device.is_cpu else None  # (a view of host memory)
-            except NotFusable:
-                fast = None
-            self._fast = (key, fast)
-        return self._fast[1]
-
-    def advance(self, system, dt):
-        rtol, atol = self.tolerances(system)
-        fast = self.fused(system)
+    def _internal(self, system, fast, rtol, atol) -> _Internal:
         y, y1, arg, k, rows, vec, w, sums = self._workspace(system)
-        if fast is not None:
-            y, w, f0 = fast.y, fast.w, fast.f0
-        else:
-            f0 = rows[0]
-        t0 = system.time
-        system.get_state(y)
-        if self._cache != (id(system), system.state_version, t0, fast):
-            self.evaluate(system, y, t0, f0)
-        free_count = 6 * int(np.count_nonzero(~system.nailed))
-        if free_count == 0:
-            return
+        f0 = rows[0] if fast is None else fast.f0
 
-        def attempt(t, hs) -> float | None:  # one internal step's stages, and (adaptive) its error
-            if fast is None:
-                self.stages(system, rows, arg, y1, vec, t, hs)
-                return self.error_norm(system, vec, w, sums, hs, rtol, atol, free_count) if self.adaptive else None
-            fast.step(t, hs)
-            s5, s3 = (float(v) for v in (fast.host_sums if fast.host_sums is not None else fast.sums.numpy())[0])
-            return self.combined_error(hs, s5, s3, free_count)
+        def first(t0, interval):
+            return self.first_step or self.initial_step(system, current(), f0, arg, rows[1], t0, interval, rtol, atol)
+
+        if fast is not None:
+            def current():
+                return fast.y
+
+            def attempt(t, hs, free_count):
+                fast.step(t, hs)
+                s5, s3 = (float(v) for v in (fast.host_sums if fast.host_sums is not None else fast.sums.numpy())[0])
+                return self.combined_error(hs, s5, s3, free_count)
+
+            return _Internal(current, f0, fast.w, attempt, fast.accept, first)
+
+        def current():
+            return y
+
+        def attempt(t, hs, free_count):
+            self.stages(system, rows, arg, y1, vec, t, hs)
+            return self.error_norm(system, vec, w, sums, hs, rtol, atol, free_count) if self.adaptive else None
 
         def accept():
-            if fast is None:
-                self._accept(y, y1, rows)
-            else:
-                fast.accept()
-                self.accepted_steps += 1
+            wp.copy(y, y1)
+            wp.copy(rows[0], rows[12])  # FSAL: the last stage is f at the new state
 
-        if not self.adaptive:
-            attempt(t0, dt)
-            accept()
-            system.set_state(fast.y if fast is not None else y)
-            self._cache = (id(system), system.state_version, t0 + dt, fast)
-            return
-        h = self.step_size
-        if h is None:
-            h = self.first_step or self.initial_step(system, y, f0, arg, rows[1], t0, dt, rtol, atol)
-        exponent = -1.0 / (self.error_order + 1)
-        elapsed, attempts, rejected = 0.0, 0, False
-        while elapsed < dt:
-            final = elapsed + h * (1.0 + 1e-8) >= dt  # no sliver of a step left over
-            hs = dt - elapsed if final else h
-            t = t0 + elapsed
-            err = attempt(t, hs)
-            attempts += 1
-            if err < 1.0:
-                factor = self.max_factor if err == 0.0 else min(self.max_factor, self.safety * err**exponent)
-                if rejected:
-                    factor = min(1.0, factor)
-                accept()
-                elapsed = dt if final else elapsed + hs
-                h = max(hs * factor, h) if final else hs * factor  # a step cut short at dt keeps its own size
-                rejected = False
-            else:
-                factor = self.safety * err**exponent if math.isfinite(err) else self.min_factor
-                h = hs * max(self.min_factor, factor)
-                self.rejected_steps += 1
-                rejected = True
-            if elapsed < dt and (attempts >= self.max_steps or h <= 4.0 * np.finfo(np.float64).eps * max(abs(t), dt)):
-                self._fail(system, w, attempts, h, t)
-        self.step_size = h
-        system.set_state(fast.y if fast is not None else y)
-        self._cache = (id(system), system.state_version, t0 + dt, fast)
+        return _Internal(current, f0, w, attempt, accept, first)
 
-    def _accept(self, y, y1, rows) -> None:
-        wp.copy(y, y1)
-        wp.copy(rows[0], rows[12])  # FSAL: the last stage is f at the new state
-        self.accepted_steps += 1
-
-    def _fail(self, system, w, attempts, h, t) -> None:
+    def _worst_particle(self, system, w) -> int:
         err5 = w.numpy()[:, 0]  # per 3-vector of the state
-        particle = int(np.argmax(np.nan_to_num(err5, nan=np.inf))) % system.particle_count
-        raise InstabilityError(
-            f"{self.name}: could not meet rtol={self.rtol:g}, atol={self.atol:g} at step {system.step_count} "
-            f"(t = {t:.6g} s): {attempts} internal steps, step size down to {h:.3g} s; largest error at particle "
-            f"{particle}; loosen the tolerances or use implicit-euler for stiff systems",
-            step=system.step_count, time=t, particle=particle)
+        return int(np.argmax(np.nan_to_num(err5, nan=np.inf))) % system.particle_count

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 import warp as wp
@@ -13,7 +14,7 @@ from ..kernels.solvers import rk45 as kernels
 from .base import Solver
 from .stability import rk_max_stable_dt
 
-__all__ = ["RK45", "DEFAULT_TOLERANCES", "RESOLUTION", "check_tolerances", "resolve_tolerances",
+__all__ = ["RK45", "AdaptiveRungeKutta", "DEFAULT_TOLERANCES", "RESOLUTION", "check_tolerances", "resolve_tolerances",
            "stability_polynomial", "FusedSteps"]
 
 #: Default (rtol, atol) of the adaptive solvers per precision. float64: rtol 1e-6 (4.5e9 eps),
@@ -252,14 +253,164 @@ _A = (
 _E = (71 / 57600, -71 / 16695, 71 / 1920, -17253 / 339200, 22 / 525, -1 / 40)
 
 
-class RK45(Solver):
+class _Internal(NamedTuple):
+    """One embedded method's internal steps on one system, for the shared controller."""
+    y: object  # a callable: the current state buffer
+    f0: object  # the buffer holding f(y) (the first stage)
+    w: object  # the error terms of the last attempt (for the failure message)
+    attempt: object  # attempt(t, h, free_count) -> the error norm (None when not adaptive)
+    accept: object  # accept(): y <- the attempt's solution, f0 <- its last stage (FSAL)
+    first: object  # first(t0, interval) -> the first internal step [s]
+
+
+class AdaptiveRungeKutta(Solver):
+    """What the embedded Dormand-Prince solvers share: tolerances per precision, the fast path's
+    internal steps (:class:`FusedSteps`) and SciPy's step-size controller (``RungeKutta._step_impl``).
+
+    A step of error norm err < 1 is accepted and the next is h * min(max_factor, safety err^(-1 /
+    (error_order + 1))), not growing right after a rejection; a rejected step retries at h *
+    max(min_factor, safety err^(...)). ``step(system, dt)`` lands exactly on dt (a step cut short
+    to do so keeps the step size it had). Subclasses give the method: ``_internal`` (its stages and
+    error norm on a system), ``_make_fused`` (its fused stages) and ``_worst_particle``.
+    """
+
+    stability_limit = math.inf
+    safety = 0.9
+    min_factor = 0.2
+    #: The largest growth of the step after an accepted step.
+    max_factor = 5.0
+    #: err ~ h^(error_order + 1): the controller's exponent is -1 / (error_order + 1).
+    error_order = 4
+    #: (stability_limit, damping_limit) of the fixed-step method (``adaptive=False``).
+    fixed_limits = (0.0, 0.0)
+    #: (rtol, atol) per precision when not given.
+    default_tolerances = DEFAULT_TOLERANCES
+
+    def __init__(self, *, rtol: float | None = None, atol: float | None = None, max_steps: int = 100_000,
+                 adaptive: bool = True):
+        super().__init__()
+        self._given = check_tolerances(self.name, rtol, atol)
+        if int(max_steps) < 1:
+            raise SceneError(f"{self.name}: max_steps must be >= 1, got {max_steps!r}")
+        self.max_steps = int(max_steps)
+        self.adaptive = bool(adaptive)
+        if not self.adaptive:  # the method's own stability region (|R(z)| <= 1 on the axes)
+            self.stability_limit, self.damping_limit = self.fixed_limits
+        self.rtol, self.atol = self._given
+        self._resolved_for = None
+        self.accepted_steps = 0
+        self.rejected_steps = 0
+        self.step_size = None
+        self._cache = None   # (system id, state_version, time, fused steps) for which f0 holds f(y)
+        self._coeffs = None  # (device, precision) -> the tableau's device arrays
+        self._fast = None    # (system and tolerances, FusedSteps or None): the fast path's internal steps
+
+    def __repr__(self) -> str:
+        tol = ", ".join(f"{k}={v:g}" if v is not None else f"{k}=default" for k, v in (("rtol", self.rtol),
+                                                                                        ("atol", self.atol)))
+        return f"{type(self).__name__}({tol}{'' if self.adaptive else ', adaptive=False'})"
+
+    def tolerances(self, system) -> tuple[float, float]:
+        """The (rtol, atol) used on ``system``: resolved for its precision on first meeting it."""
+        key = (id(system), system.precision.name)
+        if self._resolved_for != key:
+            y = np.abs(system.get_state().numpy())[free_components(system)]
+            self.rtol, self.atol = resolve_tolerances(self.name, *self._given, system.precision,
+                                                      float(y.max()) if y.size else 1.0, self.default_tolerances)
+            self._resolved_for = key
+        return self.rtol, self.atol
+
+    def fused(self, system):
+        """The fast path's internal steps (:class:`FusedSteps`) on ``system``, or None where it does
+        not apply: a reference step (``step`` without ``fast``), or a scene the fast path cannot
+        compose or with forces without fused terms (then the stages go through ``system.derivative``
+        one call each)."""
+        if self._evaluate is None or self._evaluate != system.derivative:
+            return None
+        from ..fused import NotFusable
+
+        rtol, atol = self.tolerances(system)
+        key = (system.uid, system.model_version, system.dim, system.precision.name, system.device, rtol, atol)
+        if self._fast is None or self._fast[0] != key:
+            try:
+                fast = self._make_fused(system, rtol, atol)
+            except NotFusable:
+                fast = None
+            self._fast = (key, fast)
+        return self._fast[1]
+
+    def _make_fused(self, system, rtol, atol) -> FusedSteps:
+        raise NotImplementedError
+
+    def _internal(self, system, fast, rtol, atol) -> _Internal:
+        raise NotImplementedError
+
+    def _worst_particle(self, system, w) -> int:
+        raise NotImplementedError
+
+    def advance(self, system, dt):
+        rtol, atol = self.tolerances(system)
+        fast = self.fused(system)
+        run = self._internal(system, fast, rtol, atol)
+        t0 = system.time
+        system.get_state(run.y())
+        if self._cache != (id(system), system.state_version, t0, fast):
+            self.evaluate(system, run.y(), t0, run.f0)
+        free_count = 6 * int(np.count_nonzero(~system.nailed))
+        if free_count == 0:
+            return
+        if not self.adaptive:
+            run.attempt(t0, dt, free_count)
+            run.accept()
+            self.accepted_steps += 1
+        else:
+            h = self.step_size if self.step_size is not None else run.first(t0, dt)
+            exponent = -1.0 / (self.error_order + 1)
+            elapsed, attempts, rejected = 0.0, 0, False
+            while elapsed < dt:
+                final = elapsed + h * (1.0 + 1e-8) >= dt  # no sliver of a step left over
+                hs = dt - elapsed if final else h
+                t = t0 + elapsed
+                err = run.attempt(t, hs, free_count)
+                attempts += 1
+                if err < 1.0:
+                    factor = self.max_factor if err == 0.0 else min(self.max_factor, self.safety * err**exponent)
+                    if rejected:
+                        factor = min(1.0, factor)
+                    run.accept()
+                    self.accepted_steps += 1
+                    elapsed = dt if final else elapsed + hs
+                    h = max(hs * factor, h) if final else hs * factor  # a step cut short at dt keeps its own size
+                    rejected = False
+                else:
+                    factor = self.safety * err**exponent if math.isfinite(err) else self.min_factor
+                    h = hs * max(self.min_factor, factor)
+                    self.rejected_steps += 1
+                    rejected = True
+                if elapsed < dt and (attempts >= self.max_steps
+                                     or h <= 4.0 * np.finfo(np.float64).eps * max(abs(t), dt)):
+                    self._fail(system, run.w, attempts, h, t)
+            self.step_size = h
+        system.set_state(run.y())
+        self._cache = (id(system), system.state_version, t0 + dt, fast)
+
+    def _fail(self, system, w, attempts, h, t) -> None:
+        particle = self._worst_particle(system, w)
+        raise InstabilityError(
+            f"{self.name}: could not meet rtol={self.rtol:g}, atol={self.atol:g} at step {system.step_count} "
+            f"(t = {t:.6g} s): {attempts} internal steps, step size down to {h:.3g} s; largest error at particle "
+            f"{particle}; loosen the tolerances or use implicit-euler for stiff systems",
+            step=system.step_count, time=t, particle=particle)
+
+
+class RK45(AdaptiveRungeKutta):
     """Dormand-Prince 5(4): adaptive explicit Runge-Kutta with an embedded error estimate.
 
     ``step(system, dt)`` advances exactly ``dt``, taking as many internal steps as the tolerance
     needs; the last internal step size is remembered between calls (and the last stage is the
     first of the next step, FSAL: 6 deriv_eval calls per internal step). The error of a step is
     the RMS over the free particles' state components of err_i / (atol + rtol max(|y0_i|, |y1_i|));
-    a step is accepted when it is <= 1, and the next step is h * clip(0.9 err^(-1/5), 0.2, 5)
+    a step is accepted when it is < 1, and the next step is h * clip(0.9 err^(-1/5), 0.2, 5)
     (no growth right after a rejection). Colliders respond once per outer step.
 
     The outer ``dt`` is not limited by stability (``stability_limit`` is inf): on a stiff system
@@ -286,36 +437,11 @@ class RK45(Solver):
     name = "rk45"
     order = 5
     evals_per_step = 6
-    stability_limit = math.inf
-    safety = 0.9
-    min_factor = 0.2
     max_factor = 5.0
+    error_order = 4
+    fixed_limits = (0.997, 3.306)
     #: (rtol, atol) per precision when not given.
     default_tolerances = DEFAULT_TOLERANCES
-
-    def __init__(self, *, rtol: float | None = None, atol: float | None = None, max_steps: int = 100_000,
-                 adaptive: bool = True):
-        super().__init__()
-        self._given = check_tolerances(self.name, rtol, atol)
-        if int(max_steps) < 1:
-            raise SceneError(f"{self.name}: max_steps must be >= 1, got {max_steps!r}")
-        self.max_steps = int(max_steps)
-        self.adaptive = bool(adaptive)
-        if not self.adaptive:  # the method's own stability region (|R(z)| <= 1 on the axes)
-            self.stability_limit, self.damping_limit = 0.997, 3.306
-        self.rtol, self.atol = self._given
-        self._resolved_for = None
-        self.accepted_steps = 0
-        self.rejected_steps = 0
-        self.step_size = None
-        self._cache = None   # (system id, state_version, time) for which k[0] holds f(y)
-        self._coeffs = None  # (device, precision) -> stage and error coefficient arrays
-        self._fast = None    # (system and tolerances, FusedSteps or None): the fast path's internal steps
-
-    def __repr__(self) -> str:
-        tol = ", ".join(f"{k}={v:g}" if v is not None else f"{k}=default" for k, v in (("rtol", self.rtol),
-                                                                                        ("atol", self.atol)))
-        return f"{type(self).__name__}({tol}{'' if self.adaptive else ', adaptive=False'})"
 
     def max_stable_dt(self, system) -> float:
         """inf when adaptive (the internal steps adapt); with ``adaptive=False`` the largest dt at
@@ -328,16 +454,6 @@ class RK45(Solver):
         return rk_max_stable_dt(stability_polynomial(a, _A[5]), system.omega_max(), system.damping_floor(),
                                 system.damping_rate_max())
 
-    def tolerances(self, system) -> tuple[float, float]:
-        """The (rtol, atol) used on ``system``: resolved for its precision on first meeting it."""
-        key = (id(system), system.precision.name)
-        if self._resolved_for != key:
-            y = np.abs(system.get_state().numpy())[free_components(system)]
-            self.rtol, self.atol = resolve_tolerances(self.name, *self._given, system.precision,
-                                                      float(y.max()) if y.size else 1.0, self.default_tolerances)
-            self._resolved_for = key
-        return self.rtol, self.atol
-
     def _coefficients(self, system):
         key = (system.device, system.precision.name)
         if self._coeffs is None or self._coeffs[0] != key:
@@ -346,109 +462,49 @@ class RK45(Solver):
             self._coeffs = (key, [arr(a) for a in _A], arr(_E))
         return self._coeffs[1], self._coeffs[2]
 
-    def fused(self, system):
-        """The fast path's internal steps (:class:`FusedSteps`) on ``system``, or None where it does
-        not apply: a reference step (``step`` without ``fast``), or a scene the fast path cannot
-        compose or with forces without fused terms (then the stages go through ``system.derivative``
-        one call each)."""
-        if self._evaluate is None or self._evaluate != system.derivative:
-            return None
-        from ..fused import NotFusable
+    def _make_fused(self, system, rtol, atol) -> FusedSteps:
+        p, dev = system.precision, system.device
+        a = np.array([list(r) + [0.0] * (6 - len(r)) for r in _A], dtype=p.np_dtype)
+        return FusedSteps(system, kernels.make_fused_stage, kernels.first_argument,
+                          wp.array(a, dtype=p.scalar, device=dev),
+                          wp.array(np.array(_E, dtype=p.np_dtype), dtype=p.scalar, device=dev),
+                          _C, wp.empty(system.dim, dtype=p.scalar, device=dev), None, (rtol, atol))
 
-        rtol, atol = self.tolerances(system)
-        key = (system.uid, system.model_version, system.dim, system.precision.name, system.device, rtol, atol)
-        if self._fast is None or self._fast[0] != key:
-            try:
-                p, dev = system.precision, system.device
-                a = np.array([list(r) + [0.0] * (6 - len(r)) for r in _A], dtype=p.np_dtype)
-                fast = FusedSteps(system, kernels.make_fused_stage, kernels.first_argument,
-                                  wp.array(a, dtype=p.scalar, device=dev),
-                                  wp.array(np.array(_E, dtype=p.np_dtype), dtype=p.scalar, device=dev),
-                                  _C, wp.empty(system.dim, dtype=p.scalar, device=dev), None, (rtol, atol))
-            except NotFusable:
-                fast = None
-            self._fast = (key, fast)
-        return self._fast[1]
+    def _internal(self, system, fast, rtol, atol) -> _Internal:
+        def norm(w, free_count):  # the RMS of the scaled error terms
+            return math.sqrt(system.sum(w) / free_count)
 
-    def advance(self, system, dt):
-        rtol, atol = self.tolerances(system)
-        fast = self.fused(system)
         if fast is not None:
-            y, w, f0 = fast.y, fast.w, fast.f0
-        else:
-            bufs = self.buffers(system, 10)
-            y, y1, w, k = bufs[0], bufs[1], bufs[2], bufs[3:]
-            stages, e = self._coefficients(system)
-            f0 = k[0]
-        t0 = system.time
-        system.get_state(y)
-        if self._cache != (id(system), system.state_version, t0, fast):
-            self.evaluate(system, y, t0, f0)
-        free_components = 6 * int(np.count_nonzero(~system.nailed))
-        if free_components == 0:
-            return
+            def attempt(t, hs, free_count):
+                fast.step(t, hs)
+                return norm(fast.w, free_count) if self.adaptive else None
+
+            return _Internal(lambda: fast.y, fast.f0, fast.w, attempt, fast.accept, lambda t0, interval: interval)
+        bufs = self.buffers(system, 10)
+        y, y1, w, k = bufs[0], bufs[1], bufs[2], bufs[3:]
+        stages, e = self._coefficients(system)
         dev, sc = system.device, system.scalar
 
-        def attempt(t, hs):  # the stages of one internal step (no error estimate when not adaptive)
-            if fast is not None:
-                fast.step(t, hs)
-                return
-            for s in range(6):  # stages 2..7; stage 7's argument y1 is the 5th-order solution
+        def attempt(t, hs, free_count):  # stages 2..7; stage 7's argument y1 is the 5th-order solution
+            for s in range(6):
                 ks = list(k[: s + 1]) + [k[0]] * (5 - s)
                 target = y1 if s == 5 else w
                 wp.launch(kernels.rk_stage, dim=y.size, inputs=[y, *ks, stages[s], sc(hs)], outputs=[target],
                           device=dev)
                 self.evaluate(system, target, t + _C[s + 1] * hs, k[s + 1])
-            if self.adaptive:
-                wp.launch(kernels.rk_error, dim=y.size,
-                          inputs=[y, y1, k[0], k[2], k[3], k[4], k[5], k[6], e, sc(hs), sc(atol), sc(rtol)],
-                          outputs=[w], device=dev)
+            if not self.adaptive:
+                return None
+            wp.launch(kernels.rk_error, dim=y.size,
+                      inputs=[y, y1, k[0], k[2], k[3], k[4], k[5], k[6], e, sc(hs), sc(atol), sc(rtol)],
+                      outputs=[w], device=dev)
+            return norm(w, free_count)
 
         def accept():
-            if fast is not None:
-                fast.accept()
-            else:
-                wp.copy(y, y1)
-                wp.copy(k[0], k[6])  # FSAL: the last stage is f at the new state
-            self.accepted_steps += 1
+            wp.copy(y, y1)
+            wp.copy(k[0], k[6])  # FSAL: the last stage is f at the new state
 
-        h = dt if (self.step_size is None or not self.adaptive) else self.step_size  # clipped to what is left below
-        elapsed, attempts, rejected_last = 0.0, 0, False
-        while elapsed < dt:
-            final = elapsed + h * (1.0 + 1e-8) >= dt  # no sliver of a step left over
-            hs = dt - elapsed if final else h
-            t = t0 + elapsed
-            attempt(t, hs)
-            if not self.adaptive:
-                accept()
-                break
-            err = math.sqrt(system.sum(w) / free_components)
-            attempts += 1
-            if err <= 1.0:
-                factor = self.max_factor if err == 0.0 else self.safety * err ** -0.2
-                factor = min(factor, 1.0 if rejected_last else self.max_factor)
-                h_next = hs * max(self.min_factor, factor)
-                accept()
-                elapsed = dt if final else elapsed + hs
-                h = max(h_next, h) if final else h_next  # a step cut short at dt keeps its own size
-                rejected_last = False
-            else:
-                factor = self.safety * err ** -0.2 if math.isfinite(err) else self.min_factor
-                h = hs * max(self.min_factor, min(1.0, factor))
-                self.rejected_steps += 1
-                rejected_last = True
-            if elapsed < dt and (attempts >= self.max_steps or h <= 4.0 * np.finfo(np.float64).eps * max(abs(t), dt)):
-                self._fail(system, w, attempts, h, t)
-        if self.adaptive:
-            self.step_size = h
-        system.set_state(fast.y if fast is not None else y)
-        self._cache = (id(system), system.state_version, t0 + dt, fast)
+        return _Internal(lambda: y, k[0], w, attempt, accept, lambda t0, interval: interval)
 
-    def _fail(self, system, w, attempts, h, t) -> None:
-        comp = int(np.argmax(np.nan_to_num(w.numpy(), nan=np.inf)))
-        particle = (comp % (3 * system.particle_count)) // 3
-        raise InstabilityError(
-            f"{self.name}: could not meet rtol={self.rtol:g}, atol={self.atol:g} at step {system.step_count} "
-            f"(t = {t:.6g} s): {attempts} internal steps, step size down to {h:.3g} s; largest error at particle "
-            f"{particle}; loosen the tolerances or use implicit-euler for stiff systems",
-            step=system.step_count, time=t, particle=particle)
+    def _worst_particle(self, system, w) -> int:
+        comp = int(np.argmax(np.nan_to_num(w.numpy(), nan=np.inf)))  # w: one term per state component
+        return (comp % (3 * system.particle_count)) // 3

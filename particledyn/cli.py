@@ -240,6 +240,13 @@ class _SignalGuard:
             return
         raise Interrupted(signum)
 
+    def check(self) -> None:
+        """Raises a signal that was received but did not end the command: one that landed inside an
+        import, which a C extension turned into an ImportError and a library's optional import then
+        swallowed (numpy does the first, several packages the second)."""
+        if self.received is not None and not self._defer:
+            raise Interrupted(self.received)
+
     def hold(self) -> None:
         """From now on signals are only remembered (the command is over and reporting)."""
         self._defer += 1
@@ -640,7 +647,7 @@ class RunStats:
 
 
 def simulate(system, solver, dt: float, steps: int, *, every: int = 1, recorder=None, progress=None,
-             stats: RunStats | None = None) -> RunStats:
+             stats: RunStats | None = None, check=None) -> RunStats:
     """Takes ``steps`` steps of ``dt`` [s] through ``system.run``; logs a frame to ``recorder`` every ``every`` steps.
 
     Frame 0 is the initial state (logged by ``recorder.open``) and frame k the state after
@@ -649,7 +656,8 @@ def simulate(system, solver, dt: float, steps: int, *, every: int = 1, recorder=
     recorder, each ``system.run`` call takes a whole number of ``every`` steps, doubled while a call
     takes under 50 ms (so Ctrl-C and the progress bar stay responsive). ``progress`` is a
     tqdm-like object updated with the steps taken. ``stats`` is filled in as the run goes, so it
-    is meaningful even when an exception propagates.
+    is meaningful even when an exception propagates. ``check`` (if given) is called between
+    ``system.run`` calls (the command line's: a signal that start-up swallowed ends the run).
     """
     import warp as wp
 
@@ -665,6 +673,8 @@ def simulate(system, solver, dt: float, steps: int, *, every: int = 1, recorder=
     try:
         done = 0
         while done < steps:
+            if check is not None:
+                check()
             call = time.perf_counter()
             if done == 0:
                 system.run(solver, dt, 1)
@@ -865,7 +875,8 @@ def _cmd_run(args, signals: _SignalGuard) -> int:
         with signals.deferred():  # a signal while opening would leave a recording that no one closes
             recorder = _Recording.open(args, scene, system, signals)
         progress = _progress(steps, args.quiet)
-        simulate(system, solver, dt, steps, every=every, recorder=recorder, progress=progress, stats=stats)
+        simulate(system, solver, dt, steps, every=every, recorder=recorder, progress=progress, stats=stats,
+                 check=signals.check)
         failing = False
     except InstabilityError as e:
         if recorder is not None:
@@ -1011,6 +1022,10 @@ def _main(argv, signals: _SignalGuard) -> int:
             import traceback
 
             traceback.print_exc()
+        if signals.received is not None:  # a signal that landed inside a C extension's import (numpy turns
+            stop = Interrupted(signals.received)  # the KeyboardInterrupt into an ImportError): interrupted
+            _say(stop)
+            return 128 + stop.signum
         _say(f"internal error: {type(e).__name__}: {e} (a bug; --verbose shows the traceback)")
         return 1
     if signals.received is not None:  # a command that stops on Ctrl-C (interact) caught it

@@ -17,7 +17,8 @@ from gpu_check import scene  # noqa: E402
 import particledyn as pd  # noqa: E402
 from particledyn.fused import compose  # noqa: E402
 from particledyn.kernels import stepper as sk  # noqa: E402
-from particledyn.kernels.solvers import explicit, symplectic  # noqa: E402
+from particledyn.kernels.solvers import dop853, explicit, rk45, symplectic  # noqa: E402
+from particledyn.solvers.dop853 import pattern  # noqa: E402
 
 wp.config.quiet = True
 
@@ -31,7 +32,8 @@ def main() -> int:
         comp = compose(system)
         ev = sk.Evaluation(comp, system.precision, cpu=False)
         kernels = [sk.make_derivative_kernel(ev), symplectic.make_symplectic_euler_step(ev),
-                   *symplectic.make_verlet_steps(ev), explicit.make_rk_stage(ev)]
+                   *symplectic.make_verlet_steps(ev), explicit.make_rk_stage(ev),
+                   rk45.make_fused_stage(ev), dop853.make_fused_stage(ev, *pattern())]
         for k in kernels:
             try:
                 wp.compile_aot_module(k.module, arch=90)

@@ -688,7 +688,8 @@ def plot_problem(study, name, path) -> None:
             if info["reference_floor"]:
                 ax.axhline(10 * info["reference_floor"], color="grey", lw=0.8, ls=":")
             ax.set_title(f"{precision}" + (" (SciPy dashed)" if precision == "float64" else ""))
-        axes[0, col].legend(fontsize=8, ncol=2, loc="lower left")
+        if axes[0, col].get_legend_handles_labels()[0]:  # (a precision not run: an empty panel, no legend)
+            axes[0, col].legend(fontsize=8, ncol=2, loc="lower left")
     for row_i in range(2):
         axes[row_i, 0].set_ylabel("final RMS position error / length")
     fig.suptitle(f"{info['title']} on {study['meta']['device']}")

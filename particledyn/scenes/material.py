@@ -31,7 +31,7 @@ omega_max, which grows as 1 / h) are damped more, as in a real viscoelastic shee
 spring damping rate c_max = tau omega_max^2 grows as 1 / h^2, so the explicit damping limit
 dt < D / c_max (D = ``solver.damping_limit``: 2 for symplectic Euler, 1 for Verlet) shrinks as
 h^2, and as the stiffest mode is also the most damped one, the two limits bind together
-(:func:`particledyn.scenes.stable_dt`); one reason why a large scene may default to the implicit
+(`solver.max_stable_dt(system)`, from the system's bounds); one reason why a large scene may default to the implicit
 solver (:func:`particledyn.scenes.choose`). The built-in scenes keep zeta small: with 1e-3 the
 grid modes of the cloths, rope and network at their default sizes are damped with a ratio of
 about 0.1 (the stiff cloth, 5e-3: about 0.3).

@@ -104,7 +104,20 @@ class Evaluation:
                 acc[i] = vec3()
             return 0
 
+        # [xdot, vdot]_i = [v_i, F'_i / m_i] at (x, v) and t: the force objects' forces after the
+        # colliders' contact forces; a nailed particle's is exactly 0 (its scatter sum dropped)
+        @wp.func
+        def derivative(F: S, i: int, x: wp.array(dtype=vec3), v: wp.array(dtype=vec3), mass: wp.array(dtype=scalar),
+                       inv_mass: wp.array(dtype=scalar), free: wp.array(dtype=scalar), t: scalar,
+                       ext: wp.array(dtype=vec3), acc: wp.array(dtype=vec3)):
+            if free[i] == scalar(0.0):
+                discard(i, acc)
+                return vec3(), vec3()
+            f0 = applied(F, i, x, v, mass[i], t, ext, acc)
+            return v[i], contact(F, i, x[i], v[i], f0, inv_mass[i], free[i]) * inv_mass[i]
+
         self.applied, self.contact, self.respond, self.discard = applied, contact, respond, discard
+        self.derivative = derivative
 
 
 def make_scatter_kernel(ev: Evaluation):
@@ -153,7 +166,7 @@ def make_derivative_kernel(ev: Evaluation):
     same as the Witkin loop's clear / accumulate / gather (nailed particles: exactly 0). The time: ``t``;
     on the CPU ``clock[0]`` instead (the host writes it there and replays a graph of the launches)."""
     S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
-    applied, contact, discard, cpu = ev.applied, ev.contact, ev.discard, ev.cpu
+    particle_derivative, cpu = ev.derivative, ev.cpu
 
     @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
     def derivative(
@@ -174,17 +187,12 @@ def make_derivative_kernel(ev: Evaluation):
         vdot_out: wp.array(dtype=vec3),
     ):
         i = wp.tid()
-        if free[i] == scalar(0.0):
-            discard(i, acc)
-            xdot_out[i] = vec3()
-            vdot_out[i] = vec3()
-            return
         time = t
         if wp.static(cpu):
             time = scalar(clock[0])
-        f0 = applied(F, i, x, v, mass[i], time, ext, acc)
-        xdot_out[i] = v[i]
-        vdot_out[i] = contact(F, i, x[i], v[i], f0, inv_mass[i], free[i]) * inv_mass[i]
+        xdot, vdot = particle_derivative(F, i, x, v, mass, inv_mass, free, time, ext, acc)
+        xdot_out[i] = xdot
+        vdot_out[i] = vdot
 
     return derivative
 

@@ -149,7 +149,7 @@ def make_fused_stage(ev, rows: tuple, e5: tuple, e3: tuple):
     tableau's non-zero pattern ``rows``, ``e5``, ``e3``; with s = 11 the solution y1 and its error
     terms, dop853_error's). One thread per particle i: vectors i (x) and n + i (v) of the state."""
     S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
-    applied, contact, discard = ev.applied, ev.contact, ev.discard
+    derivative = ev.derivative
     vec2 = wp.vec2d if scalar is wp.float64 else wp.vec2f
     combination, error_sums = generated_sums(vec3, scalar, rows, e5, e3)
 
@@ -192,14 +192,7 @@ def make_fused_stage(ev, rows: tuple, e5: tuple, e3: tuple):
     ):
         i = wp.tid()
         n = arg_x.shape[0]
-        kx = vec3()
-        kv = vec3()
-        if free[i] == scalar(0.0):
-            discard(i, acc)
-        else:
-            f0 = applied(F, i, arg_x, arg_v, mass[i], scalar(clock[0]), ext, acc)
-            kx = arg_v[i]
-            kv = contact(F, i, arg_x[i], arg_v[i], f0, inv_mass[i], free[i]) * inv_mass[i]
+        kx, kv = derivative(F, i, arg_x, arg_v, mass, inv_mass, free, scalar(clock[0]), ext, acc)
         k[stage_row(s, r0), i] = kx
         k[stage_row(s, r0), n + i] = kv
         if s == 12:

@@ -115,7 +115,7 @@ def make_fused_stage(ev):
     sum_q a_mq K_q (rk_stage's sum, its zero terms left out; m = 5: the solution y1), or (m = 6, the FSAL stage at y1) the
     scaled squared error terms of rk_error. One thread per particle i: vectors i (x) and n + i (v)."""
     S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
-    applied, contact, discard = ev.applied, ev.contact, ev.discard
+    derivative = ev.derivative
 
     # y + h sum_q a_mq K_q of state vector j (K_q: stage q for q <= m, else stage 0)
     @wp.func
@@ -167,14 +167,7 @@ def make_fused_stage(ev):
     ):
         i = wp.tid()
         n = arg_x.shape[0]
-        kx = vec3()
-        kv = vec3()
-        if free[i] == scalar(0.0):
-            discard(i, acc)
-        else:
-            f0 = applied(F, i, arg_x, arg_v, mass[i], scalar(clock[0]), ext, acc)
-            kx = arg_v[i]
-            kv = contact(F, i, arg_x[i], arg_v[i], f0, inv_mass[i], free[i]) * inv_mass[i]
+        kx, kv = derivative(F, i, arg_x, arg_v, mass, inv_mass, free, scalar(clock[0]), ext, acc)
         k[stage_row(m, r0), i] = kx
         k[stage_row(m, r0), n + i] = kv
         hs = h[0]

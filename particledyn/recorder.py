@@ -334,6 +334,7 @@ class _CpuTicket(NamedTuple):
     slot: _CpuSlot
     system: object
     energies: bool  # the logging thread computes the frame's energies from the snapshot
+    drawn: bool  # the caller drew the frame already (the first one)
 
 
 class _Snapshot(NamedTuple):  # what the drawing kernels read of a system
@@ -361,13 +362,10 @@ class _HostCopies:
         fields = drawing.fields
         self._free = queue.Queue()
         if not self.device.is_cuda:
-            def outputs():
-                return {name: wp.empty(shape, dtype=dtype, device=self.device) for name, (dtype, shape) in fields.items()
-                        if name != "x"}
-
-            self._out = outputs()
             for _ in range(slots):
-                self._free.put(_CpuSlot(wp.empty_like(system.x), wp.empty_like(system.v), outputs()))
+                out = {name: wp.empty(shape, dtype=dtype, device=self.device) for name, (dtype, shape) in fields.items()
+                       if name != "x"}
+                self._free.put(_CpuSlot(wp.empty_like(system.x), wp.empty_like(system.v), out))
             return
         self._stream = wp.Stream(self.device)
         for _ in range(slots):
@@ -385,16 +383,14 @@ class _HostCopies:
         for the logging thread to draw, and with ``energies`` to compute the energies of); returns a
         ticket for :meth:`wait`."""
         if not self.device.is_cuda:
-            if not self.warm:
-                self.drawing.compute(system, self._out)
-                copies = {name: np.array(a.numpy(), copy=True) for name, a in self._out.items()}
-                copies["x"] = np.array(system.x.numpy(), copy=True)  # a fresh copy, never a live buffer
-                self.warm = True
-                return copies
             slot = self._free.get()  # waits while every slot is still being logged
             wp.copy(slot.x, system.x)
             wp.copy(slot.v, system.v)
-            return _CpuTicket(slot, system, energies)
+            drawn = not self.warm
+            if drawn:  # the first frame: drawn here, so that the drawing kernels load in this thread
+                self.drawing.compute(_Snapshot(slot.x, slot.v), slot.out)
+                self.warm = True
+            return _CpuTicket(slot, system, energies, drawn)
         slot = self._free.get()
         main = wp.get_stream(self.device)
         wp.copy(slot.device["x"], system.x, stream=main)
@@ -408,12 +404,11 @@ class _HostCopies:
     def wait(self, ticket) -> dict:
         """The NumPy arrays of a ticket (each its own copy; "energies": (kinetic, potential) [J] when
         the logging thread computed them)."""
-        if isinstance(ticket, dict):
-            return ticket
         if isinstance(ticket, _CpuTicket):
             slot, system = ticket.slot, ticket.system
             try:
-                self.drawing.compute(_Snapshot(slot.x, slot.v), slot.out)
+                if not ticket.drawn:
+                    self.drawing.compute(_Snapshot(slot.x, slot.v), slot.out)
                 copies = {name: np.array(a.numpy(), copy=True) for name, a in slot.out.items()}
                 copies["x"] = np.array(slot.x.numpy(), copy=True)
                 if ticket.energies:

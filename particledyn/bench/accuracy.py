@@ -189,23 +189,31 @@ def _label(row) -> str:
     return f"{row['solver']} {tag}" + (" (tol)" if row["mode"] == "tolerance" else "")
 
 
-def _cost_per_eval(builder, device, precision, clock, count=50, fast=False) -> float:
-    """Median seconds (``clock``: time.perf_counter or time.process_time) of one deriv_eval (or, with
-    ``fast``, one system.derivative: the fused one the solvers use) of the problem's initial state."""
+def _costs_per_eval(builder, device, precision, clock, count=50) -> tuple[float, float]:
+    """Median seconds (``clock``: time.perf_counter or time.process_time) of one deriv_eval and of one
+    system.derivative (the fused one the solvers use) of the problem's initial state."""
     system = builder.build(device=device, precision=precision)
     y = system.get_state()
     out = wp.empty_like(y)
-    evaluate = system.derivative if fast else system.deriv_eval
-    evaluate(y, 0.0, out=out)
-    wp.synchronize_device(system.device)
-    times = []
-    for _ in range(5):
-        t0 = clock()
-        for _ in range(count):
-            evaluate(y, 0.0, out=out)
+    costs = []
+    for evaluate in (system.deriv_eval, system.derivative):
+        evaluate(y, 0.0, out=out)
         wp.synchronize_device(system.device)
-        times.append((clock() - t0) / count)
-    return statistics.median(times)
+        times = []
+        for _ in range(5):
+            t0 = clock()
+            for _ in range(count):
+                evaluate(y, 0.0, out=out)
+            wp.synchronize_device(system.device)
+            times.append((clock() - t0) / count)
+        costs.append(statistics.median(times))
+    return costs[0], costs[1]
+
+
+def _eval_costs(builder, device, precisions, clock) -> dict:
+    """``deriv_eval_s`` and ``derivative_s``: per precision, the seconds of one evaluation."""
+    costs = {p: _costs_per_eval(builder, device, p, clock) for p in precisions}
+    return dict(deriv_eval_s={p: c[0] for p, c in costs.items()}, derivative_s={p: c[1] for p, c in costs.items()})
 
 
 def _numpy_cost_per_eval(builder, clock, count=50) -> float:
@@ -261,9 +269,7 @@ def work_precision(args, log=_log) -> dict:
         info[problem.name] = dict(title=problem.title, duration=problem.duration, saves=problem.saves,
                                   scale=problem.scale, params=problem.params, reference=ref["kind"],
                                   reference_floor=ref["floor"], reference_checks=ref["checks"],
-                                  deriv_eval_s={p: _cost_per_eval(builder, device, p, clock) for p in precisions},
-                                  derivative_s={p: _cost_per_eval(builder, device, p, clock, fast=True)
-                                                for p in precisions},
+                                  **_eval_costs(builder, device, precisions, clock),
                                   numpy_rhs_s=_numpy_cost_per_eval(builder, clock))
         for precision in precisions:
             for name in solvers:

@@ -17,7 +17,8 @@ from gpu_check import scene  # noqa: E402
 import particledyn as pd  # noqa: E402
 from particledyn.fused import compose  # noqa: E402
 from particledyn.kernels import stepper as sk  # noqa: E402
-from particledyn.kernels.solvers import dop853, explicit, rk45, symplectic  # noqa: E402
+from particledyn.kernels.solvers import cg, dop853, explicit, implicit, rk45, symplectic  # noqa: E402
+from particledyn.solvers.implicit import compose_jacobians  # noqa: E402
 from particledyn.solvers.dop853 import pattern  # noqa: E402
 
 wp.config.quiet = True
@@ -33,7 +34,13 @@ def main() -> int:
         ev = sk.Evaluation(comp, system.precision, cpu=False)
         kernels = [sk.make_derivative_kernel(ev), symplectic.make_symplectic_euler_step(ev),
                    *symplectic.make_verlet_steps(ev), explicit.make_rk_stage(ev),
+                   *(explicit.make_rk_stage(ev, kind) for kind in ((True, False), (False, False), (False, True))),
                    rk45.make_fused_stage(ev), dop853.make_fused_stage(ev, *pattern())]
+        jac = compose_jacobians(system)
+        if jac is not None:  # implicit Euler: its fused kernels and the PCG's
+            pcg = cg.make_pcg_kernels(system.precision, cpu=False)
+            kernels += [implicit.make_implicit_prepare(ev, jac, pcg), implicit.make_implicit_product(ev, jac, pcg),
+                        implicit.make_implicit_finish(ev), pcg.init, pcg.update, pcg.alpha, pcg.beta, pcg.direction]
         for k in kernels:
             try:
                 wp.compile_aot_module(k.module, arch=90)

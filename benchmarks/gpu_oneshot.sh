@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The whole GPU session in one call (device time is scarce): after `cp .gpua/* /tmp/stage/` in a
-# first call, this one (carrying .gpub and .gpuc) installs and runs, most valuable first, each part
-# under its own limit and all of it under ~580 s; logs and tables under $OUT.
+# first call, this one (carrying .gpub and .gpuc) installs and runs the parts named (default: the
+# whole session, most valuable first), each under its own limit and all of it under $DEADLINE
+# (580 s); logs and tables under $OUT.   usage: DEADLINE=570 bash benchmarks/gpu_oneshot.sh [PART ...]
 set -uo pipefail
 repo=$(pwd)
 cp .gpub/* /tmp/stage/ && bash .gpuc/install.sh >/dev/null || exit 1
@@ -18,17 +19,31 @@ part() {  # part NAME LIMIT COMMAND...: runs COMMAND under min(LIMIT, time left)
   echo "== $name (limit ${t}s, at ${SECONDS}s)"
   timeout "$t" "$@" 2>&1 | tee "$OUT/$name.log" | q | tail -${TAILN:-45}
 }
-part peer 150 python3 "$repo/benchmarks/newton_peer.py" --device cuda:0 --sizes 256,1024,2048 --repeats 5
-part check 60 python3 "$repo/benchmarks/gpu_check.py" --device cuda:0
-part bench 100 python3 -m particledyn bench throughput --device cuda:0 --sizes 256,1024 \
-     --solvers symplectic-euler,verlet,rk4 --steps 64 --repeats 5
-part run64 40 python3 -m particledyn run hanging-cloth --size 64 --device cuda:0 --steps 200000 \
-     --solver symplectic-euler
-part implicit 60 python3 "$repo/benchmarks/implicit_scale.py" --device cuda:0 --sizes 1024 --repeats 3
-export PD_TEST_DEVICES=cuda:0 TAILN=30
-part tests 400 python3 -m pytest -q -x -p no:cacheprovider -k cuda \
-     "$repo/tests/test_fastpath.py" "$repo/tests/test_fastpath_watchdog.py" "$repo/tests/test_implicit.py" \
-     "$repo/tests/test_deriv.py" "$repo/tests/test_collisions.py" "$repo/tests/test_solvers.py"
-part bench2048 80 python3 -m particledyn bench throughput --device cuda:0 --sizes 2048 \
-     --solvers symplectic-euler,rk4 --steps 64 --repeats 3
+# parts (the arguments, in order; default: all but explore)
+run_part() {
+  case $1 in
+    peer) part peer 150 python3 "$repo/benchmarks/newton_peer.py" --device cuda:0 --sizes 256,1024,2048 --repeats 5 ;;
+    check) part check 60 python3 "$repo/benchmarks/gpu_check.py" --device cuda:0 ;;
+    bench) part bench 100 python3 -m particledyn bench throughput --device cuda:0 --sizes 256,1024 \
+             --solvers symplectic-euler,verlet,rk4 --steps 64 --repeats 5 ;;
+    run64) part run64 40 python3 -m particledyn run hanging-cloth --size 64 --device cuda:0 --steps 200000 \
+             --solver symplectic-euler ;;
+    implicit) part implicit 60 python3 "$repo/benchmarks/implicit_scale.py" --device cuda:0 --sizes 1024 --repeats 3 ;;
+    explore) TAILN=80 part explore 200 python3 "$repo/benchmarks/gpu_explore.py" --device cuda:0 --size 1024 ;;
+    rktests) PD_TEST_DEVICES=cuda:0 TAILN=30 part rktests 200 python3 -m pytest -q -p no:cacheprovider -k cuda \
+             "$repo/tests/test_rk_fused.py" "$repo/tests/test_dop853.py" "$repo/tests/test_rk45.py" ;;
+    tests) PD_TEST_DEVICES=cuda:0 TAILN=30 part tests 400 python3 -m pytest -q -p no:cacheprovider -k cuda \
+             "$repo/tests/test_fastpath.py" "$repo/tests/test_fastpath_watchdog.py" "$repo/tests/test_implicit.py" \
+             "$repo/tests/test_deriv.py" "$repo/tests/test_collisions.py" "$repo/tests/test_solvers.py" ;;
+    alltests) PD_TEST_DEVICES=cuda:0 TAILN=30 part alltests 400 python3 -m pytest -q -p no:cacheprovider -k cuda \
+             "$repo/tests" --ignore="$repo/tests/test_cli.py" --ignore="$repo/tests/test_examples.py" \
+             --ignore="$repo/tests/test_signals.py" ;;
+    bench2048) part bench2048 80 python3 -m particledyn bench throughput --device cuda:0 --sizes 2048 \
+             --solvers symplectic-euler,rk4 --steps 64 --repeats 3 ;;
+    *) echo "== $1: no such part" ;;
+  esac
+}
+parts=("$@")
+(( ${#parts[@]} )) || parts=(peer check bench run64 implicit rktests tests bench2048)
+for what in "${parts[@]}"; do run_part "$what"; done
 echo "== done at ${SECONDS}s"

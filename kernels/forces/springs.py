@@ -382,3 +382,138 @@ def spring_gather_ell(
         c = s >> 24
         acc = acc + spring_force(i, j, xi - x[j], vi - v[j], ks[c], kd[c], rest[c])
     return acc
+
+
+# The Jacobian product term in the ELL layout (spring_gather_ell's slots): spring_jacobian_product's
+# sums, in the same (spring) order
+@wp.func
+def spring_jacobian_product_ell(
+    # Model:
+    width: int,
+    slots: wp.array(dtype=wp.int32),
+    ks: wp.array(dtype=Any),
+    kd: wp.array(dtype=Any),
+    rest: wp.array(dtype=Any),
+    # State in:
+    i: int,
+    x: wp.array(dtype=Any),
+    v: wp.array(dtype=Any),
+    p: wp.array(dtype=Any),
+    xi: Any,
+    vi: Any,
+    pi: Any,
+    kx: Any,
+    kv: Any,
+):
+    n = x.shape[0]
+    acc = type(xi)()
+    for k in range(width):
+        s = slots[k * n + i]
+        if s < 0:
+            break
+        j = s & 0xFFFFFF
+        c = s >> 24
+        lh, a, cc = spring_jacobian(i, j, xi - x[j], vi, v, ks[c], kd[c], rest[c], kx, kv)
+        acc = acc + spring_jacobian_times(lh, a, cc, pi - p[j])
+    return acc
+
+
+# The Jacobian diagonal term in the ELL layout: spring_jacobian_diagonal's sums, in the same order
+@wp.func
+def spring_jacobian_diagonal_ell(
+    # Model:
+    width: int,
+    slots: wp.array(dtype=wp.int32),
+    ks: wp.array(dtype=Any),
+    kd: wp.array(dtype=Any),
+    rest: wp.array(dtype=Any),
+    # State in:
+    i: int,
+    x: wp.array(dtype=Any),
+    v: wp.array(dtype=Any),
+    xi: Any,
+    vi: Any,
+    kx: Any,
+    kv: Any,
+):
+    n = x.shape[0]
+    acc = wp.diag(type(xi)())
+    for k in range(width):
+        s = slots[k * n + i]
+        if s < 0:
+            break
+        j = s & 0xFFFFFF
+        c = s >> 24
+        lh, a, cc = spring_jacobian(i, j, xi - x[j], vi, v, ks[c], kd[c], rest[c], kx, kv)
+        acc = acc + (wp.diag(type(xi)(cc, cc, cc)) + (a - cc) * wp.outer(lh, lh))
+    return acc
+
+
+# --- the ELL terms with the width fixed when they are compiled ------------------------------------
+# The loop over a particle's slots unrolled (width <= UNROLL_MAX slots): every slot's loads are
+# independent of the previous slot's sum, so they can be in flight together; slots past a particle's
+# last spring (-1) add nothing. The same sums in the same (spring) order as the terms above.
+
+#: The widest ELL adjacency whose loops are unrolled.
+UNROLL_MAX = 16
+
+_unrolled: dict = {}
+
+
+def _named(fn, name: str):
+    fn.__name__ = fn.__qualname__ = name  # one Warp function per width (Warp keys functions by name)
+    return wp.func(fn)
+
+
+def ell_unrolled(width: int):
+    """(force gather, Jacobian product, Jacobian diagonal) terms over ``width`` ELL slots, unrolled."""
+    width = int(width)
+    got = _unrolled.get(width)
+    if got is not None:
+        return got
+
+    def gather(slots: wp.array(dtype=wp.int32), ks: wp.array(dtype=Any), kd: wp.array(dtype=Any),
+               rest: wp.array(dtype=Any), i: int, x: wp.array(dtype=Any), v: wp.array(dtype=Any), xi: Any, vi: Any,
+               m: Any, t: Any):
+        n = x.shape[0]
+        acc = type(xi)()
+        for k in range(wp.static(width)):
+            s = slots[k * n + i]
+            if s >= 0:
+                j = s & 0xFFFFFF
+                c = s >> 24
+                acc = acc + spring_force(i, j, xi - x[j], vi - v[j], ks[c], kd[c], rest[c])
+        return acc
+
+    def product(slots: wp.array(dtype=wp.int32), ks: wp.array(dtype=Any), kd: wp.array(dtype=Any),
+                rest: wp.array(dtype=Any), i: int, x: wp.array(dtype=Any), v: wp.array(dtype=Any),
+                p: wp.array(dtype=Any), xi: Any, vi: Any, pi: Any, kx: Any, kv: Any):
+        n = x.shape[0]
+        acc = type(xi)()
+        for k in range(wp.static(width)):
+            s = slots[k * n + i]
+            if s >= 0:
+                j = s & 0xFFFFFF
+                c = s >> 24
+                lh, a, cc = spring_jacobian(i, j, xi - x[j], vi, v, ks[c], kd[c], rest[c], kx, kv)
+                acc = acc + spring_jacobian_times(lh, a, cc, pi - p[j])
+        return acc
+
+    def diagonal(slots: wp.array(dtype=wp.int32), ks: wp.array(dtype=Any), kd: wp.array(dtype=Any),
+                 rest: wp.array(dtype=Any), i: int, x: wp.array(dtype=Any), v: wp.array(dtype=Any), xi: Any, vi: Any,
+                 kx: Any, kv: Any):
+        n = x.shape[0]
+        acc = wp.diag(type(xi)())
+        for k in range(wp.static(width)):
+            s = slots[k * n + i]
+            if s >= 0:
+                j = s & 0xFFFFFF
+                c = s >> 24
+                lh, a, cc = spring_jacobian(i, j, xi - x[j], vi, v, ks[c], kd[c], rest[c], kx, kv)
+                acc = acc + (wp.diag(type(xi)(cc, cc, cc)) + (a - cc) * wp.outer(lh, lh))
+        return acc
+
+    got = _unrolled[width] = (_named(gather, f"spring_gather_ell_w{width}"),
+                              _named(product, f"spring_jacobian_product_ell_w{width}"),
+                              _named(diagonal, f"spring_jacobian_diagonal_ell_w{width}"))
+    return got

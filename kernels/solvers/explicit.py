@@ -44,13 +44,18 @@ def rk4_combine(
 # ev: a kernels.stepper.Evaluation (the scene's applied / contact / respond functions).
 
 
-def make_rk_stage(ev):
+def make_rk_stage(ev, kind=None):
     """One stage of an explicit Runge-Kutta method whose stage j + 1 depends only on stage j (Euler,
     midpoint, RK4), evaluation and update fused: k_j = f(Y_j) at t + c_j h, then either the next
     stage's argument Y_{j+1} = y + (a_{j+1,j} h) k_j, or (last stage) y1 = y + hb sum_l w_l k_l with
-    the colliders' response and the watchdog. The weighted sum is carried in acc (RK4: k1 + 2 k2 +
-    2 k3 + k4, added in that order, as the reference kernel rk4_combine does)."""
+    the colliders' response and the watchdog. The weighted sum is carried in the sums (RK4: k1 + 2 k2
+    + 2 k3 + k4, added in that order, as the reference kernel rk4_combine does).
+
+    ``kind``: (first, last) fixed when the kernel is compiled (the other stages' branches left out),
+    or None: one kernel for every stage, which reads them from its arguments ``first`` and ``last``."""
     S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
+    fixed = kind is not None
+    fixed_first, fixed_last = (bool(kind[0]), bool(kind[1])) if fixed else (False, False)
     applied, contact, respond, has_respond = ev.applied, ev.contact, ev.respond, ev.has_respond
     discard = ev.discard
 
@@ -91,7 +96,12 @@ def make_rk_stage(ev):
         i = wp.tid()
         if flag[0] != stepper.NO_BLOWUP:
             return
-        if last != 0 and i == 0:
+        is_first = first != 0
+        is_last = last != 0
+        if wp.static(fixed):
+            is_first = wp.static(fixed_first)
+            is_last = wp.static(fixed_last)
+        if is_last and i == 0:
             stepper.advance_clock(clock_in, dt, clock_out)
         if free[i] == scalar(0.0):  # nailed: k = 0, every stage argument is y
             discard(i, acc)
@@ -104,14 +114,14 @@ def make_rk_stage(ev):
         kv = contact(F, i, xi, vi, f0, inv_mass[i], free[i]) * inv_mass[i]
         kx = vi
         if wp.static(has_respond):
-            if first != 0:
+            if is_first:
                 a0[i] = f0 * (inv_mass[i] * free[i])
         sx = w * kx
         sv = w * kv
-        if first == 0:
+        if not is_first:
             sx = sum_x[i] + sx
             sv = sum_v[i] + sv
-        if last == 0:
+        if not is_last:
             sum_x[i] = sx
             sum_v[i] = sv
             out_x[i] = y_x[i] + coef * kx

@@ -51,6 +51,9 @@ class Springs(Force):
     #: "csr" (a per-particle gather over offsets, an int32 neighbour and an int32 class per slot).
     #: All three sum each particle's springs in spring order: the reference's sums, bit for bit.
     layouts = {"cpu": "scatter", "cuda": "ell"}
+    #: ELL terms with their loop over the slots unrolled, the width fixed at compile time (up to
+    #: kernels UNROLL_MAX slots; wider adjacencies loop): a thread's slot loads can be in flight together.
+    unroll = True
 
     def __init__(self, ends, stiffness, damping, rest_length):
         self.ends = validate.indices(ends, "springs: ends", shape=(-1, 2)).astype(np.int32)
@@ -135,11 +138,17 @@ class Springs(Force):
         ints = wp.array(dtype=wp.int32)
         ell = self._ell_slots(system) if layout == "ell" else None
         if ell is not None:
+            if self._unrolled(ell):
+                return [Term(kernels.ell_unrolled(ell[0])[0], (Param("slots", ints, ell[1]), *table))]
             return [Term(kernels.spring_gather_ell, (Param("width", wp.int32, ell[0]), Param("slots", ints, ell[1]),
                                                      *table))]
         return [Term(kernels.spring_gather, (Param("offsets", ints, self.incidence.offsets),
                                              Param("other", ints, self._slot_other),
                                              Param("cls", ints, self._slot_cls), *table))]
+
+    def _unrolled(self, ell) -> bool:
+        """Whether the ELL terms' loops over the slots are unrolled (the width fixed at compile time)."""
+        return self.unroll and ell[0] <= kernels.UNROLL_MAX
 
     def _ell_slots(self, system):
         """(width, slots) of the ELL layout (see kernels spring_gather_ell), or None where one int32
@@ -164,11 +173,22 @@ class Springs(Force):
     def jacobian_terms(self, system):
         p = system.precision
         ints, table = wp.array(dtype=wp.int32), wp.array(dtype=p.scalar)
+        scalars = (Param("ks", table, self._ks), Param("kd", table, self._kd), Param("rest", table, self._rest))
+        layout = self.layouts["cpu" if system.device.is_cpu else "cuda"]
+        ell = self._ell_slots(system) if layout == "ell" else None
+        if ell is not None and self._unrolled(ell):  # the product and the diagonal walk the force term's slots
+            _, product, diagonal = kernels.ell_unrolled(ell[0])
+            adjacency = (Param("slots", ints, ell[1]), *scalars)
+            return [Term(product, adjacency, kind="jacobian_product"),
+                    Term(diagonal, adjacency, kind="jacobian_diagonal")]
+        if ell is not None:
+            adjacency = (Param("width", wp.int32, ell[0]), Param("slots", ints, ell[1]), *scalars)
+            return [Term(kernels.spring_jacobian_product_ell, adjacency, kind="jacobian_product"),
+                    Term(kernels.spring_jacobian_diagonal_ell, adjacency, kind="jacobian_diagonal")]
         adjacency = (Param("offsets", ints, self.incidence.offsets), Param("other", ints, self._slot_other),
-                     Param("cls", ints, self._slot_cls), Param("ks", table, self._ks), Param("kd", table, self._kd),
-                     Param("rest", table, self._rest))
+                     Param("cls", ints, self._slot_cls), *scalars)
         diagonal = Term(kernels.spring_jacobian_diagonal, adjacency, kind="jacobian_diagonal")
-        if system.device.is_cpu:  # one thread runs the launch: compute each spring's product once
+        if layout == "scatter":  # one thread runs the launch: compute each spring's product once
             if self._params is None:
                 self._params = wp.array(np.stack([self.stiffness, self.damping, self.rest_length], axis=1),
                                         dtype=p.vec3, device=system.device)

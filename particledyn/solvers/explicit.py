@@ -33,9 +33,15 @@ class _FusedRungeKutta:
         final_divisor: hb = h / final_divisor, computed in the system's precision (RK4: 6).
     """
 
+    #: One kernel per kind of stage (first, middle, last), its branches fixed when it is compiled;
+    #: False: one kernel for every stage (fewer compiles, the stage kind read at run time).
+    specialize = True
+
     def __init__(self, stepper, time_offsets, next_coefficients, weights, final_divisor=1.0):
         self.stepper = stepper
-        self.kernel = cached_kernel(kernels.make_rk_stage, stepper.evaluation)
+        stages = len(weights)
+        kinds = [(j == 0, j == stages - 1) if self.specialize else None for j in range(stages)]
+        self.kernels = [cached_kernel(kernels.make_rk_stage, stepper.evaluation, kind) for kind in kinds]
         self.time_offsets, self.next_coefficients, self.weights = time_offsets, next_coefficients, weights
         self.final_divisor = final_divisor
         p, dev, n = stepper.precision, stepper.device, stepper.system.particle_count
@@ -60,7 +66,7 @@ class _FusedRungeKutta:
                 out_x, out_v = buf[:n], buf[n:]
             coef = 0.0 if last else self.next_coefficients[j] * h
             out += st.before_evaluation(arg_x, arg_v, src.clock, self.time_offsets[j] * h)
-            out.append(st.record(self.kernel, [
+            out.append(st.record(self.kernels[j], [
                 *st.common(), src.x, src.v, arg_x, arg_v, src.clock, st.ext, wp.float64(self.time_offsets[j] * h),
                 s(self.weights[j]), s(coef), int(j == 0), int(last), hb, s(h), wp.float64(h), st.limit, st.acc,
                 self.sums[:n], self.sums[n:], self.a0, st.flag, out_x, out_v, dst.clock]))

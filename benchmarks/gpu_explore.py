@@ -1,0 +1,217 @@
+"""Where a fused step's time goes, and what the launch configuration changes (a GPU session's probe).
+
+Part ``steps``: the bench cloth's symplectic Euler and RK4 steps replayed from graphs of 64 steps,
+for each variant: threads per block (128 / 256 / 512) and, for RK4, stage kernels specialized per
+kind of stage (``_FusedRungeKutta.specialize``) or one kernel for all stages.
+
+Part ``launches``: each launch of one step (and of one CG iteration for implicit Euler on the
+stiff bench cloth of ``implicit_scale.py``), timed alone: a graph of ``--reps`` copies of it,
+replayed, so each is its GPU time plus a graph node's overhead. For implicit Euler the CG kernels
+are made to run (the solve's flags set to running) and the product is timed with the springs'
+ELL and CSR adjacencies.
+
+    python benchmarks/gpu_explore.py --device cuda:0 --size 1024
+    python benchmarks/gpu_explore.py --device cpu --size 64 --reps 5   (a smoke test)
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import warp as wp
+
+import particledyn as pd
+from particledyn import stepper as stepper_module
+from particledyn.bench import cloth_scene, device_name
+from particledyn.kernels.solvers import cg as cg_kernels
+from particledyn.kernels.stepper import NO_BLOWUP
+from particledyn.solvers import explicit
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from implicit_scale import stiff_bench_cloth  # noqa: E402
+
+wp.config.quiet = True
+
+_block = {"dim": None}
+_record = stepper_module.Stepper.record
+
+
+def _record_with_block(self, kernel, inputs):
+    if _block["dim"] is None:
+        return _record(self, kernel, inputs)
+    return wp.launch(kernel, dim=self.system.particle_count, inputs=inputs, device=self.device,
+                     block_dim=_block["dim"], record_cmd=True).launch
+
+
+stepper_module.Stepper.record = _record_with_block
+
+
+def graph_time(launches, device, reps: int, repeats: int = 5) -> float:
+    """Median seconds of one pass over ``launches``, from a replayed graph of ``reps`` passes."""
+    with wp.ScopedCapture(device=device, force_module_load=False) as capture:
+        for _ in range(reps):
+            for launch in launches:
+                launch()
+    wp.capture_launch(capture.graph)
+    wp.synchronize_device(device)
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        wp.capture_launch(capture.graph)
+        wp.synchronize_device(device)
+        times.append((time.perf_counter() - t0) / reps)
+    return statistics.median(times)
+
+
+def step_time(system, solver, dt, steps: int, repeats: int) -> float:
+    system.run(solver, dt, steps)  # compile, capture
+    wp.synchronize_device(system.device)
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        system.run(solver, dt, steps)
+        wp.synchronize_device(system.device)
+        times.append((time.perf_counter() - t0) / steps)
+    return statistics.median(times)
+
+
+def part_steps(args) -> None:
+    print(f"\n## steps: bench cloth {args.size} x {args.size}, float32, graphs of 64 steps, us per step\n")
+    print("| solver | variant | us / step | / symplectic (same block) |")
+    print("| --- | --- | --- | --- |")
+    builder = cloth_scene(args.size)
+    steps = 64 * args.graphs
+    base = {}
+    # (solver, block, specialized RK stages, unrolled ELL loops); the first of each block is its base
+    variants = [("symplectic-euler", 256, True, True), ("rk4", 256, True, True), ("symplectic-euler", 256, True, False),
+                ("rk4", 256, True, False), ("rk4", 256, False, False), ("verlet", 256, True, True)]
+    for block in args.blocks:
+        if block != 256:
+            variants += [("symplectic-euler", block, True, True), ("rk4", block, True, True)]
+    for name, block, specialize, unroll in variants:
+        _block["dim"] = None if block == 256 else block
+        explicit._FusedRungeKutta.specialize = specialize
+        pd.Springs.unroll = unroll
+        system = builder.build(device=args.device)
+        solver = pd.solvers.make_solver(name)
+        system.check_stability = False
+        t = step_time(system, solver, 2e-4, steps, args.repeats)
+        key = (block, unroll)
+        if name == "symplectic-euler":
+            base[key] = t
+        variant = f"block {block}, {'unrolled' if unroll else 'looped'} slots"
+        if name == "rk4":
+            variant += ", specialized stages" if specialize else ", one stage kernel"
+        ratio = f"{t / base[key]:.2f}x" if key in base else "-"
+        print(f"| {name} | {variant} | {t * 1e6:.1f} | {ratio} |", flush=True)
+        del system
+    _block["dim"] = None
+    explicit._FusedRungeKutta.specialize = True
+    pd.Springs.unroll = True
+
+
+def launch_names(launches) -> list[str]:
+    out = []
+    for launch in launches:
+        kernel = getattr(getattr(launch, "__self__", None), "kernel", None)
+        if kernel is not None:
+            key = kernel.key.split("__locals__")[-1]
+            out.append(key.rsplit("_", 1)[0] if key[-8:].isalnum() and "_" in key else key)
+        else:
+            out.append(getattr(launch, "__name__", "launch"))
+    return out
+
+
+def part_launches(args) -> None:
+    print(f"\n## launches: each alone, {args.reps} copies in a graph, us per launch ({args.size} x {args.size})\n")
+    print("| solver | layout | launch | us |")
+    print("| --- | --- | --- | --- |")
+    device = wp.get_device(args.device)
+    for name in ("symplectic-euler", "rk4"):
+        system = cloth_scene(args.size).build(device=args.device)
+        system.check_stability = False
+        solver = pd.solvers.make_solver(name)
+        system.run(solver, 2e-4, 2)
+        st = system.stepper(solver, 2e-4)
+        launches = st._launches(0, False)
+        for label, launch in zip(launch_names(launches), launches):
+            print(f"| {name} | ell | {label} | {graph_time([launch], device, args.reps) * 1e6:.1f} |", flush=True)
+        print(f"| {name} | ell | the whole step | {graph_time(launches, device, args.reps) * 1e6:.1f} |", flush=True)
+        del system
+    for layout in ("ell-unrolled", "ell", "csr"):
+        pd.Springs.layouts["cuda"] = layout.split("-")[0]
+        pd.Springs.unroll = layout == "ell-unrolled"
+        system = stiff_bench_cloth(args.size).build(device=args.device)
+        solver = pd.ImplicitEuler(tol=1e-4, max_iter=1000)
+        bodies = []
+        iteration = pd.solvers.cg.PCG.iteration
+
+        def keep(self, product, _bodies=bodies, _iteration=iteration):
+            body = _iteration(self, product)
+            _bodies.append(body)
+            return body
+
+        pd.solvers.cg.PCG.iteration = keep
+        try:
+            system.run(solver, 2e-3, 2)
+            st = system.stepper(solver, 2e-3)
+            step = st._launches(0, False)
+        finally:
+            pd.solvers.cg.PCG.iteration = iteration
+        fused, body = st._step, bodies[-1]
+        pcg = fused.pcg
+        wp.synchronize_device(device)
+
+        def running():
+            pcg.flags.assign(np.array([0, cg_kernels.RUNNING], dtype=np.int32))
+            pcg.cond.fill_(1)
+            st.flag.fill_(NO_BLOWUP)
+
+        running()
+        total = 0.0
+        for label, launch in zip(launch_names(body), body):
+            running()
+            t = graph_time([launch], device, args.reps)
+            total += t
+            print(f"| implicit-euler | {layout} | CG: {label} | {t * 1e6:.1f} |", flush=True)
+        print(f"| implicit-euler | {layout} | CG: sum of one iteration's launches | {total * 1e6:.1f} |", flush=True)
+        running()
+        print(f"| implicit-euler | {layout} | CG: one iteration in one graph | "
+              f"{graph_time(body, device, args.reps) * 1e6:.1f} |", flush=True)
+        for label, launch in zip(launch_names(step), step):
+            if label in ("run", "<lambda>"):
+                continue  # the CG loop itself
+            running()
+            if "finish" in label:
+                pcg.flags.assign(np.array([10, cg_kernels.CONVERGED], dtype=np.int32))
+            print(f"| implicit-euler | {layout} | step: {label} | {graph_time([launch], device, args.reps) * 1e6:.1f} |",
+                  flush=True)
+        del system
+    pd.Springs.layouts["cuda"] = "ell"
+    pd.Springs.unroll = True
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--device", default="cuda:0")
+    p.add_argument("--size", type=int, default=1024)
+    p.add_argument("--parts", default="launches,steps")
+    p.add_argument("--blocks", default="256,128,512")
+    p.add_argument("--reps", type=int, default=50, help="copies of a launch per graph")
+    p.add_argument("--graphs", type=int, default=4, help="graphs of 64 steps per timed run")
+    p.add_argument("--repeats", type=int, default=5)
+    args = p.parse_args(argv)
+    args.blocks = [int(b) for b in args.blocks.split(",")]
+    print(f"gpu_explore on {device_name(args.device)}, warp {wp.config.version}")
+    for part in args.parts.split(","):
+        {"steps": part_steps, "launches": part_launches}[part](args)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -26,6 +26,8 @@ import numpy as np
 import warp as wp
 
 import particledyn as pd
+from particledyn.solvers import make_solver
+from particledyn.solvers.cg import PCG
 from particledyn import stepper as stepper_module
 from particledyn.bench import cloth_scene, device_name
 from particledyn.kernels.solvers import cg as cg_kernels
@@ -98,7 +100,7 @@ def part_steps(args) -> None:
         explicit._FusedRungeKutta.specialize = specialize
         pd.Springs.unroll = unroll
         system = builder.build(device=args.device)
-        solver = pd.solvers.make_solver(name)
+        solver = make_solver(name)
         system.check_stability = False
         t = step_time(system, solver, 2e-4, steps, args.repeats)
         key = (block, unroll)
@@ -135,7 +137,7 @@ def part_launches(args) -> None:
     for name in ("symplectic-euler", "rk4"):
         system = cloth_scene(args.size).build(device=args.device)
         system.check_stability = False
-        solver = pd.solvers.make_solver(name)
+        solver = make_solver(name)
         system.run(solver, 2e-4, 2)
         st = system.stepper(solver, 2e-4)
         launches = st._launches(0, False)
@@ -149,20 +151,20 @@ def part_launches(args) -> None:
         system = stiff_bench_cloth(args.size).build(device=args.device)
         solver = pd.ImplicitEuler(tol=1e-4, max_iter=1000)
         bodies = []
-        iteration = pd.solvers.cg.PCG.iteration
+        iteration = PCG.iteration
 
         def keep(self, product, _bodies=bodies, _iteration=iteration):
             body = _iteration(self, product)
             _bodies.append(body)
             return body
 
-        pd.solvers.cg.PCG.iteration = keep
+        PCG.iteration = keep
         try:
             system.run(solver, 2e-3, 2)
             st = system.stepper(solver, 2e-3)
             step = st._launches(0, False)
         finally:
-            pd.solvers.cg.PCG.iteration = iteration
+            PCG.iteration = iteration
         fused, body = st._step, bodies[-1]
         pcg = fused.pcg
         wp.synchronize_device(device)

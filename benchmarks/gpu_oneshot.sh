@@ -28,7 +28,8 @@ run_part() {
              --solvers symplectic-euler,verlet,rk4 --steps 64 --repeats 5 ;;
     run64) part run64 40 python3 -m particledyn run hanging-cloth --size 64 --device cuda:0 --steps 200000 \
              --solver symplectic-euler ;;
-    implicit) part implicit 60 python3 "$repo/benchmarks/implicit_scale.py" --device cuda:0 --sizes 1024 --repeats 3 ;;
+    implicit) part implicit 100 python3 "$repo/benchmarks/implicit_scale.py" --device cuda:0 --sizes 1024 --repeats 3 \
+             --per-pass ${PER_PASS:-1,2} ;;
     explore) TAILN=80 part explore 200 python3 "$repo/benchmarks/gpu_explore.py" --device cuda:0 --size 1024 ;;
     rktests) PD_TEST_DEVICES=cuda:0 TAILN=30 part rktests 200 python3 -m pytest -q -p no:cacheprovider -k cuda \
              "$repo/tests/test_rk_fused.py" "$repo/tests/test_dop853.py" "$repo/tests/test_rk45.py" ;;

@@ -30,6 +30,7 @@ import time
 import warp as wp
 
 import particledyn as pd
+from particledyn.solvers.cg import PCG
 from particledyn.bench import cloth_scene, device_name
 from particledyn.stepper import Stepper
 
@@ -99,23 +100,28 @@ def main(argv=None) -> int:
     parser.add_argument("--max-iter", type=int, default=5000)
     parser.add_argument("--steps", type=int, default=20, help="steps per timed eager run")
     parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--per-pass", default="1", help="CG iterations per pass of the while loop (PCG."
+                        "iterations_per_pass), comma-separated: one table row each")
     args = parser.parse_args(argv)
     args.sizes = [int(s) for s in args.sizes.split(",") if s.strip()]
     args.tols = [float(t) for t in args.tols.split(",") if t.strip()]
+    args.per_pass = [int(k) for k in args.per_pass.split(",") if k.strip()]
     modes = [0, 64]  # eager; graphs of 64 steps (CUDA graphs, or Warp's CPU graphs)
     print(f"implicit Euler on the stiff bench cloth (ks/m = {STIFFNESS_PER_MASS:g}), {args.precision}, "
           f"dt = {args.dt:g} s, on {device_name(args.device)}, warp {wp.config.version}")
     print("| size | particles | mode | iterations / step at tol | ms / step | us / CG iteration | "
           "ms / 20-iteration step | rest of a step | bytes / iteration (floor) | implied GB/s |")
     print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
-    for size in args.sizes:
-        for graph_steps in modes:
-            r = measure(size, args, graph_steps)
-            its = ", ".join(f"{k:.1f} at {tol:g}" for tol, _, k in r["points"])
-            ms = ", ".join(f"{t * 1e3:.3f}" for _, t, _ in r["points"])
-            print(f"| {size} | {r['particles']:,} | {r['mode']} | {its} | {ms} | {r['t_iter'] * 1e6:.1f} | "
-                  f"{r['step20'] * 1e3:.3f} | {r['t0'] * 1e3:.3f} ms | {r['bytes_iter'] / 1e6:.1f} MB "
-                  f"(+{r['bytes_rest'] / 1e6:.1f} MB per step) | {r['gbps']:.0f} |")
+    for size, per_pass, graph_steps in [(s, k, g) for s in args.sizes for k in args.per_pass for g in modes]:
+        PCG.iterations_per_pass = per_pass
+        r = measure(size, args, graph_steps)
+        if len(args.per_pass) > 1:
+            r["mode"] += f", {per_pass} per loop pass"
+        its = ", ".join(f"{k:.1f} at {tol:g}" for tol, _, k in r["points"])
+        ms = ", ".join(f"{t * 1e3:.3f}" for _, t, _ in r["points"])
+        print(f"| {size} | {r['particles']:,} | {r['mode']} | {its} | {ms} | {r['t_iter'] * 1e6:.1f} | "
+              f"{r['step20'] * 1e3:.3f} | {r['t0'] * 1e3:.3f} ms | {r['bytes_iter'] / 1e6:.1f} MB "
+              f"(+{r['bytes_rest'] / 1e6:.1f} MB per step) | {r['gbps']:.0f} |")
     return 0
 
 

@@ -11,6 +11,7 @@ import warp as wp
 import particledyn as pd
 import reference as ref
 from particledyn.scenes.stiff import stiff_cloth
+from particledyn.solvers.cg import PCG
 from particledyn.stepper import Stepper
 
 
@@ -573,3 +574,20 @@ def test_the_cuda_reductions_run_on_cpu_blocks(monkeypatch):
     assert tile_fused[1:] == tile_ref[1:]
     assert tile_ref[2] != cpu_ref[2]   # another summation order: the tile path did run
     np.testing.assert_allclose(tile_ref[0], cpu_ref[0], rtol=0.0, atol=1e-9)
+
+
+@pytest.mark.parametrize("graph_steps", [0, 4])
+def test_iterations_per_loop_pass_give_the_same_bits(device, graph_steps, monkeypatch):
+    # The CG loop may run several iterations per pass of its while loop: the iterations past
+    # convergence do nothing, so the state, the iteration counts and the residual are the same bits.
+    results = []
+    for per_pass in (1, 3):
+        monkeypatch.setattr(PCG, "iterations_per_pass", per_pass)
+        system = stiff_cloth(size=6).build(device=device)
+        solver = pd.ImplicitEuler(tol=1e-6)
+        stepper = graph_stepper(system, solver, 1 / 60, graph_steps)
+        stepper.run(9)
+        results.append((system.get_state().numpy(), solver.total_iterations, solver.last_iterations,
+                        solver.last_residual))
+    np.testing.assert_array_equal(results[0][0], results[1][0])
+    assert results[0][1:] == results[1][1:]

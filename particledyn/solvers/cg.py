@@ -76,6 +76,10 @@ class PCG:
         threads, block: Launch size (n padded to whole blocks) and threads per block.
     """
 
+    #: CG iterations per pass of a graph's while loop (the loop's condition is tested between passes;
+    #: iterations after convergence do nothing, so this changes no bit of a result).
+    iterations_per_pass = 1
+
     def __init__(self, particle_count: int, device, precision, *, free: wp.array, tol: float, max_iter: int):
         self.particle_count = n = int(particle_count)
         self.device, self.precision = device, precision
@@ -154,8 +158,9 @@ class PCG:
             return lambda: self.run_host(body, every)
 
         def iterate():
-            for launch in body:
-                launch()
+            for _ in range(self.iterations_per_pass):
+                for launch in body:
+                    launch()
 
         def run():
             if device.is_capturing:  # inside the stepper's capture: a while node of its graph

@@ -199,20 +199,26 @@ def spring_energy(
 @wp.func
 def spring_jacobian(i: int, j: int, l: Any, vi: Any, v: wp.array(dtype=Any), ks: Any, kd: Any, r: Any,
                     kx: Any, kv: Any):
-    one = type(ks)(1.0)
     a = -(kx * ks + kv * kd)
     if r == type(ks)(0.0):
         return type(l)(), a, a
+    lh, g = spring_direction(i, j, l, vi, v, r)
+    return lh, a, -(kx * ks) * g
+
+
+# (lh, max(1 - r/|l|, 0)) of a spring with rest r != 0: the part of J_s that kx, kv do not change
+@wp.func
+def spring_direction(i: int, j: int, l: Any, vi: Any, v: wp.array(dtype=Any), r: Any):
+    one = type(r)(1.0)
     length = wp.length(l)
     lh = l
-    inv = one / type(ks)(_EPS_LENGTH)
+    inv = one / type(r)(_EPS_LENGTH)
     if length > type(length)(_EPS_LENGTH):
         inv = one / length
         lh = l * inv
     else:
         lh = fallback_direction(i, j, vi - v[j])
-    c = -(kx * ks) * wp.max(one - r * inv, type(ks)(0.0))
-    return lh, a, c
+    return lh, wp.max(one - r * inv, type(r)(0.0))
 
 
 # J_s d = c d + (a - c) (lh . d) lh
@@ -466,7 +472,8 @@ def _named(fn, name: str):
 
 
 def ell_unrolled(width: int):
-    """(force gather, Jacobian product, Jacobian diagonal) terms over ``width`` ELL slots, unrolled."""
+    """(force gather, Jacobian product, Jacobian diagonal, both at once) terms over ``width`` ELL
+    slots, unrolled."""
     width = int(width)
     got = _unrolled.get(width)
     if got is not None:
@@ -513,7 +520,37 @@ def ell_unrolled(width: int):
                 acc = acc + (wp.diag(type(xi)(cc, cc, cc)) + (a - cc) * wp.outer(lh, lh))
         return acc
 
+    # product (kx, kv) and diagonal (dkx, dkv) in one walk, the geometry computed once: the two
+    # terms' bits (the same expressions)
+    def product_diagonal(slots: wp.array(dtype=wp.int32), ks: wp.array(dtype=Any), kd: wp.array(dtype=Any),
+                         rest: wp.array(dtype=Any), i: int, x: wp.array(dtype=Any), v: wp.array(dtype=Any),
+                         p: wp.array(dtype=Any), xi: Any, vi: Any, pi: Any, kx: Any, kv: Any, dkx: Any, dkv: Any):
+        n = x.shape[0]
+        acc = type(xi)()
+        diag = wp.diag(type(xi)())
+        for k in range(wp.static(width)):
+            s = slots[k * n + i]
+            if s >= 0:
+                j = s & 0xFFFFFF
+                c = s >> 24
+                sk = ks[c]
+                sd = kd[c]
+                r = rest[c]
+                a = -(kx * sk + kv * sd)
+                da = -(dkx * sk + dkv * sd)
+                lh = type(xi)()
+                cc = a
+                dc = da
+                if r != type(sk)(0.0):
+                    lh, g = spring_direction(i, j, xi - x[j], vi, v, r)
+                    cc = -(kx * sk) * g
+                    dc = -(dkx * sk) * g
+                acc = acc + spring_jacobian_times(lh, a, cc, pi - p[j])
+                diag = diag + (wp.diag(type(xi)(dc, dc, dc)) + (da - dc) * wp.outer(lh, lh))
+        return acc, diag
+
     got = _unrolled[width] = (_named(gather, f"spring_gather_ell_w{width}"),
                               _named(product, f"spring_jacobian_product_ell_w{width}"),
-                              _named(diagonal, f"spring_jacobian_diagonal_ell_w{width}"))
+                              _named(diagonal, f"spring_jacobian_diagonal_ell_w{width}"),
+                              _named(product_diagonal, f"spring_jacobian_product_diagonal_ell_w{width}"))
     return got

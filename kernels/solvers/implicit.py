@@ -100,7 +100,7 @@ def make_implicit_prepare(ev, jac, pcg):
     preconditioner, and the PCG's first residual with its partial sums."""
     S, J, vec3, scalar, mat33 = ev.comp.struct, jac.struct, ev.vec3, ev.scalar, jac.mat33
     applied, contact, has_respond, discard = ev.applied, ev.contact, ev.has_respond, ev.discard
-    product, diagonal = jac.product, jac.diagonal
+    product_diagonal = jac.product_diagonal
     partial_sum, filter_init = pcg.partial_sum, pcg.filter_init
 
     # b = h m a + h^2 df/dx v0  (a = contact(f0)/m);  P = (M - h df/dv - h^2 df/dx)_ii^-1;
@@ -150,8 +150,8 @@ def make_implicit_prepare(ev, jac, pcg):
                 if wp.static(has_respond):
                     a0_out[i] = f0 * (inv_mass[i] * free[i])
                 a = contact(F, i, xi, vi, f0, inv_mass[i], free[i]) * inv_mass[i]
-                b = product(jacobians, i, x, v, v, xi, vi, vi, hh, scalar(0.0), h * (m * a))
-                d = diagonal(jacobians, i, x, v, xi, vi, -hh, -h, mat33())
+                b, d = product_diagonal(jacobians, i, x, v, v, xi, vi, vi, hh, scalar(0.0), h * (m * a), -hh, -h,
+                                        mat33())
                 pinv = block_jacobi_at(m, free[i], d)
                 r, z = filter_init(free[i], pinv, b)
             else:

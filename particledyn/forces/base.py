@@ -112,7 +112,11 @@ class Force:
         kx, kv) -> vec3`` giving particle i's row of (kx df/dx + kv df/dv) p, and
         ``"jacobian_diagonal"``, ``(params..., i, x, v, xi, vi, kx, kv) -> mat33`` its 3x3 diagonal
         block; :meth:`add_jacobian_product` and :meth:`add_jacobian_diagonal` launch kernels that
-        call the same functions (one copy of the Jacobian). On the CPU, a ``"jacobian_scatter"``
+        call the same functions (one copy of the Jacobian). A third term of kind
+        ``"jacobian_product_diagonal"``, ``(params..., i, x, v, p, xi, vi, pi, kx, kv, dkx, dkv) ->
+        (vec3, mat33)``, may follow them: both at once (the diagonal with dkx, dkv), the same bits in
+        one pass over the force's elements, with the product term's parameters; the fused implicit
+        step uses it where it needs both (the step's start). On the CPU, a ``"jacobian_scatter"``
         term ``(params..., e, x, v, p, kx, kv, acc)`` may take the product's place: it adds element
         e's products into ``acc`` (``count`` elements, launched in order), each element computed once
         where a per-particle gather computes it at each end. An empty list: the Jacobian is zero

@@ -177,10 +177,11 @@ class Springs(Force):
         layout = self.layouts["cpu" if system.device.is_cpu else "cuda"]
         ell = self._ell_slots(system) if layout == "ell" else None
         if ell is not None and self._unrolled(ell):  # the product and the diagonal walk the force term's slots
-            _, product, diagonal = kernels.ell_unrolled(ell[0])
+            _, product, diagonal, both = kernels.ell_unrolled(ell[0])
             adjacency = (Param("slots", ints, ell[1]), *scalars)
             return [Term(product, adjacency, kind="jacobian_product"),
-                    Term(diagonal, adjacency, kind="jacobian_diagonal")]
+                    Term(diagonal, adjacency, kind="jacobian_diagonal"),
+                    Term(both, adjacency, kind="jacobian_product_diagonal")]
         if ell is not None:
             adjacency = (Param("width", wp.int32, ell[0]), Param("slots", ints, ell[1]), *scalars)
             return [Term(kernels.spring_jacobian_product_ell, adjacency, kind="jacobian_product"),

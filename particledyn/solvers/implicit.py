@@ -301,7 +301,8 @@ def _cached(factory, ev, *parts):
 
 #: The state arguments that the generated code passes to each kind of Jacobian term.
 _JACOBIAN_ARGS = {"jacobian_product": "i, x, v, p, xi, vi, pi, kx, kv", "jacobian_diagonal": "i, x, v, xi, vi, kx, kv",
-                  "jacobian_scatter": "e, x, v, p, kx, kv"}
+                  "jacobian_scatter": "e, x, v, p, kx, kv",
+                  "jacobian_product_diagonal": "i, x, v, p, xi, vi, pi, kx, kv, dkx, dkv"}
 
 
 @dataclass
@@ -314,6 +315,10 @@ class JacobianComposition:
             row of (kx df/dx + kv df/dv) p, the forces' terms added in force order.
         diagonal: ``@wp.func (J, i, x, v, xi, vi, kx, kv, d0) -> mat33``: d0 plus particle i's 3x3
             diagonal block of (kx df/dx + kv df/dv).
+        product_diagonal: ``@wp.func (J, i, x, v, p, xi, vi, pi, kx, kv, q0, dkx, dkv, d0) -> (vec3,
+            mat33)``: ``product`` and (with dkx, dkv) ``diagonal`` at once, the same bits; a force's
+            ``"jacobian_product_diagonal"`` term, where it has one, computes its share of both in
+            one walk.
         scatter: ``@wp.func (J, e, x, v, p, kx, kv)``: element e of every scatter term adds its
             products into the term's accumulator (``accumulators``, zeroed before each pass over the
             ``scatter_count`` elements), which ``product`` then adds in the term's place.
@@ -326,6 +331,7 @@ class JacobianComposition:
     value: object
     product: object
     diagonal: object
+    product_diagonal: object
     scatter: object
     scatter_count: int
     accumulators: list
@@ -346,12 +352,24 @@ def compose_jacobians(system) -> JacobianComposition | None:
     types: dict = {"vec3": p.vec3, "scalar": p.scalar, "mat33": p.mat33}
     funcs, fields, values, accumulators = {}, [], [], []
     calls = {kind: [] for kind in _JACOBIAN_ARGS}
+    both = [None] * len(terms)  # per term: its line in product_diagonal (None: replaced by a combined term)
     scatter_count = 0
+    term_args = {}
     for k, term in enumerate(terms):
         if term.kind not in _JACOBIAN_ARGS:
             raise ValueError(f"Jacobian term {term.func} has kind {term.kind!r} (expected one of {list(_JACOBIAN_ARGS)})")
         funcs[f"term{k}"] = term.func
+        if term.kind == "jacobian_product_diagonal":
+            # stands for the product and diagonal terms just before it (same force), with their parameters
+            if k < 2 or (terms[k - 2].kind, terms[k - 1].kind) != ("jacobian_product", "jacobian_diagonal"):
+                raise ValueError(f"Jacobian term {term.func}: a jacobian_product_diagonal term must follow its "
+                                 "force's jacobian_product and jacobian_diagonal terms")
+            call = f"term{k}({', '.join(term_args[k - 2] + [_JACOBIAN_ARGS[term.kind]])})"
+            both[k - 2] = both[k - 1] = None
+            both[k] = f"    qk, dk = {call}\n    q = q + qk\n    d = d + dk\n"
+            continue
         f_lines, f_values, args = term_fields(k, term, types, "J")
+        term_args[k] = args
         fields += f_lines
         values += f_values
         call = f"term{k}({', '.join(args + [_JACOBIAN_ARGS[term.kind]])}"
@@ -363,8 +381,13 @@ def compose_jacobians(system) -> JacobianComposition | None:
             scatter_count = max(scatter_count, int(term.count))
             calls["jacobian_scatter"].append(f"    if e < J.t{k}_count:\n        {call}, J.t{k}_acc)\n")
             calls["jacobian_product"].append(f"    out = out + J.t{k}_acc[i]\n")
+            both[k] = f"    q = q + J.t{k}_acc[i]\n"
         else:
             calls[term.kind].append(f"    out = out + {call})\n")
+            if term.kind == "jacobian_product":
+                both[k] = f"    q = q + {call})\n"
+            else:  # the diagonal's coefficients are dkx, dkv there
+                both[k] = f"    d = d + term{k}({', '.join(args + ['i, x, v, xi, vi, dkx, dkv'])})\n"
     arrays = "x: wp.array(dtype=vec3), v: wp.array(dtype=vec3)"
     source = (
         f"@wp.struct\nclass Jacobians:\n{chr(10).join(fields) or '    unused: int'}\n\n\n"
@@ -374,13 +397,18 @@ def compose_jacobians(system) -> JacobianComposition | None:
         f"@wp.func\ndef jacobian_diagonal(J: Jacobians, i: int, {arrays}, xi: vec3, vi: vec3, kx: scalar, kv: scalar,"
         f" d0: mat33):\n    out = d0\n{''.join(calls['jacobian_diagonal'])}    return out\n\n\n"
         f"@wp.func\ndef jacobian_scatter(J: Jacobians, e: int, {arrays}, p: wp.array(dtype=vec3), kx: scalar,"
-        f" kv: scalar):\n{''.join(calls['jacobian_scatter'])}    return 0\n"
+        f" kv: scalar):\n{''.join(calls['jacobian_scatter'])}    return 0\n\n\n"
+        f"@wp.func\ndef jacobian_product_diagonal(J: Jacobians, i: int, {arrays}, p: wp.array(dtype=vec3), xi: vec3,"
+        f" vi: vec3, pi: vec3, kx: scalar, kv: scalar, q0: vec3, dkx: scalar, dkv: scalar, d0: mat33):\n"
+        f"    q = q0\n    d = d0\n{''.join(line for line in both if line)}    return q, d\n"
     )
-    digest, struct, product, diagonal, scatter = generate(
-        source, ("Jacobians", "jacobian_product", "jacobian_diagonal", "jacobian_scatter"), funcs, types, "jacobians")
+    digest, struct, product, diagonal, scatter, product_diagonal = generate(
+        source, ("Jacobians", "jacobian_product", "jacobian_diagonal", "jacobian_scatter", "jacobian_product_diagonal"),
+        funcs, types, "jacobians")
     value = struct()
     for name, v in values:
         setattr(value, name, v)
-    return JacobianComposition(struct=struct, value=value, product=product, diagonal=diagonal, scatter=scatter,
+    return JacobianComposition(struct=struct, value=value, product=product, diagonal=diagonal,
+                               product_diagonal=product_diagonal, scatter=scatter,
                                scatter_count=scatter_count, accumulators=accumulators, mat33=p.mat33, key=digest,
                                source=source)

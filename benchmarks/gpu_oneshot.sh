@@ -30,7 +30,9 @@ run_part() {
              --solver symplectic-euler ;;
     implicit) part implicit 100 python3 "$repo/benchmarks/implicit_scale.py" --device cuda:0 --sizes 1024 --repeats 3 \
              --per-pass ${PER_PASS:-1,2} ;;
-    explore) TAILN=80 part explore 200 python3 "$repo/benchmarks/gpu_explore.py" --device cuda:0 --size 1024 ;;
+    explore) TAILN=80 part explore 200 python3 "$repo/benchmarks/gpu_explore.py" --device cuda:0 --size 1024 \
+             --blocks 256,128 ;;
+    peer1024) part peer1024 90 python3 "$repo/benchmarks/newton_peer.py" --device cuda:0 --sizes 1024 --repeats 5 ;;
     rktests) PD_TEST_DEVICES=cuda:0 TAILN=30 part rktests 200 python3 -m pytest -q -p no:cacheprovider -k cuda \
              "$repo/tests/test_rk_fused.py" "$repo/tests/test_dop853.py" "$repo/tests/test_rk45.py" ;;
     tests) PD_TEST_DEVICES=cuda:0 TAILN=30 part tests 400 python3 -m pytest -q -p no:cacheprovider -k cuda \

@@ -34,7 +34,8 @@ def main() -> int:
         ev = sk.Evaluation(comp, system.precision, cpu=False)
         kernels = [sk.make_derivative_kernel(ev), symplectic.make_symplectic_euler_step(ev),
                    *symplectic.make_verlet_steps(ev), explicit.make_rk_stage(ev),
-                   *(explicit.make_rk_stage(ev, kind) for kind in ((True, False), (False, False), (False, True))),
+                   *(explicit.make_rk_stage(ev, kind) for kind in ((True, False, False), (False, False, True), (False, False, False),
+                                                                 (False, True, False), (True, True, False))),
                    rk45.make_fused_stage(ev), dop853.make_fused_stage(ev, *pattern())]
         jac = compose_jacobians(system)
         if jac is not None:  # implicit Euler: its fused kernels and the PCG's

@@ -51,11 +51,14 @@ def make_rk_stage(ev, kind=None):
     the colliders' response and the watchdog. The weighted sum is carried in the sums (RK4: k1 + 2 k2
     + 2 k3 + k4, added in that order, as the reference kernel rk4_combine does).
 
-    ``kind``: (first, last) fixed when the kernel is compiled (the other stages' branches left out),
-    or None: one kernel for every stage, which reads them from its arguments ``first`` and ``last``."""
+    ``kind``: (first, last, second) fixed when the kernel is compiled (the other stages' branches left
+    out), or None: one kernel for every stage, which reads first and last from its arguments. With
+    fixed kinds the sum's position part skips a round trip through memory: k_1's is y's velocity, so
+    the first stage does not store it and the second stage adds ``w_prev`` v_y in its place (the same
+    product, so the same bits)."""
     S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
     fixed = kind is not None
-    fixed_first, fixed_last = (bool(kind[0]), bool(kind[1])) if fixed else (False, False)
+    fixed_first, fixed_last, fixed_second = (bool(kind[0]), bool(kind[1]), bool(kind[2])) if fixed else (False,) * 3
     applied, contact, respond, has_respond = ev.applied, ev.contact, ev.respond, ev.has_respond
     discard = ev.discard
 
@@ -76,6 +79,7 @@ def make_rk_stage(ev, kind=None):
         # The stage: its time offset, weight, next-stage coefficient; first / last; the final factor
         t_offset: wp.float64,
         w: scalar,
+        w_prev: scalar,
         coef: scalar,
         first: int,
         last: int,
@@ -118,11 +122,15 @@ def make_rk_stage(ev, kind=None):
                 a0[i] = f0 * (inv_mass[i] * free[i])
         sx = w * kx
         sv = w * kv
-        if not is_first:
+        if wp.static(fixed_second):
+            sx = w_prev * y_v[i] + sx  # the first stage's w_1 k_1 (position part: w_1 v_y), not stored
+            sv = sum_v[i] + sv
+        elif not is_first:
             sx = sum_x[i] + sx
             sv = sum_v[i] + sv
         if not is_last:
-            sum_x[i] = sx
+            if not wp.static(fixed and fixed_first):  # the second stage computes it again
+                sum_x[i] = sx
             sum_v[i] = sv
             out_x[i] = y_x[i] + coef * kx
             out_v[i] = y_v[i] + coef * kv

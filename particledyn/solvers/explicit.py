@@ -40,7 +40,7 @@ class _FusedRungeKutta:
     def __init__(self, stepper, time_offsets, next_coefficients, weights, final_divisor=1.0):
         self.stepper = stepper
         stages = len(weights)
-        kinds = [(j == 0, j == stages - 1) if self.specialize else None for j in range(stages)]
+        kinds = [(j == 0, j == stages - 1, j == 1) if self.specialize else None for j in range(stages)]
         self.kernels = [cached_kernel(kernels.make_rk_stage, stepper.evaluation, kind) for kind in kinds]
         self.time_offsets, self.next_coefficients, self.weights = time_offsets, next_coefficients, weights
         self.final_divisor = final_divisor
@@ -68,8 +68,9 @@ class _FusedRungeKutta:
             out += st.before_evaluation(arg_x, arg_v, src.clock, self.time_offsets[j] * h)
             out.append(st.record(self.kernels[j], [
                 *st.common(), src.x, src.v, arg_x, arg_v, src.clock, st.ext, wp.float64(self.time_offsets[j] * h),
-                s(self.weights[j]), s(coef), int(j == 0), int(last), hb, s(h), wp.float64(h), st.limit, st.acc,
-                self.sums[:n], self.sums[n:], self.a0, st.flag, out_x, out_v, dst.clock]))
+                s(self.weights[j]), s(self.weights[j - 1] if j else 0.0), s(coef), int(j == 0), int(last), hb, s(h),
+                wp.float64(h), st.limit, st.acc, self.sums[:n], self.sums[n:], self.a0, st.flag, out_x, out_v,
+                dst.clock]))
             arg_x, arg_v = out_x, out_v
         return out
 

@@ -82,6 +82,14 @@ def step_time(system, solver, dt, steps: int, repeats: int) -> float:
     return statistics.median(times)
 
 
+def fresh(system, start) -> None:
+    """The system back at ``start``, its fast path composed again (with the current options)."""
+    system._steppers.clear()
+    system.model_version += 1
+    system.set_state(start)
+    system.time, system.step_count = 0.0, 0
+
+
 def part_steps(args) -> None:
     print(f"\n## steps: bench cloth {args.size} x {args.size}, float32, graphs of 64 steps, us per step\n")
     print("| solver | variant | us / step | / symplectic (same block) |")
@@ -95,13 +103,15 @@ def part_steps(args) -> None:
     for block in args.blocks:
         if block != 256:
             variants += [("symplectic-euler", block, True, True), ("rk4", block, True, True)]
+    system = builder.build(device=args.device)
+    start = system.get_state()
+    system.check_stability = False
     for name, block, specialize, unroll in variants:
         _block["dim"] = None if block == 256 else block
         explicit._FusedRungeKutta.specialize = specialize
         pd.Springs.unroll = unroll
-        system = builder.build(device=args.device)
+        fresh(system, start)
         solver = make_solver(name)
-        system.check_stability = False
         t = step_time(system, solver, 2e-4, steps, args.repeats)
         key = (block, unroll)
         if name == "symplectic-euler":
@@ -111,7 +121,6 @@ def part_steps(args) -> None:
             variant += ", specialized stages" if specialize else ", one stage kernel"
         ratio = f"{t / base[key]:.2f}x" if key in base else "-"
         print(f"| {name} | {variant} | {t * 1e6:.1f} | {ratio} |", flush=True)
-        del system
     _block["dim"] = None
     explicit._FusedRungeKutta.specialize = True
     pd.Springs.unroll = True
@@ -134,9 +143,11 @@ def part_launches(args) -> None:
     print("| solver | layout | launch | us |")
     print("| --- | --- | --- | --- |")
     device = wp.get_device(args.device)
+    system = cloth_scene(args.size).build(device=args.device)
+    start = system.get_state()
+    system.check_stability = False
     for name in ("symplectic-euler", "rk4"):
-        system = cloth_scene(args.size).build(device=args.device)
-        system.check_stability = False
+        fresh(system, start)
         solver = make_solver(name)
         system.run(solver, 2e-4, 2)
         st = system.stepper(solver, 2e-4)
@@ -144,11 +155,13 @@ def part_launches(args) -> None:
         for label, launch in zip(launch_names(launches), launches):
             print(f"| {name} | ell | {label} | {graph_time([launch], device, args.reps) * 1e6:.1f} |", flush=True)
         print(f"| {name} | ell | the whole step | {graph_time(launches, device, args.reps) * 1e6:.1f} |", flush=True)
-        del system
+    del system
+    system = stiff_bench_cloth(args.size).build(device=args.device)
+    start = system.get_state()
     for layout in ("ell-unrolled", "ell", "csr"):
         pd.Springs.layouts["cuda"] = layout.split("-")[0]
         pd.Springs.unroll = layout == "ell-unrolled"
-        system = stiff_bench_cloth(args.size).build(device=args.device)
+        fresh(system, start)
         solver = pd.ImplicitEuler(tol=1e-4, max_iter=1000)
         bodies = []
         iteration = PCG.iteration
@@ -193,7 +206,6 @@ def part_launches(args) -> None:
                 pcg.flags.assign(np.array([10, cg_kernels.CONVERGED], dtype=np.int32))
             print(f"| implicit-euler | {layout} | step: {label} | {graph_time([launch], device, args.reps) * 1e6:.1f} |",
                   flush=True)
-        del system
     pd.Springs.layouts["cuda"] = "ell"
     pd.Springs.unroll = True
 

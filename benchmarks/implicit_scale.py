@@ -74,10 +74,12 @@ def timed_run(system, solver, dt: float, steps: int, repeats: int, graph_steps: 
     return statistics.median(times), statistics.fmean(iterations)
 
 
-def measure(size: int, args, graph_steps: int) -> dict:
+def measure(system, start, size: int, args, graph_steps: int) -> dict:
     points = []
     for tol in args.tols:
-        system = stiff_bench_cloth(size).build(device=args.device, precision=args.precision)
+        system._steppers.clear()  # each configuration from the same start, with its own stepper
+        system.set_state(start)
+        system.time, system.step_count = 0.0, 0
         solver = pd.ImplicitEuler(tol=tol, max_iter=args.max_iter)
         steps = graph_steps if graph_steps else args.steps
         points.append((tol, *timed_run(system, solver, args.dt, steps, args.repeats, graph_steps)))
@@ -112,9 +114,14 @@ def main(argv=None) -> int:
     print("| size | particles | mode | iterations / step at tol | ms / step | us / CG iteration | "
           "ms / 20-iteration step | rest of a step | bytes / iteration (floor) | implied GB/s |")
     print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    built = {}
     for size, per_pass, graph_steps in [(s, k, g) for s in args.sizes for k in args.per_pass for g in modes]:
         PCG.iterations_per_pass = per_pass
-        r = measure(size, args, graph_steps)
+        if size not in built:  # one build per size (a million particles take seconds to build)
+            built.clear()
+            system = stiff_bench_cloth(size).build(device=args.device, precision=args.precision)
+            built[size] = (system, system.get_state())
+        r = measure(*built[size], size, args, graph_steps)
         if len(args.per_pass) > 1:
             r["mode"] += f", {per_pass} per loop pass"
         its = ", ".join(f"{k:.1f} at {tol:g}" for tol, _, k in r["points"])

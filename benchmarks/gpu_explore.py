@@ -123,7 +123,7 @@ def part_steps(args) -> None:
         print(f"| {name} | {variant} | {t * 1e6:.1f} | {ratio} |", flush=True)
     _block["dim"] = None
     explicit._FusedRungeKutta.specialize = True
-    pd.Springs.unroll = True
+    pd.Springs.unroll = False
 
 
 def launch_names(launches) -> list[str]:
@@ -207,7 +207,7 @@ def part_launches(args) -> None:
             print(f"| implicit-euler | {layout} | step: {label} | {graph_time([launch], device, args.reps) * 1e6:.1f} |",
                   flush=True)
     pd.Springs.layouts["cuda"] = "ell"
-    pd.Springs.unroll = True
+    pd.Springs.unroll = False
 
 
 def main(argv=None) -> int:

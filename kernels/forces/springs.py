@@ -384,10 +384,65 @@ def spring_gather_ell(
         s = slots[k * n + i]
         if s < 0:
             break
-        j = s & 0xFFFFFF
-        c = s >> 24
-        acc = acc + spring_force(i, j, xi - x[j], vi - v[j], ks[c], kd[c], rest[c])
+        acc = acc + ell_slot_force(i, s, ks, kd, rest, x, v, xi, vi)
     return acc
+
+
+# --- one ELL slot's share (s = neighbour | class << 24), what every ELL walk adds per slot ------------
+
+
+# The spring of slot s: its force on particle i
+@wp.func
+def ell_slot_force(i: int, s: int, ks: wp.array(dtype=Any), kd: wp.array(dtype=Any), rest: wp.array(dtype=Any),
+                   x: wp.array(dtype=Any), v: wp.array(dtype=Any), xi: Any, vi: Any):
+    j = s & 0xFFFFFF
+    c = s >> 24
+    return spring_force(i, j, xi - x[j], vi - v[j], ks[c], kd[c], rest[c])
+
+
+# The spring of slot s: J_s (p_i - p_j)
+@wp.func
+def ell_slot_product(i: int, s: int, ks: wp.array(dtype=Any), kd: wp.array(dtype=Any), rest: wp.array(dtype=Any),
+                     x: wp.array(dtype=Any), v: wp.array(dtype=Any), p: wp.array(dtype=Any), xi: Any, vi: Any,
+                     pi: Any, kx: Any, kv: Any):
+    j = s & 0xFFFFFF
+    c = s >> 24
+    lh, a, cc = spring_jacobian(i, j, xi - x[j], vi, v, ks[c], kd[c], rest[c], kx, kv)
+    return spring_jacobian_times(lh, a, cc, pi - p[j])
+
+
+# The spring of slot s: J_s = c I + (a - c) lh lh^T
+@wp.func
+def ell_slot_diagonal(i: int, s: int, ks: wp.array(dtype=Any), kd: wp.array(dtype=Any), rest: wp.array(dtype=Any),
+                      x: wp.array(dtype=Any), v: wp.array(dtype=Any), xi: Any, vi: Any, kx: Any, kv: Any):
+    j = s & 0xFFFFFF
+    c = s >> 24
+    lh, a, cc = spring_jacobian(i, j, xi - x[j], vi, v, ks[c], kd[c], rest[c], kx, kv)
+    return wp.diag(type(xi)(cc, cc, cc)) + (a - cc) * wp.outer(lh, lh)
+
+
+# Both at once, the geometry computed once: (J_s (p_i - p_j) with kx, kv; J_s with dkx, dkv), the
+# two functions' bits (the same expressions)
+@wp.func
+def ell_slot_product_diagonal(i: int, s: int, ks: wp.array(dtype=Any), kd: wp.array(dtype=Any),
+                              rest: wp.array(dtype=Any), x: wp.array(dtype=Any), v: wp.array(dtype=Any),
+                              p: wp.array(dtype=Any), xi: Any, vi: Any, pi: Any, kx: Any, kv: Any, dkx: Any, dkv: Any):
+    j = s & 0xFFFFFF
+    c = s >> 24
+    sk = ks[c]
+    sd = kd[c]
+    r = rest[c]
+    a = -(kx * sk + kv * sd)
+    da = -(dkx * sk + dkv * sd)
+    lh = type(xi)()
+    cc = a
+    dc = da
+    if r != type(sk)(0.0):
+        lh, g = spring_direction(i, j, xi - x[j], vi, v, r)
+        cc = -(kx * sk) * g
+        dc = -(dkx * sk) * g
+    return (spring_jacobian_times(lh, a, cc, pi - p[j]),
+            wp.diag(type(xi)(dc, dc, dc)) + (da - dc) * wp.outer(lh, lh))
 
 
 # The Jacobian product term in the ELL layout (spring_gather_ell's slots): spring_jacobian_product's
@@ -417,10 +472,7 @@ def spring_jacobian_product_ell(
         s = slots[k * n + i]
         if s < 0:
             break
-        j = s & 0xFFFFFF
-        c = s >> 24
-        lh, a, cc = spring_jacobian(i, j, xi - x[j], vi, v, ks[c], kd[c], rest[c], kx, kv)
-        acc = acc + spring_jacobian_times(lh, a, cc, pi - p[j])
+        acc = acc + ell_slot_product(i, s, ks, kd, rest, x, v, p, xi, vi, pi, kx, kv)
     return acc
 
 
@@ -448,17 +500,48 @@ def spring_jacobian_diagonal_ell(
         s = slots[k * n + i]
         if s < 0:
             break
-        j = s & 0xFFFFFF
-        c = s >> 24
-        lh, a, cc = spring_jacobian(i, j, xi - x[j], vi, v, ks[c], kd[c], rest[c], kx, kv)
-        acc = acc + (wp.diag(type(xi)(cc, cc, cc)) + (a - cc) * wp.outer(lh, lh))
+        acc = acc + ell_slot_diagonal(i, s, ks, kd, rest, x, v, xi, vi, kx, kv)
     return acc
 
 
-# --- the ELL terms with the width fixed when they are compiled ------------------------------------
-# The loop over a particle's slots unrolled (width <= UNROLL_MAX slots): every slot's loads are
-# independent of the previous slot's sum, so they can be in flight together; slots past a particle's
-# last spring (-1) add nothing. The same sums in the same (spring) order as the terms above.
+# The product (kx, kv) and diagonal (dkx, dkv) terms in one walk over the ELL slots: their bits
+@wp.func
+def spring_jacobian_product_diagonal_ell(
+    # Model:
+    width: int,
+    slots: wp.array(dtype=wp.int32),
+    ks: wp.array(dtype=Any),
+    kd: wp.array(dtype=Any),
+    rest: wp.array(dtype=Any),
+    # State in:
+    i: int,
+    x: wp.array(dtype=Any),
+    v: wp.array(dtype=Any),
+    p: wp.array(dtype=Any),
+    xi: Any,
+    vi: Any,
+    pi: Any,
+    kx: Any,
+    kv: Any,
+    dkx: Any,
+    dkv: Any,
+):
+    n = x.shape[0]
+    acc = type(xi)()
+    diag = wp.diag(type(xi)())
+    for k in range(width):
+        s = slots[k * n + i]
+        if s < 0:
+            break
+        q, d = ell_slot_product_diagonal(i, s, ks, kd, rest, x, v, p, xi, vi, pi, kx, kv, dkx, dkv)
+        acc = acc + q
+        diag = diag + d
+    return acc, diag
+
+
+# --- the ELL terms with the width fixed when they are compiled (Springs.unroll, opt-in) -------------
+# The loop over a particle's slots unrolled (width <= UNROLL_MAX slots), masked slots instead of a
+# break; the same per-slot functions, so the same sums in the same (spring) order as the terms above.
 
 #: The widest ELL adjacency whose loops are unrolled.
 UNROLL_MAX = 16
@@ -487,9 +570,7 @@ def ell_unrolled(width: int):
         for k in range(wp.static(width)):
             s = slots[k * n + i]
             if s >= 0:
-                j = s & 0xFFFFFF
-                c = s >> 24
-                acc = acc + spring_force(i, j, xi - x[j], vi - v[j], ks[c], kd[c], rest[c])
+                acc = acc + ell_slot_force(i, s, ks, kd, rest, x, v, xi, vi)
         return acc
 
     def product(slots: wp.array(dtype=wp.int32), ks: wp.array(dtype=Any), kd: wp.array(dtype=Any),
@@ -500,10 +581,7 @@ def ell_unrolled(width: int):
         for k in range(wp.static(width)):
             s = slots[k * n + i]
             if s >= 0:
-                j = s & 0xFFFFFF
-                c = s >> 24
-                lh, a, cc = spring_jacobian(i, j, xi - x[j], vi, v, ks[c], kd[c], rest[c], kx, kv)
-                acc = acc + spring_jacobian_times(lh, a, cc, pi - p[j])
+                acc = acc + ell_slot_product(i, s, ks, kd, rest, x, v, p, xi, vi, pi, kx, kv)
         return acc
 
     def diagonal(slots: wp.array(dtype=wp.int32), ks: wp.array(dtype=Any), kd: wp.array(dtype=Any),
@@ -514,14 +592,9 @@ def ell_unrolled(width: int):
         for k in range(wp.static(width)):
             s = slots[k * n + i]
             if s >= 0:
-                j = s & 0xFFFFFF
-                c = s >> 24
-                lh, a, cc = spring_jacobian(i, j, xi - x[j], vi, v, ks[c], kd[c], rest[c], kx, kv)
-                acc = acc + (wp.diag(type(xi)(cc, cc, cc)) + (a - cc) * wp.outer(lh, lh))
+                acc = acc + ell_slot_diagonal(i, s, ks, kd, rest, x, v, xi, vi, kx, kv)
         return acc
 
-    # product (kx, kv) and diagonal (dkx, dkv) in one walk, the geometry computed once: the two
-    # terms' bits (the same expressions)
     def product_diagonal(slots: wp.array(dtype=wp.int32), ks: wp.array(dtype=Any), kd: wp.array(dtype=Any),
                          rest: wp.array(dtype=Any), i: int, x: wp.array(dtype=Any), v: wp.array(dtype=Any),
                          p: wp.array(dtype=Any), xi: Any, vi: Any, pi: Any, kx: Any, kv: Any, dkx: Any, dkv: Any):
@@ -531,22 +604,9 @@ def ell_unrolled(width: int):
         for k in range(wp.static(width)):
             s = slots[k * n + i]
             if s >= 0:
-                j = s & 0xFFFFFF
-                c = s >> 24
-                sk = ks[c]
-                sd = kd[c]
-                r = rest[c]
-                a = -(kx * sk + kv * sd)
-                da = -(dkx * sk + dkv * sd)
-                lh = type(xi)()
-                cc = a
-                dc = da
-                if r != type(sk)(0.0):
-                    lh, g = spring_direction(i, j, xi - x[j], vi, v, r)
-                    cc = -(kx * sk) * g
-                    dc = -(dkx * sk) * g
-                acc = acc + spring_jacobian_times(lh, a, cc, pi - p[j])
-                diag = diag + (wp.diag(type(xi)(dc, dc, dc)) + (da - dc) * wp.outer(lh, lh))
+                q, d = ell_slot_product_diagonal(i, s, ks, kd, rest, x, v, p, xi, vi, pi, kx, kv, dkx, dkv)
+                acc = acc + q
+                diag = diag + d
         return acc, diag
 
     got = _unrolled[width] = (_named(gather, f"spring_gather_ell_w{width}"),

@@ -52,8 +52,10 @@ class Springs(Force):
     #: All three sum each particle's springs in spring order: the reference's sums, bit for bit.
     layouts = {"cpu": "scatter", "cuda": "ell"}
     #: ELL terms with their loop over the slots unrolled, the width fixed at compile time (up to
-    #: kernels UNROLL_MAX slots; wider adjacencies loop): a thread's slot loads can be in flight together.
-    unroll = True
+    #: kernels UNROLL_MAX slots; wider adjacencies loop), so that a thread's slot loads could be in
+    #: flight together. Opt-in, not measured on a GPU yet: for sm_90 NVRTC gives the unrolled force
+    #: step the same 48 registers and 7x the code (benchmarks/NOTES.md).
+    unroll = False
 
     def __init__(self, ends, stiffness, damping, rest_length):
         self.ends = validate.indices(ends, "springs: ends", shape=(-1, 2)).astype(np.int32)
@@ -185,7 +187,8 @@ class Springs(Force):
         if ell is not None:
             adjacency = (Param("width", wp.int32, ell[0]), Param("slots", ints, ell[1]), *scalars)
             return [Term(kernels.spring_jacobian_product_ell, adjacency, kind="jacobian_product"),
-                    Term(kernels.spring_jacobian_diagonal_ell, adjacency, kind="jacobian_diagonal")]
+                    Term(kernels.spring_jacobian_diagonal_ell, adjacency, kind="jacobian_diagonal"),
+                    Term(kernels.spring_jacobian_product_diagonal_ell, adjacency, kind="jacobian_product_diagonal")]
         adjacency = (Param("offsets", ints, self.incidence.offsets), Param("other", ints, self._slot_other),
                      Param("cls", ints, self._slot_cls), *scalars)
         diagonal = Term(kernels.spring_jacobian_diagonal, adjacency, kind="jacobian_diagonal")

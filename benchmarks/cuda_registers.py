@@ -2,9 +2,10 @@
 
 NVRTC compiles each kernel to a cubin (``wp.compile_aot_module(..., use_ptx=False)``); the register
 count is the cubin's EIATTR_REGCOUNT entry in ``.nv.info``, the code size its ``.text`` section.
-For the bench cloth (float32) with the springs' ELL walk looped and unrolled (``Springs.unroll``):
-the symplectic, Verlet and RK4 stage kernels, implicit Euler's start of a step and product, and
-the CG update and direction. Registers bound the occupancy (65,536 per SM on sm_90).
+For the bench cloth (float32) with the springs' GPU terms (the ELL walk): the symplectic, Verlet
+and RK4 stage kernels (each kind, and the one kernel for every stage), implicit Euler's start of a
+step and product, and the CG update and direction. Registers bound the occupancy (65,536 per SM on
+sm_90).
 
     python benchmarks/cuda_registers.py
 """
@@ -68,36 +69,32 @@ def cubin_kernels(path) -> dict:
     return out
 
 
-def report(kernels, label: str, where: str) -> None:
+def report(kernels, where: str) -> None:
     for k in kernels:
         for path in wp.compile_aot_module(k.module, arch=90, module_dir=where, use_ptx=False):
             if str(path).endswith(".cubin"):
                 for fn, (regs, size) in cubin_kernels(path).items():
                     if "cuda_kernel_forward" in fn:
                         name = k.key.split("__locals__")[-1]
-                        print(f"| {label} | {name} | {regs} | {size / 1000:.1f} kB |", flush=True)
+                        print(f"| {name} | {regs} | {size / 1000:.1f} kB |", flush=True)
 
 
 def main() -> int:
-    print("| ELL walk | kernel | registers | code |\n| --- | --- | --- | --- |")
+    print("| kernel | registers | code |\n| --- | --- | --- |")
     where = tempfile.mkdtemp(prefix="pd-aot-")
-    kinds = ((True, False, False), (False, False, True), (False, False, False), (False, True, False))
-    for unroll in (False, True):
-        pd.Springs.unroll, pd.Springs.layouts["cpu"] = unroll, "ell"  # the GPU's terms, compiled for sm_90
-        label = "unrolled" if unroll else "looped"
-        system = cloth_scene(64).build(device="cpu")
-        ev = sk.Evaluation(compose(system), system.precision, cpu=False)
-        report([symplectic.make_symplectic_euler_step(ev), *symplectic.make_verlet_steps(ev),
-                *(explicit.make_rk_stage(ev, kind) for kind in kinds)], label, where)
-        stiff = stiff_bench_cloth(64).build(device="cpu")
-        ev = sk.Evaluation(compose(stiff), stiff.precision, cpu=False)
-        jac = compose_jacobians(stiff)
-        pcg = cg.make_pcg_kernels(stiff.precision, cpu=False)
-        report([implicit.make_implicit_prepare(ev, jac, pcg), implicit.make_implicit_product(ev, jac, pcg)], label,
-               where)
-        if not unroll:
-            report([explicit.make_rk_stage(ev, None), pcg.update, pcg.direction], label, where)
-    pd.Springs.unroll, pd.Springs.layouts["cpu"] = False, "scatter"
+    kinds = ((True, False, False), (False, False, True), (False, False, False), (False, True, False), None)
+    pd.Springs.layouts["cpu"] = pd.Springs.layouts["cuda"]  # the GPU's terms, compiled for sm_90
+    system = cloth_scene(64).build(device="cpu")
+    ev = sk.Evaluation(compose(system), system.precision, cpu=False)
+    report([symplectic.make_symplectic_euler_step(ev), *symplectic.make_verlet_steps(ev),
+            *(explicit.make_rk_stage(ev, kind) for kind in kinds)], where)
+    stiff = stiff_bench_cloth(64).build(device="cpu")
+    ev = sk.Evaluation(compose(stiff), stiff.precision, cpu=False)
+    jac = compose_jacobians(stiff)
+    pcg = cg.make_pcg_kernels(stiff.precision, cpu=False)
+    report([implicit.make_implicit_prepare(ev, jac, pcg), implicit.make_implicit_product(ev, jac, pcg), pcg.update,
+            pcg.direction], where)
+    pd.Springs.layouts["cpu"] = "scatter"
     return 0
 
 

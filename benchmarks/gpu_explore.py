@@ -97,33 +97,29 @@ def part_steps(args) -> None:
     builder = cloth_scene(args.size)
     steps = 64 * args.graphs
     base = {}
-    # (solver, block, specialized RK stages, unrolled ELL loops); the first of each block is its base
-    variants = [("symplectic-euler", 256, True, True), ("rk4", 256, True, True), ("symplectic-euler", 256, True, False),
-                ("rk4", 256, True, False), ("rk4", 256, False, False), ("verlet", 256, True, True)]
+    # (solver, block, specialized RK stages); the symplectic step of each block is its base
+    variants = [("symplectic-euler", 256, True), ("rk4", 256, True), ("rk4", 256, False), ("verlet", 256, True)]
     for block in args.blocks:
         if block != 256:
-            variants += [("symplectic-euler", block, True, True), ("rk4", block, True, True)]
+            variants += [("symplectic-euler", block, True), ("rk4", block, True)]
     system = builder.build(device=args.device)
     start = system.get_state()
     system.check_stability = False
-    for name, block, specialize, unroll in variants:
+    for name, block, specialize in variants:
         _block["dim"] = None if block == 256 else block
         explicit._FusedRungeKutta.specialize = specialize
-        pd.Springs.unroll = unroll
         fresh(system, start)
         solver = make_solver(name)
         t = step_time(system, solver, 2e-4, steps, args.repeats)
-        key = (block, unroll)
         if name == "symplectic-euler":
-            base[key] = t
-        variant = f"block {block}, {'unrolled' if unroll else 'looped'} slots"
+            base[block] = t
+        variant = f"block {block}"
         if name == "rk4":
             variant += ", specialized stages" if specialize else ", one stage kernel"
-        ratio = f"{t / base[key]:.2f}x" if key in base else "-"
+        ratio = f"{t / base[block]:.2f}x" if block in base else "-"
         print(f"| {name} | {variant} | {t * 1e6:.1f} | {ratio} |", flush=True)
     _block["dim"] = None
     explicit._FusedRungeKutta.specialize = True
-    pd.Springs.unroll = False
 
 
 def launch_names(launches) -> list[str]:
@@ -158,9 +154,8 @@ def part_launches(args) -> None:
     del system
     system = stiff_bench_cloth(args.size).build(device=args.device)
     start = system.get_state()
-    for layout in ("ell-unrolled", "ell", "csr"):
-        pd.Springs.layouts["cuda"] = layout.split("-")[0]
-        pd.Springs.unroll = layout == "ell-unrolled"
+    for layout in ("ell", "csr"):
+        pd.Springs.layouts["cuda"] = layout
         fresh(system, start)
         solver = pd.ImplicitEuler(tol=1e-4, max_iter=1000)
         bodies = []
@@ -207,7 +202,6 @@ def part_launches(args) -> None:
             print(f"| implicit-euler | {layout} | step: {label} | {graph_time([launch], device, args.reps) * 1e6:.1f} |",
                   flush=True)
     pd.Springs.layouts["cuda"] = "ell"
-    pd.Springs.unroll = False
 
 
 def main(argv=None) -> int:

@@ -221,6 +221,12 @@ def spring_direction(i: int, j: int, l: Any, vi: Any, v: wp.array(dtype=Any), r:
     return lh, wp.max(one - r * inv, type(r)(0.0))
 
 
+# J_s = c I + (a - c) lh lh^T   (the 3x3 block itself: the diagonal terms' share)
+@wp.func
+def spring_jacobian_matrix(lh: Any, a: Any, c: Any):
+    return wp.diag(type(lh)(c, c, c)) + (a - c) * wp.outer(lh, lh)
+
+
 # J_s d = c d + (a - c) (lh . d) lh
 @wp.func
 def spring_jacobian_times(lh: Any, a: Any, c: Any, d: Any):
@@ -309,7 +315,7 @@ def spring_jacobian_diagonal(
         j = other[k]
         s = cls[k]
         lh, a, c = spring_jacobian(i, j, xi - x[j], vi, v, ks[s], kd[s], rest[s], kx, kv)
-        acc = acc + (wp.diag(type(xi)(c, c, c)) + (a - c) * wp.outer(lh, lh))
+        acc = acc + spring_jacobian_matrix(lh, a, c)
     return acc
 
 
@@ -418,7 +424,7 @@ def ell_slot_diagonal(i: int, s: int, ks: wp.array(dtype=Any), kd: wp.array(dtyp
     j = s & 0xFFFFFF
     c = s >> 24
     lh, a, cc = spring_jacobian(i, j, xi - x[j], vi, v, ks[c], kd[c], rest[c], kx, kv)
-    return wp.diag(type(xi)(cc, cc, cc)) + (a - cc) * wp.outer(lh, lh)
+    return spring_jacobian_matrix(lh, a, cc)
 
 
 # Both at once, the geometry computed once: (J_s (p_i - p_j) with kx, kv; J_s with dkx, dkv), the
@@ -441,8 +447,7 @@ def ell_slot_product_diagonal(i: int, s: int, ks: wp.array(dtype=Any), kd: wp.ar
         lh, g = spring_direction(i, j, xi - x[j], vi, v, r)
         cc = -(kx * sk) * g
         dc = -(dkx * sk) * g
-    return (spring_jacobian_times(lh, a, cc, pi - p[j]),
-            wp.diag(type(xi)(dc, dc, dc)) + (da - dc) * wp.outer(lh, lh))
+    return spring_jacobian_times(lh, a, cc, pi - p[j]), spring_jacobian_matrix(lh, da, dc)
 
 
 # The Jacobian product term in the ELL layout (spring_gather_ell's slots): spring_jacobian_product's
@@ -538,79 +543,3 @@ def spring_jacobian_product_diagonal_ell(
         diag = diag + d
     return acc, diag
 
-
-# --- the ELL terms with the width fixed when they are compiled (Springs.unroll, opt-in) -------------
-# The loop over a particle's slots unrolled (width <= UNROLL_MAX slots), masked slots instead of a
-# break; the same per-slot functions, so the same sums in the same (spring) order as the terms above.
-
-#: The widest ELL adjacency whose loops are unrolled.
-UNROLL_MAX = 16
-
-_unrolled: dict = {}
-
-
-def _named(fn, name: str):
-    fn.__name__ = fn.__qualname__ = name  # one Warp function per width (Warp keys functions by name)
-    return wp.func(fn)
-
-
-def ell_unrolled(width: int):
-    """(force gather, Jacobian product, Jacobian diagonal, both at once) terms over ``width`` ELL
-    slots, unrolled."""
-    width = int(width)
-    got = _unrolled.get(width)
-    if got is not None:
-        return got
-
-    def gather(slots: wp.array(dtype=wp.int32), ks: wp.array(dtype=Any), kd: wp.array(dtype=Any),
-               rest: wp.array(dtype=Any), i: int, x: wp.array(dtype=Any), v: wp.array(dtype=Any), xi: Any, vi: Any,
-               m: Any, t: Any):
-        n = x.shape[0]
-        acc = type(xi)()
-        for k in range(wp.static(width)):
-            s = slots[k * n + i]
-            if s >= 0:
-                acc = acc + ell_slot_force(i, s, ks, kd, rest, x, v, xi, vi)
-        return acc
-
-    def product(slots: wp.array(dtype=wp.int32), ks: wp.array(dtype=Any), kd: wp.array(dtype=Any),
-                rest: wp.array(dtype=Any), i: int, x: wp.array(dtype=Any), v: wp.array(dtype=Any),
-                p: wp.array(dtype=Any), xi: Any, vi: Any, pi: Any, kx: Any, kv: Any):
-        n = x.shape[0]
-        acc = type(xi)()
-        for k in range(wp.static(width)):
-            s = slots[k * n + i]
-            if s >= 0:
-                acc = acc + ell_slot_product(i, s, ks, kd, rest, x, v, p, xi, vi, pi, kx, kv)
-        return acc
-
-    def diagonal(slots: wp.array(dtype=wp.int32), ks: wp.array(dtype=Any), kd: wp.array(dtype=Any),
-                 rest: wp.array(dtype=Any), i: int, x: wp.array(dtype=Any), v: wp.array(dtype=Any), xi: Any, vi: Any,
-                 kx: Any, kv: Any):
-        n = x.shape[0]
-        acc = wp.diag(type(xi)())
-        for k in range(wp.static(width)):
-            s = slots[k * n + i]
-            if s >= 0:
-                acc = acc + ell_slot_diagonal(i, s, ks, kd, rest, x, v, xi, vi, kx, kv)
-        return acc
-
-    def product_diagonal(slots: wp.array(dtype=wp.int32), ks: wp.array(dtype=Any), kd: wp.array(dtype=Any),
-                         rest: wp.array(dtype=Any), i: int, x: wp.array(dtype=Any), v: wp.array(dtype=Any),
-                         p: wp.array(dtype=Any), xi: Any, vi: Any, pi: Any, kx: Any, kv: Any, dkx: Any, dkv: Any):
-        n = x.shape[0]
-        acc = type(xi)()
-        diag = wp.diag(type(xi)())
-        for k in range(wp.static(width)):
-            s = slots[k * n + i]
-            if s >= 0:
-                q, d = ell_slot_product_diagonal(i, s, ks, kd, rest, x, v, p, xi, vi, pi, kx, kv, dkx, dkv)
-                acc = acc + q
-                diag = diag + d
-        return acc, diag
-
-    got = _unrolled[width] = (_named(gather, f"spring_gather_ell_w{width}"),
-                              _named(product, f"spring_jacobian_product_ell_w{width}"),
-                              _named(diagonal, f"spring_jacobian_diagonal_ell_w{width}"),
-                              _named(product_diagonal, f"spring_jacobian_product_diagonal_ell_w{width}"))
-    return got

@@ -51,11 +51,6 @@ class Springs(Force):
     #: "csr" (a per-particle gather over offsets, an int32 neighbour and an int32 class per slot).
     #: All three sum each particle's springs in spring order: the reference's sums, bit for bit.
     layouts = {"cpu": "scatter", "cuda": "ell"}
-    #: ELL terms with their loop over the slots unrolled, the width fixed at compile time (up to
-    #: kernels UNROLL_MAX slots; wider adjacencies loop), so that a thread's slot loads could be in
-    #: flight together. Opt-in, not measured on a GPU yet: for sm_90 NVRTC gives the unrolled force
-    #: step the same 48 registers and 7x the code (benchmarks/NOTES.md).
-    unroll = False
 
     def __init__(self, ends, stiffness, damping, rest_length):
         self.ends = validate.indices(ends, "springs: ends", shape=(-1, 2)).astype(np.int32)
@@ -140,17 +135,11 @@ class Springs(Force):
         ints = wp.array(dtype=wp.int32)
         ell = self._ell_slots(system) if layout == "ell" else None
         if ell is not None:
-            if self._unrolled(ell):
-                return [Term(kernels.ell_unrolled(ell[0])[0], (Param("slots", ints, ell[1]), *table))]
             return [Term(kernels.spring_gather_ell, (Param("width", wp.int32, ell[0]), Param("slots", ints, ell[1]),
                                                      *table))]
         return [Term(kernels.spring_gather, (Param("offsets", ints, self.incidence.offsets),
                                              Param("other", ints, self._slot_other),
                                              Param("cls", ints, self._slot_cls), *table))]
-
-    def _unrolled(self, ell) -> bool:
-        """Whether the ELL terms' loops over the slots are unrolled (the width fixed at compile time)."""
-        return self.unroll and ell[0] <= kernels.UNROLL_MAX
 
     def _ell_slots(self, system):
         """(width, slots) of the ELL layout (see kernels spring_gather_ell), or None where one int32
@@ -178,13 +167,7 @@ class Springs(Force):
         scalars = (Param("ks", table, self._ks), Param("kd", table, self._kd), Param("rest", table, self._rest))
         layout = self.layouts["cpu" if system.device.is_cpu else "cuda"]
         ell = self._ell_slots(system) if layout == "ell" else None
-        if ell is not None and self._unrolled(ell):  # the product and the diagonal walk the force term's slots
-            _, product, diagonal, both = kernels.ell_unrolled(ell[0])
-            adjacency = (Param("slots", ints, ell[1]), *scalars)
-            return [Term(product, adjacency, kind="jacobian_product"),
-                    Term(diagonal, adjacency, kind="jacobian_diagonal"),
-                    Term(both, adjacency, kind="jacobian_product_diagonal")]
-        if ell is not None:
+        if ell is not None:  # the product and the diagonal walk the force term's slots
             adjacency = (Param("width", wp.int32, ell[0]), Param("slots", ints, ell[1]), *scalars)
             return [Term(kernels.spring_jacobian_product_ell, adjacency, kind="jacobian_product"),
                     Term(kernels.spring_jacobian_diagonal_ell, adjacency, kind="jacobian_diagonal"),

@@ -18,7 +18,7 @@ import warp as wp
 import particledyn as pd
 from particledyn.solvers.rk45 import FusedSteps
 
-from test_fastpath import Push, assert_close, assert_same, cloth_scene, planes_scene
+from test_fastpath import ULPS, Push, assert_close, assert_same, cloth_scene, planes_scene, state
 
 SOLVERS = {"rk45": pd.RK45, "dop853": pd.DOP853}
 #: Tolerances per precision (float32: the defaults' order, float64: tight enough for many steps).
@@ -43,12 +43,12 @@ def spring_cloth(device="cpu", precision="float64", size=4, push=False):
 
 @pytest.fixture
 def fused_calls(monkeypatch):
-    """Counts the fast path's internal steps (FusedSteps.step calls)."""
+    """The fast path's internal step attempts (FusedSteps.step calls), as (t, h)."""
     calls = []
     step = FusedSteps.step
 
     def counted(self, t, h):
-        calls.append(h)
+        calls.append((float(t), float(h)))
         return step(self, t, h)
 
     monkeypatch.setattr(FusedSteps, "step", counted)
@@ -80,9 +80,31 @@ def test_fused_stages_equal_the_reference(device, precision, name, adaptive, fus
         assert rs.accepted_steps > steps  # the controller took several internal steps per outer step
     else:
         assert rs.accepted_steps == steps and rs.rejected_steps == 0
-    (assert_same if device == "cpu" else assert_close)(fast, ref, f"{name} {precision} adaptive={adaptive}")
-    assert_counts(fs, rs, fast, ref)
+    what = f"{name} {precision} adaptive={adaptive}"
     assert np.abs(ref.positions() - spring_cloth(device, precision).positions()).max() > 1e-3  # it moved
+    if device == "cpu" or not adaptive:
+        (assert_same if device == "cpu" else assert_close)(fast, ref, what)
+        assert_counts(fs, rs, fast, ref)
+        return
+    # On CUDA the two paths round differently (FMA contraction, the reference's atomics), and the
+    # controller's accept / reject sequence is not continuous in the state: on the CPU a 1-ulp
+    # perturbation of the initial state takes DOP853 (f64, rtol 1e-9) from 23 accepted + 6 rejected
+    # steps to 24 + 4 and moves the end state by 8e-10, the size of the tolerance. So the oracle is
+    # the reference's fixed-step path along the fast path's own accepted steps (an attempt is
+    # rejected when the next one starts from the same t): the same stages, to rounding.
+    accepted = [h for k, (t, h) in enumerate(fused_calls) if k + 1 == len(fused_calls) or fused_calls[k + 1][0] != t]
+    assert len(accepted) == fs.accepted_steps and len(fused_calls) - len(accepted) == fs.rejected_steps
+    replay, rr = spring_cloth(device, precision), make(name, precision, adaptive=False)
+    replay.check_stability = False  # (the controller may step past the fixed-step limit; it keeps the error small)
+    for h in accepted:
+        rr.step(replay, h)
+    assert rr.accepted_steps == len(accepted)
+    a, b = state(replay), state(fast)
+    bound = ULPS * np.finfo(a.dtype).eps * max(1.0, float(np.abs(a).max()))
+    assert np.abs(a - b).max() <= bound, f"{what}: max |fast - replayed reference| = {np.abs(a - b).max():.3g} > {bound:.3g}"
+    # and the adaptive reference is within the tolerance of both (the paths' step sequences differ)
+    tol = TOLERANCES[precision]
+    assert np.abs(state(ref) - b).max() <= 100 * (tol["atol"] + tol["rtol"] * float(np.abs(a).max())), what
 
 
 @pytest.mark.parametrize("name", list(SOLVERS))

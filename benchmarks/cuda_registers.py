@@ -80,6 +80,15 @@ def report(kernels, where: str) -> None:
 
 
 def main() -> int:
+    for prefetch in ("states", "slots"):
+        pd.Springs.ell_prefetch = prefetch
+        print(f"\nELL walks loading ahead: {prefetch}\n")
+        table()
+    pd.Springs.ell_prefetch = "states"
+    return 0
+
+
+def table() -> None:
     print("| kernel | registers | code |\n| --- | --- | --- |")
     where = tempfile.mkdtemp(prefix="pd-aot-")
     kinds = ((True, False, False), (False, False, True), (False, False, False), (False, True, False), None)
@@ -95,7 +104,6 @@ def main() -> int:
     report([implicit.make_implicit_prepare(ev, jac, pcg), implicit.make_implicit_product(ev, jac, pcg), pcg.update,
             pcg.direction], where)
     pd.Springs.layouts["cpu"] = "scatter"
-    return 0
 
 
 if __name__ == "__main__":

@@ -1,14 +1,15 @@
 """Where a fused step's time goes, and what the launch configuration changes (a GPU session's probe).
 
 Part ``steps``: the bench cloth's symplectic Euler and RK4 steps replayed from graphs of 64 steps,
-for each variant: threads per block (128 / 256 / 512) and, for RK4, stage kernels specialized per
-kind of stage (``_FusedRungeKutta.specialize``) or one kernel for all stages.
+for each variant: the springs' walk (ELL loading a group's slots and other ends' states ahead, ELL
+loading only the slots ahead, CSR), threads per block (``--blocks``) and, for RK4, stage kernels
+specialized per kind of stage (``_FusedRungeKutta.specialize``) or one kernel for all stages.
 
 Part ``launches``: each launch of one step (and of one CG iteration for implicit Euler on the
 stiff bench cloth of ``implicit_scale.py``), timed alone: a graph of ``--reps`` copies of it,
 replayed, so each is its GPU time plus a graph node's overhead. For implicit Euler the CG kernels
-are made to run (the solve's flags set to running) and the product is timed with the springs'
-ELL and CSR adjacencies.
+are made to run (the solve's flags set to running) and the product is timed with each of the
+springs' walks.
 
     python benchmarks/gpu_explore.py --device cuda:0 --size 1024
     python benchmarks/gpu_explore.py --device cpu --size 64 --reps 5   (a smoke test)
@@ -90,36 +91,49 @@ def fresh(system, start) -> None:
     system.time, system.step_count = 0.0, 0
 
 
+#: The springs' GPU walks compared: (label, layout, what the ELL walks load ahead).
+WALKS = (("ell, states ahead", "ell", "states"), ("ell, slots ahead", "ell", "slots"), ("csr", "csr", "states"))
+
+
+def use_walk(layout: str, prefetch: str) -> None:
+    pd.Springs.layouts["cuda"], pd.Springs.ell_prefetch = layout, prefetch
+
+
 def part_steps(args) -> None:
     print(f"\n## steps: bench cloth {args.size} x {args.size}, float32, graphs of 64 steps, us per step\n")
-    print("| solver | variant | us / step | / symplectic (same block) |")
+    print("| solver | variant | us / step | / symplectic (same walk and block) |")
     print("| --- | --- | --- | --- |")
     builder = cloth_scene(args.size)
     steps = 64 * args.graphs
     base = {}
-    # (solver, block, specialized RK stages); the symplectic step of each block is its base
-    variants = [("symplectic-euler", 256, True), ("rk4", 256, True), ("rk4", 256, False), ("verlet", 256, True)]
+    # (solver, walk, block, specialized RK stages); the symplectic step of each walk and block is its base
+    variants = []
+    for walk in WALKS:
+        variants += [("symplectic-euler", walk, 256, True), ("rk4", walk, 256, True), ("verlet", walk, 256, True)]
+    variants.append(("rk4", WALKS[0], 256, False))
     for block in args.blocks:
         if block != 256:
-            variants += [("symplectic-euler", block, True), ("rk4", block, True)]
+            variants += [("symplectic-euler", WALKS[0], block, True), ("rk4", WALKS[0], block, True)]
     system = builder.build(device=args.device)
     start = system.get_state()
     system.check_stability = False
-    for name, block, specialize in variants:
+    for name, walk, block, specialize in variants:
         _block["dim"] = None if block == 256 else block
         explicit._FusedRungeKutta.specialize = specialize
+        use_walk(*walk[1:])
         fresh(system, start)
         solver = make_solver(name)
         t = step_time(system, solver, 2e-4, steps, args.repeats)
         if name == "symplectic-euler":
-            base[block] = t
-        variant = f"block {block}"
+            base[walk, block] = t
+        variant = f"{walk[0]}, block {block}"
         if name == "rk4":
             variant += ", specialized stages" if specialize else ", one stage kernel"
-        ratio = f"{t / base[block]:.2f}x" if block in base else "-"
+        ratio = f"{t / base[walk, block]:.2f}x" if (walk, block) in base else "-"
         print(f"| {name} | {variant} | {t * 1e6:.1f} | {ratio} |", flush=True)
     _block["dim"] = None
     explicit._FusedRungeKutta.specialize = True
+    use_walk("ell", "states")
 
 
 def launch_names(launches) -> list[str]:
@@ -154,8 +168,8 @@ def part_launches(args) -> None:
     del system
     system = stiff_bench_cloth(args.size).build(device=args.device)
     start = system.get_state()
-    for layout in ("ell", "csr"):
-        pd.Springs.layouts["cuda"] = layout
+    for layout, *walk in WALKS:
+        use_walk(*walk)
         fresh(system, start)
         solver = pd.ImplicitEuler(tol=1e-4, max_iter=1000)
         bodies = []
@@ -201,7 +215,7 @@ def part_launches(args) -> None:
                 pcg.flags.assign(np.array([10, cg_kernels.CONVERGED], dtype=np.int32))
             print(f"| implicit-euler | {layout} | step: {label} | {graph_time([launch], device, args.reps) * 1e6:.1f} |",
                   flush=True)
-    pd.Springs.layouts["cuda"] = "ell"
+    use_walk("ell", "states")
 
 
 def main(argv=None) -> int:

@@ -630,12 +630,15 @@ def test_graph_replay_equals_eager_stepping(device, precision, name, monkeypatch
 
 
 @pytest.mark.parametrize("name", ["verlet", "implicit-euler"])
-@pytest.mark.parametrize("layout", ["scatter", "csr", "ell"])
+@pytest.mark.parametrize("layout", ["scatter", "csr", "ell", "ell-slots"])
 def test_every_spring_layout_gives_the_reference_bits(layout, name, precision, monkeypatch):
-    # the CPU can run each of the springs' fast-path terms (the GPU's gathers included), forces and
-    # Jacobian products alike: all of them sum a particle's springs in spring order, so each gives the
+    # the CPU can run each of the springs' fast-path terms (the GPU's gathers included, with either
+    # ELL prefetch), forces and Jacobian products alike: all of them sum a particle's springs in
+    # spring order (the ELL walks' empty slots of a group computed and not added), so each gives the
     # reference's bits
+    layout, _, prefetch = layout.partition("-")
     monkeypatch.setitem(pd.Springs.layouts, "cpu", layout)
+    monkeypatch.setattr(pd.Springs, "ell_prefetch", prefetch or "states")
     ref, fast = prepare(cloth_scene("cpu", precision), name), prepare(cloth_scene("cpu", precision), name)
     reference(ref, make_solver(name), DT, 8)
     solver = make_solver(name)

@@ -364,9 +364,97 @@ def spring_jacobian_diagonal_gather(
     diag_out[i] = diag_out[i] + spring_jacobian_diagonal(offsets, other, cls, ks, kd, rest, i, x, v, x[i], v[i], kx, kv)
 
 
+
+
+# --- the ELL walks: slots in groups of ELL_GROUP, every load of a group before its arithmetic -------
+#
+# A thread's walk is a chain of dependent loads (the slot, then the other end's state); one slot at
+# a time, a particle of 12 springs waits for 12 such chains in a row (the fused kernels on an H200
+# ran at ~1/4 of the memory bandwidth, not faster than on an H100). A group's four slots, their
+# other ends' states and their classes' parameters are loaded first, in straight-line code, so the
+# loads are in flight together; then the shares are added in slot order. An empty slot (-1: the
+# width is padded to whole groups) is read as a spring to particle 0 of class 0, whose share is
+# computed and not added (wp.where: the sum's bits are the slot-at-a-time walk's).
+
+#: Slots per group (ELL widths are padded to whole groups).
+ELL_GROUP = 4
+
+
+# The four slots k .. k+3 of particle i (slot k of particle i at slots[k n + i])
+@wp.func
+def ell_group(slots: wp.array(dtype=wp.int32), n: int, i: int, k: int):
+    a = k * n + i
+    return wp.vec4i(slots[a], slots[a + n], slots[a + 2 * n], slots[a + 3 * n])
+
+
+# Slot s (neighbour | class << 24): (other end j, class c), or (0, 0) for an empty slot
+@wp.func
+def ell_slot_ends(s: int):
+    full = s >= 0
+    return wp.where(full, s & 0xFFFFFF, 0), wp.where(full, s >> 24, 0)
+
+
+# (j, c, x_j, v_j) of slot s: the loads of its other end's state (a force's share)
+@wp.func
+def ell_slot_state(s: int, x: wp.array(dtype=Any), v: wp.array(dtype=Any)):
+    j, c = ell_slot_ends(s)
+    return j, c, x[j], v[j]
+
+
+# acc + share, where slot s holds a spring
+@wp.func
+def ell_add(s: int, acc: Any, share: Any):
+    return wp.where(s >= 0, acc + share, acc)
+
+
+# The force on i of a spring of class c to j (x_j, v_j loaded)
+@wp.func
+def ell_force_share(i: int, j: int, c: int, xi: Any, vi: Any, xj: Any, vj: Any, ks: wp.array(dtype=Any),
+                    kd: wp.array(dtype=Any), rest: wp.array(dtype=Any)):
+    return spring_force(i, j, xi - xj, vi - vj, ks[c], kd[c], rest[c])
+
+
+# J_s (p_i - p_j) of a spring of class c to j (x_j, p_j loaded): spring_jacobian_times(spring_jacobian(..))
+@wp.func
+def ell_product_share(i: int, j: int, c: int, xi: Any, vi: Any, pi: Any, xj: Any, pj: Any, v: wp.array(dtype=Any),
+                      ks: wp.array(dtype=Any), kd: wp.array(dtype=Any), rest: wp.array(dtype=Any), kx: Any, kv: Any):
+    lh, a, cc = spring_jacobian(i, j, xi - xj, vi, v, ks[c], kd[c], rest[c], kx, kv)
+    return spring_jacobian_times(lh, a, cc, pi - pj)
+
+
+# J_s = c I + (a - c) lh lh^T of a spring of class c to j (x_j loaded)
+@wp.func
+def ell_diagonal_share(i: int, j: int, c: int, xi: Any, vi: Any, xj: Any, v: wp.array(dtype=Any),
+                       ks: wp.array(dtype=Any), kd: wp.array(dtype=Any), rest: wp.array(dtype=Any), kx: Any, kv: Any):
+    lh, a, cc = spring_jacobian(i, j, xi - xj, vi, v, ks[c], kd[c], rest[c], kx, kv)
+    return spring_jacobian_matrix(lh, a, cc)
+
+
+# Both of a spring of class c to j, the geometry once: (J_s (p_i - p_j) with kx, kv; J_s with dkx,
+# dkv), the two functions' bits (the same expressions)
+@wp.func
+def ell_product_diagonal_share(i: int, j: int, c: int, xi: Any, vi: Any, pi: Any, xj: Any, pj: Any,
+                               v: wp.array(dtype=Any), ks: wp.array(dtype=Any), kd: wp.array(dtype=Any),
+                               rest: wp.array(dtype=Any), kx: Any, kv: Any, dkx: Any, dkv: Any):
+    sk = ks[c]
+    sd = kd[c]
+    r = rest[c]
+    a = -(kx * sk + kv * sd)
+    da = -(dkx * sk + dkv * sd)
+    lh = type(xi)()
+    cc = a
+    dc = da
+    if r != type(sk)(0.0):
+        lh, g = spring_direction(i, j, xi - xj, vi, v, r)
+        cc = -(kx * sk) * g
+        dc = -(dkx * sk) * g
+    return spring_jacobian_times(lh, a, cc, pi - pj), spring_jacobian_matrix(lh, da, dc)
+
+
 # Fast-path particle term on a GPU, ELL layout: slot k of particle i at slots[k n + i] (a warp's
 # 32 particles read 32 consecutive ints per slot), one int32 per slot = neighbour | class << 24,
-# -1 past the particle's last spring; the slots in CSR (spring) order, so the sum is spring_gather's
+# -1 past the particle's last spring (width padded to whole groups); the slots in CSR (spring)
+# order, so the sum is spring_gather's
 @wp.func
 def spring_gather_ell(
     # Model:
@@ -386,72 +474,23 @@ def spring_gather_ell(
 ):
     n = x.shape[0]
     acc = type(xi)()
-    for k in range(width):
-        s = slots[k * n + i]
-        if s < 0:
+    for k in range(0, width, wp.static(ELL_GROUP)):
+        s = ell_group(slots, n, i, k)
+        j0, c0, x0, v0 = ell_slot_state(s[0], x, v)
+        j1, c1, x1, v1 = ell_slot_state(s[1], x, v)
+        j2, c2, x2, v2 = ell_slot_state(s[2], x, v)
+        j3, c3, x3, v3 = ell_slot_state(s[3], x, v)
+        acc = ell_add(s[0], acc, ell_force_share(i, j0, c0, xi, vi, x0, v0, ks, kd, rest))
+        acc = ell_add(s[1], acc, ell_force_share(i, j1, c1, xi, vi, x1, v1, ks, kd, rest))
+        acc = ell_add(s[2], acc, ell_force_share(i, j2, c2, xi, vi, x2, v2, ks, kd, rest))
+        acc = ell_add(s[3], acc, ell_force_share(i, j3, c3, xi, vi, x3, v3, ks, kd, rest))
+        if s[3] < 0:
             break
-        acc = acc + ell_slot_force(i, s, ks, kd, rest, x, v, xi, vi)
     return acc
 
 
-# --- one ELL slot's share (s = neighbour | class << 24), what every ELL walk adds per slot ------------
-
-
-# The spring of slot s: its force on particle i
-@wp.func
-def ell_slot_force(i: int, s: int, ks: wp.array(dtype=Any), kd: wp.array(dtype=Any), rest: wp.array(dtype=Any),
-                   x: wp.array(dtype=Any), v: wp.array(dtype=Any), xi: Any, vi: Any):
-    j = s & 0xFFFFFF
-    c = s >> 24
-    return spring_force(i, j, xi - x[j], vi - v[j], ks[c], kd[c], rest[c])
-
-
-# The spring of slot s: J_s (p_i - p_j)
-@wp.func
-def ell_slot_product(i: int, s: int, ks: wp.array(dtype=Any), kd: wp.array(dtype=Any), rest: wp.array(dtype=Any),
-                     x: wp.array(dtype=Any), v: wp.array(dtype=Any), p: wp.array(dtype=Any), xi: Any, vi: Any,
-                     pi: Any, kx: Any, kv: Any):
-    j = s & 0xFFFFFF
-    c = s >> 24
-    lh, a, cc = spring_jacobian(i, j, xi - x[j], vi, v, ks[c], kd[c], rest[c], kx, kv)
-    return spring_jacobian_times(lh, a, cc, pi - p[j])
-
-
-# The spring of slot s: J_s = c I + (a - c) lh lh^T
-@wp.func
-def ell_slot_diagonal(i: int, s: int, ks: wp.array(dtype=Any), kd: wp.array(dtype=Any), rest: wp.array(dtype=Any),
-                      x: wp.array(dtype=Any), v: wp.array(dtype=Any), xi: Any, vi: Any, kx: Any, kv: Any):
-    j = s & 0xFFFFFF
-    c = s >> 24
-    lh, a, cc = spring_jacobian(i, j, xi - x[j], vi, v, ks[c], kd[c], rest[c], kx, kv)
-    return spring_jacobian_matrix(lh, a, cc)
-
-
-# Both at once, the geometry computed once: (J_s (p_i - p_j) with kx, kv; J_s with dkx, dkv), the
-# two functions' bits (the same expressions)
-@wp.func
-def ell_slot_product_diagonal(i: int, s: int, ks: wp.array(dtype=Any), kd: wp.array(dtype=Any),
-                              rest: wp.array(dtype=Any), x: wp.array(dtype=Any), v: wp.array(dtype=Any),
-                              p: wp.array(dtype=Any), xi: Any, vi: Any, pi: Any, kx: Any, kv: Any, dkx: Any, dkv: Any):
-    j = s & 0xFFFFFF
-    c = s >> 24
-    sk = ks[c]
-    sd = kd[c]
-    r = rest[c]
-    a = -(kx * sk + kv * sd)
-    da = -(dkx * sk + dkv * sd)
-    lh = type(xi)()
-    cc = a
-    dc = da
-    if r != type(sk)(0.0):
-        lh, g = spring_direction(i, j, xi - x[j], vi, v, r)
-        cc = -(kx * sk) * g
-        dc = -(dkx * sk) * g
-    return spring_jacobian_times(lh, a, cc, pi - p[j]), spring_jacobian_matrix(lh, da, dc)
-
-
-# The Jacobian product term in the ELL layout (spring_gather_ell's slots): spring_jacobian_product's
-# sums, in the same (spring) order
+# The Jacobian product term in the ELL layout: spring_jacobian_product's sums, in the same (spring)
+# order
 @wp.func
 def spring_jacobian_product_ell(
     # Model:
@@ -473,11 +512,83 @@ def spring_jacobian_product_ell(
 ):
     n = x.shape[0]
     acc = type(xi)()
-    for k in range(width):
-        s = slots[k * n + i]
-        if s < 0:
+    for k in range(0, width, wp.static(ELL_GROUP)):
+        s = ell_group(slots, n, i, k)
+        j0, c0, x0, p0 = ell_slot_state(s[0], x, p)
+        j1, c1, x1, p1 = ell_slot_state(s[1], x, p)
+        j2, c2, x2, p2 = ell_slot_state(s[2], x, p)
+        j3, c3, x3, p3 = ell_slot_state(s[3], x, p)
+        acc = ell_add(s[0], acc, ell_product_share(i, j0, c0, xi, vi, pi, x0, p0, v, ks, kd, rest, kx, kv))
+        acc = ell_add(s[1], acc, ell_product_share(i, j1, c1, xi, vi, pi, x1, p1, v, ks, kd, rest, kx, kv))
+        acc = ell_add(s[2], acc, ell_product_share(i, j2, c2, xi, vi, pi, x2, p2, v, ks, kd, rest, kx, kv))
+        acc = ell_add(s[3], acc, ell_product_share(i, j3, c3, xi, vi, pi, x3, p3, v, ks, kd, rest, kx, kv))
+        if s[3] < 0:
             break
-        acc = acc + ell_slot_product(i, s, ks, kd, rest, x, v, p, xi, vi, pi, kx, kv)
+    return acc
+
+
+# An experiment (Springs.ell_prefetch = "slots"): spring_gather_ell's sums with only a group's slots
+# loaded ahead, each other end's state loaded as its share is computed (fewer registers)
+@wp.func
+def spring_gather_ell_slots(
+    # Model:
+    width: int,
+    slots: wp.array(dtype=wp.int32),
+    ks: wp.array(dtype=Any),
+    kd: wp.array(dtype=Any),
+    rest: wp.array(dtype=Any),
+    # State in:
+    i: int,
+    x: wp.array(dtype=Any),
+    v: wp.array(dtype=Any),
+    xi: Any,
+    vi: Any,
+    m: Any,
+    t: Any,
+):
+    n = x.shape[0]
+    acc = type(xi)()
+    for k in range(0, width, wp.static(ELL_GROUP)):
+        s = ell_group(slots, n, i, k)
+        for u in range(wp.static(ELL_GROUP)):
+            if s[u] >= 0:
+                j, c = ell_slot_ends(s[u])
+                acc = acc + ell_force_share(i, j, c, xi, vi, x[j], v[j], ks, kd, rest)
+        if s[wp.static(ELL_GROUP - 1)] < 0:
+            break
+    return acc
+
+
+# The experiment's product walk (spring_jacobian_product_ell's sums)
+@wp.func
+def spring_jacobian_product_ell_slots(
+    # Model:
+    width: int,
+    slots: wp.array(dtype=wp.int32),
+    ks: wp.array(dtype=Any),
+    kd: wp.array(dtype=Any),
+    rest: wp.array(dtype=Any),
+    # State in:
+    i: int,
+    x: wp.array(dtype=Any),
+    v: wp.array(dtype=Any),
+    p: wp.array(dtype=Any),
+    xi: Any,
+    vi: Any,
+    pi: Any,
+    kx: Any,
+    kv: Any,
+):
+    n = x.shape[0]
+    acc = type(xi)()
+    for k in range(0, width, wp.static(ELL_GROUP)):
+        s = ell_group(slots, n, i, k)
+        for u in range(wp.static(ELL_GROUP)):
+            if s[u] >= 0:
+                j, c = ell_slot_ends(s[u])
+                acc = acc + ell_product_share(i, j, c, xi, vi, pi, x[j], p[j], v, ks, kd, rest, kx, kv)
+        if s[wp.static(ELL_GROUP - 1)] < 0:
+            break
     return acc
 
 
@@ -501,11 +612,18 @@ def spring_jacobian_diagonal_ell(
 ):
     n = x.shape[0]
     acc = wp.diag(type(xi)())
-    for k in range(width):
-        s = slots[k * n + i]
-        if s < 0:
+    for k in range(0, width, wp.static(ELL_GROUP)):
+        s = ell_group(slots, n, i, k)
+        j0, c0, x0, _p0 = ell_slot_state(s[0], x, x)
+        j1, c1, x1, _p1 = ell_slot_state(s[1], x, x)
+        j2, c2, x2, _p2 = ell_slot_state(s[2], x, x)
+        j3, c3, x3, _p3 = ell_slot_state(s[3], x, x)
+        acc = ell_add(s[0], acc, ell_diagonal_share(i, j0, c0, xi, vi, x0, v, ks, kd, rest, kx, kv))
+        acc = ell_add(s[1], acc, ell_diagonal_share(i, j1, c1, xi, vi, x1, v, ks, kd, rest, kx, kv))
+        acc = ell_add(s[2], acc, ell_diagonal_share(i, j2, c2, xi, vi, x2, v, ks, kd, rest, kx, kv))
+        acc = ell_add(s[3], acc, ell_diagonal_share(i, j3, c3, xi, vi, x3, v, ks, kd, rest, kx, kv))
+        if s[3] < 0:
             break
-        acc = acc + ell_slot_diagonal(i, s, ks, kd, rest, x, v, xi, vi, kx, kv)
     return acc
 
 
@@ -534,12 +652,25 @@ def spring_jacobian_product_diagonal_ell(
     n = x.shape[0]
     acc = type(xi)()
     diag = wp.diag(type(xi)())
-    for k in range(width):
-        s = slots[k * n + i]
-        if s < 0:
+    for k in range(0, width, wp.static(ELL_GROUP)):
+        s = ell_group(slots, n, i, k)
+        j0, c0, x0, p0 = ell_slot_state(s[0], x, p)
+        j1, c1, x1, p1 = ell_slot_state(s[1], x, p)
+        j2, c2, x2, p2 = ell_slot_state(s[2], x, p)
+        j3, c3, x3, p3 = ell_slot_state(s[3], x, p)
+        q0, d0 = ell_product_diagonal_share(i, j0, c0, xi, vi, pi, x0, p0, v, ks, kd, rest, kx, kv, dkx, dkv)
+        q1, d1 = ell_product_diagonal_share(i, j1, c1, xi, vi, pi, x1, p1, v, ks, kd, rest, kx, kv, dkx, dkv)
+        q2, d2 = ell_product_diagonal_share(i, j2, c2, xi, vi, pi, x2, p2, v, ks, kd, rest, kx, kv, dkx, dkv)
+        q3, d3 = ell_product_diagonal_share(i, j3, c3, xi, vi, pi, x3, p3, v, ks, kd, rest, kx, kv, dkx, dkv)
+        acc = ell_add(s[0], acc, q0)
+        diag = ell_add(s[0], diag, d0)
+        acc = ell_add(s[1], acc, q1)
+        diag = ell_add(s[1], diag, d1)
+        acc = ell_add(s[2], acc, q2)
+        diag = ell_add(s[2], diag, d2)
+        acc = ell_add(s[3], acc, q3)
+        diag = ell_add(s[3], diag, d3)
+        if s[3] < 0:
             break
-        q, d = ell_slot_product_diagonal(i, s, ks, kd, rest, x, v, p, xi, vi, pi, kx, kv, dkx, dkv)
-        acc = acc + q
-        diag = diag + d
     return acc, diag
 

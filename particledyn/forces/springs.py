@@ -51,6 +51,10 @@ class Springs(Force):
     #: "csr" (a per-particle gather over offsets, an int32 neighbour and an int32 class per slot).
     #: All three sum each particle's springs in spring order: the reference's sums, bit for bit.
     layouts = {"cpu": "scatter", "cuda": "ell"}
+    #: What the ELL walks load ahead of a group of slots' arithmetic: "states" (the slots, then the
+    #: other ends' states: their loads in flight together) or "slots" (the slots only; an experiment
+    #: for the GPU benchmarks). Both give the same bits.
+    ell_prefetch = "states"
 
     def __init__(self, ends, stiffness, damping, rest_length):
         self.ends = validate.indices(ends, "springs: ends", shape=(-1, 2)).astype(np.int32)
@@ -135,8 +139,8 @@ class Springs(Force):
         ints = wp.array(dtype=wp.int32)
         ell = self._ell_slots(system) if layout == "ell" else None
         if ell is not None:
-            return [Term(kernels.spring_gather_ell, (Param("width", wp.int32, ell[0]), Param("slots", ints, ell[1]),
-                                                     *table))]
+            walk = kernels.spring_gather_ell_slots if self.ell_prefetch == "slots" else kernels.spring_gather_ell
+            return [Term(walk, (Param("width", wp.int32, ell[0]), Param("slots", ints, ell[1]), *table))]
         return [Term(kernels.spring_gather, (Param("offsets", ints, self.incidence.offsets),
                                              Param("other", ints, self._slot_other),
                                              Param("cls", ints, self._slot_cls), *table))]
@@ -150,7 +154,8 @@ class Springs(Force):
         if self._ell is None:
             offsets = self.incidence.offsets.numpy()
             degree = np.diff(offsets)
-            width = int(degree.max()) if n else 0
+            group = kernels.ELL_GROUP  # (the walks load a group of slots at a time: whole groups)
+            width = -(-int(degree.max()) // group) * group if n else 0
             slots = np.full((width, n), -1, dtype=np.int32)
             order = self.incidence.order
             spring, end = order // 2, order % 2
@@ -169,7 +174,9 @@ class Springs(Force):
         ell = self._ell_slots(system) if layout == "ell" else None
         if ell is not None:  # the product and the diagonal walk the force term's slots
             adjacency = (Param("width", wp.int32, ell[0]), Param("slots", ints, ell[1]), *scalars)
-            return [Term(kernels.spring_jacobian_product_ell, adjacency, kind="jacobian_product"),
+            product = (kernels.spring_jacobian_product_ell_slots if self.ell_prefetch == "slots"
+                       else kernels.spring_jacobian_product_ell)
+            return [Term(product, adjacency, kind="jacobian_product"),
                     Term(kernels.spring_jacobian_diagonal_ell, adjacency, kind="jacobian_diagonal"),
                     Term(kernels.spring_jacobian_product_diagonal_ell, adjacency, kind="jacobian_product_diagonal")]
         adjacency = (Param("offsets", ints, self.incidence.offsets), Param("other", ints, self._slot_other),

@@ -19,6 +19,19 @@ part() {  # part NAME LIMIT COMMAND...: runs COMMAND under min(LIMIT, time left)
   echo "== $name (limit ${t}s, at ${SECONDS}s)"
   timeout "$t" "$@" 2>&1 | tee "$OUT/$name.log" | q | tail -${TAILN:-45}
 }
+# choose-walk: the springs' ELL prefetch with the faster symplectic step in explore-steps' table, for
+# every later part (a sitecustomize that sets particledyn.Springs.ell_prefetch; benchmarks only)
+choose_walk() {
+  local states slots
+  states=$(grep -F "| symplectic-euler | ell, states ahead, block 256 |" "$OUT/explore-steps.log" | awk -F'|' '{print $4}')
+  slots=$(grep -F "| symplectic-euler | ell, slots ahead, block 256 |" "$OUT/explore-steps.log" | awk -F'|' '{print $4}')
+  local walk=states
+  if [[ -n "$states" && -n "$slots" ]] && awk "BEGIN{exit !($slots < $states)}"; then walk=slots; fi
+  mkdir -p /tmp/site_walk
+  printf 'import particledyn\nparticledyn.Springs.ell_prefetch = "%s"\n' "$walk" > /tmp/site_walk/sitecustomize.py
+  export PYTHONPATH=/tmp/site_walk:$PYTHONPATH
+  echo "== choose-walk: states ahead ${states:-?} us, slots ahead ${slots:-?} us: $walk" | tee "$OUT/choose-walk.log"
+}
 # parts (the arguments, in order; default: all but explore)
 run_part() {
   case $1 in
@@ -45,6 +58,7 @@ run_part() {
     alltests) PD_TEST_DEVICES=cuda:0 TAILN=30 part alltests 400 python3 -m pytest -q -p no:cacheprovider -k cuda \
              "$repo/tests" --ignore="$repo/tests/test_cli.py" --ignore="$repo/tests/test_examples.py" \
              --ignore="$repo/tests/test_signals.py" ;;
+    choose-walk) choose_walk ;;
     bench2048) part bench2048 80 python3 -m particledyn bench throughput --device cuda:0 --sizes 2048 \
              --solvers symplectic-euler,rk4 --steps 64 --repeats 3 ;;
     *) echo "== $1: no such part" ;;

@@ -80,11 +80,12 @@ def report(kernels, where: str) -> None:
 
 
 def main() -> int:
-    for prefetch in ("states", "slots"):
+    default = pd.Springs.ell_prefetch
+    for prefetch in ("states", "slots", "none"):
         pd.Springs.ell_prefetch = prefetch
         print(f"\nELL walks loading ahead: {prefetch}\n")
         table()
-    pd.Springs.ell_prefetch = "states"
+    pd.Springs.ell_prefetch = default
     return 0
 
 

@@ -92,7 +92,11 @@ def fresh(system, start) -> None:
 
 
 #: The springs' GPU walks compared: (label, layout, what the ELL walks load ahead).
-WALKS = (("ell, states ahead", "ell", "states"), ("ell, slots ahead", "ell", "slots"), ("csr", "csr", "states"))
+WALKS = (("ell, states ahead", "ell", "states"), ("ell, slots ahead", "ell", "slots"),
+         ("ell, one slot at a time", "ell", "none"), ("csr", "csr", "states"))
+
+
+DEFAULT_PREFETCH = pd.Springs.ell_prefetch
 
 
 def use_walk(layout: str, prefetch: str) -> None:
@@ -133,7 +137,7 @@ def part_steps(args) -> None:
         print(f"| {name} | {variant} | {t * 1e6:.1f} | {ratio} |", flush=True)
     _block["dim"] = None
     explicit._FusedRungeKutta.specialize = True
-    use_walk("ell", "states")
+    use_walk("ell", DEFAULT_PREFETCH)
 
 
 def launch_names(launches) -> list[str]:
@@ -215,7 +219,7 @@ def part_launches(args) -> None:
                 pcg.flags.assign(np.array([10, cg_kernels.CONVERGED], dtype=np.int32))
             print(f"| implicit-euler | {layout} | step: {label} | {graph_time([launch], device, args.reps) * 1e6:.1f} |",
                   flush=True)
-    use_walk("ell", "states")
+    use_walk("ell", DEFAULT_PREFETCH)
 
 
 def main(argv=None) -> int:

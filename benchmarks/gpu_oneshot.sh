@@ -19,18 +19,20 @@ part() {  # part NAME LIMIT COMMAND...: runs COMMAND under min(LIMIT, time left)
   echo "== $name (limit ${t}s, at ${SECONDS}s)"
   timeout "$t" "$@" 2>&1 | tee "$OUT/$name.log" | q | tail -${TAILN:-45}
 }
-# choose-walk: the springs' ELL prefetch with the faster symplectic step in explore-steps' table, for
+# choose-walk: the springs' ELL prefetch with the fastest symplectic step in explore-steps' table, for
 # every later part (a sitecustomize that sets particledyn.Springs.ell_prefetch; benchmarks only)
 choose_walk() {
-  local states slots
-  states=$(grep -F "| symplectic-euler | ell, states ahead, block 256 |" "$OUT/explore-steps.log" | awk -F'|' '{print $4}')
-  slots=$(grep -F "| symplectic-euler | ell, slots ahead, block 256 |" "$OUT/explore-steps.log" | awk -F'|' '{print $4}')
-  local walk=states
-  if [[ -n "$states" && -n "$slots" ]] && awk "BEGIN{exit !($slots < $states)}"; then walk=slots; fi
+  local walk=states best= label t
+  for label in "states:states ahead" "slots:slots ahead" "none:one slot at a time"; do
+    t=$(grep -F "| symplectic-euler | ell, ${label#*:}, block 256 |" "$OUT/explore-steps.log" | awk -F'|' '{print $4+0}')
+    [[ -n "$t" ]] || continue
+    echo "   ${label#*:}: $t us"
+    if [[ -z "$best" ]] || awk "BEGIN{exit !($t < $best)}"; then best=$t; walk=${label%%:*}; fi
+  done
   mkdir -p /tmp/site_walk
   printf 'import particledyn\nparticledyn.Springs.ell_prefetch = "%s"\n' "$walk" > /tmp/site_walk/sitecustomize.py
   export PYTHONPATH=/tmp/site_walk:$PYTHONPATH
-  echo "== choose-walk: states ahead ${states:-?} us, slots ahead ${slots:-?} us: $walk" | tee "$OUT/choose-walk.log"
+  echo "== choose-walk: $walk (${best:-no table} us per symplectic step)" | tee "$OUT/choose-walk.log"
 }
 # parts (the arguments, in order; default: all but explore)
 run_part() {

@@ -630,7 +630,7 @@ def test_graph_replay_equals_eager_stepping(device, precision, name, monkeypatch
 
 
 @pytest.mark.parametrize("name", ["verlet", "implicit-euler"])
-@pytest.mark.parametrize("layout", ["scatter", "csr", "ell", "ell-slots"])
+@pytest.mark.parametrize("layout", ["scatter", "csr", "ell", "ell-slots", "ell-none"])
 def test_every_spring_layout_gives_the_reference_bits(layout, name, precision, monkeypatch):
     # the CPU can run each of the springs' fast-path terms (the GPU's gathers included, with either
     # ELL prefetch), forces and Jacobian products alike: all of them sum a particle's springs in

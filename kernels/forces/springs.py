@@ -592,6 +592,129 @@ def spring_jacobian_product_ell_slots(
     return acc
 
 
+# The walks one slot at a time (Springs.ell_prefetch = "none", the walks before the groups): each
+# slot's loads wait for the previous slot's sum and its `break` test; the same sums
+@wp.func
+def spring_gather_ell_looped(
+    # Model:
+    width: int,
+    slots: wp.array(dtype=wp.int32),
+    ks: wp.array(dtype=Any),
+    kd: wp.array(dtype=Any),
+    rest: wp.array(dtype=Any),
+    # State in:
+    i: int,
+    x: wp.array(dtype=Any),
+    v: wp.array(dtype=Any),
+    xi: Any,
+    vi: Any,
+    m: Any,
+    t: Any,
+):
+    n = x.shape[0]
+    acc = type(xi)()
+    for k in range(width):
+        s = slots[k * n + i]
+        if s < 0:
+            break
+        j, c = ell_slot_ends(s)
+        acc = acc + ell_force_share(i, j, c, xi, vi, x[j], v[j], ks, kd, rest)
+    return acc
+
+
+@wp.func
+def spring_jacobian_product_ell_looped(
+    # Model:
+    width: int,
+    slots: wp.array(dtype=wp.int32),
+    ks: wp.array(dtype=Any),
+    kd: wp.array(dtype=Any),
+    rest: wp.array(dtype=Any),
+    # State in:
+    i: int,
+    x: wp.array(dtype=Any),
+    v: wp.array(dtype=Any),
+    p: wp.array(dtype=Any),
+    xi: Any,
+    vi: Any,
+    pi: Any,
+    kx: Any,
+    kv: Any,
+):
+    n = x.shape[0]
+    acc = type(xi)()
+    for k in range(width):
+        s = slots[k * n + i]
+        if s < 0:
+            break
+        j, c = ell_slot_ends(s)
+        acc = acc + ell_product_share(i, j, c, xi, vi, pi, x[j], p[j], v, ks, kd, rest, kx, kv)
+    return acc
+
+
+@wp.func
+def spring_jacobian_diagonal_ell_looped(
+    # Model:
+    width: int,
+    slots: wp.array(dtype=wp.int32),
+    ks: wp.array(dtype=Any),
+    kd: wp.array(dtype=Any),
+    rest: wp.array(dtype=Any),
+    # State in:
+    i: int,
+    x: wp.array(dtype=Any),
+    v: wp.array(dtype=Any),
+    xi: Any,
+    vi: Any,
+    kx: Any,
+    kv: Any,
+):
+    n = x.shape[0]
+    acc = wp.diag(type(xi)())
+    for k in range(width):
+        s = slots[k * n + i]
+        if s < 0:
+            break
+        j, c = ell_slot_ends(s)
+        acc = acc + ell_diagonal_share(i, j, c, xi, vi, x[j], v, ks, kd, rest, kx, kv)
+    return acc
+
+
+@wp.func
+def spring_jacobian_product_diagonal_ell_looped(
+    # Model:
+    width: int,
+    slots: wp.array(dtype=wp.int32),
+    ks: wp.array(dtype=Any),
+    kd: wp.array(dtype=Any),
+    rest: wp.array(dtype=Any),
+    # State in:
+    i: int,
+    x: wp.array(dtype=Any),
+    v: wp.array(dtype=Any),
+    p: wp.array(dtype=Any),
+    xi: Any,
+    vi: Any,
+    pi: Any,
+    kx: Any,
+    kv: Any,
+    dkx: Any,
+    dkv: Any,
+):
+    n = x.shape[0]
+    acc = type(xi)()
+    diag = wp.diag(type(xi)())
+    for k in range(width):
+        s = slots[k * n + i]
+        if s < 0:
+            break
+        j, c = ell_slot_ends(s)
+        q, d = ell_product_diagonal_share(i, j, c, xi, vi, pi, x[j], p[j], v, ks, kd, rest, kx, kv, dkx, dkv)
+        acc = acc + q
+        diag = diag + d
+    return acc, diag
+
+
 # The Jacobian diagonal term in the ELL layout: spring_jacobian_diagonal's sums, in the same order
 @wp.func
 def spring_jacobian_diagonal_ell(

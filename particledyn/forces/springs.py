@@ -52,9 +52,10 @@ class Springs(Force):
     #: All three sum each particle's springs in spring order: the reference's sums, bit for bit.
     layouts = {"cpu": "scatter", "cuda": "ell"}
     #: What the ELL walks load ahead of a group of slots' arithmetic: "states" (the slots, then the
-    #: other ends' states: their loads in flight together) or "slots" (the slots only; an experiment
-    #: for the GPU benchmarks). Both give the same bits.
-    ell_prefetch = "states"
+    #: other ends' states: their loads in flight together), "slots" (the slots only) or "none" (one
+    #: slot at a time, the walks before the groups): the GPU benchmarks' experiment. All give the
+    #: same bits.
+    ell_prefetch = "none"  # (the walk measured on a GPU; the groups are measured next)
 
     def __init__(self, ends, stiffness, damping, rest_length):
         self.ends = validate.indices(ends, "springs: ends", shape=(-1, 2)).astype(np.int32)
@@ -139,7 +140,7 @@ class Springs(Force):
         ints = wp.array(dtype=wp.int32)
         ell = self._ell_slots(system) if layout == "ell" else None
         if ell is not None:
-            walk = kernels.spring_gather_ell_slots if self.ell_prefetch == "slots" else kernels.spring_gather_ell
+            walk = self._ell_walks()[0]
             return [Term(walk, (Param("width", wp.int32, ell[0]), Param("slots", ints, ell[1]), *table))]
         return [Term(kernels.spring_gather, (Param("offsets", ints, self.incidence.offsets),
                                              Param("other", ints, self._slot_other),
@@ -166,6 +167,17 @@ class Springs(Force):
             self._ell = (width, wp.array(slots.reshape(-1), dtype=wp.int32, device=system.device))
         return self._ell
 
+    def _ell_walks(self) -> tuple:
+        """The ELL walks (force, product, diagonal, product + diagonal) of ``ell_prefetch``."""
+        k = kernels
+        walks = {"states": (k.spring_gather_ell, k.spring_jacobian_product_ell, k.spring_jacobian_diagonal_ell,
+                            k.spring_jacobian_product_diagonal_ell),
+                 "slots": (k.spring_gather_ell_slots, k.spring_jacobian_product_ell_slots,
+                           k.spring_jacobian_diagonal_ell, k.spring_jacobian_product_diagonal_ell),
+                 "none": (k.spring_gather_ell_looped, k.spring_jacobian_product_ell_looped,
+                          k.spring_jacobian_diagonal_ell_looped, k.spring_jacobian_product_diagonal_ell_looped)}
+        return walks[self.ell_prefetch]
+
     def jacobian_terms(self, system):
         p = system.precision
         ints, table = wp.array(dtype=wp.int32), wp.array(dtype=p.scalar)
@@ -174,11 +186,10 @@ class Springs(Force):
         ell = self._ell_slots(system) if layout == "ell" else None
         if ell is not None:  # the product and the diagonal walk the force term's slots
             adjacency = (Param("width", wp.int32, ell[0]), Param("slots", ints, ell[1]), *scalars)
-            product = (kernels.spring_jacobian_product_ell_slots if self.ell_prefetch == "slots"
-                       else kernels.spring_jacobian_product_ell)
+            _, product, diagonal, both = self._ell_walks()
             return [Term(product, adjacency, kind="jacobian_product"),
-                    Term(kernels.spring_jacobian_diagonal_ell, adjacency, kind="jacobian_diagonal"),
-                    Term(kernels.spring_jacobian_product_diagonal_ell, adjacency, kind="jacobian_product_diagonal")]
+                    Term(diagonal, adjacency, kind="jacobian_diagonal"),
+                    Term(both, adjacency, kind="jacobian_product_diagonal")]
         adjacency = (Param("offsets", ints, self.incidence.offsets), Param("other", ints, self._slot_other),
                      Param("cls", ints, self._slot_cls), *scalars)
         diagonal = Term(kernels.spring_jacobian_diagonal, adjacency, kind="jacobian_diagonal")

@@ -77,8 +77,10 @@ class PCG:
     """
 
     #: CG iterations per pass of a graph's while loop (the loop's condition is tested between passes;
-    #: iterations after convergence do nothing, so this changes no bit of a result).
-    iterations_per_pass = 1
+    #: iterations after convergence do nothing, so this changes no bit of a result). Two: 2.2-3.3 us
+    #: less per iteration at 1024 x 1024 on an H200 (benchmarks/NOTES.md), for half an iteration's
+    #: no-op launches per solve.
+    iterations_per_pass = 2
 
     def __init__(self, particle_count: int, device, precision, *, free: wp.array, tol: float, max_iter: int):
         self.particle_count = n = int(particle_count)

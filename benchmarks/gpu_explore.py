@@ -172,8 +172,14 @@ def part_launches(args) -> None:
     del system
     system = stiff_bench_cloth(args.size).build(device=args.device)
     start = system.get_state()
-    for layout, *walk in WALKS:
+    # each walk; then the default walk with the partial sums summed by 1024 threads instead of 256
+    variants = [(*w, cg_kernels.REDUCE_BLOCK) for w in WALKS]
+    variants.append((f"ell, {DEFAULT_PREFETCH}, sums by 1024 threads", "ell", DEFAULT_PREFETCH, 1024))
+    reduce_block = cg_kernels.REDUCE_BLOCK
+    for layout, *walk, reduce in variants:
         use_walk(*walk)
+        cg_kernels.REDUCE_BLOCK = reduce
+        cg_kernels._made.clear()
         fresh(system, start)
         solver = pd.ImplicitEuler(tol=1e-4, max_iter=1000)
         bodies = []
@@ -220,6 +226,8 @@ def part_launches(args) -> None:
             print(f"| implicit-euler | {layout} | step: {label} | {graph_time([launch], device, args.reps) * 1e6:.1f} |",
                   flush=True)
     use_walk("ell", DEFAULT_PREFETCH)
+    cg_kernels.REDUCE_BLOCK = reduce_block
+    cg_kernels._made.clear()
 
 
 def main(argv=None) -> int:

@@ -48,7 +48,7 @@ run_part() {
     explore) TAILN=80 part explore 200 python3 "$repo/benchmarks/gpu_explore.py" --device cuda:0 --size 1024 \
              --blocks 256,128 ;;
     explore-steps) TAILN=20 part explore-steps 180 python3 "$repo/benchmarks/gpu_explore.py" --device cuda:0 \
-             --size 1024 --parts steps --blocks 256,128 ;;
+             --size 1024 --parts steps --blocks ${BLOCKS:-256} ;;
     explore-launches) TAILN=90 part explore-launches 150 python3 "$repo/benchmarks/gpu_explore.py" --device cuda:0 \
              --size 1024 --parts launches ;;
     peer1024) part peer1024 90 python3 "$repo/benchmarks/newton_peer.py" --device cuda:0 --sizes 1024 --repeats 5 ;;

@@ -737,6 +737,7 @@ def spring_jacobian_diagonal_ell(
     acc = wp.diag(type(xi)())
     for k in range(0, width, wp.static(ELL_GROUP)):
         s = ell_group(slots, n, i, k)
+        # (x_j twice: the second load of the same address is the first's, and no v_j is loaded)
         j0, c0, x0, _p0 = ell_slot_state(s[0], x, x)
         j1, c1, x1, _p1 = ell_slot_state(s[1], x, x)
         j2, c2, x2, _p2 = ell_slot_state(s[2], x, x)

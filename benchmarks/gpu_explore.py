@@ -36,7 +36,7 @@ from particledyn.kernels.stepper import NO_BLOWUP
 from particledyn.solvers import explicit
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from implicit_scale import stiff_bench_cloth  # noqa: E402
+from implicit_scale import fresh, stiff_bench_cloth  # noqa: E402
 
 wp.config.quiet = True
 
@@ -81,14 +81,6 @@ def step_time(system, solver, dt, steps: int, repeats: int) -> float:
         wp.synchronize_device(system.device)
         times.append((time.perf_counter() - t0) / steps)
     return statistics.median(times)
-
-
-def fresh(system, start) -> None:
-    """The system back at ``start``, its fast path composed again (with the current options)."""
-    system._steppers.clear()
-    system.model_version += 1
-    system.set_state(start)
-    system.time, system.step_count = 0.0, 0
 
 
 #: The springs' GPU walks compared: (label, layout, what the ELL walks load ahead).

@@ -74,12 +74,18 @@ def timed_run(system, solver, dt: float, steps: int, repeats: int, graph_steps: 
     return statistics.median(times), statistics.fmean(iterations)
 
 
+def fresh(system, start) -> None:
+    """The system back at ``start``, its fast path composed again (with the current options)."""
+    system._steppers.clear()
+    system.model_version += 1
+    system.set_state(start)
+    system.time, system.step_count = 0.0, 0
+
+
 def measure(system, start, size: int, args, graph_steps: int) -> dict:
     points = []
     for tol in args.tols:
-        system._steppers.clear()  # each configuration from the same start, with its own stepper
-        system.set_state(start)
-        system.time, system.step_count = 0.0, 0
+        fresh(system, start)  # each configuration from the same start, with its own stepper
         solver = pd.ImplicitEuler(tol=tol, max_iter=args.max_iter)
         steps = graph_steps if graph_steps else args.steps
         points.append((tol, *timed_run(system, solver, args.dt, steps, args.repeats, graph_steps)))

@@ -212,12 +212,16 @@ def assert_same(fast, ref, what=""):
 
 def assert_close(fast, ref, what="", ulps=ULPS):
     """States equal to rounding: max |fast - ref| <= ulps * eps * max(1, max |ref|); same clock."""
-    a, b = state(ref), state(fast)
+    assert_states_close(state(fast), state(ref), what, ulps)
+    assert_clock(fast, ref, what)
+
+
+def assert_states_close(b, a, what="", ulps=ULPS):
+    """max |b - a| <= ulps * eps * max(1, max |a|) (a: the reference's state), b finite."""
     assert np.all(np.isfinite(b)), what
     bound = ulps * np.finfo(a.dtype).eps * max(1.0, float(np.abs(a).max()))
     err = float(np.abs(a - b).max())
     assert err <= bound, f"{what}: max |fast - reference| = {err:.3g} > {ulps} eps * scale = {bound:.3g}"
-    assert_clock(fast, ref, what)
 
 
 def assert_clock(fast, ref, what=""):

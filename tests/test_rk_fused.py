@@ -18,7 +18,7 @@ import warp as wp
 import particledyn as pd
 from particledyn.solvers.rk45 import FusedSteps
 
-from test_fastpath import ULPS, Push, assert_close, assert_same, cloth_scene, planes_scene, state
+from test_fastpath import Push, assert_close, assert_same, assert_states_close, cloth_scene, planes_scene, state
 
 SOLVERS = {"rk45": pd.RK45, "dop853": pd.DOP853}
 #: Tolerances per precision (float32: the defaults' order, float64: tight enough for many steps).
@@ -100,8 +100,7 @@ def test_fused_stages_equal_the_reference(device, precision, name, adaptive, fus
         rr.step(replay, h)
     assert rr.accepted_steps == len(accepted)
     a, b = state(replay), state(fast)
-    bound = ULPS * np.finfo(a.dtype).eps * max(1.0, float(np.abs(a).max()))
-    assert np.abs(a - b).max() <= bound, f"{what}: max |fast - replayed reference| = {np.abs(a - b).max():.3g} > {bound:.3g}"
+    assert_states_close(b, a, f"{what}, against the replayed reference")
     # and the adaptive reference is within the tolerance of both (the paths' step sequences differ)
     tol = TOLERANCES[precision]
     assert np.abs(state(ref) - b).max() <= 100 * (tol["atol"] + tol["rtol"] * float(np.abs(a).max())), what

@@ -401,6 +401,13 @@ def ell_slot_state(s: int, x: wp.array(dtype=Any), v: wp.array(dtype=Any)):
     return j, c, x[j], v[j]
 
 
+# (j, c, x_j) of slot s (a diagonal block's share)
+@wp.func
+def ell_slot_position(s: int, x: wp.array(dtype=Any)):
+    j, c = ell_slot_ends(s)
+    return j, c, x[j]
+
+
 # acc + share, where slot s holds a spring
 @wp.func
 def ell_add(s: int, acc: Any, share: Any):
@@ -737,11 +744,10 @@ def spring_jacobian_diagonal_ell(
     acc = wp.diag(type(xi)())
     for k in range(0, width, wp.static(ELL_GROUP)):
         s = ell_group(slots, n, i, k)
-        # (x_j twice: the second load of the same address is the first's, and no v_j is loaded)
-        j0, c0, x0, _p0 = ell_slot_state(s[0], x, x)
-        j1, c1, x1, _p1 = ell_slot_state(s[1], x, x)
-        j2, c2, x2, _p2 = ell_slot_state(s[2], x, x)
-        j3, c3, x3, _p3 = ell_slot_state(s[3], x, x)
+        j0, c0, x0 = ell_slot_position(s[0], x)
+        j1, c1, x1 = ell_slot_position(s[1], x)
+        j2, c2, x2 = ell_slot_position(s[2], x)
+        j3, c3, x3 = ell_slot_position(s[3], x)
         acc = ell_add(s[0], acc, ell_diagonal_share(i, j0, c0, xi, vi, x0, v, ks, kd, rest, kx, kv))
         acc = ell_add(s[1], acc, ell_diagonal_share(i, j1, c1, xi, vi, x1, v, ks, kd, rest, kx, kv))
         acc = ell_add(s[2], acc, ell_diagonal_share(i, j2, c2, xi, vi, x2, v, ks, kd, rest, kx, kv))

@@ -169,14 +169,7 @@ class Springs(Force):
 
     def _ell_walks(self) -> tuple:
         """The ELL walks (force, product, diagonal, product + diagonal) of ``ell_prefetch``."""
-        k = kernels
-        walks = {"states": (k.spring_gather_ell, k.spring_jacobian_product_ell, k.spring_jacobian_diagonal_ell,
-                            k.spring_jacobian_product_diagonal_ell),
-                 "slots": (k.spring_gather_ell_slots, k.spring_jacobian_product_ell_slots,
-                           k.spring_jacobian_diagonal_ell, k.spring_jacobian_product_diagonal_ell),
-                 "none": (k.spring_gather_ell_looped, k.spring_jacobian_product_ell_looped,
-                          k.spring_jacobian_diagonal_ell_looped, k.spring_jacobian_product_diagonal_ell_looped)}
-        return walks[self.ell_prefetch]
+        return _ELL_WALKS[self.ell_prefetch]
 
     def jacobian_terms(self, system):
         p = system.precision
@@ -233,3 +226,14 @@ class Springs(Force):
         n = system.particle_count
         return (np.bincount(self.ends[:, 0], weights=self.stiffness, minlength=n)
                 + np.bincount(self.ends[:, 1], weights=self.stiffness, minlength=n))
+
+
+#: The ELL walks (force, product, diagonal, product + diagonal) per ``Springs.ell_prefetch``.
+_ELL_WALKS = {
+    "states": (kernels.spring_gather_ell, kernels.spring_jacobian_product_ell, kernels.spring_jacobian_diagonal_ell,
+               kernels.spring_jacobian_product_diagonal_ell),
+    "slots": (kernels.spring_gather_ell_slots, kernels.spring_jacobian_product_ell_slots,
+              kernels.spring_jacobian_diagonal_ell, kernels.spring_jacobian_product_diagonal_ell),
+    "none": (kernels.spring_gather_ell_looped, kernels.spring_jacobian_product_ell_looped,
+             kernels.spring_jacobian_diagonal_ell_looped, kernels.spring_jacobian_product_diagonal_ell_looped),
+}

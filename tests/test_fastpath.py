@@ -216,11 +216,11 @@ def assert_close(fast, ref, what="", ulps=ULPS):
     assert_clock(fast, ref, what)
 
 
-def assert_states_close(b, a, what="", ulps=ULPS):
-    """max |b - a| <= ulps * eps * max(1, max |a|) (a: the reference's state), b finite."""
-    assert np.all(np.isfinite(b)), what
-    bound = ulps * np.finfo(a.dtype).eps * max(1.0, float(np.abs(a).max()))
-    err = float(np.abs(a - b).max())
+def assert_states_close(fast, ref, what="", ulps=ULPS):
+    """max |fast - ref| <= ulps * eps * max(1, max |ref|) (state arrays), fast finite."""
+    assert np.all(np.isfinite(fast)), what
+    bound = ulps * np.finfo(ref.dtype).eps * max(1.0, float(np.abs(ref).max()))
+    err = float(np.abs(ref - fast).max())
     assert err <= bound, f"{what}: max |fast - reference| = {err:.3g} > {ulps} eps * scale = {bound:.3g}"
 
 

@@ -54,8 +54,9 @@ class Springs(Force):
     #: What the ELL walks load ahead of a group of slots' arithmetic: "states" (the slots, then the
     #: other ends' states: their loads in flight together), "slots" (the slots only) or "none" (one
     #: slot at a time, the walks before the groups): the GPU benchmarks' experiment. All give the
-    #: same bits.
-    ell_prefetch = "none"  # (the walk measured on a GPU; the groups are measured next)
+    #: same bits. "slots" is the fastest on an H100 (benchmarks/NOTES.md: the symplectic step at
+    #: 1024 x 1024 73.9 us, against 85.9 "states" and 87.2 "none"; the CG product 78.7 against 89.5).
+    ell_prefetch = "slots"
 
     def __init__(self, ends, stiffness, damping, rest_length):
         self.ends = validate.indices(ends, "springs: ends", shape=(-1, 2)).astype(np.int32)

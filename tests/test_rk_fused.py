@@ -8,6 +8,7 @@ equal bit for bit; on CUDA to rounding. Where the fast path cannot apply (a forc
 ``apply``) the stages run one ``system.derivative`` call each: still the reference's bits.
 """
 
+import importlib
 import math
 from typing import Any
 
@@ -18,13 +19,20 @@ import warp as wp
 import particledyn as pd
 from particledyn.solvers.rk45 import FusedSteps
 
-from test_fastpath import Push, assert_close, assert_same, assert_states_close, cloth_scene, planes_scene, state
+from test_fastpath import ULPS, Push, assert_close, assert_same, assert_states_close, cloth_scene, planes_scene, state
 
 SOLVERS = {"rk45": pd.RK45, "dop853": pd.DOP853}
 #: Tolerances per precision (float32: the defaults' order, float64: tight enough for many steps).
 TOLERANCES = {"float32": dict(rtol=1e-4, atol=1e-5), "float64": dict(rtol=1e-9, atol=1e-9)}
 #: Fixed steps [s] within each method's own stability limit on the spring cloth (omega_max ~ 450 rad/s).
 FIXED_DT = {"rk45": 1.5e-3, "dop853": 5e-3}
+
+
+def stage_coefficient_sum(name: str) -> float:
+    """The largest sum_j |a_ij| of the method's stage arguments: the reach of a stage sum's rounding."""
+    rows = importlib.import_module(f"particledyn.solvers.{name}")._A
+    rows = rows.values() if isinstance(rows, dict) else rows
+    return max(sum(abs(float(a)) for a in (row.values() if isinstance(row, dict) else row)) for row in rows)
 
 
 def spring_cloth(device="cpu", precision="float64", size=4, push=False):
@@ -100,7 +108,11 @@ def test_fused_stages_equal_the_reference(device, precision, name, adaptive, fus
         rr.step(replay, h)
     assert rr.accepted_steps == len(accepted)
     a, b = state(replay), state(fast)
-    assert_states_close(b, a, f"{what}, against the replayed reference")
+    # ULPS is RK45's bound (its stage sums' coefficients add up to at most 24.7 per row); DOP853's
+    # reach 96.1, and its stage sums' rounding with them (on an H100: 510 and 320 eps * scale in
+    # float32 and float64 along ~12 and ~23 accepted steps)
+    ulps = ULPS * max(1.0, stage_coefficient_sum(name) / stage_coefficient_sum("rk45"))
+    assert_states_close(b, a, f"{what}, against the replayed reference", ulps)
     # and the adaptive reference is within the tolerance of both (the paths' step sequences differ)
     tol = TOLERANCES[precision]
     assert np.abs(state(ref) - b).max() <= 100 * (tol["atol"] + tol["rtol"] * float(np.abs(a).max())), what

@@ -92,7 +92,8 @@ def main() -> int:
 def table() -> None:
     print("| kernel | registers | code |\n| --- | --- | --- |")
     where = tempfile.mkdtemp(prefix="pd-aot-")
-    kinds = ((True, False, False), (False, False, True), (False, False, False), (False, True, False), None)
+    kinds = ((True, False, False, True), (False, False, True, True), (False, False, False, True),
+             (False, True, False, True), None)  # RK4's four stages, then one kernel for every stage
     pd.Springs.layouts["cpu"] = pd.Springs.layouts["cuda"]  # the GPU's terms, compiled for sm_90
     system = cloth_scene(64).build(device="cpu")
     ev = sk.Evaluation(compose(system), system.precision, cpu=False)

@@ -51,14 +51,18 @@ def make_rk_stage(ev, kind=None):
     the colliders' response and the watchdog. The weighted sum is carried in the sums (RK4: k1 + 2 k2
     + 2 k3 + k4, added in that order, as the reference kernel rk4_combine does).
 
-    ``kind``: (first, last, second) fixed when the kernel is compiled (the other stages' branches left
-    out), or None: one kernel for every stage, which reads first and last from its arguments. With
-    fixed kinds the sum's position part skips a round trip through memory: k_1's is y's velocity, so
-    the first stage does not store it and the second stage adds ``w_prev`` v_y in its place (the same
-    product, so the same bits)."""
+    ``kind``: (first, last, second, four) fixed when the kernel is compiled (the other stages' branches
+    left out), or None: one kernel for every stage, which reads first and last from its arguments.
+    With fixed kinds the sum's position part skips a round trip through memory: k_1's is y's
+    velocity, so the first stage does not store it and the second stage adds ``w_prev`` v_y in its
+    place (the same product, so the same bits). ``four`` (RK4, whose stage arguments are kept in
+    three buffers): no stage stores the position part; the last adds it up in the same order from
+    k_l's position parts, the stage arguments' velocities y_v, ``v_2``, ``v_3`` and its own (24 B
+    per particle fewer per step than storing it: written by stage 2, read and written by stage 3,
+    read by stage 4)."""
     S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
     fixed = kind is not None
-    fixed_first, fixed_last, fixed_second = (bool(kind[0]), bool(kind[1]), bool(kind[2])) if fixed else (False,) * 3
+    fixed_first, fixed_last, fixed_second, four = (bool(k) for k in kind) if fixed else (False,) * 4
     applied, contact, respond, has_respond = ev.applied, ev.contact, ev.respond, ev.has_respond
     discard = ev.discard
 
@@ -76,10 +80,15 @@ def make_rk_stage(ev, kind=None):
         arg_v: wp.array(dtype=vec3),
         clock_in: wp.array(dtype=wp.float64),
         ext: wp.array(dtype=vec3),
+        v_2: wp.array(dtype=vec3),
+        v_3: wp.array(dtype=vec3),
         # The stage: its time offset, weight, next-stage coefficient; first / last; the final factor
         t_offset: wp.float64,
         w: scalar,
         w_prev: scalar,
+        w_1: scalar,
+        w_2: scalar,
+        w_3: scalar,
         coef: scalar,
         first: int,
         last: int,
@@ -122,14 +131,21 @@ def make_rk_stage(ev, kind=None):
                 a0[i] = f0 * (inv_mass[i] * free[i])
         sx = w * kx
         sv = w * kv
-        if wp.static(fixed_second):
+        if wp.static(four):  # the position part only in the last stage: ((w_1 k_1 + w_2 k_2) + w_3 k_3) + w_4 k_4
+            if wp.static(fixed_last):
+                sx = w_1 * y_v[i] + w_2 * v_2[i]
+                sx = sx + w_3 * v_3[i]
+                sx = sx + w * kx
+            if wp.static(not fixed_first):
+                sv = sum_v[i] + sv
+        elif wp.static(fixed_second):
             sx = w_prev * y_v[i] + sx  # the first stage's w_1 k_1 (position part: w_1 v_y), not stored
             sv = sum_v[i] + sv
         elif not is_first:
             sx = sum_x[i] + sx
             sv = sum_v[i] + sv
         if not is_last:
-            if not wp.static(fixed and fixed_first):  # the second stage computes it again
+            if not wp.static(fixed and (fixed_first or four)):  # computed again by a later stage
                 sum_x[i] = sx
             sum_v[i] = sv
             out_x[i] = y_x[i] + coef * kx

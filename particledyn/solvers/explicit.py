@@ -40,12 +40,14 @@ class _FusedRungeKutta:
     def __init__(self, stepper, time_offsets, next_coefficients, weights, final_divisor=1.0):
         self.stepper = stepper
         stages = len(weights)
-        kinds = [(j == 0, j == stages - 1, j == 1) if self.specialize else None for j in range(stages)]
+        # four stages (RK4): the last adds up the position part from the stage arguments, kept in three buffers
+        self.four = four = self.specialize and stages == 4
+        kinds = [(j == 0, j == stages - 1, j == 1, four) if self.specialize else None for j in range(stages)]
         self.kernels = [cached_kernel(kernels.make_rk_stage, stepper.evaluation, kind) for kind in kinds]
         self.time_offsets, self.next_coefficients, self.weights = time_offsets, next_coefficients, weights
         self.final_divisor = final_divisor
         p, dev, n = stepper.precision, stepper.device, stepper.system.particle_count
-        self.args = [wp.empty(2 * n, dtype=p.vec3, device=dev) for _ in range(2)]
+        self.args = [wp.empty(2 * n, dtype=p.vec3, device=dev) for _ in range(3 if four else 2)]
         self.sums = wp.zeros(2 * n, dtype=p.vec3, device=dev)
         self.a0 = wp.zeros(n if stepper.evaluation.has_respond else 1, dtype=p.vec3, device=dev)
 
@@ -57,18 +59,22 @@ class _FusedRungeKutta:
         stages = len(self.weights)
         out = []
         arg_x, arg_v = src.x, src.v
+        w = self.weights
+        v_2, v_3 = (self.args[0][n:], self.args[1][n:]) if self.four else (src.v, src.v)  # (Y_2's, Y_3's velocities)
+        w_123 = [s(w[k]) if self.four else s(0.0) for k in range(3)]
         for j in range(stages):
             last = j == stages - 1
             if last:
                 out_x, out_v = dst.x, dst.v
             else:
-                buf = self.args[j % 2]
+                buf = self.args[j % len(self.args)]
                 out_x, out_v = buf[:n], buf[n:]
             coef = 0.0 if last else self.next_coefficients[j] * h
             out += st.before_evaluation(arg_x, arg_v, src.clock, self.time_offsets[j] * h)
             out.append(st.record(self.kernels[j], [
-                *st.common(), src.x, src.v, arg_x, arg_v, src.clock, st.ext, wp.float64(self.time_offsets[j] * h),
-                s(self.weights[j]), s(self.weights[j - 1] if j else 0.0), s(coef), int(j == 0), int(last), hb, s(h),
+                *st.common(), src.x, src.v, arg_x, arg_v, src.clock, st.ext, v_2, v_3,
+                wp.float64(self.time_offsets[j] * h), s(w[j]), s(w[j - 1] if j else 0.0), *w_123, s(coef),
+                int(j == 0), int(last), hb, s(h),
                 wp.float64(h), st.limit, st.acc, self.sums[:n], self.sums[n:], self.a0, st.flag, out_x, out_v,
                 dst.clock]))
             arg_x, arg_v = out_x, out_v

@@ -49,11 +49,11 @@ def floor_bytes(system) -> tuple[int, int]:
     n = system.particle_count
     slots = sum(f.incidence.slot_count for f in system.forces if isinstance(f, pd.Springs))
     s = system.precision.np_dtype().itemsize
-    vec, mat = 3 * s, 9 * s
+    vec, sym = 3 * s, 6 * s
     product = n * (4 + 3 * vec + 2 * s) + 8 * slots   # offsets, x, p, q; mass, free; adjacency
-    update = n * (7 * vec + mat + s)                   # dv, r in and out; p, q in; z out; P; free
+    update = n * (7 * vec + sym)                       # dv, r in and out; p, q in; z out; P (upper triangle)
     direction = n * 3 * vec                            # z, p in; p out
-    prepare = n * (6 * vec + mat + 3 * s + 4) + 8 * slots
+    prepare = n * (6 * vec + sym + 3 * s + 4) + 8 * slots
     finish = n * (5 * vec + s)
     return product + update + direction, prepare + finish
 

@@ -22,11 +22,14 @@ class Precision:
     mat33: type
     np_dtype: type
     eps: float  # machine epsilon
+    sym33: type = None  # a symmetric 3x3 matrix's upper triangle (xx, xy, xz, yy, yz, zz)
 
 
 _PRECISIONS = {
-    "float32": Precision("float32", wp.float32, wp.vec3f, wp.mat33f, np.float32, float(np.finfo(np.float32).eps)),
-    "float64": Precision("float64", wp.float64, wp.vec3d, wp.mat33d, np.float64, float(np.finfo(np.float64).eps)),
+    "float32": Precision("float32", wp.float32, wp.vec3f, wp.mat33f, np.float32, float(np.finfo(np.float32).eps),
+                         wp.types.vector(6, wp.float32)),
+    "float64": Precision("float64", wp.float64, wp.vec3d, wp.mat33d, np.float64, float(np.finfo(np.float64).eps),
+                         wp.types.vector(6, wp.float64)),
 }
 
 

@@ -2,12 +2,14 @@
 Baraff & Witkin's filter S and a 3x3 block-Jacobi preconditioner P, every scalar on the device.
 
 The filter S (``free``: 1 for a free particle, 0 for a nailed one) zeroes the nailed rows of every
-residual, so iterates stay in the free subspace. One iteration, as the driver launches it (the
-product q = A p is the caller's: a reference launch sequence or a scene's fused kernel):
+residual, so iterates stay in the free subspace: the product is filtered (q = S A p), and P, stored
+as the upper triangle of each symmetric 3x3 block (24 B a particle in float32 instead of 36), is 0
+on a nailed row. One iteration, as the driver launches it (the product q = S A p is the caller's: a
+reference launch sequence or a scene's fused kernel):
 
     product:    q = A p;  partial sums of p . q
     alpha:      alpha = (r . z) / (p . q)          (stops if p . q <= 0: A is not definite)
-    update:     dv += alpha p;  r -= alpha S q;  z = P r;  partial sums of r . z, r . r
+    update:     dv += alpha p;  r -= alpha q;  z = P r;  partial sums of r . z, r . r
     beta:       beta = (r . z)_new / (r . z);  converged if r . r <= tol^2 |S b|^2
     direction:  p = z + beta p
 
@@ -22,6 +24,7 @@ The kernels are made per (precision, device kind) by :func:`make_pcg_kernels`.
 """
 
 from types import SimpleNamespace
+from typing import Any
 
 import warp as wp
 
@@ -72,6 +75,20 @@ def count_to(
         cond[0] = 1
 
 
+# The upper triangle (a_xx, a_xy, a_xz, a_yy, a_yz, a_zz) of a 3x3 matrix a (symmetric: all of it)
+@wp.func
+def upper_triangle(a: Any):
+    return wp.vector(a[0, 0], a[0, 1], a[0, 2], a[1, 1], a[1, 2], a[2, 2])
+
+
+# a r for the symmetric a of upper triangle s: row by row, the terms in column order (as mat33 * vec3)
+@wp.func
+def symmetric_times(s: Any, r: Any):
+    return type(r)(s[0] * r[0] + s[1] * r[1] + s[2] * r[2],
+                   s[1] * r[0] + s[3] * r[1] + s[4] * r[2],
+                   s[2] * r[0] + s[4] * r[1] + s[5] * r[2])
+
+
 def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
     """The PCG kernels and the functions the fused kernels share with them, for one precision and
     device kind (``cpu``: one thread per block).
@@ -80,7 +97,7 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
         A namespace with the functions ``partial_sum``, ``filter_init`` and the kernels ``init``,
         ``dot``, ``start``, ``alpha``, ``update``, ``beta``, ``direction``.
     """
-    scalar, vec3, mat33 = precision.scalar, precision.vec3, precision.mat33
+    scalar, vec3, sym33 = precision.scalar, precision.vec3, precision.sym33
     block, reduce_block = (1, 1) if cpu else (BLOCK, REDUCE_BLOCK)
 
     # partials[i / block] = sum over particle i's block of value   (a fixed-order tile reduction)
@@ -104,11 +121,11 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
 
     # r = S b,  z = P r
     @wp.func
-    def filter_init(free: scalar, pinv: mat33, b: vec3):
+    def filter_init(free: scalar, pinv: sym33, b: vec3):
         r = vec3()
         if free != scalar(0.0):
             r = b
-        return r, pinv * r
+        return r, symmetric_times(pinv, r)
 
     # r = S b, z = P r, p = z, dv = 0;  partial sums of r . z and r . r
     @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
@@ -117,7 +134,7 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
         # Model:
         free: wp.array(dtype=scalar),
         # State in:
-        pinv: wp.array(dtype=mat33),
+        pinv: wp.array(dtype=sym33),
         b: wp.array(dtype=vec3),
         # out:
         dv_out: wp.array(dtype=vec3),
@@ -141,19 +158,24 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
         partial_sum(rz, i, rz_part)
         partial_sum(rr, i, rr_part)
 
-    # partial sums of p . q   (the dot of a product computed by separate launches)
+    # q = S q (the filter);  partial sums of p . q   (the end of a product computed by separate launches)
     @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
     def dot(
         n: int,
+        # Model:
+        free: wp.array(dtype=scalar),
         p: wp.array(dtype=vec3),
-        q: wp.array(dtype=vec3),
         # out:
+        q: wp.array(dtype=vec3),
         pq_part: wp.array(dtype=scalar),
     ):
         i = wp.tid()
         pq = scalar(0.0)
         if i < n:
-            pq = wp.dot(p[i], q[i])
+            if free[i] != scalar(0.0):
+                pq = wp.dot(p[i], q[i])
+            else:
+                q[i] = vec3()
         partial_sum(pq, i, pq_part)
 
     # rz = r . z,  rr0 = r . r,  tol2 = tol^2 rr0;  done if rr0 <= tol2;  nothing after a blow-up
@@ -207,16 +229,15 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
                 flags[DONE] = BROKE_DOWN
                 cond[0] = 0
 
-    # dv += alpha p,  r -= alpha S q,  z = P r;  partial sums of r . z and r . r
+    # dv += alpha p,  r -= alpha q,  z = P r;  partial sums of r . z and r . r   (q = S A p and P filtered:
+    # a nailed row stays r = z = 0 without reading the filter)
     @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
     def update(
         n: int,
         scal: wp.array(dtype=scalar),
         flags: wp.array(dtype=wp.int32),
-        # Model:
-        free: wp.array(dtype=scalar),
         # State in:
-        pinv: wp.array(dtype=mat33),
+        pinv: wp.array(dtype=sym33),
         p: wp.array(dtype=vec3),
         q: wp.array(dtype=vec3),
         # out:
@@ -234,10 +255,8 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
         if i < n:
             a = scal[ALPHA]
             dv_out[i] = dv_out[i] + a * p[i]
-            r = r_out[i]
-            if free[i] != scalar(0.0):
-                r = r - a * q[i]
-            z = pinv[i] * r
+            r = r_out[i] - a * q[i]
+            z = symmetric_times(pinv[i], r)
             r_out[i] = r
             z_out[i] = z
             rz = wp.dot(r, z)
@@ -290,7 +309,7 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
         p_out[i] = z[i] + scal[BETA] * p_out[i]
 
     return SimpleNamespace(partial_sum=partial_sum, block_total=block_total, filter_init=filter_init, init=init,
-                           dot=dot, start=start, alpha=alpha, update=update, beta=beta, direction=direction,
+                           dot=dot, sym33=sym33, start=start, alpha=alpha, update=update, beta=beta, direction=direction,
                            block=block, reduce_block=reduce_block)
 
 

@@ -13,19 +13,22 @@ from typing import Any
 import warp as wp
 
 from .. import stepper
-from .cg import CONVERGED, DONE, ITER, RUNNING
+from .cg import CONVERGED, DONE, ITER, RUNNING, upper_triangle
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
 
 
-# P_i = (m_i I + D_i)^-1 for a free particle, 0 for a nailed one  (D_i: the Jacobians' diagonal block)
+# P_i = (m_i I + D_i)^-1 for a free particle, 0 for a nailed one  (D_i: the Jacobians' diagonal block,
+# symmetric), as its upper triangle
 @wp.func
 def block_jacobi_at(m: Any, free: Any, d: Any):
     a = d + wp.diag(wp.vector(m, m, m))
     if free == type(m)(0.0):
-        return type(a)()
-    return wp.inverse(a)
+        a = type(a)()
+    else:
+        a = wp.inverse(a)
+    return upper_triangle(a)
 
 
 # --- reference kernels (the Witkin path) -----------------------------------------------------------
@@ -101,7 +104,7 @@ def make_implicit_prepare(ev, jac, pcg):
     S, J, vec3, scalar, mat33 = ev.comp.struct, jac.struct, ev.vec3, ev.scalar, jac.mat33
     applied, contact, has_respond, discard = ev.applied, ev.contact, ev.has_respond, ev.discard
     product_diagonal = jac.product_diagonal
-    partial_sum, filter_init = pcg.partial_sum, pcg.filter_init
+    partial_sum, filter_init, sym33 = pcg.partial_sum, pcg.filter_init, pcg.sym33
 
     # b = h m a + h^2 df/dx v0  (a = contact(f0)/m);  P = (M - h df/dv - h^2 df/dx)_ii^-1;
     # r = S b, z = P r, p = z, dv = 0;  partial sums of r . z, r . r
@@ -125,7 +128,7 @@ def make_implicit_prepare(ev, jac, pcg):
         acc: wp.array(dtype=vec3),
         flag: wp.array(dtype=wp.int32),
         a0_out: wp.array(dtype=vec3),
-        pinv_out: wp.array(dtype=mat33),
+        pinv_out: wp.array(dtype=sym33),
         dv_out: wp.array(dtype=vec3),
         r_out: wp.array(dtype=vec3),
         z_out: wp.array(dtype=vec3),
@@ -141,7 +144,7 @@ def make_implicit_prepare(ev, jac, pcg):
         if i < n:
             r = vec3()
             z = vec3()
-            pinv = mat33()
+            pinv = sym33()
             if free[i] != scalar(0.0):  # nailed rows are filtered out: r = z = 0, P = 0
                 xi = x[i]
                 vi = v[i]

@@ -2,7 +2,8 @@
 
 Solves S A S dv = S b for the free particles (the filter S zeroes the nailed rows), A symmetric and
 positive definite on the free subspace, given matrix-free by the caller as launches that write
-q = A p into ``pcg.q`` and the partial sums of p . q into ``pcg.pq_part`` (or ``dot_launch``).
+q = S A p into ``pcg.q`` and the partial sums of p . q into ``pcg.pq_part`` (or q = A p, then
+``dot_launch``, which filters it).
 Every scalar lives on the device, so the loop needs no host read:
 
 - where graphs have while nodes (CUDA 12.4+; Warp's CPU graphs, which replay in C++), the loop
@@ -69,7 +70,8 @@ class PCG:
     Attributes:
         b, dv, r, z, p, q: vec3 arrays of shape [n]: right-hand side, solution, residual,
             preconditioned residual, search direction, product A p.
-        pinv: The block-Jacobi preconditioner P (inverse 3x3 diagonal blocks), shape [n] of mat33.
+        pinv: The block-Jacobi preconditioner P (inverse 3x3 diagonal blocks, symmetric: each as its
+            upper triangle), shape [n] of ``precision.sym33``.
         rz_part, rr_part, pq_part: Per-block partial sums of r . z, r . r and p . q.
         scal, flags, cond: The device scalars (kernels/solvers/cg.py: RZ .. BETA; ITER, DONE) and
             the loop condition (1 while running).
@@ -94,7 +96,7 @@ class PCG:
         vec3, scalar = precision.vec3, precision.scalar
         for name in ("b", "dv", "r", "z", "p", "q"):
             setattr(self, name, wp.zeros(n, dtype=vec3, device=device))
-        self.pinv = wp.zeros(n, dtype=precision.mat33, device=device)
+        self.pinv = wp.zeros(n, dtype=precision.sym33, device=device)
         self.rz_part, self.rr_part, self.pq_part = (wp.zeros(blocks, dtype=scalar, device=device) for _ in range(3))
         self.scal = wp.zeros(kernels.SCALAR_COUNT, dtype=scalar, device=device)
         self.flags = wp.zeros(kernels.FLAG_COUNT, dtype=wp.int32, device=device)
@@ -104,14 +106,14 @@ class PCG:
         self._starts = {}
         self._tol = scalar(self.tol)
         self.alpha_launch = self.record_reduce(k.alpha, [self.pq_part, self.scal, self.flags, self.cond])
-        self.update_launch = self.record(k.update, [n, self.scal, self.flags, free, self.pinv, self.p, self.q, self.dv,
+        self.update_launch = self.record(k.update, [n, self.scal, self.flags, self.pinv, self.p, self.q, self.dv,
                                                     self.r, self.z, self.rz_part, self.rr_part])
         self.beta_launch = self.record_reduce(k.beta, [self.max_iter, self.rz_part, self.rr_part, self.scal,
                                                        self.flags, self.cond])
         self.direction_launch = self.record(k.direction, [n, self.scal, self.flags, self.z, self.p])
         self.init_launch = self.record(k.init, [n, free, self.pinv, self.b, self.dv, self.r, self.z, self.p,
                                                 self.rz_part, self.rr_part])
-        self.dot_launch = self.record(k.dot, [n, self.p, self.q, self.pq_part])
+        self.dot_launch = self.record(k.dot, [n, free, self.p, self.q, self.pq_part])
 
     # --- launches --------------------------------------------------------------------------------
 

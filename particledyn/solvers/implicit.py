@@ -158,7 +158,7 @@ class ImplicitEuler(Solver):
         wp.launch(kernels.block_jacobi, dim=n, inputs=[system.mass, system.free, diag], outputs=[pcg.pinv],
                   device=dev)
 
-        def product():  # q = A p = M p - h df/dv p - h^2 df/dx p, and the partial sums of p . q
+        def product():  # q = S A p = S (M p - h df/dv p - h^2 df/dx p), and the partial sums of p . q
             wp.launch(kernels.mass_product, dim=n, inputs=[system.mass, pcg.p], outputs=[pcg.q], device=dev)
             system.jacobian_product(y, pcg.p, -h * h, -h, pcg.q)
             pcg.dot_launch()

@@ -107,6 +107,7 @@ def part_steps(args) -> None:
     for walk in WALKS:
         variants += [("symplectic-euler", walk, 256, True), ("rk4", walk, 256, True), ("verlet", walk, 256, True)]
     variants.append(("rk4", WALKS[0], 256, False))
+    variants.append(("rk4", WALKS[1], 256, "positions stored"))  # (the specialized stages before)
     for block in args.blocks:
         if block != 256:
             variants += [("symplectic-euler", WALKS[0], block, True), ("rk4", WALKS[0], block, True)]
@@ -115,7 +116,8 @@ def part_steps(args) -> None:
     system.check_stability = False
     for name, walk, block, specialize in variants:
         _block["dim"] = None if block == 256 else block
-        explicit._FusedRungeKutta.specialize = specialize
+        explicit._FusedRungeKutta.specialize = bool(specialize)
+        explicit._FusedRungeKutta.positions_at_end = specialize != "positions stored"
         use_walk(*walk[1:])
         fresh(system, start)
         solver = make_solver(name)
@@ -124,11 +126,11 @@ def part_steps(args) -> None:
             base[walk, block] = t
         variant = f"{walk[0]}, block {block}"
         if name == "rk4":
-            variant += ", specialized stages" if specialize else ", one stage kernel"
+            variant += {True: ", specialized stages", False: ", one stage kernel"}.get(specialize, f", {specialize}")
         ratio = f"{t / base[walk, block]:.2f}x" if (walk, block) in base else "-"
         print(f"| {name} | {variant} | {t * 1e6:.1f} | {ratio} |", flush=True)
     _block["dim"] = None
-    explicit._FusedRungeKutta.specialize = True
+    explicit._FusedRungeKutta.specialize = explicit._FusedRungeKutta.positions_at_end = True
     use_walk("ell", DEFAULT_PREFETCH)
 
 

@@ -295,6 +295,24 @@ def test_fast_path_is_bit_equal_to_the_reference(device, precision, name):
     assert np.abs(state(fast) - start).max() > 1e-3  # it moved
 
 
+@pytest.mark.parametrize("name", ["midpoint", "rk4"])
+@pytest.mark.parametrize("stages", ["specialized", "positions stored", "one kernel"])
+def test_every_kind_of_fused_rk_stage_gives_the_reference_bits(stages, name, monkeypatch):
+    # the stage kernels specialized per kind (RK4's position sum added up by its last stage, or
+    # carried in memory by every stage) or one kernel for every stage: the reference's sums, in its
+    # order, so its bits
+    from particledyn.solvers import explicit
+
+    monkeypatch.setattr(explicit._FusedRungeKutta, "specialize", stages != "one kernel")
+    monkeypatch.setattr(explicit._FusedRungeKutta, "positions_at_end", stages == "specialized")
+    ref, fast = (prepare(cloth_scene("cpu", "float32"), name) for _ in range(2))
+    reference(ref, make_solver(name), DT, 8)
+    solver = make_solver(name)
+    fast.run(solver, DT, 8)
+    assert fast.stepper(solver, DT).fused
+    assert_same(fast, ref, f"{name}, {stages}")
+
+
 def count_captures(monkeypatch) -> list:
     """Records every replay of a stepper's K-step graph from now on (Stepper._graph: the graph that
     ``run`` replays; a solver's own graphs inside a step, like implicit Euler's CG loop, are not counted)."""

@@ -36,12 +36,16 @@ class _FusedRungeKutta:
     #: One kernel per kind of stage (first, middle, last), its branches fixed when it is compiled;
     #: False: one kernel for every stage (fewer compiles, the stage kind read at run time).
     specialize = True
+    #: With specialized stages, four stages (RK4): the last adds up the sum's position part from the
+    #: stage arguments; False: the stages carry it in memory (24 B a particle more per step; the GPU
+    #: benchmarks' comparison). The same bits either way.
+    positions_at_end = True
 
     def __init__(self, stepper, time_offsets, next_coefficients, weights, final_divisor=1.0):
         self.stepper = stepper
         stages = len(weights)
         # four stages (RK4): the last adds up the position part from the stage arguments, kept in three buffers
-        self.four = four = self.specialize and stages == 4
+        self.four = four = self.specialize and self.positions_at_end and stages == 4
         kinds = [(j == 0, j == stages - 1, j == 1, four) if self.specialize else None for j in range(stages)]
         self.kernels = [cached_kernel(kernels.make_rk_stage, stepper.evaluation, kind) for kind in kinds]
         self.time_offsets, self.next_coefficients, self.weights = time_offsets, next_coefficients, weights

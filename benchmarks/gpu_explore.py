@@ -104,10 +104,13 @@ def part_steps(args) -> None:
     base = {}
     # (solver, walk, block, specialized RK stages); the symplectic step of each walk and block is its base
     variants = []
-    for walk in WALKS:
+    walks = [w for w in WALKS if args.walks == "all" or w[2] in args.walks.split(",") and w[1] == "ell"]
+    for walk in walks:
         variants += [("symplectic-euler", walk, 256, True), ("rk4", walk, 256, True), ("verlet", walk, 256, True)]
-    variants.append(("rk4", WALKS[0], 256, False))
-    variants.append(("rk4", WALKS[1], 256, "positions stored"))  # (the specialized stages before)
+    if args.walks == "all":
+        variants.append(("rk4", WALKS[0], 256, False))
+    if WALKS[1] in walks:
+        variants.append(("rk4", WALKS[1], 256, "positions stored"))  # (the specialized stages before)
     for block in args.blocks:
         if block != 256:
             variants += [("symplectic-euler", WALKS[0], block, True), ("rk4", WALKS[0], block, True)]
@@ -230,6 +233,7 @@ def main(argv=None) -> int:
     p.add_argument("--size", type=int, default=1024)
     p.add_argument("--parts", default="launches,steps")
     p.add_argument("--blocks", default="256,128,512")
+    p.add_argument("--walks", default="all", help="the ELL walks the steps part times (e.g. slots,none), or all")
     p.add_argument("--reps", type=int, default=50, help="copies of a launch per graph")
     p.add_argument("--graphs", type=int, default=4, help="graphs of 64 steps per timed run")
     p.add_argument("--repeats", type=int, default=5)

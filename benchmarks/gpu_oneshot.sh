@@ -49,6 +49,11 @@ run_part() {
              --blocks 256,128 ;;
     explore-steps) TAILN=20 part explore-steps 180 python3 "$repo/benchmarks/gpu_explore.py" --device cuda:0 \
              --size 1024 --parts steps --blocks ${BLOCKS:-256} ;;
+    explore-rk) TAILN=20 part explore-rk 100 python3 "$repo/benchmarks/gpu_explore.py" --device cuda:0 \
+             --size 1024 --parts steps --blocks 256 --walks slots ;;
+    newtests) PD_TEST_DEVICES=cuda:0 TAILN=30 part newtests 150 python3 -m pytest -q -p no:cacheprovider \
+             -k "cuda and (rk4 or midpoint or implicit or dop853)" "$repo/tests/test_fastpath.py" "$repo/tests/test_implicit.py" \
+             "$repo/tests/test_rk_fused.py" ;;
     explore-launches) TAILN=90 part explore-launches 150 python3 "$repo/benchmarks/gpu_explore.py" --device cuda:0 \
              --size 1024 --parts launches ;;
     peer1024) part peer1024 90 python3 "$repo/benchmarks/newton_peer.py" --device cuda:0 --sizes 1024 --repeats 5 ;;

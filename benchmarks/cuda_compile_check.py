@@ -20,14 +20,10 @@ from particledyn.kernels import stepper as sk  # noqa: E402
 from particledyn.kernels.solvers import cg, dop853, explicit, implicit, rk45, symplectic  # noqa: E402
 from particledyn.solvers.implicit import compose_jacobians  # noqa: E402
 from particledyn.solvers.dop853 import pattern  # noqa: E402
+from particledyn.solvers.explicit import _FusedRungeKutta  # noqa: E402
 
 wp.config.quiet = True
 
-
-#: The fused RK stages' kinds (first, last, second, four): RK4's four stages, midpoint's two, Euler's one.
-RK_STAGE_KINDS = ((True, False, False, True), (False, False, True, True), (False, False, False, True),
-                  (False, True, False, True), (True, False, False, False), (False, True, True, False),
-                  (True, True, False, False))
 
 def main() -> int:
     failures = 0
@@ -39,7 +35,8 @@ def main() -> int:
         ev = sk.Evaluation(comp, system.precision, cpu=False)
         kernels = [sk.make_derivative_kernel(ev), symplectic.make_symplectic_euler_step(ev),
                    *symplectic.make_verlet_steps(ev), explicit.make_rk_stage(ev),
-                   *(explicit.make_rk_stage(ev, kind) for kind in RK_STAGE_KINDS),
+                   *(explicit.make_rk_stage(ev, kind) for stages in (4, 2, 1)  # RK4's, midpoint's, Euler's stages
+                     for kind in _FusedRungeKutta.stage_kinds(stages)),
                    rk45.make_fused_stage(ev), dop853.make_fused_stage(ev, *pattern())]
         jac = compose_jacobians(system)
         if jac is not None:  # implicit Euler: its fused kernels and the PCG's

@@ -24,6 +24,7 @@ from particledyn.bench import cloth_scene
 from particledyn.fused import compose
 from particledyn.kernels import stepper as sk
 from particledyn.kernels.solvers import cg, explicit, implicit, symplectic
+from particledyn.solvers.explicit import _FusedRungeKutta
 from particledyn.solvers.implicit import compose_jacobians
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -92,8 +93,7 @@ def main() -> int:
 def table() -> None:
     print("| kernel | registers | code |\n| --- | --- | --- |")
     where = tempfile.mkdtemp(prefix="pd-aot-")
-    kinds = ((True, False, False, True), (False, False, True, True), (False, False, False, True),
-             (False, True, False, True), None)  # RK4's four stages, then one kernel for every stage
+    kinds = [*_FusedRungeKutta.stage_kinds(4), None]  # RK4's four stages, then one kernel for every stage
     pd.Springs.layouts["cpu"] = pd.Springs.layouts["cuda"]  # the GPU's terms, compiled for sm_90
     system = cloth_scene(64).build(device="cpu")
     ev = sk.Evaluation(compose(system), system.precision, cpu=False)

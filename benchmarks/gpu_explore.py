@@ -104,7 +104,7 @@ def part_steps(args) -> None:
     base = {}
     # (solver, walk, block, specialized RK stages); the symplectic step of each walk and block is its base
     variants = []
-    walks = [w for w in WALKS if args.walks == "all" or w[2] in args.walks.split(",") and w[1] == "ell"]
+    walks = [w for w in WALKS if args.walks == "all" or (w[1] == "ell" and w[2] in args.walks.split(","))]
     for walk in walks:
         variants += [("symplectic-euler", walk, 256, True), ("rk4", walk, 256, True), ("verlet", walk, 256, True)]
     if args.walks == "all":

@@ -20,16 +20,16 @@ class Precision:
     scalar: type
     vec3: type
     mat33: type
+    sym33: type  # a symmetric 3x3 matrix as its upper triangle (xx, xy, xz, yy, yz, zz)
     np_dtype: type
     eps: float  # machine epsilon
-    sym33: type = None  # a symmetric 3x3 matrix's upper triangle (xx, xy, xz, yy, yz, zz)
 
 
 _PRECISIONS = {
-    "float32": Precision("float32", wp.float32, wp.vec3f, wp.mat33f, np.float32, float(np.finfo(np.float32).eps),
-                         wp.types.vector(6, wp.float32)),
-    "float64": Precision("float64", wp.float64, wp.vec3d, wp.mat33d, np.float64, float(np.finfo(np.float64).eps),
-                         wp.types.vector(6, wp.float64)),
+    "float32": Precision("float32", wp.float32, wp.vec3f, wp.mat33f, wp.types.vector(6, wp.float32), np.float32,
+                         float(np.finfo(np.float32).eps)),
+    "float64": Precision("float64", wp.float64, wp.vec3d, wp.mat33d, wp.types.vector(6, wp.float64), np.float64,
+                         float(np.finfo(np.float64).eps)),
 }
 
 

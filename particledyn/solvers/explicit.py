@@ -46,7 +46,7 @@ class _FusedRungeKutta:
         stages = len(weights)
         # four stages (RK4): the last adds up the position part from the stage arguments, kept in three buffers
         self.four = four = self.specialize and self.positions_at_end and stages == 4
-        kinds = [(j == 0, j == stages - 1, j == 1, four) if self.specialize else None for j in range(stages)]
+        kinds = self.stage_kinds(stages) if self.specialize else [None] * stages
         self.kernels = [cached_kernel(kernels.make_rk_stage, stepper.evaluation, kind) for kind in kinds]
         self.time_offsets, self.next_coefficients, self.weights = time_offsets, next_coefficients, weights
         self.final_divisor = final_divisor
@@ -54,6 +54,12 @@ class _FusedRungeKutta:
         self.args = [wp.empty(2 * n, dtype=p.vec3, device=dev) for _ in range(3 if four else 2)]
         self.sums = wp.zeros(2 * n, dtype=p.vec3, device=dev)
         self.a0 = wp.zeros(n if stepper.evaluation.has_respond else 1, dtype=p.vec3, device=dev)
+
+    @classmethod
+    def stage_kinds(cls, stages: int) -> list:
+        """The kinds (first, last, second, four) of a method's specialized stage kernels (make_rk_stage)."""
+        four = cls.positions_at_end and stages == 4
+        return [(j == 0, j == stages - 1, j == 1, four) for j in range(stages)]
 
     def launches(self, src, dst, first: bool) -> list:
         st, n = self.stepper, self.stepper.system.particle_count
@@ -65,7 +71,7 @@ class _FusedRungeKutta:
         arg_x, arg_v = src.x, src.v
         w = self.weights
         v_2, v_3 = (self.args[0][n:], self.args[1][n:]) if self.four else (src.v, src.v)  # (Y_2's, Y_3's velocities)
-        w_123 = [s(w[k]) if self.four else s(0.0) for k in range(3)]
+        w_123 = [s(w[k]) for k in range(3)] if self.four else [s(0.0)] * 3
         for j in range(stages):
             last = j == stages - 1
             if last:

@@ -4,7 +4,7 @@ NVRTC compiles each kernel to a cubin (``wp.compile_aot_module(..., use_ptx=Fals
 count is the cubin's EIATTR_REGCOUNT entry in ``.nv.info``, the code size its ``.text`` section.
 For the bench cloth (float32) with the springs' GPU terms (the ELL walk): the symplectic, Verlet
 and RK4 stage kernels (each kind, and the one kernel for every stage), implicit Euler's start of a
-step and product, and the CG update and direction. Registers bound the occupancy (65,536 per SM on
+step and product (with the direction stored, and formed by the product), and the CG update and direction. Registers bound the occupancy (65,536 per SM on
 sm_90).
 
     python benchmarks/cuda_registers.py
@@ -81,12 +81,12 @@ def report(kernels, where: str) -> None:
 
 
 def main() -> int:
-    default = pd.Springs.ell_prefetch
+    default, start = pd.Springs.ell_prefetch, pd.Springs.start_prefetch
     for prefetch in ("states", "slots", "none"):
-        pd.Springs.ell_prefetch = prefetch
+        pd.Springs.ell_prefetch = pd.Springs.start_prefetch = prefetch
         print(f"\nELL walks loading ahead: {prefetch}\n")
         table()
-    pd.Springs.ell_prefetch = default
+    pd.Springs.ell_prefetch, pd.Springs.start_prefetch = default, start
     return 0
 
 
@@ -103,8 +103,8 @@ def table() -> None:
     ev = sk.Evaluation(compose(stiff), stiff.precision, cpu=False)
     jac = compose_jacobians(stiff)
     pcg = cg.make_pcg_kernels(stiff.precision, cpu=False)
-    report([implicit.make_implicit_prepare(ev, jac, pcg), implicit.make_implicit_product(ev, jac, pcg), pcg.update,
-            pcg.direction], where)
+    report([implicit.make_implicit_prepare(ev, jac, pcg), implicit.make_implicit_product(ev, jac, pcg, False),
+            implicit.make_implicit_product(ev, jac, pcg, True), pcg.update, pcg.direction], where)
     pd.Springs.layouts["cpu"] = "scatter"
 
 

@@ -8,8 +8,8 @@ specialized per kind of stage (``_FusedRungeKutta.specialize``) or one kernel fo
 Part ``launches``: each launch of one step (and of one CG iteration for implicit Euler on the
 stiff bench cloth of ``implicit_scale.py``), timed alone: a graph of ``--reps`` copies of it,
 replayed, so each is its GPU time plus a graph node's overhead. For implicit Euler the CG kernels
-are made to run (the solve's flags set to running) and the product is timed with each of the
-springs' walks.
+are made to run (the solve's flags set to running), in each variant of ``--cg`` (CG_VARIANTS:
+the direction stored or formed by the products, registers capped by launch bounds, the walks).
 
     python benchmarks/gpu_explore.py --device cuda:0 --size 1024
     python benchmarks/gpu_explore.py --device cpu --size 64 --reps 5   (a smoke test)
@@ -32,6 +32,8 @@ from particledyn.solvers.cg import PCG
 from particledyn import stepper as stepper_module
 from particledyn.bench import cloth_scene, device_name
 from particledyn.kernels.solvers import cg as cg_kernels
+from particledyn.kernels.solvers import implicit as implicit_kernels
+from particledyn.solvers import implicit as implicit_solver
 from particledyn.kernels.stepper import NO_BLOWUP
 from particledyn.solvers import explicit
 
@@ -169,62 +171,93 @@ def part_launches(args) -> None:
     del system
     system = stiff_bench_cloth(args.size).build(device=args.device)
     start = system.get_state()
-    # each walk; then the default walk with the partial sums summed by 1024 threads instead of 256
-    variants = [(*w, cg_kernels.REDUCE_BLOCK) for w in WALKS]
-    variants.append((f"ell, {DEFAULT_PREFETCH}, sums by 1024 threads", "ell", DEFAULT_PREFETCH, 1024))
-    reduce_block = cg_kernels.REDUCE_BLOCK
-    for layout, *walk, reduce in variants:
-        use_walk(*walk)
-        cg_kernels.REDUCE_BLOCK = reduce
-        cg_kernels._made.clear()
+    kind = "cpu" if device.is_cpu else "cuda"
+    defaults = (pd.Springs.ell_prefetch, pd.Springs.start_prefetch, pd.ImplicitEuler.fold_direction[kind],
+                implicit_kernels.MIN_BLOCKS["product"])
+    for variant in CG_VARIANTS[args.cg]:
+        label, layout, prefetch, start_prefetch, folded, blocks = variant
+        use_walk(layout, prefetch)
+        pd.Springs.start_prefetch = start_prefetch
+        pd.ImplicitEuler.fold_direction[kind] = folded
+        implicit_kernels.MIN_BLOCKS.update(prepare=blocks, product=blocks)
+        implicit_solver._kernels.clear()
         fresh(system, start)
         solver = pd.ImplicitEuler(tol=1e-4, max_iter=1000)
         bodies = []
-        iteration = PCG.iteration
+        loop = PCG.loop
 
-        def keep(self, product, _bodies=bodies, _iteration=iteration):
-            body = _iteration(self, product)
-            _bodies.append(body)
-            return body
+        def keep(self, body, *, _bodies=bodies, _loop=loop, **options):
+            _bodies.append((body, options.get("iterations", 1)))
+            return _loop(self, body, **options)
 
-        PCG.iteration = keep
+        PCG.loop = keep
         try:
             system.run(solver, 2e-3, 2)
             st = system.stepper(solver, 2e-3)
             step = st._launches(0, False)
         finally:
-            PCG.iteration = iteration
-        fused, body = st._step, bodies[-1]
+            PCG.loop = loop
+        fused, (body, iterations) = st._step, bodies[-1]
+        assert fused.folded == folded
         pcg = fused.pcg
         wp.synchronize_device(device)
 
-        def running():
+        names = launch_names(step)
+        loop_at = next(k for k, name in enumerate(names) if name in ("run", "<lambda>"))
+
+        def running(fresh_residual=False):
+            # the solve made to run on: never converged (tol 0), from the step's first residual if asked
+            st.flag.fill_(NO_BLOWUP)
+            if fresh_residual:
+                for launch in step[:loop_at]:
+                    launch()
+            scal = pcg.scal.numpy()
+            scal[cg_kernels.TOL2] = 0.0
+            pcg.scal.assign(scal)
             pcg.flags.assign(np.array([0, cg_kernels.RUNNING], dtype=np.int32))
             pcg.cond.fill_(1)
-            st.flag.fill_(NO_BLOWUP)
 
-        running()
         total = 0.0
-        for label, launch in zip(launch_names(body), body):
+        first = body[:len(body) // iterations]  # one iteration's launches
+        for name, launch in zip(launch_names(first), first):
             running()
             t = graph_time([launch], device, args.reps)
             total += t
-            print(f"| implicit-euler | {layout} | CG: {label} | {t * 1e6:.1f} |", flush=True)
-        print(f"| implicit-euler | {layout} | CG: sum of one iteration's launches | {total * 1e6:.1f} |", flush=True)
-        running()
-        print(f"| implicit-euler | {layout} | CG: one iteration in one graph | "
-              f"{graph_time(body, device, args.reps) * 1e6:.1f} |", flush=True)
-        for label, launch in zip(launch_names(step), step):
-            if label in ("run", "<lambda>"):
+            print(f"| implicit-euler | {label} | CG: {name} | {t * 1e6:.1f} |", flush=True)
+        print(f"| implicit-euler | {label} | CG: sum of one iteration's launches | {total * 1e6:.1f} |", flush=True)
+        running(fresh_residual=True)
+        copies = max(1, 20 // iterations)  # 20 iterations a replay, 120 in all: the solve still running
+        t = graph_time(body, device, copies) / iterations
+        done = int(pcg.flags.numpy()[cg_kernels.DONE])
+        print(f"| implicit-euler | {label} | CG: one iteration in one graph | {t * 1e6:.1f}"
+              f"{'' if done == cg_kernels.RUNNING else f' (stopped early: {done})'} |", flush=True)
+        for name, launch in zip(names, step):
+            if name in ("run", "<lambda>"):
                 continue  # the CG loop itself
             running()
-            if "finish" in label:
+            if "finish" in name:
                 pcg.flags.assign(np.array([10, cg_kernels.CONVERGED], dtype=np.int32))
-            print(f"| implicit-euler | {layout} | step: {label} | {graph_time([launch], device, args.reps) * 1e6:.1f} |",
+            print(f"| implicit-euler | {label} | step: {name} | {graph_time([launch], device, args.reps) * 1e6:.1f} |",
                   flush=True)
-    use_walk("ell", DEFAULT_PREFETCH)
-    cg_kernels.REDUCE_BLOCK = reduce_block
-    cg_kernels._made.clear()
+    use_walk("ell", defaults[0])
+    pd.Springs.start_prefetch, pd.ImplicitEuler.fold_direction[kind] = defaults[1:3]
+    implicit_kernels.MIN_BLOCKS.update(prepare=defaults[3], product=defaults[3])
+    implicit_solver._kernels.clear()
+
+
+#: Implicit Euler's variants that the launches part times: (label, springs layout, ELL prefetch of
+#: the force and product walks, of the step's start, products forming the direction, blocks per SM
+#: the prepare and product kernels are compiled to fit).
+CG_VARIANTS = {
+    "fold": (("slots, start slots ahead, direction stored", "ell", "slots", "slots", False, None),
+             ("slots, direction stored", "ell", "slots", "none", False, None),
+             ("slots, direction folded", "ell", "slots", "none", True, None),
+             ("slots, folded, 4 blocks / SM", "ell", "slots", "none", True, 4),
+             ("slots, folded, 5 blocks / SM", "ell", "slots", "none", True, 5),
+             ("one slot at a time, folded", "ell", "none", "none", True, None)),
+    "walks": tuple((f"{label}, direction stored", layout, prefetch, prefetch, False, None)
+                   for label, layout, prefetch in WALKS),
+}
 
 
 def main(argv=None) -> int:
@@ -235,6 +268,7 @@ def main(argv=None) -> int:
     p.add_argument("--blocks", default="256,128,512")
     p.add_argument("--walks", default="all", help="the ELL walks the steps part times (e.g. slots,none), or all")
     p.add_argument("--reps", type=int, default=50, help="copies of a launch per graph")
+    p.add_argument("--cg", default="fold", choices=list(CG_VARIANTS), help="implicit Euler's variants (launches)")
     p.add_argument("--graphs", type=int, default=4, help="graphs of 64 steps per timed run")
     p.add_argument("--repeats", type=int, default=5)
     args = p.parse_args(argv)

@@ -51,10 +51,12 @@ run_part() {
              --size 1024 --parts steps --blocks ${BLOCKS:-256} ;;
     explore-rk) TAILN=20 part explore-rk 100 python3 "$repo/benchmarks/gpu_explore.py" --device cuda:0 \
              --size 1024 --parts steps --blocks 256 --walks slots ;;
-    newtests) PD_TEST_DEVICES=cuda:0 TAILN=30 part newtests 150 python3 -m pytest -q -p no:cacheprovider \
-             -k "cuda and (rk4 or midpoint or implicit or dop853)" "$repo/tests/test_fastpath.py" "$repo/tests/test_implicit.py" \
-             "$repo/tests/test_rk_fused.py" ;;
-    explore-launches) TAILN=90 part explore-launches 150 python3 "$repo/benchmarks/gpu_explore.py" --device cuda:0 \
+    newtests) PD_TEST_DEVICES=cuda:0 TAILN=30 part newtests ${TESTS_LIMIT:-150} python3 -m pytest -q -p no:cacheprovider \
+             -k "cuda and (rk4 or midpoint or implicit or dop853)" "$repo/tests/test_rk_fused.py" "$repo/tests/test_implicit.py" \
+             "$repo/tests/test_fastpath.py" ;;
+    implicit-configs) part implicit-configs 170 python3 "$repo/benchmarks/implicit_scale.py" --device cuda:0 --sizes 1024 \
+             --repeats 3 --configs ${CONFIGS:-2:0:-,2:1:-,4:0:-,4:1:-,4:1:5} ;;
+    explore-launches) TAILN=90 part explore-launches 210 python3 "$repo/benchmarks/gpu_explore.py" --device cuda:0 \
              --size 1024 --parts launches ;;
     peer1024) part peer1024 90 python3 "$repo/benchmarks/newton_peer.py" --device cuda:0 --sizes 1024 --repeats 5 ;;
     rktests) PD_TEST_DEVICES=cuda:0 TAILN=30 part rktests 200 python3 -m pytest -q -p no:cacheprovider -k cuda \

@@ -17,6 +17,7 @@ update reads dv, p, q, r, P, the filter and writes dv, r, z; the direction reads
 p) and the bandwidth that the measured t_iter implies.
 
     python benchmarks/implicit_scale.py --device cuda:0 --sizes 256,1024
+    python benchmarks/implicit_scale.py --device cuda:0 --sizes 1024 --configs 2:0:-,2:1:-,4:1:-,4:1:5
     python benchmarks/implicit_scale.py --device cpu --sizes 32,64 --repeats 3
 """
 
@@ -26,10 +27,13 @@ import argparse
 import math
 import statistics
 import time
+from typing import NamedTuple
 
 import warp as wp
 
 import particledyn as pd
+from particledyn.kernels.solvers import implicit as implicit_kernels
+from particledyn.solvers import implicit as implicit_solver
 from particledyn.solvers.cg import PCG
 from particledyn.bench import cloth_scene, device_name
 from particledyn.stepper import Stepper
@@ -39,21 +43,50 @@ MASS = 0.01
 DAMPING_RATIO = 0.05
 
 
+class Config(NamedTuple):
+    """A configuration of the fast path's CG."""
+
+    per_pass: int              # PCG.iterations_per_pass
+    folded: bool               # ImplicitEuler.fold_direction: the products form the direction
+    min_blocks: int | None     # kernels.solvers.implicit.MIN_BLOCKS of prepare and product
+
+    def __str__(self) -> str:
+        blocks = f", {self.min_blocks} blocks / SM" if self.min_blocks else ""
+        return f"{self.per_pass} per loop pass, direction {'folded' if self.folded else 'stored'}{blocks}"
+
+
+def use(config: Config, kind: str) -> None:
+    """Makes ``config`` the one the next fast path composed on a ``kind`` device ("cpu", "cuda") uses."""
+    PCG.iterations_per_pass = config.per_pass
+    pd.ImplicitEuler.fold_direction[kind] = config.folded
+    if implicit_kernels.MIN_BLOCKS["product"] != config.min_blocks:
+        implicit_kernels.MIN_BLOCKS.update(prepare=config.min_blocks, product=config.min_blocks)
+        implicit_solver._kernels.clear()
+
+
 def stiff_bench_cloth(size: int):
     ks = STIFFNESS_PER_MASS * MASS
     return cloth_scene(size, stiffness=ks, mass=MASS, damping=2.0 * DAMPING_RATIO * math.sqrt(ks * MASS))
 
 
-def floor_bytes(system) -> tuple[int, int]:
-    """(bytes per CG iteration, bytes of the rest of a step: prepare and finish), at least."""
+def floor_bytes(system, folded: bool) -> tuple[int, int]:
+    """(bytes per CG iteration, bytes of the rest of a step: prepare and finish), at least: the
+    springs' adjacency as the device walks it (ELL on CUDA: 4 B a slot, the width padded; else CSR:
+    an int32 neighbour and class per slot and the offsets)."""
     n = system.particle_count
-    slots = sum(f.incidence.slot_count for f in system.forces if isinstance(f, pd.Springs))
+    springs = [f for f in system.forces if isinstance(f, pd.Springs)]
+    if not system.device.is_cpu and pd.Springs.layouts["cuda"] == "ell":
+        adjacency = sum(4 * f._ell_slots(system)[0] * n for f in springs)
+    else:
+        adjacency = sum(8 * f.incidence.slot_count + 4 * n for f in springs)
     s = system.precision.np_dtype().itemsize
     vec, sym = 3 * s, 6 * s
-    product = n * (4 + 3 * vec + 2 * s) + 8 * slots   # offsets, x, p, q; mass, free; adjacency
+    if folded:   # x, z, p in; p, q out; mass, free; the direction formed in the product
+        product, direction = n * (5 * vec + 2 * s) + adjacency, 0
+    else:        # x, p in; q out; mass, free; the direction launch: z, p in, p out
+        product, direction = n * (3 * vec + 2 * s) + adjacency, n * 3 * vec
     update = n * (7 * vec + sym)                       # dv, r in and out; p, q in; z out; P (upper triangle)
-    direction = n * 3 * vec                            # z, p in; p out
-    prepare = n * (6 * vec + sym + 3 * s + 4) + 8 * slots
+    prepare = n * (6 * vec + sym + 3 * s) + 2 * adjacency
     finish = n * (5 * vec + s)
     return product + update + direction, prepare + finish
 
@@ -82,7 +115,7 @@ def fresh(system, start) -> None:
     system.time, system.step_count = 0.0, 0
 
 
-def measure(system, start, size: int, args, graph_steps: int) -> dict:
+def measure(system, start, size: int, args, graph_steps: int, folded: bool) -> dict:
     points = []
     for tol in args.tols:
         fresh(system, start)  # each configuration from the same start, with its own stepper
@@ -92,7 +125,7 @@ def measure(system, start, size: int, args, graph_steps: int) -> dict:
     (_, t_a, k_a), (_, t_b, k_b) = points[0], points[-1]
     t_iter = (t_b - t_a) / (k_b - k_a) if k_b != k_a else math.nan
     t0 = t_a - k_a * t_iter
-    per_iter, rest = floor_bytes(system)
+    per_iter, rest = floor_bytes(system, folded)
     return dict(size=size, particles=system.particle_count, mode="graph" if graph_steps else "eager",
                 points=points, t_iter=t_iter, t0=t0, step20=t0 + 20 * t_iter, bytes_iter=per_iter,
                 bytes_rest=rest, gbps=per_iter / t_iter / 1e9 if t_iter > 0 else math.nan)
@@ -108,12 +141,23 @@ def main(argv=None) -> int:
     parser.add_argument("--max-iter", type=int, default=5000)
     parser.add_argument("--steps", type=int, default=20, help="steps per timed eager run")
     parser.add_argument("--repeats", type=int, default=5)
-    parser.add_argument("--per-pass", default="1", help="CG iterations per pass of the while loop (PCG."
-                        "iterations_per_pass), comma-separated: one table row each")
+    parser.add_argument("--per-pass", default=str(PCG.iterations_per_pass),
+                        help="CG iterations per pass of the while loop (PCG.iterations_per_pass), comma-separated: "
+                        "one table row each")
+    parser.add_argument("--configs", default="",
+                        help="instead of --per-pass: comma-separated PASS:FOLD:BLOCKS, e.g. 2:0:-,4:1:5 (iterations "
+                        "per loop pass; 1 if the products form the CG direction, 0 if a launch does; blocks per SM "
+                        "the prepare and product kernels are compiled to fit, - for the compiler's choice)")
     args = parser.parse_args(argv)
     args.sizes = [int(s) for s in args.sizes.split(",") if s.strip()]
     args.tols = [float(t) for t in args.tols.split(",") if t.strip()]
-    args.per_pass = [int(k) for k in args.per_pass.split(",") if k.strip()]
+    fold = "cpu" if wp.get_device(args.device).is_cpu else "cuda"
+    if args.configs:
+        args.configs = [Config(int(a), bool(int(b)), None if c == "-" else int(c))
+                        for a, b, c in (item.split(":") for item in args.configs.split(",") if item.strip())]
+    else:
+        args.configs = [Config(int(k), pd.ImplicitEuler.fold_direction[fold], implicit_kernels.MIN_BLOCKS["product"])
+                        for k in args.per_pass.split(",") if k.strip()]
     modes = [0, 64]  # eager; graphs of 64 steps (CUDA graphs, or Warp's CPU graphs)
     print(f"implicit Euler on the stiff bench cloth (ks/m = {STIFFNESS_PER_MASS:g}), {args.precision}, "
           f"dt = {args.dt:g} s, on {device_name(args.device)}, warp {wp.config.version}")
@@ -121,15 +165,15 @@ def main(argv=None) -> int:
           "ms / 20-iteration step | rest of a step | bytes / iteration (floor) | implied GB/s |")
     print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     built = {}
-    for size, per_pass, graph_steps in [(s, k, g) for s in args.sizes for k in args.per_pass for g in modes]:
-        PCG.iterations_per_pass = per_pass
+    for size, config, graph_steps in [(s, c, g) for s in args.sizes for c in args.configs for g in modes]:
+        use(config, fold)
         if size not in built:  # one build per size (a million particles take seconds to build)
             built.clear()
             system = stiff_bench_cloth(size).build(device=args.device, precision=args.precision)
             built[size] = (system, system.get_state())
-        r = measure(*built[size], size, args, graph_steps)
-        if len(args.per_pass) > 1:
-            r["mode"] += f", {per_pass} per loop pass"
+        r = measure(*built[size], size, args, graph_steps, config.folded)
+        if len(args.configs) > 1:
+            r["mode"] += f", {config}"
         its = ", ".join(f"{k:.1f} at {tol:g}" for tol, _, k in r["points"])
         ms = ", ".join(f"{t * 1e3:.3f}" for _, t, _ in r["points"])
         print(f"| {size} | {r['particles']:,} | {r['mode']} | {its} | {ms} | {r['t_iter'] * 1e6:.1f} | "

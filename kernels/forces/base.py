@@ -24,3 +24,45 @@ def gather_incident(
     for k in range(offsets[i], offsets[i + 1]):
         acc = acc + slot_f[slots[k]]
     f_out[i] = acc
+
+
+# --- the direction of a Jacobian product ---------------------------------------------------------
+# A force's Jacobian product term reads the vector it multiplies through direction_at(p, j): p is an
+# array, or (the fast path's CG, which forms its next search direction where the product reads it)
+# a NextDirection: p_j = z_j + beta p_j, the expression of the CG's direction kernel, so the same bits.
+
+
+@wp.struct
+class NextDirection32:
+    z: wp.array(dtype=wp.vec3f)
+    p: wp.array(dtype=wp.vec3f)
+    beta: wp.float32
+
+
+@wp.struct
+class NextDirection64:
+    z: wp.array(dtype=wp.vec3d)
+    p: wp.array(dtype=wp.vec3d)
+    beta: wp.float64
+
+
+#: The NextDirection struct per precision name.
+NEXT_DIRECTION = {"float32": NextDirection32, "float64": NextDirection64}
+
+
+# p[j]
+@wp.func
+def direction_at(p: wp.array(dtype=Any), j: int):
+    return p[j]
+
+
+# z_j + beta p_j
+@wp.func
+def direction_at(d: NextDirection32, j: int):
+    return d.z[j] + d.beta * d.p[j]
+
+
+# z_j + beta p_j
+@wp.func
+def direction_at(d: NextDirection64, j: int):
+    return d.z[j] + d.beta * d.p[j]

@@ -57,6 +57,10 @@ class Springs(Force):
     #: same bits. "slots" is the fastest on an H100 (benchmarks/NOTES.md: the symplectic step at
     #: 1024 x 1024 73.9 us, against 85.9 "states" and 87.2 "none"; the CG product 78.7 against 89.5).
     ell_prefetch = "slots"
+    #: The same for the walks of an implicit step's start (the force, product and diagonal at once:
+    #: ``"jacobian_product_diagonal"``, and the diagonal alone): "none" (71 registers on sm_90,
+    #: against 107 for the groups' walks) is 39 us faster there on an H100 at 1024 x 1024.
+    start_prefetch = "none"
 
     def __init__(self, ends, stiffness, damping, rest_length):
         self.ends = validate.indices(ends, "springs: ends", shape=(-1, 2)).astype(np.int32)
@@ -180,7 +184,8 @@ class Springs(Force):
         ell = self._ell_slots(system) if layout == "ell" else None
         if ell is not None:  # the product and the diagonal walk the force term's slots
             adjacency = (Param("width", wp.int32, ell[0]), Param("slots", ints, ell[1]), *scalars)
-            _, product, diagonal, both = self._ell_walks()
+            product = self._ell_walks()[1]
+            _, _, diagonal, both = _ELL_WALKS[self.start_prefetch]
             return [Term(product, adjacency, kind="jacobian_product"),
                     Term(diagonal, adjacency, kind="jacobian_diagonal"),
                     Term(both, adjacency, kind="jacobian_product_diagonal")]

@@ -41,8 +41,7 @@ def main() -> int:
         jac = compose_jacobians(system)
         if jac is not None:  # implicit Euler: its fused kernels and the PCG's
             pcg = cg.make_pcg_kernels(system.precision, cpu=False)
-            kernels += [implicit.make_implicit_prepare(ev, jac, pcg),
-                        *(implicit.make_implicit_product(ev, jac, pcg, folded) for folded in (False, True)),
+            kernels += [implicit.make_implicit_prepare(ev, jac, pcg), implicit.make_implicit_product(ev, jac, pcg),
                         implicit.make_implicit_finish(ev), pcg.init, pcg.update, pcg.alpha, pcg.beta, pcg.direction]
         for k in kernels:
             try:

@@ -4,7 +4,7 @@ NVRTC compiles each kernel to a cubin (``wp.compile_aot_module(..., use_ptx=Fals
 count is the cubin's EIATTR_REGCOUNT entry in ``.nv.info``, the code size its ``.text`` section.
 For the bench cloth (float32) with the springs' GPU terms (the ELL walk): the symplectic, Verlet
 and RK4 stage kernels (each kind, and the one kernel for every stage), implicit Euler's start of a
-step and product (with the direction stored, and formed by the product), and the CG update and direction. Registers bound the occupancy (65,536 per SM on
+step and product, and the CG update and direction (with kernels.solvers.implicit.MIN_BLOCKS' launch bounds). Registers bound the occupancy (65,536 per SM on
 sm_90).
 
     python benchmarks/cuda_registers.py
@@ -103,8 +103,8 @@ def table() -> None:
     ev = sk.Evaluation(compose(stiff), stiff.precision, cpu=False)
     jac = compose_jacobians(stiff)
     pcg = cg.make_pcg_kernels(stiff.precision, cpu=False)
-    report([implicit.make_implicit_prepare(ev, jac, pcg), implicit.make_implicit_product(ev, jac, pcg, False),
-            implicit.make_implicit_product(ev, jac, pcg, True), pcg.update, pcg.direction], where)
+    report([implicit.make_implicit_prepare(ev, jac, pcg), implicit.make_implicit_product(ev, jac, pcg), pcg.update,
+            pcg.direction], where)
     pd.Springs.layouts["cpu"] = "scatter"
 
 

@@ -9,7 +9,7 @@ Part ``launches``: each launch of one step (and of one CG iteration for implicit
 stiff bench cloth of ``implicit_scale.py``), timed alone: a graph of ``--reps`` copies of it,
 replayed, so each is its GPU time plus a graph node's overhead. For implicit Euler the CG kernels
 are made to run (the solve's flags set to running), in each variant of ``--cg`` (CG_VARIANTS:
-the direction stored or formed by the products, registers capped by launch bounds, the walks).
+the registers capped by launch bounds, the walks).
 
     python benchmarks/gpu_explore.py --device cuda:0 --size 1024
     python benchmarks/gpu_explore.py --device cpu --size 64 --reps 5   (a smoke test)
@@ -171,15 +171,12 @@ def part_launches(args) -> None:
     del system
     system = stiff_bench_cloth(args.size).build(device=args.device)
     start = system.get_state()
-    kind = "cpu" if device.is_cpu else "cuda"
-    defaults = (pd.Springs.ell_prefetch, pd.Springs.start_prefetch, pd.ImplicitEuler.fold_direction[kind],
-                implicit_kernels.MIN_BLOCKS["product"])
+    defaults = (pd.Springs.ell_prefetch, pd.Springs.start_prefetch, dict(implicit_kernels.MIN_BLOCKS))
     for variant in CG_VARIANTS[args.cg]:
-        label, layout, prefetch, start_prefetch, folded, blocks = variant
+        label, layout, prefetch, start_prefetch, prepare_blocks, product_blocks = variant
         use_walk(layout, prefetch)
         pd.Springs.start_prefetch = start_prefetch
-        pd.ImplicitEuler.fold_direction[kind] = folded
-        implicit_kernels.MIN_BLOCKS.update(prepare=blocks, product=blocks)
+        implicit_kernels.MIN_BLOCKS.update(prepare=prepare_blocks, product=product_blocks)
         implicit_solver._kernels.clear()
         fresh(system, start)
         solver = pd.ImplicitEuler(tol=1e-4, max_iter=1000)
@@ -198,7 +195,6 @@ def part_launches(args) -> None:
         finally:
             PCG.loop = loop
         fused, (body, iterations) = st._step, bodies[-1]
-        assert fused.folded == folded
         pcg = fused.pcg
         wp.synchronize_device(device)
 
@@ -240,23 +236,21 @@ def part_launches(args) -> None:
             print(f"| implicit-euler | {label} | step: {name} | {graph_time([launch], device, args.reps) * 1e6:.1f} |",
                   flush=True)
     use_walk("ell", defaults[0])
-    pd.Springs.start_prefetch, pd.ImplicitEuler.fold_direction[kind] = defaults[1:3]
-    implicit_kernels.MIN_BLOCKS.update(prepare=defaults[3], product=defaults[3])
+    pd.Springs.start_prefetch = defaults[1]
+    implicit_kernels.MIN_BLOCKS.update(defaults[2])
     implicit_solver._kernels.clear()
 
 
 #: Implicit Euler's variants that the launches part times: (label, springs layout, ELL prefetch of
-#: the force and product walks, of the step's start, products forming the direction, blocks per SM
-#: the prepare and product kernels are compiled to fit).
+#: the force and product walks, of the step's start, blocks per SM the start and the product
+#: kernels are compiled to fit: kernels.solvers.implicit.MIN_BLOCKS).
 CG_VARIANTS = {
-    "fold": (("slots, start slots ahead, direction stored", "ell", "slots", "slots", False, None),
-             ("slots, direction stored", "ell", "slots", "none", False, None),
-             ("slots, direction folded", "ell", "slots", "none", True, None),
-             ("slots, folded, 4 blocks / SM", "ell", "slots", "none", True, 4),
-             ("slots, folded, 5 blocks / SM", "ell", "slots", "none", True, 5),
-             ("one slot at a time, folded", "ell", "none", "none", True, None)),
-    "walks": tuple((f"{label}, direction stored", layout, prefetch, prefetch, False, None)
-                   for label, layout, prefetch in WALKS),
+    "bounds": (("slots, start one slot at a time", "ell", "slots", "none", None, None),
+               ("slots, start one slot at a time, start 5 blocks / SM", "ell", "slots", "none", 5, None),
+               ("slots, start 4 blocks / SM, product 5", "ell", "slots", "none", 4, 5),
+               ("slots, start 5 blocks / SM, product 5", "ell", "slots", "none", 5, 5),
+               ("slots, start slots ahead, 5 blocks / SM", "ell", "slots", "slots", 5, None)),
+    "walks": tuple((label, layout, prefetch, prefetch, None, None) for label, layout, prefetch in WALKS),
 }
 
 
@@ -268,7 +262,7 @@ def main(argv=None) -> int:
     p.add_argument("--blocks", default="256,128,512")
     p.add_argument("--walks", default="all", help="the ELL walks the steps part times (e.g. slots,none), or all")
     p.add_argument("--reps", type=int, default=50, help="copies of a launch per graph")
-    p.add_argument("--cg", default="fold", choices=list(CG_VARIANTS), help="implicit Euler's variants (launches)")
+    p.add_argument("--cg", default="bounds", choices=list(CG_VARIANTS), help="implicit Euler's variants (launches)")
     p.add_argument("--graphs", type=int, default=4, help="graphs of 64 steps per timed run")
     p.add_argument("--repeats", type=int, default=5)
     args = p.parse_args(argv)

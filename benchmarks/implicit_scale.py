@@ -17,7 +17,7 @@ update reads dv, p, q, r, P, the filter and writes dv, r, z; the direction reads
 p) and the bandwidth that the measured t_iter implies.
 
     python benchmarks/implicit_scale.py --device cuda:0 --sizes 256,1024
-    python benchmarks/implicit_scale.py --device cuda:0 --sizes 1024 --configs 2:0:-,2:1:-,4:1:-,4:1:5
+    python benchmarks/implicit_scale.py --device cuda:0 --sizes 1024 --configs 2:-:-,4:-:-,4:5:-,4:5:5
     python benchmarks/implicit_scale.py --device cpu --sizes 32,64 --repeats 3
 """
 
@@ -46,21 +46,21 @@ DAMPING_RATIO = 0.05
 class Config(NamedTuple):
     """A configuration of the fast path's CG."""
 
-    per_pass: int              # PCG.iterations_per_pass
-    folded: bool               # ImplicitEuler.fold_direction: the products form the direction
-    min_blocks: int | None     # kernels.solvers.implicit.MIN_BLOCKS of prepare and product
+    per_pass: int                  # PCG.iterations_per_pass
+    prepare_blocks: int | None     # kernels.solvers.implicit.MIN_BLOCKS["prepare"]
+    product_blocks: int | None     # kernels.solvers.implicit.MIN_BLOCKS["product"]
 
     def __str__(self) -> str:
-        blocks = f", {self.min_blocks} blocks / SM" if self.min_blocks else ""
-        return f"{self.per_pass} per loop pass, direction {'folded' if self.folded else 'stored'}{blocks}"
+        bounds = lambda b: "-" if b is None else f"{b} blocks / SM"  # noqa: E731
+        return f"{self.per_pass} per loop pass, start {bounds(self.prepare_blocks)}, product {bounds(self.product_blocks)}"
 
 
-def use(config: Config, kind: str) -> None:
-    """Makes ``config`` the one the next fast path composed on a ``kind`` device ("cpu", "cuda") uses."""
+def use(config: Config) -> None:
+    """Makes ``config`` the one the next fast path composed uses."""
     PCG.iterations_per_pass = config.per_pass
-    pd.ImplicitEuler.fold_direction[kind] = config.folded
-    if implicit_kernels.MIN_BLOCKS["product"] != config.min_blocks:
-        implicit_kernels.MIN_BLOCKS.update(prepare=config.min_blocks, product=config.min_blocks)
+    blocks = {"prepare": config.prepare_blocks, "product": config.product_blocks}
+    if implicit_kernels.MIN_BLOCKS != blocks:
+        implicit_kernels.MIN_BLOCKS.update(blocks)
         implicit_solver._kernels.clear()
 
 
@@ -69,7 +69,7 @@ def stiff_bench_cloth(size: int):
     return cloth_scene(size, stiffness=ks, mass=MASS, damping=2.0 * DAMPING_RATIO * math.sqrt(ks * MASS))
 
 
-def floor_bytes(system, folded: bool) -> tuple[int, int]:
+def floor_bytes(system) -> tuple[int, int]:
     """(bytes per CG iteration, bytes of the rest of a step: prepare and finish), at least: the
     springs' adjacency as the device walks it (ELL on CUDA: 4 B a slot, the width padded; else CSR:
     an int32 neighbour and class per slot and the offsets)."""
@@ -81,10 +81,8 @@ def floor_bytes(system, folded: bool) -> tuple[int, int]:
         adjacency = sum(8 * f.incidence.slot_count + 4 * n for f in springs)
     s = system.precision.np_dtype().itemsize
     vec, sym = 3 * s, 6 * s
-    if folded:   # x, z, p in; p, q out; mass, free; the direction formed in the product
-        product, direction = n * (5 * vec + 2 * s) + adjacency, 0
-    else:        # x, p in; q out; mass, free; the direction launch: z, p in, p out
-        product, direction = n * (3 * vec + 2 * s) + adjacency, n * 3 * vec
+    product = n * (3 * vec + 2 * s) + adjacency        # x, p in; q out; mass, free
+    direction = n * 3 * vec                            # z, p in; p out
     update = n * (7 * vec + sym)                       # dv, r in and out; p, q in; z out; P (upper triangle)
     prepare = n * (6 * vec + sym + 3 * s) + 2 * adjacency
     finish = n * (5 * vec + s)
@@ -115,7 +113,7 @@ def fresh(system, start) -> None:
     system.time, system.step_count = 0.0, 0
 
 
-def measure(system, start, size: int, args, graph_steps: int, folded: bool) -> dict:
+def measure(system, start, size: int, args, graph_steps: int) -> dict:
     points = []
     for tol in args.tols:
         fresh(system, start)  # each configuration from the same start, with its own stepper
@@ -125,7 +123,7 @@ def measure(system, start, size: int, args, graph_steps: int, folded: bool) -> d
     (_, t_a, k_a), (_, t_b, k_b) = points[0], points[-1]
     t_iter = (t_b - t_a) / (k_b - k_a) if k_b != k_a else math.nan
     t0 = t_a - k_a * t_iter
-    per_iter, rest = floor_bytes(system, folded)
+    per_iter, rest = floor_bytes(system)
     return dict(size=size, particles=system.particle_count, mode="graph" if graph_steps else "eager",
                 points=points, t_iter=t_iter, t0=t0, step20=t0 + 20 * t_iter, bytes_iter=per_iter,
                 bytes_rest=rest, gbps=per_iter / t_iter / 1e9 if t_iter > 0 else math.nan)
@@ -145,18 +143,17 @@ def main(argv=None) -> int:
                         help="CG iterations per pass of the while loop (PCG.iterations_per_pass), comma-separated: "
                         "one table row each")
     parser.add_argument("--configs", default="",
-                        help="instead of --per-pass: comma-separated PASS:FOLD:BLOCKS, e.g. 2:0:-,4:1:5 (iterations "
-                        "per loop pass; 1 if the products form the CG direction, 0 if a launch does; blocks per SM "
-                        "the prepare and product kernels are compiled to fit, - for the compiler's choice)")
+                        help="instead of --per-pass: comma-separated PASS:PREPARE:PRODUCT, e.g. 2:-:-,4:5:- "
+                        "(iterations per loop pass; blocks per SM the step's start and the product kernels are "
+                        "compiled to fit, - for the compiler's choice)")
     args = parser.parse_args(argv)
     args.sizes = [int(s) for s in args.sizes.split(",") if s.strip()]
     args.tols = [float(t) for t in args.tols.split(",") if t.strip()]
-    fold = "cpu" if wp.get_device(args.device).is_cpu else "cuda"
     if args.configs:
-        args.configs = [Config(int(a), bool(int(b)), None if c == "-" else int(c))
+        args.configs = [Config(int(a), None if b == "-" else int(b), None if c == "-" else int(c))
                         for a, b, c in (item.split(":") for item in args.configs.split(",") if item.strip())]
     else:
-        args.configs = [Config(int(k), pd.ImplicitEuler.fold_direction[fold], implicit_kernels.MIN_BLOCKS["product"])
+        args.configs = [Config(int(k), implicit_kernels.MIN_BLOCKS["prepare"], implicit_kernels.MIN_BLOCKS["product"])
                         for k in args.per_pass.split(",") if k.strip()]
     modes = [0, 64]  # eager; graphs of 64 steps (CUDA graphs, or Warp's CPU graphs)
     print(f"implicit Euler on the stiff bench cloth (ks/m = {STIFFNESS_PER_MASS:g}), {args.precision}, "
@@ -166,12 +163,12 @@ def main(argv=None) -> int:
     print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     built = {}
     for size, config, graph_steps in [(s, c, g) for s in args.sizes for c in args.configs for g in modes]:
-        use(config, fold)
+        use(config)
         if size not in built:  # one build per size (a million particles take seconds to build)
             built.clear()
             system = stiff_bench_cloth(size).build(device=args.device, precision=args.precision)
             built[size] = (system, system.get_state())
-        r = measure(*built[size], size, args, graph_steps, config.folded)
+        r = measure(*built[size], size, args, graph_steps)
         if len(args.configs) > 1:
             r["mode"] += f", {config}"
         its = ", ".join(f"{k:.1f} at {tol:g}" for tol, _, k in r["points"])

@@ -651,25 +651,21 @@ def test_graph_replay_equals_eager_stepping(device, precision, name, monkeypatch
     assert_close(graphed, ref, f"graph replay against the reference, {name} {precision}")
 
 
-@pytest.mark.parametrize("name", ["verlet", "implicit-euler", "implicit-euler-folded"])
+@pytest.mark.parametrize("name", ["verlet", "implicit-euler"])
 @pytest.mark.parametrize("layout", ["scatter", "csr", "ell", "ell-slots", "ell-none"])
 def test_every_spring_layout_gives_the_reference_bits(layout, name, precision, monkeypatch):
     # the CPU can run each of the springs' fast-path terms (the GPU's gathers included, with either
     # ELL prefetch), forces and Jacobian products alike: all of them sum a particle's springs in
     # spring order (the ELL walks' empty slots of a group computed and not added), so each gives the
-    # reference's bits; implicit Euler's products also with the CG's direction formed where they read
-    # it (the GPU's default), the direction kernel's expression
+    # reference's bits
     layout, _, prefetch = layout.partition("-")
-    name, folded = name.removesuffix("-folded"), name.endswith("-folded")
     monkeypatch.setitem(pd.Springs.layouts, "cpu", layout)
     monkeypatch.setattr(pd.Springs, "ell_prefetch", prefetch or "states")
     monkeypatch.setattr(pd.Springs, "start_prefetch", prefetch or "states")
-    monkeypatch.setitem(pd.ImplicitEuler.fold_direction, "cpu", folded)
     ref, fast = prepare(cloth_scene("cpu", precision), name), prepare(cloth_scene("cpu", precision), name)
     reference(ref, make_solver(name), DT, 8)
     solver = make_solver(name)
     fast.run(solver, DT, 8)
-    stepper = fast.stepper(solver, DT)
-    assert stepper.fused and getattr(stepper._step, "folded", False) == folded
-    assert_same(fast, ref, f"{layout} layout, {name}{', folded' * folded}")
+    assert fast.stepper(solver, DT).fused
+    assert_same(fast, ref, f"{layout} layout, {name}")
     np.testing.assert_array_equal(fast.derivative().numpy(), fast.deriv_eval().numpy())

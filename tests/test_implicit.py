@@ -390,23 +390,8 @@ def solver_for(precision, **options):
     return pd.ImplicitEuler(tol=1e-5 if precision == "float32" else 1e-10, **options)
 
 
-@pytest.fixture(params=[False, True], ids=["direction-stored", "direction-folded"])
-def fold(request, monkeypatch):
-    """The fast path's CG with its direction launch (the CPU's default) or with the direction formed
-    by the products where they read it (CUDA's default), on every device."""
-    for kind in ("cpu", "cuda"):
-        monkeypatch.setitem(pd.ImplicitEuler.fold_direction, kind, request.param)
-    return request.param
-
-
-def assert_folded(system, solver, dt, folded):
-    stepper = system.stepper(solver, dt)
-    assert stepper.fused, stepper.reason
-    assert stepper._step.folded == folded
-
-
 @pytest.mark.parametrize("scene", list(SCENES))
-def test_fused_step_matches_reference(device, precision, scene, fold):
+def test_fused_step_matches_reference(device, precision, scene):
     dt, steps = 1.0 / 60.0, 6 if scene != "floor" else 20
     reference = SCENES[scene]().build(device=device, precision=precision)
     fused = SCENES[scene]().build(device=device, precision=precision)
@@ -417,7 +402,8 @@ def test_fused_step_matches_reference(device, precision, scene, fold):
         iterations.append(ref_solver.last_iterations)
     fused.run(fused_solver, dt, 2)
     fused.run(fused_solver, dt, steps - 2)
-    assert_folded(fused, fused_solver, dt, fold)
+    stepper = fused.stepper(fused_solver, dt)
+    assert stepper.fused, stepper.reason
     same = scene != "external-force"
     ref_state = reference.get_state().numpy()
     envelope = 0.0 if device == "cpu" and same else rounding_envelope(scene, device, precision, dt, steps, ref_state)
@@ -481,7 +467,7 @@ def first_rise(counts, after):
 
 
 @pytest.mark.parametrize("graph_steps", [0, 4])
-def test_fused_non_convergence_keeps_the_last_good_state(device, graph_steps, fold):
+def test_fused_non_convergence_keeps_the_last_good_state(device, graph_steps):
     dt = 1 / 60
     # the reference's iteration counts grow as the cloth swings: a max_iter below a later step's count
     # lets the first steps converge and stops the run at that step
@@ -500,7 +486,7 @@ def test_fused_non_convergence_keeps_the_last_good_state(device, graph_steps, fo
     stepper = graph_stepper(system, fused, dt, graph_steps)
     with pytest.raises(pd.ConvergenceError, match="did not converge") as info:
         stepper.run(12)
-    assert stepper.fused and bool(stepper._graphs) == bool(graph_steps) and stepper._step.folded == fold
+    assert stepper.fused and bool(stepper._graphs) == bool(graph_steps)
     e = info.value
     assert isinstance(e, pd.InstabilityError)
     assert e.step == system.step_count == bad and e.time == system.time == pytest.approx(bad * dt)
@@ -524,7 +510,7 @@ def test_fused_non_convergence_keeps_the_last_good_state(device, graph_steps, fo
     close_states(system.get_state().numpy(), states[bad + 2], device, "float64")
 
 
-def test_fused_graph_replay_matches_reference(device, precision, fold):
+def test_fused_graph_replay_matches_reference(device, precision):
     dt, steps = 1 / 60, 13   # one eager step, then three graphs of four steps
     reference = stiff_cloth(size=6).build(device=device, precision=precision)
     system = stiff_cloth(size=6).build(device=device, precision=precision)
@@ -533,7 +519,7 @@ def test_fused_graph_replay_matches_reference(device, precision, fold):
         ref_solver.step(reference, dt)
     stepper = graph_stepper(system, solver, dt, 4)
     stepper.run(steps)
-    assert stepper.fused and stepper._graphs and stepper._step.folded == fold  # the graphs did run
+    assert stepper.fused and stepper._graphs   # the graphs did run
     close_states(system.get_state().numpy(), reference.get_state().numpy(), device, precision)
     assert (system.step_count, system.time) == (reference.step_count, reference.time)
     if device == "cpu":
@@ -563,11 +549,8 @@ def test_forces_without_jacobian_terms_stay_on_the_reference_path(device):
 def test_the_cuda_reductions_run_on_cpu_blocks(monkeypatch):
     # The CUDA variant of the PCG kernels sums each block of 256 particles with a tile reduction; Warp's
     # cooperative CPU blocks run it here: fused and reference agree bit for bit, and the solve matches
-    # the CPU variant's (one partial per particle) to rounding. The fused path as on CUDA: the products
-    # form the direction.
+    # the CPU variant's (one partial per particle) to rounding.
     from particledyn.kernels.solvers import cg as cg_kernels
-
-    monkeypatch.setitem(pd.ImplicitEuler.fold_direction, "cpu", True)
 
     def run():
         out = []
@@ -594,11 +577,11 @@ def test_the_cuda_reductions_run_on_cpu_blocks(monkeypatch):
 
 
 @pytest.mark.parametrize("graph_steps", [0, 4])
-def test_iterations_per_loop_pass_give_the_same_bits(device, graph_steps, fold, monkeypatch):
+def test_iterations_per_loop_pass_give_the_same_bits(device, graph_steps, monkeypatch):
     # The CG loop may run several iterations per pass of its while loop: the iterations past
     # convergence do nothing, so the state, the iteration counts and the residual are the same bits.
     results = []
-    for per_pass in (1, 3) if not fold else (2, 6):   # (folded: two iterations a loop body)
+    for per_pass in (1, 3):
         monkeypatch.setattr(PCG, "iterations_per_pass", per_pass)
         system = stiff_cloth(size=6).build(device=device)
         solver = pd.ImplicitEuler(tol=1e-6)

@@ -56,7 +56,7 @@ def drag_jacobian_product(
     i: int,
     x: wp.array(dtype=Any),
     v: wp.array(dtype=Any),
-    p: Any,
+    p: wp.array(dtype=Any),
     xi: Any,
     vi: Any,
     pi: Any,

@@ -20,8 +20,6 @@ from typing import Any
 
 import warp as wp
 
-from .base import direction_at
-
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
 
@@ -249,7 +247,7 @@ def spring_jacobian_product(
     i: int,
     x: wp.array(dtype=Any),
     v: wp.array(dtype=Any),
-    p: Any,
+    p: wp.array(dtype=Any),
     xi: Any,
     vi: Any,
     pi: Any,
@@ -261,7 +259,7 @@ def spring_jacobian_product(
         j = other[k]
         s = cls[k]
         lh, a, c = spring_jacobian(i, j, xi - x[j], vi, v, ks[s], kd[s], rest[s], kx, kv)
-        acc = acc + spring_jacobian_times(lh, a, c, pi - direction_at(p, j))
+        acc = acc + spring_jacobian_times(lh, a, c, pi - p[j])
     return acc
 
 
@@ -277,7 +275,7 @@ def spring_jacobian_scatter(
     e: int,
     x: wp.array(dtype=Any),
     v: wp.array(dtype=Any),
-    p: Any,
+    p: wp.array(dtype=Any),
     kx: Any,
     kv: Any,
     # out:
@@ -288,7 +286,7 @@ def spring_jacobian_scatter(
     b = ab[1] & _INDEX_MASK
     q = params[e]
     lh, ca, cc = spring_jacobian(a, b, x[a] - x[b], v[a], v, q[0], q[1], q[2], kx, kv)
-    y = spring_jacobian_times(lh, ca, cc, direction_at(p, a) - direction_at(p, b))
+    y = spring_jacobian_times(lh, ca, cc, p[a] - p[b])
     acc[a] = acc[a] + y
     acc[b] = acc[b] - y
 
@@ -403,14 +401,6 @@ def ell_slot_state(s: int, x: wp.array(dtype=Any), v: wp.array(dtype=Any)):
     return j, c, x[j], v[j]
 
 
-# (j, c, x_j, p_j) of slot s: the loads of its other end's state (a Jacobian product's share; p an
-# array or a NextDirection)
-@wp.func
-def ell_slot_direction(s: int, x: wp.array(dtype=Any), p: Any):
-    j, c = ell_slot_ends(s)
-    return j, c, x[j], direction_at(p, j)
-
-
 # (j, c, x_j) of slot s (a diagonal block's share)
 @wp.func
 def ell_slot_position(s: int, x: wp.array(dtype=Any)):
@@ -520,7 +510,7 @@ def spring_jacobian_product_ell(
     i: int,
     x: wp.array(dtype=Any),
     v: wp.array(dtype=Any),
-    p: Any,
+    p: wp.array(dtype=Any),
     xi: Any,
     vi: Any,
     pi: Any,
@@ -531,10 +521,10 @@ def spring_jacobian_product_ell(
     acc = type(xi)()
     for k in range(0, width, wp.static(ELL_GROUP)):
         s = ell_group(slots, n, i, k)
-        j0, c0, x0, p0 = ell_slot_direction(s[0], x, p)
-        j1, c1, x1, p1 = ell_slot_direction(s[1], x, p)
-        j2, c2, x2, p2 = ell_slot_direction(s[2], x, p)
-        j3, c3, x3, p3 = ell_slot_direction(s[3], x, p)
+        j0, c0, x0, p0 = ell_slot_state(s[0], x, p)
+        j1, c1, x1, p1 = ell_slot_state(s[1], x, p)
+        j2, c2, x2, p2 = ell_slot_state(s[2], x, p)
+        j3, c3, x3, p3 = ell_slot_state(s[3], x, p)
         acc = ell_add(s[0], acc, ell_product_share(i, j0, c0, xi, vi, pi, x0, p0, v, ks, kd, rest, kx, kv))
         acc = ell_add(s[1], acc, ell_product_share(i, j1, c1, xi, vi, pi, x1, p1, v, ks, kd, rest, kx, kv))
         acc = ell_add(s[2], acc, ell_product_share(i, j2, c2, xi, vi, pi, x2, p2, v, ks, kd, rest, kx, kv))
@@ -589,7 +579,7 @@ def spring_jacobian_product_ell_slots(
     i: int,
     x: wp.array(dtype=Any),
     v: wp.array(dtype=Any),
-    p: Any,
+    p: wp.array(dtype=Any),
     xi: Any,
     vi: Any,
     pi: Any,
@@ -603,7 +593,7 @@ def spring_jacobian_product_ell_slots(
         for u in range(wp.static(ELL_GROUP)):
             if s[u] >= 0:
                 j, c = ell_slot_ends(s[u])
-                acc = acc + ell_product_share(i, j, c, xi, vi, pi, x[j], direction_at(p, j), v, ks, kd, rest, kx, kv)
+                acc = acc + ell_product_share(i, j, c, xi, vi, pi, x[j], p[j], v, ks, kd, rest, kx, kv)
         if s[wp.static(ELL_GROUP - 1)] < 0:
             break
     return acc
@@ -651,7 +641,7 @@ def spring_jacobian_product_ell_looped(
     i: int,
     x: wp.array(dtype=Any),
     v: wp.array(dtype=Any),
-    p: Any,
+    p: wp.array(dtype=Any),
     xi: Any,
     vi: Any,
     pi: Any,
@@ -665,7 +655,7 @@ def spring_jacobian_product_ell_looped(
         if s < 0:
             break
         j, c = ell_slot_ends(s)
-        acc = acc + ell_product_share(i, j, c, xi, vi, pi, x[j], direction_at(p, j), v, ks, kd, rest, kx, kv)
+        acc = acc + ell_product_share(i, j, c, xi, vi, pi, x[j], p[j], v, ks, kd, rest, kx, kv)
     return acc
 
 

@@ -29,7 +29,6 @@ from typing import Any
 import warp as wp
 
 from .. import stepper
-from ..forces.base import NEXT_DIRECTION
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
@@ -95,12 +94,10 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
     device kind (``cpu``: one thread per block).
 
     Returns:
-        A namespace with the functions ``partial_sum``, ``filter_init``, the kernels ``init``,
-        ``dot``, ``start``, ``alpha``, ``update``, ``beta``, ``direction``, and the types ``sym33``
-        (P's blocks) and ``next_direction`` (z + beta p unstored: kernels/forces/base.py).
+        A namespace with the functions ``partial_sum``, ``filter_init`` and the kernels ``init``,
+        ``dot``, ``start``, ``alpha``, ``update``, ``beta``, ``direction``.
     """
     scalar, vec3, sym33 = precision.scalar, precision.vec3, precision.sym33
-    next_direction = NEXT_DIRECTION[precision.name]
     block, reduce_block = (1, 1) if cpu else (BLOCK, REDUCE_BLOCK)
 
     # partials[i / block] = sum over particle i's block of value   (a fixed-order tile reduction)
@@ -205,7 +202,6 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
             scal[RR] = rr
             scal[RR0] = rr
             scal[TOL2] = tol * tol * rr
-            scal[BETA] = scalar(0.0)  # (a product that forms p = z + beta p: the first is p = z)
             flags[ITER] = 0
             flags[DONE] = RUNNING
             if rr <= tol * tol * rr:
@@ -313,7 +309,7 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
         p_out[i] = z[i] + scal[BETA] * p_out[i]
 
     return SimpleNamespace(partial_sum=partial_sum, block_total=block_total, filter_init=filter_init, init=init,
-                           dot=dot, sym33=sym33, next_direction=next_direction, start=start, alpha=alpha, update=update, beta=beta, direction=direction,
+                           dot=dot, sym33=sym33, start=start, alpha=alpha, update=update, beta=beta, direction=direction,
                            block=block, reduce_block=reduce_block)
 
 

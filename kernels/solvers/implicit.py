@@ -13,8 +13,7 @@ from typing import Any
 import warp as wp
 
 from .. import stepper
-from ..forces.base import direction_at
-from .cg import BETA, CONVERGED, DONE, ITER, RUNNING, upper_triangle
+from .cg import CONVERGED, DONE, ITER, RUNNING, upper_triangle
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
@@ -99,16 +98,19 @@ def implicit_update(
 # and the PCG functions pcg (kernels/solvers/cg.py). One thread per particle, padded to whole blocks.
 
 
-#: Blocks per SM that the CUDA kernels of a step's start ("prepare") and of the product are compiled
-#: to fit (their __launch_bounds__: the registers per thread capped to fit them), or None (the
-#: compiler's choice): the GPU benchmarks' knob (benchmarks/gpu_explore.py).
-MIN_BLOCKS = {"prepare": None, "product": None}
+#: Blocks of 256 threads per SM that the CUDA float32 kernels of a step's start ("prepare") and of
+#: the CG product are compiled to fit (their __launch_bounds__, which caps the registers per
+#: thread), or None (the compiler's choice). The start's walks need 71 registers (3 blocks); capped
+#: for 5 (48 registers) it took 150.6 us instead of 177.4 on an H100 at 1024 x 1024
+#: (benchmarks/NOTES.md). The float64 kernels (108-118 registers) keep the compiler's choice.
+MIN_BLOCKS = {"prepare": 5, "product": None}
 
 
-def launch_bounds(kernel: str, pcg):
-    """The __launch_bounds__ of ``kernel`` ("prepare", "product") from MIN_BLOCKS, None on the CPU."""
+def launch_bounds(kernel: str, ev, pcg):
+    """The __launch_bounds__ of ``kernel`` ("prepare", "product") from MIN_BLOCKS: None on the CPU
+    and in float64."""
     blocks = MIN_BLOCKS[kernel]
-    return None if blocks is None or pcg.block == 1 else (pcg.block, blocks)
+    return None if blocks is None or pcg.block == 1 or ev.scalar is not wp.float32 else (pcg.block, blocks)
 
 
 def make_implicit_prepare(ev, jac, pcg):
@@ -121,7 +123,7 @@ def make_implicit_prepare(ev, jac, pcg):
 
     # b = h m a + h^2 df/dx v0  (a = contact(f0)/m);  P = (M - h df/dv - h^2 df/dx)_ii^-1;
     # r = S b, z = P r, p = z, dv = 0;  partial sums of r . z, r . r
-    @wp.kernel(module="unique", module_options=stepper.KERNEL_OPTIONS, launch_bounds=launch_bounds("prepare", pcg))
+    @wp.kernel(module="unique", module_options=stepper.KERNEL_OPTIONS, launch_bounds=launch_bounds("prepare", ev, pcg))
     def implicit_prepare(
         # Model:
         F: S,
@@ -185,11 +187,10 @@ def make_implicit_prepare(ev, jac, pcg):
     return implicit_prepare
 
 
-def make_jacobian_scatter(ev, jac, pcg, folded: bool):
+def make_jacobian_scatter(ev, jac):
     """The pass of the Jacobian scatter terms (the CPU's: one thread runs the launch, each element
-    computed once), before each product that reads their accumulators. ``folded``: the vector
-    multiplied is the CG's next direction z + beta p (beta = scal[BETA]), formed where it is read."""
-    J, vec3, scalar, scatter, direction = jac.struct, ev.vec3, ev.scalar, jac.scatter, pcg.next_direction
+    computed once), before each product that reads their accumulators."""
+    J, vec3, scalar, scatter = jac.struct, ev.vec3, ev.scalar, jac.scatter
 
     # acc += each scatter term's element e of (kx df/dx + kv df/dv) p   (nothing unless guard[0] == go)
     @wp.kernel(module="unique", module_options=stepper.KERNEL_OPTIONS)
@@ -201,37 +202,26 @@ def make_jacobian_scatter(ev, jac, pcg, folded: bool):
         # State in:
         x: wp.array(dtype=vec3),
         v: wp.array(dtype=vec3),
-        z: wp.array(dtype=vec3),
         p: wp.array(dtype=vec3),
-        scal: wp.array(dtype=scalar),
         kx: scalar,
         kv: scalar,
     ):
         e = wp.tid()
         if guard[0] != go:
             return
-        if wp.static(folded):
-            d = direction()
-            d.z = z
-            d.p = p
-            d.beta = scal[BETA]
-            scatter(jacobians, e, x, v, d, kx, kv)
-        else:
-            scatter(jacobians, e, x, v, p, kx, kv)
+        scatter(jacobians, e, x, v, p, kx, kv)
 
     return jacobian_scatter
 
 
-def make_implicit_product(ev, jac, pcg, folded: bool):
+def make_implicit_product(ev, jac, pcg):
     """The PCG's matrix-free product in one launch: q = A p for every force with a Jacobian and the
-    mass term together, and the partial sums of p . q. ``folded``: p is the next direction
-    z + beta p_prev (beta = scal[BETA]; 0 before the first iteration, where p_prev = z), formed
-    where it is read (the CG's direction launch folded in) and written to ``p_out`` for the update."""
-    J, vec3, scalar, direction = jac.struct, ev.vec3, ev.scalar, pcg.next_direction
+    mass term together, and the partial sums of p . q."""
+    J, vec3, scalar = jac.struct, ev.vec3, ev.scalar
     product, partial_sum = jac.product, pcg.partial_sum
 
     # q = M p - h df/dv p - h^2 df/dx p  (nailed rows: 0, filtered out);  partial sums of p . q
-    @wp.kernel(module="unique", module_options=stepper.KERNEL_OPTIONS, launch_bounds=launch_bounds("product", pcg))
+    @wp.kernel(module="unique", module_options=stepper.KERNEL_OPTIONS, launch_bounds=launch_bounds("product", ev, pcg))
     def implicit_product(
         # Model:
         mass: wp.array(dtype=scalar),
@@ -240,15 +230,12 @@ def make_implicit_product(ev, jac, pcg, folded: bool):
         n: int,
         # State in:
         flags: wp.array(dtype=wp.int32),
-        scal: wp.array(dtype=scalar),
         x: wp.array(dtype=vec3),
         v: wp.array(dtype=vec3),
-        z: wp.array(dtype=vec3),
         p: wp.array(dtype=vec3),
         kx: scalar,
         kv: scalar,
         # out:
-        p_out: wp.array(dtype=vec3),
         q_out: wp.array(dtype=vec3),
         pq_part: wp.array(dtype=scalar),
     ):
@@ -258,21 +245,10 @@ def make_implicit_product(ev, jac, pcg, folded: bool):
         pq = scalar(0.0)
         if i < n:
             q = vec3()
-            if wp.static(folded):
-                d = direction()
-                d.z = z
-                d.p = p
-                d.beta = scal[BETA]
-                pi = direction_at(d, i)
-                p_out[i] = pi
-                if free[i] != scalar(0.0):
-                    q = product(jacobians, i, x, v, d, x[i], v[i], pi, kx, kv, mass[i] * pi)
-                    pq = wp.dot(pi, q)
-            else:
-                if free[i] != scalar(0.0):
-                    pi = p[i]
-                    q = product(jacobians, i, x, v, p, x[i], v[i], pi, kx, kv, mass[i] * pi)
-                    pq = wp.dot(pi, q)
+            if free[i] != scalar(0.0):
+                pi = p[i]
+                q = product(jacobians, i, x, v, p, x[i], v[i], pi, kx, kv, mass[i] * pi)
+                pq = wp.dot(pi, q)
             q_out[i] = q
         partial_sum(pq, i, pq_part)
 

@@ -119,11 +119,7 @@ class Force:
         step uses it where it needs both (the step's start). On the CPU, a ``"jacobian_scatter"``
         term ``(params..., e, x, v, p, kx, kv, acc)`` may take the product's place: it adds element
         e's products into ``acc`` (``count`` elements, launched in order), each element computed once
-        where a per-particle gather computes it at each end. A product or scatter term that reads p
-        at other particles than i, through ``kernels.forces.base.direction_at(p, j)`` with p
-        annotated ``Any``, also takes the CG's next search direction without it being stored (a
-        ``NextDirection``: z_j + beta p_j); a term whose p is an array keeps the scene's CG on the
-        stored direction. An empty list: the Jacobian is zero
+        where a per-particle gather computes it at each end. An empty list: the Jacobian is zero
         (gravity). None (the default): the fused implicit step is not available for the scene,
         which then runs on the reference path.
         """

@@ -70,8 +70,6 @@ class PCG:
     Attributes:
         b, dv, r, z, p, q: vec3 arrays of shape [n]: right-hand side, solution, residual,
             preconditioned residual, search direction, product A p.
-        p_next: The second direction buffer of products that form the direction themselves
-            (:meth:`folded_iterations`), allocated on first use.
         pinv: The block-Jacobi preconditioner P (inverse 3x3 diagonal blocks, symmetric: each as its
             upper triangle), shape [n] of ``precision.sym33``.
         rz_part, rr_part, pq_part: Per-block partial sums of r . z, r . r and p . q.
@@ -81,10 +79,9 @@ class PCG:
     """
 
     #: CG iterations per pass of a graph's while loop (the loop's condition is tested between passes;
-    #: iterations after convergence do nothing, so this changes no bit of a result). Two took 2.2-3.3
-    #: us less per iteration than one at 1024 x 1024 on an H200, and a pass still cost an H100 ~7.6 us
-    #: (~18 us inside a graph of many steps: benchmarks/NOTES.md); four halves that again for one
-    #: more iteration's no-op launches per solve on average.
+    #: iterations after convergence do nothing, so this changes no bit of a result). Four: on an H100
+    #: at 1024 x 1024 1.9 / 0.8 us less per iteration than two (eager / in 64-step graphs), 2 us less
+    #: than one on an H200, for 1.5 iterations' no-op launches per solve (benchmarks/NOTES.md).
     iterations_per_pass = 4
 
     def __init__(self, particle_count: int, device, precision, *, free: wp.array, tol: float, max_iter: int):
@@ -108,7 +105,6 @@ class PCG:
         self._graphs = {}
         self._starts = {}
         self._tol = scalar(self.tol)
-        self._p_next = self._update_next = None
         self.alpha_launch = self.record_reduce(k.alpha, [self.pq_part, self.scal, self.flags, self.cond])
         self.update_launch = self.record(k.update, [n, self.scal, self.flags, self.pinv, self.p, self.q, self.dv,
                                                     self.r, self.z, self.rz_part, self.rr_part])
@@ -147,46 +143,26 @@ class PCG:
         """One iteration's launches, given the product's (q = A p and the partial sums of p . q)."""
         return [*product, self.alpha_launch, self.update_launch, self.beta_launch, self.direction_launch]
 
-    @property
-    def p_next(self) -> wp.array:
-        if self._p_next is None:
-            self._p_next = wp.zeros_like(self.p)
-        return self._p_next
-
-    def folded_iterations(self, first: list, second: list) -> list:
-        """Two iterations' launches whose products form the direction p = z + beta p themselves
-        (the direction launch folded into the product): ``first`` reads the direction's parts from
-        ``p`` and writes it to ``p_next``, ``second`` the other way round, each update reading the
-        direction its product wrote. The iterates are :meth:`iteration`'s, bit for bit."""
-        if self._update_next is None:
-            self._update_next = self.record(self.k.update, [self.particle_count, self.scal, self.flags, self.pinv,
-                                                            self.p_next, self.q, self.dv, self.r, self.z,
-                                                            self.rz_part, self.rr_part])
-        return [*first, self.alpha_launch, self._update_next, self.beta_launch,
-                *second, self.alpha_launch, self.update_launch, self.beta_launch]
-
     # --- the loop --------------------------------------------------------------------------------
 
     def run_host(self, body: list, every: int) -> None:
-        """Runs ``body`` until ``cond`` drops, reading it on the host every ``every`` bodies."""
+        """Iterates ``body`` until ``cond`` drops, reading it on the host every ``every`` iterations."""
         cond = self.cond
         while int(cond.numpy()[0]):
             for _ in range(every):
                 for launch in body:
                     launch()
 
-    def loop(self, body: list, *, every: int = 10, iterations: int = 1) -> callable:
+    def loop(self, body: list, *, every: int = 10) -> callable:
         """The whole loop as one callable without host reads where the device allows it (a graph's
-        while node, :func:`conditional_graphs`), else the host loop of :meth:`run_host`; ``body``
-        holds ``iterations`` iterations (:meth:`folded_iterations`: two)."""
+        while node, :func:`conditional_graphs`), else the host loop of :meth:`run_host`."""
         device = self.device
         if not conditional_graphs(device):
-            every = 1 if self.cpu else max(1, int(every) // iterations)
+            every = 1 if self.cpu else int(every)
             return lambda: self.run_host(body, every)
-        bodies = max(1, round(self.iterations_per_pass / iterations))
 
         def iterate():
-            for _ in range(bodies):
+            for _ in range(self.iterations_per_pass):
                 for launch in body:
                     launch()
 

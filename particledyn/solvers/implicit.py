@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 import weakref
 from dataclasses import dataclass
-from typing import Any
 
 import warp as wp
 
@@ -63,8 +62,8 @@ class ImplicitEuler(Solver):
 
     On the fast path (``system.run``) a step is a few launches: one for f0, b and the
     preconditioner, then the CG loop (per iteration one launch for the product q = A p of every
-    force and the mass term together with p . q, which on CUDA also forms the search direction,
-    one for the vector update, two one-block reductions), then one for the update. The loop runs without host reads (a graph's while node:
+    force and the mass term together with p . q, two for the vector updates, two one-block
+    reductions), then one for the update. The loop runs without host reads (a graph's while node:
     CUDA 12.4+, and Warp's CPU graphs), so the stepper captures many steps in one graph; a solve
     that does not converge stops the run at the next host read with the system at its last good
     state.
@@ -86,11 +85,6 @@ class ImplicitEuler(Solver):
     order = 1
     evals_per_step = 1
     stability_limit = math.inf
-    #: Whether the fast path's CG products form the search direction p = z + beta p where they read
-    #: it, per device kind (the direction launch folded into the product; the same bits): on CUDA
-    #: one launch and 36 B a particle fewer per iteration; on the CPU, whose products are passes
-    #: over the springs, each end would form it again (benchmarks/NOTES.md).
-    fold_direction = {"cpu": False, "cuda": True}
 
     def __init__(self, *, tol: float = 1e-6, max_iter: int = 1000, check_every: int | None = None):
         super().__init__()
@@ -220,16 +214,13 @@ class _FusedImplicitEuler:
     """The fast path of :class:`ImplicitEuler` (kernels/solvers/implicit.py, kernels/solvers/cg.py):
 
     ``prepare`` (f0, b, P, the first residual), ``start``, the CG loop (each iteration: the fused
-    product, alpha, update, beta, direction; or where ``folded`` the product forming the direction,
-    alpha, update, beta), ``finish`` (the update, colliders, watchdog). The same functions as the
-    reference step, so the same bits on the CPU.
+    product, alpha, update, beta, direction), ``finish`` (the update, colliders, watchdog). The
+    same functions as the reference step, so the same bits on the CPU.
 
     Attributes:
         capturable: Whether the stepper may capture the steps in a graph (the CG loop needs graphs
             with while nodes: CUDA 12.4+, or Warp's CPU graphs).
         counted: Total iterations already folded into the solver's ``total_iterations``.
-        folded: Whether the products form the direction (``ImplicitEuler.fold_direction`` for the
-            device, where every product term reads p through ``direction_at``: ``jac.folds``).
     """
 
     def __init__(self, stepper, solver: ImplicitEuler, jac):
@@ -238,11 +229,10 @@ class _FusedImplicitEuler:
         p, dev, n = stepper.precision, stepper.device, system.particle_count
         self.pcg = PCG(n, dev, p, free=system.free, tol=solver.tol, max_iter=solver.max_iter)
         k = self.pcg.k
-        self.folded = folded = bool(solver.fold_direction["cpu" if dev.is_cpu else "cuda"] and jac.folds)
         self.prepare = _cached(kernels.make_implicit_prepare, ev, jac, k)
-        self.product = _cached(kernels.make_implicit_product, ev, jac, k, folded)
+        self.product = _cached(kernels.make_implicit_product, ev, jac, k)
         self.finish = _cached(kernels.make_implicit_finish, ev)
-        self.scatter = _cached(kernels.make_jacobian_scatter, ev, jac, k, folded) if jac.scatter_count else None
+        self.scatter = _cached(kernels.make_jacobian_scatter, ev, jac) if jac.scatter_count else None
         self.a0 = wp.zeros(n if ev.has_respond else 1, dtype=p.vec3, device=dev)
         self.total = wp.zeros(1, dtype=wp.int64, device=dev)
         self.counted = 0
@@ -255,38 +245,23 @@ class _FusedImplicitEuler:
         prepare = pcg.record(self.prepare, [*st.common(), self.jac.value, n, src.x, src.v, src.clock, st.ext, s(h),
                                             s(h * h), st.acc, st.flag, self.a0, pcg.pinv, pcg.dv, pcg.r, pcg.z,
                                             pcg.p, pcg.rz_part, pcg.rr_part])
-        running = (pcg.flags[cg_kernels.DONE:], cg_kernels.RUNNING)
-
-        def product(p, p_out):  # the scatter terms' pass (CPU) and the product, of direction p (or z + beta p)
-            matrix = self._scatter(src, p, s(-h * h), s(-h), *running)
-            return [*matrix, pcg.record(self.product, [system.mass, system.free, self.jac.value, n, pcg.flags,
-                                                       pcg.scal, src.x, src.v, pcg.z, p, s(-h * h), s(-h), p_out,
-                                                       pcg.q, pcg.pq_part])]
-
-        # the scatter terms' pass before prepare (CPU): h^2 df/dx v0
-        rhs = self._scatter(src, src.v, s(h * h), s(0.0), st.flag, NO_BLOWUP, folded=False)
-        every = self.solver.check_every or 10
-        if self.folded:
-            loop = pcg.loop(pcg.folded_iterations(product(pcg.p, pcg.p_next), product(pcg.p_next, pcg.p)),
-                            every=every, iterations=2)
-        else:
-            loop = pcg.loop(pcg.iteration(product(pcg.p, pcg.p)), every=every)
+        product = pcg.record(self.product, [system.mass, system.free, self.jac.value, n, pcg.flags, src.x, src.v,
+                                            pcg.p, s(-h * h), s(-h), pcg.q, pcg.pq_part])
+        # the scatter terms' passes (CPU): h^2 df/dx v0 before prepare, A p before each product
+        rhs = self._scatter(src, src.v, s(h * h), s(0.0), st.flag, NO_BLOWUP)
+        matrix = self._scatter(src, pcg.p, s(-h * h), s(-h), pcg.flags[cg_kernels.DONE:], cg_kernels.RUNNING)
+        loop = pcg.loop(pcg.iteration([*matrix, product]), every=self.solver.check_every or 10)
         finish = st.record(self.finish, [*st.common(), src.x, src.v, src.clock, self.a0, pcg.dv, pcg.flags, s(h),
                                          wp.float64(h), st.limit, self.total, st.flag, dst.x, dst.v, dst.clock])
         return [*st.before_evaluation(src.x, src.v, src.clock, 0.0), *rhs, prepare, self._start, loop, finish]
 
-    def _scatter(self, src, p, kx, kv, guard, go, folded=None) -> list:
+    def _scatter(self, src, p, kx, kv, guard, go) -> list:
         """The launches of the Jacobian scatter terms' pass (zero the accumulators, then every
-        element) with p (where ``folded``, the direction z + beta p), doing nothing unless
-        guard[0] == go; none without scatter terms."""
+        element), doing nothing unless guard[0] == go; none without scatter terms."""
         if self.scatter is None:
             return []
-        folded = self.folded if folded is None else folded
-        kernel = self.scatter if folded == self.folded else _cached(kernels.make_jacobian_scatter, self.stepper.evaluation,
-                                                                    self.jac, self.pcg.k, folded)
-        pcg = self.pcg
-        launch = wp.launch(kernel, dim=self.jac.scatter_count, inputs=[self.jac.value, guard, go, src.x, src.v,
-                                                                       pcg.z, p, pcg.scal, kx, kv],
+        launch = wp.launch(self.scatter, dim=self.jac.scatter_count, inputs=[self.jac.value, guard, go, src.x, src.v,
+                                                                             p, kx, kv],
                            device=self.stepper.device, record_cmd=True).launch
         return [acc.zero_ for acc in self.jac.accumulators] + [launch]
 
@@ -337,8 +312,7 @@ class JacobianComposition:
     Attributes:
         struct: The Warp struct type holding every term's parameters; ``value`` this system's.
         product: ``@wp.func (J, i, x, v, p, xi, vi, pi, kx, kv, q0) -> vec3``: q0 plus particle i's
-            row of (kx df/dx + kv df/dv) p, the forces' terms added in force order; p an array, or
-            where ``folds`` also a ``NextDirection`` (kernels/forces/base.py).
+            row of (kx df/dx + kv df/dv) p, the forces' terms added in force order.
         diagonal: ``@wp.func (J, i, x, v, xi, vi, kx, kv, d0) -> mat33``: d0 plus particle i's 3x3
             diagonal block of (kx df/dx + kv df/dv).
         product_diagonal: ``@wp.func (J, i, x, v, p, xi, vi, pi, kx, kv, q0, dkx, dkv, d0) -> (vec3,
@@ -348,8 +322,6 @@ class JacobianComposition:
         scatter: ``@wp.func (J, e, x, v, p, kx, kv)``: element e of every scatter term adds its
             products into the term's accumulator (``accumulators``, zeroed before each pass over the
             ``scatter_count`` elements), which ``product`` then adds in the term's place.
-        folds: Whether every product and scatter term takes p of any type (reads it through
-            ``direction_at``), so the CG may pass its next direction unstored.
         mat33: The precision's matrix type.
         key: Identifies the generated code (equal keys share compiled kernels).
         source: The generated source (for reading and debugging).
@@ -363,7 +335,6 @@ class JacobianComposition:
     scatter: object
     scatter_count: int
     accumulators: list
-    folds: bool
     mat33: type
     key: str
     source: str
@@ -378,7 +349,7 @@ def compose_jacobians(system) -> JacobianComposition | None:
     if terms is None:
         return None
     p = system.precision
-    types: dict = {"vec3": p.vec3, "scalar": p.scalar, "mat33": p.mat33, "Any": Any}
+    types: dict = {"vec3": p.vec3, "scalar": p.scalar, "mat33": p.mat33}
     funcs, fields, values, accumulators = {}, [], [], []
     calls = {kind: [] for kind in _JACOBIAN_ARGS}
     both = [None] * len(terms)  # per term: its line in product_diagonal (None: replaced by a combined term)
@@ -420,18 +391,17 @@ def compose_jacobians(system) -> JacobianComposition | None:
     arrays = "x: wp.array(dtype=vec3), v: wp.array(dtype=vec3)"
     source = (
         f"@wp.struct\nclass Jacobians:\n{chr(10).join(fields) or '    unused: int'}\n\n\n"
-        f"@wp.func\ndef jacobian_product(J: Jacobians, i: int, {arrays}, p: Any, xi: vec3, vi: vec3,"
+        f"@wp.func\ndef jacobian_product(J: Jacobians, i: int, {arrays}, p: wp.array(dtype=vec3), xi: vec3, vi: vec3,"
         f" pi: vec3, kx: scalar, kv: scalar, q0: vec3):\n    out = q0\n{''.join(calls['jacobian_product'])}"
         f"    return out\n\n\n"
         f"@wp.func\ndef jacobian_diagonal(J: Jacobians, i: int, {arrays}, xi: vec3, vi: vec3, kx: scalar, kv: scalar,"
         f" d0: mat33):\n    out = d0\n{''.join(calls['jacobian_diagonal'])}    return out\n\n\n"
-        f"@wp.func\ndef jacobian_scatter(J: Jacobians, e: int, {arrays}, p: Any, kx: scalar,"
+        f"@wp.func\ndef jacobian_scatter(J: Jacobians, e: int, {arrays}, p: wp.array(dtype=vec3), kx: scalar,"
         f" kv: scalar):\n{''.join(calls['jacobian_scatter'])}    return 0\n\n\n"
         f"@wp.func\ndef jacobian_product_diagonal(J: Jacobians, i: int, {arrays}, p: wp.array(dtype=vec3), xi: vec3,"
         f" vi: vec3, pi: vec3, kx: scalar, kv: scalar, q0: vec3, dkx: scalar, dkv: scalar, d0: mat33):\n"
         f"    q = q0\n    d = d0\n{''.join(line for line in both if line)}    return q, d\n"
     )
-    folds = all(t.func.input_types.get("p") is Any for t in terms if t.kind in ("jacobian_product", "jacobian_scatter"))
     digest, struct, product, diagonal, scatter, product_diagonal = generate(
         source, ("Jacobians", "jacobian_product", "jacobian_diagonal", "jacobian_scatter", "jacobian_product_diagonal"),
         funcs, types, "jacobians")
@@ -440,6 +410,5 @@ def compose_jacobians(system) -> JacobianComposition | None:
         setattr(value, name, v)
     return JacobianComposition(struct=struct, value=value, product=product, diagonal=diagonal,
                                product_diagonal=product_diagonal, scatter=scatter,
-                               scatter_count=scatter_count, accumulators=accumulators, folds=folds, mat33=p.mat33,
-                               key=digest,
+                               scatter_count=scatter_count, accumulators=accumulators, mat33=p.mat33, key=digest,
                                source=source)

@@ -55,7 +55,7 @@ run_part() {
              -k "cuda and (rk4 or midpoint or implicit or dop853)" "$repo/tests/test_rk_fused.py" "$repo/tests/test_implicit.py" \
              "$repo/tests/test_fastpath.py" ;;
     implicit-configs) part implicit-configs 170 python3 "$repo/benchmarks/implicit_scale.py" --device cuda:0 --sizes 1024 \
-             --repeats 3 --configs ${CONFIGS:-2:0:-,2:1:-,4:0:-,4:1:-,4:1:5} ;;
+             --repeats 3 --configs ${CONFIGS:-2:-:-,4:-:-,4:5:-,4:5:5} ;;
     explore-launches) TAILN=90 part explore-launches 210 python3 "$repo/benchmarks/gpu_explore.py" --device cuda:0 \
              --size 1024 --parts launches ;;
     peer1024) part peer1024 90 python3 "$repo/benchmarks/newton_peer.py" --device cuda:0 --sizes 1024 --repeats 5 ;;

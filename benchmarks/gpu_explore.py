@@ -210,7 +210,7 @@ def part_launches(args) -> None:
             scal = pcg.scal.numpy()
             scal[cg_kernels.TOL2] = 0.0
             pcg.scal.assign(scal)
-            pcg.flags.assign(np.array([0, cg_kernels.RUNNING], dtype=np.int32))
+            pcg.flags.assign(np.array([0, cg_kernels.RUNNING, 1], dtype=np.int32))  # (an update ran)
             pcg.cond.fill_(1)
 
         total = 0.0
@@ -232,7 +232,7 @@ def part_launches(args) -> None:
                 continue  # the CG loop itself
             running()
             if "finish" in name:
-                pcg.flags.assign(np.array([10, cg_kernels.CONVERGED], dtype=np.int32))
+                pcg.flags.assign(np.array([10, cg_kernels.CONVERGED, 0], dtype=np.int32))
             print(f"| implicit-euler | {label} | step: {name} | {graph_time([launch], device, args.reps) * 1e6:.1f} |",
                   flush=True)
     use_walk("ell", defaults[0])
@@ -245,6 +245,7 @@ def part_launches(args) -> None:
 #: the force and product walks, of the step's start, blocks per SM the start and the product
 #: kernels are compiled to fit: kernels.solvers.implicit.MIN_BLOCKS).
 CG_VARIANTS = {
+    "default": (("slots, start one slot at a time, 5 blocks / SM", "ell", "slots", "none", 5, 5),),
     "bounds": (("slots, start one slot at a time", "ell", "slots", "none", None, None),
                ("slots, start one slot at a time, start 5 blocks / SM", "ell", "slots", "none", 5, None),
                ("slots, start 4 blocks / SM, product 5", "ell", "slots", "none", 4, 5),
@@ -262,7 +263,7 @@ def main(argv=None) -> int:
     p.add_argument("--blocks", default="256,128,512")
     p.add_argument("--walks", default="all", help="the ELL walks the steps part times (e.g. slots,none), or all")
     p.add_argument("--reps", type=int, default=50, help="copies of a launch per graph")
-    p.add_argument("--cg", default="bounds", choices=list(CG_VARIANTS), help="implicit Euler's variants (launches)")
+    p.add_argument("--cg", default="default", choices=list(CG_VARIANTS), help="implicit Euler's variants (launches)")
     p.add_argument("--graphs", type=int, default=4, help="graphs of 64 steps per timed run")
     p.add_argument("--repeats", type=int, default=5)
     args = p.parse_args(argv)

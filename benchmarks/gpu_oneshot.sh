@@ -57,7 +57,7 @@ run_part() {
     implicit-configs) part implicit-configs 170 python3 "$repo/benchmarks/implicit_scale.py" --device cuda:0 --sizes 1024 \
              --repeats 3 --configs ${CONFIGS:-2:-:-,4:-:-,4:5:-,4:5:5} ;;
     explore-launches) TAILN=90 part explore-launches 210 python3 "$repo/benchmarks/gpu_explore.py" --device cuda:0 \
-             --size 1024 --parts launches ;;
+             --size 1024 --parts launches --cg ${CG:-default} ;;
     peer1024) part peer1024 90 python3 "$repo/benchmarks/newton_peer.py" --device cuda:0 --sizes 1024 --repeats 5 ;;
     rktests) PD_TEST_DEVICES=cuda:0 TAILN=30 part rktests 200 python3 -m pytest -q -p no:cacheprovider -k cuda \
              "$repo/tests/test_rk_fused.py" "$repo/tests/test_dop853.py" "$repo/tests/test_rk45.py" ;;

@@ -9,9 +9,14 @@ reference launch sequence or a scene's fused kernel):
 
     product:    q = A p;  partial sums of p . q
     alpha:      alpha = (r . z) / (p . q)          (stops if p . q <= 0: A is not definite)
-    update:     dv += alpha p;  r -= alpha q;  z = P r;  partial sums of r . z, r . r
+    update:     r -= alpha q;  z = P r;  partial sums of r . z, r . r
     beta:       beta = (r . z)_new / (r . z);  converged if r . r <= tol^2 |S b|^2
-    direction:  p = z + beta p
+    direction:  dv += alpha p;  p = z + beta p     (dv also after the last iteration's update)
+
+The solution's update dv += alpha p is the direction kernel's, which reads p anyway, not the
+update's (12 B a particle fewer per iteration): ``flags[PENDING]``, set by the update that ran and
+cleared by the next alpha (and by start), tells it that this iteration's update ran, so the last
+iteration's term is added once, also where beta has just stopped the solve.
 
 Dot products are a deterministic two-level reduction, never float atomics: each block of
 ``BLOCK`` particles writes its partial sum (a tile reduction in a fixed order; on the CPU, whose
@@ -45,7 +50,8 @@ SCALAR_COUNT = 7
 # indices into flags
 ITER = 0
 DONE = 1
-FLAG_COUNT = 2
+PENDING = 2    # 1 from an update that ran until the next alpha: its dv += alpha p is still to add
+FLAG_COUNT = 3
 # values of flags[DONE]
 RUNNING = 0
 CONVERGED = 1
@@ -204,6 +210,7 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
             scal[TOL2] = tol * tol * rr
             flags[ITER] = 0
             flags[DONE] = RUNNING
+            flags[PENDING] = 0
             if rr <= tol * tol * rr:
                 flags[DONE] = CONVERGED
             cond[0] = int(flags[DONE] == RUNNING)
@@ -218,6 +225,8 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
         cond: wp.array(dtype=wp.int32),
     ):
         t = wp.tid()
+        if t == 0:
+            flags[PENDING] = 0  # (the last iteration's direction has run)
         if flags[DONE] != RUNNING:
             return
         pq = block_total(t, pq_part)
@@ -229,8 +238,8 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
                 flags[DONE] = BROKE_DOWN
                 cond[0] = 0
 
-    # dv += alpha p,  r -= alpha q,  z = P r;  partial sums of r . z and r . r   (q = S A p and P filtered:
-    # a nailed row stays r = z = 0 without reading the filter)
+    # r -= alpha q,  z = P r;  partial sums of r . z and r . r;  pending: dv += alpha p   (q = S A p and P
+    # filtered: a nailed row stays r = z = 0 without reading the filter)
     @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
     def update(
         n: int,
@@ -238,10 +247,8 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
         flags: wp.array(dtype=wp.int32),
         # State in:
         pinv: wp.array(dtype=sym33),
-        p: wp.array(dtype=vec3),
         q: wp.array(dtype=vec3),
         # out:
-        dv_out: wp.array(dtype=vec3),
         r_out: wp.array(dtype=vec3),
         z_out: wp.array(dtype=vec3),
         rz_part: wp.array(dtype=scalar),
@@ -250,12 +257,12 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
         i = wp.tid()
         if flags[DONE] != RUNNING:
             return
+        if i == 0:
+            flags[PENDING] = 1
         rz = scalar(0.0)
         rr = scalar(0.0)
         if i < n:
-            a = scal[ALPHA]
-            dv_out[i] = dv_out[i] + a * p[i]
-            r = r_out[i] - a * q[i]
+            r = r_out[i] - scal[ALPHA] * q[i]
             z = symmetric_times(pinv[i], r)
             r_out[i] = r
             z_out[i] = z
@@ -293,7 +300,7 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
                 flags[DONE] = MAX_ITER
             cond[0] = int(flags[DONE] == RUNNING)
 
-    # p = z + beta p
+    # dv += alpha p (after an update that ran);  p = z + beta p (if the solve goes on)
     @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
     def direction(
         n: int,
@@ -301,12 +308,16 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
         flags: wp.array(dtype=wp.int32),
         z: wp.array(dtype=vec3),
         # out:
+        dv_out: wp.array(dtype=vec3),
         p_out: wp.array(dtype=vec3),
     ):
         i = wp.tid()
-        if flags[DONE] != RUNNING or i >= n:
+        if flags[PENDING] == 0 or i >= n:
             return
-        p_out[i] = z[i] + scal[BETA] * p_out[i]
+        p = p_out[i]
+        dv_out[i] = dv_out[i] + scal[ALPHA] * p
+        if flags[DONE] == RUNNING:
+            p_out[i] = z[i] + scal[BETA] * p
 
     return SimpleNamespace(partial_sum=partial_sum, block_total=block_total, filter_init=filter_init, init=init,
                            dot=dot, sym33=sym33, start=start, alpha=alpha, update=update, beta=beta, direction=direction,

@@ -100,10 +100,11 @@ def implicit_update(
 
 #: Blocks of 256 threads per SM that the CUDA float32 kernels of a step's start ("prepare") and of
 #: the CG product are compiled to fit (their __launch_bounds__, which caps the registers per
-#: thread), or None (the compiler's choice). The start's walks need 71 registers (3 blocks); capped
-#: for 5 (48 registers) it took 150.6 us instead of 177.4 on an H100 at 1024 x 1024
-#: (benchmarks/NOTES.md). The float64 kernels (108-118 registers) keep the compiler's choice.
-MIN_BLOCKS = {"prepare": 5, "product": None}
+#: thread), or None (the compiler's choice). Capped for 5 (48 registers), the start (71 registers:
+#: 3 blocks) took 150.7 us instead of 177.3 and the product (64: 4 blocks) 74.6 instead of 78.1 on
+#: an H100 at 1024 x 1024 (benchmarks/NOTES.md). The float64 kernels (108-118 registers) keep the
+#: compiler's choice.
+MIN_BLOCKS = {"prepare": 5, "product": 5}
 
 
 def launch_bounds(kernel: str, ev, pcg):

@@ -106,11 +106,11 @@ class PCG:
         self._starts = {}
         self._tol = scalar(self.tol)
         self.alpha_launch = self.record_reduce(k.alpha, [self.pq_part, self.scal, self.flags, self.cond])
-        self.update_launch = self.record(k.update, [n, self.scal, self.flags, self.pinv, self.p, self.q, self.dv,
-                                                    self.r, self.z, self.rz_part, self.rr_part])
+        self.update_launch = self.record(k.update, [n, self.scal, self.flags, self.pinv, self.q, self.r, self.z,
+                                                    self.rz_part, self.rr_part])
         self.beta_launch = self.record_reduce(k.beta, [self.max_iter, self.rz_part, self.rr_part, self.scal,
                                                        self.flags, self.cond])
-        self.direction_launch = self.record(k.direction, [n, self.scal, self.flags, self.z, self.p])
+        self.direction_launch = self.record(k.direction, [n, self.scal, self.flags, self.z, self.dv, self.p])
         self.init_launch = self.record(k.init, [n, free, self.pinv, self.b, self.dv, self.r, self.z, self.p,
                                                 self.rz_part, self.rr_part])
         self.dot_launch = self.record(k.dot, [n, free, self.p, self.q, self.pq_part])

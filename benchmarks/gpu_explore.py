@@ -25,17 +25,16 @@ from pathlib import Path
 
 import numpy as np
 import warp as wp
-
-import particledyn as pd
-from particledyn.solvers import make_solver
-from particledyn.solvers.cg import PCG
-from particledyn import stepper as stepper_module
-from particledyn.bench import cloth_scene, device_name
 from particledyn.kernels.solvers import cg as cg_kernels
 from particledyn.kernels.solvers import implicit as implicit_kernels
-from particledyn.solvers import implicit as implicit_solver
 from particledyn.kernels.stepper import NO_BLOWUP
-from particledyn.solvers import explicit
+
+import particledyn as pd
+from particledyn import stepper as stepper_module
+from particledyn.bench import cloth_scene, device_name
+from particledyn.solvers import explicit, make_solver
+from particledyn.solvers import implicit as implicit_solver
+from particledyn.solvers.cg import PCG
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from implicit_scale import fresh, stiff_bench_cloth  # noqa: E402

@@ -12,9 +12,8 @@ A step costs T = T0 + k t_iter for k CG iterations. The script times the same sc
 tolerances (different k), reads the iterations from ``solver.total_iterations``, and fits t_iter
 (per iteration) and T0 (the rest of the step); the 20-iteration step is T0 + 20 t_iter. The
 memory floor counts the bytes an iteration must move (the product reads x, p, the masses, the
-filter and the CSR adjacency, an int32 neighbour and an int32 class per slot, and writes q; the
-update reads dv, p, q, r, P, the filter and writes dv, r, z; the direction reads z, p and writes
-p) and the bandwidth that the measured t_iter implies.
+filter and the adjacency, and writes q; the update reads r, q, P and writes r, z; the direction
+reads z, p, dv and writes p, dv) and the bandwidth that the measured t_iter implies.
 
     python benchmarks/implicit_scale.py --device cuda:0 --sizes 256,1024
     python benchmarks/implicit_scale.py --device cuda:0 --sizes 1024 --configs 2:-:-,4:-:-,4:5:-,4:5:5
@@ -30,12 +29,12 @@ import time
 from typing import NamedTuple
 
 import warp as wp
+from particledyn.kernels.solvers import implicit as implicit_kernels
 
 import particledyn as pd
-from particledyn.kernels.solvers import implicit as implicit_kernels
+from particledyn.bench import cloth_scene, device_name
 from particledyn.solvers import implicit as implicit_solver
 from particledyn.solvers.cg import PCG
-from particledyn.bench import cloth_scene, device_name
 from particledyn.stepper import Stepper
 
 STIFFNESS_PER_MASS = 2.0e6
@@ -51,8 +50,8 @@ class Config(NamedTuple):
     product_blocks: int | None     # kernels.solvers.implicit.MIN_BLOCKS["product"]
 
     def __str__(self) -> str:
-        bounds = lambda b: "-" if b is None else f"{b} blocks / SM"  # noqa: E731
-        return f"{self.per_pass} per loop pass, start {bounds(self.prepare_blocks)}, product {bounds(self.product_blocks)}"
+        start, product = ("-" if b is None else f"{b} blocks / SM" for b in (self.prepare_blocks, self.product_blocks))
+        return f"{self.per_pass} per loop pass, start {start}, product {product}"
 
 
 def use(config: Config) -> None:
@@ -82,8 +81,8 @@ def floor_bytes(system) -> tuple[int, int]:
     s = system.precision.np_dtype().itemsize
     vec, sym = 3 * s, 6 * s
     product = n * (3 * vec + 2 * s) + adjacency        # x, p in; q out; mass, free
-    direction = n * 3 * vec                            # z, p in; p out
-    update = n * (7 * vec + sym)                       # dv, r in and out; p, q in; z out; P (upper triangle)
+    direction = n * 5 * vec                            # z, p, dv in; p, dv out
+    update = n * (4 * vec + sym)                       # r in and out; q in; z out; P (upper triangle)
     prepare = n * (6 * vec + sym + 3 * s) + 2 * adjacency
     finish = n * (5 * vec + s)
     return product + update + direction, prepare + finish

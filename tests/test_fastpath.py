@@ -669,3 +669,39 @@ def test_every_spring_layout_gives_the_reference_bits(layout, name, precision, m
     assert fast.stepper(solver, DT).fused
     assert_same(fast, ref, f"{layout} layout, {name}")
     np.testing.assert_array_equal(fast.derivative().numpy(), fast.deriv_eval().numpy())
+
+
+@pytest.mark.parametrize("coincident_at", [3, 21, None], ids=["in-a-group", "in-the-last-group", "none"])
+def test_grouped_spring_scatter_gives_the_reference_bits(precision, coincident_at):
+    # on the CPU, springs without a zero rest length are scattered a group at a time (their forces side
+    # by side, then added in spring order); a group holding a spring whose ends coincide (the fallback
+    # direction) and the last, partial group go one spring at a time: every case the reference's bits
+    from particledyn.kernels.forces import springs as spring_kernels
+
+    rng = np.random.default_rng(5)
+    n, m = 12, 2 * spring_kernels.SCATTER_GROUP + 7       # two whole groups and a partial one
+    x = rng.uniform(-0.5, 0.5, (n, 3))
+    first = np.where(np.arange(m) % 3 == 2, rng.integers(0, n, m), 0)   # most springs at particle 0: the order counts
+    ends = np.stack([first, (first + rng.integers(1, n, m)) % n], axis=1)
+    if coincident_at is not None:
+        x[ends[coincident_at, 1]] = x[ends[coincident_at, 0]]
+
+    def scene():
+        b = pd.Builder()
+        b.add_particles(x, rng_v, np.full(n, 0.1))
+        b.add_springs(ends[:, 0], ends[:, 1], rng_k, 0.05, rng_r)
+        b.add_force(pd.Gravity())
+        return b.build(device="cpu", precision=precision)
+
+    rng_v, rng_k, rng_r = rng.normal(0.0, 0.3, (n, 3)), rng.uniform(5.0, 20.0, m), rng.uniform(0.1, 0.6, m)
+    ref, fast = scene(), scene()
+    if coincident_at is not None:
+        assert np.any(np.all(ref.positions()[ends[:, 0]] == ref.positions()[ends[:, 1]], axis=1))
+    reference(ref, pd.SymplecticEuler(), 1e-3, 5)
+    solver = pd.SymplecticEuler()
+    fast.run(solver, 1e-3, 5)
+    springs = next(f for f in fast.forces if isinstance(f, pd.Springs))
+    term, = springs.fused_terms(fast)
+    assert term.func is spring_kernels.spring_scatter_group and term.count == 3
+    assert_same(fast, ref, f"grouped scatter, coincident spring {coincident_at}")
+    np.testing.assert_array_equal(fast.derivative().numpy(), fast.deriv_eval().numpy())

@@ -48,6 +48,20 @@ def fallback_direction(i: int, j: int, ldot: Any):
     return lh
 
 
+# (|l|, l / |l|) as the law divides: one division, three products (l / |l| is garbage at |l| = 0)
+@wp.func
+def spring_unit(l: Any):
+    length = wp.length(l)
+    return length, l * (type(length)(1.0) / length)
+
+
+# Witkin's law along the unit direction lh of a spring of length |l|:
+#   f_i = -[ks (|l| - r) + kd (ldot . lh)] lh
+@wp.func
+def spring_law(length: Any, lh: Any, ldot: Any, ks: Any, kd: Any, r: Any):
+    return -(ks * (length - r) + kd * wp.dot(ldot, lh)) * lh
+
+
 # Witkin's force on end i of a spring to j with rest length r != 0:
 #   f_i = -[ks (|l| - r) + kd (ldot . l)/|l|] l/|l|,  l = x_i - x_j
 @wp.func
@@ -55,10 +69,10 @@ def spring_force_with_rest(i: int, j: int, l: Any, ldot: Any, ks: Any, kd: Any, 
     length = wp.length(l)
     lh = l
     if length > type(length)(_EPS_LENGTH):
-        lh = l * (type(length)(1.0) / length)
+        length, lh = spring_unit(l)
     else:
         lh = fallback_direction(i, j, ldot)
-    return -(ks * (length - r) + kd * wp.dot(ldot, lh)) * lh
+    return spring_law(length, lh, ldot, ks, kd, r)
 
 
 # Witkin's force on end i of a spring to j: the law above; rest r = 0: f_i = -ks l - kd ldot (smooth
@@ -143,6 +157,75 @@ def spring_scatter_with_rest(
     fa = spring_force_with_rest(a, b, x[a] - x[b], v[a] - v[b], q[0], q[1], q[2])
     wp.atomic_add(f, a, fa)
     wp.atomic_sub(f, b, fa)
+
+
+#: Springs per element of :func:`spring_scatter_group`.
+SCATTER_GROUP = 8
+
+
+# The force on end a of spring e (r != 0) and whether its length is above the fallback's
+@wp.func
+def spring_share(ends: wp.array(dtype=wp.vec2i), params: wp.array(dtype=Any), e: int, x: wp.array(dtype=Any),
+                 v: wp.array(dtype=Any)):
+    ab = ends[e]
+    a = ab[0] & _INDEX_MASK
+    b = ab[1] & _INDEX_MASK
+    q = params[e]
+    ldot = v[a] - v[b]
+    length, lh = spring_unit(x[a] - x[b])
+    return a, b, spring_law(length, lh, ldot, q[0], q[1], q[2]), length > type(length)(_EPS_LENGTH)
+
+
+# The scatter term of a spring set without a zero rest length on the CPU, SCATTER_GROUP springs an
+# element: the group's forces in straight-line code (the compiler computes them side by side, in
+# SIMD lanes where it can), then added to both ends in spring order, so spring_scatter_with_rest's
+# sums, bit for bit; a group with a spring at the fallback's length (or the last, short group)
+# goes spring by spring (on a 2-core AMD EPYC the pass over a 256 x 256 cloth's springs took 3.11
+# instead of 3.50 ms: benchmarks/NOTES.md)
+@wp.func
+def spring_scatter_group(
+    # Model:
+    count: int,
+    ends: wp.array(dtype=wp.vec2i),
+    params: wp.array(dtype=Any),
+    # State in:
+    g: int,
+    x: wp.array(dtype=Any),
+    v: wp.array(dtype=Any),
+    t: Any,
+    # out:
+    f: wp.array(dtype=Any),
+):
+    e = g * wp.static(SCATTER_GROUP)
+    if e + wp.static(SCATTER_GROUP) <= count:
+        a0, b0, f0, ok0 = spring_share(ends, params, e, x, v)
+        a1, b1, f1, ok1 = spring_share(ends, params, e + 1, x, v)
+        a2, b2, f2, ok2 = spring_share(ends, params, e + 2, x, v)
+        a3, b3, f3, ok3 = spring_share(ends, params, e + 3, x, v)
+        a4, b4, f4, ok4 = spring_share(ends, params, e + 4, x, v)
+        a5, b5, f5, ok5 = spring_share(ends, params, e + 5, x, v)
+        a6, b6, f6, ok6 = spring_share(ends, params, e + 6, x, v)
+        a7, b7, f7, ok7 = spring_share(ends, params, e + 7, x, v)
+        if ok0 and ok1 and ok2 and ok3 and ok4 and ok5 and ok6 and ok7:
+            f[a0] = f[a0] + f0
+            f[b0] = f[b0] - f0
+            f[a1] = f[a1] + f1
+            f[b1] = f[b1] - f1
+            f[a2] = f[a2] + f2
+            f[b2] = f[b2] - f2
+            f[a3] = f[a3] + f3
+            f[b3] = f[b3] - f3
+            f[a4] = f[a4] + f4
+            f[b4] = f[b4] - f4
+            f[a5] = f[a5] + f5
+            f[b5] = f[b5] - f5
+            f[a6] = f[a6] + f6
+            f[b6] = f[b6] - f6
+            f[a7] = f[a7] + f7
+            f[b7] = f[b7] - f7
+            return
+    for k in range(e, wp.min(e + wp.static(SCATTER_GROUP), count)):
+        spring_scatter_with_rest(ends, params, k, x, v, t, f)
 
 
 # Reference "accumulate" kernel: f_i += spring_gather(i)

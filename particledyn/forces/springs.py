@@ -138,10 +138,14 @@ class Springs(Force):
             # without a zero rest length (in the precision: what the kernel compares), the law's test of
             # r per spring is left out
             rest_zero = (self.rest_length.astype(p.np_dtype) == 0.0).any()
-            law = kernels.spring_scatter if rest_zero else kernels.spring_scatter_with_rest
-            return [Term(law, (Param("ends", wp.array(dtype=wp.vec2i), self._ends_array(system)),
-                               Param("params", wp.array(dtype=p.vec3), self._params)),
-                         kind="scatter", count=self.spring_count)]
+            ends = (Param("ends", wp.array(dtype=wp.vec2i), self._ends_array(system)),
+                    Param("params", wp.array(dtype=p.vec3), self._params))
+            if rest_zero:
+                return [Term(kernels.spring_scatter, ends, kind="scatter", count=self.spring_count)]
+            # groups of springs, their forces side by side (the same sums)
+            group = kernels.SCATTER_GROUP
+            return [Term(kernels.spring_scatter_group, (Param("count", wp.int32, self.spring_count), *ends),
+                         kind="scatter", count=-(-self.spring_count // group))]
         ints = wp.array(dtype=wp.int32)
         ell = self._ell_slots(system) if layout == "ell" else None
         if ell is not None:

@@ -5,7 +5,8 @@ scatter term and the reference's per-particle gather do the same operations in t
 every comparison is bit for bit:
 
 - a spring set without a zero rest length (in the system's precision) gets the scatter term
-  without the law's r == 0 test (``spring_scatter_with_rest``); with one, the general term;
+  without the law's r == 0 test, a group of springs an element (``spring_scatter_group``); with
+  one, the general term;
 - ``system.derivative`` on the CPU replays a graph with the time in a clock array; recorded into
   a caller's own CPU capture, the caller's graph evaluates at the time of the recorded call.
 """
@@ -57,7 +58,7 @@ def scatter_law(system):
 @pytest.mark.parametrize("rest, law", [(None, "with_rest"), (0.0, "general")])
 def test_scatter_term_follows_the_rest_lengths_and_matches_the_reference(precision, rest, law):
     fast, ref = scene(precision, rest), scene(precision, rest)
-    expected = spring_kernels.spring_scatter_with_rest if law == "with_rest" else spring_kernels.spring_scatter
+    expected = spring_kernels.spring_scatter_group if law == "with_rest" else spring_kernels.spring_scatter
     assert scatter_law(fast) is expected
     solver = pd.SymplecticEuler()
     fast.run(solver, DT, STEPS)

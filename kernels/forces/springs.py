@@ -48,7 +48,7 @@ def fallback_direction(i: int, j: int, ldot: Any):
     return lh
 
 
-# (|l|, l / |l|) as the law divides: one division, three products (l / |l| is garbage at |l| = 0)
+# (|l|, l / |l|) as spring_force_with_rest divides: one division, three products (garbage at |l| = 0)
 @wp.func
 def spring_unit(l: Any):
     length = wp.length(l)
@@ -69,7 +69,7 @@ def spring_force_with_rest(i: int, j: int, l: Any, ldot: Any, ks: Any, kd: Any, 
     length = wp.length(l)
     lh = l
     if length > type(length)(_EPS_LENGTH):
-        length, lh = spring_unit(l)
+        lh = l * (type(length)(1.0) / length)
     else:
         lh = fallback_direction(i, j, ldot)
     return spring_law(length, lh, ldot, ks, kd, r)

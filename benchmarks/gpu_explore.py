@@ -25,13 +25,13 @@ from pathlib import Path
 
 import numpy as np
 import warp as wp
-from particledyn.kernels.solvers import cg as cg_kernels
-from particledyn.kernels.solvers import implicit as implicit_kernels
-from particledyn.kernels.stepper import NO_BLOWUP
 
 import particledyn as pd
 from particledyn import stepper as stepper_module
 from particledyn.bench import cloth_scene, device_name
+from particledyn.kernels.solvers import cg as cg_kernels
+from particledyn.kernels.solvers import implicit as implicit_kernels
+from particledyn.kernels.stepper import NO_BLOWUP
 from particledyn.solvers import explicit, make_solver
 from particledyn.solvers import implicit as implicit_solver
 from particledyn.solvers.cg import PCG

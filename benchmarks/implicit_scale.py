@@ -29,10 +29,10 @@ import time
 from typing import NamedTuple
 
 import warp as wp
-from particledyn.kernels.solvers import implicit as implicit_kernels
 
 import particledyn as pd
 from particledyn.bench import cloth_scene, device_name
+from particledyn.kernels.solvers import implicit as implicit_kernels
 from particledyn.solvers import implicit as implicit_solver
 from particledyn.solvers.cg import PCG
 from particledyn.stepper import Stepper

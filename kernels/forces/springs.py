@@ -48,11 +48,10 @@ def fallback_direction(i: int, j: int, ldot: Any):
     return lh
 
 
-# (|l|, l / |l|) as spring_force_with_rest divides: one division, three products (garbage at |l| = 0)
+# l / |l| given |l| = length > 0: one division, three products
 @wp.func
-def spring_unit(l: Any):
-    length = wp.length(l)
-    return length, l * (type(length)(1.0) / length)
+def spring_unit(l: Any, length: Any):
+    return l * (type(length)(1.0) / length)
 
 
 # Witkin's law along the unit direction lh of a spring of length |l|:
@@ -69,7 +68,7 @@ def spring_force_with_rest(i: int, j: int, l: Any, ldot: Any, ks: Any, kd: Any, 
     length = wp.length(l)
     lh = l
     if length > type(length)(_EPS_LENGTH):
-        lh = l * (type(length)(1.0) / length)
+        lh = spring_unit(l, length)
     else:
         lh = fallback_direction(i, j, ldot)
     return spring_law(length, lh, ldot, ks, kd, r)
@@ -171,9 +170,10 @@ def spring_share(ends: wp.array(dtype=wp.vec2i), params: wp.array(dtype=Any), e:
     a = ab[0] & _INDEX_MASK
     b = ab[1] & _INDEX_MASK
     q = params[e]
-    ldot = v[a] - v[b]
-    length, lh = spring_unit(x[a] - x[b])
-    return a, b, spring_law(length, lh, ldot, q[0], q[1], q[2]), length > type(length)(_EPS_LENGTH)
+    l = x[a] - x[b]
+    length = wp.length(l)
+    return a, b, spring_law(length, spring_unit(l, length), v[a] - v[b], q[0], q[1], q[2]), length > type(length)(
+        _EPS_LENGTH)
 
 
 # The scatter term of a spring set without a zero rest length on the CPU, SCATTER_GROUP springs an

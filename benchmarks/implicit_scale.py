@@ -16,7 +16,7 @@ filter and the adjacency, and writes q; the update reads r, q, P and writes r, z
 reads z, p, dv and writes p, dv) and the bandwidth that the measured t_iter implies.
 
     python benchmarks/implicit_scale.py --device cuda:0 --sizes 256,1024
-    python benchmarks/implicit_scale.py --device cuda:0 --sizes 1024 --configs 2:-:-,4:-:-,4:5:-,4:5:5
+    python benchmarks/implicit_scale.py --device cuda:0 --sizes 1024 --per-pass 1,2,4
     python benchmarks/implicit_scale.py --device cpu --sizes 32,64 --repeats 3
 """
 
@@ -32,8 +32,7 @@ import warp as wp
 
 import particledyn as pd
 from particledyn.bench import cloth_scene, device_name
-from particledyn.kernels.solvers import implicit as implicit_kernels
-from particledyn.solvers import implicit as implicit_solver
+from particledyn.precision import resolve_device
 from particledyn.solvers.cg import PCG
 from particledyn.stepper import Stepper
 
@@ -46,21 +45,14 @@ class Config(NamedTuple):
     """A configuration of the fast path's CG."""
 
     per_pass: int                  # PCG.iterations_per_pass
-    prepare_blocks: int | None     # kernels.solvers.implicit.MIN_BLOCKS["prepare"]
-    product_blocks: int | None     # kernels.solvers.implicit.MIN_BLOCKS["product"]
 
     def __str__(self) -> str:
-        start, product = ("-" if b is None else f"{b} blocks / SM" for b in (self.prepare_blocks, self.product_blocks))
-        return f"{self.per_pass} per loop pass, start {start}, product {product}"
+        return f"{self.per_pass} per loop pass"
 
 
 def use(config: Config) -> None:
     """Makes ``config`` the one the next fast path composed uses."""
     PCG.iterations_per_pass = config.per_pass
-    blocks = {"prepare": config.prepare_blocks, "product": config.product_blocks}
-    if implicit_kernels.MIN_BLOCKS != blocks:
-        implicit_kernels.MIN_BLOCKS.update(blocks)
-        implicit_solver._kernels.clear()
 
 
 def stiff_bench_cloth(size: int):
@@ -141,19 +133,14 @@ def main(argv=None) -> int:
     parser.add_argument("--per-pass", default=str(PCG.iterations_per_pass),
                         help="CG iterations per pass of the while loop (PCG.iterations_per_pass), comma-separated: "
                         "one table row each")
-    parser.add_argument("--configs", default="",
-                        help="instead of --per-pass: comma-separated PASS:PREPARE:PRODUCT, e.g. 2:-:-,4:5:- "
-                        "(iterations per loop pass; blocks per SM the step's start and the product kernels are "
-                        "compiled to fit, - for the compiler's choice)")
     args = parser.parse_args(argv)
+    try:
+        resolve_device(args.device)
+    except pd.SceneError as e:
+        raise SystemExit(f"implicit_scale.py: {e}") from None
     args.sizes = [int(s) for s in args.sizes.split(",") if s.strip()]
     args.tols = [float(t) for t in args.tols.split(",") if t.strip()]
-    if args.configs:
-        args.configs = [Config(int(a), None if b == "-" else int(b), None if c == "-" else int(c))
-                        for a, b, c in (item.split(":") for item in args.configs.split(",") if item.strip())]
-    else:
-        args.configs = [Config(int(k), implicit_kernels.MIN_BLOCKS["prepare"], implicit_kernels.MIN_BLOCKS["product"])
-                        for k in args.per_pass.split(",") if k.strip()]
+    args.configs = [Config(int(k)) for k in args.per_pass.split(",") if k.strip()]
     modes = [0, 64]  # eager; graphs of 64 steps (CUDA graphs, or Warp's CPU graphs)
     print(f"implicit Euler on the stiff bench cloth (ks/m = {STIFFNESS_PER_MASS:g}), {args.precision}, "
           f"dt = {args.dt:g} s, on {device_name(args.device)}, warp {wp.config.version}")

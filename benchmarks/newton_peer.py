@@ -24,6 +24,7 @@ import warp as wp
 
 import particledyn as pd
 from particledyn.bench import cloth_scene, device_name, newton_peer
+from particledyn.precision import resolve_device
 
 
 def build_newton(system, device):
@@ -73,7 +74,10 @@ def main(argv=None):
     p.add_argument("--dt", type=float, default=2e-4)
     args = p.parse_args(argv)
     wp.config.quiet = True
-    dev = wp.get_device(args.device)
+    try:
+        dev = resolve_device(args.device)
+    except pd.SceneError as e:
+        raise SystemExit(f"newton_peer.py: {e}") from None
     rows = []
     for size in [int(s) for s in args.sizes.split(",")]:
         b = cloth_scene(size)

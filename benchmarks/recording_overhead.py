@@ -63,8 +63,13 @@ def main(argv=None) -> int:
         if hasattr(wp, "LOG_WARNING"):
             wp.config.log_level = wp.LOG_WARNING
     import particledyn as pd
+    from particledyn.precision import resolve_device
     from particledyn.scenes import default_dt, get_scene
 
+    try:
+        resolve_device(args.device)
+    except pd.SceneError as e:
+        raise SystemExit(f"recording_overhead.py: {e}") from None
     scene = get_scene("hanging-cloth")
     system = scene.builder(args.size, 0).build(device=args.device)
     solver = pd.make_solver(args.solver)

@@ -18,7 +18,7 @@ import pytest
 import warp as wp
 
 import particledyn as pd
-from particledyn.kernels.forces import springs as spring_kernels
+from particledyn.kernels.forces import spring_walks as spring_kernels
 
 STEPS = 25
 DT = 2.0e-3

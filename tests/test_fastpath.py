@@ -296,21 +296,15 @@ def test_fast_path_is_bit_equal_to_the_reference(device, precision, name):
 
 
 @pytest.mark.parametrize("name", ["midpoint", "rk4"])
-@pytest.mark.parametrize("stages", ["specialized", "positions stored", "one kernel"])
-def test_every_kind_of_fused_rk_stage_gives_the_reference_bits(stages, name, monkeypatch):
-    # the stage kernels specialized per kind (RK4's position sum added up by its last stage, or
-    # carried in memory by every stage) or one kernel for every stage: the reference's sums, in its
-    # order, so its bits
-    from particledyn.solvers import explicit
-
-    monkeypatch.setattr(explicit._FusedRungeKutta, "specialize", stages != "one kernel")
-    monkeypatch.setattr(explicit._FusedRungeKutta, "positions_at_end", stages == "specialized")
+def test_every_kind_of_fused_rk_stage_gives_the_reference_bits(name):
+    # one stage kernel per kind of stage (RK4's position sum added up by its last stage): the
+    # reference's sums, in its order, so its bits
     ref, fast = (prepare(cloth_scene("cpu", "float32"), name) for _ in range(2))
     reference(ref, make_solver(name), DT, 8)
     solver = make_solver(name)
     fast.run(solver, DT, 8)
     assert fast.stepper(solver, DT).fused
-    assert_same(fast, ref, f"{name}, {stages}")
+    assert_same(fast, ref, name)
 
 
 def count_captures(monkeypatch) -> list:
@@ -652,16 +646,12 @@ def test_graph_replay_equals_eager_stepping(device, precision, name, monkeypatch
 
 
 @pytest.mark.parametrize("name", ["verlet", "implicit-euler"])
-@pytest.mark.parametrize("layout", ["scatter", "csr", "ell", "ell-slots", "ell-none"])
+@pytest.mark.parametrize("layout", ["scatter", "csr", "ell"])
 def test_every_spring_layout_gives_the_reference_bits(layout, name, precision, monkeypatch):
-    # the CPU can run each of the springs' fast-path terms (the GPU's gathers included, with either
-    # ELL prefetch), forces and Jacobian products alike: all of them sum a particle's springs in
-    # spring order (the ELL walks' empty slots of a group computed and not added), so each gives the
-    # reference's bits
-    layout, _, prefetch = layout.partition("-")
+    # the CPU can run each of the springs' fast-path terms (the GPU's gathers included), forces and
+    # Jacobian products alike: all of them sum a particle's springs in spring order (the ELL walks'
+    # empty slots skipped), so each gives the reference's bits
     monkeypatch.setitem(pd.Springs.layouts, "cpu", layout)
-    monkeypatch.setattr(pd.Springs, "ell_prefetch", prefetch or "states")
-    monkeypatch.setattr(pd.Springs, "start_prefetch", prefetch or "states")
     ref, fast = prepare(cloth_scene("cpu", precision), name), prepare(cloth_scene("cpu", precision), name)
     reference(ref, make_solver(name), DT, 8)
     solver = make_solver(name)
@@ -676,7 +666,7 @@ def test_grouped_spring_scatter_gives_the_reference_bits(precision, coincident_a
     # on the CPU, springs without a zero rest length are scattered a group at a time (their forces side
     # by side, then added in spring order); a group holding a spring whose ends coincide (the fallback
     # direction) and the last, partial group go one spring at a time: every case the reference's bits
-    from particledyn.kernels.forces import springs as spring_kernels
+    from particledyn.kernels.forces import spring_walks as spring_kernels
 
     rng = np.random.default_rng(5)
     n, m = 12, 2 * spring_kernels.SCATTER_GROUP + 7       # two whole groups and a partial one

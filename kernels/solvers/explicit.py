@@ -44,7 +44,7 @@ def rk4_combine(
 # ev: a kernels.stepper.Evaluation (the scene's applied / contact / respond functions).
 
 
-def make_rk_stage(ev, kind=None):
+def make_rk_stage(ev, kind):
     """One stage of an explicit Runge-Kutta method whose stage j + 1 depends only on stage j (Euler,
     midpoint, RK4), evaluation and update fused: k_j = f(Y_j) at t + c_j h, then either the next
     stage's argument Y_{j+1} = y + (a_{j+1,j} h) k_j, or (last stage) y1 = y + hb sum_l w_l k_l with
@@ -52,17 +52,15 @@ def make_rk_stage(ev, kind=None):
     + 2 k3 + k4, added in that order, as the reference kernel rk4_combine does).
 
     ``kind``: (first, last, second, four) fixed when the kernel is compiled (the other stages' branches
-    left out), or None: one kernel for every stage, which reads first and last from its arguments.
-    With fixed kinds the sum's position part skips a round trip through memory: k_1's is y's
-    velocity, so the first stage does not store it and the second stage adds ``w_prev`` v_y in its
-    place (the same product, so the same bits). ``four`` (RK4, whose stage arguments are kept in
+    left out; the ``first`` and ``last`` arguments repeat it). The sum's position part skips a round
+    trip through memory: k_1's is y's velocity, so the first stage does not store it and the second
+    stage adds ``w_prev`` v_y in its place (the same product, so the same bits). ``four`` (RK4, whose stage arguments are kept in
     three buffers): no stage stores the position part; the last adds it up in the same order from
     k_l's position parts, the stage arguments' velocities y_v, ``v_2``, ``v_3`` and its own (24 B
     per particle fewer per step than storing it: written by stage 2, read and written by stage 3,
     read by stage 4)."""
     S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
-    fixed = kind is not None
-    fixed_first, fixed_last, fixed_second, four = (bool(k) for k in kind) if fixed else (False,) * 4
+    fixed_first, fixed_last, fixed_second, four = (bool(k) for k in kind)
     applied, contact, respond, has_respond = ev.applied, ev.contact, ev.respond, ev.has_respond
     discard = ev.discard
 
@@ -109,11 +107,8 @@ def make_rk_stage(ev, kind=None):
         i = wp.tid()
         if flag[0] != stepper.NO_BLOWUP:
             return
-        is_first = first != 0
-        is_last = last != 0
-        if wp.static(fixed):
-            is_first = wp.static(fixed_first)
-            is_last = wp.static(fixed_last)
+        is_first = wp.static(fixed_first)
+        is_last = wp.static(fixed_last)
         if is_last and i == 0:
             stepper.advance_clock(clock_in, dt, clock_out)
         if free[i] == scalar(0.0):  # nailed: k = 0, every stage argument is y
@@ -145,7 +140,7 @@ def make_rk_stage(ev, kind=None):
             sx = sum_x[i] + sx
             sv = sum_v[i] + sv
         if not is_last:
-            if not wp.static(fixed and (fixed_first or four)):  # computed again by a later stage
+            if not wp.static(fixed_first or four):  # computed again by a later stage
                 sum_x[i] = sx
             sum_v[i] = sv
             out_x[i] = y_x[i] + coef * kx

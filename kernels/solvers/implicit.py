@@ -98,20 +98,17 @@ def implicit_update(
 # and the PCG functions pcg (kernels/solvers/cg.py). One thread per particle, padded to whole blocks.
 
 
-#: Blocks of 256 threads per SM that the CUDA float32 kernels of a step's start ("prepare") and of
-#: the CG product are compiled to fit (their __launch_bounds__, which caps the registers per
-#: thread), or None (the compiler's choice). Capped for 5 (48 registers), the start (71 registers:
-#: 3 blocks) took 150.7 us instead of 177.3 and the product (64: 4 blocks) 74.6 instead of 78.1 on
-#: an H100 at 1024 x 1024 (benchmarks/NOTES.md). The float64 kernels (108-118 registers) keep the
-#: compiler's choice.
-MIN_BLOCKS = {"prepare": 5, "product": 5}
+#: Blocks of 256 threads per SM that the CUDA float32 kernels of a step's start (prepare) and of the
+#: CG product are compiled to fit (their __launch_bounds__, which caps the registers per thread at
+#: 48). Capped so, the start (71 registers: 3 blocks) took 150.7 us instead of 177.3 and the product
+#: (64: 4 blocks) 74.6 instead of 78.1 on an H100 at 1024 x 1024 (docs/performance.md). The float64
+#: kernels (108-118 registers) keep the compiler's choice.
+BLOCKS_PER_SM = 5
 
 
-def launch_bounds(kernel: str, ev, pcg):
-    """The __launch_bounds__ of ``kernel`` ("prepare", "product") from MIN_BLOCKS: None on the CPU
-    and in float64."""
-    blocks = MIN_BLOCKS[kernel]
-    return None if blocks is None or pcg.block == 1 or ev.scalar is not wp.float32 else (pcg.block, blocks)
+def launch_bounds(ev, pcg):
+    """The __launch_bounds__ of the start and product kernels: None on the CPU and in float64."""
+    return None if pcg.block == 1 or ev.scalar is not wp.float32 else (pcg.block, BLOCKS_PER_SM)
 
 
 def make_implicit_prepare(ev, jac, pcg):
@@ -124,7 +121,7 @@ def make_implicit_prepare(ev, jac, pcg):
 
     # b = h m a + h^2 df/dx v0  (a = contact(f0)/m);  P = (M - h df/dv - h^2 df/dx)_ii^-1;
     # r = S b, z = P r, p = z, dv = 0;  partial sums of r . z, r . r
-    @wp.kernel(module="unique", module_options=stepper.KERNEL_OPTIONS, launch_bounds=launch_bounds("prepare", ev, pcg))
+    @wp.kernel(module="unique", module_options=stepper.KERNEL_OPTIONS, launch_bounds=launch_bounds(ev, pcg))
     def implicit_prepare(
         # Model:
         F: S,
@@ -222,7 +219,7 @@ def make_implicit_product(ev, jac, pcg):
     product, partial_sum = jac.product, pcg.partial_sum
 
     # q = M p - h df/dv p - h^2 df/dx p  (nailed rows: 0, filtered out);  partial sums of p . q
-    @wp.kernel(module="unique", module_options=stepper.KERNEL_OPTIONS, launch_bounds=launch_bounds("product", ev, pcg))
+    @wp.kernel(module="unique", module_options=stepper.KERNEL_OPTIONS, launch_bounds=launch_bounds(ev, pcg))
     def implicit_product(
         # Model:
         mass: wp.array(dtype=scalar),

@@ -6,6 +6,7 @@ import numpy as np
 import warp as wp
 
 from .. import validate
+from ..kernels.forces import spring_walks as walks
 from ..kernels.forces import springs as kernels
 from ..fused import Param, Term
 from .base import Force, Incidence
@@ -48,19 +49,11 @@ class Springs(Force):
     #: The fast path's spring term per device kind: "scatter" (each spring once, added to both ends:
     #: the CPU, whose launches run one thread at a time), "ell" (a per-particle gather, slot k of
     #: particle i at k n + i, one packed int32 per slot: coalesced across a warp, 4 B a slot) or
-    #: "csr" (a per-particle gather over offsets, an int32 neighbour and an int32 class per slot).
-    #: All three sum each particle's springs in spring order: the reference's sums, bit for bit.
+    #: "csr" (a per-particle gather over offsets, an int32 neighbour and an int32 class per slot:
+    #: the reference's walk, and the fallback where one int32 cannot hold a slot). All three sum
+    #: each particle's springs in spring order: the reference's sums, bit for bit
+    #: (kernels/forces/spring_walks.py; docs/performance.md for the measurements).
     layouts = {"cpu": "scatter", "cuda": "ell"}
-    #: What the ELL walks load ahead of a group of slots' arithmetic: "states" (the slots, then the
-    #: other ends' states: their loads in flight together), "slots" (the slots only) or "none" (one
-    #: slot at a time, the walks before the groups): the GPU benchmarks' experiment. All give the
-    #: same bits. "slots" is the fastest on an H100 (benchmarks/NOTES.md: the symplectic step at
-    #: 1024 x 1024 73.9 us, against 85.9 "states" and 87.2 "none"; the CG product 78.7 against 89.5).
-    ell_prefetch = "slots"
-    #: The same for the walks of an implicit step's start (the force, product and diagonal at once:
-    #: ``"jacobian_product_diagonal"``, and the diagonal alone): "none" (71 registers on sm_90,
-    #: against 107 for the groups' walks) is 39 us faster there on an H100 at 1024 x 1024.
-    start_prefetch = "none"
 
     def __init__(self, ends, stiffness, damping, rest_length):
         self.ends = validate.indices(ends, "springs: ends", shape=(-1, 2)).astype(np.int32)
@@ -141,22 +134,22 @@ class Springs(Force):
             ends = (Param("ends", wp.array(dtype=wp.vec2i), self._ends_array(system)),
                     Param("params", wp.array(dtype=p.vec3), self._params))
             if rest_zero:
-                return [Term(kernels.spring_scatter, ends, kind="scatter", count=self.spring_count)]
+                return [Term(walks.spring_scatter, ends, kind="scatter", count=self.spring_count)]
             # groups of springs, their forces side by side (the same sums)
-            group = kernels.SCATTER_GROUP
-            return [Term(kernels.spring_scatter_group, (Param("count", wp.int32, self.spring_count), *ends),
+            group = walks.SCATTER_GROUP
+            return [Term(walks.spring_scatter_group, (Param("count", wp.int32, self.spring_count), *ends),
                          kind="scatter", count=-(-self.spring_count // group))]
         ints = wp.array(dtype=wp.int32)
         ell = self._ell_slots(system) if layout == "ell" else None
         if ell is not None:
-            walk = self._ell_walks()[0]
-            return [Term(walk, (Param("width", wp.int32, ell[0]), Param("slots", ints, ell[1]), *table))]
+            return [Term(walks.spring_gather_ell,
+                         (Param("width", wp.int32, ell[0]), Param("slots", ints, ell[1]), *table))]
         return [Term(kernels.spring_gather, (Param("offsets", ints, self.incidence.offsets),
                                              Param("other", ints, self._slot_other),
                                              Param("cls", ints, self._slot_cls), *table))]
 
     def _ell_slots(self, system):
-        """(width, slots) of the ELL layout (see kernels spring_gather_ell), or None where one int32
+        """(width, slots) of the ELL layout (see kernels/forces/spring_walks.py), or None where one int32
         cannot hold a slot (2^24 particles or more, more than 127 parameter classes)."""
         n = system.particle_count
         if n >= 1 << 24 or self.class_count > 127:
@@ -164,7 +157,7 @@ class Springs(Force):
         if self._ell is None:
             offsets = self.incidence.offsets.numpy()
             degree = np.diff(offsets)
-            group = kernels.ELL_GROUP  # (the walks load a group of slots at a time: whole groups)
+            group = walks.ELL_GROUP  # (the walks load a group of slots at a time: whole groups)
             width = -(-int(degree.max()) // group) * group if n else 0
             slots = np.full((width, n), -1, dtype=np.int32)
             order = self.incidence.order
@@ -176,10 +169,6 @@ class Springs(Force):
             self._ell = (width, wp.array(slots.reshape(-1), dtype=wp.int32, device=system.device))
         return self._ell
 
-    def _ell_walks(self) -> tuple:
-        """The ELL walks (force, product, diagonal, product + diagonal) of ``ell_prefetch``."""
-        return _ELL_WALKS[self.ell_prefetch]
-
     def jacobian_terms(self, system):
         p = system.precision
         ints, table = wp.array(dtype=wp.int32), wp.array(dtype=p.scalar)
@@ -188,11 +177,9 @@ class Springs(Force):
         ell = self._ell_slots(system) if layout == "ell" else None
         if ell is not None:  # the product and the diagonal walk the force term's slots
             adjacency = (Param("width", wp.int32, ell[0]), Param("slots", ints, ell[1]), *scalars)
-            product = self._ell_walks()[1]
-            _, _, diagonal, both = _ELL_WALKS[self.start_prefetch]
-            return [Term(product, adjacency, kind="jacobian_product"),
-                    Term(diagonal, adjacency, kind="jacobian_diagonal"),
-                    Term(both, adjacency, kind="jacobian_product_diagonal")]
+            return [Term(walks.spring_jacobian_product_ell, adjacency, kind="jacobian_product"),
+                    Term(walks.spring_jacobian_diagonal_ell, adjacency, kind="jacobian_diagonal"),
+                    Term(walks.spring_jacobian_product_diagonal_ell, adjacency, kind="jacobian_product_diagonal")]
         adjacency = (Param("offsets", ints, self.incidence.offsets), Param("other", ints, self._slot_other),
                      Param("cls", ints, self._slot_cls), *scalars)
         diagonal = Term(kernels.spring_jacobian_diagonal, adjacency, kind="jacobian_diagonal")
@@ -200,7 +187,7 @@ class Springs(Force):
             if self._params is None:
                 self._params = wp.array(np.stack([self.stiffness, self.damping, self.rest_length], axis=1),
                                         dtype=p.vec3, device=system.device)
-            return [Term(kernels.spring_jacobian_scatter, (Param("ends", wp.array(dtype=wp.vec2i),
+            return [Term(walks.spring_jacobian_scatter, (Param("ends", wp.array(dtype=wp.vec2i),
                                                                  self._ends_array(system)),
                                                            Param("params", wp.array(dtype=p.vec3), self._params)),
                          kind="jacobian_scatter", count=self.spring_count), diagonal]
@@ -236,14 +223,3 @@ class Springs(Force):
         n = system.particle_count
         return (np.bincount(self.ends[:, 0], weights=self.stiffness, minlength=n)
                 + np.bincount(self.ends[:, 1], weights=self.stiffness, minlength=n))
-
-
-#: The ELL walks (force, product, diagonal, product + diagonal) per ``Springs.ell_prefetch``.
-_ELL_WALKS = {
-    "states": (kernels.spring_gather_ell, kernels.spring_jacobian_product_ell, kernels.spring_jacobian_diagonal_ell,
-               kernels.spring_jacobian_product_diagonal_ell),
-    "slots": (kernels.spring_gather_ell_slots, kernels.spring_jacobian_product_ell_slots,
-              kernels.spring_jacobian_diagonal_ell, kernels.spring_jacobian_product_diagonal_ell),
-    "none": (kernels.spring_gather_ell_looped, kernels.spring_jacobian_product_ell_looped,
-             kernels.spring_jacobian_diagonal_ell_looped, kernels.spring_jacobian_product_diagonal_ell_looped),
-}

@@ -33,21 +33,15 @@ class _FusedRungeKutta:
         final_divisor: hb = h / final_divisor, computed in the system's precision (RK4: 6).
     """
 
-    #: One kernel per kind of stage (first, middle, last), its branches fixed when it is compiled;
-    #: False: one kernel for every stage (fewer compiles, the stage kind read at run time).
-    specialize = True
-    #: With specialized stages, four stages (RK4): the last adds up the sum's position part from the
-    #: stage arguments; False: the stages carry it in memory (24 B a particle more per step; the GPU
-    #: benchmarks' comparison). The same bits either way.
-    positions_at_end = True
-
     def __init__(self, stepper, time_offsets, next_coefficients, weights, final_divisor=1.0):
         self.stepper = stepper
         stages = len(weights)
-        # four stages (RK4): the last adds up the position part from the stage arguments, kept in three buffers
-        self.four = four = self.specialize and self.positions_at_end and stages == 4
-        kinds = self.stage_kinds(stages) if self.specialize else [None] * stages
-        self.kernels = [cached_kernel(kernels.make_rk_stage, stepper.evaluation, kind) for kind in kinds]
+        # One kernel per kind of stage (first, middle, last), its branches fixed when it is compiled.
+        # Four stages (RK4): the last adds up the position part from the stage arguments, kept in
+        # three buffers (not carried in memory by every stage: 24 B a particle less per step).
+        self.four = four = stages == 4
+        self.kernels = [cached_kernel(kernels.make_rk_stage, stepper.evaluation, kind)
+                        for kind in self.stage_kinds(stages)]
         self.time_offsets, self.next_coefficients, self.weights = time_offsets, next_coefficients, weights
         self.final_divisor = final_divisor
         p, dev, n = stepper.precision, stepper.device, stepper.system.particle_count
@@ -57,8 +51,8 @@ class _FusedRungeKutta:
 
     @classmethod
     def stage_kinds(cls, stages: int) -> list:
-        """The kinds (first, last, second, four) of a method's specialized stage kernels (make_rk_stage)."""
-        four = cls.positions_at_end and stages == 4
+        """The kinds (first, last, second, four) of a method's stage kernels (make_rk_stage)."""
+        four = stages == 4
         return [(j == 0, j == stages - 1, j == 1, four) for j in range(stages)]
 
     def launches(self, src, dst, first: bool) -> list:

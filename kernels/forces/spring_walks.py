@@ -1,0 +1,383 @@
+"""The fast path's walks over a spring set: the CPU's scatter and the GPU's ELL gathers.
+
+Each walk sums the same shares as the reference kernels of :mod:`.springs` (Witkin's law and its
+Jacobian, written once there), in the same (spring) order, so each gives the reference's bits:
+
+- the CPU (whose launches run on one thread, in order) scatters: each spring is computed once and
+  added to both ends (:func:`spring_scatter`; :func:`spring_scatter_group` for spring sets without
+  a zero rest length, eight springs an element; :func:`spring_jacobian_scatter` for the Jacobian
+  products);
+- a GPU gathers over an ELL layout (:func:`spring_gather_ell`, :func:`spring_jacobian_product_ell`,
+  :func:`spring_jacobian_diagonal_ell`, :func:`spring_jacobian_product_diagonal_ell`): one thread
+  per particle, slot k of particle i at ``slots[k n + i]`` (a warp's 32 particles read 32
+  consecutive ints per slot), one int32 per slot = neighbour | class << 24, -1 past the particle's
+  last spring, the width padded to whole groups of :data:`ELL_GROUP` slots.
+
+The fallback for layouts an int32 slot cannot hold is the reference's CSR walk
+(:func:`.springs.spring_gather` and its Jacobian terms). docs/performance.md gives the measurements
+behind each walk and the ones that were tried and rejected.
+"""
+
+from typing import Any
+
+import warp as wp
+
+from .springs import (_EPS_LENGTH, spring_direction, spring_force, spring_force_with_rest,
+                      spring_jacobian, spring_jacobian_matrix, spring_jacobian_times, spring_law, spring_unit)
+
+# Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
+wp.set_module_options({"enable_backward": False})
+
+# Spring ends are validated 0 <= a < particle count <= 2^31 - 1: masking with this is the identity on
+# them, and it tells the CPU compiler that the index is not negative (Warp's array access otherwise
+# adds the wrap of a negative index to every access through it).
+_INDEX_MASK = wp.constant(0x7FFFFFFF)
+
+
+# --- the CPU: each spring once, added to both ends ------------------------------------------------
+
+
+# Fast-path scatter term (CPU): spring e computed once, f_a += f, f_b -= f   (params[e] = (ks, kd, r):
+# one load per spring, where the CPU pays an index computation per array access)
+@wp.func
+def spring_scatter(
+    # Model:
+    ends: wp.array(dtype=wp.vec2i),
+    params: wp.array(dtype=Any),
+    # State in:
+    e: int,
+    x: wp.array(dtype=Any),
+    v: wp.array(dtype=Any),
+    t: Any,
+    # out:
+    f: wp.array(dtype=Any),
+):
+    ab = ends[e]
+    a = ab[0] & _INDEX_MASK
+    b = ab[1] & _INDEX_MASK
+    q = params[e]
+    fa = spring_force(a, b, x[a] - x[b], v[a] - v[b], q[0], q[1], q[2])
+    wp.atomic_add(f, a, fa)  # on the CPU a plain add (one index computation), in launch order
+    wp.atomic_sub(f, b, fa)
+
+
+# The scatter term of a spring set without a zero rest length (Springs.fused_terms picks it at bind
+# time): spring_scatter's sums without the test of r per spring
+@wp.func
+def spring_scatter_with_rest(
+    # Model:
+    ends: wp.array(dtype=wp.vec2i),
+    params: wp.array(dtype=Any),
+    # State in:
+    e: int,
+    x: wp.array(dtype=Any),
+    v: wp.array(dtype=Any),
+    t: Any,
+    # out:
+    f: wp.array(dtype=Any),
+):
+    ab = ends[e]
+    a = ab[0] & _INDEX_MASK
+    b = ab[1] & _INDEX_MASK
+    q = params[e]
+    fa = spring_force_with_rest(a, b, x[a] - x[b], v[a] - v[b], q[0], q[1], q[2])
+    wp.atomic_add(f, a, fa)
+    wp.atomic_sub(f, b, fa)
+
+
+#: Springs per element of :func:`spring_scatter_group`.
+SCATTER_GROUP = 8
+
+
+# The force on end a of spring e (r != 0) and whether its length is above the fallback's
+@wp.func
+def spring_share(ends: wp.array(dtype=wp.vec2i), params: wp.array(dtype=Any), e: int, x: wp.array(dtype=Any),
+                 v: wp.array(dtype=Any)):
+    ab = ends[e]
+    a = ab[0] & _INDEX_MASK
+    b = ab[1] & _INDEX_MASK
+    q = params[e]
+    l = x[a] - x[b]
+    length = wp.length(l)
+    return a, b, spring_law(length, spring_unit(l, length), v[a] - v[b], q[0], q[1], q[2]), length > type(length)(
+        _EPS_LENGTH)
+
+
+# The scatter term of a spring set without a zero rest length on the CPU, SCATTER_GROUP springs an
+# element: the group's forces in straight-line code (the compiler computes them side by side, in
+# SIMD lanes where it can), then added to both ends in spring order, so spring_scatter_with_rest's
+# sums, bit for bit; a group with a spring at the fallback's length (or the last, short group)
+# goes spring by spring (faster than spring by spring throughout: docs/performance.md)
+@wp.func
+def spring_scatter_group(
+    # Model:
+    count: int,
+    ends: wp.array(dtype=wp.vec2i),
+    params: wp.array(dtype=Any),
+    # State in:
+    g: int,
+    x: wp.array(dtype=Any),
+    v: wp.array(dtype=Any),
+    t: Any,
+    # out:
+    f: wp.array(dtype=Any),
+):
+    e = g * wp.static(SCATTER_GROUP)
+    if e + wp.static(SCATTER_GROUP) <= count:
+        a0, b0, f0, ok0 = spring_share(ends, params, e, x, v)
+        a1, b1, f1, ok1 = spring_share(ends, params, e + 1, x, v)
+        a2, b2, f2, ok2 = spring_share(ends, params, e + 2, x, v)
+        a3, b3, f3, ok3 = spring_share(ends, params, e + 3, x, v)
+        a4, b4, f4, ok4 = spring_share(ends, params, e + 4, x, v)
+        a5, b5, f5, ok5 = spring_share(ends, params, e + 5, x, v)
+        a6, b6, f6, ok6 = spring_share(ends, params, e + 6, x, v)
+        a7, b7, f7, ok7 = spring_share(ends, params, e + 7, x, v)
+        if ok0 and ok1 and ok2 and ok3 and ok4 and ok5 and ok6 and ok7:
+            f[a0] = f[a0] + f0
+            f[b0] = f[b0] - f0
+            f[a1] = f[a1] + f1
+            f[b1] = f[b1] - f1
+            f[a2] = f[a2] + f2
+            f[b2] = f[b2] - f2
+            f[a3] = f[a3] + f3
+            f[b3] = f[b3] - f3
+            f[a4] = f[a4] + f4
+            f[b4] = f[b4] - f4
+            f[a5] = f[a5] + f5
+            f[b5] = f[b5] - f5
+            f[a6] = f[a6] + f6
+            f[b6] = f[b6] - f6
+            f[a7] = f[a7] + f7
+            f[b7] = f[b7] - f7
+            return
+    for k in range(e, wp.min(e + wp.static(SCATTER_GROUP), count)):
+        spring_scatter_with_rest(ends, params, k, x, v, t, f)
+
+
+# Jacobian scatter term (CPU, whose launches run one thread at a time, in order): spring e computed
+# once, acc_a += J_s (p_a - p_b), acc_b -= J_s (p_a - p_b): the gather's sums, in the same (spring)
+# order, with the other end's exactly negated terms, so the same bits at half the work
+@wp.func
+def spring_jacobian_scatter(
+    # Model:
+    ends: wp.array(dtype=wp.vec2i),
+    params: wp.array(dtype=Any),
+    # State in:
+    e: int,
+    x: wp.array(dtype=Any),
+    v: wp.array(dtype=Any),
+    p: wp.array(dtype=Any),
+    kx: Any,
+    kv: Any,
+    # out:
+    acc: wp.array(dtype=Any),
+):
+    ab = ends[e]
+    a = ab[0] & _INDEX_MASK
+    b = ab[1] & _INDEX_MASK
+    q = params[e]
+    lh, ca, cc = spring_jacobian(a, b, x[a] - x[b], v[a], v, q[0], q[1], q[2], kx, kv)
+    y = spring_jacobian_times(lh, ca, cc, p[a] - p[b])
+    acc[a] = acc[a] + y
+    acc[b] = acc[b] - y
+
+
+# --- a GPU: per-particle gathers over the ELL slots -----------------------------------------------
+#
+# The force and product walks load a group's four slots first (one coalesced load each), then each
+# slot's other end as its share is computed; the walks at a step's start (the diagonal alone, and the
+# product and diagonal at once), whose registers bound their occupancy, go one slot at a time.
+
+#: Slots per group (ELL widths are padded to whole groups).
+ELL_GROUP = 4
+
+
+# The four slots k .. k+3 of particle i (slot k of particle i at slots[k n + i])
+@wp.func
+def ell_group(slots: wp.array(dtype=wp.int32), n: int, i: int, k: int):
+    a = k * n + i
+    return wp.vec4i(slots[a], slots[a + n], slots[a + 2 * n], slots[a + 3 * n])
+
+
+# Slot s (neighbour | class << 24): (other end j, class c), or (0, 0) for an empty slot
+@wp.func
+def ell_slot_ends(s: int):
+    full = s >= 0
+    return wp.where(full, s & 0xFFFFFF, 0), wp.where(full, s >> 24, 0)
+
+
+# The force on i of a spring of class c to j (x_j, v_j loaded)
+@wp.func
+def ell_force_share(i: int, j: int, c: int, xi: Any, vi: Any, xj: Any, vj: Any, ks: wp.array(dtype=Any),
+                    kd: wp.array(dtype=Any), rest: wp.array(dtype=Any)):
+    return spring_force(i, j, xi - xj, vi - vj, ks[c], kd[c], rest[c])
+
+
+# J_s (p_i - p_j) of a spring of class c to j (x_j, p_j loaded): spring_jacobian_times(spring_jacobian(..))
+@wp.func
+def ell_product_share(i: int, j: int, c: int, xi: Any, vi: Any, pi: Any, xj: Any, pj: Any, v: wp.array(dtype=Any),
+                      ks: wp.array(dtype=Any), kd: wp.array(dtype=Any), rest: wp.array(dtype=Any), kx: Any, kv: Any):
+    lh, a, cc = spring_jacobian(i, j, xi - xj, vi, v, ks[c], kd[c], rest[c], kx, kv)
+    return spring_jacobian_times(lh, a, cc, pi - pj)
+
+
+# J_s = c I + (a - c) lh lh^T of a spring of class c to j (x_j loaded)
+@wp.func
+def ell_diagonal_share(i: int, j: int, c: int, xi: Any, vi: Any, xj: Any, v: wp.array(dtype=Any),
+                       ks: wp.array(dtype=Any), kd: wp.array(dtype=Any), rest: wp.array(dtype=Any), kx: Any, kv: Any):
+    lh, a, cc = spring_jacobian(i, j, xi - xj, vi, v, ks[c], kd[c], rest[c], kx, kv)
+    return spring_jacobian_matrix(lh, a, cc)
+
+
+# Both of a spring of class c to j, the geometry once: (J_s (p_i - p_j) with kx, kv; J_s with dkx,
+# dkv), the two functions' bits (the same expressions)
+@wp.func
+def ell_product_diagonal_share(i: int, j: int, c: int, xi: Any, vi: Any, pi: Any, xj: Any, pj: Any,
+                               v: wp.array(dtype=Any), ks: wp.array(dtype=Any), kd: wp.array(dtype=Any),
+                               rest: wp.array(dtype=Any), kx: Any, kv: Any, dkx: Any, dkv: Any):
+    sk = ks[c]
+    sd = kd[c]
+    r = rest[c]
+    a = -(kx * sk + kv * sd)
+    da = -(dkx * sk + dkv * sd)
+    lh = type(xi)()
+    cc = a
+    dc = da
+    if r != type(sk)(0.0):
+        lh, g = spring_direction(i, j, xi - xj, vi, v, r)
+        cc = -(kx * sk) * g
+        dc = -(dkx * sk) * g
+    return spring_jacobian_times(lh, a, cc, pi - pj), spring_jacobian_matrix(lh, da, dc)
+
+
+# Fast-path particle term on a GPU: f_i = sum over i's ELL slots of the spring's force, the slots
+# loaded a group at a time (-1: no spring); spring_gather's sums, in its (spring) order
+@wp.func
+def spring_gather_ell(
+    # Model:
+    width: int,
+    slots: wp.array(dtype=wp.int32),
+    ks: wp.array(dtype=Any),
+    kd: wp.array(dtype=Any),
+    rest: wp.array(dtype=Any),
+    # State in:
+    i: int,
+    x: wp.array(dtype=Any),
+    v: wp.array(dtype=Any),
+    xi: Any,
+    vi: Any,
+    m: Any,
+    t: Any,
+):
+    n = x.shape[0]
+    acc = type(xi)()
+    for k in range(0, width, wp.static(ELL_GROUP)):
+        s = ell_group(slots, n, i, k)
+        for u in range(wp.static(ELL_GROUP)):
+            if s[u] >= 0:
+                j, c = ell_slot_ends(s[u])
+                acc = acc + ell_force_share(i, j, c, xi, vi, x[j], v[j], ks, kd, rest)
+        if s[wp.static(ELL_GROUP - 1)] < 0:
+            break
+    return acc
+
+
+# The Jacobian product term on a GPU: sum over i's ELL slots of J_s (p_i - p_j), the slots loaded a
+# group at a time; spring_jacobian_product's sums, in its order
+@wp.func
+def spring_jacobian_product_ell(
+    # Model:
+    width: int,
+    slots: wp.array(dtype=wp.int32),
+    ks: wp.array(dtype=Any),
+    kd: wp.array(dtype=Any),
+    rest: wp.array(dtype=Any),
+    # State in:
+    i: int,
+    x: wp.array(dtype=Any),
+    v: wp.array(dtype=Any),
+    p: wp.array(dtype=Any),
+    xi: Any,
+    vi: Any,
+    pi: Any,
+    kx: Any,
+    kv: Any,
+):
+    n = x.shape[0]
+    acc = type(xi)()
+    for k in range(0, width, wp.static(ELL_GROUP)):
+        s = ell_group(slots, n, i, k)
+        for u in range(wp.static(ELL_GROUP)):
+            if s[u] >= 0:
+                j, c = ell_slot_ends(s[u])
+                acc = acc + ell_product_share(i, j, c, xi, vi, pi, x[j], p[j], v, ks, kd, rest, kx, kv)
+        if s[wp.static(ELL_GROUP - 1)] < 0:
+            break
+    return acc
+
+
+# The Jacobian diagonal term on a GPU: sum over i's ELL slots of J_s, one slot at a time;
+# spring_jacobian_diagonal's sums, in its order
+@wp.func
+def spring_jacobian_diagonal_ell(
+    # Model:
+    width: int,
+    slots: wp.array(dtype=wp.int32),
+    ks: wp.array(dtype=Any),
+    kd: wp.array(dtype=Any),
+    rest: wp.array(dtype=Any),
+    # State in:
+    i: int,
+    x: wp.array(dtype=Any),
+    v: wp.array(dtype=Any),
+    xi: Any,
+    vi: Any,
+    kx: Any,
+    kv: Any,
+):
+    n = x.shape[0]
+    acc = wp.diag(type(xi)())
+    for k in range(width):
+        s = slots[k * n + i]
+        if s < 0:
+            break
+        j, c = ell_slot_ends(s)
+        acc = acc + ell_diagonal_share(i, j, c, xi, vi, x[j], v, ks, kd, rest, kx, kv)
+    return acc
+
+
+# The product (kx, kv) and diagonal (dkx, dkv) terms in one walk over i's ELL slots, one slot at a
+# time: the two terms' bits
+@wp.func
+def spring_jacobian_product_diagonal_ell(
+    # Model:
+    width: int,
+    slots: wp.array(dtype=wp.int32),
+    ks: wp.array(dtype=Any),
+    kd: wp.array(dtype=Any),
+    rest: wp.array(dtype=Any),
+    # State in:
+    i: int,
+    x: wp.array(dtype=Any),
+    v: wp.array(dtype=Any),
+    p: wp.array(dtype=Any),
+    xi: Any,
+    vi: Any,
+    pi: Any,
+    kx: Any,
+    kv: Any,
+    dkx: Any,
+    dkv: Any,
+):
+    n = x.shape[0]
+    acc = type(xi)()
+    diag = wp.diag(type(xi)())
+    for k in range(width):
+        s = slots[k * n + i]
+        if s < 0:
+            break
+        j, c = ell_slot_ends(s)
+        q, d = ell_product_diagonal_share(i, j, c, xi, vi, pi, x[j], p[j], v, ks, kd, rest, kx, kv, dkx, dkv)
+        acc = acc + q
+        diag = diag + d
+    return acc, diag

@@ -50,7 +50,7 @@ def kick_drift(
     x_out[i] = x_out[i] + h * v1
 
 
-# --- fused steps (the fast path): one kernel factory per solver, specialized per scene -----------
+# --- fused steps (the fast path): one kernel factory per solver, tailored to each scene -----------
 # ev: a kernels.stepper.Evaluation (the scene's applied / contact / respond functions). One thread
 # per particle; on the CPU a scatter launch (each spring once) runs before each evaluation.
 

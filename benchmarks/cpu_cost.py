@@ -9,11 +9,11 @@ has no symbols, to the libffi trampoline that ctypes calls them through) and eve
 the minimum over ``--repeats`` interleaved repeats, all cases in one process). Cases:
 
 - ``deriv32``: ``system.derivative()`` of the 32 x 32 bench cloth (``bench.cloth_scene``), float64
-  (issue 8's target: <= 60 us); with its kernels alone (the springs' scatter pass, the particle pass);
+  (target: <= 60 us); with its kernels alone (the springs' scatter pass, the particle pass);
 - ``step256``: ``system.run(SymplecticEuler(), 2e-4, 64)`` of the 256 x 256 bench cloth, float32, per
   step (one replay of the stepper's CPU graph of 64 steps); with its kernels alone;
 - ``newton256``: Newton 1.8's ``SolverSemiImplicit`` on the same cloth (``bench.newton_peer``), per
-  step (``clear_forces`` and ``step``, as benchmarks/newton_peer.py); issue 8's target: step256 at
+  step (``clear_forces`` and ``step``, as benchmarks/newton_peer.py); the target: step256 at
   >= 1.2x Newton's speed.
 
 Callgrind needs ``valgrind`` and a C compiler with ``<valgrind/callgrind.h>`` (for the start and stop

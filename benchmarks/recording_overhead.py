@@ -12,7 +12,7 @@ that simulates (the work on the critical path; on an idle machine with a core to
 background threads, the wall-time overhead) and of the whole process (all the work), then the
 time the caller spent inside ``rec.log()``, the time the logging thread spent (overlapped with
 the next steps) and the file size. The second gives what one frame costs the caller's thread, piece by piece (best of
-30, the least disturbed), against the steps between frames. The target of issue 12: <= 25 % for
+30, the least disturbed), against the steps between frames. The target: <= 25 % for
 a 256 x 256 cloth recorded every 10th step on the CPU.
 """
 

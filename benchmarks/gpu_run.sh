@@ -1,0 +1,51 @@
+#!/usr/bin/env bash
+# The GPU measurements of docs/performance.md in one call, on a machine with a CUDA device where
+# `import warp` works (and `import particledyn`: installed, or this checkout on PYTHONPATH; Newton
+# for the peer table: pip install newton==1.8.0). Each part runs under its own time limit and all
+# of them under DEADLINE seconds; each writes its log to OUT (default ./gpu-results).
+#
+#   bash benchmarks/gpu_run.sh                    # every part, most telling first
+#   bash benchmarks/gpu_run.sh peer implicit      # some parts
+#   DEADLINE=300 OUT=/tmp/out bash benchmarks/gpu_run.sh
+#
+# Parts: tests (the CUDA-marked tests: fast path against reference on the device, every kernel
+# compiled), alltests (every test's CUDA case, ~7 minutes: not in the default set), peer (particledyn against Newton, symplectic Euler, 256-2048), bench (throughput of the explicit
+# solvers), implicit (implicit Euler's CG at 1024 x 1024), run64 (the main job's steps per second).
+set -uo pipefail
+repo=$(cd "$(dirname "$0")/.." && pwd)
+OUT=${OUT:-$PWD/gpu-results}
+mkdir -p "$OUT"
+export PYTHONUNBUFFERED=1 RERUN_ANALYTICS=0
+python3 -c 'import warp, particledyn' 2>/dev/null || export PYTHONPATH="$repo${PYTHONPATH:+:$PYTHONPATH}"
+python3 -c 'import warp, sys; warp.config.quiet = True; sys.exit(0 if warp.is_cuda_available() else 1)' || {
+  echo "gpu_run.sh: no CUDA device here (Warp finds none)"; exit 1; }
+nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader 2>/dev/null | tee "$OUT/gpu.txt"
+python3 -c 'import warp; print("warp", warp.config.version)' | tee -a "$OUT/gpu.txt"
+left() { echo $(( ${DEADLINE:-580} - SECONDS )); }
+part() {  # part NAME LIMIT COMMAND...: COMMAND under min(LIMIT, the time left), its log in OUT/NAME.log
+  local name=$1 limit=$2 t; shift 2
+  t=$(( $(left) < limit ? $(left) : limit ))
+  if (( t < 15 )); then echo "== $name: skipped (no time left)"; return; fi
+  echo "== $name (limit ${t} s, at ${SECONDS} s)"
+  (cd "$repo" && timeout "$t" "$@") > "$OUT/$name.log" 2>&1
+  echo "   exit $? ; $OUT/$name.log"
+  grep -E '^\|' "$OUT/$name.log" | tail -12
+  tail -3 "$OUT/$name.log" | grep -v '^|'
+}
+run_part() {
+  case $1 in
+    peer) part peer 150 python3 benchmarks/newton_peer.py --device cuda:0 --sizes 256,1024,2048 --repeats 5 ;;
+    tests) part tests 300 python3 -m pytest -q -p no:cacheprovider -m cuda tests ;;
+    alltests) part alltests 500 python3 -m pytest -q -p no:cacheprovider -k cuda tests ;;
+    bench) part bench 120 python3 -m particledyn bench throughput --device cuda:0 --sizes 256,1024 \
+             --solvers symplectic-euler,verlet,rk4 --steps 64 --repeats 5 ;;
+    implicit) part implicit 120 python3 benchmarks/implicit_scale.py --device cuda:0 --sizes 1024 --repeats 3 ;;
+    run64) part run64 60 python3 -m particledyn run hanging-cloth --size 64 --device cuda:0 --steps 200000 \
+             --solver symplectic-euler ;;
+    *) echo "== $1: no such part (peer, tests, alltests, bench, implicit, run64)" ;;
+  esac
+}
+parts=("$@")
+(( ${#parts[@]} )) || parts=(peer tests implicit bench run64)
+for what in "${parts[@]}"; do run_part "$what"; done
+echo "== done in ${SECONDS} s; logs in $OUT"

@@ -81,7 +81,7 @@ class PCG:
     #: CG iterations per pass of a graph's while loop (the loop's condition is tested between passes;
     #: iterations after convergence do nothing, so this changes no bit of a result). Four: on an H100
     #: at 1024 x 1024 1.9 / 0.8 us less per iteration than two (eager / in 64-step graphs), 2 us less
-    #: than one on an H200, for 1.5 iterations' no-op launches per solve (benchmarks/NOTES.md).
+    #: than one on an H200, for 1.5 iterations' no-op launches per solve (docs/performance.md).
     iterations_per_pass = 4
 
     def __init__(self, particle_count: int, device, precision, *, free: wp.array, tol: float, max_iter: int):

@@ -2,7 +2,7 @@
 
 A fused solver kernel is written once in ``kernels/solvers/<solver>.py`` as a factory over a
 :class:`particledyn.fused.Composition` (the scene's generated force, contact and response
-functions); :func:`make_evaluation` gives it the functions below, specialized to the scene:
+functions); :func:`make_evaluation` gives it the functions below, made for the scene:
 
 - ``applied(F, i, x, v, m, t, ext, acc)``: the force [N] on particle i from the force objects (no
   contact forces): what the CPU's scatter pass put into ``acc``, plus the external forces ``ext``,
@@ -48,7 +48,7 @@ def advance_clock(clock_in: wp.array(dtype=wp.float64), dt: wp.float64, clock_ou
 
 
 class Evaluation:
-    """The scene-specialized functions a fused solver kernel calls (see the module docstring).
+    """The functions made for the scene that a fused solver kernel calls (see the module docstring).
 
     Attributes:
         comp: The composition it was made for; ``F`` in the kernels is ``comp.struct`` (each system

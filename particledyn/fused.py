@@ -25,7 +25,7 @@ kind are fixed:
 struct type holding every term's parameters and four generated functions (``particle_force``,
 ``contact``, ``respond``, ``scatter``) that call the terms in the system's force order. The
 fused solver kernels (``kernels/solvers/*.py``) take the struct and call those functions, so a
-solver kernel is written once and specialized per scene: what a scene does not have is not in its
+solver kernel is written once and generated for each scene: what a scene does not have is not in its
 kernel. Generated code is cached by its source text and the identity of the term functions, so
 systems with the same kinds of forces share compiled kernels.
 """

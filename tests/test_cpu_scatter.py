@@ -1,4 +1,4 @@
-"""The CPU fast path's specializations (lane cpuperf) against the reference path.
+"""The CPU fast path's spring scatter terms and derivative graph against the reference path.
 
 Oracle: the Witkin loop (``solver.step`` and ``deriv_eval``) on the same scene. The CPU's spring
 scatter term and the reference's per-particle gather do the same operations in the same order, so

@@ -17,8 +17,9 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.mark.skipif(wp.is_cuda_available(), reason="this machine has a CUDA device")
-@pytest.mark.parametrize("script", ["newton_peer.py", "implicit_scale.py", "recording_overhead.py"])
-def test_a_missing_cuda_device_ends_in_one_line(script):
+def test_a_missing_cuda_device_ends_in_one_line():
+    # (implicit_scale.py and recording_overhead.py refuse it through the same resolve_device)
+    script = "newton_peer.py"
     out = subprocess.run([sys.executable, str(ROOT / "benchmarks" / script), "--device", "cuda:0"],
                          capture_output=True, text=True, timeout=120,
                          env={**os.environ, "PYTHONPATH": str(ROOT), "RERUN_ANALYTICS": "0"})

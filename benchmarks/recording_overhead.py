@@ -83,8 +83,10 @@ def main(argv=None) -> int:
     tmp = tempfile.mkdtemp(prefix="particledyn-bench-")
     # warm up: kernels compiled or loaded, the recorder's code paths run once
     system.run(solver, dt, 2)
-    pd.record(system, solver, dt, 2, os.path.join(tmp, "warmup.rrd"), every=1, body="cloth", color_by="strain")
-    pd.record(system, solver, dt, 2, os.path.join(tmp, "warmup.rrd"), every=1, body="cloth", color_by="speed")
+    pd.record(system, solver, dt, 2, os.path.join(tmp, "warmup.rrd"), every=1, body="cloth", color_by="strain",
+              overwrite=True)
+    pd.record(system, solver, dt, 2, os.path.join(tmp, "warmup.rrd"), every=1, body="cloth", color_by="speed",
+              overwrite=True)
     wp.synchronize_device(system.device)
 
     def clocks() -> tuple[float, float, float]:
@@ -105,7 +107,7 @@ def main(argv=None) -> int:
     def recorded(options) -> dict:
         path = os.path.join(tmp, "run.rrd")
         t0 = clocks()
-        with pd.Recorder(path, system, body="cloth", **options) as rec:
+        with pd.Recorder(path, system, body="cloth", overwrite=True, **options) as rec:
             for _ in range(args.frames):
                 system.run(solver, dt, args.every)
                 rec.log()
@@ -149,7 +151,8 @@ def main(argv=None) -> int:
               "energies (kinetic + potential)": lambda: (system.kinetic_energy(), system.potential_energy())}
     open_recorders = []
     for v in chosen:
-        rec = pd.Recorder(os.path.join(tmp, "pieces.rrd"), system, body="cloth", **(VARIANTS[v] | {"energy": False}))
+        rec = pd.Recorder(os.path.join(tmp, "pieces.rrd"), system, body="cloth", overwrite=True,
+                          **(VARIANTS[v] | {"energy": False}))
         open_recorders.append(rec)
         # the part of log() after the energies, in the caller (on the CPU after the first frame: copying
         # x and v for the logging thread), and all of the frame's drawing and copies wherever they run

@@ -13,8 +13,8 @@ import particledyn as pd
 
 
 class Example:
-    def __init__(self, size: int = 32, device=None, precision: str = "float32", out: str | None = None,
-                 seed: int = 0):
+    def __init__(self, size: int = 64, device=None, precision: str = "float32", out: str | None = None,
+                 overwrite: bool = False, seed: int = 0):
         rng = np.random.default_rng(seed)
         h = 0.5  # half the box's width [m]
         x = rng.uniform([-h + 0.05, 0.3, -h + 0.05], [h - 0.05, 1.5, h - 0.05], size=(size, 3))
@@ -28,7 +28,7 @@ class Example:
         self.system = b.build(device=device, precision=precision)
         self.solver = pd.SymplecticEuler()
         self.substeps, self.dt = 16, 1.0 / 60.0 / 16  # no springs: dt is set by how fine the bounces are
-        self.recorder = pd.Recorder(out, self.system, body="balls") if out else None
+        self.recorder = pd.Recorder(out, self.system, body="balls", overwrite=overwrite) if out else None
 
     def step(self):
         """One frame: ``substeps`` steps through the system's step loop."""
@@ -46,11 +46,12 @@ class Example:
 
 if __name__ == "__main__":
     parser = pd.examples.create_parser(__doc__, frames=240, out="bouncing_balls.rrd",
-                                       size=32, size_help="balls", min_size=1)
+                                       size=64, size_help="balls", min_size=1)
     parser.add_argument("--seed", type=int, default=0, help="random seed of positions and velocities")
     args = parser.parse_args()
     example = pd.examples.run(
-        lambda: Example(size=args.size, device=args.device, out=args.out or None, seed=args.seed), args)
+        lambda: Example(size=args.size, device=args.device, out=args.out or None, overwrite=args.force,
+                        seed=args.seed), args)
     s = example.system
     print(f"{s.step_count} steps ({s.time:.3g} s simulated) of {s.particle_count} balls; kinetic energy "
           f"{s.kinetic_energy():.4g} J" + (f"; wrote {args.out}" if args.out else ""))

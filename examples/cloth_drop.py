@@ -13,7 +13,8 @@ import particledyn as pd
 
 
 class Example:
-    def __init__(self, size: int = 20, device=None, precision: str = "float32", out: str | None = None):
+    def __init__(self, size: int = 20, device=None, precision: str = "float32", out: str | None = None,
+                 overwrite: bool = False):
         b = pd.Builder()
         width = 1.0
         b.add_cloth_grid(size, size, width / (size - 1), origin=(-0.5 * width, 0.5, -0.5 * width),
@@ -28,7 +29,7 @@ class Example:
         frame_dt = 1.0 / 60.0
         self.substeps = max(1, math.ceil(frame_dt / (0.8 * self.system.max_stable_dt(self.solver))))
         self.dt = frame_dt / self.substeps
-        self.recorder = pd.Recorder(out, self.system, body="cloth") if out else None
+        self.recorder = pd.Recorder(out, self.system, body="cloth", overwrite=overwrite) if out else None
 
     def step(self):
         """One frame: ``substeps`` steps through the system's step loop."""
@@ -48,7 +49,8 @@ if __name__ == "__main__":
     parser = pd.examples.create_parser(__doc__, frames=120, out="cloth_drop.rrd",
                                        size=20, size_help="particles per side")
     args = parser.parse_args()
-    example = pd.examples.run(lambda: Example(size=args.size, device=args.device, out=args.out or None), args)
+    example = pd.examples.run(
+        lambda: Example(size=args.size, device=args.device, out=args.out or None, overwrite=args.force), args)
     s = example.system
     print(f"{s.step_count} steps ({s.time:.3g} s simulated) of {s.particle_count} particles; "
           f"lowest particle at y = {s.positions()[:, 1].min():.4f} m" + (f"; wrote {args.out}" if args.out else ""))

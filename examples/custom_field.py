@@ -29,7 +29,7 @@ def whirlpool(x: wp.vec3, v: wp.vec3, t: float):
 
 class Example:
     def __init__(self, size: int = 500, device=None, precision: str = "float32", out: str | None = None,
-                 seed: int = 0):
+                 overwrite: bool = False, seed: int = 0):
         rng = np.random.default_rng(seed)
         b = pd.Builder()
         b.add_particles(rng.uniform([-1.0, 0.5, -1.0], [1.0, 1.5, 1.0], size=(size, 3)), masses=0.01)
@@ -37,7 +37,7 @@ class Example:
         self.system = b.build(device=device, precision=precision)
         self.solver = pd.RK4()
         self.substeps, self.dt = 4, 1.0 / 60.0 / 4
-        self.recorder = pd.Recorder(out, self.system, body="swarm") if out else None
+        self.recorder = pd.Recorder(out, self.system, body="swarm", overwrite=overwrite) if out else None
 
     def step(self):
         """One frame: ``substeps`` steps through the system's step loop."""
@@ -57,7 +57,8 @@ if __name__ == "__main__":
     parser = pd.examples.create_parser(__doc__, frames=300, out="custom_field.rrd",
                                        size=500, size_help="particles", min_size=1)
     args = parser.parse_args()
-    example = pd.examples.run(lambda: Example(size=args.size, device=args.device, out=args.out or None), args)
+    example = pd.examples.run(
+        lambda: Example(size=args.size, device=args.device, out=args.out or None, overwrite=args.force), args)
     x = example.system.positions()
     r = np.hypot(x[:, 0], x[:, 2])
     print(f"{example.system.step_count} steps; mean distance from the ring {np.mean(np.abs(r - 0.5)):.3f} m"

@@ -19,7 +19,7 @@ class Example:
     """Builds the scene; ``step`` advances one frame (1/60 s), ``render`` records it."""
 
     def __init__(self, size: int = 20, device=None, precision: str = "float32", out: str | None = None,
-                 color_by: str | None = None):
+                 overwrite: bool = False, color_by: str | None = None):
         b = pd.Builder()
         width = 1.0
         grid = b.add_cloth_grid(size, size, width / (size - 1), origin=(-0.5 * width, 1.5, -0.5 * width),
@@ -33,7 +33,8 @@ class Example:
         # substeps: stay below 80% of the solver's estimated stable step
         self.substeps = max(1, math.ceil(frame_dt / (0.8 * self.system.max_stable_dt(self.solver))))
         self.dt = frame_dt / self.substeps
-        self.recorder = pd.Recorder(out, self.system, body="cloth", color_by=color_by) if out else None
+        self.recorder = pd.Recorder(out, self.system, body="cloth", overwrite=overwrite,
+                                    color_by=color_by) if out else None
 
     def step(self):
         """One frame: ``substeps`` steps through the system's step loop."""
@@ -56,7 +57,8 @@ if __name__ == "__main__":
                         help="colour the cloth by spring strain or particle speed")
     args = parser.parse_args()
     example = pd.examples.run(
-        lambda: Example(size=args.size, device=args.device, out=args.out or None, color_by=args.color_by), args)
+        lambda: Example(size=args.size, device=args.device, out=args.out or None, overwrite=args.force,
+                        color_by=args.color_by), args)
     s = example.system
     print(f"{s.step_count} steps ({s.time:.3g} s simulated) of {s.particle_count} particles"
           + (f"; wrote {args.out}" if args.out else ""))

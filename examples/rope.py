@@ -15,7 +15,8 @@ import particledyn as pd
 
 
 class Example:
-    def __init__(self, size: int = 48, device=None, precision: str = "float32", out: str | None = None):
+    def __init__(self, size: int = 48, device=None, precision: str = "float32", out: str | None = None,
+                 overwrite: bool = False):
         n, length = size, 1.0
         x = np.zeros((n, 3))
         x[:, 0] = np.linspace(0.0, length, n)  # horizontal, 1.5 m up
@@ -33,7 +34,7 @@ class Example:
         frame_dt = 1.0 / 60.0
         self.substeps = max(1, math.ceil(frame_dt / (0.8 * self.system.max_stable_dt(self.solver))))
         self.dt = frame_dt / self.substeps
-        self.recorder = pd.Recorder(out, self.system, body="rope") if out else None
+        self.recorder = pd.Recorder(out, self.system, body="rope", overwrite=overwrite) if out else None
 
     def step(self):
         """One frame: ``substeps`` steps through the system's step loop."""
@@ -53,7 +54,8 @@ if __name__ == "__main__":
     parser = pd.examples.create_parser(__doc__, frames=180, out="rope.rrd",
                                        size=48, size_help="particles", min_size=3)
     args = parser.parse_args()
-    example = pd.examples.run(lambda: Example(size=args.size, device=args.device, out=args.out or None), args)
+    example = pd.examples.run(
+        lambda: Example(size=args.size, device=args.device, out=args.out or None, overwrite=args.force), args)
     s = example.system
     print(f"{s.step_count} steps ({s.time:.3g} s simulated) of {s.particle_count} particles"
           + (f"; wrote {args.out}" if args.out else ""))

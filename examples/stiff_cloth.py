@@ -54,6 +54,7 @@ def main(argv=None) -> int:
     parser.add_argument("--device", default="cpu", help='"cpu" or "cuda:0"')
     parser.add_argument("--num-frames", type=int, default=120, help="frames to simulate (one step each)")
     parser.add_argument("--out", default=None, help="optional .rrd recording to write")
+    parser.add_argument("--force", action="store_true", help="let --out replace an existing file")
     parser.add_argument("--solver", default="implicit-euler", choices=sorted(pd.SOLVERS), help="solver (CLI name)")
     parser.add_argument("--size", type=int, default=32, help="particles per cloth side")
     parser.add_argument("--dt", type=float, default=1.0 / 60.0, help="step [s] (one per frame)")
@@ -82,9 +83,11 @@ def main(argv=None) -> int:
         return 2
 
     try:
-        recorder = pd.Recorder(args.out, system, body="cloth") if args.out else None
+        recorder = pd.Recorder(args.out, system, body="cloth", overwrite=args.force) if args.out else None
     except pd.RecordingError as e:
-        print(f"error: {e}", file=sys.stderr)
+        exists = isinstance(e.cause, FileExistsError)
+        print(f"error: {args.out} already exists: add --force to replace it" if exists else f"error: {e}",
+              file=sys.stderr)
         return 2
 
     start = time.perf_counter()

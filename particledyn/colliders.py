@@ -92,6 +92,17 @@ class Collider:
         default) if the collider has none."""
         return None
 
+    def dissipates(self, system) -> list[str]:
+        """What contact takes from the mechanical energy, in words (a run's summary names them):
+        "inelastic bounces" where a restitution is < 1, "friction" where a friction is > 0 (the
+        collider's ``restitution`` and ``friction`` arrays, where it has them)."""
+        words = []
+        if np.any(np.asarray(getattr(self, "restitution", 1.0)) < 1.0):
+            words.append("inelastic bounces")
+        if np.any(np.asarray(getattr(self, "friction", 0.0)) > 0.0):
+            words.append("friction")
+        return words
+
     def outline(self) -> list:
         """What to draw (the drawing protocol of recorders and benchmarks): shapes such as
         :class:`PlaneOutline`; none by default."""

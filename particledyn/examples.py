@@ -4,7 +4,8 @@
 
     parser = pd.examples.create_parser(__doc__, frames=120, out="cloth.rrd", size=20, size_help="particles per side")
     args = parser.parse_args()
-    example = pd.examples.run(lambda: Example(size=args.size, device=args.device, out=args.out or None), args)
+    example = pd.examples.run(lambda: Example(size=args.size, device=args.device, out=args.out or None,
+                                              overwrite=args.force), args)
 """
 
 from __future__ import annotations
@@ -18,7 +19,8 @@ __all__ = ["create_parser", "run"]
 def create_parser(doc: str, *, frames: int, out: str, size: int, size_help: str,
                   min_size: int = 2) -> argparse.ArgumentParser:
     """The options every example takes: ``--device``, ``--num-frames`` (>= 0), ``--out`` ('' for
-    none), ``--size`` (>= ``min_size``) and ``--verbose`` (Warp's own messages; quiet otherwise)."""
+    none), ``--force`` (let ``--out`` replace an existing file), ``--size`` (>= ``min_size``) and
+    ``--verbose`` (Warp's own messages; quiet otherwise)."""
 
     def at_least(least, what):
         def parse(text):
@@ -36,6 +38,7 @@ def create_parser(doc: str, *, frames: int, out: str, size: int, size_help: str,
     parser.add_argument("--num-frames", type=at_least(0, "--num-frames"), default=frames,
                         help="frames of 1/60 s to simulate")
     parser.add_argument("--out", default=out, help="Rerun recording to write ('' for none)")
+    parser.add_argument("--force", action="store_true", help="let --out replace an existing file")
     parser.add_argument("--size", type=at_least(min_size, "--size"), default=size, help=size_help)
     parser.add_argument("--verbose", action="store_true", help="show Warp's messages (initialization, module loads)")
     return parser
@@ -43,25 +46,34 @@ def create_parser(doc: str, *, frames: int, out: str, size: int, size_help: str,
 
 def run(make_example, args):
     """Initializes Warp (quietly unless ``--verbose``), makes the example on ``--device`` and runs
-    ``--num-frames`` frames of ``example.step()`` then ``example.render()``, closing it at the end
-    (its recording complete). Returns the example; a bad scene, a blow-up or a failed recording
-    ends the script with its one-line message (exit status 1)."""
+    ``--num-frames`` frames of ``example.step()`` then ``example.render()`` through the library's
+    frame loop (:func:`particledyn.loop.frame_loop`, a frame a step), closing it at the end (its
+    recording complete). Returns the example; a bad scene, a blow-up or a failed recording (an
+    existing ``--out`` without ``--force`` among them) ends the script with its one-line message
+    (exit status 1)."""
     import warp as wp
 
     from . import InstabilityError, SceneError
+    from .loop import frame_loop
     from .quiet import init_warp
     from .recorder import RecordingError
+
+    def advance(frames: int) -> None:
+        for _ in range(frames):  # a loop over frames, each a call of system.run
+            example.step()
 
     init_warp(verbose=args.verbose)
     try:
         with wp.ScopedDevice(args.device):
             example = make_example()
             try:
-                for _ in range(args.num_frames):
-                    example.step()
-                    example.render()
+                frame_loop(advance, args.num_frames, every=1, frame=example.render, sync=wp.synchronize)
             finally:
                 example.close()
-    except (SceneError, InstabilityError, RecordingError) as e:
+    except RecordingError as e:
+        if isinstance(e.cause, FileExistsError):  # the example's own option for overwrite=True
+            sys.exit(f"error: {e.path} already exists: add --force to replace it")
+        sys.exit(f"error: {e}")
+    except (SceneError, InstabilityError) as e:
         sys.exit(f"error: {e}")
     return example

@@ -323,7 +323,8 @@ def test_run_summary_and_recording(tmp_path):
     out = tmp_path / "cloth.rrd"
     r = cli("run", "hanging-cloth", "--size", "4", "--steps", "20", "--every", "5", "--out", out)
     assert r.returncode == 0, r.stderr
-    assert r.stderr == ""  # no progress bar when stderr is not a terminal, no Warp chatter
+    # no progress bar when stderr is not a terminal, no Warp chatter: only the scene and its choice
+    assert [line.split(":")[0] for line in r.stderr.splitlines()] == ["particledyn run"] * 2, r.stderr
     text = r.stdout
     for key in ("steps            20", "simulated time", "wall time", "steps/s", "particle-steps/s", "energy",
                 "state            finite", "logging", "5 frames"):
@@ -383,7 +384,8 @@ def test_blow_up_with_recording_keeps_a_valid_file(tmp_path):
     out = tmp_path / "blow.rrd"
     r = cli("run", "hanging-cloth", "--size", "4", "--solver", "euler", "--dt", "0.05", "--steps", "400",
             "--every", "1", "--out", out, "--no-stability-check")
-    assert r.returncode == 2 and len(r.stderr.splitlines()) == 1
+    errors = [line for line in r.stderr.splitlines() if not line.startswith("particledyn run: ")]  # the choice
+    assert r.returncode == 2 and len(errors) == 1, r.stderr
     assert "simulation blew up at step" in r.stderr
     assert str(out) in r.stderr and "frames before it" in r.stderr
     v = subprocess.run([sys.executable, "-m", "rerun", "rrd", "verify", str(out)], capture_output=True, env=ENV)
@@ -615,7 +617,7 @@ def test_an_internal_error_is_one_line_and_the_traceback_only_with_verbose(monke
     def broken(args):
         raise TypeError("a bug")
 
-    monkeypatch.setattr(particledyn.cli, "resolve_scene", broken)
+    monkeypatch.setattr(particledyn.cli.run, "resolve_scene", broken)
     assert main(["run", "rope"]) == 1
     err = capsys.readouterr().err
     assert err == "particledyn: internal error: TypeError: a bug (a bug; --verbose shows the traceback)\n"

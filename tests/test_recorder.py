@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import particledyn as pd
-from particledyn.cli import simulate
+from particledyn.loop import simulate
 from particledyn.colliders import PlaneOutline
 from particledyn.forces import Force
 from particledyn.scenes import get_scene
@@ -22,8 +22,9 @@ from particledyn.scenes import get_scene
 rr = pytest.importorskip("rerun")
 from rerun.chunk import RrdReader  # noqa: E402
 
-from particledyn.recorder import (COLOR_FLOOR, _COOLWARM, _LIGHT, _NAILED_COLOR, _SURFACE_COLOR, _VIRIDIS, Recorder,  # noqa: E402
-                                  RecordingError, _colormap, drawn_segments, vertex_normals)
+from particledyn.recorder import Recorder, RecordingError, drawn_segments, vertex_normals  # noqa: E402
+from particledyn.recorder.drawing import (COLOR_FLOOR, _COOLWARM, _LIGHT, _NAILED_COLOR, _SURFACE_COLOR,  # noqa: E402
+                                          _VIRIDIS, _colormap)
 
 ENV = dict(os.environ, RERUN_ANALYTICS="0")
 
@@ -110,8 +111,8 @@ def _record(tmp_path, scene="hanging-cloth", size=4, solver="verlet", dt=1e-3, s
             precision="float32", device="cpu", **recorder_options):
     sc = get_scene(scene)
     system = _system(scene, size, precision, device)
-    path = tmp_path / f"{scene}.rrd"
-    with Recorder(path, body=sc.body, **recorder_options) as rec:
+    path = tmp_path / f"{scene}.rrd"  # one name per scene: a test that records twice replaces it
+    with Recorder(path, body=sc.body, overwrite=True, **recorder_options) as rec:
         rec.open(system)
         simulate(system, pd.make_solver(solver), dt, steps, every=every, recorder=rec)
     return path, system, sc

@@ -55,7 +55,7 @@ def test_a_signal_ends_a_recording_run_like_ctrl_c(tmp_path, sig, words):
     proc.send_signal(sig)
     stdout, stderr = proc.communicate(timeout=120)
     assert proc.returncode == 128 + sig
-    lines = stderr.splitlines()
+    lines = [line for line in stderr.splitlines() if not line.startswith("particledyn run: ")]  # the choice
     assert len(lines) == 1 and "Traceback" not in stderr, stderr
     assert lines[0].startswith(f"particledyn: {words} at step "), lines[0]
     assert stdout == ""  # no summary after an interruption
@@ -84,7 +84,7 @@ def test_ctrl_c_at_any_moment_of_start_up_is_one_line_and_130(tmp_path, delay):
             break
         # else it landed in this harness, between its print and main() (no particledyn frame): again
     assert proc.returncode == 130, stderr
-    lines = stderr.splitlines()
+    lines = [line for line in stderr.splitlines() if not line.startswith("particledyn run: ")]  # the choice
     assert len(lines) == 1 and lines[0].startswith("particledyn: interrupted (Ctrl-C)"), stderr
     if (tmp_path / "r.rrd").exists():  # the recording had been opened: it is closed and valid
         assert verify(tmp_path / "r.rrd").returncode == 0

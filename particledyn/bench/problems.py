@@ -130,7 +130,7 @@ def _omega_max(size: int, mass: float, ks: float) -> float:
 
 
 def cloth(size: int = 32, duration: float = 1.0, ks: float = 50.0) -> Problem:
-    """Issue 9's non-stiff cloth: size x size particles (1 m square, horizontal at first),
+    """The non-stiff cloth of the work-precision study: size x size particles (1 m square, horizontal at first),
     structural + shear + bend springs ks = 50 N/m, kd = 0.01 N s/m, m = 1e-3 kg per particle,
     two corners of one edge nailed, gravity, 1 s. Errors: RMS particle distance / 1 m."""
     mass, kd = 1e-3, 0.01

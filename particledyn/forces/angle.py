@@ -95,6 +95,10 @@ class AngleSprings(Force):
                   outputs=[e], device=system.device)
         return system.sum(e)
 
+    def dissipates(self, system):
+        """["angle-spring damping"] where any angle spring has damping kd > 0."""
+        return ["angle-spring damping"] if np.any(self.kd > 0.0) else []
+
     def damping_bound(self, system):
         # Linearized as stiffness_bound: a torque damper kd acts like a linear damper kd / arm^2 on
         # the end particles, and on the vertex with up to twice that (Gershgorin row sums, 2x)

@@ -53,6 +53,12 @@ class Force:
         """Potential energy [J] of the conservative part of the force at positions ``x``."""
         return 0.0
 
+    def dissipates(self, system) -> list[str]:
+        """What this force changes the mechanical energy by, besides the integrator's error, in words
+        (a run's summary names them): none for a force with a potential, "work by <name>" for one
+        without (a field, a vortex); damped and dragging forces name their damping."""
+        return [] if type(self).potential_energy is not Force.potential_energy else [f"work by {self.name}"]
+
     def stiffness_bound(self, system) -> np.ndarray | None:
         """Per-particle upper bound of the summed stiffness acting on it [N/m], or None.
 

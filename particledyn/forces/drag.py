@@ -29,6 +29,10 @@ class Drag(Force):
     def _bind(self, system):
         self._k = wp.array([self.k], dtype=system.precision.scalar, device=system.device)
 
+    def dissipates(self, system):
+        """["drag"] for a drag coefficient k > 0."""
+        return ["drag"] if self.k > 0.0 else []
+
     def damping_bound(self, system):
         return np.full(system.particle_count, self.k)
 

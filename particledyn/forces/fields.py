@@ -101,6 +101,10 @@ class Wind(Force):
         self._w = wp.array([self.velocity], dtype=p.vec3, device=dev)
         self._c = wp.array([self.coefficient], dtype=p.scalar, device=dev)
 
+    def dissipates(self, system):
+        """["wind"] for a coefficient c > 0 (the air takes energy, or gives it)."""
+        return ["wind"] if self.coefficient > 0.0 else []
+
     def damping_bound(self, system):
         return np.full(system.particle_count, self.coefficient)
 

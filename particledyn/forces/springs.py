@@ -209,6 +209,10 @@ class Springs(Force):
                   inputs=[self._ends_array(system), self._cls, self._ks, self._rest, x], outputs=[e], device=system.device)
         return system.sum(e)
 
+    def dissipates(self, system):
+        """["spring damping"] where any spring has damping kd > 0."""
+        return ["spring damping"] if np.any(self.damping > 0.0) else []
+
     def damping_bound(self, system):
         # Gershgorin, as for the stiffness: the damping matrix's row sums, 2 sum_j kd_ij per row
         n = system.particle_count

@@ -86,6 +86,11 @@ class ImplicitEuler(Solver):
     evals_per_step = 1
     stability_limit = math.inf
 
+    def dissipates(self, system) -> list[str]:
+        """What the method itself takes from the mechanical energy: an oscillation of frequency
+        omega loses a factor 1 / sqrt(1 + (omega h)^2) of its amplitude each step."""
+        return ["implicit Euler's numerical damping"]
+
     def __init__(self, *, tol: float = 1e-6, max_iter: int = 1000, check_every: int | None = None):
         super().__init__()
         tol = float(tol)

@@ -1,0 +1,201 @@
+"""The work-precision study's output: the Markdown and console tables, the CSV, JSON and Markdown
+files and one plot per problem."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+
+import numpy as np
+
+from .sweeps import ORDERS, _label, _log
+
+def _g(v, spec=".3g"):
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "-"
+    return format(v, spec)
+
+
+def _time(entry, key):
+    return f"{entry[key]:.3g} s" if key in entry else "not reached"
+
+
+def summary_markdown(study) -> str:
+    meta = study["meta"]
+    lines = ["# particledyn work-precision study", "",
+             f"Device: {meta['device']}; machine: {meta['machine']}; Warp {meta['warp']}, NumPy {meta['numpy']}, "
+             + (f"SciPy {meta['scipy']}." if meta["peers"] else
+                "SciPy not installed: peers skipped (`pip install 'particledyn[compare]'`).")
+             + f" {meta['date']}{', --quick' if meta['quick'] else ''}; runs capped at {meta['max_run_seconds']:g} s, "
+             f"median of up to {meta['repeats']} runs (those over a few seconds run once); times are "
+             + ("process CPU times (--clock cpu)." if meta["clock"] == "cpu_s" else "wall times."), "",
+             "Error: RMS particle distance to the reference / the problem's length, at the final time. "
+             "Times to reach a level are interpolated in log-log along each solver's curve (f64 / f32: "
+             "particledyn in float64 / float32; (tol): the tolerance sweep, else fixed dt; SciPy in float64).", ""]
+    for name, info in study["problems"].items():
+        lines += [f"## {info['title']}", ""]
+        de = ", ".join(f"{p} {v * 1e6:.0f} us" for p, v in info["deriv_eval_s"].items())
+        fd = ", ".join(f"{p} {v * 1e6:.0f} us" for p, v in info.get("derivative_s", {}).items())
+        lines += [f"T = {info['duration']:g} s, {info['params'].get('particles')} particles. Reference: "
+                  f"{info['reference']}" + ("" if not info["reference_checks"] else
+                                            " (its own error: " + ", ".join(
+                                                f"{k} {_g(v, '.2g')}" if isinstance(v, float) else f"{k} {v}"
+                                                for k, v in info["reference_checks"].items()) + ")")
+                  + f". One deriv_eval (the reference path): {de}"
+                  + (f"; one system.derivative (the fused one the solvers use): {fd}" if fd else "")
+                  + f"; the NumPy right-hand side: {info['numpy_rhs_s'] * 1e6:.0f} us.", "",
+                  f"![work-precision: {name}](accuracy_{name}.png)", "",
+                  "| error | fastest | time | particledyn's fastest | time | SciPy's fastest | time | "
+                  "ours (f64) / SciPy DOP853 |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+        for e in [s for s in study["summary"] if s["problem"] == name]:
+            lines.append(f"| {e['level']:.0e} | {e.get('fastest', '-')} | {_time(e, 'fastest_s')} | "
+                         f"{e.get('ours', '-')} | {_time(e, 'ours_s')} | {e.get('scipy', '-')} | "
+                         f"{_time(e, 'scipy_s')} | {_g(e.get('ratio_ours_f64_to_scipy_dop853'), '.2f')} |")
+        ratios = [e["ratio_ours_f64_to_scipy_dop853"] for e in study["summary"]
+                  if e["problem"] == name and "ratio_ours_f64_to_scipy_dop853" in e]
+        if ratios:
+            lines.append(f"\nparticledyn (float64) takes <= 1/5 of SciPy DOP853's time at "
+                         f"{sum(r <= 0.2 for r in ratios)} of {len(ratios)} levels (the target is all of them).")
+        floor = info["reference_floor"]
+        if floor:
+            lines.append(f"\nLevels below 10x the reference's own error ({floor:.1g}) are not claimed.")
+        needs = [e for e in study["summary"] if e["problem"] == name and "scipy_dop853_s" in e]
+        if needs:
+            lines += ["", "Cost per right-hand-side evaluation (time / evaluations, the solver's own kernels "
+                      "included): now, and what would give 1/5 of SciPy DOP853's time at the same number of "
+                      "evaluations:", "",
+                      "| error | SciPy DOP853 | particledyn's fastest (f64) | per evaluation now | needed | "
+                      "particledyn DOP853 per evaluation now | needed |", "| --- | --- | --- | --- | --- | --- | --- |"]
+
+            def us(e, key):
+                return f"{e[key] * 1e6:.0f} us" if key in e else "-"
+            for e in needs:
+                lines.append(f"| {e['level']:.0e} | {e['scipy_dop853_s']:.3g} s | {e.get('ours_f64', '-')} | "
+                             f"{us(e, 'ours_f64_s_per_eval')} | {us(e, 'ours_f64_needed_s_per_eval')} | "
+                             f"{us(e, 'dop853_s_per_eval')} | {us(e, 'dop853_needed_s_per_eval')} |")
+        lines += ["", "Fitted orders: the slope of log error against log dt at fixed dt (RK45 and DOP853 with "
+                  "adaptive=False), over the 3 smallest dt whose error lies between 100x the floor (the "
+                  "reference's error, or eps) and 0.1:", "",
+                  "| solver | theory | float64 | float32 |", "| --- | --- | --- | --- |"]
+        for solver in ORDERS:
+            o = {x["precision"]: x for x in study["orders"] if x["problem"] == name and x["solver"] == solver}
+            if not o:
+                continue
+
+            def fmt(x):
+                if x is None:
+                    return "-"
+                if x["order"] is None:
+                    return f"n/a ({x['points']} point{'s' * (x['points'] != 1)} in range)"
+                return f"{x['order']:.2f} ({x['points']} pts)"
+            lines.append(f"| {solver} | {ORDERS[solver]} | {fmt(o.get('float64'))} | {fmt(o.get('float32'))} |")
+        bad = [r for r in study["runs"] if r["problem"] == name and r["status"] != "ok"]
+        if bad:
+            lines += ["", "Runs that did not finish (listed, not dropped):", ""]
+            for r in bad:
+                what = f"dt {r['dt']:.3g}" if r["mode"] == "fixed dt" else f"rtol {r['rtol']:.0e}"
+                lines.append(f"- {_label(r)}, {what}: {r['status']}")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def print_summary(study) -> None:
+    print(summary_markdown(study))
+
+
+def _jsonable(v):
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    if isinstance(v, dict):
+        return {k: _jsonable(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_jsonable(x) for x in v]
+    if isinstance(v, (np.floating, np.integer)):
+        return v.item()
+    return v
+
+
+def output_files(problem_names) -> list[str]:
+    """The files ``write_outputs`` writes under --out."""
+    return ["accuracy.csv", "accuracy.json", "accuracy.md"] + [f"accuracy_{n}.png" for n in problem_names]
+
+
+def write_outputs(study, out_dir: str, log=_log) -> list[str]:
+    """Writes accuracy.csv (one row per run), accuracy.json (everything), accuracy.md (the tables)
+    and one accuracy_<problem>.png per problem (if matplotlib is installed); returns the paths."""
+    import csv
+
+    written = []
+    path = os.path.join(out_dir, "accuracy.csv")
+    keys = list(study["runs"][0]) if study["runs"] else []
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=keys)
+        w.writeheader()
+        w.writerows(study["runs"])
+    written.append(path)
+    path = os.path.join(out_dir, "accuracy.json")
+    with open(path, "w") as f:
+        json.dump(_jsonable(study), f, indent=1, allow_nan=False)
+    written.append(path)
+    path = os.path.join(out_dir, "accuracy.md")
+    with open(path, "w") as f:
+        f.write(summary_markdown(study))
+    written.append(path)
+    try:
+        import matplotlib
+    except ImportError:
+        log("plots skipped: matplotlib is not installed (pip install 'particledyn[plot]')")
+        return written
+    matplotlib.use("Agg")
+    for name in study["problems"]:
+        path = os.path.join(out_dir, f"accuracy_{name}.png")
+        plot_problem(study, name, path)
+        written.append(path)
+    return written
+
+
+_STYLE = {  # label stem -> (colour, marker): one distinct pair per solver and peer
+    "euler": ("#1f77b4", "o"), "midpoint": ("#ff7f0e", "s"), "rk4": ("#2ca02c", "^"),
+    "symplectic-euler": ("#d62728", "v"), "verlet": ("#9467bd", "D"), "implicit-euler": ("#8c564b", "P"),
+    "rk45": ("#e377c2", "X"), "dop853": ("#17becf", "*"), "rk45 (tol)": ("#bcbd22", "h"),
+    "dop853 (tol)": ("#000080", "p"), "scipy RK45": ("#7f7f7f", "<"), "scipy DOP853": ("#000000", ">"),
+    "scipy Radau": ("#a05000", "1"), "scipy BDF": ("#505050", "2"),
+}
+
+
+def plot_problem(study, name, path) -> None:
+    """log error against log wall time (top) and log evaluations (bottom), float64 with SciPy (left)
+    and float32 (right); one line per solver and peer."""
+    import matplotlib.pyplot as plt
+
+    info = study["problems"][name]
+    rows = [r for r in study["runs"] if r["problem"] == name and r["status"] == "ok" and r["error"] > 0]
+    fig, axes = plt.subplots(2, 2, figsize=(13, 10), sharey=True)
+    for col, precision in enumerate(("float64", "float32")):
+        for label in dict.fromkeys(_label(r) for r in rows):
+            sel = [r for r in rows if _label(r) == label and r["precision"] == precision]  # SciPy: float64
+            if not sel:
+                continue
+            stem = label.replace(" f64", "").replace(" f32", "")
+            colour, marker = _STYLE.get(stem, ("#333333", "."))
+            style = "--" if stem.startswith("scipy") else "-"
+            for row_i, key in enumerate((study["meta"]["clock"], "evals")):
+                pts = sorted((r[key], r["error"]) for r in sel)
+                axes[row_i, col].loglog(*zip(*pts), style, color=colour, marker=marker, label=stem, markersize=6)
+        clock = "CPU time [s]" if study["meta"]["clock"] == "cpu_s" else "wall time [s]"
+        for row_i, xlabel in enumerate((clock, "right-hand-side evaluations")):
+            ax = axes[row_i, col]
+            ax.set_xlabel(xlabel)
+            ax.grid(True, which="both", alpha=0.3)
+            if info["reference_floor"]:
+                ax.axhline(10 * info["reference_floor"], color="grey", lw=0.8, ls=":")
+            ax.set_title(f"{precision}" + (" (SciPy dashed)" if precision == "float64" else ""))
+        if axes[0, col].get_legend_handles_labels()[0]:  # (a precision not run: an empty panel, no legend)
+            axes[0, col].legend(fontsize=8, ncol=2, loc="lower left")
+    for row_i in range(2):
+        axes[row_i, 0].set_ylabel("final RMS position error / length")
+    fig.suptitle(f"{info['title']} on {study['meta']['device']}")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -1,0 +1,42 @@
+"""Words in what users read: counts agree with their nouns ("1 spring"), the examples match the
+scenes they mirror, and the bench's output speaks in the project's own words."""
+
+import importlib.util
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from particledyn.scenes import get_scene
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_the_web_apps_status_line_agrees_in_number():
+    html = (ROOT / "particledyn" / "webapp.html").read_text()
+    assert "} springs" not in html and "} particles" not in html  # every count goes through count()
+    definition = re.search(r"^const count = .*$", html, re.M)
+    assert definition, "no count() in webapp.html"
+    node = shutil.which("node")
+    if node is None:
+        pytest.skip("no node to run the page's script")
+    script = definition[0] + '\nconsole.log([0, 1, 2].map(n => count(n, "spring")).join("|"));'
+    out = subprocess.run([node, "-e", script], capture_output=True, text=True, timeout=60).stdout.strip()
+    assert out == "0 springs|1 spring|2 springs"
+
+
+def test_the_bouncing_balls_example_throws_as_many_balls_as_the_scene():
+    spec = importlib.util.spec_from_file_location("bouncing_balls_example", ROOT / "examples" / "bouncing_balls.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    scene = get_scene("bouncing-balls")
+    assert module.Example(device="cpu").system.particle_count == scene.builder(None, 0).particle_count == scene.size
+
+
+def test_the_bench_speaks_without_process_words():
+    words = re.compile(r"\bissue \d+|(?<![\w\"])#\d+\b(?![\"\w])|\blane\b", re.I)  # not colours ("#000080")
+    for path in sorted((ROOT / "particledyn" / "bench").rglob("*.py")):
+        for k, line in enumerate(path.read_text().splitlines(), 1):
+            assert not words.search(line), f"{path.relative_to(ROOT)}:{k}: {line.strip()}"

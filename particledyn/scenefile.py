@@ -303,7 +303,7 @@ def _add_springs(b: Builder, t: _Table, blocks: _Blocks) -> None:
     rest = t.numbers("rest_length", minimum=0.0) if t.has("rest_length") else None
     for key, value in (("stiffness", ks), ("damping", kd), ("rest_length", rest)):
         if value is not None and np.ndim(value) and len(value) not in (1, len(i)):
-            t.fail(f"has {len(value)} values for {len(i)} springs", key)
+            t.fail(f"has {len(value)} values for {len(i)} spring{'' if len(i) == 1 else 's'}", key)
     b.add_springs(i, j, ks if np.size(ks) > 1 else float(np.ravel(ks)[0]),
                   kd if np.size(kd) > 1 else float(np.ravel(kd)[0]), rest)
 

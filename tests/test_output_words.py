@@ -40,3 +40,15 @@ def test_the_bench_speaks_without_process_words():
     for path in sorted((ROOT / "particledyn" / "bench").rglob("*.py")):
         for k, line in enumerate(path.read_text().splitlines(), 1):
             assert not words.search(line), f"{path.relative_to(ROOT)}:{k}: {line.strip()}"
+
+
+def test_a_scene_files_message_agrees_in_number():
+    import tomllib
+
+    from particledyn import SceneError
+    from particledyn.scenefile import parse_scene
+
+    text = ("[[particles]]\nposition = [0, 1, 0]\n[[particles]]\nposition = [1, 1, 0]\n"
+            "[[springs]]\ni = [0]\nj = [1]\nstiffness = [1.0, 2.0]\n")
+    with pytest.raises(SceneError, match=r"has 2 values for 1 spring\b(?!s)"):
+        parse_scene(tomllib.loads(text)).builder(None, 0).build(device="cpu")

@@ -189,7 +189,7 @@ def _eval_costs(builder, device, precisions, clock) -> dict:
 
 
 def _numpy_cost_per_eval(builder, clock, count=50) -> float:
-    from .numpy_rhs import NumpyRHS
+    from ..numpy_rhs import NumpyRHS
 
     system = builder.build(precision="float64")
     rhs, y = NumpyRHS(system), system.get_state().numpy()

@@ -44,6 +44,7 @@ from .errors import InstabilityError, SceneError
 # until something needs it), so that the command line can set up its signal handling first and a
 # Ctrl-C during start-up is handled like any other.
 _LAZY = {
+    "Batch": "batch",
     "Builder": "builder",
     "Collider": "colliders", "Planes": "colliders",
     "AngleSprings": "forces", "Attractor": "forces", "Drag": "forces", "Field": "forces", "Force": "forces",
@@ -86,6 +87,7 @@ def __dir__():
 __version__ = "0.1.0"
 
 __all__ = [
+    "Batch",
     "Builder",
     "ParticleSystem",
     "SceneError",

@@ -53,6 +53,8 @@ class Builder:
         self._nails = []
         self._spring_ends, self._spring_ks, self._spring_kd, self._spring_rest = [], [], [], []
         self._spring_count = 0
+        #: Spring family name -> index arrays of its springs (cloth grids: structural, shear, bend).
+        self._spring_families = {}
         self._angle = []  # (elems, k, kd, rest or None)
         self._forces: list[Force] = []
         self._colliders = []
@@ -202,18 +204,19 @@ class Builder:
         pos += origin
         grid = self.add_particles(pos, None, mass).reshape(ny, nx)
 
-        def join(a, b, k, rest):
-            self.add_springs(a.reshape(-1), b.reshape(-1), k, ks["damping"], rest)
+        def join(a, b, k, rest, family):
+            idx = self.add_springs(a.reshape(-1), b.reshape(-1), k, ks["damping"], rest)
+            self._spring_families.setdefault(family, []).append(idx)
 
-        join(grid[:, :-1], grid[:, 1:], ks["stiffness"], spacing)
-        join(grid[:-1, :], grid[1:, :], ks["stiffness"], spacing)
+        join(grid[:, :-1], grid[:, 1:], ks["stiffness"], spacing, "structural")
+        join(grid[:-1, :], grid[1:, :], ks["stiffness"], spacing, "structural")
         if shear:
-            join(grid[:-1, :-1], grid[1:, 1:], ks["shear_stiffness"], spacing * np.sqrt(2.0))
-            join(grid[:-1, 1:], grid[1:, :-1], ks["shear_stiffness"], spacing * np.sqrt(2.0))
+            join(grid[:-1, :-1], grid[1:, 1:], ks["shear_stiffness"], spacing * np.sqrt(2.0), "shear")
+            join(grid[:-1, 1:], grid[1:, :-1], ks["shear_stiffness"], spacing * np.sqrt(2.0), "shear")
         if bend and nx > 2:
-            join(grid[:, :-2], grid[:, 2:], ks["bend_stiffness"], 2 * spacing)
+            join(grid[:, :-2], grid[:, 2:], ks["bend_stiffness"], 2 * spacing, "bend")
         if bend and ny > 2:
-            join(grid[:-2, :], grid[2:, :], ks["bend_stiffness"], 2 * spacing)
+            join(grid[:-2, :], grid[2:, :], ks["bend_stiffness"], 2 * spacing, "bend")
         q = grid[:-1, :-1].reshape(-1), grid[:-1, 1:].reshape(-1), grid[1:, :-1].reshape(-1), grid[1:, 1:].reshape(-1)
         self._triangles.append(np.concatenate([np.stack([q[0], q[2], q[1]], 1), np.stack([q[1], q[2], q[3]], 1)]))
         return grid

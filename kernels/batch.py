@@ -1,0 +1,241 @@
+"""Kernels of batches of worlds (particledyn/batch.py): one launch steps every world.
+
+The state of a batch is stored as 2-D arrays, shape [world_count, particle_count] of vec3; a
+thread (w, i) takes world w's rows ``x[w]``, ``v[w]`` (1-D views, no copy) and calls the same
+generated force functions as a system run alone (particledyn.fused), with the world index ``w``
+added so that a parameter that varies between worlds is read from its row ``F.param[w]``. So world
+w of a batch computes exactly what the same scene computes alone, bit for bit.
+
+What varies is chosen when the kernel is generated: a mass that does not vary is one row shared by
+all worlds (``mass_row`` 0), a time step that does not vary is a scalar argument.
+"""
+
+from typing import Any
+
+import warp as wp
+
+from . import stepper
+
+# Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
+wp.set_module_options({"enable_backward": False})
+
+NO_BLOWUP = stepper.NO_BLOWUP
+KERNEL_OPTIONS = stepper.KERNEL_OPTIONS
+
+
+class BatchEvaluation:
+    """The scene-specialized per-world functions the batched solver kernels call.
+
+    Attributes:
+        comp: The batched composition (``particle_force(F, w, i, x, v, xi, vi, m, t, f0)``, ...).
+        vec3, scalar: The precision's types.
+        cpu: Whether the scatter terms run first, in their own launch, into an accumulator.
+        vary_mass, vary_dt: Whether mass and the time step are per world.
+    """
+
+    def __init__(self, comp, precision, cpu: bool, vary_mass: bool, vary_dt: bool):
+        self.comp = comp
+        self.vec3, self.scalar = precision.vec3, precision.scalar
+        self.cpu = cpu
+        self.vary_mass, self.vary_dt = vary_mass, vary_dt
+        self.has_contact, self.has_respond, self.has_scatter = comp.has_contact, comp.has_respond, comp.has_scatter
+        self.key = (comp.key, precision.name, cpu, vary_mass, vary_dt)
+        S, vec3, scalar = comp.struct, self.vec3, self.scalar
+        particle_force, contact_fn, respond_fn = comp.particle_force, comp.contact, comp.respond
+        has_contact, has_respond = self.has_contact, self.has_respond
+        has_scatter = cpu and self.has_scatter
+
+        # The force on particle i of world w from the force objects (no contact forces), after what
+        # the CPU's scatter pass put into acc[i] (reset to 0 for the next evaluation)
+        @wp.func
+        def applied(F: S, w: int, i: int, x: wp.array(dtype=vec3), v: wp.array(dtype=vec3), m: scalar, t: scalar,
+                    acc: wp.array(dtype=vec3)):
+            pre = vec3()
+            if wp.static(has_scatter):
+                pre = acc[i]
+                acc[i] = vec3()
+            return particle_force(F, w, i, x, v, x[i], v[i], m, t, pre)
+
+        @wp.func
+        def contact(F: S, w: int, i: int, xi: vec3, vi: vec3, f: vec3, inv_m: scalar, free: scalar):
+            if wp.static(has_contact):
+                return contact_fn(F, w, i, xi, vi, f, inv_m, free)
+            return f
+
+        @wp.func
+        def respond(F: S, w: int, i: int, x0: vec3, v0: vec3, a0: vec3, xi: vec3, vi: vec3, free: scalar,
+                    dt: scalar):
+            if wp.static(has_respond):
+                return respond_fn(F, w, i, x0, v0, a0, xi, vi, free, dt)
+            return xi, vi
+
+        # A nailed particle's branch skips `applied`: its scatter sum is dropped here instead.
+        @wp.func
+        def discard(i: int, acc: wp.array(dtype=vec3)):
+            if wp.static(has_scatter):
+                acc[i] = vec3()
+            return 0
+
+        self.applied, self.contact, self.respond, self.discard = applied, contact, respond, discard
+
+
+_evaluations: dict = {}
+
+
+def evaluation(comp, precision, cpu: bool, vary_mass: bool, vary_dt: bool) -> BatchEvaluation:
+    """The :class:`BatchEvaluation` of a batched composition, made once per generated code."""
+    key = (comp.key, precision.name, cpu, vary_mass, vary_dt)
+    ev = _evaluations.get(key)
+    if ev is None:
+        ev = _evaluations[key] = BatchEvaluation(comp, precision, cpu, vary_mass, vary_dt)
+    return ev
+
+
+_cache: dict = {}
+
+
+def cached_kernel(factory, ev: BatchEvaluation, *extra):
+    """``factory(ev, *extra)``, made once per (factory, generated code, precision, what varies)."""
+    key = (factory.__module__, factory.__qualname__, ev.key, extra)
+    kernel = _cache.get(key)
+    if kernel is None:
+        kernel = _cache[key] = factory(ev, *extra)
+    return kernel
+
+
+def make_scatter_kernel(ev: BatchEvaluation):
+    """The CPU's scatter pass of every world: acc[w] += the k-th scatter term's element e of world w,
+    at the world's time (threads run in order: world after world, each in element order)."""
+    S, vec3, scalar, scatter = ev.comp.struct, ev.vec3, ev.scalar, ev.comp.scatter
+
+    @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
+    def batch_scatter_forces(F: S, k: int, x: wp.array2d(dtype=vec3), v: wp.array2d(dtype=vec3),
+                             clock: wp.array2d(dtype=wp.float64), t_offset: wp.float64,
+                             flag: wp.array2d(dtype=wp.int32), acc: wp.array2d(dtype=vec3)):
+        w, e = wp.tid()
+        if flag[w, 0] != NO_BLOWUP:
+            return
+        scatter(F, w, k, e, x[w], v[w], scalar(clock[w, 0] + t_offset), acc[w])
+
+    return batch_scatter_forces
+
+
+def make_symplectic_euler_step(ev: BatchEvaluation):
+    """Symplectic Euler for every world in one launch, thread (w, i): v1 = v0 + h f(x0, v0)/m;
+    x1 = x0 + h v1; collisions; the world's watchdog (the same arithmetic as the solo fused step)."""
+    S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
+    applied, contact, respond, has_respond = ev.applied, ev.contact, ev.respond, ev.has_respond
+    discard = ev.discard
+    vary_mass, vary_dt = ev.vary_mass, ev.vary_dt
+
+    @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
+    def batch_symplectic_euler_step(
+        # Model:
+        F: S,
+        mass: wp.array2d(dtype=scalar),
+        inv_mass: wp.array2d(dtype=scalar),
+        free: wp.array(dtype=scalar),
+        # State in:
+        x_all: wp.array2d(dtype=vec3),
+        v_all: wp.array2d(dtype=vec3),
+        clock_in: wp.array2d(dtype=wp.float64),
+        h_one: scalar,
+        dt_one: wp.float64,
+        h_world: wp.array(dtype=scalar),
+        dt_world: wp.array(dtype=wp.float64),
+        limit: scalar,
+        # out:
+        acc_all: wp.array2d(dtype=vec3),
+        flag: wp.array2d(dtype=wp.int32),
+        x_out: wp.array2d(dtype=vec3),
+        v_out: wp.array2d(dtype=vec3),
+        clock_out: wp.array2d(dtype=wp.float64),
+    ):
+        w, i = wp.tid()
+        if flag[w, 0] != NO_BLOWUP:
+            return
+        h = h_one
+        dt = dt_one
+        if wp.static(vary_dt):
+            h = h_world[w]
+            dt = dt_world[w]
+        mrow = 0
+        if wp.static(vary_mass):
+            mrow = w
+        x_in = x_all[w]
+        v_in = v_all[w]
+        acc = acc_all[w]
+        if i == 0:
+            stepper.advance_clock(clock_in[w], dt, clock_out[w])
+        xi = x_in[i]
+        vi = v_in[i]
+        if free[i] == scalar(0.0):  # nailed: exactly still
+            discard(i, acc)
+            x_out[w, i] = xi
+            v_out[w, i] = vi
+            return
+        im = inv_mass[mrow, i]
+        f0 = applied(F, w, i, x_in, v_in, mass[mrow, i], scalar(clock_in[w, 0]), acc)
+        f = contact(F, w, i, xi, vi, f0, im, free[i])
+        v1 = vi + h * (f * im)
+        x1 = xi + h * v1
+        if wp.static(has_respond):
+            x1, v1 = respond(F, w, i, xi, vi, f0 * (im * free[i]), x1, v1, free[i], h)
+        if stepper.blew_up(x1, v1, limit):
+            stepper.raise_flag(flag[w], int(clock_in[w, 1]), i)
+        x_out[w, i] = x1
+        v_out[w, i] = v1
+
+    return batch_symplectic_euler_step
+
+
+# --- per-world life: reset, restore -------------------------------------------------------------
+
+
+# world w (mask[w] != 0) back to its initial state: x = x0[w or 0], v = v0[w or 0], clock = 0,
+# the watchdog's flag cleared, the CPU scatter accumulator zeroed
+@wp.kernel
+def reset_worlds(
+    mask: wp.array(dtype=wp.int32),
+    x0: wp.array2d(dtype=Any),
+    v0: wp.array2d(dtype=Any),
+    x0_per_world: int,
+    v0_per_world: int,
+    # out:
+    x_out: wp.array2d(dtype=Any),
+    v_out: wp.array2d(dtype=Any),
+    clock_out: wp.array2d(dtype=wp.float64),
+    flag_out: wp.array2d(dtype=wp.int32),
+):
+    w, i = wp.tid()
+    if mask[w] == 0:
+        return
+    x_out[w, i] = x0[w * x0_per_world, i]
+    v_out[w, i] = v0[w * v0_per_world, i]
+    if i == 0:
+        clock_out[w, 0] = wp.float64(0.0)
+        clock_out[w, 1] = wp.float64(0.0)
+        flag_out[w, 0] = NO_BLOWUP
+        flag_out[w, 1] = NO_BLOWUP
+
+
+# world w's state and clock from the other buffer where take[w] != 0 (a frozen world's last good state)
+@wp.kernel
+def take_rows(
+    take: wp.array(dtype=wp.int32),
+    x_src: wp.array2d(dtype=Any),
+    v_src: wp.array2d(dtype=Any),
+    clock_src: wp.array2d(dtype=wp.float64),
+    # out:
+    x_out: wp.array2d(dtype=Any),
+    v_out: wp.array2d(dtype=Any),
+    clock_out: wp.array2d(dtype=wp.float64),
+):
+    w, i = wp.tid()
+    if take[w] == 0:
+        return
+    x_out[w, i] = x_src[w, i]
+    v_out[w, i] = v_src[w, i]
+    if i == 0:
+        clock_out[w, 0] = clock_src[w, 0]
+        clock_out[w, 1] = clock_src[w, 1]

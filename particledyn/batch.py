@@ -1,0 +1,790 @@
+"""Batches of independent worlds: one template scene, many worlds, one launch per kernel for all.
+
+A :class:`Batch` builds a scene once (its topology, rest lengths and nails stored once) and steps
+``worlds`` copies of it, each with its own state, clock, watchdog and the parameters that vary:
+
+========================  ==============================  =====================================
+``vary`` key              shape                           what it sets in world w
+========================  ==============================  =====================================
+``gravity``               (N, 3), or (N,) the y part      the Gravity force's g [m/s^2]
+``stiffness_scale``       (N,)                            every spring's ks times the value
+``stiffness_scale.FAM``   (N,)                            the ks of spring family FAM (cloth
+                                                          grids: structural, shear, bend)
+``damping_scale[.FAM]``   (N,)                            the springs' kd likewise
+``mass_scale``            (N,)                            every particle's mass times the value
+``drag``                  (N,)                            the Drag force's k [N s/m]
+``restitution``           (N,)                            every plane's restitution
+``friction``              (N,)                            every plane's friction coefficient
+``x0``, ``v0``            (N, P, 3)                       the initial positions, velocities
+``dt``                    (N,)                            the time step [s] (``run(dt=None)``)
+========================  ==============================  =====================================
+
+How it is fast and exact: the state is stored as 2-D arrays [worlds, particles]; thread (w, i) of
+a batched kernel takes world w's rows (1-D views) and calls the same generated force, contact and
+response functions as a system run alone (particledyn.fused), so world w gives exactly the bits
+of the same scene run alone (``batch.world_builder(w)``). A varied parameter becomes a 2-D array
+read by row w (``F.ks[w]``); one that does not vary stays the template's array, costing no memory
+per world and no load per particle (chosen when the code is generated). No float atomics.
+
+Per-world life: a world that blows up is frozen at its last good state and reported
+(:meth:`Batch.blown_up`, :meth:`Batch.failure`); the others go on. :meth:`Batch.reset` puts the
+worlds of a mask back to their initial state. :meth:`Batch.set` updates a varied parameter between
+runs (derived values such as inverse masses recomputed).
+
+Sharding: ``devices=[...]`` splits the worlds into contiguous blocks, one per entry (Warp has one
+CPU device: ``["cpu", "cpu"]`` is two shards on it); ``engine="ray"`` puts each shard in a
+long-lived Ray actor (particledyn.batch_ray). Heterogeneous worlds (different templates) are a
+list of batches.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+
+import numpy as np
+import warp as wp
+
+from .errors import InstabilityError, SceneError
+from .fused import Composition, annotation, generate
+from .kernels import batch as kernels
+
+__all__ = ["Batch", "VARY_KEYS", "parse_vary"]
+
+#: The keys of ``vary`` (the spring scales also take ``.FAMILY``).
+VARY_KEYS = ("gravity", "stiffness_scale", "damping_scale", "mass_scale", "drag", "restitution", "friction",
+             "x0", "v0", "dt")
+
+#: The solvers a batch steps (their CLI names).
+BATCH_SOLVERS = ("symplectic-euler",)
+
+_STATE_ARGS = {
+    "particle": "i, x, v, xi, vi, m, t",
+    "contact": "i, xi, vi, f, inv_m, free",
+    "respond": "i, x0, v0, a0, xi, vi, free, dt",
+    "scatter": "e, x, v, t, f",
+}
+
+
+# --- vary: validation ---------------------------------------------------------------------------
+
+
+def _families(builder) -> dict:
+    """Spring family name -> spring indices (the builder's cloth grids record theirs)."""
+    got = getattr(builder, "_spring_families", None) or {}
+    return {name: np.concatenate(parts) for name, parts in got.items()}
+
+
+def parse_vary(vary: dict | None, worlds: int, builder) -> dict:
+    """``vary`` checked and as float64 arrays of the documented shapes; SceneError naming the key."""
+    out = {}
+    if vary is None:
+        return out
+    if not isinstance(vary, dict):
+        raise SceneError(f"vary must be a dict of parameter name -> per-world values, got {type(vary).__name__}")
+    families = _families(builder)
+    n = builder.particle_count
+    for key, values in vary.items():
+        base, _, family = str(key).partition(".")
+        if base not in VARY_KEYS:
+            raise SceneError(f"vary: unknown parameter {key!r} (known: {', '.join(VARY_KEYS)})")
+        if family and base not in ("stiffness_scale", "damping_scale"):
+            raise SceneError(f"vary {key!r}: only stiffness_scale and damping_scale take a spring family")
+        if family and family not in families:
+            known = ", ".join(sorted(families)) or "none: the scene has no named spring families"
+            raise SceneError(f"vary {key!r}: the scene has no spring family {family!r} (families: {known})")
+        try:
+            a = np.array(values, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise SceneError(f"vary {key!r}: values must be numbers, got {values!r}") from None
+        if base == "gravity" and a.ndim == 1:
+            a = np.stack([np.zeros_like(a), a, np.zeros_like(a)], axis=1)
+        shape = {"gravity": (worlds, 3), "x0": (worlds, n, 3), "v0": (worlds, n, 3)}.get(base, (worlds,))
+        if a.shape != shape:
+            raise SceneError(f"vary {key!r} has shape {a.shape}; {worlds} worlds need shape {shape}")
+        bad = ~np.isfinite(a).reshape(worlds, -1).all(axis=1)
+        if base in ("stiffness_scale", "damping_scale", "drag", "friction"):
+            bad |= a < 0
+            need = "finite and >= 0"
+        elif base in ("mass_scale", "dt"):
+            bad |= ~(a > 0)
+            need = "finite and > 0"
+        elif base == "restitution":
+            bad |= (a < 0) | (a > 1)
+            need = "in [0, 1]"
+        else:
+            need = "finite"
+        if bad.any():
+            w = int(np.flatnonzero(bad)[0])
+            shown = a[w].tolist() if a.ndim > 1 else float(a[w])
+            raise SceneError(f"vary {key!r}: world {w} has {shown!r} (must be {need})")
+        out[str(key)] = a
+    return out
+
+
+def _world_count(worlds) -> int:
+    if isinstance(worlds, bool) or not isinstance(worlds, (int, np.integer)) or worlds < 1:
+        raise SceneError(f"worlds must be an integer >= 1, got {worlds!r}")
+    return int(worlds)
+
+
+# --- the generated code of a batch --------------------------------------------------------------
+
+
+def compose_batch(system, rows) -> Composition:
+    """The batched fused code of ``system``'s forces and colliders: particledyn.fused.compose's
+    functions with the world index ``w`` after the struct, each term's parameter ``rows(part,
+    param)`` (a 2-D array [worlds, ...] or None) passed as its row ``F.param[w]``."""
+    p = system.precision
+    parts = []
+    for force in system.forces:
+        got = force.fused_terms(system)
+        if got is None:
+            raise SceneError(f"pd.Batch: the force {force.name!r} has no fast-path terms (a batch runs only "
+                             "forces with fused terms)")
+        parts += [(force, t) for t in got]
+    for collider in system.colliders:
+        make = getattr(collider, "fused_terms", None)
+        got = make(system) if make is not None else None
+        if got is None:
+            raise SceneError(f"pd.Batch: the collider {collider!r} has no fast-path terms")
+        parts += [(collider, t) for t in (got.values() if isinstance(got, dict) else got)]
+    types: dict = {"vec3": p.vec3, "scalar": p.scalar}
+    funcs, fields, values, scatter_counts = {}, [], [], []
+    calls = {kind: [] for kind in _STATE_ARGS}
+    for k, (part, term) in enumerate(parts):
+        if term.kind not in _STATE_ARGS:
+            raise SceneError(f"pd.Batch: term {term.func} of kind {term.kind!r} has no batched form")
+        fname = f"term{k}"
+        funcs[fname] = term.func
+        args = []
+        for prm in term.params:
+            row = rows(part, prm)
+            name = f"t{k}_{prm.name}"
+            if row is None:
+                fields.append(f"    {name}: {annotation(prm.dtype, types)}")
+                values.append((name, prm.value))
+                args.append(f"F.{name}")
+            else:
+                fields.append(f"    {name}: {annotation(wp.array(dtype=row.dtype, ndim=2), types)}")
+                values.append((name, row))
+                args.append(f"F.{name}[w]")
+        if term.kind == "scatter":
+            scatter_counts.append(int(term.count))
+        calls[term.kind].append((fname, ", ".join(args + [_STATE_ARGS[term.kind]])))
+
+    def body(kind: str) -> str:
+        if kind == "particle":
+            return "    f = f0\n" + "".join(f"    f = f + {fn}({a})\n" for fn, a in calls[kind]) + "    return f\n"
+        if kind == "contact":
+            return "".join(f"    f = {fn}({a})\n" for fn, a in calls[kind]) + "    return f\n"
+        if kind == "respond":
+            return "".join(f"    xi, vi = {fn}({a})\n" for fn, a in calls[kind]) + "    return xi, vi\n"
+        return "".join(f"    if k == {j}:\n        {fn}({a})\n" for j, (fn, a) in enumerate(calls[kind])) + "    return 0\n"
+
+    arrays = "x: wp.array(dtype=vec3), v: wp.array(dtype=vec3)"
+    source = (
+        "@wp.struct\nclass Forces:\n{fields}\n\n\n"
+        "@wp.func\ndef particle_force(F: Forces, w: int, i: int, {arrays}, xi: vec3, vi: vec3, m: scalar, t: scalar,"
+        " f0: vec3):\n{particle}\n\n"
+        "@wp.func\ndef contact(F: Forces, w: int, i: int, xi: vec3, vi: vec3, f: vec3, inv_m: scalar, free: scalar):\n"
+        "{contact}\n\n"
+        "@wp.func\ndef respond(F: Forces, w: int, i: int, x0: vec3, v0: vec3, a0: vec3, xi: vec3, vi: vec3,"
+        " free: scalar, dt: scalar):\n{respond}\n\n"
+        "@wp.func\ndef scatter(F: Forces, w: int, k: int, e: int, {arrays}, t: scalar, f: wp.array(dtype=vec3)):\n"
+        "{scatter}"
+    ).format(fields="\n".join(fields) or "    unused: int", arrays=arrays, particle=body("particle"),
+             contact=body("contact"), respond=body("respond"), scatter=body("scatter"))
+    digest, struct, particle_force, contact, respond, scatter = generate(
+        source, ("Forces", "particle_force", "contact", "respond", "scatter"), funcs, types, "batch")
+    value = struct()
+    for name, v in values:
+        setattr(value, name, v)
+    return Composition(struct=struct, value=value, particle_force=particle_force, contact=contact, respond=respond,
+                       scatter=scatter, has_contact=bool(calls["contact"]), has_respond=bool(calls["respond"]),
+                       has_scatter=bool(calls["scatter"]), scatter_counts=scatter_counts, external=[], key=digest,
+                       source=source)
+
+
+# --- one shard: the worlds on one device ----------------------------------------------------------
+
+
+class Shard:
+    """Worlds ``[first, first + world_count)`` of a batch, on one device (see :class:`Batch`).
+
+    Args:
+        builder: The template scene.
+        vary: Checked per-world values (:func:`parse_vary`) of this shard's worlds.
+        world_count: Worlds in the shard.
+        device, precision: Where and how.
+        graph_steps: Steps per captured CUDA graph (even; 0: no graphs).
+    """
+
+    def __init__(self, builder, vary: dict, world_count: int, *, device="cpu", precision="float32",
+                 graph_steps: int = 64):
+        self.template = system = builder.build(device=device, precision=precision)
+        self.world_count = world_count
+        self.device, self.precision = system.device, system.precision
+        self.particle_count = n = system.particle_count
+        self.cpu = self.device.is_cpu
+        self.graph_steps = max(0, int(graph_steps) // 2 * 2)
+        self._families = _families(builder)
+        self._planes_of = {}
+        self.vary = {}
+        self._rows = {}  # (id(part), param name) -> 2-D array of the varied parameter
+        self._check_parts(vary)
+        self._fill(vary, allocate=True)
+        self.comp = compose_batch(system, lambda part, prm: self._rows.get((id(part), prm.name)))
+        self.evaluation = kernels.evaluation(self.comp, self.precision, self.cpu, "mass_scale" in vary, "dt" in vary)
+        W, dev, p = world_count, self.device, self.precision
+        self._x = [wp.zeros((W, n), dtype=p.vec3, device=dev) for _ in range(2)]
+        self._v = [wp.zeros((W, n), dtype=p.vec3, device=dev) for _ in range(2)]
+        self._clock = [wp.zeros((W, 2), dtype=wp.float64, device=dev) for _ in range(2)]
+        self.flag = wp.full((W, 2), kernels.NO_BLOWUP, dtype=wp.int32, device=dev)
+        scatters = self.cpu and self.comp.has_scatter
+        self.acc = wp.zeros((W, n if scatters else 1), dtype=p.vec3, device=dev)
+        self.cur = 0
+        self._frozen = np.zeros(W, dtype=bool)
+        self._failures = {}
+        self._recorded = {}
+        self._graphs = {}
+        self._scatter = kernels.cached_kernel(kernels.make_scatter_kernel, self.evaluation) if scatters else None
+        self._kernels = {}
+        self.reset(np.ones(W, dtype=bool))
+
+    # --- parameters ---------------------------------------------------------------------------
+
+    def _part(self, kind: str):
+        from .colliders import Planes
+        from .forces import Drag, Gravity, Springs
+
+        cls = {"springs": Springs, "gravity": Gravity, "drag": Drag, "planes": Planes}[kind]
+        got = [f for f in self.template.forces + self.template.colliders if type(f) is cls]
+        return got
+
+    def _check_parts(self, vary: dict) -> None:
+        needs = {"stiffness_scale": "springs", "damping_scale": "springs", "gravity": "gravity", "drag": "drag",
+                 "restitution": "planes", "friction": "planes"}
+        for key in vary:
+            kind = needs.get(key.partition(".")[0])
+            if kind is None:
+                continue
+            got = self._part(kind)
+            if kind == "planes":
+                got = [c for c in got if c.plane_count]
+            if len(got) != 1:
+                what = {"springs": "springs", "gravity": "a Gravity force", "drag": "a Drag force",
+                        "planes": "planes"}[kind]
+                many = "more than one" if got else "no"
+                raise SceneError(f"vary {key!r}: the scene has {many} {what.split(' ', 1)[-1] if got else what}"
+                                 f" to vary")
+
+    def _spring_scales(self, vary: dict, base: str, springs, index) -> np.ndarray | None:
+        """The per-world factor of each spring (``index`` None) or class (``index``: the class's
+        first spring), shape [worlds, count], as (all) * (family): None if nothing varies."""
+        keys = [k for k in vary if k.partition(".")[0] == base]
+        if not keys:
+            return None
+        m = springs.spring_count
+        sel = np.arange(m) if index is None else index
+        out = np.ones((self.world_count, len(sel)))
+        if base in vary:
+            out = out * vary[base][:, None]
+        for key in keys:
+            fam = key.partition(".")[2]
+            if not fam:
+                continue
+            member = np.zeros(m, dtype=bool)
+            member[self._families[fam]] = True
+            out = np.where(member[sel][None, :], out * vary[key][:, None], out)
+        return out
+
+    def _fill(self, vary: dict, *, allocate: bool) -> None:
+        """Computes the varied parameters' arrays (allocated, or assigned in place)."""
+        p, dev, W, n = self.precision, self.device, self.world_count, self.particle_count
+        system = self.template
+        self.vary = {k: np.array(v) for k, v in vary.items()}
+
+        def put(key, value, dtype):
+            if allocate:
+                self._rows[key] = wp.array(value, dtype=dtype, device=dev)
+            else:
+                self._rows[key].assign(value.astype(p.np_dtype) if dtype is not p.vec3 else value)
+
+        springs = self._part("springs")
+        if springs and any(k.partition(".")[0] in ("stiffness_scale", "damping_scale") for k in vary):
+            s = springs[0]
+            classes, first = np.unique(s._class_of, return_index=True)
+            fam_code = np.zeros(s.spring_count, dtype=np.int64)
+            for code, name in enumerate(sorted(self._families), start=1):
+                fam_code[self._families[name]] = code
+            per_class = np.unique(np.stack([s._class_of, fam_code], axis=1), axis=0)
+            if len(per_class) != len(classes):
+                raise SceneError("pd.Batch: a spring parameter class spans two spring families; give the "
+                                 "families distinct stiffness, damping or rest length")
+            ks_c = self._spring_scales(vary, "stiffness_scale", s, first)
+            kd_c = self._spring_scales(vary, "damping_scale", s, first)
+            ks_table, kd_table = s.stiffness[first], s.damping[first]
+            if ks_c is not None:
+                put((id(s), "ks"), ks_table[None, :] * ks_c, p.scalar)
+            if kd_c is not None:
+                put((id(s), "kd"), kd_table[None, :] * kd_c, p.scalar)
+            if self.cpu:  # the CPU scatter's per-spring (ks, kd, r)
+                ks_e = self._spring_scales(vary, "stiffness_scale", s, None)
+                kd_e = self._spring_scales(vary, "damping_scale", s, None)
+                ks = s.stiffness[None, :] * ks_e if ks_e is not None else np.broadcast_to(s.stiffness, (W, s.spring_count))
+                kd = s.damping[None, :] * kd_e if kd_e is not None else np.broadcast_to(s.damping, (W, s.spring_count))
+                rest = np.broadcast_to(s.rest_length, (W, s.spring_count))
+                put((id(s), "params"), np.stack([ks, kd, rest], axis=2).astype(p.np_dtype), p.vec3)
+        if "gravity" in vary:
+            g = self._part("gravity")[0]
+            put((id(g), "g"), vary["gravity"][:, None, :].astype(p.np_dtype), p.vec3)
+        if "drag" in vary:
+            d = self._part("drag")[0]
+            put((id(d), "k"), vary["drag"][:, None], p.scalar)
+        for key in ("restitution", "friction"):
+            if key in vary:
+                planes = [c for c in self._part("planes") if c.plane_count][0]
+                put((id(planes), key), np.repeat(vary[key][:, None], planes.plane_count, axis=1), p.scalar)
+        # masses: one shared row, or a row per world
+        masses, nailed = system._masses, system._nailed
+        scale = vary.get("mass_scale")
+        m = masses[None, :] if scale is None else masses[None, :] * scale[:, None]
+        inv = np.where(nailed, 0.0, 1.0 / np.where(nailed, 1.0, m))
+        m = np.where(nailed & ~np.isfinite(m), 0.0, m)
+        if allocate:
+            self.mass = wp.array(m, dtype=p.scalar, device=dev)
+            self.inv_mass = wp.array(inv, dtype=p.scalar, device=dev)
+        else:
+            self.mass.assign(m.astype(p.np_dtype))
+            self.inv_mass.assign(inv.astype(p.np_dtype))
+        # the initial state: one shared row, or a row per world (a nailed particle's velocity is 0)
+        x0 = vary.get("x0", system.positions()[None].astype(np.float64))
+        v0 = vary.get("v0", system.velocities()[None].astype(np.float64))
+        v0 = np.where(nailed[None, :, None], 0.0, v0)
+        if "x0" in vary:
+            from . import validate
+
+            validate.in_range(x0.reshape(-1, 3), p, "vary 'x0' particle", "position")
+        if allocate:
+            self.x0 = wp.array(x0.astype(p.np_dtype), dtype=p.vec3, device=dev)
+            self.v0 = wp.array(v0.astype(p.np_dtype), dtype=p.vec3, device=dev)
+        else:
+            self.x0.assign(x0.astype(p.np_dtype))
+            self.v0.assign(v0.astype(p.np_dtype))
+        dt = vary.get("dt")
+        if allocate:
+            self.h_world = wp.array(dt if dt is not None else [0.0], dtype=p.scalar, device=dev)
+            self.dt_world = wp.array(dt if dt is not None else [0.0], dtype=wp.float64, device=dev)
+        elif dt is not None:
+            self.h_world.assign(dt.astype(p.np_dtype))
+            self.dt_world.assign(dt)
+
+    def set(self, key: str, values) -> None:
+        """Replaces the per-world values of a parameter varied at build (checked values, see
+        :func:`parse_vary`); derived values (inverse masses, per-spring tables) are recomputed."""
+        if key not in self.vary:
+            raise SceneError(f"batch.set({key!r}): the batch was built without varying {key!r} (its kernels read the "
+                             f"template's value); build it with vary={{{key!r}: ...}}")
+        vary = dict(self.vary)
+        vary[key] = values
+        self._fill(vary, allocate=False)
+
+    # --- state ------------------------------------------------------------------------------------
+
+    def reset(self, mask: np.ndarray) -> None:
+        """Worlds where ``mask`` (bool [world_count]) back to their initial state, clock and watchdog."""
+        m = wp.array(mask.astype(np.int32), dtype=wp.int32, device=self.device)
+        per_x = int(self.x0.shape[0] > 1)
+        per_v = int(self.v0.shape[0] > 1)
+        k = self.cur
+        wp.launch(kernels.reset_worlds, dim=(self.world_count, self.particle_count),
+                  inputs=[m, self.x0, self.v0, per_x, per_v],
+                  outputs=[self._x[k], self._v[k], self._clock[k], self.flag], device=self.device)
+        if self.acc.shape[1] > 1:
+            acc = self.acc.numpy()
+            acc[mask] = 0.0
+            self.acc.assign(acc)
+        self._frozen[mask] = False
+        for w in np.flatnonzero(mask):
+            self._failures.pop(int(w), None)
+
+    def positions(self) -> np.ndarray:
+        return self._x[self.cur].numpy()
+
+    def velocities(self) -> np.ndarray:
+        return self._v[self.cur].numpy()
+
+    def clocks(self) -> np.ndarray:
+        return self._clock[self.cur].numpy()
+
+    # --- running ----------------------------------------------------------------------------------
+
+    def _step_kernel(self, solver):
+        name = solver.name
+        if name not in BATCH_SOLVERS:
+            raise SceneError(f"pd.Batch steps {', '.join(BATCH_SOLVERS)}; got {name!r}")
+        kernel = self._kernels.get(name)
+        if kernel is None:
+            kernel = self._kernels[name] = kernels.cached_kernel(kernels.make_symplectic_euler_step, self.evaluation)
+        return kernel
+
+    def _launches(self, kernel, dt, src: int) -> list:
+        key = (id(kernel), dt, src)
+        got = self._recorded.get(key)
+        if got is not None:
+            return got
+        s, dev, W, n = self.precision.scalar, self.device, self.world_count, self.particle_count
+        dst = 1 - src
+        x, v, clock = self._x[src], self._v[src], self._clock[src]
+        out = []
+        if self._scatter is not None:
+            for k, count in enumerate(self.comp.scatter_counts):
+                out.append(wp.launch(self._scatter, dim=(W, count),
+                                     inputs=[self.comp.value, k, x, v, clock, wp.float64(0.0), self.flag, self.acc],
+                                     device=dev, record_cmd=True).launch)
+        h = 0.0 if dt is None else dt
+        limit = s(self.template.blowup_limit)
+        out.append(wp.launch(kernel, dim=(W, n), inputs=[
+            self.comp.value, self.mass, self.inv_mass, self.template.free, x, v, clock, s(h), wp.float64(h),
+            self.h_world, self.dt_world, limit, self.acc, self.flag, self._x[dst], self._v[dst], self._clock[dst]],
+            device=dev, record_cmd=True).launch)
+        self._recorded[key] = out
+        return out
+
+    def _graph(self, kernel, dt, src: int):
+        key = (id(kernel), dt, src)
+        graph = self._graphs.get(key)
+        if graph is None:
+            with wp.ScopedCapture(device=self.device, force_module_load=False) as capture:
+                k = src
+                for _ in range(self.graph_steps):
+                    for launch in self._launches(kernel, dt, k):
+                        launch()
+                    k = 1 - k
+            graph = self._graphs[key] = capture.graph
+        return graph
+
+    def launch(self, solver, dt, steps: int) -> tuple:
+        """Queues ``steps`` steps of every world (no host synchronisation); returns what
+        :meth:`finish` needs."""
+        if dt is None and "dt" not in self.vary:
+            raise SceneError("run: dt is None, but the batch does not vary 'dt'")
+        if dt is not None and "dt" in self.vary:
+            raise SceneError("run: the batch varies 'dt' per world; pass dt=None")
+        if dt is not None:
+            dt = float(dt)
+            if not math.isfinite(dt) or dt <= 0.0:
+                raise SceneError(f"time step dt must be finite and > 0, got {dt!r}")
+        kernel = self._step_kernel(solver)
+        start = (self.cur, self.clocks())
+        left = int(steps)
+        graphs = self.device.is_cuda and self.graph_steps > 0
+        while left:
+            if graphs and left >= self.graph_steps:
+                wp.capture_launch(self._graph(kernel, dt, self.cur))
+                left -= self.graph_steps
+                continue
+            for launch in self._launches(kernel, dt, self.cur):
+                launch()
+            self.cur = 1 - self.cur
+            left -= 1
+        return start, dt
+
+    def finish(self, started: tuple) -> None:
+        """After :meth:`launch`: freezes the worlds that blew up at their last good state."""
+        (start_cur, start_clock), dt = started
+        flag = self.flag.numpy()
+        raised = flag[:, 0] != kernels.NO_BLOWUP
+        new = raised & ~self._frozen
+        if not raised.any():
+            return
+        bad = flag[:, 0].astype(np.int64)
+        parity = (bad - start_clock[:, 1].astype(np.int64)) % 2
+        good = np.where(new, np.where(parity == 0, start_cur, 1 - start_cur), start_cur)
+        take = raised & (good != self.cur)
+        if new.any():
+            idx = np.flatnonzero(new)
+            broken = [(1 - g) for g in good[idx]]
+            xs = [self._x[0].numpy(), self._x[1].numpy()]
+            vs = [self._v[0].numpy(), self._v[1].numpy()]
+            cs = [self._clock[0].numpy(), self._clock[1].numpy()]
+            limit = self.template.blowup_limit
+            dts = self.vary["dt"] if dt is None else np.full(self.world_count, dt)
+            for w, b in zip(idx, broken):  # only the worlds that just blew up
+                particle = int(flag[w, 1])
+                comps = [("position", float(c)) for c in xs[b][w, particle]] + \
+                        [("velocity", float(c)) for c in vs[b][w, particle]]
+                what, value = next(((k, c) for k, c in comps if not abs(c) <= limit), comps[0])
+                t_good, step_good = float(cs[1 - b][w, 0]), int(cs[1 - b][w, 1])
+                self._failures[int(w)] = (int(bad[w]) + 1, t_good + float(dts[w]), particle, what, value, step_good,
+                                          t_good)
+        if take.any():
+            src = 1 - self.cur
+            wp.launch(kernels.take_rows, dim=(self.world_count, self.particle_count),
+                      inputs=[wp.array(take.astype(np.int32), dtype=wp.int32, device=self.device),
+                              self._x[src], self._v[src], self._clock[src]],
+                      outputs=[self._x[self.cur], self._v[self.cur], self._clock[self.cur]], device=self.device)
+        self._frozen |= raised
+
+    def blown_up(self) -> np.ndarray:
+        return np.flatnonzero(self._frozen)
+
+    def failure(self, w: int) -> InstabilityError | None:
+        got = self._failures.get(int(w))
+        if got is None:
+            return None
+        step, t, particle, what, value, step_good, t_good = got
+        return InstabilityError(
+            f"world {w} blew up at step {step} (t = {t:.6g} s): particle {particle} has {what} component {value!r}; "
+            f"the world holds its last good state (step {step_good}, t = {t_good:.6g} s)",
+            step=step, time=t, particle=particle)
+
+    # --- diagnostics ------------------------------------------------------------------------------
+
+    def spring_arrays(self):
+        """(ends [M, 2], rest [M], ks per world [W or 1, M]) of the scene's springs, or None."""
+        springs = self._part("springs")
+        if not springs:
+            return None
+        s = springs[0]
+        ks = self._spring_scales(self.vary, "stiffness_scale", s, None)
+        ks = s.stiffness[None, :] if ks is None else s.stiffness[None, :] * ks
+        return s.ends, s.rest_length, ks
+
+    def gravity(self) -> np.ndarray | None:
+        """g per world [W or 1, 3], or None."""
+        got = self._part("gravity")
+        if not got:
+            return None
+        return self.vary["gravity"] if "gravity" in self.vary else np.asarray(got[0].g, dtype=np.float64)[None]
+
+    def masses(self) -> np.ndarray:
+        m = self.template._masses[None, :]
+        return m * self.vary["mass_scale"][:, None] if "mass_scale" in self.vary else m
+
+
+# --- the batch ------------------------------------------------------------------------------------
+
+
+class Batch:
+    """``worlds`` independent copies of ``builder``'s scene, stepped together (module docstring).
+
+    Args:
+        builder: The template scene (a :class:`particledyn.Builder`).
+        worlds: N >= 1.
+        vary: Parameter name -> per-world values (the keys and shapes in the module docstring).
+        device: Where the worlds run ("cpu", "cuda:0", ...).
+        precision: "float32" or "float64".
+        devices: Several devices: the worlds split into contiguous blocks, one per entry.
+        engine: "local" (shards in this process) or "ray" (a Ray actor per shard).
+        graph_steps: Steps per captured CUDA graph (even; 0: no graphs).
+
+    Raises:
+        SceneError: naming the offending vary key, world and value, or the bad count.
+    """
+
+    def __init__(self, builder, worlds: int, vary: dict | None = None, *, device="cpu", precision="float32",
+                 devices=None, engine: str = "local", graph_steps: int = 64):
+        self.world_count = _world_count(worlds)
+        self.vary = parse_vary(vary, self.world_count, builder)
+        self.builder = builder
+        if devices is None:
+            devices = [device]
+        devices = list(devices)
+        if not devices:
+            raise SceneError("devices must name at least one device")
+        if len(devices) > self.world_count:
+            raise SceneError(f"{len(devices)} devices for {self.world_count} worlds: at most one device per world")
+        blocks = np.array_split(np.arange(self.world_count), len(devices))
+        #: First world of each shard, and the end.
+        self.offsets = np.array([b[0] for b in blocks] + [self.world_count])
+        if engine == "local":
+            self.shards = [Shard(builder, self._slice(b), len(b), device=d, precision=precision,
+                                 graph_steps=graph_steps) for b, d in zip(blocks, devices)]
+        elif engine == "ray":
+            from .batch_ray import RayShard
+
+            self.shards = [RayShard(builder, self._slice(b), len(b), device=d, precision=precision,
+                                    graph_steps=graph_steps) for b, d in zip(blocks, devices)]
+        else:
+            raise SceneError(f"engine must be 'local' or 'ray', got {engine!r}")
+        self.particle_count = builder.particle_count
+
+    def _slice(self, block) -> dict:
+        return {k: v[block[0]:block[-1] + 1] for k, v in self.vary.items()}
+
+    def _locate(self, i) -> tuple:
+        if isinstance(i, bool) or not isinstance(i, (int, np.integer)) or not 0 <= i < self.world_count:
+            raise SceneError(f"world {i!r} out of range (the batch has {self.world_count} worlds)")
+        k = int(np.searchsorted(self.offsets, i, side="right") - 1)
+        return self.shards[k], int(i - self.offsets[k])
+
+    def _mask(self, mask) -> np.ndarray:
+        a = np.asarray(mask)
+        if a.dtype == bool:
+            if a.shape != (self.world_count,):
+                raise SceneError(f"reset: a mask needs shape ({self.world_count},), got {a.shape}")
+            return a
+        idx = a.reshape(-1)
+        if idx.size and (not np.issubdtype(idx.dtype, np.integer) or idx.min() < 0 or idx.max() >= self.world_count):
+            raise SceneError(f"reset: world indices must be integers in [0, {self.world_count}), got {mask!r}")
+        out = np.zeros(self.world_count, dtype=bool)
+        out[idx] = True
+        return out
+
+    # --- running ----------------------------------------------------------------------------------
+
+    def run(self, solver, dt: float | None, steps: int) -> None:
+        """Advances every world that has not blown up by ``steps`` steps of ``solver`` (its CLI name
+        or object) at ``dt`` [s] (None: each world's own ``vary["dt"]``). Worlds that blow up are
+        frozen at their last good state (:meth:`blown_up`); nothing is raised for them."""
+        if isinstance(solver, str):
+            from .solvers import make_solver
+
+            solver = make_solver(solver)
+        steps = int(steps)
+        if steps < 0:
+            raise SceneError(f"run: steps must be >= 0, got {steps}")
+        if steps == 0:
+            return
+        started = [s.launch(solver, dt, steps) for s in self.shards]
+        for s, got in zip(self.shards, started):
+            s.finish(got)
+
+    def reset(self, mask) -> None:
+        """The worlds of ``mask`` (bool [world_count] or world indices) back to their initial state
+        (positions, velocities, time 0, step 0, watchdog cleared); the others are untouched."""
+        mask = self._mask(mask)
+        for k, s in enumerate(self.shards):
+            s.reset(mask[self.offsets[k]:self.offsets[k + 1]])
+
+    def set(self, key: str, values) -> None:
+        """Updates a parameter varied at build for every world (as ``vary``; between runs)."""
+        checked = parse_vary({key: values}, self.world_count, self.builder)[key]
+        self.vary[key] = checked
+        for k, s in enumerate(self.shards):
+            s.set(key, checked[self.offsets[k]:self.offsets[k + 1]])
+
+    # --- results ----------------------------------------------------------------------------------
+
+    def _all(self, what: str) -> np.ndarray:
+        return np.concatenate([getattr(s, what)() for s in self.shards])
+
+    def positions(self, i: int | None = None) -> np.ndarray:
+        """Positions [m] of world ``i``, shape (P, 3) (None: all, shape (N, P, 3))."""
+        if i is None:
+            return self._all("positions")
+        s, j = self._locate(i)
+        return s.positions()[j]
+
+    def velocities(self, i: int | None = None) -> np.ndarray:
+        """Velocities [m/s] of world ``i``, shape (P, 3) (None: all, shape (N, P, 3))."""
+        if i is None:
+            return self._all("velocities")
+        s, j = self._locate(i)
+        return s.velocities()[j]
+
+    def times(self) -> np.ndarray:
+        """Simulated time [s] of each world, shape (N,) (a frozen world's stops)."""
+        return self._all("clocks")[:, 0]
+
+    def step_counts(self) -> np.ndarray:
+        """Steps taken by each world, shape (N,)."""
+        return self._all("clocks")[:, 1].astype(np.int64)
+
+    def blown_up(self) -> np.ndarray:
+        """Indices of the worlds stopped by the watchdog (frozen at their last good state)."""
+        return np.concatenate([s.blown_up() + self.offsets[k] for k, s in enumerate(self.shards)]).astype(np.int64)
+
+    def failure(self, i: int) -> InstabilityError | None:
+        """World ``i``'s blow-up as an InstabilityError (step, time, particle; not raised), or None."""
+        s, j = self._locate(i)
+        got = s.failure(j)
+        if got is not None:
+            got.args = (str(got).replace(f"world {j} ", f"world {i} ", 1),)
+            got.world = i
+        return got
+
+    def energies(self) -> dict:
+        """Per-world energies [J], each shape (N,), float64 (sums over each world's particles and
+        springs in a fixed order): ``kinetic`` (free particles), ``gravity``, ``springs``, ``total``."""
+        x, v = self.positions(), self.velocities()
+        s0 = self.shards[0]
+        free = ~s0.template._nailed
+        m = np.concatenate([np.broadcast_to(s.masses(), (s.world_count, self.particle_count)) for s in self.shards])
+        kinetic = 0.5 * np.sum(m * free * np.einsum("wpc,wpc->wp", v, v), axis=1)
+        gravity = np.zeros(self.world_count)
+        gs = [s.gravity() for s in self.shards]
+        if gs[0] is not None:
+            g = np.concatenate([np.broadcast_to(gk, (s.world_count, 3)) for gk, s in zip(gs, self.shards)])
+            gravity = -np.sum(m * free * np.einsum("wpc,wc->wp", x, g), axis=1)
+        springs = np.zeros(self.world_count)
+        got = s0.spring_arrays()
+        if got is not None:
+            ends, rest = got[0], got[1]
+            ks = np.concatenate([np.broadcast_to(s.spring_arrays()[2], (s.world_count, len(rest))) for s in self.shards])
+            stretch = np.linalg.norm(x[:, ends[:, 0]] - x[:, ends[:, 1]], axis=2) - rest[None, :]
+            springs = np.sum(0.5 * ks * stretch * stretch, axis=1)
+        return {"kinetic": kinetic, "gravity": gravity, "springs": springs, "total": kinetic + gravity + springs}
+
+    def max_strain(self) -> np.ndarray:
+        """Each world's largest |strain| (|l| - r) / r over its springs (rest > 0), shape (N,)."""
+        got = self.shards[0].spring_arrays()
+        if got is None:
+            return np.zeros(self.world_count)
+        ends, rest = got[0], got[1]
+        x = self.positions()
+        length = np.linalg.norm(x[:, ends[:, 0]] - x[:, ends[:, 1]], axis=2)
+        strain = np.abs(np.divide(length - rest, rest, out=np.zeros_like(length), where=rest > 0))
+        return strain.max(axis=1) if strain.size else np.zeros(self.world_count)
+
+    def max_speed(self) -> np.ndarray:
+        """Each world's largest particle speed [m/s], shape (N,)."""
+        return np.linalg.norm(self.velocities(), axis=2).max(axis=1)
+
+    def world_builder(self, i: int):
+        """World ``i`` as a scene of its own (a Builder with its varied values), and its dt (or None):
+        run alone, it gives the bits of world ``i`` in the batch."""
+        from .colliders import Planes
+        from .forces import Drag, Gravity
+
+        s, j = self._locate(i)
+        b = copy.deepcopy(self.builder)
+        vary = {k: v[i] for k, v in self.vary.items()}
+        fams = _families(b)
+        for base, lists in (("stiffness_scale", b._spring_ks), ("damping_scale", b._spring_kd)):
+            keys = [k for k in vary if k.partition(".")[0] == base]
+            if not keys:
+                continue
+            values = np.concatenate(lists) if lists else np.zeros(0)
+            factor = np.ones(len(values))
+            if base in vary:
+                factor = factor * vary[base]
+            for key in keys:
+                fam = key.partition(".")[2]
+                if fam:
+                    member = np.zeros(len(values), dtype=bool)
+                    member[fams[fam]] = True
+                    factor = np.where(member, factor * vary[key], factor)
+            lists[:] = [values * factor]
+            for name in ("_spring_ends", "_spring_rest"):
+                parts = getattr(b, name)
+                parts[:] = [np.concatenate(parts)]
+        if "mass_scale" in vary:
+            b._mass = [np.concatenate(b._mass) * vary["mass_scale"]]
+        if "x0" in vary or "v0" in vary:
+            b._pos = [vary["x0"]] if "x0" in vary else [np.concatenate(b._pos)]
+            b._vel = [vary["v0"]] if "v0" in vary else [np.concatenate(b._vel)]
+            b._mass = [np.concatenate(b._mass)]
+        for f in b._forces:
+            if isinstance(f, Gravity) and "gravity" in vary:
+                f.g = np.array(vary["gravity"], dtype=np.float64)
+            if isinstance(f, Drag) and "drag" in vary:
+                f.k = float(vary["drag"])
+        for c in b._colliders:
+            if isinstance(c, Planes):
+                for key in ("restitution", "friction"):
+                    if key in vary:
+                        setattr(c, key, np.full(len(getattr(c, key)), float(vary[key])))
+        return b, (float(vary["dt"]) if "dt" in vary else None)

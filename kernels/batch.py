@@ -105,17 +105,26 @@ def cached_kernel(factory, ev: BatchEvaluation, *extra):
 
 def make_scatter_kernel(ev: BatchEvaluation):
     """The CPU's scatter pass of every world: acc[w] += the k-th scatter term's element e of world w,
-    at the world's time (threads run in order: world after world, each in element order)."""
+    at the world's time plus t_offset (threads run in order: world after world, each in element
+    order). With ``gated`` != 0 only the worlds with gate[w] != 0 (Verlet's fresh starts)."""
     S, vec3, scalar, scatter = ev.comp.struct, ev.vec3, ev.scalar, ev.comp.scatter
+    vary_dt = ev.vary_dt
 
     @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
     def batch_scatter_forces(F: S, k: int, x: wp.array2d(dtype=vec3), v: wp.array2d(dtype=vec3),
                              clock: wp.array2d(dtype=wp.float64), t_offset: wp.float64,
+                             t_offset_world: wp.array(dtype=wp.float64), gated: int, gate: wp.array(dtype=wp.int32),
                              flag: wp.array2d(dtype=wp.int32), acc: wp.array2d(dtype=vec3)):
         w, e = wp.tid()
         if flag[w, 0] != NO_BLOWUP:
             return
-        scatter(F, w, k, e, x[w], v[w], scalar(clock[w, 0] + t_offset), acc[w])
+        if gated != 0:
+            if gate[w] == 0:
+                return
+        dt = t_offset
+        if wp.static(vary_dt):
+            dt = t_offset_world[w]
+        scatter(F, w, k, e, x[w], v[w], scalar(clock[w, 0] + dt), acc[w])
 
     return batch_scatter_forces
 
@@ -187,6 +196,260 @@ def make_symplectic_euler_step(ev: BatchEvaluation):
         v_out[w, i] = v1
 
     return batch_symplectic_euler_step
+
+
+def make_verlet_steps(ev: BatchEvaluation):
+    """Velocity Verlet for every world in two launches (kick-drift, then evaluate-kick), the solo
+    fused step's arithmetic: a0 is the last step's end acceleration, or evaluated afresh (fresh[w]:
+    the world's first step after a reset; every step with colliders).
+
+    Returns:
+        (begin, end) kernels.
+    """
+    S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
+    applied, contact, respond, has_respond = ev.applied, ev.contact, ev.respond, ev.has_respond
+    discard = ev.discard
+    vary_mass, vary_dt = ev.vary_mass, ev.vary_dt
+
+    # v_half = v0 + h/2 a0; x1 = x0 + h v_half; v_pred = v_half + h/2 a0
+    @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
+    def batch_verlet_begin(
+        # Model:
+        F: S,
+        mass: wp.array2d(dtype=scalar),
+        inv_mass: wp.array2d(dtype=scalar),
+        free: wp.array(dtype=scalar),
+        # State in:
+        x_all: wp.array2d(dtype=vec3),
+        v_all: wp.array2d(dtype=vec3),
+        clock_in: wp.array2d(dtype=wp.float64),
+        fresh: wp.array(dtype=wp.int32),
+        h_one: scalar,
+        hh_one: scalar,
+        h_world: wp.array(dtype=scalar),
+        hh_world: wp.array(dtype=scalar),
+        # out:
+        acc_all: wp.array2d(dtype=vec3),
+        a_cache: wp.array2d(dtype=vec3),
+        a0_out: wp.array2d(dtype=vec3),
+        flag: wp.array2d(dtype=wp.int32),
+        x_pred: wp.array2d(dtype=vec3),
+        v_pred: wp.array2d(dtype=vec3),
+        v_out: wp.array2d(dtype=vec3),
+    ):
+        w, i = wp.tid()
+        if flag[w, 0] != NO_BLOWUP:
+            return
+        h = h_one
+        hh = hh_one
+        if wp.static(vary_dt):
+            h = h_world[w]
+            hh = hh_world[w]
+        mrow = 0
+        if wp.static(vary_mass):
+            mrow = w
+        x_in = x_all[w]
+        v_in = v_all[w]
+        acc = acc_all[w]
+        xi = x_in[i]
+        vi = v_in[i]
+        if free[i] == scalar(0.0):
+            if fresh[w] != 0 or wp.static(has_respond):
+                discard(i, acc)
+            x_pred[w, i] = xi
+            v_pred[w, i] = vi
+            v_out[w, i] = vi
+            return
+        a = vec3()
+        if fresh[w] != 0 or wp.static(has_respond):
+            im = inv_mass[mrow, i]
+            f0 = applied(F, w, i, x_in, v_in, mass[mrow, i], scalar(clock_in[w, 0]), acc)
+            if wp.static(has_respond):
+                a0_out[w, i] = f0 * (im * free[i])
+            a = contact(F, w, i, xi, vi, f0, im, free[i]) * im
+        else:
+            a = a_cache[w, i]
+        vh = vi + hh * a
+        x_pred[w, i] = xi + h * vh
+        v_pred[w, i] = vh + hh * a
+        v_out[w, i] = vh
+
+    # a1 = f(x1, v_pred)/m; v1 = v_half + h/2 a1; collisions; the world's watchdog
+    @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
+    def batch_verlet_end(
+        # Model:
+        F: S,
+        mass: wp.array2d(dtype=scalar),
+        inv_mass: wp.array2d(dtype=scalar),
+        free: wp.array(dtype=scalar),
+        # State in:
+        x_all: wp.array2d(dtype=vec3),
+        v_all: wp.array2d(dtype=vec3),
+        clock_in: wp.array2d(dtype=wp.float64),
+        x_pred_all: wp.array2d(dtype=vec3),
+        v_pred_all: wp.array2d(dtype=vec3),
+        a0: wp.array2d(dtype=vec3),
+        h_one: scalar,
+        hh_one: scalar,
+        dt_one: wp.float64,
+        h_world: wp.array(dtype=scalar),
+        hh_world: wp.array(dtype=scalar),
+        dt_world: wp.array(dtype=wp.float64),
+        limit: scalar,
+        # out:
+        acc_all: wp.array2d(dtype=vec3),
+        a_cache: wp.array2d(dtype=vec3),
+        fresh: wp.array(dtype=wp.int32),
+        flag: wp.array2d(dtype=wp.int32),
+        x_out: wp.array2d(dtype=vec3),
+        v_out: wp.array2d(dtype=vec3),
+        clock_out: wp.array2d(dtype=wp.float64),
+    ):
+        w, i = wp.tid()
+        if flag[w, 0] != NO_BLOWUP:
+            return
+        h = h_one
+        hh = hh_one
+        dt = dt_one
+        if wp.static(vary_dt):
+            h = h_world[w]
+            hh = hh_world[w]
+            dt = dt_world[w]
+        mrow = 0
+        if wp.static(vary_mass):
+            mrow = w
+        acc = acc_all[w]
+        if i == 0:
+            stepper.advance_clock(clock_in[w], dt, clock_out[w])
+            fresh[w] = 0
+        x1 = x_pred_all[w, i]
+        if free[i] == scalar(0.0):
+            discard(i, acc)
+            x_out[w, i] = x1
+            a_cache[w, i] = vec3()
+            return
+        vp = v_pred_all[w, i]
+        im = inv_mass[mrow, i]
+        f0 = applied(F, w, i, x_pred_all[w], v_pred_all[w], mass[mrow, i], scalar(clock_in[w, 0] + dt), acc)
+        a1 = contact(F, w, i, x1, vp, f0, im, free[i]) * im
+        v1 = v_out[w, i] + hh * a1
+        a_cache[w, i] = a1
+        if wp.static(has_respond):
+            x1, v1 = respond(F, w, i, x_all[w, i], v_all[w, i], a0[w, i], x1, v1, free[i], h)
+        if stepper.blew_up(x1, v1, limit):
+            stepper.raise_flag(flag[w], int(clock_in[w, 1]), i)
+        x_out[w, i] = x1
+        v_out[w, i] = v1
+
+    return batch_verlet_begin, batch_verlet_end
+
+
+def make_rk_stage(ev: BatchEvaluation):
+    """One stage of an explicit Runge-Kutta method whose stage j + 1 uses only stage j (Euler,
+    midpoint, RK4) for every world, evaluation and update fused, as the solo fused stage: k_j =
+    f(Y_j) at t + c_j h, then Y_{j+1} = y + (a_{j+1,j} h) k_j, or (last stage) y1 = y + hb sum_l
+    w_l k_l (added in stage order) with the colliders' response and the world's watchdog."""
+    S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
+    applied, contact, respond, has_respond = ev.applied, ev.contact, ev.respond, ev.has_respond
+    discard = ev.discard
+    vary_mass, vary_dt = ev.vary_mass, ev.vary_dt
+
+    @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
+    def batch_rk_stage(
+        # Model:
+        F: S,
+        mass: wp.array2d(dtype=scalar),
+        inv_mass: wp.array2d(dtype=scalar),
+        free: wp.array(dtype=scalar),
+        # State in:
+        y_x: wp.array2d(dtype=vec3),
+        y_v: wp.array2d(dtype=vec3),
+        arg_x: wp.array2d(dtype=vec3),
+        arg_v: wp.array2d(dtype=vec3),
+        clock_in: wp.array2d(dtype=wp.float64),
+        # The stage: weight, first / last; per world (or one): time offset, next-stage coefficient,
+        # the final factor hb, h, dt
+        wt: scalar,
+        first: int,
+        last: int,
+        t_offset_one: wp.float64,
+        coef_one: scalar,
+        hb_one: scalar,
+        h_one: scalar,
+        dt_one: wp.float64,
+        t_offset_world: wp.array(dtype=wp.float64),
+        coef_world: wp.array(dtype=scalar),
+        hb_world: wp.array(dtype=scalar),
+        h_world: wp.array(dtype=scalar),
+        dt_world: wp.array(dtype=wp.float64),
+        limit: scalar,
+        # out:
+        acc_all: wp.array2d(dtype=vec3),
+        sum_x: wp.array2d(dtype=vec3),
+        sum_v: wp.array2d(dtype=vec3),
+        a0: wp.array2d(dtype=vec3),
+        flag: wp.array2d(dtype=wp.int32),
+        out_x: wp.array2d(dtype=vec3),
+        out_v: wp.array2d(dtype=vec3),
+        clock_out: wp.array2d(dtype=wp.float64),
+    ):
+        w, i = wp.tid()
+        if flag[w, 0] != NO_BLOWUP:
+            return
+        t_offset = t_offset_one
+        coef = coef_one
+        hb = hb_one
+        h = h_one
+        dt = dt_one
+        if wp.static(vary_dt):
+            t_offset = t_offset_world[w]
+            coef = coef_world[w]
+            hb = hb_world[w]
+            h = h_world[w]
+            dt = dt_world[w]
+        mrow = 0
+        if wp.static(vary_mass):
+            mrow = w
+        is_first = first != 0
+        is_last = last != 0
+        acc = acc_all[w]
+        if is_last and i == 0:
+            stepper.advance_clock(clock_in[w], dt, clock_out[w])
+        if free[i] == scalar(0.0):  # nailed: k = 0, every stage argument is y
+            discard(i, acc)
+            out_x[w, i] = y_x[w, i]
+            out_v[w, i] = y_v[w, i]
+            return
+        xi = arg_x[w, i]
+        vi = arg_v[w, i]
+        im = inv_mass[mrow, i]
+        f0 = applied(F, w, i, arg_x[w], arg_v[w], mass[mrow, i], scalar(clock_in[w, 0] + t_offset), acc)
+        kv = contact(F, w, i, xi, vi, f0, im, free[i]) * im
+        kx = vi
+        if wp.static(has_respond):
+            if is_first:
+                a0[w, i] = f0 * (im * free[i])
+        sx = wt * kx
+        sv = wt * kv
+        if not is_first:
+            sx = sum_x[w, i] + sx
+            sv = sum_v[w, i] + sv
+        if not is_last:
+            sum_x[w, i] = sx
+            sum_v[w, i] = sv
+            out_x[w, i] = y_x[w, i] + coef * kx
+            out_v[w, i] = y_v[w, i] + coef * kv
+            return
+        x1 = y_x[w, i] + hb * sx
+        v1 = y_v[w, i] + hb * sv
+        if wp.static(has_respond):
+            x1, v1 = respond(F, w, i, y_x[w, i], y_v[w, i], a0[w, i], x1, v1, free[i], h)
+        if stepper.blew_up(x1, v1, limit):
+            stepper.raise_flag(flag[w], int(clock_in[w, 1]), i)
+        out_x[w, i] = x1
+        out_v[w, i] = v1
+
+    return batch_rk_stage
 
 
 # --- per-world life: reset, restore -------------------------------------------------------------

@@ -56,7 +56,14 @@ VARY_KEYS = ("gravity", "stiffness_scale", "damping_scale", "mass_scale", "drag"
              "x0", "v0", "dt")
 
 #: The solvers a batch steps (their CLI names).
-BATCH_SOLVERS = ("symplectic-euler",)
+BATCH_SOLVERS = ("symplectic-euler", "verlet", "euler", "midpoint", "rk4")
+
+#: The explicit Runge-Kutta methods' (c_j, a_{j+1,j}, w_j, divisor of hb), as their solo fused steps.
+_RUNGE_KUTTA = {
+    "euler": ((0.0,), (), (1.0,), 1.0),
+    "midpoint": ((0.0, 0.5), (0.5,), (0.0, 1.0), 1.0),
+    "rk4": ((0.0, 0.5, 0.5, 1.0), (0.5, 0.5, 1.0), (1.0, 2.0, 2.0, 1.0), 6.0),
+}
 
 _STATE_ARGS = {
     "particle": "i, x, v, xi, vi, m, t",
@@ -249,7 +256,10 @@ class Shard:
         self._recorded = {}
         self._graphs = {}
         self._scatter = kernels.cached_kernel(kernels.make_scatter_kernel, self.evaluation) if scatters else None
-        self._kernels = {}
+        self._work = {}
+        #: Per world: 1 where the next Verlet step evaluates its starting acceleration afresh.
+        self.fresh = wp.ones(W, dtype=wp.int32, device=dev)
+        self._last_solver = None
         self.reset(np.ones(W, dtype=bool))
 
     # --- parameters ---------------------------------------------------------------------------
@@ -389,6 +399,7 @@ class Shard:
         vary = dict(self.vary)
         vary[key] = values
         self._fill(vary, allocate=False)
+        self.fresh.fill_(1)  # the forces changed: Verlet's cached accelerations are stale
 
     # --- state ------------------------------------------------------------------------------------
 
@@ -406,6 +417,9 @@ class Shard:
             acc[mask] = 0.0
             self.acc.assign(acc)
         self._frozen[mask] = False
+        fresh = self.fresh.numpy()
+        fresh[mask] = 1
+        self.fresh.assign(fresh)
         for w in np.flatnonzero(mask):
             self._failures.pop(int(w), None)
 
@@ -420,46 +434,114 @@ class Shard:
 
     # --- running ----------------------------------------------------------------------------------
 
-    def _step_kernel(self, solver):
-        name = solver.name
+    def _solver_name(self, solver) -> str:
+        name = getattr(solver, "name", None)
         if name not in BATCH_SOLVERS:
             raise SceneError(f"pd.Batch steps {', '.join(BATCH_SOLVERS)}; got {name!r}")
-        kernel = self._kernels.get(name)
-        if kernel is None:
-            kernel = self._kernels[name] = kernels.cached_kernel(kernels.make_symplectic_euler_step, self.evaluation)
-        return kernel
+        return name
 
-    def _launches(self, kernel, dt, src: int) -> list:
-        key = (id(kernel), dt, src)
+    def _zeros(self, name: str, per_particle: bool = True):
+        """A (W, P) vec3 work array of the solvers, made on first use ((W, 1) where unused)."""
+        got = self._work.get(name)
+        if got is None:
+            shape = (self.world_count, self.particle_count if per_particle else 1)
+            got = self._work[name] = wp.zeros(shape, dtype=self.precision.vec3, device=self.device)
+        return got
+
+    def _per_world(self, name: str, values, dtype):
+        """A per-world array of a value derived from the time step (assigned in place when dt changes)."""
+        got = self._work.get(name)
+        a = np.asarray(values)
+        if got is None:
+            got = self._work[name] = wp.array(a, dtype=dtype, device=self.device)
+        elif self._work.get(name + "@") is not self.vary.get("dt"):
+            got.assign(a.astype(np.float64 if dtype is wp.float64 else self.precision.np_dtype))
+        self._work[name + "@"] = self.vary.get("dt")
+        return got
+
+    def _scatters(self, x, v, clock, offset: float, offsets=None, gate=None) -> list:
+        """The CPU's scatter launches before an evaluation of every world at clock + offset [s]."""
+        if self._scatter is None:
+            return []
+        W, dev = self.world_count, self.device
+        offsets = self.dt_world if offsets is None else offsets
+        gated, gate = (0, self.fresh) if gate is None else (1, gate)
+        return [wp.launch(self._scatter, dim=(W, count), inputs=[
+            self.comp.value, k, x, v, clock, wp.float64(offset), offsets, gated, gate, self.flag, self.acc],
+            device=dev, record_cmd=True).launch for k, count in enumerate(self.comp.scatter_counts)]
+
+    def _launches(self, name: str, dt, src: int) -> list:
+        key = (name, dt, src)
         got = self._recorded.get(key)
         if got is not None:
             return got
-        s, dev, W, n = self.precision.scalar, self.device, self.world_count, self.particle_count
+        p, dev, W, n = self.precision, self.device, self.world_count, self.particle_count
+        s = p.scalar
         dst = 1 - src
         x, v, clock = self._x[src], self._v[src], self._clock[src]
-        out = []
-        if self._scatter is not None:
-            for k, count in enumerate(self.comp.scatter_counts):
-                out.append(wp.launch(self._scatter, dim=(W, count),
-                                     inputs=[self.comp.value, k, x, v, clock, wp.float64(0.0), self.flag, self.acc],
-                                     device=dev, record_cmd=True).launch)
         h = 0.0 if dt is None else dt
+        dts = self.vary.get("dt", np.zeros(1))
         limit = s(self.template.blowup_limit)
-        out.append(wp.launch(kernel, dim=(W, n), inputs=[
-            self.comp.value, self.mass, self.inv_mass, self.template.free, x, v, clock, s(h), wp.float64(h),
-            self.h_world, self.dt_world, limit, self.acc, self.flag, self._x[dst], self._v[dst], self._clock[dst]],
-            device=dev, record_cmd=True).launch)
+        common = [self.comp.value, self.mass, self.inv_mass, self.template.free]
+        ev = self.evaluation
+
+        def launch(kernel, inputs):
+            return wp.launch(kernel, dim=(W, n), inputs=inputs, device=dev, record_cmd=True).launch
+
+        out = []
+        if name == "symplectic-euler":
+            kernel = kernels.cached_kernel(kernels.make_symplectic_euler_step, ev)
+            out += self._scatters(x, v, clock, 0.0, self._per_world("zero", np.zeros(len(dts)), wp.float64))
+            out.append(launch(kernel, [*common, x, v, clock, s(h), wp.float64(h), self.h_world, self.dt_world, limit,
+                                       self.acc, self.flag, self._x[dst], self._v[dst], self._clock[dst]]))
+        elif name == "verlet":
+            begin, end = kernels.cached_kernel(kernels.make_verlet_steps, ev)
+            x_pred, v_pred, a_cache = self._zeros("x_pred"), self._zeros("v_pred"), self._zeros("a_cache")
+            a0 = self._zeros("a0", ev.has_respond)
+            hh_w = self._per_world("hh", 0.5 * dts, p.scalar)
+            zero = self._per_world("zero", np.zeros(len(dts)), wp.float64)
+            if ev.has_respond:  # every step starts afresh
+                out += self._scatters(x, v, clock, 0.0, zero)
+            else:
+                out += self._scatters(x, v, clock, 0.0, zero, gate=self.fresh)
+            out.append(launch(begin, [*common, x, v, clock, self.fresh, s(h), s(0.5 * h), self.h_world, hh_w, self.acc,
+                                      a_cache, a0, self.flag, x_pred, v_pred, self._v[dst]]))
+            out += self._scatters(x_pred, v_pred, clock, h)
+            out.append(launch(end, [*common, x, v, clock, x_pred, v_pred, a0, s(h), s(0.5 * h), wp.float64(h),
+                                    self.h_world, hh_w, self.dt_world, limit, self.acc, a_cache, self.fresh,
+                                    self.flag, self._x[dst], self._v[dst], self._clock[dst]]))
+        else:
+            offsets, nexts, weights, divisor = _RUNGE_KUTTA[name]
+            kernel = kernels.cached_kernel(kernels.make_rk_stage, ev)
+            args = [(self._zeros(f"arg{j}_x"), self._zeros(f"arg{j}_v")) for j in range(min(2, len(weights) - 1))]
+            sum_x, sum_v = self._zeros("sum_x"), self._zeros("sum_v")
+            a0 = self._zeros("a0", ev.has_respond)
+            hb = p.np_dtype(h) / p.np_dtype(divisor)
+            hb_w = self._per_world(f"{name}_hb", dts.astype(p.np_dtype) / p.np_dtype(divisor), p.scalar)
+            arg_x, arg_v = x, v
+            for j, wt in enumerate(weights):
+                last = j == len(weights) - 1
+                out_x, out_v = (self._x[dst], self._v[dst]) if last else args[j % 2]
+                c = 0.0 if last else nexts[j]
+                t_w = self._per_world(f"{name}_t_offset{j}", offsets[j] * dts, wp.float64)
+                coef_w = self._per_world(f"{name}_coef{j}", c * dts, p.scalar)
+                out += self._scatters(arg_x, arg_v, clock, offsets[j] * h, t_w)
+                out.append(launch(kernel, [*common, x, v, arg_x, arg_v, clock, s(wt), int(j == 0), int(last),
+                                           wp.float64(offsets[j] * h), s(c * h), s(hb), s(h), wp.float64(h), t_w,
+                                           coef_w, hb_w, self.h_world, self.dt_world, limit, self.acc, sum_x, sum_v,
+                                           a0, self.flag, out_x, out_v, self._clock[dst]]))
+                arg_x, arg_v = out_x, out_v
         self._recorded[key] = out
         return out
 
-    def _graph(self, kernel, dt, src: int):
-        key = (id(kernel), dt, src)
+    def _graph(self, name: str, dt, src: int):
+        key = (name, dt, src)
         graph = self._graphs.get(key)
         if graph is None:
             with wp.ScopedCapture(device=self.device, force_module_load=False) as capture:
                 k = src
                 for _ in range(self.graph_steps):
-                    for launch in self._launches(kernel, dt, k):
+                    for launch in self._launches(name, dt, k):
                         launch()
                     k = 1 - k
             graph = self._graphs[key] = capture.graph
@@ -476,16 +558,19 @@ class Shard:
             dt = float(dt)
             if not math.isfinite(dt) or dt <= 0.0:
                 raise SceneError(f"time step dt must be finite and > 0, got {dt!r}")
-        kernel = self._step_kernel(solver)
+        name = self._solver_name(solver)
+        if name == "verlet" and self._last_solver != "verlet":  # the cached accelerations are another's
+            self.fresh.fill_(1)
+        self._last_solver = name
         start = (self.cur, self.clocks())
         left = int(steps)
         graphs = self.device.is_cuda and self.graph_steps > 0
         while left:
             if graphs and left >= self.graph_steps:
-                wp.capture_launch(self._graph(kernel, dt, self.cur))
+                wp.capture_launch(self._graph(name, dt, self.cur))
                 left -= self.graph_steps
                 continue
-            for launch in self._launches(kernel, dt, self.cur):
+            for launch in self._launches(name, dt, self.cur):
                 launch()
             self.cur = 1 - self.cur
             left -= 1

@@ -283,11 +283,8 @@ class Shard:
             if kind == "planes":
                 got = [c for c in got if c.plane_count]
             if len(got) != 1:
-                what = {"springs": "springs", "gravity": "a Gravity force", "drag": "a Drag force",
-                        "planes": "planes"}[kind]
-                many = "more than one" if got else "no"
-                raise SceneError(f"vary {key!r}: the scene has {many} {what.split(' ', 1)[-1] if got else what}"
-                                 f" to vary")
+                what = {"springs": "springs", "gravity": "Gravity force", "drag": "Drag force", "planes": "planes"}[kind]
+                raise SceneError(f"vary {key!r}: the scene has {'more than one' if got else 'no'} {what} to vary")
 
     def _spring_scales(self, vary: dict, base: str, springs, index) -> np.ndarray | None:
         """The per-world factor of each spring (``index`` None) or class (``index``: the class's

@@ -1,0 +1,233 @@
+"""pd.Batch: world i of a batch against the same scene run alone (the oracle), bit for bit; the
+per-world watchdog, reset, in-place parameters, sharding and bad input."""
+
+import numpy as np
+import pytest
+
+import particledyn as pd
+
+from conftest import test_devices
+
+W = 3
+SOLVERS = ["symplectic-euler", "verlet", "euler", "midpoint", "rk4"]
+DEVICE = test_devices()[-1]
+
+
+def cloth(plane: bool = True, drag: bool = True) -> pd.Builder:
+    b = pd.Builder()
+    g = b.add_cloth_grid(4, 3, 0.1, mass=0.01, stiffness=200.0, damping=0.05, bend_stiffness=50.0)
+    b.nail(g[0, 0])
+    b.nail(g[0, -1])
+    b.add_force(pd.Gravity((0.0, -9.81, 0.0)))
+    if drag:
+        b.add_force(pd.Drag(0.01))
+    if plane:
+        b.add_plane((0.0, -0.15, 0.0), (0.0, 1.0, 0.0), restitution=0.5, friction=0.2)
+    return b
+
+
+def materials(worlds: int = W) -> dict:
+    """Every varied parameter but the state and dt, different in each world."""
+    return {
+        "stiffness_scale": np.linspace(0.5, 2.0, worlds),
+        "stiffness_scale.bend": np.linspace(1.0, 3.0, worlds),
+        "damping_scale": np.linspace(1.0, 0.5, worlds),
+        "mass_scale": np.linspace(1.0, 1.5, worlds),
+        "gravity": np.stack([np.linspace(0.0, 1.0, worlds), np.linspace(-5.0, -15.0, worlds), np.zeros(worlds)], 1),
+        "drag": np.linspace(0.0, 0.02, worlds),
+        "restitution": np.linspace(0.0, 1.0, worlds),
+        "friction": np.linspace(0.4, 0.0, worlds),
+    }
+
+
+def solo(batch: pd.Batch, i: int, solver: str, dt: float | None, runs, precision="float32"):
+    """World i built and run alone, run by run (the same solver object, as one loop would)."""
+    b, world_dt = batch.world_builder(i)
+    s = b.build(device=DEVICE, precision=precision)
+    s.check_stability = False
+    method = pd.make_solver(solver)
+    for steps in runs:
+        s.run(method, dt if dt is not None else world_dt, steps)
+    return s
+
+
+@pytest.fixture(scope="module", params=["float32", "float64"])
+def batch(request):
+    return pd.Batch(cloth(), W, materials(), device=DEVICE, precision=request.param), request.param
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_world_equals_solo_run(batch, solver):
+    batch, precision = batch
+    batch.reset(np.ones(W, dtype=bool))
+    batch.run(solver, 2e-3, 40)
+    batch.run(solver, 2e-3, 25)
+    assert batch.blown_up().size == 0
+    assert (batch.step_counts() == 65).all()
+    for i in range(W):
+        s = solo(batch, i, solver, 2e-3, (40, 25), precision)
+        np.testing.assert_array_equal(batch.positions(i), s.positions())
+        np.testing.assert_array_equal(batch.velocities(i), s.velocities())
+        assert batch.times()[i] == s.time
+    # the worlds differ from each other (each parameter reached its world)
+    assert not np.array_equal(batch.positions(0), batch.positions(1))
+
+
+def test_energies_match_the_solo_systems(batch):
+    batch, precision = batch
+    batch.reset(np.ones(W, dtype=bool))
+    batch.run("symplectic-euler", 2e-3, 30)
+    e = batch.energies()
+    for i in range(W):
+        s = solo(batch, i, "symplectic-euler", 2e-3, (30,), precision)
+        assert e["total"][i] == pytest.approx(s.energy(), rel=1e-5, abs=1e-9)
+        assert e["kinetic"][i] == pytest.approx(s.kinetic_energy(), rel=1e-5, abs=1e-12)
+    np.testing.assert_allclose(e["total"], e["kinetic"] + e["gravity"] + e["springs"])
+
+
+def test_a_varied_parameter_changes_only_its_world():
+    m = materials()
+    for key, values in m.items():  # every world the same (world 0's values) ...
+        m[key] = np.repeat(values[:1], W, axis=0)
+    m["stiffness_scale"] = np.array([1.0, 3.0, 1.0])  # ... but world 1's stiffness
+    b = pd.Batch(cloth(), W, m, device=DEVICE)
+    b.run("symplectic-euler", 2e-3, 40)
+    np.testing.assert_array_equal(b.positions(0), b.positions(2))
+    assert not np.array_equal(b.positions(0), b.positions(1))
+    s = solo(b, 1, "symplectic-euler", 2e-3, (40,))
+    np.testing.assert_array_equal(b.positions(1), s.positions())
+
+
+def test_set_updates_parameters_in_place():
+    b = pd.Batch(cloth(), W, materials(), device=DEVICE)
+    b.run("symplectic-euler", 2e-3, 10)
+    new = materials()
+    new["mass_scale"] = np.array([2.0, 0.5, 1.0])
+    new["stiffness_scale"] = np.array([3.0, 1.0, 0.25])
+    b.set("mass_scale", new["mass_scale"])
+    b.set("stiffness_scale", new["stiffness_scale"])
+    b.reset(np.ones(W, dtype=bool))
+    b.run("symplectic-euler", 2e-3, 30)
+    fresh = pd.Batch(cloth(), W, new, device=DEVICE)
+    fresh.run("symplectic-euler", 2e-3, 30)
+    np.testing.assert_array_equal(b.positions(), fresh.positions())
+    s = solo(fresh, 1, "symplectic-euler", 2e-3, (30,))
+    np.testing.assert_array_equal(b.positions(1), s.positions())
+    with pytest.raises(pd.SceneError, match="'dt'"):
+        b.set("dt", np.full(W, 1e-3))
+
+
+def test_sharding_over_two_cpu_shards_gives_the_same_bits():
+    one = pd.Batch(cloth(), 5, materials(5), device="cpu")
+    two = pd.Batch(cloth(), 5, materials(5), devices=["cpu", "cpu"])
+    assert len(two.shards) == 2 and two.world_count == 5
+    for b in (one, two):
+        b.run("verlet", 2e-3, 30)
+    np.testing.assert_array_equal(one.positions(), two.positions())
+    np.testing.assert_array_equal(one.velocities(), two.velocities())
+    np.testing.assert_array_equal(one.step_counts(), two.step_counts())
+
+
+# --- per-world life ---------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def unstable():
+    """World 1's dt is far beyond symplectic Euler's limit; worlds 0 and 2 start moving."""
+    b = cloth(plane=False, drag=False)
+    v0 = np.zeros((W, b.particle_count, 3))
+    v0[0, :, 1], v0[2, :, 0] = 0.5, -0.3
+    return b, {"dt": np.array([1e-3, 0.05, 2e-3]), "v0": v0}
+
+
+def test_a_world_that_blows_up_is_frozen_and_reported(unstable):
+    builder, vary = unstable
+    batch = pd.Batch(builder, W, vary, device=DEVICE)
+    batch.run("symplectic-euler", None, 150)
+    np.testing.assert_array_equal(batch.blown_up(), [1])
+    assert np.isfinite(batch.positions()).all() and np.isfinite(batch.velocities()).all()
+    for i in (0, 2):  # the neighbours went on, untouched
+        s = solo(batch, i, "symplectic-euler", None, (150,))
+        np.testing.assert_array_equal(batch.positions(i), s.positions())
+        assert batch.step_counts()[i] == 150
+    # world 1 holds the state the solo watchdog leaves, with the same report
+    b1, dt1 = batch.world_builder(1)
+    s = b1.build(device=DEVICE)
+    s.check_stability = False
+    with pytest.raises(pd.InstabilityError) as solo_error:
+        s.run(pd.SymplecticEuler(), dt1, 150)
+    np.testing.assert_array_equal(batch.positions(1), s.positions())
+    np.testing.assert_array_equal(batch.velocities(1), s.velocities())
+    assert batch.step_counts()[1] == s.step_count
+    err = batch.failure(1)
+    assert isinstance(err, pd.InstabilityError) and "world 1" in str(err)
+    assert (err.step, err.time, err.particle) == (solo_error.value.step, solo_error.value.time,
+                                                  solo_error.value.particle)
+    assert batch.failure(0) is None
+    # a frozen world stays frozen on the next run; the others go on
+    before = batch.positions(1)
+    batch.run("symplectic-euler", None, 10)
+    np.testing.assert_array_equal(batch.positions(1), before)
+    assert list(batch.step_counts()[[0, 2]]) == [160, 160]
+
+
+def test_reset_by_mask_restores_exactly_those_worlds(unstable):
+    builder, vary = unstable
+    batch = pd.Batch(builder, W, vary, device=DEVICE)
+    x0, v0 = batch.positions(), batch.velocities()
+    np.testing.assert_array_equal(v0, np.where(builder.build()._nailed[None, :, None], 0.0, vary["v0"]).astype(np.float32))
+    batch.run("symplectic-euler", None, 100)
+    assert list(batch.blown_up()) == [1]
+    x, v = batch.positions(), batch.velocities()
+    batch.reset(np.array([False, True, True]))
+    np.testing.assert_array_equal(batch.positions()[1:], x0[1:])
+    np.testing.assert_array_equal(batch.velocities()[1:], v0[1:])
+    np.testing.assert_array_equal(batch.positions(0), x[0])
+    np.testing.assert_array_equal(batch.velocities(0), v[0])
+    assert list(batch.step_counts()) == [100, 0, 0] and batch.blown_up().size == 0
+    batch.set("dt", np.array([1e-3, 1e-3, 2e-3]))
+    batch.run("symplectic-euler", None, 20)
+    s = solo(batch, 1, "symplectic-euler", None, (20,))
+    np.testing.assert_array_equal(batch.positions(1), s.positions())
+    batch.reset([0])  # indices work too
+    np.testing.assert_array_equal(batch.positions(0), x0[0])
+
+
+# --- bad input ----------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("worlds, vary, match", [
+    (0, None, "worlds must be an integer >= 1, got 0"),
+    (2.5, None, "worlds"),
+    (3, {"stiffness_scale": [1.0, -0.5, 2.0]}, r"'stiffness_scale': world 1 has -0.5"),
+    (3, {"gravity": np.zeros((2, 3))}, r"'gravity' has shape \(2, 3\); 3 worlds need shape \(3, 3\)"),
+    (3, {"x0": np.zeros((3, 5, 3))}, r"'x0' has shape \(3, 5, 3\)"),
+    (3, {"dt": [1e-3, 0.0, 1e-3]}, r"'dt': world 1 has 0.0"),
+    (3, {"restitution": [0.5, 1.5, 0.0]}, r"'restitution': world 1 has 1.5"),
+    (3, {"mass_scale": [1.0, 1.0, float("nan")]}, r"'mass_scale': world 2"),
+    (3, {"stiffnes_scale": [1.0, 1.0, 1.0]}, "unknown parameter 'stiffnes_scale'"),
+    (3, {"stiffness_scale.hem": [1.0, 1.0, 1.0]}, "no spring family 'hem'"),
+    (3, {"drag.bend": [1.0, 1.0, 1.0]}, "only stiffness_scale and damping_scale"),
+])
+def test_bad_input_is_a_scene_error_naming_the_item(worlds, vary, match):
+    with pytest.raises(pd.SceneError, match=match):
+        pd.Batch(cloth(), worlds, vary)
+
+
+def test_varying_a_force_the_scene_lacks_is_refused():
+    with pytest.raises(pd.SceneError, match="vary 'drag': the scene has no Drag force"):
+        pd.Batch(cloth(drag=False), 2, {"drag": [0.1, 0.2]})
+    with pytest.raises(pd.SceneError, match="vary 'friction': the scene has no planes"):
+        pd.Batch(cloth(plane=False), 2, {"friction": [0.1, 0.2]})
+
+
+def test_run_and_reset_arguments_are_checked():
+    b = pd.Batch(cloth(plane=False, drag=False), 2)
+    with pytest.raises(pd.SceneError, match="does not vary 'dt'"):
+        b.run("symplectic-euler", None, 1)
+    with pytest.raises(pd.SceneError, match="implicit-euler"):
+        b.run("implicit-euler", 1e-3, 1)
+    with pytest.raises(pd.SceneError, match=r"shape \(2,\)"):
+        b.reset(np.ones(3, dtype=bool))
+    with pytest.raises(pd.SceneError, match="world 2 out of range"):
+        b.positions(2)

@@ -641,6 +641,10 @@ class Shard:
             return None
         return self.vary["gravity"] if "gravity" in self.vary else np.asarray(got[0].g, dtype=np.float64)[None]
 
+    def nailed(self) -> np.ndarray:
+        """Which particles are nailed, shape (P,) bool."""
+        return self.template._nailed.copy()
+
     def masses(self) -> np.ndarray:
         m = self.template._masses[None, :]
         return m * self.vary["mass_scale"][:, None] if "mass_scale" in self.vary else m
@@ -793,7 +797,7 @@ class Batch:
         springs in a fixed order): ``kinetic`` (free particles), ``gravity``, ``springs``, ``total``."""
         x, v = self.positions(), self.velocities()
         s0 = self.shards[0]
-        free = ~s0.template._nailed
+        free = ~s0.nailed()
         m = np.concatenate([np.broadcast_to(s.masses(), (s.world_count, self.particle_count)) for s in self.shards])
         kinetic = 0.5 * np.sum(m * free * np.einsum("wpc,wpc->wp", v, v), axis=1)
         gravity = np.zeros(self.world_count)

@@ -1,0 +1,47 @@
+"""Shards in Ray actors: the same bits as the batch in process (a local two-CPU Ray cluster)."""
+
+import numpy as np
+import pytest
+
+import particledyn as pd
+
+ray = pytest.importorskip("ray")
+
+
+@pytest.fixture(scope="module")
+def local_ray():
+    ray.init(num_cpus=2, object_store_memory=80 * 1024 * 1024, include_dashboard=False, log_to_driver=False,
+             configure_logging=False)
+    yield
+    ray.shutdown()
+
+
+def scene() -> pd.Builder:
+    b = pd.Builder()
+    g = b.add_cloth_grid(4, 3, 0.1, mass=0.01, stiffness=200.0, damping=0.05)
+    b.nail(g[0, 0])
+    b.add_force(pd.Gravity((0.0, -9.81, 0.0)))
+    return b
+
+
+def test_two_ray_actors_give_the_in_process_bits(local_ray):
+    worlds = 8
+    dt = np.full(worlds, 2e-3)
+    dt[5] = 0.08  # this world blows up, in its actor
+    vary = {"stiffness_scale": np.geomspace(0.5, 2.0, worlds), "dt": dt}
+    here = pd.Batch(scene(), worlds, vary)
+    there = pd.Batch(scene(), worlds, vary, devices=["cpu", "cpu"], engine="ray")
+    for b in (here, there):
+        b.run("symplectic-euler", None, 60)
+        b.run("symplectic-euler", None, 20)
+    np.testing.assert_array_equal(here.positions(), there.positions())
+    np.testing.assert_array_equal(here.velocities(), there.velocities())
+    np.testing.assert_array_equal(here.step_counts(), there.step_counts())
+    np.testing.assert_array_equal(there.blown_up(), [5])
+    assert str(there.failure(5)) == str(here.failure(5))
+    assert there.failure(5).step == here.failure(5).step
+    np.testing.assert_allclose(there.energies()["total"], here.energies()["total"], rtol=0, atol=0)
+    there.reset([5])
+    here.reset([5])
+    np.testing.assert_array_equal(here.positions(), there.positions())
+    assert there.blown_up().size == 0

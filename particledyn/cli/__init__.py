@@ -87,6 +87,10 @@ def _main(argv, signals: SignalGuard) -> int:
                 code = cmd_bench(args)
             elif args.command == "interact":
                 code = cmd_interact(args)
+            elif args.command == "sweep":
+                from ..sweep import run_sweep
+
+                code = run_sweep(args)
             else:
                 code = cmd_run(args, signals)
         finally:

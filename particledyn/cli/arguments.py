@@ -131,4 +131,10 @@ def make_parser() -> argparse.ArgumentParser:
     if not any("--force" in a.option_strings for a in bench._actions):
         bench.add_argument("--force", action="store_true", help="let --out replace existing result files")
     bench.add_argument("--verbose", action="store_true", help="show Warp's messages (initialization, compiles)")
+
+    from ..sweep import build_parser as _sweep_parser
+
+    _sweep_parser(sub.add_parser("sweep", help="many worlds of one scene with varied parameters: a table per world",
+                                 description="Run N worlds of a scene in one batch, varying parameters over them, "
+                                 "and write DIR/worlds.csv (and .parquet): one row per world."))
     return parser

@@ -1,0 +1,279 @@
+"""``particledyn sweep``: one scene, many worlds with varied parameters, one table row per world.
+
+::
+
+    particledyn sweep SCENE_OR_TOML --worlds N --vary NAME=LO:HI[:log] [--vary ...] [--grid]
+                      [--steps N | --duration T] [--solver S] [--dt DT] [--device D] [--out DIR]
+                      [--record 0,5,17 | --record-grid RxC]
+
+The ``--vary`` names are the ``vary`` keys of :class:`particledyn.Batch` that take one number a
+world (``gravity`` is its y component [m/s^2]; ``x0`` and ``v0`` are for the Python API). Several
+``--vary`` are zipped over the N worlds (each from LO to HI, evenly or, with ``:log``, evenly in
+log); ``--grid`` takes their product instead, N values on each axis (N^k worlds). ``--vary dt=...``
+gives each world its own step (then ``--steps`` sets their common step count).
+
+DIR/worlds.csv (and DIR/worlds.parquet where pyarrow is installed): one row per world, its
+parameters, final time and energy [J], the largest spring strain and particle speed [m/s] over
+the run (sampled at ``--samples`` points), and whether and where it blew up. ``--record`` writes
+DIR/worlds.rrd with the chosen worlds side by side, world i under ``/world/i``.
+"""
+
+from __future__ import annotations
+
+import csv
+import itertools
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .errors import SceneError
+
+__all__ = ["build_parser", "run_sweep", "parse_range", "sweep_values"]
+
+#: ``--vary`` names (one number per world).
+CLI_KEYS = ("gravity", "stiffness_scale", "damping_scale", "mass_scale", "drag", "restitution", "friction", "dt")
+
+
+def build_parser(p) -> None:
+    """Adds the sweep command's arguments to its argparse (sub)parser ``p``."""
+    p.add_argument("scene", metavar="SCENE_OR_TOML", help="a built-in scene name or a .toml scene file")
+    p.add_argument("--worlds", type=int, required=True, help="number of worlds (with --grid: values per axis)")
+    p.add_argument("--vary", action="append", default=[], metavar="NAME=LO:HI[:log]",
+                   help="a parameter from LO to HI over the worlds: " + ", ".join(CLI_KEYS)
+                   + " (stiffness_scale.FAMILY, damping_scale.FAMILY for a spring family: structural, shear, bend)")
+    p.add_argument("--grid", action="store_true", help="the product of the --vary ranges instead of zipping them")
+    length = p.add_mutually_exclusive_group()
+    length.add_argument("--steps", type=int, help="steps per world")
+    length.add_argument("--duration", type=float, help="simulated time [s] (default: the scene's)")
+    p.add_argument("--solver", help="symplectic-euler, verlet, euler, midpoint, rk4 (default: the scene's, or "
+                   "symplectic-euler where the scene's has no batched form)")
+    p.add_argument("--dt", type=float, help="time step [s] (default: the scene's)")
+    p.add_argument("--device", default="cpu", help="Warp device (default: cpu)")
+    p.add_argument("--precision", default="float32", help="float32 (default) or float64")
+    p.add_argument("--size", type=int, help="scene size (built-in scenes)")
+    p.add_argument("--seed", type=int, default=0, help="random seed of the scene (default: 0)")
+    p.add_argument("--out", metavar="DIR", default="sweep", help="output folder (default: ./sweep)")
+    p.add_argument("--force", action="store_true", help="replace the tables of an earlier sweep in DIR")
+    record = p.add_mutually_exclusive_group()
+    record.add_argument("--record", metavar="I,J,...", help="record these worlds side by side into DIR/worlds.rrd")
+    record.add_argument("--record-grid", metavar="RxC", help="record the first R*C worlds in an R x C layout")
+    p.add_argument("--samples", type=int, default=20, help="points of the run where the largest strain and speed "
+                   "are taken, and recorded frames (default: 20)")
+    p.add_argument("--quiet", "-q", action="store_true", help="no progress bar and no summary")
+    p.add_argument("--verbose", action="store_true", help="show Warp's messages")
+
+
+def parse_range(spec: str) -> tuple[str, float, float, bool]:
+    """``NAME=LO:HI[:log]`` -> (name, lo, hi, log); SceneError naming the spec."""
+    name, eq, rest = str(spec).partition("=")
+    name = name.strip()
+    parts = rest.split(":")
+    if not eq or len(parts) not in (2, 3) or (len(parts) == 3 and parts[2].strip().lower() != "log"):
+        raise SceneError(f"--vary {spec!r}: expected NAME=LO:HI or NAME=LO:HI:log")
+    if name.partition(".")[0] not in CLI_KEYS:
+        raise SceneError(f"--vary {spec!r}: unknown parameter {name!r} (known: {', '.join(CLI_KEYS)})")
+    try:
+        lo, hi = float(parts[0]), float(parts[1])
+    except ValueError:
+        raise SceneError(f"--vary {spec!r}: LO and HI must be numbers") from None
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        raise SceneError(f"--vary {spec!r}: LO and HI must be finite")
+    log = len(parts) == 3
+    if log and not (lo > 0 and hi > 0):
+        raise SceneError(f"--vary {spec!r}: a log range needs LO and HI > 0")
+    return name, lo, hi, log
+
+
+def sweep_values(specs: list, worlds: int, grid: bool) -> dict:
+    """The per-world values of the ``--vary`` specs: zipped over ``worlds``, or their product with
+    ``worlds`` values per axis (``grid``). Returns name -> array [world count]."""
+    if isinstance(worlds, bool) or not isinstance(worlds, int) or worlds < 1:
+        raise SceneError(f"--worlds must be an integer >= 1, got {worlds!r}")
+    ranges = [parse_range(s) for s in specs]
+    names = [r[0] for r in ranges]
+    if len(set(names)) != len(names):
+        raise SceneError(f"--vary names a parameter twice: {', '.join(names)}")
+    axes = [np.geomspace(lo, hi, worlds) if log else np.linspace(lo, hi, worlds) for _, lo, hi, log in ranges]
+    if not grid or not axes:
+        return dict(zip(names, axes))
+    total = worlds ** len(axes)
+    if total > 1 << 24:
+        raise SceneError(f"--grid: {worlds}^{len(axes)} = {total} worlds is too many")
+    product = np.array(list(itertools.product(*axes)), dtype=np.float64)
+    return {name: product[:, k] for k, name in enumerate(names)}
+
+
+def _recorded(args, worlds: int) -> list:
+    if args.record:
+        try:
+            chosen = [int(t) for t in args.record.split(",") if t.strip()]
+        except ValueError:
+            raise SceneError(f"--record {args.record!r}: expected world indices such as 0,5,17") from None
+        bad = [i for i in chosen if not 0 <= i < worlds]
+        if bad:
+            raise SceneError(f"--record: world {bad[0]} out of range (the sweep has {worlds} worlds)")
+        return chosen
+    if args.record_grid:
+        r, _, c = args.record_grid.lower().partition("x")
+        if not (r.isdigit() and c.isdigit()) or int(r) * int(c) < 1:
+            raise SceneError(f"--record-grid {args.record_grid!r}: expected RxC such as 4x4")
+        return list(range(min(int(r) * int(c), worlds)))
+    return []
+
+
+class _Recording:
+    """The chosen worlds side by side in one .rrd: world i under /world/i, shifted along x."""
+
+    def __init__(self, path: Path, worlds: list, batch, columns: int):
+        import rerun as rr
+
+        self.rr = rr
+        self.rec = rr.RecordingStream("particledyn-sweep")
+        self.rec.save(str(path))
+        self.worlds = worlds
+        x = batch.positions(worlds[0])
+        extent = float(np.ptp(x, axis=0).max()) if len(x) > 1 else 1.0
+        gap = 1.5 * max(extent, 1e-3)
+        k = np.arange(len(worlds))
+        self.offsets = np.stack([(k % columns) * gap, np.zeros(len(k)), (k // columns) * gap], axis=1)
+        got = batch.shards[0].spring_arrays()
+        self.ends = None if got is None else got[0]
+
+    def frame(self, batch, t: float) -> None:
+        rr = self.rr
+        self.rec.set_time("sim_time", duration=float(t))
+        for k, w in enumerate(self.worlds):
+            x = batch.positions(w) + self.offsets[k]
+            self.rec.log(f"world/{w}/particles", rr.Points3D(x, radii=0.005))
+            if self.ends is not None:
+                self.rec.log(f"world/{w}/springs", rr.LineStrips3D(x[self.ends], radii=0.001))
+
+    def close(self) -> None:
+        self.rec.flush()
+
+
+def run_sweep(args) -> int:
+    """The sweep command (arguments from :func:`build_parser`); returns the exit status."""
+    from .batch import BATCH_SOLVERS, Batch
+
+    try:
+        from .cli import resolve_scene
+    except ImportError:  # pragma: no cover - the command line's scene lookup moved
+        from .cli.scenes import resolve_scene  # type: ignore
+
+    from .quiet import init_warp
+
+    init_warp(args.verbose)
+    scene = resolve_scene(args.scene)
+    builder = scene.builder(args.size, args.seed)
+    values = sweep_values(args.vary, args.worlds, args.grid)
+    worlds = len(next(iter(values.values()))) if values else args.worlds
+    vary = {k: v for k, v in values.items()}
+    solver = args.solver or (scene.solver if scene.solver in BATCH_SOLVERS else "symplectic-euler")
+    if solver not in BATCH_SOLVERS:
+        raise SceneError(f"--solver {solver!r}: a sweep runs {', '.join(BATCH_SOLVERS)}")
+    if "dt" in vary:
+        if args.dt is not None:
+            raise SceneError("--dt and --vary dt=... exclude each other")
+        if args.steps is None:
+            raise SceneError("--vary dt=... needs --steps (the worlds' common step count)")
+        dt, steps = None, args.steps
+    else:
+        dt = float(args.dt if args.dt is not None else scene.dt)
+        if not (math.isfinite(dt) and dt > 0):
+            raise SceneError(f"--dt must be finite and > 0, got {dt!r}")
+        if args.steps is not None:
+            steps = args.steps
+        else:
+            duration = args.duration if args.duration is not None else scene.duration
+            steps = max(1, round(duration / dt))
+    if steps < 1:
+        raise SceneError(f"--steps must be >= 1, got {steps}")
+    samples = max(1, min(int(args.samples), steps))
+    out = Path(args.out)
+    tables = [out / "worlds.csv", out / "worlds.parquet", out / "worlds.rrd"]
+    existing = [str(p) for p in tables if p.exists()]
+    if existing and not args.force:
+        raise SceneError(f"--out {out}: {existing[0]} exists (pass --force to replace it)")
+    recorded = _recorded(args, worlds)
+
+    t0 = time.perf_counter()
+    batch = Batch(builder, worlds, vary, device=args.device, precision=args.precision)
+    built = time.perf_counter() - t0
+    out.mkdir(parents=True, exist_ok=True)
+    recording = None
+    if recorded:
+        columns = int(args.record_grid.lower().partition("x")[2]) if args.record_grid else len(recorded)
+        recording = _Recording(out / "worlds.rrd", recorded, batch, columns)
+        recording.frame(batch, 0.0)
+    strain, speed = batch.max_strain(), batch.max_speed()
+    progress = None
+    if not args.quiet and sys.stderr.isatty():
+        try:
+            from tqdm import tqdm
+
+            progress = tqdm(total=steps * worlds, unit="world-step", unit_scale=True, file=sys.stderr, leave=False)
+        except ImportError:
+            progress = None
+    t1 = time.perf_counter()
+    done = 0
+    for k in range(samples):
+        chunk = (steps * (k + 1)) // samples - done
+        batch.run(solver, dt, chunk)
+        done += chunk
+        strain = np.maximum(strain, batch.max_strain())
+        speed = np.maximum(speed, batch.max_speed())
+        if recording is not None:
+            recording.frame(batch, float(batch.times()[recorded[0]]))
+        if progress is not None:
+            progress.update(chunk * worlds)
+    ran = time.perf_counter() - t1
+    if progress is not None:
+        progress.close()
+    if recording is not None:
+        recording.close()
+    columns = _table(batch, values, strain, speed)
+    _write(out, columns)
+    if not args.quiet:
+        bad = batch.blown_up()
+        print(f"{worlds} worlds x {steps} steps of {solver} in {ran:.3g} s ({worlds * steps / ran:.3g} world-steps/s; "
+              f"built in {built:.3g} s); {len(bad)} blew up; {out / 'worlds.csv'}")
+    return 0
+
+
+def _table(batch, values: dict, strain, speed) -> dict:
+    """The per-world columns (name -> list)."""
+    n = batch.world_count
+    e = batch.energies()
+    bad = np.zeros(n, dtype=bool)
+    bad[batch.blown_up()] = True
+    step = np.full(n, -1, dtype=np.int64)
+    when = np.full(n, np.nan)
+    particle = np.full(n, -1, dtype=np.int64)
+    for w in np.flatnonzero(bad):  # only the worlds that blew up
+        err = batch.failure(int(w))
+        step[w], when[w], particle[w] = err.step, err.time, err.particle
+    columns = {"world": np.arange(n)}
+    columns.update({k: v for k, v in values.items()})
+    columns.update({"steps": batch.step_counts(), "time": batch.times(), "energy": e["total"],
+                    "kinetic_energy": e["kinetic"], "max_strain": strain, "max_speed": speed, "blew_up": bad,
+                    "blowup_step": step, "blowup_time": when, "blowup_particle": particle})
+    return columns
+
+
+def _write(out: Path, columns: dict) -> None:
+    names = list(columns)
+    rows = zip(*[np.asarray(columns[k]).tolist() for k in names])
+    with open(out / "worlds.csv", "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(names)
+        writer.writerows(rows)
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        return
+    pq.write_table(pa.table({k: np.asarray(v) for k, v in columns.items()}), out / "worlds.parquet")

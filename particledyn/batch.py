@@ -396,6 +396,8 @@ class Shard:
         vary = dict(self.vary)
         vary[key] = values
         self._fill(vary, allocate=False)
+        self._recorded.clear()  # recorded again: the values derived from dt are assigned then
+        self._graphs.clear()
         self.fresh.fill_(1)  # the forces changed: Verlet's cached accelerations are stale
 
     # --- state ------------------------------------------------------------------------------------
@@ -535,6 +537,8 @@ class Shard:
         key = (name, dt, src)
         graph = self._graphs.get(key)
         if graph is None:
+            for k in (0, 1):  # recorded (work arrays allocated) before the capture
+                self._launches(name, dt, k)
             with wp.ScopedCapture(device=self.device, force_module_load=False) as capture:
                 k = src
                 for _ in range(self.graph_steps):
@@ -648,6 +652,22 @@ class Shard:
     def masses(self) -> np.ndarray:
         m = self.template._masses[None, :]
         return m * self.vary["mass_scale"][:, None] if "mass_scale" in self.vary else m
+
+
+class _Bounds:
+    """One world's stability bounds, in the shape solvers read them from a system."""
+
+    def __init__(self, omega: float, rate: float, floor: tuple):
+        self._omega, self._rate, self._floor = float(omega), float(rate), (float(floor[0]), float(floor[1]))
+
+    def omega_max(self) -> float:
+        return self._omega
+
+    def damping_rate_max(self) -> float:
+        return self._rate
+
+    def damping_floor(self) -> tuple:
+        return self._floor
 
 
 # --- the batch ------------------------------------------------------------------------------------
@@ -828,6 +848,73 @@ class Batch:
     def max_speed(self) -> np.ndarray:
         """Each world's largest particle speed [m/s], shape (N,)."""
         return np.linalg.norm(self.velocities(), axis=2).max(axis=1)
+
+    def max_stable_dt(self, solver) -> np.ndarray:
+        """Each world's estimated largest stable step [s] for ``solver`` (a name or object), shape
+        (N,), from its current parameters (the solo ``system.max_stable_dt`` bounds, recomputed per
+        world: Gershgorin over its scaled stiffness, damping and masses)."""
+        if isinstance(solver, str):
+            from .solvers import make_solver
+
+            solver = make_solver(solver)
+        from .forces import Drag, Springs
+
+        t = self._diagnostics()
+        W, n = self.world_count, self.particle_count
+        free = ~t._nailed
+        m = t._masses[None, :] * self.vary["mass_scale"][:, None] if "mass_scale" in self.vary else \
+            np.broadcast_to(t._masses, (W, n))
+        stiff, damp, viscous = np.zeros((W, n)), np.zeros((W, n)), np.zeros((W, n))
+        ratios = [np.full(W, np.inf)]
+        rows = np.arange(W)[:, None]
+        for force in t.forces:
+            if isinstance(force, Springs):
+                ks = force.stiffness[None, :] * self._scales(force, "stiffness_scale")
+                kd = force.damping[None, :] * self._scales(force, "damping_scale")
+                for end in (0, 1):
+                    np.add.at(stiff, (rows, force.ends[None, :, end]), ks)
+                    np.add.at(damp, (rows, force.ends[None, :, end]), 2.0 * kd)
+                elastic = force.stiffness > 0
+                if elastic.any():
+                    ratios.append(np.min(kd[:, elastic] / ks[:, elastic], axis=1))
+                continue
+            k = self.vary["drag"][:, None] if isinstance(force, Drag) and "drag" in self.vary else None
+            for total, method in ((stiff, "stiffness_bound"), (damp, "damping_bound"), (viscous, "viscous_damping")):
+                got = getattr(force, method)(t)
+                if got is not None:
+                    total += np.broadcast_to(k, (W, n)) if k is not None and method != "stiffness_bound" else got
+            r = force.stiffness_damping_ratio(t)
+            if r is not None:
+                ratios.append(np.full(W, r))
+        ratio = np.min(np.stack(ratios), axis=0)
+        ratio = np.where(np.isfinite(ratio), ratio, 0.0)
+        if not free.any():
+            return np.array([solver.max_stable_dt(_Bounds(0.0, 0.0, (0.0, 0.0))) for _ in range(W)])
+        omega = np.sqrt(np.max(2.0 * stiff[:, free] / m[:, free], axis=1))
+        rate = np.max(damp[:, free] / m[:, free], axis=1)
+        floor = np.min(viscous[:, free] / m[:, free], axis=1)
+        return np.array([float(solver.max_stable_dt(_Bounds(omega[w], rate[w], (floor[w], ratio[w]))))
+                         for w in range(W)])
+
+    def _diagnostics(self):
+        """The template built on the CPU in float64 (for the per-world bounds), made once."""
+        if getattr(self, "_template", None) is None:
+            self._template = self.builder.build(device="cpu", precision="float64")
+        return self._template
+
+    def _scales(self, springs, base: str) -> np.ndarray:
+        """Per-world, per-spring factor of ``base`` (stiffness_scale or damping_scale), shape (W, M)."""
+        out = np.ones((self.world_count, springs.spring_count))
+        if base in self.vary:
+            out = out * self.vary[base][:, None]
+        fams = _families(self.builder)
+        for key in self.vary:
+            head, _, fam = key.partition(".")
+            if head == base and fam:
+                member = np.zeros(springs.spring_count, dtype=bool)
+                member[fams[fam]] = True
+                out = np.where(member[None, :], out * self.vary[key][:, None], out)
+        return out
 
     def world_builder(self, i: int):
         """World ``i`` as a scene of its own (a Builder with its varied values), and its dt (or None):

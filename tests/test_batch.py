@@ -231,3 +231,19 @@ def test_run_and_reset_arguments_are_checked():
         b.reset(np.ones(3, dtype=bool))
     with pytest.raises(pd.SceneError, match="world 2 out of range"):
         b.positions(2)
+
+
+@pytest.mark.parametrize("solver", ["symplectic-euler", "rk4", "euler"])
+def test_per_world_stability_estimates_follow_the_parameters(solver):
+    b = pd.Batch(cloth(), W, materials(), device=DEVICE)
+    got = b.max_stable_dt(solver)
+    for i in range(W):
+        s = b.world_builder(i)[0].build(precision="float64")
+        assert got[i] == pytest.approx(s.max_stable_dt(pd.make_solver(solver)), rel=1e-12)
+    stiff = materials()
+    stiff["stiffness_scale"] = stiff["stiffness_scale"] * 4.0
+    b.set("stiffness_scale", stiff["stiffness_scale"])
+    after = b.max_stable_dt(solver)
+    for i in range(W):
+        s = b.world_builder(i)[0].build(precision="float64")
+        assert after[i] == pytest.approx(s.max_stable_dt(pd.make_solver(solver)), rel=1e-12)

@@ -1,0 +1,171 @@
+"""Batches of worlds: world-steps/s and particle-steps/s against the number of worlds and their size,
+beside one big cloth of the same particle count, and Newton's replicated worlds.
+
+Each batch is ``worlds`` cloths of ``size x size`` (benchmarks' cloth scene: structural, shear and
+bend springs, hanging from one row under gravity) with a per-world stiffness scale, stepped by
+``pd.Batch.run`` with symplectic Euler (on CUDA: captured graphs of 64 steps). Build time is the
+batch's construction with its kernels already compiled (compilation is reported apart); memory is
+the batch's device arrays per world (state buffers, clocks, watchdog, varied parameters, solver
+work arrays), the topology being stored once. Times: median of --repeats, after a warm-up.
+
+    python benchmarks/batch_scale.py --device cuda:0                 # the targets' table
+    python benchmarks/batch_scale.py --device cuda:0 --newton        # and Newton's replicate
+    python benchmarks/batch_scale.py --device cpu --configs 64x16 --baseline 128
+
+Targets (H100, float32): 4096 x 32^2 in <= 0.8x the step of one 2048^2 cloth; 16384 x 16^2 likewise;
+build of 4096 worlds <= 1 s. CPU: 64 x 16^2 >= 0.8x the particle-steps/s of one 128^2 cloth.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+import warp as wp
+
+import particledyn as pd
+from particledyn.bench import cloth_scene, device_name
+
+
+def _sync(device):
+    wp.synchronize_device(device)
+
+
+def timed(fn, repeats: int, device) -> float:
+    out = []
+    for _ in range(repeats):
+        _sync(device)
+        t0 = time.perf_counter()
+        fn()
+        _sync(device)
+        out.append(time.perf_counter() - t0)
+    return statistics.median(out)
+
+
+def batch_bytes(batch: pd.Batch) -> int:
+    """Device bytes of the batch's own arrays (not the template's topology)."""
+    total = 0
+    for s in batch.shards:
+        arrays = [*s._x, *s._v, *s._clock, s.flag, s.acc, s.mass, s.inv_mass, s.x0, s.v0, s.h_world, s.dt_world,
+                  s.fresh, *s._rows.values(), *[a for a in s._work.values() if isinstance(a, wp.array)]]
+        total += sum(a.capacity for a in arrays)
+    return total
+
+
+def run_batch(worlds: int, size: int, device, steps: int, repeats: int, dt: float) -> dict:
+    builder = cloth_scene(size)
+    vary = {"stiffness_scale": np.linspace(0.8, 1.2, worlds)}
+    t0 = time.perf_counter()
+    batch = pd.Batch(builder, worlds, vary, device=device)
+    batch.run("symplectic-euler", dt, 64)  # compile, capture
+    _sync(device)
+    first = time.perf_counter() - t0
+    build = timed(lambda: pd.Batch(builder, worlds, vary, device=device), 3, device)
+    t = timed(lambda: batch.run("symplectic-euler", dt, steps), repeats, device) / steps
+    n = builder.particle_count
+    assert batch.blown_up().size == 0, "a world blew up: lower dt"
+    return {"step_us": t * 1e6, "world_steps": worlds / t, "particle_steps": worlds * n / t, "build_s": build,
+            "compile_s": max(0.0, first - build), "bytes_world": batch_bytes(batch) / worlds,
+            "particles": worlds * n}
+
+
+def run_solo(size: int, device, steps: int, repeats: int, dt: float) -> dict:
+    system = cloth_scene(size).build(device=device)
+    solver = pd.SymplecticEuler()
+    system.run(solver, dt, 64)
+    _sync(device)
+    t = timed(lambda: system.run(solver, dt, steps), repeats, device) / steps
+    return {"step_us": t * 1e6, "particle_steps": system.particle_count / t, "particles": system.particle_count}
+
+
+def run_newton(worlds: int, size: int, device, steps: int, repeats: int, dt: float) -> dict:
+    import newton
+
+    system = cloth_scene(size).build(device="cpu", precision="float64")
+    t0 = time.perf_counter()
+    one = newton.ModelBuilder(up_axis=newton.Axis.Y, gravity=(0.0, -9.81, 0.0))
+    x = system.positions()
+    one.add_particles(x.tolist(), system.velocities().tolist(),
+                      np.where(system.nailed, 0.0, system.masses).tolist(), radius=[1e-3] * len(x))
+    springs = next(f for f in system.forces if hasattr(f, "spring_count"))
+    one.spring_indices.extend(springs.ends.reshape(-1).tolist())
+    one.spring_stiffness.extend(springs.stiffness.tolist())
+    one.spring_damping.extend(springs.damping.tolist())
+    one.spring_control.extend([0.0] * springs.spring_count)
+    one.spring_rest_length.extend(springs.rest_length.tolist())
+    main = newton.ModelBuilder(up_axis=newton.Axis.Y, gravity=(0.0, -9.81, 0.0))
+    main.replicate(one, worlds)
+    model = main.finalize(device=device)
+    _sync(device)
+    build = time.perf_counter() - t0
+    model.particle_grid = None
+    solver = newton.solvers.SolverSemiImplicit(model, enable_tri_contact=False)
+    state = {"a": model.state(), "b": model.state()}
+
+    def step():
+        state["a"].clear_forces()
+        solver.step(state["a"], state["b"], None, None, dt)
+        state["a"], state["b"] = state["b"], state["a"]
+
+    step()
+    _sync(device)
+    k = 64
+    run = None
+    if wp.get_device(device).is_cuda:
+        with wp.ScopedCapture(device=device) as cap:
+            for _ in range(k):
+                step()
+        graph = cap.graph
+
+        def run():
+            for _ in range(steps // k):
+                wp.capture_launch(graph)
+    else:
+        def run():
+            for _ in range(steps):
+                step()
+    t = timed(run, repeats, device) / (steps // k * k if wp.get_device(device).is_cuda else steps)
+    return {"step_us": t * 1e6, "world_steps": worlds / t, "build_s": build}
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--configs", help="WORLDSxSIZE,... (default: GPU 1x32,64x32,512x32,4096x32,16384x16; "
+                   "CPU 1x16,16x16,64x16)")
+    p.add_argument("--baseline", type=int, help="side of the one big cloth (default: GPU 2048, CPU 128)")
+    p.add_argument("--steps", type=int, help="steps per timing (default: GPU 640, CPU 64)")
+    p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("--dt", type=float, default=1e-4, help="time step [s] (default 1e-4: stable at every size here)")
+    p.add_argument("--newton", action="store_true", help="also Newton's ModelBuilder.replicate on the same worlds")
+    args = p.parse_args(argv)
+    pd.init_warp()
+    cuda = wp.get_device(args.device).is_cuda
+    configs = args.configs or ("1x32,64x32,512x32,4096x32,16384x16" if cuda else "1x16,16x16,64x16")
+    baseline = args.baseline or (2048 if cuda else 128)
+    steps = args.steps or (640 if cuda else 64)
+    print(f"device: {device_name(args.device)}; symplectic Euler, float32, dt = {args.dt:g} s, {steps} steps a timing")
+    solo = run_solo(baseline, args.device, steps, args.repeats, args.dt)
+    print(f"one {baseline} x {baseline} cloth: {solo['step_us']:.1f} us/step, "
+          f"{solo['particle_steps'] / 1e9:.3f} G particle-steps/s")
+    head = (f"{'worlds':>7} {'size':>5} {'particles':>10} {'step us':>9} {'vs big':>7} {'M world-steps/s':>16} "
+            f"{'G part-steps/s':>15} {'build s':>8} {'compile s':>10} {'KiB/world':>10}")
+    if args.newton:
+        head += f" {'newton us':>10} {'newton build s':>15} {'speedup':>8}"
+    print(head)
+    for cfg in configs.split(","):
+        w, s = (int(t) for t in cfg.lower().split("x"))
+        r = run_batch(w, s, args.device, steps, args.repeats, args.dt)
+        line = (f"{w:>7} {s:>5} {r['particles']:>10} {r['step_us']:>9.1f} {r['step_us'] / solo['step_us']:>7.2f} "
+                f"{r['world_steps'] / 1e6:>16.3f} {r['particle_steps'] / 1e9:>15.3f} {r['build_s']:>8.3f} "
+                f"{r['compile_s']:>10.1f} {r['bytes_world'] / 1024:>10.1f}")
+        if args.newton:
+            nr = run_newton(w, s, args.device, steps, args.repeats, args.dt)
+            line += f" {nr['step_us']:>10.1f} {nr['build_s']:>15.3f} {nr['step_us'] / r['step_us']:>8.2f}"
+        print(line, flush=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -39,8 +39,9 @@ CLI_KEYS = ("gravity", "stiffness_scale", "damping_scale", "mass_scale", "drag",
 
 def build_parser(p) -> None:
     """Adds the sweep command's arguments to its argparse (sub)parser ``p``."""
-    p.add_argument("scene", metavar="SCENE_OR_TOML", help="a built-in scene name or a .toml scene file")
-    p.add_argument("--worlds", type=int, required=True, help="number of worlds (with --grid: values per axis)")
+    p.add_argument("scene", metavar="SCENE_OR_TOML", help="a built-in scene name, a .toml scene file, or a .toml "
+                   "sweep file (a [sweep] table: scene, worlds, vary, grid, steps, ...)")
+    p.add_argument("--worlds", type=int, help="number of worlds (with --grid: values per axis)")
     p.add_argument("--vary", action="append", default=[], metavar="NAME=LO:HI[:log]",
                    help="a parameter from LO to HI over the worlds: " + ", ".join(CLI_KEYS)
                    + " (stiffness_scale.FAMILY, damping_scale.FAMILY for a spring family: structural, shear, bend)")
@@ -51,16 +52,16 @@ def build_parser(p) -> None:
     p.add_argument("--solver", help="symplectic-euler, verlet, euler, midpoint, rk4 (default: the scene's, or "
                    "symplectic-euler where the scene's has no batched form)")
     p.add_argument("--dt", type=float, help="time step [s] (default: the scene's)")
-    p.add_argument("--device", default="cpu", help="Warp device (default: cpu)")
-    p.add_argument("--precision", default="float32", help="float32 (default) or float64")
+    p.add_argument("--device", help="Warp device (default: cpu)")
+    p.add_argument("--precision", help="float32 (default) or float64")
     p.add_argument("--size", type=int, help="scene size (built-in scenes)")
-    p.add_argument("--seed", type=int, default=0, help="random seed of the scene (default: 0)")
-    p.add_argument("--out", metavar="DIR", default="sweep", help="output folder (default: ./sweep)")
+    p.add_argument("--seed", type=int, help="random seed of the scene (default: 0)")
+    p.add_argument("--out", metavar="DIR", help="output folder (default: ./sweep)")
     p.add_argument("--force", action="store_true", help="replace the tables of an earlier sweep in DIR")
     record = p.add_mutually_exclusive_group()
     record.add_argument("--record", metavar="I,J,...", help="record these worlds side by side into DIR/worlds.rrd")
     record.add_argument("--record-grid", metavar="RxC", help="record the first R*C worlds in an R x C layout")
-    p.add_argument("--samples", type=int, default=20, help="points of the run where the largest strain and speed "
+    p.add_argument("--samples", type=int, help="points of the run where the largest strain and speed "
                    "are taken, and recorded frames (default: 20)")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress bar and no summary")
     p.add_argument("--verbose", action="store_true", help="show Warp's messages")
@@ -155,8 +156,61 @@ class _Recording:
         self.rec.flush()
 
 
+#: What a sweep file's [sweep] table may set (the command line's options win), and their defaults.
+_FILE_KEYS = {"scene": None, "worlds": None, "vary": None, "grid": False, "steps": None, "duration": None,
+              "solver": None, "dt": None, "device": "cpu", "precision": "float32", "size": None, "seed": 0,
+              "out": "sweep", "samples": 20}
+
+
+def apply_sweep_file(args) -> None:
+    """Fills ``args`` from a sweep file (a TOML file with a ``[sweep]`` table) where the command line
+    left them unset; ``vary`` is a table NAME = "LO:HI[:log]". A scene file (no ``[sweep]``) is
+    left to the scene loader. Then the defaults."""
+    path = Path(str(args.scene))
+    table = None
+    if path.suffix.lower() == ".toml" and path.is_file():
+        import tomllib
+
+        try:
+            data = tomllib.loads(path.read_text())
+        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as e:
+            raise SceneError(f"{path}: not a readable TOML file ({e})") from None
+        table = data.get("sweep")
+        if table is not None and not isinstance(table, dict):
+            raise SceneError(f"{path}: sweep must be a table: write [sweep]")
+    if table is not None:
+        unknown = sorted(set(table) - set(_FILE_KEYS))
+        if unknown:
+            raise SceneError(f"{path}: [sweep].{unknown[0]} is not a sweep setting (allowed: {', '.join(_FILE_KEYS)})")
+        if "scene" not in table or not isinstance(table["scene"], str):
+            raise SceneError(f"{path}: [sweep].scene must name a built-in scene or a scene file")
+        scene = table["scene"]
+        if scene.lower().endswith(".toml") and not Path(scene).is_absolute():
+            scene = str(path.parent / scene)
+        args.scene = scene
+        vary = table.get("vary", {})
+        if not isinstance(vary, dict) or not all(isinstance(v, str) for v in vary.values()):
+            raise SceneError(f"{path}: [sweep.vary] must be a table of NAME = \"LO:HI[:log]\"")
+        if not args.vary:
+            args.vary = [f"{k}={v}" for k, v in vary.items()]
+        if not args.grid:
+            args.grid = bool(table.get("grid", False))
+        for key in ("worlds", "steps", "duration", "solver", "dt", "device", "precision", "size", "seed", "out",
+                    "samples"):
+            if getattr(args, key) is None and key in table:
+                if args.steps is not None and key == "duration" or args.duration is not None and key == "steps":
+                    continue  # the command line chose the other one
+                setattr(args, key, table[key])
+    for key, default in _FILE_KEYS.items():
+        if key not in ("scene", "vary", "grid") and getattr(args, key) is None:
+            setattr(args, key, default)
+    if args.worlds is None:
+        raise SceneError("sweep needs --worlds N (or worlds in the sweep file's [sweep] table)")
+
+
 def run_sweep(args) -> int:
     """The sweep command (arguments from :func:`build_parser`); returns the exit status."""
+    apply_sweep_file(args)
     from .batch import BATCH_SOLVERS, Batch
 
     try:

@@ -98,3 +98,20 @@ def test_bad_input_is_one_line_and_status_2(tmp_path, capsys, extra, match):
     assert cli.main(argv) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and match in err
+
+
+def test_a_sweep_file_sets_what_the_command_line_leaves(tmp_path):
+    (tmp_path / "sweep.toml").write_text(
+        '[sweep]\nscene = "hanging-cloth"\nsize = 4\nworlds = 3\nsteps = 30\nsolver = "symplectic-euler"\n'
+        'samples = 2\n[sweep.vary]\nstiffness_scale = "1:4:log"\n')
+    assert cli.main(["sweep", str(tmp_path / "sweep.toml"), "--out", str(tmp_path / "a"), "--quiet"]) == 0
+    rows = read(tmp_path / "a" / "worlds.csv")
+    assert [float(r["stiffness_scale"]) for r in rows] == pytest.approx([1.0, 2.0, 4.0])
+    assert all(int(r["steps"]) == 30 for r in rows)
+    # the command line wins
+    assert cli.main(["sweep", str(tmp_path / "sweep.toml"), "--worlds", "2", "--steps", "10", "--out",
+                     str(tmp_path / "b"), "--quiet"]) == 0
+    rows = read(tmp_path / "b" / "worlds.csv")
+    assert len(rows) == 2 and int(rows[0]["steps"]) == 10
+    (tmp_path / "bad.toml").write_text('[sweep]\nscene = "hanging-cloth"\nwrolds = 3\n')
+    assert cli.main(["sweep", str(tmp_path / "bad.toml"), "--quiet"]) == 2

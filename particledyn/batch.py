@@ -419,8 +419,7 @@ class Shard:
         fresh = self.fresh.numpy()
         fresh[mask] = 1
         self.fresh.assign(fresh)
-        for w in np.flatnonzero(mask):
-            self._failures.pop(int(w), None)
+        self._failures = {w: f for w, f in self._failures.items() if not mask[w]}
 
     def positions(self) -> np.ndarray:
         return self._x[self.cur].numpy()
@@ -589,22 +588,29 @@ class Shard:
         parity = (bad - start_clock[:, 1].astype(np.int64)) % 2
         good = np.where(new, np.where(parity == 0, start_cur, 1 - start_cur), start_cur)
         take = raised & (good != self.cur)
-        if new.any():
+        if new.any():  # the reports of the worlds that just blew up (their rows only)
             idx = np.flatnonzero(new)
-            broken = [(1 - g) for g in good[idx]]
-            xs = [self._x[0].numpy(), self._x[1].numpy()]
-            vs = [self._v[0].numpy(), self._v[1].numpy()]
-            cs = [self._clock[0].numpy(), self._clock[1].numpy()]
-            limit = self.template.blowup_limit
-            dts = self.vary["dt"] if dt is None else np.full(self.world_count, dt)
-            for w, b in zip(idx, broken):  # only the worlds that just blew up
-                particle = int(flag[w, 1])
-                comps = [("position", float(c)) for c in xs[b][w, particle]] + \
-                        [("velocity", float(c)) for c in vs[b][w, particle]]
-                what, value = next(((k, c) for k, c in comps if not abs(c) <= limit), comps[0])
-                t_good, step_good = float(cs[1 - b][w, 0]), int(cs[1 - b][w, 1])
-                self._failures[int(w)] = (int(bad[w]) + 1, t_good + float(dts[w]), particle, what, value, step_good,
-                                          t_good)
+            particle = flag[idx, 1].astype(np.int64)
+            broken = 1 - good[idx]
+            k = np.arange(len(idx))
+
+            def pick(buffers, which, col=None):  # rows idx of buffer `which` (per world), at the particle
+                a, b = buffers[0].numpy()[idx], buffers[1].numpy()[idx]
+                if col is not None:
+                    a, b = a[k, col], b[k, col]
+                return np.where((which == 0)[:, None], a, b)
+
+            comps = np.concatenate([pick(self._x, broken, particle), pick(self._v, broken, particle)], axis=1)
+            out = ~(np.abs(comps) <= self.template.blowup_limit)
+            first = np.where(out.any(axis=1), np.argmax(out, axis=1), 0)
+            value = comps[k, first]
+            clock_good = pick(self._clock, 1 - broken)
+            dts = self.vary["dt"][idx] if dt is None else np.full(len(idx), dt)
+            for j, w in enumerate(idx):
+                t_good = float(clock_good[j, 0])
+                self._failures[int(w)] = (int(bad[w]) + 1, t_good + float(dts[j]), int(particle[j]),
+                                          "position" if first[j] < 3 else "velocity", float(value[j]),
+                                          int(clock_good[j, 1]), t_good)
         if take.any():
             src = 1 - self.cur
             wp.launch(kernels.take_rows, dim=(self.world_count, self.particle_count),

@@ -293,7 +293,7 @@ def run_sweep(args) -> int:
     _write(out, columns)
     if not args.quiet:
         bad = batch.blown_up()
-        print(f"{worlds} worlds x {steps} steps of {solver} in {ran:.3g} s ({worlds * steps / ran:.3g} world-steps/s; "
+        print(f"{worlds} worlds x {steps} steps of {solver} in {ran:.3g} s with compilation ({worlds * steps / ran:.3g} world-steps/s; "
               f"built in {built:.3g} s); {len(bad)} blew up; {out / 'worlds.csv'}")
     return 0
 

@@ -502,3 +502,56 @@ def take_rows(
     if i == 0:
         clock_out[w, 0] = clock_src[w, 0]
         clock_out[w, 1] = clock_src[w, 1]
+
+
+# --- per-world diagnostics: one thread per world sums its particles and springs in order ----------
+
+
+# world w: [kinetic sum 1/2 m |v|^2, gravity -sum m g.x, springs sum 1/2 ks (|l| - r)^2, max |l - r|/r,
+# max |v|] (free particles; float64 sums in index order: deterministic)
+@wp.kernel
+def world_diagnostics(
+    # Model:
+    mass: wp.array2d(dtype=Any),
+    free: wp.array(dtype=Any),
+    g: wp.array2d(dtype=Any),
+    has_gravity: int,
+    ends: wp.array(dtype=wp.vec2i),
+    cls: wp.array(dtype=wp.int32),
+    ks: wp.array2d(dtype=Any),
+    rest: wp.array(dtype=Any),
+    # State in:
+    x: wp.array2d(dtype=Any),
+    v: wp.array2d(dtype=Any),
+    # out:
+    out: wp.array2d(dtype=wp.float64),
+):
+    w = wp.tid()
+    mrow = wp.min(w, mass.shape[0] - 1)
+    grow = wp.min(w, g.shape[0] - 1)
+    krow = wp.min(w, ks.shape[0] - 1)
+    kinetic = wp.float64(0.0)
+    gravity = wp.float64(0.0)
+    speed = wp.float64(0.0)
+    for i in range(x.shape[1]):
+        vi = v[w, i]
+        mf = mass[mrow, i] * free[i]
+        kinetic += wp.float64(type(mf)(0.5) * mf * wp.dot(vi, vi))
+        if has_gravity != 0:
+            gravity -= wp.float64(mf * wp.dot(g[grow, 0], x[w, i]))
+        speed = wp.max(speed, wp.float64(wp.length(vi)))
+    springs = wp.float64(0.0)
+    strain = wp.float64(0.0)
+    for s in range(ends.shape[0]):
+        c = cls[s]
+        r = rest[c]
+        length = wp.length(x[w, ends[s][0]] - x[w, ends[s][1]])
+        stretch = length - r
+        springs += wp.float64(type(r)(0.5) * ks[krow, c] * stretch * stretch)
+        if r > type(r)(0.0):
+            strain = wp.max(strain, wp.float64(wp.abs(stretch / r)))
+    out[w, 0] = kinetic
+    out[w, 1] = gravity
+    out[w, 2] = springs
+    out[w, 3] = strain
+    out[w, 4] = speed

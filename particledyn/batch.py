@@ -257,6 +257,7 @@ class Shard:
         self._graphs = {}
         self._scatter = kernels.cached_kernel(kernels.make_scatter_kernel, self.evaluation) if scatters else None
         self._work = {}
+        self._diag = None
         #: Per world: 1 where the next Verlet step evaluates its starting acceleration afresh.
         self.fresh = wp.ones(W, dtype=wp.int32, device=dev)
         self._last_solver = None
@@ -644,20 +645,48 @@ class Shard:
         ks = s.stiffness[None, :] if ks is None else s.stiffness[None, :] * ks
         return s.ends, s.rest_length, ks
 
-    def gravity(self) -> np.ndarray | None:
-        """g per world [W or 1, 3], or None."""
-        got = self._part("gravity")
-        if not got:
-            return None
-        return self.vary["gravity"] if "gravity" in self.vary else np.asarray(got[0].g, dtype=np.float64)[None]
+    def diagnostics(self) -> np.ndarray:
+        """Per world [kinetic, gravity, spring energy [J], largest |strain|, largest speed [m/s]],
+        shape (W, 5) float64, computed on the device (one thread a world, sums in index order)."""
+        p, dev = self.precision, self.device
+        if self._diag is None:
+            springs, gravity = self._part("springs"), self._part("gravity")
+            if springs:
+                s = springs[0]
+                ends, cls, rest = s._ends_array(self.template), s._cls, s._rest
+            else:
+                ends = wp.zeros(0, dtype=wp.vec2i, device=dev)
+                cls = wp.zeros(0, dtype=wp.int32, device=dev)
+                rest = wp.zeros(1, dtype=p.scalar, device=dev)
+            g = wp.zeros((1, 1), dtype=p.vec3, device=dev)
+            if gravity:
+                g = self._rows.get((id(gravity[0]), "g"))
+                if g is None:
+                    g = wp.array(gravity[0]._g.numpy()[None], dtype=p.vec3, device=dev)
+            self._diag = [ends, cls, rest, g, int(bool(gravity)), wp.zeros((self.world_count, 5), dtype=wp.float64,
+                                                                        device=dev)]
+        ends, cls, rest, g, has_g, out = self._diag
+        springs = self._part("springs")
+        ks = wp.zeros((1, 1), dtype=p.scalar, device=dev)
+        if springs:
+            s = springs[0]
+            first = np.unique(s._class_of, return_index=True)[1]
+            scale = self._spring_scales(self.vary, "stiffness_scale", s, first)
+            table = s.stiffness[first][None, :] * (scale if scale is not None else 1.0)
+            ks = self._work.get("diag_ks")
+            if ks is None or ks.shape != table.shape:
+                ks = self._work["diag_ks"] = wp.array(table, dtype=p.scalar, device=dev)
+            else:
+                ks.assign(table.astype(p.np_dtype))
+        k = self.cur
+        wp.launch(kernels.world_diagnostics, dim=self.world_count,
+                  inputs=[self.mass, self.template.free, g, has_g, ends, cls, ks, rest, self._x[k], self._v[k]],
+                  outputs=[out], device=dev)
+        return out.numpy()
 
     def nailed(self) -> np.ndarray:
         """Which particles are nailed, shape (P,) bool."""
         return self.template._nailed.copy()
-
-    def masses(self) -> np.ndarray:
-        m = self.template._masses[None, :]
-        return m * self.vary["mass_scale"][:, None] if "mass_scale" in self.vary else m
 
 
 class _Bounds:
@@ -818,42 +847,26 @@ class Batch:
             got.world = i
         return got
 
+    def diagnostics(self) -> np.ndarray:
+        """Per world [kinetic, gravity, spring energy [J], largest |strain|, largest speed [m/s]],
+        shape (N, 5) float64: one device thread a world sums its particles and springs in index
+        order (deterministic); only this table leaves the device."""
+        return np.concatenate([s.diagnostics() for s in self.shards])
+
     def energies(self) -> dict:
-        """Per-world energies [J], each shape (N,), float64 (sums over each world's particles and
-        springs in a fixed order): ``kinetic`` (free particles), ``gravity``, ``springs``, ``total``."""
-        x, v = self.positions(), self.velocities()
-        s0 = self.shards[0]
-        free = ~s0.nailed()
-        m = np.concatenate([np.broadcast_to(s.masses(), (s.world_count, self.particle_count)) for s in self.shards])
-        kinetic = 0.5 * np.sum(m * free * np.einsum("wpc,wpc->wp", v, v), axis=1)
-        gravity = np.zeros(self.world_count)
-        gs = [s.gravity() for s in self.shards]
-        if gs[0] is not None:
-            g = np.concatenate([np.broadcast_to(gk, (s.world_count, 3)) for gk, s in zip(gs, self.shards)])
-            gravity = -np.sum(m * free * np.einsum("wpc,wc->wp", x, g), axis=1)
-        springs = np.zeros(self.world_count)
-        got = s0.spring_arrays()
-        if got is not None:
-            ends, rest = got[0], got[1]
-            ks = np.concatenate([np.broadcast_to(s.spring_arrays()[2], (s.world_count, len(rest))) for s in self.shards])
-            stretch = np.linalg.norm(x[:, ends[:, 0]] - x[:, ends[:, 1]], axis=2) - rest[None, :]
-            springs = np.sum(0.5 * ks * stretch * stretch, axis=1)
-        return {"kinetic": kinetic, "gravity": gravity, "springs": springs, "total": kinetic + gravity + springs}
+        """Per-world energies [J], each shape (N,), float64: ``kinetic`` (free particles),
+        ``gravity``, ``springs`` (the Springs force), ``total`` (their sum; other forces' potentials
+        are not included)."""
+        d = self.diagnostics()
+        return {"kinetic": d[:, 0], "gravity": d[:, 1], "springs": d[:, 2], "total": d[:, 0] + d[:, 1] + d[:, 2]}
 
     def max_strain(self) -> np.ndarray:
         """Each world's largest |strain| (|l| - r) / r over its springs (rest > 0), shape (N,)."""
-        got = self.shards[0].spring_arrays()
-        if got is None:
-            return np.zeros(self.world_count)
-        ends, rest = got[0], got[1]
-        x = self.positions()
-        length = np.linalg.norm(x[:, ends[:, 0]] - x[:, ends[:, 1]], axis=2)
-        strain = np.abs(np.divide(length - rest, rest, out=np.zeros_like(length), where=rest > 0))
-        return strain.max(axis=1) if strain.size else np.zeros(self.world_count)
+        return self.diagnostics()[:, 3]
 
     def max_speed(self) -> np.ndarray:
         """Each world's largest particle speed [m/s], shape (N,)."""
-        return np.linalg.norm(self.velocities(), axis=2).max(axis=1)
+        return self.diagnostics()[:, 4]
 
     def max_stable_dt(self, solver) -> np.ndarray:
         """Each world's estimated largest stable step [s] for ``solver`` (a name or object), shape

@@ -125,11 +125,8 @@ class RayShard:
         message, step, time, particle = got
         return InstabilityError(message, step=step, time=time, particle=particle)
 
-    def masses(self):
-        return self._call("masses")
-
-    def gravity(self):
-        return self._call("gravity")
+    def diagnostics(self):
+        return self._cached("diagnostics")
 
     def spring_arrays(self):
         return self._call("spring_arrays")

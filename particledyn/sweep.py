@@ -263,7 +263,8 @@ def run_sweep(args) -> int:
         columns = int(args.record_grid.lower().partition("x")[2]) if args.record_grid else len(recorded)
         recording = _Recording(out / "worlds.rrd", recorded, batch, columns)
         recording.frame(batch, 0.0)
-    strain, speed = batch.max_strain(), batch.max_speed()
+    d = batch.diagnostics()
+    strain, speed = d[:, 3], d[:, 4]
     progress = None
     if not args.quiet and sys.stderr.isatty():
         try:
@@ -278,8 +279,8 @@ def run_sweep(args) -> int:
         chunk = (steps * (k + 1)) // samples - done
         batch.run(solver, dt, chunk)
         done += chunk
-        strain = np.maximum(strain, batch.max_strain())
-        speed = np.maximum(speed, batch.max_speed())
+        d = batch.diagnostics()
+        strain, speed = np.maximum(strain, d[:, 3]), np.maximum(speed, d[:, 4])
         if recording is not None:
             recording.frame(batch, float(batch.times()[recorded[0]]))
         if progress is not None:

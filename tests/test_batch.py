@@ -82,6 +82,10 @@ def test_energies_match_the_solo_systems(batch):
         s = solo(batch, i, "symplectic-euler", 2e-3, (30,), precision)
         assert e["total"][i] == pytest.approx(s.energy(), rel=1e-5, abs=1e-9)
         assert e["kinetic"][i] == pytest.approx(s.kinetic_energy(), rel=1e-5, abs=1e-12)
+        springs = next(f for f in s.forces if isinstance(f, pd.Springs))
+        strain = np.abs(springs.strain(s.positions().astype(np.float64))).max()
+        assert batch.max_strain()[i] == pytest.approx(strain, rel=1e-4)
+        assert batch.max_speed()[i] == pytest.approx(np.linalg.norm(s.velocities(), axis=1).max(), rel=1e-6)
     np.testing.assert_allclose(e["total"], e["kinetic"] + e["gravity"] + e["springs"])
 
 

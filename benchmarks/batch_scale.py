@@ -112,7 +112,6 @@ def run_newton(worlds: int, size: int, device, steps: int, repeats: int, dt: flo
     step()
     _sync(device)
     k = 64
-    run = None
     if wp.get_device(device).is_cuda:
         with wp.ScopedCapture(device=device) as cap:
             for _ in range(k):

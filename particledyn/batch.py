@@ -309,7 +309,7 @@ class Shard:
 
     def _fill(self, vary: dict, *, allocate: bool) -> None:
         """Computes the varied parameters' arrays (allocated, or assigned in place)."""
-        p, dev, W, n = self.precision, self.device, self.world_count, self.particle_count
+        p, dev, W = self.precision, self.device, self.world_count
         system = self.template
         self.vary = {k: np.array(v) for k, v in vary.items()}
 

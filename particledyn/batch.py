@@ -565,7 +565,7 @@ class Shard:
         self._last_solver = name
         start = (self.cur, self.clocks())
         left = int(steps)
-        graphs = self.device.is_cuda and self.graph_steps > 0
+        graphs = self.graph_steps > 0  # CUDA graphs; on the CPU, Warp CPU graphs (no Python per step)
         while left:
             if graphs and left >= self.graph_steps:
                 wp.capture_launch(self._graph(name, dt, self.cur))

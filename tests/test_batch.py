@@ -60,12 +60,12 @@ def batch(request):
 def test_world_equals_solo_run(batch, solver):
     batch, precision = batch
     batch.reset(np.ones(W, dtype=bool))
-    batch.run(solver, 2e-3, 40)
+    batch.run(solver, 2e-3, 70)  # a 64-step graph, then single steps
     batch.run(solver, 2e-3, 25)
     assert batch.blown_up().size == 0
-    assert (batch.step_counts() == 65).all()
+    assert (batch.step_counts() == 95).all()
     for i in range(W):
-        s = solo(batch, i, solver, 2e-3, (40, 25), precision)
+        s = solo(batch, i, solver, 2e-3, (70, 25), precision)
         np.testing.assert_array_equal(batch.positions(i), s.positions())
         np.testing.assert_array_equal(batch.velocities(i), s.velocities())
         assert batch.times()[i] == s.time

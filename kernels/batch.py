@@ -110,6 +110,7 @@ def make_scatter_kernel(ev: BatchEvaluation):
     S, vec3, scalar, scatter = ev.comp.struct, ev.vec3, ev.scalar, ev.comp.scatter
     vary_dt = ev.vary_dt
 
+    # acc[w] += f of scatter element e of term k in world w, at t_w + t_offset
     @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
     def batch_scatter_forces(F: S, k: int, x: wp.array2d(dtype=vec3), v: wp.array2d(dtype=vec3),
                              clock: wp.array2d(dtype=wp.float64), t_offset: wp.float64,
@@ -137,6 +138,7 @@ def make_symplectic_euler_step(ev: BatchEvaluation):
     discard = ev.discard
     vary_mass, vary_dt = ev.vary_mass, ev.vary_dt
 
+    # world w: v1 = v0 + h F'(x0, v0)/m; x1 = x0 + h v1; response; watchdog
     @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
     def batch_symplectic_euler_step(
         # Model:
@@ -354,6 +356,7 @@ def make_rk_stage(ev: BatchEvaluation):
     discard = ev.discard
     vary_mass, vary_dt = ev.vary_mass, ev.vary_dt
 
+    # world w: k_j = f(Y_j, t + c_j h); Y_{j+1} = y + a h k_j, or y1 = y + hb sum_l w_l k_l
     @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
     def batch_rk_stage(
         # Model:

@@ -251,3 +251,36 @@ def test_per_world_stability_estimates_follow_the_parameters(solver):
     for i in range(W):
         s = b.world_builder(i)[0].build(precision="float64")
         assert after[i] == pytest.approx(s.max_stable_dt(pd.make_solver(solver)), rel=1e-12)
+
+
+def test_other_forces_run_in_every_world_with_the_template_values():
+    """Angle springs, wind, an attractor, a zero-rest-length spring and an infinite-mass anchor ride
+    along unvaried: each world still equals its solo run."""
+    b = pd.Builder()
+    g = b.add_cloth_grid(3, 3, 0.1, mass=0.02, stiffness=150.0, damping=0.05)
+    b.nail(g[0, 0])
+    anchor = b.add_particle((0.0, 0.3, 0.3), mass=float("inf"))
+    b.nail(anchor)
+    b.add_spring(anchor, g[2, 2], 40.0, 0.05, rest_length=0.0)
+    b.add_angle_springs([g[1, 0]], [g[1, 1]], [g[1, 2]], 0.02, 0.001)
+    b.add_force(pd.Gravity((0.0, -9.81, 0.0)))
+    b.add_force(pd.Wind((1.0, 0.0, 0.5), 0.005))
+    b.add_force(pd.Attractor((0.1, 0.5, 0.2), 0.002, 0.1))
+    batch = pd.Batch(b, 2, {"stiffness_scale": [1.0, 2.5], "mass_scale": [1.0, 0.5]}, device=DEVICE)
+    batch.run("symplectic-euler", 1e-3, 30)
+    for i in range(2):
+        s = solo(batch, i, "symplectic-euler", 1e-3, (30,))
+        np.testing.assert_array_equal(batch.positions(i), s.positions())
+
+
+def test_a_force_without_fast_path_terms_is_refused():
+    class Push(pd.Force):
+        name = "push"
+
+        def apply(self, system, x, v, t, f_out):
+            pass
+
+    b = cloth(plane=False, drag=False)
+    b.add_force(Push())
+    with pytest.raises(pd.SceneError, match="'push' has no fast-path terms"):
+        pd.Batch(b, 2)

@@ -54,6 +54,17 @@ def batch_bytes(batch: pd.Batch) -> int:
     return total
 
 
+def solo_bytes(size: int, device, dt: float) -> int:
+    """Device bytes of one world run alone that a batch keeps per world: the stepper's two state
+    buffers, clocks, watchdog flag, scatter accumulator and external-force array."""
+    system = cloth_scene(size).build(device=device)
+    solver = pd.SymplecticEuler()
+    system.run(solver, dt, 1)
+    st = system.stepper(solver, dt)
+    arrays = [*st._ys, *st._clocks, st.flag, st.acc, st.ext]
+    return sum(a.capacity for a in arrays)
+
+
 def run_batch(worlds: int, size: int, device, steps: int, repeats: int, dt: float) -> dict:
     builder = cloth_scene(size)
     vary = {"stiffness_scale": np.linspace(0.8, 1.2, worlds)}
@@ -150,7 +161,7 @@ def main(argv=None):
     print(f"one {baseline} x {baseline} cloth: {solo['step_us']:.1f} us/step, "
           f"{solo['particle_steps'] / 1e9:.3f} G particle-steps/s")
     head = (f"{'worlds':>7} {'size':>5} {'particles':>10} {'step us':>9} {'vs big':>7} {'M world-steps/s':>16} "
-            f"{'G part-steps/s':>15} {'build s':>8} {'compile s':>10} {'KiB/world':>10}")
+            f"{'G part-steps/s':>15} {'build s':>8} {'compile s':>10} {'KiB/world':>10} {'vs solo':>8}")
     if args.newton:
         head += f" {'newton us':>10} {'newton build s':>15} {'speedup':>8}"
     print(head)
@@ -159,7 +170,8 @@ def main(argv=None):
         r = run_batch(w, s, args.device, steps, args.repeats, args.dt)
         line = (f"{w:>7} {s:>5} {r['particles']:>10} {r['step_us']:>9.1f} {r['step_us'] / solo['step_us']:>7.2f} "
                 f"{r['world_steps'] / 1e6:>16.3f} {r['particle_steps'] / 1e9:>15.3f} {r['build_s']:>8.3f} "
-                f"{r['compile_s']:>10.1f} {r['bytes_world'] / 1024:>10.1f}")
+                f"{r['compile_s']:>10.1f} {r['bytes_world'] / 1024:>10.1f} "
+                f"{r['bytes_world'] / solo_bytes(s, args.device, args.dt):>8.2f}")
         if args.newton:
             nr = run_newton(w, s, args.device, steps, args.repeats, args.dt)
             line += f" {nr['step_us']:>10.1f} {nr['build_s']:>15.3f} {nr['step_us'] / r['step_us']:>8.2f}"

@@ -56,7 +56,7 @@ VARY_KEYS = ("gravity", "stiffness_scale", "damping_scale", "mass_scale", "drag"
              "x0", "v0", "dt")
 
 #: The solvers a batch steps (their CLI names).
-BATCH_SOLVERS = ("symplectic-euler", "verlet", "euler", "midpoint", "rk4")
+BATCH_SOLVERS = ("symplectic-euler", "verlet", "euler", "midpoint", "rk4", "rk45")
 
 #: The explicit Runge-Kutta methods' (c_j, a_{j+1,j}, w_j, divisor of hb), as their solo fused steps.
 _RUNGE_KUTTA = {
@@ -258,6 +258,12 @@ class Shard:
         self._scatter = kernels.cached_kernel(kernels.make_scatter_kernel, self.evaluation) if scatters else None
         self._work = {}
         self._diag = None
+        #: Per world: the rk45 banks no longer hold the state (first run, reset, set, another solver).
+        self._fresh45 = np.ones(W, dtype=bool)
+        #: Per world: rk45's internal step size to start from (nan: none yet, the outer dt).
+        self._step_size = np.full(W, np.nan)
+        #: Per world: rk45's accepted and rejected internal steps so far.
+        self.internal_steps = np.zeros((W, 2), dtype=np.int64)
         #: Per world: 1 where the next Verlet step evaluates its starting acceleration afresh.
         self.fresh = wp.ones(W, dtype=wp.int32, device=dev)
         self._last_solver = None
@@ -400,6 +406,7 @@ class Shard:
         self._recorded.clear()  # recorded again: the values derived from dt are assigned then
         self._graphs.clear()
         self.fresh.fill_(1)  # the forces changed: Verlet's cached accelerations are stale
+        self._fresh45[:] = True
 
     # --- state ------------------------------------------------------------------------------------
 
@@ -420,6 +427,9 @@ class Shard:
         fresh = self.fresh.numpy()
         fresh[mask] = 1
         self.fresh.assign(fresh)
+        self._fresh45[mask] = True
+        self._step_size[mask] = np.nan
+        self.internal_steps[mask] = 0
         self._failures = {w: f for w, f in self._failures.items() if not mask[w]}
 
     def positions(self) -> np.ndarray:
@@ -564,6 +574,10 @@ class Shard:
             self.fresh.fill_(1)
         self._last_solver = name
         start = (self.cur, self.clocks())
+        if name == "rk45":
+            self._adaptive(solver, dt, int(steps))
+            return start, dt
+        self._fresh45[:] = True
         left = int(steps)
         graphs = self.graph_steps > 0  # CUDA graphs; on the CPU, Warp CPU graphs (no Python per step)
         while left:
@@ -620,6 +634,154 @@ class Shard:
                       outputs=[self._x[self.cur], self._v[self.cur], self._clock[self.cur]], device=self.device)
         self._frozen |= raised
 
+    # --- adaptive steps: a step size per world ---------------------------------------------------
+
+    def _adaptive(self, solver, dt, steps: int) -> None:
+        """``steps`` outer steps of RK45 for every world, each world with its own internal step size
+        and step count: the solo solver's controller (solvers/rk45.py) vectorized over the worlds,
+        its float64 arithmetic elementwise; each attempt one launch per stage for the worlds still
+        inside their outer step. A world whose error cannot be met is frozen and reported."""
+        from .solvers import rk45 as method
+
+        if self.template.colliders:
+            raise SceneError("pd.Batch: rk45 runs scenes without colliders (the solo step responds once per "
+                             "outer step); use symplectic-euler, verlet or rk4")
+        if not solver.adaptive:
+            raise SceneError("pd.Batch: rk45 with adaptive=False is not batched; use rk4")
+        p, dev, W, n = self.precision, self.device, self.world_count, self.particle_count
+        ev = self.evaluation
+        start, first, stage, scatter = kernels.cached_kernel(kernels.make_rk45_kernels, ev)
+        st = self._work.get("rk45")
+        if st is None:
+            a = np.array([list(r) + [0.0] * (6 - len(r)) for r in method._A], dtype=p.np_dtype)
+            st = self._work["rk45"] = {
+                "a": wp.array(a, dtype=p.scalar, device=dev),
+                "e": wp.array(np.array(method._E, dtype=p.np_dtype), dtype=p.scalar, device=dev),
+                "xb": wp.zeros((4, W, n), dtype=p.vec3, device=dev), "vb": wp.zeros((4, W, n), dtype=p.vec3, device=dev),
+                "kx": wp.zeros((7, W, n), dtype=p.vec3, device=dev), "kv": wp.zeros((7, W, n), dtype=p.vec3, device=dev),
+                "w": wp.zeros((W, 2 * n), dtype=p.vec3, device=dev),
+                "par": wp.zeros(W, dtype=wp.int32, device=dev), "r0": wp.zeros(W, dtype=wp.int32, device=dev),
+                "times": wp.zeros((W, 7), dtype=wp.float64, device=dev), "h": wp.zeros(W, dtype=p.scalar, device=dev),
+                "t0": wp.zeros(W, dtype=wp.float64, device=dev), "active": wp.zeros(W, dtype=wp.int32, device=dev),
+            }
+        free = ~self.template._nailed
+        free_count = 6 * int(np.count_nonzero(free))
+        x_all, v_all = self._x[self.cur].numpy(), self._v[self.cur].numpy()
+        y_free = np.abs(np.concatenate([x_all[:, free], v_all[:, free]], axis=1))
+        rtol, atol = method.resolve_tolerances(solver.name, *solver._given, p, float(y_free.max()) if y_free.size
+                                               else 1.0, solver.default_tolerances)
+        rtol_s, atol_s = p.scalar(rtol), p.scalar(atol)
+        dts = self.vary["dt"] if dt is None else np.full(W, dt)
+        live = ~self._frozen
+        # worlds whose state changed since their last rk45 step (first run, reset, set, another solver):
+        # the state into their bank slot, and its derivative into their FSAL row; the others go on from
+        # their banks (as the solo solver's FSAL cache)
+        par = st["par"].numpy().copy()
+        clock = self.clocks()
+        t_world = clock[:, 0].copy()
+        common = [self.comp.value, self.mass, self.inv_mass, self.template.free]
+        scatters = self._scatter is not None
+
+        def scatter_launches(m, slot):
+            if scatters:
+                for k, count in enumerate(self.comp.scatter_counts):
+                    wp.launch(scatter, dim=(W, count), inputs=[self.comp.value, k, m, slot, st["xb"], st["vb"],
+                                                               st["par"], st["times"], st["active"], self.acc],
+                              device=dev)
+
+        fresh = self._fresh45 & live
+        if fresh.any():
+            xb, vb = st["xb"].numpy(), st["vb"].numpy()
+            rows = np.flatnonzero(fresh)
+            xb[par[rows], rows] = x_all[rows]
+            vb[par[rows], rows] = v_all[rows]
+            st["xb"].assign(xb)
+            st["vb"].assign(vb)
+            st["active"].assign(fresh.astype(np.int32))
+            st["t0"].assign(t_world)
+            times = np.zeros((W, 7))
+            times[:, 0] = t_world
+            st["times"].assign(times)
+            scatter_launches(0, -1)
+            wp.launch(start, dim=(W, n), inputs=[*common, st["xb"], st["vb"], st["par"], st["r0"], st["t0"],
+                                                 st["active"], self.acc, st["kx"], st["kv"]], device=dev)
+            self._fresh45 &= ~fresh
+        c = np.asarray(method._C, dtype=np.float64)
+        exponent = -1.0 / (solver.error_order + 1)
+        steps_done = np.zeros(W, dtype=np.int64)
+        for _ in range(steps):
+            if free_count == 0:
+                break
+            t0 = t_world.copy()
+            h = np.where(np.isnan(self._step_size), dts, self._step_size)
+            elapsed = np.zeros(W)
+            attempts = np.zeros(W, dtype=np.int64)
+            rejected = np.zeros(W, dtype=bool)
+            going = live.copy()
+            while going.any():
+                final = elapsed + h * (1.0 + 1e-8) >= dts
+                hs = np.where(final, dts - elapsed, h)
+                t = t0 + elapsed
+                st["times"].assign(t[:, None] + c[None, :] * hs[:, None])
+                st["h"].assign(hs.astype(p.np_dtype))
+                st["active"].assign(going.astype(np.int32))
+                wp.launch(first, dim=(W, n), inputs=[st["a"], st["r0"], st["par"], st["h"], st["active"], st["kx"],
+                                                     st["kv"], st["xb"], st["vb"]], device=dev)
+                for m in range(1, 7):
+                    arg = -2 if m == 6 else 2 + (m - 1) % 2
+                    out = -2 if m == 5 else 2 + m % 2
+                    scatter_launches(m, arg)
+                    wp.launch(stage, dim=(W, n), inputs=[*common, st["a"], st["e"], m, arg, out, st["par"], st["r0"],
+                                                         st["times"], st["h"], st["active"], atol_s, rtol_s, self.acc,
+                                                         st["xb"], st["vb"], st["kx"], st["kv"], st["w"]], device=dev)
+                terms = st["w"].numpy().reshape(W, -1)
+                err = np.full(W, np.inf)
+                for w in np.flatnonzero(going):  # the solo norm: NumPy's float64 sum of one world's terms
+                    err[w] = math.sqrt(float(np.sum(terms[w], dtype=np.float64)) / free_count)
+                attempts += going
+                ok = going & (err < 1.0)
+                with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
+                    grow = np.where(err == 0.0, solver.max_factor,
+                                    np.minimum(solver.max_factor, solver.safety * err**exponent))
+                    grow = np.where(rejected, np.minimum(1.0, grow), grow)
+                    shrink = np.where(np.isfinite(err), solver.safety * err**exponent, solver.min_factor)
+                # accepted: the solution is the state (slots and FSAL rows swap)
+                par = np.where(ok, 1 - par, par).astype(np.int32)
+                elapsed = np.where(ok, np.where(final, dts, elapsed + hs), elapsed)
+                h = np.where(ok, np.where(final, np.maximum(hs * grow, h), hs * grow), h)
+                bad = going & ~ok
+                self.internal_steps[:, 0] += ok
+                self.internal_steps[:, 1] += bad
+                h = np.where(bad, hs * np.maximum(solver.min_factor, shrink), h)
+                rejected = np.where(ok, False, np.where(bad, True, rejected))
+                st["par"].assign(par)
+                st["r0"].assign(np.where(par == 0, 0, 6).astype(np.int32))
+                going = going & (elapsed < dts)
+                fail = going & ((attempts >= solver.max_steps)
+                                | (h <= 4.0 * np.finfo(np.float64).eps * np.maximum(np.abs(t), dts)))
+                for w in np.flatnonzero(fail):  # only the worlds that failed
+                    self._failures[int(w)] = (int(clock[w, 1] + steps_done[w]) + 1, float(t[w]), -1,
+                                              f"{solver.name}: could not meet rtol={rtol:g}, atol={atol:g} "
+                                              f"({int(attempts[w])} internal steps, step size down to {h[w]:.3g} s)",
+                                              None, int(clock[w, 1] + steps_done[w]), float(t_world[w]))
+                live &= ~fail
+                going &= ~fail
+            self._step_size = np.where(live, h, self._step_size)
+            t_world = np.where(live, t_world + dts, t_world)
+            steps_done += live
+        # the state back from each world's slot (a failed world's: its last accepted state); the clocks
+        self._frozen |= ~live
+        x_b, v_b = st["xb"].numpy(), st["vb"].numpy()
+        rows = np.arange(W)
+        self._x[self.cur].assign(x_b[par, rows])
+        self._v[self.cur].assign(v_b[par, rows])
+        clock[:, 0] = t_world
+        clock[:, 1] = clock[:, 1] + steps_done
+        self._clock[self.cur].assign(clock)
+
+    def internal_counts(self) -> np.ndarray:
+        return self.internal_steps.copy()
+
     def blown_up(self) -> np.ndarray:
         return np.flatnonzero(self._frozen)
 
@@ -628,6 +790,10 @@ class Shard:
         if got is None:
             return None
         step, t, particle, what, value, step_good, t_good = got
+        if value is None:  # an adaptive world that could not meet its tolerances
+            return InstabilityError(f"world {w} at step {step} (t = {t:.6g} s): {what}; the world holds its last "
+                                    f"good state (step {step_good}, t = {t_good:.6g} s)",
+                                    step=step, time=t, particle=particle)
         return InstabilityError(
             f"world {w} blew up at step {step} (t = {t:.6g} s): particle {particle} has {what} component {value!r}; "
             f"the world holds its last good state (step {step_good}, t = {t_good:.6g} s)",
@@ -833,6 +999,11 @@ class Batch:
     def step_counts(self) -> np.ndarray:
         """Steps taken by each world, shape (N,)."""
         return self._all("clocks")[:, 1].astype(np.int64)
+
+    def internal_steps(self) -> np.ndarray:
+        """Accepted and rejected internal steps of each world's adaptive (rk45) steps since its
+        last reset, shape (N, 2): each world takes its own."""
+        return self._all("internal_counts")
 
     def blown_up(self) -> np.ndarray:
         """Indices of the worlds stopped by the watchdog (frozen at their last good state)."""

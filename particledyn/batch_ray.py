@@ -109,6 +109,9 @@ class RayShard:
     def blown_up(self) -> np.ndarray:
         return self._cached("blown_up")
 
+    def internal_counts(self) -> np.ndarray:
+        return self._cached("internal_counts")
+
     def reset(self, mask) -> None:
         self._cache.clear()
         self._call("reset", mask)

@@ -284,3 +284,30 @@ def test_a_force_without_fast_path_terms_is_refused():
     b.add_force(Push())
     with pytest.raises(pd.SceneError, match="'push' has no fast-path terms"):
         pd.Batch(b, 2)
+
+
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+def test_adaptive_worlds_take_their_own_steps_as_alone(precision):
+    """RK45 with a step size per world: each world's internal steps, rejections and state are the
+    solo solver's, though the worlds take different numbers of internal steps."""
+    b = cloth(plane=False)
+    vary = {"stiffness_scale": np.array([0.5, 2.0, 8.0]), "dt": np.array([2e-3, 5e-3, 1e-2])}
+    batch = pd.Batch(b, W, vary, device=DEVICE, precision=precision)
+    batch.run("rk45", None, 6)
+    batch.run("rk45", None, 4)
+    counts = batch.internal_steps()
+    for i in range(W):
+        world, dt = batch.world_builder(i)
+        s = world.build(device=DEVICE, precision=precision)
+        solver = pd.RK45()
+        s.run(solver, dt, 6)
+        s.run(solver, dt, 4)
+        np.testing.assert_array_equal(batch.positions(i), s.positions())
+        np.testing.assert_array_equal(batch.velocities(i), s.velocities())
+        assert batch.times()[i] == s.time and batch.step_counts()[i] == 10
+        assert list(counts[i]) == [solver.accepted_steps, solver.rejected_steps]
+    assert len(set(counts[:, 0])) == W  # each world its own count
+    batch.reset([1])
+    assert list(batch.internal_steps()[1]) == [0, 0]
+    with pytest.raises(pd.SceneError, match="without colliders"):
+        pd.Batch(cloth(), 2, device=DEVICE).run("rk45", 1e-3, 1)

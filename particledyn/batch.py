@@ -706,6 +706,8 @@ class Shard:
             wp.launch(start, dim=(W, n), inputs=[*common, st["xb"], st["vb"], st["par"], st["r0"], st["t0"],
                                                  st["active"], self.acc, st["kx"], st["kv"]], device=dev)
             self._fresh45 &= ~fresh
+        # the error terms of each world as one flat row of scalars (the solo solver's flat array)
+        terms = wp.array(ptr=st["w"].ptr, dtype=p.scalar, shape=(W, 6 * n), device=dev, copy=False)
         c = np.asarray(method._C, dtype=np.float64)
         exponent = -1.0 / (solver.error_order + 1)
         steps_done = np.zeros(W, dtype=np.int64)
@@ -734,10 +736,9 @@ class Shard:
                     wp.launch(stage, dim=(W, n), inputs=[*common, st["a"], st["e"], m, arg, out, st["par"], st["r0"],
                                                          st["times"], st["h"], st["active"], atol_s, rtol_s, self.acc,
                                                          st["xb"], st["vb"], st["kx"], st["kv"], st["w"]], device=dev)
-                terms = st["w"].numpy().reshape(W, -1)
                 err = np.full(W, np.inf)
-                for w in np.flatnonzero(going):  # the solo norm: NumPy's float64 sum of one world's terms
-                    err[w] = math.sqrt(float(np.sum(terms[w], dtype=np.float64)) / free_count)
+                for w in np.flatnonzero(going):  # the solo norm: the system's sum of one world's terms
+                    err[w] = math.sqrt(self.template.sum(terms[int(w)]) / free_count)
                 attempts += going
                 ok = going & (err < 1.0)
                 with np.errstate(divide="ignore", over="ignore", invalid="ignore"):

@@ -14,7 +14,8 @@ gives each world its own step (then ``--steps`` sets their common step count).
 
 DIR/worlds.csv (and DIR/worlds.parquet where pyarrow is installed): one row per world, its
 parameters, final time and energy [J], the largest spring strain and particle speed [m/s] over
-the run (sampled at ``--samples`` points), and whether and where it blew up. ``--record`` writes
+the run (sampled at ``--samples`` points), and whether and where it blew up (with ``rk45``: each
+world's accepted and rejected internal steps). ``--record`` writes
 DIR/worlds.rrd with the chosen worlds side by side, world i under ``/world/i``.
 """
 
@@ -291,6 +292,9 @@ def run_sweep(args) -> int:
     if recording is not None:
         recording.close()
     columns = _table(batch, values, strain, speed)
+    if solver == "rk45":  # each world's own internal steps
+        counts = batch.internal_steps()
+        columns["accepted_steps"], columns["rejected_steps"] = counts[:, 0], counts[:, 1]
     _write(out, columns)
     if not args.quiet:
         bad = batch.blown_up()

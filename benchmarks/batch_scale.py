@@ -27,6 +27,7 @@ import warp as wp
 
 import particledyn as pd
 from particledyn.bench import cloth_scene, device_name
+from particledyn.precision import resolve_device
 
 
 def _sync(device):
@@ -152,7 +153,10 @@ def main(argv=None):
     p.add_argument("--newton", action="store_true", help="also Newton's ModelBuilder.replicate on the same worlds")
     args = p.parse_args(argv)
     pd.init_warp()
-    cuda = wp.get_device(args.device).is_cuda
+    try:
+        cuda = resolve_device(args.device).is_cuda
+    except pd.SceneError as e:
+        raise SystemExit(f"batch_scale.py: {e}") from None
     configs = args.configs or ("1x32,64x32,512x32,4096x32,16384x16" if cuda else "1x16,16x16,64x16")
     baseline = args.baseline or (2048 if cuda else 128)
     steps = args.steps or (640 if cuda else 64)
@@ -160,22 +164,21 @@ def main(argv=None):
     solo = run_solo(baseline, args.device, steps, args.repeats, args.dt)
     print(f"one {baseline} x {baseline} cloth: {solo['step_us']:.1f} us/step, "
           f"{solo['particle_steps'] / 1e9:.3f} G particle-steps/s")
-    head = (f"{'worlds':>7} {'size':>5} {'particles':>10} {'step us':>9} {'vs big':>7} {'M world-steps/s':>16} "
-            f"{'G part-steps/s':>15} {'build s':>8} {'compile s':>10} {'KiB/world':>10} {'vs solo':>8}")
-    if args.newton:
-        head += f" {'newton us':>10} {'newton build s':>15} {'speedup':>8}"
-    print(head)
+    cols = ["worlds", "size", "particles", "step us", "vs big", "M world-steps/s", "G particle-steps/s", "build s",
+            "compile s", "KiB/world", "vs solo"] + (["Newton us", "Newton build s", "speed-up"] if args.newton else [])
+    print("| " + " | ".join(cols) + " |")
+    print("|" + " --- |" * len(cols))
     for cfg in configs.split(","):
         w, s = (int(t) for t in cfg.lower().split("x"))
         r = run_batch(w, s, args.device, steps, args.repeats, args.dt)
-        line = (f"{w:>7} {s:>5} {r['particles']:>10} {r['step_us']:>9.1f} {r['step_us'] / solo['step_us']:>7.2f} "
-                f"{r['world_steps'] / 1e6:>16.3f} {r['particle_steps'] / 1e9:>15.3f} {r['build_s']:>8.3f} "
-                f"{r['compile_s']:>10.1f} {r['bytes_world'] / 1024:>10.1f} "
-                f"{r['bytes_world'] / solo_bytes(s, args.device, args.dt):>8.2f}")
+        cells = [w, s, r["particles"], f"{r['step_us']:.1f}", f"{r['step_us'] / solo['step_us']:.2f}",
+                 f"{r['world_steps'] / 1e6:.3f}", f"{r['particle_steps'] / 1e9:.3f}", f"{r['build_s']:.3f}",
+                 f"{r['compile_s']:.1f}", f"{r['bytes_world'] / 1024:.1f}",
+                 f"{r['bytes_world'] / solo_bytes(s, args.device, args.dt):.2f}"]
         if args.newton:
             nr = run_newton(w, s, args.device, steps, args.repeats, args.dt)
-            line += f" {nr['step_us']:>10.1f} {nr['build_s']:>15.3f} {nr['step_us'] / r['step_us']:>8.2f}"
-        print(line, flush=True)
+            cells += [f"{nr['step_us']:.1f}", f"{nr['build_s']:.3f}", f"{nr['step_us'] / r['step_us']:.2f}"]
+        print("| " + " | ".join(str(c) for c in cells) + " |", flush=True)
 
 
 if __name__ == "__main__":

@@ -1,8 +1,11 @@
 """pd.Batch: world i of a batch against the same scene run alone (the oracle), bit for bit; the
 per-world watchdog, reset, in-place parameters, sharding and bad input."""
 
+import os
+
 import numpy as np
 import pytest
+import warp as wp
 
 import particledyn as pd
 
@@ -311,3 +314,26 @@ def test_adaptive_worlds_take_their_own_steps_as_alone(precision):
     assert list(batch.internal_steps()[1]) == [0, 0]
     with pytest.raises(pd.SceneError, match="without colliders"):
         pd.Batch(cloth(), 2, device=DEVICE).run("rk45", 1e-3, 1)
+
+
+@pytest.mark.cuda
+@pytest.mark.skipif(not (wp.is_cuda_available() or os.environ.get("PD_CUDA_COMPILE") == "1"), reason="no CUDA device (PD_CUDA_COMPILE=1 compiles with NVRTC alone)")
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+def test_every_batched_kernel_compiles_for_sm90(precision, monkeypatch, tmp_path):
+    """The GPU's batched kernels (ELL spring walks, varied rows, per-world mass and dt) compile
+    with NVRTC (the oracle), before any is launched."""
+    from particledyn import batch as batch_module
+    from particledyn.kernels import batch as bk
+
+    monkeypatch.setitem(pd.Springs.layouts, "cpu", pd.Springs.layouts["cuda"])
+    shard = batch_module.Shard(cloth(), batch_module.parse_vary(materials(2), 2, cloth()), 2, precision=precision)
+    ev = bk.BatchEvaluation(shard.comp, shard.precision, cpu=False, vary_mass=True, vary_dt=True)
+    kernels = [bk.make_symplectic_euler_step(ev), *bk.make_verlet_steps(ev), bk.make_rk_stage(ev),
+               *bk.make_rk45_kernels(ev)[:3], bk.reset_worlds, bk.take_rows, bk.world_diagnostics]
+    failures = []
+    for k in kernels:
+        try:
+            wp.compile_aot_module(k.module, arch=90, module_dir=tmp_path / k.key, use_ptx=True)
+        except Exception as e:  # noqa: BLE001 (every kernel's error is reported)
+            failures.append(f"{k.key}: {type(e).__name__}: {e}")
+    assert not failures, "\n".join(failures)

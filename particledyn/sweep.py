@@ -298,9 +298,14 @@ def run_sweep(args) -> int:
     _write(out, columns)
     if not args.quiet:
         bad = batch.blown_up()
-        print(f"{worlds} worlds x {steps} steps of {solver} in {ran:.3g} s with compilation ({worlds * steps / ran:.3g} world-steps/s; "
-              f"built in {built:.3g} s); {len(bad)} blew up; {out / 'worlds.csv'}")
+        print(f"{_count(worlds, 'world')} x {_count(steps, 'step')} of {solver} in {ran:.3g} s with compilation "
+              f"({worlds * steps / ran:.3g} world-steps/s; built in {built:.3g} s); {len(bad)} blew up; "
+              f"{out / 'worlds.csv'}")
     return 0
+
+
+def _count(n: int, noun: str) -> str:
+    return f"{n} {noun}" + ("" if n == 1 else "s")
 
 
 def _table(batch, values: dict, strain, speed) -> dict:

@@ -236,7 +236,6 @@ class Shard:
         self.cpu = self.device.is_cpu
         self.graph_steps = max(0, int(graph_steps) // 2 * 2)
         self._families = _families(builder)
-        self._planes_of = {}
         self.vary = {}
         self._rows = {}  # (id(part), param name) -> 2-D array of the varied parameter
         self._check_parts(vary)
@@ -918,6 +917,11 @@ class Batch:
         else:
             raise SceneError(f"engine must be 'local' or 'ray', got {engine!r}")
         self.particle_count = builder.particle_count
+
+    def __repr__(self) -> str:
+        keys = ", ".join(self.vary) or "nothing"
+        return (f"Batch(worlds={self.world_count}, particles={self.particle_count}, varying {keys}, "
+                f"shards={len(self.shards)})")
 
     def _slice(self, block) -> dict:
         return {k: v[block[0]:block[-1] + 1] for k, v in self.vary.items()}

@@ -10,7 +10,9 @@
 #
 # Parts: tests (the CUDA-marked tests: fast path against reference on the device, every kernel
 # compiled), alltests (every test's CUDA case, ~7 minutes: not in the default set), peer (particledyn against Newton, symplectic Euler, 256-2048), bench (throughput of the explicit
-# solvers), implicit (implicit Euler's CG at 1024 x 1024), run64 (the main job's steps per second).
+# solvers), implicit (implicit Euler's CG at 1024 x 1024), run64 (the main job's steps per second),
+# batch (the batch tests on the device and batches of worlds against one big cloth), batchpeer
+# (the same beside Newton's replicated worlds; not in the default set).
 set -uo pipefail
 repo=$(cd "$(dirname "$0")/.." && pwd)
 OUT=${OUT:-$PWD/gpu-results}
@@ -42,7 +44,11 @@ run_part() {
     implicit) part implicit 120 python3 benchmarks/implicit_scale.py --device cuda:0 --sizes 1024 --repeats 3 ;;
     run64) part run64 60 python3 -m particledyn run hanging-cloth --size 64 --device cuda:0 --steps 200000 \
              --solver symplectic-euler ;;
-    *) echo "== $1: no such part (peer, tests, alltests, bench, implicit, run64)" ;;
+    batch) part batch-tests 240 python3 -m pytest -q -p no:cacheprovider tests/test_batch.py tests/test_sweep.py
+           part batch 240 python3 benchmarks/batch_scale.py --device cuda:0 ;;
+    batchpeer) part batch-newton 300 python3 benchmarks/batch_scale.py --device cuda:0 --newton \
+                 --configs 64x32,512x32,4096x32 --repeats 3 ;;
+    *) echo "== $1: no such part (peer, tests, alltests, bench, implicit, run64, batch, batchpeer)" ;;
   esac
 }
 parts=("$@")

@@ -645,6 +645,184 @@ def make_rk45_kernels(ev: BatchEvaluation):
     return batch_rk45_start, batch_rk45_first, batch_rk45_stage, batch_rk45_scatter
 
 
+def make_dop853_kernels(ev: BatchEvaluation, rows: tuple, e5: tuple, e3: tuple):
+    """Dormand-Prince 8(5,3) for every world with its own step size, as the solo fused stages
+    (kernels/solvers/dop853.py, their generated sums): banks [4, worlds, particles] of x and v as
+    for RK45 (slots par[w], 1 - par[w]: state, solution; 2, 3: stage arguments), the stages
+    [worlds, 13, 2 particles] (world w's rows: a 2-D view, as the solo stage array) with the FSAL
+    rows 0 and 12 swapping per world (r0[w] = 0 or 12).
+
+    Returns:
+        (start, first, stage, derivative) kernels.
+    """
+    from .solvers.dop853 import generated_sums, stage_row
+
+    S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
+    derivative = ev.derivative
+    vary_mass = ev.vary_mass
+    vec2 = wp.vec2d if scalar is wp.float64 else wp.vec2f
+    combination, error_sums = generated_sums(vec3, scalar, rows, e5, e3)
+
+    # (|err5 / sc|^2, |err3 / sc|^2) of state vector m, as the solo stage's
+    @wp.func
+    def error_terms(e: wp.array2d(dtype=scalar), k: wp.array2d(dtype=vec3), r0: int, m: int, y0: vec3, y1: vec3,
+                    atol: scalar, rtol: scalar):
+        e5, e3 = error_sums(e, k, r0, m)
+        sc = rtol * wp.max(wp.abs(y0), wp.abs(y1)) + vec3(atol, atol, atol)
+        q5 = wp.cw_div(e5, sc)
+        q3 = wp.cw_div(e3, sc)
+        return vec2(wp.dot(q5, q5), wp.dot(q3, q3))
+
+    # [xdot, vdot] of world w at (x[w], v[w]) and t[w] into out[w] (x part, then v part)
+    @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
+    def batch_dop853_derivative(
+        # Model:
+        F: S,
+        mass: wp.array2d(dtype=scalar),
+        inv_mass: wp.array2d(dtype=scalar),
+        free: wp.array(dtype=scalar),
+        # State in:
+        x: wp.array2d(dtype=vec3),
+        v: wp.array2d(dtype=vec3),
+        t: wp.array(dtype=wp.float64),
+        active: wp.array(dtype=wp.int32),
+        # out:
+        acc_all: wp.array2d(dtype=vec3),
+        out: wp.array2d(dtype=vec3),
+    ):
+        w, i = wp.tid()
+        if active[w] == 0:
+            return
+        mrow = 0
+        if wp.static(vary_mass):
+            mrow = w
+        n = free.shape[0]
+        dx, dv = derivative(F, w, i, x[w], v[w], mass[mrow, i], inv_mass[mrow, i], free[i], scalar(t[w]), acc_all[w])
+        out[w, i] = dx
+        out[w, n + i] = dv
+
+    # k_0 of world w = f(y, t_w) into its FSAL row
+    @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
+    def batch_dop853_start(
+        # Model:
+        F: S,
+        mass: wp.array2d(dtype=scalar),
+        inv_mass: wp.array2d(dtype=scalar),
+        free: wp.array(dtype=scalar),
+        # State in:
+        xb: wp.array3d(dtype=vec3),
+        vb: wp.array3d(dtype=vec3),
+        par: wp.array(dtype=wp.int32),
+        r0s: wp.array(dtype=wp.int32),
+        t0: wp.array(dtype=wp.float64),
+        active: wp.array(dtype=wp.int32),
+        # out:
+        acc_all: wp.array2d(dtype=vec3),
+        kb: wp.array3d(dtype=vec3),
+    ):
+        w, i = wp.tid()
+        if active[w] == 0:
+            return
+        mrow = 0
+        if wp.static(vary_mass):
+            mrow = w
+        n = free.shape[0]
+        dx, dv = derivative(F, w, i, xb[par[w], w], vb[par[w], w], mass[mrow, i], inv_mass[mrow, i], free[i],
+                            scalar(t0[w]), acc_all[w])
+        kb[w, r0s[w], i] = dx
+        kb[w, r0s[w], n + i] = dv
+
+    # stage 1's argument y + h (a_10 k_0) into bank slot 2
+    @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
+    def batch_dop853_first(
+        a: wp.array2d(dtype=scalar),
+        r0s: wp.array(dtype=wp.int32),
+        par: wp.array(dtype=wp.int32),
+        h: wp.array(dtype=scalar),
+        active: wp.array(dtype=wp.int32),
+        kb: wp.array3d(dtype=vec3),
+        # out:
+        xb: wp.array3d(dtype=vec3),
+        vb: wp.array3d(dtype=vec3),
+    ):
+        w, i = wp.tid()
+        if active[w] == 0:
+            return
+        n = xb.shape[2]
+        r0 = r0s[w]
+        p = par[w]
+        xb[2, w, i] = xb[p, w, i] + h[w] * (a[1, 0] * kb[w, r0, i])
+        vb[2, w, i] = vb[p, w, i] + h[w] * (a[1, 0] * kb[w, r0, n + i])
+
+    # stage s of world w: k_s = f(Y_s, t + c_s h); then stage s + 1's argument (into out_slot; the
+    # solution for s = 11, with its error terms); s = 12: the FSAL stage only
+    @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
+    def batch_dop853_stage(
+        # Model:
+        F: S,
+        mass: wp.array2d(dtype=scalar),
+        inv_mass: wp.array2d(dtype=scalar),
+        free: wp.array(dtype=scalar),
+        a: wp.array2d(dtype=scalar),
+        e: wp.array2d(dtype=scalar),
+        # The stage:
+        s: int,
+        arg_slot: int,
+        out_slot: int,
+        # State in:
+        par: wp.array(dtype=wp.int32),
+        r0s: wp.array(dtype=wp.int32),
+        times: wp.array2d(dtype=wp.float64),
+        h: wp.array(dtype=scalar),
+        active: wp.array(dtype=wp.int32),
+        atol: scalar,
+        rtol: scalar,
+        # out:
+        acc_all: wp.array2d(dtype=vec3),
+        xb: wp.array3d(dtype=vec3),
+        vb: wp.array3d(dtype=vec3),
+        kb: wp.array3d(dtype=vec3),
+        w_out: wp.array2d(dtype=vec2),
+    ):
+        w, i = wp.tid()
+        if active[w] == 0:
+            return
+        mrow = 0
+        if wp.static(vary_mass):
+            mrow = w
+        p = par[w]
+        r0 = r0s[w]
+        n = free.shape[0]
+        arg = arg_slot
+        if arg < 0:  # -2: the solution's slot
+            arg = 1 - p
+        k = kb[w]
+        dx, dv = derivative(F, w, i, xb[arg, w], vb[arg, w], mass[mrow, i], inv_mass[mrow, i], free[i],
+                            scalar(times[w, s]), acc_all[w])
+        k[stage_row(s, r0), i] = dx
+        k[stage_row(s, r0), n + i] = dv
+        if s == 12:
+            return
+        row = s + 1
+        sx = combination(a, k, r0, i, row)
+        sv = combination(a, k, r0, n + i, row)
+        hs = h[w]
+        yx = xb[p, w, i]
+        yv = vb[p, w, i]
+        x1 = yx + hs * sx
+        v1 = yv + hs * sv
+        out = out_slot
+        if out < 0:  # -2: the solution's slot
+            out = 1 - p
+        xb[out, w, i] = x1
+        vb[out, w, i] = v1
+        if row == 12:
+            w_out[w, i] = error_terms(e, k, r0, i, yx, x1, atol, rtol)
+            w_out[w, n + i] = error_terms(e, k, r0, n + i, yv, v1, atol, rtol)
+
+    return batch_dop853_start, batch_dop853_first, batch_dop853_stage, batch_dop853_derivative
+
+
 # --- per-world life: reset, restore -------------------------------------------------------------
 
 

@@ -56,7 +56,7 @@ VARY_KEYS = ("gravity", "stiffness_scale", "damping_scale", "mass_scale", "drag"
              "x0", "v0", "dt")
 
 #: The solvers a batch steps (their CLI names).
-BATCH_SOLVERS = ("symplectic-euler", "verlet", "euler", "midpoint", "rk4", "rk45")
+BATCH_SOLVERS = ("symplectic-euler", "verlet", "euler", "midpoint", "rk4", "rk45", "dop853")
 
 #: The explicit Runge-Kutta methods' (c_j, a_{j+1,j}, w_j, divisor of hb), as their solo fused steps.
 _RUNGE_KUTTA = {
@@ -261,6 +261,7 @@ class Shard:
         self._fresh45 = np.ones(W, dtype=bool)
         #: Per world: rk45's internal step size to start from (nan: none yet, the outer dt).
         self._step_size = np.full(W, np.nan)
+        self._adaptive_solver = None
         #: Per world: rk45's accepted and rejected internal steps so far.
         self.internal_steps = np.zeros((W, 2), dtype=np.int64)
         #: Per world: 1 where the next Verlet step evaluates its starting acceleration afresh.
@@ -573,7 +574,7 @@ class Shard:
             self.fresh.fill_(1)
         self._last_solver = name
         start = (self.cur, self.clocks())
-        if name == "rk45":
+        if name in ("rk45", "dop853"):
             self._adaptive(solver, dt, int(steps))
             return start, dt
         self._fresh45[:] = True
@@ -636,45 +637,75 @@ class Shard:
     # --- adaptive steps: a step size per world ---------------------------------------------------
 
     def _adaptive(self, solver, dt, steps: int) -> None:
-        """``steps`` outer steps of RK45 for every world, each world with its own internal step size
-        and step count: the solo solver's controller (solvers/rk45.py) vectorized over the worlds,
-        its float64 arithmetic elementwise; each attempt one launch per stage for the worlds still
-        inside their outer step. A world whose error cannot be met is frozen and reported."""
+        """``steps`` outer steps of RK45 or DOP853 for every world, each world with its own internal
+        step size and step count: the solo solver's controller (solvers/rk45.py) vectorized over the
+        worlds, its float64 arithmetic elementwise; each attempt one launch per stage for the worlds
+        still inside their outer step. A world whose error cannot be met is frozen and reported."""
+        from .solvers import dop853 as dop
         from .solvers import rk45 as method
 
+        name = solver.name
         if self.template.colliders:
-            raise SceneError("pd.Batch: rk45 runs scenes without colliders (the solo step responds once per "
+            raise SceneError(f"pd.Batch: {name} runs scenes without colliders (the solo step responds once per "
                              "outer step); use symplectic-euler, verlet or rk4")
         if not solver.adaptive:
-            raise SceneError("pd.Batch: rk45 with adaptive=False is not batched; use rk4")
+            raise SceneError(f"pd.Batch: {name} with adaptive=False is not batched; use rk4")
         p, dev, W, n = self.precision, self.device, self.world_count, self.particle_count
         ev = self.evaluation
-        start, first, stage, scatter = kernels.cached_kernel(kernels.make_rk45_kernels, ev)
-        st = self._work.get("rk45")
+        eight = name == "dop853"
+        rk45 = kernels.cached_kernel(kernels.make_rk45_kernels, ev)
+        scatter = rk45[3]
+        if eight:
+            start, first, stage, deriv = kernels.cached_kernel(kernels.make_dop853_kernels, ev, *dop.pattern())
+            _, a_table, e_table = dop.tableau()
+            c = np.asarray(dop._C + (1.0,), dtype=np.float64)
+            last_row = 12
+        else:
+            start, first, stage, _ = rk45
+            a_table = np.array([list(r) + [0.0] * (6 - len(r)) for r in method._A])
+            e_table = np.array(method._E)
+            c = np.asarray(method._C, dtype=np.float64)
+            last_row = 6
+        stages = len(c) - 1
+        st = self._work.get(name)
         if st is None:
-            a = np.array([list(r) + [0.0] * (6 - len(r)) for r in method._A], dtype=p.np_dtype)
-            st = self._work["rk45"] = {
-                "a": wp.array(a, dtype=p.scalar, device=dev),
-                "e": wp.array(np.array(method._E, dtype=p.np_dtype), dtype=p.scalar, device=dev),
+            vec2 = wp.vec2d if p.name == "float64" else wp.vec2f
+            st = self._work[name] = {
+                "a": wp.array(a_table.astype(p.np_dtype), dtype=p.scalar, device=dev),
+                "e": wp.array(e_table.astype(p.np_dtype), dtype=p.scalar, device=dev),
                 "xb": wp.zeros((4, W, n), dtype=p.vec3, device=dev), "vb": wp.zeros((4, W, n), dtype=p.vec3, device=dev),
-                "kx": wp.zeros((7, W, n), dtype=p.vec3, device=dev), "kv": wp.zeros((7, W, n), dtype=p.vec3, device=dev),
-                "w": wp.zeros((W, 2 * n), dtype=p.vec3, device=dev),
                 "par": wp.zeros(W, dtype=wp.int32, device=dev), "r0": wp.zeros(W, dtype=wp.int32, device=dev),
-                "times": wp.zeros((W, 7), dtype=wp.float64, device=dev), "h": wp.zeros(W, dtype=p.scalar, device=dev),
+                "times": wp.zeros((W, len(c)), dtype=wp.float64, device=dev), "h": wp.zeros(W, dtype=p.scalar, device=dev),
                 "t0": wp.zeros(W, dtype=wp.float64, device=dev), "active": wp.zeros(W, dtype=wp.int32, device=dev),
             }
+            if eight:
+                st.update({"kb": wp.zeros((W, 13, 2 * n), dtype=p.vec3, device=dev),
+                           "w": wp.zeros((W, 2 * n), dtype=vec2, device=dev),
+                           "sums": wp.zeros((W, 1), dtype=vec2, device=dev),
+                           "sx": wp.zeros((W, n), dtype=p.vec3, device=dev), "sv": wp.zeros((W, n), dtype=p.vec3, device=dev),
+                           "sout": wp.zeros((W, 2 * n), dtype=p.vec3, device=dev),
+                           "sclock": wp.zeros((W, 2), dtype=wp.float64, device=dev)})
+            else:
+                st.update({"kx": wp.zeros((7, W, n), dtype=p.vec3, device=dev),
+                           "kv": wp.zeros((7, W, n), dtype=p.vec3, device=dev),
+                           "w": wp.zeros((W, 2 * n), dtype=p.vec3, device=dev)})
+        stage_arrays = [st["kb"]] if eight else [st["kx"], st["kv"]]
         free = ~self.template._nailed
         free_count = 6 * int(np.count_nonzero(free))
         x_all, v_all = self._x[self.cur].numpy(), self._v[self.cur].numpy()
         y_free = np.abs(np.concatenate([x_all[:, free], v_all[:, free]], axis=1))
-        rtol, atol = method.resolve_tolerances(solver.name, *solver._given, p, float(y_free.max()) if y_free.size
+        rtol, atol = method.resolve_tolerances(name, *solver._given, p, float(y_free.max()) if y_free.size
                                                else 1.0, solver.default_tolerances)
         rtol_s, atol_s = p.scalar(rtol), p.scalar(atol)
         dts = self.vary["dt"] if dt is None else np.full(W, dt)
         live = ~self._frozen
-        # worlds whose state changed since their last rk45 step (first run, reset, set, another solver):
-        # the state into their bank slot, and its derivative into their FSAL row; the others go on from
-        # their banks (as the solo solver's FSAL cache)
+        if self._adaptive_solver != name:  # the banks and step sizes are another method's
+            self._fresh45[:] = True
+            self._step_size[:] = np.nan
+            self._adaptive_solver = name
+        # worlds whose state changed since their last adaptive step (first run, reset, set, another
+        # solver): the state into their bank slot, and its derivative into their FSAL row; the others
+        # go on from their banks (as the solo solver's FSAL cache)
         par = st["par"].numpy().copy()
         clock = self.clocks()
         t_world = clock[:, 0].copy()
@@ -698,16 +729,97 @@ class Shard:
             st["vb"].assign(vb)
             st["active"].assign(fresh.astype(np.int32))
             st["t0"].assign(t_world)
-            times = np.zeros((W, 7))
+            times = np.zeros((W, len(c)))
             times[:, 0] = t_world
             st["times"].assign(times)
             scatter_launches(0, -1)
             wp.launch(start, dim=(W, n), inputs=[*common, st["xb"], st["vb"], st["par"], st["r0"], st["t0"],
-                                                 st["active"], self.acc, st["kx"], st["kv"]], device=dev)
+                                                 st["active"], self.acc, *stage_arrays], device=dev)
             self._fresh45 &= ~fresh
-        # the error terms of each world as one flat row of scalars (the solo solver's flat array)
-        terms = wp.array(ptr=st["w"].ptr, dtype=p.scalar, shape=(W, 6 * n), device=dev, copy=False)
-        c = np.asarray(method._C, dtype=np.float64)
+        if eight:
+            w_rows = [st["w"][j] for j in range(W)]
+            sum_rows = [st["sums"][j] for j in range(W)]
+        else:  # the error terms of each world as one flat row of scalars (the solo solver's flat array)
+            terms = wp.array(ptr=st["w"].ptr, dtype=p.scalar, shape=(W, 6 * n), device=dev, copy=False)
+
+        def first_steps(t0, worlds):
+            """DOP853's first internal step of each world in ``worlds`` (Hairer's, as the solo solver's
+            initial_step on the world's state and FSAL stage), shape [W] (nan elsewhere)."""
+            out = np.full(W, np.nan)
+            if solver.first_step is not None:
+                out[worlds] = solver.first_step
+                return out
+            mask = method.free_components(self.template)
+            xb, vb = st["xb"].numpy(), st["vb"].numpy()
+            kb = st["kb"].numpy()
+            r0 = np.where(par == 0, 0, 12)
+            y0 = {}
+            h0s = np.zeros(W)
+            stage_x, stage_v = np.zeros((W, n, 3), dtype=p.np_dtype), np.zeros((W, n, 3), dtype=p.np_dtype)
+            for w in np.flatnonzero(worlds):  # (only the worlds starting without a step size)
+                y = np.concatenate([xb[par[w], w], vb[par[w], w]]).reshape(-1).astype(np.float64)
+                f = kb[w, r0[w]].reshape(-1).astype(np.float64)
+                scale = atol + np.abs(y[mask]) * rtol
+                d0 = float(np.sqrt(np.mean((y[mask] / scale) ** 2)))
+                d1 = float(np.sqrt(np.mean((f[mask] / scale) ** 2)))
+                h0 = 1e-6 if d0 < 1e-5 or d1 < 1e-5 else 0.01 * d0 / d1
+                h0 = min(h0, float(dts[w]))
+                arg = (y + h0 * f).astype(p.np_dtype).reshape(2 * n, 3)
+                stage_x[w], stage_v[w] = arg[:n], arg[n:]
+                y0[w], h0s[w] = (y, f, scale, d1), h0
+            st["sx"].assign(stage_x)
+            st["sv"].assign(stage_v)
+            sclock = np.zeros((W, 2))
+            sclock[:, 0] = t0 + h0s
+            st["sclock"].assign(sclock)
+            st["active"].assign(worlds.astype(np.int32))
+            if scatters:
+                for k, count in enumerate(self.comp.scatter_counts):
+                    wp.launch(self._scatter, dim=(W, count), inputs=[
+                        self.comp.value, k, st["sx"], st["sv"], st["sclock"], wp.float64(0.0), self.dt_world, 1,
+                        st["active"], self.flag, self.acc], device=dev)
+            t_first = wp.array(t0 + h0s, dtype=wp.float64, device=dev)
+            wp.launch(deriv, dim=(W, n), inputs=[*common, st["sx"], st["sv"], t_first, st["active"], self.acc,
+                                                 st["sout"]], device=dev)
+            f1_all = st["sout"].numpy()
+            for w in np.flatnonzero(worlds):
+                y, f, scale, d1 = y0[w]
+                h0 = h0s[w]
+                f1 = f1_all[w].reshape(-1).astype(np.float64)
+                d2 = float(np.sqrt(np.mean(((f1[mask] - f[mask]) / scale) ** 2))) / h0
+                if d1 <= 1e-15 and d2 <= 1e-15:
+                    h1 = max(1e-6, h0 * 1e-3)
+                else:
+                    h1 = (0.01 / max(d1, d2)) ** (1.0 / (solver.error_order + 1))
+                out[w] = min(100.0 * h0, h1, float(dts[w]))
+            return out
+
+        def attempt(t, hs, going):
+            st["times"].assign(t[:, None] + c[None, :] * hs[:, None])
+            st["h"].assign(hs.astype(p.np_dtype))
+            st["active"].assign(going.astype(np.int32))
+            wp.launch(first, dim=(W, n), inputs=[st["a"], st["r0"], st["par"], st["h"], st["active"], *stage_arrays,
+                                                 st["xb"], st["vb"]], device=dev)
+            for m in range(1, stages + 1):
+                arg = -2 if m == stages else 2 + (m - 1) % 2
+                out = -2 if m == stages - 1 else 2 + m % 2
+                scatter_launches(m, arg)
+                wp.launch(stage, dim=(W, n), inputs=[*common, st["a"], st["e"], m, arg, out, st["par"], st["r0"],
+                                                     st["times"], st["h"], st["active"], atol_s, rtol_s, self.acc,
+                                                     st["xb"], st["vb"], *stage_arrays, st["w"]], device=dev)
+            err = np.full(W, np.inf)
+            for w in np.flatnonzero(going):  # the solo norm: the system's sums of one world's terms
+                if eight:
+                    wp.utils.array_sum(w_rows[w], out=sum_rows[w])
+                else:
+                    err[w] = math.sqrt(self.template.sum(terms[int(w)]) / free_count)
+            if eight:
+                sums = st["sums"].numpy()
+                for w in np.flatnonzero(going):
+                    s5, s3 = (float(v) for v in sums[w, 0])
+                    err[w] = solver.combined_error(float(hs[w]), s5, s3, free_count)
+            return err
+
         exponent = -1.0 / (solver.error_order + 1)
         steps_done = np.zeros(W, dtype=np.int64)
         for _ in range(steps):
@@ -715,6 +827,9 @@ class Shard:
                 break
             t0 = t_world.copy()
             h = np.where(np.isnan(self._step_size), dts, self._step_size)
+            starting = live & np.isnan(self._step_size)
+            if eight and starting.any():
+                h = np.where(starting, first_steps(t0, starting), h)
             elapsed = np.zeros(W)
             attempts = np.zeros(W, dtype=np.int64)
             rejected = np.zeros(W, dtype=bool)
@@ -723,21 +838,7 @@ class Shard:
                 final = elapsed + h * (1.0 + 1e-8) >= dts
                 hs = np.where(final, dts - elapsed, h)
                 t = t0 + elapsed
-                st["times"].assign(t[:, None] + c[None, :] * hs[:, None])
-                st["h"].assign(hs.astype(p.np_dtype))
-                st["active"].assign(going.astype(np.int32))
-                wp.launch(first, dim=(W, n), inputs=[st["a"], st["r0"], st["par"], st["h"], st["active"], st["kx"],
-                                                     st["kv"], st["xb"], st["vb"]], device=dev)
-                for m in range(1, 7):
-                    arg = -2 if m == 6 else 2 + (m - 1) % 2
-                    out = -2 if m == 5 else 2 + m % 2
-                    scatter_launches(m, arg)
-                    wp.launch(stage, dim=(W, n), inputs=[*common, st["a"], st["e"], m, arg, out, st["par"], st["r0"],
-                                                         st["times"], st["h"], st["active"], atol_s, rtol_s, self.acc,
-                                                         st["xb"], st["vb"], st["kx"], st["kv"], st["w"]], device=dev)
-                err = np.full(W, np.inf)
-                for w in np.flatnonzero(going):  # the solo norm: the system's sum of one world's terms
-                    err[w] = math.sqrt(self.template.sum(terms[int(w)]) / free_count)
+                err = attempt(t, hs, going)
                 attempts += going
                 ok = going & (err < 1.0)
                 with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
@@ -755,13 +856,13 @@ class Shard:
                 h = np.where(bad, hs * np.maximum(solver.min_factor, shrink), h)
                 rejected = np.where(ok, False, np.where(bad, True, rejected))
                 st["par"].assign(par)
-                st["r0"].assign(np.where(par == 0, 0, 6).astype(np.int32))
+                st["r0"].assign(np.where(par == 0, 0, last_row).astype(np.int32))
                 going = going & (elapsed < dts)
                 fail = going & ((attempts >= solver.max_steps)
                                 | (h <= 4.0 * np.finfo(np.float64).eps * np.maximum(np.abs(t), dts)))
                 for w in np.flatnonzero(fail):  # only the worlds that failed
                     self._failures[int(w)] = (int(clock[w, 1] + steps_done[w]) + 1, float(t[w]), -1,
-                                              f"{solver.name}: could not meet rtol={rtol:g}, atol={atol:g} "
+                                              f"{name}: could not meet rtol={rtol:g}, atol={atol:g} "
                                               f"({int(attempts[w])} internal steps, step size down to {h[w]:.3g} s)",
                                               None, int(clock[w, 1] + steps_done[w]), float(t_world[w]))
                 live &= ~fail

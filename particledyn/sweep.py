@@ -14,8 +14,8 @@ gives each world its own step (then ``--steps`` sets their common step count).
 
 DIR/worlds.csv (and DIR/worlds.parquet where pyarrow is installed): one row per world, its
 parameters, final time and energy [J], the largest spring strain and particle speed [m/s] over
-the run (sampled at ``--samples`` points), and whether and where it blew up (with ``rk45``: each
-world's accepted and rejected internal steps). ``--record`` writes
+the run (sampled at ``--samples`` points), and whether and where it blew up (with ``rk45`` and
+``dop853``: each world's accepted and rejected internal steps). ``--record`` writes
 DIR/worlds.rrd with the chosen worlds side by side, world i under ``/world/i``.
 """
 
@@ -50,7 +50,7 @@ def build_parser(p) -> None:
     length = p.add_mutually_exclusive_group()
     length.add_argument("--steps", type=int, help="steps per world")
     length.add_argument("--duration", type=float, help="simulated time [s] (default: the scene's)")
-    p.add_argument("--solver", help="symplectic-euler, verlet, euler, midpoint, rk4, rk45 (default: the scene's, "
+    p.add_argument("--solver", help="symplectic-euler, verlet, euler, midpoint, rk4, rk45, dop853 (default: the scene's, "
                    "or symplectic-euler where the scene's has no batched form)")
     p.add_argument("--dt", type=float, help="time step [s] (default: the scene's)")
     p.add_argument("--device", help="Warp device (default: cpu)")
@@ -292,7 +292,7 @@ def run_sweep(args) -> int:
     if recording is not None:
         recording.close()
     columns = _table(batch, values, strain, speed)
-    if solver == "rk45":  # each world's own internal steps
+    if solver in ("rk45", "dop853"):  # each world's own internal steps
         counts = batch.internal_steps()
         columns["accepted_steps"], columns["rejected_steps"] = counts[:, 0], counts[:, 1]
     _write(out, columns)

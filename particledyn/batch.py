@@ -774,9 +774,10 @@ class Shard:
             st["sclock"].assign(sclock)
             st["active"].assign(worlds.astype(np.int32))
             if scatters:
+                zeros = wp.zeros(W, dtype=wp.float64, device=dev)  # (no per-world offset: the time is sclock)
                 for k, count in enumerate(self.comp.scatter_counts):
                     wp.launch(self._scatter, dim=(W, count), inputs=[
-                        self.comp.value, k, st["sx"], st["sv"], st["sclock"], wp.float64(0.0), self.dt_world, 1,
+                        self.comp.value, k, st["sx"], st["sv"], st["sclock"], wp.float64(0.0), zeros, 1,
                         st["active"], self.flag, self.acc], device=dev)
             t_first = wp.array(t0 + h0s, dtype=wp.float64, device=dev)
             wp.launch(deriv, dim=(W, n), inputs=[*common, st["sx"], st["sv"], t_first, st["active"], self.acc,

@@ -251,6 +251,84 @@ class Builder:
             planes = self.add_collider(Planes())
         return planes.add(point, normal, restitution, friction)
 
+    # --- shapes (particledyn/shapes.py) -----------------------------------------------------
+
+    def _add_shape(self, cls, *args, **options):
+        from . import shapes
+        kind = getattr(shapes, cls)
+        count = sum(isinstance(c, kind) for c in self._colliders)
+        options.setdefault("label", f"{kind.kind} {count}")
+        return self.add_collider(kind(*args, **options))
+
+    def add_sphere(self, center, radius: float, restitution: float = 0.5, friction: float = 0.0, **options):
+        """Adds a sphere collider of ``radius`` [m] about ``center`` [m]; returns it.
+
+        Options (all colliders): ``thickness=0.0`` [m], ``velocity=`` [m/s] and ``angular_velocity=``
+        [rad/s] (constant, about the center) or ``motion=`` (a ``@wp.func (t) -> (offset, velocity)``),
+        ``contact_distance``, ``contact_speed``. See :class:`particledyn.shapes.Shape`.
+        """
+        return self._add_shape("Sphere", center, radius, restitution=restitution, friction=friction, **options)
+
+    def add_box(self, center, half_extents, restitution: float = 0.5, friction: float = 0.0, **options):
+        """Adds a box collider (axis-aligned at t = 0) of ``half_extents`` [m] about ``center`` [m]; returns it."""
+        return self._add_shape("Box", center, half_extents, restitution=restitution, friction=friction, **options)
+
+    def add_capsule(self, a, b_end, radius: float, restitution: float = 0.5, friction: float = 0.0, **options):
+        """Adds a capsule collider: the points within ``radius`` [m] of the segment ``a`` .. ``b_end`` [m]."""
+        return self._add_shape("Capsule", a, b_end, radius, restitution=restitution, friction=friction, **options)
+
+    def add_mesh_collider(self, vertices, faces, restitution: float = 0.5, friction: float = 0.0, **options):
+        """Adds a static triangle-mesh collider: ``vertices`` [V, 3] [m], ``faces`` [F, 3] (counter-clockwise
+        seen from outside); inside by winding number (need not be watertight). Returns it."""
+        return self._add_shape("MeshCollider", vertices, faces, restitution=restitution, friction=friction,
+                               **options)
+
+    def add_sdf_collider(self, fn, restitution: float = 0.5, friction: float = 0.0, **options):
+        """Adds a user signed-distance collider: ``fn`` a ``@wp.func (x, t) -> (distance [m], normal)``."""
+        return self._add_shape("SDFCollider", fn, restitution=restitution, friction=friction, **options)
+
+    def add_cloth_mesh(self, vertices, faces, *, density: float = 0.1, stiffness: float = 1000.0,
+                       damping: float = 0.1, bend_stiffness: float | None = None,
+                       shear_stiffness: float | None = None, weld: float | None = None) -> np.ndarray:
+        """Adds a cloth from a triangle or quad mesh; returns the particle indices of its vertices, shape [V].
+
+        Structural springs on the unique edges, shear springs across each quad's diagonals, bending as
+        flip springs (between the two vertices opposite each interior edge); masses from the area
+        (density [kg/m^2], a third of each triangle's area to each of its corners, quads split in two);
+        rest lengths from the mesh. See :func:`particledyn.meshes.cloth_springs`.
+
+        Args:
+            vertices: [V, 3] [m]. faces: [F, 3] triangles or [F, 4] quads (vertex indices).
+            density: Areal density [kg/m^2]. stiffness, damping: Structural ks [N/m], kd [N s/m]
+                (shear and bend springs share the damping).
+            bend_stiffness, shear_stiffness: ks of the flip and shear springs (default ``stiffness``;
+                0 leaves them out).
+            weld: Merge vertices closer than this [m] first (sewn panels).
+
+        Raises:
+            SceneError: naming the item: out-of-range indices, NaN coordinates, zero-area faces,
+                non-manifold edges, isolated vertices.
+        """
+        from .meshes import check_mesh, cloth_springs, weld_vertices
+        density = validate.positive(density, "cloth mesh density")
+        ks = validate.non_negative(stiffness, "cloth mesh stiffness")
+        kd = validate.non_negative(damping, "cloth mesh damping")
+        kb = ks if bend_stiffness is None else validate.non_negative(bend_stiffness, "cloth mesh bend_stiffness")
+        kq = ks if shear_stiffness is None else validate.non_negative(shear_stiffness, "cloth mesh shear_stiffness")
+        if weld is not None:
+            vertices, faces = weld_vertices(vertices, faces, validate.non_negative(weld, "cloth mesh weld"))
+        vertices, faces = check_mesh(vertices, faces, "cloth mesh")
+        net = cloth_springs(vertices, faces)
+        validate.memory("cloth mesh", self._count + len(vertices), self._spring_count + len(net.structural)
+                        + len(net.shear) + len(net.bend))
+        idx = self.add_particles(vertices, None, density * net.area)
+        for pairs, k in ((net.structural, ks), (net.shear, kq), (net.bend, kb)):
+            if len(pairs) and (k > 0 or pairs is net.structural):
+                self.add_springs(idx[pairs[:, 0]], idx[pairs[:, 1]], k, kd,
+                                 np.linalg.norm(vertices[pairs[:, 0]] - vertices[pairs[:, 1]], axis=1))
+        self._triangles.append(idx[net.triangles])
+        return idx
+
     # --- build -----------------------------------------------------------------------------
 
     def build(self, device="cpu", precision="float32") -> ParticleSystem:

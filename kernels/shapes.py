@@ -1,0 +1,494 @@
+"""Shape colliders (sphere, box, capsule, triangle mesh, user SDF): one thread per particle.
+
+Each shape is a signed distance d(p) with outward normal n(p) in the shape's own frame (its
+thickness included: a sphere of radius r and thickness h is the sphere of radius r + h, a box
+is rounded by h). Near the surface the shape acts on a particle as its tangent plane does: the
+plane response of ``kernels/colliders.py`` (``respond_to_plane``: the bounce where it happened,
+rest, Coulomb friction over the step that never reverses the motion) is applied against the plane
+through the closest surface point (or, for a particle that entered the shape within the step,
+through the point where the segment x0 -> x1 entered it: the swept test), in the frame moving
+with the shape, so friction drags particles with a moving body.
+
+The physics is written once per shape kind, as two ``@wp.func`` s made by :func:`make_terms`
+(``contact`` and ``respond``), which the reference kernels (also made there) and the fast path's
+generated kernels both call. A moving shape reads the time from a per-particle clock (float64,
+advanced by each particle's own response: no atomics, and graph capture holds). Each thread writes
+only its own particle (and its clock entry): deterministic. Generic over precision.
+"""
+
+from typing import Any
+
+import warp as wp
+
+from .colliders import respond_to_plane
+
+# Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
+wp.set_module_options({"enable_backward": False})
+
+
+# --- rigid motion: R(t) = rotation by |w| t about w, c(t) = c0 + vel t -------------------------------
+
+
+# Rodrigues: R v = v cos(th) + (k x v) sin(th) + k (k . v)(1 - cos(th)), th = |w| t, k = w / |w|
+@wp.func
+def rotate(v: Any, w: Any, t: Any):
+    speed = wp.length(w)
+    if speed == type(t)(0.0):
+        return v
+    k = w / speed
+    th = speed * t
+    c = wp.cos(th)
+    return v * c + wp.cross(k, v) * wp.sin(th) + k * (wp.dot(k, v) * (type(t)(1.0) - c))
+
+
+# --- signed distances in the shape's frame: (d, n), d < 0 inside --------------------------------------
+
+
+# sphere: d = |p| - r, n = p / |p|
+@wp.func
+def sphere_sdf(size: Any, radius: Any, mesh: wp.uint64, p: Any, reach: Any):
+    length = wp.length(p)
+    if length == type(radius)(0.0):
+        return -radius, type(p)(type(radius)(0.0), type(radius)(1.0), type(radius)(0.0))
+    return length - radius, p / length
+
+
+# box of half extents s rounded by r: q = |p| - s; d = |max(q, 0)| + min(max(q), 0) - r
+@wp.func
+def box_sdf(size: Any, radius: Any, mesh: wp.uint64, p: Any, reach: Any):
+    zero = type(radius)(0.0)
+    q = type(p)(wp.abs(p[0]) - size[0], wp.abs(p[1]) - size[1], wp.abs(p[2]) - size[2])
+    outside = type(p)(wp.max(q[0], zero), wp.max(q[1], zero), wp.max(q[2], zero))
+    length = wp.length(outside)
+    sign = type(p)(wp.sign(p[0]), wp.sign(p[1]), wp.sign(p[2]))
+    if length > zero:
+        return length - radius, wp.cw_mul(sign, outside) / length
+    # inside: the nearest face
+    axis = int(0)
+    if q[1] > q[axis]:
+        axis = 1
+    if q[2] > q[axis]:
+        axis = 2
+    n = type(p)()
+    s = sign[axis]
+    if s == zero:
+        s = type(radius)(1.0)
+    n[axis] = s
+    return q[axis] - radius, n
+
+
+# capsule: the segment -s .. s, radius r: d = |p - clamp(p.s / s.s, -1, 1) s| - r
+@wp.func
+def capsule_sdf(size: Any, radius: Any, mesh: wp.uint64, p: Any, reach: Any):
+    one = type(radius)(1.0)
+    ss = wp.dot(size, size)
+    h = type(radius)(0.0)
+    if ss > h:
+        h = wp.clamp(wp.dot(p, size) / ss, -one, one)
+    return sphere_sdf(size, radius, mesh, p - h * size, reach)
+
+
+# triangle mesh (winding-number sign: need not be watertight): d = sign |p - closest| - thickness;
+# farther than `reach`: d = reach (nothing near)
+@wp.func
+def mesh_sdf(size: Any, radius: Any, mesh: wp.uint64, p: Any, reach: Any):
+    up = type(p)(type(radius)(0.0), type(radius)(1.0), type(radius)(0.0))
+    q = wp.mesh_query_point_sign_winding_number(mesh, wp.vec3f(p), wp.float32(reach + radius), wp.float32(2.0),
+                                                wp.float32(0.5))
+    if not q.result:
+        return reach, up
+    closest = type(p)(wp.mesh_eval_position(mesh, q.face, q.u, q.v))
+    r = p - closest
+    dist = wp.length(r)
+    sign = type(radius)(q.sign)
+    if dist > type(radius)(0.0):
+        return sign * dist - radius, r * (sign / dist)
+    return -radius, type(p)(wp.mesh_eval_face_normal(mesh, q.face))
+
+
+# --- where the segment p0 + s u, 0 <= s <= L (p0 outside) enters the shape: (hit, plane point, normal) --
+
+
+# |p0 + s u|^2 = r^2: s = -b - sqrt(b^2 - c), b = p0.u, c = |p0|^2 - r^2
+@wp.func
+def ray_sphere(center: Any, radius: Any, p0: Any, u: Any):
+    r = p0 - center
+    b = wp.dot(r, u)
+    c = wp.dot(r, r) - radius * radius
+    disc = b * b - c
+    if disc < type(radius)(0.0):
+        return type(radius)(-1.0)
+    return -b - wp.sqrt(disc)
+
+
+@wp.func
+def sphere_entry(size: Any, radius: Any, mesh: wp.uint64, p0: Any, u: Any, length: Any, eps: Any):
+    s = ray_sphere(type(p0)(), radius, p0, u)
+    if s < type(radius)(0.0) or s > length:
+        return int(0), p0, u
+    hit = p0 + s * u
+    d, n = sphere_sdf(size, radius, mesh, hit, eps)
+    return int(1), hit - d * n, n
+
+
+# the two end spheres and the cylinder between them (|r - (r.k) k| = radius, 0 < (r.k) < 2|s|): the first
+@wp.func
+def capsule_entry(size: Any, radius: Any, mesh: wp.uint64, p0: Any, u: Any, length: Any, eps: Any):
+    zero = type(radius)(0.0)
+    best = length + type(radius)(1.0)
+    s = ray_sphere(size, radius, p0, u)
+    if s >= zero and s < best:
+        best = s
+    s = ray_sphere(-size, radius, p0, u)
+    if s >= zero and s < best:
+        best = s
+    axis_len = wp.length(size)
+    if axis_len > zero:
+        k = size / axis_len
+        r = p0 + size
+        rp = r - wp.dot(r, k) * k
+        up = u - wp.dot(u, k) * k
+        a = wp.dot(up, up)
+        if a > zero:
+            b = wp.dot(rp, up)
+            c = wp.dot(rp, rp) - radius * radius
+            disc = b * b - a * c
+            if disc >= zero:
+                s = (-b - wp.sqrt(disc)) / a
+                y = wp.dot(r + s * u, k)
+                if s >= zero and s < best and y > zero and y < type(radius)(2.0) * axis_len:
+                    best = s
+    if best > length:
+        return int(0), p0, u
+    hit = p0 + best * u
+    d, n = capsule_sdf(size, radius, mesh, hit, eps)
+    return int(1), hit - d * n, n
+
+
+# slabs of the box grown by r (it holds the rounded box), then sphere tracing onto the rounded box
+@wp.func
+def box_entry(size: Any, radius: Any, mesh: wp.uint64, p0: Any, u: Any, length: Any, eps: Any):
+    zero = type(radius)(0.0)
+    lo = zero
+    hi = length
+    for k in range(3):
+        half = size[k] + radius
+        if wp.abs(u[k]) > zero:
+            a = (-half - p0[k]) / u[k]
+            b = (half - p0[k]) / u[k]
+            lo = wp.max(lo, wp.min(a, b))
+            hi = wp.min(hi, wp.max(a, b))
+        elif wp.abs(p0[k]) > half:
+            hi = -type(radius)(1.0)
+    if lo > hi:
+        return int(0), p0, u
+    s = lo
+    hit = p0 + s * u
+    d, n = box_sdf(size, radius, mesh, hit, eps)
+    for it in range(8):  # corners of a rounded box only: d = 0 at once for r = 0
+        if d <= type(radius)(0.5) * eps:
+            break
+        s = s + d
+        hit = p0 + s * u
+        d, n = box_sdf(size, radius, mesh, hit, eps)
+    if s > length or d > eps:
+        return int(0), p0, u
+    return int(1), hit - d * n, n
+
+
+# the first triangle the segment crosses from its front (outward winding) side; the plane lifted by the thickness
+@wp.func
+def mesh_entry(size: Any, radius: Any, mesh: wp.uint64, p0: Any, u: Any, length: Any, eps: Any):
+    q = wp.mesh_query_ray(mesh, wp.vec3f(p0), wp.vec3f(u), wp.float32(length + radius))
+    if not q.result:
+        return int(0), p0, u
+    n = wp.normalize(type(p0)(q.normal))
+    if wp.dot(n, u) > type(radius)(0.0):
+        n = -n
+    hit = p0 + type(radius)(q.t) * u
+    return int(1), hit + radius * n, n
+
+
+# --- the shape's physics, made per shape kind --------------------------------------------------------
+
+_SDF = {"sphere": sphere_sdf, "box": box_sdf, "capsule": capsule_sdf, "mesh": mesh_sdf}
+_ENTRY = {"sphere": sphere_entry, "box": box_entry, "capsule": capsule_entry, "mesh": mesh_entry}
+_CONVEX = {"sphere": True, "box": True, "capsule": True, "mesh": False, "sdf": False}
+
+_made: dict = {}
+
+
+def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
+    """The ``contact`` and ``respond`` terms of a shape kind and their reference kernels.
+
+    Args:
+        kind: "sphere", "box", "capsule", "mesh" or "sdf".
+        moving: Whether the shape moves (rigidly: constant velocity and angular velocity about its
+            center, or ``motion``): its pose is taken at the particle's clock.
+        motion: A user ``@wp.func (t) -> (offset [m], velocity [m/s])`` of the center, or None.
+        sdf: For kind "sdf", the user's ``@wp.func (x, t) -> (distance [m], normal)`` in world space.
+
+    Returns:
+        (contact func, respond func, contact kernel, respond kernel). Term parameters, in order:
+        center, velocity, angular_velocity (vec3), size (vec3), radius (scalar: the shape's
+        radius plus thickness, or the thickness), mesh (uint64), restitution, friction, eps, eps_v
+        (scalars), clock (array of float64, one per particle).
+    """
+    key = (kind, bool(moving), motion, sdf)
+    if key in _made:
+        return _made[key]
+    convex = _CONVEX[kind]
+    timed = bool(moving) or kind == "sdf"
+    user = kind == "sdf"
+    shape_sdf = _SDF.get(kind, sphere_sdf)
+    shape_entry = _ENTRY.get(kind, sphere_entry)
+    with_motion = motion is not None
+
+    # the shape's center and velocity at time t
+    @wp.func
+    def pose(center: Any, velocity: Any, t: Any):
+        if wp.static(with_motion):
+            offset, vel = motion(t)
+            return center + type(center)(offset), type(center)(vel)
+        return center + velocity * t, velocity
+
+    # d, n of the shape at world point x, time t (n in world space)
+    @wp.func
+    def distance(center: Any, velocity: Any, omega: Any, size: Any, radius: Any, mesh: wp.uint64, x: Any, t: Any,
+                 reach: Any):
+        if wp.static(user):
+            d, n = sdf(x, t)
+            return type(radius)(d) - radius, wp.normalize(type(x)(n))
+        if wp.static(moving):
+            c, vel = pose(center, velocity, t)
+            d, n = shape_sdf(size, radius, mesh, rotate(x - c, omega, -t), reach)
+            return d, rotate(n, omega, t)
+        return shape_sdf(size, radius, mesh, x - center, reach)
+
+    # user SDF: sphere tracing along the segment (its own 64 steps at most)
+    @wp.func
+    def user_entry(radius: Any, x0: Any, u: Any, length: Any, eps: Any, t: Any):
+        zero = type(radius)(0.0)
+        s = zero
+        d, n = sdf(x0, t)
+        d = type(radius)(d) - radius
+        for it in range(64):
+            s = s + d
+            if s > length:
+                return int(0), x0, u
+            hit = x0 + s * u
+            d, n = sdf(hit, t)
+            d = type(radius)(d) - radius
+            if d <= type(radius)(0.5) * eps:
+                nn = wp.normalize(type(x0)(n))
+                return int(1), hit - d * nn, nn
+        return int(0), x0, u
+
+    # Contact force (Witkin) against the tangent plane: d < eps, |N.(V - V_body)| < eps_v, F.N < 0 => F' = F - (F.N) N
+    @wp.func
+    def shape_contact(
+        # Model:
+        center: Any,
+        velocity: Any,
+        omega: Any,
+        size: Any,
+        radius: Any,
+        mesh: wp.uint64,
+        restitution: Any,
+        friction: Any,
+        eps: Any,
+        eps_v: Any,
+        clock: wp.array(dtype=wp.float64),
+        # State in:
+        i: int,
+        xi: Any,
+        vi: Any,
+        f: Any,
+        inv_m: Any,
+        free: Any,
+    ):
+        zero = type(eps)(0.0)
+        if free == zero:
+            return f
+        t = zero
+        if wp.static(timed):
+            t = type(eps)(clock[i])
+        d, n = distance(center, velocity, omega, size, radius, mesh, xi, t, eps)
+        if d >= eps:
+            return f
+        vb = type(vi)()
+        if wp.static(moving):
+            c, vel = pose(center, velocity, t)
+            vb = vel + wp.cross(omega, xi - c)
+        fn = wp.dot(f, n)
+        if wp.abs(wp.dot(vi - vb, n)) < eps_v and fn < zero:
+            return f - fn * n
+        return f
+
+    # Response (Witkin, against a tangent plane, in the frame moving with the shape): the plane through the
+    # point where x0 -> x1 entered the shape (the swept test), else through the closest point when d1 < eps
+    @wp.func
+    def shape_respond(
+        # Model:
+        center: Any,
+        velocity: Any,
+        omega: Any,
+        size: Any,
+        radius: Any,
+        mesh: wp.uint64,
+        restitution: Any,
+        friction: Any,
+        eps: Any,
+        eps_v: Any,
+        clock: wp.array(dtype=wp.float64),
+        # State in (the start of the step, then the end of the step before the response):
+        i: int,
+        x0: Any,
+        v0: Any,
+        a0: Any,
+        xi: Any,
+        vi: Any,
+        free: Any,
+        dt: Any,
+    ):
+        zero = type(dt)(0.0)
+        if free == zero:
+            return xi, vi
+        t0 = zero
+        t1 = zero
+        if wp.static(timed):
+            start = clock[i]
+            clock[i] = start + wp.float64(dt)
+            t0 = type(dt)(start)
+            t1 = type(dt)(start + wp.float64(dt))
+        # into the shape's frame: p = R^T (x - c), w = R^T (v - v_body(x))
+        p0 = x0
+        w0 = v0
+        p1 = xi
+        w1 = vi
+        a = a0
+        c1 = type(xi)()
+        vel1 = type(xi)()
+        if wp.static(not user):
+            c0, vel0 = pose(center, velocity, t0)
+            c1, vel1 = pose(center, velocity, t1)
+            if wp.static(moving):
+                p0 = rotate(x0 - c0, omega, -t0)
+                w0 = rotate(v0 - vel0 - wp.cross(omega, x0 - c0), omega, -t0)
+                p1 = rotate(xi - c1, omega, -t1)
+                w1 = rotate(vi - vel1 - wp.cross(omega, xi - c1), omega, -t1)
+                a = rotate(a0, omega, -t1)
+            else:
+                p0 = x0 - c0
+                p1 = xi - c1
+        seg = p1 - p0
+        length = wp.length(seg)
+        reach = length + eps
+        d1 = zero
+        n1 = type(xi)()
+        if wp.static(user):
+            d1, n1 = distance(center, velocity, omega, size, radius, mesh, p1, t1, reach)
+        else:
+            d1, n1 = shape_sdf(size, radius, mesh, p1, reach)
+        found = int(0)
+        plane_p = p1 - d1 * n1
+        plane_n = n1
+        if length > zero and (d1 < zero or (d1 >= eps and length > d1)):
+            d0 = zero
+            n0 = type(xi)()
+            if wp.static(user):
+                d0, n0 = distance(center, velocity, omega, size, radius, mesh, p0, t0, reach)
+            else:
+                d0, n0 = shape_sdf(size, radius, mesh, p0, reach)
+            if d0 > zero:  # it started outside: where it entered
+                u = seg / length
+                if wp.static(user):
+                    found, plane_p, plane_n = user_entry(radius, p0, u, length, eps, t1)
+                else:
+                    found, plane_p, plane_n = shape_entry(size, radius, mesh, p0, u, length, eps)
+        if found == 0 and d1 >= eps:
+            return xi, vi
+        if found == 0:
+            plane_p = p1 - d1 * n1
+            plane_n = n1
+        p, w = respond_to_plane(p1, w1, p0, w0, a, plane_p, plane_n, restitution, friction, eps, eps_v, dt)
+        if wp.static(not convex):  # a non-convex shape: still inside after the plane's response -> onto it
+            d2 = zero
+            n2 = type(xi)()
+            if wp.static(user):
+                d2, n2 = distance(center, velocity, omega, size, radius, mesh, p, t1, eps)
+            else:
+                d2, n2 = shape_sdf(size, radius, mesh, p, eps)
+            if d2 < zero:
+                p = p - d2 * n2
+                wn = wp.dot(w, n2)
+                if wn < zero:
+                    w = w - wn * n2
+        if wp.static(user):
+            return p, w
+        if wp.static(moving):  # back to the world: x = c + R p, v = R w + v_body(x)
+            x = c1 + rotate(p, omega, t1)
+            return x, rotate(w, omega, t1) + vel1 + wp.cross(omega, x - c1)
+        return c1 + p, w
+
+    # f_out[i] = shape_contact(f_out[i])
+    @wp.kernel(enable_backward=False, module="unique")
+    def contact_forces(
+        # Model:
+        center: Any,
+        velocity: Any,
+        omega: Any,
+        size: Any,
+        radius: Any,
+        mesh: wp.uint64,
+        restitution: Any,
+        friction: Any,
+        eps: Any,
+        eps_v: Any,
+        clock: wp.array(dtype=wp.float64),
+        free: wp.array(dtype=Any),
+        inv_mass: wp.array(dtype=Any),
+        # State in:
+        x: wp.array(dtype=Any),
+        v: wp.array(dtype=Any),
+        # out:
+        f_out: wp.array(dtype=Any),
+    ):
+        i = wp.tid()
+        f_out[i] = shape_contact(center, velocity, omega, size, radius, mesh, restitution, friction, eps, eps_v, clock,
+                                 i, x[i], v[i], f_out[i], inv_mass[i], free[i])
+
+    # (x, v)_out[i] = shape_respond(start of the step, (x, v)_out[i])
+    @wp.kernel(enable_backward=False, module="unique")
+    def respond_kernel(
+        # Model:
+        center: Any,
+        velocity: Any,
+        omega: Any,
+        size: Any,
+        radius: Any,
+        mesh: wp.uint64,
+        restitution: Any,
+        friction: Any,
+        eps: Any,
+        eps_v: Any,
+        clock: wp.array(dtype=wp.float64),
+        free: wp.array(dtype=Any),
+        # State in (at the start of the step):
+        x_start: wp.array(dtype=Any),
+        v_start: wp.array(dtype=Any),
+        a_start: wp.array(dtype=Any),
+        dt: Any,
+        # out:
+        x_out: wp.array(dtype=Any),
+        v_out: wp.array(dtype=Any),
+    ):
+        i = wp.tid()
+        xi, vi = shape_respond(center, velocity, omega, size, radius, mesh, restitution, friction, eps, eps_v, clock,
+                               i, x_start[i], v_start[i], a_start[i], x_out[i], v_out[i], free[i], dt)
+        x_out[i] = xi
+        v_out[i] = vi
+
+    made = (shape_contact, shape_respond, contact_forces, respond_kernel)
+    _made[key] = made
+    return made

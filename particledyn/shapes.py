@@ -1,0 +1,285 @@
+"""Shape colliders: spheres, boxes, capsules, triangle meshes and user signed-distance functions.
+
+Each shape is one :class:`~particledyn.Collider` (``Builder.add_sphere`` and friends make them),
+acting through the same two hooks as :class:`~particledyn.Planes`: a contact force inside
+``deriv_eval`` and a response after each step, both against the shape's tangent plane, with the
+planes' bounce, rest and Coulomb friction (``kernels/colliders.py``). A swept test (the segment
+x0 -> x1 of the step against the shape) puts a particle that entered the shape within a step where
+the bounce would have taken it, so none passes through a shape at any speed. A shape may move
+rigidly (``velocity=`` and ``angular_velocity=`` about its center, or a ``motion=`` function of
+time): the response works in the frame moving with it, so friction carries particles along.
+
+See docs/collisions.md ("Shapes") for the model and its limits.
+"""
+
+from __future__ import annotations
+
+import typing
+from typing import NamedTuple
+
+import numpy as np
+import warp as wp
+
+from . import validate
+from .colliders import Collider
+from .errors import SceneError
+from .fused import Param, Term
+from .kernels import shapes as kernels
+
+__all__ = ["Shape", "Sphere", "Box", "Capsule", "MeshCollider", "SDFCollider", "ShapeOutline"]
+
+
+class ShapeOutline(NamedTuple):
+    """What to draw for one shape (the drawing protocol: ``collider.outline()``).
+
+    Attributes:
+        kind: "sphere", "box", "capsule", "mesh" or "sdf".
+        center: The center at t = 0 [m], shape [3] (mesh and sdf: zeros).
+        size: Sphere: (r, r, r); box: half extents; capsule: the half segment (the ends are
+            center -/+ size) [m], shape [3]; mesh and sdf: zeros.
+        radius: Sphere and capsule radius [m] (box, mesh, sdf: 0); the thickness is apart.
+        thickness: The collider's thickness [m] (the surface particles are kept from).
+        velocity: Velocity of the center [m/s], shape [3] (see ``motion``).
+        angular_velocity: Angular velocity about the center [rad/s], shape [3]: at time t the shape
+            is rotated by |w| t about w and centered at center + velocity t.
+        motion: The user's motion function of t (offset, velocity) or None.
+        vertices, faces: For a mesh: [V, 3] float64 and [F, 3] int32; else None.
+    """
+
+    kind: str
+    center: np.ndarray
+    size: np.ndarray
+    radius: float
+    thickness: float
+    velocity: np.ndarray
+    angular_velocity: np.ndarray
+    motion: object = None
+    vertices: np.ndarray | None = None
+    faces: np.ndarray | None = None
+
+
+def _check_func(fn, what: str, arguments: int):
+    if not isinstance(fn, wp.Function):
+        raise SceneError(f"{what} must be a @wp.func, got {fn!r}")
+    if len(fn.input_types) != arguments:
+        raise SceneError(f"{what} {fn.key!r} must take {arguments} argument(s), it takes {len(fn.input_types)}")
+    return fn
+
+
+class Shape(Collider):
+    """A shape collider (the base of :class:`Sphere`, :class:`Box`, :class:`Capsule`,
+    :class:`MeshCollider`, :class:`SDFCollider`).
+
+    Args:
+        restitution: k_r in [0, 1]: the fraction of normal velocity (relative to the shape) a bounce keeps.
+        friction: Coulomb coefficient mu >= 0 (kinetic while sliding, static at rest).
+        thickness: Particles are kept this far from the surface [m] (>= 0).
+        velocity: Constant velocity of the shape's center [m/s].
+        angular_velocity: Constant angular velocity about the center [rad/s].
+        motion: A ``@wp.func (t) -> (offset [m], velocity [m/s])`` of the center (replaces
+            ``velocity``): at time t the center is ``center + offset``.
+        contact_distance, contact_speed: eps [m] and eps_v [m/s], as for planes.
+    """
+
+    kind = "shape"
+
+    def __init__(self, *, restitution: float = 0.5, friction: float = 0.0, thickness: float = 0.0,
+                 velocity=(0.0, 0.0, 0.0), angular_velocity=(0.0, 0.0, 0.0), motion=None,
+                 contact_distance: float = 1.0e-5, contact_speed: float = 1.0e-3, label: str | None = None):
+        label = label or self.kind
+        self.label = label
+        self.restitution = validate.scalar(restitution, f"{label}: restitution", minimum=0.0, maximum=1.0)
+        self.friction = validate.non_negative(friction, f"{label}: friction")
+        self.thickness = validate.non_negative(thickness, f"{label}: thickness")
+        self.velocity = validate.vec3(velocity, f"{label}: velocity")
+        self.angular_velocity = validate.vec3(angular_velocity, f"{label}: angular_velocity")
+        self.motion = None if motion is None else _check_func(motion, f"{label}: motion", 1)
+        self.contact_distance = validate.positive(contact_distance, f"{label}: contact_distance")
+        self.contact_speed = validate.positive(contact_speed, f"{label}: contact_speed")
+        self.center = np.zeros(3)
+        self.size = np.zeros(3)
+        self.radius = 0.0
+
+    @property
+    def name(self) -> str:
+        return self.label
+
+    @property
+    def moving(self) -> bool:
+        """Whether the shape moves (a velocity, an angular velocity or a motion function)."""
+        return bool(self.motion is not None or self.velocity.any() or self.angular_velocity.any())
+
+    def _funcs(self):
+        return kernels.make_terms(self.kind, self.moving, self.motion)
+
+    def _mesh_id(self) -> int:
+        return 0
+
+    def _bind(self, system) -> None:
+        """Holds the shape's clock (one entry a particle, float64 [s]) on the system's device."""
+        self._contact, self._respond, self._contact_kernel, self._respond_kernel = self._funcs()
+        timed = self.moving or self.kind == "sdf"
+        self._clock = wp.zeros(system.particle_count if timed else 1, dtype=wp.float64, device=system.device)
+        if timed and system.time != 0.0:
+            self._clock.fill_(system.time)
+
+    def _params(self, system) -> list:
+        p, s = system.precision, system.scalar
+        return [p.vec3(*self.center), p.vec3(*self.velocity), p.vec3(*self.angular_velocity), p.vec3(*self.size),
+                s(self.radius + self.thickness if self.kind in ("sphere", "capsule") else self.thickness),
+                wp.uint64(self._mesh_id()), s(self.restitution), s(self.friction), s(self.contact_distance),
+                s(self.contact_speed), self._clock]
+
+    def validate(self, particle_count: int) -> None:
+        """Shapes refer to no particles; parameters were checked when made."""
+
+    def apply_contact(self, system, x, v, t, f_out) -> None:
+        """Contact force: F' = F_T for particles on the surface, moving along it and pushed into it."""
+        wp.launch(self._contact_kernel, dim=system.particle_count,
+                  inputs=[*self._params(system), system.free, system.inv_mass, x, v], outputs=[f_out],
+                  device=system.device)
+
+    def respond(self, system, x0, v0, a0, dt) -> None:
+        """Bounce (swept), rest and friction after a step of ``dt`` [s] from (x0, v0, a0)."""
+        wp.launch(self._respond_kernel, dim=system.particle_count,
+                  inputs=[*self._params(system), system.free, x0, v0, a0, system.scalar(dt)],
+                  outputs=[system.x, system.v], device=system.device)
+
+    def fused_terms(self, system) -> dict:
+        """``{"contact": Term, "respond": Term}``: the functions the reference kernels call."""
+        p = system.precision
+        names = ("center", "velocity", "omega", "size", "radius", "mesh", "restitution", "friction", "eps", "eps_v",
+                 "clock")
+        types = (p.vec3, p.vec3, p.vec3, p.vec3, p.scalar, wp.uint64, p.scalar, p.scalar, p.scalar, p.scalar,
+                 wp.array(dtype=wp.float64))
+        params = tuple(Param(n, t, v) for n, t, v in zip(names, types, self._params(system)))
+        return {"contact": Term(self._contact, params, kind="contact"),
+                "respond": Term(self._respond, params, kind="respond")}
+
+    def set_time(self, t: float) -> None:
+        """Sets a moving shape's clock to ``t`` [s] (after ``system.time`` was set by hand)."""
+        if getattr(self, "_clock", None) is not None and self._clock.shape[0] > 1:
+            self._clock.fill_(float(t))
+
+    def outline(self) -> list[ShapeOutline]:
+        """What to draw: one :class:`ShapeOutline`."""
+        return [ShapeOutline(self.kind, self.center.copy(), self.size.copy(), float(self.radius),
+                             float(self.thickness), self.velocity.copy(), self.angular_velocity.copy(), self.motion)]
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.label})"
+
+
+class Sphere(Shape):
+    """A sphere of ``radius`` [m] about ``center`` [m] (see :class:`Shape` for the options)."""
+
+    kind = "sphere"
+
+    def __init__(self, center, radius: float, **options):
+        super().__init__(**options)
+        self.center = validate.vec3(center, f"{self.label}: center")
+        self.radius = validate.positive(radius, f"{self.label}: radius")
+        self.size = np.full(3, self.radius)
+
+
+class Box(Shape):
+    """An axis-aligned box (at t = 0) of ``half_extents`` [m] about ``center`` [m]."""
+
+    kind = "box"
+
+    def __init__(self, center, half_extents, **options):
+        super().__init__(**options)
+        self.center = validate.vec3(center, f"{self.label}: center")
+        he = validate.vec3(half_extents, f"{self.label}: half_extents")
+        if (he <= 0.0).any():
+            raise SceneError(f"{self.label}: half_extents must be > 0, got {tuple(float(c) for c in he)}")
+        self.size = he
+
+
+class Capsule(Shape):
+    """The points within ``radius`` [m] of the segment from ``a`` to ``b_end`` [m]."""
+
+    kind = "capsule"
+
+    def __init__(self, a, b_end, radius: float, **options):
+        super().__init__(**options)
+        a = validate.vec3(a, f"{self.label}: a")
+        b = validate.vec3(b_end, f"{self.label}: b_end")
+        self.radius = validate.positive(radius, f"{self.label}: radius")
+        self.center = 0.5 * (a + b)
+        self.size = 0.5 * (b - a)
+
+
+class MeshCollider(Shape):
+    """A static triangle mesh (``wp.Mesh``); inside and outside by winding number, so the mesh need
+    not be watertight. Faces are wound counter-clockwise seen from outside (outward normals).
+
+    Args:
+        vertices: [V, 3] positions [m]. faces: [F, 3] vertex indices.
+    """
+
+    kind = "mesh"
+
+    def __init__(self, vertices, faces, **options):
+        if any(k in options and np.any(options[k]) for k in ("velocity", "angular_velocity")) or \
+                options.get("motion") is not None:
+            raise SceneError("mesh collider: meshes are static (no velocity, angular_velocity or motion)")
+        super().__init__(**options)
+        from .meshes import check_mesh
+        self.vertices, self.faces = check_mesh(vertices, faces, self.label, triangles=True, isolated=False)
+
+    def _bind(self, system) -> None:
+        super()._bind(system)
+        self._mesh = wp.Mesh(points=wp.array(self.vertices, dtype=wp.vec3f, device=system.device),
+                             indices=wp.array(self.faces.reshape(-1), dtype=wp.int32, device=system.device))
+
+    def _mesh_id(self) -> int:
+        return int(self._mesh.id)
+
+    def outline(self) -> list[ShapeOutline]:
+        z = np.zeros(3)
+        return [ShapeOutline("mesh", z, z.copy(), 0.0, float(self.thickness), z.copy(), z.copy(), None,
+                             self.vertices.copy(), self.faces.copy())]
+
+
+class SDFCollider(Shape):
+    """A user signed distance: ``fn`` is a ``@wp.func (x, t) -> (distance [m], normal)`` in world
+    space (distance < 0 inside, normal pointing out; it may depend on time). Its arguments may be
+    ``typing.Any`` (the system's precision) or float32 types (cast). The surface is taken as still
+    for friction (a moving SDF's velocity is not known)."""
+
+    kind = "sdf"
+
+    def __init__(self, fn, **options):
+        if any(k in options and np.any(options[k]) for k in ("velocity", "angular_velocity")) or \
+                options.get("motion") is not None:
+            raise SceneError("sdf collider: the function's own time argument moves it (no velocity or motion)")
+        super().__init__(**options)
+        self.fn = _check_func(fn, f"{self.label}: function", 2)
+        self.label = f"sdf:{fn.key}"
+
+    def _funcs(self):
+        return kernels.make_terms("sdf", False, None, _sdf_wrapper(self.fn))
+
+
+_WRAPPERS: dict = {}
+
+
+def _sdf_wrapper(fn):
+    """The user's SDF as a generic ``(x, t) -> (d, n)`` (casting for a float32-typed function)."""
+    if fn in _WRAPPERS:
+        return _WRAPPERS[fn]
+    x_type = fn.input_types.get("x", next(iter(fn.input_types.values())))
+    if x_type is typing.Any:
+        wrapped = fn
+    elif x_type in (wp.vec3f, wp.vec3d):
+        vec_t, scalar_t = (wp.vec3f, wp.float32) if x_type is wp.vec3f else (wp.vec3d, wp.float64)
+
+        @wp.func
+        def wrapped(x: typing.Any, t: typing.Any):
+            d, n = fn(vec_t(x), scalar_t(t))
+            return d, n
+    else:
+        raise SceneError(f"sdf function {fn.key!r} must take (x: vec3, t: float) or typing.Any arguments, got {x_type}")
+    _WRAPPERS[fn] = wrapped
+    return wrapped

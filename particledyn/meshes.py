@@ -1,0 +1,356 @@
+"""Meshes: reading OBJ and PLY files, checking them, and the spring network of a cloth mesh.
+
+``load_mesh(path)`` keeps vertex identity: a face refers to its position indices only, so a vertex
+shared by faces on both sides of a UV seam (or a normal crease) stays one vertex and the cloth does
+not tear there. ``cloth_springs`` turns triangles or quads into the springs of
+``Builder.add_cloth_mesh``; everything here is NumPy over whole arrays (no loop over faces or edges).
+"""
+
+from __future__ import annotations
+
+import os
+from typing import NamedTuple
+
+import numpy as np
+
+from .errors import SceneError
+
+__all__ = ["load_mesh", "save_obj", "check_mesh", "weld_vertices", "cloth_springs", "ClothNetwork"]
+
+
+# --- checks ---------------------------------------------------------------------------------------
+
+
+def _faces_array(faces, what: str) -> np.ndarray:
+    try:
+        f = np.asarray(faces)
+    except (TypeError, ValueError):
+        raise SceneError(f"{what}: faces must be an integer array of shape (F, 3) or (F, 4), got {faces!r}") from None
+    if f.ndim != 2 or f.shape[1] not in (3, 4) or f.shape[0] == 0 or f.dtype.kind not in "iu":
+        raise SceneError(f"{what}: faces must be a non-empty integer array of shape (F, 3) or (F, 4), "
+                         f"got shape {f.shape} of {f.dtype}")
+    return f.astype(np.int64)
+
+
+def _triangles(faces: np.ndarray) -> np.ndarray:
+    """Quads (a, b, c, d) as the triangles (a, b, c), (a, c, d); triangles as they are; shape [T, 3]."""
+    if faces.shape[1] == 3:
+        return faces
+    return np.concatenate([faces[:, [0, 1, 2]], faces[:, [0, 2, 3]]])
+
+
+def _areas(vertices: np.ndarray, tris: np.ndarray) -> np.ndarray:
+    e1 = vertices[tris[:, 1]] - vertices[tris[:, 0]]
+    e2 = vertices[tris[:, 2]] - vertices[tris[:, 0]]
+    return 0.5 * np.linalg.norm(np.cross(e1, e2), axis=1)
+
+
+def _edges(faces: np.ndarray) -> np.ndarray:
+    """Every face's sides (face-major, side k from corner k to k + 1), each sorted, shape [F * n, 2]."""
+    n = faces.shape[1]
+    sides = np.stack([faces, np.roll(faces, -1, axis=1)], axis=2).reshape(-1, 2)
+    return np.sort(sides, axis=1)
+
+
+def check_mesh(vertices, faces, what: str = "mesh", *, triangles: bool = False, isolated: bool = True,
+               manifold: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """Checks a mesh; returns (vertices float64 [V, 3], faces int64 [F, 3] or [F, 4]).
+
+    Raises:
+        SceneError: naming the item: a non-finite vertex, a face index out of range, a face with a
+            repeated vertex or zero area, an edge shared by more than two faces (``manifold``), a
+            vertex in no face (``isolated``); quads where only triangles are taken (``triangles``).
+    """
+    try:
+        v = np.asarray(vertices, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise SceneError(f"{what}: vertices must be an array of shape (V, 3), got {vertices!r}") from None
+    if v.ndim != 2 or v.shape[1] != 3 or v.shape[0] < 3:
+        raise SceneError(f"{what}: vertices must have shape (V, 3) with V >= 3, got {v.shape}")
+    bad = ~np.isfinite(v).all(axis=1)
+    if bad.any():
+        k = int(np.argmax(bad))
+        raise SceneError(f"{what}: vertex {k} is not finite: {tuple(float(c) for c in v[k])}")
+    f = _faces_array(faces, what)
+    if triangles and f.shape[1] != 3:
+        raise SceneError(f"{what}: faces must be triangles (F, 3), got shape {f.shape}")
+    out = (f < 0) | (f >= len(v))
+    if out.any():
+        k = int(np.argmax(out.any(axis=1)))
+        raise SceneError(f"{what}: face {k} {tuple(int(i) for i in f[k])} refers to a vertex out of range "
+                         f"(the mesh has {len(v)} vertices)")
+    srt = np.sort(f, axis=1)
+    repeated = (srt[:, 1:] == srt[:, :-1]).any(axis=1)
+    if repeated.any():
+        k = int(np.argmax(repeated))
+        raise SceneError(f"{what}: face {k} {tuple(int(i) for i in f[k])} repeats a vertex (zero area)")
+    tris = _triangles(f)
+    area = _areas(v, tris)
+    longest = np.max([np.sum((v[tris[:, a]] - v[tris[:, b]]) ** 2, axis=1) for a, b in ((0, 1), (1, 2), (2, 0))],
+                     axis=0)
+    flat = area <= 1e-12 * longest
+    if flat.any():
+        k = int(np.argmax(flat)) % len(f)
+        raise SceneError(f"{what}: face {k} {tuple(int(i) for i in f[k])} has zero area")
+    if manifold:
+        edges, counts = np.unique(_edges(f), axis=0, return_counts=True)
+        if (counts > 2).any():
+            k = int(np.argmax(counts > 2))
+            raise SceneError(f"{what}: edge {tuple(int(i) for i in edges[k])} is shared by {int(counts[k])} faces "
+                             f"(non-manifold: at most 2)")
+    if isolated:
+        used = np.zeros(len(v), dtype=bool)
+        used[f.reshape(-1)] = True
+        if not used.all():
+            k = int(np.argmax(~used))
+            raise SceneError(f"{what}: vertex {k} is in no face (isolated)")
+    return v, f
+
+
+def weld_vertices(vertices, faces, tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """Merges vertices closer than ``tol`` [m] (sewn panels): each group becomes its first vertex;
+    returns (vertices [V', 3], faces), faces renumbered. Vertex order is kept (first occurrences)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces)
+    if v.ndim != 2 or v.shape[1] != 3 or not np.isfinite(v).all():
+        check_mesh(v, f, "weld")  # names the problem
+    pairs = cKDTree(v).query_pairs(tol, output_type="ndarray") if tol > 0 else np.zeros((0, 2), dtype=np.int64)
+    n = len(v)
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, label = connected_components(graph, directed=False)
+    first = np.full(label.max() + 1, n, dtype=np.int64)
+    np.minimum.at(first, label, np.arange(n))
+    keep = np.sort(first)  # the kept vertices, in their original order
+    new_index = np.empty(label.max() + 1, dtype=np.int64)
+    new_index[label[keep]] = np.arange(len(keep))
+    return v[keep], new_index[label[f]] if f.dtype.kind in "iu" else f
+
+
+# --- the spring network of a cloth mesh -----------------------------------------------------------
+
+
+class ClothNetwork(NamedTuple):
+    """The springs and masses of a cloth mesh (vertex index pairs, each pair once, sorted rows).
+
+    Attributes:
+        structural: Unique edges (quad sides or triangle edges), shape [E, 2].
+        shear: Both diagonals of each quad (empty for triangles), shape [S, 2].
+        bend: Flip springs: triangles, the two vertices opposite each interior edge; quads, across
+            each interior edge the two vertices next to each of its ends (the grid's two-apart
+            springs), shape [B, 2].
+        area: The area lumped at each vertex (a third of each triangle's) [m^2], shape [V].
+        triangles: The mesh as triangles (quads split), shape [T, 3].
+    """
+
+    structural: np.ndarray
+    shear: np.ndarray
+    bend: np.ndarray
+    area: np.ndarray
+    triangles: np.ndarray
+
+
+def _unique_pairs(pairs: np.ndarray) -> np.ndarray:
+    pairs = np.sort(pairs, axis=1)
+    pairs = pairs[pairs[:, 0] != pairs[:, 1]]
+    return np.unique(pairs, axis=0) if len(pairs) else pairs.reshape(0, 2)
+
+
+def cloth_springs(vertices: np.ndarray, faces: np.ndarray) -> ClothNetwork:
+    """The cloth network of a checked mesh (see :class:`ClothNetwork`)."""
+    v, f = np.asarray(vertices, dtype=np.float64), np.asarray(faces, dtype=np.int64)
+    n = f.shape[1]
+    tris = _triangles(f)
+    area = np.zeros(len(v))
+    np.add.at(area, tris.reshape(-1), np.repeat(_areas(v, tris) / 3.0, 3))
+    sides = _edges(f)  # occurrence r = face r // n, side r % n
+    structural, inverse = np.unique(sides, axis=0, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    order = np.argsort(inverse, kind="stable")
+    counts = np.bincount(inverse, minlength=len(structural))
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    interior = np.flatnonzero(counts == 2)
+    first, second = order[starts[interior]], order[starts[interior] + 1]  # the two occurrences
+    face = np.arange(len(f)).repeat(n)
+    side = np.tile(np.arange(n), len(f))
+    if n == 3:
+        opposite = f[face, (side + 2) % 3]
+        bend = _unique_pairs(np.stack([opposite[first], opposite[second]], axis=1))
+        shear = np.zeros((0, 2), dtype=np.int64)
+    else:
+        start, end = f[face, side], f[face, (side + 1) % 4]
+        before, after = f[face, (side - 1) % 4], f[face, (side + 2) % 4]  # start's and end's other neighbours
+        low_is_start = start < end
+        next_low = np.where(low_is_start, before, after)   # the neighbour of the edge's lower vertex
+        next_high = np.where(low_is_start, after, before)  # the neighbour of its higher vertex
+        bend = _unique_pairs(np.concatenate([np.stack([next_low[first], next_low[second]], axis=1),
+                                             np.stack([next_high[first], next_high[second]], axis=1)]))
+        shear = _unique_pairs(np.concatenate([f[:, [0, 2]], f[:, [1, 3]]]))
+    return ClothNetwork(structural.astype(np.int64), shear, bend, area, tris.astype(np.int64))
+
+
+# --- files ----------------------------------------------------------------------------------------
+
+
+def _polygons(rows: list, where: str) -> np.ndarray:
+    """Faces as (F, 3) or (F, 4) when all have that many corners, else every polygon fanned into triangles."""
+    if not rows:
+        raise SceneError(f"{where}: no faces")
+    sizes = np.array([len(r) for r in rows])
+    if (sizes < 3).any():
+        k = int(np.argmax(sizes < 3))
+        raise SceneError(f"{where}: face {k} has {int(sizes[k])} corners (at least 3)")
+    if (sizes == 3).all() or (sizes == 4).all():
+        return np.asarray(rows, dtype=np.int64)
+    flat = np.concatenate([np.asarray(r, dtype=np.int64) for r in rows])
+    start = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    owner = np.repeat(np.arange(len(rows)), sizes - 2)
+    k = np.arange(len(owner)) - np.repeat(np.cumsum(sizes - 2) - (sizes - 2), sizes - 2)
+    base = start[owner]
+    return np.stack([flat[base], flat[base + k + 1], flat[base + k + 2]], axis=1)
+
+
+def _load_obj(path: str) -> tuple[np.ndarray, np.ndarray]:
+    with open(path, "r", encoding="utf-8", errors="replace") as fh:
+        lines = fh.read().splitlines()
+    verts, faces = [], []
+    for number, line in enumerate(lines, 1):  # reading a text file: one pass over its lines
+        parts = line.split()
+        if not parts:
+            continue
+        if parts[0] == "v":
+            try:
+                verts.append([float(c) for c in parts[1:4]])
+            except ValueError:
+                raise SceneError(f"{path}:{number}: bad vertex {line.strip()!r}") from None
+            if len(verts[-1]) != 3:
+                raise SceneError(f"{path}:{number}: a vertex needs 3 coordinates, got {line.strip()!r}")
+        elif parts[0] == "f":
+            try:  # 'i', 'i/t', 'i//n', 'i/t/n': the position index only (vertex identity kept)
+                ids = [int(p.split("/")[0]) for p in parts[1:]]
+            except ValueError:
+                raise SceneError(f"{path}:{number}: bad face {line.strip()!r}") from None
+            faces.append([i - 1 if i > 0 else len(verts) + i for i in ids])
+    if not verts:
+        raise SceneError(f"{path}: no vertices")
+    return np.asarray(verts, dtype=np.float64), _polygons(faces, path)
+
+
+_PLY_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2",
+              "ushort": "u2", "uint16": "u2", "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
+              "float": "f4", "float32": "f4", "double": "f8", "float64": "f8"}
+
+
+def _load_ply(path: str) -> tuple[np.ndarray, np.ndarray]:
+    with open(path, "rb") as fh:
+        data = fh.read()
+    end = data.find(b"end_header")
+    if not data.startswith(b"ply") or end < 0:
+        raise SceneError(f"{path}: not a PLY file (no 'ply' ... 'end_header')")
+    body_start = data.index(b"\n", end) + 1
+    header = data[:end].decode("ascii", errors="replace").splitlines()
+    fmt, elements = None, []
+    for line in header:
+        p = line.split()
+        if not p:
+            continue
+        if p[0] == "format":
+            fmt = p[1]
+        elif p[0] == "element":
+            elements.append([p[1], int(p[2]), []])
+        elif p[0] == "property" and elements:
+            if p[1] == "list":
+                elements[-1][2].append((p[4], "list", _PLY_TYPES[p[2]], _PLY_TYPES[p[3]]))
+            else:
+                elements[-1][2].append((p[2], _PLY_TYPES[p[1]]))
+    if fmt not in ("ascii", "binary_little_endian", "binary_big_endian"):
+        raise SceneError(f"{path}: unknown PLY format {fmt!r}")
+    verts = faces = None
+    if fmt == "ascii":
+        tokens = data[body_start:].split()
+        pos = 0
+        for name, count, props in elements:
+            if name == "vertex":
+                width = len(props)
+                table = np.asarray(tokens[pos:pos + count * width], dtype=np.float64).reshape(count, width)
+                pos += count * width
+                names = [q[0] for q in props]
+                verts = table[:, [names.index(c) for c in "xyz"]]
+            elif name == "face":
+                rows = []
+                for _ in range(count):  # a text file: read in order
+                    row = None
+                    for prop in props:
+                        if len(prop) == 4:
+                            m = int(tokens[pos])
+                            row = [int(t) for t in tokens[pos + 1:pos + 1 + m]]
+                            pos += 1 + m
+                        else:
+                            pos += 1
+                    rows.append(row)
+                faces = _polygons(rows, path)
+            else:
+                pos += count * len(props)  # (lists in other elements are not supported)
+    else:
+        order = "<" if fmt == "binary_little_endian" else ">"
+        offset = body_start
+        for name, count, props in elements:
+            lists = [q for q in props if len(q) == 4]
+            if not lists:
+                dtype = np.dtype([(q[0], order + q[1]) for q in props])
+                table = np.frombuffer(data, dtype=dtype, count=count, offset=offset)
+                offset += dtype.itemsize * count
+                if name == "vertex":
+                    verts = np.stack([table[c].astype(np.float64) for c in "xyz"], axis=1)
+                continue
+            if name != "face" or len(props) != 1:
+                raise SceneError(f"{path}: binary PLY element {name!r} with list properties is not supported")
+            _, _, count_t, index_t = props[0]
+            first = int(np.frombuffer(data, dtype=order + count_t, count=1, offset=offset)[0])
+            dtype = np.dtype([("n", order + count_t), ("i", order + index_t, (first,))])
+            table = np.frombuffer(data, dtype=dtype, count=count, offset=offset)
+            if (table["n"] != first).any():
+                raise SceneError(f"{path}: binary PLY faces of mixed sizes are not supported (save triangles or quads)")
+            faces = table["i"].astype(np.int64)
+            offset += dtype.itemsize * count
+    if verts is None or faces is None:
+        raise SceneError(f"{path}: a PLY mesh needs 'vertex' and 'face' elements")
+    return verts, faces
+
+
+def load_mesh(path) -> tuple[np.ndarray, np.ndarray]:
+    """Reads an OBJ or PLY (ASCII or binary) mesh: returns (vertices float64 [V, 3], faces int64
+    [F, 3] or [F, 4]; polygons of mixed sizes fanned into triangles).
+
+    Faces refer to position indices only (texture and normal indices are dropped), so vertices are
+    never split at UV seams. Checking is left to the user of the mesh (``add_cloth_mesh`` checks).
+
+    Raises:
+        SceneError: for a missing file, an unknown extension or a malformed file.
+    """
+    path = os.fspath(path)
+    if not os.path.isfile(path):
+        raise SceneError(f"mesh file {path!r} does not exist")
+    ext = os.path.splitext(path)[1].lower()
+    if ext == ".obj":
+        return _load_obj(path)
+    if ext == ".ply":
+        try:
+            return _load_ply(path)
+        except (ValueError, KeyError, IndexError) as err:
+            if isinstance(err, SceneError):
+                raise
+            raise SceneError(f"{path}: malformed PLY ({err})") from None
+    raise SceneError(f"mesh file {path!r}: unknown format {ext!r} (.obj or .ply)")
+
+
+def save_obj(path, vertices, faces) -> None:
+    """Writes vertices [V, 3] and faces [F, k] (0-based) as an OBJ file."""
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64) + 1
+    with open(path, "w", encoding="utf-8") as fh:
+        np.savetxt(fh, v, fmt="v %.17g %.17g %.17g")
+        np.savetxt(fh, f, fmt="f" + " %d" * f.shape[1])

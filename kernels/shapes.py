@@ -106,6 +106,33 @@ def mesh_sdf(size: Any, radius: Any, mesh: wp.uint64, p: Any, reach: Any):
     return -radius, type(p)(wp.mesh_eval_face_normal(mesh, q.face))
 
 
+# --- the surface falling away under a particle sliding at w_t (tangential): kappa |w_t|^2 [m/s^2] -------
+
+
+# sphere: kappa = 1 / r in every direction
+@wp.func
+def sphere_bend(size: Any, radius: Any, p: Any, w_t: Any):
+    return wp.dot(w_t, w_t) / radius
+
+
+# capsule: the end spheres as a sphere; on the cylinder only the motion across the axis, |w_t - (w_t.k) k|^2 / r
+@wp.func
+def capsule_bend(size: Any, radius: Any, p: Any, w_t: Any):
+    ss = wp.dot(size, size)
+    if ss > type(radius)(0.0):
+        h = wp.dot(p, size) / ss
+        if h > -type(radius)(1.0) and h < type(radius)(1.0):
+            across = w_t - (wp.dot(w_t, size) / ss) * size
+            return wp.dot(across, across) / radius
+    return wp.dot(w_t, w_t) / radius
+
+
+# flat (box faces, mesh triangles) or unknown (a user SDF): 0
+@wp.func
+def flat_bend(size: Any, radius: Any, p: Any, w_t: Any):
+    return type(radius)(0.0)
+
+
 # --- where the segment p0 + s u, 0 <= s <= L (p0 outside) enters the shape: (hit, plane point, normal) --
 
 
@@ -213,6 +240,7 @@ def mesh_entry(size: Any, radius: Any, mesh: wp.uint64, p0: Any, u: Any, length:
 
 _SDF = {"sphere": sphere_sdf, "box": box_sdf, "capsule": capsule_sdf, "mesh": mesh_sdf}
 _ENTRY = {"sphere": sphere_entry, "box": box_entry, "capsule": capsule_entry, "mesh": mesh_entry}
+_BEND = {"sphere": sphere_bend, "capsule": capsule_bend}
 _CONVEX = {"sphere": True, "box": True, "capsule": True, "mesh": False, "sdf": False}
 
 _made: dict = {}
@@ -242,6 +270,7 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
     user = kind == "sdf"
     shape_sdf = _SDF.get(kind, sphere_sdf)
     shape_entry = _ENTRY.get(kind, sphere_entry)
+    shape_bend = _BEND.get(kind, flat_bend)
     with_motion = motion is not None
 
     # the shape's center and velocity at time t
@@ -317,11 +346,22 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
         if d >= eps:
             return f
         vb = type(vi)()
+        p = xi - center
         if wp.static(moving):
             c, vel = pose(center, velocity, t)
             vb = vel + wp.cross(omega, xi - c)
+            p = rotate(xi - c, omega, -t)
+        w = vi - vb
+        wn = wp.dot(w, n)
         fn = wp.dot(f, n)
-        if wp.abs(wp.dot(vi - vb, n)) < eps_v and fn < zero:
+        # pushed in harder than the surface falls away under it (a sphere: v_t^2 / r)
+        bend = zero
+        if wp.static(not user):
+            w_t = w - wn * n
+            if wp.static(moving):
+                w_t = rotate(w_t, omega, -t)
+            bend = shape_bend(size, radius, p, w_t)
+        if wp.abs(wn) < eps_v and fn < zero and fn * inv_m + bend < zero:
             return f - fn * n
         return f
 
@@ -411,6 +451,13 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
         if found == 0:
             plane_p = p1 - d1 * n1
             plane_n = n1
+        # a curved surface falls away under a sliding particle: its normal acceleration relative to the tangent
+        # plane is a.n + kappa |w_t|^2 (it leaves a sphere where v^2 / r exceeds the normal push)
+        # (for a particle sliding on it: in the contact band, pushed in and about to rest, not one that bounces)
+        a_n = wp.dot(a, plane_n)
+        w_n = wp.dot(w1, plane_n)
+        if found == 0 and a_n < zero and wp.abs(w_n) < eps_v - a_n * dt:
+            a = a + shape_bend(size, radius, plane_p, w1 - w_n * plane_n) * plane_n
         p, w = respond_to_plane(p1, w1, p0, w0, a, plane_p, plane_n, restitution, friction, eps, eps_v, dt)
         if wp.static(not convex):  # a non-convex shape: still inside after the plane's response -> onto it
             d2 = zero

@@ -54,6 +54,7 @@ import numpy as np
 from ..builder import Builder
 from ..errors import SceneError
 from . import cloth, contact, network, rope, stiff
+from . import drape as shape_scenes
 from .material import check_size
 
 __all__ = ["Scene", "SceneChoice", "SCENES", "register", "get_scene", "available_scenes", "default_dt",
@@ -423,6 +424,12 @@ def _register_builtins() -> None:
     register(Scene("stiff-cloth", "a very stiff cloth (stretch modulus 6250 N/m) pinned at two corners, one "
                    "implicit Euler step per frame", stiff.stiff_cloth, solver="implicit-euler", dt=FRAME_DT,
                    duration=2.0, size=16, size_help="particles per side", min_size=2, body="cloth"))
+    register(Scene("drape", "a cloth falls onto a sphere on a table and slides off the table's edge (friction)",
+                   shape_scenes.drape, solver="symplectic-euler", dt=5.0e-4, duration=3.0, size=24,
+                   size_help="particles per side", min_size=2, body="cloth"))
+    register(Scene("napkin", "a round napkin (a cloth from a mesh file) drops onto a ball (a mesh collider)",
+                   shape_scenes.napkin, solver="symplectic-euler", dt=5.0e-4, duration=2.5, size=1,
+                   size_help="unused (the mesh file sets the resolution)", min_size=1, body="cloth"))
 
 
 _register_builtins()

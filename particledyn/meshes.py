@@ -15,7 +15,7 @@ import numpy as np
 
 from .errors import SceneError
 
-__all__ = ["load_mesh", "save_obj", "check_mesh", "weld_vertices", "cloth_springs", "ClothNetwork"]
+__all__ = ["load_mesh", "save_obj", "check_mesh", "weld_vertices", "cloth_springs", "ClothNetwork", "triangles"]
 
 
 # --- checks ---------------------------------------------------------------------------------------
@@ -32,7 +32,7 @@ def _faces_array(faces, what: str) -> np.ndarray:
     return f.astype(np.int64)
 
 
-def _triangles(faces: np.ndarray) -> np.ndarray:
+def triangles(faces: np.ndarray) -> np.ndarray:
     """Quads (a, b, c, d) as the triangles (a, b, c), (a, c, d); triangles as they are; shape [T, 3]."""
     if faces.shape[1] == 3:
         return faces
@@ -52,14 +52,14 @@ def _edges(faces: np.ndarray) -> np.ndarray:
     return np.sort(sides, axis=1)
 
 
-def check_mesh(vertices, faces, what: str = "mesh", *, triangles: bool = False, isolated: bool = True,
+def check_mesh(vertices, faces, what: str = "mesh", *, only_triangles: bool = False, isolated: bool = True,
                manifold: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """Checks a mesh; returns (vertices float64 [V, 3], faces int64 [F, 3] or [F, 4]).
 
     Raises:
         SceneError: naming the item: a non-finite vertex, a face index out of range, a face with a
             repeated vertex or zero area, an edge shared by more than two faces (``manifold``), a
-            vertex in no face (``isolated``); quads where only triangles are taken (``triangles``).
+            vertex in no face (``isolated``); quads where only triangles are taken (``only_triangles``).
     """
     try:
         v = np.asarray(vertices, dtype=np.float64)
@@ -72,7 +72,7 @@ def check_mesh(vertices, faces, what: str = "mesh", *, triangles: bool = False, 
         k = int(np.argmax(bad))
         raise SceneError(f"{what}: vertex {k} is not finite: {tuple(float(c) for c in v[k])}")
     f = _faces_array(faces, what)
-    if triangles and f.shape[1] != 3:
+    if only_triangles and f.shape[1] != 3:
         raise SceneError(f"{what}: faces must be triangles (F, 3), got shape {f.shape}")
     out = (f < 0) | (f >= len(v))
     if out.any():
@@ -84,7 +84,7 @@ def check_mesh(vertices, faces, what: str = "mesh", *, triangles: bool = False, 
     if repeated.any():
         k = int(np.argmax(repeated))
         raise SceneError(f"{what}: face {k} {tuple(int(i) for i in f[k])} repeats a vertex (zero area)")
-    tris = _triangles(f)
+    tris = triangles(f)
     area = _areas(v, tris)
     longest = np.max([np.sum((v[tris[:, a]] - v[tris[:, b]]) ** 2, axis=1) for a, b in ((0, 1), (1, 2), (2, 0))],
                      axis=0)
@@ -163,7 +163,7 @@ def cloth_springs(vertices: np.ndarray, faces: np.ndarray) -> ClothNetwork:
     """The cloth network of a checked mesh (see :class:`ClothNetwork`)."""
     v, f = np.asarray(vertices, dtype=np.float64), np.asarray(faces, dtype=np.int64)
     n = f.shape[1]
-    tris = _triangles(f)
+    tris = triangles(f)
     area = np.zeros(len(v))
     np.add.at(area, tris.reshape(-1), np.repeat(_areas(v, tris) / 3.0, 3))
     sides = _edges(f)  # occurrence r = face r // n, side r % n

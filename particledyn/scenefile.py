@@ -25,7 +25,7 @@ from .scenes import Scene
 
 __all__ = ["load_scene", "parse_scene"]
 
-_TOP_KEYS = ("scene", "particles", "grids", "springs", "forces", "planes", "nails")
+_TOP_KEYS = ("scene", "particles", "grids", "meshes", "springs", "forces", "planes", "colliders", "nails")
 _SCENE_KEYS = ("name", "description", "solver", "rtol", "atol", "dt", "duration", "steps", "every", "seed", "body")
 _SOLVER_KEYS = ("rtol", "atol")  # options of the scene's solver, passed to make_solver
 _GRID_NAILS = ("none", "first-row", "last-row", "corners", "first-corners")
@@ -338,7 +338,51 @@ def _add_plane(b: Builder, t: _Table) -> None:
                 t.number("friction", 0.0, minimum=0.0))
 
 
-def _build(root: _Table, seed: int) -> Builder:
+def _add_mesh(b: Builder, t: _Table, blocks: _Blocks, base: Path) -> None:
+    """A [[meshes]] table: a cloth from an OBJ / PLY file (relative to the scene file's folder)."""
+    t.check_keys(("name", "file", "origin", "scale", "density", "stiffness", "damping", "bend_stiffness",
+                  "shear_stiffness", "weld"))
+    from .meshes import load_mesh
+
+    vertices, faces = load_mesh(base / t.string("file"))
+    vertices = vertices * t.number("scale", 1.0, positive=True) + t.vec3("origin", (0.0, 0.0, 0.0))
+    options = {key: t.number(key, minimum=0.0) for key in ("bend_stiffness", "shear_stiffness", "weld") if t.has(key)}
+    first = b.particle_count
+    idx = b.add_cloth_mesh(vertices, faces, density=t.number("density", 0.1, positive=True),
+                           stiffness=t.number("stiffness", 1000.0, minimum=0.0),
+                           damping=t.number("damping", 0.1, minimum=0.0), **options)
+    blocks.add(t, first, len(idx))
+
+
+_COLLIDER_KEYS = {"sphere": ("center", "radius"), "box": ("center", "half_extents"), "capsule": ("a", "b", "radius"),
+                  "mesh": ("file", "origin", "scale")}
+
+
+def _add_collider(b: Builder, t: _Table, base: Path) -> None:
+    """A [[colliders]] table: a sphere, box, capsule or mesh file, with its contact options."""
+    kind = t.string("type", choices=tuple(_COLLIDER_KEYS))
+    moving = ("velocity", "angular_velocity") if kind != "mesh" else ()
+    t.check_keys(("type", "restitution", "friction", "thickness") + _COLLIDER_KEYS[kind] + moving)
+    options = {"restitution": t.number("restitution", 0.5, minimum=0.0, maximum=1.0),
+               "friction": t.number("friction", 0.0, minimum=0.0), "thickness": t.number("thickness", 0.0, minimum=0.0)}
+    for key in moving:
+        if t.has(key):
+            options[key] = t.vec3(key)
+    if kind == "sphere":
+        b.add_sphere(t.vec3("center"), t.number("radius", positive=True), **options)
+    elif kind == "box":
+        b.add_box(t.vec3("center"), t.vec3("half_extents"), **options)
+    elif kind == "capsule":
+        b.add_capsule(t.vec3("a"), t.vec3("b"), t.number("radius", positive=True), **options)
+    else:
+        from .meshes import load_mesh
+
+        vertices, faces = load_mesh(base / t.string("file"))
+        vertices = vertices * t.number("scale", 1.0, positive=True) + t.vec3("origin", (0.0, 0.0, 0.0))
+        b.add_mesh_collider(vertices, faces, **options)
+
+
+def _build(root: _Table, seed: int, base: Path = Path(".")) -> Builder:
     """A Builder holding the file's scene; particles first, then grids, then everything that refers to them."""
     b = Builder()
     rng = np.random.default_rng(seed)
@@ -347,8 +391,10 @@ def _build(root: _Table, seed: int) -> Builder:
         _guard(t, _add_particles, b, t, rng, blocks)
     for t in _tables(root, "grids"):
         _guard(t, _add_grid, b, t, blocks)
+    for t in _tables(root, "meshes"):
+        _guard(t, _add_mesh, b, t, blocks, base)
     if b.particle_count == 0:
-        root.fail("the scene has no particles: add a [[particles]] or [[grids]] table")
+        root.fail("the scene has no particles: add a [[particles]], [[grids]] or [[meshes]] table")
     for t in _tables(root, "springs"):
         _guard(t, _add_springs, b, t, blocks)
     for t in _tables(root, "nails"):
@@ -358,6 +404,8 @@ def _build(root: _Table, seed: int) -> Builder:
         _guard(t, _add_force, b, t)
     for t in _tables(root, "planes"):
         _guard(t, _add_plane, b, t)
+    for t in _tables(root, "colliders"):
+        _guard(t, _add_collider, b, t, base)
     return b
 
 
@@ -390,8 +438,10 @@ def _solver_options(meta: _Table, solver: str) -> dict:
     return options
 
 
-def parse_scene(data: dict, file: str = "<scene>") -> Scene:
-    """Returns the :class:`Scene` described by parsed TOML ``data``; ``file`` names it in errors."""
+def parse_scene(data: dict, file: str = "<scene>", base=None) -> Scene:
+    """Returns the :class:`Scene` described by parsed TOML ``data``; ``file`` names it in errors;
+    mesh files are found relative to the folder ``base`` (the current folder if None)."""
+    base = Path(".") if base is None else Path(base)
     root = _Table(data, "", file)
     root.check_keys(_TOP_KEYS)
     meta = _Table(data.get("scene", {}), "[scene]", file)
@@ -406,11 +456,11 @@ def parse_scene(data: dict, file: str = "<scene>") -> Scene:
     if meta.has("duration") and meta.has("steps"):
         meta.fail("takes duration or steps, not both")
     seed = meta.integer("seed", 0, minimum=0)
-    _build(root, seed)  # validate the whole file now, so errors surface at load time
+    _build(root, seed, base)  # validate the whole file now, so errors surface at load time
     return Scene(
         name=meta.string("name", stem),
         description=meta.string("description", f"scene file {Path(file).name}"),
-        build=lambda size, seed: _build(root, seed),
+        build=lambda size, seed: _build(root, seed, base),
         solver=solver,
         solver_options=options,
         dt=meta.number("dt", 1.0e-3, positive=True),
@@ -439,4 +489,4 @@ def load_scene(path) -> Scene:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise SceneError(f"{name}: invalid TOML: {e}") from None
-    return parse_scene(data, name)
+    return parse_scene(data, name, path.parent)

@@ -215,7 +215,7 @@ class MeshCollider(Shape):
     not be watertight. Faces are wound counter-clockwise seen from outside (outward normals).
 
     Args:
-        vertices: [V, 3] positions [m]. faces: [F, 3] vertex indices.
+        vertices: [V, 3] positions [m]. faces: [F, 3] vertex indices (or [F, 4] quads, split in two).
     """
 
     kind = "mesh"
@@ -225,8 +225,9 @@ class MeshCollider(Shape):
                 options.get("motion") is not None:
             raise SceneError("mesh collider: meshes are static (no velocity, angular_velocity or motion)")
         super().__init__(**options)
-        from .meshes import check_mesh
-        self.vertices, self.faces = check_mesh(vertices, faces, self.label, triangles=True, isolated=False)
+        from .meshes import check_mesh, triangles
+        vertices, faces = check_mesh(vertices, faces, self.label, isolated=False, manifold=False)
+        self.vertices, self.faces = vertices, triangles(faces).astype(np.int32)  # quads split in two
 
     def _bind(self, system) -> None:
         super()._bind(system)

@@ -15,7 +15,11 @@ from particledyn.scenes.rope import rope
 from particledyn.solvers import SOLVERS
 
 # small sizes for the every-solver run (the smallest that still have every kind of spring)
-SMALL = {"hanging-cloth": 6, "cloth-drop": 6, "rope": 8, "bouncing-balls": 8, "stiff-cloth": 6, "spring-network": 60}
+SMALL = {"hanging-cloth": 6, "cloth-drop": 6, "rope": 8, "bouncing-balls": 8, "stiff-cloth": 6, "spring-network": 60,
+         "drape": 6, "napkin": 1}
+# the every-solver matrix leaves out the shape scenes (their fused kernels, compiled per solver and precision,
+# cost minutes on the CI machine; tests/test_shapes.py and tests/test_drape.py run them)
+EVERY_SOLVER = [name for name in SMALL if name not in ("drape", "napkin")]
 
 
 def sample(system, solver, dt, duration, every=0.05, what=lambda x: x.mean(axis=0)):
@@ -345,7 +349,7 @@ def test_euler_on_undamped_springs_grows_at_any_step():
 
 @pytest.mark.parametrize("precision", ["float32", "float64"])
 @pytest.mark.parametrize("solver_name", list(SOLVERS))
-@pytest.mark.parametrize("name", list(SMALL))
+@pytest.mark.parametrize("name", EVERY_SOLVER)
 def test_every_scene_runs_with_every_solver_or_is_refused_up_front(name, solver_name, precision):
     scene = SCENES[name]
     system = scene.builder(SMALL[name]).build(precision=precision)

@@ -425,7 +425,7 @@ def _register_builtins() -> None:
                    "implicit Euler step per frame", stiff.stiff_cloth, solver="implicit-euler", dt=FRAME_DT,
                    duration=2.0, size=16, size_help="particles per side", min_size=2, body="cloth"))
     register(Scene("drape", "a cloth falls onto a sphere on a table and slides off the table's edge (friction)",
-                   shape_scenes.drape, solver="symplectic-euler", dt=5.0e-4, duration=3.0, size=24,
+                   shape_scenes.drape, solver="symplectic-euler", dt=4.0e-4, duration=3.0, size=24,
                    size_help="particles per side", min_size=2, body="cloth"))
     register(Scene("napkin", "a round napkin (a cloth from a mesh file) drops onto a ball (a mesh collider)",
                    shape_scenes.napkin, solver="symplectic-euler", dt=5.0e-4, duration=2.5, size=1,

@@ -12,7 +12,7 @@ from ..forces import Drag, Gravity
 from ..forces.gravity import GRAVITY
 from ..meshes import load_mesh
 from .cloth import add_cloth
-from .material import check_non_negative, check_positive
+from .material import check_non_negative, check_positive, check_size
 
 __all__ = ["drape", "napkin", "mesh_path"]
 
@@ -25,13 +25,15 @@ def mesh_path(name: str) -> str:
 def drape(size: int = 24, seed: int = 0, *, width: float = 1.2, total_mass: float = 0.3,
           stretch_stiffness: float = 300.0, damping_ratio: float = 0.002, drag: float = 0.3,
           table_friction: float = 0.2, sphere_friction: float = 0.4) -> Builder:
-    """A square cloth falls onto a sphere standing on a table; the part over the table's edge pulls
-    it across the table (little friction there) until it slides off that edge.
+    """A square cloth falls onto a sphere standing on a table and slides off the table's edge.
+
+    The part of the cloth over the table's +x edge pulls it across the table (little friction there)
+    until it slides off that edge.
 
     The table is a box 1.2 m x 1.0 m whose top is 0.4 m up, its +x edge at x = 0.6; the sphere (radius
-    0.2 m) stands on it at x = -0.25; the floor is a plane at y = 0. The cloth (``size`` particles per
-    side, springs as in :func:`particledyn.scenes.cloth.add_cloth`) starts horizontal 1 m up, centered
-    0.35 m beyond the table's middle toward +x (the seed shifts it by up to 2 cm).
+    0.2 m) stands on it at x = -0.25; the floor is a plane at y = 0; all have thickness 5 mm. The cloth
+    (``size`` particles per side, springs as in :func:`particledyn.scenes.cloth.add_cloth`) starts
+    horizontal 1 m up, its center 0.15 m toward +x from the table's (the seed shifts it by up to 2 cm).
 
     Args:
         size: Particles per side (>= 2).
@@ -62,9 +64,11 @@ def drape(size: int = 24, seed: int = 0, *, width: float = 1.2, total_mass: floa
 
 def napkin(size: int = 1, seed: int = 0, *, density: float = 0.2, stiffness: float = 40.0,
            damping: float = 0.02, bend_stiffness: float = 2.0, friction: float = 0.3) -> Builder:
-    """A round napkin (``meshes/napkin.obj``: a disc of radius 0.5 m, 217 vertices, 384 triangles)
-    dropped from 0.9 m onto a ball (``meshes/ball.obj``: an icosphere of radius 0.35 m, 320 triangles,
-    a mesh collider) on the floor. The mesh files fix the resolution: ``size`` is not used.
+    """A round napkin, a cloth made from a mesh file, drops onto a ball, a mesh collider.
+
+    The napkin is ``meshes/napkin.obj`` (a disc of radius 0.5 m, 217 vertices, 384 triangles) dropped
+    from 0.9 m onto ``meshes/ball.obj`` (an icosphere of radius 0.35 m, 320 triangles) on the floor.
+    The mesh files fix the resolution: ``size`` (>= 1) is not used.
 
     Args:
         size: Not used (the mesh file sets the resolution).
@@ -74,6 +78,7 @@ def napkin(size: int = 1, seed: int = 0, *, density: float = 0.2, stiffness: flo
         bend_stiffness: The flip springs' ks [N/m].
         friction: Coulomb coefficient of the ball and the floor.
     """
+    check_size(size, 1, "size", "napkin")
     check_non_negative("napkin", friction=friction)
     rng = np.random.default_rng(seed)
     vertices, faces = load_mesh(mesh_path("napkin.obj"))

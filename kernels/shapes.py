@@ -88,22 +88,32 @@ def capsule_sdf(size: Any, radius: Any, mesh: wp.uint64, p: Any, reach: Any):
     return sphere_sdf(size, radius, mesh, p - h * size, reach)
 
 
-# triangle mesh (winding-number sign: need not be watertight): d = sign |p - closest| - thickness;
+# triangle mesh: d = sign |p - closest| - thickness; the sign from the face's normal where the closest point is
+# inside a face, else by winding number (robust where faces meet, and for meshes that are not watertight);
 # farther than `reach`: d = reach (nothing near)
 @wp.func
 def mesh_sdf(size: Any, radius: Any, mesh: wp.uint64, p: Any, reach: Any):
     up = type(p)(type(radius)(0.0), type(radius)(1.0), type(radius)(0.0))
-    q = wp.mesh_query_point_sign_winding_number(mesh, wp.vec3f(p), wp.float32(reach + radius), wp.float32(2.0),
-                                                wp.float32(0.5))
+    pf = wp.vec3f(p)
+    q = wp.mesh_query_point_no_sign(mesh, pf, wp.float32(reach + radius))
     if not q.result:
         return reach, up
     closest = type(p)(wp.mesh_eval_position(mesh, q.face, q.u, q.v))
+    face_n = type(p)(wp.mesh_eval_face_normal(mesh, q.face))
     r = p - closest
     dist = wp.length(r)
-    sign = type(radius)(q.sign)
+    inner = wp.float32(1.0e-4)
+    sign = type(radius)(1.0)
+    if q.u > inner and q.v > inner and wp.float32(1.0) - q.u - q.v > inner:
+        if wp.dot(r, face_n) < type(radius)(0.0):
+            sign = -sign
+    else:
+        s = wp.mesh_query_point_sign_winding_number(mesh, pf, wp.float32(reach + radius), wp.float32(2.0),
+                                                    wp.float32(0.5))
+        sign = type(radius)(s.sign)
     if dist > type(radius)(0.0):
         return sign * dist - radius, r * (sign / dist)
-    return -radius, type(p)(wp.mesh_eval_face_normal(mesh, q.face))
+    return -radius, face_n
 
 
 # --- the surface falling away under a particle sliding at w_t (tangential): kappa |w_t|^2 [m/s^2] -------
@@ -433,7 +443,7 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
         found = int(0)
         plane_p = p1 - d1 * n1
         plane_n = n1
-        if length > zero and (d1 < zero or (d1 >= eps and length > d1)):
+        if length > zero and (d1 < -eps or (d1 >= eps and length > d1)):  # in deep, or could have crossed
             d0 = zero
             n0 = type(xi)()
             if wp.static(user):
@@ -459,7 +469,7 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
         if found == 0 and a_n < zero and wp.abs(w_n) < eps_v - a_n * dt:
             a = a + shape_bend(size, radius, plane_p, w1 - w_n * plane_n) * plane_n
         p, w = respond_to_plane(p1, w1, p0, w0, a, plane_p, plane_n, restitution, friction, eps, eps_v, dt)
-        if wp.static(not convex):  # a non-convex shape: still inside after the plane's response -> onto it
+        if wp.static(not convex) and (found == 1 or d1 < -eps):  # non-convex: still inside after it -> onto it
             d2 = zero
             n2 = type(xi)()
             if wp.static(user):

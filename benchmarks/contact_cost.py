@@ -1,0 +1,159 @@
+"""What each shape collider adds to a step: a size x size cloth, half of it lying on the shape.
+
+The cloth (1 m x 1 m, structural, shear and flip bend springs, built with ``Builder.add_cloth_mesh``
+from a quad grid) has its x < 0 half laid onto the collider's top surface and its other half flat
+beside it, falling freely: about half the particles are in contact. Colliders: none (the bare
+step), a plane, a sphere, a box, a capsule, a moving box (velocity and angular velocity), a user SDF
+sphere, and a triangle-mesh sphere (an icosphere of 20,480 triangles). Each is stepped with
+symplectic Euler on particledyn's fast path (``system.run``: the fused kernel; on CUDA the stepper's
+captured graphs), after a warm-up that compiles, allocates and lets the cloth settle; the median of
+--repeats; ``vs_bare`` is the ratio to the bare step of the same size. Compile time is left out.
+
+    python benchmarks/contact_cost.py --device cuda:0 --sizes 256,1024
+    python benchmarks/contact_cost.py --device cpu --sizes 64,128 --steps 20
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+import typing
+
+import numpy as np
+import warp as wp
+
+import particledyn as pd
+from particledyn.bench import device_name
+
+R = 1.0  # sphere and mesh radius [m]
+
+
+@wp.func
+def sdf_sphere(x: typing.Any, t: typing.Any):
+    # a sphere of radius 1 about (-0.25, -1, 0)
+    c = type(x)(type(t)(-0.25), type(t)(-1.0), type(t)(0.0))
+    r = x - c
+    length = wp.length(r)
+    return length - type(t)(1.0), r / length
+
+
+def icosphere(subdivisions: int):
+    """Unit icosphere: (vertices [V, 3], outward triangles [20 * 4^s, 3])."""
+    t = (1.0 + 5.0 ** 0.5) / 2.0
+    v = np.array([[-1, t, 0], [1, t, 0], [-1, -t, 0], [1, -t, 0], [0, -1, t], [0, 1, t], [0, -1, -t], [0, 1, -t],
+                  [t, 0, -1], [t, 0, 1], [-t, 0, -1], [-t, 0, 1]], dtype=float)
+    f = np.array([[0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9], [5, 11, 4], [11, 10, 2],
+                  [10, 7, 6], [7, 1, 8], [3, 9, 4], [3, 4, 2], [3, 2, 6], [3, 6, 8], [3, 8, 9], [4, 9, 5],
+                  [2, 4, 11], [6, 2, 10], [8, 6, 7], [9, 8, 1]])
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    for _ in range(subdivisions):
+        edges = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
+        unique, inverse = np.unique(edges, axis=0, return_inverse=True)
+        mid = v[unique[:, 0]] + v[unique[:, 1]]
+        mid /= np.linalg.norm(mid, axis=1, keepdims=True)
+        m = inverse.reshape(3, -1).T + len(v)  # midpoints of edges (0 1), (1 2), (2 0) of each face
+        v = np.vstack([v, mid])
+        a, b, c = f[:, 0], f[:, 1], f[:, 2]
+        f = np.concatenate([np.stack([a, m[:, 0], m[:, 2]], 1), np.stack([b, m[:, 1], m[:, 0]], 1),
+                            np.stack([c, m[:, 2], m[:, 1]], 1), m])
+    return v, f
+
+
+def top(kind: str, x: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """Height of each collider's top surface under (x, z), for x in [-0.5, 0]."""
+    if kind in ("sphere", "sdf", "mesh"):
+        return np.sqrt(np.maximum(R * R - (x + 0.25) ** 2 - z ** 2, 0.0)) - R
+    if kind == "capsule":
+        return np.sqrt(np.maximum(0.25 - (x + 0.25) ** 2, 0.0)) - 0.5
+    return np.zeros_like(x)
+
+
+def add_collider(b, kind: str, mesh):
+    if kind == "plane":
+        b.add_plane((0, 0, 0), (0, 1, 0), restitution=0.0, friction=0.3)
+    elif kind == "sphere":
+        b.add_sphere((-0.25, -R, 0.0), R, restitution=0.0, friction=0.3)
+    elif kind == "box":
+        b.add_box((-0.25, -0.5, 0.0), (0.25, 0.5, 0.6), restitution=0.0, friction=0.3)
+    elif kind == "moving-box":
+        b.add_box((-0.25, -0.5, 0.0), (0.25, 0.5, 0.6), restitution=0.0, friction=0.3, velocity=(0.01, 0, 0),
+                  angular_velocity=(0, 1e-3, 0))
+    elif kind == "capsule":
+        b.add_capsule((-0.25, -0.5, -0.6), (-0.25, -0.5, 0.6), 0.5, restitution=0.0, friction=0.3)
+    elif kind == "sdf":
+        b.add_sdf_collider(sdf_sphere, restitution=0.0, friction=0.3)
+    elif kind == "mesh":
+        v, f = mesh
+        b.add_mesh_collider(v * R + np.array([-0.25, -R, 0.0]), f, restitution=0.0, friction=0.3)
+
+
+def cloth_on(kind: str, size: int, mesh) -> pd.Builder:
+    h = 1.0 / (size - 1)
+    cols, rows = np.meshgrid(np.arange(size), np.arange(size))
+    idx = rows * size + cols
+    x, z = cols.reshape(-1) * h - 0.5, rows.reshape(-1) * h - 0.5
+    # x < 0: on the surface; x >= 0: the surface's height at x = 0, continued flat (off the shape)
+    y = top(kind, np.minimum(x, 0.0), z) if kind != "none" else np.zeros_like(x)
+    quads = np.stack([idx[:-1, :-1], idx[:-1, 1:], idx[1:, 1:], idx[1:, :-1]], -1).reshape(-1, 4)
+    b = pd.Builder()
+    b.add_cloth_mesh(np.stack([x, y, z], 1), quads, density=0.2, stiffness=200.0, damping=0.02,
+                     bend_stiffness=20.0)
+    b.add_force(pd.Gravity((0.0, -9.81, 0.0)))
+    add_collider(b, kind, mesh)
+    return b
+
+
+def timed(run, steps: int, repeats: int, device) -> float:
+    out = []
+    for _ in range(repeats):
+        wp.synchronize_device(device)
+        t0 = time.perf_counter()
+        run(steps)
+        wp.synchronize_device(device)
+        out.append((time.perf_counter() - t0) / steps)
+    return statistics.median(out)
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--sizes", default="256,1024")
+    p.add_argument("--colliders", default="none,plane,sphere,box,capsule,moving-box,sdf,mesh")
+    p.add_argument("--steps", type=int, default=200)
+    p.add_argument("--warmup", type=int, default=100, help="steps before timing (compile, settle)")
+    p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("--dt", type=float, default=None, help="step [s] (default: 0.5 of the estimated stable step)")
+    args = p.parse_args(argv)
+    wp.config.quiet = True
+    dev = wp.get_device(args.device)
+    mesh = icosphere(5)  # 20,480 triangles
+    kinds = args.colliders.split(",")
+    rows = []
+    for size in [int(s) for s in args.sizes.split(",")]:
+        bare = None
+        for kind in kinds:
+            system = cloth_on(kind, size, mesh).build(device=args.device)
+            system.watchdog_every = 0
+            solver = pd.SymplecticEuler()
+            dt = args.dt or 0.5 * system.max_stable_dt(solver)
+            system.run(solver, dt, args.warmup)
+            x = system.positions()
+            contact = float(np.mean(x[:, 0] < 0.0))
+            ms = 1e3 * timed(lambda k: system.run(solver, dt, k), args.steps, args.repeats, dev)
+            if kind == "none":
+                bare = ms
+            rows.append(dict(size=size, collider=kind, particles=system.particle_count, dt=dt, in_contact=contact,
+                             step_ms=ms, vs_bare=ms / bare if bare else float("nan"),
+                             finite=bool(np.isfinite(system.positions()).all())))
+            print(rows[-1], flush=True)
+    print(f"\nshape collider cost (symplectic Euler, float32, fast path) on {device_name(args.device)}, "
+          f"warp {wp.config.version}")
+    keys = list(rows[0])
+    print("  ".join(f"{k:>12}" for k in keys))
+    for r in rows:
+        print("  ".join(f"{r[k]:>12.4g}" if isinstance(r[k], float) else f"{str(r[k]):>12}" for k in keys))
+
+
+if __name__ == "__main__":
+    main()

@@ -257,12 +257,14 @@ def all_shapes(precision):
                  velocities=vel, precision=precision)
 
 
-def test_fast_path_equals_the_reference_path_for_every_collider(precision):
+@pytest.mark.parametrize("name,precision", [("symplectic-euler", "float32"), ("symplectic-euler", "float64"),
+                                            ("verlet", "float64")])
+def test_fast_path_equals_the_reference_path_for_every_collider(name, precision):
     fast, reference = all_shapes(precision), all_shapes(precision)
-    solver = pd.SymplecticEuler()
+    solver = pd.make_solver(name)
     assert fast.stepper(solver, 1e-3).fused
     fast.run(solver, 1e-3, 200)
-    step = pd.SymplecticEuler()
+    step = pd.make_solver(name)
     for _ in range(200):
         step.step(reference, 1e-3)
     np.testing.assert_array_equal(fast.positions(), reference.positions())

@@ -11,6 +11,11 @@ captured graphs), after a warm-up that compiles, allocates and lets the cloth se
 
     python benchmarks/contact_cost.py --device cuda:0 --sizes 256,1024
     python benchmarks/contact_cost.py --device cpu --sizes 64,128 --steps 20
+    python benchmarks/contact_cost.py --device cuda:0 --newton   # with Newton 1.8 (sphere, box; eager)
+
+Newton (``--newton``, not a dependency) runs the same cloth and the same static sphere or box with its
+particle-shape contact: ``model.collide`` (contact generation into its contact buffers) and
+``SolverSemiImplicit`` each step, launched eagerly (no graph).
 """
 
 from __future__ import annotations
@@ -104,6 +109,44 @@ def cloth_on(kind: str, size: int, mesh) -> pd.Builder:
     return b
 
 
+def newton_stepper(system, kind: str, device):
+    """Newton 1.8 on the same cloth with the same static shape (sphere or box): its particle-shape contact
+    (``model.collide`` each step, then ``SolverSemiImplicit``). Returns run(k) or None for other shapes."""
+    if kind not in ("none", "sphere", "box"):
+        return None
+    import newton
+
+    b = newton.ModelBuilder(up_axis=newton.Axis.Y, gravity=(0.0, -9.81, 0.0))
+    x = system.positions()
+    b.add_particles(x.tolist(), system.velocities().tolist(), system.masses.tolist(), radius=[1e-3] * len(x))
+    springs = next(f for f in system.forces if hasattr(f, "spring_count"))
+    b.spring_indices.extend(springs.ends.reshape(-1).tolist())
+    b.spring_stiffness.extend(springs.stiffness.tolist())
+    b.spring_damping.extend(springs.damping.tolist())
+    b.spring_control.extend([0.0] * springs.spring_count)
+    b.spring_rest_length.extend(springs.rest_length.tolist())
+    if kind == "sphere":
+        b.add_shape_sphere(-1, xform=wp.transform(wp.vec3(-0.25, -R, 0.0), wp.quat_identity()), radius=R)
+    elif kind == "box":
+        b.add_shape_box(-1, xform=wp.transform(wp.vec3(-0.25, -0.5, 0.0), wp.quat_identity()), hx=0.25, hy=0.5,
+                        hz=0.6)
+    model = b.finalize(device=device)
+    model.particle_grid = None  # no particle-particle contact
+    solver = newton.solvers.SolverSemiImplicit(model, enable_tri_contact=False)
+    state = {"a": model.state(), "b": model.state()}
+    contacts = model.contacts() if kind != "none" else None
+
+    def run(k, dt):
+        for _ in range(k):
+            state["a"].clear_forces()
+            if contacts is not None:
+                model.collide(state["a"], contacts)
+            solver.step(state["a"], state["b"], None, contacts, dt)
+            state["a"], state["b"] = state["b"], state["a"]
+
+    return run
+
+
 def timed(run, steps: int, repeats: int, device) -> float:
     out = []
     for _ in range(repeats):
@@ -124,6 +167,7 @@ def main(argv=None):
     p.add_argument("--warmup", type=int, default=100, help="steps before timing (compile, settle)")
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--dt", type=float, default=None, help="step [s] (default: 0.5 of the estimated stable step)")
+    p.add_argument("--newton", action="store_true", help="also Newton 1.8's particle-shape contact (none, sphere, box)")
     args = p.parse_args(argv)
     wp.config.quiet = True
     dev = wp.get_device(args.device)
@@ -143,9 +187,17 @@ def main(argv=None):
             ms = 1e3 * timed(lambda k: system.run(solver, dt, k), args.steps, args.repeats, dev)
             if kind == "none":
                 bare = ms
-            rows.append(dict(size=size, collider=kind, particles=system.particle_count, dt=dt, in_contact=contact,
-                             step_ms=ms, vs_bare=ms / bare if bare else float("nan"),
-                             finite=bool(np.isfinite(system.positions()).all())))
+            row = dict(size=size, collider=kind, particles=system.particle_count, dt=dt, in_contact=contact,
+                       step_ms=ms, vs_bare=ms / bare if bare else float("nan"),
+                       finite=bool(np.isfinite(system.positions()).all()))
+            if args.newton:
+                peer = newton_stepper(cloth_on(kind, size, mesh).build(device=args.device), kind, args.device)
+                row["newton_ms"] = float("nan")
+                if peer is not None:
+                    peer(args.warmup, dt)
+                    row["newton_ms"] = 1e3 * timed(lambda k: peer(k, dt), args.steps, args.repeats, dev)
+                row["newton_vs_pd"] = row["newton_ms"] / ms
+            rows.append(row)
             print(rows[-1], flush=True)
     print(f"\nshape collider cost (symplectic Euler, float32, fast path) on {device_name(args.device)}, "
           f"warp {wp.config.version}")

@@ -287,6 +287,12 @@ class Builder:
         """Adds a user signed-distance collider: ``fn`` a ``@wp.func (x, t) -> (distance [m], normal)``."""
         return self._add_shape("SDFCollider", fn, restitution=restitution, friction=friction, **options)
 
+    def self_contact(self, thickness: float, stiffness: float = 1000.0) -> None:
+        """Opt-in self-contact: particles closer than ``thickness`` [m] that no spring joins push apart
+        with a penalty spring of ``stiffness`` [N/m] (:class:`particledyn.forces.contact.SelfContact`)."""
+        self._self_contact = (validate.positive(thickness, "self_contact thickness"),
+                              validate.positive(stiffness, "self_contact stiffness"))
+
     def add_cloth_mesh(self, vertices, faces, *, density: float = 0.1, stiffness: float = 1000.0,
                        damping: float = 0.1, bend_stiffness: float | None = None,
                        shear_stiffness: float | None = None, weld: float | None = None) -> np.ndarray:
@@ -385,6 +391,10 @@ class Builder:
             for values, name in ((k, "stiffness"), (kd, "damping")):
                 validate.in_range(values, prec, "angle spring", name)
             forces.append(AngleSprings(elems, k, kd, rest))
+        if getattr(self, "_self_contact", None) is not None:
+            from .forces.contact import SelfContact
+            ends_all = np.concatenate(self._spring_ends) if self._spring_count else np.zeros((0, 2), np.int64)
+            forces.append(SelfContact(*self._self_contact, ends_all, self._count))
         validate.resolution(x, shortest, prec)
         for force in self._forces:  # the springs made here were checked as they were added
             force.validate(self._count)

@@ -4,7 +4,8 @@ The cloth (1 m x 1 m, structural, shear and flip bend springs, built with ``Buil
 from a quad grid) has its x < 0 half laid onto the collider's top surface and its other half flat
 beside it, falling freely: about half the particles are in contact. Colliders: none (the bare
 step), a plane, a sphere, a box, a capsule, a moving box (velocity and angular velocity), a user SDF
-sphere, and a triangle-mesh sphere (an icosphere of 20,480 triangles). Each is stepped with
+sphere, a triangle-mesh sphere (an icosphere of 20,480 triangles), and self-contact (thickness half the
+spacing, its hash grid rebuilt at every evaluation; on the flat cloth, no collider). Each is stepped with
 symplectic Euler on particledyn's fast path (``system.run``: the fused kernel; on CUDA the stepper's
 captured graphs), after a warm-up that compiles, allocates and lets the cloth settle; the median of
 --repeats; ``vs_bare`` is the ratio to the bare step of the same size. Compile time is left out.
@@ -74,7 +75,7 @@ def top(kind: str, x: np.ndarray, z: np.ndarray) -> np.ndarray:
     return np.zeros_like(x)
 
 
-def add_collider(b, kind: str, mesh):
+def add_collider(b, kind: str, mesh, size: int):
     if kind == "plane":
         b.add_plane((0, 0, 0), (0, 1, 0), restitution=0.0, friction=0.3)
     elif kind == "sphere":
@@ -91,6 +92,8 @@ def add_collider(b, kind: str, mesh):
     elif kind == "mesh":
         v, f = mesh
         b.add_mesh_collider(v * R + np.array([-0.25, -R, 0.0]), f, restitution=0.0, friction=0.3)
+    elif kind == "self-contact":  # (on the flat cloth: every particle queries its neighbours)
+        b.self_contact(0.5 / (size - 1), stiffness=200.0)
 
 
 def cloth_on(kind: str, size: int, mesh) -> pd.Builder:
@@ -99,13 +102,13 @@ def cloth_on(kind: str, size: int, mesh) -> pd.Builder:
     idx = rows * size + cols
     x, z = cols.reshape(-1) * h - 0.5, rows.reshape(-1) * h - 0.5
     # x < 0: on the surface; x >= 0: the surface's height at x = 0, continued flat (off the shape)
-    y = top(kind, np.minimum(x, 0.0), z) if kind != "none" else np.zeros_like(x)
+    y = top(kind, np.minimum(x, 0.0), z) if kind not in ("none", "self-contact") else np.zeros_like(x)
     quads = np.stack([idx[:-1, :-1], idx[:-1, 1:], idx[1:, 1:], idx[1:, :-1]], -1).reshape(-1, 4)
     b = pd.Builder()
     b.add_cloth_mesh(np.stack([x, y, z], 1), quads, density=0.2, stiffness=200.0, damping=0.02,
                      bend_stiffness=20.0)
     b.add_force(pd.Gravity((0.0, -9.81, 0.0)))
-    add_collider(b, kind, mesh)
+    add_collider(b, kind, mesh, size)
     return b
 
 
@@ -162,7 +165,7 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--device", default="cpu")
     p.add_argument("--sizes", default="256,1024")
-    p.add_argument("--colliders", default="none,plane,sphere,box,capsule,moving-box,sdf,mesh")
+    p.add_argument("--colliders", default="none,plane,sphere,box,capsule,moving-box,sdf,mesh,self-contact")
     p.add_argument("--steps", type=int, default=200)
     p.add_argument("--warmup", type=int, default=100, help="steps before timing (compile, settle)")
     p.add_argument("--repeats", type=int, default=5)

@@ -42,7 +42,8 @@ class SelfContact(Force):
 
     def _bind(self, system) -> None:
         dev, n = system.device, system.particle_count
-        self._grid = wp.HashGrid(128, 128, 128, device=dev)
+        side = int(min(128, max(8, round(2.0 * n ** (1.0 / 3.0)))))  # about 8 cells a particle, at most 128^3
+        self._grid = wp.HashGrid(side, side, side, device=dev)
         self._points = wp.empty(n, dtype=wp.vec3f, device=dev)
         self._start = wp.array(self._joined_start, dtype=wp.int32, device=dev)
         self._list = wp.array(self._joined if len(self._joined) else np.zeros(1, np.int32), dtype=wp.int32, device=dev)

@@ -304,3 +304,21 @@ def test_outline_describes_each_shape():
     assert tuple(sphere.velocity) == (1, 0, 0)
     assert tuple(capsule.center) == (1, 0, 0) and tuple(capsule.size) == (1, 0, 0) and capsule.thickness == 0.02
     assert mesh.kind == "mesh" and mesh.faces.shape == (12, 3)
+
+
+def test_static_shapes_in_a_batch_give_each_worlds_own_bits():
+    # no contact across worlds: each world of the batch is the scene run alone with its varied gravity
+    b = pd.Builder()
+    b.add_cloth_grid(4, 4, 0.1, origin=(-0.15, 0.6, -0.15), mass=0.01, stiffness=50.0, damping=0.01)
+    b.add_force(pd.Gravity((0.0, -G, 0.0)))
+    b.add_sphere((0, 0, 0), 0.5, friction=0.3, restitution=0.0)
+    b.add_box((0, -0.3, 0), (1.0, 0.3, 1.0), friction=0.3)
+    gravity = np.array([[0.0, -G, 0.0], [0.0, -5.0, 0.0], [0.5, -G, 0.0]])
+    batch = pd.Batch(b, worlds=3, vary={"gravity": gravity})
+    batch.run(pd.SymplecticEuler(), 1e-3, 300)
+    for i in range(3):
+        alone, _ = batch.world_builder(i)
+        system = alone.build()
+        system.run(pd.SymplecticEuler(), 1e-3, 300)
+        np.testing.assert_array_equal(batch.positions(i), system.positions())
+        assert np.linalg.norm(system.positions(), axis=1).min() > 0.5 - 1e-5

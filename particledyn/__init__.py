@@ -34,6 +34,7 @@ def _find_kernels() -> None:
     module = importlib.util.module_from_spec(spec)
     sys.modules[spec.name] = module
     spec.loader.exec_module(module)
+    globals()["kernels"] = module  # as the import system does for an installed package
 
 
 _find_kernels()

@@ -16,8 +16,12 @@ address. Other web pages the user has open cannot drive the server:
   malformed ``Content-Length`` gets 400;
 - JSON is strict both ways: NaN, Infinity and numbers beyond float range are refused (400), and
   replies never hold them;
-- at most ``workers`` requests are served at once; the others wait in a listen backlog of
-  ``backlog`` connections; a client that goes away costs nothing but its own thread.
+- a connection takes a request thread only once its request head is complete: until then it waits
+  in one selector loop (no thread), for at most ``head_timeout`` (2 s) and among at most
+  ``max_waiting`` (256) such connections, the oldest closed first, so idle or half-sent
+  connections cannot keep anyone else from being answered;
+- at most ``workers`` requests are served at once; the others wait for a worker; a client that
+  goes away costs nothing.
 
 API (JSON bodies; replies are JSON objects, errors ``{"error": message}`` with a 4xx status):
 
@@ -41,18 +45,21 @@ JSON, 422 over the particle or spring limit (the message names the limit; ``"lim
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import hmac
 import json
 import math
+import queue
 import re
 import secrets
+import selectors
 import socket
 import sys
 import threading
 import time
 from http import HTTPStatus
-from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from http.server import BaseHTTPRequestHandler, HTTPServer
 from importlib import resources
 from urllib.parse import parse_qs, urlsplit
 
@@ -65,6 +72,10 @@ __all__ = ["SandboxServer", "serve", "page"]
 
 #: Largest request body [bytes].
 MAX_BODY = 64 * 1024
+#: Seconds a connection may take to send a whole request head before it is closed.
+HEAD_TIMEOUT = 2.0
+#: Most connections that may wait for their request head at once (the oldest is closed first).
+MAX_WAITING = 256
 #: Most particles and springs a served sandbox may hold.
 MAX_PARTICLES, MAX_SPRINGS = 10_000, 100_000
 
@@ -93,9 +104,14 @@ class SandboxServer:
         token: The secret every API call must carry (a fresh random one if None).
         max_particles, max_springs: Most particles and springs the scene may grow to (422 beyond).
         max_body: Largest request body [bytes] (413 beyond).
-        timeout: Socket read timeout [s]: a request or body slower than this is dropped (408).
+        timeout: Socket read timeout [s] of a request being served: a body slower than this is
+            dropped (408).
         workers: Most requests served at once (threads).
-        backlog: Listen backlog: connections that wait for a worker.
+        backlog: Listen backlog: connections not yet accepted.
+        head_timeout: Seconds a connection may take to send its whole request head (and a
+            kept-alive one to start its next) before it is closed; at most ``timeout``.
+        max_waiting: Most connections waiting for their request head at once; beyond it the
+            oldest is closed. Waiting connections cost a socket and a buffer, never a thread.
         log: Called with one line for each unexpected server error (default: print to stderr).
 
     Raises:
@@ -105,7 +121,8 @@ class SandboxServer:
     def __init__(self, sandbox: Sandbox | None = None, *, host: str = "127.0.0.1", port: int = 8765,
                  fps: float = 60.0, token: str | None = None, max_particles: int = MAX_PARTICLES,
                  max_springs: int = MAX_SPRINGS, max_body: int = MAX_BODY, timeout: float = 5.0,
-                 workers: int = 32, backlog: int = 128, log=None):
+                 workers: int = 32, backlog: int = 128, head_timeout: float = HEAD_TIMEOUT,
+                 max_waiting: int = MAX_WAITING, log=None):
         self.sandbox = sandbox if sandbox is not None else Sandbox()
         self.lock = threading.Lock()
         self.fps = float(fps)
@@ -115,13 +132,18 @@ class SandboxServer:
         self.token = token if token is not None else secrets.token_urlsafe(32)
         self._token = self.token.encode()
         for what, value in (("max_particles", max_particles), ("max_springs", max_springs),
-                            ("max_body", max_body), ("workers", workers), ("backlog", backlog)):
+                            ("max_body", max_body), ("workers", workers), ("backlog", backlog),
+                            ("max_waiting", max_waiting)):
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise SceneError(f"interact: {what} must be an integer >= 1, got {value!r}")
         if not (isinstance(timeout, (int, float)) and math.isfinite(timeout) and timeout > 0):
             raise SceneError(f"interact: timeout must be a finite number of seconds > 0, got {timeout!r}")
         self.max_particles, self.max_springs, self.max_body = max_particles, max_springs, max_body
         self.timeout = float(timeout)
+        if not (isinstance(head_timeout, (int, float)) and math.isfinite(head_timeout) and head_timeout > 0):
+            raise SceneError(f"interact: head_timeout must be a finite number of seconds > 0, got {head_timeout!r}")
+        #: Seconds a connection may take to send its request head (at most ``timeout``).
+        self.head_timeout = min(float(head_timeout), self.timeout)
         self.log = log if log is not None else (lambda line: print(line, file=sys.stderr, flush=True))
         self.paused = False
         #: The last blow-up message (the simulation pauses on one), or None.
@@ -130,7 +152,8 @@ class SandboxServer:
         self._threads: list[threading.Thread] = []
         try:
             self.httpd = _HTTPServer((host, int(port)), _handler(self), workers=workers, backlog=backlog,
-                                     log=self.log)
+                                     log=self.log, read_timeout=self.timeout, head_timeout=self.head_timeout,
+                                     max_waiting=max_waiting)
         except OSError as e:
             raise SceneError(f"cannot serve on {host}:{port}: {e.strerror or e}") from None
         port = self.port
@@ -384,54 +407,232 @@ def _dumps(reply: dict) -> bytes:
 # --- HTTP ---------------------------------------------------------------------------------------------
 
 
-class _HTTPServer(ThreadingHTTPServer):
-    """A threading HTTP server with at most ``workers`` request threads and a listen backlog.
+class _Reader:
+    """The file http.server reads a request from: bytes the loop already received, then the socket.
 
-    The accept loop waits for a free worker, so a burst waits in the kernel's backlog instead of
-    starting a thread per connection; a client that disconnects is dropped without a traceback.
+    Only what :class:`BaseHTTPRequestHandler` uses (``readline``, ``read``); the socket's timeout
+    bounds every wait (``TimeoutError``). What is left after one request (a pipelined next
+    request) stays in :attr:`buf` and goes back to the loop with the connection.
     """
 
-    daemon_threads = True
+    def __init__(self, sock: socket.socket, data: bytes):
+        self.sock, self.buf = sock, bytearray(data)
 
-    def __init__(self, address, handler, *, workers: int, backlog: int, log):
+    def _fill(self) -> bool:
+        chunk = self.sock.recv(65536)
+        self.buf += chunk
+        return bool(chunk)
+
+    def readline(self, limit: int = -1) -> bytes:
+        while True:
+            i = self.buf.find(b"\n")
+            if i >= 0 and (limit < 0 or i < limit):
+                n = i + 1
+                break
+            if 0 <= limit <= len(self.buf) or not self._fill():
+                n = len(self.buf) if limit < 0 else min(limit, len(self.buf))
+                break
+        line = bytes(self.buf[:n])
+        del self.buf[:n]
+        return line
+
+    def read(self, n: int = -1) -> bytes:
+        while (n < 0 or len(self.buf) < n) and self._fill():
+            pass
+        n = len(self.buf) if n < 0 else min(n, len(self.buf))
+        data = bytes(self.buf[:n])
+        del self.buf[:n]
+        return data
+
+    def close(self) -> None:
+        pass
+
+
+#: The end of a request head (http.server also accepts bare newlines).
+_HEAD_END = re.compile(rb"\r?\n\r?\n")
+
+
+class _Waiting:
+    """A connection the loop holds until its request head is complete."""
+
+    __slots__ = ("sock", "address", "buf", "deadline")
+
+    def __init__(self, sock, address, buf: bytes, deadline: float):
+        self.sock, self.address, self.buf, self.deadline = sock, address, bytearray(buf), deadline
+
+
+class _HTTPServer(HTTPServer):
+    """An HTTP server whose one loop thread holds every connection until its request head is complete.
+
+    Connections wait in a selector (epoll where there is one), costing a socket and a small
+    buffer each, never a thread: a head must be complete within ``head_timeout`` seconds of the
+    connection (or of its previous reply, for a kept-alive one), and at most
+    ``max_waiting`` connections may wait at once (the oldest is closed first). Only a complete head
+    takes one of ``workers`` request threads, for its one request; a kept-alive connection then
+    goes back to the loop. A client that disconnects is dropped without a traceback.
+    """
+
+    def __init__(self, address, handler, *, workers: int, backlog: int, log, read_timeout: float,
+                 head_timeout: float, max_waiting: int):
         self.request_queue_size = backlog
         self.log = log
+        self.read_timeout, self.head_timeout, self.max_waiting = read_timeout, head_timeout, max_waiting
         self.closing = threading.Event()
-        self._slots = threading.BoundedSemaphore(workers)
+        self._workers = workers
+        self._jobs: queue.SimpleQueue = queue.SimpleQueue()
+        self._returned: queue.SimpleQueue = queue.SimpleQueue()
         self._live: dict[threading.Thread, socket.socket] = {}
         self._live_lock = threading.Lock()
-        #: The most requests served at once so far.
+        self._pool: list[threading.Thread] = []
+        self._tls = threading.local()
+        self._wake_r, self._wake_w = socket.socketpair()
+        self._wake_r.setblocking(False)
+        self._wake_w.setblocking(False)
+        self._stopped = threading.Event()
+        self._stopped.set()
+        #: The most requests served at once so far, and the connections this server closed for want
+        #: of a complete head (too slow, or the oldest beyond ``max_waiting``).
         self.peak_workers = 0
+        self.dropped = 0
         super().__init__(address, handler)
 
-    def process_request(self, request, client_address):
-        while not self._slots.acquire(timeout=0.05):
-            if self.closing.is_set():
-                self.shutdown_request(request)
-                return
-        t = threading.Thread(target=self._work, args=(request, client_address), name="particledyn-http-worker",
-                             daemon=True)
-        with self._live_lock:
-            self._live[t] = request
-            self.peak_workers = max(self.peak_workers, len(self._live))
-        try:
-            t.start()
-        except RuntimeError:  # cannot start a thread: drop this connection
-            with self._live_lock:
-                self._live.pop(t, None)
-            self._slots.release()
-            self.shutdown_request(request)
+    # --- the loop ----------------------------------------------------------------------------------
 
-    def _work(self, request, client_address):
+    def serve_forever(self, poll_interval: float = 0.05) -> None:
+        self._stopped.clear()
+        self._pool = [threading.Thread(target=self._work, name="particledyn-http-worker", daemon=True)
+                      for _ in range(self._workers)]
+        for t in self._pool:
+            t.start()
+        waiting: dict[socket.socket, _Waiting] = {}  # in arrival order: the oldest first
+        sel = selectors.DefaultSelector()
         try:
-            self.finish_request(request, client_address)
-        except Exception:
-            self.handle_error(request, client_address)
+            self.socket.setblocking(False)
+            sel.register(self.socket, selectors.EVENT_READ, "listen")
+            sel.register(self._wake_r, selectors.EVENT_READ, "wake")
+            while not self.closing.is_set():
+                now = time.monotonic()
+                wait = poll_interval if not waiting else max(0.0, min(poll_interval, next(iter(waiting.values())).deadline - now))
+                for key, _ in sel.select(wait):
+                    if key.data == "listen":
+                        self._accept(sel, waiting)
+                    elif key.data == "wake":
+                        with contextlib.suppress(OSError):
+                            while self._wake_r.recv(4096):
+                                pass
+                    else:
+                        self._receive(sel, waiting, key.data)
+                while True:  # connections back from a worker (kept alive)
+                    try:
+                        sock, address, buf = self._returned.get_nowait()
+                    except queue.Empty:
+                        break
+                    self._hold(sel, waiting, _Waiting(sock, address, buf, time.monotonic() + self.head_timeout))
+                now = time.monotonic()
+                while waiting and next(iter(waiting.values())).deadline <= now:  # too slow: closed
+                    self._drop(sel, waiting, next(iter(waiting)))
         finally:
-            self.shutdown_request(request)
+            for sock in list(waiting):
+                self._drop(sel, waiting, sock)
+            sel.close()
+            for _ in self._pool:
+                self._jobs.put(None)
+            self._stopped.set()
+
+    def _accept(self, sel, waiting) -> None:
+        for _ in range(64):
+            try:
+                sock, address = self.socket.accept()
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:  # out of file descriptors, or a connection reset before accept
+                return
+            sock.setblocking(False)
+            self._hold(sel, waiting, _Waiting(sock, address, b"", time.monotonic() + self.head_timeout))
+
+    def _hold(self, sel, waiting, w: _Waiting) -> None:
+        """Waits for ``w``'s head (or hands it on at once if its buffer holds one), within the cap."""
+        if self._complete(w):
+            self._dispatch(w)
+            return
+        try:
+            w.sock.setblocking(False)
+            sel.register(w.sock, selectors.EVENT_READ, w)
+        except (OSError, ValueError):
+            self._close(w.sock)
+            return
+        waiting[w.sock] = w
+        while len(waiting) > self.max_waiting:  # the oldest goes first
+            self._drop(sel, waiting, next(iter(waiting)))
+
+    def _receive(self, sel, waiting, w: _Waiting) -> None:
+        try:
+            chunk = w.sock.recv(65536)
+        except (BlockingIOError, InterruptedError):
+            return
+        except OSError:
+            chunk = b""
+        if not chunk:  # gone (or reset) before its head was complete
+            self._drop(sel, waiting, w.sock, count=False)
+            return
+        w.buf += chunk
+        if self._complete(w):
+            sel.unregister(w.sock)
+            del waiting[w.sock]
+            self._dispatch(w)
+
+    @staticmethod
+    def _complete(w: _Waiting) -> bool:
+        """A whole head, or more than a head may be (http.server then answers 414 or 431)."""
+        return len(w.buf) > 65536 + 8192 or _HEAD_END.search(w.buf.lstrip(b"\r\n")) is not None
+
+    def _dispatch(self, w: _Waiting) -> None:
+        self._jobs.put((w.sock, w.address, bytes(w.buf)))
+
+    def _drop(self, sel, waiting, sock, count: bool = True) -> None:
+        w = waiting.pop(sock, None)
+        if w is not None:
+            self.dropped += count
+            with contextlib.suppress(KeyError, ValueError):
+                sel.unregister(sock)
+        self._close(sock)
+
+    @staticmethod
+    def _close(sock) -> None:
+        with contextlib.suppress(OSError):
+            sock.shutdown(socket.SHUT_RDWR)
+        sock.close()
+
+    # --- the workers ------------------------------------------------------------------------------
+
+    def _work(self) -> None:
+        me = threading.current_thread()
+        while (job := self._jobs.get()) is not None:
+            sock, address, data = job
+            if self.closing.is_set():
+                self._close(sock)
+                continue
             with self._live_lock:
-                self._live.pop(threading.current_thread(), None)
-            self._slots.release()
+                self._live[me] = sock
+                self.peak_workers = max(self.peak_workers, len(self._live))
+            keep = None
+            try:
+                sock.settimeout(self.read_timeout)
+                self._tls.data = data
+                handler = self.RequestHandlerClass(sock, address, self)
+                if not handler.close_connection and not self.closing.is_set():
+                    keep = handler.rfile.buf
+            except Exception:
+                self.handle_error(sock, address)
+            finally:
+                with self._live_lock:
+                    self._live.pop(me, None)
+            if keep is None:
+                self._close(sock)
+            else:
+                self._returned.put((sock, address, bytes(keep)))
+                with contextlib.suppress(OSError):
+                    self._wake_w.send(b"x")
 
     def handle_error(self, request, client_address):
         exc = sys.exc_info()[1]
@@ -440,18 +641,45 @@ class _HTTPServer(ThreadingHTTPServer):
         self.log(f"particledyn interact: error serving {client_address[0]}: {type(exc).__name__}: "
                  f"{' '.join(str(exc).split())[:300]}")
 
+    # --- stopping ---------------------------------------------------------------------------------
+
+    def shutdown(self) -> None:
+        """Ends the loop (its waiting connections are closed) and waits for it."""
+        self.closing.set()
+        with contextlib.suppress(OSError):
+            self._wake_w.send(b"x")
+        self._stopped.wait()
+
     def close_requests(self, timeout: float) -> None:
-        """Ends every connection in progress (their reads fail at once) and joins their threads."""
+        """Ends every connection in progress (their reads fail at once) and joins the workers."""
+        self.closing.set()
         with self._live_lock:
-            live = list(self._live.items())
-        for _, request in live:
-            try:
+            live = list(self._live.values())
+        for request in live:
+            with contextlib.suppress(OSError):
                 request.shutdown(socket.SHUT_RDWR)
-            except OSError:
-                pass
+        for _ in self._pool:
+            self._jobs.put(None)
         deadline = time.monotonic() + timeout
-        for t, _ in live:
+        for t in self._pool:
             t.join(max(0.0, deadline - time.monotonic()))
+        while True:  # connections that were handed on but never served
+            try:
+                job = self._jobs.get_nowait()
+            except queue.Empty:
+                break
+            if job is not None:
+                self._close(job[0])
+        while True:
+            try:
+                self._close(self._returned.get_nowait()[0])
+            except queue.Empty:
+                break
+
+    def server_close(self) -> None:
+        super().server_close()
+        self._wake_r.close()
+        self._wake_w.close()
 
 
 _LENGTH = re.compile(r"-?[0-9]{1,19}")
@@ -464,6 +692,16 @@ def _handler(app: SandboxServer):
         def version_string(self):
             return "particledyn"
         timeout = app.timeout  # every socket read: a stalled client frees its worker
+
+        def setup(self):
+            super().setup()
+            self.rfile.close()  # what the loop already read comes first
+            self.rfile = _Reader(self.connection, self.server._tls.data)
+
+        def handle(self):
+            """One request; a kept-alive connection goes back to the loop for its next head."""
+            self.close_connection = True
+            self.handle_one_request()
 
         def log_message(self, format, *args):  # quiet: the page polls many times a second
             pass

@@ -35,6 +35,7 @@ import signal
 import sys
 
 from ..errors import InstabilityError, SceneError
+from . import commands
 from .arguments import PROG, make_parser
 from .commands import cmd_bench, cmd_interact, cmd_scenes
 from .inputs import quiet_rerun, resolve_scene
@@ -62,7 +63,7 @@ def main(argv=None) -> int:
         saved_rust_log = os.environ.get("RUST_LOG")
         try:
             with SignalGuard() as signals:
-                return _main(argv, signals)
+                code = _main(argv, signals)
         finally:
             if saved_rust_log is None:
                 os.environ.pop("RUST_LOG", None)
@@ -71,7 +72,19 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:  # Ctrl-C before the guard's handlers were in place, or as they came off
         stop = Interrupted(signal.SIGINT)
         _say(stop)
-        return 128 + stop.signum
+        code = 128 + stop.signum
+    if argv is None and commands.served:  # the program itself (not a call from Python): leave promptly
+        _leave(code)
+    return code
+
+
+def _leave(code: int) -> None:
+    """Ends the process at once with ``code``, output flushed: ``interact`` has nothing left to
+    close, and unloading Warp's native libraries at interpreter exit takes seconds."""
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):
+            stream.flush()
+    os._exit(code)
 
 
 def _main(argv, signals: SignalGuard) -> int:

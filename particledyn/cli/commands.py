@@ -67,5 +67,11 @@ def cmd_interact(args) -> int:
     make_solver(args.solver, None, None)
     init_warp(args.verbose)
     check_device(args.device, args.verbose)
+    global served
+    served = True
     return serve(port=args.port, device=args.device, precision=args.precision, solver=args.solver,
                  duration=args.duration, max_frames=args.max_frames, open_browser=args.open)
+
+
+#: Whether this process served ``interact`` (the program then leaves without Python's slow teardown).
+served = False

@@ -8,7 +8,9 @@
     system = b.build(device="cpu", precision="float32")
     system.run(pd.RK4(), 1e-3, 100)   # the fast path; pd.RK4().step(system, 1e-3) is the reference
 
-``import particledyn`` does not import Rerun: recordings import it on demand.
+``import particledyn`` does not import Rerun: recordings import it on demand. Warp starts
+quietly the first time a name here needs it (no banner, no module-load lines, no missing-driver
+warning); call ``pd.init_warp(verbose=True)`` first for Warp's messages.
 """
 
 
@@ -78,6 +80,11 @@ def __getattr__(name: str):
         raise AttributeError(f"module 'particledyn' has no attribute {name!r}")
     import importlib
 
+    if module != "quiet":  # Warp starts quietly unless pd.init_warp(verbose=True) came first
+        from .quiet import start_quietly
+
+        start_quietly()
+
     value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
     globals()[name] = value
     return value
@@ -130,4 +137,5 @@ __all__ = [
     "ConvergenceError",
     "SOLVERS",
     "make_solver",
+    "init_warp",
 ]

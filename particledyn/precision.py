@@ -44,7 +44,11 @@ def resolve_precision(precision: str | Precision) -> Precision:
 
 
 def resolve_device(device) -> wp.Device:
-    """Returns the Warp device for ``"cpu"``, ``"cuda"`` or ``"cuda:N"``, or raises SceneError."""
+    """Returns the Warp device for ``"cpu"``, ``"cuda"`` or ``"cuda:N"``, or raises SceneError.
+    Starts Warp quietly if nothing has started it yet (see :mod:`particledyn.quiet`)."""
+    from .quiet import start_quietly
+
+    start_quietly()
     try:
         return wp.get_device(device)
     except Exception:

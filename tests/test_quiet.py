@@ -1,0 +1,61 @@
+"""Quiet by default: the README's Python examples print only what they print themselves (no Warp
+banner, no module-load lines, no missing-driver warning), and Warp's messages come back on request."""
+
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def readme_block(heading: str) -> str:
+    """The first ```python block after ``heading`` in the README."""
+    text = (ROOT / "README.md").read_text()
+    after = text[text.index(heading):]
+    return re.search(r"```python\n(.*?)```", after, re.S).group(1)
+
+
+def run_script(code: str, tmp_path) -> subprocess.CompletedProcess:
+    env = dict(os.environ, PYTHONPATH=str(ROOT), RERUN_ANALYTICS="0")
+    env.pop("RUST_LOG", None)
+    return subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True,
+                          timeout=600)
+
+
+def test_the_short_example_prints_only_its_own_lines(tmp_path):
+    code = readme_block("## A short example")
+    assert "init_warp" not in code  # the example does nothing special to be quiet
+    r = run_script(code, tmp_path)
+    assert r.returncode == 0, r.stderr
+    lines = r.stdout.splitlines()
+    assert len(lines) == 2 and lines[0].startswith("largest stable dt:"), r.stdout
+    assert r.stderr == ""
+    assert "Warp" not in r.stdout and "Module" not in r.stdout
+
+
+def test_the_recording_example_prints_nothing(tmp_path):
+    code = readme_block("## Recording from Python").replace("pd.init_warp()", "pass")
+    r = run_script(code, tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout == "" and r.stderr == ""
+    assert (tmp_path / "run.rrd").stat().st_size > 0
+
+
+def test_warp_speaks_when_asked(tmp_path):
+    code = ("import particledyn as pd\npd.init_warp(verbose=True)\nb = pd.Builder()\nb.add_particle((0, 0, 0))\n"
+            "b.build().run(pd.Euler(), 1e-3, 1)\n")
+    r = run_script(code, tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "Warp " in r.stdout + r.stderr and "initialized" in r.stdout
+
+
+def test_init_warp_is_in_help():
+    import pydoc
+
+    import particledyn as pd
+
+    assert "init_warp" in pd.__all__ and "init_warp" in pydoc.render_doc(pd)

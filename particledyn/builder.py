@@ -232,7 +232,7 @@ class Builder:
 
     def add_collider(self, collider):
         """Adds a collider object (see ``add_plane``); returns it."""
-        self._colliders.append(collider)
+        self._colliders.append(validate.collider(collider, "add_collider"))
         return collider
 
     def add_plane(self, point, normal, restitution: float = 0.5, friction: float = 0.0) -> int:

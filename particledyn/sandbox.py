@@ -24,10 +24,10 @@ The web front end is :mod:`particledyn.webapp` (``particledyn interact``).
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 
+from . import validate
 from .builder import Builder
 from .errors import InstabilityError, SceneError
 from .forces import Drag, Gravity
@@ -42,14 +42,7 @@ __all__ = ["Sandbox"]
 
 
 def _finite(value, what: str) -> float:
-    if isinstance(value, (bool, np.bool_)) or isinstance(value, str):
-        raise SceneError(f"{what} must be a number, got {value!r}")
-    try:
-        f = float(value)
-    except (TypeError, ValueError, OverflowError):
-        raise SceneError(f"{what} must be a finite number, got {value!r}") from None
-    if not math.isfinite(f):
-        raise SceneError(f"{what} must be finite, got {value!r}")
+    f = validate.finite(value, what)  # an int or a float: no bools, strings or bytes
     return f
 
 
@@ -132,7 +125,7 @@ class Sandbox:
         self.substeps = int(substeps)
         #: Solver step [s].
         self.dt = self.frame_dt / self.substeps
-        self.solver = make_solver(solver) if isinstance(solver, str) else solver
+        self.solver = make_solver(solver) if isinstance(solver, str) else validate.solver(solver, "sandbox: solver")
         self.device, self.precision = device, precision
         self._dtype = resolve_precision(precision).np_dtype
         self._mouse_proto = MouseSpring(mouse_stiffness, mouse_damping)

@@ -21,12 +21,12 @@ use ``system.run`` whatever the solver.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 import warp as wp
 
+from . import validate
 from .errors import InstabilityError, SceneError
 from .system import blown_up_component
 from .fused import NotFusable
@@ -60,9 +60,8 @@ class Stepper:
     """
 
     def __init__(self, system, solver, dt: float, *, graph_steps: int = 64):
-        dt = float(dt)
-        if not math.isfinite(dt) or dt <= 0.0:
-            raise SceneError(f"time step dt must be finite and > 0, got {dt!r}")
+        dt = validate.time_step(dt)
+        validate.solver(solver, "run: solver")
         self.system, self.solver, self.dt = system, solver, dt
         self.graph_steps = max(0, int(graph_steps) // 2 * 2)
         self._model_version = None

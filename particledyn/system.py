@@ -144,7 +144,7 @@ class ParticleSystem:
                 validate.finite_state(a, "set_state", self.particle_count, self.precision)
                 self._y.assign(np.asarray(a, dtype=self.precision.np_dtype).reshape(-1))
         else:
-            a = np.asarray(state, dtype=np.float64)
+            a = validate.state_values(state, "set_state: state")
             if a.size != self.dim:
                 raise SceneError(f"set_state: state has {a.size} values, the system needs dim = {self.dim}")
             validate.finite_state(a, "set_state", self.particle_count, self.precision)
@@ -517,7 +517,7 @@ class ParticleSystem:
     def max_stable_dt(self, solver) -> float:
         """Estimated largest step [s] at which ``solver`` is stable (inf if unconditional, 0 if none):
         ``solver.max_stable_dt(system)``, from the bounds above (see solvers/stability.py)."""
-        return float(solver.max_stable_dt(self))
+        return float(validate.solver(solver, "max_stable_dt: solver").max_stable_dt(self))
 
     def preflight(self, solver, dt: float) -> None:
         """Refuses a step ``dt`` [s] beyond ``solver``'s estimated stability limit on this scene, before
@@ -652,7 +652,7 @@ class ParticleSystem:
         from .stepper import Stepper
 
         steps = validate.count(steps, "run: steps")
-        key = (solver, float(dt))
+        key = (validate.solver(solver, "run: solver"), validate.time_step(dt, "run: time step dt"))
         stepper = self._steppers.get(key)
         if stepper is None:
             if len(self._steppers) >= 4:

@@ -43,7 +43,8 @@ from .errors import SceneError
 
 __all__ = ["number", "finite", "scalar", "non_negative", "positive", "boolean", "count", "vec3", "vec3s",
            "reals", "each", "indices", "elements", "in_range", "resolution", "RESOLUTION", "memory", "physical_memory",
-           "PARTICLE_BYTES", "SPRING_BYTES", "DEVICE_PARTICLE_SCALARS", "DEVICE_SPRING_BYTES", "finite_state"]
+           "PARTICLE_BYTES", "SPRING_BYTES", "DEVICE_PARTICLE_SCALARS", "DEVICE_SPRING_BYTES", "finite_state",
+           "time_step", "instance", "solver", "system", "collider", "path", "state_values"]
 
 _INT64 = np.iinfo(np.int64)
 
@@ -133,6 +134,61 @@ def count(value, what: str, minimum: int = 0, maximum: int | None = None) -> int
     return n
 
 
+def time_step(value, what: str = "time step dt") -> float:
+    """A time step [s]: a finite number > 0 (a string, None or a bool is refused, never parsed)."""
+    x = number(value, what)
+    if not math.isfinite(x) or x <= 0.0:
+        _fail(what, f"must be finite and > 0, got {_short(value)}")
+    return x
+
+
+# --- objects ------------------------------------------------------------------------------------
+
+def instance(value, kind: type, what: str, example: str):
+    """``value`` itself if it is a ``kind``; else SceneError naming ``what``, an ``example`` of
+    what goes there and the value given."""
+    if not isinstance(value, kind):
+        _fail(what, f"must be {example}, got {_short(value)}")
+    return value
+
+
+def solver(value, what: str):
+    """A solver object (:class:`~particledyn.Solver`); a solver's name is refused with the call that
+    makes one (``pd.make_solver(name)``)."""
+    from .solvers.base import Solver
+
+    if isinstance(value, str):
+        _fail(what, f"must be a solver object such as pd.RK4() or pd.make_solver({value[:40]!r}), got {_short(value)}")
+    return instance(value, Solver, what, "a solver object such as pd.RK4()")
+
+
+def system(value, what: str):
+    """A system with Witkin's solver interface (``dim``, ``get_state``, ``set_state``,
+    ``deriv_eval``), such as a :class:`~particledyn.ParticleSystem` from ``Builder.build()``."""
+    if not all(hasattr(value, name) for name in ("dim", "get_state", "set_state", "deriv_eval")):
+        _fail(what, f"must be a ParticleSystem (from Builder.build()), got {_short(value)}")
+    return value
+
+
+def collider(value, what: str):
+    """A collider object (:class:`~particledyn.Collider`, e.g. ``pd.Planes()``)."""
+    from .colliders import Collider
+
+    return instance(value, Collider, what, "a collider object such as pd.Planes()")
+
+
+def path(value, what: str) -> str:
+    """A file name: a non-empty ``str`` or ``os.PathLike`` (a number, bytes or None is refused,
+    never turned into a file named ``123``)."""
+    if isinstance(value, os.PathLike):
+        value = os.fspath(value)
+    if not isinstance(value, str):
+        _fail(what, f"must be a file name (a str or a path), got {_short(value)}")
+    if not value or "\0" in value:
+        _fail(what, f"must be a non-empty file name without NUL characters, got {_short(value)}")
+    return value
+
+
 # --- arrays -------------------------------------------------------------------------------------
 
 def _has_bools(values) -> bool:
@@ -152,6 +208,11 @@ def _array(values, what: str, words: str) -> np.ndarray:
     if a.dtype.kind not in "iuf" or _has_bools(values):
         _fail(what, f"must be {words}, got {_short(values)}")
     return a
+
+
+def state_values(values, what: str) -> np.ndarray:
+    """A state given as numbers (any shape; the caller checks the size) as float64."""
+    return _array(values, what, "an array of numbers").astype(np.float64)
 
 
 def vec3(value, what: str, *, nonzero: bool = False) -> np.ndarray:

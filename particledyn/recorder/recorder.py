@@ -21,7 +21,9 @@ from typing import NamedTuple
 import numpy as np
 import warp as wp
 
+from .. import validate
 from ..colliders import PlaneOutline
+from ..errors import SceneError
 from ..forces.springs import Springs
 from .drawing import (_COOLWARM, _NAILED_COLOR, _PARTICLE_COLOR, _PLANE_COLOR, _SPRING_COLOR, _SURFACE_COLOR,
                       _VIRIDIS, COLOR_BY, Drawing, DrawsOutline, DrawsSegments, _colormap, _quad, drawn_segments,
@@ -140,10 +142,12 @@ class Recorder:
                  queue_size: int = 4, max_springs: int = 200_000, flush_every: int = 64,
                  overwrite: bool = False,
                  application_id: str = "particledyn", recording_id: str | None = None):
-        if path is not None and not str(path):
-            raise ValueError("Recorder: path is empty (give a .rrd file name, or None with spawn/connect)")
+        if path is not None:
+            path = validate.path(path, "Recorder: path")
+        if system is not None:
+            validate.system(system, "Recorder: system")
         if path is None and not spawn and not connect:
-            raise ValueError("Recorder needs a path, spawn=True or a connect URL")
+            raise SceneError("Recorder needs a path, spawn=True or a connect URL")
         if color_by is not None and color_by not in COLOR_BY:
             raise ValueError(f"Recorder: color_by must be one of {COLOR_BY} or None, got {color_by!r}")
         if shading not in ("baked", "normals", None):
@@ -636,6 +640,9 @@ def record(system, solver, dt: float, steps: int, path=None, *, every: int = 1, 
     file, or None with ``spawn=True`` / ``connect=URL``): frame 0 and a frame after every ``every``
     steps and after the last. ``options`` go to :class:`Recorder`. Returns the closed recorder
     (``frame_count``, ``log_seconds``)."""
+    validate.system(system, "record: system"), validate.solver(solver, "record: solver")
+    validate.time_step(dt, "record: time step dt"), validate.count(steps, "record: steps")
+    validate.count(every, "record: every", minimum=1)
     with Recorder(path, system, **options) as rec:
         rec.run(solver, dt, steps, every=every)
     return rec

@@ -6,7 +6,7 @@ import math
 
 import warp as wp
 
-from ..errors import SceneError
+from .. import validate
 
 __all__ = ["Solver"]
 
@@ -60,9 +60,8 @@ class Solver:
                 stability limit on the scene (``system.check_stability = False`` opts out); or a
                 blow-up caught by the watchdog.
         """
-        dt = float(dt)
-        if not math.isfinite(dt) or dt <= 0.0:
-            raise SceneError(f"time step dt must be finite and > 0, got {dt!r}")
+        dt = validate.time_step(dt)
+        validate.system(system, f"{self.name}.step: system")
         system.preflight(self, dt)
         system.begin_step()
         self._evaluate = system.derivative if fast else system.deriv_eval

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 
 import warp as wp
 
+from .. import validate
 from ..errors import InstabilityError, SceneError
 from ..fused import generate, term_fields
 from ..kernels.solvers import cg as cg_kernels
@@ -93,7 +94,10 @@ class ImplicitEuler(Solver):
 
     def __init__(self, *, tol: float = 1e-6, max_iter: int = 1000, check_every: int | None = None):
         super().__init__()
-        tol = float(tol)
+        tol = validate.finite(tol, "implicit-euler: tol")
+        max_iter = validate.count(max_iter, "implicit-euler: max_iter", minimum=1)
+        if check_every is not None:
+            check_every = validate.count(check_every, "implicit-euler: check_every", minimum=1)
         if not (math.isfinite(tol) and 0.0 < tol < 1.0):
             raise SceneError(f"implicit-euler: tol must be in (0, 1), got {tol!r}")
         if int(max_iter) < 1:

@@ -8,6 +8,7 @@ from typing import NamedTuple
 import numpy as np
 import warp as wp
 
+from .. import validate
 from ..errors import InstabilityError, SceneError
 from ..kernels import stepper as fused_kernels
 from ..kernels.solvers import rk45 as kernels
@@ -39,10 +40,7 @@ def check_tolerances(name: str, rtol, atol) -> tuple[float | None, float | None]
         if value is None:
             values.append(None)
             continue
-        try:
-            value = float(value)
-        except (TypeError, ValueError):
-            raise SceneError(f"{name}: {what} must be a number, got {value!r}") from None
+        value = validate.number(value, f"{name}: {what}")  # no strings, bytes or bools
         if not math.isfinite(value) or value < 0.0:
             raise SceneError(f"{name}: {what} must be finite and >= 0, got {what}={value!r}")
         values.append(value)

@@ -184,8 +184,10 @@ def path(value, what: str) -> str:
         value = os.fspath(value)
     if not isinstance(value, str):
         _fail(what, f"must be a file name (a str or a path), got {_short(value)}")
-    if not value or "\0" in value:
-        _fail(what, f"must be a non-empty file name without NUL characters, got {_short(value)}")
+    if not value:
+        _fail(what, "is empty (give a file name)")
+    if "\0" in value:
+        _fail(what, f"must be a file name without NUL characters, got {_short(value)}")
     return value
 
 

@@ -25,10 +25,23 @@ def run_script(code: str, tmp_path) -> subprocess.CompletedProcess:
                           timeout=600)
 
 
-def test_the_short_example_prints_only_its_own_lines(tmp_path):
-    code = readme_block("## A short example")
-    assert "init_warp" not in code  # the example does nothing special to be quiet
-    r = run_script(code, tmp_path)
+SCRIPT = """
+import particledyn as pd
+
+b = pd.Builder()
+grid = b.add_cloth_grid(8, 8, 0.02, origin=(0, 1, 0), mass=0.01, stiffness=500.0, damping=0.05)
+b.nail(grid[0])
+b.add_force(pd.Gravity((0, -9.81, 0)))
+system = b.build(device="cpu", precision="float32")
+solver = pd.RK4()
+print("largest stable dt:", system.max_stable_dt(solver))
+system.run(solver, 1e-3, 10)
+print(system.time, system.positions().shape)
+"""
+
+
+def test_a_script_prints_only_its_own_lines(tmp_path):
+    r = run_script(SCRIPT, tmp_path)  # nothing special done to be quiet
     assert r.returncode == 0, r.stderr
     lines = r.stdout.splitlines()
     assert len(lines) == 2 and lines[0].startswith("largest stable dt:"), r.stdout
@@ -36,8 +49,8 @@ def test_the_short_example_prints_only_its_own_lines(tmp_path):
     assert "Warp" not in r.stdout and "Module" not in r.stdout
 
 
-def test_the_recording_example_prints_nothing(tmp_path):
-    code = readme_block("## Recording from Python").replace("pd.init_warp()", "pass")
+def test_the_readme_recording_example_prints_nothing(tmp_path):
+    code = readme_block("## Recording from Python").replace("pd.init_warp()", "pass")  # quiet without it too
     r = run_script(code, tmp_path)
     assert r.returncode == 0, r.stderr
     assert r.stdout == "" and r.stderr == ""

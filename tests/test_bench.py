@@ -87,6 +87,7 @@ def test_fit_order_and_time_to_reach_on_known_curves():
     assert accuracy.time_to_reach(points, 1e-9) is None
 
 
+@pytest.mark.slow
 def test_work_precision_orders_and_the_closed_form(tmp_path):
     a = _ns(problems=["spring"], solvers=["rk4", "verlet", "dop853"], precision="float64", quick=True, no_peer=True,
             repeats=1, levels=4, tolerances=[1e-4, 1e-8], max_run_seconds=5.0)
@@ -101,6 +102,7 @@ def test_work_precision_orders_and_the_closed_form(tmp_path):
     assert study["summary"] and all("fastest" in s for s in study["summary"] if s["level"] >= 1e-4)
 
 
+@pytest.mark.slow
 def test_quick_bench_writes_its_files_and_lists_diverged_runs(tmp_path):
     out = tmp_path / "acc"
     proc = subprocess.run([sys.executable, "-m", "particledyn", "bench", "accuracy", "--quick", "--problems",

@@ -66,6 +66,7 @@ def test_within_the_limit_there_is_no_growth(scene):
         assert abs(measured_growth(b, name, wh / w, 200, w) - 1.0) < 2e-3, name
 
 
+@pytest.mark.slow
 def test_every_row_whose_measurement_and_prediction_disagree_says_why(scene):
     _, _, w, _ = scene
     a = bench.build_parser().parse_args(["stability"])

@@ -290,7 +290,8 @@ def cloth_on_ramp(mu, precision="float32", device="cpu", n=6, theta=0.2):
 CLOTH = ["symplectic-euler", "verlet", "rk4"] + [name for name in ("implicit-euler",) if name in pd.SOLVERS]
 
 
-@pytest.mark.parametrize("name", CLOTH)
+@pytest.mark.parametrize("name", [n if n in ("symplectic-euler", "verlet") else pytest.param(n, marks=pytest.mark.slow)
+                                  for n in CLOTH])
 def test_dropped_cloth_ends_resting_on_the_floor(name, device):
     # The floor is tilted so that the cloth lands edge first, folds down and is held by friction.
     system, normal, _ = cloth_on_ramp(0.5, device=device)

@@ -39,7 +39,9 @@ def test_example_steps_through_system_run_and_records_through_pd_recorder(script
     assert not imported
 
 
-@pytest.mark.parametrize("script", EXAMPLES, ids=lambda p: p.stem)
+# hanging_cloth (the README's) runs by default; the others are slow studies (`pytest -m slow`)
+@pytest.mark.parametrize("script", [s if s.stem == "hanging_cloth" else pytest.param(s, marks=pytest.mark.slow)
+                                    for s in EXAMPLES], ids=lambda p: p.stem)
 def test_example_runs_two_frames(script, tmp_path, device):
     out = tmp_path / f"{script.stem}.rrd"
     r = _run(script, tmp_path, "--device", device, "--num-frames", "2", "--out", str(out))

@@ -57,6 +57,7 @@ def test_phase_space_norm_shrinks_by_exact_factor(device, precision, rest):
     assert solver.last_residual <= solver.tol
 
 
+@pytest.mark.slow
 def test_first_order_in_a_dt_sweep():
     k, m, T = 4.0, 1.0, 2.0
     w = math.sqrt(k / m)

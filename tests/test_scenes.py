@@ -250,6 +250,7 @@ def test_a_named_solver_is_kept_at_a_stable_dt_and_a_given_dt_as_it_is():
         choose(scene, system, "leapfrog")
 
 
+@pytest.mark.slow
 def test_implicit_euler_is_capped_by_the_forces_it_treats_explicitly():
     # The rope's angle springs have no Jacobian: implicit Euler steps them explicitly. At 400
     # particles their stable step is below the scene's dt, and choose() says so.

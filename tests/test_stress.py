@@ -6,6 +6,7 @@ import pytest
 import particledyn as pd
 
 
+@pytest.mark.slow
 def test_cloth_started_from_coincident_points_recovers():
     # |l| = 0 makes l/|l| 0/0: the springs fall back to a deterministic direction and push apart
     b = pd.Builder()
@@ -63,6 +64,7 @@ def test_light_particle_sets_the_stability_limit():
     assert dt == pytest.approx(2.0 / np.sqrt(4e6))
 
 
+@pytest.mark.slow
 def test_below_the_limit_stays_bounded_above_it_refuses_clearly():
     safe = mass_ratio_chain()
     dt = safe.max_stable_dt(pd.Verlet())

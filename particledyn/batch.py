@@ -141,7 +141,8 @@ def _world_count(worlds) -> int:
 def compose_batch(system, rows) -> Composition:
     """The batched fused code of ``system``'s forces and colliders: particledyn.fused.compose's
     functions with the world index ``w`` after the struct, each term's parameter ``rows(part,
-    param)`` (a 2-D array [worlds, ...] or None) passed as its row ``F.param[w]``."""
+    param)`` (a 2-D array [worlds, ...] or None) passed as its row ``F.param[w]``; a 1-D array
+    there replaces the template's value for all worlds."""
     p = system.precision
     parts = []
     for force in system.forces:
@@ -168,9 +169,11 @@ def compose_batch(system, rows) -> Composition:
         for prm in term.params:
             row = rows(part, prm)
             name = f"t{k}_{prm.name}"
-            if row is None:
-                fields.append(f"    {name}: {annotation(prm.dtype, types)}")
-                values.append((name, prm.value))
+            if row is None or row.ndim == 1:  # the template's value, or a shared replacement
+                given = prm.value if row is None else row
+                dtype = prm.dtype if row is None else wp.array(dtype=row.dtype)
+                fields.append(f"    {name}: {annotation(dtype, types)}")
+                values.append((name, given))
                 args.append(f"F.{name}")
             else:
                 fields.append(f"    {name}: {annotation(wp.array(dtype=row.dtype, ndim=2), types)}")
@@ -343,13 +346,15 @@ class Shard:
                 put((id(s), "ks"), ks_table[None, :] * ks_c, p.scalar)
             if kd_c is not None:
                 put((id(s), "kd"), kd_table[None, :] * kd_c, p.scalar)
-            if self.cpu:  # the CPU scatter's per-spring (ks, kd, r)
-                ks_e = self._spring_scales(vary, "stiffness_scale", s, None)
-                kd_e = self._spring_scales(vary, "damping_scale", s, None)
-                ks = s.stiffness[None, :] * ks_e if ks_e is not None else np.broadcast_to(s.stiffness, (W, s.spring_count))
-                kd = s.damping[None, :] * kd_e if kd_e is not None else np.broadcast_to(s.damping, (W, s.spring_count))
-                rest = np.broadcast_to(s.rest_length, (W, s.spring_count))
+            if self.cpu:  # the CPU scatter's (ks, kd, r): a row per world of the scaled classes, the
+                # spring's class beside its ends (shared): the values of the per-spring table
+                ks = ks_table[None, :] * ks_c if ks_c is not None else np.broadcast_to(ks_table, (W, len(first)))
+                kd = kd_table[None, :] * kd_c if kd_c is not None else np.broadcast_to(kd_table, (W, len(first)))
+                rest = np.broadcast_to(s.rest_length[first], (W, len(first)))
                 put((id(s), "params"), np.stack([ks, kd, rest], axis=2).astype(p.np_dtype), p.vec3)
+                if allocate:
+                    ends = np.concatenate([s.ends, np.searchsorted(classes, s._class_of)[:, None]], axis=1)
+                    self._rows[(id(s), "ends")] = wp.array(ends.astype(np.int32), dtype=wp.vec3i, device=dev)
         if "gravity" in vary:
             g = self._part("gravity")[0]
             put((id(g), "g"), vary["gravity"][:, None, :].astype(p.np_dtype), p.vec3)

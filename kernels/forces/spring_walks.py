@@ -37,12 +37,25 @@ _INDEX_MASK = wp.constant(0x7FFFFFFF)
 # --- the CPU: each spring once, added to both ends ------------------------------------------------
 
 
+# Spring e's (ks, kd, r): its own entry params[e] (ends (a, b): one triple per spring)
+@wp.func
+def spring_parameters(ab: wp.vec2i, params: wp.array(dtype=Any), e: int):
+    return params[e]
+
+
+# Spring e's (ks, kd, r): its class's entry params[c] (ends (a, b, c): one triple per parameter
+# class, e.g. a batch world's row of its scaled classes; the same values as the per-spring table)
+@wp.func
+def spring_parameters(ab: wp.vec3i, params: wp.array(dtype=Any), e: int):
+    return params[ab[2]]
+
+
 # Fast-path scatter term (CPU): spring e computed once, f_a += f, f_b -= f   (params[e] = (ks, kd, r):
 # one load per spring, where the CPU pays an index computation per array access)
 @wp.func
 def spring_scatter(
     # Model:
-    ends: wp.array(dtype=wp.vec2i),
+    ends: wp.array(dtype=Any),
     params: wp.array(dtype=Any),
     # State in:
     e: int,
@@ -55,7 +68,7 @@ def spring_scatter(
     ab = ends[e]
     a = ab[0] & _INDEX_MASK
     b = ab[1] & _INDEX_MASK
-    q = params[e]
+    q = spring_parameters(ab, params, e)
     fa = spring_force(a, b, x[a] - x[b], v[a] - v[b], q[0], q[1], q[2])
     wp.atomic_add(f, a, fa)  # on the CPU a plain add (one index computation), in launch order
     wp.atomic_sub(f, b, fa)
@@ -66,7 +79,7 @@ def spring_scatter(
 @wp.func
 def spring_scatter_with_rest(
     # Model:
-    ends: wp.array(dtype=wp.vec2i),
+    ends: wp.array(dtype=Any),
     params: wp.array(dtype=Any),
     # State in:
     e: int,
@@ -79,7 +92,7 @@ def spring_scatter_with_rest(
     ab = ends[e]
     a = ab[0] & _INDEX_MASK
     b = ab[1] & _INDEX_MASK
-    q = params[e]
+    q = spring_parameters(ab, params, e)
     fa = spring_force_with_rest(a, b, x[a] - x[b], v[a] - v[b], q[0], q[1], q[2])
     wp.atomic_add(f, a, fa)
     wp.atomic_sub(f, b, fa)
@@ -91,12 +104,12 @@ SCATTER_GROUP = 8
 
 # The force on end a of spring e (r != 0) and whether its length is above the fallback's
 @wp.func
-def spring_share(ends: wp.array(dtype=wp.vec2i), params: wp.array(dtype=Any), e: int, x: wp.array(dtype=Any),
+def spring_share(ends: wp.array(dtype=Any), params: wp.array(dtype=Any), e: int, x: wp.array(dtype=Any),
                  v: wp.array(dtype=Any)):
     ab = ends[e]
     a = ab[0] & _INDEX_MASK
     b = ab[1] & _INDEX_MASK
-    q = params[e]
+    q = spring_parameters(ab, params, e)
     l = x[a] - x[b]
     length = wp.length(l)
     return a, b, spring_law(length, spring_unit(l, length), v[a] - v[b], q[0], q[1], q[2]), length > type(length)(
@@ -112,7 +125,7 @@ def spring_share(ends: wp.array(dtype=wp.vec2i), params: wp.array(dtype=Any), e:
 def spring_scatter_group(
     # Model:
     count: int,
-    ends: wp.array(dtype=wp.vec2i),
+    ends: wp.array(dtype=Any),
     params: wp.array(dtype=Any),
     # State in:
     g: int,

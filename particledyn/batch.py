@@ -814,11 +814,16 @@ class Shard:
                                                      st["times"], st["h"], st["active"], atol_s, rtol_s, self.acc,
                                                      st["xb"], st["vb"], *stage_arrays, st["w"]], device=dev)
             err = np.full(W, np.inf)
-            for w in np.flatnonzero(going):  # the solo norm: the system's sums of one world's terms
-                if eight:
-                    wp.utils.array_sum(w_rows[w], out=sum_rows[w])
-                else:
-                    err[w] = math.sqrt(self.template.sum(terms[int(w)]) / free_count)
+            if not eight and self.cpu:  # the solo norm, NumPy's float64 pairwise sum of each world's row at once
+                # (a reduction over the contiguous last axis sums each row as the 1-D sum does)
+                sums = np.sum(terms.numpy(), axis=1, dtype=np.float64)
+                err[going] = np.sqrt(sums[going] / free_count)
+            else:
+                for w in np.flatnonzero(going):  # the solo norm: the system's sums of one world's terms
+                    if eight:
+                        wp.utils.array_sum(w_rows[w], out=sum_rows[w])
+                    else:
+                        err[w] = math.sqrt(self.template.sum(terms[int(w)]) / free_count)
             if eight:
                 sums = st["sums"].numpy()
                 for w in np.flatnonzero(going):

@@ -103,16 +103,9 @@ def evaluation(comp, precision, cpu: bool, vary_mass: bool, vary_dt: bool) -> Ba
     return ev
 
 
-_cache: dict = {}
-
-
-def cached_kernel(factory, ev: BatchEvaluation, *extra):
-    """``factory(ev, *extra)``, made once per (factory, generated code, precision, what varies)."""
-    key = (factory.__module__, factory.__qualname__, ev.key, extra)
-    kernel = _cache.get(key)
-    if kernel is None:
-        kernel = _cache[key] = factory(ev, *extra)
-    return kernel
+#: ``factory(ev, *extra)``, made once per (factory, generated code, precision, what varies): the
+#: solo stepper's cache (a BatchEvaluation's key names what varies).
+cached_kernel = stepper.cached_kernel
 
 
 def make_scatter_kernel(ev: BatchEvaluation):
@@ -655,23 +648,14 @@ def make_dop853_kernels(ev: BatchEvaluation, rows: tuple, e5: tuple, e3: tuple):
     Returns:
         (start, first, stage, derivative) kernels.
     """
-    from .solvers.dop853 import generated_sums, stage_row
+    from .solvers.dop853 import fused_error_terms, generated_sums, stage_row
 
     S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
     derivative = ev.derivative
     vary_mass = ev.vary_mass
     vec2 = wp.vec2d if scalar is wp.float64 else wp.vec2f
-    combination, error_sums = generated_sums(vec3, scalar, rows, e5, e3)
-
-    # (|err5 / sc|^2, |err3 / sc|^2) of state vector m, as the solo stage's
-    @wp.func
-    def error_terms(e: wp.array2d(dtype=scalar), k: wp.array2d(dtype=vec3), r0: int, m: int, y0: vec3, y1: vec3,
-                    atol: scalar, rtol: scalar):
-        e5, e3 = error_sums(e, k, r0, m)
-        sc = rtol * wp.max(wp.abs(y0), wp.abs(y1)) + vec3(atol, atol, atol)
-        q5 = wp.cw_div(e5, sc)
-        q3 = wp.cw_div(e3, sc)
-        return vec2(wp.dot(q5, q5), wp.dot(q3, q3))
+    combination = generated_sums(vec3, scalar, rows, e5, e3)[0]
+    error_terms = fused_error_terms(vec3, scalar, rows, e5, e3)  # (the solo stage's terms)
 
     # [xdot, vdot] of world w at (x[w], v[w]) and t[w] into out[w] (x part, then v part)
     @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)

@@ -746,6 +746,12 @@ class Shard:
             sum_rows = [st["sums"][j] for j in range(W)]
         else:  # the error terms of each world as one flat row of scalars (the solo solver's flat array)
             terms = wp.array(ptr=st["w"].ptr, dtype=p.scalar, shape=(W, 6 * n), device=dev, copy=False)
+            if not self.cpu:  # each world's sum into its row on the device, read once an attempt
+                sums45 = st.get("sums45")
+                if sums45 is None:
+                    sums45 = st["sums45"] = wp.zeros((W, 1), dtype=p.scalar, device=dev)
+                w_rows = [terms[j] for j in range(W)]
+                sum_rows = [sums45[j] for j in range(W)]
 
         def first_steps(t0, worlds):
             """DOP853's first internal step of each world in ``worlds`` (Hairer's, as the solo solver's
@@ -818,12 +824,13 @@ class Shard:
                 # (a reduction over the contiguous last axis sums each row as the 1-D sum does)
                 sums = np.sum(terms.numpy(), axis=1, dtype=np.float64)
                 err[going] = np.sqrt(sums[going] / free_count)
-            else:
-                for w in np.flatnonzero(going):  # the solo norm: the system's sums of one world's terms
-                    if eight:
-                        wp.utils.array_sum(w_rows[w], out=sum_rows[w])
-                    else:
-                        err[w] = math.sqrt(self.template.sum(terms[int(w)]) / free_count)
+            else:  # the solo norm on CUDA (and DOP853's sums): Warp's array_sum of each world's row, the
+                # same call on the same row as the solo system's sum, without a synchronisation per world
+                for w in np.flatnonzero(going):
+                    wp.utils.array_sum(w_rows[w], out=sum_rows[w])
+                if not eight:
+                    sums = st["sums45"].numpy()[:, 0].astype(np.float64)
+                    err[going] = np.sqrt(sums[going] / free_count)
             if eight:
                 sums = st["sums"].numpy()
                 for w in np.flatnonzero(going):

@@ -46,7 +46,7 @@ def spring_parameters(ab: wp.vec2i, params: wp.array(dtype=Any), e: int):
 # Spring e's (ks, kd, r): its class's entry params[c] (ends (a, b, c): one triple per parameter
 # class, e.g. a batch world's row of its scaled classes; the same values as the per-spring table)
 @wp.func
-def spring_parameters(ab: wp.vec3i, params: wp.array(dtype=Any), e: int):
+def spring_parameters(ab: wp.vec3i, params: wp.array(dtype=Any), e: int):  # noqa: F811 (a Warp overload)
     return params[ab[2]]
 
 

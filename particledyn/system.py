@@ -346,6 +346,15 @@ class ParticleSystem:
                 force.add_jacobian_diagonal(self, x, v, kx, kv, out)
         return out
 
+    def system_matrix(self, state: wp.array, kx: float, kv: float, km: float = 1.0):
+        """The assembled system matrix A = km M + kx df/dx + kv df/dv at ``state``, filtered by the nails
+        (particledyn/assembly.py): a :class:`particledyn.assembly.SystemMatrix` whose ``matrix`` is a
+        ``warp.sparse`` BSR matrix of 3x3 blocks (fixed pattern, refilled in place by each call), or
+        None if a force with a Jacobian does not give its couplings (``Force.jacobian_couplings``)."""
+        from .assembly import system_matrix
+
+        return system_matrix(self, state, kx, kv, km)
+
     def jacobian_terms(self) -> list | None:
         """The fast path's Jacobian terms of the forces that have Jacobians, in force order (each
         force's ``jacobian_terms``: the functions its ``add_jacobian_*`` kernels call), or None if

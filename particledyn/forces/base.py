@@ -131,6 +131,19 @@ class Force:
         """
         return None
 
+    def jacobian_couplings(self, system) -> np.ndarray | None:
+        """The pairs of particles (a, b) whose off-diagonal 3x3 blocks of the Jacobian this force
+        fills, shape [k, 2] (the assembled system matrix's pattern, particledyn/assembly.py), or None
+        (the default) if the force cannot say: the matrix is then not assembled (no multigrid). An
+        empty array: the Jacobian is block diagonal (``add_jacobian_diagonal`` holds all of it)."""
+        return None
+
+    def add_jacobian_offdiagonal(self, system, x: wp.array, v: wp.array, kx: float, kv: float, matrix) -> None:
+        """Adds this force's off-diagonal blocks of (kx df/dx + kv df/dv) to ``matrix.matrix.values``
+        (a :class:`particledyn.assembly.SystemMatrix`; ``matrix.block_index(rows, cols)`` gives the
+        positions), one thread per row, writing only that row (no float atomics). The diagonal
+        blocks come from :meth:`add_jacobian_diagonal`. Nothing to add for a block-diagonal Jacobian."""
+
     def add_dfdx_product(self, system, x: wp.array, v: wp.array, dx: wp.array, out: wp.array) -> None:
         """Adds (df/dx) dx to ``out`` [N] (shapes [particle_count] of vec3)."""
         self.add_jacobian_product(system, x, v, dx, 1.0, 0.0, out)

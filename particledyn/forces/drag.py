@@ -46,6 +46,9 @@ class Drag(Force):
     def fused_terms(self, system):
         return [Term(kernels.drag_term, (Param("k", wp.array(dtype=system.precision.scalar), self._k),))]
 
+    def jacobian_couplings(self, system):
+        return np.zeros((0, 2), dtype=np.int32)  # block diagonal
+
     def jacobian_terms(self, system):
         k = Param("k", wp.array(dtype=system.precision.scalar), self._k)
         return [Term(kernels.drag_jacobian_product, (k,), kind="jacobian_product"),

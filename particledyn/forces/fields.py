@@ -120,6 +120,9 @@ class Wind(Force):
         return [Term(kernels.wind_term, (Param("wind", wp.array(dtype=p.vec3), self._w),
                                          Param("coeff", wp.array(dtype=p.scalar), self._c)))]
 
+    def jacobian_couplings(self, system):
+        return np.zeros((0, 2), dtype=np.int32)  # block diagonal
+
     # linear air drag: the same Jacobian as viscous drag with k = c
     def jacobian_terms(self, system):
         c = Param("coeff", wp.array(dtype=system.precision.scalar), self._c)

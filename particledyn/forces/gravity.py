@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import warp as wp
 
 from .. import validate
@@ -37,6 +38,9 @@ class Gravity(Force):
 
     def fused_terms(self, system):
         return [Term(kernels.gravity_term, (Param("g", wp.array(dtype=system.precision.vec3), self._g),))]
+
+    def jacobian_couplings(self, system):
+        return np.zeros((0, 2), dtype=np.int32)  # block diagonal
 
     def jacobian_terms(self, system):
         return []  # constant: a zero Jacobian

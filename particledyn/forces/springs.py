@@ -6,6 +6,7 @@ import numpy as np
 import warp as wp
 
 from .. import validate
+from ..kernels import assembly as assembly_kernels
 from ..kernels.forces import spring_walks as walks
 from ..kernels.forces import springs as kernels
 from ..fused import Param, Term
@@ -202,6 +203,21 @@ class Springs(Force):
         wp.launch(kernels.spring_jacobian_diagonal_gather, dim=system.particle_count,
                   inputs=[*self._adjacency(), x, v, system.scalar(kx), system.scalar(kv)],
                   outputs=[out], device=system.device)
+
+    def jacobian_couplings(self, system):
+        return self.ends
+
+    def add_jacobian_offdiagonal(self, system, x, v, kx, kv, matrix):
+        # each CSR slot's block (i, other end), found once per matrix
+        got = getattr(self, "_blocks", None)
+        if got is None or got[0] is not matrix:
+            order = self.incidence.order
+            spring, end = order // 2, order % 2
+            block = matrix.block_index(self.ends[spring, end], self.ends[spring, 1 - end])
+            got = self._blocks = (matrix, wp.array(block, dtype=wp.int32, device=system.device))
+        wp.launch(assembly_kernels.spring_offdiagonal_rows, dim=system.particle_count,
+                  inputs=[*self._adjacency()[:6], got[1], x, v, system.scalar(kx), system.scalar(kv)],
+                  outputs=[matrix.matrix.values], device=system.device)
 
     def potential_energy(self, system, x):
         e = system.scratch_scalars("spring_energy", self.spring_count)

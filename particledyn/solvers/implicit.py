@@ -17,7 +17,7 @@ from ..kernels.stepper import NO_BLOWUP
 from .base import Solver
 from .cg import PCG, conditional_graphs
 
-__all__ = ["ImplicitEuler", "ConvergenceError", "compose_jacobians"]
+__all__ = ["ImplicitEuler", "ConvergenceError", "compose_jacobians", "PRECONDITIONERS"]
 
 
 class ConvergenceError(InstabilityError):
@@ -75,6 +75,13 @@ class ImplicitEuler(Solver):
             :class:`ConvergenceError` (the state is left at the start of the step).
         check_every: Iterations between convergence checks on the host (``step``, and the fast
             path where CUDA has no conditional graph nodes); None: 1 on the CPU, 10 on CUDA.
+        preconditioner: "jacobi" (block Jacobi: the 3x3 diagonal blocks, inside the fused step),
+            "multigrid" (a smoothed-aggregation V-cycle over the assembled matrix,
+            particledyn/solvers/multigrid.py: CG iterations nearly flat in size and omega_max dt; a
+            host-driven loop) or "auto" (multigrid where :func:`multigrid_pays` says it is faster:
+            large, stiff steps; else Jacobi).
+        refresh_every: Steps between refreshes of the multigrid's coarse operators (their Galerkin
+            products of the current matrix); the finest level is the current matrix at every step.
 
     Attributes:
         last_iterations: CG iterations of the last step (fast path: read from the device on access).
@@ -92,8 +99,12 @@ class ImplicitEuler(Solver):
         omega loses a factor 1 / sqrt(1 + (omega h)^2) of its amplitude each step."""
         return ["implicit Euler's numerical damping"]
 
-    def __init__(self, *, tol: float = 1e-6, max_iter: int = 1000, check_every: int | None = None):
+    def __init__(self, *, tol: float = 1e-6, max_iter: int = 1000, check_every: int | None = None,
+                 preconditioner: str = "auto", refresh_every: int = 1):
         super().__init__()
+        self.preconditioner = _check_preconditioner(preconditioner)
+        self.refresh_every = validate.count(refresh_every, "implicit-euler: refresh_every", minimum=1)
+        self._mg = None
         tol = validate.finite(tol, "implicit-euler: tol")
         max_iter = validate.count(max_iter, "implicit-euler: max_iter", minimum=1)
         if check_every is not None:
@@ -150,7 +161,26 @@ class ImplicitEuler(Solver):
 
     # --- step (the reference path) ------------------------------------------------------------------
 
+    def uses_multigrid(self, system, dt: float) -> bool:
+        """Whether a step of ``dt`` on ``system`` runs the multigrid-preconditioned solve."""
+        if self.preconditioner == "jacobi":
+            return False
+        from .multigrid import multigrid_pays
+
+        if self.preconditioner == "auto" and not multigrid_pays(system, dt):
+            return False
+        from ..assembly import SystemMatrix
+
+        if SystemMatrix.couplings(system) is None:
+            if self.preconditioner == "multigrid":
+                raise SceneError("implicit-euler: preconditioner 'multigrid' needs every force with a Jacobian to "
+                                 "give its couplings (Force.jacobian_couplings); use 'jacobi'")
+            return False
+        return True
+
     def advance(self, system, dt):
+        if self.uses_multigrid(system, dt):
+            return self._advance_multigrid(system, dt)
         (y,) = self.buffers(system, 1)
         pcg, diag = self._workspace(system)
         dev, n, h = system.device, system.particle_count, dt
@@ -194,6 +224,48 @@ class ImplicitEuler(Solver):
             w = self._work = (weakref.ref(system), (n, p.name), pcg, diag)
         return w[2], w[3]
 
+    def _advance_multigrid(self, system, dt):
+        """The step with the multigrid preconditioner: the same system and right-hand side as ``advance``,
+        the matrix assembled (``system.system_matrix``), z = B r by a V-cycle in the PCG."""
+        from .multigrid import hierarchy
+
+        (y,) = self.buffers(system, 1)
+        pcg, _ = self._workspace(system)
+        dev, n, h = system.device, system.particle_count, dt
+        system.get_state(y)
+        x, v = system.views(y)
+        _, a = system.views(system.deriv_eval(y, system.time))
+        wp.launch(kernels.scaled_momentum, dim=n, inputs=[system.mass, a, system.scalar(h)], outputs=[pcg.b],
+                  device=dev)
+        system.jacobian_product(y, v, h * h, 0.0, pcg.b)
+        matrix = system.system_matrix(y, -h * h, -h)
+        self._mg = mg = hierarchy(self._mg, system, matrix, self.refresh_every)
+        first_direction, dot_rz = mg.cg_kernels(system.precision, dev.is_cpu)
+        pcg.pinv.zero_()  # the PCG's own preconditioner off: z = 0, replaced by the V-cycle's z = B r
+        vcycle = lambda: mg.apply(pcg.r, pcg.z)  # noqa: E731
+        rz = pcg.record(dot_rz, [n, pcg.flags, pcg.r, pcg.z, pcg.rz_part])
+
+        def product():
+            wp.launch(kernels.mass_product, dim=n, inputs=[system.mass, pcg.p], outputs=[pcg.q], device=dev)
+            system.jacobian_product(y, pcg.p, -h * h, -h, pcg.q)
+            pcg.dot_launch()
+
+        pcg.init_launch()
+        vcycle()
+        pcg.record(first_direction, [n, pcg.r, pcg.z, pcg.p, pcg.rz_part])()
+        pcg.start_launch()()
+        body = [product, pcg.alpha_launch, pcg.update_launch, vcycle, rz, pcg.beta_launch, pcg.direction_launch]
+        pcg.run_host(body, self.check_every or 1)
+        status, iterations, residual = pcg.result()
+        self._read_device()
+        self._last_fused = None
+        self._last_iterations, self._last_residual = iterations, residual
+        self._total_iterations += iterations
+        if status != cg_kernels.CONVERGED:
+            raise self.convergence_error(system, pcg, status, iterations, residual)
+        wp.launch(kernels.implicit_update, dim=n, inputs=[pcg.dv, system.scalar(h)], outputs=[x, v], device=dev)
+        system.set_state(y)
+
     def convergence_error(self, system, pcg: PCG, status: int, iterations: int, residual: float):
         """The :class:`ConvergenceError` of a solve that stopped with ``status`` at the system's
         current step (the step that was not taken)."""
@@ -213,10 +285,22 @@ class ImplicitEuler(Solver):
     # --- the fast path -------------------------------------------------------------------------------
 
     def fused_step(self, stepper):
+        if self.uses_multigrid(stepper.system, stepper.dt):  # the host-driven multigrid solve: the reference step
+            return None
         jac = compose_jacobians(stepper.system)
         if jac is None:  # a force with a Jacobian but no Jacobian terms: the reference step
             return None
         return _FusedImplicitEuler(stepper, self, jac)
+
+
+#: The implicit solve's preconditioners (``ImplicitEuler(preconditioner=...)``, CLI ``--preconditioner``).
+PRECONDITIONERS = ("auto", "multigrid", "jacobi")
+
+
+def _check_preconditioner(name) -> str:
+    if not isinstance(name, str) or name.strip().lower() not in PRECONDITIONERS:
+        raise SceneError(f"implicit-euler: preconditioner must be one of {', '.join(PRECONDITIONERS)}, got {name!r}")
+    return name.strip().lower()
 
 
 class _FusedImplicitEuler:

@@ -1,0 +1,195 @@
+"""Kernels of the multigrid preconditioner's V-cycle (particledyn/solvers/multigrid.py): products of
+BSR matrices of 3x3 blocks with vec3 arrays, one thread per block row summing the row's blocks in
+column order (no float atomics: the same bits run after run), and the weighted block-Jacobi smoother.
+
+One level of the V-cycle, for A x = b (x starts at 0):
+
+    pre-smooth:   x = w D^-1 b,  then (sweeps - 1) times x += w D^-1 (b - A x)
+    restrict:     b_c = R (b - A x)               (R = P^T)
+    coarse:       x_c = the next level's V-cycle of b_c (the coarsest: x_c = A_c^-1 b_c, dense)
+    prolong:      x += P x_c
+    post-smooth:  sweeps times x += w D^-1 (b - A x)
+
+The same smoother before and after (block Jacobi is its own adjoint in the A inner product's
+sense), so the V-cycle is a symmetric operator, and definite where the smoother converges
+(w < 2 / rho(D^-1 A)): a preconditioner that keeps CG a conjugate gradient method.
+"""
+
+from typing import Any
+
+import warp as wp
+
+# Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
+wp.set_module_options({"enable_backward": False})
+
+
+# (A y)_i = sum over row i's blocks k of A_k y_col(k), in column order
+@wp.func
+def row_product(offsets: wp.array(dtype=wp.int32), columns: wp.array(dtype=wp.int32), values: wp.array(dtype=Any),
+                y: wp.array(dtype=Any), i: int):
+    acc = type(y[0])()
+    for k in range(offsets[i], offsets[i + 1]):
+        acc = acc + values[k] * y[columns[k]]
+    return acc
+
+
+# x_i = c (A y)_i + a x_i   (a = 0: x = c A y, without reading x)
+@wp.kernel
+def product(
+    # Model:
+    offsets: wp.array(dtype=wp.int32),
+    columns: wp.array(dtype=wp.int32),
+    values: wp.array(dtype=Any),
+    # State in:
+    y: wp.array(dtype=Any),
+    c: Any,
+    a: Any,
+    # out:
+    x: wp.array(dtype=Any),
+):
+    i = wp.tid()
+    q = c * row_product(offsets, columns, values, y, i)
+    if a != type(a)(0.0):
+        q = q + a * x[i]
+    x[i] = q
+
+
+# r_i = b_i - (A x)_i
+@wp.kernel
+def residual(
+    # Model:
+    offsets: wp.array(dtype=wp.int32),
+    columns: wp.array(dtype=wp.int32),
+    values: wp.array(dtype=Any),
+    # State in:
+    b: wp.array(dtype=Any),
+    x: wp.array(dtype=Any),
+    # out:
+    r_out: wp.array(dtype=Any),
+):
+    i = wp.tid()
+    r_out[i] = b[i] - row_product(offsets, columns, values, x, i)
+
+
+# x_out_i = x_i + W_i (b_i - (A x)_i)   (W = w D^-1: one sweep of weighted block Jacobi)
+@wp.kernel
+def smooth(
+    # Model:
+    offsets: wp.array(dtype=wp.int32),
+    columns: wp.array(dtype=wp.int32),
+    values: wp.array(dtype=Any),
+    winv: wp.array(dtype=Any),
+    # State in:
+    b: wp.array(dtype=Any),
+    x: wp.array(dtype=Any),
+    # out:
+    x_out: wp.array(dtype=Any),
+):
+    i = wp.tid()
+    x_out[i] = x[i] + winv[i] * (b[i] - row_product(offsets, columns, values, x, i))
+
+
+# x_i = W_i b_i   (the first sweep, from x = 0)
+@wp.kernel
+def smooth_from_zero(
+    winv: wp.array(dtype=Any),
+    b: wp.array(dtype=Any),
+    # out:
+    x_out: wp.array(dtype=Any),
+):
+    i = wp.tid()
+    x_out[i] = winv[i] * b[i]
+
+
+# W_i = w A_ii^-1 (A_ii: row i's block in column i; 0 where the row has none or it is singular)
+@wp.kernel
+def weighted_inverse_diagonal(
+    # Model:
+    offsets: wp.array(dtype=wp.int32),
+    columns: wp.array(dtype=wp.int32),
+    values: wp.array(dtype=Any),
+    w: Any,
+    # out:
+    winv_out: wp.array(dtype=Any),
+):
+    i = wp.tid()
+    out = type(winv_out[i])()
+    for k in range(offsets[i], offsets[i + 1]):
+        if columns[k] == i:
+            a = values[k]
+            if wp.determinant(a) != type(w)(0.0):
+                out = w * wp.inverse(a)
+    winv_out[i] = out
+
+
+# z_i = free_i z_i   (the nails' filter on the V-cycle's output)
+@wp.kernel
+def filter_vector(
+    # Model:
+    free: wp.array(dtype=Any),
+    # out:
+    z: wp.array(dtype=Any),
+):
+    i = wp.tid()
+    if free[i] == type(free[i])(0.0):
+        z[i] = type(z[i])()
+
+
+def make_multigrid_cg_kernels(precision, cpu: bool):
+    """The two kernels that put the V-cycle into the modified PCG (kernels/solvers/cg.py), whose own
+    preconditioner is then 0 (its z = 0 is replaced by the V-cycle's z = B r): ``first_direction``
+    (after init: p = z, partial sums of r . z) and ``dot_rz`` (after each update: partial sums of
+    r . z, nothing once the solve stopped), for one precision and device kind."""
+    from . import cg
+
+    k = cg.pcg_kernels(precision, cpu)
+    scalar, vec3, partial_sum = precision.scalar, precision.vec3, k.partial_sum
+
+    # p = z;  partial sums of r . z
+    @wp.kernel(module="unique", module_options=cg.KERNEL_OPTIONS)
+    def first_direction(
+        n: int,
+        r: wp.array(dtype=vec3),
+        z: wp.array(dtype=vec3),
+        # out:
+        p_out: wp.array(dtype=vec3),
+        rz_part: wp.array(dtype=scalar),
+    ):
+        i = wp.tid()
+        rz = scalar(0.0)
+        if i < n:
+            zi = z[i]
+            p_out[i] = zi
+            rz = wp.dot(r[i], zi)
+        partial_sum(rz, i, rz_part)
+
+    # partial sums of r . z   (nothing once flags[DONE] != RUNNING)
+    @wp.kernel(module="unique", module_options=cg.KERNEL_OPTIONS)
+    def dot_rz(
+        n: int,
+        flags: wp.array(dtype=wp.int32),
+        r: wp.array(dtype=vec3),
+        z: wp.array(dtype=vec3),
+        # out:
+        rz_part: wp.array(dtype=scalar),
+    ):
+        i = wp.tid()
+        if flags[cg.DONE] != cg.RUNNING:
+            return
+        rz = scalar(0.0)
+        if i < n:
+            rz = wp.dot(r[i], z[i])
+        partial_sum(rz, i, rz_part)
+
+    return first_direction, dot_rz
+
+
+_made: dict = {}
+
+
+def multigrid_cg_kernels(precision, cpu: bool):
+    """:func:`make_multigrid_cg_kernels`, made once per (precision, device kind)."""
+    key = (precision.name, bool(cpu))
+    if key not in _made:
+        _made[key] = make_multigrid_cg_kernels(precision, bool(cpu))
+    return _made[key]

@@ -1,0 +1,284 @@
+"""A smoothed-aggregation algebraic multigrid preconditioner for the implicit solve (kernels in
+kernels/solvers/multigrid.py): a symmetric V-cycle over the assembled system matrix
+(particledyn/assembly.py), for any spring network.
+
+Set-up, once per topology (the forces' couplings and the nails): PyAMG's smoothed aggregation
+(Vanek, Mandel and Brezina 1996; for cloth, Tamstorf, Jones and McCormick 2015) builds, on the
+host, from the assembled matrix at the current state, the prolongators P_l (3x3 blocks: the
+near-null space is the three translations, so every level keeps vec3 unknowns) and nothing else.
+The prolongators then stay fixed; each :meth:`Multigrid.refresh` recomputes on the device the
+Galerkin operators A_(l+1) = P_l^T A_l P_l (``warp.sparse.bsr_mm``, the topology reused), their
+weighted block-Jacobi inverses, and the coarsest level's dense inverse (host: that level has at
+most ``max_coarse`` blocks). The implicit solver refreshes every ``refresh_every`` steps.
+
+A V-cycle (:meth:`Multigrid.apply`): weighted block Jacobi before and after the coarse correction,
+the same sweeps both sides, the coarsest level solved exactly, the nails' filter on the result, so
+the preconditioner B is symmetric and positive definite on the free subspace and CG stays CG.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import warp as wp
+import warp.sparse as sparse
+
+from ..kernels.solvers import multigrid as kernels
+
+__all__ = ["Multigrid"]
+
+
+class _Level:
+    """One level: its operator (BSR of 3x3 blocks), the weighted inverse diagonal W = w D^-1, the
+    prolongator to it from the next level and its transpose, and the level's vectors."""
+
+    def __init__(self, A, n, precision, device):
+        self.A, self.n = A, n
+        self.winv = wp.zeros(n, dtype=precision.mat33, device=device)
+        self.b = wp.zeros(n, dtype=precision.vec3, device=device)
+        self.x = wp.zeros(n, dtype=precision.vec3, device=device)
+        self.y = wp.zeros(n, dtype=precision.vec3, device=device)
+        self.r = wp.zeros(n, dtype=precision.vec3, device=device)
+        self.e = wp.zeros(n, dtype=precision.vec3, device=device)
+        self.P = self.R = self.AP = None
+        self.omega = 1.0
+        self.mm_ap = self.mm_rap = None
+
+
+def _to_warp_bsr(m, precision, device):
+    """A scipy BSR matrix of 3x3 blocks as a warp.sparse BSR matrix of ``precision.mat33``."""
+    m = m.tobsr(blocksize=(3, 3))
+    m.sort_indices()
+    rows_of_blocks, cols_of_blocks = m.shape[0] // 3, m.shape[1] // 3
+    out = sparse.bsr_zeros(rows_of_blocks, cols_of_blocks, precision.mat33, device=device)
+    sparse.bsr_set_from_triplets(
+        out, wp.array(np.repeat(np.arange(rows_of_blocks), np.diff(m.indptr)).astype(np.int32), dtype=wp.int32,
+                      device=device),
+        wp.array(m.indices.astype(np.int32), dtype=wp.int32, device=device),
+        wp.array(m.data.astype(precision.np_dtype), dtype=precision.mat33, device=device), prune_numerical_zeros=False)
+    return out
+
+
+def _rho_dinv_a(A, iterations: int = 20, seed: int = 0) -> float:
+    """An estimate of the spectral radius of D^-1 A (D: A's 3x3 diagonal blocks) by power iteration on
+    the host (float64), 5% above the last Rayleigh quotient."""
+    import scipy.sparse
+
+    A = A.tobsr(blocksize=(3, 3))
+    n = A.shape[0] // 3
+    blocks = np.zeros((n, 3, 3))
+    rows = np.repeat(np.arange(n), np.diff(A.indptr))
+    on = A.indices == rows
+    blocks[rows[on]] = A.data[on]
+    det = np.linalg.det(blocks)
+    blocks[det == 0.0] = np.eye(3)
+    dinv = scipy.sparse.block_diag(list(np.linalg.inv(blocks)), format="bsr") if n < 64 else \
+        scipy.sparse.bsr_matrix((np.linalg.inv(blocks), np.arange(n), np.arange(n + 1)), shape=A.shape)
+    x = np.random.default_rng(seed).standard_normal(A.shape[0])
+    lam = 1.0
+    for _ in range(iterations):
+        y = dinv @ (A @ x)
+        lam = float(np.linalg.norm(y) / max(np.linalg.norm(x), 1e-300))
+        x = y / max(np.linalg.norm(y), 1e-300)
+    return 1.05 * lam
+
+
+class Multigrid:
+    """The smoothed-aggregation hierarchy of one system matrix and its V-cycle.
+
+    Args:
+        matrix: The :class:`particledyn.assembly.SystemMatrix` (filled at the state the hierarchy is
+            built from); level 0's operator is its ``matrix``, read in place at each refresh.
+        free: The nails' filter S, shape [n] (the system's ``free``).
+        sweeps: Weighted block-Jacobi sweeps before and after each coarse correction.
+        max_coarse: Most blocks of the coarsest level (solved by its dense inverse).
+        smoothing_weight: w / rho(D^-1 A) is the smoother's weight w at each level (4/3: the usual
+            choice for Jacobi smoothing; rho estimated at set-up).
+
+    Attributes:
+        levels: The levels, finest first; ``levels[l].n`` blocks each.
+        setup_seconds: Host time of the set-up (PyAMG and the uploads), and ``refresh_seconds`` of the
+            last refresh.
+    """
+
+    def __init__(self, matrix, free: wp.array, *, sweeps: int = 1, max_coarse: int = 64,
+                 smoothing_weight: float = 4.0 / 3.0):
+        import pyamg
+
+        t0 = time.perf_counter()
+        A0 = matrix.matrix
+        self.device = A0.values.device
+        self.precision = _precision_of(A0)
+        self.free, self.sweeps, self.weight = free, max(1, int(sweeps)), float(smoothing_weight)
+        host = matrix.to_scipy().tocsr()
+        n = host.shape[0] // 3
+        B = np.zeros((3 * n, 3))
+        for c in range(3):
+            B[c::3, c] = 1.0
+        ml = pyamg.smoothed_aggregation_solver(host, B=B, symmetry="symmetric", strength="symmetric",
+                                               aggregate="standard", smooth=("jacobi", {"omega": 4.0 / 3.0}),
+                                               presmoother=None, postsmoother=None, improve_candidates=None,
+                                               max_levels=12, max_coarse=3 * int(max_coarse), keep=False)
+        p, dev = self.precision, self.device
+        self.levels = [_Level(A0, n, p, dev)]
+        hosts = [host]
+        for lv in ml.levels[:-1]:
+            P = lv.P.tobsr(blocksize=(3, 3))
+            level = self.levels[-1]
+            level.P = _to_warp_bsr(P, p, dev)
+            level.R = _to_warp_bsr(P.T.tobsr(blocksize=(3, 3)), p, dev)
+            nc = P.shape[1] // 3
+            self.levels.append(_Level(None, nc, p, dev))
+            hosts.append((P.T @ hosts[-1] @ P).tocsr())
+        for level, h in zip(self.levels, hosts):
+            level.omega = self.weight / _rho_dinv_a(h)
+        coarse = self.levels[-1]
+        nc = coarse.n
+        rows, cols = np.divmod(np.arange(nc * nc), nc)
+        coarse.inverse = sparse.bsr_from_triplets(
+            nc, nc, wp.array(rows.astype(np.int32), dtype=wp.int32, device=dev),
+            wp.array(cols.astype(np.int32), dtype=wp.int32, device=dev),
+            wp.zeros(nc * nc, dtype=p.mat33, device=dev), prune_numerical_zeros=False)
+        self.matrix, self.key, self.calls = matrix, None, 0
+        self.refresh_seconds = 0.0
+        self.refresh()
+        self.setup_seconds = time.perf_counter() - t0
+
+    @staticmethod
+    def cg_kernels(precision, cpu: bool):
+        """(first_direction, dot_rz): the kernels that put the V-cycle into the modified PCG."""
+        return kernels.multigrid_cg_kernels(precision, cpu)
+
+    @property
+    def operator_complexity(self) -> float:
+        """Blocks of every level's operator over the finest level's."""
+        return sum(level.A.nnz for level in self.levels) / self.levels[0].A.nnz
+
+    def nbytes(self) -> int:
+        """Device memory of the hierarchy [bytes]: operators, prolongators, restrictions, inverse
+        diagonals, the coarsest inverse and the level vectors (level 0's operator excluded: the
+        system matrix's)."""
+        s = self.precision.np_dtype().itemsize
+        total = 0
+        for l, level in enumerate(self.levels):
+            if l > 0:
+                total += level.A.nnz * (9 * s + 4) + 4 * (level.n + 1)
+            for m in (level.P, level.R):
+                if m is not None:
+                    total += m.nnz * (9 * s + 4) + 4 * (m.nrow + 1)
+            total += level.n * (9 * s + 4 * 3 * s)
+        nc = self.levels[-1].n
+        return total + nc * nc * (9 * s + 4)
+
+    def refresh(self) -> None:
+        """Recomputes the coarse operators A_(l+1) = R_l A_l P_l from level 0's current values, every
+        level's W = w D^-1 and the coarsest level's dense inverse (one host round trip, small)."""
+        t0 = time.perf_counter()
+        dev, s = self.device, self.precision.scalar
+        for l, level in enumerate(self.levels[:-1]):
+            nxt = self.levels[l + 1]
+            if level.AP is None:
+                level.mm_ap, level.mm_rap = sparse.bsr_mm_work_arrays(), sparse.bsr_mm_work_arrays()
+                level.AP = sparse.bsr_mm(level.A, level.P, work_arrays=level.mm_ap)
+                nxt.A = sparse.bsr_mm(level.R, level.AP, work_arrays=level.mm_rap)
+            else:
+                sparse.bsr_mm(level.A, level.P, level.AP, work_arrays=level.mm_ap, reuse_topology=True)
+                sparse.bsr_mm(level.R, level.AP, nxt.A, work_arrays=level.mm_rap, reuse_topology=True)
+        for level in self.levels:
+            A = level.A
+            wp.launch(kernels.weighted_inverse_diagonal, dim=level.n, inputs=[A.offsets, A.columns, A.values,
+                                                                              s(level.omega)],
+                      outputs=[level.winv], device=dev)
+        coarse = self.levels[-1]
+        nc, A = coarse.n, coarse.A
+        dense = np.zeros((nc, 3, nc, 3))
+        offsets, columns = A.offsets.numpy()[: nc + 1], A.columns.numpy()[: A.nnz]
+        rows = np.repeat(np.arange(nc), np.diff(offsets))
+        dense[rows, :, columns, :] = A.values.numpy()[: A.nnz].astype(np.float64)
+        dense = dense.reshape(3 * nc, 3 * nc)
+        # the inverse on the span of the coarse unknowns that the level reaches (empty rows: 0)
+        inv = np.linalg.pinv(dense, hermitian=True).reshape(nc, 3, nc, 3).transpose(0, 2, 1, 3)
+        coarse.inverse.values.assign(inv.reshape(nc * nc, 3, 3).astype(self.precision.np_dtype))
+        self.refresh_seconds = time.perf_counter() - t0
+
+    def apply(self, r: wp.array, z: wp.array) -> None:
+        """z = B r, one V-cycle (B symmetric positive definite on the free subspace; nailed rows 0)."""
+        self._cycle(0, r, z)
+        wp.launch(kernels.filter_vector, dim=self.levels[0].n, inputs=[self.free], outputs=[z], device=self.device)
+
+    def _cycle(self, l: int, b: wp.array, out: wp.array) -> None:
+        """out = level l's V-cycle of b (out is none of the level's own buffers x, y)."""
+        dev, s = self.device, self.precision.scalar
+        level = self.levels[l]
+        n, A = level.n, level.A
+        if l == len(self.levels) - 1:
+            inv = level.inverse
+            wp.launch(kernels.product, dim=n, inputs=[inv.offsets, inv.columns, inv.values, b, s(1.0), s(0.0)],
+                      outputs=[out], device=dev)
+            return
+        csr = [A.offsets, A.columns, A.values, level.winv, b]
+        # pre-smoothing: x = W b, then x += W (b - A x) (Jacobi sweeps between the buffers x and y)
+        x, y = level.x, level.y
+        wp.launch(kernels.smooth_from_zero, dim=n, inputs=[level.winv, b], outputs=[x], device=dev)
+        for _ in range(self.sweeps - 1):
+            wp.launch(kernels.smooth, dim=n, inputs=[*csr, x], outputs=[y], device=dev)
+            x, y = y, x
+        # coarse correction: x += P (next level's V-cycle of R (b - A x))
+        nxt = self.levels[l + 1]
+        wp.launch(kernels.residual, dim=n, inputs=[A.offsets, A.columns, A.values, b, x], outputs=[level.r],
+                  device=dev)
+        R, P = level.R, level.P
+        wp.launch(kernels.product, dim=nxt.n, inputs=[R.offsets, R.columns, R.values, level.r, s(1.0), s(0.0)],
+                  outputs=[nxt.b], device=dev)
+        self._cycle(l + 1, nxt.b, nxt.e)
+        wp.launch(kernels.product, dim=n, inputs=[P.offsets, P.columns, P.values, nxt.e, s(1.0), s(1.0)],
+                  outputs=[x], device=dev)
+        # post-smoothing, the same sweeps, the last one into out
+        for k in range(self.sweeps):
+            dst = out if k == self.sweeps - 1 else y
+            wp.launch(kernels.smooth, dim=n, inputs=[*csr, x], outputs=[dst], device=dev)
+            x, y = dst, x
+
+
+def _precision_of(A):
+    """The particledyn Precision of a BSR matrix's blocks."""
+    from ..precision import resolve_precision
+
+    return resolve_precision("float64" if A.scalar_type is wp.float64 else "float32")
+
+
+#: "auto" picks the multigrid for at least this many particles (below, block Jacobi's few cheap
+#: iterations inside the fused step win on the CPU: see docs/solvers.md) ...
+MULTIGRID_MIN_PARTICLES = 4096
+#: ... and steps of at least this omega_max dt (block Jacobi's iterations grow as omega_max dt).
+MULTIGRID_MIN_OMEGA_DT = 20.0
+
+
+def multigrid_pays(system, dt: float) -> bool:
+    """Whether the multigrid preconditioner is expected to be faster than block Jacobi on ``system`` at
+    ``dt``: a large system (:data:`MULTIGRID_MIN_PARTICLES`) at a stiff step
+    (:data:`MULTIGRID_MIN_OMEGA_DT`), and PyAMG installed."""
+    if system.particle_count < MULTIGRID_MIN_PARTICLES:
+        return False
+    if not system.omega_max() * float(dt) >= MULTIGRID_MIN_OMEGA_DT:
+        return False
+    try:
+        import pyamg  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def hierarchy(mg: "Multigrid | None", system, matrix, refresh_every: int) -> "Multigrid":
+    """The multigrid of ``matrix`` (just filled at the step's state): ``mg`` if it was built for the same
+    matrix and nails, refreshed every ``refresh_every`` calls, else a new one."""
+    key = (id(matrix), getattr(system, "_nail_version", 0), getattr(system, "_param_version", 0))
+    if mg is None or mg.key != key or mg.matrix is not matrix:
+        mg = Multigrid(matrix, system.free)
+        mg.key = key
+        return mg
+    mg.calls += 1
+    if mg.calls % refresh_every == 0:
+        mg.refresh()
+    return mg

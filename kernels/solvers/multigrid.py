@@ -136,10 +136,11 @@ def filter_vector(
 
 
 def make_multigrid_cg_kernels(precision, cpu: bool):
-    """The two kernels that put the V-cycle into the modified PCG (kernels/solvers/cg.py), whose own
+    """The kernels that put the V-cycle into the modified PCG (kernels/solvers/cg.py), whose own
     preconditioner is then 0 (its z = 0 is replaced by the V-cycle's z = B r): ``first_direction``
-    (after init: p = z, partial sums of r . z) and ``dot_rz`` (after each update: partial sums of
-    r . z, nothing once the solve stopped), for one precision and device kind."""
+    (after init: p = z, partial sums of r . z), ``dot_rz`` (after each update: partial sums of
+    r . z, nothing once the solve stopped) and ``matrix_product`` (the CG's q = S A p by the
+    assembled matrix), for one precision and device kind."""
     from . import cg
 
     k = cg.pcg_kernels(precision, cpu)
@@ -181,7 +182,35 @@ def make_multigrid_cg_kernels(precision, cpu: bool):
             rz = wp.dot(r[i], z[i])
         partial_sum(rz, i, rz_part)
 
-    return first_direction, dot_rz
+    # q = S A p (the assembled matrix, nailed rows 0);  partial sums of p . q   (nothing once stopped)
+    @wp.kernel(module="unique", module_options=cg.KERNEL_OPTIONS)
+    def matrix_product(
+        n: int,
+        flags: wp.array(dtype=wp.int32),
+        # Model:
+        offsets: wp.array(dtype=wp.int32),
+        columns: wp.array(dtype=wp.int32),
+        values: wp.array(dtype=precision.mat33),
+        free: wp.array(dtype=scalar),
+        # State in:
+        p: wp.array(dtype=vec3),
+        # out:
+        q_out: wp.array(dtype=vec3),
+        pq_part: wp.array(dtype=scalar),
+    ):
+        i = wp.tid()
+        if flags[cg.DONE] != cg.RUNNING:
+            return
+        pq = scalar(0.0)
+        if i < n:
+            q = vec3()
+            if free[i] != scalar(0.0):
+                q = row_product(offsets, columns, values, p, i)
+                pq = wp.dot(p[i], q)
+            q_out[i] = q
+        partial_sum(pq, i, pq_part)
+
+    return first_direction, dot_rz, matrix_product
 
 
 _made: dict = {}
@@ -193,3 +222,44 @@ def multigrid_cg_kernels(precision, cpu: bool):
     if key not in _made:
         _made[key] = make_multigrid_cg_kernels(precision, bool(cpu))
     return _made[key]
+
+
+# (A P)_k = sum over k's terms t of A[a_t] P[p_t]   (terms in a fixed order: the Galerkin product's first
+# half, one thread per block of A P)
+@wp.kernel
+def galerkin_ap(
+    # Model:
+    offsets: wp.array(dtype=wp.int32),
+    a_index: wp.array(dtype=wp.int32),
+    p_index: wp.array(dtype=wp.int32),
+    p_values: wp.array(dtype=Any),
+    # State in:
+    a_values: wp.array(dtype=Any),
+    # out:
+    ap_out: wp.array(dtype=Any),
+):
+    k = wp.tid()
+    acc = type(p_values[0])()
+    for t in range(offsets[k], offsets[k + 1]):
+        acc = acc + a_values[a_index[t]] * p_values[p_index[t]]
+    ap_out[k] = acc
+
+
+# (P^T A P)_k = sum over k's terms t of P[p_t]^T (A P)[q_t]   (the second half, one thread per coarse block)
+@wp.kernel
+def galerkin_ptap(
+    # Model:
+    offsets: wp.array(dtype=wp.int32),
+    p_index: wp.array(dtype=wp.int32),
+    q_index: wp.array(dtype=wp.int32),
+    p_values: wp.array(dtype=Any),
+    # State in:
+    ap_values: wp.array(dtype=Any),
+    # out:
+    coarse_out: wp.array(dtype=Any),
+):
+    k = wp.tid()
+    acc = type(p_values[0])()
+    for t in range(offsets[k], offsets[k + 1]):
+        acc = acc + wp.transpose(p_values[p_index[t]]) * ap_values[q_index[t]]
+    coarse_out[k] = acc

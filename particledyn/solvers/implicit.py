@@ -240,16 +240,14 @@ class ImplicitEuler(Solver):
         system.jacobian_product(y, v, h * h, 0.0, pcg.b)
         matrix = system.system_matrix(y, -h * h, -h)
         self._mg = mg = hierarchy(self._mg, system, matrix, self.refresh_every)
-        first_direction, dot_rz = mg.cg_kernels(system.precision, dev.is_cpu)
+        first_direction, dot_rz, matrix_product = mg.cg_kernels(system.precision, dev.is_cpu)
         pcg.pinv.zero_()  # the PCG's own preconditioner off: z = 0, replaced by the V-cycle's z = B r
         vcycle = lambda: mg.apply(pcg.r, pcg.z)  # noqa: E731
         rz = pcg.record(dot_rz, [n, pcg.flags, pcg.r, pcg.z, pcg.rz_part])
 
-        def product():
-            wp.launch(kernels.mass_product, dim=n, inputs=[system.mass, pcg.p], outputs=[pcg.q], device=dev)
-            system.jacobian_product(y, pcg.p, -h * h, -h, pcg.q)
-            pcg.dot_launch()
-
+        A = matrix.matrix  # q = S A p by the assembled matrix (the matrix-free product's, to rounding)
+        product = pcg.record(matrix_product, [n, pcg.flags, A.offsets, A.columns, A.values, system.free, pcg.p,
+                                              pcg.q, pcg.pq_part])
         pcg.init_launch()
         vcycle()
         pcg.record(first_direction, [n, pcg.r, pcg.z, pcg.p, pcg.rz_part])()

@@ -7,7 +7,8 @@ Set-up, once per topology (the forces' couplings and the nails): PyAMG's smoothe
 host, from the assembled matrix at the current state, the prolongators P_l (3x3 blocks: the
 near-null space is the three translations, so every level keeps vec3 unknowns) and nothing else.
 The prolongators then stay fixed; each :meth:`Multigrid.refresh` recomputes on the device the
-Galerkin operators A_(l+1) = P_l^T A_l P_l (``warp.sparse.bsr_mm``, the topology reused), their
+Galerkin operators A_(l+1) = P_l^T A_l P_l (two gathers over term lists planned once with NumPy:
+each block of A P and of P^T (A P) sums its terms in a fixed order, no float atomics), their
 weighted block-Jacobi inverses, and the coarsest level's dense inverse (host: that level has at
 most ``max_coarse`` blocks). The implicit solver refreshes every ``refresh_every`` steps.
 
@@ -41,9 +42,8 @@ class _Level:
         self.y = wp.zeros(n, dtype=precision.vec3, device=device)
         self.r = wp.zeros(n, dtype=precision.vec3, device=device)
         self.e = wp.zeros(n, dtype=precision.vec3, device=device)
-        self.P = self.R = self.AP = None
+        self.P = self.R = self.galerkin = None
         self.omega = 1.0
-        self.mm_ap = self.mm_rap = None
 
 
 def _to_warp_bsr(m, precision, device):
@@ -58,6 +58,62 @@ def _to_warp_bsr(m, precision, device):
         wp.array(m.indices.astype(np.int32), dtype=wp.int32, device=device),
         wp.array(m.data.astype(precision.np_dtype), dtype=precision.mat33, device=device), prune_numerical_zeros=False)
     return out
+
+
+def _expand(rows_or_cols: np.ndarray, indptr: np.ndarray):
+    """For each entry e (with index key rows_or_cols[e] into a CSR row pointer ``indptr``), each position
+    of that row: (entry of each term, position of each term), vectorized."""
+    count = indptr[rows_or_cols + 1] - indptr[rows_or_cols]
+    entry = np.repeat(np.arange(len(rows_or_cols)), count)
+    start = np.repeat(np.cumsum(count) - count, count)
+    position = np.repeat(indptr[rows_or_cols], count) + (np.arange(int(count.sum())) - start)
+    return entry, position
+
+
+def _grouped(keys: np.ndarray):
+    """(distinct keys sorted, CSR offsets of each key's terms, the order that groups the terms stably)."""
+    order = np.argsort(keys, kind="stable")
+    distinct, counts = np.unique(keys[order], return_counts=True)
+    offsets = np.zeros(len(distinct) + 1, dtype=np.int32)
+    np.cumsum(counts, out=offsets[1:])
+    return distinct, offsets, order
+
+
+class _Galerkin:
+    """The plan of A_c = P^T A P for a fixed pattern of A (BSR offsets, columns) and a fixed P (scipy BSR
+    of 3x3 blocks, sorted): each block of A P and of P^T (A P) as a list of terms, built once with
+    NumPy; :meth:`apply` runs the two gathers (kernels galerkin_ap, galerkin_ptap)."""
+
+    def __init__(self, a_offsets, a_columns, P, precision, device):
+        n, nc = P.shape[0] // 3, P.shape[1] // 3
+        a_rows = np.repeat(np.arange(n), np.diff(a_offsets))
+        p_ptr, p_cols = P.indptr.astype(np.int64), P.indices.astype(np.int64)
+        ka, kp = _expand(a_columns.astype(np.int64), p_ptr)              # A[i, j] P[j, J] -> (A P)[i, J]
+        ap_keys, ap_offsets, order = _grouped(a_rows[ka] * nc + p_cols[kp])
+        dev = device
+        ints = lambda a: wp.array(np.ascontiguousarray(a).astype(np.int32), dtype=wp.int32, device=dev)  # noqa: E731
+        self.ap = (ints(ap_offsets), ints(ka[order]), ints(kp[order]))
+        ap_rows = ap_keys // nc
+        kq, kp2 = _expand(ap_rows, p_ptr)                                # P[i, I]^T (A P)[i, J] -> A_c[I, J]
+        c_keys, c_offsets, order2 = _grouped(p_cols[kp2] * nc + (ap_keys // 1 % nc)[kq])
+        self.ptap = (ints(c_offsets), ints(kp2[order2]), ints(kq[order2]))
+        self.p_values = wp.array(P.data.astype(precision.np_dtype), dtype=precision.mat33, device=dev)
+        self.ap_values = wp.zeros(len(ap_keys), dtype=precision.mat33, device=dev)
+        rows, cols = c_keys // nc, c_keys % nc
+        self.coarse = sparse.bsr_from_triplets(nc, nc, ints(rows), ints(cols),
+                                               wp.zeros(len(c_keys), dtype=precision.mat33, device=dev),
+                                               prune_numerical_zeros=False)
+        if not np.array_equal(self.coarse.columns.numpy()[: len(c_keys)], cols):
+            raise RuntimeError("warp.sparse ordered the coarse operator's blocks unexpectedly")
+        self.terms = len(ka) + len(kq)
+
+    def apply(self, a_values: wp.array) -> None:
+        """coarse.values = P^T A P for A's current values."""
+        dev = self.p_values.device
+        wp.launch(kernels.galerkin_ap, dim=self.ap_values.shape[0], inputs=[*self.ap, self.p_values, a_values],
+                  outputs=[self.ap_values], device=dev)
+        wp.launch(kernels.galerkin_ptap, dim=self.coarse.nnz, inputs=[*self.ptap, self.p_values, self.ap_values],
+                  outputs=[self.coarse.values], device=dev)
 
 
 def _rho_dinv_a(A, iterations: int = 20, seed: int = 0) -> float:
@@ -95,6 +151,8 @@ class Multigrid:
         max_coarse: Most blocks of the coarsest level (solved by its dense inverse).
         smoothing_weight: w / rho(D^-1 A) is the smoother's weight w at each level (4/3: the usual
             choice for Jacobi smoothing; rho estimated at set-up).
+        strength: PyAMG's strength-of-connection threshold theta (couplings weaker than theta times
+            the geometric mean of their diagonals do not join aggregates).
 
     Attributes:
         levels: The levels, finest first; ``levels[l].n`` blocks each.
@@ -103,7 +161,7 @@ class Multigrid:
     """
 
     def __init__(self, matrix, free: wp.array, *, sweeps: int = 1, max_coarse: int = 64,
-                 smoothing_weight: float = 4.0 / 3.0):
+                 smoothing_weight: float = 4.0 / 3.0, strength: float = 0.0):
         import pyamg
 
         t0 = time.perf_counter()
@@ -116,7 +174,8 @@ class Multigrid:
         B = np.zeros((3 * n, 3))
         for c in range(3):
             B[c::3, c] = 1.0
-        ml = pyamg.smoothed_aggregation_solver(host, B=B, symmetry="symmetric", strength="symmetric",
+        ml = pyamg.smoothed_aggregation_solver(host, B=B, symmetry="symmetric",
+                                               strength=("symmetric", {"theta": float(strength)}),
                                                aggregate="standard", smooth=("jacobi", {"omega": 4.0 / 3.0}),
                                                presmoother=None, postsmoother=None, improve_candidates=None,
                                                max_levels=12, max_coarse=3 * int(max_coarse), keep=False)
@@ -125,11 +184,14 @@ class Multigrid:
         hosts = [host]
         for lv in ml.levels[:-1]:
             P = lv.P.tobsr(blocksize=(3, 3))
+            P.sort_indices()
             level = self.levels[-1]
             level.P = _to_warp_bsr(P, p, dev)
             level.R = _to_warp_bsr(P.T.tobsr(blocksize=(3, 3)), p, dev)
+            A = level.A
+            level.galerkin = _Galerkin(A.offsets.numpy()[: level.n + 1], A.columns.numpy()[: A.nnz], P, p, dev)
             nc = P.shape[1] // 3
-            self.levels.append(_Level(None, nc, p, dev))
+            self.levels.append(_Level(level.galerkin.coarse, nc, p, dev))
             hosts.append((P.T @ hosts[-1] @ P).tocsr())
         for level, h in zip(self.levels, hosts):
             level.omega = self.weight / _rho_dinv_a(h)
@@ -147,7 +209,7 @@ class Multigrid:
 
     @staticmethod
     def cg_kernels(precision, cpu: bool):
-        """(first_direction, dot_rz): the kernels that put the V-cycle into the modified PCG."""
+        """(first_direction, dot_rz, matrix_product): the kernels that put the V-cycle into the PCG."""
         return kernels.multigrid_cg_kernels(precision, cpu)
 
     @property
@@ -176,15 +238,8 @@ class Multigrid:
         level's W = w D^-1 and the coarsest level's dense inverse (one host round trip, small)."""
         t0 = time.perf_counter()
         dev, s = self.device, self.precision.scalar
-        for l, level in enumerate(self.levels[:-1]):
-            nxt = self.levels[l + 1]
-            if level.AP is None:
-                level.mm_ap, level.mm_rap = sparse.bsr_mm_work_arrays(), sparse.bsr_mm_work_arrays()
-                level.AP = sparse.bsr_mm(level.A, level.P, work_arrays=level.mm_ap)
-                nxt.A = sparse.bsr_mm(level.R, level.AP, work_arrays=level.mm_rap)
-            else:
-                sparse.bsr_mm(level.A, level.P, level.AP, work_arrays=level.mm_ap, reuse_topology=True)
-                sparse.bsr_mm(level.R, level.AP, nxt.A, work_arrays=level.mm_rap, reuse_topology=True)
+        for level in self.levels[:-1]:
+            level.galerkin.apply(level.A.values)
         for level in self.levels:
             A = level.A
             wp.launch(kernels.weighted_inverse_diagonal, dim=level.n, inputs=[A.offsets, A.columns, A.values,
@@ -197,8 +252,13 @@ class Multigrid:
         rows = np.repeat(np.arange(nc), np.diff(offsets))
         dense[rows, :, columns, :] = A.values.numpy()[: A.nnz].astype(np.float64)
         dense = dense.reshape(3 * nc, 3 * nc)
-        # the inverse on the span of the coarse unknowns that the level reaches (empty rows: 0)
-        inv = np.linalg.pinv(dense, hermitian=True).reshape(nc, 3, nc, 3).transpose(0, 2, 1, 3)
+        # the inverse (an unknown that the level does not reach, an empty row: 0 there)
+        empty = ~dense.any(axis=1)
+        dense[empty, empty] = 1.0
+        inv = np.linalg.inv(dense)
+        inv[empty, :] = 0.0
+        inv[:, empty] = 0.0
+        inv = inv.reshape(nc, 3, nc, 3).transpose(0, 2, 1, 3)
         coarse.inverse.values.assign(inv.reshape(nc * nc, 3, 3).astype(self.precision.np_dtype))
         self.refresh_seconds = time.perf_counter() - t0
 
@@ -248,6 +308,9 @@ def _precision_of(A):
     return resolve_precision("float64" if A.scalar_type is wp.float64 else "float32")
 
 
+#: The hierarchy's options (:class:`Multigrid`'s keyword arguments) that the implicit solvers use.
+OPTIONS = {"sweeps": 1, "max_coarse": 64, "smoothing_weight": 4.0 / 3.0}
+
 #: "auto" picks the multigrid for at least this many particles (below, block Jacobi's few cheap
 #: iterations inside the fused step win on the CPU: see docs/solvers.md) ...
 MULTIGRID_MIN_PARTICLES = 4096
@@ -275,7 +338,7 @@ def hierarchy(mg: "Multigrid | None", system, matrix, refresh_every: int) -> "Mu
     matrix and nails, refreshed every ``refresh_every`` calls, else a new one."""
     key = (id(matrix), getattr(system, "_nail_version", 0), getattr(system, "_param_version", 0))
     if mg is None or mg.key != key or mg.matrix is not matrix:
-        mg = Multigrid(matrix, system.free)
+        mg = Multigrid(matrix, system.free, **OPTIONS)
         mg.key = key
         return mg
     mg.calls += 1

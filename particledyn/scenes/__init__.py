@@ -51,6 +51,7 @@ from typing import Callable
 
 import numpy as np
 
+from .. import validate
 from ..builder import Builder
 from ..errors import SceneError
 from . import cloth, contact, network, rope, stiff
@@ -59,7 +60,8 @@ from .material import check_size
 
 __all__ = ["Scene", "SceneChoice", "SCENES", "register", "get_scene", "available_scenes", "default_dt",
            "default_every", "choose", "check_solver", "runnable_solvers", "implicit_step", "FRAME_DT",
-           "IMPLICIT_OMEGA_DT", "CG_ITERATIONS_PER_OMEGA_DT", "MAX_EVALUATIONS", "evaluation_budget"]
+           "IMPLICIT_OMEGA_DT", "CG_ITERATIONS_PER_OMEGA_DT", "MULTIGRID_CG_ITERATIONS",
+           "MULTIGRID_EVALUATIONS_PER_ITERATION", "MAX_EVALUATIONS", "evaluation_budget", "implicit_cost"]
 
 #: The step [s] of a solver that runs one step per frame (60 frames per simulated second).
 FRAME_DT = 1.0 / 60.0
@@ -70,8 +72,16 @@ FRAME_DT = 1.0 / 60.0
 #: beyond (hanging-cloth 256: converges at omega_max dt = 200, stalls at 1e-6 from 400 on).
 IMPLICIT_OMEGA_DT = 200.0
 
-#: Implicit Euler's CG iterations per unit of omega_max dt, for :func:`choose`'s work estimate.
+#: Implicit Euler's CG iterations per unit of omega_max dt with the block-Jacobi preconditioner, for
+#: :func:`choose`'s work estimate.
 CG_ITERATIONS_PER_OMEGA_DT = 3.0
+
+#: CG iterations per step with the multigrid preconditioner (nearly flat in size and in omega_max dt:
+#: the hanging cloth's first steps take 24-36 at omega_max dt 200-500, sizes 64 to 256, float32), and
+#: the cost of one such iteration (the assembled product and a V-cycle) in derivative evaluations
+#: (30 ms against a 13 ms Verlet step at 256 x 256 on the CPU).
+MULTIGRID_CG_ITERATIONS = 30.0
+MULTIGRID_EVALUATIONS_PER_ITERATION = 2.5
 
 #: Most derivative evaluations (steps x ``solver.evals_per_step``) that :func:`choose` lets a run
 #: take, by device kind: about a minute on a laptop CPU, far more on a GPU's fast path. Beyond,
@@ -160,11 +170,17 @@ class SceneChoice:
         dt: Time step [s].
         reason: Why this differs from the scene's defaults, one line for the run summary; None
             when the scene's own solver and dt (or the caller's) are used unchanged.
+        preconditioner, iterations: For an implicit solver, its preconditioner at ``dt`` and the
+            CG iterations per step :func:`implicit_cost` predicts; None otherwise.
     """
 
     solver: object
     dt: float
     reason: str | None = None
+    #: The implicit solve's preconditioner at this dt ("multigrid" or "jacobi"), None for other solvers.
+    preconditioner: str | None = None
+    #: Predicted CG iterations per step (implicit solvers), None for other solvers.
+    iterations: float | None = None
 
 
 #: Registered scenes by name.
@@ -289,28 +305,70 @@ def _explicit_part_dt(system) -> float:
 _EXPLICIT_PART = "0.8 of the stable step of the forces it treats explicitly"
 
 
+def _multigrid_at(system, dt: float, solver=None) -> bool:
+    """Whether implicit Euler (``solver``, or a default one) runs the multigrid solve at ``dt``."""
+    from ..solvers import ImplicitEuler
+
+    solver = solver if isinstance(solver, ImplicitEuler) else ImplicitEuler()
+    try:
+        return solver.uses_multigrid(system, dt)
+    except SceneError:
+        return False
+
+
+def implicit_cost(system, dt: float, solver=None) -> tuple[str, float, float]:
+    """(preconditioner, CG iterations per step, derivative evaluations per step) that :func:`choose`
+    predicts for implicit Euler (``solver``, or a default one) at ``dt``: block Jacobi's
+    :data:`CG_ITERATIONS_PER_OMEGA_DT` omega_max dt iterations of about one evaluation each, or the
+    multigrid's :data:`MULTIGRID_CG_ITERATIONS` of :data:`MULTIGRID_EVALUATIONS_PER_ITERATION`."""
+    if _multigrid_at(system, dt, solver):
+        return "multigrid", MULTIGRID_CG_ITERATIONS, 1.0 + MULTIGRID_CG_ITERATIONS * MULTIGRID_EVALUATIONS_PER_ITERATION
+    iterations = CG_ITERATIONS_PER_OMEGA_DT * system.omega_max() * dt
+    return "jacobi", iterations, 1.0 + iterations
+
+
 def implicit_step(system) -> tuple[float, str]:
     """The step [s] that :func:`choose` gives implicit Euler on ``system``, and what bounds it.
 
-    A frame (:data:`FRAME_DT`), or less where omega_max dt would pass :data:`IMPLICIT_OMEGA_DT`
-    (the CG solve) or where the forces it treats explicitly need less.
+    A frame (:data:`FRAME_DT`), or less where the forces it treats explicitly need less, or, where
+    the solve is preconditioned by block Jacobi (not the multigrid), where omega_max dt would pass
+    :data:`IMPLICIT_OMEGA_DT` (the CG solve).
 
     Returns:
         (dt [s], a few words naming the bound).
     """
     w = system.omega_max()
+    if _multigrid_at(system, FRAME_DT):
+        return min((FRAME_DT, "one step per frame"),
+                   (_explicit_part_dt(system), _EXPLICIT_PART))
     return min((FRAME_DT, "one step per frame"),
                (IMPLICIT_OMEGA_DT / w if w > 0.0 else math.inf,
                 f"omega_max dt <= {IMPLICIT_OMEGA_DT:g}, for the CG solve to converge"),
                (_explicit_part_dt(system), _EXPLICIT_PART))
 
 
-def _plan(scene: Scene, system, solver, named: bool, duration: float) -> SceneChoice:
-    """:func:`choose` without the step budget (``solver`` a solver object, stable at some dt)."""
+def _plan(scene: Scene, system, solver, named: bool, duration: float, steps: int | None = None) -> SceneChoice:
+    """:func:`choose` without the step budget (``solver`` a solver object, stable at some dt; ``steps``:
+    the run's step count where the caller fixes it)."""
+    choice = _plan_solver(scene, system, solver, named, duration, steps)
+    from ..solvers import ImplicitEuler
+
+    if isinstance(choice.solver, ImplicitEuler):
+        preconditioner, iterations, _ = implicit_cost(system, choice.dt, choice.solver)
+        return SceneChoice(choice.solver, choice.dt, choice.reason, preconditioner, iterations)
+    return choice
+
+
+def _plan_solver(scene: Scene, system, solver, named: bool, duration: float, steps: int | None) -> SceneChoice:
     from ..solvers import ImplicitEuler
 
     def count(dt):
-        return max(1, round(duration / dt))
+        return steps if steps is not None else max(1, round(duration / dt))
+
+    def span(dt):  # "N steps for T s", or of the fixed step count: "N steps, T s"
+        if steps is not None:
+            return f"{steps:,} steps, {steps * dt:.3g} s"
+        return f"{count(dt):,} steps for {duration:g} s"
 
     if isinstance(solver, ImplicitEuler):
         if isinstance(scene.make_solver(), ImplicitEuler) or system.colliders:
@@ -321,7 +379,7 @@ def _plan(scene: Scene, system, solver, named: bool, duration: float) -> SceneCh
         if not bound:
             return SceneChoice(solver, step)
         return SceneChoice(solver, step, f"dt = {step:.3g} s, not the scene's {scene.dt:g} s: implicit-euler, {bound} "
-                                         f"({count(step):,} steps for {duration:g} s)")
+                                         f"({span(step)})")
     if solver.stability_limit == math.inf and not system.colliders and scene.dt < FRAME_DT:
         # adaptive (rk45): its error control sets the internal steps, the outer dt only how often
         # it stops (colliders respond once per outer step, so scenes with colliders keep their dt)
@@ -330,24 +388,26 @@ def _plan(scene: Scene, system, solver, named: bool, duration: float) -> SceneCh
     step = default_dt(scene, system, solver)
     if step >= scene.dt:
         return SceneChoice(solver, step)
-    steps = count(step)
     limit = system.max_stable_dt(solver)
-    if not named:
+    if not named and steps is None:  # (a fixed step count fixes the work: no switch for less of it)
         h, bound = implicit_step(system)
         if system.colliders and h > scene.dt:
             h, bound = scene.dt, "the scene's dt: its colliders respond once per step"
-        work = count(h) * (1.0 + CG_ITERATIONS_PER_OMEGA_DT * system.omega_max() * h)
-        explicit = steps * solver.evals_per_step
+        preconditioner, iterations, per_step = implicit_cost(system, h)
+        work = count(h) * per_step
+        explicit = count(step) * solver.evals_per_step
         over = explicit > evaluation_budget(system) >= count(h)  # only implicit Euler finishes in time
         if h >= 10.0 * step and (work < explicit or over):
             return SceneChoice(ImplicitEuler(), h,
                                f"{solver.name} is stable only below dt = {limit:.2g} s at this size "
-                               f"({steps:,} steps for {duration:g} s); implicit-euler is stable at any "
-                               f"step: {count(h):,} steps of {h:.3g} s ({bound}), "
+                               f"({span(step)}); implicit-euler is stable at any step: "
+                               f"{count(h):,} steps of {h:.3g} s ({bound}; CG preconditioned by {preconditioner}, about "
+                               f"{iterations:.0f} iterations a step), "
                                + (f"about {explicit / work:.1f}x less work" if work < explicit else
-                                  f"within the {evaluation_budget(system):,}-step budget on {system.device}"))
+                                  f"within the {evaluation_budget(system):,}-step budget on {system.device}"),
+                               preconditioner, iterations)
     return SceneChoice(solver, step, f"dt = {step:.3g} s, not the scene's {scene.dt:g} s: 0.8 of {solver.name}'s "
-                                     f"estimated stable step at this size ({steps:,} steps for {duration:g} s)")
+                                     f"estimated stable step at this size ({span(step)})")
 
 
 def choose(scene: Scene, system, solver=None, dt: float | None = None, *, duration: float | None = None,
@@ -358,11 +418,15 @@ def choose(scene: Scene, system, solver=None, dt: float | None = None, *, durati
     :func:`default_dt`, unless implicit Euler at :func:`implicit_step` takes at least 10 times
     fewer steps *and* less estimated work (or is the one that stays within the
     :func:`evaluation_budget`): an explicit step costs ``evals_per_step``
-    derivative evaluations, an implicit one 1 + :data:`CG_ITERATIONS_PER_OMEGA_DT` omega_max dt
-    (its CG iterations, each about one evaluation's work). Both grow as omega_max per simulated
-    second, so implicit Euler wins where damping, not oscillation, limits the explicit step
-    (fine cloths: the damping rate grows as size^2, omega_max as size). A choice that would take
-    more than :func:`evaluation_budget` derivative evaluations is refused (unless ``steps`` is fixed).
+    derivative evaluations, an implicit one what :func:`implicit_cost` predicts for its
+    preconditioner: with block Jacobi 1 + :data:`CG_ITERATIONS_PER_OMEGA_DT` omega_max dt (its CG
+    iterations, each about one evaluation's work; both grow as omega_max per simulated second), with
+    the multigrid (large stiff scenes) a nearly constant :data:`MULTIGRID_CG_ITERATIONS` of
+    :data:`MULTIGRID_EVALUATIONS_PER_ITERATION` each, at one step per frame. So implicit Euler wins
+    where damping, not oscillation, limits the explicit step (fine cloths: the damping rate grows as
+    size^2, omega_max as size). A choice that would take more than :func:`evaluation_budget`
+    derivative evaluations is refused (unless ``steps`` is fixed: the caller then fixes the work, and
+    the solver is not switched for less of it; the reasons count the given steps).
 
     Args:
         scene: The scene.
@@ -393,16 +457,20 @@ def choose(scene: Scene, system, solver=None, dt: float | None = None, *, durati
     if dt is not None or not scene.sized:
         return SceneChoice(solver, float(scene.dt if dt is None else dt))
     duration = scene.duration if duration is None else float(duration)
-    choice = _plan(scene, system, solver, named, duration)
+    if steps is not None:
+        steps = validate.count(steps, "choose: steps")
+    choice = _plan(scene, system, solver, named, duration, steps)
     evaluations, budget = _evaluations(choice.solver, duration, choice.dt), evaluation_budget(system)
-    if steps is not None or evaluations <= budget:
+    if steps is not None or evaluations <= budget:  # a fixed step count: the caller's work, no budget
         return choice
     able = runnable_solvers(scene, system, duration)
+    fits = budget // choice.solver.evals_per_step  # steps within the budget, and the time they cover
     raise SceneError(f"{scene.name}: {choice.solver.name} would take {max(1, round(duration / choice.dt)):,} steps of "
                      f"{choice.dt:.2g} s for {duration:g} s, {evaluations:,} evaluations (its estimated stable step "
                      f"here is {system.max_stable_dt(choice.solver):.2g} s; the limit on {system.device} is "
-                     f"{budget:,}); solvers that can do it in fewer: {', '.join(able) or 'none'} (or give a dt, a "
-                     f"step count or a shorter duration)")
+                     f"{budget:,}); solvers that can do it in fewer: {', '.join(able) or 'none'}; or give a dt, a "
+                     f"step count (run as many steps as asked), or a duration of at most {fits * choice.dt:.3g} s "
+                     f"({fits:,} steps)")
 
 
 def _register_builtins() -> None:

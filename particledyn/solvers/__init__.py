@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from ..errors import SceneError
 from .base import Solver
+from .bdf2 import BDF2
 from .dop853 import DOP853
 from .explicit import RK4, Euler, Midpoint
 from .implicit import ConvergenceError, ImplicitEuler
@@ -11,7 +12,7 @@ from .rk45 import RK45
 from .symplectic import SymplecticEuler, Verlet
 
 __all__ = ["Solver", "Euler", "Midpoint", "RK4", "SymplecticEuler", "Verlet", "ImplicitEuler", "RK45", "DOP853",
-           "ConvergenceError", "SOLVERS", "make_solver"]
+           "ConvergenceError", "BDF2", "SOLVERS", "make_solver"]
 
 #: CLI name -> solver class.
 SOLVERS: dict[str, type[Solver]] = {
@@ -21,6 +22,7 @@ SOLVERS: dict[str, type[Solver]] = {
     "symplectic-euler": SymplecticEuler,
     "verlet": Verlet,
     "implicit-euler": ImplicitEuler,
+    "bdf2": BDF2,
     "rk45": RK45,
     "dop853": DOP853,
 }
@@ -28,7 +30,7 @@ SOLVERS: dict[str, type[Solver]] = {
 
 def make_solver(name: str, **options) -> Solver:
     """Returns a new solver by CLI name (``euler``, ``midpoint``, ``rk4``, ``symplectic-euler``,
-    ``verlet``, ``implicit-euler``, ``rk45``, ``dop853``); ``options`` go to its constructor."""
+    ``verlet``, ``implicit-euler``, ``bdf2``, ``rk45``, ``dop853``); ``options`` go to its constructor."""
     key = str(name).strip().lower().replace("_", "-")
     cls = SOLVERS.get(key)
     if cls is None:

@@ -179,10 +179,9 @@ class ImplicitEuler(Solver):
         return True
 
     def advance(self, system, dt):
-        if self.uses_multigrid(system, dt):
-            return self._advance_multigrid(system, dt)
+        multigrid = self.uses_multigrid(system, dt)
         (y,) = self.buffers(system, 1)
-        pcg, diag = self._workspace(system)
+        pcg, _ = self._workspace(system)
         dev, n, h = system.device, system.particle_count, dt
         system.get_state(y)
         x, v = system.views(y)
@@ -191,20 +190,34 @@ class ImplicitEuler(Solver):
         wp.launch(kernels.scaled_momentum, dim=n, inputs=[system.mass, a, system.scalar(h)], outputs=[pcg.b],
                   device=dev)
         system.jacobian_product(y, v, h * h, 0.0, pcg.b)
-        # block-Jacobi preconditioner: inverse 3x3 diagonal blocks of A = M - h df/dv - h^2 df/dx
-        diag.zero_()
-        system.jacobian_diagonal(y, -h * h, -h, diag)
-        wp.launch(kernels.block_jacobi, dim=n, inputs=[system.mass, system.free, diag], outputs=[pcg.pinv],
-                  device=dev)
+        self.solve(system, y, h, multigrid)
+        wp.launch(kernels.implicit_update, dim=n, inputs=[pcg.dv, system.scalar(h)], outputs=[x, v], device=dev)
+        system.set_state(y)
 
-        def product():  # q = S A p = S (M p - h df/dv p - h^2 df/dx p), and the partial sums of p . q
-            wp.launch(kernels.mass_product, dim=n, inputs=[system.mass, pcg.p], outputs=[pcg.q], device=dev)
-            system.jacobian_product(y, pcg.p, -h * h, -h, pcg.q)
-            pcg.dot_launch()
+    def solve(self, system, y: wp.array, h: float, multigrid: bool) -> None:
+        """Solves (M - h df/dv - h^2 df/dx) dv = b at the state ``y`` for the free particles, b in the
+        workspace's ``b``, dv into its ``dv`` (the PCG's: ``self._workspace(system)[0]``), with the
+        block-Jacobi or the multigrid preconditioner; raises :class:`ConvergenceError` if it does not
+        converge. The iteration counts are recorded."""
+        pcg, diag = self._workspace(system)
+        dev, n = system.device, system.particle_count
+        if multigrid:
+            self._solve_multigrid(system, y, h, pcg)
+        else:
+            # block-Jacobi preconditioner: inverse 3x3 diagonal blocks of A = M - h df/dv - h^2 df/dx
+            diag.zero_()
+            system.jacobian_diagonal(y, -h * h, -h, diag)
+            wp.launch(kernels.block_jacobi, dim=n, inputs=[system.mass, system.free, diag], outputs=[pcg.pinv],
+                      device=dev)
 
-        pcg.init_launch()
-        pcg.start_launch()()
-        pcg.run_host(pcg.iteration([product]), self.check_every or (1 if dev.is_cpu else 10))
+            def product():  # q = S A p = S (M p - h df/dv p - h^2 df/dx p), and the partial sums of p . q
+                wp.launch(kernels.mass_product, dim=n, inputs=[system.mass, pcg.p], outputs=[pcg.q], device=dev)
+                system.jacobian_product(y, pcg.p, -h * h, -h, pcg.q)
+                pcg.dot_launch()
+
+            pcg.init_launch()
+            pcg.start_launch()()
+            pcg.run_host(pcg.iteration([product]), self.check_every or (1 if dev.is_cpu else 10))
         status, iterations, residual = pcg.result()
         self._read_device()
         self._last_fused = None
@@ -212,8 +225,6 @@ class ImplicitEuler(Solver):
         self._total_iterations += iterations
         if status != cg_kernels.CONVERGED:
             raise self.convergence_error(system, pcg, status, iterations, residual)
-        wp.launch(kernels.implicit_update, dim=n, inputs=[pcg.dv, system.scalar(h)], outputs=[x, v], device=dev)
-        system.set_state(y)
 
     def _workspace(self, system) -> tuple[PCG, wp.array]:
         w = self._work
@@ -224,27 +235,18 @@ class ImplicitEuler(Solver):
             w = self._work = (weakref.ref(system), (n, p.name), pcg, diag)
         return w[2], w[3]
 
-    def _advance_multigrid(self, system, dt):
-        """The step with the multigrid preconditioner: the same system and right-hand side as ``advance``,
-        the matrix assembled (``system.system_matrix``), z = B r by a V-cycle in the PCG."""
+    def _solve_multigrid(self, system, y, h, pcg):
+        """The PCG with the multigrid preconditioner: the matrix assembled at ``y``
+        (``system.system_matrix``), z = B r by a V-cycle, q = S A p by the assembled matrix."""
         from .multigrid import hierarchy
 
-        (y,) = self.buffers(system, 1)
-        pcg, _ = self._workspace(system)
-        dev, n, h = system.device, system.particle_count, dt
-        system.get_state(y)
-        x, v = system.views(y)
-        _, a = system.views(system.deriv_eval(y, system.time))
-        wp.launch(kernels.scaled_momentum, dim=n, inputs=[system.mass, a, system.scalar(h)], outputs=[pcg.b],
-                  device=dev)
-        system.jacobian_product(y, v, h * h, 0.0, pcg.b)
+        dev, n = system.device, system.particle_count
         matrix = system.system_matrix(y, -h * h, -h)
         self._mg = mg = hierarchy(self._mg, system, matrix, self.refresh_every)
         first_direction, dot_rz, matrix_product = mg.cg_kernels(system.precision, dev.is_cpu)
         pcg.pinv.zero_()  # the PCG's own preconditioner off: z = 0, replaced by the V-cycle's z = B r
         vcycle = lambda: mg.apply(pcg.r, pcg.z)  # noqa: E731
         rz = pcg.record(dot_rz, [n, pcg.flags, pcg.r, pcg.z, pcg.rz_part])
-
         A = matrix.matrix  # q = S A p by the assembled matrix (the matrix-free product's, to rounding)
         product = pcg.record(matrix_product, [n, pcg.flags, A.offsets, A.columns, A.values, system.free, pcg.p,
                                               pcg.q, pcg.pq_part])
@@ -254,15 +256,6 @@ class ImplicitEuler(Solver):
         pcg.start_launch()()
         body = [product, pcg.alpha_launch, pcg.update_launch, vcycle, rz, pcg.beta_launch, pcg.direction_launch]
         pcg.run_host(body, self.check_every or 1)
-        status, iterations, residual = pcg.result()
-        self._read_device()
-        self._last_fused = None
-        self._last_iterations, self._last_residual = iterations, residual
-        self._total_iterations += iterations
-        if status != cg_kernels.CONVERGED:
-            raise self.convergence_error(system, pcg, status, iterations, residual)
-        wp.launch(kernels.implicit_update, dim=n, inputs=[pcg.dv, system.scalar(h)], outputs=[x, v], device=dev)
-        system.set_state(y)
 
     def convergence_error(self, system, pcg: PCG, status: int, iterations: int, residual: float):
         """The :class:`ConvergenceError` of a solve that stopped with ``status`` at the system's

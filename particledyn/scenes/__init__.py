@@ -469,8 +469,16 @@ def choose(scene: Scene, system, solver=None, dt: float | None = None, *, durati
                      f"{choice.dt:.2g} s for {duration:g} s, {evaluations:,} evaluations (its estimated stable step "
                      f"here is {system.max_stable_dt(choice.solver):.2g} s; the limit on {system.device} is "
                      f"{budget:,}); solvers that can do it in fewer: {', '.join(able) or 'none'}; or give a dt, a "
-                     f"step count (run as many steps as asked), or a duration of at most {fits * choice.dt:.3g} s "
+                     f"step count (run as many steps as asked), or a duration of at most {_floor3(fits * choice.dt):.3g} s "
                      f"({fits:,} steps)")
+
+
+def _floor3(x: float) -> float:
+    """x rounded down to 3 significant digits (a bound that its printed form still keeps)."""
+    if not (x > 0.0 and math.isfinite(x)):
+        return x
+    e = math.floor(math.log10(x)) - 2
+    return math.floor(x / 10.0 ** e) * 10.0 ** e
 
 
 def _register_builtins() -> None:

@@ -19,7 +19,7 @@ def fine():
 
 
 # size -> (solver, dt, preconditioner): the table in docs/solvers.md
-PICKS = {16: ("verlet", None, None), 64: ("implicit-euler", FRAME_DT, "multigrid"),
+PICKS = {16: ("verlet", None, None), 64: ("verlet", None, None),
          256: ("implicit-euler", FRAME_DT, "multigrid")}
 
 
@@ -59,5 +59,5 @@ def test_refusal_advice_is_true(fine):
 def test_duration_is_in_the_words():
     choice = choose(SCENE, _system(64), "verlet", duration=3.0)
     assert "for 3 s" in choice.reason and "for 2 s" not in choice.reason
-    choice = choose(SCENE, _system(64), duration=3.0)
+    choice = choose(SCENE, _system(128), duration=3.0)
     assert "for 3 s" in choice.reason and "180 steps" in choice.reason

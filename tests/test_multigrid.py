@@ -79,15 +79,17 @@ def _iterations(size, omega_dt, steps=3, preconditioner="multigrid"):
 
 def test_iterations_stay_bounded_as_the_cloth_is_refined():
     coarse, fine = _iterations(32, 200.0), _iterations(64, 200.0)
-    assert fine <= 40 and fine <= 1.5 * coarse + 4, (coarse, fine)
+    assert fine <= 30 and fine <= 1.25 * coarse, (coarse, fine)
 
 
 def test_iterations_stay_bounded_as_the_step_grows():
     small, large = _iterations(32, 20.0), _iterations(32, 200.0)
     jacobi_small, jacobi_large = _iterations(32, 20.0, preconditioner="jacobi"), _iterations(32, 200.0,
                                                                                              preconditioner="jacobi")
-    assert large <= 40 and large <= 1.6 * small, (small, large)
-    assert jacobi_large >= 2.0 * jacobi_small  # (block Jacobi does grow, ~ sqrt(omega_max dt): the check can tell)
+    # block Jacobi grows about as sqrt(omega_max dt) (2.2x here); the multigrid less, from far fewer
+    assert jacobi_large >= 2.0 * jacobi_small
+    assert large <= 30 and large <= 1.8 * small and large / small < jacobi_large / jacobi_small, (small, large)
+    assert 5 * large < jacobi_large
 
 
 def test_nails_stay_exactly_put():

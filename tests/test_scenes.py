@@ -210,7 +210,10 @@ def test_a_fine_cloth_defaults_to_implicit_euler_at_large_steps_and_says_why():
     choice = choose(scene, system)
     assert isinstance(choice.solver, pd.ImplicitEuler)
     assert 100 * explicit < choice.dt <= FRAME_DT
-    assert system.omega_max() * choice.dt <= IMPLICIT_OMEGA_DT * (1 + 1e-12)
+    if choice.preconditioner == "jacobi":  # block Jacobi's CG converges up to this omega_max dt
+        assert system.omega_max() * choice.dt <= IMPLICIT_OMEGA_DT * (1 + 1e-12)
+    else:  # the multigrid's iterations hardly grow with it: one step per frame
+        assert choice.preconditioner == "multigrid" and choice.dt == FRAME_DT
     assert "verlet is stable only below" in choice.reason and "implicit-euler" in choice.reason
     assert f"{round(scene.duration / choice.dt):,} steps" in choice.reason
     # at 64 per side Verlet's 15,000 steps are still less work than implicit Euler's CG iterations

@@ -79,9 +79,9 @@ CG_ITERATIONS_PER_OMEGA_DT = 3.0
 #: CG iterations per step with the multigrid preconditioner (nearly flat in size and in omega_max dt:
 #: the hanging cloth's first steps take 24-36 at omega_max dt 200-500, sizes 64 to 256, float32), and
 #: the cost of one such iteration (the assembled product and a V-cycle) in derivative evaluations
-#: (30 ms against a 13 ms Verlet step at 256 x 256 on the CPU).
+#: (on the CPU 30 ms against a 13 ms Verlet step at 256 x 256, 4.7 against 1.3 ms at 64 x 64).
 MULTIGRID_CG_ITERATIONS = 30.0
-MULTIGRID_EVALUATIONS_PER_ITERATION = 2.5
+MULTIGRID_EVALUATIONS_PER_ITERATION = 3.0
 
 #: Most derivative evaluations (steps x ``solver.evals_per_step``) that :func:`choose` lets a run
 #: take, by device kind: about a minute on a laptop CPU, far more on a GPU's fast path. Beyond,

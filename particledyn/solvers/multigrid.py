@@ -151,6 +151,7 @@ class Multigrid:
         max_coarse: Most blocks of the coarsest level (solved by its dense inverse).
         smoothing_weight: w / rho(D^-1 A) is the smoother's weight w at each level (4/3: the usual
             choice for Jacobi smoothing; rho estimated at set-up).
+        coarse_sweep_growth: Each coarser level smooths this many times more (:meth:`level_sweeps`).
         strength: PyAMG's strength-of-connection threshold theta (couplings weaker than theta times
             the geometric mean of their diagonals do not join aggregates).
 
@@ -161,7 +162,7 @@ class Multigrid:
     """
 
     def __init__(self, matrix, free: wp.array, *, sweeps: int = 1, max_coarse: int = 64,
-                 smoothing_weight: float = 4.0 / 3.0, strength: float = 0.0):
+                 smoothing_weight: float = 4.0 / 3.0, strength: float = 0.0, coarse_sweep_growth: int = 2):
         import pyamg
 
         t0 = time.perf_counter()
@@ -169,6 +170,7 @@ class Multigrid:
         self.device = A0.values.device
         self.precision = _precision_of(A0)
         self.free, self.sweeps, self.weight = free, max(1, int(sweeps)), float(smoothing_weight)
+        self.growth = max(1, int(coarse_sweep_growth))
         host = matrix.to_scipy().tocsr()
         n = host.shape[0] // 3
         B = np.zeros((3 * n, 3))
@@ -267,6 +269,12 @@ class Multigrid:
         self._cycle(0, r, z)
         wp.launch(kernels.filter_vector, dim=self.levels[0].n, inputs=[self.free], outputs=[z], device=self.device)
 
+    def level_sweeps(self, l: int) -> int:
+        """Smoothing sweeps before (and after) the coarse correction at level l: ``sweeps`` times
+        ``coarse_sweep_growth``^l, at most 8 (a coarse level is ~10x smaller: more sweeps cost little
+        and make up for an aggressive coarsening)."""
+        return int(min(8, self.sweeps * self.growth ** l))
+
     def _cycle(self, l: int, b: wp.array, out: wp.array) -> None:
         """out = level l's V-cycle of b (out is none of the level's own buffers x, y)."""
         dev, s = self.device, self.precision.scalar
@@ -280,8 +288,9 @@ class Multigrid:
         csr = [A.offsets, A.columns, A.values, level.winv, b]
         # pre-smoothing: x = W b, then x += W (b - A x) (Jacobi sweeps between the buffers x and y)
         x, y = level.x, level.y
+        sweeps = self.level_sweeps(l)
         wp.launch(kernels.smooth_from_zero, dim=n, inputs=[level.winv, b], outputs=[x], device=dev)
-        for _ in range(self.sweeps - 1):
+        for _ in range(sweeps - 1):
             wp.launch(kernels.smooth, dim=n, inputs=[*csr, x], outputs=[y], device=dev)
             x, y = y, x
         # coarse correction: x += P (next level's V-cycle of R (b - A x))
@@ -295,8 +304,8 @@ class Multigrid:
         wp.launch(kernels.product, dim=n, inputs=[P.offsets, P.columns, P.values, nxt.e, s(1.0), s(1.0)],
                   outputs=[x], device=dev)
         # post-smoothing, the same sweeps, the last one into out
-        for k in range(self.sweeps):
-            dst = out if k == self.sweeps - 1 else y
+        for k in range(sweeps):
+            dst = out if k == sweeps - 1 else y
             wp.launch(kernels.smooth, dim=n, inputs=[*csr, x], outputs=[dst], device=dev)
             x, y = dst, x
 
@@ -309,10 +318,11 @@ def _precision_of(A):
 
 
 #: The hierarchy's options (:class:`Multigrid`'s keyword arguments) that the implicit solvers use.
-OPTIONS = {"sweeps": 1, "max_coarse": 64, "smoothing_weight": 4.0 / 3.0}
+OPTIONS = {"sweeps": 1, "max_coarse": 16, "smoothing_weight": 4.0 / 3.0, "coarse_sweep_growth": 2}
 
-#: "auto" picks the multigrid for at least this many particles (below, block Jacobi's few cheap
-#: iterations inside the fused step win on the CPU: see docs/solvers.md) ...
+#: "auto" picks the multigrid for more than this many particles (at 64 x 64 and omega_max dt = 200 on
+#: the CPU the two take the same time a step: block Jacobi 250 cheap iterations inside the fused step,
+#: the multigrid 30 of a V-cycle each; at 128 x 128 and beyond the multigrid is faster) ...
 MULTIGRID_MIN_PARTICLES = 4096
 #: ... and steps of at least this omega_max dt (block Jacobi's iterations grow as omega_max dt).
 MULTIGRID_MIN_OMEGA_DT = 20.0
@@ -320,9 +330,9 @@ MULTIGRID_MIN_OMEGA_DT = 20.0
 
 def multigrid_pays(system, dt: float) -> bool:
     """Whether the multigrid preconditioner is expected to be faster than block Jacobi on ``system`` at
-    ``dt``: a large system (:data:`MULTIGRID_MIN_PARTICLES`) at a stiff step
+    ``dt``: a large system (more than :data:`MULTIGRID_MIN_PARTICLES`) at a stiff step
     (:data:`MULTIGRID_MIN_OMEGA_DT`), and PyAMG installed."""
-    if system.particle_count < MULTIGRID_MIN_PARTICLES:
+    if system.particle_count <= MULTIGRID_MIN_PARTICLES:
         return False
     if not system.omega_max() * float(dt) >= MULTIGRID_MIN_OMEGA_DT:
         return False

@@ -1,0 +1,109 @@
+"""Iterations and time per implicit step against size and omega_max dt, block Jacobi against the
+multigrid preconditioner, and the hierarchy's set-up time and memory (hanging cloth, float32).
+
+    python benchmarks/stiff_scale.py --device cuda:0
+    python benchmarks/stiff_scale.py --device cpu --sizes 32 64 128 256 --steps 5
+
+For each size and each omega_max dt (and one step per frame, dt = 1/60 s) it runs ``--steps``
+implicit Euler steps after one warm-up step (compilation and set-up excluded from the step times)
+and prints a Markdown table: CG iterations per step (mean and max), time per step, and for the
+multigrid its levels, set-up time (PyAMG on the host plus the first refresh), refresh time, device
+memory of the hierarchy, and the V-cycle's floor (bytes moved and launches per V-cycle, counted from
+the levels' sizes). A run that does not converge is a row saying so.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+import warp as wp
+
+import particledyn as pd
+from particledyn.scenes import FRAME_DT, get_scene
+
+
+def vcycle_floor(mg) -> tuple[int, int]:
+    """(bytes, launches) of one V-cycle at its floor: each kernel reads its matrix once (3x3 blocks
+    and an int32 column each, the row offsets) and its vectors once, and writes its output once."""
+    s = mg.precision.np_dtype().itemsize
+    block, vec = 9 * s + 4, 3 * s
+    total, launches = 0, 1  # the filter
+    levels = mg.levels
+    for l, level in enumerate(levels[:-1]):
+        n, A, P, R = level.n, level.A, level.P, level.R
+        nc = levels[l + 1].n
+        a = A.nnz * block + 4 * (n + 1)
+        sweeps = mg.level_sweeps(l)
+        # pre: the first sweep from 0 (W, b -> x), sweeps - 1 full; residual; restrict; prolong; post sweeps
+        total += n * (9 * s + 2 * vec)
+        total += (sweeps - 1 + 1 + sweeps) * (a + n * (9 * s + 3 * vec))
+        total += R.nnz * block + 4 * (nc + 1) + n * vec + nc * vec
+        total += P.nnz * block + 4 * (n + 1) + nc * vec + 2 * n * vec
+        launches += 2 + 2 * sweeps + 1
+    nc = levels[-1].n
+    total += nc * nc * block + 2 * nc * vec
+    return total + levels[0].n * (vec + s), launches + 1
+
+
+def run(size: int, omega_dt: float | None, preconditioner: str, steps: int, device: str, max_iter: int) -> dict:
+    system = get_scene("hanging-cloth").builder(size=size).build(device=device)
+    w = system.omega_max()
+    h = FRAME_DT if omega_dt is None else omega_dt / w
+    solver = pd.ImplicitEuler(preconditioner=preconditioner, max_iter=max_iter)
+    row = {"size": size, "omega_dt": w * h, "dt": h, "pc": preconditioner}
+    try:
+        t0 = time.perf_counter()
+        system.run(solver, h, 1)
+        wp.synchronize_device(device)
+        row["first"] = time.perf_counter() - t0
+        iterations, times = [], []
+        for _ in range(steps):
+            t = time.perf_counter()
+            system.run(solver, h, 1)
+            wp.synchronize_device(device)
+            times.append(time.perf_counter() - t)
+            iterations.append(solver.last_iterations)
+    except pd.InstabilityError as e:
+        row["failed"] = str(e).split(":")[1][:60] if ":" in str(e) else str(e)[:60]
+        return row
+    row.update(mean=float(np.mean(iterations)), max=int(max(iterations)), step=float(np.median(times)))
+    mg = getattr(solver, "_mg", None)
+    if mg is not None and solver.uses_multigrid(system, h):
+        row.update(levels=[level.n for level in mg.levels], setup=mg.setup_seconds, refresh=mg.refresh_seconds,
+                   mib=mg.nbytes() / 2**20, floor=vcycle_floor(mg), complexity=mg.operator_complexity)
+    return row
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--sizes", type=int, nargs="+", default=[64, 128, 256, 512, 1024, 2048])
+    ap.add_argument("--omega-dt", type=float, nargs="+", default=[20.0, 200.0, 2000.0],
+                    help="omega_max dt values (and always one step per frame)")
+    ap.add_argument("--steps", type=int, default=10)
+    ap.add_argument("--max-iter", type=int, default=2000)
+    ap.add_argument("--preconditioners", nargs="+", default=["jacobi", "multigrid"])
+    args = ap.parse_args()
+    pd.init_warp() if hasattr(pd, "init_warp") else wp.init()
+    print(f"hanging-cloth, float32, {args.steps} steps after one, device {args.device} "
+          f"({wp.get_device(args.device).name})\n")
+    print("| size | omega_max dt | dt [s] | preconditioner | CG iterations mean / max | per step [ms] | levels | "
+          "set-up [s] | refresh [ms] | hierarchy [MiB] | V-cycle floor [MB, launches] |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    for size in args.sizes:
+        for odt in [*args.omega_dt, None]:
+            for pc in args.preconditioners:
+                r = run(size, odt, pc, args.steps, args.device, args.max_iter)
+                head = f"| {size} | {r['omega_dt']:.0f} | {r['dt']:.3g} | {pc} |"
+                if "failed" in r:
+                    print(f"{head} did not converge: {r['failed']} | | | | | | |", flush=True)
+                    continue
+                mg = (f" {r['levels']} | {r['setup']:.2f} | {1e3 * r['refresh']:.1f} | {r['mib']:.1f} | "
+                      f"{r['floor'][0] / 1e6:.1f}, {r['floor'][1]} |") if "levels" in r else " | | | | |"
+                print(f"{head} {r['mean']:.1f} / {r['max']} | {1e3 * r['step']:.2f} |{mg}", flush=True)
+
+
+if __name__ == "__main__":
+    main()

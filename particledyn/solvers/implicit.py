@@ -255,7 +255,7 @@ class ImplicitEuler(Solver):
         pcg.record(first_direction, [n, pcg.r, pcg.z, pcg.p, pcg.rz_part])()
         pcg.start_launch()()
         body = [product, pcg.alpha_launch, pcg.update_launch, vcycle, rz, pcg.beta_launch, pcg.direction_launch]
-        pcg.run_host(body, self.check_every or 1)
+        pcg.run_host(body, self.check_every or (1 if dev.is_cpu else 4))
 
     def convergence_error(self, system, pcg: PCG, status: int, iterations: int, residual: float):
         """The :class:`ConvergenceError` of a solve that stopped with ``status`` at the system's

@@ -30,6 +30,11 @@ from ..kernels.solvers import multigrid as kernels
 __all__ = ["Multigrid"]
 
 
+#: The prolongator smoother's weight over the local (Gershgorin) bound of rho(D^-1 A) (PyAMG's "local"
+#: weighting: no eigenvalue estimate, which took most of the set-up).
+PROLONGATOR_OMEGA = 1.8
+
+
 class _Level:
     """One level: its operator (BSR of 3x3 blocks), the weighted inverse diagonal W = w D^-1, the
     prolongator to it from the next level and its transpose, and the level's vectors."""
@@ -178,7 +183,7 @@ class Multigrid:
             B[c::3, c] = 1.0
         ml = pyamg.smoothed_aggregation_solver(host, B=B, symmetry="symmetric",
                                                strength=("symmetric", {"theta": float(strength)}),
-                                               aggregate="standard", smooth=("jacobi", {"omega": 4.0 / 3.0}),
+                                               aggregate="standard", smooth=("jacobi", {"omega": PROLONGATOR_OMEGA, "weighting": "local"}),
                                                presmoother=None, postsmoother=None, improve_candidates=None,
                                                max_levels=12, max_coarse=3 * int(max_coarse), keep=False)
         p, dev = self.precision, self.device

@@ -108,7 +108,7 @@ def measure(system, start, size: int, args, graph_steps: int) -> dict:
     points = []
     for tol in args.tols:
         fresh(system, start)  # each configuration from the same start, with its own stepper
-        solver = pd.ImplicitEuler(tol=tol, max_iter=args.max_iter)
+        solver = pd.ImplicitEuler(tol=tol, max_iter=args.max_iter, preconditioner="jacobi")
         steps = graph_steps if graph_steps else args.steps
         points.append((tol, *timed_run(system, solver, args.dt, steps, args.repeats, graph_steps)))
     (_, t_a, k_a), (_, t_b, k_b) = points[0], points[-1]

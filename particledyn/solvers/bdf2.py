@@ -48,8 +48,8 @@ class BDF2(ImplicitEuler):
     def __repr__(self) -> str:
         return f"BDF2(tol={self.tol:g}, max_iter={self.max_iter})"
 
-    def fused_step(self, stepper):
-        return None  # the reference step: the history lives on the host's side
+    #: No fused step: ``system.run`` takes ``step`` (the two-step history lives on the host's side).
+    fused_step = None
 
     def step(self, system, dt: float, *, fast: bool = False) -> None:
         super().step(system, dt, fast=fast)

@@ -32,7 +32,8 @@ def vcycle_floor(mg) -> tuple[int, int]:
     total, launches = 0, 1  # the filter
     levels = mg.levels
     for l, level in enumerate(levels[:-1]):
-        n, A, P, R = level.n, level.A, level.P, level.R
+        n, A, P = level.n, level.A, level.P
+        R = P  # the restriction gathers P^T from P's blocks (and an int32 block index each)
         nc = levels[l + 1].n
         a = A.nnz * block + 4 * (n + 1)
         sweeps = mg.level_sweeps(l)

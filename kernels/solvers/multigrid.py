@@ -263,3 +263,51 @@ def galerkin_ptap(
     for t in range(offsets[k], offsets[k + 1]):
         acc = acc + wp.transpose(p_values[p_index[t]]) * ap_values[q_index[t]]
     coarse_out[k] = acc
+
+
+# P_k = T_k - W_i sum over k's terms t of A[a_t] T[t_t]   (the prolongator smoothed by the current A:
+# P = (I - w D^-1 A) T on the fixed pattern of A T; T_k = 0 where T has no block k; i = row of k)
+@wp.kernel
+def smooth_prolongator(
+    # Model:
+    offsets: wp.array(dtype=wp.int32),
+    a_index: wp.array(dtype=wp.int32),
+    t_index: wp.array(dtype=wp.int32),
+    t_values: wp.array(dtype=Any),
+    t_at: wp.array(dtype=wp.int32),
+    rows: wp.array(dtype=wp.int32),
+    # State in:
+    a_values: wp.array(dtype=Any),
+    winv: wp.array(dtype=Any),
+    # out:
+    p_out: wp.array(dtype=Any),
+):
+    k = wp.tid()
+    acc = type(t_values[0])()
+    for t in range(offsets[k], offsets[k + 1]):
+        acc = acc + a_values[a_index[t]] * t_values[t_index[t]]
+    base = type(acc)()
+    if t_at[k] >= 0:
+        base = t_values[t_at[k]]
+    p_out[k] = base - winv[rows[k]] * acc
+
+
+# x_J = sum over the blocks k of P's column J (rows i_k) of P_k^T y_(i_k)   (the restriction R = P^T,
+# as a gather over P's transposed pattern)
+@wp.kernel
+def transposed_product(
+    # Model:
+    offsets: wp.array(dtype=wp.int32),
+    rows: wp.array(dtype=wp.int32),
+    blocks: wp.array(dtype=wp.int32),
+    p_values: wp.array(dtype=Any),
+    # State in:
+    y: wp.array(dtype=Any),
+    # out:
+    x: wp.array(dtype=Any),
+):
+    j = wp.tid()
+    acc = type(y[0])()
+    for k in range(offsets[j], offsets[j + 1]):
+        acc = acc + wp.transpose(p_values[blocks[k]]) * y[rows[k]]
+    x[j] = acc

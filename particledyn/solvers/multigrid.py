@@ -47,7 +47,7 @@ class _Level:
         self.y = wp.zeros(n, dtype=precision.vec3, device=device)
         self.r = wp.zeros(n, dtype=precision.vec3, device=device)
         self.e = wp.zeros(n, dtype=precision.vec3, device=device)
-        self.P = self.R = self.galerkin = None
+        self.P = self.R = self.galerkin = self.prolongator = None
         self.omega = 1.0
 
 
@@ -89,10 +89,10 @@ class _Galerkin:
     of 3x3 blocks, sorted): each block of A P and of P^T (A P) as a list of terms, built once with
     NumPy; :meth:`apply` runs the two gathers (kernels galerkin_ap, galerkin_ptap)."""
 
-    def __init__(self, a_offsets, a_columns, P, precision, device):
-        n, nc = P.shape[0] // 3, P.shape[1] // 3
+    def __init__(self, a_offsets, a_columns, p_ptr, p_cols, nc, p_values, precision, device):
+        n = len(p_ptr) - 1
         a_rows = np.repeat(np.arange(n), np.diff(a_offsets))
-        p_ptr, p_cols = P.indptr.astype(np.int64), P.indices.astype(np.int64)
+        p_ptr, p_cols = p_ptr.astype(np.int64), p_cols.astype(np.int64)
         ka, kp = _expand(a_columns.astype(np.int64), p_ptr)              # A[i, j] P[j, J] -> (A P)[i, J]
         ap_keys, ap_offsets, order = _grouped(a_rows[ka] * nc + p_cols[kp])
         dev = device
@@ -102,7 +102,7 @@ class _Galerkin:
         kq, kp2 = _expand(ap_rows, p_ptr)                                # P[i, I]^T (A P)[i, J] -> A_c[I, J]
         c_keys, c_offsets, order2 = _grouped(p_cols[kp2] * nc + (ap_keys // 1 % nc)[kq])
         self.ptap = (ints(c_offsets), ints(kp2[order2]), ints(kq[order2]))
-        self.p_values = wp.array(P.data.astype(precision.np_dtype), dtype=precision.mat33, device=dev)
+        self.p_values = p_values
         self.ap_values = wp.zeros(len(ap_keys), dtype=precision.mat33, device=dev)
         rows, cols = c_keys // nc, c_keys % nc
         self.coarse = sparse.bsr_from_triplets(nc, nc, ints(rows), ints(cols),
@@ -119,6 +119,53 @@ class _Galerkin:
                   outputs=[self.ap_values], device=dev)
         wp.launch(kernels.galerkin_ptap, dim=self.coarse.nnz, inputs=[*self.ptap, self.p_values, self.ap_values],
                   outputs=[self.coarse.values], device=dev)
+
+
+class _Prolongator:
+    """P = (I - W A) T on the fixed pattern of A T (T: the tentative prolongator, fixed; W = w D^-1 of
+    the level), recomputed on the device at each refresh (kernel smooth_prolongator), and the plan
+    of its transpose for the restriction (kernel transposed_product)."""
+
+    def __init__(self, a_offsets, a_columns, T, precision, device):
+        n, nc = T.shape[0] // 3, T.shape[1] // 3
+        ints = lambda a: wp.array(np.ascontiguousarray(a).astype(np.int32), dtype=wp.int32, device=device)  # noqa: E731
+        a_rows = np.repeat(np.arange(n), np.diff(a_offsets))
+        t_ptr, t_cols = T.indptr.astype(np.int64), T.indices.astype(np.int64)
+        ka, kt = _expand(a_columns.astype(np.int64), t_ptr)              # A[i, j] T[j, J] -> P[i, J]
+        keys, offsets, order = _grouped(a_rows[ka] * nc + t_cols[kt])
+        t_keys = np.repeat(np.arange(n), np.diff(t_ptr)) * nc + t_cols
+        at = np.searchsorted(keys, t_keys)
+        if not np.array_equal(keys[np.minimum(at, len(keys) - 1)], t_keys):
+            raise RuntimeError("the tentative prolongator's pattern is not inside A T's")
+        t_at = np.full(len(keys), -1, dtype=np.int64)
+        t_at[at] = np.arange(len(t_keys))
+        rows, cols = keys // nc, keys % nc
+        self.rows_np, self.cols_np, self.nc = rows, cols, nc
+        self.ptr = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(np.bincount(rows, minlength=n), out=self.ptr[1:])
+        self.plan = (ints(offsets), ints(ka[order]), ints(kt[order]),
+                     wp.array(T.data.astype(precision.np_dtype), dtype=precision.mat33, device=device), ints(t_at),
+                     ints(rows))
+        self.matrix = sparse.bsr_from_triplets(n, nc, ints(rows), ints(cols),
+                                               wp.zeros(len(keys), dtype=precision.mat33, device=device),
+                                               prune_numerical_zeros=False)
+        if not np.array_equal(self.matrix.columns.numpy()[: len(keys)], cols):
+            raise RuntimeError("warp.sparse ordered the prolongator's blocks unexpectedly")
+        by_col = np.argsort(cols, kind="stable")                         # the transpose: P's blocks by column
+        t_offsets = np.zeros(nc + 1, dtype=np.int64)
+        np.cumsum(np.bincount(cols, minlength=nc), out=t_offsets[1:])
+        self.transpose = (ints(t_offsets), ints(rows[by_col]), ints(by_col))
+        self.nnz = len(keys)
+
+    def smooth(self, a_values: wp.array, winv: wp.array) -> None:
+        """matrix.values = (I - W A) T for A's current values."""
+        wp.launch(kernels.smooth_prolongator, dim=self.nnz, inputs=[*self.plan, a_values, winv],
+                  outputs=[self.matrix.values], device=a_values.device)
+
+    def restrict(self, y: wp.array, out: wp.array) -> None:
+        """out = P^T y."""
+        wp.launch(kernels.transposed_product, dim=self.nc, inputs=[*self.transpose, self.matrix.values, y],
+                  outputs=[out], device=y.device)
 
 
 def _rho_dinv_a(A, iterations: int = 20, seed: int = 0) -> float:
@@ -185,18 +232,20 @@ class Multigrid:
                                                strength=("symmetric", {"theta": float(strength)}),
                                                aggregate="standard", smooth=("jacobi", {"omega": PROLONGATOR_OMEGA, "weighting": "local"}),
                                                presmoother=None, postsmoother=None, improve_candidates=None,
-                                               max_levels=12, max_coarse=3 * int(max_coarse), keep=False)
+                                               max_levels=12, max_coarse=3 * int(max_coarse), keep=True)
         p, dev = self.precision, self.device
         self.levels = [_Level(A0, n, p, dev)]
         hosts = [host]
         for lv in ml.levels[:-1]:
-            P = lv.P.tobsr(blocksize=(3, 3))
-            P.sort_indices()
+            P = lv.P.tobsr(blocksize=(3, 3))  # (PyAMG's smoothed P: the set-up's rho estimates only)
+            T = lv.T.tobsr(blocksize=(3, 3))
+            T.sort_indices()
             level = self.levels[-1]
-            level.P = _to_warp_bsr(P, p, dev)
-            level.R = _to_warp_bsr(P.T.tobsr(blocksize=(3, 3)), p, dev)
             A = level.A
-            level.galerkin = _Galerkin(A.offsets.numpy()[: level.n + 1], A.columns.numpy()[: A.nnz], P, p, dev)
+            a_offsets, a_columns = A.offsets.numpy()[: level.n + 1], A.columns.numpy()[: A.nnz]
+            level.prolongator = pro = _Prolongator(a_offsets, a_columns, T, p, dev)
+            level.P = pro.matrix
+            level.galerkin = _Galerkin(a_offsets, a_columns, pro.ptr, pro.cols_np, pro.nc, pro.matrix.values, p, dev)
             nc = P.shape[1] // 3
             self.levels.append(_Level(level.galerkin.coarse, nc, p, dev))
             hosts.append((P.T @ hosts[-1] @ P).tocsr())
@@ -245,13 +294,14 @@ class Multigrid:
         level's W = w D^-1 and the coarsest level's dense inverse (one host round trip, small)."""
         t0 = time.perf_counter()
         dev, s = self.device, self.precision.scalar
-        for level in self.levels[:-1]:
-            level.galerkin.apply(level.A.values)
-        for level in self.levels:
+        for l, level in enumerate(self.levels):
             A = level.A
             wp.launch(kernels.weighted_inverse_diagonal, dim=level.n, inputs=[A.offsets, A.columns, A.values,
                                                                               s(level.omega)],
                       outputs=[level.winv], device=dev)
+            if l < len(self.levels) - 1:  # P_l = (I - W_l A_l) T_l, then A_(l+1) = P_l^T A_l P_l
+                level.prolongator.smooth(A.values, level.winv)
+                level.galerkin.apply(A.values)
         coarse = self.levels[-1]
         nc, A = coarse.n, coarse.A
         dense = np.zeros((nc, 3, nc, 3))
@@ -302,9 +352,8 @@ class Multigrid:
         nxt = self.levels[l + 1]
         wp.launch(kernels.residual, dim=n, inputs=[A.offsets, A.columns, A.values, b, x], outputs=[level.r],
                   device=dev)
-        R, P = level.R, level.P
-        wp.launch(kernels.product, dim=nxt.n, inputs=[R.offsets, R.columns, R.values, level.r, s(1.0), s(0.0)],
-                  outputs=[nxt.b], device=dev)
+        P = level.P
+        level.prolongator.restrict(level.r, nxt.b)
         self._cycle(l + 1, nxt.b, nxt.e)
         wp.launch(kernels.product, dim=n, inputs=[P.offsets, P.columns, P.values, nxt.e, s(1.0), s(1.0)],
                   outputs=[x], device=dev)

@@ -45,6 +45,12 @@ class BDF2(ImplicitEuler):
         self._history = None  # (system uid, state version after the step, dt, the state before it)
         self.restarts = 0
 
+    def dissipates(self, system) -> list[str]:
+        """What the method itself takes from the mechanical energy: an undamped oscillation of
+        frequency omega loses about (omega h)^4 / 8 of its amplitude a step (backward Euler's first
+        steps after a restart: (omega h)^2 / 2)."""
+        return ["BDF2's numerical damping"]
+
     def __repr__(self) -> str:
         return f"BDF2(tol={self.tol:g}, max_iter={self.max_iter})"
 

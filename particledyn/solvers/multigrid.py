@@ -3,14 +3,15 @@ kernels/solvers/multigrid.py): a symmetric V-cycle over the assembled system mat
 (particledyn/assembly.py), for any spring network.
 
 Set-up, once per topology (the forces' couplings and the nails): PyAMG's smoothed aggregation
-(Vanek, Mandel and Brezina 1996; for cloth, Tamstorf, Jones and McCormick 2015) builds, on the
-host, from the assembled matrix at the current state, the prolongators P_l (3x3 blocks: the
-near-null space is the three translations, so every level keeps vec3 unknowns) and nothing else.
-The prolongators then stay fixed; each :meth:`Multigrid.refresh` recomputes on the device the
-Galerkin operators A_(l+1) = P_l^T A_l P_l (two gathers over term lists planned once with NumPy:
-each block of A P and of P^T (A P) sums its terms in a fixed order, no float atomics), their
-weighted block-Jacobi inverses, and the coarsest level's dense inverse (host: that level has at
-most ``max_coarse`` blocks). The implicit solver refreshes every ``refresh_every`` steps.
+(Vanek, Mandel and Brezina 1996; for cloth, Tamstorf, Jones and McCormick 2015) gives, on the host,
+from the assembled matrix at the current state, the aggregation and the tentative prolongators T_l
+(3x3 blocks: the near-null space is the three translations, so every level keeps vec3 unknowns),
+which stay fixed. Each :meth:`Multigrid.refresh` then recomputes on the device, level by level, the
+weighted block-Jacobi inverse W_l = w_l D_l^-1, the smoothed prolongator P_l = (I - W_l A_l) T_l and
+the Galerkin operator A_(l+1) = P_l^T A_l P_l (gathers over term lists planned once with NumPy: each
+block sums its terms in a fixed order, no float atomics), and the coarsest level's dense inverse
+(host: that level has at most ``max_coarse`` blocks). The implicit solver refreshes every
+``refresh_every`` steps.
 
 A V-cycle (:meth:`Multigrid.apply`): weighted block Jacobi before and after the coarse correction,
 the same sweeps both sides, the coarsest level solved exactly, the nails' filter on the result, so
@@ -37,7 +38,7 @@ PROLONGATOR_OMEGA = 1.8
 
 class _Level:
     """One level: its operator (BSR of 3x3 blocks), the weighted inverse diagonal W = w D^-1, the
-    prolongator to it from the next level and its transpose, and the level's vectors."""
+    prolongator from the next level (and its plans), and the level's vectors."""
 
     def __init__(self, A, n, precision, device):
         self.A, self.n = A, n
@@ -47,22 +48,8 @@ class _Level:
         self.y = wp.zeros(n, dtype=precision.vec3, device=device)
         self.r = wp.zeros(n, dtype=precision.vec3, device=device)
         self.e = wp.zeros(n, dtype=precision.vec3, device=device)
-        self.P = self.R = self.galerkin = self.prolongator = None
+        self.P = self.galerkin = self.prolongator = None
         self.omega = 1.0
-
-
-def _to_warp_bsr(m, precision, device):
-    """A scipy BSR matrix of 3x3 blocks as a warp.sparse BSR matrix of ``precision.mat33``."""
-    m = m.tobsr(blocksize=(3, 3))
-    m.sort_indices()
-    rows_of_blocks, cols_of_blocks = m.shape[0] // 3, m.shape[1] // 3
-    out = sparse.bsr_zeros(rows_of_blocks, cols_of_blocks, precision.mat33, device=device)
-    sparse.bsr_set_from_triplets(
-        out, wp.array(np.repeat(np.arange(rows_of_blocks), np.diff(m.indptr)).astype(np.int32), dtype=wp.int32,
-                      device=device),
-        wp.array(m.indices.astype(np.int32), dtype=wp.int32, device=device),
-        wp.array(m.data.astype(precision.np_dtype), dtype=precision.mat33, device=device), prune_numerical_zeros=False)
-    return out
 
 
 def _expand(rows_or_cols: np.ndarray, indptr: np.ndarray):
@@ -282,9 +269,8 @@ class Multigrid:
         for l, level in enumerate(self.levels):
             if l > 0:
                 total += level.A.nnz * (9 * s + 4) + 4 * (level.n + 1)
-            for m in (level.P, level.R):
-                if m is not None:
-                    total += m.nnz * (9 * s + 4) + 4 * (m.nrow + 1)
+            if level.P is not None:  # P, and its transposed pattern (row and block index a block)
+                total += level.P.nnz * (9 * s + 4 + 8) + 4 * (level.P.nrow + level.P.ncol + 2)
             total += level.n * (9 * s + 4 * 3 * s)
         nc = self.levels[-1].n
         return total + nc * nc * (9 * s + 4)

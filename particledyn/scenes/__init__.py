@@ -378,7 +378,7 @@ def _plan_solver(scene: Scene, system, solver, named: bool, duration: float, ste
             step, bound = implicit_step(system)
         if not bound:
             return SceneChoice(solver, step)
-        return SceneChoice(solver, step, f"dt = {step:.3g} s, not the scene's {scene.dt:g} s: implicit-euler, {bound} "
+        return SceneChoice(solver, step, f"dt = {step:.3g} s, not the scene's {scene.dt:g} s: {solver.name}, {bound} "
                                          f"({span(step)})")
     if solver.stability_limit == math.inf and not system.colliders and scene.dt < FRAME_DT:
         # adaptive (rk45): its error control sets the internal steps, the outer dt only how often

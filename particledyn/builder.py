@@ -287,12 +287,6 @@ class Builder:
         """Adds a user signed-distance collider: ``fn`` a ``@wp.func (x, t) -> (distance [m], normal)``."""
         return self._add_shape("SDFCollider", fn, restitution=restitution, friction=friction, **options)
 
-    def self_contact(self, thickness: float, stiffness: float = 1000.0) -> None:
-        """Opt-in self-contact: particles closer than ``thickness`` [m] that no spring joins push apart
-        with a penalty spring of ``stiffness`` [N/m] (:class:`particledyn.forces.contact.SelfContact`)."""
-        self._self_contact = (validate.positive(thickness, "self_contact thickness"),
-                              validate.positive(stiffness, "self_contact stiffness"))
-
     def add_cloth_mesh(self, vertices, faces, *, density: float = 0.1, stiffness: float = 1000.0,
                        damping: float = 0.1, bend_stiffness: float | None = None,
                        shear_stiffness: float | None = None, weld: float | None = None) -> np.ndarray:
@@ -391,10 +385,6 @@ class Builder:
             for values, name in ((k, "stiffness"), (kd, "damping")):
                 validate.in_range(values, prec, "angle spring", name)
             forces.append(AngleSprings(elems, k, kd, rest))
-        if getattr(self, "_self_contact", None) is not None:
-            from .forces.contact import SelfContact
-            ends_all = np.concatenate(self._spring_ends) if self._spring_count else np.zeros((0, 2), np.int64)
-            forces.append(SelfContact(*self._self_contact, ends_all, self._count))
         validate.resolution(x, shortest, prec)
         for force in self._forces:  # the springs made here were checked as they were added
             force.validate(self._count)
@@ -406,3 +396,23 @@ class Builder:
         triangles = np.concatenate(self._triangles).astype(np.int32) if self._triangles else None
         return ParticleSystem(positions=x, velocities=v, masses=m, nailed=nailed, forces=forces,
                               colliders=list(self._colliders), device=dev, precision=prec, triangles=triangles)
+
+    # --- self-contact ----------------------------------------------------------------------
+
+    def self_contact(self, thickness: float, *, stiffness: float = 1000.0, damping: float = 0.0, rings: int = 1,
+                     margin: float | None = None):
+        """Turns on self-contact (opt-in: it costs a hash grid and a neighbour search per evaluation):
+        particles closer than ``thickness`` repel unless the spring graph joins them within ``rings``
+        hops. Calling it again replaces the settings. Returns the :class:`SelfContact` force.
+
+        Args:
+            thickness: h [m] > 0. stiffness: k [N/m] > 0 (f = k (h - d) per pair).
+            damping: c [N s/m] >= 0 on the pair's normal relative velocity.
+            rings: Spring-graph hops excluded (1: particles joined by a spring).
+            margin: The hash grid's slack [m] (cells of h + margin); None: h. See docs/collisions.md.
+        """
+        from .forces.contact import SelfContact
+
+        force = SelfContact(thickness, stiffness=stiffness, damping=damping, rings=rings, margin=margin)
+        self._forces = [f for f in self._forces if not isinstance(f, SelfContact)]
+        return self.add_force(force)

@@ -134,6 +134,8 @@ class Stepper:
         """The launches that must precede a fused evaluation at (x, v, clock time + t_offset): the
         forces without fused terms into ``self.ext``; on the CPU, the scatter pass into ``self.acc``."""
         out = []
+        for force in self.system.forces:  # what keeps a force's own structures valid (self-contact's grid)
+            out += force.prepare(self.system, x, v)
         if self.comp.external:
             system, ext = self.system, self.ext
 

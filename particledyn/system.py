@@ -205,6 +205,9 @@ class ParticleSystem:
             if len(fast["launches"]) > 64:
                 fast["launches"].clear()
             evaluate = fast["launches"][key] = self._record_derivative(fast, x, v, xdot, vdot)
+        for force in self.forces:  # what keeps a force's own structures valid (self-contact's grid)
+            for launch in force.prepare(self, x, v):
+                launch()
         if fast["comp"].external:
             fast["ext"].zero_()
             for force in fast["comp"].external:

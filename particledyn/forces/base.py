@@ -49,6 +49,12 @@ class Force:
         """
         return None
 
+    def prepare(self, system, x: wp.array, v: wp.array) -> list:
+        """Launches (callables, recordable into captured graphs) that the fast path runs before each
+        fused evaluation at (x, v): what keeps the force's own structures valid (self-contact's hash
+        grid). None for most forces: an empty list."""
+        return []
+
     def potential_energy(self, system, x: wp.array) -> float:
         """Potential energy [J] of the conservative part of the force at positions ``x``."""
         return 0.0

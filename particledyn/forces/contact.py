@@ -1,62 +1,235 @@
-"""Cloth self-contact: particles closer than a thickness push apart (``Builder.self_contact``)."""
+"""Self-contact: particle-particle repulsion within a thickness (opt-in: ``Builder.self_contact``).
+
+Two particles closer than the thickness h that are not joined by the spring graph (within
+``rings`` hops of it) repel with a penalty force, found through a ``wp.HashGrid`` and gathered per
+particle (no atomics; the pair forces summed in fixed point, so the sum is independent of the
+grid's visiting order: see kernels/forces/contact.py).
+
+The grid: cells of width h + margin, queried with radius h + margin around each particle's current
+position, so every pair within h is found as long as no particle moved more than the margin since
+the grid was built. The grid is rebuilt when that is about to fail: before each evaluation a pass
+over the particles checks whether any moved more than 0.9 margin since the last build (the Verlet-
+list "skin" criterion) and, if so, rebuilds it (a conditional node in captured graphs). For
+particles of speed at most v at step dt that is a rebuild every k ~ 0.9 margin / (v dt) steps;
+nothing is missed however fast they move (a particle faster than that only makes rebuilds more
+frequent). The reference path (``apply``) rebuilds at every evaluation.
+"""
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import warp as wp
 
 from .. import validate
-from ..kernels.forces import self_contact as kernels
+from ..kernels.forces import contact as kernels
+from ..fused import Param, Term
 from .base import Force
 
-__all__ = ["SelfContact"]
+__all__ = ["SelfContact", "exclusion_lists"]
+
+#: Hash grid cells per particle at most (the grid's memory: 8 bytes a cell), and at least.
+_CELLS_PER_PARTICLE = 4
+_MIN_CELLS = 4096
+
+
+def exclusion_lists(pairs: np.ndarray, particle_count: int, rings: int) -> tuple[np.ndarray, np.ndarray]:
+    """The particles within ``rings`` hops of each particle in the graph of ``pairs``, as CSR.
+
+    Args:
+        pairs: Joined particle pairs (springs' ends), shape [m, 2] of ints.
+        particle_count: n.
+        rings: Hops (>= 1: directly joined particles; 2: their neighbours too ...).
+
+    Returns:
+        (offsets int32 [n + 1], excluded int32 [offsets[-1]]): particle i's excluded particles are
+        ``excluded[offsets[i]:offsets[i+1]]``, sorted ascending, never i itself.
+    """
+    n = int(particle_count)
+    pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+    a = np.concatenate([pairs[:, 0], pairs[:, 1]])
+    b = np.concatenate([pairs[:, 1], pairs[:, 0]])
+    keep = a != b
+    edges = np.unique(a[keep] * n + b[keep])
+    adj_dst = edges % n
+    adj_off = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(edges // n, minlength=n), out=adj_off[1:])
+    reach, frontier = edges, edges
+    for _ in range(int(rings) - 1):
+        src, mid = frontier // n, frontier % n
+        degree = adj_off[mid + 1] - adj_off[mid]
+        total = int(degree.sum())
+        if total == 0:
+            break
+        start = np.repeat(adj_off[mid], degree)
+        rank = np.arange(total) - np.repeat(np.cumsum(degree) - degree, degree)
+        new_src, new_dst = np.repeat(src, degree), adj_dst[start + rank]
+        keep = new_src != new_dst
+        grown = np.union1d(reach, new_src[keep] * n + new_dst[keep])
+        frontier = np.setdiff1d(grown, reach, assume_unique=True)
+        reach = grown
+    offsets = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(reach // n, minlength=n), out=offsets[1:])
+    return offsets.astype(np.int32), (reach % n).astype(np.int32)
 
 
 class SelfContact(Force):
-    """Particle-particle repulsion f = k (h - |r|) r / |r| for |r| < h (r = x_i - x_j), between
-    particles that no spring joins.
+    """Particle-particle repulsion within a thickness (see the module docstring).
 
-    Each particle gathers from the neighbours a ``wp.HashGrid`` finds (rebuilt at every evaluation),
-    so there are no atomics and runs repeat bit for bit. It keeps particles (the cloth's vertices)
-    a thickness apart; it does not stop an edge or a face of a cloth sparser than its thickness
-    from passing between two particles (no vertex-triangle or edge-edge test).
+    f_i = sum_j [k (h - d_ij) - c (v_ij . n_ij)] n_ij over particles j with d_ij = |x_i - x_j| < h,
+    n_ij = (x_i - x_j) / d_ij, that are not within ``rings`` hops of i in the spring graph.
+    Conservative for c = 0 (potential 1/2 k (h - d)^2 per pair); pairwise antisymmetric (momentum
+    is conserved exactly). Implicit solvers treat it explicitly (no Jacobian).
 
     Args:
-        thickness: h [m] (> 0).
-        stiffness: k [N/m] (> 0).
-        ends: Spring ends [S, 2] whose particle pairs feel no contact.
-        particle_count: Particles in the scene.
+        thickness: h [m] > 0.
+        stiffness: k [N/m] > 0.
+        damping: c [N s/m] >= 0, on the pair's normal relative velocity while in contact.
+        rings: Spring-graph hops excluded (>= 1).
+        margin: The grid's slack [m] > 0 (cells of h + margin); None: h.
     """
 
     name = "self-contact"
 
-    def __init__(self, thickness: float, stiffness: float, ends: np.ndarray, particle_count: int):
-        self.thickness = validate.positive(thickness, "self_contact thickness")
-        self.stiffness = validate.positive(stiffness, "self_contact stiffness")
-        ends = np.asarray(ends, dtype=np.int64).reshape(-1, 2)
-        both = np.concatenate([ends, ends[:, ::-1]])
-        order = np.lexsort((both[:, 1], both[:, 0]))
-        both = both[order]
-        self._joined = both[:, 1].astype(np.int32)
-        self._joined_start = np.searchsorted(both[:, 0], np.arange(particle_count + 1)).astype(np.int32)
+    def __init__(self, thickness: float, *, stiffness: float = 1000.0, damping: float = 0.0, rings: int = 1,
+                 margin: float | None = None):
+        self.thickness = validate.positive(thickness, "self_contact: thickness")
+        self.stiffness = validate.positive(stiffness, "self_contact: stiffness")
+        self.damping = validate.non_negative(damping, "self_contact: damping")
+        self.rings = validate.count(rings, "self_contact: rings", minimum=1)
+        self.margin = self.thickness if margin is None else validate.positive(margin, "self_contact: margin")
+        #: Grid builds so far (the reference path builds at every evaluation).
+        self.rebuilds = 0
 
-    def _bind(self, system) -> None:
-        dev, n = system.device, system.particle_count
-        side = int(min(128, max(8, round(2.0 * n ** (1.0 / 3.0)))))  # about 8 cells a particle, at most 128^3
-        self._grid = wp.HashGrid(side, side, side, device=dev)
-        self._points = wp.empty(n, dtype=wp.vec3f, device=dev)
-        self._start = wp.array(self._joined_start, dtype=wp.int32, device=dev)
-        self._list = wp.array(self._joined if len(self._joined) else np.zeros(1, np.int32), dtype=wp.int32, device=dev)
+    # --- binding -----------------------------------------------------------------------------
 
-    def stiffness_bound(self, system) -> np.ndarray:
-        # up to six neighbours within the thickness (a close-packed layer)
-        return np.full(system.particle_count, 6.0 * self.stiffness)
+    def _bind(self, system):
+        p, dev, n = system.precision, system.device, system.particle_count
+        h, margin = self.thickness, self.margin
+        self.cell = h + margin
+        self._scalars = tuple(p.scalar(value) for value in (h, self.cell, self.stiffness, self.damping))
+        quantum = self.stiffness * h / kernels.QUANTA  # newtons per fixed-point quantum
+        self._fixed = (wp.float64(1.0 / quantum), wp.float64(quantum))
+        self.grid = wp.HashGrid(*self._grid_dims(system), device=dev, dtype=p.scalar)
+        self._x_ref = wp.zeros(n, dtype=p.vec3, device=dev)
+        self._flag = wp.zeros(1, dtype=wp.int32, device=dev)
+        self._limit2 = p.scalar((0.9 * margin) ** 2)
+        self._exclusions = None  # (model version, offsets, excluded) made on first use
+        self._prepared = {}
+        self.rebuilds = 0
+        self._energy_grid = None  # the energy's own grid (a recorder's thread may ask while steps run)
+        self.rebuild(system, wp.array(system.positions(), dtype=p.vec3, device=dev))
 
-    def apply(self, system, x, v, t, f_out) -> None:
-        n = system.particle_count
-        wp.launch(kernels.positions_f32, dim=n, inputs=[x], outputs=[self._points], device=system.device)
-        self._grid.build(self._points, float(self.thickness))
-        wp.launch(kernels.self_contact_forces, dim=n,
-                  inputs=[wp.uint64(self._grid.id), system.scalar(self.thickness), system.scalar(self.stiffness),
-                          self._start, self._list, system.free, x, self._points], outputs=[f_out],
+    def _grid_dims(self, system) -> tuple[int, int, int]:
+        """Cells per axis from the scene's extent at build, at most ~4 cells a particle (hashing wraps
+        beyond: correct anywhere, fastest where the scene started)."""
+        x = system.positions().astype(np.float64)
+        extent = np.ceil((x.max(axis=0) - x.min(axis=0)) / self.cell).astype(np.int64) + 3
+        budget = max(_CELLS_PER_PARTICLE * system.particle_count, _MIN_CELLS)
+        dims = np.maximum(extent, 1)
+        while int(np.prod(dims)) > budget:
+            dims = np.maximum(dims * 3 // 4, 1)
+        return tuple(int(d) for d in dims)
+
+    def exclusions(self, system) -> tuple[wp.array, wp.array]:
+        """(offsets, excluded) on the device: CSR lists of each particle's excluded partners, made from
+        the system's springs and angle springs (their pairs joined) once per model version."""
+        got = self._exclusions
+        if got is None or got[0] != system.model_version:
+            pairs = [np.zeros((0, 2), dtype=np.int64)]
+            for force in system.forces:
+                ends = getattr(force, "ends", None)
+                elements = getattr(force, "elems", None)
+                if ends is not None:
+                    pairs.append(np.asarray(ends).reshape(-1, 2))
+                elif elements is not None:  # an n-ary element joins all its particles
+                    e = np.asarray(elements)
+                    pairs += [e[:, [a, b]] for a in range(e.shape[1]) for b in range(a + 1, e.shape[1])]
+            offsets, excl = exclusion_lists(np.concatenate(pairs), system.particle_count, self.rings)
+            dev = system.device
+            got = self._exclusions = (system.model_version, wp.array(offsets, dtype=wp.int32, device=dev),
+                                      wp.array(np.append(excl, -1).astype(np.int32), dtype=wp.int32, device=dev))
+        return got[1], got[2]
+
+    # --- the grid ------------------------------------------------------------------------------
+
+    def rebuild(self, system, x: wp.array) -> None:
+        """Builds the grid from positions ``x`` [m] (vec3 [particle_count]) and remembers them."""
+        self.grid.build(x, self.cell)
+        wp.launch(kernels.remember_build, dim=system.particle_count, inputs=[x], outputs=[self._x_ref, self._flag],
                   device=system.device)
+        if not system.device.is_capturing:
+            self.rebuilds += 1
+
+    def prepare(self, system, x: wp.array, v: wp.array) -> list:
+        """The launches that keep the grid valid for an evaluation at ``x`` (callables, recordable
+        into a captured graph): the drift check, then a rebuild if any particle moved more than 0.9
+        margin since the last build. The fast path runs them before each evaluation."""
+        key = (x.ptr, system.model_version)
+        got = self._prepared.get(key)
+        if got is None:
+            dev, n = system.device, system.particle_count
+            check = wp.launch(kernels.moved_beyond, dim=n, inputs=[self._limit2, x, self._x_ref],
+                              outputs=[self._flag], device=dev, record_cmd=True)
+            conditional = dev.is_cpu or wp.is_conditional_graph_supported()
+
+            def run():
+                if not conditional:  # no conditional graph nodes: rebuild before every evaluation
+                    self.rebuild(system, x)
+                    return
+                check.launch()
+                wp.capture_if(self._flag, on_true=lambda: self.rebuild(system, x))
+
+            if len(self._prepared) > 16:
+                self._prepared.clear()
+            got = self._prepared[key] = [run]
+        return got
+
+    # --- the force -----------------------------------------------------------------------------
+
+    def _params(self, system) -> list:
+        offsets, excl = self.exclusions(system)
+        return [wp.uint64(self.grid.id), *self._scalars, *self._fixed, offsets, excl]
+
+    def apply(self, system, x, v, t, f_out):
+        self.rebuild(system, x)
+        wp.launch(kernels.self_contact_forces, dim=system.particle_count,
+                  inputs=[*self._params(system), x, v, system.scalar(t)], outputs=[f_out], device=system.device)
+
+    def fused_terms(self, system):
+        p = system.precision
+        ints = wp.array(dtype=wp.int32)
+        values = self._params(system)
+        names = [("grid", wp.uint64), ("thickness", p.scalar), ("radius", p.scalar), ("stiffness", p.scalar),
+                 ("damping", p.scalar), ("to_fixed", wp.float64), ("from_fixed", wp.float64),
+                 ("excl_offsets", ints), ("excl", ints)]
+        return [Term(kernels.self_contact_term, tuple(Param(k, d, val) for (k, d), val in zip(names, values)))]
+
+    def potential_energy(self, system, x):
+        if self._energy_grid is None:
+            self._energy_grid = wp.HashGrid(*self._grid_dims(system), device=system.device, dtype=system.precision.scalar)
+        self._energy_grid.build(x, self.cell)
+        e = system.scratch_scalars("self_contact_energy", system.particle_count)
+        offsets, excl = self.exclusions(system)
+        h, radius, k, _ = self._scalars
+        wp.launch(kernels.self_contact_energy, dim=system.particle_count,
+                  inputs=[wp.uint64(self._energy_grid.id), h, radius, k, offsets, excl, x], outputs=[e],
+                  device=system.device)
+        return system.sum(e)
+
+    def dissipates(self, system):
+        """["self-contact damping"] for a damping c > 0."""
+        return ["self-contact damping"] if self.damping > 0.0 else []
+
+    def stiffness_bound(self, system):
+        """k times the contacts a particle can have against a layer of the scene's spacing s (its
+        shortest spring): 1 + pi (h / s)^2, per particle."""
+        rest = [np.asarray(f.rest_length) for f in system.forces if getattr(f, "rest_length", None) is not None]
+        rest = np.concatenate(rest) if rest else np.zeros(0)
+        rest = rest[rest > 0]
+        contacts = 1.0 + (math.pi * (self.thickness / float(rest.min())) ** 2 if rest.size else 0.0)
+        return np.full(system.particle_count, self.stiffness * contacts)
+
+    def damping_bound(self, system):
+        return np.full(system.particle_count, 2.0 * self.damping) if self.damping > 0.0 else None

@@ -1,0 +1,112 @@
+"""What self-contact costs: a symplectic Euler step of a two-layer cloth with and without it.
+
+    python benchmarks/self_contact_cost.py                                  # 64 x 64 and 256 x 256 on the CPU
+    python benchmarks/self_contact_cost.py --device cuda:0 --sizes 256,1024
+
+The scene at size N: N x N particles in two layers of N x N/2 (spacing s, springs structural, shear
+and bend), the lower one nailed flat, the upper one lying on it at 0.75 h (h = s, the thickness) and
+shifted by half its length, so about half the cloth is in contact and half hangs free; gravity. The
+same scene is stepped through ``system.run`` bare and with ``Builder.self_contact(h)`` at the
+same dt (half the stable step of the scene with contact). Times exclude compilation and graph
+capture: a warm-up run, then the median over ``--repeats`` runs of ``--steps`` steps, the device
+synchronized. "rebuilds" counts the grid builds in an eager (not graph-replayed) run, per 100
+steps (few: the scene is near rest); "grid build" is one rebuild alone, which a step adds whenever a
+particle moved more than 0.9 margin since the last (the worst case: a rebuild every step). The target: self-contact <= 3x the bare step at 1024 x 1024 on an H100 or H200.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+
+
+def scene(pd, n: int, contact: bool):
+    s = 0.01
+    b = pd.Builder()
+    half = max(n // 2, 2)
+    low = b.add_cloth_grid(n, half, s, origin=(0.0, 0.0, 0.0), mass=0.001, stiffness=100.0, damping=0.01)
+    b.nail(low.reshape(-1))
+    b.add_cloth_grid(n, half, s, origin=(0.5 * s, 0.75 * s, 0.5 * half * s), mass=0.001, stiffness=100.0,
+                     damping=0.01)
+    b.add_force(pd.Gravity((0.0, -9.81, 0.0)))
+    if contact:
+        b.self_contact(s, stiffness=100.0)
+    return b
+
+
+def timed(wp, system, solver, dt, steps, repeats) -> float:
+    times = []
+    for _ in range(repeats):
+        wp.synchronize_device(system.device)
+        t0 = time.perf_counter()
+        system.run(solver, dt, steps)
+        wp.synchronize_device(system.device)
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times) / steps
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sizes", default=None, help="comma-separated N (default 64,256 on the CPU, 256,1024 on CUDA)")
+    parser.add_argument("--device", default="cpu")
+    parser.add_argument("--precision", default="float32")
+    parser.add_argument("--steps", type=int, default=None, help="steps per timed run (default 128, CPU 16)")
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--verbose", action="store_true", help="show Warp's messages")
+    args = parser.parse_args(argv)
+
+    import warp as wp
+
+    if not args.verbose:
+        wp.config.quiet = True
+        if hasattr(wp, "LOG_WARNING"):
+            wp.config.log_level = wp.LOG_WARNING
+    import particledyn as pd
+    from particledyn.precision import resolve_device
+
+    try:
+        device = resolve_device(args.device)
+    except pd.SceneError as e:
+        raise SystemExit(f"self_contact_cost.py: {e}") from None
+    sizes = [int(n) for n in (args.sizes or ("64,256" if device.is_cpu else "256,1024")).split(",")]
+    steps = args.steps or (16 if device.is_cpu else 128)
+    solver = pd.SymplecticEuler()
+    print(f"self-contact cost, symplectic Euler, {args.precision}, {device} ({getattr(device, 'name', '')}), "
+          f"median of {args.repeats} runs of {steps} steps")
+    print()
+    print("| N x N | particles | dt [s] | bare [ms/step] | self-contact [ms/step] | ratio | rebuilds / 100 steps | grid build [ms] |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+    for n in sizes:
+        with_contact = scene(pd, n, True).build(device, args.precision)
+        bare = scene(pd, n, False).build(device, args.precision)
+        dt = 0.5 * with_contact.max_stable_dt(solver)
+        contact = with_contact.forces[-1]
+        bare.run(solver, dt, steps)  # warm-up: compile, capture
+        with_contact.run(solver, dt, 1)
+        before = contact.rebuilds
+        with_contact.stepper(solver, dt).graph_steps = 0  # an eager run counts its rebuilds
+        with_contact.run(solver, dt, steps)
+        rebuilds = 100.0 * (contact.rebuilds - before) / steps
+        with_contact.stepper(solver, dt).graph_steps = 64
+        with_contact.run(solver, dt, steps)
+        t_bare = timed(wp, bare, solver, dt, steps, args.repeats)
+        t_contact = timed(wp, with_contact, solver, dt, steps, args.repeats)
+        x = wp.array(with_contact.positions(), dtype=with_contact.precision.vec3, device=device)
+        builds = []
+        for _ in range(args.repeats):
+            wp.synchronize_device(device)
+            t0 = time.perf_counter()
+            contact.rebuild(with_contact, x)
+            wp.synchronize_device(device)
+            builds.append(time.perf_counter() - t0)
+        t_build = statistics.median(builds)
+        print(f"| {n} x {n} | {with_contact.particle_count:,} | {dt:.3g} | {1e3 * t_bare:.3f} | "
+              f"{1e3 * t_contact:.3f} | {t_contact / t_bare:.2f} | {rebuilds:.1f} | {1e3 * t_build:.3f} |")
+        sys.stdout.flush()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

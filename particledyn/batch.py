@@ -146,6 +146,9 @@ def compose_batch(system, rows) -> Composition:
     p = system.precision
     parts = []
     for force in system.forces:
+        if not getattr(force, "batchable", True):  # a structure of the positions (a grid) to keep valid
+            raise SceneError(f"pd.Batch: the force {force.name!r} keeps its own structure of the positions "
+                             "(self-contact's hash grid), which a batch does not rebuild per world yet")
         got = force.fused_terms(system)
         if got is None:
             raise SceneError(f"pd.Batch: the force {force.name!r} has no fast-path terms (a batch runs only "

@@ -273,3 +273,11 @@ def test_self_contact_fast_path_equals_reference():
     for _ in range(200):
         step.step(reference, 5e-4)
     np.testing.assert_array_equal(fast.positions(), reference.positions())
+
+
+def test_a_batch_refuses_self_contact_in_words():
+    b = pd.Builder()
+    b.add_cloth_grid(3, 3, 0.1)
+    b.self_contact(0.05)
+    with pytest.raises(pd.SceneError, match="self-contact"):
+        pd.Batch(b, worlds=2)

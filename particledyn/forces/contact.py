@@ -91,6 +91,9 @@ class SelfContact(Force):
     """
 
     name = "self-contact"
+    #: pd.Batch refuses it: its grid would need a rebuild per world (Warp's grouped hash grids, world ids
+    #: as groups, are the way there).
+    batchable = False
 
     def __init__(self, thickness: float, *, stiffness: float = 1000.0, damping: float = 0.0, rings: int = 1,
                  margin: float | None = None):

@@ -12,7 +12,10 @@
 # compiled), alltests (every test's CUDA case, ~7 minutes: not in the default set), peer (particledyn against Newton, symplectic Euler, 256-2048), bench (throughput of the explicit
 # solvers), implicit (implicit Euler's CG at 1024 x 1024), run64 (the main job's steps per second),
 # batch (the batch tests on the device and batches of worlds against one big cloth), batchpeer
-# (the same beside Newton's replicated worlds; not in the default set).
+# (the same beside Newton's replicated worlds; not in the default set), stiff (implicit Euler's
+# iterations and step time, block Jacobi against multigrid, 256-1024), run1024 (the main job at
+# 1024 x 1024), contact (each collider's cost, Newton's contact beside), selfcontact, stiffpeer
+# (the hanging cloth's time to 2 s against Newton's VBD).
 set -uo pipefail
 repo=$(cd "$(dirname "$0")/.." && pwd)
 OUT=${OUT:-$PWD/gpu-results}
@@ -48,7 +51,12 @@ run_part() {
            part batch 240 python3 benchmarks/batch_scale.py --device cuda:0 ;;
     batchpeer) part batch-newton 300 python3 benchmarks/batch_scale.py --device cuda:0 --newton \
                  --configs 64x32,512x32,4096x32 --repeats 3 ;;
-    *) echo "== $1: no such part (peer, tests, alltests, bench, implicit, run64, batch, batchpeer)" ;;
+    stiff) part stiff 240 python3 benchmarks/stiff_scale.py --device cuda:0 --sizes 256 512 1024 --omega-dt 200 --steps 5 ;;
+    run1024) part run1024 240 python3 -m particledyn run hanging-cloth --size 1024 --device cuda:0 ;;
+    contact) part contact 150 python3 benchmarks/contact_cost.py --device cuda:0 --sizes 256,1024 --newton ;;
+    selfcontact) part selfcontact 120 python3 benchmarks/self_contact_cost.py --device cuda:0 --sizes 256,1024 ;;
+    stiffpeer) part stiffpeer 360 python3 benchmarks/stiff_peer.py --device cuda:0 --sizes 256,512,1024 ;;
+    *) echo "== $1: no such part (peer, tests, alltests, bench, implicit, run64, batch, batchpeer, stiff, run1024, contact, selfcontact, stiffpeer)" ;;
   esac
 }
 parts=("$@")

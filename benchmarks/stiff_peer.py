@@ -1,0 +1,403 @@
+"""Peer benchmark on the stiff job: 2 s of the hanging cloth, particledyn against NVIDIA Newton 1.8.
+
+For each ``--sizes`` N, in one process on one ``--device``, the same hanging cloth (1 m square,
+0.25 kg, horizontal at y = 1.5 m, its two corners at z = -0.5 m fixed, N x N particles) in two
+materials: ``matched`` (ours: the built-in scene, stretch modulus Y = 200 N/m; Newton:
+``tri_ke = tri_ka = 75``, a 2-D modulus of about 190 N/m) and ``newton`` (Newton's own
+``tri_ke = tri_ka = 1e4``; ours at the same ratio, Y = 200 * 1e4 / 75 N/m). Rows:
+
+- ``particledyn``: what ``particledyn run hanging-cloth --size N`` picks (``scenes.choose``, the
+  function the command line calls), timed as the command line times it: the first step alone
+  (Warp compile or load, multigrid set-up, graph capture), then the rest; CG iterations per step
+  read after each step.
+- ``newton-vbd``: ``ModelBuilder.add_cloth_grid`` (dim_x = dim_y = N - 1, cell 1 / (N - 1) m,
+  0.25 / N^2 kg a particle, tri_kd = 1e-5, edge_ke = 1, rotated into our plane), the two corners
+  given zero mass, ``builder.color()``, ``SolverVBD(model, iterations=10)``, 10 substeps a 1/60 s
+  frame, a frame replayed from a CUDA graph (eager on the CPU). Its model build (Python loops,
+  colouring, finalize) is reported apart.
+- ``newton-semi-implicit``: ``SolverSemiImplicit`` (triangle contact off) on the same model at its
+  stable step: the largest frame / 2^k that stays finite and within 10 m of the origin, searched
+  from a guess that scales as 1 / N. Where the whole duration would take longer than
+  ``--max-semi-implicit-s`` the stepping time is projected from the steps run (marked ``~``; no error).
+
+Errors: the RMS distance of the particles at t = duration from each solver's own fine reference,
+over the cloth's size (1 m): ours against Verlet at 0.8 of its estimated stable step or a quarter of
+its tested step, the smaller (float32, the fast path; skipped beyond ``--ref-max-steps`` steps), VBD against VBD at ``--ref-refine`` times the
+substeps, semi-implicit against itself at 1 / ``--ref-refine`` of its step. At
+``--check-sizes`` (default: the first size) each reference is run again at half its step: ``ref error`` is how far the two
+are apart (the reference's own error; a folding cloth amplifies small differences, so below about
+1e-2 at t = 2 s the errors compare noise). ``VBD / this`` is Newton VBD's stepping time over this
+row's (same size, same material): above 1 this row is faster.
+
+    python benchmarks/stiff_peer.py --device cuda:0 --sizes 256,512,1024
+    python benchmarks/stiff_peer.py --sizes 64 --duration 0.5        # CPU (Warp's CPU kernels are serial)
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+
+import numpy as np
+import warp as wp
+
+import particledyn as pd
+from particledyn import scenes
+from particledyn.bench import device_name
+from particledyn.precision import resolve_device
+from particledyn.scenes.cloth import hanging_cloth
+
+FRAME_DT = 1.0 / 60.0
+WIDTH = 1.0                       # the cloth's side [m] (the error's scale)
+OUR_Y = 200.0                     # the built-in scene's stretch modulus [N/m]
+MATCHED_KE = 75.0                 # Newton's tri_ke = tri_ka giving a 2-D modulus near OUR_Y
+NEWTON_KE = 1.0e4                 # Newton's own cloth stiffness
+MATERIALS = {"matched": (OUR_Y, MATCHED_KE), "newton": (OUR_Y * NEWTON_KE / MATCHED_KE, NEWTON_KE)}
+VBD_SUBSTEPS, VBD_ITERATIONS = 10, 10
+
+
+def say(text: str) -> None:
+    print(text, flush=True)
+
+
+def rms(a: np.ndarray, b: np.ndarray) -> float:
+    """RMS particle distance between two (n, 3) position arrays, over the cloth's size."""
+    return float(np.sqrt(np.mean(np.sum((np.asarray(a, np.float64) - b) ** 2, axis=1)))) / WIDTH
+
+
+def sync(device) -> None:
+    wp.synchronize_device(device)
+
+
+# --- particledyn ----------------------------------------------------------------------------------
+
+
+def our_builder(size: int, material: str):
+    if material == "matched":  # exactly the built-in scene the command line runs
+        return scenes.get_scene("hanging-cloth").builder(size)
+    return hanging_cloth(size, stretch_stiffness=MATERIALS[material][0])
+
+
+def run_ours(size: int, material: str, device: str, duration: float) -> dict:
+    """The chooser's solver and dt for ``duration`` s; set-up = build + first step (compile, load,
+    multigrid set-up, capture) beyond an average step; stepping = the steps at their average."""
+    scene = scenes.get_scene("hanging-cloth")
+    t0 = time.perf_counter()
+    system = our_builder(size, material).build(device=device)
+    build = time.perf_counter() - t0
+    choice = scenes.choose(scene, system, duration=duration)
+    solver, dt = choice.solver, float(choice.dt)
+    steps = max(1, round(duration / dt))
+    counts = hasattr(solver, "last_iterations")
+    t0 = time.perf_counter()
+    system.run(solver, dt, 1)
+    sync(device)
+    first = time.perf_counter() - t0
+    its = [solver.last_iterations] if counts else []
+    t0 = time.perf_counter()
+    if counts:  # one step a call, to read each step's iterations (the multigrid solve reads the host anyway)
+        for _ in range(steps - 1):
+            system.run(solver, dt, 1)
+            its.append(solver.last_iterations)
+    elif steps > 1:
+        system.run(solver, dt, steps - 1)
+    sync(device)
+    rest = time.perf_counter() - t0
+    per_step = rest / (steps - 1) if steps > 1 else first
+    name = solver.name + (f" ({choice.preconditioner})" if choice.preconditioner else "")
+    return dict(solver="particledyn", method=f"{name}, dt {dt:.3g}", setup=build + first - per_step,
+                stepping=per_step * steps, steps=steps, dt=dt, its=(float(np.mean(its)), int(max(its))) if its else None,
+                x=system.positions(), why=choice.reason)
+
+
+def our_reference(size: int, material: str, device: str, duration: float, tested_dt: float, refine: float,
+                  max_steps: int):
+    """Verlet at 0.8 of its estimated stable step or a quarter of the tested step (the smaller), / refine,
+    float32, the fast path; None beyond max_steps."""
+    system = our_builder(size, material).build(device=device)
+    solver = pd.Verlet()
+    dt = min(0.8 * system.max_stable_dt(solver), 0.25 * tested_dt) / refine
+    steps = max(1, math.ceil(duration / dt))
+    if steps > max_steps:
+        return None, f"Verlet reference: {steps:,} steps > --ref-max-steps"
+    dt = duration / steps
+    system.watchdog_every = 0  # checked once at the end
+    system.run(solver, dt, steps)
+    x = system.positions()
+    if not np.isfinite(x).all():
+        raise pd.InstabilityError(f"the Verlet reference at dt = {dt:.3g} s blew up", step=steps, time=duration,
+                                  particle=int(np.argmax(~np.isfinite(x).all(1))))
+    return x, f"Verlet, {steps:,} steps of {dt:.3g} s"
+
+
+# --- Newton ---------------------------------------------------------------------------------------
+
+
+def newton_model(size: int, device: str):
+    """Newton's cloth grid laid over ours (its grid (x, y) -> our (x, z) by a quarter turn about x;
+    particle r * N + c is ours), the two corners at z = -0.5 m fixed by zero mass, coloured for VBD."""
+    import newton
+
+    h = WIDTH / (size - 1)
+    b = newton.ModelBuilder(up_axis=newton.Axis.Y, gravity=(0.0, -9.81, 0.0))
+    b.add_cloth_grid(pos=wp.vec3(-0.5 * WIDTH, 1.5, -0.5 * WIDTH),
+                     rot=wp.quat_from_axis_angle(wp.vec3(1.0, 0.0, 0.0), 0.5 * math.pi), vel=wp.vec3(0.0, 0.0, 0.0),
+                     dim_x=size - 1, dim_y=size - 1, cell_x=h, cell_y=h, mass=0.25 / size**2,
+                     tri_ke=MATCHED_KE, tri_ka=MATCHED_KE, tri_kd=1.0e-5, edge_ke=1.0)
+    b.particle_mass[0] = 0.0
+    b.particle_mass[size - 1] = 0.0
+    b.color()
+    model = b.finalize(device=device)
+    model.particle_grid = None  # no particle-particle contact
+    return model
+
+
+def set_material(model, material: str) -> None:
+    m = model.tri_materials.numpy()
+    m[:, 0] = m[:, 1] = MATERIALS[material][1]
+    model.tri_materials.assign(m)
+
+
+class NewtonRun:
+    """A Newton solver (``make()``) stepping ``substeps`` steps of dt a call (a CUDA graph of them on
+    CUDA), from the model's initial state."""
+
+    def __init__(self, model, make, substeps: int, dt: float, device):
+        self.model, self.make, self.substeps, self.dt, self.device = model, make, substeps, dt, device
+        self.solver = make()
+        self.s0, self.s1 = model.state(), model.state()
+        self.graph = None
+
+    def _steps(self) -> None:
+        for _ in range(self.substeps):
+            self.s0.clear_forces()
+            self.solver.step(self.s0, self.s1, None, None, self.dt)
+            self.s0, self.s1 = self.s1, self.s0
+
+    def warm(self) -> None:
+        """Compile (one call on a solver and states of its own: the solver keeps history), then
+        (CUDA) capture the timed solver's call."""
+        timed, states = self.solver, (self.s0, self.s1)
+        self.solver, self.s0, self.s1 = self.make(), self.model.state(), self.model.state()
+        self._steps()
+        sync(self.device)
+        self.solver, (self.s0, self.s1) = timed, states
+        if wp.get_device(self.device).is_cuda and self.substeps % 2 == 0:
+            with wp.ScopedCapture(device=self.device) as cap:
+                self._steps()
+            self.graph = cap.graph
+
+    def advance(self, calls: int) -> None:
+        for _ in range(calls):
+            if self.graph is not None:
+                wp.capture_launch(self.graph)
+            else:
+                self._steps()
+
+    def positions(self) -> np.ndarray:
+        return self.s0.particle_q.numpy()
+
+
+def run_vbd(model, device, duration: float, substeps: int) -> tuple[NewtonRun, float, float]:
+    import newton
+
+    r = NewtonRun(model, lambda: newton.solvers.SolverVBD(model, iterations=VBD_ITERATIONS), substeps,
+                  FRAME_DT / substeps, device)
+    t0 = time.perf_counter()
+    r.warm()
+    warm = time.perf_counter() - t0
+    frames = max(1, round(duration / FRAME_DT))
+    t0 = time.perf_counter()
+    r.advance(frames)
+    sync(device)
+    return r, warm, time.perf_counter() - t0
+
+
+def escaped(x: np.ndarray) -> bool:
+    return not (np.isfinite(x).all() and np.abs(x).max() < 10.0)
+
+
+def run_semi_implicit(model, device, duration: float, per_frame: int, budget: float):
+    """SolverSemiImplicit at frame / per_frame, doubled until it stays finite; (run, warm s, stepping s,
+    steps, per_frame, projected)."""
+    import newton
+
+    frames = max(1, round(duration / FRAME_DT))
+    for _ in range(6):
+        r = NewtonRun(model, lambda: newton.solvers.SolverSemiImplicit(model, enable_tri_contact=False), per_frame,
+                      FRAME_DT / per_frame, device)
+        t0 = time.perf_counter()
+        r.warm()
+        warm = time.perf_counter() - t0
+        done, t0, blown, projected = 0, time.perf_counter(), False, False
+        while done < frames:
+            chunk = min(frames - done, max(1, 2 ** min(done, 4)))
+            r.advance(chunk)
+            done += chunk
+            sync(device)
+            elapsed = time.perf_counter() - t0
+            if escaped(r.positions()):
+                blown = True
+                break
+            if elapsed / done * frames > budget and done < frames:
+                projected = True
+                break
+        elapsed = time.perf_counter() - t0
+        if not blown:
+            return r, warm, elapsed / done * frames, frames * per_frame, per_frame, projected
+        per_frame *= 2
+    raise pd.InstabilityError(f"semi-implicit blew up down to dt = {FRAME_DT / per_frame:.3g} s", step=0, time=0.0,
+                              particle=0)
+
+
+def newton_reference(model, device, duration, solver: str, substeps: int) -> np.ndarray:
+    import newton
+
+    def make():
+        return (newton.solvers.SolverVBD(model, iterations=VBD_ITERATIONS) if solver == "vbd" else
+                newton.solvers.SolverSemiImplicit(model, enable_tri_contact=False))
+
+    r = NewtonRun(model, make, substeps, FRAME_DT / substeps, device)
+    r.warm()
+    r.advance(max(1, round(duration / FRAME_DT)))
+    x = r.positions()
+    if escaped(x):
+        raise pd.InstabilityError(f"the Newton {solver} reference blew up", step=0, time=duration, particle=0)
+    return x
+
+
+# --- the table ------------------------------------------------------------------------------------
+
+
+def measure(size: int, device: str, args) -> list[dict]:
+    """Every row at one size (a list of dicts: size, solver, material, method, setup, stepping,
+    steps, its, error, ref_error, vbd_ratio, note)."""
+    rows, check = [], size in args.check_sizes
+    for material in args.materials:
+        say(f"[{size}] particledyn, {material} ...")
+        r = run_ours(size, material, device, args.duration)
+        ref, what = our_reference(size, material, device, args.duration, r["dt"], 1.0, args.ref_max_steps)
+        r["error"] = rms(r["x"], ref) if ref is not None else None
+        r["ref_error"] = None
+        if check and ref is not None:
+            ref2, _ = our_reference(size, material, device, args.duration, r["dt"], 2.0, 2 * args.ref_max_steps)
+            r["ref_error"] = rms(ref, ref2)
+        r.update(size=size, material=material, note=what)
+        rows.append(r)
+        say(f"[{size}] particledyn {material}: {r['method']}, stepping {r['stepping']:.3g} s, error "
+            f"{r['error'] if r['error'] is None else format(r['error'], '.3g')} ({what})")
+    if not args.newton:
+        return rows
+    say(f"[{size}] building Newton's model ...")
+    t0 = time.perf_counter()
+    model = newton_model(size, device)
+    build = time.perf_counter() - t0
+    say(f"[{size}] Newton model: {build:.3g} s")
+    for material in args.materials:
+        set_material(model, material)
+        say(f"[{size}] newton-vbd, {material} ...")
+        run, warm, stepping = run_vbd(model, device, args.duration, VBD_SUBSTEPS)
+        x = run.positions()
+        ref_sub = VBD_SUBSTEPS * args.ref_refine
+        ref = newton_reference(model, device, args.duration, "vbd", ref_sub)
+        row = dict(size=size, solver="newton-vbd", material=material, setup=build + warm, stepping=stepping,
+                   method=f"{VBD_SUBSTEPS} substeps x {VBD_ITERATIONS} iterations a frame",
+                   steps=round(args.duration / FRAME_DT) * VBD_SUBSTEPS, its=(VBD_ITERATIONS, VBD_ITERATIONS),
+                   error=rms(x, ref), ref_error=None, note=f"VBD reference: {ref_sub} substeps a frame",
+                   blown=escaped(x))
+        if check:
+            row["ref_error"] = rms(ref, newton_reference(model, device, args.duration, "vbd", 2 * ref_sub))
+        rows.append(row)
+        say(f"[{size}] newton-vbd {material}: stepping {stepping:.3g} s, error {row['error']:.3g}")
+        say(f"[{size}] newton-semi-implicit, {material} ...")
+        guess = max(8, 2 ** math.ceil(math.log2(size / 2)))
+        if material == "newton":
+            guess *= 8
+        run, warm, stepping, steps, per_frame, projected = run_semi_implicit(model, device, args.duration, guess,
+                                                                            args.max_semi_implicit_s)
+        row = dict(size=size, solver="newton-semi-implicit", material=material, setup=build + warm,
+                   stepping=stepping, projected=projected, method=f"dt = frame / {per_frame} = {FRAME_DT / per_frame:.3g}",
+                   steps=steps, its=None, error=None, ref_error=None, note="")
+        if not projected:
+            ref_pf = per_frame * args.ref_refine
+            ref = newton_reference(model, device, args.duration, "semi", ref_pf)
+            row["error"] = rms(run.positions(), ref)
+            row["note"] = f"semi-implicit reference: dt = frame / {ref_pf}"
+            if check:
+                row["ref_error"] = rms(ref, newton_reference(model, device, args.duration, "semi", 2 * ref_pf))
+        else:
+            row["note"] = "stepping projected from the steps run; no error"
+        rows.append(row)
+        say(f"[{size}] newton-semi-implicit {material}: {row['method']}, stepping {'~' if projected else ''}"
+            f"{stepping:.3g} s")
+    vbd = {r["material"]: r["stepping"] for r in rows if r["solver"] == "newton-vbd"}
+    for r in rows:
+        r["vbd_ratio"] = vbd[r["material"]] / r["stepping"] if r["material"] in vbd else None
+    return rows
+
+
+def fmt(value, spec=".3g", none="—") -> str:
+    return none if value is None else format(value, spec)
+
+
+def table(rows: list[dict], device: str, duration: float) -> str:
+    head = ["size", "solver", "material", "method", "set-up s", "stepping s", "steps", "CG its/step (mean/max)",
+            "RMS error", "ref error", "VBD / this"]
+    lines = [f"{duration:g} s of hanging-cloth on {device_name(device)}, float32, warp {wp.config.version}"
+             + (f", newton {__import__('newton').__version__}" if any(r["solver"].startswith("newton") for r in rows)
+                else ""), "",
+             "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        its = None if not r.get("its") or r["solver"] != "particledyn" else f"{r['its'][0]:.1f} / {r['its'][1]}"
+        if r["solver"] == "newton-vbd":
+            its = f"({r['its'][0]} VBD iterations)"
+        stepping = ("~" if r.get("projected") else "") + fmt(r["stepping"])
+        lines.append("| " + " | ".join([str(r["size"]), r["solver"], r["material"], r["method"], fmt(r["setup"]),
+                                        stepping, f"{r['steps']:,}", its or "—", fmt(r["error"]),
+                                        fmt(r["ref_error"]), fmt(r.get("vbd_ratio"), ".2f")]) + " |")
+    notes = sorted({f"- {r['solver']} {r['material']} at {r['size']}: {r['note']}" for r in rows if r.get("note")})
+    return "\n".join(lines + [""] + notes)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--sizes", default="64,128", help="particles per side, comma-separated")
+    p.add_argument("--duration", type=float, default=2.0, help="simulated time [s]")
+    p.add_argument("--materials", default="matched,newton", help="matched, newton or both")
+    p.add_argument("--ref-refine", type=int, default=4,
+                   help="Newton references: this many times the substeps (VBD) or 1/this of the step (semi-implicit)")
+    p.add_argument("--ref-max-steps", type=int, default=1_000_000,
+                   help="most Verlet steps for particledyn's reference (beyond: no error)")
+    p.add_argument("--check-sizes", default=None,
+                   help="sizes whose references are checked at half their step (default: the first size)")
+    p.add_argument("--max-semi-implicit-s", type=float, default=20.0,
+                   help="semi-implicit runs longer than this [s] are projected from the steps run")
+    p.add_argument("--no-newton", dest="newton", action="store_false", help="particledyn's rows only")
+    args = p.parse_args(argv)
+    wp.config.quiet = True
+    try:
+        resolve_device(args.device)
+    except pd.SceneError as e:
+        raise SystemExit(f"stiff_peer.py: {e}") from None
+    sizes = [int(s) for s in args.sizes.split(",")]
+    args.check_sizes = [int(s) for s in args.check_sizes.split(",")] if args.check_sizes else sizes[:1]
+    args.materials = [m.strip() for m in args.materials.split(",")]
+    bad = [m for m in args.materials if m not in MATERIALS]
+    if bad:
+        raise SystemExit(f"stiff_peer.py: unknown material {bad[0]!r} (choose from {', '.join(MATERIALS)})")
+    if args.newton:
+        try:
+            import newton  # noqa: F401
+        except ImportError:
+            raise SystemExit("stiff_peer.py: newton is not installed (pip install newton==1.8.0, or --no-newton)") from None
+    rows = []
+    for size in sizes:
+        rows += measure(size, args.device, args)
+        say(table(rows, args.device, args.duration))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

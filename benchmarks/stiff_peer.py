@@ -16,9 +16,10 @@ materials: ``matched`` (ours: the built-in scene, stretch modulus Y = 200 N/m; N
   frame, a frame replayed from a CUDA graph (eager on the CPU). Its model build (Python loops,
   colouring, finalize) is reported apart.
 - ``newton-semi-implicit``: ``SolverSemiImplicit`` (triangle contact off) on the same model at its
-  stable step: the largest frame / 2^k that stays finite and within 10 m of the origin, searched
-  from a guess that scales as 1 / N. Where the whole duration would take longer than
-  ``--max-semi-implicit-s`` the stepping time is projected from the steps run (marked ``~``; no error).
+  stable step: the largest frame / 2^k that stays finite, within 10 m of the origin and below
+  50 m/s, searched up from frame / N (stable at N = 16 .. 64 over 0.25 s; 8x that for ``newton``).
+  Where the whole duration would take longer than ``--max-semi-implicit-s`` the stepping time is
+  projected from the steps run (marked ``~``; no error).
 
 Errors: the RMS distance of the particles at t = duration from each solver's own fine reference,
 over the cloth's size (1 m): ours against Verlet at 0.8 of its estimated stable step or a quarter of
@@ -214,8 +215,10 @@ def run_vbd(model, device, duration: float, substeps: int) -> tuple[NewtonRun, f
     return r, warm, time.perf_counter() - t0
 
 
-def escaped(x: np.ndarray) -> bool:
-    return not (np.isfinite(x).all() and np.abs(x).max() < 10.0)
+def escaped(x: np.ndarray, v: np.ndarray | None = None) -> bool:
+    """Not finite, beyond 10 m of the origin, or (given v) faster than 50 m/s (the cloth falls 1.5 m)."""
+    return not (np.isfinite(x).all() and np.abs(x).max() < 10.0
+                and (v is None or (np.isfinite(v).all() and np.abs(v).max() < 50.0)))
 
 
 def run_semi_implicit(model, device, duration: float, per_frame: int, budget: float):
@@ -237,7 +240,7 @@ def run_semi_implicit(model, device, duration: float, per_frame: int, budget: fl
             done += chunk
             sync(device)
             elapsed = time.perf_counter() - t0
-            if escaped(r.positions()):
+            if escaped(r.positions(), r.s0.particle_qd.numpy()):
                 blown = True
                 break
             if elapsed / done * frames > budget and done < frames:
@@ -311,7 +314,7 @@ def measure(size: int, device: str, args) -> list[dict]:
         rows.append(row)
         say(f"[{size}] newton-vbd {material}: stepping {stepping:.3g} s, error {row['error']:.3g}")
         say(f"[{size}] newton-semi-implicit, {material} ...")
-        guess = max(8, 2 ** math.ceil(math.log2(size / 2)))
+        guess = max(8, 2 ** math.ceil(math.log2(size)))  # stable at 16 .. 64 over 0.25 s
         if material == "newton":
             guess *= 8
         run, warm, stepping, steps, per_frame, projected = run_semi_implicit(model, device, args.duration, guess,

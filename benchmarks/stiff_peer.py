@@ -22,12 +22,14 @@ materials: ``matched`` (ours: the built-in scene, stretch modulus Y = 200 N/m; N
   projected from the steps run (marked ``~``; no error).
 
 Errors: the RMS distance of the particles at t = duration from each solver's own fine reference,
-over the cloth's size (1 m): ours against Verlet at 0.8 of its estimated stable step or a quarter of
-its tested step, the smaller (float32, the fast path; skipped beyond ``--ref-max-steps`` steps), VBD against VBD at ``--ref-refine`` times the
-substeps, semi-implicit against itself at 1 / ``--ref-refine`` of its step. At
-``--check-sizes`` (default: the first size) each reference is run again at half its step: ``ref error`` is how far the two
-are apart (the reference's own error; a folding cloth amplifies small differences, so below about
-1e-2 at t = 2 s the errors compare noise). ``VBD / this`` is Newton VBD's stepping time over this
+over the cloth's size (1 m): ours against Verlet at 0.8 of its estimated stable step or a quarter
+of its tested step, the smaller (float32, the fast path; skipped beyond ``--ref-max-steps``
+steps), VBD against VBD at ``--ref-refine`` times the substeps, semi-implicit against itself at
+1 / ``--ref-refine`` of its step. At ``--check-sizes`` (default: the first size; 0: none) each
+reference is run again at half its step: ``ref error`` is how far the two are apart (the
+reference's own error; the cloth folds as it swings through, which amplifies small differences:
+Verlet against Verlet at half the step, or float32 against float64, differ by about 1.5e-2 at
+t = 2 s at N = 64, 1e-5 at t = 0.5 s). ``VBD / this`` is Newton VBD's stepping time over this
 row's (same size, same material): above 1 this row is faster.
 
     python benchmarks/stiff_peer.py --device cuda:0 --sizes 256,512,1024
@@ -108,8 +110,8 @@ def run_ours(size: int, material: str, device: str, duration: float) -> dict:
     per_step = rest / (steps - 1) if steps > 1 else first
     name = solver.name + (f" ({choice.preconditioner})" if choice.preconditioner else "")
     return dict(solver="particledyn", method=f"{name}, dt {dt:.3g}", setup=build + first - per_step,
-                stepping=per_step * steps, steps=steps, dt=dt, its=(float(np.mean(its)), int(max(its))) if its else None,
-                x=system.positions(), why=choice.reason)
+                stepping=per_step * steps, steps=steps, dt=dt, x=system.positions(), why=choice.reason,
+                its=(float(np.mean(its)), int(max(its))) if its else None)
 
 
 def our_reference(size: int, material: str, device: str, duration: float, tested_dt: float, refine: float,
@@ -320,7 +322,8 @@ def measure(size: int, device: str, args) -> list[dict]:
         run, warm, stepping, steps, per_frame, projected = run_semi_implicit(model, device, args.duration, guess,
                                                                             args.max_semi_implicit_s)
         row = dict(size=size, solver="newton-semi-implicit", material=material, setup=build + warm,
-                   stepping=stepping, projected=projected, method=f"dt = frame / {per_frame} = {FRAME_DT / per_frame:.3g}",
+                   stepping=stepping, projected=projected,
+                   method=f"dt = frame / {per_frame} = {FRAME_DT / per_frame:.3g}",
                    steps=steps, its=None, error=None, ref_error=None, note="")
         if not projected:
             ref_pf = per_frame * args.ref_refine
@@ -394,7 +397,8 @@ def main(argv=None) -> int:
         try:
             import newton  # noqa: F401
         except ImportError:
-            raise SystemExit("stiff_peer.py: newton is not installed (pip install newton==1.8.0, or --no-newton)") from None
+            raise SystemExit("stiff_peer.py: newton is not installed (pip install newton==1.8.0, "
+                             "or --no-newton)") from None
     rows = []
     for size in sizes:
         rows += measure(size, args.device, args)

@@ -25,8 +25,9 @@ Errors: the RMS distance of the particles at t = duration from each solver's own
 over the cloth's size (1 m): ours against Verlet at 0.8 of its estimated stable step or a quarter
 of its tested step, the smaller (float32, the fast path; skipped beyond ``--ref-max-steps``
 steps), VBD against VBD at ``--ref-refine`` times the substeps, semi-implicit against itself at
-1 / ``--ref-refine`` of its step. At ``--check-sizes`` (default: the first size; 0: none) each
-reference is run again at half its step: ``ref error`` is how far the two are apart (the
+1 / ``--ref-refine`` of its step; Newton references predicted to take more than ``--ref-max-s``
+are skipped. At ``--check-sizes`` (default: the first size; 0: none) each ``matched`` reference
+is run again at half its step: ``ref error`` is how far the two are apart (the
 reference's own error; the cloth folds as it swings through, which amplifies small differences:
 Verlet against Verlet at half the step, or float32 against float64, differ by about 1.5e-2 at
 t = 2 s at N = 64, 1e-5 at t = 0.5 s). ``VBD / this`` is Newton VBD's stepping time over this
@@ -285,7 +286,7 @@ def measure(size: int, device: str, args) -> list[dict]:
         ref, what = our_reference(size, material, device, args.duration, r["dt"], 1.0, args.ref_max_steps)
         r["error"] = rms(r["x"], ref) if ref is not None else None
         r["ref_error"] = None
-        if check and ref is not None:
+        if check and material == "matched" and ref is not None:
             ref2, _ = our_reference(size, material, device, args.duration, r["dt"], 2.0, 2 * args.ref_max_steps)
             r["ref_error"] = rms(ref, ref2)
         r.update(size=size, material=material, note=what)
@@ -305,16 +306,21 @@ def measure(size: int, device: str, args) -> list[dict]:
         run, warm, stepping = run_vbd(model, device, args.duration, VBD_SUBSTEPS)
         x = run.positions()
         ref_sub = VBD_SUBSTEPS * args.ref_refine
-        ref = newton_reference(model, device, args.duration, "vbd", ref_sub)
         row = dict(size=size, solver="newton-vbd", material=material, setup=build + warm, stepping=stepping,
                    method=f"{VBD_SUBSTEPS} substeps x {VBD_ITERATIONS} iterations a frame",
                    steps=round(args.duration / FRAME_DT) * VBD_SUBSTEPS, its=(VBD_ITERATIONS, VBD_ITERATIONS),
-                   error=rms(x, ref), ref_error=None, note=f"VBD reference: {ref_sub} substeps a frame",
-                   blown=escaped(x))
-        if check:
+                   error=None, ref_error=None, note=f"VBD reference: {ref_sub} substeps a frame")
+        if stepping * args.ref_refine > args.ref_max_s:
+            row["note"] = (f"VBD reference ({ref_sub} substeps) would take ~{stepping * args.ref_refine:.3g} s "
+                           "> --ref-max-s")
+            ref = None
+        else:
+            ref = newton_reference(model, device, args.duration, "vbd", ref_sub)
+            row["error"] = rms(x, ref)
+        if check and material == "matched" and ref is not None:
             row["ref_error"] = rms(ref, newton_reference(model, device, args.duration, "vbd", 2 * ref_sub))
         rows.append(row)
-        say(f"[{size}] newton-vbd {material}: stepping {stepping:.3g} s, error {row['error']:.3g}")
+        say(f"[{size}] newton-vbd {material}: stepping {stepping:.3g} s, error {fmt(row['error'])}")
         say(f"[{size}] newton-semi-implicit, {material} ...")
         guess = max(8, 2 ** math.ceil(math.log2(size)))  # stable at 16 .. 64 over 0.25 s
         if material == "newton":
@@ -325,15 +331,17 @@ def measure(size: int, device: str, args) -> list[dict]:
                    stepping=stepping, projected=projected,
                    method=f"dt = frame / {per_frame} = {FRAME_DT / per_frame:.3g}",
                    steps=steps, its=None, error=None, ref_error=None, note="")
-        if not projected:
+        if projected:
+            row["note"] = "stepping projected from the steps run; no error"
+        elif stepping * args.ref_refine > args.ref_max_s:
+            row["note"] = f"semi-implicit reference would take ~{stepping * args.ref_refine:.3g} s > --ref-max-s"
+        else:
             ref_pf = per_frame * args.ref_refine
             ref = newton_reference(model, device, args.duration, "semi", ref_pf)
             row["error"] = rms(run.positions(), ref)
             row["note"] = f"semi-implicit reference: dt = frame / {ref_pf}"
-            if check:
+            if check and material == "matched":
                 row["ref_error"] = rms(ref, newton_reference(model, device, args.duration, "semi", 2 * ref_pf))
-        else:
-            row["note"] = "stepping projected from the steps run; no error"
         rows.append(row)
         say(f"[{size}] newton-semi-implicit {material}: {row['method']}, stepping {'~' if projected else ''}"
             f"{stepping:.3g} s")
@@ -376,6 +384,8 @@ def main(argv=None) -> int:
                    help="Newton references: this many times the substeps (VBD) or 1/this of the step (semi-implicit)")
     p.add_argument("--ref-max-steps", type=int, default=1_000_000,
                    help="most Verlet steps for particledyn's reference (beyond: no error)")
+    p.add_argument("--ref-max-s", type=float, default=120.0,
+                   help="Newton references predicted to take longer than this [s] are skipped (no error)")
     p.add_argument("--check-sizes", default=None,
                    help="sizes whose references are checked at half their step (default: the first size)")
     p.add_argument("--max-semi-implicit-s", type=float, default=20.0,

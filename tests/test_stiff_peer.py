@@ -42,7 +42,7 @@ def test_newton_grid_lies_on_ours_with_the_same_corners_fixed():
 
 def test_table_at_size_16():
     peer = _script()
-    args = argparse.Namespace(duration=2 / 60, materials=["matched"], ref_refine=2, ref_max_steps=100_000,
+    args = argparse.Namespace(duration=2 / 60, materials=["matched"], ref_refine=2, ref_max_steps=100_000, ref_max_s=100.0,
                               check_sizes=[16], max_semi_implicit_s=20.0, newton=True)
     rows = peer.measure(16, "cpu", args)
     assert [r["solver"] for r in rows] == ["particledyn", "newton-vbd", "newton-semi-implicit"]

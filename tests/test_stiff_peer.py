@@ -40,6 +40,7 @@ def test_newton_grid_lies_on_ours_with_the_same_corners_fixed():
     np.testing.assert_allclose(free, ours.masses[~ours.nailed], rtol=1e-6)
 
 
+@pytest.mark.slow  # about 15 s on two cores with Warp's kernel cache warm; Newton's VBD kernels compile in ~45 s
 def test_table_at_size_16():
     peer = _script()
     args = argparse.Namespace(duration=2 / 60, materials=["matched"], ref_refine=2, ref_max_steps=100_000, ref_max_s=100.0,

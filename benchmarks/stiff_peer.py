@@ -309,7 +309,9 @@ def measure(size: int, device: str, args) -> list[dict]:
         row = dict(size=size, solver="newton-vbd", material=material, setup=build + warm, stepping=stepping,
                    method=f"{VBD_SUBSTEPS} substeps x {VBD_ITERATIONS} iterations a frame",
                    steps=round(args.duration / FRAME_DT) * VBD_SUBSTEPS, its=(VBD_ITERATIONS, VBD_ITERATIONS),
-                   error=None, ref_error=None, note=f"VBD reference: {ref_sub} substeps a frame")
+                   error=None, ref_error=None,
+                   note=f"VBD reference: {ref_sub} substeps a frame; set-up = model build {build:.3g} s (shared by "
+                        f"the Newton rows) + compile and capture {warm:.3g} s")
         if stepping * args.ref_refine > args.ref_max_s:
             row["note"] = (f"VBD reference ({ref_sub} substeps) would take ~{stepping * args.ref_refine:.3g} s "
                            "> --ref-max-s")

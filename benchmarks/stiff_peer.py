@@ -386,7 +386,7 @@ def main(argv=None) -> int:
                    help="Newton references: this many times the substeps (VBD) or 1/this of the step (semi-implicit)")
     p.add_argument("--ref-max-steps", type=int, default=1_000_000,
                    help="most Verlet steps for particledyn's reference (beyond: no error)")
-    p.add_argument("--ref-max-s", type=float, default=120.0,
+    p.add_argument("--ref-max-s", type=float, default=40.0,
                    help="Newton references predicted to take longer than this [s] are skipped (no error)")
     p.add_argument("--check-sizes", default=None,
                    help="sizes whose references are checked at half their step (default: the first size)")

@@ -63,8 +63,8 @@ def _deriv32():
     for _ in range(20):
         s.derivative()
     segments = {"total": (lambda n: [s.derivative() for _ in range(n)], 1, "call", None)}
-    fast = s._fast_derivative()
-    evaluate = next(iter(fast["launches"].values()), None)  # system._record_derivative's function of t
+    fast = s.fused_derivative()
+    evaluate = next(iter(fast.launches.values()), None)  # FusedDerivative.record's function of t
     launches = evaluate if isinstance(evaluate, list) else getattr(evaluate, "launches", None)
     if isinstance(launches, list) and all(hasattr(x, "launch") for x in launches):
         names = ["scatter kernel", "particle kernel"] if len(launches) == 2 else [f"kernel {k}" for k in range(len(launches))]
@@ -73,7 +73,7 @@ def _deriv32():
             return lambda n: [launch.launch() for _ in range(n)]
 
         for name, launch in zip(names, launches):
-            segments[name] = (one(launch), 1, "call", fast["acc"].zero_)
+            segments[name] = (one(launch), 1, "call", fast.acc.zero_)
     return segments
 
 
@@ -87,7 +87,7 @@ def _step256():
     s.run(solver, DT, 130)  # compile, allocate, capture
     stepper = s.stepper(solver, DT)
     segments = {"total": (lambda n: s.run(solver, DT, 64 * n), 64, "step", None)}
-    launches = stepper._launches(0 if s._y is stepper._ys[0] else 1, False)
+    launches = stepper._launches(0 if s.state_array is stepper._ys[0] else 1, False)
     names = ["scatter kernel", "step kernel"] if len(launches) == 2 else [f"kernel {k}" for k in range(len(launches))]
 
     def one(launch):

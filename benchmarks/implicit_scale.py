@@ -98,7 +98,7 @@ def timed_run(system, solver, dt: float, steps: int, repeats: int, graph_steps: 
 
 def fresh(system, start) -> None:
     """The system back at ``start``, its fast path composed again (with the current options)."""
-    system._steppers.clear()
+    system.release_steppers()
     system.model_version += 1
     system.set_state(start)
     system.time, system.step_count = 0.0, 0

@@ -14,7 +14,7 @@ from typing import Any
 
 import warp as wp
 
-from . import stepper
+from . import fused as stepper  # (the fused kernels' shared pieces)
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
@@ -640,7 +640,7 @@ def make_rk45_kernels(ev: BatchEvaluation):
 
 def make_dop853_kernels(ev: BatchEvaluation, rows: tuple, e5: tuple, e3: tuple):
     """Dormand-Prince 8(5,3) for every world with its own step size, as the solo fused stages
-    (kernels/solvers/dop853.py, their generated sums): banks [4, worlds, particles] of x and v as
+    (kernels/solvers/embedded.py, their generated sums): banks [4, worlds, particles] of x and v as
     for RK45 (slots par[w], 1 - par[w]: state, solution; 2, 3: stage arguments), the stages
     [worlds, 13, 2 particles] (world w's rows: a 2-D view, as the solo stage array) with the FSAL
     rows 0 and 12 swapping per world (r0[w] = 0 or 12).
@@ -648,7 +648,9 @@ def make_dop853_kernels(ev: BatchEvaluation, rows: tuple, e5: tuple, e3: tuple):
     Returns:
         (start, first, stage, derivative) kernels.
     """
-    from .solvers.dop853 import fused_error_terms, generated_sums, stage_row
+    from .solvers.embedded import fused_error_terms, generated_sums, stage_row_func
+
+    stage_row = stage_row_func(12)
 
     S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
     derivative = ev.derivative

@@ -1,5 +1,6 @@
 """Kernels of the particle system (particledyn/system.py): the three phases of Witkin's derivative
-loop, the nailed-particle filter, the watchdog and the kinetic energy.
+loop, the nailed-particle filter, the input check of a state and the kinetic energy (the
+watchdog's kernels are in kernels/watchdog.py).
 
 All kernels are generic over precision (float32 / float64); literals are cast with
 ``type(x)(...)`` so that one source serves both.
@@ -72,7 +73,7 @@ def zero_at(
     v_out[idx[k]] = type(v_out[0])()
 
 
-# Watchdog: bad_out[0] = smallest index of a component that is not finite or exceeds limit
+# Input check (set_state): bad_out[0] = smallest index of a component that is not finite or exceeds limit
 @wp.kernel
 def find_nonfinite(
     y: wp.array(dtype=Any),
@@ -83,31 +84,6 @@ def find_nonfinite(
     i = wp.tid()
     a = y[i]
     if not wp.isfinite(a) or wp.abs(a) > limit:
-        wp.atomic_min(bad_out, 0, i)
-
-
-# The watchdog's criterion: a state component that is NaN, infinite or beyond limit (NaN fails every
-# comparison). The reference watchdog and the fused step kernels both use it.
-@wp.func
-def blew_up(x: Any, v: Any, limit: Any):
-    return not (wp.abs(x[0]) <= limit and wp.abs(x[1]) <= limit and wp.abs(x[2]) <= limit
-                and wp.abs(v[0]) <= limit and wp.abs(v[1]) <= limit and wp.abs(v[2]) <= limit)
-
-
-# The watchdog: bad_out[0] = the smallest free particle whose state blew up (nailed ones do not move)
-@wp.kernel
-def find_blown_up(
-    # Model:
-    free: wp.array(dtype=Any),
-    # State in:
-    x: wp.array(dtype=Any),
-    v: wp.array(dtype=Any),
-    limit: Any,
-    # out:
-    bad_out: wp.array(dtype=wp.int32),
-):
-    i = wp.tid()
-    if free[i] != type(free[i])(0.0) and blew_up(x[i], v[i], limit):
         wp.atomic_min(bad_out, 0, i)
 
 

@@ -369,7 +369,7 @@ class Shard:
                 planes = [c for c in self._part("planes") if c.plane_count][0]
                 put((id(planes), key), np.repeat(vary[key][:, None], planes.plane_count, axis=1), p.scalar)
         # masses: one shared row, or a row per world
-        masses, nailed = system._masses, system._nailed
+        masses, nailed = system.masses, system.nailed
         scale = vary.get("mass_scale")
         m = masses[None, :] if scale is None else masses[None, :] * scale[:, None]
         inv = np.where(nailed, 0.0, 1.0 / np.where(nailed, 1.0, m))
@@ -650,6 +650,7 @@ class Shard:
         worlds, its float64 arithmetic elementwise; each attempt one launch per stage for the worlds
         still inside their outer step. A world whose error cannot be met is frozen and reported."""
         from .solvers import dop853 as dop
+        from .solvers import embedded
         from .solvers import rk45 as method
 
         name = solver.name
@@ -698,11 +699,11 @@ class Shard:
                            "kv": wp.zeros((7, W, n), dtype=p.vec3, device=dev),
                            "w": wp.zeros((W, 2 * n), dtype=p.vec3, device=dev)})
         stage_arrays = [st["kb"]] if eight else [st["kx"], st["kv"]]
-        free = ~self.template._nailed
+        free = ~self.template.nailed
         free_count = 6 * int(np.count_nonzero(free))
         x_all, v_all = self._x[self.cur].numpy(), self._v[self.cur].numpy()
         y_free = np.abs(np.concatenate([x_all[:, free], v_all[:, free]], axis=1))
-        rtol, atol = method.resolve_tolerances(name, *solver._given, p, float(y_free.max()) if y_free.size
+        rtol, atol = embedded.resolve_tolerances(name, *solver._given, p, float(y_free.max()) if y_free.size
                                                else 1.0, solver.default_tolerances)
         rtol_s, atol_s = p.scalar(rtol), p.scalar(atol)
         dts = self.vary["dt"] if dt is None else np.full(W, dt)
@@ -763,7 +764,7 @@ class Shard:
             if solver.first_step is not None:
                 out[worlds] = solver.first_step
                 return out
-            mask = method.free_components(self.template)
+            mask = embedded.free_components(self.template)
             xb, vb = st["xb"].numpy(), st["vb"].numpy()
             kb = st["kb"].numpy()
             r0 = np.where(par == 0, 0, 12)
@@ -974,7 +975,7 @@ class Shard:
 
     def nailed(self) -> np.ndarray:
         """Which particles are nailed, shape (P,) bool."""
-        return self.template._nailed.copy()
+        return self.template.nailed
 
 
 class _Bounds:
@@ -1034,7 +1035,7 @@ class Batch:
         elif engine == "ray":
             from .batch_ray import RayShard
 
-            self.shards = [RayShard(builder, self._slice(b), len(b), device=d, precision=precision,
+            self.shards = [RayShard(Shard, builder, self._slice(b), len(b), device=d, precision=precision,
                                     graph_steps=graph_steps) for b, d in zip(blocks, devices)]
         else:
             raise SceneError(f"engine must be 'local' or 'ray', got {engine!r}")
@@ -1178,9 +1179,9 @@ class Batch:
 
         t = self._diagnostics()
         W, n = self.world_count, self.particle_count
-        free = ~t._nailed
-        m = t._masses[None, :] * self.vary["mass_scale"][:, None] if "mass_scale" in self.vary else \
-            np.broadcast_to(t._masses, (W, n))
+        free = ~t.nailed
+        m = t.masses[None, :] * self.vary["mass_scale"][:, None] if "mass_scale" in self.vary else \
+            np.broadcast_to(t.masses, (W, n))
         stiff, damp, viscous = np.zeros((W, n)), np.zeros((W, n)), np.zeros((W, n))
         ratios = [np.full(W, np.inf)]
         rows = np.arange(W)[:, None]

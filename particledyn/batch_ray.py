@@ -38,13 +38,11 @@ def _actor():
         class ShardActor:
             """A :class:`particledyn.batch.Shard` living in its own process."""
 
-            def __init__(self, builder, vary, world_count, device, precision, graph_steps):
+            def __init__(self, shard_class, builder, vary, world_count, device, precision, graph_steps):
                 import warp as wp
 
                 wp.config.quiet = True
-                from .batch import Shard
-
-                self.shard = Shard(builder, vary, world_count, device=device, precision=precision,
+                self.shard = shard_class(builder, vary, world_count, device=device, precision=precision,
                                    graph_steps=graph_steps)
 
             def run(self, solver, dt, steps):
@@ -66,9 +64,10 @@ def _actor():
 
 class RayShard:
     """The batch-side handle of a shard in a Ray actor: the methods of
-    :class:`particledyn.batch.Shard` the batch uses, run in the actor."""
+    :class:`particledyn.batch.Shard` the batch uses, run in the actor (``shard_class``: that class,
+    passed in by the batch, so that this module does not import it back)."""
 
-    def __init__(self, builder, vary: dict, world_count: int, *, device="cpu", precision="float32",
+    def __init__(self, shard_class, builder, vary: dict, world_count: int, *, device="cpu", precision="float32",
                  graph_steps: int = 64):
         ray = self._ray = _ray()
         device = str(device)
@@ -78,7 +77,8 @@ class RayShard:
             device = "cuda:0"
         self.world_count = world_count
         self.vary = vary
-        self.actor = _actor().options(**options).remote(builder, vary, world_count, device, precision, graph_steps)
+        self.actor = _actor().options(**options).remote(shard_class, builder, vary, world_count, device, precision,
+                                                        graph_steps)
         self._cache = {}
         ray.get(self.actor.call.remote("blown_up"))  # built (errors surface here)
 

@@ -16,13 +16,13 @@ See docs/collisions.md for the contact model.
 
 from __future__ import annotations
 
-import copy
 from typing import NamedTuple
 
 import numpy as np
 import warp as wp
 
 from . import validate
+from .binding import Bindable
 from .errors import SceneError
 from .fused import Param, Term
 from .kernels import colliders as kernels
@@ -42,7 +42,7 @@ class PlaneOutline(NamedTuple):
     normals: np.ndarray
 
 
-class Collider:
+class Collider(Bindable):
     """A collider object: detects and responds to collisions, and holds particles resting on it.
 
     Like a :class:`particledyn.Force`, a collider is described by the user (host-side parameters)
@@ -61,18 +61,6 @@ class Collider:
 
     #: Short name used in logs and summaries.
     name = "collider"
-
-    def bind(self, system) -> "Collider":
-        """Returns a copy of this collider with its parameters on the system's device and precision."""
-        bound = copy.copy(self)
-        bound._bind(system)
-        return bound
-
-    def _bind(self, system) -> None:
-        pass
-
-    def validate(self, particle_count: int) -> None:
-        """Raises SceneError if the collider refers to particles that do not exist or has bad parameters."""
 
     def apply_contact(self, system, x: wp.array, v: wp.array, t: float, f_out: wp.array) -> None:
         """Contact forces at positions ``x`` [m], velocities ``v`` [m/s] and time ``t`` [s]: may change

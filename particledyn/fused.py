@@ -33,13 +33,14 @@ systems with the same kinds of forces share compiled kernels.
 from __future__ import annotations
 
 import hashlib
-import itertools
-import linecache
 from dataclasses import dataclass, field
 
 import warp as wp
 
-__all__ = ["Param", "Term", "Composition", "compose", "NotFusable", "generate", "term_fields", "annotation"]
+from .kernels import fused as fused_kernels
+
+__all__ = ["Param", "Term", "Composition", "compose", "NotFusable", "generate", "term_fields", "annotation",
+           "FusedDerivative"]
 
 
 class NotFusable(Exception):
@@ -119,7 +120,6 @@ class Composition:
 
 
 _generated: dict = {}
-_serial = itertools.count()
 
 
 def annotation(dtype, names: dict) -> str:
@@ -162,14 +162,8 @@ def generate(source: str, names: tuple, funcs: dict, types: dict, tag: str) -> t
     if made is None:
         if variants:
             digest = f"{digest}_{len(variants)}"
-        named = source.replace(names[0], f"{names[0]}_{digest}")
-        for name in names[1:]:
-            named = named.replace(f"def {name}(", f"def {name}_{digest}(")
-        filename = f"<particledyn-{tag}-{digest}-{next(_serial)}>"
-        linecache.cache[filename] = (len(named), None, named.splitlines(True), filename)
-        namespace = {"wp": wp, **types, **funcs, "__name__": f"particledyn.{tag}.generated_{digest}"}
-        exec(compile(named, filename, "exec", dont_inherit=True), namespace)
-        made = (objects, funcs, digest) + tuple(namespace[f"{name}_{digest}"] for name in names)
+        made = (objects, funcs, digest) + fused_kernels.compile_generated(
+            source, names[1:], digest, {**types, **funcs}, tag, struct=names[0])
         variants.append(made)
     return made[2:]
 
@@ -198,8 +192,7 @@ def compose(system) -> Composition:
         else:
             terms += list(got)
     for collider in system.colliders:
-        make = getattr(collider, "fused_terms", None)
-        got = make(system) if make is not None else None
+        got = collider.fused_terms(system)
         if got is None:
             raise NotFusable(f"collider {collider!r} has no fused terms")
         terms += list(got.values()) if isinstance(got, dict) else list(got)
@@ -260,3 +253,100 @@ def compose(system) -> Composition:
                        has_respond=bool(calls["respond"]), has_scatter=bool(calls["scatter"]),
                        scatter_counts=scatter_counts,
                        external=external, key=digest, source=source)
+
+
+class FusedDerivative:
+    """The fast path's Deriv Eval on one system: the same [v, f/m] as ``system.deriv_eval``, from one
+    kernel generated for the scene's forces and colliders (kernels/fused.py's
+    ``make_derivative_kernel``), reading x and v once; on the CPU one more launch first (the
+    springs' scatter pass). ``system.derivative`` calls it; made once per composition.
+
+    Args:
+        system: The particle system.
+        comp: Its composition (:func:`compose`).
+    """
+
+    def __init__(self, system, comp: Composition):
+        kernels = fused_kernels  # (the fused derivative's kernels)
+        self.system, self.comp = system, comp
+        cpu = system.device.is_cpu
+        ev = kernels.evaluation(comp, system.precision, cpu)
+        scatters = cpu and comp.has_scatter
+        n, p, dev = system.particle_count, system.precision, system.device
+        self.kernel = kernels.cached_kernel(kernels.make_derivative_kernel, ev)
+        self.scatter = kernels.cached_kernel(kernels.make_scatter_at_kernel, ev) if scatters else None
+        #: The CPU's scatter accumulator, shape [particle_count] of vec3 (else [1]).
+        self.acc = wp.zeros(n if scatters else 1, dtype=p.vec3, device=dev)
+        #: The forces without fused terms, applied into it before each evaluation (else [1]).
+        self.ext = wp.zeros(n if comp.external else 1, dtype=p.vec3, device=dev)
+        #: The time [s] the CPU's kernels read (float64 [1]).
+        self.clock = wp.zeros(1, dtype=wp.float64, device=dev)
+        #: (x.ptr, out.ptr) -> the recorded evaluation there, a function of the time t [s].
+        self.launches: dict = {}
+
+    def __call__(self, x: wp.array, v: wp.array, t: float, xdot: wp.array, vdot: wp.array) -> None:
+        """[xdot, vdot] = [v, f/m] at (x, v) and time t [s] (vec3 arrays of shape [particle_count])."""
+        key = (x.ptr, xdot.ptr)
+        evaluate = self.launches.get(key)
+        if evaluate is None:
+            if len(self.launches) > 64:
+                self.launches.clear()
+            evaluate = self.launches[key] = self.record(x, v, xdot, vdot)
+        for force in self.system.forces:  # what keeps a force's own structures valid (self-contact's grid)
+            for launch in force.prepare(self.system, x, v):
+                launch()
+        if self.comp.external:
+            self.ext.zero_()
+            for force in self.comp.external:
+                force.apply(self.system, x, v, t, self.ext)
+        evaluate(t)
+
+    def record(self, x: wp.array, v: wp.array, xdot: wp.array, vdot: wp.array):
+        """The fused derivative's launches at (x, v) into (xdot, vdot), as a function of the time t [s].
+
+        On the CPU the launches are captured once in a Warp CPU graph and replayed (one native call:
+        no Python per launch, ~15 us less per call at 32 x 32); the kernels read the time from a clock
+        array that the host writes before each replay (inside a caller's own capture, a launch that
+        writes it is recorded first, so the caller's graph replays this call's time). Elsewhere the
+        recorded launches, t set on each.
+        """
+        kernels = fused_kernels
+        system, comp, clock = self.system, self.comp, self.clock
+        dev, t0 = system.device, system.scalar(0.0)
+        launches = []
+        if self.scatter is not None:
+            for k, count in enumerate(comp.scatter_counts):
+                launches.append(wp.launch(self.scatter, dim=count, inputs=[comp.value, k, x, v, clock, self.acc],
+                                          device=dev, record_cmd=True))
+        main = wp.launch(self.kernel, dim=system.particle_count,
+                         inputs=[comp.value, system.mass, system.inv_mass, system.free, x, v, t0, clock, self.ext,
+                                 self.acc, xdot, vdot], device=dev, record_cmd=True)
+        launches.append(main)
+
+        if not dev.is_cpu:
+            def evaluate(t):
+                main.set_param_by_name("t", system.scalar(t))
+                for launch in launches:
+                    launch.launch()
+
+            evaluate.launches = launches  # (for benchmarks/cpu_cost.py: each kernel alone)
+            return evaluate
+
+        host_clock, graph = clock.numpy(), []  # (a view of the CPU array, not a copy)
+
+        def evaluate(t):
+            if dev.is_capturing:  # a caller's capture: the time and the launches recorded into it
+                wp.launch(kernels.set_time, dim=1, inputs=[clock, wp.float64(t)], device=dev)
+                for launch in launches:
+                    launch.launch()
+                return
+            if not graph:
+                with wp.ScopedCapture(device=dev, force_module_load=False) as capture:
+                    for launch in launches:
+                        launch.launch()
+                graph.append(capture.graph)
+            host_clock[0] = t
+            wp.capture_launch(graph[0])
+
+        evaluate.launches = launches
+        return evaluate

@@ -16,7 +16,8 @@ each step is one or a few launches of kernels generated for the scene, on double
   over the particles (and computes each spring once).
 
 Solvers without a fused step run their ``step`` (the Witkin loop) from here, so every caller can
-use ``system.run`` whatever the solver.
+use ``system.run`` whatever the solver. A fused step is a :class:`particledyn.solvers.base.FusedStep`
+(its hooks are methods); the stepper hands its result back with ``system.adopt_state``.
 """
 
 from __future__ import annotations
@@ -27,10 +28,10 @@ import numpy as np
 import warp as wp
 
 from . import validate
-from .errors import InstabilityError, SceneError
-from .system import blown_up_component
+from .errors import SceneError
 from .fused import NotFusable
-from .kernels import stepper as kernels
+from .kernels import fused as kernels
+from .watchdog import NO_BLOWUP, blowup_error, blown_up_component
 
 __all__ = ["Stepper", "Buffers"]
 
@@ -77,10 +78,6 @@ class Stepper:
         self._recorded = {}
         self._fresh_state = None
         self._step = None
-        make = getattr(self.solver, "fused_step", None)
-        if make is None:
-            self.fused, self.reason = False, f"{self.solver.name} has no fused step"
-            return
         try:
             self.comp = system.composition()
         except NotFusable as e:
@@ -89,10 +86,10 @@ class Stepper:
         self.device, self.precision = system.device, system.precision
         p, dev, n = system.precision, system.device, system.particle_count
         self.cpu = dev.is_cpu
-        alt = wp.empty_like(system._y)
-        self._ys = [system._y, alt]
+        y = system.state_array
+        self._ys = [y, wp.empty_like(y)]
         self._clocks = [wp.zeros(2, dtype=wp.float64, device=dev) for _ in range(2)]
-        self.flag = wp.full(2, kernels.NO_BLOWUP, dtype=wp.int32, device=dev)
+        self.flag = wp.full(2, NO_BLOWUP, dtype=wp.int32, device=dev)
         scatters = self.cpu and self.comp.has_scatter
         #: The CPU's scatter accumulator (each particle kernel reads its entry and resets it to 0).
         self.acc = wp.zeros(n if scatters else 1, dtype=p.vec3, device=dev)
@@ -100,7 +97,7 @@ class Stepper:
         self.limit = p.scalar(system.blowup_limit)
         self.evaluation = kernels.evaluation(self.comp, p, self.cpu)
         self._scatter = kernels.cached_kernel(kernels.make_scatter_kernel, self.evaluation) if scatters else None
-        self._step = make(self)
+        self._step = self.solver.fused_step(self)
         if self._step is None:
             self.fused, self.reason = False, f"{self.solver.name} has no fused step for this scene"
             return
@@ -113,7 +110,7 @@ class Stepper:
         refuse, e.g. one whose loop needs graph features the device lacks). CUDA graphs on a GPU; on
         the CPU Warp's own graphs, which replay a step's launches without Python."""
         return (self.fused and self.graph_steps > 0 and self.graph_steps % 2 == 0 and not self.comp.external
-                and getattr(self._step, "capturable", True))
+                and self._step.capturable)
 
     def buffers(self, k: int) -> Buffers:
         y = self._ys[k]
@@ -169,8 +166,9 @@ class Stepper:
             return
         if steps == 0:
             return
-        cur = 0 if system._y is self._ys[0] else 1
-        if system._y is not self._ys[cur]:  # the system's state array was replaced: start over
+        y = system.state_array
+        cur = 0 if y is self._ys[0] else 1
+        if y is not self._ys[cur]:  # the system's state array was replaced: start over
             self._build()
             cur = 0
         if self.limit != self.precision.scalar(system.blowup_limit):  # baked into the launches: record again
@@ -181,8 +179,7 @@ class Stepper:
         if fresh:  # set from outside (or first run): the device clock follows the host
             self._clocks[cur].assign(np.array([system.time, float(system.step_count)]))
             self.acc.zero_()
-        start = getattr(self._step, "start", None)  # a fused step's own view of the first step (Verlet's cache)
-        first = start(fresh) if start is not None else fresh
+        first = self._step.start(fresh)  # a fused step's own view of the first step (Verlet's cache)
         self._first = first
         start_step, start_cur = system.step_count, cur
         self._host_time = system.time
@@ -223,44 +220,31 @@ class Stepper:
     def _state_key(self) -> tuple:
         """What an outside change alters: the state (set_state, nails), time, the step count."""
         s = self.system
-        return (s.state_version, s.step_count, s.time, s._nail_version)
+        return (s.state_version, s.step_count, s.time)
 
     def _finish(self, start_step: int, start_cur: int, cur: int, steps: int) -> None:
         system = self.system
-        synced = getattr(self._step, "synced", None)  # a fused step's own counts (e.g. CG iterations)
-        if synced is not None:
-            synced()
+        self._step.synced()  # a fused step's own counts (e.g. CG iterations)
         flag = self.flag.numpy()
-        if flag[0] != kernels.NO_BLOWUP:
+        if flag[0] != NO_BLOWUP:
             self._blew_up(int(flag[0]), int(flag[1]), start_step, start_cur)
         clock = self._clocks[cur].numpy()
-        system._y = self._ys[cur]
-        system.time, system.step_count = float(clock[0]), int(clock[1])
-        count = getattr(self._step, "evaluations", None)  # a fused step's own count (Verlet's fresh starts)
-        system.eval_count += count(steps, self._first) if count is not None else steps * self.solver.evals_per_step
+        system.adopt_state(self._ys[cur], float(clock[0]), int(clock[1]))
+        system.eval_count += self._step.evaluations(steps, self._first)  # (Verlet's fresh starts count)
         self._fresh_state = self._state_key()
-        finished = getattr(self._step, "finished", None)  # a good run's end (Verlet's shared cache)
-        if finished is not None:
-            finished()
+        self._step.finished()  # a good run's end (Verlet's shared cache)
 
     def _blew_up(self, bad: int, particle: int, start_step: int, start_cur: int) -> None:
         system = self.system
         good = start_cur if (bad - start_step) % 2 == 0 else 1 - start_cur
         clock = self._clocks[good].numpy()
         broken = self.buffers(1 - good)
-        system._y = self._ys[good]
-        system.time, system.step_count = float(clock[0]), int(clock[1])
-        system.mark_state_changed()
-        self.flag.fill_(kernels.NO_BLOWUP)
+        system.adopt_state(self._ys[good], float(clock[0]), int(clock[1]), restored=True)
+        self.flag.fill_(NO_BLOWUP)
         self._fresh_state = None
-        failure = getattr(self._step, "failure", None)  # a fused step's own report (e.g. a failed solve)
-        error = failure() if failure is not None else None
+        error = self._step.failure()  # a fused step's own report (e.g. a failed solve)
         if error is not None:
             raise error
-        what, value = blown_up_component(broken.x, broken.v, particle, system.blowup_limit)
-        t_bad = system.time + self.dt
-        raise InstabilityError(
-            f"simulation blew up at step {bad + 1} (t = {t_bad:.6g} s): particle {particle} has {what} "
-            f"component {value!r}; the system holds the last good state (step {bad}, t = {system.time:.6g} s); "
-            f"reduce dt (see system.max_stable_dt(solver)) or use a more stable solver",
-            step=bad + 1, time=t_bad, particle=particle)
+        component = blown_up_component(broken.x, broken.v, particle, system.blowup_limit)
+        raise blowup_error(component, particle, step=bad + 1, time=system.time + self.dt,
+                           good=f"step {bad}, t = {system.time:.6g} s")

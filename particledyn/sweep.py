@@ -214,10 +214,7 @@ def run_sweep(args) -> int:
     apply_sweep_file(args)
     from .batch import BATCH_SOLVERS, Batch
 
-    try:
-        from .cli import resolve_scene
-    except ImportError:  # pragma: no cover - the command line's scene lookup moved
-        from .cli.scenes import resolve_scene  # type: ignore
+    from .cli.inputs import resolve_scene  # (the module itself: the command line's package imports this one)
 
     from .quiet import init_warp
 

@@ -10,25 +10,21 @@ from __future__ import annotations
 
 import itertools
 import threading
+from typing import TYPE_CHECKING
 
 import numpy as np
 import warp as wp
 
 from . import validate
-from .errors import InstabilityError, SceneError
+from .errors import SceneError
 from .kernels import system as kernels
 from .precision import Precision
+from .watchdog import GoodState, blowup_error, blown_up_component, first_blown_up
 
-__all__ = ["ParticleSystem", "blown_up_component"]
+if TYPE_CHECKING:
+    from .fused import FusedDerivative
 
-
-def blown_up_component(x: wp.array, v: wp.array, particle: int, limit: float) -> tuple[str, float]:
-    """("position" or "velocity", the value) of particle's first component that is NaN, infinite or
-    beyond ``limit`` (for the watchdogs' messages)."""
-    xs = x[particle : particle + 1].numpy()[0]
-    vs = v[particle : particle + 1].numpy()[0]
-    return next(((what, float(c)) for what, vec in (("position", xs), ("velocity", vs)) for c in vec
-                 if not abs(c) <= limit), ("position", float(xs[0])))
+__all__ = ["ParticleSystem"]
 
 _uids = itertools.count(1)
 
@@ -88,8 +84,8 @@ class ParticleSystem:
         #: Changes when forces, colliders or their arrays are replaced (the fast path rebuilds).
         self.model_version = 0
         self._steppers = {}
-        self._comp = None
-        self._fast = None
+        self._comp = None  # (model_version, the composition)
+        self._fast: FusedDerivative | None = None  # the fast path's Deriv Eval (particledyn.fused)
         self._nail_version = 0
         self._param_version = 0
         self._bounds = {}
@@ -97,7 +93,7 @@ class ParticleSystem:
         #: Refuse, before the first step, a dt beyond the solver's estimated stability limit.
         self.check_stability = True
         self._in_step = False  # between begin_step and end_step: the watchdog checks set_state
-        self._good = None  # [state, time, step] at the last passed watchdog check
+        self._good: GoodState | None = None  # the state at the last passed watchdog check
 
         self.forces = [f.bind(self) for f in forces]
         self.colliders = [c.bind(self) for c in colliders]
@@ -186,35 +182,34 @@ class ParticleSystem:
         where the arithmetic is the same (the CPU), equal to rounding otherwise. Forces without
         fused terms run their ``apply`` into an extra array.
         """
-        fast, comp = self._fast, self._comp
-        if fast is None or comp is None or comp[0] != self.model_version or fast["comp"] is not comp[1]:
-            from .fused import NotFusable  # (made, or remade after a model change: not on every call)
-
-            try:
-                fast = self._fast_derivative()
-            except NotFusable:  # a collider without fused terms: the Witkin loop
-                return self.deriv_eval(state, t, out)
+        fast = self.fused_derivative()
+        if fast is None:  # a collider without fused terms: the Witkin loop
+            return self.deriv_eval(state, t, out)
         state = self._y if state is None else state
         t = self.time if t is None else t
         out = self._ydot if out is None else out
         x, v = self.views(state)
         xdot, vdot = self.views(out)
-        key = (x.ptr, out.ptr)
-        evaluate = fast["launches"].get(key)
-        if evaluate is None:
-            if len(fast["launches"]) > 64:
-                fast["launches"].clear()
-            evaluate = fast["launches"][key] = self._record_derivative(fast, x, v, xdot, vdot)
-        for force in self.forces:  # what keeps a force's own structures valid (self-contact's grid)
-            for launch in force.prepare(self, x, v):
-                launch()
-        if fast["comp"].external:
-            fast["ext"].zero_()
-            for force in fast["comp"].external:
-                force.apply(self, x, v, t, fast["ext"])
-        evaluate(t)
+        fast(x, v, t, xdot, vdot)
         self.eval_count += 1
         return out
+
+    def fused_derivative(self):
+        """The :class:`particledyn.fused.FusedDerivative` that :meth:`derivative` calls (made, or made
+        again after a model change, on first use), or None where the scene does not compose (a
+        collider without fused terms)."""
+        fast, comp = self._fast, self._comp
+        if fast is not None and comp is not None and comp[0] == self.model_version and fast.comp is comp[1]:
+            return fast
+        from .fused import FusedDerivative, NotFusable
+
+        try:
+            comp = self.composition()
+        except NotFusable:
+            return None
+        if self._fast is None or self._fast.comp is not comp:
+            self._fast = FusedDerivative(self, comp)
+        return self._fast
 
     def composition(self):
         """The scene's generated fast-path code (:class:`particledyn.fused.Composition`), made once
@@ -224,77 +219,6 @@ class ParticleSystem:
         if self._comp is None or self._comp[0] != self.model_version:
             self._comp = (self.model_version, compose(self))
         return self._comp[1]
-
-    def _fast_derivative(self) -> dict:
-        from .kernels import stepper as fast_kernels
-
-        comp = self.composition()
-        if self._fast is None or self._fast["comp"] is not comp:
-            cpu = self.device.is_cpu
-            ev = fast_kernels.evaluation(comp, self.precision, cpu)
-            scatters = cpu and comp.has_scatter
-            n, p = self.particle_count, self.precision
-            self._fast = {
-                "comp": comp, "ev": ev, "launches": {},
-                "kernel": fast_kernels.cached_kernel(fast_kernels.make_derivative_kernel, ev),
-                "scatter": (fast_kernels.cached_kernel(fast_kernels.make_scatter_at_kernel, ev) if scatters else None),
-                "acc": wp.zeros(n if scatters else 1, dtype=p.vec3, device=self.device),
-                "ext": wp.zeros(n if comp.external else 1, dtype=p.vec3, device=self.device),
-            }
-        return self._fast
-
-    def _record_derivative(self, fast, x, v, xdot, vdot):
-        """The fused derivative's launches at (x, v) into (xdot, vdot), as a function of the time t [s].
-
-        On the CPU the launches are captured once in a Warp CPU graph and replayed (one native call:
-        no Python per launch, ~15 us less per call at 32 x 32); the kernels read the time from a clock
-        array that the host writes before each replay (inside a caller's own capture, a launch that
-        writes it is recorded first, so the caller's graph replays this call's time). Elsewhere the
-        recorded launches, t set on each.
-        """
-        from .kernels import stepper as fast_kernels
-
-        comp, dev, t0 = fast["comp"], self.device, self.scalar(0.0)
-        if "clock" not in fast:
-            fast["clock"] = wp.zeros(1, dtype=wp.float64, device=dev)
-        clock = fast["clock"]
-        launches = []
-        if fast["scatter"] is not None:
-            for k, count in enumerate(comp.scatter_counts):
-                launches.append(wp.launch(fast["scatter"], dim=count, inputs=[comp.value, k, x, v, clock, fast["acc"]],
-                                          device=dev, record_cmd=True))
-        main = wp.launch(fast["kernel"], dim=self.particle_count,
-                         inputs=[comp.value, self.mass, self.inv_mass, self.free, x, v, t0, clock, fast["ext"],
-                                 fast["acc"], xdot, vdot], device=dev, record_cmd=True)
-        launches.append(main)
-
-        if not dev.is_cpu:
-            def evaluate(t):
-                main.set_param_by_name("t", self.scalar(t))
-                for launch in launches:
-                    launch.launch()
-
-            evaluate.launches = launches  # (for benchmarks/cpu_cost.py: each kernel alone)
-            return evaluate
-
-        host_clock, graph = clock.numpy(), []  # (a view of the CPU array, not a copy)
-
-        def evaluate(t):
-            if dev.is_capturing:  # a caller's capture: the time and the launches recorded into it
-                wp.launch(fast_kernels.set_time, dim=1, inputs=[clock, wp.float64(t)], device=dev)
-                for launch in launches:
-                    launch.launch()
-                return
-            if not graph:
-                with wp.ScopedCapture(device=dev, force_module_load=False) as capture:
-                    for launch in launches:
-                        launch.launch()
-                graph.append(capture.graph)
-            host_clock[0] = t
-            wp.capture_launch(graph[0])
-
-        evaluate.launches = launches
-        return evaluate
 
     # --- the three phases --------------------------------------------------------------------
 
@@ -474,7 +398,8 @@ class ParticleSystem:
         S_i is the summed stiffness that the force objects report for particle i; nailed
         particles are excluded.
         """
-        return self._bound("omega_max", lambda: self._max_over_free("stiffness_bound", lambda s: np.sqrt(2.0 * s)))
+        return self._bound("omega_max", lambda: self._max_over_free(lambda f: f.stiffness_bound(self),
+                                                                    lambda s: np.sqrt(2.0 * s)))
 
     def damping_rate_max(self) -> float:
         """Bound on the fastest velocity decay rate [1/s]: c_max = max_i D_i / m_i over free particles.
@@ -482,7 +407,7 @@ class ParticleSystem:
         D_i is the summed damping the force objects report for particle i (drag, wind, spring
         damping as Gershgorin row sums).
         """
-        return self._bound("damping_max", lambda: self._max_over_free("damping_bound", lambda s: s))
+        return self._bound("damping_max", lambda: self._max_over_free(lambda f: f.damping_bound(self), lambda s: s))
 
     def damping_floor(self) -> tuple[float, float]:
         """The least damping every mode is guaranteed: (c, r) with modal damping c + r omega^2.
@@ -507,10 +432,10 @@ class ParticleSystem:
 
         return self._bound("damping_floor", floor)
 
-    def _max_over_free(self, method: str, transform) -> float:
+    def _max_over_free(self, bound, transform) -> float:
         total = np.zeros(self.particle_count)
         for force in self.forces:
-            s = getattr(force, method)(self)
+            s = bound(force)
             if s is not None:
                 total += s
         free = ~self._nailed
@@ -536,30 +461,18 @@ class ParticleSystem:
         the first step (``check_stability = False`` opts out, for experiments).
 
         Raises:
-            InstabilityError: naming dt, omega_max and the largest stable dt (or, when no dt is
-                stable, the solvers that can run the scene).
+            InstabilityError: ``solver.refusal``'s, naming dt, omega_max and the largest stable dt (or,
+                when no dt is stable, the solvers that can run the scene).
         """
         if not self.check_stability:
             return
-        key = (type(solver), getattr(solver, "stability_limit", None), float(dt), self.model_version,
+        key = (type(solver), solver.stability_limit, float(dt), self.model_version,
                self._nail_version, self._param_version)
         if key in self._preflights:
             return
         limit = self.max_stable_dt(solver)
         if dt > limit:
-            from .solvers import SOLVERS
-
-            w = self.omega_max()
-            if limit == 0.0:
-                able = [name for name, cls in SOLVERS.items() if self.max_stable_dt(cls()) > 0.0]
-                why = (f"{solver.name} is unstable at every dt on this scene (omega_max = {w:.4g} rad/s with too "
-                       f"little damping); solvers that can run it: {', '.join(able)}")
-            else:
-                why = (f"dt = {dt:.4g} s is beyond {solver.name}'s stability limit on this scene: omega_max = "
-                       f"{w:.4g} rad/s, damping rate up to {self.damping_rate_max():.4g} 1/s, largest stable dt "
-                       f"{limit:.4g} s; use dt <= {limit:.4g} s or a more stable solver")
-            raise InstabilityError(f"refused before the first step: {why} (or set system.check_stability = False "
-                                   f"to run anyway)", step=self.step_count, time=self.time, particle=-1)
+            raise solver.refusal(self, dt, limit)
         if len(self._preflights) > 64:
             self._preflights.clear()
         self._preflights[key] = True
@@ -572,37 +485,30 @@ class ParticleSystem:
         The state found good is remembered; after a blow-up the system goes back to it (the last
         good state: the previous check's, ``watchdog_every`` steps back at most).
         """
-        self._bad.fill_(2**31 - 1)
-        wp.launch(kernels.find_blown_up, dim=self.particle_count,
-                  inputs=[self.free, self.x, self.v, self.scalar(self.blowup_limit)],
-                  outputs=[self._bad], device=self.device)
-        particle = int(self._bad.numpy()[0])
-        if particle == 2**31 - 1:
+        particle = first_blown_up(self.free, self.x, self.v, self.scalar(self.blowup_limit), self._bad)
+        if particle is None:
             self._remember_good()
             return
-        what, value = blown_up_component(self.x, self.v, particle, self.blowup_limit)
+        component = blown_up_component(self.x, self.v, particle, self.blowup_limit)
         step, time = self.step_count, self.time
         good = self._restore_good()
-        raise InstabilityError(
-            f"simulation blew up at step {step} (t = {time:.6g} s): particle {particle} has {what} component "
-            f"{value!r}; the system holds the last good state ({good}); reduce dt (see "
-            f"system.max_stable_dt(solver)) or use a more stable solver",
-            step=step, time=time, particle=particle)
+        raise blowup_error(component, particle, step=step, time=time, good=good)
 
     def _good_key(self) -> tuple:
         return (self.state_version, self.step_count, self.time)
 
     def _remember_good(self) -> None:
         if self._good is None:
-            self._good = [wp.empty_like(self._y), 0.0, 0, None]
-        wp.copy(self._good[0], self._y)
-        self._good[1], self._good[2], self._good[3] = self.time, self.step_count, self._good_key()
+            self._good = GoodState(wp.empty_like(self._y))
+        good = self._good
+        wp.copy(good.y, self._y)
+        good.time, good.step, good.key = self.time, self.step_count, self._good_key()
 
     def _restore_good(self) -> str:
         if self._good is None:  # checked before any step: nothing earlier to go back to
             return "none: no step was taken"
-        wp.copy(self._y, self._good[0])
-        self.time, self.step_count = self._good[1], self._good[2]
+        wp.copy(self._y, self._good.y)
+        self.time, self.step_count = self._good.time, self._good.step
         self.mark_state_changed()
         return f"step {self.step_count}, t = {self.time:.6g} s"
 
@@ -613,7 +519,7 @@ class ParticleSystem:
         positions, velocities and applied accelerations that their response works from), and, when
         the state is not the one the watchdog last found good (the first step, a set_state), that
         state as the last good one."""
-        if self.watchdog_every and (self._good is None or self._good[3] != self._good_key()):
+        if self.watchdog_every and (self._good is None or self._good.key != self._good_key()):
             self._remember_good()
         self._in_step = True
         if self._start is not None:
@@ -644,6 +550,11 @@ class ParticleSystem:
             self._version += 1
         if self.watchdog_every and self.step_count % self.watchdog_every == 0:
             self.check_finite()
+
+    def cancel_step(self) -> None:
+        """Called by solvers whose step raised between ``begin_step`` and ``end_step``: the step did not
+        happen (the state is the one before it)."""
+        self._in_step = False
 
     # --- many steps ------------------------------------------------------------------------------
 
@@ -676,6 +587,36 @@ class ParticleSystem:
         """The :class:`particledyn.stepper.Stepper` that ``run(solver, dt, ...)`` uses."""
         self.run(solver, dt, 0)
         return self._steppers[(solver, float(dt))]
+
+    def release_steppers(self) -> None:
+        """Forgets the steppers of earlier ``run`` calls (and their buffers and graphs)."""
+        self._steppers.clear()
+
+    # --- the fast path's state ----------------------------------------------------------------------
+
+    @property
+    def state_array(self) -> wp.array:
+        """The phase-space state itself (not a copy), shape [dim]: the array the solver interface
+        reads and writes, until :meth:`adopt_state` replaces it (the stepper's first buffer)."""
+        return self._y
+
+    def adopt_state(self, y: wp.array, time: float, step_count: int, *, restored: bool = False) -> None:
+        """Makes ``y`` the state (no copy), at ``time`` [s] after ``step_count`` steps: how the fast path
+        hands back the buffer its last step wrote.
+
+        Args:
+            y: A phase-space array of the system's precision and device, shape [dim] (the stepper's
+                buffer: the system uses it from now on).
+            time: The simulated time [s].
+            step_count: Steps taken.
+            restored: The state is not the continuation of the current one (the last good state after
+                a blow-up): caches of the current state are stale.
+        """
+        self.views(y)  # (checks its shape, precision and device)
+        self._y = y
+        self.time, self.step_count = float(time), int(step_count)
+        if restored:
+            self.mark_state_changed()
 
     @property
     def state_version(self) -> int:

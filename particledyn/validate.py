@@ -153,13 +153,15 @@ def instance(value, kind: type, what: str, example: str):
 
 
 def solver(value, what: str):
-    """A solver object (:class:`~particledyn.Solver`); a solver's name is refused with the call that
-    makes one (``pd.make_solver(name)``)."""
-    from .solvers.base import Solver
-
+    """A solver object (:class:`~particledyn.Solver`: its ``step``, ``max_stable_dt`` and
+    ``fused_step``); a solver's name is refused with the call that makes one (``pd.make_solver(name)``).
+    Checked by its interface, as :func:`system` is (the solvers import this module: no import back)."""
     if isinstance(value, str):
         _fail(what, f"must be a solver object such as pd.RK4() or pd.make_solver({value[:40]!r}), got {_short(value)}")
-    return instance(value, Solver, what, "a solver object such as pd.RK4()")
+    if isinstance(value, type) or not all(callable(getattr(value, name, None))
+                                          for name in ("step", "max_stable_dt", "fused_step")):
+        _fail(what, f"must be a solver object such as pd.RK4(), got {_short(value)}")
+    return value
 
 
 def system(value, what: str):
@@ -171,10 +173,13 @@ def system(value, what: str):
 
 
 def collider(value, what: str):
-    """A collider object (:class:`~particledyn.Collider`, e.g. ``pd.Planes()``)."""
-    from .colliders import Collider
-
-    return instance(value, Collider, what, "a collider object such as pd.Planes()")
+    """A collider object (:class:`~particledyn.Collider`, e.g. ``pd.Planes()``: its ``bind``,
+    ``apply_contact``, ``respond`` and ``fused_terms``), checked by its interface (the colliders import
+    this module: no import back)."""
+    if isinstance(value, type) or not all(callable(getattr(value, name, None))
+                                          for name in ("bind", "apply_contact", "respond", "fused_terms")):
+        _fail(what, f"must be a collider object such as pd.Planes(), got {_short(value)}")
+    return value
 
 
 def path(value, what: str) -> str:

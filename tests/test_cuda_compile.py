@@ -16,8 +16,8 @@ from test_cuda_equivalence import scene
 
 import particledyn as pd
 from particledyn.fused import compose
-from particledyn.kernels import stepper as sk
-from particledyn.kernels.solvers import cg, dop853, explicit, implicit, rk45, symplectic
+from particledyn.kernels import fused as sk
+from particledyn.kernels.solvers import cg, embedded, explicit, implicit, symplectic
 from particledyn.solvers.dop853 import pattern
 from particledyn.solvers.explicit import _FusedRungeKutta
 from particledyn.solvers.implicit import compose_jacobians
@@ -37,7 +37,8 @@ def cuda_kernels(precision: str) -> list:
                *symplectic.make_verlet_steps(ev),
                *(explicit.make_rk_stage(ev, kind) for stages in (4, 2, 1)  # RK4's, midpoint's, Euler's stages
                  for kind in _FusedRungeKutta.stage_kinds(stages)),
-               rk45.make_fused_stage(ev), dop853.make_fused_stage(ev, *pattern())]
+               embedded.make_fused_stage(ev, embedded.Method(6)),
+               embedded.make_fused_stage(ev, embedded.Method(12, pattern()))]
     jac = compose_jacobians(system)
     pcg = cg.make_pcg_kernels(system.precision, cpu=False)
     kernels += [implicit.make_implicit_prepare(ev, jac, pcg), implicit.make_implicit_product(ev, jac, pcg),

@@ -143,7 +143,7 @@ def test_defaults_follow_the_precision_and_unresolvable_tolerances_are_refused()
 
 
 def test_fixed_step_stability_limits_from_the_stability_polynomial():
-    from particledyn.solvers.rk45 import stability_polynomial
+    from particledyn.solvers.embedded import stability_polynomial
 
     c, a, _ = tableau()
     r = stability_polynomial(a[:12], a[12])

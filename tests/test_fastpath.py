@@ -41,7 +41,7 @@ import particledyn as pd
 
 #: The solvers with a fused step (their fast path is generated kernels): today symplectic Euler,
 #: Verlet, Euler, midpoint, RK4 and implicit Euler.
-FUSED = [name for name, cls in pd.SOLVERS.items() if getattr(cls, "fused_step", None) is not None]
+FUSED = [name for name, cls in pd.SOLVERS.items() if cls.fused_step is not pd.Solver.fused_step]
 #: Every other registered solver: ``system.run`` falls back to its ``step`` (today RK45).
 OTHERS = [name for name in pd.SOLVERS if name not in FUSED]
 #: The fused solvers with a finite stability limit (a dt past it blows up; the pre-flight refuses it).

@@ -121,7 +121,8 @@ def test_set_state_still_checks_after_a_failed_run(name):
 class ReferenceOnly(pd.SymplecticEuler):
     """Symplectic Euler without a fused step: ``system.run`` falls back to ``step``."""
 
-    fused_step = None
+    def fused_step(self, stepper):
+        return None
 
 
 def test_a_blow_up_in_a_fallback_run_keeps_the_last_good_state():

@@ -202,7 +202,7 @@ def test_bad_parameters_are_scene_errors_naming_them(key, value):
 @pytest.mark.parametrize("precision", ["float32", "float64"])
 def test_the_fused_step_with_self_contact_compiles_for_sm90(precision, tmp_path):
     from particledyn.fused import compose
-    from particledyn.kernels import stepper as sk
+    from particledyn.kernels import fused as sk
     from particledyn.kernels.solvers import symplectic
 
     system, _, _ = two_patches(precision, nx=3)

@@ -33,7 +33,7 @@ from typing import Any
 
 import warp as wp
 
-from .. import stepper
+from .. import fused as stepper  # (the fused kernels' shared pieces)
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})

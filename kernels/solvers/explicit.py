@@ -4,7 +4,7 @@ from typing import Any
 
 import warp as wp
 
-from .. import stepper
+from .. import fused
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
@@ -41,7 +41,7 @@ def rk4_combine(
 
 
 # --- fused stages (the fast path): one launch per stage, evaluation and update together ----------
-# ev: a kernels.stepper.Evaluation (the scene's applied / contact / respond functions).
+# ev: a kernels.fused.Evaluation (the scene's applied / contact / respond functions).
 
 
 def make_rk_stage(ev, kind):
@@ -64,7 +64,7 @@ def make_rk_stage(ev, kind):
     applied, contact, respond, has_respond = ev.applied, ev.contact, ev.respond, ev.has_respond
     discard = ev.discard
 
-    @wp.kernel(module="unique", module_options=stepper.KERNEL_OPTIONS)
+    @wp.kernel(module="unique", module_options=fused.KERNEL_OPTIONS)
     def rk_stage(
         # Model:
         F: S,
@@ -105,12 +105,12 @@ def make_rk_stage(ev, kind):
         clock_out: wp.array(dtype=wp.float64),
     ):
         i = wp.tid()
-        if flag[0] != stepper.NO_BLOWUP:
+        if flag[0] != fused.NO_BLOWUP:
             return
         is_first = wp.static(fixed_first)
         is_last = wp.static(fixed_last)
         if is_last and i == 0:
-            stepper.advance_clock(clock_in, dt, clock_out)
+            fused.advance_clock(clock_in, dt, clock_out)
         if free[i] == scalar(0.0):  # nailed: k = 0, every stage argument is y
             discard(i, acc)
             out_x[i] = y_x[i]
@@ -150,8 +150,8 @@ def make_rk_stage(ev, kind):
         v1 = y_v[i] + hb * sv
         if wp.static(has_respond):
             x1, v1 = respond(F, i, y_x[i], y_v[i], a0[i], x1, v1, free[i], h)
-        if stepper.blew_up(x1, v1, limit):
-            stepper.raise_flag(flag, int(clock_in[1]), i)
+        if fused.blew_up(x1, v1, limit):
+            fused.raise_flag(flag, int(clock_in[1]), i)
         out_x[i] = x1
         out_v[i] = v1
 

@@ -12,7 +12,7 @@ from typing import Any
 
 import warp as wp
 
-from .. import stepper
+from .. import fused as stepper  # (the fused kernels' shared pieces)
 from .cg import CONVERGED, DONE, ITER, RUNNING, upper_triangle
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).

@@ -5,34 +5,22 @@ from typing import Any
 
 import warp as wp
 
-from .. import stepper
+from .. import fused
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
 
 
-# kick: v += h vdot
+# out += h rate   (a kick, v += h vdot, or a drift, x += h v: nailed particles have v = 0 and stay exactly put)
 @wp.kernel
-def kick(
-    vdot: wp.array(dtype=Any),
+def advance(
+    rate: wp.array(dtype=Any),
     h: Any,
     # out:
-    v_out: wp.array(dtype=Any),
+    out: wp.array(dtype=Any),
 ):
     i = wp.tid()
-    v_out[i] = v_out[i] + h * vdot[i]
-
-
-# drift: x += h v   (nailed particles have v = 0 and stay exactly put)
-@wp.kernel
-def drift(
-    v: wp.array(dtype=Any),
-    h: Any,
-    # out:
-    x_out: wp.array(dtype=Any),
-):
-    i = wp.tid()
-    x_out[i] = x_out[i] + h * v[i]
+    out[i] = out[i] + h * rate[i]
 
 
 # Symplectic Euler, both halves in one pass: v += h vdot; x += h v   (on the flat x and v halves)
@@ -51,7 +39,7 @@ def kick_drift(
 
 
 # --- fused steps (the fast path): one kernel factory per solver, tailored to each scene -----------
-# ev: a kernels.stepper.Evaluation (the scene's applied / contact / respond functions). One thread
+# ev: a kernels.fused.Evaluation (the scene's applied / contact / respond functions). One thread
 # per particle; on the CPU a scatter launch (each spring once) runs before each evaluation.
 
 
@@ -61,7 +49,7 @@ def make_symplectic_euler_step(ev):
     applied, contact, respond, has_respond = ev.applied, ev.contact, ev.respond, ev.has_respond
     discard = ev.discard
 
-    @wp.kernel(module="unique", module_options=stepper.KERNEL_OPTIONS)
+    @wp.kernel(module="unique", module_options=fused.KERNEL_OPTIONS)
     def symplectic_euler_step(
         # Model:
         F: S,
@@ -84,10 +72,10 @@ def make_symplectic_euler_step(ev):
         clock_out: wp.array(dtype=wp.float64),
     ):
         i = wp.tid()
-        if flag[0] != stepper.NO_BLOWUP:
+        if flag[0] != fused.NO_BLOWUP:
             return
         if i == 0:
-            stepper.advance_clock(clock_in, dt, clock_out)
+            fused.advance_clock(clock_in, dt, clock_out)
         xi = x_in[i]
         vi = v_in[i]
         if free[i] == scalar(0.0):  # nailed: exactly still
@@ -101,8 +89,8 @@ def make_symplectic_euler_step(ev):
         x1 = xi + h * v1
         if wp.static(has_respond):
             x1, v1 = respond(F, i, xi, vi, f0 * (inv_mass[i] * free[i]), x1, v1, free[i], h)
-        if stepper.blew_up(x1, v1, limit):
-            stepper.raise_flag(flag, int(clock_in[1]), i)
+        if fused.blew_up(x1, v1, limit):
+            fused.raise_flag(flag, int(clock_in[1]), i)
         x_out[i] = x1
         v_out[i] = v1
 
@@ -122,7 +110,7 @@ def make_verlet_steps(ev):
 
     # v_half = v0 + h/2 a0; x1 = x0 + h v_half; v_pred = v_half + h/2 a0   (x1, v_pred: where the
     # end of the step is evaluated; v_half kept in v_out)
-    @wp.kernel(module="unique", module_options=stepper.KERNEL_OPTIONS)
+    @wp.kernel(module="unique", module_options=fused.KERNEL_OPTIONS)
     def verlet_begin(
         # Model:
         F: S,
@@ -147,7 +135,7 @@ def make_verlet_steps(ev):
         v_out: wp.array(dtype=vec3),
     ):
         i = wp.tid()
-        if flag[0] != stepper.NO_BLOWUP:
+        if flag[0] != fused.NO_BLOWUP:
             return
         xi = x_in[i]
         vi = v_in[i]
@@ -172,7 +160,7 @@ def make_verlet_steps(ev):
         v_out[i] = vh
 
     # a1 = f(x1, v_pred)/m; v1 = v_half + h/2 a1; collisions; watchdog
-    @wp.kernel(module="unique", module_options=stepper.KERNEL_OPTIONS)
+    @wp.kernel(module="unique", module_options=fused.KERNEL_OPTIONS)
     def verlet_end(
         # Model:
         F: S,
@@ -200,10 +188,10 @@ def make_verlet_steps(ev):
         clock_out: wp.array(dtype=wp.float64),
     ):
         i = wp.tid()
-        if flag[0] != stepper.NO_BLOWUP:
+        if flag[0] != fused.NO_BLOWUP:
             return
         if i == 0:
-            stepper.advance_clock(clock_in, dt, clock_out)
+            fused.advance_clock(clock_in, dt, clock_out)
         x1 = x_pred[i]
         if free[i] == scalar(0.0):
             discard(i, acc)
@@ -217,8 +205,8 @@ def make_verlet_steps(ev):
         a_cache[i] = a1
         if wp.static(has_respond):
             x1, v1 = respond(F, i, x_in[i], v_in[i], a0[i], x1, v1, free[i], h)
-        if stepper.blew_up(x1, v1, limit):
-            stepper.raise_flag(flag, int(clock_in[1]), i)
+        if fused.blew_up(x1, v1, limit):
+            fused.raise_flag(flag, int(clock_in[1]), i)
         x_out[i] = x1
         v_out[i] = v1
 

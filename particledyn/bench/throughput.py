@@ -95,6 +95,6 @@ def throughput(args) -> list[dict]:
                                  mparticle_steps_per_s=system.particle_count / med / 1e6,
                                  spread=(max(times) - min(times)) / med, floor_bytes_per_step=floor,
                                  achieved_gb_s=floor / med / 1e9))
-                system._steppers.clear()  # free this solver's buffers before the next
+                system.release_steppers()  # free this solver's buffers before the next
     Springs.layouts["cuda"] = "ell"
     return rows

@@ -2,17 +2,16 @@
 
 from __future__ import annotations
 
-import copy
-
 import numpy as np
 import warp as wp
 
+from ..binding import Bindable
 from ..kernels.forces import base as state_kernels
 
 __all__ = ["Force", "Incidence"]
 
 
-class Force:
+class Force(Bindable):
     """A force object: points to the particles it influences and adds in its own forces.
 
     A force is described by the user (host-side parameters) and bound to a system at build time;
@@ -22,18 +21,6 @@ class Force:
 
     #: Short name used in logs and summaries.
     name = "force"
-
-    def bind(self, system) -> "Force":
-        """Returns a copy of this force with its parameters on the system's device and precision."""
-        bound = copy.copy(self)
-        bound._bind(system)
-        return bound
-
-    def _bind(self, system) -> None:
-        pass
-
-    def validate(self, particle_count: int) -> None:
-        """Raises SceneError if the force refers to particles that do not exist or has bad parameters."""
 
     def apply(self, system, x: wp.array, v: wp.array, t: float, f_out: wp.array) -> None:
         """Adds this force's forces [N] to ``f_out``, shape [particle_count] of vec3."""

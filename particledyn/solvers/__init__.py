@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from ..errors import SceneError
-from .base import Solver
+from .base import FusedStep, Solver
 from .bdf2 import BDF2
 from .dop853 import DOP853
 from .explicit import RK4, Euler, Midpoint
@@ -11,8 +11,8 @@ from .implicit import ConvergenceError, ImplicitEuler
 from .rk45 import RK45
 from .symplectic import SymplecticEuler, Verlet
 
-__all__ = ["Solver", "Euler", "Midpoint", "RK4", "SymplecticEuler", "Verlet", "ImplicitEuler", "RK45", "DOP853",
-           "ConvergenceError", "BDF2", "SOLVERS", "make_solver"]
+__all__ = ["Solver", "FusedStep", "Euler", "Midpoint", "RK4", "SymplecticEuler", "Verlet", "ImplicitEuler", "RK45",
+           "DOP853", "ConvergenceError", "BDF2", "SOLVERS", "make_solver"]
 
 #: CLI name -> solver class.
 SOLVERS: dict[str, type[Solver]] = {
@@ -26,6 +26,7 @@ SOLVERS: dict[str, type[Solver]] = {
     "rk45": RK45,
     "dop853": DOP853,
 }
+Solver.registry = SOLVERS  # (the solvers a refusal suggests)
 
 
 def make_solver(name: str, **options) -> Solver:

@@ -1,4 +1,5 @@
-"""The solver base: a solver sees only Witkin's solver interface of a system."""
+"""The solver base: a solver sees only Witkin's solver interface of a system; a fused step is a
+solver's fast path (the hooks the stepper calls)."""
 
 from __future__ import annotations
 
@@ -7,8 +8,9 @@ import math
 import warp as wp
 
 from .. import validate
+from ..errors import InstabilityError
 
-__all__ = ["Solver"]
+__all__ = ["Solver", "FusedStep"]
 
 
 class Solver:
@@ -28,6 +30,8 @@ class Solver:
     stability_limit = 0.0
     #: Stability limit c dt on pure damping x' = -c x (the negative real axis).
     damping_limit = 2.0
+    #: CLI name -> solver class: the solvers a refusal may suggest (``particledyn.solvers`` fills it).
+    registry: dict = {}
 
     def __init__(self):
         self._evaluate = None
@@ -46,6 +50,21 @@ class Solver:
             return math.inf
         w, c = system.omega_max(), system.damping_rate_max()
         return min(theta / w if w > 0.0 else math.inf, self.damping_limit / c if c > 0.0 else math.inf)
+
+    def refusal(self, system, dt: float, limit: float) -> InstabilityError:
+        """The pre-flight check's error for a step ``dt`` [s] beyond this solver's estimated limit
+        ``limit`` [s] on ``system`` (solvers/stability.py words it)."""
+        from .stability import refusal
+
+        able = ([name for name, cls in self.registry.items() if system.max_stable_dt(cls()) > 0.0]
+                if limit == 0.0 else [])
+        return refusal(self.name, dt, limit, system.omega_max(), system.damping_rate_max(), able,
+                       step=system.step_count, time=system.time)
+
+    def fused_step(self, stepper) -> FusedStep | None:
+        """The solver's fast path on ``stepper``'s scene (a :class:`FusedStep`), or None: the stepper
+        then runs :meth:`step` (the Witkin loop, on the fused derivative)."""
+        return None
 
     def step(self, system, dt: float, *, fast: bool = False) -> None:
         """Advances ``system`` by ``dt`` [s] (the Witkin loop: the reference path).
@@ -68,7 +87,7 @@ class Solver:
         try:
             self.advance(system, dt)
         except BaseException:
-            system._in_step = False  # the step did not happen: the state is the one before it
+            system.cancel_step()  # the step did not happen: the state is the one before it
             raise
         finally:
             self._evaluate = None
@@ -93,3 +112,49 @@ class Solver:
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}()"
+
+
+class FusedStep:
+    """A solver's fast path on one stepper: the launches of one step from one state buffer to the
+    other, and the hooks the stepper calls around a run (the defaults do nothing).
+
+    A subclass implements :meth:`launches`; its kernels come from ``kernels/solvers/<solver>.py``.
+
+    Args:
+        stepper: The :class:`particledyn.stepper.Stepper` (its system, dt, buffers, evaluation).
+
+    Attributes:
+        capturable: Whether the stepper may replay the steps from captured graphs (a step whose loop
+            needs graph features the device lacks sets it False).
+    """
+
+    capturable = True
+
+    def __init__(self, stepper):
+        self.stepper = stepper
+
+    def launches(self, src, dst, first: bool) -> list:
+        """The callables that advance one step from buffer ``src`` to ``dst``
+        (:class:`particledyn.stepper.Buffers`); ``first``: the first step after the state was set
+        from outside."""
+        raise NotImplementedError
+
+    def start(self, fresh: bool) -> bool:
+        """Whether a run's first step starts afresh (``launches``' ``first``), given whether the state
+        was set from outside (``fresh``); a step with its own cache (Verlet's) may say otherwise."""
+        return fresh
+
+    def evaluations(self, steps: int, first: bool) -> int:
+        """The force evaluations ``steps`` steps count (``first``: the run started afresh)."""
+        return steps * self.stepper.solver.evals_per_step
+
+    def synced(self) -> None:
+        """Called after each run, before the watchdog flag is read (e.g. to fold in device counts)."""
+
+    def finished(self) -> None:
+        """Called after a run without a blow-up, the system holding its result."""
+
+    def failure(self) -> InstabilityError | None:
+        """Called when the watchdog flag was raised, the system restored to the last good state: the
+        step's own error (e.g. a failed solve), or None for a blow-up."""
+        return None

@@ -21,7 +21,7 @@ import numpy as np
 import warp as wp
 
 from ..kernels.solvers import cg as kernels
-from ..kernels.stepper import NO_BLOWUP
+from ..kernels.watchdog import NO_BLOWUP
 
 __all__ = ["PCG", "conditional_graphs"]
 

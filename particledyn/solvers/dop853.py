@@ -8,8 +8,8 @@ import numpy as np
 import warp as wp
 
 from ..errors import SceneError
-from ..kernels.solvers import dop853 as kernels
-from .rk45 import AdaptiveRungeKutta, FusedSteps, _Internal, free_components, stability_polynomial
+from ..kernels.solvers import embedded as kernels
+from .embedded import AdaptiveRungeKutta, FusedSteps, _Internal, free_components, stability_polynomial
 from .stability import rk_max_stable_dt
 
 __all__ = ["DOP853"]
@@ -133,15 +133,13 @@ class DOP853(AdaptiveRungeKutta):
             control (the fixed-step 8th-order method, for convergence studies); it is then stable
             for omega dt < 5.96 (imaginary axis) and c dt < 6.39 (real axis).
 
-    Attributes:
-        accepted_steps, rejected_steps: Internal step counts so far.
-        step_size: The internal step size [s] the next step starts from (None before the first).
-        rtol, atol: The tolerances in use (None before the first step when not given).
+    The counts and tolerances in use are :class:`AdaptiveRungeKutta`'s attributes.
     """
 
     name = "dop853"
     order = 8
     evals_per_step = 12
+    last = 12
     max_factor = 10.0
     #: err ~ h^(error_order + 1): the controller's exponent is -1 / 8.
     error_order = 7
@@ -159,7 +157,7 @@ class DOP853(AdaptiveRungeKutta):
         if first_step is not None and not (math.isfinite(float(first_step)) and float(first_step) > 0.0):
             raise SceneError(f"{self.name}: first_step must be finite and > 0, got {first_step!r}")
         self.first_step = None if first_step is None else float(first_step)
-        self._work = None       # (system id, dim, precision) -> work arrays
+        self._errors = None     # (system id, dim, precision) -> the reference path's error terms and sum
 
     def max_stable_dt(self, system) -> float:
         """inf when adaptive (the internal steps adapt); with ``adaptive=False`` the largest dt at
@@ -180,39 +178,17 @@ class DOP853(AdaptiveRungeKutta):
             self._coeffs = (key, wp.array(a, dtype=sc, device=dev), wp.array(e, dtype=sc, device=dev))
         return self._coeffs[1], self._coeffs[2]
 
-    def _workspace(self, system):
-        """y, y1, the stage argument (flat [dim]), the stages' rows (flat [dim] each, for
-        deriv_eval), 3-vector views [2n] of all of them (for the kernels), the error terms and sums."""
+    def _error_arrays(self, system):
+        """The error terms [2n] of vec2 (|err5 / sc|^2, |err3 / sc|^2 per 3-vector of the state) and their sum."""
         key = (id(system), system.dim, system.precision.name)
-        if self._work is None or self._work[0] != key:
-            y, y1, arg = self.buffers(system, 3)
-            p, dev, m = system.precision, system.device, 2 * system.particle_count
-            k = wp.empty((13, system.dim), dtype=p.scalar, device=dev)
-
-            def vectors(a, shape):
-                return wp.array(ptr=a.ptr, dtype=p.vec3, shape=shape, device=dev, copy=False)
-
-            vec = tuple(vectors(a, (m,)) for a in (y, y1, arg)) + (vectors(k, (13, m)),)
-            vec2 = wp.vec2d if p.name == "float64" else wp.vec2f
-            w = wp.empty(m, dtype=vec2, device=dev)
-            sums = wp.empty(1, dtype=vec2, device=dev)
-            self._work = (key, (y, y1, arg, k, [k[j] for j in range(13)], vec, w, sums))
-        return self._work[1]
+        if self._errors is None or self._errors[0] != key:
+            vec2 = wp.vec2d if system.precision.name == "float64" else wp.vec2f
+            dev = system.device
+            self._errors = (key, wp.empty(2 * system.particle_count, dtype=vec2, device=dev),
+                            wp.empty(1, dtype=vec2, device=dev))
+        return self._errors[1:]
 
     # --- the method -----------------------------------------------------------------------------
-
-    def stages(self, system, rows, arg, y1, vec, t, h) -> None:
-        """One Runge-Kutta step from (y, t) of size h: the stages k_1 .. k_11 (k_0 = f(y) given),
-        the 8th-order solution y1 and k_12 = f(y1, t + h). ``vec``: 3-vector views of y, y1, the
-        argument and the stages."""
-        a, _ = self._coefficients(system)
-        dev, hs = system.device, system.scalar(h)
-        vy, vy1, varg, vk = vec
-        for s in range(1, 12):
-            wp.launch(kernels.rk_stage, dim=vy.size, inputs=[a, s, s, vy, vk, hs], outputs=[varg], device=dev)
-            self.evaluate(system, arg, t + _C[s] * h, rows[s])
-        wp.launch(kernels.rk_stage, dim=vy.size, inputs=[a, 12, 12, vy, vk, hs], outputs=[vy1], device=dev)
-        self.evaluate(system, y1, t + h, rows[12])
 
     def error_norm(self, system, vec, w, sums, h, rtol, atol, free_count) -> float:
         """Hairer's combined error of the last step, h S5 / sqrt(N (S5 + 0.01 S3))."""
@@ -260,13 +236,14 @@ class DOP853(AdaptiveRungeKutta):
         vec2 = wp.vec2d if system.precision.name == "float64" else wp.vec2f
         w = wp.empty(2 * system.particle_count, dtype=vec2, device=system.device)
         sums = wp.zeros(1, dtype=vec2, device=system.device)
-        fast = FusedSteps(system, kernels.make_fused_stage, kernels.first_argument, a, e, _C + (1.0,), w, sums,
-                          (rtol, atol), pattern())
+        fast = FusedSteps(system, kernels.Method(self.last, pattern()), a, e, _C + (1.0,), w, sums, (rtol, atol))
         fast.host_sums = sums.numpy() if system.device.is_cpu else None  # (a view of host memory)
         return fast
 
     def _internal(self, system, fast, rtol, atol) -> _Internal:
-        y, y1, arg, k, rows, vec, w, sums = self._workspace(system)
+        work = self.workspace(system, vectors=True)
+        y, y1, arg, k, rows, vec = work
+        w, sums = self._error_arrays(system)
         f0 = rows[0] if fast is None else fast.f0
 
         def first(t0, interval):
@@ -287,7 +264,7 @@ class DOP853(AdaptiveRungeKutta):
             return y
 
         def attempt(t, hs, free_count):
-            self.stages(system, rows, arg, y1, vec, t, hs)
+            self.reference_stages(system, self._coefficients(system)[0], _C + (1.0,), work, t, hs)
             return self.error_norm(system, vec, w, sums, hs, rtol, atol, free_count) if self.adaptive else None
 
         def accept():

@@ -7,8 +7,8 @@ import math
 import warp as wp
 
 from ..kernels.solvers import explicit as kernels
-from ..kernels.stepper import cached_kernel
-from .base import Solver
+from ..kernels.fused import cached_kernel
+from .base import FusedStep, Solver
 from .stability import rk_max_stable_dt
 
 __all__ = ["Euler", "Midpoint", "RK4"]
@@ -20,7 +20,7 @@ def axpy(a: wp.array, b: wp.array, h: float, out: wp.array) -> wp.array:
     return out
 
 
-class _FusedRungeKutta:
+class _FusedRungeKutta(FusedStep):
     """The fast path of an explicit Runge-Kutta solver whose stage j + 1 uses only stage j (Euler,
     midpoint, RK4): one launch per stage (kernels/solvers/explicit.py), the same arithmetic as the
     solver's ``advance``.
@@ -34,7 +34,7 @@ class _FusedRungeKutta:
     """
 
     def __init__(self, stepper, time_offsets, next_coefficients, weights, final_divisor=1.0):
-        self.stepper = stepper
+        super().__init__(stepper)
         stages = len(weights)
         # One kernel per kind of stage (first, middle, last), its branches fixed when it is compiled.
         # Four stages (RK4): the last adds up the position part from the stage arguments, kept in

@@ -13,8 +13,8 @@ from ..errors import InstabilityError, SceneError
 from ..fused import generate, term_fields
 from ..kernels.solvers import cg as cg_kernels
 from ..kernels.solvers import implicit as kernels
-from ..kernels.stepper import NO_BLOWUP
-from .base import Solver
+from ..kernels.watchdog import NO_BLOWUP
+from .base import FusedStep, Solver
 from .cg import PCG, conditional_graphs
 
 __all__ = ["ImplicitEuler", "ConvergenceError", "compose_jacobians", "PRECONDITIONERS"]
@@ -294,7 +294,7 @@ def _check_preconditioner(name) -> str:
     return name.strip().lower()
 
 
-class _FusedImplicitEuler:
+class _FusedImplicitEuler(FusedStep):
     """The fast path of :class:`ImplicitEuler` (kernels/solvers/implicit.py, kernels/solvers/cg.py):
 
     ``prepare`` (f0, b, P, the first residual), ``start``, the CG loop (each iteration: the fused

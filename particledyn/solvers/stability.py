@@ -14,7 +14,9 @@ import math
 
 import numpy as np
 
-__all__ = ["rk_max_stable_dt", "symplectic_max_stable_dt"]
+from ..errors import InstabilityError
+
+__all__ = ["rk_max_stable_dt", "symplectic_max_stable_dt", "refusal"]
 
 
 def _mode_eigenvalues(omega_max: float, c: float, r: float) -> np.ndarray:
@@ -70,3 +72,19 @@ def symplectic_max_stable_dt(theta: float, omega_max: float, damping_max: float,
         zeta = theta * damping_max / (2.0 * damping_limit * omega_max)
         limits.append(theta * (math.sqrt(1.0 + zeta * zeta) - zeta) / omega_max)
     return min(limits)
+
+
+def refusal(name: str, dt: float, limit: float, omega_max: float, damping_max: float, able: list[str], *,
+            step: int, time: float) -> InstabilityError:
+    """The pre-flight check's refusal of a step ``dt`` [s] beyond solver ``name``'s estimated stability
+    limit ``limit`` [s] (0: no dt is stable; ``able`` then names the solvers that can run the scene),
+    on a scene with bounds ``omega_max`` [rad/s] and ``damping_max`` [1/s], at ``step`` and ``time`` [s]."""
+    if limit == 0.0:
+        why = (f"{name} is unstable at every dt on this scene (omega_max = {omega_max:.4g} rad/s with too "
+               f"little damping); solvers that can run it: {', '.join(able)}")
+    else:
+        why = (f"dt = {dt:.4g} s is beyond {name}'s stability limit on this scene: omega_max = "
+               f"{omega_max:.4g} rad/s, damping rate up to {damping_max:.4g} 1/s, largest stable dt "
+               f"{limit:.4g} s; use dt <= {limit:.4g} s or a more stable solver")
+    return InstabilityError(f"refused before the first step: {why} (or set system.check_stability = False "
+                            f"to run anyway)", step=step, time=time, particle=-1)

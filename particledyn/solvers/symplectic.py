@@ -5,8 +5,8 @@ from __future__ import annotations
 import warp as wp
 
 from ..kernels.solvers import symplectic as kernels
-from ..kernels.stepper import cached_kernel
-from .base import Solver
+from ..kernels.fused import cached_kernel
+from .base import FusedStep, Solver
 from .stability import symplectic_max_stable_dt
 
 __all__ = ["SymplecticEuler", "Verlet"]
@@ -19,11 +19,11 @@ def _halves(a: wp.array) -> tuple[wp.array, wp.array]:
 
 
 def _kick(v: wp.array, vdot: wp.array, h: float) -> None:
-    wp.launch(kernels.kick, dim=v.size, inputs=[vdot, v.dtype(h)], outputs=[v], device=v.device)
+    wp.launch(kernels.advance, dim=v.size, inputs=[vdot, v.dtype(h)], outputs=[v], device=v.device)
 
 
 def _drift(x: wp.array, v: wp.array, h: float) -> None:
-    wp.launch(kernels.drift, dim=x.size, inputs=[v, x.dtype(h)], outputs=[x], device=x.device)
+    wp.launch(kernels.advance, dim=x.size, inputs=[v, x.dtype(h)], outputs=[x], device=x.device)
 
 
 class _Symplectic(Solver):
@@ -115,11 +115,11 @@ class Verlet(_Symplectic):
         return _FusedVerlet(stepper)
 
 
-class _FusedSymplecticEuler:
+class _FusedSymplecticEuler(FusedStep):
     """The fast path of :class:`SymplecticEuler`: one launch per step (kernels/solvers/symplectic.py)."""
 
     def __init__(self, stepper):
-        self.stepper = stepper
+        super().__init__(stepper)
         self.kernel = cached_kernel(kernels.make_symplectic_euler_step, stepper.evaluation)
 
     def launches(self, src, dst, first: bool) -> list:
@@ -130,7 +130,7 @@ class _FusedSymplecticEuler:
         return [*st.before_evaluation(src.x, src.v, src.clock, 0.0), step]
 
 
-class _FusedVerlet:
+class _FusedVerlet(FusedStep):
     """The fast path of :class:`Verlet`: two launches per step (kernels/solvers/symplectic.py).
 
     Like the reference, the acceleration at the end of a step starts the next one, unless the
@@ -139,7 +139,7 @@ class _FusedVerlet:
     """
 
     def __init__(self, stepper):
-        self.stepper = stepper
+        super().__init__(stepper)
         self.begin, self.end = cached_kernel(kernels.make_verlet_steps, stepper.evaluation)
         p, dev, n = stepper.precision, stepper.device, stepper.system.particle_count
         self.x_pred, self.v_pred, self.a_cache = (wp.zeros(n, dtype=p.vec3, device=dev) for _ in range(3))

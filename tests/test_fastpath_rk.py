@@ -17,7 +17,7 @@ import pytest
 import warp as wp
 
 import particledyn as pd
-from particledyn.solvers.rk45 import FusedSteps
+from particledyn.solvers.embedded import FusedSteps
 
 from test_fastpath import ULPS, Push, assert_close, assert_same, assert_states_close, cloth_scene, planes_scene, state
 

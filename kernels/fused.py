@@ -1,4 +1,4 @@
-"""Kernels of the stepper (particledyn/stepper.py): the pieces every fused solver kernel shares.
+"""The fused kernels' shared pieces (particledyn/stepper.py, particledyn/fused.py): what every fused kernel calls.
 
 A fused solver kernel is written once in ``kernels/solvers/<solver>.py`` as a factory over a
 :class:`particledyn.fused.Composition` (the scene's generated force, contact and response
@@ -18,10 +18,14 @@ reads every few steps, and once it is raised every later launch does nothing, so
 before the bad step stays intact for the host to restore.
 """
 
+import hashlib
+import itertools
+import linecache
 
 import warp as wp
 
-from .system import blew_up  # noqa: F401  (the fused kernels' watchdog: the system's own criterion)
+# (the fused kernels' watchdog: the system's own criterion)
+from .watchdog import NO_BLOWUP, blew_up, raise_flag  # noqa: F401
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
@@ -29,15 +33,33 @@ wp.set_module_options({"enable_backward": False})
 #: Module options of the fused kernels (each in its own module): forward only, -O3 on the CPU.
 KERNEL_OPTIONS = {"enable_backward": False, "optimization_level": 3}
 
-#: The watchdog flag's value while nothing blew up.
-NO_BLOWUP = 2**31 - 1
+
+_serial = itertools.count()
 
 
-# flag = (the first bad step, the smallest bad particle in it): integer atomics, deterministic
-@wp.func
-def raise_flag(flag: wp.array(dtype=wp.int32), step: int, i: int):
-    wp.atomic_min(flag, 0, step)
-    wp.atomic_min(flag, 1, i)
+def compile_generated(source: str, funcs: tuple, digest: str, namespace: dict, tag: str, struct: str | None = None):
+    """Compiles generated Warp code (the one home of source generation's last step).
+
+    ``source`` defines the functions ``funcs`` (and the struct ``struct``); each is renamed
+    ``{name}_{digest}`` (a function at its ``def``, the struct everywhere), the text registered with
+    linecache (Warp reads a function's source back through ``inspect``) and executed with ``wp`` and
+    ``namespace`` in scope. Returns the struct (if any) and the functions, in order.
+    """
+    named = source.replace(struct, f"{struct}_{digest}") if struct else source
+    for name in funcs:
+        named = named.replace(f"def {name}(", f"def {name}_{digest}(")
+    filename = f"<particledyn-{tag}-{digest}-{next(_serial)}>"
+    linecache.cache[filename] = (len(named), None, named.splitlines(True), filename)
+    scope = {"wp": wp, **namespace, "__name__": f"particledyn.{tag}.generated_{digest}"}
+    exec(compile(named, filename, "exec", dont_inherit=True), scope)
+    return tuple(scope[f"{name}_{digest}"] for name in ((struct,) if struct else ()) + tuple(funcs))
+
+
+def generated_functions(source: str, funcs: tuple, namespace: dict, tag: str, key) -> tuple:
+    """:func:`compile_generated` named by ``key``'s content (stable from run to run: Warp's kernel cache
+    on disk finds the kernels again), for generated code whose functions hold no outside objects."""
+    digest = hashlib.sha1(repr(key).encode()).hexdigest()[:12]
+    return compile_generated(source, funcs, digest, namespace, tag)
 
 
 # clock_out = clock_in + (dt, 1 step)   (one thread: i == 0)
@@ -161,7 +183,7 @@ def evaluation(comp, precision, cpu: bool) -> Evaluation:
 
 
 def make_derivative_kernel(ev: Evaluation):
-    """The fused derivative (issue 8's "fused deriv_eval"): [xdot, vdot]_i = [v_i, F'_i / m_i] in one
+    """The fused derivative (Deriv Eval in one kernel): [xdot, vdot]_i = [v_i, F'_i / m_i] in one
     pass over the particles, F' the force objects' forces after the colliders' contact forces, the
     same as the Witkin loop's clear / accumulate / gather (nailed particles: exactly 0). The time: ``t``;
     on the CPU ``clock[0]`` instead (the host writes it there and replays a graph of the launches)."""

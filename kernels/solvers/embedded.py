@@ -1,0 +1,323 @@
+"""Kernels of the embedded Runge-Kutta pairs, Dormand-Prince 5(4) and 8(5,3) (particledyn/solvers/rk45.py,
+dop853.py): one set of kernels for both, parameterized by the tableau.
+
+The stages k_j are the rows of one 2-D array ``k`` and the tableau's rows are a device array ``a``
+(row s: the coefficients of stage s's argument on the stages before it; the last row the weights
+of the solution, the argument of the FSAL stage), so one kernel forms every stage's argument. The
+reference kernels work on flat arrays (RK45) or 3-vector views (DOP853) of the state; the fused
+stages (the fast path) on its 2n 3-vectors [x_0 .. x_{n-1}, v_0 .. v_{n-1}], one thread per particle.
+The error estimates are the methods' own: RK45's E = B5 - B4 on the stages (the FSAL stage
+included), DOP853's 5th- and 3rd-order estimates (the FSAL stage not included).
+"""
+
+from typing import Any, NamedTuple
+
+import warp as wp
+
+from .. import fused
+
+# Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
+wp.set_module_options({"enable_backward": False})
+
+
+# --- the reference path: one launch per combination ---------------------------------------------------
+
+
+# out = y + h (a_s0 k_0 + a_s1 k_1 + ... + a_s,n-1 k_n-1)   (stage s's argument, or with the last row the
+# solution; the terms with a_sj = 0, j > 0, left out, as the fused stages' sums do)
+@wp.kernel
+def rk_stage(
+    # Model:
+    a: wp.array2d(dtype=Any),
+    row: int,
+    count: int,
+    # State in:
+    y: wp.array(dtype=Any),
+    k: wp.array2d(dtype=Any),
+    h: Any,
+    # out:
+    out: wp.array(dtype=Any),
+):
+    i = wp.tid()
+    s = a[row, 0] * k[0, i]
+    for j in range(1, count):
+        if a[row, j] != type(h)(0.0):
+            s = s + a[row, j] * k[j, i]
+    out[i] = y[i] + h * s
+
+
+# w_i = (h sum_j e_j k_j / (atol + rtol max(|y0_i|, |y1_i|)))^2   (RK45's scaled squared error estimate,
+# E on the stages k_0, k_2 .. k_6: k_1's weight is 0)
+@wp.kernel
+def rk45_error(
+    # Model:
+    e: wp.array(dtype=Any),
+    # State in:
+    y0: wp.array(dtype=Any),
+    y1: wp.array(dtype=Any),
+    k: wp.array2d(dtype=Any),
+    h: Any,
+    atol: Any,
+    rtol: Any,
+    # out:
+    w_out: wp.array(dtype=Any),
+):
+    i = wp.tid()
+    s = e[0] * k[0, i] + e[1] * k[2, i] + e[2] * k[3, i] + e[3] * k[4, i] + e[4] * k[5, i] + e[5] * k[6, i]
+    q = h * s / (atol + rtol * wp.max(wp.abs(y0[i]), wp.abs(y1[i])))
+    w_out[i] = q * q
+
+
+# w_i = (|err5_i / sc_i|^2, |err3_i / sc_i|^2)  with err_i = sum_j e_j k_j,i (zero e_j, j > 0, left out) and
+# sc_i = atol + rtol max(|y0_i|, |y1_i|)   (DOP853's; componentwise quotients of 3-vectors, |.|^2 sums the three)
+@wp.kernel
+def dop853_error(
+    # Model:
+    e: wp.array2d(dtype=Any),
+    # State in:
+    y0: wp.array(dtype=Any),
+    y1: wp.array(dtype=Any),
+    k: wp.array2d(dtype=Any),
+    atol: Any,
+    rtol: Any,
+    # out:
+    w_out: wp.array(dtype=Any),
+):
+    i = wp.tid()
+    e5 = e[0, 0] * k[0, i]
+    e3 = e[1, 0] * k[0, i]
+    for j in range(1, 12):
+        if e[0, j] != type(atol)(0.0):
+            e5 = e5 + e[0, j] * k[j, i]
+        if e[1, j] != type(atol)(0.0):
+            e3 = e3 + e[1, j] * k[j, i]
+    sc = rtol * wp.max(wp.abs(y0[i]), wp.abs(y1[i])) + type(y0[i])(atol, atol, atol)
+    q5 = wp.cw_div(e5, sc)
+    q3 = wp.cw_div(e3, sc)
+    w_out[i] = wp.vector(wp.dot(q5, q5), wp.dot(q3, q3))
+
+
+# --- the fast path: one launch per stage, evaluation and combination together ---------------------------
+# The stage rows of k: stage j's row is j, but the first and the last (FSAL) swap between rows 0 and
+# ``last`` on each accepted step (r0: the row of stage 0), so no copy passes the last stage on.
+
+
+class Method(NamedTuple):
+    """What the fused stages need of a pair's tableau (hashable: the kernels are cached by it).
+
+    Attributes:
+        last: The FSAL stage's index (RK45: 6, DOP853: 12); the stage array has last + 1 rows.
+        pattern: The tableau's non-zero pattern (rows, e5, e3; see :func:`generated_sums`): the sums are
+            generated, unrolled over it (DOP853), the error terms formed with the solution (its
+            estimates do not use the FSAL stage). None: the sums loop over a dense ``a`` [last, last]
+            (row m: stage m + 1's argument) and the FSAL stage forms the error terms (RK45's E uses it).
+    """
+
+    last: int
+    pattern: tuple | None = None
+
+    @property
+    def first_row(self) -> int:
+        """The tableau row of stage 1's argument (0 in the dense layout, else 1)."""
+        return 0 if self.pattern is None else 1
+
+
+_rows: dict = {}
+
+
+def stage_row_func(last: int):
+    """``stage_row(j, r0)``: the row of stage j in ``k`` when stage 0 is in row r0 (0 or ``last``)."""
+    func = _rows.get(last)
+    if func is None:
+        # row(j) = r0 for j = 0, last - r0 for the FSAL stage j = last, else j
+        @wp.func
+        def stage_row(j: int, r0: int):
+            if j == 0:
+                return r0
+            if j == last:
+                return last - r0
+            return j
+
+        func = _rows[last] = stage_row
+    return func
+
+
+# out = y + h[0] a_r0 k_0   (stage 1's argument from tableau row ``row``; h read from a device array)
+@wp.kernel
+def first_argument(
+    # Model:
+    a: wp.array2d(dtype=Any),
+    row: int,
+    r0: int,
+    # State in:
+    y: wp.array(dtype=Any),
+    k: wp.array2d(dtype=Any),
+    h: wp.array(dtype=Any),
+    # out:
+    out: wp.array(dtype=Any),
+):
+    i = wp.tid()
+    out[i] = y[i] + h[0] * (a[row, 0] * k[r0, i])
+
+
+_generated: dict = {}
+
+
+def generated_sums(vec3, scalar, rows: tuple, e5: tuple, e3: tuple):
+    """Generated @wp.func sums of the fused stages, unrolled over the tableau's non-zero entries (the
+    reference kernels' sums and order, without their loop):
+
+    - ``combination(a, k, r0, m, row)``: a_row,0 k_0 + a_row,j1 k_j1 + ... of state vector m
+      (``rows[row]``: the columns j > 0 with a_row,j != 0; 0 for rows beyond the table);
+    - ``error_sums(e, k, r0, m)``: (sum_j E5_j k_j, sum_j E3_j k_j) of state vector m (``e5``, ``e3``:
+      their non-zero columns j > 0).
+    """
+    key = (scalar.__name__, rows, e5, e3)
+    made = _generated.get(key)
+    if made is not None:
+        return made
+
+    def terms(array, row, columns):
+        out = f"{array}[{row}, 0] * k[r0, m]"
+        return out + "".join(f" + {array}[{row}, {j}] * k[{j}, m]" for j in columns)
+
+    lines = ["@wp.func\ndef combination(a: wp.array2d(dtype=scalar), k: wp.array2d(dtype=vec3), r0: int,"
+             " m: int, row: int):"]
+    for row, columns in enumerate(rows):
+        if row:
+            lines.append(f"    if row == {row}:\n        return {terms('a', row, columns)}")
+    lines.append("    return vec3()\n")
+    lines.append("@wp.func\ndef error_sums(e: wp.array2d(dtype=scalar), k: wp.array2d(dtype=vec3), r0: int,"
+                 " m: int):")
+    lines.append(f"    return {terms('e', 0, e5)}, {terms('e', 1, e3)}\n")
+    made = _generated[key] = fused.generated_functions("\n".join(lines), ("combination", "error_sums"),
+                                                       {"vec3": vec3, "scalar": scalar}, "dop853-sums", key)
+    return made
+
+
+def fused_error_terms(vec3, scalar, rows: tuple, e5: tuple, e3: tuple):
+    """The unrolled fused stages' ``error_terms(e, k, r0, m, y0, y1, atol, rtol)``: (|err5 / sc|^2,
+    |err3 / sc|^2) of state vector m (dop853_error's terms), the error sums :func:`generated_sums`'s;
+    made once per (precision, tableau pattern), for the solo and the batched stages alike."""
+    key = ("error_terms", scalar.__name__, rows, e5, e3)
+    made = _generated.get(key)
+    if made is not None:
+        return made
+    error_sums = generated_sums(vec3, scalar, rows, e5, e3)[1]
+    vec2 = wp.vec2d if scalar is wp.float64 else wp.vec2f
+
+    # (|err5 / sc|^2, |err3 / sc|^2) of state vector m, as dop853_error
+    @wp.func
+    def error_terms(e: wp.array2d(dtype=scalar), k: wp.array2d(dtype=vec3), r0: int, m: int, y0: vec3, y1: vec3,
+                    atol: scalar, rtol: scalar):
+        e5, e3 = error_sums(e, k, r0, m)
+        sc = rtol * wp.max(wp.abs(y0), wp.abs(y1)) + vec3(atol, atol, atol)
+        q5 = wp.cw_div(e5, sc)
+        q3 = wp.cw_div(e3, sc)
+        return vec2(wp.dot(q5, q5), wp.dot(q3, q3))
+
+    _generated[key] = error_terms
+    return error_terms
+
+
+def make_fused_stage(ev, method: Method):
+    """Stage s (1 .. last) of an embedded pair's step, fused (ev: a kernels.fused.Evaluation): the fused
+    derivative k_s = [v, F'/m] at stage s's argument and time clock[0] (make_derivative_kernel's
+    code), then per particle the combination forming the next argument, y + h[0] sum_j a_{s+1,j} k_j
+    (rk_stage's sum and order, its zero terms left out), which after stage last - 1 is the solution
+    y1; and the error terms (rk45_error's or dop853_error's): RK45's at the FSAL stage (its estimate
+    uses it), DOP853's with the solution. One thread per particle i: vectors i (x) and n + i (v)."""
+    S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
+    derivative = ev.derivative
+    last, unrolled = method.last, method.pattern is not None
+    stage_row = stage_row_func(last)
+    if unrolled:
+        vec2 = wp.vec2d if scalar is wp.float64 else wp.vec2f
+        e_array, w_vec = wp.array2d(dtype=scalar), vec2
+        combination = generated_sums(vec3, scalar, *method.pattern)[0]
+        unrolled_error_terms = fused_error_terms(vec3, scalar, *method.pattern)
+
+        looped_combination = looped_error_terms = None
+    else:
+        e_array, w_vec = wp.array(dtype=scalar), vec3
+
+        # y + h sum_q a_mq K_q of state vector j (K_q: stage q for q <= m, else stage 0)
+        @wp.func
+        def looped_combination(a: wp.array2d(dtype=scalar), k: wp.array2d(dtype=vec3), m: int, r0: int, j: int,
+                               y: vec3, h: scalar):
+            s = a[m, 0] * k[r0, j]
+            for q in range(1, 6):
+                if a[m, q] != scalar(0.0):
+                    row = r0
+                    if q <= m:
+                        row = q
+                    s = s + a[m, q] * k[row, j]
+            return y + h * s
+
+        # (h sum_q e_q k_q / (atol + rtol max(|y0|, |y1|)))^2 componentwise, over k_0, k_2 .. k_6
+        @wp.func
+        def looped_error_terms(e: wp.array(dtype=scalar), k: wp.array2d(dtype=vec3), r0: int, j: int, y0: vec3,
+                               y1: vec3, h: scalar, atol: scalar, rtol: scalar):
+            s = (e[0] * k[r0, j] + e[1] * k[2, j] + e[2] * k[3, j] + e[3] * k[4, j] + e[4] * k[5, j]
+                 + e[5] * k[6 - r0, j])
+            q = wp.cw_div(h * s, vec3(atol, atol, atol) + rtol * wp.max(wp.abs(y0), wp.abs(y1)))
+            return wp.cw_mul(q, q)
+
+        combination = unrolled_error_terms = None
+
+    @wp.kernel(module="unique", module_options=fused.KERNEL_OPTIONS)
+    def embedded_stage(
+        # Model:
+        F: S,
+        mass: wp.array(dtype=scalar),
+        inv_mass: wp.array(dtype=scalar),
+        free: wp.array(dtype=scalar),
+        a: wp.array2d(dtype=scalar),
+        e: e_array,
+        # The stage and the FSAL row:
+        s: int,
+        r0: int,
+        # State in:
+        y: wp.array(dtype=vec3),
+        arg_x: wp.array(dtype=vec3),
+        arg_v: wp.array(dtype=vec3),
+        clock: wp.array(dtype=wp.float64),
+        h: wp.array(dtype=scalar),
+        ext: wp.array(dtype=vec3),
+        atol: scalar,
+        rtol: scalar,
+        # out:
+        acc: wp.array(dtype=vec3),
+        k: wp.array2d(dtype=vec3),
+        out: wp.array(dtype=vec3),
+        w_out: wp.array(dtype=w_vec),
+    ):
+        i = wp.tid()
+        n = arg_x.shape[0]
+        kx, kv = derivative(F, i, arg_x, arg_v, mass, inv_mass, free, scalar(clock[0]), ext, acc)
+        k[stage_row(s, r0), i] = kx
+        k[stage_row(s, r0), n + i] = kv
+        if wp.static(unrolled):
+            if s == last:
+                return
+            row = s + 1
+            sx = combination(a, k, r0, i, row)
+            sv = combination(a, k, r0, n + i, row)
+            hs = h[0]
+            x1 = y[i] + hs * sx
+            v1 = y[n + i] + hs * sv
+            out[i] = x1
+            out[n + i] = v1
+            if row == last:
+                w_out[i] = unrolled_error_terms(e, k, r0, i, y[i], x1, atol, rtol)
+                w_out[n + i] = unrolled_error_terms(e, k, r0, n + i, y[n + i], v1, atol, rtol)
+        else:
+            hs = h[0]
+            if s == last:
+                w_out[i] = looped_error_terms(e, k, r0, i, y[i], arg_x[i], hs, atol, rtol)
+                w_out[n + i] = looped_error_terms(e, k, r0, n + i, y[n + i], arg_v[i], hs, atol, rtol)
+                return
+            out[i] = looped_combination(a, k, s, r0, i, y[i], hs)
+            out[n + i] = looped_combination(a, k, s, r0, n + i, y[n + i], hs)
+
+    return embedded_stage

@@ -1,0 +1,82 @@
+"""The watchdog: a blow-up found and reported the same way on both paths.
+
+A blow-up is a free particle's state component that is NaN, infinite or beyond the system's
+``blowup_limit`` (kernels/watchdog.py holds the criterion). The reference path checks the state
+between steps (``system.check_finite``, through :func:`first_blown_up`); the fast path's step
+kernels check each particle as they write it and raise a device flag that the stepper reads once
+per run. Either way the error is :func:`blowup_error`'s, and the system is left at the last good
+state (:class:`GoodState` on the reference path; the stepper's other buffer on the fast path).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import warp as wp
+
+from .errors import InstabilityError
+from .kernels import watchdog as kernels
+
+__all__ = ["NO_BLOWUP", "GoodState", "blown_up_component", "blowup_error", "first_blown_up"]
+
+#: The watchdog flag's value while nothing blew up.
+NO_BLOWUP = kernels.NO_BLOWUP
+
+
+@dataclass
+class GoodState:
+    """The state the watchdog last found good (the reference path's restore point).
+
+    Attributes:
+        y: A copy of the phase-space state, shape [dim].
+        time: Its time [s].
+        step: Its step count.
+        key: The system's (state_version, step_count, time) when it was taken: equal while the
+            system's state is still this one.
+    """
+
+    y: wp.array
+    time: float = 0.0
+    step: int = 0
+    key: tuple | None = None
+
+
+def first_blown_up(free: wp.array, x: wp.array, v: wp.array, limit, scratch: wp.array) -> int | None:
+    """The smallest free particle whose position or velocity blew up, or None (synchronizes).
+
+    Args:
+        free: 1 for a free particle, 0 for a nailed one, shape [particle_count].
+        x, v: Positions [m] and velocities [m/s], vec3 arrays of shape [particle_count].
+        limit: The blow-up limit, as the system's scalar type.
+        scratch: An int32 device array of shape [1] (overwritten).
+    """
+    scratch.fill_(NO_BLOWUP)
+    wp.launch(kernels.find_blown_up, dim=x.shape[0], inputs=[free, x, v, limit], outputs=[scratch],
+              device=x.device)
+    particle = int(scratch.numpy()[0])
+    return None if particle == NO_BLOWUP else particle
+
+
+def blown_up_component(x: wp.array, v: wp.array, particle: int, limit: float) -> tuple[str, float]:
+    """("position" or "velocity", the value) of particle's first component that is NaN, infinite or
+    beyond ``limit`` (for :func:`blowup_error`)."""
+    xs = x[particle : particle + 1].numpy()[0]
+    vs = v[particle : particle + 1].numpy()[0]
+    return next(((what, float(c)) for what, vec in (("position", xs), ("velocity", vs)) for c in vec
+                 if not abs(c) <= limit), ("position", float(xs[0])))
+
+
+def blowup_error(component: tuple[str, float], particle: int, *, step: int, time: float,
+                 good: str) -> InstabilityError:
+    """The error of a blow-up found after step ``step`` at ``time`` [s] in particle ``particle``.
+
+    Args:
+        component: :func:`blown_up_component` of the blown-up state.
+        good: The last good state the system now holds, in words ("step k, t = ... s").
+    """
+    what, value = component
+    return InstabilityError(
+        f"simulation blew up at step {step} (t = {time:.6g} s): particle {particle} has {what} component "
+        f"{value!r}; the system holds the last good state ({good}); reduce dt (see "
+        f"system.max_stable_dt(solver)) or use a more stable solver",
+        step=step, time=time, particle=particle)

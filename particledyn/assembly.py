@@ -22,6 +22,8 @@ atomics. With the CG's tolerance the matrix-free product and this matrix agree t
 
 from __future__ import annotations
 
+import weakref
+
 import numpy as np
 import warp as wp
 import warp.sparse as sparse
@@ -124,14 +126,17 @@ class SystemMatrix:
             shape=(3 * n, 3 * n))
 
 
+#: system -> its SystemMatrix (held while the system lives; the system's own state stays the system's).
+_matrices: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
 def system_matrix(system, state: wp.array, kx: float, kv: float, km: float = 1.0):
     """The system's :class:`SystemMatrix` (made once per system), filled at ``state``; None if a force
     with a Jacobian has no couplings (the matrix cannot be assembled)."""
-    got = getattr(system, "_system_matrix", None)
+    got = _matrices.get(system)
     if got is None:
         if SystemMatrix.couplings(system) is None:
             return None
-        got = SystemMatrix(system)
-        system._system_matrix = got
+        got = _matrices[system] = SystemMatrix(system)
     got.fill(system, state, kx, kv, km)
     return got

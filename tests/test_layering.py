@@ -198,9 +198,10 @@ def kernel_import_violations(graph: dict[str, set[str]]) -> list[str]:
     kernels may build on another force module's, a solver's on another solver's)."""
     shared = {"particledyn.kernels", "particledyn.kernels.fused", "particledyn.kernels.watchdog"}
     # the batched kernels build on the solo solvers' pieces (the embedded pairs' generated sums), the
-    # shape colliders on the planes' response
+    # shape colliders on the planes' response, the implicit matrix's assembly on the forces' Jacobians
     builds_on = {"particledyn.kernels.batch": ("particledyn.kernels.solvers",),
-                 "particledyn.kernels.shapes": ("particledyn.kernels.colliders",)}
+                 "particledyn.kernels.shapes": ("particledyn.kernels.colliders",),
+                 "particledyn.kernels.assembly": ("particledyn.kernels.forces",)}
     bad = []
     for m, edges in graph.items():
         if not in_package(m, "particledyn.kernels"):

@@ -41,7 +41,15 @@ import particledyn as pd
 
 #: The solvers with a fused step (their fast path is generated kernels): today symplectic Euler,
 #: Verlet, Euler, midpoint, RK4 and implicit Euler.
-FUSED = [name for name, cls in pd.SOLVERS.items() if cls.fused_step is not pd.Solver.fused_step]
+def _has_fused_step(cls) -> bool:
+    """Whether the stepper runs ``cls`` on its fast path (asked of a stepper on one falling particle)."""
+    b = pd.Builder()
+    b.add_particles([[0.0, 0.0, 0.0]])
+    b.add_force(pd.Gravity((0.0, -9.81, 0.0)))
+    return b.build(device="cpu").stepper(cls(), 1e-3).fused
+
+
+FUSED = [name for name, cls in pd.SOLVERS.items() if _has_fused_step(cls)]
 #: Every other registered solver: ``system.run`` falls back to its ``step`` (today RK45).
 OTHERS = [name for name in pd.SOLVERS if name not in FUSED]
 #: The fused solvers with a finite stability limit (a dt past it blows up; the pre-flight refuses it).

@@ -54,8 +54,10 @@ class BDF2(ImplicitEuler):
     def __repr__(self) -> str:
         return f"BDF2(tol={self.tol:g}, max_iter={self.max_iter})"
 
-    # No fused step (the base's ``fused_step`` gives None): ``system.run`` takes ``step`` (the two-step
-    # history lives on the host's side).
+    def fused_step(self, stepper):
+        """None: no fused step (not implicit Euler's): ``system.run`` takes ``step`` (the two-step
+        history lives on the host's side)."""
+        return None
 
     def step(self, system, dt: float, *, fast: bool = False) -> None:
         super().step(system, dt, fast=fast)

@@ -44,7 +44,8 @@ the surface, the springs or the particles by spring strain (|l| - r) / r or part
 
 Entities: ``/world`` (y up); ``/world/<body>/particles`` (Points3D, and the Mesh3D surface);
 ``/world/<body>/springs`` (LineStrips3D segments, when drawn); ``/world/colliders/plane_<k>``
-(static quads); ``/metrics/energy/{kinetic,potential,total}`` [J]; ``/timing/step_ms`` (time per
+(static quads); ``/world/colliders/<kind>_<k>`` (spheres, boxes, capsules, meshes: static
+geometry, and a ``Transform3D`` pose, per frame for a moving shape); ``/metrics/energy/{kinetic,potential,total}`` [J]; ``/timing/step_ms`` (time per
 step between frames) and ``/timing/log_ms`` (time spent in ``log()``) [ms];
 ``/coloring/max_<color_by>`` (the largest strain or speed of each frame); ``/log`` (errors).
 

@@ -6,18 +6,20 @@ Nothing here imports Rerun: the arrays built here are handed to it by :mod:`.rec
 
 from __future__ import annotations
 
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 import warp as wp
 
-__all__ = ["DrawsSegments", "DrawsOutline", "drawn_segments", "vertex_normals", "COLOR_BY", "COLOR_FLOOR"]
+__all__ = ["DrawsSegments", "DrawsOutline", "ShapePoses", "drawn_segments", "vertex_normals", "COLOR_BY",
+           "COLOR_FLOOR"]
 
 _SURFACE_COLOR = (90, 150, 220, 255)
 _SPRING_COLOR = (200, 200, 200, 255)
 _PARTICLE_COLOR = (240, 160, 60, 255)
 _NAILED_COLOR = (220, 40, 40, 255)
 _PLANE_COLOR = (120, 120, 120, 110)
+_SHAPE_COLOR = (150, 155, 165, 255)
 _LIGHT = np.array([0.3, 1.0, 0.5]) / np.linalg.norm([0.3, 1.0, 0.5])  # baked shading: light from above
 
 # Colour maps as anchor colours, interpolated to 256 entries: viridis (speed), coolwarm (strain).
@@ -95,6 +97,98 @@ def _colormap(anchors) -> np.ndarray:
     s = np.linspace(0.0, 1.0, len(anchors))
     t = np.linspace(0.0, 1.0, 256)
     return np.stack([np.interp(t, s, anchors[:, c]) for c in range(3)], axis=1).round().astype(np.uint8)
+
+
+# --- shapes: where each is at time t ------------------------------------------------------------
+
+
+def axis_angle_quaternions(w: np.ndarray, t: float) -> np.ndarray:
+    """Unit quaternions (x, y, z, w) [k, 4] of the rotations by |w_i| t about w_i [rad/s], shape [k, 3]."""
+    w = np.asarray(w, dtype=np.float64).reshape(-1, 3)
+    speed = np.linalg.norm(w, axis=1)
+    half = 0.5 * speed * t
+    axis = w / np.where(speed > 0.0, speed, 1.0)[:, None]
+    return np.concatenate([axis * np.sin(half)[:, None], np.cos(half)[:, None]], axis=1)
+
+
+def quaternion_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The Hamilton products a b of quaternions (x, y, z, w), shapes [k, 4]."""
+    av, aw = a[:, :3], a[:, 3:]
+    bv, bw = b[:, :3], b[:, 3:]
+    return np.concatenate([aw * bv + bw * av + np.cross(av, bv), aw * bw - np.sum(av * bv, axis=1, keepdims=True)],
+                          axis=1)
+
+
+def z_to(direction: np.ndarray) -> np.ndarray:
+    """Unit quaternions (x, y, z, w) [k, 4] turning +z onto each ``direction`` [k, 3] (any length > 0)."""
+    d = np.asarray(direction, dtype=np.float64).reshape(-1, 3)
+    d = d / np.linalg.norm(d, axis=1, keepdims=True)
+    z = np.array([0.0, 0.0, 1.0])
+    q = np.concatenate([np.cross(z, d), 1.0 + d[:, 2:3]], axis=1)  # half-way quaternion (z x d, 1 + z.d)
+    opposite = q[:, 3] < 1e-12  # d = -z: half a turn about x
+    q[opposite] = (1.0, 0.0, 0.0, 0.0)
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
+
+
+class ShapePoses:
+    """Where moving shapes are at time t: center(t) = center + velocity t (or center + offset(t)
+    from the shape's ``motion`` function), rotated by |w| t about w (the shapes' own model,
+    ``kernels/shapes.py``). Constant motions in NumPy; a ``motion`` function through one small
+    CPU kernel per function (made here, so a scene without one compiles nothing).
+
+    Args:
+        outlines: The moving shapes' :class:`~particledyn.shapes.ShapeOutline` s.
+        precision: The system's precision (``particledyn.precision``): a motion function is called
+            with its scalar type, as the simulation calls it.
+    """
+
+    def __init__(self, outlines: list, precision):
+        self.count = len(outlines)
+        self._center = np.array([o.center for o in outlines], dtype=np.float64).reshape(-1, 3)
+        self._velocity = np.array([o.velocity for o in outlines], dtype=np.float64).reshape(-1, 3)
+        self._omega = np.array([o.angular_velocity for o in outlines], dtype=np.float64).reshape(-1, 3)
+        self._motions = [(k, o.motion) for k, o in enumerate(outlines) if o.motion is not None]
+        self._precision = precision
+        self._kernels = {}
+
+    def at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Centers [count, 3] [m] and rotations (quaternions x, y, z, w) [count, 4] at time ``t`` [s]."""
+        centers = self._center + self._velocity * t
+        for k, motion in self._motions:
+            centers[k] = self._center[k] + self._offset(motion, t)
+        return centers, axis_angle_quaternions(self._omega, t)
+
+    def _offset(self, motion, t: float) -> np.ndarray:
+        kernel = self._kernels.get(motion)
+        if kernel is None:
+            kernel = self._kernels[motion] = _offset_kernel(motion)
+        p = self._precision
+        out = wp.zeros(1, dtype=p.vec3, device="cpu")
+        wp.launch(kernel, dim=1, inputs=[p.scalar(t)], outputs=[out], device="cpu")
+        return out.numpy()[0].astype(np.float64)
+
+
+_OFFSET_KERNELS: dict = {}
+
+
+def _offset_kernel(motion):
+    """A one-thread kernel writing ``motion(t)``'s offset [m] (made once per motion function)."""
+    if motion in _OFFSET_KERNELS:
+        return _OFFSET_KERNELS[motion]
+
+    # offset_out[0] = motion(t).offset
+    @wp.kernel(enable_backward=False, module="unique")
+    def offset_at(
+        # State in:
+        t: Any,
+        # out:
+        offset_out: wp.array(dtype=Any),
+    ):
+        offset, velocity = motion(t)
+        offset_out[0] = type(offset_out[0])(offset)
+
+    _OFFSET_KERNELS[motion] = offset_at
+    return offset_at
 
 
 # --- what a frame shows, computed on the device -----------------------------------------------------

@@ -25,9 +25,9 @@ from .. import validate
 from ..colliders import PlaneOutline
 from ..errors import SceneError
 from ..forces.springs import Springs
-from .drawing import (_COOLWARM, _NAILED_COLOR, _PARTICLE_COLOR, _PLANE_COLOR, _SPRING_COLOR, _SURFACE_COLOR,
-                      _VIRIDIS, COLOR_BY, Drawing, DrawsOutline, DrawsSegments, _colormap, _quad, drawn_segments,
-                      segment_strips)
+from .drawing import (_COOLWARM, _NAILED_COLOR, _PARTICLE_COLOR, _PLANE_COLOR, _SHAPE_COLOR, _SPRING_COLOR,
+                      _SURFACE_COLOR, _VIRIDIS, COLOR_BY, Drawing, DrawsOutline, DrawsSegments, ShapePoses, _colormap,
+                      _quad, drawn_segments, segment_strips, z_to)
 from .sink import FileWriter, check_reachable, describe
 from .staging import HostCopies
 
@@ -95,6 +95,7 @@ class _Frame(NamedTuple):
     step_ms: float | None  # wall time per step since the last frame (CPU) [ms]
     log_ms: float | None  # time spent in log() [ms]
     events: tuple | None  # CUDA timing events (previous frame's, this frame's) and the steps between
+    poses: tuple | None = None  # the moving shapes' centers [k, 3] and quaternions [k, 4] at `time`
 
 
 class _Message(NamedTuple):
@@ -190,6 +191,8 @@ class Recorder:
         self._last_step = 0
         self._last_event = None
         self._queue: queue.Queue | None = None
+        self._poses: ShapePoses | None = None  # the moving shapes (None: none moves)
+        self._moving_entities: list[str] = []
         self._worker: threading.Thread | None = None
         self._writer: FileWriter | None = None
         self._grpc = bool(spawn or connect)
@@ -396,7 +399,8 @@ class Recorder:
         self._last_step = system.step_count
         end = time.perf_counter()
         log_ms = 1e3 * (end - now) if frame > 0 else None  # frame 0's includes compiling the energy kernels
-        self._put(_Frame(frame, float(system.time), ticket, energies, step_ms, log_ms, events))
+        poses = self._poses.at(float(system.time)) if self._poses is not None else None
+        self._put(_Frame(frame, float(system.time), ticket, energies, step_ms, log_ms, events, poses))
         self.frame_count += 1
         end = time.perf_counter()
         self.log_seconds += end - now
@@ -541,6 +545,9 @@ class Recorder:
         if "vertex_colors" in a or "normals" in a:
             rec.log(self._particles, rr.Mesh3D.from_fields(vertex_colors=a.get("vertex_colors"),
                                                            vertex_normals=a.get("normals")))
+        if frame.poses is not None:
+            for entity, c, q in zip(self._moving_entities, *frame.poses):
+                rec.log(entity, rr.Transform3D(translation=c, quaternion=q))
         if self._segments is not None:
             rec.log(f"{self.body_root}/springs", rr.LineStrips3D.from_fields(
                 strips=segment_strips(x, self._segments), colors=a.get("line_colors")))
@@ -590,12 +597,21 @@ class Recorder:
         return max(1e-4, min(0.1 * spacing, 0.02 * scale))
 
     def _log_colliders(self, system, x0: np.ndarray) -> None:
-        """Draws the colliders' outlines: planes as translucent quads sized to the scene (static)."""
-        rr = self._rr
+        """Draws the colliders' outlines: planes as translucent quads sized to the scene, shapes
+        (:class:`~particledyn.shapes.ShapeOutline`) as spheres, boxes, capsules and meshes. Static
+        ones are logged once; a moving shape's pose (``Transform3D``) is logged with each frame."""
         shapes = [s for c in system.colliders if isinstance(c, DrawsOutline) for s in c.outline()]
         planes = [s for s in shapes if isinstance(s, PlaneOutline) and len(s.points)]
-        if not planes:
-            return
+        if planes:
+            self._log_planes(planes, x0)
+        from ..shapes import ShapeOutline
+
+        solids = [s for s in shapes if isinstance(s, ShapeOutline) and s.kind in ("sphere", "box", "capsule", "mesh")]
+        if solids:
+            self._log_shapes(solids, system)
+
+    def _log_planes(self, planes: list, x0: np.ndarray) -> None:
+        rr = self._rr
         points = np.concatenate([np.asarray(p.points, dtype=np.float64).reshape(-1, 3) for p in planes])
         normals = np.concatenate([np.asarray(p.normals, dtype=np.float64).reshape(-1, 3) for p in planes])
         normals = normals / np.linalg.norm(normals, axis=1, keepdims=True)
@@ -611,6 +627,38 @@ class Recorder:
                 vertex_positions=_quad(foot, n, half_box), triangle_indices=quad,
                 vertex_normals=np.repeat(n[None, :].astype(np.float32), 4, axis=0),
                 albedo_factor=_PLANE_COLOR), static=True)
+
+    def _log_shapes(self, shapes: list, system) -> None:
+        """Each shape at ``/world/colliders/<kind>_<k>``: its geometry in its own frame (static) and
+        its pose (a ``Transform3D``: static, or per frame for a moving shape)."""
+        rr, rec = self._rr, self.rec
+        solid = rr.components.FillMode.Solid
+        counts: dict = {}
+        moving = []
+        for s in shapes:  # a loop over shapes (a handful)
+            k = counts[s.kind] = counts.get(s.kind, -1) + 1
+            entity = f"/world/colliders/{s.kind}_{k}"
+            if s.kind == "sphere":
+                rec.log(entity, rr.Ellipsoids3D(half_sizes=[s.size], colors=_SHAPE_COLOR, fill_mode=solid), static=True)
+            elif s.kind == "box":
+                rec.log(entity, rr.Boxes3D(half_sizes=[s.size], colors=_SHAPE_COLOR, fill_mode=solid), static=True)
+            elif s.kind == "capsule":  # Rerun's capsule runs from its translation along +z: from -size to +size
+                length = 2.0 * float(np.linalg.norm(s.size))
+                turn = z_to(s.size) if length > 0.0 else np.array([[0.0, 0.0, 0.0, 1.0]])
+                rec.log(entity, rr.Capsules3D(lengths=[length], radii=[s.radius], translations=[-s.size],
+                                              quaternions=turn, colors=_SHAPE_COLOR, fill_mode=solid), static=True)
+            else:
+                rec.log(entity, rr.Mesh3D(vertex_positions=s.vertices.astype(np.float32),
+                                          triangle_indices=s.faces.astype(np.uint32), albedo_factor=_SHAPE_COLOR),
+                        static=True)
+                continue  # meshes are static and placed by their vertices
+            if s.motion is not None or np.any(s.velocity) or np.any(s.angular_velocity):
+                moving.append((entity, s))
+            else:
+                rec.log(entity, rr.Transform3D(translation=s.center), static=True)
+        if moving:
+            self._moving_entities = [e for e, _ in moving]
+            self._poses = ShapePoses([s for _, s in moving], system.precision)
 
     def _add_series(self, entity: str, value: float, frame: int, t: float) -> None:
         frames, times, values = self._series.setdefault(entity, ([], [], []))

@@ -155,6 +155,9 @@ def compose_batch(system, rows) -> Composition:
                              "forces with fused terms)")
         parts += [(force, t) for t in got]
     for collider in system.colliders:
+        if getattr(collider, "timed", False):  # its clock has one entry a particle, not one a world
+            raise SceneError(f"pd.Batch: the collider {collider.name!r} moves with time (a velocity, an angular "
+                             "velocity, a motion function or a user SDF); a batch takes only still shapes")
         make = getattr(collider, "fused_terms", None)
         got = make(system) if make is not None else None
         if got is None:

@@ -109,6 +109,11 @@ class Shape(Collider):
         """Whether the shape moves (a velocity, an angular velocity or a motion function)."""
         return bool(self.motion is not None or self.velocity.any() or self.angular_velocity.any())
 
+    @property
+    def timed(self) -> bool:
+        """Whether the shape depends on time (it moves, or it is a user SDF, which takes t)."""
+        return self.moving or self.kind == "sdf"
+
     def _funcs(self):
         return kernels.make_terms(self.kind, self.moving, self.motion)
 
@@ -118,7 +123,7 @@ class Shape(Collider):
     def _bind(self, system) -> None:
         """Holds the shape's clock (one entry a particle, float64 [s]) on the system's device."""
         self._contact, self._respond, self._contact_kernel, self._respond_kernel = self._funcs()
-        timed = self.moving or self.kind == "sdf"
+        timed = self.timed
         self._clock = wp.zeros(system.particle_count if timed else 1, dtype=wp.float64, device=system.device)
         if timed and system.time != 0.0:
             self._clock.fill_(system.time)

@@ -31,6 +31,13 @@ def block_jacobi_at(m: Any, free: Any, d: Any):
     return upper_triangle(a)
 
 
+# the acceleration the step applied, for the colliders' response: a_step = (a0 - a) + dv / h
+# (a0: the applied forces' f/m, a: with the contact force; dv / h: what the implicit solve applied)
+@wp.func
+def step_acceleration(contact_share: Any, dv: Any, h: Any):
+    return contact_share + dv / h
+
+
 # --- reference kernels (the Witkin path) -----------------------------------------------------------
 
 
@@ -78,6 +85,20 @@ def block_jacobi(
     pinv_out[i] = block_jacobi_at(mass[i], free[i], diag[i])
 
 
+# a0_i = step_acceleration(a0_i - a_i, dv_i, h)   (in place: the start of the step the colliders respond from)
+@wp.kernel
+def response_acceleration(
+    # State in:
+    a: wp.array(dtype=Any),
+    dv: wp.array(dtype=Any),
+    h: Any,
+    # out:
+    a0_out: wp.array(dtype=Any),
+):
+    i = wp.tid()
+    a0_out[i] = step_acceleration(a0_out[i] - a[i], dv[i], h)
+
+
 # v1 = v0 + dv;  x1 = x0 + h v1   (nailed particles: dv = 0, v0 = 0)
 @wp.kernel
 def implicit_update(
@@ -112,7 +133,7 @@ def launch_bounds(ev, pcg):
 
 
 def make_implicit_prepare(ev, jac, pcg):
-    """The start of a step in one launch: the forces f0 (and a0 for the colliders), b, the
+    """The start of a step in one launch: the forces f0 (and a0 - a for the colliders), b, the
     preconditioner, and the PCG's first residual with its partial sums."""
     S, J, vec3, scalar, mat33 = ev.comp.struct, jac.struct, ev.vec3, ev.scalar, jac.mat33
     applied, contact, has_respond, discard = ev.applied, ev.contact, ev.has_respond, ev.discard
@@ -163,9 +184,9 @@ def make_implicit_prepare(ev, jac, pcg):
                 vi = v[i]
                 m = mass[i]
                 f0 = applied(F, i, x, v, m, scalar(clock[0]), ext, acc)
-                if wp.static(has_respond):
-                    a0_out[i] = f0 * (inv_mass[i] * free[i])
                 a = contact(F, i, xi, vi, f0, inv_mass[i], free[i]) * inv_mass[i]
+                if wp.static(has_respond):  # a0 - a: the finish adds dv / h (step_acceleration)
+                    a0_out[i] = f0 * (inv_mass[i] * free[i]) - a
                 b, d = product_diagonal(jacobians, i, x, v, v, xi, vi, vi, hh, scalar(0.0), h * (m * a), -hh, -h,
                                         mat33())
                 pinv = block_jacobi_at(m, free[i], d)
@@ -259,7 +280,7 @@ def make_implicit_finish(ev):
     S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
     respond, has_respond = ev.respond, ev.has_respond
 
-    # v1 = v0 + dv;  x1 = x0 + h v1;  collisions;  watchdog;  total iterations += this step's
+    # v1 = v0 + dv;  x1 = x0 + h v1;  collisions (from the step's own acceleration);  watchdog;  iterations
     @wp.kernel(module="unique", module_options=stepper.KERNEL_OPTIONS)
     def implicit_finish(
         # Model:
@@ -305,7 +326,7 @@ def make_implicit_finish(ev):
         v1 = vi + dv[i]
         x1 = xi + h * v1
         if wp.static(has_respond):
-            x1, v1 = respond(F, i, xi, vi, a0[i], x1, v1, free[i], h)
+            x1, v1 = respond(F, i, xi, vi, step_acceleration(a0[i], dv[i], h), x1, v1, free[i], h)
         if stepper.blew_up(x1, v1, limit):
             stepper.raise_flag(flag, int(clock_in[1]), i)
         x_out[i] = x1

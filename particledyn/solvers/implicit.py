@@ -54,7 +54,11 @@ class ImplicitEuler(Solver):
 
     Forces without a Jacobian (``has_jacobian = False``: user ``Field`` s, ``Attractor``,
     ``Vortex``, ``AngleSprings``) and colliders' contact forces are treated explicitly: they are
-    in f0 but not in the matrix, so they keep their own explicit step limits. Springs use the
+    in f0 but not in the matrix, so they keep their own explicit step limits. The colliders'
+    response after the step works from the acceleration the step applied, ``dv / h`` plus the
+    normal push the contact force took out (``a0 - a``), not from f0 / m alone: with stiff springs
+    at a large step f0 / m is far from what the solve applied, and a bounce or a rest computed from
+    it throws the cloth off a collider. Springs use the
     compression clamp that keeps the matrix definite, and drop the damping force's x-derivative.
 
     The solver uses the solver interface (``get_state``, ``set_state``, ``deriv_eval``: f0 = m
@@ -191,6 +195,9 @@ class ImplicitEuler(Solver):
                   device=dev)
         system.jacobian_product(y, v, h * h, 0.0, pcg.b)
         self.solve(system, y, h, multigrid)
+        if system._start is not None:  # the colliders respond from the acceleration this step applied
+            wp.launch(kernels.response_acceleration, dim=n, inputs=[a, pcg.dv, system.scalar(h)],
+                      outputs=[system._start[2]], device=dev)
         wp.launch(kernels.implicit_update, dim=n, inputs=[pcg.dv, system.scalar(h)], outputs=[x, v], device=dev)
         system.set_state(y)
 

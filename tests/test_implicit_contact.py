@@ -54,3 +54,32 @@ def test_implicit_fast_path_equals_reference_through_contact(precision):
     assert _distances(ref.positions())[0].min() < 2 * THICKNESS
     np.testing.assert_array_equal(fast.positions(), ref.positions())
     np.testing.assert_array_equal(fast.velocities(), ref.velocities())
+
+
+def test_the_chooser_gives_implicit_euler_a_contact_bounded_large_step_that_holds():
+    from particledyn.scenes import IMPLICIT_CONTACT_OMEGA_DT, choose
+
+    sc = get_scene("drape")
+    system = sc.builder(16, 0).build()
+    choice = choose(sc, system, "implicit-euler")
+    w = system.omega_max()
+    assert choice.dt == pytest.approx(IMPLICIT_CONTACT_OMEGA_DT / w)
+    assert choice.dt > 10 * sc.dt and "colliders' contact" in choice.reason
+    # a fine drape picks implicit Euler by itself at that bound (its explicit step is tiny)
+    fine = sc.builder(192, 0).build()
+    auto = choose(sc, fine)
+    assert auto.solver.name == "implicit-euler"
+    assert auto.dt == pytest.approx(IMPLICIT_CONTACT_OMEGA_DT / fine.omega_max())
+
+    mass, y0 = system.masses.sum(), system.positions()[:, 1].mean()
+    solver = choice.solver
+    worst_sphere = worst_table = np.inf
+    for _ in range(int(0.9 / choice.dt)):
+        system.run(solver, choice.dt, 1)
+        x = system.positions()
+        sphere, table = _distances(x)
+        worst_sphere, worst_table = min(worst_sphere, sphere.min()), min(worst_table, table.min())
+        released = mass * 9.81 * (y0 - x[:, 1].mean())
+        assert system.kinetic_energy() <= released + 1e-3, system.time
+    assert worst_sphere == pytest.approx(THICKNESS, abs=2e-4)
+    assert worst_table == pytest.approx(THICKNESS, abs=2e-4)

@@ -29,9 +29,10 @@ Choosing the solver and step (the API that the command line calls, after buildin
   at (up to) one step per frame does the duration in 10x fewer steps and less work (e.g.
   ``hanging-cloth --size 512``: verlet 630,000 steps of 3.2 us, implicit Euler 594 of 3.4 ms),
   implicit Euler runs instead. A named ``solver`` is kept, at the scene's dt capped the same
-  way, except on scenes without colliders (which respond once per step): implicit Euler named
-  for a scene of explicit steps takes its own large steps (:func:`implicit_step`), and an
-  adaptive solver (rk45) stops once per frame (its error control sets its internal steps). A
+  way, except: implicit Euler named for a scene of explicit steps takes its own large steps
+  (:func:`implicit_step`: with colliders, omega_max dt <= :data:`IMPLICIT_CONTACT_OMEGA_DT`), and
+  on scenes without colliders (which respond once per step) an adaptive solver (rk45) stops once
+  per frame (its error control sets its internal steps). A
   given ``dt`` is kept as it is (the stepper's pre-flight check refuses an unstable one).
   Scene files (``scene.sized`` False) keep their own solver and dt.
 - Refusals, before the first step, as :class:`~particledyn.SceneError`: a solver that cannot be
@@ -60,7 +61,7 @@ from .material import check_size
 
 __all__ = ["Scene", "SceneChoice", "SCENES", "register", "get_scene", "available_scenes", "default_dt",
            "default_every", "choose", "check_solver", "runnable_solvers", "implicit_step", "FRAME_DT",
-           "IMPLICIT_OMEGA_DT", "CG_ITERATIONS_PER_OMEGA_DT", "MULTIGRID_CG_ITERATIONS",
+           "IMPLICIT_OMEGA_DT", "IMPLICIT_CONTACT_OMEGA_DT", "CG_ITERATIONS_PER_OMEGA_DT", "MULTIGRID_CG_ITERATIONS",
            "MULTIGRID_EVALUATIONS_PER_ITERATION", "MAX_EVALUATIONS", "evaluation_budget", "implicit_cost"]
 
 #: The step [s] of a solver that runs one step per frame (60 frames per simulated second).
@@ -71,6 +72,13 @@ FRAME_DT = 1.0 / 60.0
 #: cloth, 64 to 256 per side), and a float32 solve to the default tolerance can stall short of it
 #: beyond (hanging-cloth 256: converges at omega_max dt = 200, stalls at 1e-6 from 400 on).
 IMPLICIT_OMEGA_DT = 200.0
+
+#: Where a scene has colliders, :func:`choose` keeps implicit Euler's omega_max dt at most this: the
+#: colliders' contact force is explicit in the solve (in f0, not in its matrix) and their response
+#: projects after it, which beyond this puts energy into a cloth lying on them (the drape at 48 per side,
+#: dt = 2.5, 5 and 10 ms: omega_max dt = 15.5, 31, 62, kinetic energy above the potential energy
+#: released by up to 0, 0.18 and 1.0 J; at 24 per side none at 31, 0.7 J at 52).
+IMPLICIT_CONTACT_OMEGA_DT = 15.0
 
 #: Implicit Euler's CG iterations per unit of omega_max dt with the block-Jacobi preconditioner, for
 #: :func:`choose`'s work estimate.
@@ -330,7 +338,8 @@ def implicit_cost(system, dt: float, solver=None) -> tuple[str, float, float]:
 def implicit_step(system) -> tuple[float, str]:
     """The step [s] that :func:`choose` gives implicit Euler on ``system``, and what bounds it.
 
-    A frame (:data:`FRAME_DT`), or less where the forces it treats explicitly need less, or, where
+    A frame (:data:`FRAME_DT`), or less where the forces it treats explicitly need less, where the
+    scene has colliders and omega_max dt would pass :data:`IMPLICIT_CONTACT_OMEGA_DT`, or, where
     the solve is preconditioned by block Jacobi (not the multigrid), where omega_max dt would pass
     :data:`IMPLICIT_OMEGA_DT` (the CG solve).
 
@@ -338,13 +347,15 @@ def implicit_step(system) -> tuple[float, str]:
         (dt [s], a few words naming the bound).
     """
     w = system.omega_max()
+    contact = (IMPLICIT_CONTACT_OMEGA_DT / w if w > 0.0 and system.colliders else math.inf,
+               f"omega_max dt <= {IMPLICIT_CONTACT_OMEGA_DT:g}, for its colliders' contact")
     if _multigrid_at(system, FRAME_DT):
         return min((FRAME_DT, "one step per frame"),
-                   (_explicit_part_dt(system), _EXPLICIT_PART))
+                   (_explicit_part_dt(system), _EXPLICIT_PART), contact)
     return min((FRAME_DT, "one step per frame"),
                (IMPLICIT_OMEGA_DT / w if w > 0.0 else math.inf,
                 f"omega_max dt <= {IMPLICIT_OMEGA_DT:g}, for the CG solve to converge"),
-               (_explicit_part_dt(system), _EXPLICIT_PART))
+               (_explicit_part_dt(system), _EXPLICIT_PART), contact)
 
 
 def _plan(scene: Scene, system, solver, named: bool, duration: float, steps: int | None = None) -> SceneChoice:
@@ -371,8 +382,7 @@ def _plan_solver(scene: Scene, system, solver, named: bool, duration: float, ste
         return f"{count(dt):,} steps for {duration:g} s"
 
     if isinstance(solver, ImplicitEuler):
-        if isinstance(scene.make_solver(), ImplicitEuler) or system.colliders:
-            # the scene's own solver, or colliders that respond once per step: the scene's dt, where stable
+        if isinstance(scene.make_solver(), ImplicitEuler):  # the scene's own solver: the scene's dt, where stable
             step, bound = min((scene.dt, ""), (_explicit_part_dt(system), _EXPLICIT_PART))
         else:  # named for a scene of small explicit steps: the large steps it is for
             step, bound = implicit_step(system)
@@ -391,8 +401,6 @@ def _plan_solver(scene: Scene, system, solver, named: bool, duration: float, ste
     limit = system.max_stable_dt(solver)
     if not named and steps is None:  # (a fixed step count fixes the work: no switch for less of it)
         h, bound = implicit_step(system)
-        if system.colliders and h > scene.dt:
-            h, bound = scene.dt, "the scene's dt: its colliders respond once per step"
         preconditioner, iterations, per_step = implicit_cost(system, h)
         work = count(h) * per_step
         explicit = count(step) * solver.evals_per_step

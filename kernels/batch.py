@@ -57,16 +57,16 @@ class BatchEvaluation:
             return particle_force(F, w, i, x, v, x[i], v[i], m, t, pre)
 
         @wp.func
-        def contact(F: S, w: int, i: int, xi: vec3, vi: vec3, f: vec3, inv_m: scalar, free: scalar):
+        def contact(F: S, w: int, i: int, xi: vec3, vi: vec3, f: vec3, inv_m: scalar, free: scalar, t: scalar):
             if wp.static(has_contact):
-                return contact_fn(F, w, i, xi, vi, f, inv_m, free)
+                return contact_fn(F, w, i, xi, vi, f, inv_m, free, t)
             return f
 
         @wp.func
         def respond(F: S, w: int, i: int, x0: vec3, v0: vec3, a0: vec3, xi: vec3, vi: vec3, free: scalar,
-                    dt: scalar):
+                    dt: scalar, t: scalar):
             if wp.static(has_respond):
-                return respond_fn(F, w, i, x0, v0, a0, xi, vi, free, dt)
+                return respond_fn(F, w, i, x0, v0, a0, xi, vi, free, dt, t)
             return xi, vi
 
         # A nailed particle's branch skips `applied`: its scatter sum is dropped here instead.
@@ -85,7 +85,7 @@ class BatchEvaluation:
                 discard(i, acc)
                 return vec3(), vec3()
             f0 = applied(F, w, i, x, v, mass, t, acc)
-            return v[i], contact(F, w, i, x[i], v[i], f0, inv_mass, free) * inv_mass
+            return v[i], contact(F, w, i, x[i], v[i], f0, inv_mass, free, t) * inv_mass
 
         self.applied, self.contact, self.respond, self.discard = applied, contact, respond, discard
         self.derivative = derivative
@@ -192,11 +192,11 @@ def make_symplectic_euler_step(ev: BatchEvaluation):
             return
         im = inv_mass[mrow, i]
         f0 = applied(F, w, i, x_in, v_in, mass[mrow, i], scalar(clock_in[w, 0]), acc)
-        f = contact(F, w, i, xi, vi, f0, im, free[i])
+        f = contact(F, w, i, xi, vi, f0, im, free[i], scalar(clock_in[w, 0]))
         v1 = vi + h * (f * im)
         x1 = xi + h * v1
         if wp.static(has_respond):
-            x1, v1 = respond(F, w, i, xi, vi, f0 * (im * free[i]), x1, v1, free[i], h)
+            x1, v1 = respond(F, w, i, xi, vi, f0 * (im * free[i]), x1, v1, free[i], h, scalar(clock_in[w, 0]))
         if stepper.blew_up(x1, v1, limit):
             stepper.raise_flag(flag[w], int(clock_in[w, 1]), i)
         x_out[w, i] = x1
@@ -273,7 +273,7 @@ def make_verlet_steps(ev: BatchEvaluation):
             f0 = applied(F, w, i, x_in, v_in, mass[mrow, i], scalar(clock_in[w, 0]), acc)
             if wp.static(has_respond):
                 a0_out[w, i] = f0 * (im * free[i])
-            a = contact(F, w, i, xi, vi, f0, im, free[i]) * im
+            a = contact(F, w, i, xi, vi, f0, im, free[i], scalar(clock_in[w, 0])) * im
         else:
             a = a_cache[w, i]
         vh = vi + hh * a
@@ -338,11 +338,11 @@ def make_verlet_steps(ev: BatchEvaluation):
         vp = v_pred_all[w, i]
         im = inv_mass[mrow, i]
         f0 = applied(F, w, i, x_pred_all[w], v_pred_all[w], mass[mrow, i], scalar(clock_in[w, 0] + dt), acc)
-        a1 = contact(F, w, i, x1, vp, f0, im, free[i]) * im
+        a1 = contact(F, w, i, x1, vp, f0, im, free[i], scalar(clock_in[w, 0] + dt)) * im
         v1 = v_out[w, i] + hh * a1
         a_cache[w, i] = a1
         if wp.static(has_respond):
-            x1, v1 = respond(F, w, i, x_all[w, i], v_all[w, i], a0[w, i], x1, v1, free[i], h)
+            x1, v1 = respond(F, w, i, x_all[w, i], v_all[w, i], a0[w, i], x1, v1, free[i], h, scalar(clock_in[w, 0]))
         if stepper.blew_up(x1, v1, limit):
             stepper.raise_flag(flag[w], int(clock_in[w, 1]), i)
         x_out[w, i] = x1
@@ -432,7 +432,7 @@ def make_rk_stage(ev: BatchEvaluation):
         vi = arg_v[w, i]
         im = inv_mass[mrow, i]
         f0 = applied(F, w, i, arg_x[w], arg_v[w], mass[mrow, i], scalar(clock_in[w, 0] + t_offset), acc)
-        kv = contact(F, w, i, xi, vi, f0, im, free[i]) * im
+        kv = contact(F, w, i, xi, vi, f0, im, free[i], scalar(clock_in[w, 0] + t_offset)) * im
         kx = vi
         if wp.static(has_respond):
             if is_first:
@@ -451,7 +451,7 @@ def make_rk_stage(ev: BatchEvaluation):
         x1 = y_x[w, i] + hb * sx
         v1 = y_v[w, i] + hb * sv
         if wp.static(has_respond):
-            x1, v1 = respond(F, w, i, y_x[w, i], y_v[w, i], a0[w, i], x1, v1, free[i], h)
+            x1, v1 = respond(F, w, i, y_x[w, i], y_v[w, i], a0[w, i], x1, v1, free[i], h, scalar(clock_in[w, 0]))
         if stepper.blew_up(x1, v1, limit):
             stepper.raise_flag(flag[w], int(clock_in[w, 1]), i)
         out_x[w, i] = x1

@@ -7,8 +7,8 @@ functions); :func:`make_evaluation` gives it the functions below, made for the s
 - ``applied(F, i, x, v, m, t, ext, acc)``: the force [N] on particle i from the force objects (no
   contact forces): what the CPU's scatter pass put into ``acc``, plus the external forces ``ext``,
   plus the particle terms;
-- ``contact(F, i, xi, vi, f, inv_m, free)``: the force after the colliders' contact forces;
-- ``respond(F, i, x0, v0, a0, xi, vi, free, dt)``: the colliders' response after a step;
+- ``contact(F, i, xi, vi, f, inv_m, free, t)``: the force after the colliders' contact forces at t;
+- ``respond(F, i, x0, v0, a0, xi, vi, free, dt, t)``: the colliders' response after a step from t;
 - on the CPU, :func:`make_scatter_kernel`'s pass runs before each evaluation (one launch per
   scatter term over its elements: each spring computed once).
 
@@ -107,15 +107,16 @@ class Evaluation:
             return particle_force(F, i, x, v, x[i], v[i], m, t, pre)
 
         @wp.func
-        def contact(F: S, i: int, xi: vec3, vi: vec3, f: vec3, inv_m: scalar, free: scalar):
+        def contact(F: S, i: int, xi: vec3, vi: vec3, f: vec3, inv_m: scalar, free: scalar, t: scalar):
             if wp.static(has_contact):
-                return contact_fn(F, i, xi, vi, f, inv_m, free)
+                return contact_fn(F, i, xi, vi, f, inv_m, free, t)
             return f
 
         @wp.func
-        def respond(F: S, i: int, x0: vec3, v0: vec3, a0: vec3, xi: vec3, vi: vec3, free: scalar, dt: scalar):
+        def respond(F: S, i: int, x0: vec3, v0: vec3, a0: vec3, xi: vec3, vi: vec3, free: scalar, dt: scalar,
+                    t: scalar):
             if wp.static(has_respond):
-                return respond_fn(F, i, x0, v0, a0, xi, vi, free, dt)
+                return respond_fn(F, i, x0, v0, a0, xi, vi, free, dt, t)
             return xi, vi
 
         # A nailed particle's kernel branch skips `applied`: its scatter sum is dropped here instead
@@ -136,7 +137,7 @@ class Evaluation:
                 discard(i, acc)
                 return vec3(), vec3()
             f0 = applied(F, i, x, v, mass[i], t, ext, acc)
-            return v[i], contact(F, i, x[i], v[i], f0, inv_mass[i], free[i]) * inv_mass[i]
+            return v[i], contact(F, i, x[i], v[i], f0, inv_mass[i], free[i], t) * inv_mass[i]
 
         self.applied, self.contact, self.respond, self.discard = applied, contact, respond, discard
         self.derivative = derivative

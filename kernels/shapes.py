@@ -11,9 +11,10 @@ with the shape, so friction drags particles with a moving body.
 
 The physics is written once per shape kind, as two ``@wp.func`` s made by :func:`make_terms`
 (``contact`` and ``respond``), which the reference kernels (also made there) and the fast path's
-generated kernels both call. A moving shape reads the time from a per-particle clock (float64,
-advanced by each particle's own response: no atomics, and graph capture holds). Each thread writes
-only its own particle (and its clock entry): deterministic. Generic over precision.
+generated kernels both call. A moving shape is posed at the time its caller passes (``t``: the
+evaluation's time for the contact force, the step's start for the response; on the fast path the
+device clock's, so graph capture holds). Each thread writes only its own particle: deterministic.
+Generic over precision.
 """
 
 from typing import Any
@@ -262,7 +263,7 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
     Args:
         kind: "sphere", "box", "capsule", "mesh" or "sdf".
         moving: Whether the shape moves (rigidly: constant velocity and angular velocity about its
-            center, or ``motion``): its pose is taken at the particle's clock.
+            center, or ``motion``): its pose is taken at the time ``t`` the terms are given.
         motion: A user ``@wp.func (t) -> (offset [m], velocity [m/s])`` of the center, or None.
         sdf: For kind "sdf", the user's ``@wp.func (x, t) -> (distance [m], normal)`` in world space.
 
@@ -270,13 +271,12 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
         (contact func, respond func, contact kernel, respond kernel). Term parameters, in order:
         center, velocity, angular_velocity (vec3), size (vec3), radius (scalar: the shape's
         radius plus thickness, or the thickness), mesh (uint64), restitution, friction, eps, eps_v
-        (scalars), clock (array of float64, one per particle).
+        (scalars); both terms take the time ``t`` [s] after their kind's state arguments (``Term.timed``).
     """
     key = (kind, bool(moving), motion, sdf)
     if key in _made:
         return _made[key]
     convex = _CONVEX[kind]
-    timed = bool(moving) or kind == "sdf"
     user = kind == "sdf"
     shape_sdf = _SDF.get(kind, sphere_sdf)
     shape_entry = _ENTRY.get(kind, sphere_entry)
@@ -337,7 +337,6 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
         friction: Any,
         eps: Any,
         eps_v: Any,
-        clock: wp.array(dtype=wp.float64),
         # State in:
         i: int,
         xi: Any,
@@ -345,13 +344,11 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
         f: Any,
         inv_m: Any,
         free: Any,
+        t: Any,
     ):
         zero = type(eps)(0.0)
         if free == zero:
             return f
-        t = zero
-        if wp.static(timed):
-            t = type(eps)(clock[i])
         d, n = distance(center, velocity, omega, size, radius, mesh, xi, t, eps)
         if d >= eps:
             return f
@@ -390,8 +387,7 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
         friction: Any,
         eps: Any,
         eps_v: Any,
-        clock: wp.array(dtype=wp.float64),
-        # State in (the start of the step, then the end of the step before the response):
+        # State in (the start of the step, then the end of the step before the response; t: the start's time):
         i: int,
         x0: Any,
         v0: Any,
@@ -400,17 +396,13 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
         vi: Any,
         free: Any,
         dt: Any,
+        t: Any,
     ):
         zero = type(dt)(0.0)
         if free == zero:
             return xi, vi
-        t0 = zero
-        t1 = zero
-        if wp.static(timed):
-            start = clock[i]
-            clock[i] = start + wp.float64(dt)
-            t0 = type(dt)(start)
-            t1 = type(dt)(start + wp.float64(dt))
+        t0 = t
+        t1 = t + dt
         # into the shape's frame: p = R^T (x - c), w = R^T (v - v_body(x))
         p0 = x0
         w0 = v0
@@ -502,18 +494,18 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
         friction: Any,
         eps: Any,
         eps_v: Any,
-        clock: wp.array(dtype=wp.float64),
         free: wp.array(dtype=Any),
         inv_mass: wp.array(dtype=Any),
         # State in:
         x: wp.array(dtype=Any),
         v: wp.array(dtype=Any),
+        t: Any,
         # out:
         f_out: wp.array(dtype=Any),
     ):
         i = wp.tid()
-        f_out[i] = shape_contact(center, velocity, omega, size, radius, mesh, restitution, friction, eps, eps_v, clock,
-                                 i, x[i], v[i], f_out[i], inv_mass[i], free[i])
+        f_out[i] = shape_contact(center, velocity, omega, size, radius, mesh, restitution, friction, eps, eps_v,
+                                 i, x[i], v[i], f_out[i], inv_mass[i], free[i], t)
 
     # (x, v)_out[i] = shape_respond(start of the step, (x, v)_out[i])
     @wp.kernel(enable_backward=False, module="unique")
@@ -529,20 +521,20 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
         friction: Any,
         eps: Any,
         eps_v: Any,
-        clock: wp.array(dtype=wp.float64),
         free: wp.array(dtype=Any),
-        # State in (at the start of the step):
+        # State in (at the start of the step, time t):
         x_start: wp.array(dtype=Any),
         v_start: wp.array(dtype=Any),
         a_start: wp.array(dtype=Any),
         dt: Any,
+        t: Any,
         # out:
         x_out: wp.array(dtype=Any),
         v_out: wp.array(dtype=Any),
     ):
         i = wp.tid()
-        xi, vi = shape_respond(center, velocity, omega, size, radius, mesh, restitution, friction, eps, eps_v, clock,
-                               i, x_start[i], v_start[i], a_start[i], x_out[i], v_out[i], free[i], dt)
+        xi, vi = shape_respond(center, velocity, omega, size, radius, mesh, restitution, friction, eps, eps_v,
+                               i, x_start[i], v_start[i], a_start[i], x_out[i], v_out[i], free[i], dt, t)
         x_out[i] = xi
         v_out[i] = vi
 

@@ -155,9 +155,6 @@ def compose_batch(system, rows) -> Composition:
                              "forces with fused terms)")
         parts += [(force, t) for t in got]
     for collider in system.colliders:
-        if getattr(collider, "timed", False):  # its clock has one entry a particle, not one a world
-            raise SceneError(f"pd.Batch: the collider {collider.name!r} moves with time (a velocity, an angular "
-                             "velocity, a motion function or a user SDF); a batch takes only still shapes")
         make = getattr(collider, "fused_terms", None)
         got = make(system) if make is not None else None
         if got is None:
@@ -187,7 +184,8 @@ def compose_batch(system, rows) -> Composition:
                 args.append(f"F.{name}[w]")
         if term.kind == "scatter":
             scatter_counts.append(int(term.count))
-        calls[term.kind].append((fname, ", ".join(args + [_STATE_ARGS[term.kind]])))
+        state = _STATE_ARGS[term.kind] + (", t" if term.timed else "")  # a timed term takes the world's time
+        calls[term.kind].append((fname, ", ".join(args + [state])))
 
     def body(kind: str) -> str:
         if kind == "particle":
@@ -203,10 +201,11 @@ def compose_batch(system, rows) -> Composition:
         "@wp.struct\nclass Forces:\n{fields}\n\n\n"
         "@wp.func\ndef particle_force(F: Forces, w: int, i: int, {arrays}, xi: vec3, vi: vec3, m: scalar, t: scalar,"
         " f0: vec3):\n{particle}\n\n"
-        "@wp.func\ndef contact(F: Forces, w: int, i: int, xi: vec3, vi: vec3, f: vec3, inv_m: scalar, free: scalar):\n"
+        "@wp.func\ndef contact(F: Forces, w: int, i: int, xi: vec3, vi: vec3, f: vec3, inv_m: scalar, free: scalar,"
+        " t: scalar):\n"
         "{contact}\n\n"
         "@wp.func\ndef respond(F: Forces, w: int, i: int, x0: vec3, v0: vec3, a0: vec3, xi: vec3, vi: vec3,"
-        " free: scalar, dt: scalar):\n{respond}\n\n"
+        " free: scalar, dt: scalar, t: scalar):\n{respond}\n\n"
         "@wp.func\ndef scatter(F: Forces, w: int, k: int, e: int, {arrays}, t: scalar, f: wp.array(dtype=vec3)):\n"
         "{scatter}"
     ).format(fields="\n".join(fields) or "    unused: int", arrays=arrays, particle=body("particle"),

@@ -16,6 +16,8 @@ kind are fixed:
 - ``"respond"``: ``(i: int, x0: vec3, v0: vec3, a0: vec3, xi: vec3, vi: vec3, free: scalar, dt: scalar)``
   returns ``(x, v)`` after the collider's response to a step of ``dt`` that started at ``(x0, v0)``
   with applied (non-contact) acceleration ``a0``.
+- A contact or respond term made with ``timed=True`` (a moving shape) also takes ``t: scalar`` last:
+  the evaluation's time (contact) or the step's start (respond).
 - ``"scatter"`` (CPU kernels, whose launches run one thread at a time, in order): ``(e: int,
   x: array(vec3), v: array(vec3), t: scalar, f: array(vec3))`` adds element ``e``'s forces into
   ``f``; ``count`` elements. A force with a scatter term computes each element once there, where
@@ -71,6 +73,7 @@ class Term:
     params: tuple = field(default_factory=tuple)
     kind: str = "particle"
     count: int = 0
+    timed: bool = False  # the term takes t after the kind's state arguments
 
 
 _STATE_ARGS = {
@@ -91,8 +94,8 @@ class Composition:
         particle_force, contact, respond, scatter: Generated ``@wp.func`` s taking the struct first:
             ``particle_force(F, i, x, v, xi, vi, m, t, f0) -> vec3`` (``f0`` plus the particle terms,
             added in the system's force order),
-            ``contact(F, i, xi, vi, f, inv_m, free) -> vec3``,
-            ``respond(F, i, x0, v0, a0, xi, vi, free, dt) -> (vec3, vec3)``,
+            ``contact(F, i, xi, vi, f, inv_m, free, t) -> vec3``,
+            ``respond(F, i, x0, v0, a0, xi, vi, free, dt, t) -> (vec3, vec3)``,
             ``scatter(F, k, e, x, v, t, f)`` (adds element ``e`` of the ``k``-th scatter term into
             ``f``; a CPU launch per term runs it over ``scatter_counts[k]`` elements, term after term
             in the force order, so the sums are the reference gather's, in the same order).
@@ -212,7 +215,8 @@ def compose(system) -> Composition:
         values += f_values
         if term.kind == "scatter":
             scatter_counts.append(int(term.count))
-        calls[term.kind].append((fname, ", ".join(args + [_STATE_ARGS[term.kind]]), k))
+        state = _STATE_ARGS[term.kind] + (", t" if term.timed else "")
+        calls[term.kind].append((fname, ", ".join(args + [state]), k))
 
     def body(kind: str) -> str:
         if kind == "particle":
@@ -232,10 +236,11 @@ def compose(system) -> Composition:
         "@wp.struct\nclass Forces:\n{fields}\n\n\n"
         "@wp.func\ndef particle_force(F: Forces, i: int, {arrays}, xi: vec3, vi: vec3, m: scalar, t: scalar, f0: vec3):\n"
         "{particle}\n\n"
-        "@wp.func\ndef contact(F: Forces, i: int, xi: vec3, vi: vec3, f: vec3, inv_m: scalar, free: scalar):\n"
+        "@wp.func\ndef contact(F: Forces, i: int, xi: vec3, vi: vec3, f: vec3, inv_m: scalar, free: scalar,"
+        " t: scalar):\n"
         "{contact}\n\n"
         "@wp.func\ndef respond(F: Forces, i: int, x0: vec3, v0: vec3, a0: vec3, xi: vec3, vi: vec3, free: scalar,"
-        " dt: scalar):\n"
+        " dt: scalar, t: scalar):\n"
         "{respond}\n\n"
         "@wp.func\ndef scatter(F: Forces, k: int, e: int, {arrays}, t: scalar, f: wp.array(dtype=vec3)):\n"
         "{scatter}"

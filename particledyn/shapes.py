@@ -104,15 +104,21 @@ class Shape(Collider):
     def name(self) -> str:
         return self.label
 
+    def __deepcopy__(self, memo):
+        """A copy sharing the Warp functions (a ``motion``, a user SDF: immutable, not copyable)."""
+        import copy
+
+        clone = copy.copy(self)
+        memo[id(self)] = clone
+        for key, value in self.__dict__.items():
+            if not isinstance(value, wp.Function):
+                setattr(clone, key, copy.deepcopy(value, memo))
+        return clone
+
     @property
     def moving(self) -> bool:
         """Whether the shape moves (a velocity, an angular velocity or a motion function)."""
         return bool(self.motion is not None or self.velocity.any() or self.angular_velocity.any())
-
-    @property
-    def timed(self) -> bool:
-        """Whether the shape depends on time (it moves, or it is a user SDF, which takes t)."""
-        return self.moving or self.kind == "sdf"
 
     def _funcs(self):
         return kernels.make_terms(self.kind, self.moving, self.motion)
@@ -121,19 +127,15 @@ class Shape(Collider):
         return 0
 
     def _bind(self, system) -> None:
-        """Holds the shape's clock (one entry a particle, float64 [s]) on the system's device."""
+        """Makes (or reuses) the shape kind's functions and reference kernels."""
         self._contact, self._respond, self._contact_kernel, self._respond_kernel = self._funcs()
-        timed = self.timed
-        self._clock = wp.zeros(system.particle_count if timed else 1, dtype=wp.float64, device=system.device)
-        if timed and system.time != 0.0:
-            self._clock.fill_(system.time)
 
     def _params(self, system) -> list:
         p, s = system.precision, system.scalar
         return [p.vec3(*self.center), p.vec3(*self.velocity), p.vec3(*self.angular_velocity), p.vec3(*self.size),
                 s(self.radius + self.thickness if self.kind in ("sphere", "capsule") else self.thickness),
                 wp.uint64(self._mesh_id()), s(self.restitution), s(self.friction), s(self.contact_distance),
-                s(self.contact_speed), self._clock]
+                s(self.contact_speed)]
 
     def validate(self, particle_count: int) -> None:
         """Shapes refer to no particles; parameters were checked when made."""
@@ -141,30 +143,26 @@ class Shape(Collider):
     def apply_contact(self, system, x, v, t, f_out) -> None:
         """Contact force: F' = F_T for particles on the surface, moving along it and pushed into it."""
         wp.launch(self._contact_kernel, dim=system.particle_count,
-                  inputs=[*self._params(system), system.free, system.inv_mass, x, v], outputs=[f_out],
+                  inputs=[*self._params(system), system.free, system.inv_mass, x, v, system.scalar(t)],
+                  outputs=[f_out],
                   device=system.device)
 
     def respond(self, system, x0, v0, a0, dt) -> None:
-        """Bounce (swept), rest and friction after a step of ``dt`` [s] from (x0, v0, a0)."""
+        """Bounce (swept), rest and friction after a step of ``dt`` [s] from (x0, v0, a0), at
+        ``system.time`` (the step's start: the system advances its time after the response)."""
         wp.launch(self._respond_kernel, dim=system.particle_count,
-                  inputs=[*self._params(system), system.free, x0, v0, a0, system.scalar(dt)],
+                  inputs=[*self._params(system), system.free, x0, v0, a0, system.scalar(dt),
+                          system.scalar(system.time)],
                   outputs=[system.x, system.v], device=system.device)
 
     def fused_terms(self, system) -> dict:
         """``{"contact": Term, "respond": Term}``: the functions the reference kernels call."""
         p = system.precision
-        names = ("center", "velocity", "omega", "size", "radius", "mesh", "restitution", "friction", "eps", "eps_v",
-                 "clock")
-        types = (p.vec3, p.vec3, p.vec3, p.vec3, p.scalar, wp.uint64, p.scalar, p.scalar, p.scalar, p.scalar,
-                 wp.array(dtype=wp.float64))
+        names = ("center", "velocity", "omega", "size", "radius", "mesh", "restitution", "friction", "eps", "eps_v")
+        types = (p.vec3, p.vec3, p.vec3, p.vec3, p.scalar, wp.uint64, p.scalar, p.scalar, p.scalar, p.scalar)
         params = tuple(Param(n, t, v) for n, t, v in zip(names, types, self._params(system)))
-        return {"contact": Term(self._contact, params, kind="contact"),
-                "respond": Term(self._respond, params, kind="respond")}
-
-    def set_time(self, t: float) -> None:
-        """Sets a moving shape's clock to ``t`` [s] (after ``system.time`` was set by hand)."""
-        if getattr(self, "_clock", None) is not None and self._clock.shape[0] > 1:
-            self._clock.fill_(float(t))
+        return {"contact": Term(self._contact, params, kind="contact", timed=True),
+                "respond": Term(self._respond, params, kind="respond", timed=True)}
 
     def outline(self) -> list[ShapeOutline]:
         """What to draw: one :class:`ShapeOutline`."""

@@ -541,11 +541,11 @@ class ParticleSystem:
     def end_step(self, dt: float) -> None:
         """Called by solvers after a step: advances time, lets colliders respond, runs the watchdog."""
         self._in_step = False
-        self.time += dt
-        self.step_count += 1
-        if self._start is not None:
+        if self._start is not None:  # at the step's start time (a moving shape's pose at t and t + dt)
             for collider in self.colliders:
                 collider.respond(self, *self._start, dt)
+        self.time += dt
+        self.step_count += 1
         if self.colliders:
             self._version += 1
         if self.watchdog_every and self.step_count % self.watchdog_every == 0:

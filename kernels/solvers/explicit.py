@@ -119,7 +119,7 @@ def make_rk_stage(ev, kind):
         xi = arg_x[i]
         vi = arg_v[i]
         f0 = applied(F, i, arg_x, arg_v, mass[i], scalar(clock_in[0] + t_offset), ext, acc)
-        kv = contact(F, i, xi, vi, f0, inv_mass[i], free[i]) * inv_mass[i]
+        kv = contact(F, i, xi, vi, f0, inv_mass[i], free[i], scalar(clock_in[0] + t_offset)) * inv_mass[i]
         kx = vi
         if wp.static(has_respond):
             if is_first:
@@ -149,7 +149,7 @@ def make_rk_stage(ev, kind):
         x1 = y_x[i] + hb * sx
         v1 = y_v[i] + hb * sv
         if wp.static(has_respond):
-            x1, v1 = respond(F, i, y_x[i], y_v[i], a0[i], x1, v1, free[i], h)
+            x1, v1 = respond(F, i, y_x[i], y_v[i], a0[i], x1, v1, free[i], h, scalar(clock_in[0]))
         if fused.blew_up(x1, v1, limit):
             fused.raise_flag(flag, int(clock_in[1]), i)
         out_x[i] = x1

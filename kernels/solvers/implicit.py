@@ -184,7 +184,7 @@ def make_implicit_prepare(ev, jac, pcg):
                 vi = v[i]
                 m = mass[i]
                 f0 = applied(F, i, x, v, m, scalar(clock[0]), ext, acc)
-                a = contact(F, i, xi, vi, f0, inv_mass[i], free[i]) * inv_mass[i]
+                a = contact(F, i, xi, vi, f0, inv_mass[i], free[i], scalar(clock[0])) * inv_mass[i]
                 if wp.static(has_respond):  # a0 - a: the finish adds dv / h (step_acceleration)
                     a0_out[i] = f0 * (inv_mass[i] * free[i]) - a
                 b, d = product_diagonal(jacobians, i, x, v, v, xi, vi, vi, hh, scalar(0.0), h * (m * a), -hh, -h,
@@ -326,7 +326,8 @@ def make_implicit_finish(ev):
         v1 = vi + dv[i]
         x1 = xi + h * v1
         if wp.static(has_respond):
-            x1, v1 = respond(F, i, xi, vi, step_acceleration(a0[i], dv[i], h), x1, v1, free[i], h)
+            x1, v1 = respond(F, i, xi, vi, step_acceleration(a0[i], dv[i], h), x1, v1, free[i], h,
+                             scalar(clock_in[0]))
         if stepper.blew_up(x1, v1, limit):
             stepper.raise_flag(flag, int(clock_in[1]), i)
         x_out[i] = x1

@@ -84,11 +84,11 @@ def make_symplectic_euler_step(ev):
             v_out[i] = vi
             return
         f0 = applied(F, i, x_in, v_in, mass[i], scalar(clock_in[0]), ext, acc)
-        f = contact(F, i, xi, vi, f0, inv_mass[i], free[i])
+        f = contact(F, i, xi, vi, f0, inv_mass[i], free[i], scalar(clock_in[0]))
         v1 = vi + h * (f * inv_mass[i])
         x1 = xi + h * v1
         if wp.static(has_respond):
-            x1, v1 = respond(F, i, xi, vi, f0 * (inv_mass[i] * free[i]), x1, v1, free[i], h)
+            x1, v1 = respond(F, i, xi, vi, f0 * (inv_mass[i] * free[i]), x1, v1, free[i], h, scalar(clock_in[0]))
         if fused.blew_up(x1, v1, limit):
             fused.raise_flag(flag, int(clock_in[1]), i)
         x_out[i] = x1
@@ -151,7 +151,7 @@ def make_verlet_steps(ev):
             f0 = applied(F, i, x_in, v_in, mass[i], scalar(clock_in[0]), ext, acc)
             if wp.static(has_respond):
                 a0_out[i] = f0 * (inv_mass[i] * free[i])
-            a = contact(F, i, xi, vi, f0, inv_mass[i], free[i]) * inv_mass[i]
+            a = contact(F, i, xi, vi, f0, inv_mass[i], free[i], scalar(clock_in[0])) * inv_mass[i]
         else:
             a = a_cache[i]
         vh = vi + hh * a
@@ -200,11 +200,11 @@ def make_verlet_steps(ev):
             return
         vp = v_pred[i]
         f0 = applied(F, i, x_pred, v_pred, mass[i], scalar(clock_in[0] + dt), ext, acc)
-        a1 = contact(F, i, x1, vp, f0, inv_mass[i], free[i]) * inv_mass[i]
+        a1 = contact(F, i, x1, vp, f0, inv_mass[i], free[i], scalar(clock_in[0] + dt)) * inv_mass[i]
         v1 = v_out[i] + hh * a1
         a_cache[i] = a1
         if wp.static(has_respond):
-            x1, v1 = respond(F, i, x_in[i], v_in[i], a0[i], x1, v1, free[i], h)
+            x1, v1 = respond(F, i, x_in[i], v_in[i], a0[i], x1, v1, free[i], h, scalar(clock_in[0]))
         if fused.blew_up(x1, v1, limit):
             fused.raise_flag(flag, int(clock_in[1]), i)
         x_out[i] = x1

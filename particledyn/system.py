@@ -528,6 +528,14 @@ class ParticleSystem:
             wp.copy(v0, self.v)
             self.applied_acceleration(x0, v0, self.time, a0)
 
+    @property
+    def step_start(self) -> tuple | None:
+        """The start of the current step that the colliders respond from: positions [m], velocities
+        [m/s] and applied accelerations [m/s^2] (each shape [particle_count] of vec3), or None
+        without colliders. A solver may replace the accelerations with those its step applied
+        (implicit Euler does, before ``end_step``)."""
+        return self._start
+
     def applied_acceleration(self, x: wp.array, v: wp.array, t: float, out: wp.array) -> wp.array:
         """f/m of the force objects alone (no contact forces) at (x, v, t), 0 for nailed particles;
         shape [particle_count] of vec3 [m/s^2]."""

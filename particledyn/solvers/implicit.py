@@ -195,9 +195,10 @@ class ImplicitEuler(Solver):
                   device=dev)
         system.jacobian_product(y, v, h * h, 0.0, pcg.b)
         self.solve(system, y, h, multigrid)
-        if system._start is not None:  # the colliders respond from the acceleration this step applied
-            wp.launch(kernels.response_acceleration, dim=n, inputs=[a, pcg.dv, system.scalar(h)],
-                      outputs=[system._start[2]], device=dev)
+        start = system.step_start
+        if start is not None:  # the colliders respond from the acceleration this step applied
+            wp.launch(kernels.response_acceleration, dim=n, inputs=[a, pcg.dv, system.scalar(h)], outputs=[start[2]],
+                      device=dev)
         wp.launch(kernels.implicit_update, dim=n, inputs=[pcg.dv, system.scalar(h)], outputs=[x, v], device=dev)
         system.set_state(y)
 

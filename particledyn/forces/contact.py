@@ -12,7 +12,9 @@ over the particles checks whether any moved more than 0.9 margin since the last 
 list "skin" criterion) and, if so, rebuilds it (a conditional node in captured graphs). For
 particles of speed at most v at step dt that is a rebuild every k ~ 0.9 margin / (v dt) steps;
 nothing is missed however fast they move (a particle faster than that only makes rebuilds more
-frequent). The reference path (``apply``) rebuilds at every evaluation.
+frequent). The reference path (``apply``) rebuilds at every evaluation, and so do CUDA graphs
+(``HashGrid.build`` cannot sit in a conditional node's body there: see ``prepare``); eager CUDA
+launches and the CPU's graphs keep the drift check.
 """
 
 from __future__ import annotations
@@ -178,7 +180,13 @@ class SelfContact(Force):
             conditional = dev.is_cpu or wp.is_conditional_graph_supported()
 
             def run():
-                if not conditional:  # no conditional graph nodes: rebuild before every evaluation
+                # Rebuild unconditionally where no conditional node can hold the build: a device without
+                # conditional graph nodes, and any CUDA graph capture (the build copies the grid's
+                # descriptor from pageable host memory and may allocate its sort's scratch, neither
+                # allowed inside a conditional body: the graph would not instantiate). At the top
+                # level of a CUDA graph both are allowed; the forces are the same either way (every
+                # pair within h is found by any valid grid, and summed in fixed point).
+                if not conditional or (dev.is_cuda and dev.is_capturing):
                     self.rebuild(system, x)
                     return
                 check.launch()

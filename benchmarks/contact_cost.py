@@ -180,35 +180,46 @@ def main(argv=None):
     for size in [int(s) for s in args.sizes.split(",")]:
         bare = None
         for kind in kinds:
-            system = cloth_on(kind, size, mesh).build(device=args.device)
-            system.watchdog_every = 0
-            solver = pd.SymplecticEuler()
-            dt = args.dt or 0.5 * system.max_stable_dt(solver)
-            system.run(solver, dt, args.warmup)
-            x = system.positions()
-            contact = float(np.mean(x[:, 0] < 0.0))
-            ms = 1e3 * timed(lambda k: system.run(solver, dt, k), args.steps, args.repeats, dev)
-            if kind == "none":
-                bare = ms
-            row = dict(size=size, collider=kind, particles=system.particle_count, dt=dt, in_contact=contact,
-                       step_ms=ms, vs_bare=ms / bare if bare else float("nan"),
-                       finite=bool(np.isfinite(system.positions()).all()))
-            if args.newton:
-                peer = newton_stepper(cloth_on(kind, size, mesh).build(device=args.device), kind, args.device)
-                row["newton_ms"] = float("nan")
-                if peer is not None:
-                    peer(args.warmup, dt)
-                    row["newton_ms"] = 1e3 * timed(lambda k: peer(k, dt), args.steps, args.repeats, dev)
-                row["newton_vs_pd"] = row["newton_ms"] / ms
+            try:
+                row = measure(kind, size, mesh, args, dev, bare)
+            except Exception as exc:  # one failing collider must not lose the table: the error goes in its row
+                row = dict(size=size, collider=kind, error=f"{type(exc).__name__}: {exc}".replace("\n", " "))
+            if kind == "none" and "step_ms" in row:
+                bare = row["step_ms"]
             rows.append(row)
             print(rows[-1], flush=True)
     print(f"\nshape collider cost (symplectic Euler, float32, fast path) on {device_name(args.device)}, "
           f"warp {wp.config.version}")
-    keys = list(rows[0])
+    keys = list(dict.fromkeys(k for r in rows for k in r if k != "error"))
     print("  ".join(f"{k:>12}" for k in keys))
     for r in rows:
-        print("  ".join(f"{r[k]:>12.4g}" if isinstance(r[k], float) else f"{str(r[k]):>12}" for k in keys))
+        cells = [f"{r[k]:>12.4g}" if isinstance(r.get(k), float) else f"{str(r.get(k, '-')):>12}" for k in keys]
+        if "error" in r:
+            cells = cells[:2] + [f"failed: {r['error'][:200]}"]
+        print("  ".join(cells))
 
+
+def measure(kind: str, size: int, mesh, args, dev, bare: float | None) -> dict:
+    """One row of the table: the collider ``kind`` under a size x size cloth, timed."""
+    system = cloth_on(kind, size, mesh).build(device=args.device)
+    system.watchdog_every = 0
+    solver = pd.SymplecticEuler()
+    dt = args.dt or 0.5 * system.max_stable_dt(solver)
+    system.run(solver, dt, args.warmup)
+    x = system.positions()
+    contact = float(np.mean(x[:, 0] < 0.0))
+    ms = 1e3 * timed(lambda k: system.run(solver, dt, k), args.steps, args.repeats, dev)
+    row = dict(size=size, collider=kind, particles=system.particle_count, dt=dt, in_contact=contact,
+               step_ms=ms, vs_bare=ms / bare if bare else float("nan"),
+               finite=bool(np.isfinite(system.positions()).all()))
+    if args.newton:
+        peer = newton_stepper(cloth_on(kind, size, mesh).build(device=args.device), kind, args.device)
+        row["newton_ms"] = float("nan")
+        if peer is not None:
+            peer(args.warmup, dt)
+            row["newton_ms"] = 1e3 * timed(lambda k: peer(k, dt), args.steps, args.repeats, dev)
+        row["newton_vs_pd"] = row["newton_ms"] / ms
+    return row
 
 if __name__ == "__main__":
     main()

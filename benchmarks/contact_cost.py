@@ -209,6 +209,7 @@ def measure(kind: str, size: int, mesh, args, dev, bare: float | None) -> dict:
     x = system.positions()
     contact = float(np.mean(x[:, 0] < 0.0))
     ms = 1e3 * timed(lambda k: system.run(solver, dt, k), args.steps, args.repeats, dev)
+    bare = ms if kind == "none" else bare
     row = dict(size=size, collider=kind, particles=system.particle_count, dt=dt, in_contact=contact,
                step_ms=ms, vs_bare=ms / bare if bare else float("nan"),
                finite=bool(np.isfinite(system.positions()).all()))

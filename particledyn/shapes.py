@@ -231,8 +231,12 @@ class MeshCollider(Shape):
 
     def _bind(self, system) -> None:
         super()._bind(system)
+        # the SAH tree on every device (Warp builds it on the host; on CUDA its default is the faster-built,
+        # slower-queried LBVH): the mesh is static, built once and queried twice a particle a step, and
+        # the CPU and the GPU then search the same tree (the same closest face)
         self._mesh = wp.Mesh(points=wp.array(self.vertices, dtype=wp.vec3f, device=system.device),
-                             indices=wp.array(self.faces.reshape(-1), dtype=wp.int32, device=system.device))
+                             indices=wp.array(self.faces.reshape(-1), dtype=wp.int32, device=system.device),
+                             bvh_constructor="sah")
 
     def _mesh_id(self) -> int:
         return int(self._mesh.id)

@@ -20,12 +20,12 @@ H, K, SPACING, DT = 0.04, 800.0, 0.05, 1e-3
 GRAPH_STEPS = 16
 
 
-def two_patches(device: str) -> tuple[pd.ParticleSystem, np.ndarray, np.ndarray]:
+def two_patches(device: str, nx: int = 5) -> tuple[pd.ParticleSystem, np.ndarray, np.ndarray]:
     """Patch A nailed flat at y = 0; patch B above it (offset by half a cell), falling on it."""
     b = pd.Builder()
-    a = b.add_cloth_grid(5, 5, SPACING, origin=(0.0, 0.0, 0.0), mass=0.01, stiffness=200.0, damping=0.05)
+    a = b.add_cloth_grid(nx, nx, SPACING, origin=(0.0, 0.0, 0.0), mass=0.01, stiffness=200.0, damping=0.05)
     b.nail(a.reshape(-1))
-    top = b.add_cloth_grid(5, 5, SPACING, origin=(0.02, 0.06, 0.02), mass=0.01, stiffness=200.0, damping=0.05)
+    top = b.add_cloth_grid(nx, nx, SPACING, origin=(0.02, 0.06, 0.02), mass=0.01, stiffness=200.0, damping=0.05)
     b.add_force(pd.Gravity((0.0, -9.81, 0.0)))
     b.self_contact(H, stiffness=K, damping=0.05)
     return b.build(device=device), a.reshape(-1), top.reshape(-1)
@@ -43,6 +43,12 @@ def test_self_contact_graph_replays_match_eager_launches_and_the_reference():
     stepper.graph_steps = GRAPH_STEPS
     assert stepper.capturable
     graphed.run(solver, DT, 60)  # fall until touching: 60 steps = graphs after the first eager step
+    # another scene's grid built on the host between captures and replays (its descriptor in Warp's
+    # static copy source): the replays must still use this scene's own grid
+    other, _, _ = two_patches("cuda:0", nx=7)
+    other_solver = pd.SymplecticEuler()
+    other.stepper(other_solver, DT).graph_steps = 0
+    other.run(other_solver, DT, 3)
     graphed.run(solver, DT, steps)
 
     eager_solver = pd.SymplecticEuler()

@@ -19,6 +19,7 @@ launches and the CPU's graphs keep the drift check.
 
 from __future__ import annotations
 
+import ctypes
 import math
 
 import numpy as np
@@ -34,6 +35,18 @@ __all__ = ["SelfContact", "exclusion_lists"]
 #: Hash grid cells per particle at most (the grid's memory: 8 bytes a cell), and at least.
 _CELLS_PER_PARTICLE = 4
 _MIN_CELLS = 4096
+
+
+def _descriptor_size(scalar) -> int:
+    """Bytes of Warp's device-side hash grid descriptor (``HashGrid_t<T>`` in native/hashgrid.h: five
+    pointers, seven ints, the context pointer, then cell width and its inverse of the scalar type)."""
+    width = ctypes.c_double if scalar == wp.float64 else ctypes.c_float
+
+    class Descriptor(ctypes.Structure):
+        _fields_ = [("pointers", ctypes.c_void_p * 5), ("ints", ctypes.c_int * 7), ("context", ctypes.c_void_p),
+                    ("widths", width * 2)]
+
+    return ctypes.sizeof(Descriptor)
 
 
 def exclusion_lists(pairs: np.ndarray, particle_count: int, rings: int) -> tuple[np.ndarray, np.ndarray]:
@@ -125,6 +138,16 @@ class SelfContact(Force):
         self.rebuilds = 0
         self._energy_grid = None  # the energy's own grid (a recorder's thread may ask while steps run)
         self.rebuild(system, wp.array(system.positions(), dtype=p.vec3, device=dev))
+        self._descriptor = None
+        if dev.is_cuda:
+            # A build captured in a CUDA graph ends by copying the grid's descriptor from one static host
+            # variable per scalar type, read at replay: whatever grid was built last on the host (another
+            # scene's, the energy's) by then. The graph copies this grid's own descriptor back after it
+            # (the build leaves it unchanged: same points, cell width and buffers).
+            size = _descriptor_size(p.scalar)
+            self._descriptor_view = wp.array(ptr=int(self.grid.id), dtype=wp.uint8, shape=(size,), device=dev)
+            self._descriptor = wp.empty(size, dtype=wp.uint8, device=dev)
+            wp.copy(self._descriptor, self._descriptor_view)
 
     def _grid_dims(self, system) -> tuple[int, int, int]:
         """Cells per axis from the scene's extent at build, at most ~4 cells a particle (hashing wraps
@@ -188,6 +211,8 @@ class SelfContact(Force):
                 # pair within h is found by any valid grid, and summed in fixed point).
                 if not conditional or (dev.is_cuda and dev.is_capturing):
                     self.rebuild(system, x)
+                    if self._descriptor is not None and dev.is_capturing:
+                        wp.copy(self._descriptor_view, self._descriptor)
                     return
                 check.launch()
                 wp.capture_if(self._flag, on_true=lambda: self.rebuild(system, x))

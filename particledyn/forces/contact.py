@@ -12,11 +12,14 @@ over the particles checks whether any moved more than 0.9 margin since the last 
 list "skin" criterion) and, if so, rebuilds it (a conditional node in captured graphs). For
 particles of speed at most v at step dt that is a rebuild every k ~ 0.9 margin / (v dt) steps;
 nothing is missed however fast they move (a particle faster than that only makes rebuilds more
-frequent). The reference path (``apply``) rebuilds at every evaluation.
+frequent). The reference path (``apply``) rebuilds at every evaluation, and so do CUDA graphs
+(``HashGrid.build`` cannot sit in a conditional node's body there: see ``prepare``); eager CUDA
+launches and the CPU's graphs keep the drift check.
 """
 
 from __future__ import annotations
 
+import ctypes
 import math
 
 import numpy as np
@@ -32,6 +35,18 @@ __all__ = ["SelfContact", "exclusion_lists"]
 #: Hash grid cells per particle at most (the grid's memory: 8 bytes a cell), and at least.
 _CELLS_PER_PARTICLE = 4
 _MIN_CELLS = 4096
+
+
+def _descriptor_size(scalar) -> int:
+    """Bytes of Warp's device-side hash grid descriptor (``HashGrid_t<T>`` in native/hashgrid.h: five
+    pointers, seven ints, the context pointer, then cell width and its inverse of the scalar type)."""
+    width = ctypes.c_double if scalar == wp.float64 else ctypes.c_float
+
+    class Descriptor(ctypes.Structure):
+        _fields_ = [("pointers", ctypes.c_void_p * 5), ("ints", ctypes.c_int * 7), ("context", ctypes.c_void_p),
+                    ("widths", width * 2)]
+
+    return ctypes.sizeof(Descriptor)
 
 
 def exclusion_lists(pairs: np.ndarray, particle_count: int, rings: int) -> tuple[np.ndarray, np.ndarray]:
@@ -123,6 +138,16 @@ class SelfContact(Force):
         self.rebuilds = 0
         self._energy_grid = None  # the energy's own grid (a recorder's thread may ask while steps run)
         self.rebuild(system, wp.array(system.positions(), dtype=p.vec3, device=dev))
+        self._descriptor = None
+        if dev.is_cuda:
+            # A build captured in a CUDA graph ends by copying the grid's descriptor from one static host
+            # variable per scalar type, read at replay: whatever grid was built last on the host (another
+            # scene's, the energy's) by then. The graph copies this grid's own descriptor back after it
+            # (the build leaves it unchanged: same points, cell width and buffers).
+            size = _descriptor_size(p.scalar)
+            self._descriptor_view = wp.array(ptr=int(self.grid.id), dtype=wp.uint8, shape=(size,), device=dev)
+            self._descriptor = wp.empty(size, dtype=wp.uint8, device=dev)
+            wp.copy(self._descriptor, self._descriptor_view)
 
     def _grid_dims(self, system) -> tuple[int, int, int]:
         """Cells per axis from the scene's extent at build, at most ~4 cells a particle (hashing wraps
@@ -178,8 +203,16 @@ class SelfContact(Force):
             conditional = dev.is_cpu or wp.is_conditional_graph_supported()
 
             def run():
-                if not conditional:  # no conditional graph nodes: rebuild before every evaluation
+                # Rebuild unconditionally where no conditional node can hold the build: a device without
+                # conditional graph nodes, and any CUDA graph capture (the build copies the grid's
+                # descriptor from pageable host memory and may allocate its sort's scratch, neither
+                # allowed inside a conditional body: the graph would not instantiate). At the top
+                # level of a CUDA graph both are allowed; the forces are the same either way (every
+                # pair within h is found by any valid grid, and summed in fixed point).
+                if not conditional or (dev.is_cuda and dev.is_capturing):
                     self.rebuild(system, x)
+                    if self._descriptor is not None and dev.is_capturing:
+                        wp.copy(self._descriptor_view, self._descriptor)
                     return
                 check.launch()
                 wp.capture_if(self._flag, on_true=lambda: self.rebuild(system, x))

@@ -65,10 +65,45 @@ def _expand(rows_or_cols: np.ndarray, indptr: np.ndarray):
 def _grouped(keys: np.ndarray):
     """(distinct keys sorted, CSR offsets of each key's terms, the order that groups the terms stably)."""
     order = np.argsort(keys, kind="stable")
-    distinct, counts = np.unique(keys[order], return_counts=True)
-    offsets = np.zeros(len(distinct) + 1, dtype=np.int32)
-    np.cumsum(counts, out=offsets[1:])
-    return distinct, offsets, order
+    ordered = keys[order]
+    first = np.flatnonzero(np.concatenate([[True], ordered[1:] != ordered[:-1]])) if len(ordered) else \
+        np.zeros(0, dtype=np.int64)
+    offsets = np.zeros(len(first) + 1, dtype=np.int32)
+    offsets[:-1] = first
+    offsets[-1] = len(ordered)
+    return ordered[first], offsets, order
+
+
+def _standard_aggregation(offsets: np.ndarray, columns: np.ndarray, n: int) -> np.ndarray:
+    """Each node's aggregate (-1: none) by PyAMG's standard aggregation (Vanek, Mandel and Brezina's
+    greedy pass over the graph with CSR ``offsets``, ``columns``; an isolated node joins none), shape [n]."""
+    from pyamg import amg_core
+
+    aggregate = np.empty(n, dtype=np.int32)
+    cpts = np.empty(n, dtype=np.int32)
+    amg_core.standard_aggregation(n, np.ascontiguousarray(offsets, dtype=np.int32),
+                                  np.ascontiguousarray(columns, dtype=np.int32), aggregate, cpts)
+    return aggregate
+
+
+def _tentative(aggregate: np.ndarray, candidates: np.ndarray, nc: int, precision):
+    """The tentative prolongator T of the translations (PyAMG's fit_candidates, vectorized): the fine
+    block i, the candidate b_i I, goes to its aggregate a as T_ia = b_i / sqrt(sum_(k in a) b_k^2) I;
+    returns (T as a scipy BSR of 3x3 blocks, sorted, [3 n x 3 nc]; the coarse candidates
+    sqrt(sum_(k in a) b_k^2), shape [nc])."""
+    import scipy.sparse
+
+    n = len(aggregate)
+    inside = aggregate >= 0
+    norm = np.sqrt(np.bincount(aggregate[inside], weights=candidates[inside] ** 2, minlength=nc))
+    rows = np.flatnonzero(inside)
+    cols = aggregate[inside].astype(np.int64)
+    scale = candidates[rows] / norm[cols]
+    data = scale[:, None, None] * np.eye(3)[None]
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(inside, out=indptr[1:])
+    T = scipy.sparse.bsr_matrix((data, cols, indptr), shape=(3 * n, 3 * nc))
+    return T, norm
 
 
 class _Galerkin:
@@ -92,6 +127,9 @@ class _Galerkin:
         self.p_values = p_values
         self.ap_values = wp.zeros(len(ap_keys), dtype=precision.mat33, device=dev)
         rows, cols = c_keys // nc, c_keys % nc
+        self.coarse_columns = cols
+        self.coarse_offsets = np.zeros(nc + 1, dtype=np.int64)
+        np.cumsum(np.bincount(rows, minlength=nc), out=self.coarse_offsets[1:])
         self.coarse = sparse.bsr_from_triplets(nc, nc, ints(rows), ints(cols),
                                                wp.zeros(len(c_keys), dtype=precision.mat33, device=dev),
                                                prune_numerical_zeros=False)
@@ -155,30 +193,6 @@ class _Prolongator:
                   outputs=[out], device=y.device)
 
 
-def _rho_dinv_a(A, iterations: int = 20, seed: int = 0) -> float:
-    """An estimate of the spectral radius of D^-1 A (D: A's 3x3 diagonal blocks) by power iteration on
-    the host (float64), 5% above the last Rayleigh quotient."""
-    import scipy.sparse
-
-    A = A.tobsr(blocksize=(3, 3))
-    n = A.shape[0] // 3
-    blocks = np.zeros((n, 3, 3))
-    rows = np.repeat(np.arange(n), np.diff(A.indptr))
-    on = A.indices == rows
-    blocks[rows[on]] = A.data[on]
-    det = np.linalg.det(blocks)
-    blocks[det == 0.0] = np.eye(3)
-    dinv = scipy.sparse.block_diag(list(np.linalg.inv(blocks)), format="bsr") if n < 64 else \
-        scipy.sparse.bsr_matrix((np.linalg.inv(blocks), np.arange(n), np.arange(n + 1)), shape=A.shape)
-    x = np.random.default_rng(seed).standard_normal(A.shape[0])
-    lam = 1.0
-    for _ in range(iterations):
-        y = dinv @ (A @ x)
-        lam = float(np.linalg.norm(y) / max(np.linalg.norm(x), 1e-300))
-        x = y / max(np.linalg.norm(y), 1e-300)
-    return 1.05 * lam
-
-
 class Multigrid:
     """The smoothed-aggregation hierarchy of one system matrix and its V-cycle.
 
@@ -201,43 +215,42 @@ class Multigrid:
     """
 
     def __init__(self, matrix, free: wp.array, *, sweeps: int = 1, max_coarse: int = 64,
-                 smoothing_weight: float = 4.0 / 3.0, strength: float = 0.0, coarse_sweep_growth: int = 2):
-        import pyamg
-
+                 smoothing_weight: float = 4.0 / 3.0, strength: float = 0.0, coarse_sweep_growth: int = 2,
+                 max_levels: int = 12):
         t0 = time.perf_counter()
         A0 = matrix.matrix
         self.device = A0.values.device
         self.precision = _precision_of(A0)
         self.free, self.sweeps, self.weight = free, max(1, int(sweeps)), float(smoothing_weight)
         self.growth = max(1, int(coarse_sweep_growth))
-        host = matrix.to_scipy().tocsr()
-        n = host.shape[0] // 3
-        B = np.zeros((3 * n, 3))
-        for c in range(3):
-            B[c::3, c] = 1.0
-        ml = pyamg.smoothed_aggregation_solver(host, B=B, symmetry="symmetric",
-                                               strength=("symmetric", {"theta": float(strength)}),
-                                               aggregate="standard", smooth=("jacobi", {"omega": PROLONGATOR_OMEGA, "weighting": "local"}),
-                                               presmoother=None, postsmoother=None, improve_candidates=None,
-                                               max_levels=12, max_coarse=3 * int(max_coarse), keep=True)
+        if float(strength) != 0.0:
+            raise ValueError(f"strength {strength}: only 0 (every coupling joins aggregates) is supported")
         p, dev = self.precision, self.device
+        n = A0.nrow
         self.levels = [_Level(A0, n, p, dev)]
-        hosts = [host]
-        for lv in ml.levels[:-1]:
-            P = lv.P.tobsr(blocksize=(3, 3))  # (PyAMG's smoothed P: the set-up's rho estimates only)
-            T = lv.T.tobsr(blocksize=(3, 3))
-            T.sort_indices()
+        # level 0's graph: every coupling between free particles (a nailed row is filtered to its
+        # diagonal: an isolated node, in no aggregate)
+        offsets, columns = A0.offsets.numpy()[: n + 1].astype(np.int64), A0.columns.numpy()[: A0.nnz].astype(np.int64)
+        free_np = free.numpy() != 0
+        rows = np.repeat(np.arange(n), np.diff(offsets))
+        keep = free_np[rows] & free_np[columns]
+        candidates = np.ones(n)  # the translations' weight b_i of each block (b_i I), PyAMG's candidates
+        graph = (np.concatenate([[0], np.cumsum(np.bincount(rows[keep], minlength=n))]), columns[keep])
+        while n > int(max_coarse) and len(self.levels) < int(max_levels):
+            aggregate = _standard_aggregation(*graph, n)
+            nc = int(aggregate.max()) + 1 if aggregate.size else 0
+            if nc == 0 or nc >= n:
+                break
+            T, candidates = _tentative(aggregate, candidates, nc, p)
             level = self.levels[-1]
             A = level.A
             a_offsets, a_columns = A.offsets.numpy()[: level.n + 1], A.columns.numpy()[: A.nnz]
             level.prolongator = pro = _Prolongator(a_offsets, a_columns, T, p, dev)
             level.P = pro.matrix
-            level.galerkin = _Galerkin(a_offsets, a_columns, pro.ptr, pro.cols_np, pro.nc, pro.matrix.values, p, dev)
-            nc = P.shape[1] // 3
-            self.levels.append(_Level(level.galerkin.coarse, nc, p, dev))
-            hosts.append((P.T @ hosts[-1] @ P).tocsr())
-        for level, h in zip(self.levels, hosts):
-            level.omega = self.weight / _rho_dinv_a(h)
+            level.galerkin = gal = _Galerkin(a_offsets, a_columns, pro.ptr, pro.cols_np, pro.nc, pro.matrix.values,
+                                             p, dev)
+            self.levels.append(_Level(gal.coarse, nc, p, dev))
+            graph, n = (gal.coarse_offsets, gal.coarse_columns), nc
         coarse = self.levels[-1]
         nc = coarse.n
         rows, cols = np.divmod(np.arange(nc * nc), nc)
@@ -247,7 +260,7 @@ class Multigrid:
             wp.zeros(nc * nc, dtype=p.mat33, device=dev), prune_numerical_zeros=False)
         self.matrix, self.key, self.calls = matrix, None, 0
         self.refresh_seconds = 0.0
-        self.refresh()
+        self.refresh(estimate=True)
         self.setup_seconds = time.perf_counter() - t0
 
     @staticmethod
@@ -275,13 +288,16 @@ class Multigrid:
         nc = self.levels[-1].n
         return total + nc * nc * (9 * s + 4)
 
-    def refresh(self) -> None:
+    def refresh(self, estimate: bool = False) -> None:
         """Recomputes the coarse operators A_(l+1) = R_l A_l P_l from level 0's current values, every
-        level's W = w D^-1 and the coarsest level's dense inverse (one host round trip, small)."""
+        level's W = w D^-1 and the coarsest level's dense inverse (one host round trip, small); with
+        ``estimate`` (the set-up) first each level's weight w = smoothing_weight / rho(D^-1 A)."""
         t0 = time.perf_counter()
         dev, s = self.device, self.precision.scalar
         for l, level in enumerate(self.levels):
             A = level.A
+            if estimate:
+                level.omega = self.weight / self._rho_dinv_a(level)
             wp.launch(kernels.weighted_inverse_diagonal, dim=level.n, inputs=[A.offsets, A.columns, A.values,
                                                                               s(level.omega)],
                       outputs=[level.winv], device=dev)
@@ -304,6 +320,31 @@ class Multigrid:
         inv = inv.reshape(nc, 3, nc, 3).transpose(0, 2, 1, 3)
         coarse.inverse.values.assign(inv.reshape(nc * nc, 3, 3).astype(self.precision.np_dtype))
         self.refresh_seconds = time.perf_counter() - t0
+
+    def _rho_dinv_a(self, level, iterations: int = 20, seed: int = 0) -> float:
+        """An estimate of the spectral radius of D^-1 A at ``level`` (D: its 3x3 diagonal blocks) by
+        power iteration on the device (normalized on the host every 5 iterations), 5% above the last
+        Rayleigh quotient."""
+        dev, s, A, n = self.device, self.precision.scalar, level.A, level.n
+        wp.launch(kernels.weighted_inverse_diagonal, dim=n, inputs=[A.offsets, A.columns, A.values, s(1.0)],
+                  outputs=[level.winv], device=dev)
+        x = np.random.default_rng(seed).standard_normal((n, 3))
+        level.x.assign(x.astype(self.precision.np_dtype))
+        lam = 1.0
+        for k in range(iterations):
+            last = k == iterations - 1
+            if k % 5 == 0 or last:
+                x = level.x.numpy().astype(np.float64)
+                norm = max(float(np.linalg.norm(x)), 1e-300)
+                level.x.assign((x / norm).astype(self.precision.np_dtype))
+            wp.launch(kernels.product, dim=n, inputs=[A.offsets, A.columns, A.values, level.x, s(1.0), s(0.0)],
+                      outputs=[level.y], device=dev)
+            wp.launch(kernels.smooth_from_zero, dim=n, inputs=[level.winv, level.y], outputs=[level.x], device=dev)
+            if last:
+                lam = float(np.linalg.norm(level.x.numpy().astype(np.float64)))
+        level.x.zero_()
+        level.y.zero_()
+        return 1.05 * lam
 
     def apply(self, r: wp.array, z: wp.array) -> None:
         """z = B r, one V-cycle (B symmetric positive definite on the free subspace; nailed rows 0)."""

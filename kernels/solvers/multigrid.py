@@ -311,3 +311,75 @@ def transposed_product(
     for k in range(offsets[j], offsets[j + 1]):
         acc = acc + wp.transpose(p_values[blocks[k]]) * y[rows[k]]
     x[j] = acc
+
+
+def make_fine_kernels(ev, jac):
+    """The finest level's smoother sweep and residual by the system's matrix-free product (the
+    product of the fused implicit step, ``jac.product``: the forces' Jacobian terms and the mass
+    term), for one force set: no assembled blocks read in the V-cycle's finest level."""
+    from .. import stepper
+
+    J, vec3, scalar, mat33, product = jac.struct, ev.vec3, ev.scalar, jac.mat33, jac.product
+
+    # y_out_i = S_i (y_i + W_i (b_i - (A y)_i))   (A y = M y + kx df/dx y + kv df/dv y, matrix-free)
+    @wp.kernel(module="unique", module_options=stepper.KERNEL_OPTIONS)
+    def fine_smooth(
+        # Model:
+        mass: wp.array(dtype=scalar),
+        free: wp.array(dtype=scalar),
+        jacobians: J,
+        winv: wp.array(dtype=mat33),
+        # State in:
+        x: wp.array(dtype=vec3),
+        v: wp.array(dtype=vec3),
+        kx: scalar,
+        kv: scalar,
+        b: wp.array(dtype=vec3),
+        y: wp.array(dtype=vec3),
+        # out:
+        y_out: wp.array(dtype=vec3),
+    ):
+        i = wp.tid()
+        out = vec3()
+        if free[i] != scalar(0.0):
+            yi = y[i]
+            q = product(jacobians, i, x, v, y, x[i], v[i], yi, kx, kv, mass[i] * yi)
+            out = yi + winv[i] * (b[i] - q)
+        y_out[i] = out
+
+    # r_i = S_i (b_i - (A y)_i)   (matrix-free)
+    @wp.kernel(module="unique", module_options=stepper.KERNEL_OPTIONS)
+    def fine_residual(
+        # Model:
+        mass: wp.array(dtype=scalar),
+        free: wp.array(dtype=scalar),
+        jacobians: J,
+        # State in:
+        x: wp.array(dtype=vec3),
+        v: wp.array(dtype=vec3),
+        kx: scalar,
+        kv: scalar,
+        b: wp.array(dtype=vec3),
+        y: wp.array(dtype=vec3),
+        # out:
+        r_out: wp.array(dtype=vec3),
+    ):
+        i = wp.tid()
+        out = vec3()
+        if free[i] != scalar(0.0):
+            yi = y[i]
+            out = b[i] - product(jacobians, i, x, v, y, x[i], v[i], yi, kx, kv, mass[i] * yi)
+        r_out[i] = out
+
+    return fine_smooth, fine_residual
+
+
+_fine: dict = {}
+
+
+def fine_kernels(ev, jac):
+    """:func:`make_fine_kernels`, made once per (generated evaluation, Jacobian composition)."""
+    key = (ev.key, jac.key)
+    if key not in _fine:
+        _fine[key] = make_fine_kernels(ev, jac)
+    return _fine[key]

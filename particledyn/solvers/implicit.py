@@ -109,6 +109,7 @@ class ImplicitEuler(Solver):
         self.preconditioner = _check_preconditioner(preconditioner)
         self.refresh_every = validate.count(refresh_every, "implicit-euler: refresh_every", minimum=1)
         self._mg = None
+        self._fine = None
         tol = validate.finite(tol, "implicit-euler: tol")
         max_iter = validate.count(max_iter, "implicit-euler: max_iter", minimum=1)
         if check_every is not None:
@@ -245,25 +246,59 @@ class ImplicitEuler(Solver):
 
     def _solve_multigrid(self, system, y, h, pcg):
         """The PCG with the multigrid preconditioner: the matrix assembled at ``y``
-        (``system.system_matrix``), z = B r by a V-cycle, q = S A p by the assembled matrix."""
+        (``system.system_matrix``: the coarse levels' Galerkin products read it), z = B r by a V-cycle
+        whose finest level is matrix-free, q = S A p by the system's matrix-free product (the fused
+        step's; the assembled matrix's where the forces have no fused Jacobian terms)."""
         from .multigrid import hierarchy
 
-        dev, n = system.device, system.particle_count
+        dev, n, s = system.device, system.particle_count, system.scalar
         matrix = system.system_matrix(y, -h * h, -h)
         self._mg = mg = hierarchy(self._mg, system, matrix, self.refresh_every)
         first_direction, dot_rz, matrix_product = mg.cg_kernels(system.precision, dev.is_cpu)
+        fine = self._fine_level(system)
+        mg.fine = fine
         pcg.pinv.zero_()  # the PCG's own preconditioner off: z = 0, replaced by the V-cycle's z = B r
         vcycle = lambda: mg.apply(pcg.r, pcg.z)  # noqa: E731
         rz = pcg.record(dot_rz, [n, pcg.flags, pcg.r, pcg.z, pcg.rz_part])
-        A = matrix.matrix  # q = S A p by the assembled matrix (the matrix-free product's, to rounding)
-        product = pcg.record(matrix_product, [n, pcg.flags, A.offsets, A.columns, A.values, system.free, pcg.p,
-                                              pcg.q, pcg.pq_part])
+        if fine is not None:  # q = S A p matrix-free, and the partial sums of p . q
+            fine.bind(y, -h * h, -h)
+            kernel = _cached(kernels.make_implicit_product, fine.ev, fine.jac, pcg.k)
+            product = [*fine.scatter_launches(pcg.p, pcg.flags[cg_kernels.DONE:], cg_kernels.RUNNING),
+                       pcg.record(kernel, [system.mass, system.free, fine.jac.value, n, pcg.flags, fine.x, fine.v,
+                                           pcg.p, s(-h * h), s(-h), pcg.q, pcg.pq_part])]
+        else:  # q = S A p by the assembled matrix (the matrix-free product's, to rounding)
+            A = matrix.matrix
+            product = [pcg.record(matrix_product, [n, pcg.flags, A.offsets, A.columns, A.values, system.free, pcg.p,
+                                                   pcg.q, pcg.pq_part])]
         pcg.init_launch()
         vcycle()
         pcg.record(first_direction, [n, pcg.r, pcg.z, pcg.p, pcg.rz_part])()
         pcg.start_launch()()
-        body = [product, pcg.alpha_launch, pcg.update_launch, vcycle, rz, pcg.beta_launch, pcg.direction_launch]
+        body = [*product, pcg.alpha_launch, pcg.update_launch, vcycle, rz, pcg.beta_launch, pcg.direction_launch]
         pcg.run_host(body, self.check_every or (1 if dev.is_cpu else 4))
+
+    def _fine_level(self, system):
+        """The multigrid's matrix-free finest level (:class:`multigrid.FineLevel`) of ``system``, made
+        once per system and parameters; None where the forces have no fused Jacobian terms."""
+        from ..fused import NotFusable
+        from ..kernels import stepper as stepper_kernels
+        from .multigrid import FineLevel
+
+        key = (getattr(system, "model_version", 0), getattr(system, "_nail_version", 0),
+               getattr(system, "_param_version", 0), system.precision.name)
+        got = self._fine
+        if got is not None and got[0]() is system and got[1] == key:
+            return got[2]
+        fine = None
+        try:
+            jac = compose_jacobians(system)
+            if jac is not None:
+                ev = stepper_kernels.evaluation(system.composition(), system.precision, system.device.is_cpu)
+                fine = FineLevel(system, ev, jac)
+        except NotFusable:
+            fine = None
+        self._fine = (weakref.ref(system), key, fine)
+        return fine
 
     def convergence_error(self, system, pcg: PCG, status: int, iterations: int, residual: float):
         """The :class:`ConvergenceError` of a solve that stopped with ``status`` at the system's

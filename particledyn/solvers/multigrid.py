@@ -28,7 +28,7 @@ import warp.sparse as sparse
 
 from ..kernels.solvers import multigrid as kernels
 
-__all__ = ["Multigrid"]
+__all__ = ["FineLevel", "Multigrid"]
 
 
 #: The prolongator smoother's weight over the local (Gershgorin) bound of rho(D^-1 A) (PyAMG's "local"
@@ -259,6 +259,7 @@ class Multigrid:
             wp.array(cols.astype(np.int32), dtype=wp.int32, device=dev),
             wp.zeros(nc * nc, dtype=p.mat33, device=dev), prune_numerical_zeros=False)
         self.matrix, self.key, self.calls = matrix, None, 0
+        self.fine = None
         self.refresh_seconds = 0.0
         self.refresh(estimate=True)
         self.setup_seconds = time.perf_counter() - t0
@@ -367,18 +368,27 @@ class Multigrid:
             wp.launch(kernels.product, dim=n, inputs=[inv.offsets, inv.columns, inv.values, b, s(1.0), s(0.0)],
                       outputs=[out], device=dev)
             return
-        csr = [A.offsets, A.columns, A.values, level.winv, b]
+        fine = self.fine if l == 0 else None
+        if fine is not None:  # the finest level matrix-free (the system's product, no assembled blocks)
+            smooth = lambda src, dst: fine.smooth(level.winv, b, src, dst)  # noqa: E731
+            residual = lambda src, dst: fine.residual(b, src, dst)  # noqa: E731
+        else:
+            csr = [A.offsets, A.columns, A.values, level.winv, b]
+            smooth = lambda src, dst: wp.launch(kernels.smooth, dim=n, inputs=[*csr, src], outputs=[dst],  # noqa: E731
+                                                device=dev)
+            residual = lambda src, dst: wp.launch(kernels.residual, dim=n,  # noqa: E731
+                                                  inputs=[A.offsets, A.columns, A.values, b, src], outputs=[dst],
+                                                  device=dev)
         # pre-smoothing: x = W b, then x += W (b - A x) (Jacobi sweeps between the buffers x and y)
         x, y = level.x, level.y
         sweeps = self.level_sweeps(l)
         wp.launch(kernels.smooth_from_zero, dim=n, inputs=[level.winv, b], outputs=[x], device=dev)
         for _ in range(sweeps - 1):
-            wp.launch(kernels.smooth, dim=n, inputs=[*csr, x], outputs=[y], device=dev)
+            smooth(x, y)
             x, y = y, x
         # coarse correction: x += P (next level's V-cycle of R (b - A x))
         nxt = self.levels[l + 1]
-        wp.launch(kernels.residual, dim=n, inputs=[A.offsets, A.columns, A.values, b, x], outputs=[level.r],
-                  device=dev)
+        residual(x, level.r)
         P = level.P
         level.prolongator.restrict(level.r, nxt.b)
         self._cycle(l + 1, nxt.b, nxt.e)
@@ -387,8 +397,62 @@ class Multigrid:
         # post-smoothing, the same sweeps, the last one into out
         for k in range(sweeps):
             dst = out if k == sweeps - 1 else y
-            wp.launch(kernels.smooth, dim=n, inputs=[*csr, x], outputs=[dst], device=dev)
+            smooth(x, dst)
             x, y = dst, x
+
+
+class FineLevel:
+    """The finest level's products without the assembled matrix: the system's matrix-free product
+    A y = M y + kx df/dx y + kv df/dv y (the fused implicit step's: its generated Jacobian terms, and
+    on the CPU their scatter pass first), for the V-cycle's smoother and residual and the CG's q = S A p.
+
+    Args:
+        system: The system (its forces' Jacobian terms are composed once, ``compose_jacobians``).
+        ev: Its fused evaluation (``kernels.stepper.evaluation``); ``jac`` its Jacobian composition.
+    """
+
+    def __init__(self, system, ev, jac):
+        from ..kernels.solvers import implicit as implicit_kernels
+
+        self.system, self.ev, self.jac = system, ev, jac
+        self.smooth_kernel, self.residual_kernel = kernels.fine_kernels(ev, jac)
+        self.scatter = implicit_kernels.make_jacobian_scatter(ev, jac) if jac.scatter_count else None
+        self._go = wp.zeros(1, dtype=wp.int32, device=system.device)
+        self.x = self.v = None
+        self.kx = self.kv = ev.scalar(0.0)
+
+    def bind(self, state: wp.array, kx: float, kv: float) -> None:
+        """The state (phase-space, ``get_state``'s layout) and weights of the products that follow."""
+        self.x, self.v = self.system.views(state)
+        self.kx, self.kv = self.ev.scalar(kx), self.ev.scalar(kv)
+
+    def scatter_launches(self, y: wp.array, guard: wp.array | None = None, go: int = 0) -> list:
+        """The scatter terms' pass for products with ``y`` (zero the accumulators, then every element;
+        nothing unless guard[0] == go); empty without scatter terms."""
+        if self.scatter is None:
+            return []
+        guard = self._go if guard is None else guard
+        launch = wp.launch(self.scatter, dim=self.jac.scatter_count,
+                           inputs=[self.jac.value, guard, go, self.x, self.v, y, self.kx, self.kv],
+                           device=self.system.device, record_cmd=True).launch
+        return [acc.zero_ for acc in self.jac.accumulators] + [launch]
+
+    def _run(self, kernel, inputs, y, out) -> None:
+        for launch in self.scatter_launches(y):
+            launch()
+        wp.launch(kernel, dim=self.system.particle_count, inputs=inputs, outputs=[out], device=self.system.device)
+
+    def smooth(self, winv: wp.array, b: wp.array, y: wp.array, out: wp.array) -> None:
+        """out = S (y + W (b - A y))."""
+        sy = self.system
+        self._run(self.smooth_kernel, [sy.mass, sy.free, self.jac.value, winv, self.x, self.v, self.kx, self.kv, b, y],
+                  y, out)
+
+    def residual(self, b: wp.array, y: wp.array, out: wp.array) -> None:
+        """out = S (b - A y)."""
+        sy = self.system
+        self._run(self.residual_kernel, [sy.mass, sy.free, self.jac.value, self.x, self.v, self.kx, self.kv, b, y],
+                  y, out)
 
 
 def _precision_of(A):

@@ -224,72 +224,82 @@ def multigrid_cg_kernels(precision, cpu: bool):
     return _made[key]
 
 
-# (A P)_k = sum over k's terms t of A[a_t] P[p_t]   (terms in a fixed order: the Galerkin product's first
-# half, one thread per block of A P)
+# the position of column c in the sorted columns[lo:hi] (binary search; -1 if absent)
+@wp.func
+def find_column(columns: wp.array(dtype=wp.int32), lo: int, hi: int, c: int):
+    a = lo
+    b = hi
+    while a < b:
+        m = (a + b) // 2
+        if columns[m] < c:
+            a = m + 1
+        else:
+            b = m
+    found = -1
+    if a < hi:
+        if columns[a] == c:
+            found = a
+    return found
+
+
+# C_is = sum over row i's blocks k of L (column j_k) of L_k R_(j_k, c_s)   (L_k = values[blocks[k]],
+# transposed if transpose != 0; C on its fixed pattern; one thread per row of C, a fixed order)
 @wp.kernel
-def galerkin_ap(
+def sparse_product_rows(
     # Model:
-    offsets: wp.array(dtype=wp.int32),
-    a_index: wp.array(dtype=wp.int32),
-    p_index: wp.array(dtype=wp.int32),
-    p_values: wp.array(dtype=Any),
+    l_offsets: wp.array(dtype=wp.int32),
+    l_columns: wp.array(dtype=wp.int32),
+    l_blocks: wp.array(dtype=wp.int32),
+    transpose: int,
+    r_offsets: wp.array(dtype=wp.int32),
+    r_columns: wp.array(dtype=wp.int32),
+    c_offsets: wp.array(dtype=wp.int32),
+    c_columns: wp.array(dtype=wp.int32),
     # State in:
-    a_values: wp.array(dtype=Any),
+    l_values: wp.array(dtype=Any),
+    r_values: wp.array(dtype=Any),
     # out:
-    ap_out: wp.array(dtype=Any),
+    c_out: wp.array(dtype=Any),
 ):
-    k = wp.tid()
-    acc = type(p_values[0])()
-    for t in range(offsets[k], offsets[k + 1]):
-        acc = acc + a_values[a_index[t]] * p_values[p_index[t]]
-    ap_out[k] = acc
+    i = wp.tid()
+    lo = c_offsets[i]
+    hi = c_offsets[i + 1]
+    for s in range(lo, hi):
+        c_out[s] = type(r_values[0])()
+    for k in range(l_offsets[i], l_offsets[i + 1]):
+        a = l_values[l_blocks[k]]
+        if transpose != 0:
+            a = wp.transpose(a)
+        j = l_columns[k]
+        for m in range(r_offsets[j], r_offsets[j + 1]):
+            s = find_column(c_columns, lo, hi, r_columns[m])
+            c_out[s] = c_out[s] + a * r_values[m]
 
 
-# (P^T A P)_k = sum over k's terms t of P[p_t]^T (A P)[q_t]   (the second half, one thread per coarse block)
-@wp.kernel
-def galerkin_ptap(
-    # Model:
-    offsets: wp.array(dtype=wp.int32),
-    p_index: wp.array(dtype=wp.int32),
-    q_index: wp.array(dtype=wp.int32),
-    p_values: wp.array(dtype=Any),
-    # State in:
-    ap_values: wp.array(dtype=Any),
-    # out:
-    coarse_out: wp.array(dtype=Any),
-):
-    k = wp.tid()
-    acc = type(p_values[0])()
-    for t in range(offsets[k], offsets[k + 1]):
-        acc = acc + wp.transpose(p_values[p_index[t]]) * ap_values[q_index[t]]
-    coarse_out[k] = acc
-
-
-# P_k = T_k - W_i sum over k's terms t of A[a_t] T[t_t]   (the prolongator smoothed by the current A:
-# P = (I - w D^-1 A) T on the fixed pattern of A T; T_k = 0 where T has no block k; i = row of k)
+# P_is = T_is - W_i (A T)_is   (P = (I - w D^-1 A) T on the pattern of A T, whose products are in
+# p_out on entry; T_is = 0 where T has no block)
 @wp.kernel
 def smooth_prolongator(
     # Model:
-    offsets: wp.array(dtype=wp.int32),
-    a_index: wp.array(dtype=wp.int32),
-    t_index: wp.array(dtype=wp.int32),
+    p_offsets: wp.array(dtype=wp.int32),
+    p_columns: wp.array(dtype=wp.int32),
+    t_offsets: wp.array(dtype=wp.int32),
+    t_columns: wp.array(dtype=wp.int32),
     t_values: wp.array(dtype=Any),
-    t_at: wp.array(dtype=wp.int32),
-    rows: wp.array(dtype=wp.int32),
     # State in:
-    a_values: wp.array(dtype=Any),
     winv: wp.array(dtype=Any),
     # out:
     p_out: wp.array(dtype=Any),
 ):
-    k = wp.tid()
-    acc = type(t_values[0])()
-    for t in range(offsets[k], offsets[k + 1]):
-        acc = acc + a_values[a_index[t]] * t_values[t_index[t]]
-    base = type(acc)()
-    if t_at[k] >= 0:
-        base = t_values[t_at[k]]
-    p_out[k] = base - winv[rows[k]] * acc
+    i = wp.tid()
+    lo = p_offsets[i]
+    hi = p_offsets[i + 1]
+    w = winv[i]
+    for s in range(lo, hi):
+        p_out[s] = -(w * p_out[s])
+    for m in range(t_offsets[i], t_offsets[i + 1]):
+        s = find_column(p_columns, lo, hi, t_columns[m])
+        p_out[s] = p_out[s] + t_values[m]
 
 
 # x_J = sum over the blocks k of P's column J (rows i_k) of P_k^T y_(i_k)   (the restriction R = P^T,

@@ -52,28 +52,6 @@ class _Level:
         self.omega = 1.0
 
 
-def _expand(rows_or_cols: np.ndarray, indptr: np.ndarray):
-    """For each entry e (with index key rows_or_cols[e] into a CSR row pointer ``indptr``), each position
-    of that row: (entry of each term, position of each term), vectorized."""
-    count = indptr[rows_or_cols + 1] - indptr[rows_or_cols]
-    entry = np.repeat(np.arange(len(rows_or_cols)), count)
-    start = np.repeat(np.cumsum(count) - count, count)
-    position = np.repeat(indptr[rows_or_cols], count) + (np.arange(int(count.sum())) - start)
-    return entry, position
-
-
-def _grouped(keys: np.ndarray):
-    """(distinct keys sorted, CSR offsets of each key's terms, the order that groups the terms stably)."""
-    order = np.argsort(keys, kind="stable")
-    ordered = keys[order]
-    first = np.flatnonzero(np.concatenate([[True], ordered[1:] != ordered[:-1]])) if len(ordered) else \
-        np.zeros(0, dtype=np.int64)
-    offsets = np.zeros(len(first) + 1, dtype=np.int32)
-    offsets[:-1] = first
-    offsets[-1] = len(ordered)
-    return ordered[first], offsets, order
-
-
 def _standard_aggregation(offsets: np.ndarray, columns: np.ndarray, n: int) -> np.ndarray:
     """Each node's aggregate (-1: none) by PyAMG's standard aggregation (Vanek, Mandel and Brezina's
     greedy pass over the graph with CSR ``offsets``, ``columns``; an isolated node joins none), shape [n]."""
@@ -106,86 +84,97 @@ def _tentative(aggregate: np.ndarray, candidates: np.ndarray, nc: int, precision
     return T, norm
 
 
-class _Galerkin:
-    """The plan of A_c = P^T A P for a fixed pattern of A (BSR offsets, columns) and a fixed P (scipy BSR
-    of 3x3 blocks, sorted): each block of A P and of P^T (A P) as a list of terms, built once with
-    NumPy; :meth:`apply` runs the two gathers (kernels galerkin_ap, galerkin_ptap)."""
+def _ints(a, device) -> wp.array:
+    return wp.array(np.ascontiguousarray(a).astype(np.int32), dtype=wp.int32, device=device)
 
-    def __init__(self, a_offsets, a_columns, p_ptr, p_cols, nc, p_values, precision, device):
-        n = len(p_ptr) - 1
-        a_rows = np.repeat(np.arange(n), np.diff(a_offsets))
-        p_ptr, p_cols = p_ptr.astype(np.int64), p_cols.astype(np.int64)
-        ka, kp = _expand(a_columns.astype(np.int64), p_ptr)              # A[i, j] P[j, J] -> (A P)[i, J]
-        ap_keys, ap_offsets, order = _grouped(a_rows[ka] * nc + p_cols[kp])
+
+def _pattern(offsets, columns, shape):
+    """The scipy CSR pattern (ones) of a block pattern."""
+    import scipy.sparse
+
+    return scipy.sparse.csr_matrix((np.ones(len(columns)), np.asarray(columns), np.asarray(offsets)), shape=shape)
+
+
+def _product_pattern(left, right):
+    """The pattern of left @ right (scipy CSR of ones, columns sorted in each row): (offsets, columns)."""
+    c = (left @ right).tocsr()
+    c.sort_indices()
+    return c.indptr.astype(np.int64), c.indices.astype(np.int64)
+
+
+def _bsr(nrow, ncol, offsets, columns, precision, device):
+    """A zero ``warp.sparse`` BSR matrix of 3x3 blocks on the given pattern (rows sorted, columns sorted
+    in each row), checked to keep that order."""
+    rows = np.repeat(np.arange(nrow), np.diff(offsets))
+    m = sparse.bsr_from_triplets(nrow, ncol, _ints(rows, device), _ints(columns, device),
+                                 wp.zeros(len(columns), dtype=precision.mat33, device=device),
+                                 prune_numerical_zeros=False)
+    if not np.array_equal(m.columns.numpy()[: len(columns)], columns):
+        raise RuntimeError("warp.sparse ordered a multigrid operator's blocks unexpectedly")
+    return m
+
+
+class _Galerkin:
+    """A_c = P^T (A P) for a fixed pattern of A and of P: the patterns of A P and A_c by scipy's symbolic
+    product, then two row-wise products on the device (kernel sparse_product_rows: one thread per
+    row, the row's products in a fixed order, no float atomics) at each :meth:`apply`."""
+
+    def __init__(self, a_offsets, a_columns, pro, precision, device):
+        n, nc = len(a_offsets) - 1, pro.nc
+        A = _pattern(a_offsets, a_columns, (n, n))
+        P = _pattern(pro.ptr, pro.cols_np, (n, nc))
+        ap_offsets, ap_columns = _product_pattern(A, P)
+        c_offsets, c_columns = _product_pattern(P.T.tocsr(), _pattern(ap_offsets, ap_columns, (n, nc)))
         dev = device
-        ints = lambda a: wp.array(np.ascontiguousarray(a).astype(np.int32), dtype=wp.int32, device=dev)  # noqa: E731
-        self.ap = (ints(ap_offsets), ints(ka[order]), ints(kp[order]))
-        ap_rows = ap_keys // nc
-        kq, kp2 = _expand(ap_rows, p_ptr)                                # P[i, I]^T (A P)[i, J] -> A_c[I, J]
-        c_keys, c_offsets, order2 = _grouped(p_cols[kp2] * nc + (ap_keys // 1 % nc)[kq])
-        self.ptap = (ints(c_offsets), ints(kp2[order2]), ints(kq[order2]))
-        self.p_values = p_values
-        self.ap_values = wp.zeros(len(ap_keys), dtype=precision.mat33, device=dev)
-        rows, cols = c_keys // nc, c_keys % nc
-        self.coarse_columns = cols
-        self.coarse_offsets = np.zeros(nc + 1, dtype=np.int64)
-        np.cumsum(np.bincount(rows, minlength=nc), out=self.coarse_offsets[1:])
-        self.coarse = sparse.bsr_from_triplets(nc, nc, ints(rows), ints(cols),
-                                               wp.zeros(len(c_keys), dtype=precision.mat33, device=dev),
-                                               prune_numerical_zeros=False)
-        if not np.array_equal(self.coarse.columns.numpy()[: len(c_keys)], cols):
-            raise RuntimeError("warp.sparse ordered the coarse operator's blocks unexpectedly")
-        self.terms = len(ka) + len(kq)
+        self.a = (_ints(a_offsets, dev), _ints(a_columns, dev), _ints(np.arange(len(a_columns)), dev))
+        self.ap = (_ints(ap_offsets, dev), _ints(ap_columns, dev))
+        self.pro = pro
+        self.ap_values = wp.zeros(len(ap_columns), dtype=precision.mat33, device=dev)
+        self.coarse_offsets, self.coarse_columns = c_offsets, c_columns
+        self.coarse = _bsr(nc, nc, c_offsets, c_columns, precision, dev)
+        self.n, self.nc = n, nc
 
     def apply(self, a_values: wp.array) -> None:
         """coarse.values = P^T A P for A's current values."""
-        dev = self.p_values.device
-        wp.launch(kernels.galerkin_ap, dim=self.ap_values.shape[0], inputs=[*self.ap, self.p_values, a_values],
+        dev, pro, c = a_values.device, self.pro, self.coarse
+        wp.launch(kernels.sparse_product_rows, dim=self.n,
+                  inputs=[*self.a, 0, pro.matrix.offsets, pro.matrix.columns, *self.ap, a_values, pro.matrix.values],
                   outputs=[self.ap_values], device=dev)
-        wp.launch(kernels.galerkin_ptap, dim=self.coarse.nnz, inputs=[*self.ptap, self.p_values, self.ap_values],
-                  outputs=[self.coarse.values], device=dev)
+        wp.launch(kernels.sparse_product_rows, dim=self.nc,
+                  inputs=[*pro.transpose, 1, *self.ap, c.offsets, c.columns, pro.matrix.values, self.ap_values],
+                  outputs=[c.values], device=dev)
 
 
 class _Prolongator:
     """P = (I - W A) T on the fixed pattern of A T (T: the tentative prolongator, fixed; W = w D^-1 of
-    the level), recomputed on the device at each refresh (kernel smooth_prolongator), and the plan
-    of its transpose for the restriction (kernel transposed_product)."""
+    the level), recomputed on the device at each refresh (kernels sparse_product_rows, then
+    smooth_prolongator), and the plan of its transpose for the restriction (kernel transposed_product)."""
 
     def __init__(self, a_offsets, a_columns, T, precision, device):
         n, nc = T.shape[0] // 3, T.shape[1] // 3
-        ints = lambda a: wp.array(np.ascontiguousarray(a).astype(np.int32), dtype=wp.int32, device=device)  # noqa: E731
-        a_rows = np.repeat(np.arange(n), np.diff(a_offsets))
+        dev = device
         t_ptr, t_cols = T.indptr.astype(np.int64), T.indices.astype(np.int64)
-        ka, kt = _expand(a_columns.astype(np.int64), t_ptr)              # A[i, j] T[j, J] -> P[i, J]
-        keys, offsets, order = _grouped(a_rows[ka] * nc + t_cols[kt])
-        t_keys = np.repeat(np.arange(n), np.diff(t_ptr)) * nc + t_cols
-        at = np.searchsorted(keys, t_keys)
-        if not np.array_equal(keys[np.minimum(at, len(keys) - 1)], t_keys):
-            raise RuntimeError("the tentative prolongator's pattern is not inside A T's")
-        t_at = np.full(len(keys), -1, dtype=np.int64)
-        t_at[at] = np.arange(len(t_keys))
-        rows, cols = keys // nc, keys % nc
-        self.rows_np, self.cols_np, self.nc = rows, cols, nc
-        self.ptr = np.zeros(n + 1, dtype=np.int64)
-        np.cumsum(np.bincount(rows, minlength=n), out=self.ptr[1:])
-        self.plan = (ints(offsets), ints(ka[order]), ints(kt[order]),
-                     wp.array(T.data.astype(precision.np_dtype), dtype=precision.mat33, device=device), ints(t_at),
-                     ints(rows))
-        self.matrix = sparse.bsr_from_triplets(n, nc, ints(rows), ints(cols),
-                                               wp.zeros(len(keys), dtype=precision.mat33, device=device),
-                                               prune_numerical_zeros=False)
-        if not np.array_equal(self.matrix.columns.numpy()[: len(keys)], cols):
-            raise RuntimeError("warp.sparse ordered the prolongator's blocks unexpectedly")
+        offsets, cols = _product_pattern(_pattern(a_offsets, a_columns, (n, n)), _pattern(t_ptr, t_cols, (n, nc)))
+        self.ptr, self.cols_np, self.nc = offsets, cols, nc
+        self.a = (_ints(a_offsets, dev), _ints(a_columns, dev), _ints(np.arange(len(a_columns)), dev))
+        self.t = (_ints(t_ptr, dev), _ints(t_cols, dev),
+                  wp.array(T.data.astype(precision.np_dtype), dtype=precision.mat33, device=dev))
+        self.matrix = _bsr(n, nc, offsets, cols, precision, dev)
+        rows = np.repeat(np.arange(n), np.diff(offsets))
         by_col = np.argsort(cols, kind="stable")                         # the transpose: P's blocks by column
         t_offsets = np.zeros(nc + 1, dtype=np.int64)
         np.cumsum(np.bincount(cols, minlength=nc), out=t_offsets[1:])
-        self.transpose = (ints(t_offsets), ints(rows[by_col]), ints(by_col))
-        self.nnz = len(keys)
+        self.transpose = (_ints(t_offsets, dev), _ints(rows[by_col], dev), _ints(by_col, dev))
+        self.nnz, self.n = len(cols), n
 
     def smooth(self, a_values: wp.array, winv: wp.array) -> None:
         """matrix.values = (I - W A) T for A's current values."""
-        wp.launch(kernels.smooth_prolongator, dim=self.nnz, inputs=[*self.plan, a_values, winv],
-                  outputs=[self.matrix.values], device=a_values.device)
+        dev, m = a_values.device, self.matrix
+        wp.launch(kernels.sparse_product_rows, dim=self.n,
+                  inputs=[*self.a, 0, self.t[0], self.t[1], m.offsets, m.columns, a_values, self.t[2]],
+                  outputs=[m.values], device=dev)
+        wp.launch(kernels.smooth_prolongator, dim=self.n, inputs=[m.offsets, m.columns, *self.t, winv],
+                  outputs=[m.values], device=dev)
 
     def restrict(self, y: wp.array, out: wp.array) -> None:
         """out = P^T y."""
@@ -247,8 +236,7 @@ class Multigrid:
             a_offsets, a_columns = A.offsets.numpy()[: level.n + 1], A.columns.numpy()[: A.nnz]
             level.prolongator = pro = _Prolongator(a_offsets, a_columns, T, p, dev)
             level.P = pro.matrix
-            level.galerkin = gal = _Galerkin(a_offsets, a_columns, pro.ptr, pro.cols_np, pro.nc, pro.matrix.values,
-                                             p, dev)
+            level.galerkin = gal = _Galerkin(a_offsets, a_columns, pro, p, dev)
             self.levels.append(_Level(gal.coarse, nc, p, dev))
             graph, n = (gal.coarse_offsets, gal.coarse_columns), nc
         coarse = self.levels[-1]

@@ -1,0 +1,113 @@
+"""The multigrid's set-up and its matrix-free finest level (particledyn/solvers/multigrid.py): the
+tentative prolongator equals PyAMG's fit_candidates on the same aggregates, the device's Galerkin
+operators equal scipy's P^T A P of the device's own prolongators, the smoother weights follow a
+host power iteration, and the V-cycle with the matrix-free finest level equals the assembled one."""
+
+import numpy as np
+import pytest
+import scipy.sparse
+import warp as wp
+
+from particledyn.scenes import get_scene
+from particledyn.solvers import multigrid as mgmod
+from particledyn.solvers.implicit import ImplicitEuler
+from particledyn.solvers.multigrid import Multigrid
+
+pyamg = pytest.importorskip("pyamg")
+
+
+def _cloth(size, precision="float64"):
+    return get_scene("hanging-cloth").builder(size=size).build(device="cpu", precision=precision)
+
+
+def _hierarchy(size=24):
+    system = _cloth(size)
+    state = system.get_state()
+    h = 200.0 / system.omega_max()
+    matrix = system.system_matrix(state, -h * h, -h)
+    return system, state, h, matrix, Multigrid(matrix, system.free, max_coarse=16)
+
+
+def _scipy(m):
+    """A warp.sparse BSR matrix of 3x3 blocks as a scipy BSR matrix (float64)."""
+    k = m.nnz
+    return scipy.sparse.bsr_matrix((m.values.numpy()[:k].astype(np.float64), m.columns.numpy()[:k],
+                                    m.offsets.numpy()[: m.nrow + 1]), shape=(3 * m.nrow, 3 * m.ncol))
+
+
+def test_tentative_prolongator_is_pyamgs_fit_candidates():
+    rng = np.random.default_rng(1)
+    n, nc = 40, 7
+    aggregate = rng.integers(-1, nc, n).astype(np.int32)
+    aggregate[:nc] = np.arange(nc)  # every aggregate non-empty
+    candidates = rng.uniform(0.5, 2.0, n)
+    T, coarse = mgmod._tentative(aggregate, candidates, nc, None)
+    inside = aggregate >= 0
+    agg = scipy.sparse.csr_array((np.ones(inside.sum()), (np.flatnonzero(inside), aggregate[inside])),
+                                 shape=(n, nc))
+    B = np.zeros((3 * n, 3))
+    for c in range(3):
+        B[c::3, c] = candidates
+    Q, R = pyamg.aggregation.fit_candidates(agg, B)  # node aggregates, 3 candidates a node
+    Tq = T.toarray()
+    Qd = Q.toarray()
+    # the same column space per aggregate and the same scaling up to each column's sign
+    assert np.allclose(np.abs(Tq), np.abs(Qd), atol=1e-12)
+    assert np.allclose(Tq.T @ Tq, np.diag(np.repeat((np.bincount(aggregate[inside], minlength=nc) > 0), 3)),
+                       atol=1e-12)
+    assert np.allclose(np.abs(np.diagonal(R.reshape(nc, 3, 3), axis1=1, axis2=2)), coarse[:, None], atol=1e-12)
+
+
+def test_galerkin_operators_are_ptap_of_the_prolongators():
+    _, _, _, matrix, mg = _hierarchy()
+    assert len(mg.levels) >= 3
+    A = matrix.to_scipy()
+    for l, level in enumerate(mg.levels[:-1]):
+        P = _scipy(level.P)
+        coarse = _scipy(mg.levels[l + 1].A)
+        ref = (P.T @ A @ P).toarray()
+        assert np.allclose(coarse.toarray(), ref, rtol=0, atol=1e-12 * np.abs(ref).max())
+        # P = (I - W A) T: W the level's weighted inverse diagonal
+        T = level.prolongator.t
+        Tm = scipy.sparse.bsr_matrix((T[2].numpy(), T[1].numpy(), T[0].numpy()), shape=P.shape).toarray()
+        W = scipy.sparse.block_diag(list(level.winv.numpy())).toarray()
+        assert np.allclose(P.toarray(), Tm - W @ A.toarray() @ Tm, atol=1e-12 * np.abs(Tm).max())
+        A = coarse
+
+
+def test_smoother_weights_follow_a_host_power_iteration():
+    _, _, _, matrix, mg = _hierarchy()
+    A = matrix.to_scipy().toarray()
+    n = A.shape[0] // 3
+    D = np.zeros_like(A)
+    for i in range(n):
+        blk = A[3 * i: 3 * i + 3, 3 * i: 3 * i + 3]
+        D[3 * i: 3 * i + 3, 3 * i: 3 * i + 3] = np.linalg.inv(blk) if np.linalg.det(blk) != 0 else 0.0
+    rho = np.max(np.abs(np.linalg.eigvals(D @ A)))
+    w = mg.levels[0].omega
+    # 20 power iterations land below rho, the 5% margin above: w = (4/3) / (1.05 lambda)
+    assert 4.0 / 3.0 / (1.05 * rho) <= w * (1 + 1e-9) and w <= 4.0 / 3.0 / (0.8 * rho)
+
+
+def test_matrix_free_finest_level_gives_the_assembled_vcycle():
+    system, state, h, _, mg = _hierarchy()
+    fine = ImplicitEuler()._fine_level(system)
+    assert fine is not None
+    fine.bind(state, -h * h, -h)
+    n = system.particle_count
+    free = system.free.numpy()[:, None]
+    rng = np.random.default_rng(4)
+
+    def B(r, with_fine):
+        mg.fine = fine if with_fine else None
+        z = wp.zeros(n, dtype=wp.vec3d, device="cpu")
+        mg.apply(wp.array(r, dtype=wp.vec3d, device="cpu"), z)
+        return z.numpy()
+
+    for _ in range(3):
+        u, v = rng.standard_normal((2, n, 3)) * free
+        a, b = B(u, True), B(u, False)
+        assert np.allclose(a, b, rtol=0, atol=1e-11 * np.abs(b).max())
+        bv = B(v, True)
+        assert abs(np.vdot(u, bv) - np.vdot(a, v)) <= 1e-12 * np.linalg.norm(u) * np.linalg.norm(bv)
+        assert np.all(a[free[:, 0] == 0.0] == 0.0)

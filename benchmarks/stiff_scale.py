@@ -7,7 +7,7 @@ multigrid preconditioner, and the hierarchy's set-up time and memory (hanging cl
 For each size and each omega_max dt (and one step per frame, dt = 1/60 s) it runs ``--steps``
 implicit Euler steps after one warm-up step (compilation and set-up excluded from the step times)
 and prints a Markdown table: CG iterations per step (mean and max), time per step, and for the
-multigrid its levels, set-up time (PyAMG on the host plus the first refresh), refresh time, device
+multigrid its levels, set-up time (host planning plus the first refresh), refresh time, device
 memory of the hierarchy, and the V-cycle's floor (bytes moved and launches per V-cycle, counted from
 the levels' sizes). A run that does not converge is a row saying so.
 """
@@ -24,11 +24,24 @@ import particledyn as pd
 from particledyn.scenes import FRAME_DT, get_scene
 
 
-def vcycle_floor(mg) -> tuple[int, int]:
+def fine_product_bytes(mg, s: int) -> int:
+    """Bytes of one matrix-free product at the finest level at its floor (the fused ELL walk): per
+    particle one int32 slot per coupling (the assembled row's off-diagonal blocks), x_i, v_i, p_i,
+    the output, mass and nail flag; the neighbours' vectors from cache."""
+    level = mg.levels[0]
+    slots = level.A.nnz - level.n
+    return slots * 4 + level.n * (4 * 3 * s + 2 * s)
+
+
+def vcycle_floor(mg, matrix_free: bool | None = None) -> tuple[int, int]:
     """(bytes, launches) of one V-cycle at its floor: each kernel reads its matrix once (3x3 blocks
-    and an int32 column each, the row offsets) and its vectors once, and writes its output once."""
+    and an int32 column each, the row offsets) and its vectors once, and writes its output once; the
+    finest level's smoother and residual matrix-free where ``matrix_free`` (default: where the
+    solve has the system's matrix-free product, ``mg.fine``)."""
     s = mg.precision.np_dtype().itemsize
     block, vec = 9 * s + 4, 3 * s
+    if matrix_free is None:
+        matrix_free = getattr(mg, "fine", None) is not None
     total, launches = 0, 1  # the filter
     levels = mg.levels
     for l, level in enumerate(levels[:-1]):
@@ -36,6 +49,8 @@ def vcycle_floor(mg) -> tuple[int, int]:
         R = P  # the restriction gathers P^T from P's blocks (and an int32 block index each)
         nc = levels[l + 1].n
         a = A.nnz * block + 4 * (n + 1)
+        if l == 0 and matrix_free:  # (the product's own vectors counted in it: one vector fewer below)
+            a = fine_product_bytes(mg, s) - n * 2 * vec
         sweeps = mg.level_sweeps(l)
         # pre: the first sweep from 0 (W, b -> x), sweeps - 1 full; residual; restrict; prolong; post sweeps
         total += n * (9 * s + 2 * vec)
@@ -46,6 +61,20 @@ def vcycle_floor(mg) -> tuple[int, int]:
     nc = levels[-1].n
     total += nc * nc * block + 2 * nc * vec
     return total + levels[0].n * (vec + s), launches + 1
+
+
+def iteration_floor(mg, matrix_free: bool | None = None) -> tuple[int, int]:
+    """(bytes, launches) of one CG iteration at its floor: the V-cycle, the product q = S A p
+    (matrix-free or the assembled matrix) and the CG's vector kernels (alpha, update, r . z, beta,
+    direction: ~11 vectors and their partial sums)."""
+    s = mg.precision.np_dtype().itemsize
+    vec, level = 3 * s, mg.levels[0]
+    if matrix_free is None:
+        matrix_free = getattr(mg, "fine", None) is not None
+    v_bytes, v_launches = vcycle_floor(mg, matrix_free)
+    product = fine_product_bytes(mg, s) if matrix_free else \
+        level.A.nnz * (9 * s + 4) + 4 * (level.n + 1) + level.n * (2 * vec + s)
+    return v_bytes + product + 11 * level.n * vec, v_launches + 6
 
 
 def run(size: int, omega_dt: float | None, preconditioner: str, steps: int, device: str, max_iter: int) -> dict:
@@ -73,7 +102,8 @@ def run(size: int, omega_dt: float | None, preconditioner: str, steps: int, devi
     mg = getattr(solver, "_mg", None)
     if mg is not None and solver.uses_multigrid(system, h):
         row.update(levels=[level.n for level in mg.levels], setup=mg.setup_seconds, refresh=mg.refresh_seconds,
-                   mib=mg.nbytes() / 2**20, floor=vcycle_floor(mg), complexity=mg.operator_complexity)
+                   mib=mg.nbytes() / 2**20, floor=vcycle_floor(mg), complexity=mg.operator_complexity,
+                   iteration=iteration_floor(mg), assembled=iteration_floor(mg, False))
     return row
 
 
@@ -91,18 +121,20 @@ def main() -> None:
     print(f"hanging-cloth, float32, {args.steps} steps after one, device {args.device} "
           f"({wp.get_device(args.device).name})\n")
     print("| size | omega_max dt | dt [s] | preconditioner | CG iterations mean / max | per step [ms] | levels | "
-          "set-up [s] | refresh [ms] | hierarchy [MiB] | V-cycle floor [MB, launches] |")
-    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+          "set-up [s] | refresh [ms] | hierarchy [MiB] | V-cycle floor [MB, launches] | "
+          "CG iteration floor [MB, launches] (finest level assembled) |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for size in args.sizes:
         for odt in [*args.omega_dt, None]:
             for pc in args.preconditioners:
                 r = run(size, odt, pc, args.steps, args.device, args.max_iter)
                 head = f"| {size} | {r['omega_dt']:.0f} | {r['dt']:.3g} | {pc} |"
                 if "failed" in r:
-                    print(f"{head} did not converge: {r['failed']} | | | | | | |", flush=True)
+                    print(f"{head} did not converge: {r['failed']} | | | | | | | |", flush=True)
                     continue
                 mg = (f" {r['levels']} | {r['setup']:.2f} | {1e3 * r['refresh']:.1f} | {r['mib']:.1f} | "
-                      f"{r['floor'][0] / 1e6:.1f}, {r['floor'][1]} |") if "levels" in r else " | | | | |"
+                      f"{r['floor'][0] / 1e6:.1f}, {r['floor'][1]} | {r['iteration'][0] / 1e6:.1f}, {r['iteration'][1]} "
+                      f"({r['assembled'][0] / 1e6:.1f}) |") if "levels" in r else " | | | | | |"
                 print(f"{head} {r['mean']:.1f} / {r['max']} | {1e3 * r['step']:.2f} |{mg}", flush=True)
 
 

@@ -2,16 +2,18 @@
 kernels/solvers/multigrid.py): a symmetric V-cycle over the assembled system matrix
 (particledyn/assembly.py), for any spring network.
 
-Set-up, once per topology (the forces' couplings and the nails): PyAMG's smoothed aggregation
-(Vanek, Mandel and Brezina 1996; for cloth, Tamstorf, Jones and McCormick 2015) gives, on the host,
-from the assembled matrix at the current state, the aggregation and the tentative prolongators T_l
-(3x3 blocks: the near-null space is the three translations, so every level keeps vec3 unknowns),
-which stay fixed. Each :meth:`Multigrid.refresh` then recomputes on the device, level by level, the
-weighted block-Jacobi inverse W_l = w_l D_l^-1, the smoothed prolongator P_l = (I - W_l A_l) T_l and
-the Galerkin operator A_(l+1) = P_l^T A_l P_l (gathers over term lists planned once with NumPy: each
-block sums its terms in a fixed order, no float atomics), and the coarsest level's dense inverse
-(host: that level has at most ``max_coarse`` blocks). The implicit solver refreshes every
-``refresh_every`` steps.
+Set-up, once per topology (the forces' couplings and the nails), on the host, only what the device
+needs: per level the standard aggregation (Vanek, Mandel and Brezina 1996, PyAMG's C++ pass; for
+cloth, Tamstorf, Jones and McCormick 2015) of the scalar particle graph, the tentative prolongator
+T_l of the three translations (3x3 blocks, so every level keeps vec3 unknowns; PyAMG's
+fit_candidates, vectorized), fixed from then on, and the block patterns of A T, A P and P^T A P by
+scipy's symbolic products; each level's rho(D^-1 A) by power iteration on the device. Each
+:meth:`Multigrid.refresh` then recomputes on the device, level by level, the weighted block-Jacobi
+inverse W_l = w_l D_l^-1, the smoothed prolongator P_l = (I - W_l A_l) T_l and the Galerkin operator
+A_(l+1) = P_l^T A_l P_l (row-wise products on the fixed patterns: each block sums its terms in a
+fixed order, no float atomics), and the coarsest level's dense inverse (host: that level has at
+most ``max_coarse`` blocks). The implicit solver refreshes every ``refresh_every`` steps. The finest
+level's smoother and residual may be matrix-free (:class:`FineLevel`, set as ``fine``).
 
 A V-cycle (:meth:`Multigrid.apply`): weighted block Jacobi before and after the coarse correction,
 the same sweeps both sides, the coarsest level solved exactly, the nails' filter on the result, so
@@ -194,13 +196,15 @@ class Multigrid:
         smoothing_weight: w / rho(D^-1 A) is the smoother's weight w at each level (4/3: the usual
             choice for Jacobi smoothing; rho estimated at set-up).
         coarse_sweep_growth: Each coarser level smooths this many times more (:meth:`level_sweeps`).
-        strength: PyAMG's strength-of-connection threshold theta (couplings weaker than theta times
-            the geometric mean of their diagonals do not join aggregates).
+        strength: The strength-of-connection threshold theta: only 0 (every coupling between free
+            particles joins aggregates; anything else raises ValueError).
+        max_levels: Most levels.
 
     Attributes:
         levels: The levels, finest first; ``levels[l].n`` blocks each.
-        setup_seconds: Host time of the set-up (PyAMG and the uploads), and ``refresh_seconds`` of the
-            last refresh.
+        setup_seconds: Wall time of the set-up [s]: ``plan_seconds`` of host work (aggregation, the
+            tentative prolongators, the patterns, the uploads), then the first refresh with each
+            level's rho(D^-1 A) estimate (device work); ``refresh_seconds`` of the last refresh.
     """
 
     def __init__(self, matrix, free: wp.array, *, sweeps: int = 1, max_coarse: int = 64,
@@ -249,6 +253,7 @@ class Multigrid:
         self.matrix, self.key, self.calls = matrix, None, 0
         self.fine = None
         self.refresh_seconds = 0.0
+        self.plan_seconds = time.perf_counter() - t0
         self.refresh(estimate=True)
         self.setup_seconds = time.perf_counter() - t0
 

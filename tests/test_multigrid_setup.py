@@ -111,3 +111,23 @@ def test_matrix_free_finest_level_gives_the_assembled_vcycle():
         bv = B(v, True)
         assert abs(np.vdot(u, bv) - np.vdot(a, v)) <= 1e-12 * np.linalg.norm(u) * np.linalg.norm(bv)
         assert np.all(a[free[:, 0] == 0.0] == 0.0)
+
+
+def test_device_loop_gives_the_host_loops_bits():
+    from particledyn.solvers.cg import conditional_graphs
+
+    if not conditional_graphs("cpu"):
+        pytest.skip("this Warp has no while graphs on the CPU")
+    a, b = _cloth(24, "float32"), _cloth(24, "float32")
+    h = 200.0 / a.omega_max()
+    graph, host = ImplicitEuler(preconditioner="multigrid"), ImplicitEuler(preconditioner="multigrid")
+    host.graph_loop = False
+    iterations = []
+    for _ in range(3):
+        graph.step(a, h)
+        host.step(b, h)
+        iterations.append((graph.last_iterations, host.last_iterations))
+    assert all(g == k and g > 3 for g, k in iterations), iterations
+    assert graph._work[2]._graphs and not host._work[2]._graphs  # the first loop captured, the second not
+    assert np.array_equal(a.positions(), b.positions()) and np.array_equal(a.velocities(), b.velocities())
+    assert not np.array_equal(a.positions(), _cloth(24, "float32").positions())

@@ -103,6 +103,10 @@ class ImplicitEuler(Solver):
         omega loses a factor 1 / sqrt(1 + (omega h)^2) of its amplitude each step."""
         return ["implicit Euler's numerical damping"]
 
+    #: Whether the multigrid solve runs its CG loop as a graph's while node where the device has them
+    #: (:func:`cg.conditional_graphs`); False: the host loop, reading the convergence flag.
+    graph_loop = True
+
     def __init__(self, *, tol: float = 1e-6, max_iter: int = 1000, check_every: int | None = None,
                  preconditioner: str = "auto", refresh_every: int = 1):
         super().__init__()
@@ -110,6 +114,7 @@ class ImplicitEuler(Solver):
         self.refresh_every = validate.count(refresh_every, "implicit-euler: refresh_every", minimum=1)
         self._mg = None
         self._fine = None
+        self._mg_loop = None
         tol = validate.finite(tol, "implicit-euler: tol")
         max_iter = validate.count(max_iter, "implicit-euler: max_iter", minimum=1)
         if check_every is not None:
@@ -258,24 +263,37 @@ class ImplicitEuler(Solver):
         fine = self._fine_level(system)
         mg.fine = fine
         pcg.pinv.zero_()  # the PCG's own preconditioner off: z = 0, replaced by the V-cycle's z = B r
-        vcycle = lambda: mg.apply(pcg.r, pcg.z)  # noqa: E731
-        rz = pcg.record(dot_rz, [n, pcg.flags, pcg.r, pcg.z, pcg.rz_part])
-        if fine is not None:  # q = S A p matrix-free, and the partial sums of p . q
+        if fine is not None:
             fine.bind(y, -h * h, -h)
-            kernel = _cached(kernels.make_implicit_product, fine.ev, fine.jac, pcg.k)
-            product = [*fine.scatter_launches(pcg.p, pcg.flags[cg_kernels.DONE:], cg_kernels.RUNNING),
-                       pcg.record(kernel, [system.mass, system.free, fine.jac.value, n, pcg.flags, fine.x, fine.v,
-                                           pcg.p, s(-h * h), s(-h), pcg.q, pcg.pq_part])]
-        else:  # q = S A p by the assembled matrix (the matrix-free product's, to rounding)
-            A = matrix.matrix
-            product = [pcg.record(matrix_product, [n, pcg.flags, A.offsets, A.columns, A.values, system.free, pcg.p,
-                                                   pcg.q, pcg.pq_part])]
+        vcycle = mg.recorded(pcg.r, pcg.z)  # z = B r: the V-cycle's launches, recorded
+        key = (id(mg), id(pcg), id(matrix), None if fine is None else (id(fine), fine.version), float(h))
+        got = self._mg_loop
+        if got is None or got[0] != key or got[1] is not vcycle:
+            rz = pcg.record(dot_rz, [n, pcg.flags, pcg.r, pcg.z, pcg.rz_part])
+            if fine is not None:  # q = S A p matrix-free, and the partial sums of p . q
+                kernel = _cached(kernels.make_implicit_product, fine.ev, fine.jac, pcg.k)
+                product = [*fine.scatter_launches(pcg.p, pcg.flags[cg_kernels.DONE:], cg_kernels.RUNNING),
+                           pcg.record(kernel, [system.mass, system.free, fine.jac.value, n, pcg.flags, fine.x,
+                                               fine.v, pcg.p, s(-h * h), s(-h), pcg.q, pcg.pq_part])]
+            else:  # q = S A p by the assembled matrix (the matrix-free product's, to rounding)
+                A = matrix.matrix
+                product = [pcg.record(matrix_product, [n, pcg.flags, A.offsets, A.columns, A.values, system.free,
+                                                       pcg.p, pcg.q, pcg.pq_part])]
+            first = pcg.record(first_direction, [n, pcg.r, pcg.z, pcg.p, pcg.rz_part])
+            body = [*product, pcg.alpha_launch, pcg.update_launch, *vcycle, rz, pcg.beta_launch,
+                    pcg.direction_launch]
+            every = self.check_every or (1 if dev.is_cpu else 4)
+            graph = self.graph_loop and conditional_graphs(dev)
+            # the loop as a graph's while node where the device has them (no host reads), else the host's
+            loop = pcg.loop(body, every=every) if graph else (lambda: pcg.run_host(body, every))
+            got = self._mg_loop = (key, vcycle, first, loop)
+        _, vcycle, first, loop = got
         pcg.init_launch()
-        vcycle()
-        pcg.record(first_direction, [n, pcg.r, pcg.z, pcg.p, pcg.rz_part])()
+        for launch in vcycle:
+            launch()
+        first()
         pcg.start_launch()()
-        body = [*product, pcg.alpha_launch, pcg.update_launch, vcycle, rz, pcg.beta_launch, pcg.direction_launch]
-        pcg.run_host(body, self.check_every or (1 if dev.is_cpu else 4))
+        loop()
 
     def _fine_level(self, system):
         """The multigrid's matrix-free finest level (:class:`multigrid.FineLevel`) of ``system``, made

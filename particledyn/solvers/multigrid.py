@@ -342,8 +342,37 @@ class Multigrid:
 
     def apply(self, r: wp.array, z: wp.array) -> None:
         """z = B r, one V-cycle (B symmetric positive definite on the free subspace; nailed rows 0)."""
-        self._cycle(0, r, z)
-        wp.launch(kernels.filter_vector, dim=self.levels[0].n, inputs=[self.free], outputs=[z], device=self.device)
+        self._cycle(0, r, z, self._run)
+        self._run(kernels.filter_vector, self.levels[0].n, [self.free], [z])
+
+    def recorded(self, r: wp.array, z: wp.array) -> list:
+        """The launches of :meth:`apply` (z = B r for these arrays), recorded (``record_cmd``) for the
+        PCG's device loop: the same kernels and arguments, so the same bits; made again when the
+        finest level's binding (``fine.bind``) changed."""
+        key = (id(r), id(z), None if self.fine is None else (id(self.fine), self.fine.version))
+        got = getattr(self, "_recorded", None)
+        if got is not None and got[0] == key:
+            return got[1]
+        launches = []
+
+        def record(kernel, dim, inputs, outputs):
+            if kernel is None:
+                launches.append(inputs[0].zero_)
+                return
+            launches.append(wp.launch(kernel, dim=dim, inputs=inputs, outputs=outputs, device=self.device,
+                                      record_cmd=True).launch)
+
+        self._cycle(0, r, z, record)
+        record(kernels.filter_vector, self.levels[0].n, [self.free], [z])
+        self._recorded = (key, launches)
+        return launches
+
+    def _run(self, kernel, dim, inputs, outputs) -> None:
+        """Launches ``kernel`` (None: zeroes inputs[0])."""
+        if kernel is None:
+            inputs[0].zero_()
+            return
+        wp.launch(kernel, dim=dim, inputs=inputs, outputs=outputs, device=self.device)
 
     def level_sweeps(self, l: int) -> int:
         """Smoothing sweeps before (and after) the coarse correction at level l: ``sweeps`` times
@@ -351,31 +380,29 @@ class Multigrid:
         and make up for an aggressive coarsening)."""
         return int(min(8, self.sweeps * self.growth ** l))
 
-    def _cycle(self, l: int, b: wp.array, out: wp.array) -> None:
-        """out = level l's V-cycle of b (out is none of the level's own buffers x, y)."""
+    def _cycle(self, l: int, b: wp.array, out: wp.array, launch) -> None:
+        """out = level l's V-cycle of b (out is none of the level's own buffers x, y); each kernel by
+        ``launch(kernel, dim, inputs, outputs)`` (run or recorded)."""
         dev, s = self.device, self.precision.scalar
         level = self.levels[l]
         n, A = level.n, level.A
         if l == len(self.levels) - 1:
             inv = level.inverse
-            wp.launch(kernels.product, dim=n, inputs=[inv.offsets, inv.columns, inv.values, b, s(1.0), s(0.0)],
-                      outputs=[out], device=dev)
+            launch(kernels.product, n, [inv.offsets, inv.columns, inv.values, b, s(1.0), s(0.0)], [out])
             return
         fine = self.fine if l == 0 else None
         if fine is not None:  # the finest level matrix-free (the system's product, no assembled blocks)
-            smooth = lambda src, dst: fine.smooth(level.winv, b, src, dst)  # noqa: E731
-            residual = lambda src, dst: fine.residual(b, src, dst)  # noqa: E731
+            smooth = lambda src, dst: fine.smooth(level.winv, b, src, dst, launch)  # noqa: E731
+            residual = lambda src, dst: fine.residual(b, src, dst, launch)  # noqa: E731
         else:
             csr = [A.offsets, A.columns, A.values, level.winv, b]
-            smooth = lambda src, dst: wp.launch(kernels.smooth, dim=n, inputs=[*csr, src], outputs=[dst],  # noqa: E731
-                                                device=dev)
-            residual = lambda src, dst: wp.launch(kernels.residual, dim=n,  # noqa: E731
-                                                  inputs=[A.offsets, A.columns, A.values, b, src], outputs=[dst],
-                                                  device=dev)
+            smooth = lambda src, dst: launch(kernels.smooth, n, [*csr, src], [dst])  # noqa: E731
+            residual = lambda src, dst: launch(kernels.residual, n, [A.offsets, A.columns, A.values, b, src],  # noqa: E731
+                                               [dst])
         # pre-smoothing: x = W b, then x += W (b - A x) (Jacobi sweeps between the buffers x and y)
         x, y = level.x, level.y
         sweeps = self.level_sweeps(l)
-        wp.launch(kernels.smooth_from_zero, dim=n, inputs=[level.winv, b], outputs=[x], device=dev)
+        launch(kernels.smooth_from_zero, n, [level.winv, b], [x])
         for _ in range(sweeps - 1):
             smooth(x, y)
             x, y = y, x
@@ -383,10 +410,10 @@ class Multigrid:
         nxt = self.levels[l + 1]
         residual(x, level.r)
         P = level.P
-        level.prolongator.restrict(level.r, nxt.b)
-        self._cycle(l + 1, nxt.b, nxt.e)
-        wp.launch(kernels.product, dim=n, inputs=[P.offsets, P.columns, P.values, nxt.e, s(1.0), s(1.0)],
-                  outputs=[x], device=dev)
+        pro = level.prolongator
+        launch(kernels.transposed_product, pro.nc, [*pro.transpose, pro.matrix.values, level.r], [nxt.b])  # R r
+        self._cycle(l + 1, nxt.b, nxt.e, launch)
+        launch(kernels.product, n, [P.offsets, P.columns, P.values, nxt.e, s(1.0), s(1.0)], [x])
         # post-smoothing, the same sweeps, the last one into out
         for k in range(sweeps):
             dst = out if k == sweeps - 1 else y
@@ -413,11 +440,16 @@ class FineLevel:
         self._go = wp.zeros(1, dtype=wp.int32, device=system.device)
         self.x = self.v = None
         self.kx = self.kv = ev.scalar(0.0)
+        self.version = 0
 
     def bind(self, state: wp.array, kx: float, kv: float) -> None:
         """The state (phase-space, ``get_state``'s layout) and weights of the products that follow."""
-        self.x, self.v = self.system.views(state)
-        self.kx, self.kv = self.ev.scalar(kx), self.ev.scalar(kv)
+        x, v = self.system.views(state)
+        kx, kv = self.ev.scalar(kx), self.ev.scalar(kv)
+        if self.x is None or (x.ptr, v.ptr, float(kx), float(kv)) != (self.x.ptr, self.v.ptr, float(self.kx),
+                                                                       float(self.kv)):
+            self.version += 1
+        self.x, self.v, self.kx, self.kv = x, v, kx, kv
 
     def scatter_launches(self, y: wp.array, guard: wp.array | None = None, go: int = 0) -> list:
         """The scatter terms' pass for products with ``y`` (zero the accumulators, then every element;
@@ -430,22 +462,26 @@ class FineLevel:
                            device=self.system.device, record_cmd=True).launch
         return [acc.zero_ for acc in self.jac.accumulators] + [launch]
 
-    def _run(self, kernel, inputs, y, out) -> None:
-        for launch in self.scatter_launches(y):
-            launch()
-        wp.launch(kernel, dim=self.system.particle_count, inputs=inputs, outputs=[out], device=self.system.device)
+    def _run(self, kernel, inputs, y, out, launch) -> None:
+        if self.scatter is not None:  # the scatter pass first (the CPU's), recorded with the rest
+            for acc in self.jac.accumulators:
+                launch(None, 0, [acc], [])
+            launch(self.scatter, self.jac.scatter_count, [self.jac.value, self._go, 0, self.x, self.v, y, self.kx,
+                                                          self.kv], [])
+        launch(kernel, self.system.particle_count, inputs, [out])
 
-    def smooth(self, winv: wp.array, b: wp.array, y: wp.array, out: wp.array) -> None:
-        """out = S (y + W (b - A y))."""
+    def smooth(self, winv: wp.array, b: wp.array, y: wp.array, out: wp.array, launch) -> None:
+        """out = S (y + W (b - A y)), by ``launch(kernel, dim, inputs, outputs)`` (kernel None: zero
+        inputs[0])."""
         sy = self.system
         self._run(self.smooth_kernel, [sy.mass, sy.free, self.jac.value, winv, self.x, self.v, self.kx, self.kv, b, y],
-                  y, out)
+                  y, out, launch)
 
-    def residual(self, b: wp.array, y: wp.array, out: wp.array) -> None:
-        """out = S (b - A y)."""
+    def residual(self, b: wp.array, y: wp.array, out: wp.array, launch) -> None:
+        """out = S (b - A y), by ``launch``."""
         sy = self.system
         self._run(self.residual_kernel, [sy.mass, sy.free, self.jac.value, self.x, self.v, self.kx, self.kv, b, y],
-                  y, out)
+                  y, out, launch)
 
 
 def _precision_of(A):

@@ -327,7 +327,7 @@ def make_fine_kernels(ev, jac):
     """The finest level's smoother sweep and residual by the system's matrix-free product (the
     product of the fused implicit step, ``jac.product``: the forces' Jacobian terms and the mass
     term), for one force set: no assembled blocks read in the V-cycle's finest level."""
-    from .. import stepper
+    from .. import fused as stepper
 
     J, vec3, scalar, mat33, product = jac.struct, ev.vec3, ev.scalar, jac.mat33, jac.product
 

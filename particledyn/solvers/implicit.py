@@ -299,7 +299,7 @@ class ImplicitEuler(Solver):
         """The multigrid's matrix-free finest level (:class:`multigrid.FineLevel`) of ``system``, made
         once per system and parameters; None where the forces have no fused Jacobian terms."""
         from ..fused import NotFusable
-        from ..kernels import stepper as stepper_kernels
+        from ..kernels import fused as fused_kernels
         from .multigrid import FineLevel
 
         key = (getattr(system, "model_version", 0), getattr(system, "_nail_version", 0),
@@ -311,7 +311,7 @@ class ImplicitEuler(Solver):
         try:
             jac = compose_jacobians(system)
             if jac is not None:
-                ev = stepper_kernels.evaluation(system.composition(), system.precision, system.device.is_cpu)
+                ev = fused_kernels.evaluation(system.composition(), system.precision, system.device.is_cpu)
                 fine = FineLevel(system, ev, jac)
         except NotFusable:
             fine = None

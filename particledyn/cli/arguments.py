@@ -5,9 +5,12 @@ from __future__ import annotations
 import argparse
 import math
 
-__all__ = ["PROG", "make_parser"]
+__all__ = ["PROG", "PRECONDITIONERS", "make_parser"]
 
 PROG = "particledyn"
+
+#: ``--preconditioner``'s choices (the implicit solvers' ``PRECONDITIONERS``, here without importing Warp).
+PRECONDITIONERS = ("auto", "multigrid", "jacobi")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -81,7 +84,7 @@ def make_parser() -> argparse.ArgumentParser:
     run.add_argument("scene", metavar="SCENE_OR_TOML", help="a built-in scene name (see 'particledyn scenes') "
                      "or a .toml scene file")
     run.add_argument("--solver", help="solver: euler, midpoint, rk4, symplectic-euler, verlet, implicit-euler, "
-                     "rk45, dop853 (default: the scene's)")
+                     "bdf2, rk45, dop853 (default: the scene's)")
     run.add_argument("--dt", type=_positive_float, help="time step [s] (default: the scene's, reduced when "
                      "the size needs it for stability)")
     length = run.add_mutually_exclusive_group()
@@ -100,6 +103,9 @@ def make_parser() -> argparse.ArgumentParser:
                      "(built-in scenes; see 'particledyn scenes')")
     run.add_argument("--rtol", type=_nonnegative_float, help="relative tolerance of an adaptive solver (rk45, dop853)")
     run.add_argument("--atol", type=_nonnegative_float, help="absolute tolerance [m, m/s] of an adaptive solver")
+    run.add_argument("--preconditioner", choices=PRECONDITIONERS, help="the implicit solvers' (implicit-euler, "
+                     "bdf2) CG preconditioner: auto (multigrid where it pays: large stiff scenes, else block "
+                     "Jacobi; the default), multigrid or jacobi")
     run.add_argument("--no-stability-check", action="store_true", help="run even past the solver's estimated "
                      "stability limit (an experiment: the watchdog still stops a blow-up)")
     run.add_argument("--spawn", action="store_true", help="also stream to a newly spawned Rerun viewer")

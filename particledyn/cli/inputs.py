@@ -120,8 +120,16 @@ def _tolerant_solvers() -> list[str]:
     return [name for name, cls in SOLVERS.items() if "rtol" in inspect.signature(cls).parameters]
 
 
-def make_solver(name: str, rtol: float | None, atol: float | None, scene=None):
-    """The solver by CLI name with the tolerances given (``--rtol``/``--atol``); a scene's own
+def _implicit_solvers() -> list[str]:
+    """CLI names of the implicit solvers (the ones with a preconditioned linear solve)."""
+    from ..solvers import SOLVERS, ImplicitEuler
+
+    return [name for name, cls in SOLVERS.items() if issubclass(cls, ImplicitEuler)]
+
+
+def make_solver(name: str, rtol: float | None, atol: float | None, scene=None, preconditioner: str | None = None):
+    """The solver by CLI name with the tolerances given (``--rtol``/``--atol``) and the implicit
+    solve's preconditioner (``--preconditioner``: implicit solvers only); a scene's own
     ``solver_options`` (a scene file's rtol, atol) when it runs the scene's own solver."""
     from ..solvers import SOLVERS
     from ..solvers import make_solver as make
@@ -137,6 +145,13 @@ def make_solver(name: str, rtol: float | None, atol: float | None, scene=None):
         if option not in takes:
             raise SceneError(f"--{option} applies to the adaptive solvers ({', '.join(_tolerant_solvers())}); "
                              f"{key} takes fixed steps and has no tolerance")
+    if preconditioner is not None:
+        implicit = _implicit_solvers()
+        if key not in implicit:
+            asked = "" if scene is None or key != scene.solver else f" (the scene's solver; add --solver {implicit[0]})"
+            raise SceneError(f"--preconditioner applies to the implicit solvers ({', '.join(implicit)}); "
+                             f"{key} has no linear solve{asked}")
+        given["preconditioner"] = preconditioner
     own = scene is not None and key == scene.solver
     options = dict(scene.solver_options) if own else {}
     options.update(given)

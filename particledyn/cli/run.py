@@ -20,22 +20,27 @@ from .summary import Announcer, print_summary, progress_bar
 __all__ = ["cmd_run", "choose_run"]
 
 
-def choose_run(scene, system, solver, *, keep_solver: bool, dt: float | None):
-    """(solver, dt, reason): what the run steps with, and why when it is not the scene's default.
+def choose_run(scene, system, solver, *, keep_solver: bool, dt: float | None, steps: int | None = None,
+               duration: float | None = None):
+    """(solver, dt, reason, predicted CG iterations a step or None): what the run steps with, and why
+    when it is not the scene's default.
 
     ``scenes.choose`` decides where the scenes module has it (it may pick implicit Euler for a
-    large scene); else the scene's dt, capped at 0.8 of the solver's stable step for a sized
-    scene. ``keep_solver``: the solver was asked for (``--solver``, tolerances, a scene file's).
+    large scene), for the run's ``steps`` (``--steps``, or the scene's own count) or ``duration``
+    (``--duration``; None: the scene's); else the scene's dt, capped at 0.8 of the solver's stable
+    step for a sized scene. ``keep_solver``: the solver was asked for (``--solver``, tolerances,
+    ``--preconditioner``, a scene file's).
     """
     from .. import scenes
 
     choose = getattr(scenes, "choose", None)
     if choose is not None:
-        choice = choose(scene, system, solver if keep_solver else None, dt)
-        return choice.solver, float(choice.dt), choice.reason
+        length = {k: v for k, v in (("steps", steps), ("duration", duration)) if v is not None}
+        choice = choose(scene, system, solver if keep_solver else None, dt, **length)
+        return choice.solver, float(choice.dt), choice.reason, getattr(choice, "iterations", None)
     if dt is None:
         dt = scenes.default_dt(scene, system, solver) if scene.sized else scene.dt
-    return solver, float(dt), None
+    return solver, float(dt), None, None
 
 
 def cmd_run(args, signals: SignalGuard) -> int:
@@ -54,13 +59,16 @@ def cmd_run(args, signals: SignalGuard) -> int:
     scene = resolve_scene(args.scene)
     seed = scene.seed if args.seed is None else args.seed
     check_size(scene, args.size, seed)
-    solver = make_solver(args.solver or scene.solver, args.rtol, args.atol, scene)
+    solver = make_solver(args.solver or scene.solver, args.rtol, args.atol, scene, args.preconditioner)
     init_warp(args.verbose)
     check_device(args.device, args.verbose)
 
     system = build(scene, args.size, seed, args.device, precision.name)
-    keep = args.solver is not None or args.rtol is not None or args.atol is not None or not scene.sized
-    solver, dt, reason = choose_run(scene, system, solver, keep_solver=keep, dt=args.dt)
+    keep = (args.solver is not None or args.rtol is not None or args.atol is not None
+            or args.preconditioner is not None or not scene.sized)
+    fixed = args.steps if args.steps is not None else (scene.steps if args.duration is None else None)
+    solver, dt, reason, predicted = choose_run(scene, system, solver, keep_solver=keep, dt=args.dt, steps=fixed,
+                                               duration=args.duration)
     check_dt(dt, precision)
     steps = step_count(args, scene, dt)
     every = min(args.every or default_every(scene, dt), steps)
@@ -108,5 +116,5 @@ def cmd_run(args, signals: SignalGuard) -> int:
             if recorder is not None:
                 recorder.close(failing=failing)
     if not args.quiet:
-        print_summary(scene, system, solver, dt, stats, args, recorder, reason)
+        print_summary(scene, system, solver, dt, stats, args, recorder, reason, predicted)
     return 0

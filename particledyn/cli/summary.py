@@ -8,7 +8,7 @@ import sys
 
 from ..loop import RunStats
 
-__all__ = ["energy_sources", "print_summary", "Announcer", "progress_bar"]
+__all__ = ["energy_sources", "print_summary", "choice_line", "solve_line", "Announcer", "progress_bar"]
 
 #: The estimate of the wall time is printed once the steps after the first (which includes Warp's
 #: compile or load) have taken this long [s].
@@ -56,7 +56,56 @@ def _join(words: list[str]) -> str:
     return words[0] if len(words) == 1 else f"{', '.join(words[:-1])} and {words[-1]}"
 
 
-def print_summary(scene, system, solver, dt, stats: RunStats, args, recorder, reason: str | None) -> None:
+def _steps_from(args, scene, steps: int) -> str:
+    """Where the step count came from, in words."""
+    if getattr(args, "steps", None) is not None:
+        return f"{steps:,} steps: --steps"
+    if getattr(args, "duration", None) is not None:
+        return f"{steps:,} steps: --duration {args.duration:g} s"
+    if scene.steps is not None:
+        return f"{steps:,} steps: the scene's"
+    return f"{steps:,} steps: the scene's {scene.duration:g} s"
+
+
+def choice_line(scene, system, solver, dt: float, steps: int, args, reason: str | None) -> str:
+    """The summary's ``choice`` line: the solver, dt and step count the run took, and why each: the
+    chooser's reason where it changed the scene's defaults, else where each came from."""
+    if reason:
+        return f"{reason}; {_steps_from(args, scene, steps)}"
+    named = getattr(args, "solver", None) is not None
+    why_solver = "--solver" if named else ("the scene file's" if not scene.sized else "the scene's solver")
+    if getattr(args, "dt", None) is not None:
+        why_dt = "--dt"
+    else:
+        limit = system.max_stable_dt(solver)
+        stable = (f", below 0.8 of {solver.name}'s estimated stable step {limit:.3g} s"
+                  if 0.0 < limit < math.inf and scene.sized else "")
+        why_dt = f"the scene's dt{stable}"
+    return f"{solver.name} ({why_solver}), dt = {dt:.3g} s ({why_dt}); {_steps_from(args, scene, steps)}"
+
+
+def solve_line(system, solver, dt: float, steps: int, predicted: float | None) -> str | None:
+    """The summary's ``linear solve`` line for an implicit solver (one with ``total_iterations``): the
+    preconditioner it ran and the CG iterations a step measured in the run (and the chooser's
+    prediction); None for the other solvers."""
+    total = getattr(solver, "total_iterations", None)
+    if total is None or steps < 1:
+        return None
+    asked = getattr(solver, "preconditioner", None)
+    try:
+        used = "multigrid" if solver.uses_multigrid(system, dt) else "block Jacobi"
+    except Exception:  # (the run has ended; the words are all that is lost)
+        used = "?"
+    how = f" (--preconditioner {asked})" if asked != "auto" else " (auto: multigrid where it pays)"
+    mean = total / steps
+    last = solver.last_iterations
+    expect = f"; predicted about {predicted:.0f}" if predicted is not None else ""
+    return (f"CG preconditioned by {used}{how}: {mean:.3g} iterations a step on average over "
+            f"{steps:,} steps ({total:,} in all, {last} in the last step{expect})")
+
+
+def print_summary(scene, system, solver, dt, stats: RunStats, args, recorder, reason: str | None,
+                  predicted: float | None = None) -> None:
     wall = stats.wall_seconds
     rest = stats.steps - 1
     rate_wall = wall - stats.first_step_seconds
@@ -65,8 +114,10 @@ def print_summary(scene, system, solver, dt, stats: RunStats, args, recorder, re
         f"scene            {scene.name} ({system.particle_count:,} particles, {solver.name}, dt = {dt:.3g} s, "
         f"{system.device}, {system.precision.name})",
     ]
-    if reason:
-        lines.append(f"choice           {reason}")
+    lines.append(f"choice           {choice_line(scene, system, solver, dt, stats.steps, args, reason)}")
+    solve = solve_line(system, solver, dt, stats.steps, predicted)
+    if solve:
+        lines.append(f"linear solve     {solve}")
     lines += [
         f"steps            {stats.steps:,}",
         f"simulated time   {stats.sim_time:.4g} s",

@@ -335,8 +335,9 @@ def implicit_cost(system, dt: float, solver=None) -> tuple[str, float, float]:
     return "jacobi", iterations, 1.0 + iterations
 
 
-def implicit_step(system) -> tuple[float, str]:
-    """The step [s] that :func:`choose` gives implicit Euler on ``system``, and what bounds it.
+def implicit_step(system, solver=None) -> tuple[float, str]:
+    """The step [s] that :func:`choose` gives implicit Euler (``solver``, or a default one, whose
+    ``preconditioner`` decides which bound applies) on ``system``, and what bounds it.
 
     A frame (:data:`FRAME_DT`), or less where the forces it treats explicitly need less, where the
     scene has colliders and omega_max dt would pass :data:`IMPLICIT_CONTACT_OMEGA_DT`, or, where
@@ -349,7 +350,7 @@ def implicit_step(system) -> tuple[float, str]:
     w = system.omega_max()
     contact = (IMPLICIT_CONTACT_OMEGA_DT / w if w > 0.0 and system.colliders else math.inf,
                f"omega_max dt <= {IMPLICIT_CONTACT_OMEGA_DT:g}, for its colliders' contact")
-    if _multigrid_at(system, FRAME_DT):
+    if _multigrid_at(system, FRAME_DT, solver):
         return min((FRAME_DT, "one step per frame"),
                    (_explicit_part_dt(system), _EXPLICIT_PART), contact)
     return min((FRAME_DT, "one step per frame"),
@@ -385,7 +386,7 @@ def _plan_solver(scene: Scene, system, solver, named: bool, duration: float, ste
         if isinstance(scene.make_solver(), ImplicitEuler):  # the scene's own solver: the scene's dt, where stable
             step, bound = min((scene.dt, ""), (_explicit_part_dt(system), _EXPLICIT_PART))
         else:  # named for a scene of small explicit steps: the large steps it is for
-            step, bound = implicit_step(system)
+            step, bound = implicit_step(system, solver)
         if not bound:
             return SceneChoice(solver, step)
         return SceneChoice(solver, step, f"dt = {step:.3g} s, not the scene's {scene.dt:g} s: {solver.name}, {bound} "
@@ -473,12 +474,14 @@ def choose(scene: Scene, system, solver=None, dt: float | None = None, *, durati
         return choice
     able = runnable_solvers(scene, system, duration)
     fits = budget // choice.solver.evals_per_step  # steps within the budget, and the time they cover
+    limit = system.max_stable_dt(choice.solver)
+    stable = f" below {_floor3(limit):.3g} s (stable)" if 0.0 < limit < math.inf else ""
     raise SceneError(f"{scene.name}: {choice.solver.name} would take {max(1, round(duration / choice.dt)):,} steps of "
                      f"{choice.dt:.2g} s for {duration:g} s, {evaluations:,} evaluations (its estimated stable step "
                      f"here is {system.max_stable_dt(choice.solver):.2g} s; the limit on {system.device} is "
-                     f"{budget:,}); solvers that can do it in fewer: {', '.join(able) or 'none'}; or give a dt, a "
-                     f"step count (run as many steps as asked), or a duration of at most {_floor3(fits * choice.dt):.3g} s "
-                     f"({fits:,} steps)")
+                     f"{budget:,}); solvers that can do it in fewer: {', '.join(able) or 'none'}; or give a dt{stable} (kept as "
+                     f"given: the run takes duration / dt steps), a step count (run as many steps as asked), or a "
+                     f"duration of at most {_floor3(fits * choice.dt):.3g} s ({fits:,} steps)")
 
 
 def _floor3(x: float) -> float:

@@ -79,3 +79,11 @@ def test_a_budget_refusal_is_one_line_and_its_advice_works(capsys):
     choice = scenes.choose(scene, system, "verlet", stable_below, duration=200.0)
     assert choice.dt == stable_below
     system.preflight(choice.solver, choice.dt)  # raises where the dt is not stable
+
+
+@pytest.mark.parametrize("duration", [float("inf"), float("nan"), -1.0, 0.0, 1e308])
+def test_the_chooser_refuses_a_duration_beyond_any_run(duration):
+    scene = scenes.get_scene("rope")
+    system = scene.builder(4).build(device="cpu")
+    with pytest.raises(scenes.SceneError, match="duration"):
+        scenes.choose(scene, system, duration=duration)

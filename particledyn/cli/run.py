@@ -63,6 +63,7 @@ def cmd_run(args, signals: SignalGuard) -> int:
     init_warp(args.verbose)
     check_device(args.device, args.verbose)
 
+    step_count(args, scene, args.dt or scene.dt)  # a step count or duration beyond any run, before the chooser sees it
     system = build(scene, args.size, seed, args.device, precision.name)
     keep = (args.solver is not None or args.rtol is not None or args.atol is not None
             or args.preconditioner is not None or not scene.sized)

@@ -465,11 +465,16 @@ def choose(scene: Scene, system, solver=None, dt: float | None = None, *, durati
     check_solver(scene, system, solver)
     if dt is not None or not scene.sized:
         return SceneChoice(solver, float(scene.dt if dt is None else dt))
-    duration = scene.duration if duration is None else float(duration)
+    duration = scene.duration if duration is None else validate.finite(duration, "choose: duration")
+    if not duration > 0.0:
+        raise SceneError(f"choose: duration must be > 0 s, got {duration!r}")
     if steps is not None:
         steps = validate.count(steps, "choose: steps")
-    choice = _plan(scene, system, solver, named, duration, steps)
-    evaluations, budget = _evaluations(choice.solver, duration, choice.dt), evaluation_budget(system)
+    try:
+        choice = _plan(scene, system, solver, named, duration, steps)
+        evaluations, budget = _evaluations(choice.solver, duration, choice.dt), evaluation_budget(system)
+    except OverflowError:  # duration / dt beyond any float: no step count to speak of
+        raise SceneError(f"choose: duration {duration:g} s is beyond any number of steps of {scene.name}") from None
     if steps is not None or evaluations <= budget:  # a fixed step count: the caller's work, no budget
         return choice
     able = runnable_solvers(scene, system, duration)

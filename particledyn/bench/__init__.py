@@ -29,7 +29,7 @@ from ..precision import resolve_device
 from ..solvers import SOLVERS
 from .accuracy import output_files, print_summary, work_precision, write_outputs
 from .common import cloth_scene, device_name, newton_peer
-from .problems import PROBLEMS
+from .problems import DEFAULT_PROBLEMS, PROBLEMS
 from .stability import stability_limits
 from .throughput import throughput
 
@@ -155,7 +155,9 @@ def build_parser(parser: argparse.ArgumentParser | None = None) -> argparse.Argu
                    help="finiteness check interval (throughput)")
     # accuracy
     p.add_argument("--problems", type=_csv_list(_problem_name, "problem names"), default=None,
-                   help=f"accuracy problems (default: all of {', '.join(PROBLEMS)})")
+                   help=f"accuracy problems (default: {', '.join(DEFAULT_PROBLEMS)}; also "
+                   f"{', '.join(p for p in PROBLEMS if p not in DEFAULT_PROBLEMS)}: the built-in scene, "
+                   "every solver that can run it)")
     p.add_argument("--size", type=_number(int), default=None,
                    help="cloth particles per side (accuracy: the non-stiff cloth, default 32, --quick 8; "
                    "stability: 12)")
@@ -216,7 +218,7 @@ def _check_out(args, files: list[str]) -> None:
 def _defaults(args) -> None:
     """Fills in the per-benchmark defaults of the options left unset."""
     quick = getattr(args, "quick", False)
-    if getattr(args, "solvers", None) is None:
+    if getattr(args, "solvers", None) is None and args.kind != "accuracy":  # (accuracy: each problem's solvers)
         args.solvers = list(SOLVERS)
     if getattr(args, "precision", None) is None and args.kind != "accuracy":
         args.precision = "float32"
@@ -247,7 +249,7 @@ def run(args) -> int:
     _defaults(args)
     resolve_device(args.device)  # a bad device is one line before anything runs
     if args.kind == "accuracy":
-        names = args.problems or list(PROBLEMS)
+        names = args.problems or list(DEFAULT_PROBLEMS)
         _check_out(args, output_files(names))
         study = work_precision(args)
         print_summary(study)

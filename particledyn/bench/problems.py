@@ -16,7 +16,8 @@ import numpy as np
 from ..builder import Builder
 from ..forces import Drag, Gravity
 
-__all__ = ["Problem", "damped_spring", "projectile", "cloth", "stiff_cloth", "problems", "PROBLEMS"]
+__all__ = ["Problem", "damped_spring", "projectile", "cloth", "stiff_cloth", "hanging_cloth", "problems", "PROBLEMS",
+           "DEFAULT_PROBLEMS", "HANGING_CLOTH_SOLVERS"]
 
 G = (0.0, -9.81, 0.0)
 
@@ -46,6 +47,19 @@ class Problem:
     exact: Callable[[float], np.ndarray] | None = None
     stiff: bool = False
     params: dict = field(default_factory=dict)
+    #: Largest fixed step of each solver's sweep [s] where it is not ``dt0`` (by solver name).
+    dt0_by_solver: dict = field(default_factory=dict)
+    #: (solver name, dt [s]): a fine float64 fixed-step reference instead of DOP853, whose own
+    #: error is measured by halving its step; None: DOP853.
+    fine_reference: tuple | None = None
+    #: The solvers (sweep names) that run on it by default; None: every solver.
+    solvers: tuple | None = None
+    #: Least cap on one timed run [s] (a larger ``--max-run-seconds`` applies), None: none.
+    min_run_seconds: float | None = None
+
+    def dt0_for(self, solver: str) -> float:
+        """The largest fixed step of ``solver``'s sweep [s]."""
+        return self.dt0_by_solver.get(solver, self.dt0)
 
     def save_times(self) -> np.ndarray:
         return self.duration * np.arange(1, self.saves + 1) / self.saves
@@ -151,8 +165,42 @@ def stiff_cloth(size: int = 16, duration: float = 1.0) -> Problem:
                    params=dict(particles=size * size, size=size, ks=ks, kd=kd, m=mass, width=0.5))
 
 
-#: Problem name -> constructor.
-PROBLEMS = {"spring": damped_spring, "projectile": projectile, "cloth": cloth, "stiff-cloth": stiff_cloth}
+#: The sweep names of the solvers that run on :func:`hanging_cloth` (the implicit Euler ones with each
+#: preconditioner, see ``sweeps.VARIANTS``).
+HANGING_CLOTH_SOLVERS = ("verlet", "symplectic-euler", "rk4", "implicit-euler:jacobi", "implicit-euler:multigrid",
+                         "bdf2")
+
+
+def hanging_cloth(size: int = 64, duration: float = 0.05) -> Problem:
+    """The built-in ``hanging-cloth`` scene (``particledyn run hanging-cloth --size N``) for a short
+    ``duration``, against a float64 RK4 reference at a quarter of its estimated stable step (its own
+    error measured by halving that step). Each explicit solver's sweep starts at 0.8 of its estimated
+    stable step, the implicit ones at 0.01 s (one save interval); a timed run may take 20 s (an
+    implicit step of the 64 x 64 cloth takes ~0.2 s on a CPU). Errors: RMS particle distance / 1 m."""
+    from ..scenes import cloth as scene_cloth
+    from ..solvers import make_solver
+
+    def build():
+        return scene_cloth.hanging_cloth(size, 0)
+
+    saves = 5
+    system = build().build(device="cpu", precision="float64")
+    stable = {name: system.max_stable_dt(make_solver(name)) for name in ("verlet", "symplectic-euler", "rk4")}
+    dt0 = {name: _fixed_dt0(duration, saves, 0.8 * limit) for name, limit in stable.items()}
+    interval = duration / saves
+    return Problem(f"hanging-cloth-{size}", f"hanging cloth {size}x{size} (the built-in scene), {duration:g} s",
+                   build, duration, saves, 1.0, interval, dt0_by_solver=dt0,
+                   fine_reference=("rk4", _fixed_dt0(duration, saves, 0.25 * stable["rk4"])),
+                   solvers=HANGING_CLOTH_SOLVERS, min_run_seconds=20.0,
+                   params=dict(particles=size * size, size=size, omega_max=system.omega_max()))
+
+
+#: Problem name -> constructor (the default study: :data:`DEFAULT_PROBLEMS`).
+PROBLEMS = {"spring": damped_spring, "projectile": projectile, "cloth": cloth, "stiff-cloth": stiff_cloth,
+            "hanging-cloth-64": hanging_cloth, "hanging-cloth-128": hanging_cloth}
+
+#: The problems run when none are named (the hanging cloths only on request: ``--problems``).
+DEFAULT_PROBLEMS = ("spring", "projectile", "cloth", "stiff-cloth")
 
 
 def problems(names=None, *, quick: bool = False, size: int | None = None, duration: float | None = None,
@@ -162,7 +210,7 @@ def problems(names=None, *, quick: bool = False, size: int | None = None, durati
     ``size``, ``duration`` and ``stiffness`` override the non-stiff cloth's (``duration`` also
     the stiff cloth's).
     """
-    names = list(PROBLEMS) if not names else names
+    names = list(DEFAULT_PROBLEMS) if not names else names
     out = []
     for name in names:
         if name == "spring":
@@ -174,4 +222,6 @@ def problems(names=None, *, quick: bool = False, size: int | None = None, durati
                              stiffness or 50.0))
         elif name == "stiff-cloth":
             out.append(stiff_cloth(6 if quick else 16, duration or (0.1 if quick else 1.0)))
+        elif name.startswith("hanging-cloth-"):
+            out.append(hanging_cloth(int(name.rsplit("-", 1)[1]), duration or 0.05))
     return out

@@ -87,12 +87,15 @@ def work_precision(args, log=_log) -> dict:
                                   reference_floor=ref["floor"], reference_checks=ref["checks"],
                                   **_eval_costs(builder, device, precisions, clock),
                                   numpy_rhs_s=_numpy_cost_per_eval(builder, clock))
+        popts = (dict(opts, max_seconds=max(opts["max_seconds"], problem.min_run_seconds))
+                 if problem.min_run_seconds else opts)
         for precision in precisions:
-            for name in solvers:
-                runs += _fixed_sweep(problem, builder, device, precision, name, ref, opts, log)
+            # a problem that names its solvers (the hanging cloth: those that can run it) runs those by default
+            for name in args.solvers or list(problem.solvers or solvers):
+                runs += _fixed_sweep(problem, builder, device, precision, name, ref, popts, log)
                 if name in ADAPTIVE:
-                    runs += _tolerance_sweep(problem, builder, device, precision, name, ref, opts, log)
-        if opts["peers"]:
+                    runs += _tolerance_sweep(problem, builder, device, precision, name, ref, popts, log)
+        if opts["peers"] and problem.fine_reference is None:  # (SciPy on the built-in scene: minutes a run)
             methods = scipy_peer.PEER_METHODS["all"] + (scipy_peer.PEER_METHODS["stiff"] if problem.stiff else [])
             for method in methods:
                 runs += _peer_sweep(problem, builder, method, ref, opts, log)

@@ -17,8 +17,21 @@ from .. import scipy_peer
 
 #: The error levels of the summary.
 LEVELS = [10.0**-k for k in range(3, 10)]
-#: Theory orders.
+#: Sweep names that are a solver with options: name -> (CLI solver name, options).
+VARIANTS = {"implicit-euler:jacobi": ("implicit-euler", {"preconditioner": "jacobi"}),
+            "implicit-euler:multigrid": ("implicit-euler", {"preconditioner": "multigrid"})}
+#: Theory orders (by sweep name).
 ORDERS = {name: cls.order for name, cls in SOLVERS.items()}
+ORDERS.update({name: SOLVERS[base].order for name, (base, _) in VARIANTS.items()})
+
+
+def _maker(name: str, **options):
+    """A function making the solver of sweep name ``name`` (a CLI name or a :data:`VARIANTS` one)."""
+    base, own = VARIANTS.get(name, (name, {}))
+
+    def make():
+        return make_solver(base, **own, **options)
+    return make
 ADAPTIVE = ("rk45", "dop853")
 
 
@@ -106,8 +119,25 @@ def _reference(problem, builder, device, opts, log) -> dict:
     if problem.exact is not None:
         return dict(positions=np.stack([problem.exact(t) for t in times]), kind="closed form", floor=0.0,
                     checks={})
-    rtol = opts["reference_rtol"]
     outer = problem.duration / problem.saves
+    fine = getattr(problem, "fine_reference", None)
+    if fine is not None:  # a fine fixed-step float64 run, its error measured by halving its step
+        name, dt = fine
+        per_save = int(round(outer / dt))
+        t0 = time.perf_counter()
+        ref = _simulate(problem, builder, device, "float64", _maker(name), outer / per_save, per_save, math.inf)
+        half = _simulate(problem, builder, device, "float64", _maker(name), outer / (2 * per_save), 2 * per_save,
+                         math.inf)
+        if ref["status"] != "ok" or half["status"] != "ok":
+            raise RuntimeError(f"{problem.name}: the {name} reference diverged ({ref['status']}, {half['status']})")
+        log(f"  reference: {name} float64 dt {outer / per_save:.3g} s: {ref['steps']} steps, "
+            f"{time.perf_counter() - t0:.1f} s (with the halved step)")
+        key = f"{name} dt {outer / (2 * per_save):.3g} s (max over saves)"
+        checks = {key: float(_errors(half["positions"], ref["positions"], problem.scale).max())}
+        log(f"  reference check: {key} {checks[key]:.2g}")
+        return dict(positions=ref["positions"], kind=f"{name} float64 dt {outer / per_save:.3g} s",
+                    floor=checks[key], checks=checks, steps=ref["steps"])
+    rtol = opts["reference_rtol"]
 
     def dop(r):
         return _simulate(problem, builder, device, "float64",
@@ -215,12 +245,11 @@ def _fixed_sweep(problem, builder, device, precision, name, ref, opts, log) -> l
     interval = problem.duration / problem.saves
     options = {"adaptive": False} if name in ADAPTIVE else {}
     q = max(1, round(ORDERS[name] / 2))
-    base = int(round(interval / problem.dt0))
+    dt0 = problem.dt0_for(name) if hasattr(problem, "dt0_for") else problem.dt0
+    base = int(round(interval / dt0))
+    make = _maker(name, **options)
 
-    def make():
-        return make_solver(name, **options)
-
-    _warm_up(builder, device, precision, make, problem.dt0)
+    _warm_up(builder, device, precision, make, dt0)
     predicted, last = 0.0, 0
     for j in range(opts["levels"]):
         per_save = max(last + 1, int(round(base * 2.0 ** (j / q))))

@@ -161,6 +161,7 @@ _STYLE = {  # label stem -> (colour, marker): one distinct pair per solver and p
     "rk45": ("#e377c2", "X"), "dop853": ("#17becf", "*"), "rk45 (tol)": ("#bcbd22", "h"),
     "dop853 (tol)": ("#000080", "p"), "scipy RK45": ("#7f7f7f", "<"), "scipy DOP853": ("#000000", ">"),
     "scipy Radau": ("#a05000", "1"), "scipy BDF": ("#505050", "2"),
+    "implicit-euler:jacobi": ("#8c564b", "P"), "implicit-euler:multigrid": ("#ff9896", "d"), "bdf2": ("#006400", "8"),
 }
 
 

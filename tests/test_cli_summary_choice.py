@@ -75,3 +75,12 @@ def test_the_linear_solve_line_holds_the_runs_iterations(monkeypatch, capsys, so
     system = scene.builder(6).build(device="cpu")
     predicted = scenes.choose(scene, system, type(used)(preconditioner=used.preconditioner), steps=4).iterations
     assert int(m.group(7)) == round(predicted)
+
+
+def test_a_scene_files_choice_is_named_as_the_files(monkeypatch, capsys, tmp_path):
+    path = tmp_path / "one.toml"
+    path.write_text('[scene]\nsolver = "symplectic-euler"\ndt = 0.002\nduration = 0.01\n\n[[particles]]\n'
+                    'position = [0, 1, 0]\nmass = 1.0\n\n[[forces]]\ntype = "gravity"\n')
+    out, _ = _run(monkeypatch, capsys, [str(path)])
+    assert _line(out, "choice") == ("symplectic-euler (the scene file's), dt = 0.002 s (the scene file's dt); "
+                                    "5 steps: the scene's 0.01 s")

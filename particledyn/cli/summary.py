@@ -80,7 +80,7 @@ def choice_line(scene, system, solver, dt: float, steps: int, args, reason: str 
         limit = system.max_stable_dt(solver)
         stable = (f", below 0.8 of {solver.name}'s estimated stable step {limit:.3g} s"
                   if 0.0 < limit < math.inf and scene.sized else "")
-        why_dt = f"the scene's dt{stable}"
+        why_dt = f"the scene's dt{stable}" if scene.sized else "the scene file's dt"
     return f"{solver.name} ({why_solver}), dt = {dt:.3g} s ({why_dt}); {_steps_from(args, scene, steps)}"
 
 

@@ -44,14 +44,16 @@ def test_the_scenes_own_choice_says_where_each_part_came_from(monkeypatch, capsy
 
 
 def test_options_given_are_named(monkeypatch, capsys):
-    out, _ = _run(monkeypatch, capsys, ["rope", "--size", "4", "--solver", "rk4", "--dt", "1e-4", "--duration", "0.001"])
+    out, _ = _run(monkeypatch, capsys,
+                  ["rope", "--size", "4", "--solver", "rk4", "--dt", "1e-4", "--duration", "0.001"])
     assert _line(out, "choice") == "rk4 (--solver), dt = 0.0001 s (--dt); 10 steps: --duration 0.001 s"
 
 
 def test_a_chooser_reason_is_kept_with_the_steps(monkeypatch, capsys):
     out, _ = _run(monkeypatch, capsys, ["hanging-cloth", "--size", "32", "--steps", "2"])
     line = _line(out, "choice")
-    assert line.startswith("dt = ") and "0.8 of verlet's estimated stable step" in line and line.endswith("2 steps: --steps")
+    assert line.startswith("dt = ") and "0.8 of verlet's estimated stable step" in line
+    assert line.endswith("2 steps: --steps")
 
 
 @pytest.mark.parametrize("solver, preconditioner, ran", [("implicit-euler", None, "block Jacobi"),

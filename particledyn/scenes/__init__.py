@@ -484,9 +484,9 @@ def choose(scene: Scene, system, solver=None, dt: float | None = None, *, durati
     raise SceneError(f"{scene.name}: {choice.solver.name} would take {max(1, round(duration / choice.dt)):,} steps of "
                      f"{choice.dt:.2g} s for {duration:g} s, {evaluations:,} evaluations (its estimated stable step "
                      f"here is {system.max_stable_dt(choice.solver):.2g} s; the limit on {system.device} is "
-                     f"{budget:,}); solvers that can do it in fewer: {', '.join(able) or 'none'}; or give a dt{stable} (kept as "
-                     f"given: the run takes duration / dt steps), a step count (run as many steps as asked), or a "
-                     f"duration of at most {_floor3(fits * choice.dt):.3g} s ({fits:,} steps)")
+                     f"{budget:,}); solvers that can do it in fewer: {', '.join(able) or 'none'}; or give a "
+                     f"dt{stable} (kept as given: the run takes duration / dt steps), a step count (run as many "
+                     f"steps as asked), or a duration of at most {_floor3(fits * choice.dt):.3g} s ({fits:,} steps)")
 
 
 def _floor3(x: float) -> float:

@@ -25,7 +25,6 @@ cut short keeps what it measured). A benchmark: nothing here is asserted by the 
 from __future__ import annotations
 
 import argparse
-import datetime
 import os
 import platform
 import re
@@ -116,7 +115,7 @@ def table(results: list[Result], machine: str, timeout: float, complete: bool, o
     lines = [
         "# Scene x solver x precision matrix",
         "",
-        f"`python benchmarks/scene_matrix.py` on {machine}, {datetime.date.today().isoformat()} "
+        f"`python benchmarks/scene_matrix.py` on {machine} "
         f"(Python {platform.python_version()}, {platform.machine()}); each run "
         f"`particledyn run SCENE --solver S --precision P` at the scene's defaults (no --dt, default size "
         f"and duration), one process each, timeout {timeout:g} s. CPU = user + system time of the process "

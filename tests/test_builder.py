@@ -159,7 +159,7 @@ def test_non_integer_indices_are_refused():
     with pytest.raises(pd.SceneError, match=r"angle spring 0 uses particles \(0, 1, 9\), but there are only 3"):
         b.add_angle_springs([0], [1], [9], 1.0)
     with pytest.raises(pd.SceneError, match="add_springs: i must be integers, got 0.0"):
-        b.add_springs(np.array([0.0]), np.array([2.0]), 1.0)  # no float, not even a whole one (issue 10)
+        b.add_springs(np.array([0.0]), np.array([2.0]), 1.0)  # no float, not even a whole one
     b.add_springs(np.array([0], dtype=np.int32), np.array([2], dtype=np.uint8), 1.0)  # any integer dtype
     assert b.spring_count == 1
 

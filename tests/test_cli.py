@@ -405,7 +405,7 @@ def test_python_m_particledyn():
     assert r.returncode == 0 and r.stdout.splitlines()[0].startswith(next(iter(available_scenes())))
 
 
-# --- no argument ends in a traceback (issue 10 part 3, issue 12 part 5) -----------------------------
+# --- no argument ends in a traceback-----------------------------
 
 HAS_CUDA = __import__("warp").is_cuda_available()
 HUGE = str(10**21)
@@ -531,7 +531,7 @@ def test_warp_is_quiet_unless_verbose():
     assert "Warp" in loud.stdout  # the banner: what --verbose adds and the default keeps off
 
 
-# --- the summary's energy line (issue 12 part 4) ----------------------------------------------------------
+# --- the summary's energy line----------------------------------------------------------
 
 CONSERVATIVE = """
 [scene]

@@ -135,7 +135,7 @@ def closed_box(speed, rotated, precision, n=48, seed=0, device="cpu"):
 
 @pytest.mark.parametrize("name", SOLVERS)
 def test_closed_box_holds_at_any_speed_and_dt(name, precision):
-    # Issue 10: at 1e6 m/s a particle between a floor and a ceiling 1 m apart ended ~992 m below the
+    # At 1e6 m/s a particle between a floor and a ceiling 1 m apart ended ~992 m below the
     # floor. No particle ends a step outside any of the six planes, at up to 1e9 m/s (1e8 m a step:
     # thousands of bounces, beyond what the sweeps follow, so the clamp holds it), and none gains
     # speed beyond what gravity gives. Distances are measured in float64 against the planes as the
@@ -218,7 +218,7 @@ def test_friction_stops_a_sliding_particle_after_v2_over_2_mu_g(name, precision)
 @pytest.mark.parametrize("name", SOLVERS)
 @pytest.mark.parametrize("precision", ["float64", "float32"])
 def test_friction_stops_a_particle_without_turning_it_back(name, precision):
-    # Issue 10: 5 cm/s on a floor with mu = 1 and dt = 1/60 s ended at -1.9 mm under symplectic
+    # 5 cm/s on a floor with mu = 1 and dt = 1/60 s ended at -1.9 mm under symplectic
     # Euler (the answer is +0.127 mm), and metres behind its start at mu = 1e6. The particle
     # stops after v^2 / (2 mu g) for every mu, dt and solver, and never moves backwards.
     v0, direction = 0.05, np.array([0.6, 0.0, 0.8])

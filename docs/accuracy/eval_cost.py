@@ -1,4 +1,4 @@
-"""Per-evaluation cost of RK45 / DOP853 through ``system.run`` on issue 9's cloth (CPU, float64).
+"""Per-evaluation cost of RK45 / DOP853 through ``system.run`` on the accuracy study's cloth (CPU, float64).
 
 Process CPU time of a run over the cloth's 1 s (10 outer steps of 0.1 s, as the accuracy bench
 takes them) divided by the system's evaluation count; a few repeats, the median printed.

@@ -76,12 +76,6 @@ _STATE_ARGS = {
 # --- vary: validation ---------------------------------------------------------------------------
 
 
-def _families(builder) -> dict:
-    """Spring family name -> spring indices (the builder's cloth grids record theirs)."""
-    got = getattr(builder, "_spring_families", None) or {}
-    return {name: np.concatenate(parts) for name, parts in got.items()}
-
-
 def parse_vary(vary: dict | None, worlds: int, builder) -> dict:
     """``vary`` checked and as float64 arrays of the documented shapes; SceneError naming the key."""
     out = {}
@@ -89,7 +83,7 @@ def parse_vary(vary: dict | None, worlds: int, builder) -> dict:
         return out
     if not isinstance(vary, dict):
         raise SceneError(f"vary must be a dict of parameter name -> per-world values, got {type(vary).__name__}")
-    families = _families(builder)
+    families = builder.spring_families()
     n = builder.particle_count
     for key, values in vary.items():
         base, _, family = str(key).partition(".")
@@ -155,8 +149,7 @@ def compose_batch(system, rows) -> Composition:
                              "forces with fused terms)")
         parts += [(force, t) for t in got]
     for collider in system.colliders:
-        make = getattr(collider, "fused_terms", None)
-        got = make(system) if make is not None else None
+        got = collider.fused_terms(system)
         if got is None:
             raise SceneError(f"pd.Batch: the collider {collider!r} has no fast-path terms")
         parts += [(collider, t) for t in (got.values() if isinstance(got, dict) else got)]
@@ -243,7 +236,7 @@ class Shard:
         self.particle_count = n = system.particle_count
         self.cpu = self.device.is_cpu
         self.graph_steps = max(0, int(graph_steps) // 2 * 2)
-        self._families = _families(builder)
+        self._families = builder.spring_families()
         self.vary = {}
         self._rows = {}  # (id(part), param name) -> 2-D array of the varied parameter
         self._check_parts(vary)
@@ -1227,7 +1220,7 @@ class Batch:
         out = np.ones((self.world_count, springs.spring_count))
         if base in self.vary:
             out = out * self.vary[base][:, None]
-        fams = _families(self.builder)
+        fams = self.builder.spring_families()
         for key in self.vary:
             head, _, fam = key.partition(".")
             if head == base and fam:
@@ -1245,7 +1238,7 @@ class Batch:
         s, j = self._locate(i)
         b = copy.deepcopy(self.builder)
         vary = {k: v[i] for k, v in self.vary.items()}
-        fams = _families(b)
+        fams = b.spring_families()
         for base, lists in (("stiffness_scale", b._spring_ks), ("damping_scale", b._spring_kd)):
             keys = [k for k in vary if k.partition(".")[0] == base]
             if not keys:

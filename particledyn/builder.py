@@ -91,6 +91,11 @@ class Builder:
         self._count += n
         return idx
 
+    def spring_families(self) -> dict:
+        """Spring family name (``"structural"``, ``"shear"``, ``"bend"``) -> the indices of its springs,
+        shape [count]; the cloth grids record theirs (``pd.Batch`` varies a family's stiffness)."""
+        return {name: np.concatenate(parts) for name, parts in self._spring_families.items()}
+
     def nail(self, i) -> None:
         """Pins particle(s) in place: an index or an index array."""
         self._nails.append(validate.indices(i, "nail", self._count))

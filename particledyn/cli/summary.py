@@ -23,11 +23,7 @@ def energy_sources(system, solver) -> list[str]:
     """
     found: list[str] = []
     parts = [*system.forces, *system.colliders]
-    said = [part.dissipates(system) for part in parts]
-    # a solver without the method (any but implicit Euler so far) takes nothing from the energy itself
-    solver_says = getattr(solver, "dissipates", None)
-    if solver_says is not None:
-        said.append(solver_says(system))
+    said = [part.dissipates(system) for part in (*parts, solver)]
     for words in said:
         for word in words:
             if word not in found:

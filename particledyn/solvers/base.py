@@ -38,6 +38,11 @@ class Solver:
         self._buffer_key = None
         self._buffers = []
 
+    def dissipates(self, system) -> list[str]:
+        """What the method itself takes from the energy (its numerical damping), in words; a solver
+        that adds no damping of its own says nothing."""
+        return []
+
     def max_stable_dt(self, system) -> float:
         """Estimated largest stable step [s] on ``system`` (inf: unconditional, 0: none).
 

@@ -14,13 +14,13 @@ from typing import Any
 
 import warp as wp
 
-from . import fused as stepper  # (the fused kernels' shared pieces)
+from . import fused  # (the fused kernels' shared pieces)
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
 
-NO_BLOWUP = stepper.NO_BLOWUP
-KERNEL_OPTIONS = stepper.KERNEL_OPTIONS
+NO_BLOWUP = fused.NO_BLOWUP
+KERNEL_OPTIONS = fused.KERNEL_OPTIONS
 
 
 class BatchEvaluation:
@@ -105,7 +105,7 @@ def evaluation(comp, precision, cpu: bool, vary_mass: bool, vary_dt: bool) -> Ba
 
 #: ``factory(ev, *extra)``, made once per (factory, generated code, precision, what varies): the
 #: solo stepper's cache (a BatchEvaluation's key names what varies).
-cached_kernel = stepper.cached_kernel
+cached_kernel = fused.cached_kernel
 
 
 def make_scatter_kernel(ev: BatchEvaluation):
@@ -182,7 +182,7 @@ def make_symplectic_euler_step(ev: BatchEvaluation):
         v_in = v_all[w]
         acc = acc_all[w]
         if i == 0:
-            stepper.advance_clock(clock_in[w], dt, clock_out[w])
+            fused.advance_clock(clock_in[w], dt, clock_out[w])
         xi = x_in[i]
         vi = v_in[i]
         if free[i] == scalar(0.0):  # nailed: exactly still
@@ -197,8 +197,8 @@ def make_symplectic_euler_step(ev: BatchEvaluation):
         x1 = xi + h * v1
         if wp.static(has_respond):
             x1, v1 = respond(F, w, i, xi, vi, f0 * (im * free[i]), x1, v1, free[i], h, scalar(clock_in[w, 0]))
-        if stepper.blew_up(x1, v1, limit):
-            stepper.raise_flag(flag[w], int(clock_in[w, 1]), i)
+        if fused.blew_up(x1, v1, limit):
+            fused.raise_flag(flag[w], int(clock_in[w, 1]), i)
         x_out[w, i] = x1
         v_out[w, i] = v1
 
@@ -327,7 +327,7 @@ def make_verlet_steps(ev: BatchEvaluation):
             mrow = w
         acc = acc_all[w]
         if i == 0:
-            stepper.advance_clock(clock_in[w], dt, clock_out[w])
+            fused.advance_clock(clock_in[w], dt, clock_out[w])
             fresh[w] = 0
         x1 = x_pred_all[w, i]
         if free[i] == scalar(0.0):
@@ -343,8 +343,8 @@ def make_verlet_steps(ev: BatchEvaluation):
         a_cache[w, i] = a1
         if wp.static(has_respond):
             x1, v1 = respond(F, w, i, x_all[w, i], v_all[w, i], a0[w, i], x1, v1, free[i], h, scalar(clock_in[w, 0]))
-        if stepper.blew_up(x1, v1, limit):
-            stepper.raise_flag(flag[w], int(clock_in[w, 1]), i)
+        if fused.blew_up(x1, v1, limit):
+            fused.raise_flag(flag[w], int(clock_in[w, 1]), i)
         x_out[w, i] = x1
         v_out[w, i] = v1
 
@@ -422,7 +422,7 @@ def make_rk_stage(ev: BatchEvaluation):
         is_last = last != 0
         acc = acc_all[w]
         if is_last and i == 0:
-            stepper.advance_clock(clock_in[w], dt, clock_out[w])
+            fused.advance_clock(clock_in[w], dt, clock_out[w])
         if free[i] == scalar(0.0):  # nailed: k = 0, every stage argument is y
             discard(i, acc)
             out_x[w, i] = y_x[w, i]
@@ -452,8 +452,8 @@ def make_rk_stage(ev: BatchEvaluation):
         v1 = y_v[w, i] + hb * sv
         if wp.static(has_respond):
             x1, v1 = respond(F, w, i, y_x[w, i], y_v[w, i], a0[w, i], x1, v1, free[i], h, scalar(clock_in[w, 0]))
-        if stepper.blew_up(x1, v1, limit):
-            stepper.raise_flag(flag[w], int(clock_in[w, 1]), i)
+        if fused.blew_up(x1, v1, limit):
+            fused.raise_flag(flag[w], int(clock_in[w, 1]), i)
         out_x[w, i] = x1
         out_v[w, i] = v1
 

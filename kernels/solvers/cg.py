@@ -33,7 +33,7 @@ from typing import Any
 
 import warp as wp
 
-from .. import fused as stepper  # (the fused kernels' shared pieces)
+from .. import fused  # (the fused kernels' shared pieces)
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
@@ -64,7 +64,7 @@ BLOCK = 256
 REDUCE_BLOCK = 256
 
 #: Module options of the PCG kernels (each factory's kernels in their own module).
-KERNEL_OPTIONS = stepper.KERNEL_OPTIONS
+KERNEL_OPTIONS = fused.KERNEL_OPTIONS
 
 
 # count += 1;  cond = count < target   (a probe of graph while loops: particledyn/solvers/cg.py)
@@ -197,7 +197,7 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
         cond: wp.array(dtype=wp.int32),
     ):
         t = wp.tid()
-        if blowup[0] != stepper.NO_BLOWUP:  # an earlier step blew up: keep its solve for the report
+        if blowup[0] != fused.NO_BLOWUP:  # an earlier step blew up: keep its solve for the report
             if t == 0:
                 cond[0] = 0
             return

@@ -12,7 +12,7 @@ from typing import Any
 
 import warp as wp
 
-from .. import fused as stepper  # (the fused kernels' shared pieces)
+from .. import fused  # (the fused kernels' shared pieces)
 from .cg import CONVERGED, DONE, ITER, RUNNING, upper_triangle
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
@@ -114,7 +114,7 @@ def implicit_update(
     x_out[i] = x_out[i] + h * v1
 
 
-# --- fused kernels (the fast path): factories over the scene's Evaluation (kernels/stepper.py), its
+# --- fused kernels (the fast path): factories over the scene's Evaluation (kernels/fused.py), its
 # Jacobian composition jac (particledyn/solvers/implicit.py: jac.struct, jac.product, jac.diagonal)
 # and the PCG functions pcg (kernels/solvers/cg.py). One thread per particle, padded to whole blocks.
 
@@ -142,7 +142,7 @@ def make_implicit_prepare(ev, jac, pcg):
 
     # b = h m a + h^2 df/dx v0  (a = contact(f0)/m);  P = (M - h df/dv - h^2 df/dx)_ii^-1;
     # r = S b, z = P r, p = z, dv = 0;  partial sums of r . z, r . r
-    @wp.kernel(module="unique", module_options=stepper.KERNEL_OPTIONS, launch_bounds=launch_bounds(ev, pcg))
+    @wp.kernel(module="unique", module_options=fused.KERNEL_OPTIONS, launch_bounds=launch_bounds(ev, pcg))
     def implicit_prepare(
         # Model:
         F: S,
@@ -171,7 +171,7 @@ def make_implicit_prepare(ev, jac, pcg):
         rr_part: wp.array(dtype=scalar),
     ):
         i = wp.tid()
-        if flag[0] != stepper.NO_BLOWUP:  # an earlier step blew up: keep its solve for the report
+        if flag[0] != fused.NO_BLOWUP:  # an earlier step blew up: keep its solve for the report
             return
         rz = scalar(0.0)
         rr = scalar(0.0)
@@ -212,7 +212,7 @@ def make_jacobian_scatter(ev, jac):
     J, vec3, scalar, scatter = jac.struct, ev.vec3, ev.scalar, jac.scatter
 
     # acc += each scatter term's element e of (kx df/dx + kv df/dv) p   (nothing unless guard[0] == go)
-    @wp.kernel(module="unique", module_options=stepper.KERNEL_OPTIONS)
+    @wp.kernel(module="unique", module_options=fused.KERNEL_OPTIONS)
     def jacobian_scatter(
         # Model:
         jacobians: J,
@@ -240,7 +240,7 @@ def make_implicit_product(ev, jac, pcg):
     product, partial_sum = jac.product, pcg.partial_sum
 
     # q = M p - h df/dv p - h^2 df/dx p  (nailed rows: 0, filtered out);  partial sums of p . q
-    @wp.kernel(module="unique", module_options=stepper.KERNEL_OPTIONS, launch_bounds=launch_bounds(ev, pcg))
+    @wp.kernel(module="unique", module_options=fused.KERNEL_OPTIONS, launch_bounds=launch_bounds(ev, pcg))
     def implicit_product(
         # Model:
         mass: wp.array(dtype=scalar),
@@ -281,7 +281,7 @@ def make_implicit_finish(ev):
     respond, has_respond = ev.respond, ev.has_respond
 
     # v1 = v0 + dv;  x1 = x0 + h v1;  collisions (from the step's own acceleration);  watchdog;  iterations
-    @wp.kernel(module="unique", module_options=stepper.KERNEL_OPTIONS)
+    @wp.kernel(module="unique", module_options=fused.KERNEL_OPTIONS)
     def implicit_finish(
         # Model:
         F: S,
@@ -306,15 +306,15 @@ def make_implicit_finish(ev):
         clock_out: wp.array(dtype=wp.float64),
     ):
         i = wp.tid()
-        if flag[0] != stepper.NO_BLOWUP:
+        if flag[0] != fused.NO_BLOWUP:
             return
         converged = flags[DONE] == CONVERGED
         if i == 0:
             total_iterations[0] = total_iterations[0] + wp.int64(flags[ITER])
             if converged:
-                stepper.advance_clock(clock_in, dt, clock_out)
+                fused.advance_clock(clock_in, dt, clock_out)
             else:  # the step is not taken: the host finds the flag and raises ConvergenceError
-                stepper.raise_flag(flag, int(clock_in[1]), 0)
+                fused.raise_flag(flag, int(clock_in[1]), 0)
         if not converged:
             return
         xi = x_in[i]
@@ -328,8 +328,8 @@ def make_implicit_finish(ev):
         if wp.static(has_respond):
             x1, v1 = respond(F, i, xi, vi, step_acceleration(a0[i], dv[i], h), x1, v1, free[i], h,
                              scalar(clock_in[0]))
-        if stepper.blew_up(x1, v1, limit):
-            stepper.raise_flag(flag, int(clock_in[1]), i)
+        if fused.blew_up(x1, v1, limit):
+            fused.raise_flag(flag, int(clock_in[1]), i)
         x_out[i] = x1
         v_out[i] = v1
 

@@ -327,12 +327,12 @@ def make_fine_kernels(ev, jac):
     """The finest level's smoother sweep and residual by the system's matrix-free product (the
     product of the fused implicit step, ``jac.product``: the forces' Jacobian terms and the mass
     term), for one force set: no assembled blocks read in the V-cycle's finest level."""
-    from .. import fused as stepper
+    from .. import fused
 
     J, vec3, scalar, mat33, product = jac.struct, ev.vec3, ev.scalar, jac.mat33, jac.product
 
     # y_out_i = S_i (y_i + W_i (b_i - (A y)_i))   (A y = M y + kx df/dx y + kv df/dv y, matrix-free)
-    @wp.kernel(module="unique", module_options=stepper.KERNEL_OPTIONS)
+    @wp.kernel(module="unique", module_options=fused.KERNEL_OPTIONS)
     def fine_smooth(
         # Model:
         mass: wp.array(dtype=scalar),
@@ -358,7 +358,7 @@ def make_fine_kernels(ev, jac):
         y_out[i] = out
 
     # r_i = S_i (b_i - (A y)_i)   (matrix-free)
-    @wp.kernel(module="unique", module_options=stepper.KERNEL_OPTIONS)
+    @wp.kernel(module="unique", module_options=fused.KERNEL_OPTIONS)
     def fine_residual(
         # Model:
         mass: wp.array(dtype=scalar),

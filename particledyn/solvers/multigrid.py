@@ -428,7 +428,7 @@ class FineLevel:
 
     Args:
         system: The system (its forces' Jacobian terms are composed once, ``compose_jacobians``).
-        ev: Its fused evaluation (``kernels.stepper.evaluation``); ``jac`` its Jacobian composition.
+        ev: Its fused evaluation (``kernels.fused.evaluation``); ``jac`` its Jacobian composition.
     """
 
     def __init__(self, system, ev, jac):

@@ -11,7 +11,7 @@ same dt (half the stable step of the scene with contact). Times exclude compilat
 capture: a warm-up run, then the median over ``--repeats`` runs of ``--steps`` steps, the device
 synchronized. "rebuilds" counts the grid builds in an eager (not graph-replayed) run, per 100
 steps (few: the scene is near rest); "grid build" is one rebuild alone, which a step adds whenever a
-particle moved more than 0.9 margin since the last (the worst case: a rebuild every step). The target: self-contact <= 3x the bare step at 1024 x 1024 on an H100 or H200.
+particle moved more than 0.9 margin since the last (the worst case: a rebuild every step). The target: self-contact <= 3x the bare step at 1024 x 1024 on an H100 or H200. "grid build" is one rebuild of the neighbour lists (the grid, then each particle's partners).
 """
 
 from __future__ import annotations

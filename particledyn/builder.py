@@ -405,8 +405,9 @@ class Builder:
     # --- self-contact ----------------------------------------------------------------------
 
     def self_contact(self, thickness: float, *, stiffness: float = 1000.0, damping: float = 0.0, rings: int = 1,
-                     margin: float | None = None):
-        """Turns on self-contact (opt-in: it costs a hash grid and a neighbour search per evaluation):
+                     margin: float | None = None, capacity: int = 24):
+        """Turns on self-contact (opt-in: it costs neighbour lists, rebuilt as particles move, walked
+        at each evaluation):
         particles closer than ``thickness`` repel unless the spring graph joins them within ``rings``
         hops. Calling it again replaces the settings. Returns the :class:`SelfContact` force.
 
@@ -414,10 +415,13 @@ class Builder:
             thickness: h [m] > 0. stiffness: k [N/m] > 0 (f = k (h - d) per pair).
             damping: c [N s/m] >= 0 on the pair's normal relative velocity.
             rings: Spring-graph hops excluded (1: particles joined by a spring).
-            margin: The hash grid's slack [m] (cells of h + margin); None: h. See docs/collisions.md.
+            margin: The neighbour lists' slack [m] (partners within h + margin, rebuilt once a particle
+                moved margin / 2); None: h. See docs/collisions.md.
+            capacity: Partners a particle's list holds (a particle with more walks the grid's cells).
         """
         from .forces.contact import SelfContact
 
-        force = SelfContact(thickness, stiffness=stiffness, damping=damping, rings=rings, margin=margin)
+        force = SelfContact(thickness, stiffness=stiffness, damping=damping, rings=rings, margin=margin,
+                            capacity=capacity)
         self._forces = [f for f in self._forces if not isinstance(f, SelfContact)]
         return self.add_force(force)

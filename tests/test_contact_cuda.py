@@ -1,9 +1,10 @@
 """Self-contact in CUDA graphs: a captured graph of a self-contact scene instantiates and replays.
 
-Oracle: the same scene stepped with eager launches (``graph_steps = 0``: the grid rebuilt on the
-drift check) on the same device, which the graph replays (the grid rebuilt at every evaluation)
-must match bit for bit (any valid grid finds the same pairs, summed in fixed point); and the
-reference path (``solver.step``) to float32 rounding. Skipped where no CUDA device is present.
+Oracle: the same scene stepped with eager launches (``graph_steps = 0``: the neighbour lists
+rebuilt on the drift check) on the same device, which the graph replays (the same check, the
+rebuild in a conditional node) must match bit for bit (any valid list holds the same pairs within
+the thickness, summed in fixed point); and the reference path (``solver.step``, Warp's hash grid)
+to float32 rounding. Skipped where no CUDA device is present.
 """
 
 from __future__ import annotations

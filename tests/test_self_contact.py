@@ -139,7 +139,7 @@ def test_two_patches_dropped_on_each_other_stay_apart_by_about_the_thickness():
     y = system.positions()[top, 1]
     assert y.min() > 0.0 and y.max() < 1.5 * H  # on A: above its plane (over its cells' hollows), not bounced off
     contact = system.forces[-1]
-    assert 1 < contact.rebuilds < 300  # rebuilt when particles moved 0.9 margin, not every step
+    assert 1 < contact.rebuilds < 300  # rebuilt when a particle moved margin / 2, not every step
 
     bare, a, top = two_patches(contact=False)  # the oracle that contact did it: without, B falls through
     for _ in range(300):

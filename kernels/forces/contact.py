@@ -22,12 +22,17 @@ PAIR_LIMIT = float(2**46)
 QUANTA = float(2**40)
 
 
-# excluded(i, j) = j in excl[offsets[i] : offsets[i+1]] (a sorted list: bisection)
+# excluded(i, j) = j in excl[offsets[i] : offsets[i+1]] (a sorted list: outside its first..last at once,
+# else bisection)
 @wp.func
 def excluded(offsets: wp.array(dtype=wp.int32), excl: wp.array(dtype=wp.int32), i: int, j: int):
     lo = offsets[i]
     end = offsets[i + 1]
     hi = end
+    if lo == end:
+        return False
+    if j < excl[lo] or j > excl[end - 1]:
+        return False
     while lo < hi:
         mid = (lo + hi) // 2
         if excl[mid] < j:
@@ -65,8 +70,46 @@ def quantize(f: Any, to_fixed: wp.float64):
     return wp.int64(wp.round(wp.clamp(wp.float64(f) * to_fixed, -limit, limit)))
 
 
-# Fast-path particle term: f_i = sum_{j found by the grid, j != i, not excluded, |x_i - x_j| < h} f_ij,
-# summed in fixed point (to_fixed quanta per newton, from_fixed = 1 / to_fixed)
+# q_ij = quantize(f_ij) componentwise if j != i, |x_i - x_j| < h and (unless the caller's list has left
+# them out already: check = False) j is not excluded for i; else 0
+@wp.func
+def pair_quanta(
+    i: int,
+    j: int,
+    xi: Any,
+    vi: Any,
+    x: wp.array(dtype=Any),
+    v: wp.array(dtype=Any),
+    thickness: Any,
+    stiffness: Any,
+    damping: Any,
+    to_fixed: wp.float64,
+    check: bool,
+    excl_offsets: wp.array(dtype=wp.int32),
+    excl: wp.array(dtype=wp.int32),
+):
+    q = wp.vec3l(wp.int64(0), wp.int64(0), wp.int64(0))
+    if j != i:
+        xj = x[j]
+        dx = xi - xj
+        if wp.dot(dx, dx) < thickness * thickness:
+            joined = False
+            if check:
+                joined = excluded(excl_offsets, excl, i, j)
+            if not joined:
+                f = contact_pair(i, j, xi, xj, vi, v[j], thickness, stiffness, damping)
+                q = wp.vec3l(quantize(f[0], to_fixed), quantize(f[1], to_fixed), quantize(f[2], to_fixed))
+    return q
+
+
+# f = q * from_fixed componentwise, in the state's vector type (the fixed-point sum back in newtons)
+@wp.func
+def from_quanta(q: wp.vec3l, from_fixed: wp.float64, like: Any, m: Any):
+    return type(like)(type(m)(wp.float64(q[0]) * from_fixed), type(m)(wp.float64(q[1]) * from_fixed),
+                      type(m)(wp.float64(q[2]) * from_fixed))
+
+
+# Reference particle term: f_i = sum_{j found by Warp's hash grid} pair_quanta(i, j) * from_fixed
 @wp.func
 def self_contact_term(
     # Model:
@@ -88,24 +131,190 @@ def self_contact_term(
     m: Any,
     t: Any,
 ):
-    h2 = thickness * thickness
-    qx = wp.int64(0)
-    qy = wp.int64(0)
-    qz = wp.int64(0)
+    q = wp.vec3l(wp.int64(0), wp.int64(0), wp.int64(0))
     query = wp.hash_grid_query(grid, xi, radius)
     j = int(0)
     while wp.hash_grid_query_next(query, j):
-        if j != i:
-            xj = x[j]
-            dx = xi - xj
-            if wp.dot(dx, dx) < h2:
-                if not excluded(excl_offsets, excl, i, j):
-                    f = contact_pair(i, j, xi, xj, vi, v[j], thickness, stiffness, damping)
-                    qx = qx + quantize(f[0], to_fixed)
-                    qy = qy + quantize(f[1], to_fixed)
-                    qz = qz + quantize(f[2], to_fixed)
-    return type(xi)(type(m)(wp.float64(qx) * from_fixed), type(m)(wp.float64(qy) * from_fixed),
-                    type(m)(wp.float64(qz) * from_fixed))
+        q = q + pair_quanta(i, j, xi, vi, x, v, thickness, stiffness, damping, to_fixed, True, excl_offsets, excl)
+    return from_quanta(q, from_fixed, xi, m)
+
+
+# c = (floor(x / w) mod dims) flattened x-fastest (the cell of a point in a wrapped grid of cells of width w)
+@wp.func
+def cell_of(ix: int, iy: int, iz: int, dims: wp.vec3i):
+    cx = ((ix % dims[0]) + dims[0]) % dims[0]
+    cy = ((iy % dims[1]) + dims[1]) % dims[1]
+    cz = ((iz % dims[2]) + dims[2]) % dims[2]
+    return cx + dims[0] * (cy + dims[1] * cz)
+
+
+# (floor(x / w), floor(y / w), floor(z / w)): the unwrapped cell coordinates of a point
+@wp.func
+def home_cell(xi: Any, inv_width: Any):
+    return wp.vec3i(int(wp.floor(xi[0] * inv_width)), int(wp.floor(xi[1] * inv_width)), int(wp.floor(xi[2] * inv_width)))
+
+
+# (lo, count) of the cell offsets -1..1 on an axis of d cells that name distinct cells (d < 3 wraps onto itself)
+@wp.func
+def axis_span(d: int):
+    if d >= 3:
+        return wp.vec2i(-1, 3)
+    if d == 2:
+        return wp.vec2i(-1, 2)
+    return wp.vec2i(0, 1)
+
+
+# Fast-path particle term: f_i = sum over i's neighbour list (the partners within h + margin at the last
+# build, excluded pairs left out) of pair_quanta(i, j) * from_fixed; a particle whose list overflowed
+# (count -1) walks the 27 cells around x_i of the grid built with the list (every partner within h is there
+# while no particle moved more than margin / 2 since)
+@wp.func
+def self_contact_list_term(
+    # Model:
+    thickness: Any,
+    inv_width: Any,
+    stiffness: Any,
+    damping: Any,
+    to_fixed: wp.float64,
+    from_fixed: wp.float64,
+    excl_offsets: wp.array(dtype=wp.int32),
+    excl: wp.array(dtype=wp.int32),
+    dims: wp.vec3i,
+    cell_start: wp.array(dtype=wp.int32),
+    cell_end: wp.array(dtype=wp.int32),
+    sorted_ids: wp.array(dtype=wp.int32),
+    partners: wp.array(dtype=wp.int32),
+    partner_count: wp.array(dtype=wp.int32),
+    capacity: int,
+    # State in:
+    i: int,
+    x: wp.array(dtype=Any),
+    v: wp.array(dtype=Any),
+    xi: Any,
+    vi: Any,
+    m: Any,
+    t: Any,
+):
+    q = wp.vec3l(wp.int64(0), wp.int64(0), wp.int64(0))
+    count = partner_count[i]
+    if count >= 0:
+        base = i * capacity
+        for c in range(count):
+            q = q + pair_quanta(i, partners[base + c], xi, vi, x, v, thickness, stiffness, damping, to_fixed,
+                                False, excl_offsets, excl)
+    else:
+        home = home_cell(xi, inv_width)
+        sx = axis_span(dims[0])
+        sy = axis_span(dims[1])
+        sz = axis_span(dims[2])
+        for a in range(sz[1]):
+            for b in range(sy[1]):
+                for d in range(sx[1]):
+                    cell = cell_of(home[0] + sx[0] + d, home[1] + sy[0] + b, home[2] + sz[0] + a, dims)
+                    for k in range(cell_start[cell], cell_end[cell]):
+                        q = q + pair_quanta(i, sorted_ids[k], xi, vi, x, v, thickness, stiffness, damping,
+                                            to_fixed, True, excl_offsets, excl)
+    return from_quanta(q, from_fixed, xi, m)
+
+
+# key_i = cell_of(floor(x_i / w)), id_i = i (the pairs that a radix sort by cell groups)
+@wp.kernel
+def bin_points(
+    # Model:
+    inv_width: Any,
+    dims: wp.vec3i,
+    # State in:
+    x: wp.array(dtype=Any),
+    # out:
+    keys_out: wp.array(dtype=wp.int32),
+    ids_out: wp.array(dtype=wp.int32),
+):
+    i = wp.tid()
+    home = home_cell(x[i], inv_width)
+    keys_out[i] = cell_of(home[0], home[1], home[2], dims)
+    ids_out[i] = i
+
+
+# start_c = end_c = 0 (an empty cell)
+@wp.kernel
+def clear_cells(
+    # out:
+    start_out: wp.array(dtype=wp.int32),
+    end_out: wp.array(dtype=wp.int32),
+):
+    c = wp.tid()
+    start_out[c] = 0
+    end_out[c] = 0
+
+
+# start_c, end_c = the first and one-past-last k with sorted key_k = c (keys sorted ascending, n of them)
+@wp.kernel
+def cell_ranges(
+    # Model:
+    n: int,
+    # State in:
+    keys: wp.array(dtype=wp.int32),
+    # out:
+    start_out: wp.array(dtype=wp.int32),
+    end_out: wp.array(dtype=wp.int32),
+):
+    k = wp.tid()
+    c = keys[k]
+    if k == 0:
+        start_out[c] = 0
+    else:
+        prev = keys[k - 1]
+        if c != prev:
+            start_out[c] = k
+            end_out[prev] = k
+    if k == n - 1:
+        end_out[c] = n
+
+
+# partners_i = the j != i, not excluded, with |x_i - x_j| < cutoff, found in the 27 cells around x_i
+# (count_i = how many; -1 when more than capacity: the term then walks the cells itself)
+@wp.kernel
+def gather_partners(
+    # Model:
+    cutoff: Any,
+    inv_width: Any,
+    dims: wp.vec3i,
+    capacity: int,
+    excl_offsets: wp.array(dtype=wp.int32),
+    excl: wp.array(dtype=wp.int32),
+    cell_start: wp.array(dtype=wp.int32),
+    cell_end: wp.array(dtype=wp.int32),
+    sorted_ids: wp.array(dtype=wp.int32),
+    # State in:
+    x: wp.array(dtype=Any),
+    # out:
+    partners_out: wp.array(dtype=wp.int32),
+    count_out: wp.array(dtype=wp.int32),
+):
+    i = wp.tid()
+    xi = x[i]
+    home = home_cell(xi, inv_width)
+    sx = axis_span(dims[0])
+    sy = axis_span(dims[1])
+    sz = axis_span(dims[2])
+    base = i * capacity
+    count = int(0)
+    for a in range(sz[1]):
+        for b in range(sy[1]):
+            for d in range(sx[1]):
+                cell = cell_of(home[0] + sx[0] + d, home[1] + sy[0] + b, home[2] + sz[0] + a, dims)
+                for k in range(cell_start[cell], cell_end[cell]):
+                    j = sorted_ids[k]
+                    if j != i:
+                        dx = xi - x[j]
+                        if wp.dot(dx, dx) < cutoff * cutoff:
+                            if not excluded(excl_offsets, excl, i, j):
+                                if count >= capacity:
+                                    count = -1
+                                if count >= 0:
+                                    partners_out[base + count] = j
+                                    count = count + 1
+    count_out[i] = count
 
 
 # Reference "accumulate" kernel: f_i += self_contact_term(i)

@@ -5,16 +5,18 @@ Two particles closer than the thickness h that are not joined by the spring grap
 particle (no atomics; the pair forces summed in fixed point, so the sum is independent of the
 grid's visiting order: see kernels/forces/contact.py).
 
-The grid: cells of width h + margin, queried with radius h + margin around each particle's current
-position, so every pair within h is found as long as no particle moved more than the margin since
-the grid was built. The grid is rebuilt when that is about to fail: before each evaluation a pass
-over the particles checks whether any moved more than 0.9 margin since the last build (the Verlet-
-list "skin" criterion) and, if so, rebuilds it (a conditional node in captured graphs). For
-particles of speed at most v at step dt that is a rebuild every k ~ 0.9 margin / (v dt) steps;
-nothing is missed however fast they move (a particle faster than that only makes rebuilds more
-frequent). The reference path (``apply``) rebuilds at every evaluation, and so do CUDA graphs
-(``HashGrid.build`` cannot sit in a conditional node's body there: see ``prepare``); eager CUDA
-launches and the CPU's graphs keep the drift check.
+The fast path keeps a neighbour list (a Verlet list): at each build, every particle's partners within
+h + margin (excluded pairs left out, at most ``capacity``) found through a grid of cells of width
+h + margin (the particles radix-sorted by cell: plain kernels and Warp's sort, so a build can sit in a
+conditional node of a captured CUDA graph); each evaluation walks only the list. Every pair within h
+is in it while no particle has moved more than margin / 2 since the build (two particles farther
+than h + margin apart cannot then come within h), so before each evaluation a pass checks whether
+any particle moved more than that and, if so, rebuilds (the Verlet-list "skin" criterion). For
+particles of speed at most v at step dt that is a rebuild every k ~ margin / (2 v dt) steps; nothing
+is missed however fast they move (a particle faster than that only makes rebuilds more frequent). A
+particle with more than ``capacity`` partners walks the 27 cells around it instead (slower, same
+forces). The reference path (``apply``) finds the pairs through a ``wp.HashGrid`` built at every
+evaluation: an independent search, with the same bits (the pair forces are summed in fixed point).
 """
 
 from __future__ import annotations
@@ -102,7 +104,9 @@ class SelfContact(Force):
         stiffness: k [N/m] > 0.
         damping: c [N s/m] >= 0, on the pair's normal relative velocity while in contact.
         rings: Spring-graph hops excluded (>= 1).
-        margin: The grid's slack [m] > 0 (cells of h + margin); None: h.
+        margin: The neighbour list's slack [m] > 0 (partners within h + margin; rebuilt when a
+            particle moved margin / 2); None: h.
+        capacity: Partners a particle's list holds (more: that particle walks the grid's cells).
     """
 
     name = "self-contact"
@@ -111,12 +115,13 @@ class SelfContact(Force):
     batchable = False
 
     def __init__(self, thickness: float, *, stiffness: float = 1000.0, damping: float = 0.0, rings: int = 1,
-                 margin: float | None = None):
+                 margin: float | None = None, capacity: int = 24):
         self.thickness = validate.positive(thickness, "self_contact: thickness")
         self.stiffness = validate.positive(stiffness, "self_contact: stiffness")
         self.damping = validate.non_negative(damping, "self_contact: damping")
         self.rings = validate.count(rings, "self_contact: rings", minimum=1)
         self.margin = self.thickness if margin is None else validate.positive(margin, "self_contact: margin")
+        self.capacity = validate.count(capacity, "self_contact: capacity", minimum=1)
         #: Grid builds so far (the reference path builds at every evaluation).
         self.rebuilds = 0
 
@@ -129,25 +134,39 @@ class SelfContact(Force):
         self._scalars = tuple(p.scalar(value) for value in (h, self.cell, self.stiffness, self.damping))
         quantum = self.stiffness * h / kernels.QUANTA  # newtons per fixed-point quantum
         self._fixed = (wp.float64(1.0 / quantum), wp.float64(quantum))
-        self.grid = wp.HashGrid(*self._grid_dims(system), device=dev, dtype=p.scalar)
+        dims = self._grid_dims(system)
+        self.grid = wp.HashGrid(*dims, device=dev, dtype=p.scalar)  # the reference path's search
+        # The fast path's grid and lists: cells of width h + margin, the particles sorted by cell.
+        self._dims = wp.vec3i(*dims)
+        cells = int(np.prod(dims))
+        self._sort_bits = max(int(cells - 1).bit_length(), 1)
+        self._keys = wp.empty(2 * n, dtype=wp.int32, device=dev)
+        self._ids = wp.empty(2 * n, dtype=wp.int32, device=dev)
+        self._cell_start = wp.zeros(cells, dtype=wp.int32, device=dev)
+        self._cell_end = wp.zeros(cells, dtype=wp.int32, device=dev)
+        self._partners = wp.zeros(n * self.capacity, dtype=wp.int32, device=dev)
+        self._partner_count = wp.zeros(n, dtype=wp.int32, device=dev)
+        self._grid_scalars = (p.scalar(1.0 / self.cell), p.scalar(self.cell))
         self._x_ref = wp.zeros(n, dtype=p.vec3, device=dev)
-        self._flag = wp.zeros(1, dtype=wp.int32, device=dev)
-        self._limit2 = p.scalar((0.9 * margin) ** 2)
+        self._flag = wp.zeros(1, dtype=wp.int32, device=dev)  # 1: rebuild before the next evaluation
+        self._limit2 = p.scalar((0.5 * margin) ** 2)
         self._exclusions = None  # (model version, offsets, excluded) made on first use
         self._prepared = {}
+        self._conditional = dev.is_cpu or wp.is_conditional_graph_supported()
         self.rebuilds = 0
         self._energy_grid = None  # the energy's own grid (a recorder's thread may ask while steps run)
-        self.rebuild(system, wp.array(system.positions(), dtype=p.vec3, device=dev))
         self._descriptor = None
         if dev.is_cuda:
-            # A build captured in a CUDA graph ends by copying the grid's descriptor from one static host
-            # variable per scalar type, read at replay: whatever grid was built last on the host (another
-            # scene's, the energy's) by then. The graph copies this grid's own descriptor back after it
-            # (the build leaves it unchanged: same points, cell width and buffers).
+            # A HashGrid build captured in a CUDA graph ends by copying the grid's descriptor from one static
+            # host variable per scalar type, read at replay: whatever grid was built last on the host (another
+            # scene's, the energy's) by then. A captured reference evaluation copies this grid's own
+            # descriptor back after it (the build leaves it unchanged: same points, cell width and buffers).
+            self.grid.build(wp.array(system.positions(), dtype=p.vec3, device=dev), self.cell)
             size = _descriptor_size(p.scalar)
             self._descriptor_view = wp.array(ptr=int(self.grid.id), dtype=wp.uint8, shape=(size,), device=dev)
             self._descriptor = wp.empty(size, dtype=wp.uint8, device=dev)
             wp.copy(self._descriptor, self._descriptor_view)
+        self._flag.fill_(1)  # no lists yet: the first evaluation builds them
 
     def _grid_dims(self, system) -> tuple[int, int, int]:
         """Cells per axis from the scene's extent at build, at most ~4 cells a particle (hashing wraps
@@ -183,39 +202,55 @@ class SelfContact(Force):
     # --- the grid ------------------------------------------------------------------------------
 
     def rebuild(self, system, x: wp.array) -> None:
-        """Builds the grid from positions ``x`` [m] (vec3 [particle_count]) and remembers them."""
-        self.grid.build(x, self.cell)
-        wp.launch(kernels.remember_build, dim=system.particle_count, inputs=[x], outputs=[self._x_ref, self._flag],
-                  device=system.device)
-        if not system.device.is_capturing:
+        """Builds the fast path's grid and neighbour lists from positions ``x`` [m] (vec3
+        [particle_count]) and remembers them."""
+        dev, n = system.device, system.particle_count
+        inv_width, width = self._grid_scalars
+        offsets, excl = self.exclusions(system)
+        wp.launch(kernels.bin_points, dim=n, inputs=[inv_width, self._dims, x], outputs=[self._keys, self._ids],
+                  device=dev)
+        wp.utils.radix_sort_pairs(self._keys, self._ids, n, end_bit=self._sort_bits)
+        wp.launch(kernels.clear_cells, dim=self._cell_start.shape[0], outputs=[self._cell_start, self._cell_end],
+                  device=dev)
+        wp.launch(kernels.cell_ranges, dim=n, inputs=[n, self._keys], outputs=[self._cell_start, self._cell_end],
+                  device=dev)
+        wp.launch(kernels.gather_partners, dim=n,
+                  inputs=[width, inv_width, self._dims, self.capacity, offsets, excl, self._cell_start,
+                          self._cell_end, self._ids, x],
+                  outputs=[self._partners, self._partner_count], device=dev)
+        wp.launch(kernels.remember_build, dim=n, inputs=[x], outputs=[self._x_ref, self._flag], device=dev)
+        if not dev.is_capturing:
             self.rebuilds += 1
 
+    def overflowed(self) -> int:
+        """How many particles' lists overflowed at the last build (they walk the grid's cells)."""
+        return int((self._partner_count.numpy() < 0).sum())
+
     def prepare(self, system, x: wp.array, v: wp.array) -> list:
-        """The launches that keep the grid valid for an evaluation at ``x`` (callables, recordable
-        into a captured graph): the drift check, then a rebuild if any particle moved more than 0.9
-        margin since the last build. The fast path runs them before each evaluation."""
+        """The launches that keep the lists valid for an evaluation at ``x`` (callables, recordable
+        into a captured graph): the drift check, then a rebuild if any particle moved more than
+        margin / 2 since the last build. The fast path runs them before each evaluation."""
         key = (x.ptr, system.model_version)
         got = self._prepared.get(key)
         if got is None:
             dev, n = system.device, system.particle_count
             check = wp.launch(kernels.moved_beyond, dim=n, inputs=[self._limit2, x, self._x_ref],
                               outputs=[self._flag], device=dev, record_cmd=True)
-            conditional = dev.is_cpu or wp.is_conditional_graph_supported()
 
             def run():
-                # Rebuild unconditionally where no conditional node can hold the build: a device without
-                # conditional graph nodes, and any CUDA graph capture (the build copies the grid's
-                # descriptor from pageable host memory and may allocate its sort's scratch, neither
-                # allowed inside a conditional body: the graph would not instantiate). At the top
-                # level of a CUDA graph both are allowed; the forces are the same either way (every
-                # pair within h is found by any valid grid, and summed in fixed point).
-                if not conditional or (dev.is_cuda and dev.is_capturing):
+                # A device without conditional graph nodes rebuilds whenever it captures (the forces are
+                # the same either way: every pair within h is in any valid list, summed in fixed point).
+                if not self._conditional and dev.is_capturing:
                     self.rebuild(system, x)
-                    if self._descriptor is not None and dev.is_capturing:
-                        wp.copy(self._descriptor_view, self._descriptor)
                     return
                 check.launch()
-                wp.capture_if(self._flag, on_true=lambda: self.rebuild(system, x))
+                try:
+                    wp.capture_if(self._flag, on_true=lambda: self.rebuild(system, x))
+                except RuntimeError:  # a driver that refuses the build's sort in a conditional body
+                    if not dev.is_capturing:
+                        raise
+                    self._conditional = False
+                    self.rebuild(system, x)
 
             if len(self._prepared) > 16:
                 self._prepared.clear()
@@ -229,18 +264,24 @@ class SelfContact(Force):
         return [wp.uint64(self.grid.id), *self._scalars, *self._fixed, offsets, excl]
 
     def apply(self, system, x, v, t, f_out):
-        self.rebuild(system, x)
+        self.grid.build(x, self.cell)
+        if self._descriptor is not None and system.device.is_capturing:
+            wp.copy(self._descriptor_view, self._descriptor)
         wp.launch(kernels.self_contact_forces, dim=system.particle_count,
                   inputs=[*self._params(system), x, v, system.scalar(t)], outputs=[f_out], device=system.device)
 
     def fused_terms(self, system):
         p = system.precision
         ints = wp.array(dtype=wp.int32)
-        values = self._params(system)
-        names = [("grid", wp.uint64), ("thickness", p.scalar), ("radius", p.scalar), ("stiffness", p.scalar),
-                 ("damping", p.scalar), ("to_fixed", wp.float64), ("from_fixed", wp.float64),
-                 ("excl_offsets", ints), ("excl", ints)]
-        return [Term(kernels.self_contact_term, tuple(Param(k, d, val) for (k, d), val in zip(names, values)))]
+        offsets, excl = self.exclusions(system)
+        h, _, k, c = self._scalars
+        values = [h, self._grid_scalars[0], k, c, *self._fixed, offsets, excl, self._dims, self._cell_start,
+                  self._cell_end, self._ids, self._partners, self._partner_count, self.capacity]
+        names = [("thickness", p.scalar), ("inv_width", p.scalar), ("stiffness", p.scalar), ("damping", p.scalar),
+                 ("to_fixed", wp.float64), ("from_fixed", wp.float64), ("excl_offsets", ints), ("excl", ints),
+                 ("dims", wp.vec3i), ("cell_start", ints), ("cell_end", ints), ("sorted_ids", ints),
+                 ("partners", ints), ("partner_count", ints), ("capacity", wp.int32)]
+        return [Term(kernels.self_contact_list_term, tuple(Param(k, d, val) for (k, d), val in zip(names, values)))]
 
     def potential_energy(self, system, x):
         if self._energy_grid is None:

@@ -9,9 +9,11 @@ shifted by half its length, so about half the cloth is in contact and half hangs
 same scene is stepped through ``system.run`` bare and with ``Builder.self_contact(h)`` at the
 same dt (half the stable step of the scene with contact). Times exclude compilation and graph
 capture: a warm-up run, then the median over ``--repeats`` runs of ``--steps`` steps, the device
-synchronized. "rebuilds" counts the grid builds in an eager (not graph-replayed) run, per 100
-steps (few: the scene is near rest); "grid build" is one rebuild alone, which a step adds whenever a
-particle moved more than 0.9 margin since the last (the worst case: a rebuild every step). The target: self-contact <= 3x the bare step at 1024 x 1024 on an H100 or H200. "grid build" is one rebuild of the neighbour lists (the grid, then each particle's partners).
+synchronized. "rebuilds" counts the neighbour lists' builds in the timed (graph-replayed) runs, per 100
+steps (few: the scene is near rest); "grid build" is one rebuild alone (the grid, then each particle's
+partners), which a step adds whenever a particle moved more than margin / 2 since the last (the
+worst case: a rebuild every step). The target: self-contact <= 3x the bare step at 1024 x 1024 on
+an H100 or H200.
 """
 
 from __future__ import annotations
@@ -85,14 +87,11 @@ def main(argv=None) -> int:
         contact = with_contact.forces[-1]
         bare.run(solver, dt, steps)  # warm-up: compile, capture
         with_contact.run(solver, dt, 1)
-        before = contact.rebuilds
-        with_contact.stepper(solver, dt).graph_steps = 0  # an eager run counts its rebuilds
-        with_contact.run(solver, dt, steps)
-        rebuilds = 100.0 * (contact.rebuilds - before) / steps
-        with_contact.stepper(solver, dt).graph_steps = 64
         with_contact.run(solver, dt, steps)
         t_bare = timed(wp, bare, solver, dt, steps, args.repeats)
+        before = contact.rebuilds
         t_contact = timed(wp, with_contact, solver, dt, steps, args.repeats)
+        rebuilds = 100.0 * (contact.rebuilds - before) / (steps * args.repeats)
         x = wp.array(with_contact.positions(), dtype=with_contact.precision.vec3, device=device)
         builds = []
         for _ in range(args.repeats):

@@ -389,7 +389,7 @@ def moved_beyond(
         flag_out[0] = 1
 
 
-# x_ref_i = x_i (the positions the grid was built from); flag = 0
+# x_ref_i = x_i (the positions the lists were built from); flag = 0; builds += 1 (one thread: no atomics)
 @wp.kernel
 def remember_build(
     # State in:
@@ -397,8 +397,10 @@ def remember_build(
     # out:
     x_ref_out: wp.array(dtype=Any),
     flag_out: wp.array(dtype=wp.int32),
+    builds_out: wp.array(dtype=wp.int32),
 ):
     i = wp.tid()
     x_ref_out[i] = x[i]
     if i == 0:
         flag_out[0] = 0
+        builds_out[0] = builds_out[0] + 1

@@ -122,8 +122,6 @@ class SelfContact(Force):
         self.rings = validate.count(rings, "self_contact: rings", minimum=1)
         self.margin = self.thickness if margin is None else validate.positive(margin, "self_contact: margin")
         self.capacity = validate.count(capacity, "self_contact: capacity", minimum=1)
-        #: Grid builds so far (the reference path builds at every evaluation).
-        self.rebuilds = 0
 
     # --- binding -----------------------------------------------------------------------------
 
@@ -153,7 +151,7 @@ class SelfContact(Force):
         self._exclusions = None  # (model version, offsets, excluded) made on first use
         self._prepared = {}
         self._conditional = dev.is_cpu or wp.is_conditional_graph_supported()
-        self.rebuilds = 0
+        self._builds = wp.zeros(1, dtype=wp.int32, device=dev)  # the lists' builds, counted on the device
         self._energy_grid = None  # the energy's own grid (a recorder's thread may ask while steps run)
         self._descriptor = None
         if dev.is_cuda:
@@ -218,9 +216,14 @@ class SelfContact(Force):
                   inputs=[width, inv_width, self._dims, self.capacity, offsets, excl, self._cell_start,
                           self._cell_end, self._ids, x],
                   outputs=[self._partners, self._partner_count], device=dev)
-        wp.launch(kernels.remember_build, dim=n, inputs=[x], outputs=[self._x_ref, self._flag], device=dev)
-        if not dev.is_capturing:
-            self.rebuilds += 1
+        wp.launch(kernels.remember_build, dim=n, inputs=[x], outputs=[self._x_ref, self._flag, self._builds],
+                  device=dev)
+
+    @property
+    def rebuilds(self) -> int:
+        """The fast path's list builds so far, in graph replays too (0 before the scene is bound)."""
+        builds = getattr(self, "_builds", None)
+        return 0 if builds is None else int(builds.numpy()[0])
 
     def overflowed(self) -> int:
         """How many particles' lists overflowed at the last build (they walk the grid's cells)."""

@@ -100,8 +100,10 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
     device kind (``cpu``: one thread per block).
 
     Returns:
-        A namespace with the functions ``partial_sum``, ``filter_init`` and the kernels ``init``,
-        ``dot``, ``start``, ``alpha``, ``update``, ``beta``, ``direction``.
+        A namespace with the functions ``partial_sum``, ``block_total``, ``filter_init``, one solve's
+        steps ``start_solve``, ``alpha_step``, ``update_at``, ``beta_step``, ``direction_at`` (on its
+        own arrays: a batch's kernels pass each world's rows) and the kernels ``init``, ``dot``,
+        ``start``, ``alpha``, ``update``, ``beta``, ``direction``.
     """
     scalar, vec3, sym33 = precision.scalar, precision.vec3, precision.sym33
     block, reduce_block = (1, 1) if cpu else (BLOCK, REDUCE_BLOCK)
@@ -184,7 +186,101 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
                 q[i] = vec3()
         partial_sum(pq, i, pq_part)
 
-    # rz = r . z,  rr0 = r . r,  tol2 = tol^2 rr0;  done if rr0 <= tol2;  nothing after a blow-up
+    # One solve's scalar steps and vector updates, as functions of its own arrays (the kernels below
+    # pass a solo solve's, a batch's kernels each world's rows): t is the thread of the one-block
+    # reduction, i the particle, part its partial sums' index (i alone, or w blocks + i in a batch).
+
+    # rz = r . z,  rr0 = r . r,  tol2 = tol^2 rr0;  done if rr0 <= tol2
+    @wp.func
+    def start_solve(t: int, tol: scalar, rz_part: wp.array(dtype=scalar), rr_part: wp.array(dtype=scalar),
+                    scal: wp.array(dtype=scalar), flags: wp.array(dtype=wp.int32)):
+        rz = block_total(t, rz_part)
+        rr = block_total(t, rr_part)
+        if t == 0:
+            scal[RZ] = rz
+            scal[RR] = rr
+            scal[RR0] = rr
+            scal[TOL2] = tol * tol * rr
+            flags[ITER] = 0
+            flags[DONE] = RUNNING
+            flags[PENDING] = 0
+            if rr <= tol * tol * rr:
+                flags[DONE] = CONVERGED
+        return 0
+
+    # alpha = (r . z) / (p . q), or stop if p . q <= 0 or not finite (A is not positive definite)
+    @wp.func
+    def alpha_step(t: int, pq_part: wp.array(dtype=scalar), scal: wp.array(dtype=scalar),
+                   flags: wp.array(dtype=wp.int32)):
+        if t == 0:
+            flags[PENDING] = 0  # (the last iteration's direction has run)
+        if flags[DONE] != RUNNING:
+            return 0
+        pq = block_total(t, pq_part)
+        if t == 0:
+            scal[PQ] = pq
+            if pq > scalar(0.0) and wp.isfinite(pq):
+                scal[ALPHA] = scal[RZ] / pq
+            else:
+                flags[DONE] = BROKE_DOWN
+        return 0
+
+    # r -= alpha q,  z = P r;  partial sums of r . z and r . r;  pending: dv += alpha p
+    @wp.func
+    def update_at(i: int, part: int, n: int, scal: wp.array(dtype=scalar), flags: wp.array(dtype=wp.int32),
+                  pinv: wp.array(dtype=sym33), q: wp.array(dtype=vec3), r_out: wp.array(dtype=vec3),
+                  z_out: wp.array(dtype=vec3), rz_part: wp.array(dtype=scalar), rr_part: wp.array(dtype=scalar)):
+        if flags[DONE] != RUNNING:
+            return 0
+        if i == 0:
+            flags[PENDING] = 1
+        rz = scalar(0.0)
+        rr = scalar(0.0)
+        if i < n:
+            r = r_out[i] - scal[ALPHA] * q[i]
+            z = symmetric_times(pinv[i], r)
+            r_out[i] = r
+            z_out[i] = z
+            rz = wp.dot(r, z)
+            rr = wp.dot(r, r)
+        partial_sum(rz, part, rz_part)
+        partial_sum(rr, part, rr_part)
+        return 0
+
+    # beta = (r . z)_new / (r . z);  one more iteration;  converged if r . r <= tol2, else give up at
+    # max_iter
+    @wp.func
+    def beta_step(t: int, max_iter: int, rz_part: wp.array(dtype=scalar), rr_part: wp.array(dtype=scalar),
+                  scal: wp.array(dtype=scalar), flags: wp.array(dtype=wp.int32)):
+        if flags[DONE] != RUNNING:
+            return 0
+        rz = block_total(t, rz_part)
+        rr = block_total(t, rr_part)
+        if t == 0:
+            count = flags[ITER] + 1
+            flags[ITER] = count
+            scal[BETA] = rz / scal[RZ]
+            scal[RZ] = rz
+            scal[RR] = rr
+            if rr <= scal[TOL2]:
+                flags[DONE] = CONVERGED
+            elif count >= max_iter:
+                flags[DONE] = MAX_ITER
+        return 0
+
+    # dv += alpha p (after an update that ran);  p = z + beta p (if the solve goes on)
+    @wp.func
+    def direction_at(i: int, n: int, scal: wp.array(dtype=scalar), flags: wp.array(dtype=wp.int32),
+                     z: wp.array(dtype=vec3), dv_out: wp.array(dtype=vec3), p_out: wp.array(dtype=vec3)):
+        if flags[PENDING] == 0 or i >= n:
+            return 0
+        p = p_out[i]
+        dv_out[i] = dv_out[i] + scal[ALPHA] * p
+        if flags[DONE] == RUNNING:
+            p_out[i] = z[i] + scal[BETA] * p
+        return 0
+
+    # start_solve;  nothing after a blow-up
     @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
     def start(
         tol: scalar,
@@ -201,21 +297,11 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
             if t == 0:
                 cond[0] = 0
             return
-        rz = block_total(t, rz_part)
-        rr = block_total(t, rr_part)
+        start_solve(t, tol, rz_part, rr_part, scal, flags)
         if t == 0:
-            scal[RZ] = rz
-            scal[RR] = rr
-            scal[RR0] = rr
-            scal[TOL2] = tol * tol * rr
-            flags[ITER] = 0
-            flags[DONE] = RUNNING
-            flags[PENDING] = 0
-            if rr <= tol * tol * rr:
-                flags[DONE] = CONVERGED
             cond[0] = int(flags[DONE] == RUNNING)
 
-    # alpha = (r . z) / (p . q), or stop if p . q <= 0 or not finite (A is not positive definite)
+    # alpha_step (the loop stops where it stops the solve)
     @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
     def alpha(
         pq_part: wp.array(dtype=scalar),
@@ -225,21 +311,12 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
         cond: wp.array(dtype=wp.int32),
     ):
         t = wp.tid()
+        alpha_step(t, pq_part, scal, flags)
         if t == 0:
-            flags[PENDING] = 0  # (the last iteration's direction has run)
-        if flags[DONE] != RUNNING:
-            return
-        pq = block_total(t, pq_part)
-        if t == 0:
-            scal[PQ] = pq
-            if pq > scalar(0.0) and wp.isfinite(pq):
-                scal[ALPHA] = scal[RZ] / pq
-            else:
-                flags[DONE] = BROKE_DOWN
+            if flags[DONE] != RUNNING:
                 cond[0] = 0
 
-    # r -= alpha q,  z = P r;  partial sums of r . z and r . r;  pending: dv += alpha p   (q = S A p and P
-    # filtered: a nailed row stays r = z = 0 without reading the filter)
+    # update_at   (q = S A p and P filtered: a nailed row stays r = z = 0 without reading the filter)
     @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
     def update(
         n: int,
@@ -255,24 +332,9 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
         rr_part: wp.array(dtype=scalar),
     ):
         i = wp.tid()
-        if flags[DONE] != RUNNING:
-            return
-        if i == 0:
-            flags[PENDING] = 1
-        rz = scalar(0.0)
-        rr = scalar(0.0)
-        if i < n:
-            r = r_out[i] - scal[ALPHA] * q[i]
-            z = symmetric_times(pinv[i], r)
-            r_out[i] = r
-            z_out[i] = z
-            rz = wp.dot(r, z)
-            rr = wp.dot(r, r)
-        partial_sum(rz, i, rz_part)
-        partial_sum(rr, i, rr_part)
+        update_at(i, i, n, scal, flags, pinv, q, r_out, z_out, rz_part, rr_part)
 
-    # beta = (r . z)_new / (r . z);  one more iteration;  converged if r . r <= tol2, else give up at
-    # max_iter
+    # beta_step (the loop stops with the solve)
     @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
     def beta(
         max_iter: int,
@@ -286,21 +348,11 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
         t = wp.tid()
         if flags[DONE] != RUNNING:
             return
-        rz = block_total(t, rz_part)
-        rr = block_total(t, rr_part)
+        beta_step(t, max_iter, rz_part, rr_part, scal, flags)
         if t == 0:
-            count = flags[ITER] + 1
-            flags[ITER] = count
-            scal[BETA] = rz / scal[RZ]
-            scal[RZ] = rz
-            scal[RR] = rr
-            if rr <= scal[TOL2]:
-                flags[DONE] = CONVERGED
-            elif count >= max_iter:
-                flags[DONE] = MAX_ITER
             cond[0] = int(flags[DONE] == RUNNING)
 
-    # dv += alpha p (after an update that ran);  p = z + beta p (if the solve goes on)
+    # direction_at
     @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
     def direction(
         n: int,
@@ -312,16 +364,12 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
         p_out: wp.array(dtype=vec3),
     ):
         i = wp.tid()
-        if flags[PENDING] == 0 or i >= n:
-            return
-        p = p_out[i]
-        dv_out[i] = dv_out[i] + scal[ALPHA] * p
-        if flags[DONE] == RUNNING:
-            p_out[i] = z[i] + scal[BETA] * p
+        direction_at(i, n, scal, flags, z, dv_out, p_out)
 
     return SimpleNamespace(partial_sum=partial_sum, block_total=block_total, filter_init=filter_init, init=init,
                            dot=dot, sym33=sym33, start=start, alpha=alpha, update=update, beta=beta, direction=direction,
-                           block=block, reduce_block=reduce_block)
+                           start_solve=start_solve, alpha_step=alpha_step, update_at=update_at, beta_step=beta_step,
+                           direction_at=direction_at, block=block, reduce_block=reduce_block)
 
 
 _made: dict = {}

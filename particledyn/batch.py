@@ -48,6 +48,7 @@ import warp as wp
 from .errors import InstabilityError, SceneError
 from .fused import Composition, annotation, generate
 from .kernels import batch as kernels
+from .kernels.solvers import cg as cg_kernels
 
 __all__ = ["Batch", "VARY_KEYS", "parse_vary"]
 
@@ -56,7 +57,7 @@ VARY_KEYS = ("gravity", "stiffness_scale", "damping_scale", "mass_scale", "drag"
              "x0", "v0", "dt")
 
 #: The solvers a batch steps (their CLI names).
-BATCH_SOLVERS = ("symplectic-euler", "verlet", "euler", "midpoint", "rk4", "rk45", "dop853")
+BATCH_SOLVERS = ("symplectic-euler", "verlet", "euler", "midpoint", "rk4", "rk45", "dop853", "implicit-euler")
 
 #: The explicit Runge-Kutta methods' (c_j, a_{j+1,j}, w_j, divisor of hb), as their solo fused steps.
 _RUNGE_KUTTA = {
@@ -132,6 +133,27 @@ def _world_count(worlds) -> int:
 # --- the generated code of a batch --------------------------------------------------------------
 
 
+def row_fields(k: int, part, term, types: dict, struct: str, rows) -> tuple[list, list, list]:
+    """Term ``k``'s parameters as fields of a batch's generated struct (particledyn.fused.term_fields'
+    form): a parameter ``rows(part, param)`` gives as a 2-D array [worlds, ...] is passed as its row
+    ``{struct}.t{k}_{name}[w]``; a 1-D array there replaces the template's value for all worlds."""
+    fields, values, args = [], [], []
+    for prm in term.params:
+        row = rows(part, prm)
+        name = f"t{k}_{prm.name}"
+        if row is None or row.ndim == 1:  # the template's value, or a shared replacement
+            given = prm.value if row is None else row
+            dtype = prm.dtype if row is None else wp.array(dtype=row.dtype)
+            fields.append(f"    {name}: {annotation(dtype, types)}")
+            values.append((name, given))
+            args.append(f"{struct}.{name}")
+        else:
+            fields.append(f"    {name}: {annotation(wp.array(dtype=row.dtype, ndim=2), types)}")
+            values.append((name, row))
+            args.append(f"{struct}.{name}[w]")
+    return fields, values, args
+
+
 def compose_batch(system, rows) -> Composition:
     """The batched fused code of ``system``'s forces and colliders: particledyn.fused.compose's
     functions with the world index ``w`` after the struct, each term's parameter ``rows(part,
@@ -161,20 +183,9 @@ def compose_batch(system, rows) -> Composition:
             raise SceneError(f"pd.Batch: term {term.func} of kind {term.kind!r} has no batched form")
         fname = f"term{k}"
         funcs[fname] = term.func
-        args = []
-        for prm in term.params:
-            row = rows(part, prm)
-            name = f"t{k}_{prm.name}"
-            if row is None or row.ndim == 1:  # the template's value, or a shared replacement
-                given = prm.value if row is None else row
-                dtype = prm.dtype if row is None else wp.array(dtype=row.dtype)
-                fields.append(f"    {name}: {annotation(dtype, types)}")
-                values.append((name, given))
-                args.append(f"F.{name}")
-            else:
-                fields.append(f"    {name}: {annotation(wp.array(dtype=row.dtype, ndim=2), types)}")
-                values.append((name, row))
-                args.append(f"F.{name}[w]")
+        f_lines, f_values, args = row_fields(k, part, term, types, "F", rows)
+        fields += f_lines
+        values += f_values
         if term.kind == "scatter":
             scatter_counts.append(int(term.count))
         state = _STATE_ARGS[term.kind] + (", t" if term.timed else "")  # a timed term takes the world's time
@@ -268,6 +279,8 @@ class Shard:
         #: Per world: 1 where the next Verlet step evaluates its starting acceleration afresh.
         self.fresh = wp.ones(W, dtype=wp.int32, device=dev)
         self._last_solver = None
+        #: ((tol, max_iter, check_every), particledyn.batch_implicit.BatchImplicit) of the implicit steps.
+        self._implicit = None
         self.reset(np.ones(W, dtype=bool))
 
     # --- parameters ---------------------------------------------------------------------------
@@ -522,6 +535,8 @@ class Shard:
             out.append(launch(end, [*common, x, v, clock, x_pred, v_pred, a0, s(h), s(0.5 * h), wp.float64(h),
                                     self.h_world, hh_w, self.dt_world, limit, self.acc, a_cache, self.fresh,
                                     self.flag, self._x[dst], self._v[dst], self._clock[dst]]))
+        elif name == "implicit-euler":
+            out += self._implicit[1].launches(dt, src, dst)
         else:
             offsets, nexts, weights, divisor = _RUNGE_KUTTA[name]
             kernel = kernels.cached_kernel(kernels.make_rk_stage, ev)
@@ -576,6 +591,8 @@ class Shard:
         if name == "verlet" and self._last_solver != "verlet":  # the cached accelerations are another's
             self.fresh.fill_(1)
         self._last_solver = name
+        if name == "implicit-euler":
+            self._implicit_workspace(solver)
         start = (self.cur, self.clocks())
         if name in ("rk45", "dop853"):
             self._adaptive(solver, dt, int(steps))
@@ -583,6 +600,8 @@ class Shard:
         self._fresh45[:] = True
         left = int(steps)
         graphs = self.graph_steps > 0  # CUDA graphs; on the CPU, Warp CPU graphs (no Python per step)
+        if name == "implicit-euler":  # (the CG loop in a graph needs while nodes)
+            graphs = graphs and self._implicit[1].capturable
         while left:
             if graphs and left >= self.graph_steps:
                 wp.capture_launch(self._graph(name, dt, self.cur))
@@ -593,6 +612,23 @@ class Shard:
             self.cur = 1 - self.cur
             left -= 1
         return start, dt
+
+    def _implicit_workspace(self, solver) -> None:
+        """The implicit steps' workspace for ``solver``'s settings (made again when they change)."""
+        from .batch_implicit import BatchImplicit
+
+        key = (float(solver.tol), int(solver.max_iter), solver.check_every, solver.preconditioner == "multigrid")
+        if self._implicit is None or self._implicit[0] != key:
+            self._implicit = (key, BatchImplicit(self, solver))
+            for cache in (self._recorded, self._graphs):
+                for k in [k for k in cache if k[0] == "implicit-euler"]:
+                    del cache[k]
+
+    def iterations(self) -> np.ndarray:
+        """CG iterations of each world's implicit steps so far, shape (W,) int64 (0 before any)."""
+        if self._implicit is None:
+            return np.zeros(self.world_count, dtype=np.int64)
+        return self._implicit[1].total.numpy().astype(np.int64)
 
     def finish(self, started: tuple) -> None:
         """After :meth:`launch`: freezes the worlds that blew up at their last good state."""
@@ -624,8 +660,15 @@ class Shard:
             value = comps[k, first]
             clock_good = pick(self._clock, 1 - broken)
             dts = self.vary["dt"][idx] if dt is None else np.full(len(idx), dt)
+            solves = (self._implicit[1].status(idx) if self._last_solver == "implicit-euler"
+                      else [(cg_kernels.CONVERGED, 0, 0.0)] * len(idx))
             for j, w in enumerate(idx):
                 t_good = float(clock_good[j, 0])
+                status, iterations, residual = solves[j]
+                if status != cg_kernels.CONVERGED:  # the solve failed: the step was not taken
+                    self._failures[int(w)] = (int(bad[w]), t_good, self._implicit[1].largest_residual(int(w)),
+                                              (status, iterations, residual), None, int(clock_good[j, 1]), t_good)
+                    continue
                 self._failures[int(w)] = (int(bad[w]) + 1, t_good + float(dts[j]), int(particle[j]),
                                           "position" if first[j] < 3 else "velocity", float(value[j]),
                                           int(clock_good[j, 1]), t_good)
@@ -908,6 +951,21 @@ class Shard:
         if got is None:
             return None
         step, t, particle, what, value, step_good, t_good = got
+        if isinstance(what, tuple):  # an implicit step whose solve did not converge
+            from .solvers.implicit import ConvergenceError
+
+            status, iterations, residual = what
+            solver = self._implicit[1]
+            if status == cg_kernels.BROKE_DOWN:
+                why = "the system matrix stopped being positive definite or finite (p . A p <= 0 or NaN)"
+            else:
+                why = (f"relative residual {residual:.3g} > tol {solver.tol:g} after {iterations} iterations "
+                       f"(max_iter = {solver.max_iter})")
+            return ConvergenceError(
+                f"world {w}: implicit-euler's conjugate gradients did not converge at step {step} (t = {t:.6g} s): "
+                f"{why}; largest residual at particle {particle}; the world holds its last good state (step "
+                f"{step_good}, t = {t_good:.6g} s); raise max_iter, loosen tol or reduce dt",
+                step=step, time=t, particle=particle, iterations=iterations, residual=residual)
         if value is None:  # an adaptive world that could not meet its tolerances
             return InstabilityError(f"world {w} at step {step} (t = {t:.6g} s): {what}; the world holds its last "
                                     f"good state (step {step_good}, t = {t_good:.6g} s)",
@@ -1127,6 +1185,11 @@ class Batch:
         """Accepted and rejected internal steps of each world's adaptive (rk45) steps since its
         last reset, shape (N, 2): each world takes its own."""
         return self._all("internal_counts")
+
+    def iterations(self) -> np.ndarray:
+        """CG iterations of each world's implicit-euler steps since the batch was made, shape (N,)
+        int64: each world's solves stop at their own convergence."""
+        return self._all("iterations")
 
     def blown_up(self) -> np.ndarray:
         """Indices of the worlds stopped by the watchdog (frozen at their last good state)."""

@@ -173,7 +173,7 @@ def spring_scatter_group(
 @wp.func
 def spring_jacobian_scatter(
     # Model:
-    ends: wp.array(dtype=wp.vec2i),
+    ends: wp.array(dtype=Any),
     params: wp.array(dtype=Any),
     # State in:
     e: int,
@@ -188,7 +188,7 @@ def spring_jacobian_scatter(
     ab = ends[e]
     a = ab[0] & _INDEX_MASK
     b = ab[1] & _INDEX_MASK
-    q = params[e]
+    q = spring_parameters(ab, params, e)
     lh, ca, cc = spring_jacobian(a, b, x[a] - x[b], v[a], v, q[0], q[1], q[2], kx, kv)
     y = spring_jacobian_times(lh, ca, cc, p[a] - p[b])
     acc[a] = acc[a] + y

@@ -485,17 +485,30 @@ class JacobianComposition:
     source: str
 
 
-def compose_jacobians(system) -> JacobianComposition | None:
+def compose_jacobians(system, *, parts: list | None = None, fields=None, world: bool = False,
+                      accumulator_shape=None) -> JacobianComposition | None:
     """Generates (or reuses) the Jacobian functions of ``system``'s forces from their terms
     (``system.jacobian_terms()``), or None if a force with a Jacobian has no terms. The generated
     functions add the terms in force order, as ``system.jacobian_product`` / ``jacobian_diagonal``
-    add the forces' reference kernels, so both paths compute the same bits."""
-    terms = system.jacobian_terms()
-    if terms is None:
-        return None
+    add the forces' reference kernels, so both paths compute the same bits.
+
+    A batch of worlds (particledyn/batch.py) passes ``parts`` (the (force, term) pairs), ``fields``
+    (``fields(k, force, term, types) -> (field lines, values, call arguments)``: a varied parameter
+    read by its world's row), ``world=True`` (each function takes the world index ``w`` after the
+    struct; a scatter term's accumulator is a row per world, shape ``accumulator_shape``)."""
+    if parts is None:
+        terms = system.jacobian_terms()
+        if terms is None:
+            return None
+        parts = [(None, t) for t in terms]
+    terms = [t for _, t in parts]
+    if fields is None:
+        def fields(k, part, term, types):
+            return term_fields(k, term, types, "J")
     p = system.precision
+    w_arg, acc_row = ("w: int, ", "[w]") if world else ("", "")
     types: dict = {"vec3": p.vec3, "scalar": p.scalar, "mat33": p.mat33}
-    funcs, fields, values, accumulators = {}, [], [], []
+    funcs, lines, values, accumulators = {}, [], [], []
     calls = {kind: [] for kind in _JACOBIAN_ARGS}
     both = [None] * len(terms)  # per term: its line in product_diagonal (None: replaced by a combined term)
     scatter_count = 0
@@ -513,20 +526,21 @@ def compose_jacobians(system) -> JacobianComposition | None:
             both[k - 2] = both[k - 1] = None
             both[k] = f"    qk, dk = {call}\n    q = q + qk\n    d = d + dk\n"
             continue
-        f_lines, f_values, args = term_fields(k, term, types, "J")
+        f_lines, f_values, args = fields(k, parts[k][0], term, types)
         term_args[k] = args
-        fields += f_lines
+        lines += f_lines
         values += f_values
         call = f"term{k}({', '.join(args + [_JACOBIAN_ARGS[term.kind]])}"
         if term.kind == "jacobian_scatter":  # its products land in an accumulator, added in its place
-            acc = wp.zeros(system.particle_count, dtype=p.vec3, device=system.device)
+            acc = wp.zeros(accumulator_shape or system.particle_count, dtype=p.vec3, device=system.device)
             accumulators.append(acc)
-            fields += [f"    t{k}_count: int", f"    t{k}_acc: wp.array(dtype=vec3)"]
+            dims = ", ndim=2" if world else ""
+            lines += [f"    t{k}_count: int", f"    t{k}_acc: wp.array(dtype=vec3{dims})"]
             values += [(f"t{k}_count", int(term.count)), (f"t{k}_acc", acc)]
             scatter_count = max(scatter_count, int(term.count))
-            calls["jacobian_scatter"].append(f"    if e < J.t{k}_count:\n        {call}, J.t{k}_acc)\n")
-            calls["jacobian_product"].append(f"    out = out + J.t{k}_acc[i]\n")
-            both[k] = f"    q = q + J.t{k}_acc[i]\n"
+            calls["jacobian_scatter"].append(f"    if e < J.t{k}_count:\n        {call}, J.t{k}_acc{acc_row})\n")
+            calls["jacobian_product"].append(f"    out = out + J.t{k}_acc{acc_row}[i]\n")
+            both[k] = f"    q = q + J.t{k}_acc{acc_row}[i]\n"
         else:
             calls[term.kind].append(f"    out = out + {call})\n")
             if term.kind == "jacobian_product":
@@ -535,21 +549,21 @@ def compose_jacobians(system) -> JacobianComposition | None:
                 both[k] = f"    d = d + term{k}({', '.join(args + ['i, x, v, xi, vi, dkx, dkv'])})\n"
     arrays = "x: wp.array(dtype=vec3), v: wp.array(dtype=vec3)"
     source = (
-        f"@wp.struct\nclass Jacobians:\n{chr(10).join(fields) or '    unused: int'}\n\n\n"
-        f"@wp.func\ndef jacobian_product(J: Jacobians, i: int, {arrays}, p: wp.array(dtype=vec3), xi: vec3, vi: vec3,"
+        f"@wp.struct\nclass Jacobians:\n{chr(10).join(lines) or '    unused: int'}\n\n\n"
+        f"@wp.func\ndef jacobian_product(J: Jacobians, {w_arg}i: int, {arrays}, p: wp.array(dtype=vec3), xi: vec3, vi: vec3,"
         f" pi: vec3, kx: scalar, kv: scalar, q0: vec3):\n    out = q0\n{''.join(calls['jacobian_product'])}"
         f"    return out\n\n\n"
-        f"@wp.func\ndef jacobian_diagonal(J: Jacobians, i: int, {arrays}, xi: vec3, vi: vec3, kx: scalar, kv: scalar,"
+        f"@wp.func\ndef jacobian_diagonal(J: Jacobians, {w_arg}i: int, {arrays}, xi: vec3, vi: vec3, kx: scalar, kv: scalar,"
         f" d0: mat33):\n    out = d0\n{''.join(calls['jacobian_diagonal'])}    return out\n\n\n"
-        f"@wp.func\ndef jacobian_scatter(J: Jacobians, e: int, {arrays}, p: wp.array(dtype=vec3), kx: scalar,"
+        f"@wp.func\ndef jacobian_scatter(J: Jacobians, {w_arg}e: int, {arrays}, p: wp.array(dtype=vec3), kx: scalar,"
         f" kv: scalar):\n{''.join(calls['jacobian_scatter'])}    return 0\n\n\n"
-        f"@wp.func\ndef jacobian_product_diagonal(J: Jacobians, i: int, {arrays}, p: wp.array(dtype=vec3), xi: vec3,"
+        f"@wp.func\ndef jacobian_product_diagonal(J: Jacobians, {w_arg}i: int, {arrays}, p: wp.array(dtype=vec3), xi: vec3,"
         f" vi: vec3, pi: vec3, kx: scalar, kv: scalar, q0: vec3, dkx: scalar, dkv: scalar, d0: mat33):\n"
         f"    q = q0\n    d = d0\n{''.join(line for line in both if line)}    return q, d\n"
     )
     digest, struct, product, diagonal, scatter, product_diagonal = generate(
         source, ("Jacobians", "jacobian_product", "jacobian_diagonal", "jacobian_scatter", "jacobian_product_diagonal"),
-        funcs, types, "jacobians")
+        funcs, types, "jacobians-batch" if world else "jacobians")
     value = struct()
     for name, v in values:
         setattr(value, name, v)

@@ -1,0 +1,368 @@
+"""Kernels of implicit Euler for batches of worlds (particledyn/batch_implicit.py): Baraff & Witkin's
+linearized backward Euler, solved by a block-Jacobi PCG per world, every world in one launch.
+
+Each world runs its own solve (its own alpha, beta, iteration count and convergence) on its rows of
+the batch's arrays: vectors [worlds, particles] of vec3, scalars and flags [worlds, ...]. The
+arithmetic is the solo fused step's (kernels/solvers/implicit.py) and the PCG's steps are the solo
+solve's functions (kernels/solvers/cg.py: ``start_solve``, ``alpha_step``, ``update_at``,
+``beta_step``, ``direction_at``) called on world w's rows, so world w gives the bits of the same
+scene run alone.
+
+The dot products are the solo two-level reduction, per world (no float atomics): the per-particle
+kernels run ``threads`` threads a world (its particles padded to whole blocks of the PCG's block
+size, as the solo launch), flat thread g = w threads + i, so each block holds one world's particles
+in the solo order and writes its partial sum at g / block = w blocks + i / block; the reductions run
+one block of ``reduce_block`` threads a world over its row of partials, as the solo one-block kernel.
+On the CPU (one thread a block) the sums run in particle order, as the solo ones.
+
+The loop condition ``cond[0]`` (a graph's while node, or the host's reads) is 1 while any world's
+solve runs: the step's first kernel and each alpha clear it, each world's start and beta set it
+again while that world goes on (the same value from every writer: no float atomics, no order).
+"""
+
+import warp as wp
+
+from . import fused
+from .solvers.cg import CONVERGED, DONE, ITER, RUNNING
+from .solvers.implicit import block_jacobi_at, launch_bounds, step_acceleration
+
+# Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
+wp.set_module_options({"enable_backward": False})
+
+NO_BLOWUP = fused.NO_BLOWUP
+KERNEL_OPTIONS = fused.KERNEL_OPTIONS
+
+
+def make_batch_implicit_kernels(ev, jac, pcg):
+    """The batched implicit Euler step's kernels for one batched evaluation ``ev``
+    (kernels/batch.py), batched Jacobian composition ``jac`` (``compose_jacobians(..., world=True)``)
+    and PCG functions ``pcg`` (kernels/solvers/cg.py's ``pcg_kernels``).
+
+    Returns:
+        A dict of kernels: prepare, start, product, alpha, update, beta, direction, finish, scatter.
+    """
+    S, J, vec3, scalar, mat33 = ev.comp.struct, jac.struct, ev.vec3, ev.scalar, jac.mat33
+    applied, contact, respond, discard = ev.applied, ev.contact, ev.respond, ev.discard
+    has_respond, vary_mass, vary_dt = ev.has_respond, ev.vary_mass, ev.vary_dt
+    product_diagonal, product, jacobian_scatter = jac.product_diagonal, jac.product, jac.scatter
+    partial_sum, filter_init, sym33 = pcg.partial_sum, pcg.filter_init, pcg.sym33
+    start_solve, alpha_step, update_at, beta_step, direction_at = (pcg.start_solve, pcg.alpha_step, pcg.update_at,
+                                                                   pcg.beta_step, pcg.direction_at)
+    reduce_block = pcg.reduce_block
+    bounds = launch_bounds(ev, pcg)
+
+    # world w: b = h m a + h^2 df/dx v0 (a = contact(f0)/m);  P = (M - h df/dv - h^2 df/dx)_ii^-1;
+    # r = S b, z = P r, p = z, dv = 0;  partial sums of r . z, r . r   (the solo implicit_prepare)
+    @wp.kernel(module="unique", module_options=KERNEL_OPTIONS, launch_bounds=bounds)
+    def batch_implicit_prepare(
+        # Model:
+        F: S,
+        mass: wp.array2d(dtype=scalar),
+        inv_mass: wp.array2d(dtype=scalar),
+        free: wp.array(dtype=scalar),
+        jacobians: J,
+        n: int,
+        threads: int,
+        # State in:
+        x_all: wp.array2d(dtype=vec3),
+        v_all: wp.array2d(dtype=vec3),
+        clock: wp.array2d(dtype=wp.float64),
+        h_one: scalar,
+        hh_one: scalar,
+        h_world: wp.array(dtype=scalar),
+        hh_world: wp.array(dtype=scalar),
+        # out:
+        acc_all: wp.array2d(dtype=vec3),
+        flag: wp.array2d(dtype=wp.int32),
+        cond: wp.array(dtype=wp.int32),
+        a0_out: wp.array2d(dtype=vec3),
+        pinv_out: wp.array2d(dtype=sym33),
+        dv_out: wp.array2d(dtype=vec3),
+        r_out: wp.array2d(dtype=vec3),
+        z_out: wp.array2d(dtype=vec3),
+        p_out: wp.array2d(dtype=vec3),
+        rz_part: wp.array(dtype=scalar),
+        rr_part: wp.array(dtype=scalar),
+    ):
+        g = wp.tid()
+        w = g // threads
+        i = g - w * threads
+        if g == 0:
+            cond[0] = 0
+        if flag[w, 0] != NO_BLOWUP:  # a frozen world: its last solve kept for the report
+            return
+        h = h_one
+        hh = hh_one
+        if wp.static(vary_dt):
+            h = h_world[w]
+            hh = hh_world[w]
+        mrow = 0
+        if wp.static(vary_mass):
+            mrow = w
+        rz = scalar(0.0)
+        rr = scalar(0.0)
+        if i < n:
+            r = vec3()
+            z = vec3()
+            pinv = sym33()
+            acc = acc_all[w]
+            if free[i] != scalar(0.0):  # nailed rows are filtered out: r = z = 0, P = 0
+                x = x_all[w]
+                v = v_all[w]
+                xi = x[i]
+                vi = v[i]
+                m = mass[mrow, i]
+                im = inv_mass[mrow, i]
+                f0 = applied(F, w, i, x, v, m, scalar(clock[w, 0]), acc)
+                a = contact(F, w, i, xi, vi, f0, im, free[i], scalar(clock[w, 0])) * im
+                if wp.static(has_respond):  # a0 - a: the finish adds dv / h (step_acceleration)
+                    a0_out[w, i] = f0 * (im * free[i]) - a
+                b, d = product_diagonal(jacobians, w, i, x, v, v, xi, vi, vi, hh, scalar(0.0), h * (m * a), -hh,
+                                        -h, mat33())
+                pinv = block_jacobi_at(m, free[i], d)
+                r, z = filter_init(free[i], pinv, b)
+            else:
+                discard(i, acc)
+            pinv_out[w, i] = pinv
+            dv_out[w, i] = vec3()
+            r_out[w, i] = r
+            z_out[w, i] = z
+            p_out[w, i] = z
+            rz = wp.dot(r, z)
+            rr = wp.dot(r, r)
+        partial_sum(rz, g, rz_part)
+        partial_sum(rr, g, rr_part)
+
+    # world w's start_solve (a frozen world's solve is left as it ended);  cond = 1 while it runs
+    @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
+    def batch_pcg_start(
+        tol: scalar,
+        flag: wp.array2d(dtype=wp.int32),
+        rz_part: wp.array2d(dtype=scalar),
+        rr_part: wp.array2d(dtype=scalar),
+        # out:
+        scal: wp.array2d(dtype=scalar),
+        flags: wp.array2d(dtype=wp.int32),
+        cond: wp.array(dtype=wp.int32),
+    ):
+        g = wp.tid()
+        w = g // wp.static(reduce_block)
+        t = g - w * wp.static(reduce_block)
+        if flag[w, 0] != NO_BLOWUP:
+            return
+        start_solve(t, tol, rz_part[w], rr_part[w], scal[w], flags[w])
+        if t == 0:
+            if flags[w, DONE] == RUNNING:
+                cond[0] = 1
+
+    # world w: q = M p - h df/dv p - h^2 df/dx p (nailed rows: 0);  partial sums of p . q
+    # (the solo implicit_product)
+    @wp.kernel(module="unique", module_options=KERNEL_OPTIONS, launch_bounds=bounds)
+    def batch_implicit_product(
+        # Model:
+        mass: wp.array2d(dtype=scalar),
+        free: wp.array(dtype=scalar),
+        jacobians: J,
+        n: int,
+        threads: int,
+        # State in:
+        flags: wp.array2d(dtype=wp.int32),
+        x_all: wp.array2d(dtype=vec3),
+        v_all: wp.array2d(dtype=vec3),
+        p_all: wp.array2d(dtype=vec3),
+        kx_one: scalar,
+        kv_one: scalar,
+        kx_world: wp.array(dtype=scalar),
+        kv_world: wp.array(dtype=scalar),
+        # out:
+        q_out: wp.array2d(dtype=vec3),
+        pq_part: wp.array(dtype=scalar),
+    ):
+        g = wp.tid()
+        w = g // threads
+        i = g - w * threads
+        if flags[w, DONE] != RUNNING:
+            return
+        kx = kx_one
+        kv = kv_one
+        if wp.static(vary_dt):
+            kx = kx_world[w]
+            kv = kv_world[w]
+        mrow = 0
+        if wp.static(vary_mass):
+            mrow = w
+        pq = scalar(0.0)
+        if i < n:
+            q = vec3()
+            if free[i] != scalar(0.0):
+                x = x_all[w]
+                v = v_all[w]
+                p = p_all[w]
+                pi = p[i]
+                q = product(jacobians, w, i, x, v, p, x[i], v[i], pi, kx, kv, mass[mrow, i] * pi)
+                pq = wp.dot(pi, q)
+            q_out[w, i] = q
+        partial_sum(pq, g, pq_part)
+
+    # world w's alpha_step   (cond cleared: each beta sets it again while its world goes on)
+    @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
+    def batch_pcg_alpha(
+        pq_part: wp.array2d(dtype=scalar),
+        # out:
+        scal: wp.array2d(dtype=scalar),
+        flags: wp.array2d(dtype=wp.int32),
+        cond: wp.array(dtype=wp.int32),
+    ):
+        g = wp.tid()
+        w = g // wp.static(reduce_block)
+        t = g - w * wp.static(reduce_block)
+        if g == 0:
+            cond[0] = 0
+        alpha_step(t, pq_part[w], scal[w], flags[w])
+
+    # world w's update_at (r -= alpha q, z = P r; partial sums of r . z, r . r)
+    @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
+    def batch_pcg_update(
+        n: int,
+        threads: int,
+        scal: wp.array2d(dtype=scalar),
+        flags: wp.array2d(dtype=wp.int32),
+        # State in:
+        pinv: wp.array2d(dtype=sym33),
+        q: wp.array2d(dtype=vec3),
+        # out:
+        r_out: wp.array2d(dtype=vec3),
+        z_out: wp.array2d(dtype=vec3),
+        rz_part: wp.array(dtype=scalar),
+        rr_part: wp.array(dtype=scalar),
+    ):
+        g = wp.tid()
+        w = g // threads
+        i = g - w * threads
+        update_at(i, g, n, scal[w], flags[w], pinv[w], q[w], r_out[w], z_out[w], rz_part, rr_part)
+
+    # world w's beta_step;  cond = 1 while it goes on
+    @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
+    def batch_pcg_beta(
+        max_iter: int,
+        rz_part: wp.array2d(dtype=scalar),
+        rr_part: wp.array2d(dtype=scalar),
+        # out:
+        scal: wp.array2d(dtype=scalar),
+        flags: wp.array2d(dtype=wp.int32),
+        cond: wp.array(dtype=wp.int32),
+    ):
+        g = wp.tid()
+        w = g // wp.static(reduce_block)
+        t = g - w * wp.static(reduce_block)
+        if flags[w, DONE] != RUNNING:
+            return
+        beta_step(t, max_iter, rz_part[w], rr_part[w], scal[w], flags[w])
+        if t == 0:
+            if flags[w, DONE] == RUNNING:
+                cond[0] = 1
+
+    # world w's direction_at (dv += alpha p;  p = z + beta p)
+    @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
+    def batch_pcg_direction(
+        n: int,
+        scal: wp.array2d(dtype=scalar),
+        flags: wp.array2d(dtype=wp.int32),
+        z: wp.array2d(dtype=vec3),
+        # out:
+        dv_out: wp.array2d(dtype=vec3),
+        p_out: wp.array2d(dtype=vec3),
+    ):
+        w, i = wp.tid()
+        direction_at(i, n, scal[w], flags[w], z[w], dv_out[w], p_out[w])
+
+    # world w: v1 = v0 + dv;  x1 = x0 + h v1;  collisions;  watchdog;  iterations;  a solve that did
+    # not converge raises the world's flag (the step not taken)   (the solo implicit_finish)
+    @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
+    def batch_implicit_finish(
+        # Model:
+        F: S,
+        free: wp.array(dtype=scalar),
+        # State in:
+        x_in: wp.array2d(dtype=vec3),
+        v_in: wp.array2d(dtype=vec3),
+        clock_in: wp.array2d(dtype=wp.float64),
+        a0: wp.array2d(dtype=vec3),
+        dv: wp.array2d(dtype=vec3),
+        flags: wp.array2d(dtype=wp.int32),
+        h_one: scalar,
+        dt_one: wp.float64,
+        h_world: wp.array(dtype=scalar),
+        dt_world: wp.array(dtype=wp.float64),
+        limit: scalar,
+        # out:
+        total_iterations: wp.array(dtype=wp.int64),
+        flag: wp.array2d(dtype=wp.int32),
+        x_out: wp.array2d(dtype=vec3),
+        v_out: wp.array2d(dtype=vec3),
+        clock_out: wp.array2d(dtype=wp.float64),
+    ):
+        w, i = wp.tid()
+        if flag[w, 0] != NO_BLOWUP:
+            return
+        h = h_one
+        dt = dt_one
+        if wp.static(vary_dt):
+            h = h_world[w]
+            dt = dt_world[w]
+        converged = flags[w, DONE] == CONVERGED
+        if i == 0:
+            total_iterations[w] = total_iterations[w] + wp.int64(flags[w, ITER])
+            if converged:
+                fused.advance_clock(clock_in[w], dt, clock_out[w])
+            else:  # the step is not taken: the host finds the flag and reports the world
+                fused.raise_flag(flag[w], int(clock_in[w, 1]), 0)
+        if not converged:
+            return
+        xi = x_in[w, i]
+        vi = v_in[w, i]
+        if free[i] == scalar(0.0):  # nailed: exactly still
+            x_out[w, i] = xi
+            v_out[w, i] = vi
+            return
+        v1 = vi + dv[w, i]
+        x1 = xi + h * v1
+        if wp.static(has_respond):
+            x1, v1 = respond(F, w, i, xi, vi, step_acceleration(a0[w, i], dv[w, i], h), x1, v1, free[i], h,
+                             scalar(clock_in[w, 0]))
+        if fused.blew_up(x1, v1, limit):
+            fused.raise_flag(flag[w], int(clock_in[w, 1]), i)
+        x_out[w, i] = x1
+        v_out[w, i] = v1
+
+    # world w: acc += each Jacobian scatter term's element e of (kx df/dx + kv df/dv) p (the CPU's pass;
+    # nothing unless guard[w, column] == go)
+    @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
+    def batch_jacobian_scatter(
+        # Model:
+        jacobians: J,
+        guard: wp.array2d(dtype=wp.int32),
+        column: int,
+        go: int,
+        # State in:
+        x_all: wp.array2d(dtype=vec3),
+        v_all: wp.array2d(dtype=vec3),
+        p_all: wp.array2d(dtype=vec3),
+        kx_one: scalar,
+        kv_one: scalar,
+        kx_world: wp.array(dtype=scalar),
+        kv_world: wp.array(dtype=scalar),
+    ):
+        w, e = wp.tid()
+        if guard[w, column] != go:
+            return
+        kx = kx_one
+        kv = kv_one
+        if wp.static(vary_dt):
+            kx = kx_world[w]
+            kv = kv_world[w]
+        jacobian_scatter(jacobians, w, e, x_all[w], v_all[w], p_all[w], kx, kv)
+
+    return {"prepare": batch_implicit_prepare, "start": batch_pcg_start, "product": batch_implicit_product,
+            "alpha": batch_pcg_alpha, "update": batch_pcg_update, "beta": batch_pcg_beta,
+            "direction": batch_pcg_direction, "finish": batch_implicit_finish, "scatter": batch_jacobian_scatter}

@@ -1,0 +1,76 @@
+"""pd.Batch with implicit Euler: a block-Jacobi PCG per world. Oracle: the same world built and run
+alone on the solo fused implicit step (bit for bit), and the solo solve's own ConvergenceError."""
+
+import numpy as np
+import pytest
+from test_batch import DEVICE, cloth, materials, solo
+
+import particledyn as pd
+
+W = 3
+DT = 5e-3
+
+
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+def test_world_equals_the_solo_implicit_run(precision):
+    b = pd.Batch(cloth(), W, materials(), device=DEVICE, precision=precision)
+    b.run("implicit-euler", DT, 70)  # a 64-step graph (the CG loop a while node), then single steps
+    b.run("implicit-euler", DT, 5)
+    assert b.blown_up().size == 0
+    assert (b.step_counts() == 75).all()
+    for i in range(W):
+        s = solo(b, i, "implicit-euler", DT, (70, 5), precision)
+        np.testing.assert_array_equal(b.positions(i), s.positions())
+        np.testing.assert_array_equal(b.velocities(i), s.velocities())
+        assert b.times()[i] == s.time
+    # each world converged on its own: stiffer worlds took more iterations
+    its = b.iterations()
+    assert its[0] < its[1] < its[2]
+    assert not np.array_equal(b.positions(0), b.positions(1))
+
+
+def test_a_step_size_per_world_equals_the_solo_runs():
+    m = {"dt": np.array([2e-3, 5e-3, 1e-2]), "stiffness_scale": np.array([1.0, 2.0, 0.5])}
+    b = pd.Batch(cloth(plane=False), W, m, device=DEVICE)
+    b.run(pd.ImplicitEuler(preconditioner="jacobi"), None, 10)
+    for i in range(W):
+        s = solo(b, i, "implicit-euler", None, (10,))
+        np.testing.assert_array_equal(b.positions(i), s.positions())
+        assert b.times()[i] == s.time
+
+
+def test_a_world_that_does_not_converge_is_reported_and_the_others_go_on():
+    m = {"stiffness_scale": np.array([1.0, 3.0, 1.0])}  # world 1 needs more than 10 iterations at its step 15
+    b = pd.Batch(cloth(), W, m, device=DEVICE)
+    b.run(pd.ImplicitEuler(max_iter=10), DT, 20)
+    assert b.blown_up().tolist() == [1]
+    err = b.failure(1)
+    assert isinstance(err, pd.ConvergenceError)
+    for i in range(W):
+        built, _ = b.world_builder(i)
+        s = built.build(device=DEVICE)
+        s.check_stability = False
+        if i == 1:  # alone, its solve fails at the same step, leaving the same last good state
+            with pytest.raises(pd.ConvergenceError) as alone:
+                s.run(pd.ImplicitEuler(max_iter=10), DT, 20)
+            assert (err.step, err.iterations) == (alone.value.step, alone.value.iterations)
+            assert err.residual == pytest.approx(alone.value.residual, rel=1e-6)
+            assert err.particle == alone.value.particle
+            assert b.step_counts()[1] == s.step_count == err.step
+        else:
+            s.run(pd.ImplicitEuler(max_iter=10), DT, 20)
+        np.testing.assert_array_equal(b.positions(i), s.positions())
+        np.testing.assert_array_equal(b.velocities(i), s.velocities())
+    # a reset brings the world back, and it runs again (to the same failure)
+    b.reset([1])
+    assert b.blown_up().size == 0
+    b.run(pd.ImplicitEuler(max_iter=10), DT, 20)
+    assert b.blown_up().tolist() == [1]
+
+
+def test_the_multigrid_preconditioner_is_not_batched():
+    b = pd.Batch(cloth(), W, device=DEVICE)
+    with pytest.raises(pd.SceneError, match="multigrid"):
+        b.run(pd.ImplicitEuler(preconditioner="multigrid"), DT, 1)
+    b.run(pd.ImplicitEuler(preconditioner="auto"), DT, 2)  # auto: block Jacobi
+    assert (b.step_counts() == 2).all()

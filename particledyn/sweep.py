@@ -50,7 +50,7 @@ def build_parser(p) -> None:
     length = p.add_mutually_exclusive_group()
     length.add_argument("--steps", type=int, help="steps per world")
     length.add_argument("--duration", type=float, help="simulated time [s] (default: the scene's)")
-    p.add_argument("--solver", help="symplectic-euler, verlet, euler, midpoint, rk4, rk45, dop853 (default: the scene's, "
+    p.add_argument("--solver", help="symplectic-euler, verlet, euler, midpoint, rk4, rk45, dop853, implicit-euler (default: the scene's, "
                    "or symplectic-euler where the scene's has no batched form)")
     p.add_argument("--dt", type=float, help="time step [s] (default: the scene's)")
     p.add_argument("--device", help="Warp device (default: cpu)")

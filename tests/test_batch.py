@@ -232,8 +232,8 @@ def test_run_and_reset_arguments_are_checked():
     b = pd.Batch(cloth(plane=False, drag=False), 2)
     with pytest.raises(pd.SceneError, match="does not vary 'dt'"):
         b.run("symplectic-euler", None, 1)
-    with pytest.raises(pd.SceneError, match="implicit-euler"):
-        b.run("implicit-euler", 1e-3, 1)
+    with pytest.raises(pd.SceneError, match="bdf2"):
+        b.run("bdf2", 1e-3, 1)
     with pytest.raises(pd.SceneError, match=r"shape \(2,\)"):
         b.reset(np.ones(3, dtype=bool))
     with pytest.raises(pd.SceneError, match="world 2 out of range"):

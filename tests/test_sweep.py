@@ -90,7 +90,7 @@ def test_a_world_that_blows_up_is_a_row(tmp_path):
     (["--vary", "restitution=0:1", "--steps", "2"], "vary 'restitution': the scene has no planes"),
     (["--vary", "drag", "--steps", "3"], "expected NAME=LO:HI"),
     (["--worlds", "0"], "--worlds must be an integer >= 1"),
-    (["--solver", "implicit-euler"], "a sweep runs"),
+    (["--solver", "bdf2"], "a sweep runs"),
     (["--record", "0,9"], "world 9 out of range"),
 ])
 def test_bad_input_is_one_line_and_status_2(tmp_path, capsys, extra, match):

@@ -1,8 +1,11 @@
 """pd.Batch with implicit Euler: a block-Jacobi PCG per world. Oracle: the same world built and run
 alone on the solo fused implicit step (bit for bit), and the solo solve's own ConvergenceError."""
 
+import os
+
 import numpy as np
 import pytest
+import warp as wp
 from test_batch import DEVICE, cloth, materials, solo
 
 import particledyn as pd
@@ -74,3 +77,33 @@ def test_the_multigrid_preconditioner_is_not_batched():
         b.run(pd.ImplicitEuler(preconditioner="multigrid"), DT, 1)
     b.run(pd.ImplicitEuler(preconditioner="auto"), DT, 2)  # auto: block Jacobi
     assert (b.step_counts() == 2).all()
+
+
+@pytest.mark.cuda
+@pytest.mark.skipif(not (wp.is_cuda_available() or os.environ.get("PD_CUDA_COMPILE") == "1"),
+                    reason="no CUDA device (PD_CUDA_COMPILE=1 compiles with NVRTC alone)")
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+def test_the_batched_implicit_kernels_compile_for_sm90(precision, monkeypatch, tmp_path):
+    """The GPU's batched implicit kernels (ELL Jacobian walks, tile reductions per world, varied rows,
+    per-world mass and dt) compile with NVRTC (the oracle), before any is launched."""
+    from particledyn import batch as batch_module
+    from particledyn.batch_implicit import compose_batch_jacobians
+    from particledyn.kernels import batch as bk
+    from particledyn.kernels.batch_implicit import make_batch_implicit_kernels
+    from particledyn.kernels.solvers import cg
+
+    monkeypatch.setitem(pd.Springs.layouts, "cpu", pd.Springs.layouts["cuda"])
+    vary = batch_module.parse_vary({**materials(2), "dt": [1e-3, 2e-3]}, 2, cloth())
+    shard = batch_module.Shard(cloth(), vary, 2, precision=precision)
+    ev = bk.BatchEvaluation(shard.comp, shard.precision, cpu=False, vary_mass=True, vary_dt=True)
+    jac = compose_batch_jacobians(shard)
+    made = make_batch_implicit_kernels(ev, jac, cg.make_pcg_kernels(shard.precision, cpu=False))
+    failures = []
+    for name, k in made.items():
+        if name == "scatter":  # (the CPU's pass)
+            continue
+        try:
+            wp.compile_aot_module(k.module, arch=90, module_dir=tmp_path / k.key, use_ptx=True)
+        except Exception as e:  # noqa: BLE001 (every kernel's error is reported)
+            failures.append(f"{k.key}: {type(e).__name__}: {e}")
+    assert not failures, "\n".join(failures)

@@ -47,7 +47,8 @@ run_part() {
     implicit) part implicit 120 python3 benchmarks/implicit_scale.py --device cuda:0 --sizes 1024 --repeats 3 ;;
     run64) part run64 60 python3 -m particledyn run hanging-cloth --size 64 --device cuda:0 --steps 200000 \
              --solver symplectic-euler ;;
-    batch) part batch-tests 240 python3 -m pytest -q -p no:cacheprovider tests/test_batch.py tests/test_sweep.py
+    batch) part batch-tests 300 python3 -m pytest -q -p no:cacheprovider tests/test_batch_cuda.py tests/test_batch.py \
+             tests/test_batch_implicit.py tests/test_sweep.py
            part batch 240 python3 benchmarks/batch_scale.py --device cuda:0 ;;
     batchpeer) part batch-newton 300 python3 benchmarks/batch_scale.py --device cuda:0 --newton \
                  --configs 64x32,512x32,4096x32 --repeats 3 ;;

@@ -220,27 +220,41 @@ def fused_error_terms(vec3, scalar, rows: tuple, e5: tuple, e3: tuple):
     return error_terms
 
 
-def make_fused_stage(ev, method: Method):
-    """Stage s (1 .. last) of an embedded pair's step, fused (ev: a kernels.fused.Evaluation): the fused
-    derivative k_s = [v, F'/m] at stage s's argument and time clock[0] (make_derivative_kernel's
-    code), then per particle the combination forming the next argument, y + h[0] sum_j a_{s+1,j} k_j
-    (rk_stage's sum and order, its zero terms left out), which after stage last - 1 is the solution
-    y1; and the error terms (rk45_error's or dop853_error's): RK45's at the FSAL stage (its estimate
-    uses it), DOP853's with the solution. One thread per particle i: vectors i (x) and n + i (v)."""
-    S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
-    derivative = ev.derivative
-    last, unrolled = method.last, method.pattern is not None
-    stage_row = stage_row_func(last)
-    if unrolled:
+def stage_tail(vec3, scalar, method: Method):
+    """``tail(a, e, k, s, r0, m, n, y_x, y_v, arg_x, arg_v, h, atol, rtol)``: what a fused stage s
+    computes per particle m after writing k_s into the stage rows ``k`` (vectors m and n + m): ``(x1,
+    v1, w_x, w_v, next, error)``, the next argument y + h sum_j a_{s+1,j} k_j (rk_stage's sum and order,
+    its zero terms left out; after stage last - 1 the solution y1) where ``next`` != 0 and the error
+    terms (rk45_error's or dop853_error's) where ``error`` != 0: RK45's at the FSAL stage (its estimate
+    uses it, y1 being the stage's argument), DOP853's with the solution. Made once per (precision,
+    method), for the solo and the batched stages alike."""
+    key = ("tail", scalar.__name__, method)
+    made = _generated.get(key)
+    if made is not None:
+        return made
+    last = method.last
+    if method.pattern is not None:
         vec2 = wp.vec2d if scalar is wp.float64 else wp.vec2f
-        e_array, w_vec = wp.array2d(dtype=scalar), vec2
         combination = generated_sums(vec3, scalar, *method.pattern)[0]
-        unrolled_error_terms = fused_error_terms(vec3, scalar, *method.pattern)
+        error_terms = fused_error_terms(vec3, scalar, *method.pattern)
 
-        looped_combination = looped_error_terms = None
+        # the unrolled sums (DOP853): stage s + 1's argument; with the solution, its error terms
+        @wp.func
+        def tail(a: wp.array2d(dtype=scalar), e: wp.array2d(dtype=scalar), k: wp.array2d(dtype=vec3), s: int,
+                 r0: int, m: int, n: int, y_x: vec3, y_v: vec3, arg_x: vec3, arg_v: vec3, h: scalar, atol: scalar,
+                 rtol: scalar):
+            if s == last:
+                return vec3(), vec3(), vec2(), vec2(), 0, 0
+            row = s + 1
+            sx = combination(a, k, r0, m, row)
+            sv = combination(a, k, r0, n + m, row)
+            x1 = y_x + h * sx
+            v1 = y_v + h * sv
+            if row == last:
+                return (x1, v1, error_terms(e, k, r0, m, y_x, x1, atol, rtol),
+                        error_terms(e, k, r0, n + m, y_v, v1, atol, rtol), 1, 1)
+            return x1, v1, vec2(), vec2(), 1, 0
     else:
-        e_array, w_vec = wp.array(dtype=scalar), vec3
-
         # y + h sum_q a_mq K_q of state vector j (K_q: stage q for q <= m, else stage 0)
         @wp.func
         def looped_combination(a: wp.array2d(dtype=scalar), k: wp.array2d(dtype=vec3), m: int, r0: int, j: int,
@@ -263,7 +277,38 @@ def make_fused_stage(ev, method: Method):
             q = wp.cw_div(h * s, vec3(atol, atol, atol) + rtol * wp.max(wp.abs(y0), wp.abs(y1)))
             return wp.cw_mul(q, q)
 
-        combination = unrolled_error_terms = None
+        # the dense loop (RK45): stage s + 1's argument; at the FSAL stage the error terms (y1: its argument)
+        @wp.func
+        def tail(a: wp.array2d(dtype=scalar), e: wp.array(dtype=scalar), k: wp.array2d(dtype=vec3), s: int,
+                 r0: int, m: int, n: int, y_x: vec3, y_v: vec3, arg_x: vec3, arg_v: vec3, h: scalar, atol: scalar,
+                 rtol: scalar):
+            if s == last:
+                return (vec3(), vec3(), looped_error_terms(e, k, r0, m, y_x, arg_x, h, atol, rtol),
+                        looped_error_terms(e, k, r0, n + m, y_v, arg_v, h, atol, rtol), 0, 1)
+            return (looped_combination(a, k, s, r0, m, y_x, h), looped_combination(a, k, s, r0, n + m, y_v, h),
+                    vec3(), vec3(), 1, 0)
+
+    _generated[key] = tail
+    return tail
+
+
+def stage_types(scalar, method: Method) -> tuple:
+    """(the type of the error coefficients ``e``, of an error term) of a method's fused stages."""
+    if method.pattern is not None:
+        return wp.array2d(dtype=scalar), (wp.vec2d if scalar is wp.float64 else wp.vec2f)
+    return wp.array(dtype=scalar), (wp.vec3d if scalar is wp.float64 else wp.vec3f)
+
+
+def make_fused_stage(ev, method: Method):
+    """Stage s (1 .. last) of an embedded pair's step, fused (ev: a kernels.fused.Evaluation): the fused
+    derivative k_s = [v, F'/m] at stage s's argument and time clock[0] (make_derivative_kernel's
+    code), then :func:`stage_tail`'s next argument and error terms. One thread per particle i:
+    vectors i (x) and n + i (v)."""
+    S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
+    derivative = ev.derivative
+    stage_row = stage_row_func(method.last)
+    tail = stage_tail(vec3, scalar, method)
+    e_array, w_vec = stage_types(scalar, method)
 
     @wp.kernel(module="unique", module_options=fused.KERNEL_OPTIONS)
     def embedded_stage(
@@ -297,27 +342,13 @@ def make_fused_stage(ev, method: Method):
         kx, kv = derivative(F, i, arg_x, arg_v, mass, inv_mass, free, scalar(clock[0]), ext, acc)
         k[stage_row(s, r0), i] = kx
         k[stage_row(s, r0), n + i] = kv
-        if wp.static(unrolled):
-            if s == last:
-                return
-            row = s + 1
-            sx = combination(a, k, r0, i, row)
-            sv = combination(a, k, r0, n + i, row)
-            hs = h[0]
-            x1 = y[i] + hs * sx
-            v1 = y[n + i] + hs * sv
+        x1, v1, wx, wv, next_arg, error = tail(a, e, k, s, r0, i, n, y[i], y[n + i], arg_x[i], arg_v[i], h[0], atol,
+                                               rtol)
+        if next_arg != 0:
             out[i] = x1
             out[n + i] = v1
-            if row == last:
-                w_out[i] = unrolled_error_terms(e, k, r0, i, y[i], x1, atol, rtol)
-                w_out[n + i] = unrolled_error_terms(e, k, r0, n + i, y[n + i], v1, atol, rtol)
-        else:
-            hs = h[0]
-            if s == last:
-                w_out[i] = looped_error_terms(e, k, r0, i, y[i], arg_x[i], hs, atol, rtol)
-                w_out[n + i] = looped_error_terms(e, k, r0, n + i, y[n + i], arg_v[i], hs, atol, rtol)
-                return
-            out[i] = looped_combination(a, k, s, r0, i, y[i], hs)
-            out[n + i] = looped_combination(a, k, s, r0, n + i, y[n + i], hs)
+        if error != 0:
+            w_out[i] = wx
+            w_out[n + i] = wv
 
     return embedded_stage

@@ -460,208 +460,33 @@ def make_rk_stage(ev: BatchEvaluation):
     return batch_rk_stage
 
 
-def make_rk45_kernels(ev: BatchEvaluation):
-    """Dormand-Prince 5(4) for every world with its own step size, as the solo fused stages
-    (kernels/solvers/rk45.py): the state and stage arguments are banks [4, worlds, particles] of x
-    and v (slots par[w] and 1 - par[w]: the state and the solution; 2, 3: the stage arguments), the
-    stages banks [7, worlds, particles] whose first and last (FSAL) rows swap per world (r0[w]);
-    each world's stage times [worlds, 7] and step h[w] come from the host. Worlds with active[w] = 0
-    are left untouched.
+def make_embedded_kernels(ev: BatchEvaluation, method):
+    """An embedded Runge-Kutta pair (Dormand-Prince 5(4), 8(5,3): ``method``, a
+    kernels/solvers/embedded.py Method) for every world with its own step size, as the solo fused
+    stages (their :func:`~kernels.solvers.embedded.stage_tail`): the state and stage arguments are
+    banks [4, worlds, particles] of x and v (slots par[w] and 1 - par[w]: the state and the
+    solution; 2, 3: the stage arguments), the stages [worlds, last + 1, 2 particles] (world w's
+    rows: a 2-D view, as the solo stage array) with the FSAL rows 0 and ``last`` swapping per world
+    (r0[w]); each world's stage times [worlds, last + 1] and step h[w] come from the host. Worlds
+    with active[w] = 0 are left untouched.
 
     Returns:
-        (start, first, stage, scatter) kernels.
+        (start, first, stage, derivative, scatter) kernels.
     """
+    from .solvers.embedded import stage_row_func, stage_tail, stage_types
+
     S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
     derivative = ev.derivative
     vary_mass = ev.vary_mass
     scatter = ev.comp.scatter
-
-    # y + h sum_q a_mq K_q (K_q: stage q for q <= m, else stage 0; zero terms left out)
-    @wp.func
-    def combination(a: wp.array2d(dtype=scalar), k: wp.array3d(dtype=vec3), m: int, r0: int, w: int, i: int,
-                    y: vec3, h: scalar):
-        s = a[m, 0] * k[r0, w, i]
-        for q in range(1, 6):
-            if a[m, q] != scalar(0.0):
-                row = r0
-                if q <= m:
-                    row = q
-                s = s + a[m, q] * k[row, w, i]
-        return y + h * s
-
-    # (h sum_q e_q k_q / (atol + rtol max(|y0|, |y1|)))^2 componentwise, over k_0, k_2 .. k_6
-    @wp.func
-    def error_terms(e: wp.array(dtype=scalar), k: wp.array3d(dtype=vec3), r0: int, w: int, i: int, y0: vec3,
-                    y1: vec3, h: scalar, atol: scalar, rtol: scalar):
-        s = (e[0] * k[r0, w, i] + e[1] * k[2, w, i] + e[2] * k[3, w, i] + e[3] * k[4, w, i] + e[4] * k[5, w, i]
-             + e[5] * k[6 - r0, w, i])
-        q = wp.cw_div(h * s, vec3(atol, atol, atol) + rtol * wp.max(wp.abs(y0), wp.abs(y1)))
-        return wp.cw_mul(q, q)
-
-    # k_0 of world w = f(y, t_w)   (the FSAL row r0[w], at the start of a run)
-    @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
-    def batch_rk45_start(
-        # Model:
-        F: S,
-        mass: wp.array2d(dtype=scalar),
-        inv_mass: wp.array2d(dtype=scalar),
-        free: wp.array(dtype=scalar),
-        # State in:
-        xb: wp.array3d(dtype=vec3),
-        vb: wp.array3d(dtype=vec3),
-        par: wp.array(dtype=wp.int32),
-        r0s: wp.array(dtype=wp.int32),
-        t0: wp.array(dtype=wp.float64),
-        active: wp.array(dtype=wp.int32),
-        # out:
-        acc_all: wp.array2d(dtype=vec3),
-        kx: wp.array3d(dtype=vec3),
-        kv: wp.array3d(dtype=vec3),
-    ):
-        w, i = wp.tid()
-        if active[w] == 0:
-            return
-        mrow = 0
-        if wp.static(vary_mass):
-            mrow = w
-        r0 = r0s[w]
-        dx, dv = derivative(F, w, i, xb[par[w], w], vb[par[w], w], mass[mrow, i], inv_mass[mrow, i], free[i],
-                            scalar(t0[w]), acc_all[w])
-        kx[r0, w, i] = dx
-        kv[r0, w, i] = dv
-
-    # stage 1's argument y + h a_00 k_0 (rk_stage's sum, zero terms left out) into bank slot 2
-    @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
-    def batch_rk45_first(
-        a: wp.array2d(dtype=scalar),
-        r0s: wp.array(dtype=wp.int32),
-        par: wp.array(dtype=wp.int32),
-        h: wp.array(dtype=scalar),
-        active: wp.array(dtype=wp.int32),
-        kx: wp.array3d(dtype=vec3),
-        kv: wp.array3d(dtype=vec3),
-        # out:
-        xb: wp.array3d(dtype=vec3),
-        vb: wp.array3d(dtype=vec3),
-    ):
-        w, i = wp.tid()
-        if active[w] == 0:
-            return
-        r0 = r0s[w]
-        p = par[w]
-        sx = a[0, 0] * kx[r0, w, i]
-        sv = a[0, 0] * kv[r0, w, i]
-        for q in range(1, 6):
-            if a[0, q] != scalar(0.0):
-                sx = sx + a[0, q] * kx[r0, w, i]
-                sv = sv + a[0, q] * kv[r0, w, i]
-        xb[2, w, i] = xb[p, w, i] + h[w] * sx
-        vb[2, w, i] = vb[p, w, i] + h[w] * sv
-
-    # stage m of world w: k_m = f(Y_m, t + c_m h); then stage m + 1's argument (m < 5), the solution
-    # (m = 5, into slot 1 - par[w]) or the scaled squared error terms (m = 6, the FSAL stage)
-    @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
-    def batch_rk45_stage(
-        # Model:
-        F: S,
-        mass: wp.array2d(dtype=scalar),
-        inv_mass: wp.array2d(dtype=scalar),
-        free: wp.array(dtype=scalar),
-        a: wp.array2d(dtype=scalar),
-        e: wp.array(dtype=scalar),
-        # The stage:
-        m: int,
-        arg_slot: int,
-        out_slot: int,
-        # State in:
-        par: wp.array(dtype=wp.int32),
-        r0s: wp.array(dtype=wp.int32),
-        times: wp.array2d(dtype=wp.float64),
-        h: wp.array(dtype=scalar),
-        active: wp.array(dtype=wp.int32),
-        atol: scalar,
-        rtol: scalar,
-        # out:
-        acc_all: wp.array2d(dtype=vec3),
-        xb: wp.array3d(dtype=vec3),
-        vb: wp.array3d(dtype=vec3),
-        kx: wp.array3d(dtype=vec3),
-        kv: wp.array3d(dtype=vec3),
-        w_out: wp.array2d(dtype=vec3),
-    ):
-        w, i = wp.tid()
-        if active[w] == 0:
-            return
-        mrow = 0
-        if wp.static(vary_mass):
-            mrow = w
-        p = par[w]
-        r0 = r0s[w]
-        n = free.shape[0]
-        arg = arg_slot
-        if arg < 0:  # -2: the solution's slot
-            arg = 1 - p
-        dx, dv = derivative(F, w, i, xb[arg, w], vb[arg, w], mass[mrow, i], inv_mass[mrow, i], free[i],
-                            scalar(times[w, m]), acc_all[w])
-        row = m
-        if m == 6:
-            row = 6 - r0
-        kx[row, w, i] = dx
-        kv[row, w, i] = dv
-        hs = h[w]
-        if m == 6:
-            w_out[w, i] = error_terms(e, kx, r0, w, i, xb[p, w, i], xb[arg, w, i], hs, atol, rtol)
-            w_out[w, n + i] = error_terms(e, kv, r0, w, i, vb[p, w, i], vb[arg, w, i], hs, atol, rtol)
-            return
-        out = out_slot
-        if out < 0:  # -2: the solution's slot
-            out = 1 - p
-        xb[out, w, i] = combination(a, kx, m, r0, w, i, xb[p, w, i], hs)
-        vb[out, w, i] = combination(a, kv, m, r0, w, i, vb[p, w, i], hs)
-
-    # acc[w] += f of scatter element e of term k in world w at the stage's time (bank slot of the argument)
-    @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
-    def batch_rk45_scatter(F: S, k: int, m: int, arg_slot: int, xb: wp.array3d(dtype=vec3),
-                           vb: wp.array3d(dtype=vec3), par: wp.array(dtype=wp.int32),
-                           times: wp.array2d(dtype=wp.float64), active: wp.array(dtype=wp.int32),
-                           acc: wp.array2d(dtype=vec3)):
-        w, e = wp.tid()
-        if active[w] == 0:
-            return
-        arg = arg_slot  # -1: the state's slot, -2: the solution's
-        if arg == -1:
-            arg = par[w]
-        if arg == -2:
-            arg = 1 - par[w]
-        scatter(F, w, k, e, xb[arg, w], vb[arg, w], scalar(times[w, m]), acc[w])
-
-    return batch_rk45_start, batch_rk45_first, batch_rk45_stage, batch_rk45_scatter
-
-
-def make_dop853_kernels(ev: BatchEvaluation, rows: tuple, e5: tuple, e3: tuple):
-    """Dormand-Prince 8(5,3) for every world with its own step size, as the solo fused stages
-    (kernels/solvers/embedded.py, their generated sums): banks [4, worlds, particles] of x and v as
-    for RK45 (slots par[w], 1 - par[w]: state, solution; 2, 3: stage arguments), the stages
-    [worlds, 13, 2 particles] (world w's rows: a 2-D view, as the solo stage array) with the FSAL
-    rows 0 and 12 swapping per world (r0[w] = 0 or 12).
-
-    Returns:
-        (start, first, stage, derivative) kernels.
-    """
-    from .solvers.embedded import fused_error_terms, generated_sums, stage_row_func
-
-    stage_row = stage_row_func(12)
-
-    S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
-    derivative = ev.derivative
-    vary_mass = ev.vary_mass
-    vec2 = wp.vec2d if scalar is wp.float64 else wp.vec2f
-    combination = generated_sums(vec3, scalar, rows, e5, e3)[0]
-    error_terms = fused_error_terms(vec3, scalar, rows, e5, e3)  # (the solo stage's terms)
+    stage_row = stage_row_func(method.last)
+    tail = stage_tail(vec3, scalar, method)
+    e_array, w_vec = stage_types(scalar, method)
+    first_row = method.first_row
 
     # [xdot, vdot] of world w at (x[w], v[w]) and t[w] into out[w] (x part, then v part)
     @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
-    def batch_dop853_derivative(
+    def batch_embedded_derivative(
         # Model:
         F: S,
         mass: wp.array2d(dtype=scalar),
@@ -687,9 +512,9 @@ def make_dop853_kernels(ev: BatchEvaluation, rows: tuple, e5: tuple, e3: tuple):
         out[w, i] = dx
         out[w, n + i] = dv
 
-    # k_0 of world w = f(y, t_w) into its FSAL row
+    # k_0 of world w = f(y, t_w) into its FSAL row r0[w]   (at the start of a run)
     @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
-    def batch_dop853_start(
+    def batch_embedded_start(
         # Model:
         F: S,
         mass: wp.array2d(dtype=scalar),
@@ -718,9 +543,9 @@ def make_dop853_kernels(ev: BatchEvaluation, rows: tuple, e5: tuple, e3: tuple):
         kb[w, r0s[w], i] = dx
         kb[w, r0s[w], n + i] = dv
 
-    # stage 1's argument y + h (a_10 k_0) into bank slot 2
+    # stage 1's argument y + h (a_r0 k_0) into bank slot 2   (the solo first_argument)
     @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
-    def batch_dop853_first(
+    def batch_embedded_first(
         a: wp.array2d(dtype=scalar),
         r0s: wp.array(dtype=wp.int32),
         par: wp.array(dtype=wp.int32),
@@ -737,20 +562,20 @@ def make_dop853_kernels(ev: BatchEvaluation, rows: tuple, e5: tuple, e3: tuple):
         n = xb.shape[2]
         r0 = r0s[w]
         p = par[w]
-        xb[2, w, i] = xb[p, w, i] + h[w] * (a[1, 0] * kb[w, r0, i])
-        vb[2, w, i] = vb[p, w, i] + h[w] * (a[1, 0] * kb[w, r0, n + i])
+        xb[2, w, i] = xb[p, w, i] + h[w] * (a[first_row, 0] * kb[w, r0, i])
+        vb[2, w, i] = vb[p, w, i] + h[w] * (a[first_row, 0] * kb[w, r0, n + i])
 
-    # stage s of world w: k_s = f(Y_s, t + c_s h); then stage s + 1's argument (into out_slot; the
-    # solution for s = 11, with its error terms); s = 12: the FSAL stage only
+    # stage s of world w: k_s = f(Y_s, t + c_s h); then stage_tail's next argument (into out_slot; -2:
+    # the solution's slot 1 - par[w]) and error terms
     @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
-    def batch_dop853_stage(
+    def batch_embedded_stage(
         # Model:
         F: S,
         mass: wp.array2d(dtype=scalar),
         inv_mass: wp.array2d(dtype=scalar),
         free: wp.array(dtype=scalar),
         a: wp.array2d(dtype=scalar),
-        e: wp.array2d(dtype=scalar),
+        e: e_array,
         # The stage:
         s: int,
         arg_slot: int,
@@ -768,7 +593,7 @@ def make_dop853_kernels(ev: BatchEvaluation, rows: tuple, e5: tuple, e3: tuple):
         xb: wp.array3d(dtype=vec3),
         vb: wp.array3d(dtype=vec3),
         kb: wp.array3d(dtype=vec3),
-        w_out: wp.array2d(dtype=vec2),
+        w_out: wp.array2d(dtype=w_vec),
     ):
         w, i = wp.tid()
         if active[w] == 0:
@@ -787,26 +612,36 @@ def make_dop853_kernels(ev: BatchEvaluation, rows: tuple, e5: tuple, e3: tuple):
                             scalar(times[w, s]), acc_all[w])
         k[stage_row(s, r0), i] = dx
         k[stage_row(s, r0), n + i] = dv
-        if s == 12:
-            return
-        row = s + 1
-        sx = combination(a, k, r0, i, row)
-        sv = combination(a, k, r0, n + i, row)
-        hs = h[w]
-        yx = xb[p, w, i]
-        yv = vb[p, w, i]
-        x1 = yx + hs * sx
-        v1 = yv + hs * sv
+        x1, v1, wx, wv, next_arg, error = tail(a, e, k, s, r0, i, n, xb[p, w, i], vb[p, w, i], xb[arg, w, i],
+                                               vb[arg, w, i], h[w], atol, rtol)
         out = out_slot
         if out < 0:  # -2: the solution's slot
             out = 1 - p
-        xb[out, w, i] = x1
-        vb[out, w, i] = v1
-        if row == 12:
-            w_out[w, i] = error_terms(e, k, r0, i, yx, x1, atol, rtol)
-            w_out[w, n + i] = error_terms(e, k, r0, n + i, yv, v1, atol, rtol)
+        if next_arg != 0:
+            xb[out, w, i] = x1
+            vb[out, w, i] = v1
+        if error != 0:
+            w_out[w, i] = wx
+            w_out[w, n + i] = wv
 
-    return batch_dop853_start, batch_dop853_first, batch_dop853_stage, batch_dop853_derivative
+    # acc[w] += f of scatter element e of term k in world w at the stage's time (bank slot of the argument)
+    @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
+    def batch_embedded_scatter(F: S, k: int, m: int, arg_slot: int, xb: wp.array3d(dtype=vec3),
+                               vb: wp.array3d(dtype=vec3), par: wp.array(dtype=wp.int32),
+                               times: wp.array2d(dtype=wp.float64), active: wp.array(dtype=wp.int32),
+                               acc: wp.array2d(dtype=vec3)):
+        w, e = wp.tid()
+        if active[w] == 0:
+            return
+        arg = arg_slot  # -1: the state's slot, -2: the solution's
+        if arg == -1:
+            arg = par[w]
+        if arg == -2:
+            arg = 1 - par[w]
+        scatter(F, w, k, e, xb[arg, w], vb[arg, w], scalar(times[w, m]), acc[w])
+
+    return (batch_embedded_start, batch_embedded_first, batch_embedded_stage, batch_embedded_derivative,
+            batch_embedded_scatter)
 
 
 # --- per-world life: reset, restore -------------------------------------------------------------

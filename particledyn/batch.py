@@ -700,19 +700,19 @@ class Shard:
         p, dev, W, n = self.precision, self.device, self.world_count, self.particle_count
         ev = self.evaluation
         eight = name == "dop853"
-        rk45 = kernels.cached_kernel(kernels.make_rk45_kernels, ev)
-        scatter = rk45[3]
+        from .kernels.solvers.embedded import Method
+
         if eight:
-            start, first, stage, deriv = kernels.cached_kernel(kernels.make_dop853_kernels, ev, *dop.pattern())
             _, a_table, e_table = dop.tableau()
             c = np.asarray(dop._C + (1.0,), dtype=np.float64)
-            last_row = 12
+            pair = Method(12, dop.pattern())
         else:
-            start, first, stage, _ = rk45
-            a_table = np.array([list(r) + [0.0] * (6 - len(r)) for r in method._A])
+            a_table = method._dense()
             e_table = np.array(method._E)
             c = np.asarray(method._C, dtype=np.float64)
-            last_row = 6
+            pair = Method(6)
+        last_row = pair.last
+        start, first, stage, deriv, scatter = kernels.cached_kernel(kernels.make_embedded_kernels, ev, pair)
         stages = len(c) - 1
         st = self._work.get(name)
         if st is None:
@@ -725,18 +725,14 @@ class Shard:
                 "times": wp.zeros((W, len(c)), dtype=wp.float64, device=dev), "h": wp.zeros(W, dtype=p.scalar, device=dev),
                 "t0": wp.zeros(W, dtype=wp.float64, device=dev), "active": wp.zeros(W, dtype=wp.int32, device=dev),
             }
+            st["kb"] = wp.zeros((W, last_row + 1, 2 * n), dtype=p.vec3, device=dev)
+            st["w"] = wp.zeros((W, 2 * n), dtype=vec2 if eight else p.vec3, device=dev)
             if eight:
-                st.update({"kb": wp.zeros((W, 13, 2 * n), dtype=p.vec3, device=dev),
-                           "w": wp.zeros((W, 2 * n), dtype=vec2, device=dev),
-                           "sums": wp.zeros((W, 1), dtype=vec2, device=dev),
+                st.update({"sums": wp.zeros((W, 1), dtype=vec2, device=dev),
                            "sx": wp.zeros((W, n), dtype=p.vec3, device=dev), "sv": wp.zeros((W, n), dtype=p.vec3, device=dev),
                            "sout": wp.zeros((W, 2 * n), dtype=p.vec3, device=dev),
                            "sclock": wp.zeros((W, 2), dtype=wp.float64, device=dev)})
-            else:
-                st.update({"kx": wp.zeros((7, W, n), dtype=p.vec3, device=dev),
-                           "kv": wp.zeros((7, W, n), dtype=p.vec3, device=dev),
-                           "w": wp.zeros((W, 2 * n), dtype=p.vec3, device=dev)})
-        stage_arrays = [st["kb"]] if eight else [st["kx"], st["kv"]]
+        stage_arrays = [st["kb"]]
         free = ~self.template.nailed
         free_count = 6 * int(np.count_nonzero(free))
         x_all, v_all = self._x[self.cur].numpy(), self._v[self.cur].numpy()

@@ -327,13 +327,15 @@ def test_every_batched_kernel_compiles_for_sm90(precision, monkeypatch, tmp_path
     with NVRTC (the oracle), before any is launched."""
     from particledyn import batch as batch_module
     from particledyn.kernels import batch as bk
+    from particledyn.kernels.solvers.embedded import Method
     from particledyn.solvers.dop853 import pattern
 
     monkeypatch.setitem(pd.Springs.layouts, "cpu", pd.Springs.layouts["cuda"])
     shard = batch_module.Shard(cloth(), batch_module.parse_vary(materials(2), 2, cloth()), 2, precision=precision)
     ev = bk.BatchEvaluation(shard.comp, shard.precision, cpu=False, vary_mass=True, vary_dt=True)
     kernels = [bk.make_symplectic_euler_step(ev), *bk.make_verlet_steps(ev), bk.make_rk_stage(ev),
-               *bk.make_rk45_kernels(ev)[:3], *bk.make_dop853_kernels(ev, *pattern()), bk.reset_worlds, bk.take_rows, bk.world_diagnostics]
+               *bk.make_embedded_kernels(ev, Method(6))[:4], *bk.make_embedded_kernels(ev, Method(12, pattern()))[:4],
+               bk.reset_worlds, bk.take_rows, bk.world_diagnostics]
     failures = []
     for k in kernels:
         try:

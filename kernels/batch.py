@@ -69,12 +69,7 @@ class BatchEvaluation:
                 return respond_fn(F, w, i, x0, v0, a0, xi, vi, free, dt, t)
             return xi, vi
 
-        # A nailed particle's branch skips `applied`: its scatter sum is dropped here instead.
-        @wp.func
-        def discard(i: int, acc: wp.array(dtype=vec3)):
-            if wp.static(has_scatter):
-                acc[i] = vec3()
-            return 0
+        discard = fused.discard_func(vec3, has_scatter)  # (a nailed particle's scatter sum dropped)
 
         # [xdot, vdot]_i of world w = [v_i, F'_i / m_i] at (x, v) and t (nailed: exactly 0), as the solo
         # fused derivative
@@ -87,8 +82,24 @@ class BatchEvaluation:
             f0 = applied(F, w, i, x, v, mass, t, acc)
             return v[i], contact(F, w, i, x[i], v[i], f0, inv_mass, free, t) * inv_mass
 
+        # world w's value of a quantity derived from the time step: its entry of `world` where dt
+        # varies, else the one value
+        @wp.func
+        def step_value(one: Any, world: wp.array(dtype=Any), w: int):
+            if wp.static(vary_dt):
+                return world[w]
+            return one
+
+        # the row of world w's masses (0: one row shared by the worlds)
+        @wp.func
+        def mass_row(w: int):
+            if wp.static(vary_mass):
+                return w
+            return 0
+
         self.applied, self.contact, self.respond, self.discard = applied, contact, respond, discard
         self.derivative = derivative
+        self.step_value, self.mass_row = step_value, mass_row
 
 
 _evaluations: dict = {}
@@ -113,7 +124,7 @@ def make_scatter_kernel(ev: BatchEvaluation):
     at the world's time plus t_offset (threads run in order: world after world, each in element
     order). With ``gated`` != 0 only the worlds with gate[w] != 0 (Verlet's fresh starts)."""
     S, vec3, scalar, scatter = ev.comp.struct, ev.vec3, ev.scalar, ev.comp.scatter
-    vary_dt = ev.vary_dt
+    step_value = ev.step_value
 
     # acc[w] += f of scatter element e of term k in world w, at t_w + t_offset
     @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
@@ -127,9 +138,7 @@ def make_scatter_kernel(ev: BatchEvaluation):
         if gated != 0:
             if gate[w] == 0:
                 return
-        dt = t_offset
-        if wp.static(vary_dt):
-            dt = t_offset_world[w]
+        dt = step_value(t_offset, t_offset_world, w)
         scatter(F, w, k, e, x[w], v[w], scalar(clock[w, 0] + dt), acc[w])
 
     return batch_scatter_forces
@@ -141,7 +150,7 @@ def make_symplectic_euler_step(ev: BatchEvaluation):
     S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
     applied, contact, respond, has_respond = ev.applied, ev.contact, ev.respond, ev.has_respond
     discard = ev.discard
-    vary_mass, vary_dt = ev.vary_mass, ev.vary_dt
+    step_value, mass_row = ev.step_value, ev.mass_row
 
     # world w: v1 = v0 + h F'(x0, v0)/m; x1 = x0 + h v1; response; watchdog
     @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
@@ -170,14 +179,9 @@ def make_symplectic_euler_step(ev: BatchEvaluation):
         w, i = wp.tid()
         if flag[w, 0] != NO_BLOWUP:
             return
-        h = h_one
-        dt = dt_one
-        if wp.static(vary_dt):
-            h = h_world[w]
-            dt = dt_world[w]
-        mrow = 0
-        if wp.static(vary_mass):
-            mrow = w
+        h = step_value(h_one, h_world, w)
+        dt = step_value(dt_one, dt_world, w)
+        mrow = mass_row(w)
         x_in = x_all[w]
         v_in = v_all[w]
         acc = acc_all[w]
@@ -216,7 +220,7 @@ def make_verlet_steps(ev: BatchEvaluation):
     S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
     applied, contact, respond, has_respond = ev.applied, ev.contact, ev.respond, ev.has_respond
     discard = ev.discard
-    vary_mass, vary_dt = ev.vary_mass, ev.vary_dt
+    step_value, mass_row = ev.step_value, ev.mass_row
 
     # v_half = v0 + h/2 a0; x1 = x0 + h v_half; v_pred = v_half + h/2 a0
     @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
@@ -247,14 +251,9 @@ def make_verlet_steps(ev: BatchEvaluation):
         w, i = wp.tid()
         if flag[w, 0] != NO_BLOWUP:
             return
-        h = h_one
-        hh = hh_one
-        if wp.static(vary_dt):
-            h = h_world[w]
-            hh = hh_world[w]
-        mrow = 0
-        if wp.static(vary_mass):
-            mrow = w
+        h = step_value(h_one, h_world, w)
+        hh = step_value(hh_one, hh_world, w)
+        mrow = mass_row(w)
         x_in = x_all[w]
         v_in = v_all[w]
         acc = acc_all[w]
@@ -315,16 +314,10 @@ def make_verlet_steps(ev: BatchEvaluation):
         w, i = wp.tid()
         if flag[w, 0] != NO_BLOWUP:
             return
-        h = h_one
-        hh = hh_one
-        dt = dt_one
-        if wp.static(vary_dt):
-            h = h_world[w]
-            hh = hh_world[w]
-            dt = dt_world[w]
-        mrow = 0
-        if wp.static(vary_mass):
-            mrow = w
+        h = step_value(h_one, h_world, w)
+        hh = step_value(hh_one, hh_world, w)
+        dt = step_value(dt_one, dt_world, w)
+        mrow = mass_row(w)
         acc = acc_all[w]
         if i == 0:
             fused.advance_clock(clock_in[w], dt, clock_out[w])
@@ -359,7 +352,7 @@ def make_rk_stage(ev: BatchEvaluation):
     S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
     applied, contact, respond, has_respond = ev.applied, ev.contact, ev.respond, ev.has_respond
     discard = ev.discard
-    vary_mass, vary_dt = ev.vary_mass, ev.vary_dt
+    step_value, mass_row = ev.step_value, ev.mass_row
 
     # world w: k_j = f(Y_j, t + c_j h); Y_{j+1} = y + a h k_j, or y1 = y + hb sum_l w_l k_l
     @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
@@ -404,20 +397,12 @@ def make_rk_stage(ev: BatchEvaluation):
         w, i = wp.tid()
         if flag[w, 0] != NO_BLOWUP:
             return
-        t_offset = t_offset_one
-        coef = coef_one
-        hb = hb_one
-        h = h_one
-        dt = dt_one
-        if wp.static(vary_dt):
-            t_offset = t_offset_world[w]
-            coef = coef_world[w]
-            hb = hb_world[w]
-            h = h_world[w]
-            dt = dt_world[w]
-        mrow = 0
-        if wp.static(vary_mass):
-            mrow = w
+        t_offset = step_value(t_offset_one, t_offset_world, w)
+        coef = step_value(coef_one, coef_world, w)
+        hb = step_value(hb_one, hb_world, w)
+        h = step_value(h_one, h_world, w)
+        dt = step_value(dt_one, dt_world, w)
+        mrow = mass_row(w)
         is_first = first != 0
         is_last = last != 0
         acc = acc_all[w]
@@ -477,7 +462,7 @@ def make_embedded_kernels(ev: BatchEvaluation, method):
 
     S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
     derivative = ev.derivative
-    vary_mass = ev.vary_mass
+    mass_row = ev.mass_row
     scatter = ev.comp.scatter
     stage_row = stage_row_func(method.last)
     tail = stage_tail(vec3, scalar, method)
@@ -504,9 +489,7 @@ def make_embedded_kernels(ev: BatchEvaluation, method):
         w, i = wp.tid()
         if active[w] == 0:
             return
-        mrow = 0
-        if wp.static(vary_mass):
-            mrow = w
+        mrow = mass_row(w)
         n = free.shape[0]
         dx, dv = derivative(F, w, i, x[w], v[w], mass[mrow, i], inv_mass[mrow, i], free[i], scalar(t[w]), acc_all[w])
         out[w, i] = dx
@@ -534,9 +517,7 @@ def make_embedded_kernels(ev: BatchEvaluation, method):
         w, i = wp.tid()
         if active[w] == 0:
             return
-        mrow = 0
-        if wp.static(vary_mass):
-            mrow = w
+        mrow = mass_row(w)
         n = free.shape[0]
         dx, dv = derivative(F, w, i, xb[par[w], w], vb[par[w], w], mass[mrow, i], inv_mass[mrow, i], free[i],
                             scalar(t0[w]), acc_all[w])
@@ -598,9 +579,7 @@ def make_embedded_kernels(ev: BatchEvaluation, method):
         w, i = wp.tid()
         if active[w] == 0:
             return
-        mrow = 0
-        if wp.static(vary_mass):
-            mrow = w
+        mrow = mass_row(w)
         p = par[w]
         r0 = r0s[w]
         n = free.shape[0]

@@ -43,7 +43,7 @@ def make_batch_implicit_kernels(ev, jac, pcg):
     """
     S, J, vec3, scalar, mat33 = ev.comp.struct, jac.struct, ev.vec3, ev.scalar, jac.mat33
     applied, contact, respond, discard = ev.applied, ev.contact, ev.respond, ev.discard
-    has_respond, vary_mass, vary_dt = ev.has_respond, ev.vary_mass, ev.vary_dt
+    has_respond, step_value, mass_row = ev.has_respond, ev.step_value, ev.mass_row
     product_diagonal, product, jacobian_scatter = jac.product_diagonal, jac.product, jac.scatter
     partial_sum, filter_init, sym33 = pcg.partial_sum, pcg.filter_init, pcg.sym33
     start_solve, alpha_step, update_at, beta_step, direction_at = (pcg.start_solve, pcg.alpha_step, pcg.update_at,
@@ -91,14 +91,9 @@ def make_batch_implicit_kernels(ev, jac, pcg):
             cond[0] = 0
         if flag[w, 0] != NO_BLOWUP:  # a frozen world: its last solve kept for the report
             return
-        h = h_one
-        hh = hh_one
-        if wp.static(vary_dt):
-            h = h_world[w]
-            hh = hh_world[w]
-        mrow = 0
-        if wp.static(vary_mass):
-            mrow = w
+        h = step_value(h_one, h_world, w)
+        hh = step_value(hh_one, hh_world, w)
+        mrow = mass_row(w)
         rz = scalar(0.0)
         rr = scalar(0.0)
         if i < n:
@@ -183,14 +178,9 @@ def make_batch_implicit_kernels(ev, jac, pcg):
         i = g - w * threads
         if flags[w, DONE] != RUNNING:
             return
-        kx = kx_one
-        kv = kv_one
-        if wp.static(vary_dt):
-            kx = kx_world[w]
-            kv = kv_world[w]
-        mrow = 0
-        if wp.static(vary_mass):
-            mrow = w
+        kx = step_value(kx_one, kx_world, w)
+        kv = step_value(kv_one, kv_world, w)
+        mrow = mass_row(w)
         pq = scalar(0.0)
         if i < n:
             q = vec3()
@@ -305,11 +295,8 @@ def make_batch_implicit_kernels(ev, jac, pcg):
         w, i = wp.tid()
         if flag[w, 0] != NO_BLOWUP:
             return
-        h = h_one
-        dt = dt_one
-        if wp.static(vary_dt):
-            h = h_world[w]
-            dt = dt_world[w]
+        h = step_value(h_one, h_world, w)
+        dt = step_value(dt_one, dt_world, w)
         converged = flags[w, DONE] == CONVERGED
         if i == 0:
             total_iterations[w] = total_iterations[w] + wp.int64(flags[w, ITER])
@@ -356,11 +343,8 @@ def make_batch_implicit_kernels(ev, jac, pcg):
         w, e = wp.tid()
         if guard[w, column] != go:
             return
-        kx = kx_one
-        kv = kv_one
-        if wp.static(vary_dt):
-            kx = kx_world[w]
-            kv = kv_world[w]
+        kx = step_value(kx_one, kx_world, w)
+        kv = step_value(kv_one, kv_world, w)
         jacobian_scatter(jacobians, w, e, x_all[w], v_all[w], p_all[w], kx, kv)
 
     return {"prepare": batch_implicit_prepare, "start": batch_pcg_start, "product": batch_implicit_product,

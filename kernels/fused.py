@@ -69,6 +69,27 @@ def advance_clock(clock_in: wp.array(dtype=wp.float64), dt: wp.float64, clock_ou
     clock_out[1] = clock_in[1] + wp.float64(1.0)
 
 
+_discards: dict = {}
+
+
+def discard_func(vec3, has_scatter: bool):
+    """``discard(i, acc)``, made once per (vec3 type, scatter or not): a nailed particle's kernel branch
+    skips ``applied``, so its scatter sum is dropped there instead (else it would carry every
+    evaluation's forces into the first one after an unnail); nothing without a scatter pass."""
+    key = (vec3, bool(has_scatter))
+    got = _discards.get(key)
+    if got is None:
+        # acc[i] = 0 (where the CPU's scatter pass wrote it)
+        @wp.func
+        def discard(i: int, acc: wp.array(dtype=vec3)):
+            if wp.static(has_scatter):
+                acc[i] = vec3()
+            return 0
+
+        got = _discards[key] = discard
+    return got
+
+
 class Evaluation:
     """The functions made for the scene that a fused solver kernel calls (see the module docstring).
 
@@ -119,13 +140,7 @@ class Evaluation:
                 return respond_fn(F, i, x0, v0, a0, xi, vi, free, dt, t)
             return xi, vi
 
-        # A nailed particle's kernel branch skips `applied`: its scatter sum is dropped here instead
-        # (else it would carry every evaluation's forces into the first one after an unnail).
-        @wp.func
-        def discard(i: int, acc: wp.array(dtype=vec3)):
-            if wp.static(has_scatter):
-                acc[i] = vec3()
-            return 0
+        discard = discard_func(vec3, has_scatter)
 
         # [xdot, vdot]_i = [v_i, F'_i / m_i] at (x, v) and t: the force objects' forces after the
         # colliders' contact forces; a nailed particle's is exactly 0 (its scatter sum dropped)

@@ -146,13 +146,44 @@ def make_scatter_kernel(ev: BatchEvaluation):
 
 def make_symplectic_euler_step(ev: BatchEvaluation):
     """Symplectic Euler for every world in one launch, thread (w, i): v1 = v0 + h f(x0, v0)/m;
-    x1 = x0 + h v1; collisions; the world's watchdog (the same arithmetic as the solo fused step)."""
+    x1 = x0 + h v1; collisions; the world's watchdog (the same arithmetic as the solo fused step).
+    Launched over (worlds, particles), on the CPU over (worlds, 1): a thread walks its world."""
     S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
     applied, contact, respond, has_respond = ev.applied, ev.contact, ev.respond, ev.has_respond
     discard = ev.discard
     step_value, mass_row = ev.step_value, ev.mass_row
 
-    # world w: v1 = v0 + h F'(x0, v0)/m; x1 = x0 + h v1; response; watchdog
+    cpu = ev.cpu
+
+    # particle i of world w: v1 = v0 + h F'(x0, v0)/m; x1 = x0 + h v1; response; watchdog (the
+    # world's rows: x_in, v_in, acc, flag_w, x_o, v_o)
+    @wp.func
+    def advance(F: S, w: int, i: int, mass: wp.array(dtype=scalar), inv_mass: wp.array(dtype=scalar),
+                free: wp.array(dtype=scalar), x_in: wp.array(dtype=vec3), v_in: wp.array(dtype=vec3), t: scalar,
+                step: int, h: scalar, limit: scalar, acc: wp.array(dtype=vec3), flag_w: wp.array(dtype=wp.int32),
+                x_o: wp.array(dtype=vec3), v_o: wp.array(dtype=vec3)):
+        xi = x_in[i]
+        vi = v_in[i]
+        if free[i] == scalar(0.0):  # nailed: exactly still
+            discard(i, acc)
+            x_o[i] = xi
+            v_o[i] = vi
+            return 0
+        im = inv_mass[i]
+        f0 = applied(F, w, i, x_in, v_in, mass[i], t, acc)
+        f = contact(F, w, i, xi, vi, f0, im, free[i], t)
+        v1 = vi + h * (f * im)
+        x1 = xi + h * v1
+        if wp.static(has_respond):
+            x1, v1 = respond(F, w, i, xi, vi, f0 * (im * free[i]), x1, v1, free[i], h, t)
+        if fused.blew_up(x1, v1, limit):
+            fused.raise_flag(flag_w, step, i)
+        x_o[i] = x1
+        v_o[i] = v1
+        return 0
+
+    # world w: advance every particle (thread (w, i): particle i; on the CPU thread (w, 0) walks the
+    # world's particles in order, one thread a world: no index division per particle)
     @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
     def batch_symplectic_euler_step(
         # Model:
@@ -176,35 +207,29 @@ def make_symplectic_euler_step(ev: BatchEvaluation):
         v_out: wp.array2d(dtype=vec3),
         clock_out: wp.array2d(dtype=wp.float64),
     ):
-        w, i = wp.tid()
+        w, j = wp.tid()
         if flag[w, 0] != NO_BLOWUP:
             return
         h = step_value(h_one, h_world, w)
         dt = step_value(dt_one, dt_world, w)
         mrow = mass_row(w)
+        if j == 0:
+            fused.advance_clock(clock_in[w], dt, clock_out[w])
+        t = scalar(clock_in[w, 0])
+        step = int(clock_in[w, 1])
+        m = mass[mrow]
+        im = inv_mass[mrow]
         x_in = x_all[w]
         v_in = v_all[w]
         acc = acc_all[w]
-        if i == 0:
-            fused.advance_clock(clock_in[w], dt, clock_out[w])
-        xi = x_in[i]
-        vi = v_in[i]
-        if free[i] == scalar(0.0):  # nailed: exactly still
-            discard(i, acc)
-            x_out[w, i] = xi
-            v_out[w, i] = vi
-            return
-        im = inv_mass[mrow, i]
-        f0 = applied(F, w, i, x_in, v_in, mass[mrow, i], scalar(clock_in[w, 0]), acc)
-        f = contact(F, w, i, xi, vi, f0, im, free[i], scalar(clock_in[w, 0]))
-        v1 = vi + h * (f * im)
-        x1 = xi + h * v1
-        if wp.static(has_respond):
-            x1, v1 = respond(F, w, i, xi, vi, f0 * (im * free[i]), x1, v1, free[i], h, scalar(clock_in[w, 0]))
-        if fused.blew_up(x1, v1, limit):
-            fused.raise_flag(flag[w], int(clock_in[w, 1]), i)
-        x_out[w, i] = x1
-        v_out[w, i] = v1
+        flag_w = flag[w]
+        x_o = x_out[w]
+        v_o = v_out[w]
+        if wp.static(cpu):
+            for i in range(free.shape[0]):
+                advance(F, w, i, m, im, free, x_in, v_in, t, step, h, limit, acc, flag_w, x_o, v_o)
+        else:
+            advance(F, w, j, m, im, free, x_in, v_in, t, step, h, limit, acc, flag_w, x_o, v_o)
 
     return batch_symplectic_euler_step
 

@@ -120,26 +120,30 @@ cached_kernel = fused.cached_kernel
 
 
 def make_scatter_kernel(ev: BatchEvaluation):
-    """The CPU's scatter pass of every world: acc[w] += the k-th scatter term's element e of world w,
-    at the world's time plus t_offset (threads run in order: world after world, each in element
+    """The CPU's scatter pass of every world: acc[w] += the k-th scatter term's elements 0 .. count - 1
+    of world w in order, at the world's time plus t_offset (one thread a world, the threads in world
     order). With ``gated`` != 0 only the worlds with gate[w] != 0 (Verlet's fresh starts)."""
     S, vec3, scalar, scatter = ev.comp.struct, ev.vec3, ev.scalar, ev.comp.scatter
     step_value = ev.step_value
 
-    # acc[w] += f of scatter element e of term k in world w, at t_w + t_offset
+    # acc[w] += f of scatter elements 0 .. count - 1 of term k in world w, in order, at t_w + t_offset
     @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
-    def batch_scatter_forces(F: S, k: int, x: wp.array2d(dtype=vec3), v: wp.array2d(dtype=vec3),
+    def batch_scatter_forces(F: S, k: int, count: int, x: wp.array2d(dtype=vec3), v: wp.array2d(dtype=vec3),
                              clock: wp.array2d(dtype=wp.float64), t_offset: wp.float64,
                              t_offset_world: wp.array(dtype=wp.float64), gated: int, gate: wp.array(dtype=wp.int32),
                              flag: wp.array2d(dtype=wp.int32), acc: wp.array2d(dtype=vec3)):
-        w, e = wp.tid()
+        w = wp.tid()
         if flag[w, 0] != NO_BLOWUP:
             return
         if gated != 0:
             if gate[w] == 0:
                 return
-        dt = step_value(t_offset, t_offset_world, w)
-        scatter(F, w, k, e, x[w], v[w], scalar(clock[w, 0] + dt), acc[w])
+        t = scalar(clock[w, 0] + step_value(t_offset, t_offset_world, w))
+        xw = x[w]
+        vw = v[w]
+        aw = acc[w]
+        for e in range(count):
+            scatter(F, w, k, e, xw, vw, t, aw)
 
     return batch_scatter_forces
 
@@ -628,13 +632,14 @@ def make_embedded_kernels(ev: BatchEvaluation, method):
             w_out[w, i] = wx
             w_out[w, n + i] = wv
 
-    # acc[w] += f of scatter element e of term k in world w at the stage's time (bank slot of the argument)
+    # acc[w] += f of scatter elements 0 .. count - 1 of term k in world w, in order, at the stage's time
+    # (bank slot of the argument; one thread a world: the CPU's pass)
     @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
-    def batch_embedded_scatter(F: S, k: int, m: int, arg_slot: int, xb: wp.array3d(dtype=vec3),
+    def batch_embedded_scatter(F: S, k: int, count: int, m: int, arg_slot: int, xb: wp.array3d(dtype=vec3),
                                vb: wp.array3d(dtype=vec3), par: wp.array(dtype=wp.int32),
                                times: wp.array2d(dtype=wp.float64), active: wp.array(dtype=wp.int32),
                                acc: wp.array2d(dtype=vec3)):
-        w, e = wp.tid()
+        w = wp.tid()
         if active[w] == 0:
             return
         arg = arg_slot  # -1: the state's slot, -2: the solution's
@@ -642,7 +647,11 @@ def make_embedded_kernels(ev: BatchEvaluation, method):
             arg = par[w]
         if arg == -2:
             arg = 1 - par[w]
-        scatter(F, w, k, e, xb[arg, w], vb[arg, w], scalar(times[w, m]), acc[w])
+        xw = xb[arg, w]
+        vw = vb[arg, w]
+        aw = acc[w]
+        for e in range(count):
+            scatter(F, w, k, e, xw, vw, scalar(times[w, m]), aw)
 
     return (batch_embedded_start, batch_embedded_first, batch_embedded_stage, batch_embedded_derivative,
             batch_embedded_scatter)

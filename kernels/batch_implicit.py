@@ -322,12 +322,13 @@ def make_batch_implicit_kernels(ev, jac, pcg):
         x_out[w, i] = x1
         v_out[w, i] = v1
 
-    # world w: acc += each Jacobian scatter term's element e of (kx df/dx + kv df/dv) p (the CPU's pass;
-    # nothing unless guard[w, column] == go)
+    # world w: acc += each Jacobian scatter term's elements 0 .. count - 1 of (kx df/dx + kv df/dv) p, in
+    # order (the CPU's pass, one thread a world; nothing unless guard[w, column] == go)
     @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
     def batch_jacobian_scatter(
         # Model:
         jacobians: J,
+        count: int,
         guard: wp.array2d(dtype=wp.int32),
         column: int,
         go: int,
@@ -340,12 +341,16 @@ def make_batch_implicit_kernels(ev, jac, pcg):
         kx_world: wp.array(dtype=scalar),
         kv_world: wp.array(dtype=scalar),
     ):
-        w, e = wp.tid()
+        w = wp.tid()
         if guard[w, column] != go:
             return
         kx = step_value(kx_one, kx_world, w)
         kv = step_value(kv_one, kv_world, w)
-        jacobian_scatter(jacobians, w, e, x_all[w], v_all[w], p_all[w], kx, kv)
+        x = x_all[w]
+        v = v_all[w]
+        p = p_all[w]
+        for e in range(count):
+            jacobian_scatter(jacobians, w, e, x, v, p, kx, kv)
 
     return {"prepare": batch_implicit_prepare, "start": batch_pcg_start, "product": batch_implicit_product,
             "alpha": batch_pcg_alpha, "update": batch_pcg_update, "beta": batch_pcg_beta,

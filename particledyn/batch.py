@@ -491,8 +491,8 @@ class Shard:
         W, dev = self.world_count, self.device
         offsets = self.dt_world if offsets is None else offsets
         gated, gate = (0, self.fresh) if gate is None else (1, gate)
-        return [wp.launch(self._scatter, dim=(W, count), inputs=[
-            self.comp.value, k, x, v, clock, wp.float64(offset), offsets, gated, gate, self.flag, self.acc],
+        return [wp.launch(self._scatter, dim=W, inputs=[
+            self.comp.value, k, count, x, v, clock, wp.float64(offset), offsets, gated, gate, self.flag, self.acc],
             device=dev, record_cmd=True).launch for k, count in enumerate(self.comp.scatter_counts)]
 
     def _launches(self, name: str, dt, src: int) -> list:
@@ -759,7 +759,7 @@ class Shard:
         def scatter_launches(m, slot):
             if scatters:
                 for k, count in enumerate(self.comp.scatter_counts):
-                    wp.launch(scatter, dim=(W, count), inputs=[self.comp.value, k, m, slot, st["xb"], st["vb"],
+                    wp.launch(scatter, dim=W, inputs=[self.comp.value, k, count, m, slot, st["xb"], st["vb"],
                                                                st["par"], st["times"], st["active"], self.acc],
                               device=dev)
 
@@ -826,8 +826,8 @@ class Shard:
             if scatters:
                 zeros = wp.zeros(W, dtype=wp.float64, device=dev)  # (no per-world offset: the time is sclock)
                 for k, count in enumerate(self.comp.scatter_counts):
-                    wp.launch(self._scatter, dim=(W, count), inputs=[
-                        self.comp.value, k, st["sx"], st["sv"], st["sclock"], wp.float64(0.0), zeros, 1,
+                    wp.launch(self._scatter, dim=W, inputs=[
+                        self.comp.value, k, count, st["sx"], st["sv"], st["sclock"], wp.float64(0.0), zeros, 1,
                         st["active"], self.flag, self.acc], device=dev)
             t_first = wp.array(t0 + h0s, dtype=wp.float64, device=dev)
             wp.launch(deriv, dim=(W, n), inputs=[*common, st["sx"], st["sv"], t_first, st["active"], self.acc,

@@ -160,8 +160,8 @@ class BatchImplicit:
         if not self.jac.scatter_count:
             return []
         sh = self.shard
-        launch = self._record(self.kernels["scatter"], (sh.world_count, self.jac.scatter_count),
-                              [self.jac.value, guard, column, go, x, v, p, kx, kv, kx_w, kv_w])
+        launch = self._record(self.kernels["scatter"], sh.world_count,
+                              [self.jac.value, self.jac.scatter_count, guard, column, go, x, v, p, kx, kv, kx_w, kv_w])
         return [acc.zero_ for acc in self.jac.accumulators] + [launch]
 
     # --- results -------------------------------------------------------------------------------------

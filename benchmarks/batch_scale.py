@@ -6,7 +6,8 @@ bend springs, hanging from one row under gravity) with a per-world stiffness sca
 ``pd.Batch.run`` with symplectic Euler (on CUDA: captured graphs of 64 steps). Build time is the
 batch's construction with its kernels already compiled (compilation is reported apart); memory is
 the batch's device arrays per world (state buffers, clocks, watchdog, varied parameters, solver
-work arrays), the topology being stored once. Times: median of --repeats, after a warm-up.
+work arrays), the topology being stored once; Newton's is its model's and two states' device
+arrays (topology replicated per world). Times: median of --repeats, after a warm-up.
 
     python benchmarks/batch_scale.py --device cuda:0                 # the targets' table
     python benchmarks/batch_scale.py --device cuda:0 --newton        # and Newton's replicate
@@ -138,7 +139,19 @@ def run_newton(worlds: int, size: int, device, steps: int, repeats: int, dt: flo
             for _ in range(steps):
                 step()
     t = timed(run, repeats, device) / (steps // k * k if wp.get_device(device).is_cuda else steps)
-    return {"step_us": t * 1e6, "world_steps": worlds / t, "build_s": build}
+    return {"step_us": t * 1e6, "world_steps": worlds / t, "build_s": build,
+            "bytes_world": newton_bytes(model, state.values()) / worlds}
+
+
+def newton_bytes(model, states) -> int:
+    """Device bytes of a Newton model's arrays and of the states it steps (each array once)."""
+    seen, total = set(), 0
+    for holder in (model, *states):
+        for a in vars(holder).values():
+            if isinstance(a, wp.array) and a.ptr is not None and a.ptr not in seen:
+                seen.add(a.ptr)
+                total += a.capacity
+    return total
 
 
 def main(argv=None):
@@ -165,7 +178,7 @@ def main(argv=None):
     print(f"one {baseline} x {baseline} cloth: {solo['step_us']:.1f} us/step, "
           f"{solo['particle_steps'] / 1e9:.3f} G particle-steps/s")
     cols = ["worlds", "size", "particles", "step us", "vs big", "M world-steps/s", "G particle-steps/s", "build s",
-            "compile s", "KiB/world", "vs solo"] + (["Newton us", "Newton build s", "speed-up"] if args.newton else [])
+            "compile s", "KiB/world", "vs solo"] + (["Newton us", "Newton build s", "Newton KiB/world", "speed-up"] if args.newton else [])
     print("| " + " | ".join(cols) + " |")
     print("|" + " --- |" * len(cols))
     for cfg in configs.split(","):
@@ -177,7 +190,8 @@ def main(argv=None):
                  f"{r['bytes_world'] / solo_bytes(s, args.device, args.dt):.2f}"]
         if args.newton:
             nr = run_newton(w, s, args.device, steps, args.repeats, args.dt)
-            cells += [f"{nr['step_us']:.1f}", f"{nr['build_s']:.3f}", f"{nr['step_us'] / r['step_us']:.2f}"]
+            cells += [f"{nr['step_us']:.1f}", f"{nr['build_s']:.3f}", f"{nr['bytes_world'] / 1024:.1f}",
+                      f"{nr['step_us'] / r['step_us']:.2f}"]
         print("| " + " | ".join(str(c) for c in cells) + " |", flush=True)
 
 

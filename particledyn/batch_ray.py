@@ -45,10 +45,10 @@ def _actor():
                 self.shard = shard_class(builder, vary, world_count, device=device, precision=precision,
                                    graph_steps=graph_steps)
 
-            def run(self, solver, dt, steps):
+            def run(self, solver, dt, steps, options=None):
                 from .solvers import make_solver
 
-                got = self.shard.launch(make_solver(solver), dt, steps)
+                got = self.shard.launch(make_solver(solver, **(options or {})), dt, steps)
                 self.shard.finish(got)
 
             def call(self, method, *args):
@@ -87,7 +87,11 @@ class RayShard:
 
     def launch(self, solver, dt, steps: int):
         self._cache.clear()
-        return self.actor.run.remote(solver.name, dt, int(steps))
+        options = None
+        if solver.name == "implicit-euler":  # (its settings travel with the name)
+            options = {"tol": solver.tol, "max_iter": solver.max_iter, "check_every": solver.check_every,
+                       "preconditioner": solver.preconditioner}
+        return self.actor.run.remote(solver.name, dt, int(steps), options)
 
     def finish(self, started) -> None:
         self._ray.get(started)
@@ -111,6 +115,9 @@ class RayShard:
 
     def internal_counts(self) -> np.ndarray:
         return self._cached("internal_counts")
+
+    def iterations(self) -> np.ndarray:
+        return self._cached("iterations")
 
     def reset(self, mask) -> None:
         self._cache.clear()

@@ -45,3 +45,16 @@ def test_two_ray_actors_give_the_in_process_bits(local_ray):
     here.reset([5])
     np.testing.assert_array_equal(here.positions(), there.positions())
     assert there.blown_up().size == 0
+
+
+def test_implicit_worlds_in_ray_actors_give_the_in_process_bits(local_ray):
+    worlds = 4
+    vary = {"stiffness_scale": np.geomspace(0.5, 4.0, worlds)}
+    solver = pd.ImplicitEuler(tol=1e-5, max_iter=40)  # (its settings travel to the actors)
+    here = pd.Batch(scene(), worlds, vary)
+    there = pd.Batch(scene(), worlds, vary, devices=["cpu", "cpu"], engine="ray")
+    for b in (here, there):
+        b.run(solver, 5e-3, 12)
+    np.testing.assert_array_equal(here.positions(), there.positions())
+    np.testing.assert_array_equal(here.iterations(), there.iterations())
+    assert here.iterations().min() > 0

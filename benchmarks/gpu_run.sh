@@ -11,7 +11,8 @@
 # Parts: tests (the CUDA-marked tests: fast path against reference on the device, every kernel
 # compiled), alltests (every test's CUDA case, ~7 minutes: not in the default set), peer (particledyn against Newton, symplectic Euler, 256-2048), bench (throughput of the explicit
 # solvers), implicit (implicit Euler's CG at 1024 x 1024), run64 (the main job's steps per second),
-# batch (the batch tests on the device and batches of worlds against one big cloth), batchpeer
+# batch (the batch tests on the device and batches of worlds against one big cloth), batchcuda (every
+# batched solver's world against its solo run on the device, implicit batches; not in the default set), batchpeer
 # (the same beside Newton's replicated worlds; not in the default set), stiff (implicit Euler's
 # iterations and step time, block Jacobi against multigrid, 256-1024), run1024 (the main job at
 # 1024 x 1024), contact (each collider's cost, Newton's contact beside), selfcontact, stiffpeer
@@ -47,9 +48,10 @@ run_part() {
     implicit) part implicit 120 python3 benchmarks/implicit_scale.py --device cuda:0 --sizes 1024 --repeats 3 ;;
     run64) part run64 60 python3 -m particledyn run hanging-cloth --size 64 --device cuda:0 --steps 200000 \
              --solver symplectic-euler ;;
-    batch) part batch-tests 300 python3 -m pytest -q -p no:cacheprovider tests/test_batch_cuda.py tests/test_batch.py \
-             tests/test_batch_implicit.py tests/test_sweep.py
+    batch) part batch-tests 240 python3 -m pytest -q -p no:cacheprovider tests/test_batch.py tests/test_sweep.py
            part batch 240 python3 benchmarks/batch_scale.py --device cuda:0 ;;
+    batchcuda) part batch-cuda 240 python3 -m pytest -q -p no:cacheprovider tests/test_batch_cuda.py \
+                 tests/test_batch_implicit.py ;;
     batchpeer) part batch-newton 300 python3 benchmarks/batch_scale.py --device cuda:0 --newton \
                  --configs 64x32,512x32,4096x32 --repeats 3 ;;
     stiff) part stiff 240 python3 benchmarks/stiff_scale.py --device cuda:0 --sizes 256 512 1024 --omega-dt 200 --steps 5 ;;
@@ -57,7 +59,7 @@ run_part() {
     contact) part contact 150 python3 benchmarks/contact_cost.py --device cuda:0 --sizes 256,1024 --newton ;;
     selfcontact) part selfcontact 120 python3 benchmarks/self_contact_cost.py --device cuda:0 --sizes 256,1024 ;;
     stiffpeer) part stiffpeer 360 python3 benchmarks/stiff_peer.py --device cuda:0 --sizes 256,512,1024 ;;
-    *) echo "== $1: no such part (peer, tests, alltests, bench, implicit, run64, batch, batchpeer, stiff, run1024, contact, selfcontact, stiffpeer)" ;;
+    *) echo "== $1: no such part (peer, tests, alltests, bench, implicit, run64, batch, batchcuda, batchpeer, stiff, run1024, contact, selfcontact, stiffpeer)" ;;
   esac
 }
 parts=("$@")

@@ -959,7 +959,7 @@ class Shard:
                 why = (f"relative residual {residual:.3g} > tol {solver.tol:g} after {iterations} iterations "
                        f"(max_iter = {solver.max_iter})")
             return ConvergenceError(
-                f"world {w}: implicit-euler's conjugate gradients did not converge at step {step} (t = {t:.6g} s): "
+                f"world {w} at step {step} (t = {t:.6g} s): implicit-euler's conjugate gradients did not converge: "
                 f"{why}; largest residual at particle {particle}; the world holds its last good state (step "
                 f"{step_good}, t = {t_good:.6g} s); raise max_iter, loosen tol or reduce dt",
                 step=step, time=t, particle=particle, iterations=iterations, residual=residual)

@@ -65,6 +65,13 @@ def test_a_world_that_does_not_converge_is_reported_and_the_others_go_on():
         np.testing.assert_array_equal(b.positions(i), s.positions())
         np.testing.assert_array_equal(b.velocities(i), s.velocities())
     # a reset brings the world back, and it runs again (to the same failure)
+    # in two shards ([0, 1], [2]) world 2 is the second shard's world 0: reported under its batch index
+    last = {"stiffness_scale": np.array([1.0, 1.0, 3.0])}
+    one, two = (pd.Batch(cloth(), W, last, device=DEVICE, devices=d) for d in ([DEVICE], [DEVICE, DEVICE]))
+    for batch in (one, two):
+        batch.run(pd.ImplicitEuler(max_iter=10), DT, 20)
+        assert batch.blown_up().tolist() == [2]
+    assert str(two.failure(2)) == str(one.failure(2)) and str(one.failure(2)).startswith("world 2 at step 15 ")
     b.reset([1])
     assert b.blown_up().size == 0
     b.run(pd.ImplicitEuler(max_iter=10), DT, 20)

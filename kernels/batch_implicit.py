@@ -33,6 +33,13 @@ NO_BLOWUP = fused.NO_BLOWUP
 KERNEL_OPTIONS = fused.KERNEL_OPTIONS
 
 
+# (world, thread within the world) of flat thread g, ``size`` threads a world
+@wp.func
+def world_thread(g: int, size: int):
+    w = g // size
+    return w, g - w * size
+
+
 def make_batch_implicit_kernels(ev, jac, pcg):
     """The batched implicit Euler step's kernels for one batched evaluation ``ev``
     (kernels/batch.py), batched Jacobian composition ``jac`` (``compose_jacobians(..., world=True)``)
@@ -85,8 +92,7 @@ def make_batch_implicit_kernels(ev, jac, pcg):
         rr_part: wp.array(dtype=scalar),
     ):
         g = wp.tid()
-        w = g // threads
-        i = g - w * threads
+        w, i = world_thread(g, threads)
         if g == 0:
             cond[0] = 0
         if flag[w, 0] != NO_BLOWUP:  # a frozen world: its last solve kept for the report
@@ -141,8 +147,7 @@ def make_batch_implicit_kernels(ev, jac, pcg):
         cond: wp.array(dtype=wp.int32),
     ):
         g = wp.tid()
-        w = g // wp.static(reduce_block)
-        t = g - w * wp.static(reduce_block)
+        w, t = world_thread(g, wp.static(reduce_block))
         if flag[w, 0] != NO_BLOWUP:
             return
         start_solve(t, tol, rz_part[w], rr_part[w], scal[w], flags[w])
@@ -174,8 +179,7 @@ def make_batch_implicit_kernels(ev, jac, pcg):
         pq_part: wp.array(dtype=scalar),
     ):
         g = wp.tid()
-        w = g // threads
-        i = g - w * threads
+        w, i = world_thread(g, threads)
         if flags[w, DONE] != RUNNING:
             return
         kx = step_value(kx_one, kx_world, w)
@@ -204,8 +208,7 @@ def make_batch_implicit_kernels(ev, jac, pcg):
         cond: wp.array(dtype=wp.int32),
     ):
         g = wp.tid()
-        w = g // wp.static(reduce_block)
-        t = g - w * wp.static(reduce_block)
+        w, t = world_thread(g, wp.static(reduce_block))
         if g == 0:
             cond[0] = 0
         alpha_step(t, pq_part[w], scal[w], flags[w])
@@ -227,8 +230,7 @@ def make_batch_implicit_kernels(ev, jac, pcg):
         rr_part: wp.array(dtype=scalar),
     ):
         g = wp.tid()
-        w = g // threads
-        i = g - w * threads
+        w, i = world_thread(g, threads)
         update_at(i, g, n, scal[w], flags[w], pinv[w], q[w], r_out[w], z_out[w], rz_part, rr_part)
 
     # world w's beta_step;  cond = 1 while it goes on
@@ -243,8 +245,7 @@ def make_batch_implicit_kernels(ev, jac, pcg):
         cond: wp.array(dtype=wp.int32),
     ):
         g = wp.tid()
-        w = g // wp.static(reduce_block)
-        t = g - w * wp.static(reduce_block)
+        w, t = world_thread(g, wp.static(reduce_block))
         if flags[w, DONE] != RUNNING:
             return
         beta_step(t, max_iter, rz_part[w], rr_part[w], scal[w], flags[w])

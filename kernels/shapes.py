@@ -47,7 +47,7 @@ def rotate(v: Any, w: Any, t: Any):
 
 # sphere: d = |p| - r, n = p / |p|
 @wp.func
-def sphere_sdf(size: Any, radius: Any, mesh: wp.uint64, p: Any, reach: Any):
+def sphere_sdf(size: Any, radius: Any, mesh: Any, p: Any, reach: Any):
     length = wp.length(p)
     if length == type(radius)(0.0):
         return -radius, type(p)(type(radius)(0.0), type(radius)(1.0), type(radius)(0.0))
@@ -56,7 +56,7 @@ def sphere_sdf(size: Any, radius: Any, mesh: wp.uint64, p: Any, reach: Any):
 
 # box of half extents s rounded by r: q = |p| - s; d = |max(q, 0)| + min(max(q), 0) - r
 @wp.func
-def box_sdf(size: Any, radius: Any, mesh: wp.uint64, p: Any, reach: Any):
+def box_sdf(size: Any, radius: Any, mesh: Any, p: Any, reach: Any):
     zero = type(radius)(0.0)
     q = type(p)(wp.abs(p[0]) - size[0], wp.abs(p[1]) - size[1], wp.abs(p[2]) - size[2])
     outside = type(p)(wp.max(q[0], zero), wp.max(q[1], zero), wp.max(q[2], zero))
@@ -80,7 +80,7 @@ def box_sdf(size: Any, radius: Any, mesh: wp.uint64, p: Any, reach: Any):
 
 # capsule: the segment -s .. s, radius r: d = |p - clamp(p.s / s.s, -1, 1) s| - r
 @wp.func
-def capsule_sdf(size: Any, radius: Any, mesh: wp.uint64, p: Any, reach: Any):
+def capsule_sdf(size: Any, radius: Any, mesh: Any, p: Any, reach: Any):
     one = type(radius)(1.0)
     ss = wp.dot(size, size)
     h = type(radius)(0.0)
@@ -89,27 +89,131 @@ def capsule_sdf(size: Any, radius: Any, mesh: wp.uint64, p: Any, reach: Any):
     return sphere_sdf(size, radius, mesh, p - h * size, reach)
 
 
+# --- triangle meshes: the closest face within reach -----------------------------------------------------
+
+
+@wp.struct
+class FaceGrid:
+    """A static triangle mesh for closest-face queries: the ``wp.Mesh`` (its BVH) and a grid of cells of
+    width 1 / inv_cell from ``lower`` that lists, in each cell, every face (but slivers, which Warp's queries
+    skip too) within ``band`` [m] of a point of it (cell c's faces: ``faces[start[b]:start[b + 1]]``, b = c's linear index mod ``buckets``: cells that
+    share a bucket share its list). Built by ``particledyn.shapes.face_grid``."""
+
+    mesh: wp.uint64
+    tri: wp.array(dtype=wp.vec3f)  # face f's box (lower, upper corner) at 5f, 5f + 1, its corners at 5f + 2 .. 5f + 4
+    start: wp.array(dtype=wp.int32)
+    faces: wp.array(dtype=wp.int32)
+    lower: wp.vec3f
+    inv_cell: wp.float32
+    dims: wp.vec3i
+    buckets: wp.int32
+    band: wp.float32
+
+
+# Ericson's closest point of triangle (a, b, c) to p, as barycentric (u, v): closest = u a + v b + (1 - u - v) c
+# (the regions tested in Warp's own order, so the grid and the BVH agree)
+@wp.func
+def triangle_closest(a: wp.vec3f, b: wp.vec3f, c: wp.vec3f, p: wp.vec3f):
+    zero = wp.float32(0.0)
+    one = wp.float32(1.0)
+    ab = b - a
+    ac = c - a
+    ap = p - a
+    d1 = wp.dot(ab, ap)
+    d2 = wp.dot(ac, ap)
+    if d1 <= zero and d2 <= zero:
+        return one, zero
+    bp = p - b
+    d3 = wp.dot(ab, bp)
+    d4 = wp.dot(ac, bp)
+    if d3 >= zero and d4 <= d3:
+        return zero, one
+    vc = d1 * d4 - d3 * d2
+    if vc <= zero and d1 >= zero and d3 <= zero:
+        v = d1 / (d1 - d3)
+        return one - v, v
+    cp = p - c
+    d5 = wp.dot(ab, cp)
+    d6 = wp.dot(ac, cp)
+    if d6 >= zero and d5 <= d6:
+        return zero, zero
+    vb = d5 * d2 - d1 * d6
+    if vb <= zero and d2 >= zero and d6 <= zero:
+        w = d2 / (d2 - d6)
+        return one - w, zero
+    va = d3 * d6 - d5 * d4
+    if va <= zero and (d4 - d3) >= zero and (d5 - d6) >= zero:
+        w = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+        v = one - w
+        return one - v - w, v
+    denom = one / (va + vb + vc)
+    v = vb * denom
+    w = vc * denom
+    return one - v - w, v
+
+
+# the closest face strictly within reach of p: (found, face, u, v). reach <= band: among the faces listed in p's
+# cell (every face within band of p is; outside the grid none is); farther: the BVH (wp.mesh_query_point_no_sign)
+@wp.func
+def closest_face(g: FaceGrid, p: wp.vec3f, reach: wp.float32):
+    if reach > g.band:
+        q = wp.mesh_query_point_no_sign(g.mesh, p, reach)
+        return q.result, q.face, q.u, q.v
+    cell = (p - g.lower) * g.inv_cell
+    zero = wp.float32(0.0)
+    inside = cell[0] >= zero and cell[1] >= zero and cell[2] >= zero and cell[0] < wp.float32(g.dims[0]) \
+        and cell[1] < wp.float32(g.dims[1]) and cell[2] < wp.float32(g.dims[2])
+    if not inside:  # (a NaN position too)
+        return False, int(-1), zero, zero
+    linear = (int(cell[2]) * g.dims[1] + int(cell[1])) * g.dims[0] + int(cell[0])
+    bucket = linear % g.buckets
+    best = reach * reach
+    face = int(-1)
+    v = zero
+    w = zero
+    for k in range(g.start[bucket], g.start[bucket + 1]):
+        f = g.faces[k]
+        # the face's box first: farther than the closest face so far, the face is too
+        lo = g.tri[5 * f]
+        hi = g.tri[5 * f + 1]
+        gap = wp.max(wp.max(lo - p, p - hi), wp.vec3f())
+        if wp.dot(gap, gap) < best:
+            a = g.tri[5 * f + 2]
+            b = g.tri[5 * f + 3]
+            c = g.tri[5 * f + 4]
+            fu, fv = triangle_closest(a, b, c, p)
+            fw = wp.float32(1.0) - fu - fv
+            r = fu * a + fv * b + fw * c - p
+            d2 = wp.dot(r, r)
+            if d2 < best:
+                best = d2
+                face = f
+                v = fv
+                w = fw
+    return face >= 0, face, wp.float32(1.0) - v - w, v
+
+
 # triangle mesh: d = sign |p - closest| - thickness; the sign from the face's normal where the closest point is
 # inside a face, else by winding number (robust where faces meet, and for meshes that are not watertight);
 # farther than `reach`: d = reach (nothing near)
 @wp.func
-def mesh_sdf(size: Any, radius: Any, mesh: wp.uint64, p: Any, reach: Any):
+def mesh_sdf(size: Any, radius: Any, mesh: FaceGrid, p: Any, reach: Any):
     up = type(p)(type(radius)(0.0), type(radius)(1.0), type(radius)(0.0))
     pf = wp.vec3f(p)
-    q = wp.mesh_query_point_no_sign(mesh, pf, wp.float32(reach + radius))
-    if not q.result:
+    found, face, u, v = closest_face(mesh, pf, wp.float32(reach + radius))
+    if not found:
         return reach, up
-    closest = type(p)(wp.mesh_eval_position(mesh, q.face, q.u, q.v))
-    face_n = type(p)(wp.mesh_eval_face_normal(mesh, q.face))
+    closest = type(p)(wp.mesh_eval_position(mesh.mesh, face, u, v))
+    face_n = type(p)(wp.mesh_eval_face_normal(mesh.mesh, face))
     r = p - closest
     dist = wp.length(r)
     inner = wp.float32(1.0e-4)
     sign = type(radius)(1.0)
-    if q.u > inner and q.v > inner and wp.float32(1.0) - q.u - q.v > inner:
+    if u > inner and v > inner and wp.float32(1.0) - u - v > inner:
         if wp.dot(r, face_n) < type(radius)(0.0):
             sign = -sign
     else:
-        s = wp.mesh_query_point_sign_winding_number(mesh, pf, wp.float32(reach + radius), wp.float32(2.0),
+        s = wp.mesh_query_point_sign_winding_number(mesh.mesh, pf, wp.float32(reach + radius), wp.float32(2.0),
                                                     wp.float32(0.5))
         sign = type(radius)(s.sign)
     if dist > type(radius)(0.0):
@@ -160,7 +264,7 @@ def ray_sphere(center: Any, radius: Any, p0: Any, u: Any):
 
 
 @wp.func
-def sphere_entry(size: Any, radius: Any, mesh: wp.uint64, p0: Any, u: Any, length: Any, eps: Any):
+def sphere_entry(size: Any, radius: Any, mesh: Any, p0: Any, u: Any, length: Any, eps: Any):
     s = ray_sphere(type(p0)(), radius, p0, u)
     if s < type(radius)(0.0) or s > length:
         return int(0), p0, u
@@ -171,7 +275,7 @@ def sphere_entry(size: Any, radius: Any, mesh: wp.uint64, p0: Any, u: Any, lengt
 
 # the two end spheres and the cylinder between them (|r - (r.k) k| = radius, 0 < (r.k) < 2|s|): the first
 @wp.func
-def capsule_entry(size: Any, radius: Any, mesh: wp.uint64, p0: Any, u: Any, length: Any, eps: Any):
+def capsule_entry(size: Any, radius: Any, mesh: Any, p0: Any, u: Any, length: Any, eps: Any):
     zero = type(radius)(0.0)
     best = length + type(radius)(1.0)
     s = ray_sphere(size, radius, p0, u)
@@ -205,7 +309,7 @@ def capsule_entry(size: Any, radius: Any, mesh: wp.uint64, p0: Any, u: Any, leng
 
 # slabs of the box grown by r (it holds the rounded box), then sphere tracing onto the rounded box
 @wp.func
-def box_entry(size: Any, radius: Any, mesh: wp.uint64, p0: Any, u: Any, length: Any, eps: Any):
+def box_entry(size: Any, radius: Any, mesh: Any, p0: Any, u: Any, length: Any, eps: Any):
     zero = type(radius)(0.0)
     lo = zero
     hi = length
@@ -236,8 +340,8 @@ def box_entry(size: Any, radius: Any, mesh: wp.uint64, p0: Any, u: Any, length: 
 
 # the first triangle the segment crosses from its front (outward winding) side; the plane lifted by the thickness
 @wp.func
-def mesh_entry(size: Any, radius: Any, mesh: wp.uint64, p0: Any, u: Any, length: Any, eps: Any):
-    q = wp.mesh_query_ray(mesh, wp.vec3f(p0), wp.vec3f(u), wp.float32(length + radius))
+def mesh_entry(size: Any, radius: Any, mesh: Any, p0: Any, u: Any, length: Any, eps: Any):
+    q = wp.mesh_query_ray(mesh.mesh, wp.vec3f(p0), wp.vec3f(u), wp.float32(length + radius))
     if not q.result:
         return int(0), p0, u
     n = wp.normalize(type(p0)(q.normal))
@@ -293,7 +397,7 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
 
     # d, n of the shape at world point x, time t (n in world space)
     @wp.func
-    def distance(center: Any, velocity: Any, omega: Any, size: Any, radius: Any, mesh: wp.uint64, x: Any, t: Any,
+    def distance(center: Any, velocity: Any, omega: Any, size: Any, radius: Any, mesh: Any, x: Any, t: Any,
                  reach: Any):
         if wp.static(user):
             d, n = sdf(x, t)
@@ -332,7 +436,7 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
         omega: Any,
         size: Any,
         radius: Any,
-        mesh: wp.uint64,
+        mesh: Any,
         restitution: Any,
         friction: Any,
         eps: Any,
@@ -382,7 +486,7 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
         omega: Any,
         size: Any,
         radius: Any,
-        mesh: wp.uint64,
+        mesh: Any,
         restitution: Any,
         friction: Any,
         eps: Any,
@@ -489,7 +593,7 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
         omega: Any,
         size: Any,
         radius: Any,
-        mesh: wp.uint64,
+        mesh: Any,
         restitution: Any,
         friction: Any,
         eps: Any,
@@ -516,7 +620,7 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
         omega: Any,
         size: Any,
         radius: Any,
-        mesh: wp.uint64,
+        mesh: Any,
         restitution: Any,
         friction: Any,
         eps: Any,

@@ -82,6 +82,7 @@ class Shape(Collider):
     """
 
     kind = "shape"
+    _mesh_dtype = wp.uint64  # the terms' `mesh` parameter (a placeholder but for meshes)
 
     def __init__(self, *, restitution: float = 0.5, friction: float = 0.0, thickness: float = 0.0,
                  velocity=(0.0, 0.0, 0.0), angular_velocity=(0.0, 0.0, 0.0), motion=None,
@@ -123,8 +124,9 @@ class Shape(Collider):
     def _funcs(self):
         return kernels.make_terms(self.kind, self.moving, self.motion)
 
-    def _mesh_id(self) -> int:
-        return 0
+    def _mesh_param(self):
+        """The ``mesh`` parameter of the terms: unused but for meshes (a placeholder)."""
+        return wp.uint64(0)
 
     def _bind(self, system) -> None:
         """Makes (or reuses) the shape kind's functions and reference kernels."""
@@ -134,7 +136,7 @@ class Shape(Collider):
         p, s = system.precision, system.scalar
         return [p.vec3(*self.center), p.vec3(*self.velocity), p.vec3(*self.angular_velocity), p.vec3(*self.size),
                 s(self.radius + self.thickness if self.kind in ("sphere", "capsule") else self.thickness),
-                wp.uint64(self._mesh_id()), s(self.restitution), s(self.friction), s(self.contact_distance),
+                self._mesh_param(), s(self.restitution), s(self.friction), s(self.contact_distance),
                 s(self.contact_speed)]
 
     def validate(self, particle_count: int) -> None:
@@ -159,8 +161,9 @@ class Shape(Collider):
         """``{"contact": Term, "respond": Term}``: the functions the reference kernels call."""
         p = system.precision
         names = ("center", "velocity", "omega", "size", "radius", "mesh", "restitution", "friction", "eps", "eps_v")
-        types = (p.vec3, p.vec3, p.vec3, p.vec3, p.scalar, wp.uint64, p.scalar, p.scalar, p.scalar, p.scalar)
-        params = tuple(Param(n, t, v) for n, t, v in zip(names, types, self._params(system)))
+        values = self._params(system)
+        types = (p.vec3, p.vec3, p.vec3, p.vec3, p.scalar, self._mesh_dtype, p.scalar, p.scalar, p.scalar, p.scalar)
+        params = tuple(Param(n, t, v) for n, t, v in zip(names, types, values))
         return {"contact": Term(self._contact, params, kind="contact", timed=True),
                 "respond": Term(self._respond, params, kind="respond", timed=True)}
 
@@ -222,6 +225,7 @@ class MeshCollider(Shape):
     """
 
     kind = "mesh"
+    _mesh_dtype = kernels.FaceGrid
 
     def __init__(self, vertices, faces, **options):
         if any(k in options and np.any(options[k]) for k in ("velocity", "angular_velocity")) or \
@@ -235,14 +239,32 @@ class MeshCollider(Shape):
     def _bind(self, system) -> None:
         super()._bind(system)
         # the SAH tree on every device (Warp builds it on the host; on CUDA its default is the faster-built,
-        # slower-queried LBVH): the mesh is static, built once and queried twice a particle a step, and
-        # the CPU and the GPU then search the same tree (the same closest face)
-        self._mesh = wp.Mesh(points=wp.array(self.vertices, dtype=wp.vec3f, device=system.device),
-                             indices=wp.array(self.faces.reshape(-1), dtype=wp.int32, device=system.device),
+        # slower-queried LBVH): the mesh is static, built once, and the CPU and the GPU then search the same
+        # tree (the same closest face) where a query reaches beyond the face grid's band
+        dev = system.device
+        self._mesh = wp.Mesh(points=wp.array(self.vertices, dtype=wp.vec3f, device=dev),
+                             indices=wp.array(self.faces.reshape(-1), dtype=wp.int32, device=dev),
                              bvh_constructor="sah")
+        # the face grid answers the queries within its band (a particle on or near the surface, or far from
+        # every face: an empty cell): a few faces a particle instead of a walk down the BVH
+        tri = self.vertices.astype(np.float32)[self.faces]
+        band = face_grid_band(tri) + float(np.float32(self.thickness))
+        lower, cell, dims, buckets, start, faces = face_grid(tri, band)
+        g = kernels.FaceGrid()
+        g.mesh = self._mesh.id
+        g.tri = wp.array(np.concatenate([tri.min(axis=1, keepdims=True), tri.max(axis=1, keepdims=True), tri],
+                                        axis=1).reshape(-1, 3), dtype=wp.vec3f, device=dev)
+        g.start = wp.array(start, dtype=wp.int32, device=dev)
+        g.faces = wp.array(faces, dtype=wp.int32, device=dev)
+        g.lower = wp.vec3f(*lower)
+        g.inv_cell = wp.float32(1.0 / cell)
+        g.dims = wp.vec3i(*dims)
+        g.buckets = wp.int32(buckets)
+        g.band = wp.float32(band)
+        self._grid = g
 
-    def _mesh_id(self) -> int:
-        return int(self._mesh.id)
+    def _mesh_param(self):
+        return self._grid
 
     def outline(self) -> list[ShapeOutline]:
         z = np.zeros(3)
@@ -268,6 +290,74 @@ class SDFCollider(Shape):
 
     def _funcs(self):
         return kernels.make_terms("sdf", False, None, _sdf_wrapper(self.fn))
+
+
+#: (face, cell) pairs of a face grid at most: faces times this, plus the constant.
+_GRID_PAIRS_PER_FACE = 64
+_GRID_PAIRS_MIN = 1 << 20
+
+
+def face_grid_band(tri: np.ndarray) -> float:
+    """The face grid's band for triangles ``tri`` [F, 3, 3] [m]: a quarter of their mean edge length (a query within
+    it, a particle's step plus the contact distance, is the grid's; a longer one the BVH's)."""
+    edges = np.linalg.norm(tri[:, [1, 2, 0]].astype(np.float64) - tri.astype(np.float64), axis=2)
+    return float(np.float32(0.25 * edges.mean()))
+
+
+def face_grid(tri: np.ndarray, band: float):
+    """A grid listing, in each cell, every face (but slivers) within ``band`` [m] of a point of the cell.
+
+    Cells of width ``cell`` (half the mean edge length, grown until the face-cell pairs fit a budget) cover the
+    triangles' bounding box grown by ``band``; a face is listed in every cell that its bounding box grown by
+    ``band`` overlaps (any point within ``band`` of the face lies in that grown box, so its cell lists the
+    face). Cells are numbered ``(iz * ny + iy) * nx + ix`` and listed by bucket ``number % buckets``: one
+    bucket a cell while the cells fit the budget, else a hash (cells sharing a bucket share its list).
+
+    Args:
+        tri: Triangles' corners [F, 3, 3] (float32 values) [m].
+        band: [m] > 0.
+
+    Returns:
+        (lower [3] float32 [m], cell [m], dims (nx, ny, nz), buckets, start int32 [buckets + 1],
+        faces int32 [start[-1]]): bucket b lists ``faces[start[b]:start[b + 1]]``, ascending.
+    """
+    tri = np.asarray(tri, dtype=np.float32)
+    e0, e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0], tri[:, 2] - tri[:, 1]
+    listed = np.linalg.norm(np.cross(e0, e1), axis=1) / ((e0 * e0).sum(1) + (e1 * e1).sum(1) + (e2 * e2).sum(1)) \
+        >= np.float32(1e-6)  # slivers left out, as Warp's queries skip them
+    band32 = np.float32(1.01 * band)  # (a margin over float32's rounding of the queries' distances)
+    lo = tri.min(axis=1) - band32  # each face's box grown by the band
+    hi = tri.max(axis=1) + band32
+    lower = (lo.min(axis=0) - band32).astype(np.float32)  # the grid's corner a band beyond the boxes
+    extent = hi.max(axis=0).astype(np.float64) + float(band32) - lower
+    edges = np.linalg.norm(tri[:, [1, 2, 0]].astype(np.float64) - tri.astype(np.float64), axis=2)
+    cell = max(0.5 * float(edges.mean()), 1e-30)
+    budget = _GRID_PAIRS_PER_FACE * len(tri) + _GRID_PAIRS_MIN
+    while True:
+        inv = np.float32(1.0 / cell)
+        dims = np.maximum(np.ceil(extent * float(inv)).astype(np.int64) + 1, 1)
+        # the cells as the query finds them: int((p - lower) * inv_cell), in float32
+        c_lo = np.floor((lo - lower) * inv).astype(np.int64).clip(0, dims - 1)
+        c_hi = np.floor((hi - lower) * inv).astype(np.int64).clip(0, dims - 1)
+        counts = np.where(listed, np.prod(c_hi - c_lo + 1, axis=1), 0)
+        if int(counts.sum()) <= budget and int(np.prod(dims)) < 2**31:
+            break
+        cell *= 1.5
+    total = int(counts.sum())
+    face = np.repeat(np.arange(len(tri)), counts)
+    rank = np.arange(total) - np.repeat(np.cumsum(counts) - counts, counts)
+    span = (c_hi - c_lo + 1)[face]
+    ix = c_lo[face, 0] + rank % span[:, 0]
+    iy = c_lo[face, 1] + (rank // span[:, 0]) % span[:, 1]
+    iz = c_lo[face, 2] + rank // (span[:, 0] * span[:, 1])
+    number = (iz * dims[1] + iy) * dims[0] + ix
+    cells = int(np.prod(dims))
+    buckets = cells if cells <= budget else int(2 * len(np.unique(number)) + 1)
+    bucket = number % buckets
+    order = np.lexsort((face, bucket))
+    start = np.zeros(buckets + 1, dtype=np.int64)
+    np.cumsum(np.bincount(bucket, minlength=buckets), out=start[1:])
+    return lower, cell, tuple(int(d) for d in dims), buckets, start.astype(np.int32), face[order].astype(np.int32)
 
 
 _WRAPPERS: dict = {}

@@ -295,6 +295,8 @@ class SDFCollider(Shape):
 #: (face, cell) pairs of a face grid at most: faces times this, plus the constant.
 _GRID_PAIRS_PER_FACE = 64
 _GRID_PAIRS_MIN = 1 << 20
+#: A bucket a cell while the cells are at most this many times the pairs (plus the constant); else hashed.
+_GRID_CELLS_PER_PAIR = 4
 
 
 def face_grid_band(tri: np.ndarray) -> float:
@@ -311,7 +313,7 @@ def face_grid(tri: np.ndarray, band: float):
     triangles' bounding box grown by ``band``; a face is listed in every cell that its bounding box grown by
     ``band`` overlaps (any point within ``band`` of the face lies in that grown box, so its cell lists the
     face). Cells are numbered ``(iz * ny + iy) * nx + ix`` and listed by bucket ``number % buckets``: one
-    bucket a cell while the cells fit the budget, else a hash (cells sharing a bucket share its list).
+    bucket a cell while the cells are few beside the pairs, else a hash (cells sharing a bucket share its list).
 
     Args:
         tri: Triangles' corners [F, 3, 3] (float32 values) [m].
@@ -352,7 +354,8 @@ def face_grid(tri: np.ndarray, band: float):
     iz = c_lo[face, 2] + rank // (span[:, 0] * span[:, 1])
     number = (iz * dims[1] + iy) * dims[0] + ix
     cells = int(np.prod(dims))
-    buckets = cells if cells <= budget else int(2 * len(np.unique(number)) + 1)
+    dense = cells <= _GRID_CELLS_PER_PAIR * total + _GRID_PAIRS_MIN
+    buckets = cells if dense else int(2 * len(np.unique(number)) + 1)
     bucket = number % buckets
     order = np.lexsort((face, bucket))
     start = np.zeros(buckets + 1, dtype=np.int64)

@@ -110,6 +110,31 @@ class FaceGrid:
     band: wp.float32
 
 
+# --- the BVH's queries, out of line: a rare path that need not hold the fused kernel's registers ---------
+
+
+# the closest face strictly within reach of p by the BVH: (found, face, u, v)
+@wp.func(inline=False)
+def bvh_closest(mesh: wp.uint64, p: wp.vec3f, reach: wp.float32):
+    q = wp.mesh_query_point_no_sign(mesh, p, reach)
+    return q.result, q.face, q.u, q.v
+
+
+# inside (-1) or outside (1) of the mesh at p (Warp's sign query: by winding number where the mesh has its
+# solid-angle data, else by a vote of ray casts along the axes)
+@wp.func(inline=False)
+def bvh_sign(mesh: wp.uint64, p: wp.vec3f, reach: wp.float32):
+    s = wp.mesh_query_point_sign_winding_number(mesh, p, reach, wp.float32(2.0), wp.float32(0.5))
+    return s.sign
+
+
+# the first face the ray p0 + s u (|u| = 1), 0 <= s < length, meets: (hit, s, face normal)
+@wp.func(inline=False)
+def bvh_ray(mesh: wp.uint64, p0: wp.vec3f, u: wp.vec3f, length: wp.float32):
+    q = wp.mesh_query_ray(mesh, p0, u, length)
+    return q.result, q.t, q.normal
+
+
 # Ericson's closest point of triangle (a, b, c) to p, as barycentric (u, v): closest = u a + v b + (1 - u - v) c
 # (the regions tested in Warp's own order, so the grid and the BVH agree)
 @wp.func
@@ -157,8 +182,7 @@ def triangle_closest(a: wp.vec3f, b: wp.vec3f, c: wp.vec3f, p: wp.vec3f):
 @wp.func
 def closest_face(g: FaceGrid, p: wp.vec3f, reach: wp.float32):
     if reach > g.band:
-        q = wp.mesh_query_point_no_sign(g.mesh, p, reach)
-        return q.result, q.face, q.u, q.v
+        return bvh_closest(g.mesh, p, reach)
     cell = (p - g.lower) * g.inv_cell
     zero = wp.float32(0.0)
     inside = cell[0] >= zero and cell[1] >= zero and cell[2] >= zero and cell[0] < wp.float32(g.dims[0]) \
@@ -203,8 +227,11 @@ def mesh_sdf(size: Any, radius: Any, mesh: FaceGrid, p: Any, reach: Any):
     found, face, u, v = closest_face(mesh, pf, wp.float32(reach + radius))
     if not found:
         return reach, up
-    closest = type(p)(wp.mesh_eval_position(mesh.mesh, face, u, v))
-    face_n = type(p)(wp.mesh_eval_face_normal(mesh.mesh, face))
+    a = mesh.tri[5 * face + 2]
+    b = mesh.tri[5 * face + 3]
+    c = mesh.tri[5 * face + 4]
+    closest = type(p)(a * u + b * v + c * (wp.float32(1.0) - u - v))
+    face_n = type(p)(wp.normalize(wp.cross(b - a, c - a)))
     r = p - closest
     dist = wp.length(r)
     inner = wp.float32(1.0e-4)
@@ -213,9 +240,7 @@ def mesh_sdf(size: Any, radius: Any, mesh: FaceGrid, p: Any, reach: Any):
         if wp.dot(r, face_n) < type(radius)(0.0):
             sign = -sign
     else:
-        s = wp.mesh_query_point_sign_winding_number(mesh.mesh, pf, wp.float32(reach + radius), wp.float32(2.0),
-                                                    wp.float32(0.5))
-        sign = type(radius)(s.sign)
+        sign = type(radius)(bvh_sign(mesh.mesh, pf, wp.float32(reach + radius)))
     if dist > type(radius)(0.0):
         return sign * dist - radius, r * (sign / dist)
     return -radius, face_n
@@ -341,14 +366,14 @@ def box_entry(size: Any, radius: Any, mesh: Any, p0: Any, u: Any, length: Any, e
 # the first triangle the segment crosses from its front (outward winding) side; the plane lifted by the thickness
 @wp.func
 def mesh_entry(size: Any, radius: Any, mesh: Any, p0: Any, u: Any, length: Any, eps: Any):
-    q = wp.mesh_query_ray(mesh.mesh, wp.vec3f(p0), wp.vec3f(u), wp.float32(length + radius))
-    if not q.result:
+    hit, s, normal = bvh_ray(mesh.mesh, wp.vec3f(p0), wp.vec3f(u), wp.float32(length + radius))
+    if not hit:
         return int(0), p0, u
-    n = wp.normalize(type(p0)(q.normal))
+    n = wp.normalize(type(p0)(normal))
     if wp.dot(n, u) > type(radius)(0.0):
         n = -n
-    hit = p0 + type(radius)(q.t) * u
-    return int(1), hit + radius * n, n
+    at = p0 + type(radius)(s) * u
+    return int(1), at + radius * n, n
 
 
 # --- the shape's physics, made per shape kind --------------------------------------------------------

@@ -10,13 +10,15 @@ symplectic Euler on particledyn's fast path (``system.run``: the fused kernel; o
 captured graphs), after a warm-up that compiles, allocates and lets the cloth settle; the median of
 --repeats; ``vs_bare`` is the ratio to the bare step of the same size. Compile time is left out.
 
-    python benchmarks/contact_cost.py --device cuda:0 --sizes 256,1024
+    python benchmarks/contact_cost.py --device cuda:0 --sizes 256,1024 --newton
     python benchmarks/contact_cost.py --device cpu --sizes 64,128 --steps 20
-    python benchmarks/contact_cost.py --device cuda:0 --newton   # with Newton 1.8 (sphere, box; eager)
 
-Newton (``--newton``, not a dependency) runs the same cloth and the same static sphere or box with its
-particle-shape contact: ``model.collide`` (contact generation into its contact buffers) and
-``SolverSemiImplicit`` each step, launched eagerly (no graph).
+Newton (``--newton``, not a dependency) runs the same cloth (the state particledyn's warm-up left, its
+springs and masses) with the same static plane, sphere, box, capsule or mesh through its particle-shape
+contact: a ``CollisionPipeline``'s ``collide`` (contact generation into its contact buffers) and
+``SolverSemiImplicit`` each step, two steps a captured CUDA graph on a GPU (eager where capture fails, and
+said so). ``newton_vs_pd`` is Newton's step over particledyn's. Rows come in the targets' order (bare,
+sphere, box, mesh, self-contact first), each with ``at_s``, the seconds since the start.
 """
 
 from __future__ import annotations
@@ -112,40 +114,73 @@ def cloth_on(kind: str, size: int, mesh) -> pd.Builder:
     return b
 
 
-def newton_stepper(system, kind: str, device):
-    """Newton 1.8 on the same cloth with the same static shape (sphere or box): its particle-shape contact
-    (``model.collide`` each step, then ``SolverSemiImplicit``). Returns run(k) or None for other shapes."""
-    if kind not in ("none", "sphere", "box"):
+NEWTON_KINDS = ("none", "plane", "sphere", "box", "capsule", "mesh")
+
+
+def newton_stepper(system, kind: str, mesh, device):
+    """Newton 1.8 on the same cloth (``system``'s state, springs and masses) with the same static shape: its
+    particle-shape contact (a ``CollisionPipeline``'s ``collide`` each step, into its contact buffers, then
+    ``SolverSemiImplicit``), two steps a CUDA graph on a GPU (as particledyn's), eager on the CPU. Returns
+    run(k, dt) or None for a collider Newton has no such shape for (a moving box, a user SDF, self-contact)."""
+    if kind not in NEWTON_KINDS:
         return None
     import newton
 
-    b = newton.ModelBuilder(up_axis=newton.Axis.Y, gravity=(0.0, -9.81, 0.0))
-    x = system.positions()
-    b.add_particles(x.tolist(), system.velocities().tolist(), system.masses.tolist(), radius=[1e-3] * len(x))
-    springs = next(f for f in system.forces if hasattr(f, "spring_count"))
-    b.spring_indices.extend(springs.ends.reshape(-1).tolist())
-    b.spring_stiffness.extend(springs.stiffness.tolist())
-    b.spring_damping.extend(springs.damping.tolist())
-    b.spring_control.extend([0.0] * springs.spring_count)
-    b.spring_rest_length.extend(springs.rest_length.tolist())
-    if kind == "sphere":
-        b.add_shape_sphere(-1, xform=wp.transform(wp.vec3(-0.25, -R, 0.0), wp.quat_identity()), radius=R)
-    elif kind == "box":
-        b.add_shape_box(-1, xform=wp.transform(wp.vec3(-0.25, -0.5, 0.0), wp.quat_identity()), hx=0.25, hy=0.5,
-                        hz=0.6)
-    model = b.finalize(device=device)
-    model.particle_grid = None  # no particle-particle contact
-    solver = newton.solvers.SolverSemiImplicit(model, enable_tri_contact=False)
+    from particledyn.bench import newton_peer
+
+    def shapes(b):
+        if kind == "plane":
+            b.add_ground_plane()
+        elif kind == "sphere":
+            b.add_shape_sphere(-1, xform=wp.transform(wp.vec3(-0.25, -R, 0.0), wp.quat_identity()), radius=R)
+        elif kind == "box":
+            b.add_shape_box(-1, xform=wp.transform(wp.vec3(-0.25, -0.5, 0.0), wp.quat_identity()), hx=0.25, hy=0.5,
+                            hz=0.6)
+        elif kind == "capsule":  # (Newton's capsule lies along its local z, as ours does)
+            b.add_shape_capsule(-1, xform=wp.transform(wp.vec3(-0.25, -0.5, 0.0), wp.quat_identity()), radius=0.5,
+                                half_height=0.6)
+        elif kind == "mesh":
+            v, f = mesh
+            b.add_shape_mesh(-1, xform=wp.transform(wp.vec3(-0.25, -R, 0.0), wp.quat_identity()),
+                             mesh=newton.Mesh(v * R, f.reshape(-1)))
+
+    model, solver = newton_peer(system, device, shapes)
     state = {"a": model.state(), "b": model.state()}
-    contacts = model.contacts() if kind != "none" else None
+    pipeline = newton.CollisionPipeline(model) if kind != "none" else None
+    contacts = pipeline.contacts() if pipeline is not None else None
+
+    def step(dt):
+        state["a"].clear_forces()
+        if pipeline is not None:
+            pipeline.collide(state["a"], contacts)
+        solver.step(state["a"], state["b"], None, contacts, dt)
+        state["a"], state["b"] = state["b"], state["a"]
+
+    dev = wp.get_device(device)
+    graph = {}
 
     def run(k, dt):
-        for _ in range(k):
-            state["a"].clear_forces()
-            if contacts is not None:
-                model.collide(state["a"], contacts)
-            solver.step(state["a"], state["b"], None, contacts, dt)
-            state["a"], state["b"] = state["b"], state["a"]
+        if not dev.is_cuda:
+            for _ in range(k):
+                step(dt)
+            return
+        if dt not in graph:  # two steps (the states swap back), captured after two outside the capture
+            step(dt)
+            step(dt)
+            try:
+                with wp.ScopedCapture(device=dev) as cap:
+                    step(dt)
+                    step(dt)
+                graph[dt] = cap.graph
+            except Exception as exc:  # (a pipeline that cannot be captured: eager, and said so)
+                print(f"newton {kind}: no graph ({type(exc).__name__}: {exc}); eager", flush=True)
+                graph[dt] = None
+        if graph[dt] is None:
+            for _ in range(k):
+                step(dt)
+            return
+        for _ in range(max(1, k // 2)):
+            wp.capture_launch(graph[dt])
 
     return run
 
@@ -165,7 +200,8 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--device", default="cpu")
     p.add_argument("--sizes", default="256,1024")
-    p.add_argument("--colliders", default="none,plane,sphere,box,capsule,moving-box,sdf,mesh,self-contact")
+    # (the targets' rows first: a run cut short by its time limit keeps them)
+    p.add_argument("--colliders", default="none,sphere,box,mesh,self-contact,plane,capsule,moving-box,sdf")
     p.add_argument("--steps", type=int, default=200)
     p.add_argument("--warmup", type=int, default=100, help="steps before timing (compile, settle)")
     p.add_argument("--repeats", type=int, default=5)
@@ -177,6 +213,7 @@ def main(argv=None):
     mesh = icosphere(5)  # 20,480 triangles
     kinds = args.colliders.split(",")
     rows = []
+    started = time.perf_counter()
     for size in [int(s) for s in args.sizes.split(",")]:
         bare = None
         for kind in kinds:
@@ -186,6 +223,7 @@ def main(argv=None):
                 row = dict(size=size, collider=kind, error=f"{type(exc).__name__}: {exc}".replace("\n", " "))
             if kind == "none" and "step_ms" in row:
                 bare = row["step_ms"]
+            row["at_s"] = round(time.perf_counter() - started, 1)  # since the start (compiles and builds in it)
             rows.append(row)
             print(rows[-1], flush=True)
     print(f"\nshape collider cost (symplectic Euler, float32, fast path) on {device_name(args.device)}, "
@@ -214,8 +252,8 @@ def measure(kind: str, size: int, mesh, args, dev, bare: float | None) -> dict:
                step_ms=ms, vs_bare=ms / bare if bare else float("nan"),
                finite=bool(np.isfinite(system.positions()).all()))
     if args.newton:
-        peer = newton_stepper(cloth_on(kind, size, mesh).build(device=args.device), kind, args.device)
         row["newton_ms"] = float("nan")
+        peer = newton_stepper(system, kind, mesh, args.device)  # from the same (settled) cloth
         if peer is not None:
             peer(args.warmup, dt)
             row["newton_ms"] = 1e3 * timed(lambda k: peer(k, dt), args.steps, args.repeats, dev)

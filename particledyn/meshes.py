@@ -93,7 +93,7 @@ def check_mesh(vertices, faces, what: str = "mesh", *, only_triangles: bool = Fa
         k = int(np.argmax(flat)) % len(f)
         raise SceneError(f"{what}: face {k} {tuple(int(i) for i in f[k])} has zero area")
     if manifold:
-        edges, counts = np.unique(_edges(f), axis=0, return_counts=True)
+        edges, counts = _unique_rows(_edges(f), return_counts=True)
         if (counts > 2).any():
             k = int(np.argmax(counts > 2))
             raise SceneError(f"{what}: edge {tuple(int(i) for i in edges[k])} is shared by {int(counts[k])} faces "
@@ -153,10 +153,26 @@ class ClothNetwork(NamedTuple):
     triangles: np.ndarray
 
 
+def _unique_rows(pairs: np.ndarray, **options):
+    """``np.unique(pairs, axis=0, **options)`` for [m, 2] non-negative ints, through one int64 key a row
+    (the same rows, order, inverse and counts; a sort of m keys instead of m rows)."""
+    pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+    base = int(pairs.max()) + 1 if len(pairs) else 1
+    keys = pairs[:, 0] * base + pairs[:, 1]
+    if options:
+        got = np.unique(keys, **options)
+    else:  # (a sort: faster here than NumPy's hashing unique)
+        keys = np.sort(keys)
+        got = keys[np.concatenate([[True], keys[1:] != keys[:-1]])] if len(keys) else keys
+    keys, rest = (got[0], got[1:]) if isinstance(got, tuple) else (got, ())
+    rows = np.stack([keys // base, keys % base], axis=1)
+    return (rows, *rest) if rest else rows
+
+
 def _unique_pairs(pairs: np.ndarray) -> np.ndarray:
     pairs = np.sort(pairs, axis=1)
     pairs = pairs[pairs[:, 0] != pairs[:, 1]]
-    return np.unique(pairs, axis=0) if len(pairs) else pairs.reshape(0, 2)
+    return _unique_rows(pairs) if len(pairs) else pairs.reshape(0, 2)
 
 
 def cloth_springs(vertices: np.ndarray, faces: np.ndarray) -> ClothNetwork:
@@ -167,7 +183,7 @@ def cloth_springs(vertices: np.ndarray, faces: np.ndarray) -> ClothNetwork:
     area = np.zeros(len(v))
     np.add.at(area, tris.reshape(-1), np.repeat(_areas(v, tris) / 3.0, 3))
     sides = _edges(f)  # occurrence r = face r // n, side r % n
-    structural, inverse = np.unique(sides, axis=0, return_inverse=True)
+    structural, inverse = _unique_rows(sides, return_inverse=True)
     inverse = inverse.reshape(-1)
     order = np.argsort(inverse, kind="stable")
     counts = np.bincount(inverse, minlength=len(structural))

@@ -25,7 +25,7 @@ def cloth_scene(size: int, *, stiffness: float = 500.0, mass: float = 0.01, damp
     return b
 
 
-def newton_peer(system, device):
+def newton_peer(system, device, shapes=None):
     """The same springs, masses and nails as a Newton 1.8 model with its SolverSemiImplicit.
 
     Newton is not a dependency: this imports it on demand. Gravity is -9.81 along y; nailed
@@ -46,6 +46,8 @@ def newton_peer(system, device):
     b.spring_damping.extend(springs.damping.tolist())
     b.spring_control.extend([0.0] * springs.spring_count)
     b.spring_rest_length.extend(springs.rest_length.tolist())
+    if shapes is not None:
+        shapes(b)
     model = b.finalize(device=device)
     model.particle_grid = None  # no particle-particle contact: springs and gravity only
     return model, newton.solvers.SolverSemiImplicit(model, enable_tri_contact=False)

@@ -384,6 +384,22 @@ _BEND = {"sphere": sphere_bend, "capsule": capsule_bend}
 _CONVEX = {"sphere": True, "box": True, "capsule": True, "mesh": False, "sdf": False}
 
 _made: dict = {}
+_structs: dict = {}
+
+
+def shape_params(vec3, scalar, mesh_type=wp.uint64):
+    """The Warp struct of a shape's parameters in a precision (``vec3``, ``scalar``): center, velocity,
+    omega (the angular velocity) and size (vec3); radius (the shape's radius plus thickness, or the
+    thickness); mesh (``mesh_type``: a :class:`FaceGrid`, else an unused uint64); restitution, friction,
+    eps, eps_v (scalars). One struct a (precision, mesh type), made once."""
+    key = (vec3, scalar, mesh_type)
+    if key not in _structs:
+        name = f"ShapeParams_{scalar.__name__}_{getattr(mesh_type, 'key', mesh_type.__name__)}"
+        fields = {"center": vec3, "velocity": vec3, "omega": vec3, "size": vec3, "radius": scalar, "mesh": mesh_type,
+                  "restitution": scalar, "friction": scalar, "eps": scalar, "eps_v": scalar}
+        _structs[key] = wp.struct(type(name, (), {"__annotations__": fields, "__module__": __name__,
+                                                  "__qualname__": name}))
+    return _structs[key]
 
 
 def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
@@ -397,10 +413,9 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
         sdf: For kind "sdf", the user's ``@wp.func (x, t) -> (distance [m], normal)`` in world space.
 
     Returns:
-        (contact func, respond func, contact kernel, respond kernel). Term parameters, in order:
-        center, velocity, angular_velocity (vec3), size (vec3), radius (scalar: the shape's
-        radius plus thickness, or the thickness), mesh (uint64), restitution, friction, eps, eps_v
-        (scalars); both terms take the time ``t`` [s] after their kind's state arguments (``Term.timed``).
+        (contact func, respond func, contact kernel, respond kernel). The terms' one parameter: the
+        shape's :func:`shape_params` struct; both take the time ``t`` [s] after their kind's state
+        arguments (``Term.timed``); the kernels take the struct first.
     """
     key = (kind, bool(moving), motion, sdf)
     if key in _made:
@@ -456,16 +471,7 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
     @wp.func
     def shape_contact(
         # Model:
-        center: Any,
-        velocity: Any,
-        omega: Any,
-        size: Any,
-        radius: Any,
-        mesh: Any,
-        restitution: Any,
-        friction: Any,
-        eps: Any,
-        eps_v: Any,
+        s: Any,
         # State in:
         i: int,
         xi: Any,
@@ -475,6 +481,8 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
         free: Any,
         t: Any,
     ):
+        center, velocity, omega, size, radius, mesh = s.center, s.velocity, s.omega, s.size, s.radius, s.mesh
+        restitution, friction, eps, eps_v = s.restitution, s.friction, s.eps, s.eps_v
         zero = type(eps)(0.0)
         if free == zero:
             return f
@@ -506,16 +514,7 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
     @wp.func
     def shape_respond(
         # Model:
-        center: Any,
-        velocity: Any,
-        omega: Any,
-        size: Any,
-        radius: Any,
-        mesh: Any,
-        restitution: Any,
-        friction: Any,
-        eps: Any,
-        eps_v: Any,
+        s: Any,
         # State in (the start of the step, then the end of the step before the response; t: the start's time):
         i: int,
         x0: Any,
@@ -527,6 +526,8 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
         dt: Any,
         t: Any,
     ):
+        center, velocity, omega, size, radius, mesh = s.center, s.velocity, s.omega, s.size, s.radius, s.mesh
+        restitution, friction, eps, eps_v = s.restitution, s.friction, s.eps, s.eps_v
         zero = type(dt)(0.0)
         if free == zero:
             return xi, vi
@@ -613,16 +614,7 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
     @wp.kernel(enable_backward=False, module="unique")
     def contact_forces(
         # Model:
-        center: Any,
-        velocity: Any,
-        omega: Any,
-        size: Any,
-        radius: Any,
-        mesh: Any,
-        restitution: Any,
-        friction: Any,
-        eps: Any,
-        eps_v: Any,
+        s: Any,
         free: wp.array(dtype=Any),
         inv_mass: wp.array(dtype=Any),
         # State in:
@@ -633,23 +625,13 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
         f_out: wp.array(dtype=Any),
     ):
         i = wp.tid()
-        f_out[i] = shape_contact(center, velocity, omega, size, radius, mesh, restitution, friction, eps, eps_v,
-                                 i, x[i], v[i], f_out[i], inv_mass[i], free[i], t)
+        f_out[i] = shape_contact(s, i, x[i], v[i], f_out[i], inv_mass[i], free[i], t)
 
     # (x, v)_out[i] = shape_respond(start of the step, (x, v)_out[i])
     @wp.kernel(enable_backward=False, module="unique")
     def respond_kernel(
         # Model:
-        center: Any,
-        velocity: Any,
-        omega: Any,
-        size: Any,
-        radius: Any,
-        mesh: Any,
-        restitution: Any,
-        friction: Any,
-        eps: Any,
-        eps_v: Any,
+        s: Any,
         free: wp.array(dtype=Any),
         # State in (at the start of the step, time t):
         x_start: wp.array(dtype=Any),
@@ -662,8 +644,7 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
         v_out: wp.array(dtype=Any),
     ):
         i = wp.tid()
-        xi, vi = shape_respond(center, velocity, omega, size, radius, mesh, restitution, friction, eps, eps_v,
-                               i, x_start[i], v_start[i], a_start[i], x_out[i], v_out[i], free[i], dt, t)
+        xi, vi = shape_respond(s, i, x_start[i], v_start[i], a_start[i], x_out[i], v_out[i], free[i], dt, t)
         x_out[i] = xi
         v_out[i] = vi
 

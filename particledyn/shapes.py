@@ -132,12 +132,17 @@ class Shape(Collider):
         """Makes (or reuses) the shape kind's functions and reference kernels."""
         self._contact, self._respond, self._contact_kernel, self._respond_kernel = self._funcs()
 
-    def _params(self, system) -> list:
+    def _params(self, system):
+        """The shape's parameters on the device (a :func:`~particledyn.kernels.shapes.shape_params` struct)."""
         p, s = system.precision, system.scalar
-        return [p.vec3(*self.center), p.vec3(*self.velocity), p.vec3(*self.angular_velocity), p.vec3(*self.size),
-                s(self.radius + self.thickness if self.kind in ("sphere", "capsule") else self.thickness),
-                self._mesh_param(), s(self.restitution), s(self.friction), s(self.contact_distance),
-                s(self.contact_speed)]
+        params = kernels.shape_params(p.vec3, p.scalar, self._mesh_dtype)()
+        params.center, params.velocity = p.vec3(*self.center), p.vec3(*self.velocity)
+        params.omega, params.size = p.vec3(*self.angular_velocity), p.vec3(*self.size)
+        params.radius = s(self.radius + self.thickness if self.kind in ("sphere", "capsule") else self.thickness)
+        params.mesh = self._mesh_param()
+        params.restitution, params.friction = s(self.restitution), s(self.friction)
+        params.eps, params.eps_v = s(self.contact_distance), s(self.contact_speed)
+        return params
 
     def validate(self, particle_count: int) -> None:
         """Shapes refer to no particles; parameters were checked when made."""
@@ -145,7 +150,7 @@ class Shape(Collider):
     def apply_contact(self, system, x, v, t, f_out) -> None:
         """Contact force: F' = F_T for particles on the surface, moving along it and pushed into it."""
         wp.launch(self._contact_kernel, dim=system.particle_count,
-                  inputs=[*self._params(system), system.free, system.inv_mass, x, v, system.scalar(t)],
+                  inputs=[self._params(system), system.free, system.inv_mass, x, v, system.scalar(t)],
                   outputs=[f_out],
                   device=system.device)
 
@@ -153,17 +158,14 @@ class Shape(Collider):
         """Bounce (swept), rest and friction after a step of ``dt`` [s] from (x0, v0, a0), at
         ``system.time`` (the step's start: the system advances its time after the response)."""
         wp.launch(self._respond_kernel, dim=system.particle_count,
-                  inputs=[*self._params(system), system.free, x0, v0, a0, system.scalar(dt),
+                  inputs=[self._params(system), system.free, x0, v0, a0, system.scalar(dt),
                           system.scalar(system.time)],
                   outputs=[system.x, system.v], device=system.device)
 
     def fused_terms(self, system) -> dict:
         """``{"contact": Term, "respond": Term}``: the functions the reference kernels call."""
         p = system.precision
-        names = ("center", "velocity", "omega", "size", "radius", "mesh", "restitution", "friction", "eps", "eps_v")
-        values = self._params(system)
-        types = (p.vec3, p.vec3, p.vec3, p.vec3, p.scalar, self._mesh_dtype, p.scalar, p.scalar, p.scalar, p.scalar)
-        params = tuple(Param(n, t, v) for n, t, v in zip(names, types, values))
+        params = (Param("shape", kernels.shape_params(p.vec3, p.scalar, self._mesh_dtype), self._params(system)),)
         return {"contact": Term(self._contact, params, kind="contact", timed=True),
                 "respond": Term(self._respond, params, kind="respond", timed=True)}
 

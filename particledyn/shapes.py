@@ -242,11 +242,13 @@ class MeshCollider(Shape):
         super()._bind(system)
         # the SAH tree on every device (Warp builds it on the host; on CUDA its default is the faster-built,
         # slower-queried LBVH): the mesh is static, built once, and the CPU and the GPU then search the same
-        # tree (the same closest face) where a query reaches beyond the face grid's band
+        # tree (the same closest face) where a query reaches beyond the face grid's band; with its solid-angle
+        # data, so the sign where the closest point is on an edge or a corner is the winding number's (without
+        # it, Warp's sign query falls back to a vote of three ray casts)
         dev = system.device
         self._mesh = wp.Mesh(points=wp.array(self.vertices, dtype=wp.vec3f, device=dev),
                              indices=wp.array(self.faces.reshape(-1), dtype=wp.int32, device=dev),
-                             bvh_constructor="sah")
+                             bvh_constructor="sah", support_winding_number=True)
         # the face grid answers the queries within its band (a particle on or near the surface, or far from
         # every face: an empty cell): a few faces a particle instead of a walk down the BVH
         tri = self.vertices.astype(np.float32)[self.faces]

@@ -4,7 +4,8 @@ The cloth (1 m x 1 m, structural, shear and flip bend springs, built with ``Buil
 from a quad grid) has its x < 0 half laid onto the collider's top surface and its other half flat
 beside it, falling freely: about half the particles are in contact. Colliders: none (the bare
 step), a plane, a sphere, a box, a capsule, a moving box (velocity and angular velocity), a user SDF
-sphere, a triangle-mesh sphere (an icosphere of 20,480 triangles), and self-contact (thickness half the
+sphere, a triangle-mesh sphere (an icosphere of 20,480 triangles; "mesh-64r": the same with the fused kernel
+capped at 64 registers a thread on CUDA, more threads resident), and self-contact (thickness half the
 spacing, its hash grid rebuilt at every evaluation; on the flat cloth, no collider). Each is stepped with
 symplectic Euler on particledyn's fast path (``system.run``: the fused kernel; on CUDA the stepper's
 captured graphs), after a warm-up that compiles, allocates and lets the cloth settle; the median of
@@ -70,7 +71,7 @@ def icosphere(subdivisions: int):
 
 def top(kind: str, x: np.ndarray, z: np.ndarray) -> np.ndarray:
     """Height of each collider's top surface under (x, z), for x in [-0.5, 0]."""
-    if kind in ("sphere", "sdf", "mesh"):
+    if kind in ("sphere", "sdf", "mesh", "mesh-64r"):
         return np.sqrt(np.maximum(R * R - (x + 0.25) ** 2 - z ** 2, 0.0)) - R
     if kind == "capsule":
         return np.sqrt(np.maximum(0.25 - (x + 0.25) ** 2, 0.0)) - 0.5
@@ -91,9 +92,11 @@ def add_collider(b, kind: str, mesh, size: int):
         b.add_capsule((-0.25, -0.5, -0.6), (-0.25, -0.5, 0.6), 0.5, restitution=0.0, friction=0.3)
     elif kind == "sdf":
         b.add_sdf_collider(sdf_sphere, restitution=0.0, friction=0.3)
-    elif kind == "mesh":
+    elif kind in ("mesh", "mesh-64r"):
         v, f = mesh
         b.add_mesh_collider(v * R + np.array([-0.25, -R, 0.0]), f, restitution=0.0, friction=0.3)
+        if kind == "mesh-64r":  # the same, its fused kernel capped at 64 registers a thread (CUDA)
+            b._colliders[-1]._max_registers = 64
     elif kind == "self-contact":  # (on the flat cloth: every particle queries its neighbours)
         b.self_contact(0.5 / (size - 1), stiffness=200.0)
 
@@ -201,7 +204,7 @@ def main(argv=None):
     p.add_argument("--device", default="cpu")
     p.add_argument("--sizes", default="256,1024")
     # (the targets' rows first: a run cut short by its time limit keeps them)
-    p.add_argument("--colliders", default="none,sphere,box,mesh,self-contact,plane,capsule,moving-box,sdf")
+    p.add_argument("--colliders", default="none,sphere,box,mesh,self-contact,mesh-64r,plane,capsule,moving-box,sdf")
     p.add_argument("--steps", type=int, default=200)
     p.add_argument("--warmup", type=int, default=100, help="steps before timing (compile, settle)")
     p.add_argument("--repeats", type=int, default=5)

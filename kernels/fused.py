@@ -108,7 +108,7 @@ class Evaluation:
         self.cpu = cpu
         self.has_external = bool(comp.external)
         self.has_contact, self.has_respond, self.has_scatter = comp.has_contact, comp.has_respond, comp.has_scatter
-        self.key = (comp.key, precision.name, cpu, self.has_external)
+        self.key = (comp.key, precision.name, cpu, self.has_external, getattr(comp, "max_registers", 0))
         S, vec3, scalar = comp.struct, self.vec3, self.scalar
         particle_force, contact_fn, respond_fn = comp.particle_force, comp.contact, comp.respond
         has_contact, has_respond, has_external = self.has_contact, self.has_respond, self.has_external
@@ -178,11 +178,15 @@ _cache: dict = {}
 
 
 def cached_kernel(factory, ev: Evaluation, *extra):
-    """``factory(ev, *extra)``, made once per (factory, generated code, precision, device kind)."""
+    """``factory(ev, *extra)``, made once per (factory, generated code, precision, device kind, register
+    cap); a composition's ``max_registers`` becomes the kernel's ``cuda_max_registers`` (CUDA only)."""
+    cap = getattr(ev.comp, "max_registers", 0)
     key = (factory.__module__, factory.__qualname__, ev.key, extra)
     kernel = _cache.get(key)
     if kernel is None:
         kernel = _cache[key] = factory(ev, *extra)
+        if cap and "launch_bounds" not in kernel.options:
+            kernel.options["cuda_max_registers"] = int(cap)
     return kernel
 
 
@@ -191,7 +195,7 @@ _evaluations: dict = {}
 
 def evaluation(comp, precision, cpu: bool) -> Evaluation:
     """The :class:`Evaluation` of a composition, made once per generated code."""
-    key = (comp.key, precision.name, cpu, bool(comp.external))
+    key = (comp.key, precision.name, cpu, bool(comp.external), getattr(comp, "max_registers", 0))
     ev = _evaluations.get(key)
     if ev is None:
         ev = _evaluations[key] = Evaluation(comp, precision, cpu)

@@ -74,6 +74,7 @@ class Term:
     kind: str = "particle"
     count: int = 0
     timed: bool = False  # the term takes t after the kind's state arguments
+    max_registers: int = 0  # > 0: a cap on the CUDA registers a thread of the fused kernels holding it may use
 
 
 _STATE_ARGS = {
@@ -105,6 +106,8 @@ class Composition:
             force array before each evaluation.
         key: Identifies the generated code (equal keys share compiled kernels).
         source: The generated Python source (for reading and debugging).
+        max_registers: The smallest ``Term.max_registers`` cap of its terms (0: none): the fused kernels'
+            ``cuda_max_registers`` (a thread's registers bound the threads a GPU runs at once).
     """
 
     struct: type
@@ -120,6 +123,7 @@ class Composition:
     external: list
     key: str
     source: str
+    max_registers: int = 0  # the terms' smallest cap (0: none), put on the fused kernels (kernels/fused.py)
 
 
 _generated: dict = {}
@@ -248,6 +252,9 @@ def compose(system) -> Composition:
     source = template.format(fields="\n".join(fields) or "    unused: int", arrays=arrays,
                              particle=body("particle"), contact=body("contact"), respond=body("respond"),
                              scatter=body("scatter"))
+    cap = min((t.max_registers for t in terms if t.max_registers > 0), default=0)
+    if cap:  # (code of its own: kernels that share generated code share compiled modules, and their options)
+        source = f"# cuda_max_registers {cap}\n" + source
     digest, struct, particle_force, contact, respond, scatter = generate(
         source, ("Forces", "particle_force", "contact", "respond", "scatter"), funcs, types, "fused")
     value = struct()
@@ -257,7 +264,7 @@ def compose(system) -> Composition:
                        respond=respond, scatter=scatter, has_contact=bool(calls["contact"]),
                        has_respond=bool(calls["respond"]), has_scatter=bool(calls["scatter"]),
                        scatter_counts=scatter_counts,
-                       external=external, key=digest, source=source)
+                       external=external, key=digest, source=source, max_registers=cap)
 
 
 class FusedDerivative:

@@ -83,6 +83,7 @@ class Shape(Collider):
 
     kind = "shape"
     _mesh_dtype = wp.uint64  # the terms' `mesh` parameter (a placeholder but for meshes)
+    _max_registers = 0  # a cap on the fused kernels' CUDA registers (0: none; the cost benchmark tries 64 for a mesh)
 
     def __init__(self, *, restitution: float = 0.5, friction: float = 0.0, thickness: float = 0.0,
                  velocity=(0.0, 0.0, 0.0), angular_velocity=(0.0, 0.0, 0.0), motion=None,
@@ -166,8 +167,9 @@ class Shape(Collider):
         """``{"contact": Term, "respond": Term}``: the functions the reference kernels call."""
         p = system.precision
         params = (Param("shape", kernels.shape_params(p.vec3, p.scalar, self._mesh_dtype), self._params(system)),)
-        return {"contact": Term(self._contact, params, kind="contact", timed=True),
-                "respond": Term(self._respond, params, kind="respond", timed=True)}
+        cap = self._max_registers
+        return {"contact": Term(self._contact, params, kind="contact", timed=True, max_registers=cap),
+                "respond": Term(self._respond, params, kind="respond", timed=True, max_registers=cap)}
 
     def outline(self) -> list[ShapeOutline]:
         """What to draw: one :class:`ShapeOutline`."""

@@ -13,27 +13,14 @@ import warp as wp
 import particledyn as pd
 from particledyn import shapes
 from particledyn.kernels import shapes as kernels
+from particledyn.scenes.drape import mesh_path
 
 
-def ellipsoid(subdivisions: int = 2):
-    """An outward-wound ellipsoid (an icosphere stretched: triangles of uneven size and shape)."""
-    t = (1.0 + 5.0 ** 0.5) / 2.0
-    v = np.array([[-1, t, 0], [1, t, 0], [-1, -t, 0], [1, -t, 0], [0, -1, t], [0, 1, t], [0, -1, -t], [0, 1, -t],
-                  [t, 0, -1], [t, 0, 1], [-t, 0, -1], [-t, 0, 1]], dtype=float)
-    f = np.array([[0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9], [5, 11, 4], [11, 10, 2],
-                  [10, 7, 6], [7, 1, 8], [3, 9, 4], [3, 4, 2], [3, 2, 6], [3, 6, 8], [3, 8, 9], [4, 9, 5],
-                  [2, 4, 11], [6, 2, 10], [8, 6, 7], [9, 8, 1]])
-    v /= np.linalg.norm(v, axis=1, keepdims=True)
-    for _ in range(subdivisions):
-        edges = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
-        unique, inverse = np.unique(edges, axis=0, return_inverse=True)
-        mid = v[unique[:, 0]] + v[unique[:, 1]]
-        mid /= np.linalg.norm(mid, axis=1, keepdims=True)
-        m = inverse.reshape(3, -1).T + len(v)
-        v = np.vstack([v, mid])
-        a, b, c = f[:, 0], f[:, 1], f[:, 2]
-        f = np.concatenate([np.stack([a, m[:, 0], m[:, 2]], 1), np.stack([b, m[:, 1], m[:, 0]], 1),
-                            np.stack([c, m[:, 2], m[:, 1]], 1), m])
+def ellipsoid():
+    """An outward-wound ellipsoid: the shipped ball mesh (an icosphere of 320 triangles) stretched, so its
+    triangles are of uneven size and shape."""
+    v, f = pd.load_mesh(mesh_path("ball.obj"))
+    v = v / np.linalg.norm(v - v.mean(axis=0), axis=1).max()
     return v * np.array([0.5, 0.3, 0.8]) + np.array([0.1, -0.2, 0.05]), f
 
 
@@ -82,7 +69,7 @@ def points_near(v, n, rng):
 
 @pytest.mark.parametrize("hashed", [False, True])
 def test_grid_finds_the_bvh_closest_face_within_reach(monkeypatch, hashed):
-    v, f = ellipsoid(2)
+    v, f = ellipsoid()
     if hashed:  # a budget below the cells' count: cells share hashed buckets
         monkeypatch.setattr(shapes, "_GRID_PAIRS_MIN", 0)
         monkeypatch.setattr(shapes, "_GRID_CELLS_PER_PAIR", 0.1)
@@ -106,19 +93,21 @@ def test_grid_finds_the_bvh_closest_face_within_reach(monkeypatch, hashed):
 
 
 def test_every_cell_lists_every_face_within_the_band():
-    v, f = ellipsoid(1)
+    v, f = ellipsoid()
     tri = v.astype(np.float32)[f]
     band = shapes.face_grid_band(tri)
     lower, cell, dims, buckets, start, faces = shapes.face_grid(tri, band)
     rng = np.random.default_rng(2)
-    # NumPy: the distance from sample points to every face (dense sampling of each triangle)
-    w = rng.dirichlet((1, 1, 1), 400)
-    samples = np.einsum("sk,fkd->fsd", w, tri.astype(np.float64))  # [F, S, 3]
-    x = points_near(v, 300, rng)[:-1].astype(np.float64)
-    dist = np.linalg.norm(samples[None] - x[:, None, None], axis=-1).min(axis=2)  # [P, F] (an upper bound)
+    # NumPy: the distance from each point to each face, over a dense sampling of the face (an upper bound)
+    samples = np.einsum("sk,fkd->fsd", rng.dirichlet((1, 1, 1), 100), tri.astype(np.float64))  # [F, S, 3]
+    x = points_near(v, 160, rng)[:-1].astype(np.float64)
+    dist = np.concatenate([np.linalg.norm(samples[None] - part[:, None, None], axis=-1).min(axis=2)
+                           for part in np.array_split(x, 8)])  # [P, F]
     c = np.floor((x.astype(np.float32) - lower) * np.float32(1.0 / cell)).astype(np.int64)
     inside = ((c >= 0) & (c < np.array(dims))).all(axis=1)
-    for p in np.flatnonzero(dist.min(axis=1) < 0.9 * band):
+    near = np.flatnonzero(dist.min(axis=1) < 0.9 * band)
+    assert len(near) > 20
+    for p in near:
         assert inside[p]
         b = ((c[p, 2] * dims[1] + c[p, 1]) * dims[0] + c[p, 0]) % buckets
         listed = set(faces[start[b]:start[b + 1]].tolist())
@@ -126,7 +115,7 @@ def test_every_cell_lists_every_face_within_the_band():
 
 
 def test_mesh_collider_fast_path_equals_reference_path():
-    v, f = ellipsoid(2)
+    v, f = ellipsoid()
 
     def build():
         b = pd.Builder()

@@ -4,11 +4,11 @@ The cloth (1 m x 1 m, structural, shear and flip bend springs, built with ``Buil
 from a quad grid) has its x < 0 half laid onto the collider's top surface and its other half flat
 beside it, falling freely: about half the particles are in contact. Colliders: none (the bare
 step), a plane, a sphere, a box, a capsule, a moving box (velocity and angular velocity), a user SDF
-sphere, a triangle-mesh sphere (an icosphere of 20,480 triangles; "mesh-64r": the same with the fused kernel
-capped at 64 registers a thread on CUDA, more threads resident), and self-contact (thickness half the
-spacing, its hash grid rebuilt at every evaluation; on the flat cloth, no collider). Each is stepped with
-symplectic Euler on particledyn's fast path (``system.run``: the fused kernel; on CUDA the stepper's
-captured graphs), after a warm-up that compiles, allocates and lets the cloth settle; the median of
+sphere, a triangle-mesh sphere (an icosphere of 20,480 triangles), and self-contact (thickness half the
+spacing; on the flat cloth, no collider); a shape's name with "-<N>r" (mesh-64r, sphere-40r) is the same
+shape with its fused kernel capped at N registers a thread on CUDA (more threads resident; spills). Each is
+stepped with symplectic Euler on particledyn's fast path (``system.run``: the fused kernel; on CUDA the
+stepper's captured graphs), after a warm-up that compiles, allocates and lets the cloth settle; the median of
 --repeats; ``vs_bare`` is the ratio to the bare step of the same size. Compile time is left out.
 
     python benchmarks/contact_cost.py --device cuda:0 --sizes 256,1024 --newton
@@ -25,6 +25,7 @@ sphere, box, mesh, self-contact first), each with ``at_s``, the seconds since th
 from __future__ import annotations
 
 import argparse
+import re
 import statistics
 import time
 import typing
@@ -71,7 +72,7 @@ def icosphere(subdivisions: int):
 
 def top(kind: str, x: np.ndarray, z: np.ndarray) -> np.ndarray:
     """Height of each collider's top surface under (x, z), for x in [-0.5, 0]."""
-    if kind in ("sphere", "sdf", "mesh", "mesh-64r"):
+    if kind in ("sphere", "sdf", "mesh"):
         return np.sqrt(np.maximum(R * R - (x + 0.25) ** 2 - z ** 2, 0.0)) - R
     if kind == "capsule":
         return np.sqrt(np.maximum(0.25 - (x + 0.25) ** 2, 0.0)) - 0.5
@@ -92,28 +93,36 @@ def add_collider(b, kind: str, mesh, size: int):
         b.add_capsule((-0.25, -0.5, -0.6), (-0.25, -0.5, 0.6), 0.5, restitution=0.0, friction=0.3)
     elif kind == "sdf":
         b.add_sdf_collider(sdf_sphere, restitution=0.0, friction=0.3)
-    elif kind in ("mesh", "mesh-64r"):
+    elif kind == "mesh":
         v, f = mesh
         b.add_mesh_collider(v * R + np.array([-0.25, -R, 0.0]), f, restitution=0.0, friction=0.3)
-        if kind == "mesh-64r":  # the same, its fused kernel capped at 64 registers a thread (CUDA)
-            b._colliders[-1]._max_registers = 64
     elif kind == "self-contact":  # (on the flat cloth: every particle queries its neighbours)
         b.self_contact(0.5 / (size - 1), stiffness=200.0)
 
 
+def capped(kind: str) -> tuple[str, int]:
+    """("mesh", 64) for "mesh-64r" (the collider, its fused kernel's register cap), (kind, 0) else."""
+    got = re.fullmatch(r"(.+)-(\d+)r", kind)
+    return (got.group(1), int(got.group(2))) if got else (kind, 0)
+
+
 def cloth_on(kind: str, size: int, mesh) -> pd.Builder:
+    base = capped(kind)[0]
     h = 1.0 / (size - 1)
     cols, rows = np.meshgrid(np.arange(size), np.arange(size))
     idx = rows * size + cols
     x, z = cols.reshape(-1) * h - 0.5, rows.reshape(-1) * h - 0.5
     # x < 0: on the surface; x >= 0: the surface's height at x = 0, continued flat (off the shape)
-    y = top(kind, np.minimum(x, 0.0), z) if kind not in ("none", "self-contact") else np.zeros_like(x)
+    y = top(base, np.minimum(x, 0.0), z) if base not in ("none", "self-contact") else np.zeros_like(x)
     quads = np.stack([idx[:-1, :-1], idx[:-1, 1:], idx[1:, 1:], idx[1:, :-1]], -1).reshape(-1, 4)
     b = pd.Builder()
     b.add_cloth_mesh(np.stack([x, y, z], 1), quads, density=0.2, stiffness=200.0, damping=0.02,
                      bend_stiffness=20.0)
     b.add_force(pd.Gravity((0.0, -9.81, 0.0)))
+    kind, cap = capped(kind)
     add_collider(b, kind, mesh, size)
+    if cap:  # a shape's fused kernel capped at `cap` registers a thread (CUDA): more threads resident
+        b._colliders[-1]._max_registers = cap
     return b
 
 

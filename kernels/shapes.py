@@ -94,10 +94,11 @@ def capsule_sdf(size: Any, radius: Any, mesh: Any, p: Any, reach: Any):
 
 @wp.struct
 class FaceGrid:
-    """A static triangle mesh for closest-face queries: the ``wp.Mesh`` (its BVH) and a grid of cells of
-    width 1 / inv_cell from ``lower`` that lists, in each cell, every face (but slivers, which Warp's queries
-    skip too) within ``band`` [m] of a point of it (cell c's faces: ``faces[start[b]:start[b + 1]]``, b = c's linear index mod ``buckets``: cells that
-    share a bucket share its list). Built by ``particledyn.shapes.face_grid``."""
+    """A static triangle mesh for closest-face queries: the ``wp.Mesh`` (its BVH) and a grid of ``dims``
+    cells of width 1 / inv_cell [m] from ``lower`` that lists, in each cell, every face (but slivers, which
+    Warp's queries skip too) within ``band`` [m] of a point of it: cell c's faces are
+    ``faces[start[b]:start[b + 1]]``, b = c's linear index mod ``buckets`` (cells sharing a bucket share its
+    list). Built by ``particledyn.shapes.face_grid``."""
 
     mesh: wp.uint64
     tri: wp.array(dtype=wp.vec3f)  # face f's box (lower, upper corner) at 5f, 5f + 1, its corners at 5f + 2 .. 5f + 4
@@ -110,7 +111,7 @@ class FaceGrid:
     band: wp.float32
 
 
-# --- the BVH's queries, out of line: a rare path that need not hold the fused kernel's registers ---------
+# --- the BVH's queries (the rare paths), out of line: one copy each for the four inlined distance calls ---
 
 
 # the closest face strictly within reach of p by the BVH: (found, face, u, v)

@@ -214,7 +214,7 @@ def main(argv=None):
     p.add_argument("--sizes", default="256,1024")
     # (the targets' rows first: a run cut short by its time limit keeps them)
     p.add_argument("--colliders",
-                   default="none,sphere,box,mesh,self-contact,mesh-64r,plane,capsule,moving-box,sdf,sphere-40r,box-40r")
+                   default="none,sphere,box,mesh,self-contact,mesh-80r,plane,capsule,moving-box,sdf,mesh-64r,sphere-40r,box-40r")
     p.add_argument("--steps", type=int, default=200)
     p.add_argument("--warmup", type=int, default=100, help="steps before timing (compile, settle)")
     p.add_argument("--repeats", type=int, default=5)

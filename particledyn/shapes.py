@@ -83,7 +83,7 @@ class Shape(Collider):
 
     kind = "shape"
     _mesh_dtype = wp.uint64  # the terms' `mesh` parameter (a placeholder but for meshes)
-    _max_registers = 0  # a cap on the fused kernels' CUDA registers (0: none; the cost benchmark tries 64 for a mesh)
+    _max_registers = 0  # a cap on the fused kernels' CUDA registers (0: none; the cost benchmark tries 80 for a mesh)
 
     def __init__(self, *, restitution: float = 0.5, friction: float = 0.0, thickness: float = 0.0,
                  velocity=(0.0, 0.0, 0.0), angular_velocity=(0.0, 0.0, 0.0), motion=None,

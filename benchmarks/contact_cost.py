@@ -18,8 +18,9 @@ Newton (``--newton``, not a dependency) runs the same cloth (the state particled
 springs and masses) with the same static plane, sphere, box, capsule or mesh through its particle-shape
 contact: a ``CollisionPipeline``'s ``collide`` (contact generation into its contact buffers) and
 ``SolverSemiImplicit`` each step, two steps a captured CUDA graph on a GPU (eager where capture fails, and
-said so). ``newton_vs_pd`` is Newton's step over particledyn's. Rows come in the targets' order (bare,
-sphere, box, mesh, self-contact first), each with ``at_s``, the seconds since the start.
+said so). ``newton_vs_pd`` is Newton's step over particledyn's. Colliders run in the targets' order (bare,
+sphere, box, mesh, self-contact first), each at every size in turn, each row with ``at_s``, the seconds
+since the start; the table lists them by size.
 """
 
 from __future__ import annotations
@@ -227,18 +228,22 @@ def main(argv=None):
     kinds = args.colliders.split(",")
     rows = []
     started = time.perf_counter()
-    for size in [int(s) for s in args.sizes.split(",")]:
-        bare = None
-        for kind in kinds:
+    sizes = [int(s) for s in args.sizes.split(",")]
+    bare: dict = {}
+    # collider by collider, each at every size (the targets' rows first, at both sizes: a run cut short by
+    # its time limit keeps them); the bare step first
+    for kind in ["none"] + [k for k in kinds if k != "none"]:
+        for size in sizes:
             try:
-                row = measure(kind, size, mesh, args, dev, bare)
+                row = measure(kind, size, mesh, args, dev, bare.get(size))
             except Exception as exc:  # one failing collider must not lose the table: the error goes in its row
                 row = dict(size=size, collider=kind, error=f"{type(exc).__name__}: {exc}".replace("\n", " "))
             if kind == "none" and "step_ms" in row:
-                bare = row["step_ms"]
+                bare[size] = row["step_ms"]
             row["at_s"] = round(time.perf_counter() - started, 1)  # since the start (compiles and builds in it)
             rows.append(row)
             print(rows[-1], flush=True)
+    rows.sort(key=lambda r: sizes.index(r["size"]))  # (stable: each size's rows in the order they ran)
     print(f"\nshape collider cost (symplectic Euler, float32, fast path) on {device_name(args.device)}, "
           f"warp {wp.config.version}")
     keys = list(dict.fromkeys(k for r in rows for k in r if k != "error"))

@@ -299,18 +299,18 @@ class ParticleSystem:
 
     def views(self, flat: wp.array) -> tuple[wp.array, wp.array]:
         """(x, v) views of a flat phase-space array: two vec3 arrays of shape [particle_count]."""
+        key = (flat.ptr, flat.size)
+        hit = self._views.get(key)
+        if hit is not None and hit[0] is flat and flat.size == self.dim:  # (checked when it was cached)
+            return hit[1], hit[2]
         if flat.size != self.dim or flat.dtype is not self.precision.scalar or flat.device != self.device:
             raise SceneError(f"expected a {self.precision.name} state of length {self.dim} on {self.device}, "
                              f"got {flat.dtype.__name__}[{flat.size}] on {flat.device}")
-        key = (flat.ptr, flat.size)
-        hit = self._views.get(key)
-        if hit is None or hit[0] is not flat:
-            n = self.particle_count
-            both = wp.array(ptr=flat.ptr, dtype=self.precision.vec3, shape=(2 * n,), device=self.device, copy=False)
-            hit = (flat, both[:n], both[n:])
-            if len(self._views) > 32:
-                self._views.clear()
-            self._views[key] = hit
+        n = self.particle_count
+        both = wp.array(ptr=flat.ptr, dtype=self.precision.vec3, shape=(2 * n,), device=self.device, copy=False)
+        if len(self._views) > 32:
+            self._views.clear()
+        hit = self._views[key] = (flat, both[:n], both[n:])
         return hit[1], hit[2]
 
     @property
@@ -583,8 +583,11 @@ class ParticleSystem:
         from .stepper import Stepper
 
         steps = validate.count(steps, "run: steps")
-        key = (validate.solver(solver, "run: solver"), validate.time_step(dt, "run: time step dt"))
-        stepper = self._steppers.get(key)
+        # a stepper is kept only for a (solver, dt) that passed the checks below: a hit needs none
+        stepper = self._steppers.get((solver, dt)) if type(dt) is float else None
+        if stepper is None:
+            key = (validate.solver(solver, "run: solver"), validate.time_step(dt, "run: time step dt"))
+            stepper = self._steppers.get(key)
         if stepper is None:
             if len(self._steppers) >= 4:
                 self._steppers.pop(next(iter(self._steppers)))

@@ -50,52 +50,45 @@ def spring_parameters(ab: wp.vec3i, params: wp.array(dtype=Any), e: int):  # noq
     return params[ab[2]]
 
 
-# Fast-path scatter term (CPU): spring e computed once, f_a += f, f_b -= f   (params[e] = (ks, kd, r):
-# one load per spring, where the CPU pays an index computation per array access)
+# Spring e's ends (a, b) (masked: see _INDEX_MASK) and its (ks, kd, r)
 @wp.func
-def spring_scatter(
-    # Model:
-    ends: wp.array(dtype=Any),
-    params: wp.array(dtype=Any),
-    # State in:
-    e: int,
-    x: wp.array(dtype=Any),
-    v: wp.array(dtype=Any),
-    t: Any,
-    # out:
-    f: wp.array(dtype=Any),
-):
+def spring_ends(ends: wp.array(dtype=Any), params: wp.array(dtype=Any), e: int):
     ab = ends[e]
-    a = ab[0] & _INDEX_MASK
-    b = ab[1] & _INDEX_MASK
-    q = spring_parameters(ab, params, e)
-    fa = spring_force(a, b, x[a] - x[b], v[a] - v[b], q[0], q[1], q[2])
-    wp.atomic_add(f, a, fa)  # on the CPU a plain add (one index computation), in launch order
-    wp.atomic_sub(f, b, fa)
+    return ab[0] & _INDEX_MASK, ab[1] & _INDEX_MASK, spring_parameters(ab, params, e)
 
 
-# The scatter term of a spring set without a zero rest length (Springs.fused_terms picks it at bind
-# time): spring_scatter's sums without the test of r per spring
-@wp.func
-def spring_scatter_with_rest(
-    # Model:
-    ends: wp.array(dtype=Any),
-    params: wp.array(dtype=Any),
-    # State in:
-    e: int,
-    x: wp.array(dtype=Any),
-    v: wp.array(dtype=Any),
-    t: Any,
-    # out:
-    f: wp.array(dtype=Any),
-):
-    ab = ends[e]
-    a = ab[0] & _INDEX_MASK
-    b = ab[1] & _INDEX_MASK
-    q = spring_parameters(ab, params, e)
-    fa = spring_force_with_rest(a, b, x[a] - x[b], v[a] - v[b], q[0], q[1], q[2])
-    wp.atomic_add(f, a, fa)
-    wp.atomic_sub(f, b, fa)
+def _scatter_term(law, name: str):
+    """The CPU's scatter term of a spring set whose springs follow ``law`` (a force function of
+    :mod:`.springs`): spring e computed once, f_a += f, f_b -= f."""
+
+    # Fast-path scatter term (CPU): spring e computed once, f_a += f, f_b -= f   (params[e] = (ks, kd, r):
+    # one load per spring, where the CPU pays an index computation per array access)
+    @wp.func(name=name)
+    def scatter(
+        # Model:
+        ends: wp.array(dtype=Any),
+        params: wp.array(dtype=Any),
+        # State in:
+        e: int,
+        x: wp.array(dtype=Any),
+        v: wp.array(dtype=Any),
+        t: Any,
+        # out:
+        f: wp.array(dtype=Any),
+    ):
+        a, b, q = spring_ends(ends, params, e)
+        fa = law(a, b, x[a] - x[b], v[a] - v[b], q[0], q[1], q[2])
+        wp.atomic_add(f, a, fa)  # on the CPU a plain add (one index computation), in launch order
+        wp.atomic_sub(f, b, fa)
+
+    return scatter
+
+
+#: The scatter term of a spring set (Witkin's law, any rest length).
+spring_scatter = _scatter_term(spring_force, "spring_scatter")
+#: The scatter term of a spring set without a zero rest length (Springs.fused_terms picks it at bind
+#: time): spring_scatter's sums without the test of r per spring.
+spring_scatter_with_rest = _scatter_term(spring_force_with_rest, "spring_scatter_with_rest")
 
 
 #: Springs per element of :func:`spring_scatter_group`.
@@ -106,10 +99,7 @@ SCATTER_GROUP = 8
 @wp.func
 def spring_share(ends: wp.array(dtype=Any), params: wp.array(dtype=Any), e: int, x: wp.array(dtype=Any),
                  v: wp.array(dtype=Any)):
-    ab = ends[e]
-    a = ab[0] & _INDEX_MASK
-    b = ab[1] & _INDEX_MASK
-    q = spring_parameters(ab, params, e)
+    a, b, q = spring_ends(ends, params, e)
     l = x[a] - x[b]
     length = wp.length(l)
     return a, b, spring_law(length, spring_unit(l, length), v[a] - v[b], q[0], q[1], q[2]), length > type(length)(
@@ -185,10 +175,7 @@ def spring_jacobian_scatter(
     # out:
     acc: wp.array(dtype=Any),
 ):
-    ab = ends[e]
-    a = ab[0] & _INDEX_MASK
-    b = ab[1] & _INDEX_MASK
-    q = spring_parameters(ab, params, e)
+    a, b, q = spring_ends(ends, params, e)
     lh, ca, cc = spring_jacobian(a, b, x[a] - x[b], v[a], v, q[0], q[1], q[2], kx, kv)
     y = spring_jacobian_times(lh, ca, cc, p[a] - p[b])
     acc[a] = acc[a] + y

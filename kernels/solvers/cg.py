@@ -100,7 +100,8 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
     device kind (``cpu``: one thread per block).
 
     Returns:
-        A namespace with the functions ``partial_sum``, ``block_total``, ``filter_init``, one solve's
+        A namespace with the functions ``partial_sum``, ``block_total``, ``filter_init``, the residual's
+        stores ``store_start`` and partial sums ``residual_sums``, one solve's
         steps ``start_solve``, ``alpha_step``, ``update_at``, ``beta_step``, ``direction_at`` (on its
         own arrays: a batch's kernels pass each world's rows) and the kernels ``init``, ``dot``,
         ``start``, ``alpha``, ``update``, ``beta``, ``direction``.
@@ -135,6 +136,31 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
             r = b
         return r, symmetric_times(pinv, r)
 
+    # r_i = r, z_i = z stored;  returns (r . z, r . r), particle i's shares of the partial sums
+    @wp.func
+    def store_residual(i: int, r: vec3, z: vec3, r_out: wp.array(dtype=vec3), z_out: wp.array(dtype=vec3)):
+        r_out[i] = r
+        z_out[i] = z
+        return wp.dot(r, z), wp.dot(r, r)
+
+    # dv_i = 0, r_i = r, z_i = z, p_i = z (the solve's start at particle i);  returns (r . z, r . r)
+    @wp.func
+    def store_start(i: int, r: vec3, z: vec3, dv_out: wp.array(dtype=vec3), r_out: wp.array(dtype=vec3),
+                    z_out: wp.array(dtype=vec3), p_out: wp.array(dtype=vec3)):
+        dv_out[i] = vec3()
+        r_out[i] = r
+        z_out[i] = z
+        p_out[i] = z
+        return wp.dot(r, z), wp.dot(r, r)
+
+    # the partial sums of r . z and r . r at index part (every thread of a block takes part: 0 past the
+    # last particle)
+    @wp.func
+    def residual_sums(rz: scalar, rr: scalar, part: int, rz_part: wp.array(dtype=scalar),
+                      rr_part: wp.array(dtype=scalar)):
+        partial_sum(rz, part, rz_part)
+        partial_sum(rr, part, rr_part)
+
     # r = S b, z = P r, p = z, dv = 0;  partial sums of r . z and r . r
     @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
     def init(
@@ -157,14 +183,8 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
         rr = scalar(0.0)
         if i < n:
             r, z = filter_init(free[i], pinv[i], b[i])
-            dv_out[i] = vec3()
-            r_out[i] = r
-            z_out[i] = z
-            p_out[i] = z
-            rz = wp.dot(r, z)
-            rr = wp.dot(r, r)
-        partial_sum(rz, i, rz_part)
-        partial_sum(rr, i, rr_part)
+            rz, rr = store_start(i, r, z, dv_out, r_out, z_out, p_out)
+        residual_sums(rz, rr, i, rz_part, rr_part)
 
     # q = S q (the filter);  partial sums of p . q   (the end of a product computed by separate launches)
     @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
@@ -238,13 +258,8 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
         rr = scalar(0.0)
         if i < n:
             r = r_out[i] - scal[ALPHA] * q[i]
-            z = symmetric_times(pinv[i], r)
-            r_out[i] = r
-            z_out[i] = z
-            rz = wp.dot(r, z)
-            rr = wp.dot(r, r)
-        partial_sum(rz, part, rz_part)
-        partial_sum(rr, part, rr_part)
+            rz, rr = store_residual(i, r, symmetric_times(pinv[i], r), r_out, z_out)
+        residual_sums(rz, rr, part, rz_part, rr_part)
         return 0
 
     # beta = (r . z)_new / (r . z);  one more iteration;  converged if r . r <= tol2, else give up at
@@ -366,7 +381,8 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
         i = wp.tid()
         direction_at(i, n, scal, flags, z, dv_out, p_out)
 
-    return SimpleNamespace(partial_sum=partial_sum, block_total=block_total, filter_init=filter_init, init=init,
+    return SimpleNamespace(partial_sum=partial_sum, block_total=block_total, filter_init=filter_init,
+                           store_start=store_start, residual_sums=residual_sums, init=init,
                            dot=dot, sym33=sym33, start=start, alpha=alpha, update=update, beta=beta, direction=direction,
                            start_solve=start_solve, alpha_step=alpha_step, update_at=update_at, beta_step=beta_step,
                            direction_at=direction_at, block=block, reduce_block=reduce_block)

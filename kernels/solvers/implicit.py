@@ -138,7 +138,7 @@ def make_implicit_prepare(ev, jac, pcg):
     S, J, vec3, scalar, mat33 = ev.comp.struct, jac.struct, ev.vec3, ev.scalar, jac.mat33
     applied, contact, has_respond, discard = ev.applied, ev.contact, ev.has_respond, ev.discard
     product_diagonal = jac.product_diagonal
-    partial_sum, filter_init, sym33 = pcg.partial_sum, pcg.filter_init, pcg.sym33
+    filter_init, store_start, residual_sums, sym33 = pcg.filter_init, pcg.store_start, pcg.residual_sums, pcg.sym33
 
     # b = h m a + h^2 df/dx v0  (a = contact(f0)/m);  P = (M - h df/dv - h^2 df/dx)_ii^-1;
     # r = S b, z = P r, p = z, dv = 0;  partial sums of r . z, r . r
@@ -194,14 +194,8 @@ def make_implicit_prepare(ev, jac, pcg):
             else:
                 discard(i, acc)
             pinv_out[i] = pinv
-            dv_out[i] = vec3()
-            r_out[i] = r
-            z_out[i] = z
-            p_out[i] = z
-            rz = wp.dot(r, z)
-            rr = wp.dot(r, r)
-        partial_sum(rz, i, rz_part)
-        partial_sum(rr, i, rr_part)
+            rz, rr = store_start(i, r, z, dv_out, r_out, z_out, p_out)
+        residual_sums(rz, rr, i, rz_part, rr_part)
 
     return implicit_prepare
 

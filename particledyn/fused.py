@@ -42,7 +42,7 @@ import warp as wp
 from .kernels import fused as fused_kernels
 
 __all__ = ["Param", "Term", "Composition", "compose", "NotFusable", "generate", "term_fields", "annotation",
-           "FusedDerivative"]
+           "term_kernel", "FusedDerivative"]
 
 
 class NotFusable(Exception):
@@ -185,6 +185,47 @@ def _identity(func) -> tuple:
         c = cell.cell_contents
         inner.append(_identity(c) if isinstance(c, wp.Function) else repr(c))
     return (getattr(python, "__module__", ""), getattr(func, "key", repr(func)), tuple(inner))
+
+
+#: Per kind of term: the state arguments of its reference kernel, those it calls the term with, and
+#: the accumulator's element type.
+_ACCUMULATE = {
+    "particle": ("x: wp.array(dtype=vec3), v: wp.array(dtype=vec3), m: wp.array(dtype=scalar), t: scalar",
+                 "i, x, v, x[i], v[i], m[i], t", "vec3"),
+    "jacobian_product": ("x: wp.array(dtype=vec3), v: wp.array(dtype=vec3), p: wp.array(dtype=vec3), kx: scalar,"
+                         " kv: scalar", "i, x, v, p, x[i], v[i], p[i], kx, kv", "vec3"),
+    "jacobian_diagonal": ("x: wp.array(dtype=vec3), v: wp.array(dtype=vec3), kx: scalar, kv: scalar",
+                          "i, x, v, x[i], v[i], kx, kv", "mat33"),
+}
+
+
+def term_kernel(term: Term, precision) -> tuple:
+    """The reference kernel of one term, one thread per particle: ``out_i += term(params, i, state)``
+    (Witkin's "accumulate" for a ``"particle"`` term; the Jacobian's product or diagonal blocks for a
+    ``"jacobian_product"`` / ``"jacobian_diagonal"`` term), generated from the term, so the reference
+    path calls the fast path's own function.
+
+    The kernel takes the struct of the term's parameters first, then the kind's state: ``(x, v,
+    mass, t)``, ``(x, v, p, kx, kv)`` or ``(x, v, kx, kv)``, then ``out``.
+
+    Returns:
+        (kernel, the parameter struct filled with the term's values).
+    """
+    if term.kind not in _ACCUMULATE:
+        raise ValueError(f"term {term.func} of kind {term.kind!r} has no reference kernel")
+    state, call, acc = _ACCUMULATE[term.kind]
+    types: dict = {"vec3": precision.vec3, "scalar": precision.scalar, "mat33": precision.mat33}
+    fields, values, args = term_fields(0, term, types, "P")
+    source = (f"@wp.struct\nclass Params:\n{chr(10).join(fields) or '    unused: int'}\n\n\n"
+              f"@wp.kernel(enable_backward=False)\n"
+              f"def accumulate(P: Params, {state}, out: wp.array(dtype={acc})):\n"
+              f"    i = wp.tid()\n"
+              f"    out[i] = out[i] + term0({', '.join(args + [call])})\n")
+    _, struct, kernel = generate(source, ("Params", "accumulate"), {"term0": term.func}, types, "reference")
+    value = struct()
+    for name, v in values:
+        setattr(value, name, v)
+    return kernel, value
 
 
 def compose(system) -> Composition:

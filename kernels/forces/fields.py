@@ -1,7 +1,8 @@
 """Force-field kernels: position/velocity/time-dependent forces on every particle.
 
 Built-in fields keep their parameters in device arrays; a user field is a ``@wp.func
-(x, v, t) -> vec3`` compiled into its own small kernel module by :func:`make_field_kernel`.
+(x, v, t) -> vec3`` wrapped in a term by :func:`make_field_term`. The reference path launches each
+term through the kernel generated from it (:func:`particledyn.fused.term_kernel`).
 """
 
 from typing import Any
@@ -74,58 +75,6 @@ def vortex_term(
     return strength[0] * wp.cross(a, r) / (wp.dot(rp, rp) + softening[0] * softening[0])
 
 
-# Reference "accumulate" kernels: f_i += term(i)
-@wp.kernel
-def wind_forces(
-    # Model:
-    wind: wp.array(dtype=Any),
-    coeff: wp.array(dtype=Any),
-    # State in:
-    x: wp.array(dtype=Any),
-    v: wp.array(dtype=Any),
-    t: Any,
-    # out:
-    f_out: wp.array(dtype=Any),
-):
-    i = wp.tid()
-    f_out[i] = f_out[i] + wind_term(wind, coeff, i, x, v, x[i], v[i], t, t)
-
-
-@wp.kernel
-def attractor_forces(
-    # Model:
-    center: wp.array(dtype=Any),
-    strength: wp.array(dtype=Any),
-    softening: wp.array(dtype=Any),
-    # State in:
-    x: wp.array(dtype=Any),
-    v: wp.array(dtype=Any),
-    t: Any,
-    # out:
-    f_out: wp.array(dtype=Any),
-):
-    i = wp.tid()
-    f_out[i] = f_out[i] + attractor_term(center, strength, softening, i, x, v, x[i], v[i], t, t)
-
-
-@wp.kernel
-def vortex_forces(
-    # Model:
-    center: wp.array(dtype=Any),
-    axis: wp.array(dtype=Any),
-    strength: wp.array(dtype=Any),
-    softening: wp.array(dtype=Any),
-    # State in:
-    x: wp.array(dtype=Any),
-    v: wp.array(dtype=Any),
-    t: Any,
-    # out:
-    f_out: wp.array(dtype=Any),
-):
-    i = wp.tid()
-    f_out[i] = f_out[i] + vortex_term(center, axis, strength, softening, i, x, v, x[i], v[i], t, t)
-
-
 # Attractor potential: e_i = -s / sqrt(|c - x_i|^2 + eps^2)  (f = -grad e; free particles only)
 @wp.kernel
 def attractor_energy(
@@ -168,19 +117,3 @@ def make_field_term(fn, cast_to=None):
 
     return field_term_cast
 
-
-def make_field_kernel(term):
-    """Returns the reference kernel ``f_i += term(i)`` of a user field's term (its own module)."""
-
-    @wp.kernel(enable_backward=False, module="unique")
-    def field_forces(
-        x: wp.array(dtype=Any),
-        v: wp.array(dtype=Any),
-        t: Any,
-        # out:
-        f_out: wp.array(dtype=Any),
-    ):
-        i = wp.tid()
-        f_out[i] = f_out[i] + term(i, x, v, x[i], v[i], t, t)
-
-    return field_forces

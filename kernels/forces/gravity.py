@@ -25,23 +25,6 @@ def gravity_term(
     return m * g[0]
 
 
-# Reference "accumulate" kernel: f_i += m_i G
-@wp.kernel
-def gravity_forces(
-    # Model:
-    mass: wp.array(dtype=Any),
-    g: wp.array(dtype=Any),
-    # State in:
-    x: wp.array(dtype=Any),
-    v: wp.array(dtype=Any),
-    t: Any,
-    # out:
-    f_out: wp.array(dtype=Any),
-):
-    i = wp.tid()
-    f_out[i] = f_out[i] + gravity_term(g, i, x, v, x[i], v[i], mass[i], t)
-
-
 # e_i = -m_i G . x_i  (free particles only; nailed ones add a constant)
 @wp.kernel
 def gravity_energy(

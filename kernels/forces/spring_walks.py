@@ -1,6 +1,6 @@
 """The fast path's walks over a spring set: the CPU's scatter and the GPU's ELL gathers.
 
-Each walk sums the same shares as the reference kernels of :mod:`.springs` (Witkin's law and its
+Each walk sums the same shares as the reference walks of :mod:`.springs` (Witkin's law and its
 Jacobian, written once there), in the same (spring) order, so each gives the reference's bits:
 
 - the CPU (whose launches run on one thread, in order) scatters: each spring is computed once and

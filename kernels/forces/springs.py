@@ -1,9 +1,10 @@
-"""Damped springs: Witkin's force law, its Jacobian, and the reference kernels that apply them.
+"""Damped springs: Witkin's force law, its Jacobian, and the reference walks that apply them.
 
 Witkin's law is written once, in :func:`spring_force`, and its Jacobian (Baraff & Witkin, with the
 compression clamp) once, in :func:`spring_jacobian`; every walk over a spring set calls them: the
-reference kernels below and the fast path's walks (:mod:`.spring_walks`: the CPU's scatter, the
-GPU's ELL gathers).
+reference walks below (launched as the reference kernels generated from their terms,
+:func:`particledyn.fused.term_kernel`) and the fast path's walks (:mod:`.spring_walks`: the CPU's
+scatter, the GPU's ELL gathers).
 
 The reference walks are CSR gathers: one thread per particle walks the particle's springs in a
 per-particle adjacency (in spring order) and sums the force on it (:func:`spring_gather`, also the
@@ -104,28 +105,6 @@ def spring_gather(
     return acc
 
 
-# Reference "accumulate" kernel: f_i += spring_gather(i)
-@wp.kernel
-def spring_forces_gather(
-    # Model:
-    offsets: wp.array(dtype=wp.int32),
-    other: wp.array(dtype=wp.int32),
-    cls: wp.array(dtype=wp.int32),
-    ks: wp.array(dtype=Any),
-    kd: wp.array(dtype=Any),
-    rest: wp.array(dtype=Any),
-    # State in:
-    x: wp.array(dtype=Any),
-    v: wp.array(dtype=Any),
-    # out:
-    f_out: wp.array(dtype=Any),
-):
-    i = wp.tid()
-    xi = x[i]
-    zero = type(xi[0])(0.0)  # m and t: the spring term uses neither
-    f_out[i] = f_out[i] + spring_gather(offsets, other, cls, ks, kd, rest, i, x, v, xi, v[i], zero, zero)
-
-
 # e_s = 1/2 ks (|l| - r)^2
 @wp.kernel
 def spring_energy(
@@ -148,7 +127,7 @@ def spring_energy(
 # --- Jacobians (for implicit solvers): Baraff & Witkin, with the compression clamp ---------------
 # The law is written once, in spring_jacobian; the Jacobian terms (fast-path functions of kind
 # "jacobian_product" / "jacobian_diagonal", see particledyn/solvers/implicit.py), the walks of
-# spring_walks.py and the reference kernels below call it. Both ends of a spring see the same J_s.
+# spring_walks.py and the reference walks below call it. Both ends of a spring see the same J_s.
 
 
 # J_s = kx df_i/dx_i + kv df_i/dv_i = a lh lh^T + c (I - lh lh^T),  with
@@ -249,47 +228,3 @@ def spring_jacobian_diagonal(
         acc = acc + spring_jacobian_matrix(lh, a, c)
     return acc
 
-
-# Reference kernel: out_i += spring_jacobian_product(i)   ((kx df/dx + kv df/dv) p)
-@wp.kernel
-def spring_jacobian_products_gather(
-    # Model:
-    offsets: wp.array(dtype=wp.int32),
-    other: wp.array(dtype=wp.int32),
-    cls: wp.array(dtype=wp.int32),
-    ks: wp.array(dtype=Any),
-    kd: wp.array(dtype=Any),
-    rest: wp.array(dtype=Any),
-    # State in:
-    x: wp.array(dtype=Any),
-    v: wp.array(dtype=Any),
-    p: wp.array(dtype=Any),
-    kx: Any,
-    kv: Any,
-    # out:
-    out: wp.array(dtype=Any),
-):
-    i = wp.tid()
-    out[i] = out[i] + spring_jacobian_product(offsets, other, cls, ks, kd, rest, i, x, v, p, x[i], v[i], p[i], kx, kv)
-
-
-# Reference kernel: diag_i += spring_jacobian_diagonal(i)   (each particle's 3x3 diagonal block)
-@wp.kernel
-def spring_jacobian_diagonal_gather(
-    # Model:
-    offsets: wp.array(dtype=wp.int32),
-    other: wp.array(dtype=wp.int32),
-    cls: wp.array(dtype=wp.int32),
-    ks: wp.array(dtype=Any),
-    kd: wp.array(dtype=Any),
-    rest: wp.array(dtype=Any),
-    # State in:
-    x: wp.array(dtype=Any),
-    v: wp.array(dtype=Any),
-    kx: Any,
-    kv: Any,
-    # out:
-    diag_out: wp.array(dtype=Any),
-):
-    i = wp.tid()
-    diag_out[i] = diag_out[i] + spring_jacobian_diagonal(offsets, other, cls, ks, kd, rest, i, x, v, x[i], v[i], kx, kv)

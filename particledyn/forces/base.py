@@ -6,6 +6,7 @@ import numpy as np
 import warp as wp
 
 from ..binding import Bindable
+from ..fused import term_kernel
 from ..kernels.forces import base as state_kernels
 
 __all__ = ["Force", "Incidence"]
@@ -23,8 +24,45 @@ class Force(Bindable):
     name = "force"
 
     def apply(self, system, x: wp.array, v: wp.array, t: float, f_out: wp.array) -> None:
-        """Adds this force's forces [N] to ``f_out``, shape [particle_count] of vec3."""
-        raise NotImplementedError
+        """Adds this force's forces [N] to ``f_out``, shape [particle_count] of vec3.
+
+        By default its :meth:`particle_terms` through the kernels generated from them (see
+        :meth:`accumulate`); a force without them implements this itself."""
+        terms = self.particle_terms(system)
+        if terms is None:
+            raise NotImplementedError(f"{type(self).__name__} has neither apply nor particle_terms")
+        self.accumulate(system, terms, [x, v, system.mass, system.scalar(t)], f_out)
+
+    def particle_terms(self, system) -> list | None:
+        """The force as per-particle terms (:class:`particledyn.fused.Term` of kind "particle": the
+        force on particle i), or None (the default): what both paths call where a force is one, the
+        reference through :meth:`apply`'s generated kernels and the fast path (the default
+        :meth:`fused_terms`)."""
+        return None
+
+    def accumulate(self, system, terms, inputs: list, out: wp.array) -> None:
+        """Launches the reference kernel of each term (:func:`particledyn.fused.term_kernel`: out_i +=
+        term(params, i, state), one thread per particle), in order: how ``apply`` and the Jacobian
+        methods of a force whose terms are per-particle run the fast path's functions.
+
+        Args:
+            system: The particle system.
+            terms: The force's terms (:class:`particledyn.fused.Term`) of one kind: "particle",
+                "jacobian_product" or "jacobian_diagonal".
+            inputs: The kind's state inputs: (x, v, mass, t) / (x, v, p, kx, kv) / (x, v, kx, kv).
+            out: The accumulator, shape [particle_count] of vec3 (mat33 for the diagonal blocks).
+        """
+        made = self.__dict__.setdefault("_term_kernels", {})
+        for term in terms:
+            key = (term.func, term.kind, system.precision.name,
+                   tuple(v if isinstance(v, (int, float)) else id(v) for v in (q.value for q in term.params)))
+            got = made.get(key)
+            if got is None:
+                if len(made) > 16:
+                    made.clear()
+                got = made[key] = term_kernel(term, system.precision)  # (the struct holds the values)
+            wp.launch(got[0], dim=system.particle_count, inputs=[got[1], *inputs], outputs=[out],
+                      device=system.device)
 
     def fused_terms(self, system) -> list | None:
         """The force's physics as fast-path terms (:class:`particledyn.fused.Term`), or None.
@@ -32,9 +70,10 @@ class Force(Bindable):
         The terms call the same ``@wp.func`` s as :meth:`apply`'s kernels, so the force law exists
         once. A force that returns None (the default, e.g. a hand-written force with only
         ``apply``) still runs on the fast path: its ``apply`` adds into an extra force array
-        before each fused evaluation (and the step loop is not graph-captured).
+        before each fused evaluation (and the step loop is not graph-captured). By default the
+        :meth:`particle_terms`.
         """
-        return None
+        return self.particle_terms(system)
 
     def prepare(self, system, x: wp.array, v: wp.array) -> list:
         """Launches (callables, recordable into captured graphs) that the fast path runs before each

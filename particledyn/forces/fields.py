@@ -9,10 +9,10 @@ import warp as wp
 
 from .. import validate
 from ..errors import SceneError
-from ..kernels.forces import drag as drag_kernels
 from ..kernels.forces import fields as kernels
 from ..fused import Param, Term
 from .base import Force
+from .drag import ViscousForce
 
 __all__ = ["Field", "Wind", "Attractor", "Vortex"]
 
@@ -68,20 +68,15 @@ class Field(Force):
         written = _written_for(self.fn)
         cast = None if written is None or written[0] is system.precision.vec3 else written
         key = (self.fn, cast)
-        if key not in _FIELD_TERMS:  # one term and reference kernel per (function, cast), for every Field of it
-            term = kernels.make_field_term(self.fn, cast)
-            _FIELD_TERMS[key] = (term, kernels.make_field_kernel(term))
-        self._term, self._kernel = _FIELD_TERMS[key]
+        if key not in _FIELD_TERMS:  # one term per (function, cast), for every Field of it
+            _FIELD_TERMS[key] = kernels.make_field_term(self.fn, cast)
+        self._term = _FIELD_TERMS[key]
 
-    def apply(self, system, x, v, t, f_out):
-        wp.launch(self._kernel, dim=system.particle_count, inputs=[x, v, system.scalar(t)],
-                  outputs=[f_out], device=system.device)
-
-    def fused_terms(self, system):
+    def particle_terms(self, system):
         return [Term(self._term)]
 
 
-class Wind(Force):
+class Wind(ViscousForce):
     """Uniform wind: linear air drag relative to moving air, f = c (w - v).
 
     Args:
@@ -90,11 +85,15 @@ class Wind(Force):
     """
 
     name = "wind"
-    has_jacobian = True  # df/dv = -c I, df/dx = 0
+    _coefficient_name = "coeff"  # linear air drag: the Jacobian of viscous drag with k = c
 
     def __init__(self, velocity, coefficient: float = 1.0):
         self.velocity = validate.vec3(velocity, "wind velocity")
         self.coefficient = validate.non_negative(coefficient, "wind coefficient")
+
+    @property
+    def _coefficient(self) -> float:
+        return self.coefficient
 
     def _bind(self, system):
         p, dev = system.precision, system.device
@@ -105,37 +104,10 @@ class Wind(Force):
         """["wind"] for a coefficient c > 0 (the air takes energy, or gives it)."""
         return ["wind"] if self.coefficient > 0.0 else []
 
-    def damping_bound(self, system):
-        return np.full(system.particle_count, self.coefficient)
-
-    def viscous_damping(self, system):
-        return np.full(system.particle_count, self.coefficient)
-
-    def apply(self, system, x, v, t, f_out):
-        wp.launch(kernels.wind_forces, dim=system.particle_count, inputs=[self._w, self._c, x, v, system.scalar(t)],
-                  outputs=[f_out], device=system.device)
-
-    def fused_terms(self, system):
+    def particle_terms(self, system):
         p = system.precision
         return [Term(kernels.wind_term, (Param("wind", wp.array(dtype=p.vec3), self._w),
                                          Param("coeff", wp.array(dtype=p.scalar), self._c)))]
-
-    def jacobian_couplings(self, system):
-        return np.zeros((0, 2), dtype=np.int32)  # block diagonal
-
-    # linear air drag: the same Jacobian as viscous drag with k = c
-    def jacobian_terms(self, system):
-        c = Param("coeff", wp.array(dtype=system.precision.scalar), self._c)
-        return [Term(drag_kernels.drag_jacobian_product, (c,), kind="jacobian_product"),
-                Term(drag_kernels.drag_jacobian_diagonal, (c,), kind="jacobian_diagonal")]
-
-    def add_jacobian_product(self, system, x, v, p, kx, kv, out):
-        wp.launch(drag_kernels.drag_jacobian_products, dim=system.particle_count,
-                  inputs=[self._c, x, v, p, system.scalar(kx), system.scalar(kv)], outputs=[out], device=system.device)
-
-    def add_jacobian_diagonal(self, system, x, v, kx, kv, out):
-        wp.launch(drag_kernels.drag_jacobian_diagonals, dim=system.particle_count,
-                  inputs=[self._c, x, v, system.scalar(kx), system.scalar(kv)], outputs=[out], device=system.device)
 
 
 class Attractor(Force):
@@ -160,11 +132,7 @@ class Attractor(Force):
         self._s = wp.array([self.strength], dtype=p.scalar, device=dev)
         self._eps = wp.array([self.softening], dtype=p.scalar, device=dev)
 
-    def apply(self, system, x, v, t, f_out):
-        wp.launch(kernels.attractor_forces, dim=system.particle_count,
-                  inputs=[self._c, self._s, self._eps, x, v, system.scalar(t)], outputs=[f_out], device=system.device)
-
-    def fused_terms(self, system):
+    def particle_terms(self, system):
         p = system.precision
         return [Term(kernels.attractor_term, (Param("center", wp.array(dtype=p.vec3), self._c),
                                               Param("strength", wp.array(dtype=p.scalar), self._s),
@@ -204,12 +172,7 @@ class Vortex(Force):
         self._s = wp.array([self.strength], dtype=p.scalar, device=dev)
         self._eps = wp.array([self.softening], dtype=p.scalar, device=dev)
 
-    def apply(self, system, x, v, t, f_out):
-        wp.launch(kernels.vortex_forces, dim=system.particle_count,
-                  inputs=[self._c, self._a, self._s, self._eps, x, v, system.scalar(t)], outputs=[f_out],
-                  device=system.device)
-
-    def fused_terms(self, system):
+    def particle_terms(self, system):
         p = system.precision
         return [Term(kernels.vortex_term, (Param("center", wp.array(dtype=p.vec3), self._c),
                                            Param("axis", wp.array(dtype=p.vec3), self._a),

@@ -32,11 +32,7 @@ class Gravity(Force):
     def _bind(self, system):
         self._g = wp.array([self.g], dtype=system.precision.vec3, device=system.device)
 
-    def apply(self, system, x, v, t, f_out):
-        wp.launch(kernels.gravity_forces, dim=system.particle_count,
-                  inputs=[system.mass, self._g, x, v, system.scalar(t)], outputs=[f_out], device=system.device)
-
-    def fused_terms(self, system):
+    def particle_terms(self, system):
         return [Term(kernels.gravity_term, (Param("g", wp.array(dtype=system.precision.vec3), self._g),))]
 
     def jacobian_couplings(self, system):

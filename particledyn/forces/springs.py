@@ -108,8 +108,17 @@ class Springs(Force):
         self._ends = None  # per-spring end pairs: uploaded on first use (energies, the CPU scatter)
         self._params = None  # per-spring (ks, kd, rest): the CPU scatter
 
-    def _adjacency(self):
-        return [self.incidence.offsets, self._slot_other, self._slot_cls, self._ks, self._kd, self._rest]
+    def _csr(self, system) -> tuple:
+        """The parameters of the per-particle (CSR) walks: the reference's, and the fast path's where
+        no other layout fits: (offsets, other, cls) and the class tables (ks, kd, rest)."""
+        ints = wp.array(dtype=wp.int32)
+        return (Param("offsets", ints, self.incidence.offsets), Param("other", ints, self._slot_other),
+                Param("cls", ints, self._slot_cls), *self._table(system))
+
+    def _table(self, system) -> tuple:
+        """The class tables' parameters (ks, kd, rest)."""
+        table = wp.array(dtype=system.precision.scalar)
+        return Param("ks", table, self._ks), Param("kd", table, self._kd), Param("rest", table, self._rest)
 
     def _ends_array(self, system) -> wp.array:
         if self._ends is None:
@@ -117,13 +126,11 @@ class Springs(Force):
         return self._ends
 
     def apply(self, system, x, v, t, f_out):
-        wp.launch(kernels.spring_forces_gather, dim=system.particle_count, inputs=[*self._adjacency(), x, v],
-                  outputs=[f_out], device=system.device)
+        self.accumulate(system, [Term(kernels.spring_gather, self._csr(system))], [x, v, system.mass, system.scalar(t)],
+                        f_out)
 
     def fused_terms(self, system):
         p = system.precision
-        table = [Param("ks", wp.array(dtype=p.scalar), self._ks), Param("kd", wp.array(dtype=p.scalar), self._kd),
-                 Param("rest", wp.array(dtype=p.scalar), self._rest)]
         layout = self.layouts["cpu" if system.device.is_cpu else "cuda"]
         if layout == "scatter":  # one thread runs the launch: compute each spring once
             if self._params is None:
@@ -144,10 +151,8 @@ class Springs(Force):
         ell = self._ell_slots(system) if layout == "ell" else None
         if ell is not None:
             return [Term(walks.spring_gather_ell,
-                         (Param("width", wp.int32, ell[0]), Param("slots", ints, ell[1]), *table))]
-        return [Term(kernels.spring_gather, (Param("offsets", ints, self.incidence.offsets),
-                                             Param("other", ints, self._slot_other),
-                                             Param("cls", ints, self._slot_cls), *table))]
+                         (Param("width", wp.int32, ell[0]), Param("slots", ints, ell[1]), *self._table(system)))]
+        return [Term(kernels.spring_gather, self._csr(system))]
 
     def _ell_slots(self, system):
         """(width, slots) of the ELL layout (see kernels/forces/spring_walks.py), or None where one int32
@@ -172,8 +177,7 @@ class Springs(Force):
 
     def jacobian_terms(self, system):
         p = system.precision
-        ints, table = wp.array(dtype=wp.int32), wp.array(dtype=p.scalar)
-        scalars = (Param("ks", table, self._ks), Param("kd", table, self._kd), Param("rest", table, self._rest))
+        ints, scalars = wp.array(dtype=wp.int32), self._table(system)
         layout = self.layouts["cpu" if system.device.is_cpu else "cuda"]
         ell = self._ell_slots(system) if layout == "ell" else None
         if ell is not None:  # the product and the diagonal walk the force term's slots
@@ -181,8 +185,7 @@ class Springs(Force):
             return [Term(walks.spring_jacobian_product_ell, adjacency, kind="jacobian_product"),
                     Term(walks.spring_jacobian_diagonal_ell, adjacency, kind="jacobian_diagonal"),
                     Term(walks.spring_jacobian_product_diagonal_ell, adjacency, kind="jacobian_product_diagonal")]
-        adjacency = (Param("offsets", ints, self.incidence.offsets), Param("other", ints, self._slot_other),
-                     Param("cls", ints, self._slot_cls), *scalars)
+        adjacency = self._csr(system)
         diagonal = Term(kernels.spring_jacobian_diagonal, adjacency, kind="jacobian_diagonal")
         if layout == "scatter":  # one thread runs the launch: compute each spring's product once
             if self._params is None:
@@ -195,14 +198,12 @@ class Springs(Force):
         return [Term(kernels.spring_jacobian_product, adjacency, kind="jacobian_product"), diagonal]
 
     def add_jacobian_product(self, system, x, v, p, kx, kv, out):
-        wp.launch(kernels.spring_jacobian_products_gather, dim=system.particle_count,
-                  inputs=[*self._adjacency(), x, v, p, system.scalar(kx), system.scalar(kv)],
-                  outputs=[out], device=system.device)
+        self.accumulate(system, [Term(kernels.spring_jacobian_product, self._csr(system), kind="jacobian_product")],
+                        [x, v, p, system.scalar(kx), system.scalar(kv)], out)
 
     def add_jacobian_diagonal(self, system, x, v, kx, kv, out):
-        wp.launch(kernels.spring_jacobian_diagonal_gather, dim=system.particle_count,
-                  inputs=[*self._adjacency(), x, v, system.scalar(kx), system.scalar(kv)],
-                  outputs=[out], device=system.device)
+        self.accumulate(system, [Term(kernels.spring_jacobian_diagonal, self._csr(system), kind="jacobian_diagonal")],
+                        [x, v, system.scalar(kx), system.scalar(kv)], out)
 
     def jacobian_couplings(self, system):
         return self.ends

@@ -584,7 +584,10 @@ class ParticleSystem:
 
         steps = validate.count(steps, "run: steps")
         # a stepper is kept only for a (solver, dt) that passed the checks below: a hit needs none
-        stepper = self._steppers.get((solver, dt)) if type(dt) is float else None
+        try:
+            stepper = self._steppers.get((solver, dt)) if type(dt) is float else None
+        except TypeError:  # an unhashable "solver": the checks below name it
+            stepper = None
         if stepper is None:
             key = (validate.solver(solver, "run: solver"), validate.time_step(dt, "run: time step dt"))
             stepper = self._steppers.get(key)

@@ -42,7 +42,7 @@ import numpy as np
 from .errors import SceneError
 
 __all__ = ["number", "finite", "scalar", "non_negative", "positive", "boolean", "count", "vec3", "vec3s",
-           "reals", "each", "indices", "elements", "in_range", "resolution", "RESOLUTION", "memory", "physical_memory",
+           "reals", "element_table", "each", "indices", "elements", "in_range", "resolution", "RESOLUTION", "memory", "physical_memory",
            "PARTICLE_BYTES", "SPRING_BYTES", "DEVICE_PARTICLE_SCALARS", "DEVICE_SPRING_BYTES", "finite_state",
            "time_step", "instance", "solver", "system", "collider", "path", "state_values"]
 
@@ -258,6 +258,15 @@ def reals(values, count: int | None, what: str) -> np.ndarray:
               f"must be a number or a list of numbers, got {_short(values)}")
     a = a.astype(np.float64).reshape(-1)
     return np.array(a if count is None else np.broadcast_to(a, (count,)))
+
+
+def element_table(what: str, name: str, elems, arity: int, **columns) -> tuple:
+    """The elements of a force over particle tuples (springs: pairs; angle springs: triples) and
+    their per-element parameters: (elements as int32, shape [m, arity], then each column of
+    ``columns`` as m float64 numbers, in order), checked by :func:`indices` and :func:`reals`
+    under ``"<what>: <name>"``."""
+    e = indices(elems, f"{what}: {name}", shape=(-1, arity)).astype(np.int32)
+    return (e, *(reals(values, len(e), f"{what}: {key}") for key, values in columns.items()))
 
 
 def each(values: np.ndarray, item: str, name: str, *, first: int = 0, minimum: float = 0.0,

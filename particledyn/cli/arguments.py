@@ -20,11 +20,16 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{PROG}: error: {message} (see {self.prog} --help)\n")
 
 
-def _number(text: str) -> float:
+def _parsed(text: str, kind: type, noun: str):
+    """``kind(text)`` (float or int), or the argument error saying that ``text`` is not ``noun``."""
     try:
-        return float(text)
+        return kind(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+        raise argparse.ArgumentTypeError(f"{text!r} is not {noun}") from None
+
+
+def _number(text: str) -> float:
+    return _parsed(text, float, "a number")
 
 
 def _positive_float(text: str) -> float:
@@ -42,10 +47,7 @@ def _nonnegative_float(text: str) -> float:
 
 
 def _integer(text: str) -> int:
-    try:
-        return int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    return _parsed(text, int, "an integer")
 
 
 def _positive_int(text: str) -> int:

@@ -38,11 +38,8 @@ class AngleSprings(Force):
     layouts = {"cpu": "scatter", "cuda": "gather"}
 
     def __init__(self, elems, stiffness, damping, rest_angle):
-        self.elems = validate.indices(elems, "angle springs: elems", shape=(-1, 3)).astype(np.int32)
-        m = len(self.elems)
-        self.k = validate.reals(stiffness, m, "angle springs: stiffness")
-        self.kd = validate.reals(damping, m, "angle springs: damping")
-        self.rest_angle = validate.reals(rest_angle, m, "angle springs: rest_angle")
+        self.elems, self.k, self.kd, self.rest_angle = validate.element_table(
+            "angle springs", "elems", elems, 3, stiffness=stiffness, damping=damping, rest_angle=rest_angle)
         self._lengths = None
 
     @property

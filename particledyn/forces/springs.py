@@ -57,11 +57,8 @@ class Springs(Force):
     layouts = {"cpu": "scatter", "cuda": "ell"}
 
     def __init__(self, ends, stiffness, damping, rest_length):
-        self.ends = validate.indices(ends, "springs: ends", shape=(-1, 2)).astype(np.int32)
-        m = len(self.ends)
-        self.stiffness = validate.reals(stiffness, m, "springs: stiffness")
-        self.damping = validate.reals(damping, m, "springs: damping")
-        self.rest_length = validate.reals(rest_length, m, "springs: rest_length")
+        self.ends, self.stiffness, self.damping, self.rest_length = validate.element_table(
+            "springs", "ends", ends, 2, stiffness=stiffness, damping=damping, rest_length=rest_length)
 
     @property
     def spring_count(self) -> int:

@@ -273,6 +273,18 @@ def _fixed_sweep(problem, builder, device, precision, name, ref, opts, log) -> l
     return rows
 
 
+def _not_run(row: dict, rtol: float, precision: str, refusal: str, last_wall: float, opts) -> bool:
+    """Whether a tolerance sweep's row is not run, its status then set: ``refusal`` for an rtol below
+    100 eps of ``precision``, a timeout where the last run's wall time [s] predicts one."""
+    if rtol < 100 * float(np.finfo(precision).eps):
+        row.update(status=refusal)
+    elif last_wall * 1.5 > opts["max_seconds"]:
+        row.update(status=f"timeout (not run: predicted > {opts['max_seconds']:g} s)")
+    else:
+        return False
+    return True
+
+
 def _tolerance_sweep(problem, builder, device, precision, name, ref, opts, log) -> list[dict]:
     rows = []
     interval = problem.duration / problem.saves
@@ -282,12 +294,8 @@ def _tolerance_sweep(problem, builder, device, precision, name, ref, opts, log) 
     for rtol in tolerances:
         atol = rtol * problem.scale
         row = _row(problem, precision, "particledyn", name, "tolerance", rtol=rtol, atol=atol)
-        if rtol < 100 * float(np.finfo(precision).eps):
-            row.update(status=f"refused (rtol below 100 eps of {precision}, which the solvers refuse)")
-            rows.append(row)
-            continue
-        if last_wall * 1.5 > opts["max_seconds"]:
-            row.update(status=f"timeout (not run: predicted > {opts['max_seconds']:g} s)")
+        if _not_run(row, rtol, precision, f"refused (rtol below 100 eps of {precision}, which the solvers refuse)",
+                    last_wall, opts):
             rows.append(row)
             continue
 
@@ -311,12 +319,8 @@ def _peer_sweep(problem, builder, method, ref, opts, log) -> list[dict]:
     for rtol in opts["tolerances"]:
         atol = rtol * problem.scale
         row = _row(problem, "float64", "scipy", method, "tolerance", rtol=rtol, atol=atol)
-        if rtol < 100 * float(np.finfo(np.float64).eps):
-            row.update(status="refused (rtol below 100 eps, which SciPy raises to 100 eps)")
-            rows.append(row)
-            continue
-        if last_wall * 1.5 > opts["max_seconds"]:
-            row.update(status=f"timeout (not run: predicted > {opts['max_seconds']:g} s)")
+        if _not_run(row, rtol, "float64", "refused (rtol below 100 eps, which SciPy raises to 100 eps)", last_wall,
+                    opts):
             rows.append(row)
             continue
         result = scipy_peer.run_peer(method, system, y0, problem.save_times(), rtol=rtol, atol=atol,

@@ -46,7 +46,7 @@ import numpy as np
 import warp as wp
 
 from .errors import InstabilityError, SceneError
-from .fused import Composition, annotation, generate
+from .fused import Composition, generate, row_fields
 from .kernels import batch as kernels
 from .kernels.solvers import cg as cg_kernels
 
@@ -131,27 +131,6 @@ def _world_count(worlds) -> int:
 
 
 # --- the generated code of a batch --------------------------------------------------------------
-
-
-def row_fields(k: int, part, term, types: dict, struct: str, rows) -> tuple[list, list, list]:
-    """Term ``k``'s parameters as fields of a batch's generated struct (particledyn.fused.term_fields'
-    form): a parameter ``rows(part, param)`` gives as a 2-D array [worlds, ...] is passed as its row
-    ``{struct}.t{k}_{name}[w]``; a 1-D array there replaces the template's value for all worlds."""
-    fields, values, args = [], [], []
-    for prm in term.params:
-        row = rows(part, prm)
-        name = f"t{k}_{prm.name}"
-        if row is None or row.ndim == 1:  # the template's value, or a shared replacement
-            given = prm.value if row is None else row
-            dtype = prm.dtype if row is None else wp.array(dtype=row.dtype)
-            fields.append(f"    {name}: {annotation(dtype, types)}")
-            values.append((name, given))
-            args.append(f"{struct}.{name}")
-        else:
-            fields.append(f"    {name}: {annotation(wp.array(dtype=row.dtype, ndim=2), types)}")
-            values.append((name, row))
-            args.append(f"{struct}.{name}[w]")
-    return fields, values, args
 
 
 def compose_batch(system, rows) -> Composition:

@@ -21,6 +21,7 @@ import numpy as np
 import warp as wp
 
 from .errors import SceneError
+from .fused import row_fields
 from .kernels import batch_implicit as kernels
 from .kernels.solvers import cg as cg_kernels
 from .solvers.cg import PCG, conditional_graphs
@@ -32,7 +33,6 @@ def compose_batch_jacobians(shard):
     """The batched Jacobian code of ``shard``'s template (solvers/implicit.py's compose_jacobians
     with the world index, varied parameters read by their world's row), or None if a force with a
     Jacobian has no terms."""
-    from .batch import row_fields
     from .solvers.implicit import compose_jacobians
 
     system = shard.template

@@ -42,7 +42,7 @@ import warp as wp
 from .kernels import fused as fused_kernels
 
 __all__ = ["Param", "Term", "Composition", "compose", "NotFusable", "generate", "term_fields", "annotation",
-           "term_kernel", "FusedDerivative"]
+           "term_kernel", "FusedDerivative", "row_fields"]
 
 
 class NotFusable(Exception):
@@ -403,3 +403,23 @@ class FusedDerivative:
 
         evaluate.launches = launches
         return evaluate
+
+
+def row_fields(k: int, part, term, types: dict, struct: str, rows) -> tuple[list, list, list]:
+    """Term ``k``'s parameters as fields of a batch's generated struct (:func:`term_fields`' form): a parameter ``rows(part, param)`` gives as a 2-D array [worlds, ...] is passed as its row
+    ``{struct}.t{k}_{name}[w]``; a 1-D array there replaces the template's value for all worlds."""
+    fields, values, args = [], [], []
+    for prm in term.params:
+        row = rows(part, prm)
+        name = f"t{k}_{prm.name}"
+        if row is None or row.ndim == 1:  # the template's value, or a shared replacement
+            given = prm.value if row is None else row
+            dtype = prm.dtype if row is None else wp.array(dtype=row.dtype)
+            fields.append(f"    {name}: {annotation(dtype, types)}")
+            values.append((name, given))
+            args.append(f"{struct}.{name}")
+        else:
+            fields.append(f"    {name}: {annotation(wp.array(dtype=row.dtype, ndim=2), types)}")
+            values.append((name, row))
+            args.append(f"{struct}.{name}[w]")
+    return fields, values, args

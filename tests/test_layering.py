@@ -200,6 +200,7 @@ def kernel_import_violations(graph: dict[str, set[str]]) -> list[str]:
     # the batched kernels build on the solo solvers' pieces (the embedded pairs' generated sums), the
     # shape colliders on the planes' response, the implicit matrix's assembly on the forces' Jacobians
     builds_on = {"particledyn.kernels.batch": ("particledyn.kernels.solvers",),
+                 "particledyn.kernels.batch_implicit": ("particledyn.kernels.solvers",),
                  "particledyn.kernels.shapes": ("particledyn.kernels.colliders",),
                  "particledyn.kernels.assembly": ("particledyn.kernels.forces",)}
     bad = []

@@ -23,11 +23,12 @@ import warp as wp
 wp.set_module_options({"enable_backward": False})
 
 
-# (A y)_i = sum over row i's blocks k of A_k y_col(k), in column order
+# (A y)_i = zero + sum over row i's blocks k of A_k y_col(k), in column order (zero: the row's type,
+# which is y's only where the blocks are square)
 @wp.func
 def row_product(offsets: wp.array(dtype=wp.int32), columns: wp.array(dtype=wp.int32), values: wp.array(dtype=Any),
-                y: wp.array(dtype=Any), i: int):
-    acc = type(y[0])()
+                y: wp.array(dtype=Any), i: int, zero: Any):
+    acc = zero
     for k in range(offsets[i], offsets[i + 1]):
         acc = acc + values[k] * y[columns[k]]
     return acc
@@ -48,7 +49,7 @@ def product(
     x: wp.array(dtype=Any),
 ):
     i = wp.tid()
-    q = c * row_product(offsets, columns, values, y, i)
+    q = c * row_product(offsets, columns, values, y, i, type(x[i])())
     if a != type(a)(0.0):
         q = q + a * x[i]
     x[i] = q
@@ -68,7 +69,7 @@ def residual(
     r_out: wp.array(dtype=Any),
 ):
     i = wp.tid()
-    r_out[i] = b[i] - row_product(offsets, columns, values, x, i)
+    r_out[i] = b[i] - row_product(offsets, columns, values, x, i, type(b[i])())
 
 
 # x_out_i = x_i + W_i (b_i - (A x)_i)   (W = w D^-1: one sweep of weighted block Jacobi)
@@ -86,7 +87,7 @@ def smooth(
     x_out: wp.array(dtype=Any),
 ):
     i = wp.tid()
-    x_out[i] = x[i] + winv[i] * (b[i] - row_product(offsets, columns, values, x, i))
+    x_out[i] = x[i] + winv[i] * (b[i] - row_product(offsets, columns, values, x, i, type(b[i])()))
 
 
 # x_i = W_i b_i   (the first sweep, from x = 0)
@@ -205,7 +206,7 @@ def make_multigrid_cg_kernels(precision, cpu: bool):
         if i < n:
             q = vec3()
             if free[i] != scalar(0.0):
-                q = row_product(offsets, columns, values, p, i)
+                q = row_product(offsets, columns, values, p, i, vec3())
                 pq = wp.dot(p[i], q)
             q_out[i] = q
         partial_sum(pq, i, pq_part)
@@ -242,38 +243,47 @@ def find_column(columns: wp.array(dtype=wp.int32), lo: int, hi: int, c: int):
     return found
 
 
-# C_is = sum over row i's blocks k of L (column j_k) of L_k R_(j_k, c_s)   (L_k = values[blocks[k]],
-# transposed if transpose != 0; C on its fixed pattern; one thread per row of C, a fixed order)
-@wp.kernel
-def sparse_product_rows(
-    # Model:
-    l_offsets: wp.array(dtype=wp.int32),
-    l_columns: wp.array(dtype=wp.int32),
-    l_blocks: wp.array(dtype=wp.int32),
-    transpose: int,
-    r_offsets: wp.array(dtype=wp.int32),
-    r_columns: wp.array(dtype=wp.int32),
-    c_offsets: wp.array(dtype=wp.int32),
-    c_columns: wp.array(dtype=wp.int32),
-    # State in:
-    l_values: wp.array(dtype=Any),
-    r_values: wp.array(dtype=Any),
-    # out:
-    c_out: wp.array(dtype=Any),
-):
-    i = wp.tid()
-    lo = c_offsets[i]
-    hi = c_offsets[i + 1]
-    for s in range(lo, hi):
-        c_out[s] = type(r_values[0])()
-    for k in range(l_offsets[i], l_offsets[i + 1]):
-        a = l_values[l_blocks[k]]
-        if transpose != 0:
-            a = wp.transpose(a)
-        j = l_columns[k]
-        for m in range(r_offsets[j], r_offsets[j + 1]):
-            s = find_column(c_columns, lo, hi, r_columns[m])
-            c_out[s] = c_out[s] + a * r_values[m]
+def _make_sparse_product_rows(transposed: bool):
+    """The row-wise sparse product C = L R on C's fixed pattern (L's blocks transposed where
+    ``transposed``: the restriction's P^T (A P))."""
+
+    # C_is = sum over row i's blocks k of L (column j_k) of L_k R_(j_k, c_s)   (L_k = values[blocks[k]],
+    # transposed if transposed; C on its fixed pattern; one thread per row of C, a fixed order)
+    def sparse_product_rows(
+        # Model:
+        l_offsets: wp.array(dtype=wp.int32),
+        l_columns: wp.array(dtype=wp.int32),
+        l_blocks: wp.array(dtype=wp.int32),
+        r_offsets: wp.array(dtype=wp.int32),
+        r_columns: wp.array(dtype=wp.int32),
+        c_offsets: wp.array(dtype=wp.int32),
+        c_columns: wp.array(dtype=wp.int32),
+        # State in:
+        l_values: wp.array(dtype=Any),
+        r_values: wp.array(dtype=Any),
+        # out:
+        c_out: wp.array(dtype=Any),
+    ):
+        i = wp.tid()
+        lo = c_offsets[i]
+        hi = c_offsets[i + 1]
+        for s in range(lo, hi):
+            c_out[s] = type(c_out[s])()
+        for k in range(l_offsets[i], l_offsets[i + 1]):
+            if wp.static(transposed):
+                a = wp.transpose(l_values[l_blocks[k]])
+            else:
+                a = l_values[l_blocks[k]]
+            j = l_columns[k]
+            for m in range(r_offsets[j], r_offsets[j + 1]):
+                s = find_column(c_columns, lo, hi, r_columns[m])
+                c_out[s] = c_out[s] + a * r_values[m]
+
+    return wp.kernel(sparse_product_rows, name="sparse_transposed_product_rows" if transposed else None)
+
+
+sparse_product_rows = _make_sparse_product_rows(False)
+sparse_transposed_product_rows = _make_sparse_product_rows(True)
 
 
 # P_is = T_is - W_i (A T)_is   (P = (I - w D^-1 A) T on the pattern of A T, whose products are in
@@ -317,7 +327,7 @@ def transposed_product(
     x: wp.array(dtype=Any),
 ):
     j = wp.tid()
-    acc = type(y[0])()
+    acc = type(x[j])()
     for k in range(offsets[j], offsets[j + 1]):
         acc = acc + wp.transpose(p_values[blocks[k]]) * y[rows[k]]
     x[j] = acc
@@ -393,3 +403,164 @@ def fine_kernels(ev, jac):
     if key not in _fine:
         _fine[key] = make_fine_kernels(ev, jac)
     return _fine[key]
+
+
+# W_i = w A_ii^+ for 6x6 diagonal blocks (a coarse level's rigid-body unknowns), by the Cholesky
+# factorization A_ii = L L^T with a pivot dropped (its row and column of W_i = 0) where less than
+# ``drop`` of the unknown's own diagonal survives the elimination (a rotation an aggregate's nodes
+# do not span: a line of nodes, or a single node)
+@wp.kernel
+def weighted_inverse_diagonal6(
+    # Model:
+    offsets: wp.array(dtype=wp.int32),
+    columns: wp.array(dtype=wp.int32),
+    values: wp.array(dtype=Any),
+    w: Any,
+    drop: Any,
+    # out:
+    winv_out: wp.array(dtype=Any),
+):
+    i = wp.tid()
+    zero = type(w)(0.0)
+    a = type(winv_out[i])()
+    for k in range(offsets[i], offsets[i + 1]):
+        if columns[k] == i:
+            a = values[k]
+    low = type(a)()   # L, then its inverse's rows kept
+    for j in range(6):
+        d = a[j, j]
+        for k in range(j):
+            d = d - low[j, k] * low[j, k]
+        if d > drop * a[j, j] and d > zero:
+            ljj = wp.sqrt(d)
+            low[j, j] = ljj
+            for r in range(j + 1, 6):
+                e = a[r, j]
+                for k in range(j):
+                    e = e - low[r, k] * low[j, k]
+                low[r, j] = e / ljj
+    # inv = L^-1 by forward substitution (a dropped pivot: its row of L^-1 stays 0)
+    inv = type(a)()
+    for j in range(6):
+        if low[j, j] > zero:
+            for c in range(j + 1):
+                e = type(w)(0.0)
+                if c == j:
+                    e = type(w)(1.0)
+                for k in range(c, j):
+                    e = e - low[j, k] * inv[k, c]
+                inv[j, c] = e / low[j, j]
+    winv_out[i] = w * (wp.transpose(inv) * inv)
+
+
+# c_a = mean of the members' positions p_m;  rho_a = sqrt(mean of |p_m - c_a|^2 + rho_m^2) (the rms
+# distance of the aggregate's finest nodes from c_a; 0 for a single finest node)
+@wp.kernel
+def aggregate_centroids(
+    # Model:
+    member_offsets: wp.array(dtype=wp.int32),
+    members: wp.array(dtype=wp.int32),
+    # State in:
+    positions: wp.array(dtype=Any),
+    spread: wp.array(dtype=Any),
+    # out:
+    centroid_out: wp.array(dtype=Any),
+    spread_out: wp.array(dtype=Any),
+):
+    a = wp.tid()
+    lo = member_offsets[a]
+    hi = member_offsets[a + 1]
+    c = type(positions[0])()
+    for k in range(lo, hi):
+        c = c + positions[members[k]]
+    zero = type(spread[0])(0.0)
+    count = type(zero)(float(hi - lo))
+    if hi > lo:
+        c = c / count
+    s = zero
+    for k in range(lo, hi):
+        m = members[k]
+        r = positions[m] - c
+        s = s + wp.dot(r, r) + spread[m] * spread[m]
+    rho = zero
+    if s > zero:
+        rho = wp.sqrt(s / count)
+    centroid_out[a] = c
+    spread_out[a] = rho
+
+
+# 1 / s, 0 where s is 0
+@wp.func
+def reciprocal_or_zero(s: Any):
+    out = type(s)(0.0)
+    if s > type(s)(0.0):
+        out = type(s)(1.0) / s
+    return out
+
+
+# T_ia = [I | -[r]x], r = (x_i - c_a) / rho_a: a finest node's 3x6 block of the tentative prolongator
+# of its aggregate's rigid-body modes (three translations, three rotations about c_a scaled by rho_a)
+@wp.kernel
+def rigid_tentative_fine(
+    # Model:
+    t_offsets: wp.array(dtype=wp.int32),
+    t_columns: wp.array(dtype=wp.int32),
+    # State in:
+    positions: wp.array(dtype=Any),
+    centroid: wp.array(dtype=Any),
+    spread: wp.array(dtype=Any),
+    # out:
+    t_out: wp.array(dtype=Any),
+):
+    i = wp.tid()
+    for k in range(t_offsets[i], t_offsets[i + 1]):
+        a = t_columns[k]
+        r = (positions[i] - centroid[a]) * reciprocal_or_zero(spread[a])
+        t = type(t_out[k])()
+        one = type(spread[0])(1.0)
+        t[0, 0] = one
+        t[1, 1] = one
+        t[2, 2] = one
+        # u = theta x r: rows of -[r]x
+        t[0, 4] = r[2]
+        t[0, 5] = -r[1]
+        t[1, 3] = -r[2]
+        t[1, 5] = r[0]
+        t[2, 3] = r[1]
+        t[2, 4] = -r[0]
+        t_out[k] = t
+
+
+# T_ja = [[I, -[r]x], [0, rho_j / rho_a I]], r = (c_j - c_a) / rho_a: a coarse node's 6x6 block (its own
+# translation and rotation about c_j carry the rigid-body modes of the aggregate about c_a)
+@wp.kernel
+def rigid_tentative_coarse(
+    # Model:
+    t_offsets: wp.array(dtype=wp.int32),
+    t_columns: wp.array(dtype=wp.int32),
+    # State in:
+    positions: wp.array(dtype=Any),
+    own_spread: wp.array(dtype=Any),
+    centroid: wp.array(dtype=Any),
+    spread: wp.array(dtype=Any),
+    # out:
+    t_out: wp.array(dtype=Any),
+):
+    j = wp.tid()
+    for k in range(t_offsets[j], t_offsets[j + 1]):
+        a = t_columns[k]
+        inv = reciprocal_or_zero(spread[a])
+        r = (positions[j] - centroid[a]) * inv
+        t = type(t_out[k])()
+        one = type(spread[0])(1.0)
+        g = own_spread[j] * inv
+        for d in range(3):
+            t[d, d] = one
+            t[d + 3, d + 3] = g
+        t[0, 4] = r[2]
+        t[0, 5] = -r[1]
+        t[1, 3] = -r[2]
+        t[1, 5] = r[0]
+        t[2, 3] = r[1]
+        t[2, 4] = -r[0]
+        t_out[k] = t

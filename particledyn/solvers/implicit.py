@@ -258,7 +258,7 @@ class ImplicitEuler(Solver):
 
         dev, n, s = system.device, system.particle_count, system.scalar
         matrix = system.system_matrix(y, -h * h, -h)
-        self._mg = mg = hierarchy(self._mg, system, matrix, self.refresh_every)
+        self._mg = mg = hierarchy(self._mg, system, matrix, self.refresh_every, system.views(y)[0])
         first_direction, dot_rz, matrix_product = mg.cg_kernels(system.precision, dev.is_cpu)
         fine = self._fine_level(system)
         mg.fine = fine

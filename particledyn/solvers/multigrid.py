@@ -38,19 +38,42 @@ __all__ = ["FineLevel", "Multigrid"]
 PROLONGATOR_OMEGA = 1.8
 
 
-class _Level:
-    """One level: its operator (BSR of 3x3 blocks), the weighted inverse diagonal W = w D^-1, the
-    prolongator from the next level (and its plans), and the level's vectors."""
+_TYPES: dict = {}
 
-    def __init__(self, A, n, precision, device):
-        self.A, self.n = A, n
-        self.winv = wp.zeros(n, dtype=precision.mat33, device=device)
-        self.b = wp.zeros(n, dtype=precision.vec3, device=device)
-        self.x = wp.zeros(n, dtype=precision.vec3, device=device)
-        self.y = wp.zeros(n, dtype=precision.vec3, device=device)
-        self.r = wp.zeros(n, dtype=precision.vec3, device=device)
-        self.e = wp.zeros(n, dtype=precision.vec3, device=device)
+
+def _vector(k: int, precision):
+    """The Warp vector type of k components of the precision's scalar (made once)."""
+    key = ("v", k, precision.name)
+    if key not in _TYPES:
+        _TYPES[key] = precision.vec3 if k == 3 else wp.types.vector(k, precision.scalar)
+    return _TYPES[key]
+
+
+def _block(rows: int, cols: int, precision):
+    """The Warp matrix type of rows x cols blocks of the precision's scalar (made once)."""
+    key = ("m", rows, cols, precision.name)
+    if key not in _TYPES:
+        _TYPES[key] = precision.mat33 if (rows, cols) == (3, 3) else wp.types.matrix((rows, cols), precision.scalar)
+    return _TYPES[key]
+
+
+class _Level:
+    """One level: its operator (BSR of bs x bs blocks: bs = 3 at the finest level, 6 at the coarse
+    levels of the rigid-body modes), the weighted inverse diagonal W = w D^-1, the prolongator from
+    the next level (and its plans), the level's vectors, and for the rigid-body modes its nodes'
+    positions and spreads (an aggregate's centroid and rms radius)."""
+
+    def __init__(self, A, n, bs, precision, device):
+        self.A, self.n, self.bs = A, n, bs
+        vec = _vector(bs, precision)
+        self.winv = wp.zeros(n, dtype=_block(bs, bs, precision), device=device)
+        self.b = wp.zeros(n, dtype=vec, device=device)
+        self.x = wp.zeros(n, dtype=vec, device=device)
+        self.y = wp.zeros(n, dtype=vec, device=device)
+        self.r = wp.zeros(n, dtype=vec, device=device)
+        self.e = wp.zeros(n, dtype=vec, device=device)
         self.P = self.galerkin = self.prolongator = None
+        self.positions = self.spread = None
         self.omega = 1.0
 
 
@@ -86,6 +109,22 @@ def _tentative(aggregate: np.ndarray, candidates: np.ndarray, nc: int, precision
     return T, norm
 
 
+def _rigid_pattern(aggregate: np.ndarray, nc: int):
+    """The pattern of the rigid-body modes' tentative prolongator (one block per node in an aggregate,
+    in its aggregate's column) and each aggregate's members: (t_offsets, t_columns, member_offsets,
+    members), int64."""
+    n = len(aggregate)
+    inside = aggregate >= 0
+    t_offsets = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(inside, out=t_offsets[1:])
+    t_columns = aggregate[inside].astype(np.int64)
+    nodes = np.flatnonzero(inside)
+    members = nodes[np.argsort(t_columns, kind="stable")]
+    member_offsets = np.zeros(nc + 1, dtype=np.int64)
+    np.cumsum(np.bincount(t_columns, minlength=nc), out=member_offsets[1:])
+    return t_offsets, t_columns, member_offsets, members
+
+
 def _ints(a, device) -> wp.array:
     return wp.array(np.ascontiguousarray(a).astype(np.int32), dtype=wp.int32, device=device)
 
@@ -104,12 +143,12 @@ def _product_pattern(left, right):
     return c.indptr.astype(np.int64), c.indices.astype(np.int64)
 
 
-def _bsr(nrow, ncol, offsets, columns, precision, device):
-    """A zero ``warp.sparse`` BSR matrix of 3x3 blocks on the given pattern (rows sorted, columns sorted
-    in each row), checked to keep that order."""
+def _bsr(nrow, ncol, offsets, columns, block, device):
+    """A zero ``warp.sparse`` BSR matrix of ``block`` blocks on the given pattern (rows sorted, columns
+    sorted in each row), checked to keep that order."""
     rows = np.repeat(np.arange(nrow), np.diff(offsets))
     m = sparse.bsr_from_triplets(nrow, ncol, _ints(rows, device), _ints(columns, device),
-                                 wp.zeros(len(columns), dtype=precision.mat33, device=device),
+                                 wp.zeros(len(columns), dtype=block, device=device),
                                  prune_numerical_zeros=False)
     if not np.array_equal(m.columns.numpy()[: len(columns)], columns):
         raise RuntimeError("warp.sparse ordered a multigrid operator's blocks unexpectedly")
@@ -121,7 +160,7 @@ class _Galerkin:
     product, then two row-wise products on the device (kernel sparse_product_rows: one thread per
     row, the row's products in a fixed order, no float atomics) at each :meth:`apply`."""
 
-    def __init__(self, a_offsets, a_columns, pro, precision, device):
+    def __init__(self, a_offsets, a_columns, pro, coarse_block, device):
         n, nc = len(a_offsets) - 1, pro.nc
         A = _pattern(a_offsets, a_columns, (n, n))
         P = _pattern(pro.ptr, pro.cols_np, (n, nc))
@@ -131,37 +170,38 @@ class _Galerkin:
         self.a = (_ints(a_offsets, dev), _ints(a_columns, dev), _ints(np.arange(len(a_columns)), dev))
         self.ap = (_ints(ap_offsets, dev), _ints(ap_columns, dev))
         self.pro = pro
-        self.ap_values = wp.zeros(len(ap_columns), dtype=precision.mat33, device=dev)
+        self.ap_values = wp.zeros(len(ap_columns), dtype=pro.matrix.values.dtype, device=dev)
         self.coarse_offsets, self.coarse_columns = c_offsets, c_columns
-        self.coarse = _bsr(nc, nc, c_offsets, c_columns, precision, dev)
+        self.coarse = _bsr(nc, nc, c_offsets, c_columns, coarse_block, dev)
         self.n, self.nc = n, nc
 
     def apply(self, a_values: wp.array) -> None:
         """coarse.values = P^T A P for A's current values."""
         dev, pro, c = a_values.device, self.pro, self.coarse
         wp.launch(kernels.sparse_product_rows, dim=self.n,
-                  inputs=[*self.a, 0, pro.matrix.offsets, pro.matrix.columns, *self.ap, a_values, pro.matrix.values],
+                  inputs=[*self.a, pro.matrix.offsets, pro.matrix.columns, *self.ap, a_values, pro.matrix.values],
                   outputs=[self.ap_values], device=dev)
-        wp.launch(kernels.sparse_product_rows, dim=self.nc,
-                  inputs=[*pro.transpose, 1, *self.ap, c.offsets, c.columns, pro.matrix.values, self.ap_values],
+        wp.launch(kernels.sparse_transposed_product_rows, dim=self.nc,
+                  inputs=[*pro.transpose, *self.ap, c.offsets, c.columns, pro.matrix.values, self.ap_values],
                   outputs=[c.values], device=dev)
 
 
 class _Prolongator:
-    """P = (I - W A) T on the fixed pattern of A T (T: the tentative prolongator, fixed; W = w D^-1 of
-    the level), recomputed on the device at each refresh (kernels sparse_product_rows, then
-    smooth_prolongator), and the plan of its transpose for the restriction (kernel transposed_product)."""
+    """P = (I - W A) T on the fixed pattern of A T (T: the tentative prolongator on the pattern
+    ``t_ptr``, ``t_cols``, its blocks ``t_values``: fixed for the translations, refilled from the
+    positions at each refresh for the rigid-body modes; W = w D^-1 of the level), recomputed on the
+    device at each refresh (kernels sparse_product_rows, then smooth_prolongator), and the plan of its
+    transpose for the restriction (kernel transposed_product)."""
 
-    def __init__(self, a_offsets, a_columns, T, precision, device):
-        n, nc = T.shape[0] // 3, T.shape[1] // 3
+    def __init__(self, a_offsets, a_columns, t_ptr, t_cols, t_values, nc, device):
+        n = len(t_ptr) - 1
         dev = device
-        t_ptr, t_cols = T.indptr.astype(np.int64), T.indices.astype(np.int64)
+        t_ptr, t_cols = np.asarray(t_ptr, dtype=np.int64), np.asarray(t_cols, dtype=np.int64)
         offsets, cols = _product_pattern(_pattern(a_offsets, a_columns, (n, n)), _pattern(t_ptr, t_cols, (n, nc)))
         self.ptr, self.cols_np, self.nc = offsets, cols, nc
         self.a = (_ints(a_offsets, dev), _ints(a_columns, dev), _ints(np.arange(len(a_columns)), dev))
-        self.t = (_ints(t_ptr, dev), _ints(t_cols, dev),
-                  wp.array(T.data.astype(precision.np_dtype), dtype=precision.mat33, device=dev))
-        self.matrix = _bsr(n, nc, offsets, cols, precision, dev)
+        self.t = (_ints(t_ptr, dev), _ints(t_cols, dev), t_values)
+        self.matrix = _bsr(n, nc, offsets, cols, t_values.dtype, dev)
         rows = np.repeat(np.arange(n), np.diff(offsets))
         by_col = np.argsort(cols, kind="stable")                         # the transpose: P's blocks by column
         t_offsets = np.zeros(nc + 1, dtype=np.int64)
@@ -173,7 +213,7 @@ class _Prolongator:
         """matrix.values = (I - W A) T for A's current values."""
         dev, m = a_values.device, self.matrix
         wp.launch(kernels.sparse_product_rows, dim=self.n,
-                  inputs=[*self.a, 0, self.t[0], self.t[1], m.offsets, m.columns, a_values, self.t[2]],
+                  inputs=[*self.a, self.t[0], self.t[1], m.offsets, m.columns, a_values, self.t[2]],
                   outputs=[m.values], device=dev)
         wp.launch(kernels.smooth_prolongator, dim=self.n, inputs=[m.offsets, m.columns, *self.t, winv],
                   outputs=[m.values], device=dev)
@@ -207,9 +247,10 @@ class Multigrid:
             level's rho(D^-1 A) estimate (device work); ``refresh_seconds`` of the last refresh.
     """
 
-    def __init__(self, matrix, free: wp.array, *, sweeps: int = 1, max_coarse: int = 64,
-                 smoothing_weight: float = 4.0 / 3.0, strength: float = 0.0, coarse_sweep_growth: int = 2,
-                 max_levels: int = 12):
+    def __init__(self, matrix, free: wp.array, positions: wp.array | None = None, *, sweeps: int = 1,
+                 max_coarse: int = 64, smoothing_weight: float = 4.0 / 3.0, strength: float = 0.0,
+                 coarse_sweep_growth: int = 2, max_levels: int = 12, near_null: str = "rigid",
+                 coarse_graph: str = "tentative"):
         t0 = time.perf_counter()
         A0 = matrix.matrix
         self.device = A0.values.device
@@ -217,10 +258,18 @@ class Multigrid:
         self.free, self.sweeps, self.weight = free, max(1, int(sweeps)), float(smoothing_weight)
         self.growth = max(1, int(coarse_sweep_growth))
         if float(strength) != 0.0:
-            raise ValueError(f"strength {strength}: only 0 (every coupling joins aggregates) is supported")
+            raise ValueError(f"strength {strength}: only 0 (every coupling between free particles joins aggregates) "
+                             "is supported")
+        if near_null not in ("rigid", "translations"):
+            raise ValueError(f"near_null {near_null!r}: 'rigid' or 'translations'")
+        if coarse_graph not in ("tentative", "galerkin"):
+            raise ValueError(f"coarse_graph {coarse_graph!r}: 'tentative' or 'galerkin'")
+        self.rigid = near_null == "rigid"
+        if self.rigid and positions is None:
+            raise ValueError("near_null 'rigid' needs the particles' positions")
         p, dev = self.precision, self.device
         n = A0.nrow
-        self.levels = [_Level(A0, n, p, dev)]
+        self.levels = [_Level(A0, n, 3, p, dev)]
         # level 0's graph: every coupling between free particles (a nailed row is filtered to its
         # diagonal: an isolated node, in no aggregate)
         offsets, columns = A0.offsets.numpy()[: n + 1].astype(np.int64), A0.columns.numpy()[: A0.nnz].astype(np.int64)
@@ -229,32 +278,52 @@ class Multigrid:
         keep = free_np[rows] & free_np[columns]
         candidates = np.ones(n)  # the translations' weight b_i of each block (b_i I), PyAMG's candidates
         graph = (np.concatenate([[0], np.cumsum(np.bincount(rows[keep], minlength=n))]), columns[keep])
+        bs_coarse = 6 if self.rigid else 3
         while n > int(max_coarse) and len(self.levels) < int(max_levels):
             aggregate = _standard_aggregation(*graph, n)
             nc = int(aggregate.max()) + 1 if aggregate.size else 0
             if nc == 0 or nc >= n:
                 break
-            T, candidates = _tentative(aggregate, candidates, nc, p)
             level = self.levels[-1]
             A = level.A
+            if self.rigid:  # T's blocks from the positions at each refresh
+                t_ptr, t_cols, member_offsets, members = _rigid_pattern(aggregate, nc)
+                t_values = wp.zeros(len(t_cols), dtype=_block(level.bs, 6, p), device=dev)
+                level.members = (_ints(member_offsets, dev), _ints(members, dev))
+            else:
+                T, candidates = _tentative(aggregate, candidates, nc, p)
+                t_ptr, t_cols = T.indptr, T.indices
+                t_values = wp.array(T.data.astype(p.np_dtype), dtype=p.mat33, device=dev)
             a_offsets, a_columns = A.offsets.numpy()[: level.n + 1], A.columns.numpy()[: A.nnz]
-            level.prolongator = pro = _Prolongator(a_offsets, a_columns, T, p, dev)
+            level.prolongator = pro = _Prolongator(a_offsets, a_columns, t_ptr, t_cols, t_values, nc, dev)
             level.P = pro.matrix
-            level.galerkin = gal = _Galerkin(a_offsets, a_columns, pro, p, dev)
-            self.levels.append(_Level(gal.coarse, nc, p, dev))
-            graph, n = (gal.coarse_offsets, gal.coarse_columns), nc
+            level.galerkin = gal = _Galerkin(a_offsets, a_columns, pro, _block(bs_coarse, bs_coarse, p), dev)
+            self.levels.append(_Level(gal.coarse, nc, bs_coarse, p, dev))
+            if coarse_graph == "galerkin":  # the next graph: the coarse operator's pattern
+                graph = (gal.coarse_offsets, gal.coarse_columns)
+            else:  # the aggregates' adjacency in this level's graph (Agg^T G Agg): sparser, gentler coarsening
+                agg = _pattern(t_ptr, t_cols, (n, nc))
+                g = (agg.T @ _pattern(*graph, (n, n)) @ agg).tocsr()
+                g.sort_indices()
+                graph = (g.indptr.astype(np.int64), g.indices.astype(np.int64))
+            n = nc
+        if self.rigid:
+            self.levels[0].spread = wp.zeros(self.levels[0].n, dtype=p.scalar, device=dev)
+            for level in self.levels[1:]:
+                level.positions = wp.zeros(level.n, dtype=p.vec3, device=dev)
+                level.spread = wp.zeros(level.n, dtype=p.scalar, device=dev)
         coarse = self.levels[-1]
-        nc = coarse.n
+        nc, bs = coarse.n, coarse.bs
         rows, cols = np.divmod(np.arange(nc * nc), nc)
         coarse.inverse = sparse.bsr_from_triplets(
             nc, nc, wp.array(rows.astype(np.int32), dtype=wp.int32, device=dev),
             wp.array(cols.astype(np.int32), dtype=wp.int32, device=dev),
-            wp.zeros(nc * nc, dtype=p.mat33, device=dev), prune_numerical_zeros=False)
+            wp.zeros(nc * nc, dtype=_block(bs, bs, p), device=dev), prune_numerical_zeros=False)
         self.matrix, self.key, self.calls = matrix, None, 0
         self.fine = None
         self.refresh_seconds = 0.0
         self.plan_seconds = time.perf_counter() - t0
-        self.refresh(estimate=True)
+        self.refresh(positions, estimate=True)
         self.setup_seconds = time.perf_counter() - t0
 
     @staticmethod
@@ -274,55 +343,87 @@ class Multigrid:
         s = self.precision.np_dtype().itemsize
         total = 0
         for l, level in enumerate(self.levels):
+            bs = level.bs
             if l > 0:
-                total += level.A.nnz * (9 * s + 4) + 4 * (level.n + 1)
-            if level.P is not None:  # P, and its transposed pattern (row and block index a block)
-                total += level.P.nnz * (9 * s + 4 + 8) + 4 * (level.P.nrow + level.P.ncol + 2)
-            total += level.n * (9 * s + 4 * 3 * s)
-        nc = self.levels[-1].n
-        return total + nc * nc * (9 * s + 4)
+                total += level.A.nnz * (bs * bs * s + 4) + 4 * (level.n + 1)
+            if level.P is not None:  # P and T (one block a node), P's transposed pattern (row and block index)
+                pb = bs * self.levels[l + 1].bs * s
+                total += level.P.nnz * (pb + 4 + 8) + 4 * (level.P.nrow + level.P.ncol + 2) + level.n * (pb + 8)
+            total += level.n * (bs * bs * s + 5 * bs * s)
+        coarse = self.levels[-1]
+        return total + coarse.n ** 2 * (coarse.bs ** 2 * s + 4)
 
-    def refresh(self, estimate: bool = False) -> None:
-        """Recomputes the coarse operators A_(l+1) = R_l A_l P_l from level 0's current values, every
-        level's W = w D^-1 and the coarsest level's dense inverse (one host round trip, small); with
-        ``estimate`` (the set-up) first each level's weight w = smoothing_weight / rho(D^-1 A)."""
+    def refresh(self, positions: wp.array | None = None, estimate: bool = False) -> None:
+        """Recomputes the coarse operators A_(l+1) = R_l A_l P_l from level 0's current values (and for
+        the rigid-body modes, the tentative prolongators from the particles' ``positions``, shape [n]
+        vec3: the rotations about each aggregate's current centroid), every level's W = w D^-1 and the
+        coarsest level's dense inverse (one host round trip, small); with ``estimate`` (the set-up)
+        first each level's weight w = smoothing_weight / rho(D^-1 A)."""
         t0 = time.perf_counter()
         dev, s = self.device, self.precision.scalar
+        if self.rigid:
+            if positions is None:
+                raise ValueError("the rigid-body modes' refresh needs the particles' positions")
+            self.levels[0].positions = positions
         for l, level in enumerate(self.levels):
             A = level.A
             if estimate:
                 level.omega = self.weight / self._rho_dinv_a(level)
-            wp.launch(kernels.weighted_inverse_diagonal, dim=level.n, inputs=[A.offsets, A.columns, A.values,
-                                                                              s(level.omega)],
-                      outputs=[level.winv], device=dev)
-            if l < len(self.levels) - 1:  # P_l = (I - W_l A_l) T_l, then A_(l+1) = P_l^T A_l P_l
+            self._inverse_diagonal(level, level.omega)
+            if l < len(self.levels) - 1:  # T_l (rigid), P_l = (I - W_l A_l) T_l, then A_(l+1) = P_l^T A_l P_l
+                if self.rigid:
+                    self._rigid_tentative(l)
                 level.prolongator.smooth(A.values, level.winv)
                 level.galerkin.apply(A.values)
         coarse = self.levels[-1]
-        nc, A = coarse.n, coarse.A
-        dense = np.zeros((nc, 3, nc, 3))
+        nc, A, bs = coarse.n, coarse.A, coarse.bs
+        dense = np.zeros((nc, bs, nc, bs))
         offsets, columns = A.offsets.numpy()[: nc + 1], A.columns.numpy()[: A.nnz]
         rows = np.repeat(np.arange(nc), np.diff(offsets))
         dense[rows, :, columns, :] = A.values.numpy()[: A.nnz].astype(np.float64)
-        dense = dense.reshape(3 * nc, 3 * nc)
-        # the inverse (an unknown that the level does not reach, an empty row: 0 there)
-        empty = ~dense.any(axis=1)
-        dense[empty, empty] = 1.0
-        inv = np.linalg.inv(dense)
-        inv[empty, :] = 0.0
-        inv[:, empty] = 0.0
-        inv = inv.reshape(nc, 3, nc, 3).transpose(0, 2, 1, 3)
-        coarse.inverse.values.assign(inv.reshape(nc * nc, 3, 3).astype(self.precision.np_dtype))
+        dense = dense.reshape(bs * nc, bs * nc)
+        # the pseudo-inverse (an unknown the level does not reach, a rotation an aggregate does not span:
+        # 0 there)
+        inv = np.linalg.pinv(dense, rcond=1e-10, hermitian=True)
+        inv = inv.reshape(nc, bs, nc, bs).transpose(0, 2, 1, 3)
+        coarse.inverse.values.assign(inv.reshape(nc * nc, bs, bs).astype(self.precision.np_dtype))
         self.refresh_seconds = time.perf_counter() - t0
+
+    def _inverse_diagonal(self, level, omega: float) -> None:
+        """level.winv = omega D^-1 (6x6 blocks: the pseudo-inverse of kernel weighted_inverse_diagonal6)."""
+        A, s = level.A, self.precision.scalar
+        if level.bs == 3:
+            wp.launch(kernels.weighted_inverse_diagonal, dim=level.n, inputs=[A.offsets, A.columns, A.values, s(omega)],
+                      outputs=[level.winv], device=self.device)
+        else:
+            drop = 1e-5 if self.precision.name == "float32" else 1e-12
+            wp.launch(kernels.weighted_inverse_diagonal6, dim=level.n,
+                      inputs=[A.offsets, A.columns, A.values, s(omega), s(drop)], outputs=[level.winv],
+                      device=self.device)
+
+    def _rigid_tentative(self, l: int) -> None:
+        """The next level's positions and spreads (its aggregates' centroids and rms radii) and T_l's
+        blocks of the rigid-body modes, from level l's positions."""
+        level, nxt, dev = self.levels[l], self.levels[l + 1], self.device
+        t_offsets, t_columns, t_values = level.prolongator.t
+        wp.launch(kernels.aggregate_centroids, dim=nxt.n, inputs=[*level.members, level.positions, level.spread],
+                  outputs=[nxt.positions, nxt.spread], device=dev)
+        if l == 0:
+            wp.launch(kernels.rigid_tentative_fine, dim=level.n,
+                      inputs=[t_offsets, t_columns, level.positions, nxt.positions, nxt.spread], outputs=[t_values],
+                      device=dev)
+        else:
+            wp.launch(kernels.rigid_tentative_coarse, dim=level.n,
+                      inputs=[t_offsets, t_columns, level.positions, level.spread, nxt.positions, nxt.spread],
+                      outputs=[t_values], device=dev)
 
     def _rho_dinv_a(self, level, iterations: int = 20, seed: int = 0) -> float:
         """An estimate of the spectral radius of D^-1 A at ``level`` (D: its 3x3 diagonal blocks) by
         power iteration on the device (normalized on the host every 5 iterations), 5% above the last
         Rayleigh quotient."""
         dev, s, A, n = self.device, self.precision.scalar, level.A, level.n
-        wp.launch(kernels.weighted_inverse_diagonal, dim=n, inputs=[A.offsets, A.columns, A.values, s(1.0)],
-                  outputs=[level.winv], device=dev)
-        x = np.random.default_rng(seed).standard_normal((n, 3))
+        self._inverse_diagonal(level, 1.0)
+        x = np.random.default_rng(seed).standard_normal((n, level.bs))
         level.x.assign(x.astype(self.precision.np_dtype))
         lam = 1.0
         for k in range(iterations):
@@ -339,6 +440,11 @@ class Multigrid:
         level.x.zero_()
         level.y.zero_()
         return 1.05 * lam
+
+    @property
+    def block_sizes(self) -> list[int]:
+        """Each level's unknowns a node (3: the finest level; 6: rigid-body modes' coarse levels)."""
+        return [level.bs for level in self.levels]
 
     def apply(self, r: wp.array, z: wp.array) -> None:
         """z = B r, one V-cycle (B symmetric positive definite on the free subspace; nailed rows 0)."""
@@ -517,15 +623,16 @@ def multigrid_pays(system, dt: float) -> bool:
     return True
 
 
-def hierarchy(mg: "Multigrid | None", system, matrix, refresh_every: int) -> "Multigrid":
-    """The multigrid of ``matrix`` (just filled at the step's state): ``mg`` if it was built for the same
-    matrix and nails, refreshed every ``refresh_every`` calls, else a new one."""
+def hierarchy(mg: "Multigrid | None", system, matrix, refresh_every: int, positions: wp.array) -> "Multigrid":
+    """The multigrid of ``matrix`` (just filled at the step's state, whose particle ``positions`` they
+    are): ``mg`` if it was built for the same matrix and nails, refreshed every ``refresh_every``
+    calls, else a new one."""
     key = (id(matrix), getattr(system, "_nail_version", 0), getattr(system, "_param_version", 0))
     if mg is None or mg.key != key or mg.matrix is not matrix:
-        mg = Multigrid(matrix, system.free, **OPTIONS)
+        mg = Multigrid(matrix, system.free, positions, **OPTIONS)
         mg.key = key
         return mg
     mg.calls += 1
     if mg.calls % refresh_every == 0:
-        mg.refresh()
+        mg.refresh(positions)
     return mg

@@ -43,12 +43,22 @@ def test_both_preconditioners_reach_the_tolerance(precision, preconditioner):
         assert residual <= (4.0 if precision == "float32" else 1.5) * tol, (residual, iterations)
 
 
-def test_vcycle_is_symmetric_positive_definite():
+def _positions(system, state):
+    return system.views(state)[0]
+
+
+@pytest.mark.parametrize("near_null", ["rigid", "translations"])
+@pytest.mark.parametrize("deformed", [False, True])
+def test_vcycle_is_symmetric_positive_definite(near_null, deformed):
     system = _cloth(32, "float64")
-    state = system.get_state()
     h = 200.0 / system.omega_max()
-    mg = Multigrid(system.system_matrix(state, -h * h, -h), system.free)
+    if deformed:  # a cloth that has swung down and folded: the rotations about moved centroids
+        system.run(pd.ImplicitEuler(preconditioner="jacobi", max_iter=3000), 10 * h, 6)
+    state = system.get_state()
+    mg = Multigrid(system.system_matrix(state, -h * h, -h), system.free, _positions(system, state),
+                   near_null=near_null)
     assert len(mg.levels) >= 2
+    assert mg.block_sizes[1] == (6 if near_null == "rigid" else 3)
     n = system.particle_count
     free = system.free.numpy()[:, None]
     rng = np.random.default_rng(3)

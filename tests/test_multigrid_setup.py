@@ -25,14 +25,16 @@ def _hierarchy(size=24):
     state = system.get_state()
     h = 200.0 / system.omega_max()
     matrix = system.system_matrix(state, -h * h, -h)
-    return system, state, h, matrix, Multigrid(matrix, system.free, max_coarse=16)
+    return system, state, h, matrix, Multigrid(matrix, system.free, system.views(state)[0], max_coarse=16)
 
 
 def _scipy(m):
-    """A warp.sparse BSR matrix of 3x3 blocks as a scipy BSR matrix (float64)."""
+    """A warp.sparse BSR matrix (blocks of any shape) as a scipy BSR matrix (float64)."""
     k = m.nnz
-    return scipy.sparse.bsr_matrix((m.values.numpy()[:k].astype(np.float64), m.columns.numpy()[:k],
-                                    m.offsets.numpy()[: m.nrow + 1]), shape=(3 * m.nrow, 3 * m.ncol))
+    values = m.values.numpy()[:k].astype(np.float64)
+    r, c = values.shape[1:]
+    return scipy.sparse.bsr_matrix((values, m.columns.numpy()[:k], m.offsets.numpy()[: m.nrow + 1]),
+                                   shape=(r * m.nrow, c * m.ncol))
 
 
 def test_tentative_prolongator_is_pyamgs_fit_candidates():
@@ -69,10 +71,53 @@ def test_galerkin_operators_are_ptap_of_the_prolongators():
         assert np.allclose(coarse.toarray(), ref, rtol=0, atol=1e-12 * np.abs(ref).max())
         # P = (I - W A) T: W the level's weighted inverse diagonal
         T = level.prolongator.t
-        Tm = scipy.sparse.bsr_matrix((T[2].numpy(), T[1].numpy(), T[0].numpy()), shape=P.shape).toarray()
+        Tm = scipy.sparse.bsr_matrix((T[2].numpy().astype(np.float64), T[1].numpy(), T[0].numpy()),
+                                     shape=P.shape).toarray()
         W = scipy.sparse.block_diag(list(level.winv.numpy())).toarray()
         assert np.allclose(P.toarray(), Tm - W @ A.toarray() @ Tm, atol=1e-12 * np.abs(Tm).max())
         A = coarse
+
+
+def test_rigid_tentative_spans_each_aggregates_rigid_body_modes():
+    """T_l's columns of an aggregate span the rigid-body modes (translations, rotations about any point)
+    of the aggregate's nodes at the current positions: PyAMG's fit_candidates of those modes spans the
+    same space; at the coarse levels, the coarse image of the finest level's rigid-body modes."""
+    system, state, h, matrix, mg = _hierarchy()
+    x = system.views(state)[0].numpy().astype(np.float64)
+    x = x + 0.05 * np.sin(7.0 * x[:, [2, 0, 1]])  # a curved cloth: the modes follow the current positions
+    mg.refresh(wp.array(x, dtype=wp.vec3d, device="cpu"))
+    n = len(x)
+    r = x - np.array([0.3, -0.2, 0.1])
+    rigid = np.zeros((n, 3, 6))  # u = t + theta x r, the 6 modes' displacements
+    rigid[:, :, :3] = np.eye(3)
+    rigid[:, 0, 4], rigid[:, 0, 5] = r[:, 2], -r[:, 1]
+    rigid[:, 1, 3], rigid[:, 1, 5] = -r[:, 2], r[:, 0]
+    rigid[:, 2, 3], rigid[:, 2, 4] = r[:, 1], -r[:, 0]
+    B = rigid.reshape(3 * n, 6)
+    prolong = np.eye(3 * n)
+    for l, level in enumerate(mg.levels[:-1]):
+        T = level.prolongator.t
+        Tm = scipy.sparse.bsr_matrix((T[2].numpy().astype(np.float64), T[1].numpy(), T[0].numpy()),
+                                     shape=(level.bs * level.n, 6 * mg.levels[l + 1].n)).toarray()
+        prolong = prolong @ Tm  # the finest nodes' displacements of level l + 1's unknowns
+        members = np.flatnonzero(np.abs(prolong).sum(axis=1) > 0)
+        # the finest level's rigid-body modes are in the range of the tentative prolongators so far
+        coef, *_ = np.linalg.lstsq(prolong[members], B[members], rcond=None)
+        assert np.allclose(prolong[members] @ coef, B[members], atol=1e-10), l
+        if l == 0:  # per aggregate, the same span as PyAMG's fit_candidates of the modes
+            aggregate = np.full(n, -1)
+            rows, cols = np.nonzero(np.abs(Tm[:, ::6][::3]) > 0)
+            aggregate[rows] = cols
+            inside = aggregate >= 0
+            agg = scipy.sparse.csr_array((np.ones(inside.sum()), (np.flatnonzero(inside), aggregate[inside])),
+                                         shape=(n, mg.levels[1].n))
+            Q, _ = pyamg.aggregation.fit_candidates(agg, B)
+            Q = Q.toarray()
+            for a in range(mg.levels[1].n):
+                dofs = np.flatnonzero(np.repeat(aggregate == a, 3))
+                mine, theirs = Tm[dofs][:, 6 * a: 6 * a + 6], Q[dofs][:, 6 * a: 6 * a + 6]
+                rank = np.linalg.matrix_rank(np.hstack([mine, theirs]), tol=1e-9)
+                assert rank == np.linalg.matrix_rank(mine, tol=1e-9) == np.linalg.matrix_rank(theirs, tol=1e-9), a
 
 
 def test_smoother_weights_follow_a_host_power_iteration():
@@ -113,11 +158,13 @@ def test_matrix_free_finest_level_gives_the_assembled_vcycle():
         assert np.all(a[free[:, 0] == 0.0] == 0.0)
 
 
-def test_device_loop_gives_the_host_loops_bits():
+def test_device_loop_gives_the_host_loops_bits(monkeypatch):
     from particledyn.solvers.cg import conditional_graphs
 
     if not conditional_graphs("cpu"):
         pytest.skip("this Warp has no while graphs on the CPU")
+    # the CPU graph loop runs the translations' hierarchy (the rigid-body modes' runs the host loop there)
+    monkeypatch.setitem(mgmod.OPTIONS, "near_null", "translations")
     a, b = _cloth(24, "float32"), _cloth(24, "float32")
     h = 200.0 / a.omega_max()
     graph, host = ImplicitEuler(preconditioner="multigrid"), ImplicitEuler(preconditioner="multigrid")

@@ -243,73 +243,88 @@ def find_column(columns: wp.array(dtype=wp.int32), lo: int, hi: int, c: int):
     return found
 
 
-def _make_sparse_product_rows(transposed: bool):
-    """The row-wise sparse product C = L R on C's fixed pattern (L's blocks transposed where
-    ``transposed``: the restriction's P^T (A P))."""
+def _make_sparse_product(transposed: bool):
+    """(product_block, sparse_product_blocks): one block of C = L R and the kernel of all of C on its
+    fixed pattern, one thread per block (L's blocks transposed where ``transposed``: the restriction's
+    P^T (A P), L's rows then P's columns)."""
 
-    # C_is = sum over row i's blocks k of L (column j_k) of L_k R_(j_k, c_s)   (L_k = values[blocks[k]],
-    # transposed if transposed; C on its fixed pattern; one thread per row of C, a fixed order)
-    def sparse_product_rows(
+    # (L R)_(i, c) = zero + sum over row i's blocks k of L (column j_k) of L_k R_(j_k, c), in L's row
+    # order (L_k = l_values[l_blocks[k]], transposed where transposed; R_(j, c) found by binary search
+    # in R's sorted row j, 0 where absent)
+    def product_block(l_offsets: wp.array(dtype=wp.int32), l_columns: wp.array(dtype=wp.int32),
+                      l_blocks: wp.array(dtype=wp.int32), l_values: wp.array(dtype=Any),
+                      r_offsets: wp.array(dtype=wp.int32), r_columns: wp.array(dtype=wp.int32),
+                      r_values: wp.array(dtype=Any), i: int, c: int, zero: Any):
+        acc = zero
+        for k in range(l_offsets[i], l_offsets[i + 1]):
+            j = l_columns[k]
+            m = find_column(r_columns, r_offsets[j], r_offsets[j + 1], c)
+            if m >= 0:
+                if wp.static(transposed):
+                    acc = acc + wp.transpose(l_values[l_blocks[k]]) * r_values[m]
+                else:
+                    acc = acc + l_values[l_blocks[k]] * r_values[m]
+        return acc
+
+    name = "transposed_" if transposed else ""
+    block = wp.func(product_block, name=f"{name}product_block")
+
+    # C_s = (L R)_(rows_s, columns_s)   (one thread per block s of C)
+    def sparse_product_blocks(
         # Model:
+        c_rows: wp.array(dtype=wp.int32),
+        c_columns: wp.array(dtype=wp.int32),
         l_offsets: wp.array(dtype=wp.int32),
         l_columns: wp.array(dtype=wp.int32),
         l_blocks: wp.array(dtype=wp.int32),
         r_offsets: wp.array(dtype=wp.int32),
         r_columns: wp.array(dtype=wp.int32),
-        c_offsets: wp.array(dtype=wp.int32),
-        c_columns: wp.array(dtype=wp.int32),
         # State in:
         l_values: wp.array(dtype=Any),
         r_values: wp.array(dtype=Any),
         # out:
         c_out: wp.array(dtype=Any),
     ):
-        i = wp.tid()
-        lo = c_offsets[i]
-        hi = c_offsets[i + 1]
-        for s in range(lo, hi):
-            c_out[s] = type(c_out[s])()
-        for k in range(l_offsets[i], l_offsets[i + 1]):
-            if wp.static(transposed):
-                a = wp.transpose(l_values[l_blocks[k]])
-            else:
-                a = l_values[l_blocks[k]]
-            j = l_columns[k]
-            for m in range(r_offsets[j], r_offsets[j + 1]):
-                s = find_column(c_columns, lo, hi, r_columns[m])
-                c_out[s] = c_out[s] + a * r_values[m]
+        s = wp.tid()
+        c_out[s] = block(l_offsets, l_columns, l_blocks, l_values, r_offsets, r_columns, r_values, c_rows[s],
+                         c_columns[s], type(c_out[s])())
 
-    return wp.kernel(sparse_product_rows, name="sparse_transposed_product_rows" if transposed else None)
+    return block, wp.kernel(sparse_product_blocks, name=f"sparse_{name}product_blocks")
 
 
-sparse_product_rows = _make_sparse_product_rows(False)
-sparse_transposed_product_rows = _make_sparse_product_rows(True)
+product_block, sparse_product_blocks = _make_sparse_product(False)
+_, sparse_transposed_product_blocks = _make_sparse_product(True)
 
 
-# P_is = T_is - W_i (A T)_is   (P = (I - w D^-1 A) T on the pattern of A T, whose products are in
-# p_out on entry; T_is = 0 where T has no block)
+# P_s = T_(i, c) - W_i (A T)_(i, c)   (i = p_rows_s, c = p_columns_s: the smoothed prolongator
+# (I - w D^-1 A) T on the pattern of A T, one thread per block; T_(i, c) = 0 where T has none)
 @wp.kernel
-def smooth_prolongator(
+def smoothed_prolongator_blocks(
     # Model:
-    p_offsets: wp.array(dtype=wp.int32),
+    p_rows: wp.array(dtype=wp.int32),
     p_columns: wp.array(dtype=wp.int32),
+    a_offsets: wp.array(dtype=wp.int32),
+    a_columns: wp.array(dtype=wp.int32),
+    a_blocks: wp.array(dtype=wp.int32),
     t_offsets: wp.array(dtype=wp.int32),
     t_columns: wp.array(dtype=wp.int32),
-    t_values: wp.array(dtype=Any),
     # State in:
+    a_values: wp.array(dtype=Any),
+    t_values: wp.array(dtype=Any),
     winv: wp.array(dtype=Any),
     # out:
     p_out: wp.array(dtype=Any),
 ):
-    i = wp.tid()
-    lo = p_offsets[i]
-    hi = p_offsets[i + 1]
-    w = winv[i]
-    for s in range(lo, hi):
-        p_out[s] = -(w * p_out[s])
-    for m in range(t_offsets[i], t_offsets[i + 1]):
-        s = find_column(p_columns, lo, hi, t_columns[m])
-        p_out[s] = p_out[s] + t_values[m]
+    s = wp.tid()
+    i = p_rows[s]
+    c = p_columns[s]
+    at = product_block(a_offsets, a_columns, a_blocks, a_values, t_offsets, t_columns, t_values, i, c,
+                       type(p_out[s])())
+    p = -(winv[i] * at)
+    m = find_column(t_columns, t_offsets[i], t_offsets[i + 1], c)
+    if m >= 0:
+        p = p + t_values[m]
+    p_out[s] = p
 
 
 # x_J = sum over the blocks k of P's column J (rows i_k) of P_k^T y_(i_k)   (the restriction R = P^T,

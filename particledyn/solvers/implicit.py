@@ -283,7 +283,9 @@ class ImplicitEuler(Solver):
             body = [*product, pcg.alpha_launch, pcg.update_launch, *vcycle, rz, pcg.beta_launch,
                     pcg.direction_launch]
             every = self.check_every or (1 if dev.is_cpu else 4)
-            graph = self.graph_loop and conditional_graphs(dev)
+            # (on the CPU the rigid-body modes' V-cycle runs the host loop: a second system's CPU graph of
+            # it did not converge and corrupted the heap in this Warp; CUDA graphs are not affected)
+            graph = self.graph_loop and conditional_graphs(dev) and not (dev.is_cpu and mg.rigid)
             # the loop as a graph's while node where the device has them (no host reads), else the host's
             loop = pcg.loop(body, every=every) if graph else (lambda: pcg.run_host(body, every))
             got = self._mg_loop = (key, vcycle, first, loop)

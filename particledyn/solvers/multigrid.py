@@ -157,8 +157,9 @@ def _bsr(nrow, ncol, offsets, columns, block, device):
 
 class _Galerkin:
     """A_c = P^T (A P) for a fixed pattern of A and of P: the patterns of A P and A_c by scipy's symbolic
-    product, then two row-wise products on the device (kernel sparse_product_rows: one thread per
-    row, the row's products in a fixed order, no float atomics) at each :meth:`apply`."""
+    product, then two products on the device (kernels sparse_product_blocks and
+    sparse_transposed_product_blocks: one thread per block of the result, its terms in a fixed
+    order, no float atomics) at each :meth:`launches`."""
 
     def __init__(self, a_offsets, a_columns, pro, coarse_block, device):
         n, nc = len(a_offsets) - 1, pro.nc
@@ -169,29 +170,30 @@ class _Galerkin:
         dev = device
         self.a = (_ints(a_offsets, dev), _ints(a_columns, dev), _ints(np.arange(len(a_columns)), dev))
         self.ap = (_ints(ap_offsets, dev), _ints(ap_columns, dev))
+        self.ap_rows = _ints(np.repeat(np.arange(n), np.diff(ap_offsets)), dev)
+        self.c_rows = _ints(np.repeat(np.arange(nc), np.diff(c_offsets)), dev)
         self.pro = pro
         self.ap_values = wp.zeros(len(ap_columns), dtype=pro.matrix.values.dtype, device=dev)
         self.coarse_offsets, self.coarse_columns = c_offsets, c_columns
         self.coarse = _bsr(nc, nc, c_offsets, c_columns, coarse_block, dev)
         self.n, self.nc = n, nc
 
-    def apply(self, a_values: wp.array) -> None:
-        """coarse.values = P^T A P for A's current values."""
-        dev, pro, c = a_values.device, self.pro, self.coarse
-        wp.launch(kernels.sparse_product_rows, dim=self.n,
-                  inputs=[*self.a, pro.matrix.offsets, pro.matrix.columns, *self.ap, a_values, pro.matrix.values],
-                  outputs=[self.ap_values], device=dev)
-        wp.launch(kernels.sparse_transposed_product_rows, dim=self.nc,
-                  inputs=[*pro.transpose, *self.ap, c.offsets, c.columns, pro.matrix.values, self.ap_values],
-                  outputs=[c.values], device=dev)
+    def launches(self, a_values: wp.array, launch) -> None:
+        """coarse.values = P^T A P for A's current values, by ``launch(kernel, dim, inputs, outputs)``."""
+        pro, c = self.pro, self.coarse
+        launch(kernels.sparse_product_blocks, len(self.ap_values),
+               [self.ap_rows, self.ap[1], *self.a, pro.matrix.offsets, pro.matrix.columns, a_values, pro.matrix.values],
+               [self.ap_values])
+        launch(kernels.sparse_transposed_product_blocks, c.nnz,
+               [self.c_rows, c.columns, *pro.transpose, *self.ap, pro.matrix.values, self.ap_values], [c.values])
 
 
 class _Prolongator:
     """P = (I - W A) T on the fixed pattern of A T (T: the tentative prolongator on the pattern
     ``t_ptr``, ``t_cols``, its blocks ``t_values``: fixed for the translations, refilled from the
     positions at each refresh for the rigid-body modes; W = w D^-1 of the level), recomputed on the
-    device at each refresh (kernels sparse_product_rows, then smooth_prolongator), and the plan of its
-    transpose for the restriction (kernel transposed_product)."""
+    device at each refresh (kernel smoothed_prolongator_blocks), and the plan of its transpose for
+    the restriction (kernel transposed_product)."""
 
     def __init__(self, a_offsets, a_columns, t_ptr, t_cols, t_values, nc, device):
         n = len(t_ptr) - 1
@@ -203,20 +205,18 @@ class _Prolongator:
         self.t = (_ints(t_ptr, dev), _ints(t_cols, dev), t_values)
         self.matrix = _bsr(n, nc, offsets, cols, t_values.dtype, dev)
         rows = np.repeat(np.arange(n), np.diff(offsets))
+        self.rows = _ints(rows, dev)
         by_col = np.argsort(cols, kind="stable")                         # the transpose: P's blocks by column
         t_offsets = np.zeros(nc + 1, dtype=np.int64)
         np.cumsum(np.bincount(cols, minlength=nc), out=t_offsets[1:])
         self.transpose = (_ints(t_offsets, dev), _ints(rows[by_col], dev), _ints(by_col, dev))
         self.nnz, self.n = len(cols), n
 
-    def smooth(self, a_values: wp.array, winv: wp.array) -> None:
-        """matrix.values = (I - W A) T for A's current values."""
-        dev, m = a_values.device, self.matrix
-        wp.launch(kernels.sparse_product_rows, dim=self.n,
-                  inputs=[*self.a, self.t[0], self.t[1], m.offsets, m.columns, a_values, self.t[2]],
-                  outputs=[m.values], device=dev)
-        wp.launch(kernels.smooth_prolongator, dim=self.n, inputs=[m.offsets, m.columns, *self.t, winv],
-                  outputs=[m.values], device=dev)
+    def launches(self, a_values: wp.array, winv: wp.array, launch) -> None:
+        """matrix.values = (I - W A) T for A's current values, by ``launch``."""
+        m = self.matrix
+        launch(kernels.smoothed_prolongator_blocks, self.nnz,
+               [self.rows, m.columns, *self.a, self.t[0], self.t[1], a_values, self.t[2], winv], [m.values])
 
     def restrict(self, y: wp.array, out: wp.array) -> None:
         """out = P^T y."""
@@ -321,6 +321,7 @@ class Multigrid:
             wp.zeros(nc * nc, dtype=_block(bs, bs, p), device=dev), prune_numerical_zeros=False)
         self.matrix, self.key, self.calls = matrix, None, 0
         self.fine = None
+        self._refresh_launches = None
         self.refresh_seconds = 0.0
         self.plan_seconds = time.perf_counter() - t0
         self.refresh(positions, estimate=True)
@@ -358,23 +359,46 @@ class Multigrid:
         the rigid-body modes, the tentative prolongators from the particles' ``positions``, shape [n]
         vec3: the rotations about each aggregate's current centroid), every level's W = w D^-1 and the
         coarsest level's dense inverse (one host round trip, small); with ``estimate`` (the set-up)
-        first each level's weight w = smoothing_weight / rho(D^-1 A)."""
+        first each level's weight w = smoothing_weight / rho(D^-1 A). The device's launches are
+        recorded at the first refresh after the set-up and replayed (no per-launch argument parsing)."""
         t0 = time.perf_counter()
-        dev, s = self.device, self.precision.scalar
         if self.rigid:
             if positions is None:
                 raise ValueError("the rigid-body modes' refresh needs the particles' positions")
-            self.levels[0].positions = positions
+            level0 = self.levels[0]
+            if level0.positions is None:
+                level0.positions = wp.empty_like(positions)
+            wp.copy(level0.positions, positions)
+        if estimate:
+            self._device_refresh(self._run, estimate=True)
+        else:
+            if getattr(self, "_refresh_launches", None) is None:
+                launches = []
+                self._device_refresh(self._recorder(launches))
+                self._refresh_launches = launches
+            for launch in self._refresh_launches:
+                launch()
+        self._coarse_inverse()
+        self.refresh_seconds = time.perf_counter() - t0
+
+    def _device_refresh(self, launch, estimate: bool = False) -> None:
+        """The refresh's device work level by level, by ``launch(kernel, dim, inputs, outputs)``: W_l,
+        T_l (rigid-body modes), P_l, A_(l+1); with ``estimate`` (launches run, not recorded) each
+        level's smoother weight first."""
         for l, level in enumerate(self.levels):
             A = level.A
             if estimate:
                 level.omega = self.weight / self._rho_dinv_a(level)
-            self._inverse_diagonal(level, level.omega)
+            self._inverse_diagonal(level, level.omega, launch)
             if l < len(self.levels) - 1:  # T_l (rigid), P_l = (I - W_l A_l) T_l, then A_(l+1) = P_l^T A_l P_l
                 if self.rigid:
-                    self._rigid_tentative(l)
-                level.prolongator.smooth(A.values, level.winv)
-                level.galerkin.apply(A.values)
+                    self._rigid_tentative(l, launch)
+                level.prolongator.launches(A.values, level.winv, launch)
+                level.galerkin.launches(A.values, launch)
+
+    def _coarse_inverse(self) -> None:
+        """The coarsest level's dense inverse, on the host in float64 (the pseudo-inverse: an unknown
+        the level does not reach, a rotation an aggregate does not span, 0 there)."""
         coarse = self.levels[-1]
         nc, A, bs = coarse.n, coarse.A, coarse.bs
         dense = np.zeros((nc, bs, nc, bs))
@@ -382,40 +406,47 @@ class Multigrid:
         rows = np.repeat(np.arange(nc), np.diff(offsets))
         dense[rows, :, columns, :] = A.values.numpy()[: A.nnz].astype(np.float64)
         dense = dense.reshape(bs * nc, bs * nc)
-        # the pseudo-inverse (an unknown the level does not reach, a rotation an aggregate does not span:
-        # 0 there)
         inv = np.linalg.pinv(dense, rcond=1e-10, hermitian=True)
         inv = inv.reshape(nc, bs, nc, bs).transpose(0, 2, 1, 3)
         coarse.inverse.values.assign(inv.reshape(nc * nc, bs, bs).astype(self.precision.np_dtype))
-        self.refresh_seconds = time.perf_counter() - t0
 
-    def _inverse_diagonal(self, level, omega: float) -> None:
+    def _recorder(self, launches: list):
+        """A ``launch(kernel, dim, inputs, outputs)`` that records into ``launches`` (kernel None: zero
+        inputs[0])."""
+
+        def record(kernel, dim, inputs, outputs):
+            if kernel is None:
+                launches.append(inputs[0].zero_)
+                return
+            launches.append(wp.launch(kernel, dim=dim, inputs=inputs, outputs=outputs, device=self.device,
+                                      record_cmd=True).launch)
+
+        return record
+
+    def _inverse_diagonal(self, level, omega: float, launch=None) -> None:
         """level.winv = omega D^-1 (6x6 blocks: the pseudo-inverse of kernel weighted_inverse_diagonal6)."""
         A, s = level.A, self.precision.scalar
+        launch = launch or self._run
         if level.bs == 3:
-            wp.launch(kernels.weighted_inverse_diagonal, dim=level.n, inputs=[A.offsets, A.columns, A.values, s(omega)],
-                      outputs=[level.winv], device=self.device)
+            launch(kernels.weighted_inverse_diagonal, level.n, [A.offsets, A.columns, A.values, s(omega)], [level.winv])
         else:
             drop = 1e-5 if self.precision.name == "float32" else 1e-12
-            wp.launch(kernels.weighted_inverse_diagonal6, dim=level.n,
-                      inputs=[A.offsets, A.columns, A.values, s(omega), s(drop)], outputs=[level.winv],
-                      device=self.device)
+            launch(kernels.weighted_inverse_diagonal6, level.n, [A.offsets, A.columns, A.values, s(omega), s(drop)],
+                   [level.winv])
 
-    def _rigid_tentative(self, l: int) -> None:
+    def _rigid_tentative(self, l: int, launch) -> None:
         """The next level's positions and spreads (its aggregates' centroids and rms radii) and T_l's
         blocks of the rigid-body modes, from level l's positions."""
-        level, nxt, dev = self.levels[l], self.levels[l + 1], self.device
+        level, nxt = self.levels[l], self.levels[l + 1]
         t_offsets, t_columns, t_values = level.prolongator.t
-        wp.launch(kernels.aggregate_centroids, dim=nxt.n, inputs=[*level.members, level.positions, level.spread],
-                  outputs=[nxt.positions, nxt.spread], device=dev)
+        launch(kernels.aggregate_centroids, nxt.n, [*level.members, level.positions, level.spread],
+               [nxt.positions, nxt.spread])
         if l == 0:
-            wp.launch(kernels.rigid_tentative_fine, dim=level.n,
-                      inputs=[t_offsets, t_columns, level.positions, nxt.positions, nxt.spread], outputs=[t_values],
-                      device=dev)
+            launch(kernels.rigid_tentative_fine, level.n, [t_offsets, t_columns, level.positions, nxt.positions,
+                                                           nxt.spread], [t_values])
         else:
-            wp.launch(kernels.rigid_tentative_coarse, dim=level.n,
-                      inputs=[t_offsets, t_columns, level.positions, level.spread, nxt.positions, nxt.spread],
-                      outputs=[t_values], device=dev)
+            launch(kernels.rigid_tentative_coarse, level.n, [t_offsets, t_columns, level.positions, level.spread,
+                                                             nxt.positions, nxt.spread], [t_values])
 
     def _rho_dinv_a(self, level, iterations: int = 20, seed: int = 0) -> float:
         """An estimate of the spectral radius of D^-1 A at ``level`` (D: its 3x3 diagonal blocks) by
@@ -460,14 +491,7 @@ class Multigrid:
         if got is not None and got[0] == key:
             return got[1]
         launches = []
-
-        def record(kernel, dim, inputs, outputs):
-            if kernel is None:
-                launches.append(inputs[0].zero_)
-                return
-            launches.append(wp.launch(kernel, dim=dim, inputs=inputs, outputs=outputs, device=self.device,
-                                      record_cmd=True).launch)
-
+        record = self._recorder(launches)
         self._cycle(0, r, z, record)
         record(kernels.filter_vector, self.levels[0].n, [self.free], [z])
         self._recorded = (key, launches)

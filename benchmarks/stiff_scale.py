@@ -3,6 +3,11 @@ multigrid preconditioner, and the hierarchy's set-up time and memory (hanging cl
 
     python benchmarks/stiff_scale.py --device cuda:0
     python benchmarks/stiff_scale.py --device cpu --sizes 32 64 128 256 --steps 5
+    python benchmarks/stiff_scale.py --device cuda:0 --motion --sizes 128 256 512 1024 --omega-dt 200
+
+With ``--motion`` each row is the real motion instead: the cloth from rest for ``--seconds`` of
+simulated time (at most ``--max-steps`` steps), CG iterations per step mean / max / last over it,
+the mean step time, and for the multigrid its set-up and mean refresh time.
 
 For each size and each omega_max dt (and one step per frame, dt = 1/60 s) it runs ``--steps``
 implicit Euler steps after one warm-up step (compilation and set-up excluded from the step times)
@@ -39,13 +44,14 @@ def vcycle_floor(mg, matrix_free: bool | None = None) -> tuple[int, int]:
     finest level's smoother and residual matrix-free where ``matrix_free`` (default: where the
     solve has the system's matrix-free product, ``mg.fine``)."""
     s = mg.precision.np_dtype().itemsize
-    block, vec = 9 * s + 4, 3 * s
     if matrix_free is None:
         matrix_free = getattr(mg, "fine", None) is not None
     total, launches = 0, 1  # the filter
     levels = mg.levels
     for l, level in enumerate(levels[:-1]):
         n, A, P = level.n, level.A, level.P
+        bs, bc = level.bs, levels[l + 1].bs
+        block, vec, cvec, pblock = bs * bs * s + 4, bs * s, bc * s, bs * bc * s + 4
         R = P  # the restriction gathers P^T from P's blocks (and an int32 block index each)
         nc = levels[l + 1].n
         a = A.nnz * block + 4 * (n + 1)
@@ -53,14 +59,15 @@ def vcycle_floor(mg, matrix_free: bool | None = None) -> tuple[int, int]:
             a = fine_product_bytes(mg, s) - n * 2 * vec
         sweeps = mg.level_sweeps(l)
         # pre: the first sweep from 0 (W, b -> x), sweeps - 1 full; residual; restrict; prolong; post sweeps
-        total += n * (9 * s + 2 * vec)
-        total += (sweeps - 1 + 1 + sweeps) * (a + n * (9 * s + 3 * vec))
-        total += R.nnz * block + 4 * (nc + 1) + n * vec + nc * vec
-        total += P.nnz * block + 4 * (n + 1) + nc * vec + 2 * n * vec
+        total += n * (bs * bs * s + 2 * vec)
+        total += (sweeps - 1 + 1 + sweeps) * (a + n * (bs * bs * s + 3 * vec))
+        total += R.nnz * (pblock + 4) + 4 * (nc + 1) + n * vec + nc * cvec
+        total += P.nnz * pblock + 4 * (n + 1) + nc * cvec + 2 * n * vec
         launches += 2 + 2 * sweeps + 1
-    nc = levels[-1].n
-    total += nc * nc * block + 2 * nc * vec
-    return total + levels[0].n * (vec + s), launches + 1
+    coarse = levels[-1]
+    nc, bs = coarse.n, coarse.bs
+    total += nc * nc * (bs * bs * s + 4) + 2 * nc * bs * s
+    return total + levels[0].n * (3 * s + s), launches + 1
 
 
 def iteration_floor(mg, matrix_free: bool | None = None) -> tuple[int, int]:
@@ -107,6 +114,62 @@ def run(size: int, omega_dt: float | None, preconditioner: str, steps: int, devi
     return row
 
 
+def motion(size: int, omega_dt: float | None, preconditioner: str, seconds: float, max_steps: int, device: str,
+           max_iter: int, refresh_every: int) -> dict:
+    """The real motion: hanging-cloth from rest for ``seconds`` of simulated time (at most ``max_steps``
+    steps), every step's CG iterations; the multigrid's set-up and mean refresh time."""
+    system = get_scene("hanging-cloth").builder(size=size).build(device=device)
+    w = system.omega_max()
+    h = FRAME_DT if omega_dt is None else omega_dt / w
+    steps = max(1, min(int(max_steps), round(seconds / h)))
+    solver = pd.ImplicitEuler(preconditioner=preconditioner, max_iter=max_iter, refresh_every=refresh_every)
+    row = {"size": size, "omega_dt": w * h, "dt": h, "pc": preconditioner, "steps": steps, "seconds": steps * h}
+    iterations, times, refresh = [], [], []
+    try:
+        t0 = time.perf_counter()
+        system.run(solver, h, 1)
+        wp.synchronize_device(device)
+        row["first"] = time.perf_counter() - t0
+        iterations.append(solver.last_iterations)
+        mg = getattr(solver, "_mg", None) if solver.uses_multigrid(system, h) else None
+        for _ in range(steps - 1):
+            t = time.perf_counter()
+            system.run(solver, h, 1)
+            wp.synchronize_device(device)
+            times.append(time.perf_counter() - t)
+            iterations.append(solver.last_iterations)
+            if mg is not None:
+                refresh.append(mg.refresh_seconds)
+    except pd.InstabilityError as e:
+        row["failed"] = f"step {len(iterations)}: " + (str(e).split(":")[1][:60] if ":" in str(e) else str(e)[:60])
+        return row
+    row.update(mean=float(np.mean(iterations)), max=int(max(iterations)), last=iterations[-1],
+               step=float(np.mean(times)) if times else float("nan"))
+    if mg is not None:
+        row.update(levels=[level.n for level in mg.levels], bs=mg.block_sizes, setup=mg.setup_seconds,
+                   refresh=float(np.mean(refresh)) if refresh else mg.refresh_seconds)
+    return row
+
+
+def main_motion(args) -> None:
+    print(f"hanging-cloth from rest, the first {args.seconds:g} s (at most {args.max_steps} steps), float32, "
+          f"refresh every {args.refresh_every} step(s), device {args.device} ({wp.get_device(args.device).name})\n")
+    print("| size | omega_max dt | dt [s] | preconditioner | steps (simulated s) | CG iterations mean / max / last | "
+          "per step [ms] | levels (unknowns a node) | set-up [s] | refresh [ms] |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    for size in args.sizes:
+        for odt in [*args.omega_dt, None]:
+            for pc in args.preconditioners:
+                r = motion(size, odt, pc, args.seconds, args.max_steps, args.device, args.max_iter, args.refresh_every)
+                head = f"| {size} | {r['omega_dt']:.0f} | {r['dt']:.3g} | {pc} | {r['steps']} ({r['seconds']:.2f}) |"
+                if "failed" in r:
+                    print(f"{head} did not converge at {r['failed']} | | | | |", flush=True)
+                    continue
+                mg = (f" {r['levels']} ({'/'.join(map(str, r['bs']))}) | {r['setup']:.2f} | {1e3 * r['refresh']:.1f} |"
+                      if "levels" in r else " | | |")
+                print(f"{head} {r['mean']:.1f} / {r['max']} / {r['last']} | {1e3 * r['step']:.2f} |{mg}", flush=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--device", default="cpu")
@@ -116,8 +179,16 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=10)
     ap.add_argument("--max-iter", type=int, default=2000)
     ap.add_argument("--preconditioners", nargs="+", default=["jacobi", "multigrid"])
+    ap.add_argument("--motion", action="store_true",
+                    help="the real motion from rest: iterations mean / max over the first --seconds of it")
+    ap.add_argument("--seconds", type=float, default=1.0, help="simulated time of --motion [s]")
+    ap.add_argument("--max-steps", type=int, default=240, help="most steps of one --motion row")
+    ap.add_argument("--refresh-every", type=int, default=1, help="steps between the multigrid's refreshes")
     args = ap.parse_args()
     pd.init_warp() if hasattr(pd, "init_warp") else wp.init()
+    if args.motion:
+        main_motion(args)
+        return
     print(f"hanging-cloth, float32, {args.steps} steps after one, device {args.device} "
           f"({wp.get_device(args.device).name})\n")
     print("| size | omega_max dt | dt [s] | preconditioner | CG iterations mean / max | per step [ms] | levels | "

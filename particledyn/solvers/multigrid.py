@@ -125,6 +125,32 @@ def _rigid_pattern(aggregate: np.ndarray, nc: int):
     return t_offsets, t_columns, member_offsets, members
 
 
+def _spd_inverse(a: np.ndarray) -> np.ndarray:
+    """The inverse of a symmetric positive semidefinite matrix on the subspace it reaches (an unknown
+    with an empty row: 0 in the inverse), by a Cholesky factorization of D^-1/2 A D^-1/2 (D its
+    diagonal) to check it is definite, then its inverse; where that fails or is within 1e-12 of singular, the pseudo-inverse (eigenvalues below
+    1e-10 of the largest dropped)."""
+    import scipy.linalg
+
+    d = np.diag(a).copy()
+    empty = ~(d > 0.0)
+    scale = np.where(empty, 0.0, 1.0 / np.sqrt(np.where(empty, 1.0, d)))
+    m = a * scale[:, None] * scale[None, :]
+    m[empty, empty] = 1.0
+    try:
+        factor = scipy.linalg.cho_factor(m, lower=True, check_finite=True)
+        if np.min(np.abs(np.diag(factor[0]))) ** 2 < 1e-12:
+            raise np.linalg.LinAlgError("nearly singular")
+        inv = np.linalg.inv(m)  # (LAPACK's LU: far faster here than the triangular solves)
+        inv = 0.5 * (inv + inv.T)
+    except (np.linalg.LinAlgError, ValueError):
+        inv = np.linalg.pinv(m, rcond=1e-10, hermitian=True)
+    inv = inv * scale[:, None] * scale[None, :]
+    inv[empty, :] = 0.0
+    inv[:, empty] = 0.0
+    return inv
+
+
 def _ints(a, device) -> wp.array:
     return wp.array(np.ascontiguousarray(a).astype(np.int32), dtype=wp.int32, device=device)
 
@@ -406,7 +432,7 @@ class Multigrid:
         rows = np.repeat(np.arange(nc), np.diff(offsets))
         dense[rows, :, columns, :] = A.values.numpy()[: A.nnz].astype(np.float64)
         dense = dense.reshape(bs * nc, bs * nc)
-        inv = np.linalg.pinv(dense, rcond=1e-10, hermitian=True)
+        inv = _spd_inverse(dense)
         inv = inv.reshape(nc, bs, nc, bs).transpose(0, 2, 1, 3)
         coarse.inverse.values.assign(inv.reshape(nc * nc, bs, bs).astype(self.precision.np_dtype))
 

@@ -70,6 +70,33 @@ def vcycle_floor(mg, matrix_free: bool | None = None) -> tuple[int, int]:
     return total + levels[0].n * (3 * s + s), launches + 1
 
 
+def refresh_floor(mg) -> tuple[int, int, int]:
+    """(bytes, block products, launches) of one refresh at its floor, counted from the patterns: per
+    level the smoothed prolongator (A's and T's blocks read, P's written; one product A_ij T_jc per
+    term), A P (A's and P's blocks read, A P's written; one product A_ij P_jc a term) and
+    P^T (A P) (P's and A P's read, A_c's written; one product P_iI^T (A P)_iJ a term), and the
+    weighted inverse diagonals; the binary searches and the coarsest inverse left out."""
+    s = mg.precision.np_dtype().itemsize
+    total, products, launches = 0, 0, 0
+    for l, level in enumerate(mg.levels[:-1]):
+        A, P, gal = level.A, level.P, level.galerkin
+        bs, bc = level.bs, mg.levels[l + 1].bs
+        a_rows = np.diff(A.offsets.numpy()[: level.n + 1])
+        a_cols = A.columns.numpy()[: A.nnz]
+        p_rows = np.diff(P.offsets.numpy()[: level.n + 1])
+        ap_rows = np.diff(gal.ap[0].numpy())
+        ab, pb, cb = bs * bs * s + 4, bs * bc * s + 4, bc * bc * s + 4
+        total += level.n * (bs * bs * s) * 2 + A.nnz * ab          # W from A's diagonal
+        total += A.nnz * ab + level.n * pb + P.nnz * pb             # P = T - W (A T)
+        total += A.nnz * ab + P.nnz * pb + len(gal.ap_values) * pb  # A P
+        total += P.nnz * pb + len(gal.ap_values) * pb + gal.coarse.nnz * cb
+        products += int(level.n + (p_rows[a_cols] > 0).sum())       # A T: T has one block a row
+        products += int(p_rows[a_cols].sum())                       # A P
+        products += int((p_rows * ap_rows).sum())                   # P^T (A P)
+        launches += 3 + (2 if mg.rigid else 0) + 1
+    return total, products, launches + 1
+
+
 def iteration_floor(mg, matrix_free: bool | None = None) -> tuple[int, int]:
     """(bytes, launches) of one CG iteration at its floor: the V-cycle, the product q = S A p
     (matrix-free or the assembled matrix) and the CG's vector kernels (alpha, update, r . z, beta,
@@ -147,7 +174,8 @@ def motion(size: int, omega_dt: float | None, preconditioner: str, seconds: floa
                step=float(np.mean(times)) if times else float("nan"))
     if mg is not None:
         row.update(levels=[level.n for level in mg.levels], bs=mg.block_sizes, setup=mg.setup_seconds,
-                   refresh=float(np.mean(refresh)) if refresh else mg.refresh_seconds)
+                   refresh=float(np.mean(refresh)) if refresh else mg.refresh_seconds, rfloor=refresh_floor(mg),
+                   iteration=iteration_floor(mg))
     return row
 
 
@@ -155,18 +183,20 @@ def main_motion(args) -> None:
     print(f"hanging-cloth from rest, the first {args.seconds:g} s (at most {args.max_steps} steps), float32, "
           f"refresh every {args.refresh_every} step(s), device {args.device} ({wp.get_device(args.device).name})\n")
     print("| size | omega_max dt | dt [s] | preconditioner | steps (simulated s) | CG iterations mean / max / last | "
-          "per step [ms] | levels (unknowns a node) | set-up [s] | refresh [ms] |")
-    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+          "per step [ms] | levels (unknowns a node) | set-up [s] | refresh [ms] | refresh floor [MB, M products, "
+          "launches] | CG iteration floor [MB, launches] |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for size in args.sizes:
         for odt in [*args.omega_dt, None]:
             for pc in args.preconditioners:
                 r = motion(size, odt, pc, args.seconds, args.max_steps, args.device, args.max_iter, args.refresh_every)
                 head = f"| {size} | {r['omega_dt']:.0f} | {r['dt']:.3g} | {pc} | {r['steps']} ({r['seconds']:.2f}) |"
                 if "failed" in r:
-                    print(f"{head} did not converge at {r['failed']} | | | | |", flush=True)
+                    print(f"{head} did not converge at {r['failed']} | | | | | | |", flush=True)
                     continue
-                mg = (f" {r['levels']} ({'/'.join(map(str, r['bs']))}) | {r['setup']:.2f} | {1e3 * r['refresh']:.1f} |"
-                      if "levels" in r else " | | |")
+                mg = (f" {r['levels']} ({'/'.join(map(str, r['bs']))}) | {r['setup']:.2f} | {1e3 * r['refresh']:.1f} | "
+                      f"{r['rfloor'][0] / 1e6:.1f}, {r['rfloor'][1] / 1e6:.1f}, {r['rfloor'][2]} | "
+                      f"{r['iteration'][0] / 1e6:.1f}, {r['iteration'][1]} |" if "levels" in r else " | | | | |")
                 print(f"{head} {r['mean']:.1f} / {r['max']} / {r['last']} | {1e3 * r['step']:.2f} |{mg}", flush=True)
 
 

@@ -356,56 +356,39 @@ def make_fine_kernels(ev, jac):
 
     J, vec3, scalar, mat33, product = jac.struct, ev.vec3, ev.scalar, jac.mat33, jac.product
 
-    # y_out_i = S_i (y_i + W_i (b_i - (A y)_i))   (A y = M y + kx df/dx y + kv df/dv y, matrix-free)
-    @wp.kernel(module="unique", module_options=fused.KERNEL_OPTIONS)
-    def fine_smooth(
-        # Model:
-        mass: wp.array(dtype=scalar),
-        free: wp.array(dtype=scalar),
-        jacobians: J,
-        winv: wp.array(dtype=mat33),
-        # State in:
-        x: wp.array(dtype=vec3),
-        v: wp.array(dtype=vec3),
-        kx: scalar,
-        kv: scalar,
-        b: wp.array(dtype=vec3),
-        y: wp.array(dtype=vec3),
-        # out:
-        y_out: wp.array(dtype=vec3),
-    ):
-        i = wp.tid()
-        out = vec3()
-        if free[i] != scalar(0.0):
-            yi = y[i]
-            q = product(jacobians, i, x, v, y, x[i], v[i], yi, kx, kv, mass[i] * yi)
-            out = yi + winv[i] * (b[i] - q)
-        y_out[i] = out
+    def make(smoothing: bool):
+        # smoothing: y_out_i = S_i (y_i + W_i (b_i - (A y)_i)); else y_out_i = S_i (b_i - (A y)_i), the
+        # residual   (A y = M y + kx df/dx y + kv df/dv y, matrix-free)
+        def fine_level(
+            # Model:
+            mass: wp.array(dtype=scalar),
+            free: wp.array(dtype=scalar),
+            jacobians: J,
+            winv: wp.array(dtype=mat33),
+            # State in:
+            x: wp.array(dtype=vec3),
+            v: wp.array(dtype=vec3),
+            kx: scalar,
+            kv: scalar,
+            b: wp.array(dtype=vec3),
+            y: wp.array(dtype=vec3),
+            # out:
+            y_out: wp.array(dtype=vec3),
+        ):
+            i = wp.tid()
+            out = vec3()
+            if free[i] != scalar(0.0):
+                yi = y[i]
+                r = b[i] - product(jacobians, i, x, v, y, x[i], v[i], yi, kx, kv, mass[i] * yi)
+                if wp.static(smoothing):
+                    out = yi + winv[i] * r
+                else:
+                    out = r
+            y_out[i] = out
 
-    # r_i = S_i (b_i - (A y)_i)   (matrix-free)
-    @wp.kernel(module="unique", module_options=fused.KERNEL_OPTIONS)
-    def fine_residual(
-        # Model:
-        mass: wp.array(dtype=scalar),
-        free: wp.array(dtype=scalar),
-        jacobians: J,
-        # State in:
-        x: wp.array(dtype=vec3),
-        v: wp.array(dtype=vec3),
-        kx: scalar,
-        kv: scalar,
-        b: wp.array(dtype=vec3),
-        y: wp.array(dtype=vec3),
-        # out:
-        r_out: wp.array(dtype=vec3),
-    ):
-        i = wp.tid()
-        out = vec3()
-        if free[i] != scalar(0.0):
-            yi = y[i]
-            out = b[i] - product(jacobians, i, x, v, y, x[i], v[i], yi, kx, kv, mass[i] * yi)
-        r_out[i] = out
+        return wp.kernel(fine_level, module="unique", module_options=fused.KERNEL_OPTIONS)
 
+    fine_smooth, fine_residual = make(True), make(False)
     return fine_smooth, fine_residual
 
 

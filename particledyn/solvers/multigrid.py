@@ -3,17 +3,21 @@ kernels/solvers/multigrid.py): a symmetric V-cycle over the assembled system mat
 (particledyn/assembly.py), for any spring network.
 
 Set-up, once per topology (the forces' couplings and the nails), on the host, only what the device
-needs: per level the standard aggregation (Vanek, Mandel and Brezina 1996, PyAMG's C++ pass; for
-cloth, Tamstorf, Jones and McCormick 2015) of the scalar particle graph, the tentative prolongator
-T_l of the three translations (3x3 blocks, so every level keeps vec3 unknowns; PyAMG's
-fit_candidates, vectorized), fixed from then on, and the block patterns of A T, A P and P^T A P by
-scipy's symbolic products; each level's rho(D^-1 A) by power iteration on the device. Each
-:meth:`Multigrid.refresh` then recomputes on the device, level by level, the weighted block-Jacobi
-inverse W_l = w_l D_l^-1, the smoothed prolongator P_l = (I - W_l A_l) T_l and the Galerkin operator
-A_(l+1) = P_l^T A_l P_l (row-wise products on the fixed patterns: each block sums its terms in a
-fixed order, no float atomics), and the coarsest level's dense inverse (host: that level has at
-most ``max_coarse`` blocks). The implicit solver refreshes every ``refresh_every`` steps. The finest
-level's smoother and residual may be matrix-free (:class:`FineLevel`, set as ``fine``).
+needs: per level the standard aggregation (Vanek, Mandel and Brezina 1996, PyAMG's C++ pass) of the
+scalar particle graph (level 0: the couplings between free particles; then the aggregates'
+adjacency), the pattern of the tentative prolongator T_l, and the block patterns of A T, A P and
+P^T A P by scipy's symbolic products; each level's rho(D^-1 A) by power iteration on the device.
+The near-null space is the rigid-body modes (Tamstorf, Jones and McCormick 2015, for cloth): each
+coarse node carries its aggregate's three translations and three rotations about the aggregate's
+current centroid (6x6 coarse blocks), T_l refilled from the positions at each refresh;
+``near_null="translations"`` keeps 3x3 blocks and PyAMG's fit_candidates of the translations, fixed.
+Each :meth:`Multigrid.refresh` then recomputes on the device, level by level, the weighted
+block-Jacobi inverse W_l = w_l D_l^-1, T_l, the smoothed prolongator P_l = (I - W_l A_l) T_l and the
+Galerkin operator A_(l+1) = P_l^T A_l P_l (one thread per block of each product, its terms in a
+fixed order, no float atomics; the launches recorded once and replayed), and the coarsest level's
+inverse (host: that level has at most ``max_coarse`` nodes). The implicit solver refreshes every
+``refresh_every`` steps and W_0 at every step. The finest level's smoother and residual may be
+matrix-free (:class:`FineLevel`, set as ``fine``).
 
 A V-cycle (:meth:`Multigrid.apply`): weighted block Jacobi before and after the coarse correction,
 the same sweeps both sides, the coarsest level solved exactly, the nails' filter on the result, so
@@ -31,11 +35,6 @@ import warp.sparse as sparse
 from ..kernels.solvers import multigrid as kernels
 
 __all__ = ["FineLevel", "Multigrid"]
-
-
-#: The prolongator smoother's weight over the local (Gershgorin) bound of rho(D^-1 A) (PyAMG's "local"
-#: weighting: no eigenvalue estimate, which took most of the set-up).
-PROLONGATOR_OMEGA = 1.8
 
 
 _TYPES: dict = {}
@@ -257,6 +256,8 @@ class Multigrid:
         matrix: The :class:`particledyn.assembly.SystemMatrix` (filled at the state the hierarchy is
             built from); level 0's operator is its ``matrix``, read in place at each refresh.
         free: The nails' filter S, shape [n] (the system's ``free``).
+        positions: The particles' positions at that state [m], shape [n] vec3 (the rigid-body modes'
+            rotations are about each aggregate's centroid; not read for ``near_null="translations"``).
         sweeps: Weighted block-Jacobi sweeps before and after each coarse correction.
         max_coarse: Most blocks of the coarsest level (solved by its dense inverse).
         smoothing_weight: w / rho(D^-1 A) is the smoother's weight w at each level (4/3: the usual
@@ -265,6 +266,10 @@ class Multigrid:
         strength: The strength-of-connection threshold theta: only 0 (every coupling between free
             particles joins aggregates; anything else raises ValueError).
         max_levels: Most levels.
+        near_null: "rigid" (translations and rotations, 6 unknowns a coarse node) or "translations"
+            (3 unknowns a coarse node, T fixed at the set-up).
+        coarse_graph: The graph aggregated at the coarse levels: "tentative" (the aggregates'
+            adjacency in the finer level's graph) or "galerkin" (the coarse operator's pattern).
 
     Attributes:
         levels: The levels, finest first; ``levels[l].n`` blocks each.
@@ -406,6 +411,14 @@ class Multigrid:
                 launch()
         self._coarse_inverse()
         self.refresh_seconds = time.perf_counter() - t0
+
+    def refresh_finest(self) -> None:
+        """W_0 = w_0 D_0^-1 from level 0's current values only, between refreshes: the finest level's
+        smoother must follow the current matrix (which the V-cycle's finest level applies) to converge,
+        so the V-cycle stays positive definite; the coarse levels' operators and smoothers are each
+        other's (their last refresh), so a stale coarse level costs iterations, not definiteness."""
+        level = self.levels[0]
+        self._inverse_diagonal(level, level.omega)
 
     def _device_refresh(self, launch, estimate: bool = False) -> None:
         """The refresh's device work level by level, by ``launch(kernel, dim, inputs, outputs)``: W_l,
@@ -549,7 +562,7 @@ class Multigrid:
         fine = self.fine if l == 0 else None
         if fine is not None:  # the finest level matrix-free (the system's product, no assembled blocks)
             smooth = lambda src, dst: fine.smooth(level.winv, b, src, dst, launch)  # noqa: E731
-            residual = lambda src, dst: fine.residual(b, src, dst, launch)  # noqa: E731
+            residual = lambda src, dst: fine.residual(level.winv, b, src, dst, launch)  # noqa: E731
         else:
             csr = [A.offsets, A.columns, A.values, level.winv, b]
             smooth = lambda src, dst: launch(kernels.smooth, n, [*csr, src], [dst])  # noqa: E731
@@ -633,11 +646,12 @@ class FineLevel:
         self._run(self.smooth_kernel, [sy.mass, sy.free, self.jac.value, winv, self.x, self.v, self.kx, self.kv, b, y],
                   y, out, launch)
 
-    def residual(self, b: wp.array, y: wp.array, out: wp.array, launch) -> None:
-        """out = S (b - A y), by ``launch``."""
+    def residual(self, winv: wp.array, b: wp.array, y: wp.array, out: wp.array, launch) -> None:
+        """out = S (b - A y), by ``launch`` (``winv``: the level's, not read; the smoother's kernel's
+        arguments)."""
         sy = self.system
-        self._run(self.residual_kernel, [sy.mass, sy.free, self.jac.value, self.x, self.v, self.kx, self.kv, b, y],
-                  y, out, launch)
+        self._run(self.residual_kernel, [sy.mass, sy.free, self.jac.value, winv, self.x, self.v, self.kx, self.kv, b,
+                                         y], y, out, launch)
 
 
 def _precision_of(A):
@@ -685,4 +699,6 @@ def hierarchy(mg: "Multigrid | None", system, matrix, refresh_every: int, positi
     mg.calls += 1
     if mg.calls % refresh_every == 0:
         mg.refresh(positions)
+    else:  # the finest smoother follows the current matrix (the coarse levels keep their last refresh)
+        mg.refresh_finest()
     return mg

@@ -85,11 +85,13 @@ IMPLICIT_CONTACT_OMEGA_DT = 15.0
 CG_ITERATIONS_PER_OMEGA_DT = 3.0
 
 #: CG iterations per step with the multigrid preconditioner (nearly flat in size and in omega_max dt:
-#: the hanging cloth's first steps take 24-36 at omega_max dt 200-500, sizes 64 to 256, float32), and
-#: the cost of one such iteration (the assembled product and a V-cycle) in derivative evaluations
-#: (on the CPU 30 ms against a 13 ms Verlet step at 256 x 256, 4.7 against 1.3 ms at 64 x 64).
-MULTIGRID_CG_ITERATIONS = 30.0
-MULTIGRID_EVALUATIONS_PER_ITERATION = 3.0
+#: with the rigid-body modes the hanging cloth's 2 s from rest take 14.1, 16.8 and 18.6 on average at
+#: 64, 128 and 256 per side, one step per frame, float32), and the cost of one such iteration (the
+#: matrix-free product, a V-cycle with 6x6 coarse blocks, a share of the step's refresh) in derivative
+#: evaluations (with translations only, 3x3 coarse blocks: on the CPU 30 ms against a 13 ms Verlet
+#: step at 256 x 256; the 6x6 blocks and the refresh make it about 4).
+MULTIGRID_CG_ITERATIONS = 20.0
+MULTIGRID_EVALUATIONS_PER_ITERATION = 4.0
 
 #: Most derivative evaluations (steps x ``solver.evals_per_step``) that :func:`choose` lets a run
 #: take, by device kind: about a minute on a laptop CPU, far more on a GPU's fast path. Beyond,

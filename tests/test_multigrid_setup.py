@@ -178,3 +178,31 @@ def test_device_loop_gives_the_host_loops_bits(monkeypatch):
     assert graph._work[2]._graphs and not host._work[2]._graphs  # the first loop captured, the second not
     assert np.array_equal(a.positions(), b.positions()) and np.array_equal(a.velocities(), b.velocities())
     assert not np.array_equal(a.positions(), _cloth(24, "float32").positions())
+
+
+def test_galerkin_kernels_by_block_and_by_row_give_the_same_bits():
+    """The GPU's one-thread-a-block products and the CPU's one-thread-a-row products sum each block's
+    terms in the same order: the same bits at every level (float32, the rigid-body modes' 3x6 and 6x6
+    blocks)."""
+    from particledyn.kernels.solvers import multigrid as K
+
+    system = _cloth(24, "float32")
+    state = system.get_state()
+    h = 200.0 / system.omega_max()
+    mg = Multigrid(system.system_matrix(state, -h * h, -h), system.free, system.views(state)[0], max_coarse=16)
+    assert len(mg.levels) >= 3
+    for level in mg.levels[:-1]:
+        gal, pro, A = level.galerkin, level.prolongator, level.A
+        c, m = gal.coarse, pro.matrix
+        gal.launches(A.values, mg._run)  # by row on the CPU
+        by_row = gal.ap_values.numpy().copy(), c.values.numpy().copy()
+        gal.ap_values.zero_()
+        c.values.zero_()
+        wp.launch(K.sparse_product_blocks, len(gal.ap_values), inputs=[gal.ap_rows, gal.ap[1], *gal.a, m.offsets,
+                                                                       m.columns, A.values, m.values],
+                  outputs=[gal.ap_values], device="cpu")
+        wp.launch(K.sparse_transposed_product_blocks, len(gal.c_rows),
+                  inputs=[gal.c_rows, c.columns, *pro.transpose, *gal.ap, m.values, gal.ap_values],
+                  outputs=[c.values], device="cpu")
+        assert np.array_equal(by_row[0], gal.ap_values.numpy()) and np.array_equal(by_row[1], c.values.numpy())
+        assert np.abs(by_row[1]).max() > 0.0

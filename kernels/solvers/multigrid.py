@@ -296,6 +296,51 @@ product_block, sparse_product_blocks = _make_sparse_product(False)
 _, sparse_transposed_product_blocks = _make_sparse_product(True)
 
 
+def _make_sparse_product_rows(transposed: bool):
+    """The row-wise sparse product C = L R on C's fixed pattern, one thread per row of C (L's blocks
+    transposed where ``transposed``): each block's terms in L's row order, as
+    :func:`_make_sparse_product`'s, so the same bits; faster on the CPU (each term found once in C's
+    row), far less parallel on a GPU (a coarse row sums thousands of terms)."""
+
+    # C_is = sum over row i's blocks k of L (column j_k) of L_k R_(j_k, c_s)   (L_k = values[blocks[k]],
+    # transposed if transposed; C on its fixed pattern; one thread per row of C, a fixed order)
+    def sparse_product_rows(
+        # Model:
+        l_offsets: wp.array(dtype=wp.int32),
+        l_columns: wp.array(dtype=wp.int32),
+        l_blocks: wp.array(dtype=wp.int32),
+        r_offsets: wp.array(dtype=wp.int32),
+        r_columns: wp.array(dtype=wp.int32),
+        c_offsets: wp.array(dtype=wp.int32),
+        c_columns: wp.array(dtype=wp.int32),
+        # State in:
+        l_values: wp.array(dtype=Any),
+        r_values: wp.array(dtype=Any),
+        # out:
+        c_out: wp.array(dtype=Any),
+    ):
+        i = wp.tid()
+        lo = c_offsets[i]
+        hi = c_offsets[i + 1]
+        for s in range(lo, hi):
+            c_out[s] = type(c_out[s])()
+        for k in range(l_offsets[i], l_offsets[i + 1]):
+            if wp.static(transposed):
+                a = wp.transpose(l_values[l_blocks[k]])
+            else:
+                a = l_values[l_blocks[k]]
+            j = l_columns[k]
+            for m in range(r_offsets[j], r_offsets[j + 1]):
+                s = find_column(c_columns, lo, hi, r_columns[m])
+                c_out[s] = c_out[s] + a * r_values[m]
+
+    return wp.kernel(sparse_product_rows, name="sparse_transposed_product_rows" if transposed else None)
+
+
+sparse_product_rows = _make_sparse_product_rows(False)
+sparse_transposed_product_rows = _make_sparse_product_rows(True)
+
+
 # P_s = T_(i, c) - W_i (A T)_(i, c)   (i = p_rows_s, c = p_columns_s: the smoothed prolongator
 # (I - w D^-1 A) T on the pattern of A T, one thread per block; T_(i, c) = 0 where T has none)
 @wp.kernel

@@ -214,7 +214,8 @@ class Springs(Force):
             block = matrix.block_index(self.ends[spring, end], self.ends[spring, 1 - end])
             got = self._blocks = (matrix, wp.array(block, dtype=wp.int32, device=system.device))
         wp.launch(assembly_kernels.spring_offdiagonal_rows, dim=system.particle_count,
-                  inputs=[*self._adjacency()[:6], got[1], x, v, system.scalar(kx), system.scalar(kv)],
+                  inputs=[self.incidence.offsets, self._slot_other, self._slot_cls, self._ks, self._kd, self._rest,
+                          got[1], x, v, system.scalar(kx), system.scalar(kv)],
                   outputs=[matrix.matrix.values], device=system.device)
 
     def potential_energy(self, system, x):

@@ -23,11 +23,12 @@ import warp as wp
 wp.set_module_options({"enable_backward": False})
 
 
-# (A y)_i = sum over row i's blocks k of A_k y_col(k), in column order
+# (A y)_i = zero + sum over row i's blocks k of A_k y_col(k), in column order (zero: the row's type,
+# which is y's only where the blocks are square)
 @wp.func
 def row_product(offsets: wp.array(dtype=wp.int32), columns: wp.array(dtype=wp.int32), values: wp.array(dtype=Any),
-                y: wp.array(dtype=Any), i: int):
-    acc = type(y[0])()
+                y: wp.array(dtype=Any), i: int, zero: Any):
+    acc = zero
     for k in range(offsets[i], offsets[i + 1]):
         acc = acc + values[k] * y[columns[k]]
     return acc
@@ -48,7 +49,7 @@ def product(
     x: wp.array(dtype=Any),
 ):
     i = wp.tid()
-    q = c * row_product(offsets, columns, values, y, i)
+    q = c * row_product(offsets, columns, values, y, i, type(x[i])())
     if a != type(a)(0.0):
         q = q + a * x[i]
     x[i] = q
@@ -68,7 +69,7 @@ def residual(
     r_out: wp.array(dtype=Any),
 ):
     i = wp.tid()
-    r_out[i] = b[i] - row_product(offsets, columns, values, x, i)
+    r_out[i] = b[i] - row_product(offsets, columns, values, x, i, type(b[i])())
 
 
 # x_out_i = x_i + W_i (b_i - (A x)_i)   (W = w D^-1: one sweep of weighted block Jacobi)
@@ -86,7 +87,7 @@ def smooth(
     x_out: wp.array(dtype=Any),
 ):
     i = wp.tid()
-    x_out[i] = x[i] + winv[i] * (b[i] - row_product(offsets, columns, values, x, i))
+    x_out[i] = x[i] + winv[i] * (b[i] - row_product(offsets, columns, values, x, i, type(b[i])()))
 
 
 # x_i = W_i b_i   (the first sweep, from x = 0)
@@ -205,7 +206,7 @@ def make_multigrid_cg_kernels(precision, cpu: bool):
         if i < n:
             q = vec3()
             if free[i] != scalar(0.0):
-                q = row_product(offsets, columns, values, p, i)
+                q = row_product(offsets, columns, values, p, i, vec3())
                 pq = wp.dot(p[i], q)
             q_out[i] = q
         partial_sum(pq, i, pq_part)
@@ -242,64 +243,133 @@ def find_column(columns: wp.array(dtype=wp.int32), lo: int, hi: int, c: int):
     return found
 
 
-# C_is = sum over row i's blocks k of L (column j_k) of L_k R_(j_k, c_s)   (L_k = values[blocks[k]],
-# transposed if transpose != 0; C on its fixed pattern; one thread per row of C, a fixed order)
-@wp.kernel
-def sparse_product_rows(
-    # Model:
-    l_offsets: wp.array(dtype=wp.int32),
-    l_columns: wp.array(dtype=wp.int32),
-    l_blocks: wp.array(dtype=wp.int32),
-    transpose: int,
-    r_offsets: wp.array(dtype=wp.int32),
-    r_columns: wp.array(dtype=wp.int32),
-    c_offsets: wp.array(dtype=wp.int32),
-    c_columns: wp.array(dtype=wp.int32),
-    # State in:
-    l_values: wp.array(dtype=Any),
-    r_values: wp.array(dtype=Any),
-    # out:
-    c_out: wp.array(dtype=Any),
-):
-    i = wp.tid()
-    lo = c_offsets[i]
-    hi = c_offsets[i + 1]
-    for s in range(lo, hi):
-        c_out[s] = type(r_values[0])()
-    for k in range(l_offsets[i], l_offsets[i + 1]):
-        a = l_values[l_blocks[k]]
-        if transpose != 0:
-            a = wp.transpose(a)
-        j = l_columns[k]
-        for m in range(r_offsets[j], r_offsets[j + 1]):
-            s = find_column(c_columns, lo, hi, r_columns[m])
-            c_out[s] = c_out[s] + a * r_values[m]
+def _make_sparse_product(transposed: bool):
+    """(product_block, sparse_product_blocks): one block of C = L R and the kernel of all of C on its
+    fixed pattern, one thread per block (L's blocks transposed where ``transposed``: the restriction's
+    P^T (A P), L's rows then P's columns)."""
+
+    # (L R)_(i, c) = zero + sum over row i's blocks k of L (column j_k) of L_k R_(j_k, c), in L's row
+    # order (L_k = l_values[l_blocks[k]], transposed where transposed; R_(j, c) found by binary search
+    # in R's sorted row j, 0 where absent)
+    def product_block(l_offsets: wp.array(dtype=wp.int32), l_columns: wp.array(dtype=wp.int32),
+                      l_blocks: wp.array(dtype=wp.int32), l_values: wp.array(dtype=Any),
+                      r_offsets: wp.array(dtype=wp.int32), r_columns: wp.array(dtype=wp.int32),
+                      r_values: wp.array(dtype=Any), i: int, c: int, zero: Any):
+        acc = zero
+        for k in range(l_offsets[i], l_offsets[i + 1]):
+            j = l_columns[k]
+            m = find_column(r_columns, r_offsets[j], r_offsets[j + 1], c)
+            if m >= 0:
+                if wp.static(transposed):
+                    acc = acc + wp.transpose(l_values[l_blocks[k]]) * r_values[m]
+                else:
+                    acc = acc + l_values[l_blocks[k]] * r_values[m]
+        return acc
+
+    name = "transposed_" if transposed else ""
+    block = wp.func(product_block, name=f"{name}product_block")
+
+    # C_s = (L R)_(rows_s, columns_s)   (one thread per block s of C)
+    def sparse_product_blocks(
+        # Model:
+        c_rows: wp.array(dtype=wp.int32),
+        c_columns: wp.array(dtype=wp.int32),
+        l_offsets: wp.array(dtype=wp.int32),
+        l_columns: wp.array(dtype=wp.int32),
+        l_blocks: wp.array(dtype=wp.int32),
+        r_offsets: wp.array(dtype=wp.int32),
+        r_columns: wp.array(dtype=wp.int32),
+        # State in:
+        l_values: wp.array(dtype=Any),
+        r_values: wp.array(dtype=Any),
+        # out:
+        c_out: wp.array(dtype=Any),
+    ):
+        s = wp.tid()
+        c_out[s] = block(l_offsets, l_columns, l_blocks, l_values, r_offsets, r_columns, r_values, c_rows[s],
+                         c_columns[s], type(c_out[s])())
+
+    return block, wp.kernel(sparse_product_blocks, name=f"sparse_{name}product_blocks")
 
 
-# P_is = T_is - W_i (A T)_is   (P = (I - w D^-1 A) T on the pattern of A T, whose products are in
-# p_out on entry; T_is = 0 where T has no block)
+product_block, sparse_product_blocks = _make_sparse_product(False)
+_, sparse_transposed_product_blocks = _make_sparse_product(True)
+
+
+def _make_sparse_product_rows(transposed: bool):
+    """The row-wise sparse product C = L R on C's fixed pattern, one thread per row of C (L's blocks
+    transposed where ``transposed``): each block's terms in L's row order, as
+    :func:`_make_sparse_product`'s, so the same bits; faster on the CPU (each term found once in C's
+    row), far less parallel on a GPU (a coarse row sums thousands of terms)."""
+
+    # C_is = sum over row i's blocks k of L (column j_k) of L_k R_(j_k, c_s)   (L_k = values[blocks[k]],
+    # transposed if transposed; C on its fixed pattern; one thread per row of C, a fixed order)
+    def sparse_product_rows(
+        # Model:
+        l_offsets: wp.array(dtype=wp.int32),
+        l_columns: wp.array(dtype=wp.int32),
+        l_blocks: wp.array(dtype=wp.int32),
+        r_offsets: wp.array(dtype=wp.int32),
+        r_columns: wp.array(dtype=wp.int32),
+        c_offsets: wp.array(dtype=wp.int32),
+        c_columns: wp.array(dtype=wp.int32),
+        # State in:
+        l_values: wp.array(dtype=Any),
+        r_values: wp.array(dtype=Any),
+        # out:
+        c_out: wp.array(dtype=Any),
+    ):
+        i = wp.tid()
+        lo = c_offsets[i]
+        hi = c_offsets[i + 1]
+        for s in range(lo, hi):
+            c_out[s] = type(c_out[s])()
+        for k in range(l_offsets[i], l_offsets[i + 1]):
+            if wp.static(transposed):
+                a = wp.transpose(l_values[l_blocks[k]])
+            else:
+                a = l_values[l_blocks[k]]
+            j = l_columns[k]
+            for m in range(r_offsets[j], r_offsets[j + 1]):
+                s = find_column(c_columns, lo, hi, r_columns[m])
+                c_out[s] = c_out[s] + a * r_values[m]
+
+    return wp.kernel(sparse_product_rows, name="sparse_transposed_product_rows" if transposed else None)
+
+
+sparse_product_rows = _make_sparse_product_rows(False)
+sparse_transposed_product_rows = _make_sparse_product_rows(True)
+
+
+# P_s = T_(i, c) - W_i (A T)_(i, c)   (i = p_rows_s, c = p_columns_s: the smoothed prolongator
+# (I - w D^-1 A) T on the pattern of A T, one thread per block; T_(i, c) = 0 where T has none)
 @wp.kernel
-def smooth_prolongator(
+def smoothed_prolongator_blocks(
     # Model:
-    p_offsets: wp.array(dtype=wp.int32),
+    p_rows: wp.array(dtype=wp.int32),
     p_columns: wp.array(dtype=wp.int32),
+    a_offsets: wp.array(dtype=wp.int32),
+    a_columns: wp.array(dtype=wp.int32),
+    a_blocks: wp.array(dtype=wp.int32),
     t_offsets: wp.array(dtype=wp.int32),
     t_columns: wp.array(dtype=wp.int32),
-    t_values: wp.array(dtype=Any),
     # State in:
+    a_values: wp.array(dtype=Any),
+    t_values: wp.array(dtype=Any),
     winv: wp.array(dtype=Any),
     # out:
     p_out: wp.array(dtype=Any),
 ):
-    i = wp.tid()
-    lo = p_offsets[i]
-    hi = p_offsets[i + 1]
-    w = winv[i]
-    for s in range(lo, hi):
-        p_out[s] = -(w * p_out[s])
-    for m in range(t_offsets[i], t_offsets[i + 1]):
-        s = find_column(p_columns, lo, hi, t_columns[m])
-        p_out[s] = p_out[s] + t_values[m]
+    s = wp.tid()
+    i = p_rows[s]
+    c = p_columns[s]
+    at = product_block(a_offsets, a_columns, a_blocks, a_values, t_offsets, t_columns, t_values, i, c,
+                       type(p_out[s])())
+    p = -(winv[i] * at)
+    m = find_column(t_columns, t_offsets[i], t_offsets[i + 1], c)
+    if m >= 0:
+        p = p + t_values[m]
+    p_out[s] = p
 
 
 # x_J = sum over the blocks k of P's column J (rows i_k) of P_k^T y_(i_k)   (the restriction R = P^T,
@@ -317,7 +387,7 @@ def transposed_product(
     x: wp.array(dtype=Any),
 ):
     j = wp.tid()
-    acc = type(y[0])()
+    acc = type(x[j])()
     for k in range(offsets[j], offsets[j + 1]):
         acc = acc + wp.transpose(p_values[blocks[k]]) * y[rows[k]]
     x[j] = acc
@@ -331,56 +401,39 @@ def make_fine_kernels(ev, jac):
 
     J, vec3, scalar, mat33, product = jac.struct, ev.vec3, ev.scalar, jac.mat33, jac.product
 
-    # y_out_i = S_i (y_i + W_i (b_i - (A y)_i))   (A y = M y + kx df/dx y + kv df/dv y, matrix-free)
-    @wp.kernel(module="unique", module_options=fused.KERNEL_OPTIONS)
-    def fine_smooth(
-        # Model:
-        mass: wp.array(dtype=scalar),
-        free: wp.array(dtype=scalar),
-        jacobians: J,
-        winv: wp.array(dtype=mat33),
-        # State in:
-        x: wp.array(dtype=vec3),
-        v: wp.array(dtype=vec3),
-        kx: scalar,
-        kv: scalar,
-        b: wp.array(dtype=vec3),
-        y: wp.array(dtype=vec3),
-        # out:
-        y_out: wp.array(dtype=vec3),
-    ):
-        i = wp.tid()
-        out = vec3()
-        if free[i] != scalar(0.0):
-            yi = y[i]
-            q = product(jacobians, i, x, v, y, x[i], v[i], yi, kx, kv, mass[i] * yi)
-            out = yi + winv[i] * (b[i] - q)
-        y_out[i] = out
+    def make(smoothing: bool):
+        # smoothing: y_out_i = S_i (y_i + W_i (b_i - (A y)_i)); else y_out_i = S_i (b_i - (A y)_i), the
+        # residual   (A y = M y + kx df/dx y + kv df/dv y, matrix-free)
+        def fine_level(
+            # Model:
+            mass: wp.array(dtype=scalar),
+            free: wp.array(dtype=scalar),
+            jacobians: J,
+            winv: wp.array(dtype=mat33),
+            # State in:
+            x: wp.array(dtype=vec3),
+            v: wp.array(dtype=vec3),
+            kx: scalar,
+            kv: scalar,
+            b: wp.array(dtype=vec3),
+            y: wp.array(dtype=vec3),
+            # out:
+            y_out: wp.array(dtype=vec3),
+        ):
+            i = wp.tid()
+            out = vec3()
+            if free[i] != scalar(0.0):
+                yi = y[i]
+                r = b[i] - product(jacobians, i, x, v, y, x[i], v[i], yi, kx, kv, mass[i] * yi)
+                if wp.static(smoothing):
+                    out = yi + winv[i] * r
+                else:
+                    out = r
+            y_out[i] = out
 
-    # r_i = S_i (b_i - (A y)_i)   (matrix-free)
-    @wp.kernel(module="unique", module_options=fused.KERNEL_OPTIONS)
-    def fine_residual(
-        # Model:
-        mass: wp.array(dtype=scalar),
-        free: wp.array(dtype=scalar),
-        jacobians: J,
-        # State in:
-        x: wp.array(dtype=vec3),
-        v: wp.array(dtype=vec3),
-        kx: scalar,
-        kv: scalar,
-        b: wp.array(dtype=vec3),
-        y: wp.array(dtype=vec3),
-        # out:
-        r_out: wp.array(dtype=vec3),
-    ):
-        i = wp.tid()
-        out = vec3()
-        if free[i] != scalar(0.0):
-            yi = y[i]
-            out = b[i] - product(jacobians, i, x, v, y, x[i], v[i], yi, kx, kv, mass[i] * yi)
-        r_out[i] = out
+        return wp.kernel(fine_level, module="unique", module_options=fused.KERNEL_OPTIONS)
 
+    fine_smooth, fine_residual = make(True), make(False)
     return fine_smooth, fine_residual
 
 
@@ -393,3 +446,164 @@ def fine_kernels(ev, jac):
     if key not in _fine:
         _fine[key] = make_fine_kernels(ev, jac)
     return _fine[key]
+
+
+# W_i = w A_ii^+ for 6x6 diagonal blocks (a coarse level's rigid-body unknowns), by the Cholesky
+# factorization A_ii = L L^T with a pivot dropped (its row and column of W_i = 0) where less than
+# ``drop`` of the unknown's own diagonal survives the elimination (a rotation an aggregate's nodes
+# do not span: a line of nodes, or a single node)
+@wp.kernel
+def weighted_inverse_diagonal6(
+    # Model:
+    offsets: wp.array(dtype=wp.int32),
+    columns: wp.array(dtype=wp.int32),
+    values: wp.array(dtype=Any),
+    w: Any,
+    drop: Any,
+    # out:
+    winv_out: wp.array(dtype=Any),
+):
+    i = wp.tid()
+    zero = type(w)(0.0)
+    a = type(winv_out[i])()
+    for k in range(offsets[i], offsets[i + 1]):
+        if columns[k] == i:
+            a = values[k]
+    low = type(a)()   # L, then its inverse's rows kept
+    for j in range(6):
+        d = a[j, j]
+        for k in range(j):
+            d = d - low[j, k] * low[j, k]
+        if d > drop * a[j, j] and d > zero:
+            ljj = wp.sqrt(d)
+            low[j, j] = ljj
+            for r in range(j + 1, 6):
+                e = a[r, j]
+                for k in range(j):
+                    e = e - low[r, k] * low[j, k]
+                low[r, j] = e / ljj
+    # inv = L^-1 by forward substitution (a dropped pivot: its row of L^-1 stays 0)
+    inv = type(a)()
+    for j in range(6):
+        if low[j, j] > zero:
+            for c in range(j + 1):
+                e = type(w)(0.0)
+                if c == j:
+                    e = type(w)(1.0)
+                for k in range(c, j):
+                    e = e - low[j, k] * inv[k, c]
+                inv[j, c] = e / low[j, j]
+    winv_out[i] = w * (wp.transpose(inv) * inv)
+
+
+# c_a = mean of the members' positions p_m;  rho_a = sqrt(mean of |p_m - c_a|^2 + rho_m^2) (the rms
+# distance of the aggregate's finest nodes from c_a; 0 for a single finest node)
+@wp.kernel
+def aggregate_centroids(
+    # Model:
+    member_offsets: wp.array(dtype=wp.int32),
+    members: wp.array(dtype=wp.int32),
+    # State in:
+    positions: wp.array(dtype=Any),
+    spread: wp.array(dtype=Any),
+    # out:
+    centroid_out: wp.array(dtype=Any),
+    spread_out: wp.array(dtype=Any),
+):
+    a = wp.tid()
+    lo = member_offsets[a]
+    hi = member_offsets[a + 1]
+    c = type(positions[0])()
+    for k in range(lo, hi):
+        c = c + positions[members[k]]
+    zero = type(spread[0])(0.0)
+    count = type(zero)(float(hi - lo))
+    if hi > lo:
+        c = c / count
+    s = zero
+    for k in range(lo, hi):
+        m = members[k]
+        r = positions[m] - c
+        s = s + wp.dot(r, r) + spread[m] * spread[m]
+    rho = zero
+    if s > zero:
+        rho = wp.sqrt(s / count)
+    centroid_out[a] = c
+    spread_out[a] = rho
+
+
+# 1 / s, 0 where s is 0
+@wp.func
+def reciprocal_or_zero(s: Any):
+    out = type(s)(0.0)
+    if s > type(s)(0.0):
+        out = type(s)(1.0) / s
+    return out
+
+
+# T_ia = [I | -[r]x], r = (x_i - c_a) / rho_a: a finest node's 3x6 block of the tentative prolongator
+# of its aggregate's rigid-body modes (three translations, three rotations about c_a scaled by rho_a)
+@wp.kernel
+def rigid_tentative_fine(
+    # Model:
+    t_offsets: wp.array(dtype=wp.int32),
+    t_columns: wp.array(dtype=wp.int32),
+    # State in:
+    positions: wp.array(dtype=Any),
+    centroid: wp.array(dtype=Any),
+    spread: wp.array(dtype=Any),
+    # out:
+    t_out: wp.array(dtype=Any),
+):
+    i = wp.tid()
+    for k in range(t_offsets[i], t_offsets[i + 1]):
+        a = t_columns[k]
+        r = (positions[i] - centroid[a]) * reciprocal_or_zero(spread[a])
+        t = type(t_out[k])()
+        one = type(spread[0])(1.0)
+        t[0, 0] = one
+        t[1, 1] = one
+        t[2, 2] = one
+        # u = theta x r: rows of -[r]x
+        t[0, 4] = r[2]
+        t[0, 5] = -r[1]
+        t[1, 3] = -r[2]
+        t[1, 5] = r[0]
+        t[2, 3] = r[1]
+        t[2, 4] = -r[0]
+        t_out[k] = t
+
+
+# T_ja = [[I, -[r]x], [0, rho_j / rho_a I]], r = (c_j - c_a) / rho_a: a coarse node's 6x6 block (its own
+# translation and rotation about c_j carry the rigid-body modes of the aggregate about c_a)
+@wp.kernel
+def rigid_tentative_coarse(
+    # Model:
+    t_offsets: wp.array(dtype=wp.int32),
+    t_columns: wp.array(dtype=wp.int32),
+    # State in:
+    positions: wp.array(dtype=Any),
+    own_spread: wp.array(dtype=Any),
+    centroid: wp.array(dtype=Any),
+    spread: wp.array(dtype=Any),
+    # out:
+    t_out: wp.array(dtype=Any),
+):
+    j = wp.tid()
+    for k in range(t_offsets[j], t_offsets[j + 1]):
+        a = t_columns[k]
+        inv = reciprocal_or_zero(spread[a])
+        r = (positions[j] - centroid[a]) * inv
+        t = type(t_out[k])()
+        one = type(spread[0])(1.0)
+        g = own_spread[j] * inv
+        for d in range(3):
+            t[d, d] = one
+            t[d + 3, d + 3] = g
+        t[0, 4] = r[2]
+        t[0, 5] = -r[1]
+        t[1, 3] = -r[2]
+        t[1, 5] = r[0]
+        t[2, 3] = r[1]
+        t[2, 4] = -r[0]
+        t_out[k] = t

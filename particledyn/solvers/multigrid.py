@@ -3,17 +3,21 @@ kernels/solvers/multigrid.py): a symmetric V-cycle over the assembled system mat
 (particledyn/assembly.py), for any spring network.
 
 Set-up, once per topology (the forces' couplings and the nails), on the host, only what the device
-needs: per level the standard aggregation (Vanek, Mandel and Brezina 1996, PyAMG's C++ pass; for
-cloth, Tamstorf, Jones and McCormick 2015) of the scalar particle graph, the tentative prolongator
-T_l of the three translations (3x3 blocks, so every level keeps vec3 unknowns; PyAMG's
-fit_candidates, vectorized), fixed from then on, and the block patterns of A T, A P and P^T A P by
-scipy's symbolic products; each level's rho(D^-1 A) by power iteration on the device. Each
-:meth:`Multigrid.refresh` then recomputes on the device, level by level, the weighted block-Jacobi
-inverse W_l = w_l D_l^-1, the smoothed prolongator P_l = (I - W_l A_l) T_l and the Galerkin operator
-A_(l+1) = P_l^T A_l P_l (row-wise products on the fixed patterns: each block sums its terms in a
-fixed order, no float atomics), and the coarsest level's dense inverse (host: that level has at
-most ``max_coarse`` blocks). The implicit solver refreshes every ``refresh_every`` steps. The finest
-level's smoother and residual may be matrix-free (:class:`FineLevel`, set as ``fine``).
+needs: per level the standard aggregation (Vanek, Mandel and Brezina 1996, PyAMG's C++ pass) of the
+scalar particle graph (level 0: the couplings between free particles; then the aggregates'
+adjacency), the pattern of the tentative prolongator T_l, and the block patterns of A T, A P and
+P^T A P by scipy's symbolic products; each level's rho(D^-1 A) by power iteration on the device.
+The near-null space is the rigid-body modes (Tamstorf, Jones and McCormick 2015, for cloth): each
+coarse node carries its aggregate's three translations and three rotations about the aggregate's
+current centroid (6x6 coarse blocks), T_l refilled from the positions at each refresh;
+``near_null="translations"`` keeps 3x3 blocks and PyAMG's fit_candidates of the translations, fixed.
+Each :meth:`Multigrid.refresh` then recomputes on the device, level by level, the weighted
+block-Jacobi inverse W_l = w_l D_l^-1, T_l, the smoothed prolongator P_l = (I - W_l A_l) T_l and the
+Galerkin operator A_(l+1) = P_l^T A_l P_l (one thread per block of each product, its terms in a
+fixed order, no float atomics; the launches recorded once and replayed), and the coarsest level's
+inverse (host: that level has at most ``max_coarse`` nodes). The implicit solver refreshes every
+``refresh_every`` steps and W_0 at every step. The finest level's smoother and residual may be
+matrix-free (:class:`FineLevel`, set as ``fine``).
 
 A V-cycle (:meth:`Multigrid.apply`): weighted block Jacobi before and after the coarse correction,
 the same sweeps both sides, the coarsest level solved exactly, the nails' filter on the result, so
@@ -33,24 +37,42 @@ from ..kernels.solvers import multigrid as kernels
 __all__ = ["FineLevel", "Multigrid"]
 
 
-#: The prolongator smoother's weight over the local (Gershgorin) bound of rho(D^-1 A) (PyAMG's "local"
-#: weighting: no eigenvalue estimate, which took most of the set-up).
-PROLONGATOR_OMEGA = 1.8
+_TYPES: dict = {}
+
+
+def _vector(k: int, precision):
+    """The Warp vector type of k components of the precision's scalar (made once)."""
+    key = ("v", k, precision.name)
+    if key not in _TYPES:
+        _TYPES[key] = precision.vec3 if k == 3 else wp.types.vector(k, precision.scalar)
+    return _TYPES[key]
+
+
+def _block(rows: int, cols: int, precision):
+    """The Warp matrix type of rows x cols blocks of the precision's scalar (made once)."""
+    key = ("m", rows, cols, precision.name)
+    if key not in _TYPES:
+        _TYPES[key] = precision.mat33 if (rows, cols) == (3, 3) else wp.types.matrix((rows, cols), precision.scalar)
+    return _TYPES[key]
 
 
 class _Level:
-    """One level: its operator (BSR of 3x3 blocks), the weighted inverse diagonal W = w D^-1, the
-    prolongator from the next level (and its plans), and the level's vectors."""
+    """One level: its operator (BSR of bs x bs blocks: bs = 3 at the finest level, 6 at the coarse
+    levels of the rigid-body modes), the weighted inverse diagonal W = w D^-1, the prolongator from
+    the next level (and its plans), the level's vectors, and for the rigid-body modes its nodes'
+    positions and spreads (an aggregate's centroid and rms radius)."""
 
-    def __init__(self, A, n, precision, device):
-        self.A, self.n = A, n
-        self.winv = wp.zeros(n, dtype=precision.mat33, device=device)
-        self.b = wp.zeros(n, dtype=precision.vec3, device=device)
-        self.x = wp.zeros(n, dtype=precision.vec3, device=device)
-        self.y = wp.zeros(n, dtype=precision.vec3, device=device)
-        self.r = wp.zeros(n, dtype=precision.vec3, device=device)
-        self.e = wp.zeros(n, dtype=precision.vec3, device=device)
+    def __init__(self, A, n, bs, precision, device):
+        self.A, self.n, self.bs = A, n, bs
+        vec = _vector(bs, precision)
+        self.winv = wp.zeros(n, dtype=_block(bs, bs, precision), device=device)
+        self.b = wp.zeros(n, dtype=vec, device=device)
+        self.x = wp.zeros(n, dtype=vec, device=device)
+        self.y = wp.zeros(n, dtype=vec, device=device)
+        self.r = wp.zeros(n, dtype=vec, device=device)
+        self.e = wp.zeros(n, dtype=vec, device=device)
         self.P = self.galerkin = self.prolongator = None
+        self.positions = self.spread = None
         self.omega = 1.0
 
 
@@ -86,6 +108,48 @@ def _tentative(aggregate: np.ndarray, candidates: np.ndarray, nc: int, precision
     return T, norm
 
 
+def _rigid_pattern(aggregate: np.ndarray, nc: int):
+    """The pattern of the rigid-body modes' tentative prolongator (one block per node in an aggregate,
+    in its aggregate's column) and each aggregate's members: (t_offsets, t_columns, member_offsets,
+    members), int64."""
+    n = len(aggregate)
+    inside = aggregate >= 0
+    t_offsets = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(inside, out=t_offsets[1:])
+    t_columns = aggregate[inside].astype(np.int64)
+    nodes = np.flatnonzero(inside)
+    members = nodes[np.argsort(t_columns, kind="stable")]
+    member_offsets = np.zeros(nc + 1, dtype=np.int64)
+    np.cumsum(np.bincount(t_columns, minlength=nc), out=member_offsets[1:])
+    return t_offsets, t_columns, member_offsets, members
+
+
+def _spd_inverse(a: np.ndarray) -> np.ndarray:
+    """The inverse of a symmetric positive semidefinite matrix on the subspace it reaches (an unknown
+    with an empty row: 0 in the inverse), by a Cholesky factorization of D^-1/2 A D^-1/2 (D its
+    diagonal) to check it is definite, then its inverse; where that fails or is within 1e-12 of singular, the pseudo-inverse (eigenvalues below
+    1e-10 of the largest dropped)."""
+    import scipy.linalg
+
+    d = np.diag(a).copy()
+    empty = ~(d > 0.0)
+    scale = np.where(empty, 0.0, 1.0 / np.sqrt(np.where(empty, 1.0, d)))
+    m = a * scale[:, None] * scale[None, :]
+    m[empty, empty] = 1.0
+    try:
+        factor = scipy.linalg.cho_factor(m, lower=True, check_finite=True)
+        if np.min(np.abs(np.diag(factor[0]))) ** 2 < 1e-12:
+            raise np.linalg.LinAlgError("nearly singular")
+        inv = np.linalg.inv(m)  # (LAPACK's LU: far faster here than the triangular solves)
+        inv = 0.5 * (inv + inv.T)
+    except (np.linalg.LinAlgError, ValueError):
+        inv = np.linalg.pinv(m, rcond=1e-10, hermitian=True)
+    inv = inv * scale[:, None] * scale[None, :]
+    inv[empty, :] = 0.0
+    inv[:, empty] = 0.0
+    return inv
+
+
 def _ints(a, device) -> wp.array:
     return wp.array(np.ascontiguousarray(a).astype(np.int32), dtype=wp.int32, device=device)
 
@@ -104,12 +168,12 @@ def _product_pattern(left, right):
     return c.indptr.astype(np.int64), c.indices.astype(np.int64)
 
 
-def _bsr(nrow, ncol, offsets, columns, precision, device):
-    """A zero ``warp.sparse`` BSR matrix of 3x3 blocks on the given pattern (rows sorted, columns sorted
-    in each row), checked to keep that order."""
+def _bsr(nrow, ncol, offsets, columns, block, device):
+    """A zero ``warp.sparse`` BSR matrix of ``block`` blocks on the given pattern (rows sorted, columns
+    sorted in each row), checked to keep that order."""
     rows = np.repeat(np.arange(nrow), np.diff(offsets))
     m = sparse.bsr_from_triplets(nrow, ncol, _ints(rows, device), _ints(columns, device),
-                                 wp.zeros(len(columns), dtype=precision.mat33, device=device),
+                                 wp.zeros(len(columns), dtype=block, device=device),
                                  prune_numerical_zeros=False)
     if not np.array_equal(m.columns.numpy()[: len(columns)], columns):
         raise RuntimeError("warp.sparse ordered a multigrid operator's blocks unexpectedly")
@@ -118,10 +182,12 @@ def _bsr(nrow, ncol, offsets, columns, precision, device):
 
 class _Galerkin:
     """A_c = P^T (A P) for a fixed pattern of A and of P: the patterns of A P and A_c by scipy's symbolic
-    product, then two row-wise products on the device (kernel sparse_product_rows: one thread per
-    row, the row's products in a fixed order, no float atomics) at each :meth:`apply`."""
+    product, then two products on the device (kernels sparse_product_blocks and
+    sparse_transposed_product_blocks: one thread per block of the result; on the CPU the row-wise
+    sparse_product_rows and sparse_transposed_product_rows; each block's terms in a fixed order, no
+    float atomics) at each :meth:`launches`."""
 
-    def __init__(self, a_offsets, a_columns, pro, precision, device):
+    def __init__(self, a_offsets, a_columns, pro, coarse_block, device):
         n, nc = len(a_offsets) - 1, pro.nc
         A = _pattern(a_offsets, a_columns, (n, n))
         P = _pattern(pro.ptr, pro.cols_np, (n, nc))
@@ -130,53 +196,60 @@ class _Galerkin:
         dev = device
         self.a = (_ints(a_offsets, dev), _ints(a_columns, dev), _ints(np.arange(len(a_columns)), dev))
         self.ap = (_ints(ap_offsets, dev), _ints(ap_columns, dev))
+        self.ap_rows = _ints(np.repeat(np.arange(n), np.diff(ap_offsets)), dev)
+        self.c_rows = _ints(np.repeat(np.arange(nc), np.diff(c_offsets)), dev)
         self.pro = pro
-        self.ap_values = wp.zeros(len(ap_columns), dtype=precision.mat33, device=dev)
+        self.ap_values = wp.zeros(len(ap_columns), dtype=pro.matrix.values.dtype, device=dev)
         self.coarse_offsets, self.coarse_columns = c_offsets, c_columns
-        self.coarse = _bsr(nc, nc, c_offsets, c_columns, precision, dev)
+        self.coarse = _bsr(nc, nc, c_offsets, c_columns, coarse_block, dev)
         self.n, self.nc = n, nc
 
-    def apply(self, a_values: wp.array) -> None:
-        """coarse.values = P^T A P for A's current values."""
-        dev, pro, c = a_values.device, self.pro, self.coarse
-        wp.launch(kernels.sparse_product_rows, dim=self.n,
-                  inputs=[*self.a, 0, pro.matrix.offsets, pro.matrix.columns, *self.ap, a_values, pro.matrix.values],
-                  outputs=[self.ap_values], device=dev)
-        wp.launch(kernels.sparse_product_rows, dim=self.nc,
-                  inputs=[*pro.transpose, 1, *self.ap, c.offsets, c.columns, pro.matrix.values, self.ap_values],
-                  outputs=[c.values], device=dev)
+    def launches(self, a_values: wp.array, launch) -> None:
+        """coarse.values = P^T A P for A's current values, by ``launch(kernel, dim, inputs, outputs)``:
+        one thread per block of each product on a GPU, per row on the CPU (2.2x faster there at 256 x
+        256; the same bits, each block's terms in the same order)."""
+        pro, c, m = self.pro, self.coarse, self.pro.matrix
+        if a_values.device.is_cpu:
+            launch(kernels.sparse_product_rows, self.n,
+                   [*self.a, m.offsets, m.columns, *self.ap, a_values, m.values], [self.ap_values])
+            launch(kernels.sparse_transposed_product_rows, self.nc,
+                   [*pro.transpose, *self.ap, c.offsets, c.columns, m.values, self.ap_values], [c.values])
+            return
+        launch(kernels.sparse_product_blocks, len(self.ap_values),
+               [self.ap_rows, self.ap[1], *self.a, m.offsets, m.columns, a_values, m.values], [self.ap_values])
+        launch(kernels.sparse_transposed_product_blocks, len(self.c_rows),
+               [self.c_rows, c.columns, *pro.transpose, *self.ap, m.values, self.ap_values], [c.values])
 
 
 class _Prolongator:
-    """P = (I - W A) T on the fixed pattern of A T (T: the tentative prolongator, fixed; W = w D^-1 of
-    the level), recomputed on the device at each refresh (kernels sparse_product_rows, then
-    smooth_prolongator), and the plan of its transpose for the restriction (kernel transposed_product)."""
+    """P = (I - W A) T on the fixed pattern of A T (T: the tentative prolongator on the pattern
+    ``t_ptr``, ``t_cols``, its blocks ``t_values``: fixed for the translations, refilled from the
+    positions at each refresh for the rigid-body modes; W = w D^-1 of the level), recomputed on the
+    device at each refresh (kernel smoothed_prolongator_blocks), and the plan of its transpose for
+    the restriction (kernel transposed_product)."""
 
-    def __init__(self, a_offsets, a_columns, T, precision, device):
-        n, nc = T.shape[0] // 3, T.shape[1] // 3
+    def __init__(self, a_offsets, a_columns, t_ptr, t_cols, t_values, nc, device):
+        n = len(t_ptr) - 1
         dev = device
-        t_ptr, t_cols = T.indptr.astype(np.int64), T.indices.astype(np.int64)
+        t_ptr, t_cols = np.asarray(t_ptr, dtype=np.int64), np.asarray(t_cols, dtype=np.int64)
         offsets, cols = _product_pattern(_pattern(a_offsets, a_columns, (n, n)), _pattern(t_ptr, t_cols, (n, nc)))
         self.ptr, self.cols_np, self.nc = offsets, cols, nc
         self.a = (_ints(a_offsets, dev), _ints(a_columns, dev), _ints(np.arange(len(a_columns)), dev))
-        self.t = (_ints(t_ptr, dev), _ints(t_cols, dev),
-                  wp.array(T.data.astype(precision.np_dtype), dtype=precision.mat33, device=dev))
-        self.matrix = _bsr(n, nc, offsets, cols, precision, dev)
+        self.t = (_ints(t_ptr, dev), _ints(t_cols, dev), t_values)
+        self.matrix = _bsr(n, nc, offsets, cols, t_values.dtype, dev)
         rows = np.repeat(np.arange(n), np.diff(offsets))
+        self.rows = _ints(rows, dev)
         by_col = np.argsort(cols, kind="stable")                         # the transpose: P's blocks by column
         t_offsets = np.zeros(nc + 1, dtype=np.int64)
         np.cumsum(np.bincount(cols, minlength=nc), out=t_offsets[1:])
         self.transpose = (_ints(t_offsets, dev), _ints(rows[by_col], dev), _ints(by_col, dev))
         self.nnz, self.n = len(cols), n
 
-    def smooth(self, a_values: wp.array, winv: wp.array) -> None:
-        """matrix.values = (I - W A) T for A's current values."""
-        dev, m = a_values.device, self.matrix
-        wp.launch(kernels.sparse_product_rows, dim=self.n,
-                  inputs=[*self.a, 0, self.t[0], self.t[1], m.offsets, m.columns, a_values, self.t[2]],
-                  outputs=[m.values], device=dev)
-        wp.launch(kernels.smooth_prolongator, dim=self.n, inputs=[m.offsets, m.columns, *self.t, winv],
-                  outputs=[m.values], device=dev)
+    def launches(self, a_values: wp.array, winv: wp.array, launch) -> None:
+        """matrix.values = (I - W A) T for A's current values, by ``launch``."""
+        m = self.matrix
+        launch(kernels.smoothed_prolongator_blocks, self.nnz,
+               [self.rows, m.columns, *self.a, self.t[0], self.t[1], a_values, self.t[2], winv], [m.values])
 
     def restrict(self, y: wp.array, out: wp.array) -> None:
         """out = P^T y."""
@@ -191,6 +264,8 @@ class Multigrid:
         matrix: The :class:`particledyn.assembly.SystemMatrix` (filled at the state the hierarchy is
             built from); level 0's operator is its ``matrix``, read in place at each refresh.
         free: The nails' filter S, shape [n] (the system's ``free``).
+        positions: The particles' positions at that state [m], shape [n] vec3 (the rigid-body modes'
+            rotations are about each aggregate's centroid; not read for ``near_null="translations"``).
         sweeps: Weighted block-Jacobi sweeps before and after each coarse correction.
         max_coarse: Most blocks of the coarsest level (solved by its dense inverse).
         smoothing_weight: w / rho(D^-1 A) is the smoother's weight w at each level (4/3: the usual
@@ -199,6 +274,10 @@ class Multigrid:
         strength: The strength-of-connection threshold theta: only 0 (every coupling between free
             particles joins aggregates; anything else raises ValueError).
         max_levels: Most levels.
+        near_null: "rigid" (translations and rotations, 6 unknowns a coarse node) or "translations"
+            (3 unknowns a coarse node, T fixed at the set-up).
+        coarse_graph: The graph aggregated at the coarse levels: "tentative" (the aggregates'
+            adjacency in the finer level's graph) or "galerkin" (the coarse operator's pattern).
 
     Attributes:
         levels: The levels, finest first; ``levels[l].n`` blocks each.
@@ -207,9 +286,10 @@ class Multigrid:
             level's rho(D^-1 A) estimate (device work); ``refresh_seconds`` of the last refresh.
     """
 
-    def __init__(self, matrix, free: wp.array, *, sweeps: int = 1, max_coarse: int = 64,
-                 smoothing_weight: float = 4.0 / 3.0, strength: float = 0.0, coarse_sweep_growth: int = 2,
-                 max_levels: int = 12):
+    def __init__(self, matrix, free: wp.array, positions: wp.array | None = None, *, sweeps: int = 1,
+                 max_coarse: int = 64, smoothing_weight: float = 4.0 / 3.0, strength: float = 0.0,
+                 coarse_sweep_growth: int = 2, max_levels: int = 12, near_null: str = "rigid",
+                 coarse_graph: str = "tentative"):
         t0 = time.perf_counter()
         A0 = matrix.matrix
         self.device = A0.values.device
@@ -217,10 +297,18 @@ class Multigrid:
         self.free, self.sweeps, self.weight = free, max(1, int(sweeps)), float(smoothing_weight)
         self.growth = max(1, int(coarse_sweep_growth))
         if float(strength) != 0.0:
-            raise ValueError(f"strength {strength}: only 0 (every coupling joins aggregates) is supported")
+            raise ValueError(f"strength {strength}: only 0 (every coupling between free particles joins aggregates) "
+                             "is supported")
+        if near_null not in ("rigid", "translations"):
+            raise ValueError(f"near_null {near_null!r}: 'rigid' or 'translations'")
+        if coarse_graph not in ("tentative", "galerkin"):
+            raise ValueError(f"coarse_graph {coarse_graph!r}: 'tentative' or 'galerkin'")
+        self.rigid = near_null == "rigid"
+        if self.rigid and positions is None:
+            raise ValueError("near_null 'rigid' needs the particles' positions")
         p, dev = self.precision, self.device
         n = A0.nrow
-        self.levels = [_Level(A0, n, p, dev)]
+        self.levels = [_Level(A0, n, 3, p, dev)]
         # level 0's graph: every coupling between free particles (a nailed row is filtered to its
         # diagonal: an isolated node, in no aggregate)
         offsets, columns = A0.offsets.numpy()[: n + 1].astype(np.int64), A0.columns.numpy()[: A0.nnz].astype(np.int64)
@@ -229,32 +317,53 @@ class Multigrid:
         keep = free_np[rows] & free_np[columns]
         candidates = np.ones(n)  # the translations' weight b_i of each block (b_i I), PyAMG's candidates
         graph = (np.concatenate([[0], np.cumsum(np.bincount(rows[keep], minlength=n))]), columns[keep])
+        bs_coarse = 6 if self.rigid else 3
         while n > int(max_coarse) and len(self.levels) < int(max_levels):
             aggregate = _standard_aggregation(*graph, n)
             nc = int(aggregate.max()) + 1 if aggregate.size else 0
             if nc == 0 or nc >= n:
                 break
-            T, candidates = _tentative(aggregate, candidates, nc, p)
             level = self.levels[-1]
             A = level.A
+            if self.rigid:  # T's blocks from the positions at each refresh
+                t_ptr, t_cols, member_offsets, members = _rigid_pattern(aggregate, nc)
+                t_values = wp.zeros(len(t_cols), dtype=_block(level.bs, 6, p), device=dev)
+                level.members = (_ints(member_offsets, dev), _ints(members, dev))
+            else:
+                T, candidates = _tentative(aggregate, candidates, nc, p)
+                t_ptr, t_cols = T.indptr, T.indices
+                t_values = wp.array(T.data.astype(p.np_dtype), dtype=p.mat33, device=dev)
             a_offsets, a_columns = A.offsets.numpy()[: level.n + 1], A.columns.numpy()[: A.nnz]
-            level.prolongator = pro = _Prolongator(a_offsets, a_columns, T, p, dev)
+            level.prolongator = pro = _Prolongator(a_offsets, a_columns, t_ptr, t_cols, t_values, nc, dev)
             level.P = pro.matrix
-            level.galerkin = gal = _Galerkin(a_offsets, a_columns, pro, p, dev)
-            self.levels.append(_Level(gal.coarse, nc, p, dev))
-            graph, n = (gal.coarse_offsets, gal.coarse_columns), nc
+            level.galerkin = gal = _Galerkin(a_offsets, a_columns, pro, _block(bs_coarse, bs_coarse, p), dev)
+            self.levels.append(_Level(gal.coarse, nc, bs_coarse, p, dev))
+            if coarse_graph == "galerkin":  # the next graph: the coarse operator's pattern
+                graph = (gal.coarse_offsets, gal.coarse_columns)
+            else:  # the aggregates' adjacency in this level's graph (Agg^T G Agg): sparser, gentler coarsening
+                agg = _pattern(t_ptr, t_cols, (n, nc))
+                g = (agg.T @ _pattern(*graph, (n, n)) @ agg).tocsr()
+                g.sort_indices()
+                graph = (g.indptr.astype(np.int64), g.indices.astype(np.int64))
+            n = nc
+        if self.rigid:
+            self.levels[0].spread = wp.zeros(self.levels[0].n, dtype=p.scalar, device=dev)
+            for level in self.levels[1:]:
+                level.positions = wp.zeros(level.n, dtype=p.vec3, device=dev)
+                level.spread = wp.zeros(level.n, dtype=p.scalar, device=dev)
         coarse = self.levels[-1]
-        nc = coarse.n
+        nc, bs = coarse.n, coarse.bs
         rows, cols = np.divmod(np.arange(nc * nc), nc)
         coarse.inverse = sparse.bsr_from_triplets(
             nc, nc, wp.array(rows.astype(np.int32), dtype=wp.int32, device=dev),
             wp.array(cols.astype(np.int32), dtype=wp.int32, device=dev),
-            wp.zeros(nc * nc, dtype=p.mat33, device=dev), prune_numerical_zeros=False)
+            wp.zeros(nc * nc, dtype=_block(bs, bs, p), device=dev), prune_numerical_zeros=False)
         self.matrix, self.key, self.calls = matrix, None, 0
         self.fine = None
+        self._refresh_launches = None
         self.refresh_seconds = 0.0
         self.plan_seconds = time.perf_counter() - t0
-        self.refresh(estimate=True)
+        self.refresh(positions, estimate=True)
         self.setup_seconds = time.perf_counter() - t0
 
     @staticmethod
@@ -274,55 +383,125 @@ class Multigrid:
         s = self.precision.np_dtype().itemsize
         total = 0
         for l, level in enumerate(self.levels):
+            bs = level.bs
             if l > 0:
-                total += level.A.nnz * (9 * s + 4) + 4 * (level.n + 1)
-            if level.P is not None:  # P, and its transposed pattern (row and block index a block)
-                total += level.P.nnz * (9 * s + 4 + 8) + 4 * (level.P.nrow + level.P.ncol + 2)
-            total += level.n * (9 * s + 4 * 3 * s)
-        nc = self.levels[-1].n
-        return total + nc * nc * (9 * s + 4)
+                total += level.A.nnz * (bs * bs * s + 4) + 4 * (level.n + 1)
+            if level.P is not None:  # P and T (one block a node), P's transposed pattern (row and block index)
+                pb = bs * self.levels[l + 1].bs * s
+                total += level.P.nnz * (pb + 4 + 8) + 4 * (level.P.nrow + level.P.ncol + 2) + level.n * (pb + 8)
+            total += level.n * (bs * bs * s + 5 * bs * s)
+        coarse = self.levels[-1]
+        return total + coarse.n ** 2 * (coarse.bs ** 2 * s + 4)
 
-    def refresh(self, estimate: bool = False) -> None:
-        """Recomputes the coarse operators A_(l+1) = R_l A_l P_l from level 0's current values, every
-        level's W = w D^-1 and the coarsest level's dense inverse (one host round trip, small); with
-        ``estimate`` (the set-up) first each level's weight w = smoothing_weight / rho(D^-1 A)."""
+    def refresh(self, positions: wp.array | None = None, estimate: bool = False) -> None:
+        """Recomputes the coarse operators A_(l+1) = R_l A_l P_l from level 0's current values (and for
+        the rigid-body modes, the tentative prolongators from the particles' ``positions``, shape [n]
+        vec3: the rotations about each aggregate's current centroid), every level's W = w D^-1 and the
+        coarsest level's dense inverse (one host round trip, small); with ``estimate`` (the set-up)
+        first each level's weight w = smoothing_weight / rho(D^-1 A). The device's launches are
+        recorded at the first refresh after the set-up and replayed (no per-launch argument parsing)."""
         t0 = time.perf_counter()
-        dev, s = self.device, self.precision.scalar
+        if self.rigid:
+            if positions is None:
+                raise ValueError("the rigid-body modes' refresh needs the particles' positions")
+            level0 = self.levels[0]
+            if level0.positions is None:
+                level0.positions = wp.empty_like(positions)
+            wp.copy(level0.positions, positions)
+        if estimate:
+            self._device_refresh(self._run, estimate=True)
+        else:
+            if getattr(self, "_refresh_launches", None) is None:
+                launches = []
+                self._device_refresh(self._recorder(launches))
+                self._refresh_launches = launches
+            for launch in self._refresh_launches:
+                launch()
+        self._coarse_inverse()
+        self.refresh_seconds = time.perf_counter() - t0
+
+    def refresh_finest(self) -> None:
+        """W_0 = w_0 D_0^-1 from level 0's current values only, between refreshes: the finest level's
+        smoother must follow the current matrix (which the V-cycle's finest level applies) to converge,
+        so the V-cycle stays positive definite; the coarse levels' operators and smoothers are each
+        other's (their last refresh), so a stale coarse level costs iterations, not definiteness."""
+        level = self.levels[0]
+        self._inverse_diagonal(level, level.omega)
+
+    def _device_refresh(self, launch, estimate: bool = False) -> None:
+        """The refresh's device work level by level, by ``launch(kernel, dim, inputs, outputs)``: W_l,
+        T_l (rigid-body modes), P_l, A_(l+1); with ``estimate`` (launches run, not recorded) each
+        level's smoother weight first."""
         for l, level in enumerate(self.levels):
             A = level.A
             if estimate:
                 level.omega = self.weight / self._rho_dinv_a(level)
-            wp.launch(kernels.weighted_inverse_diagonal, dim=level.n, inputs=[A.offsets, A.columns, A.values,
-                                                                              s(level.omega)],
-                      outputs=[level.winv], device=dev)
-            if l < len(self.levels) - 1:  # P_l = (I - W_l A_l) T_l, then A_(l+1) = P_l^T A_l P_l
-                level.prolongator.smooth(A.values, level.winv)
-                level.galerkin.apply(A.values)
+            self._inverse_diagonal(level, level.omega, launch)
+            if l < len(self.levels) - 1:  # T_l (rigid), P_l = (I - W_l A_l) T_l, then A_(l+1) = P_l^T A_l P_l
+                if self.rigid:
+                    self._rigid_tentative(l, launch)
+                level.prolongator.launches(A.values, level.winv, launch)
+                level.galerkin.launches(A.values, launch)
+
+    def _coarse_inverse(self) -> None:
+        """The coarsest level's dense inverse, on the host in float64 (the pseudo-inverse: an unknown
+        the level does not reach, a rotation an aggregate does not span, 0 there)."""
         coarse = self.levels[-1]
-        nc, A = coarse.n, coarse.A
-        dense = np.zeros((nc, 3, nc, 3))
+        nc, A, bs = coarse.n, coarse.A, coarse.bs
+        dense = np.zeros((nc, bs, nc, bs))
         offsets, columns = A.offsets.numpy()[: nc + 1], A.columns.numpy()[: A.nnz]
         rows = np.repeat(np.arange(nc), np.diff(offsets))
         dense[rows, :, columns, :] = A.values.numpy()[: A.nnz].astype(np.float64)
-        dense = dense.reshape(3 * nc, 3 * nc)
-        # the inverse (an unknown that the level does not reach, an empty row: 0 there)
-        empty = ~dense.any(axis=1)
-        dense[empty, empty] = 1.0
-        inv = np.linalg.inv(dense)
-        inv[empty, :] = 0.0
-        inv[:, empty] = 0.0
-        inv = inv.reshape(nc, 3, nc, 3).transpose(0, 2, 1, 3)
-        coarse.inverse.values.assign(inv.reshape(nc * nc, 3, 3).astype(self.precision.np_dtype))
-        self.refresh_seconds = time.perf_counter() - t0
+        dense = dense.reshape(bs * nc, bs * nc)
+        inv = _spd_inverse(dense)
+        inv = inv.reshape(nc, bs, nc, bs).transpose(0, 2, 1, 3)
+        coarse.inverse.values.assign(inv.reshape(nc * nc, bs, bs).astype(self.precision.np_dtype))
+
+    def _recorder(self, launches: list):
+        """A ``launch(kernel, dim, inputs, outputs)`` that records into ``launches`` (kernel None: zero
+        inputs[0])."""
+
+        def record(kernel, dim, inputs, outputs):
+            if kernel is None:
+                launches.append(inputs[0].zero_)
+                return
+            launches.append(wp.launch(kernel, dim=dim, inputs=inputs, outputs=outputs, device=self.device,
+                                      record_cmd=True).launch)
+
+        return record
+
+    def _inverse_diagonal(self, level, omega: float, launch=None) -> None:
+        """level.winv = omega D^-1 (6x6 blocks: the pseudo-inverse of kernel weighted_inverse_diagonal6)."""
+        A, s = level.A, self.precision.scalar
+        launch = launch or self._run
+        if level.bs == 3:
+            launch(kernels.weighted_inverse_diagonal, level.n, [A.offsets, A.columns, A.values, s(omega)], [level.winv])
+        else:
+            drop = 1e-5 if self.precision.name == "float32" else 1e-12
+            launch(kernels.weighted_inverse_diagonal6, level.n, [A.offsets, A.columns, A.values, s(omega), s(drop)],
+                   [level.winv])
+
+    def _rigid_tentative(self, l: int, launch) -> None:
+        """The next level's positions and spreads (its aggregates' centroids and rms radii) and T_l's
+        blocks of the rigid-body modes, from level l's positions."""
+        level, nxt = self.levels[l], self.levels[l + 1]
+        t_offsets, t_columns, t_values = level.prolongator.t
+        launch(kernels.aggregate_centroids, nxt.n, [*level.members, level.positions, level.spread],
+               [nxt.positions, nxt.spread])
+        if l == 0:
+            launch(kernels.rigid_tentative_fine, level.n, [t_offsets, t_columns, level.positions, nxt.positions,
+                                                           nxt.spread], [t_values])
+        else:
+            launch(kernels.rigid_tentative_coarse, level.n, [t_offsets, t_columns, level.positions, level.spread,
+                                                             nxt.positions, nxt.spread], [t_values])
 
     def _rho_dinv_a(self, level, iterations: int = 20, seed: int = 0) -> float:
         """An estimate of the spectral radius of D^-1 A at ``level`` (D: its 3x3 diagonal blocks) by
         power iteration on the device (normalized on the host every 5 iterations), 5% above the last
         Rayleigh quotient."""
         dev, s, A, n = self.device, self.precision.scalar, level.A, level.n
-        wp.launch(kernels.weighted_inverse_diagonal, dim=n, inputs=[A.offsets, A.columns, A.values, s(1.0)],
-                  outputs=[level.winv], device=dev)
-        x = np.random.default_rng(seed).standard_normal((n, 3))
+        self._inverse_diagonal(level, 1.0)
+        x = np.random.default_rng(seed).standard_normal((n, level.bs))
         level.x.assign(x.astype(self.precision.np_dtype))
         lam = 1.0
         for k in range(iterations):
@@ -340,6 +519,11 @@ class Multigrid:
         level.y.zero_()
         return 1.05 * lam
 
+    @property
+    def block_sizes(self) -> list[int]:
+        """Each level's unknowns a node (3: the finest level; 6: rigid-body modes' coarse levels)."""
+        return [level.bs for level in self.levels]
+
     def apply(self, r: wp.array, z: wp.array) -> None:
         """z = B r, one V-cycle (B symmetric positive definite on the free subspace; nailed rows 0)."""
         self._cycle(0, r, z, self._run)
@@ -354,14 +538,7 @@ class Multigrid:
         if got is not None and got[0] == key:
             return got[1]
         launches = []
-
-        def record(kernel, dim, inputs, outputs):
-            if kernel is None:
-                launches.append(inputs[0].zero_)
-                return
-            launches.append(wp.launch(kernel, dim=dim, inputs=inputs, outputs=outputs, device=self.device,
-                                      record_cmd=True).launch)
-
+        record = self._recorder(launches)
         self._cycle(0, r, z, record)
         record(kernels.filter_vector, self.levels[0].n, [self.free], [z])
         self._recorded = (key, launches)
@@ -393,7 +570,7 @@ class Multigrid:
         fine = self.fine if l == 0 else None
         if fine is not None:  # the finest level matrix-free (the system's product, no assembled blocks)
             smooth = lambda src, dst: fine.smooth(level.winv, b, src, dst, launch)  # noqa: E731
-            residual = lambda src, dst: fine.residual(b, src, dst, launch)  # noqa: E731
+            residual = lambda src, dst: fine.residual(level.winv, b, src, dst, launch)  # noqa: E731
         else:
             csr = [A.offsets, A.columns, A.values, level.winv, b]
             smooth = lambda src, dst: launch(kernels.smooth, n, [*csr, src], [dst])  # noqa: E731
@@ -477,11 +654,12 @@ class FineLevel:
         self._run(self.smooth_kernel, [sy.mass, sy.free, self.jac.value, winv, self.x, self.v, self.kx, self.kv, b, y],
                   y, out, launch)
 
-    def residual(self, b: wp.array, y: wp.array, out: wp.array, launch) -> None:
-        """out = S (b - A y), by ``launch``."""
+    def residual(self, winv: wp.array, b: wp.array, y: wp.array, out: wp.array, launch) -> None:
+        """out = S (b - A y), by ``launch`` (``winv``: the level's, not read; the smoother's kernel's
+        arguments)."""
         sy = self.system
-        self._run(self.residual_kernel, [sy.mass, sy.free, self.jac.value, self.x, self.v, self.kx, self.kv, b, y],
-                  y, out, launch)
+        self._run(self.residual_kernel, [sy.mass, sy.free, self.jac.value, winv, self.x, self.v, self.kx, self.kv, b,
+                                         y], y, out, launch)
 
 
 def _precision_of(A):
@@ -517,15 +695,18 @@ def multigrid_pays(system, dt: float) -> bool:
     return True
 
 
-def hierarchy(mg: "Multigrid | None", system, matrix, refresh_every: int) -> "Multigrid":
-    """The multigrid of ``matrix`` (just filled at the step's state): ``mg`` if it was built for the same
-    matrix and nails, refreshed every ``refresh_every`` calls, else a new one."""
+def hierarchy(mg: "Multigrid | None", system, matrix, refresh_every: int, positions: wp.array) -> "Multigrid":
+    """The multigrid of ``matrix`` (just filled at the step's state, whose particle ``positions`` they
+    are): ``mg`` if it was built for the same matrix and nails, refreshed every ``refresh_every``
+    calls, else a new one."""
     key = (id(matrix), getattr(system, "_nail_version", 0), getattr(system, "_param_version", 0))
     if mg is None or mg.key != key or mg.matrix is not matrix:
-        mg = Multigrid(matrix, system.free, **OPTIONS)
+        mg = Multigrid(matrix, system.free, positions, **OPTIONS)
         mg.key = key
         return mg
     mg.calls += 1
     if mg.calls % refresh_every == 0:
-        mg.refresh()
+        mg.refresh(positions)
+    else:  # the finest smoother follows the current matrix (the coarse levels keep their last refresh)
+        mg.refresh_finest()
     return mg

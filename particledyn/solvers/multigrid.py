@@ -274,8 +274,13 @@ class Multigrid:
         strength: The strength-of-connection threshold theta: only 0 (every coupling between free
             particles joins aggregates; anything else raises ValueError).
         max_levels: Most levels.
-        near_null: "rigid" (translations and rotations, 6 unknowns a coarse node) or "translations"
-            (3 unknowns a coarse node, T fixed at the set-up).
+        near_null: "rigid" (translations and rotations, 6 unknowns a coarse node), "translations"
+            (3 unknowns a coarse node, T fixed at the set-up) or "auto": "translations" on a CUDA
+            device in float32, "rigid" otherwise. (On an H100 the rigid hierarchy's float32 CG
+            stalled at a relative residual of 1.3e-4 in the 1024 x 1024 hanging cloth's 17th step,
+            where translations converge; at 256 and 512 it converged in 17-19 iterations a step
+            but cost more per step than translations' ~21-36. On the CPU rigid halves the
+            iterations: see docs/performance.md.)
         coarse_graph: The graph aggregated at the coarse levels: "tentative" (the aggregates'
             adjacency in the finer level's graph) or "galerkin" (the coarse operator's pattern).
 
@@ -288,7 +293,7 @@ class Multigrid:
 
     def __init__(self, matrix, free: wp.array, positions: wp.array | None = None, *, sweeps: int = 1,
                  max_coarse: int = 64, smoothing_weight: float = 4.0 / 3.0, strength: float = 0.0,
-                 coarse_sweep_growth: int = 2, max_levels: int = 12, near_null: str = "rigid",
+                 coarse_sweep_growth: int = 2, max_levels: int = 12, near_null: str = "auto",
                  coarse_graph: str = "tentative"):
         t0 = time.perf_counter()
         A0 = matrix.matrix
@@ -299,8 +304,10 @@ class Multigrid:
         if float(strength) != 0.0:
             raise ValueError(f"strength {strength}: only 0 (every coupling between free particles joins aggregates) "
                              "is supported")
-        if near_null not in ("rigid", "translations"):
-            raise ValueError(f"near_null {near_null!r}: 'rigid' or 'translations'")
+        if near_null not in ("rigid", "translations", "auto"):
+            raise ValueError(f"near_null {near_null!r}: 'rigid', 'translations' or 'auto'")
+        if near_null == "auto":
+            near_null = auto_near_null(self.device, self.precision)
         if coarse_graph not in ("tentative", "galerkin"):
             raise ValueError(f"coarse_graph {coarse_graph!r}: 'tentative' or 'galerkin'")
         self.rigid = near_null == "rigid"
@@ -660,6 +667,12 @@ class FineLevel:
         sy = self.system
         self._run(self.residual_kernel, [sy.mass, sy.free, self.jac.value, winv, self.x, self.v, self.kx, self.kv, b,
                                          y], y, out, launch)
+
+
+def auto_near_null(device, precision) -> str:
+    """``near_null="auto"``'s pick: "translations" on a CUDA device in float32 (where the rigid
+    hierarchy's float32 CG was seen to stall on a folding 1024 x 1024 cloth), "rigid" otherwise."""
+    return "translations" if device.is_cuda and precision.scalar == wp.float32 else "rigid"
 
 
 def _precision_of(A):

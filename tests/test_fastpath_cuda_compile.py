@@ -1,7 +1,7 @@
 """Every fast-path CUDA kernel compiles for sm_90 (NVRTC), for both precisions.
 
 Oracle: NVRTC itself. Compiles every fused solver kernel, the fused derivative and the GPU's
-(gather) force terms of the every-force scene of ``test_cuda_equivalence.py``, so a CUDA-only
+(gather) force terms of the every-force scene of ``test_fastpath_cuda.py``, so a CUDA-only
 compile error shows before the kernels are first launched. Runs where a CUDA device is present; on
 a machine without one set ``PD_CUDA_COMPILE=1`` to compile with Warp's NVRTC alone (no launch).
 """
@@ -12,7 +12,7 @@ import os
 
 import pytest
 import warp as wp
-from test_cuda_equivalence import scene
+from test_fastpath_cuda import scene
 
 import particledyn as pd
 from particledyn.fused import compose

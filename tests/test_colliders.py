@@ -498,9 +498,9 @@ def through_term(term, state, body, tag):
     params = ", ".join(prm.name for prm in term.params)
     source = (f"@wp.kernel\ndef through_{tag}({', '.join(signature)}):\n    i = wp.tid()\n"
               + body.format(params=params))
-    filename = f"<test_collisions-{tag}>"
+    filename = f"<test_colliders-{tag}>"
     linecache.cache[filename] = (len(source), None, source.splitlines(True), filename)
-    namespace = {**names, "__name__": f"test_collisions_through_{tag}"}
+    namespace = {**names, "__name__": f"test_colliders_through_{tag}"}
     exec(compile(source, filename, "exec"), namespace)
     return namespace[f"through_{tag}"]
 

@@ -1,52 +1,13 @@
-"""The particle system (particledyn/system.py): deriv_eval against an independent NumPy oracle, and
-Witkin's solver interface."""
+"""The particle system (particledyn/system.py): deriv_eval at a given state, nailed rows, and Witkin's
+solver interface. Each force's law is held through deriv_eval in the force's own file (tests/test_springs.py,
+tests/test_fields.py, ...)."""
 
 import numpy as np
 import pytest
 import warp as wp
 
 import particledyn as pd
-import reference as ref
-
-TOL = {"float32": dict(rtol=2e-4, atol=2e-4), "float64": dict(rtol=1e-11, atol=1e-11)}
-
-
-def random_network(rng, n=40, m=120, nail_count=5):
-    x = rng.uniform(-1, 1, (n, 3))
-    v = rng.normal(0, 1, (n, 3))
-    mass = rng.uniform(0.5, 2.0, n)
-    a = rng.integers(0, n, m)
-    b = (a + rng.integers(1, n, m)) % n  # never a == b
-    ends = np.stack([a, b], 1)
-    ks = rng.uniform(10, 100, m)
-    kd = rng.uniform(0, 1, m)
-    rest = rng.uniform(0.1, 1.0, m)
-    rest[:10] = 0.0  # zero-rest springs take the smooth law
-    nailed = np.zeros(n, bool)
-    nailed[rng.choice(n, nail_count, replace=False)] = True
-    return x, v, mass, ends, ks, kd, rest, nailed
-
-
-def build_network(rng, device, precision, gravity=(0, -9.81, 0), drag=0.3):
-    x, v, mass, ends, ks, kd, rest, nailed = random_network(rng)
-    b = pd.Builder()
-    b.add_particles(x, v, mass)
-    b.add_springs(ends[:, 0], ends[:, 1], ks, kd, rest)
-    b.nail(np.flatnonzero(nailed))
-    b.add_force(pd.Gravity(gravity))
-    b.add_force(pd.Drag(drag))
-    system = b.build(device=device, precision=precision)
-    v = np.where(nailed[:, None], 0.0, v)
-    f = ref.spring_forces(x, v, ends, ks, kd, rest) + mass[:, None] * np.asarray(gravity) - drag * v
-    return system, ref.deriv(x, v, mass, nailed, f)
-
-
-def test_deriv_eval_matches_numpy(device, precision):
-    rng = np.random.default_rng(1)
-    system, expected = build_network(rng, device, precision)
-    got = system.deriv_eval().numpy()
-    assert got.shape == (system.dim,)
-    np.testing.assert_allclose(got, expected, **TOL[precision])
+from reference import build_network
 
 
 def test_deriv_eval_at_given_state_and_nailed_rows_zero(device):

@@ -9,7 +9,9 @@ import os
 import pytest
 import warp as wp
 
-wp.config.quiet = True
+import particledyn as pd
+
+pd.init_warp()  # quietly: no banner or missing-driver warning from each worker process
 
 
 def test_devices() -> list[str]:

@@ -7,6 +7,7 @@ import reference as ref
 
 
 def test_projectile_with_linear_drag(device, precision):
+    """Oracle: the closed-form projectile under gravity and linear drag (reference.projectile_with_drag)."""
     m, kdrag = 2.0, 0.8
     g = np.array([0.0, -9.81, 0.0])
     x0, v0 = np.array([0.0, 1.0, 0.0]), np.array([5.0, 8.0, -1.0])

@@ -8,6 +8,7 @@ import particledyn as pd
 
 @pytest.mark.parametrize("name", ["rk4", "verlet", "symplectic-euler"])
 def test_cloth_in_free_fall_does_not_deform(name):
+    """Oracle: every pairwise distance unchanged (uniform gravity strains nothing) and the mean fall g t^2 / 2."""
     b = pd.Builder()
     b.add_cloth_grid(5, 5, 0.1, origin=(0, 2, 0), mass=0.01, stiffness=100.0, damping=0.1)
     b.add_force(pd.Gravity())

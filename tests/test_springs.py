@@ -13,6 +13,7 @@ TOL = {"float32": dict(rtol=2e-4, atol=2e-4), "float64": dict(rtol=1e-11, atol=1
 
 
 def test_deriv_eval_matches_numpy(device, precision):
+    """Oracle: reference.spring_forces with gravity and linear drag, in NumPy, on a random nailed network."""
     rng = np.random.default_rng(1)
     system, expected = build_network(rng, device, precision)
     got = system.deriv_eval().numpy()
@@ -22,6 +23,7 @@ def test_deriv_eval_matches_numpy(device, precision):
 
 @pytest.mark.parametrize("name", ["symplectic-euler", "rk4"])
 def test_hanging_chain_static_stretch(name):
+    """Oracle: the closed-form static stretch of each spring of a hanging chain, (masses below) m g / k."""
     # spring i from the bottom carries i m g and stretches by i m g / k
     N, m, k, r, g = 8, 0.05, 200.0, 0.1, 9.81
     b = pd.Builder()

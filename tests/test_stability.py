@@ -40,6 +40,8 @@ def test_euler_is_stable_on_a_damped_spring_below_its_estimate():
 
 
 def test_stability_estimate_and_solver_limits():
+    """Oracle: the Gershgorin bound sqrt(2) omega of a spring to a nail, and RK4's (2 sqrt 2) and
+    Verlet's (2) stability intervals on the imaginary axis."""
     system = oscillator(k=400.0, m=1.0)  # omega = 20, Gershgorin bound sqrt(2) * 20
     assert system.omega_max() == pytest.approx(np.sqrt(2) * 20.0)
     assert system.max_stable_dt(pd.RK4()) == pytest.approx(2 * np.sqrt(2) / (np.sqrt(2) * 20.0))

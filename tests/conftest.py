@@ -6,6 +6,7 @@ Tests run on the CPU, and on CUDA as well where a CUDA device is present. Set
 
 import fnmatch
 import os
+import signal
 
 import pytest
 import warp as wp
@@ -13,6 +14,13 @@ import warp as wp
 import particledyn as pd
 
 pd.init_warp()  # quietly: no banner or missing-driver warning from each worker process
+
+# pytest-xdist's worker processes start with SIGINT ignored, and an ignored signal stays ignored in the
+# processes they start; the CLI leaves an ignored SIGINT alone (nohup, `cmd &`), so the signal tests'
+# commands would never see their Ctrl-C. A worker takes Python's own handler back (its children then
+# start with the default, as from a terminal).
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 def test_devices() -> list[str]:

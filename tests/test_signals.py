@@ -18,9 +18,32 @@ ENV = dict(os.environ, RERUN_ANALYTICS="0")
 LONG = ["--steps", "100000000"]  # never finishes within a test
 
 
+STARTED = []  # every command a test starts: killed after the test if still running (no orphans)
+
+
+def as_from_a_terminal():
+    """The signals a command sees from a terminal: default dispositions (a test runner started under
+    nohup, or its worker processes, may ignore SIGHUP or SIGINT, and an ignored signal stays ignored)."""
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, signal.SIG_DFL)
+
+
+@pytest.fixture(autouse=True)
+def _no_orphans():
+    yield
+    while STARTED:
+        proc = STARTED.pop()
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+
+
 def start(*args, env=None, **kw):
-    return subprocess.Popen([sys.executable, "-m", "particledyn", *map(str, args)], stdout=subprocess.PIPE,
+    kw.setdefault("preexec_fn", as_from_a_terminal)
+    proc = subprocess.Popen([sys.executable, "-m", "particledyn", *map(str, args)], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, env=env or ENV, cwd=ROOT, **kw)
+    STARTED.append(proc)
+    return proc
 
 
 def wait_for_size(path: Path, size: int, proc, deadline=240.0):
@@ -75,7 +98,8 @@ def test_ctrl_c_at_any_moment_of_start_up_is_one_line_and_130(tmp_path, delay):
     code = f"import sys, particledyn.cli as c; print('ready', flush=True); sys.exit(c.main({argv!r}))"
     for _ in range(5):
         proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                text=True, env=ENV, cwd=ROOT)
+                                text=True, env=ENV, cwd=ROOT, preexec_fn=as_from_a_terminal)
+        STARTED.append(proc)
         assert proc.stdout.readline().strip() == "ready"
         time.sleep(delay)
         proc.send_signal(signal.SIGINT)

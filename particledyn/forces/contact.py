@@ -144,7 +144,7 @@ class SelfContact(Force):
         self._cell_end = wp.zeros(cells, dtype=wp.int32, device=dev)
         self._partners = wp.zeros(n * self.capacity, dtype=wp.int32, device=dev)
         self._partner_count = wp.zeros(n, dtype=wp.int32, device=dev)
-        self._grid_scalars = (p.scalar(1.0 / self.cell), p.scalar(self.cell))
+        self._inv_width = p.scalar(1.0 / self.cell)  # the width itself is _scalars[1]
         self._x_ref = wp.zeros(n, dtype=p.vec3, device=dev)
         self._flag = wp.zeros(1, dtype=wp.int32, device=dev)  # 1: rebuild before the next evaluation
         self._limit2 = p.scalar((0.5 * margin) ** 2)
@@ -203,7 +203,7 @@ class SelfContact(Force):
         """Builds the fast path's grid and neighbour lists from positions ``x`` [m] (vec3
         [particle_count]) and remembers them."""
         dev, n = system.device, system.particle_count
-        inv_width, width = self._grid_scalars
+        inv_width, width = self._inv_width, self._scalars[1]
         offsets, excl = self.exclusions(system)
         wp.launch(kernels.bin_points, dim=n, inputs=[inv_width, self._dims, x], outputs=[self._keys, self._ids],
                   device=dev)
@@ -278,7 +278,7 @@ class SelfContact(Force):
         ints = wp.array(dtype=wp.int32)
         offsets, excl = self.exclusions(system)
         h, _, k, c = self._scalars
-        values = [h, self._grid_scalars[0], k, c, *self._fixed, offsets, excl, self._dims, self._cell_start,
+        values = [h, self._inv_width, k, c, *self._fixed, offsets, excl, self._dims, self._cell_start,
                   self._cell_end, self._ids, self._partners, self._partner_count, self.capacity]
         names = [("thickness", p.scalar), ("inv_width", p.scalar), ("stiffness", p.scalar), ("damping", p.scalar),
                  ("to_fixed", wp.float64), ("from_fixed", wp.float64), ("excl_offsets", ints), ("excl", ints),

@@ -22,6 +22,34 @@ import warp as wp
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
 
+_typed: dict = {}
+
+
+def typed(kernel: wp.Kernel, args) -> wp.Kernel:
+    """The generic ``kernel``'s own copy for the types of ``args`` (its inputs then outputs), in a
+    module of its own: each (kernel, precision, block size) compiles once, alone, and is found in the
+    kernel cache by every later process, instead of the whole file compiling again each time a launch
+    adds an overload to this module. A kernel that is not generic is returned as it is."""
+    if not kernel.is_generic:
+        return kernel
+    types = tuple(getattr(a, "dtype", type(a)) for arg, a in zip(kernel.adj.args, args)
+                  if arg.type is Any or getattr(arg.type, "dtype", None) is Any)
+    key = (kernel.key, types)
+    k = _typed.get(key)
+    if k is None:
+        words = "_".join(_word(t) for t in types)
+        k = _typed[key] = wp.kernel(kernel.func, name=f"{kernel.key}_{words}", module="unique",
+                                    module_options={"enable_backward": False})
+    return k
+
+
+def _word(t) -> str:
+    """A name for a scalar, vector or matrix type: float32, v6float32, m3x6float64."""
+    scalar = getattr(t, "_wp_scalar_type_", t)
+    shape = getattr(t, "_shape_", ())
+    kind = "m" if len(shape) == 2 else "v" if len(shape) == 1 else ""
+    return kind + "x".join(str(d) for d in shape) + getattr(scalar, "__name__", str(scalar))
+
 
 # (A y)_i = zero + sum over row i's blocks k of A_k y_col(k), in column order (zero: the row's type,
 # which is y's only where the blocks are square)

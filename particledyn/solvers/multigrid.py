@@ -34,6 +34,11 @@ import warp.sparse as sparse
 
 from ..kernels.solvers import multigrid as kernels
 
+
+def _launch(kernel, dim, inputs, outputs, **options):
+    """``wp.launch`` of a generic kernel's copy for these arguments' types (``kernels.typed``)."""
+    return wp.launch(kernels.typed(kernel, [*inputs, *outputs]), dim=dim, inputs=inputs, outputs=outputs, **options)
+
 __all__ = ["FineLevel", "Multigrid"]
 
 
@@ -253,7 +258,7 @@ class _Prolongator:
 
     def restrict(self, y: wp.array, out: wp.array) -> None:
         """out = P^T y."""
-        wp.launch(kernels.transposed_product, dim=self.nc, inputs=[*self.transpose, self.matrix.values, y],
+        _launch(kernels.transposed_product, dim=self.nc, inputs=[*self.transpose, self.matrix.values, y],
                   outputs=[out], device=y.device)
 
 
@@ -472,7 +477,7 @@ class Multigrid:
             if kernel is None:
                 launches.append(inputs[0].zero_)
                 return
-            launches.append(wp.launch(kernel, dim=dim, inputs=inputs, outputs=outputs, device=self.device,
+            launches.append(_launch(kernel, dim=dim, inputs=inputs, outputs=outputs, device=self.device,
                                       record_cmd=True).launch)
 
         return record
@@ -517,9 +522,9 @@ class Multigrid:
                 x = level.x.numpy().astype(np.float64)
                 norm = max(float(np.linalg.norm(x)), 1e-300)
                 level.x.assign((x / norm).astype(self.precision.np_dtype))
-            wp.launch(kernels.product, dim=n, inputs=[A.offsets, A.columns, A.values, level.x, s(1.0), s(0.0)],
+            _launch(kernels.product, dim=n, inputs=[A.offsets, A.columns, A.values, level.x, s(1.0), s(0.0)],
                       outputs=[level.y], device=dev)
-            wp.launch(kernels.smooth_from_zero, dim=n, inputs=[level.winv, level.y], outputs=[level.x], device=dev)
+            _launch(kernels.smooth_from_zero, dim=n, inputs=[level.winv, level.y], outputs=[level.x], device=dev)
             if last:
                 lam = float(np.linalg.norm(level.x.numpy().astype(np.float64)))
         level.x.zero_()
@@ -556,7 +561,7 @@ class Multigrid:
         if kernel is None:
             inputs[0].zero_()
             return
-        wp.launch(kernel, dim=dim, inputs=inputs, outputs=outputs, device=self.device)
+        _launch(kernel, dim=dim, inputs=inputs, outputs=outputs, device=self.device)
 
     def level_sweeps(self, l: int) -> int:
         """Smoothing sweeps before (and after) the coarse correction at level l: ``sweeps`` times

@@ -36,7 +36,7 @@ def test_the_bouncing_balls_example_throws_as_many_balls_as_the_scene():
 
 
 def test_the_bench_speaks_without_process_words():
-    words = re.compile(r"\bissue \d+|(?<![\w\"])#\d+\b(?![\"\w])|\blane\b", re.I)  # not colours ("#000080")
+    words = re.compile(r"\bissue \d+|(?<![\w\"])#\d+\b(?![\"\w])|\blane\b", re.I)  # not hex colour codes
     for path in sorted((ROOT / "particledyn" / "bench").rglob("*.py")):
         for k, line in enumerate(path.read_text().splitlines(), 1):
             assert not words.search(line), f"{path.relative_to(ROOT)}:{k}: {line.strip()}"

@@ -159,9 +159,9 @@ _STYLE = {  # label stem -> (colour, marker): one distinct pair per solver and p
     "euler": ("#1f77b4", "o"), "midpoint": ("#ff7f0e", "s"), "rk4": ("#2ca02c", "^"),
     "symplectic-euler": ("#d62728", "v"), "verlet": ("#9467bd", "D"), "implicit-euler": ("#8c564b", "P"),
     "rk45": ("#e377c2", "X"), "dop853": ("#17becf", "*"), "rk45 (tol)": ("#bcbd22", "h"),
-    "dop853 (tol)": ("#000080", "p"), "scipy RK45": ("#7f7f7f", "<"), "scipy DOP853": ("#000000", ">"),
-    "scipy Radau": ("#a05000", "1"), "scipy BDF": ("#505050", "2"),
-    "implicit-euler:jacobi": ("#8c564b", "P"), "implicit-euler:multigrid": ("#ff9896", "d"), "bdf2": ("#006400", "8"),
+    "dop853 (tol)": ("navy", "p"), "scipy RK45": ("#7f7f7f", "<"), "scipy DOP853": ("black", ">"),
+    "scipy Radau": ("#a05000", "1"), "scipy BDF": ("0.314", "2"),
+    "implicit-euler:jacobi": ("#8c564b", "P"), "implicit-euler:multigrid": ("#ff9896", "d"), "bdf2": ("darkgreen", "8"),
 }
 
 
@@ -179,7 +179,7 @@ def plot_problem(study, name, path) -> None:
             if not sel:
                 continue
             stem = label.replace(" f64", "").replace(" f32", "")
-            colour, marker = _STYLE.get(stem, ("#333333", "."))
+            colour, marker = _STYLE.get(stem, ("0.2", "."))
             style = "--" if stem.startswith("scipy") else "-"
             for row_i, key in enumerate((study["meta"]["clock"], "evals")):
                 pts = sorted((r[key], r["error"]) for r in sel)

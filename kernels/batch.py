@@ -15,6 +15,8 @@ from typing import Any
 import warp as wp
 
 from . import fused  # (the fused kernels' shared pieces)
+from .forces.gravity import gravity_potential
+from .forces.springs import spring_potential
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
@@ -712,8 +714,8 @@ def take_rows(
 # --- per-world diagnostics: one thread per world sums its particles and springs in order ----------
 
 
-# world w: [kinetic sum 1/2 m |v|^2, gravity -sum m g.x, springs sum 1/2 ks (|l| - r)^2, max |l - r|/r,
-# max |v|] (free particles; float64 sums in index order: deterministic)
+# world w: [kinetic sum 1/2 m |v|^2, gravity sum of gravity_potential, springs sum of spring_potential,
+# max |l - r|/r, max |v|] (free particles; float64 sums in index order: deterministic)
 @wp.kernel
 def world_diagnostics(
     # Model:
@@ -743,7 +745,7 @@ def world_diagnostics(
         mf = mass[mrow, i] * free[i]
         kinetic += wp.float64(type(mf)(0.5) * mf * wp.dot(vi, vi))
         if has_gravity != 0:
-            gravity -= wp.float64(mf * wp.dot(g[grow, 0], x[w, i]))
+            gravity += wp.float64(gravity_potential(mf, g[grow, 0], x[w, i]))
         speed = wp.max(speed, wp.float64(wp.length(vi)))
     springs = wp.float64(0.0)
     strain = wp.float64(0.0)
@@ -752,7 +754,7 @@ def world_diagnostics(
         r = rest[c]
         length = wp.length(x[w, ends[s][0]] - x[w, ends[s][1]])
         stretch = length - r
-        springs += wp.float64(type(r)(0.5) * ks[krow, c] * stretch * stretch)
+        springs += wp.float64(spring_potential(stretch, ks[krow, c]))
         if r > type(r)(0.0):
             strain = wp.max(strain, wp.float64(wp.abs(stretch / r)))
     out[w, 0] = kinetic

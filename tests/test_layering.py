@@ -197,9 +197,10 @@ def kernel_import_violations(graph: dict[str, set[str]]) -> list[str]:
     within kernels/ the shared pieces and modules of the importer's own family (its folder: a force's
     kernels may build on another force module's, a solver's on another solver's)."""
     shared = {"particledyn.kernels", "particledyn.kernels.fused", "particledyn.kernels.watchdog"}
-    # the batched kernels build on the solo solvers' pieces (the embedded pairs' generated sums), the
-    # shape colliders on the planes' response, the implicit matrix's assembly on the forces' Jacobians
-    builds_on = {"particledyn.kernels.batch": ("particledyn.kernels.solvers",),
+    # the batched kernels build on the solo solvers' pieces (the embedded pairs' generated sums) and
+    # their diagnostics on the forces' potentials, the shape colliders on the planes' response, the
+    # implicit matrix's assembly on the forces' Jacobians
+    builds_on = {"particledyn.kernels.batch": ("particledyn.kernels.solvers", "particledyn.kernels.forces"),
                  "particledyn.kernels.batch_implicit": ("particledyn.kernels.solvers",),
                  "particledyn.kernels.shapes": ("particledyn.kernels.colliders",),
                  "particledyn.kernels.assembly": ("particledyn.kernels.forces",)}

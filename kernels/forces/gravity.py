@@ -25,7 +25,13 @@ def gravity_term(
     return m * g[0]
 
 
-# e_i = -m_i G . x_i  (free particles only; nailed ones add a constant)
+# e = -m G . x of a particle of mass m at x
+@wp.func
+def gravity_potential(m: Any, g: Any, x: Any):
+    return -(m * wp.dot(g, x))
+
+
+# e_i = gravity_potential(m_i, G, x_i)  (free particles only; nailed ones add a constant)
 @wp.kernel
 def gravity_energy(
     # Model:
@@ -38,4 +44,4 @@ def gravity_energy(
     e_out: wp.array(dtype=Any),
 ):
     i = wp.tid()
-    e_out[i] = -mass[i] * free[i] * wp.dot(g[0], x[i])
+    e_out[i] = gravity_potential(mass[i] * free[i], g[0], x[i])

@@ -105,7 +105,13 @@ def spring_gather(
     return acc
 
 
-# e_s = 1/2 ks (|l| - r)^2
+# e_s = 1/2 ks (|l| - r)^2 of a spring stretched by stretch = |l| - r
+@wp.func
+def spring_potential(stretch: Any, ks: Any):
+    return type(stretch)(0.5) * ks * stretch * stretch
+
+
+# e_s = spring_potential(|l| - r, ks)
 @wp.kernel
 def spring_energy(
     # Model:
@@ -120,8 +126,7 @@ def spring_energy(
 ):
     s = wp.tid()
     c = cls[s]
-    stretch = wp.length(x[ends[s][0]] - x[ends[s][1]]) - rest[c]
-    e_out[s] = type(stretch)(0.5) * ks[c] * stretch * stretch
+    e_out[s] = spring_potential(wp.length(x[ends[s][0]] - x[ends[s][1]]) - rest[c], ks[c])
 
 
 # --- Jacobians (for implicit solvers): Baraff & Witkin, with the compression clamp ---------------

@@ -7,6 +7,7 @@ Tests run on the CPU, and on CUDA as well where a CUDA device is present. Set
 import fnmatch
 import os
 import signal
+import subprocess
 
 import pytest
 import warp as wp
@@ -41,6 +42,26 @@ def device(request):
 @pytest.fixture(params=["float32", "float64"])
 def precision(request):
     return request.param
+
+
+@pytest.fixture
+def cli_here(capfd):
+    """``cli_here(*ARGS)``: the command line's ``main(ARGS)`` in this process, reported as a subprocess's
+    run would be (returncode, stdout, stderr), the output captured at the file descriptors (so Warp's
+    own lines count too): for the refusals' tests, without a Python start-up and an import of Warp
+    each (a few of the same refusals also run in a fresh process)."""
+    from particledyn.cli import main
+
+    def run(*args):
+        capfd.readouterr()
+        try:
+            code = main([str(a) for a in args])
+        except SystemExit as e:  # (argparse's own exits)
+            code = e.code
+        out, err = capfd.readouterr()
+        return subprocess.CompletedProcess(args, code, out, err)
+
+    return run
 
 
 # Variants left to the slow run (``pytest -m slow``, which CI runs too): each compiles again, in the
@@ -81,6 +102,14 @@ SLOW_VARIANTS = {
        for name in ("verlet", "euler", "midpoint", "rk4")},
     ("test_batch.py", "test_adaptive_worlds_take_their_own_steps_as_alone", "float64-dop853"):
         "[float32-dop853], [float64-rk45] (one embedded stage module for both)",
+    # the bounce's closed form (apex heights e^2k h, the time to rest) for Euler, Midpoint and RK4 in
+    # float64: RK4 in float32 and symplectic Euler, Verlet, implicit Euler and RK45 in float64 stay (the
+    # plane's response is the same hook for every solver; test_fastpath.py holds each fused solver's
+    # planes to the reference in both precisions)
+    **{("test_colliders.py", "test_ball_apex_heights_and_time_to_rest", f"{name}-float64"):
+       "[rk4-float32], [symplectic-euler-float64], [verlet-float64]" for name in ("euler", "midpoint", "rk4")},
+    # the hanging chain's static stretch with RK4: with symplectic Euler (the same springs and nails)
+    ("test_springs.py", "test_hanging_chain_static_stretch", "rk4"): "[symplectic-euler]",
     # the CPU spring scatter in float64: test_fastpath.py runs it in float64 on the cloth (rest lengths)
     # and the every-force scene (zero-rest springs), bit for bit against the reference
     ("test_fastpath_scatter.py", "test_scatter_term_follows_the_rest_lengths_and_matches_the_reference", "*-float64"):

@@ -30,6 +30,7 @@ def cli(*args, timeout=300):
                           env=ENV, timeout=timeout, cwd=ROOT)
 
 
+
 # --- scenes ---------------------------------------------------------------------------------------
 
 
@@ -359,12 +360,12 @@ def test_quiet_prints_nothing(capsys):
     (["bench", "speed"], "invalid choice"),
     (["bench"], "arguments are required: kind"),
 ])
-def test_errors_are_one_line_and_exit_2(tmp_path, args, message):
+def test_errors_are_one_line_and_exit_2(tmp_path, cli_here, args, message):
     (tmp_path / "bad.toml").write_text("[[particles]\nposition = [0, 0, 0]\n")
     (tmp_path / "neg.toml").write_text("[[particles]]\nposition = [0, 0, 0]\nmass = -1.0\n")
     (tmp_path / "good.toml").write_text("[[particles]]\nposition = [0, 0, 0]\n")
     args = [a.format(bad=tmp_path / "bad.toml", neg=tmp_path / "neg.toml", good=tmp_path / "good.toml") for a in args]
-    r = cli(*args)
+    r = cli_here(*args)
     assert r.returncode == 2, (r.stdout, r.stderr)
     lines = r.stderr.splitlines()
     assert len(lines) == 1, r.stderr
@@ -446,8 +447,22 @@ HUGE = str(10**21)
     (["bench", "accuracy", "--duration", "nan"], "bench --duration must be finite and > 0"),
     (["bench", "throughput", "--device", "gpu"], "--device 'gpu' is not a device"),
 ])
-def test_no_argument_ends_in_a_traceback(args, message):
-    r = cli(*args)
+def test_no_argument_ends_in_a_traceback(cli_here, args, message):
+    _assert_one_line_refusal(cli_here(*args), message)
+
+
+@pytest.mark.parametrize("args, message", [
+    (["run", "rope", "--dt", "nan"], "argument --dt: must be finite and > 0, got nan"),
+    (["run", "rope", "--device", "cuda:99"], "--device cuda:99: no"),
+    (["run", "hangin-cloth"], "unknown scene 'hangin-cloth' (did you mean 'hanging-cloth'"),
+    (["bench"], "arguments are required: kind"),
+])
+def test_a_refusal_in_a_fresh_process_is_one_line(args, message):
+    """The same refusals as ``python -m particledyn`` prints them from a fresh process."""
+    _assert_one_line_refusal(cli(*args), message)
+
+
+def _assert_one_line_refusal(r, message):
     assert r.returncode == 2, (r.stdout, r.stderr)
     lines = r.stderr.splitlines()
     assert len(lines) == 1 and "Traceback" not in r.stdout + r.stderr, r.stderr  # no Warp error lines either

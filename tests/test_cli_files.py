@@ -49,7 +49,7 @@ def test_out_never_replaces_an_existing_file_without_force(tmp_path):
 
 @pytest.mark.parametrize("spelling", ["same", "dotted", "symlink", "hardlink"])
 @pytest.mark.parametrize("force", [False, True], ids=["", "force"])
-def test_out_never_replaces_the_scene_file_being_run(tmp_path, spelling, force):
+def test_out_never_replaces_the_scene_file_being_run(tmp_path, cli_here, spelling, force):
     scene = tmp_path / "own.toml"
     scene.write_text(SCENE)
     (tmp_path / "sub").mkdir()
@@ -59,7 +59,9 @@ def test_out_never_replaces_the_scene_file_being_run(tmp_path, spelling, force):
         out.symlink_to(scene)
     elif spelling == "hardlink":
         os.link(scene, out)
-    r = cli("run", scene, "--out", out, *(["--force"] if force else []))
+    # in this process but for one spelling (the refusal comes before any work: the same code path)
+    run = cli if (spelling, force) == ("hardlink", True) else cli_here
+    r = run("run", scene, "--out", out, *(["--force"] if force else []))
     one_error_line(r, "is the scene file being run: it is never replaced, not even with --force")
     assert scene.read_text() == SCENE
 

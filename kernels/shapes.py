@@ -55,27 +55,37 @@ def sphere_sdf(size: Any, radius: Any, mesh: Any, p: Any, reach: Any):
 
 
 # box of half extents s rounded by r: q = |p| - s; d = |max(q, 0)| + min(max(q), 0) - r
+# (the normal's signs taken from p where they are needed, not held: fewer registers)
 @wp.func
 def box_sdf(size: Any, radius: Any, mesh: Any, p: Any, reach: Any):
     zero = type(radius)(0.0)
+    one = type(radius)(1.0)
     q = type(p)(wp.abs(p[0]) - size[0], wp.abs(p[1]) - size[1], wp.abs(p[2]) - size[2])
     outside = type(p)(wp.max(q[0], zero), wp.max(q[1], zero), wp.max(q[2], zero))
     length = wp.length(outside)
-    sign = type(p)(wp.sign(p[0]), wp.sign(p[1]), wp.sign(p[2]))
     if length > zero:
-        return length - radius, wp.cw_mul(sign, outside) / length
-    # inside: the nearest face
-    axis = int(0)
-    if q[1] > q[axis]:
-        axis = 1
-    if q[2] > q[axis]:
-        axis = 2
-    n = type(p)()
-    s = sign[axis]
-    if s == zero:
-        s = type(radius)(1.0)
-    n[axis] = s
-    return q[axis] - radius, n
+        return length - radius, type(p)(wp.where(p[0] < zero, -outside[0], outside[0]),
+                                        wp.where(p[1] < zero, -outside[1], outside[1]),
+                                        wp.where(p[2] < zero, -outside[2], outside[2])) / length
+    # inside: the nearest face (the first of equals), its side from p's sign (+ on the mid-plane)
+    if q[1] > q[0]:
+        if q[2] > q[1]:
+            return q[2] - radius, type(p)(zero, zero, wp.where(p[2] < zero, -one, one))
+        return q[1] - radius, type(p)(zero, wp.where(p[1] < zero, -one, one), zero)
+    if q[2] > q[0]:
+        return q[2] - radius, type(p)(zero, zero, wp.where(p[2] < zero, -one, one))
+    return q[0] - radius, type(p)(wp.where(p[0] < zero, -one, one), zero, zero)
+
+
+# the box's d alone (box_sdf's, to the bit): q = |p| - s; d = |max(q, 0)| - r outside, max(q) - r inside
+@wp.func
+def box_distance(size: Any, radius: Any, p: Any):
+    zero = type(radius)(0.0)
+    q = type(p)(wp.abs(p[0]) - size[0], wp.abs(p[1]) - size[1], wp.abs(p[2]) - size[2])
+    length = wp.length(type(p)(wp.max(q[0], zero), wp.max(q[1], zero), wp.max(q[2], zero)))
+    if length > zero:
+        return length - radius
+    return wp.max(wp.max(q[0], q[1]), q[2]) - radius
 
 
 # capsule: the segment -s .. s, radius r: d = |p - clamp(p.s / s.s, -1, 1) s| - r
@@ -350,17 +360,18 @@ def box_entry(size: Any, radius: Any, mesh: Any, p0: Any, u: Any, length: Any, e
             hi = -type(radius)(1.0)
     if lo > hi:
         return int(0), p0, u
+    # (the distance alone while tracing, the normal once at the end: fewer registers held through the loop)
     s = lo
-    hit = p0 + s * u
-    d, n = box_sdf(size, radius, mesh, hit, eps)
+    d = box_distance(size, radius, p0 + s * u)
     for it in range(8):  # corners of a rounded box only: d = 0 at once for r = 0
         if d <= type(radius)(0.5) * eps:
             break
         s = s + d
-        hit = p0 + s * u
-        d, n = box_sdf(size, radius, mesh, hit, eps)
+        d = box_distance(size, radius, p0 + s * u)
     if s > length or d > eps:
         return int(0), p0, u
+    hit = p0 + s * u
+    d, n = box_sdf(size, radius, mesh, hit, eps)
     return int(1), hit - d * n, n
 
 

@@ -11,8 +11,19 @@ stepped with symplectic Euler on particledyn's fast path (``system.run``: the fu
 stepper's captured graphs), after a warm-up that compiles, allocates and lets the cloth settle; the median of
 --repeats; ``vs_bare`` is the ratio to the bare step of the same size. Compile time is left out.
 
+A cloth laid onto a curved shape (sphere, SDF, mesh: the sphere's drape; capsule: the capsule's) has its rest
+lengths from the drape, so its springs have as many parameter classes as distinct lengths (1.7 M at 1024 x 1024):
+more than the GPU's ELL walk packs (127), so its springs run the CSR walk, a different (costlier) step from
+the flat cloth's. Each row names its cloth's walk (``springs``) and is also timed against the bare step of its
+own cloth (the same cloth, no collider: ``cloth_bare_ms``, ``vs_cloth``), which is what the collider adds.
+On CUDA each row gives the fused step's registers a thread, its local memory [B] and the blocks of 256 threads
+an SM holds (``regs``, ``local_B``, ``blocks_sm``; the bare step's too). ``--ptx DIR`` needs no GPU: it
+compiles each collider's fused step for sm_90 (NVRTC) into DIR and prints ptxas's registers, stack and spills
+(where ``ptxas`` is on PATH) and the PTX's instruction counts.
+
     python benchmarks/contact_cost.py --device cuda:0 --sizes 256,1024 --newton
     python benchmarks/contact_cost.py --device cpu --sizes 64,128 --steps 20
+    python benchmarks/contact_cost.py --ptx /tmp/contact-ptx --colliders none,plane,sphere,box,capsule,mesh
 
 Newton (``--newton``, not a dependency) runs the same cloth (the state particledyn's warm-up left, its
 springs and masses) with the same static plane, sphere, box, capsule or mesh through its particle-shape
@@ -26,7 +37,10 @@ since the start; the table lists them by size.
 from __future__ import annotations
 
 import argparse
+import os
 import re
+import shutil
+import subprocess
 import statistics
 import time
 import typing
@@ -107,7 +121,17 @@ def capped(kind: str) -> tuple[str, int]:
     return (got.group(1), int(got.group(2))) if got else (kind, 0)
 
 
-def cloth_on(kind: str, size: int, mesh) -> pd.Builder:
+def cloth_of(kind: str) -> str:
+    """The cloth a collider lies under: "flat", or the shape it is draped over ("sphere", "capsule")."""
+    base = capped(kind)[0]
+    if base in ("sphere", "sdf", "mesh"):
+        return "sphere"
+    return "capsule" if base == "capsule" else "flat"
+
+
+def cloth_on(kind: str, size: int, mesh, collider: bool = True) -> pd.Builder:
+    """The size x size cloth of collider ``kind`` (its x < 0 half on the shape), with the collider, or (collider
+    False) the same cloth without it (its own bare step)."""
     base = capped(kind)[0]
     h = 1.0 / (size - 1)
     cols, rows = np.meshgrid(np.arange(size), np.arange(size))
@@ -121,6 +145,8 @@ def cloth_on(kind: str, size: int, mesh) -> pd.Builder:
                      bend_stiffness=20.0)
     b.add_force(pd.Gravity((0.0, -9.81, 0.0)))
     kind, cap = capped(kind)
+    if not collider:
+        return b
     add_collider(b, kind, mesh, size)
     if cap:  # a shape's fused kernel capped at `cap` registers a thread (CUDA): more threads resident
         b._colliders[-1]._max_registers = cap
@@ -209,6 +235,37 @@ def timed(run, steps: int, repeats: int, device) -> float:
     return statistics.median(out)
 
 
+def spring_walk(system, cpu: bool) -> str:
+    """The springs' walk in the fused step on the CPU or a GPU: "ell", "csr" (too many parameter classes or
+    particles for ELL's packed slots) or "scatter" (the CPU); with the number of parameter classes."""
+    springs = next(f for f in system.forces if isinstance(f, pd.Springs))
+    layout = springs.layouts["cpu" if cpu else "cuda"]
+    if layout == "ell" and springs._ell_slots(system) is None:
+        layout = "csr"
+    return f"{layout}/{springs.class_count}"
+
+
+def blocks_per_sm(registers: int, local_bytes: int = 0, block: int = 256) -> int:
+    """Resident blocks of ``block`` threads per SM (sm_90: 64 K registers, allocated 256 a warp; 64 warps, 32
+    blocks at most) for a kernel of ``registers`` a thread."""
+    per_warp = -(-max(registers, 1) * 32 // 256) * 256
+    warps = block // 32
+    return min(65536 // (per_warp * warps), 64 // warps, 32)
+
+
+def kernel_stats(system, solver, dt, dev) -> dict:
+    """On CUDA: the fused step's registers a thread, local memory [B] a thread and blocks of 256 an SM."""
+    if not dev.is_cuda:
+        return {}
+    try:
+        kernel = system.stepper(solver, dt)._step.kernel
+        props = wp.get_cuda_kernel_properties(kernel, dev)
+    except Exception as exc:  # (a Warp without the query, or a step that is not fused)
+        return {"regs": f"n/a ({type(exc).__name__})"}
+    regs = int(props["register_count"])
+    return {"regs": regs, "local_B": int(props["local_memory_size"]), "blocks_sm": blocks_per_sm(regs)}
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--device", default="cpu")
@@ -221,11 +278,17 @@ def main(argv=None):
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--dt", type=float, default=None, help="step [s] (default: 0.5 of the estimated stable step)")
     p.add_argument("--newton", action="store_true", help="also Newton 1.8's particle-shape contact (none, sphere, box)")
+    p.add_argument("--no-cloth-bare", action="store_true",
+                   help="skip the bare step of each draped cloth (vs_cloth): one build and timing fewer per cloth")
+    p.add_argument("--ptx", metavar="DIR", default=None,
+                   help="no timing: compile each collider's fused step for sm_90 into DIR, print ptxas's registers")
     args = p.parse_args(argv)
     wp.config.quiet = True
-    dev = wp.get_device(args.device)
     mesh = icosphere(5)  # 20,480 triangles
     kinds = args.colliders.split(",")
+    if args.ptx:
+        return ptx_report(kinds, mesh, args.ptx)
+    dev = wp.get_device(args.device)
     rows = []
     started = time.perf_counter()
     sizes = [int(s) for s in args.sizes.split(",")]
@@ -235,11 +298,9 @@ def main(argv=None):
     for kind in ["none"] + [k for k in kinds if k != "none"]:
         for size in sizes:
             try:
-                row = measure(kind, size, mesh, args, dev, bare.get(size))
+                row = measure(kind, size, mesh, args, dev, bare)
             except Exception as exc:  # one failing collider must not lose the table: the error goes in its row
                 row = dict(size=size, collider=kind, error=f"{type(exc).__name__}: {exc}".replace("\n", " "))
-            if kind == "none" and "step_ms" in row:
-                bare[size] = row["step_ms"]
             row["at_s"] = round(time.perf_counter() - started, 1)  # since the start (compiles and builds in it)
             rows.append(row)
             print(rows[-1], flush=True)
@@ -255,20 +316,41 @@ def main(argv=None):
         print("  ".join(cells))
 
 
-def measure(kind: str, size: int, mesh, args, dev, bare: float | None) -> dict:
-    """One row of the table: the collider ``kind`` under a size x size cloth, timed."""
-    system = cloth_on(kind, size, mesh).build(device=args.device)
+def settled(builder, args, dev):
+    """The built system stepped through the warm-up: (system, solver, dt)."""
+    system = builder.build(device=args.device)
     system.watchdog_every = 0
     solver = pd.SymplecticEuler()
     dt = args.dt or 0.5 * system.max_stable_dt(solver)
     system.run(solver, dt, args.warmup)
+    return system, solver, dt
+
+
+def measure(kind: str, size: int, mesh, args, dev, bare: dict) -> dict:
+    """One row of the table: the collider ``kind`` under a size x size cloth, timed; ``bare`` holds the bare
+    steps measured so far by (cloth, size) (the flat cloth's: the "none" row)."""
+    system, solver, dt = settled(cloth_on(kind, size, mesh), args, dev)
     x = system.positions()
     contact = float(np.mean(x[:, 0] < 0.0))
     ms = 1e3 * timed(lambda k: system.run(solver, dt, k), args.steps, args.repeats, dev)
-    bare = ms if kind == "none" else bare
+    cloth = cloth_of(kind)
+    if kind == "none":
+        bare[("flat", size)] = ms
+    flat = bare.get(("flat", size))
     row = dict(size=size, collider=kind, particles=system.particle_count, dt=dt, in_contact=contact,
-               step_ms=ms, vs_bare=ms / bare if bare else float("nan"),
-               finite=bool(np.isfinite(system.positions()).all()))
+               step_ms=ms, vs_bare=ms / flat if flat else float("nan"),
+               finite=bool(np.isfinite(system.positions()).all()), springs=spring_walk(system, dev.is_cpu))
+    if (cloth, size) not in bare and not args.no_cloth_bare:  # the draped cloth's own bare step, once a size
+        own, own_solver, own_dt = settled(cloth_on(kind, size, mesh, collider=False), args, dev)
+        bare[(cloth, size)] = 1e3 * timed(lambda k: own.run(own_solver, own_dt, k), args.steps, args.repeats, dev)
+        bare[(cloth, size, "stats")] = kernel_stats(own, own_solver, own_dt, dev)
+        del own
+    own_ms = bare.get((cloth, size))
+    row["cloth_bare_ms"] = own_ms if own_ms else float("nan")
+    row["vs_cloth"] = ms / own_ms if own_ms else float("nan")
+    row.update(kernel_stats(system, solver, dt, dev))
+    if (cloth, size, "stats") in bare and "regs" in bare[(cloth, size, "stats")]:
+        row["cloth_regs"] = bare[(cloth, size, "stats")]["regs"]
     if args.newton:
         row["newton_ms"] = float("nan")
         peer = newton_stepper(system, kind, mesh, args.device)  # from the same (settled) cloth
@@ -277,6 +359,67 @@ def measure(kind: str, size: int, mesh, args, dev, bare: float | None) -> dict:
             row["newton_ms"] = 1e3 * timed(lambda k: peer(k, dt), args.steps, args.repeats, dev)
         row["newton_vs_pd"] = row["newton_ms"] / ms
     return row
+
+
+def ptx_report(kinds, mesh, out: str, size: int = 64) -> None:
+    """Each collider's fused symplectic step compiled for sm_90 (NVRTC, no GPU needed) into ``out``, with the
+    GPU's spring walk; printed: the PTX's instructions (all, float64, local memory, branches) and, where
+    ``ptxas`` is on PATH, its registers, stack frame and spills, and the blocks of 256 threads an SM holds."""
+    from particledyn.fused import compose
+    from particledyn.kernels import fused as sk
+    from particledyn.kernels.solvers import symplectic
+
+    layouts = dict(pd.Springs.layouts)
+    pd.Springs.layouts["cpu"] = pd.Springs.layouts["cuda"]  # (the GPU's walk, composed on the CPU)
+    ptxas = shutil.which("ptxas")
+    print(f"fused symplectic Euler step, float32, sm_90 (a {size} x {size} cloth's code); ptxas: {ptxas or 'none'}")
+    # each draped cloth's own bare step beside its colliders (its springs' walk differs from the flat cloth's)
+    runs = [(k, True) for k in kinds]
+    for cloth in dict.fromkeys(cloth_of(k) for k in kinds if cloth_of(k) != "flat"):
+        first = next(i for i, (k, _) in enumerate(runs) if cloth_of(k) == cloth)
+        runs.insert(first, ({"sphere": "sphere", "capsule": "capsule"}[cloth], False))
+    try:
+        for kind, collider in runs:
+            system = cloth_on(kind, size, mesh, collider).build(device="cpu")
+            cap = capped(kind)[1] if collider else 0
+            ev = sk.Evaluation(compose(system), system.precision, cpu=False)
+            kernel = symplectic.make_symplectic_euler_step(ev)
+            name = kind if collider else f"none ({cloth_of(kind)} cloth)"
+            folder = os.path.join(out, kind if collider else f"none-{cloth_of(kind)}-cloth")
+            shutil.rmtree(folder, ignore_errors=True)
+            wp.compile_aot_module(kernel.module, arch=90, module_dir=folder, use_ptx=True)
+            path = next(os.path.join(d, f) for d, _, fs in os.walk(folder) for f in fs if f.endswith(".ptx"))
+            text = open(path).read()
+            lines = [ln.strip() for ln in text.splitlines()]
+            code = [ln for ln in lines if ln and ";" in ln and not ln.startswith(("//", ".", "{", "}", "$", ")", "("))]
+            row = dict(collider=name, springs=spring_walk(system, False), ptx=len(code),
+                       f64=sum(".f64" in ln for ln in code), local=sum(".local" in ln for ln in code),
+                       branches=sum(bool(re.match(r"(@!?%p\d+ )?bra", ln)) for ln in code))
+            if ptxas:
+                row.update(ptxas_info(ptxas, path, text, cap))
+            print("  ".join(f"{k}={v}" for k, v in row.items()), flush=True)
+    finally:
+        pd.Springs.layouts.update(layouts)
+
+
+def ptxas_info(ptxas: str, path: str, text: str, cap: int) -> dict:
+    """ptxas -v on the PTX at ``path`` (its .version lowered to what an older ptxas takes): registers, stack
+    frame [B], spill stores [B], blocks of 256 threads an SM."""
+    cmd = [ptxas, "-arch=sm_90", "-v", path, "-o", os.devnull] + ([f"-maxrregcount={cap}"] if cap else [])
+    got = subprocess.run(cmd, capture_output=True, text=True)
+    newest = re.search(r"current version is '([\d.]+)'", got.stderr)
+    if got.returncode and newest:
+        lowered = path[:-4] + ".lowered.ptx"
+        open(lowered, "w").write(re.sub(r"^\.version [\d.]+", f".version {newest.group(1)}", text, count=1,
+                                        flags=re.M))
+        got = subprocess.run(cmd[:3] + [lowered] + cmd[4:], capture_output=True, text=True)
+    regs = re.findall(r"Used (\d+) registers", got.stderr)
+    frame = re.findall(r"(\d+) bytes stack frame, (\d+) bytes spill stores", got.stderr)
+    if not regs:
+        return {"ptxas": got.stderr.strip()[-200:]}
+    return {"regs": int(regs[0]), "stack_B": int(frame[0][0]), "spill_B": int(frame[0][1]),
+            "blocks_sm": blocks_per_sm(int(regs[0]))}
+
 
 if __name__ == "__main__":
     main()

@@ -553,18 +553,17 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
         a = a0
         c1 = type(xi)()
         vel1 = type(xi)()
-        if wp.static(not user):
+        if wp.static(moving and not user):
             c0, vel0 = pose(center, velocity, t0)
             c1, vel1 = pose(center, velocity, t1)
-            if wp.static(moving):
-                p0 = rotate(x0 - c0, omega, -t0)
-                w0 = rotate(v0 - vel0 - wp.cross(omega, x0 - c0), omega, -t0)
-                p1 = rotate(xi - c1, omega, -t1)
-                w1 = rotate(vi - vel1 - wp.cross(omega, xi - c1), omega, -t1)
-                a = rotate(a0, omega, -t1)
-            else:
-                p0 = x0 - c0
-                p1 = xi - c1
+            p0 = rotate(x0 - c0, omega, -t0)
+            w0 = rotate(v0 - vel0 - wp.cross(omega, x0 - c0), omega, -t0)
+            p1 = rotate(xi - c1, omega, -t1)
+            w1 = rotate(vi - vel1 - wp.cross(omega, xi - c1), omega, -t1)
+            a = rotate(a0, omega, -t1)
+        elif wp.static(not user):  # a still shape: its center (no pose to hold through the response)
+            p0 = x0 - center
+            p1 = xi - center
         seg = p1 - p0
         length = wp.length(seg)
         reach = length + eps
@@ -620,7 +619,7 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
         if wp.static(moving):  # back to the world: x = c + R p, v = R w + v_body(x)
             x = c1 + rotate(p, omega, t1)
             return x, rotate(w, omega, t1) + vel1 + wp.cross(omega, x - c1)
-        return c1 + p, w
+        return center + p, w
 
     # f_out[i] = shape_contact(f_out[i])
     @wp.kernel(enable_backward=False, module="unique")

@@ -12,7 +12,8 @@ capture: a warm-up run, then the median over ``--repeats`` runs of ``--steps`` s
 synchronized. "rebuilds" counts the neighbour lists' builds in the timed (graph-replayed) runs, per 100
 steps (few: the scene is near rest); "grid build" is one rebuild alone (the grid, then each particle's
 partners), which a step adds whenever a particle moved more than margin / 2 since the last (the
-worst case: a rebuild every step). The target: self-contact <= 3x the bare step at 1024 x 1024 on
+worst case: a rebuild every step), and its phases (each synchronized: the sort by cell with the positions
+gathered in that order, the cells' ranges, the partner lists, the reference positions kept). The target: self-contact <= 3x the bare step at 1024 x 1024 on
 an H100 or H200.
 """
 
@@ -56,6 +57,8 @@ def main(argv=None) -> int:
     parser.add_argument("--precision", default="float32")
     parser.add_argument("--steps", type=int, default=None, help="steps per timed run (default 128, CPU 16)")
     parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--settle", type=int, default=0,
+                        help="steps run after the warm-up, before timing (the free half falls faster)")
     parser.add_argument("--verbose", action="store_true", help="show Warp's messages")
     args = parser.parse_args(argv)
 
@@ -78,8 +81,9 @@ def main(argv=None) -> int:
     print(f"self-contact cost, symplectic Euler, {args.precision}, {device} ({getattr(device, 'name', '')}), "
           f"median of {args.repeats} runs of {steps} steps")
     print()
-    print("| N x N | particles | dt [s] | bare [ms/step] | self-contact [ms/step] | ratio | rebuilds / 100 steps | grid build [ms] |")
-    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+    print("| N x N | particles | dt [s] | bare [ms/step] | self-contact [ms/step] | ratio | rebuilds / 100 steps | "
+          "grid build [ms] | sort / cells / partners / remember [ms] |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for n in sizes:
         with_contact = scene(pd, n, True).build(device, args.precision)
         bare = scene(pd, n, False).build(device, args.precision)
@@ -88,21 +92,34 @@ def main(argv=None) -> int:
         bare.run(solver, dt, steps)  # warm-up: compile, capture
         with_contact.run(solver, dt, 1)
         with_contact.run(solver, dt, steps)
+        if args.settle:  # the free half falling for longer: faster, so rebuilds come more often
+            bare.run(solver, dt, args.settle)
+            with_contact.run(solver, dt, args.settle)
         t_bare = timed(wp, bare, solver, dt, steps, args.repeats)
         before = contact.rebuilds
         t_contact = timed(wp, with_contact, solver, dt, steps, args.repeats)
         rebuilds = 100.0 * (contact.rebuilds - before) / (steps * args.repeats)
         x = wp.array(with_contact.positions(), dtype=with_contact.precision.vec3, device=device)
-        builds = []
+        builds, phases = [], {}
         for _ in range(args.repeats):
             wp.synchronize_device(device)
             t0 = time.perf_counter()
             contact.rebuild(with_contact, x)
             wp.synchronize_device(device)
             builds.append(time.perf_counter() - t0)
+            marks = [("start", time.perf_counter())]
+
+            def mark(phase):  # (a second build, synchronized after each phase: where a build's time goes)
+                wp.synchronize_device(device)
+                marks.append((phase, time.perf_counter()))
+
+            contact.rebuild(with_contact, x, mark)
+            for (_, a), (phase, b) in zip(marks, marks[1:]):
+                phases.setdefault(phase, []).append(b - a)
         t_build = statistics.median(builds)
+        split = " / ".join(f"{1e3 * statistics.median(t):.3f}" for t in phases.values())
         print(f"| {n} x {n} | {with_contact.particle_count:,} | {dt:.3g} | {1e3 * t_bare:.3f} | "
-              f"{1e3 * t_contact:.3f} | {t_contact / t_bare:.2f} | {rebuilds:.1f} | {1e3 * t_build:.3f} |")
+              f"{1e3 * t_contact:.3f} | {t_contact / t_bare:.2f} | {rebuilds:.1f} | {1e3 * t_build:.3f} | {split} |")
         sys.stdout.flush()
     return 0
 

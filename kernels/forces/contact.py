@@ -271,8 +271,22 @@ def cell_ranges(
         end_out[c] = n
 
 
-# partners_i = the j != i, not excluded, with |x_i - x_j| < cutoff, found in the 27 cells around x_i
-# (count_i = how many; -1 when more than capacity: the term then walks the cells itself)
+# x_sorted_k = x[ids_k] (the positions in the cells' order)
+@wp.kernel
+def gather_sorted(
+    # Model:
+    ids: wp.array(dtype=wp.int32),
+    # State in:
+    x: wp.array(dtype=Any),
+    # out:
+    x_sorted_out: wp.array(dtype=Any),
+):
+    k = wp.tid()
+    x_sorted_out[k] = x[ids[k]]
+
+
+# partners_i = the j != i, not excluded, with |x_i - x_j| < cutoff, found in the 27 cells around x_i, their
+# positions read in cell order (count_i = how many; -1 when more than capacity: the term then walks the cells)
 @wp.kernel
 def gather_partners(
     # Model:
@@ -285,7 +299,8 @@ def gather_partners(
     cell_start: wp.array(dtype=wp.int32),
     cell_end: wp.array(dtype=wp.int32),
     sorted_ids: wp.array(dtype=wp.int32),
-    # State in:
+    # State in (x_sorted[k] = x[sorted_ids[k]]):
+    x_sorted: wp.array(dtype=Any),
     x: wp.array(dtype=Any),
     # out:
     partners_out: wp.array(dtype=wp.int32),
@@ -304,10 +319,10 @@ def gather_partners(
             for d in range(sx[1]):
                 cell = cell_of(home[0] + sx[0] + d, home[1] + sy[0] + b, home[2] + sz[0] + a, dims)
                 for k in range(cell_start[cell], cell_end[cell]):
-                    j = sorted_ids[k]
-                    if j != i:
-                        dx = xi - x[j]
-                        if wp.dot(dx, dx) < cutoff * cutoff:
+                    dx = xi - x_sorted[k]
+                    if wp.dot(dx, dx) < cutoff * cutoff:
+                        j = sorted_ids[k]
+                        if j != i:
                             if not excluded(excl_offsets, excl, i, j):
                                 if count >= capacity:
                                     count = -1

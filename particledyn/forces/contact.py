@@ -146,6 +146,7 @@ class SelfContact(Force):
         self._partner_count = wp.zeros(n, dtype=wp.int32, device=dev)
         self._inv_width = p.scalar(1.0 / self.cell)  # the width itself is _scalars[1]
         self._x_ref = wp.zeros(n, dtype=p.vec3, device=dev)
+        self._x_sorted = wp.zeros(n, dtype=p.vec3, device=dev)  # x in cell order (at the last build)
         self._flag = wp.zeros(1, dtype=wp.int32, device=dev)  # 1: rebuild before the next evaluation
         self._limit2 = p.scalar((0.5 * margin) ** 2)
         self._exclusions = None  # (model version, offsets, excluded) made on first use
@@ -199,25 +200,34 @@ class SelfContact(Force):
 
     # --- the grid ------------------------------------------------------------------------------
 
-    def rebuild(self, system, x: wp.array) -> None:
+    def rebuild(self, system, x: wp.array, mark=None) -> None:
         """Builds the fast path's grid and neighbour lists from positions ``x`` [m] (vec3
-        [particle_count]) and remembers them."""
+        [particle_count]) and remembers them. ``mark(phase)``, if given, is called after each phase
+        ("sort": the particles binned and sorted by cell, their positions in that order; "cells": each
+        cell's range; "partners": the lists; "remember"): a benchmark's timer."""
         dev, n = system.device, system.particle_count
         inv_width, width = self._inv_width, self._scalars[1]
         offsets, excl = self.exclusions(system)
+        mark = mark or (lambda phase: None)
         wp.launch(kernels.bin_points, dim=n, inputs=[inv_width, self._dims, x], outputs=[self._keys, self._ids],
                   device=dev)
         wp.utils.radix_sort_pairs(self._keys, self._ids, n, end_bit=self._sort_bits)
+        # the positions in cell order: a cell's candidates read side by side, not through the ids
+        wp.launch(kernels.gather_sorted, dim=n, inputs=[self._ids, x], outputs=[self._x_sorted], device=dev)
+        mark("sort")
         wp.launch(kernels.clear_cells, dim=self._cell_start.shape[0], outputs=[self._cell_start, self._cell_end],
                   device=dev)
         wp.launch(kernels.cell_ranges, dim=n, inputs=[n, self._keys], outputs=[self._cell_start, self._cell_end],
                   device=dev)
+        mark("cells")
         wp.launch(kernels.gather_partners, dim=n,
                   inputs=[width, inv_width, self._dims, self.capacity, offsets, excl, self._cell_start,
-                          self._cell_end, self._ids, x],
+                          self._cell_end, self._ids, self._x_sorted, x],
                   outputs=[self._partners, self._partner_count], device=dev)
+        mark("partners")
         wp.launch(kernels.remember_build, dim=n, inputs=[x], outputs=[self._x_ref, self._flag, self._builds],
                   device=dev)
+        mark("remember")
 
     @property
     def rebuilds(self) -> int:

@@ -1,6 +1,7 @@
 """Self-contact's neighbour lists (the fast path): each list against a NumPy brute-force search, the
 overflow fallback (the grid's cells walked per particle) against the reference's HashGrid search bit
-for bit, and the rebuild criterion (a particle moved more than margin / 2)."""
+for bit, and the rebuild criterion (a particle moved more than margin / 2, and the displacements spread
+over more than the margin)."""
 
 import numpy as np
 import pytest
@@ -68,22 +69,53 @@ def test_overflowing_lists_walk_the_cells_and_keep_the_reference_bits():
     assert np.array_equal(state(roomy), state(ref))
 
 
-def test_lists_are_rebuilt_once_a_particle_moved_half_the_margin():
+def test_lists_are_rebuilt_once_two_particles_moved_the_margin_apart():
+    """The criterion: the lists hold while every particle moved less than margin / 2, or while the
+    displacements since the build fit a box of diagonal below the margin (no pair's distance changed by
+    more); beyond both, rebuilt."""
     system = patches()
     solver = pd.SymplecticEuler()
     system.run(solver, DT, 1)
     contact = contact_of(system)
     built = contact.rebuilds
     x, v = system.positions(), system.velocities()
-    nudge = np.zeros_like(x)
-    nudge[20, 0] = 0.45 * contact.margin
-    system.set_state(np.concatenate([x + nudge, np.zeros_like(v)]))
-    system.run(solver, DT, 1)
-    assert contact.rebuilds == built  # 0.45 margin (and a step's drift): the lists still hold
-    nudge[20, 0] = 0.6 * contact.margin
-    system.set_state(np.concatenate([x + nudge, np.zeros_like(v)]))
-    system.run(solver, DT, 1)
-    assert contact.rebuilds == built + 1
+
+    def nudged(dx):
+        nudge = np.zeros_like(x)
+        nudge[20, 0] = dx * contact.margin
+        system.set_state(np.concatenate([x + nudge, np.zeros_like(v)]))
+        system.run(solver, DT, 1)
+        return contact.rebuilds - built
+
+    assert nudged(0.45) == 0  # less than margin / 2 (and a step's drift): the lists hold
+    assert nudged(0.9) == 0  # one particle 0.9 margin from where it was built, the others still: they hold
+    assert nudged(1.1) == 1  # 1.1 margin: two particles may have closed in by more than the margin: rebuilt
+
+
+@pytest.mark.parametrize("capacity", [24, 1])
+def test_a_cloth_moved_as_a_whole_keeps_its_lists_and_the_reference_bits(capacity):
+    """Every particle moved by the same 15.6 margins: no pair's distance changed, so no rebuild, and the
+    forces (the lists', or with capacity 1 the overflow walk's cells, shifted by the displacement) are the
+    reference's bit for bit (its own HashGrid search at the moved positions)."""
+    solver = pd.SymplecticEuler()
+    fast, ref = patches(capacity=capacity), patches(capacity=capacity)
+    fast.run(solver, DT, 100)
+    for _ in range(100):
+        solver.step(ref, DT)
+    assert np.array_equal(state(fast), state(ref))
+    contact = contact_of(fast)
+    built = contact.rebuilds
+    moved = state(fast)
+    n = fast.particle_count
+    moved[:n] += np.array([3.0, -1.5, 2.0]) * contact.margin * 4.0  # 15.6 margins, every particle
+    fast.set_state(moved)
+    ref.set_state(moved)
+    fast.run(solver, DT, 5)
+    for _ in range(5):
+        solver.step(ref, DT)
+    assert contact.rebuilds == built
+    assert (contact.overflowed() > 0) == (capacity == 1)
+    assert np.array_equal(state(fast), state(ref)), np.abs(state(fast) - state(ref)).max()
 
 
 @pytest.mark.parametrize("value", [0, -3, 2.5, "8"])

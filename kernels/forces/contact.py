@@ -166,8 +166,8 @@ def axis_span(d: int):
 
 # Fast-path particle term: f_i = sum over i's neighbour list (the partners within h + margin at the last
 # build, excluded pairs left out) of pair_quanta(i, j) * from_fixed; a particle whose list overflowed
-# (count -1) walks the 27 cells around x_i of the grid built with the list (every partner within h is there
-# while no particle moved more than margin / 2 since)
+# (count -1) walks the 27 cells around x_i - shift of the grid built with the list (every partner within h is
+# there while every particle is within margin / 2 of where it was built plus the shift)
 @wp.func
 def self_contact_list_term(
     # Model:
@@ -186,6 +186,7 @@ def self_contact_list_term(
     partners: wp.array(dtype=wp.int32),
     partner_count: wp.array(dtype=wp.int32),
     capacity: int,
+    shift: wp.array(dtype=Any),
     # State in:
     i: int,
     x: wp.array(dtype=Any),
@@ -203,7 +204,7 @@ def self_contact_list_term(
             q = q + pair_quanta(i, partners[base + c], xi, vi, x, v, thickness, stiffness, damping, to_fixed,
                                 False, excl_offsets, excl)
     else:
-        home = home_cell(xi, inv_width)
+        home = home_cell(xi - shift[0], inv_width)
         sx = axis_span(dims[0])
         sy = axis_span(dims[1])
         sz = axis_span(dims[2])
@@ -387,7 +388,8 @@ def self_contact_energy(
 
 
 # flag = 1 unless |x_i - x_ref_i|^2 <= limit^2 for every particle (a NaN, e.g. a grid built from a
-# blown-up state that the watchdog rolled back, counts as moved; a plain store of 1: no atomics needed)
+# blown-up state that the watchdog rolled back, counts as moved; a plain store of 1: no atomics needed);
+# shift = 0 (the lists hold as built: see settle_shift)
 @wp.kernel
 def moved_beyond(
     # Model:
@@ -397,14 +399,104 @@ def moved_beyond(
     x_ref: wp.array(dtype=Any),
     # out:
     flag_out: wp.array(dtype=wp.int32),
+    shift_out: wp.array(dtype=Any),
 ):
     i = wp.tid()
     d = x[i] - x_ref[i]
     if not (wp.dot(d, d) <= limit2):
         flag_out[0] = 1
+    if i == 0:
+        shift_out[0] = type(d)()
 
 
-# x_ref_i = x_i (the positions the lists were built from); flag = 0; builds += 1 (one thread: no atomics)
+#: Elements each thread of a displacement-range pass folds (strided: side by side across threads).
+RANGE_FAN = 16
+
+
+# lo_t, hi_t = componentwise min, max of D_e = x_e - x_ref_e over e = t + k T, k < RANGE_FAN, e < n
+# (a NaN or an infinity in D: lo = -inf, hi = +inf, so the lists are rebuilt)
+@wp.kernel
+def displacement_range(
+    # Model:
+    n: int,
+    threads: int,
+    # State in:
+    x: wp.array(dtype=Any),
+    x_ref: wp.array(dtype=Any),
+    # out:
+    lo_out: wp.array(dtype=Any),
+    hi_out: wp.array(dtype=Any),
+):
+    t = wp.tid()
+    d = x[t] - x_ref[t]
+    bound2 = type(d[0])(1.0e30)
+    bad = not (wp.dot(d, d) <= bound2)
+    lo = d
+    hi = d
+    for k in range(1, wp.static(RANGE_FAN)):
+        e = t + k * threads
+        if e < n:
+            d = x[e] - x_ref[e]
+            if not (wp.dot(d, d) <= bound2):
+                bad = True
+            lo = wp.min(lo, d)
+            hi = wp.max(hi, d)
+    if bad:
+        big = type(d[0])(wp.inf)
+        lo = type(d)(-big, -big, -big)
+        hi = type(d)(big, big, big)
+    lo_out[t] = lo
+    hi_out[t] = hi
+
+
+# lo_t, hi_t = componentwise min, max of lo_in_e, hi_in_e over e = t + k T, k < RANGE_FAN, e < n
+@wp.kernel
+def fold_range(
+    # Model:
+    n: int,
+    threads: int,
+    # State in:
+    lo_in: wp.array(dtype=Any),
+    hi_in: wp.array(dtype=Any),
+    # out:
+    lo_out: wp.array(dtype=Any),
+    hi_out: wp.array(dtype=Any),
+):
+    t = wp.tid()
+    lo = lo_in[t]
+    hi = hi_in[t]
+    for k in range(1, wp.static(RANGE_FAN)):
+        e = t + k * threads
+        if e < n:
+            lo = wp.min(lo, lo_in[e])
+            hi = wp.max(hi, hi_in[e])
+    lo_out[t] = lo
+    hi_out[t] = hi
+
+
+# The displacements D_i since the build in a box [lo, hi] with |hi - lo|^2 <= margin^2: every D_i is within
+# margin / 2 of the box's center c, so |D_i - D_j| <= margin for every pair and no pair farther than
+# h + margin apart at the build is within h now (the lists hold): flag = 0, shift = c (the build's grid then
+# holds every particle within margin / 2 of x - c: the overflow walk's cells). Else the flag stays (rebuild).
+@wp.kernel
+def settle_shift(
+    # Model:
+    margin2: Any,
+    # State in:
+    lo: wp.array(dtype=Any),
+    hi: wp.array(dtype=Any),
+    # out:
+    flag_out: wp.array(dtype=wp.int32),
+    shift_out: wp.array(dtype=Any),
+):
+    r = hi[0] - lo[0]
+    if wp.dot(r, r) <= margin2:
+        flag_out[0] = 0
+        shift_out[0] = type(margin2)(0.5) * (lo[0] + hi[0])
+
+
+# x_ref_i = x_i (the positions the lists were built from); flag = 0; shift = 0; builds += 1 (one thread: no
+# atomics)
 @wp.kernel
 def remember_build(
     # State in:
@@ -412,10 +504,12 @@ def remember_build(
     # out:
     x_ref_out: wp.array(dtype=Any),
     flag_out: wp.array(dtype=wp.int32),
+    shift_out: wp.array(dtype=Any),
     builds_out: wp.array(dtype=wp.int32),
 ):
     i = wp.tid()
     x_ref_out[i] = x[i]
     if i == 0:
         flag_out[0] = 0
+        shift_out[0] = type(x[i])()
         builds_out[0] = builds_out[0] + 1

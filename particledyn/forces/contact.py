@@ -149,6 +149,16 @@ class SelfContact(Force):
         self._x_sorted = wp.zeros(n, dtype=p.vec3, device=dev)  # x in cell order (at the last build)
         self._flag = wp.zeros(1, dtype=wp.int32, device=dev)  # 1: rebuild before the next evaluation
         self._limit2 = p.scalar((0.5 * margin) ** 2)
+        self._margin2 = p.scalar(0.999 * margin * margin)  # (a little under: the box's center is rounded)
+        # the displacement since the build that the lists allow for (0, or the center of the displacements' box)
+        self._shift = wp.zeros(1, dtype=p.vec3, device=dev)
+        sizes, m = [], n  # the range passes' outputs, n -> n / RANGE_FAN -> ... -> 1
+        while True:
+            m = -(-m // kernels.RANGE_FAN)
+            sizes.append(m)
+            if m == 1:
+                break
+        self._ranges = [(wp.empty(m, dtype=p.vec3, device=dev), wp.empty(m, dtype=p.vec3, device=dev)) for m in sizes]
         self._exclusions = None  # (model version, offsets, excluded) made on first use
         self._prepared = {}
         self._conditional = dev.is_cpu or wp.is_conditional_graph_supported()
@@ -225,9 +235,24 @@ class SelfContact(Force):
                           self._cell_end, self._ids, self._x_sorted, x],
                   outputs=[self._partners, self._partner_count], device=dev)
         mark("partners")
-        wp.launch(kernels.remember_build, dim=n, inputs=[x], outputs=[self._x_ref, self._flag, self._builds],
-                  device=dev)
+        wp.launch(kernels.remember_build, dim=n, inputs=[x], outputs=[self._x_ref, self._flag, self._shift,
+                                                                      self._builds], device=dev)
         mark("remember")
+
+    def settle(self, system, x: wp.array) -> None:
+        """Clears the rebuild flag where the lists still hold though a particle moved more than margin / 2:
+        where the displacements since the build fit a box of diagonal at most the margin (the particles
+        moved nearly together: a falling or sliding cloth), so no two changed distance by more than it.
+        Folds the box on the device (min and max: exact, in any order), RANGE_FAN elements a thread a pass."""
+        dev, n = system.device, system.particle_count
+        (lo, hi), m = self._ranges[0], self._ranges[0][0].shape[0]
+        wp.launch(kernels.displacement_range, dim=m, inputs=[n, m, x, self._x_ref], outputs=[lo, hi], device=dev)
+        for lo_next, hi_next in self._ranges[1:]:
+            k = lo_next.shape[0]
+            wp.launch(kernels.fold_range, dim=k, inputs=[m, k, lo, hi], outputs=[lo_next, hi_next], device=dev)
+            lo, hi, m = lo_next, hi_next, k
+        wp.launch(kernels.settle_shift, dim=1, inputs=[self._margin2, lo, hi], outputs=[self._flag, self._shift],
+                  device=dev)
 
     @property
     def rebuilds(self) -> int:
@@ -248,7 +273,7 @@ class SelfContact(Force):
         if got is None:
             dev, n = system.device, system.particle_count
             check = wp.launch(kernels.moved_beyond, dim=n, inputs=[self._limit2, x, self._x_ref],
-                              outputs=[self._flag], device=dev, record_cmd=True)
+                              outputs=[self._flag, self._shift], device=dev, record_cmd=True)
 
             def run():
                 # A device without conditional graph nodes rebuilds whenever it captures (the forces are
@@ -258,6 +283,7 @@ class SelfContact(Force):
                     return
                 check.launch()
                 try:
+                    wp.capture_if(self._flag, on_true=lambda: self.settle(system, x))
                     wp.capture_if(self._flag, on_true=lambda: self.rebuild(system, x))
                 except RuntimeError:  # a driver that refuses the build's sort in a conditional body
                     if not dev.is_capturing:
@@ -289,11 +315,12 @@ class SelfContact(Force):
         offsets, excl = self.exclusions(system)
         h, _, k, c = self._scalars
         values = [h, self._inv_width, k, c, *self._fixed, offsets, excl, self._dims, self._cell_start,
-                  self._cell_end, self._ids, self._partners, self._partner_count, self.capacity]
+                  self._cell_end, self._ids, self._partners, self._partner_count, self.capacity, self._shift]
         names = [("thickness", p.scalar), ("inv_width", p.scalar), ("stiffness", p.scalar), ("damping", p.scalar),
                  ("to_fixed", wp.float64), ("from_fixed", wp.float64), ("excl_offsets", ints), ("excl", ints),
                  ("dims", wp.vec3i), ("cell_start", ints), ("cell_end", ints), ("sorted_ids", ints),
-                 ("partners", ints), ("partner_count", ints), ("capacity", wp.int32)]
+                 ("partners", ints), ("partner_count", ints), ("capacity", wp.int32),
+                 ("shift", wp.array(dtype=p.vec3))]
         return [Term(kernels.self_contact_list_term, tuple(Param(k, d, val) for (k, d), val in zip(names, values)))]
 
     def potential_energy(self, system, x):

@@ -9,13 +9,14 @@ The fast path keeps a neighbour list (a Verlet list): at each build, every parti
 h + margin (excluded pairs left out, at most ``capacity``) found through a grid of cells of width
 h + margin (the particles radix-sorted by cell: plain kernels and Warp's sort, so a build can sit in a
 conditional node of a captured CUDA graph); each evaluation walks only the list. Every pair within h
-is in it while no particle has moved more than margin / 2 since the build (two particles farther
-than h + margin apart cannot then come within h), so before each evaluation a pass checks whether
-any particle moved more than that and, if so, rebuilds (the Verlet-list "skin" criterion). For
-particles of speed at most v at step dt that is a rebuild every k ~ margin / (2 v dt) steps; nothing
-is missed however fast they move (a particle faster than that only makes rebuilds more frequent). A
-particle with more than ``capacity`` partners walks the 27 cells around it instead (slower, same
-forces). The reference path (``apply``) finds the pairs through a ``wp.HashGrid`` built at every
+is in it while no two particles' displacements since the build differ by more than the margin (two
+particles farther than h + margin apart cannot then come within h): before each evaluation a pass
+checks whether any particle moved more than margin / 2 (the Verlet-list "skin" criterion) and, only
+then, whether the displacements' bounding box has a diagonal over the margin; if so, it rebuilds. For
+particles of speed at most v (or of velocities spread over at most v per axis) at step dt that is a
+rebuild every k ~ margin / (2 v dt) (k ~ margin / (v dt)) steps; nothing is missed however fast they
+move (faster particles only make rebuilds more frequent). A particle with more than ``capacity``
+partners walks the 27 cells around it (less the box's center) instead (slower, same forces). The reference path (``apply``) finds the pairs through a ``wp.HashGrid`` built at every
 evaluation: an independent search, with the same bits (the pair forces are summed in fixed point).
 """
 
@@ -266,8 +267,9 @@ class SelfContact(Force):
 
     def prepare(self, system, x: wp.array, v: wp.array) -> list:
         """The launches that keep the lists valid for an evaluation at ``x`` (callables, recordable
-        into a captured graph): the drift check, then a rebuild if any particle moved more than
-        margin / 2 since the last build. The fast path runs them before each evaluation."""
+        into a captured graph): the drift check; if any particle moved more than margin / 2 since the
+        last build, the displacements' box (``settle``); a rebuild if that is wider than the margin. The
+        fast path runs them before each evaluation."""
         key = (x.ptr, system.model_version)
         got = self._prepared.get(key)
         if got is None:

@@ -129,9 +129,33 @@ def cloth_of(kind: str) -> str:
     return "capsule" if base == "capsule" else "flat"
 
 
-def cloth_on(kind: str, size: int, mesh, collider: bool = True) -> pd.Builder:
+#: Rest-length classes a quantized draped cloth keeps (the ELL walk packs 127 parameter classes).
+QUANTIZED_CLASSES = 120
+
+
+def quantize_rest_lengths(b: pd.Builder, classes: int = QUANTIZED_CLASSES) -> float:
+    """Rounds the builder's spring rest lengths to at most ``classes`` parameter classes (levels evenly spaced
+    within each (stiffness, damping) group), so the springs run the GPU's ELL walk; returns the largest change
+    relative to a spring's length (the prestress it leaves)."""
+    ks, kd, rest = (np.concatenate(getattr(b, name)) for name in ("_spring_ks", "_spring_kd", "_spring_rest"))
+    groups, group = np.unique(np.stack([ks, kd], 1), axis=0, return_inverse=True)
+    levels = max(classes // len(groups), 1)
+    out = rest.copy()
+    for g in range(len(groups)):
+        r = rest[group == g]
+        lo, hi = r.min(), r.max()
+        if hi > lo:
+            step = (hi - lo) / levels
+            out[group == g] = lo + (np.minimum(np.floor((r - lo) / step), levels - 1) + 0.5) * step
+    sizes = [len(r) for r in b._spring_rest]
+    b._spring_rest = list(np.split(out, np.cumsum(sizes)[:-1]))
+    return float(np.max(np.abs(out - rest) / rest))
+
+
+def cloth_on(kind: str, size: int, mesh, collider: bool = True, quantize: bool = False) -> pd.Builder:
     """The size x size cloth of collider ``kind`` (its x < 0 half on the shape), with the collider, or (collider
-    False) the same cloth without it (its own bare step)."""
+    False) the same cloth without it (its own bare step); ``quantize``: a draped cloth's rest lengths rounded
+    to :data:`QUANTIZED_CLASSES` classes (the ELL walk, as the flat cloth's)."""
     base = capped(kind)[0]
     h = 1.0 / (size - 1)
     cols, rows = np.meshgrid(np.arange(size), np.arange(size))
@@ -144,6 +168,8 @@ def cloth_on(kind: str, size: int, mesh, collider: bool = True) -> pd.Builder:
     b.add_cloth_mesh(np.stack([x, y, z], 1), quads, density=0.2, stiffness=200.0, damping=0.02,
                      bend_stiffness=20.0)
     b.add_force(pd.Gravity((0.0, -9.81, 0.0)))
+    if quantize and cloth_of(kind) != "flat":
+        quantize_rest_lengths(b)
     kind, cap = capped(kind)
     if not collider:
         return b
@@ -278,6 +304,9 @@ def main(argv=None):
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--dt", type=float, default=None, help="step [s] (default: 0.5 of the estimated stable step)")
     p.add_argument("--newton", action="store_true", help="also Newton 1.8's particle-shape contact (none, sphere, box)")
+    p.add_argument("--quantize", action="store_true",
+                   help="round a draped cloth's rest lengths to 120 classes (at most 0.6 %% of a spring's length, "
+                        "the prestress left) so its springs run the ELL walk as the flat cloth's: the shape alone")
     p.add_argument("--no-cloth-bare", action="store_true",
                    help="skip the bare step of each draped cloth (vs_cloth): one build and timing fewer per cloth")
     p.add_argument("--ptx", metavar="DIR", default=None,
@@ -287,7 +316,7 @@ def main(argv=None):
     mesh = icosphere(5)  # 20,480 triangles
     kinds = args.colliders.split(",")
     if args.ptx:
-        return ptx_report(kinds, mesh, args.ptx)
+        return ptx_report(kinds, mesh, args.ptx, quantize=args.quantize)
     dev = wp.get_device(args.device)
     rows = []
     started = time.perf_counter()
@@ -329,7 +358,7 @@ def settled(builder, args, dev):
 def measure(kind: str, size: int, mesh, args, dev, bare: dict) -> dict:
     """One row of the table: the collider ``kind`` under a size x size cloth, timed; ``bare`` holds the bare
     steps measured so far by (cloth, size) (the flat cloth's: the "none" row)."""
-    system, solver, dt = settled(cloth_on(kind, size, mesh), args, dev)
+    system, solver, dt = settled(cloth_on(kind, size, mesh, quantize=args.quantize), args, dev)
     x = system.positions()
     contact = float(np.mean(x[:, 0] < 0.0))
     ms = 1e3 * timed(lambda k: system.run(solver, dt, k), args.steps, args.repeats, dev)
@@ -341,7 +370,8 @@ def measure(kind: str, size: int, mesh, args, dev, bare: dict) -> dict:
                step_ms=ms, vs_bare=ms / flat if flat else float("nan"),
                finite=bool(np.isfinite(system.positions()).all()), springs=spring_walk(system, dev.is_cpu))
     if (cloth, size) not in bare and not args.no_cloth_bare:  # the draped cloth's own bare step, once a size
-        own, own_solver, own_dt = settled(cloth_on(kind, size, mesh, collider=False), args, dev)
+        own, own_solver, own_dt = settled(cloth_on(kind, size, mesh, collider=False, quantize=args.quantize),
+                                          args, dev)
         bare[(cloth, size)] = 1e3 * timed(lambda k: own.run(own_solver, own_dt, k), args.steps, args.repeats, dev)
         bare[(cloth, size, "stats")] = kernel_stats(own, own_solver, own_dt, dev)
         del own
@@ -361,7 +391,7 @@ def measure(kind: str, size: int, mesh, args, dev, bare: dict) -> dict:
     return row
 
 
-def ptx_report(kinds, mesh, out: str, size: int = 64) -> None:
+def ptx_report(kinds, mesh, out: str, size: int = 64, quantize: bool = False) -> None:
     """Each collider's fused symplectic step compiled for sm_90 (NVRTC, no GPU needed) into ``out``, with the
     GPU's spring walk; printed: the PTX's instructions (all, float64, local memory, branches) and, where
     ``ptxas`` is on PATH, its registers, stack frame and spills, and the blocks of 256 threads an SM holds."""
@@ -380,7 +410,7 @@ def ptx_report(kinds, mesh, out: str, size: int = 64) -> None:
         runs.insert(first, ({"sphere": "sphere", "capsule": "capsule"}[cloth], False))
     try:
         for kind, collider in runs:
-            system = cloth_on(kind, size, mesh, collider).build(device="cpu")
+            system = cloth_on(kind, size, mesh, collider, quantize).build(device="cpu")
             cap = capped(kind)[1] if collider else 0
             ev = sk.Evaluation(compose(system), system.precision, cpu=False)
             kernel = symplectic.make_symplectic_euler_step(ev)

@@ -35,3 +35,13 @@ def test_a_draped_cloth_has_too_many_rest_lengths_for_the_ell_walk():
     assert int(classes) == distinct > 127 and walk == "csr"
     assert cc.cloth_of("mesh") == cc.cloth_of("sdf") == cc.cloth_of("sphere-40r") == "sphere"
     assert cc.cloth_of("box") == cc.cloth_of("none") == "flat"
+
+
+def test_quantized_drape_runs_the_ell_walk_within_its_stated_prestress():
+    b = cc.cloth_on("sphere", 16, None, collider=False)
+    exact = np.concatenate(b._spring_rest).copy()
+    change = cc.quantize_rest_lengths(b)
+    rounded = np.concatenate(b._spring_rest)
+    assert change == pytest.approx(np.max(np.abs(rounded - exact) / exact)) and 0.0 < change < 0.01
+    walk, classes = cc.spring_walk(b.build(), cpu=False).split("/")
+    assert walk == "ell" and int(classes) <= cc.QUANTIZED_CLASSES

@@ -30,16 +30,28 @@ wp.set_module_options({"enable_backward": False})
 # --- rigid motion: R(t) = rotation by |w| t about w, c(t) = c0 + vel t -------------------------------
 
 
-# Rodrigues: R v = v cos(th) + (k x v) sin(th) + k (k . v)(1 - cos(th)), th = |w| t, k = w / |w|
+# the rotation by th = |w| t about w as (k, cos th, sin th), k = w / |w| (w = 0: k = 0, th = 0); its inverse
+# is (k, cos th, -sin th): one sine and cosine a time, however many vectors are turned
 @wp.func
-def rotate(v: Any, w: Any, t: Any):
+def rotation(w: Any, t: Any):
     speed = wp.length(w)
     if speed == type(t)(0.0):
-        return v
-    k = w / speed
+        return type(w)(), type(t)(1.0), type(t)(0.0)
     th = speed * t
-    c = wp.cos(th)
-    return v * c + wp.cross(k, v) * wp.sin(th) + k * (wp.dot(k, v) * (type(t)(1.0) - c))
+    return w / speed, wp.cos(th), wp.sin(th)
+
+
+# Rodrigues: R v = v cos(th) + (k x v) sin(th) + k (k . v)(1 - cos(th))
+@wp.func
+def turn(v: Any, k: Any, c: Any, s: Any):
+    return v * c + wp.cross(k, v) * s + k * (wp.dot(k, v) * (type(c)(1.0) - c))
+
+
+# R(w t) v (the rotation by |w| t about w)
+@wp.func
+def rotate(v: Any, w: Any, t: Any):
+    k, c, s = rotation(w, t)
+    return turn(v, k, c, s)
 
 
 # --- signed distances in the shape's frame: (d, n), d < 0 inside --------------------------------------
@@ -456,8 +468,9 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
             return type(radius)(d) - radius, wp.normalize(type(x)(n))
         if wp.static(moving):
             c, vel = pose(center, velocity, t)
-            d, n = shape_sdf(size, radius, mesh, rotate(x - c, omega, -t), reach)
-            return d, rotate(n, omega, t)
+            k, cs, sn = rotation(omega, t)
+            d, n = shape_sdf(size, radius, mesh, turn(x - c, k, cs, -sn), reach)
+            return d, turn(n, k, cs, sn)
         return shape_sdf(size, radius, mesh, x - center, reach)
 
     # user SDF: sphere tracing along the segment (its own 64 steps at most)
@@ -503,10 +516,14 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
             return f
         vb = type(vi)()
         p = xi - center
+        k = type(vi)()
+        cs = type(eps)(1.0)
+        sn = type(eps)(0.0)
         if wp.static(moving):
             c, vel = pose(center, velocity, t)
+            k, cs, sn = rotation(omega, t)
             vb = vel + wp.cross(omega, xi - c)
-            p = rotate(xi - c, omega, -t)
+            p = turn(xi - c, k, cs, -sn)
         w = vi - vb
         wn = wp.dot(w, n)
         fn = wp.dot(f, n)
@@ -515,7 +532,7 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
         if wp.static(not user):
             w_t = w - wn * n
             if wp.static(moving):
-                w_t = rotate(w_t, omega, -t)
+                w_t = turn(w_t, k, cs, -sn)
             bend = shape_bend(size, radius, p, w_t)
         if wp.abs(wn) < eps_v and fn < zero and fn * inv_m + bend < zero:
             return f - fn * n
@@ -553,14 +570,19 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
         a = a0
         c1 = type(xi)()
         vel1 = type(xi)()
+        k1 = type(xi)()
+        cs1 = type(dt)(1.0)
+        sn1 = zero
         if wp.static(moving and not user):
             c0, vel0 = pose(center, velocity, t0)
             c1, vel1 = pose(center, velocity, t1)
-            p0 = rotate(x0 - c0, omega, -t0)
-            w0 = rotate(v0 - vel0 - wp.cross(omega, x0 - c0), omega, -t0)
-            p1 = rotate(xi - c1, omega, -t1)
-            w1 = rotate(vi - vel1 - wp.cross(omega, xi - c1), omega, -t1)
-            a = rotate(a0, omega, -t1)
+            k0, cs0, sn0 = rotation(omega, t0)
+            k1, cs1, sn1 = rotation(omega, t1)
+            p0 = turn(x0 - c0, k0, cs0, -sn0)
+            w0 = turn(v0 - vel0 - wp.cross(omega, x0 - c0), k0, cs0, -sn0)
+            p1 = turn(xi - c1, k1, cs1, -sn1)
+            w1 = turn(vi - vel1 - wp.cross(omega, xi - c1), k1, cs1, -sn1)
+            a = turn(a0, k1, cs1, -sn1)
         elif wp.static(not user):  # a still shape: its center (no pose to hold through the response)
             p0 = x0 - center
             p1 = xi - center
@@ -617,8 +639,8 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
         if wp.static(user):
             return p, w
         if wp.static(moving):  # back to the world: x = c + R p, v = R w + v_body(x)
-            x = c1 + rotate(p, omega, t1)
-            return x, rotate(w, omega, t1) + vel1 + wp.cross(omega, x - c1)
+            x = c1 + turn(p, k1, cs1, sn1)
+            return x, turn(w, k1, cs1, sn1) + vel1 + wp.cross(omega, x - c1)
         return center + p, w
 
     # f_out[i] = shape_contact(f_out[i])

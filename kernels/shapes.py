@@ -30,16 +30,28 @@ wp.set_module_options({"enable_backward": False})
 # --- rigid motion: R(t) = rotation by |w| t about w, c(t) = c0 + vel t -------------------------------
 
 
-# Rodrigues: R v = v cos(th) + (k x v) sin(th) + k (k . v)(1 - cos(th)), th = |w| t, k = w / |w|
+# the rotation by th = |w| t about w as (k, cos th, sin th), k = w / |w| (w = 0: k = 0, th = 0); its inverse
+# is (k, cos th, -sin th): one sine and cosine a time, however many vectors are turned
 @wp.func
-def rotate(v: Any, w: Any, t: Any):
+def rotation(w: Any, t: Any):
     speed = wp.length(w)
     if speed == type(t)(0.0):
-        return v
-    k = w / speed
+        return type(w)(), type(t)(1.0), type(t)(0.0)
     th = speed * t
-    c = wp.cos(th)
-    return v * c + wp.cross(k, v) * wp.sin(th) + k * (wp.dot(k, v) * (type(t)(1.0) - c))
+    return w / speed, wp.cos(th), wp.sin(th)
+
+
+# Rodrigues: R v = v cos(th) + (k x v) sin(th) + k (k . v)(1 - cos(th))
+@wp.func
+def turn(v: Any, k: Any, c: Any, s: Any):
+    return v * c + wp.cross(k, v) * s + k * (wp.dot(k, v) * (type(c)(1.0) - c))
+
+
+# R(w t) v (the rotation by |w| t about w)
+@wp.func
+def rotate(v: Any, w: Any, t: Any):
+    k, c, s = rotation(w, t)
+    return turn(v, k, c, s)
 
 
 # --- signed distances in the shape's frame: (d, n), d < 0 inside --------------------------------------
@@ -55,27 +67,37 @@ def sphere_sdf(size: Any, radius: Any, mesh: Any, p: Any, reach: Any):
 
 
 # box of half extents s rounded by r: q = |p| - s; d = |max(q, 0)| + min(max(q), 0) - r
+# (the normal's signs taken from p where they are needed, not held: fewer registers)
 @wp.func
 def box_sdf(size: Any, radius: Any, mesh: Any, p: Any, reach: Any):
     zero = type(radius)(0.0)
+    one = type(radius)(1.0)
     q = type(p)(wp.abs(p[0]) - size[0], wp.abs(p[1]) - size[1], wp.abs(p[2]) - size[2])
     outside = type(p)(wp.max(q[0], zero), wp.max(q[1], zero), wp.max(q[2], zero))
     length = wp.length(outside)
-    sign = type(p)(wp.sign(p[0]), wp.sign(p[1]), wp.sign(p[2]))
     if length > zero:
-        return length - radius, wp.cw_mul(sign, outside) / length
-    # inside: the nearest face
-    axis = int(0)
-    if q[1] > q[axis]:
-        axis = 1
-    if q[2] > q[axis]:
-        axis = 2
-    n = type(p)()
-    s = sign[axis]
-    if s == zero:
-        s = type(radius)(1.0)
-    n[axis] = s
-    return q[axis] - radius, n
+        return length - radius, type(p)(wp.where(p[0] < zero, -outside[0], outside[0]),
+                                        wp.where(p[1] < zero, -outside[1], outside[1]),
+                                        wp.where(p[2] < zero, -outside[2], outside[2])) / length
+    # inside: the nearest face (the first of equals), its side from p's sign (+ on the mid-plane)
+    if q[1] > q[0]:
+        if q[2] > q[1]:
+            return q[2] - radius, type(p)(zero, zero, wp.where(p[2] < zero, -one, one))
+        return q[1] - radius, type(p)(zero, wp.where(p[1] < zero, -one, one), zero)
+    if q[2] > q[0]:
+        return q[2] - radius, type(p)(zero, zero, wp.where(p[2] < zero, -one, one))
+    return q[0] - radius, type(p)(wp.where(p[0] < zero, -one, one), zero, zero)
+
+
+# the box's d alone (box_sdf's, to the bit): q = |p| - s; d = |max(q, 0)| - r outside, max(q) - r inside
+@wp.func
+def box_distance(size: Any, radius: Any, p: Any):
+    zero = type(radius)(0.0)
+    q = type(p)(wp.abs(p[0]) - size[0], wp.abs(p[1]) - size[1], wp.abs(p[2]) - size[2])
+    length = wp.length(type(p)(wp.max(q[0], zero), wp.max(q[1], zero), wp.max(q[2], zero)))
+    if length > zero:
+        return length - radius
+    return wp.max(wp.max(q[0], q[1]), q[2]) - radius
 
 
 # capsule: the segment -s .. s, radius r: d = |p - clamp(p.s / s.s, -1, 1) s| - r
@@ -350,17 +372,18 @@ def box_entry(size: Any, radius: Any, mesh: Any, p0: Any, u: Any, length: Any, e
             hi = -type(radius)(1.0)
     if lo > hi:
         return int(0), p0, u
+    # (the distance alone while tracing, the normal once at the end: fewer registers held through the loop)
     s = lo
-    hit = p0 + s * u
-    d, n = box_sdf(size, radius, mesh, hit, eps)
+    d = box_distance(size, radius, p0 + s * u)
     for it in range(8):  # corners of a rounded box only: d = 0 at once for r = 0
         if d <= type(radius)(0.5) * eps:
             break
         s = s + d
-        hit = p0 + s * u
-        d, n = box_sdf(size, radius, mesh, hit, eps)
+        d = box_distance(size, radius, p0 + s * u)
     if s > length or d > eps:
         return int(0), p0, u
+    hit = p0 + s * u
+    d, n = box_sdf(size, radius, mesh, hit, eps)
     return int(1), hit - d * n, n
 
 
@@ -445,8 +468,9 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
             return type(radius)(d) - radius, wp.normalize(type(x)(n))
         if wp.static(moving):
             c, vel = pose(center, velocity, t)
-            d, n = shape_sdf(size, radius, mesh, rotate(x - c, omega, -t), reach)
-            return d, rotate(n, omega, t)
+            k, cs, sn = rotation(omega, t)
+            d, n = shape_sdf(size, radius, mesh, turn(x - c, k, cs, -sn), reach)
+            return d, turn(n, k, cs, sn)
         return shape_sdf(size, radius, mesh, x - center, reach)
 
     # user SDF: sphere tracing along the segment (its own 64 steps at most)
@@ -492,10 +516,14 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
             return f
         vb = type(vi)()
         p = xi - center
+        k = type(vi)()
+        cs = type(eps)(1.0)
+        sn = type(eps)(0.0)
         if wp.static(moving):
             c, vel = pose(center, velocity, t)
+            k, cs, sn = rotation(omega, t)
             vb = vel + wp.cross(omega, xi - c)
-            p = rotate(xi - c, omega, -t)
+            p = turn(xi - c, k, cs, -sn)
         w = vi - vb
         wn = wp.dot(w, n)
         fn = wp.dot(f, n)
@@ -504,7 +532,7 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
         if wp.static(not user):
             w_t = w - wn * n
             if wp.static(moving):
-                w_t = rotate(w_t, omega, -t)
+                w_t = turn(w_t, k, cs, -sn)
             bend = shape_bend(size, radius, p, w_t)
         if wp.abs(wn) < eps_v and fn < zero and fn * inv_m + bend < zero:
             return f - fn * n
@@ -542,18 +570,22 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
         a = a0
         c1 = type(xi)()
         vel1 = type(xi)()
-        if wp.static(not user):
+        k1 = type(xi)()
+        cs1 = type(dt)(1.0)
+        sn1 = zero
+        if wp.static(moving and not user):
             c0, vel0 = pose(center, velocity, t0)
             c1, vel1 = pose(center, velocity, t1)
-            if wp.static(moving):
-                p0 = rotate(x0 - c0, omega, -t0)
-                w0 = rotate(v0 - vel0 - wp.cross(omega, x0 - c0), omega, -t0)
-                p1 = rotate(xi - c1, omega, -t1)
-                w1 = rotate(vi - vel1 - wp.cross(omega, xi - c1), omega, -t1)
-                a = rotate(a0, omega, -t1)
-            else:
-                p0 = x0 - c0
-                p1 = xi - c1
+            k0, cs0, sn0 = rotation(omega, t0)
+            k1, cs1, sn1 = rotation(omega, t1)
+            p0 = turn(x0 - c0, k0, cs0, -sn0)
+            w0 = turn(v0 - vel0 - wp.cross(omega, x0 - c0), k0, cs0, -sn0)
+            p1 = turn(xi - c1, k1, cs1, -sn1)
+            w1 = turn(vi - vel1 - wp.cross(omega, xi - c1), k1, cs1, -sn1)
+            a = turn(a0, k1, cs1, -sn1)
+        elif wp.static(not user):  # a still shape: its center (no pose to hold through the response)
+            p0 = x0 - center
+            p1 = xi - center
         seg = p1 - p0
         length = wp.length(seg)
         reach = length + eps
@@ -607,9 +639,9 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
         if wp.static(user):
             return p, w
         if wp.static(moving):  # back to the world: x = c + R p, v = R w + v_body(x)
-            x = c1 + rotate(p, omega, t1)
-            return x, rotate(w, omega, t1) + vel1 + wp.cross(omega, x - c1)
-        return c1 + p, w
+            x = c1 + turn(p, k1, cs1, sn1)
+            return x, turn(w, k1, cs1, sn1) + vel1 + wp.cross(omega, x - c1)
+        return center + p, w
 
     # f_out[i] = shape_contact(f_out[i])
     @wp.kernel(enable_backward=False, module="unique")

@@ -9,13 +9,14 @@ The fast path keeps a neighbour list (a Verlet list): at each build, every parti
 h + margin (excluded pairs left out, at most ``capacity``) found through a grid of cells of width
 h + margin (the particles radix-sorted by cell: plain kernels and Warp's sort, so a build can sit in a
 conditional node of a captured CUDA graph); each evaluation walks only the list. Every pair within h
-is in it while no particle has moved more than margin / 2 since the build (two particles farther
-than h + margin apart cannot then come within h), so before each evaluation a pass checks whether
-any particle moved more than that and, if so, rebuilds (the Verlet-list "skin" criterion). For
-particles of speed at most v at step dt that is a rebuild every k ~ margin / (2 v dt) steps; nothing
-is missed however fast they move (a particle faster than that only makes rebuilds more frequent). A
-particle with more than ``capacity`` partners walks the 27 cells around it instead (slower, same
-forces). The reference path (``apply``) finds the pairs through a ``wp.HashGrid`` built at every
+is in it while no two particles' displacements since the build differ by more than the margin (two
+particles farther than h + margin apart cannot then come within h): before each evaluation a pass
+checks whether any particle moved more than margin / 2 (the Verlet-list "skin" criterion) and, only
+then, whether the displacements' bounding box has a diagonal over the margin; if so, it rebuilds. For
+particles of speed at most v (or of velocities spread over at most v per axis) at step dt that is a
+rebuild every k ~ margin / (2 v dt) (k ~ margin / (v dt)) steps; nothing is missed however fast they
+move (faster particles only make rebuilds more frequent). A particle with more than ``capacity``
+partners walks the 27 cells around it (less the box's center) instead (slower, same forces). The reference path (``apply``) finds the pairs through a ``wp.HashGrid`` built at every
 evaluation: an independent search, with the same bits (the pair forces are summed in fixed point).
 """
 
@@ -146,8 +147,19 @@ class SelfContact(Force):
         self._partner_count = wp.zeros(n, dtype=wp.int32, device=dev)
         self._inv_width = p.scalar(1.0 / self.cell)  # the width itself is _scalars[1]
         self._x_ref = wp.zeros(n, dtype=p.vec3, device=dev)
+        self._x_sorted = wp.zeros(n, dtype=p.vec3, device=dev)  # x in cell order (at the last build)
         self._flag = wp.zeros(1, dtype=wp.int32, device=dev)  # 1: rebuild before the next evaluation
         self._limit2 = p.scalar((0.5 * margin) ** 2)
+        self._margin2 = p.scalar(0.999 * margin * margin)  # (a little under: the box's center is rounded)
+        # the displacement since the build that the lists allow for (0, or the center of the displacements' box)
+        self._shift = wp.zeros(1, dtype=p.vec3, device=dev)
+        sizes, m = [], n  # the range passes' outputs, n -> n / RANGE_FAN -> ... -> 1
+        while True:
+            m = -(-m // kernels.RANGE_FAN)
+            sizes.append(m)
+            if m == 1:
+                break
+        self._ranges = [(wp.empty(m, dtype=p.vec3, device=dev), wp.empty(m, dtype=p.vec3, device=dev)) for m in sizes]
         self._exclusions = None  # (model version, offsets, excluded) made on first use
         self._prepared = {}
         self._conditional = dev.is_cpu or wp.is_conditional_graph_supported()
@@ -199,24 +211,48 @@ class SelfContact(Force):
 
     # --- the grid ------------------------------------------------------------------------------
 
-    def rebuild(self, system, x: wp.array) -> None:
+    def rebuild(self, system, x: wp.array, mark=None) -> None:
         """Builds the fast path's grid and neighbour lists from positions ``x`` [m] (vec3
-        [particle_count]) and remembers them."""
+        [particle_count]) and remembers them. ``mark(phase)``, if given, is called after each phase
+        ("sort": the particles binned and sorted by cell, their positions in that order; "cells": each
+        cell's range; "partners": the lists; "remember"): a benchmark's timer."""
         dev, n = system.device, system.particle_count
         inv_width, width = self._inv_width, self._scalars[1]
         offsets, excl = self.exclusions(system)
+        mark = mark or (lambda phase: None)
         wp.launch(kernels.bin_points, dim=n, inputs=[inv_width, self._dims, x], outputs=[self._keys, self._ids],
                   device=dev)
         wp.utils.radix_sort_pairs(self._keys, self._ids, n, end_bit=self._sort_bits)
+        # the positions in cell order: a cell's candidates read side by side, not through the ids
+        wp.launch(kernels.gather_sorted, dim=n, inputs=[self._ids, x], outputs=[self._x_sorted], device=dev)
+        mark("sort")
         wp.launch(kernels.clear_cells, dim=self._cell_start.shape[0], outputs=[self._cell_start, self._cell_end],
                   device=dev)
         wp.launch(kernels.cell_ranges, dim=n, inputs=[n, self._keys], outputs=[self._cell_start, self._cell_end],
                   device=dev)
+        mark("cells")
         wp.launch(kernels.gather_partners, dim=n,
                   inputs=[width, inv_width, self._dims, self.capacity, offsets, excl, self._cell_start,
-                          self._cell_end, self._ids, x],
+                          self._cell_end, self._ids, self._x_sorted, x],
                   outputs=[self._partners, self._partner_count], device=dev)
-        wp.launch(kernels.remember_build, dim=n, inputs=[x], outputs=[self._x_ref, self._flag, self._builds],
+        mark("partners")
+        wp.launch(kernels.remember_build, dim=n, inputs=[x], outputs=[self._x_ref, self._flag, self._shift,
+                                                                      self._builds], device=dev)
+        mark("remember")
+
+    def settle(self, system, x: wp.array) -> None:
+        """Clears the rebuild flag where the lists still hold though a particle moved more than margin / 2:
+        where the displacements since the build fit a box of diagonal at most the margin (the particles
+        moved nearly together: a falling or sliding cloth), so no two changed distance by more than it.
+        Folds the box on the device (min and max: exact, in any order), RANGE_FAN elements a thread a pass."""
+        dev, n = system.device, system.particle_count
+        (lo, hi), m = self._ranges[0], self._ranges[0][0].shape[0]
+        wp.launch(kernels.displacement_range, dim=m, inputs=[n, m, x, self._x_ref], outputs=[lo, hi], device=dev)
+        for lo_next, hi_next in self._ranges[1:]:
+            k = lo_next.shape[0]
+            wp.launch(kernels.fold_range, dim=k, inputs=[m, k, lo, hi], outputs=[lo_next, hi_next], device=dev)
+            lo, hi, m = lo_next, hi_next, k
+        wp.launch(kernels.settle_shift, dim=1, inputs=[self._margin2, lo, hi], outputs=[self._flag, self._shift],
                   device=dev)
 
     @property
@@ -231,14 +267,15 @@ class SelfContact(Force):
 
     def prepare(self, system, x: wp.array, v: wp.array) -> list:
         """The launches that keep the lists valid for an evaluation at ``x`` (callables, recordable
-        into a captured graph): the drift check, then a rebuild if any particle moved more than
-        margin / 2 since the last build. The fast path runs them before each evaluation."""
+        into a captured graph): the drift check; if any particle moved more than margin / 2 since the
+        last build, the displacements' box (``settle``); a rebuild if that is wider than the margin. The
+        fast path runs them before each evaluation."""
         key = (x.ptr, system.model_version)
         got = self._prepared.get(key)
         if got is None:
             dev, n = system.device, system.particle_count
             check = wp.launch(kernels.moved_beyond, dim=n, inputs=[self._limit2, x, self._x_ref],
-                              outputs=[self._flag], device=dev, record_cmd=True)
+                              outputs=[self._flag, self._shift], device=dev, record_cmd=True)
 
             def run():
                 # A device without conditional graph nodes rebuilds whenever it captures (the forces are
@@ -248,6 +285,7 @@ class SelfContact(Force):
                     return
                 check.launch()
                 try:
+                    wp.capture_if(self._flag, on_true=lambda: self.settle(system, x))
                     wp.capture_if(self._flag, on_true=lambda: self.rebuild(system, x))
                 except RuntimeError:  # a driver that refuses the build's sort in a conditional body
                     if not dev.is_capturing:
@@ -279,11 +317,12 @@ class SelfContact(Force):
         offsets, excl = self.exclusions(system)
         h, _, k, c = self._scalars
         values = [h, self._inv_width, k, c, *self._fixed, offsets, excl, self._dims, self._cell_start,
-                  self._cell_end, self._ids, self._partners, self._partner_count, self.capacity]
+                  self._cell_end, self._ids, self._partners, self._partner_count, self.capacity, self._shift]
         names = [("thickness", p.scalar), ("inv_width", p.scalar), ("stiffness", p.scalar), ("damping", p.scalar),
                  ("to_fixed", wp.float64), ("from_fixed", wp.float64), ("excl_offsets", ints), ("excl", ints),
                  ("dims", wp.vec3i), ("cell_start", ints), ("cell_end", ints), ("sorted_ids", ints),
-                 ("partners", ints), ("partner_count", ints), ("capacity", wp.int32)]
+                 ("partners", ints), ("partner_count", ints), ("capacity", wp.int32),
+                 ("shift", wp.array(dtype=p.vec3))]
         return [Term(kernels.self_contact_list_term, tuple(Param(k, d, val) for (k, d), val in zip(names, values)))]
 
     def potential_energy(self, system, x):

@@ -321,6 +321,7 @@ class Shard:
         springs = self._part("springs")
         if springs and any(k.partition(".")[0] in ("stiffness_scale", "damping_scale") for k in vary):
             s = springs[0]
+            s.slot_rest = False  # (the rows below are per parameter class: the walks that index them by class)
             classes, first = np.unique(s._class_of, return_index=True)
             fam_code = np.zeros(s.spring_count, dtype=np.int64)
             for code, name in enumerate(sorted(self._families), start=1):

@@ -654,13 +654,51 @@ def test_graph_replay_equals_eager_stepping(device, precision, name, monkeypatch
 
 
 @pytest.mark.parametrize("name", ["verlet", "implicit-euler"])
-@pytest.mark.parametrize("layout", ["scatter", "csr", "ell"])
+@pytest.mark.parametrize("layout", ["scatter", "csr", "ell", "ell-rest"])
 def test_every_spring_layout_gives_the_reference_bits(layout, name, precision, monkeypatch):
     # the CPU can run each of the springs' fast-path terms (the GPU's gathers included), forces and
     # Jacobian products alike: all of them sum a particle's springs in spring order (the ELL walks'
     # empty slots skipped), so each gives the reference's bits
     monkeypatch.setitem(pd.Springs.layouts, "cpu", layout)
     ref, fast = prepare(cloth_scene("cpu", precision), name), prepare(cloth_scene("cpu", precision), name)
+    reference(ref, make_solver(name), DT, 8)
+    solver = make_solver(name)
+    fast.run(solver, DT, 8)
+    assert fast.stepper(solver, DT).fused
+    assert_same(fast, ref, f"{layout} layout, {name}")
+    np.testing.assert_array_equal(fast.derivative().numpy(), fast.deriv_eval().numpy())
+
+
+def mesh_cloth(precision="float32"):
+    """A 7 x 7 vertex cloth from a jittered quad mesh (every rest length its own): more parameter classes
+    than a packed ELL slot holds (127), two (ks, kd) pairs; two corners nailed, gravity, drag."""
+    rng = np.random.default_rng(3)
+    u, w = np.meshgrid(np.arange(7), np.arange(7), indexing="ij")
+    vertices = np.stack([0.1 * u, np.zeros_like(u, dtype=float), 0.1 * w], axis=-1).reshape(-1, 3)
+    vertices = vertices + 0.01 * rng.standard_normal(vertices.shape)
+    q = (np.arange(6)[:, None] * 7 + np.arange(6)[None, :]).reshape(-1)
+    faces = np.stack([q, q + 7, q + 8, q + 1], axis=1)
+    b = pd.Builder()
+    g = b.add_cloth_mesh(vertices + [0.0, 1.0, 0.0], faces, density=5.0, stiffness=300.0, damping=0.05,
+                         bend_stiffness=20.0)
+    b.nail([g[0], g[6]])
+    b.add_force(pd.Gravity((0.0, -9.81, 0.0)))
+    b.add_force(pd.Drag(0.01))
+    return b.build(device="cpu", precision=precision)
+
+
+@pytest.mark.parametrize("name", ["symplectic-euler", "implicit-euler"])
+@pytest.mark.parametrize("layout", ["csr", "ell", "ell-rest"])
+def test_a_mesh_cloth_with_many_classes_walks_ell_with_rest_lengths_and_gives_the_reference_bits(
+        layout, name, precision, monkeypatch):
+    # a cloth of one parameter class per rest length: "ell" takes the rest lengths per slot (the class
+    # then indexes (ks, kd) alone), whose forces and Jacobian walks sum in the CSR walk's (spring)
+    # order: the reference's bits, and the CSR walk's
+    monkeypatch.setitem(pd.Springs.layouts, "cpu", layout)
+    ref, fast = mesh_cloth(precision), mesh_cloth(precision)
+    springs = next(f for f in fast.forces if isinstance(f, pd.Springs))
+    assert springs.class_count > 127
+    assert springs.walk(fast) == ("csr" if layout == "csr" else "ell-rest")
     reference(ref, make_solver(name), DT, 8)
     solver = make_solver(name)
     fast.run(solver, DT, 8)

@@ -13,8 +13,12 @@ Jacobian, written once there), in the same (spring) order, so each gives the ref
   consecutive ints per slot), one int32 per slot = neighbour | class << 24, -1 past the particle's
   last spring, the width padded to whole groups of :data:`ELL_GROUP` slots.
 
-The fallback for layouts an int32 slot cannot hold is the reference's CSR walk
-(:func:`.springs.spring_gather` and its Jacobian terms). docs/performance.md gives the measurements
+A spring set with more than 127 parameter classes (a cloth built from a mesh: one class per distinct
+rest length) walks the same slots with its rest lengths beside them: the slot's class then indexes
+(ks, kd) alone and its rest length is ``slot_rest[k n + i]``, in the slots' coalesced layout
+(:func:`spring_gather_ell_rest` and the Jacobian walks ``..._ell_rest``: 4 B + one scalar a slot).
+The fallback for layouts an int32 slot cannot hold (2^24 particles or more, more than 127 (ks, kd)
+pairs) is the reference's CSR walk (:func:`.springs.spring_gather` and its Jacobian terms). docs/performance.md gives the measurements
 behind each walk and the ones that were tried and rejected.
 """
 
@@ -229,15 +233,11 @@ def ell_diagonal_share(i: int, j: int, c: int, xi: Any, vi: Any, xj: Any, v: wp.
     return spring_jacobian_matrix(lh, a, cc)
 
 
-# Both of a spring of class c to j, the geometry once: (J_s (p_i - p_j) with kx, kv; J_s with dkx,
-# dkv), the two functions' bits (the same expressions)
+# Both of a spring (ks, kd, r) = (sk, sd, r) to j, the geometry once: (J_s (p_i - p_j) with kx, kv; J_s
+# with dkx, dkv), the two functions' bits (the same expressions as spring_jacobian's)
 @wp.func
-def ell_product_diagonal_share(i: int, j: int, c: int, xi: Any, vi: Any, pi: Any, xj: Any, pj: Any,
-                               v: wp.array(dtype=Any), ks: wp.array(dtype=Any), kd: wp.array(dtype=Any),
-                               rest: wp.array(dtype=Any), kx: Any, kv: Any, dkx: Any, dkv: Any):
-    sk = ks[c]
-    sd = kd[c]
-    r = rest[c]
+def spring_product_diagonal(i: int, j: int, xi: Any, vi: Any, pi: Any, xj: Any, pj: Any, v: wp.array(dtype=Any),
+                            sk: Any, sd: Any, r: Any, kx: Any, kv: Any, dkx: Any, dkv: Any):
     a = -(kx * sk + kv * sd)
     da = -(dkx * sk + dkv * sd)
     lh = type(xi)()
@@ -248,6 +248,14 @@ def ell_product_diagonal_share(i: int, j: int, c: int, xi: Any, vi: Any, pi: Any
         cc = -(kx * sk) * g
         dc = -(dkx * sk) * g
     return spring_jacobian_times(lh, a, cc, pi - pj), spring_jacobian_matrix(lh, da, dc)
+
+
+# Both of a spring of class c to j: spring_product_diagonal with its class's (ks, kd, r)
+@wp.func
+def ell_product_diagonal_share(i: int, j: int, c: int, xi: Any, vi: Any, pi: Any, xj: Any, pj: Any,
+                               v: wp.array(dtype=Any), ks: wp.array(dtype=Any), kd: wp.array(dtype=Any),
+                               rest: wp.array(dtype=Any), kx: Any, kv: Any, dkx: Any, dkv: Any):
+    return spring_product_diagonal(i, j, xi, vi, pi, xj, pj, v, ks[c], kd[c], rest[c], kx, kv, dkx, dkv)
 
 
 # Fast-path particle term on a GPU: f_i = sum over i's ELL slots of the spring's force, the slots
@@ -378,6 +386,152 @@ def spring_jacobian_product_diagonal_ell(
             break
         j, c = ell_slot_ends(s)
         q, d = ell_product_diagonal_share(i, j, c, xi, vi, pi, x[j], p[j], v, ks, kd, rest, kx, kv, dkx, dkv)
+        acc = acc + q
+        diag = diag + d
+    return acc, diag
+
+
+
+# --- a GPU: the ELL walks of spring sets with many rest lengths -----------------------------------
+#
+# The same slots (neighbour | class << 24), the class indexing (ks, kd) alone, and beside them the
+# slot's rest length, slot_rest[k n + i] (coalesced like the slots: a warp's 32 particles read 32
+# consecutive scalars), read only for a full slot. The same laws as the walks above, in the same
+# (spring) order: spring_gather's sums, bit for bit.
+
+
+# Fast-path particle term on a GPU, rest lengths per slot: f_i = sum over i's ELL slots of the
+# spring's force, (ks, kd) of the slot's class, r = slot_rest[k n + i]; spring_gather's sums, in its order
+@wp.func
+def spring_gather_ell_rest(
+    # Model:
+    width: int,
+    slots: wp.array(dtype=wp.int32),
+    ks: wp.array(dtype=Any),
+    kd: wp.array(dtype=Any),
+    slot_rest: wp.array(dtype=Any),
+    # State in:
+    i: int,
+    x: wp.array(dtype=Any),
+    v: wp.array(dtype=Any),
+    xi: Any,
+    vi: Any,
+    m: Any,
+    t: Any,
+):
+    n = x.shape[0]
+    acc = type(xi)()
+    for k in range(0, width, wp.static(ELL_GROUP)):
+        s = ell_group(slots, n, i, k)
+        for u in range(wp.static(ELL_GROUP)):
+            if s[u] >= 0:
+                j, c = ell_slot_ends(s[u])
+                acc = acc + spring_force(i, j, xi - x[j], vi - v[j], ks[c], kd[c], slot_rest[(k + u) * n + i])
+        if s[wp.static(ELL_GROUP - 1)] < 0:
+            break
+    return acc
+
+
+# The Jacobian product term on a GPU, rest lengths per slot: sum over i's ELL slots of J_s (p_i - p_j),
+# the slots loaded a group at a time; spring_jacobian_product's sums, in its order
+@wp.func
+def spring_jacobian_product_ell_rest(
+    # Model:
+    width: int,
+    slots: wp.array(dtype=wp.int32),
+    ks: wp.array(dtype=Any),
+    kd: wp.array(dtype=Any),
+    slot_rest: wp.array(dtype=Any),
+    # State in:
+    i: int,
+    x: wp.array(dtype=Any),
+    v: wp.array(dtype=Any),
+    p: wp.array(dtype=Any),
+    xi: Any,
+    vi: Any,
+    pi: Any,
+    kx: Any,
+    kv: Any,
+):
+    n = x.shape[0]
+    acc = type(xi)()
+    for k in range(0, width, wp.static(ELL_GROUP)):
+        s = ell_group(slots, n, i, k)
+        for u in range(wp.static(ELL_GROUP)):
+            if s[u] >= 0:
+                j, c = ell_slot_ends(s[u])
+                lh, a, cc = spring_jacobian(i, j, xi - x[j], vi, v, ks[c], kd[c], slot_rest[(k + u) * n + i], kx, kv)
+                acc = acc + spring_jacobian_times(lh, a, cc, pi - p[j])
+        if s[wp.static(ELL_GROUP - 1)] < 0:
+            break
+    return acc
+
+
+# The Jacobian diagonal term on a GPU, rest lengths per slot: sum over i's ELL slots of J_s, one slot
+# at a time; spring_jacobian_diagonal's sums, in its order
+@wp.func
+def spring_jacobian_diagonal_ell_rest(
+    # Model:
+    width: int,
+    slots: wp.array(dtype=wp.int32),
+    ks: wp.array(dtype=Any),
+    kd: wp.array(dtype=Any),
+    slot_rest: wp.array(dtype=Any),
+    # State in:
+    i: int,
+    x: wp.array(dtype=Any),
+    v: wp.array(dtype=Any),
+    xi: Any,
+    vi: Any,
+    kx: Any,
+    kv: Any,
+):
+    n = x.shape[0]
+    acc = wp.diag(type(xi)())
+    for k in range(width):
+        a = k * n + i
+        s = slots[a]
+        if s < 0:
+            break
+        j, c = ell_slot_ends(s)
+        lh, sa, sc = spring_jacobian(i, j, xi - x[j], vi, v, ks[c], kd[c], slot_rest[a], kx, kv)
+        acc = acc + spring_jacobian_matrix(lh, sa, sc)
+    return acc
+
+
+# The product (kx, kv) and diagonal (dkx, dkv) terms in one walk over i's ELL slots, rest lengths per
+# slot, one slot at a time: the two terms' bits
+@wp.func
+def spring_jacobian_product_diagonal_ell_rest(
+    # Model:
+    width: int,
+    slots: wp.array(dtype=wp.int32),
+    ks: wp.array(dtype=Any),
+    kd: wp.array(dtype=Any),
+    slot_rest: wp.array(dtype=Any),
+    # State in:
+    i: int,
+    x: wp.array(dtype=Any),
+    v: wp.array(dtype=Any),
+    p: wp.array(dtype=Any),
+    xi: Any,
+    vi: Any,
+    pi: Any,
+    kx: Any,
+    kv: Any,
+    dkx: Any,
+    dkv: Any,
+):
+    n = x.shape[0]
+    acc = type(xi)()
+    diag = wp.diag(type(xi)())
+    for k in range(width):
+        a = k * n + i
+        s = slots[a]
+        if s < 0:
+            break
+        j, c = ell_slot_ends(s)
+        q, d = spring_product_diagonal(i, j, xi, vi, pi, x[j], p[j], v, ks[c], kd[c], slot_rest[a], kx, kv, dkx, dkv)
         acc = acc + q
         diag = diag + d
     return acc, diag

@@ -51,10 +51,16 @@ class Springs(Force):
     #: the CPU, whose launches run one thread at a time), "ell" (a per-particle gather, slot k of
     #: particle i at k n + i, one packed int32 per slot: coalesced across a warp, 4 B a slot) or
     #: "csr" (a per-particle gather over offsets, an int32 neighbour and an int32 class per slot:
-    #: the reference's walk, and the fallback where one int32 cannot hold a slot). All three sum
-    #: each particle's springs in spring order: the reference's sums, bit for bit
-    #: (kernels/forces/spring_walks.py; docs/performance.md for the measurements).
+    #: the reference's walk, and the fallback where one int32 cannot hold a slot). "ell" takes the
+    #: rest lengths per slot where the spring set has more parameter classes than a slot holds (127:
+    #: a mesh cloth, one class per distinct rest length) but few (ks, kd) pairs: the walk "ell-rest"
+    #: (which a layout may also name, to force it). All of them sum each particle's springs in spring
+    #: order: the reference's sums, bit for bit (kernels/forces/spring_walks.py; docs/performance.md
+    #: for the measurements). :meth:`walk` says which one a system's fast path runs.
     layouts = {"cpu": "scatter", "cuda": "ell"}
+    #: Whether "ell" may take the rest lengths per slot ("ell-rest"); False keeps the CSR walk for
+    #: spring sets of more than 127 classes (a batch whose worlds scale the classes' ks, kd rows).
+    slot_rest = True
 
     def __init__(self, ends, stiffness, damping, rest_length):
         self.ends, self.stiffness, self.damping, self.rest_length = validate.element_table(
@@ -94,7 +100,8 @@ class Springs(Force):
         self._rest = wp.array(table[:, 2], dtype=p.scalar, device=dev)
         self._cls = wp.array(spring_class, dtype=wp.int32, device=dev)
         self._class_of = spring_class
-        self._ell = None
+        self._ell = {}  # layout -> (width, slots[, slot_rest]) on the device
+        self._pairs = None  # the (ks, kd) pairs' tables and each spring's pair: the ELL walk with rest per slot
         self.incidence = Incidence(self.ends, system.particle_count, dev)
         # The compact per-particle adjacency that the gather walks: for CSR slot k, the other end
         # and the spring's parameter class, in CSR (spring) order.
@@ -144,20 +151,56 @@ class Springs(Force):
             group = walks.SCATTER_GROUP
             return [Term(walks.spring_scatter_group, (Param("count", wp.int32, self.spring_count), *ends),
                          kind="scatter", count=-(-self.spring_count // group))]
-        ints = wp.array(dtype=wp.int32)
-        ell = self._ell_slots(system) if layout == "ell" else None
-        if ell is not None:
-            return [Term(walks.spring_gather_ell,
-                         (Param("width", wp.int32, ell[0]), Param("slots", ints, ell[1]), *self._table(system)))]
+        walk = self.walk(system)
+        if walk == "ell":
+            return [Term(walks.spring_gather_ell, self._ell_params(system))]
+        if walk == "ell-rest":
+            return [Term(walks.spring_gather_ell_rest, self._ell_params(system))]
         return [Term(kernels.spring_gather, self._csr(system))]
 
-    def _ell_slots(self, system):
-        """(width, slots) of the ELL layout (see kernels/forces/spring_walks.py), or None where one int32
-        cannot hold a slot (2^24 particles or more, more than 127 parameter classes)."""
-        n = system.particle_count
-        if n >= 1 << 24 or self.class_count > 127:
+    def walk(self, system) -> str:
+        """The springs' walk in ``system``'s fast path: "scatter" (the CPU), "ell" (the packed slots,
+        (ks, kd, r) by class), "ell-rest" (the packed slots, (ks, kd) by class, r per slot: more than
+        127 parameter classes) or "csr" (where no ELL slot holds the scene: 2^24 particles or more,
+        more than 127 (ks, kd) pairs). A layout of "ell-rest" or "csr" is taken as given."""
+        layout = self.layouts["cpu" if system.device.is_cpu else "cuda"]
+        if layout in ("scatter", "csr"):
+            return layout
+        if system.particle_count >= 1 << 24:
+            return "csr"
+        if layout == "ell" and self.class_count <= 127:
+            return "ell"
+        if (layout == "ell-rest" or self.slot_rest) and len(self._pair_tables()[0]) <= 127:
+            return "ell-rest"
+        return "csr"
+
+    def _pair_tables(self) -> tuple:
+        """(pairs [P, 2] of distinct (ks, kd), each spring's pair [springs] int32): the classes of the ELL
+        walk with rest lengths per slot."""
+        if self._pairs is None:
+            self._pairs = parameter_classes(self.stiffness, self.damping)
+        return self._pairs
+
+    def _ell_params(self, system) -> tuple:
+        """The ELL walk's parameters (:meth:`walk` "ell" or "ell-rest"): width, slots and the class
+        tables (ks, kd, rest), or for "ell-rest" the pairs' (ks, kd) and the slots' rest lengths."""
+        walk = self.walk(system)
+        ell = self._ell_slots(system, walk)
+        head = (Param("width", wp.int32, ell[0]), Param("slots", wp.array(dtype=wp.int32), ell[1]))
+        if walk == "ell":
+            return (*head, *self._table(system))
+        table = wp.array(dtype=system.precision.scalar)
+        return (*head, Param("ks", table, ell[3]), Param("kd", table, ell[4]), Param("slot_rest", table, ell[2]))
+
+    def _ell_slots(self, system, walk: str | None = None):
+        """(width, slots) of the ELL layout (see kernels/forces/spring_walks.py), or None where no ELL slot
+        holds the scene (:meth:`walk`); for the walk "ell-rest" (width, slots, slot_rest, ks, kd): the
+        slots' rest lengths in the slots' layout (0 past a particle's last spring) and the pairs' tables."""
+        walk = walk or self.walk(system)
+        if walk not in ("ell", "ell-rest"):
             return None
-        if self._ell is None:
+        if walk not in self._ell:
+            n, p, dev = system.particle_count, system.precision, system.device
             offsets = self.incidence.offsets.numpy()
             degree = np.diff(offsets)
             group = walks.ELL_GROUP  # (the walks load a group of slots at a time: whole groups)
@@ -165,23 +208,32 @@ class Springs(Force):
             slots = np.full((width, n), -1, dtype=np.int32)
             order = self.incidence.order
             spring, end = order // 2, order % 2
-            packed = (self.ends[spring, 1 - end].astype(np.int64) | (self._class_of[spring].astype(np.int64) << 24))
+            pairs, pair_of = self._pair_tables() if walk == "ell-rest" else (None, self._class_of)
+            packed = (self.ends[spring, 1 - end].astype(np.int64) | (pair_of[spring].astype(np.int64) << 24))
             owner = np.repeat(np.arange(n), degree)
             rank = np.arange(len(order)) - np.repeat(offsets[:-1], degree)
             slots[rank, owner] = packed.astype(np.int32)
-            self._ell = (width, wp.array(slots.reshape(-1), dtype=wp.int32, device=system.device))
-        return self._ell
+            got = (width, wp.array(slots.reshape(-1), dtype=wp.int32, device=dev))
+            if walk == "ell-rest":
+                rest = np.zeros((width, n), dtype=p.np_dtype)
+                rest[rank, owner] = self.rest_length[spring]
+                got += (wp.array(rest.reshape(-1), dtype=p.scalar, device=dev),
+                        wp.array(pairs[:, 0], dtype=p.scalar, device=dev),
+                        wp.array(pairs[:, 1], dtype=p.scalar, device=dev))
+            self._ell[walk] = got
+        return self._ell[walk]
 
     def jacobian_terms(self, system):
         p = system.precision
-        ints, scalars = wp.array(dtype=wp.int32), self._table(system)
-        layout = self.layouts["cpu" if system.device.is_cpu else "cuda"]
-        ell = self._ell_slots(system) if layout == "ell" else None
-        if ell is not None:  # the product and the diagonal walk the force term's slots
-            adjacency = (Param("width", wp.int32, ell[0]), Param("slots", ints, ell[1]), *scalars)
-            return [Term(walks.spring_jacobian_product_ell, adjacency, kind="jacobian_product"),
-                    Term(walks.spring_jacobian_diagonal_ell, adjacency, kind="jacobian_diagonal"),
-                    Term(walks.spring_jacobian_product_diagonal_ell, adjacency, kind="jacobian_product_diagonal")]
+        walk = self.walk(system)
+        if walk in ("ell", "ell-rest"):  # the product and the diagonal walk the force term's slots
+            adjacency = self._ell_params(system)
+            w = "" if walk == "ell" else "_rest"
+            return [Term(getattr(walks, f"spring_jacobian_product_ell{w}"), adjacency, kind="jacobian_product"),
+                    Term(getattr(walks, f"spring_jacobian_diagonal_ell{w}"), adjacency, kind="jacobian_diagonal"),
+                    Term(getattr(walks, f"spring_jacobian_product_diagonal_ell{w}"), adjacency,
+                         kind="jacobian_product_diagonal")]
+        layout = walk
         adjacency = self._csr(system)
         diagonal = Term(kernels.spring_jacobian_diagonal, adjacency, kind="jacobian_diagonal")
         if layout == "scatter":  # one thread runs the launch: compute each spring's product once

@@ -262,13 +262,11 @@ def timed(run, steps: int, repeats: int, device) -> float:
 
 
 def spring_walk(system, cpu: bool) -> str:
-    """The springs' walk in the fused step on the CPU or a GPU: "ell", "csr" (too many parameter classes or
-    particles for ELL's packed slots) or "scatter" (the CPU); with the number of parameter classes."""
+    """The springs' walk in the fused step on the CPU or a GPU (``Springs.walk``): "ell", "ell-rest" (more
+    parameter classes than a packed slot holds: the rest lengths per slot), "csr" (too many (ks, kd) pairs or
+    particles for ELL's slots) or "scatter" (the CPU); with the number of parameter classes."""
     springs = next(f for f in system.forces if isinstance(f, pd.Springs))
-    layout = springs.layouts["cpu" if cpu else "cuda"]
-    if layout == "ell" and springs._ell_slots(system) is None:
-        layout = "csr"
-    return f"{layout}/{springs.class_count}"
+    return f"{springs.walk(system, 'cpu' if cpu else 'cuda')}/{springs.class_count}"
 
 
 def blocks_per_sm(registers: int, local_bytes: int = 0, block: int = 256) -> int:

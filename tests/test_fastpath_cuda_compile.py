@@ -57,3 +57,19 @@ def test_every_fast_path_kernel_compiles_for_sm90(precision, monkeypatch, tmp_pa
         except Exception as e:  # noqa: BLE001 (every kernel's error is reported, not the first's)
             failures.append(f"{k.key}: {type(e).__name__}: {e}")
     assert not failures, "\n".join(failures)
+
+
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+def test_the_ell_walk_with_rest_lengths_per_slot_compiles_for_sm90(precision, monkeypatch, tmp_path):
+    # a mesh cloth (more parameter classes than a packed slot holds): its force and Jacobian walks with
+    # the rest lengths per slot, in the kernels that run them
+    from test_fastpath import mesh_cloth
+
+    monkeypatch.setitem(pd.Springs.layouts, "cpu", pd.Springs.layouts["cuda"])
+    system = mesh_cloth(precision)
+    assert next(f for f in system.forces if isinstance(f, pd.Springs)).walk(system) == "ell-rest"
+    ev = sk.Evaluation(compose(system), system.precision, cpu=False)
+    jac, pcg = compose_jacobians(system), cg.make_pcg_kernels(system.precision, cpu=False)
+    for k in (sk.make_derivative_kernel(ev), symplectic.make_symplectic_euler_step(ev),
+              implicit.make_implicit_prepare(ev, jac, pcg), implicit.make_implicit_product(ev, jac, pcg)):
+        wp.compile_aot_module(k.module, arch=90, module_dir=tmp_path / k.key, use_ptx=True)

@@ -158,12 +158,13 @@ class Springs(Force):
             return [Term(walks.spring_gather_ell_rest, self._ell_params(system))]
         return [Term(kernels.spring_gather, self._csr(system))]
 
-    def walk(self, system) -> str:
+    def walk(self, system, kind: str | None = None) -> str:
         """The springs' walk in ``system``'s fast path: "scatter" (the CPU), "ell" (the packed slots,
         (ks, kd, r) by class), "ell-rest" (the packed slots, (ks, kd) by class, r per slot: more than
         127 parameter classes) or "csr" (where no ELL slot holds the scene: 2^24 particles or more,
-        more than 127 (ks, kd) pairs). A layout of "ell-rest" or "csr" is taken as given."""
-        layout = self.layouts["cpu" if system.device.is_cpu else "cuda"]
+        more than 127 (ks, kd) pairs). A layout of "ell-rest" or "csr" is taken as given. ``kind``
+        ("cpu", "cuda"): the walk on that kind of device (default: the system's)."""
+        layout = self.layouts[kind or ("cpu" if system.device.is_cpu else "cuda")]
         if layout in ("scatter", "csr"):
             return layout
         if system.particle_count >= 1 << 24:

@@ -24,7 +24,9 @@ def test_blocks_of_256_an_sm_follow_the_register_file(registers, blocks):
     assert cc.blocks_per_sm(registers) == blocks == min(65536 // (per_thread * 256), 8)
 
 
-def test_a_draped_cloth_has_too_many_rest_lengths_for_the_ell_walk():
+def test_a_draped_cloth_has_too_many_rest_lengths_for_the_packed_ell_slot():
+    # one parameter class per rest length: the GPU walks the ELL slots with the rest lengths beside them
+    # ("ell-rest"; the CSR walk where the rest lengths per slot are turned off)
     size = 12
     flat = cc.cloth_on("box", size, None, collider=False).build()
     draped = cc.cloth_on("sphere", size, None, collider=False).build()
@@ -32,7 +34,9 @@ def test_a_draped_cloth_has_too_many_rest_lengths_for_the_ell_walk():
     walk, classes = cc.spring_walk(draped, cpu=False).split("/")
     springs = next(f for f in draped.forces if f.name == "springs")
     distinct = len(np.unique(np.stack([springs.stiffness, springs.damping, springs.rest_length], 1), axis=0))
-    assert int(classes) == distinct > 127 and walk == "csr"
+    assert int(classes) == distinct > 127 and walk == "ell-rest"
+    springs.slot_rest = False
+    assert cc.spring_walk(draped, cpu=False) == f"csr/{distinct}"
     assert cc.cloth_of("mesh") == cc.cloth_of("sdf") == cc.cloth_of("sphere-40r") == "sphere"
     assert cc.cloth_of("box") == cc.cloth_of("none") == "flat"
 

@@ -15,7 +15,9 @@
 # batched solver's world against its solo run on the device, implicit batches; not in the default set), batchpeer
 # (the same beside Newton's replicated worlds; not in the default set), stiff (implicit Euler's
 # iterations over the first 1 s of the motion from rest and step time with the multigrid, 128-1024;
-# stiffjacobi: the same with block Jacobi, at most 120 steps a row), run1024 (the main job at
+# stiffjacobi: the same with block Jacobi, at most 120 steps a row; stiffprofile: one multigrid
+# step's launches and GPU time by kernel and level at 512 and 1024, rigid modes and translations;
+# not in the default set), run1024 (the main job at
 # 1024 x 1024), contact (each collider's cost, Newton's contact beside), selfcontact, stiffpeer
 # (the hanging cloth's time to 2 s against Newton's VBD).
 set -uo pipefail
@@ -59,11 +61,13 @@ run_part() {
              --omega-dt 200 --preconditioners multigrid --max-steps 600 ;;
     stiffjacobi) part stiffjacobi 150 python3 benchmarks/stiff_scale.py --device cuda:0 --motion --sizes 128 256 512 1024 \
              --omega-dt 200 --preconditioners jacobi --max-steps 120 ;;
+    stiffprofile) part stiffprofile 240 bash -c 'for nn in rigid translations; do python3 benchmarks/stiff_scale.py \
+             --device cuda:0 --profile --sizes 512 1024 --near-null $nn; done' ;;
     run1024) part run1024 240 python3 -m particledyn run hanging-cloth --size 1024 --device cuda:0 ;;
     contact) part contact 150 python3 benchmarks/contact_cost.py --device cuda:0 --sizes 256,1024 --newton ;;
     selfcontact) part selfcontact 120 python3 benchmarks/self_contact_cost.py --device cuda:0 --sizes 256,1024 ;;
     stiffpeer) part stiffpeer 360 python3 benchmarks/stiff_peer.py --device cuda:0 --sizes 256,512,1024 ;;
-    *) echo "== $1: no such part (peer, tests, alltests, bench, implicit, run64, batch, batchcuda, batchpeer, stiff, stiffjacobi, run1024, contact, selfcontact, stiffpeer)" ;;
+    *) echo "== $1: no such part (peer, tests, alltests, bench, implicit, run64, batch, batchcuda, batchpeer, stiff, stiffjacobi, stiffprofile, run1024, contact, selfcontact, stiffpeer)" ;;
   esac
 }
 parts=("$@")

@@ -4,6 +4,19 @@ multigrid preconditioner, and the hierarchy's set-up time and memory (hanging cl
     python benchmarks/stiff_scale.py --device cuda:0
     python benchmarks/stiff_scale.py --device cpu --sizes 32 64 128 256 --steps 5
     python benchmarks/stiff_scale.py --device cuda:0 --motion --sizes 128 256 512 1024 --omega-dt 200
+    python benchmarks/stiff_scale.py --device cuda:0 --profile --sizes 512 1024 --near-null rigid
+
+``--near-null rigid|translations|auto`` picks the multigrid's near-null space (default: the
+solver's, "auto").
+
+With ``--profile`` each size is one multigrid step's pieces instead (after ``--warmup`` steps at
+omega_max dt = the first ``--omega-dt``): the levels (rows, unknowns a node, blocks of A and P,
+sweeps), the launches of one V-cycle and of one CG iteration by kernel, and on a CUDA device each
+kernel's GPU time (Warp's activity timing, ``wp.timing_begin(cuda_filter=wp.TIMING_KERNEL |
+wp.TIMING_MEMSET)``, the launches replayed one by one), then one V-cycle and one CG iteration as a
+captured graph (CUDA events around its launch: the time a CG iteration really takes in the solve's
+loop) and one whole step's activity (the refresh's kernels and copies, the CG loop's graph). On the
+CPU only the counts mean something (the times are the host's).
 
 With ``--motion`` each row is the real motion instead: the cloth from rest for ``--seconds`` of
 simulated time (at most ``--max-steps`` steps), CG iterations per step mean / max / last over it,
@@ -20,6 +33,7 @@ the levels' sizes). A run that does not converge is a row saying so.
 from __future__ import annotations
 
 import argparse
+import re
 import time
 
 import numpy as np
@@ -179,6 +193,175 @@ def motion(size: int, omega_dt: float | None, preconditioner: str, seconds: floa
     return row
 
 
+def _launch_name(launch) -> str:
+    """A recorded launch's kernel name (``Launch.launch``), or "memset" (an array's ``zero_``)."""
+    owner = getattr(launch, "__self__", None)
+    kernel = getattr(owner, "kernel", None)
+    if kernel is not None:
+        return kernel.key.split("__locals__")[-1].strip("_")
+    return "memset" if getattr(launch, "__name__", "") in ("zero_", "fill_") else getattr(launch, "__name__", "?")
+
+
+def _counts(launches) -> dict:
+    counts: dict = {}
+    for launch in launches:
+        name = _launch_name(launch)
+        counts[name] = counts.get(name, 0) + 1
+    return counts
+
+
+def _threads(launch) -> int | str:
+    """A recorded launch's thread count ("" for a memset)."""
+    bounds = getattr(getattr(launch, "__self__", None), "bounds", None)
+    return "" if bounds is None else int(bounds.size)
+
+
+def _timed(launches, device) -> tuple[dict, list]:
+    """Each kernel name's (count, total ms) over the launches run one by one, and each launch's
+    (name, threads, ms) in order: Warp's activity timing of the GPU on CUDA, the host's wall time
+    per launch on the CPU."""
+    seq = []
+    if wp.get_device(device).is_cuda:
+        wp.timing_begin(cuda_filter=wp.TIMING_KERNEL | wp.TIMING_MEMSET)
+        for launch in launches:
+            launch()
+        results = wp.timing_end()
+        named = len(results) == len(launches)  # one result a launch, in order: named by the launch
+        for k, r in enumerate(results):
+            name = _launch_name(launches[k]) if named else r.name.removeprefix("forward kernel ")
+            seq.append((name, _threads(launches[k]) if named else "", r.elapsed))
+    else:
+        for launch in launches:
+            t = time.perf_counter()
+            launch()
+            seq.append((_launch_name(launch), _threads(launch), 1e3 * (time.perf_counter() - t)))
+    out: dict = {}
+    for name, _, ms in seq:
+        c, t = out.get(name, (0, 0.0))
+        out[name] = (c + 1, t + ms)
+    return out, seq
+
+
+def _sequence(title: str, seq: list) -> None:
+    print(f"\n{title}\n")
+    print("| # | kernel | threads | time [us] |")
+    print("| --- | --- | --- | --- |")
+    for k, (name, threads, ms) in enumerate(seq):
+        print(f"| {k} | {name} | {threads} | {1e3 * ms:.1f} |")
+
+
+def _graph_ms(launches, device, reset, repeats: int = 5) -> float:
+    """Median time of ``launches`` as one captured graph [ms] (CUDA events around each launch of it;
+    ``reset()`` before each, outside the events); nan on the CPU."""
+    if not wp.get_device(device).is_cuda:
+        return float("nan")
+    with wp.ScopedCapture(device=device, force_module_load=False) as capture:
+        for launch in launches:
+            launch()
+    times = []
+    for _ in range(repeats):
+        reset()
+        start, end = wp.Event(device, enable_timing=True), wp.Event(device, enable_timing=True)
+        wp.record_event(start)
+        wp.capture_launch(capture.graph)
+        wp.record_event(end)
+        wp.synchronize_device(device)
+        times.append(wp.get_event_elapsed_time(start, end))
+    return float(np.median(times))
+
+
+def _table(title: str, timed: dict, counts: dict) -> None:
+    print(f"\n{title}\n")
+    print("| kernel | launches | time [us] (GPU on CUDA, host wall on the CPU) | per launch [us] |")
+    print("| --- | --- | --- | --- |")
+    total_n, total_t = 0, 0.0
+    for name in sorted(set(counts) | set(timed), key=lambda k: -timed.get(k, (0, 0.0))[1]):
+        c, t = timed.get(name, (counts.get(name, 0), float("nan")))
+        c = counts.get(name, c)
+        total_n += c
+        total_t += t if t == t else 0.0
+        print(f"| {name} | {c} | {1e3 * t:.1f} | {1e3 * t / max(c, 1):.2f} |")
+    print(f"| **total** | **{total_n}** | **{1e3 * total_t:.1f}** | |")
+
+
+def _cuda_graph_and_step(system, solver, h, vcycle, body, device, reset) -> None:
+    """One V-cycle and one CG iteration as captured graphs (CUDA events), then one whole step's
+    activity by Warp's timing (TIMING_ALL: kernels, copies, memsets, the CG loop's graph)."""
+    gv = _graph_ms(vcycle, device, reset)
+    gi = _graph_ms(body, device, reset)
+    print(f"\nas one captured graph: V-cycle {1e3 * gv:.1f} us, CG iteration {1e3 * gi:.1f} us")
+    wp.timing_begin(cuda_filter=wp.TIMING_ALL)
+    system.run(solver, h, 1)
+    results = wp.timing_end()
+    its = solver.last_iterations
+    step: dict = {}
+    for r in results:
+        name = re.sub(r"_[0-9a-f]{7,}$", "", r.name.removeprefix("forward kernel ")).split("__locals__")[-1]
+        c, t = step.get(name, (0, 0.0))
+        step[name] = (c + 1, t + r.elapsed)
+    _table(f"one whole step ({its} CG iterations; the CG loop is one graph's entry)", step,
+           {k: v[0] for k, v in step.items()})
+
+
+def profile(size: int, omega_dt: float, device: str, max_iter: int, warmup: int, near_null: str) -> None:
+    """One multigrid step's pieces at ``size`` (see the module docstring), printed as tables."""
+    from particledyn.solvers import multigrid as mgmod
+
+    system = get_scene("hanging-cloth").builder(size=size).build(device=device)
+    h = omega_dt / system.omega_max()
+    solver = pd.ImplicitEuler(preconditioner="multigrid", max_iter=max_iter)
+    saved = dict(mgmod.OPTIONS)
+    mgmod.OPTIONS["near_null"] = near_null
+    try:
+        t0 = time.perf_counter()
+        system.run(solver, h, 1)
+        wp.synchronize_device(device)
+        first = time.perf_counter() - t0
+        iterations = [solver.last_iterations]
+        for _ in range(max(0, warmup - 1)):
+            system.run(solver, h, 1)
+            iterations.append(solver.last_iterations)
+        wp.synchronize_device(device)
+        mg, pcg = solver._mg, solver._work[2]
+        _, vcycle, first_direction, _, body = solver._mg_loop
+        print(f"## hanging-cloth {size} x {size}, omega_max dt {omega_dt:g} (dt {h:.3g} s), near_null "
+              f"{near_null} ({'rigid' if mg.rigid else 'translations'}), {system.precision.name}, device {device} "
+              f"({wp.get_device(device).name})\n")
+        print(f"first step {first:.2f} s (set-up {mg.setup_seconds:.2f} s); CG iterations of the {len(iterations)} "
+              f"warm-up steps: {iterations}; refresh {1e3 * mg.refresh_seconds:.1f} ms (host wall)\n")
+        print("| level | rows | unknowns a node | blocks of A | blocks of P | sweeps |")
+        print("| --- | --- | --- | --- | --- | --- |")
+        for l, level in enumerate(mg.levels):
+            last = l == len(mg.levels) - 1
+            print(f"| {l} | {level.n} | {level.bs} | {level.A.nnz}{' (dense inverse: ' + str(level.n ** 2) + ')' if last else ''}"
+                  f" | {'' if level.P is None else level.P.nnz} | {'' if last else mg.level_sweeps(l)} |")
+        print(f"\nlaunches (graph nodes): V-cycle {len(vcycle)}, CG iteration {len(body)} "
+              f"(at ~3 us a node on an H100: a floor of ~{3 * len(body)} us an iteration from the launches alone)")
+
+        def reset():  # the CG's state at its start: init, z = B r, p = z, start (flags RUNNING)
+            pcg.init_launch()
+            for launch in vcycle:
+                launch()
+            first_direction()
+            pcg.start_launch()()
+
+        reset()
+        by_kernel, seq = _timed(vcycle, device)
+        _table("one V-cycle, launch by launch, by kernel", by_kernel, _counts(vcycle))
+        _sequence("one V-cycle, launch by launch, in order (threads: the level's rows, or blocks of P)", seq)
+        reset()
+        _table("one CG iteration (the V-cycle's kernels included), launch by launch, by kernel",
+               _timed(body, device)[0], _counts(body))
+        if wp.get_device(device).is_cuda:
+            try:
+                _cuda_graph_and_step(system, solver, h, vcycle, body, device, reset)
+            except Exception as e:  # (a profile's later parts still print)
+                print(f"\ngraph / whole-step timing failed: {type(e).__name__}: {e}")
+    finally:
+        mgmod.OPTIONS.clear()
+        mgmod.OPTIONS.update(saved)
+
+
 def main_motion(args) -> None:
     print(f"hanging-cloth from rest, the first {args.seconds:g} s (at most {args.max_steps} steps), float32, "
           f"refresh every {args.refresh_every} step(s), device {args.device} ({wp.get_device(args.device).name})\n")
@@ -214,8 +397,21 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=1.0, help="simulated time of --motion [s]")
     ap.add_argument("--max-steps", type=int, default=240, help="most steps of one --motion row")
     ap.add_argument("--refresh-every", type=int, default=1, help="steps between the multigrid's refreshes")
+    ap.add_argument("--near-null", choices=["rigid", "translations", "auto"], default="auto",
+                    help="the multigrid's near-null space")
+    ap.add_argument("--profile", action="store_true",
+                    help="one multigrid step's pieces per size: levels, launches and GPU time by kernel")
+    ap.add_argument("--warmup", type=int, default=3, help="steps before --profile's timings")
     args = ap.parse_args()
     pd.init_warp() if hasattr(pd, "init_warp") else wp.init()
+    from particledyn.solvers import multigrid as mgmod
+
+    mgmod.OPTIONS["near_null"] = args.near_null
+    if args.profile:
+        for size in args.sizes:
+            profile(size, args.omega_dt[0] if len(args.omega_dt) == 1 else 200.0, args.device, args.max_iter,
+                    args.warmup, args.near_null)
+        return
     if args.motion:
         main_motion(args)
         return

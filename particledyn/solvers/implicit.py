@@ -288,8 +288,8 @@ class ImplicitEuler(Solver):
             graph = self.graph_loop and conditional_graphs(dev) and not (dev.is_cpu and mg.rigid)
             # the loop as a graph's while node where the device has them (no host reads), else the host's
             loop = pcg.loop(body, every=every) if graph else (lambda: pcg.run_host(body, every))
-            got = self._mg_loop = (key, vcycle, first, loop)
-        _, vcycle, first, loop = got
+            got = self._mg_loop = (key, vcycle, first, loop, body)
+        _, vcycle, first, loop, _ = got
         pcg.init_launch()
         for launch in vcycle:
             launch()

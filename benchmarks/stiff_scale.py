@@ -60,7 +60,7 @@ def vcycle_floor(mg, matrix_free: bool | None = None) -> tuple[int, int]:
     s = mg.precision.np_dtype().itemsize
     if matrix_free is None:
         matrix_free = getattr(mg, "fine", None) is not None
-    total, launches = 0, 1  # the filter
+    total, launches = 0, 0 if matrix_free else 1  # the filter (the matrix-free finest smoother filters itself)
     levels = mg.levels
     for l, level in enumerate(levels[:-1]):
         n, A, P = level.n, level.A, level.P

@@ -275,7 +275,8 @@ class Multigrid:
         max_coarse: Most blocks of the coarsest level (solved by its dense inverse).
         smoothing_weight: w / rho(D^-1 A) is the smoother's weight w at each level (4/3: the usual
             choice for Jacobi smoothing; rho estimated at set-up).
-        coarse_sweep_growth: Each coarser level smooths this many times more (:meth:`level_sweeps`).
+        coarse_sweep_growth: Each coarser level smooths this many times more (:meth:`level_sweeps`) ...
+        max_sweeps: ... up to this many sweeps.
         strength: The strength-of-connection threshold theta: only 0 (every coupling between free
             particles joins aggregates; anything else raises ValueError).
         max_levels: Most levels.
@@ -299,13 +300,14 @@ class Multigrid:
     def __init__(self, matrix, free: wp.array, positions: wp.array | None = None, *, sweeps: int = 1,
                  max_coarse: int = 64, smoothing_weight: float = 4.0 / 3.0, strength: float = 0.0,
                  coarse_sweep_growth: int = 2, max_levels: int = 12, near_null: str = "auto",
-                 coarse_graph: str = "tentative"):
+                 coarse_graph: str = "tentative", max_sweeps: int = 8):
         t0 = time.perf_counter()
         A0 = matrix.matrix
         self.device = A0.values.device
         self.precision = _precision_of(A0)
         self.free, self.sweeps, self.weight = free, max(1, int(sweeps)), float(smoothing_weight)
         self.growth = max(1, int(coarse_sweep_growth))
+        self.max_sweeps = max(1, int(max_sweeps))
         if float(strength) != 0.0:
             raise ValueError(f"strength {strength}: only 0 (every coupling between free particles joins aggregates) "
                              "is supported")
@@ -539,7 +541,8 @@ class Multigrid:
     def apply(self, r: wp.array, z: wp.array) -> None:
         """z = B r, one V-cycle (B symmetric positive definite on the free subspace; nailed rows 0)."""
         self._cycle(0, r, z, self._run)
-        self._run(kernels.filter_vector, self.levels[0].n, [self.free], [z])
+        if self.fine is None:  # (the matrix-free finest smoother writes S (...): nailed rows 0 already)
+            self._run(kernels.filter_vector, self.levels[0].n, [self.free], [z])
 
     def recorded(self, r: wp.array, z: wp.array) -> list:
         """The launches of :meth:`apply` (z = B r for these arrays), recorded (``record_cmd``) for the
@@ -552,7 +555,8 @@ class Multigrid:
         launches = []
         record = self._recorder(launches)
         self._cycle(0, r, z, record)
-        record(kernels.filter_vector, self.levels[0].n, [self.free], [z])
+        if self.fine is None:  # (the matrix-free finest smoother writes S (...): nailed rows 0 already)
+            record(kernels.filter_vector, self.levels[0].n, [self.free], [z])
         self._recorded = (key, launches)
         return launches
 
@@ -565,9 +569,9 @@ class Multigrid:
 
     def level_sweeps(self, l: int) -> int:
         """Smoothing sweeps before (and after) the coarse correction at level l: ``sweeps`` times
-        ``coarse_sweep_growth``^l, at most 8 (a coarse level is ~10x smaller: more sweeps cost little
-        and make up for an aggressive coarsening)."""
-        return int(min(8, self.sweeps * self.growth ** l))
+        ``coarse_sweep_growth``^l, at most ``max_sweeps`` (a coarse level is ~10x smaller: more sweeps
+        cost little bandwidth, but each is a launch)."""
+        return int(min(self.max_sweeps, self.sweeps * self.growth ** l))
 
     def _cycle(self, l: int, b: wp.array, out: wp.array, launch) -> None:
         """out = level l's V-cycle of b (out is none of the level's own buffers x, y); each kernel by
@@ -688,7 +692,10 @@ def _precision_of(A):
 
 
 #: The hierarchy's options (:class:`Multigrid`'s keyword arguments) that the implicit solvers use.
-OPTIONS = {"sweeps": 1, "max_coarse": 16, "smoothing_weight": 4.0 / 3.0, "coarse_sweep_growth": 2}
+#: (At most 2 sweeps a level: on the CPU at 128 x 128 and 256 x 256, omega_max dt 200 and 1000, the
+#: same CG iterations a step as up to 8 (+0.2 a step on average over 40 steps at 1000), for about half
+#: the V-cycle's launches at 1024 x 1024: 42 instead of 82.)
+OPTIONS = {"sweeps": 1, "max_coarse": 16, "smoothing_weight": 4.0 / 3.0, "coarse_sweep_growth": 2, "max_sweeps": 2}
 
 #: "auto" picks the multigrid for more than this many particles (at 64 x 64 and omega_max dt = 200 on
 #: the CPU the two take the same time a step: block Jacobi 250 cheap iterations inside the fused step,

@@ -5,9 +5,12 @@ multigrid preconditioner, and the hierarchy's set-up time and memory (hanging cl
     python benchmarks/stiff_scale.py --device cpu --sizes 32 64 128 256 --steps 5
     python benchmarks/stiff_scale.py --device cuda:0 --motion --sizes 128 256 512 1024 --omega-dt 200
     python benchmarks/stiff_scale.py --device cuda:0 --profile --sizes 512 1024 --near-null rigid
+    python benchmarks/stiff_scale.py --device cuda:0 --motion --sizes 1024 --omega-dt 200 --preconditioners multigrid \
+        --near-null rigid --mg coarse_precision=float64
 
 ``--near-null rigid|translations|auto`` picks the multigrid's near-null space (default: the
-solver's, "auto").
+solver's, "auto"); ``--mg KEY=VALUE ...`` sets its other options (``multigrid.OPTIONS``:
+``max_sweeps``, ``max_coarse``, ``coarse_precision`` = same | float64, ...).
 
 With ``--profile`` each size is one multigrid step's pieces instead (after ``--warmup`` steps at
 omega_max dt = the first ``--omega-dt``): the levels (rows, unknowns a node, blocks of A and P,
@@ -402,11 +405,18 @@ def main() -> None:
     ap.add_argument("--profile", action="store_true",
                     help="one multigrid step's pieces per size: levels, launches and GPU time by kernel")
     ap.add_argument("--warmup", type=int, default=3, help="steps before --profile's timings")
+    ap.add_argument("--mg", nargs="*", default=[], metavar="KEY=VALUE",
+                    help="the multigrid's options (particledyn.solvers.multigrid.OPTIONS), e.g. max_sweeps=1 "
+                         "coarse_precision=float64")
     args = ap.parse_args()
     pd.init_warp() if hasattr(pd, "init_warp") else wp.init()
     from particledyn.solvers import multigrid as mgmod
 
     mgmod.OPTIONS["near_null"] = args.near_null
+    for item in args.mg:
+        key, _, value = item.partition("=")
+        mgmod.OPTIONS[key] = type(mgmod.OPTIONS[key])(value) if key in mgmod.OPTIONS else value
+    print(f"multigrid options: {mgmod.OPTIONS}\n")
     if args.profile:
         for size in args.sizes:
             profile(size, args.omega_dt[0] if len(args.omega_dt) == 1 else 200.0, args.device, args.max_iter,

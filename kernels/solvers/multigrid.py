@@ -151,6 +151,17 @@ def weighted_inverse_diagonal(
     winv_out[i] = out
 
 
+# out_i = x_i in out's precision (a vector, a matrix or a scalar: the mixed-precision hierarchy's casts)
+@wp.kernel
+def cast(
+    x: wp.array(dtype=Any),
+    # out:
+    out: wp.array(dtype=Any),
+):
+    i = wp.tid()
+    out[i] = type(out[i])(x[i])
+
+
 # z_i = free_i z_i   (the nails' filter on the V-cycle's output)
 @wp.kernel
 def filter_vector(

@@ -39,7 +39,7 @@ def _launch(kernel, dim, inputs, outputs, **options):
     """``wp.launch`` of a generic kernel's copy for these arguments' types (``kernels.typed``)."""
     return wp.launch(kernels.typed(kernel, [*inputs, *outputs]), dim=dim, inputs=inputs, outputs=outputs, **options)
 
-__all__ = ["FineLevel", "Multigrid"]
+__all__ = ["FineLevel", "Multigrid", "auto_near_null", "auto_coarse_precision"]
 
 
 _TYPES: dict = {}
@@ -68,7 +68,7 @@ class _Level:
     positions and spreads (an aggregate's centroid and rms radius)."""
 
     def __init__(self, A, n, bs, precision, device):
-        self.A, self.n, self.bs = A, n, bs
+        self.A, self.n, self.bs, self.precision = A, n, bs, precision
         vec = _vector(bs, precision)
         self.winv = wp.zeros(n, dtype=_block(bs, bs, precision), device=device)
         self.b = wp.zeros(n, dtype=vec, device=device)
@@ -78,6 +78,9 @@ class _Level:
         self.e = wp.zeros(n, dtype=vec, device=device)
         self.P = self.galerkin = self.prolongator = None
         self.positions = self.spread = None
+        self.P_cycle = self.restrict_values = None  # the V-cycle's P and P^T's blocks (mixed: a cast copy)
+        self.to_coarse = self.from_coarse = None    # (mixed precision) the restriction's and prolongation's
+                                                    # vectors in this level's precision
         self.omega = 1.0
 
 
@@ -281,14 +284,23 @@ class Multigrid:
             particles joins aggregates; anything else raises ValueError).
         max_levels: Most levels.
         near_null: "rigid" (translations and rotations, 6 unknowns a coarse node), "translations"
-            (3 unknowns a coarse node, T fixed at the set-up) or "auto": "translations" on a CUDA
-            device in float32, "rigid" otherwise. (On an H100 the rigid hierarchy's float32 CG
-            stalled at a relative residual of 1.3e-4 in the 1024 x 1024 hanging cloth's 17th step,
-            where translations converge; at 256 and 512 it converged in 17-19 iterations a step
-            but cost more per step than translations' ~21-36. On the CPU rigid halves the
-            iterations: see docs/performance.md.)
+            (3 unknowns a coarse node, T fixed at the set-up) or "auto" (:func:`auto_near_null`):
+            "rigid", except "translations" on a CUDA device in float32 with
+            ``coarse_precision="same"``. (On an H100 the rigid hierarchy's float32 CG, its Galerkin
+            products in float32, stalled at a relative residual of 1.3e-4 in the 1024 x 1024
+            hanging cloth's 17th step, where translations converge; at 256 and 512 it converged in
+            17-19 iterations a step. On the CPU rigid halves the iterations: see
+            docs/performance.md.)
         coarse_graph: The graph aggregated at the coarse levels: "tentative" (the aggregates'
             adjacency in the finer level's graph) or "galerkin" (the coarse operator's pattern).
+        coarse_precision: "same" (every level in the matrix's precision), "products" (every product
+            of the refresh in float64: P_l, A P, P^T A P and W_l from float64 copies of the blocks, the
+            V-cycle's operators and P_l then cast to the matrix's precision) or "float64" (that, and
+            the coarse levels' V-cycle work in float64 too: operators, smoothers, vectors; only the
+            finest level's smoother, residual, P and P^T stay float32). Against the rigid-body modes'
+            float32 cancellations: their coarse operators sum large terms (h^2 K of the springs) to
+            small ones (a rotation is nearly in K's null space). "auto": :func:`auto_coarse_precision`
+            ("products" for the rigid-body modes in float32).
 
     Attributes:
         levels: The levels, finest first; ``levels[l].n`` blocks each.
@@ -300,7 +312,7 @@ class Multigrid:
     def __init__(self, matrix, free: wp.array, positions: wp.array | None = None, *, sweeps: int = 1,
                  max_coarse: int = 64, smoothing_weight: float = 4.0 / 3.0, strength: float = 0.0,
                  coarse_sweep_growth: int = 2, max_levels: int = 12, near_null: str = "auto",
-                 coarse_graph: str = "tentative", max_sweeps: int = 8):
+                 coarse_graph: str = "tentative", max_sweeps: int = 8, coarse_precision: str = "auto"):
         t0 = time.perf_counter()
         A0 = matrix.matrix
         self.device = A0.values.device
@@ -313,16 +325,30 @@ class Multigrid:
                              "is supported")
         if near_null not in ("rigid", "translations", "auto"):
             raise ValueError(f"near_null {near_null!r}: 'rigid', 'translations' or 'auto'")
+        if coarse_precision not in ("auto", "same", "products", "float64"):
+            raise ValueError(f"coarse_precision {coarse_precision!r}: 'auto', 'same', 'products' or 'float64'")
         if near_null == "auto":
-            near_null = auto_near_null(self.device, self.precision)
+            near_null = auto_near_null(self.device, self.precision, coarse_precision)
+        if coarse_precision == "auto":
+            coarse_precision = auto_coarse_precision(near_null == "rigid", self.precision)
         if coarse_graph not in ("tentative", "galerkin"):
             raise ValueError(f"coarse_graph {coarse_graph!r}: 'tentative' or 'galerkin'")
         self.rigid = near_null == "rigid"
         if self.rigid and positions is None:
             raise ValueError("near_null 'rigid' needs the particles' positions")
         p, dev = self.precision, self.device
+        from ..precision import resolve_precision
+
+        f64 = resolve_precision("float64")
+        pc = f64 if coarse_precision != "same" else p      # the refresh's products (P_l, A P, P^T A P)
+        pv = f64 if coarse_precision == "float64" else p   # the coarse levels' V-cycle work
+        self.coarse_precision, self.refresh_precision = pv, pc
+        self.mixed = pc.name != p.name
         n = A0.nrow
         self.levels = [_Level(A0, n, 3, p, dev)]
+        # each level's blocks as the refresh reads them (A_ref: A itself, or a float64 copy) and the
+        # weighted inverse diagonal the prolongator reads (winv_ref)
+        self.levels[0].A_ref, self.levels[0].winv_ref = self._refresh_copies(self.levels[0], pc)
         # level 0's graph: every coupling between free particles (a nailed row is filtered to its
         # diagonal: an isolated node, in no aggregate)
         offsets, columns = A0.offsets.numpy()[: n + 1].astype(np.int64), A0.columns.numpy()[: A0.nnz].astype(np.int64)
@@ -338,20 +364,35 @@ class Multigrid:
             if nc == 0 or nc >= n:
                 break
             level = self.levels[-1]
-            A = level.A
+            A = level.A_ref
             if self.rigid:  # T's blocks from the positions at each refresh
                 t_ptr, t_cols, member_offsets, members = _rigid_pattern(aggregate, nc)
-                t_values = wp.zeros(len(t_cols), dtype=_block(level.bs, 6, p), device=dev)
+                t_values = wp.zeros(len(t_cols), dtype=_block(level.bs, 6, pc), device=dev)
                 level.members = (_ints(member_offsets, dev), _ints(members, dev))
             else:
                 T, candidates = _tentative(aggregate, candidates, nc, p)
                 t_ptr, t_cols = T.indptr, T.indices
-                t_values = wp.array(T.data.astype(p.np_dtype), dtype=p.mat33, device=dev)
+                t_values = wp.array(T.data.astype(pc.np_dtype), dtype=pc.mat33, device=dev)
             a_offsets, a_columns = A.offsets.numpy()[: level.n + 1], A.columns.numpy()[: A.nnz]
             level.prolongator = pro = _Prolongator(a_offsets, a_columns, t_ptr, t_cols, t_values, nc, dev)
             level.P = pro.matrix
-            level.galerkin = gal = _Galerkin(a_offsets, a_columns, pro, _block(bs_coarse, bs_coarse, p), dev)
-            self.levels.append(_Level(gal.coarse, nc, bs_coarse, p, dev))
+            level.P_cycle, level.restrict_values = pro.matrix, pro.matrix.values
+            if level.precision.name != pc.name:  # the V-cycle's P, P^T in the level's precision (a cast copy)
+                level.P_cycle = _bsr(level.n, nc, pro.ptr, pro.cols_np, _block(level.bs, bs_coarse, level.precision),
+                                     dev)
+                level.restrict_values = level.P_cycle.values
+            if pv.name != level.precision.name:  # the restriction's and prolongation's vectors, cast across
+                level.to_coarse = wp.zeros(nc, dtype=_vector(bs_coarse, level.precision), device=dev)
+                level.from_coarse = wp.zeros(nc, dtype=_vector(bs_coarse, level.precision), device=dev)
+            level.galerkin = gal = _Galerkin(a_offsets, a_columns, pro, _block(bs_coarse, bs_coarse, pc), dev)
+            coarse_level = _Level(gal.coarse, nc, bs_coarse, pv, dev)
+            if pv.name != pc.name:  # the V-cycle's operator: a copy of the Galerkin product in its precision
+                coarse_level.A = _bsr(nc, nc, gal.coarse_offsets, gal.coarse_columns, _block(bs_coarse, bs_coarse, pv),
+                                      dev)
+            coarse_level.A_ref, coarse_level.winv_ref = gal.coarse, coarse_level.winv
+            if pv.name != pc.name:
+                coarse_level.winv_ref = wp.zeros(nc, dtype=_block(bs_coarse, bs_coarse, pc), device=dev)
+            self.levels.append(coarse_level)
             if coarse_graph == "galerkin":  # the next graph: the coarse operator's pattern
                 graph = (gal.coarse_offsets, gal.coarse_columns)
             else:  # the aggregates' adjacency in this level's graph (Agg^T G Agg): sparser, gentler coarsening
@@ -360,18 +401,18 @@ class Multigrid:
                 g.sort_indices()
                 graph = (g.indptr.astype(np.int64), g.indices.astype(np.int64))
             n = nc
-        if self.rigid:
-            self.levels[0].spread = wp.zeros(self.levels[0].n, dtype=p.scalar, device=dev)
+        if self.rigid:  # (level 0's positions: the refresh's, in the coarse levels' precision)
+            self.levels[0].spread = wp.zeros(self.levels[0].n, dtype=pc.scalar, device=dev)
             for level in self.levels[1:]:
-                level.positions = wp.zeros(level.n, dtype=p.vec3, device=dev)
-                level.spread = wp.zeros(level.n, dtype=p.scalar, device=dev)
+                level.positions = wp.zeros(level.n, dtype=pc.vec3, device=dev)
+                level.spread = wp.zeros(level.n, dtype=pc.scalar, device=dev)
         coarse = self.levels[-1]
         nc, bs = coarse.n, coarse.bs
         rows, cols = np.divmod(np.arange(nc * nc), nc)
         coarse.inverse = sparse.bsr_from_triplets(
             nc, nc, wp.array(rows.astype(np.int32), dtype=wp.int32, device=dev),
             wp.array(cols.astype(np.int32), dtype=wp.int32, device=dev),
-            wp.zeros(nc * nc, dtype=_block(bs, bs, p), device=dev), prune_numerical_zeros=False)
+            wp.zeros(nc * nc, dtype=_block(bs, bs, coarse.precision), device=dev), prune_numerical_zeros=False)
         self.matrix, self.key, self.calls = matrix, None, 0
         self.fine = None
         self._refresh_launches = None
@@ -394,10 +435,9 @@ class Multigrid:
         """Device memory of the hierarchy [bytes]: operators, prolongators, restrictions, inverse
         diagonals, the coarsest inverse and the level vectors (level 0's operator excluded: the
         system matrix's)."""
-        s = self.precision.np_dtype().itemsize
         total = 0
         for l, level in enumerate(self.levels):
-            bs = level.bs
+            bs, s = level.bs, level.precision.np_dtype().itemsize
             if l > 0:
                 total += level.A.nnz * (bs * bs * s + 4) + 4 * (level.n + 1)
             if level.P is not None:  # P and T (one block a node), P's transposed pattern (row and block index)
@@ -405,6 +445,11 @@ class Multigrid:
                 total += level.P.nnz * (pb + 4 + 8) + 4 * (level.P.nrow + level.P.ncol + 2) + level.n * (pb + 8)
             total += level.n * (bs * bs * s + 5 * bs * s)
         coarse = self.levels[-1]
+        for l, level in enumerate(self.levels):  # (mixed precision) the refresh's float64 copies
+            if level.A_ref is not level.A:
+                total += level.A_ref.nnz * level.bs ** 2 * 8 + level.n * level.bs ** 2 * 8
+            if level.P is not None and level.P_cycle is not level.P:
+                total += level.P.nnz * level.bs * self.levels[l + 1].bs * level.precision.np_dtype().itemsize
         return total + coarse.n ** 2 * (coarse.bs ** 2 * s + 4)
 
     def refresh(self, positions: wp.array | None = None, estimate: bool = False) -> None:
@@ -420,8 +465,12 @@ class Multigrid:
                 raise ValueError("the rigid-body modes' refresh needs the particles' positions")
             level0 = self.levels[0]
             if level0.positions is None:
-                level0.positions = wp.empty_like(positions)
-            wp.copy(level0.positions, positions)
+                level0.positions = wp.zeros(positions.shape[0], dtype=self.refresh_precision.vec3, device=self.device)
+            if level0.positions.dtype == positions.dtype:
+                wp.copy(level0.positions, positions)
+            else:
+                _launch(kernels.cast, dim=positions.shape[0], inputs=[positions], outputs=[level0.positions],
+                        device=self.device)
         if estimate:
             self._device_refresh(self._run, estimate=True)
         else:
@@ -447,21 +496,28 @@ class Multigrid:
         T_l (rigid-body modes), P_l, A_(l+1); with ``estimate`` (launches run, not recorded) each
         level's smoother weight first."""
         for l, level in enumerate(self.levels):
-            A = level.A
+            A, winv = level.A_ref, level.winv_ref
+            if A is not level.A:  # (mixed precision) level 0's float64 copy, or a coarse level's V-cycle copy
+                src, dst = (level.A, A) if l == 0 else (A, level.A)
+                launch(kernels.cast, A.nnz, [src.values], [dst.values])
             if estimate:
                 level.omega = self.weight / self._rho_dinv_a(level)
             self._inverse_diagonal(level, level.omega, launch)
+            if winv is not level.winv:
+                self._inverse_diagonal(level, level.omega, launch, A=A, out=winv)
             if l < len(self.levels) - 1:  # T_l (rigid), P_l = (I - W_l A_l) T_l, then A_(l+1) = P_l^T A_l P_l
                 if self.rigid:
                     self._rigid_tentative(l, launch)
-                level.prolongator.launches(A.values, level.winv, launch)
+                level.prolongator.launches(A.values, winv, launch)
                 level.galerkin.launches(A.values, launch)
+                if level.P_cycle is not level.P:  # the V-cycle's copy of P_l in level l's precision
+                    launch(kernels.cast, level.P.nnz, [level.P.values], [level.P_cycle.values])
 
     def _coarse_inverse(self) -> None:
         """The coarsest level's dense inverse, on the host in float64 (the pseudo-inverse: an unknown
         the level does not reach, a rotation an aggregate does not span, 0 there)."""
         coarse = self.levels[-1]
-        nc, A, bs = coarse.n, coarse.A, coarse.bs
+        nc, A, bs = coarse.n, coarse.A_ref, coarse.bs
         dense = np.zeros((nc, bs, nc, bs))
         offsets, columns = A.offsets.numpy()[: nc + 1], A.columns.numpy()[: A.nnz]
         rows = np.repeat(np.arange(nc), np.diff(offsets))
@@ -469,7 +525,17 @@ class Multigrid:
         dense = dense.reshape(bs * nc, bs * nc)
         inv = _spd_inverse(dense)
         inv = inv.reshape(nc, bs, nc, bs).transpose(0, 2, 1, 3)
-        coarse.inverse.values.assign(inv.reshape(nc * nc, bs, bs).astype(self.precision.np_dtype))
+        coarse.inverse.values.assign(inv.reshape(nc * nc, bs, bs).astype(coarse.precision.np_dtype))
+
+    def _refresh_copies(self, level, pc):
+        """(A_ref, winv_ref) of ``level`` for the refresh in precision ``pc``: its own A and W, or float64
+        copies of them (the same pattern)."""
+        if level.precision.name == pc.name:
+            return level.A, level.winv
+        A, n = level.A, level.n
+        copy = _bsr(n, n, A.offsets.numpy()[: n + 1], A.columns.numpy()[: A.nnz], _block(level.bs, level.bs, pc),
+                    self.device)
+        return copy, wp.zeros(n, dtype=_block(level.bs, level.bs, pc), device=self.device)
 
     def _recorder(self, launches: list):
         """A ``launch(kernel, dim, inputs, outputs)`` that records into ``launches`` (kernel None: zero
@@ -484,16 +550,19 @@ class Multigrid:
 
         return record
 
-    def _inverse_diagonal(self, level, omega: float, launch=None) -> None:
-        """level.winv = omega D^-1 (6x6 blocks: the pseudo-inverse of kernel weighted_inverse_diagonal6)."""
-        A, s = level.A, self.precision.scalar
+    def _inverse_diagonal(self, level, omega: float, launch=None, A=None, out=None) -> None:
+        """level.winv = omega D^-1 of level.A (or ``out`` of ``A``: level 0's float64 copy; 6x6 blocks:
+        the pseudo-inverse of kernel weighted_inverse_diagonal6)."""
+        A = level.A if A is None else A
+        out = level.winv if out is None else out
+        scalar = A.scalar_type
         launch = launch or self._run
         if level.bs == 3:
-            launch(kernels.weighted_inverse_diagonal, level.n, [A.offsets, A.columns, A.values, s(omega)], [level.winv])
+            launch(kernels.weighted_inverse_diagonal, level.n, [A.offsets, A.columns, A.values, scalar(omega)], [out])
         else:
-            drop = 1e-5 if self.precision.name == "float32" else 1e-12
-            launch(kernels.weighted_inverse_diagonal6, level.n, [A.offsets, A.columns, A.values, s(omega), s(drop)],
-                   [level.winv])
+            drop = 1e-5 if scalar is wp.float32 else 1e-12
+            launch(kernels.weighted_inverse_diagonal6, level.n, [A.offsets, A.columns, A.values, scalar(omega),
+                                                                 scalar(drop)], [out])
 
     def _rigid_tentative(self, l: int, launch) -> None:
         """The next level's positions and spreads (its aggregates' centroids and rms radii) and T_l's
@@ -513,17 +582,17 @@ class Multigrid:
         """An estimate of the spectral radius of D^-1 A at ``level`` (D: its 3x3 diagonal blocks) by
         power iteration on the device (normalized on the host every 5 iterations), 5% above the last
         Rayleigh quotient."""
-        dev, s, A, n = self.device, self.precision.scalar, level.A, level.n
+        dev, s, A, n = self.device, level.precision.scalar, level.A, level.n
         self._inverse_diagonal(level, 1.0)
         x = np.random.default_rng(seed).standard_normal((n, level.bs))
-        level.x.assign(x.astype(self.precision.np_dtype))
+        level.x.assign(x.astype(level.precision.np_dtype))
         lam = 1.0
         for k in range(iterations):
             last = k == iterations - 1
             if k % 5 == 0 or last:
                 x = level.x.numpy().astype(np.float64)
                 norm = max(float(np.linalg.norm(x)), 1e-300)
-                level.x.assign((x / norm).astype(self.precision.np_dtype))
+                level.x.assign((x / norm).astype(level.precision.np_dtype))
             _launch(kernels.product, dim=n, inputs=[A.offsets, A.columns, A.values, level.x, s(1.0), s(0.0)],
                       outputs=[level.y], device=dev)
             _launch(kernels.smooth_from_zero, dim=n, inputs=[level.winv, level.y], outputs=[level.x], device=dev)
@@ -576,9 +645,8 @@ class Multigrid:
     def _cycle(self, l: int, b: wp.array, out: wp.array, launch) -> None:
         """out = level l's V-cycle of b (out is none of the level's own buffers x, y); each kernel by
         ``launch(kernel, dim, inputs, outputs)`` (run or recorded)."""
-        dev, s = self.device, self.precision.scalar
         level = self.levels[l]
-        n, A = level.n, level.A
+        n, A, s = level.n, level.A, level.precision.scalar
         if l == len(self.levels) - 1:
             inv = level.inverse
             launch(kernels.product, n, [inv.offsets, inv.columns, inv.values, b, s(1.0), s(0.0)], [out])
@@ -602,11 +670,19 @@ class Multigrid:
         # coarse correction: x += P (next level's V-cycle of R (b - A x))
         nxt = self.levels[l + 1]
         residual(x, level.r)
-        P = level.P
+        P = level.P_cycle
         pro = level.prolongator
-        launch(kernels.transposed_product, pro.nc, [*pro.transpose, pro.matrix.values, level.r], [nxt.b])  # R r
-        self._cycle(l + 1, nxt.b, nxt.e, launch)
-        launch(kernels.product, n, [P.offsets, P.columns, P.values, nxt.e, s(1.0), s(1.0)], [x])
+        if level.to_coarse is None:
+            launch(kernels.transposed_product, pro.nc, [*pro.transpose, level.restrict_values, level.r], [nxt.b])
+            self._cycle(l + 1, nxt.b, nxt.e, launch)
+            launch(kernels.product, n, [P.offsets, P.columns, P.values, nxt.e, s(1.0), s(1.0)], [x])
+        else:  # (mixed precision) R r and P e in this level's precision, cast to and from the next level's
+            launch(kernels.transposed_product, pro.nc, [*pro.transpose, level.restrict_values, level.r],
+                   [level.to_coarse])
+            launch(kernels.cast, pro.nc, [level.to_coarse], [nxt.b])
+            self._cycle(l + 1, nxt.b, nxt.e, launch)
+            launch(kernels.cast, pro.nc, [nxt.e], [level.from_coarse])
+            launch(kernels.product, n, [P.offsets, P.columns, P.values, level.from_coarse, s(1.0), s(1.0)], [x])
         # post-smoothing, the same sweeps, the last one into out
         for k in range(sweeps):
             dst = out if k == sweeps - 1 else y
@@ -678,10 +754,21 @@ class FineLevel:
                                          y], y, out, launch)
 
 
-def auto_near_null(device, precision) -> str:
-    """``near_null="auto"``'s pick: "translations" on a CUDA device in float32 (where the rigid
-    hierarchy's float32 CG was seen to stall on a folding 1024 x 1024 cloth), "rigid" otherwise."""
-    return "translations" if device.is_cuda and precision.scalar == wp.float32 else "rigid"
+def auto_near_null(device, precision, coarse_precision: str = "auto") -> str:
+    """``near_null="auto"``'s pick: "rigid", except "translations" on a CUDA device in float32 with the
+    refresh's products in float32 (``coarse_precision="same"``: there the rigid hierarchy's float32 CG
+    was seen to stall on a folding 1024 x 1024 cloth; its float32 Galerkin products were the cause
+    seen on the CPU, see :func:`auto_coarse_precision`)."""
+    same = coarse_precision == "same"
+    return "translations" if device.is_cuda and precision.scalar == wp.float32 and same else "rigid"
+
+
+def auto_coarse_precision(rigid: bool, precision) -> str:
+    """``coarse_precision="auto"``'s pick: "products" (the refresh in float64) for the rigid-body modes
+    in float32, else "same". (The 64 x 64 hanging cloth at omega_max dt = 1000, float32: its 6th step
+    took 32 CG iterations with float32 Galerkin products, 20 with float64 ones, as many as the float64
+    solve; the translations' hierarchy saw no such difference.)"""
+    return "products" if rigid and precision.scalar == wp.float32 else "same"
 
 
 def _precision_of(A):
@@ -695,7 +782,8 @@ def _precision_of(A):
 #: (At most 2 sweeps a level: on the CPU at 128 x 128 and 256 x 256, omega_max dt 200 and 1000, the
 #: same CG iterations a step as up to 8 (+0.2 a step on average over 40 steps at 1000), for about half
 #: the V-cycle's launches at 1024 x 1024: 42 instead of 82.)
-OPTIONS = {"sweeps": 1, "max_coarse": 16, "smoothing_weight": 4.0 / 3.0, "coarse_sweep_growth": 2, "max_sweeps": 2}
+OPTIONS = {"sweeps": 1, "max_coarse": 16, "smoothing_weight": 4.0 / 3.0, "coarse_sweep_growth": 2, "max_sweeps": 2,
+           "coarse_precision": "auto"}
 
 #: "auto" picks the multigrid for more than this many particles (at 64 x 64 and omega_max dt = 200 on
 #: the CPU the two take the same time a step: block Jacobi 250 cheap iterations inside the fused step,

@@ -192,7 +192,7 @@ def test_galerkin_kernels_by_block_and_by_row_give_the_same_bits():
     mg = Multigrid(system.system_matrix(state, -h * h, -h), system.free, system.views(state)[0], max_coarse=16)
     assert len(mg.levels) >= 3
     for level in mg.levels[:-1]:
-        gal, pro, A = level.galerkin, level.prolongator, level.A
+        gal, pro, A = level.galerkin, level.prolongator, level.A_ref  # (the refresh reads A_ref)
         c, m = gal.coarse, pro.matrix
         gal.launches(A.values, mg._run)  # by row on the CPU
         by_row = gal.ap_values.numpy().copy(), c.values.numpy().copy()

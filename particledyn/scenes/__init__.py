@@ -62,7 +62,9 @@ from .material import check_size
 __all__ = ["Scene", "SceneChoice", "SCENES", "register", "get_scene", "available_scenes", "default_dt",
            "default_every", "choose", "check_solver", "runnable_solvers", "implicit_step", "FRAME_DT",
            "IMPLICIT_OMEGA_DT", "IMPLICIT_CONTACT_OMEGA_DT", "CG_ITERATIONS_PER_OMEGA_DT", "MULTIGRID_CG_ITERATIONS",
-           "MULTIGRID_EVALUATIONS_PER_ITERATION", "MAX_EVALUATIONS", "evaluation_budget", "implicit_cost"]
+           "MULTIGRID_EVALUATIONS_PER_ITERATION", "MULTIGRID_TRANSLATIONS_SIDE", "MULTIGRID_TRANSLATIONS_GROWTH",
+           "MULTIGRID_TRANSLATIONS_EVALUATIONS_PER_ITERATION", "MAX_EVALUATIONS", "evaluation_budget", "implicit_cost",
+           "multigrid_cost"]
 
 #: The step [s] of a solver that runs one step per frame (60 frames per simulated second).
 FRAME_DT = 1.0 / 60.0
@@ -92,6 +94,15 @@ CG_ITERATIONS_PER_OMEGA_DT = 3.0
 #: step at 256 x 256; the 6x6 blocks and the refresh make it about 4).
 MULTIGRID_CG_ITERATIONS = 20.0
 MULTIGRID_EVALUATIONS_PER_ITERATION = 4.0
+
+#: With translations only (``near_null="translations"``, 3x3 coarse blocks: what "auto" takes on CUDA
+#: in float32 where the refresh's products are float32) the iterations grow with the cloth's side:
+#: about :data:`MULTIGRID_CG_ITERATIONS` (side / 256)^0.9 beyond 256 per side (the hanging cloth's
+#: motion from rest on an H100, float32, omega_max dt = 200: ~21, ~36 and ~70 a step at 256, 512 and
+#: 1024), each ~2.5 evaluations (CPU, 256 x 256: 30 ms against a 13 ms Verlet step).
+MULTIGRID_TRANSLATIONS_SIDE = 256.0
+MULTIGRID_TRANSLATIONS_GROWTH = 0.9
+MULTIGRID_TRANSLATIONS_EVALUATIONS_PER_ITERATION = 2.5
 
 #: Most derivative evaluations (steps x ``solver.evals_per_step``) that :func:`choose` lets a run
 #: take, by device kind: about a minute on a laptop CPU, far more on a GPU's fast path. Beyond,
@@ -326,15 +337,41 @@ def _multigrid_at(system, dt: float, solver=None) -> bool:
         return False
 
 
+def multigrid_cost(system) -> tuple[str, float, float]:
+    """(near-null modes, CG iterations per step, derivative evaluations per iteration) that
+    :func:`choose` predicts for the multigrid-preconditioned solve of ``system``, by the near-null
+    modes its hierarchy will take there (``multigrid.OPTIONS``, "auto" resolved for the system's device
+    and precision): the rigid-body modes :data:`MULTIGRID_CG_ITERATIONS` of
+    :data:`MULTIGRID_EVALUATIONS_PER_ITERATION`; translations more as the cloth is finer
+    (:data:`MULTIGRID_TRANSLATIONS_GROWTH`), each cheaper."""
+    from ..solvers.multigrid import planned_near_null
+
+    near_null = planned_near_null(system)
+    if near_null == "rigid":
+        return near_null, MULTIGRID_CG_ITERATIONS, MULTIGRID_EVALUATIONS_PER_ITERATION
+    side = math.sqrt(max(1, system.particle_count))
+    growth = max(1.0, side / MULTIGRID_TRANSLATIONS_SIDE) ** MULTIGRID_TRANSLATIONS_GROWTH
+    return near_null, MULTIGRID_CG_ITERATIONS * growth, MULTIGRID_TRANSLATIONS_EVALUATIONS_PER_ITERATION
+
+
 def implicit_cost(system, dt: float, solver=None) -> tuple[str, float, float]:
     """(preconditioner, CG iterations per step, derivative evaluations per step) that :func:`choose`
     predicts for implicit Euler (``solver``, or a default one) at ``dt``: block Jacobi's
     :data:`CG_ITERATIONS_PER_OMEGA_DT` omega_max dt iterations of about one evaluation each, or the
-    multigrid's :data:`MULTIGRID_CG_ITERATIONS` of :data:`MULTIGRID_EVALUATIONS_PER_ITERATION`."""
+    multigrid's (:func:`multigrid_cost`: by the near-null modes it takes on this device and precision)."""
     if _multigrid_at(system, dt, solver):
-        return "multigrid", MULTIGRID_CG_ITERATIONS, 1.0 + MULTIGRID_CG_ITERATIONS * MULTIGRID_EVALUATIONS_PER_ITERATION
+        _, iterations, each = multigrid_cost(system)
+        return "multigrid", iterations, 1.0 + iterations * each
     iterations = CG_ITERATIONS_PER_OMEGA_DT * system.omega_max() * dt
     return "jacobi", iterations, 1.0 + iterations
+
+
+def _preconditioner_words(system, preconditioner: str) -> str:
+    """"block Jacobi", or the multigrid and its near-null modes ("multigrid of the rigid-body modes")."""
+    if preconditioner != "multigrid":
+        return "block Jacobi" if preconditioner == "jacobi" else preconditioner
+    near_null = multigrid_cost(system)[0]
+    return f"multigrid of the {'rigid-body modes' if near_null == 'rigid' else 'translations'}"
 
 
 def implicit_step(system, solver=None) -> tuple[float, str]:
@@ -412,8 +449,9 @@ def _plan_solver(scene: Scene, system, solver, named: bool, duration: float, ste
             return SceneChoice(ImplicitEuler(), h,
                                f"{solver.name} is stable only below dt = {limit:.2g} s at this size "
                                f"({span(step)}); implicit-euler is stable at any step: "
-                               f"{count(h):,} steps of {h:.3g} s ({bound}; CG preconditioned by {preconditioner}, about "
-                               f"{iterations:.0f} iterations a step), "
+                               f"{count(h):,} steps of {h:.3g} s ({bound}; CG preconditioned by "
+                               f"{_preconditioner_words(system, preconditioner)}, about {iterations:.0f} iterations "
+                               f"a step), "
                                + (f"about {explicit / work:.1f}x less work" if work < explicit else
                                   f"within the {evaluation_budget(system):,}-step budget on {system.device}"),
                                preconditioner, iterations)

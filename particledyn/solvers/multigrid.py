@@ -39,7 +39,8 @@ def _launch(kernel, dim, inputs, outputs, **options):
     """``wp.launch`` of a generic kernel's copy for these arguments' types (``kernels.typed``)."""
     return wp.launch(kernels.typed(kernel, [*inputs, *outputs]), dim=dim, inputs=inputs, outputs=outputs, **options)
 
-__all__ = ["FineLevel", "Multigrid", "auto_near_null", "auto_coarse_precision"]
+
+__all__ = ["FineLevel", "Multigrid", "auto_near_null", "auto_coarse_precision", "planned_near_null"]
 
 
 _TYPES: dict = {}
@@ -761,6 +762,16 @@ def auto_near_null(device, precision, coarse_precision: str = "auto") -> str:
     seen on the CPU, see :func:`auto_coarse_precision`)."""
     same = coarse_precision == "same"
     return "translations" if device.is_cuda and precision.scalar == wp.float32 and same else "rigid"
+
+
+def planned_near_null(system) -> str:
+    """The near-null modes ("rigid" or "translations") that the implicit solvers' hierarchy (:data:`OPTIONS`)
+    takes on ``system``'s device and precision."""
+    near_null = OPTIONS.get("near_null", "auto")
+    if near_null != "auto":
+        return near_null
+    device = system.device if hasattr(system.device, "is_cuda") else wp.get_device(system.device)
+    return auto_near_null(device, system.precision, OPTIONS.get("coarse_precision", "auto"))
 
 
 def auto_coarse_precision(rigid: bool, precision) -> str:

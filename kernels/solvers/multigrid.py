@@ -34,7 +34,7 @@ def typed(kernel: wp.Kernel, args) -> wp.Kernel:
         return kernel
     types = tuple(getattr(a, "dtype", type(a)) for arg, a in zip(kernel.adj.args, args)
                   if arg.type is Any or getattr(arg.type, "dtype", None) is Any)
-    key = (kernel.key, types)
+    key = (kernel.func.__module__, kernel.key, types)  # (the row kernels share names with these)
     k = _typed.get(key)
     if k is None:
         words = "_".join(_word(t) for t in types)

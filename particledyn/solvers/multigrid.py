@@ -281,6 +281,10 @@ class Multigrid:
             choice for Jacobi smoothing; rho estimated at set-up).
         coarse_sweep_growth: Each coarser level smooths this many times more (:meth:`level_sweeps`) ...
         max_sweeps: ... up to this many sweeps.
+        row_threads: Threads per row of the coarse levels' products (smoother, residual, the
+            coarsest inverse) and per column of every restriction (kernels/solvers/multigrid_rows.py,
+            a tile sum combining them): 1 (one thread walks the row), or e.g. 32 (one warp) where a
+            row's chain of dependent loads is the kernel's time (a GPU's tiny coarse levels).
         strength: The strength-of-connection threshold theta: only 0 (every coupling between free
             particles joins aggregates; anything else raises ValueError).
         max_levels: Most levels.
@@ -313,7 +317,8 @@ class Multigrid:
     def __init__(self, matrix, free: wp.array, positions: wp.array | None = None, *, sweeps: int = 1,
                  max_coarse: int = 64, smoothing_weight: float = 4.0 / 3.0, strength: float = 0.0,
                  coarse_sweep_growth: int = 2, max_levels: int = 12, near_null: str = "auto",
-                 coarse_graph: str = "tentative", max_sweeps: int = 8, coarse_precision: str = "auto"):
+                 coarse_graph: str = "tentative", max_sweeps: int = 8, coarse_precision: str = "auto",
+                 row_threads: int = 1):
         t0 = time.perf_counter()
         A0 = matrix.matrix
         self.device = A0.values.device
@@ -321,6 +326,7 @@ class Multigrid:
         self.free, self.sweeps, self.weight = free, max(1, int(sweeps)), float(smoothing_weight)
         self.growth = max(1, int(coarse_sweep_growth))
         self.max_sweeps = max(1, int(max_sweeps))
+        self.row_threads = max(1, int(row_threads))
         if float(strength) != 0.0:
             raise ValueError(f"strength {strength}: only 0 (every coupling between free particles joins aggregates) "
                              "is supported")
@@ -542,9 +548,14 @@ class Multigrid:
         """A ``launch(kernel, dim, inputs, outputs)`` that records into ``launches`` (kernel None: zero
         inputs[0])."""
 
-        def record(kernel, dim, inputs, outputs):
+        def record(kernel, dim, inputs, outputs, block_dim=None):
             if kernel is None:
                 launches.append(inputs[0].zero_)
+                return
+            if block_dim is not None:
+                typed = kernels.typed(kernel, [*inputs, *outputs])
+                launches.append(wp.launch_tiled(typed, dim=[dim], inputs=inputs, outputs=outputs, device=self.device,
+                                                block_dim=block_dim, record_cmd=True).launch)
                 return
             launches.append(_launch(kernel, dim=dim, inputs=inputs, outputs=outputs, device=self.device,
                                       record_cmd=True).launch)
@@ -630,10 +641,14 @@ class Multigrid:
         self._recorded = (key, launches)
         return launches
 
-    def _run(self, kernel, dim, inputs, outputs) -> None:
-        """Launches ``kernel`` (None: zeroes inputs[0])."""
+    def _run(self, kernel, dim, inputs, outputs, block_dim: int | None = None) -> None:
+        """Launches ``kernel`` (None: zeroes inputs[0]; ``block_dim``: a tiled launch of dim blocks)."""
         if kernel is None:
             inputs[0].zero_()
+            return
+        if block_dim is not None:
+            wp.launch_tiled(kernels.typed(kernel, [*inputs, *outputs]), dim=[dim], inputs=inputs, outputs=outputs,
+                            device=self.device, block_dim=block_dim)
             return
         _launch(kernel, dim=dim, inputs=inputs, outputs=outputs, device=self.device)
 
@@ -648,9 +663,13 @@ class Multigrid:
         ``launch(kernel, dim, inputs, outputs)`` (run or recorded)."""
         level = self.levels[l]
         n, A, s = level.n, level.A, level.precision.scalar
+        K, tiled = kernels, {}
+        if self.row_threads > 1:  # (a block of threads per row or column: kernels/solvers/multigrid_rows.py)
+            from ..kernels.solvers import multigrid_rows as K  # noqa: N812
+            tiled = {"block_dim": self.row_threads}
         if l == len(self.levels) - 1:
             inv = level.inverse
-            launch(kernels.product, n, [inv.offsets, inv.columns, inv.values, b, s(1.0), s(0.0)], [out])
+            launch(K.product, n, [inv.offsets, inv.columns, inv.values, b, s(1.0), s(0.0)], [out], **tiled)
             return
         fine = self.fine if l == 0 else None
         if fine is not None:  # the finest level matrix-free (the system's product, no assembled blocks)
@@ -658,9 +677,9 @@ class Multigrid:
             residual = lambda src, dst: fine.residual(level.winv, b, src, dst, launch)  # noqa: E731
         else:
             csr = [A.offsets, A.columns, A.values, level.winv, b]
-            smooth = lambda src, dst: launch(kernels.smooth, n, [*csr, src], [dst])  # noqa: E731
-            residual = lambda src, dst: launch(kernels.residual, n, [A.offsets, A.columns, A.values, b, src],  # noqa: E731
-                                               [dst])
+            smooth = lambda src, dst: launch(K.smooth, n, [*csr, src], [dst], **tiled)  # noqa: E731
+            residual = lambda src, dst: launch(K.residual, n, [A.offsets, A.columns, A.values, b, src],  # noqa: E731
+                                               [dst], **tiled)
         # pre-smoothing: x = W b, then x += W (b - A x) (Jacobi sweeps between the buffers x and y)
         x, y = level.x, level.y
         sweeps = self.level_sweeps(l)
@@ -674,12 +693,12 @@ class Multigrid:
         P = level.P_cycle
         pro = level.prolongator
         if level.to_coarse is None:
-            launch(kernels.transposed_product, pro.nc, [*pro.transpose, level.restrict_values, level.r], [nxt.b])
+            launch(K.transposed_product, pro.nc, [*pro.transpose, level.restrict_values, level.r], [nxt.b], **tiled)
             self._cycle(l + 1, nxt.b, nxt.e, launch)
             launch(kernels.product, n, [P.offsets, P.columns, P.values, nxt.e, s(1.0), s(1.0)], [x])
         else:  # (mixed precision) R r and P e in this level's precision, cast to and from the next level's
-            launch(kernels.transposed_product, pro.nc, [*pro.transpose, level.restrict_values, level.r],
-                   [level.to_coarse])
+            launch(K.transposed_product, pro.nc, [*pro.transpose, level.restrict_values, level.r],
+                   [level.to_coarse], **tiled)
             launch(kernels.cast, pro.nc, [level.to_coarse], [nxt.b])
             self._cycle(l + 1, nxt.b, nxt.e, launch)
             launch(kernels.cast, pro.nc, [nxt.e], [level.from_coarse])
@@ -794,7 +813,7 @@ def _precision_of(A):
 #: same CG iterations a step as up to 8 (+0.2 a step on average over 40 steps at 1000), for about half
 #: the V-cycle's launches at 1024 x 1024: 42 instead of 82.)
 OPTIONS = {"sweeps": 1, "max_coarse": 16, "smoothing_weight": 4.0 / 3.0, "coarse_sweep_growth": 2, "max_sweeps": 2,
-           "coarse_precision": "auto"}
+           "coarse_precision": "auto", "row_threads": 1}
 
 #: "auto" picks the multigrid for more than this many particles (at 64 x 64 and omega_max dt = 200 on
 #: the CPU the two take the same time a step: block Jacobi 250 cheap iterations inside the fused step,

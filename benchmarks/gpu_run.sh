@@ -16,8 +16,10 @@
 # (the same beside Newton's replicated worlds; not in the default set), stiff (implicit Euler's
 # iterations over the first 1 s of the motion from rest and step time with the multigrid, 128-1024;
 # stiffjacobi: the same with block Jacobi, at most 120 steps a row; stiffprofile: one multigrid
-# step's launches and GPU time by kernel and level at 512 and 1024, rigid modes and translations;
-# not in the default set), run1024 (the main job at
+# step's launches and GPU time by kernel and level at 512 and 1024, rigid modes (one thread, then a
+# warp a coarse row) and translations; stiffmixed: the rigid modes' motion at 1024 with the refresh
+# in float64 (the default), with a warp a coarse row, and with float32 products (the stall); neither
+# in the default set), run1024 (the main job at
 # 1024 x 1024), contact (each collider's cost, Newton's contact beside), selfcontact, stiffpeer
 # (the hanging cloth's time to 2 s against Newton's VBD).
 set -uo pipefail
@@ -61,13 +63,17 @@ run_part() {
              --omega-dt 200 --preconditioners multigrid --max-steps 600 ;;
     stiffjacobi) part stiffjacobi 150 python3 benchmarks/stiff_scale.py --device cuda:0 --motion --sizes 128 256 512 1024 \
              --omega-dt 200 --preconditioners jacobi --max-steps 120 ;;
-    stiffprofile) part stiffprofile 240 bash -c 'for nn in rigid translations; do python3 benchmarks/stiff_scale.py \
-             --device cuda:0 --profile --sizes 512 1024 --near-null $nn; done' ;;
+    stiffprofile) part stiffprofile 300 bash -c 'for mg in "row_threads=1" "row_threads=32"; do python3 benchmarks/stiff_scale.py \
+             --device cuda:0 --profile --sizes 512 1024 --near-null rigid --mg $mg; done; python3 benchmarks/stiff_scale.py \
+             --device cuda:0 --profile --sizes 1024 --near-null translations --mg coarse_precision=same' ;;
+    stiffmixed) part stiffmixed 420 bash -c 'for mg in "coarse_precision=products" "coarse_precision=products row_threads=32" \
+             "coarse_precision=same"; do python3 benchmarks/stiff_scale.py --device cuda:0 --motion --sizes 1024 \
+             --omega-dt 200 --preconditioners multigrid --max-steps 120 --near-null rigid --mg $mg; done' ;;
     run1024) part run1024 240 python3 -m particledyn run hanging-cloth --size 1024 --device cuda:0 ;;
     contact) part contact 150 python3 benchmarks/contact_cost.py --device cuda:0 --sizes 256,1024 --newton ;;
     selfcontact) part selfcontact 120 python3 benchmarks/self_contact_cost.py --device cuda:0 --sizes 256,1024 ;;
     stiffpeer) part stiffpeer 360 python3 benchmarks/stiff_peer.py --device cuda:0 --sizes 256,512,1024 ;;
-    *) echo "== $1: no such part (peer, tests, alltests, bench, implicit, run64, batch, batchcuda, batchpeer, stiff, stiffjacobi, stiffprofile, run1024, contact, selfcontact, stiffpeer)" ;;
+    *) echo "== $1: no such part (peer, tests, alltests, bench, implicit, run64, batch, batchcuda, batchpeer, stiff, stiffjacobi, stiffprofile, stiffmixed, run1024, contact, selfcontact, stiffpeer)" ;;
   esac
 }
 parts=("$@")

@@ -15,7 +15,9 @@ Each :meth:`Multigrid.refresh` then recomputes on the device, level by level, th
 block-Jacobi inverse W_l = w_l D_l^-1, T_l, the smoothed prolongator P_l = (I - W_l A_l) T_l and the
 Galerkin operator A_(l+1) = P_l^T A_l P_l (one thread per block of each product, its terms in a
 fixed order, no float atomics; the launches recorded once and replayed), and the coarsest level's
-inverse (host: that level has at most ``max_coarse`` nodes). The implicit solver refreshes every
+inverse (host: that level has at most ``max_coarse`` nodes); with ``coarse_precision`` "products"
+(the default for the rigid-body modes in float32) all of it in float64 from float64 copies, the
+V-cycle's operators cast back. The implicit solver refreshes every
 ``refresh_every`` steps and W_0 at every step. The finest level's smoother and residual may be
 matrix-free (:class:`FineLevel`, set as ``fine``).
 

@@ -76,8 +76,9 @@ def test_mixed_precision_vcycles_are_symmetric_positive_definite(coarse_precisio
         assert np.all(bv[free[:, 0] == 0.0] == 0.0)
 
 
-def _iterations(precision, coarse_precision, monkeypatch, steps=6):
+def _iterations(precision, coarse_precision, monkeypatch, steps=6, max_sweeps=2):
     monkeypatch.setitem(mgmod.OPTIONS, "coarse_precision", coarse_precision)
+    monkeypatch.setitem(mgmod.OPTIONS, "max_sweeps", max_sweeps)
     monkeypatch.setitem(mgmod.OPTIONS, "near_null", "rigid")
     system = _cloth(64, precision)
     solver = pd.ImplicitEuler(preconditioner="multigrid")
@@ -89,9 +90,12 @@ def _iterations(precision, coarse_precision, monkeypatch, steps=6):
     return got
 
 
-def test_float64_products_take_the_float64_solves_iterations(monkeypatch):
-    reference = _iterations("float64", "same", monkeypatch)
-    mixed = _iterations("float32", "products", monkeypatch)
+@pytest.mark.parametrize("max_sweeps", [2, 8])
+def test_float64_products_take_the_float64_solves_iterations(monkeypatch, max_sweeps):
+    # (with float32 products the 6th step took 32 iterations at max_sweeps=2 and did not converge in
+    # 300, relative residual 4.9e-6, at max_sweeps=8: the float32 stall, reproduced on the CPU)
+    reference = _iterations("float64", "same", monkeypatch, max_sweeps=max_sweeps)
+    mixed = _iterations("float32", "products", monkeypatch, max_sweeps=max_sweeps)
     # (the first step starts from rest: float64 converges at once where float32 needs a few)
     assert all(abs(a - b) <= 1 for a, b in zip(mixed[1:], reference[1:])), (mixed, reference)
     assert max(mixed) <= max(reference) + 1, (mixed, reference)

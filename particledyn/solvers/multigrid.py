@@ -797,9 +797,10 @@ def planned_near_null(system) -> str:
 
 def auto_coarse_precision(rigid: bool, precision) -> str:
     """``coarse_precision="auto"``'s pick: "products" (the refresh in float64) for the rigid-body modes
-    in float32, else "same". (The 64 x 64 hanging cloth at omega_max dt = 1000, float32: its 6th step
-    took 32 CG iterations with float32 Galerkin products, 20 with float64 ones, as many as the float64
-    solve; the translations' hierarchy saw no such difference.)"""
+    in float32, else "same". (The 64 x 64 hanging cloth at omega_max dt = 1000, float32, rigid modes:
+    with float32 Galerkin products its 6th step stalled, relative residual 4.9e-6 after 300 CG
+    iterations, with up to 8 sweeps a level, and took 32 with up to 2; with float64 ones 20, as many
+    as the float64 solve.)"""
     return "products" if rigid and precision.scalar == wp.float32 else "same"
 
 

@@ -336,8 +336,9 @@ def profile(size: int, omega_dt: float, device: str, max_iter: int, warmup: int,
         print("| --- | --- | --- | --- | --- | --- |")
         for l, level in enumerate(mg.levels):
             last = l == len(mg.levels) - 1
-            print(f"| {l} | {level.n} | {level.bs} | {level.A.nnz}{' (dense inverse: ' + str(level.n ** 2) + ')' if last else ''}"
-                  f" | {'' if level.P is None else level.P.nnz} | {'' if last else mg.level_sweeps(l)} |")
+            dense = f" (dense inverse: {level.n ** 2})" if last else ""
+            print(f"| {l} | {level.n} | {level.bs} | {level.A.nnz}{dense} | {'' if level.P is None else level.P.nnz} | "
+                  f"{'' if last else mg.level_sweeps(l)} |")
         print(f"\nlaunches (graph nodes): V-cycle {len(vcycle)}, CG iteration {len(body)} "
               f"(at ~3 us a node on an H100: a floor of ~{3 * len(body)} us an iteration from the launches alone)")
 

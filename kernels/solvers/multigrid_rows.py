@@ -14,12 +14,12 @@ import warp as wp
 wp.set_module_options({"enable_backward": False})
 
 
-# this thread's share of (A y)_i: zero + the blocks k = offsets[i] + lane, + block_dim, ... of row i
+# this thread's share of (A y)_i: zero + the blocks k = offsets[i] + thread, + block_dim, ... of row i
 @wp.func
-def lane_row_product(offsets: wp.array(dtype=wp.int32), columns: wp.array(dtype=wp.int32),
-                     values: wp.array(dtype=Any), y: wp.array(dtype=Any), i: int, lane: int, zero: Any):
+def thread_row_product(offsets: wp.array(dtype=wp.int32), columns: wp.array(dtype=wp.int32),
+                     values: wp.array(dtype=Any), y: wp.array(dtype=Any), i: int, thread: int, zero: Any):
     acc = zero
-    for k in range(offsets[i] + lane, offsets[i + 1], wp.block_dim()):
+    for k in range(offsets[i] + thread, offsets[i + 1], wp.block_dim()):
         acc = acc + values[k] * y[columns[k]]
     return acc
 
@@ -38,10 +38,10 @@ def product(
     # out:
     x: wp.array(dtype=Any),
 ):
-    i, lane = wp.tid()
-    part = lane_row_product(offsets, columns, values, y, i, lane, type(x[i])())
+    i, thread = wp.tid()
+    part = thread_row_product(offsets, columns, values, y, i, thread, type(x[i])())
     total = wp.tile_sum(wp.tile(part, preserve_type=True))[0]
-    if lane == 0:
+    if thread == 0:
         q = c * total
         if a != type(a)(0.0):
             q = q + a * x[i]
@@ -61,10 +61,10 @@ def residual(
     # out:
     r_out: wp.array(dtype=Any),
 ):
-    i, lane = wp.tid()
-    part = lane_row_product(offsets, columns, values, x, i, lane, type(b[i])())
+    i, thread = wp.tid()
+    part = thread_row_product(offsets, columns, values, x, i, thread, type(b[i])())
     total = wp.tile_sum(wp.tile(part, preserve_type=True))[0]
-    if lane == 0:
+    if thread == 0:
         r_out[i] = b[i] - total
 
 
@@ -82,10 +82,10 @@ def smooth(
     # out:
     x_out: wp.array(dtype=Any),
 ):
-    i, lane = wp.tid()
-    part = lane_row_product(offsets, columns, values, x, i, lane, type(b[i])())
+    i, thread = wp.tid()
+    part = thread_row_product(offsets, columns, values, x, i, thread, type(b[i])())
     total = wp.tile_sum(wp.tile(part, preserve_type=True))[0]
-    if lane == 0:
+    if thread == 0:
         x_out[i] = x[i] + winv[i] * (b[i] - total)
 
 
@@ -103,10 +103,10 @@ def transposed_product(
     # out:
     x: wp.array(dtype=Any),
 ):
-    j, lane = wp.tid()
+    j, thread = wp.tid()
     acc = type(x[j])()
-    for k in range(offsets[j] + lane, offsets[j + 1], wp.block_dim()):
+    for k in range(offsets[j] + thread, offsets[j + 1], wp.block_dim()):
         acc = acc + wp.transpose(p_values[blocks[k]]) * y[rows[k]]
     total = wp.tile_sum(wp.tile(acc, preserve_type=True))[0]
-    if lane == 0:
+    if thread == 0:
         x[j] = total

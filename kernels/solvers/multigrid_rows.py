@@ -17,7 +17,7 @@ wp.set_module_options({"enable_backward": False})
 # this thread's share of (A y)_i: zero + the blocks k = offsets[i] + thread, + block_dim, ... of row i
 @wp.func
 def thread_row_product(offsets: wp.array(dtype=wp.int32), columns: wp.array(dtype=wp.int32),
-                     values: wp.array(dtype=Any), y: wp.array(dtype=Any), i: int, thread: int, zero: Any):
+                       values: wp.array(dtype=Any), y: wp.array(dtype=Any), i: int, thread: int, zero: Any):
     acc = zero
     for k in range(offsets[i] + thread, offsets[i + 1], wp.block_dim()):
         acc = acc + values[k] * y[columns[k]]

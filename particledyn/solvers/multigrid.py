@@ -286,7 +286,8 @@ class Multigrid:
         row_threads: Threads per row of the coarse levels' products (smoother, residual, the
             coarsest inverse) and per column of every restriction (kernels/solvers/multigrid_rows.py,
             a tile sum combining them): 1 (one thread walks the row), or e.g. 32 (one warp) where a
-            row's chain of dependent loads is the kernel's time (a GPU's tiny coarse levels).
+            row's chain of dependent loads is the kernel's time (a GPU's tiny coarse levels); "auto":
+            32 on a GPU, 1 on the CPU.
         strength: The strength-of-connection threshold theta: only 0 (every coupling between free
             particles joins aggregates; anything else raises ValueError).
         max_levels: Most levels.
@@ -320,7 +321,7 @@ class Multigrid:
                  max_coarse: int = 64, smoothing_weight: float = 4.0 / 3.0, strength: float = 0.0,
                  coarse_sweep_growth: int = 2, max_levels: int = 12, near_null: str = "auto",
                  coarse_graph: str = "tentative", max_sweeps: int = 8, coarse_precision: str = "auto",
-                 row_threads: int = 1):
+                 row_threads: "int | str" = "auto"):
         t0 = time.perf_counter()
         A0 = matrix.matrix
         self.device = A0.values.device
@@ -328,6 +329,8 @@ class Multigrid:
         self.free, self.sweeps, self.weight = free, max(1, int(sweeps)), float(smoothing_weight)
         self.growth = max(1, int(coarse_sweep_growth))
         self.max_sweeps = max(1, int(max_sweeps))
+        if row_threads == "auto":  # a warp a row on a GPU (1.85x faster a step at 1024 x 1024 on an H100), one thread on the CPU
+            row_threads = 1 if wp.get_device(self.device).is_cpu else 32
         self.row_threads = max(1, int(row_threads))
         if float(strength) != 0.0:
             raise ValueError(f"strength {strength}: only 0 (every coupling between free particles joins aggregates) "
@@ -816,7 +819,7 @@ def _precision_of(A):
 #: same CG iterations a step as up to 8 (+0.2 a step on average over 40 steps at 1000), for about half
 #: the V-cycle's launches at 1024 x 1024: 42 instead of 82.)
 OPTIONS = {"sweeps": 1, "max_coarse": 16, "smoothing_weight": 4.0 / 3.0, "coarse_sweep_growth": 2, "max_sweeps": 2,
-           "coarse_precision": "auto", "row_threads": 1}
+           "coarse_precision": "auto", "row_threads": "auto"}
 
 #: "auto" picks the multigrid for more than this many particles (at 64 x 64 and omega_max dt = 200 on
 #: the CPU the two take the same time a step: block Jacobi 250 cheap iterations inside the fused step,

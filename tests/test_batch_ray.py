@@ -7,6 +7,9 @@ import particledyn as pd
 
 ray = pytest.importorskip("ray")
 
+# a Ray cluster's start-up is most of these tests' time: in the slow run, which installs the ray extra
+pytestmark = pytest.mark.slow
+
 
 @pytest.fixture(scope="module")
 def local_ray():

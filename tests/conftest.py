@@ -110,54 +110,6 @@ SLOW_VARIANTS = {
        "[rk4-float32], [symplectic-euler-float64], [verlet-float64]" for name in ("euler", "midpoint", "rk4")},
     # the hanging chain's static stretch with RK4: with symplectic Euler (the same springs and nails)
     ("test_springs.py", "test_hanging_chain_static_stretch", "rk4"): "[symplectic-euler]",
-    # the scene matrix for the scenes other than the hanging cloth (every solver, both precisions, in the
-    # slow run): the hanging cloth runs every solver in both precisions, and test_cli.py runs each
-    # built-in scene
-    **{("test_scenes.py", "test_every_scene_runs_with_every_solver_or_is_refused_up_front", f"{scene}-*-float32"):
-       "hanging-cloth-*; test_cli.py::test_each_builtin_scene_runs_tiny"
-       for scene in ("cloth-drop", "rope", "bouncing-balls", "stiff-cloth", "spring-network")},
-    # every shape fused with Verlet in float64: with symplectic Euler in float32 (the same shape terms);
-    # the planes' float64 terms in test_colliders.py::test_fused_terms_call_the_reference_physics_bit_for_bit
-    ("test_shapes.py", "test_fast_path_equals_the_reference_path_for_every_collider", "verlet-float64"):
-        "[symplectic-euler-float32]",
-    # self-contact's fast path in float64: in float32, and its pair force in float64
-    ("test_contact.py", "test_fast_path_equals_the_reference_bit_for_bit_and_runs_are_deterministic", "float64"):
-        "[float32]; test_pair_force_against_its_closed_form[float64]",
-    # the CUDA reductions' block code emulated on the CPU: the CUDA run checks the reductions themselves
-    ("test_fastpath_implicit.py", "test_the_cuda_reductions_run_on_cpu_blocks", ""):
-        "test_fastpath_cuda.py (on a GPU); test_fused_step_matches_reference",
-    # the mesh cloth's walks in float64 and its CSR walk: in float32 for ELL with rest lengths, chosen and
-    # forced; CSR in test_every_spring_layout_gives_the_reference_bits
-    **{("test_fastpath.py", "test_a_mesh_cloth_with_many_classes_walks_ell_with_rest_lengths_and_gives_the_reference_bits",
-        pattern): "[float32-ell-*], [float32-ell-rest-*]" for pattern in ("float64-*", "float32-csr-*")},
-    # a batch of implicit worlds in float64: in float32 (the same CG per world), and the solo implicit
-    # step in float64 in test_fastpath.py
-    ("test_batch_implicit.py", "test_world_equals_the_solo_implicit_run", "float64"): "[float32]",
-    # a recording ended by SIGTERM or SIGHUP: by SIGINT (the same handler), and SIGTERM ends interact in
-    # test_interact_stops_on_a_signal_with_one_line
-    **{("test_signals.py", "test_a_signal_ends_a_recording_run_like_ctrl_c", sig): "[INT]" for sig in ("TERM", "HUP")},
-    # batched worlds with a shape moved by a function of time or a user SDF: by constant velocities
-    **{("test_batch_shapes.py", "test_each_world_of_a_batch_with_a_moving_shape_is_the_scene_alone", kind):
-       "[velocity], [angular]" for kind in ("motion", "sdf")},
-    # the damped oscillator's closed form with Midpoint: with RK4 and Verlet
-    ("test_solvers.py", "test_damped_oscillator_matches_closed_form", "midpoint"): "[rk4], [verlet]",
-    # block Jacobi's tolerance in float64: in float32, the multigrid in both
-    ("test_multigrid.py", "test_both_preconditioners_reach_the_tolerance", "jacobi-float64"): "[jacobi-float32]",
-    # the planes fused with the explicit solvers in float64: with RK4 and implicit Euler in float64, every
-    # solver in float32
-    **{("test_fastpath.py", "test_planes_match_the_reference", f"cpu-float64-{name}"): "[cpu-float64-rk4], [cpu-float32-*]"
-       for name in ("symplectic-euler", "verlet")},
-    **{("test_fastpath.py", "test_every_force_scene_matches_the_reference_to_rounding", f"cpu-float64-{name}"):
-       "[cpu-float64-rk4], [cpu-float64-implicit-euler], [cpu-float32-*]" for name in ("symplectic-euler", "verlet")},
-    # the plane hooks' laws (rest, static and sliding friction, boxes, ramps) with explicit Euler and
-    # Midpoint: with symplectic Euler, Verlet, RK4, implicit Euler and RK45 ("[!ct]-euler": not
-    # symplectic-euler or implicit-euler)
-    **{("test_colliders.py", test, pattern): "the other solvers' variants"
-       for test in ("test_particle_on_the_floor_stays_exactly_at_rest", "test_particle_held_by_static_friction_on_a_ramp",
-                    "test_sliding_down_a_ramp_follows_the_friction_law", "test_closed_box_holds_at_any_speed_and_dt",
-                    "test_fast_particles_stay_in_a_box", "test_friction_stops_a_particle_without_turning_it_back",
-                    "test_thrown_up_a_ramp_it_stops_then_stays_or_slides_back")
-       for pattern in ("*[!ct]-euler", "*-midpoint")},
     # the CPU spring scatter in float64: test_fastpath.py runs it in float64 on the cloth (rest lengths)
     # and the every-force scene (zero-rest springs), bit for bit against the reference
     ("test_fastpath_scatter.py", "test_scatter_term_follows_the_rest_lengths_and_matches_the_reference", "*-float64"):

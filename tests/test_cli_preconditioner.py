@@ -3,6 +3,7 @@
 and the chooser's implicit step follows the preconditioner asked for."""
 
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -56,6 +57,16 @@ def test_the_implicit_solvers_get_the_preconditioner(monkeypatch, capsys, solver
     # the summary names the preconditioner that ran: auto picks block Jacobi on so small a system
     ran = "multigrid" if preconditioner == "multigrid" else "block Jacobi"
     assert f"CG preconditioned by {ran}" in out, out
+    # the hierarchy's set-up is reported apart, inside the first step's time (and only where one was built)
+    first = re.search(r"first step, with Warp compile/load: ([0-9.e+-]+) s(; the multigrid's set-up in it: ([0-9.e+-]+) s)?",
+                      out)
+    assert first, out
+    if ran == "multigrid":
+        assert first.group(3) is not None and used.multigrid_setup_seconds > 0.0
+        assert float(first.group(3)) == float(f"{used.multigrid_setup_seconds:.3g}")
+        assert float(first.group(3)) <= float(first.group(1))
+    else:
+        assert first.group(2) is None and used.multigrid_setup_seconds is None
 
 
 def test_without_the_option_the_solver_keeps_auto(monkeypatch, capsys):

@@ -100,6 +100,12 @@ def solve_line(system, solver, dt: float, steps: int, predicted: float | None) -
             f"{steps:,} steps ({total:,} in all, {last} in the last step{expect})")
 
 
+def _setup_words(solver) -> str:
+    """"; the multigrid's set-up in it: S s" where the run built a multigrid hierarchy, else ""."""
+    setup = getattr(solver, "multigrid_setup_seconds", None)
+    return f"; the multigrid's set-up in it: {setup:.3g} s" if setup is not None else ""
+
+
 def print_summary(scene, system, solver, dt, stats: RunStats, args, recorder, reason: str | None,
                   predicted: float | None = None) -> None:
     wall = stats.wall_seconds
@@ -117,7 +123,8 @@ def print_summary(scene, system, solver, dt, stats: RunStats, args, recorder, re
     lines += [
         f"steps            {stats.steps:,}",
         f"simulated time   {stats.sim_time:.4g} s",
-        f"wall time        {wall:.3g} s (first step, with Warp compile/load: {stats.first_step_seconds:.3g} s)",
+        f"wall time        {wall:.3g} s (first step, with Warp compile/load: {stats.first_step_seconds:.3g} s"
+        f"{_setup_words(solver)})",
         f"steps/s          {f'{steps_per_s:,.0f}' if steps_per_s >= 100 else f'{steps_per_s:.3g}'}"
         + (" (after the first step)" if rest > 0 else ""),
         f"particle-steps/s {steps_per_s * system.particle_count:.3g}",

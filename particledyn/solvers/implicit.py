@@ -155,6 +155,12 @@ class ImplicitEuler(Solver):
         self._read_device()
         return self._total_iterations
 
+    @property
+    def multigrid_setup_seconds(self) -> float | None:
+        """Wall time of the last multigrid hierarchy's set-up [s] (the host's aggregation and the
+        device's first refresh: part of the first step's time), None where no hierarchy was built."""
+        return None if self._mg is None else self._mg.setup_seconds
+
     def _read_device(self) -> None:
         unread, self._unread = self._unread, {}
         for fused in unread.values():

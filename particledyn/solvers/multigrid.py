@@ -37,9 +37,13 @@ import warp.sparse as sparse
 from ..kernels.solvers import multigrid as kernels
 
 
-def _launch(kernel, dim, inputs, outputs, **options):
-    """``wp.launch`` of a generic kernel's copy for these arguments' types (``kernels.typed``)."""
-    return wp.launch(kernels.typed(kernel, [*inputs, *outputs]), dim=dim, inputs=inputs, outputs=outputs, **options)
+def _launch(kernel, dim, inputs, outputs, block_dim: int | None = None, **options):
+    """``wp.launch`` of a generic kernel's copy for these arguments' types (``kernels.typed``);
+    ``block_dim``: a tiled launch of ``dim`` blocks of that many threads."""
+    typed = kernels.typed(kernel, [*inputs, *outputs])
+    if block_dim is not None:
+        return wp.launch_tiled(typed, dim=[dim], inputs=inputs, outputs=outputs, block_dim=block_dim, **options)
+    return wp.launch(typed, dim=dim, inputs=inputs, outputs=outputs, **options)
 
 
 __all__ = ["FineLevel", "Multigrid", "auto_near_null", "auto_coarse_precision", "planned_near_null"]
@@ -557,13 +561,7 @@ class Multigrid:
             if kernel is None:
                 launches.append(inputs[0].zero_)
                 return
-            if block_dim is not None:
-                typed = kernels.typed(kernel, [*inputs, *outputs])
-                launches.append(wp.launch_tiled(typed, dim=[dim], inputs=inputs, outputs=outputs, device=self.device,
-                                                block_dim=block_dim, record_cmd=True).launch)
-                return
-            launches.append(_launch(kernel, dim=dim, inputs=inputs, outputs=outputs, device=self.device,
-                                      record_cmd=True).launch)
+            launches.append(_launch(kernel, dim, inputs, outputs, block_dim, device=self.device, record_cmd=True).launch)
 
         return record
 
@@ -651,11 +649,7 @@ class Multigrid:
         if kernel is None:
             inputs[0].zero_()
             return
-        if block_dim is not None:
-            wp.launch_tiled(kernels.typed(kernel, [*inputs, *outputs]), dim=[dim], inputs=inputs, outputs=outputs,
-                            device=self.device, block_dim=block_dim)
-            return
-        _launch(kernel, dim=dim, inputs=inputs, outputs=outputs, device=self.device)
+        _launch(kernel, dim, inputs, outputs, block_dim, device=self.device)
 
     def level_sweeps(self, l: int) -> int:
         """Smoothing sweeps before (and after) the coarse correction at level l: ``sweeps`` times

@@ -537,33 +537,34 @@ def _floor3(x: float) -> float:
     return math.floor(x / 10.0 ** e) * 10.0 ** e
 
 
-def _cloth(name: str, description: str, build, solver: str, dt: float, duration: float, size: int) -> Scene:
-    """A scene of a square cloth, its size the particles per side."""
-    return Scene(name, description, build, solver=solver, dt=dt, duration=duration, size=size,
-                 size_help="particles per side", min_size=2, body="cloth")
+# The built-in scenes: name, description, builder, solver, dt [s], duration [s], size and (what size counts,
+# the smallest size, the body's entity name in recordings).
+_CLOTH = ("particles per side", 2, "cloth")
+_BUILTINS = (
+    ("hanging-cloth", "a square cloth pinned at two corners swings down under gravity",
+     cloth.hanging_cloth, "verlet", 5.0e-4, 2.0, 20, _CLOTH),
+    ("rope", "a rope of springs and angle springs, nailed at one end, falls and swings",
+     rope.rope, "verlet", 5.0e-4, 3.0, 48, ("particles", 3, "rope")),
+    ("spring-network", "a large random spring network (approximate k-nearest neighbours) hanging from its top layer",
+     network.spring_network, "verlet", 5.0e-4, 2.0, 2000, ("particles", 2, "network")),
+    ("cloth-drop", "a cloth dropped onto the floor beside a ramp: it lands on both and folds",
+     contact.cloth_drop, "verlet", 5.0e-4, 2.0, 20, _CLOTH),
+    ("bouncing-balls", "balls thrown about in a closed box of six planes, settling on the floor",
+     contact.bouncing_balls, "verlet", 1.0e-3, 3.0, 64, ("balls", 1, "balls")),
+    ("stiff-cloth", "a very stiff cloth (stretch modulus 6250 N/m) pinned at two corners, one "
+     "implicit Euler step per frame", stiff.stiff_cloth, "implicit-euler", FRAME_DT, 2.0, 16, _CLOTH),
+    ("drape", "a cloth falls onto a sphere on a table and slides off the table's edge (friction)",
+     shape_scenes.drape, "symplectic-euler", 4.0e-4, 3.0, 24, _CLOTH),
+    ("napkin", "a round napkin (a cloth from a mesh file) drops onto a ball (a mesh collider)",
+     shape_scenes.napkin, "symplectic-euler", 5.0e-4, 2.5, 1,
+     ("unused (the mesh file sets the resolution)", 1, "cloth")),
+)
 
 
 def _register_builtins() -> None:
-    register(_cloth("hanging-cloth", "a square cloth pinned at two corners swings down under gravity",
-                    cloth.hanging_cloth, "verlet", 5.0e-4, 2.0, 20))
-    register(Scene("rope", "a rope of springs and angle springs, nailed at one end, falls and swings",
-                   rope.rope, solver="verlet", dt=5.0e-4, duration=3.0, size=48,
-                   size_help="particles", min_size=3, body="rope"))
-    register(Scene("spring-network", "a large random spring network (approximate k-nearest "
-                   "neighbours) hanging from its top layer", network.spring_network, solver="verlet",
-                   dt=5.0e-4, duration=2.0, size=2000, size_help="particles", min_size=2, body="network"))
-    register(_cloth("cloth-drop", "a cloth dropped onto the floor beside a ramp: it lands on both and folds",
-                    contact.cloth_drop, "verlet", 5.0e-4, 2.0, 20))
-    register(Scene("bouncing-balls", "balls thrown about in a closed box of six planes, settling on the floor",
-                   contact.bouncing_balls, solver="verlet", dt=1.0e-3, duration=3.0, size=64,
-                   size_help="balls", min_size=1, body="balls"))
-    register(_cloth("stiff-cloth", "a very stiff cloth (stretch modulus 6250 N/m) pinned at two corners, one "
-                    "implicit Euler step per frame", stiff.stiff_cloth, "implicit-euler", FRAME_DT, 2.0, 16))
-    register(_cloth("drape", "a cloth falls onto a sphere on a table and slides off the table's edge (friction)",
-                    shape_scenes.drape, "symplectic-euler", 4.0e-4, 3.0, 24))
-    register(Scene("napkin", "a round napkin (a cloth from a mesh file) drops onto a ball (a mesh collider)",
-                   shape_scenes.napkin, solver="symplectic-euler", dt=5.0e-4, duration=2.5, size=1,
-                   size_help="unused (the mesh file sets the resolution)", min_size=1, body="cloth"))
+    for name, description, build, solver, dt, duration, size, (size_help, min_size, body) in _BUILTINS:
+        register(Scene(name, description, build, solver=solver, dt=dt, duration=duration, size=size,
+                       size_help=size_help, min_size=min_size, body=body))
 
 
 _register_builtins()

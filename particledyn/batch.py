@@ -49,6 +49,7 @@ from .errors import InstabilityError, SceneError
 from .fused import Composition, generate, row_fields
 from .kernels import batch as kernels
 from .kernels.solvers import cg as cg_kernels
+from .solvers.embedded import StepControl
 
 __all__ = ["Batch", "VARY_KEYS", "parse_vary"]
 
@@ -696,8 +697,8 @@ class Shard:
         start, first, stage, deriv, scatter = kernels.cached_kernel(kernels.make_embedded_kernels, ev, pair)
         stages = len(c) - 1
         st = self._work.get(name)
+        vec2 = wp.vec2d if p.name == "float64" else wp.vec2f
         if st is None:
-            vec2 = wp.vec2d if p.name == "float64" else wp.vec2f
             st = self._work[name] = {
                 "a": wp.array(a_table.astype(p.np_dtype), dtype=p.scalar, device=dev),
                 "e": wp.array(e_table.astype(p.np_dtype), dtype=p.scalar, device=dev),
@@ -709,8 +710,7 @@ class Shard:
             st["kb"] = wp.zeros((W, last_row + 1, 2 * n), dtype=p.vec3, device=dev)
             st["w"] = wp.zeros((W, 2 * n), dtype=vec2 if eight else p.vec3, device=dev)
             if eight:
-                st.update({"sums": wp.zeros((W, 1), dtype=vec2, device=dev),
-                           "sx": wp.zeros((W, n), dtype=p.vec3, device=dev), "sv": wp.zeros((W, n), dtype=p.vec3, device=dev),
+                st.update({"sx": wp.zeros((W, n), dtype=p.vec3, device=dev), "sv": wp.zeros((W, n), dtype=p.vec3, device=dev),
                            "sout": wp.zeros((W, 2 * n), dtype=p.vec3, device=dev),
                            "sclock": wp.zeros((W, 2), dtype=wp.float64, device=dev)})
         stage_arrays = [st["kb"]]
@@ -760,17 +760,19 @@ class Shard:
             wp.launch(start, dim=(W, n), inputs=[*common, st["xb"], st["vb"], st["par"], st["r0"], st["t0"],
                                                  st["active"], self.acc, *stage_arrays], device=dev)
             self._fresh45 &= ~fresh
+        # each world's sums of its error terms, [W] on the device: the solo sums of the world's row
+        if "sums" not in st:
+            from .solvers.rk45 import error_sums_array
+
+            st["sums"] = wp.zeros(W, dtype=vec2, device=dev) if eight else error_sums_array(dev, p, W)
+            st["control"] = StepControl(solver, dev, W)
         if eight:
             w_rows = [st["w"][j] for j in range(W)]
-            sum_rows = [st["sums"][j] for j in range(W)]
         else:  # the error terms of each world as one flat row of scalars (the solo solver's flat array)
             terms = wp.array(ptr=st["w"].ptr, dtype=p.scalar, shape=(W, 6 * n), device=dev, copy=False)
-            if not self.cpu:  # each world's sum into its row on the device, read once an attempt
-                sums45 = st.get("sums45")
-                if sums45 is None:
-                    sums45 = st["sums45"] = wp.zeros((W, 1), dtype=p.scalar, device=dev)
-                w_rows = [terms[j] for j in range(W)]
-                sum_rows = [sums45[j] for j in range(W)]
+            w_rows = [terms[j] for j in range(W)]
+        sum_rows = [st["sums"][j:j + 1] for j in range(W)]
+        host_sums = st["sums"].numpy() if self.cpu else None  # (a view of host memory)
 
         def first_steps(t0, worlds):
             """DOP853's first internal step of each world in ``worlds`` (Hairer's, as the solo solver's
@@ -838,26 +840,16 @@ class Shard:
                 wp.launch(stage, dim=(W, n), inputs=[*common, st["a"], st["e"], m, arg, out, st["par"], st["r0"],
                                                      st["times"], st["h"], st["active"], atol_s, rtol_s, self.acc,
                                                      st["xb"], st["vb"], *stage_arrays, st["w"]], device=dev)
-            err = np.full(W, np.inf)
-            if not eight and self.cpu:  # the solo norm, NumPy's float64 pairwise sum of each world's row at once
+            if not eight and self.cpu:  # the solo sums, NumPy's float64 pairwise sum of each world's row at once
                 # (a reduction over the contiguous last axis sums each row as the 1-D sum does)
-                sums = np.sum(terms.numpy(), axis=1, dtype=np.float64)
-                err[going] = np.sqrt(sums[going] / free_count)
-            else:  # the solo norm on CUDA (and DOP853's sums): Warp's array_sum of each world's row, the
-                # same call on the same row as the solo system's sum, without a synchronisation per world
+                host_sums[:] = np.sum(terms.numpy(), axis=1, dtype=np.float64)
+            else:  # the solo sums on CUDA (and DOP853's): Warp's array_sum of each world's row, the same
+                # call on the same row as the solo system's sum, without a synchronisation per world
                 for w in np.flatnonzero(going):
                     wp.utils.array_sum(w_rows[w], out=sum_rows[w])
-                if not eight:
-                    sums = st["sums45"].numpy()[:, 0].astype(np.float64)
-                    err[going] = np.sqrt(sums[going] / free_count)
-            if eight:
-                sums = st["sums"].numpy()
-                for w in np.flatnonzero(going):
-                    s5, s3 = (float(v) for v in sums[w, 0])
-                    err[w] = solver.combined_error(float(hs[w]), s5, s3, free_count)
-            return err
+            return st["sums"]
 
-        exponent = -1.0 / (solver.error_order + 1)
+        control = st["control"]
         steps_done = np.zeros(W, dtype=np.int64)
         for _ in range(steps):
             if free_count == 0:
@@ -875,22 +867,18 @@ class Shard:
                 final = elapsed + h * (1.0 + 1e-8) >= dts
                 hs = np.where(final, dts - elapsed, h)
                 t = t0 + elapsed
-                err = attempt(t, hs, going)
+                sums = attempt(t, hs, going)
                 attempts += going
-                ok = going & (err < 1.0)
-                with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
-                    grow = np.where(err == 0.0, solver.max_factor,
-                                    np.minimum(solver.max_factor, solver.safety * err**exponent))
-                    grow = np.where(rejected, np.minimum(1.0, grow), grow)
-                    shrink = np.where(np.isfinite(err), solver.safety * err**exponent, solver.min_factor)
+                # the solo controller on the same device (kernels/solvers/embedded.py step_control)
+                _, accepted, h1 = control(sums, free_count, h, hs, final, rejected, going)
+                ok = going & (accepted != 0.0)
                 # accepted: the solution is the state (slots and FSAL rows swap)
                 par = np.where(ok, 1 - par, par).astype(np.int32)
                 elapsed = np.where(ok, np.where(final, dts, elapsed + hs), elapsed)
-                h = np.where(ok, np.where(final, np.maximum(hs * grow, h), hs * grow), h)
+                h = np.where(going, h1, h)
                 bad = going & ~ok
                 self.internal_steps[:, 0] += ok
                 self.internal_steps[:, 1] += bad
-                h = np.where(bad, hs * np.maximum(solver.min_factor, shrink), h)
                 rejected = np.where(ok, False, np.where(bad, True, rejected))
                 st["par"].assign(par)
                 st["r0"].assign(np.where(par == 0, 0, last_row).astype(np.int32))

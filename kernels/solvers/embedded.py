@@ -352,3 +352,103 @@ def make_fused_stage(ev, method: Method):
             w_out[n + i] = wv
 
     return embedded_stage
+
+
+# --- the step-size control: one copy for the solo solver (one world) and the batch (a thread a world) ----
+# (on the device that steps the worlds, so a world gives the same bits alone and in a batch: a host's
+# vectorized pow, SIMD on some CPUs, need not round as its scalar pow does)
+
+
+# SciPy's controller after an attempt of error norm err (float64): accepted (err < 1): h1 = hs g, or
+# max(hs g, h) for a step cut short at the outer step's end, with g = min(max_f, safety err^exponent)
+# (max_f at err = 0; at most 1 right after a rejection); rejected: h1 = hs max(min_f, safety err^exponent)
+# (min_f where err is not finite). Returns (accepted, h1).
+@wp.func
+def step_control(err: wp.float64, h: wp.float64, hs: wp.float64, final: wp.float64, rejected: wp.float64,
+                 safety: wp.float64, min_factor: wp.float64, max_factor: wp.float64, exponent: wp.float64):
+    one = wp.float64(1.0)
+    if err < one:
+        g = max_factor
+        if err != wp.float64(0.0):
+            g = wp.min(max_factor, safety * wp.pow(err, exponent))
+        if rejected != wp.float64(0.0):
+            g = wp.min(one, g)
+        if final != wp.float64(0.0):
+            return one, wp.max(hs * g, h)
+        return one, hs * g
+    f = min_factor
+    if wp.isfinite(err):
+        f = safety * wp.pow(err, exponent)
+    return wp.float64(0.0), hs * wp.max(min_factor, f)
+
+
+# RK45's error norm: sqrt(S / N), the RMS of the N scaled squared error terms whose sum is S
+@wp.func
+def rms_error(s: wp.float64, count: wp.float64):
+    return wp.sqrt(s / count)
+
+
+# DOP853's (Hairer's): |h| S5 / sqrt((S5 + 0.01 S3) N), 0 where both sums are 0
+@wp.func
+def combined_error(h: wp.float64, s5: wp.float64, s3: wp.float64, count: wp.float64):
+    if s5 == wp.float64(0.0) and s3 == wp.float64(0.0):
+        return wp.float64(0.0)
+    return wp.abs(h) * s5 / wp.sqrt((s5 + wp.float64(0.01) * s3) * count)
+
+
+#: Columns of the controller's input rows [worlds, 5] and output rows [worlds, 3].
+CONTROL_IN = ("h", "hs", "final", "rejected", "going")
+CONTROL_OUT = ("err", "accepted", "h1")
+
+
+# world w (going): err_w = sqrt(S_w / N) from its sum of error terms; (accepted, h1) = step_control
+@wp.kernel
+def rk45_control(
+    # Model:
+    count: wp.float64,
+    safety: wp.float64,
+    min_factor: wp.float64,
+    max_factor: wp.float64,
+    exponent: wp.float64,
+    # State in:
+    sums: wp.array(dtype=Any),
+    ctl_in: wp.array2d(dtype=wp.float64),
+    # out:
+    ctl_out: wp.array2d(dtype=wp.float64),
+):
+    w = wp.tid()
+    if ctl_in[w, 4] == wp.float64(0.0):
+        return
+    err = rms_error(wp.float64(sums[w]), count)
+    ok, h1 = step_control(err, ctl_in[w, 0], ctl_in[w, 1], ctl_in[w, 2], ctl_in[w, 3], safety, min_factor,
+                          max_factor, exponent)
+    ctl_out[w, 0] = err
+    ctl_out[w, 1] = ok
+    ctl_out[w, 2] = h1
+
+
+# world w (going): err_w = |hs| S5 / sqrt((S5 + 0.01 S3) N) from its sums (S5, S3); (accepted, h1) = step_control
+@wp.kernel
+def dop853_control(
+    # Model:
+    count: wp.float64,
+    safety: wp.float64,
+    min_factor: wp.float64,
+    max_factor: wp.float64,
+    exponent: wp.float64,
+    # State in:
+    sums: wp.array(dtype=Any),
+    ctl_in: wp.array2d(dtype=wp.float64),
+    # out:
+    ctl_out: wp.array2d(dtype=wp.float64),
+):
+    w = wp.tid()
+    if ctl_in[w, 4] == wp.float64(0.0):
+        return
+    s = sums[w]
+    err = combined_error(ctl_in[w, 1], wp.float64(s[0]), wp.float64(s[1]), count)
+    ok, h1 = step_control(err, ctl_in[w, 0], ctl_in[w, 1], ctl_in[w, 2], ctl_in[w, 3], safety, min_factor,
+                          max_factor, exponent)
+    ctl_out[w, 0] = err
+    ctl_out[w, 1] = ok
+    ctl_out[w, 2] = h1

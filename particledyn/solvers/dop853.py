@@ -150,6 +150,7 @@ class DOP853(AdaptiveRungeKutta):
     default_tolerances = {"float32": (1e-4, 1e-4), "float64": (1e-6, 1e-9)}
 
     fixed_limits = (5.96, 6.39)
+    control_kernel = kernels.dop853_control
 
     def __init__(self, *, rtol: float | None = None, atol: float | None = None, max_steps: int = 100_000,
                  first_step: float | None = None, adaptive: bool = True):
@@ -190,22 +191,14 @@ class DOP853(AdaptiveRungeKutta):
 
     # --- the method -----------------------------------------------------------------------------
 
-    def error_norm(self, system, vec, w, sums, h, rtol, atol, free_count) -> float:
-        """Hairer's combined error of the last step, h S5 / sqrt(N (S5 + 0.01 S3))."""
+    def error_sums(self, system, vec, w, sums, rtol, atol) -> wp.array:
+        """The sums (S5, S3) of the last step's scaled squared error terms, into ``sums`` [1] on the device."""
         _, e = self._coefficients(system)
         vy, vy1, _, vk = vec
         wp.launch(kernels.dop853_error, dim=vy.size, inputs=[e, vy, vy1, vk, system.scalar(atol), system.scalar(rtol)],
                   outputs=[w], device=system.device)
         wp.utils.array_sum(w, out=sums)
-        s5, s3 = (float(v) for v in sums.numpy()[0])
-        return self.combined_error(h, s5, s3, free_count)
-
-    @staticmethod
-    def combined_error(h, s5, s3, free_count) -> float:
-        """h S5 / sqrt(N (S5 + 0.01 S3)) from the sums S5, S3 of the scaled squared error terms."""
-        if s5 == 0.0 and s3 == 0.0:
-            return 0.0
-        return abs(h) * s5 / math.sqrt((s5 + 0.01 * s3) * free_count)
+        return sums
 
     def initial_step(self, system, y, f0, arg, out, t, interval, rtol, atol) -> float:
         """Hairer's starting step (SciPy's ``select_initial_step``) over the free components:
@@ -236,9 +229,7 @@ class DOP853(AdaptiveRungeKutta):
         vec2 = wp.vec2d if system.precision.name == "float64" else wp.vec2f
         w = wp.empty(2 * system.particle_count, dtype=vec2, device=system.device)
         sums = wp.zeros(1, dtype=vec2, device=system.device)
-        fast = FusedSteps(system, kernels.Method(self.last, pattern()), a, e, _C + (1.0,), w, sums, (rtol, atol))
-        fast.host_sums = sums.numpy() if system.device.is_cpu else None  # (a view of host memory)
-        return fast
+        return FusedSteps(system, kernels.Method(self.last, pattern()), a, e, _C + (1.0,), w, sums, (rtol, atol))
 
     def _internal(self, system, fast, rtol, atol) -> _Internal:
         work = self.workspace(system, vectors=True)
@@ -255,8 +246,7 @@ class DOP853(AdaptiveRungeKutta):
 
             def attempt(t, hs, free_count):
                 fast.step(t, hs)
-                s5, s3 = (float(v) for v in (fast.host_sums if fast.host_sums is not None else fast.sums.numpy())[0])
-                return self.combined_error(hs, s5, s3, free_count)
+                return fast.sums
 
             return _Internal(current, f0, fast.w, attempt, fast.accept, first)
 
@@ -265,7 +255,7 @@ class DOP853(AdaptiveRungeKutta):
 
         def attempt(t, hs, free_count):
             self.reference_stages(system, self._coefficients(system)[0], _C + (1.0,), work, t, hs)
-            return self.error_norm(system, vec, w, sums, hs, rtol, atol, free_count) if self.adaptive else None
+            return self.error_sums(system, vec, w, sums, rtol, atol) if self.adaptive else None
 
         def accept():
             wp.copy(y, y1)

@@ -19,7 +19,7 @@ from ..kernels.solvers import embedded as kernels
 from .base import Solver
 
 __all__ = ["AdaptiveRungeKutta", "DEFAULT_TOLERANCES", "RESOLUTION", "check_tolerances", "resolve_tolerances",
-           "stability_polynomial", "free_components", "FusedSteps"]
+           "stability_polynomial", "free_components", "FusedSteps", "StepControl"]
 
 #: Default (rtol, atol) of the adaptive solvers per precision. float64: rtol 1e-6 (4.5e9 eps),
 #: atol 1e-9 [m, m/s]. float32: rtol 1e-4 (840 eps) and atol 1e-6 (8 eps of a 1 m coordinate):
@@ -239,12 +239,57 @@ class FusedSteps:
     def accept(self) -> None:
         self.parity = 1 - self.parity
 
+class StepControl:
+    """The step-size controller of ``worlds`` worlds on a device: one launch of the method's control
+    kernel (``kernels/solvers/embedded.py`` ``rk45_control`` / ``dop853_control``: the error norm
+    from each world's sums of error terms, then ``step_control``) over the worlds' rows. The solo
+    solver runs it with one world, a batch with a thread a world, on the device that steps them:
+    the same compiled arithmetic, so a world's step sizes are the same alone and in a batch.
+
+    Args:
+        solver: The :class:`AdaptiveRungeKutta` (its kernel, safety, factors and exponent).
+        device: Where the worlds' sums live.
+        worlds: How many worlds (rows).
+    """
+
+    def __init__(self, solver, device, worlds: int):
+        self.kernel, self.device, self.worlds = solver.control_kernel, device, int(worlds)
+        self.params = [wp.float64(v) for v in (solver.safety, solver.min_factor, solver.max_factor,
+                                               -1.0 / (solver.error_order + 1))]
+        self.ctl_in = wp.zeros((self.worlds, len(kernels.CONTROL_IN)), dtype=wp.float64, device=device)
+        self.ctl_out = wp.zeros((self.worlds, len(kernels.CONTROL_OUT)), dtype=wp.float64, device=device)
+        cpu = wp.get_device(device).is_cpu
+        # the host writes and reads them through NumPy views: of the arrays themselves on the CPU, else
+        # of host arrays copied over (pageable memory: reusable as soon as the copy returns)
+        self._host = None if cpu else (wp.zeros_like(self.ctl_in, device="cpu"), wp.zeros_like(self.ctl_out,
+                                                                                                device="cpu"))
+        self.host_in, self.host_out = (a.numpy() for a in (self._host or (self.ctl_in, self.ctl_out)))
+
+    def __call__(self, sums: wp.array, free_count: int, h, hs, final, rejected, going) -> tuple:
+        """(err, accepted, h1), each shape [worlds] float64 (accepted: 1.0 or 0.0; rows where ``going``
+        is 0 are left as they were) after an attempt of sizes ``hs`` [s] from step sizes ``h`` [s],
+        ``final`` where the attempt ends the outer step, ``rejected`` where the last attempt was
+        rejected; ``sums``: each world's sums of error terms on the device, shape [worlds]."""
+        cols = np.broadcast_arrays(*(np.asarray(v, dtype=np.float64) for v in (h, hs, final, rejected, going)))
+        self.host_in[:] = np.stack([np.broadcast_to(c, (self.worlds,)) for c in cols], axis=1)
+        if self._host is not None:
+            wp.copy(self.ctl_in, self._host[0])
+        wp.launch(self.kernel, dim=self.worlds, inputs=[wp.float64(free_count), *self.params, sums, self.ctl_in],
+                  outputs=[self.ctl_out], device=self.device)
+        if self._host is not None:
+            wp.copy(self._host[1], self.ctl_out)
+        else:
+            wp.synchronize_device(self.device)
+        out = self.host_out.copy()
+        return out[:, 0], out[:, 1], out[:, 2]
+
+
 class _Internal(NamedTuple):
     """One embedded method's internal steps on one system, for the shared controller."""
     y: object  # a callable: the current state buffer
     f0: object  # the buffer holding f(y) (the first stage)
     w: object  # the error terms of the last attempt (for the failure message)
-    attempt: object  # attempt(t, h, free_count) -> the error norm (None when not adaptive)
+    attempt: object  # attempt(t, h, free_count) -> the device array [1] of its sums of error terms (None when not adaptive)
     accept: object  # accept(): y <- the attempt's solution, f0 <- its last stage (FSAL)
     first: object  # first(t0, interval) -> the first internal step [s]
 
@@ -296,6 +341,7 @@ class AdaptiveRungeKutta(Solver):
         self._coeffs = None  # (device, precision) -> the tableau's device arrays
         self._fast = None    # (system and tolerances, FusedSteps or None): the fast path's internal steps
         self._work = None    # (system id, dim, precision) -> the reference path's work arrays
+        self._control = None  # the one-world StepControl
 
     def __repr__(self) -> str:
         tol = ", ".join(f"{k}={v:g}" if v is not None else f"{k}=default" for k, v in (("rtol", self.rtol),
@@ -390,26 +436,22 @@ class AdaptiveRungeKutta(Solver):
             self.accepted_steps += 1
         else:
             h = self.step_size if self.step_size is not None else run.first(t0, dt)
-            exponent = -1.0 / (self.error_order + 1)
+            control = self.controller(system)
             elapsed, attempts, rejected = 0.0, 0, False
             while elapsed < dt:
                 final = elapsed + h * (1.0 + 1e-8) >= dt  # no sliver of a step left over
                 hs = dt - elapsed if final else h
                 t = t0 + elapsed
-                err = run.attempt(t, hs, free_count)
+                sums = run.attempt(t, hs, free_count)
                 attempts += 1
-                if err < 1.0:
-                    factor = self.max_factor if err == 0.0 else min(self.max_factor, self.safety * err**exponent)
-                    if rejected:
-                        factor = min(1.0, factor)
+                _, ok, h1 = control(sums, free_count, h, hs, final, rejected, 1.0)
+                h = float(h1[0])  # a step cut short at dt keeps its own size
+                if ok[0] != 0.0:
                     run.accept()
                     self.accepted_steps += 1
                     elapsed = dt if final else elapsed + hs
-                    h = max(hs * factor, h) if final else hs * factor  # a step cut short at dt keeps its own size
                     rejected = False
                 else:
-                    factor = self.safety * err**exponent if math.isfinite(err) else self.min_factor
-                    h = hs * max(self.min_factor, factor)
                     self.rejected_steps += 1
                     rejected = True
                 if elapsed < dt and (attempts >= self.max_steps
@@ -418,6 +460,15 @@ class AdaptiveRungeKutta(Solver):
             self.step_size = h
         system.set_state(run.y())
         self._cache = (id(system), system.state_version, t0 + dt, fast)
+
+    #: The controller's kernel (kernels/solvers/embedded.py): the method's error norm, then step_control.
+    control_kernel = None
+
+    def controller(self, system) -> StepControl:
+        """The one-world :class:`StepControl` on ``system``'s device (made once per device)."""
+        if self._control is None or self._control.device != system.device:
+            self._control = StepControl(self, system.device, 1)
+        return self._control
 
     def _fail(self, system, w, attempts, h, t) -> None:
         particle = self._worst_particle(system, w)

@@ -33,6 +33,23 @@ def _dense() -> np.ndarray:
     return np.array([list(r) + [0.0] * (6 - len(r)) for r in _A])
 
 
+def error_sums_array(device, precision, count: int) -> wp.array:
+    """Where the sums of RK45's error terms go, shape [count]: float64 on the CPU (NumPy's pairwise
+    sum in float64, ~10x faster than a launch), the precision's scalar elsewhere (Warp's array_sum)."""
+    cpu = wp.get_device(device).is_cpu
+    return wp.zeros(count, dtype=wp.float64 if cpu else precision.scalar, device=device)
+
+
+def error_sums(system, w: wp.array, out: wp.array) -> None:
+    """The sum of the error terms ``w`` (flat) into ``out[0]`` (:func:`error_sums_array`): the
+    system's own sum (system.sum: NumPy's pairwise sum in float64 on the CPU, array_sum elsewhere),
+    left on the device."""
+    if system.device.is_cpu:
+        out.numpy()[0] = np.sum(w.numpy(), dtype=np.float64)
+    else:
+        wp.utils.array_sum(w, out=out)
+
+
 class RK45(AdaptiveRungeKutta):
     """Dormand-Prince 5(4): adaptive explicit Runge-Kutta with an embedded error estimate.
 
@@ -66,6 +83,8 @@ class RK45(AdaptiveRungeKutta):
     evals_per_step = 6
     last = 6
     _w = None  # (system id, dim, precision) -> the reference path's error terms
+    _sum = None  # (system id, device, precision) -> the error terms' sum on the device
+    control_kernel = kernels.rk45_control
     max_factor = 5.0
     error_order = 4
     fixed_limits = (0.997, 3.306)
@@ -100,13 +119,16 @@ class RK45(AdaptiveRungeKutta):
                           _C, wp.empty(system.dim, dtype=p.scalar, device=dev), None, (rtol, atol))
 
     def _internal(self, system, fast, rtol, atol) -> _Internal:
-        def norm(w, free_count):  # the RMS of the scaled error terms
-            return math.sqrt(system.sum(w) / free_count)
+        sums = self._sums(system)
+
+        def norm_sums(w):  # the sum of the scaled squared error terms, into sums on the device
+            error_sums(system, w, sums)
+            return sums
 
         if fast is not None:
             def attempt(t, hs, free_count):
                 fast.step(t, hs)
-                return norm(fast.w, free_count) if self.adaptive else None
+                return norm_sums(fast.w) if self.adaptive else None
 
             return _Internal(lambda: fast.y, fast.f0, fast.w, attempt, fast.accept, lambda t0, interval: interval)
         work = self.workspace(system, vectors=False)
@@ -121,13 +143,20 @@ class RK45(AdaptiveRungeKutta):
                 return None
             wp.launch(kernels.rk45_error, dim=y.size, inputs=[e, y, y1, k, sc(hs), sc(atol), sc(rtol)], outputs=[w],
                       device=dev)
-            return norm(w, free_count)
+            return norm_sums(w)
 
         def accept():
             wp.copy(y, y1)
             wp.copy(rows[0], rows[6])  # FSAL: the last stage is f at the new state
 
         return _Internal(lambda: y, rows[0], w, attempt, accept, lambda t0, interval: interval)
+
+    def _sums(self, system) -> wp.array:
+        """The sum of the error terms, [1] on the device (:func:`error_sums_array`), one per system."""
+        key = (id(system), system.device, system.precision.name)
+        if self._sum is None or self._sum[0] != key:
+            self._sum = (key, error_sums_array(system.device, system.precision, 1))
+        return self._sum[1]
 
     def _error_terms(self, system) -> wp.array:
         """The reference path's scaled squared error terms, flat [dim] (one array per system)."""

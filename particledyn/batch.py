@@ -708,7 +708,11 @@ class Shard:
                 "t0": wp.zeros(W, dtype=wp.float64, device=dev), "active": wp.zeros(W, dtype=wp.int32, device=dev),
             }
             st["kb"] = wp.zeros((W, last_row + 1, 2 * n), dtype=p.vec3, device=dev)
-            st["w"] = wp.zeros((W, 2 * n), dtype=vec2 if eight else p.vec3, device=dev)
+            # each world's error terms; on a GPU on a row of a multiple of 64 terms: every row starts
+            # 256-byte aligned, as the solo solver's own array does (a device sum may read an aligned
+            # start in wider loads, in another order)
+            row = 2 * n if self.cpu else -(-2 * n // 64) * 64
+            st["w"] = wp.zeros((W, row), dtype=vec2 if eight else p.vec3, device=dev)
             if eight:
                 st.update({"sx": wp.zeros((W, n), dtype=p.vec3, device=dev), "sv": wp.zeros((W, n), dtype=p.vec3, device=dev),
                            "sout": wp.zeros((W, 2 * n), dtype=p.vec3, device=dev),
@@ -767,9 +771,10 @@ class Shard:
             st["sums"] = wp.zeros(W, dtype=vec2, device=dev) if eight else error_sums_array(dev, p, W)
             st["control"] = StepControl(solver, dev, W)
         if eight:
-            w_rows = [st["w"][j] for j in range(W)]
+            w_rows = [st["w"][j][: 2 * n] for j in range(W)]
         else:  # the error terms of each world as one flat row of scalars (the solo solver's flat array)
-            terms = wp.array(ptr=st["w"].ptr, dtype=p.scalar, shape=(W, 6 * n), device=dev, copy=False)
+            terms = wp.array(ptr=st["w"].ptr, dtype=p.scalar, shape=(W, 3 * st["w"].shape[1]), device=dev,
+                             copy=False)[:, : 6 * n]
             w_rows = [terms[j] for j in range(W)]
         sum_rows = [st["sums"][j:j + 1] for j in range(W)]
         host_sums = st["sums"].numpy() if self.cpu else None  # (a view of host memory)

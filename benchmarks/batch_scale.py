@@ -12,6 +12,11 @@ arrays (topology replicated per world). Times: median of --repeats, after a warm
     python benchmarks/batch_scale.py --device cuda:0                 # the targets' table
     python benchmarks/batch_scale.py --device cuda:0 --newton        # and Newton's replicate
     python benchmarks/batch_scale.py --device cpu --configs 64x16 --baseline 128
+    python benchmarks/batch_scale.py --device cuda:0 --configs 4096x32,16384x16 --variants 64/256,0/256,56/128
+
+--variants CAP/BLOCK,...: each configuration again with the batched symplectic step's CUDA register
+cap (kernels/batch.py SYMPLECTIC_MAX_REGISTERS; 0: none) and block size (CUDA_BLOCK_DIM), in the
+same process, against the same big cloth.
 
 Targets (H100, float32): 4096 x 32^2 in <= 0.8x the step of one 2048^2 cloth; 16384 x 16^2 likewise;
 build of 4096 worlds <= 1 s. CPU: 64 x 16^2 >= 0.8x the particle-steps/s of one 128^2 cloth.
@@ -164,7 +169,13 @@ def main(argv=None):
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--dt", type=float, default=1e-4, help="time step [s] (default 1e-4: stable at every size here)")
     p.add_argument("--newton", action="store_true", help="also Newton's ModelBuilder.replicate on the same worlds")
+    p.add_argument("--variants", help="CAP/BLOCK,...: the batched step's CUDA register cap (0: none) and block size "
+                   "per row (default: the kernels' own)")
     args = p.parse_args(argv)
+    from particledyn.kernels import batch as batch_kernels
+
+    variants = [tuple(int(t) for t in v.split("/")) for v in args.variants.split(",")] if args.variants else [
+        (batch_kernels.SYMPLECTIC_MAX_REGISTERS, batch_kernels.CUDA_BLOCK_DIM)]
     pd.init_warp()
     try:
         cuda = resolve_device(args.device).is_cuda
@@ -177,23 +188,27 @@ def main(argv=None):
     solo = run_solo(baseline, args.device, steps, args.repeats, args.dt)
     print(f"one {baseline} x {baseline} cloth: {solo['step_us']:.1f} us/step, "
           f"{solo['particle_steps'] / 1e9:.3f} G particle-steps/s")
-    cols = ["worlds", "size", "particles", "step us", "vs big", "M world-steps/s", "G particle-steps/s", "build s",
+    cols = ["worlds", "size", "regs cap/block", "particles", "step us", "vs big", "M world-steps/s", "G particle-steps/s", "build s",
             "compile s", "KiB/world", "vs solo"] + (["Newton us", "Newton build s", "Newton KiB/world", "speed-up"] if args.newton else [])
     print("| " + " | ".join(cols) + " |")
     print("|" + " --- |" * len(cols))
     for cfg in configs.split(","):
         w, s = (int(t) for t in cfg.lower().split("x"))
-        r = run_batch(w, s, args.device, steps, args.repeats, args.dt)
-        cells = [w, s, r["particles"], f"{r['step_us']:.1f}", f"{r['step_us'] / solo['step_us']:.2f}",
-                 f"{r['world_steps'] / 1e6:.3f}", f"{r['particle_steps'] / 1e9:.3f}", f"{r['build_s']:.3f}",
-                 f"{r['compile_s']:.1f}", f"{r['bytes_world'] / 1024:.1f}",
-                 f"{r['bytes_world'] / solo_bytes(s, args.device, args.dt):.2f}"]
-        if args.newton:
-            nr = run_newton(w, s, args.device, steps, args.repeats, args.dt)
-            cells += [f"{nr['step_us']:.1f}", f"{nr['build_s']:.3f}", f"{nr['bytes_world'] / 1024:.1f}",
-                      f"{nr['step_us'] / r['step_us']:.2f}"]
-        print("| " + " | ".join(str(c) for c in cells) + " |", flush=True)
-
+        for cap, block in variants:
+            batch_kernels.SYMPLECTIC_MAX_REGISTERS, batch_kernels.CUDA_BLOCK_DIM = cap, block
+            r = run_batch(w, s, args.device, steps, args.repeats, args.dt)
+            cells = [w, s, f"{cap}/{block}", r["particles"], f"{r['step_us']:.1f}", f"{r['step_us'] / solo['step_us']:.2f}",
+                     f"{r['world_steps'] / 1e6:.3f}", f"{r['particle_steps'] / 1e9:.3f}", f"{r['build_s']:.3f}",
+                     f"{r['compile_s']:.1f}", f"{r['bytes_world'] / 1024:.1f}",
+                     f"{r['bytes_world'] / solo_bytes(s, args.device, args.dt):.2f}"]
+            if args.newton:
+                nr = run_newton(w, s, args.device, steps, args.repeats, args.dt)
+                cells += [f"{nr['step_us']:.1f}", f"{nr['build_s']:.3f}", f"{nr['bytes_world'] / 1024:.1f}",
+                          f"{nr['step_us'] / r['step_us']:.2f}"]
+            print("| " + " | ".join(str(c) for c in cells) + " |", flush=True)
+    if len(variants) > 1 or args.variants:  # the big cloth again: the same card's state at the end
+        again = run_solo(baseline, args.device, steps, args.repeats, args.dt)
+        print(f"one {baseline} x {baseline} cloth again: {again['step_us']:.1f} us/step")
 
 if __name__ == "__main__":
     main()

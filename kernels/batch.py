@@ -24,6 +24,15 @@ wp.set_module_options({"enable_backward": False})
 NO_BLOWUP = fused.NO_BLOWUP
 KERNEL_OPTIONS = fused.KERNEL_OPTIONS
 
+#: The batched symplectic step's register cap on CUDA (0: none). Its world-row views of the state and
+#: of a varied spring class table are 64-bit pointers held across the spring walk (a kernel
+#: argument's pointer is not held in registers): 69 registers a thread, 3 blocks of 256 an SM;
+#: capped at 64, 4 blocks (32 warps) for one spilled 4-byte value (ptxas, sm_90); the walk is
+#: latency-bound, so the warps an SM holds set its speed (docs/performance.md).
+SYMPLECTIC_MAX_REGISTERS = 64
+#: Threads a block of the batched per-particle launches on CUDA.
+CUDA_BLOCK_DIM = 256
+
 
 class BatchEvaluation:
     """The scene-specialized per-world functions the batched solver kernels call.
@@ -150,10 +159,11 @@ def make_scatter_kernel(ev: BatchEvaluation):
     return batch_scatter_forces
 
 
-def make_symplectic_euler_step(ev: BatchEvaluation):
+def make_symplectic_euler_step(ev: BatchEvaluation, max_registers: int = 0):
     """Symplectic Euler for every world in one launch, thread (w, i): v1 = v0 + h f(x0, v0)/m;
     x1 = x0 + h v1; collisions; the world's watchdog (the same arithmetic as the solo fused step).
-    Launched over (worlds, particles), on the CPU over (worlds, 1): a thread walks its world."""
+    Launched over (worlds, particles), on the CPU over (worlds, 1): a thread walks its world.
+    ``max_registers`` > 0: the kernel's CUDA register cap (``cuda_max_registers``)."""
     S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
     applied, contact, respond, has_respond = ev.applied, ev.contact, ev.respond, ev.has_respond
     discard = ev.discard
@@ -161,31 +171,32 @@ def make_symplectic_euler_step(ev: BatchEvaluation):
 
     cpu = ev.cpu
 
-    # particle i of world w: v1 = v0 + h F'(x0, v0)/m; x1 = x0 + h v1; response; watchdog (the
-    # world's rows: x_in, v_in, acc, flag_w, x_o, v_o)
+    # particle i of world w: v1 = v0 + h F'(x0, v0)/m; x1 = x0 + h v1; response; watchdog (the world's
+    # rows x_in, v_in, acc as views; the rest indexed [w or mrow, i] where used: on a GPU a view held
+    # across the spring walk is a 64-bit pointer in registers, where a kernel argument's is not)
     @wp.func
-    def advance(F: S, w: int, i: int, mass: wp.array(dtype=scalar), inv_mass: wp.array(dtype=scalar),
+    def advance(F: S, w: int, i: int, mrow: int, mass: wp.array2d(dtype=scalar), inv_mass: wp.array2d(dtype=scalar),
                 free: wp.array(dtype=scalar), x_in: wp.array(dtype=vec3), v_in: wp.array(dtype=vec3), t: scalar,
-                step: int, h: scalar, limit: scalar, acc: wp.array(dtype=vec3), flag_w: wp.array(dtype=wp.int32),
-                x_o: wp.array(dtype=vec3), v_o: wp.array(dtype=vec3)):
+                clock_in: wp.array2d(dtype=wp.float64), h: scalar, limit: scalar, acc: wp.array(dtype=vec3),
+                flag: wp.array2d(dtype=wp.int32), x_out: wp.array2d(dtype=vec3), v_out: wp.array2d(dtype=vec3)):
         xi = x_in[i]
         vi = v_in[i]
         if free[i] == scalar(0.0):  # nailed: exactly still
             discard(i, acc)
-            x_o[i] = xi
-            v_o[i] = vi
+            x_out[w, i] = xi
+            v_out[w, i] = vi
             return 0
-        im = inv_mass[i]
-        f0 = applied(F, w, i, x_in, v_in, mass[i], t, acc)
+        f0 = applied(F, w, i, x_in, v_in, mass[mrow, i], t, acc)
+        im = inv_mass[mrow, i]
         f = contact(F, w, i, xi, vi, f0, im, free[i], t)
         v1 = vi + h * (f * im)
         x1 = xi + h * v1
         if wp.static(has_respond):
             x1, v1 = respond(F, w, i, xi, vi, f0 * (im * free[i]), x1, v1, free[i], h, t)
         if fused.blew_up(x1, v1, limit):
-            fused.raise_flag(flag_w, step, i)
-        x_o[i] = x1
-        v_o[i] = v1
+            fused.raise_flag(flag[w], int(clock_in[w, 1]), i)
+        x_out[w, i] = x1
+        v_out[w, i] = v1
         return 0
 
     # world w: advance every particle (thread (w, i): particle i; on the CPU thread (w, 0) walks the
@@ -217,26 +228,22 @@ def make_symplectic_euler_step(ev: BatchEvaluation):
         if flag[w, 0] != NO_BLOWUP:
             return
         h = step_value(h_one, h_world, w)
-        dt = step_value(dt_one, dt_world, w)
-        mrow = mass_row(w)
         if j == 0:
-            fused.advance_clock(clock_in[w], dt, clock_out[w])
+            fused.advance_clock(clock_in[w], step_value(dt_one, dt_world, w), clock_out[w])
         t = scalar(clock_in[w, 0])
-        step = int(clock_in[w, 1])
-        m = mass[mrow]
-        im = inv_mass[mrow]
+        mrow = mass_row(w)
         x_in = x_all[w]
         v_in = v_all[w]
         acc = acc_all[w]
-        flag_w = flag[w]
-        x_o = x_out[w]
-        v_o = v_out[w]
         if wp.static(cpu):
             for i in range(free.shape[0]):
-                advance(F, w, i, m, im, free, x_in, v_in, t, step, h, limit, acc, flag_w, x_o, v_o)
+                advance(F, w, i, mrow, mass, inv_mass, free, x_in, v_in, t, clock_in, h, limit, acc, flag, x_out,
+                        v_out)
         else:
-            advance(F, w, j, m, im, free, x_in, v_in, t, step, h, limit, acc, flag_w, x_o, v_o)
+            advance(F, w, j, mrow, mass, inv_mass, free, x_in, v_in, t, clock_in, h, limit, acc, flag, x_out, v_out)
 
+    if max_registers > 0 and not ev.cpu:
+        batch_symplectic_euler_step.options["cuda_max_registers"] = int(max_registers)
     return batch_symplectic_euler_step
 
 

@@ -496,11 +496,13 @@ class Shard:
 
         out = []
         if name == "symplectic-euler":
-            kernel = kernels.cached_kernel(kernels.make_symplectic_euler_step, ev)
+            kernel = kernels.cached_kernel(kernels.make_symplectic_euler_step, ev,
+                                           0 if self.cpu else kernels.SYMPLECTIC_MAX_REGISTERS)
             out += self._scatters(x, v, clock, 0.0, self._per_world("zero", np.zeros(len(dts)), wp.float64))
             out.append(wp.launch(kernel, dim=(W, 1 if self.cpu else n), inputs=[
                 *common, x, v, clock, s(h), wp.float64(h), self.h_world, self.dt_world, limit, self.acc, self.flag,
-                self._x[dst], self._v[dst], self._clock[dst]], device=dev, record_cmd=True).launch)
+                self._x[dst], self._v[dst], self._clock[dst]], device=dev, record_cmd=True,
+                **({} if self.cpu else {"block_dim": kernels.CUDA_BLOCK_DIM})).launch)
         elif name == "verlet":
             begin, end = kernels.cached_kernel(kernels.make_verlet_steps, ev)
             x_pred, v_pred, a_cache = self._zeros("x_pred"), self._zeros("v_pred"), self._zeros("a_cache")

@@ -259,11 +259,11 @@ class StepControl:
         self.ctl_in = wp.zeros((self.worlds, len(kernels.CONTROL_IN)), dtype=wp.float64, device=device)
         self.ctl_out = wp.zeros((self.worlds, len(kernels.CONTROL_OUT)), dtype=wp.float64, device=device)
         cpu = wp.get_device(device).is_cpu
-        # the host writes and reads them through NumPy views: of the arrays themselves on the CPU, else
-        # of host arrays copied over (pageable memory: reusable as soon as the copy returns)
-        self._host = None if cpu else (wp.zeros_like(self.ctl_in, device="cpu"), wp.zeros_like(self.ctl_out,
-                                                                                                device="cpu"))
-        self.host_in, self.host_out = (a.numpy() for a in (self._host or (self.ctl_in, self.ctl_out)))
+        # the host writes the inputs through a NumPy view: of the array itself on the CPU, else of a host
+        # array copied over (pageable memory: reusable as soon as the copy returns)
+        self._host = None if cpu else wp.zeros_like(self.ctl_in, device="cpu")
+        self.host_in = (self._host or self.ctl_in).numpy()
+        self.host_out = self.ctl_out.numpy() if cpu else None
 
     def __call__(self, sums: wp.array, free_count: int, h, hs, final, rejected, going) -> tuple:
         """(err, accepted, h1), each shape [worlds] float64 (accepted: 1.0 or 0.0; rows where ``going``
@@ -273,14 +273,10 @@ class StepControl:
         cols = np.broadcast_arrays(*(np.asarray(v, dtype=np.float64) for v in (h, hs, final, rejected, going)))
         self.host_in[:] = np.stack([np.broadcast_to(c, (self.worlds,)) for c in cols], axis=1)
         if self._host is not None:
-            wp.copy(self.ctl_in, self._host[0])
+            wp.copy(self.ctl_in, self._host)
         wp.launch(self.kernel, dim=self.worlds, inputs=[wp.float64(free_count), *self.params, sums, self.ctl_in],
                   outputs=[self.ctl_out], device=self.device)
-        if self._host is not None:
-            wp.copy(self._host[1], self.ctl_out)
-        else:
-            wp.synchronize_device(self.device)
-        out = self.host_out.copy()
+        out = self.host_out.copy() if self._host is None else self.ctl_out.numpy()  # (numpy(): the one read)
         return out[:, 0], out[:, 1], out[:, 2]
 
 

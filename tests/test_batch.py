@@ -333,7 +333,8 @@ def test_every_batched_kernel_compiles_for_sm90(precision, monkeypatch, tmp_path
     monkeypatch.setitem(pd.Springs.layouts, "cpu", pd.Springs.layouts["cuda"])
     shard = batch_module.Shard(cloth(), batch_module.parse_vary(materials(2), 2, cloth()), 2, precision=precision)
     ev = bk.BatchEvaluation(shard.comp, shard.precision, cpu=False, vary_mass=True, vary_dt=True)
-    kernels = [bk.make_symplectic_euler_step(ev), *bk.make_verlet_steps(ev), bk.make_rk_stage(ev),
+    kernels = [bk.make_symplectic_euler_step(ev, bk.SYMPLECTIC_MAX_REGISTERS), *bk.make_verlet_steps(ev),
+               bk.make_rk_stage(ev),
                *bk.make_embedded_kernels(ev, Method(6))[:4], *bk.make_embedded_kernels(ev, Method(12, pattern()))[:4],
                bk.reset_worlds, bk.take_rows, bk.world_diagnostics]
     failures = []

@@ -668,9 +668,10 @@ class Shard:
 
     def _adaptive(self, solver, dt, steps: int) -> None:
         """``steps`` outer steps of RK45 or DOP853 for every world, each world with its own internal
-        step size and step count: the solo solver's controller (solvers/rk45.py) vectorized over the
-        worlds, its float64 arithmetic elementwise; each attempt one launch per stage for the worlds
-        still inside their outer step. A world whose error cannot be met is frozen and reported."""
+        step size and step count: each attempt one launch per stage for the worlds still inside their
+        outer step, each world's sums of error terms, then the solo solver's step-size control
+        (solvers/embedded.py StepControl: one kernel, a thread a world, on the shard's device). A
+        world whose error cannot be met is frozen and reported."""
         from .solvers import dop853 as dop
         from .solvers import embedded
         from .solvers import rk45 as method

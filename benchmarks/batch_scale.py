@@ -188,7 +188,8 @@ def main(argv=None):
     solo = run_solo(baseline, args.device, steps, args.repeats, args.dt)
     print(f"one {baseline} x {baseline} cloth: {solo['step_us']:.1f} us/step, "
           f"{solo['particle_steps'] / 1e9:.3f} G particle-steps/s")
-    cols = ["worlds", "size", "regs cap/block", "particles", "step us", "vs big", "M world-steps/s", "G particle-steps/s", "build s",
+    cols = ["worlds", "size", "regs cap/block", "particles", "step us", "vs big", "M world-steps/s",
+            "G particle-steps/s", "build s",
             "compile s", "KiB/world", "vs solo"] + (["Newton us", "Newton build s", "Newton KiB/world", "speed-up"] if args.newton else [])
     print("| " + " | ".join(cols) + " |")
     print("|" + " --- |" * len(cols))
@@ -197,7 +198,8 @@ def main(argv=None):
         for cap, block in variants:
             batch_kernels.SYMPLECTIC_MAX_REGISTERS, batch_kernels.CUDA_BLOCK_DIM = cap, block
             r = run_batch(w, s, args.device, steps, args.repeats, args.dt)
-            cells = [w, s, f"{cap}/{block}", r["particles"], f"{r['step_us']:.1f}", f"{r['step_us'] / solo['step_us']:.2f}",
+            cells = [w, s, f"{cap}/{block}", r["particles"], f"{r['step_us']:.1f}",
+                     f"{r['step_us'] / solo['step_us']:.2f}",
                      f"{r['world_steps'] / 1e6:.3f}", f"{r['particle_steps'] / 1e9:.3f}", f"{r['build_s']:.3f}",
                      f"{r['compile_s']:.1f}", f"{r['bytes_world'] / 1024:.1f}",
                      f"{r['bytes_world'] / solo_bytes(s, args.device, args.dt):.2f}"]

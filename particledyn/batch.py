@@ -717,7 +717,8 @@ class Shard:
             row = 2 * n if self.cpu else -(-2 * n // 64) * 64
             st["w"] = wp.zeros((W, row), dtype=vec2 if eight else p.vec3, device=dev)
             if eight:
-                st.update({"sx": wp.zeros((W, n), dtype=p.vec3, device=dev), "sv": wp.zeros((W, n), dtype=p.vec3, device=dev),
+                st.update({"sx": wp.zeros((W, n), dtype=p.vec3, device=dev),
+                           "sv": wp.zeros((W, n), dtype=p.vec3, device=dev),
                            "sout": wp.zeros((W, 2 * n), dtype=p.vec3, device=dev),
                            "sclock": wp.zeros((W, 2), dtype=wp.float64, device=dev)})
         stage_arrays = [st["kb"]]

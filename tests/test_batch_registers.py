@@ -1,5 +1,6 @@
 """The batched symplectic step's CUDA register cap (kernels/batch.py ``SYMPLECTIC_MAX_REGISTERS``)
-reaches the code NVRTC compiles (the oracle: the ``.maxnreg`` directive of its sm_90 PTX). Runs where a CUDA device is present, or with ``PD_CUDA_COMPILE=1``."""
+reaches the code NVRTC compiles (the oracle: the ``.maxnreg`` directive of its sm_90 PTX). Runs
+where a CUDA device is present, or with ``PD_CUDA_COMPILE=1``."""
 
 from __future__ import annotations
 

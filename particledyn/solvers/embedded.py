@@ -285,7 +285,7 @@ class _Internal(NamedTuple):
     y: object  # a callable: the current state buffer
     f0: object  # the buffer holding f(y) (the first stage)
     w: object  # the error terms of the last attempt (for the failure message)
-    attempt: object  # attempt(t, h, free_count) -> the device array [1] of its sums of error terms (None when not adaptive)
+    attempt: object  # attempt(t, h, free_count) -> the device array [1] of its error sums (None when not adaptive)
     accept: object  # accept(): y <- the attempt's solution, f0 <- its last stage (FSAL)
     first: object  # first(t0, interval) -> the first internal step [s]
 

@@ -24,14 +24,17 @@ import linecache
 
 import warp as wp
 
+from . import modules
+from .modules import kernel_module
 # (the fused kernels' watchdog: the system's own criterion)
 from .watchdog import NO_BLOWUP, blew_up, raise_flag  # noqa: F401
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
 
-#: Module options of the fused kernels (each in its own module): forward only, -O3 on the CPU.
-KERNEL_OPTIONS = {"enable_backward": False, "optimization_level": 3}
+#: Module options of the fused kernels (a group's module, kernels/modules.py, or their own): forward
+#: only, -O3 on the CPU.
+KERNEL_OPTIONS = modules.KERNEL_OPTIONS
 
 
 _serial = itertools.count()
@@ -162,7 +165,7 @@ def make_scatter_kernel(ev: Evaluation):
     """The CPU's scatter pass: acc += the k-th scatter term's element e, at time clock + t_offset."""
     S, vec3, scalar, scatter = ev.comp.struct, ev.vec3, ev.scalar, ev.comp.scatter
 
-    @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
+    @wp.kernel(**kernel_module())
     def scatter_forces(F: S, k: int, x: wp.array(dtype=vec3), v: wp.array(dtype=vec3),
                        clock: wp.array(dtype=wp.float64), t_offset: wp.float64, flag: wp.array(dtype=wp.int32),
                        acc: wp.array(dtype=vec3)):
@@ -174,20 +177,21 @@ def make_scatter_kernel(ev: Evaluation):
     return scatter_forces
 
 
-_cache: dict = {}
-
-
 def cached_kernel(factory, ev: Evaluation, *extra):
     """``factory(ev, *extra)``, made once per (factory, generated code, precision, device kind, register
-    cap); a composition's ``max_registers`` becomes the kernel's ``cuda_max_registers`` (CUDA only)."""
+    cap) in the open group of kernels (kernels/modules.py: their module; else alone); a composition's
+    ``max_registers`` becomes each kernel's ``cuda_max_registers`` (CUDA only)."""
     cap = getattr(ev.comp, "max_registers", 0)
-    key = (factory.__module__, factory.__qualname__, ev.key, extra)
-    kernel = _cache.get(key)
-    if kernel is None:
-        kernel = _cache[key] = factory(ev, *extra)
-        if cap and "launch_bounds" not in kernel.options:
-            kernel.options["cuda_max_registers"] = int(cap)
-    return kernel
+
+    def make():
+        made = factory(ev, *extra)
+        for kernel in made if isinstance(made, tuple) else (made,):
+            if cap and "launch_bounds" not in kernel.options:
+                kernel.options["cuda_max_registers"] = int(cap)
+                kernel.module.mark_modified()
+        return made
+
+    return modules.made_once((factory.__module__, factory.__qualname__, ev.key, extra), make)
 
 
 _evaluations: dict = {}
@@ -210,7 +214,7 @@ def make_derivative_kernel(ev: Evaluation):
     S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
     particle_derivative, cpu = ev.derivative, ev.cpu
 
-    @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
+    @wp.kernel(**kernel_module())
     def derivative(
         # Model:
         F: S,
@@ -250,7 +254,7 @@ def make_scatter_at_kernel(ev: Evaluation):
     term's element e."""
     S, vec3, scalar, scatter = ev.comp.struct, ev.vec3, ev.scalar, ev.comp.scatter
 
-    @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
+    @wp.kernel(**kernel_module())
     def scatter_forces_at(F: S, k: int, x: wp.array(dtype=vec3), v: wp.array(dtype=vec3),
                           clock: wp.array(dtype=wp.float64), acc: wp.array(dtype=vec3)):
         scatter(F, k, wp.tid(), x, v, scalar(clock[0]), acc)

@@ -29,6 +29,7 @@ import warp as wp
 import warp.sparse as sparse
 
 from .kernels import assembly as kernels
+from .kernels.modules import typed_launch
 
 __all__ = ["SystemMatrix", "system_matrix"]
 
@@ -106,13 +107,13 @@ class SystemMatrix:
         self._d.zero_()
         system.jacobian_diagonal(state, kx, kv, self._d)
         values = self.matrix.values
-        wp.launch(kernels.assemble_rows, dim=self.particle_count,
+        typed_launch(kernels.assemble_rows, dim=self.particle_count,
                   inputs=[system.mass, self.offsets, self.diagonal, self._d, system.scalar(km)], outputs=[values],
                   device=dev)
         for force in system.forces:
             if force.has_jacobian:
                 force.add_jacobian_offdiagonal(system, x, v, kx, kv, self)
-        wp.launch(kernels.filter_rows, dim=self.particle_count,
+        typed_launch(kernels.filter_rows, dim=self.particle_count,
                   inputs=[system.free, self.offsets, self.columns, self.diagonal], outputs=[values], device=dev)
         return self.matrix
 

@@ -48,7 +48,9 @@ import warp as wp
 from .errors import InstabilityError, SceneError
 from .fused import Composition, generate, row_fields
 from .kernels import batch as kernels
+from .kernels.modules import one_module
 from .kernels.solvers import cg as cg_kernels
+from .kernels.modules import typed_launch
 
 __all__ = ["Batch", "VARY_KEYS", "parse_vary"]
 
@@ -412,7 +414,7 @@ class Shard:
         per_x = int(self.x0.shape[0] > 1)
         per_v = int(self.v0.shape[0] > 1)
         k = self.cur
-        wp.launch(kernels.reset_worlds, dim=(self.world_count, self.particle_count),
+        typed_launch(kernels.reset_worlds, dim=(self.world_count, self.particle_count),
                   inputs=[m, self.x0, self.v0, per_x, per_v],
                   outputs=[self._x[k], self._v[k], self._clock[k], self.flag], device=self.device)
         if self.acc.shape[1] > 1:
@@ -501,7 +503,8 @@ class Shard:
                 *common, x, v, clock, s(h), wp.float64(h), self.h_world, self.dt_world, limit, self.acc, self.flag,
                 self._x[dst], self._v[dst], self._clock[dst]], device=dev, record_cmd=True).launch)
         elif name == "verlet":
-            begin, end = kernels.cached_kernel(kernels.make_verlet_steps, ev)
+            with one_module("batch_verlet", ev.key):  # (made together: one module)
+                begin, end = kernels.cached_kernel(kernels.make_verlet_steps, ev)
             x_pred, v_pred, a_cache = self._zeros("x_pred"), self._zeros("v_pred"), self._zeros("a_cache")
             a0 = self._zeros("a0", ev.has_respond)
             hh_w = self._per_world("hh", 0.5 * dts, p.scalar)
@@ -655,7 +658,7 @@ class Shard:
                                           int(clock_good[j, 1]), t_good)
         if take.any():
             src = 1 - self.cur
-            wp.launch(kernels.take_rows, dim=(self.world_count, self.particle_count),
+            typed_launch(kernels.take_rows, dim=(self.world_count, self.particle_count),
                       inputs=[wp.array(take.astype(np.int32), dtype=wp.int32, device=self.device),
                               self._x[src], self._v[src], self._clock[src]],
                       outputs=[self._x[self.cur], self._v[self.cur], self._clock[self.cur]], device=self.device)
@@ -693,7 +696,8 @@ class Shard:
             c = np.asarray(method._C, dtype=np.float64)
             pair = Method(6)
         last_row = pair.last
-        start, first, stage, deriv, scatter = kernels.cached_kernel(kernels.make_embedded_kernels, ev, pair)
+        with one_module(f"batch_embedded_{pair.last}", ev.key):  # (made together: one module)
+            start, first, stage, deriv, scatter = kernels.cached_kernel(kernels.make_embedded_kernels, ev, pair)
         stages = len(c) - 1
         st = self._work.get(name)
         if st is None:
@@ -998,7 +1002,7 @@ class Shard:
             else:
                 ks.assign(table.astype(p.np_dtype))
         k = self.cur
-        wp.launch(kernels.world_diagnostics, dim=self.world_count,
+        typed_launch(kernels.world_diagnostics, dim=self.world_count,
                   inputs=[self.mass, self.template.free, g, has_g, ends, cls, ks, rest, self._x[k], self._v[k]],
                   outputs=[out], device=dev)
         return out.numpy()

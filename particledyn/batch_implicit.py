@@ -23,6 +23,7 @@ import warp as wp
 from .errors import SceneError
 from .fused import row_fields
 from .kernels import batch_implicit as kernels
+from .kernels.modules import made_once, one_module
 from .kernels.solvers import cg as cg_kernels
 from .solvers.cg import PCG, conditional_graphs
 
@@ -183,12 +184,8 @@ class BatchImplicit:
         return int(np.argmax(rn)) if rn.size else 0
 
 
-_made: dict = {}
-
-
 def _cached(ev, jac, pcg):
+    """The batch's implicit kernels, made once per (generated code, Jacobians, block), in one module."""
     key = (ev.key, jac.key, pcg.block)
-    got = _made.get(key)
-    if got is None:
-        got = _made[key] = kernels.make_batch_implicit_kernels(ev, jac, pcg)
-    return got
+    with one_module("batch_implicit", key):
+        return made_once(key, lambda: kernels.make_batch_implicit_kernels(ev, jac, pcg))

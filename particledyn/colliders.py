@@ -26,6 +26,7 @@ from .binding import Bindable
 from .errors import SceneError
 from .fused import Param, Term
 from .kernels import colliders as kernels
+from .kernels.modules import typed_launch
 
 __all__ = ["Collider", "Planes", "PlaneOutline"]
 
@@ -193,7 +194,7 @@ class Planes(Collider):
         """Contact force: F' = F_T for particles on a wall, moving along it and pushed into it."""
         if not self.plane_count:
             return
-        wp.launch(kernels.plane_contact_forces, dim=system.particle_count,
+        typed_launch(kernels.plane_contact_forces, dim=system.particle_count,
                   inputs=[*self._contact_params(system), system.free, system.inv_mass, x, v],
                   outputs=[f_out], device=system.device)
 
@@ -203,7 +204,7 @@ class Planes(Collider):
         on the system's current state (``system.x``, ``system.v``)."""
         if not self.plane_count:
             return
-        wp.launch(kernels.plane_respond, dim=system.particle_count,
+        typed_launch(kernels.plane_respond, dim=system.particle_count,
                   inputs=[*self._respond_params(system), system.free, x0, v0, a0, system.scalar(dt)],
                   outputs=[system.x, system.v], device=system.device)
 

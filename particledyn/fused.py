@@ -40,6 +40,7 @@ from dataclasses import dataclass, field
 import warp as wp
 
 from .kernels import fused as fused_kernels
+from .kernels.modules import one_module
 
 __all__ = ["Param", "Term", "Composition", "compose", "NotFusable", "generate", "term_fields", "annotation",
            "term_kernel", "FusedDerivative", "row_fields"]
@@ -326,8 +327,9 @@ class FusedDerivative:
         ev = kernels.evaluation(comp, system.precision, cpu)
         scatters = cpu and comp.has_scatter
         n, p, dev = system.particle_count, system.precision, system.device
-        self.kernel = kernels.cached_kernel(kernels.make_derivative_kernel, ev)
-        self.scatter = kernels.cached_kernel(kernels.make_scatter_at_kernel, ev) if scatters else None
+        with one_module("derivative", ev.key):  # (its kernels, made together: one module)
+            self.kernel = kernels.cached_kernel(kernels.make_derivative_kernel, ev)
+            self.scatter = kernels.cached_kernel(kernels.make_scatter_at_kernel, ev) if scatters else None
         #: The CPU's scatter accumulator, shape [particle_count] of vec3 (else [1]).
         self.acc = wp.zeros(n if scatters else 1, dtype=p.vec3, device=dev)
         #: The forces without fused terms, applied into it before each evaluation (else [1]).

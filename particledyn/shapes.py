@@ -25,6 +25,7 @@ from .colliders import Collider
 from .errors import SceneError
 from .fused import Param, Term
 from .kernels import shapes as kernels
+from .kernels.modules import typed_launch
 
 __all__ = ["Shape", "Sphere", "Box", "Capsule", "MeshCollider", "SDFCollider", "ShapeOutline"]
 
@@ -150,7 +151,7 @@ class Shape(Collider):
 
     def apply_contact(self, system, x, v, t, f_out) -> None:
         """Contact force: F' = F_T for particles on the surface, moving along it and pushed into it."""
-        wp.launch(self._contact_kernel, dim=system.particle_count,
+        typed_launch(self._contact_kernel, dim=system.particle_count,
                   inputs=[self._params(system), system.free, system.inv_mass, x, v, system.scalar(t)],
                   outputs=[f_out],
                   device=system.device)
@@ -158,7 +159,7 @@ class Shape(Collider):
     def respond(self, system, x0, v0, a0, dt) -> None:
         """Bounce (swept), rest and friction after a step of ``dt`` [s] from (x0, v0, a0), at
         ``system.time`` (the step's start: the system advances its time after the response)."""
-        wp.launch(self._respond_kernel, dim=system.particle_count,
+        typed_launch(self._respond_kernel, dim=system.particle_count,
                   inputs=[self._params(system), system.free, x0, v0, a0, system.scalar(dt),
                           system.scalar(system.time)],
                   outputs=[system.x, system.v], device=system.device)

@@ -31,6 +31,7 @@ from . import validate
 from .errors import SceneError
 from .fused import NotFusable
 from .kernels import fused as kernels
+from .kernels.modules import one_module
 from .watchdog import NO_BLOWUP, blowup_error, blown_up_component
 
 __all__ = ["Stepper", "Buffers"]
@@ -44,6 +45,11 @@ class Buffers:
     x: wp.array
     v: wp.array
     clock: wp.array
+
+
+def _tag(solver) -> str:
+    """The word that names a solver's fused-step modules (kernels/modules.py)."""
+    return "step_" + "".join(c if c.isalnum() else "_" for c in type(solver).__name__.lower())
 
 
 class Stepper:
@@ -96,8 +102,10 @@ class Stepper:
         self.ext = wp.zeros(n if self.comp.external else 1, dtype=p.vec3, device=dev)
         self.limit = p.scalar(system.blowup_limit)
         self.evaluation = kernels.evaluation(self.comp, p, self.cpu)
-        self._scatter = kernels.cached_kernel(kernels.make_scatter_kernel, self.evaluation) if scatters else None
-        self._step = self.solver.fused_step(self)
+        # the step's kernels, made together (before their first launch): one module per scene and solver
+        with one_module(_tag(self.solver), self.evaluation.key):
+            self._scatter = kernels.cached_kernel(kernels.make_scatter_kernel, self.evaluation) if scatters else None
+            self._step = self.solver.fused_step(self)
         if self._step is None:
             self.fused, self.reason = False, f"{self.solver.name} has no fused step for this scene"
             return

@@ -18,6 +18,7 @@ import warp as wp
 from . import validate
 from .errors import SceneError
 from .kernels import system as kernels
+from .kernels.modules import typed_launch
 from .precision import Precision
 from .watchdog import GoodState, blowup_error, blown_up_component, first_blown_up
 
@@ -146,7 +147,7 @@ class ParticleSystem:
             validate.finite_state(a, "set_state", self.particle_count, self.precision)
             self._y.assign(a.reshape(-1).astype(self.precision.np_dtype))
         if self._nailed_idx.size:
-            wp.launch(kernels.zero_at, dim=self._nailed_idx.size, inputs=[self._nailed_idx],
+            typed_launch(kernels.zero_at, dim=self._nailed_idx.size, inputs=[self._nailed_idx],
                       outputs=[self._v_view()], device=self.device)
         self._version += 1
 
@@ -224,7 +225,7 @@ class ParticleSystem:
 
     def clear_forces(self) -> None:
         """Phase 1: zero the force accumulators."""
-        wp.launch(kernels.clear_forces, dim=self.particle_count, outputs=[self._f], device=self.device)
+        typed_launch(kernels.clear_forces, dim=self.particle_count, outputs=[self._f], device=self.device)
 
     def accumulate_forces(self, x: wp.array, v: wp.array, t: float) -> None:
         """Phase 2: invoke each force object, then the colliders' contact forces."""
@@ -235,7 +236,7 @@ class ParticleSystem:
 
     def gather(self, v: wp.array, xdot_out: wp.array, vdot_out: wp.array) -> None:
         """Phase 3: copy v and f/m into the derivative."""
-        wp.launch(kernels.gather, dim=self.particle_count, inputs=[self.inv_mass, self.free, v, self._f],
+        typed_launch(kernels.gather, dim=self.particle_count, inputs=[self.inv_mass, self.free, v, self._f],
                   outputs=[xdot_out, vdot_out], device=self.device)
 
     @property
@@ -375,7 +376,7 @@ class ParticleSystem:
         v = self._v_view() if v is None else v
         with self._diagnostics_lock:
             e = self.scratch_scalars("energy", self.particle_count)
-            wp.launch(kernels.kinetic_energy, dim=self.particle_count, inputs=[self.mass, self.free, v],
+            typed_launch(kernels.kinetic_energy, dim=self.particle_count, inputs=[self.mass, self.free, v],
                       outputs=[e], device=self.device)
             return self.sum(e)
 
@@ -542,7 +543,7 @@ class ParticleSystem:
         self.clear_forces()
         for force in self.forces:
             force.apply(self, x, v, t, self._f)
-        wp.launch(kernels.accelerations, dim=self.particle_count, inputs=[self.inv_mass, self.free, self._f],
+        typed_launch(kernels.accelerations, dim=self.particle_count, inputs=[self.inv_mass, self.free, self._f],
                   outputs=[out], device=self.device)
         return out
 

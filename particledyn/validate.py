@@ -445,11 +445,12 @@ def finite_state(state, what: str, particle_count: int, precision=None) -> None:
 
     if isinstance(state, wp.array) and state.dtype in (wp.float32, wp.float64):
         from .kernels import system as kernels
+        from .kernels.modules import typed_launch
 
         flat = state.flatten() if state.ndim > 1 else state
         bad = wp.full(1, 2**31 - 1, dtype=wp.int32, device=flat.device)
         big = flat.dtype(float(np.finfo(np.float32 if flat.dtype is wp.float32 else np.float64).max))
-        wp.launch(kernels.find_nonfinite, dim=flat.size, inputs=[flat, big], outputs=[bad], device=flat.device)
+        typed_launch(kernels.find_nonfinite, dim=flat.size, inputs=[flat, big], outputs=[bad], device=flat.device)
         k = int(bad.numpy()[0])
         if k == 2**31 - 1:
             return

@@ -16,6 +16,7 @@ import warp as wp
 
 from .errors import InstabilityError
 from .kernels import watchdog as kernels
+from .kernels.modules import typed_launch
 
 __all__ = ["NO_BLOWUP", "GoodState", "blown_up_component", "blowup_error", "first_blown_up"]
 
@@ -51,7 +52,7 @@ def first_blown_up(free: wp.array, x: wp.array, v: wp.array, limit, scratch: wp.
         scratch: An int32 device array of shape [1] (overwritten).
     """
     scratch.fill_(NO_BLOWUP)
-    wp.launch(kernels.find_blown_up, dim=x.shape[0], inputs=[free, x, v, limit], outputs=[scratch],
+    typed_launch(kernels.find_blown_up, dim=x.shape[0], inputs=[free, x, v, limit], outputs=[scratch],
               device=x.device)
     particle = int(scratch.numpy()[0])
     return None if particle == NO_BLOWUP else particle

@@ -34,6 +34,7 @@ from typing import Any
 import warp as wp
 
 from .. import fused  # (the fused kernels' shared pieces)
+from ..modules import kernel_module, made_once, one_module
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
@@ -63,7 +64,7 @@ BLOCK = 256
 #: Threads of the one-block kernels that sum the partials on CUDA.
 REDUCE_BLOCK = 256
 
-#: Module options of the PCG kernels (each factory's kernels in their own module).
+#: Module options of the PCG kernels (a precision's in one module: :func:`pcg_kernels`).
 KERNEL_OPTIONS = fused.KERNEL_OPTIONS
 
 
@@ -162,7 +163,7 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
         partial_sum(rr, part, rr_part)
 
     # r = S b, z = P r, p = z, dv = 0;  partial sums of r . z and r . r
-    @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
+    @wp.kernel(**kernel_module())
     def init(
         n: int,
         # Model:
@@ -187,7 +188,7 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
         residual_sums(rz, rr, i, rz_part, rr_part)
 
     # q = S q (the filter);  partial sums of p . q   (the end of a product computed by separate launches)
-    @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
+    @wp.kernel(**kernel_module())
     def dot(
         n: int,
         # Model:
@@ -296,7 +297,7 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
         return 0
 
     # start_solve;  nothing after a blow-up
-    @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
+    @wp.kernel(**kernel_module())
     def start(
         tol: scalar,
         blowup: wp.array(dtype=wp.int32),
@@ -317,7 +318,7 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
             cond[0] = int(flags[DONE] == RUNNING)
 
     # alpha_step (the loop stops where it stops the solve)
-    @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
+    @wp.kernel(**kernel_module())
     def alpha(
         pq_part: wp.array(dtype=scalar),
         # out:
@@ -332,7 +333,7 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
                 cond[0] = 0
 
     # update_at   (q = S A p and P filtered: a nailed row stays r = z = 0 without reading the filter)
-    @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
+    @wp.kernel(**kernel_module())
     def update(
         n: int,
         scal: wp.array(dtype=scalar),
@@ -350,7 +351,7 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
         update_at(i, i, n, scal, flags, pinv, q, r_out, z_out, rz_part, rr_part)
 
     # beta_step (the loop stops with the solve)
-    @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
+    @wp.kernel(**kernel_module())
     def beta(
         max_iter: int,
         rz_part: wp.array(dtype=scalar),
@@ -368,7 +369,7 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
             cond[0] = int(flags[DONE] == RUNNING)
 
     # direction_at
-    @wp.kernel(module="unique", module_options=KERNEL_OPTIONS)
+    @wp.kernel(**kernel_module())
     def direction(
         n: int,
         scal: wp.array(dtype=scalar),
@@ -388,13 +389,8 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
                            direction_at=direction_at, block=block, reduce_block=reduce_block)
 
 
-_made: dict = {}
-
-
 def pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
-    """:func:`make_pcg_kernels`, made once per (precision, device kind)."""
+    """:func:`make_pcg_kernels`, made once per (precision, device kind), in one module."""
     key = (precision.name, bool(cpu))
-    got = _made.get(key)
-    if got is None:
-        got = _made[key] = make_pcg_kernels(precision, bool(cpu))
-    return got
+    with one_module("pcg", key):
+        return made_once(key, lambda: make_pcg_kernels(precision, bool(cpu)))

@@ -19,36 +19,14 @@ from typing import Any
 
 import warp as wp
 
+from .. import modules
+from ..modules import kernel_module, made_once, one_module
+
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
 
-_typed: dict = {}
-
-
-def typed(kernel: wp.Kernel, args) -> wp.Kernel:
-    """The generic ``kernel``'s own copy for the types of ``args`` (its inputs then outputs), in a
-    module of its own: each (kernel, precision, block size) compiles once, alone, and is found in the
-    kernel cache by every later process, instead of the whole file compiling again each time a launch
-    adds an overload to this module. A kernel that is not generic is returned as it is."""
-    if not kernel.is_generic:
-        return kernel
-    types = tuple(getattr(a, "dtype", type(a)) for arg, a in zip(kernel.adj.args, args)
-                  if arg.type is Any or getattr(arg.type, "dtype", None) is Any)
-    key = (kernel.func.__module__, kernel.key, types)  # (the row kernels share names with these)
-    k = _typed.get(key)
-    if k is None:
-        words = "_".join(_word(t) for t in types)
-        k = _typed[key] = wp.kernel(kernel.func, name=f"{kernel.key}_{words}", module="unique",
-                                    module_options={"enable_backward": False})
-    return k
-
-
-def _word(t) -> str:
-    """A name for a scalar, vector or matrix type: float32, v6float32, m3x6float64."""
-    scalar = getattr(t, "_wp_scalar_type_", t)
-    shape = getattr(t, "_shape_", ())
-    kind = "m" if len(shape) == 2 else "v" if len(shape) == 1 else ""
-    return kind + "x".join(str(d) for d in shape) + getattr(scalar, "__name__", str(scalar))
+# (a generic kernel's copy per argument types, each in a module of its own: kernels/modules.py)
+typed = modules.typed
 
 
 # (A y)_i = zero + sum over row i's blocks k of A_k y_col(k), in column order (zero: the row's type,
@@ -187,7 +165,7 @@ def make_multigrid_cg_kernels(precision, cpu: bool):
     scalar, vec3, partial_sum = precision.scalar, precision.vec3, k.partial_sum
 
     # p = z;  partial sums of r . z
-    @wp.kernel(module="unique", module_options=cg.KERNEL_OPTIONS)
+    @wp.kernel(**kernel_module())
     def first_direction(
         n: int,
         r: wp.array(dtype=vec3),
@@ -205,7 +183,7 @@ def make_multigrid_cg_kernels(precision, cpu: bool):
         partial_sum(rz, i, rz_part)
 
     # partial sums of r . z   (nothing once flags[DONE] != RUNNING)
-    @wp.kernel(module="unique", module_options=cg.KERNEL_OPTIONS)
+    @wp.kernel(**kernel_module())
     def dot_rz(
         n: int,
         flags: wp.array(dtype=wp.int32),
@@ -223,7 +201,7 @@ def make_multigrid_cg_kernels(precision, cpu: bool):
         partial_sum(rz, i, rz_part)
 
     # q = S A p (the assembled matrix, nailed rows 0);  partial sums of p . q   (nothing once stopped)
-    @wp.kernel(module="unique", module_options=cg.KERNEL_OPTIONS)
+    @wp.kernel(**kernel_module())
     def matrix_product(
         n: int,
         flags: wp.array(dtype=wp.int32),
@@ -253,15 +231,11 @@ def make_multigrid_cg_kernels(precision, cpu: bool):
     return first_direction, dot_rz, matrix_product
 
 
-_made: dict = {}
-
-
 def multigrid_cg_kernels(precision, cpu: bool):
-    """:func:`make_multigrid_cg_kernels`, made once per (precision, device kind)."""
+    """:func:`make_multigrid_cg_kernels`, made once per (precision, device kind), in one module."""
     key = (precision.name, bool(cpu))
-    if key not in _made:
-        _made[key] = make_multigrid_cg_kernels(precision, bool(cpu))
-    return _made[key]
+    with one_module("multigrid_cg", key):
+        return made_once(key, lambda: make_multigrid_cg_kernels(precision, bool(cpu)))
 
 
 # the position of column c in the sorted columns[lo:hi] (binary search; -1 if absent)
@@ -436,8 +410,6 @@ def make_fine_kernels(ev, jac):
     """The finest level's smoother sweep and residual by the system's matrix-free product (the
     product of the fused implicit step, ``jac.product``: the forces' Jacobian terms and the mass
     term), for one force set: no assembled blocks read in the V-cycle's finest level."""
-    from .. import fused
-
     J, vec3, scalar, mat33, product = jac.struct, ev.vec3, ev.scalar, jac.mat33, jac.product
 
     def make(smoothing: bool):
@@ -470,21 +442,16 @@ def make_fine_kernels(ev, jac):
                     out = r
             y_out[i] = out
 
-        return wp.kernel(fine_level, module="unique", module_options=fused.KERNEL_OPTIONS)
+        return wp.kernel(fine_level, **kernel_module())
 
     fine_smooth, fine_residual = make(True), make(False)
     return fine_smooth, fine_residual
 
 
-_fine: dict = {}
-
-
 def fine_kernels(ev, jac):
-    """:func:`make_fine_kernels`, made once per (generated evaluation, Jacobian composition)."""
-    key = (ev.key, jac.key)
-    if key not in _fine:
-        _fine[key] = make_fine_kernels(ev, jac)
-    return _fine[key]
+    """:func:`make_fine_kernels`, made once per (generated evaluation, Jacobian composition) in the open
+    group of kernels (kernels/modules.py)."""
+    return made_once(("fine", ev.key, jac.key), lambda: make_fine_kernels(ev, jac))
 
 
 # W_i = w A_ii^+ for 6x6 diagonal blocks (a coarse level's rigid-body unknowns), by the Cholesky

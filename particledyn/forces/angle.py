@@ -7,6 +7,7 @@ import warp as wp
 
 from .. import validate
 from ..kernels.forces import angle as kernels
+from ..kernels.modules import typed_launch
 from ..fused import Param, Term
 from .base import Force, Incidence
 
@@ -70,7 +71,7 @@ class AngleSprings(Force):
                                np.linalg.norm(x[self.elems[:, 2]] - x[self.elems[:, 1]], axis=1))
 
     def apply(self, system, x, v, t, f_out):
-        wp.launch(kernels.angle_forces, dim=self.count,
+        typed_launch(kernels.angle_forces, dim=self.count,
                   inputs=[self._elems, self._k, self._kd, self._theta0, x, v],
                   outputs=[self._slot_f], device=system.device)
         self.incidence.gather(system, self._slot_f, f_out)
@@ -88,7 +89,7 @@ class AngleSprings(Force):
 
     def potential_energy(self, system, x):
         e = system.scratch_scalars("angle_energy", self.count)
-        wp.launch(kernels.angle_energy, dim=self.count, inputs=[self._elems, self._k, self._theta0, x],
+        typed_launch(kernels.angle_energy, dim=self.count, inputs=[self._elems, self._k, self._theta0, x],
                   outputs=[e], device=system.device)
         return system.sum(e)
 

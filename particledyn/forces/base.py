@@ -8,6 +8,7 @@ import warp as wp
 from ..binding import Bindable
 from ..fused import term_kernel
 from ..kernels.forces import base as state_kernels
+from ..kernels.modules import typed_launch
 
 __all__ = ["Force", "Incidence"]
 
@@ -217,7 +218,7 @@ class Incidence:
 
     def gather(self, system, slot_f: wp.array, f_out: wp.array) -> None:
         """f_out[i] += sum of slot_f over the slots of particle i (vec3 or mat33 slots)."""
-        wp.launch(
+        typed_launch(
             state_kernels.gather_incident,
             dim=system.particle_count,
             inputs=[self.offsets, self.slots, slot_f],

@@ -30,6 +30,7 @@ import warp as wp
 
 from .. import validate
 from ..kernels.forces import contact as kernels
+from ..kernels.modules import typed_launch
 from ..fused import Param, Term
 from .base import Force
 
@@ -220,23 +221,23 @@ class SelfContact(Force):
         inv_width, width = self._inv_width, self._scalars[1]
         offsets, excl = self.exclusions(system)
         mark = mark or (lambda phase: None)
-        wp.launch(kernels.bin_points, dim=n, inputs=[inv_width, self._dims, x], outputs=[self._keys, self._ids],
+        typed_launch(kernels.bin_points, dim=n, inputs=[inv_width, self._dims, x], outputs=[self._keys, self._ids],
                   device=dev)
         wp.utils.radix_sort_pairs(self._keys, self._ids, n, end_bit=self._sort_bits)
         # the positions in cell order: a cell's candidates read side by side, not through the ids
-        wp.launch(kernels.gather_sorted, dim=n, inputs=[self._ids, x], outputs=[self._x_sorted], device=dev)
+        typed_launch(kernels.gather_sorted, dim=n, inputs=[self._ids, x], outputs=[self._x_sorted], device=dev)
         mark("sort")
-        wp.launch(kernels.clear_cells, dim=self._cell_start.shape[0], outputs=[self._cell_start, self._cell_end],
+        typed_launch(kernels.clear_cells, dim=self._cell_start.shape[0], outputs=[self._cell_start, self._cell_end],
                   device=dev)
-        wp.launch(kernels.cell_ranges, dim=n, inputs=[n, self._keys], outputs=[self._cell_start, self._cell_end],
+        typed_launch(kernels.cell_ranges, dim=n, inputs=[n, self._keys], outputs=[self._cell_start, self._cell_end],
                   device=dev)
         mark("cells")
-        wp.launch(kernels.gather_partners, dim=n,
+        typed_launch(kernels.gather_partners, dim=n,
                   inputs=[width, inv_width, self._dims, self.capacity, offsets, excl, self._cell_start,
                           self._cell_end, self._ids, self._x_sorted, x],
                   outputs=[self._partners, self._partner_count], device=dev)
         mark("partners")
-        wp.launch(kernels.remember_build, dim=n, inputs=[x], outputs=[self._x_ref, self._flag, self._shift,
+        typed_launch(kernels.remember_build, dim=n, inputs=[x], outputs=[self._x_ref, self._flag, self._shift,
                                                                       self._builds], device=dev)
         mark("remember")
 
@@ -247,12 +248,12 @@ class SelfContact(Force):
         Folds the box on the device (min and max: exact, in any order), RANGE_FAN elements a thread a pass."""
         dev, n = system.device, system.particle_count
         (lo, hi), m = self._ranges[0], self._ranges[0][0].shape[0]
-        wp.launch(kernels.displacement_range, dim=m, inputs=[n, m, x, self._x_ref], outputs=[lo, hi], device=dev)
+        typed_launch(kernels.displacement_range, dim=m, inputs=[n, m, x, self._x_ref], outputs=[lo, hi], device=dev)
         for lo_next, hi_next in self._ranges[1:]:
             k = lo_next.shape[0]
-            wp.launch(kernels.fold_range, dim=k, inputs=[m, k, lo, hi], outputs=[lo_next, hi_next], device=dev)
+            typed_launch(kernels.fold_range, dim=k, inputs=[m, k, lo, hi], outputs=[lo_next, hi_next], device=dev)
             lo, hi, m = lo_next, hi_next, k
-        wp.launch(kernels.settle_shift, dim=1, inputs=[self._margin2, lo, hi], outputs=[self._flag, self._shift],
+        typed_launch(kernels.settle_shift, dim=1, inputs=[self._margin2, lo, hi], outputs=[self._flag, self._shift],
                   device=dev)
 
     @property
@@ -274,7 +275,7 @@ class SelfContact(Force):
         got = self._prepared.get(key)
         if got is None:
             dev, n = system.device, system.particle_count
-            check = wp.launch(kernels.moved_beyond, dim=n, inputs=[self._limit2, x, self._x_ref],
+            check = typed_launch(kernels.moved_beyond, dim=n, inputs=[self._limit2, x, self._x_ref],
                               outputs=[self._flag, self._shift], device=dev, record_cmd=True)
 
             def run():
@@ -308,7 +309,7 @@ class SelfContact(Force):
         self.grid.build(x, self.cell)
         if self._descriptor is not None and system.device.is_capturing:
             wp.copy(self._descriptor_view, self._descriptor)
-        wp.launch(kernels.self_contact_forces, dim=system.particle_count,
+        typed_launch(kernels.self_contact_forces, dim=system.particle_count,
                   inputs=[*self._params(system), x, v, system.scalar(t)], outputs=[f_out], device=system.device)
 
     def fused_terms(self, system):
@@ -332,7 +333,7 @@ class SelfContact(Force):
         e = system.scratch_scalars("self_contact_energy", system.particle_count)
         offsets, excl = self.exclusions(system)
         h, radius, k, _ = self._scalars
-        wp.launch(kernels.self_contact_energy, dim=system.particle_count,
+        typed_launch(kernels.self_contact_energy, dim=system.particle_count,
                   inputs=[wp.uint64(self._energy_grid.id), h, radius, k, offsets, excl, x], outputs=[e],
                   device=system.device)
         return system.sum(e)

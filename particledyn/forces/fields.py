@@ -10,6 +10,7 @@ import warp as wp
 from .. import validate
 from ..errors import SceneError
 from ..kernels.forces import fields as kernels
+from ..kernels.modules import typed_launch
 from ..fused import Param, Term
 from .base import Force
 from .drag import ViscousForce
@@ -141,7 +142,7 @@ class Attractor(Force):
     def potential_energy(self, system, x):
         # E = -s / sqrt(|c - x|^2 + eps^2): the attractor is conservative
         e = system.scratch_scalars("energy", system.particle_count)
-        wp.launch(kernels.attractor_energy, dim=system.particle_count,
+        typed_launch(kernels.attractor_energy, dim=system.particle_count,
                   inputs=[self._c, self._s, self._eps, system.free, x], outputs=[e], device=system.device)
         return system.sum(e)
 

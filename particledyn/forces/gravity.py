@@ -7,6 +7,7 @@ import warp as wp
 
 from .. import validate
 from ..kernels.forces import gravity as kernels
+from ..kernels.modules import typed_launch
 from ..fused import Param, Term
 from .base import Force
 
@@ -43,6 +44,6 @@ class Gravity(Force):
 
     def potential_energy(self, system, x):
         e = system.scratch_scalars("energy", system.particle_count)
-        wp.launch(kernels.gravity_energy, dim=system.particle_count,
+        typed_launch(kernels.gravity_energy, dim=system.particle_count,
                   inputs=[system.mass, system.free, self._g, x], outputs=[e], device=system.device)
         return system.sum(e)

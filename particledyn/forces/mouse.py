@@ -13,6 +13,7 @@ import warp as wp
 from .. import validate
 from ..errors import SceneError
 from ..kernels.forces import mouse as kernels
+from ..kernels.modules import typed_launch
 from ..fused import Param, Term
 from .base import Force
 
@@ -86,7 +87,7 @@ class MouseSpring(Force):
     def apply(self, system, x, v, t, f_out):
         if self.particle < 0:
             return
-        wp.launch(kernels.mouse_spring_force, dim=1, inputs=[self._particle, self._target, self._ks_kd, x, v],
+        typed_launch(kernels.mouse_spring_force, dim=1, inputs=[self._particle, self._target, self._ks_kd, x, v],
                   outputs=[f_out], device=system.device)
 
     def fused_terms(self, system):

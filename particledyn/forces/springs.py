@@ -9,6 +9,7 @@ from .. import validate
 from ..kernels import assembly as assembly_kernels
 from ..kernels.forces import spring_walks as walks
 from ..kernels.forces import springs as kernels
+from ..kernels.modules import typed_launch
 from ..fused import Param, Term
 from .base import Force, Incidence
 
@@ -266,14 +267,14 @@ class Springs(Force):
             spring, end = order // 2, order % 2
             block = matrix.block_index(self.ends[spring, end], self.ends[spring, 1 - end])
             got = self._blocks = (matrix, wp.array(block, dtype=wp.int32, device=system.device))
-        wp.launch(assembly_kernels.spring_offdiagonal_rows, dim=system.particle_count,
+        typed_launch(assembly_kernels.spring_offdiagonal_rows, dim=system.particle_count,
                   inputs=[self.incidence.offsets, self._slot_other, self._slot_cls, self._ks, self._kd, self._rest,
                           got[1], x, v, system.scalar(kx), system.scalar(kv)],
                   outputs=[matrix.matrix.values], device=system.device)
 
     def potential_energy(self, system, x):
         e = system.scratch_scalars("spring_energy", self.spring_count)
-        wp.launch(kernels.spring_energy, dim=self.spring_count,
+        typed_launch(kernels.spring_energy, dim=self.spring_count,
                   inputs=[self._ends_array(system), self._cls, self._ks, self._rest, x], outputs=[e], device=system.device)
         return system.sum(e)
 

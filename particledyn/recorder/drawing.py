@@ -11,6 +11,8 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 import warp as wp
 
+from ..kernels.modules import typed_launch
+
 __all__ = ["DrawsSegments", "DrawsOutline", "ShapePoses", "drawn_segments", "vertex_normals", "COLOR_BY",
            "COLOR_FLOOR"]
 
@@ -269,9 +271,9 @@ class Drawing:
         normals = self._empty_v
         if self.surface and self.shading is not None:
             normals = out["normals"] if self.shading == "normals" else self._normals
-            wp.launch(k.face_normals, dim=self._face.shape[0], inputs=[self._triangles, x], outputs=[self._face],
+            typed_launch(k.face_normals, dim=self._face.shape[0], inputs=[self._triangles, x], outputs=[self._face],
                       device=dev)
-            wp.launch(k.vertex_normals, dim=n, inputs=[*self._tri, self._face], outputs=[normals], device=dev)
+            typed_launch(k.vertex_normals, dim=n, inputs=[*self._tri, self._face], outputs=[normals], device=dev)
             if self.shading == "normals":
                 normals = self._empty_v  # the viewer lights the mesh: no baked shade
         if self.color_by is None:
@@ -293,15 +295,15 @@ class Drawing:
         """Fills the drawn values; returns (the frame's values for the series, what the scale follows)."""
         k, dev, n = self.k, self.device, self.count
         if self.color_by == "speed":
-            wp.launch(k.particle_speed, dim=n, inputs=[system.v], outputs=[self._particle_values], device=dev)
+            typed_launch(k.particle_speed, dim=n, inputs=[system.v], outputs=[self._particle_values], device=dev)
             if self.lines:
-                wp.launch(k.segment_mean, dim=self._segment_values.shape[0], inputs=[self._pairs, self._particle_values],
+                typed_launch(k.segment_mean, dim=self._segment_values.shape[0], inputs=[self._pairs, self._particle_values],
                           outputs=[self._segment_values], device=dev)
             return self._particle_values, self._particle_values
-        wp.launch(k.incident_strain, dim=n, inputs=[*self._incident, *self._springs, x],
+        typed_launch(k.incident_strain, dim=n, inputs=[*self._incident, *self._springs, x],
                   outputs=[self._particle_values, self._strain_max], device=dev)
         if self.lines:
-            wp.launch(k.spring_strain, dim=self._segment_values.shape[0], inputs=[self._pairs, self._segment_rest, x],
+            typed_launch(k.spring_strain, dim=self._segment_values.shape[0], inputs=[self._pairs, self._segment_rest, x],
                       outputs=[self._segment_values], device=dev)
         # the scale follows what is shown: a surface's vertex means, else the lines, else the particles
         shown = self._particle_values if self.surface or not self.lines else self._segment_values
@@ -310,15 +312,15 @@ class Drawing:
     def _max(self, values, *, grow: bool, out=None) -> None:
         k, dev = self.k, self.device
         parts = self._partial[: max(1, min(self._partial.shape[0], values.shape[0]))]
-        wp.launch(k.abs_max_partial, dim=parts.shape[0], inputs=[values], outputs=[parts], device=dev)
-        wp.launch(k.reduce_max, dim=1, inputs=[parts, int(grow)],
+        typed_launch(k.abs_max_partial, dim=parts.shape[0], inputs=[values], outputs=[parts], device=dev)
+        typed_launch(k.reduce_max, dim=1, inputs=[parts, int(grow)],
                   outputs=[self._scale, self._frame_max if out is None else out], device=dev)
 
     def _colorize(self, values, normals, marked, colors_out, count: int) -> None:
         auto = self._range is None
         lo, hi = (0.0, 1.0) if auto else self._range
         base = _SURFACE_COLOR[:3] if self.surface else _PARTICLE_COLOR[:3]
-        wp.launch(self.k.colorize, dim=count,
+        typed_launch(self.k.colorize, dim=count,
                   inputs=[self._lut if self.color_by is not None else self._empty_v, wp.vec3(*base), float(lo),
                           float(hi), int(auto), COLOR_FLOOR.get(self.color_by, 1.0), int(self.color_by == "strain"),
                           self._scale, wp.vec3(*_LIGHT),

@@ -6,6 +6,7 @@ from __future__ import annotations
 import warp as wp
 
 from ..kernels.solvers import bdf2 as kernels
+from ..kernels.modules import typed_launch
 from .implicit import ImplicitEuler
 
 __all__ = ["BDF2"]
@@ -91,10 +92,10 @@ class BDF2(ImplicitEuler):
         x_1, v_1 = system.views(prev)
         wx, _ = system.views(w)
         _, a = system.views(system.deriv_eval(y, system.time))   # f0 / m at the start of the step
-        wp.launch(kernels.bdf2_rhs, dim=n, inputs=[system.mass, system.free, x, v, x_1, v_1, a, system.scalar(beta)],
+        typed_launch(kernels.bdf2_rhs, dim=n, inputs=[system.mass, system.free, x, v, x_1, v_1, a, system.scalar(beta)],
                   outputs=[pcg.b, wx], device=dev)
         system.jacobian_product(y, wx, beta, 0.0, pcg.b)
         self.solve(system, y, beta, multigrid)
-        wp.launch(kernels.bdf2_update, dim=n, inputs=[system.free, x_1, pcg.dv, system.scalar(beta)], outputs=[x, v],
+        typed_launch(kernels.bdf2_update, dim=n, inputs=[system.free, x_1, pcg.dv, system.scalar(beta)], outputs=[x, v],
                   device=dev)
         system.set_state(y)

@@ -9,6 +9,7 @@ import warp as wp
 
 from ..errors import SceneError
 from ..kernels.solvers import embedded as kernels
+from ..kernels.modules import typed_launch
 from .embedded import AdaptiveRungeKutta, FusedSteps, _Internal, free_components, stability_polynomial
 from .stability import rk_max_stable_dt
 
@@ -194,7 +195,7 @@ class DOP853(AdaptiveRungeKutta):
         """Hairer's combined error of the last step, h S5 / sqrt(N (S5 + 0.01 S3))."""
         _, e = self._coefficients(system)
         vy, vy1, _, vk = vec
-        wp.launch(kernels.dop853_error, dim=vy.size, inputs=[e, vy, vy1, vk, system.scalar(atol), system.scalar(rtol)],
+        typed_launch(kernels.dop853_error, dim=vy.size, inputs=[e, vy, vy1, vk, system.scalar(atol), system.scalar(rtol)],
                   outputs=[w], device=system.device)
         wp.utils.array_sum(w, out=sums)
         s5, s3 = (float(v) for v in sums.numpy()[0])

@@ -15,7 +15,9 @@ import warp as wp
 from .. import validate
 from ..errors import InstabilityError, SceneError
 from ..kernels import fused as fused_kernels
+from ..kernels.modules import one_module
 from ..kernels.solvers import embedded as kernels
+from ..kernels.modules import typed_launch
 from .base import Solver
 
 __all__ = ["AdaptiveRungeKutta", "DEFAULT_TOLERANCES", "RESOLUTION", "check_tolerances", "resolve_tolerances",
@@ -140,10 +142,11 @@ class FusedSteps:
         self.system, self.comp, self.tolerances = system, comp, tuple(tolerances)
         self.cpu = dev.is_cpu
         ev = fused_kernels.evaluation(comp, p, self.cpu)
-        self.kernel = fused_kernels.cached_kernel(kernels.make_fused_stage, ev, method)
+        with one_module(f"embedded_{method.last}", ev.key):  # (its kernels, made together: one module)
+            self.kernel = fused_kernels.cached_kernel(kernels.make_fused_stage, ev, method)
+            self.scatter = (fused_kernels.cached_kernel(fused_kernels.make_scatter_at_kernel, ev)
+                            if self.cpu and comp.has_scatter else None)
         self.first_row = method.first_row
-        self.scatter = (fused_kernels.cached_kernel(fused_kernels.make_scatter_at_kernel, ev)
-                        if self.cpu and comp.has_scatter else None)
         self.acc = wp.zeros(n if self.scatter is not None else 1, dtype=p.vec3, device=dev)
         self.ext = wp.zeros(1, dtype=p.vec3, device=dev)
         self.a, self.e, self.c = a, e, np.asarray(c, dtype=np.float64)
@@ -195,7 +198,7 @@ class FusedSteps:
         args = [self.vectors(a) for a in self.args]
         rtol, atol = (p.scalar(v) for v in self.tolerances)
         common = [self.comp.value, system.mass, system.inv_mass, system.free, self.a, self.e]
-        out = [wp.launch(kernels.first_argument, dim=2 * n, inputs=[self.a, self.first_row, r0, y, self.vk, self.h],
+        out = [typed_launch(kernels.first_argument, dim=2 * n, inputs=[self.a, self.first_row, r0, y, self.vk, self.h],
                          outputs=[args[0]], device=dev, record_cmd=True).launch]
         for s in range(1, self.stages + 1):
             arg = y1 if s == self.stages else args[(s - 1) % 2]
@@ -360,7 +363,7 @@ class AdaptiveRungeKutta(Solver):
         hs = system.scalar(h)
         for s in range(1, self.last + 1):
             target, flat = (vy1, y1) if s == self.last else (varg, arg)
-            wp.launch(kernels.rk_stage, dim=vy.size, inputs=[a, s, s, vy, vk, hs], outputs=[target],
+            typed_launch(kernels.rk_stage, dim=vy.size, inputs=[a, s, s, vy, vk, hs], outputs=[target],
                       device=system.device)
             self.evaluate(system, flat, t + c[s] * h, rows[s])
 

@@ -8,6 +8,7 @@ import warp as wp
 
 from ..kernels.solvers import explicit as kernels
 from ..kernels.fused import cached_kernel
+from ..kernels.modules import typed_launch
 from .base import FusedStep, Solver
 from .stability import rk_max_stable_dt
 
@@ -16,7 +17,7 @@ __all__ = ["Euler", "Midpoint", "RK4"]
 
 def axpy(a: wp.array, b: wp.array, h: float, out: wp.array) -> wp.array:
     """out = a + h b over flat state arrays."""
-    wp.launch(kernels.axpy, dim=out.size, inputs=[a, b, out.dtype(h)], outputs=[out], device=out.device)
+    typed_launch(kernels.axpy, dim=out.size, inputs=[a, b, out.dtype(h)], outputs=[out], device=out.device)
     return out
 
 
@@ -155,7 +156,7 @@ class RK4(_ExplicitRungeKutta):
         system.deriv_eval(axpy(y, k1, 0.5 * h, tmp), t + 0.5 * h, out=k2)
         system.deriv_eval(axpy(y, k2, 0.5 * h, tmp), t + 0.5 * h, out=k3)
         system.deriv_eval(axpy(y, k3, h, tmp), t + h, out=k4)
-        wp.launch(kernels.rk4_combine, dim=y.size, inputs=[y, k1, k2, k3, k4, y.dtype(h)], outputs=[tmp],
+        typed_launch(kernels.rk4_combine, dim=y.size, inputs=[y, k1, k2, k3, k4, y.dtype(h)], outputs=[tmp],
                   device=y.device)
         system.set_state(tmp)
 

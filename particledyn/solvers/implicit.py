@@ -12,8 +12,10 @@ from .. import validate
 from ..errors import InstabilityError, SceneError
 from ..fused import generate, term_fields
 from ..kernels.solvers import cg as cg_kernels
+from ..kernels.modules import made_once
 from ..kernels.solvers import implicit as kernels
 from ..kernels.watchdog import NO_BLOWUP
+from ..kernels.modules import typed_launch
 from .base import FusedStep, Solver
 from .cg import PCG, conditional_graphs
 
@@ -203,15 +205,15 @@ class ImplicitEuler(Solver):
         x, v = system.views(y)
         _, a = system.views(system.deriv_eval(y, system.time))   # f0 / m at the start of the step
         # right-hand side b = h M a + h^2 df/dx v0
-        wp.launch(kernels.scaled_momentum, dim=n, inputs=[system.mass, a, system.scalar(h)], outputs=[pcg.b],
+        typed_launch(kernels.scaled_momentum, dim=n, inputs=[system.mass, a, system.scalar(h)], outputs=[pcg.b],
                   device=dev)
         system.jacobian_product(y, v, h * h, 0.0, pcg.b)
         self.solve(system, y, h, multigrid)
         start = system.step_start
         if start is not None:  # the colliders respond from the acceleration this step applied
-            wp.launch(kernels.response_acceleration, dim=n, inputs=[a, pcg.dv, system.scalar(h)], outputs=[start[2]],
+            typed_launch(kernels.response_acceleration, dim=n, inputs=[a, pcg.dv, system.scalar(h)], outputs=[start[2]],
                       device=dev)
-        wp.launch(kernels.implicit_update, dim=n, inputs=[pcg.dv, system.scalar(h)], outputs=[x, v], device=dev)
+        typed_launch(kernels.implicit_update, dim=n, inputs=[pcg.dv, system.scalar(h)], outputs=[x, v], device=dev)
         system.set_state(y)
 
     def solve(self, system, y: wp.array, h: float, multigrid: bool) -> None:
@@ -227,11 +229,11 @@ class ImplicitEuler(Solver):
             # block-Jacobi preconditioner: inverse 3x3 diagonal blocks of A = M - h df/dv - h^2 df/dx
             diag.zero_()
             system.jacobian_diagonal(y, -h * h, -h, diag)
-            wp.launch(kernels.block_jacobi, dim=n, inputs=[system.mass, system.free, diag], outputs=[pcg.pinv],
+            typed_launch(kernels.block_jacobi, dim=n, inputs=[system.mass, system.free, diag], outputs=[pcg.pinv],
                       device=dev)
 
             def product():  # q = S A p = S (M p - h df/dv p - h^2 df/dx p), and the partial sums of p . q
-                wp.launch(kernels.mass_product, dim=n, inputs=[system.mass, pcg.p], outputs=[pcg.q], device=dev)
+                typed_launch(kernels.mass_product, dim=n, inputs=[system.mass, pcg.p], outputs=[pcg.q], device=dev)
                 system.jacobian_product(y, pcg.p, -h * h, -h, pcg.q)
                 pcg.dot_launch()
 
@@ -277,7 +279,7 @@ class ImplicitEuler(Solver):
         if got is None or got[0] != key or got[1] is not vcycle:
             rz = pcg.record(dot_rz, [n, pcg.flags, pcg.r, pcg.z, pcg.rz_part])
             if fine is not None:  # q = S A p matrix-free, and the partial sums of p . q
-                kernel = _cached(kernels.make_implicit_product, fine.ev, fine.jac, pcg.k)
+                kernel = fine.product
                 product = [*fine.scatter_launches(pcg.p, pcg.flags[cg_kernels.DONE:], cg_kernels.RUNNING),
                            pcg.record(kernel, [system.mass, system.free, fine.jac.value, n, pcg.flags, fine.x,
                                                fine.v, pcg.p, s(-h * h), s(-h), pcg.q, pcg.pq_part])]
@@ -438,16 +440,11 @@ class _FusedImplicitEuler(FusedStep):
         return self.solver.convergence_error(self.stepper.system, self.pcg, status, iterations, residual)
 
 
-_kernels: dict = {}
-
-
 def _cached(factory, ev, *parts):
-    """``factory(ev, *parts)``, made once per (factory, generated code, precision, device kind)."""
+    """``factory(ev, *parts)``, made once per (factory, generated code, precision, device kind) in the
+    open group of kernels (kernels/modules.py: the stepper's, one module per scene and solver)."""
     key = (factory.__qualname__, ev.key, tuple(getattr(x, "key", None) or id(x) for x in parts))
-    kernel = _kernels.get(key)
-    if kernel is None:
-        kernel = _kernels[key] = factory(ev, *parts)
-    return kernel
+    return made_once(key, lambda: factory(ev, *parts))
 
 
 # --- the Jacobians of a force set, composed into generated functions (for the fused kernels) ---------

@@ -34,6 +34,8 @@ import numpy as np
 import warp as wp
 import warp.sparse as sparse
 
+from ..kernels.modules import made_once, one_module
+from ..kernels.solvers.cg import pcg_kernels
 from ..kernels.solvers import multigrid as kernels
 
 
@@ -723,8 +725,16 @@ class FineLevel:
         from ..kernels.solvers import implicit as implicit_kernels
 
         self.system, self.ev, self.jac = system, ev, jac
-        self.smooth_kernel, self.residual_kernel = kernels.fine_kernels(ev, jac)
-        self.scatter = implicit_kernels.make_jacobian_scatter(ev, jac) if jac.scatter_count else None
+        with one_module("multigrid_fine", (ev.key, jac.key)):  # (its kernels, made together: one module)
+            self.smooth_kernel, self.residual_kernel = kernels.fine_kernels(ev, jac)
+            self.scatter = None
+            if jac.scatter_count:
+                self.scatter = made_once(("scatter", ev.key, jac.key),
+                                         lambda: implicit_kernels.make_jacobian_scatter(ev, jac))
+            pcg = pcg_kernels(system.precision, system.device.is_cpu)
+            #: The CG's q = S A p, matrix-free (the fused implicit step's product).
+            self.product = made_once(("product", ev.key, jac.key, pcg.block),
+                                     lambda: implicit_kernels.make_implicit_product(ev, jac, pcg))
         self._go = wp.zeros(1, dtype=wp.int32, device=system.device)
         self.x = self.v = None
         self.kx = self.kv = ev.scalar(0.0)

@@ -8,6 +8,7 @@ import numpy as np
 import warp as wp
 
 from ..kernels.solvers import embedded as kernels
+from ..kernels.modules import typed_launch
 from .embedded import DEFAULT_TOLERANCES, AdaptiveRungeKutta, FusedSteps, _Internal, stability_polynomial
 from .stability import rk_max_stable_dt
 
@@ -119,7 +120,7 @@ class RK45(AdaptiveRungeKutta):
             self.reference_stages(system, a, _C, work, t, hs)
             if not self.adaptive:
                 return None
-            wp.launch(kernels.rk45_error, dim=y.size, inputs=[e, y, y1, k, sc(hs), sc(atol), sc(rtol)], outputs=[w],
+            typed_launch(kernels.rk45_error, dim=y.size, inputs=[e, y, y1, k, sc(hs), sc(atol), sc(rtol)], outputs=[w],
                       device=dev)
             return norm(w, free_count)
 

@@ -6,6 +6,7 @@ import warp as wp
 
 from ..kernels.solvers import symplectic as kernels
 from ..kernels.fused import cached_kernel
+from ..kernels.modules import typed_launch
 from .base import FusedStep, Solver
 from .stability import symplectic_max_stable_dt
 
@@ -19,11 +20,11 @@ def _halves(a: wp.array) -> tuple[wp.array, wp.array]:
 
 
 def _kick(v: wp.array, vdot: wp.array, h: float) -> None:
-    wp.launch(kernels.advance, dim=v.size, inputs=[vdot, v.dtype(h)], outputs=[v], device=v.device)
+    typed_launch(kernels.advance, dim=v.size, inputs=[vdot, v.dtype(h)], outputs=[v], device=v.device)
 
 
 def _drift(x: wp.array, v: wp.array, h: float) -> None:
-    wp.launch(kernels.advance, dim=x.size, inputs=[v, x.dtype(h)], outputs=[x], device=x.device)
+    typed_launch(kernels.advance, dim=x.size, inputs=[v, x.dtype(h)], outputs=[x], device=x.device)
 
 
 class _Symplectic(Solver):
@@ -47,7 +48,7 @@ class SymplecticEuler(_Symplectic):
         system.get_state(y)
         d = system.deriv_eval(y, system.time)
         x, v = _halves(y)
-        wp.launch(kernels.kick_drift, dim=v.size, inputs=[_halves(d)[1], y.dtype(dt)], outputs=[x, v], device=y.device)
+        typed_launch(kernels.kick_drift, dim=v.size, inputs=[_halves(d)[1], y.dtype(dt)], outputs=[x, v], device=y.device)
         system.set_state(y)
 
     def fused_step(self, stepper):

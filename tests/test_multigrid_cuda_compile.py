@@ -68,10 +68,14 @@ def _gpu_kernels() -> list:
 def test_every_multigrid_kernel_compiles_for_sm90(tmp_path):
     failures, kernels = [], _gpu_kernels()
     assert any(block for _, block in kernels) and len(kernels) > 30
+    compiled = set()
     for k, block_dim in kernels:
         if block_dim is not None:
             assert k.func.__module__ == multigrid_rows.__name__
             k.module.options["block_dim"] = block_dim
+        if (k.module, block_dim) in compiled:  # (kernels made together share a module)
+            continue
+        compiled.add((k.module, block_dim))
         try:
             wp.compile_aot_module(k.module, arch=90, module_dir=tmp_path / k.key, use_ptx=True)
         except Exception as e:  # noqa: BLE001 (every kernel's error is reported, not the first's)

@@ -120,7 +120,8 @@ class FaceGrid:
     cells of width 1 / inv_cell [m] from ``lower`` that lists, in each cell, every face (but slivers, which
     Warp's queries skip too) within ``band`` [m] of a point of it: cell c's faces are
     ``faces[start[b]:start[b + 1]]``, b = c's linear index mod ``buckets`` (cells sharing a bucket share its
-    list). Built by ``particledyn.shapes.face_grid``."""
+    list). Built by ``particledyn.shapes.face_grid``. For a closed mesh, ``normals`` holds face f's angle-weighted
+    pseudo-normals (Baerentzen and Aanaes) at 6f .. 6f + 5: its corners a, b, c, then its edges ab, bc, ca."""
 
     mesh: wp.uint64
     tri: wp.array(dtype=wp.vec3f)  # face f's box (lower, upper corner) at 5f, 5f + 1, its corners at 5f + 2 .. 5f + 4
@@ -131,6 +132,7 @@ class FaceGrid:
     dims: wp.vec3i
     buckets: wp.int32
     band: wp.float32
+    normals: wp.array(dtype=wp.vec3f)
 
 
 # --- the BVH's queries (the rare paths), out of line: one copy each for the four inlined distance calls ---
@@ -200,12 +202,10 @@ def triangle_closest(a: wp.vec3f, b: wp.vec3f, c: wp.vec3f, p: wp.vec3f):
     return one - v - w, v
 
 
-# the closest face strictly within reach of p: (found, face, u, v). reach <= band: among the faces listed in p's
-# cell (every face within band of p is; outside the grid none is); farther: the BVH (wp.mesh_query_point_no_sign)
+# the closest face strictly within reach <= band of p: (found, face, u, v), among the faces listed in p's cell
+# (every face within band of p is; outside the grid none is)
 @wp.func
-def closest_face(g: FaceGrid, p: wp.vec3f, reach: wp.float32):
-    if reach > g.band:
-        return bvh_closest(g.mesh, p, reach)
+def grid_closest(g: FaceGrid, p: wp.vec3f, reach: wp.float32):
     cell = (p - g.lower) * g.inv_cell
     zero = wp.float32(0.0)
     inside = cell[0] >= zero and cell[1] >= zero and cell[2] >= zero and cell[0] < wp.float32(g.dims[0]) \
@@ -240,6 +240,15 @@ def closest_face(g: FaceGrid, p: wp.vec3f, reach: wp.float32):
     return face >= 0, face, wp.float32(1.0) - v - w, v
 
 
+# the closest face strictly within reach of p: (found, face, u, v). reach <= band: the grid's (grid_closest);
+# farther: the BVH (wp.mesh_query_point_no_sign)
+@wp.func
+def closest_face(g: FaceGrid, p: wp.vec3f, reach: wp.float32):
+    if reach > g.band:
+        return bvh_closest(g.mesh, p, reach)
+    return grid_closest(g, p, reach)
+
+
 # triangle mesh: d = sign |p - closest| - thickness; the sign from the face's normal where the closest point is
 # inside a face, else by winding number (robust where faces meet, and for meshes that are not watertight);
 # farther than `reach`: d = reach (nothing near)
@@ -267,6 +276,125 @@ def mesh_sdf(size: Any, radius: Any, mesh: FaceGrid, p: Any, reach: Any):
     if dist > type(radius)(0.0):
         return sign * dist - radius, r * (sign / dist)
     return -radius, face_n
+
+
+# closed triangle mesh (every edge shared by two faces, wound opposite ways), from the grid alone (no BVH in the
+# kernel: its traversals' registers): d = sign |p - closest| - thickness, the sign from the angle-weighted
+# pseudo-normal of the closest point's face, edge or corner (exact for a closed mesh); nothing within
+# q = min(reach + thickness, band): d = q - thickness (a lower bound on the distance)
+@wp.func
+def closed_mesh_sdf(size: Any, radius: Any, mesh: FaceGrid, p: Any, reach: Any):
+    up = type(p)(type(radius)(0.0), type(radius)(1.0), type(radius)(0.0))
+    pf = wp.vec3f(p)
+    q = wp.min(wp.float32(reach + radius), mesh.band)
+    found, face, u, v = grid_closest(mesh, pf, q)
+    if not found:
+        return type(radius)(q) - radius, up
+    a = mesh.tri[5 * face + 2]
+    b = mesh.tri[5 * face + 3]
+    c = mesh.tri[5 * face + 4]
+    w = wp.float32(1.0) - u - v
+    closest = type(p)(a * u + b * v + c * w)
+    face_n = wp.normalize(wp.cross(b - a, c - a))
+    r = p - closest
+    dist = wp.length(r)
+    inner = wp.float32(1.0e-4)
+    pseudo = face_n
+    if u <= inner or v <= inner or w <= inner:  # an edge or a corner: its pseudo-normal
+        slot = int(5)  # edge ca (v = 0)
+        if v <= inner and w <= inner:
+            slot = int(0)  # corner a (u = 1)
+        elif u <= inner and w <= inner:
+            slot = int(1)  # corner b
+        elif u <= inner and v <= inner:
+            slot = int(2)  # corner c
+        elif w <= inner:
+            slot = int(3)  # edge ab
+        elif u <= inner:
+            slot = int(4)  # edge bc
+        pseudo = mesh.normals[6 * face + slot]
+    sign = type(radius)(1.0)
+    if wp.dot(r, type(p)(pseudo)) < type(radius)(0.0):
+        sign = -sign
+    if dist > type(radius)(0.0):
+        return sign * dist - radius, r * (sign / dist)
+    return -radius, type(p)(face_n)
+
+
+# the ray p0 + s u (|u| = 1) against triangle (a, b, c) from either side (Moeller-Trumbore, the edges' rounding
+# covered by a margin of 1e-6 in the barycentrics): s, or -1 for a miss
+@wp.func
+def ray_triangle(a: wp.vec3f, b: wp.vec3f, c: wp.vec3f, p0: wp.vec3f, u: wp.vec3f):
+    miss = wp.float32(-1.0)
+    margin = wp.float32(1.0e-6)
+    e1 = b - a
+    e2 = c - a
+    pv = wp.cross(u, e2)
+    det = wp.dot(e1, pv)
+    if det == wp.float32(0.0):
+        return miss
+    inv = wp.float32(1.0) / det
+    tv = p0 - a
+    bu = wp.dot(tv, pv) * inv
+    if bu < -margin or bu > wp.float32(1.0) + margin:
+        return miss
+    qv = wp.cross(tv, e1)
+    bv = wp.dot(u, qv) * inv
+    if bv < -margin or bu + bv > wp.float32(1.0) + margin:
+        return miss
+    return wp.dot(e2, qv) * inv
+
+
+# the first face the segment p0 + s u (|u| = 1), 0 <= s < length, meets: (hit, s, face normal). Points along the
+# segment (within the grid's box) 1.98 band apart: every point of it is within band of one, so a face it meets is
+# listed in that one's cell; the cells' faces tested in turn (a cell once while the points stay in it), done once
+# the nearest hit so far is within half a spacing beyond the last point (no nearer hit is left). Few registers
+# held (a point, not a walk's nine cell counters): it is inlined beside the rest of the step
+@wp.func
+def grid_ray(g: FaceGrid, p0: wp.vec3f, u: wp.vec3f, length: wp.float32):
+    zero = wp.float32(0.0)
+    # the segment clipped to the grid's box
+    s0 = zero
+    s1 = length
+    for k in range(3):
+        lo = g.lower[k]
+        hi = g.lower[k] + wp.float32(g.dims[k]) / g.inv_cell
+        if u[k] != zero:
+            sa = (lo - p0[k]) / u[k]
+            sb = (hi - p0[k]) / u[k]
+            s0 = wp.max(s0, wp.min(sa, sb))
+            s1 = wp.min(s1, wp.max(sa, sb))
+        elif p0[k] < lo or p0[k] > hi:
+            s1 = wp.float32(-1.0)
+    normal = wp.vec3f()
+    best = length
+    hit = bool(False)
+    if not (s0 <= s1):  # (a NaN too)
+        return hit, best, normal
+    spacing = wp.float32(1.98) * g.band
+    last = int(-1)
+    for it in range(int((s1 - s0) / spacing) + 2):
+        at = wp.min(s0 + wp.float32(it) * spacing, s1)
+        cell = (p0 + at * u - g.lower) * g.inv_cell
+        ix = wp.clamp(int(cell[0]), 0, g.dims[0] - 1)
+        iy = wp.clamp(int(cell[1]), 0, g.dims[1] - 1)
+        iz = wp.clamp(int(cell[2]), 0, g.dims[2] - 1)
+        bucket = ((iz * g.dims[1] + iy) * g.dims[0] + ix) % g.buckets
+        if bucket != last:
+            last = bucket
+            for k in range(g.start[bucket], g.start[bucket + 1]):
+                f = g.faces[k]
+                a = g.tri[5 * f + 2]
+                b = g.tri[5 * f + 3]
+                c = g.tri[5 * f + 4]
+                s = ray_triangle(a, b, c, p0, u)
+                if s >= zero and s < best:
+                    best = s
+                    hit = True
+                    normal = wp.cross(b - a, c - a)
+        if hit and best <= at + wp.float32(0.5) * spacing:
+            break
+    return hit, best, normal
 
 
 # --- the surface falling away under a particle sliding at w_t (tangential): kappa |w_t|^2 [m/s^2] -------
@@ -400,12 +528,26 @@ def mesh_entry(size: Any, radius: Any, mesh: Any, p0: Any, u: Any, length: Any, 
     return int(1), at + radius * n, n
 
 
+# a closed mesh: the first triangle the segment crosses, found by walking the grid (no BVH); as mesh_entry
+@wp.func
+def closed_mesh_entry(size: Any, radius: Any, mesh: Any, p0: Any, u: Any, length: Any, eps: Any):
+    hit, s, normal = grid_ray(mesh, wp.vec3f(p0), wp.vec3f(u), wp.float32(length + radius))
+    if not hit:
+        return int(0), p0, u
+    n = wp.normalize(type(p0)(normal))
+    if wp.dot(n, u) > type(radius)(0.0):
+        n = -n
+    at = p0 + type(radius)(s) * u
+    return int(1), at + radius * n, n
+
+
 # --- the shape's physics, made per shape kind --------------------------------------------------------
 
-_SDF = {"sphere": sphere_sdf, "box": box_sdf, "capsule": capsule_sdf, "mesh": mesh_sdf}
-_ENTRY = {"sphere": sphere_entry, "box": box_entry, "capsule": capsule_entry, "mesh": mesh_entry}
+_SDF = {"sphere": sphere_sdf, "box": box_sdf, "capsule": capsule_sdf, "mesh": mesh_sdf, "closed-mesh": closed_mesh_sdf}
+_ENTRY = {"sphere": sphere_entry, "box": box_entry, "capsule": capsule_entry, "mesh": mesh_entry,
+          "closed-mesh": closed_mesh_entry}
 _BEND = {"sphere": sphere_bend, "capsule": capsule_bend}
-_CONVEX = {"sphere": True, "box": True, "capsule": True, "mesh": False, "sdf": False}
+_CONVEX = {"sphere": True, "box": True, "capsule": True, "mesh": False, "closed-mesh": False, "sdf": False}
 
 _made: dict = {}
 _structs: dict = {}
@@ -430,7 +572,8 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
     """The ``contact`` and ``respond`` terms of a shape kind and their reference kernels.
 
     Args:
-        kind: "sphere", "box", "capsule", "mesh" or "sdf".
+        kind: "sphere", "box", "capsule", "mesh" (by the BVH beyond the grid's band, the winding number's sign at
+            edges and corners), "closed-mesh" (a closed mesh: the grid alone, pseudo-normals' signs) or "sdf".
         moving: Whether the shape moves (rigidly: constant velocity and angular velocity about its
             center, or ``motion``): its pose is taken at the time ``t`` the terms are given.
         motion: A user ``@wp.func (t) -> (offset [m], velocity [m/s])`` of the center, or None.

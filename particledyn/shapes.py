@@ -239,6 +239,12 @@ class MeshCollider(Shape):
         from .meshes import check_mesh, triangles
         vertices, faces = check_mesh(vertices, faces, self.label, isolated=False, manifold=False)
         self.vertices, self.faces = vertices, triangles(faces).astype(np.int32)  # quads split in two
+        #: Every edge shared by exactly two faces wound opposite ways: the fused kernels then query the face grid
+        #: alone (signs from pseudo-normals, the swept ray through the grid's cells), no BVH.
+        self.closed = closed_mesh(self.faces)
+
+    def _funcs(self):
+        return kernels.make_terms("closed-mesh" if self.closed else "mesh", False, None)
 
     def _bind(self, system) -> None:
         super()._bind(system)
@@ -267,6 +273,8 @@ class MeshCollider(Shape):
         g.dims = wp.vec3i(*dims)
         g.buckets = wp.int32(buckets)
         g.band = wp.float32(band)
+        g.normals = wp.array(pseudo_normals(tri, self.faces) if self.closed else np.zeros((0, 3), np.float32),
+                             dtype=wp.vec3f, device=dev)
         self._grid = g
 
     def _mesh_param(self):
@@ -367,6 +375,52 @@ def face_grid(tri: np.ndarray, band: float):
     start = np.zeros(buckets + 1, dtype=np.int64)
     np.cumsum(np.bincount(bucket, minlength=buckets), out=start[1:])
     return lower, cell, tuple(int(d) for d in dims), buckets, start.astype(np.int32), face[order].astype(np.int32)
+
+
+def closed_mesh(faces: np.ndarray) -> bool:
+    """Whether triangles ``faces`` [F, 3] close a surface: each directed edge once, and its reverse once (every
+    edge shared by exactly two faces wound opposite ways)."""
+    f = np.asarray(faces, dtype=np.int64)
+    directed = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+    n = int(f.max()) + 1 if len(f) else 1
+    key = directed[:, 0] * n + directed[:, 1]
+    reverse = directed[:, 1] * n + directed[:, 0]
+    unique = np.unique(key)
+    return bool(len(unique) == len(key) and np.isin(reverse, unique).all())
+
+
+def pseudo_normals(tri: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Angle-weighted pseudo-normals (Baerentzen and Aanaes) of a closed mesh, six a face: its corners' (the
+    sum over the faces at the corner of angle times unit normal), then its edges' ab, bc, ca (the sum of the
+    two faces' unit normals); float32 [6 F, 3]. The sign of (p - closest) . pseudo-normal tells inside from
+    outside wherever the closest point of a closed mesh lies.
+
+    Args:
+        tri: The faces' corners [F, 3, 3] [m]. faces: Vertex indices [F, 3] (a closed mesh).
+    """
+    t = np.asarray(tri, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    cross = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
+    area2 = np.linalg.norm(cross, axis=1, keepdims=True)
+    unit = np.divide(cross, area2, out=np.zeros_like(cross), where=area2 > 0.0)
+    angle = np.empty((len(f), 3))
+    for k in range(3):  # (the three corners of every face at once)
+        e1 = t[:, (k + 1) % 3] - t[:, k]
+        e2 = t[:, (k + 2) % 3] - t[:, k]
+        cos = np.einsum("ij,ij->i", e1, e2) / np.maximum(np.linalg.norm(e1, axis=1) * np.linalg.norm(e2, axis=1),
+                                                          1e-300)
+        angle[:, k] = np.arccos(np.clip(cos, -1.0, 1.0))
+    vertex = np.zeros((int(f.max()) + 1, 3))
+    np.add.at(vertex, f.reshape(-1), (angle[:, :, None] * unit[:, None, :]).reshape(-1, 3))
+    n = len(vertex)
+    directed = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])  # edge e of face i at e * F + i
+    undirected = np.sort(directed, axis=1)
+    _, edge, = np.unique(undirected[:, 0] * n + undirected[:, 1], return_inverse=True)
+    edge_sum = np.zeros((edge.max() + 1, 3))
+    np.add.at(edge_sum, edge, np.tile(unit, (3, 1)))
+    edges = edge_sum[edge].reshape(3, len(f), 3).transpose(1, 0, 2)  # [F, 3 (ab, bc, ca), 3]
+    out = np.concatenate([vertex[f], edges], axis=1)  # [F, 6, 3]
+    return out.reshape(-1, 3).astype(np.float32)
 
 
 _WRAPPERS: dict = {}

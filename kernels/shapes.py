@@ -133,6 +133,7 @@ class FaceGrid:
     buckets: wp.int32
     band: wp.float32
     normals: wp.array(dtype=wp.vec3f)
+    boxes: wp.array(dtype=wp.vec3f)  # the box (lower, upper corner) of the face at faces[k]: at 2k, 2k + 1
 
 
 # --- the BVH's queries (the rare paths), out of line: one copy each for the four inlined distance calls ---
@@ -219,12 +220,13 @@ def grid_closest(g: FaceGrid, p: wp.vec3f, reach: wp.float32):
     v = zero
     w = zero
     for k in range(g.start[bucket], g.start[bucket + 1]):
-        f = g.faces[k]
-        # the face's box first: farther than the closest face so far, the face is too
-        lo = g.tri[5 * f]
-        hi = g.tri[5 * f + 1]
+        # the face's box first (held in the list's order: no load waits on the face's index): farther than the
+        # closest face so far, the face is too
+        lo = g.boxes[2 * k]
+        hi = g.boxes[2 * k + 1]
         gap = wp.max(wp.max(lo - p, p - hi), wp.vec3f())
         if wp.dot(gap, gap) < best:
+            f = g.faces[k]
             a = g.tri[5 * f + 2]
             b = g.tri[5 * f + 3]
             c = g.tri[5 * f + 4]

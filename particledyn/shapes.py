@@ -273,6 +273,7 @@ class MeshCollider(Shape):
         g.dims = wp.vec3i(*dims)
         g.buckets = wp.int32(buckets)
         g.band = wp.float32(band)
+        g.boxes = wp.array(listed_boxes(tri, faces), dtype=wp.vec3f, device=dev)
         g.normals = wp.array(pseudo_normals(tri, self.faces) if self.closed else np.zeros((0, 3), np.float32),
                              dtype=wp.vec3f, device=dev)
         self._grid = g
@@ -311,13 +312,16 @@ _GRID_PAIRS_PER_FACE = 64
 _GRID_PAIRS_MIN = 1 << 20
 #: A bucket a cell while the cells are at most this many times the pairs (plus the constant); else hashed.
 _GRID_CELLS_PER_PAIR = 4
+#: The face grid's band and (first) cell width in mean edge lengths.
+_GRID_BAND_EDGES = 0.25
+_GRID_CELL_EDGES = 0.5
 
 
 def face_grid_band(tri: np.ndarray) -> float:
     """The face grid's band for triangles ``tri`` [F, 3, 3] [m]: a quarter of their mean edge length (a query within
     it, a particle's step plus the contact distance, is the grid's; a longer one the BVH's)."""
     edges = np.linalg.norm(tri[:, [1, 2, 0]].astype(np.float64) - tri.astype(np.float64), axis=2)
-    return float(np.float32(0.25 * edges.mean()))
+    return float(np.float32(_GRID_BAND_EDGES * edges.mean()))
 
 
 def face_grid(tri: np.ndarray, band: float):
@@ -347,7 +351,7 @@ def face_grid(tri: np.ndarray, band: float):
     lower = (lo.min(axis=0) - band32).astype(np.float32)  # the grid's corner a band beyond the boxes
     extent = hi.max(axis=0).astype(np.float64) + float(band32) - lower
     edges = np.linalg.norm(tri[:, [1, 2, 0]].astype(np.float64) - tri.astype(np.float64), axis=2)
-    cell = max(0.5 * float(edges.mean()), 1e-30)
+    cell = max(_GRID_CELL_EDGES * float(edges.mean()), 1e-30)
     budget = _GRID_PAIRS_PER_FACE * len(tri) + _GRID_PAIRS_MIN
     while True:
         inv = np.float32(1.0 / cell)
@@ -375,6 +379,17 @@ def face_grid(tri: np.ndarray, band: float):
     start = np.zeros(buckets + 1, dtype=np.int64)
     np.cumsum(np.bincount(bucket, minlength=buckets), out=start[1:])
     return lower, cell, tuple(int(d) for d in dims), buckets, start.astype(np.int32), face[order].astype(np.int32)
+
+
+def listed_boxes(tri: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """The boxes of the faces a face grid lists, in the lists' order: float32 [2 len(faces), 3] (face
+    ``faces[k]``'s lower corner at 2k, its upper at 2k + 1), so a query reads them side by side.
+
+    Args:
+        tri: Triangles' corners [F, 3, 3] (float32 values) [m]. faces: The grid's lists (``face_grid``'s last).
+    """
+    t = np.asarray(tri, dtype=np.float32)[np.asarray(faces, dtype=np.int64)]
+    return np.stack([t.min(axis=1), t.max(axis=1)], axis=1).reshape(-1, 3)
 
 
 def closed_mesh(faces: np.ndarray) -> bool:

@@ -313,12 +313,12 @@ _GRID_PAIRS_MIN = 1 << 20
 #: A bucket a cell while the cells are at most this many times the pairs (plus the constant); else hashed.
 _GRID_CELLS_PER_PAIR = 4
 #: The face grid's band and (first) cell width in mean edge lengths.
-_GRID_BAND_EDGES = 0.25
-_GRID_CELL_EDGES = 0.5
+_GRID_BAND_EDGES = 0.125
+_GRID_CELL_EDGES = 0.25
 
 
 def face_grid_band(tri: np.ndarray) -> float:
-    """The face grid's band for triangles ``tri`` [F, 3, 3] [m]: a quarter of their mean edge length (a query within
+    """The face grid's band for triangles ``tri`` [F, 3, 3] [m]: an eighth of their mean edge length (a query within
     it, a particle's step plus the contact distance, is the grid's; a longer one the BVH's)."""
     edges = np.linalg.norm(tri[:, [1, 2, 0]].astype(np.float64) - tri.astype(np.float64), axis=2)
     return float(np.float32(_GRID_BAND_EDGES * edges.mean()))
@@ -327,7 +327,7 @@ def face_grid_band(tri: np.ndarray) -> float:
 def face_grid(tri: np.ndarray, band: float):
     """A grid listing, in each cell, every face (but slivers) within ``band`` [m] of a point of the cell.
 
-    Cells of width ``cell`` (half the mean edge length, grown until the face-cell pairs fit a budget) cover the
+    Cells of width ``cell`` (a quarter of the mean edge length, grown until the face-cell pairs fit a budget) cover the
     triangles' bounding box grown by ``band``; a face is listed in every cell that its bounding box grown by
     ``band`` overlaps (any point within ``band`` of the face lies in that grown box, so its cell lists the
     face). Cells are numbered ``(iz * ny + iy) * nx + ix`` and listed by bucket ``number % buckets``: one

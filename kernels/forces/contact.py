@@ -287,7 +287,9 @@ def gather_sorted(
 
 
 # partners_i = the j != i, not excluded, with |x_i - x_j| < cutoff, found in the 27 cells around x_i, their
-# positions read in cell order (count_i = how many; -1 when more than capacity: the term then walks the cells)
+# positions read in cell order (count_i = how many; -1 when more than capacity: the term then walks the cells).
+# Thread k takes the k-th particle in cell order (i = sorted_ids[k]): a warp's particles share their cells, so
+# it reads few distinct cells' ranges and candidates (each list is the same, in the same order, as by index)
 @wp.kernel
 def gather_partners(
     # Model:
@@ -302,13 +304,13 @@ def gather_partners(
     sorted_ids: wp.array(dtype=wp.int32),
     # State in (x_sorted[k] = x[sorted_ids[k]]):
     x_sorted: wp.array(dtype=Any),
-    x: wp.array(dtype=Any),
     # out:
     partners_out: wp.array(dtype=wp.int32),
     count_out: wp.array(dtype=wp.int32),
 ):
-    i = wp.tid()
-    xi = x[i]
+    t = wp.tid()
+    i = sorted_ids[t]
+    xi = x_sorted[t]
     home = home_cell(xi, inv_width)
     sx = axis_span(dims[0])
     sy = axis_span(dims[1])

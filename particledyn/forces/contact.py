@@ -233,7 +233,7 @@ class SelfContact(Force):
         mark("cells")
         wp.launch(kernels.gather_partners, dim=n,
                   inputs=[width, inv_width, self._dims, self.capacity, offsets, excl, self._cell_start,
-                          self._cell_end, self._ids, self._x_sorted, x],
+                          self._cell_end, self._ids, self._x_sorted],
                   outputs=[self._partners, self._partner_count], device=dev)
         mark("partners")
         wp.launch(kernels.remember_build, dim=n, inputs=[x], outputs=[self._x_ref, self._flag, self._shift,

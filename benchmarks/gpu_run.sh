@@ -22,7 +22,9 @@
 # warp a coarse row) and translations; stiffmixed: the rigid modes' motion at 1024 with the refresh
 # in float64 (the default), with a warp a coarse row, and with float32 products (the stall); neither
 # in the default set), run1024 (the main job at
-# 1024 x 1024), contact (each collider's cost, Newton's contact beside), selfcontact, stiffpeer
+# 1024 x 1024), contact (each collider's cost, Newton's contact beside), selfcontact, meshcontact (the
+# mesh collider at 1024 x 1024, uncapped and capped at 80 and 64 registers, Newton's beside), selfcontact1024
+# (self-contact at 1024 x 1024 after the free half fell 600 steps), stiffpeer
 # (the hanging cloth's time to 2 s against Newton's VBD).
 set -uo pipefail
 repo=$(cd "$(dirname "$0")/.." && pwd)
@@ -76,8 +78,12 @@ run_part() {
     run1024) part run1024 240 python3 -m particledyn run hanging-cloth --size 1024 --device cuda:0 ;;
     contact) part contact 150 python3 benchmarks/contact_cost.py --device cuda:0 --sizes 256,1024 --newton ;;
     selfcontact) part selfcontact 120 python3 benchmarks/self_contact_cost.py --device cuda:0 --sizes 256,1024 ;;
+    meshcontact) part meshcontact 150 python3 benchmarks/contact_cost.py --device cuda:0 --sizes 1024 --newton \
+             --colliders none,mesh,mesh-80r,mesh-64r ;;
+    selfcontact1024) part selfcontact1024 120 python3 benchmarks/self_contact_cost.py --device cuda:0 --sizes 1024 \
+             --settle 600 ;;
     stiffpeer) part stiffpeer 360 python3 benchmarks/stiff_peer.py --device cuda:0 --sizes 256,512,1024 ;;
-    *) echo "== $1: no such part (peer, tests, alltests, bench, implicit, run64, batch, batchcuda, batchtune, batchpeer, stiff, stiffjacobi, stiffprofile, stiffmixed, run1024, contact, selfcontact, stiffpeer)" ;;
+    *) echo "== $1: no such part (peer, tests, alltests, bench, implicit, run64, batch, batchcuda, batchtune, batchpeer, stiff, stiffjacobi, stiffprofile, stiffmixed, run1024, contact, selfcontact, meshcontact, selfcontact1024, stiffpeer)" ;;
   esac
 }
 parts=("$@")

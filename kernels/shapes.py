@@ -368,11 +368,10 @@ def grid_ray(g: FaceGrid, p0: wp.vec3f, u: wp.vec3f, length: wp.float32):
             s1 = wp.min(s1, wp.max(sa, sb))
         elif p0[k] < lo or p0[k] > hi:
             s1 = wp.float32(-1.0)
-    normal = wp.vec3f()
     best = length
-    hit = bool(False)
+    face = int(-1)
     if not (s0 <= s1):  # (a NaN too)
-        return hit, best, normal
+        return False, best, wp.vec3f()
     spacing = wp.float32(1.98) * g.band
     last = int(-1)
     for it in range(int((s1 - s0) / spacing) + 2):
@@ -392,11 +391,13 @@ def grid_ray(g: FaceGrid, p0: wp.vec3f, u: wp.vec3f, length: wp.float32):
                 s = ray_triangle(a, b, c, p0, u)
                 if s >= zero and s < best:
                     best = s
-                    hit = True
-                    normal = wp.cross(b - a, c - a)
-        if hit and best <= at + wp.float32(0.5) * spacing:
+                    face = f
+        if face >= 0 and best <= at + wp.float32(0.5) * spacing:
             break
-    return hit, best, normal
+    if face < 0:
+        return False, best, wp.vec3f()
+    a = g.tri[5 * face + 2]  # (the face's normal once, after the walk: fewer registers held through it)
+    return True, best, wp.cross(g.tri[5 * face + 3] - a, g.tri[5 * face + 4] - a)
 
 
 # --- the surface falling away under a particle sliding at w_t (tangential): kappa |w_t|^2 [m/s^2] -------

@@ -595,6 +595,7 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
     shape_sdf = _SDF.get(kind, sphere_sdf)
     shape_entry = _ENTRY.get(kind, sphere_entry)
     shape_bend = _BEND.get(kind, flat_bend)
+    curved = kind in _BEND
     with_motion = motion is not None
 
     # the shape's center and velocity at time t
@@ -765,10 +766,11 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
         # a curved surface falls away under a sliding particle: its normal acceleration relative to the tangent
         # plane is a.n + kappa |w_t|^2 (it leaves a sphere where v^2 / r exceeds the normal push)
         # (for a particle sliding on it: in the contact band, pushed in and about to rest, not one that bounces)
-        a_n = wp.dot(a, plane_n)
-        w_n = wp.dot(w1, plane_n)
-        if found == 0 and a_n < zero and wp.abs(w_n) < eps_v - a_n * dt:
-            a = a + shape_bend(size, radius, plane_p, w1 - w_n * plane_n) * plane_n
+        if wp.static(curved):  # (flat faces: kappa = 0, nothing to add)
+            a_n = wp.dot(a, plane_n)
+            w_n = wp.dot(w1, plane_n)
+            if found == 0 and a_n < zero and wp.abs(w_n) < eps_v - a_n * dt:
+                a = a + shape_bend(size, radius, plane_p, w1 - w_n * plane_n) * plane_n
         p, w = respond_to_plane(p1, w1, p0, w0, a, plane_p, plane_n, restitution, friction, eps, eps_v, dt)
         if wp.static(not convex) and (found == 1 or d1 < -eps):  # non-convex: still inside after it -> onto it
             d2 = zero

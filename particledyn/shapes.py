@@ -240,6 +240,12 @@ class MeshCollider(Shape):
         from .meshes import check_mesh, triangles
         vertices, faces = check_mesh(vertices, faces, self.label, isolated=False, manifold=False)
         self.vertices, self.faces = vertices, triangles(faces).astype(np.int32)  # quads split in two
+        #: Every edge shared by exactly two faces wound opposite ways: the fused kernels then query the face grid
+        #: alone (signs from pseudo-normals, the swept ray through the grid's cells), no BVH.
+        self.closed = closed_mesh(self.faces)
+
+    def _funcs(self):
+        return kernels.make_terms("closed-mesh" if self.closed else "mesh", False, None)
 
     def _bind(self, system) -> None:
         super()._bind(system)
@@ -268,6 +274,9 @@ class MeshCollider(Shape):
         g.dims = wp.vec3i(*dims)
         g.buckets = wp.int32(buckets)
         g.band = wp.float32(band)
+        g.boxes = wp.array(listed_boxes(tri, faces), dtype=wp.vec3f, device=dev)
+        g.normals = wp.array(pseudo_normals(tri, self.faces) if self.closed else np.zeros((0, 3), np.float32),
+                             dtype=wp.vec3f, device=dev)
         self._grid = g
 
     def _mesh_param(self):
@@ -304,19 +313,22 @@ _GRID_PAIRS_PER_FACE = 64
 _GRID_PAIRS_MIN = 1 << 20
 #: A bucket a cell while the cells are at most this many times the pairs (plus the constant); else hashed.
 _GRID_CELLS_PER_PAIR = 4
+#: The face grid's band and (first) cell width in mean edge lengths.
+_GRID_BAND_EDGES = 0.125
+_GRID_CELL_EDGES = 0.25
 
 
 def face_grid_band(tri: np.ndarray) -> float:
-    """The face grid's band for triangles ``tri`` [F, 3, 3] [m]: a quarter of their mean edge length (a query within
+    """The face grid's band for triangles ``tri`` [F, 3, 3] [m]: an eighth of their mean edge length (a query within
     it, a particle's step plus the contact distance, is the grid's; a longer one the BVH's)."""
     edges = np.linalg.norm(tri[:, [1, 2, 0]].astype(np.float64) - tri.astype(np.float64), axis=2)
-    return float(np.float32(0.25 * edges.mean()))
+    return float(np.float32(_GRID_BAND_EDGES * edges.mean()))
 
 
 def face_grid(tri: np.ndarray, band: float):
     """A grid listing, in each cell, every face (but slivers) within ``band`` [m] of a point of the cell.
 
-    Cells of width ``cell`` (half the mean edge length, grown until the face-cell pairs fit a budget) cover the
+    Cells of width ``cell`` (a quarter of the mean edge length, grown until the face-cell pairs fit a budget) cover the
     triangles' bounding box grown by ``band``; a face is listed in every cell that its bounding box grown by
     ``band`` overlaps (any point within ``band`` of the face lies in that grown box, so its cell lists the
     face). Cells are numbered ``(iz * ny + iy) * nx + ix`` and listed by bucket ``number % buckets``: one
@@ -340,7 +352,7 @@ def face_grid(tri: np.ndarray, band: float):
     lower = (lo.min(axis=0) - band32).astype(np.float32)  # the grid's corner a band beyond the boxes
     extent = hi.max(axis=0).astype(np.float64) + float(band32) - lower
     edges = np.linalg.norm(tri[:, [1, 2, 0]].astype(np.float64) - tri.astype(np.float64), axis=2)
-    cell = max(0.5 * float(edges.mean()), 1e-30)
+    cell = max(_GRID_CELL_EDGES * float(edges.mean()), 1e-30)
     budget = _GRID_PAIRS_PER_FACE * len(tri) + _GRID_PAIRS_MIN
     while True:
         inv = np.float32(1.0 / cell)
@@ -368,6 +380,63 @@ def face_grid(tri: np.ndarray, band: float):
     start = np.zeros(buckets + 1, dtype=np.int64)
     np.cumsum(np.bincount(bucket, minlength=buckets), out=start[1:])
     return lower, cell, tuple(int(d) for d in dims), buckets, start.astype(np.int32), face[order].astype(np.int32)
+
+
+def listed_boxes(tri: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """The boxes of the faces a face grid lists, in the lists' order: float32 [2 len(faces), 3] (face
+    ``faces[k]``'s lower corner at 2k, its upper at 2k + 1), so a query reads them side by side.
+
+    Args:
+        tri: Triangles' corners [F, 3, 3] (float32 values) [m]. faces: The grid's lists (``face_grid``'s last).
+    """
+    t = np.asarray(tri, dtype=np.float32)[np.asarray(faces, dtype=np.int64)]
+    return np.stack([t.min(axis=1), t.max(axis=1)], axis=1).reshape(-1, 3)
+
+
+def closed_mesh(faces: np.ndarray) -> bool:
+    """Whether triangles ``faces`` [F, 3] close a surface: each directed edge once, and its reverse once (every
+    edge shared by exactly two faces wound opposite ways)."""
+    f = np.asarray(faces, dtype=np.int64)
+    directed = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+    n = int(f.max()) + 1 if len(f) else 1
+    key = directed[:, 0] * n + directed[:, 1]
+    reverse = directed[:, 1] * n + directed[:, 0]
+    unique = np.unique(key)
+    return bool(len(unique) == len(key) and np.isin(reverse, unique).all())
+
+
+def pseudo_normals(tri: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Angle-weighted pseudo-normals (Baerentzen and Aanaes) of a closed mesh, six a face: its corners' (the
+    sum over the faces at the corner of angle times unit normal), then its edges' ab, bc, ca (the sum of the
+    two faces' unit normals); float32 [6 F, 3]. The sign of (p - closest) . pseudo-normal tells inside from
+    outside wherever the closest point of a closed mesh lies.
+
+    Args:
+        tri: The faces' corners [F, 3, 3] [m]. faces: Vertex indices [F, 3] (a closed mesh).
+    """
+    t = np.asarray(tri, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    cross = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
+    area2 = np.linalg.norm(cross, axis=1, keepdims=True)
+    unit = np.divide(cross, area2, out=np.zeros_like(cross), where=area2 > 0.0)
+    angle = np.empty((len(f), 3))
+    for k in range(3):  # (the three corners of every face at once)
+        e1 = t[:, (k + 1) % 3] - t[:, k]
+        e2 = t[:, (k + 2) % 3] - t[:, k]
+        cos = np.einsum("ij,ij->i", e1, e2) / np.maximum(np.linalg.norm(e1, axis=1) * np.linalg.norm(e2, axis=1),
+                                                          1e-300)
+        angle[:, k] = np.arccos(np.clip(cos, -1.0, 1.0))
+    vertex = np.zeros((int(f.max()) + 1, 3))
+    np.add.at(vertex, f.reshape(-1), (angle[:, :, None] * unit[:, None, :]).reshape(-1, 3))
+    n = len(vertex)
+    directed = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])  # edge e of face i at e * F + i
+    undirected = np.sort(directed, axis=1)
+    _, edge, = np.unique(undirected[:, 0] * n + undirected[:, 1], return_inverse=True)
+    edge_sum = np.zeros((edge.max() + 1, 3))
+    np.add.at(edge_sum, edge, np.tile(unit, (3, 1)))
+    edges = edge_sum[edge].reshape(3, len(f), 3).transpose(1, 0, 2)  # [F, 3 (ab, bc, ca), 3]
+    out = np.concatenate([vertex[f], edges], axis=1)  # [F, 6, 3]
+    return out.reshape(-1, 3).astype(np.float32)
 
 
 _WRAPPERS: dict = {}

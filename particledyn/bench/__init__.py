@@ -95,7 +95,7 @@ def _csv_list(item, what):
 #: Options and their smallest values; options that must be finite and > 0 (checked before any work).
 _MINIMA = {"repeats": 1, "steps": 1, "size": 2, "sizes": 2, "levels": 1, "max_steps": 1, "bisections": 0,
            "watchdog_every": 0}
-_POSITIVE = ("stiffness", "duration", "stiffnesses", "tolerances", "max_run_seconds")
+_POSITIVE = ("stiffness", "duration", "stiffnesses", "tolerances", "max_run_seconds", "budget")
 
 
 def _validate(args) -> None:
@@ -120,6 +120,9 @@ def _solver_name(text):
 
 
 def _problem_name(text):
+    size = text.rsplit("-", 1)[-1]
+    if text.startswith("hanging-cloth-") and size.isdigit() and int(size) >= 2:
+        return text  # (any size: the listed ones are examples)
     if text not in PROBLEMS:
         raise argparse.ArgumentTypeError(f"unknown problem {text!r} (choose from: {', '.join(PROBLEMS)})")
     return text
@@ -170,6 +173,10 @@ def build_parser(parser: argparse.ArgumentParser | None = None) -> argparse.Argu
                    "error floor or the time cap (accuracy; default 12, --quick 6)")
     p.add_argument("--tolerances", type=_csv_list(_number(float), "tolerances"), default=None,
                    help="rtol values of the tolerance sweeps (accuracy; default 1e-2 .. 1e-10)")
+    p.add_argument("--budget", type=_number(float), default=None,
+                   help="wall-time budget [s] of each hanging cloth's study, its reference included (accuracy; "
+                   "default ~100 s at 64 and 256, 180 s at 128, 170 s from 512 on; what does not fit is listed as "
+                   "skipped, with why)")
     p.add_argument("--no-peer", action="store_true", help="skip the SciPy peers (accuracy)")
     p.add_argument("--clock", choices=["wall", "cpu"], default="wall",
                    help="time the summary and plots use: wall time (default) or the process's CPU time (accuracy)")
@@ -241,7 +248,7 @@ def _defaults(args) -> None:
 def run(args) -> int:
     wp.config.quiet = True
     for key, value in dict(quick=False, force=False, no_peer=False, problems=None, tolerances=None,
-                           max_run_seconds=None, levels=None, size=None, duration=None, stiffness=None,
+                           max_run_seconds=None, levels=None, size=None, duration=None, stiffness=None, budget=None,
                            stiffnesses=None, sizes=None, repeats=None, precision=None).items():
         if not hasattr(args, key):
             setattr(args, key, value)

@@ -17,7 +17,8 @@ from ..builder import Builder
 from ..forces import Drag, Gravity
 
 __all__ = ["Problem", "damped_spring", "projectile", "cloth", "stiff_cloth", "hanging_cloth", "problems", "PROBLEMS",
-           "DEFAULT_PROBLEMS", "HANGING_CLOTH_SOLVERS"]
+           "DEFAULT_PROBLEMS", "HANGING_CLOTH_SOLVERS",
+           "REFERENCE_CANDIDATES"]
 
 G = (0.0, -9.81, 0.0)
 
@@ -56,6 +57,13 @@ class Problem:
     solvers: tuple | None = None
     #: Least cap on one timed run [s] (a larger ``--max-run-seconds`` applies), None: none.
     min_run_seconds: float | None = None
+    #: Wall-time budget of the whole problem [s] (reference included): the study at scale
+    #: (:mod:`.accuracy.scale`); None: the plain sweeps.
+    budget: float | None = None
+    #: (solver name, dt [s]) of the reference's candidates at scale, most accurate first.
+    reference_candidates: tuple = ()
+    #: The summary's error levels where not the study's default.
+    levels: tuple | None = None
 
     def dt0_for(self, solver: str) -> float:
         """The largest fixed step of ``solver``'s sweep [s]."""
@@ -165,50 +173,77 @@ def stiff_cloth(size: int = 16, duration: float = 1.0) -> Problem:
                    params=dict(particles=size * size, size=size, ks=ks, kd=kd, m=mass, width=0.5))
 
 
-#: The sweep names of the solvers that run on :func:`hanging_cloth` (the implicit Euler ones with each
-#: preconditioner, see ``sweeps.VARIANTS``).
-HANGING_CLOTH_SOLVERS = ("verlet", "symplectic-euler", "rk4", "implicit-euler:jacobi", "implicit-euler:multigrid",
-                         "bdf2")
+#: The sweep names of the solvers that run on :func:`hanging_cloth`: every solver (implicit Euler and
+#: BDF2 with each preconditioner, see ``sweeps.VARIANTS``), the cheapest first.
+HANGING_CLOTH_SOLVERS = ("implicit-euler:multigrid", "bdf2:multigrid", "symplectic-euler", "verlet", "rk4",
+                         "implicit-euler:jacobi", "bdf2:jacobi", "midpoint", "euler", "rk45", "dop853")
+#: The explicit solvers among them (their sweeps start at 0.8 of their estimated stable step).
+_EXPLICIT = ("symplectic-euler", "verlet", "rk4", "midpoint", "euler", "rk45", "dop853")
+#: The reference's candidates, most accurate first: (solver, fraction of its estimated stable step).
+REFERENCE_CANDIDATES = (("rk4", 0.125), ("rk4", 0.25), ("rk4", 0.5), ("symplectic-euler", 0.4),
+                        ("symplectic-euler", 0.8))
 
 
-def hanging_cloth(size: int = 64, duration: float = 0.05) -> Problem:
-    """The built-in ``hanging-cloth`` scene (``particledyn run hanging-cloth --size N``) for a short
-    ``duration``, against a float64 RK4 reference at a quarter of its estimated stable step (its own
-    error measured by halving that step). Each explicit solver's sweep starts at 0.8 of its estimated
-    stable step, the implicit ones at 0.01 s (one save interval); a timed run may take 20 s (an
-    implicit step of the 64 x 64 cloth takes ~0.2 s on a CPU). Errors: RMS particle distance / 1 m."""
+def _hanging_budget(size: int) -> float:
+    """The default wall-time budget [s] of the hanging cloth's study at ``size``: ~100 s at 256 and
+    170 s at 1024 (a GPU's pair in ~300 s); 100 s at 64 and 180 s at 128 (a CPU's)."""
+    if size <= 64:
+        return 100.0
+    if size <= 128:
+        return 180.0
+    if size <= 256:
+        return 100.0
+    return 170.0
+
+
+def hanging_cloth(size: int = 64, duration: float = 0.05, budget: float | None = None) -> Problem:
+    """The built-in ``hanging-cloth`` scene (``particledyn run hanging-cloth --size N``) for
+    ``duration`` [s], studied under a wall-time ``budget`` [s] (default :func:`_hanging_budget`;
+    see :mod:`.accuracy.scale`).
+
+    The reference: a float64 fixed-step run, the most accurate of :data:`REFERENCE_CANDIDATES`
+    that fits half the budget, its own error measured by halving its step. Each explicit solver's
+    sweep starts at 0.8 of its estimated stable step, the implicit ones at the largest step <= 1/60 s
+    that divides a save interval (10 saves from 0.5 s on, else 5). Errors: RMS particle distance /
+    1 m (the cloth's side)."""
     from ..scenes import cloth as scene_cloth
     from ..solvers import make_solver
 
     def build():
         return scene_cloth.hanging_cloth(size, 0)
 
-    saves = 5
+    saves = 10 if duration >= 0.5 else 5
     system = build().build(device="cpu", precision="float64")
-    stable = {name: system.max_stable_dt(make_solver(name)) for name in ("verlet", "symplectic-euler", "rk4")}
+    stable = {name: system.max_stable_dt(make_solver(name, **({"adaptive": False} if name in ("rk45", "dop853")
+                                                               else {}))) for name in _EXPLICIT}
     dt0 = {name: _fixed_dt0(duration, saves, 0.8 * limit) for name, limit in stable.items()}
     interval = duration / saves
+    implicit = _fixed_dt0(duration, saves, 1.0 / 60.0)
+    dt0.update({name: implicit for name in HANGING_CLOTH_SOLVERS if name not in _EXPLICIT})
+    refs = tuple((name, _fixed_dt0(duration, saves, f * stable[name])) for name, f in REFERENCE_CANDIDATES)
     return Problem(f"hanging-cloth-{size}", f"hanging cloth {size}x{size} (the built-in scene), {duration:g} s",
                    build, duration, saves, 1.0, interval, dt0_by_solver=dt0,
-                   fine_reference=("rk4", _fixed_dt0(duration, saves, 0.25 * stable["rk4"])),
-                   solvers=HANGING_CLOTH_SOLVERS, min_run_seconds=20.0,
-                   params=dict(particles=size * size, size=size, omega_max=system.omega_max()))
+                   fine_reference=refs[1], solvers=HANGING_CLOTH_SOLVERS, min_run_seconds=20.0,
+                   budget=_hanging_budget(size) if budget is None else budget, reference_candidates=refs,
+                   levels=(1e-1, 1e-2, 1e-3, 1e-4, 1e-5, 1e-6),
+                   params=dict(particles=size * size, size=size, omega_max=system.omega_max(),
+                               stable_dt=stable))
 
 
 #: Problem name -> constructor (the default study: :data:`DEFAULT_PROBLEMS`).
 PROBLEMS = {"spring": damped_spring, "projectile": projectile, "cloth": cloth, "stiff-cloth": stiff_cloth,
-            "hanging-cloth-64": hanging_cloth, "hanging-cloth-128": hanging_cloth}
+            **{f"hanging-cloth-{n}": hanging_cloth for n in (64, 128, 256, 1024)}}
 
 #: The problems run when none are named (the hanging cloths only on request: ``--problems``).
 DEFAULT_PROBLEMS = ("spring", "projectile", "cloth", "stiff-cloth")
 
 
 def problems(names=None, *, quick: bool = False, size: int | None = None, duration: float | None = None,
-             stiffness: float | None = None) -> list[Problem]:
+             stiffness: float | None = None, budget: float | None = None) -> list[Problem]:
     """The problems by name (all by default); ``quick`` makes them small and short.
 
     ``size``, ``duration`` and ``stiffness`` override the non-stiff cloth's (``duration`` also
-    the stiff cloth's).
+    the stiff cloth's and the hanging cloths'); ``budget`` [s] the hanging cloths' wall-time budget.
     """
     names = list(DEFAULT_PROBLEMS) if not names else names
     out = []
@@ -223,5 +258,5 @@ def problems(names=None, *, quick: bool = False, size: int | None = None, durati
         elif name == "stiff-cloth":
             out.append(stiff_cloth(6 if quick else 16, duration or (0.1 if quick else 1.0)))
         elif name.startswith("hanging-cloth-"):
-            out.append(hanging_cloth(int(name.rsplit("-", 1)[1]), duration or 0.05))
+            out.append(hanging_cloth(int(name.rsplit("-", 1)[1]), duration or 0.05, budget))
     return out

@@ -39,6 +39,7 @@ from ..common import device_name
 from ..problems import problems as make_problems
 from .curves import _orders, _summary, fit_order, time_to_reach
 from .report import output_files, print_summary, summary_markdown, write_outputs
+from .scale import run_scale_problem
 from .sweeps import (ADAPTIVE, LEVELS, _eval_costs, _fixed_sweep, _log, _numpy_cost_per_eval, _peer_sweep, _reference,
                      _tolerance_sweep)
 
@@ -67,7 +68,7 @@ def work_precision(args, log=_log) -> dict:
     precisions = ["float32", "float64"] if args.precision in (None, "both") else [args.precision]
     solvers = args.solvers or list(SOLVERS)
     chosen = make_problems(args.problems, quick=opts["quick"], size=args.size, duration=args.duration,
-                           stiffness=args.stiffness)
+                           stiffness=args.stiffness, budget=getattr(args, "budget", None))
     meta = dict(device=device_name(device), machine=_machine(), warp=wp.config.version, numpy=np.__version__,
                 scipy=scipy_peer.scipy_version(), peers=opts["peers"], quick=opts["quick"],
                 max_run_seconds=opts["max_seconds"], repeats=opts["repeats"], levels=opts["levels"],
@@ -81,6 +82,10 @@ def work_precision(args, log=_log) -> dict:
     for problem in chosen:
         builder = problem.build()
         log(f"{problem.name}: {problem.title}, T = {problem.duration:g} s")
+        if problem.budget is not None:  # the study at scale: a budget, a measured reference, interleaved sweeps
+            info[problem.name], rows = _scale_problem(problem, builder, device, args, opts, precisions, log)
+            runs += rows
+            continue
         ref = _reference(problem, builder, device, opts, log)
         info[problem.name] = dict(title=problem.title, duration=problem.duration, saves=problem.saves,
                                   scale=problem.scale, params=problem.params, reference=ref["kind"],
@@ -103,6 +108,28 @@ def work_precision(args, log=_log) -> dict:
     study["summary"] = _summary(study)
     study["orders"] = _orders(study)
     return study
+
+
+def _scale_problem(problem, builder, device, args, opts, precisions, log) -> tuple[dict, list[dict]]:
+    """One problem with a budget (:mod:`.scale`): float32 sweeps unless ``--precision`` says
+    otherwise; no tolerance sweeps and no SciPy peers (a tolerance at scale is a step at the
+    stability limit: the fixed-step sweep's first level)."""
+    if args.precision in (None, "both"):
+        precisions = ["float32"]
+    cap = args.max_run_seconds if args.max_run_seconds is not None else 60.0
+    sopts = dict(opts, max_seconds=cap, budget=getattr(args, "budget", None),
+                 levels=args.levels if args.levels is not None else 8)
+    t0 = time.perf_counter()
+    costs = _eval_costs(builder, device, precisions, time.perf_counter, count=5)
+    ref, rows = run_scale_problem(problem, builder, device, precisions, args.solvers or list(problem.solvers),
+                                  sopts, log)
+    info = dict(title=problem.title, duration=problem.duration, saves=problem.saves, scale=problem.scale,
+                params=problem.params, reference=ref["kind"], reference_floor=ref["floor"],
+                reference_checks=ref["checks"], numpy_rhs_s=None, budget_s=problem.budget
+                if sopts["budget"] is None else sopts["budget"], max_run_seconds=cap, levels=list(problem.levels),
+                reference_detail={k: v for k, v in ref.items() if k != "positions"},
+                precisions=precisions, study_wall_s=time.perf_counter() - t0, **costs)
+    return info, rows
 
 
 def _machine() -> str:

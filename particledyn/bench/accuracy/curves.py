@@ -42,18 +42,46 @@ def fit_order(x, err, floor: float, count: int = 3):
     return float(np.polyfit(a, e, 1)[0]), len(sel)
 
 
-def _curves(rows, clock="wall_s"):
+def _curves(rows, clock="wall_s", metric="error"):
+    """label -> [(time, error, evals)] of the successful runs not at the reference's floor;
+    ``metric``: "error" (final) or "rms_error" (over time)."""
+    floor = "at_floor" if metric == "error" else "rms_at_floor"
     curves = {}
     for r in rows:
-        if r["status"] == "ok" and not r["at_floor"]:
-            curves.setdefault(_label(r), []).append((r[clock], r["error"], r["evals"]))
+        if r["status"] == "ok" and not r.get(floor, False):
+            curves.setdefault(_label(r), []).append((r[clock], r[metric], r["evals"]))
     return curves
+
+
+def first_to_reach(curves: dict, levels, floor: float = 0.0) -> list[dict]:
+    """For each error level (those >= 10x ``floor``), which curve reaches it first and when.
+
+    ``curves``: label -> [(wall_s, error, evals)]. Returns one dict a level: ``level``, ``first``
+    (a label, or None where no curve reaches it), ``time`` [s], ``bounded`` (the first run already
+    below the level: its time is an upper bound), ``all``: label -> time, fastest first."""
+    out = []
+    for level in levels:
+        if level < 10 * floor:
+            continue
+        reach = {label: time_to_reach(pts, level) for label, pts in curves.items()}
+        reach = {k: v for k, v in reach.items() if v is not None}
+        order = sorted(reach.items(), key=lambda kv: kv[1][0])
+        out.append(dict(level=level, first=order[0][0] if order else None,
+                        time=order[0][1][0] if order else None, bounded=order[0][1][2] if order else None,
+                        all={k: v[0] for k, v in order}))
+    return out
 
 
 def _summary(study) -> list[dict]:
     out = []
     for name, info in study["problems"].items():
         rows = [r for r in study["runs"] if r["problem"] == name]
+        if info.get("levels"):  # the study at scale: the final error and the error over time
+            for metric in ("error", "rms_error"):
+                for e in first_to_reach(_curves(rows, study["meta"]["clock"], metric), info["levels"],
+                                        info["reference_floor"]):
+                    out.append(dict(e, problem=name, metric=metric))
+            continue
         curves = _curves(rows, study["meta"]["clock"])
         for level in LEVELS:
             if level < 10 * info["reference_floor"]:

@@ -34,6 +34,9 @@ def summary_markdown(study) -> str:
              "Times to reach a level are interpolated in log-log along each solver's curve (f64 / f32: "
              "particledyn in float64 / float32; (tol): the tolerance sweep, else fixed dt; SciPy in float64).", ""]
     for name, info in study["problems"].items():
+        if info.get("levels"):
+            lines += scale_markdown(study, name)
+            continue
         lines += [f"## {info['title']}", ""]
         de = ", ".join(f"{p} {v * 1e6:.0f} us" for p, v in info["deriv_eval_s"].items())
         fd = ", ".join(f"{p} {v * 1e6:.0f} us" for p, v in info.get("derivative_s", {}).items())
@@ -100,6 +103,66 @@ def summary_markdown(study) -> str:
     return "\n".join(lines)
 
 
+def scale_markdown(study, name) -> list[str]:
+    """The Markdown of one problem studied at scale (:mod:`.scale`): the reference and its own error,
+    which solver reaches each error level first (at the end and over time), every run, what was
+    skipped and why."""
+    info = study["problems"][name]
+    ref = info["reference_detail"]
+    clock = study["meta"]["clock"]
+    span = ref["checked_span_s"]
+    whole = span >= info["duration"] * (1 - 1e-9)
+    curve = ", ".join(f"{v:.2g}" for v in ref["check_curve"])
+    de = ", ".join(f"{p} {v * 1e6:.0f} us" for p, v in info["deriv_eval_s"].items())
+    lines = [f"## {info['title']}", "",
+             f"{info['params'].get('particles')} particles, omega_max {info['params'].get('omega_max', math.nan):.4g} "
+             f"rad/s; T = {info['duration']:g} s, {info['saves']} saves; budget {info['budget_s']:g} s of wall time "
+             f"(reference included), each run capped at {info['max_run_seconds']:g} s; sweeps in "
+             f"{', '.join(info['precisions'])}; the study took {info['study_wall_s']:.0f} s. One deriv_eval: {de}.", "",
+             f"**Reference:** {info['reference']} ({ref['steps']} steps, {ref['run_s']:.1f} s). Its own error, "
+             f"estimated by running it again at half its step "
+             + ("over the whole span" if whole else f"over the first {span:g} s only (the whole span did not fit "
+                "the budget: the estimate covers those saves, not the end)")
+             + f" ({ref['check_s']:.1f} s), the difference times 2^p / (2^p - 1): **{info['reference_floor']:.2g}** "
+             f"(at the saves checked: {curve}). Errors below 10x that are not claimed (marked at the floor).", ""]
+    if ref.get("skipped"):
+        lines += ["More accurate references not run: " + "; ".join(ref["skipped"]) + ".", ""]
+    lines += [f"![work-precision: {name}](accuracy_{name}.png)", "",
+              "Which solver reaches each error level first (time interpolated in log-log along its curve; "
+              "'<=' where its cheapest run is already below the level):", "",
+              "| error level | first at the end | time | first over time (RMS over the saves) | time | "
+              "the fastest five at the end |", "| --- | --- | --- | --- | --- | --- |"]
+    by = {(e["metric"], e["level"]): e for e in study["summary"] if e["problem"] == name}
+    for level in info["levels"]:
+        end, over = by.get(("error", level)), by.get(("rms_error", level))
+        if end is None and over is None:
+            continue
+
+        def cell(e):
+            if e is None or e["first"] is None:
+                return "not reached | -"
+            return f"{e['first']} | {'<= ' if e['bounded'] else ''}{e['time']:.3g} s"
+        others = ", ".join(f"{k} {v:.3g} s" for k, v in list((end or {}).get("all", {}).items())[:5])
+        lines.append(f"| {level:.0e} | {cell(end)} | {cell(over)} | {others or '-'} |")
+    floor = info["reference_floor"]
+    lines += ["", f"Levels below 10x the reference's error ({floor:.1g}) are not listed.", "",
+              "Every run (" + ("wall" if clock == "wall_s" else "CPU") + " time with the set-up, compile apart; "
+              "CG iterations a step for the implicit ones):", "",
+              "| solver | dt [s] | steps | time [s] | set-up [s] | compile [s] | final error | RMS error over time | "
+              "CG it/step | status |", "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    rows = [r for r in study["runs"] if r["problem"] == name]
+    order = {k: i for i, k in enumerate(dict.fromkeys(_label(r) for r in rows))}
+    for r in sorted(rows, key=lambda r: (order[_label(r)], -(r["dt"] or 0.0))):
+        its = (r["cg_iterations"] / r["steps"]) if r.get("cg_iterations") and r.get("steps") else None
+        mark = " (at floor)" if r.get("at_floor") else ""
+        lines.append(f"| {_label(r)} | {_g(r['dt'])} | {_g(r['steps'], 'd') if r['steps'] else '-'} | "
+                     f"{_g(r[clock])} | {_g(r.get('setup_s'), '.2g')} | {_g(r.get('compile_s'), '.2g')} | "
+                     f"{_g(r['error'], '.2e')}{mark} | {_g(r['rms_error'], '.2e')} | {_g(its, '.1f')} | "
+                     f"{r['status'] or '-'} |")
+    lines.append("")
+    return lines
+
+
 def print_summary(study) -> None:
     print(summary_markdown(study))
 
@@ -148,9 +211,9 @@ def write_outputs(study, out_dir: str, log=_log) -> list[str]:
         log("plots skipped: matplotlib is not installed (pip install 'particledyn[plot]')")
         return written
     matplotlib.use("Agg")
-    for name in study["problems"]:
+    for name, info in study["problems"].items():
         path = os.path.join(out_dir, f"accuracy_{name}.png")
-        plot_problem(study, name, path)
+        (plot_scale if info.get("levels") else plot_problem)(study, name, path)
         written.append(path)
     return written
 
@@ -162,6 +225,7 @@ _STYLE = {  # label stem -> (colour, marker): one distinct pair per solver and p
     "dop853 (tol)": ("navy", "p"), "scipy RK45": ("#7f7f7f", "<"), "scipy DOP853": ("black", ">"),
     "scipy Radau": ("#a05000", "1"), "scipy BDF": ("0.314", "2"),
     "implicit-euler:jacobi": ("#8c564b", "P"), "implicit-euler:multigrid": ("#ff9896", "d"), "bdf2": ("darkgreen", "8"),
+    "bdf2:jacobi": ("darkgreen", "8"), "bdf2:multigrid": ("limegreen", "H"),
 }
 
 
@@ -196,6 +260,36 @@ def plot_problem(study, name, path) -> None:
             axes[0, col].legend(fontsize=8, ncol=2, loc="lower left")
     for row_i in range(2):
         axes[row_i, 0].set_ylabel("final RMS position error / length")
+    fig.suptitle(f"{info['title']} on {study['meta']['device']}")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_scale(study, name, path) -> None:
+    """A problem at scale: the final error (left) and the RMS error over time (right) against time,
+    one line per solver, the reference's error (x10) dotted."""
+    import matplotlib.pyplot as plt
+
+    info = study["problems"][name]
+    clock = study["meta"]["clock"]
+    rows = [r for r in study["runs"] if r["problem"] == name and r["status"] == "ok" and r["error"] > 0]
+    fig, axes = plt.subplots(1, 2, figsize=(13, 5.5), sharey=True)
+    for col, (key, title) in enumerate((("error", "at the end"), ("rms_error", "over time (RMS over the saves)"))):
+        ax = axes[col]
+        for label in dict.fromkeys(_label(r) for r in rows):
+            sel = sorted((r[clock], r[key]) for r in rows if _label(r) == label)
+            stem = label.replace(" f64", "").replace(" f32", "")
+            colour, marker = _STYLE.get(stem, ("0.2", "."))
+            ax.loglog(*zip(*sel), "-", color=colour, marker=marker, label=label, markersize=6)
+        if info["reference_floor"]:
+            ax.axhline(10 * info["reference_floor"], color="grey", lw=0.8, ls=":", label="10x the reference's error")
+        ax.set_xlabel("CPU time [s]" if clock == "cpu_s" else "wall time [s] (set-up included, compile excluded)")
+        ax.set_title(f"error {title}")
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].set_ylabel("RMS position error / cloth size")
+    if axes[0].get_legend_handles_labels()[0]:
+        axes[0].legend(fontsize=8, loc="best")
     fig.suptitle(f"{info['title']} on {study['meta']['device']}")
     fig.tight_layout()
     fig.savefig(path, dpi=110)

@@ -19,7 +19,9 @@ from .. import scipy_peer
 LEVELS = [10.0**-k for k in range(3, 10)]
 #: Sweep names that are a solver with options: name -> (CLI solver name, options).
 VARIANTS = {"implicit-euler:jacobi": ("implicit-euler", {"preconditioner": "jacobi"}),
-            "implicit-euler:multigrid": ("implicit-euler", {"preconditioner": "multigrid"})}
+            "implicit-euler:multigrid": ("implicit-euler", {"preconditioner": "multigrid"}),
+            "bdf2:jacobi": ("bdf2", {"preconditioner": "jacobi"}),
+            "bdf2:multigrid": ("bdf2", {"preconditioner": "multigrid"})}
 #: Theory orders (by sweep name).
 ORDERS = {name: cls.order for name, cls in SOLVERS.items()}
 ORDERS.update({name: SOLVERS[base].order for name, (base, _) in VARIANTS.items()})
@@ -49,8 +51,11 @@ def _errors(positions: np.ndarray, reference: np.ndarray, scale: float) -> np.nd
     return np.sqrt(np.mean(d, axis=1)) / scale
 
 
-def _simulate(problem, builder, device, precision, make, dt, per_save, max_seconds) -> dict:
-    """One timed run: ``per_save`` steps of ``dt`` between saves, through ``system.run``."""
+def _simulate(problem, builder, device, precision, make, dt, per_save, max_seconds, time_first=False) -> dict:
+    """One timed run: ``per_save`` steps of ``dt`` between saves, through ``system.run``.
+
+    ``time_first``: the first step runs alone and ``setup_s`` says how much longer it took than the
+    mean of the others (a set-up the solver does at its first step, e.g. a multigrid hierarchy)."""
     system = builder.build(device=device, precision=precision)
     system.watchdog_every = per_save  # the finiteness check at every save (and at the end)
     system.check_stability = False    # measured: a dt beyond the stability estimate runs (and may diverge)
@@ -61,12 +66,18 @@ def _simulate(problem, builder, device, precision, make, dt, per_save, max_secon
     chunks = math.ceil(per_save / 256)
     chunk = per_save // chunks
     status = "ok"
+    first_s = None
     wp.synchronize_device(system.device)
     cpu = time.process_time()
     start = time.perf_counter()
     try:
         for k in range(problem.saves):
             done = 0
+            if time_first and k == 0:
+                system.run(solver, dt, 1)
+                wp.synchronize_device(system.device)
+                first_s = time.perf_counter() - start
+                done = 1
             while done < per_save:
                 steps = min(chunk, per_save - done)
                 system.run(solver, dt, steps)
@@ -84,7 +95,10 @@ def _simulate(problem, builder, device, precision, make, dt, per_save, max_secon
     cpu = time.process_time() - cpu
     if status == "ok" and not np.isfinite(out).all():
         status = "diverged: non-finite positions"
-    return dict(positions=out, wall_s=wall, cpu_s=cpu, evals=system.eval_count, status=status,
+    total = problem.saves * per_save
+    setup_s = (None if first_s is None or total < 2 or status != "ok"
+               else max(0.0, first_s - (wall - first_s) / (total - 1)))
+    return dict(positions=out, wall_s=wall, cpu_s=cpu, evals=system.eval_count, status=status, setup_s=setup_s,
                 steps=getattr(solver, "accepted_steps", system.step_count),
                 rejected=getattr(solver, "rejected_steps", 0),
                 cg_iterations=getattr(solver, "total_iterations", None))
@@ -168,7 +182,8 @@ def _reference(problem, builder, device, opts, log) -> dict:
 def _row(problem, precision, impl, solver, mode, **kw) -> dict:
     row = dict(problem=problem.name, precision=precision, impl=impl, solver=solver, mode=mode, dt=None, rtol=None,
                atol=None, status="", error=math.nan, max_error=math.nan, wall_s=math.nan, cpu_s=math.nan, runs=0,
-               evals=None, steps=None, rejected=None, cg_iterations=None, jac_evals=None, lu=None, at_floor=False)
+               evals=None, steps=None, rejected=None, cg_iterations=None, jac_evals=None, lu=None, at_floor=False,
+               rms_error=math.nan, rms_at_floor=False, setup_s=None, compile_s=None)
     row.update(kw)
     return row
 
@@ -180,7 +195,9 @@ def _finish(row, result, ref, problem) -> dict:
                cg_iterations=result.get("cg_iterations"), jac_evals=result.get("jac_evals"), lu=result.get("lu"))
     if result["status"] == "ok":
         e = _errors(result["positions"], ref["positions"], problem.scale)
-        row.update(error=float(e[-1]), max_error=float(e.max()), at_floor=bool(e[-1] < 10 * ref["floor"]))
+        rms = float(np.sqrt(np.mean(e**2)))
+        row.update(error=float(e[-1]), max_error=float(e.max()), at_floor=bool(e[-1] < 10 * ref["floor"]),
+                   rms_error=rms, rms_at_floor=bool(rms < 10 * ref["floor"]))
     return row
 
 
@@ -191,7 +208,7 @@ def _label(row) -> str:
     return f"{row['solver']} {tag}" + (" (tol)" if row["mode"] == "tolerance" else "")
 
 
-def _costs_per_eval(builder, device, precision, clock, count=50) -> tuple[float, float]:
+def _costs_per_eval(builder, device, precision, clock, count=50, repeats=5) -> tuple[float, float]:
     """Median seconds (``clock``: time.perf_counter or time.process_time) of one deriv_eval and of one
     system.derivative (the fused one the solvers use) of the problem's initial state."""
     system = builder.build(device=device, precision=precision)
@@ -202,7 +219,7 @@ def _costs_per_eval(builder, device, precision, clock, count=50) -> tuple[float,
         evaluate(y, 0.0, out=out)
         wp.synchronize_device(system.device)
         times = []
-        for _ in range(5):
+        for _ in range(repeats):
             t0 = clock()
             for _ in range(count):
                 evaluate(y, 0.0, out=out)
@@ -212,9 +229,10 @@ def _costs_per_eval(builder, device, precision, clock, count=50) -> tuple[float,
     return costs[0], costs[1]
 
 
-def _eval_costs(builder, device, precisions, clock) -> dict:
-    """``deriv_eval_s`` and ``derivative_s``: per precision, the seconds of one evaluation."""
-    costs = {p: _costs_per_eval(builder, device, p, clock) for p in precisions}
+def _eval_costs(builder, device, precisions, clock, count=50) -> dict:
+    """``deriv_eval_s`` and ``derivative_s``: per precision, the seconds of one evaluation
+    (median of 5 timings of ``count`` evaluations; 3 where ``count`` < 50)."""
+    costs = {p: _costs_per_eval(builder, device, p, clock, count, 5 if count >= 50 else 3) for p in precisions}
     return dict(deriv_eval_s={p: c[0] for p, c in costs.items()}, derivative_s={p: c[1] for p, c in costs.items()})
 
 

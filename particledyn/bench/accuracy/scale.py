@@ -1,0 +1,233 @@
+"""Work-precision at scale: a large hanging cloth for a long span under a wall-time budget.
+
+A problem with a ``budget`` (the hanging cloths, ``--problems hanging-cloth-N``) runs here instead
+of the plain sweeps:
+
+- **Reference.** A fine fixed-step float64 explicit run, the most accurate of the problem's
+  ``reference_candidates`` (solver, fraction of its estimated stable step) whose cost fits half of
+  the budget: its per-step cost is timed on a short run first. Its own error is measured by running
+  it again at half its step, over the whole span when that fits too, else over the first saves
+  that fit (said so in the report): the estimate is the difference times 2^p / (2^p - 1), p the
+  solver's order (the step-halving estimate of the coarser run's error), at each save checked.
+- **Sweeps.** Every solver that can run the problem, at fixed steps dt0 / 2^(j/q) (explicit ones
+  from 0.8 of their stable step, implicit ones from the largest step <= 1/60 s dividing a save
+  interval), one run a point, their levels interleaved (every solver's first level, then every
+  second level, ...) so each solver gets its cheapest points before any gets its finest. A run
+  is not started where its predicted wall time (the per-step cost timed at warm-up, then the last
+  level's time) passes the per-run cap or the budget left; it is listed as skipped, with why.
+- **Times.** ``compile_s``: the warm-up (compilation, a first system and a few timed steps);
+  ``setup_s``: the timed run's first step beyond a typical step (the multigrid hierarchy's
+  set-up); ``wall_s``: the whole timed run, set-up included (what a user waits for after
+  compiling).
+- **Errors.** ``error``: RMS particle distance / scale at the end; ``rms_error``: the RMS of that
+  over the saved times (the error over time); ``max_error``: the largest. Runs within 10x of the
+  reference's estimated error are marked ``at_floor`` and not used for claims.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from ...errors import InstabilityError
+from .sweeps import ADAPTIVE, ORDERS, _errors, _finish, _label, _maker, _progress, _row, _simulate, _warm_up
+
+__all__ = ["run_scale_problem", "choose_reference", "reference_error", "interleave"]
+
+
+def _per_step(builder, device, precision, make, dt, steps) -> tuple[float, float]:
+    """(compile-and-warm-up seconds, seconds a step): a throwaway system compiles and takes 2 steps,
+    then ``steps`` more are timed."""
+    import warp as wp
+
+    t0 = time.perf_counter()
+    _warm_up(builder, device, precision, make, dt)
+    compile_s = time.perf_counter() - t0
+    system = builder.build(device=device, precision=precision)
+    system.check_stability = False
+    solver = make()
+    system.run(solver, dt, 2)
+    wp.synchronize_device(system.device)
+    t0 = time.perf_counter()
+    system.run(solver, dt, steps)
+    wp.synchronize_device(system.device)
+    return compile_s, (time.perf_counter() - t0) / steps
+
+
+def choose_reference(candidates, costs, duration: float, saves: int, budget: float):
+    """Picks the reference run and how far its step-halving check reaches.
+
+    Args:
+        candidates: (name, dt [s]) of the candidate runs, most accurate first.
+        costs: Seconds a step of each candidate (same order).
+        duration: Simulated time [s]. saves: Saved times over it.
+        budget: Seconds the reference may take (full run plus check).
+
+    Returns:
+        (index, saves checked): the first candidate whose full run and a full-span check at half
+        its step (three times its run) fit; else the first whose run fits with the check over the
+        most saves that fit (at least one); else the cheapest candidate with one save checked.
+    """
+    runs = [c * duration / dt for (_, dt), c in zip(candidates, costs)]
+    for i, run in enumerate(runs):
+        if 3.0 * run <= budget:
+            return i, saves
+    for i, run in enumerate(runs):
+        per_save = 2.0 * run / saves
+        if run + per_save <= budget:
+            return i, max(1, min(saves, int((budget - run) // per_save)))
+    return int(np.argmin(runs)), 1
+
+
+def reference_error(coarse: np.ndarray, fine: np.ndarray, scale: float, order: int) -> np.ndarray:
+    """Step-halving estimate of the coarser run's error at each saved time: the RMS particle
+    distance / ``scale`` between the runs at dt (``coarse``) and dt / 2 (``fine``), both [saves, n, 3],
+    times 2^p / (2^p - 1) (p = ``order``: the coarse error e and the fine one e / 2^p differ by
+    e (1 - 2^-p))."""
+    return _errors(coarse, fine, scale) * (2.0**order / (2.0**order - 1.0))
+
+
+def interleave(sweeps):
+    """Yields (sweep, level) round-robin: every sweep's level 0, then every level 1, ...; a sweep
+    whose ``next_level()`` returns None is dropped."""
+    active = list(sweeps)
+    while active:
+        still = []
+        for s in active:
+            level = s.next_level()
+            if level is None:
+                continue
+            yield s, level
+            still.append(s)
+        active = still
+
+
+def _reference(problem, builder, device, budget, log) -> dict:
+    candidates = [(name, dt) for name, dt in problem.reference_candidates]
+    costs, compile_s = [], 0.0
+    for name, dt in candidates:  # (each candidate's step timed: a compile and a few steps)
+        c, per = _per_step(builder, device, "float64", _maker(name), dt, 20)
+        compile_s += c
+        costs.append(per)
+        if 3.0 * per * problem.duration / dt <= budget:
+            break  # the most accurate that fits with its full check: the rest need not be timed
+    index, checked = choose_reference(candidates[:len(costs)], costs, problem.duration, problem.saves, budget)
+    name, dt = candidates[index]
+    interval = problem.duration / problem.saves
+    per_save = int(round(interval / dt))
+    t0 = time.perf_counter()
+    ref = _simulate(problem, builder, device, "float64", _maker(name), interval / per_save, per_save, math.inf)
+    run_s = time.perf_counter() - t0
+    half_problem = _Span(problem, checked)
+    t0 = time.perf_counter()
+    half = _simulate(half_problem, builder, device, "float64", _maker(name), interval / (2 * per_save),
+                     2 * per_save, math.inf)
+    check_s = time.perf_counter() - t0
+    if ref["status"] != "ok" or half["status"] != "ok":
+        raise RuntimeError(f"{problem.name}: the {name} reference diverged ({ref['status']}, {half['status']})")
+    curve = reference_error(ref["positions"][:checked], half["positions"], problem.scale, ORDERS[name])
+    span = checked * interval
+    key = (f"{name} at dt / 2 over the first {span:g} s" if checked < problem.saves else f"{name} at dt / 2")
+    floor = float(curve.max())
+    log(f"  reference: {name} float64 dt {dt:.3g} s, {ref['steps']} steps, {run_s:.1f} s; its error by halving "
+        f"the step over {span:g} s of {problem.duration:g} s ({check_s:.1f} s): {floor:.2g}")
+    skipped = [f"reference {c[0]} dt {c[1]:.3g} s: predicted {3 * cost * problem.duration / c[1]:.3g} s with its "
+               f"check > {budget:.3g} s" for c, cost in zip(candidates[:index], costs[:index])]
+    return dict(positions=ref["positions"], kind=f"{name} float64 dt {dt:.3g} s", floor=floor,
+                checks={key + " (max over the saves checked)": floor}, steps=ref["steps"],
+                check_curve=[float(v) for v in curve], checked_span_s=span, run_s=run_s, check_s=check_s,
+                compile_s=compile_s, dt=dt, solver=name, skipped=skipped)
+
+
+class _Span:
+    """A problem's first ``saves`` saves (the reference's check over part of the span)."""
+
+    def __init__(self, problem, saves):
+        self.saves = saves
+        self.scale = problem.scale
+
+
+class _Sweep:
+    """One solver's fixed-step sweep at scale, one level at a time (see :func:`interleave`)."""
+
+    def __init__(self, problem, builder, device, precision, name, ref, opts, study):
+        self.problem, self.builder, self.device, self.precision = problem, builder, device, precision
+        self.name, self.ref, self.opts, self.study = name, ref, opts, study
+        self.options = {"adaptive": False} if name in ADAPTIVE else {}
+        self.q = max(1, round(ORDERS[name] / 2))
+        self.interval = problem.duration / problem.saves
+        self.base = int(round(self.interval / problem.dt0_for(name)))
+        self.make = _maker(name, **self.options)
+        self.j, self.last, self.predicted, self.done = 0, 0, None, False
+        self.compile_s = None
+
+    def next_level(self):
+        if self.done or self.j >= self.opts["levels"]:
+            return None
+        per_save = max(self.last + 1, int(round(self.base * 2.0 ** (self.j / self.q))))
+        self.last, self.j = per_save, self.j + 1
+        return per_save
+
+    def run(self, per_save, log) -> dict:
+        problem, dt = self.problem, self.interval / per_save
+        row = _row(problem, self.precision, "particledyn", self.name, "fixed dt", dt=dt)
+        steps = per_save * problem.saves
+        if self.compile_s is None:
+            if self.study.left() < 1.0:
+                return self._skip(row, "skipped (the budget is spent)")
+            try:
+                self.compile_s, per = _per_step(self.builder, self.device, self.precision, self.make, dt,
+                                                min(50, max(3, steps // 100)))
+            except InstabilityError as e:
+                return self._skip(row, "diverged at warm-up: " + str(e).split(";")[0])
+            self.predicted = per * steps
+        row["compile_s"] = self.compile_s
+        cap, left = self.opts["max_seconds"], self.study.left()
+        if self.predicted > min(cap, left):
+            why = f"per-run cap {cap:g} s" if cap <= left else f"budget left {left:.3g} s"
+            return self._skip(row, f"skipped (predicted {self.predicted:.3g} s > {why}; smaller dt not run)")
+        result = _simulate(problem, self.builder, self.device, self.precision, self.make, dt, per_save,
+                           min(cap, left) * 1.2 + 1.0, time_first=True)
+        _finish(row, result, self.ref, problem)
+        row["setup_s"] = result.get("setup_s")
+        _progress(log, row)
+        if row["status"] != "ok":
+            self.done = True
+        else:
+            self.predicted = 2.0 ** (1.0 / self.q) * row["wall_s"]
+            if row["error"] < max(0.1 * self.ref["floor"], 10.0 * float(np.finfo(self.precision).eps)):
+                self.done = True  # below the reference's error or the precision's rounding: finer steps measure nothing
+        return row
+
+    def _skip(self, row, status) -> dict:
+        row.update(status=status)
+        self.done = True
+        return row
+
+
+class _Budget:
+    def __init__(self, seconds):
+        self.end = time.perf_counter() + seconds
+
+    def left(self) -> float:
+        return self.end - time.perf_counter()
+
+
+def run_scale_problem(problem, builder, device, precisions, names, opts, log) -> tuple[dict, list[dict]]:
+    """The reference (see the module) and every named solver's sweep under ``problem.budget``
+    seconds (or ``opts['budget']``); returns (the reference's dict, rows)."""
+    budget = opts.get("budget") or problem.budget
+    clock = _Budget(budget)
+    t0 = time.perf_counter()
+    ref = _reference(problem, builder, device, 0.5 * budget, log)
+    ref["wall_s"] = time.perf_counter() - t0
+    rows = []
+    sweeps = [_Sweep(problem, builder, device, p, n, ref, opts, clock) for p in precisions for n in names]
+    for sweep, per_save in interleave(sweeps):
+        row = sweep.run(per_save, log)
+        if row["status"].startswith("skipped"):
+            log(f"  {row['precision']} {_label(row):22s} dt {row['dt']:.3g}  {row['status']}")
+        rows.append(row)
+    return ref, rows

@@ -26,6 +26,9 @@
 # mesh collider at 1024 x 1024, uncapped and capped at 80 and 64 registers, Newton's beside), selfcontact1024
 # (self-contact at 1024 x 1024 after the free half fell 600 steps), stiffpeer
 # (the hanging cloth's time to 2 s against Newton's VBD).
+# accuracyscale (not in the default set): the work-precision study of the hanging cloth at 256 x 256 and
+# 1024 x 1024 for 1 s, every solver against a float64 reference whose own error is measured, under
+# wall-time budgets of 100 s and 170 s (its files in OUT/accuracy-scale).
 set -uo pipefail
 repo=$(cd "$(dirname "$0")/.." && pwd)
 OUT=${OUT:-$PWD/gpu-results}
@@ -83,6 +86,8 @@ run_part() {
     selfcontact1024) part selfcontact1024 120 python3 benchmarks/self_contact_cost.py --device cuda:0 --sizes 1024 \
              --settle 600 ;;
     stiffpeer) part stiffpeer 360 python3 benchmarks/stiff_peer.py --device cuda:0 --sizes 256,512,1024 ;;
+    accuracyscale) part accuracyscale 330 python3 -m particledyn bench accuracy --device cuda:0 --duration 1 \
+             --problems hanging-cloth-256,hanging-cloth-1024 --out "$OUT/accuracy-scale" --force ;;
     *) echo "== $1: no such part (peer, tests, alltests, bench, implicit, run64, batch, batchcuda, batchtune, batchpeer, stiff, stiffjacobi, stiffprofile, stiffmixed, run1024, contact, selfcontact, meshcontact, selfcontact1024, stiffpeer)" ;;
   esac
 }

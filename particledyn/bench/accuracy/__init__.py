@@ -39,7 +39,7 @@ from ..common import device_name
 from ..problems import problems as make_problems
 from .curves import _orders, _summary, fit_order, time_to_reach
 from .report import output_files, print_summary, summary_markdown, write_outputs
-from .scale import run_scale_problem
+from .scale import ReusingBuilder, run_scale_problem
 from .sweeps import (ADAPTIVE, LEVELS, _eval_costs, _fixed_sweep, _log, _numpy_cost_per_eval, _peer_sweep, _reference,
                      _tolerance_sweep)
 
@@ -120,6 +120,7 @@ def _scale_problem(problem, builder, device, args, opts, precisions, log) -> tup
     sopts = dict(opts, max_seconds=cap, budget=getattr(args, "budget", None),
                  levels=args.levels if args.levels is not None else 8)
     t0 = time.perf_counter()
+    builder = ReusingBuilder(builder)
     costs = _eval_costs(builder, device, precisions, time.perf_counter, count=5)
     ref, rows = run_scale_problem(problem, builder, device, precisions, args.solvers or list(problem.solvers),
                                   sopts, log)

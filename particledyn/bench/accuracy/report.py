@@ -191,9 +191,9 @@ def write_outputs(study, out_dir: str, log=_log) -> list[str]:
 
     written = []
     path = os.path.join(out_dir, "accuracy.csv")
-    keys = list(study["runs"][0]) if study["runs"] else []
+    keys = list(dict.fromkeys(k for r in study["runs"] for k in r if k != "save_errors"))
     with open(path, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=keys)
+        w = csv.DictWriter(f, fieldnames=keys, extrasaction="ignore")
         w.writeheader()
         w.writerows(study["runs"])
     written.append(path)
@@ -274,7 +274,7 @@ def plot_scale(study, name, path) -> None:
     info = study["problems"][name]
     clock = study["meta"]["clock"]
     rows = [r for r in study["runs"] if r["problem"] == name and r["status"] == "ok" and r["error"] > 0]
-    fig, axes = plt.subplots(1, 2, figsize=(13, 5.5), sharey=True)
+    fig, axes = plt.subplots(1, 3, figsize=(19, 5.8), sharey=True)
     for col, (key, title) in enumerate((("error", "at the end"), ("rms_error", "over time (RMS over the saves)"))):
         ax = axes[col]
         for label in dict.fromkeys(_label(r) for r in rows):
@@ -287,6 +287,22 @@ def plot_scale(study, name, path) -> None:
         ax.set_xlabel("CPU time [s]" if clock == "cpu_s" else "wall time [s] (set-up included, compile excluded)")
         ax.set_title(f"error {title}")
         ax.grid(True, which="both", alpha=0.3)
+    ax = axes[2]  # the error against simulated time: each solver's finest run, the reference's own
+    times = info["duration"] * np.arange(1, info["saves"] + 1) / info["saves"]
+    for label in dict.fromkeys(_label(r) for r in rows):
+        finest = min((r for r in rows if _label(r) == label and r.get("save_errors")), key=lambda r: r["dt"],
+                     default=None)
+        if finest is not None:
+            stem = label.replace(" f64", "").replace(" f32", "")
+            colour, marker = _STYLE.get(stem, ("0.2", "."))
+            ax.semilogy(times, finest["save_errors"], "-", color=colour, marker=marker, markersize=4,
+                        label=f"{label} dt {finest['dt']:.2g} s")
+    check = info["reference_detail"]["check_curve"]
+    ax.semilogy(times[:len(check)], check, "k--", lw=1.5, label="the reference's own error (step halving)")
+    ax.set_xlabel("simulated time [s]")
+    ax.set_title("error over time: each solver's finest run")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=7, loc="lower right")
     axes[0].set_ylabel("RMS position error / cloth size")
     if axes[0].get_legend_handles_labels()[0]:
         axes[0].legend(fontsize=8, loc="best")

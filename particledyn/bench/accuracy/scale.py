@@ -34,7 +34,7 @@ import numpy as np
 from ...errors import InstabilityError
 from .sweeps import ADAPTIVE, ORDERS, _errors, _finish, _label, _maker, _progress, _row, _simulate, _warm_up
 
-__all__ = ["run_scale_problem", "choose_reference", "reference_error", "interleave"]
+__all__ = ["run_scale_problem", "choose_reference", "reference_error", "interleave", "ReusingBuilder"]
 
 
 def _per_step(builder, device, precision, make, dt, steps) -> tuple[float, float]:
@@ -192,6 +192,8 @@ class _Sweep:
                            min(cap, left) * 1.2 + 1.0, time_first=True)
         _finish(row, result, self.ref, problem)
         row["setup_s"] = result.get("setup_s")
+        if row["status"] == "ok":  # the error at each save (the JSON's, not the CSV's)
+            row["save_errors"] = [float(v) for v in _errors(result["positions"], self.ref["positions"], problem.scale)]
         _progress(log, row)
         if row["status"] != "ok":
             self.done = True
@@ -205,6 +207,31 @@ class _Sweep:
         row.update(status=status)
         self.done = True
         return row
+
+
+class ReusingBuilder:
+    """Builds each (device, precision) system once and hands it back reset to its initial state
+    (building a 1024 x 1024 cloth takes seconds of host time, more than many runs): the state,
+    time, step and evaluation counts as built, no steppers kept, every cache marked stale. A
+    solver made afresh for each run sets itself up again (a multigrid hierarchy: ``setup_s``)."""
+
+    def __init__(self, builder):
+        self.builder = builder
+        self._systems = {}
+
+    def build(self, device=None, precision="float32"):
+        key = (str(device), str(precision))
+        hit = self._systems.get(key)
+        if hit is None:
+            system = self.builder.build(device=device, precision=precision)
+            self._systems[key] = (system, system.get_state().numpy().copy())
+            return system
+        system, y0 = hit
+        system.release_steppers()
+        system.set_state(y0)
+        system.time, system.step_count, system.eval_count = 0.0, 0, 0
+        system.mark_changed()
+        return system
 
 
 class _Budget:

@@ -54,14 +54,14 @@ def test_first_to_reach_against_a_hand_computed_case():
 
 def test_the_reference_is_the_most_accurate_candidate_that_fits():
     cands = [("rk4", 1e-4), ("rk4", 2e-4), ("symplectic-euler", 4e-4)]
-    costs = [1e-3, 1e-3, 2.5e-4]  # s a step: runs of 10, 5 and 0.625 s over T = 1 s
+    costs = [1e-3, 1e-3, 2e-3]  # s a step: runs of 10, 5 and 5 s over T = 1 s
     assert scale.choose_reference(cands, costs, 1.0, 10, 40.0) == (0, 10)  # 3 x 10 s fit
-    assert scale.choose_reference(cands, costs, 1.0, 10, 20.0) == (1, 10)  # 3 x 5 s fit
+    assert scale.choose_reference(cands, costs, 1.0, 10, 15.0) == (1, 10)  # 3 x 5 s fit
     # none fits with a whole-span check: the most accurate whose run fits, checked over the saves that fit
-    # (10 s run, 2 s a save at half the step: 2 saves in 15 s)
-    assert scale.choose_reference(cands, costs, 1.0, 10, 15.0) == (0, 2)
-    assert scale.choose_reference(cands, costs, 1.0, 10, 1.0) == (2, 1)  # 0.625 s + 0.125 s a save: at least one
-    assert scale.choose_reference(cands, costs, 1.0, 10, 0.1) == (2, 1)  # nothing fits: the cheapest, one save
+    # (10 s run, 2 s a save at half the step: 2 saves in 14 s)
+    assert scale.choose_reference(cands, costs, 1.0, 10, 14.0) == (0, 2)
+    assert scale.choose_reference(cands, costs, 1.0, 10, 6.0) == (1, 1)  # 5 s + 1 s a save
+    assert scale.choose_reference(cands, costs, 1.0, 10, 5.5) is None  # not even one save checked: none
 
 
 def test_interleave_runs_every_solvers_first_level_before_any_second():
@@ -95,14 +95,14 @@ def _study(extra, solvers, duration=0.02):
 
 
 def test_a_small_cloth_errors_fall_with_dt_against_a_measured_reference():
-    study = _study(["--levels", "3", "--budget", "60"], "implicit-euler,verlet")
+    study = _study(["--levels", "3", "--budget", "60", "--precision", "float64"], "implicit-euler,verlet")
     info = study["problems"]["hanging-cloth-8"]
     ref = info["reference_detail"]
     assert ref["solver"] == "rk4" and ref["checked_span_s"] == pytest.approx(0.02)  # cheap: the whole span
     assert 0.0 < info["reference_floor"] < 1e-8 and len(ref["check_curve"]) == info["saves"]
     for name, order in (("implicit-euler", 1), ("verlet", 2)):
         rows = sorted((r for r in study["runs"] if r["solver"] == name), key=lambda r: -r["dt"])
-        assert [r["status"] for r in rows] == ["ok"] * 3 and rows[0]["precision"] == "float32"
+        assert [r["status"] for r in rows] == ["ok"] * 3 and rows[0]["precision"] == "float64"
         errors = [r["error"] for r in rows]
         assert errors[0] > errors[1] > errors[2] > 0, errors
         # the error over time is the RMS of the per-save errors: at most the largest, at least the smallest

@@ -23,13 +23,13 @@ def test_the_problem_is_the_built_in_scene_and_its_steps_follow_each_solvers_lim
     ours, theirs = p.build().build(device="cpu"), scene.builder(12).build(device="cpu")
     assert (ours.positions() == theirs.positions()).all() and (ours.masses == theirs.masses).all()
     interval = p.duration / p.saves
-    for name in ("verlet", "symplectic-euler", "rk4"):
+    for name in ("verlet", "symplectic-euler", "rk4", "midpoint"):
         limit = theirs.max_stable_dt(make_solver(name))
         assert p.dt0_for(name) <= 0.8 * limit * (1 + 1e-9) and p.dt0_for(name) > 0.4 * limit
         assert abs(interval / p.dt0_for(name) - round(interval / p.dt0_for(name))) < 1e-6  # whole steps a save
     assert p.dt0_for("implicit-euler:multigrid") == interval
-    assert set(p.solvers) == {"verlet", "symplectic-euler", "rk4", "implicit-euler:jacobi",
-                              "implicit-euler:multigrid", "bdf2"}
+    assert set(p.solvers) == {"verlet", "symplectic-euler", "rk4", "midpoint", "euler", "rk45", "dop853",
+                              "implicit-euler:jacobi", "implicit-euler:multigrid", "bdf2:jacobi", "bdf2:multigrid"}
 
 
 def test_the_variants_are_implicit_euler_with_each_preconditioner():

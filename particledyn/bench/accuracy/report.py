@@ -125,6 +125,9 @@ def scale_markdown(study, name) -> list[str]:
                 "the budget: the estimate covers those saves, not the end)")
              + f" ({ref['check_s']:.1f} s), the difference times 2^p / (2^p - 1): **{info['reference_floor']:.2g}** "
              f"(at the saves checked: {curve}). Errors below 10x that are not claimed (marked at the floor).", ""]
+    if not ref["steps"]:
+        lines[-2] = f"**Reference:** {info['reference']}: nothing was run."
+        return lines
     if ref.get("skipped"):
         lines += ["More accurate references not run: " + "; ".join(ref["skipped"]) + ".", ""]
     lines += [f"![work-precision: {name}](accuracy_{name}.png)", "",

@@ -68,7 +68,7 @@ def choose_reference(candidates, costs, duration: float, saves: int, budget: flo
     Returns:
         (index, saves checked): the first candidate whose full run and a full-span check at half
         its step (three times its run) fit; else the first whose run fits with the check over the
-        most saves that fit (at least one); else the cheapest candidate with one save checked.
+        most saves that fit (at least one); None where none fits with one save checked.
     """
     runs = [c * duration / dt for (_, dt), c in zip(candidates, costs)]
     for i, run in enumerate(runs):
@@ -78,7 +78,7 @@ def choose_reference(candidates, costs, duration: float, saves: int, budget: flo
         per_save = 2.0 * run / saves
         if run + per_save <= budget:
             return i, max(1, min(saves, int((budget - run) // per_save)))
-    return int(np.argmin(runs)), 1
+    return None
 
 
 def reference_error(coarse: np.ndarray, fine: np.ndarray, scale: float, order: int) -> np.ndarray:
@@ -113,7 +113,15 @@ def _reference(problem, builder, device, budget, log) -> dict:
         costs.append(per)
         if 3.0 * per * problem.duration / dt <= budget:
             break  # the most accurate that fits with its full check: the rest need not be timed
-    index, checked = choose_reference(candidates[:len(costs)], costs, problem.duration, problem.saves, budget)
+    if len(costs) < len(candidates):
+        pick = choose_reference(candidates[:len(costs)], costs, problem.duration, problem.saves, budget)
+    else:
+        pick = choose_reference(candidates, costs, problem.duration, problem.saves, budget)
+    if pick is None:
+        cheapest = min(c * problem.duration / dt for (_, dt), c in zip(candidates, costs))
+        raise _NoReference(f"no reference fits: the cheapest run takes {cheapest:.3g} s (predicted) with its "
+                           f"check > {budget:.3g} s, half the budget (raise --budget)")
+    index, checked = pick
     name, dt = candidates[index]
     interval = problem.duration / problem.saves
     per_save = int(round(interval / dt))
@@ -139,6 +147,10 @@ def _reference(problem, builder, device, budget, log) -> dict:
                 checks={key + " (max over the saves checked)": floor}, steps=ref["steps"],
                 check_curve=[float(v) for v in curve], checked_span_s=span, run_s=run_s, check_s=check_s,
                 compile_s=compile_s, dt=dt, solver=name, skipped=skipped)
+
+
+class _NoReference(Exception):
+    pass
 
 
 class _Span:
@@ -248,7 +260,12 @@ def run_scale_problem(problem, builder, device, precisions, names, opts, log) ->
     budget = opts.get("budget") or problem.budget
     clock = _Budget(budget)
     t0 = time.perf_counter()
-    ref = _reference(problem, builder, device, 0.5 * budget, log)
+    try:
+        ref = _reference(problem, builder, device, 0.5 * budget, log)
+    except _NoReference as e:
+        log(f"  {problem.name} skipped: {e}")
+        return None, [dict(_row(problem, p, "particledyn", n, "fixed dt"), status=f"skipped ({e})")
+                      for p in precisions for n in names]
     ref["wall_s"] = time.perf_counter() - t0
     rows = []
     sweeps = [_Sweep(problem, builder, device, p, n, ref, opts, clock) for p in precisions for n in names]

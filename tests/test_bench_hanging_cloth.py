@@ -1,5 +1,5 @@
 """``particledyn bench accuracy --problems hanging-cloth-N``: the built-in hanging cloth against a
-fine RK4 reference whose own error is measured by halving its step, every solver that can run it
+fine float64 reference whose own error is measured by halving its step, every solver that can run it
 (implicit Euler with each preconditioner among them); not in the default study."""
 
 import pytest

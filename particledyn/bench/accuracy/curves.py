@@ -44,8 +44,8 @@ def fit_order(x, err, floor: float, count: int = 3):
 
 def _curves(rows, clock="wall_s", metric="error"):
     """label -> [(time, error, evals)] of the successful runs not at the reference's floor;
-    ``metric``: "error" (final) or "rms_error" (over time)."""
-    floor = "at_floor" if metric == "error" else "rms_at_floor"
+    ``metric``: "error" (final), "rms_error" (over time) or "mid_error" (at half the span)."""
+    floor = {"error": "at_floor", "rms_error": "rms_at_floor", "mid_error": "mid_at_floor"}[metric]
     curves = {}
     for r in rows:
         if r["status"] == "ok" and not r.get(floor, False):
@@ -77,9 +77,10 @@ def _summary(study) -> list[dict]:
     for name, info in study["problems"].items():
         rows = [r for r in study["runs"] if r["problem"] == name]
         if info.get("levels"):  # the study at scale: the final error and the error over time
-            for metric in ("error", "rms_error"):
-                for e in first_to_reach(_curves(rows, study["meta"]["clock"], metric), info["levels"],
-                                        info["reference_floor"]):
+            for metric in ("error", "rms_error", "mid_error"):
+                floor = (info["reference_detail"].get("mid_floor", info["reference_floor"]) if metric == "mid_error"
+                         else info["reference_floor"])
+                for e in first_to_reach(_curves(rows, study["meta"]["clock"], metric), info["levels"], floor):
                     out.append(dict(e, problem=name, metric=metric))
             continue
         curves = _curves(rows, study["meta"]["clock"])

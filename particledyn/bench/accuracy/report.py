@@ -133,12 +133,13 @@ def scale_markdown(study, name) -> list[str]:
     lines += [f"![work-precision: {name}](accuracy_{name}.png)", "",
               "Which solver reaches each error level first (time interpolated in log-log along its curve; "
               "'<=' where its cheapest run is already below the level):", "",
-              "| error level | first at the end | time | first over time (RMS over the saves) | time | "
-              "the fastest five at the end |", "| --- | --- | --- | --- | --- | --- |"]
+              f"| error level | first at the end | time | first over time (RMS over the saves) | time | "
+              f"first at t = {ref.get('mid_time_s', 0):g} s | time | the fastest five at the end |",
+              "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     by = {(e["metric"], e["level"]): e for e in study["summary"] if e["problem"] == name}
     for level in info["levels"]:
-        end, over = by.get(("error", level)), by.get(("rms_error", level))
-        if end is None and over is None:
+        end, over, mid = by.get(("error", level)), by.get(("rms_error", level)), by.get(("mid_error", level))
+        if end is None and over is None and mid is None:
             continue
 
         def cell(e):
@@ -146,13 +147,15 @@ def scale_markdown(study, name) -> list[str]:
                 return "not reached | -"
             return f"{e['first']} | {'<= ' if e['bounded'] else ''}{e['time']:.3g} s"
         others = ", ".join(f"{k} {v:.3g} s" for k, v in list((end or {}).get("all", {}).items())[:5])
-        lines.append(f"| {level:.0e} | {cell(end)} | {cell(over)} | {others or '-'} |")
+        lines.append(f"| {level:.0e} | {cell(end)} | {cell(over)} | {cell(mid)} | {others or '-'} |")
     floor = info["reference_floor"]
-    lines += ["", f"Levels below 10x the reference's error ({floor:.1g}) are not listed.", "",
+    lines += ["", f"Levels below 10x the reference's error ({floor:.1g}; at t = {ref.get('mid_time_s', 0):g} s: "
+              f"{ref.get('mid_floor', floor):.1g}) are not listed (a '-' where only one of the columns claims it).", "",
               "Every run (" + ("wall" if clock == "wall_s" else "CPU") + " time with the set-up, compile apart; "
               "CG iterations a step for the implicit ones):", "",
               "| solver | dt [s] | steps | time [s] | set-up [s] | compile [s] | final error | RMS error over time | "
-              "CG it/step | status |", "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+              "error at half the span | CG it/step | status |",
+              "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     rows = [r for r in study["runs"] if r["problem"] == name]
     order = {k: i for i, k in enumerate(dict.fromkeys(_label(r) for r in rows))}
     for r in sorted(rows, key=lambda r: (order[_label(r)], -(r["dt"] or 0.0))):
@@ -160,7 +163,8 @@ def scale_markdown(study, name) -> list[str]:
         mark = " (at floor)" if r.get("at_floor") else ""
         lines.append(f"| {_label(r)} | {_g(r['dt'])} | {_g(r['steps'], 'd') if r['steps'] else '-'} | "
                      f"{_g(r[clock])} | {_g(r.get('setup_s'), '.2g')} | {_g(r.get('compile_s'), '.2g')} | "
-                     f"{_g(r['error'], '.2e')}{mark} | {_g(r['rms_error'], '.2e')} | {_g(its, '.1f')} | "
+                     f"{_g(r['error'], '.2e')}{mark} | {_g(r['rms_error'], '.2e')} | {_g(r.get('mid_error'), '.2e')} | "
+                     f"{_g(its, '.1f')} | "
                      f"{r['status'] or '-'} |")
     lines.append("")
     return lines

@@ -20,7 +20,9 @@ of the plain sweeps:
   set-up); ``wall_s``: the whole timed run, set-up included (what a user waits for after
   compiling).
 - **Errors.** ``error``: RMS particle distance / scale at the end; ``rms_error``: the RMS of that
-  over the saved times (the error over time); ``max_error``: the largest. Runs within 10x of the
+  over the saved times (the error over time); ``max_error``: the largest; ``mid_error``: at half
+  the span (the hanging cloth buckles after ~0.5 s, from when a perturbation of 1e-6 grows ~10x
+  every 0.1 s, so the end's error of an accurate run measures that growth more than the method). Runs within 10x of the
   reference's estimated error are marked ``at_floor`` and not used for claims.
 """
 
@@ -139,6 +141,8 @@ def _reference(problem, builder, device, budget, log) -> dict:
     span = checked * interval
     key = (f"{name} at dt / 2 over the first {span:g} s" if checked < problem.saves else f"{name} at dt / 2")
     floor = float(curve.max())
+    mid = max(0, problem.saves // 2 - 1)  # the reference's error at half the span (where it was checked)
+    mid_floor = float(curve[:mid + 1].max()) if checked > mid else floor
     log(f"  reference: {name} float64 dt {dt:.3g} s, {ref['steps']} steps, {run_s:.1f} s; its error by halving "
         f"the step over {span:g} s of {problem.duration:g} s ({check_s:.1f} s): {floor:.2g}")
     skipped = [f"reference {c[0]} dt {c[1]:.3g} s: predicted {3 * cost * problem.duration / c[1]:.3g} s with its "
@@ -146,7 +150,8 @@ def _reference(problem, builder, device, budget, log) -> dict:
     return dict(positions=ref["positions"], kind=f"{name} float64 dt {dt:.3g} s", floor=floor,
                 checks={key + " (max over the saves checked)": floor}, steps=ref["steps"],
                 check_curve=[float(v) for v in curve], checked_span_s=span, run_s=run_s, check_s=check_s,
-                compile_s=compile_s, dt=dt, solver=name, skipped=skipped)
+                compile_s=compile_s, dt=dt, solver=name, skipped=skipped, mid_floor=mid_floor,
+                mid_time_s=(mid + 1) * interval)
 
 
 class _NoReference(Exception):
@@ -204,8 +209,11 @@ class _Sweep:
                            min(cap, left) * 1.2 + 1.0, time_first=True)
         _finish(row, result, self.ref, problem)
         row["setup_s"] = result.get("setup_s")
-        if row["status"] == "ok":  # the error at each save (the JSON's, not the CSV's)
+        if row["status"] == "ok":  # the error at each save (the JSON's, not the CSV's) and at half the span
             row["save_errors"] = [float(v) for v in _errors(result["positions"], self.ref["positions"], problem.scale)]
+            mid = max(0, problem.saves // 2 - 1)
+            row["mid_error"] = row["save_errors"][mid]
+            row["mid_at_floor"] = bool(row["mid_error"] < 10 * self.ref["mid_floor"])
         _progress(log, row)
         if row["status"] != "ok":
             self.done = True

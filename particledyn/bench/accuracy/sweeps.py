@@ -183,7 +183,8 @@ def _row(problem, precision, impl, solver, mode, **kw) -> dict:
     row = dict(problem=problem.name, precision=precision, impl=impl, solver=solver, mode=mode, dt=None, rtol=None,
                atol=None, status="", error=math.nan, max_error=math.nan, wall_s=math.nan, cpu_s=math.nan, runs=0,
                evals=None, steps=None, rejected=None, cg_iterations=None, jac_evals=None, lu=None, at_floor=False,
-               rms_error=math.nan, rms_at_floor=False, setup_s=None, compile_s=None)
+               rms_error=math.nan, rms_at_floor=False, setup_s=None, compile_s=None, mid_error=math.nan,
+               mid_at_floor=False)
     row.update(kw)
     return row
 

@@ -110,7 +110,7 @@ def test_a_small_cloth_errors_fall_with_dt_against_a_measured_reference():
         # a full order's drop per halving, give or take: implicit Euler halves, Verlet quarters
         ratio = errors[0] / errors[1] * (rows[1]["dt"] / rows[0]["dt"]) ** order
         assert 0.5 < ratio < 2.0, (name, errors)
-    assert {e["metric"] for e in study["summary"]} == {"error", "rms_error"}
+    assert {e["metric"] for e in study["summary"]} == {"error", "rms_error", "mid_error"}
 
 
 def test_runs_that_do_not_fit_are_listed_as_skipped_with_why():

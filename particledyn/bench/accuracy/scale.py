@@ -109,8 +109,8 @@ def interleave(sweeps):
 def _reference(problem, builder, device, budget, log) -> dict:
     candidates = [(name, dt) for name, dt in problem.reference_candidates]
     costs, compile_s = [], 0.0
-    for name, dt in candidates:  # (each candidate's step timed: a compile and a few steps)
-        c, per = _per_step(builder, device, "float64", _maker(name), dt, 20)
+    for name, dt in candidates:  # (each candidate's step timed: a compile and a few steps, two graphs on a GPU)
+        c, per = _per_step(builder, device, "float64", _maker(name), dt, _timing_steps(device, 10**9))
         compile_s += c
         costs.append(per)
         if 3.0 * per * problem.duration / dt <= budget:
@@ -127,14 +127,18 @@ def _reference(problem, builder, device, budget, log) -> dict:
     name, dt = candidates[index]
     interval = problem.duration / problem.saves
     per_save = int(round(interval / dt))
-    t0 = time.perf_counter()
-    ref = _simulate(problem, builder, device, "float64", _maker(name), interval / per_save, per_save, math.inf)
+    predicted = costs[index] * problem.duration / dt
+    t0 = time.perf_counter()  # (each run capped at twice its prediction and 10 s: a slower one is not waited for)
+    ref = _simulate(problem, builder, device, "float64", _maker(name), interval / per_save, per_save,
+                    2.0 * predicted + 10.0)
     run_s = time.perf_counter() - t0
     half_problem = _Span(problem, checked)
     t0 = time.perf_counter()
     half = _simulate(half_problem, builder, device, "float64", _maker(name), interval / (2 * per_save),
-                     2 * per_save, math.inf)
+                     2 * per_save, 2.0 * 2.0 * predicted * checked / problem.saves + 10.0)
     check_s = time.perf_counter() - t0
+    if "timeout" in (ref["status"], half["status"]):
+        raise _NoReference(f"the {name} reference passed twice its predicted {predicted:.3g} s")
     if ref["status"] != "ok" or half["status"] != "ok":
         raise RuntimeError(f"{problem.name}: the {name} reference diverged ({ref['status']}, {half['status']})")
     curve = reference_error(ref["positions"][:checked], half["positions"], problem.scale, ORDERS[name])
@@ -152,6 +156,12 @@ def _reference(problem, builder, device, budget, log) -> dict:
                 check_curve=[float(v) for v in curve], checked_span_s=span, run_s=run_s, check_s=check_s,
                 compile_s=compile_s, dt=dt, solver=name, skipped=skipped, mid_floor=mid_floor,
                 mid_time_s=(mid + 1) * interval)
+
+
+def _timing_steps(device, steps: int) -> int:
+    """Steps of a cost-timing run: about 1% of a run's, 3 to 50 (130 on a GPU: two 64-step graphs and
+    more, as the timed runs replay them)."""
+    return min(130 if str(device).startswith("cuda") else 50, max(3, steps // 100))
 
 
 class _NoReference(Exception):
@@ -196,7 +206,7 @@ class _Sweep:
                 return self._skip(row, "skipped (the budget is spent)")
             try:
                 self.compile_s, per = _per_step(self.builder, self.device, self.precision, self.make, dt,
-                                                min(50, max(3, steps // 100)))
+                                                _timing_steps(self.device, steps))
             except InstabilityError as e:
                 return self._skip(row, "diverged at warm-up: " + str(e).split(";")[0])
             self.predicted = per * steps

@@ -121,8 +121,8 @@ def _reference(problem, builder, device, budget, log) -> dict:
         pick = choose_reference(candidates, costs, problem.duration, problem.saves, budget)
     if pick is None:
         cheapest = min(c * problem.duration / dt for (_, dt), c in zip(candidates, costs))
-        raise _NoReference(f"no reference fits: the cheapest run takes {cheapest:.3g} s (predicted) with its "
-                           f"check > {budget:.3g} s, half the budget (raise --budget)")
+        raise _NoReference(f"no reference fits: the cheapest run alone takes {cheapest:.3g} s (predicted), with "
+                           f"one save checked more than {budget:.3g} s, half the budget (raise --budget)")
     index, checked = pick
     name, dt = candidates[index]
     interval = problem.duration / problem.saves

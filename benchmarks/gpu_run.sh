@@ -28,7 +28,7 @@
 # (the hanging cloth's time to 2 s against Newton's VBD).
 # accuracyscale (not in the default set): the work-precision study of the hanging cloth at 256 x 256 and
 # 1024 x 1024 for 1 s, every solver against a float64 reference whose own error is measured, under
-# wall-time budgets of 100 s and 160 s (logs accuracy256, accuracy1024; files in OUT/accuracy-N).
+# wall-time budgets of 90 s and 150 s (logs accuracy256, accuracy1024; files in OUT/accuracy-N).
 set -uo pipefail
 repo=$(cd "$(dirname "$0")/.." && pwd)
 OUT=${OUT:-$PWD/gpu-results}
@@ -86,7 +86,7 @@ run_part() {
     selfcontact1024) part selfcontact1024 120 python3 benchmarks/self_contact_cost.py --device cuda:0 --sizes 1024 \
              --settle 600 ;;
     stiffpeer) part stiffpeer 360 python3 benchmarks/stiff_peer.py --device cuda:0 --sizes 256,512,1024 ;;
-    accuracyscale) for n in 256 1024; do part "accuracy$n" $(( n == 256 ? 125 : 200 )) python3 -m particledyn bench \
+    accuracyscale) for n in 256 1024; do part "accuracy$n" $(( n == 256 ? 130 : 215 )) python3 -m particledyn bench \
              accuracy --device cuda:0 --duration 1 --problems "hanging-cloth-$n" --out "$OUT/accuracy-$n" --force; done ;;
     *) echo "== $1: no such part (peer, tests, alltests, bench, implicit, run64, batch, batchcuda, batchtune, batchpeer, stiff, stiffjacobi, stiffprofile, stiffmixed, run1024, contact, selfcontact, meshcontact, selfcontact1024, stiffpeer)" ;;
   esac

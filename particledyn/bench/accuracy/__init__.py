@@ -121,7 +121,8 @@ def _scale_problem(problem, builder, device, args, opts, precisions, log) -> tup
                  levels=args.levels if args.levels is not None else 8)
     t0 = time.perf_counter()
     builder = ReusingBuilder(builder)
-    costs = _eval_costs(builder, device, precisions, time.perf_counter, count=5)
+    # (no evaluation costs here: the reference path's kernels would compile for them alone)
+    costs = dict(deriv_eval_s={}, derivative_s={})
     ref, rows = run_scale_problem(problem, builder, device, precisions, args.solvers or list(problem.solvers),
                                   sopts, log)
     if ref is None:  # (no reference fits the budget: the problem's rows say so)

@@ -121,7 +121,8 @@ def scale_markdown(study, name) -> list[str]:
              f"{info['params'].get('particles')} particles, omega_max {info['params'].get('omega_max', math.nan):.4g} "
              f"rad/s; T = {info['duration']:g} s, {info['saves']} saves; budget {info['budget_s']:g} s of wall time "
              f"(reference included), each run capped at {info['max_run_seconds']:g} s; sweeps in "
-             f"{', '.join(info['precisions'])}; the study took {info['study_wall_s']:.0f} s. One deriv_eval: {de}.", "",
+             f"{', '.join(info['precisions'])}; the study took {info['study_wall_s']:.0f} s."
+             + (f" One deriv_eval: {de}." if de else ""), "",
              f"**Reference:** {info['reference']} ({ref['steps']} steps, {ref['run_s']:.1f} s). Its own error, "
              f"estimated by running it again at half its step "
              + ("over the whole span" if whole else f"over the first {span:g} s only (the whole span did not fit "

@@ -88,7 +88,7 @@ run_part() {
     stiffpeer) part stiffpeer 360 python3 benchmarks/stiff_peer.py --device cuda:0 --sizes 256,512,1024 ;;
     accuracyscale) for n in 256 1024; do part "accuracy$n" $(( n == 256 ? 130 : 215 )) python3 -m particledyn bench \
              accuracy --device cuda:0 --duration 1 --problems "hanging-cloth-$n" --out "$OUT/accuracy-$n" --force; done ;;
-    *) echo "== $1: no such part (peer, tests, alltests, bench, implicit, run64, batch, batchcuda, batchtune, batchpeer, stiff, stiffjacobi, stiffprofile, stiffmixed, run1024, contact, selfcontact, meshcontact, selfcontact1024, stiffpeer)" ;;
+    *) echo "== $1: no such part (peer, tests, alltests, bench, implicit, run64, batch, batchcuda, batchtune, batchpeer, stiff, stiffjacobi, stiffprofile, stiffmixed, run1024, contact, selfcontact, meshcontact, selfcontact1024, stiffpeer, accuracyscale)" ;;
   esac
 }
 parts=("$@")

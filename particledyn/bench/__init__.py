@@ -2,6 +2,7 @@
 
     particledyn bench throughput [--device D] [--sizes 32,128,512] [--solvers rk4,verlet] [--out DIR]
     particledyn bench accuracy   [--device D] [--quick] [--problems cloth] [--no-peer] [--out DIR]
+    particledyn bench accuracy   --problems hanging-cloth-256,hanging-cloth-1024 --duration 1 [--budget S]
     particledyn bench stability  [--device D] [--quick] [--out DIR]
 
 Each prints a table (and writes files under --out: CSV; for accuracy also JSON, Markdown and one

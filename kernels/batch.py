@@ -15,7 +15,7 @@ from typing import Any
 import warp as wp
 
 from . import fused  # (the fused kernels' shared pieces)
-from .modules import kernel_module
+from .modules import factory_kernel
 from .forces.gravity import gravity_potential
 from .forces.springs import spring_potential
 
@@ -139,7 +139,7 @@ def make_scatter_kernel(ev: BatchEvaluation):
     step_value = ev.step_value
 
     # acc[w] += f of scatter elements 0 .. count - 1 of term k in world w, in order, at t_w + t_offset
-    @wp.kernel(**kernel_module())
+    @factory_kernel()
     def batch_scatter_forces(F: S, k: int, count: int, x: wp.array2d(dtype=vec3), v: wp.array2d(dtype=vec3),
                              clock: wp.array2d(dtype=wp.float64), t_offset: wp.float64,
                              t_offset_world: wp.array(dtype=wp.float64), gated: int, gate: wp.array(dtype=wp.int32),
@@ -202,7 +202,7 @@ def make_symplectic_euler_step(ev: BatchEvaluation, max_registers: int = 0):
 
     # world w: advance every particle (thread (w, i): particle i; on the CPU thread (w, 0) walks the
     # world's particles in order, one thread a world: no index division per particle)
-    @wp.kernel(**kernel_module())
+    @factory_kernel()
     def batch_symplectic_euler_step(
         # Model:
         F: S,
@@ -262,7 +262,7 @@ def make_verlet_steps(ev: BatchEvaluation):
     step_value, mass_row = ev.step_value, ev.mass_row
 
     # v_half = v0 + h/2 a0; x1 = x0 + h v_half; v_pred = v_half + h/2 a0
-    @wp.kernel(**kernel_module())
+    @factory_kernel()
     def batch_verlet_begin(
         # Model:
         F: S,
@@ -320,7 +320,7 @@ def make_verlet_steps(ev: BatchEvaluation):
         v_out[w, i] = vh
 
     # a1 = f(x1, v_pred)/m; v1 = v_half + h/2 a1; collisions; the world's watchdog
-    @wp.kernel(**kernel_module())
+    @factory_kernel()
     def batch_verlet_end(
         # Model:
         F: S,
@@ -394,7 +394,7 @@ def make_rk_stage(ev: BatchEvaluation):
     step_value, mass_row = ev.step_value, ev.mass_row
 
     # world w: k_j = f(Y_j, t + c_j h); Y_{j+1} = y + a h k_j, or y1 = y + hb sum_l w_l k_l
-    @wp.kernel(**kernel_module())
+    @factory_kernel()
     def batch_rk_stage(
         # Model:
         F: S,
@@ -509,7 +509,7 @@ def make_embedded_kernels(ev: BatchEvaluation, method):
     first_row = method.first_row
 
     # [xdot, vdot] of world w at (x[w], v[w]) and t[w] into out[w] (x part, then v part)
-    @wp.kernel(**kernel_module())
+    @factory_kernel()
     def batch_embedded_derivative(
         # Model:
         F: S,
@@ -535,7 +535,7 @@ def make_embedded_kernels(ev: BatchEvaluation, method):
         out[w, n + i] = dv
 
     # k_0 of world w = f(y, t_w) into its FSAL row r0[w]   (at the start of a run)
-    @wp.kernel(**kernel_module())
+    @factory_kernel()
     def batch_embedded_start(
         # Model:
         F: S,
@@ -564,7 +564,7 @@ def make_embedded_kernels(ev: BatchEvaluation, method):
         kb[w, r0s[w], n + i] = dv
 
     # stage 1's argument y + h (a_r0 k_0) into bank slot 2   (the solo first_argument)
-    @wp.kernel(**kernel_module())
+    @factory_kernel()
     def batch_embedded_first(
         a: wp.array2d(dtype=scalar),
         r0s: wp.array(dtype=wp.int32),
@@ -587,7 +587,7 @@ def make_embedded_kernels(ev: BatchEvaluation, method):
 
     # stage s of world w: k_s = f(Y_s, t + c_s h); then stage_tail's next argument (into out_slot; -2:
     # the solution's slot 1 - par[w]) and error terms
-    @wp.kernel(**kernel_module())
+    @factory_kernel()
     def batch_embedded_stage(
         # Model:
         F: S,
@@ -644,7 +644,7 @@ def make_embedded_kernels(ev: BatchEvaluation, method):
 
     # acc[w] += f of scatter elements 0 .. count - 1 of term k in world w, in order, at the stage's time
     # (bank slot of the argument; one thread a world: the CPU's pass)
-    @wp.kernel(**kernel_module())
+    @factory_kernel()
     def batch_embedded_scatter(F: S, k: int, count: int, m: int, arg_slot: int, xb: wp.array3d(dtype=vec3),
                                vb: wp.array3d(dtype=vec3), par: wp.array(dtype=wp.int32),
                                times: wp.array2d(dtype=wp.float64), active: wp.array(dtype=wp.int32),

@@ -23,7 +23,7 @@ again while that world goes on (the same value from every writer: no float atomi
 import warp as wp
 
 from . import fused
-from .modules import kernel_module
+from .modules import factory_kernel
 from .solvers.cg import CONVERGED, DONE, ITER, RUNNING
 from .solvers.implicit import block_jacobi_at, launch_bounds, step_acceleration
 
@@ -61,7 +61,7 @@ def make_batch_implicit_kernels(ev, jac, pcg):
 
     # world w: b = h m a + h^2 df/dx v0 (a = contact(f0)/m);  P = (M - h df/dv - h^2 df/dx)_ii^-1;
     # r = S b, z = P r, p = z, dv = 0;  partial sums of r . z, r . r   (the solo implicit_prepare)
-    @wp.kernel(**kernel_module(), launch_bounds=bounds)
+    @factory_kernel(launch_bounds=bounds)
     def batch_implicit_prepare(
         # Model:
         F: S,
@@ -136,7 +136,7 @@ def make_batch_implicit_kernels(ev, jac, pcg):
         partial_sum(rr, g, rr_part)
 
     # world w's start_solve (a frozen world's solve is left as it ended);  cond = 1 while it runs
-    @wp.kernel(**kernel_module())
+    @factory_kernel()
     def batch_pcg_start(
         tol: scalar,
         flag: wp.array2d(dtype=wp.int32),
@@ -158,7 +158,7 @@ def make_batch_implicit_kernels(ev, jac, pcg):
 
     # world w: q = M p - h df/dv p - h^2 df/dx p (nailed rows: 0);  partial sums of p . q
     # (the solo implicit_product)
-    @wp.kernel(**kernel_module(), launch_bounds=bounds)
+    @factory_kernel(launch_bounds=bounds)
     def batch_implicit_product(
         # Model:
         mass: wp.array2d(dtype=scalar),
@@ -200,7 +200,7 @@ def make_batch_implicit_kernels(ev, jac, pcg):
         partial_sum(pq, g, pq_part)
 
     # world w's alpha_step   (cond cleared: each beta sets it again while its world goes on)
-    @wp.kernel(**kernel_module())
+    @factory_kernel()
     def batch_pcg_alpha(
         pq_part: wp.array2d(dtype=scalar),
         # out:
@@ -215,7 +215,7 @@ def make_batch_implicit_kernels(ev, jac, pcg):
         alpha_step(t, pq_part[w], scal[w], flags[w])
 
     # world w's update_at (r -= alpha q, z = P r; partial sums of r . z, r . r)
-    @wp.kernel(**kernel_module())
+    @factory_kernel()
     def batch_pcg_update(
         n: int,
         threads: int,
@@ -235,7 +235,7 @@ def make_batch_implicit_kernels(ev, jac, pcg):
         update_at(i, g, n, scal[w], flags[w], pinv[w], q[w], r_out[w], z_out[w], rz_part, rr_part)
 
     # world w's beta_step;  cond = 1 while it goes on
-    @wp.kernel(**kernel_module())
+    @factory_kernel()
     def batch_pcg_beta(
         max_iter: int,
         rz_part: wp.array2d(dtype=scalar),
@@ -255,7 +255,7 @@ def make_batch_implicit_kernels(ev, jac, pcg):
                 cond[0] = 1
 
     # world w's direction_at (dv += alpha p;  p = z + beta p)
-    @wp.kernel(**kernel_module())
+    @factory_kernel()
     def batch_pcg_direction(
         n: int,
         scal: wp.array2d(dtype=scalar),
@@ -270,7 +270,7 @@ def make_batch_implicit_kernels(ev, jac, pcg):
 
     # world w: v1 = v0 + dv;  x1 = x0 + h v1;  collisions;  watchdog;  iterations;  a solve that did
     # not converge raises the world's flag (the step not taken)   (the solo implicit_finish)
-    @wp.kernel(**kernel_module())
+    @factory_kernel()
     def batch_implicit_finish(
         # Model:
         F: S,
@@ -326,7 +326,7 @@ def make_batch_implicit_kernels(ev, jac, pcg):
 
     # world w: acc += each Jacobian scatter term's elements 0 .. count - 1 of (kx df/dx + kv df/dv) p, in
     # order (the CPU's pass, one thread a world; nothing unless guard[w, column] == go)
-    @wp.kernel(**kernel_module())
+    @factory_kernel()
     def batch_jacobian_scatter(
         # Model:
         jacobians: J,

@@ -25,7 +25,7 @@ import linecache
 import warp as wp
 
 from . import modules
-from .modules import kernel_module
+from .modules import factory_kernel
 # (the fused kernels' watchdog: the system's own criterion)
 from .watchdog import NO_BLOWUP, blew_up, raise_flag  # noqa: F401
 
@@ -165,7 +165,7 @@ def make_scatter_kernel(ev: Evaluation):
     """The CPU's scatter pass: acc += the k-th scatter term's element e, at time clock + t_offset."""
     S, vec3, scalar, scatter = ev.comp.struct, ev.vec3, ev.scalar, ev.comp.scatter
 
-    @wp.kernel(**kernel_module())
+    @factory_kernel()
     def scatter_forces(F: S, k: int, x: wp.array(dtype=vec3), v: wp.array(dtype=vec3),
                        clock: wp.array(dtype=wp.float64), t_offset: wp.float64, flag: wp.array(dtype=wp.int32),
                        acc: wp.array(dtype=vec3)):
@@ -214,7 +214,7 @@ def make_derivative_kernel(ev: Evaluation):
     S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
     particle_derivative, cpu = ev.derivative, ev.cpu
 
-    @wp.kernel(**kernel_module())
+    @factory_kernel()
     def derivative(
         # Model:
         F: S,
@@ -254,7 +254,7 @@ def make_scatter_at_kernel(ev: Evaluation):
     term's element e."""
     S, vec3, scalar, scatter = ev.comp.struct, ev.vec3, ev.scalar, ev.comp.scatter
 
-    @wp.kernel(**kernel_module())
+    @factory_kernel()
     def scatter_forces_at(F: S, k: int, x: wp.array(dtype=vec3), v: wp.array(dtype=vec3),
                           clock: wp.array(dtype=wp.float64), acc: wp.array(dtype=vec3)):
         scatter(F, k, wp.tid(), x, v, scalar(clock[0]), acc)

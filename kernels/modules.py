@@ -9,8 +9,8 @@ again as a whole. So:
   its stage kernels and the CPU's scatter pass; the fused derivative and its scatter pass; a batch's
   step; the PCG kernels of a precision) are made inside :func:`one_module`, through
   :func:`made_once` (``kernels.fused.cached_kernel`` is one), and go to one module.
-- A factory's kernel takes its module from :func:`kernel_module` (``@wp.kernel(**kernel_module())``):
-  the open group's module while :func:`made_once` makes it, else a module of its own
+- A factory's kernel is decorated with :func:`factory_kernel` (``@wp.kernel`` with its module): the
+  open group's module while :func:`made_once` makes it, else a module of its own
   (``module="unique"``), as every factory called directly makes it.
 - A group's module is named after its content when it first loads (``{tag}_{hash}``, as Warp names a
   unique module), so Warp's kernel cache on disk finds it again in every later process. Once loaded
@@ -34,7 +34,7 @@ from typing import Any
 
 import warp as wp
 
-__all__ = ["one_module", "made_once", "kernel_module", "Group", "group_modules", "typed", "typed_launch"]
+__all__ = ["one_module", "made_once", "factory_kernel", "Group", "group_modules", "typed", "typed_launch"]
 
 _local = threading.local()
 
@@ -60,6 +60,8 @@ class GroupModule(wp.Module):
         self.options.update(options)
         #: Loaded at least once: takes no kernel more.
         self.sealed = False
+        #: Function name -> kernels of that name in the module (each kernel's name its own).
+        self.names: dict = {}
 
     def load(self, device, block_dim=None, *args, **kwargs):
         if not self.sealed:
@@ -126,7 +128,7 @@ def one_module(tag: str, key=None, options: dict | None = None):
 
 def made_once(key, make):
     """``make()``, called once per key in the open group (or once outside any group); the kernels that
-    it makes with :func:`kernel_module` go to the group's module."""
+    it makes with :func:`factory_kernel` go to the group's module."""
     stack = _stack()
     group = stack[-1] if stack else None
     cache = group.made if group is not None else _alone
@@ -141,19 +143,33 @@ def made_once(key, make):
     return got
 
 
-def kernel_module(options: dict | None = None) -> dict:
-    """The ``@wp.kernel`` module arguments of a factory's kernel: the group's module while
-    :func:`made_once` makes it in a group with these options, else a module of its own.
+def factory_kernel(options: dict | None = None, **kernel_args):
+    """``@wp.kernel`` for a factory's kernel: in the open group's module while :func:`made_once`
+    makes it in a group with these module options, else in a module of its own
+    (``module="unique"``).
+
+    In a group's module the kernel is named after its function, numbered apart from the module's
+    other kernels of that name (``rk_stage``, ``rk_stage_1``, ...: a factory's kernels share a
+    function name, and Warp's CPU graphs find a kernel by its name and its module's hash).
 
     Args:
         options: The kernel's module options (default: :data:`KERNEL_OPTIONS`).
+        kernel_args: ``wp.kernel``'s per-kernel arguments (``launch_bounds``, ...).
     """
     if options is None:
         options = KERNEL_OPTIONS
-    group = getattr(_local, "making", None)
-    if group is not None and group.options == options:
-        return {"module": group.module()}
-    return {"module": "unique", "module_options": dict(options)}
+
+    def decorate(func):
+        group = getattr(_local, "making", None)
+        if group is None or group.options != options:
+            return wp.kernel(func, module="unique", module_options=dict(options), **kernel_args)
+        module = group.module()
+        seen = module.names.get(func.__name__, 0)
+        module.names[func.__name__] = seen + 1
+        name = func.__name__ if not seen else f"{func.__name__}_{seen}"
+        return wp.kernel(func, name=name, module=module, **kernel_args)
+
+    return decorate
 
 
 def group_modules(tag: str | None = None) -> list:

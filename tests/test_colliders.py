@@ -620,7 +620,7 @@ def test_scene_without_planes_launches_no_collision_kernel(monkeypatch):
     real_launch = wp.launch
 
     def spy(kernel, *args, **kwargs):
-        launched.append(kernel.module.name)
+        launched.append(kernel.func.__module__)  # (the file the kernel is written in)
         return real_launch(kernel, *args, **kwargs)
 
     monkeypatch.setattr(wp, "launch", spy)

@@ -82,25 +82,28 @@ def test_a_fused_step_is_one_module_per_scene_and_solver_and_gives_the_reference
     assert fast.velocities().tobytes() == ref.velocities().tobytes()
 
 
+def make_scaled(scale: float):
+    """A toy factory: y_i = scale x_i (its kernels share a function name)."""
+
+    # y_i = scale x_i
+    @modules.factory_kernel()
+    def scaled(x: wp.array(dtype=wp.float32), y: wp.array(dtype=wp.float32)):
+        i = wp.tid()
+        y[i] = wp.float32(scale) * x[i]
+
+    return scaled
+
+
 def test_a_group_never_takes_a_kernel_after_its_module_loaded():
-    def make(scale: float):
-        # y_i = scale x_i
-        @wp.kernel(**modules.kernel_module())
-        def scaled(x: wp.array(dtype=wp.float32), y: wp.array(dtype=wp.float32)):
-            i = wp.tid()
-            y[i] = wp.float32(scale) * x[i]
-
-        return scaled
-
     x = wp.array(np.arange(4, dtype=np.float32), device="cpu")
     y = wp.zeros_like(x)
     with modules.one_module("test_modules_toy", "sealing"):
-        first = modules.made_once("half", lambda: make(0.5))
+        first = modules.made_once("half", lambda: make_scaled(0.5))
     wp.launch(first, dim=4, inputs=[x], outputs=[y], device="cpu")
     loaded = first.module.execs[(None, 1)]
     with modules.one_module("test_modules_toy", "sealing"):
-        again = modules.made_once("half", lambda: make(0.5))
-        second = modules.made_once("twice", lambda: make(2.0))
+        again = modules.made_once("half", lambda: make_scaled(0.5))
+        second = modules.made_once("twice", lambda: make_scaled(2.0))
     assert again is first  # made once per group
     assert second.module is not first.module  # a new module: the loaded one keeps its hash
     wp.launch(second, dim=4, inputs=[x], outputs=[y], device="cpu")
@@ -108,8 +111,25 @@ def test_a_group_never_takes_a_kernel_after_its_module_loaded():
     assert first.module.execs[(None, 1)] is loaded
     np.testing.assert_array_equal(y.numpy(), 0.5 * np.arange(4))
     # outside a group a factory's kernel has a module of its own
-    alone = make(3.0)
+    alone = make_scaled(3.0)
     assert not isinstance(alone.module, modules.GroupModule)
+
+
+def test_a_factorys_kernels_in_one_module_replay_in_a_cpu_graph_as_they_run():
+    # Warp's CPU graphs find a kernel by its name and its module: the group names them apart
+    with modules.one_module("test_modules_toy", "graph"):
+        a, b, c = (modules.made_once(s, lambda s=s: make_scaled(s)) for s in (0.5, 2.0, -3.0))
+    assert a.module is b.module is c.module and len({a.key, b.key, c.key}) == 3
+    x = wp.array(np.arange(1, 5, dtype=np.float32), device="cpu")
+    y, z = wp.zeros_like(x), wp.zeros_like(x)
+    launches = [wp.launch(k, dim=4, inputs=[src], outputs=[dst], device="cpu", record_cmd=True)
+                for k, src, dst in ((a, x, y), (b, y, z), (c, z, y))]
+    with wp.ScopedCapture(device="cpu", force_module_load=False) as capture:
+        for launch in launches:
+            launch.launch()
+    y.zero_()
+    wp.capture_launch(capture.graph)
+    np.testing.assert_array_equal(y.numpy(), -3.0 * 2.0 * 0.5 * np.arange(1, 5))
 
 
 def test_per_kernel_cuda_options_stay_on_their_own_kernels_in_a_shared_module():
@@ -117,7 +137,7 @@ def test_per_kernel_cuda_options_stay_on_their_own_kernels_in_a_shared_module():
 
     def make(bounds, registers):
         # y_i = x_i + 1
-        @wp.kernel(**modules.kernel_module(), launch_bounds=bounds, cuda_max_registers=registers)
+        @modules.factory_kernel(launch_bounds=bounds, cuda_max_registers=registers)
         def shifted(x: wp.array(dtype=wp.float32), y: wp.array(dtype=wp.float32)):
             i = wp.tid()
             y[i] = x[i] + wp.float32(1.0)

@@ -34,7 +34,7 @@ from typing import Any
 import warp as wp
 
 from .. import fused  # (the fused kernels' shared pieces)
-from ..modules import kernel_module, made_once, one_module
+from ..modules import factory_kernel, made_once, one_module
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
@@ -163,7 +163,7 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
         partial_sum(rr, part, rr_part)
 
     # r = S b, z = P r, p = z, dv = 0;  partial sums of r . z and r . r
-    @wp.kernel(**kernel_module())
+    @factory_kernel()
     def init(
         n: int,
         # Model:
@@ -188,7 +188,7 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
         residual_sums(rz, rr, i, rz_part, rr_part)
 
     # q = S q (the filter);  partial sums of p . q   (the end of a product computed by separate launches)
-    @wp.kernel(**kernel_module())
+    @factory_kernel()
     def dot(
         n: int,
         # Model:
@@ -297,7 +297,7 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
         return 0
 
     # start_solve;  nothing after a blow-up
-    @wp.kernel(**kernel_module())
+    @factory_kernel()
     def start(
         tol: scalar,
         blowup: wp.array(dtype=wp.int32),
@@ -318,7 +318,7 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
             cond[0] = int(flags[DONE] == RUNNING)
 
     # alpha_step (the loop stops where it stops the solve)
-    @wp.kernel(**kernel_module())
+    @factory_kernel()
     def alpha(
         pq_part: wp.array(dtype=scalar),
         # out:
@@ -333,7 +333,7 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
                 cond[0] = 0
 
     # update_at   (q = S A p and P filtered: a nailed row stays r = z = 0 without reading the filter)
-    @wp.kernel(**kernel_module())
+    @factory_kernel()
     def update(
         n: int,
         scal: wp.array(dtype=scalar),
@@ -351,7 +351,7 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
         update_at(i, i, n, scal, flags, pinv, q, r_out, z_out, rz_part, rr_part)
 
     # beta_step (the loop stops with the solve)
-    @wp.kernel(**kernel_module())
+    @factory_kernel()
     def beta(
         max_iter: int,
         rz_part: wp.array(dtype=scalar),
@@ -369,7 +369,7 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
             cond[0] = int(flags[DONE] == RUNNING)
 
     # direction_at
-    @wp.kernel(**kernel_module())
+    @factory_kernel()
     def direction(
         n: int,
         scal: wp.array(dtype=scalar),

@@ -15,7 +15,7 @@ from typing import Any, NamedTuple
 import warp as wp
 
 from .. import fused
-from ..modules import kernel_module
+from ..modules import factory_kernel
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
@@ -311,7 +311,7 @@ def make_fused_stage(ev, method: Method):
     tail = stage_tail(vec3, scalar, method)
     e_array, w_vec = stage_types(scalar, method)
 
-    @wp.kernel(**kernel_module())
+    @factory_kernel()
     def embedded_stage(
         # Model:
         F: S,

@@ -5,7 +5,7 @@ from typing import Any
 import warp as wp
 
 from .. import fused
-from ..modules import kernel_module
+from ..modules import factory_kernel
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
@@ -65,7 +65,7 @@ def make_rk_stage(ev, kind):
     applied, contact, respond, has_respond = ev.applied, ev.contact, ev.respond, ev.has_respond
     discard = ev.discard
 
-    @wp.kernel(**kernel_module())
+    @factory_kernel()
     def rk_stage(
         # Model:
         F: S,

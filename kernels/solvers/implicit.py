@@ -13,7 +13,7 @@ from typing import Any
 import warp as wp
 
 from .. import fused  # (the fused kernels' shared pieces)
-from ..modules import kernel_module
+from ..modules import factory_kernel
 from .cg import CONVERGED, DONE, ITER, RUNNING, upper_triangle
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
@@ -143,7 +143,7 @@ def make_implicit_prepare(ev, jac, pcg):
 
     # b = h m a + h^2 df/dx v0  (a = contact(f0)/m);  P = (M - h df/dv - h^2 df/dx)_ii^-1;
     # r = S b, z = P r, p = z, dv = 0;  partial sums of r . z, r . r
-    @wp.kernel(**kernel_module(), launch_bounds=launch_bounds(ev, pcg))
+    @factory_kernel(launch_bounds=launch_bounds(ev, pcg))
     def implicit_prepare(
         # Model:
         F: S,
@@ -207,7 +207,7 @@ def make_jacobian_scatter(ev, jac):
     J, vec3, scalar, scatter = jac.struct, ev.vec3, ev.scalar, jac.scatter
 
     # acc += each scatter term's element e of (kx df/dx + kv df/dv) p   (nothing unless guard[0] == go)
-    @wp.kernel(**kernel_module())
+    @factory_kernel()
     def jacobian_scatter(
         # Model:
         jacobians: J,
@@ -235,7 +235,7 @@ def make_implicit_product(ev, jac, pcg):
     product, partial_sum = jac.product, pcg.partial_sum
 
     # q = M p - h df/dv p - h^2 df/dx p  (nailed rows: 0, filtered out);  partial sums of p . q
-    @wp.kernel(**kernel_module(), launch_bounds=launch_bounds(ev, pcg))
+    @factory_kernel(launch_bounds=launch_bounds(ev, pcg))
     def implicit_product(
         # Model:
         mass: wp.array(dtype=scalar),
@@ -276,7 +276,7 @@ def make_implicit_finish(ev):
     respond, has_respond = ev.respond, ev.has_respond
 
     # v1 = v0 + dv;  x1 = x0 + h v1;  collisions (from the step's own acceleration);  watchdog;  iterations
-    @wp.kernel(**kernel_module())
+    @factory_kernel()
     def implicit_finish(
         # Model:
         F: S,

@@ -20,7 +20,7 @@ from typing import Any
 import warp as wp
 
 from .. import modules
-from ..modules import kernel_module, made_once, one_module
+from ..modules import factory_kernel, made_once, one_module
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
@@ -165,7 +165,7 @@ def make_multigrid_cg_kernels(precision, cpu: bool):
     scalar, vec3, partial_sum = precision.scalar, precision.vec3, k.partial_sum
 
     # p = z;  partial sums of r . z
-    @wp.kernel(**kernel_module())
+    @factory_kernel()
     def first_direction(
         n: int,
         r: wp.array(dtype=vec3),
@@ -183,7 +183,7 @@ def make_multigrid_cg_kernels(precision, cpu: bool):
         partial_sum(rz, i, rz_part)
 
     # partial sums of r . z   (nothing once flags[DONE] != RUNNING)
-    @wp.kernel(**kernel_module())
+    @factory_kernel()
     def dot_rz(
         n: int,
         flags: wp.array(dtype=wp.int32),
@@ -201,7 +201,7 @@ def make_multigrid_cg_kernels(precision, cpu: bool):
         partial_sum(rz, i, rz_part)
 
     # q = S A p (the assembled matrix, nailed rows 0);  partial sums of p . q   (nothing once stopped)
-    @wp.kernel(**kernel_module())
+    @factory_kernel()
     def matrix_product(
         n: int,
         flags: wp.array(dtype=wp.int32),
@@ -442,7 +442,7 @@ def make_fine_kernels(ev, jac):
                     out = r
             y_out[i] = out
 
-        return wp.kernel(fine_level, **kernel_module())
+        return factory_kernel()(fine_level)
 
     fine_smooth, fine_residual = make(True), make(False)
     return fine_smooth, fine_residual

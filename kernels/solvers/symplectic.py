@@ -6,7 +6,7 @@ from typing import Any
 import warp as wp
 
 from .. import fused
-from ..modules import kernel_module
+from ..modules import factory_kernel
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
@@ -50,7 +50,7 @@ def make_symplectic_euler_step(ev):
     applied, contact, respond, has_respond = ev.applied, ev.contact, ev.respond, ev.has_respond
     discard = ev.discard
 
-    @wp.kernel(**kernel_module())
+    @factory_kernel()
     def symplectic_euler_step(
         # Model:
         F: S,
@@ -111,7 +111,7 @@ def make_verlet_steps(ev):
 
     # v_half = v0 + h/2 a0; x1 = x0 + h v_half; v_pred = v_half + h/2 a0   (x1, v_pred: where the
     # end of the step is evaluated; v_half kept in v_out)
-    @wp.kernel(**kernel_module())
+    @factory_kernel()
     def verlet_begin(
         # Model:
         F: S,
@@ -161,7 +161,7 @@ def make_verlet_steps(ev):
         v_out[i] = vh
 
     # a1 = f(x1, v_pred)/m; v1 = v_half + h/2 a1; collisions; watchdog
-    @wp.kernel(**kernel_module())
+    @factory_kernel()
     def verlet_end(
         # Model:
         F: S,

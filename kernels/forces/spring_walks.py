@@ -210,29 +210,6 @@ def ell_slot_ends(s: int):
     return wp.where(full, s & 0xFFFFFF, 0), wp.where(full, s >> 24, 0)
 
 
-# The force on i of a spring of class c to j (x_j, v_j loaded)
-@wp.func
-def ell_force_share(i: int, j: int, c: int, xi: Any, vi: Any, xj: Any, vj: Any, ks: wp.array(dtype=Any),
-                    kd: wp.array(dtype=Any), rest: wp.array(dtype=Any)):
-    return spring_force(i, j, xi - xj, vi - vj, ks[c], kd[c], rest[c])
-
-
-# J_s (p_i - p_j) of a spring of class c to j (x_j, p_j loaded): spring_jacobian_times(spring_jacobian(..))
-@wp.func
-def ell_product_share(i: int, j: int, c: int, xi: Any, vi: Any, pi: Any, xj: Any, pj: Any, v: wp.array(dtype=Any),
-                      ks: wp.array(dtype=Any), kd: wp.array(dtype=Any), rest: wp.array(dtype=Any), kx: Any, kv: Any):
-    lh, a, cc = spring_jacobian(i, j, xi - xj, vi, v, ks[c], kd[c], rest[c], kx, kv)
-    return spring_jacobian_times(lh, a, cc, pi - pj)
-
-
-# J_s = c I + (a - c) lh lh^T of a spring of class c to j (x_j loaded)
-@wp.func
-def ell_diagonal_share(i: int, j: int, c: int, xi: Any, vi: Any, xj: Any, v: wp.array(dtype=Any),
-                       ks: wp.array(dtype=Any), kd: wp.array(dtype=Any), rest: wp.array(dtype=Any), kx: Any, kv: Any):
-    lh, a, cc = spring_jacobian(i, j, xi - xj, vi, v, ks[c], kd[c], rest[c], kx, kv)
-    return spring_jacobian_matrix(lh, a, cc)
-
-
 # Both of a spring (ks, kd, r) = (sk, sd, r) to j, the geometry once: (J_s (p_i - p_j) with kx, kv; J_s
 # with dkx, dkv), the two functions' bits (the same expressions as spring_jacobian's)
 @wp.func
@@ -250,288 +227,219 @@ def spring_product_diagonal(i: int, j: int, xi: Any, vi: Any, pi: Any, xj: Any, 
     return spring_jacobian_times(lh, a, cc, pi - pj), spring_jacobian_matrix(lh, da, dc)
 
 
-# Both of a spring of class c to j: spring_product_diagonal with its class's (ks, kd, r)
+
+# The rest length of a spring of class c in slot a: its class's, rest[c] (rest: one per class)
 @wp.func
-def ell_product_diagonal_share(i: int, j: int, c: int, xi: Any, vi: Any, pi: Any, xj: Any, pj: Any,
-                               v: wp.array(dtype=Any), ks: wp.array(dtype=Any), kd: wp.array(dtype=Any),
-                               rest: wp.array(dtype=Any), kx: Any, kv: Any, dkx: Any, dkv: Any):
-    return spring_product_diagonal(i, j, xi, vi, pi, xj, pj, v, ks[c], kd[c], rest[c], kx, kv, dkx, dkv)
+def class_rest(rest: wp.array(dtype=Any), c: int, a: int):
+    return rest[c]
 
 
-# Fast-path particle term on a GPU: f_i = sum over i's ELL slots of the spring's force, the slots
-# loaded a group at a time (-1: no spring); spring_gather's sums, in its (spring) order
+# The rest length of a spring of class c in slot a: its slot's, rest[a] (rest: one per slot, in the
+# slots' layout)
 @wp.func
-def spring_gather_ell(
-    # Model:
-    width: int,
-    slots: wp.array(dtype=wp.int32),
-    ks: wp.array(dtype=Any),
-    kd: wp.array(dtype=Any),
-    rest: wp.array(dtype=Any),
-    # State in:
-    i: int,
-    x: wp.array(dtype=Any),
-    v: wp.array(dtype=Any),
-    xi: Any,
-    vi: Any,
-    m: Any,
-    t: Any,
-):
-    n = x.shape[0]
-    acc = type(xi)()
-    for k in range(0, width, wp.static(ELL_GROUP)):
-        s = ell_group(slots, n, i, k)
-        for u in range(wp.static(ELL_GROUP)):
-            if s[u] >= 0:
-                j, c = ell_slot_ends(s[u])
-                acc = acc + ell_force_share(i, j, c, xi, vi, x[j], v[j], ks, kd, rest)
-        if s[wp.static(ELL_GROUP - 1)] < 0:
-            break
-    return acc
+def slot_rest(rest: wp.array(dtype=Any), c: int, a: int):
+    return rest[a]
 
 
-# The Jacobian product term on a GPU: sum over i's ELL slots of J_s (p_i - p_j), the slots loaded a
-# group at a time; spring_jacobian_product's sums, in its order
+# The force on i of a spring of class c in slot k + u to j (x_j, v_j loaded), r = rest[c]
 @wp.func
-def spring_jacobian_product_ell(
-    # Model:
-    width: int,
-    slots: wp.array(dtype=wp.int32),
-    ks: wp.array(dtype=Any),
-    kd: wp.array(dtype=Any),
-    rest: wp.array(dtype=Any),
-    # State in:
-    i: int,
-    x: wp.array(dtype=Any),
-    v: wp.array(dtype=Any),
-    p: wp.array(dtype=Any),
-    xi: Any,
-    vi: Any,
-    pi: Any,
-    kx: Any,
-    kv: Any,
-):
-    n = x.shape[0]
-    acc = type(xi)()
-    for k in range(0, width, wp.static(ELL_GROUP)):
-        s = ell_group(slots, n, i, k)
-        for u in range(wp.static(ELL_GROUP)):
-            if s[u] >= 0:
-                j, c = ell_slot_ends(s[u])
-                acc = acc + ell_product_share(i, j, c, xi, vi, pi, x[j], p[j], v, ks, kd, rest, kx, kv)
-        if s[wp.static(ELL_GROUP - 1)] < 0:
-            break
-    return acc
+def ell_force_share(i: int, j: int, c: int, k: int, u: int, n: int, xi: Any, vi: Any, xj: Any, vj: Any,
+                    ks: wp.array(dtype=Any), kd: wp.array(dtype=Any), rest: wp.array(dtype=Any)):
+    return spring_force(i, j, xi - xj, vi - vj, ks[c], kd[c], rest[c])
 
 
-# The Jacobian diagonal term on a GPU: sum over i's ELL slots of J_s, one slot at a time;
-# spring_jacobian_diagonal's sums, in its order
+# The force on i of a spring of class c in slot k + u to j (x_j, v_j loaded), r = rest[(k + u) n + i] (its
+# slot's)
 @wp.func
-def spring_jacobian_diagonal_ell(
-    # Model:
-    width: int,
-    slots: wp.array(dtype=wp.int32),
-    ks: wp.array(dtype=Any),
-    kd: wp.array(dtype=Any),
-    rest: wp.array(dtype=Any),
-    # State in:
-    i: int,
-    x: wp.array(dtype=Any),
-    v: wp.array(dtype=Any),
-    xi: Any,
-    vi: Any,
-    kx: Any,
-    kv: Any,
-):
-    n = x.shape[0]
-    acc = wp.diag(type(xi)())
-    for k in range(width):
-        s = slots[k * n + i]
-        if s < 0:
-            break
-        j, c = ell_slot_ends(s)
-        acc = acc + ell_diagonal_share(i, j, c, xi, vi, x[j], v, ks, kd, rest, kx, kv)
-    return acc
+def ell_rest_force_share(i: int, j: int, c: int, k: int, u: int, n: int, xi: Any, vi: Any, xj: Any, vj: Any,
+                         ks: wp.array(dtype=Any), kd: wp.array(dtype=Any), rest: wp.array(dtype=Any)):
+    return spring_force(i, j, xi - xj, vi - vj, ks[c], kd[c], rest[(k + u) * n + i])
 
 
-# The product (kx, kv) and diagonal (dkx, dkv) terms in one walk over i's ELL slots, one slot at a
-# time: the two terms' bits
+# J_s (p_i - p_j) of a spring of class c in slot k + u to j, r = rest[c] (x_j, p_j loaded first)
 @wp.func
-def spring_jacobian_product_diagonal_ell(
-    # Model:
-    width: int,
-    slots: wp.array(dtype=wp.int32),
-    ks: wp.array(dtype=Any),
-    kd: wp.array(dtype=Any),
-    rest: wp.array(dtype=Any),
-    # State in:
-    i: int,
-    x: wp.array(dtype=Any),
-    v: wp.array(dtype=Any),
-    p: wp.array(dtype=Any),
-    xi: Any,
-    vi: Any,
-    pi: Any,
-    kx: Any,
-    kv: Any,
-    dkx: Any,
-    dkv: Any,
-):
-    n = x.shape[0]
-    acc = type(xi)()
-    diag = wp.diag(type(xi)())
-    for k in range(width):
-        s = slots[k * n + i]
-        if s < 0:
-            break
-        j, c = ell_slot_ends(s)
-        q, d = ell_product_diagonal_share(i, j, c, xi, vi, pi, x[j], p[j], v, ks, kd, rest, kx, kv, dkx, dkv)
-        acc = acc + q
-        diag = diag + d
-    return acc, diag
+def ell_product_share(i: int, j: int, c: int, k: int, u: int, n: int, xi: Any, vi: Any, pi: Any,
+                      x: wp.array(dtype=Any), p: wp.array(dtype=Any), v: wp.array(dtype=Any), ks: wp.array(dtype=Any),
+                      kd: wp.array(dtype=Any), rest: wp.array(dtype=Any), kx: Any, kv: Any):
+    xj = x[j]
+    pj = p[j]
+    lh, sa, sc = spring_jacobian(i, j, xi - xj, vi, v, ks[c], kd[c], rest[c], kx, kv)
+    return spring_jacobian_times(lh, sa, sc, pi - pj)
 
+
+# J_s (p_i - p_j) of a spring of class c in slot k + u to j, r = rest[(k + u) n + i] (p_j loaded last)
+@wp.func
+def ell_rest_product_share(i: int, j: int, c: int, k: int, u: int, n: int, xi: Any, vi: Any, pi: Any,
+                           x: wp.array(dtype=Any), p: wp.array(dtype=Any), v: wp.array(dtype=Any),
+                           ks: wp.array(dtype=Any), kd: wp.array(dtype=Any), rest: wp.array(dtype=Any), kx: Any,
+                           kv: Any):
+    lh, sa, sc = spring_jacobian(i, j, xi - x[j], vi, v, ks[c], kd[c], rest[(k + u) * n + i], kx, kv)
+    return spring_jacobian_times(lh, sa, sc, pi - p[j])
+
+
+def _ell_walks(rest_at, force_share, product_share, suffix: str):
+    """The four GPU walks over the ELL slots (force; Jacobian product, diagonal, both), named
+    ``..._ell{suffix}``: the slot loops written once, a spring's rest length given by ``rest_at(rest,
+    c, a)`` (:func:`class_rest` or :func:`slot_rest`) and, in the walks a group of slots at a time,
+    by the shares ``force_share`` and ``product_share`` (``ell_[rest_]..._share``: each walk's loads
+    in the order its measured code has them)."""
+
+    # J_s = c I + (a - c) lh lh^T of a spring of class c in slot a to j (x_j loaded)
+    @wp.func(name=f"ell_diagonal_share{suffix}")
+    def diagonal_share(i: int, j: int, c: int, a: int, xi: Any, vi: Any, xj: Any, v: wp.array(dtype=Any),
+                       ks: wp.array(dtype=Any), kd: wp.array(dtype=Any), rest: wp.array(dtype=Any), kx: Any,
+                       kv: Any):
+        lh, sa, sc = spring_jacobian(i, j, xi - xj, vi, v, ks[c], kd[c], rest_at(rest, c, a), kx, kv)
+        return spring_jacobian_matrix(lh, sa, sc)
+
+    # Fast-path particle term on a GPU: f_i = sum over i's ELL slots of the spring's force, the slots
+    # loaded a group at a time (-1: no spring); spring_gather's sums, in its (spring) order
+    @wp.func(name=f"spring_gather_ell{suffix}")
+    def gather(
+        # Model:
+        width: int,
+        slots: wp.array(dtype=wp.int32),
+        ks: wp.array(dtype=Any),
+        kd: wp.array(dtype=Any),
+        rest: wp.array(dtype=Any),
+        # State in:
+        i: int,
+        x: wp.array(dtype=Any),
+        v: wp.array(dtype=Any),
+        xi: Any,
+        vi: Any,
+        m: Any,
+        t: Any,
+    ):
+        n = x.shape[0]
+        acc = type(xi)()
+        for k in range(0, width, wp.static(ELL_GROUP)):
+            s = ell_group(slots, n, i, k)
+            for u in range(wp.static(ELL_GROUP)):
+                if s[u] >= 0:
+                    j, c = ell_slot_ends(s[u])
+                    acc = acc + force_share(i, j, c, k, u, n, xi, vi, x[j], v[j], ks, kd, rest)
+            if s[wp.static(ELL_GROUP - 1)] < 0:
+                break
+        return acc
+
+    # The Jacobian product term on a GPU: sum over i's ELL slots of J_s (p_i - p_j), the slots loaded
+    # a group at a time; spring_jacobian_product's sums, in its order
+    @wp.func(name=f"spring_jacobian_product_ell{suffix}")
+    def product(
+        # Model:
+        width: int,
+        slots: wp.array(dtype=wp.int32),
+        ks: wp.array(dtype=Any),
+        kd: wp.array(dtype=Any),
+        rest: wp.array(dtype=Any),
+        # State in:
+        i: int,
+        x: wp.array(dtype=Any),
+        v: wp.array(dtype=Any),
+        p: wp.array(dtype=Any),
+        xi: Any,
+        vi: Any,
+        pi: Any,
+        kx: Any,
+        kv: Any,
+    ):
+        n = x.shape[0]
+        acc = type(xi)()
+        for k in range(0, width, wp.static(ELL_GROUP)):
+            s = ell_group(slots, n, i, k)
+            for u in range(wp.static(ELL_GROUP)):
+                if s[u] >= 0:
+                    j, c = ell_slot_ends(s[u])
+                    acc = acc + product_share(i, j, c, k, u, n, xi, vi, pi, x, p, v, ks, kd, rest, kx, kv)
+            if s[wp.static(ELL_GROUP - 1)] < 0:
+                break
+        return acc
+
+    # The Jacobian diagonal term on a GPU: sum over i's ELL slots of J_s, one slot at a time;
+    # spring_jacobian_diagonal's sums, in its order
+    @wp.func(name=f"spring_jacobian_diagonal_ell{suffix}")
+    def diagonal(
+        # Model:
+        width: int,
+        slots: wp.array(dtype=wp.int32),
+        ks: wp.array(dtype=Any),
+        kd: wp.array(dtype=Any),
+        rest: wp.array(dtype=Any),
+        # State in:
+        i: int,
+        x: wp.array(dtype=Any),
+        v: wp.array(dtype=Any),
+        xi: Any,
+        vi: Any,
+        kx: Any,
+        kv: Any,
+    ):
+        n = x.shape[0]
+        acc = wp.diag(type(xi)())
+        for k in range(width):
+            a = k * n + i
+            s = slots[a]
+            if s < 0:
+                break
+            j, c = ell_slot_ends(s)
+            acc = acc + diagonal_share(i, j, c, a, xi, vi, x[j], v, ks, kd, rest, kx, kv)
+        return acc
+
+    # The product (kx, kv) and diagonal (dkx, dkv) terms in one walk over i's ELL slots, one slot at
+    # a time: the two terms' bits
+    @wp.func(name=f"spring_jacobian_product_diagonal_ell{suffix}")
+    def product_diagonal(
+        # Model:
+        width: int,
+        slots: wp.array(dtype=wp.int32),
+        ks: wp.array(dtype=Any),
+        kd: wp.array(dtype=Any),
+        rest: wp.array(dtype=Any),
+        # State in:
+        i: int,
+        x: wp.array(dtype=Any),
+        v: wp.array(dtype=Any),
+        p: wp.array(dtype=Any),
+        xi: Any,
+        vi: Any,
+        pi: Any,
+        kx: Any,
+        kv: Any,
+        dkx: Any,
+        dkv: Any,
+    ):
+        n = x.shape[0]
+        acc = type(xi)()
+        diag = wp.diag(type(xi)())
+        for k in range(width):
+            a = k * n + i
+            s = slots[a]
+            if s < 0:
+                break
+            j, c = ell_slot_ends(s)
+            q, d = spring_product_diagonal(i, j, xi, vi, pi, x[j], p[j], v, ks[c], kd[c], rest_at(rest, c, a), kx,
+                                           kv, dkx, dkv)
+            acc = acc + q
+            diag = diag + d
+        return acc, diag
+
+    return gather, product, diagonal, product_diagonal
+
+
+#: The walks of a spring set whose classes hold (ks, kd, r): f_i, J_s p, diag J_s, both.
+(spring_gather_ell, spring_jacobian_product_ell, spring_jacobian_diagonal_ell,
+ spring_jacobian_product_diagonal_ell) = _ell_walks(class_rest, ell_force_share, ell_product_share, "")
 
 
 # --- a GPU: the ELL walks of spring sets with many rest lengths -----------------------------------
 #
 # The same slots (neighbour | class << 24), the class indexing (ks, kd) alone, and beside them the
 # slot's rest length, slot_rest[k n + i] (coalesced like the slots: a warp's 32 particles read 32
-# consecutive scalars), read only for a full slot. The same laws as the walks above, in the same
-# (spring) order: spring_gather's sums, bit for bit.
+# consecutive scalars), read only for a full slot. The same walks as above (the rest length from
+# slot_rest), in the same (spring) order: spring_gather's sums, bit for bit.
 
-
-# Fast-path particle term on a GPU, rest lengths per slot: f_i = sum over i's ELL slots of the
-# spring's force, (ks, kd) of the slot's class, r = slot_rest[k n + i]; spring_gather's sums, in its order
-@wp.func
-def spring_gather_ell_rest(
-    # Model:
-    width: int,
-    slots: wp.array(dtype=wp.int32),
-    ks: wp.array(dtype=Any),
-    kd: wp.array(dtype=Any),
-    slot_rest: wp.array(dtype=Any),
-    # State in:
-    i: int,
-    x: wp.array(dtype=Any),
-    v: wp.array(dtype=Any),
-    xi: Any,
-    vi: Any,
-    m: Any,
-    t: Any,
-):
-    n = x.shape[0]
-    acc = type(xi)()
-    for k in range(0, width, wp.static(ELL_GROUP)):
-        s = ell_group(slots, n, i, k)
-        for u in range(wp.static(ELL_GROUP)):
-            if s[u] >= 0:
-                j, c = ell_slot_ends(s[u])
-                acc = acc + spring_force(i, j, xi - x[j], vi - v[j], ks[c], kd[c], slot_rest[(k + u) * n + i])
-        if s[wp.static(ELL_GROUP - 1)] < 0:
-            break
-    return acc
-
-
-# The Jacobian product term on a GPU, rest lengths per slot: sum over i's ELL slots of J_s (p_i - p_j),
-# the slots loaded a group at a time; spring_jacobian_product's sums, in its order
-@wp.func
-def spring_jacobian_product_ell_rest(
-    # Model:
-    width: int,
-    slots: wp.array(dtype=wp.int32),
-    ks: wp.array(dtype=Any),
-    kd: wp.array(dtype=Any),
-    slot_rest: wp.array(dtype=Any),
-    # State in:
-    i: int,
-    x: wp.array(dtype=Any),
-    v: wp.array(dtype=Any),
-    p: wp.array(dtype=Any),
-    xi: Any,
-    vi: Any,
-    pi: Any,
-    kx: Any,
-    kv: Any,
-):
-    n = x.shape[0]
-    acc = type(xi)()
-    for k in range(0, width, wp.static(ELL_GROUP)):
-        s = ell_group(slots, n, i, k)
-        for u in range(wp.static(ELL_GROUP)):
-            if s[u] >= 0:
-                j, c = ell_slot_ends(s[u])
-                lh, a, cc = spring_jacobian(i, j, xi - x[j], vi, v, ks[c], kd[c], slot_rest[(k + u) * n + i], kx, kv)
-                acc = acc + spring_jacobian_times(lh, a, cc, pi - p[j])
-        if s[wp.static(ELL_GROUP - 1)] < 0:
-            break
-    return acc
-
-
-# The Jacobian diagonal term on a GPU, rest lengths per slot: sum over i's ELL slots of J_s, one slot
-# at a time; spring_jacobian_diagonal's sums, in its order
-@wp.func
-def spring_jacobian_diagonal_ell_rest(
-    # Model:
-    width: int,
-    slots: wp.array(dtype=wp.int32),
-    ks: wp.array(dtype=Any),
-    kd: wp.array(dtype=Any),
-    slot_rest: wp.array(dtype=Any),
-    # State in:
-    i: int,
-    x: wp.array(dtype=Any),
-    v: wp.array(dtype=Any),
-    xi: Any,
-    vi: Any,
-    kx: Any,
-    kv: Any,
-):
-    n = x.shape[0]
-    acc = wp.diag(type(xi)())
-    for k in range(width):
-        a = k * n + i
-        s = slots[a]
-        if s < 0:
-            break
-        j, c = ell_slot_ends(s)
-        lh, sa, sc = spring_jacobian(i, j, xi - x[j], vi, v, ks[c], kd[c], slot_rest[a], kx, kv)
-        acc = acc + spring_jacobian_matrix(lh, sa, sc)
-    return acc
-
-
-# The product (kx, kv) and diagonal (dkx, dkv) terms in one walk over i's ELL slots, rest lengths per
-# slot, one slot at a time: the two terms' bits
-@wp.func
-def spring_jacobian_product_diagonal_ell_rest(
-    # Model:
-    width: int,
-    slots: wp.array(dtype=wp.int32),
-    ks: wp.array(dtype=Any),
-    kd: wp.array(dtype=Any),
-    slot_rest: wp.array(dtype=Any),
-    # State in:
-    i: int,
-    x: wp.array(dtype=Any),
-    v: wp.array(dtype=Any),
-    p: wp.array(dtype=Any),
-    xi: Any,
-    vi: Any,
-    pi: Any,
-    kx: Any,
-    kv: Any,
-    dkx: Any,
-    dkv: Any,
-):
-    n = x.shape[0]
-    acc = type(xi)()
-    diag = wp.diag(type(xi)())
-    for k in range(width):
-        a = k * n + i
-        s = slots[a]
-        if s < 0:
-            break
-        j, c = ell_slot_ends(s)
-        q, d = spring_product_diagonal(i, j, xi, vi, pi, x[j], p[j], v, ks[c], kd[c], slot_rest[a], kx, kv, dkx, dkv)
-        acc = acc + q
-        diag = diag + d
-    return acc, diag
+#: The walks of a spring set with its rest lengths per slot (the ``rest`` argument: slot_rest).
+(spring_gather_ell_rest, spring_jacobian_product_ell_rest, spring_jacobian_diagonal_ell_rest,
+ spring_jacobian_product_diagonal_ell_rest) = _ell_walks(slot_rest, ell_rest_force_share, ell_rest_product_share,
+                                                        "_rest")

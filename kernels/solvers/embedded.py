@@ -402,54 +402,54 @@ CONTROL_IN = ("h", "hs", "final", "rejected", "going")
 CONTROL_OUT = ("err", "accepted", "h1")
 
 
-# world w (going): err_w = sqrt(S_w / N) from its sum of error terms; (accepted, h1) = step_control
-@wp.kernel
-def rk45_control(
-    # Model:
-    count: wp.float64,
-    safety: wp.float64,
-    min_factor: wp.float64,
-    max_factor: wp.float64,
-    exponent: wp.float64,
-    # State in:
-    sums: wp.array(dtype=Any),
-    ctl_in: wp.array2d(dtype=wp.float64),
-    # out:
-    ctl_out: wp.array2d(dtype=wp.float64),
-):
-    w = wp.tid()
-    if ctl_in[w, 4] == wp.float64(0.0):
-        return
-    err = rms_error(wp.float64(sums[w]), count)
-    ok, h1 = step_control(err, ctl_in[w, 0], ctl_in[w, 1], ctl_in[w, 2], ctl_in[w, 3], safety, min_factor,
-                          max_factor, exponent)
-    ctl_out[w, 0] = err
-    ctl_out[w, 1] = ok
-    ctl_out[w, 2] = h1
+# RK45's err_w = rms_error(S_w, N) of world w's sum of error terms S_w
+@wp.func
+def rk45_world_error(sums: wp.array(dtype=Any), ctl_in: wp.array2d(dtype=wp.float64), w: int, count: wp.float64):
+    return rms_error(wp.float64(sums[w]), count)
 
 
-# world w (going): err_w = |hs| S5 / sqrt((S5 + 0.01 S3) N) from its sums (S5, S3); (accepted, h1) = step_control
-@wp.kernel
-def dop853_control(
-    # Model:
-    count: wp.float64,
-    safety: wp.float64,
-    min_factor: wp.float64,
-    max_factor: wp.float64,
-    exponent: wp.float64,
-    # State in:
-    sums: wp.array(dtype=Any),
-    ctl_in: wp.array2d(dtype=wp.float64),
-    # out:
-    ctl_out: wp.array2d(dtype=wp.float64),
-):
-    w = wp.tid()
-    if ctl_in[w, 4] == wp.float64(0.0):
-        return
+# DOP853's err_w = combined_error(hs_w, S5_w, S3_w, N) of world w's sums (S5, S3)
+@wp.func
+def dop853_world_error(sums: wp.array(dtype=Any), ctl_in: wp.array2d(dtype=wp.float64), w: int,
+                       count: wp.float64):
     s = sums[w]
-    err = combined_error(ctl_in[w, 1], wp.float64(s[0]), wp.float64(s[1]), count)
-    ok, h1 = step_control(err, ctl_in[w, 0], ctl_in[w, 1], ctl_in[w, 2], ctl_in[w, 3], safety, min_factor,
-                          max_factor, exponent)
-    ctl_out[w, 0] = err
-    ctl_out[w, 1] = ok
-    ctl_out[w, 2] = h1
+    return combined_error(ctl_in[w, 1], wp.float64(s[0]), wp.float64(s[1]), count)
+
+
+def _control_kernel(world_error, name: str):
+    """The step-size control kernel of a pair whose error norm is ``world_error`` (one of the two
+    above), named ``name``."""
+
+    # world w (going): err_w = world_error(its sums); (accepted, h1) = step_control
+    @wp.kernel(name=name)
+    def control(
+        # Model:
+        count: wp.float64,
+        safety: wp.float64,
+        min_factor: wp.float64,
+        max_factor: wp.float64,
+        exponent: wp.float64,
+        # State in:
+        sums: wp.array(dtype=Any),
+        ctl_in: wp.array2d(dtype=wp.float64),
+        # out:
+        ctl_out: wp.array2d(dtype=wp.float64),
+    ):
+        w = wp.tid()
+        if ctl_in[w, 4] == wp.float64(0.0):
+            return
+        err = world_error(sums, ctl_in, w, count)
+        ok, h1 = step_control(err, ctl_in[w, 0], ctl_in[w, 1], ctl_in[w, 2], ctl_in[w, 3], safety, min_factor,
+                              max_factor, exponent)
+        ctl_out[w, 0] = err
+        ctl_out[w, 1] = ok
+        ctl_out[w, 2] = h1
+
+    return control
+
+
+#: RK45's control: err_w = sqrt(S_w / N) from world w's sum of error terms; (accepted, h1) = step_control.
+rk45_control = _control_kernel(rk45_world_error, "rk45_control")
+#: DOP853's control: err_w = |hs| S5 / sqrt((S5 + 0.01 S3) N) from world w's sums (S5, S3); (accepted, h1)
+#: = step_control.
+dop853_control = _control_kernel(dop853_world_error, "dop853_control")

@@ -11,10 +11,14 @@ materials: ``matched`` (ours: the built-in scene, stretch modulus Y = 200 N/m; N
   (Warp compile or load, multigrid set-up, graph capture), then the rest; CG iterations per step
   read after each step.
 - ``newton-vbd``: ``ModelBuilder.add_cloth_grid`` (dim_x = dim_y = N - 1, cell 1 / (N - 1) m,
-  0.25 / N^2 kg a particle, tri_kd = 1e-5, edge_ke = 1, rotated into our plane), the two corners
-  given zero mass, ``builder.color()``, ``SolverVBD(model, iterations=10)``, 10 substeps a 1/60 s
-  frame, a frame replayed from a CUDA graph (eager on the CPU). Its model build (Python loops,
-  colouring, finalize) is reported apart.
+  0.25 / N^2 kg a particle, tri_kd = 1e-5, edge_ke = 1, rotated into our plane), fixed as
+  ``--setups`` says (``corners``: the two corners made kinematic, zero mass and not active, as
+  ``add_cloth_grid``'s ``fix_*`` does; ``edge``: ``fix_left=True``, the edge x = -0.5 m, as Newton's
+  cloth examples hang; ours then nailed along the same edge), ``builder.color()``,
+  ``SolverVBD(model, iterations=10)``, 10 substeps a 1/60 s frame, a frame replayed from a CUDA
+  graph (eager on the CPU). Its model build (Python loops, colouring, finalize) is reported apart.
+  ``--cases edge:newton`` is Newton's cloth as timed beside the stiff-cloth targets (fix_left,
+  tri_ke = tri_ka = 1e4).
 - ``newton-semi-implicit``: ``SolverSemiImplicit`` (triangle contact off) on the same model at its
   stable step: the largest frame / 2^k that stays finite, within 10 m of the origin and below
   50 m/s, searched up from frame / N (stable at N = 16 .. 64 over 0.25 s; 8x that for ``newton``).
@@ -26,7 +30,8 @@ over the cloth's size (1 m): ours against Verlet at 0.8 of its estimated stable 
 of its tested step, the smaller (float32, the fast path; skipped beyond ``--ref-max-steps``
 steps), VBD against VBD at ``--ref-refine`` times the substeps, semi-implicit against itself at
 1 / ``--ref-refine`` of its step; Newton references predicted to take more than ``--ref-max-s``
-are skipped. At ``--check-sizes`` (default: the first size; 0: none) each ``matched`` reference
+are skipped; a run or reference that blows up (not finite or beyond 10 m) is a note on its row,
+not the end of the benchmark. At ``--check-sizes`` (default: the first size; 0: none) each ``matched`` reference
 is run again at half its step: ``ref error`` is how far the two are apart (the
 reference's own error; the cloth folds as it swings through, which amplifies small differences:
 Verlet against Verlet at half the step, or float32 against float64, differ by about 1.5e-2 at
@@ -34,6 +39,7 @@ t = 2 s at N = 64, 1e-5 at t = 0.5 s). ``VBD / this`` is Newton VBD's stepping t
 row's (same size, same material): above 1 this row is faster.
 
     python benchmarks/stiff_peer.py --device cuda:0 --sizes 256,512,1024
+    python benchmarks/stiff_peer.py --device cuda:0 --sizes 256,512,1024 --cases edge:newton,corners:matched
     python benchmarks/stiff_peer.py --sizes 64 --duration 0.5        # CPU (Warp's CPU kernels are serial)
 """
 
@@ -50,7 +56,9 @@ import particledyn as pd
 from particledyn import scenes
 from particledyn.bench import device_name
 from particledyn.precision import resolve_device
-from particledyn.scenes.cloth import hanging_cloth
+from particledyn.forces import Drag, Gravity
+from particledyn.forces.gravity import GRAVITY
+from particledyn.scenes.cloth import add_cloth, hanging_cloth
 
 FRAME_DT = 1.0 / 60.0
 WIDTH = 1.0                       # the cloth's side [m] (the error's scale)
@@ -59,6 +67,7 @@ MATCHED_KE = 75.0                 # Newton's tri_ke = tri_ka giving a 2-D modulu
 NEWTON_KE = 1.0e4                 # Newton's own cloth stiffness
 MATERIALS = {"matched": (OUR_Y, MATCHED_KE), "newton": (OUR_Y * NEWTON_KE / MATCHED_KE, NEWTON_KE)}
 VBD_SUBSTEPS, VBD_ITERATIONS = 10, 10
+SETUPS = ("corners", "edge")
 
 
 def say(text: str) -> None:
@@ -77,18 +86,29 @@ def sync(device) -> None:
 # --- particledyn ----------------------------------------------------------------------------------
 
 
-def our_builder(size: int, material: str):
+def our_builder(size: int, material: str, setup: str = "corners"):
+    """Our cloth: "corners" the built-in scene (two corners nailed; exactly what the command line runs
+    for the matched material), "edge" the same cloth nailed along its edge x = -0.5 m (Newton's
+    ``fix_left``)."""
+    if setup == "edge":
+        b = pd.Builder()
+        grid = add_cloth(b, size, width=WIDTH, total_mass=0.25, stretch_stiffness=MATERIALS[material][0],
+                         damping_ratio=0.001, origin=(-0.5 * WIDTH, 1.5, -0.5 * WIDTH), where="stiff_peer")
+        b.nail(grid[:, 0])
+        b.add_force(Gravity(GRAVITY))
+        b.add_force(Drag(0.2 * 0.25 / grid.size))
+        return b
     if material == "matched":  # exactly the built-in scene the command line runs
         return scenes.get_scene("hanging-cloth").builder(size)
     return hanging_cloth(size, stretch_stiffness=MATERIALS[material][0])
 
 
-def run_ours(size: int, material: str, device: str, duration: float) -> dict:
+def run_ours(size: int, material: str, device: str, duration: float, setup: str = "corners") -> dict:
     """The chooser's solver and dt for ``duration`` s; set-up = build + first step (compile, load,
     multigrid set-up, capture) beyond an average step; stepping = the steps at their average."""
     scene = scenes.get_scene("hanging-cloth")
     t0 = time.perf_counter()
-    system = our_builder(size, material).build(device=device)
+    system = our_builder(size, material, setup).build(device=device)
     build = time.perf_counter() - t0
     choice = scenes.choose(scene, system, duration=duration)
     solver, dt = choice.solver, float(choice.dt)
@@ -110,16 +130,16 @@ def run_ours(size: int, material: str, device: str, duration: float) -> dict:
     rest = time.perf_counter() - t0
     per_step = rest / (steps - 1) if steps > 1 else first
     name = solver.name + (f" ({choice.preconditioner})" if choice.preconditioner else "")
-    return dict(solver="particledyn", method=f"{name}, dt {dt:.3g}", setup=build + first - per_step,
+    return dict(solver="particledyn", method=f"{name}, dt {dt:.3g}", setup_s=build + first - per_step,
                 stepping=per_step * steps, steps=steps, dt=dt, x=system.positions(), why=choice.reason,
                 its=(float(np.mean(its)), int(max(its))) if its else None)
 
 
 def our_reference(size: int, material: str, device: str, duration: float, tested_dt: float, refine: float,
-                  max_steps: int):
+                  max_steps: int, setup: str = "corners"):
     """Verlet at 0.8 of its estimated stable step or a quarter of the tested step (the smaller), / refine,
     float32, the fast path; None beyond max_steps."""
-    system = our_builder(size, material).build(device=device)
+    system = our_builder(size, material, setup).build(device=device)
     solver = pd.Verlet()
     dt = min(0.8 * system.max_stable_dt(solver), 0.25 * tested_dt) / refine
     steps = max(1, math.ceil(duration / dt))
@@ -138,9 +158,12 @@ def our_reference(size: int, material: str, device: str, duration: float, tested
 # --- Newton ---------------------------------------------------------------------------------------
 
 
-def newton_model(size: int, device: str):
+def newton_model(size: int, device: str, setup: str = "corners"):
     """Newton's cloth grid laid over ours (its grid (x, y) -> our (x, z) by a quarter turn about x;
-    particle r * N + c is ours), the two corners at z = -0.5 m fixed by zero mass, coloured for VBD."""
+    particle r * N + c is ours), coloured for VBD. ``setup`` "corners": the two corners at
+    z = -0.5 m fixed (zero mass, not active: what ``add_cloth_grid``'s ``fix_*`` does to a particle);
+    "edge": ``fix_left=True`` (the edge x = -0.5 m fixed, the configuration Newton's cloth examples
+    hang by)."""
     import newton
 
     h = WIDTH / (size - 1)
@@ -148,9 +171,11 @@ def newton_model(size: int, device: str):
     b.add_cloth_grid(pos=wp.vec3(-0.5 * WIDTH, 1.5, -0.5 * WIDTH),
                      rot=wp.quat_from_axis_angle(wp.vec3(1.0, 0.0, 0.0), 0.5 * math.pi), vel=wp.vec3(0.0, 0.0, 0.0),
                      dim_x=size - 1, dim_y=size - 1, cell_x=h, cell_y=h, mass=0.25 / size**2,
-                     tri_ke=MATCHED_KE, tri_ka=MATCHED_KE, tri_kd=1.0e-5, edge_ke=1.0)
-    b.particle_mass[0] = 0.0
-    b.particle_mass[size - 1] = 0.0
+                     tri_ke=MATCHED_KE, tri_ka=MATCHED_KE, tri_kd=1.0e-5, edge_ke=1.0, fix_left=setup == "edge")
+    if setup == "corners":
+        for i in (0, size - 1):
+            b.particle_mass[i] = 0.0
+            b.particle_flags[i] = int(b.particle_flags[i]) & ~int(newton.ParticleFlags.ACTIVE)
     b.color()
     model = b.finalize(device=device)
     model.particle_grid = None  # no particle-particle contact
@@ -276,60 +301,88 @@ def newton_reference(model, device, duration, solver: str, substeps: int) -> np.
 # --- the table ------------------------------------------------------------------------------------
 
 
+def _reference(what: str, make):
+    """``make()`` (a reference run's positions), or (None, a note) where it blew up."""
+    try:
+        return make(), None
+    except pd.InstabilityError as e:
+        return None, f"{what} blew up ({str(e).splitlines()[0][:80]})"
+
+
 def measure(size: int, device: str, args) -> list[dict]:
-    """Every row at one size (a list of dicts: size, solver, material, method, setup, stepping,
-    steps, its, error, ref_error, vbd_ratio, note)."""
+    """Every row at one size (a list of dicts: size, solver, setup, material, method, setup_s, stepping,
+    steps, its, error, ref_error, vbd_ratio, note), each (setup, material) of ``args.cases``."""
     rows, check = [], size in args.check_sizes
-    for material in args.materials:
-        say(f"[{size}] particledyn, {material} ...")
-        r = run_ours(size, material, device, args.duration)
-        ref, what = our_reference(size, material, device, args.duration, r["dt"], 1.0, args.ref_max_steps)
+    for setup, material in args.cases:
+        say(f"[{size}] particledyn, {setup}, {material} ...")
+        r = run_ours(size, material, device, args.duration, setup)
+        (ref, what), bad = _reference("the Verlet reference", lambda: our_reference(
+            size, material, device, args.duration, r["dt"], 1.0, args.ref_max_steps, setup))
         r["error"] = rms(r["x"], ref) if ref is not None else None
         r["ref_error"] = None
         if check and material == "matched" and ref is not None:
-            ref2, _ = our_reference(size, material, device, args.duration, r["dt"], 2.0, 2 * args.ref_max_steps)
-            r["ref_error"] = rms(ref, ref2)
-        r.update(size=size, material=material, note=what)
+            (ref2, _), _ = _reference("", lambda: our_reference(size, material, device, args.duration, r["dt"], 2.0,
+                                                                2 * args.ref_max_steps, setup))
+            r["ref_error"] = rms(ref, ref2) if ref2 is not None else None
+        if escaped(r["x"]):
+            r["error"], bad = None, "blew up (left the 10 m box)"
+        r.update(size=size, setup=setup, material=material, note=bad or what)
         rows.append(r)
-        say(f"[{size}] particledyn {material}: {r['method']}, stepping {r['stepping']:.3g} s, error "
-            f"{r['error'] if r['error'] is None else format(r['error'], '.3g')} ({what})")
+        say(f"[{size}] particledyn {setup} {material}: {r['method']}, stepping {r['stepping']:.3g} s, error "
+            f"{fmt(r['error'])} ({r['note']})")
     if not args.newton:
         return rows
-    say(f"[{size}] building Newton's model ...")
-    t0 = time.perf_counter()
-    model = newton_model(size, device)
-    build = time.perf_counter() - t0
-    say(f"[{size}] Newton model: {build:.3g} s")
-    for material in args.materials:
+    models = {}
+    for setup, material in args.cases:
+        if setup not in models:
+            say(f"[{size}] building Newton's model ({setup}) ...")
+            t0 = time.perf_counter()
+            models[setup] = (newton_model(size, device, setup), time.perf_counter() - t0)
+            say(f"[{size}] Newton model ({setup}): {models[setup][1]:.3g} s")
+        model, build = models[setup]
         set_material(model, material)
-        say(f"[{size}] newton-vbd, {material} ...")
+        say(f"[{size}] newton-vbd, {setup}, {material} ...")
         run, warm, stepping = run_vbd(model, device, args.duration, VBD_SUBSTEPS)
         x = run.positions()
         ref_sub = VBD_SUBSTEPS * args.ref_refine
-        row = dict(size=size, solver="newton-vbd", material=material, setup=build + warm, stepping=stepping,
-                   method=f"{VBD_SUBSTEPS} substeps x {VBD_ITERATIONS} iterations a frame",
+        row = dict(size=size, solver="newton-vbd", setup=setup, material=material, setup_s=build + warm,
+                   stepping=stepping, method=f"{VBD_SUBSTEPS} substeps x {VBD_ITERATIONS} iterations a frame",
                    steps=round(args.duration / FRAME_DT) * VBD_SUBSTEPS, its=(VBD_ITERATIONS, VBD_ITERATIONS),
                    error=None, ref_error=None,
                    note=f"VBD reference: {ref_sub} substeps a frame; set-up = model build {build:.3g} s (shared by "
                         f"the Newton rows) + compile and capture {warm:.3g} s")
-        if stepping * args.ref_refine > args.ref_max_s:
+        if escaped(x):
+            row["note"] = "blew up (left the 10 m box); " + row["note"]
+        elif stepping * args.ref_refine > args.ref_max_s:
             row["note"] = (f"VBD reference ({ref_sub} substeps) would take ~{stepping * args.ref_refine:.3g} s "
                            "> --ref-max-s")
-            ref = None
         else:
-            ref = newton_reference(model, device, args.duration, "vbd", ref_sub)
-            row["error"] = rms(x, ref)
-        if check and material == "matched" and ref is not None:
-            row["ref_error"] = rms(ref, newton_reference(model, device, args.duration, "vbd", 2 * ref_sub))
+            ref, bad = _reference(f"the VBD reference ({ref_sub} substeps)",
+                                  lambda: newton_reference(model, device, args.duration, "vbd", ref_sub))
+            if ref is None:
+                row["note"] = bad
+            else:
+                row["error"] = rms(x, ref)
+                if check and material == "matched":
+                    ref2, _ = _reference("", lambda: newton_reference(model, device, args.duration, "vbd",
+                                                                      2 * ref_sub))
+                    row["ref_error"] = rms(ref, ref2) if ref2 is not None else None
         rows.append(row)
-        say(f"[{size}] newton-vbd {material}: stepping {stepping:.3g} s, error {fmt(row['error'])}")
-        say(f"[{size}] newton-semi-implicit, {material} ...")
+        say(f"[{size}] newton-vbd {setup} {material}: stepping {stepping:.3g} s, error {fmt(row['error'])} "
+            f"({row['note']})")
+        if not args.semi_implicit:
+            continue
+        say(f"[{size}] newton-semi-implicit, {setup}, {material} ...")
         guess = max(8, 2 ** math.ceil(math.log2(size)))  # stable at 16 .. 64 over 0.25 s
         if material == "newton":
             guess *= 8
-        run, warm, stepping, steps, per_frame, projected = run_semi_implicit(model, device, args.duration, guess,
-                                                                            args.max_semi_implicit_s)
-        row = dict(size=size, solver="newton-semi-implicit", material=material, setup=build + warm,
+        try:
+            run, warm, stepping, steps, per_frame, projected = run_semi_implicit(model, device, args.duration, guess,
+                                                                                args.max_semi_implicit_s)
+        except pd.InstabilityError as e:
+            say(f"[{size}] newton-semi-implicit {setup} {material}: {e}")
+            continue
+        row = dict(size=size, solver="newton-semi-implicit", setup=setup, material=material, setup_s=build + warm,
                    stepping=stepping, projected=projected,
                    method=f"dt = frame / {per_frame} = {FRAME_DT / per_frame:.3g}",
                    steps=steps, its=None, error=None, ref_error=None, note="")
@@ -339,17 +392,22 @@ def measure(size: int, device: str, args) -> list[dict]:
             row["note"] = f"semi-implicit reference would take ~{stepping * args.ref_refine:.3g} s > --ref-max-s"
         else:
             ref_pf = per_frame * args.ref_refine
-            ref = newton_reference(model, device, args.duration, "semi", ref_pf)
-            row["error"] = rms(run.positions(), ref)
-            row["note"] = f"semi-implicit reference: dt = frame / {ref_pf}"
-            if check and material == "matched":
-                row["ref_error"] = rms(ref, newton_reference(model, device, args.duration, "semi", 2 * ref_pf))
+            ref, bad = _reference("the semi-implicit reference",
+                                  lambda: newton_reference(model, device, args.duration, "semi", ref_pf))
+            row["note"] = bad or f"semi-implicit reference: dt = frame / {ref_pf}"
+            if ref is not None:
+                row["error"] = rms(run.positions(), ref)
+                if check and material == "matched":
+                    ref2, _ = _reference("", lambda: newton_reference(model, device, args.duration, "semi",
+                                                                      2 * ref_pf))
+                    row["ref_error"] = rms(ref, ref2) if ref2 is not None else None
         rows.append(row)
-        say(f"[{size}] newton-semi-implicit {material}: {row['method']}, stepping {'~' if projected else ''}"
-            f"{stepping:.3g} s")
-    vbd = {r["material"]: r["stepping"] for r in rows if r["solver"] == "newton-vbd"}
+        say(f"[{size}] newton-semi-implicit {setup} {material}: {row['method']}, stepping "
+            f"{'~' if projected else ''}{stepping:.3g} s")
+    vbd = {(r["setup"], r["material"]): r["stepping"] for r in rows if r["solver"] == "newton-vbd"}
     for r in rows:
-        r["vbd_ratio"] = vbd[r["material"]] / r["stepping"] if r["material"] in vbd else None
+        r["vbd_ratio"] = vbd.get((r["setup"], r["material"]), 0.0) / r["stepping"] if (
+            (r["setup"], r["material"]) in vbd) else None
     return rows
 
 
@@ -358,7 +416,7 @@ def fmt(value, spec=".3g", none="—") -> str:
 
 
 def table(rows: list[dict], device: str, duration: float) -> str:
-    head = ["size", "solver", "material", "method", "set-up s", "stepping s", "steps", "CG its/step (mean/max)",
+    head = ["size", "solver", "fixed", "material", "method", "set-up s", "stepping s", "steps", "CG its/step (mean/max)",
             "RMS error", "ref error", "VBD / this"]
     lines = [f"{duration:g} s of hanging-cloth on {device_name(device)}, float32, warp {wp.config.version}"
              + (f", newton {__import__('newton').__version__}" if any(r["solver"].startswith("newton") for r in rows)
@@ -369,10 +427,12 @@ def table(rows: list[dict], device: str, duration: float) -> str:
         if r["solver"] == "newton-vbd":
             its = f"({r['its'][0]} VBD iterations)"
         stepping = ("~" if r.get("projected") else "") + fmt(r["stepping"])
-        lines.append("| " + " | ".join([str(r["size"]), r["solver"], r["material"], r["method"], fmt(r["setup"]),
+        lines.append("| " + " | ".join([str(r["size"]), r["solver"], r["setup"], r["material"], r["method"],
+                                        fmt(r["setup_s"]),
                                         stepping, f"{r['steps']:,}", its or "—", fmt(r["error"]),
                                         fmt(r["ref_error"]), fmt(r.get("vbd_ratio"), ".2f")]) + " |")
-    notes = sorted({f"- {r['solver']} {r['material']} at {r['size']}: {r['note']}" for r in rows if r.get("note")})
+    notes = sorted({f"- {r['solver']} {r['setup']} {r['material']} at {r['size']}: {r['note']}" for r in rows
+                    if r.get("note")})
     return "\n".join(lines + [""] + notes)
 
 
@@ -382,6 +442,14 @@ def main(argv=None) -> int:
     p.add_argument("--sizes", default="64,128", help="particles per side, comma-separated")
     p.add_argument("--duration", type=float, default=2.0, help="simulated time [s]")
     p.add_argument("--materials", default="matched,newton", help="matched, newton or both")
+    p.add_argument("--setups", default="corners",
+                   help="how the cloth hangs: corners (the two corners at z = -0.5 m fixed: the built-in scene), "
+                        "edge (the edge x = -0.5 m fixed: Newton's fix_left), or both; each with every material")
+    p.add_argument("--cases", default=None,
+                   help="instead of --setups x --materials: SETUP:MATERIAL pairs, comma-separated "
+                        "(e.g. edge:newton,corners:matched)")
+    p.add_argument("--no-semi-implicit", dest="semi_implicit", action="store_false",
+                   help="no SolverSemiImplicit rows")
     p.add_argument("--ref-refine", type=int, default=4,
                    help="Newton references: this many times the substeps (VBD) or 1/this of the step (semi-implicit)")
     p.add_argument("--ref-max-steps", type=int, default=1_000_000,
@@ -402,9 +470,13 @@ def main(argv=None) -> int:
     sizes = [int(s) for s in args.sizes.split(",")]
     args.check_sizes = [int(s) for s in args.check_sizes.split(",")] if args.check_sizes else sizes[:1]
     args.materials = [m.strip() for m in args.materials.split(",")]
-    bad = [m for m in args.materials if m not in MATERIALS]
-    if bad:
-        raise SystemExit(f"stiff_peer.py: unknown material {bad[0]!r} (choose from {', '.join(MATERIALS)})")
+    setups = [m.strip() for m in args.setups.split(",")]
+    args.cases = ([tuple(c.strip().split(":", 1)) for c in args.cases.split(",")] if args.cases else
+                  [(setup, material) for setup in setups for material in args.materials])
+    for case in args.cases:
+        if len(case) != 2 or case[0] not in SETUPS or case[1] not in MATERIALS:
+            raise SystemExit(f"stiff_peer.py: bad case {':'.join(case)!r} (SETUP:MATERIAL, setups "
+                             f"{', '.join(SETUPS)}; materials {', '.join(MATERIALS)})")
     if args.newton:
         try:
             import newton  # noqa: F401

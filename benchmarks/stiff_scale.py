@@ -188,7 +188,7 @@ def motion(size: int, omega_dt: float | None, preconditioner: str, seconds: floa
         row["failed"] = f"step {len(iterations)}: " + (str(e).split(":")[1][:60] if ":" in str(e) else str(e)[:60])
         return row
     row.update(mean=float(np.mean(iterations)), max=int(max(iterations)), last=iterations[-1],
-               step=float(np.mean(times)) if times else float("nan"))
+               step=float(np.mean(times)) if times else float("nan"), trace=iterations)
     if mg is not None:
         row.update(levels=[level.n for level in mg.levels], bs=mg.block_sizes, setup=mg.setup_seconds,
                    refresh=float(np.mean(refresh)) if refresh else mg.refresh_seconds, rfloor=refresh_floor(mg),
@@ -385,14 +385,16 @@ def main_motion(args) -> None:
                       f"{r['rfloor'][0] / 1e6:.1f}, {r['rfloor'][1] / 1e6:.1f}, {r['rfloor'][2]} | "
                       f"{r['iteration'][0] / 1e6:.1f}, {r['iteration'][1]} |" if "levels" in r else " | | | | |")
                 print(f"{head} {r['mean']:.1f} / {r['max']} / {r['last']} | {1e3 * r['step']:.2f} |{mg}", flush=True)
+                if args.trace:
+                    print(f"  CG iterations by step: {' '.join(map(str, r['trace']))}", flush=True)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--sizes", type=int, nargs="+", default=[64, 128, 256, 512, 1024, 2048])
-    ap.add_argument("--omega-dt", type=float, nargs="+", default=[20.0, 200.0, 2000.0],
-                    help="omega_max dt values (and always one step per frame)")
+    ap.add_argument("--omega-dt", type=float, nargs="*", default=[20.0, 200.0, 2000.0],
+                    help="omega_max dt values (and always one step per frame; none: only that)")
     ap.add_argument("--steps", type=int, default=10)
     ap.add_argument("--max-iter", type=int, default=2000)
     ap.add_argument("--preconditioners", nargs="+", default=["jacobi", "multigrid"])
@@ -400,6 +402,7 @@ def main() -> None:
                     help="the real motion from rest: iterations mean / max over the first --seconds of it")
     ap.add_argument("--seconds", type=float, default=1.0, help="simulated time of --motion [s]")
     ap.add_argument("--max-steps", type=int, default=240, help="most steps of one --motion row")
+    ap.add_argument("--trace", action="store_true", help="--motion: print every step's CG iterations too")
     ap.add_argument("--refresh-every", type=int, default=1, help="steps between the multigrid's refreshes")
     ap.add_argument("--near-null", choices=["rigid", "translations", "auto"], default="auto",
                     help="the multigrid's near-null space")

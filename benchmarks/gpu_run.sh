@@ -22,10 +22,17 @@
 # warp a coarse row) and translations; stiffmixed: the rigid modes' motion at 1024 with the refresh
 # in float64 (the default), with a warp a coarse row, and with float32 products (the stall); neither
 # in the default set), run1024 (the main job at
-# 1024 x 1024), contact (each collider's cost, Newton's contact beside), selfcontact, meshcontact (the
-# mesh collider at 1024 x 1024, uncapped and capped at 80 and 64 registers, Newton's beside), selfcontact1024
-# (self-contact at 1024 x 1024 after the free half fell 600 steps), stiffpeer
-# (the hanging cloth's time to 2 s against Newton's VBD).
+# 1024 x 1024), run2048 (the main job at 2048 x 2048, 1 s), stiffframe (implicit Euler at one step a
+# frame, 1/60 s: every step's CG iterations over the first 1 s, 256-2048), stiffscale (iterations and
+# time a step against size, 64-2048, block Jacobi and multigrid, omega_max dt 200 and 1/60 s, the
+# hierarchy's set-up and memory), contact (each collider's cost, Newton's contact beside),
+# selfcontact, meshcontact (the mesh collider at 1024 x 1024, uncapped and capped at 80 and 64
+# registers, Newton's beside), selfcontact1024 (self-contact at 1024 x 1024 after the free half fell
+# 600 steps), stiffpeer (the hanging cloth's time to 2 s against Newton's VBD at 256 and 512: our
+# scene against VBD on the same corners at the matched material, and Newton's cloth as timed,
+# fix_left at tri_ke = 1e4, against ours nailed along the same edge at that stiffness; each with
+# its RMS error against its own fine reference: ours Verlet at its stable step), stiffpeer1024 (the
+# same at 1024; VBD's reference skipped there by --ref-max-s).
 # accuracyscale (not in the default set): the work-precision study of the hanging cloth at 256 x 256 and
 # 1024 x 1024 for 1 s, every solver against a float64 reference whose own error is measured, under
 # wall-time budgets of 90 s and 150 s (logs accuracy256, accuracy1024; files in OUT/accuracy-N).
@@ -85,10 +92,18 @@ run_part() {
              --colliders none,mesh,mesh-80r,mesh-64r ;;
     selfcontact1024) part selfcontact1024 120 python3 benchmarks/self_contact_cost.py --device cuda:0 --sizes 1024 \
              --settle 600 ;;
-    stiffpeer) part stiffpeer 360 python3 benchmarks/stiff_peer.py --device cuda:0 --sizes 256,512,1024 ;;
+    stiffpeer) part stiffpeer 300 python3 benchmarks/stiff_peer.py --device cuda:0 --sizes 256,512 \
+             --cases corners:matched,edge:newton --no-semi-implicit ;;
+    stiffpeer1024) part stiffpeer1024 300 python3 benchmarks/stiff_peer.py --device cuda:0 --sizes 1024 \
+             --cases corners:matched,edge:newton --no-semi-implicit --check-sizes 0 ;;
+    stiffframe) part stiffframe 300 python3 benchmarks/stiff_scale.py --device cuda:0 --motion --trace \
+             --sizes 256 512 1024 2048 --omega-dt --preconditioners multigrid --max-steps 60 ;;
+    stiffscale) part stiffscale 420 python3 benchmarks/stiff_scale.py --device cuda:0 --sizes 64 128 256 512 1024 2048 \
+             --omega-dt 200 --steps 5 --max-iter 1500 ;;
+    run2048) part run2048 300 python3 -m particledyn run hanging-cloth --size 2048 --device cuda:0 --duration 1 ;;
     accuracyscale) for n in 256 1024; do part "accuracy$n" $(( n == 256 ? 130 : 215 )) python3 -m particledyn bench \
              accuracy --device cuda:0 --duration 1 --problems "hanging-cloth-$n" --out "$OUT/accuracy-$n" --force; done ;;
-    *) echo "== $1: no such part (peer, tests, alltests, bench, implicit, run64, batch, batchcuda, batchtune, batchpeer, stiff, stiffjacobi, stiffprofile, stiffmixed, run1024, contact, selfcontact, meshcontact, selfcontact1024, stiffpeer, accuracyscale)" ;;
+    *) echo "== $1: no such part (peer, tests, alltests, bench, implicit, run64, batch, batchcuda, batchtune, batchpeer, stiff, stiffjacobi, stiffprofile, stiffmixed, stiffframe, stiffscale, run1024, run2048, contact, selfcontact, meshcontact, selfcontact1024, stiffpeer, stiffpeer1024, accuracyscale)" ;;
   esac
 }
 parts=("$@")

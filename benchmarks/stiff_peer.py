@@ -315,7 +315,11 @@ def measure(size: int, device: str, args) -> list[dict]:
     rows, check = [], size in args.check_sizes
     for setup, material in args.cases:
         say(f"[{size}] particledyn, {setup}, {material} ...")
-        r = run_ours(size, material, device, args.duration, setup)
+        try:
+            r = run_ours(size, material, device, args.duration, setup)
+        except pd.InstabilityError as e:
+            say(f"[{size}] particledyn {setup} {material}: {str(e).splitlines()[0]}")
+            continue
         (ref, what), bad = _reference("the Verlet reference", lambda: our_reference(
             size, material, device, args.duration, r["dt"], 1.0, args.ref_max_steps, setup))
         r["error"] = rms(r["x"], ref) if ref is not None else None

@@ -48,7 +48,7 @@ def _launch(kernel, dim, inputs, outputs, block_dim: int | None = None, **option
     return wp.launch(typed, dim=dim, inputs=inputs, outputs=outputs, **options)
 
 
-__all__ = ["FineLevel", "Multigrid", "auto_near_null", "auto_coarse_precision", "planned_near_null"]
+__all__ = ["FineLevel", "Multigrid", "auto_near_null", "auto_coarse_precision", "auto_sweeps", "planned_near_null"]
 
 
 _TYPES: dict = {}
@@ -283,7 +283,9 @@ class Multigrid:
         free: The nails' filter S, shape [n] (the system's ``free``).
         positions: The particles' positions at that state [m], shape [n] vec3 (the rigid-body modes'
             rotations are about each aggregate's centroid; not read for ``near_null="translations"``).
-        sweeps: Weighted block-Jacobi sweeps before and after each coarse correction.
+        sweeps: Weighted block-Jacobi sweeps before and after each coarse correction at the finest
+            level (the coarser ones: ``coarse_sweep_growth``), or "auto" (:func:`auto_sweeps`: 2 on a
+            GPU, 1 on the CPU).
         max_coarse: Most blocks of the coarsest level (solved by its dense inverse).
         smoothing_weight: w / rho(D^-1 A) is the smoother's weight w at each level (4/3: the usual
             choice for Jacobi smoothing; rho estimated at set-up).
@@ -323,7 +325,7 @@ class Multigrid:
             level's rho(D^-1 A) estimate (device work); ``refresh_seconds`` of the last refresh.
     """
 
-    def __init__(self, matrix, free: wp.array, positions: wp.array | None = None, *, sweeps: int = 1,
+    def __init__(self, matrix, free: wp.array, positions: wp.array | None = None, *, sweeps: "int | str" = 1,
                  max_coarse: int = 64, smoothing_weight: float = 4.0 / 3.0, strength: float = 0.0,
                  coarse_sweep_growth: int = 2, max_levels: int = 12, near_null: str = "auto",
                  coarse_graph: str = "tentative", max_sweeps: int = 8, coarse_precision: str = "auto",
@@ -332,6 +334,8 @@ class Multigrid:
         A0 = matrix.matrix
         self.device = A0.values.device
         self.precision = _precision_of(A0)
+        if sweeps == "auto":
+            sweeps = auto_sweeps(self.device)
         self.free, self.sweeps, self.weight = free, max(1, int(sweeps)), float(smoothing_weight)
         self.growth = max(1, int(coarse_sweep_growth))
         self.max_sweeps = max(1, int(max_sweeps))
@@ -802,6 +806,17 @@ def planned_near_null(system) -> str:
     return auto_near_null(device, system.precision, OPTIONS.get("coarse_precision", "auto"))
 
 
+def auto_sweeps(device) -> int:
+    """``sweeps="auto"``'s pick: the finest level's smoothing sweeps before and after the coarse
+    correction, 2 on a GPU, 1 on the CPU. (The hanging cloth at one step a frame, 1/60 s, float32,
+    rigid modes, first 20 steps on the CPU: 2 sweeps take 12.1 / 21 CG iterations a step (mean /
+    max) against 15.9 / 30 at 256 x 256 and 14.5 / 20 against 19.4 / 30 at 512 x 512; a sweep of
+    the finest level is one more matrix-free product, +13 % of a CG iteration's bytes at 256 and 512
+    but ~+25 % of its CPU time, where the matrix-free product's arithmetic is the iteration's cost:
+    there fewer iterations at dearer ones is no gain.)"""
+    return 2 if wp.get_device(device).is_cuda else 1
+
+
 def auto_coarse_precision(rigid: bool, precision) -> str:
     """``coarse_precision="auto"``'s pick: "products" (the refresh in float64) for the rigid-body modes
     in float32, else "same". (The 64 x 64 hanging cloth at omega_max dt = 1000, float32, rigid modes:
@@ -822,7 +837,7 @@ def _precision_of(A):
 #: (At most 2 sweeps a level: on the CPU at 128 x 128 and 256 x 256, omega_max dt 200 and 1000, the
 #: same CG iterations a step as up to 8 (+0.2 a step on average over 40 steps at 1000), for about half
 #: the V-cycle's launches at 1024 x 1024: 42 instead of 82.)
-OPTIONS = {"sweeps": 1, "max_coarse": 16, "smoothing_weight": 4.0 / 3.0, "coarse_sweep_growth": 2, "max_sweeps": 2,
+OPTIONS = {"sweeps": "auto", "max_coarse": 16, "smoothing_weight": 4.0 / 3.0, "coarse_sweep_growth": 2, "max_sweeps": 2,
            "coarse_precision": "auto", "row_threads": "auto"}
 
 #: "auto" picks the multigrid for more than this many particles (at 64 x 64 and omega_max dt = 200 on

@@ -136,7 +136,7 @@ def test_smoother_weights_follow_a_host_power_iteration():
 
 def test_matrix_free_finest_level_gives_the_assembled_vcycle():
     system, state, h, _, mg = _hierarchy()
-    fine = ImplicitEuler()._fine_level(system)
+    fine = ImplicitEuler()._fine_level(system, "matrix-free")
     assert fine is not None
     fine.bind(state, -h * h, -h)
     n = system.particle_count

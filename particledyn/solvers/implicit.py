@@ -305,12 +305,17 @@ class ImplicitEuler(Solver):
         pcg.start_launch()()
         loop()
 
-    def _fine_level(self, system):
+    def _fine_level(self, system, mode: str | None = None):
         """The multigrid's matrix-free finest level (:class:`multigrid.FineLevel`) of ``system``, made
-        once per system and parameters; None where the forces have no fused Jacobian terms."""
+        once per system and parameters; None (the assembled matrix at the finest level) where the
+        forces have no fused Jacobian terms or the finest level is assembled (``mode``, default
+        :func:`multigrid.planned_fine_level`: "assembled" on the CPU)."""
         from ..fused import NotFusable
         from ..kernels import fused as fused_kernels
-        from .multigrid import FineLevel
+        from .multigrid import FineLevel, planned_fine_level
+
+        if (mode or planned_fine_level(system)) == "assembled":
+            return None
 
         key = (getattr(system, "model_version", 0), getattr(system, "_nail_version", 0),
                getattr(system, "_param_version", 0), system.precision.name)

@@ -48,7 +48,8 @@ def _launch(kernel, dim, inputs, outputs, block_dim: int | None = None, **option
     return wp.launch(typed, dim=dim, inputs=inputs, outputs=outputs, **options)
 
 
-__all__ = ["FineLevel", "Multigrid", "auto_near_null", "auto_coarse_precision", "auto_sweeps", "planned_near_null"]
+__all__ = ["FINE_LEVEL", "FineLevel", "Multigrid", "auto_fine_level", "auto_near_null", "auto_coarse_precision",
+           "auto_sweeps", "planned_fine_level", "planned_near_null"]
 
 
 _TYPES: dict = {}
@@ -815,6 +816,31 @@ def auto_sweeps(device) -> int:
     but ~+25 % of its CPU time, where the matrix-free product's arithmetic is the iteration's cost:
     there fewer iterations at dearer ones is no gain.)"""
     return 2 if wp.get_device(device).is_cuda else 1
+
+
+#: The finest level's products in the implicit solvers' V-cycle (smoother, residual) and CG
+#: (q = S A p): "matrix-free" (the system's fused Jacobian terms, :class:`FineLevel`), "assembled"
+#: (the system matrix's blocks, which the refresh fills at every step anyway) or "auto"
+#: (:func:`auto_fine_level`).
+FINE_LEVEL = "auto"
+
+
+def auto_fine_level(device) -> str:
+    """``FINE_LEVEL="auto"``'s pick: "matrix-free" on a GPU, "assembled" on the CPU. (On the CPU the
+    matrix-free product is a scatter pass over the springs, each spring's Jacobian recomputed, then
+    a gather: the 256 x 256 hanging cloth at 1/60 s took 0.586 / 0.605 s of process time a step with
+    the assembled finest level against 0.646 / 0.668 s matrix-free, two alternating pairs, the same
+    CG iterations. On a GPU the matrix-free product reads ~108 B a particle where the assembled
+    row's ~13 3x3 blocks and their columns are ~520 B.)"""
+    return "assembled" if wp.get_device(device).is_cpu else "matrix-free"
+
+
+def planned_fine_level(system) -> str:
+    """The finest level ("matrix-free" or "assembled") that the implicit solvers' multigrid takes on
+    ``system``'s device (:data:`FINE_LEVEL`)."""
+    if FINE_LEVEL != "auto":
+        return FINE_LEVEL
+    return auto_fine_level(system.device if hasattr(system.device, "is_cuda") else wp.get_device(system.device))
 
 
 def auto_coarse_precision(rigid: bool, precision) -> str:

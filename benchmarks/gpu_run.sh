@@ -23,7 +23,8 @@
 # in float64 (the default), with a warp a coarse row, and with float32 products (the stall); neither
 # in the default set), run1024 (the main job at
 # 1024 x 1024), run2048 (the main job at 2048 x 2048, 1 s), stiffframe (implicit Euler at one step a
-# frame, 1/60 s: every step's CG iterations over the first 1 s, 256-2048), stiffscale (iterations and
+# frame, 1/60 s: every step's CG iterations over the first 1 s, 256-2048, then 1024 again with one
+# finest-level sweep, the setting before sweeps="auto"), stiffscale (iterations and
 # time a step against size, 64-2048, block Jacobi and multigrid, omega_max dt 200 and 1/60 s, the
 # hierarchy's set-up and memory), contact (each collider's cost, Newton's contact beside),
 # selfcontact, meshcontact (the mesh collider at 1024 x 1024, uncapped and capped at 80 and 64
@@ -96,8 +97,10 @@ run_part() {
              --cases corners:matched,edge:newton --no-semi-implicit ;;
     stiffpeer1024) part stiffpeer1024 300 python3 benchmarks/stiff_peer.py --device cuda:0 --sizes 1024 \
              --cases corners:matched,edge:newton --no-semi-implicit --check-sizes 0 ;;
-    stiffframe) part stiffframe 300 python3 benchmarks/stiff_scale.py --device cuda:0 --motion --trace \
-             --sizes 256 512 1024 2048 --omega-dt --preconditioners multigrid --max-steps 60 ;;
+    stiffframe) part stiffframe 300 bash -c 'python3 benchmarks/stiff_scale.py --device cuda:0 --motion --trace \
+             --sizes 256 512 1024 2048 --omega-dt --preconditioners multigrid --max-steps 60; python3 \
+             benchmarks/stiff_scale.py --device cuda:0 --motion --trace --sizes 1024 --omega-dt \
+             --preconditioners multigrid --max-steps 60 --mg sweeps=1' ;;
     stiffscale) part stiffscale 420 python3 benchmarks/stiff_scale.py --device cuda:0 --sizes 64 128 256 512 1024 2048 \
              --omega-dt 200 --steps 5 --max-iter 1500 ;;
     run2048) part run2048 300 python3 -m particledyn run hanging-cloth --size 2048 --device cuda:0 --duration 1 ;;

@@ -95,7 +95,7 @@ run_part() {
              --settle 600 ;;
     stiffpeer) part stiffpeer 300 python3 benchmarks/stiff_peer.py --device cuda:0 --sizes 256,512 \
              --cases corners:matched,edge:newton --no-semi-implicit ;;
-    stiffpeer1024) part stiffpeer1024 300 python3 benchmarks/stiff_peer.py --device cuda:0 --sizes 1024 \
+    stiffpeer1024) part stiffpeer1024 360 python3 benchmarks/stiff_peer.py --device cuda:0 --sizes 1024 \
              --cases corners:matched,edge:newton --no-semi-implicit --check-sizes 0 ;;
     stiffframe) part stiffframe 300 bash -c 'python3 benchmarks/stiff_scale.py --device cuda:0 --motion --trace \
              --sizes 256 512 1024 2048 --omega-dt --preconditioners multigrid --max-steps 60; python3 \

@@ -1,9 +1,10 @@
 """Which Warp module a generated kernel goes to: the kernels made together share one.
 
-Warp compiles a module as one unit, and on a CPU a module costs about the same to compile whatever
-its size (the compiler's start-up, the headers): the number of modules, not their code, is what a cold
-kernel cache pays for. A module that gains a kernel after it was loaded is hashed again and compiled
-again as a whole. So:
+Warp compiles a module as one unit: a module costs a fixed part (the compiler's start, the headers)
+beside its kernels' own, and the functions its kernels call are compiled once for all of them (on
+the CPU RK4's four stages and the scatter pass of one scene: 6.2 s of compile in five modules, 4.6 s
+in one). A module that gains a kernel after it was loaded is hashed again and compiled again as a
+whole. So:
 
 - The kernels that one piece of the fast path makes together (a solver's fused step for one scene:
   its stage kernels and the CPU's scatter pass; the fused derivative and its scatter pass; a batch's

@@ -245,6 +245,7 @@ def make_symplectic_euler_step(ev: BatchEvaluation, max_registers: int = 0):
 
     if max_registers > 0 and not ev.cpu:
         batch_symplectic_euler_step.options["cuda_max_registers"] = int(max_registers)
+        batch_symplectic_euler_step.module.mark_modified()  # (the cap in the module's hash)
     return batch_symplectic_euler_step
 
 

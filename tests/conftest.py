@@ -69,21 +69,28 @@ def cli_here(capfd):
 # checks (named beside it). Keyed by (file, test, parameter-id pattern); a key that matches no test of
 # a collected file is an error, so a renamed test cannot silently come back to the default run.
 SLOW_VARIANTS = {
-    # the scene matrix in float64 for the scenes other than the hanging cloth: the hanging cloth runs
-    # every solver in float64 (the adaptive ones at float64's default tolerances), the other scenes run
-    # every solver in float32, and test_fastpath.py holds every fused solver (with and without planes)
-    # to the reference in both precisions
+    # the scene matrix in float64: every scene runs every solver in float32; every solver runs in float64
+    # in test_colliders.py (the floor, ramps and boxes, the adaptive ones at float64's default
+    # tolerances) and test_fastpath.py holds every fused solver (with and without planes) to the
+    # reference in both precisions
     **{("test_scenes.py", "test_every_scene_runs_with_every_solver_or_is_refused_up_front", f"{scene}-*-float64"):
-       "hanging-cloth-*-float64; test_fastpath.py::test_fast_path_is_bit_equal_to_the_reference, test_planes_match_the_reference"
-       for scene in ("cloth-drop", "rope", "bouncing-balls", "stiff-cloth", "spring-network")},
-    # every collider fused with symplectic Euler in float64: symplectic Euler in float32 and Verlet in
-    # float64 compile the same collider terms
-    ("test_shapes.py", "test_fast_path_equals_the_reference_path_for_every_collider", "symplectic-euler-float64"):
-        "[symplectic-euler-float32], [verlet-float64]",
+       "*-float32; test_colliders.py (CHEAP); test_fastpath.py::test_fast_path_is_bit_equal_to_the_reference, "
+       "test_planes_match_the_reference, test_other_solvers_through_run_equal_their_step_loop"
+       for scene in ("hanging-cloth", "cloth-drop", "rope", "bouncing-balls", "stiff-cloth", "spring-network")},
+    # every collider fused with symplectic Euler (in both precisions): Verlet in float64 compiles the same
+    # collider terms and holds every collider to the reference; in float32 the fused closed mesh equals the
+    # reference (test_shapes_closed_mesh.py) and a batch's fused moving sphere, box, capsule and SDF equal
+    # each world's fused run alone (test_batch_shapes.py)
+    **{("test_shapes.py", "test_fast_path_equals_the_reference_path_for_every_collider", f"symplectic-euler-{p}"):
+       "[verlet-float64]; test_shapes_closed_mesh.py, test_batch_shapes.py" for p in ("float32", "float64")},
     # the CSR and ELL spring walks in float64: in float32 for both solvers; the scatter walk (the CPU's)
     # in both precisions
     ("test_fastpath.py", "test_every_spring_layout_gives_the_reference_bits", "float64-csr-*"): "[float32-csr-*]",
     ("test_fastpath.py", "test_every_spring_layout_gives_the_reference_bits", "float64-ell-*"): "[float32-ell-*]",
+    # the mesh cloth of many classes in float64: in float32 it walks CSR, ELL and ELL with rest lengths
+    # with both solvers, the reference's bits
+    **{("test_fastpath.py", "test_a_mesh_cloth_with_many_classes_walks_ell_with_rest_lengths_and_gives_the_reference_bits",
+        f"float64-{layout}-*"): f"[float32-{layout}-*]" for layout in ("csr", "ell")},
     # graph replay in float64 but for implicit Euler: every solver replays in float32
     **{("test_fastpath.py", "test_graph_replay_equals_eager_stepping", f"*-float64-{name}"): f"[*-float32-{name}]"
        for name in ("symplectic-euler", "verlet", "rk4")},
@@ -103,11 +110,16 @@ SLOW_VARIANTS = {
     ("test_batch.py", "test_adaptive_worlds_take_their_own_steps_as_alone", "float64-dop853"):
         "[float32-dop853], [float64-rk45] (one embedded stage module for both)",
     # the bounce's closed form (apex heights e^2k h, the time to rest) for Euler, Midpoint and RK4 in
-    # float64: RK4 in float32 and symplectic Euler, Verlet, implicit Euler and RK45 in float64 stay (the
+    # float64: RK4 in float32 and symplectic Euler, Verlet and implicit Euler in float64 stay (the
     # plane's response is the same hook for every solver; test_fastpath.py holds each fused solver's
     # planes to the reference in both precisions)
     **{("test_colliders.py", "test_ball_apex_heights_and_time_to_rest", f"{name}-float64"):
        "[rk4-float32], [symplectic-euler-float64], [verlet-float64]" for name in ("euler", "midpoint", "rk4")},
+    # the bounce's closed form with RK45 (its ~1,000 adaptive steps the longest of them): the plane's
+    # response is the same hook, RK45 in float64 stops by friction after v^2 / (2 mu g), slides by the
+    # friction law and rests exactly on the floor and the ramp
+    ("test_colliders.py", "test_ball_apex_heights_and_time_to_rest", "rk45-float64"):
+        "[implicit-euler-float64]; test_friction_stops_a_sliding_particle_after_v2_over_2_mu_g[rk45-float64]",
     # the hanging chain's static stretch with RK4: with symplectic Euler (the same springs and nails)
     ("test_springs.py", "test_hanging_chain_static_stretch", "rk4"): "[symplectic-euler]",
     # the CPU spring scatter in float64: test_fastpath.py runs it in float64 on the cloth (rest lengths)

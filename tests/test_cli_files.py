@@ -103,6 +103,7 @@ def test_a_full_device_is_one_line_naming_the_file_and_the_cause():
     assert r.stdout == ""
 
 
+@pytest.mark.slow  # two fresh processes streaming to a hanging-up server (~4.5 s): a slow study
 def test_rerun_logs_reach_the_terminal_only_with_verbose():
     """Streaming to something that is not a Rerun viewer (it accepts and hangs up) makes Rerun log
     errors of its own: by default only the command's line reaches the terminal; --verbose shows

@@ -169,7 +169,9 @@ def test_particle_on_the_floor_stays_exactly_at_rest(name, precision, device):
     start = np.array([0.3, -0.37, 0.2])
     system = one_particle(start, planes=[((5.0, -0.37, 1.0), (0, 1, 0), 0.5, 0.0)], precision=precision,
                           device=device)
-    x, v = run(system, pd.make_solver(name), 0.025, 400)  # ten seconds
+    # 2.5 s: exact rest is a fixed point (each step gives back the start's bits, so every later step
+    # repeats the first); 100 steps also let the adaptive solvers' step controllers reach their largest step
+    x, v = run(system, pd.make_solver(name), 0.025, 100)
     np.testing.assert_array_equal(x[:, 0], np.broadcast_to(start.astype(precision), x[:, 0].shape))
     assert not v.any()
 

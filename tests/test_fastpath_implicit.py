@@ -260,6 +260,9 @@ def test_forces_without_jacobian_terms_stay_on_the_reference_path(device):
     assert sb.total_iterations == sa.total_iterations
 
 
+# a slow study (~13 s of kernels no other test compiles: the CUDA variant of the PCG kernels built for the
+# CPU's cooperative blocks); on a CUDA device this file's tests run that variant against the reference
+@pytest.mark.slow
 def test_the_cuda_reductions_run_on_cpu_blocks(monkeypatch):
     # The CUDA variant of the PCG kernels sums each block of 256 particles with a tile reduction; Warp's
     # cooperative CPU blocks run it here: fused and reference agree bit for bit, and the solve matches

@@ -7,6 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -57,6 +59,9 @@ def test_the_readme_recording_example_prints_nothing(tmp_path):
     assert (tmp_path / "run.rrd").stat().st_size > 0
 
 
+# a fresh process (~4 s): a slow study; test_cli.py::test_warp_is_quiet_unless_verbose shows the banner
+# through --verbose, which calls the same init_warp(verbose=True)
+@pytest.mark.slow
 def test_warp_speaks_when_asked(tmp_path):
     code = ("import particledyn as pd\npd.init_warp(verbose=True)\nb = pd.Builder()\nb.add_particle((0, 0, 0))\n"
             "b.build().run(pd.Euler(), 1e-3, 1)\n")

@@ -69,7 +69,15 @@ def frames_in(path, body="cloth"):
     return frames
 
 
-@pytest.mark.parametrize("sig, words", [(signal.SIGTERM, "stopped by SIGTERM"), (signal.SIGHUP, "stopped by SIGHUP"),
+# Each of these tests starts a fresh process (importing Warp and particledyn, ~2 s on two cores): the
+# default run keeps Ctrl-C through a recording run, Ctrl-C early in start-up, Ctrl-C to `interact` and
+# the handlers restored; the other signals and moments are slow studies (`pytest -m slow`) of the same
+# handler.
+SLOW = pytest.mark.slow
+
+
+@pytest.mark.parametrize("sig, words", [pytest.param(signal.SIGTERM, "stopped by SIGTERM", marks=SLOW),
+                                        pytest.param(signal.SIGHUP, "stopped by SIGHUP", marks=SLOW),
                                         (signal.SIGINT, "interrupted (Ctrl-C)")], ids=["TERM", "HUP", "INT"])
 def test_a_signal_ends_a_recording_run_like_ctrl_c(tmp_path, sig, words):
     out = tmp_path / "run.rrd"
@@ -90,7 +98,7 @@ def test_a_signal_ends_a_recording_run_like_ctrl_c(tmp_path, sig, words):
     assert held in (step // 3, step // 3 + 1)
 
 
-@pytest.mark.parametrize("delay", [0.02, 0.1, 0.4, 1.0, 2.0])
+@pytest.mark.parametrize("delay", [0.02, 0.1, 0.4, pytest.param(1.0, marks=SLOW), pytest.param(2.0, marks=SLOW)])
 def test_ctrl_c_at_any_moment_of_start_up_is_one_line_and_130(tmp_path, delay):
     """From the moment the command line runs: parsing, scene building, Warp's init, kernel loading,
     the first steps. (The Python import of particledyn before it is outside the command line.)"""
@@ -114,6 +122,7 @@ def test_ctrl_c_at_any_moment_of_start_up_is_one_line_and_130(tmp_path, delay):
         assert verify(tmp_path / "r.rrd").returncode == 0
 
 
+@SLOW
 def test_ctrl_c_while_warp_compiles_kernels(tmp_path):
     """A fresh kernel cache: Warp compiles the scene's modules after its init line; Ctrl-C then."""
     env = dict(ENV, WARP_CACHE_PATH=str(tmp_path / "cache"))
@@ -132,6 +141,7 @@ def test_ctrl_c_while_warp_compiles_kernels(tmp_path):
     assert ours and ours[-1].startswith("particledyn: interrupted (Ctrl-C)") and len(ours) == 1, stderr
 
 
+@SLOW
 def test_an_ignored_sighup_stays_ignored(tmp_path):
     """``nohup particledyn run ...``: the hang-up it was started ignoring does not stop it."""
     out = tmp_path / "run.rrd"
@@ -153,7 +163,7 @@ def test_main_restores_the_signal_handlers(capsys):
     assert {s: signal.getsignal(s) for s in before} == before
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["INT", "TERM"])
+@pytest.mark.parametrize("sig", [signal.SIGINT, pytest.param(signal.SIGTERM, marks=SLOW)], ids=["INT", "TERM"])
 def test_interact_stops_on_a_signal_with_one_line(sig):
     proc = start("interact", "--port", "0")
     assert proc.stdout.readline().startswith("particledyn interact: open http://127.0.0.1:")  # serving

@@ -46,8 +46,9 @@ def test_damped_oscillator_matches_closed_form(name):
     x0, v0 = 0.5, -0.4
     system = oscillator(k, m, (x0, 0, 0), (v0, 0, 0), kd=kd)
     solver = pd.make_solver(name)
-    for _ in range(3000):
-        solver.step(system, T / 3000)
+    steps = 300 if name == "rk4" else 3000  # fourth order: its error at 300 steps is far below 1e-5 already
+    for _ in range(steps):
+        solver.step(system, T / steps)
     exact = np.exp(-zeta * w * T) * (x0 * np.cos(wd * T) + (v0 + zeta * w * x0) / wd * np.sin(wd * T))
     assert system.positions()[1, 0] == pytest.approx(exact, abs=1e-5)
 

@@ -99,6 +99,21 @@ SLOW_VARIANTS = {
     **{("test_fastpath.py", test, f"*-float64-{name}"): f"[*-float64-rk4], [*-float32-{name}]"
        for test in ("test_fast_path_is_bit_equal_to_the_reference", "test_every_force_scene_matches_the_reference_to_rounding")
        for name in ("euler", "midpoint")},
+    # planes and the every-force scene in float64 on the fast path: both run every fused solver in float32;
+    # the cloth (test_fast_path_is_bit_equal_to_the_reference) holds symplectic Euler, Verlet, RK4 and
+    # implicit Euler to the reference in float64, the fused planes in float64 with Verlet in
+    # test_colliders.py::test_fast_path_with_planes_matches_the_reference_step and test_shapes.py
+    **{("test_fastpath.py", test, "*-float64-*"): f"[*-float32-*]; test_fast_path_is_bit_equal_to_the_reference[*-float64-*]"
+       for test in ("test_planes_match_the_reference", "test_every_force_scene_matches_the_reference_to_rounding")},
+    # self-contact and the implicit solve through contact, fused, in float64: in float32 the same
+    # contact terms and Jacobians, the reference's bits; the implicit fast path in float64 on the cloth
+    ("test_contact.py", "test_fast_path_equals_the_reference_bit_for_bit_and_runs_are_deterministic", "float64"):
+        "[float32]",
+    ("test_implicit_contact.py", "test_implicit_fast_path_equals_reference_through_contact", "float64"):
+        "[float32]; test_fastpath.py::test_fast_path_is_bit_equal_to_the_reference[cpu-float64-implicit-euler]",
+    # a batch of implicit worlds in float64: in float32, and the implicit fast path in float64 alone
+    ("test_batch_implicit.py", "test_world_equals_the_solo_implicit_run", "float64"):
+        "[float32]; test_fastpath.py::test_fast_path_is_bit_equal_to_the_reference[cpu-float64-implicit-euler]",
     # a NaN force in float64: the watchdog's float64 path runs in
     # test_a_blow_up_inside_run_is_named_and_rolled_back_like_the_reference[*-float64-*], every solver in float32
     ("test_fastpath_watchdog.py", "test_a_nan_force_inside_run_stops_like_the_reference", "*-float64-*"):

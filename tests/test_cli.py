@@ -383,7 +383,8 @@ def test_a_run_refused_before_the_first_step_writes_no_file(tmp_path):
 
 def test_blow_up_with_recording_keeps_a_valid_file(tmp_path):
     out = tmp_path / "blow.rrd"
-    r = cli("run", "hanging-cloth", "--size", "4", "--solver", "euler", "--dt", "0.05", "--steps", "400",
+    # the scene's own solver (Verlet), whose kernels the other runs of the hanging cloth compile too
+    r = cli("run", "hanging-cloth", "--size", "4", "--dt", "0.05", "--steps", "400",
             "--every", "1", "--out", out, "--no-stability-check")
     errors = [line for line in r.stderr.splitlines() if not line.startswith("particledyn run: ")]  # the choice
     assert r.returncode == 2 and len(errors) == 1, r.stderr

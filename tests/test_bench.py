@@ -157,6 +157,9 @@ def test_scipy_peer_matches_the_closed_form():
         assert np.abs(r["positions"] - exact).max() < 1e-6
 
 
+# bisections over many runs of three solvers (~4 s): a slow study; test_bench_stability.py holds the
+# measured growth per step to the closed form and no growth within the limit
+@pytest.mark.slow
 def test_measured_stability_limit_respects_the_gershgorin_bound():
     a = _ns(kind="stability", size=4, stiffnesses=[100.0], solvers=["verlet", "euler", "rk45"], bisections=5,
             max_steps=200, duration=0.2, precision="float32")

@@ -42,6 +42,9 @@ print(system.time, system.positions().shape)
 """
 
 
+# a fresh process compiling its own cloth's RK4 step (~5 s): a slow study; the README's recording
+# example (a fresh process too) prints nothing below by default
+@pytest.mark.slow
 def test_a_script_prints_only_its_own_lines(tmp_path):
     r = run_script(SCRIPT, tmp_path)  # nothing special done to be quiet
     assert r.returncode == 0, r.stderr

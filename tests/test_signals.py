@@ -172,3 +172,23 @@ def test_interact_stops_on_a_signal_with_one_line(sig):
     assert proc.returncode == 128 + sig
     assert stderr.splitlines() == ["particledyn: interrupted (Ctrl-C)" if sig == signal.SIGINT
                                    else "particledyn: stopped by SIGTERM"]
+
+
+def test_a_signal_in_code_whose_exceptions_python_ignores_is_not_printed_and_is_raised_at_the_next_check(monkeypatch):
+    """A signal landing in a finalizer (or an import lock's weakref callback) is not reported by
+    Python's unraisable hook ("Exception ignored in ..."); the guard raises it at its next check."""
+    from particledyn.cli.signals import Interrupted, SignalGuard
+
+    seen = []
+    monkeypatch.setattr(sys, "unraisablehook", seen.append)
+    guard = SignalGuard()
+    with guard:
+        class Dies:
+            def __del__(self):
+                guard._handle(signal.SIGINT, None)
+
+        Dies()  # collected at once: its __del__'s exception goes to the unraisable hook
+        assert seen == []
+        with pytest.raises(Interrupted):
+            guard.check()
+    assert sys.unraisablehook == seen.append  # the caller's hook back

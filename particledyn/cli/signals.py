@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import signal
+import sys
 import threading
 
 __all__ = ["Interrupted", "SignalGuard"]
@@ -55,9 +56,18 @@ class SignalGuard:
         self.pending: int | None = None
         self._defer = 0
         self._saved = {}
+        self._unraisable = None
+
+    def _ignore_interrupted(self, unraisable) -> None:
+        # A signal that lands in code whose exceptions Python ignores (an import lock's weakref
+        # callback, a finalizer) would print "Exception ignored in ..." and a traceback; it is kept
+        # in self.received instead, and check() raises it at the command's next check.
+        if not isinstance(unraisable.exc_value, Interrupted):
+            self._unraisable(unraisable)
 
     def __enter__(self) -> "SignalGuard":
         if threading.current_thread() is threading.main_thread():
+            self._unraisable, sys.unraisablehook = sys.unraisablehook, self._ignore_interrupted
             for name in _SIGNAL_NAMES:
                 signum = getattr(signal, name, None)
                 if signum is not None and signal.getsignal(signum) is not signal.SIG_IGN:  # nohup, `cmd &`
@@ -68,6 +78,8 @@ class SignalGuard:
         for signum, handler in self._saved.items():
             signal.signal(signum, handler)
         self._saved.clear()
+        if self._unraisable is not None:
+            sys.unraisablehook, self._unraisable = self._unraisable, None
 
     def _handle(self, signum, frame) -> None:
         self.received = signum

@@ -46,12 +46,18 @@ def start(*args, env=None, **kw):
     return proc
 
 
-def wait_for_size(path: Path, size: int, proc, deadline=240.0):
-    t0 = time.monotonic()
-    while not (path.exists() and path.stat().st_size > size):
-        assert proc.poll() is None, proc.communicate()
-        assert time.monotonic() - t0 < deadline, "the run never started recording"
-        time.sleep(0.05)
+def wait_until_stepping(proc, deadline=240.0) -> str:
+    """Reads the run's stderr until its wall-time estimate (printed after the first timed steps:
+    the run is stepping) and returns what it read. (A recording's size is no sign: the first frame
+    with its static data is already ~85 kB.)"""
+    t0, read = time.monotonic(), []
+    while True:
+        line = proc.stderr.readline()
+        assert line or proc.poll() is None, "".join(read) + proc.communicate()[1]
+        read.append(line)
+        if " to go (" in line:
+            return "".join(read)
+        assert time.monotonic() - t0 < deadline, "the run never started stepping: " + "".join(read)
 
 
 def verify(path):
@@ -82,9 +88,10 @@ SLOW = pytest.mark.slow
 def test_a_signal_ends_a_recording_run_like_ctrl_c(tmp_path, sig, words):
     out = tmp_path / "run.rrd"
     proc = start("run", "hanging-cloth", "--size", "6", *LONG, "--every", "3", "--out", out)
-    wait_for_size(out, 30_000, proc)  # several frames in: the run is stepping
+    before = wait_until_stepping(proc)
     proc.send_signal(sig)
     stdout, stderr = proc.communicate(timeout=120)
+    stderr = before + stderr
     assert proc.returncode == 128 + sig
     lines = [line for line in stderr.splitlines() if not line.startswith("particledyn run: ")]  # the choice
     assert len(lines) == 1 and "Traceback" not in stderr, stderr
@@ -147,7 +154,7 @@ def test_an_ignored_sighup_stays_ignored(tmp_path):
     out = tmp_path / "run.rrd"
     proc = start("run", "hanging-cloth", "--size", "6", *LONG, "--every", "3", "--out", out,
                  preexec_fn=lambda: signal.signal(signal.SIGHUP, signal.SIG_IGN))
-    wait_for_size(out, 30_000, proc)
+    wait_until_stepping(proc)
     proc.send_signal(signal.SIGHUP)
     time.sleep(1.0)
     assert proc.poll() is None  # still running

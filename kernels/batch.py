@@ -202,7 +202,9 @@ def make_symplectic_euler_step(ev: BatchEvaluation, max_registers: int = 0):
 
     # world w: advance every particle (thread (w, i): particle i; on the CPU thread (w, 0) walks the
     # world's particles in order, one thread a world: no index division per particle)
-    @factory_kernel()
+    cap = {"cuda_max_registers": int(max_registers)} if max_registers > 0 and not cpu else {}
+
+    @factory_kernel(**cap)
     def batch_symplectic_euler_step(
         # Model:
         F: S,
@@ -243,9 +245,6 @@ def make_symplectic_euler_step(ev: BatchEvaluation, max_registers: int = 0):
         else:
             advance(F, w, j, mrow, mass, inv_mass, free, x_in, v_in, t, clock_in, h, limit, acc, flag, x_out, v_out)
 
-    if max_registers > 0 and not ev.cpu:
-        batch_symplectic_euler_step.options["cuda_max_registers"] = int(max_registers)
-        batch_symplectic_euler_step.module.mark_modified()  # (the cap in the module's hash)
     return batch_symplectic_euler_step
 
 

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 import warp as wp
 
+from particledyn.kernels.modules import typed
 from particledyn.kernels.solvers import multigrid as K
 from particledyn.kernels.solvers import multigrid_rows
 from particledyn.precision import resolve_precision
@@ -41,7 +42,7 @@ def _gpu_kernels() -> list:
     def collect(kernel, dim, inputs, outputs, block_dim=None):
         if kernel is not None:
             args = [*inputs, *outputs]
-            k = K.typed(kernel, args)
+            k = typed(kernel, args)
             if k.is_generic:  # (the overload a launch would add)
                 k.add_overload(k.infer_argument_types(args))
             got[id(k)] = (k, block_dim)

@@ -19,14 +19,10 @@ from typing import Any
 
 import warp as wp
 
-from .. import modules
 from ..modules import factory_kernel, made_once, one_module
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
-
-# (a generic kernel's copy per argument types, each in a module of its own: kernels/modules.py)
-typed = modules.typed
 
 
 # (A y)_i = zero + sum over row i's blocks k of A_k y_col(k), in column order (zero: the row's type,

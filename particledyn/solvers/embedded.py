@@ -242,6 +242,7 @@ class FusedSteps:
     def accept(self) -> None:
         self.parity = 1 - self.parity
 
+
 class StepControl:
     """The step-size controller of ``worlds`` worlds on a device: one launch of the method's control
     kernel (``kernels/solvers/embedded.py`` ``rk45_control`` / ``dop853_control``: the error norm
@@ -265,7 +266,7 @@ class StepControl:
         # the host writes the inputs through a NumPy view: of the array itself on the CPU, else of a host
         # array copied over (pageable memory: reusable as soon as the copy returns)
         self._host = None if cpu else wp.zeros_like(self.ctl_in, device="cpu")
-        self.host_in = (self._host or self.ctl_in).numpy()
+        self.host_in = (self.ctl_in if cpu else self._host).numpy()
         self.host_out = self.ctl_out.numpy() if cpu else None
 
     def __call__(self, sums: wp.array, free_count: int, h, hs, final, rejected, going) -> tuple:
@@ -274,7 +275,7 @@ class StepControl:
         ``final`` where the attempt ends the outer step, ``rejected`` where the last attempt was
         rejected; ``sums``: each world's sums of error terms on the device, shape [worlds]."""
         cols = np.broadcast_arrays(*(np.asarray(v, dtype=np.float64) for v in (h, hs, final, rejected, going)))
-        self.host_in[:] = np.stack([np.broadcast_to(c, (self.worlds,)) for c in cols], axis=1)
+        self.host_in[:] = np.stack(cols, axis=-1)  # (a row for every world where all are scalars)
         if self._host is not None:
             wp.copy(self.ctl_in, self._host)
         typed_launch(self.kernel, dim=self.worlds, inputs=[wp.float64(free_count), *self.params, sums, self.ctl_in],

@@ -34,18 +34,18 @@ import numpy as np
 import warp as wp
 import warp.sparse as sparse
 
-from ..kernels.modules import made_once, one_module
+from ..kernels.modules import made_once, one_module, typed, typed_launch
 from ..kernels.solvers.cg import pcg_kernels
 from ..kernels.solvers import multigrid as kernels
 
 
 def _launch(kernel, dim, inputs, outputs, block_dim: int | None = None, **options):
-    """``wp.launch`` of a generic kernel's copy for these arguments' types (``kernels.typed``);
-    ``block_dim``: a tiled launch of ``dim`` blocks of that many threads."""
-    typed = kernels.typed(kernel, [*inputs, *outputs])
-    if block_dim is not None:
-        return wp.launch_tiled(typed, dim=[dim], inputs=inputs, outputs=outputs, block_dim=block_dim, **options)
-    return wp.launch(typed, dim=dim, inputs=inputs, outputs=outputs, **options)
+    """:func:`typed_launch` (a generic kernel's copy for these arguments' types); ``block_dim``: a tiled
+    launch of ``dim`` blocks of that many threads."""
+    if block_dim is None:
+        return typed_launch(kernel, dim, inputs, outputs, **options)
+    return wp.launch_tiled(typed(kernel, [*inputs, *outputs]), dim=[dim], inputs=inputs, outputs=outputs,
+                           block_dim=block_dim, **options)
 
 
 __all__ = ["FINE_LEVEL", "FineLevel", "Multigrid", "auto_fine_level", "auto_near_null", "auto_coarse_precision",

@@ -7,7 +7,8 @@ bend springs, hanging from one row under gravity) with a per-world stiffness sca
 batch's construction with its kernels already compiled (compilation is reported apart); memory is
 the batch's device arrays per world (state buffers, clocks, watchdog, varied parameters, solver
 work arrays), the topology being stored once; Newton's is its model's and two states' device
-arrays (topology replicated per world). Times: median of --repeats, after a warm-up.
+arrays (topology replicated per world). Times: after a warm-up, the median of --repeats on a GPU,
+the least process time on the CPU.
 
     python benchmarks/batch_scale.py --device cuda:0                 # the targets' table
     python benchmarks/batch_scale.py --device cuda:0 --newton        # and Newton's replicate
@@ -41,14 +42,18 @@ def _sync(device):
 
 
 def timed(fn, repeats: int, device) -> float:
+    """Median wall time of fn on a GPU; on the CPU (Warp's CPU kernels run on one thread) the least
+    process time, which other processes on a shared machine do not inflate."""
+    cpu = wp.get_device(device).is_cpu
+    clock = time.process_time if cpu else time.perf_counter
     out = []
     for _ in range(repeats):
         _sync(device)
-        t0 = time.perf_counter()
+        t0 = clock()
         fn()
         _sync(device)
-        out.append(time.perf_counter() - t0)
-    return statistics.median(out)
+        out.append(clock() - t0)
+    return min(out) if cpu else statistics.median(out)
 
 
 def batch_bytes(batch: pd.Batch) -> int:

@@ -33,6 +33,16 @@ KERNEL_OPTIONS = fused.KERNEL_OPTIONS
 SYMPLECTIC_MAX_REGISTERS = 64
 #: Threads a block of the batched per-particle launches on CUDA.
 CUDA_BLOCK_DIM = 256
+#: The most bytes of a world's state (x and v) that the symplectic step's shared-memory form holds
+#: in a block's shared memory (chosen by default on CUDA): 48 KiB, a 32 x 32 cloth in float64, 2,048
+#: particles in float32; four such blocks fit an SM's 228 KiB.
+SHARED_STATE_BYTES = 48 * 1024
+
+
+def shared_state_fits(particles: int, precision, cpu: bool) -> bool:
+    """Whether the symplectic step's shared-memory form is the default: on CUDA, where a world's x
+    and v (2 vec3 a particle) take at most :data:`SHARED_STATE_BYTES`."""
+    return not cpu and 0 < 2 * int(particles) * 3 * wp.types.type_size_in_bytes(precision.scalar) <= SHARED_STATE_BYTES
 
 
 class BatchEvaluation:
@@ -160,11 +170,44 @@ def make_scatter_kernel(ev: BatchEvaluation):
     return batch_scatter_forces
 
 
-def make_symplectic_euler_step(ev: BatchEvaluation, max_registers: int = 0):
+_shared_addresses: dict = {}
+
+
+def shared_address(vec3, particles: int):
+    """``address(t)``: the address of a shared tile of ``particles`` vec3 (``wp.tile_load(...,
+    storage="shared")``), for ``wp.array(ptr=address(t), shape=particles, dtype=vec3)``: the tile seen
+    as a 1-D array, which the generated force functions index as they index a world's row (made once
+    per type and size)."""
+    key = (vec3, int(particles))
+    got = _shared_addresses.get(key)
+    if got is None:
+        # address of the tile's first element (on CUDA in shared memory; on the CPU, Warp's tile arena)
+        @wp.func_native("return (uint64_t)(t.data.ptr);")
+        def address(t: wp.tile(dtype=vec3, shape=(int(particles),))) -> wp.uint64: ...
+
+        got = _shared_addresses[key] = address
+    return got
+
+
+def shared_block_dim(particles: int) -> int:
+    """Threads a block (one block a world) of the shared-memory symplectic step on CUDA: the world's
+    particles rounded up to whole warps, at most :data:`CUDA_BLOCK_DIM` (a thread then advances
+    particles lane, lane + block, ...)."""
+    return max(32, min(CUDA_BLOCK_DIM, -(-int(particles) // 32) * 32))
+
+
+def make_symplectic_euler_step(ev: BatchEvaluation, max_registers: int = 0, shared_particles: int = 0):
     """Symplectic Euler for every world in one launch, thread (w, i): v1 = v0 + h f(x0, v0)/m;
     x1 = x0 + h v1; collisions; the world's watchdog (the same arithmetic as the solo fused step).
     Launched over (worlds, particles), on the CPU over (worlds, 1): a thread walks its world.
-    ``max_registers`` > 0: the kernel's CUDA register cap (``cuda_max_registers``)."""
+    ``max_registers`` > 0: the kernel's CUDA register cap (``cuda_max_registers``).
+
+    ``shared_particles`` > 0 (the world's particle count): the shared-memory form, launched tiled
+    (``wp.launch_tiled`` over the worlds, one block a world; on the CPU a block is one thread): the
+    block loads its world's x and v rows into shared tiles once (coalesced), then each thread advances
+    particles lane, lane + block_dim, ... with the same ``advance``, the rows being the tiles seen as
+    1-D arrays: every neighbour read of the spring walk is a shared-memory read, the arithmetic and its
+    order unchanged (the same bits)."""
     S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
     applied, contact, respond, has_respond = ev.applied, ev.contact, ev.respond, ev.has_respond
     discard = ev.discard
@@ -203,6 +246,8 @@ def make_symplectic_euler_step(ev: BatchEvaluation, max_registers: int = 0):
     # world w: advance every particle (thread (w, i): particle i; on the CPU thread (w, 0) walks the
     # world's particles in order, one thread a world: no index division per particle)
     cap = {"cuda_max_registers": int(max_registers)} if max_registers > 0 and not cpu else {}
+    if shared_particles > 0:
+        return _shared_symplectic_step(ev, advance, cap, int(shared_particles))
 
     @factory_kernel(**cap)
     def batch_symplectic_euler_step(
@@ -246,6 +291,57 @@ def make_symplectic_euler_step(ev: BatchEvaluation, max_registers: int = 0):
             advance(F, w, j, mrow, mass, inv_mass, free, x_in, v_in, t, clock_in, h, limit, acc, flag, x_out, v_out)
 
     return batch_symplectic_euler_step
+
+
+def _shared_symplectic_step(ev: BatchEvaluation, advance, cap: dict, P: int):
+    """make_symplectic_euler_step's shared-memory form for worlds of P particles (see its docstring)."""
+    S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
+    step_value, mass_row = ev.step_value, ev.mass_row
+    address = shared_address(vec3, P)
+
+    # world w (block w): its x, v rows into shared tiles; thread lane advances particles lane, lane + block,
+    # ... reading the tiles (as 1-D arrays); the rest as batch_symplectic_euler_step
+    @factory_kernel(**cap)
+    def batch_symplectic_euler_step_shared(
+        # Model:
+        F: S,
+        mass: wp.array2d(dtype=scalar),
+        inv_mass: wp.array2d(dtype=scalar),
+        free: wp.array(dtype=scalar),
+        # State in:
+        x_all: wp.array2d(dtype=vec3),
+        v_all: wp.array2d(dtype=vec3),
+        clock_in: wp.array2d(dtype=wp.float64),
+        h_one: scalar,
+        dt_one: wp.float64,
+        h_world: wp.array(dtype=scalar),
+        dt_world: wp.array(dtype=wp.float64),
+        limit: scalar,
+        # out:
+        acc_all: wp.array2d(dtype=vec3),
+        flag: wp.array2d(dtype=wp.int32),
+        x_out: wp.array2d(dtype=vec3),
+        v_out: wp.array2d(dtype=vec3),
+        clock_out: wp.array2d(dtype=wp.float64),
+    ):
+        w, lane = wp.tid()
+        # (every thread of the block takes part in the loads, before any returns)
+        x_tile = wp.tile_load(x_all[w], shape=P, storage="shared")
+        v_tile = wp.tile_load(v_all[w], shape=P, storage="shared")
+        if flag[w, 0] != NO_BLOWUP:
+            return
+        h = step_value(h_one, h_world, w)
+        if lane == 0:
+            fused.advance_clock(clock_in[w], step_value(dt_one, dt_world, w), clock_out[w])
+        t = scalar(clock_in[w, 0])
+        mrow = mass_row(w)
+        x_in = wp.array(ptr=address(x_tile), shape=(P,), dtype=vec3)
+        v_in = wp.array(ptr=address(v_tile), shape=(P,), dtype=vec3)
+        acc = acc_all[w]
+        for i in range(lane, P, wp.block_dim()):
+            advance(F, w, i, mrow, mass, inv_mass, free, x_in, v_in, t, clock_in, h, limit, acc, flag, x_out, v_out)
+
+    return batch_symplectic_euler_step_shared
 
 
 def make_verlet_steps(ev: BatchEvaluation):

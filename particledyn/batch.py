@@ -219,15 +219,19 @@ class Shard:
         world_count: Worlds in the shard.
         device, precision: Where and how.
         graph_steps: Steps per captured CUDA graph (even; 0: no graphs).
+        shared_state: The symplectic step's form (see :class:`Batch`): None chooses.
     """
 
     def __init__(self, builder, vary: dict, world_count: int, *, device="cpu", precision="float32",
-                 graph_steps: int = 64):
+                 graph_steps: int = 64, shared_state: bool | None = None):
         self.template = system = builder.build(device=device, precision=precision)
         self.world_count = world_count
         self.device, self.precision = system.device, system.precision
         self.particle_count = n = system.particle_count
         self.cpu = self.device.is_cpu
+        #: Whether the symplectic step runs one block a world with the world's state in shared memory.
+        self.shared_state = kernels.shared_state_fits(n, self.precision, self.cpu) if shared_state is None else \
+            bool(shared_state)
         self.graph_steps = max(0, int(graph_steps) // 2 * 2)
         self._families = builder.spring_families()
         self.vary = {}
@@ -498,13 +502,19 @@ class Shard:
 
         out = []
         if name == "symplectic-euler":
-            kernel = kernels.cached_kernel(kernels.make_symplectic_euler_step, ev,
-                                           0 if self.cpu else kernels.SYMPLECTIC_MAX_REGISTERS)
+            cap = 0 if self.cpu else kernels.SYMPLECTIC_MAX_REGISTERS
+            inputs = [*common, x, v, clock, s(h), wp.float64(h), self.h_world, self.dt_world, limit, self.acc,
+                      self.flag, self._x[dst], self._v[dst], self._clock[dst]]
             out += self._scatters(x, v, clock, 0.0, self._per_world("zero", np.zeros(len(dts)), wp.float64))
-            out.append(wp.launch(kernel, dim=(W, 1 if self.cpu else n), inputs=[
-                *common, x, v, clock, s(h), wp.float64(h), self.h_world, self.dt_world, limit, self.acc, self.flag,
-                self._x[dst], self._v[dst], self._clock[dst]], device=dev, record_cmd=True,
-                **({} if self.cpu else {"block_dim": kernels.CUDA_BLOCK_DIM})).launch)
+            if self.shared_state:  # one block a world (on the CPU one thread)
+                kernel = kernels.cached_kernel(kernels.make_symplectic_euler_step, ev, cap, n)
+                out.append(wp.launch_tiled(kernel, dim=W, inputs=inputs, device=dev, record_cmd=True,
+                                           block_dim=kernels.shared_block_dim(n)).launch)
+            else:
+                kernel = kernels.cached_kernel(kernels.make_symplectic_euler_step, ev, cap)
+                out.append(wp.launch(kernel, dim=(W, 1 if self.cpu else n), inputs=inputs, device=dev,
+                                     record_cmd=True, **({} if self.cpu else {"block_dim": kernels.CUDA_BLOCK_DIM})
+                                     ).launch)
         elif name == "verlet":
             with one_module("batch_verlet", ev.key):  # (made together: one module)
                 begin, end = kernels.cached_kernel(kernels.make_verlet_steps, ev)
@@ -1040,13 +1050,19 @@ class Batch:
         devices: Several devices: the worlds split into contiguous blocks, one per entry.
         engine: "local" (shards in this process) or "ray" (a Ray actor per shard).
         graph_steps: Steps per captured CUDA graph (even; 0: no graphs).
+        shared_state: The symplectic step's form. None (default) chooses: on CUDA, where a world's
+            x and v fit :data:`particledyn.kernels.batch.SHARED_STATE_BYTES` (32 x 32 cloths in
+            either precision), one block a world that loads the world's state into shared memory
+            once and reads the spring walk's neighbours there; else (and on the CPU) a thread a
+            particle (on the CPU a thread a world). True or False forces one (the same bits
+            either way; for measurements and tests).
 
     Raises:
         SceneError: naming the offending vary key, world and value, or the bad count.
     """
 
     def __init__(self, builder, worlds: int, vary: dict | None = None, *, device="cpu", precision="float32",
-                 devices=None, engine: str = "local", graph_steps: int = 64):
+                 devices=None, engine: str = "local", graph_steps: int = 64, shared_state: bool | None = None):
         self.world_count = _world_count(worlds)
         self.vary = parse_vary(vary, self.world_count, builder)
         self.builder = builder
@@ -1062,12 +1078,13 @@ class Batch:
         self.offsets = np.array([b[0] for b in blocks] + [self.world_count])
         if engine == "local":
             self.shards = [Shard(builder, self._slice(b), len(b), device=d, precision=precision,
-                                 graph_steps=graph_steps) for b, d in zip(blocks, devices)]
+                                 graph_steps=graph_steps, shared_state=shared_state) for b, d in zip(blocks, devices)]
         elif engine == "ray":
             from .batch_ray import RayShard
 
             self.shards = [RayShard(Shard, builder, self._slice(b), len(b), device=d, precision=precision,
-                                    graph_steps=graph_steps) for b, d in zip(blocks, devices)]
+                                    graph_steps=graph_steps, shared_state=shared_state)
+                           for b, d in zip(blocks, devices)]
         else:
             raise SceneError(f"engine must be 'local' or 'ray', got {engine!r}")
         self.particle_count = builder.particle_count

@@ -38,12 +38,13 @@ def _actor():
         class ShardActor:
             """A :class:`particledyn.batch.Shard` living in its own process."""
 
-            def __init__(self, shard_class, builder, vary, world_count, device, precision, graph_steps):
+            def __init__(self, shard_class, builder, vary, world_count, device, precision, graph_steps,
+                         shared_state=None):
                 import warp as wp
 
                 wp.config.quiet = True
                 self.shard = shard_class(builder, vary, world_count, device=device, precision=precision,
-                                   graph_steps=graph_steps)
+                                   graph_steps=graph_steps, shared_state=shared_state)
 
             def run(self, solver, dt, steps, options=None):
                 from .solvers import make_solver
@@ -68,7 +69,7 @@ class RayShard:
     passed in by the batch, so that this module does not import it back)."""
 
     def __init__(self, shard_class, builder, vary: dict, world_count: int, *, device="cpu", precision="float32",
-                 graph_steps: int = 64):
+                 graph_steps: int = 64, shared_state: bool | None = None):
         ray = self._ray = _ray()
         device = str(device)
         options = {"num_cpus": 1}
@@ -78,7 +79,7 @@ class RayShard:
         self.world_count = world_count
         self.vary = vary
         self.actor = _actor().options(**options).remote(shard_class, builder, vary, world_count, device, precision,
-                                                        graph_steps)
+                                                        graph_steps, shared_state)
         self._cache = {}
         ray.get(self.actor.call.remote("blown_up"))  # built (errors surface here)
 

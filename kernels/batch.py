@@ -33,6 +33,13 @@ KERNEL_OPTIONS = fused.KERNEL_OPTIONS
 SYMPLECTIC_MAX_REGISTERS = 64
 #: Threads a block of the batched per-particle launches on CUDA.
 CUDA_BLOCK_DIM = 256
+#: The most threads a block of the symplectic step's shared-memory form (one block a world) on CUDA.
+SHARED_BLOCK_DIM = 256
+#: The shared-memory form's register cap on CUDA (0: none). Uncapped (ptxas, sm_90, float32): 72
+#: registers where a block holds its world (16 x 16: 3 blocks of 256 an SM), 80 where a thread
+#: advances several particles (32 x 32: 4 a thread; the loop keeps argument pointers in registers), 3
+#: blocks an SM; capped at 64 the loop spills 64 bytes (benchmarks/batch_scale.py --variants).
+SHARED_MAX_REGISTERS = 0
 #: The most bytes of a world's state (x and v) that the symplectic step's shared-memory form holds
 #: in a block's shared memory (chosen by default on CUDA): 48 KiB, a 32 x 32 cloth in float64, 2,048
 #: particles in float32; four such blocks fit an SM's 228 KiB.
@@ -189,25 +196,27 @@ def shared_address(vec3, particles: int):
     return got
 
 
-def shared_block_dim(particles: int) -> int:
-    """Threads a block (one block a world) of the shared-memory symplectic step on CUDA: the world's
-    particles rounded up to whole warps, at most :data:`CUDA_BLOCK_DIM` (a thread then advances
-    particles lane, lane + block, ...)."""
-    return max(32, min(CUDA_BLOCK_DIM, -(-int(particles) // 32) * 32))
+def shared_block_dim(particles: int, cpu: bool) -> int:
+    """Threads a block (one block a world) of the shared-memory symplectic step: on CUDA the world's
+    particles rounded up to whole warps, at most :data:`SHARED_BLOCK_DIM` (a thread then advances
+    particles lane, lane + block, ...); on the CPU 1 (Warp's CPU tiles: one thread a block)."""
+    return 1 if cpu else max(32, min(SHARED_BLOCK_DIM, -(-int(particles) // 32) * 32))
 
 
-def make_symplectic_euler_step(ev: BatchEvaluation, max_registers: int = 0, shared_particles: int = 0):
+def make_symplectic_euler_step(ev: BatchEvaluation, max_registers: int = 0, shared_particles: int = 0,
+                               block_dim: int = 1):
     """Symplectic Euler for every world in one launch, thread (w, i): v1 = v0 + h f(x0, v0)/m;
     x1 = x0 + h v1; collisions; the world's watchdog (the same arithmetic as the solo fused step).
     Launched over (worlds, particles), on the CPU over (worlds, 1): a thread walks its world.
     ``max_registers`` > 0: the kernel's CUDA register cap (``cuda_max_registers``).
 
     ``shared_particles`` > 0 (the world's particle count): the shared-memory form, launched tiled
-    (``wp.launch_tiled`` over the worlds, one block a world; on the CPU a block is one thread): the
-    block loads its world's x and v rows into shared tiles once (coalesced), then each thread advances
-    particles lane, lane + block_dim, ... with the same ``advance``, the rows being the tiles seen as
-    1-D arrays: every neighbour read of the spring walk is a shared-memory read, the arithmetic and its
-    order unchanged (the same bits)."""
+    (``wp.launch_tiled`` over the worlds, one block a world, of ``block_dim`` threads: the launch's;
+    on the CPU 1): the block loads its world's x and v rows into shared tiles once (coalesced), then
+    each thread advances particles lane, lane + block_dim, ... (one particle where the block holds the
+    world: no loop) with the same ``advance``, the rows being the tiles seen as 1-D arrays: every
+    neighbour read of the spring walk is a shared-memory read, the arithmetic and its order unchanged
+    (the same bits)."""
     S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
     applied, contact, respond, has_respond = ev.applied, ev.contact, ev.respond, ev.has_respond
     discard = ev.discard
@@ -247,7 +256,7 @@ def make_symplectic_euler_step(ev: BatchEvaluation, max_registers: int = 0, shar
     # world's particles in order, one thread a world: no index division per particle)
     cap = {"cuda_max_registers": int(max_registers)} if max_registers > 0 and not cpu else {}
     if shared_particles > 0:
-        return _shared_symplectic_step(ev, advance, cap, int(shared_particles))
+        return _shared_symplectic_step(ev, advance, cap, int(shared_particles), int(block_dim))
 
     @factory_kernel(**cap)
     def batch_symplectic_euler_step(
@@ -293,14 +302,14 @@ def make_symplectic_euler_step(ev: BatchEvaluation, max_registers: int = 0, shar
     return batch_symplectic_euler_step
 
 
-def _shared_symplectic_step(ev: BatchEvaluation, advance, cap: dict, P: int):
+def _shared_symplectic_step(ev: BatchEvaluation, advance, cap: dict, P: int, B: int):
     """make_symplectic_euler_step's shared-memory form for worlds of P particles (see its docstring)."""
     S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
     step_value, mass_row = ev.step_value, ev.mass_row
     address = shared_address(vec3, P)
 
-    # world w (block w): its x, v rows into shared tiles; thread lane advances particles lane, lane + block,
-    # ... reading the tiles (as 1-D arrays); the rest as batch_symplectic_euler_step
+    # world w (block w of B threads): its x, v rows into shared tiles; thread lane advances particles lane,
+    # lane + B, ... reading the tiles (as 1-D arrays); the rest as batch_symplectic_euler_step
     @factory_kernel(**cap)
     def batch_symplectic_euler_step_shared(
         # Model:
@@ -338,8 +347,14 @@ def _shared_symplectic_step(ev: BatchEvaluation, advance, cap: dict, P: int):
         x_in = wp.array(ptr=address(x_tile), shape=(P,), dtype=vec3)
         v_in = wp.array(ptr=address(v_tile), shape=(P,), dtype=vec3)
         acc = acc_all[w]
-        for i in range(lane, P, wp.block_dim()):
-            advance(F, w, i, mrow, mass, inv_mass, free, x_in, v_in, t, clock_in, h, limit, acc, flag, x_out, v_out)
+        if wp.static(B >= P):  # a thread a particle
+            if lane < P:
+                advance(F, w, lane, mrow, mass, inv_mass, free, x_in, v_in, t, clock_in, h, limit, acc, flag, x_out,
+                        v_out)
+        else:
+            for i in range(lane, P, B):
+                advance(F, w, i, mrow, mass, inv_mass, free, x_in, v_in, t, clock_in, h, limit, acc, flag, x_out,
+                        v_out)
 
     return batch_symplectic_euler_step_shared
 

@@ -502,14 +502,16 @@ class Shard:
 
         out = []
         if name == "symplectic-euler":
-            cap = 0 if self.cpu else kernels.SYMPLECTIC_MAX_REGISTERS
+            cap = 0 if self.cpu else kernels.SHARED_MAX_REGISTERS if self.shared_state else \
+                kernels.SYMPLECTIC_MAX_REGISTERS
             inputs = [*common, x, v, clock, s(h), wp.float64(h), self.h_world, self.dt_world, limit, self.acc,
                       self.flag, self._x[dst], self._v[dst], self._clock[dst]]
             out += self._scatters(x, v, clock, 0.0, self._per_world("zero", np.zeros(len(dts)), wp.float64))
             if self.shared_state:  # one block a world (on the CPU one thread)
-                kernel = kernels.cached_kernel(kernels.make_symplectic_euler_step, ev, cap, n)
+                block = kernels.shared_block_dim(n, self.cpu)
+                kernel = kernels.cached_kernel(kernels.make_symplectic_euler_step, ev, cap, n, block)
                 out.append(wp.launch_tiled(kernel, dim=W, inputs=inputs, device=dev, record_cmd=True,
-                                           block_dim=kernels.shared_block_dim(n)).launch)
+                                           block_dim=block).launch)
             else:
                 kernel = kernels.cached_kernel(kernels.make_symplectic_euler_step, ev, cap)
                 out.append(wp.launch(kernel, dim=(W, 1 if self.cpu else n), inputs=inputs, device=dev,

@@ -13,11 +13,17 @@ the least process time on the CPU.
     python benchmarks/batch_scale.py --device cuda:0                 # the targets' table
     python benchmarks/batch_scale.py --device cuda:0 --newton        # and Newton's replicate
     python benchmarks/batch_scale.py --device cpu --configs 64x16 --baseline 128
-    python benchmarks/batch_scale.py --device cuda:0 --configs 4096x32,16384x16 --variants 64/256,0/256,56/128
+    python benchmarks/batch_scale.py --device cuda:0 --configs 4096x32,16384x16 \
+        --variants particle/64/256,shared/0/256,shared/64/256,shared/64/1024,shared/0/128
 
---variants CAP/BLOCK,...: each configuration again with the batched symplectic step's CUDA register
-cap (kernels/batch.py SYMPLECTIC_MAX_REGISTERS; 0: none) and block size (CUDA_BLOCK_DIM), in the
-same process, against the same big cloth.
+--variants [FORM/]CAP/BLOCK,...: each configuration again with the batched symplectic step's form,
+CUDA register cap (0: none) and block size, in the same process, against the same big cloth. FORM
+``particle`` (the default): a thread a particle (``pd.Batch(shared_state=False)``; kernels/batch.py
+SYMPLECTIC_MAX_REGISTERS, CUDA_BLOCK_DIM); ``shared``: one block a world, the world's x and v in
+shared memory (``shared_state=True``; SHARED_MAX_REGISTERS, SHARED_BLOCK_DIM: the block is the
+world's particles in whole warps up to BLOCK). A variant that repeats another for a configuration
+(the same block) is skipped; one that fails (a block too large for its registers) prints its error.
+Without --variants: the kernels' own settings and the batch's own choice of form.
 
 Targets (H100, float32): 4096 x 32^2 in <= 0.8x the step of one 2048^2 cloth; 16384 x 16^2 likewise;
 build of 4096 worlds <= 1 s. CPU: 64 x 16^2 >= 0.8x the particle-steps/s of one 128^2 cloth.
@@ -77,21 +83,21 @@ def solo_bytes(size: int, device, dt: float) -> int:
     return sum(a.capacity for a in arrays)
 
 
-def run_batch(worlds: int, size: int, device, steps: int, repeats: int, dt: float) -> dict:
+def run_batch(worlds: int, size: int, device, steps: int, repeats: int, dt: float, shared_state=None) -> dict:
     builder = cloth_scene(size)
     vary = {"stiffness_scale": np.linspace(0.8, 1.2, worlds)}
     t0 = time.perf_counter()
-    batch = pd.Batch(builder, worlds, vary, device=device)
+    batch = pd.Batch(builder, worlds, vary, device=device, shared_state=shared_state)
     batch.run("symplectic-euler", dt, 64)  # compile, capture
     _sync(device)
     first = time.perf_counter() - t0
-    build = timed(lambda: pd.Batch(builder, worlds, vary, device=device), 3, device)
+    build = timed(lambda: pd.Batch(builder, worlds, vary, device=device, shared_state=shared_state), 3, device)
     t = timed(lambda: batch.run("symplectic-euler", dt, steps), repeats, device) / steps
     n = builder.particle_count
     assert batch.blown_up().size == 0, "a world blew up: lower dt"
     return {"step_us": t * 1e6, "world_steps": worlds / t, "particle_steps": worlds * n / t, "build_s": build,
             "compile_s": max(0.0, first - build), "bytes_world": batch_bytes(batch) / worlds,
-            "particles": worlds * n}
+            "particles": worlds * n, "shared": batch.shards[0].shared_state}
 
 
 def run_solo(size: int, device, steps: int, repeats: int, dt: float) -> dict:
@@ -174,13 +180,12 @@ def main(argv=None):
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--dt", type=float, default=1e-4, help="time step [s] (default 1e-4: stable at every size here)")
     p.add_argument("--newton", action="store_true", help="also Newton's ModelBuilder.replicate on the same worlds")
-    p.add_argument("--variants", help="CAP/BLOCK,...: the batched step's CUDA register cap (0: none) and block size "
-                   "per row (default: the kernels' own)")
+    p.add_argument("--variants", help="[FORM/]CAP/BLOCK,...: the batched step's form (particle, shared), CUDA "
+                   "register cap (0: none) and block size per row (default: the kernels' own, the batch's choice)")
     args = p.parse_args(argv)
     from particledyn.kernels import batch as batch_kernels
 
-    variants = [tuple(int(t) for t in v.split("/")) for v in args.variants.split(",")] if args.variants else [
-        (batch_kernels.SYMPLECTIC_MAX_REGISTERS, batch_kernels.CUDA_BLOCK_DIM)]
+    variants = [parse_variant(v) for v in args.variants.split(",")] if args.variants else [(None, None, None)]
     pd.init_warp()
     try:
         cuda = resolve_device(args.device).is_cuda
@@ -193,17 +198,38 @@ def main(argv=None):
     solo = run_solo(baseline, args.device, steps, args.repeats, args.dt)
     print(f"one {baseline} x {baseline} cloth: {solo['step_us']:.1f} us/step, "
           f"{solo['particle_steps'] / 1e9:.3f} G particle-steps/s")
-    cols = ["worlds", "size", "regs cap/block", "particles", "step us", "vs big", "M world-steps/s",
+    cols = ["worlds", "size", "form cap/block", "particles", "step us", "vs big", "M world-steps/s",
             "G particle-steps/s", "build s",
             "compile s", "KiB/world", "vs solo"] + (["Newton us", "Newton build s", "Newton KiB/world", "speed-up"] if args.newton else [])
     print("| " + " | ".join(cols) + " |")
     print("|" + " --- |" * len(cols))
+    defaults = (batch_kernels.SYMPLECTIC_MAX_REGISTERS, batch_kernels.CUDA_BLOCK_DIM,
+                batch_kernels.SHARED_MAX_REGISTERS, batch_kernels.SHARED_BLOCK_DIM)
     for cfg in configs.split(","):
         w, s = (int(t) for t in cfg.lower().split("x"))
-        for cap, block in variants:
-            batch_kernels.SYMPLECTIC_MAX_REGISTERS, batch_kernels.CUDA_BLOCK_DIM = cap, block
-            r = run_batch(w, s, args.device, steps, args.repeats, args.dt)
-            cells = [w, s, f"{cap}/{block}", r["particles"], f"{r['step_us']:.1f}",
+        seen = set()
+        for form, cap, block in variants:
+            (batch_kernels.SYMPLECTIC_MAX_REGISTERS, batch_kernels.CUDA_BLOCK_DIM,
+             batch_kernels.SHARED_MAX_REGISTERS, batch_kernels.SHARED_BLOCK_DIM) = defaults
+            if form == "shared":
+                batch_kernels.SHARED_MAX_REGISTERS, batch_kernels.SHARED_BLOCK_DIM = cap, block
+                block = batch_kernels.shared_block_dim(s * s, not cuda)
+            elif form == "particle":
+                batch_kernels.SYMPLECTIC_MAX_REGISTERS, batch_kernels.CUDA_BLOCK_DIM = cap, block
+            if form is not None and (form, cap, block) in seen:
+                continue
+            seen.add((form, cap, block))
+            try:
+                r = run_batch(w, s, args.device, steps, args.repeats, args.dt,
+                              None if form is None else form == "shared")
+            except Exception as e:  # noqa: BLE001 (a variant's failure is a row of the table)
+                print(f"| {w} | {s} | {form}/{cap}/{block} | failed: {type(e).__name__}: {str(e)[:200]} |", flush=True)
+                continue
+            if form is None:
+                form = "shared" if r["shared"] else "particle"
+                cap, block = ((batch_kernels.SHARED_MAX_REGISTERS, batch_kernels.shared_block_dim(s * s, not cuda))
+                              if r["shared"] else (batch_kernels.SYMPLECTIC_MAX_REGISTERS, batch_kernels.CUDA_BLOCK_DIM))
+            cells = [w, s, f"{form} {cap}/{block}", r["particles"], f"{r['step_us']:.1f}",
                      f"{r['step_us'] / solo['step_us']:.2f}",
                      f"{r['world_steps'] / 1e6:.3f}", f"{r['particle_steps'] / 1e9:.3f}", f"{r['build_s']:.3f}",
                      f"{r['compile_s']:.1f}", f"{r['bytes_world'] / 1024:.1f}",
@@ -216,6 +242,15 @@ def main(argv=None):
     if len(variants) > 1 or args.variants:  # the big cloth again: the same card's state at the end
         again = run_solo(baseline, args.device, steps, args.repeats, args.dt)
         print(f"one {baseline} x {baseline} cloth again: {again['step_us']:.1f} us/step")
+
+def parse_variant(text: str) -> tuple:
+    """``[FORM/]CAP/BLOCK`` -> (form, cap, block); FORM particle (the default) or shared."""
+    parts = text.strip().split("/")
+    form = parts.pop(0) if len(parts) == 3 else "particle"
+    if form not in ("particle", "shared") or len(parts) != 2:
+        raise SystemExit(f"batch_scale.py: a variant is [particle|shared/]CAP/BLOCK, got {text!r}")
+    return form, int(parts[0]), int(parts[1])
+
 
 if __name__ == "__main__":
     main()

@@ -35,10 +35,11 @@ SYMPLECTIC_MAX_REGISTERS = 64
 CUDA_BLOCK_DIM = 256
 #: The most threads a block of the symplectic step's shared-memory form (one block a world) on CUDA.
 SHARED_BLOCK_DIM = 256
-#: The shared-memory form's register cap on CUDA (0: none). Uncapped (ptxas, sm_90, float32): 72
-#: registers where a block holds its world (16 x 16: 3 blocks of 256 an SM), 80 where a thread
-#: advances several particles (32 x 32: 4 a thread; the loop keeps argument pointers in registers), 3
-#: blocks an SM; capped at 64 the loop spills 64 bytes (benchmarks/batch_scale.py --variants).
+#: The shared-memory form's register cap on CUDA (0: none: ``launch_bounds`` of its block instead, so
+#: ptxas fits the registers to the block). ptxas, sm_90, float32, 256 threads: 64 registers where a
+#: block holds its world (16 x 16, no spill), 64 with 32 bytes of spill loads where a thread advances
+#: several particles (32 x 32: 4 a thread; the loop keeps argument pointers live), 4 blocks an SM;
+#: capped at 64 that loop spills 88 bytes (benchmarks/batch_scale.py --variants measures both).
 SHARED_MAX_REGISTERS = 0
 #: The most bytes of a world's state (x and v) that the symplectic step's shared-memory form holds
 #: in a block's shared memory (chosen by default on CUDA): 48 KiB, a 32 x 32 cloth in float64, 2,048
@@ -307,6 +308,8 @@ def _shared_symplectic_step(ev: BatchEvaluation, advance, cap: dict, P: int, B: 
     S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
     step_value, mass_row = ev.step_value, ev.mass_row
     address = shared_address(vec3, P)
+    if not cap and not ev.cpu:  # (registers for B threads: 64 at most for blocks of 1,024)
+        cap = {"launch_bounds": B}
 
     # world w (block w of B threads): its x, v rows into shared tiles; thread lane advances particles lane,
     # lane + B, ... reading the tiles (as 1-D arrays); the rest as batch_symplectic_euler_step

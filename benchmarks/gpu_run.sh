@@ -13,8 +13,9 @@
 # solvers), implicit (implicit Euler's CG at 1024 x 1024), run64 (the main job's steps per second),
 # batch (the batch tests on the device and batches of worlds against one big cloth), batchcuda (every
 # batched solver's world against its solo run on the device, implicit batches; not in the default set),
-# batchtune (4096 x 32^2 and 16384 x 16^2 by the batched step's register cap and block size, against the
-# 2048^2 cloth in the same process; not in the default set), batchpeer
+# batchtune (4096 x 32^2 and 16384 x 16^2 by the batched symplectic step's form (a thread a particle;
+# one block a world, its state in shared memory), register cap and block size, against the 2048^2
+# cloth in the same process; not in the default set), batchpeer
 # (the same beside Newton's replicated worlds; not in the default set), stiff (implicit Euler's
 # iterations over the first 1 s of the motion from rest and step time with the multigrid, 128-1024;
 # stiffjacobi: the same with block Jacobi, at most 120 steps a row; stiffprofile: one multigrid
@@ -72,8 +73,8 @@ run_part() {
            part batch 240 python3 benchmarks/batch_scale.py --device cuda:0 ;;
     batchcuda) part batch-cuda 240 python3 -m pytest -q -p no:cacheprovider tests/test_batch_cuda.py \
                  tests/test_batch_implicit.py ;;
-    batchtune) part batch-tune 300 python3 benchmarks/batch_scale.py --device cuda:0 --configs 4096x32,16384x16 \
-                 --variants 64/256,0/256,56/128,64/128 ;;
+    batchtune) part batch-tune 200 python3 benchmarks/batch_scale.py --device cuda:0 --configs 4096x32,16384x16 \
+                 --variants particle/64/256,shared/0/256,shared/64/256,shared/0/1024,shared/0/128 ;;
     batchpeer) part batch-newton 300 python3 benchmarks/batch_scale.py --device cuda:0 --newton \
                  --configs 64x32,512x32,4096x32 --repeats 3 ;;
     stiff) part stiff 240 python3 benchmarks/stiff_scale.py --device cuda:0 --motion --sizes 128 256 512 1024 \

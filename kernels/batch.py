@@ -182,8 +182,8 @@ _shared_addresses: dict = {}
 
 
 def shared_address(vec3, particles: int):
-    """``address(t)``: the address of a shared tile of ``particles`` vec3 (``wp.tile_load(...,
-    storage="shared")``), for ``wp.array(ptr=address(t), shape=particles, dtype=vec3)``: the tile seen
+    """``address(t)``: the address of a shared tile of 1 x ``particles`` vec3 (a world's row,
+    ``wp.tile_load(..., storage="shared")``: dense), for ``wp.array(ptr=address(t), shape=particles, dtype=vec3)``: the tile seen
     as a 1-D array, which the generated force functions index as they index a world's row (made once
     per type and size)."""
     key = (vec3, int(particles))
@@ -191,7 +191,7 @@ def shared_address(vec3, particles: int):
     if got is None:
         # address of the tile's first element (on CUDA in shared memory; on the CPU, Warp's tile arena)
         @wp.func_native("return (uint64_t)(t.data.ptr);")
-        def address(t: wp.tile(dtype=vec3, shape=(int(particles),))) -> wp.uint64: ...
+        def address(t: wp.tile(dtype=vec3, shape=(1, int(particles)))) -> wp.uint64: ...
 
         got = _shared_addresses[key] = address
     return got
@@ -308,6 +308,8 @@ def _shared_symplectic_step(ev: BatchEvaluation, advance, cap: dict, P: int, B: 
     S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
     step_value, mass_row = ev.step_value, ev.mass_row
     address = shared_address(vec3, P)
+    # rows of whole 16-byte units (a Warp allocation is 256-byte aligned): the vectorized tile copy alone
+    aligned = P * wp.types.type_size_in_bytes(vec3) % 16 == 0
     if not cap and not ev.cpu:  # (registers for B threads: 64 at most for blocks of 1,024)
         cap = {"launch_bounds": B}
 
@@ -337,9 +339,12 @@ def _shared_symplectic_step(ev: BatchEvaluation, advance, cap: dict, P: int, B: 
         clock_out: wp.array2d(dtype=wp.float64),
     ):
         w, lane = wp.tid()
-        # (every thread of the block takes part in the loads, before any returns)
-        x_tile = wp.tile_load(x_all[w], shape=P, storage="shared")
-        v_tile = wp.tile_load(v_all[w], shape=P, storage="shared")
+        # (every thread of the block takes part in the loads, before any returns; row w of the dense 2-D arrays,
+        # copied 16 bytes at a time where rows are whole 16-byte units)
+        x_tile = wp.tile_load(x_all, shape=(1, P), offset=(w, 0), storage="shared", bounds_check=False,
+                              aligned=wp.static(aligned))
+        v_tile = wp.tile_load(v_all, shape=(1, P), offset=(w, 0), storage="shared", bounds_check=False,
+                              aligned=wp.static(aligned))
         if flag[w, 0] != NO_BLOWUP:
             return
         h = step_value(h_one, h_world, w)

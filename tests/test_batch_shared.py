@@ -109,3 +109,27 @@ def test_the_sm90_shared_form_reads_shared_memory_with_the_same_arithmetic(block
     assert len(re.findall(r"ld\.shared\.f32", ptx["shared"])) >= 6 * 4  # a slot group's x_j, v_j at least
     ops = _float_ops(ptx["particle"], "f32")
     assert len(ops) > 100 and _float_ops(ptx["shared"], "f32") == ops
+
+
+@pytest.mark.cuda
+@pytest.mark.skipif(not wp.is_cuda_available(), reason="no CUDA device")
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+@pytest.mark.parametrize("size", [5, 8])  # rows of 25 vec3 (the copy element by element), of 64 (16 bytes at a time)
+def test_cuda_both_forms_give_the_solo_bits(size, precision):
+    from particledyn.bench import cloth_scene
+
+    b = cloth_scene(size)
+    b.add_force(pd.Drag(0.01))
+    vary = {"stiffness_scale": np.array([0.5, 1.0, 2.0]), "mass_scale": np.array([1.0, 1.5, 0.8])}
+    for shared in (True, False):
+        batch = pd.Batch(b, 3, vary, device="cuda:0", precision=precision, shared_state=shared)
+        assert batch.shards[0].shared_state is shared
+        batch.run("symplectic-euler", 1e-3, 66)  # a 64-step graph, then single steps
+        assert batch.blown_up().size == 0
+        for i in range(3):
+            bi, _ = batch.world_builder(i)
+            s = bi.build(device="cuda:0", precision=precision)
+            s.check_stability = False
+            s.run(pd.SymplecticEuler(), 1e-3, 66)
+            np.testing.assert_array_equal(batch.positions(i), s.positions())
+            np.testing.assert_array_equal(batch.velocities(i), s.velocities())

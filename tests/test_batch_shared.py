@@ -124,12 +124,12 @@ def test_cuda_both_forms_give_the_solo_bits(size, precision):
     for shared in (True, False):
         batch = pd.Batch(b, 3, vary, device="cuda:0", precision=precision, shared_state=shared)
         assert batch.shards[0].shared_state is shared
-        batch.run("symplectic-euler", 1e-3, 66)  # a 64-step graph, then single steps
+        batch.run("symplectic-euler", 5e-4, 66)  # a 64-step graph, then single steps
         assert batch.blown_up().size == 0
         for i in range(3):
             bi, _ = batch.world_builder(i)
             s = bi.build(device="cuda:0", precision=precision)
             s.check_stability = False
-            s.run(pd.SymplecticEuler(), 1e-3, 66)
+            s.run(pd.SymplecticEuler(), 5e-4, 66)
             np.testing.assert_array_equal(batch.positions(i), s.positions())
             np.testing.assert_array_equal(batch.velocities(i), s.velocities())

@@ -47,10 +47,24 @@ SHARED_MAX_REGISTERS = 0
 SHARED_STATE_BYTES = 48 * 1024
 
 
+#: The fewest worlds an SM for the shared-memory form to be the default: it launches a block a world,
+#: so fewer worlds leave SMs idle where the per-particle form's blocks (a world's particles over
+#: several blocks) still fill them.
+SHARED_MIN_WORLDS_PER_SM = 4
+
+
 def shared_state_fits(particles: int, precision, cpu: bool) -> bool:
-    """Whether the symplectic step's shared-memory form is the default: on CUDA, where a world's x
-    and v (2 vec3 a particle) take at most :data:`SHARED_STATE_BYTES`."""
+    """Whether a world's x and v (2 vec3 a particle) fit the shared-memory form on CUDA: at most
+    :data:`SHARED_STATE_BYTES`."""
     return not cpu and 0 < 2 * int(particles) * 3 * wp.types.type_size_in_bytes(precision.scalar) <= SHARED_STATE_BYTES
+
+
+def shared_state_default(particles: int, worlds: int, precision, device) -> bool:
+    """Whether a batch's symplectic step takes the shared-memory form when not told: on CUDA, where a
+    world's state fits (:func:`shared_state_fits`) and the worlds give every SM at least
+    :data:`SHARED_MIN_WORLDS_PER_SM` blocks."""
+    return shared_state_fits(particles, precision, device.is_cpu) and \
+        int(worlds) >= SHARED_MIN_WORLDS_PER_SM * max(1, int(getattr(device, "sm_count", 0) or 0))
 
 
 class BatchEvaluation:

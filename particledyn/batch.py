@@ -230,8 +230,8 @@ class Shard:
         self.particle_count = n = system.particle_count
         self.cpu = self.device.is_cpu
         #: Whether the symplectic step runs one block a world with the world's state in shared memory.
-        self.shared_state = kernels.shared_state_fits(n, self.precision, self.cpu) if shared_state is None else \
-            bool(shared_state)
+        self.shared_state = kernels.shared_state_default(n, world_count, self.precision, self.device) \
+            if shared_state is None else bool(shared_state)
         self.graph_steps = max(0, int(graph_steps) // 2 * 2)
         self._families = builder.spring_families()
         self.vary = {}
@@ -1054,10 +1054,11 @@ class Batch:
         graph_steps: Steps per captured CUDA graph (even; 0: no graphs).
         shared_state: The symplectic step's form. None (default) chooses: on CUDA, where a world's
             x and v fit :data:`particledyn.kernels.batch.SHARED_STATE_BYTES` (32 x 32 cloths in
-            either precision), one block a world that loads the world's state into shared memory
-            once and reads the spring walk's neighbours there; else (and on the CPU) a thread a
-            particle (on the CPU a thread a world). True or False forces one (the same bits
-            either way; for measurements and tests).
+            either precision) and a shard has at least 4 worlds an SM, one block a world that
+            loads the world's state into shared memory once and reads the spring walk's
+            neighbours there; else (and on the CPU) a thread a particle (on the CPU a thread a
+            world). True or False forces one (the same bits either way; for measurements and
+            tests).
 
     Raises:
         SceneError: naming the offending vary key, world and value, or the bad count.

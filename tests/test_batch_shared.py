@@ -73,6 +73,14 @@ def test_the_form_is_chosen_by_the_state_that_fits():
     assert bk.shared_state_fits(2048, f32, cpu=False) and not bk.shared_state_fits(2049, f32, cpu=False)
     assert bk.shared_state_fits(1024, f64, cpu=False) and not bk.shared_state_fits(1025, f64, cpu=False)
     assert not bk.shared_state_fits(12, f32, cpu=True)
+    # and the worlds give every SM SHARED_MIN_WORLDS_PER_SM blocks (a block a world)
+
+    class Card:
+        is_cpu, sm_count = False, 132
+
+    need = bk.SHARED_MIN_WORLDS_PER_SM * 132
+    assert bk.shared_state_default(1024, need, f32, Card) and not bk.shared_state_default(1024, need - 1, f32, Card)
+    assert not bk.shared_state_default(4096, need, f32, Card)
     assert not pd.Batch(cloth(), 2, device=DEVICE).shards[0].shared_state
     assert pd.Batch(cloth(), 2, device=DEVICE, shared_state=True).shards[0].shared_state
     # a block a world: the world's particles in whole warps, at most SHARED_BLOCK_DIM; one on the CPU

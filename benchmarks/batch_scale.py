@@ -225,10 +225,11 @@ def main(argv=None):
             except Exception as e:  # noqa: BLE001 (a variant's failure is a row of the table)
                 print(f"| {w} | {s} | {form}/{cap}/{block} | failed: {type(e).__name__}: {str(e)[:200]} |", flush=True)
                 continue
-            if form is None:
+            if form is None:  # the batch's own choice
                 form = "shared" if r["shared"] else "particle"
-                cap, block = ((batch_kernels.SHARED_MAX_REGISTERS, batch_kernels.shared_block_dim(s * s, not cuda))
-                              if r["shared"] else (batch_kernels.SYMPLECTIC_MAX_REGISTERS, batch_kernels.CUDA_BLOCK_DIM))
+                cap, block = (batch_kernels.SYMPLECTIC_MAX_REGISTERS, batch_kernels.CUDA_BLOCK_DIM)
+                if r["shared"]:
+                    cap, block = batch_kernels.SHARED_MAX_REGISTERS, batch_kernels.shared_block_dim(s * s, not cuda)
             cells = [w, s, f"{form} {cap}/{block}", r["particles"], f"{r['step_us']:.1f}",
                      f"{r['step_us'] / solo['step_us']:.2f}",
                      f"{r['world_steps'] / 1e6:.3f}", f"{r['particle_steps'] / 1e9:.3f}", f"{r['build_s']:.3f}",
@@ -242,6 +243,7 @@ def main(argv=None):
     if len(variants) > 1 or args.variants:  # the big cloth again: the same card's state at the end
         again = run_solo(baseline, args.device, steps, args.repeats, args.dt)
         print(f"one {baseline} x {baseline} cloth again: {again['step_us']:.1f} us/step")
+
 
 def parse_variant(text: str) -> tuple:
     """``[FORM/]CAP/BLOCK`` -> (form, cap, block); FORM particle (the default) or shared."""

@@ -45,8 +45,6 @@ SHARED_MAX_REGISTERS = 0
 #: in a block's shared memory (chosen by default on CUDA): 48 KiB, a 32 x 32 cloth in float64, 2,048
 #: particles in float32; four such blocks fit an SM's 228 KiB.
 SHARED_STATE_BYTES = 48 * 1024
-
-
 #: The fewest worlds an SM for the shared-memory form to be the default: it launches a block a world,
 #: so fewer worlds leave SMs idle where the per-particle form's blocks (a world's particles over
 #: several blocks) still fill them.
@@ -197,9 +195,9 @@ _shared_addresses: dict = {}
 
 def shared_address(vec3, particles: int):
     """``address(t)``: the address of a shared tile of 1 x ``particles`` vec3 (a world's row,
-    ``wp.tile_load(..., storage="shared")``: dense), for ``wp.array(ptr=address(t), shape=particles, dtype=vec3)``: the tile seen
-    as a 1-D array, which the generated force functions index as they index a world's row (made once
-    per type and size)."""
+    ``wp.tile_load(..., storage="shared")``: dense), for ``wp.array(ptr=address(t), shape=(particles,),
+    dtype=vec3)``: the tile seen as a 1-D array, which the generated force functions index as they index
+    a world's row (made once per type and size)."""
     key = (vec3, int(particles))
     got = _shared_addresses.get(key)
     if got is None:

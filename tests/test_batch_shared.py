@@ -122,7 +122,9 @@ def test_the_sm90_shared_form_reads_shared_memory_with_the_same_arithmetic(block
 @pytest.mark.cuda
 @pytest.mark.skipif(not wp.is_cuda_available(), reason="no CUDA device")
 @pytest.mark.parametrize("precision", ["float32", "float64"])
-@pytest.mark.parametrize("size", [5, 8])  # rows of 25 vec3 (the copy element by element), of 64 (16 bytes at a time)
+# rows of 25 vec3 (copied element by element), of 64 (16 bytes at a time), of 1,024 (4 particles a thread; in
+# float64 48 KiB of shared memory, past the default 48 KiB with Warp's slots: the opt-in)
+@pytest.mark.parametrize("size", [5, 8, 32])
 def test_cuda_both_forms_give_the_solo_bits(size, precision):
     from particledyn.bench import cloth_scene
 
@@ -132,12 +134,12 @@ def test_cuda_both_forms_give_the_solo_bits(size, precision):
     for shared in (True, False):
         batch = pd.Batch(b, 3, vary, device="cuda:0", precision=precision, shared_state=shared)
         assert batch.shards[0].shared_state is shared
-        batch.run("symplectic-euler", 5e-4, 66)  # a 64-step graph, then single steps
+        batch.run("symplectic-euler", 1e-4, 66)  # a 64-step graph, then single steps
         assert batch.blown_up().size == 0
         for i in range(3):
             bi, _ = batch.world_builder(i)
             s = bi.build(device="cuda:0", precision=precision)
             s.check_stability = False
-            s.run(pd.SymplecticEuler(), 5e-4, 66)
+            s.run(pd.SymplecticEuler(), 1e-4, 66)
             np.testing.assert_array_equal(batch.positions(i), s.positions())
             np.testing.assert_array_equal(batch.velocities(i), s.velocities())

@@ -14,7 +14,7 @@ the least process time on the CPU.
     python benchmarks/batch_scale.py --device cuda:0 --newton        # and Newton's replicate
     python benchmarks/batch_scale.py --device cpu --configs 64x16 --baseline 128
     python benchmarks/batch_scale.py --device cuda:0 --configs 4096x32,16384x16 \
-        --variants particle/64/256,shared/0/256,shared/64/256,shared/64/1024,shared/0/128
+        --variants particle/64/256,shared/0/256,shared/64/256,shared/0/1024,shared/0/128
 
 --variants [FORM/]CAP/BLOCK,...: each configuration again with the batched symplectic step's form,
 CUDA register cap (0: none) and block size, in the same process, against the same big cloth. FORM

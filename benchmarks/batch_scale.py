@@ -23,7 +23,9 @@ SYMPLECTIC_MAX_REGISTERS, CUDA_BLOCK_DIM); ``shared``: one block a world, the wo
 shared memory (``shared_state=True``; SHARED_MAX_REGISTERS, SHARED_BLOCK_DIM: the block is the
 world's particles in whole warps up to BLOCK). A variant that repeats another for a configuration
 (the same block) is skipped; one that fails (a block too large for its registers) prints its error.
-Without --variants: the kernels' own settings and the batch's own choice of form.
+Without --variants: the kernels' own settings and the batch's own choice of form. Column "= alone":
+whether the batch's first and last worlds hold, after the timings, the bits of the same scenes run
+alone on the device for as many steps.
 
 Targets (H100, float32): 4096 x 32^2 in <= 0.8x the step of one 2048^2 cloth; 16384 x 16^2 likewise;
 build of 4096 worlds <= 1 s. CPU: 64 x 16^2 >= 0.8x the particle-steps/s of one 128^2 cloth.
@@ -97,7 +99,21 @@ def run_batch(worlds: int, size: int, device, steps: int, repeats: int, dt: floa
     assert batch.blown_up().size == 0, "a world blew up: lower dt"
     return {"step_us": t * 1e6, "world_steps": worlds / t, "particle_steps": worlds * n / t, "build_s": build,
             "compile_s": max(0.0, first - build), "bytes_world": batch_bytes(batch) / worlds,
-            "particles": worlds * n, "shared": batch.shards[0].shared_state}
+            "particles": worlds * n, "shared": batch.shards[0].shared_state, "alone": same_as_alone(batch, dt)}
+
+
+def same_as_alone(batch: pd.Batch, dt: float) -> bool:
+    """Whether the first and last worlds hold the bits of the same scenes run alone on the device for as
+    many steps (the check that a timed form computes what the solo step computes)."""
+    for i in (0, batch.world_count - 1):
+        builder, _ = batch.world_builder(i)
+        system = builder.build(device=batch.shards[0].device, precision=batch.shards[0].precision)
+        system.check_stability = False
+        system.run(pd.SymplecticEuler(), dt, int(batch.step_counts()[i]))
+        if not (np.array_equal(batch.positions(i), system.positions())
+                and np.array_equal(batch.velocities(i), system.velocities())):
+            return False
+    return True
 
 
 def run_solo(size: int, device, steps: int, repeats: int, dt: float) -> dict:
@@ -198,7 +214,7 @@ def main(argv=None):
     solo = run_solo(baseline, args.device, steps, args.repeats, args.dt)
     print(f"one {baseline} x {baseline} cloth: {solo['step_us']:.1f} us/step, "
           f"{solo['particle_steps'] / 1e9:.3f} G particle-steps/s")
-    cols = ["worlds", "size", "form cap/block", "particles", "step us", "vs big", "M world-steps/s",
+    cols = ["worlds", "size", "form cap/block", "= alone", "particles", "step us", "vs big", "M world-steps/s",
             "G particle-steps/s", "build s",
             "compile s", "KiB/world", "vs solo"] + (["Newton us", "Newton build s", "Newton KiB/world", "speed-up"] if args.newton else [])
     print("| " + " | ".join(cols) + " |")
@@ -230,7 +246,8 @@ def main(argv=None):
                 cap, block = (batch_kernels.SYMPLECTIC_MAX_REGISTERS, batch_kernels.CUDA_BLOCK_DIM)
                 if r["shared"]:
                     cap, block = batch_kernels.SHARED_MAX_REGISTERS, batch_kernels.shared_block_dim(s * s, not cuda)
-            cells = [w, s, f"{form} {cap}/{block}", r["particles"], f"{r['step_us']:.1f}",
+            cells = [w, s, f"{form} {cap}/{block}", "yes" if r["alone"] else "NO", r["particles"],
+                     f"{r['step_us']:.1f}",
                      f"{r['step_us'] / solo['step_us']:.2f}",
                      f"{r['world_steps'] / 1e6:.3f}", f"{r['particle_steps'] / 1e9:.3f}", f"{r['build_s']:.3f}",
                      f"{r['compile_s']:.1f}", f"{r['bytes_world'] / 1024:.1f}",

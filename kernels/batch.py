@@ -36,10 +36,10 @@ CUDA_BLOCK_DIM = 256
 #: The most threads a block of the symplectic step's shared-memory form (one block a world) on CUDA.
 SHARED_BLOCK_DIM = 256
 #: The shared-memory form's register cap on CUDA (0: none: ``launch_bounds`` of its block instead, so
-#: ptxas fits the registers to the block). ptxas, sm_90, float32, 256 threads: 64 registers where a
-#: block holds its world (16 x 16, no spill), 64 with 32 bytes of spill loads where a thread advances
-#: several particles (32 x 32: 4 a thread; the loop keeps argument pointers live), 4 blocks an SM;
-#: capped at 64 that loop spills 88 bytes (benchmarks/batch_scale.py --variants measures both).
+#: ptxas fits the registers to the block). ptxas, sm_90, float32: 64 registers, no spill, where a
+#: block of 256 holds its world (16 x 16) and at 1,024 threads (32 x 32); 64 with 8 bytes of spill
+#: where a thread of 256 advances 4 particles (32 x 32: the loop keeps argument pointers live), 4
+#: blocks an SM; capped at 64 that loop spills 20 bytes (benchmarks/batch_scale.py --variants).
 SHARED_MAX_REGISTERS = 0
 #: The most bytes of a world's state (x and v) that the symplectic step's shared-memory form holds
 #: in a block's shared memory (chosen by default on CUDA): 48 KiB, a 32 x 32 cloth in float64, 2,048

@@ -30,8 +30,8 @@ def check_worlds(batch, solver, dt, runs, precision):
         assert batch.times()[i] == s.time
 
 
-@pytest.mark.parametrize("layout", ["scatter", "gather"])
-@pytest.mark.parametrize("precision", ["float32", "float64"])
+# (the CPU's scatter in float32; the GPU's gather, whose neighbour reads are the tiles', in both precisions)
+@pytest.mark.parametrize("precision, layout", [("float32", "scatter"), ("float32", "gather"), ("float64", "gather")])
 def test_the_shared_form_gives_the_solo_bits(precision, layout, monkeypatch):
     if layout == "gather":  # the GPU's ELL walk on the CPU: every neighbour read from the tiles
         monkeypatch.setitem(pd.Springs.layouts, "cpu", pd.Springs.layouts["cuda"])

@@ -2,6 +2,7 @@
 per-world watchdog, reset, in-place parameters, sharding and bad input."""
 
 import os
+from typing import Any
 
 import numpy as np
 import pytest
@@ -319,6 +320,24 @@ def test_adaptive_worlds_take_their_own_steps_as_alone(precision, solver):
         pd.Batch(cloth(), 2, device=DEVICE).run(name, 1e-3, 1)
 
 
+def typed_for(kernel, precision):
+    """A generic batch kernel's copy for a precision's arrays (its launch's: vec3 for the state and
+    gravity rows, the scalar for the rest) as ``typed_launch`` makes it, with that overload added."""
+    from particledyn.kernels.modules import typed
+
+    vector = {"x0", "v0", "x_out", "v_out", "x_src", "v_src", "g", "x", "v"}
+    types = []
+    for a in kernel.adj.args:
+        if getattr(a.type, "dtype", None) is Any:
+            dtype = precision.vec3 if a.label in vector else precision.scalar
+            types.append(wp.array(dtype=dtype, ndim=a.type.ndim))
+        else:
+            types.append(a.type)
+    k = typed(kernel, types)
+    k.add_overload(types)
+    return k
+
+
 @pytest.mark.cuda
 @pytest.mark.skipif(not (wp.is_cuda_available() or os.environ.get("PD_CUDA_COMPILE") == "1"), reason="no CUDA device (PD_CUDA_COMPILE=1 compiles with NVRTC alone)")
 @pytest.mark.parametrize("precision", ["float32", "float64"])
@@ -336,7 +355,7 @@ def test_every_batched_kernel_compiles_for_sm90(precision, monkeypatch, tmp_path
     kernels = [bk.make_symplectic_euler_step(ev, bk.SYMPLECTIC_MAX_REGISTERS), *bk.make_verlet_steps(ev),
                bk.make_rk_stage(ev),
                *bk.make_embedded_kernels(ev, Method(6))[:4], *bk.make_embedded_kernels(ev, Method(12, pattern()))[:4],
-               bk.reset_worlds, bk.take_rows, bk.world_diagnostics]
+               *(typed_for(k, shard.precision) for k in (bk.reset_worlds, bk.take_rows, bk.world_diagnostics))]
     failures = []
     for k in kernels:
         try:

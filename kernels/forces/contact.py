@@ -139,35 +139,77 @@ def self_contact_term(
     return from_quanta(q, from_fixed, xi, m)
 
 
-# c = (floor(x / w) mod dims) flattened x-fastest (the cell of a point in a wrapped grid of cells of width w)
-@wp.func
-def cell_of(ix: int, iy: int, iz: int, dims: wp.vec3i):
-    cx = ((ix % dims[0]) + dims[0]) % dims[0]
-    cy = ((iy % dims[1]) + dims[1]) % dims[1]
-    cz = ((iz % dims[2]) + dims[2]) % dims[2]
-    return cx + dims[0] * (cy + dims[1] * cz)
-
-
 # (floor(x / w), floor(y / w), floor(z / w)): the unwrapped cell coordinates of a point
 @wp.func
 def home_cell(xi: Any, inv_width: Any):
     return wp.vec3i(int(wp.floor(xi[0] * inv_width)), int(wp.floor(xi[1] * inv_width)), int(wp.floor(xi[2] * inv_width)))
 
 
-# (lo, count) of the cell offsets -1..1 on an axis of d cells that name distinct cells (d < 3 wraps onto itself)
+#: The row hash's multipliers (large primes: the rows (c_y, c_z) spread over the table).
+ROW_HASH_Y = 73856093
+ROW_HASH_Z = 19349663
+#: The search's reach in cells, a little over one (the rows and cells trimmed by it are a superset of those
+#: within one cell width, whatever the rounding; the distance test is exact).
+REACH = 1.01
+
+
+# key = (c_x + (c_y P_y xor c_z P_z)) & mask in 32-bit unsigned arithmetic (a row of cells consecutive in x is
+# consecutive in the table; the rows are hashed over it)
 @wp.func
-def axis_span(d: int):
-    if d >= 3:
-        return wp.vec2i(-1, 3)
-    if d == 2:
-        return wp.vec2i(-1, 2)
-    return wp.vec2i(0, 1)
+def cell_key(cx: int, cy: int, cz: int, mask: int):
+    row = (wp.uint32(cy) * wp.uint32(ROW_HASH_Y)) ^ (wp.uint32(cz) * wp.uint32(ROW_HASH_Z))
+    return int((wp.uint32(cx) + row) & wp.uint32(mask))
+
+
+# gap = max(c - u, u - (c + 1), 0): the distance in cells from coordinate u (in cells) to the slab of cell c
+@wp.func
+def slab_gap(u: Any, c: int):
+    return wp.max(wp.max(type(u)(c) - u, u - type(u)(c + 1)), type(u)(0.0))
+
+
+# (lo, hi, ok): the cells c_x of row (c_y, c_z) that meet the ball of radius REACH cells around u = x / w,
+# within one cell of u's (ok = False: the row misses the ball)
+@wp.func
+def row_span(u: Any, home: wp.vec3i, cy: int, cz: int):
+    gy = slab_gap(u[1], cy)
+    gz = slab_gap(u[2], cz)
+    r2 = type(u[0])(REACH * REACH) - gy * gy - gz * gz
+    lo = int(0)
+    hi = int(-1)
+    if r2 > type(u[0])(0.0):
+        rx = wp.sqrt(r2)
+        lo = wp.max(int(wp.floor(u[0] - rx)), home[0] - 1)
+        hi = wp.min(int(wp.floor(u[0] + rx)), home[0] + 1)
+    return wp.vec2i(lo, hi)
+
+
+# (k0, k1, k2, k3): the sorted particles of the cells lo..hi of row (c_y, c_z) are k in [k0, k1) and [k2, k3)
+# (two ranges where the row's keys wrap past the table's end; start = the dense cell starts, mask + 2 of them)
+@wp.func
+def row_ranges(lo: int, hi: int, cy: int, cz: int, mask: int, start: wp.array(dtype=wp.int32)):
+    first = cell_key(lo, cy, cz, mask)
+    last = first + hi - lo
+    r = wp.vec4i(0, 0, 0, 0)
+    if hi >= lo:
+        if last <= mask:
+            r = wp.vec4i(start[first], start[last + 1], 0, 0)
+        else:
+            r = wp.vec4i(start[first], start[mask + 1], start[0], start[last - mask])
+    return r
+
+
+# in_row = (floor(y / w), floor(z / w)) == (c_y, c_z): a candidate found through its own row, not an alias
+# (another row hashed onto the same keys: each particle is taken once)
+@wp.func
+def in_row(xk: Any, inv_width: Any, cy: int, cz: int):
+    return int(wp.floor(xk[1] * inv_width)) == cy and int(wp.floor(xk[2] * inv_width)) == cz
 
 
 # Fast-path particle term: f_i = sum over i's neighbour list (the partners within h + margin at the last
 # build, excluded pairs left out) of pair_quanta(i, j) * from_fixed; a particle whose list overflowed
-# (count -1) walks the 27 cells around x_i - shift of the grid built with the list (every partner within h is
-# there while every particle is within margin / 2 of where it was built plus the shift)
+# (count -1) walks the cells within one width of x_i - shift in the table built with the list (every partner
+# within h is there while every particle is within margin / 2 of where it was built plus the shift), each
+# candidate taken through its own row (its position at the build)
 @wp.func
 def self_contact_list_term(
     # Model:
@@ -179,10 +221,10 @@ def self_contact_list_term(
     from_fixed: wp.float64,
     excl_offsets: wp.array(dtype=wp.int32),
     excl: wp.array(dtype=wp.int32),
-    dims: wp.vec3i,
+    mask: int,
     cell_start: wp.array(dtype=wp.int32),
-    cell_end: wp.array(dtype=wp.int32),
     sorted_ids: wp.array(dtype=wp.int32),
+    x_sorted: wp.array(dtype=Any),
     partners: wp.array(dtype=wp.int32),
     partner_count: wp.array(dtype=wp.int32),
     capacity: int,
@@ -204,26 +246,30 @@ def self_contact_list_term(
             q = q + pair_quanta(i, partners[base + c], xi, vi, x, v, thickness, stiffness, damping, to_fixed,
                                 False, excl_offsets, excl)
     else:
-        home = home_cell(xi - shift[0], inv_width)
-        sx = axis_span(dims[0])
-        sy = axis_span(dims[1])
-        sz = axis_span(dims[2])
-        for a in range(sz[1]):
-            for b in range(sy[1]):
-                for d in range(sx[1]):
-                    cell = cell_of(home[0] + sx[0] + d, home[1] + sy[0] + b, home[2] + sz[0] + a, dims)
-                    for k in range(cell_start[cell], cell_end[cell]):
+        u = (xi - shift[0]) * inv_width
+        home = wp.vec3i(int(wp.floor(u[0])), int(wp.floor(u[1])), int(wp.floor(u[2])))
+        for a in range(3):
+            for b in range(3):
+                cy = home[1] + b - 1
+                cz = home[2] + a - 1
+                span = row_span(u, home, cy, cz)
+                r = row_ranges(span[0], span[1], cy, cz, mask, cell_start)
+                for kk in range(r[0], r[1] + r[3] - r[2]):
+                    k = kk
+                    if kk >= r[1]:
+                        k = kk - r[1] + r[2]
+                    if in_row(x_sorted[k], inv_width, cy, cz):
                         q = q + pair_quanta(i, sorted_ids[k], xi, vi, x, v, thickness, stiffness, damping,
                                             to_fixed, True, excl_offsets, excl)
     return from_quanta(q, from_fixed, xi, m)
 
 
-# key_i = cell_of(floor(x_i / w)), id_i = i (the pairs that a radix sort by cell groups)
+# key_i = cell_key(floor(x_i / w)), id_i = i (the pairs that a radix sort by cell groups)
 @wp.kernel
 def bin_points(
     # Model:
     inv_width: Any,
-    dims: wp.vec3i,
+    mask: int,
     # State in:
     x: wp.array(dtype=Any),
     # out:
@@ -232,44 +278,32 @@ def bin_points(
 ):
     i = wp.tid()
     home = home_cell(x[i], inv_width)
-    keys_out[i] = cell_of(home[0], home[1], home[2], dims)
+    keys_out[i] = cell_key(home[0], home[1], home[2], mask)
     ids_out[i] = i
 
 
-# start_c = end_c = 0 (an empty cell)
+# start_c = the first k with sorted key_k >= c, c = 0 .. cells (start_cells = n): thread k writes the cells
+# (key_{k-1}, key_k], the last thread also those after its key (each entry written once: no clearing)
 @wp.kernel
-def clear_cells(
-    # out:
-    start_out: wp.array(dtype=wp.int32),
-    end_out: wp.array(dtype=wp.int32),
-):
-    c = wp.tid()
-    start_out[c] = 0
-    end_out[c] = 0
-
-
-# start_c, end_c = the first and one-past-last k with sorted key_k = c (keys sorted ascending, n of them)
-@wp.kernel
-def cell_ranges(
+def cell_starts(
     # Model:
     n: int,
+    cells: int,
     # State in:
     keys: wp.array(dtype=wp.int32),
     # out:
     start_out: wp.array(dtype=wp.int32),
-    end_out: wp.array(dtype=wp.int32),
 ):
     k = wp.tid()
     c = keys[k]
-    if k == 0:
-        start_out[c] = 0
-    else:
+    prev = int(-1)
+    if k > 0:
         prev = keys[k - 1]
-        if c != prev:
-            start_out[c] = k
-            end_out[prev] = k
+    for e in range(prev + 1, c + 1):
+        start_out[e] = k
     if k == n - 1:
-        end_out[c] = n
+        for e in range(c + 1, cells + 1):
+            start_out[e] = n
 
 
 # x_sorted_k = x[ids_k] (the positions in the cells' order)
@@ -286,21 +320,21 @@ def gather_sorted(
     x_sorted_out[k] = x[ids[k]]
 
 
-# partners_i = the j != i, not excluded, with |x_i - x_j| < cutoff, found in the 27 cells around x_i, their
-# positions read in cell order (count_i = how many; -1 when more than capacity: the term then walks the cells).
-# Thread k takes the k-th particle in cell order (i = sorted_ids[k]): a warp's particles share their cells, so
-# it reads few distinct cells' ranges and candidates (each list is the same, in the same order, as by index)
+# partners_i = the j != i, not excluded, with |x_i - x_j| < cutoff (= the cell width), found in the cells of
+# the 3 x 3 rows around x_i that meet the ball of REACH cells (each row one or two contiguous ranges of the
+# sorted particles), their positions read in cell order (count_i = how many; -1 when more than capacity: the
+# term then walks the cells). Thread k takes the k-th particle in cell order (i = sorted_ids[k]): a warp's
+# particles share their cells, so it reads few distinct rows' ranges and candidates
 @wp.kernel
 def gather_partners(
     # Model:
     cutoff: Any,
     inv_width: Any,
-    dims: wp.vec3i,
+    mask: int,
     capacity: int,
     excl_offsets: wp.array(dtype=wp.int32),
     excl: wp.array(dtype=wp.int32),
     cell_start: wp.array(dtype=wp.int32),
-    cell_end: wp.array(dtype=wp.int32),
     sorted_ids: wp.array(dtype=wp.int32),
     # State in (x_sorted[k] = x[sorted_ids[k]]):
     x_sorted: wp.array(dtype=Any),
@@ -311,19 +345,24 @@ def gather_partners(
     t = wp.tid()
     i = sorted_ids[t]
     xi = x_sorted[t]
-    home = home_cell(xi, inv_width)
-    sx = axis_span(dims[0])
-    sy = axis_span(dims[1])
-    sz = axis_span(dims[2])
+    u = xi * inv_width
+    home = wp.vec3i(int(wp.floor(u[0])), int(wp.floor(u[1])), int(wp.floor(u[2])))
     base = i * capacity
     count = int(0)
-    for a in range(sz[1]):
-        for b in range(sy[1]):
-            for d in range(sx[1]):
-                cell = cell_of(home[0] + sx[0] + d, home[1] + sy[0] + b, home[2] + sz[0] + a, dims)
-                for k in range(cell_start[cell], cell_end[cell]):
-                    dx = xi - x_sorted[k]
-                    if wp.dot(dx, dx) < cutoff * cutoff:
+    for a in range(3):
+        for b in range(3):
+            cy = home[1] + b - 1
+            cz = home[2] + a - 1
+            span = row_span(u, home, cy, cz)
+            r = row_ranges(span[0], span[1], cy, cz, mask, cell_start)
+            for kk in range(r[0], r[1] + r[3] - r[2]):
+                k = kk
+                if kk >= r[1]:
+                    k = kk - r[1] + r[2]
+                xk = x_sorted[k]
+                dx = xi - xk
+                if wp.dot(dx, dx) < cutoff * cutoff:
+                    if in_row(xk, inv_width, cy, cz):
                         j = sorted_ids[k]
                         if j != i:
                             if not excluded(excl_offsets, excl, i, j):

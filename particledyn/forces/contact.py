@@ -41,6 +41,11 @@ _CELLS_PER_PARTICLE = 4
 _MIN_CELLS = 4096
 
 
+def _table_size(n: int) -> int:
+    """The fast path's cell table: the power of two at least _CELLS_PER_PARTICLE * n (and _MIN_CELLS)."""
+    return 1 << (max(_CELLS_PER_PARTICLE * int(n), _MIN_CELLS) - 1).bit_length()
+
+
 def _descriptor_size(scalar) -> int:
     """Bytes of Warp's device-side hash grid descriptor (``HashGrid_t<T>`` in native/hashgrid.h: five
     pointers, seven ints, the context pointer, then cell width and its inverse of the scalar type)."""
@@ -134,16 +139,15 @@ class SelfContact(Force):
         self._scalars = tuple(p.scalar(value) for value in (h, self.cell, self.stiffness, self.damping))
         quantum = self.stiffness * h / kernels.QUANTA  # newtons per fixed-point quantum
         self._fixed = (wp.float64(1.0 / quantum), wp.float64(quantum))
-        dims = self._grid_dims(system)
-        self.grid = wp.HashGrid(*dims, device=dev, dtype=p.scalar)  # the reference path's search
-        # The fast path's grid and lists: cells of width h + margin, the particles sorted by cell.
-        self._dims = wp.vec3i(*dims)
-        cells = int(np.prod(dims))
+        self.grid = wp.HashGrid(*self._grid_dims(system), device=dev, dtype=p.scalar)  # the reference path's search
+        # The fast path's grid and lists: cells of width h + margin in a table of 2^b entries (a cell row
+        # consecutive in x stays consecutive; the rows are hashed over it), the particles sorted by cell.
+        cells = _table_size(n)
+        self._mask = cells - 1
         self._sort_bits = max(int(cells - 1).bit_length(), 1)
         self._keys = wp.empty(2 * n, dtype=wp.int32, device=dev)
         self._ids = wp.empty(2 * n, dtype=wp.int32, device=dev)
-        self._cell_start = wp.zeros(cells, dtype=wp.int32, device=dev)
-        self._cell_end = wp.zeros(cells, dtype=wp.int32, device=dev)
+        self._cell_start = wp.zeros(cells + 1, dtype=wp.int32, device=dev)  # dense: cell c's particles from start_c
         self._partners = wp.zeros(n * self.capacity, dtype=wp.int32, device=dev)
         self._partner_count = wp.zeros(n, dtype=wp.int32, device=dev)
         self._inv_width = p.scalar(1.0 / self.cell)  # the width itself is _scalars[1]
@@ -221,21 +225,19 @@ class SelfContact(Force):
         inv_width, width = self._inv_width, self._scalars[1]
         offsets, excl = self.exclusions(system)
         mark = mark or (lambda phase: None)
-        typed_launch(kernels.bin_points, dim=n, inputs=[inv_width, self._dims, x], outputs=[self._keys, self._ids],
-                  device=dev)
+        typed_launch(kernels.bin_points, dim=n, inputs=[inv_width, self._mask, x], outputs=[self._keys, self._ids],
+                     device=dev)
         wp.utils.radix_sort_pairs(self._keys, self._ids, n, end_bit=self._sort_bits)
         # the positions in cell order: a cell's candidates read side by side, not through the ids
         typed_launch(kernels.gather_sorted, dim=n, inputs=[self._ids, x], outputs=[self._x_sorted], device=dev)
         mark("sort")
-        typed_launch(kernels.clear_cells, dim=self._cell_start.shape[0], outputs=[self._cell_start, self._cell_end],
-                  device=dev)
-        typed_launch(kernels.cell_ranges, dim=n, inputs=[n, self._keys], outputs=[self._cell_start, self._cell_end],
-                  device=dev)
+        typed_launch(kernels.cell_starts, dim=n, inputs=[n, self._mask + 1, self._keys], outputs=[self._cell_start],
+                     device=dev)
         mark("cells")
         typed_launch(kernels.gather_partners, dim=n,
-                  inputs=[width, inv_width, self._dims, self.capacity, offsets, excl, self._cell_start,
-                          self._cell_end, self._ids, self._x_sorted],
-                  outputs=[self._partners, self._partner_count], device=dev)
+                     inputs=[width, inv_width, self._mask, self.capacity, offsets, excl, self._cell_start, self._ids,
+                             self._x_sorted],
+                     outputs=[self._partners, self._partner_count], device=dev)
         mark("partners")
         typed_launch(kernels.remember_build, dim=n, inputs=[x], outputs=[self._x_ref, self._flag, self._shift,
                                                                       self._builds], device=dev)
@@ -317,13 +319,13 @@ class SelfContact(Force):
         ints = wp.array(dtype=wp.int32)
         offsets, excl = self.exclusions(system)
         h, _, k, c = self._scalars
-        values = [h, self._inv_width, k, c, *self._fixed, offsets, excl, self._dims, self._cell_start,
-                  self._cell_end, self._ids, self._partners, self._partner_count, self.capacity, self._shift]
+        values = [h, self._inv_width, k, c, *self._fixed, offsets, excl, self._mask, self._cell_start, self._ids,
+                  self._x_sorted, self._partners, self._partner_count, self.capacity, self._shift]
         names = [("thickness", p.scalar), ("inv_width", p.scalar), ("stiffness", p.scalar), ("damping", p.scalar),
                  ("to_fixed", wp.float64), ("from_fixed", wp.float64), ("excl_offsets", ints), ("excl", ints),
-                 ("dims", wp.vec3i), ("cell_start", ints), ("cell_end", ints), ("sorted_ids", ints),
-                 ("partners", ints), ("partner_count", ints), ("capacity", wp.int32),
-                 ("shift", wp.array(dtype=p.vec3))]
+                 ("mask", wp.int32), ("cell_start", ints), ("sorted_ids", ints),
+                 ("x_sorted", wp.array(dtype=p.vec3)), ("partners", ints), ("partner_count", ints),
+                 ("capacity", wp.int32), ("shift", wp.array(dtype=p.vec3))]
         return [Term(kernels.self_contact_list_term, tuple(Param(k, d, val) for (k, d), val in zip(names, values)))]
 
     def potential_energy(self, system, x):

@@ -22,28 +22,44 @@ PAIR_LIMIT = float(2**46)
 QUANTA = float(2**40)
 
 
+# (lo, end, first, last) of i's sorted exclusion list excl[lo:end] (first = last = -1 when empty): what a
+# thread testing many candidates against one particle's list reads once
+@wp.func
+def exclusion_bounds(offsets: wp.array(dtype=wp.int32), excl: wp.array(dtype=wp.int32), i: int):
+    lo = offsets[i]
+    end = offsets[i + 1]
+    first = int(-1)
+    last = int(-1)
+    if end > lo:
+        first = excl[lo]
+        last = excl[end - 1]
+    return wp.vec4i(lo, end, first, last)
+
+
+# excluded_within(bounds, j) = j in excl[lo:end] (j outside first..last: at once; else bisection)
+@wp.func
+def excluded_within(bounds: wp.vec4i, excl: wp.array(dtype=wp.int32), j: int):
+    found = False
+    if j >= bounds[2] and j <= bounds[3] and bounds[1] > bounds[0]:
+        lo = bounds[0]
+        hi = bounds[1]
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if excl[mid] < j:
+                lo = mid + 1
+            else:
+                hi = mid
+        if lo < bounds[1]:
+            if excl[lo] == j:
+                found = True
+    return found
+
+
 # excluded(i, j) = j in excl[offsets[i] : offsets[i+1]] (a sorted list: outside its first..last at once,
 # else bisection)
 @wp.func
 def excluded(offsets: wp.array(dtype=wp.int32), excl: wp.array(dtype=wp.int32), i: int, j: int):
-    lo = offsets[i]
-    end = offsets[i + 1]
-    hi = end
-    if lo == end:
-        return False
-    if j < excl[lo] or j > excl[end - 1]:
-        return False
-    while lo < hi:
-        mid = (lo + hi) // 2
-        if excl[mid] < j:
-            lo = mid + 1
-        else:
-            hi = mid
-    found = False
-    if lo < end:
-        if excl[lo] == j:
-            found = True
-    return found
+    return excluded_within(exclusion_bounds(offsets, excl, i), excl, j)
 
 
 # f_ij = [k (h - d) - c (v_ij . n)] n,  n = (x_i - x_j)/d,  d = |x_i - x_j| < h  (coincident: n = +-y by index)
@@ -349,6 +365,7 @@ def gather_partners(
     home = wp.vec3i(int(wp.floor(u[0])), int(wp.floor(u[1])), int(wp.floor(u[2])))
     base = i * capacity
     count = int(0)
+    bounds = exclusion_bounds(excl_offsets, excl, i)
     for a in range(3):
         for b in range(3):
             cy = home[1] + b - 1
@@ -365,7 +382,7 @@ def gather_partners(
                     if in_row(xk, inv_width, cy, cz):
                         j = sorted_ids[k]
                         if j != i:
-                            if not excluded(excl_offsets, excl, i, j):
+                            if not excluded_within(bounds, excl, j):
                                 if count >= capacity:
                                     count = -1
                                 if count >= 0:

@@ -223,9 +223,9 @@ def in_row(xk: Any, inv_width: Any, cy: int, cz: int):
 
 # Fast-path particle term: f_i = sum over i's neighbour list (the partners within h + margin at the last
 # build, excluded pairs left out) of pair_quanta(i, j) * from_fixed; a particle whose list overflowed
-# (count -1) walks the cells within one width of x_i - shift in the table built with the list (every partner
-# within h is there while every particle is within margin / 2 of where it was built plus the shift), each
-# candidate taken through its own row (its position at the build)
+# (count -1) walks the 27 cells around x_i - shift in the table built with the list (every partner within h
+# is there while every particle is within margin / 2 of where it was built plus the shift; the rows untrimmed:
+# fewer registers in the step), each candidate taken through its own row (its position at the build)
 @wp.func
 def self_contact_list_term(
     # Model:
@@ -262,14 +262,10 @@ def self_contact_list_term(
             q = q + pair_quanta(i, partners[base + c], xi, vi, x, v, thickness, stiffness, damping, to_fixed,
                                 False, excl_offsets, excl)
     else:
-        u = (xi - shift[0]) * inv_width
-        home = wp.vec3i(int(wp.floor(u[0])), int(wp.floor(u[1])), int(wp.floor(u[2])))
-        for a in range(3):
-            for b in range(3):
-                cy = home[1] + b - 1
-                cz = home[2] + a - 1
-                span = row_span(u, home, cy, cz)
-                r = row_ranges(span[0], span[1], cy, cz, mask, cell_start)
+        home = home_cell(xi - shift[0], inv_width)
+        for cz in range(home[2] - 1, home[2] + 2):  # (bounds known at run time: loops, not 9 unrolled copies)
+            for cy in range(home[1] - 1, home[1] + 2):
+                r = row_ranges(home[0] - 1, home[0] + 1, cy, cz, mask, cell_start)
                 for kk in range(r[0], r[1] + r[3] - r[2]):
                     k = kk
                     if kk >= r[1]:
@@ -366,10 +362,8 @@ def gather_partners(
     base = i * capacity
     count = int(0)
     bounds = exclusion_bounds(excl_offsets, excl, i)
-    for a in range(3):
-        for b in range(3):
-            cy = home[1] + b - 1
-            cz = home[2] + a - 1
+    for cz in range(home[2] - 1, home[2] + 2):  # (bounds known at run time: loops, not 9 unrolled copies)
+        for cy in range(home[1] - 1, home[1] + 2):
             span = row_span(u, home, cy, cz)
             r = row_ranges(span[0], span[1], cy, cz, mask, cell_start)
             for kk in range(r[0], r[1] + r[3] - r[2]):

@@ -13,8 +13,10 @@ synchronized. "rebuilds" counts the neighbour lists' builds in the timed (graph-
 steps (few: the scene is near rest); "grid build" is one rebuild alone (the grid, then each particle's
 partners), which a step adds whenever a particle moved more than margin / 2 since the last (the
 worst case: a rebuild every step), and its phases (each synchronized: the sort by cell with the positions
-gathered in that order, the cells' ranges, the partner lists, the reference positions kept). The target: self-contact <= 3x the bare step at 1024 x 1024 on
-an H100 or H200.
+gathered in that order, the cells' ranges, the partner lists, the reference positions kept). "rows" and
+"candidates" count the last build's search per particle (the rows of cells read, the particles whose
+distance it tests: from the table and the build's positions, in NumPy), "partners" the lists' mean
+length. The target: self-contact <= 3x the bare step at 1024 x 1024 on an H100 or H200.
 """
 
 from __future__ import annotations
@@ -37,6 +39,43 @@ def scene(pd, n: int, contact: bool):
     if contact:
         b.self_contact(s, stiffness=100.0)
     return b
+
+
+def search_counts(contact, kernels) -> tuple[float, float]:
+    """(rows, candidates) per particle of the last build's partner search: the 3 x 3 rows of cells around
+    each particle trimmed to the ball of ``REACH`` cells, each row's particles counted from the table's dense
+    starts (what ``gather_partners`` reads; NumPy, for the benchmark's table)."""
+    import numpy as np
+
+    n = contact._partner_count.shape[0]
+    u = contact._x_sorted.numpy()[:n] * np.float32(contact._inv_width)
+    home = np.floor(u).astype(np.int64)
+    mask, start = contact._mask, contact._cell_start.numpy().astype(np.int64)
+
+    def key(cx, cy, cz):
+        row = (cy.astype(np.uint32) * np.uint32(kernels.ROW_HASH_Y)) ^ (cz.astype(np.uint32) * np.uint32(kernels.ROW_HASH_Z))
+        return ((cx.astype(np.uint32) + row) & np.uint32(mask)).astype(np.int64)
+
+    def gap(v, c):
+        return np.maximum(np.maximum(c - v, v - (c + 1)), 0.0)
+
+    rows = candidates = 0
+    for dz in (-1, 0, 1):
+        for dy in (-1, 0, 1):
+            cy, cz = home[:, 1] + dy, home[:, 2] + dz
+            r2 = np.float32(kernels.REACH) ** 2 - gap(u[:, 1], cy) ** 2 - gap(u[:, 2], cz) ** 2
+            ok = r2 > 0
+            rx = np.sqrt(np.where(ok, r2, 0.0))
+            lo = np.maximum(np.floor(u[:, 0] - rx).astype(np.int64), home[:, 0] - 1)
+            hi = np.minimum(np.floor(u[:, 0] + rx).astype(np.int64), home[:, 0] + 1)
+            first = key(lo, cy, cz)
+            last = first + hi - lo
+            wrapped = last > mask
+            count = np.where(wrapped, start[mask + 1] - start[first] + start[np.clip(last - mask, 0, mask + 1)] - start[0],
+                             start[np.minimum(last + 1, mask + 1)] - start[first])
+            rows += int(ok.sum())
+            candidates += int(np.where(ok, count, 0).sum())
+    return rows / n, candidates / n
 
 
 def timed(wp, system, solver, dt, steps, repeats) -> float:
@@ -69,6 +108,7 @@ def main(argv=None) -> int:
         if hasattr(wp, "LOG_WARNING"):
             wp.config.log_level = wp.LOG_WARNING
     import particledyn as pd
+    from particledyn.kernels.forces import contact as kernels
     from particledyn.precision import resolve_device
 
     try:
@@ -82,8 +122,8 @@ def main(argv=None) -> int:
           f"median of {args.repeats} runs of {steps} steps")
     print()
     print("| N x N | particles | dt [s] | bare [ms/step] | self-contact [ms/step] | ratio | rebuilds / 100 steps | "
-          "grid build [ms] | sort / cells / partners / remember [ms] |")
-    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+          "grid build [ms] | sort / cells / partners / remember [ms] | rows / candidates / partners a particle |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for n in sizes:
         with_contact = scene(pd, n, True).build(device, args.precision)
         bare = scene(pd, n, False).build(device, args.precision)
@@ -118,8 +158,12 @@ def main(argv=None) -> int:
                 phases.setdefault(phase, []).append(b - a)
         t_build = statistics.median(builds)
         split = " / ".join(f"{1e3 * statistics.median(t):.3f}" for t in phases.values())
+        rows, candidates = search_counts(contact, kernels)
+        partners = contact._partner_count.numpy()
+        listed = f"{partners.clip(0).mean():.2f}" + (f" ({int((partners < 0).sum())} overflowed)" if (partners < 0).any() else "")
         print(f"| {n} x {n} | {with_contact.particle_count:,} | {dt:.3g} | {1e3 * t_bare:.3f} | "
-              f"{1e3 * t_contact:.3f} | {t_contact / t_bare:.2f} | {rebuilds:.1f} | {1e3 * t_build:.3f} | {split} |")
+              f"{1e3 * t_contact:.3f} | {t_contact / t_bare:.2f} | {rebuilds:.1f} | {1e3 * t_build:.3f} | {split} | "
+              f"{rows:.2f} / {candidates:.1f} / {listed} |")
         sys.stdout.flush()
     return 0
 

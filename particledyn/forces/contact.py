@@ -6,9 +6,11 @@ particle (no atomics; the pair forces summed in fixed point, so the sum is indep
 grid's visiting order: see kernels/forces/contact.py).
 
 The fast path keeps a neighbour list (a Verlet list): at each build, every particle's partners within
-h + margin (excluded pairs left out, at most ``capacity``) found through a grid of cells of width
-h + margin (the particles radix-sorted by cell: plain kernels and Warp's sort, so a build can sit in a
-conditional node of a captured CUDA graph); each evaluation walks only the list. Every pair within h
+h + margin (excluded pairs left out, at most ``capacity``) found through cells of width h + margin in a
+table of 2^b entries (a row of cells consecutive in x consecutive in it, the rows hashed over it; the
+particles radix-sorted by cell: plain kernels and Warp's sort, so a build can sit in a conditional node of
+a captured CUDA graph; each particle reads its 3 x 3 rows of cells, trimmed to the ball of one width);
+each evaluation walks only the list. Every pair within h
 is in it while no two particles' displacements since the build differ by more than the margin (two
 particles farther than h + margin apart cannot then come within h): before each evaluation a pass
 checks whether any particle moved more than margin / 2 (the Verlet-list "skin" criterion) and, only
@@ -36,7 +38,8 @@ from .base import Force
 
 __all__ = ["SelfContact", "exclusion_lists"]
 
-#: Hash grid cells per particle at most (the grid's memory: 8 bytes a cell), and at least.
+#: Cells per particle at most of the reference path's hash grid (8 bytes a cell), and at least; the fast path's
+#: table has the power of two at least this many entries (4 bytes each).
 _CELLS_PER_PARTICLE = 4
 _MIN_CELLS = 4096
 

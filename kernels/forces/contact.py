@@ -200,13 +200,14 @@ def row_span(u: Any, home: wp.vec3i, cy: int, cz: int):
 
 
 # (k0, k1, k2, k3): the sorted particles of the cells lo..hi of row (c_y, c_z) are k in [k0, k1) and [k2, k3)
-# (two ranges where the row's keys wrap past the table's end; start = the dense cell starts, mask + 2 of them)
+# (two ranges where the row's keys wrap past the table's end; start = the dense cell starts, mask + 2 of them;
+# none unless lo <= hi <= lo + 2)
 @wp.func
 def row_ranges(lo: int, hi: int, cy: int, cz: int, mask: int, start: wp.array(dtype=wp.int32)):
     first = cell_key(lo, cy, cz, mask)
     last = first + hi - lo
     r = wp.vec4i(0, 0, 0, 0)
-    if hi >= lo:
+    if hi >= lo and hi - lo <= 2:  # (at most three cells: a non-finite position reads nothing out of range)
         if last <= mask:
             r = wp.vec4i(start[first], start[last + 1], 0, 0)
         else:

@@ -183,8 +183,8 @@ def slab_gap(u: Any, c: int):
     return wp.max(wp.max(type(u)(c) - u, u - type(u)(c + 1)), type(u)(0.0))
 
 
-# (lo, hi, ok): the cells c_x of row (c_y, c_z) that meet the ball of radius REACH cells around u = x / w,
-# within one cell of u's (ok = False: the row misses the ball)
+# (lo, hi): the cells c_x of row (c_y, c_z) that meet the ball of radius REACH cells around u = x / w, within
+# one cell of u's (hi < lo: the row misses the ball)
 @wp.func
 def row_span(u: Any, home: wp.vec3i, cy: int, cz: int):
     gy = slab_gap(u[1], cy)

@@ -9,19 +9,27 @@ spacing; on the flat cloth, no collider); a shape's name with "-<N>r" (mesh-64r,
 shape with its fused kernel capped at N registers a thread on CUDA (more threads resident; spills). Each is
 stepped with symplectic Euler on particledyn's fast path (``system.run``: the fused kernel; on CUDA the
 stepper's captured graphs), after a warm-up that compiles, allocates and lets the cloth settle; the median of
---repeats; ``vs_bare`` is the ratio to the bare step of the same size. Compile time is left out.
+--repeats. Compile time is left out. ``in_contact`` is the fraction of particles at x < 0, ``on_shape`` the
+fraction within 1 mm of the sphere's or box's surface after the warm-up.
 
 A cloth laid onto a curved shape (sphere, SDF, mesh: the sphere's drape; capsule: the capsule's) has its rest
-lengths from the drape, so its springs have as many parameter classes as distinct lengths (1.7 M at 1024 x 1024):
-more than the GPU's ELL walk packs (127), so its springs run the CSR walk, a different (costlier) step from
-the flat cloth's. Each row names its cloth's walk (``springs``) and is also timed against the bare step of its
-own cloth (the same cloth, no collider: ``cloth_bare_ms``, ``vs_cloth``), which is what the collider adds.
+lengths and masses from the drape, so its springs have as many parameter classes as distinct lengths (1.7 M at
+1024 x 1024): more than the GPU's ELL walk packs (127), so its springs run the ELL walk with a rest length per
+slot (``ell-rest``), a different (costlier) step from the flat cloth's. A "-grid" row ("sphere-grid") is the
+bare step's own grid cloth (its rest lengths and masses: the same springs and walk) with its x < 0 half laid
+onto the shape (stretched over it: it settles on it during the timing's few milliseconds). Each row names its
+cloth's walk (``springs``) and is timed against the bare step of its own cloth (the same cloth, no collider:
+``cloth_bare_ms``; for the grid cloth the "none" row): ``vs_bare``, the step with the collider over the same
+cloth's step without it, is what the collider adds, and what the targets (a sphere and a box <= 1.10x, the mesh
+<= 2x) are judged on: for the sphere its "sphere-grid" row (the bare step's own cloth), with the draped row's
+beside it. ``vs_flat`` is the ratio to the grid cloth's bare step (the "none" row) whatever the cloth.
 On CUDA each row gives the fused step's registers a thread, its local memory [B] and the blocks of 256 threads
 an SM holds (``regs``, ``local_B``, ``blocks_sm``; the bare step's too). ``--ptx DIR`` needs no GPU: it
 compiles each collider's fused step for sm_90 (NVRTC) into DIR and prints ptxas's registers, stack and spills
 (where ``ptxas`` is on PATH) and the PTX's instruction counts.
 
     python benchmarks/contact_cost.py --device cuda:0 --sizes 256,1024 --newton
+    python benchmarks/contact_cost.py --device cuda:0 --sizes 1024 --newton --colliders none,sphere-grid,sphere,box,mesh
     python benchmarks/contact_cost.py --device cpu --sizes 64,128 --steps 20
     python benchmarks/contact_cost.py --ptx /tmp/contact-ptx --colliders none,plane,sphere,box,capsule,mesh
 
@@ -121,9 +129,19 @@ def capped(kind: str) -> tuple[str, int]:
     return (got.group(1), int(got.group(2))) if got else (kind, 0)
 
 
-def cloth_of(kind: str) -> str:
-    """The cloth a collider lies under: "flat", or the shape it is draped over ("sphere", "capsule")."""
+def shape_of(kind: str) -> str:
+    """The collider of a row: "sphere" for "sphere-grid" (the sphere under the grid cloth), "mesh" for "mesh-64r"."""
     base = capped(kind)[0]
+    return base[:-len("-grid")] if base.endswith("-grid") else base
+
+
+def cloth_of(kind: str) -> str:
+    """The cloth a collider lies under: "flat" (the bare step's grid cloth: its rest lengths and masses, also for
+    a "-grid" row, whose x < 0 half is laid onto the shape), or the shape it is draped over ("sphere", "capsule":
+    rest lengths and masses from the drape)."""
+    base = capped(kind)[0]
+    if base.endswith("-grid"):
+        return "flat"
     if base in ("sphere", "sdf", "mesh"):
         return "sphere"
     return "capsule" if base == "capsule" else "flat"
@@ -156,7 +174,7 @@ def cloth_on(kind: str, size: int, mesh, collider: bool = True, quantize: bool =
     """The size x size cloth of collider ``kind`` (its x < 0 half on the shape), with the collider, or (collider
     False) the same cloth without it (its own bare step); ``quantize``: a draped cloth's rest lengths rounded
     to :data:`QUANTIZED_CLASSES` classes (the ELL walk, as the flat cloth's)."""
-    base = capped(kind)[0]
+    base = shape_of(kind)
     h = 1.0 / (size - 1)
     cols, rows = np.meshgrid(np.arange(size), np.arange(size))
     idx = rows * size + cols
@@ -165,15 +183,18 @@ def cloth_on(kind: str, size: int, mesh, collider: bool = True, quantize: bool =
     y = top(base, np.minimum(x, 0.0), z) if base not in ("none", "self-contact") else np.zeros_like(x)
     quads = np.stack([idx[:-1, :-1], idx[:-1, 1:], idx[1:, 1:], idx[1:, :-1]], -1).reshape(-1, 4)
     b = pd.Builder()
-    b.add_cloth_mesh(np.stack([x, y, z], 1), quads, density=0.2, stiffness=200.0, damping=0.02,
-                     bend_stiffness=20.0)
+    grid = cloth_of(kind) == "flat"  # (the flat grid's rest lengths and masses, laid onto the shape)
+    b.add_cloth_mesh(np.stack([x, np.zeros_like(y) if grid else y, z], 1), quads, density=0.2, stiffness=200.0,
+                     damping=0.02, bend_stiffness=20.0)
+    if grid:
+        b._pos[-1] = np.stack([x, y, z], 1)
     b.add_force(pd.Gravity((0.0, -9.81, 0.0)))
-    if quantize and cloth_of(kind) != "flat":
+    if quantize and not grid:
         quantize_rest_lengths(b)
-    kind, cap = capped(kind)
+    cap = capped(kind)[1]
     if not collider:
         return b
-    add_collider(b, kind, mesh, size)
+    add_collider(b, base, mesh, size)
     if cap:  # a shape's fused kernel capped at `cap` registers a thread (CUDA): more threads resident
         b._colliders[-1]._max_registers = cap
     return b
@@ -296,7 +317,7 @@ def main(argv=None):
     p.add_argument("--sizes", default="256,1024")
     # (the targets' rows first: a run cut short by its time limit keeps them)
     p.add_argument("--colliders",
-                   default="none,sphere,box,mesh,self-contact,mesh-80r,plane,capsule,moving-box,sdf,mesh-64r,sphere-40r,box-40r")
+                   default="none,sphere-grid,sphere,box,mesh,self-contact,mesh-80r,plane,capsule,moving-box,sdf,mesh-64r,sphere-40r,box-40r")
     p.add_argument("--steps", type=int, default=200)
     p.add_argument("--warmup", type=int, default=100, help="steps before timing (compile, settle)")
     p.add_argument("--repeats", type=int, default=5)
@@ -306,7 +327,7 @@ def main(argv=None):
                    help="round a draped cloth's rest lengths to 120 classes (at most 0.6 %% of a spring's length, "
                         "the prestress left) so its springs run the ELL walk as the flat cloth's: the shape alone")
     p.add_argument("--no-cloth-bare", action="store_true",
-                   help="skip the bare step of each draped cloth (vs_cloth): one build and timing fewer per cloth")
+                   help="skip the bare step of each draped cloth (its vs_bare): one build and timing fewer per cloth")
     p.add_argument("--ptx", metavar="DIR", default=None,
                    help="no timing: compile each collider's fused step for sm_90 into DIR, print ptxas's registers")
     args = p.parse_args(argv)
@@ -353,20 +374,35 @@ def settled(builder, args, dev):
     return system, solver, dt
 
 
+def on_shape(kind: str, x: np.ndarray, count: int, within: float = 1e-3) -> float:
+    """The fraction of the particles (positions ``x`` [count, 3] [m]) within ``within`` [m] of a sphere's or box's
+    surface (the sphere's also for the SDF and the mesh, its icosphere's faces within 0.1 % of it); NaN for the
+    other shapes and for none."""
+    base = shape_of(kind)
+    if base in ("sphere", "sdf", "mesh"):
+        d = np.linalg.norm(x - np.array([-0.25, -R, 0.0]), axis=1) - R
+    elif base == "box":
+        q = np.abs(x - np.array([-0.25, -0.5, 0.0])) - np.array([0.25, 0.5, 0.6])
+        d = np.linalg.norm(np.maximum(q, 0.0), axis=1) + np.minimum(q.max(axis=1), 0.0)
+    else:
+        return float("nan")
+    return float(np.count_nonzero(np.abs(d) < within) / count)
+
+
 def measure(kind: str, size: int, mesh, args, dev, bare: dict) -> dict:
     """One row of the table: the collider ``kind`` under a size x size cloth, timed; ``bare`` holds the bare
     steps measured so far by (cloth, size) (the flat cloth's: the "none" row)."""
     system, solver, dt = settled(cloth_on(kind, size, mesh, quantize=args.quantize), args, dev)
     x = system.positions()
     contact = float(np.mean(x[:, 0] < 0.0))
+    on = on_shape(kind, x, system.particle_count)
     ms = 1e3 * timed(lambda k: system.run(solver, dt, k), args.steps, args.repeats, dev)
     cloth = cloth_of(kind)
     if kind == "none":
         bare[("flat", size)] = ms
     flat = bare.get(("flat", size))
-    row = dict(size=size, collider=kind, particles=system.particle_count, dt=dt, in_contact=contact,
-               step_ms=ms, vs_bare=ms / flat if flat else float("nan"),
-               finite=bool(np.isfinite(system.positions()).all()), springs=spring_walk(system, dev.is_cpu))
+    row = dict(size=size, collider=kind, particles=system.particle_count, dt=dt, in_contact=contact, on_shape=on,
+               step_ms=ms, finite=bool(np.isfinite(system.positions()).all()), springs=spring_walk(system, dev.is_cpu))
     if (cloth, size) not in bare and not args.no_cloth_bare:  # the draped cloth's own bare step, once a size
         own, own_solver, own_dt = settled(cloth_on(kind, size, mesh, collider=False, quantize=args.quantize),
                                           args, dev)
@@ -375,13 +411,15 @@ def measure(kind: str, size: int, mesh, args, dev, bare: dict) -> dict:
         del own
     own_ms = bare.get((cloth, size))
     row["cloth_bare_ms"] = own_ms if own_ms else float("nan")
-    row["vs_cloth"] = ms / own_ms if own_ms else float("nan")
+    row["vs_bare"] = ms / own_ms if own_ms else float("nan")  # (the same cloth without the collider)
+    row["vs_flat"] = ms / flat if flat else float("nan")  # (the grid cloth's bare step, the "none" row)
     row.update(kernel_stats(system, solver, dt, dev))
     if (cloth, size, "stats") in bare and "regs" in bare[(cloth, size, "stats")]:
         row["cloth_regs"] = bare[(cloth, size, "stats")]["regs"]
     if args.newton:
         row["newton_ms"] = float("nan")
-        peer = newton_stepper(system, kind, mesh, args.device)  # from the same (settled) cloth
+        peer = newton_stepper(system, kind[:-len("-grid")] if kind.endswith("-grid") else kind, mesh,
+                              args.device)  # from the same (settled) cloth
         if peer is not None:
             peer(args.warmup, dt)
             row["newton_ms"] = 1e3 * timed(lambda k: peer(k, dt), args.steps, args.repeats, dev)

@@ -89,24 +89,30 @@ def plane_bounce(d: Any, vn: Any, d0: Any, a: Any, e: Any, eps: Any, dt: Any):
 def friction_over_step(x_on: Any, v_on: Any, x0_on: Any, v0: Any, a0: Any, n: Any, c: Any, dt: Any):
     zero = type(c)(0.0)
     half = type(c)(0.5)
+    one = type(c)(1.0)
     v0_t = v0 - wp.dot(v0, n) * n
     a_t = a0 - wp.dot(a0, n) * n
     s0 = wp.length(v0_t)
-    pull = wp.length(a_t)
+    # (|a_t| where it is needed: at rest |a_t|^2 <= c^2, no square root; one division a unit vector, not three)
     if s0 > zero:
-        u = v0_t / s0
+        u = v0_t * (one / s0)
         decel = c - wp.dot(a_t, u)
         if decel > zero and s0 <= decel * dt:
             t_s = s0 / decel
             x_stop = x0_on + (half * t_s) * (v0_t + t_s * (a_t - wp.dot(a_t, u) * u))
+            pull = wp.length(a_t)
             if pull <= c:
                 return x_stop, type(v0)()
             r = dt - t_s
-            w = a_t / pull
+            w = a_t * (one / pull)
             return x_stop + (half * (pull - c) * r * r) * w, ((pull - c) * r) * w
-    elif pull <= c:
+    elif wp.dot(a_t, a_t) <= c * c:
         return x0_on, type(v0)()
-    u = wp.normalize(v0_t + (half * dt) * a_t)
+    slide = v0_t + (half * dt) * a_t
+    size = wp.length(slide)
+    u = type(v0)()
+    if size > zero:
+        u = slide * (one / size)
     return x_on - (half * c * dt * dt) * u, v_on - (c * dt) * u
 
 

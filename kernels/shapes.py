@@ -57,13 +57,13 @@ def rotate(v: Any, w: Any, t: Any):
 # --- signed distances in the shape's frame: (d, n), d < 0 inside --------------------------------------
 
 
-# sphere: d = |p| - r, n = p / |p|
+# sphere: d = |p| - r, n = p (1 / |p|)   (one division, not three)
 @wp.func
 def sphere_sdf(size: Any, radius: Any, mesh: Any, p: Any, reach: Any):
     length = wp.length(p)
     if length == type(radius)(0.0):
         return -radius, type(p)(type(radius)(0.0), type(radius)(1.0), type(radius)(0.0))
-    return length - radius, p / length
+    return length - radius, p * (type(radius)(1.0) / length)
 
 
 # box of half extents s rounded by r: q = |p| - s; d = |max(q, 0)| + min(max(q), 0) - r
@@ -78,7 +78,7 @@ def box_sdf(size: Any, radius: Any, mesh: Any, p: Any, reach: Any):
     if length > zero:
         return length - radius, type(p)(wp.where(p[0] < zero, -outside[0], outside[0]),
                                         wp.where(p[1] < zero, -outside[1], outside[1]),
-                                        wp.where(p[2] < zero, -outside[2], outside[2])) / length
+                                        wp.where(p[2] < zero, -outside[2], outside[2])) * (one / length)
     # inside: the nearest face (the first of equals), its side from p's sign (+ on the mid-plane)
     if q[1] > q[0]:
         if q[2] > q[1]:
@@ -98,6 +98,39 @@ def box_distance(size: Any, radius: Any, p: Any):
     if length > zero:
         return length - radius
     return wp.max(wp.max(q[0], q[1]), q[2]) - radius
+
+
+# --- far tests (no square root, no normal): whether d(p) >= reach surely; a cheap first test where most
+# particles are far from the shape -----------------------------------------------------------------------
+
+
+# sphere: |p|^2 >= (r + reach)^2
+@wp.func
+def sphere_far(size: Any, radius: Any, p: Any, reach: Any):
+    bound = radius + reach
+    return wp.dot(p, p) >= bound * bound
+
+
+# box: |max(|p| - s, 0)|^2 >= (r + reach)^2 (inside the box's slabs: never far)
+@wp.func
+def box_far(size: Any, radius: Any, p: Any, reach: Any):
+    zero = type(radius)(0.0)
+    q = type(p)(wp.max(wp.abs(p[0]) - size[0], zero), wp.max(wp.abs(p[1]) - size[1], zero),
+                wp.max(wp.abs(p[2]) - size[2], zero))
+    bound = radius + reach
+    return wp.dot(q, q) >= bound * bound
+
+
+# capsule: |p - clamp(p.s / s.s, -1, 1) s|^2 >= (r + reach)^2
+@wp.func
+def capsule_far(size: Any, radius: Any, p: Any, reach: Any):
+    ss = wp.dot(size, size)
+    h = type(radius)(0.0)
+    if ss > h:
+        h = wp.clamp(wp.dot(p, size) / ss, -type(radius)(1.0), type(radius)(1.0))
+    r = p - h * size
+    bound = radius + reach
+    return wp.dot(r, r) >= bound * bound
 
 
 # capsule: the segment -s .. s, radius r: d = |p - clamp(p.s / s.s, -1, 1) s| - r
@@ -550,6 +583,7 @@ _SDF = {"sphere": sphere_sdf, "box": box_sdf, "capsule": capsule_sdf, "mesh": me
 _ENTRY = {"sphere": sphere_entry, "box": box_entry, "capsule": capsule_entry, "mesh": mesh_entry,
           "closed-mesh": closed_mesh_entry}
 _BEND = {"sphere": sphere_bend, "capsule": capsule_bend}
+_FAR = {"sphere": sphere_far, "box": box_far, "capsule": capsule_far}
 _CONVEX = {"sphere": True, "box": True, "capsule": True, "mesh": False, "closed-mesh": False, "sdf": False}
 
 _made: dict = {}
@@ -596,6 +630,10 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
     shape_entry = _ENTRY.get(kind, sphere_entry)
     shape_bend = _BEND.get(kind, flat_bend)
     curved = kind in _BEND
+    shape_far = _FAR.get(kind, sphere_far)
+    # a still sphere, box or capsule: the far test first (a particle far from it skips the distance, its square
+    # root and its normal; one far beyond its step's reach skips the response)
+    cheap = kind in _FAR and not moving
     with_motion = motion is not None
 
     # the shape's center and velocity at time t
@@ -658,6 +696,9 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
         zero = type(eps)(0.0)
         if free == zero:
             return f
+        if wp.static(cheap):
+            if shape_far(size, radius, xi - center, eps):
+                return f
         d, n = distance(center, velocity, omega, size, radius, mesh, xi, t, eps)
         if d >= eps:
             return f
@@ -736,6 +777,9 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
         seg = p1 - p0
         length = wp.length(seg)
         reach = length + eps
+        if wp.static(cheap):  # d1 >= eps and d1 > |p1 - p0|: no contact, and the segment cannot have crossed
+            if shape_far(size, radius, p1, reach):
+                return xi, vi
         d1 = zero
         n1 = type(xi)()
         if wp.static(user):

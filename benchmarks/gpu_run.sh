@@ -27,7 +27,10 @@
 # frame, 1/60 s: every step's CG iterations over the first 1 s, 256-2048, then 1024 again with one
 # finest-level sweep, the setting before sweeps="auto"), stiffscale (iterations and
 # time a step against size, 64-2048, block Jacobi and multigrid, omega_max dt 200 and 1/60 s, the
-# hierarchy's set-up and memory), contact (each collider's cost, Newton's contact beside),
+# hierarchy's set-up and memory), contact (each collider's cost, Newton's contact beside), contactab (the
+# colliders' cost at 1024 x 1024 before and after a change, in one call: none, sphere-grid, box, mesh and the draped
+# sphere with the library of an earlier tree, BEFORE=DIR, or of a commit, BEFORE_REV=REV (git archive), under this
+# tree's benchmark script, then this tree's with Newton beside; not in the default set),
 # selfcontact, meshcontact (the mesh collider at 1024 x 1024, uncapped and capped at 80 and 64
 # registers, Newton's beside), selfcontact1024 (self-contact at 1024 x 1024 after the free half fell
 # 600 steps), stiffpeer (the hanging cloth's time to 2 s against Newton's VBD at 256 and 512: our
@@ -59,6 +62,12 @@ part() {  # part NAME LIMIT COMMAND...: COMMAND under min(LIMIT, the time left),
   grep -E '^\|' "$OUT/$name.log" | tail -12
   tail -3 "$OUT/$name.log" | grep -v '^|'
 }
+before_tree() {  # the earlier tree for contactab: BEFORE, or the commit BEFORE_REV laid out by git archive
+  if [[ -n ${BEFORE:-} ]]; then (cd "$repo" && cd "$BEFORE" && pwd); return; fi
+  [[ -n ${BEFORE_REV:-} ]] || return 0
+  local dir=${TMPDIR:-/tmp}/particledyn-before
+  rm -rf "$dir" && mkdir -p "$dir" && git -C "$repo" archive "$BEFORE_REV" | tar -x -C "$dir" && echo "$dir"
+}
 run_part() {
   case $1 in
     peer) part peer 150 python3 benchmarks/newton_peer.py --device cuda:0 --sizes 256,1024,2048 --repeats 5 ;;
@@ -89,6 +98,11 @@ run_part() {
              --omega-dt 200 --preconditioners multigrid --max-steps 120 --near-null rigid --mg $mg; done' ;;
     run1024) part run1024 240 python3 -m particledyn run hanging-cloth --size 1024 --device cuda:0 ;;
     contact) part contact 150 python3 benchmarks/contact_cost.py --device cuda:0 --sizes 256,1024 --newton ;;
+    contactab) cols=none,sphere-grid,box,mesh,sphere before=$(before_tree)
+           if [[ -n $before ]]; then part contact-before 85 env PYTHONPATH="$before" python3 benchmarks/contact_cost.py \
+               --device cuda:0 --sizes 1024 --colliders $cols --no-cloth-bare
+           else echo "== contact-before: skipped (no earlier tree: BEFORE=DIR or BEFORE_REV=REV)"; fi
+           part contact-after 115 python3 benchmarks/contact_cost.py --device cuda:0 --sizes 1024 --newton --colliders $cols ;;
     selfcontact) part selfcontact 120 python3 benchmarks/self_contact_cost.py --device cuda:0 --sizes 256,1024 ;;
     meshcontact) part meshcontact 150 python3 benchmarks/contact_cost.py --device cuda:0 --sizes 1024 --newton \
              --colliders none,mesh,mesh-80r,mesh-64r ;;
@@ -107,7 +121,7 @@ run_part() {
     run2048) part run2048 300 python3 -m particledyn run hanging-cloth --size 2048 --device cuda:0 --duration 1 ;;
     accuracyscale) for n in 256 1024; do part "accuracy$n" $(( n == 256 ? 130 : 215 )) python3 -m particledyn bench \
              accuracy --device cuda:0 --duration 1 --problems "hanging-cloth-$n" --out "$OUT/accuracy-$n" --force; done ;;
-    *) echo "== $1: no such part (peer, tests, alltests, bench, implicit, run64, batch, batchcuda, batchtune, batchpeer, stiff, stiffjacobi, stiffprofile, stiffmixed, stiffframe, stiffscale, run1024, run2048, contact, selfcontact, meshcontact, selfcontact1024, stiffpeer, stiffpeer1024, accuracyscale)" ;;
+    *) echo "== $1: no such part (peer, tests, alltests, bench, implicit, run64, batch, batchcuda, batchtune, batchpeer, stiff, stiffjacobi, stiffprofile, stiffmixed, stiffframe, stiffscale, run1024, run2048, contact, contactab, selfcontact, meshcontact, selfcontact1024, stiffpeer, stiffpeer1024, accuracyscale)" ;;
   esac
 }
 parts=("$@")

@@ -436,28 +436,28 @@ def grid_ray(g: FaceGrid, p0: wp.vec3f, u: wp.vec3f, length: wp.float32):
 # --- the surface falling away under a particle sliding at w_t (tangential): kappa |w_t|^2 [m/s^2] -------
 
 
-# sphere: kappa = 1 / r in every direction
+# sphere: kappa = 1 / r in every direction (kappa: the shape's curvature, 1 / r, held: no division)
 @wp.func
-def sphere_bend(size: Any, radius: Any, p: Any, w_t: Any):
-    return wp.dot(w_t, w_t) / radius
+def sphere_bend(size: Any, kappa: Any, p: Any, w_t: Any):
+    return wp.dot(w_t, w_t) * kappa
 
 
 # capsule: the end spheres as a sphere; on the cylinder only the motion across the axis, |w_t - (w_t.k) k|^2 / r
 @wp.func
-def capsule_bend(size: Any, radius: Any, p: Any, w_t: Any):
+def capsule_bend(size: Any, kappa: Any, p: Any, w_t: Any):
     ss = wp.dot(size, size)
-    if ss > type(radius)(0.0):
+    if ss > type(kappa)(0.0):
         h = wp.dot(p, size) / ss
-        if h > -type(radius)(1.0) and h < type(radius)(1.0):
+        if h > -type(kappa)(1.0) and h < type(kappa)(1.0):
             across = w_t - (wp.dot(w_t, size) / ss) * size
-            return wp.dot(across, across) / radius
-    return wp.dot(w_t, w_t) / radius
+            return wp.dot(across, across) * kappa
+    return wp.dot(w_t, w_t) * kappa
 
 
 # flat (box faces, mesh triangles) or unknown (a user SDF): 0
 @wp.func
-def flat_bend(size: Any, radius: Any, p: Any, w_t: Any):
-    return type(radius)(0.0)
+def flat_bend(size: Any, kappa: Any, p: Any, w_t: Any):
+    return type(kappa)(0.0)
 
 
 # --- where the segment p0 + s u, 0 <= s <= L (p0 outside) enters the shape: (hit, plane point, normal) --
@@ -593,12 +593,13 @@ _structs: dict = {}
 def shape_params(vec3, scalar, mesh_type=wp.uint64):
     """The Warp struct of a shape's parameters in a precision (``vec3``, ``scalar``): center, velocity,
     omega (the angular velocity) and size (vec3); radius (the shape's radius plus thickness, or the
-    thickness); mesh (``mesh_type``: a :class:`FaceGrid`, else an unused uint64); restitution, friction,
-    eps, eps_v (scalars). One struct a (precision, mesh type), made once."""
+    thickness); curvature (a sphere's or capsule's 1 / radius, the thickness in it; else 0); mesh
+    (``mesh_type``: a :class:`FaceGrid`, else an unused uint64); restitution, friction, eps, eps_v (scalars). One struct a (precision, mesh type), made once."""
     key = (vec3, scalar, mesh_type)
     if key not in _structs:
         name = f"ShapeParams_{scalar.__name__}_{getattr(mesh_type, 'key', mesh_type.__name__)}"
-        fields = {"center": vec3, "velocity": vec3, "omega": vec3, "size": vec3, "radius": scalar, "mesh": mesh_type,
+        fields = {"center": vec3, "velocity": vec3, "omega": vec3, "size": vec3, "radius": scalar, "curvature": scalar,
+                  "mesh": mesh_type,
                   "restitution": scalar, "friction": scalar, "eps": scalar, "eps_v": scalar}
         _structs[key] = wp.struct(type(name, (), {"__annotations__": fields, "__module__": __name__,
                                                   "__qualname__": name}))
@@ -721,7 +722,7 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
             w_t = w - wn * n
             if wp.static(moving):
                 w_t = turn(w_t, k, cs, -sn)
-            bend = shape_bend(size, radius, p, w_t)
+            bend = shape_bend(size, s.curvature, p, w_t)
         if wp.abs(wn) < eps_v and fn < zero and fn * inv_m + bend < zero:
             return f - fn * n
         return f
@@ -814,7 +815,7 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
             a_n = wp.dot(a, plane_n)
             w_n = wp.dot(w1, plane_n)
             if found == 0 and a_n < zero and wp.abs(w_n) < eps_v - a_n * dt:
-                a = a + shape_bend(size, radius, plane_p, w1 - w_n * plane_n) * plane_n
+                a = a + shape_bend(size, s.curvature, plane_p, w1 - w_n * plane_n) * plane_n
         p, w = respond_to_plane(p1, w1, p0, w0, a, plane_p, plane_n, restitution, friction, eps, eps_v, dt)
         if wp.static(not convex) and (found == 1 or d1 < -eps):  # non-convex: still inside after it -> onto it
             d2 = zero

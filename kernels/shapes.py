@@ -166,7 +166,7 @@ class FaceGrid:
     buckets: wp.int32
     band: wp.float32
     normals: wp.array(dtype=wp.vec3f)
-    boxes: wp.array(dtype=wp.vec3f)  # the box (lower, upper corner) of the face at faces[k]: at 2k, 2k + 1
+    corners: wp.array(dtype=wp.vec3f)  # the corners of the face at faces[k], in the lists' order: at 3k .. 3k + 2
 
 
 # --- the BVH's queries (the rare paths), out of line: one copy each for the four inlined distance calls ---
@@ -236,10 +236,30 @@ def triangle_closest(a: wp.vec3f, b: wp.vec3f, c: wp.vec3f, p: wp.vec3f):
     return one - v - w, v
 
 
-# the closest face strictly within reach <= band of p: (found, face, u, v), among the faces listed in p's cell
-# (every face within band of p is; outside the grid none is)
+# face k (corners a, b, c) against the closest so far (squared distance best, list place found, barycentrics v, w of
+# b and c): the face's box first (farther than the closest so far, the face is too), then its closest point; the
+# first of equals kept
 @wp.func
-def grid_closest(g: FaceGrid, p: wp.vec3f, reach: wp.float32):
+def closer_face(a: wp.vec3f, b: wp.vec3f, c: wp.vec3f, p: wp.vec3f, k: int, best: wp.float32, found: int,
+                v: wp.float32, w: wp.float32):
+    lo = wp.min(wp.min(a, b), c)
+    hi = wp.max(wp.max(a, b), c)
+    gap = wp.max(wp.max(lo - p, p - hi), wp.vec3f())
+    if wp.dot(gap, gap) < best:
+        fu, fv = triangle_closest(a, b, c, p)
+        fw = wp.float32(1.0) - fu - fv
+        r = fu * a + fv * b + fw * c - p
+        d2 = wp.dot(r, r)
+        if d2 < best:
+            return d2, k, fv, fw
+    return best, found, v, w
+
+
+# the closest face strictly within reach <= band of p among the faces listed in p's cell (every face within band
+# of p is; outside the grid none is): (found, k, u, v), k its place in the lists (its corners at 3k .. 3k + 2, its
+# index faces[k])
+@wp.func
+def grid_closest_listed(g: FaceGrid, p: wp.vec3f, reach: wp.float32):
     cell = (p - g.lower) * g.inv_cell
     zero = wp.float32(0.0)
     inside = cell[0] >= zero and cell[1] >= zero and cell[2] >= zero and cell[0] < wp.float32(g.dims[0]) \
@@ -249,30 +269,37 @@ def grid_closest(g: FaceGrid, p: wp.vec3f, reach: wp.float32):
     linear = (int(cell[2]) * g.dims[1] + int(cell[1])) * g.dims[0] + int(cell[0])
     bucket = linear % g.buckets
     best = reach * reach
-    face = int(-1)
+    found = int(-1)
     v = zero
     w = zero
-    for k in range(g.start[bucket], g.start[bucket + 1]):
-        # the face's box first (held in the list's order: no load waits on the face's index): farther than the
-        # closest face so far, the face is too
-        lo = g.boxes[2 * k]
-        hi = g.boxes[2 * k + 1]
-        gap = wp.max(wp.max(lo - p, p - hi), wp.vec3f())
-        if wp.dot(gap, gap) < best:
-            f = g.faces[k]
-            a = g.tri[5 * f + 2]
-            b = g.tri[5 * f + 3]
-            c = g.tri[5 * f + 4]
-            fu, fv = triangle_closest(a, b, c, p)
-            fw = wp.float32(1.0) - fu - fv
-            r = fu * a + fv * b + fw * c - p
-            d2 = wp.dot(r, r)
-            if d2 < best:
-                best = d2
-                face = f
-                v = fv
-                w = fw
-    return face >= 0, face, wp.float32(1.0) - v - w, v
+    # the faces two at a time, in the list's order (both faces' corners loaded before either is tested: one
+    # memory latency a pair), each face's corners side by side (no load waits on a face's index)
+    k = g.start[bucket]
+    end = g.start[bucket + 1]
+    while k + 1 < end:
+        a = g.corners[3 * k]
+        b = g.corners[3 * k + 1]
+        c = g.corners[3 * k + 2]
+        a2 = g.corners[3 * k + 3]
+        b2 = g.corners[3 * k + 4]
+        c2 = g.corners[3 * k + 5]
+        best, found, v, w = closer_face(a, b, c, p, k, best, found, v, w)
+        best, found, v, w = closer_face(a2, b2, c2, p, k + 1, best, found, v, w)
+        k += 2
+    if k < end:
+        best, found, v, w = closer_face(g.corners[3 * k], g.corners[3 * k + 1], g.corners[3 * k + 2], p, k, best, found,
+                                        v, w)
+    return found >= 0, found, wp.float32(1.0) - v - w, v
+
+
+# the closest face strictly within reach <= band of p: (found, face, u, v), among the faces listed in p's cell
+@wp.func
+def grid_closest(g: FaceGrid, p: wp.vec3f, reach: wp.float32):
+    found, k, u, v = grid_closest_listed(g, p, reach)
+    face = int(-1)
+    if found:
+        face = g.faces[k]
+    return found, face, u, v
 
 
 # the closest face strictly within reach of p: (found, face, u, v). reach <= band: the grid's (grid_closest);
@@ -322,12 +349,12 @@ def closed_mesh_sdf(size: Any, radius: Any, mesh: FaceGrid, p: Any, reach: Any):
     up = type(p)(type(radius)(0.0), type(radius)(1.0), type(radius)(0.0))
     pf = wp.vec3f(p)
     q = wp.min(wp.float32(reach + radius), mesh.band)
-    found, face, u, v = grid_closest(mesh, pf, q)
+    found, k, u, v = grid_closest_listed(mesh, pf, q)
     if not found:
         return type(radius)(q) - radius, up
-    a = mesh.tri[5 * face + 2]
-    b = mesh.tri[5 * face + 3]
-    c = mesh.tri[5 * face + 4]
+    a = mesh.corners[3 * k]
+    b = mesh.corners[3 * k + 1]
+    c = mesh.corners[3 * k + 2]
     w = wp.float32(1.0) - u - v
     closest = type(p)(a * u + b * v + c * w)
     face_n = wp.normalize(wp.cross(b - a, c - a))
@@ -347,7 +374,7 @@ def closed_mesh_sdf(size: Any, radius: Any, mesh: FaceGrid, p: Any, reach: Any):
             slot = int(3)  # edge ab
         elif u <= inner:
             slot = int(4)  # edge bc
-        pseudo = mesh.normals[6 * face + slot]
+        pseudo = mesh.normals[6 * mesh.faces[k] + slot]
     sign = type(radius)(1.0)
     if wp.dot(r, type(p)(pseudo)) < type(radius)(0.0):
         sign = -sign
@@ -402,7 +429,7 @@ def grid_ray(g: FaceGrid, p0: wp.vec3f, u: wp.vec3f, length: wp.float32):
         elif p0[k] < lo or p0[k] > hi:
             s1 = wp.float32(-1.0)
     best = length
-    face = int(-1)
+    face = int(-1)  # (its place in the lists)
     if not (s0 <= s1):  # (a NaN too)
         return False, best, wp.vec3f()
     spacing = wp.float32(1.98) * g.band
@@ -417,20 +444,19 @@ def grid_ray(g: FaceGrid, p0: wp.vec3f, u: wp.vec3f, length: wp.float32):
         if bucket != last:
             last = bucket
             for k in range(g.start[bucket], g.start[bucket + 1]):
-                f = g.faces[k]
-                a = g.tri[5 * f + 2]
-                b = g.tri[5 * f + 3]
-                c = g.tri[5 * f + 4]
+                a = g.corners[3 * k]
+                b = g.corners[3 * k + 1]
+                c = g.corners[3 * k + 2]
                 s = ray_triangle(a, b, c, p0, u)
                 if s >= zero and s < best:
                     best = s
-                    face = f
+                    face = k
         if face >= 0 and best <= at + wp.float32(0.5) * spacing:
             break
     if face < 0:
         return False, best, wp.vec3f()
-    a = g.tri[5 * face + 2]  # (the face's normal once, after the walk: fewer registers held through it)
-    return True, best, wp.cross(g.tri[5 * face + 3] - a, g.tri[5 * face + 4] - a)
+    a = g.corners[3 * face]  # (the face's normal once, after the walk: fewer registers held through it)
+    return True, best, wp.cross(g.corners[3 * face + 1] - a, g.corners[3 * face + 2] - a)
 
 
 # --- the surface falling away under a particle sliding at w_t (tangential): kappa |w_t|^2 [m/s^2] -------

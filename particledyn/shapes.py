@@ -276,7 +276,7 @@ class MeshCollider(Shape):
         g.dims = wp.vec3i(*dims)
         g.buckets = wp.int32(buckets)
         g.band = wp.float32(band)
-        g.boxes = wp.array(listed_boxes(tri, faces), dtype=wp.vec3f, device=dev)
+        g.corners = wp.array(listed_corners(tri, faces), dtype=wp.vec3f, device=dev)
         g.normals = wp.array(pseudo_normals(tri, self.faces) if self.closed else np.zeros((0, 3), np.float32),
                              dtype=wp.vec3f, device=dev)
         self._grid = g
@@ -384,15 +384,14 @@ def face_grid(tri: np.ndarray, band: float):
     return lower, cell, tuple(int(d) for d in dims), buckets, start.astype(np.int32), face[order].astype(np.int32)
 
 
-def listed_boxes(tri: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """The boxes of the faces a face grid lists, in the lists' order: float32 [2 len(faces), 3] (face
-    ``faces[k]``'s lower corner at 2k, its upper at 2k + 1), so a query reads them side by side.
+def listed_corners(tri: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """The corners of the faces a face grid lists, in the lists' order: float32 [3 len(faces), 3] (face
+    ``faces[k]``'s corners at 3k .. 3k + 2), so a query reads them side by side, none waiting on a face's index.
 
     Args:
         tri: Triangles' corners [F, 3, 3] (float32 values) [m]. faces: The grid's lists (``face_grid``'s last).
     """
-    t = np.asarray(tri, dtype=np.float32)[np.asarray(faces, dtype=np.int64)]
-    return np.stack([t.min(axis=1), t.max(axis=1)], axis=1).reshape(-1, 3)
+    return np.asarray(tri, dtype=np.float32)[np.asarray(faces, dtype=np.int64)].reshape(-1, 3)
 
 
 def closed_mesh(faces: np.ndarray) -> bool:

@@ -35,7 +35,7 @@ def make_grid(v, f, band):
                      dtype=wp.vec3f, device="cpu")
     g.start = wp.array(start, dtype=wp.int32, device="cpu")
     g.faces = wp.array(faces, dtype=wp.int32, device="cpu")
-    g.boxes = wp.array(shapes.listed_boxes(tri, faces), dtype=wp.vec3f, device="cpu")
+    g.corners = wp.array(shapes.listed_corners(tri, faces), dtype=wp.vec3f, device="cpu")
     g.lower = wp.vec3f(*lower)
     g.inv_cell = wp.float32(1.0 / cell)
     g.dims = wp.vec3i(*dims)

@@ -30,7 +30,8 @@
 # hierarchy's set-up and memory), contact (each collider's cost, Newton's contact beside), contactab (the
 # colliders' cost at 1024 x 1024 before and after a change, in one call: none, sphere-grid, box, mesh and the draped
 # sphere with the library of an earlier tree, BEFORE=DIR, or of a commit, BEFORE_REV=REV (git archive), under this
-# tree's benchmark script, then this tree's with Newton beside; not in the default set),
+# tree's benchmark script, then this tree's with the mesh capped at 80 registers and Newton beside; not in the
+# default set),
 # selfcontact, meshcontact (the mesh collider at 1024 x 1024, uncapped and capped at 80 and 64
 # registers, Newton's beside), selfcontact1024 (self-contact at 1024 x 1024 after the free half fell
 # 600 steps), stiffpeer (the hanging cloth's time to 2 s against Newton's VBD at 256 and 512: our
@@ -102,7 +103,8 @@ run_part() {
            if [[ -n $before ]]; then part contact-before 85 env PYTHONPATH="$before" python3 benchmarks/contact_cost.py \
                --device cuda:0 --sizes 1024 --colliders $cols --no-cloth-bare
            else echo "== contact-before: skipped (no earlier tree: BEFORE=DIR or BEFORE_REV=REV)"; fi
-           part contact-after 115 python3 benchmarks/contact_cost.py --device cuda:0 --sizes 1024 --newton --colliders $cols ;;
+           part contact-after 115 python3 benchmarks/contact_cost.py --device cuda:0 --sizes 1024 --newton \
+               --colliders none,sphere-grid,box,mesh,mesh-80r,sphere ;;
     selfcontact) part selfcontact 120 python3 benchmarks/self_contact_cost.py --device cuda:0 --sizes 256,1024 ;;
     meshcontact) part meshcontact 150 python3 benchmarks/contact_cost.py --device cuda:0 --sizes 1024 --newton \
              --colliders none,mesh,mesh-80r,mesh-64r ;;

@@ -92,9 +92,10 @@ def friction_over_step(x_on: Any, v_on: Any, x0_on: Any, v0: Any, a0: Any, n: An
     one = type(c)(1.0)
     v0_t = v0 - wp.dot(v0, n) * n
     a_t = a0 - wp.dot(a0, n) * n
-    s0 = wp.length(v0_t)
-    # (|a_t| where it is needed: at rest |a_t|^2 <= c^2, no square root; one division a unit vector, not three)
-    if s0 > zero:
+    # (|V_T| and |a_t| where they are needed: at rest |V_T|^2 = 0 and |a_t|^2 <= c^2, no square root; one division a
+    # unit vector, not three)
+    if wp.dot(v0_t, v0_t) > zero:
+        s0 = wp.length(v0_t)
         u = v0_t * (one / s0)
         decel = c - wp.dot(a_t, u)
         if decel > zero and s0 <= decel * dt:

@@ -29,6 +29,6 @@ def test_the_grid_cloth_on_the_sphere_is_the_bare_steps_cloth_laid_onto_it():
     system = cc.cloth_on("sphere-grid", size, None).build()
     assert cc.spring_walk(system, cpu=False) == cc.spring_walk(flat.build(), cpu=False)
     assert cc.spring_walk(system, cpu=False).startswith("ell/")
-    assert [c.name for c in system.colliders] == ["sphere"]
+    assert [type(c).__name__ for c in system.colliders] == ["Sphere"]
     assert cc.cloth_of("sphere-grid") == "flat" and cc.shape_of("sphere-grid") == "sphere"
     assert cc.on_shape("sphere-grid", x, len(x)) == 0.5

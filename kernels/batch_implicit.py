@@ -54,6 +54,7 @@ def make_batch_implicit_kernels(ev, jac, pcg):
     has_respond, step_value, mass_row = ev.has_respond, ev.step_value, ev.mass_row
     product_diagonal, product, jacobian_scatter = jac.product_diagonal, jac.product, jac.scatter
     partial_sum, filter_init, sym33 = pcg.partial_sum, pcg.filter_init, pcg.sym33
+    store_start, residual_sums = pcg.store_start, pcg.residual_sums
     start_solve, alpha_step, update_at, beta_step, direction_at = (pcg.start_solve, pcg.alpha_step, pcg.update_at,
                                                                    pcg.beta_step, pcg.direction_at)
     reduce_block = pcg.reduce_block
@@ -126,14 +127,8 @@ def make_batch_implicit_kernels(ev, jac, pcg):
             else:
                 discard(i, acc)
             pinv_out[w, i] = pinv
-            dv_out[w, i] = vec3()
-            r_out[w, i] = r
-            z_out[w, i] = z
-            p_out[w, i] = z
-            rz = wp.dot(r, z)
-            rr = wp.dot(r, r)
-        partial_sum(rz, g, rz_part)
-        partial_sum(rr, g, rr_part)
+            rz, rr = store_start(i, r, z, dv_out[w], r_out[w], z_out[w], p_out[w])
+        residual_sums(rz, rr, g, rz_part, rr_part)
 
     # world w's start_solve (a frozen world's solve is left as it ended);  cond = 1 while it runs
     @factory_kernel()

@@ -27,7 +27,7 @@ import warp as wp
 from . import modules
 from .modules import factory_kernel
 # (the fused kernels' watchdog: the system's own criterion)
-from .watchdog import NO_BLOWUP, blew_up, raise_flag  # noqa: F401
+from .watchdog import NO_BLOWUP, blew_up, raise_flag, store_checked  # noqa: F401
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})

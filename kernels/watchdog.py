@@ -47,3 +47,15 @@ def find_blown_up(
 def raise_flag(flag: wp.array(dtype=wp.int32), step: int, i: int):
     wp.atomic_min(flag, 0, step)
     wp.atomic_min(flag, 1, i)
+
+
+# x_out[i] = x1, v_out[i] = v1: particle i's end of a step, its watchdog's flag (the step clock[1], i) raised
+# if the state blew up
+@wp.func
+def store_checked(i: int, x1: Any, v1: Any, limit: Any, clock: wp.array(dtype=wp.float64),
+                  flag: wp.array(dtype=wp.int32),
+                  x_out: wp.array(dtype=Any), v_out: wp.array(dtype=Any)):
+    if blew_up(x1, v1, limit):
+        raise_flag(flag, int(clock[1]), i)
+    x_out[i] = x1
+    v_out[i] = v1

@@ -18,6 +18,13 @@ import warp as wp
 wp.set_module_options({"enable_backward": False})
 
 
+# The predictor (4 y0 - y_1) / 3 of a state component y0 whose value a step before was y_1 (beta: a scalar
+# of the precision, for the literals)
+@wp.func
+def predictor(y0: Any, y_1: Any, beta: Any):
+    return (type(beta)(4.0) * y0 - y_1) * (type(beta)(1.0) / type(beta)(3.0))
+
+
 # b_i = m_i ((4 v0 - v_1)/3 - v0) + beta m_i a_i;  w_i = (4 x0 - x_1)/3 - x0 + beta v0 (0 if nailed)
 @wp.kernel
 def bdf2_rhs(
@@ -36,14 +43,12 @@ def bdf2_rhs(
     w_out: wp.array(dtype=Any),
 ):
     i = wp.tid()
-    third = type(beta)(1.0) / type(beta)(3.0)
-    four = type(beta)(4.0)
     m = mass[i]
     vi = v0[i]
-    b_out[i] = m * ((four * vi - v_1[i]) * third - vi) + beta * (m * a[i])
+    b_out[i] = m * (predictor(vi, v_1[i], beta) - vi) + beta * (m * a[i])
     w = type(vi)()
     if free[i] != type(beta)(0.0):
-        w = (four * x0[i] - x_1[i]) * third - x0[i] + beta * vi
+        w = predictor(x0[i], x_1[i], beta) - x0[i] + beta * vi
     w_out[i] = w
 
 
@@ -63,7 +68,6 @@ def bdf2_update(
     i = wp.tid()
     if free[i] == type(beta)(0.0):
         return
-    third = type(beta)(1.0) / type(beta)(3.0)
     v1 = v_out[i] + dv[i]
     v_out[i] = v1
-    x_out[i] = (type(beta)(4.0) * x_out[i] - x_1[i]) * third + beta * v1
+    x_out[i] = predictor(x_out[i], x_1[i], beta) + beta * v1

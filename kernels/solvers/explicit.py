@@ -151,9 +151,6 @@ def make_rk_stage(ev, kind):
         v1 = y_v[i] + hb * sv
         if wp.static(has_respond):
             x1, v1 = respond(F, i, y_x[i], y_v[i], a0[i], x1, v1, free[i], h, scalar(clock_in[0]))
-        if fused.blew_up(x1, v1, limit):
-            fused.raise_flag(flag, int(clock_in[1]), i)
-        out_x[i] = x1
-        out_v[i] = v1
+        fused.store_checked(i, x1, v1, limit, clock_in, flag, out_x, out_v)
 
     return rk_stage

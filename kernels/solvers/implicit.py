@@ -100,19 +100,7 @@ def response_acceleration(
     a0_out[i] = step_acceleration(a0_out[i] - a[i], dv[i], h)
 
 
-# v1 = v0 + dv;  x1 = x0 + h v1   (nailed particles: dv = 0, v0 = 0)
-@wp.kernel
-def implicit_update(
-    dv: wp.array(dtype=Any),
-    h: Any,
-    # out:
-    x_out: wp.array(dtype=Any),
-    v_out: wp.array(dtype=Any),
-):
-    i = wp.tid()
-    v1 = v_out[i] + dv[i]
-    v_out[i] = v1
-    x_out[i] = x_out[i] + h * v1
+# (the update v1 = v0 + dv, x1 = x0 + h v1: symplectic.kick_drift with kv = 1)
 
 
 # --- fused kernels (the fast path): factories over the scene's Evaluation (kernels/fused.py), its
@@ -323,9 +311,6 @@ def make_implicit_finish(ev):
         if wp.static(has_respond):
             x1, v1 = respond(F, i, xi, vi, step_acceleration(a0[i], dv[i], h), x1, v1, free[i], h,
                              scalar(clock_in[0]))
-        if fused.blew_up(x1, v1, limit):
-            fused.raise_flag(flag, int(clock_in[1]), i)
-        x_out[i] = x1
-        v_out[i] = v1
+        fused.store_checked(i, x1, v1, limit, clock_in, flag, x_out, v_out)
 
     return implicit_finish

@@ -12,29 +12,20 @@ from ..modules import factory_kernel
 wp.set_module_options({"enable_backward": False})
 
 
-# out += h rate   (a kick, v += h vdot, or a drift, x += h v: nailed particles have v = 0 and stay exactly put)
-@wp.kernel
-def advance(
-    rate: wp.array(dtype=Any),
-    h: Any,
-    # out:
-    out: wp.array(dtype=Any),
-):
-    i = wp.tid()
-    out[i] = out[i] + h * rate[i]
-
-
-# Symplectic Euler, both halves in one pass: v += h vdot; x += h v   (on the flat x and v halves)
+# v += kv rate; x += h v   (symplectic Euler's kick and drift, kv = h, rate = vdot; the implicit step's
+# update, kv = 1, rate = dv: 1 dv = dv exactly; on the flat x and v halves, nailed particles (rate = 0,
+# v = 0) exactly still). The separate kick and drift of Verlet are explicit.axpy in place.
 @wp.kernel
 def kick_drift(
-    vdot: wp.array(dtype=Any),
+    rate: wp.array(dtype=Any),
+    kv: Any,
     h: Any,
     # out:
     x_out: wp.array(dtype=Any),
     v_out: wp.array(dtype=Any),
 ):
     i = wp.tid()
-    v1 = v_out[i] + h * vdot[i]
+    v1 = v_out[i] + kv * rate[i]
     v_out[i] = v1
     x_out[i] = x_out[i] + h * v1
 
@@ -90,10 +81,7 @@ def make_symplectic_euler_step(ev):
         x1 = xi + h * v1
         if wp.static(has_respond):
             x1, v1 = respond(F, i, xi, vi, f0 * (inv_mass[i] * free[i]), x1, v1, free[i], h, scalar(clock_in[0]))
-        if fused.blew_up(x1, v1, limit):
-            fused.raise_flag(flag, int(clock_in[1]), i)
-        x_out[i] = x1
-        v_out[i] = v1
+        fused.store_checked(i, x1, v1, limit, clock_in, flag, x_out, v_out)
 
     return symplectic_euler_step
 
@@ -206,9 +194,6 @@ def make_verlet_steps(ev):
         a_cache[i] = a1
         if wp.static(has_respond):
             x1, v1 = respond(F, i, x_in[i], v_in[i], a0[i], x1, v1, free[i], h, scalar(clock_in[0]))
-        if fused.blew_up(x1, v1, limit):
-            fused.raise_flag(flag, int(clock_in[1]), i)
-        x_out[i] = x1
-        v_out[i] = v1
+        fused.store_checked(i, x1, v1, limit, clock_in, flag, x_out, v_out)
 
     return verlet_begin, verlet_end

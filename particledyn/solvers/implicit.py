@@ -14,6 +14,7 @@ from ..fused import generate, term_fields
 from ..kernels.solvers import cg as cg_kernels
 from ..kernels.modules import made_once
 from ..kernels.solvers import implicit as kernels
+from ..kernels.solvers.symplectic import kick_drift
 from ..kernels.watchdog import NO_BLOWUP
 from ..kernels.modules import typed_launch
 from .base import FusedStep, Solver
@@ -213,7 +214,9 @@ class ImplicitEuler(Solver):
         if start is not None:  # the colliders respond from the acceleration this step applied
             typed_launch(kernels.response_acceleration, dim=n, inputs=[a, pcg.dv, system.scalar(h)], outputs=[start[2]],
                       device=dev)
-        typed_launch(kernels.implicit_update, dim=n, inputs=[pcg.dv, system.scalar(h)], outputs=[x, v], device=dev)
+        # v1 = v0 + dv;  x1 = x0 + h v1   (nailed particles: dv = 0, v0 = 0)
+        typed_launch(kick_drift, dim=n, inputs=[pcg.dv, system.scalar(1.0), system.scalar(h)], outputs=[x, v],
+                     device=dev)
         system.set_state(y)
 
     def solve(self, system, y: wp.array, h: float, multigrid: bool) -> None:

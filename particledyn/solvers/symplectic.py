@@ -5,6 +5,7 @@ from __future__ import annotations
 import warp as wp
 
 from ..kernels.solvers import symplectic as kernels
+from ..kernels.solvers.explicit import axpy
 from ..kernels.fused import cached_kernel
 from ..kernels.modules import typed_launch
 from .base import FusedStep, Solver
@@ -20,11 +21,11 @@ def _halves(a: wp.array) -> tuple[wp.array, wp.array]:
 
 
 def _kick(v: wp.array, vdot: wp.array, h: float) -> None:
-    typed_launch(kernels.advance, dim=v.size, inputs=[vdot, v.dtype(h)], outputs=[v], device=v.device)
+    typed_launch(axpy, dim=v.size, inputs=[v, vdot, v.dtype(h)], outputs=[v], device=v.device)  # v += h vdot
 
 
 def _drift(x: wp.array, v: wp.array, h: float) -> None:
-    typed_launch(kernels.advance, dim=x.size, inputs=[v, x.dtype(h)], outputs=[x], device=x.device)
+    typed_launch(axpy, dim=x.size, inputs=[x, v, x.dtype(h)], outputs=[x], device=x.device)  # x += h v
 
 
 class _Symplectic(Solver):
@@ -48,7 +49,8 @@ class SymplecticEuler(_Symplectic):
         system.get_state(y)
         d = system.deriv_eval(y, system.time)
         x, v = _halves(y)
-        typed_launch(kernels.kick_drift, dim=v.size, inputs=[_halves(d)[1], y.dtype(dt)], outputs=[x, v], device=y.device)
+        typed_launch(kernels.kick_drift, dim=v.size, inputs=[_halves(d)[1], y.dtype(dt), y.dtype(dt)], outputs=[x, v],
+                     device=y.device)
         system.set_state(y)
 
     def fused_step(self, stepper):

@@ -9,7 +9,7 @@ from typing import Any
 
 import warp as wp
 
-from .forces.springs import spring_jacobian, spring_jacobian_matrix
+from .forces.springs import csr_spring_jacobian, spring_jacobian_matrix
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
@@ -60,9 +60,7 @@ def spring_offdiagonal_rows(
     xi = x[i]
     vi = v[i]
     for k in range(offsets[i], offsets[i + 1]):
-        j = other[k]
-        s = cls[k]
-        lh, a, c = spring_jacobian(i, j, xi - x[j], vi, v, ks[s], kd[s], rest[s], kx, kv)
+        _j, lh, a, c = csr_spring_jacobian(other, cls, ks, kd, rest, k, i, x, v, xi, vi, kx, kv)
         b = block[k]
         values[b] = values[b] - spring_jacobian_matrix(lh, a, c)
 

@@ -176,6 +176,18 @@ def spring_jacobian_times(lh: Any, a: Any, c: Any, d: Any):
     return c * d + ((a - c) * wp.dot(lh, d)) * lh
 
 
+# Slot k of a CSR spring adjacency at particle i (xi, vi: its state): the other end j and J_s = (lh, a, c) of
+# spring_jacobian, the spring's (ks, kd, r) those of its class cls[k]
+@wp.func
+def csr_spring_jacobian(other: wp.array(dtype=wp.int32), cls: wp.array(dtype=wp.int32), ks: wp.array(dtype=Any),
+                        kd: wp.array(dtype=Any), rest: wp.array(dtype=Any), k: int, i: int, x: wp.array(dtype=Any),
+                        v: wp.array(dtype=Any), xi: Any, vi: Any, kx: Any, kv: Any):
+    j = other[k]
+    s = cls[k]
+    lh, a, c = spring_jacobian(i, j, xi - x[j], vi, v, ks[s], kd[s], rest[s], kx, kv)
+    return j, lh, a, c
+
+
 # Jacobian product term: sum over the springs at i of J_s (p_i - p_j)
 @wp.func
 def spring_jacobian_product(
@@ -199,9 +211,7 @@ def spring_jacobian_product(
 ):
     acc = type(xi)()
     for k in range(offsets[i], offsets[i + 1]):
-        j = other[k]
-        s = cls[k]
-        lh, a, c = spring_jacobian(i, j, xi - x[j], vi, v, ks[s], kd[s], rest[s], kx, kv)
+        j, lh, a, c = csr_spring_jacobian(other, cls, ks, kd, rest, k, i, x, v, xi, vi, kx, kv)
         acc = acc + spring_jacobian_times(lh, a, c, pi - p[j])
     return acc
 
@@ -227,9 +237,7 @@ def spring_jacobian_diagonal(
 ):
     acc = wp.diag(type(xi)())
     for k in range(offsets[i], offsets[i + 1]):
-        j = other[k]
-        s = cls[k]
-        lh, a, c = spring_jacobian(i, j, xi - x[j], vi, v, ks[s], kd[s], rest[s], kx, kv)
+        _j, lh, a, c = csr_spring_jacobian(other, cls, ks, kd, rest, k, i, x, v, xi, vi, kx, kv)
         acc = acc + spring_jacobian_matrix(lh, a, c)
     return acc
 

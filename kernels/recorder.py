@@ -56,16 +56,18 @@ def vertex_normals(
     normals_out[i] = n
 
 
-# eps = (|l| - r) / r of a spring of length |l| and rest length r (0 for a zero rest length)
+# eps = (|l| - r) / r of a spring l = x_a - x_b (its length |l| in float32) of rest length r (0 for a zero
+# rest length)
 @wp.func
-def strain_of(length: wp.float32, r: wp.float32):
+def strain_of(l: Any, r: wp.float32):
+    length = wp.float32(wp.length(l))
     eps = wp.float32(0.0)
     if r > 0.0:
         eps = (length - r) / r
     return eps
 
 
-# eps_s = strain_of(|x_a - x_b|, r_s)
+# eps_s = strain_of(x_a - x_b, r_s)
 @wp.kernel
 def spring_strain(
     # Model:
@@ -78,7 +80,7 @@ def spring_strain(
 ):
     s = wp.tid()
     e = ends[s]
-    strain_out[s] = strain_of(wp.float32(wp.length(x[e[0]] - x[e[1]])), rest[s])
+    strain_out[s] = strain_of(x[e[0]] - x[e[1]], rest[s])
 
 
 # |v_i|
@@ -93,7 +95,7 @@ def particle_speed(
     speed_out[i] = wp.float32(wp.length(v[i]))
 
 
-# m_i = mean and M_i = max |eps_s| over the springs s at particle i (CSR), eps_s = strain_of(|x_i - x_j|, r_s);
+# m_i = mean and M_i = max |eps_s| over the springs s at particle i (CSR), eps_s = strain_of(x_i - x_j, r_s);
 # 0 for a particle without springs (the same eps_s at both ends: x_j - x_i = -(x_i - x_j) exactly)
 @wp.kernel
 def incident_strain(
@@ -119,7 +121,7 @@ def incident_strain(
         j = e[0]
         if j == i:
             j = e[1]
-        eps = strain_of(wp.float32(wp.length(x[i] - x[j])), rest[s])
+        eps = strain_of(x[i] - x[j], rest[s])
         total += eps
         largest = wp.max(largest, wp.abs(eps))
     if end > start:

@@ -41,6 +41,15 @@ def world_thread(g: int, size: int):
     return w, g - w * size
 
 
+# cond = 1 if world w's solve runs (its thread t = 0; no world clears it: any world keeps the loop going)
+@wp.func
+def world_goes_on(t: int, w: int, flags: wp.array2d(dtype=wp.int32), cond: wp.array(dtype=wp.int32)):
+    if t == 0:
+        if flags[w, DONE] == RUNNING:
+            cond[0] = 1
+    return 0
+
+
 def make_batch_implicit_kernels(ev, jac, pcg):
     """The batched implicit Euler step's kernels for one batched evaluation ``ev``
     (kernels/batch.py), batched Jacobian composition ``jac`` (``compose_jacobians(..., world=True)``)
@@ -147,9 +156,7 @@ def make_batch_implicit_kernels(ev, jac, pcg):
         if flag[w, 0] != NO_BLOWUP:
             return
         start_solve(t, tol, rz_part[w], rr_part[w], scal[w], flags[w])
-        if t == 0:
-            if flags[w, DONE] == RUNNING:
-                cond[0] = 1
+        world_goes_on(t, w, flags, cond)
 
     # world w: q = M p - h df/dv p - h^2 df/dx p (nailed rows: 0);  partial sums of p . q
     # (the solo implicit_product)
@@ -245,9 +252,7 @@ def make_batch_implicit_kernels(ev, jac, pcg):
         if flags[w, DONE] != RUNNING:
             return
         beta_step(t, max_iter, rz_part[w], rr_part[w], scal[w], flags[w])
-        if t == 0:
-            if flags[w, DONE] == RUNNING:
-                cond[0] = 1
+        world_goes_on(t, w, flags, cond)
 
     # world w's direction_at (dv += alpha p;  p = z + beta p)
     @factory_kernel()

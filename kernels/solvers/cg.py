@@ -296,6 +296,13 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
             p_out[i] = z[i] + scal[BETA] * p
         return 0
 
+    # cond = 1 while the solve runs, else 0   (thread 0: the graph loop's condition)
+    @wp.func
+    def loop_condition(t: int, flags: wp.array(dtype=wp.int32), cond: wp.array(dtype=wp.int32)):
+        if t == 0:
+            cond[0] = int(flags[DONE] == RUNNING)
+        return 0
+
     # start_solve;  nothing after a blow-up
     @factory_kernel()
     def start(
@@ -314,8 +321,7 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
                 cond[0] = 0
             return
         start_solve(t, tol, rz_part, rr_part, scal, flags)
-        if t == 0:
-            cond[0] = int(flags[DONE] == RUNNING)
+        loop_condition(t, flags, cond)
 
     # alpha_step (the loop stops where it stops the solve)
     @factory_kernel()
@@ -365,8 +371,7 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
         if flags[DONE] != RUNNING:
             return
         beta_step(t, max_iter, rz_part, rr_part, scal, flags)
-        if t == 0:
-            cond[0] = int(flags[DONE] == RUNNING)
+        loop_condition(t, flags, cond)
 
     # direction_at
     @factory_kernel()

@@ -241,21 +241,6 @@ def slot_rest(rest: wp.array(dtype=Any), c: int, a: int):
     return rest[a]
 
 
-# The force on i of a spring of class c in slot k + u to j (x_j, v_j loaded), r = rest[c]
-@wp.func
-def ell_force_share(i: int, j: int, c: int, k: int, u: int, n: int, xi: Any, vi: Any, xj: Any, vj: Any,
-                    ks: wp.array(dtype=Any), kd: wp.array(dtype=Any), rest: wp.array(dtype=Any)):
-    return spring_force(i, j, xi - xj, vi - vj, ks[c], kd[c], rest[c])
-
-
-# The force on i of a spring of class c in slot k + u to j (x_j, v_j loaded), r = rest[(k + u) n + i] (its
-# slot's)
-@wp.func
-def ell_rest_force_share(i: int, j: int, c: int, k: int, u: int, n: int, xi: Any, vi: Any, xj: Any, vj: Any,
-                         ks: wp.array(dtype=Any), kd: wp.array(dtype=Any), rest: wp.array(dtype=Any)):
-    return spring_force(i, j, xi - xj, vi - vj, ks[c], kd[c], rest[(k + u) * n + i])
-
-
 # J_s (p_i - p_j) of a spring of class c in slot k + u to j, r = rest[c] (x_j, p_j loaded first)
 @wp.func
 def ell_product_share(i: int, j: int, c: int, k: int, u: int, n: int, xi: Any, vi: Any, pi: Any,
@@ -277,12 +262,19 @@ def ell_rest_product_share(i: int, j: int, c: int, k: int, u: int, n: int, xi: A
     return spring_jacobian_times(lh, sa, sc, pi - p[j])
 
 
-def _ell_walks(rest_at, force_share, product_share, suffix: str):
+def _ell_walks(rest_at, product_share, suffix: str):
     """The four GPU walks over the ELL slots (force; Jacobian product, diagonal, both), named
     ``..._ell{suffix}``: the slot loops written once, a spring's rest length given by ``rest_at(rest,
-    c, a)`` (:func:`class_rest` or :func:`slot_rest`) and, in the walks a group of slots at a time,
-    by the shares ``force_share`` and ``product_share`` (``ell_[rest_]..._share``: each walk's loads
-    in the order its measured code has them)."""
+    c, a)`` (:func:`class_rest` or :func:`slot_rest`) and, in the Jacobian product a group of slots at a
+    time, by the share ``product_share`` (``ell_[rest_]product_share``: its loads in the order its
+    measured code has them)."""
+
+    # The force on i of a spring of class c in slot a = (k + u) n + i to j (x_j, v_j loaded), r = rest_at(rest,
+    # c, a)
+    @wp.func(name=f"ell_force_share{suffix}")
+    def force_share(i: int, j: int, c: int, k: int, u: int, n: int, xi: Any, vi: Any, xj: Any, vj: Any,
+                    ks: wp.array(dtype=Any), kd: wp.array(dtype=Any), rest: wp.array(dtype=Any)):
+        return spring_force(i, j, xi - xj, vi - vj, ks[c], kd[c], rest_at(rest, c, (k + u) * n + i))
 
     # J_s = c I + (a - c) lh lh^T of a spring of class c in slot a to j (x_j loaded)
     @wp.func(name=f"ell_diagonal_share{suffix}")
@@ -429,7 +421,7 @@ def _ell_walks(rest_at, force_share, product_share, suffix: str):
 
 #: The walks of a spring set whose classes hold (ks, kd, r): f_i, J_s p, diag J_s, both.
 (spring_gather_ell, spring_jacobian_product_ell, spring_jacobian_diagonal_ell,
- spring_jacobian_product_diagonal_ell) = _ell_walks(class_rest, ell_force_share, ell_product_share, "")
+ spring_jacobian_product_diagonal_ell) = _ell_walks(class_rest, ell_product_share, "")
 
 
 # --- a GPU: the ELL walks of spring sets with many rest lengths -----------------------------------
@@ -441,5 +433,4 @@ def _ell_walks(rest_at, force_share, product_share, suffix: str):
 
 #: The walks of a spring set with its rest lengths per slot (the ``rest`` argument: slot_rest).
 (spring_gather_ell_rest, spring_jacobian_product_ell_rest, spring_jacobian_diagonal_ell_rest,
- spring_jacobian_product_diagonal_ell_rest) = _ell_walks(slot_rest, ell_rest_force_share, ell_rest_product_share,
-                                                        "_rest")
+ spring_jacobian_product_diagonal_ell_rest) = _ell_walks(slot_rest, ell_rest_product_share, "_rest")

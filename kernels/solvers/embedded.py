@@ -69,8 +69,17 @@ def rk45_error(
     w_out[i] = q * q
 
 
-# w_i = (|err5_i / sc_i|^2, |err3_i / sc_i|^2)  with err_i = sum_j e_j k_j,i (zero e_j, j > 0, left out) and
-# sc_i = atol + rtol max(|y0_i|, |y1_i|)   (DOP853's; componentwise quotients of 3-vectors, |.|^2 sums the three)
+# (|err5 / sc|^2, |err3 / sc|^2) with sc = atol + rtol max(|y0|, |y1|): DOP853's error terms of a state
+# 3-vector y0 -> y1 whose error sums are err5, err3 (componentwise quotients, |.|^2 sums the three)
+@wp.func
+def dop853_terms(e5: Any, e3: Any, y0: Any, y1: Any, atol: Any, rtol: Any):
+    sc = rtol * wp.max(wp.abs(y0), wp.abs(y1)) + type(y0)(atol, atol, atol)
+    q5 = wp.cw_div(e5, sc)
+    q3 = wp.cw_div(e3, sc)
+    return wp.vector(wp.dot(q5, q5), wp.dot(q3, q3))
+
+
+# w_i = dop853_terms(err5_i, err3_i, y0_i, y1_i)  with err_i = sum_j e_j k_j,i (zero e_j, j > 0, left out)
 @wp.kernel
 def dop853_error(
     # Model:
@@ -92,10 +101,7 @@ def dop853_error(
             e5 = e5 + e[0, j] * k[j, i]
         if e[1, j] != type(atol)(0.0):
             e3 = e3 + e[1, j] * k[j, i]
-    sc = rtol * wp.max(wp.abs(y0[i]), wp.abs(y1[i])) + type(y0[i])(atol, atol, atol)
-    q5 = wp.cw_div(e5, sc)
-    q3 = wp.cw_div(e3, sc)
-    w_out[i] = wp.vector(wp.dot(q5, q5), wp.dot(q3, q3))
+    w_out[i] = dop853_terms(e5, e3, y0[i], y1[i], atol, rtol)
 
 
 # --- the fast path: one launch per stage, evaluation and combination together ---------------------------
@@ -205,17 +211,13 @@ def fused_error_terms(vec3, scalar, rows: tuple, e5: tuple, e3: tuple):
     if made is not None:
         return made
     error_sums = generated_sums(vec3, scalar, rows, e5, e3)[1]
-    vec2 = wp.vec2d if scalar is wp.float64 else wp.vec2f
 
-    # (|err5 / sc|^2, |err3 / sc|^2) of state vector m, as dop853_error
+    # dop853_terms of state vector m, as dop853_error
     @wp.func
     def error_terms(e: wp.array2d(dtype=scalar), k: wp.array2d(dtype=vec3), r0: int, m: int, y0: vec3, y1: vec3,
                     atol: scalar, rtol: scalar):
         e5, e3 = error_sums(e, k, r0, m)
-        sc = rtol * wp.max(wp.abs(y0), wp.abs(y1)) + vec3(atol, atol, atol)
-        q5 = wp.cw_div(e5, sc)
-        q3 = wp.cw_div(e3, sc)
-        return vec2(wp.dot(q5, q5), wp.dot(q3, q3))
+        return dop853_terms(e5, e3, y0, y1, atol, rtol)
 
     _generated[key] = error_terms
     return error_terms

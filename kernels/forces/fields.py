@@ -31,6 +31,13 @@ def wind_term(
     return coeff[0] * (wind[0] - vi)
 
 
+# The attractor's offset d = c - x of a point x and its softened squared distance |d|^2 + eps^2
+@wp.func
+def softened_offset(center: wp.array(dtype=Any), softening: wp.array(dtype=Any), x: Any):
+    d = center[0] - x
+    return d, wp.dot(d, d) + softening[0] * softening[0]
+
+
 # Point attractor: f_i = s (c - x_i) / (|c - x_i|^2 + eps^2)^(3/2)   (softened inverse square)
 @wp.func
 def attractor_term(
@@ -47,8 +54,7 @@ def attractor_term(
     m: Any,
     t: Any,
 ):
-    d = center[0] - xi
-    r2 = wp.dot(d, d) + softening[0] * softening[0]
+    d, r2 = softened_offset(center, softening, xi)
     return strength[0] * d / (r2 * wp.sqrt(r2))
 
 
@@ -89,8 +95,8 @@ def attractor_energy(
     e_out: wp.array(dtype=Any),
 ):
     i = wp.tid()
-    d = center[0] - x[i]
-    e_out[i] = -free[i] * strength[0] / wp.sqrt(wp.dot(d, d) + softening[0] * softening[0])
+    _d, r2 = softened_offset(center, softening, x[i])
+    e_out[i] = -free[i] * strength[0] / wp.sqrt(r2)
 
 
 def make_field_term(fn, cast_to=None):

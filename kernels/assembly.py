@@ -15,6 +15,13 @@ from .forces.springs import csr_spring_jacobian, spring_jacobian_matrix
 wp.set_module_options({"enable_backward": False})
 
 
+# A_ik = 0 for every block k of row i
+@wp.func
+def clear_row(offsets: wp.array(dtype=wp.int32), i: int, values: wp.array(dtype=Any)):
+    for k in range(offsets[i], offsets[i + 1]):
+        values[k] = type(values[k])()
+
+
 # A_ii = kd D_i + km m_i I   (D_i: the forces' diagonal blocks of kx df/dx + kv df/dv); row i's other
 # blocks = 0 (the forces' off-diagonal kernels add to them next)
 @wp.kernel
@@ -30,8 +37,7 @@ def assemble_rows(
     values: wp.array(dtype=Any),
 ):
     i = wp.tid()
-    for k in range(offsets[i], offsets[i + 1]):
-        values[k] = type(d[i])()
+    clear_row(offsets, i, values)
     m = km * mass[i]
     values[diagonal[i]] = d[i] + wp.diag(wp.vector(m, m, m))
 
@@ -86,8 +92,7 @@ def filter_rows(
         t = (a[0, 0] + a[1, 1] + a[2, 2]) / type(zero)(3.0)
         if not (t > zero):
             t = type(zero)(1.0)
-        for k in range(offsets[i], offsets[i + 1]):
-            values[k] = type(a)()
+        clear_row(offsets, i, values)
         values[dk] = wp.diag(wp.vector(t, t, t))
         return
     for k in range(offsets[i], offsets[i + 1]):

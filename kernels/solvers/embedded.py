@@ -237,7 +237,7 @@ def stage_tail(vec3, scalar, method: Method):
         return made
     last = method.last
     if method.pattern is not None:
-        vec2 = wp.vec2d if scalar is wp.float64 else wp.vec2f
+        vec2 = stage_types(scalar, method)[1]
         combination = generated_sums(vec3, scalar, *method.pattern)[0]
         error_terms = fused_error_terms(vec3, scalar, *method.pattern)
 

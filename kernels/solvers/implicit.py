@@ -42,33 +42,21 @@ def step_acceleration(contact_share: Any, dv: Any, h: Any):
 # --- reference kernels (the Witkin path) -----------------------------------------------------------
 
 
-# b_i = h m_i a_i   (a = f/m from deriv_eval; the Jacobian product then adds h^2 df/dx v0)
-@wp.kernel
-def scaled_momentum(
-    # Model:
-    mass: wp.array(dtype=Any),
-    # State in:
-    a: wp.array(dtype=Any),
-    h: Any,
-    # out:
-    b_out: wp.array(dtype=Any),
-):
-    i = wp.tid()
-    b_out[i] = h * (mass[i] * a[i])
-
-
-# q_i = m_i p_i   (the mass term of the system matrix; the Jacobian product then adds the rest)
+# q_i = h (m_i p_i): with h = 1 the mass term of the system matrix, M p (1 (m p) = m p exactly; the
+# Jacobian product then adds the rest); with p = a = f/m and h the step, the right-hand side's h M a (the
+# Jacobian product then adds h^2 df/dx v0)
 @wp.kernel
 def mass_product(
     # Model:
     mass: wp.array(dtype=Any),
     # State in:
     p: wp.array(dtype=Any),
+    h: Any,
     # out:
     q_out: wp.array(dtype=Any),
 ):
     i = wp.tid()
-    q_out[i] = mass[i] * p[i]
+    q_out[i] = h * (mass[i] * p[i])
 
 
 # P_i = block_jacobi_at(m_i, free_i, D_i)

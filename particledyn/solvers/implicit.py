@@ -206,7 +206,7 @@ class ImplicitEuler(Solver):
         x, v = system.views(y)
         _, a = system.views(system.deriv_eval(y, system.time))   # f0 / m at the start of the step
         # right-hand side b = h M a + h^2 df/dx v0
-        typed_launch(kernels.scaled_momentum, dim=n, inputs=[system.mass, a, system.scalar(h)], outputs=[pcg.b],
+        typed_launch(kernels.mass_product, dim=n, inputs=[system.mass, a, system.scalar(h)], outputs=[pcg.b],
                   device=dev)
         system.jacobian_product(y, v, h * h, 0.0, pcg.b)
         self.solve(system, y, h, multigrid)
@@ -236,7 +236,8 @@ class ImplicitEuler(Solver):
                       device=dev)
 
             def product():  # q = S A p = S (M p - h df/dv p - h^2 df/dx p), and the partial sums of p . q
-                typed_launch(kernels.mass_product, dim=n, inputs=[system.mass, pcg.p], outputs=[pcg.q], device=dev)
+                typed_launch(kernels.mass_product, dim=n, inputs=[system.mass, pcg.p, system.scalar(1.0)], outputs=[pcg.q],
+                             device=dev)
                 system.jacobian_product(y, pcg.p, -h * h, -h, pcg.q)
                 pcg.dot_launch()
 

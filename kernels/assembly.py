@@ -9,10 +9,17 @@ from typing import Any
 
 import warp as wp
 
-from .forces.springs import spring_jacobian, spring_jacobian_matrix
+from .forces.springs import csr_spring_jacobian, spring_jacobian_matrix
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
+
+
+# A_ik = 0 for every block k of row i
+@wp.func
+def clear_row(offsets: wp.array(dtype=wp.int32), i: int, values: wp.array(dtype=Any)):
+    for k in range(offsets[i], offsets[i + 1]):
+        values[k] = type(values[k])()
 
 
 # A_ii = kd D_i + km m_i I   (D_i: the forces' diagonal blocks of kx df/dx + kv df/dv); row i's other
@@ -30,8 +37,7 @@ def assemble_rows(
     values: wp.array(dtype=Any),
 ):
     i = wp.tid()
-    for k in range(offsets[i], offsets[i + 1]):
-        values[k] = type(d[i])()
+    clear_row(offsets, i, values)
     m = km * mass[i]
     values[diagonal[i]] = d[i] + wp.diag(wp.vector(m, m, m))
 
@@ -60,9 +66,7 @@ def spring_offdiagonal_rows(
     xi = x[i]
     vi = v[i]
     for k in range(offsets[i], offsets[i + 1]):
-        j = other[k]
-        s = cls[k]
-        lh, a, c = spring_jacobian(i, j, xi - x[j], vi, v, ks[s], kd[s], rest[s], kx, kv)
+        _j, lh, a, c = csr_spring_jacobian(other, cls, ks, kd, rest, k, i, x, v, xi, vi, kx, kv)
         b = block[k]
         values[b] = values[b] - spring_jacobian_matrix(lh, a, c)
 
@@ -88,8 +92,7 @@ def filter_rows(
         t = (a[0, 0] + a[1, 1] + a[2, 2]) / type(zero)(3.0)
         if not (t > zero):
             t = type(zero)(1.0)
-        for k in range(offsets[i], offsets[i + 1]):
-            values[k] = type(a)()
+        clear_row(offsets, i, values)
         values[dk] = wp.diag(wp.vector(t, t, t))
         return
     for k in range(offsets[i], offsets[i + 1]):

@@ -41,6 +41,15 @@ def world_thread(g: int, size: int):
     return w, g - w * size
 
 
+# cond = 1 if world w's solve runs (its thread t = 0; no world clears it: any world keeps the loop going)
+@wp.func
+def world_goes_on(t: int, w: int, flags: wp.array2d(dtype=wp.int32), cond: wp.array(dtype=wp.int32)):
+    if t == 0:
+        if flags[w, DONE] == RUNNING:
+            cond[0] = 1
+    return 0
+
+
 def make_batch_implicit_kernels(ev, jac, pcg):
     """The batched implicit Euler step's kernels for one batched evaluation ``ev``
     (kernels/batch.py), batched Jacobian composition ``jac`` (``compose_jacobians(..., world=True)``)
@@ -54,6 +63,7 @@ def make_batch_implicit_kernels(ev, jac, pcg):
     has_respond, step_value, mass_row = ev.has_respond, ev.step_value, ev.mass_row
     product_diagonal, product, jacobian_scatter = jac.product_diagonal, jac.product, jac.scatter
     partial_sum, filter_init, sym33 = pcg.partial_sum, pcg.filter_init, pcg.sym33
+    store_start, residual_sums = pcg.store_start, pcg.residual_sums
     start_solve, alpha_step, update_at, beta_step, direction_at = (pcg.start_solve, pcg.alpha_step, pcg.update_at,
                                                                    pcg.beta_step, pcg.direction_at)
     reduce_block = pcg.reduce_block
@@ -126,14 +136,8 @@ def make_batch_implicit_kernels(ev, jac, pcg):
             else:
                 discard(i, acc)
             pinv_out[w, i] = pinv
-            dv_out[w, i] = vec3()
-            r_out[w, i] = r
-            z_out[w, i] = z
-            p_out[w, i] = z
-            rz = wp.dot(r, z)
-            rr = wp.dot(r, r)
-        partial_sum(rz, g, rz_part)
-        partial_sum(rr, g, rr_part)
+            rz, rr = store_start(i, r, z, dv_out[w], r_out[w], z_out[w], p_out[w])
+        residual_sums(rz, rr, g, rz_part, rr_part)
 
     # world w's start_solve (a frozen world's solve is left as it ended);  cond = 1 while it runs
     @factory_kernel()
@@ -152,9 +156,7 @@ def make_batch_implicit_kernels(ev, jac, pcg):
         if flag[w, 0] != NO_BLOWUP:
             return
         start_solve(t, tol, rz_part[w], rr_part[w], scal[w], flags[w])
-        if t == 0:
-            if flags[w, DONE] == RUNNING:
-                cond[0] = 1
+        world_goes_on(t, w, flags, cond)
 
     # world w: q = M p - h df/dv p - h^2 df/dx p (nailed rows: 0);  partial sums of p . q
     # (the solo implicit_product)
@@ -250,9 +252,7 @@ def make_batch_implicit_kernels(ev, jac, pcg):
         if flags[w, DONE] != RUNNING:
             return
         beta_step(t, max_iter, rz_part[w], rr_part[w], scal[w], flags[w])
-        if t == 0:
-            if flags[w, DONE] == RUNNING:
-                cond[0] = 1
+        world_goes_on(t, w, flags, cond)
 
     # world w's direction_at (dv += alpha p;  p = z + beta p)
     @factory_kernel()

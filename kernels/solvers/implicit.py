@@ -42,33 +42,21 @@ def step_acceleration(contact_share: Any, dv: Any, h: Any):
 # --- reference kernels (the Witkin path) -----------------------------------------------------------
 
 
-# b_i = h m_i a_i   (a = f/m from deriv_eval; the Jacobian product then adds h^2 df/dx v0)
-@wp.kernel
-def scaled_momentum(
-    # Model:
-    mass: wp.array(dtype=Any),
-    # State in:
-    a: wp.array(dtype=Any),
-    h: Any,
-    # out:
-    b_out: wp.array(dtype=Any),
-):
-    i = wp.tid()
-    b_out[i] = h * (mass[i] * a[i])
-
-
-# q_i = m_i p_i   (the mass term of the system matrix; the Jacobian product then adds the rest)
+# q_i = h (m_i p_i): with h = 1 the mass term of the system matrix, M p (1 (m p) = m p exactly; the
+# Jacobian product then adds the rest); with p = a = f/m and h the step, the right-hand side's h M a (the
+# Jacobian product then adds h^2 df/dx v0)
 @wp.kernel
 def mass_product(
     # Model:
     mass: wp.array(dtype=Any),
     # State in:
     p: wp.array(dtype=Any),
+    h: Any,
     # out:
     q_out: wp.array(dtype=Any),
 ):
     i = wp.tid()
-    q_out[i] = mass[i] * p[i]
+    q_out[i] = h * (mass[i] * p[i])
 
 
 # P_i = block_jacobi_at(m_i, free_i, D_i)
@@ -100,19 +88,7 @@ def response_acceleration(
     a0_out[i] = step_acceleration(a0_out[i] - a[i], dv[i], h)
 
 
-# v1 = v0 + dv;  x1 = x0 + h v1   (nailed particles: dv = 0, v0 = 0)
-@wp.kernel
-def implicit_update(
-    dv: wp.array(dtype=Any),
-    h: Any,
-    # out:
-    x_out: wp.array(dtype=Any),
-    v_out: wp.array(dtype=Any),
-):
-    i = wp.tid()
-    v1 = v_out[i] + dv[i]
-    v_out[i] = v1
-    x_out[i] = x_out[i] + h * v1
+# (the update v1 = v0 + dv, x1 = x0 + h v1: symplectic.kick_drift with kv = 1)
 
 
 # --- fused kernels (the fast path): factories over the scene's Evaluation (kernels/fused.py), its
@@ -323,9 +299,6 @@ def make_implicit_finish(ev):
         if wp.static(has_respond):
             x1, v1 = respond(F, i, xi, vi, step_acceleration(a0[i], dv[i], h), x1, v1, free[i], h,
                              scalar(clock_in[0]))
-        if fused.blew_up(x1, v1, limit):
-            fused.raise_flag(flag, int(clock_in[1]), i)
-        x_out[i] = x1
-        v_out[i] = v1
+        fused.store_checked(i, x1, v1, limit, clock_in, flag, x_out, v_out)
 
     return implicit_finish

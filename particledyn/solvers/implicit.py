@@ -14,6 +14,7 @@ from ..fused import generate, term_fields
 from ..kernels.solvers import cg as cg_kernels
 from ..kernels.modules import made_once
 from ..kernels.solvers import implicit as kernels
+from ..kernels.solvers.symplectic import kick_drift
 from ..kernels.watchdog import NO_BLOWUP
 from ..kernels.modules import typed_launch
 from .base import FusedStep, Solver
@@ -205,7 +206,7 @@ class ImplicitEuler(Solver):
         x, v = system.views(y)
         _, a = system.views(system.deriv_eval(y, system.time))   # f0 / m at the start of the step
         # right-hand side b = h M a + h^2 df/dx v0
-        typed_launch(kernels.scaled_momentum, dim=n, inputs=[system.mass, a, system.scalar(h)], outputs=[pcg.b],
+        typed_launch(kernels.mass_product, dim=n, inputs=[system.mass, a, system.scalar(h)], outputs=[pcg.b],
                   device=dev)
         system.jacobian_product(y, v, h * h, 0.0, pcg.b)
         self.solve(system, y, h, multigrid)
@@ -213,7 +214,9 @@ class ImplicitEuler(Solver):
         if start is not None:  # the colliders respond from the acceleration this step applied
             typed_launch(kernels.response_acceleration, dim=n, inputs=[a, pcg.dv, system.scalar(h)], outputs=[start[2]],
                       device=dev)
-        typed_launch(kernels.implicit_update, dim=n, inputs=[pcg.dv, system.scalar(h)], outputs=[x, v], device=dev)
+        # v1 = v0 + dv;  x1 = x0 + h v1   (nailed particles: dv = 0, v0 = 0)
+        typed_launch(kick_drift, dim=n, inputs=[pcg.dv, system.scalar(1.0), system.scalar(h)], outputs=[x, v],
+                     device=dev)
         system.set_state(y)
 
     def solve(self, system, y: wp.array, h: float, multigrid: bool) -> None:
@@ -233,7 +236,8 @@ class ImplicitEuler(Solver):
                       device=dev)
 
             def product():  # q = S A p = S (M p - h df/dv p - h^2 df/dx p), and the partial sums of p . q
-                typed_launch(kernels.mass_product, dim=n, inputs=[system.mass, pcg.p], outputs=[pcg.q], device=dev)
+                typed_launch(kernels.mass_product, dim=n, inputs=[system.mass, pcg.p, system.scalar(1.0)], outputs=[pcg.q],
+                             device=dev)
                 system.jacobian_product(y, pcg.p, -h * h, -h, pcg.q)
                 pcg.dot_launch()
 

@@ -11,8 +11,8 @@ from particledyn.cli import main
 from particledyn.system import ParticleSystem
 
 SOLVE = re.compile(r"^linear solve     CG preconditioned by (multigrid|block Jacobi) \(([^)]*)\): (\S+) iterations a "
-                   r"step on average over ([\d,]+) steps \(([\d,]+) in all, (\d+) in the last step(?:; predicted about "
-                   r"(\d+))?\)$", re.M)
+                   r"step on average, ([\d,]+) at most over ([\d,]+) steps \(([\d,]+) in all, (\d+) in the last step"
+                   r"(?:; predicted about (\d+))?\)$", re.M)
 
 
 def _line(out: str, key: str) -> str:
@@ -69,14 +69,15 @@ def test_the_linear_solve_line_holds_the_runs_iterations(monkeypatch, capsys, so
     assert m.group(1) == ran
     assert m.group(2) == (f"--preconditioner {preconditioner}" if preconditioner else "auto: multigrid where it pays")
     total = used.total_iterations
-    assert total > 0 and int(m.group(5).replace(",", "")) == total and int(m.group(4)) == 4
+    assert total > 0 and int(m.group(6).replace(",", "")) == total and int(m.group(5)) == 4
     assert float(m.group(3)) == pytest.approx(total / 4, rel=5e-3)
-    assert int(m.group(6)) == used.last_iterations
+    assert int(m.group(7)) == used.last_iterations
+    assert int(m.group(4)) == used.most_iterations
     # the chooser's prediction for this solver and dt
     scene = scenes.get_scene("hanging-cloth")
     system = scene.builder(6).build(device="cpu")
     predicted = scenes.choose(scene, system, type(used)(preconditioner=used.preconditioner), steps=4).iterations
-    assert int(m.group(7)) == round(predicted)
+    assert int(m.group(8)) == round(predicted)
 
 
 def test_a_scene_files_choice_is_named_as_the_files(monkeypatch, capsys, tmp_path):

@@ -252,6 +252,7 @@ def make_implicit_finish(ev):
     respond, has_respond = ev.respond, ev.has_respond
 
     # v1 = v0 + dv;  x1 = x0 + h v1;  collisions (from the step's own acceleration);  watchdog;  iterations
+    # (total_iterations: [0] the sum over the steps, [1] the most in one step)
     @factory_kernel()
     def implicit_finish(
         # Model:
@@ -281,7 +282,10 @@ def make_implicit_finish(ev):
             return
         converged = flags[DONE] == CONVERGED
         if i == 0:
-            total_iterations[0] = total_iterations[0] + wp.int64(flags[ITER])
+            step_iterations = wp.int64(flags[ITER])
+            total_iterations[0] = total_iterations[0] + step_iterations
+            if step_iterations > total_iterations[1]:  # the most in one step
+                total_iterations[1] = step_iterations
             if converged:
                 fused.advance_clock(clock_in, dt, clock_out)
             else:  # the step is not taken: the host finds the flag and raises ConvergenceError

@@ -82,8 +82,8 @@ def choice_line(scene, system, solver, dt: float, steps: int, args, reason: str 
 
 def solve_line(system, solver, dt: float, steps: int, predicted: float | None) -> str | None:
     """The summary's ``linear solve`` line for an implicit solver (one with ``total_iterations``): the
-    preconditioner it ran and the CG iterations a step measured in the run (and the chooser's
-    prediction); None for the other solvers."""
+    preconditioner it ran and the CG iterations a step measured in the run, on average and at most
+    (and the chooser's prediction); None for the other solvers."""
     total = getattr(solver, "total_iterations", None)
     if total is None or steps < 1:
         return None
@@ -95,8 +95,10 @@ def solve_line(system, solver, dt: float, steps: int, predicted: float | None) -
     how = f" (--preconditioner {asked})" if asked != "auto" else " (auto: multigrid where it pays)"
     mean = total / steps
     last = solver.last_iterations
+    most = getattr(solver, "most_iterations", None)
+    at_most = f", {most:,} at most" if most is not None else ""
     expect = f"; predicted about {predicted:.0f}" if predicted is not None else ""
-    return (f"CG preconditioned by {used}{how}: {mean:.3g} iterations a step on average over "
+    return (f"CG preconditioned by {used}{how}: {mean:.3g} iterations a step on average{at_most} over "
             f"{steps:,} steps ({total:,} in all, {last} in the last step{expect})")
 
 

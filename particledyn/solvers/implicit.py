@@ -94,6 +94,7 @@ class ImplicitEuler(Solver):
         last_iterations: CG iterations of the last step (fast path: read from the device on access).
         last_residual: Relative residual reached in the last step.
         total_iterations: CG iterations of all steps so far, on either path.
+        most_iterations: The most CG iterations of one step so far, on either path.
     """
 
     name = "implicit-euler"
@@ -134,6 +135,7 @@ class ImplicitEuler(Solver):
         self._last_iterations = 0
         self._last_residual = 0.0
         self._total_iterations = 0
+        self._most_iterations = 0
         self._last_fused = None   # the fused step that ran last (its counts are on the device)
         self._unread = {}         # fused steps whose device counts are not folded in yet
         self._work = None
@@ -159,6 +161,11 @@ class ImplicitEuler(Solver):
         return self._total_iterations
 
     @property
+    def most_iterations(self) -> int:
+        self._read_device()
+        return self._most_iterations
+
+    @property
     def multigrid_setup_seconds(self) -> float | None:
         """Wall time of the last multigrid hierarchy's set-up [s] (the host's aggregation and the
         device's first refresh: part of the first step's time), None where no hierarchy was built."""
@@ -167,8 +174,9 @@ class ImplicitEuler(Solver):
     def _read_device(self) -> None:
         unread, self._unread = self._unread, {}
         for fused in unread.values():
-            total, iterations, residual = fused.counts()
+            total, iterations, residual, most = fused.counts()
             self._total_iterations += total - fused.counted
+            self._most_iterations = max(self._most_iterations, most)
             fused.counted = total
             if fused is self._last_fused:
                 self._last_iterations, self._last_residual = iterations, residual
@@ -249,6 +257,7 @@ class ImplicitEuler(Solver):
         self._last_fused = None
         self._last_iterations, self._last_residual = iterations, residual
         self._total_iterations += iterations
+        self._most_iterations = max(self._most_iterations, iterations)
         if status != cg_kernels.CONVERGED:
             raise self.convergence_error(system, pcg, status, iterations, residual)
 
@@ -398,7 +407,7 @@ class _FusedImplicitEuler(FusedStep):
         self.finish = _cached(kernels.make_implicit_finish, ev)
         self.scatter = _cached(kernels.make_jacobian_scatter, ev, jac) if jac.scatter_count else None
         self.a0 = wp.zeros(n if ev.has_respond else 1, dtype=p.vec3, device=dev)
-        self.total = wp.zeros(1, dtype=wp.int64, device=dev)
+        self.total = wp.zeros(2, dtype=wp.int64, device=dev)  # iterations: the sum over the steps, the most in one
         self.counted = 0
         self.capturable = conditional_graphs(dev)
         self._start = self.pcg.start_launch(stepper.flag)
@@ -435,10 +444,12 @@ class _FusedImplicitEuler(FusedStep):
         """Called by the stepper after each run: the iteration counts are read when asked for."""
         self.solver._ran_fused(self)
 
-    def counts(self) -> tuple[int, int, float]:
-        """(total iterations, last step's iterations, last step's relative residual), from the device."""
+    def counts(self) -> tuple[int, int, float, int]:
+        """(total iterations, last step's iterations, last step's relative residual, the most iterations of
+        one step), from the device."""
         _, iterations, residual = self.pcg.result()
-        return int(self.total.numpy()[0]), iterations, residual
+        total = self.total.numpy()
+        return int(total[0]), iterations, residual, int(total[1])
 
     def failure(self) -> ConvergenceError | None:
         """Called by the stepper when its watchdog flag was raised, with the system restored to the last

@@ -24,8 +24,9 @@
 # in float64 (the default), with a warp a coarse row, and with float32 products (the stall); neither
 # in the default set), run1024 (the main job at
 # 1024 x 1024), run2048 (the main job at 2048 x 2048, 1 s), stiffframe (implicit Euler at one step a
-# frame, 1/60 s: every step's CG iterations over the first 1 s, 256-2048, then 1024 again with one
-# finest-level sweep, the setting before sweeps="auto"), stiffscale (iterations and
+# frame, 1/60 s: every step's CG iterations over the first 1 s, 60 steps, mean / max, 256-2048, the
+# multigrid's defaults), stiffframejacobi (the same with the finest level's block-Jacobi sweeps of
+# before the Chebyshev smoother; not in the default set), stiffscale (iterations and
 # time a step against size, 64-2048, block Jacobi and multigrid, omega_max dt 200 and 1/60 s, the
 # hierarchy's set-up and memory), contact (each collider's cost, Newton's contact beside), contactab (the
 # colliders' cost at 1024 x 1024 before and after a change, in one call: none, sphere-grid, box, mesh and the draped
@@ -114,16 +115,17 @@ run_part() {
              --cases corners:matched,edge:newton --no-semi-implicit ;;
     stiffpeer1024) part stiffpeer1024 360 python3 benchmarks/stiff_peer.py --device cuda:0 --sizes 1024 \
              --cases corners:matched,edge:newton --no-semi-implicit --check-sizes 0 ;;
-    stiffframe) part stiffframe 300 bash -c 'python3 benchmarks/stiff_scale.py --device cuda:0 --motion --trace \
-             --sizes 256 512 1024 2048 --omega-dt --preconditioners multigrid --max-steps 60; python3 \
-             benchmarks/stiff_scale.py --device cuda:0 --motion --trace --sizes 1024 --omega-dt \
-             --preconditioners multigrid --max-steps 60 --mg sweeps=1' ;;
+    stiffframe) part stiffframe 240 python3 benchmarks/stiff_scale.py --device cuda:0 --motion --trace \
+             --sizes 256 512 1024 2048 --omega-dt --preconditioners multigrid --seconds 1 --max-steps 60 ;;
+    stiffframejacobi) part stiffframejacobi 240 python3 benchmarks/stiff_scale.py --device cuda:0 --motion --trace \
+             --sizes 256 512 1024 2048 --omega-dt --preconditioners multigrid --seconds 1 --max-steps 60 \
+             --mg smoother=jacobi ;;
     stiffscale) part stiffscale 420 python3 benchmarks/stiff_scale.py --device cuda:0 --sizes 64 128 256 512 1024 2048 \
              --omega-dt 200 --steps 5 --max-iter 1500 ;;
     run2048) part run2048 300 python3 -m particledyn run hanging-cloth --size 2048 --device cuda:0 --duration 1 ;;
     accuracyscale) for n in 256 1024; do part "accuracy$n" $(( n == 256 ? 130 : 215 )) python3 -m particledyn bench \
              accuracy --device cuda:0 --duration 1 --problems "hanging-cloth-$n" --out "$OUT/accuracy-$n" --force; done ;;
-    *) echo "== $1: no such part (peer, tests, alltests, bench, implicit, run64, batch, batchcuda, batchtune, batchpeer, stiff, stiffjacobi, stiffprofile, stiffmixed, stiffframe, stiffscale, run1024, run2048, contact, contactab, selfcontact, meshcontact, selfcontact1024, stiffpeer, stiffpeer1024, accuracyscale)" ;;
+    *) echo "== $1: no such part (peer, tests, alltests, bench, implicit, run64, batch, batchcuda, batchtune, batchpeer, stiff, stiffjacobi, stiffprofile, stiffmixed, stiffframe, stiffframejacobi, stiffscale, run1024, run2048, contact, contactab, selfcontact, meshcontact, selfcontact1024, stiffpeer, stiffpeer1024, accuracyscale)" ;;
   esac
 }
 parts=("$@")

@@ -74,7 +74,8 @@ def residual(
     r_out[i] = b[i] - row_product(offsets, columns, values, x, i, type(b[i])())
 
 
-# x_out_i = x_i + W_i (b_i - (A x)_i)   (W = w D^-1: one sweep of weighted block Jacobi)
+# x_out_i = x_i + c W_i (b_i - (A x)_i)   (W = w D^-1: one sweep of weighted block Jacobi; c: the
+# sweep's own factor, 1 but in a Chebyshev smoother)
 @wp.kernel
 def smooth(
     # Model:
@@ -85,23 +86,25 @@ def smooth(
     # State in:
     b: wp.array(dtype=Any),
     x: wp.array(dtype=Any),
+    c: Any,
     # out:
     x_out: wp.array(dtype=Any),
 ):
     i = wp.tid()
-    x_out[i] = x[i] + winv[i] * (b[i] - row_product(offsets, columns, values, x, i, type(b[i])()))
+    x_out[i] = x[i] + c * (winv[i] * (b[i] - row_product(offsets, columns, values, x, i, type(b[i])())))
 
 
-# x_i = W_i b_i   (the first sweep, from x = 0)
+# x_i = c W_i b_i   (the first sweep, from x = 0)
 @wp.kernel
 def smooth_from_zero(
     winv: wp.array(dtype=Any),
     b: wp.array(dtype=Any),
+    c: Any,
     # out:
     x_out: wp.array(dtype=Any),
 ):
     i = wp.tid()
-    x_out[i] = winv[i] * b[i]
+    x_out[i] = c * (winv[i] * b[i])
 
 
 # W_i = w A_ii^-1 (A_ii: row i's block in column i; 0 where the row has none or it is singular)
@@ -409,8 +412,8 @@ def make_fine_kernels(ev, jac):
     J, vec3, scalar, mat33, product = jac.struct, ev.vec3, ev.scalar, jac.mat33, jac.product
 
     def make(smoothing: bool):
-        # smoothing: y_out_i = S_i (y_i + W_i (b_i - (A y)_i)); else y_out_i = S_i (b_i - (A y)_i), the
-        # residual   (A y = M y + kx df/dx y + kv df/dv y, matrix-free)
+        # smoothing: y_out_i = S_i (y_i + c W_i (b_i - (A y)_i)); else y_out_i = S_i (b_i - (A y)_i), the
+        # residual   (A y = M y + kx df/dx y + kv df/dv y, matrix-free; c: the sweep's factor)
         def fine_level(
             # Model:
             mass: wp.array(dtype=scalar),
@@ -424,6 +427,7 @@ def make_fine_kernels(ev, jac):
             kv: scalar,
             b: wp.array(dtype=vec3),
             y: wp.array(dtype=vec3),
+            c: scalar,
             # out:
             y_out: wp.array(dtype=vec3),
         ):
@@ -433,7 +437,7 @@ def make_fine_kernels(ev, jac):
                 yi = y[i]
                 r = b[i] - product(jacobians, i, x, v, y, x[i], v[i], yi, kx, kv, mass[i] * yi)
                 if wp.static(smoothing):
-                    out = yi + winv[i] * r
+                    out = yi + c * (winv[i] * r)
                 else:
                     out = r
             y_out[i] = out

@@ -68,7 +68,8 @@ def residual(
         r_out[i] = b[i] - total
 
 
-# x_out_i = x_i + W_i (b_i - (A x)_i)   (one weighted block-Jacobi sweep; a block of threads per row)
+# x_out_i = x_i + c W_i (b_i - (A x)_i)   (one weighted block-Jacobi sweep, c its own factor; a block of
+# threads per row)
 @wp.kernel
 def smooth(
     # Model:
@@ -79,6 +80,7 @@ def smooth(
     # State in:
     b: wp.array(dtype=Any),
     x: wp.array(dtype=Any),
+    c: Any,
     # out:
     x_out: wp.array(dtype=Any),
 ):
@@ -86,7 +88,7 @@ def smooth(
     part = thread_row_product(offsets, columns, values, x, i, thread, type(b[i])())
     total = wp.tile_sum(wp.tile(part, preserve_type=True))[0]
     if thread == 0:
-        x_out[i] = x[i] + winv[i] * (b[i] - total)
+        x_out[i] = x[i] + c * (winv[i] * (b[i] - total))
 
 
 # x_J = sum over the blocks k of P's column J (rows i_k) of P_k^T y_(i_k)   (the restriction R = P^T;

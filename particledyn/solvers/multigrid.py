@@ -292,6 +292,17 @@ class Multigrid:
             choice for Jacobi smoothing; rho estimated at set-up).
         coarse_sweep_growth: Each coarser level smooths this many times more (:meth:`level_sweeps`) ...
         max_sweeps: ... up to this many sweeps.
+        smoother: "chebyshev" (at the ``chebyshev_levels`` finest levels with 2 sweeps or more: the
+            sweeps' factors of :meth:`sweep_factors`, a Chebyshev polynomial of D^-1 A of that
+            degree on [a rho, rho], the same launches and bytes as the Jacobi sweeps) or "jacobi"
+            (every sweep W = w D^-1). (The 1024 x 1024 hanging cloth's 14th step at 1/60 s, its
+            peak, two finest sweeps: Jacobi 43 CG iterations, Chebyshev a = 0.3 / 0.2 / 0.15 / 0.1 /
+            0.05: 37 / 35 / 34 / 33 / 33; on every level, a = 0.1: 33; three or four Jacobi sweeps:
+            36 / 31.)
+        chebyshev_lower: a, the lower end of the Chebyshev smoother's interval over rho, in (0, 1)
+            (its polynomial stays below 1 in magnitude up to (1 + a) rho: a margin over the
+            estimate of rho).
+        chebyshev_levels: The levels (finest first) that take the Chebyshev smoother.
         row_threads: Threads per row of the coarse levels' products (smoother, residual, the
             coarsest inverse) and per column of every restriction (kernels/solvers/multigrid_rows.py,
             a tile sum combining them): 1 (one thread walks the row), or e.g. 32 (one warp) where a
@@ -330,7 +341,8 @@ class Multigrid:
                  max_coarse: int = 64, smoothing_weight: float = 4.0 / 3.0, strength: float = 0.0,
                  coarse_sweep_growth: int = 2, max_levels: int = 12, near_null: str = "auto",
                  coarse_graph: str = "tentative", max_sweeps: int = 8, coarse_precision: str = "auto",
-                 row_threads: "int | str" = "auto"):
+                 row_threads: "int | str" = "auto", smoother: str = "chebyshev", chebyshev_lower: float = 0.1,
+                 chebyshev_levels: int = 1):
         t0 = time.perf_counter()
         A0 = matrix.matrix
         self.device = A0.values.device
@@ -340,6 +352,12 @@ class Multigrid:
         self.free, self.sweeps, self.weight = free, max(1, int(sweeps)), float(smoothing_weight)
         self.growth = max(1, int(coarse_sweep_growth))
         self.max_sweeps = max(1, int(max_sweeps))
+        if smoother not in ("jacobi", "chebyshev"):
+            raise ValueError(f"smoother {smoother!r}: 'jacobi' or 'chebyshev'")
+        if not 0.0 < float(chebyshev_lower) < 1.0:
+            raise ValueError(f"chebyshev_lower {chebyshev_lower!r}: in (0, 1)")
+        self.smoother, self.chebyshev_lower = smoother, float(chebyshev_lower)
+        self.chebyshev_levels = int(chebyshev_levels)
         if row_threads == "auto":  # a warp a row on a GPU (1.85x faster a step at 1024 x 1024 on an H100), one thread on the CPU
             row_threads = 1 if wp.get_device(self.device).is_cpu else 32
         self.row_threads = max(1, int(row_threads))
@@ -617,7 +635,7 @@ class Multigrid:
                 level.x.assign((x / norm).astype(level.precision.np_dtype))
             _launch(kernels.product, dim=n, inputs=[A.offsets, A.columns, A.values, level.x, s(1.0), s(0.0)],
                       outputs=[level.y], device=dev)
-            _launch(kernels.smooth_from_zero, dim=n, inputs=[level.winv, level.y], outputs=[level.x], device=dev)
+            _launch(kernels.smooth_from_zero, dim=n, inputs=[level.winv, level.y, s(1.0)], outputs=[level.x], device=dev)
             if last:
                 lam = float(np.linalg.norm(level.x.numpy().astype(np.float64)))
         level.x.zero_()
@@ -664,6 +682,20 @@ class Multigrid:
         cost little bandwidth, but each is a launch)."""
         return int(min(self.max_sweeps, self.sweeps * self.growth ** l))
 
+    def sweep_factors(self, l: int) -> tuple:
+        """Each pre-smoothing sweep's factor c_k at level l (the post-smoothing takes them in the
+        reverse order), :meth:`level_sweeps` of them: 1 each for weighted block Jacobi (every sweep
+        W = w D^-1); for ``smoother="chebyshev"`` (at the ``chebyshev_levels`` finest levels) the
+        Chebyshev smoother of that degree on [a rho, rho] (rho: the level's estimate of rho(D^-1 A), a:
+        ``chebyshev_lower``) as Richardson sweeps of W at the polynomial's roots theta_k,
+        c_k = 1 / (theta_k w rho) (one sweep stays Jacobi's w: degree 1 on [rho / 2, rho])."""
+        k = self.level_sweeps(l)
+        if self.smoother != "chebyshev" or l >= self.chebyshev_levels or k < 2:
+            return (1.0,) * k
+        a = self.chebyshev_lower
+        theta = 0.5 * (1.0 + a) + 0.5 * (1.0 - a) * np.cos(np.pi * (2.0 * np.arange(1, k + 1) - 1.0) / (2.0 * k))
+        return tuple(float(1.0 / (t * self.weight)) for t in theta)
+
     def _cycle(self, l: int, b: wp.array, out: wp.array, launch) -> None:
         """out = level l's V-cycle of b (out is none of the level's own buffers x, y); each kernel by
         ``launch(kernel, dim, inputs, outputs)`` (run or recorded)."""
@@ -679,19 +711,21 @@ class Multigrid:
             return
         fine = self.fine if l == 0 else None
         if fine is not None:  # the finest level matrix-free (the system's product, no assembled blocks)
-            smooth = lambda src, dst: fine.smooth(level.winv, b, src, dst, launch)  # noqa: E731
+            smooth = lambda src, dst, c: fine.smooth(level.winv, b, src, dst, launch, c)  # noqa: E731
             residual = lambda src, dst: fine.residual(level.winv, b, src, dst, launch)  # noqa: E731
         else:
             csr = [A.offsets, A.columns, A.values, level.winv, b]
-            smooth = lambda src, dst: launch(K.smooth, n, [*csr, src], [dst], **tiled)  # noqa: E731
+            smooth = lambda src, dst, c: launch(K.smooth, n, [*csr, src, c], [dst], **tiled)  # noqa: E731
             residual = lambda src, dst: launch(K.residual, n, [A.offsets, A.columns, A.values, b, src],  # noqa: E731
                                                [dst], **tiled)
-        # pre-smoothing: x = W b, then x += W (b - A x) (Jacobi sweeps between the buffers x and y)
+        # pre-smoothing: x = c_1 W b, then x += c_k W (b - A x) (Jacobi sweeps between the buffers x and y;
+        # c_k: the sweeps' factors, :meth:`sweep_factors`)
         x, y = level.x, level.y
-        sweeps = self.level_sweeps(l)
-        launch(kernels.smooth_from_zero, n, [level.winv, b], [x])
-        for _ in range(sweeps - 1):
-            smooth(x, y)
+        factors = [s(c) for c in self.sweep_factors(l)]
+        sweeps = len(factors)
+        launch(kernels.smooth_from_zero, n, [level.winv, b, factors[0]], [x])
+        for k in range(1, sweeps):
+            smooth(x, y, factors[k])
             x, y = y, x
         # coarse correction: x += P (next level's V-cycle of R (b - A x))
         nxt = self.levels[l + 1]
@@ -709,10 +743,10 @@ class Multigrid:
             self._cycle(l + 1, nxt.b, nxt.e, launch)
             launch(kernels.cast, pro.nc, [nxt.e], [level.from_coarse])
             launch(kernels.product, n, [P.offsets, P.columns, P.values, level.from_coarse, s(1.0), s(1.0)], [x])
-        # post-smoothing, the same sweeps, the last one into out
+        # post-smoothing, the same sweeps in the reverse order (the pre-smoother's adjoint), the last one into out
         for k in range(sweeps):
             dst = out if k == sweeps - 1 else y
-            smooth(x, dst)
+            smooth(x, dst, factors[sweeps - 1 - k])
             x, y = dst, x
 
 
@@ -773,19 +807,20 @@ class FineLevel:
                                                           self.kv], [])
         launch(kernel, self.system.particle_count, inputs, [out])
 
-    def smooth(self, winv: wp.array, b: wp.array, y: wp.array, out: wp.array, launch) -> None:
-        """out = S (y + W (b - A y)), by ``launch(kernel, dim, inputs, outputs)`` (kernel None: zero
-        inputs[0])."""
+    def smooth(self, winv: wp.array, b: wp.array, y: wp.array, out: wp.array, launch, c=None) -> None:
+        """out = S (y + c W (b - A y)) (c: the sweep's factor, default 1), by ``launch(kernel, dim, inputs,
+        outputs)`` (kernel None: zero inputs[0])."""
         sy = self.system
-        self._run(self.smooth_kernel, [sy.mass, sy.free, self.jac.value, winv, self.x, self.v, self.kx, self.kv, b, y],
-                  y, out, launch)
+        c = self.ev.scalar(1.0 if c is None else c)
+        self._run(self.smooth_kernel, [sy.mass, sy.free, self.jac.value, winv, self.x, self.v, self.kx, self.kv, b, y,
+                                       c], y, out, launch)
 
     def residual(self, winv: wp.array, b: wp.array, y: wp.array, out: wp.array, launch) -> None:
         """out = S (b - A y), by ``launch`` (``winv``: the level's, not read; the smoother's kernel's
         arguments)."""
         sy = self.system
         self._run(self.residual_kernel, [sy.mass, sy.free, self.jac.value, winv, self.x, self.v, self.kx, self.kv, b,
-                                         y], y, out, launch)
+                                         y, self.ev.scalar(1.0)], y, out, launch)
 
 
 def auto_near_null(device, precision, coarse_precision: str = "auto") -> str:
@@ -864,7 +899,7 @@ def _precision_of(A):
 #: same CG iterations a step as up to 8 (+0.2 a step on average over 40 steps at 1000), for about half
 #: the V-cycle's launches at 1024 x 1024: 42 instead of 82.)
 OPTIONS = {"sweeps": "auto", "max_coarse": 16, "smoothing_weight": 4.0 / 3.0, "coarse_sweep_growth": 2, "max_sweeps": 2,
-           "coarse_precision": "auto", "row_threads": "auto"}
+           "coarse_precision": "auto", "row_threads": "auto", "smoother": "chebyshev", "chebyshev_lower": 0.1}
 
 #: "auto" picks the multigrid for more than this many particles (at 64 x 64 and omega_max dt = 200 on
 #: the CPU the two take the same time a step: block Jacobi 250 cheap iterations inside the fused step,

@@ -49,14 +49,16 @@ def _positions(system, state):
 
 @pytest.mark.parametrize("near_null", ["rigid", "translations"])
 @pytest.mark.parametrize("deformed", [False, True])
-def test_vcycle_is_symmetric_positive_definite(near_null, deformed):
+@pytest.mark.parametrize("sweeps", [1, 2])
+def test_vcycle_is_symmetric_positive_definite(near_null, deformed, sweeps):
     system = _cloth(32, "float64")
     h = 200.0 / system.omega_max()
     if deformed:  # a cloth that has swung down and folded: the rotations about moved centroids
         system.run(pd.ImplicitEuler(preconditioner="jacobi", max_iter=3000), 10 * h, 6)
     state = system.get_state()
+    # (2 sweeps: the finest level's Chebyshev smoother, the default)
     mg = Multigrid(system.system_matrix(state, -h * h, -h), system.free, _positions(system, state),
-                   near_null=near_null)
+                   near_null=near_null, sweeps=sweeps)
     assert len(mg.levels) >= 2
     assert mg.block_sizes[1] == (6 if near_null == "rigid" else 3)
     n = system.particle_count

@@ -1,17 +1,16 @@
 """The multigrid's Chebyshev smoother (particledyn/solvers/multigrid.py, ``smoother="chebyshev"``):
 its sweeps' factors make the Chebyshev polynomial of D^-1 A on [a rho, rho] (numpy's Chebyshev
 series as the oracle), that polynomial stays below 1 on the finest level's whole spectrum (dense
-eigenvalues), the V-cycle stays symmetric positive definite, and the matrix-free finest level
-gives the assembled V-cycle with it."""
+eigenvalues). (Its V-cycle's symmetry and definiteness: tests/test_multigrid.py; the matrix-free
+finest level, its kernels given the factors, against the assembled one: tests/test_multigrid_setup.py;
+both at 2 sweeps.)"""
 
 import numpy as np
 import pytest
-import warp as wp
 from numpy.polynomial import chebyshev
 
 import particledyn as pd
 from particledyn.scenes import get_scene
-from particledyn.solvers.implicit import ImplicitEuler
 from particledyn.solvers.multigrid import Multigrid
 
 pytest.importorskip("pyamg")
@@ -72,48 +71,3 @@ def test_the_polynomial_stays_below_one_on_the_finest_spectrum(deformed):
     p = _error_polynomial(mg, lam / rho)
     assert lam.min() > 0.0 and np.all(np.abs(p) < 1.0), (lam.max() / rho, np.abs(p).max())
 
-
-@pytest.mark.parametrize("near_null", ["rigid", "translations"])
-@pytest.mark.parametrize("sweeps", [2, 3])
-def test_the_chebyshev_vcycle_is_symmetric_positive_definite(near_null, sweeps):
-    system, *_, mg = _hierarchy(size=32, deformed=True, smoother="chebyshev", sweeps=sweeps, max_sweeps=sweeps,
-                                near_null=near_null)
-    assert len(mg.levels) >= 2
-    n = system.particle_count
-    free = system.free.numpy()[:, None]
-    rng = np.random.default_rng(5)
-
-    def B(r):
-        z = wp.zeros(n, dtype=wp.vec3d, device="cpu")
-        mg.apply(wp.array(r, dtype=wp.vec3d, device="cpu"), z)
-        return z.numpy()
-
-    for _ in range(4):
-        u, v = rng.standard_normal((2, n, 3)) * free
-        bu, bv = B(u), B(v)
-        assert abs(np.vdot(u, bv) - np.vdot(bu, v)) <= 1e-12 * np.linalg.norm(u) * np.linalg.norm(bv)
-        assert np.vdot(v, bv) > 0.0 and np.vdot(u, bu) > 0.0
-
-
-def test_the_matrix_free_finest_level_gives_the_assembled_chebyshev_vcycle():
-    system, state, h, _, mg = _hierarchy(smoother="chebyshev", sweeps=2)
-    fine = ImplicitEuler()._fine_level(system, "matrix-free")
-    assert fine is not None
-    fine.bind(state, -h * h, -h)
-    n = system.particle_count
-    free = system.free.numpy()[:, None]
-    rng = np.random.default_rng(6)
-
-    def B(r, with_fine):
-        mg.fine = fine if with_fine else None
-        z = wp.zeros(n, dtype=wp.vec3d, device="cpu")
-        mg.apply(wp.array(r, dtype=wp.vec3d, device="cpu"), z)
-        return z.numpy()
-
-    for _ in range(2):
-        u = rng.standard_normal((n, 3)) * free
-        a, b = B(u, True), B(u, False)
-        assert np.allclose(a, b, rtol=0, atol=1e-11 * np.abs(b).max())
-        mg.smoother = "jacobi"  # (the factors differ from Jacobi's: the sweeps' factors reach the kernels)
-        assert not np.allclose(B(u, True), a, rtol=0, atol=1e-6 * np.abs(a).max())
-        mg.smoother = "chebyshev"

@@ -20,12 +20,13 @@ def _cloth(size, precision="float64"):
     return get_scene("hanging-cloth").builder(size=size).build(device="cpu", precision=precision)
 
 
-def _hierarchy(size=24):
+def _hierarchy(size=24, sweeps=1):
     system = _cloth(size)
     state = system.get_state()
     h = 200.0 / system.omega_max()
     matrix = system.system_matrix(state, -h * h, -h)
-    return system, state, h, matrix, Multigrid(matrix, system.free, system.views(state)[0], max_coarse=16)
+    return system, state, h, matrix, Multigrid(matrix, system.free, system.views(state)[0], max_coarse=16,
+                                               sweeps=sweeps)
 
 
 def _scipy(m):
@@ -134,8 +135,9 @@ def test_smoother_weights_follow_a_host_power_iteration():
     assert 4.0 / 3.0 / (1.05 * rho) <= w * (1 + 1e-9) and w <= 4.0 / 3.0 / (0.8 * rho)
 
 
-def test_matrix_free_finest_level_gives_the_assembled_vcycle():
-    system, state, h, _, mg = _hierarchy()
+@pytest.mark.parametrize("sweeps", [1, 2])  # (2: the finest level's Chebyshev sweeps, their factors)
+def test_matrix_free_finest_level_gives_the_assembled_vcycle(sweeps):
+    system, state, h, _, mg = _hierarchy(sweeps=sweeps)
     fine = ImplicitEuler()._fine_level(system, "matrix-free")
     assert fine is not None
     fine.bind(state, -h * h, -h)

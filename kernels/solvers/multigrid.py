@@ -4,15 +4,17 @@ column order (no float atomics: the same bits run after run), and the weighted b
 
 One level of the V-cycle, for A x = b (x starts at 0):
 
-    pre-smooth:   x = w D^-1 b,  then (sweeps - 1) times x += w D^-1 (b - A x)
+    pre-smooth:   x = c_1 w D^-1 b,  then for k = 2 .. sweeps  x += c_k w D^-1 (b - A x)
     restrict:     b_c = R (b - A x)               (R = P^T)
     coarse:       x_c = the next level's V-cycle of b_c (the coarsest: x_c = A_c^-1 b_c, dense)
     prolong:      x += P x_c
-    post-smooth:  sweeps times x += w D^-1 (b - A x)
+    post-smooth:  for k = sweeps .. 1  x += c_k w D^-1 (b - A x)
 
-The same smoother before and after (block Jacobi is its own adjoint in the A inner product's
-sense), so the V-cycle is a symmetric operator, and definite where the smoother converges
-(w < 2 / rho(D^-1 A)): a preconditioner that keeps CG a conjugate gradient method.
+(c_k = 1: weighted block Jacobi; else a Chebyshev smoother's factors.) The same smoother before
+and after (each sweep's error factor I - c_k w D^-1 A is self-adjoint in the A inner product, and
+they commute), so the V-cycle is a symmetric operator, and definite where the smoother converges
+(|prod_k (1 - c_k w lambda)| < 1 on the spectrum of D^-1 A): a preconditioner that keeps CG a
+conjugate gradient method.
 """
 
 from typing import Any

@@ -22,8 +22,10 @@ V-cycle's operators cast back. The implicit solver refreshes every
 matrix-free (:class:`FineLevel`, set as ``fine``).
 
 A V-cycle (:meth:`Multigrid.apply`): weighted block Jacobi before and after the coarse correction,
-the same sweeps both sides, the coarsest level solved exactly, the nails' filter on the result, so
-the preconditioner B is symmetric and positive definite on the free subspace and CG stays CG.
+the same sweeps both sides (in the reverse order after; at the finest level each sweep with its
+factor of a Chebyshev smoother, :meth:`Multigrid.sweep_factors`), the coarsest level solved exactly,
+the nails' filter on the result, so the preconditioner B is symmetric and positive definite on the
+free subspace and CG stays CG.
 """
 
 from __future__ import annotations

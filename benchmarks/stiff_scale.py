@@ -10,7 +10,8 @@ multigrid preconditioner, and the hierarchy's set-up time and memory (hanging cl
 
 ``--near-null rigid|translations|auto`` picks the multigrid's near-null space (default: the
 solver's, "auto"); ``--mg KEY=VALUE ...`` sets its other options (``multigrid.OPTIONS``:
-``max_sweeps``, ``max_coarse``, ``coarse_precision`` = same | float64, ...).
+``max_sweeps``, ``max_coarse``, ``coarse_precision`` = same | float64, ``sweeps``, ``smoother`` =
+chebyshev | jacobi, ``chebyshev_lower``, ...).
 
 With ``--profile`` each size is one multigrid step's pieces instead (after ``--warmup`` steps at
 omega_max dt = the first ``--omega-dt``): the levels (rows, unknowns a node, blocks of A and P,

@@ -212,7 +212,7 @@ def shared_address(vec3, particles: int):
 def shared_block_dim(particles: int, cpu: bool) -> int:
     """Threads a block (one block a world) of the shared-memory symplectic step: on CUDA the world's
     particles rounded up to whole warps, at most :data:`SHARED_BLOCK_DIM` (a thread then advances
-    particles lane, lane + block, ...); on the CPU 1 (Warp's CPU tiles: one thread a block)."""
+    particles k, k + block, ..., k its index in the block); on the CPU 1 (Warp's CPU tiles: one thread a block)."""
     return 1 if cpu else max(32, min(SHARED_BLOCK_DIM, -(-int(particles) // 32) * 32))
 
 
@@ -226,7 +226,7 @@ def make_symplectic_euler_step(ev: BatchEvaluation, max_registers: int = 0, shar
     ``shared_particles`` > 0 (the world's particle count): the shared-memory form, launched tiled
     (``wp.launch_tiled`` over the worlds, one block a world, of ``block_dim`` threads: the launch's;
     on the CPU 1): the block loads its world's x and v rows into shared tiles once (coalesced), then
-    each thread advances particles lane, lane + block_dim, ... (one particle where the block holds the
+    thread k of a block advances particles k, k + block_dim, ... (one particle where the block holds the
     world: no loop) with the same ``advance``, the rows being the tiles seen as 1-D arrays: every
     neighbour read of the spring walk is a shared-memory read, the arithmetic and its order unchanged
     (the same bits)."""
@@ -325,8 +325,8 @@ def _shared_symplectic_step(ev: BatchEvaluation, advance, cap: dict, P: int, B: 
     if not cap and not ev.cpu:  # (registers for B threads: 64 at most for blocks of 1,024)
         cap = {"launch_bounds": B}
 
-    # world w (block w of B threads): its x, v rows into shared tiles; thread lane advances particles lane,
-    # lane + B, ... reading the tiles (as 1-D arrays); the rest as batch_symplectic_euler_step
+    # world w (block w of B threads): its x, v rows into shared tiles; thread k advances particles k,
+    # k + B, ... reading the tiles (as 1-D arrays); the rest as batch_symplectic_euler_step
     @factory_kernel(**cap)
     def batch_symplectic_euler_step_shared(
         # Model:
@@ -350,7 +350,7 @@ def _shared_symplectic_step(ev: BatchEvaluation, advance, cap: dict, P: int, B: 
         v_out: wp.array2d(dtype=vec3),
         clock_out: wp.array2d(dtype=wp.float64),
     ):
-        w, lane = wp.tid()
+        w, k = wp.tid()  # (block w, thread k of the block)
         # (every thread of the block takes part in the loads, before any returns; row w of the dense 2-D arrays,
         # copied 16 bytes at a time where rows are whole 16-byte units)
         x_tile = wp.tile_load(x_all, shape=(1, P), offset=(w, 0), storage="shared", bounds_check=False,
@@ -360,7 +360,7 @@ def _shared_symplectic_step(ev: BatchEvaluation, advance, cap: dict, P: int, B: 
         if flag[w, 0] != NO_BLOWUP:
             return
         h = step_value(h_one, h_world, w)
-        if lane == 0:
+        if k == 0:
             fused.advance_clock(clock_in[w], step_value(dt_one, dt_world, w), clock_out[w])
         t = scalar(clock_in[w, 0])
         mrow = mass_row(w)
@@ -368,11 +368,11 @@ def _shared_symplectic_step(ev: BatchEvaluation, advance, cap: dict, P: int, B: 
         v_in = wp.array(ptr=address(v_tile), shape=(P,), dtype=vec3)
         acc = acc_all[w]
         if wp.static(B >= P):  # a thread a particle
-            if lane < P:
-                advance(F, w, lane, mrow, mass, inv_mass, free, x_in, v_in, t, clock_in, h, limit, acc, flag, x_out,
+            if k < P:
+                advance(F, w, k, mrow, mass, inv_mass, free, x_in, v_in, t, clock_in, h, limit, acc, flag, x_out,
                         v_out)
         else:
-            for i in range(lane, P, B):
+            for i in range(k, P, B):
                 advance(F, w, i, mrow, mass, inv_mass, free, x_in, v_in, t, clock_in, h, limit, acc, flag, x_out,
                         v_out)
 

@@ -35,11 +35,30 @@ def test_the_bouncing_balls_example_throws_as_many_balls_as_the_scene():
     assert module.Example(device="cpu").system.particle_count == scene.builder(None, 0).particle_count == scene.size
 
 
+PROCESS_WORDS = re.compile(r"\bissue \d+|(?<![\w\"])#\d+\b(?![\"\w])|\blane\b|\b20\d\d-\d\d-\d\d\b", re.I)  # not hex colours
+
+
 def test_the_bench_speaks_without_process_words():
-    words = re.compile(r"\bissue \d+|(?<![\w\"])#\d+\b(?![\"\w])|\blane\b", re.I)  # not hex colour codes
     for path in sorted((ROOT / "particledyn" / "bench").rglob("*.py")):
         for k, line in enumerate(path.read_text().splitlines(), 1):
-            assert not words.search(line), f"{path.relative_to(ROOT)}:{k}: {line.strip()}"
+            assert not PROCESS_WORDS.search(line), f"{path.relative_to(ROOT)}:{k}: {line.strip()}"
+
+
+def test_the_tree_speaks_without_process_words():
+    """Code, tests, examples, benchmarks and docs name no issue numbers, work words or dates (only
+    docs/performance.md names runs, cards and commits)."""
+    suffixes = {".py", ".md", ".toml", ".sh", ".html", ".txt", ".cfg", ".yml", ".yaml"}
+    paths = [ROOT / "README.md", ROOT / "pyproject.toml", ROOT / ".ci" / "run"]
+    for folder in ("particledyn", "kernels", "tests", "examples", "benchmarks", "docs"):
+        paths += [p for p in (ROOT / folder).rglob("*") if p.suffix in suffixes and p.is_file()]
+    found = []
+    for path in sorted(set(paths)):
+        if path == ROOT / "docs" / "performance.md" or not path.exists():
+            continue
+        for k, line in enumerate(path.read_text(errors="replace").splitlines(), 1):
+            if PROCESS_WORDS.search(line):
+                found.append(f"{path.relative_to(ROOT)}:{k}: {line.strip()}")
+    assert not found, "\n".join(found)
 
 
 def test_a_scene_files_message_agrees_in_number():

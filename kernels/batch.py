@@ -266,10 +266,18 @@ def make_symplectic_euler_step(ev: BatchEvaluation, max_registers: int = 0, shar
         return 0
 
     # world w: advance every particle (thread (w, i): particle i; on the CPU thread (w, 0) walks the
-    # world's particles in order, one thread a world: no index division per particle)
+    # world's particles in order, one thread a world: no index division per particle). The shared
+    # form: block w of B threads loads its world's x, v rows into shared tiles; thread k of the block
+    # advances particles k, k + B, ... reading the tiles (as 1-D arrays)
     cap = {"cuda_max_registers": int(max_registers)} if max_registers > 0 and not cpu else {}
-    if shared_particles > 0:
-        return _shared_symplectic_step(ev, advance, cap, int(shared_particles), int(block_dim))
+    shared, P, B = shared_particles > 0, int(shared_particles), int(block_dim)
+    address, aligned = None, False
+    if shared:
+        address = shared_address(vec3, P)
+        # rows of whole 16-byte units (a Warp allocation is 256-byte aligned): the vectorized tile copy alone
+        aligned = P * wp.types.type_size_in_bytes(vec3) % 16 == 0
+        if not cap and not cpu:  # (registers for B threads: 64 at most for blocks of 1,024)
+            cap = {"launch_bounds": B}
 
     @factory_kernel(**cap)
     def batch_symplectic_euler_step(
@@ -294,7 +302,14 @@ def make_symplectic_euler_step(ev: BatchEvaluation, max_registers: int = 0, shar
         v_out: wp.array2d(dtype=vec3),
         clock_out: wp.array2d(dtype=wp.float64),
     ):
-        w, j = wp.tid()
+        w, j = wp.tid()  # (the shared form: block w, thread j of the block)
+        if wp.static(shared):
+            # (every thread of the block takes part in the loads, before any returns; row w of the dense 2-D
+            # arrays, copied 16 bytes at a time where rows are whole 16-byte units)
+            x_tile = wp.tile_load(x_all, shape=(1, P), offset=(w, 0), storage="shared", bounds_check=False,
+                                  aligned=wp.static(aligned))
+            v_tile = wp.tile_load(v_all, shape=(1, P), offset=(w, 0), storage="shared", bounds_check=False,
+                                  aligned=wp.static(aligned))
         if flag[w, 0] != NO_BLOWUP:
             return
         h = step_value(h_one, h_world, w)
@@ -302,10 +317,22 @@ def make_symplectic_euler_step(ev: BatchEvaluation, max_registers: int = 0, shar
             fused.advance_clock(clock_in[w], step_value(dt_one, dt_world, w), clock_out[w])
         t = scalar(clock_in[w, 0])
         mrow = mass_row(w)
-        x_in = x_all[w]
-        v_in = v_all[w]
+        if wp.static(shared):
+            x_in = wp.array(ptr=address(x_tile), shape=(P,), dtype=vec3)
+            v_in = wp.array(ptr=address(v_tile), shape=(P,), dtype=vec3)
+        else:
+            x_in = x_all[w]
+            v_in = v_all[w]
         acc = acc_all[w]
-        if wp.static(cpu):
+        if wp.static(shared and B >= P):  # a thread a particle
+            if j < P:
+                advance(F, w, j, mrow, mass, inv_mass, free, x_in, v_in, t, clock_in, h, limit, acc, flag, x_out,
+                        v_out)
+        elif wp.static(shared):
+            for i in range(j, P, B):
+                advance(F, w, i, mrow, mass, inv_mass, free, x_in, v_in, t, clock_in, h, limit, acc, flag, x_out,
+                        v_out)
+        elif wp.static(cpu):
             for i in range(free.shape[0]):
                 advance(F, w, i, mrow, mass, inv_mass, free, x_in, v_in, t, clock_in, h, limit, acc, flag, x_out,
                         v_out)
@@ -313,70 +340,6 @@ def make_symplectic_euler_step(ev: BatchEvaluation, max_registers: int = 0, shar
             advance(F, w, j, mrow, mass, inv_mass, free, x_in, v_in, t, clock_in, h, limit, acc, flag, x_out, v_out)
 
     return batch_symplectic_euler_step
-
-
-def _shared_symplectic_step(ev: BatchEvaluation, advance, cap: dict, P: int, B: int):
-    """make_symplectic_euler_step's shared-memory form for worlds of P particles (see its docstring)."""
-    S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
-    step_value, mass_row = ev.step_value, ev.mass_row
-    address = shared_address(vec3, P)
-    # rows of whole 16-byte units (a Warp allocation is 256-byte aligned): the vectorized tile copy alone
-    aligned = P * wp.types.type_size_in_bytes(vec3) % 16 == 0
-    if not cap and not ev.cpu:  # (registers for B threads: 64 at most for blocks of 1,024)
-        cap = {"launch_bounds": B}
-
-    # world w (block w of B threads): its x, v rows into shared tiles; thread k advances particles k,
-    # k + B, ... reading the tiles (as 1-D arrays); the rest as batch_symplectic_euler_step
-    @factory_kernel(**cap)
-    def batch_symplectic_euler_step_shared(
-        # Model:
-        F: S,
-        mass: wp.array2d(dtype=scalar),
-        inv_mass: wp.array2d(dtype=scalar),
-        free: wp.array(dtype=scalar),
-        # State in:
-        x_all: wp.array2d(dtype=vec3),
-        v_all: wp.array2d(dtype=vec3),
-        clock_in: wp.array2d(dtype=wp.float64),
-        h_one: scalar,
-        dt_one: wp.float64,
-        h_world: wp.array(dtype=scalar),
-        dt_world: wp.array(dtype=wp.float64),
-        limit: scalar,
-        # out:
-        acc_all: wp.array2d(dtype=vec3),
-        flag: wp.array2d(dtype=wp.int32),
-        x_out: wp.array2d(dtype=vec3),
-        v_out: wp.array2d(dtype=vec3),
-        clock_out: wp.array2d(dtype=wp.float64),
-    ):
-        w, k = wp.tid()  # (block w, thread k of the block)
-        # (every thread of the block takes part in the loads, before any returns; row w of the dense 2-D arrays,
-        # copied 16 bytes at a time where rows are whole 16-byte units)
-        x_tile = wp.tile_load(x_all, shape=(1, P), offset=(w, 0), storage="shared", bounds_check=False,
-                              aligned=wp.static(aligned))
-        v_tile = wp.tile_load(v_all, shape=(1, P), offset=(w, 0), storage="shared", bounds_check=False,
-                              aligned=wp.static(aligned))
-        if flag[w, 0] != NO_BLOWUP:
-            return
-        h = step_value(h_one, h_world, w)
-        if k == 0:
-            fused.advance_clock(clock_in[w], step_value(dt_one, dt_world, w), clock_out[w])
-        t = scalar(clock_in[w, 0])
-        mrow = mass_row(w)
-        x_in = wp.array(ptr=address(x_tile), shape=(P,), dtype=vec3)
-        v_in = wp.array(ptr=address(v_tile), shape=(P,), dtype=vec3)
-        acc = acc_all[w]
-        if wp.static(B >= P):  # a thread a particle
-            if k < P:
-                advance(F, w, k, mrow, mass, inv_mass, free, x_in, v_in, t, clock_in, h, limit, acc, flag, x_out,
-                        v_out)
-        else:
-            for i in range(k, P, B):
-                advance(F, w, i, mrow, mass, inv_mass, free, x_in, v_in, t, clock_in, h, limit, acc, flag, x_out,
-                        v_out)
-
-    return batch_symplectic_euler_step_shared
 
 
 def make_verlet_steps(ev: BatchEvaluation):

@@ -1,5 +1,5 @@
 """Words in what users read: counts agree with their nouns ("1 spring"), the examples match the
-scenes they mirror, and the bench's output speaks in the project's own words."""
+scenes they mirror, and the tree (the bench's output among it) speaks in the project's own words."""
 
 import importlib.util
 import re
@@ -38,22 +38,16 @@ def test_the_bouncing_balls_example_throws_as_many_balls_as_the_scene():
 PROCESS_WORDS = re.compile(r"\bissue \d+|(?<![\w\"])#\d+\b(?![\"\w])|\blane\b|\b20\d\d-\d\d-\d\d\b", re.I)  # not hex colours
 
 
-def test_the_bench_speaks_without_process_words():
-    for path in sorted((ROOT / "particledyn" / "bench").rglob("*.py")):
-        for k, line in enumerate(path.read_text().splitlines(), 1):
-            assert not PROCESS_WORDS.search(line), f"{path.relative_to(ROOT)}:{k}: {line.strip()}"
-
-
 def test_the_tree_speaks_without_process_words():
-    """Code, tests, examples, benchmarks and docs name no issue numbers, work words or dates (only
-    docs/performance.md names runs, cards and commits)."""
+    """Code (the bench's output among it), tests, examples, benchmarks and docs name no issue
+    numbers, work words or dates (only docs/performance.md names runs, cards and commits)."""
     suffixes = {".py", ".md", ".toml", ".sh", ".html", ".txt", ".cfg", ".yml", ".yaml"}
-    paths = [ROOT / "README.md", ROOT / "pyproject.toml", ROOT / ".ci" / "run"]
+    paths = [p for p in (ROOT / "README.md", ROOT / "pyproject.toml", ROOT / ".ci" / "run") if p.is_file()]
     for folder in ("particledyn", "kernels", "tests", "examples", "benchmarks", "docs"):
         paths += [p for p in (ROOT / folder).rglob("*") if p.suffix in suffixes and p.is_file()]
     found = []
     for path in sorted(set(paths)):
-        if path == ROOT / "docs" / "performance.md" or not path.exists():
+        if path == ROOT / "docs" / "performance.md":
             continue
         for k, line in enumerate(path.read_text(errors="replace").splitlines(), 1):
             if PROCESS_WORDS.search(line):

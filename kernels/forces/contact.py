@@ -548,6 +548,80 @@ def settle_shift(
         shift_out[0] = type(margin2)(0.5) * (lo[0] + hi[0])
 
 
+# r2_t = max of |D_e - c|^2, D_e = x_e - x_ref_e, c = (lo + hi) / 2 the center of the displacements' box, over
+# e = t + k T, k < RANGE_FAN, e < n (a NaN or an infinity: +inf, so the lists are rebuilt)
+@wp.kernel
+def displacement_spread(
+    # Model:
+    n: int,
+    threads: int,
+    lo: wp.array(dtype=Any),
+    hi: wp.array(dtype=Any),
+    # State in:
+    x: wp.array(dtype=Any),
+    x_ref: wp.array(dtype=Any),
+    # out:
+    r2_out: wp.array(dtype=Any),
+):
+    t = wp.tid()
+    half = type(lo[0][0])(0.5)
+    c = half * (lo[0] + hi[0])
+    d = x[t] - x_ref[t] - c
+    r2 = wp.dot(d, d)
+    bad = not (r2 <= type(r2)(1.0e30))
+    for k in range(1, wp.static(RANGE_FAN)):
+        e = t + k * threads
+        if e < n:
+            d = x[e] - x_ref[e] - c
+            d2 = wp.dot(d, d)
+            if not (d2 <= type(r2)(1.0e30)):
+                bad = True
+            r2 = wp.max(r2, d2)
+    if bad:
+        r2 = type(r2)(wp.inf)
+    r2_out[t] = r2
+
+
+# r2_t = max of r2_in_e over e = t + k T, k < RANGE_FAN, e < n
+@wp.kernel
+def fold_max(
+    # Model:
+    n: int,
+    threads: int,
+    # State in:
+    r2_in: wp.array(dtype=Any),
+    # out:
+    r2_out: wp.array(dtype=Any),
+):
+    t = wp.tid()
+    r2 = r2_in[t]
+    for k in range(1, wp.static(RANGE_FAN)):
+        e = t + k * threads
+        if e < n:
+            r2 = wp.max(r2, r2_in[e])
+    r2_out[t] = r2
+
+
+# Every D_i within margin / 2 of the box's center c (r2 = max |D_i - c|^2 <= limit2 = (margin / 2)^2): then
+# |D_i - D_j| <= margin for every pair (a ball, tighter than the box's diagonal where the displacements spread
+# along more than one axis), the lists hold: flag = 0, shift = c. Else the flag stays (rebuild).
+@wp.kernel
+def settle_ball(
+    # Model:
+    limit2: Any,
+    # State in:
+    lo: wp.array(dtype=Any),
+    hi: wp.array(dtype=Any),
+    r2: wp.array(dtype=Any),
+    # out:
+    flag_out: wp.array(dtype=wp.int32),
+    shift_out: wp.array(dtype=Any),
+):
+    if r2[0] <= limit2:
+        flag_out[0] = 0
+        shift_out[0] = type(limit2)(0.5) * (lo[0] + hi[0])
+
+
 # x_ref_i = x_i (the positions the lists were built from); flag = 0; shift = 0; builds += 1 (one thread: no
 # atomics)
 @wp.kernel

@@ -14,7 +14,8 @@ each evaluation walks only the list. Every pair within h
 is in it while no two particles' displacements since the build differ by more than the margin (two
 particles farther than h + margin apart cannot then come within h): before each evaluation a pass
 checks whether any particle moved more than margin / 2 (the Verlet-list "skin" criterion) and, only
-then, whether the displacements' bounding box has a diagonal over the margin; if so, it rebuilds. For
+then, whether the displacements' bounding box has a diagonal over the margin and, only then, whether a
+displacement is more than margin / 2 from the box's center; if so, it rebuilds. For
 particles of speed at most v (or of velocities spread over at most v per axis) at step dt that is a
 rebuild every k ~ margin / (2 v dt) (k ~ margin / (v dt)) steps; nothing is missed however fast they
 move (faster particles only make rebuilds more frequent). A particle with more than ``capacity``
@@ -168,6 +169,8 @@ class SelfContact(Force):
             if m == 1:
                 break
         self._ranges = [(wp.empty(m, dtype=p.vec3, device=dev), wp.empty(m, dtype=p.vec3, device=dev)) for m in sizes]
+        self._spreads = [wp.empty(m, dtype=p.scalar, device=dev) for m in sizes]  # max |D - c|^2, folded
+        self._ball2 = p.scalar(0.25 * 0.999 * margin * margin)  # (margin / 2)^2, a little under
         self._exclusions = None  # (model version, offsets, excluded) made on first use
         self._prepared = {}
         self._conditional = dev.is_cpu or wp.is_conditional_graph_supported()
@@ -261,6 +264,21 @@ class SelfContact(Force):
         typed_launch(kernels.settle_shift, dim=1, inputs=[self._margin2, lo, hi], outputs=[self._flag, self._shift],
                   device=dev)
 
+    def settle_ball(self, system, x: wp.array) -> None:
+        """Clears the rebuild flag where the box's diagonal is over the margin but every displacement is within
+        margin / 2 of the box's center (``settle`` ran first: its box): no two displacements then differ by more
+        than the margin either. Folds max |D_i - c|^2 on the device (exact, in any order)."""
+        dev, n = system.device, system.particle_count
+        lo, hi = self._ranges[-1]
+        r2, m = self._spreads[0], self._spreads[0].shape[0]
+        typed_launch(kernels.displacement_spread, dim=m, inputs=[n, m, lo, hi, x, self._x_ref], outputs=[r2], device=dev)
+        for r2_next in self._spreads[1:]:
+            k = r2_next.shape[0]
+            typed_launch(kernels.fold_max, dim=k, inputs=[m, k, r2], outputs=[r2_next], device=dev)
+            r2, m = r2_next, k
+        typed_launch(kernels.settle_ball, dim=1, inputs=[self._ball2, lo, hi, r2], outputs=[self._flag, self._shift],
+                     device=dev)
+
     @property
     def rebuilds(self) -> int:
         """The fast path's list builds so far, in graph replays too (0 before the scene is bound)."""
@@ -274,7 +292,8 @@ class SelfContact(Force):
     def prepare(self, system, x: wp.array, v: wp.array) -> list:
         """The launches that keep the lists valid for an evaluation at ``x`` (callables, recordable
         into a captured graph): the drift check; if any particle moved more than margin / 2 since the
-        last build, the displacements' box (``settle``); a rebuild if that is wider than the margin. The
+        last build, the displacements' box (``settle``); if that is wider than the margin, their ball about its
+        center (``settle_ball``); a rebuild if that is wider than the margin too. The
         fast path runs them before each evaluation."""
         key = (x.ptr, system.model_version)
         got = self._prepared.get(key)
@@ -292,6 +311,7 @@ class SelfContact(Force):
                 check.launch()
                 try:
                     wp.capture_if(self._flag, on_true=lambda: self.settle(system, x))
+                    wp.capture_if(self._flag, on_true=lambda: self.settle_ball(system, x))
                     wp.capture_if(self._flag, on_true=lambda: self.rebuild(system, x))
                 except RuntimeError:  # a driver that refuses the build's sort in a conditional body
                     if not dev.is_capturing:

@@ -10,7 +10,8 @@ same scene is stepped through ``system.run`` bare and with ``Builder.self_contac
 same dt (half the stable step of the scene with contact). Times exclude compilation and graph
 capture: a warm-up run, then the median over ``--repeats`` runs of ``--steps`` steps, the device
 synchronized. "rebuilds" counts the neighbour lists' builds in the timed (graph-replayed) runs, per 100
-steps (few: the scene is near rest); "grid build" is one rebuild alone (the grid, then each particle's
+steps, and "k" is the mean steps between two (100 / rebuilds: the rule is adaptive, not a fixed
+period; the footnote states it and what it risks); "grid build" is one rebuild alone (the grid, then each particle's
 partners), which a step adds whenever a particle moved more than margin / 2 since the last (the
 worst case: a rebuild every step), and its phases (each synchronized: the sort by cell with the positions
 gathered in that order, the cells' ranges, the partner lists, the reference positions kept). "rows" and
@@ -121,9 +122,10 @@ def main(argv=None) -> int:
     print(f"self-contact cost, symplectic Euler, {args.precision}, {device} ({getattr(device, 'name', '')}), "
           f"median of {args.repeats} runs of {steps} steps")
     print()
-    print("| N x N | particles | dt [s] | bare [ms/step] | self-contact [ms/step] | ratio | rebuilds / 100 steps | "
+    print("| N x N | particles | dt [s] | bare [ms/step] | self-contact [ms/step] | ratio | rebuilds / 100 steps | k | "
           "grid build [ms] | sort / cells / partners / remember [ms] | rows / candidates / partners a particle |")
-    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    margins = set()
     for n in sizes:
         with_contact = scene(pd, n, True).build(device, args.precision)
         bare = scene(pd, n, False).build(device, args.precision)
@@ -161,10 +163,23 @@ def main(argv=None) -> int:
         rows, candidates = search_counts(contact, kernels)
         partners = contact._partner_count.numpy()
         listed = f"{partners.clip(0).mean():.2f}" + (f" ({int((partners < 0).sum())} overflowed)" if (partners < 0).any() else "")
+        k = f"{100.0 / rebuilds:.1f}" if rebuilds > 0 else "none"
+        margins.add((contact.thickness, contact.margin, dt))
         print(f"| {n} x {n} | {with_contact.particle_count:,} | {dt:.3g} | {1e3 * t_bare:.3f} | "
-              f"{1e3 * t_contact:.3f} | {t_contact / t_bare:.2f} | {rebuilds:.1f} | {1e3 * t_build:.3f} | {split} | "
-              f"{rows:.2f} / {candidates:.1f} / {listed} |")
+              f"{1e3 * t_contact:.3f} | {t_contact / t_bare:.2f} | {rebuilds:.1f} | {k} | {1e3 * t_build:.3f} | "
+              f"{split} | {rows:.2f} / {candidates:.1f} / {listed} |")
         sys.stdout.flush()
+    for h, margin, dt in sorted(margins):
+        print()
+        print(f"k (h = {h:g} m, margin = {margin:g} m): the lists are rebuilt before an evaluation only where some "
+              f"particle moved more than margin / 2 since the build, the displacements' box is wider than the margin "
+              f"and one of them is more than margin / 2 from the box's center; else no two displacements differ by "
+              f"more than the margin, so every pair within h is in the lists (built with the partners within "
+              f"h + margin). What it risks: no missed pair within h, however fast the particles move (faster motion "
+              f"only rebuilds more often, at most once an evaluation); the cost is the rebuilds. What self-contact "
+              f"itself does not catch: a particle crossing more than about h in one step "
+              f"(v dt > h: v > {h / dt:.3g} m/s here) tunnels, and edges or faces pass where particles are "
+              f"farther apart than about 2 h.")
     return 0
 
 

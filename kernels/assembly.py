@@ -9,7 +9,8 @@ from typing import Any
 
 import warp as wp
 
-from .forces.springs import csr_spring_jacobian, spring_jacobian_matrix
+from .forces.springs import CSR_SPRINGS, csr_spring_jacobian, spring_jacobian_matrix
+from .signatures import signature
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
@@ -44,24 +45,12 @@ def assemble_rows(
 
 # A_ij -= J_s for each spring s = (i, j) at i, in spring order  (J_s = kx df_i/dx_i + kv df_i/dv_i;
 # df_i/dx_j = -df_i/dx_i, so the off-diagonal block is -J_s; its diagonal share is in D_i)
+# (block[k]: the position of slot k's block A_ij in the matrix's values)
 @wp.kernel
-def spring_offdiagonal_rows(
-    # Model:
-    offsets: wp.array(dtype=wp.int32),
-    other: wp.array(dtype=wp.int32),
-    cls: wp.array(dtype=wp.int32),
-    ks: wp.array(dtype=Any),
-    kd: wp.array(dtype=Any),
-    rest: wp.array(dtype=Any),
-    block: wp.array(dtype=wp.int32),
-    # State in:
-    x: wp.array(dtype=Any),
-    v: wp.array(dtype=Any),
-    kx: Any,
-    kv: Any,
-    # out:
-    values: wp.array(dtype=Any),
-):
+@signature(model={**CSR_SPRINGS, "block": wp.array(dtype=wp.int32)},
+           state={"x": wp.array(dtype=Any), "v": wp.array(dtype=Any), "kx": Any, "kv": Any},
+           out={"values": wp.array(dtype=Any)})
+def spring_offdiagonal_rows(offsets, other, cls, ks, kd, rest, block, x, v, kx, kv, values):
     i = wp.tid()
     xi = x[i]
     vi = v[i]

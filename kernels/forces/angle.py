@@ -10,6 +10,8 @@ from typing import Any
 
 import warp as wp
 
+from ..signatures import PARTICLE_STATE, SCATTER_OUT, SCATTER_STATE, signature
+
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
 
@@ -61,23 +63,10 @@ def angle_element_forces(
 
 # Fast-path particle term: f_i = sum over the elements at i (CSR slots 3 e + role) of its role's force
 @wp.func
-def angle_gather(
-    # Model:
-    offsets: wp.array(dtype=wp.int32),
-    slots: wp.array(dtype=wp.int32),
-    elems: wp.array(dtype=wp.vec3i),
-    k: wp.array(dtype=Any),
-    kd: wp.array(dtype=Any),
-    theta0: wp.array(dtype=Any),
-    # State in:
-    i: int,
-    x: wp.array(dtype=Any),
-    v: wp.array(dtype=Any),
-    xi: Any,
-    vi: Any,
-    m: Any,
-    t: Any,
-):
+@signature(model={"offsets": wp.array(dtype=wp.int32), "slots": wp.array(dtype=wp.int32),
+                  "elems": wp.array(dtype=wp.vec3i), "k": wp.array(dtype=Any), "kd": wp.array(dtype=Any),
+                  "theta0": wp.array(dtype=Any)}, state=PARTICLE_STATE)
+def angle_gather(offsets, slots, elems, k, kd, theta0, i, x, v, xi, vi, m, t):
     acc = type(xi)()
     for s in range(offsets[i], offsets[i + 1]):
         e = slots[s] // 3
@@ -94,20 +83,9 @@ def angle_gather(
 
 # Fast-path scatter term (CPU): element e computed once, added to its three particles
 @wp.func
-def angle_scatter(
-    # Model:
-    elems: wp.array(dtype=wp.vec3i),
-    k: wp.array(dtype=Any),
-    kd: wp.array(dtype=Any),
-    theta0: wp.array(dtype=Any),
-    # State in:
-    e: int,
-    x: wp.array(dtype=Any),
-    v: wp.array(dtype=Any),
-    t: Any,
-    # out:
-    f: wp.array(dtype=Any),
-):
+@signature(model={"elems": wp.array(dtype=wp.vec3i), "k": wp.array(dtype=Any), "kd": wp.array(dtype=Any),
+                  "theta0": wp.array(dtype=Any)}, state=SCATTER_STATE, out=SCATTER_OUT)
+def angle_scatter(elems, k, kd, theta0, e, x, v, t, f):
     fa, fb, fc = angle_element_forces(e, elems, k, kd, theta0, x, v)
     f[elems[e][0]] = f[elems[e][0]] + fa
     f[elems[e][1]] = f[elems[e][1]] + fb

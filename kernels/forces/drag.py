@@ -4,24 +4,20 @@ from typing import Any
 
 import warp as wp
 
+from ..signatures import DIAGONAL_STATE, PARTICLE_STATE, PRODUCT_STATE, signature
+
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
 
 
+#: The model of the drag terms: k_drag [kg/s], one value.
+DRAG = {"k_drag": wp.array(dtype=Any)}
+
+
 # Fast-path particle term: f_i = -k_drag v_i
 @wp.func
-def drag_term(
-    # Model:
-    k_drag: wp.array(dtype=Any),
-    # State in:
-    i: int,
-    x: wp.array(dtype=Any),
-    v: wp.array(dtype=Any),
-    xi: Any,
-    vi: Any,
-    m: Any,
-    t: Any,
-):
+@signature(model=DRAG, state=PARTICLE_STATE)
+def drag_term(k_drag, i, x, v, xi, vi, m, t):
     return -k_drag[0] * vi
 
 
@@ -32,37 +28,15 @@ def drag_term(
 
 # Jacobian product term: (kx df/dx + kv df/dv) p_i = -(kv k_drag) p_i
 @wp.func
-def drag_jacobian_product(
-    # Model:
-    k_drag: wp.array(dtype=Any),
-    # State in:
-    i: int,
-    x: wp.array(dtype=Any),
-    v: wp.array(dtype=Any),
-    p: wp.array(dtype=Any),
-    xi: Any,
-    vi: Any,
-    pi: Any,
-    kx: Any,
-    kv: Any,
-):
+@signature(model=DRAG, state=PRODUCT_STATE)
+def drag_jacobian_product(k_drag, i, x, v, p, xi, vi, pi, kx, kv):
     return -(kv * k_drag[0]) * pi
 
 
 # Jacobian diagonal term: -(kv k_drag) I
 @wp.func
-def drag_jacobian_diagonal(
-    # Model:
-    k_drag: wp.array(dtype=Any),
-    # State in:
-    i: int,
-    x: wp.array(dtype=Any),
-    v: wp.array(dtype=Any),
-    xi: Any,
-    vi: Any,
-    kx: Any,
-    kv: Any,
-):
+@signature(model=DRAG, state=DIAGONAL_STATE)
+def drag_jacobian_diagonal(k_drag, i, x, v, xi, vi, kx, kv):
     c = -(kv * k_drag[0])
     return wp.diag(type(xi)(c, c, c))
 

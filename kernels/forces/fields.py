@@ -9,25 +9,16 @@ from typing import Any
 
 import warp as wp
 
+from ..signatures import PARTICLE_STATE, signature
+
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
 
 
 # Uniform wind: f_i = c (w - v_i)   (linear air drag relative to the moving air)
 @wp.func
-def wind_term(
-    # Model:
-    wind: wp.array(dtype=Any),
-    coeff: wp.array(dtype=Any),
-    # State in:
-    i: int,
-    x: wp.array(dtype=Any),
-    v: wp.array(dtype=Any),
-    xi: Any,
-    vi: Any,
-    m: Any,
-    t: Any,
-):
+@signature(model={"wind": wp.array(dtype=Any), "coeff": wp.array(dtype=Any)}, state=PARTICLE_STATE)
+def wind_term(wind, coeff, i, x, v, xi, vi, m, t):
     return coeff[0] * (wind[0] - vi)
 
 
@@ -40,41 +31,18 @@ def softened_offset(center: wp.array(dtype=Any), softening: wp.array(dtype=Any),
 
 # Point attractor: f_i = s (c - x_i) / (|c - x_i|^2 + eps^2)^(3/2)   (softened inverse square)
 @wp.func
-def attractor_term(
-    # Model:
-    center: wp.array(dtype=Any),
-    strength: wp.array(dtype=Any),
-    softening: wp.array(dtype=Any),
-    # State in:
-    i: int,
-    x: wp.array(dtype=Any),
-    v: wp.array(dtype=Any),
-    xi: Any,
-    vi: Any,
-    m: Any,
-    t: Any,
-):
+@signature(model={"center": wp.array(dtype=Any), "strength": wp.array(dtype=Any),
+                  "softening": wp.array(dtype=Any)}, state=PARTICLE_STATE)
+def attractor_term(center, strength, softening, i, x, v, xi, vi, m, t):
     d, r2 = softened_offset(center, softening, xi)
     return strength[0] * d / (r2 * wp.sqrt(r2))
 
 
 # Vortex about an axis a through c: f_i = s (a x r) / (|r_perp|^2 + eps^2),  r = x_i - c
 @wp.func
-def vortex_term(
-    # Model:
-    center: wp.array(dtype=Any),
-    axis: wp.array(dtype=Any),
-    strength: wp.array(dtype=Any),
-    softening: wp.array(dtype=Any),
-    # State in:
-    i: int,
-    x: wp.array(dtype=Any),
-    v: wp.array(dtype=Any),
-    xi: Any,
-    vi: Any,
-    m: Any,
-    t: Any,
-):
+@signature(model={"center": wp.array(dtype=Any), "axis": wp.array(dtype=Any), "strength": wp.array(dtype=Any),
+                  "softening": wp.array(dtype=Any)}, state=PARTICLE_STATE)
+def vortex_term(center, axis, strength, softening, i, x, v, xi, vi, m, t):
     a = axis[0]
     r = xi - center[0]
     rp = r - wp.dot(r, a) * a
@@ -110,7 +78,8 @@ def make_field_term(fn, cast_to=None):
     if cast_to is None:
 
         @wp.func
-        def field_term(i: int, x: wp.array(dtype=Any), v: wp.array(dtype=Any), xi: Any, vi: Any, m: Any, t: Any):
+        @signature(state=PARTICLE_STATE)
+        def field_term(i, x, v, xi, vi, m, t):
             return type(xi)(fn(xi, vi, t))
 
         return field_term
@@ -118,7 +87,8 @@ def make_field_term(fn, cast_to=None):
     vec_t, scalar_t = cast_to
 
     @wp.func
-    def field_term_cast(i: int, x: wp.array(dtype=Any), v: wp.array(dtype=Any), xi: Any, vi: Any, m: Any, t: Any):
+    @signature(state=PARTICLE_STATE)
+    def field_term_cast(i, x, v, xi, vi, m, t):
         return type(xi)(fn(vec_t(xi), vec_t(vi), scalar_t(t)))
 
     return field_term_cast

@@ -4,24 +4,16 @@ from typing import Any
 
 import warp as wp
 
+from ..signatures import PARTICLE_STATE, signature
+
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
 
 
 # Fast-path particle term: f_i = m_i G
 @wp.func
-def gravity_term(
-    # Model:
-    g: wp.array(dtype=Any),
-    # State in:
-    i: int,
-    x: wp.array(dtype=Any),
-    v: wp.array(dtype=Any),
-    xi: Any,
-    vi: Any,
-    m: Any,
-    t: Any,
-):
+@signature(model={"g": wp.array(dtype=Any)}, state=PARTICLE_STATE)
+def gravity_term(g, i, x, v, xi, vi, m, t):
     return m * g[0]
 
 

@@ -4,6 +4,8 @@ from typing import Any
 
 import warp as wp
 
+from ..signatures import PARTICLE_STATE, signature
+
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
 
@@ -16,20 +18,9 @@ def mouse_force(target: wp.array(dtype=Any), ks_kd: wp.array(dtype=Any), xp: Any
 
 # Fast-path particle term: the force above on particle i if it is the grabbed one, else 0
 @wp.func
-def mouse_term(
-    # Model:
-    particle: wp.array(dtype=wp.int32),
-    target: wp.array(dtype=Any),
-    ks_kd: wp.array(dtype=Any),
-    # State in:
-    i: int,
-    x: wp.array(dtype=Any),
-    v: wp.array(dtype=Any),
-    xi: Any,
-    vi: Any,
-    m: Any,
-    t: Any,
-):
+@signature(model={"particle": wp.array(dtype=wp.int32), "target": wp.array(dtype=Any),
+                  "ks_kd": wp.array(dtype=Any)}, state=PARTICLE_STATE)
+def mouse_term(particle, target, ks_kd, i, x, v, xi, vi, m, t):
     if i != particle[0]:
         return type(xi)()
     return mouse_force(target, ks_kd, xi, vi)

@@ -28,6 +28,8 @@ import warp as wp
 
 from .springs import (_EPS_LENGTH, spring_direction, spring_force, spring_force_with_rest,
                       spring_jacobian, spring_jacobian_matrix, spring_jacobian_times, spring_law, spring_unit)
+from ..signatures import (DIAGONAL_STATE, JACOBIAN_SCATTER_OUT, JACOBIAN_SCATTER_STATE, PARTICLE_STATE,
+                          PRODUCT_DIAGONAL_STATE, PRODUCT_STATE, SCATTER_OUT, SCATTER_STATE, signature)
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
@@ -61,6 +63,11 @@ def spring_ends(ends: wp.array(dtype=Any), params: wp.array(dtype=Any), e: int):
     return ab[0] & _INDEX_MASK, ab[1] & _INDEX_MASK, spring_parameters(ab, params, e)
 
 
+#: The model arrays of the CPU's walks over a spring set: spring e's ends ends[e] ((a, b), or (a, b, class))
+#: and its (ks, kd, r) (spring_parameters).
+SCATTER_SPRINGS = {"ends": wp.array(dtype=Any), "params": wp.array(dtype=Any)}
+
+
 def _scatter_term(law, name: str):
     """The CPU's scatter term of a spring set whose springs follow ``law`` (a force function of
     :mod:`.springs`): spring e computed once, f_a += f, f_b -= f."""
@@ -68,18 +75,8 @@ def _scatter_term(law, name: str):
     # Fast-path scatter term (CPU): spring e computed once, f_a += f, f_b -= f   (params[e] = (ks, kd, r):
     # one load per spring, where the CPU pays an index computation per array access)
     @wp.func(name=name)
-    def scatter(
-        # Model:
-        ends: wp.array(dtype=Any),
-        params: wp.array(dtype=Any),
-        # State in:
-        e: int,
-        x: wp.array(dtype=Any),
-        v: wp.array(dtype=Any),
-        t: Any,
-        # out:
-        f: wp.array(dtype=Any),
-    ):
+    @signature(model=SCATTER_SPRINGS, state=SCATTER_STATE, out=SCATTER_OUT)
+    def scatter(ends, params, e, x, v, t, f):
         a, b, q = spring_ends(ends, params, e)
         fa = law(a, b, x[a] - x[b], v[a] - v[b], q[0], q[1], q[2])
         wp.atomic_add(f, a, fa)  # on the CPU a plain add (one index computation), in launch order
@@ -116,19 +113,9 @@ def spring_share(ends: wp.array(dtype=Any), params: wp.array(dtype=Any), e: int,
 # sums, bit for bit; a group with a spring at the fallback's length (or the last, short group)
 # goes spring by spring (faster than spring by spring throughout: docs/performance.md)
 @wp.func
-def spring_scatter_group(
-    # Model:
-    count: int,
-    ends: wp.array(dtype=Any),
-    params: wp.array(dtype=Any),
-    # State in:
-    g: int,
-    x: wp.array(dtype=Any),
-    v: wp.array(dtype=Any),
-    t: Any,
-    # out:
-    f: wp.array(dtype=Any),
-):
+@signature(model={"count": int, **SCATTER_SPRINGS}, state={"g": int, "x": wp.array(dtype=Any),
+                                                          "v": wp.array(dtype=Any), "t": Any}, out=SCATTER_OUT)
+def spring_scatter_group(count, ends, params, g, x, v, t, f):
     e = g * wp.static(SCATTER_GROUP)
     if e + wp.static(SCATTER_GROUP) <= count:
         a0, b0, f0, ok0 = spring_share(ends, params, e, x, v)
@@ -165,20 +152,8 @@ def spring_scatter_group(
 # once, acc_a += J_s (p_a - p_b), acc_b -= J_s (p_a - p_b): the gather's sums, in the same (spring)
 # order, with the other end's exactly negated terms, so the same bits at half the work
 @wp.func
-def spring_jacobian_scatter(
-    # Model:
-    ends: wp.array(dtype=Any),
-    params: wp.array(dtype=Any),
-    # State in:
-    e: int,
-    x: wp.array(dtype=Any),
-    v: wp.array(dtype=Any),
-    p: wp.array(dtype=Any),
-    kx: Any,
-    kv: Any,
-    # out:
-    acc: wp.array(dtype=Any),
-):
+@signature(model=SCATTER_SPRINGS, state=JACOBIAN_SCATTER_STATE, out=JACOBIAN_SCATTER_OUT)
+def spring_jacobian_scatter(ends, params, e, x, v, p, kx, kv, acc):
     a, b, q = spring_ends(ends, params, e)
     lh, ca, cc = spring_jacobian(a, b, x[a] - x[b], v[a], v, q[0], q[1], q[2], kx, kv)
     y = spring_jacobian_times(lh, ca, cc, p[a] - p[b])
@@ -194,6 +169,11 @@ def spring_jacobian_scatter(
 
 #: Slots per group (ELL widths are padded to whole groups).
 ELL_GROUP = 4
+
+#: The model arrays of an ELL walk: the slots' width (a multiple of ELL_GROUP), the slots (slot k of
+#: particle i at slots[k n + i]), a class c's (ks[c], kd[c]) and the rest lengths (rest_at's).
+ELL_SPRINGS = {"width": int, "slots": wp.array(dtype=wp.int32), "ks": wp.array(dtype=Any),
+               "kd": wp.array(dtype=Any), "rest": wp.array(dtype=Any)}
 
 
 # The four slots k .. k+3 of particle i (slot k of particle i at slots[k n + i])
@@ -287,22 +267,8 @@ def _ell_walks(rest_at, product_share, suffix: str):
     # Fast-path particle term on a GPU: f_i = sum over i's ELL slots of the spring's force, the slots
     # loaded a group at a time (-1: no spring); spring_gather's sums, in its (spring) order
     @wp.func(name=f"spring_gather_ell{suffix}")
-    def gather(
-        # Model:
-        width: int,
-        slots: wp.array(dtype=wp.int32),
-        ks: wp.array(dtype=Any),
-        kd: wp.array(dtype=Any),
-        rest: wp.array(dtype=Any),
-        # State in:
-        i: int,
-        x: wp.array(dtype=Any),
-        v: wp.array(dtype=Any),
-        xi: Any,
-        vi: Any,
-        m: Any,
-        t: Any,
-    ):
+    @signature(model=ELL_SPRINGS, state=PARTICLE_STATE)
+    def gather(width, slots, ks, kd, rest, i, x, v, xi, vi, m, t):
         n = x.shape[0]
         acc = type(xi)()
         for k in range(0, width, wp.static(ELL_GROUP)):
@@ -318,24 +284,8 @@ def _ell_walks(rest_at, product_share, suffix: str):
     # The Jacobian product term on a GPU: sum over i's ELL slots of J_s (p_i - p_j), the slots loaded
     # a group at a time; spring_jacobian_product's sums, in its order
     @wp.func(name=f"spring_jacobian_product_ell{suffix}")
-    def product(
-        # Model:
-        width: int,
-        slots: wp.array(dtype=wp.int32),
-        ks: wp.array(dtype=Any),
-        kd: wp.array(dtype=Any),
-        rest: wp.array(dtype=Any),
-        # State in:
-        i: int,
-        x: wp.array(dtype=Any),
-        v: wp.array(dtype=Any),
-        p: wp.array(dtype=Any),
-        xi: Any,
-        vi: Any,
-        pi: Any,
-        kx: Any,
-        kv: Any,
-    ):
+    @signature(model=ELL_SPRINGS, state=PRODUCT_STATE)
+    def product(width, slots, ks, kd, rest, i, x, v, p, xi, vi, pi, kx, kv):
         n = x.shape[0]
         acc = type(xi)()
         for k in range(0, width, wp.static(ELL_GROUP)):
@@ -351,22 +301,8 @@ def _ell_walks(rest_at, product_share, suffix: str):
     # The Jacobian diagonal term on a GPU: sum over i's ELL slots of J_s, one slot at a time;
     # spring_jacobian_diagonal's sums, in its order
     @wp.func(name=f"spring_jacobian_diagonal_ell{suffix}")
-    def diagonal(
-        # Model:
-        width: int,
-        slots: wp.array(dtype=wp.int32),
-        ks: wp.array(dtype=Any),
-        kd: wp.array(dtype=Any),
-        rest: wp.array(dtype=Any),
-        # State in:
-        i: int,
-        x: wp.array(dtype=Any),
-        v: wp.array(dtype=Any),
-        xi: Any,
-        vi: Any,
-        kx: Any,
-        kv: Any,
-    ):
+    @signature(model=ELL_SPRINGS, state=DIAGONAL_STATE)
+    def diagonal(width, slots, ks, kd, rest, i, x, v, xi, vi, kx, kv):
         n = x.shape[0]
         acc = wp.diag(type(xi)())
         for k in range(width):
@@ -381,26 +317,8 @@ def _ell_walks(rest_at, product_share, suffix: str):
     # The product (kx, kv) and diagonal (dkx, dkv) terms in one walk over i's ELL slots, one slot at
     # a time: the two terms' bits
     @wp.func(name=f"spring_jacobian_product_diagonal_ell{suffix}")
-    def product_diagonal(
-        # Model:
-        width: int,
-        slots: wp.array(dtype=wp.int32),
-        ks: wp.array(dtype=Any),
-        kd: wp.array(dtype=Any),
-        rest: wp.array(dtype=Any),
-        # State in:
-        i: int,
-        x: wp.array(dtype=Any),
-        v: wp.array(dtype=Any),
-        p: wp.array(dtype=Any),
-        xi: Any,
-        vi: Any,
-        pi: Any,
-        kx: Any,
-        kv: Any,
-        dkx: Any,
-        dkv: Any,
-    ):
+    @signature(model=ELL_SPRINGS, state=PRODUCT_DIAGONAL_STATE)
+    def product_diagonal(width, slots, ks, kd, rest, i, x, v, p, xi, vi, pi, kx, kv, dkx, dkv):
         n = x.shape[0]
         acc = type(xi)()
         diag = wp.diag(type(xi)())

@@ -21,6 +21,8 @@ from typing import Any
 
 import warp as wp
 
+from ..signatures import DIAGONAL_STATE, PARTICLE_STATE, PRODUCT_STATE, signature
+
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
 
@@ -78,25 +80,17 @@ def spring_force(i: int, j: int, l: Any, ldot: Any, ks: Any, kd: Any, r: Any):
     return spring_force_with_rest(i, j, l, ldot, ks, kd, r)
 
 
+#: The model arrays of a CSR walk over a spring set: particle i's slots offsets[i] .. offsets[i+1], slot k's
+#: other end other[k] and parameter class cls[k], a class c's (ks[c], kd[c], rest[c]).
+CSR_SPRINGS = {"offsets": wp.array(dtype=wp.int32), "other": wp.array(dtype=wp.int32),
+               "cls": wp.array(dtype=wp.int32), "ks": wp.array(dtype=Any), "kd": wp.array(dtype=Any),
+               "rest": wp.array(dtype=Any)}
+
+
 # Fast-path particle term: f_i = sum over the springs at i (CSR slots offsets[i] .. offsets[i+1])
 @wp.func
-def spring_gather(
-    # Model:
-    offsets: wp.array(dtype=wp.int32),
-    other: wp.array(dtype=wp.int32),
-    cls: wp.array(dtype=wp.int32),
-    ks: wp.array(dtype=Any),
-    kd: wp.array(dtype=Any),
-    rest: wp.array(dtype=Any),
-    # State in:
-    i: int,
-    x: wp.array(dtype=Any),
-    v: wp.array(dtype=Any),
-    xi: Any,
-    vi: Any,
-    m: Any,
-    t: Any,
-):
+@signature(model=CSR_SPRINGS, state=PARTICLE_STATE)
+def spring_gather(offsets, other, cls, ks, kd, rest, i, x, v, xi, vi, m, t):
     acc = type(xi)()
     for k in range(offsets[i], offsets[i + 1]):
         j = other[k]
@@ -190,25 +184,8 @@ def csr_spring_jacobian(other: wp.array(dtype=wp.int32), cls: wp.array(dtype=wp.
 
 # Jacobian product term: sum over the springs at i of J_s (p_i - p_j)
 @wp.func
-def spring_jacobian_product(
-    # Model:
-    offsets: wp.array(dtype=wp.int32),
-    other: wp.array(dtype=wp.int32),
-    cls: wp.array(dtype=wp.int32),
-    ks: wp.array(dtype=Any),
-    kd: wp.array(dtype=Any),
-    rest: wp.array(dtype=Any),
-    # State in:
-    i: int,
-    x: wp.array(dtype=Any),
-    v: wp.array(dtype=Any),
-    p: wp.array(dtype=Any),
-    xi: Any,
-    vi: Any,
-    pi: Any,
-    kx: Any,
-    kv: Any,
-):
+@signature(model=CSR_SPRINGS, state=PRODUCT_STATE)
+def spring_jacobian_product(offsets, other, cls, ks, kd, rest, i, x, v, p, xi, vi, pi, kx, kv):
     acc = type(xi)()
     for k in range(offsets[i], offsets[i + 1]):
         j, lh, a, c = csr_spring_jacobian(other, cls, ks, kd, rest, k, i, x, v, xi, vi, kx, kv)
@@ -218,23 +195,8 @@ def spring_jacobian_product(
 
 # Jacobian diagonal term: sum over the springs at i of J_s = c I + (a - c) lh lh^T
 @wp.func
-def spring_jacobian_diagonal(
-    # Model:
-    offsets: wp.array(dtype=wp.int32),
-    other: wp.array(dtype=wp.int32),
-    cls: wp.array(dtype=wp.int32),
-    ks: wp.array(dtype=Any),
-    kd: wp.array(dtype=Any),
-    rest: wp.array(dtype=Any),
-    # State in:
-    i: int,
-    x: wp.array(dtype=Any),
-    v: wp.array(dtype=Any),
-    xi: Any,
-    vi: Any,
-    kx: Any,
-    kv: Any,
-):
+@signature(model=CSR_SPRINGS, state=DIAGONAL_STATE)
+def spring_jacobian_diagonal(offsets, other, cls, ks, kd, rest, i, x, v, xi, vi, kx, kv):
     acc = wp.diag(type(xi)())
     for k in range(offsets[i], offsets[i + 1]):
         _j, lh, a, c = csr_spring_jacobian(other, cls, ks, kd, rest, k, i, x, v, xi, vi, kx, kv)

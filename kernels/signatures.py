@@ -1,0 +1,76 @@
+"""Argument groups that many kernel functions share, each group's types written once.
+
+A kernel function's arguments fall in groups (``# Model:``, ``# State in:``, ``# out:``), and many
+functions share a group: every term of one kind takes that kind's state arguments (the protocol of
+particledyn/fused.py), every walk over one spring layout its model arrays. :func:`signature` gives
+a function the types of its arguments from such groups (name -> Warp type, in order), so a shared
+group is written once; the function's ``def`` still names every argument, in the groups' order
+(checked when it is decorated). Warp reads a function's argument types from its annotations: the
+compiled code is the code of the same function with the types written in its ``def``.
+
+    @wp.func
+    @signature(model=CSR_SPRINGS, state=PRODUCT_STATE)
+    def spring_jacobian_product(offsets, other, cls, ks, kd, rest, i, x, v, p, xi, vi, pi, kx, kv):
+        ...
+"""
+
+from typing import Any
+
+import warp as wp
+
+__all__ = ["signature", "PARTICLE_STATE", "PRODUCT_STATE", "DIAGONAL_STATE", "PRODUCT_DIAGONAL_STATE",
+           "SCATTER_STATE", "SCATTER_OUT", "JACOBIAN_SCATTER_STATE", "JACOBIAN_SCATTER_OUT"]
+
+
+def signature(model: dict | None = None, state: dict | None = None, out: dict | None = None):
+    """Annotates a function's arguments with the types of the groups ``model``, ``state``, ``out``
+    (each name -> type, in order; the function's arguments are the groups' names in that order).
+
+    Raises:
+        TypeError: The function's argument names are not the groups' names, in order.
+    """
+    groups = [g for g in (model, state, out) if g]
+    types = {name: t for g in groups for name, t in g.items()}
+
+    def decorate(func):
+        code = func.__code__
+        names = code.co_varnames[:code.co_argcount]
+        if names != tuple(types) or sum(len(g) for g in groups) != len(types):
+            raise TypeError(f"{func.__qualname__} takes ({', '.join(names)}), its argument groups give "
+                            f"({', '.join(n for g in groups for n in g)})")
+        # (a copy of each array type per function, as each def writes its own)
+        func.__annotations__ = {name: _copy(t) for name, t in types.items()}
+        return func
+
+    return decorate
+
+
+def _array():
+    return wp.array(dtype=Any)
+
+
+def _copy(t):
+    """An array type's own copy (another type: itself)."""
+    return wp.array(dtype=t.dtype, ndim=t.ndim) if isinstance(t, wp.array) else t
+
+
+#: A "particle" term's state: particle i, the state arrays, its position, velocity, mass, the time.
+PARTICLE_STATE = {"i": int, "x": _array(), "v": _array(), "xi": Any, "vi": Any, "m": Any, "t": Any}
+
+#: A "jacobian_product" term's state: (kx df/dx + kv df/dv) p at particle i.
+PRODUCT_STATE = {"i": int, "x": _array(), "v": _array(), "p": _array(), "xi": Any, "vi": Any, "pi": Any,
+                 "kx": Any, "kv": Any}
+
+#: A "jacobian_diagonal" term's state: the diagonal block of kx df/dx + kv df/dv at particle i.
+DIAGONAL_STATE = {"i": int, "x": _array(), "v": _array(), "xi": Any, "vi": Any, "kx": Any, "kv": Any}
+
+#: The state of a term giving the product (kx, kv) and the diagonal block (dkx, dkv) at once.
+PRODUCT_DIAGONAL_STATE = {**PRODUCT_STATE, "dkx": Any, "dkv": Any}
+
+#: A "scatter" term's state (CPU): element e, the state arrays, the time; it adds into SCATTER_OUT's f.
+SCATTER_STATE = {"e": int, "x": _array(), "v": _array(), "t": Any}
+SCATTER_OUT = {"f": _array()}
+
+#: A Jacobian scatter term's state (CPU): element e's J (p_a - p_b) with (kx, kv), added into acc.
+JACOBIAN_SCATTER_STATE = {"e": int, "x": _array(), "v": _array(), "p": _array(), "kx": Any, "kv": Any}
+JACOBIAN_SCATTER_OUT = {"acc": _array()}

@@ -18,6 +18,7 @@ from . import fused  # (the fused kernels' shared pieces)
 from .modules import factory_kernel
 from .forces.gravity import gravity_potential
 from .forces.springs import spring_potential
+from .signatures import named
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
@@ -142,6 +143,34 @@ class BatchEvaluation:
         self.applied, self.contact, self.respond, self.discard = applied, contact, respond, discard
         self.derivative = derivative
         self.step_value, self.mass_row = step_value, mass_row
+        #: The batched kernels' argument types by name (:func:`batch_arg_types`).
+        self.arg_types = batch_arg_types(S, vec3, scalar)
+
+
+#: The names of the batched kernels' [worlds, particles] vec3 arrays: the state in and out, the scatter
+#: pass's accumulator, the cached accelerations, the PCG's vectors.
+BATCH_VECTORS = ("x_all", "v_all", "x_out", "v_out", "p_all", "acc_all", "a0", "a0_out", "a_cache", "dv_out", "r_out",
+                 "z_out", "p_out")
+
+
+def batch_arg_types(S, vec3, scalar) -> dict:
+    """The vocabulary of the batched kernels (kernels/signatures.py's ``named``): each name one thing in
+    every kernel that takes it. ``F``: the batch's struct; ``mass``, ``inv_mass``: [mass rows,
+    particles]; ``free`` per particle; the vec3 arrays of BATCH_VECTORS; ``xb``, ``vb``, ``kb``: an
+    embedded pair's banks; ``clock_*``: (time, step) per world in float64; ``flag``, ``flags``: per world;
+    ``scal``: the PCG's scalars per world; ``active``, ``cond``, ``fresh``, ``par``, ``r0s``: per world;
+    ``{q}_one`` / ``{q}_world``: a step quantity's one value or its values per world
+    (``step_value``); ``limit``: the watchdog's bound; ``n``: the particle count, ``threads``: a world's."""
+    per_world = wp.array(dtype=scalar)
+    return {"F": S, **dict.fromkeys(("mass", "inv_mass"), wp.array2d(dtype=scalar)), "free": wp.array(dtype=scalar),
+            **dict.fromkeys(BATCH_VECTORS, wp.array2d(dtype=vec3)),
+            **dict.fromkeys(("xb", "vb", "kb"), wp.array3d(dtype=vec3)),
+            **dict.fromkeys(("clock_in", "clock_out"), wp.array2d(dtype=wp.float64)),
+            **dict.fromkeys(("flag", "flags"), wp.array2d(dtype=wp.int32)), "scal": wp.array2d(dtype=scalar),
+            **dict.fromkeys(("active", "cond", "fresh", "par", "r0s"), wp.array(dtype=wp.int32)),
+            **dict.fromkeys(("h_one", "hh_one", "kx_one", "kv_one", "limit"), scalar),
+            **dict.fromkeys(("h_world", "hh_world", "kx_world", "kv_world"), per_world),
+            "dt_one": wp.float64, "dt_world": wp.array(dtype=wp.float64), "n": int, "threads": int}
 
 
 _evaluations: dict = {}
@@ -280,27 +309,14 @@ def make_symplectic_euler_step(ev: BatchEvaluation, max_registers: int = 0, shar
             cap = {"launch_bounds": B}
 
     @factory_kernel(**cap)
+    @named(ev.arg_types)
     def batch_symplectic_euler_step(
         # Model:
-        F: S,
-        mass: wp.array2d(dtype=scalar),
-        inv_mass: wp.array2d(dtype=scalar),
-        free: wp.array(dtype=scalar),
+        F, mass, inv_mass, free,
         # State in:
-        x_all: wp.array2d(dtype=vec3),
-        v_all: wp.array2d(dtype=vec3),
-        clock_in: wp.array2d(dtype=wp.float64),
-        h_one: scalar,
-        dt_one: wp.float64,
-        h_world: wp.array(dtype=scalar),
-        dt_world: wp.array(dtype=wp.float64),
-        limit: scalar,
+        x_all, v_all, clock_in, h_one, dt_one, h_world, dt_world, limit,
         # out:
-        acc_all: wp.array2d(dtype=vec3),
-        flag: wp.array2d(dtype=wp.int32),
-        x_out: wp.array2d(dtype=vec3),
-        v_out: wp.array2d(dtype=vec3),
-        clock_out: wp.array2d(dtype=wp.float64),
+        acc_all, flag, x_out, v_out, clock_out,
     ):
         w, j = wp.tid()  # (the shared form: block w, thread j of the block)
         if wp.static(shared):
@@ -350,36 +366,24 @@ def make_verlet_steps(ev: BatchEvaluation):
     Returns:
         (begin, end) kernels.
     """
-    S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
+    vec3, scalar = ev.vec3, ev.scalar
     applied, contact, respond, has_respond = ev.applied, ev.contact, ev.respond, ev.has_respond
     discard = ev.discard
     step_value, mass_row = ev.step_value, ev.mass_row
 
     # v_half = v0 + h/2 a0; x1 = x0 + h v_half; v_pred = v_half + h/2 a0
     @factory_kernel()
+    @named(ev.arg_types)
     def batch_verlet_begin(
         # Model:
-        F: S,
-        mass: wp.array2d(dtype=scalar),
-        inv_mass: wp.array2d(dtype=scalar),
-        free: wp.array(dtype=scalar),
+        F, mass, inv_mass, free,
         # State in:
-        x_all: wp.array2d(dtype=vec3),
-        v_all: wp.array2d(dtype=vec3),
-        clock_in: wp.array2d(dtype=wp.float64),
-        fresh: wp.array(dtype=wp.int32),
-        h_one: scalar,
-        hh_one: scalar,
-        h_world: wp.array(dtype=scalar),
-        hh_world: wp.array(dtype=scalar),
+        x_all, v_all, clock_in, fresh, h_one, hh_one, h_world, hh_world,
         # out:
-        acc_all: wp.array2d(dtype=vec3),
-        a_cache: wp.array2d(dtype=vec3),
-        a0_out: wp.array2d(dtype=vec3),
-        flag: wp.array2d(dtype=wp.int32),
+        acc_all, a_cache, a0_out, flag,
         x_pred: wp.array2d(dtype=vec3),
         v_pred: wp.array2d(dtype=vec3),
-        v_out: wp.array2d(dtype=vec3),
+        v_out,
     ):
         w, i = wp.tid()
         if flag[w, 0] != NO_BLOWUP:
@@ -415,34 +419,17 @@ def make_verlet_steps(ev: BatchEvaluation):
 
     # a1 = f(x1, v_pred)/m; v1 = v_half + h/2 a1; collisions; the world's watchdog
     @factory_kernel()
+    @named(ev.arg_types)
     def batch_verlet_end(
         # Model:
-        F: S,
-        mass: wp.array2d(dtype=scalar),
-        inv_mass: wp.array2d(dtype=scalar),
-        free: wp.array(dtype=scalar),
+        F, mass, inv_mass, free,
         # State in:
-        x_all: wp.array2d(dtype=vec3),
-        v_all: wp.array2d(dtype=vec3),
-        clock_in: wp.array2d(dtype=wp.float64),
+        x_all, v_all, clock_in,
         x_pred_all: wp.array2d(dtype=vec3),
         v_pred_all: wp.array2d(dtype=vec3),
-        a0: wp.array2d(dtype=vec3),
-        h_one: scalar,
-        hh_one: scalar,
-        dt_one: wp.float64,
-        h_world: wp.array(dtype=scalar),
-        hh_world: wp.array(dtype=scalar),
-        dt_world: wp.array(dtype=wp.float64),
-        limit: scalar,
+        a0, h_one, hh_one, dt_one, h_world, hh_world, dt_world, limit,
         # out:
-        acc_all: wp.array2d(dtype=vec3),
-        a_cache: wp.array2d(dtype=vec3),
-        fresh: wp.array(dtype=wp.int32),
-        flag: wp.array2d(dtype=wp.int32),
-        x_out: wp.array2d(dtype=vec3),
-        v_out: wp.array2d(dtype=vec3),
-        clock_out: wp.array2d(dtype=wp.float64),
+        acc_all, a_cache, fresh, flag, x_out, v_out, clock_out,
     ):
         w, i = wp.tid()
         if flag[w, 0] != NO_BLOWUP:
@@ -482,25 +469,23 @@ def make_rk_stage(ev: BatchEvaluation):
     midpoint, RK4) for every world, evaluation and update fused, as the solo fused stage: k_j =
     f(Y_j) at t + c_j h, then Y_{j+1} = y + (a_{j+1,j} h) k_j, or (last stage) y1 = y + hb sum_l
     w_l k_l (added in stage order) with the colliders' response and the world's watchdog."""
-    S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
+    vec3, scalar = ev.vec3, ev.scalar
     applied, contact, respond, has_respond = ev.applied, ev.contact, ev.respond, ev.has_respond
     discard = ev.discard
     step_value, mass_row = ev.step_value, ev.mass_row
 
     # world w: k_j = f(Y_j, t + c_j h); Y_{j+1} = y + a h k_j, or y1 = y + hb sum_l w_l k_l
     @factory_kernel()
+    @named(ev.arg_types)
     def batch_rk_stage(
         # Model:
-        F: S,
-        mass: wp.array2d(dtype=scalar),
-        inv_mass: wp.array2d(dtype=scalar),
-        free: wp.array(dtype=scalar),
+        F, mass, inv_mass, free,
         # State in:
         y_x: wp.array2d(dtype=vec3),
         y_v: wp.array2d(dtype=vec3),
         arg_x: wp.array2d(dtype=vec3),
         arg_v: wp.array2d(dtype=vec3),
-        clock_in: wp.array2d(dtype=wp.float64),
+        clock_in,
         # The stage: weight, first / last; per world (or one): time offset, next-stage coefficient,
         # the final factor hb, h, dt
         wt: scalar,
@@ -509,23 +494,19 @@ def make_rk_stage(ev: BatchEvaluation):
         t_offset_one: wp.float64,
         coef_one: scalar,
         hb_one: scalar,
-        h_one: scalar,
-        dt_one: wp.float64,
+        h_one, dt_one,
         t_offset_world: wp.array(dtype=wp.float64),
         coef_world: wp.array(dtype=scalar),
         hb_world: wp.array(dtype=scalar),
-        h_world: wp.array(dtype=scalar),
-        dt_world: wp.array(dtype=wp.float64),
-        limit: scalar,
+        h_world, dt_world, limit,
         # out:
-        acc_all: wp.array2d(dtype=vec3),
+        acc_all,
         sum_x: wp.array2d(dtype=vec3),
         sum_v: wp.array2d(dtype=vec3),
-        a0: wp.array2d(dtype=vec3),
-        flag: wp.array2d(dtype=wp.int32),
+        a0, flag,
         out_x: wp.array2d(dtype=vec3),
         out_v: wp.array2d(dtype=vec3),
-        clock_out: wp.array2d(dtype=wp.float64),
+        clock_out,
     ):
         w, i = wp.tid()
         if flag[w, 0] != NO_BLOWUP:
@@ -604,19 +585,17 @@ def make_embedded_kernels(ev: BatchEvaluation, method):
 
     # [xdot, vdot] of world w at (x[w], v[w]) and t[w] into out[w] (x part, then v part)
     @factory_kernel()
+    @named(ev.arg_types)
     def batch_embedded_derivative(
         # Model:
-        F: S,
-        mass: wp.array2d(dtype=scalar),
-        inv_mass: wp.array2d(dtype=scalar),
-        free: wp.array(dtype=scalar),
+        F, mass, inv_mass, free,
         # State in:
         x: wp.array2d(dtype=vec3),
         v: wp.array2d(dtype=vec3),
         t: wp.array(dtype=wp.float64),
-        active: wp.array(dtype=wp.int32),
+        active,
         # out:
-        acc_all: wp.array2d(dtype=vec3),
+        acc_all,
         out: wp.array2d(dtype=vec3),
     ):
         w, i = wp.tid()
@@ -630,22 +609,16 @@ def make_embedded_kernels(ev: BatchEvaluation, method):
 
     # k_0 of world w = f(y, t_w) into its FSAL row r0[w]   (at the start of a run)
     @factory_kernel()
+    @named(ev.arg_types)
     def batch_embedded_start(
         # Model:
-        F: S,
-        mass: wp.array2d(dtype=scalar),
-        inv_mass: wp.array2d(dtype=scalar),
-        free: wp.array(dtype=scalar),
+        F, mass, inv_mass, free,
         # State in:
-        xb: wp.array3d(dtype=vec3),
-        vb: wp.array3d(dtype=vec3),
-        par: wp.array(dtype=wp.int32),
-        r0s: wp.array(dtype=wp.int32),
+        xb, vb, par, r0s,
         t0: wp.array(dtype=wp.float64),
-        active: wp.array(dtype=wp.int32),
+        active,
         # out:
-        acc_all: wp.array2d(dtype=vec3),
-        kb: wp.array3d(dtype=vec3),
+        acc_all, kb,
     ):
         w, i = wp.tid()
         if active[w] == 0:
@@ -659,16 +632,14 @@ def make_embedded_kernels(ev: BatchEvaluation, method):
 
     # stage 1's argument y + h (a_r0 k_0) into bank slot 2   (the solo first_argument)
     @factory_kernel()
+    @named(ev.arg_types)
     def batch_embedded_first(
         a: wp.array2d(dtype=scalar),
-        r0s: wp.array(dtype=wp.int32),
-        par: wp.array(dtype=wp.int32),
+        r0s, par,
         h: wp.array(dtype=scalar),
-        active: wp.array(dtype=wp.int32),
-        kb: wp.array3d(dtype=vec3),
+        active, kb,
         # out:
-        xb: wp.array3d(dtype=vec3),
-        vb: wp.array3d(dtype=vec3),
+        xb, vb,
     ):
         w, i = wp.tid()
         if active[w] == 0:
@@ -682,12 +653,10 @@ def make_embedded_kernels(ev: BatchEvaluation, method):
     # stage s of world w: k_s = f(Y_s, t + c_s h); then stage_tail's next argument (into out_slot; -2:
     # the solution's slot 1 - par[w]) and error terms
     @factory_kernel()
+    @named(ev.arg_types)
     def batch_embedded_stage(
         # Model:
-        F: S,
-        mass: wp.array2d(dtype=scalar),
-        inv_mass: wp.array2d(dtype=scalar),
-        free: wp.array(dtype=scalar),
+        F, mass, inv_mass, free,
         a: wp.array2d(dtype=scalar),
         e: e_array,
         # The stage:
@@ -695,18 +664,14 @@ def make_embedded_kernels(ev: BatchEvaluation, method):
         arg_slot: int,
         out_slot: int,
         # State in:
-        par: wp.array(dtype=wp.int32),
-        r0s: wp.array(dtype=wp.int32),
+        par, r0s,
         times: wp.array2d(dtype=wp.float64),
         h: wp.array(dtype=scalar),
-        active: wp.array(dtype=wp.int32),
+        active,
         atol: scalar,
         rtol: scalar,
         # out:
-        acc_all: wp.array2d(dtype=vec3),
-        xb: wp.array3d(dtype=vec3),
-        vb: wp.array3d(dtype=vec3),
-        kb: wp.array3d(dtype=vec3),
+        acc_all, xb, vb, kb,
         w_out: wp.array2d(dtype=w_vec),
     ):
         w, i = wp.tid()

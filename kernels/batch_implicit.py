@@ -24,6 +24,7 @@ import warp as wp
 
 from . import fused
 from .modules import factory_kernel
+from .signatures import named
 from .solvers.cg import CONVERGED, DONE, ITER, RUNNING
 from .solvers.implicit import block_jacobi_at, launch_bounds, step_acceleration
 
@@ -58,7 +59,7 @@ def make_batch_implicit_kernels(ev, jac, pcg):
     Returns:
         A dict of kernels: prepare, start, product, alpha, update, beta, direction, finish, scatter.
     """
-    S, J, vec3, scalar, mat33 = ev.comp.struct, jac.struct, ev.vec3, ev.scalar, jac.mat33
+    J, vec3, scalar, mat33 = jac.struct, ev.vec3, ev.scalar, jac.mat33
     applied, contact, respond, discard = ev.applied, ev.contact, ev.respond, ev.discard
     has_respond, step_value, mass_row = ev.has_respond, ev.step_value, ev.mass_row
     product_diagonal, product, jacobian_scatter = jac.product_diagonal, jac.product, jac.scatter
@@ -72,33 +73,20 @@ def make_batch_implicit_kernels(ev, jac, pcg):
     # world w: b = h m a + h^2 df/dx v0 (a = contact(f0)/m);  P = (M - h df/dv - h^2 df/dx)_ii^-1;
     # r = S b, z = P r, p = z, dv = 0;  partial sums of r . z, r . r   (the solo implicit_prepare)
     @factory_kernel(launch_bounds=bounds)
+    @named(ev.arg_types)
     def batch_implicit_prepare(
         # Model:
-        F: S,
-        mass: wp.array2d(dtype=scalar),
-        inv_mass: wp.array2d(dtype=scalar),
-        free: wp.array(dtype=scalar),
+        F, mass, inv_mass, free,
         jacobians: J,
-        n: int,
-        threads: int,
+        n, threads,
         # State in:
-        x_all: wp.array2d(dtype=vec3),
-        v_all: wp.array2d(dtype=vec3),
+        x_all, v_all,
         clock: wp.array2d(dtype=wp.float64),
-        h_one: scalar,
-        hh_one: scalar,
-        h_world: wp.array(dtype=scalar),
-        hh_world: wp.array(dtype=scalar),
+        h_one, hh_one, h_world, hh_world,
         # out:
-        acc_all: wp.array2d(dtype=vec3),
-        flag: wp.array2d(dtype=wp.int32),
-        cond: wp.array(dtype=wp.int32),
-        a0_out: wp.array2d(dtype=vec3),
+        acc_all, flag, cond, a0_out,
         pinv_out: wp.array2d(dtype=sym33),
-        dv_out: wp.array2d(dtype=vec3),
-        r_out: wp.array2d(dtype=vec3),
-        z_out: wp.array2d(dtype=vec3),
-        p_out: wp.array2d(dtype=vec3),
+        dv_out, r_out, z_out, p_out,
         rz_part: wp.array(dtype=scalar),
         rr_part: wp.array(dtype=scalar),
     ):
@@ -141,15 +129,14 @@ def make_batch_implicit_kernels(ev, jac, pcg):
 
     # world w's start_solve (a frozen world's solve is left as it ended);  cond = 1 while it runs
     @factory_kernel()
+    @named(ev.arg_types)
     def batch_pcg_start(
         tol: scalar,
-        flag: wp.array2d(dtype=wp.int32),
+        flag,
         rz_part: wp.array2d(dtype=scalar),
         rr_part: wp.array2d(dtype=scalar),
         # out:
-        scal: wp.array2d(dtype=scalar),
-        flags: wp.array2d(dtype=wp.int32),
-        cond: wp.array(dtype=wp.int32),
+        scal, flags, cond,
     ):
         g = wp.tid()
         w, t = world_thread(g, wp.static(reduce_block))
@@ -161,22 +148,14 @@ def make_batch_implicit_kernels(ev, jac, pcg):
     # world w: q = M p - h df/dv p - h^2 df/dx p (nailed rows: 0);  partial sums of p . q
     # (the solo implicit_product)
     @factory_kernel(launch_bounds=bounds)
+    @named(ev.arg_types)
     def batch_implicit_product(
         # Model:
-        mass: wp.array2d(dtype=scalar),
-        free: wp.array(dtype=scalar),
+        mass, free,
         jacobians: J,
-        n: int,
-        threads: int,
+        n, threads,
         # State in:
-        flags: wp.array2d(dtype=wp.int32),
-        x_all: wp.array2d(dtype=vec3),
-        v_all: wp.array2d(dtype=vec3),
-        p_all: wp.array2d(dtype=vec3),
-        kx_one: scalar,
-        kv_one: scalar,
-        kx_world: wp.array(dtype=scalar),
-        kv_world: wp.array(dtype=scalar),
+        flags, x_all, v_all, p_all, kx_one, kv_one, kx_world, kv_world,
         # out:
         q_out: wp.array2d(dtype=vec3),
         pq_part: wp.array(dtype=scalar),
@@ -203,12 +182,11 @@ def make_batch_implicit_kernels(ev, jac, pcg):
 
     # world w's alpha_step   (cond cleared: each beta sets it again while its world goes on)
     @factory_kernel()
+    @named(ev.arg_types)
     def batch_pcg_alpha(
         pq_part: wp.array2d(dtype=scalar),
         # out:
-        scal: wp.array2d(dtype=scalar),
-        flags: wp.array2d(dtype=wp.int32),
-        cond: wp.array(dtype=wp.int32),
+        scal, flags, cond,
     ):
         g = wp.tid()
         w, t = world_thread(g, wp.static(reduce_block))
@@ -218,17 +196,14 @@ def make_batch_implicit_kernels(ev, jac, pcg):
 
     # world w's update_at (r -= alpha q, z = P r; partial sums of r . z, r . r)
     @factory_kernel()
+    @named(ev.arg_types)
     def batch_pcg_update(
-        n: int,
-        threads: int,
-        scal: wp.array2d(dtype=scalar),
-        flags: wp.array2d(dtype=wp.int32),
+        n, threads, scal, flags,
         # State in:
         pinv: wp.array2d(dtype=sym33),
         q: wp.array2d(dtype=vec3),
         # out:
-        r_out: wp.array2d(dtype=vec3),
-        z_out: wp.array2d(dtype=vec3),
+        r_out, z_out,
         rz_part: wp.array(dtype=scalar),
         rr_part: wp.array(dtype=scalar),
     ):
@@ -238,14 +213,13 @@ def make_batch_implicit_kernels(ev, jac, pcg):
 
     # world w's beta_step;  cond = 1 while it goes on
     @factory_kernel()
+    @named(ev.arg_types)
     def batch_pcg_beta(
         max_iter: int,
         rz_part: wp.array2d(dtype=scalar),
         rr_part: wp.array2d(dtype=scalar),
         # out:
-        scal: wp.array2d(dtype=scalar),
-        flags: wp.array2d(dtype=wp.int32),
-        cond: wp.array(dtype=wp.int32),
+        scal, flags, cond,
     ):
         g = wp.tid()
         w, t = world_thread(g, wp.static(reduce_block))
@@ -256,14 +230,12 @@ def make_batch_implicit_kernels(ev, jac, pcg):
 
     # world w's direction_at (dv += alpha p;  p = z + beta p)
     @factory_kernel()
+    @named(ev.arg_types)
     def batch_pcg_direction(
-        n: int,
-        scal: wp.array2d(dtype=scalar),
-        flags: wp.array2d(dtype=wp.int32),
+        n, scal, flags,
         z: wp.array2d(dtype=vec3),
         # out:
-        dv_out: wp.array2d(dtype=vec3),
-        p_out: wp.array2d(dtype=vec3),
+        dv_out, p_out,
     ):
         w, i = wp.tid()
         direction_at(i, n, scal[w], flags[w], z[w], dv_out[w], p_out[w])
@@ -271,28 +243,19 @@ def make_batch_implicit_kernels(ev, jac, pcg):
     # world w: v1 = v0 + dv;  x1 = x0 + h v1;  collisions;  watchdog;  iterations;  a solve that did
     # not converge raises the world's flag (the step not taken)   (the solo implicit_finish)
     @factory_kernel()
+    @named(ev.arg_types)
     def batch_implicit_finish(
         # Model:
-        F: S,
-        free: wp.array(dtype=scalar),
+        F, free,
         # State in:
         x_in: wp.array2d(dtype=vec3),
         v_in: wp.array2d(dtype=vec3),
-        clock_in: wp.array2d(dtype=wp.float64),
-        a0: wp.array2d(dtype=vec3),
+        clock_in, a0,
         dv: wp.array2d(dtype=vec3),
-        flags: wp.array2d(dtype=wp.int32),
-        h_one: scalar,
-        dt_one: wp.float64,
-        h_world: wp.array(dtype=scalar),
-        dt_world: wp.array(dtype=wp.float64),
-        limit: scalar,
+        flags, h_one, dt_one, h_world, dt_world, limit,
         # out:
         total_iterations: wp.array(dtype=wp.int64),
-        flag: wp.array2d(dtype=wp.int32),
-        x_out: wp.array2d(dtype=vec3),
-        v_out: wp.array2d(dtype=vec3),
-        clock_out: wp.array2d(dtype=wp.float64),
+        flag, x_out, v_out, clock_out,
     ):
         w, i = wp.tid()
         if flag[w, 0] != NO_BLOWUP:
@@ -327,6 +290,7 @@ def make_batch_implicit_kernels(ev, jac, pcg):
     # world w: acc += each Jacobian scatter term's elements 0 .. count - 1 of (kx df/dx + kv df/dv) p, in
     # order (the CPU's pass, one thread a world; nothing unless guard[w, column] == go)
     @factory_kernel()
+    @named(ev.arg_types)
     def batch_jacobian_scatter(
         # Model:
         jacobians: J,
@@ -335,13 +299,7 @@ def make_batch_implicit_kernels(ev, jac, pcg):
         column: int,
         go: int,
         # State in:
-        x_all: wp.array2d(dtype=vec3),
-        v_all: wp.array2d(dtype=vec3),
-        p_all: wp.array2d(dtype=vec3),
-        kx_one: scalar,
-        kv_one: scalar,
-        kx_world: wp.array(dtype=scalar),
-        kv_world: wp.array(dtype=scalar),
+        x_all, v_all, p_all, kx_one, kv_one, kx_world, kv_world,
     ):
         w = wp.tid()
         if guard[w, column] != go:

@@ -26,6 +26,7 @@ import warp as wp
 
 from . import modules
 from .modules import factory_kernel
+from .signatures import named
 # (the fused kernels' watchdog: the system's own criterion)
 from .watchdog import NO_BLOWUP, blew_up, raise_flag, store_checked  # noqa: F401
 
@@ -159,6 +160,27 @@ class Evaluation:
 
         self.applied, self.contact, self.respond, self.discard = applied, contact, respond, discard
         self.derivative = derivative
+        #: The fused kernels' argument types by name (:func:`fused_arg_types`).
+        self.arg_types = fused_arg_types(S, vec3, scalar)
+
+
+#: The names of the fused kernels' per-particle vec3 arrays: the state in and out, the external
+#: forces, the scatter pass's accumulator, a stage's arguments, the cached accelerations.
+FUSED_VECTORS = ("x", "v", "x_in", "v_in", "x_out", "v_out", "x_pred", "v_pred", "arg_x", "arg_v", "p", "ext", "acc",
+                 "a0", "a0_out", "a_cache")
+
+
+def fused_arg_types(S, vec3, scalar) -> dict:
+    """The vocabulary of the solvers' fused kernels (kernels/signatures.py's ``named``): each name one
+    thing in every kernel that takes it. ``F``: the scene's struct; ``mass``, ``inv_mass``, ``free``
+    per particle; the vec3 arrays of FUSED_VECTORS; ``clock*``: (time, step) in float64; ``flag*``: the
+    watchdog's flags; ``h``, ``hh``: the step and its half, ``dt`` the step in float64; ``limit``: the
+    watchdog's bound; ``kx``, ``kv``: a Jacobian product's factors; ``n``: the particle count."""
+    return {"F": S, **dict.fromkeys(("mass", "inv_mass", "free"), wp.array(dtype=scalar)),
+            **dict.fromkeys(FUSED_VECTORS, wp.array(dtype=vec3)),
+            **dict.fromkeys(("clock", "clock_in", "clock_out"), wp.array(dtype=wp.float64)),
+            **dict.fromkeys(("flag", "flags"), wp.array(dtype=wp.int32)),
+            **dict.fromkeys(("h", "hh", "limit", "kx", "kv"), scalar), "dt": wp.float64, "n": int}
 
 
 def make_scatter_kernel(ev: Evaluation):
@@ -211,24 +233,20 @@ def make_derivative_kernel(ev: Evaluation):
     pass over the particles, F' the force objects' forces after the colliders' contact forces, the
     same as the Witkin loop's clear / accumulate / gather (nailed particles: exactly 0). The time: ``t``;
     on the CPU ``clock[0]`` instead (the host writes it there and replays a graph of the launches)."""
-    S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
+    vec3, scalar = ev.vec3, ev.scalar
     particle_derivative, cpu = ev.derivative, ev.cpu
 
     @factory_kernel()
+    @named(ev.arg_types)
     def derivative(
         # Model:
-        F: S,
-        mass: wp.array(dtype=scalar),
-        inv_mass: wp.array(dtype=scalar),
-        free: wp.array(dtype=scalar),
+        F, mass, inv_mass, free,
         # State in:
-        x: wp.array(dtype=vec3),
-        v: wp.array(dtype=vec3),
+        x, v,
         t: scalar,
-        clock: wp.array(dtype=wp.float64),
-        ext: wp.array(dtype=vec3),
+        clock, ext,
         # out:
-        acc: wp.array(dtype=vec3),
+        acc,
         xdot_out: wp.array(dtype=vec3),
         vdot_out: wp.array(dtype=vec3),
     ):

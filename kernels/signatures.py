@@ -18,7 +18,7 @@ from typing import Any
 
 import warp as wp
 
-__all__ = ["signature", "PARTICLE_STATE", "PRODUCT_STATE", "DIAGONAL_STATE", "PRODUCT_DIAGONAL_STATE",
+__all__ = ["signature", "named", "PARTICLE_STATE", "PRODUCT_STATE", "DIAGONAL_STATE", "PRODUCT_DIAGONAL_STATE",
            "SCATTER_STATE", "SCATTER_OUT", "JACOBIAN_SCATTER_STATE", "JACOBIAN_SCATTER_OUT"]
 
 
@@ -40,6 +40,29 @@ def signature(model: dict | None = None, state: dict | None = None, out: dict | 
                             f"({', '.join(n for g in groups for n in g)})")
         # (a copy of each array type per function, as each def writes its own)
         func.__annotations__ = {name: _copy(t) for name, t in types.items()}
+        return func
+
+    return decorate
+
+
+def named(types: dict):
+    """Annotates each argument that its ``def`` leaves untyped with the type its name has in ``types``:
+    the vocabulary of a family of kernels (each name one thing in all of them: ``x_in`` the state's
+    positions, ``flag`` the watchdog's flag, ...), so each name's type is written once for the family;
+    an argument of one kernel alone keeps its type in its ``def``.
+
+    Raises:
+        TypeError: An untyped argument that ``types`` does not name.
+    """
+
+    def decorate(func):
+        code = func.__code__
+        names = code.co_varnames[:code.co_argcount]
+        own = func.__annotations__
+        missing = [n for n in names if n not in own and n not in types]
+        if missing:
+            raise TypeError(f"{func.__qualname__}: no type for {', '.join(missing)}")
+        func.__annotations__ = {n: own[n] if n in own else _copy(types[n]) for n in names}
         return func
 
     return decorate

@@ -16,6 +16,7 @@ import warp as wp
 
 from .. import fused
 from ..modules import factory_kernel
+from ..signatures import named
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
@@ -307,19 +308,17 @@ def make_fused_stage(ev, method: Method):
     derivative k_s = [v, F'/m] at stage s's argument and time clock[0] (make_derivative_kernel's
     code), then :func:`stage_tail`'s next argument and error terms. One thread per particle i:
     vectors i (x) and n + i (v)."""
-    S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
+    vec3, scalar = ev.vec3, ev.scalar
     derivative = ev.derivative
     stage_row = stage_row_func(method.last)
     tail = stage_tail(vec3, scalar, method)
     e_array, w_vec = stage_types(scalar, method)
 
     @factory_kernel()
+    @named(ev.arg_types)
     def embedded_stage(
         # Model:
-        F: S,
-        mass: wp.array(dtype=scalar),
-        inv_mass: wp.array(dtype=scalar),
-        free: wp.array(dtype=scalar),
+        F, mass, inv_mass, free,
         a: wp.array2d(dtype=scalar),
         e: e_array,
         # The stage and the FSAL row:
@@ -327,15 +326,13 @@ def make_fused_stage(ev, method: Method):
         r0: int,
         # State in:
         y: wp.array(dtype=vec3),
-        arg_x: wp.array(dtype=vec3),
-        arg_v: wp.array(dtype=vec3),
-        clock: wp.array(dtype=wp.float64),
+        arg_x, arg_v, clock,
         h: wp.array(dtype=scalar),
-        ext: wp.array(dtype=vec3),
+        ext,
         atol: scalar,
         rtol: scalar,
         # out:
-        acc: wp.array(dtype=vec3),
+        acc,
         k: wp.array2d(dtype=vec3),
         out: wp.array(dtype=vec3),
         w_out: wp.array(dtype=w_vec),

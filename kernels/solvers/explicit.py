@@ -6,6 +6,7 @@ import warp as wp
 
 from .. import fused
 from ..modules import factory_kernel
+from ..signatures import named
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
@@ -60,25 +61,20 @@ def make_rk_stage(ev, kind):
     k_l's position parts, the stage arguments' velocities y_v, ``v_2``, ``v_3`` and its own (24 B
     per particle fewer per step than storing it: written by stage 2, read and written by stage 3,
     read by stage 4)."""
-    S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
+    vec3, scalar = ev.vec3, ev.scalar
     fixed_first, fixed_last, fixed_second, four = (bool(k) for k in kind)
     applied, contact, respond, has_respond = ev.applied, ev.contact, ev.respond, ev.has_respond
     discard = ev.discard
 
     @factory_kernel()
+    @named(ev.arg_types)
     def rk_stage(
         # Model:
-        F: S,
-        mass: wp.array(dtype=scalar),
-        inv_mass: wp.array(dtype=scalar),
-        free: wp.array(dtype=scalar),
+        F, mass, inv_mass, free,
         # State in:
         y_x: wp.array(dtype=vec3),
         y_v: wp.array(dtype=vec3),
-        arg_x: wp.array(dtype=vec3),
-        arg_v: wp.array(dtype=vec3),
-        clock_in: wp.array(dtype=wp.float64),
-        ext: wp.array(dtype=vec3),
+        arg_x, arg_v, clock_in, ext,
         v_2: wp.array(dtype=vec3),
         v_3: wp.array(dtype=vec3),
         # The stage: its time offset, weight, next-stage coefficient; first / last; the final factor
@@ -92,18 +88,15 @@ def make_rk_stage(ev, kind):
         first: int,
         last: int,
         hb: scalar,
-        h: scalar,
-        dt: wp.float64,
-        limit: scalar,
+        h, dt, limit,
         # out:
-        acc: wp.array(dtype=vec3),
+        acc,
         sum_x: wp.array(dtype=vec3),
         sum_v: wp.array(dtype=vec3),
-        a0: wp.array(dtype=vec3),
-        flag: wp.array(dtype=wp.int32),
+        a0, flag,
         out_x: wp.array(dtype=vec3),
         out_v: wp.array(dtype=vec3),
-        clock_out: wp.array(dtype=wp.float64),
+        clock_out,
     ):
         i = wp.tid()
         if flag[0] != fused.NO_BLOWUP:

@@ -14,6 +14,7 @@ import warp as wp
 
 from .. import fused  # (the fused kernels' shared pieces)
 from ..modules import factory_kernel
+from ..signatures import named
 from .cg import CONVERGED, DONE, ITER, RUNNING, upper_triangle
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
@@ -112,7 +113,7 @@ def launch_bounds(ev, pcg):
 def make_implicit_prepare(ev, jac, pcg):
     """The start of a step in one launch: the forces f0 (and a0 - a for the colliders), b, the
     preconditioner, and the PCG's first residual with its partial sums."""
-    S, J, vec3, scalar, mat33 = ev.comp.struct, jac.struct, ev.vec3, ev.scalar, jac.mat33
+    J, vec3, scalar, mat33 = jac.struct, ev.vec3, ev.scalar, jac.mat33
     applied, contact, has_respond, discard = ev.applied, ev.contact, ev.has_respond, ev.discard
     product_diagonal = jac.product_diagonal
     filter_init, store_start, residual_sums, sym33 = pcg.filter_init, pcg.store_start, pcg.residual_sums, pcg.sym33
@@ -120,25 +121,16 @@ def make_implicit_prepare(ev, jac, pcg):
     # b = h m a + h^2 df/dx v0  (a = contact(f0)/m);  P = (M - h df/dv - h^2 df/dx)_ii^-1;
     # r = S b, z = P r, p = z, dv = 0;  partial sums of r . z, r . r
     @factory_kernel(launch_bounds=launch_bounds(ev, pcg))
+    @named(ev.arg_types)
     def implicit_prepare(
         # Model:
-        F: S,
-        mass: wp.array(dtype=scalar),
-        inv_mass: wp.array(dtype=scalar),
-        free: wp.array(dtype=scalar),
+        F, mass, inv_mass, free,
         jacobians: J,
-        n: int,
+        n,
         # State in:
-        x: wp.array(dtype=vec3),
-        v: wp.array(dtype=vec3),
-        clock: wp.array(dtype=wp.float64),
-        ext: wp.array(dtype=vec3),
-        h: scalar,
-        hh: scalar,
+        x, v, clock, ext, h, hh,
         # out:
-        acc: wp.array(dtype=vec3),
-        flag: wp.array(dtype=wp.int32),
-        a0_out: wp.array(dtype=vec3),
+        acc, flag, a0_out,
         pinv_out: wp.array(dtype=sym33),
         dv_out: wp.array(dtype=vec3),
         r_out: wp.array(dtype=vec3),
@@ -180,21 +172,18 @@ def make_implicit_prepare(ev, jac, pcg):
 def make_jacobian_scatter(ev, jac):
     """The pass of the Jacobian scatter terms (the CPU's: one thread runs the launch, each element
     computed once), before each product that reads their accumulators."""
-    J, vec3, scalar, scatter = jac.struct, ev.vec3, ev.scalar, jac.scatter
+    J, scatter = jac.struct, jac.scatter
 
     # acc += each scatter term's element e of (kx df/dx + kv df/dv) p   (nothing unless guard[0] == go)
     @factory_kernel()
+    @named(ev.arg_types)
     def jacobian_scatter(
         # Model:
         jacobians: J,
         guard: wp.array(dtype=wp.int32),
         go: int,
         # State in:
-        x: wp.array(dtype=vec3),
-        v: wp.array(dtype=vec3),
-        p: wp.array(dtype=vec3),
-        kx: scalar,
-        kv: scalar,
+        x, v, p, kx, kv,
     ):
         e = wp.tid()
         if guard[0] != go:
@@ -212,19 +201,14 @@ def make_implicit_product(ev, jac, pcg):
 
     # q = M p - h df/dv p - h^2 df/dx p  (nailed rows: 0, filtered out);  partial sums of p . q
     @factory_kernel(launch_bounds=launch_bounds(ev, pcg))
+    @named(ev.arg_types)
     def implicit_product(
         # Model:
-        mass: wp.array(dtype=scalar),
-        free: wp.array(dtype=scalar),
+        mass, free,
         jacobians: J,
-        n: int,
+        n,
         # State in:
-        flags: wp.array(dtype=wp.int32),
-        x: wp.array(dtype=vec3),
-        v: wp.array(dtype=vec3),
-        p: wp.array(dtype=vec3),
-        kx: scalar,
-        kv: scalar,
+        flags, x, v, p, kx, kv,
         # out:
         q_out: wp.array(dtype=vec3),
         pq_part: wp.array(dtype=scalar),
@@ -248,34 +232,23 @@ def make_implicit_product(ev, jac, pcg):
 def make_implicit_finish(ev):
     """The end of a step in one launch: v1 = v0 + dv, x1 = x0 + h v1, the colliders' response and the
     watchdog; a solve that did not converge raises the watchdog flag (the host then reports it)."""
-    S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
+    vec3, scalar = ev.vec3, ev.scalar
     respond, has_respond = ev.respond, ev.has_respond
 
     # v1 = v0 + dv;  x1 = x0 + h v1;  collisions (from the step's own acceleration);  watchdog;  iterations
     # (total_iterations: [0] the sum over the steps, [1] the most in one step)
     @factory_kernel()
+    @named(ev.arg_types)
     def implicit_finish(
         # Model:
-        F: S,
-        mass: wp.array(dtype=scalar),
-        inv_mass: wp.array(dtype=scalar),
-        free: wp.array(dtype=scalar),
+        F, mass, inv_mass, free,
         # State in:
-        x_in: wp.array(dtype=vec3),
-        v_in: wp.array(dtype=vec3),
-        clock_in: wp.array(dtype=wp.float64),
-        a0: wp.array(dtype=vec3),
+        x_in, v_in, clock_in, a0,
         dv: wp.array(dtype=vec3),
-        flags: wp.array(dtype=wp.int32),
-        h: scalar,
-        dt: wp.float64,
-        limit: scalar,
+        flags, h, dt, limit,
         # out:
         total_iterations: wp.array(dtype=wp.int64),
-        flag: wp.array(dtype=wp.int32),
-        x_out: wp.array(dtype=vec3),
-        v_out: wp.array(dtype=vec3),
-        clock_out: wp.array(dtype=wp.float64),
+        flag, x_out, v_out, clock_out,
     ):
         i = wp.tid()
         if flag[0] != fused.NO_BLOWUP:

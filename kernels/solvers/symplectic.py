@@ -7,6 +7,7 @@ import warp as wp
 
 from .. import fused
 from ..modules import factory_kernel
+from ..signatures import named
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
@@ -37,31 +38,19 @@ def kick_drift(
 
 def make_symplectic_euler_step(ev):
     """Symplectic Euler in one launch: v1 = v0 + h f(x0, v0)/m; x1 = x0 + h v1; collisions; watchdog."""
-    S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
+    scalar = ev.scalar
     applied, contact, respond, has_respond = ev.applied, ev.contact, ev.respond, ev.has_respond
     discard = ev.discard
 
     @factory_kernel()
+    @named(ev.arg_types)
     def symplectic_euler_step(
         # Model:
-        F: S,
-        mass: wp.array(dtype=scalar),
-        inv_mass: wp.array(dtype=scalar),
-        free: wp.array(dtype=scalar),
+        F, mass, inv_mass, free,
         # State in:
-        x_in: wp.array(dtype=vec3),
-        v_in: wp.array(dtype=vec3),
-        clock_in: wp.array(dtype=wp.float64),
-        ext: wp.array(dtype=vec3),
-        h: scalar,
-        dt: wp.float64,
-        limit: scalar,
+        x_in, v_in, clock_in, ext, h, dt, limit,
         # out:
-        acc: wp.array(dtype=vec3),
-        flag: wp.array(dtype=wp.int32),
-        x_out: wp.array(dtype=vec3),
-        v_out: wp.array(dtype=vec3),
-        clock_out: wp.array(dtype=wp.float64),
+        acc, flag, x_out, v_out, clock_out,
     ):
         i = wp.tid()
         if flag[0] != fused.NO_BLOWUP:
@@ -93,35 +82,23 @@ def make_verlet_steps(ev):
     Returns:
         (begin, end) kernels.
     """
-    S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
+    vec3, scalar = ev.vec3, ev.scalar
     applied, contact, respond, has_respond = ev.applied, ev.contact, ev.respond, ev.has_respond
     discard = ev.discard
 
     # v_half = v0 + h/2 a0; x1 = x0 + h v_half; v_pred = v_half + h/2 a0   (x1, v_pred: where the
     # end of the step is evaluated; v_half kept in v_out)
     @factory_kernel()
+    @named(ev.arg_types)
     def verlet_begin(
         # Model:
-        F: S,
-        mass: wp.array(dtype=scalar),
-        inv_mass: wp.array(dtype=scalar),
-        free: wp.array(dtype=scalar),
+        F, mass, inv_mass, free,
         # State in:
-        x_in: wp.array(dtype=vec3),
-        v_in: wp.array(dtype=vec3),
-        clock_in: wp.array(dtype=wp.float64),
-        ext: wp.array(dtype=vec3),
+        x_in, v_in, clock_in, ext,
         fresh: int,
-        h: scalar,
-        hh: scalar,
+        h, hh,
         # out:
-        acc: wp.array(dtype=vec3),
-        a_cache: wp.array(dtype=vec3),
-        a0_out: wp.array(dtype=vec3),
-        flag: wp.array(dtype=wp.int32),
-        x_pred: wp.array(dtype=vec3),
-        v_pred: wp.array(dtype=vec3),
-        v_out: wp.array(dtype=vec3),
+        acc, a_cache, a0_out, flag, x_pred, v_pred, v_out,
     ):
         i = wp.tid()
         if flag[0] != fused.NO_BLOWUP:
@@ -150,31 +127,14 @@ def make_verlet_steps(ev):
 
     # a1 = f(x1, v_pred)/m; v1 = v_half + h/2 a1; collisions; watchdog
     @factory_kernel()
+    @named(ev.arg_types)
     def verlet_end(
         # Model:
-        F: S,
-        mass: wp.array(dtype=scalar),
-        inv_mass: wp.array(dtype=scalar),
-        free: wp.array(dtype=scalar),
+        F, mass, inv_mass, free,
         # State in:
-        x_in: wp.array(dtype=vec3),
-        v_in: wp.array(dtype=vec3),
-        clock_in: wp.array(dtype=wp.float64),
-        ext: wp.array(dtype=vec3),
-        x_pred: wp.array(dtype=vec3),
-        v_pred: wp.array(dtype=vec3),
-        a0: wp.array(dtype=vec3),
-        h: scalar,
-        hh: scalar,
-        dt: wp.float64,
-        limit: scalar,
+        x_in, v_in, clock_in, ext, x_pred, v_pred, a0, h, hh, dt, limit,
         # out:
-        acc: wp.array(dtype=vec3),
-        a_cache: wp.array(dtype=vec3),
-        flag: wp.array(dtype=wp.int32),
-        x_out: wp.array(dtype=vec3),
-        v_out: wp.array(dtype=vec3),
-        clock_out: wp.array(dtype=wp.float64),
+        acc, a_cache, flag, x_out, v_out, clock_out,
     ):
         i = wp.tid()
         if flag[0] != fused.NO_BLOWUP:

@@ -22,9 +22,34 @@ from typing import Any
 import warp as wp
 
 from ..modules import factory_kernel, made_once, one_module
+from ..signatures import signature
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
+
+
+def _indices(prefix: str, *names: str) -> dict:
+    """A group of int32 index arrays named ``{prefix}_{name}`` (``prefix`` empty: ``name``)."""
+    return {f"{prefix}_{n}" if prefix else n: wp.array(dtype=wp.int32) for n in names}
+
+
+def _values(*names: str) -> dict:
+    """A group of arrays of any type, one per name."""
+    return {n: wp.array(dtype=Any) for n in names}
+
+
+#: A BSR matrix A: row i's blocks values[offsets[i] .. offsets[i+1]], in the sorted columns columns[k].
+BSR = {**_indices("", "offsets", "columns"), **_values("values")}
+
+#: The arguments of the V-cycle's row kernels, each written once for its two forms (one thread a row
+#: here, a block of threads a row in kernels/solvers/multigrid_rows.py): x = c A y + a x; r = b - A x;
+#: one smoother sweep x_out = x + c W (b - A x); the restriction x = P^T y (over P's transposed
+#: pattern: column j's blocks blocks[offsets[j] .. offsets[j+1]] of p_values, in the rows rows[k]).
+PRODUCT = {"model": BSR, "state": {"y": wp.array(dtype=Any), "c": Any, "a": Any}, "out": _values("x")}
+RESIDUAL = {"model": BSR, "state": _values("b", "x"), "out": _values("r_out")}
+SMOOTH = {"model": {**BSR, **_values("winv")}, "state": {**_values("b", "x"), "c": Any}, "out": _values("x_out")}
+TRANSPOSED_PRODUCT = {"model": {**_indices("", "offsets", "rows", "blocks"), **_values("p_values")},
+                      "state": _values("y"), "out": _values("x")}
 
 
 # (A y)_i = zero + sum over row i's blocks k of A_k y_col(k), in column order (zero: the row's type,
@@ -40,18 +65,8 @@ def row_product(offsets: wp.array(dtype=wp.int32), columns: wp.array(dtype=wp.in
 
 # x_i = c (A y)_i + a x_i   (a = 0: x = c A y, without reading x)
 @wp.kernel
-def product(
-    # Model:
-    offsets: wp.array(dtype=wp.int32),
-    columns: wp.array(dtype=wp.int32),
-    values: wp.array(dtype=Any),
-    # State in:
-    y: wp.array(dtype=Any),
-    c: Any,
-    a: Any,
-    # out:
-    x: wp.array(dtype=Any),
-):
+@signature(**PRODUCT)
+def product(offsets, columns, values, y, c, a, x):
     i = wp.tid()
     q = c * row_product(offsets, columns, values, y, i, type(x[i])())
     if a != type(a)(0.0):
@@ -61,17 +76,8 @@ def product(
 
 # r_i = b_i - (A x)_i
 @wp.kernel
-def residual(
-    # Model:
-    offsets: wp.array(dtype=wp.int32),
-    columns: wp.array(dtype=wp.int32),
-    values: wp.array(dtype=Any),
-    # State in:
-    b: wp.array(dtype=Any),
-    x: wp.array(dtype=Any),
-    # out:
-    r_out: wp.array(dtype=Any),
-):
+@signature(**RESIDUAL)
+def residual(offsets, columns, values, b, x, r_out):
     i = wp.tid()
     r_out[i] = b[i] - row_product(offsets, columns, values, x, i, type(b[i])())
 
@@ -79,19 +85,8 @@ def residual(
 # x_out_i = x_i + c W_i (b_i - (A x)_i)   (W = w D^-1: one sweep of weighted block Jacobi; c: the
 # sweep's own factor, 1 but in a Chebyshev smoother)
 @wp.kernel
-def smooth(
-    # Model:
-    offsets: wp.array(dtype=wp.int32),
-    columns: wp.array(dtype=wp.int32),
-    values: wp.array(dtype=Any),
-    winv: wp.array(dtype=Any),
-    # State in:
-    b: wp.array(dtype=Any),
-    x: wp.array(dtype=Any),
-    c: Any,
-    # out:
-    x_out: wp.array(dtype=Any),
-):
+@signature(**SMOOTH)
+def smooth(offsets, columns, values, winv, b, x, c, x_out):
     i = wp.tid()
     x_out[i] = x[i] + c * (winv[i] * (b[i] - row_product(offsets, columns, values, x, i, type(b[i])())))
 
@@ -111,15 +106,8 @@ def smooth_from_zero(
 
 # W_i = w A_ii^-1 (A_ii: row i's block in column i; 0 where the row has none or it is singular)
 @wp.kernel
-def weighted_inverse_diagonal(
-    # Model:
-    offsets: wp.array(dtype=wp.int32),
-    columns: wp.array(dtype=wp.int32),
-    values: wp.array(dtype=Any),
-    w: Any,
-    # out:
-    winv_out: wp.array(dtype=Any),
-):
+@signature(model={**BSR, "w": Any}, out=_values("winv_out"))
+def weighted_inverse_diagonal(offsets, columns, values, w, winv_out):
     i = wp.tid()
     out = type(winv_out[i])()
     for k in range(offsets[i], offsets[i + 1]):
@@ -257,6 +245,12 @@ def find_column(columns: wp.array(dtype=wp.int32), lo: int, hi: int, c: int):
     return found
 
 
+#: The patterns of the factors of a sparse product C = L R: L's row i's blocks l_blocks[l_offsets[i] ..
+#: l_offsets[i+1]] of its values, in the columns l_columns[k]; R's rows in BSR order (r_offsets,
+#: r_columns: sorted).
+FACTORS = {**_indices("l", "offsets", "columns", "blocks"), **_indices("r", "offsets", "columns")}
+
+
 def _make_sparse_product(transposed: bool):
     """(product_block, sparse_product_blocks): one block of C = L R and the kernel of all of C on its
     fixed pattern, one thread per block (L's blocks transposed where ``transposed``: the restriction's
@@ -284,21 +278,10 @@ def _make_sparse_product(transposed: bool):
     block = wp.func(product_block, name=f"{name}product_block")
 
     # C_s = (L R)_(rows_s, columns_s)   (one thread per block s of C)
-    def sparse_product_blocks(
-        # Model:
-        c_rows: wp.array(dtype=wp.int32),
-        c_columns: wp.array(dtype=wp.int32),
-        l_offsets: wp.array(dtype=wp.int32),
-        l_columns: wp.array(dtype=wp.int32),
-        l_blocks: wp.array(dtype=wp.int32),
-        r_offsets: wp.array(dtype=wp.int32),
-        r_columns: wp.array(dtype=wp.int32),
-        # State in:
-        l_values: wp.array(dtype=Any),
-        r_values: wp.array(dtype=Any),
-        # out:
-        c_out: wp.array(dtype=Any),
-    ):
+    @signature(model={**_indices("c", "rows", "columns"), **FACTORS}, state=_values("l_values", "r_values"),
+               out=_values("c_out"))
+    def sparse_product_blocks(c_rows, c_columns, l_offsets, l_columns, l_blocks, r_offsets, r_columns, l_values,
+                              r_values, c_out):
         s = wp.tid()
         c_out[s] = block(l_offsets, l_columns, l_blocks, l_values, r_offsets, r_columns, r_values, c_rows[s],
                          c_columns[s], type(c_out[s])())
@@ -318,21 +301,10 @@ def _make_sparse_product_rows(transposed: bool):
 
     # C_is = sum over row i's blocks k of L (column j_k) of L_k R_(j_k, c_s)   (L_k = values[blocks[k]],
     # transposed if transposed; C on its fixed pattern; one thread per row of C, a fixed order)
-    def sparse_product_rows(
-        # Model:
-        l_offsets: wp.array(dtype=wp.int32),
-        l_columns: wp.array(dtype=wp.int32),
-        l_blocks: wp.array(dtype=wp.int32),
-        r_offsets: wp.array(dtype=wp.int32),
-        r_columns: wp.array(dtype=wp.int32),
-        c_offsets: wp.array(dtype=wp.int32),
-        c_columns: wp.array(dtype=wp.int32),
-        # State in:
-        l_values: wp.array(dtype=Any),
-        r_values: wp.array(dtype=Any),
-        # out:
-        c_out: wp.array(dtype=Any),
-    ):
+    @signature(model={**FACTORS, **_indices("c", "offsets", "columns")}, state=_values("l_values", "r_values"),
+               out=_values("c_out"))
+    def sparse_product_rows(l_offsets, l_columns, l_blocks, r_offsets, r_columns, c_offsets, c_columns, l_values,
+                            r_values, c_out):
         i = wp.tid()
         lo = c_offsets[i]
         hi = c_offsets[i + 1]
@@ -358,22 +330,11 @@ sparse_transposed_product_rows = _make_sparse_product_rows(True)
 # P_s = T_(i, c) - W_i (A T)_(i, c)   (i = p_rows_s, c = p_columns_s: the smoothed prolongator
 # (I - w D^-1 A) T on the pattern of A T, one thread per block; T_(i, c) = 0 where T has none)
 @wp.kernel
-def smoothed_prolongator_blocks(
-    # Model:
-    p_rows: wp.array(dtype=wp.int32),
-    p_columns: wp.array(dtype=wp.int32),
-    a_offsets: wp.array(dtype=wp.int32),
-    a_columns: wp.array(dtype=wp.int32),
-    a_blocks: wp.array(dtype=wp.int32),
-    t_offsets: wp.array(dtype=wp.int32),
-    t_columns: wp.array(dtype=wp.int32),
-    # State in:
-    a_values: wp.array(dtype=Any),
-    t_values: wp.array(dtype=Any),
-    winv: wp.array(dtype=Any),
-    # out:
-    p_out: wp.array(dtype=Any),
-):
+@signature(model={**_indices("p", "rows", "columns"), **_indices("a", "offsets", "columns", "blocks"),
+                  **_indices("t", "offsets", "columns")}, state=_values("a_values", "t_values", "winv"),
+           out=_values("p_out"))
+def smoothed_prolongator_blocks(p_rows, p_columns, a_offsets, a_columns, a_blocks, t_offsets, t_columns, a_values,
+                                t_values, winv, p_out):
     s = wp.tid()
     i = p_rows[s]
     c = p_columns[s]
@@ -389,17 +350,8 @@ def smoothed_prolongator_blocks(
 # x_J = sum over the blocks k of P's column J (rows i_k) of P_k^T y_(i_k)   (the restriction R = P^T,
 # as a gather over P's transposed pattern)
 @wp.kernel
-def transposed_product(
-    # Model:
-    offsets: wp.array(dtype=wp.int32),
-    rows: wp.array(dtype=wp.int32),
-    blocks: wp.array(dtype=wp.int32),
-    p_values: wp.array(dtype=Any),
-    # State in:
-    y: wp.array(dtype=Any),
-    # out:
-    x: wp.array(dtype=Any),
-):
+@signature(**TRANSPOSED_PRODUCT)
+def transposed_product(offsets, rows, blocks, p_values, y, x):
     j = wp.tid()
     acc = type(x[j])()
     for k in range(offsets[j], offsets[j + 1]):
@@ -461,16 +413,8 @@ def fine_kernels(ev, jac):
 # ``drop`` of the unknown's own diagonal survives the elimination (a rotation an aggregate's nodes
 # do not span: a line of nodes, or a single node)
 @wp.kernel
-def weighted_inverse_diagonal6(
-    # Model:
-    offsets: wp.array(dtype=wp.int32),
-    columns: wp.array(dtype=wp.int32),
-    values: wp.array(dtype=Any),
-    w: Any,
-    drop: Any,
-    # out:
-    winv_out: wp.array(dtype=Any),
-):
+@signature(model={**BSR, "w": Any, "drop": Any}, out=_values("winv_out"))
+def weighted_inverse_diagonal6(offsets, columns, values, w, drop, winv_out):
     i = wp.tid()
     zero = type(w)(0.0)
     a = type(winv_out[i])()

@@ -11,6 +11,9 @@ from typing import Any
 
 import warp as wp
 
+from ..signatures import signature
+from .multigrid import PRODUCT, RESIDUAL, SMOOTH, TRANSPOSED_PRODUCT
+
 wp.set_module_options({"enable_backward": False})
 
 
@@ -26,18 +29,8 @@ def thread_row_product(offsets: wp.array(dtype=wp.int32), columns: wp.array(dtyp
 
 # x_i = c (A y)_i + a x_i   (a = 0: x = c A y, without reading x; a block of threads per row)
 @wp.kernel
-def product(
-    # Model:
-    offsets: wp.array(dtype=wp.int32),
-    columns: wp.array(dtype=wp.int32),
-    values: wp.array(dtype=Any),
-    # State in:
-    y: wp.array(dtype=Any),
-    c: Any,
-    a: Any,
-    # out:
-    x: wp.array(dtype=Any),
-):
+@signature(**PRODUCT)
+def product(offsets, columns, values, y, c, a, x):
     i, thread = wp.tid()
     part = thread_row_product(offsets, columns, values, y, i, thread, type(x[i])())
     total = wp.tile_sum(wp.tile(part, preserve_type=True))[0]
@@ -50,17 +43,8 @@ def product(
 
 # r_i = b_i - (A x)_i   (a block of threads per row)
 @wp.kernel
-def residual(
-    # Model:
-    offsets: wp.array(dtype=wp.int32),
-    columns: wp.array(dtype=wp.int32),
-    values: wp.array(dtype=Any),
-    # State in:
-    b: wp.array(dtype=Any),
-    x: wp.array(dtype=Any),
-    # out:
-    r_out: wp.array(dtype=Any),
-):
+@signature(**RESIDUAL)
+def residual(offsets, columns, values, b, x, r_out):
     i, thread = wp.tid()
     part = thread_row_product(offsets, columns, values, x, i, thread, type(b[i])())
     total = wp.tile_sum(wp.tile(part, preserve_type=True))[0]
@@ -71,19 +55,8 @@ def residual(
 # x_out_i = x_i + c W_i (b_i - (A x)_i)   (one weighted block-Jacobi sweep, c its own factor; a block of
 # threads per row)
 @wp.kernel
-def smooth(
-    # Model:
-    offsets: wp.array(dtype=wp.int32),
-    columns: wp.array(dtype=wp.int32),
-    values: wp.array(dtype=Any),
-    winv: wp.array(dtype=Any),
-    # State in:
-    b: wp.array(dtype=Any),
-    x: wp.array(dtype=Any),
-    c: Any,
-    # out:
-    x_out: wp.array(dtype=Any),
-):
+@signature(**SMOOTH)
+def smooth(offsets, columns, values, winv, b, x, c, x_out):
     i, thread = wp.tid()
     part = thread_row_product(offsets, columns, values, x, i, thread, type(b[i])())
     total = wp.tile_sum(wp.tile(part, preserve_type=True))[0]
@@ -94,17 +67,8 @@ def smooth(
 # x_J = sum over the blocks k of P's column J (rows i_k) of P_k^T y_(i_k)   (the restriction R = P^T;
 # a block of threads per column)
 @wp.kernel
-def transposed_product(
-    # Model:
-    offsets: wp.array(dtype=wp.int32),
-    rows: wp.array(dtype=wp.int32),
-    blocks: wp.array(dtype=wp.int32),
-    p_values: wp.array(dtype=Any),
-    # State in:
-    y: wp.array(dtype=Any),
-    # out:
-    x: wp.array(dtype=Any),
-):
+@signature(**TRANSPOSED_PRODUCT)
+def transposed_product(offsets, rows, blocks, p_values, y, x):
     j, thread = wp.tid()
     acc = type(x[j])()
     for k in range(offsets[j] + thread, offsets[j + 1], wp.block_dim()):

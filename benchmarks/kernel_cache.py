@@ -1,6 +1,6 @@
 """What a Warp kernel cache holds: the modules compiled into it and their compile time, by family.
 
-The cold test run's compile (docs/performance.md, "The test suite on the CPU") is read off the
+The cold test run's compile (docs/performance.md, "The tests") is read off the
 cache it filled: each module is a folder ``wp_<name>_<hash>`` holding the generated source (``.cpp``)
 and the object file (``.o``); the object's modification time minus the source's is the module's
 compile time [s] (wall-clock: on a loaded machine it grows with the load; the module count does

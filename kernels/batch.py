@@ -18,7 +18,6 @@ from . import fused  # (the fused kernels' shared pieces)
 from .modules import factory_kernel
 from .forces.gravity import gravity_potential
 from .forces.springs import spring_potential
-from .signatures import named
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
@@ -146,6 +145,11 @@ class BatchEvaluation:
         #: The batched kernels' argument types by name (:func:`batch_arg_types`).
         self.arg_types = batch_arg_types(S, vec3, scalar)
 
+    def kernel(self, **kernel_args):
+        """``@factory_kernel(**kernel_args)`` for a batched kernel of this evaluation, its untyped
+        arguments typed by name from :attr:`arg_types`."""
+        return fused.typed_kernel(self.arg_types, **kernel_args)
+
 
 #: The names of the batched kernels' [worlds, particles] vec3 arrays: the state in and out, the scatter
 #: pass's accumulator, the cached accelerations, the PCG's vectors.
@@ -195,7 +199,6 @@ def make_scatter_kernel(ev: BatchEvaluation):
     of world w in order, at the world's time plus t_offset (one thread a world, the threads in world
     order). With ``gated`` != 0 only the worlds with gate[w] != 0 (Verlet's fresh starts)."""
     S, vec3, scalar, scatter = ev.comp.struct, ev.vec3, ev.scalar, ev.comp.scatter
-    step_value = ev.step_value
 
     # acc[w] += f of scatter elements 0 .. count - 1 of term k in world w, in order, at t_w + t_offset
     @factory_kernel()
@@ -209,7 +212,7 @@ def make_scatter_kernel(ev: BatchEvaluation):
         if gated != 0:
             if gate[w] == 0:
                 return
-        t = scalar(clock[w, 0] + step_value(t_offset, t_offset_world, w))
+        t = scalar(clock[w, 0] + ev.step_value(t_offset, t_offset_world, w))
         xw = x[w]
         vw = v[w]
         aw = acc[w]
@@ -260,11 +263,7 @@ def make_symplectic_euler_step(ev: BatchEvaluation, max_registers: int = 0, shar
     neighbour read of the spring walk is a shared-memory read, the arithmetic and its order unchanged
     (the same bits)."""
     S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
-    applied, contact, respond, has_respond = ev.applied, ev.contact, ev.respond, ev.has_respond
-    discard = ev.discard
-    step_value, mass_row = ev.step_value, ev.mass_row
 
-    cpu = ev.cpu
 
     # particle i of world w: v1 = v0 + h F'(x0, v0)/m; x1 = x0 + h v1; response; watchdog (the world's
     # rows x_in, v_in, acc as views; the rest indexed [w or mrow, i] where used: on a GPU a view held
@@ -277,17 +276,17 @@ def make_symplectic_euler_step(ev: BatchEvaluation, max_registers: int = 0, shar
         xi = x_in[i]
         vi = v_in[i]
         if free[i] == scalar(0.0):  # nailed: exactly still
-            discard(i, acc)
+            ev.discard(i, acc)
             x_out[w, i] = xi
             v_out[w, i] = vi
             return 0
-        f0 = applied(F, w, i, x_in, v_in, mass[mrow, i], t, acc)
+        f0 = ev.applied(F, w, i, x_in, v_in, mass[mrow, i], t, acc)
         im = inv_mass[mrow, i]
-        f = contact(F, w, i, xi, vi, f0, im, free[i], t)
+        f = ev.contact(F, w, i, xi, vi, f0, im, free[i], t)
         v1 = vi + h * (f * im)
         x1 = xi + h * v1
-        if wp.static(has_respond):
-            x1, v1 = respond(F, w, i, xi, vi, f0 * (im * free[i]), x1, v1, free[i], h, t)
+        if wp.static(ev.has_respond):
+            x1, v1 = ev.respond(F, w, i, xi, vi, f0 * (im * free[i]), x1, v1, free[i], h, t)
         if fused.blew_up(x1, v1, limit):
             fused.raise_flag(flag[w], int(clock_in[w, 1]), i)
         x_out[w, i] = x1
@@ -298,18 +297,17 @@ def make_symplectic_euler_step(ev: BatchEvaluation, max_registers: int = 0, shar
     # world's particles in order, one thread a world: no index division per particle). The shared
     # form: block w of B threads loads its world's x, v rows into shared tiles; thread k of the block
     # advances particles k, k + B, ... reading the tiles (as 1-D arrays)
-    cap = {"cuda_max_registers": int(max_registers)} if max_registers > 0 and not cpu else {}
+    cap = {"cuda_max_registers": int(max_registers)} if max_registers > 0 and not ev.cpu else {}
     shared, P, B = shared_particles > 0, int(shared_particles), int(block_dim)
     address, aligned = None, False
     if shared:
         address = shared_address(vec3, P)
         # rows of whole 16-byte units (a Warp allocation is 256-byte aligned): the vectorized tile copy alone
         aligned = P * wp.types.type_size_in_bytes(vec3) % 16 == 0
-        if not cap and not cpu:  # (registers for B threads: 64 at most for blocks of 1,024)
+        if not cap and not ev.cpu:  # (registers for B threads: 64 at most for blocks of 1,024)
             cap = {"launch_bounds": B}
 
-    @factory_kernel(**cap)
-    @named(ev.arg_types)
+    @ev.kernel(**cap)
     def batch_symplectic_euler_step(
         # Model:
         F, mass, inv_mass, free,
@@ -328,11 +326,11 @@ def make_symplectic_euler_step(ev: BatchEvaluation, max_registers: int = 0, shar
                                   aligned=wp.static(aligned))
         if flag[w, 0] != NO_BLOWUP:
             return
-        h = step_value(h_one, h_world, w)
+        h = ev.step_value(h_one, h_world, w)
         if j == 0:
-            fused.advance_clock(clock_in[w], step_value(dt_one, dt_world, w), clock_out[w])
+            fused.advance_clock(clock_in[w], ev.step_value(dt_one, dt_world, w), clock_out[w])
         t = scalar(clock_in[w, 0])
-        mrow = mass_row(w)
+        mrow = ev.mass_row(w)
         if wp.static(shared):
             x_in = wp.array(ptr=address(x_tile), shape=(P,), dtype=vec3)
             v_in = wp.array(ptr=address(v_tile), shape=(P,), dtype=vec3)
@@ -348,7 +346,7 @@ def make_symplectic_euler_step(ev: BatchEvaluation, max_registers: int = 0, shar
             for i in range(j, P, B):
                 advance(F, w, i, mrow, mass, inv_mass, free, x_in, v_in, t, clock_in, h, limit, acc, flag, x_out,
                         v_out)
-        elif wp.static(cpu):
+        elif wp.static(ev.cpu):
             for i in range(free.shape[0]):
                 advance(F, w, i, mrow, mass, inv_mass, free, x_in, v_in, t, clock_in, h, limit, acc, flag, x_out,
                         v_out)
@@ -367,13 +365,9 @@ def make_verlet_steps(ev: BatchEvaluation):
         (begin, end) kernels.
     """
     vec3, scalar = ev.vec3, ev.scalar
-    applied, contact, respond, has_respond = ev.applied, ev.contact, ev.respond, ev.has_respond
-    discard = ev.discard
-    step_value, mass_row = ev.step_value, ev.mass_row
 
     # v_half = v0 + h/2 a0; x1 = x0 + h v_half; v_pred = v_half + h/2 a0
-    @factory_kernel()
-    @named(ev.arg_types)
+    @ev.kernel()
     def batch_verlet_begin(
         # Model:
         F, mass, inv_mass, free,
@@ -388,28 +382,28 @@ def make_verlet_steps(ev: BatchEvaluation):
         w, i = wp.tid()
         if flag[w, 0] != NO_BLOWUP:
             return
-        h = step_value(h_one, h_world, w)
-        hh = step_value(hh_one, hh_world, w)
-        mrow = mass_row(w)
+        h = ev.step_value(h_one, h_world, w)
+        hh = ev.step_value(hh_one, hh_world, w)
+        mrow = ev.mass_row(w)
         x_in = x_all[w]
         v_in = v_all[w]
         acc = acc_all[w]
         xi = x_in[i]
         vi = v_in[i]
         if free[i] == scalar(0.0):
-            if fresh[w] != 0 or wp.static(has_respond):
-                discard(i, acc)
+            if fresh[w] != 0 or wp.static(ev.has_respond):
+                ev.discard(i, acc)
             x_pred[w, i] = xi
             v_pred[w, i] = vi
             v_out[w, i] = vi
             return
         a = vec3()
-        if fresh[w] != 0 or wp.static(has_respond):
+        if fresh[w] != 0 or wp.static(ev.has_respond):
             im = inv_mass[mrow, i]
-            f0 = applied(F, w, i, x_in, v_in, mass[mrow, i], scalar(clock_in[w, 0]), acc)
-            if wp.static(has_respond):
+            f0 = ev.applied(F, w, i, x_in, v_in, mass[mrow, i], scalar(clock_in[w, 0]), acc)
+            if wp.static(ev.has_respond):
                 a0_out[w, i] = f0 * (im * free[i])
-            a = contact(F, w, i, xi, vi, f0, im, free[i], scalar(clock_in[w, 0])) * im
+            a = ev.contact(F, w, i, xi, vi, f0, im, free[i], scalar(clock_in[w, 0])) * im
         else:
             a = a_cache[w, i]
         vh = vi + hh * a
@@ -418,8 +412,7 @@ def make_verlet_steps(ev: BatchEvaluation):
         v_out[w, i] = vh
 
     # a1 = f(x1, v_pred)/m; v1 = v_half + h/2 a1; collisions; the world's watchdog
-    @factory_kernel()
-    @named(ev.arg_types)
+    @ev.kernel()
     def batch_verlet_end(
         # Model:
         F, mass, inv_mass, free,
@@ -434,28 +427,28 @@ def make_verlet_steps(ev: BatchEvaluation):
         w, i = wp.tid()
         if flag[w, 0] != NO_BLOWUP:
             return
-        h = step_value(h_one, h_world, w)
-        hh = step_value(hh_one, hh_world, w)
-        dt = step_value(dt_one, dt_world, w)
-        mrow = mass_row(w)
+        h = ev.step_value(h_one, h_world, w)
+        hh = ev.step_value(hh_one, hh_world, w)
+        dt = ev.step_value(dt_one, dt_world, w)
+        mrow = ev.mass_row(w)
         acc = acc_all[w]
         if i == 0:
             fused.advance_clock(clock_in[w], dt, clock_out[w])
             fresh[w] = 0
         x1 = x_pred_all[w, i]
         if free[i] == scalar(0.0):
-            discard(i, acc)
+            ev.discard(i, acc)
             x_out[w, i] = x1
             a_cache[w, i] = vec3()
             return
         vp = v_pred_all[w, i]
         im = inv_mass[mrow, i]
-        f0 = applied(F, w, i, x_pred_all[w], v_pred_all[w], mass[mrow, i], scalar(clock_in[w, 0] + dt), acc)
-        a1 = contact(F, w, i, x1, vp, f0, im, free[i], scalar(clock_in[w, 0] + dt)) * im
+        f0 = ev.applied(F, w, i, x_pred_all[w], v_pred_all[w], mass[mrow, i], scalar(clock_in[w, 0] + dt), acc)
+        a1 = ev.contact(F, w, i, x1, vp, f0, im, free[i], scalar(clock_in[w, 0] + dt)) * im
         v1 = v_out[w, i] + hh * a1
         a_cache[w, i] = a1
-        if wp.static(has_respond):
-            x1, v1 = respond(F, w, i, x_all[w, i], v_all[w, i], a0[w, i], x1, v1, free[i], h, scalar(clock_in[w, 0]))
+        if wp.static(ev.has_respond):
+            x1, v1 = ev.respond(F, w, i, x_all[w, i], v_all[w, i], a0[w, i], x1, v1, free[i], h, scalar(clock_in[w, 0]))
         if fused.blew_up(x1, v1, limit):
             fused.raise_flag(flag[w], int(clock_in[w, 1]), i)
         x_out[w, i] = x1
@@ -470,13 +463,9 @@ def make_rk_stage(ev: BatchEvaluation):
     f(Y_j) at t + c_j h, then Y_{j+1} = y + (a_{j+1,j} h) k_j, or (last stage) y1 = y + hb sum_l
     w_l k_l (added in stage order) with the colliders' response and the world's watchdog."""
     vec3, scalar = ev.vec3, ev.scalar
-    applied, contact, respond, has_respond = ev.applied, ev.contact, ev.respond, ev.has_respond
-    discard = ev.discard
-    step_value, mass_row = ev.step_value, ev.mass_row
 
     # world w: k_j = f(Y_j, t + c_j h); Y_{j+1} = y + a h k_j, or y1 = y + hb sum_l w_l k_l
-    @factory_kernel()
-    @named(ev.arg_types)
+    @ev.kernel()
     def batch_rk_stage(
         # Model:
         F, mass, inv_mass, free,
@@ -511,29 +500,29 @@ def make_rk_stage(ev: BatchEvaluation):
         w, i = wp.tid()
         if flag[w, 0] != NO_BLOWUP:
             return
-        t_offset = step_value(t_offset_one, t_offset_world, w)
-        coef = step_value(coef_one, coef_world, w)
-        hb = step_value(hb_one, hb_world, w)
-        h = step_value(h_one, h_world, w)
-        dt = step_value(dt_one, dt_world, w)
-        mrow = mass_row(w)
+        t_offset = ev.step_value(t_offset_one, t_offset_world, w)
+        coef = ev.step_value(coef_one, coef_world, w)
+        hb = ev.step_value(hb_one, hb_world, w)
+        h = ev.step_value(h_one, h_world, w)
+        dt = ev.step_value(dt_one, dt_world, w)
+        mrow = ev.mass_row(w)
         is_first = first != 0
         is_last = last != 0
         acc = acc_all[w]
         if is_last and i == 0:
             fused.advance_clock(clock_in[w], dt, clock_out[w])
         if free[i] == scalar(0.0):  # nailed: k = 0, every stage argument is y
-            discard(i, acc)
+            ev.discard(i, acc)
             out_x[w, i] = y_x[w, i]
             out_v[w, i] = y_v[w, i]
             return
         xi = arg_x[w, i]
         vi = arg_v[w, i]
         im = inv_mass[mrow, i]
-        f0 = applied(F, w, i, arg_x[w], arg_v[w], mass[mrow, i], scalar(clock_in[w, 0] + t_offset), acc)
-        kv = contact(F, w, i, xi, vi, f0, im, free[i], scalar(clock_in[w, 0] + t_offset)) * im
+        f0 = ev.applied(F, w, i, arg_x[w], arg_v[w], mass[mrow, i], scalar(clock_in[w, 0] + t_offset), acc)
+        kv = ev.contact(F, w, i, xi, vi, f0, im, free[i], scalar(clock_in[w, 0] + t_offset)) * im
         kx = vi
-        if wp.static(has_respond):
+        if wp.static(ev.has_respond):
             if is_first:
                 a0[w, i] = f0 * (im * free[i])
         sx = wt * kx
@@ -549,8 +538,8 @@ def make_rk_stage(ev: BatchEvaluation):
             return
         x1 = y_x[w, i] + hb * sx
         v1 = y_v[w, i] + hb * sv
-        if wp.static(has_respond):
-            x1, v1 = respond(F, w, i, y_x[w, i], y_v[w, i], a0[w, i], x1, v1, free[i], h, scalar(clock_in[w, 0]))
+        if wp.static(ev.has_respond):
+            x1, v1 = ev.respond(F, w, i, y_x[w, i], y_v[w, i], a0[w, i], x1, v1, free[i], h, scalar(clock_in[w, 0]))
         if fused.blew_up(x1, v1, limit):
             fused.raise_flag(flag[w], int(clock_in[w, 1]), i)
         out_x[w, i] = x1
@@ -570,13 +559,11 @@ def make_embedded_kernels(ev: BatchEvaluation, method):
     with active[w] = 0 are left untouched.
 
     Returns:
-        (start, first, stage, derivative, scatter) kernels.
+        (start, first, stage, ev.derivative, scatter) kernels.
     """
     from .solvers.embedded import stage_row_func, stage_tail, stage_types
 
     S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
-    derivative = ev.derivative
-    mass_row = ev.mass_row
     scatter = ev.comp.scatter
     stage_row = stage_row_func(method.last)
     tail = stage_tail(vec3, scalar, method)
@@ -584,8 +571,7 @@ def make_embedded_kernels(ev: BatchEvaluation, method):
     first_row = method.first_row
 
     # [xdot, vdot] of world w at (x[w], v[w]) and t[w] into out[w] (x part, then v part)
-    @factory_kernel()
-    @named(ev.arg_types)
+    @ev.kernel()
     def batch_embedded_derivative(
         # Model:
         F, mass, inv_mass, free,
@@ -601,15 +587,14 @@ def make_embedded_kernels(ev: BatchEvaluation, method):
         w, i = wp.tid()
         if active[w] == 0:
             return
-        mrow = mass_row(w)
+        mrow = ev.mass_row(w)
         n = free.shape[0]
-        dx, dv = derivative(F, w, i, x[w], v[w], mass[mrow, i], inv_mass[mrow, i], free[i], scalar(t[w]), acc_all[w])
+        dx, dv = ev.derivative(F, w, i, x[w], v[w], mass[mrow, i], inv_mass[mrow, i], free[i], scalar(t[w]), acc_all[w])
         out[w, i] = dx
         out[w, n + i] = dv
 
     # k_0 of world w = f(y, t_w) into its FSAL row r0[w]   (at the start of a run)
-    @factory_kernel()
-    @named(ev.arg_types)
+    @ev.kernel()
     def batch_embedded_start(
         # Model:
         F, mass, inv_mass, free,
@@ -623,16 +608,15 @@ def make_embedded_kernels(ev: BatchEvaluation, method):
         w, i = wp.tid()
         if active[w] == 0:
             return
-        mrow = mass_row(w)
+        mrow = ev.mass_row(w)
         n = free.shape[0]
-        dx, dv = derivative(F, w, i, xb[par[w], w], vb[par[w], w], mass[mrow, i], inv_mass[mrow, i], free[i],
+        dx, dv = ev.derivative(F, w, i, xb[par[w], w], vb[par[w], w], mass[mrow, i], inv_mass[mrow, i], free[i],
                             scalar(t0[w]), acc_all[w])
         kb[w, r0s[w], i] = dx
         kb[w, r0s[w], n + i] = dv
 
     # stage 1's argument y + h (a_r0 k_0) into bank slot 2   (the solo first_argument)
-    @factory_kernel()
-    @named(ev.arg_types)
+    @ev.kernel()
     def batch_embedded_first(
         a: wp.array2d(dtype=scalar),
         r0s, par,
@@ -652,8 +636,7 @@ def make_embedded_kernels(ev: BatchEvaluation, method):
 
     # stage s of world w: k_s = f(Y_s, t + c_s h); then stage_tail's next argument (into out_slot; -2:
     # the solution's slot 1 - par[w]) and error terms
-    @factory_kernel()
-    @named(ev.arg_types)
+    @ev.kernel()
     def batch_embedded_stage(
         # Model:
         F, mass, inv_mass, free,
@@ -677,7 +660,7 @@ def make_embedded_kernels(ev: BatchEvaluation, method):
         w, i = wp.tid()
         if active[w] == 0:
             return
-        mrow = mass_row(w)
+        mrow = ev.mass_row(w)
         p = par[w]
         r0 = r0s[w]
         n = free.shape[0]
@@ -685,7 +668,7 @@ def make_embedded_kernels(ev: BatchEvaluation, method):
         if arg < 0:  # -2: the solution's slot
             arg = 1 - p
         k = kb[w]
-        dx, dv = derivative(F, w, i, xb[arg, w], vb[arg, w], mass[mrow, i], inv_mass[mrow, i], free[i],
+        dx, dv = ev.derivative(F, w, i, xb[arg, w], vb[arg, w], mass[mrow, i], inv_mass[mrow, i], free[i],
                             scalar(times[w, s]), acc_all[w])
         k[stage_row(s, r0), i] = dx
         k[stage_row(s, r0), n + i] = dv

@@ -23,8 +23,6 @@ again while that world goes on (the same value from every writer: no float atomi
 import warp as wp
 
 from . import fused
-from .modules import factory_kernel
-from .signatures import named
 from .solvers.cg import CONVERGED, DONE, ITER, RUNNING
 from .solvers.implicit import block_jacobi_at, launch_bounds, step_acceleration
 
@@ -60,8 +58,6 @@ def make_batch_implicit_kernels(ev, jac, pcg):
         A dict of kernels: prepare, start, product, alpha, update, beta, direction, finish, scatter.
     """
     J, vec3, scalar, mat33 = jac.struct, ev.vec3, ev.scalar, jac.mat33
-    applied, contact, respond, discard = ev.applied, ev.contact, ev.respond, ev.discard
-    has_respond, step_value, mass_row = ev.has_respond, ev.step_value, ev.mass_row
     product_diagonal, product, jacobian_scatter = jac.product_diagonal, jac.product, jac.scatter
     partial_sum, filter_init, sym33 = pcg.partial_sum, pcg.filter_init, pcg.sym33
     store_start, residual_sums = pcg.store_start, pcg.residual_sums
@@ -72,8 +68,7 @@ def make_batch_implicit_kernels(ev, jac, pcg):
 
     # world w: b = h m a + h^2 df/dx v0 (a = contact(f0)/m);  P = (M - h df/dv - h^2 df/dx)_ii^-1;
     # r = S b, z = P r, p = z, dv = 0;  partial sums of r . z, r . r   (the solo implicit_prepare)
-    @factory_kernel(launch_bounds=bounds)
-    @named(ev.arg_types)
+    @ev.kernel(launch_bounds=bounds)
     def batch_implicit_prepare(
         # Model:
         F, mass, inv_mass, free,
@@ -96,9 +91,9 @@ def make_batch_implicit_kernels(ev, jac, pcg):
             cond[0] = 0
         if flag[w, 0] != NO_BLOWUP:  # a frozen world: its last solve kept for the report
             return
-        h = step_value(h_one, h_world, w)
-        hh = step_value(hh_one, hh_world, w)
-        mrow = mass_row(w)
+        h = ev.step_value(h_one, h_world, w)
+        hh = ev.step_value(hh_one, hh_world, w)
+        mrow = ev.mass_row(w)
         rz = scalar(0.0)
         rr = scalar(0.0)
         if i < n:
@@ -113,23 +108,22 @@ def make_batch_implicit_kernels(ev, jac, pcg):
                 vi = v[i]
                 m = mass[mrow, i]
                 im = inv_mass[mrow, i]
-                f0 = applied(F, w, i, x, v, m, scalar(clock[w, 0]), acc)
-                a = contact(F, w, i, xi, vi, f0, im, free[i], scalar(clock[w, 0])) * im
-                if wp.static(has_respond):  # a0 - a: the finish adds dv / h (step_acceleration)
+                f0 = ev.applied(F, w, i, x, v, m, scalar(clock[w, 0]), acc)
+                a = ev.contact(F, w, i, xi, vi, f0, im, free[i], scalar(clock[w, 0])) * im
+                if wp.static(ev.has_respond):  # a0 - a: the finish adds dv / h (step_acceleration)
                     a0_out[w, i] = f0 * (im * free[i]) - a
                 b, d = product_diagonal(jacobians, w, i, x, v, v, xi, vi, vi, hh, scalar(0.0), h * (m * a), -hh,
                                         -h, mat33())
                 pinv = block_jacobi_at(m, free[i], d)
                 r, z = filter_init(free[i], pinv, b)
             else:
-                discard(i, acc)
+                ev.discard(i, acc)
             pinv_out[w, i] = pinv
             rz, rr = store_start(i, r, z, dv_out[w], r_out[w], z_out[w], p_out[w])
         residual_sums(rz, rr, g, rz_part, rr_part)
 
     # world w's start_solve (a frozen world's solve is left as it ended);  cond = 1 while it runs
-    @factory_kernel()
-    @named(ev.arg_types)
+    @ev.kernel()
     def batch_pcg_start(
         tol: scalar,
         flag,
@@ -147,8 +141,7 @@ def make_batch_implicit_kernels(ev, jac, pcg):
 
     # world w: q = M p - h df/dv p - h^2 df/dx p (nailed rows: 0);  partial sums of p . q
     # (the solo implicit_product)
-    @factory_kernel(launch_bounds=bounds)
-    @named(ev.arg_types)
+    @ev.kernel(launch_bounds=bounds)
     def batch_implicit_product(
         # Model:
         mass, free,
@@ -164,9 +157,9 @@ def make_batch_implicit_kernels(ev, jac, pcg):
         w, i = world_thread(g, threads)
         if flags[w, DONE] != RUNNING:
             return
-        kx = step_value(kx_one, kx_world, w)
-        kv = step_value(kv_one, kv_world, w)
-        mrow = mass_row(w)
+        kx = ev.step_value(kx_one, kx_world, w)
+        kv = ev.step_value(kv_one, kv_world, w)
+        mrow = ev.mass_row(w)
         pq = scalar(0.0)
         if i < n:
             q = vec3()
@@ -181,8 +174,7 @@ def make_batch_implicit_kernels(ev, jac, pcg):
         partial_sum(pq, g, pq_part)
 
     # world w's alpha_step   (cond cleared: each beta sets it again while its world goes on)
-    @factory_kernel()
-    @named(ev.arg_types)
+    @ev.kernel()
     def batch_pcg_alpha(
         pq_part: wp.array2d(dtype=scalar),
         # out:
@@ -195,8 +187,7 @@ def make_batch_implicit_kernels(ev, jac, pcg):
         alpha_step(t, pq_part[w], scal[w], flags[w])
 
     # world w's update_at (r -= alpha q, z = P r; partial sums of r . z, r . r)
-    @factory_kernel()
-    @named(ev.arg_types)
+    @ev.kernel()
     def batch_pcg_update(
         n, threads, scal, flags,
         # State in:
@@ -212,8 +203,7 @@ def make_batch_implicit_kernels(ev, jac, pcg):
         update_at(i, g, n, scal[w], flags[w], pinv[w], q[w], r_out[w], z_out[w], rz_part, rr_part)
 
     # world w's beta_step;  cond = 1 while it goes on
-    @factory_kernel()
-    @named(ev.arg_types)
+    @ev.kernel()
     def batch_pcg_beta(
         max_iter: int,
         rz_part: wp.array2d(dtype=scalar),
@@ -229,8 +219,7 @@ def make_batch_implicit_kernels(ev, jac, pcg):
         world_goes_on(t, w, flags, cond)
 
     # world w's direction_at (dv += alpha p;  p = z + beta p)
-    @factory_kernel()
-    @named(ev.arg_types)
+    @ev.kernel()
     def batch_pcg_direction(
         n, scal, flags,
         z: wp.array2d(dtype=vec3),
@@ -242,8 +231,7 @@ def make_batch_implicit_kernels(ev, jac, pcg):
 
     # world w: v1 = v0 + dv;  x1 = x0 + h v1;  collisions;  watchdog;  iterations;  a solve that did
     # not converge raises the world's flag (the step not taken)   (the solo implicit_finish)
-    @factory_kernel()
-    @named(ev.arg_types)
+    @ev.kernel()
     def batch_implicit_finish(
         # Model:
         F, free,
@@ -260,8 +248,8 @@ def make_batch_implicit_kernels(ev, jac, pcg):
         w, i = wp.tid()
         if flag[w, 0] != NO_BLOWUP:
             return
-        h = step_value(h_one, h_world, w)
-        dt = step_value(dt_one, dt_world, w)
+        h = ev.step_value(h_one, h_world, w)
+        dt = ev.step_value(dt_one, dt_world, w)
         converged = flags[w, DONE] == CONVERGED
         if i == 0:
             total_iterations[w] = total_iterations[w] + wp.int64(flags[w, ITER])
@@ -279,8 +267,8 @@ def make_batch_implicit_kernels(ev, jac, pcg):
             return
         v1 = vi + dv[w, i]
         x1 = xi + h * v1
-        if wp.static(has_respond):
-            x1, v1 = respond(F, w, i, xi, vi, step_acceleration(a0[w, i], dv[w, i], h), x1, v1, free[i], h,
+        if wp.static(ev.has_respond):
+            x1, v1 = ev.respond(F, w, i, xi, vi, step_acceleration(a0[w, i], dv[w, i], h), x1, v1, free[i], h,
                              scalar(clock_in[w, 0]))
         if fused.blew_up(x1, v1, limit):
             fused.raise_flag(flag[w], int(clock_in[w, 1]), i)
@@ -289,8 +277,7 @@ def make_batch_implicit_kernels(ev, jac, pcg):
 
     # world w: acc += each Jacobian scatter term's elements 0 .. count - 1 of (kx df/dx + kv df/dv) p, in
     # order (the CPU's pass, one thread a world; nothing unless guard[w, column] == go)
-    @factory_kernel()
-    @named(ev.arg_types)
+    @ev.kernel()
     def batch_jacobian_scatter(
         # Model:
         jacobians: J,
@@ -304,8 +291,8 @@ def make_batch_implicit_kernels(ev, jac, pcg):
         w = wp.tid()
         if guard[w, column] != go:
             return
-        kx = step_value(kx_one, kx_world, w)
-        kv = step_value(kv_one, kv_world, w)
+        kx = ev.step_value(kx_one, kx_world, w)
+        kv = ev.step_value(kv_one, kv_world, w)
         x = x_all[w]
         v = v_all[w]
         p = p_all[w]

@@ -163,6 +163,19 @@ class Evaluation:
         #: The fused kernels' argument types by name (:func:`fused_arg_types`).
         self.arg_types = fused_arg_types(S, vec3, scalar)
 
+    def kernel(self, *vocabularies: dict, **kernel_args):
+        """``@factory_kernel(**kernel_args)`` for a fused kernel of this evaluation, its untyped
+        arguments typed by name from :attr:`arg_types` (and ``vocabularies``: another family's names
+        that the kernel shares, e.g. the PCG's)."""
+        return typed_kernel({k: t for v in vocabularies for k, t in v.items()} | self.arg_types, **kernel_args)
+
+
+def typed_kernel(arg_types: dict, **kernel_args):
+    """``@factory_kernel(**kernel_args)`` of a function whose untyped arguments take their types by name
+    from ``arg_types`` (kernels/signatures.py's ``named``)."""
+    typed, make = named(arg_types), factory_kernel(**kernel_args)
+    return lambda func: make(typed(func))
+
 
 #: The names of the fused kernels' per-particle vec3 arrays: the state in and out, the external
 #: forces, the scatter pass's accumulator, a stage's arguments, the cached accelerations.
@@ -234,10 +247,9 @@ def make_derivative_kernel(ev: Evaluation):
     same as the Witkin loop's clear / accumulate / gather (nailed particles: exactly 0). The time: ``t``;
     on the CPU ``clock[0]`` instead (the host writes it there and replays a graph of the launches)."""
     vec3, scalar = ev.vec3, ev.scalar
-    particle_derivative, cpu = ev.derivative, ev.cpu
+    particle_derivative = ev.derivative
 
-    @factory_kernel()
-    @named(ev.arg_types)
+    @ev.kernel()
     def derivative(
         # Model:
         F, mass, inv_mass, free,
@@ -252,7 +264,7 @@ def make_derivative_kernel(ev: Evaluation):
     ):
         i = wp.tid()
         time = t
-        if wp.static(cpu):
+        if wp.static(ev.cpu):
             time = scalar(clock[0])
         xdot, vdot = particle_derivative(F, i, x, v, mass, inv_mass, free, time, ext, acc)
         xdot_out[i] = xdot

@@ -34,7 +34,7 @@ from typing import Any
 import warp as wp
 
 from .. import fused  # (the fused kernels' shared pieces)
-from ..modules import factory_kernel, made_once, one_module
+from ..modules import made_once, one_module
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
@@ -96,6 +96,24 @@ def symmetric_times(s: Any, r: Any):
                    s[2] * r[0] + s[4] * r[1] + s[5] * r[2])
 
 
+#: The names of the PCG's per-particle vec3 arrays: the right-hand side, the direction and its product,
+#: the preconditioned residual, and the outputs (the solution, the residual, its preconditioned form,
+#: the direction).
+PCG_VECTORS = ("b", "p", "q", "z", "dv_out", "r_out", "z_out", "p_out")
+
+
+def pcg_arg_types(scalar, vec3, sym33) -> dict:
+    """The vocabulary of the PCG kernels (kernels/signatures.py's ``named``), which the fused implicit
+    kernels share: ``n`` the particle count; ``free``; ``pinv`` the block-Jacobi inverse; the vec3
+    arrays of PCG_VECTORS; ``rz_part``, ``rr_part``, ``pq_part`` the dot products' partial sums;
+    ``scal`` and ``flags`` one solve's scalars and flags; ``cond`` the loop's condition; ``blowup`` the
+    watchdog's flag; ``tol``; ``max_iter``."""
+    return {"n": int, "free": wp.array(dtype=scalar), "pinv": wp.array(dtype=sym33),
+            **dict.fromkeys(PCG_VECTORS, wp.array(dtype=vec3)),
+            **dict.fromkeys(("rz_part", "rr_part", "pq_part", "scal"), wp.array(dtype=scalar)),
+            **dict.fromkeys(("flags", "cond", "blowup"), wp.array(dtype=wp.int32)), "tol": scalar, "max_iter": int}
+
+
 def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
     """The PCG kernels and the functions the fused kernels share with them, for one precision and
     device kind (``cpu``: one thread per block).
@@ -108,6 +126,7 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
         ``start``, ``alpha``, ``update``, ``beta``, ``direction``.
     """
     scalar, vec3, sym33 = precision.scalar, precision.vec3, precision.sym33
+    arg_types = pcg_arg_types(scalar, vec3, sym33)
     block, reduce_block = (1, 1) if cpu else (BLOCK, REDUCE_BLOCK)
 
     # partials[i / block] = sum over particle i's block of value   (a fixed-order tile reduction)
@@ -163,21 +182,15 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
         partial_sum(rr, part, rr_part)
 
     # r = S b, z = P r, p = z, dv = 0;  partial sums of r . z and r . r
-    @factory_kernel()
+    @fused.typed_kernel(arg_types)
     def init(
-        n: int,
+        n,
         # Model:
-        free: wp.array(dtype=scalar),
+        free,
         # State in:
-        pinv: wp.array(dtype=sym33),
-        b: wp.array(dtype=vec3),
+        pinv, b,
         # out:
-        dv_out: wp.array(dtype=vec3),
-        r_out: wp.array(dtype=vec3),
-        z_out: wp.array(dtype=vec3),
-        p_out: wp.array(dtype=vec3),
-        rz_part: wp.array(dtype=scalar),
-        rr_part: wp.array(dtype=scalar),
+        dv_out, r_out, z_out, p_out, rz_part, rr_part,
     ):
         i = wp.tid()
         rz = scalar(0.0)
@@ -188,15 +201,13 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
         residual_sums(rz, rr, i, rz_part, rr_part)
 
     # q = S q (the filter);  partial sums of p . q   (the end of a product computed by separate launches)
-    @factory_kernel()
+    @fused.typed_kernel(arg_types)
     def dot(
-        n: int,
+        n,
         # Model:
-        free: wp.array(dtype=scalar),
-        p: wp.array(dtype=vec3),
+        free, p,
         # out:
-        q: wp.array(dtype=vec3),
-        pq_part: wp.array(dtype=scalar),
+        q, pq_part,
     ):
         i = wp.tid()
         pq = scalar(0.0)
@@ -304,16 +315,11 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
         return 0
 
     # start_solve;  nothing after a blow-up
-    @factory_kernel()
+    @fused.typed_kernel(arg_types)
     def start(
-        tol: scalar,
-        blowup: wp.array(dtype=wp.int32),
-        rz_part: wp.array(dtype=scalar),
-        rr_part: wp.array(dtype=scalar),
+        tol, blowup, rz_part, rr_part,
         # out:
-        scal: wp.array(dtype=scalar),
-        flags: wp.array(dtype=wp.int32),
-        cond: wp.array(dtype=wp.int32),
+        scal, flags, cond,
     ):
         t = wp.tid()
         if blowup[0] != fused.NO_BLOWUP:  # an earlier step blew up: keep its solve for the report
@@ -324,13 +330,11 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
         loop_condition(t, flags, cond)
 
     # alpha_step (the loop stops where it stops the solve)
-    @factory_kernel()
+    @fused.typed_kernel(arg_types)
     def alpha(
-        pq_part: wp.array(dtype=scalar),
+        pq_part,
         # out:
-        scal: wp.array(dtype=scalar),
-        flags: wp.array(dtype=wp.int32),
-        cond: wp.array(dtype=wp.int32),
+        scal, flags, cond,
     ):
         t = wp.tid()
         alpha_step(t, pq_part, scal, flags)
@@ -339,33 +343,23 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
                 cond[0] = 0
 
     # update_at   (q = S A p and P filtered: a nailed row stays r = z = 0 without reading the filter)
-    @factory_kernel()
+    @fused.typed_kernel(arg_types)
     def update(
-        n: int,
-        scal: wp.array(dtype=scalar),
-        flags: wp.array(dtype=wp.int32),
+        n, scal, flags,
         # State in:
-        pinv: wp.array(dtype=sym33),
-        q: wp.array(dtype=vec3),
+        pinv, q,
         # out:
-        r_out: wp.array(dtype=vec3),
-        z_out: wp.array(dtype=vec3),
-        rz_part: wp.array(dtype=scalar),
-        rr_part: wp.array(dtype=scalar),
+        r_out, z_out, rz_part, rr_part,
     ):
         i = wp.tid()
         update_at(i, i, n, scal, flags, pinv, q, r_out, z_out, rz_part, rr_part)
 
     # beta_step (the loop stops with the solve)
-    @factory_kernel()
+    @fused.typed_kernel(arg_types)
     def beta(
-        max_iter: int,
-        rz_part: wp.array(dtype=scalar),
-        rr_part: wp.array(dtype=scalar),
+        max_iter, rz_part, rr_part,
         # out:
-        scal: wp.array(dtype=scalar),
-        flags: wp.array(dtype=wp.int32),
-        cond: wp.array(dtype=wp.int32),
+        scal, flags, cond,
     ):
         t = wp.tid()
         if flags[DONE] != RUNNING:
@@ -374,15 +368,11 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
         loop_condition(t, flags, cond)
 
     # direction_at
-    @factory_kernel()
+    @fused.typed_kernel(arg_types)
     def direction(
-        n: int,
-        scal: wp.array(dtype=scalar),
-        flags: wp.array(dtype=wp.int32),
-        z: wp.array(dtype=vec3),
+        n, scal, flags, z,
         # out:
-        dv_out: wp.array(dtype=vec3),
-        p_out: wp.array(dtype=vec3),
+        dv_out, p_out,
     ):
         i = wp.tid()
         direction_at(i, n, scal, flags, z, dv_out, p_out)
@@ -391,7 +381,7 @@ def make_pcg_kernels(precision, cpu: bool) -> SimpleNamespace:
                            store_start=store_start, residual_sums=residual_sums, init=init,
                            dot=dot, sym33=sym33, start=start, alpha=alpha, update=update, beta=beta, direction=direction,
                            start_solve=start_solve, alpha_step=alpha_step, update_at=update_at, beta_step=beta_step,
-                           direction_at=direction_at, block=block, reduce_block=reduce_block)
+                           direction_at=direction_at, block=block, reduce_block=reduce_block, arg_types=arg_types)
 
 
 def pcg_kernels(precision, cpu: bool) -> SimpleNamespace:

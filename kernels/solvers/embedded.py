@@ -15,8 +15,6 @@ from typing import Any, NamedTuple
 import warp as wp
 
 from .. import fused
-from ..modules import factory_kernel
-from ..signatures import named
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
@@ -305,17 +303,15 @@ def stage_types(scalar, method: Method) -> tuple:
 
 def make_fused_stage(ev, method: Method):
     """Stage s (1 .. last) of an embedded pair's step, fused (ev: a kernels.fused.Evaluation): the fused
-    derivative k_s = [v, F'/m] at stage s's argument and time clock[0] (make_derivative_kernel's
+    ev.derivative k_s = [v, F'/m] at stage s's argument and time clock[0] (make_derivative_kernel's
     code), then :func:`stage_tail`'s next argument and error terms. One thread per particle i:
     vectors i (x) and n + i (v)."""
     vec3, scalar = ev.vec3, ev.scalar
-    derivative = ev.derivative
     stage_row = stage_row_func(method.last)
     tail = stage_tail(vec3, scalar, method)
     e_array, w_vec = stage_types(scalar, method)
 
-    @factory_kernel()
-    @named(ev.arg_types)
+    @ev.kernel()
     def embedded_stage(
         # Model:
         F, mass, inv_mass, free,
@@ -339,7 +335,7 @@ def make_fused_stage(ev, method: Method):
     ):
         i = wp.tid()
         n = arg_x.shape[0]
-        kx, kv = derivative(F, i, arg_x, arg_v, mass, inv_mass, free, scalar(clock[0]), ext, acc)
+        kx, kv = ev.derivative(F, i, arg_x, arg_v, mass, inv_mass, free, scalar(clock[0]), ext, acc)
         k[stage_row(s, r0), i] = kx
         k[stage_row(s, r0), n + i] = kv
         x1, v1, wx, wv, next_arg, error = tail(a, e, k, s, r0, i, n, y[i], y[n + i], arg_x[i], arg_v[i], h[0], atol,

@@ -5,8 +5,6 @@ from typing import Any
 import warp as wp
 
 from .. import fused
-from ..modules import factory_kernel
-from ..signatures import named
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
@@ -63,11 +61,8 @@ def make_rk_stage(ev, kind):
     read by stage 4)."""
     vec3, scalar = ev.vec3, ev.scalar
     fixed_first, fixed_last, fixed_second, four = (bool(k) for k in kind)
-    applied, contact, respond, has_respond = ev.applied, ev.contact, ev.respond, ev.has_respond
-    discard = ev.discard
 
-    @factory_kernel()
-    @named(ev.arg_types)
+    @ev.kernel()
     def rk_stage(
         # Model:
         F, mass, inv_mass, free,
@@ -106,16 +101,16 @@ def make_rk_stage(ev, kind):
         if is_last and i == 0:
             fused.advance_clock(clock_in, dt, clock_out)
         if free[i] == scalar(0.0):  # nailed: k = 0, every stage argument is y
-            discard(i, acc)
+            ev.discard(i, acc)
             out_x[i] = y_x[i]
             out_v[i] = y_v[i]
             return
         xi = arg_x[i]
         vi = arg_v[i]
-        f0 = applied(F, i, arg_x, arg_v, mass[i], scalar(clock_in[0] + t_offset), ext, acc)
-        kv = contact(F, i, xi, vi, f0, inv_mass[i], free[i], scalar(clock_in[0] + t_offset)) * inv_mass[i]
+        f0 = ev.applied(F, i, arg_x, arg_v, mass[i], scalar(clock_in[0] + t_offset), ext, acc)
+        kv = ev.contact(F, i, xi, vi, f0, inv_mass[i], free[i], scalar(clock_in[0] + t_offset)) * inv_mass[i]
         kx = vi
-        if wp.static(has_respond):
+        if wp.static(ev.has_respond):
             if is_first:
                 a0[i] = f0 * (inv_mass[i] * free[i])
         sx = w * kx
@@ -142,8 +137,8 @@ def make_rk_stage(ev, kind):
             return
         x1 = y_x[i] + hb * sx
         v1 = y_v[i] + hb * sv
-        if wp.static(has_respond):
-            x1, v1 = respond(F, i, y_x[i], y_v[i], a0[i], x1, v1, free[i], h, scalar(clock_in[0]))
+        if wp.static(ev.has_respond):
+            x1, v1 = ev.respond(F, i, y_x[i], y_v[i], a0[i], x1, v1, free[i], h, scalar(clock_in[0]))
         fused.store_checked(i, x1, v1, limit, clock_in, flag, out_x, out_v)
 
     return rk_stage

@@ -13,8 +13,6 @@ from typing import Any
 import warp as wp
 
 from .. import fused  # (the fused kernels' shared pieces)
-from ..modules import factory_kernel
-from ..signatures import named
 from .cg import CONVERGED, DONE, ITER, RUNNING, upper_triangle
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
@@ -114,14 +112,12 @@ def make_implicit_prepare(ev, jac, pcg):
     """The start of a step in one launch: the forces f0 (and a0 - a for the colliders), b, the
     preconditioner, and the PCG's first residual with its partial sums."""
     J, vec3, scalar, mat33 = jac.struct, ev.vec3, ev.scalar, jac.mat33
-    applied, contact, has_respond, discard = ev.applied, ev.contact, ev.has_respond, ev.discard
     product_diagonal = jac.product_diagonal
     filter_init, store_start, residual_sums, sym33 = pcg.filter_init, pcg.store_start, pcg.residual_sums, pcg.sym33
 
     # b = h m a + h^2 df/dx v0  (a = contact(f0)/m);  P = (M - h df/dv - h^2 df/dx)_ii^-1;
     # r = S b, z = P r, p = z, dv = 0;  partial sums of r . z, r . r
-    @factory_kernel(launch_bounds=launch_bounds(ev, pcg))
-    @named(ev.arg_types)
+    @ev.kernel(pcg.arg_types, launch_bounds=launch_bounds(ev, pcg))
     def implicit_prepare(
         # Model:
         F, mass, inv_mass, free,
@@ -132,12 +128,7 @@ def make_implicit_prepare(ev, jac, pcg):
         # out:
         acc, flag, a0_out,
         pinv_out: wp.array(dtype=sym33),
-        dv_out: wp.array(dtype=vec3),
-        r_out: wp.array(dtype=vec3),
-        z_out: wp.array(dtype=vec3),
-        p_out: wp.array(dtype=vec3),
-        rz_part: wp.array(dtype=scalar),
-        rr_part: wp.array(dtype=scalar),
+        dv_out, r_out, z_out, p_out, rz_part, rr_part,
     ):
         i = wp.tid()
         if flag[0] != fused.NO_BLOWUP:  # an earlier step blew up: keep its solve for the report
@@ -152,16 +143,16 @@ def make_implicit_prepare(ev, jac, pcg):
                 xi = x[i]
                 vi = v[i]
                 m = mass[i]
-                f0 = applied(F, i, x, v, m, scalar(clock[0]), ext, acc)
-                a = contact(F, i, xi, vi, f0, inv_mass[i], free[i], scalar(clock[0])) * inv_mass[i]
-                if wp.static(has_respond):  # a0 - a: the finish adds dv / h (step_acceleration)
+                f0 = ev.applied(F, i, x, v, m, scalar(clock[0]), ext, acc)
+                a = ev.contact(F, i, xi, vi, f0, inv_mass[i], free[i], scalar(clock[0])) * inv_mass[i]
+                if wp.static(ev.has_respond):  # a0 - a: the finish adds dv / h (step_acceleration)
                     a0_out[i] = f0 * (inv_mass[i] * free[i]) - a
                 b, d = product_diagonal(jacobians, i, x, v, v, xi, vi, vi, hh, scalar(0.0), h * (m * a), -hh, -h,
                                         mat33())
                 pinv = block_jacobi_at(m, free[i], d)
                 r, z = filter_init(free[i], pinv, b)
             else:
-                discard(i, acc)
+                ev.discard(i, acc)
             pinv_out[i] = pinv
             rz, rr = store_start(i, r, z, dv_out, r_out, z_out, p_out)
         residual_sums(rz, rr, i, rz_part, rr_part)
@@ -175,8 +166,7 @@ def make_jacobian_scatter(ev, jac):
     J, scatter = jac.struct, jac.scatter
 
     # acc += each scatter term's element e of (kx df/dx + kv df/dv) p   (nothing unless guard[0] == go)
-    @factory_kernel()
-    @named(ev.arg_types)
+    @ev.kernel()
     def jacobian_scatter(
         # Model:
         jacobians: J,
@@ -200,8 +190,7 @@ def make_implicit_product(ev, jac, pcg):
     product, partial_sum = jac.product, pcg.partial_sum
 
     # q = M p - h df/dv p - h^2 df/dx p  (nailed rows: 0, filtered out);  partial sums of p . q
-    @factory_kernel(launch_bounds=launch_bounds(ev, pcg))
-    @named(ev.arg_types)
+    @ev.kernel(pcg.arg_types, launch_bounds=launch_bounds(ev, pcg))
     def implicit_product(
         # Model:
         mass, free,
@@ -211,7 +200,7 @@ def make_implicit_product(ev, jac, pcg):
         flags, x, v, p, kx, kv,
         # out:
         q_out: wp.array(dtype=vec3),
-        pq_part: wp.array(dtype=scalar),
+        pq_part,
     ):
         i = wp.tid()
         if flags[DONE] != RUNNING:
@@ -233,12 +222,10 @@ def make_implicit_finish(ev):
     """The end of a step in one launch: v1 = v0 + dv, x1 = x0 + h v1, the colliders' response and the
     watchdog; a solve that did not converge raises the watchdog flag (the host then reports it)."""
     vec3, scalar = ev.vec3, ev.scalar
-    respond, has_respond = ev.respond, ev.has_respond
 
     # v1 = v0 + dv;  x1 = x0 + h v1;  collisions (from the step's own acceleration);  watchdog;  iterations
     # (total_iterations: [0] the sum over the steps, [1] the most in one step)
-    @factory_kernel()
-    @named(ev.arg_types)
+    @ev.kernel()
     def implicit_finish(
         # Model:
         F, mass, inv_mass, free,
@@ -273,8 +260,8 @@ def make_implicit_finish(ev):
             return
         v1 = vi + dv[i]
         x1 = xi + h * v1
-        if wp.static(has_respond):
-            x1, v1 = respond(F, i, xi, vi, step_acceleration(a0[i], dv[i], h), x1, v1, free[i], h,
+        if wp.static(ev.has_respond):
+            x1, v1 = ev.respond(F, i, xi, vi, step_acceleration(a0[i], dv[i], h), x1, v1, free[i], h,
                              scalar(clock_in[0]))
         fused.store_checked(i, x1, v1, limit, clock_in, flag, x_out, v_out)
 

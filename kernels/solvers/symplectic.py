@@ -6,8 +6,6 @@ from typing import Any
 import warp as wp
 
 from .. import fused
-from ..modules import factory_kernel
-from ..signatures import named
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
@@ -39,11 +37,8 @@ def kick_drift(
 def make_symplectic_euler_step(ev):
     """Symplectic Euler in one launch: v1 = v0 + h f(x0, v0)/m; x1 = x0 + h v1; collisions; watchdog."""
     scalar = ev.scalar
-    applied, contact, respond, has_respond = ev.applied, ev.contact, ev.respond, ev.has_respond
-    discard = ev.discard
 
-    @factory_kernel()
-    @named(ev.arg_types)
+    @ev.kernel()
     def symplectic_euler_step(
         # Model:
         F, mass, inv_mass, free,
@@ -60,16 +55,16 @@ def make_symplectic_euler_step(ev):
         xi = x_in[i]
         vi = v_in[i]
         if free[i] == scalar(0.0):  # nailed: exactly still
-            discard(i, acc)
+            ev.discard(i, acc)
             x_out[i] = xi
             v_out[i] = vi
             return
-        f0 = applied(F, i, x_in, v_in, mass[i], scalar(clock_in[0]), ext, acc)
-        f = contact(F, i, xi, vi, f0, inv_mass[i], free[i], scalar(clock_in[0]))
+        f0 = ev.applied(F, i, x_in, v_in, mass[i], scalar(clock_in[0]), ext, acc)
+        f = ev.contact(F, i, xi, vi, f0, inv_mass[i], free[i], scalar(clock_in[0]))
         v1 = vi + h * (f * inv_mass[i])
         x1 = xi + h * v1
-        if wp.static(has_respond):
-            x1, v1 = respond(F, i, xi, vi, f0 * (inv_mass[i] * free[i]), x1, v1, free[i], h, scalar(clock_in[0]))
+        if wp.static(ev.has_respond):
+            x1, v1 = ev.respond(F, i, xi, vi, f0 * (inv_mass[i] * free[i]), x1, v1, free[i], h, scalar(clock_in[0]))
         fused.store_checked(i, x1, v1, limit, clock_in, flag, x_out, v_out)
 
     return symplectic_euler_step
@@ -83,13 +78,10 @@ def make_verlet_steps(ev):
         (begin, end) kernels.
     """
     vec3, scalar = ev.vec3, ev.scalar
-    applied, contact, respond, has_respond = ev.applied, ev.contact, ev.respond, ev.has_respond
-    discard = ev.discard
 
     # v_half = v0 + h/2 a0; x1 = x0 + h v_half; v_pred = v_half + h/2 a0   (x1, v_pred: where the
     # end of the step is evaluated; v_half kept in v_out)
-    @factory_kernel()
-    @named(ev.arg_types)
+    @ev.kernel()
     def verlet_begin(
         # Model:
         F, mass, inv_mass, free,
@@ -106,18 +98,18 @@ def make_verlet_steps(ev):
         xi = x_in[i]
         vi = v_in[i]
         if free[i] == scalar(0.0):
-            if fresh != 0 or wp.static(has_respond):
-                discard(i, acc)
+            if fresh != 0 or wp.static(ev.has_respond):
+                ev.discard(i, acc)
             x_pred[i] = xi
             v_pred[i] = vi
             v_out[i] = vi
             return
         a = vec3()
-        if fresh != 0 or wp.static(has_respond):
-            f0 = applied(F, i, x_in, v_in, mass[i], scalar(clock_in[0]), ext, acc)
-            if wp.static(has_respond):
+        if fresh != 0 or wp.static(ev.has_respond):
+            f0 = ev.applied(F, i, x_in, v_in, mass[i], scalar(clock_in[0]), ext, acc)
+            if wp.static(ev.has_respond):
                 a0_out[i] = f0 * (inv_mass[i] * free[i])
-            a = contact(F, i, xi, vi, f0, inv_mass[i], free[i], scalar(clock_in[0])) * inv_mass[i]
+            a = ev.contact(F, i, xi, vi, f0, inv_mass[i], free[i], scalar(clock_in[0])) * inv_mass[i]
         else:
             a = a_cache[i]
         vh = vi + hh * a
@@ -126,8 +118,7 @@ def make_verlet_steps(ev):
         v_out[i] = vh
 
     # a1 = f(x1, v_pred)/m; v1 = v_half + h/2 a1; collisions; watchdog
-    @factory_kernel()
-    @named(ev.arg_types)
+    @ev.kernel()
     def verlet_end(
         # Model:
         F, mass, inv_mass, free,
@@ -143,17 +134,17 @@ def make_verlet_steps(ev):
             fused.advance_clock(clock_in, dt, clock_out)
         x1 = x_pred[i]
         if free[i] == scalar(0.0):
-            discard(i, acc)
+            ev.discard(i, acc)
             x_out[i] = x1
             a_cache[i] = vec3()
             return
         vp = v_pred[i]
-        f0 = applied(F, i, x_pred, v_pred, mass[i], scalar(clock_in[0] + dt), ext, acc)
-        a1 = contact(F, i, x1, vp, f0, inv_mass[i], free[i], scalar(clock_in[0] + dt)) * inv_mass[i]
+        f0 = ev.applied(F, i, x_pred, v_pred, mass[i], scalar(clock_in[0] + dt), ext, acc)
+        a1 = ev.contact(F, i, x1, vp, f0, inv_mass[i], free[i], scalar(clock_in[0] + dt)) * inv_mass[i]
         v1 = v_out[i] + hh * a1
         a_cache[i] = a1
-        if wp.static(has_respond):
-            x1, v1 = respond(F, i, x_in[i], v_in[i], a0[i], x1, v1, free[i], h, scalar(clock_in[0]))
+        if wp.static(ev.has_respond):
+            x1, v1 = ev.respond(F, i, x_in[i], v_in[i], a0[i], x1, v1, free[i], h, scalar(clock_in[0]))
         fused.store_checked(i, x1, v1, limit, clock_in, flag, x_out, v_out)
 
     return verlet_begin, verlet_end

@@ -152,9 +152,9 @@ class BatchEvaluation:
 
 
 #: The names of the batched kernels' [worlds, particles] vec3 arrays: the state in and out, the scatter
-#: pass's accumulator, the cached accelerations, the PCG's vectors.
-BATCH_VECTORS = ("x_all", "v_all", "x_out", "v_out", "p_all", "acc_all", "a0", "a0_out", "a_cache", "dv_out", "r_out",
-                 "z_out", "p_out")
+#: pass's accumulator, the cached accelerations, the PCG's vectors, a Runge-Kutta stage's arrays.
+BATCH_VECTORS = ("x_all", "v_all", "x_out", "v_out", "x_pred", "v_pred", "p_all", "acc_all", "a0", "a0_out", "a_cache",
+                 "dv_out", "r_out", "z_out", "p_out") + fused.STAGE_VECTORS
 
 
 def batch_arg_types(S, vec3, scalar) -> dict:
@@ -374,10 +374,7 @@ def make_verlet_steps(ev: BatchEvaluation):
         # State in:
         x_all, v_all, clock_in, fresh, h_one, hh_one, h_world, hh_world,
         # out:
-        acc_all, a_cache, a0_out, flag,
-        x_pred: wp.array2d(dtype=vec3),
-        v_pred: wp.array2d(dtype=vec3),
-        v_out,
+        acc_all, a_cache, a0_out, flag, x_pred, v_pred, v_out,
     ):
         w, i = wp.tid()
         if flag[w, 0] != NO_BLOWUP:
@@ -462,7 +459,7 @@ def make_rk_stage(ev: BatchEvaluation):
     midpoint, RK4) for every world, evaluation and update fused, as the solo fused stage: k_j =
     f(Y_j) at t + c_j h, then Y_{j+1} = y + (a_{j+1,j} h) k_j, or (last stage) y1 = y + hb sum_l
     w_l k_l (added in stage order) with the colliders' response and the world's watchdog."""
-    vec3, scalar = ev.vec3, ev.scalar
+    scalar = ev.scalar
 
     # world w: k_j = f(Y_j, t + c_j h); Y_{j+1} = y + a h k_j, or y1 = y + hb sum_l w_l k_l
     @ev.kernel()
@@ -470,11 +467,7 @@ def make_rk_stage(ev: BatchEvaluation):
         # Model:
         F, mass, inv_mass, free,
         # State in:
-        y_x: wp.array2d(dtype=vec3),
-        y_v: wp.array2d(dtype=vec3),
-        arg_x: wp.array2d(dtype=vec3),
-        arg_v: wp.array2d(dtype=vec3),
-        clock_in,
+        y_x, y_v, arg_x, arg_v, clock_in,
         # The stage: weight, first / last; per world (or one): time offset, next-stage coefficient,
         # the final factor hb, h, dt
         wt: scalar,
@@ -489,13 +482,7 @@ def make_rk_stage(ev: BatchEvaluation):
         hb_world: wp.array(dtype=scalar),
         h_world, dt_world, limit,
         # out:
-        acc_all,
-        sum_x: wp.array2d(dtype=vec3),
-        sum_v: wp.array2d(dtype=vec3),
-        a0, flag,
-        out_x: wp.array2d(dtype=vec3),
-        out_v: wp.array2d(dtype=vec3),
-        clock_out,
+        acc_all, sum_x, sum_v, a0, flag, out_x, out_v, clock_out,
     ):
         w, i = wp.tid()
         if flag[w, 0] != NO_BLOWUP:

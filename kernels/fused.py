@@ -170,6 +170,11 @@ class Evaluation:
         return typed_kernel({k: t for v in vocabularies for k, t in v.items()} | self.arg_types, **kernel_args)
 
 
+#: A Runge-Kutta stage's vec3 arrays (solo and batched): the state y, the stage's arguments, the
+#: weighted sums of the stages, the next stage's arguments.
+STAGE_VECTORS = ("y_x", "y_v", "arg_x", "arg_v", "sum_x", "sum_v", "out_x", "out_v")
+
+
 def typed_kernel(arg_types: dict, **kernel_args):
     """``@factory_kernel(**kernel_args)`` of a function whose untyped arguments take their types by name
     from ``arg_types`` (kernels/signatures.py's ``named``)."""
@@ -178,9 +183,10 @@ def typed_kernel(arg_types: dict, **kernel_args):
 
 
 #: The names of the fused kernels' per-particle vec3 arrays: the state in and out, the external
-#: forces, the scatter pass's accumulator, a stage's arguments, the cached accelerations.
-FUSED_VECTORS = ("x", "v", "x_in", "v_in", "x_out", "v_out", "x_pred", "v_pred", "arg_x", "arg_v", "p", "ext", "acc",
-                 "a0", "a0_out", "a_cache")
+#: forces, the scatter pass's accumulator, the cached accelerations, a Runge-Kutta stage's state,
+#: arguments, sums and outputs (the batched kernels' BATCH_VECTORS hold the same names).
+FUSED_VECTORS = ("x", "v", "x_in", "v_in", "x_out", "v_out", "x_pred", "v_pred", "p", "ext", "acc", "a0", "a0_out",
+                 "a_cache") + STAGE_VECTORS
 
 
 def fused_arg_types(S, vec3, scalar) -> dict:

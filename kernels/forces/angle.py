@@ -18,6 +18,12 @@ wp.set_module_options({"enable_backward": False})
 _EPS = 1.0e-9
 
 
+#: The model of a set of angle springs: element e's particles elems[e] = (a, b, c) (b the vertex), its
+#: stiffness k[e] [N m/rad], damping kd[e] [N m s/rad] and rest angle theta0[e] [rad].
+ANGLES = {"elems": wp.array(dtype=wp.vec3i), "k": wp.array(dtype=Any), "kd": wp.array(dtype=Any),
+          "theta0": wp.array(dtype=Any)}
+
+
 @wp.func
 def angle_of(u: Any, w: Any):
     return wp.atan2(wp.length(wp.cross(u, w)), wp.dot(u, w))
@@ -63,9 +69,8 @@ def angle_element_forces(
 
 # Fast-path particle term: f_i = sum over the elements at i (CSR slots 3 e + role) of its role's force
 @wp.func
-@signature(model={"offsets": wp.array(dtype=wp.int32), "slots": wp.array(dtype=wp.int32),
-                  "elems": wp.array(dtype=wp.vec3i), "k": wp.array(dtype=Any), "kd": wp.array(dtype=Any),
-                  "theta0": wp.array(dtype=Any)}, state=PARTICLE_STATE)
+@signature(model={"offsets": wp.array(dtype=wp.int32), "slots": wp.array(dtype=wp.int32), **ANGLES},
+           state=PARTICLE_STATE)
 def angle_gather(offsets, slots, elems, k, kd, theta0, i, x, v, xi, vi, m, t):
     acc = type(xi)()
     for s in range(offsets[i], offsets[i + 1]):
@@ -83,8 +88,7 @@ def angle_gather(offsets, slots, elems, k, kd, theta0, i, x, v, xi, vi, m, t):
 
 # Fast-path scatter term (CPU): element e computed once, added to its three particles
 @wp.func
-@signature(model={"elems": wp.array(dtype=wp.vec3i), "k": wp.array(dtype=Any), "kd": wp.array(dtype=Any),
-                  "theta0": wp.array(dtype=Any)}, state=SCATTER_STATE, out=SCATTER_OUT)
+@signature(model=ANGLES, state=SCATTER_STATE, out=SCATTER_OUT)
 def angle_scatter(elems, k, kd, theta0, e, x, v, t, f):
     fa, fb, fc = angle_element_forces(e, elems, k, kd, theta0, x, v)
     f[elems[e][0]] = f[elems[e][0]] + fa
@@ -94,18 +98,9 @@ def angle_scatter(elems, k, kd, theta0, e, x, v, t, f):
 
 # Reference kernel: the three forces of element e into slots 3e, 3e + 1, 3e + 2 (then a CSR gather)
 @wp.kernel
-def angle_forces(
-    # Model:
-    elems: wp.array(dtype=wp.vec3i),
-    k: wp.array(dtype=Any),
-    kd: wp.array(dtype=Any),
-    theta0: wp.array(dtype=Any),
-    # State in:
-    x: wp.array(dtype=Any),
-    v: wp.array(dtype=Any),
-    # out:
-    slot_f_out: wp.array(dtype=Any),
-):
+@signature(model=ANGLES, state={"x": wp.array(dtype=Any), "v": wp.array(dtype=Any)},
+           out={"slot_f_out": wp.array(dtype=Any)})
+def angle_forces(elems, k, kd, theta0, x, v, slot_f_out):
     e = wp.tid()
     fa, fb, fc = angle_element_forces(e, elems, k, kd, theta0, x, v)
     slot_f_out[3 * e] = fa

@@ -67,9 +67,7 @@ def make_rk_stage(ev, kind):
         # Model:
         F, mass, inv_mass, free,
         # State in:
-        y_x: wp.array(dtype=vec3),
-        y_v: wp.array(dtype=vec3),
-        arg_x, arg_v, clock_in, ext,
+        y_x, y_v, arg_x, arg_v, clock_in, ext,
         v_2: wp.array(dtype=vec3),
         v_3: wp.array(dtype=vec3),
         # The stage: its time offset, weight, next-stage coefficient; first / last; the final factor
@@ -85,13 +83,7 @@ def make_rk_stage(ev, kind):
         hb: scalar,
         h, dt, limit,
         # out:
-        acc,
-        sum_x: wp.array(dtype=vec3),
-        sum_v: wp.array(dtype=vec3),
-        a0, flag,
-        out_x: wp.array(dtype=vec3),
-        out_v: wp.array(dtype=vec3),
-        clock_out,
+        acc, sum_x, sum_v, a0, flag, out_x, out_v, clock_out,
     ):
         i = wp.tid()
         if flag[0] != fused.NO_BLOWUP:

@@ -63,15 +63,22 @@ def row_product(offsets: wp.array(dtype=wp.int32), columns: wp.array(dtype=wp.in
     return acc
 
 
+# x_i = c s + a x_i of a row sum s = (A y)_i   (a = 0: x_i = c s, without reading x_i): the product
+# kernels' store, both forms
+@wp.func
+def store_product(x: wp.array(dtype=Any), i: int, c: Any, a: Any, s: Any):
+    q = c * s
+    if a != type(a)(0.0):
+        q = q + a * x[i]
+    x[i] = q
+
+
 # x_i = c (A y)_i + a x_i   (a = 0: x = c A y, without reading x)
 @wp.kernel
 @signature(**PRODUCT)
 def product(offsets, columns, values, y, c, a, x):
     i = wp.tid()
-    q = c * row_product(offsets, columns, values, y, i, type(x[i])())
-    if a != type(a)(0.0):
-        q = q + a * x[i]
-    x[i] = q
+    store_product(x, i, c, a, row_product(offsets, columns, values, y, i, type(x[i])()))
 
 
 # r_i = b_i - (A x)_i
@@ -493,6 +500,19 @@ def reciprocal_or_zero(s: Any):
     return out
 
 
+# t with its rows 0-2, columns 3-5 set to -[r]x (u = theta x r: a rotation theta's displacement at r)
+@wp.func
+def with_rotation_block(t: Any, r: Any):
+    u = t
+    u[0, 4] = r[2]
+    u[0, 5] = -r[1]
+    u[1, 3] = -r[2]
+    u[1, 5] = r[0]
+    u[2, 3] = r[1]
+    u[2, 4] = -r[0]
+    return u
+
+
 # T_ia = [I | -[r]x], r = (x_i - c_a) / rho_a: a finest node's 3x6 block of the tentative prolongator
 # of its aggregate's rigid-body modes (three translations, three rotations about c_a scaled by rho_a)
 @wp.kernel
@@ -516,14 +536,7 @@ def rigid_tentative_fine(
         t[0, 0] = one
         t[1, 1] = one
         t[2, 2] = one
-        # u = theta x r: rows of -[r]x
-        t[0, 4] = r[2]
-        t[0, 5] = -r[1]
-        t[1, 3] = -r[2]
-        t[1, 5] = r[0]
-        t[2, 3] = r[1]
-        t[2, 4] = -r[0]
-        t_out[k] = t
+        t_out[k] = with_rotation_block(t, r)
 
 
 # T_ja = [[I, -[r]x], [0, rho_j / rho_a I]], r = (c_j - c_a) / rho_a: a coarse node's 6x6 block (its own
@@ -552,10 +565,4 @@ def rigid_tentative_coarse(
         for d in range(3):
             t[d, d] = one
             t[d + 3, d + 3] = g
-        t[0, 4] = r[2]
-        t[0, 5] = -r[1]
-        t[1, 3] = -r[2]
-        t[1, 5] = r[0]
-        t[2, 3] = r[1]
-        t[2, 4] = -r[0]
-        t_out[k] = t
+        t_out[k] = with_rotation_block(t, r)

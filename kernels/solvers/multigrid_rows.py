@@ -12,7 +12,7 @@ from typing import Any
 import warp as wp
 
 from ..signatures import signature
-from .multigrid import PRODUCT, RESIDUAL, SMOOTH, TRANSPOSED_PRODUCT
+from .multigrid import PRODUCT, RESIDUAL, SMOOTH, TRANSPOSED_PRODUCT, store_product
 
 wp.set_module_options({"enable_backward": False})
 
@@ -35,10 +35,7 @@ def product(offsets, columns, values, y, c, a, x):
     part = thread_row_product(offsets, columns, values, y, i, thread, type(x[i])())
     total = wp.tile_sum(wp.tile(part, preserve_type=True))[0]
     if thread == 0:
-        q = c * total
-        if a != type(a)(0.0):
-            q = q + a * x[i]
-        x[i] = q
+        store_product(x, i, c, a, total)
 
 
 # r_i = b_i - (A x)_i   (a block of threads per row)

@@ -97,9 +97,9 @@ def symmetric_times(s: Any, r: Any):
 
 
 #: The names of the PCG's per-particle vec3 arrays: the right-hand side, the direction and its product,
-#: the preconditioned residual, and the outputs (the solution, the residual, its preconditioned form,
-#: the direction).
-PCG_VECTORS = ("b", "p", "q", "z", "dv_out", "r_out", "z_out", "p_out")
+#: the residual and its preconditioned form, and the outputs (the solution, the product, the residual,
+#: its preconditioned form, the direction).
+PCG_VECTORS = ("b", "p", "q", "r", "z", "dv_out", "q_out", "r_out", "z_out", "p_out")
 
 
 def pcg_arg_types(scalar, vec3, sym33) -> dict:

@@ -199,8 +199,7 @@ def make_implicit_product(ev, jac, pcg):
         # State in:
         flags, x, v, p, kx, kv,
         # out:
-        q_out: wp.array(dtype=vec3),
-        pq_part,
+        q_out, pq_part,
     ):
         i = wp.tid()
         if flags[DONE] != RUNNING:

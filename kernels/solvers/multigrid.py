@@ -21,6 +21,7 @@ from typing import Any
 
 import warp as wp
 
+from .. import fused
 from ..modules import factory_kernel, made_once, one_module
 from ..signatures import signature
 
@@ -161,14 +162,11 @@ def make_multigrid_cg_kernels(precision, cpu: bool):
     scalar, vec3, partial_sum = precision.scalar, precision.vec3, k.partial_sum
 
     # p = z;  partial sums of r . z
-    @factory_kernel()
+    @fused.typed_kernel(k.arg_types)
     def first_direction(
-        n: int,
-        r: wp.array(dtype=vec3),
-        z: wp.array(dtype=vec3),
+        n, r, z,
         # out:
-        p_out: wp.array(dtype=vec3),
-        rz_part: wp.array(dtype=scalar),
+        p_out, rz_part,
     ):
         i = wp.tid()
         rz = scalar(0.0)
@@ -179,14 +177,11 @@ def make_multigrid_cg_kernels(precision, cpu: bool):
         partial_sum(rz, i, rz_part)
 
     # partial sums of r . z   (nothing once flags[DONE] != RUNNING)
-    @factory_kernel()
+    @fused.typed_kernel(k.arg_types)
     def dot_rz(
-        n: int,
-        flags: wp.array(dtype=wp.int32),
-        r: wp.array(dtype=vec3),
-        z: wp.array(dtype=vec3),
+        n, flags, r, z,
         # out:
-        rz_part: wp.array(dtype=scalar),
+        rz_part,
     ):
         i = wp.tid()
         if flags[cg.DONE] != cg.RUNNING:
@@ -197,20 +192,18 @@ def make_multigrid_cg_kernels(precision, cpu: bool):
         partial_sum(rz, i, rz_part)
 
     # q = S A p (the assembled matrix, nailed rows 0);  partial sums of p . q   (nothing once stopped)
-    @factory_kernel()
+    @fused.typed_kernel(k.arg_types)
     def matrix_product(
-        n: int,
-        flags: wp.array(dtype=wp.int32),
+        n, flags,
         # Model:
         offsets: wp.array(dtype=wp.int32),
         columns: wp.array(dtype=wp.int32),
         values: wp.array(dtype=precision.mat33),
-        free: wp.array(dtype=scalar),
+        free,
         # State in:
-        p: wp.array(dtype=vec3),
+        p,
         # out:
-        q_out: wp.array(dtype=vec3),
-        pq_part: wp.array(dtype=scalar),
+        q_out, pq_part,
     ):
         i = wp.tid()
         if flags[cg.DONE] != cg.RUNNING:
@@ -256,6 +249,11 @@ def find_column(columns: wp.array(dtype=wp.int32), lo: int, hi: int, c: int):
 #: l_offsets[i+1]] of its values, in the columns l_columns[k]; R's rows in BSR order (r_offsets,
 #: r_columns: sorted).
 FACTORS = {**_indices("l", "offsets", "columns", "blocks"), **_indices("r", "offsets", "columns")}
+
+
+#: The pattern of a tentative prolongator T: row i's blocks t_offsets[i] .. t_offsets[i+1], in the sorted
+#: aggregates (columns) t_columns[k].
+T_PATTERN = _indices("t", "offsets", "columns")
 
 
 def _make_sparse_product(transposed: bool):
@@ -338,7 +336,7 @@ sparse_transposed_product_rows = _make_sparse_product_rows(True)
 # (I - w D^-1 A) T on the pattern of A T, one thread per block; T_(i, c) = 0 where T has none)
 @wp.kernel
 @signature(model={**_indices("p", "rows", "columns"), **_indices("a", "offsets", "columns", "blocks"),
-                  **_indices("t", "offsets", "columns")}, state=_values("a_values", "t_values", "winv"),
+                  **T_PATTERN}, state=_values("a_values", "t_values", "winv"),
            out=_values("p_out"))
 def smoothed_prolongator_blocks(p_rows, p_columns, a_offsets, a_columns, a_blocks, t_offsets, t_columns, a_values,
                                 t_values, winv, p_out):
@@ -516,17 +514,8 @@ def with_rotation_block(t: Any, r: Any):
 # T_ia = [I | -[r]x], r = (x_i - c_a) / rho_a: a finest node's 3x6 block of the tentative prolongator
 # of its aggregate's rigid-body modes (three translations, three rotations about c_a scaled by rho_a)
 @wp.kernel
-def rigid_tentative_fine(
-    # Model:
-    t_offsets: wp.array(dtype=wp.int32),
-    t_columns: wp.array(dtype=wp.int32),
-    # State in:
-    positions: wp.array(dtype=Any),
-    centroid: wp.array(dtype=Any),
-    spread: wp.array(dtype=Any),
-    # out:
-    t_out: wp.array(dtype=Any),
-):
+@signature(model=T_PATTERN, state=_values("positions", "centroid", "spread"), out=_values("t_out"))
+def rigid_tentative_fine(t_offsets, t_columns, positions, centroid, spread, t_out):
     i = wp.tid()
     for k in range(t_offsets[i], t_offsets[i + 1]):
         a = t_columns[k]
@@ -542,18 +531,8 @@ def rigid_tentative_fine(
 # T_ja = [[I, -[r]x], [0, rho_j / rho_a I]], r = (c_j - c_a) / rho_a: a coarse node's 6x6 block (its own
 # translation and rotation about c_j carry the rigid-body modes of the aggregate about c_a)
 @wp.kernel
-def rigid_tentative_coarse(
-    # Model:
-    t_offsets: wp.array(dtype=wp.int32),
-    t_columns: wp.array(dtype=wp.int32),
-    # State in:
-    positions: wp.array(dtype=Any),
-    own_spread: wp.array(dtype=Any),
-    centroid: wp.array(dtype=Any),
-    spread: wp.array(dtype=Any),
-    # out:
-    t_out: wp.array(dtype=Any),
-):
+@signature(model=T_PATTERN, state=_values("positions", "own_spread", "centroid", "spread"), out=_values("t_out"))
+def rigid_tentative_coarse(t_offsets, t_columns, positions, own_spread, centroid, spread, t_out):
     j = wp.tid()
     for k in range(t_offsets[j], t_offsets[j + 1]):
         a = t_columns[k]

@@ -19,7 +19,8 @@ from typing import Any
 import warp as wp
 
 __all__ = ["signature", "named", "PARTICLE_STATE", "PRODUCT_STATE", "DIAGONAL_STATE", "PRODUCT_DIAGONAL_STATE",
-           "SCATTER_STATE", "SCATTER_OUT", "JACOBIAN_SCATTER_STATE", "JACOBIAN_SCATTER_OUT"]
+           "SCATTER_STATE", "SCATTER_OUT", "JACOBIAN_SCATTER_STATE", "JACOBIAN_SCATTER_OUT", "ENERGY_STATE",
+           "ENERGY_OUT"]
 
 
 def signature(model: dict | None = None, state: dict | None = None, out: dict | None = None):
@@ -97,3 +98,8 @@ SCATTER_OUT = {"f": _array()}
 #: A Jacobian scatter term's state (CPU): element e's J (p_a - p_b) with (kx, kv), added into acc.
 JACOBIAN_SCATTER_STATE = {"e": int, "x": _array(), "v": _array(), "p": _array(), "kx": Any, "kv": Any}
 JACOBIAN_SCATTER_OUT = {"acc": _array()}
+
+#: A potential-energy kernel's state and output (a force's ``potential_energy``): the positions, and
+#: one energy [J] per element or particle.
+ENERGY_STATE = {"x": _array()}
+ENERGY_OUT = {"e_out": _array()}

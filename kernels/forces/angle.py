@@ -10,7 +10,7 @@ from typing import Any
 
 import warp as wp
 
-from ..signatures import PARTICLE_STATE, SCATTER_OUT, SCATTER_STATE, signature
+from ..signatures import ENERGY_OUT, ENERGY_STATE, PARTICLE_STATE, SCATTER_OUT, SCATTER_STATE, signature
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
@@ -110,16 +110,9 @@ def angle_forces(elems, k, kd, theta0, x, v, slot_f_out):
 
 # e_e = 1/2 k (theta - theta0)^2
 @wp.kernel
-def angle_energy(
-    # Model:
-    elems: wp.array(dtype=wp.vec3i),
-    k: wp.array(dtype=Any),
-    theta0: wp.array(dtype=Any),
-    # State in:
-    x: wp.array(dtype=Any),
-    # out:
-    e_out: wp.array(dtype=Any),
-):
+@signature(model={"elems": ANGLES["elems"], "k": ANGLES["k"], "theta0": ANGLES["theta0"]}, state=ENERGY_STATE,
+           out=ENERGY_OUT)
+def angle_energy(elems, k, theta0, x, e_out):
     e = wp.tid()
     xb = x[elems[e][1]]
     d = angle_of(x[elems[e][0]] - xb, x[elems[e][2]] - xb) - theta0[e]

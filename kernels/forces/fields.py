@@ -9,7 +9,7 @@ from typing import Any
 
 import warp as wp
 
-from ..signatures import PARTICLE_STATE, signature
+from ..signatures import ENERGY_OUT, ENERGY_STATE, PARTICLE_STATE, signature
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
@@ -29,10 +29,13 @@ def softened_offset(center: wp.array(dtype=Any), softening: wp.array(dtype=Any),
     return d, wp.dot(d, d) + softening[0] * softening[0]
 
 
+#: The model of a point attractor: its center c [m], strength s [N m^2] and softening length eps [m].
+ATTRACTOR = {"center": wp.array(dtype=Any), "strength": wp.array(dtype=Any), "softening": wp.array(dtype=Any)}
+
+
 # Point attractor: f_i = s (c - x_i) / (|c - x_i|^2 + eps^2)^(3/2)   (softened inverse square)
 @wp.func
-@signature(model={"center": wp.array(dtype=Any), "strength": wp.array(dtype=Any),
-                  "softening": wp.array(dtype=Any)}, state=PARTICLE_STATE)
+@signature(model=ATTRACTOR, state=PARTICLE_STATE)
 def attractor_term(center, strength, softening, i, x, v, xi, vi, m, t):
     d, r2 = softened_offset(center, softening, xi)
     return strength[0] * d / (r2 * wp.sqrt(r2))
@@ -51,17 +54,8 @@ def vortex_term(center, axis, strength, softening, i, x, v, xi, vi, m, t):
 
 # Attractor potential: e_i = -s / sqrt(|c - x_i|^2 + eps^2)  (f = -grad e; free particles only)
 @wp.kernel
-def attractor_energy(
-    # Model:
-    center: wp.array(dtype=Any),
-    strength: wp.array(dtype=Any),
-    softening: wp.array(dtype=Any),
-    free: wp.array(dtype=Any),
-    # State in:
-    x: wp.array(dtype=Any),
-    # out:
-    e_out: wp.array(dtype=Any),
-):
+@signature(model={**ATTRACTOR, "free": wp.array(dtype=Any)}, state=ENERGY_STATE, out=ENERGY_OUT)
+def attractor_energy(center, strength, softening, free, x, e_out):
     i = wp.tid()
     _d, r2 = softened_offset(center, softening, x[i])
     e_out[i] = -free[i] * strength[0] / wp.sqrt(r2)

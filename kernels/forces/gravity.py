@@ -4,7 +4,7 @@ from typing import Any
 
 import warp as wp
 
-from ..signatures import PARTICLE_STATE, signature
+from ..signatures import ENERGY_OUT, ENERGY_STATE, PARTICLE_STATE, signature
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
@@ -25,15 +25,8 @@ def gravity_potential(m: Any, g: Any, x: Any):
 
 # e_i = gravity_potential(m_i, G, x_i)  (free particles only; nailed ones add a constant)
 @wp.kernel
-def gravity_energy(
-    # Model:
-    mass: wp.array(dtype=Any),
-    free: wp.array(dtype=Any),
-    g: wp.array(dtype=Any),
-    # State in:
-    x: wp.array(dtype=Any),
-    # out:
-    e_out: wp.array(dtype=Any),
-):
+@signature(model={"mass": wp.array(dtype=Any), "free": wp.array(dtype=Any), "g": wp.array(dtype=Any)},
+           state=ENERGY_STATE, out=ENERGY_OUT)
+def gravity_energy(mass, free, g, x, e_out):
     i = wp.tid()
     e_out[i] = gravity_potential(mass[i] * free[i], g[0], x[i])

@@ -21,7 +21,8 @@ from typing import Any
 
 import warp as wp
 
-from ..signatures import DIAGONAL_STATE, PARTICLE_STATE, PRODUCT_STATE, signature
+from ..signatures import (DIAGONAL_STATE, ENERGY_OUT, ENERGY_STATE, PARTICLE_STATE, PRODUCT_STATE,
+                          signature)
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
@@ -107,17 +108,9 @@ def spring_potential(stretch: Any, ks: Any):
 
 # e_s = spring_potential(|l| - r, ks)
 @wp.kernel
-def spring_energy(
-    # Model:
-    ends: wp.array(dtype=wp.vec2i),
-    cls: wp.array(dtype=wp.int32),
-    ks: wp.array(dtype=Any),
-    rest: wp.array(dtype=Any),
-    # State in:
-    x: wp.array(dtype=Any),
-    # out:
-    e_out: wp.array(dtype=Any),
-):
+@signature(model={"ends": wp.array(dtype=wp.vec2i), "cls": wp.array(dtype=wp.int32), "ks": wp.array(dtype=Any),
+                  "rest": wp.array(dtype=Any)}, state=ENERGY_STATE, out=ENERGY_OUT)
+def spring_energy(ends, cls, ks, rest, x, e_out):
     s = wp.tid()
     c = cls[s]
     e_out[s] = spring_potential(wp.length(x[ends[s][0]] - x[ends[s][1]]) - rest[c], ks[c])

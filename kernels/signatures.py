@@ -12,6 +12,11 @@ compiled code is the code of the same function with the types written in its ``d
     @signature(model=CSR_SPRINGS, state=PRODUCT_STATE)
     def spring_jacobian_product(offsets, other, cls, ks, kd, rest, i, x, v, p, xi, vi, pi, kx, kv):
         ...
+
+A family of kernels whose arguments recur by name (the fused solver kernels: ``x_in``, ``flag``,
+``h``, ...) types them by name instead (:func:`named`, from the family's vocabulary: each name one
+thing in every kernel that takes it); the ``def`` keeps its groups' comments and names, and the types
+of a kernel's own arguments.
 """
 
 from typing import Any

@@ -319,6 +319,30 @@ def cell_starts(
             start_out[e] = n
 
 
+# start_c = the first k with sorted key_k >= c (a lower-bound binary search over the n keys), c = 0 .. cells
+# (start_cells = n): one thread a table entry, so neighbouring threads write neighbouring entries (on a GPU each
+# of cell_starts' runs between two keys is a thread's stores one at a time, a transaction each)
+@wp.kernel
+def cell_starts_search(
+    # Model:
+    n: int,
+    # State in:
+    keys: wp.array(dtype=wp.int32),
+    # out:
+    start_out: wp.array(dtype=wp.int32),
+):
+    c = wp.tid()
+    lo = int(0)
+    hi = int(n)
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if keys[mid] < c:
+            lo = mid + 1
+        else:
+            hi = mid
+    start_out[c] = lo
+
+
 # x_sorted_k = x[ids_k] (the positions in the cells' order)
 @wp.kernel
 def gather_sorted(

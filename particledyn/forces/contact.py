@@ -237,8 +237,12 @@ class SelfContact(Force):
         # the positions in cell order: a cell's candidates read side by side, not through the ids
         typed_launch(kernels.gather_sorted, dim=n, inputs=[self._ids, x], outputs=[self._x_sorted], device=dev)
         mark("sort")
-        typed_launch(kernels.cell_starts, dim=n, inputs=[n, self._mask + 1, self._keys], outputs=[self._cell_start],
-                     device=dev)
+        if dev.is_cuda:  # a thread a table entry: stores side by side (each run between two keys a thread's is slow)
+            typed_launch(kernels.cell_starts_search, dim=self._mask + 2, inputs=[n, self._keys],
+                         outputs=[self._cell_start], device=dev)
+        else:  # one pass over the keys (a binary search an entry is ~20x the work on one CPU thread)
+            typed_launch(kernels.cell_starts, dim=n, inputs=[n, self._mask + 1, self._keys],
+                         outputs=[self._cell_start], device=dev)
         mark("cells")
         typed_launch(kernels.gather_partners, dim=n,
                      inputs=[width, inv_width, self._mask, self.capacity, offsets, excl, self._cell_start, self._ids,

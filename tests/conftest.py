@@ -15,6 +15,10 @@ import warp as wp
 import particledyn as pd
 
 pd.init_warp()  # quietly: no banner or missing-driver warning from each worker process
+# No test differentiates a kernel: the modules that leave Warp's enable_backward at its default (the
+# test files' own kernels, warp.sparse's, the peers' in Newton) compile their forward code only, the
+# same code with or without the adjoint beside it (particledyn's own modules set it off themselves).
+wp.config.enable_backward = False
 
 # pytest-xdist's worker processes start with SIGINT ignored, and an ignored signal stays ignored in the
 # processes they start; the CLI leaves an ignored SIGINT alone (nohup, `cmd &`), so the signal tests'

@@ -5,13 +5,17 @@ pd.SymplecticEuler must agree with it: bit for bit on the CPU (both sum in a fix
 to float32 rounding on CUDA (Newton accumulates with atomics).
 """
 
+import importlib.util
+
 import numpy as np
 import pytest
 
 import particledyn as pd
 from particledyn.bench import newton_peer
 
-newton = pytest.importorskip("newton")
+# Newton is imported by the tests that run (newton_peer), not when the file is collected (seconds in
+# every worker process)
+pytestmark = pytest.mark.skipif(importlib.util.find_spec("newton") is None, reason="newton is not installed")
 
 
 def test_symplectic_euler_matches_newton_semi_implicit(device):

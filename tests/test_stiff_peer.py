@@ -16,7 +16,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-pytest.importorskip("newton")
+# Newton is imported by the tests that run (the benchmark script), not when the file is collected
+pytestmark = pytest.mark.skipif(importlib.util.find_spec("newton") is None, reason="newton is not installed")
 
 ROOT = Path(__file__).resolve().parents[1]
 

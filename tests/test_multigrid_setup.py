@@ -6,6 +6,7 @@ host power iteration, and the V-cycle with the matrix-free finest level equals t
 import numpy as np
 import pytest
 import scipy.sparse
+import scipy.sparse.linalg
 import warp as wp
 
 from particledyn.scenes import get_scene
@@ -123,13 +124,15 @@ def test_rigid_tentative_spans_each_aggregates_rigid_body_modes():
 
 def test_smoother_weights_follow_a_host_power_iteration():
     _, _, _, matrix, mg = _hierarchy()
-    A = matrix.to_scipy().toarray()
+    A = scipy.sparse.csr_matrix(matrix.to_scipy())
     n = A.shape[0] // 3
-    D = np.zeros_like(A)
+    blocks = np.zeros((n, 3, 3))
     for i in range(n):
-        blk = A[3 * i: 3 * i + 3, 3 * i: 3 * i + 3]
-        D[3 * i: 3 * i + 3, 3 * i: 3 * i + 3] = np.linalg.inv(blk) if np.linalg.det(blk) != 0 else 0.0
-    rho = np.max(np.abs(np.linalg.eigvals(D @ A)))
+        blk = A[3 * i: 3 * i + 3, 3 * i: 3 * i + 3].toarray()
+        blocks[i] = np.linalg.inv(blk) if np.linalg.det(blk) != 0 else 0.0
+    D = scipy.sparse.block_diag(blocks, format="csr")
+    # the spectral radius of D^-1 A by ARPACK's Arnoldi iteration to rounding (not a power iteration)
+    rho = np.max(np.abs(scipy.sparse.linalg.eigs(D @ A, k=1, which="LM", tol=0, return_eigenvectors=False)))
     w = mg.levels[0].omega
     # 20 power iterations land below rho, the 5% margin above: w = (4/3) / (1.05 lambda)
     assert 4.0 / 3.0 / (1.05 * rho) <= w * (1 + 1e-9) and w <= 4.0 / 3.0 / (0.8 * rho)

@@ -36,8 +36,10 @@ def test_hanging_chain_static_stretch(name):
     b.add_force(pd.Drag(0.5))
     system = b.build(precision="float64")
     solver = pd.make_solver(name)
-    for _ in range(5000):
-        solver.step(system, 1e-3)
+    # 5 s at dt = 5 ms (0.38 of symplectic Euler's limit): both methods' fixed point is the static
+    # balance f(x) = 0, v = 0 at any stable dt, and drag takes the motion's amplitude by e^-25 in 5 s
+    for _ in range(1000):
+        solver.step(system, 5e-3)
     y = system.positions()[chain, 1]
     stretch = (y[:-1] - y[1:]) - r  # spring j from the top carries N - j masses
     expected = np.arange(N, 0, -1) * m * g / k

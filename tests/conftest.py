@@ -116,6 +116,13 @@ SLOW_VARIANTS = {
         "[float32]",
     ("test_implicit_contact.py", "test_implicit_fast_path_equals_reference_through_contact", "float64"):
         "[float32]; test_fastpath.py::test_fast_path_is_bit_equal_to_the_reference[cpu-float64-implicit-euler]",
+    # the implicit fast path's network, external-force and floor scenes in float64: each in float32 (the
+    # same fused kernels, the reference's bits), and the implicit fast path in float64 on the stiff cloth
+    # here and on the cloth of test_fastpath.py
+    **{("test_fastpath_implicit.py", "test_fused_step_matches_reference", f"*-float64-{scene}"):
+       f"[*-float32-{scene}], [*-float64-stiff-cloth]; "
+       "test_fastpath.py::test_fast_path_is_bit_equal_to_the_reference[cpu-float64-implicit-euler]"
+       for scene in ("network", "external-force", "floor")},
     # a batch of implicit worlds in float64: in float32, and the implicit fast path in float64 alone
     ("test_batch_implicit.py", "test_world_equals_the_solo_implicit_run", "float64"):
         "[float32]; test_fastpath.py::test_fast_path_is_bit_equal_to_the_reference[cpu-float64-implicit-euler]",

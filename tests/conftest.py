@@ -123,6 +123,15 @@ SLOW_VARIANTS = {
        f"[*-float32-{scene}], [*-float64-stiff-cloth]; "
        "test_fastpath.py::test_fast_path_is_bit_equal_to_the_reference[cpu-float64-implicit-euler]"
        for scene in ("network", "external-force", "floor")},
+    # DOP853 on the every-force cloth and the planes, and its blow-up message: RK45 runs both through the
+    # same embedded-stage generator (the tableau is its only difference), DOP853's tableau is held to the
+    # reference through the fused stages in test_fused_stages_equal_the_reference[*-dop853-*], and its
+    # blow-up inside run to the reference's step, time and particle in
+    # test_fastpath_watchdog.py::test_a_nan_force_inside_run_stops_like_the_reference[cpu-float32-dop853]
+    **{("test_fastpath_rk.py", test, "dop853"): "[rk45]; test_fused_stages_equal_the_reference[*-dop853-*], "
+       "test_fastpath_watchdog.py::test_a_nan_force_inside_run_stops_like_the_reference[cpu-float32-dop853]"
+       for test in ("test_every_force_scene_and_planes_match_the_reference",
+                    "test_instability_message_names_the_step_time_and_particle_as_the_reference")},
     # a batch of implicit worlds in float64: in float32, and the implicit fast path in float64 alone
     ("test_batch_implicit.py", "test_world_equals_the_solo_implicit_run", "float64"):
         "[float32]; test_fastpath.py::test_fast_path_is_bit_equal_to_the_reference[cpu-float64-implicit-euler]",

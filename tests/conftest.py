@@ -91,6 +91,13 @@ SLOW_VARIANTS = {
     # in both precisions
     ("test_fastpath.py", "test_every_spring_layout_gives_the_reference_bits", "float64-csr-*"): "[float32-csr-*]",
     ("test_fastpath.py", "test_every_spring_layout_gives_the_reference_bits", "float64-ell-*"): "[float32-ell-*]",
+    # the CSR and ELL spring walks with Verlet: the implicit step walks the same springs of the same cloth
+    # (zero rest lengths, coincident ends) for its forces with each walk, and its Jacobian products too;
+    # the mesh cloth walks CSR and ELL with rest lengths in symplectic Euler's explicit step
+    **{("test_fastpath.py", "test_every_spring_layout_gives_the_reference_bits", f"float32-{layout}-verlet"):
+       f"[float32-{layout}-implicit-euler]; "
+       "test_a_mesh_cloth_with_many_classes_walks_ell_with_rest_lengths_and_gives_the_reference_bits[float32-*-symplectic-euler]"
+       for layout in ("csr", "ell", "ell-rest")},
     # the mesh cloth of many classes in float64: in float32 it walks CSR, ELL and ELL with rest lengths
     # with both solvers, the reference's bits
     **{("test_fastpath.py", "test_a_mesh_cloth_with_many_classes_walks_ell_with_rest_lengths_and_gives_the_reference_bits",

@@ -173,11 +173,12 @@ def test_measured_stability_limit_respects_the_gershgorin_bound():
 
 
 def test_bench_cli_prints_a_table(tmp_path):
+    # (the run of tests/test_cli_files.py's forced bench: its step kernels compiled once for both)
     out = subprocess.run([sys.executable, "-m", "particledyn", "bench", "throughput", "--sizes", "4",
-                          "--solvers", "euler", "--steps", "2", "--repeats", "1", "--out", str(tmp_path)],
+                          "--solvers", "verlet", "--steps", "2", "--repeats", "1", "--out", str(tmp_path)],
                          capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
-    assert "throughput on cpu" in out.stdout and "euler" in out.stdout
+    assert "throughput on cpu" in out.stdout and "verlet" in out.stdout
     assert (tmp_path / "throughput.csv").read_text().startswith("device,")
 
 

@@ -9,6 +9,11 @@ import os
 import signal
 import subprocess
 
+# One BLAS thread per process (before NumPy and SciPy load OpenBLAS; the tests' own commands inherit it):
+# the default run has a worker process per core, and two-thread BLAS pools in each spin against each
+# other (a dense eigenvalue oracle took over ten times its single-thread CPU time on two cores).
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 import pytest
 import warp as wp
 

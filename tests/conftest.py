@@ -9,12 +9,21 @@ import os
 import signal
 import subprocess
 
+# One BLAS thread per process (before NumPy and SciPy load OpenBLAS; the tests' own commands inherit it):
+# the default run has a worker process per core, and two-thread BLAS pools in each spin against each
+# other (a dense eigenvalue oracle took over ten times its single-thread CPU time on two cores).
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 import pytest
 import warp as wp
 
 import particledyn as pd
 
 pd.init_warp()  # quietly: no banner or missing-driver warning from each worker process
+# No test differentiates a kernel: the modules that leave Warp's enable_backward at its default (the
+# test files' own kernels, warp.sparse's, the peers' in Newton) compile their forward code only, the
+# same code with or without the adjoint beside it (particledyn's own modules set it off themselves).
+wp.config.enable_backward = False
 
 # pytest-xdist's worker processes start with SIGINT ignored, and an ignored signal stays ignored in the
 # processes they start; the CLI leaves an ignored SIGINT alone (nohup, `cmd &`), so the signal tests'
@@ -87,6 +96,13 @@ SLOW_VARIANTS = {
     # in both precisions
     ("test_fastpath.py", "test_every_spring_layout_gives_the_reference_bits", "float64-csr-*"): "[float32-csr-*]",
     ("test_fastpath.py", "test_every_spring_layout_gives_the_reference_bits", "float64-ell-*"): "[float32-ell-*]",
+    # the CSR and ELL spring walks with Verlet: the implicit step walks the same springs of the same cloth
+    # (zero rest lengths, coincident ends) for its forces with each walk, and its Jacobian products too;
+    # the mesh cloth walks CSR and ELL with rest lengths in symplectic Euler's explicit step
+    **{("test_fastpath.py", "test_every_spring_layout_gives_the_reference_bits", f"float32-{layout}-verlet"):
+       f"[float32-{layout}-implicit-euler]; "
+       "test_a_mesh_cloth_with_many_classes_walks_ell_with_rest_lengths_and_gives_the_reference_bits[float32-*-symplectic-euler]"
+       for layout in ("csr", "ell", "ell-rest")},
     # the mesh cloth of many classes in float64: in float32 it walks CSR, ELL and ELL with rest lengths
     # with both solvers, the reference's bits
     **{("test_fastpath.py", "test_a_mesh_cloth_with_many_classes_walks_ell_with_rest_lengths_and_gives_the_reference_bits",
@@ -112,6 +128,22 @@ SLOW_VARIANTS = {
         "[float32]",
     ("test_implicit_contact.py", "test_implicit_fast_path_equals_reference_through_contact", "float64"):
         "[float32]; test_fastpath.py::test_fast_path_is_bit_equal_to_the_reference[cpu-float64-implicit-euler]",
+    # the implicit fast path's network, external-force and floor scenes in float64: each in float32 (the
+    # same fused kernels, the reference's bits), and the implicit fast path in float64 on the stiff cloth
+    # here and on the cloth of test_fastpath.py
+    **{("test_fastpath_implicit.py", "test_fused_step_matches_reference", f"*-float64-{scene}"):
+       f"[*-float32-{scene}], [*-float64-stiff-cloth]; "
+       "test_fastpath.py::test_fast_path_is_bit_equal_to_the_reference[cpu-float64-implicit-euler]"
+       for scene in ("network", "external-force", "floor")},
+    # DOP853 on the every-force cloth and the planes, and its blow-up message: RK45 runs both through the
+    # same embedded-stage generator (the tableau is its only difference), DOP853's tableau is held to the
+    # reference through the fused stages in test_fused_stages_equal_the_reference[*-dop853-*], and its
+    # blow-up inside run to the reference's step, time and particle in
+    # test_fastpath_watchdog.py::test_a_nan_force_inside_run_stops_like_the_reference[cpu-float32-dop853]
+    **{("test_fastpath_rk.py", test, "dop853"): "[rk45]; test_fused_stages_equal_the_reference[*-dop853-*], "
+       "test_fastpath_watchdog.py::test_a_nan_force_inside_run_stops_like_the_reference[cpu-float32-dop853]"
+       for test in ("test_every_force_scene_and_planes_match_the_reference",
+                    "test_instability_message_names_the_step_time_and_particle_as_the_reference")},
     # a batch of implicit worlds in float64: in float32, and the implicit fast path in float64 alone
     ("test_batch_implicit.py", "test_world_equals_the_solo_implicit_run", "float64"):
         "[float32]; test_fastpath.py::test_fast_path_is_bit_equal_to_the_reference[cpu-float64-implicit-euler]",

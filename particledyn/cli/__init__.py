@@ -41,7 +41,7 @@ from .commands import cmd_bench, cmd_interact, cmd_scenes
 from .inputs import quiet_rerun, resolve_scene
 from .paths import check_output_path
 from .run import cmd_run
-from .signals import Interrupted, SignalGuard
+from .signals import _SIGNAL_NAMES, Interrupted, SignalGuard
 from .summary import energy_sources
 
 __all__ = ["main", "resolve_scene", "check_output_path", "energy_sources", "Interrupted"]
@@ -75,7 +75,25 @@ def main(argv=None) -> int:
         code = 128 + stop.signum
     if argv is None and commands.served:  # the program itself (not a call from Python): leave promptly
         _leave(code)
+    if argv is None:  # the program: a signal while Python shuts down (Rerun's flush at exit) ends it quietly
+        _leave_on_signal(code)
     return code
+
+
+def _leave_on_signal(code: int) -> None:
+    """From now on SIGINT, SIGTERM and SIGHUP end the process at once, without a traceback: with
+    status ``code`` if a signal already ended the command, else 128 + the signal. Only once the
+    command is over (any recording closed, its footer written): what runs then is the interpreter's
+    exit, Rerun's shutdown among it, where a KeyboardInterrupt would print "Exception ignored in
+    atexit callback" and a traceback and be lost."""
+
+    def leave(signum, frame) -> None:
+        _leave(code if code > 128 else 128 + signum)
+
+    for name in _SIGNAL_NAMES:
+        signum = getattr(signal, name, None)
+        if signum is not None and signal.getsignal(signum) is not signal.SIG_IGN:  # nohup, `cmd &`
+            signal.signal(signum, leave)
 
 
 def _leave(code: int) -> None:

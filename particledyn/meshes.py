@@ -85,8 +85,12 @@ def check_mesh(vertices, faces, what: str = "mesh", *, only_triangles: bool = Fa
         k = int(np.argmax(repeated))
         raise SceneError(f"{what}: face {k} {tuple(int(i) for i in f[k])} repeats a vertex (zero area)")
     tris = triangles(f)
-    area = _areas(v, tris)
-    longest = np.max([np.sum((v[tris[:, a]] - v[tris[:, b]]) ** 2, axis=1) for a, b in ((0, 1), (1, 2), (2, 0))],
+    # The zero-area test compares squares of lengths, so it does not depend on the mesh's size: it runs on
+    # the vertices scaled by a power of two (exact) to coordinates within [-1, 1], where no square
+    # overflows (a mesh 1e200 m across) or underflows to 0 (one 1e-200 m across).
+    u = np.ldexp(v, -int(np.frexp(np.abs(v).max())[1]))
+    area = _areas(u, tris)
+    longest = np.max([np.sum((u[tris[:, a]] - u[tris[:, b]]) ** 2, axis=1) for a, b in ((0, 1), (1, 2), (2, 0))],
                      axis=0)
     flat = area <= 1e-12 * longest
     if flat.any():
@@ -219,9 +223,12 @@ def _polygons(rows: list, where: str) -> np.ndarray:
     if (sizes < 3).any():
         k = int(np.argmax(sizes < 3))
         raise SceneError(f"{where}: face {k} has {int(sizes[k])} corners (at least 3)")
-    if (sizes == 3).all() or (sizes == 4).all():
-        return np.asarray(rows, dtype=np.int64)
-    flat = np.concatenate([np.asarray(r, dtype=np.int64) for r in rows])
+    try:
+        if (sizes == 3).all() or (sizes == 4).all():
+            return np.asarray(rows, dtype=np.int64)
+        flat = np.concatenate([np.asarray(r, dtype=np.int64) for r in rows])
+    except OverflowError:
+        raise SceneError(f"{where}: a face index is beyond the 64-bit integer range") from None
     start = np.concatenate([[0], np.cumsum(sizes)[:-1]])
     owner = np.repeat(np.arange(len(rows)), sizes - 2)
     k = np.arange(len(owner)) - np.repeat(np.cumsum(sizes - 2) - (sizes - 2), sizes - 2)
@@ -230,9 +237,10 @@ def _polygons(rows: list, where: str) -> np.ndarray:
 
 
 def _load_obj(path: str) -> tuple[np.ndarray, np.ndarray]:
-    with open(path, "r", encoding="utf-8", errors="replace") as fh:
+    with open(path, "r", encoding="utf-8-sig", errors="replace") as fh:  # (-sig: a byte-order mark is no text)
         lines = fh.read().splitlines()
     verts, faces = [], []
+    highest = (0, 0)  # the largest positive index and its line
     for number, line in enumerate(lines, 1):  # reading a text file: one pass over its lines
         parts = line.split()
         if not parts:
@@ -249,9 +257,17 @@ def _load_obj(path: str) -> tuple[np.ndarray, np.ndarray]:
                 ids = [int(p.split("/")[0]) for p in parts[1:]]
             except ValueError:
                 raise SceneError(f"{path}:{number}: bad face {line.strip()!r}") from None
+            for i in ids:  # 1-based; negative: relative to the vertices read so far
+                if i == 0 or i < -len(verts):
+                    why = "OBJ indices start at 1" if i == 0 else f"only {len(verts)} vertices before this line"
+                    raise SceneError(f"{path}:{number}: face index {i} refers to no vertex ({why}): {line.strip()!r}")
+            highest = max(highest, (max(ids, default=0), number))
             faces.append([i - 1 if i > 0 else len(verts) + i for i in ids])
     if not verts:
         raise SceneError(f"{path}: no vertices")
+    if highest[0] > len(verts):
+        raise SceneError(f"{path}:{highest[1]}: face index {highest[0]} refers to no vertex (the file has "
+                         f"{len(verts)} vertices)")
     return np.asarray(verts, dtype=np.float64), _polygons(faces, path)
 
 
@@ -348,6 +364,8 @@ def load_mesh(path) -> tuple[np.ndarray, np.ndarray]:
         SceneError: for a missing file, an unknown extension or a malformed file.
     """
     path = os.fspath(path)
+    if os.path.isdir(path):
+        raise SceneError(f"mesh file {path!r} is a folder, not a mesh file")
     if not os.path.isfile(path):
         raise SceneError(f"mesh file {path!r} does not exist")
     ext = os.path.splitext(path)[1].lower()

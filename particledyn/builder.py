@@ -377,7 +377,8 @@ class Builder:
             rest = np.concatenate(self._spring_rest)
             unset = np.isnan(rest)
             if unset.any():
-                rest[unset] = np.linalg.norm(x[ends[unset, 0]] - x[ends[unset, 1]], axis=1)
+                with np.errstate(over="ignore"):  # a distance beyond the range: inf, refused below by name
+                    rest[unset] = np.linalg.norm(x[ends[unset, 0]] - x[ends[unset, 1]], axis=1)
             ks, kd = np.concatenate(self._spring_ks), np.concatenate(self._spring_kd)
             for values, name in ((ks, "stiffness"), (kd, "damping"), (rest, "rest length")):
                 validate.in_range(values, prec, "spring", name)

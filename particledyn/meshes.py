@@ -20,6 +20,9 @@ __all__ = ["load_mesh", "save_obj", "check_mesh", "weld_vertices", "cloth_spring
 
 # --- checks ---------------------------------------------------------------------------------------
 
+#: The largest vertex coordinate [m] a mesh may have: squares of lengths up to twice it stay finite in float64.
+MAX_COORDINATE = 1.0e150
+
 
 def _faces_array(faces, what: str) -> np.ndarray:
     try:
@@ -71,6 +74,11 @@ def check_mesh(vertices, faces, what: str = "mesh", *, only_triangles: bool = Fa
     if bad.any():
         k = int(np.argmax(bad))
         raise SceneError(f"{what}: vertex {k} is not finite: {tuple(float(c) for c in v[k])}")
+    far = np.abs(v).max(axis=1) > MAX_COORDINATE
+    if far.any():
+        k = int(np.argmax(far))
+        raise SceneError(f"{what}: vertex {k} {tuple(float(c) for c in v[k])} is beyond {MAX_COORDINATE:.0e} m "
+                         f"from the origin (the squares of its edges' lengths would overflow): use other units")
     f = _faces_array(faces, what)
     if only_triangles and f.shape[1] != 3:
         raise SceneError(f"{what}: faces must be triangles (F, 3), got shape {f.shape}")

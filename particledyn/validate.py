@@ -356,8 +356,8 @@ def in_range(values, precision, item: str | None, name: str) -> None:
         flat = int(np.argmax(bad.reshape(-1)))
         value = float(a.reshape(-1)[flat])
         where = f"{item} {np.unravel_index(flat, a.shape)[0]} has {name}" if item and a.ndim else name
-        raise SceneError(f"{where} {value!r}, beyond {precision.name}'s range (|value| <= {big:.3g}): "
-                         f"use precision='float64' or other units")
+        advice = "other units" if precision.np_dtype == np.float64 else "precision='float64' or other units"
+        raise SceneError(f"{where} {value!r}, beyond {precision.name}'s range (|value| <= {big:.3g}): use {advice}")
 
 
 #: Coordinates must resolve this fraction of the shortest spring: the precision's spacing at the

@@ -67,10 +67,10 @@ def test_a_folder_is_named_as_a_folder(tmp_path):
         pd.load_mesh(tmp_path)
 
 
-@pytest.mark.parametrize("scale", [1e-150, 1e150, 1e200])
+@pytest.mark.parametrize("scale", [1e-200, 1e-150, 1e-100, 1e140])
 def test_the_zero_area_check_does_not_depend_on_the_mesh_size(scale):
-    # a right triangle scaled by 1e-150 or 1e200 has area; before, its squared edges underflowed to 0
-    # or overflowed to inf and it was refused as "zero area" (with a RuntimeWarning)
+    # a right triangle scaled by 1e-150 has area; before, its squared edges underflowed to 0 and it
+    # was refused as "zero area" (beyond 1e150 m a mesh is refused by its vertex: test_hostile_ranges)
     vertices = scale * np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [1.0, 1.0, 0.0]])
     faces = np.array([[0, 1, 2], [1, 3, 2]])
     with warnings.catch_warnings():

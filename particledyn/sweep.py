@@ -250,12 +250,18 @@ def run_sweep(args) -> int:
     existing = [str(p) for p in tables if p.exists()]
     if existing and not args.force:
         raise SceneError(f"--out {out}: {existing[0]} exists (pass --force to replace it)")
+    from .cli.paths import check_output_folder
+
+    check_output_folder(args.out, [p.name for p in tables], force=args.force)  # a folder, writable, before any work
     recorded = _recorded(args, worlds)
 
     t0 = time.perf_counter()
     batch = Batch(builder, worlds, vary, device=args.device, precision=args.precision)
     built = time.perf_counter() - t0
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:  # what the checks above cannot see (a read-only file system, /proc)
+        raise SceneError(f"--out {out}: cannot create the folder ({e.strerror or e})") from None
     recording = None
     if recorded:
         columns = int(args.record_grid.lower().partition("x")[2]) if args.record_grid else len(recorded)
@@ -292,7 +298,10 @@ def run_sweep(args) -> int:
     if solver in ("rk45", "dop853"):  # each world's own internal steps
         counts = batch.internal_steps()
         columns["accepted_steps"], columns["rejected_steps"] = counts[:, 0], counts[:, 1]
-    _write(out, columns)
+    try:
+        _write(out, columns)
+    except OSError as e:  # a full disk, a file that became a folder
+        raise SceneError(f"--out {out}: cannot write the table ({e.strerror or e}: {e.filename or out})") from None
     if not args.quiet:
         bad = batch.blown_up()
         print(f"{_count(worlds, 'world')} x {_count(steps, 'step')} of {solver} in {ran:.3g} s with compilation "

@@ -45,6 +45,7 @@ import math
 import numpy as np
 import warp as wp
 
+from . import validate
 from .errors import InstabilityError, SceneError
 from .fused import Composition, generate, row_fields
 from .kernels import batch as kernels
@@ -79,6 +80,10 @@ _STATE_ARGS = {
 
 # --- vary: validation ---------------------------------------------------------------------------
 
+#: The per-world tables' names in range errors.
+_ROW_NAMES = {"ks": "spring stiffness", "kd": "spring damping", "params": "spring parameters", "g": "gravity",
+              "k": "drag", "restitution": "restitution", "friction": "friction"}
+
 
 def parse_vary(vary: dict | None, worlds: int, builder) -> dict:
     """``vary`` checked and as float64 arrays of the documented shapes; SceneError naming the key."""
@@ -98,10 +103,10 @@ def parse_vary(vary: dict | None, worlds: int, builder) -> dict:
         if family and family not in families:
             known = ", ".join(sorted(families)) or "none: the scene has no named spring families"
             raise SceneError(f"vary {key!r}: the scene has no spring family {family!r} (families: {known})")
-        try:
-            a = np.array(values, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise SceneError(f"vary {key!r}: values must be numbers, got {values!r}") from None
+        try:  # ints or floats: a bool, a complex number, a string or an object is refused (never coerced)
+            a = validate.state_values(values, f"vary {key!r}")
+        except SceneError:
+            raise SceneError(f"vary {key!r}: values must be numbers, got {validate._short(values)}") from None
         if base == "gravity" and a.ndim == 1:
             a = np.stack([np.zeros_like(a), a, np.zeros_like(a)], axis=1)
         shape = {"gravity": (worlds, 3), "x0": (worlds, n, 3), "v0": (worlds, n, 3)}.get(base, (worlds,))
@@ -320,6 +325,8 @@ class Shard:
         self.vary = {k: np.array(v) for k, v in vary.items()}
 
         def put(key, value, dtype):
+            # a scaled value the precision cannot hold (float32: a stiffness 1e39) is refused, never inf
+            validate.in_range(value, p, None, f"vary: the worlds' {_ROW_NAMES.get(key[1], key[1])}")
             if allocate:
                 self._rows[key] = wp.array(value, dtype=dtype, device=dev)
             else:
@@ -355,6 +362,7 @@ class Shard:
                     self._rows[(id(s), "ends")] = wp.array(ends.astype(np.int32), dtype=wp.vec3i, device=dev)
         if "gravity" in vary:
             g = self._part("gravity")[0]
+            validate.in_range(vary["gravity"], p, None, "vary 'gravity'")  # (before the cast makes it inf)
             put((id(g), "g"), vary["gravity"][:, None, :].astype(p.np_dtype), p.vec3)
         if "drag" in vary:
             d = self._part("drag")[0]
@@ -369,6 +377,9 @@ class Shard:
         m = masses[None, :] if scale is None else masses[None, :] * scale[:, None]
         inv = np.where(nailed, 0.0, 1.0 / np.where(nailed, 1.0, m))
         m = np.where(nailed & ~np.isfinite(m), 0.0, m)
+        if scale is not None:
+            validate.in_range(m, p, None, "vary 'mass_scale': a world's mass")
+            validate.in_range(inv, p, None, "vary 'mass_scale': a world's inverse mass")
         if allocate:
             self.mass = wp.array(m, dtype=p.scalar, device=dev)
             self.inv_mass = wp.array(inv, dtype=p.scalar, device=dev)
@@ -380,9 +391,9 @@ class Shard:
         v0 = vary.get("v0", system.velocities()[None].astype(np.float64))
         v0 = np.where(nailed[None, :, None], 0.0, v0)
         if "x0" in vary:
-            from . import validate
-
             validate.in_range(x0.reshape(-1, 3), p, "vary 'x0' particle", "position")
+        if "v0" in vary:
+            validate.in_range(v0.reshape(-1, 3), p, "vary 'v0' particle", "velocity")
         if allocate:
             self.x0 = wp.array(x0.astype(p.np_dtype), dtype=p.vec3, device=dev)
             self.v0 = wp.array(v0.astype(p.np_dtype), dtype=p.vec3, device=dev)
@@ -1129,9 +1140,7 @@ class Batch:
             from .solvers import make_solver
 
             solver = make_solver(solver)
-        steps = int(steps)
-        if steps < 0:
-            raise SceneError(f"run: steps must be >= 0, got {steps}")
+        steps = validate.count(steps, "run: steps")  # (1.5 is refused, as by system.run)
         if steps == 0:
             return
         started = [s.launch(solver, dt, steps) for s in self.shards]

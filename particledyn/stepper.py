@@ -32,7 +32,7 @@ from .errors import SceneError
 from .fused import NotFusable
 from .kernels import fused as kernels
 from .kernels.modules import one_module
-from .watchdog import NO_BLOWUP, blowup_error, blown_up_component
+from .watchdog import NO_BLOWUP, beyond_at_start, blowup_error, blown_up_component
 
 __all__ = ["Stepper", "Buffers"]
 
@@ -255,4 +255,5 @@ class Stepper:
             raise error
         component = blown_up_component(broken.x, broken.v, particle, system.blowup_limit)
         raise blowup_error(component, particle, step=bad + 1, time=system.time + self.dt,
-                           good=f"step {bad}, t = {system.time:.6g} s")
+                           good=f"step {bad}, t = {system.time:.6g} s", limit=system.blowup_limit,
+                           start=beyond_at_start(system.x, system.v, particle, system.blowup_limit))

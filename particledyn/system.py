@@ -20,7 +20,7 @@ from .errors import SceneError
 from .kernels import system as kernels
 from .kernels.modules import typed_launch
 from .precision import Precision
-from .watchdog import GoodState, blowup_error, blown_up_component, first_blown_up
+from .watchdog import GoodState, beyond_at_start, blowup_error, blown_up_component, first_blown_up
 
 if TYPE_CHECKING:
     from .fused import FusedDerivative
@@ -493,7 +493,9 @@ class ParticleSystem:
         component = blown_up_component(self.x, self.v, particle, self.blowup_limit)
         step, time = self.step_count, self.time
         good = self._restore_good()
-        raise blowup_error(component, particle, step=step, time=time, good=good)
+        start = beyond_at_start(self.x, self.v, particle, self.blowup_limit)  # (the restored state)
+        raise blowup_error(component, particle, step=step, time=time, good=good, start=start,
+                           limit=self.blowup_limit)
 
     def _good_key(self) -> tuple:
         return (self.state_version, self.step_count, self.time)

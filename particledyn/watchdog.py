@@ -10,6 +10,7 @@ state (:class:`GoodState` on the reference path; the stepper's other buffer on t
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import warp as wp
@@ -18,7 +19,7 @@ from .errors import InstabilityError
 from .kernels import watchdog as kernels
 from .kernels.modules import typed_launch
 
-__all__ = ["NO_BLOWUP", "GoodState", "blown_up_component", "blowup_error", "first_blown_up"]
+__all__ = ["NO_BLOWUP", "GoodState", "beyond_at_start", "blown_up_component", "blowup_error", "first_blown_up"]
 
 #: The watchdog flag's value while nothing blew up.
 NO_BLOWUP = kernels.NO_BLOWUP
@@ -67,17 +68,32 @@ def blown_up_component(x: wp.array, v: wp.array, particle: int, limit: float) ->
                  if not abs(c) <= limit), ("position", float(xs[0])))
 
 
+def beyond_at_start(x: wp.array, v: wp.array, particle: int, limit: float) -> tuple[str, float] | None:
+    """("position" or "velocity", the value) of particle's first component that is finite but beyond
+    ``limit`` in the state ``x``, ``v`` (the one a step started from), or None: a start that the
+    watchdog's criterion takes for a blow-up whatever the step."""
+    what, value = blown_up_component(x, v, particle, limit)
+    return (what, value) if math.isfinite(value) and not abs(value) <= limit else None
+
+
 def blowup_error(component: tuple[str, float], particle: int, *, step: int, time: float,
-                 good: str) -> InstabilityError:
+                 good: str, start: tuple[str, float] | None = None, limit: float | None = None) -> InstabilityError:
     """The error of a blow-up found after step ``step`` at ``time`` [s] in particle ``particle``.
 
     Args:
         component: :func:`blown_up_component` of the blown-up state.
         good: The last good state the system now holds, in words ("step k, t = ... s").
+        start: :func:`beyond_at_start` of that state: the particle was beyond ``limit`` (the
+            system's ``blowup_limit``) before the step, so a smaller dt cannot help.
     """
     what, value = component
+    if start is not None:
+        advice = (f"its {start[0]} was already {start[1]!r} before the step, beyond system.blowup_limit = "
+                  f"{limit:g} (a state beyond it counts as a blow-up): start the particle within it, use other "
+                  f"units, or raise system.blowup_limit")
+    else:
+        advice = "reduce dt (see system.max_stable_dt(solver)) or use a more stable solver"
     return InstabilityError(
         f"simulation blew up at step {step} (t = {time:.6g} s): particle {particle} has {what} component "
-        f"{value!r}; the system holds the last good state ({good}); reduce dt (see "
-        f"system.max_stable_dt(solver)) or use a more stable solver",
+        f"{value!r}; the system holds the last good state ({good}); {advice}",
         step=step, time=time, particle=particle)

@@ -32,10 +32,13 @@ import numpy as np
 import warp as wp
 
 from .. import validate
+from ..errors import SceneError
 from ..kernels.forces import contact as kernels
 from ..kernels.modules import typed_launch
 from ..fused import Param, Term
 from .base import Force
+
+_INT32_MAX = 2**31 - 1
 
 __all__ = ["SelfContact", "exclusion_lists"]
 
@@ -138,6 +141,11 @@ class SelfContact(Force):
 
     def _bind(self, system):
         p, dev, n = system.precision, system.device, system.particle_count
+        if n * self.capacity > _INT32_MAX:  # the lists are indexed by int32 (before allocating them)
+            raise SceneError(
+                f"self_contact: capacity {self.capacity} x {n} particles = {n * self.capacity:,} partner slots, "
+                f"beyond the {_INT32_MAX:,} the lists index: give capacity <= {_INT32_MAX // n}")
+        validate.memory(f"self_contact: capacity {self.capacity}", n, particle_bytes=4 * self.capacity)
         h, margin = self.thickness, self.margin
         self.cell = h + margin
         self._scalars = tuple(p.scalar(value) for value in (h, self.cell, self.stiffness, self.damping))

@@ -475,12 +475,21 @@ def parse_scene(data: dict, file: str = "<scene>", base=None) -> Scene:
     )
 
 
+#: The largest scene file read [bytes] (more is refused, never read on).
+MAX_SCENE_BYTES = 64 * 2**20
+
+
 def load_scene(path) -> Scene:
     """Reads a TOML scene file; raises SceneError naming the file and the key at fault."""
     path = Path(path)
     name = path.name
     try:
-        text = path.read_bytes().decode("utf-8")
+        with open(path, "rb") as fh:  # at most MAX_SCENE_BYTES + 1 (/dev/zero would fill the memory)
+            data = fh.read(MAX_SCENE_BYTES + 1)
+        if len(data) > MAX_SCENE_BYTES:
+            raise SceneError(f"{path}: the scene file is larger than {MAX_SCENE_BYTES // 2**20} MiB (a scene file "
+                             f"is text; large point sets belong in a [[meshes]] file)")
+        text = data.decode("utf-8")
     except FileNotFoundError:
         raise SceneError(f"{path}: no such scene file") from None
     except (OSError, UnicodeDecodeError) as e:

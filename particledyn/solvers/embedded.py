@@ -71,6 +71,11 @@ def resolve_tolerances(name: str, rtol, atol, precision, y_max: float,
     atol = d_atol if atol is None else atol
     if rtol + atol <= 0.0:
         raise SceneError(f"{name}: rtol and atol must not both be 0")
+    big = float(np.finfo(precision.np_dtype).max)
+    for what, value in (("rtol", rtol), ("atol", atol)):
+        if value > big:  # in the precision it is inf: inf * 0 makes the error norm NaN, every step rejected
+            raise SceneError(f"{name}: {what}={value:g} is beyond {precision.name}'s range (|value| <= {big:.3g}): "
+                             f"give a tolerance within it")
     floor = RESOLUTION * precision.eps
     scale = max(float(y_max), 1e-300)
     if rtol < floor and atol < floor * scale:

@@ -128,6 +128,8 @@ class _Table:
         """An integer or a list of integers, as a 1-D int64 array."""
         value = self.required(key)
         idx = validate.indices(value, self.name(key))
+        if isinstance(value, list) and any(isinstance(v, list) for v in value):  # (indices() flattens nesting)
+            self.fail(f"must be an integer or a list of integers, got {validate._short(value)}", key)
         if idx.size == 0:
             self.fail("must be an integer or a non-empty list of integers, got []", key)
         return idx
@@ -222,6 +224,8 @@ def _add_particles(b: Builder, t: _Table, rng, blocks: _Blocks) -> None:
         rv = t.table("random_velocity")
         rv.check_keys(("low", "high"))
         low, high = rv.vec3("low"), rv.vec3("high")
+        if (high < low).any():  # (as for random positions)
+            rv.fail("must be >= low in every component", "high")
         v = low + rng.random((n, 3)) * (high - low)
     if t.has("mass") and t.has("masses"):
         t.fail("takes mass or masses, not both")
@@ -484,12 +488,15 @@ def load_scene(path) -> Scene:
     path = Path(path)
     name = path.name
     try:
-        with open(path, "rb") as fh:  # at most MAX_SCENE_BYTES + 1 (/dev/zero would fill the memory)
-            data = fh.read(MAX_SCENE_BYTES + 1)
-        if len(data) > MAX_SCENE_BYTES:
-            raise SceneError(f"{path}: the scene file is larger than {MAX_SCENE_BYTES // 2**20} MiB (a scene file "
-                             f"is text; large point sets belong in a [[meshes]] file)")
-        text = data.decode("utf-8")
+        chunks, size = [], 0
+        with open(path, "rb") as fh:  # in chunks, up to MAX_SCENE_BYTES (/dev/zero would fill the memory)
+            while chunk := fh.read(1 << 16):
+                size += len(chunk)
+                if size > MAX_SCENE_BYTES:
+                    raise SceneError(f"{path}: the scene file is larger than {MAX_SCENE_BYTES // 2**20} MiB (a "
+                                     f"scene file is text; large point sets belong in a [[meshes]] file)")
+                chunks.append(chunk)
+        text = b"".join(chunks).decode("utf-8")
     except FileNotFoundError:
         raise SceneError(f"{path}: no such scene file") from None
     except (OSError, UnicodeDecodeError) as e:

@@ -52,3 +52,29 @@ def test_a_scene_from_a_pipe_still_reads(tmp_path):
             proc.kill()
             proc.communicate()
     assert proc.returncode == 0, err
+
+
+def load(tmp_path, text):
+    path = tmp_path / "s.toml"
+    path.write_text(text)
+    return scenefile.load_scene(path).builder(seed=0)
+
+
+def test_random_velocities_need_high_above_low_as_random_positions_do(tmp_path):
+    # before: high < low drew velocities from the reversed box without a word
+    with pytest.raises(pd.SceneError, match=r"\[\[particles\]\]\[0\].random_velocity.high must be >= low"):
+        load(tmp_path, "[[particles]]\nposition = [0, 0, 0]\nrandom_velocity = {low = [1, 1, 1], high = [0, 0, 0]}\n")
+    b = load(tmp_path, "[[particles]]\nposition = [0, 0, 0]\nrandom_velocity = {low = [0, 0, 0], high = [0, 0, 0]}\n")
+    assert b.particle_count == 1
+
+
+@pytest.mark.parametrize("table,key", [
+    ("[[springs]]\ni = [[0]]\nj = [[1]]\nstiffness = 1.0\n", r"\[\[springs\]\]\[0\].i"),
+    ("[[nails]]\ni = [[0, 1]]\n", r"\[\[nails\]\]\[0\].i"),
+])
+def test_nested_index_lists_are_refused(tmp_path, table, key):
+    # before: [[0]] was flattened to [0] (an integer key takes an integer or a list of integers)
+    with pytest.raises(pd.SceneError, match=key + r" must be an integer or a list of integers, got \[\["):
+        load(tmp_path, "[[particles]]\npositions = [[0, 0, 0], [1, 0, 0]]\n" + table)
+    flat = table.replace("[[0]]", "[0]").replace("[[1]]", "[1]").replace("[[0, 1]]", "[0, 1]")
+    assert load(tmp_path, "[[particles]]\npositions = [[0, 0, 0], [1, 0, 0]]\n" + flat).particle_count == 2

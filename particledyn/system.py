@@ -79,8 +79,7 @@ class ParticleSystem:
         self.eval_count = 0
         #: Check the state for NaN/Inf every this many steps (0 disables the watchdog).
         self.watchdog_every = 1
-        #: A state component beyond this magnitude counts as a blow-up.
-        self.blowup_limit = 1.0e12
+        self.blowup_limit = 1.0e12  # (a property: checked)
         self._version = 0
         #: Changes when forces, colliders or their arrays are replaced (the fast path rebuilds).
         self.model_version = 0
@@ -101,6 +100,15 @@ class ParticleSystem:
         # The start of the current step, for the colliders' response: x0, v0 and the applied
         # (non-contact) acceleration a0 (allocated only for scenes with colliders).
         self._start = ([wp.empty(n, dtype=p.vec3, device=device) for _ in range(3)] if self.colliders else None)
+
+    @property
+    def blowup_limit(self) -> float:
+        """A state component beyond this magnitude counts as a blow-up [m, m/s] (finite, > 0)."""
+        return self._blowup_limit
+
+    @blowup_limit.setter
+    def blowup_limit(self, value) -> None:
+        self._blowup_limit = validate.positive(value, "blowup_limit")  # (a NaN made every state a blow-up)
 
     # --- Witkin's solver interface ---------------------------------------------------------
 

@@ -40,3 +40,17 @@ def test_a_blow_up_from_within_keeps_the_dt_advice(path):
     with pytest.raises(pd.InstabilityError) as info:
         advance()
     assert "reduce dt" in str(info.value) and "already" not in str(info.value)
+
+
+@pytest.mark.parametrize("value,match", [(float("nan"), "must be finite"), (float("inf"), "must be finite"),
+                                         (0.0, "must be > 0"), (-1.0, "must be > 0"), ("1e3", "must be a number"),
+                                         (True, "must be a number")])
+def test_a_blowup_limit_that_is_not_a_positive_number_is_refused(value, match):
+    # before: NaN made every state a blow-up; a string failed in Warp's launch (a RuntimeError)
+    system = scene(1.0)
+    with pytest.raises(pd.SceneError, match=f"blowup_limit {match}"):
+        system.blowup_limit = value
+    assert system.blowup_limit == 1.0e12
+    system.blowup_limit = 1.0e3
+    system.run(pd.SymplecticEuler(), 1e-3, 2)
+    assert system.blowup_limit == 1.0e3

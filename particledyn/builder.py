@@ -386,6 +386,16 @@ class Builder:
             forces.append(Springs(ends, ks, kd, rest))
         if self._angle:
             elems = np.concatenate([e for e, *_ in self._angle])
+            # a rest angle taken from the positions needs both arms of non-zero length (else it was 0)
+            measured = np.concatenate([np.full(len(e), r is None) for e, _, _, r in self._angle])
+            arms = x[elems[:, [0, 2]]] - x[elems[:, 1]][:, None, :]  # [count, 2, 3]
+            bad = measured & (arms == 0.0).all(axis=2).any(axis=1)
+            if bad.any():
+                k = _first_bad(bad)
+                a, vertex, c = (int(i) for i in elems[k])
+                other = a if (arms[k, 0] == 0.0).all() else c
+                raise SceneError(f"angle spring {k} ({a}, {vertex}, {c}): particle {other} is at the vertex {vertex}'s "
+                                 f"position, so its rest angle is undefined: separate them or give rest_angle")
             rest = np.concatenate([angles_of(x, e) if r is None else r for e, _, _, r in self._angle])
             k, kd = np.concatenate([k for _, k, _, _ in self._angle]), np.concatenate([kd for _, _, kd, _ in self._angle])
             for values, name in ((k, "stiffness"), (kd, "damping")):

@@ -40,6 +40,9 @@ CLI_KEYS = ("gravity", "stiffness_scale", "damping_scale", "mass_scale", "drag",
 
 def build_parser(p) -> None:
     """Adds the sweep command's arguments to its argparse (sub)parser ``p``."""
+    # the value checks of `particledyn run` (the command line's package is loaded: it calls this)
+    from .cli.arguments import _positive_float, _positive_int, _seed
+
     p.add_argument("scene", metavar="SCENE_OR_TOML", help="a built-in scene name, a .toml scene file, or a .toml "
                    "sweep file (a [sweep] table: scene, worlds, vary, grid, steps, ...)")
     p.add_argument("--worlds", type=int, help="number of worlds (with --grid: values per axis)")
@@ -48,21 +51,21 @@ def build_parser(p) -> None:
                    + " (stiffness_scale.FAMILY, damping_scale.FAMILY for a spring family: structural, shear, bend)")
     p.add_argument("--grid", action="store_true", help="the product of the --vary ranges instead of zipping them")
     length = p.add_mutually_exclusive_group()
-    length.add_argument("--steps", type=int, help="steps per world")
-    length.add_argument("--duration", type=float, help="simulated time [s] (default: the scene's)")
+    length.add_argument("--steps", type=_positive_int, help="steps per world")
+    length.add_argument("--duration", type=_positive_float, help="simulated time [s] (default: the scene's)")
     p.add_argument("--solver", help="symplectic-euler, verlet, euler, midpoint, rk4, rk45, dop853, implicit-euler (default: the scene's, "
                    "or symplectic-euler where the scene's has no batched form)")
-    p.add_argument("--dt", type=float, help="time step [s] (default: the scene's)")
+    p.add_argument("--dt", type=_positive_float, help="time step [s] (default: the scene's)")
     p.add_argument("--device", help="Warp device (default: cpu)")
     p.add_argument("--precision", help="float32 (default) or float64")
-    p.add_argument("--size", type=int, help="scene size (built-in scenes)")
-    p.add_argument("--seed", type=int, help="random seed of the scene (default: 0)")
+    p.add_argument("--size", type=_positive_int, help="scene size (built-in scenes)")
+    p.add_argument("--seed", type=_seed, help="random seed of the scene (default: 0)")
     p.add_argument("--out", metavar="DIR", help="output folder (default: ./sweep)")
     p.add_argument("--force", action="store_true", help="replace the tables of an earlier sweep in DIR")
     record = p.add_mutually_exclusive_group()
     record.add_argument("--record", metavar="I,J,...", help="record these worlds side by side into DIR/worlds.rrd")
     record.add_argument("--record-grid", metavar="RxC", help="record the first R*C worlds in an R x C layout")
-    p.add_argument("--samples", type=int, help="points of the run where the largest strain and speed "
+    p.add_argument("--samples", type=_positive_int, help="points of the run where the largest strain and speed "
                    "are taken, and recorded frames (default: 20)")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress bar and no summary")
     p.add_argument("--verbose", action="store_true", help="show Warp's messages")
@@ -163,6 +166,22 @@ _FILE_KEYS = {"scene": None, "worlds": None, "vary": None, "grid": False, "steps
               "out": "sweep", "samples": 20}
 
 
+def _check_file_value(what: str, key: str, value) -> None:
+    """A [sweep] value of the type and range of its command-line option; SceneError naming it."""
+    from . import validate
+
+    if key in ("worlds", "steps", "size", "samples"):
+        validate.count(value, what, minimum=1)
+    elif key == "seed":
+        validate.count(value, what, minimum=0)
+    elif key in ("duration", "dt"):
+        validate.positive(value, what)
+    elif key == "grid":
+        validate.boolean(value, what)
+    elif key in ("scene", "solver", "device", "precision", "out") and not isinstance(value, str):
+        raise SceneError(f"{what} must be a string, got {value!r}")
+
+
 def apply_sweep_file(args) -> None:
     """Fills ``args`` from a sweep file (a TOML file with a ``[sweep]`` table) where the command line
     left them unset; ``vary`` is a table NAME = "LO:HI[:log]". A scene file (no ``[sweep]``) is
@@ -194,6 +213,8 @@ def apply_sweep_file(args) -> None:
             raise SceneError(f"{path}: [sweep.vary] must be a table of NAME = \"LO:HI[:log]\"")
         if not args.vary:
             args.vary = [f"{k}={v}" for k, v in vary.items()]
+        for key, value in table.items():  # typed as the command line's options (never coerced)
+            _check_file_value(f"{path}: [sweep].{key}", key, value)
         if not args.grid:
             args.grid = bool(table.get("grid", False))
         for key in ("worlds", "steps", "duration", "solver", "dt", "device", "precision", "size", "seed", "out",
@@ -244,6 +265,8 @@ def run_sweep(args) -> int:
             steps = max(1, round(duration / dt))
     if steps < 1:
         raise SceneError(f"--steps must be >= 1, got {steps}")
+    if steps > 2**52:  # (as `particledyn run`: simulated time stops advancing beyond that)
+        raise SceneError(f"the sweep would take {steps:.3g} steps: at most 2^52 = 4.5e+15")
     samples = max(1, min(int(args.samples), steps))
     out = Path(args.out)
     tables = [out / "worlds.csv", out / "worlds.parquet", out / "worlds.rrd"]

@@ -43,3 +43,43 @@ def test_a_folder_that_cannot_be_created_is_one_line(capsys):
     line = one_error_line(capsys)
     assert "--out /proc/particledyn-sweep: cannot create" in line, line  # (refused up front where not root)
     assert not Path("/proc/particledyn-sweep").exists()
+
+
+@pytest.mark.parametrize("text,match", [
+    ("steps = 2.5", "[sweep].steps must be an integer, got 2.5"),           # was a TypeError (internal error)
+    ("steps = 2\nout = 5", "[sweep].out must be a string, got 5"),          # was a TypeError
+    ('steps = 2\ngrid = "false"', "[sweep].grid must be true or false"),    # was True (bool("false"))
+    ("steps = 2\nsamples = -5", "[sweep].samples must be >= 1, got -5"),   # was clamped to 1
+    ("steps = 2\nseed = 1.5", "[sweep].seed must be an integer, got 1.5"),  # was passed on
+    ("duration = -1.0", "[sweep].duration must be > 0, got -1.0"),          # was 1 step
+])
+def test_sweep_file_values_are_typed_as_the_options(tmp_path, capsys, monkeypatch, text, match):
+    monkeypatch.chdir(tmp_path)  # (the default --out, ./sweep, would be made here)
+    path = tmp_path / "sweep.toml"
+    path.write_text('[sweep]\nscene = "hanging-cloth"\nsize = 4\nworlds = 2\n' + text
+                    + '\n[sweep.vary]\nstiffness_scale = "1:2"\n')
+    assert cli.main(["sweep", str(path), "--quiet"]) == 2
+    assert match in one_error_line(capsys)
+    assert not (tmp_path / "sweep").exists()
+
+
+@pytest.mark.parametrize("option,value", [("--duration", "nan"), ("--duration", "inf"), ("--duration", "-1"),
+                                          ("--seed", "-1"), ("--samples", "0"), ("--dt", "nan"), ("--steps", "0")])
+def test_sweep_options_are_checked_as_run_checks_them(tmp_path, capsys, option, value):
+    # before: --duration nan / inf were internal errors (converting to a step count), -1 ran 1 step,
+    # --seed -1 and --samples 0 were taken (or clamped)
+    argv = ["sweep", "hanging-cloth", "--size", "4", "--worlds", "2", "--out", str(tmp_path / "o"), "--quiet"]
+    if option != "--steps":
+        argv += ["--steps", "2"] if option not in ("--duration",) else []
+    with pytest.raises(SystemExit) as info:
+        cli.main(argv + [option, value])
+    assert info.value.code == 2
+    assert f"argument {option}: must be" in one_error_line(capsys)
+
+
+def test_a_duration_beyond_2_52_steps_is_refused_before_the_folder_is_made(tmp_path, capsys):
+    argv = ["sweep", "hanging-cloth", "--size", "4", "--worlds", "2", "--out", str(tmp_path / "o"), "--quiet",
+            "--duration", "1e300"]
+    assert cli.main(argv) == 2
+    assert "at most 2^52" in one_error_line(capsys)
+    assert not (tmp_path / "o").exists()

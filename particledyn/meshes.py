@@ -350,6 +350,8 @@ def _load_ply(path: str) -> tuple[np.ndarray, np.ndarray]:
                 raise SceneError(f"{path}: binary PLY element {name!r} with list properties is not supported")
             _, _, count_t, index_t = props[0]
             first = int(np.frombuffer(data, dtype=order + count_t, count=1, offset=offset)[0])
+            if first < 3:  # (as the ASCII faces: a face has at least 3 corners)
+                raise SceneError(f"{path}: face 0 has {first} corners (at least 3)")
             dtype = np.dtype([("n", order + count_t), ("i", order + index_t, (first,))])
             table = np.frombuffer(data, dtype=dtype, count=count, offset=offset)
             if (table["n"] != first).any():

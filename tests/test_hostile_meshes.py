@@ -91,3 +91,18 @@ def test_cli_a_bad_mesh_index_is_one_line(tmp_path):
     assert proc.returncode == 2, proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "face index 99999999999999999999999 refers to no vertex" in lines[0], proc.stderr
+
+
+@pytest.mark.parametrize("corners", [0, 2])
+def test_binary_ply_faces_with_fewer_than_3_corners_are_named(tmp_path, corners):
+    # before: the faces came back as an (F, 2) array, refused later as "faces must be ... (F, 3) or (F, 4)"
+    import struct
+
+    header = (b"ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+              b"property float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n")
+    body = struct.pack("<9f", 0, 0, 0, 1, 0, 0, 0, 1, 0) + struct.pack("<B", corners) + \
+        struct.pack(f"<{corners}i", *range(corners))
+    path = tmp_path / "thin.ply"
+    path.write_bytes(header + body)
+    with pytest.raises(pd.SceneError, match=rf"thin.ply: face 0 has {corners} corners \(at least 3\)"):
+        pd.load_mesh(path)

@@ -62,7 +62,8 @@ def check_mesh(vertices, faces, what: str = "mesh", *, only_triangles: bool = Fa
     Raises:
         SceneError: naming the item: a non-finite vertex, a face index out of range, a face with a
             repeated vertex or zero area, an edge shared by more than two faces (``manifold``), a
-            vertex in no face (``isolated``); quads where only triangles are taken (``only_triangles``).
+            vertex in no face (``isolated``), a face given twice (with ``manifold``); quads where only
+            triangles are taken (``only_triangles``).
     """
     try:
         v = np.asarray(vertices, dtype=np.float64)
@@ -105,6 +106,13 @@ def check_mesh(vertices, faces, what: str = "mesh", *, only_triangles: bool = Fa
         k = int(np.argmax(flat)) % len(f)
         raise SceneError(f"{what}: face {k} {tuple(int(i) for i in f[k])} has zero area")
     if manifold:
+        corners = np.sort(f, axis=1)  # a face given twice (any order of its corners) would count its area twice
+        order = np.lexsort(corners.T[::-1])  # (stable: equal rows keep their order)
+        twice = (corners[order[1:]] == corners[order[:-1]]).all(axis=1)
+        if twice.any():
+            j, k = (int(i) for i in order[[np.argmax(twice), np.argmax(twice) + 1]])
+            raise SceneError(f"{what}: face {k} {tuple(int(i) for i in f[k])} has the corners of face {j} "
+                             f"{tuple(int(i) for i in f[j])} (a face given twice)")
         edges, counts = _unique_rows(_edges(f), return_counts=True)
         if (counts > 2).any():
             k = int(np.argmax(counts > 2))

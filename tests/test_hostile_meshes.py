@@ -106,3 +106,22 @@ def test_binary_ply_faces_with_fewer_than_3_corners_are_named(tmp_path, corners)
     path.write_bytes(header + body)
     with pytest.raises(pd.SceneError, match=rf"thin.ply: face 0 has {corners} corners \(at least 3\)"):
         pd.load_mesh(path)
+
+
+@pytest.mark.parametrize("faces,named", [([[0, 2, 1], [0, 2, 1]], (1, 0)), ([[0, 2, 1], [1, 2, 3], [2, 0, 1]], (2, 0)),
+                                         ([[1, 2, 3], [0, 2, 1], [3, 1, 2]], (2, 0))])
+def test_a_face_given_twice_is_refused(faces, named):
+    # before: each edge was shared by "2 faces" (manifold), and the duplicate doubled its corners' masses
+    vertices = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 1.0]])
+    used = vertices[: max(max(f) for f in faces) + 1]
+    b = pd.Builder()
+    with pytest.raises(pd.SceneError, match=rf"cloth mesh: face {named[0]} .* has the corners of face {named[1]} "
+                                            r".* \(a face given twice\)"):
+        b.add_cloth_mesh(used, np.array(faces))
+
+
+def test_two_distinct_faces_masses_are_a_third_of_their_areas():
+    vertices = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 1.0]])
+    b = pd.Builder()
+    b.add_cloth_mesh(vertices, np.array([[1, 2, 3], [0, 2, 1]]), density=0.3)
+    np.testing.assert_allclose(b.build(precision="float64").masses, 0.3 * 0.5 / 3 * np.array([1, 2, 2, 1]))

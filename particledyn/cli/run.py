@@ -51,6 +51,8 @@ def cmd_run(args, signals: SignalGuard) -> int:
     if args.out is not None:
         inputs = [args.scene] if is_scene_file(args.scene) and Path(args.scene).exists() else []
         check_output_path(args.out, force=args.force, inputs=inputs, suffix=".rrd")
+    if args.connect is not None and not args.connect.strip():  # (an empty URL would record nothing, silently)
+        raise SceneError("--connect is empty: give a URL such as rerun+http://127.0.0.1:9876/proxy")
     if args.spawn:
         check_spawn()
     precision = resolve_precision(args.precision)

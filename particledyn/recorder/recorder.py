@@ -213,15 +213,15 @@ class Recorder:
                 check_reachable(connect)
                 sinks.append(rr.GrpcSink(connect))
             self.rec.set_sinks(*sinks)
-        except OSError as e:
-            self._abandon()
-            raise RecordingError(f"cannot create the recording {self.path}: {describe(e)}", path=self.path,
-                                 cause=e) from None
-        except (RecordingError, ConnectionError) as e:
+        except (RecordingError, ConnectionError) as e:  # (before OSError: a ConnectionError is one)
             self._abandon()
             if isinstance(e, RecordingError):
                 raise
             raise RecordingError(str(e), path=connect, cause=e) from None
+        except OSError as e:
+            self._abandon()
+            raise RecordingError(f"cannot create the recording {self.path}: {describe(e)}", path=self.path,
+                                 cause=e) from None
         except Exception as e:
             self._abandon()
             raise RecordingError(f"cannot start the recording {self.path or connect or 'viewer'}: {e}",

@@ -1,0 +1,25 @@
+"""The stiff-cloth example with a step that is not a finite number > 0: a usage error (exit status 2),
+not a ValueError traceback (NaN) or a SceneError traceback (a negative dt)."""
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def example():
+    spec = importlib.util.spec_from_file_location("stiff_cloth_example", ROOT / "examples" / "stiff_cloth.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.parametrize("dt", ["nan", "-1", "0", "inf", "x"])
+def test_a_bad_dt_is_a_usage_error(capsys, dt):
+    with pytest.raises(SystemExit) as info:
+        example().main(["--size", "4", "--num-frames", "1", "--dt", dt])
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert "argument --dt:" in err and "Traceback" not in err

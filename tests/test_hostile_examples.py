@@ -23,3 +23,14 @@ def test_a_bad_dt_is_a_usage_error(capsys, dt):
     assert info.value.code == 2
     err = capsys.readouterr().err
     assert "argument --dt:" in err and "Traceback" not in err
+
+
+def test_bouncing_balls_refuses_a_negative_seed():
+    # before: NumPy's "expected non-negative integer" ValueError, a traceback
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, str(ROOT / "examples" / "bouncing_balls.py"), "--seed", "-1", "--out", ""],
+                       capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert r.returncode == 2, r.stderr
+    assert "argument --seed: --seed must be >= 0, got -1" in r.stderr and "Traceback" not in r.stderr

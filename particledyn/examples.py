@@ -55,6 +55,7 @@ def run(make_example, args):
 
     from . import InstabilityError, SceneError
     from .loop import frame_loop
+    from .precision import resolve_device
     from .quiet import init_warp
     from .recorder import RecordingError
 
@@ -64,6 +65,8 @@ def run(make_example, args):
 
     init_warp(verbose=args.verbose)
     try:
+        if args.device is not None:  # (a name Warp does not know was its ValueError traceback)
+            resolve_device(args.device)
         with wp.ScopedDevice(args.device):
             example = make_example()
             try:

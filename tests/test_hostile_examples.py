@@ -34,3 +34,16 @@ def test_bouncing_balls_refuses_a_negative_seed():
                        capture_output=True, text=True, cwd=ROOT, timeout=300)
     assert r.returncode == 2, r.stderr
     assert "argument --seed: --seed must be >= 0, got -1" in r.stderr and "Traceback" not in r.stderr
+
+
+@pytest.mark.parametrize("device", ["gpu", "cuda:99"])
+def test_an_unknown_device_is_the_examples_one_line_error(device):
+    # before: Warp's "Invalid device identifier" ValueError, a traceback
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, str(ROOT / "examples" / "rope.py"), "--device", device, "--num-frames", "1",
+                        "--out", ""], capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert r.returncode == 1, r.stderr
+    assert r.stderr.strip() == f"error: device {device!r} is not available (available: cpu)" or \
+        (r.stderr.strip().startswith(f"error: device {device!r} is not available") and "\n" not in r.stderr.strip())

@@ -154,7 +154,8 @@ class Planes(Collider):
         k = self.plane_count
         p = validate.vec3(point, f"plane {k}: point")
         nrm = validate.vec3(normal, f"plane {k}: normal", nonzero=True)
-        length = float(np.linalg.norm(nrm))
+        with np.errstate(over="ignore", under="ignore"):  # (no NumPy warning on the terminal: refused below)
+            length = float(np.linalg.norm(nrm))
         if not (np.isfinite(length) and length > 0.0):  # components near float64's limits
             raise SceneError(f"plane {k}: normal must have a finite, non-zero length, got {normal!r}")
         e = validate.scalar(restitution, f"plane {k}: restitution", minimum=0.0, maximum=1.0)

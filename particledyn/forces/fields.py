@@ -162,7 +162,11 @@ class Vortex(Force):
     def __init__(self, center, axis=(0.0, 1.0, 0.0), strength: float = 1.0, softening: float = 0.05):
         self.center = validate.vec3(center, "vortex center")
         axis = validate.vec3(axis, "vortex axis", nonzero=True)
-        self.axis = axis / np.linalg.norm(axis)
+        with np.errstate(over="ignore", under="ignore"):  # (components near float64's limits: refused below)
+            length = float(np.linalg.norm(axis))
+        if not (np.isfinite(length) and length > 0.0):  # 1e-300 gave an inf axis, 1e300 a zero one (no force)
+            raise SceneError(f"vortex axis must have a finite, non-zero length, got {tuple(float(c) for c in axis)}")
+        self.axis = axis / length
         self.strength = validate.finite(strength, "vortex strength")
         self.softening = validate.non_negative(softening, "vortex softening")
 

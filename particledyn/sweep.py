@@ -112,14 +112,19 @@ def sweep_values(specs: list, worlds: int, grid: bool) -> dict:
 
 
 def _recorded(args, worlds: int) -> list:
-    if args.record:
+    if args.record is not None:
         try:
             chosen = [int(t) for t in args.record.split(",") if t.strip()]
         except ValueError:
             raise SceneError(f"--record {args.record!r}: expected world indices such as 0,5,17") from None
+        if not chosen:  # (an empty list recorded nothing, silently)
+            raise SceneError(f"--record {args.record!r}: expected world indices such as 0,5,17")
         bad = [i for i in chosen if not 0 <= i < worlds]
         if bad:
             raise SceneError(f"--record: world {bad[0]} out of range (the sweep has {worlds} worlds)")
+        twice = [i for k, i in enumerate(chosen) if i in chosen[:k]]
+        if twice:
+            raise SceneError(f"--record: world {twice[0]} is named twice")
         return chosen
     if args.record_grid:
         r, _, c = args.record_grid.lower().partition("x")

@@ -83,3 +83,14 @@ def test_a_duration_beyond_2_52_steps_is_refused_before_the_folder_is_made(tmp_p
     assert cli.main(argv) == 2
     assert "at most 2^52" in one_error_line(capsys)
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("record,match", [("", "--record '': expected world indices"),
+                                          (" , ", "--record ' , ': expected world indices"),
+                                          ("0,1,0", "--record: world 0 is named twice")])
+def test_an_empty_or_repeated_record_list_is_refused(tmp_path, capsys, record, match):
+    # before: "" recorded nothing and 0,1,0 recorded world 0 twice, both in silence
+    argv = ARGS + ["--out", str(tmp_path / "o"), "--record", record]
+    assert cli.main(argv) == 2
+    assert match in one_error_line(capsys)
+    assert not (tmp_path / "o").exists()

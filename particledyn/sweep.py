@@ -40,9 +40,22 @@ CLI_KEYS = ("gravity", "stiffness_scale", "damping_scale", "mass_scale", "drag",
 
 def build_parser(p) -> None:
     """Adds the sweep command's arguments to its argparse (sub)parser ``p``."""
-    # the value checks of `particledyn run` (the command line's package is loaded: it calls this)
-    from .cli.arguments import _positive_float, _positive_int, _seed
+    import argparse
 
+    def option(kind, noun, ok, need):  # an argparse type: the value checks of `particledyn run`
+        def parse(text):
+            try:
+                value = kind(text)
+            except ValueError:
+                raise argparse.ArgumentTypeError(f"{text!r} is not {noun}") from None
+            if not ok(value):
+                raise argparse.ArgumentTypeError(f"must be {need}, got {text}")
+            return value
+        return parse
+
+    _positive_int = option(int, "an integer", lambda n: n >= 1, ">= 1")
+    _seed = option(int, "an integer", lambda n: n >= 0, ">= 0")
+    _positive_float = option(float, "a number", lambda x: math.isfinite(x) and x > 0, "finite and > 0")
     p.add_argument("scene", metavar="SCENE_OR_TOML", help="a built-in scene name, a .toml scene file, or a .toml "
                    "sweep file (a [sweep] table: scene, worlds, vary, grid, steps, ...)")
     p.add_argument("--worlds", type=int, help="number of worlds (with --grid: values per axis)")

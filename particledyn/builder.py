@@ -377,7 +377,8 @@ class Builder:
             rest = np.concatenate(self._spring_rest)
             unset = np.isnan(rest)
             if unset.any():
-                rest[unset] = np.linalg.norm(x[ends[unset, 0]] - x[ends[unset, 1]], axis=1)
+                with np.errstate(over="ignore"):  # a distance beyond the range: inf, refused below by name
+                    rest[unset] = np.linalg.norm(x[ends[unset, 0]] - x[ends[unset, 1]], axis=1)
             ks, kd = np.concatenate(self._spring_ks), np.concatenate(self._spring_kd)
             for values, name in ((ks, "stiffness"), (kd, "damping"), (rest, "rest length")):
                 validate.in_range(values, prec, "spring", name)
@@ -385,6 +386,16 @@ class Builder:
             forces.append(Springs(ends, ks, kd, rest))
         if self._angle:
             elems = np.concatenate([e for e, *_ in self._angle])
+            # a rest angle taken from the positions needs both arms of non-zero length (else it was 0)
+            measured = np.concatenate([np.full(len(e), r is None) for e, _, _, r in self._angle])
+            arms = x[elems[:, [0, 2]]] - x[elems[:, 1]][:, None, :]  # [count, 2, 3]
+            bad = measured & (arms == 0.0).all(axis=2).any(axis=1)
+            if bad.any():
+                k = _first_bad(bad)
+                a, vertex, c = (int(i) for i in elems[k])
+                other = a if (arms[k, 0] == 0.0).all() else c
+                raise SceneError(f"angle spring {k} ({a}, {vertex}, {c}): particle {other} is at the vertex {vertex}'s "
+                                 f"position, so its rest angle is undefined: separate them or give rest_angle")
             rest = np.concatenate([angles_of(x, e) if r is None else r for e, _, _, r in self._angle])
             k, kd = np.concatenate([k for _, k, _, _ in self._angle]), np.concatenate([kd for _, _, kd, _ in self._angle])
             for values, name in ((k, "stiffness"), (kd, "damping")):

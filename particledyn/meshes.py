@@ -20,6 +20,9 @@ __all__ = ["load_mesh", "save_obj", "check_mesh", "weld_vertices", "cloth_spring
 
 # --- checks ---------------------------------------------------------------------------------------
 
+#: The largest vertex coordinate [m] a mesh may have: squares of lengths up to twice it stay finite in float64.
+MAX_COORDINATE = 1.0e150
+
 
 def _faces_array(faces, what: str) -> np.ndarray:
     try:
@@ -59,7 +62,8 @@ def check_mesh(vertices, faces, what: str = "mesh", *, only_triangles: bool = Fa
     Raises:
         SceneError: naming the item: a non-finite vertex, a face index out of range, a face with a
             repeated vertex or zero area, an edge shared by more than two faces (``manifold``), a
-            vertex in no face (``isolated``); quads where only triangles are taken (``only_triangles``).
+            vertex in no face (``isolated``), a face given twice (with ``manifold``); quads where only
+            triangles are taken (``only_triangles``).
     """
     try:
         v = np.asarray(vertices, dtype=np.float64)
@@ -71,6 +75,11 @@ def check_mesh(vertices, faces, what: str = "mesh", *, only_triangles: bool = Fa
     if bad.any():
         k = int(np.argmax(bad))
         raise SceneError(f"{what}: vertex {k} is not finite: {tuple(float(c) for c in v[k])}")
+    far = np.abs(v).max(axis=1) > MAX_COORDINATE
+    if far.any():
+        k = int(np.argmax(far))
+        raise SceneError(f"{what}: vertex {k} {tuple(float(c) for c in v[k])} is beyond {MAX_COORDINATE:.0e} m "
+                         f"from the origin (the squares of its edges' lengths would overflow): use other units")
     f = _faces_array(faces, what)
     if only_triangles and f.shape[1] != 3:
         raise SceneError(f"{what}: faces must be triangles (F, 3), got shape {f.shape}")
@@ -85,14 +94,25 @@ def check_mesh(vertices, faces, what: str = "mesh", *, only_triangles: bool = Fa
         k = int(np.argmax(repeated))
         raise SceneError(f"{what}: face {k} {tuple(int(i) for i in f[k])} repeats a vertex (zero area)")
     tris = triangles(f)
-    area = _areas(v, tris)
-    longest = np.max([np.sum((v[tris[:, a]] - v[tris[:, b]]) ** 2, axis=1) for a, b in ((0, 1), (1, 2), (2, 0))],
+    # The zero-area test compares squares of lengths, so it does not depend on the mesh's size: it runs on
+    # the vertices scaled by a power of two (exact) to coordinates within [-1, 1], where no square
+    # overflows (a mesh 1e200 m across) or underflows to 0 (one 1e-200 m across).
+    u = np.ldexp(v, -int(np.frexp(np.abs(v).max())[1]))
+    area = _areas(u, tris)
+    longest = np.max([np.sum((u[tris[:, a]] - u[tris[:, b]]) ** 2, axis=1) for a, b in ((0, 1), (1, 2), (2, 0))],
                      axis=0)
     flat = area <= 1e-12 * longest
     if flat.any():
         k = int(np.argmax(flat)) % len(f)
         raise SceneError(f"{what}: face {k} {tuple(int(i) for i in f[k])} has zero area")
     if manifold:
+        corners = np.sort(f, axis=1)  # a face given twice (any order of its corners) would count its area twice
+        order = np.lexsort(corners.T[::-1])  # (stable: equal rows keep their order)
+        twice = (corners[order[1:]] == corners[order[:-1]]).all(axis=1)
+        if twice.any():
+            j, k = (int(i) for i in order[[np.argmax(twice), np.argmax(twice) + 1]])
+            raise SceneError(f"{what}: face {k} {tuple(int(i) for i in f[k])} has the corners of face {j} "
+                             f"{tuple(int(i) for i in f[j])} (a face given twice)")
         edges, counts = _unique_rows(_edges(f), return_counts=True)
         if (counts > 2).any():
             k = int(np.argmax(counts > 2))
@@ -219,9 +239,12 @@ def _polygons(rows: list, where: str) -> np.ndarray:
     if (sizes < 3).any():
         k = int(np.argmax(sizes < 3))
         raise SceneError(f"{where}: face {k} has {int(sizes[k])} corners (at least 3)")
-    if (sizes == 3).all() or (sizes == 4).all():
-        return np.asarray(rows, dtype=np.int64)
-    flat = np.concatenate([np.asarray(r, dtype=np.int64) for r in rows])
+    try:
+        if (sizes == 3).all() or (sizes == 4).all():
+            return np.asarray(rows, dtype=np.int64)
+        flat = np.concatenate([np.asarray(r, dtype=np.int64) for r in rows])
+    except OverflowError:
+        raise SceneError(f"{where}: a face index is beyond the 64-bit integer range") from None
     start = np.concatenate([[0], np.cumsum(sizes)[:-1]])
     owner = np.repeat(np.arange(len(rows)), sizes - 2)
     k = np.arange(len(owner)) - np.repeat(np.cumsum(sizes - 2) - (sizes - 2), sizes - 2)
@@ -230,9 +253,10 @@ def _polygons(rows: list, where: str) -> np.ndarray:
 
 
 def _load_obj(path: str) -> tuple[np.ndarray, np.ndarray]:
-    with open(path, "r", encoding="utf-8", errors="replace") as fh:
+    with open(path, "r", encoding="utf-8-sig", errors="replace") as fh:  # (-sig: a byte-order mark is no text)
         lines = fh.read().splitlines()
     verts, faces = [], []
+    highest = (0, 0)  # the largest positive index and its line
     for number, line in enumerate(lines, 1):  # reading a text file: one pass over its lines
         parts = line.split()
         if not parts:
@@ -249,9 +273,17 @@ def _load_obj(path: str) -> tuple[np.ndarray, np.ndarray]:
                 ids = [int(p.split("/")[0]) for p in parts[1:]]
             except ValueError:
                 raise SceneError(f"{path}:{number}: bad face {line.strip()!r}") from None
+            for i in ids:  # 1-based; negative: relative to the vertices read so far
+                if i == 0 or i < -len(verts):
+                    why = "OBJ indices start at 1" if i == 0 else f"only {len(verts)} vertices before this line"
+                    raise SceneError(f"{path}:{number}: face index {i} refers to no vertex ({why}): {line.strip()!r}")
+            highest = max(highest, (max(ids, default=0), number))
             faces.append([i - 1 if i > 0 else len(verts) + i for i in ids])
     if not verts:
         raise SceneError(f"{path}: no vertices")
+    if highest[0] > len(verts):
+        raise SceneError(f"{path}:{highest[1]}: face index {highest[0]} refers to no vertex (the file has "
+                         f"{len(verts)} vertices)")
     return np.asarray(verts, dtype=np.float64), _polygons(faces, path)
 
 
@@ -326,6 +358,8 @@ def _load_ply(path: str) -> tuple[np.ndarray, np.ndarray]:
                 raise SceneError(f"{path}: binary PLY element {name!r} with list properties is not supported")
             _, _, count_t, index_t = props[0]
             first = int(np.frombuffer(data, dtype=order + count_t, count=1, offset=offset)[0])
+            if first < 3:  # (as the ASCII faces: a face has at least 3 corners)
+                raise SceneError(f"{path}: face 0 has {first} corners (at least 3)")
             dtype = np.dtype([("n", order + count_t), ("i", order + index_t, (first,))])
             table = np.frombuffer(data, dtype=dtype, count=count, offset=offset)
             if (table["n"] != first).any():
@@ -348,6 +382,8 @@ def load_mesh(path) -> tuple[np.ndarray, np.ndarray]:
         SceneError: for a missing file, an unknown extension or a malformed file.
     """
     path = os.fspath(path)
+    if os.path.isdir(path):
+        raise SceneError(f"mesh file {path!r} is a folder, not a mesh file")
     if not os.path.isfile(path):
         raise SceneError(f"mesh file {path!r} does not exist")
     ext = os.path.splitext(path)[1].lower()

@@ -7,8 +7,9 @@ bits). The optional extra ``particledyn[ray]`` installs Ray.
 
 Devices: ``"cpu"`` is an actor with one CPU; ``"cuda:K"`` is an actor with one GPU (Ray gives
 each actor its own card, seen inside it as ``cuda:0``). On a cluster, ``ray.init(address=...)``
-before building the batch places the actors on its nodes; without ``ray.init`` Ray starts a
-local one.
+before building the batch places the actors on its nodes; on one machine ``ray.init(...)`` with
+your own settings starts a local cluster. Without ``ray.init`` the batch refuses (a SceneError)
+rather than let Ray start one: a local Ray cluster's ports listen on the machine's network address.
 """
 
 from __future__ import annotations
@@ -71,6 +72,10 @@ class RayShard:
     def __init__(self, shard_class, builder, vary: dict, world_count: int, *, device="cpu", precision="float32",
                  graph_steps: int = 64, shared_state: bool | None = None):
         ray = self._ray = _ray()
+        if not ray.is_initialized():
+            raise SceneError("engine='ray' needs a Ray cluster started by the caller (ray.init(...) before the "
+                             "batch): particledyn starts none, since a local Ray cluster's ports listen on the "
+                             "machine's network address")
         device = str(device)
         options = {"num_cpus": 1}
         if device.startswith("cuda"):

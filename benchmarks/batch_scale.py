@@ -20,8 +20,8 @@ the least process time on the CPU.
 CUDA register cap (0: none) and block size, in the same process, against the same big cloth. FORM
 ``particle`` (the default): a thread a particle (``pd.Batch(shared_state=False)``; kernels/batch.py
 SYMPLECTIC_MAX_REGISTERS, CUDA_BLOCK_DIM); ``shared``: one block a world, the world's x and v in
-shared memory (``shared_state=True``; SHARED_MAX_REGISTERS, SHARED_BLOCK_DIM: the block is the
-world's particles in whole warps up to BLOCK). A variant that repeats another for a configuration
+shared memory (``shared_state=True``; SHARED_MAX_REGISTERS, SHARED_BLOCK_DIM: the block is
+half the world's particles, two a thread, in whole warps up to BLOCK). A variant that repeats another for a configuration
 (the same block) is skipped; one that fails (a block too large for its registers) prints its error.
 Without --variants: the kernels' own settings and the batch's own choice of form. Column "= alone":
 whether the batch's first and last worlds hold, after the timings, the bits of the same scenes run

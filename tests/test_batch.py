@@ -44,10 +44,11 @@ def materials(worlds: int = W) -> dict:
     }
 
 
-def solo(batch: pd.Batch, i: int, solver: str, dt: float | None, runs, precision="float32"):
-    """World i built and run alone, run by run (the same solver object, as one loop would)."""
+def solo(batch: pd.Batch, i: int, solver: str, dt: float | None, runs, precision="float32", device=None):
+    """World i built and run alone, run by run (the same solver object, as one loop would), on ``device``
+    (default: this file's device; a test whose batch is elsewhere names the batch's)."""
     b, world_dt = batch.world_builder(i)
-    s = b.build(device=DEVICE, precision=precision)
+    s = b.build(device=device or DEVICE, precision=precision)
     s.check_stability = False
     method = pd.make_solver(solver)
     for steps in runs:

@@ -24,7 +24,7 @@ DEVICE = "cpu"
 
 def check_worlds(batch, solver, dt, runs, precision):
     for i in range(batch.world_count):
-        s = solo(batch, i, solver, dt, runs, precision)
+        s = solo(batch, i, solver, dt, runs, precision, device=DEVICE)
         np.testing.assert_array_equal(batch.positions(i), s.positions())
         np.testing.assert_array_equal(batch.velocities(i), s.velocities())
         assert batch.times()[i] == s.time
@@ -52,7 +52,7 @@ def test_a_world_that_blows_up_in_the_shared_form_is_frozen_as_alone():
     batch.run("symplectic-euler", None, 150)
     np.testing.assert_array_equal(batch.blown_up(), [1])
     for i in (0, 2):  # the neighbours went on
-        s = solo(batch, i, "symplectic-euler", None, (150,))
+        s = solo(batch, i, "symplectic-euler", None, (150,), device=DEVICE)
         np.testing.assert_array_equal(batch.positions(i), s.positions())
     b1, dt1 = batch.world_builder(1)
     s = b1.build(device=DEVICE)

@@ -6,7 +6,8 @@ beside it, falling freely: about half the particles are in contact. Colliders: n
 step), a plane, a sphere, a box, a capsule, a moving box (velocity and angular velocity), a user SDF
 sphere, a triangle-mesh sphere (an icosphere of 20,480 triangles), and self-contact (thickness half the
 spacing; on the flat cloth, no collider); a shape's name with "-<N>r" (mesh-64r, sphere-40r) is the same
-shape with its fused kernel capped at N registers a thread on CUDA (more threads resident; spills). Each is
+shape with its fused kernel capped at N registers a thread on CUDA (more threads resident; spills), "-0r"
+with none (a closed mesh's step is capped at 80 by default: "mesh-0r" is it uncapped). Each is
 stepped with symplectic Euler on particledyn's fast path (``system.run``: the fused kernel; on CUDA the
 stepper's captured graphs), after a warm-up that compiles, allocates and lets the cloth settle; the median of
 --repeats. Compile time is left out. ``in_contact`` is the fraction of particles at x < 0, ``on_shape`` the
@@ -195,7 +196,7 @@ def cloth_on(kind: str, size: int, mesh, collider: bool = True, quantize: bool =
     if not collider:
         return b
     add_collider(b, base, mesh, size)
-    if cap:  # a shape's fused kernel capped at `cap` registers a thread (CUDA): more threads resident
+    if capped(kind)[0] != kind:  # its responding fused kernels capped at `cap` registers a thread (CUDA; 0: none)
         b._colliders[-1]._max_registers = cap
     return b
 
@@ -317,7 +318,7 @@ def main(argv=None):
     p.add_argument("--sizes", default="256,1024")
     # (the targets' rows first: a run cut short by its time limit keeps them)
     p.add_argument("--colliders",
-                   default="none,sphere-grid,sphere,box,mesh,self-contact,mesh-80r,plane,capsule,moving-box,sdf,mesh-64r,sphere-40r,box-40r")
+                   default="none,sphere-grid,sphere,box,mesh,self-contact,mesh-0r,plane,capsule,moving-box,sdf,mesh-64r,sphere-40r,box-40r")
     p.add_argument("--steps", type=int, default=200)
     p.add_argument("--warmup", type=int, default=100, help="steps before timing (compile, settle)")
     p.add_argument("--repeats", type=int, default=5)
@@ -447,8 +448,8 @@ def ptx_report(kinds, mesh, out: str, size: int = 64, quantize: bool = False) ->
     try:
         for kind, collider in runs:
             system = cloth_on(kind, size, mesh, collider, quantize).build(device="cpu")
-            cap = capped(kind)[1] if collider else 0
             ev = sk.Evaluation(compose(system), system.precision, cpu=False)
+            cap = ev.comp.max_registers if collider else 0  # (the step responds: the shape's cap, if any)
             kernel = symplectic.make_symplectic_euler_step(ev)
             name = kind if collider else f"none ({cloth_of(kind)} cloth)"
             folder = os.path.join(out, kind if collider else f"none-{cloth_of(kind)}-cloth")

@@ -218,16 +218,25 @@ def make_scatter_kernel(ev: Evaluation):
     return scatter_forces
 
 
+def responding(kernel, calls_respond: bool = True):
+    """Marks a fused kernel as one that calls the colliders' response (``Evaluation.respond``): the kernels a
+    composition's register cap is put on (:func:`cached_kernel`). Returns the kernel."""
+    kernel.calls_respond = bool(calls_respond)
+    return kernel
+
+
 def cached_kernel(factory, ev: Evaluation, *extra):
     """``factory(ev, *extra)``, made once per (factory, generated code, precision, device kind, register
     cap) in the open group of kernels (kernels/modules.py: their module; else alone); a composition's
-    ``max_registers`` becomes each kernel's ``cuda_max_registers`` (CUDA only)."""
+    ``max_registers`` becomes the ``cuda_max_registers`` (CUDA only) of each kernel that calls the colliders'
+    response (marked by :func:`responding`: the response's swept test sets a collider's registers; a cap on the
+    kernels without it, which need fewer, makes ptxas use more: 64 -> 72 on sm_90, one block of 256 an SM less)."""
     cap = getattr(ev.comp, "max_registers", 0)
 
     def make():
         made = factory(ev, *extra)
         for kernel in made if isinstance(made, tuple) else (made,):
-            if cap and "launch_bounds" not in kernel.options:
+            if cap and getattr(kernel, "calls_respond", False) and "launch_bounds" not in kernel.options:
                 kernel.options["cuda_max_registers"] = int(cap)
                 kernel.module.mark_modified()
         return made

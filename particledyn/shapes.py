@@ -84,7 +84,7 @@ class Shape(Collider):
 
     kind = "shape"
     _mesh_dtype = wp.uint64  # the terms' `mesh` parameter (a placeholder but for meshes)
-    _max_registers = 0  # a cap on the fused kernels' CUDA registers (0: none; the cost benchmark tries 80 for a mesh)
+    _max_registers = 0  # a cap on the responding fused kernels' CUDA registers (0: none; a closed mesh: 80)
 
     def __init__(self, *, restitution: float = 0.5, friction: float = 0.0, thickness: float = 0.0,
                  velocity=(0.0, 0.0, 0.0), angular_velocity=(0.0, 0.0, 0.0), motion=None,
@@ -223,6 +223,12 @@ class Capsule(Shape):
         self.size = 0.5 * (b - a)
 
 
+#: The CUDA register cap of the fused kernels that respond to a closed mesh (kernels.fused.cached_kernel): its
+#: sm_90 step needs 96 a thread uncapped (two blocks of 256 an SM), 80 three (88 B spilled: the swept ray's
+#: rare path, and one register a query).
+CLOSED_MESH_MAX_REGISTERS = 80
+
+
 class MeshCollider(Shape):
     """A static triangle mesh (``wp.Mesh``); inside and outside by winding number, so the mesh need
     not be watertight. Faces are wound counter-clockwise seen from outside (outward normals).
@@ -245,6 +251,8 @@ class MeshCollider(Shape):
         #: Every edge shared by exactly two faces wound opposite ways: the fused kernels then query the face grid
         #: alone (signs from pseudo-normals, the swept ray through the grid's cells), no BVH.
         self.closed = closed_mesh(self.faces)
+        if self.closed:  # (the kernels that respond: two blocks of 256 threads an SM to three)
+            self._max_registers = CLOSED_MESH_MAX_REGISTERS
 
     def _funcs(self):
         return kernels.make_terms("closed-mesh" if self.closed else "mesh", False, None)

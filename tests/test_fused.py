@@ -34,3 +34,29 @@ def test_a_register_cap_reaches_only_its_own_fused_kernels_and_keeps_the_bits():
     assert np.abs(np.linalg.norm(capped.positions(), axis=1) - 0.28).min() < 1e-4  # it lies on the sphere
     np.testing.assert_array_equal(plain.positions(), capped.positions())
     np.testing.assert_array_equal(plain.velocities(), capped.velocities())
+
+
+def test_the_cap_goes_on_the_kernels_that_respond_alone():
+    # Verlet: its end kernel responds, its begin kernel does not (a cap there makes ptxas use more registers)
+    solver = pd.Verlet()
+    step = scene(48).stepper(solver, 1e-3)._step  # (the kernels made, not compiled)
+    assert step.end.options.get("cuda_max_registers") == 48
+    assert "cuda_max_registers" not in step.begin.options
+
+
+def test_a_closed_mesh_caps_its_responding_kernels_at_80_registers_and_an_open_one_does_not():
+    from particledyn.shapes import CLOSED_MESH_MAX_REGISTERS
+
+    # a regular octahedron (closed: every edge shared by two faces wound opposite ways), then without a face
+    v = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], float) * 0.3
+    f = np.array([[0, 2, 4], [2, 1, 4], [1, 3, 4], [3, 0, 4], [2, 0, 5], [1, 2, 5], [3, 1, 5], [0, 3, 5]])
+    caps = []
+    for faces in (f, f[1:]):
+        b = pd.Builder()
+        b.add_cloth_grid(4, 4, 0.05, origin=(-0.075, 0.35, -0.075), mass=0.01, stiffness=50.0)
+        b.add_force(pd.Gravity((0.0, -9.81, 0.0)))
+        b.add_mesh_collider(v, faces, friction=0.3)
+        system = b.build(device="cpu", precision="float32")
+        caps.append(system.stepper(pd.SymplecticEuler(), 1e-3)._step.kernel.options.get("cuda_max_registers"))
+    assert CLOSED_MESH_MAX_REGISTERS == 80
+    assert caps == [80, None]

@@ -133,4 +133,4 @@ def make_rk_stage(ev, kind):
             x1, v1 = ev.respond(F, i, y_x[i], y_v[i], a0[i], x1, v1, free[i], h, scalar(clock_in[0]))
         fused.store_checked(i, x1, v1, limit, clock_in, flag, out_x, out_v)
 
-    return rk_stage
+    return fused.responding(rk_stage, fixed_last)  # (the last stage responds)

@@ -264,4 +264,4 @@ def make_implicit_finish(ev):
                              scalar(clock_in[0]))
         fused.store_checked(i, x1, v1, limit, clock_in, flag, x_out, v_out)
 
-    return implicit_finish
+    return fused.responding(implicit_finish)

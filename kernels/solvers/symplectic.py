@@ -67,7 +67,7 @@ def make_symplectic_euler_step(ev):
             x1, v1 = ev.respond(F, i, xi, vi, f0 * (inv_mass[i] * free[i]), x1, v1, free[i], h, scalar(clock_in[0]))
         fused.store_checked(i, x1, v1, limit, clock_in, flag, x_out, v_out)
 
-    return symplectic_euler_step
+    return fused.responding(symplectic_euler_step)
 
 
 def make_verlet_steps(ev):
@@ -147,4 +147,4 @@ def make_verlet_steps(ev):
             x1, v1 = ev.respond(F, i, x_in[i], v_in[i], a0[i], x1, v1, free[i], h, scalar(clock_in[0]))
         fused.store_checked(i, x1, v1, limit, clock_in, flag, x_out, v_out)
 
-    return verlet_begin, verlet_end
+    return verlet_begin, fused.responding(verlet_end)

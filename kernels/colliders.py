@@ -93,20 +93,25 @@ def friction_over_step(x_on: Any, v_on: Any, x0_on: Any, v0: Any, a0: Any, n: An
     v0_t = v0 - wp.dot(v0, n) * n
     a_t = a0 - wp.dot(a0, n) * n
     # (|V_T| and |a_t| where they are needed: at rest |V_T|^2 = 0 and |a_t|^2 <= c^2, no square root; one division a
-    # unit vector, not three)
-    if wp.dot(v0_t, v0_t) > zero:
-        s0 = wp.length(v0_t)
-        u = v0_t * (one / s0)
-        decel = c - wp.dot(a_t, u)
-        if decel > zero and s0 <= decel * dt:
-            t_s = s0 / decel
-            x_stop = x0_on + (half * t_s) * (v0_t + t_s * (a_t - wp.dot(a_t, u) * u))
-            pull = wp.length(a_t)
-            if pull <= c:
-                return x_stop, type(v0)()
-            r = dt - t_s
-            w = a_t * (one / pull)
-            return x_stop + (half * (pull - c) * r * r) * w, ((pull - c) * r) * w
+    # unit vector, not three. Sliding surely past the step, s0^2 > 4 (c^2 + |a_t|^2) dt^2 >= 2 ((c + |a_t|) dt)^2
+    # (the deceleration c - a_t.u is at most c + |a_t|; a factor 2 for the rounding, and the bound kept > 1e-30 so
+    # its own rounding stays relative), it skips the stop's test: its square root and its unit vector)
+    ss0 = wp.dot(v0_t, v0_t)
+    if ss0 > zero:
+        bound = (c * c + wp.dot(a_t, a_t)) * (dt * dt)
+        if not (bound > type(c)(1.0e-30) and ss0 > type(c)(4.0) * bound):
+            s0 = wp.length(v0_t)
+            u = v0_t * (one / s0)
+            decel = c - wp.dot(a_t, u)
+            if decel > zero and s0 <= decel * dt:
+                t_s = s0 / decel
+                x_stop = x0_on + (half * t_s) * (v0_t + t_s * (a_t - wp.dot(a_t, u) * u))
+                pull = wp.length(a_t)
+                if pull <= c:
+                    return x_stop, type(v0)()
+                r = dt - t_s
+                w = a_t * (one / pull)
+                return x_stop + (half * (pull - c) * r * r) * w, ((pull - c) * r) * w
     elif wp.dot(a_t, a_t) <= c * c:
         return x0_on, type(v0)()
     slide = v0_t + (half * dt) * a_t

@@ -74,8 +74,9 @@ def box_sdf(size: Any, radius: Any, mesh: Any, p: Any, reach: Any):
     one = type(radius)(1.0)
     q = type(p)(wp.abs(p[0]) - size[0], wp.abs(p[1]) - size[1], wp.abs(p[2]) - size[2])
     outside = type(p)(wp.max(q[0], zero), wp.max(q[1], zero), wp.max(q[2], zero))
-    length = wp.length(outside)
-    if length > zero:
+    # (|outside| > 0 exactly when its squares' sum is: a particle on a face or inside takes no square root)
+    if wp.dot(outside, outside) > zero:
+        length = wp.length(outside)
         return length - radius, type(p)(wp.where(p[0] < zero, -outside[0], outside[0]),
                                         wp.where(p[1] < zero, -outside[1], outside[1]),
                                         wp.where(p[2] < zero, -outside[2], outside[2])) * (one / length)
@@ -802,11 +803,12 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
             p0 = x0 - center
             p1 = xi - center
         seg = p1 - p0
+        if wp.static(cheap):  # d1 >= eps and d1 > |p1 - p0|: no contact, and the segment cannot have crossed
+            # (|p1 - p0| bounded by the sum of its components' sizes: a far particle takes no square root)
+            if shape_far(size, radius, p1, wp.abs(seg[0]) + wp.abs(seg[1]) + wp.abs(seg[2]) + eps):
+                return xi, vi
         length = wp.length(seg)
         reach = length + eps
-        if wp.static(cheap):  # d1 >= eps and d1 > |p1 - p0|: no contact, and the segment cannot have crossed
-            if shape_far(size, radius, p1, reach):
-                return xi, vi
         d1 = zero
         n1 = type(xi)()
         if wp.static(user):

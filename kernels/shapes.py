@@ -153,9 +153,10 @@ class FaceGrid:
     """A static triangle mesh for closest-face queries: the ``wp.Mesh`` (its BVH) and a grid of ``dims``
     cells of width 1 / inv_cell [m] from ``lower`` that lists, in each cell, every face (but slivers, which
     Warp's queries skip too) within ``band`` [m] of a point of it: cell c's faces are
-    ``faces[start[b]:start[b + 1]]``, b = c's linear index mod ``buckets`` (cells sharing a bucket share its
-    list). Built by ``particledyn.shapes.face_grid``. For a closed mesh, ``normals`` holds face f's angle-weighted
-    pseudo-normals (Baerentzen and Aanaes) at 6f .. 6f + 5: its corners a, b, c, then its edges ab, bc, ca."""
+    ``faces[start[b]:start[b + 1]]``, b = (c's linear index * ``bucket_mult`` mod 2^32) >> ``bucket_shift`` (one
+    bucket a cell: 1, 0; else a hash into ``buckets`` = 2^k, cells sharing a bucket share its list). Built by
+    ``particledyn.shapes.face_grid``. For a closed mesh, ``normals`` holds face f's angle-weighted pseudo-normals
+    (Baerentzen and Aanaes) at 6f .. 6f + 5: its corners a, b, c, then its edges ab, bc, ca."""
 
     mesh: wp.uint64
     tri: wp.array(dtype=wp.vec3f)  # face f's box (lower, upper corner) at 5f, 5f + 1, its corners at 5f + 2 .. 5f + 4
@@ -165,6 +166,8 @@ class FaceGrid:
     inv_cell: wp.float32
     dims: wp.vec3i
     buckets: wp.int32
+    bucket_mult: wp.uint32
+    bucket_shift: wp.uint32
     band: wp.float32
     normals: wp.array(dtype=wp.vec3f)
     corners: wp.array(dtype=wp.vec3f)  # the corners of the face at faces[k], in the lists' order: at 3k .. 3k + 2
@@ -268,7 +271,7 @@ def grid_closest_listed(g: FaceGrid, p: wp.vec3f, reach: wp.float32):
     if not inside:  # (a NaN position too)
         return False, int(-1), zero, zero
     linear = (int(cell[2]) * g.dims[1] + int(cell[1])) * g.dims[0] + int(cell[0])
-    bucket = linear % g.buckets
+    bucket = int((wp.uint32(linear) * g.bucket_mult) >> g.bucket_shift)
     best = reach * reach
     found = int(-1)
     v = zero
@@ -441,7 +444,7 @@ def grid_ray(g: FaceGrid, p0: wp.vec3f, u: wp.vec3f, length: wp.float32):
         ix = wp.clamp(int(cell[0]), 0, g.dims[0] - 1)
         iy = wp.clamp(int(cell[1]), 0, g.dims[1] - 1)
         iz = wp.clamp(int(cell[2]), 0, g.dims[2] - 1)
-        bucket = ((iz * g.dims[1] + iy) * g.dims[0] + ix) % g.buckets
+        bucket = int((wp.uint32((iz * g.dims[1] + iy) * g.dims[0] + ix) * g.bucket_mult) >> g.bucket_shift)
         if bucket != last:
             last = bucket
             for k in range(g.start[bucket], g.start[bucket + 1]):

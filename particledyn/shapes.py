@@ -283,6 +283,7 @@ class MeshCollider(Shape):
         g.inv_cell = wp.float32(1.0 / cell)
         g.dims = wp.vec3i(*dims)
         g.buckets = wp.int32(buckets)
+        g.bucket_mult, g.bucket_shift = (wp.uint32(k) for k in bucket_hash(buckets, int(np.prod(dims))))
         g.band = wp.float32(band)
         g.corners = wp.array(listed_corners(tri, faces), dtype=wp.vec3f, device=dev)
         g.normals = wp.array(pseudo_normals(tri, self.faces) if self.closed else np.zeros((0, 3), np.float32),
@@ -323,6 +324,8 @@ _GRID_PAIRS_PER_FACE = 64
 _GRID_PAIRS_MIN = 1 << 20
 #: A bucket a cell while the cells are at most this many times the pairs (plus the constant); else hashed.
 _GRID_CELLS_PER_PAIR = 4
+#: Hashed buckets: the power of two at least this many times the cells that list a face
+_GRID_BUCKETS_PER_CELL = 2
 #: The face grid's band and (first) cell width in mean edge lengths.
 _GRID_BAND_EDGES = 0.125
 _GRID_CELL_EDGES = 0.25
@@ -335,14 +338,32 @@ def face_grid_band(tri: np.ndarray) -> float:
     return float(np.float32(_GRID_BAND_EDGES * edges.mean()))
 
 
+#: The face grid's hash of a cell's number into 2^k buckets: bucket = (number * HASH mod 2^32) >> (32 - k) (Knuth's
+#: multiplicative hash: the golden ratio's fraction of 2^32)
+_BUCKET_HASH = 2654435761
+
+
+def bucket_hash(buckets: int, cells: int) -> tuple[int, int]:
+    """The (multiplier, shift) that take a face grid's cell number to its bucket, (number * multiplier mod 2^32) >>
+    shift: (1, 0) for one bucket a cell (``buckets == cells``), else (the hash, 32 - k) for 2^k buckets."""
+    if buckets == cells:
+        return 1, 0
+    k = int(buckets).bit_length() - 1
+    if buckets != 1 << k or not 1 <= k <= 31:
+        raise ValueError(f"face grid: {buckets} hashed buckets (must be a power of two, 2 .. 2^31)")
+    return _BUCKET_HASH, 32 - k
+
+
 def face_grid(tri: np.ndarray, band: float):
     """A grid listing, in each cell, every face (but slivers) within ``band`` [m] of a point of the cell.
 
     Cells of width ``cell`` (a quarter of the mean edge length, grown until the face-cell pairs fit a budget) cover the
     triangles' bounding box grown by ``band``; a face is listed in every cell that its bounding box grown by
     ``band`` overlaps (any point within ``band`` of the face lies in that grown box, so its cell lists the
-    face). Cells are numbered ``(iz * ny + iy) * nx + ix`` and listed by bucket ``number % buckets``: one
-    bucket a cell while the cells are few beside the pairs, else a hash (cells sharing a bucket share its list).
+    face). Cells are numbered ``(iz * ny + iy) * nx + ix`` and listed by bucket: one bucket a cell (bucket = number)
+    while the cells are few beside the pairs, else a multiplicative hash into 2^k buckets, at least twice the
+    listed cells (:func:`bucket_hash`; cells sharing a bucket share its list; a query's bucket then costs a
+    multiply and a shift, not an integer division).
 
     Args:
         tri: Triangles' corners [F, 3, 3] (float32 values) [m].
@@ -384,8 +405,12 @@ def face_grid(tri: np.ndarray, band: float):
     number = (iz * dims[1] + iy) * dims[0] + ix
     cells = int(np.prod(dims))
     dense = cells <= _GRID_CELLS_PER_PAIR * total + _GRID_PAIRS_MIN
-    buckets = cells if dense else int(2 * len(np.unique(number)) + 1)
-    bucket = number % buckets
+    buckets = cells if dense else 1 << (max(int(np.ceil(_GRID_BUCKETS_PER_CELL * len(np.unique(number)))), 2) - 1
+                                        ).bit_length()
+    buckets = min(buckets, cells)  # (as many buckets as cells: one a cell)
+    mult, shift = bucket_hash(buckets, cells)
+    bucket = ((number.astype(np.uint64) * np.uint64(mult)) & np.uint64(0xFFFFFFFF)) >> np.uint64(shift)
+    bucket = bucket.astype(np.int64)
     order = np.lexsort((face, bucket))
     start = np.zeros(buckets + 1, dtype=np.int64)
     np.cumsum(np.bincount(bucket, minlength=buckets), out=start[1:])

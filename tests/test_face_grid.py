@@ -40,6 +40,7 @@ def make_grid(v, f, band):
     g.inv_cell = wp.float32(1.0 / cell)
     g.dims = wp.vec3i(*dims)
     g.buckets = wp.int32(buckets)
+    g.bucket_mult, g.bucket_shift = (wp.uint32(k) for k in shapes.bucket_hash(buckets, int(np.prod(dims))))
     g.band = wp.float32(band)
     return g, mesh, (lower, cell, dims, buckets, start, faces)
 
@@ -74,6 +75,7 @@ def test_grid_finds_the_bvh_closest_face_within_reach(monkeypatch, hashed):
     if hashed:  # a budget below the cells' count: cells share hashed buckets
         monkeypatch.setattr(shapes, "_GRID_PAIRS_MIN", 0)
         monkeypatch.setattr(shapes, "_GRID_CELLS_PER_PAIR", 0.1)
+        monkeypatch.setattr(shapes, "_GRID_BUCKETS_PER_CELL", 0.25)
     band = shapes.face_grid_band(v.astype(np.float32)[f])
     g, mesh, (_, _, dims, buckets, _, _) = make_grid(v, f, band)
     assert (buckets < int(np.prod(dims))) == hashed
@@ -110,7 +112,12 @@ def test_every_cell_lists_every_face_within_the_band():
     assert len(near) > 20
     for p in near:
         assert inside[p]
-        b = ((c[p, 2] * dims[1] + c[p, 1]) * dims[0] + c[p, 0]) % buckets
+        number = (c[p, 2] * dims[1] + c[p, 1]) * dims[0] + c[p, 0]
+        if buckets == np.prod(dims):  # one bucket a cell, else Knuth's multiplicative hash into 2^k buckets
+            b = number
+        else:
+            assert buckets & (buckets - 1) == 0
+            b = (number * 2654435761 % 2**32) >> (32 - (buckets.bit_length() - 1))
         listed = set(faces[start[b]:start[b + 1]].tolist())
         assert set(np.flatnonzero(dist[p] < 0.9 * band).tolist()) <= listed
 

@@ -94,12 +94,12 @@ def friction_over_step(x_on: Any, v_on: Any, x0_on: Any, v0: Any, a0: Any, n: An
     a_t = a0 - wp.dot(a0, n) * n
     # (|V_T| and |a_t| where they are needed: at rest |V_T|^2 = 0 and |a_t|^2 <= c^2, no square root; one division a
     # unit vector, not three. Sliding surely past the step, s0^2 > 4 (c^2 + |a_t|^2) dt^2 >= 2 ((c + |a_t|) dt)^2
-    # (the deceleration c - a_t.u is at most c + |a_t|; a factor 2 for the rounding, and the bound kept > 1e-30 so
+    # (the deceleration c - a_t.u is at most c + |a_t|; a factor 2 for the rounding, and the bound at least 1e-30 so
     # its own rounding stays relative), it skips the stop's test: its square root and its unit vector)
     ss0 = wp.dot(v0_t, v0_t)
     if ss0 > zero:
-        bound = (c * c + wp.dot(a_t, a_t)) * (dt * dt)
-        if not (bound > type(c)(1.0e-30) and ss0 > type(c)(4.0) * bound):
+        bound = wp.max((c * c + wp.dot(a_t, a_t)) * (dt * dt), type(c)(1.0e-30))
+        if not (ss0 > type(c)(4.0) * bound):
             s0 = wp.length(v0_t)
             u = v0_t * (one / s0)
             decel = c - wp.dot(a_t, u)

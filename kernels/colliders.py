@@ -133,10 +133,21 @@ def respond_to_plane(xi: Any, vi: Any, x0: Any, v0: Any, a0: Any, p: Any, n: Any
     vn = wp.dot(vi, n)
     d0 = wp.dot(x0 - p, n)
     a = wp.dot(a0, n)  # applied normal acceleration at the start of the step (no contact force in it)
-    d_new, vn_new = plane_bounce(d, vn, d0, a, e, eps, dt)
+    # pushed in and heading in slowly enough that it surely rests (below), whatever the bounce: the bounce is
+    # skipped (its square root and division). After the bounce |vn'| <= max(e W, |a| dt) and d' <= e W dt,
+    # W^2 = vn^2 + 2 |a| max(d, 0) (>= vc^2, vn^2); so |a| dt <= eps_v / 2, (e W)^2 <= eps_v^2 / 4 and
+    # (e W dt)^2 <= eps^2 / 4 rest it (with a factor 2 for the rounding). (e = 0: every such particle.)
+    sure = False
+    if a < zero and vn < zero and -a * dt <= type(dt)(0.5) * eps_v:
+        ew2 = e * e * (vn * vn - type(dt)(2.0) * a * wp.max(d, zero))
+        sure = ew2 <= type(dt)(0.25) * eps_v * eps_v and ew2 * (dt * dt) <= type(dt)(0.25) * eps * eps
+    d_new = zero
+    vn_new = zero
+    if not sure:
+        d_new, vn_new = plane_bounce(d, vn, d0, a, e, eps, dt)
     # pushed in and too slow to leave the wall for a step (or to reach the contact band from any
     # stage state of a solver): at rest on it
-    rest = a < zero and d_new < eps and wp.abs(vn_new) < eps_v - a * dt
+    rest = sure or (a < zero and d_new < eps and wp.abs(vn_new) < eps_v - a * dt)
     if rest:
         d_new = zero
         vn_new = zero

@@ -122,40 +122,54 @@ def friction_over_step(x_on: Any, v_on: Any, x0_on: Any, v0: Any, a0: Any, n: An
     return x_on - (half * c * dt * dt) * u, v_on - (c * dt) * u
 
 
-# Collision response for one plane (Witkin): (X - P).N < eps and N.V < 0  =>  V' = V_T - k_r V_N, not
-# left behind the wall; pushed in (a < 0) and |N.V'| < eps_v - a dt => at rest on it (d = 0, vn = 0),
-# with Coulomb friction mu over the step (normal push -a).
-@wp.func
-def respond_to_plane(xi: Any, vi: Any, x0: Any, v0: Any, a0: Any, p: Any, n: Any, e: Any, mu: Any,
-                     eps: Any, eps_v: Any, dt: Any):
-    zero = type(dt)(0.0)
-    d = wp.dot(xi - p, n)
-    vn = wp.dot(vi, n)
-    d0 = wp.dot(x0 - p, n)
-    a = wp.dot(a0, n)  # applied normal acceleration at the start of the step (no contact force in it)
-    # pushed in and heading in slowly enough that it surely rests (below), whatever the bounce: the bounce is
-    # skipped (its square root and division). After the bounce |vn'| <= max(e W, |a| dt) and d' <= e W dt,
-    # W^2 = vn^2 + 2 |a| max(d, 0) (>= vc^2, vn^2); so |a| dt <= eps_v / 2, (e W)^2 <= eps_v^2 / 4 and
-    # (e W dt)^2 <= eps^2 / 4 rest it (with a factor 2 for the rounding). (e = 0: every such particle.)
-    sure = False
-    if a < zero and vn < zero and -a * dt <= type(dt)(0.5) * eps_v:
-        ew2 = e * e * (vn * vn - type(dt)(2.0) * a * wp.max(d, zero))
-        sure = ew2 <= type(dt)(0.25) * eps_v * eps_v and ew2 * (dt * dt) <= type(dt)(0.25) * eps * eps
-    d_new = zero
-    vn_new = zero
-    if not sure:
-        d_new, vn_new = plane_bounce(d, vn, d0, a, e, eps, dt)
-    # pushed in and too slow to leave the wall for a step (or to reach the contact band from any
-    # stage state of a solver): at rest on it
-    rest = sure or (a < zero and d_new < eps and wp.abs(vn_new) < eps_v - a * dt)
-    if rest:
+def _plane_response(sure_rest: bool):
+    """``respond_to_plane`` (the law below); ``sure_rest``: made to skip the bounce of a particle that surely comes
+    to rest (the same results: for curved shapes, whose sliding particles head in at every step)."""
+
+    # Collision response for one plane (Witkin): (X - P).N < eps and N.V < 0  =>  V' = V_T - k_r V_N, not
+    # left behind the wall; pushed in (a < 0) and |N.V'| < eps_v - a dt => at rest on it (d = 0, vn = 0),
+    # with Coulomb friction mu over the step (normal push -a).
+    @wp.func
+    def respond_to_plane(xi: Any, vi: Any, x0: Any, v0: Any, a0: Any, p: Any, n: Any, e: Any, mu: Any,
+                         eps: Any, eps_v: Any, dt: Any):
+        zero = type(dt)(0.0)
+        d = wp.dot(xi - p, n)
+        vn = wp.dot(vi, n)
+        d0 = wp.dot(x0 - p, n)
+        a = wp.dot(a0, n)  # applied normal acceleration at the start of the step (no contact force in it)
+        # (sure_rest: pushed in and heading in slowly enough that it surely rests (below), whatever the bounce, the
+        # bounce is skipped: its square root and division. After the bounce |vn'| <= max(e W, |a| dt) and
+        # d' <= e W dt, W^2 = vn^2 + 2 |a| max(d, 0) (>= vc^2, vn^2); so |a| dt <= eps_v / 2, (e W)^2 <= eps_v^2 / 4
+        # and (e W dt)^2 <= eps^2 / 4 rest it, with a factor 2 for the rounding. e = 0: every such particle.)
+        sure = False
+        if wp.static(sure_rest):
+            if a < zero and vn < zero and -a * dt <= type(dt)(0.5) * eps_v:
+                ew2 = e * e * (vn * vn - type(dt)(2.0) * a * wp.max(d, zero))
+                sure = ew2 <= type(dt)(0.25) * eps_v * eps_v and ew2 * (dt * dt) <= type(dt)(0.25) * eps * eps
         d_new = zero
         vn_new = zero
-    x_new = xi + (d_new - d) * n
-    v_new = vi + (vn_new - vn) * n
-    if rest and mu > zero:
-        return friction_over_step(x_new, v_new, x0 + (zero - d0) * n, v0, a0, n, -mu * a, dt)
-    return x_new, v_new
+        if not sure:
+            d_new, vn_new = plane_bounce(d, vn, d0, a, e, eps, dt)
+        # pushed in and too slow to leave the wall for a step (or to reach the contact band from any
+        # stage state of a solver): at rest on it
+        rest = sure or (a < zero and d_new < eps and wp.abs(vn_new) < eps_v - a * dt)
+        if rest:
+            d_new = zero
+            vn_new = zero
+        x_new = xi + (d_new - d) * n
+        v_new = vi + (vn_new - vn) * n
+        if rest and mu > zero:
+            return friction_over_step(x_new, v_new, x0 + (zero - d0) * n, v0, a0, n, -mu * a, dt)
+        return x_new, v_new
+
+    return respond_to_plane
+
+
+#: The response to one plane (the planes').
+respond_to_plane = _plane_response(False)
+#: The same law, skipping the bounce of a particle that surely rests (the shapes': on a curved surface a sliding
+#: particle heads in at every step).
+respond_to_plane_resting = _plane_response(True)
 
 
 # Last resort, when a particle bounced more often within the step than the sweeps follow: onto each

@@ -21,7 +21,7 @@ from typing import Any
 
 import warp as wp
 
-from .colliders import respond_to_plane
+from .colliders import respond_to_plane, respond_to_plane_resting
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
@@ -662,6 +662,9 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
     shape_bend = _BEND.get(kind, flat_bend)
     curved = kind in _BEND
     shape_far = _FAR.get(kind, sphere_far)
+    # a curved surface's sliding particles head in at every step: the plane response that skips the bounce of one
+    # that surely rests (flat faces' resting particles do not head in: the plain one, fewer registers)
+    plane_response = respond_to_plane_resting if curved or user else respond_to_plane
     # a still sphere, box or capsule: the far test first (a particle far from it skips the distance, its square
     # root and its normal; one far beyond its step's reach skips the response)
     cheap = kind in _FAR and not moving
@@ -847,7 +850,7 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
             w_n = wp.dot(w1, plane_n)
             if found == 0 and a_n < zero and wp.abs(w_n) < eps_v - a_n * dt:
                 a = a + shape_bend(size, s.curvature, plane_p, w1 - w_n * plane_n) * plane_n
-        p, w = respond_to_plane(p1, w1, p0, w0, a, plane_p, plane_n, restitution, friction, eps, eps_v, dt)
+        p, w = plane_response(p1, w1, p0, w0, a, plane_p, plane_n, restitution, friction, eps, eps_v, dt)
         if wp.static(not convex) and (found == 1 or d1 < -eps):  # non-convex: still inside after it -> onto it
             d2 = zero
             n2 = type(xi)()

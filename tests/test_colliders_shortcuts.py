@@ -2,7 +2,7 @@
 
 - friction_over_step: a particle sliding surely past the step skips the stop's test (its square root and its
   unit vector);
-- respond_to_plane: a particle pushed in and heading in slowly enough that it surely comes to rest skips the
+- respond_to_plane_resting (the shapes' plane response): a particle pushed in and heading in slowly enough that it surely comes to rest skips the
   bounce (its square root and division).
 
 Oracle: the laws as they were before the shortcuts (the stop's test at every sliding particle; the bounce
@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 import warp as wp
 
-from particledyn.kernels.colliders import friction_over_step, plane_bounce, respond_to_plane
+from particledyn.kernels.colliders import friction_over_step, plane_bounce, respond_to_plane_resting
 
 
 # the law with the stop's test at every sliding particle (the transcription: no shortcut)
@@ -138,7 +138,7 @@ def both_responses(x: wp.array(dtype=Any), v: wp.array(dtype=Any), x0: wp.array(
                    dt: wp.array(dtype=Any), eps: Any, eps_v: Any, out: wp.array(dtype=Any, ndim=2)):
     i = wp.tid()
     p = type(x[i])()
-    xa, va = respond_to_plane(x[i], v[i], x0[i], v0[i], a0[i], p, n[i], e[i], mu[i], eps, eps_v, dt[i])
+    xa, va = respond_to_plane_resting(x[i], v[i], x0[i], v0[i], a0[i], p, n[i], e[i], mu[i], eps, eps_v, dt[i])
     xb, vb = respond_every_bounce(x[i], v[i], x0[i], v0[i], a0[i], p, n[i], e[i], mu[i], eps, eps_v, dt[i])
     out[i, 0] = xa
     out[i, 1] = va

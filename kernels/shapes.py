@@ -21,7 +21,7 @@ from typing import Any
 
 import warp as wp
 
-from .colliders import respond_to_plane
+from .colliders import respond_to_plane, respond_to_plane_resting
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
@@ -74,8 +74,9 @@ def box_sdf(size: Any, radius: Any, mesh: Any, p: Any, reach: Any):
     one = type(radius)(1.0)
     q = type(p)(wp.abs(p[0]) - size[0], wp.abs(p[1]) - size[1], wp.abs(p[2]) - size[2])
     outside = type(p)(wp.max(q[0], zero), wp.max(q[1], zero), wp.max(q[2], zero))
-    length = wp.length(outside)
-    if length > zero:
+    # (|outside| > 0 exactly when its squares' sum is: a particle on a face or inside takes no square root)
+    if wp.dot(outside, outside) > zero:
+        length = wp.length(outside)
         return length - radius, type(p)(wp.where(p[0] < zero, -outside[0], outside[0]),
                                         wp.where(p[1] < zero, -outside[1], outside[1]),
                                         wp.where(p[2] < zero, -outside[2], outside[2])) * (one / length)
@@ -152,9 +153,10 @@ class FaceGrid:
     """A static triangle mesh for closest-face queries: the ``wp.Mesh`` (its BVH) and a grid of ``dims``
     cells of width 1 / inv_cell [m] from ``lower`` that lists, in each cell, every face (but slivers, which
     Warp's queries skip too) within ``band`` [m] of a point of it: cell c's faces are
-    ``faces[start[b]:start[b + 1]]``, b = c's linear index mod ``buckets`` (cells sharing a bucket share its
-    list). Built by ``particledyn.shapes.face_grid``. For a closed mesh, ``normals`` holds face f's angle-weighted
-    pseudo-normals (Baerentzen and Aanaes) at 6f .. 6f + 5: its corners a, b, c, then its edges ab, bc, ca."""
+    ``faces[start[b]:start[b + 1]]``, b = (c's linear index * ``bucket_mult`` mod 2^32) >> ``bucket_shift`` (one
+    bucket a cell: 1, 0; else a hash into ``buckets`` = 2^k, cells sharing a bucket share its list). Built by
+    ``particledyn.shapes.face_grid``. For a closed mesh, ``normals`` holds face f's angle-weighted pseudo-normals
+    (Baerentzen and Aanaes) at 6f .. 6f + 5: its corners a, b, c, then its edges ab, bc, ca."""
 
     mesh: wp.uint64
     tri: wp.array(dtype=wp.vec3f)  # face f's box (lower, upper corner) at 5f, 5f + 1, its corners at 5f + 2 .. 5f + 4
@@ -164,6 +166,8 @@ class FaceGrid:
     inv_cell: wp.float32
     dims: wp.vec3i
     buckets: wp.int32
+    bucket_mult: wp.uint32
+    bucket_shift: wp.uint32
     band: wp.float32
     normals: wp.array(dtype=wp.vec3f)
     corners: wp.array(dtype=wp.vec3f)  # the corners of the face at faces[k], in the lists' order: at 3k .. 3k + 2
@@ -267,7 +271,7 @@ def grid_closest_listed(g: FaceGrid, p: wp.vec3f, reach: wp.float32):
     if not inside:  # (a NaN position too)
         return False, int(-1), zero, zero
     linear = (int(cell[2]) * g.dims[1] + int(cell[1])) * g.dims[0] + int(cell[0])
-    bucket = linear % g.buckets
+    bucket = int((wp.uint32(linear) * g.bucket_mult) >> g.bucket_shift)
     best = reach * reach
     found = int(-1)
     v = zero
@@ -440,7 +444,7 @@ def grid_ray(g: FaceGrid, p0: wp.vec3f, u: wp.vec3f, length: wp.float32):
         ix = wp.clamp(int(cell[0]), 0, g.dims[0] - 1)
         iy = wp.clamp(int(cell[1]), 0, g.dims[1] - 1)
         iz = wp.clamp(int(cell[2]), 0, g.dims[2] - 1)
-        bucket = ((iz * g.dims[1] + iy) * g.dims[0] + ix) % g.buckets
+        bucket = int((wp.uint32((iz * g.dims[1] + iy) * g.dims[0] + ix) * g.bucket_mult) >> g.bucket_shift)
         if bucket != last:
             last = bucket
             for k in range(g.start[bucket], g.start[bucket + 1]):
@@ -658,6 +662,9 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
     shape_bend = _BEND.get(kind, flat_bend)
     curved = kind in _BEND
     shape_far = _FAR.get(kind, sphere_far)
+    # a curved surface's sliding particles head in at every step: the plane response that skips the bounce of one
+    # that surely rests (flat faces' resting particles do not head in: the plain one, fewer registers)
+    plane_response = respond_to_plane_resting if curved or user else respond_to_plane
     # a still sphere, box or capsule: the far test first (a particle far from it skips the distance, its square
     # root and its normal; one far beyond its step's reach skips the response)
     cheap = kind in _FAR and not moving
@@ -802,11 +809,12 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
             p0 = x0 - center
             p1 = xi - center
         seg = p1 - p0
+        if wp.static(cheap):  # d1 >= eps and d1 > |p1 - p0|: no contact, and the segment cannot have crossed
+            # (|p1 - p0| bounded by the sum of its components' sizes: a far particle takes no square root)
+            if shape_far(size, radius, p1, wp.abs(seg[0]) + wp.abs(seg[1]) + wp.abs(seg[2]) + eps):
+                return xi, vi
         length = wp.length(seg)
         reach = length + eps
-        if wp.static(cheap):  # d1 >= eps and d1 > |p1 - p0|: no contact, and the segment cannot have crossed
-            if shape_far(size, radius, p1, reach):
-                return xi, vi
         d1 = zero
         n1 = type(xi)()
         if wp.static(user):
@@ -842,7 +850,7 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
             w_n = wp.dot(w1, plane_n)
             if found == 0 and a_n < zero and wp.abs(w_n) < eps_v - a_n * dt:
                 a = a + shape_bend(size, s.curvature, plane_p, w1 - w_n * plane_n) * plane_n
-        p, w = respond_to_plane(p1, w1, p0, w0, a, plane_p, plane_n, restitution, friction, eps, eps_v, dt)
+        p, w = plane_response(p1, w1, p0, w0, a, plane_p, plane_n, restitution, friction, eps, eps_v, dt)
         if wp.static(not convex) and (found == 1 or d1 < -eps):  # non-convex: still inside after it -> onto it
             d2 = zero
             n2 = type(xi)()

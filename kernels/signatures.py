@@ -25,7 +25,7 @@ import warp as wp
 
 __all__ = ["signature", "named", "PARTICLE_STATE", "PRODUCT_STATE", "DIAGONAL_STATE", "PRODUCT_DIAGONAL_STATE",
            "SCATTER_STATE", "SCATTER_OUT", "JACOBIAN_SCATTER_STATE", "JACOBIAN_SCATTER_OUT", "ENERGY_STATE",
-           "ENERGY_OUT"]
+           "ENERGY_OUT", "REFERENCE"]
 
 
 def signature(model: dict | None = None, state: dict | None = None, out: dict | None = None):
@@ -108,3 +108,17 @@ JACOBIAN_SCATTER_OUT = {"acc": _array()}
 #: one energy [J] per element or particle.
 ENERGY_STATE = {"x": _array()}
 ENERGY_OUT = {"e_out": _array()}
+
+
+#: The reference path's vocabulary (kernels/signatures.py's :func:`named`; the module-level kernels of
+#: kernels/system.py, watchdog.py and the solvers' reference kernels, generic over precision): each name
+#: one thing in every kernel that takes it. Per particle: the model's ``mass``, ``inv_mass``, ``free``
+#: (1, or 0 where nailed); the state ``x``, ``v`` (``x0``, ``v0`` at a step's start, ``x_1``, ``v_1`` a
+#: step before), the forces ``f``, a velocity change ``dv``, a direction ``p``, Jacobian diagonal blocks
+#: ``diag``; a flat state ``y`` (``y0``, ``y1`` a step's ends) and an embedded pair's stages ``k`` (one row
+#: a stage); ``*_out`` what a kernel writes. Scalars: ``h`` the step [s], ``beta`` BDF2's 2h/3, ``kv`` a
+#: velocity update's factor, ``limit`` the watchdog's bound, ``atol``, ``rtol`` the error tolerances.
+REFERENCE = {**{name: _array() for name in (
+    "mass", "inv_mass", "free", "x", "v", "f", "dv", "p", "diag", "x0", "v0", "x_1", "v_1", "y", "y0", "y1",
+    "f_out", "x_out", "v_out", "a_out", "a0_out", "xdot_out", "vdot_out", "q_out", "b_out", "w_out", "e_out",
+    "pinv_out", "out")}, "k": wp.array2d(dtype=Any), **dict.fromkeys(("h", "beta", "kv", "limit", "atol", "rtol"), Any)}

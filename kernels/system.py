@@ -10,6 +10,8 @@ from typing import Any
 
 import warp as wp
 
+from .signatures import REFERENCE, named
+
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
 
@@ -27,16 +29,14 @@ def clear_forces(
 # Phase 3, "gather": [xdot, vdot]_i = [v_i, f_i / m_i]; nailed particles (free = 0) get exactly 0,
 # whatever force acts on them
 @wp.kernel
+@named(REFERENCE)
 def gather(
     # Model:
-    inv_mass: wp.array(dtype=Any),
-    free: wp.array(dtype=Any),
+    inv_mass, free,
     # State in:
-    v: wp.array(dtype=Any),
-    f: wp.array(dtype=Any),
+    v, f,
     # out:
-    xdot_out: wp.array(dtype=Any),
-    vdot_out: wp.array(dtype=Any),
+    xdot_out, vdot_out,
 ):
     i = wp.tid()
     if free[i] == type(free[i])(0.0):
@@ -49,14 +49,14 @@ def gather(
 
 # a_i = f_i / m_i for free particles, 0 for nailed ones
 @wp.kernel
+@named(REFERENCE)
 def accelerations(
     # Model:
-    inv_mass: wp.array(dtype=Any),
-    free: wp.array(dtype=Any),
+    inv_mass, free,
     # State in:
-    f: wp.array(dtype=Any),
+    f,
     # out:
-    a_out: wp.array(dtype=Any),
+    a_out,
 ):
     i = wp.tid()
     a_out[i] = f[i] * (inv_mass[i] * free[i])
@@ -75,9 +75,9 @@ def zero_at(
 
 # Input check (set_state): bad_out[0] = smallest index of a component that is not finite or exceeds limit
 @wp.kernel
+@named(REFERENCE)
 def find_nonfinite(
-    y: wp.array(dtype=Any),
-    limit: Any,
+    y, limit,
     # out:
     bad_out: wp.array(dtype=wp.int32),
 ):
@@ -89,12 +89,11 @@ def find_nonfinite(
 
 # Kinetic energy per particle: e_i = 1/2 m_i |v_i|^2
 @wp.kernel
+@named(REFERENCE)
 def kinetic_energy(
-    mass: wp.array(dtype=Any),
-    free: wp.array(dtype=Any),
-    v: wp.array(dtype=Any),
+    mass, free, v,
     # out:
-    e_out: wp.array(dtype=Any),
+    e_out,
 ):
     i = wp.tid()
     e_out[i] = type(mass[i])(0.5) * mass[i] * free[i] * wp.dot(v[i], v[i])

@@ -10,6 +10,8 @@ from typing import Any
 
 import warp as wp
 
+from .signatures import REFERENCE, named
+
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
 
@@ -27,13 +29,12 @@ def blew_up(x: Any, v: Any, limit: Any):
 
 # The watchdog: bad_out[0] = the smallest free particle whose state blew up (nailed ones do not move)
 @wp.kernel
+@named(REFERENCE)
 def find_blown_up(
     # Model:
-    free: wp.array(dtype=Any),
+    free,
     # State in:
-    x: wp.array(dtype=Any),
-    v: wp.array(dtype=Any),
-    limit: Any,
+    x, v, limit,
     # out:
     bad_out: wp.array(dtype=wp.int32),
 ):

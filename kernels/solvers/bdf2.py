@@ -14,6 +14,8 @@ from typing import Any
 
 import warp as wp
 
+from ..signatures import REFERENCE, named
+
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
 
@@ -27,20 +29,16 @@ def predictor(y0: Any, y_1: Any, beta: Any):
 
 # b_i = m_i ((4 v0 - v_1)/3 - v0) + beta m_i a_i;  w_i = (4 x0 - x_1)/3 - x0 + beta v0 (0 if nailed)
 @wp.kernel
+@named(REFERENCE)
 def bdf2_rhs(
     # Model:
-    mass: wp.array(dtype=Any),
-    free: wp.array(dtype=Any),
+    mass, free,
     # State in:
-    x0: wp.array(dtype=Any),
-    v0: wp.array(dtype=Any),
-    x_1: wp.array(dtype=Any),
-    v_1: wp.array(dtype=Any),
+    x0, v0, x_1, v_1,
     a: wp.array(dtype=Any),
-    beta: Any,
+    beta,
     # out:
-    b_out: wp.array(dtype=Any),
-    w_out: wp.array(dtype=Any),
+    b_out, w_out,
 ):
     i = wp.tid()
     m = mass[i]
@@ -54,16 +52,14 @@ def bdf2_rhs(
 
 # v1 = v0 + dv;  x1 = (4 x0 - x_1)/3 + beta v1   (nailed: unchanged)
 @wp.kernel
+@named(REFERENCE)
 def bdf2_update(
     # Model:
-    free: wp.array(dtype=Any),
+    free,
     # State in:
-    x_1: wp.array(dtype=Any),
-    dv: wp.array(dtype=Any),
-    beta: Any,
+    x_1, dv, beta,
     # out:
-    x_out: wp.array(dtype=Any),
-    v_out: wp.array(dtype=Any),
+    x_out, v_out,
 ):
     i = wp.tid()
     if free[i] == type(beta)(0.0):

@@ -15,6 +15,7 @@ from typing import Any, NamedTuple
 import warp as wp
 
 from .. import fused
+from ..signatures import REFERENCE, named
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
@@ -26,17 +27,16 @@ wp.set_module_options({"enable_backward": False})
 # out = y + h (a_s0 k_0 + a_s1 k_1 + ... + a_s,n-1 k_n-1)   (stage s's argument, or with the last row the
 # solution; the terms with a_sj = 0, j > 0, left out, as the fused stages' sums do)
 @wp.kernel
+@named(REFERENCE)
 def rk_stage(
     # Model:
     a: wp.array2d(dtype=Any),
     row: int,
     count: int,
     # State in:
-    y: wp.array(dtype=Any),
-    k: wp.array2d(dtype=Any),
-    h: Any,
+    y, k, h,
     # out:
-    out: wp.array(dtype=Any),
+    out,
 ):
     i = wp.tid()
     s = a[row, 0] * k[0, i]
@@ -49,18 +49,14 @@ def rk_stage(
 # w_i = (h sum_j e_j k_j / (atol + rtol max(|y0_i|, |y1_i|)))^2   (RK45's scaled squared error estimate,
 # E on the stages k_0, k_2 .. k_6: k_1's weight is 0)
 @wp.kernel
+@named(REFERENCE)
 def rk45_error(
     # Model:
     e: wp.array(dtype=Any),
     # State in:
-    y0: wp.array(dtype=Any),
-    y1: wp.array(dtype=Any),
-    k: wp.array2d(dtype=Any),
-    h: Any,
-    atol: Any,
-    rtol: Any,
+    y0, y1, k, h, atol, rtol,
     # out:
-    w_out: wp.array(dtype=Any),
+    w_out,
 ):
     i = wp.tid()
     s = e[0] * k[0, i] + e[1] * k[2, i] + e[2] * k[3, i] + e[3] * k[4, i] + e[4] * k[5, i] + e[5] * k[6, i]
@@ -80,17 +76,14 @@ def dop853_terms(e5: Any, e3: Any, y0: Any, y1: Any, atol: Any, rtol: Any):
 
 # w_i = dop853_terms(err5_i, err3_i, y0_i, y1_i)  with err_i = sum_j e_j k_j,i (zero e_j, j > 0, left out)
 @wp.kernel
+@named(REFERENCE)
 def dop853_error(
     # Model:
     e: wp.array2d(dtype=Any),
     # State in:
-    y0: wp.array(dtype=Any),
-    y1: wp.array(dtype=Any),
-    k: wp.array2d(dtype=Any),
-    atol: Any,
-    rtol: Any,
+    y0, y1, k, atol, rtol,
     # out:
-    w_out: wp.array(dtype=Any),
+    w_out,
 ):
     i = wp.tid()
     e5 = e[0, 0] * k[0, i]
@@ -150,17 +143,17 @@ def stage_row_func(last: int):
 
 # out = y + h[0] a_r0 k_0   (stage 1's argument from tableau row ``row``; h read from a device array)
 @wp.kernel
+@named(REFERENCE)
 def first_argument(
     # Model:
     a: wp.array2d(dtype=Any),
     row: int,
     r0: int,
     # State in:
-    y: wp.array(dtype=Any),
-    k: wp.array2d(dtype=Any),
+    y, k,
     h: wp.array(dtype=Any),
     # out:
-    out: wp.array(dtype=Any),
+    out,
 ):
     i = wp.tid()
     out[i] = y[i] + h[0] * (a[row, 0] * k[r0, i])

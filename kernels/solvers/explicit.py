@@ -5,6 +5,7 @@ from typing import Any
 import warp as wp
 
 from .. import fused
+from ..signatures import REFERENCE, named
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
@@ -12,12 +13,13 @@ wp.set_module_options({"enable_backward": False})
 
 # out = a + h * b
 @wp.kernel
+@named(REFERENCE)
 def axpy(
     a: wp.array(dtype=Any),
     b: wp.array(dtype=Any),
-    h: Any,
+    h,
     # out:
-    out: wp.array(dtype=Any),
+    out,
 ):
     i = wp.tid()
     out[i] = a[i] + h * b[i]
@@ -25,15 +27,16 @@ def axpy(
 
 # RK4: out = y + h/6 (k1 + 2 k2 + 2 k3 + k4)
 @wp.kernel
+@named(REFERENCE)
 def rk4_combine(
-    y: wp.array(dtype=Any),
+    y,
     k1: wp.array(dtype=Any),
     k2: wp.array(dtype=Any),
     k3: wp.array(dtype=Any),
     k4: wp.array(dtype=Any),
-    h: Any,
+    h,
     # out:
-    out: wp.array(dtype=Any),
+    out,
 ):
     i = wp.tid()
     two = type(h)(2.0)

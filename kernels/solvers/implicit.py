@@ -13,6 +13,7 @@ from typing import Any
 import warp as wp
 
 from .. import fused  # (the fused kernels' shared pieces)
+from ..signatures import REFERENCE, named
 from .cg import CONVERGED, DONE, ITER, RUNNING, upper_triangle
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
@@ -45,14 +46,14 @@ def step_acceleration(contact_share: Any, dv: Any, h: Any):
 # Jacobian product then adds the rest); with p = a = f/m and h the step, the right-hand side's h M a (the
 # Jacobian product then adds h^2 df/dx v0)
 @wp.kernel
+@named(REFERENCE)
 def mass_product(
     # Model:
-    mass: wp.array(dtype=Any),
+    mass,
     # State in:
-    p: wp.array(dtype=Any),
-    h: Any,
+    p, h,
     # out:
-    q_out: wp.array(dtype=Any),
+    q_out,
 ):
     i = wp.tid()
     q_out[i] = h * (mass[i] * p[i])
@@ -60,14 +61,14 @@ def mass_product(
 
 # P_i = block_jacobi_at(m_i, free_i, D_i)
 @wp.kernel
+@named(REFERENCE)
 def block_jacobi(
     # Model:
-    mass: wp.array(dtype=Any),
-    free: wp.array(dtype=Any),
+    mass, free,
     # State in:
-    diag: wp.array(dtype=Any),
+    diag,
     # out:
-    pinv_out: wp.array(dtype=Any),
+    pinv_out,
 ):
     i = wp.tid()
     pinv_out[i] = block_jacobi_at(mass[i], free[i], diag[i])
@@ -75,13 +76,13 @@ def block_jacobi(
 
 # a0_i = step_acceleration(a0_i - a_i, dv_i, h)   (in place: the start of the step the colliders respond from)
 @wp.kernel
+@named(REFERENCE)
 def response_acceleration(
     # State in:
     a: wp.array(dtype=Any),
-    dv: wp.array(dtype=Any),
-    h: Any,
+    dv, h,
     # out:
-    a0_out: wp.array(dtype=Any),
+    a0_out,
 ):
     i = wp.tid()
     a0_out[i] = step_acceleration(a0_out[i] - a[i], dv[i], h)

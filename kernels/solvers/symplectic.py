@@ -6,6 +6,7 @@ from typing import Any
 import warp as wp
 
 from .. import fused
+from ..signatures import REFERENCE, named
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
@@ -15,13 +16,12 @@ wp.set_module_options({"enable_backward": False})
 # update, kv = 1, rate = dv: 1 dv = dv exactly; on the flat x and v halves, nailed particles (rate = 0,
 # v = 0) exactly still). The separate kick and drift of Verlet are explicit.axpy in place.
 @wp.kernel
+@named(REFERENCE)
 def kick_drift(
     rate: wp.array(dtype=Any),
-    kv: Any,
-    h: Any,
+    kv, h,
     # out:
-    x_out: wp.array(dtype=Any),
-    v_out: wp.array(dtype=Any),
+    x_out, v_out,
 ):
     i = wp.tid()
     v1 = v_out[i] + kv * rate[i]

@@ -11,6 +11,8 @@ from typing import Any
 
 import warp as wp
 
+from ..signatures import PARTICLE_STATE, named
+
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
 
@@ -20,6 +22,21 @@ wp.set_module_options({"enable_backward": False})
 PAIR_LIMIT = float(2**46)
 #: Quanta per largest elastic pair force k h (a resolution of 2^-40 k h).
 QUANTA = float(2**40)
+
+#: The self-contact kernels' vocabulary (kernels/signatures.py's ``named``): each name one thing in every
+#: kernel and term that takes it. A particle term's state (PARTICLE_STATE: i, x, v, xi, vi, m, t); the pair
+#: law's h, k, c (``thickness``, ``stiffness``, ``damping``) and fixed-point scales (``to_fixed``,
+#: ``from_fixed``); the sorted exclusion lists (``excl_offsets``, ``excl``); Warp's hash grid (``grid``,
+#: ``radius``); the cell table (``inv_width`` the inverse cell width, ``mask``, ``cell_start``, ``sorted_ids``,
+#: ``x_sorted``) and the lists' ``capacity``; the rebuild test's build positions ``x_ref``, fan (``n``
+#: elements over ``threads`` threads), displacements' box (``lo``, ``hi``), bound ``limit2`` and outputs.
+CONTACT = {**PARTICLE_STATE,
+           **dict.fromkeys(("x_ref", "lo", "hi", "x_sorted", "lo_out", "hi_out", "r2_out", "shift_out"),
+                           wp.array(dtype=Any)),
+           **dict.fromkeys(("excl_offsets", "excl", "cell_start", "sorted_ids", "flag_out"), wp.array(dtype=wp.int32)),
+           **dict.fromkeys(("thickness", "stiffness", "damping", "radius", "inv_width", "limit2"), Any),
+           **dict.fromkeys(("to_fixed", "from_fixed"), wp.float64), "grid": wp.uint64,
+           **dict.fromkeys(("n", "threads", "mask", "capacity"), int)}
 
 
 # (lo, end, first, last) of i's sorted exclusion list excl[lo:end] (first = last = -1 when empty): what a
@@ -89,20 +106,13 @@ def quantize(f: Any, to_fixed: wp.float64):
 # q_ij = quantize(f_ij) componentwise if j != i, |x_i - x_j| < h and (unless the caller's list has left
 # them out already: check = False) j is not excluded for i; else 0
 @wp.func
+@named(CONTACT)
 def pair_quanta(
-    i: int,
+    i,
     j: int,
-    xi: Any,
-    vi: Any,
-    x: wp.array(dtype=Any),
-    v: wp.array(dtype=Any),
-    thickness: Any,
-    stiffness: Any,
-    damping: Any,
-    to_fixed: wp.float64,
+    xi, vi, x, v, thickness, stiffness, damping, to_fixed,
     check: bool,
-    excl_offsets: wp.array(dtype=wp.int32),
-    excl: wp.array(dtype=wp.int32),
+    excl_offsets, excl,
 ):
     q = wp.vec3l(wp.int64(0), wp.int64(0), wp.int64(0))
     if j != i:
@@ -127,25 +137,12 @@ def from_quanta(q: wp.vec3l, from_fixed: wp.float64, like: Any, m: Any):
 
 # Reference particle term: f_i = sum_{j found by Warp's hash grid} pair_quanta(i, j) * from_fixed
 @wp.func
+@named(CONTACT)
 def self_contact_term(
     # Model:
-    grid: wp.uint64,
-    thickness: Any,
-    radius: Any,
-    stiffness: Any,
-    damping: Any,
-    to_fixed: wp.float64,
-    from_fixed: wp.float64,
-    excl_offsets: wp.array(dtype=wp.int32),
-    excl: wp.array(dtype=wp.int32),
+    grid, thickness, radius, stiffness, damping, to_fixed, from_fixed, excl_offsets, excl,
     # State in:
-    i: int,
-    x: wp.array(dtype=Any),
-    v: wp.array(dtype=Any),
-    xi: Any,
-    vi: Any,
-    m: Any,
-    t: Any,
+    i, x, v, xi, vi, m, t,
 ):
     q = wp.vec3l(wp.int64(0), wp.int64(0), wp.int64(0))
     query = wp.hash_grid_query(grid, xi, radius)
@@ -228,32 +225,17 @@ def in_row(xk: Any, inv_width: Any, cy: int, cz: int):
 # is there while every particle is within margin / 2 of where it was built plus the shift; the rows untrimmed:
 # fewer registers in the step), each candidate taken through its own row (its position at the build)
 @wp.func
+@named(CONTACT)
 def self_contact_list_term(
     # Model:
-    thickness: Any,
-    inv_width: Any,
-    stiffness: Any,
-    damping: Any,
-    to_fixed: wp.float64,
-    from_fixed: wp.float64,
-    excl_offsets: wp.array(dtype=wp.int32),
-    excl: wp.array(dtype=wp.int32),
-    mask: int,
-    cell_start: wp.array(dtype=wp.int32),
-    sorted_ids: wp.array(dtype=wp.int32),
-    x_sorted: wp.array(dtype=Any),
+    thickness, inv_width, stiffness, damping, to_fixed, from_fixed, excl_offsets, excl, mask, cell_start, sorted_ids,
+    x_sorted,
     partners: wp.array(dtype=wp.int32),
     partner_count: wp.array(dtype=wp.int32),
-    capacity: int,
+    capacity,
     shift: wp.array(dtype=Any),
     # State in:
-    i: int,
-    x: wp.array(dtype=Any),
-    v: wp.array(dtype=Any),
-    xi: Any,
-    vi: Any,
-    m: Any,
-    t: Any,
+    i, x, v, xi, vi, m, t,
 ):
     q = wp.vec3l(wp.int64(0), wp.int64(0), wp.int64(0))
     count = partner_count[i]
@@ -279,12 +261,12 @@ def self_contact_list_term(
 
 # key_i = cell_key(floor(x_i / w)), id_i = i (the pairs that a radix sort by cell groups)
 @wp.kernel
+@named(CONTACT)
 def bin_points(
     # Model:
-    inv_width: Any,
-    mask: int,
+    inv_width, mask,
     # State in:
-    x: wp.array(dtype=Any),
+    x,
     # out:
     keys_out: wp.array(dtype=wp.int32),
     ids_out: wp.array(dtype=wp.int32),
@@ -363,18 +345,13 @@ def gather_sorted(
 # term then walks the cells). Thread k takes the k-th particle in cell order (i = sorted_ids[k]): a warp's
 # particles share their cells, so it reads few distinct rows' ranges and candidates
 @wp.kernel
+@named(CONTACT)
 def gather_partners(
     # Model:
     cutoff: Any,
-    inv_width: Any,
-    mask: int,
-    capacity: int,
-    excl_offsets: wp.array(dtype=wp.int32),
-    excl: wp.array(dtype=wp.int32),
-    cell_start: wp.array(dtype=wp.int32),
-    sorted_ids: wp.array(dtype=wp.int32),
+    inv_width, mask, capacity, excl_offsets, excl, cell_start, sorted_ids,
     # State in (x_sorted[k] = x[sorted_ids[k]]):
-    x_sorted: wp.array(dtype=Any),
+    x_sorted,
     # out:
     partners_out: wp.array(dtype=wp.int32),
     count_out: wp.array(dtype=wp.int32),
@@ -412,21 +389,12 @@ def gather_partners(
 
 # Reference "accumulate" kernel: f_i += self_contact_term(i)
 @wp.kernel
+@named(CONTACT)
 def self_contact_forces(
     # Model:
-    grid: wp.uint64,
-    thickness: Any,
-    radius: Any,
-    stiffness: Any,
-    damping: Any,
-    to_fixed: wp.float64,
-    from_fixed: wp.float64,
-    excl_offsets: wp.array(dtype=wp.int32),
-    excl: wp.array(dtype=wp.int32),
+    grid, thickness, radius, stiffness, damping, to_fixed, from_fixed, excl_offsets, excl,
     # State in:
-    x: wp.array(dtype=Any),
-    v: wp.array(dtype=Any),
-    t: Any,
+    x, v, t,
     # out:
     f_out: wp.array(dtype=Any),
 ):
@@ -437,16 +405,12 @@ def self_contact_forces(
 
 # e_i = 1/2 sum_{pairs of i as above} 1/2 k (h - d)^2   (each pair's energy split between its ends)
 @wp.kernel
+@named(CONTACT)
 def self_contact_energy(
     # Model:
-    grid: wp.uint64,
-    thickness: Any,
-    radius: Any,
-    stiffness: Any,
-    excl_offsets: wp.array(dtype=wp.int32),
-    excl: wp.array(dtype=wp.int32),
+    grid, thickness, radius, stiffness, excl_offsets, excl,
     # State in:
-    x: wp.array(dtype=Any),
+    x,
     # out:
     e_out: wp.array(dtype=Any),
 ):
@@ -468,15 +432,14 @@ def self_contact_energy(
 # blown-up state that the watchdog rolled back, counts as moved; a plain store of 1: no atomics needed);
 # shift = 0 (the lists hold as built: see settle_shift)
 @wp.kernel
+@named(CONTACT)
 def moved_beyond(
     # Model:
-    limit2: Any,
+    limit2,
     # State in:
-    x: wp.array(dtype=Any),
-    x_ref: wp.array(dtype=Any),
+    x, x_ref,
     # out:
-    flag_out: wp.array(dtype=wp.int32),
-    shift_out: wp.array(dtype=Any),
+    flag_out, shift_out,
 ):
     i = wp.tid()
     d = x[i] - x_ref[i]
@@ -493,16 +456,14 @@ RANGE_FAN = 16
 # lo_t, hi_t = componentwise min, max of D_e = x_e - x_ref_e over e = t + k T, k < RANGE_FAN, e < n
 # (a NaN or an infinity in D: lo = -inf, hi = +inf, so the lists are rebuilt)
 @wp.kernel
+@named(CONTACT)
 def displacement_range(
     # Model:
-    n: int,
-    threads: int,
+    n, threads,
     # State in:
-    x: wp.array(dtype=Any),
-    x_ref: wp.array(dtype=Any),
+    x, x_ref,
     # out:
-    lo_out: wp.array(dtype=Any),
-    hi_out: wp.array(dtype=Any),
+    lo_out, hi_out,
 ):
     t = wp.tid()
     d = x[t] - x_ref[t]
@@ -528,16 +489,15 @@ def displacement_range(
 
 # lo_t, hi_t = componentwise min, max of lo_in_e, hi_in_e over e = t + k T, k < RANGE_FAN, e < n
 @wp.kernel
+@named(CONTACT)
 def fold_range(
     # Model:
-    n: int,
-    threads: int,
+    n, threads,
     # State in:
     lo_in: wp.array(dtype=Any),
     hi_in: wp.array(dtype=Any),
     # out:
-    lo_out: wp.array(dtype=Any),
-    hi_out: wp.array(dtype=Any),
+    lo_out, hi_out,
 ):
     t = wp.tid()
     lo = lo_in[t]
@@ -556,15 +516,14 @@ def fold_range(
 # h + margin apart at the build is within h now (the lists hold): flag = 0, shift = c (the build's grid then
 # holds every particle within margin / 2 of x - c: the overflow walk's cells). Else the flag stays (rebuild).
 @wp.kernel
+@named(CONTACT)
 def settle_shift(
     # Model:
     margin2: Any,
     # State in:
-    lo: wp.array(dtype=Any),
-    hi: wp.array(dtype=Any),
+    lo, hi,
     # out:
-    flag_out: wp.array(dtype=wp.int32),
-    shift_out: wp.array(dtype=Any),
+    flag_out, shift_out,
 ):
     r = hi[0] - lo[0]
     if wp.dot(r, r) <= margin2:
@@ -575,17 +534,14 @@ def settle_shift(
 # r2_t = max of |D_e - c|^2, D_e = x_e - x_ref_e, c = (lo + hi) / 2 the center of the displacements' box, over
 # e = t + k T, k < RANGE_FAN, e < n (a NaN or an infinity: +inf, so the lists are rebuilt)
 @wp.kernel
+@named(CONTACT)
 def displacement_spread(
     # Model:
-    n: int,
-    threads: int,
-    lo: wp.array(dtype=Any),
-    hi: wp.array(dtype=Any),
+    n, threads, lo, hi,
     # State in:
-    x: wp.array(dtype=Any),
-    x_ref: wp.array(dtype=Any),
+    x, x_ref,
     # out:
-    r2_out: wp.array(dtype=Any),
+    r2_out,
 ):
     t = wp.tid()
     half = type(lo[0][0])(0.5)
@@ -608,14 +564,14 @@ def displacement_spread(
 
 # r2_t = max of r2_in_e over e = t + k T, k < RANGE_FAN, e < n
 @wp.kernel
+@named(CONTACT)
 def fold_max(
     # Model:
-    n: int,
-    threads: int,
+    n, threads,
     # State in:
     r2_in: wp.array(dtype=Any),
     # out:
-    r2_out: wp.array(dtype=Any),
+    r2_out,
 ):
     t = wp.tid()
     r2 = r2_in[t]
@@ -630,16 +586,15 @@ def fold_max(
 # |D_i - D_j| <= margin for every pair (a ball, tighter than the box's diagonal where the displacements spread
 # along more than one axis), the lists hold: flag = 0, shift = c. Else the flag stays (rebuild).
 @wp.kernel
+@named(CONTACT)
 def settle_ball(
     # Model:
-    limit2: Any,
+    limit2,
     # State in:
-    lo: wp.array(dtype=Any),
-    hi: wp.array(dtype=Any),
+    lo, hi,
     r2: wp.array(dtype=Any),
     # out:
-    flag_out: wp.array(dtype=wp.int32),
-    shift_out: wp.array(dtype=Any),
+    flag_out, shift_out,
 ):
     if r2[0] <= limit2:
         flag_out[0] = 0
@@ -649,13 +604,13 @@ def settle_ball(
 # x_ref_i = x_i (the positions the lists were built from); flag = 0; shift = 0; builds += 1 (one thread: no
 # atomics)
 @wp.kernel
+@named(CONTACT)
 def remember_build(
     # State in:
-    x: wp.array(dtype=Any),
+    x,
     # out:
     x_ref_out: wp.array(dtype=Any),
-    flag_out: wp.array(dtype=wp.int32),
-    shift_out: wp.array(dtype=Any),
+    flag_out, shift_out,
     builds_out: wp.array(dtype=wp.int32),
 ):
     i = wp.tid()

@@ -145,10 +145,11 @@ class BatchEvaluation:
         #: The batched kernels' argument types by name (:func:`batch_arg_types`).
         self.arg_types = batch_arg_types(S, vec3, scalar)
 
-    def kernel(self, **kernel_args):
+    def kernel(self, *vocabularies: dict, **kernel_args):
         """``@factory_kernel(**kernel_args)`` for a batched kernel of this evaluation, its untyped
-        arguments typed by name from :attr:`arg_types`."""
-        return fused.typed_kernel(self.arg_types, **kernel_args)
+        arguments typed by name from :attr:`arg_types` (and ``vocabularies``: another family's names
+        that the kernel shares, e.g. an embedded pair's stages')."""
+        return fused.typed_kernel({k: t for v in vocabularies for k, t in v.items()} | self.arg_types, **kernel_args)
 
 
 #: The names of the batched kernels' [worlds, particles] vec3 arrays: the state in and out, the scatter
@@ -550,13 +551,13 @@ def make_embedded_kernels(ev: BatchEvaluation, method):
     Returns:
         (start, first, stage, ev.derivative, scatter) kernels.
     """
-    from .solvers.embedded import stage_row_func, stage_tail, stage_types
+    from .solvers.embedded import stage_arg_types, stage_row_func, stage_tail, stage_types
 
     S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
     scatter = ev.comp.scatter
     stage_row = stage_row_func(method.last)
     tail = stage_tail(vec3, scalar, method)
-    e_array, w_vec = stage_types(scalar, method)
+    w_vec = stage_types(scalar, method)[1]
     first_row = method.first_row
 
     # [xdot, vdot] of world w at (x[w], v[w]) and t[w] into out[w] (x part, then v part)
@@ -625,23 +626,19 @@ def make_embedded_kernels(ev: BatchEvaluation, method):
 
     # stage s of world w: k_s = f(Y_s, t + c_s h); then stage_tail's next argument (into out_slot; -2:
     # the solution's slot 1 - par[w]) and error terms
-    @ev.kernel()
+    @ev.kernel(stage_arg_types(scalar, method))
     def batch_embedded_stage(
         # Model:
-        F, mass, inv_mass, free,
-        a: wp.array2d(dtype=scalar),
-        e: e_array,
+        F, mass, inv_mass, free, a, e,
         # The stage:
-        s: int,
+        s,
         arg_slot: int,
         out_slot: int,
         # State in:
         par, r0s,
         times: wp.array2d(dtype=wp.float64),
         h: wp.array(dtype=scalar),
-        active,
-        atol: scalar,
-        rtol: scalar,
+        active, atol, rtol,
         # out:
         acc_all, xb, vb, kb,
         w_out: wp.array2d(dtype=w_vec),

@@ -25,7 +25,7 @@ import warp as wp
 
 __all__ = ["signature", "named", "PARTICLE_STATE", "PRODUCT_STATE", "DIAGONAL_STATE", "PRODUCT_DIAGONAL_STATE",
            "SCATTER_STATE", "SCATTER_OUT", "JACOBIAN_SCATTER_STATE", "JACOBIAN_SCATTER_OUT", "ENERGY_STATE",
-           "ENERGY_OUT", "REFERENCE"]
+           "ENERGY_OUT", "INCIDENT_SLOTS", "REFERENCE"]
 
 
 def signature(model: dict | None = None, state: dict | None = None, out: dict | None = None):
@@ -108,6 +108,10 @@ JACOBIAN_SCATTER_OUT = {"acc": _array()}
 #: one energy [J] per element or particle.
 ENERGY_STATE = {"x": _array()}
 ENERGY_OUT = {"e_out": _array()}
+
+#: An n-ary force's element slots incident to each particle (a CSR: particle i's slots are
+#: slots[offsets[i] : offsets[i+1]], slot s of element s // arity), what its gathers walk.
+INCIDENT_SLOTS = {"offsets": wp.array(dtype=wp.int32), "slots": wp.array(dtype=wp.int32)}
 
 
 #: The reference path's vocabulary (kernels/signatures.py's :func:`named`; the module-level kernels of

@@ -10,7 +10,8 @@ from typing import Any
 
 import warp as wp
 
-from ..signatures import ENERGY_OUT, ENERGY_STATE, PARTICLE_STATE, SCATTER_OUT, SCATTER_STATE, signature
+from ..signatures import (ENERGY_OUT, ENERGY_STATE, INCIDENT_SLOTS, PARTICLE_STATE, SCATTER_OUT, SCATTER_STATE, named,
+                          signature)
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
@@ -31,15 +32,8 @@ def angle_of(u: Any, w: Any):
 
 # f = -(k (theta - theta0) + kd thetadot) grad theta  on the three particles (a, b, c) of element e
 @wp.func
-def angle_element_forces(
-    e: int,
-    elems: wp.array(dtype=wp.vec3i),
-    k: wp.array(dtype=Any),
-    kd: wp.array(dtype=Any),
-    theta0: wp.array(dtype=Any),
-    x: wp.array(dtype=Any),
-    v: wp.array(dtype=Any),
-):
+@named({**ANGLES, **SCATTER_STATE})
+def angle_element_forces(e, elems, k, kd, theta0, x, v):
     ia = elems[e][0]
     ib = elems[e][1]
     ic = elems[e][2]
@@ -69,8 +63,7 @@ def angle_element_forces(
 
 # Fast-path particle term: f_i = sum over the elements at i (CSR slots 3 e + role) of its role's force
 @wp.func
-@signature(model={"offsets": wp.array(dtype=wp.int32), "slots": wp.array(dtype=wp.int32), **ANGLES},
-           state=PARTICLE_STATE)
+@signature(model={**INCIDENT_SLOTS, **ANGLES}, state=PARTICLE_STATE)
 def angle_gather(offsets, slots, elems, k, kd, theta0, i, x, v, xi, vi, m, t):
     acc = type(xi)()
     for s in range(offsets[i], offsets[i + 1]):

@@ -4,20 +4,22 @@ from typing import Any
 
 import warp as wp
 
+from ..signatures import INCIDENT_SLOTS, REFERENCE, named
+
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
 
 
 # f_i += sum over the element slots incident to particle i (a CSR gather: no atomics, fixed order)
 @wp.kernel
+@named({**INCIDENT_SLOTS, **REFERENCE})
 def gather_incident(
     # Model:
-    offsets: wp.array(dtype=wp.int32),
-    slots: wp.array(dtype=wp.int32),
+    offsets, slots,
     # State in:
     slot_f: wp.array(dtype=Any),
     # out:
-    f_out: wp.array(dtype=Any),
+    f_out,
 ):
     i = wp.tid()
     acc = f_out[i]

@@ -11,7 +11,7 @@ from typing import Any
 
 import warp as wp
 
-from ..signatures import PARTICLE_STATE, named
+from ..signatures import ENERGY_OUT, PARTICLE_STATE, REFERENCE, named
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
@@ -29,8 +29,9 @@ QUANTA = float(2**40)
 #: ``from_fixed``); the sorted exclusion lists (``excl_offsets``, ``excl``); Warp's hash grid (``grid``,
 #: ``radius``); the cell table (``inv_width`` the inverse cell width, ``mask``, ``cell_start``, ``sorted_ids``,
 #: ``x_sorted``) and the lists' ``capacity``; the rebuild test's build positions ``x_ref``, fan (``n``
-#: elements over ``threads`` threads), displacements' box (``lo``, ``hi``), bound ``limit2`` and outputs.
-CONTACT = {**PARTICLE_STATE,
+#: elements over ``threads`` threads), displacements' box (``lo``, ``hi``), bound ``limit2`` and outputs;
+#: the reference kernels' forces ``f_out`` and energies ``e_out``.
+CONTACT = {**PARTICLE_STATE, "f_out": REFERENCE["f_out"], **ENERGY_OUT,
            **dict.fromkeys(("x_ref", "lo", "hi", "x_sorted", "lo_out", "hi_out", "r2_out", "shift_out"),
                            wp.array(dtype=Any)),
            **dict.fromkeys(("excl_offsets", "excl", "cell_start", "sorted_ids", "flag_out"), wp.array(dtype=wp.int32)),
@@ -396,7 +397,7 @@ def self_contact_forces(
     # State in:
     x, v, t,
     # out:
-    f_out: wp.array(dtype=Any),
+    f_out,
 ):
     i = wp.tid()
     f_out[i] = f_out[i] + self_contact_term(grid, thickness, radius, stiffness, damping, to_fixed, from_fixed,
@@ -412,7 +413,7 @@ def self_contact_energy(
     # State in:
     x,
     # out:
-    e_out: wp.array(dtype=Any),
+    e_out,
 ):
     i = wp.tid()
     xi = x[i]

@@ -4,10 +4,14 @@ from typing import Any
 
 import warp as wp
 
-from ..signatures import PARTICLE_STATE, signature
+from ..signatures import PARTICLE_STATE, REFERENCE, named, signature
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
+
+#: The mouse spring's model: the grabbed particle (particle[0]; -1: none), the cursor target[0] [m], the
+#: stiffness and damping ks_kd = (ks [N/m], kd [N s/m]).
+MOUSE = {"particle": wp.array(dtype=wp.int32), "target": wp.array(dtype=Any), "ks_kd": wp.array(dtype=Any)}
 
 
 # The mouse spring's force on the grabbed particle p: -ks (x_p - c) - kd v_p
@@ -18,8 +22,7 @@ def mouse_force(target: wp.array(dtype=Any), ks_kd: wp.array(dtype=Any), xp: Any
 
 # Fast-path particle term: the force above on particle i if it is the grabbed one, else 0
 @wp.func
-@signature(model={"particle": wp.array(dtype=wp.int32), "target": wp.array(dtype=Any),
-                  "ks_kd": wp.array(dtype=Any)}, state=PARTICLE_STATE)
+@signature(model=MOUSE, state=PARTICLE_STATE)
 def mouse_term(particle, target, ks_kd, i, x, v, xi, vi, m, t):
     if i != particle[0]:
         return type(xi)()
@@ -28,16 +31,14 @@ def mouse_term(particle, target, ks_kd, i, x, v, xi, vi, m, t):
 
 # Reference kernel: f_p += the mouse force, for the grabbed particle p (one thread; none when p < 0)
 @wp.kernel
+@named({**MOUSE, **REFERENCE})
 def mouse_spring_force(
     # Model:
-    particle: wp.array(dtype=wp.int32),
-    target: wp.array(dtype=Any),
-    ks_kd: wp.array(dtype=Any),
+    particle, target, ks_kd,
     # State in:
-    x: wp.array(dtype=Any),
-    v: wp.array(dtype=Any),
+    x, v,
     # out:
-    f_out: wp.array(dtype=Any),
+    f_out,
 ):
     p = particle[0]
     if p < 0:

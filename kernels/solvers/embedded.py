@@ -294,6 +294,14 @@ def stage_types(scalar, method: Method) -> tuple:
     return wp.array(dtype=scalar), (wp.vec3d if scalar is wp.float64 else wp.vec3f)
 
 
+def stage_arg_types(scalar, method: Method) -> dict:
+    """The vocabulary of a method's fused stages, solo and batched (kernels/signatures.py's ``named``):
+    the tableau ``a`` (row s: stage s's argument), the error coefficients ``e``, the stage ``s``, the
+    error tolerances ``atol``, ``rtol``."""
+    return {"a": wp.array2d(dtype=scalar), "e": stage_types(scalar, method)[0], "s": int, "atol": scalar,
+            "rtol": scalar}
+
+
 def make_fused_stage(ev, method: Method):
     """Stage s (1 .. last) of an embedded pair's step, fused (ev: a kernels.fused.Evaluation): the fused
     ev.derivative k_s = [v, F'/m] at stage s's argument and time clock[0] (make_derivative_kernel's
@@ -302,24 +310,20 @@ def make_fused_stage(ev, method: Method):
     vec3, scalar = ev.vec3, ev.scalar
     stage_row = stage_row_func(method.last)
     tail = stage_tail(vec3, scalar, method)
-    e_array, w_vec = stage_types(scalar, method)
+    w_vec = stage_types(scalar, method)[1]
 
-    @ev.kernel()
+    @ev.kernel(stage_arg_types(scalar, method))
     def embedded_stage(
         # Model:
-        F, mass, inv_mass, free,
-        a: wp.array2d(dtype=scalar),
-        e: e_array,
+        F, mass, inv_mass, free, a, e,
         # The stage and the FSAL row:
-        s: int,
+        s,
         r0: int,
         # State in:
         y: wp.array(dtype=vec3),
         arg_x, arg_v, clock,
         h: wp.array(dtype=scalar),
-        ext,
-        atol: scalar,
-        rtol: scalar,
+        ext, atol, rtol,
         # out:
         acc,
         k: wp.array2d(dtype=vec3),

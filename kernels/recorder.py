@@ -14,19 +14,32 @@ from typing import Any
 
 import warp as wp
 
+from .signatures import named
+
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
+
+#: The drawing kernels' vocabulary (kernels/signatures.py's ``named``): each name one thing in every kernel
+#: that takes it. The state's positions ``x`` and velocities ``v`` (generic over precision); a CSR of the
+#: items at each vertex or particle (``offsets``, ``items``: the triangles at a vertex, the springs at a
+#: particle); the springs' ends and rest lengths (``ends``, ``rest``); per-item float32 ``values``; and
+#: the float32 outputs ``normals_out``, ``mean_out``, ``max_out``.
+DRAWING = {"x": wp.array(dtype=Any), "v": wp.array(dtype=Any), "offsets": wp.array(dtype=wp.int32),
+           "items": wp.array(dtype=wp.int32), "ends": wp.array(dtype=wp.vec2i), "rest": wp.array(dtype=wp.float32),
+           **dict.fromkeys(("values", "mean_out", "max_out"), wp.array(dtype=wp.float32)),
+           "normals_out": wp.array(dtype=wp.vec3)}
 
 
 # n_t = (x_b - x_a) x (x_c - x_a) of triangle t = (a, b, c): twice its area along its normal
 @wp.kernel
+@named(DRAWING)
 def face_normals(
     # Model:
     triangles: wp.array(dtype=wp.vec3i),
     # State in:
-    x: wp.array(dtype=Any),
+    x,
     # out:
-    normals_out: wp.array(dtype=wp.vec3),
+    normals_out,
 ):
     t = wp.tid()
     f = triangles[t]
@@ -37,14 +50,14 @@ def face_normals(
 
 # n_i = normalize(sum of n_t over the triangles t at vertex i (CSR)): area weighted
 @wp.kernel
+@named(DRAWING)
 def vertex_normals(
     # Model:
-    offsets: wp.array(dtype=wp.int32),
-    items: wp.array(dtype=wp.int32),
+    offsets, items,
     # State in:
     face: wp.array(dtype=wp.vec3),
     # out:
-    normals_out: wp.array(dtype=wp.vec3),
+    normals_out,
 ):
     i = wp.tid()
     n = wp.vec3(0.0)
@@ -69,12 +82,12 @@ def strain_of(l: Any, r: wp.float32):
 
 # eps_s = strain_of(x_a - x_b, r_s)
 @wp.kernel
+@named(DRAWING)
 def spring_strain(
     # Model:
-    ends: wp.array(dtype=wp.vec2i),
-    rest: wp.array(dtype=wp.float32),
+    ends, rest,
     # State in:
-    x: wp.array(dtype=Any),
+    x,
     # out:
     strain_out: wp.array(dtype=wp.float32),
 ):
@@ -85,9 +98,10 @@ def spring_strain(
 
 # |v_i|
 @wp.kernel
+@named(DRAWING)
 def particle_speed(
     # State in:
-    v: wp.array(dtype=Any),
+    v,
     # out:
     speed_out: wp.array(dtype=wp.float32),
 ):
@@ -98,17 +112,14 @@ def particle_speed(
 # m_i = mean and M_i = max |eps_s| over the springs s at particle i (CSR), eps_s = strain_of(x_i - x_j, r_s);
 # 0 for a particle without springs (the same eps_s at both ends: x_j - x_i = -(x_i - x_j) exactly)
 @wp.kernel
+@named(DRAWING)
 def incident_strain(
     # Model:
-    offsets: wp.array(dtype=wp.int32),
-    items: wp.array(dtype=wp.int32),
-    ends: wp.array(dtype=wp.vec2i),
-    rest: wp.array(dtype=wp.float32),
+    offsets, items, ends, rest,
     # State in:
-    x: wp.array(dtype=Any),
+    x,
     # out:
-    mean_out: wp.array(dtype=wp.float32),
-    max_out: wp.array(dtype=wp.float32),
+    mean_out, max_out,
 ):
     i = wp.tid()
     start = offsets[i]
@@ -132,13 +143,14 @@ def incident_strain(
 
 # m_s = (values_a + values_b) / 2 over the segment (a, b)
 @wp.kernel
+@named(DRAWING)
 def segment_mean(
     # Model:
     pairs: wp.array(dtype=wp.vec2i),
     # State in:
-    values: wp.array(dtype=wp.float32),
+    values,
     # out:
-    mean_out: wp.array(dtype=wp.float32),
+    mean_out,
 ):
     s = wp.tid()
     p = pairs[s]

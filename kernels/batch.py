@@ -18,6 +18,7 @@ from . import fused  # (the fused kernels' shared pieces)
 from .modules import factory_kernel
 from .forces.gravity import gravity_potential
 from .forces.springs import spring_potential
+from .signatures import named
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
@@ -697,21 +698,28 @@ def make_embedded_kernels(ev: BatchEvaluation, method):
 
 # --- per-world life: reset, restore -------------------------------------------------------------
 
+#: The per-world kernels' vocabulary (kernels/signatures.py's ``named``; generic over precision): each name
+#: one thing in every kernel that takes it. Rows [worlds, particles] of the positions and velocities (``x``,
+#: ``v``; the initial ``x0``, ``v0``; another buffer's ``x_src``, ``v_src``; the written ``x_out``, ``v_out``),
+#: the worlds' clocks (time, step) ``clock_src``, ``clock_out`` and watchdog flags ``flag_out``; the model's
+#: ``mass`` [mass rows, particles] and ``free`` per particle.
+WORLD_ROWS = {**dict.fromkeys(("x", "v", "x0", "v0", "x_src", "v_src", "x_out", "v_out", "mass"),
+                             wp.array2d(dtype=Any)),
+              **dict.fromkeys(("clock_src", "clock_out"), wp.array2d(dtype=wp.float64)),
+              "flag_out": wp.array2d(dtype=wp.int32), "free": wp.array(dtype=Any)}
+
 
 # world w (mask[w] != 0) back to its initial state: x = x0[w or 0], v = v0[w or 0], clock = 0,
 # the watchdog's flag cleared, the CPU scatter accumulator zeroed
 @wp.kernel
+@named(WORLD_ROWS)
 def reset_worlds(
     mask: wp.array(dtype=wp.int32),
-    x0: wp.array2d(dtype=Any),
-    v0: wp.array2d(dtype=Any),
+    x0, v0,
     x0_per_world: int,
     v0_per_world: int,
     # out:
-    x_out: wp.array2d(dtype=Any),
-    v_out: wp.array2d(dtype=Any),
-    clock_out: wp.array2d(dtype=wp.float64),
-    flag_out: wp.array2d(dtype=wp.int32),
+    x_out, v_out, clock_out, flag_out,
 ):
     w, i = wp.tid()
     if mask[w] == 0:
@@ -727,15 +735,12 @@ def reset_worlds(
 
 # world w's state and clock from the other buffer where take[w] != 0 (a frozen world's last good state)
 @wp.kernel
+@named(WORLD_ROWS)
 def take_rows(
     take: wp.array(dtype=wp.int32),
-    x_src: wp.array2d(dtype=Any),
-    v_src: wp.array2d(dtype=Any),
-    clock_src: wp.array2d(dtype=wp.float64),
+    x_src, v_src, clock_src,
     # out:
-    x_out: wp.array2d(dtype=Any),
-    v_out: wp.array2d(dtype=Any),
-    clock_out: wp.array2d(dtype=wp.float64),
+    x_out, v_out, clock_out,
 ):
     w, i = wp.tid()
     if take[w] == 0:
@@ -753,10 +758,10 @@ def take_rows(
 # world w: [kinetic sum 1/2 m |v|^2, gravity sum of gravity_potential, springs sum of spring_potential,
 # max |l - r|/r, max |v|] (free particles; float64 sums in index order: deterministic)
 @wp.kernel
+@named(WORLD_ROWS)
 def world_diagnostics(
     # Model:
-    mass: wp.array2d(dtype=Any),
-    free: wp.array(dtype=Any),
+    mass, free,
     g: wp.array2d(dtype=Any),
     has_gravity: int,
     ends: wp.array(dtype=wp.vec2i),
@@ -764,8 +769,7 @@ def world_diagnostics(
     ks: wp.array2d(dtype=Any),
     rest: wp.array(dtype=Any),
     # State in:
-    x: wp.array2d(dtype=Any),
-    v: wp.array2d(dtype=Any),
+    x, v,
     # out:
     out: wp.array2d(dtype=wp.float64),
 ):

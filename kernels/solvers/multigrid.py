@@ -22,7 +22,7 @@ from typing import Any
 import warp as wp
 
 from .. import fused
-from ..modules import factory_kernel, made_once, one_module
+from ..modules import made_once, one_module
 from ..signatures import signature
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
@@ -375,15 +375,11 @@ def make_fine_kernels(ev, jac):
         # residual   (A y = M y + kx df/dx y + kv df/dv y, matrix-free; c: the sweep's factor)
         def fine_level(
             # Model:
-            mass: wp.array(dtype=scalar),
-            free: wp.array(dtype=scalar),
+            mass, free,
             jacobians: J,
             winv: wp.array(dtype=mat33),
             # State in:
-            x: wp.array(dtype=vec3),
-            v: wp.array(dtype=vec3),
-            kx: scalar,
-            kv: scalar,
+            x, v, kx, kv,
             b: wp.array(dtype=vec3),
             y: wp.array(dtype=vec3),
             c: scalar,
@@ -401,7 +397,7 @@ def make_fine_kernels(ev, jac):
                     out = r
             y_out[i] = out
 
-        return factory_kernel()(fine_level)
+        return ev.kernel()(fine_level)
 
     fine_smooth, fine_residual = make(True), make(False)
     return fine_smooth, fine_residual

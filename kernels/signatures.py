@@ -114,7 +114,7 @@ ENERGY_OUT = {"e_out": _array()}
 INCIDENT_SLOTS = {"offsets": wp.array(dtype=wp.int32), "slots": wp.array(dtype=wp.int32)}
 
 
-#: The reference path's vocabulary (kernels/signatures.py's :func:`named`; the module-level kernels of
+#: The reference path's vocabulary (for :func:`named`; the module-level kernels of
 #: kernels/system.py, watchdog.py and the solvers' reference kernels, generic over precision): each name
 #: one thing in every kernel that takes it. Per particle: the model's ``mass``, ``inv_mass``, ``free``
 #: (1, or 0 where nailed); the state ``x``, ``v`` (``x0``, ``v0`` at a step's start, ``x_1``, ``v_1`` a

@@ -197,7 +197,7 @@ def kernel_import_violations(graph: dict[str, set[str]]) -> list[str]:
     within kernels/ the shared pieces and modules of the importer's own family (its folder: a force's
     kernels may build on another force module's, a solver's on another solver's)."""
     shared = {"particledyn.kernels", "particledyn.kernels.fused", "particledyn.kernels.watchdog",
-              "particledyn.kernels.modules", "particledyn.kernels.signatures"}
+              "particledyn.kernels.modules", "particledyn.kernels.signatures", "particledyn.kernels.search"}
     # the batched kernels build on the solo solvers' pieces (the embedded pairs' generated sums) and
     # their diagnostics on the forces' potentials, the shape colliders on the planes' response, the
     # implicit matrix's assembly on the forces' Jacobians

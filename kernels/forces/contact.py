@@ -11,6 +11,7 @@ from typing import Any
 
 import warp as wp
 
+from ..search import lower_bound
 from ..signatures import ENERGY_OUT, PARTICLE_STATE, REFERENCE, named
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
@@ -59,14 +60,7 @@ def exclusion_bounds(offsets: wp.array(dtype=wp.int32), excl: wp.array(dtype=wp.
 def excluded_within(bounds: wp.vec4i, excl: wp.array(dtype=wp.int32), j: int):
     found = False
     if j >= bounds[2] and j <= bounds[3] and bounds[1] > bounds[0]:
-        lo = bounds[0]
-        hi = bounds[1]
-        while lo < hi:
-            mid = (lo + hi) // 2
-            if excl[mid] < j:
-                lo = mid + 1
-            else:
-                hi = mid
+        lo = lower_bound(excl, bounds[0], bounds[1], j)
         if lo < bounds[1]:
             if excl[lo] == j:
                 found = True
@@ -315,15 +309,7 @@ def cell_starts_search(
     start_out: wp.array(dtype=wp.int32),
 ):
     c = wp.tid()
-    lo = int(0)
-    hi = int(n)
-    while lo < hi:
-        mid = (lo + hi) // 2
-        if keys[mid] < c:
-            lo = mid + 1
-        else:
-            hi = mid
-    start_out[c] = lo
+    start_out[c] = lower_bound(keys, 0, n, c)
 
 
 # x_sorted_k = x[ids_k] (the positions in the cells' order)

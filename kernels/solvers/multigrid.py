@@ -23,6 +23,7 @@ import warp as wp
 
 from .. import fused
 from ..modules import made_once, one_module
+from ..search import lower_bound
 from ..signatures import signature
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
@@ -230,14 +231,7 @@ def multigrid_cg_kernels(precision, cpu: bool):
 # the position of column c in the sorted columns[lo:hi] (binary search; -1 if absent)
 @wp.func
 def find_column(columns: wp.array(dtype=wp.int32), lo: int, hi: int, c: int):
-    a = lo
-    b = hi
-    while a < b:
-        m = (a + b) // 2
-        if columns[m] < c:
-            a = m + 1
-        else:
-            b = m
+    a = lower_bound(columns, lo, hi, c)
     found = -1
     if a < hi:
         if columns[a] == c:

@@ -106,7 +106,7 @@ def parse_vary(vary: dict | None, worlds: int, builder) -> dict:
         try:  # ints or floats: a bool, a complex number, a string or an object is refused (never coerced)
             a = validate.state_values(values, f"vary {key!r}")
         except SceneError:
-            raise SceneError(f"vary {key!r}: values must be numbers, got {validate._short(values)}") from None
+            raise SceneError(f"vary {key!r}: values must be numbers, got {validate.short(values)}") from None
         if base == "gravity" and a.ndim == 1:
             a = np.stack([np.zeros_like(a), a, np.zeros_like(a)], axis=1)
         shape = {"gravity": (worlds, 3), "x0": (worlds, n, 3), "v0": (worlds, n, 3)}.get(base, (worlds,))

@@ -97,9 +97,9 @@ class _Table:
         if value is None:
             return default
         if not isinstance(value, str):
-            self.fail(f"must be a string, got {_short(value)}", key)
+            self.fail(f"must be a string, got {validate.short(value)}", key)
         if choices is not None and value not in choices:
-            self.fail(f"must be one of {', '.join(map(repr, choices))}, got {_short(value)}", key)
+            self.fail(f"must be one of {', '.join(map(repr, choices))}, got {validate.short(value)}", key)
         return value
 
     def vec3(self, key: str, default=None, *, nonzero: bool = False) -> np.ndarray:
@@ -129,18 +129,13 @@ class _Table:
         value = self.required(key)
         idx = validate.indices(value, self.name(key))
         if isinstance(value, list) and any(isinstance(v, list) for v in value):  # (indices() flattens nesting)
-            self.fail(f"must be an integer or a list of integers, got {validate._short(value)}", key)
+            self.fail(f"must be an integer or a list of integers, got {validate.short(value)}", key)
         if idx.size == 0:
             self.fail("must be an integer or a non-empty list of integers, got []", key)
         return idx
 
     def table(self, key: str) -> "_Table":
         return _Table(self.required(key), f"{self.where}.{key}" if self.where else key, self.file)
-
-
-def _short(value) -> str:
-    text = repr(value)
-    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def _tables(root: _Table, key: str) -> list[_Table]:
@@ -184,6 +179,14 @@ class _Blocks:
         return idx
 
 
+def _uniform(box: _Table, rng, count: int) -> np.ndarray:
+    """``count`` vectors drawn uniformly in the box of the table's ``low`` and ``high`` (each >= low)."""
+    low, high = box.vec3("low"), box.vec3("high")
+    if (high < low).any():
+        box.fail("must be >= low in every component", "high")
+    return low + rng.random((count, 3)) * (high - low)
+
+
 def _add_particles(b: Builder, t: _Table, rng, blocks: _Blocks) -> None:
     t.check_keys(("name", "positions", "position", "line", "random", "velocities", "velocity",
                   "random_velocity", "mass", "masses", "nail", "chain"))
@@ -206,10 +209,7 @@ def _add_particles(b: Builder, t: _Table, rng, blocks: _Blocks) -> None:
         box.check_keys(("count", "low", "high"))
         count = box.integer("count", minimum=1)
         validate.memory(f"{box.name('count')} = {count:,}", b.particle_count + count, b.spring_count)
-        low, high = box.vec3("low"), box.vec3("high")
-        if (high < low).any():
-            box.fail("must be >= low in every component", "high")
-        x = low + rng.random((count, 3)) * (high - low)
+        x = _uniform(box, rng, count)
     n = len(x)
     if sum(t.has(k) for k in ("velocities", "velocity", "random_velocity")) > 1:
         t.fail("takes one of velocities, velocity or random_velocity")
@@ -223,10 +223,7 @@ def _add_particles(b: Builder, t: _Table, rng, blocks: _Blocks) -> None:
     elif t.has("random_velocity"):
         rv = t.table("random_velocity")
         rv.check_keys(("low", "high"))
-        low, high = rv.vec3("low"), rv.vec3("high")
-        if (high < low).any():  # (as for random positions)
-            rv.fail("must be >= low in every component", "high")
-        v = low + rng.random((n, 3)) * (high - low)
+        v = _uniform(rv, rng, n)
     if t.has("mass") and t.has("masses"):
         t.fail("takes mass or masses, not both")
     if t.has("masses"):

@@ -40,22 +40,8 @@ CLI_KEYS = ("gravity", "stiffness_scale", "damping_scale", "mass_scale", "drag",
 
 def build_parser(p) -> None:
     """Adds the sweep command's arguments to its argparse (sub)parser ``p``."""
-    import argparse
+    from .cli.types import positive_float, positive_int, seed
 
-    def option(kind, noun, ok, need):  # an argparse type: the value checks of `particledyn run`
-        def parse(text):
-            try:
-                value = kind(text)
-            except ValueError:
-                raise argparse.ArgumentTypeError(f"{text!r} is not {noun}") from None
-            if not ok(value):
-                raise argparse.ArgumentTypeError(f"must be {need}, got {text}")
-            return value
-        return parse
-
-    _positive_int = option(int, "an integer", lambda n: n >= 1, ">= 1")
-    _seed = option(int, "an integer", lambda n: n >= 0, ">= 0")
-    _positive_float = option(float, "a number", lambda x: math.isfinite(x) and x > 0, "finite and > 0")
     p.add_argument("scene", metavar="SCENE_OR_TOML", help="a built-in scene name, a .toml scene file, or a .toml "
                    "sweep file (a [sweep] table: scene, worlds, vary, grid, steps, ...)")
     p.add_argument("--worlds", type=int, help="number of worlds (with --grid: values per axis)")
@@ -64,21 +50,21 @@ def build_parser(p) -> None:
                    + " (stiffness_scale.FAMILY, damping_scale.FAMILY for a spring family: structural, shear, bend)")
     p.add_argument("--grid", action="store_true", help="the product of the --vary ranges instead of zipping them")
     length = p.add_mutually_exclusive_group()
-    length.add_argument("--steps", type=_positive_int, help="steps per world")
-    length.add_argument("--duration", type=_positive_float, help="simulated time [s] (default: the scene's)")
+    length.add_argument("--steps", type=positive_int, help="steps per world")
+    length.add_argument("--duration", type=positive_float, help="simulated time [s] (default: the scene's)")
     p.add_argument("--solver", help="symplectic-euler, verlet, euler, midpoint, rk4, rk45, dop853, implicit-euler (default: the scene's, "
                    "or symplectic-euler where the scene's has no batched form)")
-    p.add_argument("--dt", type=_positive_float, help="time step [s] (default: the scene's)")
+    p.add_argument("--dt", type=positive_float, help="time step [s] (default: the scene's)")
     p.add_argument("--device", help="Warp device (default: cpu)")
     p.add_argument("--precision", help="float32 (default) or float64")
-    p.add_argument("--size", type=_positive_int, help="scene size (built-in scenes)")
-    p.add_argument("--seed", type=_seed, help="random seed of the scene (default: 0)")
+    p.add_argument("--size", type=positive_int, help="scene size (built-in scenes)")
+    p.add_argument("--seed", type=seed, help="random seed of the scene (default: 0)")
     p.add_argument("--out", metavar="DIR", help="output folder (default: ./sweep)")
     p.add_argument("--force", action="store_true", help="replace the tables of an earlier sweep in DIR")
     record = p.add_mutually_exclusive_group()
     record.add_argument("--record", metavar="I,J,...", help="record these worlds side by side into DIR/worlds.rrd")
     record.add_argument("--record-grid", metavar="RxC", help="record the first R*C worlds in an R x C layout")
-    p.add_argument("--samples", type=_positive_int, help="points of the run where the largest strain and speed "
+    p.add_argument("--samples", type=positive_int, help="points of the run where the largest strain and speed "
                    "are taken, and recorded frames (default: 20)")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress bar and no summary")
     p.add_argument("--verbose", action="store_true", help="show Warp's messages")
@@ -283,17 +269,16 @@ def run_sweep(args) -> int:
             steps = max(1, round(duration / dt))
     if steps < 1:
         raise SceneError(f"--steps must be >= 1, got {steps}")
-    if steps > 2**52:  # (as `particledyn run`: simulated time stops advancing beyond that)
-        raise SceneError(f"the sweep would take {steps:.3g} steps: at most 2^52 = 4.5e+15")
+    from .cli.inputs import MAX_STEPS
+
+    if steps > MAX_STEPS:  # (as `particledyn run`: simulated time stops advancing beyond that)
+        raise SceneError(f"the sweep would take {steps:.3g} steps: at most 2^52 = {MAX_STEPS:.3g}")
     samples = max(1, min(int(args.samples), steps))
     out = Path(args.out)
-    tables = [out / "worlds.csv", out / "worlds.parquet", out / "worlds.rrd"]
-    existing = [str(p) for p in tables if p.exists()]
-    if existing and not args.force:
-        raise SceneError(f"--out {out}: {existing[0]} exists (pass --force to replace it)")
     from .cli.paths import check_output_folder
 
-    check_output_folder(args.out, [p.name for p in tables], force=args.force)  # a folder, writable, before any work
+    # a writable folder, its tables not there unless --force: before any work
+    check_output_folder(args.out, ["worlds.csv", "worlds.parquet", "worlds.rrd"], force=args.force)
     recorded = _recorded(args, worlds)
 
     t0 = time.perf_counter()

@@ -41,7 +41,7 @@ import numpy as np
 
 from .errors import SceneError
 
-__all__ = ["number", "finite", "scalar", "non_negative", "positive", "boolean", "count", "vec3", "vec3s",
+__all__ = ["short", "number", "finite", "scalar", "non_negative", "positive", "boolean", "count", "vec3", "vec3s",
            "reals", "element_table", "each", "indices", "elements", "in_range", "resolution", "RESOLUTION", "memory", "physical_memory",
            "PARTICLE_BYTES", "SPRING_BYTES", "DEVICE_PARTICLE_SCALARS", "DEVICE_SPRING_BYTES", "finite_state",
            "time_step", "instance", "solver", "system", "collider", "path", "state_values"]
@@ -49,7 +49,7 @@ __all__ = ["number", "finite", "scalar", "non_negative", "positive", "boolean", 
 _INT64 = np.iinfo(np.int64)
 
 
-def _short(value) -> str:
+def short(value) -> str:
     text = repr(value)
     return text if len(text) <= 60 else text[:57] + "..."
 
@@ -73,18 +73,18 @@ def number(value, what: str) -> float:
     """``value`` as a float: an int or float (Python or NumPy); bools, strings and None refused."""
     value = _item(value)
     if _is_bool(value) or not isinstance(value, (int, float, np.integer, np.floating)):
-        _fail(what, f"must be a number, got {_short(value)}")
+        _fail(what, f"must be a number, got {short(value)}")
     try:
         return float(value)
     except OverflowError:
-        _fail(what, f"must be a finite number, got {_short(value)}")
+        _fail(what, f"must be a finite number, got {short(value)}")
 
 
 def finite(value, what: str) -> float:
     """A finite number (see :func:`number`)."""
     x = number(value, what)
     if not math.isfinite(x):
-        _fail(what, f"must be finite, got {_short(value)}")
+        _fail(what, f"must be finite, got {short(value)}")
     return x
 
 
@@ -92,9 +92,9 @@ def scalar(value, what: str, minimum: float | None = None, maximum: float | None
     """A finite number within [minimum, maximum] (either bound optional)."""
     x = finite(value, what)
     if minimum is not None and x < minimum:
-        _fail(what, f"must be >= {minimum:g}, got {_short(value)}")
+        _fail(what, f"must be >= {minimum:g}, got {short(value)}")
     if maximum is not None and x > maximum:
-        _fail(what, f"must be <= {maximum:g}, got {_short(value)}")
+        _fail(what, f"must be <= {maximum:g}, got {short(value)}")
     return x
 
 
@@ -107,7 +107,7 @@ def positive(value, what: str) -> float:
     """A finite number > 0."""
     x = finite(value, what)
     if x <= 0.0:
-        _fail(what, f"must be > 0, got {_short(value)}")
+        _fail(what, f"must be > 0, got {short(value)}")
     return x
 
 
@@ -115,7 +115,7 @@ def boolean(value, what: str) -> bool:
     """``True`` or ``False`` (Python or NumPy); ``"false"``, ``0`` and ``None`` refused."""
     value = _item(value)
     if not _is_bool(value):
-        _fail(what, f"must be true or false, got {_short(value)}")
+        _fail(what, f"must be true or false, got {short(value)}")
     return bool(value)
 
 
@@ -123,10 +123,10 @@ def count(value, what: str, minimum: int = 0, maximum: int | None = None) -> int
     """An integer count (Python or NumPy int, within int64) >= ``minimum``; floats and bools refused."""
     value = _item(value)
     if _is_bool(value) or not isinstance(value, (int, np.integer)):
-        _fail(what, f"must be an integer, got {_short(value)}")
+        _fail(what, f"must be an integer, got {short(value)}")
     n = int(value)
     if not _INT64.min <= n <= _INT64.max:
-        _fail(what, f"is beyond the 64-bit integer range, got {_short(n)}")
+        _fail(what, f"is beyond the 64-bit integer range, got {short(n)}")
     if n < minimum:
         _fail(what, f"must be >= {minimum}, got {n}")
     if maximum is not None and n > maximum:
@@ -138,7 +138,7 @@ def time_step(value, what: str = "time step dt") -> float:
     """A time step [s]: a finite number > 0 (a string, None or a bool is refused, never parsed)."""
     x = number(value, what)
     if not math.isfinite(x) or x <= 0.0:
-        _fail(what, f"must be finite and > 0, got {_short(value)}")
+        _fail(what, f"must be finite and > 0, got {short(value)}")
     return x
 
 
@@ -148,7 +148,7 @@ def instance(value, kind: type, what: str, example: str):
     """``value`` itself if it is a ``kind``; else SceneError naming ``what``, an ``example`` of
     what goes there and the value given."""
     if not isinstance(value, kind):
-        _fail(what, f"must be {example}, got {_short(value)}")
+        _fail(what, f"must be {example}, got {short(value)}")
     return value
 
 
@@ -157,10 +157,10 @@ def solver(value, what: str):
     ``fused_step``); a solver's name is refused with the call that makes one (``pd.make_solver(name)``).
     Checked by its interface, as :func:`system` is (the solvers import this module: no import back)."""
     if isinstance(value, str):
-        _fail(what, f"must be a solver object such as pd.RK4() or pd.make_solver({value[:40]!r}), got {_short(value)}")
+        _fail(what, f"must be a solver object such as pd.RK4() or pd.make_solver({value[:40]!r}), got {short(value)}")
     if isinstance(value, type) or not all(callable(getattr(value, name, None))
                                           for name in ("step", "max_stable_dt", "fused_step")):
-        _fail(what, f"must be a solver object such as pd.RK4(), got {_short(value)}")
+        _fail(what, f"must be a solver object such as pd.RK4(), got {short(value)}")
     return value
 
 
@@ -168,7 +168,7 @@ def system(value, what: str):
     """A system with Witkin's solver interface (``dim``, ``get_state``, ``set_state``,
     ``deriv_eval``), such as a :class:`~particledyn.ParticleSystem` from ``Builder.build()``."""
     if not all(hasattr(value, name) for name in ("dim", "get_state", "set_state", "deriv_eval")):
-        _fail(what, f"must be a ParticleSystem (from Builder.build()), got {_short(value)}")
+        _fail(what, f"must be a ParticleSystem (from Builder.build()), got {short(value)}")
     return value
 
 
@@ -178,7 +178,7 @@ def collider(value, what: str):
     this module: no import back)."""
     if isinstance(value, type) or not all(callable(getattr(value, name, None))
                                           for name in ("bind", "apply_contact", "respond", "fused_terms")):
-        _fail(what, f"must be a collider object such as pd.Planes(), got {_short(value)}")
+        _fail(what, f"must be a collider object such as pd.Planes(), got {short(value)}")
     return value
 
 
@@ -188,11 +188,11 @@ def path(value, what: str) -> str:
     if isinstance(value, os.PathLike):
         value = os.fspath(value)
     if not isinstance(value, str):
-        _fail(what, f"must be a file name (a str or a path), got {_short(value)}")
+        _fail(what, f"must be a file name (a str or a path), got {short(value)}")
     if not value:
         _fail(what, "is empty (give a file name)")
     if "\0" in value:
-        _fail(what, f"must be a file name without NUL characters, got {_short(value)}")
+        _fail(what, f"must be a file name without NUL characters, got {short(value)}")
     return value
 
 
@@ -211,9 +211,9 @@ def _array(values, what: str, words: str) -> np.ndarray:
     try:
         a = np.asarray(values)
     except (TypeError, ValueError):  # ragged nesting
-        _fail(what, f"must be {words}, got {_short(values)}")
+        _fail(what, f"must be {words}, got {short(values)}")
     if a.dtype.kind not in "iuf" or _has_bools(values):
-        _fail(what, f"must be {words}, got {_short(values)}")
+        _fail(what, f"must be {words}, got {short(values)}")
     return a
 
 
@@ -226,11 +226,11 @@ def vec3(value, what: str, *, nonzero: bool = False) -> np.ndarray:
     """A finite 3-vector [x, y, z] as float64, shape [3] (``nonzero``: not all zeros)."""
     a = _array(value, what, "a 3-vector [x, y, z]")
     if a.shape != (3,):
-        _fail(what, f"must be a 3-vector [x, y, z], got {_short(value)}")
+        _fail(what, f"must be a 3-vector [x, y, z], got {short(value)}")
     if not np.isfinite(a).all():
-        _fail(what, f"must be finite, got {_short(value)}")
+        _fail(what, f"must be finite, got {short(value)}")
     if nonzero and not a.any():
-        _fail(what, f"must be non-zero, got {_short(value)}")
+        _fail(what, f"must be non-zero, got {short(value)}")
     return a.astype(np.float64)
 
 
@@ -255,7 +255,7 @@ def reals(values, count: int | None, what: str) -> np.ndarray:
     a = _array(values, what, "a number or a list of numbers" if count is None else f"a number or {count} numbers")
     if a.ndim > 1 or (count is not None and a.size not in (1, count)):
         _fail(what, f"must be a number or have {count} values, got shape {a.shape}" if count is not None else
-              f"must be a number or a list of numbers, got {_short(values)}")
+              f"must be a number or a list of numbers, got {short(values)}")
     a = a.astype(np.float64).reshape(-1)
     return np.array(a if count is None else np.broadcast_to(a, (count,)))
 
@@ -296,12 +296,12 @@ def indices(values, what: str, count: int | None = None, *, item: str = "particl
     try:
         a = np.asarray(values)
     except (TypeError, ValueError):  # ragged nesting
-        _fail(what, f"must be integers, got {_short(values)}")
+        _fail(what, f"must be integers, got {short(values)}")
     flat = a.reshape(-1)
     if a.dtype.kind == "O" and flat.size and all(type(v) is int for v in flat):  # (error path only)
-        _fail(what, f"are beyond the 64-bit integer range, got {_short(values)}")
+        _fail(what, f"are beyond the 64-bit integer range, got {short(values)}")
     if a.dtype.kind not in "iu" and flat.size:
-        _fail(what, f"must be integers, got {_short(flat[0].item() if isinstance(flat[0], np.generic) else flat[0])}")
+        _fail(what, f"must be integers, got {short(flat[0].item() if isinstance(flat[0], np.generic) else flat[0])}")
     if _has_bools(values):
         mask = np.frompyfunc(_is_bool, 1, 1)(np.asarray(values, dtype=object)).astype(bool).reshape(-1)
         _fail(what, f"must be integers, got {flat[int(np.argmax(mask))].item() != 0}")

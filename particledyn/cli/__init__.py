@@ -41,7 +41,7 @@ from .commands import cmd_bench, cmd_interact, cmd_scenes
 from .inputs import quiet_rerun, resolve_scene
 from .paths import check_output_path
 from .run import cmd_run
-from .signals import _SIGNAL_NAMES, Interrupted, SignalGuard
+from .signals import SIGNAL_NAMES, Interrupted, SignalGuard
 from .summary import energy_sources
 
 __all__ = ["main", "resolve_scene", "check_output_path", "energy_sources", "Interrupted"]
@@ -90,7 +90,7 @@ def _leave_on_signal(code: int) -> None:
     def leave(signum, frame) -> None:
         _leave(code if code > 128 else 128 + signum)
 
-    for name in _SIGNAL_NAMES:
+    for name in SIGNAL_NAMES:
         signum = getattr(signal, name, None)
         if signum is not None and signal.getsignal(signum) is not signal.SIG_IGN:  # nohup, `cmd &`
             signal.signal(signum, leave)

@@ -7,9 +7,10 @@ import signal
 import sys
 import threading
 
-__all__ = ["Interrupted", "SignalGuard"]
+__all__ = ["SIGNAL_NAMES", "Interrupted", "SignalGuard"]
 
-_SIGNAL_NAMES = ("SIGINT", "SIGTERM", "SIGHUP")
+#: The signals that stop a command (and, once it is over, end the process quietly).
+SIGNAL_NAMES = ("SIGINT", "SIGTERM", "SIGHUP")
 
 
 class Interrupted(KeyboardInterrupt):
@@ -68,7 +69,7 @@ class SignalGuard:
     def __enter__(self) -> "SignalGuard":
         if threading.current_thread() is threading.main_thread():
             self._unraisable, sys.unraisablehook = sys.unraisablehook, self._ignore_interrupted
-            for name in _SIGNAL_NAMES:
+            for name in SIGNAL_NAMES:
                 signum = getattr(signal, name, None)
                 if signum is not None and signal.getsignal(signum) is not signal.SIG_IGN:  # nohup, `cmd &`
                     self._saved[signum] = signal.signal(signum, self._handle)

@@ -7,8 +7,6 @@ lose energy at every bounce and come to rest on the floor (apex heights fall as 
 """
 
 
-import argparse
-
 import numpy as np
 
 import particledyn as pd
@@ -46,21 +44,10 @@ class Example:
             self.recorder.close()
 
 
-def _seed(text: str) -> int:
-    """A seed for NumPy's generator: an integer >= 0 (a negative one was a ValueError traceback)."""
-    value = int(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"--seed must be >= 0, got {value}")
-    return value
-
-
-_seed.__name__ = "integer"  # argparse: "invalid integer value: 'x'"
-
-
 if __name__ == "__main__":
     parser = pd.examples.create_parser(__doc__, frames=240, out="bouncing_balls.rrd",
                                        size=64, size_help="balls", min_size=1)
-    parser.add_argument("--seed", type=_seed, default=0, help="random seed of positions and velocities (>= 0)")
+    parser.add_argument("--seed", type=pd.examples.at_least(0, "--seed"), default=0, help="random seed of positions and velocities (>= 0)")
     args = parser.parse_args()
     example = pd.examples.run(
         lambda: Example(size=args.size, device=args.device, out=args.out or None, overwrite=args.force,

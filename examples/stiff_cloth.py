@@ -49,17 +49,6 @@ class Example:
         return line
 
 
-def _positive(text: str) -> float:
-    """A finite number > 0 (an argparse type: anything else is a one-line usage error)."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"must be finite and > 0, got {text}")
-    return value
-
-
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--device", default="cpu", help='"cpu" or "cuda:0"')
@@ -68,7 +57,7 @@ def main(argv=None) -> int:
     parser.add_argument("--force", action="store_true", help="let --out replace an existing file")
     parser.add_argument("--solver", default="implicit-euler", choices=sorted(pd.SOLVERS), help="solver (CLI name)")
     parser.add_argument("--size", type=int, default=32, help="particles per cloth side")
-    parser.add_argument("--dt", type=_positive, default=1.0 / 60.0, help="step [s] (one per frame)")
+    parser.add_argument("--dt", type=pd.examples.positive_float, default=1.0 / 60.0, help="step [s] (one per frame)")
     parser.add_argument("--precision", default="float32", choices=["float32", "float64"])
     parser.add_argument("--allow-unstable", action="store_true",
                         help="run an explicit solver beyond its stable step anyway (to watch it blow up)")

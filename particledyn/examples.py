@@ -13,7 +13,22 @@ from __future__ import annotations
 import argparse
 import sys
 
-__all__ = ["create_parser", "run"]
+from .cli.types import positive_float  # (an argparse type: a finite number > 0)
+
+__all__ = ["at_least", "positive_float", "create_parser", "run"]
+
+
+def at_least(least: int, what: str):
+    """An argparse type: an integer >= ``least`` (``what`` names the option in the error)."""
+
+    def parse(text):
+        value = int(text)
+        if value < least:
+            raise argparse.ArgumentTypeError(f"{what} must be >= {least}, got {value}")
+        return value
+
+    parse.__name__ = "integer"  # argparse: "invalid integer value: 'x'"
+    return parse
 
 
 def create_parser(doc: str, *, frames: int, out: str, size: int, size_help: str,
@@ -21,16 +36,6 @@ def create_parser(doc: str, *, frames: int, out: str, size: int, size_help: str,
     """The options every example takes: ``--device``, ``--num-frames`` (>= 0), ``--out`` ('' for
     none), ``--force`` (let ``--out`` replace an existing file), ``--size`` (>= ``min_size``) and
     ``--verbose`` (Warp's own messages; quiet otherwise)."""
-
-    def at_least(least, what):
-        def parse(text):
-            value = int(text)
-            if value < least:
-                raise argparse.ArgumentTypeError(f"{what} must be >= {least}, got {value}")
-            return value
-
-        parse.__name__ = "integer"  # argparse: "invalid integer value: 'x'"
-        return parse
 
     parser = argparse.ArgumentParser(description=doc.strip().splitlines()[0],
                                      formatter_class=argparse.ArgumentDefaultsHelpFormatter)

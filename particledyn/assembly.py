@@ -30,6 +30,7 @@ import warp.sparse as sparse
 
 from .kernels import assembly as kernels
 from .kernels.modules import typed_launch
+from .sorting import unique
 
 __all__ = ["SystemMatrix", "system_matrix"]
 
@@ -59,7 +60,7 @@ class SystemMatrix:
         self.pairs = pairs
         rows = np.concatenate([np.arange(n), pairs[:, 0], pairs[:, 1]])
         cols = np.concatenate([np.arange(n), pairs[:, 1], pairs[:, 0]])
-        keys = np.unique(rows * n + cols)
+        keys = unique(rows * n + cols)
         self._keys = keys
         rows, cols = keys // n, keys % n
         offsets = np.zeros(n + 1, dtype=np.int32)

@@ -14,6 +14,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .errors import SceneError
+from .sorting import unique
 
 __all__ = ["load_mesh", "save_obj", "check_mesh", "weld_vertices", "cloth_springs", "ClothNetwork", "triangles"]
 
@@ -179,11 +180,7 @@ def _unique_rows(pairs: np.ndarray, **options):
     pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
     base = int(pairs.max()) + 1 if len(pairs) else 1
     keys = pairs[:, 0] * base + pairs[:, 1]
-    if options:
-        got = np.unique(keys, **options)
-    else:  # (a sort: faster here than NumPy's hashing unique)
-        keys = np.sort(keys)
-        got = keys[np.concatenate([[True], keys[1:] != keys[:-1]])] if len(keys) else keys
+    got = np.unique(keys, **options) if options else unique(keys)
     keys, rest = (got[0], got[1:]) if isinstance(got, tuple) else (got, ())
     rows = np.stack([keys // base, keys % base], axis=1)
     return (rows, *rest) if rest else rows

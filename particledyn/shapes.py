@@ -26,6 +26,7 @@ from .errors import SceneError
 from .fused import Param, Term
 from .kernels import shapes as kernels
 from .kernels.modules import typed_launch
+from .sorting import unique
 
 __all__ = ["Shape", "Sphere", "Box", "Capsule", "MeshCollider", "SDFCollider", "ShapeOutline"]
 
@@ -405,7 +406,7 @@ def face_grid(tri: np.ndarray, band: float):
     number = (iz * dims[1] + iy) * dims[0] + ix
     cells = int(np.prod(dims))
     dense = cells <= _GRID_CELLS_PER_PAIR * total + _GRID_PAIRS_MIN
-    buckets = cells if dense else 1 << (max(int(np.ceil(_GRID_BUCKETS_PER_CELL * len(np.unique(number)))), 2) - 1
+    buckets = cells if dense else 1 << (max(int(np.ceil(_GRID_BUCKETS_PER_CELL * len(unique(number)))), 2) - 1
                                         ).bit_length()
     buckets = min(buckets, cells)  # (as many buckets as cells: one a cell)
     mult, shift = bucket_hash(buckets, cells)
@@ -435,8 +436,8 @@ def closed_mesh(faces: np.ndarray) -> bool:
     n = int(f.max()) + 1 if len(f) else 1
     key = directed[:, 0] * n + directed[:, 1]
     reverse = directed[:, 1] * n + directed[:, 0]
-    unique = np.unique(key)
-    return bool(len(unique) == len(key) and np.isin(reverse, unique).all())
+    distinct = unique(key)
+    return bool(len(distinct) == len(key) and np.isin(reverse, distinct).all())
 
 
 def pseudo_normals(tri: np.ndarray, faces: np.ndarray) -> np.ndarray:

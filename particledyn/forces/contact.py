@@ -33,6 +33,7 @@ import warp as wp
 
 from .. import validate
 from ..errors import SceneError
+from ..sorting import unique
 from ..kernels.forces import contact as kernels
 from ..kernels.modules import typed_launch
 from ..fused import Param, Term
@@ -82,7 +83,7 @@ def exclusion_lists(pairs: np.ndarray, particle_count: int, rings: int) -> tuple
     a = np.concatenate([pairs[:, 0], pairs[:, 1]])
     b = np.concatenate([pairs[:, 1], pairs[:, 0]])
     keep = a != b
-    edges = np.unique(a[keep] * n + b[keep])
+    edges = unique(a[keep] * n + b[keep])
     adj_dst = edges % n
     adj_off = np.zeros(n + 1, dtype=np.int64)
     np.cumsum(np.bincount(edges // n, minlength=n), out=adj_off[1:])

@@ -9,6 +9,7 @@ from ..builder import Builder
 from ..errors import SceneError
 from ..forces import Drag, Gravity
 from ..forces.gravity import GRAVITY
+from ..sorting import unique
 from .material import check_non_negative, check_positive, check_size, relaxation_time
 
 __all__ = ["spring_network", "knn_pairs"]
@@ -117,5 +118,5 @@ def knn_pairs(x: np.ndarray, k: int, window: int = 12, chunk: int = 16384) -> tu
         ok = np.isfinite(np.take_along_axis(d2, near, axis=1))
         i = np.broadcast_to(pts[:, None], j.shape)
         keys.append((np.minimum(i, j).astype(np.int64) * n + np.maximum(i, j))[ok])
-    key = np.unique(np.concatenate(keys))
+    key = unique(np.concatenate(keys))
     return key // n, key % n

@@ -328,7 +328,7 @@ def test_run_summary_and_recording(tmp_path):
     assert [line.split(":")[0] for line in r.stderr.splitlines()] == ["particledyn run"] * 2, r.stderr
     text = r.stdout
     for key in ("steps            20", "simulated time", "wall time", "steps/s", "particle-steps/s", "energy",
-                "state            finite", "logging", "5 frames"):
+                "build            ", "state            finite", "logging", "5 frames"):
         assert key in text, text
     v = subprocess.run([sys.executable, "-m", "rerun", "rrd", "verify", str(out)], capture_output=True, env=ENV)
     assert v.returncode == 0

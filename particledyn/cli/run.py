@@ -5,6 +5,7 @@ failure, and the summary."""
 from __future__ import annotations
 
 import math
+import time
 from pathlib import Path
 
 from ..errors import InstabilityError, SceneError
@@ -66,7 +67,9 @@ def cmd_run(args, signals: SignalGuard) -> int:
     check_device(args.device, args.verbose)
 
     step_count(args, scene, args.dt or scene.dt)  # a step count or duration beyond any run, before the chooser sees it
+    started = time.perf_counter()
     system = build(scene, args.size, seed, args.device, precision.name)
+    build_seconds = time.perf_counter() - started
     keep = (args.solver is not None or args.rtol is not None or args.atol is not None
             or args.preconditioner is not None or not scene.sized)
     fixed = args.steps if args.steps is not None else (scene.steps if args.duration is None else None)
@@ -119,5 +122,5 @@ def cmd_run(args, signals: SignalGuard) -> int:
             if recorder is not None:
                 recorder.close(failing=failing)
     if not args.quiet:
-        print_summary(scene, system, solver, dt, stats, args, recorder, reason, predicted)
+        print_summary(scene, system, solver, dt, stats, args, recorder, reason, predicted, build_seconds)
     return 0

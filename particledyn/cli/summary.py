@@ -109,7 +109,7 @@ def _setup_words(solver) -> str:
 
 
 def print_summary(scene, system, solver, dt, stats: RunStats, args, recorder, reason: str | None,
-                  predicted: float | None = None) -> None:
+                  predicted: float | None = None, build_seconds: float | None = None) -> None:
     wall = stats.wall_seconds
     rest = stats.steps - 1
     rate_wall = wall - stats.first_step_seconds
@@ -127,6 +127,8 @@ def print_summary(scene, system, solver, dt, stats: RunStats, args, recorder, re
         f"simulated time   {stats.sim_time:.4g} s",
         f"wall time        {wall:.3g} s (first step, with Warp compile/load: {stats.first_step_seconds:.3g} s"
         f"{_setup_words(solver)})",
+        *([f"build            {build_seconds:.3g} s (the scene's arrays and topology, before the first step)"]
+          if build_seconds is not None else []),
         f"steps/s          {f'{steps_per_s:,.0f}' if steps_per_s >= 100 else f'{steps_per_s:.3g}'}"
         + (" (after the first step)" if rest > 0 else ""),
         f"particle-steps/s {steps_per_s * system.particle_count:.3g}",

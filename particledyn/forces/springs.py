@@ -18,7 +18,25 @@ __all__ = ["Springs", "parameter_classes"]
 
 def parameter_classes(*columns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The distinct rows of the given per-spring columns, and each spring's row: (table [classes,
-    len(columns)], class [springs] as int32). Vectorized: each column's distinct values first, then
+    len(columns)], class [springs] as int32), the table's rows in sorted order.
+
+    A builder adds springs family by family, so equal rows come in runs: where the runs are few
+    (a cloth: a handful for millions of springs), the classes are those of each run's first row,
+    repeated over the run; else every row is classified (:func:`_row_classes`)."""
+    count = len(columns[0])
+    change = np.zeros(count, dtype=bool)
+    change[:1] = True
+    for col in columns:
+        change[1:] |= col[1:] != col[:-1]
+    starts = np.flatnonzero(change)
+    if len(starts) * 8 > count:
+        return _row_classes(*columns)
+    table, run_class = _row_classes(*(col[starts] for col in columns))
+    return table, np.repeat(run_class, np.diff(np.append(starts, count)))
+
+
+def _row_classes(*columns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`parameter_classes` of every row. Vectorized: each column's distinct values first, then
     the distinct combinations of their codes (np.unique on rows, axis=0, is ~10x slower)."""
     codes = np.zeros(len(columns[0]), dtype=np.int64)
     for col in columns:

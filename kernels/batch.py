@@ -99,6 +99,18 @@ class BatchEvaluation:
                 acc[i] = vec3()
             return particle_force(F, w, i, x, v, x[i], v[i], m, t, pre)
 
+        staged_force, applied_staged = comp.particle_force_staged, None
+        if staged_force is not None:
+            # applied, the particle terms' small tables read from T (comp.stage's views: shared memory)
+            @wp.func
+            def applied_staged(F: S, T: Any, w: int, i: int, x: wp.array(dtype=vec3), v: wp.array(dtype=vec3),
+                               m: scalar, t: scalar, acc: wp.array(dtype=vec3)):
+                pre = vec3()
+                if wp.static(has_scatter):
+                    pre = acc[i]
+                    acc[i] = vec3()
+                return staged_force(F, T, w, i, x, v, x[i], v[i], m, t, pre)
+
         @wp.func
         def contact(F: S, w: int, i: int, xi: vec3, vi: vec3, f: vec3, inv_m: scalar, free: scalar, t: scalar):
             if wp.static(has_contact):
@@ -141,6 +153,8 @@ class BatchEvaluation:
             return 0
 
         self.applied, self.contact, self.respond, self.discard = applied, contact, respond, discard
+        #: ``applied`` with the staged tables (None where the composition stages none).
+        self.applied_staged = applied_staged
         self.derivative = derivative
         self.step_value, self.mass_row = step_value, mass_row
         #: The batched kernels' argument types by name (:func:`batch_arg_types`).
@@ -224,6 +238,12 @@ def make_scatter_kernel(ev: BatchEvaluation):
     return batch_scatter_forces
 
 
+# the address ``bytes`` bytes past ``base`` (a pointer's arithmetic, not an integer's: the compiler still
+# sees where the pointer points, e.g. a shared-memory tile, and loads it as such)
+@wp.func_native("return (uint64_t)((char*)base + bytes);")
+def address_offset(base: wp.uint64, bytes: int) -> wp.uint64: ...
+
+
 _shared_addresses: dict = {}
 
 
@@ -231,7 +251,7 @@ def shared_address(vec3, particles: int):
     """``address(t)``: the address of a shared tile of 1 x ``particles`` vec3 (a world's row,
     ``wp.tile_load(..., storage="shared")``: dense), for ``wp.array(ptr=address(t), shape=(particles,),
     dtype=vec3)``: the tile seen as a 1-D array, which the generated force functions index as they index
-    a world's row (made once per type and size)."""
+    a world's row (made once per type and size; ``vec3`` may be any type: a scalar tile of staged tables)."""
     key = (vec3, int(particles))
     got = _shared_addresses.get(key)
     if got is None:
@@ -272,11 +292,17 @@ def make_symplectic_euler_step(ev: BatchEvaluation, max_registers: int = 0, shar
     # particle i of world w: v1 = v0 + h F'(x0, v0)/m; x1 = x0 + h v1; response; watchdog (the world's
     # rows x_in, v_in, acc as views; the rest indexed [w or mrow, i] where used: on a GPU a view held
     # across the spring walk is a 64-bit pointer in registers, where a kernel argument's is not)
+    shared, P, B = shared_particles > 0, int(shared_particles), int(block_dim)
+    staged = shared and ev.applied_staged is not None  # (the particle terms' small tables in shared memory)
+    K = ev.comp.staged_size if staged else 0
+
+    # (T: the staged tables' views where staged, else F, unused)
     @wp.func
-    def advance(F: S, w: int, i: int, mrow: int, mass: wp.array2d(dtype=scalar), inv_mass: wp.array2d(dtype=scalar),
-                free: wp.array(dtype=scalar), x_in: wp.array(dtype=vec3), v_in: wp.array(dtype=vec3), t: scalar,
-                clock_in: wp.array2d(dtype=wp.float64), h: scalar, limit: scalar, acc: wp.array(dtype=vec3),
-                flag: wp.array2d(dtype=wp.int32), x_out: wp.array2d(dtype=vec3), v_out: wp.array2d(dtype=vec3)):
+    def advance(F: S, T: Any, w: int, i: int, mrow: int, mass: wp.array2d(dtype=scalar),
+                inv_mass: wp.array2d(dtype=scalar), free: wp.array(dtype=scalar), x_in: wp.array(dtype=vec3),
+                v_in: wp.array(dtype=vec3), t: scalar, clock_in: wp.array2d(dtype=wp.float64), h: scalar, limit: scalar,
+                acc: wp.array(dtype=vec3), flag: wp.array2d(dtype=wp.int32), x_out: wp.array2d(dtype=vec3),
+                v_out: wp.array2d(dtype=vec3)):
         xi = x_in[i]
         vi = v_in[i]
         if free[i] == scalar(0.0):  # nailed: exactly still
@@ -284,7 +310,10 @@ def make_symplectic_euler_step(ev: BatchEvaluation, max_registers: int = 0, shar
             x_out[w, i] = xi
             v_out[w, i] = vi
             return 0
-        f0 = ev.applied(F, w, i, x_in, v_in, mass[mrow, i], t, acc)
+        if wp.static(staged):
+            f0 = ev.applied_staged(F, T, w, i, x_in, v_in, mass[mrow, i], t, acc)
+        else:
+            f0 = ev.applied(F, w, i, x_in, v_in, mass[mrow, i], t, acc)
         im = inv_mass[mrow, i]
         f = ev.contact(F, w, i, xi, vi, f0, im, free[i], t)
         v1 = vi + h * (f * im)
@@ -300,12 +329,14 @@ def make_symplectic_euler_step(ev: BatchEvaluation, max_registers: int = 0, shar
     # world w: advance every particle (thread (w, i): particle i; on the CPU thread (w, 0) walks the
     # world's particles in order, one thread a world: no index division per particle). The shared
     # form: block w of B threads loads its world's x, v rows into shared tiles; thread k of the block
-    # advances particles k, k + B, ... reading the tiles (as 1-D arrays)
+    # advances particles k, k + B, ... reading the tiles (as 1-D arrays); where the composition stages tables
+    # (a spring set's per-class ks, kd, rest; gravity), the block first copies world w's into shared memory,
+    # which the spring walk then reads instead of global memory
     cap = {"cuda_max_registers": int(max_registers)} if max_registers > 0 and not ev.cpu else {}
-    shared, P, B = shared_particles > 0, int(shared_particles), int(block_dim)
-    address, aligned = None, False
+    address, aligned, table_address = None, False, None
     if shared:
         address = shared_address(vec3, P)
+        table_address = shared_address(scalar, max(K, 1))
         # rows of whole 16-byte units (a Warp allocation is 256-byte aligned): the vectorized tile copy alone
         aligned = P * wp.types.type_size_in_bytes(vec3) % 16 == 0
         if not cap and not ev.cpu:  # (registers for B threads: 64 at most for blocks of 1,024)
@@ -321,6 +352,12 @@ def make_symplectic_euler_step(ev: BatchEvaluation, max_registers: int = 0, shar
         acc_all, flag, x_out, v_out, clock_out,
     ):
         w, j = wp.tid()  # (the shared form: block w, thread j of the block)
+        if wp.static(staged):
+            # (copied before the state's tile loads, whose barriers publish them to the block)
+            tables = wp.tile_empty(shape=(1, K), dtype=scalar, storage="shared")
+            T = ev.comp.stage(F, w, table_address(tables), j, B)
+        else:
+            T = F
         if wp.static(shared):
             # (every thread of the block takes part in the loads, before any returns; row w of the dense 2-D
             # arrays, copied 16 bytes at a time where rows are whole 16-byte units)
@@ -344,18 +381,18 @@ def make_symplectic_euler_step(ev: BatchEvaluation, max_registers: int = 0, shar
         acc = acc_all[w]
         if wp.static(shared and B >= P):  # a thread a particle
             if j < P:
-                advance(F, w, j, mrow, mass, inv_mass, free, x_in, v_in, t, clock_in, h, limit, acc, flag, x_out,
+                advance(F, T, w, j, mrow, mass, inv_mass, free, x_in, v_in, t, clock_in, h, limit, acc, flag, x_out,
                         v_out)
         elif wp.static(shared):
             for i in range(j, P, B):
-                advance(F, w, i, mrow, mass, inv_mass, free, x_in, v_in, t, clock_in, h, limit, acc, flag, x_out,
+                advance(F, T, w, i, mrow, mass, inv_mass, free, x_in, v_in, t, clock_in, h, limit, acc, flag, x_out,
                         v_out)
         elif wp.static(ev.cpu):
             for i in range(free.shape[0]):
-                advance(F, w, i, mrow, mass, inv_mass, free, x_in, v_in, t, clock_in, h, limit, acc, flag, x_out,
+                advance(F, T, w, i, mrow, mass, inv_mass, free, x_in, v_in, t, clock_in, h, limit, acc, flag, x_out,
                         v_out)
         else:
-            advance(F, w, j, mrow, mass, inv_mass, free, x_in, v_in, t, clock_in, h, limit, acc, flag, x_out, v_out)
+            advance(F, T, w, j, mrow, mass, inv_mass, free, x_in, v_in, t, clock_in, h, limit, acc, flag, x_out, v_out)
 
     return batch_symplectic_euler_step
 

@@ -47,7 +47,7 @@ import warp as wp
 
 from . import validate
 from .errors import InstabilityError, SceneError
-from .fused import Composition, generate, row_fields
+from .fused import Composition, annotation, generate, row_fields
 from .kernels import batch as kernels
 from .kernels.modules import one_module
 from .kernels.solvers import cg as cg_kernels
@@ -165,6 +165,7 @@ def compose_batch(system, rows) -> Composition:
     types: dict = {"vec3": p.vec3, "scalar": p.scalar}
     funcs, fields, values, scatter_counts = {}, [], [], []
     calls = {kind: [] for kind in _STATE_ARGS}
+    staged_calls, tables = [], []  # particle_force_staged's calls; the tables (field, value, type name, row)
     for k, (part, term) in enumerate(parts):
         if term.kind not in _STATE_ARGS:
             raise SceneError(f"pd.Batch: term {term.func} of kind {term.kind!r} has no batched form")
@@ -177,6 +178,13 @@ def compose_batch(system, rows) -> Composition:
             scatter_counts.append(int(term.count))
         state = _STATE_ARGS[term.kind] + (", t" if term.timed else "")  # a timed term takes the world's time
         calls[term.kind].append((fname, ", ".join(args + [state])))
+        if term.kind == "particle":
+            staged = list(args)
+            for e, (name, value) in enumerate(f_values):
+                if _stageable(value, p):
+                    staged[e] = f"T.{name}"
+                    tables.append((name, value, annotation(value.dtype, types), value.ndim == 2))
+            staged_calls.append((fname, ", ".join(staged + [state])))
 
     def body(kind: str) -> str:
         if kind == "particle":
@@ -201,15 +209,61 @@ def compose_batch(system, rows) -> Composition:
         "{scatter}"
     ).format(fields="\n".join(fields) or "    unused: int", arrays=arrays, particle=body("particle"),
              contact=body("contact"), respond=body("respond"), scatter=body("scatter"))
-    digest, struct, particle_force, contact, respond, scatter = generate(
-        source, ("Forces", "particle_force", "contact", "respond", "scatter"), funcs, types, "batch")
+    names = ("Forces", "particle_force", "contact", "respond", "scatter")
+    if tables:
+        source += _staged_source(tables, staged_calls, arrays, p)
+        names += ("stage", "particle_force_staged")
+        funcs["address_offset"] = kernels.address_offset
+    digest, struct, particle_force, contact, respond, scatter, *staged_funcs = generate(source, names, funcs, types,
+                                                                                        "batch")
     value = struct()
     for name, v in values:
         setattr(value, name, v)
+    size = sum(_stageable(v, p) for _, v, _, _ in tables)
     return Composition(struct=struct, value=value, particle_force=particle_force, contact=contact, respond=respond,
                        scatter=scatter, has_contact=bool(calls["contact"]), has_respond=bool(calls["respond"]),
                        has_scatter=bool(calls["scatter"]), scatter_counts=scatter_counts, external=[], key=digest,
-                       source=source)
+                       source=source, staged_size=size, stage=staged_funcs[0] if tables else None,
+                       particle_force_staged=staged_funcs[1] if tables else None)
+
+
+#: The most elements of a particle term's parameter table that the shared-memory symplectic step copies into
+#: its block's shared memory (kernels/batch.py): a spring set's ks, kd and rest per class, gravity's g.
+STAGE_MAX_ELEMENTS = 256
+
+
+def _stageable(value, precision) -> int:
+    """The scalars of world w's table ``value`` (a 1-D array, or a 2-D one read by row w) of the
+    precision's scalar or vec3 with at most :data:`STAGE_MAX_ELEMENTS` elements; 0 for anything else
+    (a per-particle array of a large scene, integers, a value)."""
+    if not isinstance(value, wp.array) or value.ndim not in (1, 2) or value.dtype not in (precision.scalar,
+                                                                                        precision.vec3):
+        return 0
+    length = int(value.shape[-1])
+    return length * (3 if value.dtype is precision.vec3 else 1) if 0 < length <= STAGE_MAX_ELEMENTS else 0
+
+
+def _staged_source(tables: list, staged_calls: list, arrays: str, precision) -> str:
+    """The generated source of a batch's staged tables (``tables``: (field, value, type name, read by row
+    w)): the struct ``ForcesStaged`` of their views, ``stage`` (each table copied to its place from ``base``,
+    their sizes and offsets written in: constants, thread j of ``threads`` taking elements j, j + threads,
+    ...) and ``particle_force_staged`` (``staged_calls``: the particle terms' calls with the tables from T)."""
+    struct, copies, at = "", "", 0
+    for e, (name, value, tname, row) in enumerate(tables):
+        n = int(value.shape[-1])
+        struct += f"    {name}: wp.array(dtype={tname}, ndim=1)\n"
+        copies += (f"    s{e} = F.{name}{'[w]' if row else ''}\n"
+                   f"    d{e} = wp.array(ptr=address_offset(base, {at}), shape=({n},), dtype={tname})\n"
+                   f"    for e{e} in range(j, {n}, threads):\n"
+                   f"        d{e}[e{e}] = s{e}[e{e}]\n"
+                   f"    T.{name} = d{e}\n")
+        at += n * wp.types.type_size_in_bytes(value.dtype)
+    forces = "".join(f"    f = f + {fn}({a})\n" for fn, a in staged_calls)
+    return (f"\n\n@wp.struct\nclass ForcesStaged:\n{struct}\n\n"
+            f"@wp.func\ndef stage(F: Forces, w: int, base: wp.uint64, j: int, threads: int):\n"
+            f"    T = ForcesStaged()\n{copies}    return T\n\n\n"
+            f"@wp.func\ndef particle_force_staged(F: Forces, T: ForcesStaged, w: int, i: int, {arrays}, xi: vec3,"
+            f" vi: vec3, m: scalar, t: scalar, f0: vec3):\n    f = f0\n{forces}    return f\n")
 
 
 # --- one shard: the worlds on one device ----------------------------------------------------------

@@ -109,6 +109,12 @@ class Composition:
         source: The generated Python source (for reading and debugging).
         max_registers: The smallest ``Term.max_registers`` cap of its terms (0: none): the fused kernels'
             ``cuda_max_registers`` (a thread's registers bound the threads a GPU runs at once).
+        staged_size, stage, particle_force_staged: A batch's small tables of its particle terms
+            (particledyn.batch.compose_batch; the shared-memory symplectic step's): their scalar count (0:
+            none, the two functions None), ``stage(F, w, base, j, threads) -> T`` (thread j of ``threads``
+            copies its share of world w's tables to the address ``base``, T their views there) and
+            ``particle_force_staged(F, T, w, i, x, v, xi, vi, m, t, f0)`` (particle_force reading them
+            from T).
     """
 
     struct: type
@@ -125,6 +131,9 @@ class Composition:
     key: str
     source: str
     max_registers: int = 0  # the terms' smallest cap (0: none), put on the fused kernels (kernels/fused.py)
+    staged_size: int = 0
+    stage: object = None
+    particle_force_staged: object = None
 
 
 _generated: dict = {}

@@ -24,6 +24,10 @@ from .signatures import named
 wp.set_module_options({"enable_backward": False})
 
 NO_BLOWUP = fused.NO_BLOWUP
+# A thread's world and particle indices are >= 0: masking with this is the identity on them, and it tells
+# the compiler so (Warp's array access otherwise adds the wrap of a negative index to every access through
+# them; kernels/forces/spring_walks.py masks its spring ends likewise).
+INDEX_MASK = wp.constant(0x7FFFFFFF)
 KERNEL_OPTIONS = fused.KERNEL_OPTIONS
 
 #: The batched symplectic step's register cap on CUDA (0: none). Its world-row views of the state and
@@ -352,6 +356,9 @@ def make_symplectic_euler_step(ev: BatchEvaluation, max_registers: int = 0, shar
         acc_all, flag, x_out, v_out, clock_out,
     ):
         w, j = wp.tid()  # (the shared form: block w, thread j of the block)
+        if wp.static(shared):  # (>= 0, masked as such: no negative index wraps where the particles are indexed)
+            w = w & INDEX_MASK
+            j = j & INDEX_MASK
         if wp.static(staged):
             # (copied before the state's tile loads, whose barriers publish them to the block)
             tables = wp.tile_empty(shape=(1, K), dtype=scalar, storage="shared")

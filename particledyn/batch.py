@@ -181,9 +181,10 @@ def compose_batch(system, rows) -> Composition:
         if term.kind == "particle":
             staged = list(args)
             for e, (name, value) in enumerate(f_values):
-                if _stageable(value, p):
+                row = args[e].endswith("[w]")  # (a varied parameter: world w's row of a 2-D array)
+                if _stageable(value, p, row):
                     staged[e] = f"T.{name}"
-                    tables.append((name, value, annotation(value.dtype, types), value.ndim == 2))
+                    tables.append((name, value, annotation(value.dtype, types), row))
             staged_calls.append((fname, ", ".join(staged + [state])))
 
     def body(kind: str) -> str:
@@ -219,7 +220,7 @@ def compose_batch(system, rows) -> Composition:
     value = struct()
     for name, v in values:
         setattr(value, name, v)
-    size = sum(_stageable(v, p) for _, v, _, _ in tables)
+    size = sum(_stageable(v, p, row) for _, v, _, row in tables)
     return Composition(struct=struct, value=value, particle_force=particle_force, contact=contact, respond=respond,
                        scatter=scatter, has_contact=bool(calls["contact"]), has_respond=bool(calls["respond"]),
                        has_scatter=bool(calls["scatter"]), scatter_counts=scatter_counts, external=[], key=digest,
@@ -232,12 +233,12 @@ def compose_batch(system, rows) -> Composition:
 STAGE_MAX_ELEMENTS = 256
 
 
-def _stageable(value, precision) -> int:
-    """The scalars of world w's table ``value`` (a 1-D array, or a 2-D one read by row w) of the
-    precision's scalar or vec3 with at most :data:`STAGE_MAX_ELEMENTS` elements; 0 for anything else
-    (a per-particle array of a large scene, integers, a value)."""
-    if not isinstance(value, wp.array) or value.ndim not in (1, 2) or value.dtype not in (precision.scalar,
-                                                                                        precision.vec3):
+def _stageable(value, precision, row: bool) -> int:
+    """The scalars of world w's table ``value`` (a 1-D array, or with ``row`` a 2-D one read by row w) of
+    the precision's scalar or vec3 with at most :data:`STAGE_MAX_ELEMENTS` elements; 0 for anything else (a
+    per-particle array of a large scene, integers, a value)."""
+    if not isinstance(value, wp.array) or value.ndim != (2 if row else 1) or value.dtype not in (precision.scalar,
+                                                                                               precision.vec3):
         return 0
     length = int(value.shape[-1])
     return length * (3 if value.dtype is precision.vec3 else 1) if 0 < length <= STAGE_MAX_ELEMENTS else 0

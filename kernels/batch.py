@@ -289,7 +289,11 @@ def make_symplectic_euler_step(ev: BatchEvaluation, max_registers: int = 0, shar
     thread k of a block advances particles k, k + block_dim, ... (one particle where the block holds the
     world: no loop) with the same ``advance``, the rows being the tiles seen as 1-D arrays: every
     neighbour read of the spring walk is a shared-memory read, the arithmetic and its order unchanged
-    (the same bits)."""
+    (the same bits). Where the composition stages tables (``ev.comp.staged_size`` > 0: a spring set's
+    ks, kd and rest per class, gravity's g, ...; particledyn.batch.compose_batch), the block first copies
+    world w's into a shared tile too (``ev.comp.stage``) and the particle terms read them there
+    (``ev.applied_staged``): a spring's three parameter loads from global memory, with their 64-bit
+    index arithmetic, become three shared-memory loads at constant offsets."""
     S, vec3, scalar = ev.comp.struct, ev.vec3, ev.scalar
 
 

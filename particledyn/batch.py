@@ -166,6 +166,7 @@ def compose_batch(system, rows) -> Composition:
     funcs, fields, values, scatter_counts = {}, [], [], []
     calls = {kind: [] for kind in _STATE_ARGS}
     staged_calls, tables = [], []  # particle_force_staged's calls; the tables (field, value, type name, row)
+    staged_scalars = 0
     for k, (part, term) in enumerate(parts):
         if term.kind not in _STATE_ARGS:
             raise SceneError(f"pd.Batch: term {term.func} of kind {term.kind!r} has no batched form")
@@ -182,7 +183,9 @@ def compose_batch(system, rows) -> Composition:
             staged = list(args)
             for e, (name, value) in enumerate(f_values):
                 row = args[e].endswith("[w]")  # (a varied parameter: world w's row of a 2-D array)
-                if _stageable(value, p, row):
+                size = _stageable(value, p, row)
+                if size and staged_scalars + size <= STAGE_MAX_SCALARS:
+                    staged_scalars += size
                     staged[e] = f"T.{name}"
                     tables.append((name, value, annotation(value.dtype, types), row))
             staged_calls.append((fname, ", ".join(staged + [state])))
@@ -220,17 +223,18 @@ def compose_batch(system, rows) -> Composition:
     value = struct()
     for name, v in values:
         setattr(value, name, v)
-    size = sum(_stageable(v, p, row) for _, v, _, row in tables)
     return Composition(struct=struct, value=value, particle_force=particle_force, contact=contact, respond=respond,
                        scatter=scatter, has_contact=bool(calls["contact"]), has_respond=bool(calls["respond"]),
                        has_scatter=bool(calls["scatter"]), scatter_counts=scatter_counts, external=[], key=digest,
-                       source=source, staged_size=size, stage=staged_funcs[0] if tables else None,
+                       source=source, staged_size=staged_scalars, stage=staged_funcs[0] if tables else None,
                        particle_force_staged=staged_funcs[1] if tables else None)
 
 
 #: The most elements of a particle term's parameter table that the shared-memory symplectic step copies into
 #: its block's shared memory (kernels/batch.py): a spring set's ks, kd and rest per class, gravity's g.
 STAGE_MAX_ELEMENTS = 256
+#: The most scalars of all the staged tables of a batch (the first tables in the force order that fit).
+STAGE_MAX_SCALARS = 1024
 
 
 def _stageable(value, precision, row: bool) -> int:

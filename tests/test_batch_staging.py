@@ -103,3 +103,21 @@ def test_the_sm90_staged_walk_reads_its_tables_from_shared_memory(monkeypatch, t
     assert count[True][1] - count[False][1] >= 3 * 4, count  # (g's a vector load)
     ops = _float_ops(ptx[False], "f32")
     assert len(ops) > 100 and _float_ops(ptx[True], "f32") == ops
+
+
+def test_the_tables_past_the_budget_are_read_in_place_with_the_same_bits(monkeypatch):
+    monkeypatch.setitem(pd.Springs.layouts, "cpu", pd.Springs.layouts["cuda"])
+    monkeypatch.setattr(batch_module, "STAGE_MAX_SCALARS", 3 + 3 + 1)  # ks's row and kd's, then drag's k
+    batch = pd.Batch(scene(), 2, VARY, device=DEVICE, shared_state=True)
+    comp = batch.shards[0].comp
+    call = comp.source[comp.source.index("def particle_force_staged"):]
+    assert "T.t0_ks, T.t0_kd, F.t0_rest" in call and "term1(F.t1_g[w]," in call and "term2(T.t2_k," in call
+    assert comp.staged_size == 3 + 3 + 1
+    batch.run("symplectic-euler", 1e-4, 3)
+    for i in range(2):
+        b, _ = batch.world_builder(i)
+        s = b.build(device=DEVICE)
+        s.check_stability = False
+        s.run(pd.SymplecticEuler(), 1e-4, 3)
+        np.testing.assert_array_equal(batch.positions(i), s.positions())
+        np.testing.assert_array_equal(batch.velocities(i), s.velocities())

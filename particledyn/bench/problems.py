@@ -64,6 +64,9 @@ class Problem:
     reference_candidates: tuple = ()
     #: The summary's error levels where not the study's default.
     levels: tuple | None = None
+    #: The error level whose horizon the study at scale reports: the last save up to which the
+    #: floors (the reference's error, the precision twin's) let it be claimed.
+    horizon_level: float = 1e-3
 
     def dt0_for(self, solver: str) -> float:
         """The largest fixed step of ``solver``'s sweep [s]."""
@@ -180,7 +183,10 @@ HANGING_CLOTH_SOLVERS = ("implicit-euler:multigrid", "bdf2:multigrid", "symplect
 #: The explicit solvers among them (their sweeps start at 0.8 of their estimated stable step).
 _EXPLICIT = ("symplectic-euler", "verlet", "rk4", "midpoint", "euler", "rk45", "dop853")
 #: The reference's candidates, most accurate first: (solver, fraction of its estimated stable step).
-REFERENCE_CANDIDATES = (("rk4", 0.125), ("rk4", 0.25), ("rk4", 0.5), ("symplectic-euler", 0.4),
+#: RK4 at 0.8 of its limit costs about what symplectic Euler at 0.4 does (4 evaluations a step on
+#: a 1.65x larger limit) at fourth order; Verlet at 0.8 (second order, one evaluation) and
+#: symplectic Euler at 0.8 are the cheapest (a 1024 x 1024 cloth's second on a GPU).
+REFERENCE_CANDIDATES = (("rk4", 0.125), ("rk4", 0.25), ("rk4", 0.5), ("rk4", 0.8), ("verlet", 0.8),
                         ("symplectic-euler", 0.8))
 
 

@@ -127,7 +127,8 @@ def _scale_problem(problem, builder, device, args, opts, precisions, log) -> tup
                                   sopts, log)
     if ref is None:  # (no reference fits the budget: the problem's rows say so)
         ref = dict(kind="none (skipped: " + rows[0]["status"][len("skipped ("):-1] + ")", floor=0.0, checks={},
-                   steps=0, check_curve=[], checked_span_s=0.0, run_s=0.0, check_s=0.0, skipped=[])
+                   steps=0, check_curve=[], checked_span_s=0.0, run_s=0.0, check_s=0.0, skipped=[], twin_curves={},
+                   claims={}, claim_floor=None)
     info = dict(title=problem.title, duration=problem.duration, saves=problem.saves, scale=problem.scale,
                 params=problem.params, reference=ref["kind"], reference_floor=ref["floor"],
                 reference_checks=ref["checks"], numpy_rhs_s=None, budget_s=problem.budget

@@ -77,9 +77,13 @@ def _summary(study) -> list[dict]:
     for name, info in study["problems"].items():
         rows = [r for r in study["runs"] if r["problem"] == name]
         if info.get("levels"):  # the study at scale: the final error and the error over time
+            claim = info["reference_detail"].get("claim_floor")  # (10x the floors: the reference's and the twin's)
             for metric in ("error", "rms_error", "mid_error"):
-                floor = (info["reference_detail"].get("mid_floor", info["reference_floor"]) if metric == "mid_error"
-                         else info["reference_floor"])
+                if claim:
+                    floor = claim[metric] / 10.0
+                else:
+                    floor = (info["reference_detail"].get("mid_floor", info["reference_floor"])
+                             if metric == "mid_error" else info["reference_floor"])
                 for e in first_to_reach(_curves(rows, study["meta"]["clock"], metric), info["levels"], floor):
                     out.append(dict(e, problem=name, metric=metric))
             continue

@@ -128,17 +128,33 @@ def scale_markdown(study, name) -> list[str]:
              + ("over the whole span" if whole else f"over the first {span:g} s only (the whole span did not fit "
                 "the budget: the estimate covers those saves, not the end)")
              + f" ({ref['check_s']:.1f} s), the difference times 2^p / (2^p - 1): **{info['reference_floor']:.2g}** "
-             f"(at the saves checked: {curve}). Errors below 10x that are not claimed (marked at the floor).", ""]
+             f"(at the saves checked: {curve}).", ""]
     if not ref["steps"]:
         lines[-2] = f"**Reference:** {info['reference']}: nothing was run."
         return lines
+    for p, twin in ref.get("twin_curves", {}).items():
+        lines += [f"**The {p} twin** (the reference's method and step in {p}: only the arithmetic differs, "
+                  f"{ref['twin_s'][p]:.1f} s) ends **{twin[-1]:.2g}** from the reference (at the saves: "
+                  + ", ".join(f"{v:.2g}" for v in twin) + f"): {p} rounding, amplified by the cloth's unstable "
+                  "motion, alone puts a run that far off; it bounds what a run in that precision can be told "
+                  "apart from, not the method.", ""]
+    if ref.get("claims"):
+        level = ref.get("horizon_level", 1e-3)
+        lines += ["**Claims:** nothing below 10x the larger of the reference's error and the twin's distance, at "
+                  "each save (runs below are marked at the floor); at the end that is "
+                  + ", ".join(f"{c['error']:.2g} ({p})" for p, c in ref["claims"].items())
+                  + f". The horizon, the last save up to which {level:g} can be claimed at every save: "
+                  f"**t = {ref['mid_time_s']:g} s**" + ("" if ref["claims"] and all(
+                      c["curve"][ref["mid_index"]] <= level for c in ref["claims"].values())
+                      else f" (the first save: {level:g} is not claimable at any save)") + ".", ""]
     if ref.get("skipped"):
         lines += ["More accurate references not run: " + "; ".join(ref["skipped"]) + ".", ""]
     lines += [f"![work-precision: {name}](accuracy_{name}.png)", "",
               "Which solver reaches each error level first (time interpolated in log-log along its curve; "
               "'<=' where its cheapest run is already below the level):", "",
               f"| error level | first at the end | time | first over time (RMS over the saves) | time | "
-              f"first at t = {ref.get('mid_time_s', 0):g} s | time | the fastest five at the end |",
+              f"first at t = {ref.get('mid_time_s', 0):g} s{' (the horizon)' if ref.get('claims') else ''} | time | "
+              "the fastest five at the end |",
               "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     by = {(e["metric"], e["level"]): e for e in study["summary"] if e["problem"] == name}
     for level in info["levels"]:
@@ -153,21 +169,29 @@ def scale_markdown(study, name) -> list[str]:
         others = ", ".join(f"{k} {v:.3g} s" for k, v in list((end or {}).get("all", {}).items())[:5])
         lines.append(f"| {level:.0e} | {cell(end)} | {cell(over)} | {cell(mid)} | {others or '-'} |")
     floor = info["reference_floor"]
-    lines += ["", f"Levels below 10x the reference's error ({floor:.1g}; at t = {ref.get('mid_time_s', 0):g} s: "
-              f"{ref.get('mid_floor', floor):.1g}) are not listed (a '-' where only one of the columns claims it).", "",
+    claim = ref.get("claim_floor")
+    if claim:
+        listed = (f"Levels below the claims' floors (at the end {claim['error']:.1g}, over time "
+                  f"{claim['rms_error']:.1g}, at t = {ref['mid_time_s']:g} s {claim['mid_error']:.1g}) are not listed")
+    else:
+        listed = (f"Levels below 10x the reference's error ({floor:.1g}; at t = {ref.get('mid_time_s', 0):g} s: "
+                  f"{ref.get('mid_floor', floor):.1g}) are not listed")
+    lines += ["", listed + " (a '-' where only one of the columns claims it).", "",
               "Every run (" + ("wall" if clock == "wall_s" else "CPU") + " time with the set-up, compile apart; "
               "CG iterations a step for the implicit ones):", "",
               "| solver | dt [s] | steps | time [s] | set-up [s] | compile [s] | final error | RMS error over time | "
-              "error at half the span | CG it/step | status |",
+              f"error at t = {ref.get('mid_time_s', 0):g} s | CG it/step | status |",
               "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     rows = [r for r in study["runs"] if r["problem"] == name]
     order = {k: i for i, k in enumerate(dict.fromkeys(_label(r) for r in rows))}
     for r in sorted(rows, key=lambda r: (order[_label(r)], -(r["dt"] or 0.0))):
         its = (r["cg_iterations"] / r["steps"]) if r.get("cg_iterations") and r.get("steps") else None
-        mark = " (at floor)" if r.get("at_floor") else ""
+        mark, rms_mark, mid_mark = (" (at floor)" if r.get(k) else "" for k in ("at_floor", "rms_at_floor",
+                                                                                   "mid_at_floor"))
         lines.append(f"| {_label(r)} | {_g(r['dt'])} | {_g(r['steps'], 'd') if r['steps'] else '-'} | "
                      f"{_g(r[clock])} | {_g(r.get('setup_s'), '.2g')} | {_g(r.get('compile_s'), '.2g')} | "
-                     f"{_g(r['error'], '.2e')}{mark} | {_g(r['rms_error'], '.2e')} | {_g(r.get('mid_error'), '.2e')} | "
+                     f"{_g(r['error'], '.2e')}{mark} | {_g(r['rms_error'], '.2e')}{rms_mark} | "
+                     f"{_g(r.get('mid_error'), '.2e')}{mid_mark} | "
                      f"{_g(its, '.1f')} | "
                      f"{r['status'] or '-'} |")
     lines.append("")
@@ -293,7 +317,10 @@ def plot_scale(study, name, path) -> None:
             stem = label.replace(" f64", "").replace(" f32", "")
             colour, marker = _STYLE.get(stem, ("0.2", "."))
             ax.loglog(*zip(*sel), "-", color=colour, marker=marker, label=label, markersize=6)
-        if info["reference_floor"]:
+        claim = info["reference_detail"].get("claim_floor")
+        if claim:
+            ax.axhline(claim[key], color="grey", lw=0.8, ls=":", label="the claims' floor (reference, twin)")
+        elif info["reference_floor"]:
             ax.axhline(10 * info["reference_floor"], color="grey", lw=0.8, ls=":", label="10x the reference's error")
         ax.set_xlabel("CPU time [s]" if clock == "cpu_s" else "wall time [s] (set-up included, compile excluded)")
         ax.set_title(f"error {title}")
@@ -310,6 +337,11 @@ def plot_scale(study, name, path) -> None:
                         label=f"{label} dt {finest['dt']:.2g} s")
     check = info["reference_detail"]["check_curve"]
     ax.semilogy(times[:len(check)], check, "k--", lw=1.5, label="the reference's own error (step halving)")
+    for p, twin in info["reference_detail"].get("twin_curves", {}).items():
+        ax.semilogy(times, twin, "k:", lw=1.5, label=f"the {p} twin (rounding through the motion)")
+    horizon = info["reference_detail"].get("mid_time_s")
+    if info["reference_detail"].get("claims") and horizon:
+        ax.axvline(horizon, color="grey", lw=0.8, ls="-.", label=f"the horizon t = {horizon:g} s")
     ax.set_xlabel("simulated time [s]")
     ax.set_title("error over time: each solver's finest run")
     ax.grid(True, which="both", alpha=0.3)

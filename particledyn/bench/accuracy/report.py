@@ -142,7 +142,8 @@ def scale_markdown(study, name) -> list[str]:
         level = ref.get("horizon_level", 1e-3)
         lines += ["**Claims:** nothing below 10x the larger of the reference's error and the twin's distance, at "
                   "each save (runs below are marked at the floor); at the end that is "
-                  + ", ".join(f"{c['error']:.2g} ({p})" for p, c in ref["claims"].items())
+                  + ", ".join((f"{c['error']:.2g}" if math.isfinite(c["error"]) else "nothing (the reference's "
+                               "error there is not checked)") + f" ({p})" for p, c in ref["claims"].items())
                   + f". The horizon, the last save up to which {level:g} can be claimed at every save: "
                   f"**t = {ref['mid_time_s']:g} s**" + ("" if ref["claims"] and all(
                       c["curve"][ref["mid_index"]] <= level for c in ref["claims"].values())
@@ -171,8 +172,9 @@ def scale_markdown(study, name) -> list[str]:
     floor = info["reference_floor"]
     claim = ref.get("claim_floor")
     if claim:
-        listed = (f"Levels below the claims' floors (at the end {claim['error']:.1g}, over time "
-                  f"{claim['rms_error']:.1g}, at t = {ref['mid_time_s']:g} s {claim['mid_error']:.1g}) are not listed")
+        listed = (f"Levels below the claims' floors (at the end {_g(claim['error'], '.1g')}, over time "
+                  f"{_g(claim['rms_error'], '.1g')}, at t = {ref['mid_time_s']:g} s {_g(claim['mid_error'], '.1g')}; "
+                  "'-': not checked) are not listed")
     else:
         listed = (f"Levels below 10x the reference's error ({floor:.1g}; at t = {ref.get('mid_time_s', 0):g} s: "
                   f"{ref.get('mid_floor', floor):.1g}) are not listed")
@@ -318,9 +320,9 @@ def plot_scale(study, name, path) -> None:
             colour, marker = _STYLE.get(stem, ("0.2", "."))
             ax.loglog(*zip(*sel), "-", color=colour, marker=marker, label=label, markersize=6)
         claim = info["reference_detail"].get("claim_floor")
-        if claim:
+        if claim and math.isfinite(claim[key]):
             ax.axhline(claim[key], color="grey", lw=0.8, ls=":", label="the claims' floor (reference, twin)")
-        elif info["reference_floor"]:
+        elif not claim and info["reference_floor"]:
             ax.axhline(10 * info["reference_floor"], color="grey", lw=0.8, ls=":", label="10x the reference's error")
         ax.set_xlabel("CPU time [s]" if clock == "cpu_s" else "wall time [s] (set-up included, compile excluded)")
         ax.set_title(f"error {title}")

@@ -110,11 +110,11 @@ def reference_error(coarse: np.ndarray, fine: np.ndarray, scale: float, order: i
 
 def claim_floors(check_curve, twin_curve, saves: int) -> np.ndarray:
     """The error below which nothing is claimed, at each save (shape [saves]): 10x the larger of the
-    reference's own error (``check_curve``, over the saves checked; the saves beyond it take its
-    largest value) and the precision twin's distance from the reference (``twin_curve``, None in
-    float64: what the sweep precision's rounding alone becomes by each save)."""
+    reference's own error (``check_curve``, over the saves checked; infinite beyond them: the
+    reference's error there is not known) and the precision twin's distance from the reference
+    (``twin_curve``, None in float64: what the sweep precision's rounding alone becomes by each save)."""
     check = np.asarray(check_curve, float)
-    floor = np.full(saves, check.max() if check.size else 0.0)
+    floor = np.full(saves, math.inf)
     floor[:check.size] = check
     if twin_curve is not None:
         floor = np.maximum(floor, np.asarray(twin_curve, float))

@@ -63,8 +63,7 @@ def _simulate(problem, builder, device, precision, make, dt, per_save, max_secon
     solver = make()
     n = system.particle_count
     out = np.full((problem.saves, n, 3), np.nan)
-    chunks = math.ceil(per_save / 256)
-    chunk = per_save // chunks
+    chunk = 256  # (a multiple of the fast path's 64-step CUDA graphs: only a save's last < 64 steps run eagerly)
     status = "ok"
     first_s = None
     wp.synchronize_device(system.device)

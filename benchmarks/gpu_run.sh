@@ -40,9 +40,12 @@
 # fix_left at tri_ke = 1e4, against ours nailed along the same edge at that stiffness; each with
 # its RMS error against its own fine reference: ours Verlet at its stable step), stiffpeer1024 (the
 # same at 1024; VBD's reference skipped there by --ref-max-s).
-# accuracyscale (not in the default set): the work-precision study of the hanging cloth at 256 x 256 and
-# 1024 x 1024 for 1 s, every solver against a float64 reference whose own error is measured, under
-# wall-time budgets of 90 s and 150 s (logs accuracy256, accuracy1024; files in OUT/accuracy-N).
+# accuracyscale (not in the default set): the work-precision study of the hanging cloth at 256 x 256 over
+# 1 s and 1024 x 1024 over 0.5 s, every solver against a float64 reference whose own error is measured,
+# beside its float32 twin (the same method and step in float32), under the default wall-time budgets
+# of 100 s and 130 s (logs accuracy256, accuracy1024; files in OUT/accuracy-N). sensitivity (not in the
+# default set): the hanging cloth at 256 x 256 over 1 s, RK4 float64 at dt, dt/2, dt/4, perturbed by
+# 1e-12 m and in float32 (benchmarks/hanging_cloth_sensitivity.py; log sensitivity256).
 set -uo pipefail
 repo=$(cd "$(dirname "$0")/.." && pwd)
 OUT=${OUT:-$PWD/gpu-results}
@@ -123,9 +126,13 @@ run_part() {
     stiffscale) part stiffscale 420 python3 benchmarks/stiff_scale.py --device cuda:0 --sizes 64 128 256 512 1024 2048 \
              --omega-dt 200 --steps 5 --max-iter 1500 ;;
     run2048) part run2048 300 python3 -m particledyn run hanging-cloth --size 2048 --device cuda:0 --duration 1 ;;
-    accuracyscale) for n in 256 1024; do part "accuracy$n" $(( n == 256 ? 130 : 215 )) python3 -m particledyn bench \
-             accuracy --device cuda:0 --duration 1 --problems "hanging-cloth-$n" --out "$OUT/accuracy-$n" --force; done ;;
-    *) echo "== $1: no such part (peer, tests, alltests, bench, implicit, run64, batch, batchcuda, batchtune, batchpeer, stiff, stiffjacobi, stiffprofile, stiffmixed, stiffframe, stiffframejacobi, stiffscale, run1024, run2048, contact, contactab, selfcontact, meshcontact, selfcontact1024, stiffpeer, stiffpeer1024, accuracyscale)" ;;
+    accuracyscale) for n in 256 1024; do
+             if (( n == 256 )); then span=1; limit=140; else span=0.5; limit=200; fi
+             part "accuracy$n" $limit python3 -m particledyn bench accuracy --device cuda:0 --duration $span \
+             --problems "hanging-cloth-$n" --out "$OUT/accuracy-$n" --force; done ;;
+    sensitivity) part sensitivity256 120 python3 benchmarks/hanging_cloth_sensitivity.py --device cuda:0 --size 256 \
+             --duration 1 ;;
+    *) echo "== $1: no such part (peer, tests, alltests, bench, implicit, run64, batch, batchcuda, batchtune, batchpeer, stiff, stiffjacobi, stiffprofile, stiffmixed, stiffframe, stiffframejacobi, stiffscale, run1024, run2048, contact, contactab, selfcontact, meshcontact, selfcontact1024, stiffpeer, stiffpeer1024, accuracyscale, sensitivity)" ;;
   esac
 }
 parts=("$@")

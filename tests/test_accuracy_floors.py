@@ -117,3 +117,25 @@ def test_the_hanging_cloths_fall_is_unstable_while_rk4_converges_on_it():
     assert ((ratios > 12) & (ratios < 22)).all(), ratios
     growth = sweeps._errors(x1, xp, 1.0) / 1e-12
     assert growth[-1] > 1e5 and growth[0] < 10, growth
+
+
+def test_a_run_within_the_floors_still_reaches_the_levels_above_them():
+    from particledyn.bench.accuracy.curves import _summary
+    from particledyn.bench.accuracy.sweeps import _row
+
+    class P:
+        name = "hanging-cloth-9"
+    claim = dict(error=0.05, rms_error=0.02, mid_error=5e-4)  # 10x the floors
+    study = dict(meta=dict(clock="wall_s"), problems={"hanging-cloth-9": dict(
+        levels=(1e-1, 1e-2, 1e-3), reference_floor=1e-9, reference_detail=dict(claim_floor=claim))}, runs=[])
+    for solver, wall, err, at in (("verlet", 2.0, 4e-3, True), ("bdf2:multigrid", 1.0, 0.2, False)):
+        study["runs"].append(_row(P, "float32", "particledyn", solver, "fixed dt", status="ok", wall_s=wall,
+                                  evals=10, error=err, rms_error=err, mid_error=err / 10, at_floor=at,
+                                  rms_at_floor=at, mid_at_floor=False))
+    got = {(e["metric"], e["level"]): e for e in _summary(study)}
+    # at the end only 1e-1 is above the floor (0.05): Verlet, within the floor, reaches it (bounded by its run)
+    assert {lv for (m, lv) in got if m == "error"} == {1e-1}
+    assert got[("error", 1e-1)]["first"] == "verlet f32" and got[("error", 1e-1)]["bounded"]
+    # at the horizon (floor 5e-4) every level is listed; BDF2's 0.02 reaches 1e-1 first (1 s), only Verlet 1e-3
+    assert got[("mid_error", 1e-1)]["first"] == "bdf2:multigrid f32"
+    assert got[("mid_error", 1e-3)]["first"] == "verlet f32"

@@ -42,13 +42,15 @@ def fit_order(x, err, floor: float, count: int = 3):
     return float(np.polyfit(a, e, 1)[0]), len(sel)
 
 
-def _curves(rows, clock="wall_s", metric="error"):
-    """label -> [(time, error, evals)] of the successful runs not at the reference's floor;
-    ``metric``: "error" (final), "rms_error" (over time) or "mid_error" (at half the span)."""
+def _curves(rows, clock="wall_s", metric="error", keep_floor=False):
+    """label -> [(time, error, evals)] of the successful runs not at the reference's floor (all of
+    them with ``keep_floor``: the study at scale, whose levels below the floors are not listed, so a
+    run within them still reaches every listed level at or above its error); ``metric``: "error"
+    (final), "rms_error" (over time) or "mid_error" (at half the span, or the horizon)."""
     floor = {"error": "at_floor", "rms_error": "rms_at_floor", "mid_error": "mid_at_floor"}[metric]
     curves = {}
     for r in rows:
-        if r["status"] == "ok" and not r.get(floor, False):
+        if r["status"] == "ok" and (keep_floor or not r.get(floor, False)):
             curves.setdefault(_label(r), []).append((r[clock], r[metric], r["evals"]))
     return curves
 
@@ -84,7 +86,8 @@ def _summary(study) -> list[dict]:
                 else:
                     floor = (info["reference_detail"].get("mid_floor", info["reference_floor"])
                              if metric == "mid_error" else info["reference_floor"])
-                for e in first_to_reach(_curves(rows, study["meta"]["clock"], metric), info["levels"], floor):
+                for e in first_to_reach(_curves(rows, study["meta"]["clock"], metric, keep_floor=bool(claim)),
+                                        info["levels"], floor):
                     out.append(dict(e, problem=name, metric=metric))
             continue
         curves = _curves(rows, study["meta"]["clock"])

@@ -173,8 +173,9 @@ def scale_markdown(study, name) -> list[str]:
     claim = ref.get("claim_floor")
     if claim:
         listed = (f"Levels below the claims' floors (at the end {_g(claim['error'], '.1g')}, over time "
-                  f"{_g(claim['rms_error'], '.1g')}, at t = {ref['mid_time_s']:g} s {_g(claim['mid_error'], '.1g')}; "
-                  "'-': not checked) are not listed")
+                  f"{_g(claim['rms_error'], '.1g')}, at t = {ref['mid_time_s']:g} s {_g(claim['mid_error'], '.1g')}"
+                  + ("; '-': the reference's error not checked there" if not all(
+                      v is not None and math.isfinite(v) for v in claim.values()) else "") + ") are not listed")
     else:
         listed = (f"Levels below 10x the reference's error ({floor:.1g}; at t = {ref.get('mid_time_s', 0):g} s: "
                   f"{ref.get('mid_floor', floor):.1g}) are not listed")

@@ -53,7 +53,7 @@ __all__ = ["run_scale_problem", "choose_reference", "reference_error", "claim_fl
 
 def _per_step(builder, device, precision, make, dt, steps) -> tuple[float, float]:
     """(compile-and-warm-up seconds, seconds a step): a throwaway system compiles and takes 2 steps
-    and ``steps`` more (capturing its graphs), then ``steps`` more are timed."""
+    and ``steps`` more (capturing its graphs), then ``steps`` more are timed, twice (the faster)."""
     import warp as wp
 
     t0 = time.perf_counter()
@@ -66,10 +66,13 @@ def _per_step(builder, device, precision, make, dt, steps) -> tuple[float, float
     system.run(solver, dt, steps)  # (captures the step graphs, two on a GPU: not a step's cost)
     wp.synchronize_device(system.device)
     compile_s = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    system.run(solver, dt, steps)
-    wp.synchronize_device(system.device)
-    return compile_s, (time.perf_counter() - t0) / steps
+    times = []
+    for _ in range(2):  # (the faster of two: a shared machine's passing load is not the step's cost)
+        t0 = time.perf_counter()
+        system.run(solver, dt, steps)
+        wp.synchronize_device(system.device)
+        times.append((time.perf_counter() - t0) / steps)
+    return compile_s, min(times)
 
 
 def choose_reference(candidates, costs, duration: float, saves: int, budget: float, extra: float = 0.0):

@@ -33,8 +33,8 @@ QUANTA = float(2**40)
 #: elements over ``threads`` threads), displacements' box (``lo``, ``hi``), bound ``limit2`` and outputs;
 #: the reference kernels' forces ``f_out`` and energies ``e_out``.
 CONTACT = {**PARTICLE_STATE, "f_out": REFERENCE["f_out"], **ENERGY_OUT,
-           **dict.fromkeys(("x_ref", "lo", "hi", "x_sorted", "lo_out", "hi_out", "r2_out", "shift_out"),
-                           wp.array(dtype=Any)),
+           **dict.fromkeys(("x_ref", "lo", "hi", "x_sorted", "lo_out", "hi_out", "r2_out", "shift_out", "centers",
+                            "centers_out", "r0", "rc", "r0_out", "rc_out"), wp.array(dtype=Any)),
            **dict.fromkeys(("excl_offsets", "excl", "cell_start", "sorted_ids", "flag_out"), wp.array(dtype=wp.int32)),
            **dict.fromkeys(("thickness", "stiffness", "damping", "radius", "inv_width", "limit2"), Any),
            **dict.fromkeys(("to_fixed", "from_fixed"), wp.float64), "grid": wp.uint64,
@@ -254,22 +254,29 @@ def self_contact_list_term(
     return from_quanta(q, from_fixed, xi, m)
 
 
-# key_i = cell_key(floor(x_i / w)), id_i = i (the pairs that a radix sort by cell groups)
+# y_i = x_i + s (v_i - c) (the build's positions: x led by s, the lead time, along the velocity's departure from
+# c, the velocities' box's center), key_i = cell_key(floor(y_i / w)), id_i = i (the pairs that a radix sort by
+# cell groups)
 @wp.kernel
 @named(CONTACT)
 def bin_points(
     # Model:
     inv_width, mask,
+    lead: wp.array(dtype=Any),
+    lead_velocity: wp.array(dtype=Any),
     # State in:
-    x,
+    x, v,
     # out:
     keys_out: wp.array(dtype=wp.int32),
     ids_out: wp.array(dtype=wp.int32),
+    x_ref_out: wp.array(dtype=Any),
 ):
     i = wp.tid()
-    home = home_cell(x[i], inv_width)
+    y = x[i] + lead[0] * (v[i] - lead_velocity[0])
+    home = home_cell(y, inv_width)
     keys_out[i] = cell_key(home[0], home[1], home[2], mask)
     ids_out[i] = i
+    x_ref_out[i] = y
 
 
 # start_c = the first k with sorted key_k >= c, c = 0 .. cells (start_cells = n): thread k writes the cells
@@ -312,7 +319,7 @@ def cell_starts_search(
     start_out[c] = lower_bound(keys, 0, n, c)
 
 
-# x_sorted_k = x[ids_k] (the positions in the cells' order)
+# x_sorted_k = x[ids_k] (the build's positions in the cells' order)
 @wp.kernel
 def gather_sorted(
     # Model:
@@ -415,63 +422,186 @@ def self_contact_energy(
     e_out[i] = e
 
 
-# flag = 1 unless |x_i - x_ref_i|^2 <= limit^2 for every particle (a NaN, e.g. a grid built from a
-# blown-up state that the watchdog rolled back, counts as moved; a plain store of 1: no atomics needed);
-# shift = 0 (the lists hold as built: see settle_shift)
-@wp.kernel
-@named(CONTACT)
-def moved_beyond(
-    # Model:
-    limit2,
-    # State in:
-    x, x_ref,
-    # out:
-    flag_out, shift_out,
-):
-    i = wp.tid()
-    d = x[i] - x_ref[i]
-    if not (wp.dot(d, d) <= limit2):
-        flag_out[0] = 1
-    if i == 0:
-        shift_out[0] = type(d)()
-
-
 #: Elements each thread of a displacement-range pass folds (strided: side by side across threads).
 RANGE_FAN = 16
+#: The lead time's share of the margin: a build's positions are the particles' led by at most LEAD * margin / 2
+#: from the velocities' box's center (a little under 1: the lists hold at the build whatever the rounding).
+LEAD = 0.9
 
 
-# lo_t, hi_t = componentwise min, max of D_e = x_e - x_ref_e over e = t + k T, k < RANGE_FAN, e < n
-# (a NaN or an infinity in D: lo = -inf, hi = +inf, so the lists are rebuilt)
+# lo_t, hi_t = componentwise min, max of D_e = x_e - x_ref_e; r0_t = max |D_e|^2; rc_t = max |D_e - c|^2 about
+# c = 2 c_1 - c_2, the displacements' box's center extrapolated from the last two evaluations' (centers), over
+# e = t + k T, k < RANGE_FAN, e < n (a NaN or an infinity in D: lo = -inf, hi = +inf, r0 = rc = +inf, so the
+# lists are rebuilt)
 @wp.kernel
 @named(CONTACT)
-def displacement_range(
+def drift_range(
     # Model:
-    n, threads,
+    n, threads, centers,
     # State in:
     x, x_ref,
     # out:
-    lo_out, hi_out,
+    lo_out, hi_out, r0_out, rc_out,
 ):
     t = wp.tid()
+    c = type(centers[0][0])(2.0) * centers[0] - centers[1]
     d = x[t] - x_ref[t]
-    bound2 = type(d[0])(1.0e30)
-    bad = not (wp.dot(d, d) <= bound2)
+    r0 = wp.dot(d, d)
+    bound2 = type(r0)(1.0e30)
+    bad = not (r0 <= bound2)
     lo = d
     hi = d
+    rc = wp.dot(d - c, d - c)
     for k in range(1, wp.static(RANGE_FAN)):
         e = t + k * threads
         if e < n:
             d = x[e] - x_ref[e]
-            if not (wp.dot(d, d) <= bound2):
+            d2 = wp.dot(d, d)
+            if not (d2 <= bound2):
                 bad = True
             lo = wp.min(lo, d)
             hi = wp.max(hi, d)
+            r0 = wp.max(r0, d2)
+            rc = wp.max(rc, wp.dot(d - c, d - c))
     if bad:
-        big = type(d[0])(wp.inf)
+        big = type(r0)(wp.inf)
         lo = type(d)(-big, -big, -big)
         hi = type(d)(big, big, big)
+        r0 = big
+        rc = big
     lo_out[t] = lo
     hi_out[t] = hi
+    r0_out[t] = r0
+    rc_out[t] = rc
+
+
+# lo_t, hi_t = componentwise min, max of lo_in_e, hi_in_e; r0_t, rc_t = max of r0_in_e, rc_in_e; over
+# e = t + k T, k < RANGE_FAN, e < n
+@wp.kernel
+@named(CONTACT)
+def fold_drift(
+    # Model:
+    n, threads,
+    # State in:
+    lo_in: wp.array(dtype=Any),
+    hi_in: wp.array(dtype=Any),
+    r0_in: wp.array(dtype=Any),
+    rc_in: wp.array(dtype=Any),
+    # out:
+    lo_out, hi_out, r0_out, rc_out,
+):
+    t = wp.tid()
+    lo = lo_in[t]
+    hi = hi_in[t]
+    r0 = r0_in[t]
+    rc = rc_in[t]
+    for k in range(1, wp.static(RANGE_FAN)):
+        e = t + k * threads
+        if e < n:
+            lo = wp.min(lo, lo_in[e])
+            hi = wp.max(hi, hi_in[e])
+            r0 = wp.max(r0, r0_in[e])
+            rc = wp.max(rc, rc_in[e])
+    lo_out[t] = lo
+    hi_out[t] = hi
+    r0_out[t] = r0
+    rc_out[t] = rc
+
+
+# The lists hold (flag = 0) where every displacement D_i since the build lies within margin / 2 of one point s
+# (then |D_i - D_j| <= margin for every pair, and no pair farther than h + margin apart at the build is within
+# h now), s = shift (the build's grid then holds every particle within margin / 2 of x - s: the overflow walk's
+# cells): s = 0 (r0 <= (margin / 2)^2: the Verlet-list skin test), s = c the box's center (|hi - lo|^2 <=
+# margin^2), s = c' = 2 c_1 - c_2 the extrapolated center (rc <= ball2, a little under (margin / 2)^2: c' is
+# rounded); else the flag is set (the
+# ball about c next, then a rebuild). centers = (c, c_1): the box's centers at this evaluation and the last.
+@wp.kernel
+@named(CONTACT)
+def drift_verdict(
+    # Model:
+    limit2,
+    margin2: Any,
+    ball2: Any,
+    # State in:
+    lo, hi, r0, rc,
+    # out:
+    flag_out, shift_out, centers_out,
+):
+    half = type(limit2)(0.5)
+    c = half * (lo[0] + hi[0])
+    predicted = type(limit2)(2.0) * centers_out[0] - centers_out[1]
+    r = hi[0] - lo[0]
+    flag_out[0] = 0
+    if r0[0] <= limit2:
+        shift_out[0] = type(c)()
+    elif wp.dot(r, r) <= margin2:
+        shift_out[0] = c
+    elif rc[0] <= ball2:
+        shift_out[0] = predicted
+    else:
+        flag_out[0] = 1
+    centers_out[1] = centers_out[0]
+    centers_out[0] = c
+
+
+# lo_t, hi_t = componentwise min, max of v_e over e = t + k T, k < RANGE_FAN, e < n (a NaN or an infinity:
+# lo = -inf, hi = +inf, so the lead time is 0)
+@wp.kernel
+@named(CONTACT)
+def velocity_range(
+    # Model:
+    n, threads,
+    # State in:
+    v,
+    # out:
+    lo_out, hi_out,
+):
+    t = wp.tid()
+    lo = v[t]
+    hi = v[t]
+    bound2 = type(lo[0])(1.0e30)
+    bad = not (wp.dot(lo, lo) <= bound2)
+    for k in range(1, wp.static(RANGE_FAN)):
+        e = t + k * threads
+        if e < n:
+            u = v[e]
+            if not (wp.dot(u, u) <= bound2):
+                bad = True
+            lo = wp.min(lo, u)
+            hi = wp.max(hi, u)
+    if bad:
+        big = type(lo[0])(wp.inf)
+        lo = type(lo)(-big, -big, -big)
+        hi = type(lo)(big, big, big)
+    lo_out[t] = lo
+    hi_out[t] = hi
+
+
+# s = LEAD margin / |hi - lo| (0 where the velocities' box [lo, hi] is a point or not finite), c = (lo + hi) / 2:
+# y_i = x_i + s (v_i - c) is within LEAD margin / 2 of x_i, and |(y_i - x_i) - (y_j - x_j)| <= LEAD margin for
+# every pair (so the lists built from y hold at x); for motion at the build's velocities the pairs' spread
+# since it, s |v_i - v_j| at first, shrinks to 0 at time s, and the lists hold to about 2 s, twice as long as
+# lists built from x
+@wp.kernel
+@named(CONTACT)
+def lead_time(
+    # Model:
+    margin: Any,
+    # State in:
+    lo, hi,
+    # out:
+    lead_out: wp.array(dtype=Any),
+    lead_velocity_out: wp.array(dtype=Any),
+):
+    r = hi[0] - lo[0]
+    diag = wp.length(r)
+    s = type(margin)(0.0)
+    c = type(r)()
+    if diag > type(margin)(0.0) and diag <= type(margin)(1.0e30):
+        s = type(margin)(LEAD) * margin / diag
+        c = type(margin)(0.5) * (lo[0] + hi[0])
+    lead_out[0] = s
+    lead_velocity_out[0] = c
 
 
 # lo_t, hi_t = componentwise min, max of lo_in_e, hi_in_e over e = t + k T, k < RANGE_FAN, e < n
@@ -496,26 +626,6 @@ def fold_range(
             hi = wp.max(hi, hi_in[e])
     lo_out[t] = lo
     hi_out[t] = hi
-
-
-# The displacements D_i since the build in a box [lo, hi] with |hi - lo|^2 <= margin^2: every D_i is within
-# margin / 2 of the box's center c, so |D_i - D_j| <= margin for every pair and no pair farther than
-# h + margin apart at the build is within h now (the lists hold): flag = 0, shift = c (the build's grid then
-# holds every particle within margin / 2 of x - c: the overflow walk's cells). Else the flag stays (rebuild).
-@wp.kernel
-@named(CONTACT)
-def settle_shift(
-    # Model:
-    margin2: Any,
-    # State in:
-    lo, hi,
-    # out:
-    flag_out, shift_out,
-):
-    r = hi[0] - lo[0]
-    if wp.dot(r, r) <= margin2:
-        flag_out[0] = 0
-        shift_out[0] = type(margin2)(0.5) * (lo[0] + hi[0])
 
 
 # r2_t = max of |D_e - c|^2, D_e = x_e - x_ref_e, c = (lo + hi) / 2 the center of the displacements' box, over
@@ -588,21 +698,16 @@ def settle_ball(
         shift_out[0] = type(limit2)(0.5) * (lo[0] + hi[0])
 
 
-# x_ref_i = x_i (the positions the lists were built from); flag = 0; shift = 0; builds += 1 (one thread: no
-# atomics)
+# flag = 0; shift = 0; centers = 0 (the lists hold as built: see drift_verdict); builds += 1 (one thread)
 @wp.kernel
 @named(CONTACT)
 def remember_build(
-    # State in:
-    x,
     # out:
-    x_ref_out: wp.array(dtype=Any),
-    flag_out, shift_out,
+    flag_out, shift_out, centers_out,
     builds_out: wp.array(dtype=wp.int32),
 ):
-    i = wp.tid()
-    x_ref_out[i] = x[i]
-    if i == 0:
-        flag_out[0] = 0
-        shift_out[0] = type(x[i])()
-        builds_out[0] = builds_out[0] + 1
+    flag_out[0] = 0
+    shift_out[0] = type(shift_out[0])()
+    centers_out[0] = type(shift_out[0])()
+    centers_out[1] = type(shift_out[0])()
+    builds_out[0] = builds_out[0] + 1

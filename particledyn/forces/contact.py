@@ -164,13 +164,17 @@ class SelfContact(Force):
         self._partners = wp.zeros(n * self.capacity, dtype=wp.int32, device=dev)
         self._partner_count = wp.zeros(n, dtype=wp.int32, device=dev)
         self._inv_width = p.scalar(1.0 / self.cell)  # the width itself is _scalars[1]
-        self._x_ref = wp.zeros(n, dtype=p.vec3, device=dev)
-        self._x_sorted = wp.zeros(n, dtype=p.vec3, device=dev)  # x in cell order (at the last build)
+        self._x_ref = wp.zeros(n, dtype=p.vec3, device=dev)  # the build's positions (x led by the lead time)
+        self._x_sorted = wp.zeros(n, dtype=p.vec3, device=dev)  # x_ref in cell order
         self._flag = wp.zeros(1, dtype=wp.int32, device=dev)  # 1: rebuild before the next evaluation
         self._limit2 = p.scalar((0.5 * margin) ** 2)
         self._margin2 = p.scalar(0.999 * margin * margin)  # (a little under: the box's center is rounded)
-        # the displacement since the build that the lists allow for (0, or the center of the displacements' box)
+        self._ball2 = p.scalar(0.25 * 0.999 * margin * margin)  # (margin / 2)^2, a little under
+        # the displacement since the build that the lists allow for (0, or a center of the displacements)
         self._shift = wp.zeros(1, dtype=p.vec3, device=dev)
+        self._centers = wp.zeros(2, dtype=p.vec3, device=dev)  # the displacements' box's centers, last two evaluations
+        self._lead = wp.zeros(1, dtype=p.scalar, device=dev)  # the last build's lead time [s]
+        self._lead_velocity = wp.zeros(1, dtype=p.vec3, device=dev)  # and the center it led from [m/s]
         sizes, m = [], n  # the range passes' outputs, n -> n / RANGE_FAN -> ... -> 1
         while True:
             m = -(-m // kernels.RANGE_FAN)
@@ -178,8 +182,9 @@ class SelfContact(Force):
             if m == 1:
                 break
         self._ranges = [(wp.empty(m, dtype=p.vec3, device=dev), wp.empty(m, dtype=p.vec3, device=dev)) for m in sizes]
+        # max |D|^2 and max |D - c'|^2 (c' the extrapolated center), folded
+        self._radii = [(wp.empty(m, dtype=p.scalar, device=dev), wp.empty(m, dtype=p.scalar, device=dev)) for m in sizes]
         self._spreads = [wp.empty(m, dtype=p.scalar, device=dev) for m in sizes]  # max |D - c|^2, folded
-        self._ball2 = p.scalar(0.25 * 0.999 * margin * margin)  # (margin / 2)^2, a little under
         self._exclusions = None  # (model version, offsets, excluded) made on first use
         self._prepared = {}
         self._conditional = dev.is_cpu or wp.is_conditional_graph_supported()
@@ -231,20 +236,31 @@ class SelfContact(Force):
 
     # --- the grid ------------------------------------------------------------------------------
 
-    def rebuild(self, system, x: wp.array, mark=None) -> None:
-        """Builds the fast path's grid and neighbour lists from positions ``x`` [m] (vec3
-        [particle_count]) and remembers them. ``mark(phase)``, if given, is called after each phase
-        ("sort": the particles binned and sorted by cell, their positions in that order; "cells": each
-        cell's range; "partners": the lists; "remember"): a benchmark's timer."""
+    def rebuild(self, system, x: wp.array, v: wp.array | None = None, mark=None) -> None:
+        """Builds the fast path's grid and neighbour lists for positions ``x`` [m] and velocities ``v``
+        [m/s] (vec3 [particle_count]; None: still) and remembers them: built from y = x + s (v - c), c the
+        velocities' box's center and s = LEAD margin / (its diagonal) the lead time (kernels.lead_time: the
+        lists hold at x, and about twice as long as lists built from x while the particles keep their
+        velocities). ``mark(phase)``, if given, is called after each phase ("sort": the lead, the particles
+        binned and sorted by cell, their positions in that order; "cells": each cell's range; "partners": the
+        lists; "remember"): a benchmark's timer."""
         dev, n = system.device, system.particle_count
         inv_width, width = self._inv_width, self._scalars[1]
         offsets, excl = self.exclusions(system)
         mark = mark or (lambda phase: None)
-        typed_launch(kernels.bin_points, dim=n, inputs=[inv_width, self._mask, x], outputs=[self._keys, self._ids],
-                     device=dev)
+        if v is None:
+            self._lead.zero_()
+            self._lead_velocity.zero_()
+            v = x
+        else:
+            lo, hi = self._fold(system, kernels.velocity_range, [v], self._ranges, kernels.fold_range)
+            typed_launch(kernels.lead_time, dim=1, inputs=[system.precision.scalar(self.margin), lo, hi],
+                         outputs=[self._lead, self._lead_velocity], device=dev)
+        typed_launch(kernels.bin_points, dim=n, inputs=[inv_width, self._mask, self._lead, self._lead_velocity, x, v],
+                     outputs=[self._keys, self._ids, self._x_ref], device=dev)
         wp.utils.radix_sort_pairs(self._keys, self._ids, n, end_bit=self._sort_bits)
         # the positions in cell order: a cell's candidates read side by side, not through the ids
-        typed_launch(kernels.gather_sorted, dim=n, inputs=[self._ids, x], outputs=[self._x_sorted], device=dev)
+        typed_launch(kernels.gather_sorted, dim=n, inputs=[self._ids, self._x_ref], outputs=[self._x_sorted], device=dev)
         mark("sort")
         if dev.is_cuda:  # a thread a table entry: stores side by side (each run between two keys a thread's is slow)
             typed_launch(kernels.cell_starts_search, dim=self._mask + 2, inputs=[n, self._keys],
@@ -258,29 +274,39 @@ class SelfContact(Force):
                              self._x_sorted],
                      outputs=[self._partners, self._partner_count], device=dev)
         mark("partners")
-        typed_launch(kernels.remember_build, dim=n, inputs=[x], outputs=[self._x_ref, self._flag, self._shift,
+        typed_launch(kernels.remember_build, dim=1, inputs=[], outputs=[self._flag, self._shift, self._centers,
                                                                       self._builds], device=dev)
         mark("remember")
 
-    def settle(self, system, x: wp.array) -> None:
-        """Clears the rebuild flag where the lists still hold though a particle moved more than margin / 2:
-        where the displacements since the build fit a box of diagonal at most the margin (the particles
-        moved nearly together: a falling or sliding cloth), so no two changed distance by more than it.
-        Folds the box on the device (min and max: exact, in any order), RANGE_FAN elements a thread a pass."""
+    def _fold(self, system, first, inputs, levels, fold, extra=()):
+        """Runs ``first`` (RANGE_FAN elements a thread) into ``levels[0]`` (a tuple of arrays), then ``fold``
+        level by level down to one element; returns the last level's arrays."""
         dev, n = system.device, system.particle_count
-        (lo, hi), m = self._ranges[0], self._ranges[0][0].shape[0]
-        typed_launch(kernels.displacement_range, dim=m, inputs=[n, m, x, self._x_ref], outputs=[lo, hi], device=dev)
-        for lo_next, hi_next in self._ranges[1:]:
-            k = lo_next.shape[0]
-            typed_launch(kernels.fold_range, dim=k, inputs=[m, k, lo, hi], outputs=[lo_next, hi_next], device=dev)
-            lo, hi, m = lo_next, hi_next, k
-        typed_launch(kernels.settle_shift, dim=1, inputs=[self._margin2, lo, hi], outputs=[self._flag, self._shift],
-                  device=dev)
+        out, m = levels[0], levels[0][0].shape[0]
+        typed_launch(first, dim=m, inputs=[n, m, *extra, *inputs], outputs=list(out), device=dev)
+        for nxt in levels[1:]:
+            k = nxt[0].shape[0]
+            typed_launch(fold, dim=k, inputs=[m, k, *out], outputs=list(nxt), device=dev)
+            out, m = nxt, k
+        return out
+
+    def drift(self, system, x: wp.array) -> None:
+        """Sets the rebuild flag unless the lists still hold at ``x``: every displacement since the build within
+        margin / 2 of 0 (the Verlet-list skin test), of the displacements' box's center (its diagonal at most the
+        margin: a falling or sliding cloth) or of that center extrapolated from the last two evaluations' (a
+        spread that moves on). One pass over the particles folds all three (min, max: exact, in any order),
+        RANGE_FAN elements a thread a pass, and one thread decides (kernels.drift_verdict)."""
+        dev = system.device
+        levels = [(lo, hi, r0, rc) for (lo, hi), (r0, rc) in zip(self._ranges, self._radii)]
+        lo, hi, r0, rc = self._fold(system, kernels.drift_range, [x, self._x_ref], levels, kernels.fold_drift,
+                                    extra=[self._centers])
+        typed_launch(kernels.drift_verdict, dim=1, inputs=[self._limit2, self._margin2, self._ball2, lo, hi, r0, rc],
+                     outputs=[self._flag, self._shift, self._centers], device=dev)
 
     def settle_ball(self, system, x: wp.array) -> None:
-        """Clears the rebuild flag where the box's diagonal is over the margin but every displacement is within
-        margin / 2 of the box's center (``settle`` ran first: its box): no two displacements then differ by more
-        than the margin either. Folds max |D_i - c|^2 on the device (exact, in any order)."""
+        """Clears the rebuild flag where every displacement is within margin / 2 of the box's center (``drift``
+        ran first: its box), though the box's diagonal is over the margin: no two displacements then differ by
+        more than the margin either. Folds max |D_i - c|^2 on the device (exact, in any order)."""
         dev, n = system.device, system.particle_count
         lo, hi = self._ranges[-1]
         r2, m = self._spreads[0], self._spreads[0].shape[0]
@@ -303,34 +329,30 @@ class SelfContact(Force):
         return int((self._partner_count.numpy() < 0).sum())
 
     def prepare(self, system, x: wp.array, v: wp.array) -> list:
-        """The launches that keep the lists valid for an evaluation at ``x`` (callables, recordable
-        into a captured graph): the drift check; if any particle moved more than margin / 2 since the
-        last build, the displacements' box (``settle``); if that is wider than the margin, their ball about its
-        center (``settle_ball``); a rebuild if that is wider than the margin too. The
-        fast path runs them before each evaluation."""
-        key = (x.ptr, system.model_version)
+        """The launches that keep the lists valid for an evaluation at ``x``, ``v`` (callables, recordable
+        into a captured graph): the drift test (``drift``); if it fails, the displacements' ball about their
+        box's center (``settle_ball``); a rebuild if that is wider than the margin too. The fast path runs
+        them before each evaluation."""
+        key = (x.ptr, v.ptr, system.model_version)
         got = self._prepared.get(key)
         if got is None:
-            dev, n = system.device, system.particle_count
-            check = typed_launch(kernels.moved_beyond, dim=n, inputs=[self._limit2, x, self._x_ref],
-                              outputs=[self._flag, self._shift], device=dev, record_cmd=True)
+            dev = system.device
 
             def run():
                 # A device without conditional graph nodes rebuilds whenever it captures (the forces are
                 # the same either way: every pair within h is in any valid list, summed in fixed point).
                 if not self._conditional and dev.is_capturing:
-                    self.rebuild(system, x)
+                    self.rebuild(system, x, v)
                     return
-                check.launch()
+                self.drift(system, x)
                 try:
-                    wp.capture_if(self._flag, on_true=lambda: self.settle(system, x))
                     wp.capture_if(self._flag, on_true=lambda: self.settle_ball(system, x))
-                    wp.capture_if(self._flag, on_true=lambda: self.rebuild(system, x))
+                    wp.capture_if(self._flag, on_true=lambda: self.rebuild(system, x, v))
                 except RuntimeError:  # a driver that refuses the build's sort in a conditional body
                     if not dev.is_capturing:
                         raise
                     self._conditional = False
-                    self.rebuild(system, x)
+                    self.rebuild(system, x, v)
 
             if len(self._prepared) > 16:
                 self._prepared.clear()

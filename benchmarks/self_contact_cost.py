@@ -142,11 +142,12 @@ def main(argv=None) -> int:
         t_contact = timed(wp, with_contact, solver, dt, steps, args.repeats)
         rebuilds = 100.0 * (contact.rebuilds - before) / (steps * args.repeats)
         x = wp.array(with_contact.positions(), dtype=with_contact.precision.vec3, device=device)
+        v = wp.array(with_contact.velocities(), dtype=with_contact.precision.vec3, device=device)
         builds, phases = [], {}
         for _ in range(args.repeats):
             wp.synchronize_device(device)
             t0 = time.perf_counter()
-            contact.rebuild(with_contact, x)
+            contact.rebuild(with_contact, x, v)
             wp.synchronize_device(device)
             builds.append(time.perf_counter() - t0)
             marks = [("start", time.perf_counter())]
@@ -155,7 +156,7 @@ def main(argv=None) -> int:
                 wp.synchronize_device(device)
                 marks.append((phase, time.perf_counter()))
 
-            contact.rebuild(with_contact, x, mark)
+            contact.rebuild(with_contact, x, v, mark)
             for (_, a), (phase, b) in zip(marks, marks[1:]):
                 phases.setdefault(phase, []).append(b - a)
         t_build = statistics.median(builds)

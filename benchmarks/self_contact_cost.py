@@ -11,10 +11,10 @@ same dt (half the stable step of the scene with contact). Times exclude compilat
 capture: a warm-up run, then the median over ``--repeats`` runs of ``--steps`` steps, the device
 synchronized. "rebuilds" counts the neighbour lists' builds in the timed (graph-replayed) runs, per 100
 steps, and "k" is the mean steps between two (100 / rebuilds: the rule is adaptive, not a fixed
-period; the footnote states it and what it risks); "grid build" is one rebuild alone (the grid, then each particle's
-partners), which a step adds whenever a particle moved more than margin / 2 since the last (the
-worst case: a rebuild every step), and its phases (each synchronized: the sort by cell with the positions
-gathered in that order, the cells' ranges, the partner lists, the reference positions kept). "rows" and
+period; the footnote states it and what it risks); "grid build" is one rebuild alone (the lead, the grid, then
+each particle's partners), which a step adds whenever two displacements since the last may differ by more than
+the margin (the worst case: a rebuild every step), and its phases (each synchronized: the lead time and the sort
+by cell with the led positions gathered in that order, the cells' ranges, the partner lists, the counters reset). "rows" and
 "candidates" count the last build's search per particle (the rows of cells read, the particles whose
 distance it tests: from the table and the build's positions, in NumPy), "partners" the lists' mean
 length. The target: self-contact <= 3x the bare step at 1024 x 1024 on an H100 or H200.
@@ -172,12 +172,16 @@ def main(argv=None) -> int:
         sys.stdout.flush()
     for h, margin, dt in sorted(margins):
         print()
-        print(f"k (h = {h:g} m, margin = {margin:g} m): the lists are rebuilt before an evaluation only where some "
-              f"particle moved more than margin / 2 since the build, the displacements' box is wider than the margin "
-              f"and one of them is more than margin / 2 from the box's center; else no two displacements differ by "
-              f"more than the margin, so every pair within h is in the lists (built with the partners within "
-              f"h + margin). What it risks: no missed pair within h, however fast the particles move (faster motion "
-              f"only rebuilds more often, at most once an evaluation); the cost is the rebuilds. What self-contact "
+        print(f"k (h = {h:g} m, margin = {margin:g} m): a build lists the partners within h + margin at led "
+              f"positions y = x + s (v - c) (c the velocities' box's center, s = {kernels.LEAD:g} margin / its "
+              f"diagonal: every y_i - y_j within {kernels.LEAD:g} margin of x_i - x_j, so the lists hold at the "
+              f"build); before each evaluation they are kept where every displacement x - y since the build lies "
+              f"within margin / 2 of one point (0, the displacements' box's center, that center extrapolated from "
+              f"the last two evaluations', or, a second pass, the center of their ball), so no two differ by more "
+              f"than the margin and every pair within h is listed; else rebuilt. k ~ {1.0 + kernels.LEAD:g} margin / "
+              f"(v dt) for velocities spread over v and steady (margin / (v dt) without the lead), fewer where they "
+              f"change. What it risks: no missed pair within h, however fast or erratically the particles move "
+              f"(that only rebuilds more often, at most once an evaluation); the cost is the rebuilds. What self-contact "
               f"itself does not catch: a particle crossing more than about h in one step "
               f"(v dt > h: v > {h / dt:.3g} m/s here) tunnels, and edges or faces pass where particles are "
               f"farther apart than about 2 h.")

@@ -12,14 +12,19 @@ particles radix-sorted by cell: plain kernels and Warp's sort, so a build can si
 a captured CUDA graph; each particle reads its 3 x 3 rows of cells, trimmed to the ball of one width);
 each evaluation walks only the list. Every pair within h
 is in it while no two particles' displacements since the build differ by more than the margin (two
-particles farther than h + margin apart cannot then come within h): before each evaluation a pass
-checks whether any particle moved more than margin / 2 (the Verlet-list "skin" criterion) and, only
-then, whether the displacements' bounding box has a diagonal over the margin and, only then, whether a
-displacement is more than margin / 2 from the box's center; if so, it rebuilds. For
-particles of speed at most v (or of velocities spread over at most v per axis) at step dt that is a
-rebuild every k ~ margin / (2 v dt) (k ~ margin / (v dt)) steps; nothing is missed however fast they
-move (faster particles only make rebuilds more frequent). A particle with more than ``capacity``
-partners walks the 27 cells around it (less the box's center) instead (slower, same forces). The reference path (``apply``) finds the pairs through a ``wp.HashGrid`` built at every
+particles farther than h + margin apart cannot then come within h). A build lists the partners at led
+positions y = x + s (v - c) (c the velocities' box's center, s = LEAD margin / its diagonal: y_i - y_j
+differs from x_i - x_j by at most LEAD margin, so the lists hold at the build), which particles keeping
+their velocities pass through at time s: the displacements' spread shrinks to 0 there and grows again, so
+the lists hold about twice as long as lists built from x. Before each evaluation one pass over the
+particles folds the displacements since the build: the lists hold if all are within margin / 2 of 0 (the
+Verlet-list "skin" test), of their box's center (its diagonal at most the margin) or of that center
+extrapolated from the last two evaluations'; only if none holds, a second pass checks the ball about the
+box's center; only if that is wider too, it rebuilds. For particles whose velocities spread over v (their
+box's diagonal) at step dt that is a rebuild every k ~ 2 margin / (v dt) steps of steady motion (fewer where
+the velocities change within it); nothing is missed however fast they move (faster or changing motion
+only rebuilds more often, at most once an evaluation). A particle with more than ``capacity``
+partners walks the 27 cells around it (less the shift: the point its drift test held about) instead (slower, same forces). The reference path (``apply``) finds the pairs through a ``wp.HashGrid`` built at every
 evaluation: an independent search, with the same bits (the pair forces are summed in fixed point).
 """
 
@@ -119,8 +124,8 @@ class SelfContact(Force):
         stiffness: k [N/m] > 0.
         damping: c [N s/m] >= 0, on the pair's normal relative velocity while in contact.
         rings: Spring-graph hops excluded (>= 1).
-        margin: The neighbour list's slack [m] > 0 (partners within h + margin; rebuilt when a
-            particle moved margin / 2); None: h.
+        margin: The neighbour list's slack [m] > 0 (partners within h + margin; rebuilt when two
+            particles' displacements since the build may differ by more); None: h.
         capacity: Partners a particle's list holds (more: that particle walks the grid's cells).
     """
 

@@ -144,3 +144,19 @@ def test_steady_shear_rebuilds_at_the_period_of_its_closed_form(gradient):
     assert abs(got - want) <= 1, (got, want, period)
     unled = steps // (int(np.floor(0.999 * contact.margin / (spread * dt))) + 1)
     assert got < 0.6 * unled  # (the lists built from x would rebuild about twice as often)
+
+
+def test_a_non_finite_velocity_builds_from_the_positions_themselves():
+    """A NaN or an infinite velocity (a blow-up the watchdog is about to name) leads nothing: s = 0, y = x."""
+    b = pd.Builder()
+    b.add_cloth_grid(4, 4, SPACING, mass=0.01, stiffness=200.0)
+    b.self_contact(H, stiffness=K)
+    system = b.build("cpu", "float32")
+    contact = contact_of(system)
+    x = system.positions()
+    for bad in (np.nan, np.inf):
+        v = np.ones_like(x)
+        v[5, 1] = bad
+        contact.rebuild(system, wp.array(x, dtype=wp.vec3, device="cpu"), wp.array(v, dtype=wp.vec3, device="cpu"))
+        assert contact._lead.numpy()[0] == 0.0
+        assert np.array_equal(contact._x_ref.numpy(), x)

@@ -272,7 +272,9 @@ def bin_points(
     x_ref_out: wp.array(dtype=Any),
 ):
     i = wp.tid()
-    y = x[i] + lead[0] * (v[i] - lead_velocity[0])
+    y = x[i]
+    if lead[0] != type(lead[0])(0.0):  # (s = 0: y = x exactly, whatever v holds)
+        y = y + lead[0] * (v[i] - lead_velocity[0])
     home = home_cell(y, inv_width)
     keys_out[i] = cell_key(home[0], home[1], home[2], mask)
     ids_out[i] = i

@@ -21,7 +21,7 @@ particles folds the displacements since the build: the lists hold if all are wit
 Verlet-list "skin" test), of their box's center (its diagonal at most the margin) or of that center
 extrapolated from the last two evaluations'; only if none holds, a second pass checks the ball about the
 box's center; only if that is wider too, it rebuilds. For particles whose velocities spread over v (their
-box's diagonal) at step dt that is a rebuild every k ~ 2 margin / (v dt) steps of steady motion (fewer where
+box's diagonal) at step dt that is a rebuild every k ~ (1 + LEAD) margin / (v dt) steps of steady motion (fewer where
 the velocities change within it); nothing is missed however fast they move (faster or changing motion
 only rebuilds more often, at most once an evaluation). A particle with more than ``capacity``
 partners walks the 27 cells around it (less the shift: the point its drift test held about) instead (slower, same forces). The reference path (``apply``) finds the pairs through a ``wp.HashGrid`` built at every

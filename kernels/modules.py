@@ -35,7 +35,7 @@ from typing import Any
 
 import warp as wp
 
-__all__ = ["one_module", "made_once", "factory_kernel", "Group", "group_modules", "typed", "typed_launch"]
+__all__ = ["one_module", "made_once", "factory_kernel", "Group", "group_modules", "typed", "overload", "typed_launch"]
 
 _local = threading.local()
 
@@ -207,9 +207,28 @@ def typed(kernel: wp.Kernel, args) -> wp.Kernel:
     return k
 
 
+#: (kernel, each argument's kind) -> the overload that a launch with such arguments runs.
+_overloads: dict = {}
+
+
+def overload(kernel: wp.Kernel, args) -> wp.Kernel:
+    """The overload of ``kernel`` (a generic one: of its copy, :func:`typed`) that Warp would infer from
+    ``args`` at a launch, found once per kind of arguments (class, dtype, ndim): Warp infers a
+    generic kernel's overload from the arguments at every launch (most of a small launch's host time
+    on the CPU); launching the overload itself skips that, and runs the same compiled kernel."""
+    key = (kernel, *((type(a), getattr(a, "dtype", None), getattr(a, "ndim", None)) for a in args))
+    k = _overloads.get(key)
+    if k is None:
+        k = typed(kernel, args)
+        if k.is_generic:
+            k = k.add_overload(k.infer_argument_types(args))
+        _overloads[key] = k
+    return k
+
+
 def typed_launch(kernel: wp.Kernel, dim, inputs=(), outputs=(), **options):
-    """``wp.launch`` of ``kernel`` (a generic one: its copy for these arguments' types, :func:`typed`)."""
-    return wp.launch(typed(kernel, [*inputs, *outputs]), dim=dim, inputs=inputs, outputs=outputs, **options)
+    """``wp.launch`` of ``kernel`` (a generic one: its copy's overload for these arguments, :func:`overload`)."""
+    return wp.launch(overload(kernel, [*inputs, *outputs]), dim=dim, inputs=inputs, outputs=outputs, **options)
 
 
 def _word(t) -> str:

@@ -36,17 +36,17 @@ import numpy as np
 import warp as wp
 import warp.sparse as sparse
 
-from ..kernels.modules import made_once, one_module, typed, typed_launch
+from ..kernels.modules import made_once, one_module, overload, typed_launch
 from ..kernels.solvers.cg import pcg_kernels
 from ..kernels.solvers import multigrid as kernels
 
 
 def _launch(kernel, dim, inputs, outputs, block_dim: int | None = None, **options):
-    """:func:`typed_launch` (a generic kernel's copy for these arguments' types); ``block_dim``: a tiled
-    launch of ``dim`` blocks of that many threads."""
+    """:func:`typed_launch` (a generic kernel's copy's overload for these arguments); ``block_dim``: a
+    tiled launch of ``dim`` blocks of that many threads."""
     if block_dim is None:
         return typed_launch(kernel, dim, inputs, outputs, **options)
-    return wp.launch_tiled(typed(kernel, [*inputs, *outputs]), dim=[dim], inputs=inputs, outputs=outputs,
+    return wp.launch_tiled(overload(kernel, [*inputs, *outputs]), dim=[dim], inputs=inputs, outputs=outputs,
                            block_dim=block_dim, **options)
 
 

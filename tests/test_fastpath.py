@@ -39,8 +39,6 @@ import warp as wp
 
 import particledyn as pd
 
-#: The solvers with a fused step (their fast path is generated kernels): today symplectic Euler,
-#: Verlet, Euler, midpoint, RK4 and implicit Euler.
 def _has_fused_step(cls) -> bool:
     """Whether the stepper runs ``cls`` on its fast path (asked of a stepper on one falling particle)."""
     b = pd.Builder()
@@ -49,7 +47,10 @@ def _has_fused_step(cls) -> bool:
     return b.build(device="cpu").stepper(cls(), 1e-3).fused
 
 
-FUSED = [name for name, cls in pd.SOLVERS.items() if _has_fused_step(cls)]
+#: The solvers with a fused step (their fast path is generated kernels), as the stepper says of each
+#: registered solver (test_the_fused_solvers_are_those_the_stepper_fuses): written out, so that
+#: collecting this file (in every test process) compiles nothing.
+FUSED = ["euler", "midpoint", "rk4", "symplectic-euler", "verlet", "implicit-euler"]
 #: Every other registered solver: ``system.run`` falls back to its ``step`` (today RK45).
 OTHERS = [name for name in pd.SOLVERS if name not in FUSED]
 #: The fused solvers with a finite stability limit (a dt past it blows up; the pre-flight refuses it).
@@ -68,6 +69,10 @@ ULPS = 256
 
 def make_solver(name):
     return pd.make_solver(name, **OPTIONS.get(name, {}))
+
+
+def test_the_fused_solvers_are_those_the_stepper_fuses():
+    assert FUSED == [name for name, cls in pd.SOLVERS.items() if _has_fused_step(cls)]
 
 
 def other_solvers():

@@ -36,10 +36,12 @@ def verifies(path) -> bool:
                           env=ENV).returncode == 0
 
 
-def test_out_never_replaces_an_existing_file_without_force(tmp_path):
+def test_out_never_replaces_an_existing_file_without_force(tmp_path, cli_here):
     out = tmp_path / "old.rrd"
     out.write_bytes(b"an earlier recording")
-    r = cli("run", "rope", "--size", "4", "--steps", "2", "--out", out)
+    # the refusal in this process (it comes before any work; refusals in a fresh process: test_cli.py),
+    # the recording that replaces the file in one
+    r = cli_here("run", "rope", "--size", "4", "--steps", "2", "--out", out)
     one_error_line(r, f"--out {out} already exists: add --force to replace it")
     assert out.read_bytes() == b"an earlier recording" and r.stdout == ""
     r = cli("run", "rope", "--size", "4", "--steps", "2", "--out", out, "--force")
@@ -73,9 +75,10 @@ def test_out_never_replaces_the_scene_file_being_run(tmp_path, cli_here, spellin
     ("dangling-link", "is a symbolic link to a file that does not exist"),
     ("unwritable-folder", "is not writable"),
 ])
-def test_out_is_checked_before_any_work(tmp_path, case, message):
+def test_out_is_checked_before_any_work(tmp_path, cli_here, case, message):
     """The output is refused before the scene is even looked up (an unknown scene would be the
-    error otherwise) and before Warp starts (with --verbose Warp's first line is on stdout)."""
+    error otherwise) and before Warp starts (with --verbose Warp's first line is on stdout): in a
+    fresh process for one case, in this one for the others (the same check, before any work)."""
     if case == "unwritable-folder":
         if os.geteuid() == 0:
             pytest.skip("root writes anywhere")
@@ -84,9 +87,9 @@ def test_out_is_checked_before_any_work(tmp_path, case, message):
         (tmp_path / "dangling.rrd").symlink_to(tmp_path / "nowhere.rrd")
     out = {"empty": "", "folder": tmp_path, "missing-folder": tmp_path / "no" / "x.rrd",
            "dangling-link": tmp_path / "dangling.rrd", "unwritable-folder": tmp_path / "ro" / "x.rrd"}[case]
-    r = cli("run", "no-such-scene", "--out", out, "--verbose")
+    r = (cli if case == "folder" else cli_here)("run", "no-such-scene", "--out", out, "--verbose")
     one_error_line(r, message)
-    assert r.stdout == ""  # no Warp banner: nothing was started
+    assert r.stdout == ""  # no Warp banner (in the fresh process), no output: nothing was started
     assert not (tmp_path / "nowhere.rrd").exists()
 
 
@@ -161,14 +164,15 @@ def test_a_full_disk_stops_the_run_at_once(tmp_path):
     assert 0 < stopped < steps // 1000
 
 
-def test_bench_out_is_checked_before_the_benchmark_runs(tmp_path):
+def test_bench_out_is_checked_before_the_benchmark_runs(tmp_path, cli_here):
     (tmp_path / "file").write_text("x")
-    r = cli("bench", "throughput", "--sizes", "4", "--repeats", "1", "--steps", "2", "--out", tmp_path / "file")
+    # the refusals in this process (before any work), the benchmark in a fresh one
+    r = cli_here("bench", "throughput", "--sizes", "4", "--repeats", "1", "--steps", "2", "--out", tmp_path / "file")
     one_error_line(r, "is not a folder")
     assert r.stdout == ""  # no table: nothing ran
     (tmp_path / "results").mkdir()
     (tmp_path / "results" / "throughput.csv").write_text("earlier results")
-    r = cli("bench", "throughput", "--sizes", "4", "--repeats", "1", "--steps", "2", "--out", tmp_path / "results")
+    r = cli_here("bench", "throughput", "--sizes", "4", "--repeats", "1", "--steps", "2", "--out", tmp_path / "results")
     one_error_line(r, "already exists: add --force to replace it")
     assert (tmp_path / "results" / "throughput.csv").read_text() == "earlier results" and r.stdout == ""
     r = cli("bench", "throughput", "--sizes", "4", "--repeats", "1", "--steps", "2", "--solvers", "verlet",

@@ -29,9 +29,11 @@ def test_a_name_without_rrd_is_refused_unless_force(tmp_path, name):
     assert check_output_path(os.devnull, suffix=".rrd") == Path(os.devnull)
 
 
-def test_the_cli_refuses_out_txt_before_any_work_and_writes_it_with_force(tmp_path):
+def test_the_cli_refuses_out_txt_before_any_work_and_writes_it_with_force(tmp_path, cli_here):
     out = tmp_path / "cloth.txt"
-    r = cli("run", "rope", "--size", "4", "--steps", "2", "--out", out)
+    # the refusal in this process (before any work; refusals in a fresh process: test_cli.py), the
+    # recording in a fresh one
+    r = cli_here("run", "rope", "--size", "4", "--steps", "2", "--out", out)
     assert r.returncode == 2 and r.stdout == "", (r.stdout, r.stderr)
     lines = r.stderr.splitlines()
     assert len(lines) == 1 and lines[0].startswith("particledyn: error: --out ") and "--force" in lines[0], lines

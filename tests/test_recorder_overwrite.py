@@ -87,7 +87,7 @@ def test_an_example_refuses_its_old_recording_unless_force(tmp_path):
                                "--out", str(out), *extra], capture_output=True, text=True, env=ENV, timeout=300,
                               cwd=tmp_path)
 
-    assert run().returncode == 0 and out.is_file()
+    out.write_bytes(b"an earlier recording")  # (the refusal reads no file: any existing one is refused)
     before = out.read_bytes()
     again = run()
     assert again.returncode == 1

@@ -170,9 +170,7 @@ def generate(source: str, names: tuple, funcs: dict, types: dict, tag: str) -> t
     Returns (digest, the struct, the functions). Named by content (stable from run to run, so Warp's
     kernel cache on disk finds them again); the same source over other function objects (a user's
     field redefined) gets a suffix; each generation unique names, so Warp keys them apart."""
-    identity = (source, tuple(sorted((k, _identity(v)) for k, v in funcs.items())),
-                tuple(sorted((k, repr(v)) for k, v in types.items())))
-    digest = hashlib.sha1(repr(identity).encode()).hexdigest()[:12]
+    digest = content_digest(source, funcs, types)
     objects = tuple(sorted((k, id(v)) for k, v in funcs.items()))
     variants = _generated.setdefault((tag, digest), [])
     made = next((m for m in variants if m[0] == objects), None)
@@ -185,6 +183,21 @@ def generate(source: str, names: tuple, funcs: dict, types: dict, tag: str) -> t
     return made[2:]
 
 
+def content_digest(source: str, funcs: dict, types: dict) -> str:
+    """The name of generated code by its content: the source, the functions it calls (by name) and
+    the types in its scope (a Warp struct by its fields, not by its address), the same in every process."""
+    identity = (source, tuple(sorted((k, _identity(v)) for k, v in funcs.items())),
+                tuple(sorted((k, _type_name(v)) for k, v in types.items())))
+    return hashlib.sha1(repr(identity).encode()).hexdigest()[:12]
+
+
+def _type_name(t) -> str:
+    """A type as the digest names it: a Warp struct by its native name (its key and a hash of its
+    fields: a struct's repr holds its address, another in every process), any other type by its repr."""
+    name = getattr(t, "native_name", None)
+    return name if isinstance(name, str) else repr(t)
+
+
 def _identity(func) -> tuple:
     """A Warp function's name, and those of the functions and types its closure holds (for the
     user field terms that wrap a user's function)."""
@@ -193,7 +206,7 @@ def _identity(func) -> tuple:
     inner = []
     for cell in cells:
         c = cell.cell_contents
-        inner.append(_identity(c) if isinstance(c, wp.Function) else repr(c))
+        inner.append(_identity(c) if isinstance(c, wp.Function) else _type_name(c))
     return (getattr(python, "__module__", ""), getattr(func, "key", repr(func)), tuple(inner))
 
 

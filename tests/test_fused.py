@@ -1,13 +1,17 @@
-"""particledyn.fused: a term's register cap (``Term.max_registers``) reaches the fused kernels alone.
+"""particledyn.fused: a term's register cap (``Term.max_registers``) reaches the fused kernels alone;
+generated code is named by its content, the same in every process.
 
 Oracles: the kernel options Warp compiles with (``cuda_max_registers``, applied on CUDA, ignored on the
 CPU); a capped and an uncapped system of the same scene, which must not share generated code (Warp
-shares compiled modules, and their options, between kernels of the same code) yet step to the same bits.
+shares compiled modules, and their options, between kernels of the same code) yet step to the same bits;
+two separately made structs of the same fields (what a new process makes), which must give one name.
 """
 
 import numpy as np
+import warp as wp
 
 import particledyn as pd
+from particledyn.fused import content_digest
 
 
 def scene(cap: int):
@@ -60,3 +64,26 @@ def test_a_closed_mesh_caps_its_responding_kernels_at_80_registers_and_an_open_o
         caps.append(system.stepper(pd.SymplecticEuler(), 1e-3)._step.kernel.options.get("cuda_max_registers"))
     assert CLOSED_MESH_MAX_REGISTERS == 80
     assert caps == [80, None]
+
+
+
+def _params(dtype):
+    """A new struct each call, as a shape's parameters are made anew in every process."""
+    class Params:
+        center: dtype
+        radius: float
+
+    return wp.struct(Params)
+
+
+def test_generated_code_is_named_by_its_structs_fields_not_their_addresses():
+    # (the fused code of a scene with a shape: its parameter struct's repr holds its address, so a name
+    # from it was another in every process, and Warp's kernel cache on disk never found the code again)
+    source = "@wp.func\ndef f(s: T0, x: vec3):\n    return x\n"
+    types = {"vec3": wp.vec3f, "scalar": wp.float32}
+    one, two = _params(wp.vec3f), _params(wp.vec3f)
+    assert one is not two and repr(one) != repr(two)
+    assert content_digest(source, {}, {**types, "T0": one}) == content_digest(source, {}, {**types, "T0": two})
+    assert content_digest(source, {}, {**types, "T0": one}) != content_digest(source, {}, {**types, "T0": _params(wp.vec3d)})
+    assert content_digest(source, {}, {**types, "T0": one}) != content_digest(source + "\n", {}, {**types, "T0": one})
+

@@ -22,6 +22,8 @@ from typing import Any
 
 import warp as wp
 
+from .signatures import COLLIDERS, CONTACT_STATE, RESPOND_STATE, named, signature
+
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
 
@@ -29,19 +31,12 @@ wp.set_module_options({"enable_backward": False})
 # Contact force (Witkin), each plane in turn: (X - P).N < eps (or behind), |N.V| < eps_v, F.N < 0
 # => F' = F_T = F - (F.N) N
 @wp.func
+@signature(model={n: COLLIDERS[n] for n in ("points", "normals", "eps", "eps_v")}, state=CONTACT_STATE)
 def planes_contact(
     # Model:
-    points: wp.array(dtype=Any),
-    normals: wp.array(dtype=Any),
-    eps: Any,
-    eps_v: Any,
+    points, normals, eps, eps_v,
     # State in:
-    i: int,
-    xi: Any,
-    vi: Any,
-    f: Any,
-    inv_m: Any,
-    free: Any,
+    i, xi, vi, f, inv_m, free,
 ):
     zero = type(eps)(0.0)
     for k in range(points.shape[0]):
@@ -201,24 +196,13 @@ def clamp_into_planes(points: wp.array(dtype=Any), normals: wp.array(dtype=Any),
 # bounce put the particle behind a plane (an acute corner, several bounces in a box within one step),
 # sweeps again over the planes it is behind; still behind one after `sweeps` sweeps: clamped into them.
 @wp.func
+@signature(model={n: COLLIDERS[n] for n in ("points", "normals", "restitution", "friction", "eps", "eps_v", "sweeps")},
+           state=RESPOND_STATE)
 def planes_respond(
     # Model:
-    points: wp.array(dtype=Any),
-    normals: wp.array(dtype=Any),
-    restitution: wp.array(dtype=Any),
-    friction: wp.array(dtype=Any),
-    eps: Any,
-    eps_v: Any,
-    sweeps: Any,
+    points, normals, restitution, friction, eps, eps_v, sweeps,
     # State in (the start of the step, then the end of the step before the response):
-    i: int,
-    x0: Any,
-    v0: Any,
-    a0: Any,
-    xi: Any,
-    vi: Any,
-    free: Any,
-    dt: Any,
+    i, x0, v0, a0, xi, vi, free, dt,
 ):
     zero = type(dt)(0.0)
     if free == zero:
@@ -249,19 +233,14 @@ def planes_respond(
 
 # f_out[i] = planes_contact(f_out[i]): F' = F_T on the walls a particle rests on
 @wp.kernel
+@named(COLLIDERS)
 def plane_contact_forces(
     # Model:
-    points: wp.array(dtype=Any),
-    normals: wp.array(dtype=Any),
-    eps: Any,
-    eps_v: Any,
-    free: wp.array(dtype=Any),
-    inv_mass: wp.array(dtype=Any),
+    points, normals, eps, eps_v, free, inv_mass,
     # State in:
-    x: wp.array(dtype=Any),
-    v: wp.array(dtype=Any),
+    x, v,
     # out:
-    f_out: wp.array(dtype=Any),
+    f_out,
 ):
     i = wp.tid()
     f_out[i] = planes_contact(points, normals, eps, eps_v, i, x[i], v[i], f_out[i], inv_mass[i], free[i])
@@ -269,24 +248,14 @@ def plane_contact_forces(
 
 # (x, v)_out[i] = planes_respond(start of the step, (x, v)_out[i])
 @wp.kernel
+@named(COLLIDERS)
 def plane_respond(
     # Model:
-    points: wp.array(dtype=Any),
-    normals: wp.array(dtype=Any),
-    restitution: wp.array(dtype=Any),
-    friction: wp.array(dtype=Any),
-    eps: Any,
-    eps_v: Any,
-    sweeps: Any,
-    free: wp.array(dtype=Any),
+    points, normals, restitution, friction, eps, eps_v, sweeps, free,
     # State in (at the start of the step):
-    x_start: wp.array(dtype=Any),
-    v_start: wp.array(dtype=Any),
-    a_start: wp.array(dtype=Any),
-    dt: Any,
+    x_start, v_start, a_start, dt,
     # out:
-    x_out: wp.array(dtype=Any),
-    v_out: wp.array(dtype=Any),
+    x_out, v_out,
 ):
     i = wp.tid()
     xi, vi = planes_respond(points, normals, restitution, friction, eps, eps_v, sweeps, i, x_start[i], v_start[i],

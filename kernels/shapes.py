@@ -22,6 +22,7 @@ from typing import Any
 import warp as wp
 
 from .colliders import respond_to_plane, respond_to_plane_resting
+from .signatures import COLLIDERS, CONTACT_STATE, RESPOND_STATE, named, signature
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
@@ -713,17 +714,12 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
 
     # Contact force (Witkin) against the tangent plane: d < eps, |N.(V - V_body)| < eps_v, F.N < 0 => F' = F - (F.N) N
     @wp.func
+    @signature(model={"s": Any}, state={**CONTACT_STATE, "t": Any})
     def shape_contact(
         # Model:
-        s: Any,
+        s,
         # State in:
-        i: int,
-        xi: Any,
-        vi: Any,
-        f: Any,
-        inv_m: Any,
-        free: Any,
-        t: Any,
+        i, xi, vi, f, inv_m, free, t,
     ):
         center, velocity, omega, size, radius, mesh = s.center, s.velocity, s.omega, s.size, s.radius, s.mesh
         restitution, friction, eps, eps_v = s.restitution, s.friction, s.eps, s.eps_v
@@ -763,19 +759,12 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
     # Response (Witkin, against a tangent plane, in the frame moving with the shape): the plane through the
     # point where x0 -> x1 entered the shape (the swept test), else through the closest point when d1 < eps
     @wp.func
+    @signature(model={"s": Any}, state={**RESPOND_STATE, "t": Any})
     def shape_respond(
         # Model:
-        s: Any,
+        s,
         # State in (the start of the step, then the end of the step before the response; t: the start's time):
-        i: int,
-        x0: Any,
-        v0: Any,
-        a0: Any,
-        xi: Any,
-        vi: Any,
-        free: Any,
-        dt: Any,
-        t: Any,
+        i, x0, v0, a0, xi, vi, free, dt, t,
     ):
         center, velocity, omega, size, radius, mesh = s.center, s.velocity, s.omega, s.size, s.radius, s.mesh
         restitution, friction, eps, eps_v = s.restitution, s.friction, s.eps, s.eps_v
@@ -872,36 +861,28 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
 
     # f_out[i] = shape_contact(f_out[i])
     @wp.kernel(enable_backward=False, module="unique")
+    @named(COLLIDERS)
     def contact_forces(
         # Model:
-        s: Any,
-        free: wp.array(dtype=Any),
-        inv_mass: wp.array(dtype=Any),
+        s, free, inv_mass,
         # State in:
-        x: wp.array(dtype=Any),
-        v: wp.array(dtype=Any),
-        t: Any,
+        x, v, t,
         # out:
-        f_out: wp.array(dtype=Any),
+        f_out,
     ):
         i = wp.tid()
         f_out[i] = shape_contact(s, i, x[i], v[i], f_out[i], inv_mass[i], free[i], t)
 
     # (x, v)_out[i] = shape_respond(start of the step, (x, v)_out[i])
     @wp.kernel(enable_backward=False, module="unique")
+    @named(COLLIDERS)
     def respond_kernel(
         # Model:
-        s: Any,
-        free: wp.array(dtype=Any),
+        s, free,
         # State in (at the start of the step, time t):
-        x_start: wp.array(dtype=Any),
-        v_start: wp.array(dtype=Any),
-        a_start: wp.array(dtype=Any),
-        dt: Any,
-        t: Any,
+        x_start, v_start, a_start, dt, t,
         # out:
-        x_out: wp.array(dtype=Any),
-        v_out: wp.array(dtype=Any),
+        x_out, v_out,
     ):
         i = wp.tid()
         xi, vi = shape_respond(s, i, x_start[i], v_start[i], a_start[i], x_out[i], v_out[i], free[i], dt, t)

@@ -25,7 +25,7 @@ import warp as wp
 
 __all__ = ["signature", "named", "PARTICLE_STATE", "PRODUCT_STATE", "DIAGONAL_STATE", "PRODUCT_DIAGONAL_STATE",
            "SCATTER_STATE", "SCATTER_OUT", "JACOBIAN_SCATTER_STATE", "JACOBIAN_SCATTER_OUT", "ENERGY_STATE",
-           "ENERGY_OUT", "INCIDENT_SLOTS", "REFERENCE"]
+           "ENERGY_OUT", "INCIDENT_SLOTS", "REFERENCE", "COLLIDERS", "CONTACT_STATE", "RESPOND_STATE"]
 
 
 def signature(model: dict | None = None, state: dict | None = None, out: dict | None = None):
@@ -126,3 +126,21 @@ REFERENCE = {**{name: _array() for name in (
     "mass", "inv_mass", "free", "x", "v", "f", "dv", "p", "diag", "x0", "v0", "x_1", "v_1", "y", "y0", "y1",
     "f_out", "x_out", "v_out", "a_out", "a0_out", "xdot_out", "vdot_out", "q_out", "b_out", "w_out", "e_out",
     "pinv_out", "out")}, "k": wp.array2d(dtype=Any), **dict.fromkeys(("h", "beta", "kv", "limit", "atol", "rtol"), Any)}
+
+
+#: The colliders' vocabulary (for :func:`named`; kernels/colliders.py and the shapes' kernels): the
+#: reference path's names, the planes' model (per plane: a point ``points``, a unit normal ``normals``,
+#: ``restitution``, ``friction``; the contact band ``eps`` [m] and ``eps_v`` [m/s], the response's
+#: ``sweeps``), a shape's parameter struct ``s``, the state at a step's start ``x_start``, ``v_start``
+#: and its applied acceleration ``a_start``; the step ``dt`` [s] and the time ``t`` [s].
+COLLIDERS = {**REFERENCE, **{name: _array() for name in (
+    "points", "normals", "restitution", "friction", "x_start", "v_start", "a_start")},
+    **dict.fromkeys(("eps", "eps_v", "sweeps", "s", "dt", "t"), Any)}
+
+#: A "contact" term's state (particledyn/fused.py: particle i at xi, vi under the applied force f, its
+#: inverse mass inv_m; free 1 or 0 where nailed).
+CONTACT_STATE = {"i": int, "xi": Any, "vi": Any, "f": Any, "inv_m": Any, "free": Any}
+
+#: A "respond" term's state (particledyn/fused.py: after a step, from its start x0, v0 and applied
+#: acceleration a0, the end of the step xi, vi before the response; free 1 or 0 where nailed; dt [s]).
+RESPOND_STATE = {"i": int, "x0": Any, "v0": Any, "a0": Any, "xi": Any, "vi": Any, "free": Any, "dt": Any}

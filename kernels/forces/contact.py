@@ -34,7 +34,8 @@ QUANTA = float(2**40)
 #: the reference kernels' forces ``f_out`` and energies ``e_out``.
 CONTACT = {**PARTICLE_STATE, "f_out": REFERENCE["f_out"], **ENERGY_OUT,
            **dict.fromkeys(("x_ref", "lo", "hi", "x_sorted", "lo_out", "hi_out", "r2_out", "shift_out", "centers",
-                            "centers_out", "r0", "rc", "r0_out", "rc_out"), wp.array(dtype=Any)),
+                            "centers_out", "r0", "rc", "r0_out", "rc_out", "lo_in", "hi_in", "r0_in", "rc_in",
+                            "r2_in"), wp.array(dtype=Any)),
            **dict.fromkeys(("excl_offsets", "excl", "cell_start", "sorted_ids", "flag_out"), wp.array(dtype=wp.int32)),
            **dict.fromkeys(("thickness", "stiffness", "damping", "radius", "inv_width", "limit2"), Any),
            **dict.fromkeys(("to_fixed", "from_fixed"), wp.float64), "grid": wp.uint64,
@@ -485,10 +486,7 @@ def fold_drift(
     # Model:
     n, threads,
     # State in:
-    lo_in: wp.array(dtype=Any),
-    hi_in: wp.array(dtype=Any),
-    r0_in: wp.array(dtype=Any),
-    rc_in: wp.array(dtype=Any),
+    lo_in, hi_in, r0_in, rc_in,
     # out:
     lo_out, hi_out, r0_out, rc_out,
 ):
@@ -613,8 +611,8 @@ def fold_range(
     # Model:
     n, threads,
     # State in:
-    lo_in: wp.array(dtype=Any),
-    hi_in: wp.array(dtype=Any),
+    lo_in,
+    hi_in,
     # out:
     lo_out, hi_out,
 ):
@@ -668,7 +666,7 @@ def fold_max(
     # Model:
     n, threads,
     # State in:
-    r2_in: wp.array(dtype=Any),
+    r2_in,
     # out:
     r2_out,
 ):

@@ -433,6 +433,16 @@ LEAD = 0.9
 
 
 # lo_t, hi_t = componentwise min, max of D_e = x_e - x_ref_e; r0_t = max |D_e|^2; rc_t = max |D_e - c|^2 about
+# (lo, hi, r0, rc)_out[t] = lo, hi, r0, rc: a drift range's four parts stored at thread t
+@wp.func
+def store_range(t: int, lo: Any, hi: Any, r0: Any, rc: Any, lo_out: wp.array(dtype=Any), hi_out: wp.array(dtype=Any),
+                r0_out: wp.array(dtype=Any), rc_out: wp.array(dtype=Any)):
+    lo_out[t] = lo
+    hi_out[t] = hi
+    r0_out[t] = r0
+    rc_out[t] = rc
+
+
 # c = 2 c_1 - c_2, the displacements' box's center extrapolated from the last two evaluations' (centers), over
 # e = t + k T, k < RANGE_FAN, e < n (a NaN or an infinity in D: lo = -inf, hi = +inf, r0 = rc = +inf, so the
 # lists are rebuilt)
@@ -472,10 +482,7 @@ def drift_range(
         hi = type(d)(big, big, big)
         r0 = big
         rc = big
-    lo_out[t] = lo
-    hi_out[t] = hi
-    r0_out[t] = r0
-    rc_out[t] = rc
+    store_range(t, lo, hi, r0, rc, lo_out, hi_out, r0_out, rc_out)
 
 
 # lo_t, hi_t = componentwise min, max of lo_in_e, hi_in_e; r0_t, rc_t = max of r0_in_e, rc_in_e; over
@@ -502,10 +509,7 @@ def fold_drift(
             hi = wp.max(hi, hi_in[e])
             r0 = wp.max(r0, r0_in[e])
             rc = wp.max(rc, rc_in[e])
-    lo_out[t] = lo
-    hi_out[t] = hi
-    r0_out[t] = r0
-    rc_out[t] = rc
+    store_range(t, lo, hi, r0, rc, lo_out, hi_out, r0_out, rc_out)
 
 
 # The lists hold (flag = 0) where every displacement D_i since the build lies within margin / 2 of one point s

@@ -88,7 +88,7 @@ run_part() {
     batchcuda) part batch-cuda 240 python3 -m pytest -q -p no:cacheprovider tests/test_batch_cuda.py \
                  tests/test_batch_implicit.py ;;
     batchtune) part batch-tune 200 python3 benchmarks/batch_scale.py --device cuda:0 --configs 4096x32,16384x16 \
-                 --variants particle/64/256,shared/0/256,shared/64/256,shared/0/1024,shared/0/128 ;;
+                 --variants particle/64/256,shared/0/256,shared/0/128,shared/0/64 ;;
     batchpeer) part batch-newton 300 python3 benchmarks/batch_scale.py --device cuda:0 --newton \
                  --configs 64x32,512x32,4096x32 --repeats 3 ;;
     stiff) part stiff 240 python3 benchmarks/stiff_scale.py --device cuda:0 --motion --sizes 128 256 512 1024 \

@@ -125,10 +125,10 @@ def print_summary(scene, system, solver, dt, stats: RunStats, args, recorder, re
     lines += [
         f"steps            {stats.steps:,}",
         f"simulated time   {stats.sim_time:.4g} s",
+        *([f"build            {build_seconds:.3g} s (the scene's arrays and topology, before the first step; not in"
+           " the wall time)"] if build_seconds is not None else []),
         f"wall time        {wall:.3g} s (first step, with Warp compile/load: {stats.first_step_seconds:.3g} s"
         f"{_setup_words(solver)})",
-        *([f"build            {build_seconds:.3g} s (the scene's arrays and topology, before the first step)"]
-          if build_seconds is not None else []),
         f"steps/s          {f'{steps_per_s:,.0f}' if steps_per_s >= 100 else f'{steps_per_s:.3g}'}"
         + (" (after the first step)" if rest > 0 else ""),
         f"particle-steps/s {steps_per_s * system.particle_count:.3g}",

@@ -168,7 +168,8 @@ def build_parser(parser: argparse.ArgumentParser | None = None) -> argparse.Argu
     p.add_argument("--stiffness", type=_number(float), default=None,
                    help="spring stiffness of the non-stiff cloth [N/m] (accuracy; default 50)")
     p.add_argument("--duration", type=_number(float), default=None,
-                   help="simulated time [s] (accuracy: the cloths, default 1; stability: 0.25)")
+                   help="simulated time [s] (accuracy: the cloths, default 1, the hanging cloths 0.05; "
+                   "stability: 0.25)")
     p.add_argument("--levels", type=_number(int), default=None,
                    help="most points of a fixed-step sweep dt0 / 2^(j/q), q ~ order/2; a sweep also ends at its "
                    "error floor or the time cap (accuracy; default 12, --quick 6)")

@@ -70,8 +70,8 @@ def work_precision(args, log=_log) -> dict:
     chosen = make_problems(args.problems, quick=opts["quick"], size=args.size, duration=args.duration,
                            stiffness=args.stiffness, budget=getattr(args, "budget", None))
     meta = dict(device=device_name(device), machine=_machine(), warp=wp.config.version, numpy=np.__version__,
-                scipy=scipy_peer.scipy_version(), peers=opts["peers"], quick=opts["quick"],
-                max_run_seconds=opts["max_seconds"], repeats=opts["repeats"], levels=opts["levels"],
+                scipy=scipy_peer.scipy_version(), peers=opts["peers"], no_peer=bool(getattr(args, "no_peer", False)),
+                quick=opts["quick"], max_run_seconds=opts["max_seconds"], repeats=opts["repeats"], levels=opts["levels"],
                 tolerances=opts["tolerances"], date=time.strftime("%Y-%m-%d %H:%M"),
                 clock="cpu_s" if getattr(args, "clock", "wall") == "cpu" else "wall_s")
     if not opts["peers"]:

@@ -26,11 +26,12 @@ def summary_markdown(study) -> str:
     lines = ["# particledyn work-precision study", "",
              f"Device: {meta['device']}; machine: {meta['machine']}; Warp {meta['warp']}, NumPy {meta['numpy']}, "
              + (f"SciPy {meta['scipy']}." if meta["peers"] else
+                f"SciPy {meta['scipy']} (peers skipped: --no-peer)." if meta.get("no_peer") and meta["scipy"] else
                 "SciPy not installed: peers skipped (`pip install 'particledyn[compare]'`).")
-             + f"{' --quick;' if meta['quick'] else ''} "
-             + ("each problem under its own budget (below), one run a point; times are "
+             + f"{' --quick.' if meta['quick'] else ''} "
+             + ("Each problem under its own budget (below), one run a point; times are "
                 if all(i.get("levels") for i in study["problems"].values()) else
-                f"runs capped at {meta['max_run_seconds']:g} s, median of up to {meta['repeats']} runs (those over a "
+                f"Runs capped at {meta['max_run_seconds']:g} s, median of up to {meta['repeats']} runs (those over a "
                 "few seconds run once); times are ")
              + ("process CPU times (--clock cpu)." if meta["clock"] == "cpu_s" else "wall times."), "",
              "Error: RMS particle distance to the reference / the problem's length, at the final time. "

@@ -121,11 +121,12 @@ def _solver_name(text):
 
 
 def _problem_name(text):
-    size = text.rsplit("-", 1)[-1]
-    if text.startswith("hanging-cloth-") and size.isdigit() and int(size) >= 2:
+    size = text[len("hanging-cloth-"):] if text.startswith("hanging-cloth-") else ""
+    if size.isascii() and size.isdigit() and int(size) >= 2:
         return text  # (any size: the listed ones are examples)
     if text not in PROBLEMS:
-        raise argparse.ArgumentTypeError(f"unknown problem {text!r} (choose from: {', '.join(PROBLEMS)})")
+        raise argparse.ArgumentTypeError(f"unknown problem {text!r} (choose from: {', '.join(PROBLEMS)}; "
+                                         "hanging-cloth-N for any N >= 2 particles per side)")
     return text
 
 

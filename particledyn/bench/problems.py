@@ -265,5 +265,5 @@ def problems(names=None, *, quick: bool = False, size: int | None = None, durati
         elif name == "stiff-cloth":
             out.append(stiff_cloth(6 if quick else 16, duration or (0.1 if quick else 1.0)))
         elif name.startswith("hanging-cloth-"):
-            out.append(hanging_cloth(int(name.rsplit("-", 1)[1]), duration or 0.05, budget))
+            out.append(hanging_cloth(int(name[len("hanging-cloth-"):]), duration or 0.05, budget))
     return out

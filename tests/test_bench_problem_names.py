@@ -6,6 +6,7 @@ import argparse
 
 import pytest
 
+import particledyn as pd
 from particledyn import bench
 
 
@@ -19,3 +20,18 @@ def test_a_listed_name_or_any_hanging_cloth_size_is_taken(name):
 def test_other_names_are_refused_saying_the_form(name):
     with pytest.raises(argparse.ArgumentTypeError, match=r"unknown problem .*hanging-cloth-N for any N >= 2"):
         bench._problem_name(name)
+
+
+@pytest.mark.parametrize("name", ["hanging-cloth--3", "foo", "Cloth"])
+def test_the_python_api_refuses_an_unknown_name_too(name):
+    # (it used to drop the name silently and study the others)
+    from particledyn.bench.problems import problems
+
+    with pytest.raises(pd.SceneError, match=rf"unknown problem '{name}'"):
+        problems(["spring", name])
+
+
+def test_the_python_api_builds_the_named_problems_in_order():
+    from particledyn.bench.problems import problems
+
+    assert [p.name for p in problems(["projectile", "spring"], quick=True)] == ["projectile", "spring"]

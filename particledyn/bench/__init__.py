@@ -30,7 +30,7 @@ from ..precision import resolve_device
 from ..solvers import SOLVERS
 from .accuracy import output_files, print_summary, work_precision, write_outputs
 from .common import cloth_scene, device_name, newton_peer
-from .problems import DEFAULT_PROBLEMS, PROBLEMS
+from .problems import DEFAULT_PROBLEMS, PROBLEMS, check_problem_name
 from .stability import stability_limits
 from .throughput import throughput
 
@@ -121,13 +121,10 @@ def _solver_name(text):
 
 
 def _problem_name(text):
-    size = text[len("hanging-cloth-"):] if text.startswith("hanging-cloth-") else ""
-    if size.isascii() and size.isdigit() and int(size) >= 2:
-        return text  # (any size: the listed ones are examples)
-    if text not in PROBLEMS:
-        raise argparse.ArgumentTypeError(f"unknown problem {text!r} (choose from: {', '.join(PROBLEMS)}; "
-                                         "hanging-cloth-N for any N >= 2 particles per side)")
-    return text
+    try:
+        return check_problem_name(text)
+    except SceneError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
 
 
 class _Parser(argparse.ArgumentParser):

@@ -14,6 +14,7 @@ from typing import Callable
 import numpy as np
 
 from ..builder import Builder
+from ..errors import SceneError
 from ..forces import Drag, Gravity
 
 __all__ = ["Problem", "damped_spring", "projectile", "cloth", "stiff_cloth", "hanging_cloth", "problems", "PROBLEMS",
@@ -245,6 +246,19 @@ PROBLEMS = {"spring": damped_spring, "projectile": projectile, "cloth": cloth, "
 DEFAULT_PROBLEMS = ("spring", "projectile", "cloth", "stiff-cloth")
 
 
+def check_problem_name(name) -> str:
+    """``name`` if it names a problem (one of :data:`PROBLEMS`, or ``hanging-cloth-N`` for any N >= 2
+    particles per side), else a SceneError naming it and the choices."""
+    text = str(name)
+    size = text[len("hanging-cloth-"):] if text.startswith("hanging-cloth-") else ""
+    if size.isascii() and size.isdigit() and int(size) >= 2:
+        return text  # (any size: the listed ones are examples)
+    if text not in PROBLEMS:
+        raise SceneError(f"unknown problem {text!r} (choose from: {', '.join(PROBLEMS)}; "
+                         "hanging-cloth-N for any N >= 2 particles per side)")
+    return text
+
+
 def problems(names=None, *, quick: bool = False, size: int | None = None, duration: float | None = None,
              stiffness: float | None = None, budget: float | None = None) -> list[Problem]:
     """The problems by name (all by default); ``quick`` makes them small and short.
@@ -252,7 +266,7 @@ def problems(names=None, *, quick: bool = False, size: int | None = None, durati
     ``size``, ``duration`` and ``stiffness`` override the non-stiff cloth's (``duration`` also
     the stiff cloth's and the hanging cloths'); ``budget`` [s] the hanging cloths' wall-time budget.
     """
-    names = list(DEFAULT_PROBLEMS) if not names else names
+    names = list(DEFAULT_PROBLEMS) if not names else [check_problem_name(name) for name in names]
     out = []
     for name in names:
         if name == "spring":

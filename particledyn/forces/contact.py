@@ -312,16 +312,11 @@ class SelfContact(Force):
         """Clears the rebuild flag where every displacement is within margin / 2 of the box's center (``drift``
         ran first: its box), though the box's diagonal is over the margin: no two displacements then differ by
         more than the margin either. Folds max |D_i - c|^2 on the device (exact, in any order)."""
-        dev, n = system.device, system.particle_count
         lo, hi = self._ranges[-1]
-        r2, m = self._spreads[0], self._spreads[0].shape[0]
-        typed_launch(kernels.displacement_spread, dim=m, inputs=[n, m, lo, hi, x, self._x_ref], outputs=[r2], device=dev)
-        for r2_next in self._spreads[1:]:
-            k = r2_next.shape[0]
-            typed_launch(kernels.fold_max, dim=k, inputs=[m, k, r2], outputs=[r2_next], device=dev)
-            r2, m = r2_next, k
+        (r2,) = self._fold(system, kernels.displacement_spread, [x, self._x_ref], [(r,) for r in self._spreads],
+                           kernels.fold_max, extra=[lo, hi])
         typed_launch(kernels.settle_ball, dim=1, inputs=[self._ball2, lo, hi, r2], outputs=[self._flag, self._shift],
-                     device=dev)
+                     device=system.device)
 
     @property
     def rebuilds(self) -> int:

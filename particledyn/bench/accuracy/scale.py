@@ -84,7 +84,7 @@ def choose_reference(candidates, costs, duration: float, saves: int, budget: flo
         duration: Simulated time [s]. saves: Saved times over it.
         budget: Seconds the reference may take (full run plus check).
         extra: Further runs of the candidate's whole length that must fit with it (the precision
-            twins: :func:`precision_floor`).
+            twins of the reference, ``_reference``).
 
     Returns:
         (index, saves checked): the first candidate whose full run, the extra runs and a full-span

@@ -491,7 +491,8 @@ def flat_bend(size: Any, kappa: Any, p: Any, w_t: Any):
     return type(kappa)(0.0)
 
 
-# --- where the segment p0 + s u, 0 <= s <= L (p0 outside) enters the shape: (hit, plane point, normal) --
+# --- where the segment p0 + s u, 0 <= s <= L (p0 outside) enters the shape: convex (hit, s), mesh (hit, plane
+# point, normal) ---
 
 
 # |p0 + s u|^2 = r^2: s = -b - sqrt(b^2 - c), b = p0.u, c = |p0|^2 - r^2
@@ -510,10 +511,8 @@ def ray_sphere(center: Any, radius: Any, p0: Any, u: Any):
 def sphere_entry(size: Any, radius: Any, mesh: Any, p0: Any, u: Any, length: Any, eps: Any):
     s = ray_sphere(type(p0)(), radius, p0, u)
     if s < type(radius)(0.0) or s > length:
-        return int(0), p0, u
-    hit = p0 + s * u
-    d, n = sphere_sdf(size, radius, mesh, hit, eps)
-    return int(1), hit - d * n, n
+        return int(0), s
+    return int(1), s
 
 
 # the two end spheres and the cylinder between them (|r - (r.k) k| = radius, 0 < (r.k) < 2|s|): the first
@@ -544,10 +543,8 @@ def capsule_entry(size: Any, radius: Any, mesh: Any, p0: Any, u: Any, length: An
                 if s >= zero and s < best and y > zero and y < type(radius)(2.0) * axis_len:
                     best = s
     if best > length:
-        return int(0), p0, u
-    hit = p0 + best * u
-    d, n = capsule_sdf(size, radius, mesh, hit, eps)
-    return int(1), hit - d * n, n
+        return int(0), best
+    return int(1), best
 
 
 # slabs of the box grown by r (it holds the rounded box), then sphere tracing onto the rounded box
@@ -566,7 +563,7 @@ def box_entry(size: Any, radius: Any, mesh: Any, p0: Any, u: Any, length: Any, e
         elif wp.abs(p0[k]) > half:
             hi = -type(radius)(1.0)
     if lo > hi:
-        return int(0), p0, u
+        return int(0), lo
     # (the distance alone while tracing, the normal once at the end: fewer registers held through the loop)
     s = lo
     d = box_distance(size, radius, p0 + s * u)
@@ -576,36 +573,36 @@ def box_entry(size: Any, radius: Any, mesh: Any, p0: Any, u: Any, length: Any, e
         s = s + d
         d = box_distance(size, radius, p0 + s * u)
     if s > length or d > eps:
+        return int(0), s
+    return int(1), s
+
+
+# a ray's hit at s on a face of normal +-normal (turned against u): (1, the hit lifted by the thickness along it, it)
+@wp.func
+def lifted_entry(hit: bool, s: wp.float32, normal: wp.vec3f, p0: Any, u: Any, radius: Any):
+    if not hit:
         return int(0), p0, u
-    hit = p0 + s * u
-    d, n = box_sdf(size, radius, mesh, hit, eps)
-    return int(1), hit - d * n, n
+    n = wp.normalize(type(p0)(normal))
+    if wp.dot(n, u) > type(radius)(0.0):
+        n = -n
+    at = p0 + type(radius)(s) * u
+    return int(1), at + radius * n, n
 
 
 # the first triangle the segment crosses from its front (outward winding) side; the plane lifted by the thickness
 @wp.func
 def mesh_entry(size: Any, radius: Any, mesh: Any, p0: Any, u: Any, length: Any, eps: Any):
     hit, s, normal = bvh_ray(mesh.mesh, wp.vec3f(p0), wp.vec3f(u), wp.float32(length + radius))
-    if not hit:
-        return int(0), p0, u
-    n = wp.normalize(type(p0)(normal))
-    if wp.dot(n, u) > type(radius)(0.0):
-        n = -n
-    at = p0 + type(radius)(s) * u
-    return int(1), at + radius * n, n
+    found, at, n = lifted_entry(hit, s, normal, p0, u, radius)
+    return found, at, n
 
 
 # a closed mesh: the first triangle the segment crosses, found by walking the grid (no BVH); as mesh_entry
 @wp.func
 def closed_mesh_entry(size: Any, radius: Any, mesh: Any, p0: Any, u: Any, length: Any, eps: Any):
     hit, s, normal = grid_ray(mesh, wp.vec3f(p0), wp.vec3f(u), wp.float32(length + radius))
-    if not hit:
-        return int(0), p0, u
-    n = wp.normalize(type(p0)(normal))
-    if wp.dot(n, u) > type(radius)(0.0):
-        n = -n
-    at = p0 + type(radius)(s) * u
-    return int(1), at + radius * n, n
+    found, at, n = lifted_entry(hit, s, normal, p0, u, radius)
+    return found, at, n
 
 
 # --- the shape's physics, made per shape kind --------------------------------------------------------
@@ -692,6 +689,29 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
             d, n = shape_sdf(size, radius, mesh, turn(x - c, k, cs, -sn), reach)
             return d, turn(n, k, cs, sn)
         return shape_sdf(size, radius, mesh, x - center, reach)
+
+    # d, n at point p of the response's frame at time t: the shape's own (a user SDF's frame is the world)
+    @wp.func
+    def frame_distance(center: Any, velocity: Any, omega: Any, size: Any, radius: Any, mesh: Any, p: Any, t: Any,
+                       reach: Any):
+        if wp.static(user):
+            return distance(center, velocity, omega, size, radius, mesh, p, t, reach)
+        return shape_sdf(size, radius, mesh, p, reach)
+
+    # where the segment enters the shape: (1, the plane point, its normal) or (0, p0, u); a convex shape's entry
+    # p0 + s u put on its surface by the distance there (hit - d n), a mesh's lifted off the face it crosses
+    @wp.func
+    def entry(size: Any, radius: Any, mesh: Any, p0: Any, u: Any, length: Any, eps: Any):
+        if wp.static(convex):
+            found, s = shape_entry(size, radius, mesh, p0, u, length, eps)
+            if found == 0:
+                return int(0), p0, u
+            hit = p0 + s * u
+            d, n = shape_sdf(size, radius, mesh, hit, eps)
+            return int(1), hit - d * n, n
+        else:
+            found, at, n = shape_entry(size, radius, mesh, p0, u, length, eps)
+            return found, at, n
 
     # user SDF: sphere tracing along the segment (its own 64 steps at most)
     @wp.func
@@ -804,28 +824,18 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
                 return xi, vi
         length = wp.length(seg)
         reach = length + eps
-        d1 = zero
-        n1 = type(xi)()
-        if wp.static(user):
-            d1, n1 = distance(center, velocity, omega, size, radius, mesh, p1, t1, reach)
-        else:
-            d1, n1 = shape_sdf(size, radius, mesh, p1, reach)
+        d1, n1 = frame_distance(center, velocity, omega, size, radius, mesh, p1, t1, reach)
         found = int(0)
         plane_p = p1 - d1 * n1
         plane_n = n1
         if length > zero and (d1 < -eps or (d1 >= eps and length > d1)):  # in deep, or could have crossed
-            d0 = zero
-            n0 = type(xi)()
-            if wp.static(user):
-                d0, n0 = distance(center, velocity, omega, size, radius, mesh, p0, t0, reach)
-            else:
-                d0, n0 = shape_sdf(size, radius, mesh, p0, reach)
+            d0, n0 = frame_distance(center, velocity, omega, size, radius, mesh, p0, t0, reach)
             if d0 > zero:  # it started outside: where it entered
                 u = seg / length
                 if wp.static(user):
                     found, plane_p, plane_n = user_entry(radius, p0, u, length, eps, t1)
                 else:
-                    found, plane_p, plane_n = shape_entry(size, radius, mesh, p0, u, length, eps)
+                    found, plane_p, plane_n = entry(size, radius, mesh, p0, u, length, eps)
         if found == 0 and d1 >= eps:
             return xi, vi
         if found == 0:
@@ -841,12 +851,7 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
                 a = a + shape_bend(size, s.curvature, plane_p, w1 - w_n * plane_n) * plane_n
         p, w = plane_response(p1, w1, p0, w0, a, plane_p, plane_n, restitution, friction, eps, eps_v, dt)
         if wp.static(not convex) and (found == 1 or d1 < -eps):  # non-convex: still inside after it -> onto it
-            d2 = zero
-            n2 = type(xi)()
-            if wp.static(user):
-                d2, n2 = distance(center, velocity, omega, size, radius, mesh, p, t1, eps)
-            else:
-                d2, n2 = shape_sdf(size, radius, mesh, p, eps)
+            d2, n2 = frame_distance(center, velocity, omega, size, radius, mesh, p, t1, eps)
             if d2 < zero:
                 p = p - d2 * n2
                 wn = wp.dot(w, n2)

@@ -328,10 +328,7 @@ def make_symplectic_euler_step(ev: BatchEvaluation, max_registers: int = 0, shar
         x1 = xi + h * v1
         if wp.static(ev.has_respond):
             x1, v1 = ev.respond(F, w, i, xi, vi, f0 * (im * free[i]), x1, v1, free[i], h, t)
-        if fused.blew_up(x1, v1, limit):
-            fused.raise_flag(flag[w], int(clock_in[w, 1]), i)
-        x_out[w, i] = x1
-        v_out[w, i] = v1
+        fused.store_world_checked(w, i, x1, v1, limit, clock_in, flag, x_out, v_out)
         return 0
 
     # world w: advance every particle (thread (w, i): particle i; on the CPU thread (w, 0) walks the
@@ -474,15 +471,14 @@ def make_verlet_steps(ev: BatchEvaluation):
         acc_all, a_cache, fresh, flag, x_out, v_out, clock_out,
     ):
         w, i = wp.tid()
-        if flag[w, 0] != NO_BLOWUP:
+        dt = ev.step_value(dt_one, dt_world, w)
+        if not fused.step_goes_on(i, flag[w], clock_in[w], dt, clock_out[w]):
             return
         h = ev.step_value(h_one, h_world, w)
         hh = ev.step_value(hh_one, hh_world, w)
-        dt = ev.step_value(dt_one, dt_world, w)
         mrow = ev.mass_row(w)
         acc = acc_all[w]
         if i == 0:
-            fused.advance_clock(clock_in[w], dt, clock_out[w])
             fresh[w] = 0
         x1 = x_pred_all[w, i]
         if free[i] == scalar(0.0):
@@ -498,10 +494,7 @@ def make_verlet_steps(ev: BatchEvaluation):
         a_cache[w, i] = a1
         if wp.static(ev.has_respond):
             x1, v1 = ev.respond(F, w, i, x_all[w, i], v_all[w, i], a0[w, i], x1, v1, free[i], h, scalar(clock_in[w, 0]))
-        if fused.blew_up(x1, v1, limit):
-            fused.raise_flag(flag[w], int(clock_in[w, 1]), i)
-        x_out[w, i] = x1
-        v_out[w, i] = v1
+        fused.store_world_checked(w, i, x1, v1, limit, clock_in, flag, x_out, v_out)
 
     return batch_verlet_begin, batch_verlet_end
 
@@ -579,10 +572,7 @@ def make_rk_stage(ev: BatchEvaluation):
         v1 = y_v[w, i] + hb * sv
         if wp.static(ev.has_respond):
             x1, v1 = ev.respond(F, w, i, y_x[w, i], y_v[w, i], a0[w, i], x1, v1, free[i], h, scalar(clock_in[w, 0]))
-        if fused.blew_up(x1, v1, limit):
-            fused.raise_flag(flag[w], int(clock_in[w, 1]), i)
-        out_x[w, i] = x1
-        out_v[w, i] = v1
+        fused.store_world_checked(w, i, x1, v1, limit, clock_in, flag, out_x, out_v)
 
     return batch_rk_stage
 

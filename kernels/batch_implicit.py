@@ -270,10 +270,7 @@ def make_batch_implicit_kernels(ev, jac, pcg):
         if wp.static(ev.has_respond):
             x1, v1 = ev.respond(F, w, i, xi, vi, step_acceleration(a0[w, i], dv[w, i], h), x1, v1, free[i], h,
                              scalar(clock_in[w, 0]))
-        if fused.blew_up(x1, v1, limit):
-            fused.raise_flag(flag[w], int(clock_in[w, 1]), i)
-        x_out[w, i] = x1
-        v_out[w, i] = v1
+        fused.store_world_checked(w, i, x1, v1, limit, clock_in, flag, x_out, v_out)
 
     # world w: acc += each Jacobian scatter term's elements 0 .. count - 1 of (kx df/dx + kv df/dv) p, in
     # order (the CPU's pass, one thread a world; nothing unless guard[w, column] == go)

@@ -28,7 +28,7 @@ from . import modules
 from .modules import factory_kernel
 from .signatures import named
 # (the fused kernels' watchdog: the system's own criterion)
-from .watchdog import NO_BLOWUP, blew_up, raise_flag, store_checked  # noqa: F401
+from .watchdog import NO_BLOWUP, blew_up, raise_flag, store_checked, store_world_checked  # noqa: F401
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
@@ -71,6 +71,18 @@ def generated_functions(source: str, funcs: tuple, namespace: dict, tag: str, ke
 def advance_clock(clock_in: wp.array(dtype=wp.float64), dt: wp.float64, clock_out: wp.array(dtype=wp.float64)):
     clock_out[0] = clock_in[0] + dt
     clock_out[1] = clock_in[1] + wp.float64(1.0)
+
+
+# The opening of a step's last launch: false once an earlier step blew up (the launch does nothing), else
+# true, thread i == 0 advancing the clock (clock_out = clock_in + (dt, 1 step))
+@wp.func
+def step_goes_on(i: int, flag: wp.array(dtype=wp.int32), clock_in: wp.array(dtype=wp.float64), dt: wp.float64,
+                 clock_out: wp.array(dtype=wp.float64)):
+    if flag[0] != NO_BLOWUP:
+        return False
+    if i == 0:
+        advance_clock(clock_in, dt, clock_out)
+    return True
 
 
 _discards: dict = {}

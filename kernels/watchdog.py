@@ -60,3 +60,13 @@ def store_checked(i: int, x1: Any, v1: Any, limit: Any, clock: wp.array(dtype=wp
         raise_flag(flag, int(clock[1]), i)
     x_out[i] = x1
     v_out[i] = v1
+
+
+# x_out[w, i] = x1, v_out[w, i] = v1: store_checked in world w of a batch (its flag row w, its clock row w)
+@wp.func
+def store_world_checked(w: int, i: int, x1: Any, v1: Any, limit: Any, clock: wp.array2d(dtype=wp.float64),
+                        flag: wp.array2d(dtype=wp.int32), x_out: wp.array2d(dtype=Any), v_out: wp.array2d(dtype=Any)):
+    if blew_up(x1, v1, limit):
+        raise_flag(flag[w], int(clock[w, 1]), i)
+    x_out[w, i] = x1
+    v_out[w, i] = v1

@@ -48,10 +48,8 @@ def make_symplectic_euler_step(ev):
         acc, flag, x_out, v_out, clock_out,
     ):
         i = wp.tid()
-        if flag[0] != fused.NO_BLOWUP:
+        if not fused.step_goes_on(i, flag, clock_in, dt, clock_out):
             return
-        if i == 0:
-            fused.advance_clock(clock_in, dt, clock_out)
         xi = x_in[i]
         vi = v_in[i]
         if free[i] == scalar(0.0):  # nailed: exactly still
@@ -128,10 +126,8 @@ def make_verlet_steps(ev):
         acc, a_cache, flag, x_out, v_out, clock_out,
     ):
         i = wp.tid()
-        if flag[0] != fused.NO_BLOWUP:
+        if not fused.step_goes_on(i, flag, clock_in, dt, clock_out):
             return
-        if i == 0:
-            fused.advance_clock(clock_in, dt, clock_out)
         x1 = x_pred[i]
         if free[i] == scalar(0.0):
             ev.discard(i, acc)

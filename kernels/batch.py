@@ -415,7 +415,7 @@ def make_verlet_steps(ev: BatchEvaluation):
     """
     vec3, scalar = ev.vec3, ev.scalar
 
-    # v_half = v0 + h/2 a0; x1 = x0 + h v_half; v_pred = v_half + h/2 a0
+    # particle i of world w (h its step): v_half = v0 + h/2 a0; x1 = x0 + h v_half; v_pred = v_half + h/2 a0
     @ev.kernel()
     def batch_verlet_begin(
         # Model:
@@ -457,7 +457,7 @@ def make_verlet_steps(ev: BatchEvaluation):
         v_pred[w, i] = vh + hh * a
         v_out[w, i] = vh
 
-    # a1 = f(x1, v_pred)/m; v1 = v_half + h/2 a1; collisions; the world's watchdog
+    # particle i of world w: a1 = f(x1, v_pred)/m; v1 = v_half + h/2 a1; collisions; the world's watchdog
     @ev.kernel()
     def batch_verlet_end(
         # Model:

@@ -217,7 +217,7 @@ def in_row(xk: Any, inv_width: Any, cy: int, cz: int):
 
 # Fast-path particle term: f_i = sum over i's neighbour list (the partners within h + margin at the last
 # build, excluded pairs left out) of pair_quanta(i, j) * from_fixed; a particle whose list overflowed
-# (count -1) walks the 27 cells around x_i - shift in the table built with the list (every partner within h
+# (count > capacity) walks the 27 cells around x_i - shift in the table built with the list (every partner within h
 # is there while every particle is within margin / 2 of where it was built plus the shift; the rows untrimmed:
 # fewer registers in the step), each candidate taken through its own row (its position at the build)
 @wp.func
@@ -235,7 +235,7 @@ def self_contact_list_term(
 ):
     q = wp.vec3l(wp.int64(0), wp.int64(0), wp.int64(0))
     count = partner_count[i]
-    if count >= 0:
+    if count <= capacity:
         base = i * capacity
         for c in range(count):
             q = q + pair_quanta(i, partners[base + c], xi, vi, x, v, thickness, stiffness, damping, to_fixed,
@@ -257,7 +257,7 @@ def self_contact_list_term(
 
 # y_i = x_i + s (v_i - c) (the build's positions: x led by s, the lead time, along the velocity's departure from
 # c, the velocities' box's center), key_i = cell_key(floor(y_i / w)), id_i = i (the pairs that a radix sort by
-# cell groups)
+# cell groups); count_i = 0 (the partner search's counters)
 @wp.kernel
 @named(CONTACT)
 def bin_points(
@@ -271,8 +271,10 @@ def bin_points(
     keys_out: wp.array(dtype=wp.int32),
     ids_out: wp.array(dtype=wp.int32),
     x_ref_out: wp.array(dtype=Any),
+    count_out: wp.array(dtype=wp.int32),
 ):
     i = wp.tid()
+    count_out[i] = 0
     y = x[i]
     if lead[0] != type(lead[0])(0.0):  # (s = 0: y = x exactly, whatever v holds)
         y = y + lead[0] * (v[i] - lead_velocity[0])
@@ -336,11 +338,35 @@ def gather_sorted(
     x_sorted_out[k] = x[ids[k]]
 
 
-# partners_i = the j != i, not excluded, with |x_i - x_j| < cutoff (= the cell width), found in the cells of
-# the 3 x 3 rows around x_i that meet the ball of REACH cells (each row one or two contiguous ranges of the
-# sorted particles), their positions read in cell order (count_i = how many; -1 when more than capacity: the
-# term then walks the cells). Thread k takes the k-th particle in cell order (i = sorted_ids[k]): a warp's
-# particles share their cells, so it reads few distinct rows' ranges and candidates
+# flag = 0; shift = 0; centers = 0 (the lists hold as built: see drift_verdict); builds += 1 (one thread)
+@wp.func
+def remember(flag_out: wp.array(dtype=wp.int32), shift_out: wp.array(dtype=Any), centers_out: wp.array(dtype=Any),
+             builds_out: wp.array(dtype=wp.int32)):
+    flag_out[0] = 0
+    shift_out[0] = type(shift_out[0])()
+    centers_out[0] = type(shift_out[0])()
+    centers_out[1] = type(shift_out[0])()
+    builds_out[0] = builds_out[0] + 1
+
+
+# claim(i, j): j appended to i's list (slot = count_i, counted by an integer atomic; beyond capacity only counted:
+# count_i > capacity marks the overflow)
+@wp.func
+def claim(i: int, j: int, capacity: int, partners_out: wp.array(dtype=wp.int32), count_out: wp.array(dtype=wp.int32)):
+    slot = wp.atomic_add(count_out, i, 1)
+    if slot < capacity:
+        partners_out[i * capacity + slot] = j
+
+
+# Each pair i, j != i, not excluded, with |x_i - x_j| < cutoff (= the cell width) appended to both lists by the one
+# of them first in cell order: thread t (the t-th particle in cell order, i = sorted_ids[t]) tests the candidates k > t
+# in the cells of the 3 x 3 rows around x_i that meet the ball of REACH cells (each row one or two contiguous ranges
+# of the sorted particles; a row whose cells' keys all precede i's own holds no k > t and is not read), their
+# positions read in cell order; each pair's two ends found by the same test (the distance's bits are the same
+# either way, the rows and the exclusions symmetric). count_i = the partners (more than capacity: the term then walks
+# the cells; count_out zeroed before, by bin_points); a list's order is the order its slots were claimed in, its
+# content the same whatever the order (the term sums its pairs in fixed point). A warp's particles share their cells,
+# so it reads few distinct rows' ranges and candidates. Thread 0 also marks the build (remember_build)
 @wp.kernel
 @named(CONTACT)
 def gather_partners(
@@ -349,39 +375,42 @@ def gather_partners(
     inv_width, mask, capacity, excl_offsets, excl, cell_start, sorted_ids,
     # State in (x_sorted[k] = x[sorted_ids[k]]):
     x_sorted,
+    keys: wp.array(dtype=wp.int32),
     # out:
     partners_out: wp.array(dtype=wp.int32),
     count_out: wp.array(dtype=wp.int32),
+    flag_out, shift_out, centers_out,
+    builds_out: wp.array(dtype=wp.int32),
 ):
     t = wp.tid()
+    if t == 0:
+        remember(flag_out, shift_out, centers_out, builds_out)
     i = sorted_ids[t]
     xi = x_sorted[t]
+    own = keys[t]
     u = xi * inv_width
     home = wp.vec3i(int(wp.floor(u[0])), int(wp.floor(u[1])), int(wp.floor(u[2])))
-    base = i * capacity
-    count = int(0)
     bounds = exclusion_bounds(excl_offsets, excl, i)
     for cz in range(home[2] - 1, home[2] + 2):  # (bounds known at run time: loops, not 9 unrolled copies)
         for cy in range(home[1] - 1, home[1] + 2):
             span = row_span(u, home, cy, cz)
-            r = row_ranges(span[0], span[1], cy, cz, mask, cell_start)
-            for kk in range(r[0], r[1] + r[3] - r[2]):
-                k = kk
-                if kk >= r[1]:
-                    k = kk - r[1] + r[2]
-                xk = x_sorted[k]
-                dx = xi - xk
-                if wp.dot(dx, dx) < cutoff * cutoff:
-                    if in_row(xk, inv_width, cy, cz):
-                        j = sorted_ids[k]
-                        if j != i:
+            if cell_key(span[0], cy, cz, mask) + span[1] - span[0] >= own:  # (else every key before i's: k < t)
+                r = row_ranges(span[0], span[1], cy, cz, mask, cell_start)
+                first = r[0]
+                if r[3] == r[2]:  # (one range: from t + 1 on; a wrapped row tests k > t below)
+                    first = wp.max(r[0], t + 1)
+                for kk in range(first, r[1] + r[3] - r[2]):
+                    k = kk
+                    if kk >= r[1]:
+                        k = kk - r[1] + r[2]
+                    xk = x_sorted[k]
+                    dx = xi - xk
+                    if k > t and wp.dot(dx, dx) < cutoff * cutoff:
+                        if in_row(xk, inv_width, cy, cz):
+                            j = sorted_ids[k]
                             if not excluded_within(bounds, excl, j):
-                                if count >= capacity:
-                                    count = -1
-                                if count >= 0:
-                                    partners_out[base + count] = j
-                                    count = count + 1
-    count_out[i] = count
+                                claim(i, j, capacity, partners_out, count_out)
+                                claim(j, i, capacity, partners_out, count_out)
 
 
 # Reference "accumulate" kernel: f_i += self_contact_term(i)
@@ -700,18 +729,3 @@ def settle_ball(
     if r2[0] <= limit2:
         flag_out[0] = 0
         shift_out[0] = type(limit2)(0.5) * (lo[0] + hi[0])
-
-
-# flag = 0; shift = 0; centers = 0 (the lists hold as built: see drift_verdict); builds += 1 (one thread)
-@wp.kernel
-@named(CONTACT)
-def remember_build(
-    # out:
-    flag_out, shift_out, centers_out,
-    builds_out: wp.array(dtype=wp.int32),
-):
-    flag_out[0] = 0
-    shift_out[0] = type(shift_out[0])()
-    centers_out[0] = type(shift_out[0])()
-    centers_out[1] = type(shift_out[0])()
-    builds_out[0] = builds_out[0] + 1

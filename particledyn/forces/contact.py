@@ -262,7 +262,7 @@ class SelfContact(Force):
             typed_launch(kernels.lead_time, dim=1, inputs=[system.precision.scalar(self.margin), lo, hi],
                          outputs=[self._lead, self._lead_velocity], device=dev)
         typed_launch(kernels.bin_points, dim=n, inputs=[inv_width, self._mask, self._lead, self._lead_velocity, x, v],
-                     outputs=[self._keys, self._ids, self._x_ref], device=dev)
+                     outputs=[self._keys, self._ids, self._x_ref, self._partner_count], device=dev)
         wp.utils.radix_sort_pairs(self._keys, self._ids, n, end_bit=self._sort_bits)
         # the positions in cell order: a cell's candidates read side by side, not through the ids
         typed_launch(kernels.gather_sorted, dim=n, inputs=[self._ids, self._x_ref], outputs=[self._x_sorted], device=dev)
@@ -276,12 +276,10 @@ class SelfContact(Force):
         mark("cells")
         typed_launch(kernels.gather_partners, dim=n,
                      inputs=[width, inv_width, self._mask, self.capacity, offsets, excl, self._cell_start, self._ids,
-                             self._x_sorted],
-                     outputs=[self._partners, self._partner_count], device=dev)
+                             self._x_sorted, self._keys],
+                     outputs=[self._partners, self._partner_count, self._flag, self._shift, self._centers, self._builds],
+                     device=dev)
         mark("partners")
-        typed_launch(kernels.remember_build, dim=1, inputs=[], outputs=[self._flag, self._shift, self._centers,
-                                                                      self._builds], device=dev)
-        mark("remember")
 
     def _fold(self, system, first, inputs, levels, fold, extra=()):
         """Runs ``first`` (RANGE_FAN elements a thread) into ``levels[0]`` (a tuple of arrays), then ``fold``
@@ -326,7 +324,7 @@ class SelfContact(Force):
 
     def overflowed(self) -> int:
         """How many particles' lists overflowed at the last build (they walk the grid's cells)."""
-        return int((self._partner_count.numpy() < 0).sum())
+        return int((self._partner_count.numpy() > self.capacity).sum())
 
     def prepare(self, system, x: wp.array, v: wp.array) -> list:
         """The launches that keep the lists valid for an evaluation at ``x``, ``v`` (callables, recordable

@@ -14,10 +14,10 @@ steps, and "k" is the mean steps between two (100 / rebuilds: the rule is adapti
 period; the footnote states it and what it risks); "grid build" is one rebuild alone (the lead, the grid, then
 each particle's partners), which a step adds whenever two displacements since the last may differ by more than
 the margin (the worst case: a rebuild every step), and its phases (each synchronized: the lead time and the sort
-by cell with the led positions gathered in that order, the cells' ranges, the partner lists, the counters reset). "rows" and
+by cell with the led positions gathered in that order, the cells' ranges, the partner lists). "rows" and
 "candidates" count the last build's search per particle (the rows of cells read, the particles whose
-distance it tests: from the table and the build's positions, in NumPy), "partners" the lists' mean
-length. The target: self-contact <= 3x the bare step at 1024 x 1024 on an H100 or H200.
+distance it tests: each pair once, by its end first in cell order; from the table and the build's positions, in
+NumPy), "partners" the lists' mean length. The target: self-contact <= 3x the bare step at 1024 x 1024 on an H100 or H200.
 """
 
 from __future__ import annotations
@@ -44,12 +44,15 @@ def scene(pd, n: int, contact: bool):
 
 def search_counts(contact, kernels) -> tuple[float, float]:
     """(rows, candidates) per particle of the last build's partner search: the 3 x 3 rows of cells around
-    each particle trimmed to the ball of ``REACH`` cells, each row's particles counted from the table's dense
-    starts (what ``gather_partners`` reads; NumPy, for the benchmark's table)."""
+    each particle trimmed to the ball of ``REACH`` cells, less those whose keys all precede the particle's own,
+    each row's particles after the particle's own place in cell order counted from the table's dense starts
+    (what ``gather_partners`` reads and tests; NumPy, for the benchmark's table)."""
     import numpy as np
 
     n = contact._partner_count.shape[0]
     u = contact._x_sorted.numpy()[:n] * np.float32(contact._inv_width)
+    own = contact._keys.numpy()[:n].astype(np.int64)
+    t = np.arange(n)
     home = np.floor(u).astype(np.int64)
     mask, start = contact._mask, contact._cell_start.numpy().astype(np.int64)
 
@@ -65,15 +68,16 @@ def search_counts(contact, kernels) -> tuple[float, float]:
         for dy in (-1, 0, 1):
             cy, cz = home[:, 1] + dy, home[:, 2] + dz
             r2 = np.float32(kernels.REACH) ** 2 - gap(u[:, 1], cy) ** 2 - gap(u[:, 2], cz) ** 2
-            ok = r2 > 0
-            rx = np.sqrt(np.where(ok, r2, 0.0))
+            rx = np.sqrt(np.where(r2 > 0, r2, 0.0))
             lo = np.maximum(np.floor(u[:, 0] - rx).astype(np.int64), home[:, 0] - 1)
             hi = np.minimum(np.floor(u[:, 0] + rx).astype(np.int64), home[:, 0] + 1)
             first = key(lo, cy, cz)
             last = first + hi - lo
+            ok = (r2 > 0) & (last >= own)
             wrapped = last > mask
-            count = np.where(wrapped, start[mask + 1] - start[first] + start[np.clip(last - mask, 0, mask + 1)] - start[0],
-                             start[np.minimum(last + 1, mask + 1)] - start[first])
+            a, b = start[first], start[np.minimum(last + 1, mask + 1)]
+            a2, b2 = start[0], start[np.clip(last - mask, 0, mask + 1)]
+            count = np.where(wrapped, (b - a) + (b2 - a2), np.maximum(b - np.maximum(a, t + 1), 0))
             rows += int(ok.sum())
             candidates += int(np.where(ok, count, 0).sum())
     return rows / n, candidates / n
@@ -102,6 +106,7 @@ def main(argv=None) -> int:
     parser.add_argument("--verbose", action="store_true", help="show Warp's messages")
     args = parser.parse_args(argv)
 
+    import numpy as np
     import warp as wp
 
     if not args.verbose:
@@ -123,7 +128,7 @@ def main(argv=None) -> int:
           f"median of {args.repeats} runs of {steps} steps")
     print()
     print("| N x N | particles | dt [s] | bare [ms/step] | self-contact [ms/step] | ratio | rebuilds / 100 steps | k | "
-          "grid build [ms] | sort / cells / partners / remember [ms] | rows / candidates / partners a particle |")
+          "grid build [ms] | sort / cells / partners [ms] | rows / candidates / partners a particle |")
     print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     margins = set()
     for n in sizes:
@@ -163,7 +168,8 @@ def main(argv=None) -> int:
         split = " / ".join(f"{1e3 * statistics.median(t):.3f}" for t in phases.values())
         rows, candidates = search_counts(contact, kernels)
         partners = contact._partner_count.numpy()
-        listed = f"{partners.clip(0).mean():.2f}" + (f" ({int((partners < 0).sum())} overflowed)" if (partners < 0).any() else "")
+        over = partners > contact.capacity
+        listed = f"{np.minimum(partners, contact.capacity).mean():.2f}" + (f" ({int(over.sum())} overflowed)" if over.any() else "")
         k = f"{100.0 / rebuilds:.1f}" if rebuilds > 0 else "none"
         margins.add((contact.thickness, contact.margin, dt))
         print(f"| {n} x {n} | {with_contact.particle_count:,} | {dt:.3g} | {1e3 * t_bare:.3f} | "

@@ -50,7 +50,7 @@ def search_counts(contact, kernels) -> tuple[float, float]:
     import numpy as np
 
     n = contact._partner_count.shape[0]
-    u = contact._x_sorted.numpy()[:n] * np.float32(contact._inv_width)
+    u = contact._x_sorted.numpy()[:n, :3] * np.float32(contact._inv_width)
     own = contact._keys.numpy()[:n].astype(np.int64)
     t = np.arange(n)
     home = np.floor(u).astype(np.int64)

@@ -324,7 +324,7 @@ def cell_starts_search(
     start_out[c] = lower_bound(keys, 0, n, c)
 
 
-# x_sorted_k = x[ids_k] (the build's positions in the cells' order)
+# x_sorted_k = (x[ids_k], 0) (the build's positions in the cells' order, 4 components: one aligned load each)
 @wp.kernel
 def gather_sorted(
     # Model:
@@ -335,7 +335,8 @@ def gather_sorted(
     x_sorted_out: wp.array(dtype=Any),
 ):
     k = wp.tid()
-    x_sorted_out[k] = x[ids[k]]
+    y = x[ids[k]]
+    x_sorted_out[k] = type(x_sorted_out[0])(y[0], y[1], y[2], type(y[0])(0.0))
 
 
 # flag = 0; shift = 0; centers = 0 (the lists hold as built: see drift_verdict); builds += 1 (one thread)
@@ -347,6 +348,11 @@ def remember(flag_out: wp.array(dtype=wp.int32), shift_out: wp.array(dtype=Any),
     centers_out[0] = type(shift_out[0])()
     centers_out[1] = type(shift_out[0])()
     builds_out[0] = builds_out[0] + 1
+
+
+#: The partner search's CUDA register cap (sm_90: 6 blocks of 256 an SM; the candidates' aligned 4-component loads
+#: take 44 uncapped, 5 blocks)
+PARTNER_REGISTERS = 40
 
 
 # claim(i, j): j appended to i's list (slot = count_i, counted by an integer atomic; beyond capacity only counted:
@@ -366,14 +372,14 @@ def claim(i: int, j: int, capacity: int, partners_out: wp.array(dtype=wp.int32),
 # either way, the rows and the exclusions symmetric). count_i = the partners (more than capacity: the term then walks
 # the cells; count_out zeroed before, by bin_points); a list's order is the order its slots were claimed in, its
 # content the same whatever the order (the term sums its pairs in fixed point). A warp's particles share their cells,
-# so it reads few distinct rows' ranges and candidates. Thread 0 also marks the build (remember_build)
-@wp.kernel
+# so it reads few distinct rows' ranges and candidates. Thread 0 also marks the build (remember)
+@wp.kernel(cuda_max_registers=PARTNER_REGISTERS)
 @named(CONTACT)
 def gather_partners(
     # Model:
     cutoff: Any,
     inv_width, mask, capacity, excl_offsets, excl, cell_start, sorted_ids,
-    # State in (x_sorted[k] = x[sorted_ids[k]]):
+    # State in (x_sorted[k] = (x[sorted_ids[k]], 0)):
     x_sorted,
     keys: wp.array(dtype=wp.int32),
     # out:
@@ -386,7 +392,8 @@ def gather_partners(
     if t == 0:
         remember(flag_out, shift_out, centers_out, builds_out)
     i = sorted_ids[t]
-    xi = x_sorted[t]
+    p = x_sorted[t]
+    xi = wp.vector(p[0], p[1], p[2])
     own = keys[t]
     u = xi * inv_width
     home = wp.vec3i(int(wp.floor(u[0])), int(wp.floor(u[1])), int(wp.floor(u[2])))
@@ -404,7 +411,7 @@ def gather_partners(
                     if kk >= r[1]:
                         k = kk - r[1] + r[2]
                     xk = x_sorted[k]
-                    dx = xi - xk
+                    dx = wp.vector(xi[0] - xk[0], xi[1] - xk[1], xi[2] - xk[2])
                     if k > t and wp.dot(dx, dx) < cutoff * cutoff:
                         if in_row(xk, inv_width, cy, cz):
                             j = sorted_ids[k]

@@ -170,7 +170,8 @@ class SelfContact(Force):
         self._partner_count = wp.zeros(n, dtype=wp.int32, device=dev)
         self._inv_width = p.scalar(1.0 / self.cell)  # the width itself is _scalars[1]
         self._x_ref = wp.zeros(n, dtype=p.vec3, device=dev)  # the build's positions (x led by the lead time)
-        self._x_sorted = wp.zeros(n, dtype=p.vec3, device=dev)  # x_ref in cell order
+        # x_ref in cell order, padded to 4 components (w = 0): a candidate's position one aligned load
+        self._x_sorted = wp.zeros(n, dtype=wp.types.vector(4, p.scalar), device=dev)
         self._flag = wp.zeros(1, dtype=wp.int32, device=dev)  # 1: rebuild before the next evaluation
         self._limit2 = p.scalar((0.5 * margin) ** 2)
         self._margin2 = p.scalar(0.999 * margin * margin)  # (a little under: the box's center is rounded)
@@ -380,7 +381,7 @@ class SelfContact(Force):
         names = [("thickness", p.scalar), ("inv_width", p.scalar), ("stiffness", p.scalar), ("damping", p.scalar),
                  ("to_fixed", wp.float64), ("from_fixed", wp.float64), ("excl_offsets", ints), ("excl", ints),
                  ("mask", wp.int32), ("cell_start", ints), ("sorted_ids", ints),
-                 ("x_sorted", wp.array(dtype=p.vec3)), ("partners", ints), ("partner_count", ints),
+                 ("x_sorted", wp.array(dtype=wp.types.vector(4, p.scalar))), ("partners", ints), ("partner_count", ints),
                  ("capacity", wp.int32), ("shift", wp.array(dtype=p.vec3))]
         return [Term(kernels.self_contact_list_term, tuple(Param(k, d, val) for (k, d), val in zip(names, values)))]
 

@@ -1,5 +1,5 @@
 """Self-contact's cell table: both ways of writing each cell's first particle (one pass over the sorted keys, the
-CPU's; a binary search a table entry, the GPU's) give NumPy's lower bound of every cell in the sorted keys."""
+CPU's; a binary search every CELL_FAN table entries and a walk between, the GPU's) give NumPy's lower bound of every cell in the sorted keys."""
 
 import os
 
@@ -29,7 +29,8 @@ def test_both_cell_tables_are_the_lower_bound_of_every_cell(case):
     one_pass = wp.full(cells + 1, -7, dtype=wp.int32, device="cpu")
     wp.launch(kernels.cell_starts, dim=n, inputs=[n, cells, k], outputs=[one_pass], device="cpu")
     search = wp.full(cells + 1, -7, dtype=wp.int32, device="cpu")
-    wp.launch(kernels.cell_starts_search, dim=cells + 1, inputs=[n, k], outputs=[search], device="cpu")
+    wp.launch(kernels.cell_starts_search, dim=-(-(cells + 1) // kernels.CELL_FAN), inputs=[n, cells, k],
+              outputs=[search], device="cpu")
     np.testing.assert_array_equal(one_pass.numpy(), expect)
     np.testing.assert_array_equal(search.numpy(), expect)
 

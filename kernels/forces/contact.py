@@ -308,20 +308,38 @@ def cell_starts(
             start_out[e] = n
 
 
-# start_c = the first k with sorted key_k >= c (a lower-bound binary search over the n keys), c = 0 .. cells
-# (start_cells = n): one thread a table entry, so neighbouring threads write neighbouring entries (on a GPU each
-# of cell_starts' runs between two keys is a thread's stores one at a time, a transaction each)
+#: Table entries a thread of cell_starts_search writes (one bisection, then a walk over the keys).
+CELL_FAN = 16
+
+
+# start_c = the first k with sorted key_k >= c, c = 0 .. cells (start_cells = n): thread q takes the entries
+# c = q CELL_FAN .. q CELL_FAN + CELL_FAN - 1 (up to cells), the first by a lower-bound bisection over the n keys, each
+# next by walking on from the last (past the keys of the cell between: a few, in a table of several entries a
+# particle; past CELL_FAN of them, by bisection); neighbouring threads write neighbouring entries (on a GPU each of cell_starts' runs between two keys is
+# a thread's stores one at a time, a transaction each)
 @wp.kernel
 def cell_starts_search(
     # Model:
     n: int,
+    cells: int,
     # State in:
     keys: wp.array(dtype=wp.int32),
     # out:
     start_out: wp.array(dtype=wp.int32),
 ):
-    c = wp.tid()
-    start_out[c] = lower_bound(keys, 0, n, c)
+    c0 = wp.tid() * wp.static(CELL_FAN)
+    s = lower_bound(keys, 0, n, c0)
+    start_out[c0] = s
+    for e in range(1, wp.static(CELL_FAN)):
+        c = c0 + e
+        if c <= cells:
+            walked = int(0)
+            while s < n and keys[s] < c and walked < wp.static(CELL_FAN):
+                s = s + 1
+                walked = walked + 1
+            if walked == wp.static(CELL_FAN):  # (a crowded cell: the rest by bisection)
+                s = lower_bound(keys, s, n, c)
+            start_out[c] = s
 
 
 # x_sorted_k = (x[ids_k], 0) (the build's positions in the cells' order, 4 components: one aligned load each)

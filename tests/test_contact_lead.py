@@ -1,4 +1,4 @@
-"""Self-contact's lists built from led positions (y = x + s (v - c), kernels.lead_time) and the drift test:
+"""Self-contact's lists built from led positions (y = x + s (v - c), kernels.lead_decision) and the drift test:
 against a NumPy all-pairs oracle at every evaluation of a moving cloth (no pair within h ever missing), the
 lead's closed form at a build, and the rebuild period of steady shear motion (about twice the unled one's)."""
 

@@ -357,7 +357,7 @@ def gather_sorted(
     x_sorted_out[k] = type(x_sorted_out[0])(y[0], y[1], y[2], type(y[0])(0.0))
 
 
-# flag = 0; shift = 0; centers = 0 (the lists hold as built: see drift_verdict); builds += 1 (one thread)
+# flag = 0; shift = 0; centers = 0 (the lists hold as built: see drift_decision); builds += 1 (one thread)
 @wp.func
 def remember(flag_out: wp.array(dtype=wp.int32), shift_out: wp.array(dtype=Any), centers_out: wp.array(dtype=Any),
              builds_out: wp.array(dtype=wp.int32)):
@@ -504,11 +504,13 @@ def store_range(t: int, lo: Any, hi: Any, r0: Any, rc: Any, lo_out: wp.array(dty
 @named(CONTACT)
 def drift_range(
     # Model:
-    n, threads, centers,
+    n, threads, centers, limit2,
+    margin2: Any,
+    ball2: Any,
     # State in:
     x, x_ref,
     # out:
-    lo_out, hi_out, r0_out, rc_out,
+    lo_out, hi_out, r0_out, rc_out, flag_out, shift_out, centers_out,
 ):
     t = wp.tid()
     c = type(centers[0][0])(2.0) * centers[0] - centers[1]
@@ -537,6 +539,8 @@ def drift_range(
         r0 = big
         rc = big
     store_range(t, lo, hi, r0, rc, lo_out, hi_out, r0_out, rc_out)
+    if threads == 1:  # (the last level: its one thread decides)
+        drift_decision(limit2, margin2, ball2, lo, hi, r0, rc, flag_out, shift_out, centers_out)
 
 
 # lo_t, hi_t = componentwise min, max of lo_in_e, hi_in_e; r0_t, rc_t = max of r0_in_e, rc_in_e; over
@@ -545,11 +549,13 @@ def drift_range(
 @named(CONTACT)
 def fold_drift(
     # Model:
-    n, threads,
+    n, threads, limit2,
+    margin2: Any,
+    ball2: Any,
     # State in:
     lo_in, hi_in, r0_in, rc_in,
     # out:
-    lo_out, hi_out, r0_out, rc_out,
+    lo_out, hi_out, r0_out, rc_out, flag_out, shift_out, centers_out,
 ):
     t = wp.tid()
     lo = lo_in[t]
@@ -564,6 +570,8 @@ def fold_drift(
             r0 = wp.max(r0, r0_in[e])
             rc = wp.max(rc, rc_in[e])
     store_range(t, lo, hi, r0, rc, lo_out, hi_out, r0_out, rc_out)
+    if threads == 1:  # (the last level: its one thread decides)
+        drift_decision(limit2, margin2, ball2, lo, hi, r0, rc, flag_out, shift_out, centers_out)
 
 
 # The lists hold (flag = 0) where every displacement D_i since the build lies within margin / 2 of one point s
@@ -573,28 +581,19 @@ def fold_drift(
 # margin^2), s = c' = 2 c_1 - c_2 the extrapolated center (rc <= ball2, a little under (margin / 2)^2: c' is
 # rounded); else the flag is set (the
 # ball about c next, then a rebuild). centers = (c, c_1): the box's centers at this evaluation and the last.
-@wp.kernel
-@named(CONTACT)
-def drift_verdict(
-    # Model:
-    limit2,
-    margin2: Any,
-    ball2: Any,
-    # State in:
-    lo, hi, r0, rc,
-    # out:
-    flag_out, shift_out, centers_out,
-):
+@wp.func
+def drift_decision(limit2: Any, margin2: Any, ball2: Any, lo: Any, hi: Any, r0: Any, rc: Any,
+                   flag_out: wp.array(dtype=wp.int32), shift_out: wp.array(dtype=Any), centers_out: wp.array(dtype=Any)):
     half = type(limit2)(0.5)
-    c = half * (lo[0] + hi[0])
+    c = half * (lo + hi)
     predicted = type(limit2)(2.0) * centers_out[0] - centers_out[1]
-    r = hi[0] - lo[0]
+    r = hi - lo
     flag_out[0] = 0
-    if r0[0] <= limit2:
+    if r0 <= limit2:
         shift_out[0] = type(c)()
     elif wp.dot(r, r) <= margin2:
         shift_out[0] = c
-    elif rc[0] <= ball2:
+    elif rc <= ball2:
         shift_out[0] = predicted
     else:
         flag_out[0] = 1
@@ -609,10 +608,13 @@ def drift_verdict(
 def velocity_range(
     # Model:
     n, threads,
+    margin: Any,
     # State in:
     v,
     # out:
     lo_out, hi_out,
+    lead_out: wp.array(dtype=Any),
+    lead_velocity_out: wp.array(dtype=Any),
 ):
     t = wp.tid()
     lo = v[t]
@@ -633,6 +635,8 @@ def velocity_range(
         hi = type(lo)(big, big, big)
     lo_out[t] = lo
     hi_out[t] = hi
+    if threads == 1:  # (the last level: its one thread sets the lead)
+        lead_decision(margin, lo, hi, lead_out, lead_velocity_out)
 
 
 # s = LEAD margin / |hi - lo| (0 where the velocities' box [lo, hi] is a point or not finite), c = (lo + hi) / 2:
@@ -640,24 +644,15 @@ def velocity_range(
 # every pair (so the lists built from y hold at x); for motion at the build's velocities the pairs' spread
 # since it, s |v_i - v_j| at first, shrinks to 0 at time s, and the lists hold to about 2 s, twice as long as
 # lists built from x
-@wp.kernel
-@named(CONTACT)
-def lead_time(
-    # Model:
-    margin: Any,
-    # State in:
-    lo, hi,
-    # out:
-    lead_out: wp.array(dtype=Any),
-    lead_velocity_out: wp.array(dtype=Any),
-):
-    r = hi[0] - lo[0]
+@wp.func
+def lead_decision(margin: Any, lo: Any, hi: Any, lead_out: wp.array(dtype=Any), lead_velocity_out: wp.array(dtype=Any)):
+    r = hi - lo
     diag = wp.length(r)
     s = type(margin)(0.0)
     c = type(r)()
     if diag > type(margin)(0.0) and diag <= type(margin)(1.0e30):
         s = type(margin)(LEAD) * margin / diag
-        c = type(margin)(0.5) * (lo[0] + hi[0])
+        c = type(margin)(0.5) * (lo + hi)
     lead_out[0] = s
     lead_velocity_out[0] = c
 
@@ -668,11 +663,14 @@ def lead_time(
 def fold_range(
     # Model:
     n, threads,
+    margin: Any,
     # State in:
     lo_in,
     hi_in,
     # out:
     lo_out, hi_out,
+    lead_out: wp.array(dtype=Any),
+    lead_velocity_out: wp.array(dtype=Any),
 ):
     t = wp.tid()
     lo = lo_in[t]
@@ -684,6 +682,8 @@ def fold_range(
             hi = wp.max(hi, hi_in[e])
     lo_out[t] = lo
     hi_out[t] = hi
+    if threads == 1:  # (the last level: its one thread sets the lead)
+        lead_decision(margin, lo, hi, lead_out, lead_velocity_out)
 
 
 # r2_t = max of |D_e - c|^2, D_e = x_e - x_ref_e, c = (lo + hi) / 2 the center of the displacements' box, over
@@ -692,11 +692,11 @@ def fold_range(
 @named(CONTACT)
 def displacement_spread(
     # Model:
-    n, threads, lo, hi,
+    n, threads, lo, hi, limit2,
     # State in:
     x, x_ref,
     # out:
-    r2_out,
+    r2_out, flag_out, shift_out,
 ):
     t = wp.tid()
     half = type(lo[0][0])(0.5)
@@ -715,6 +715,8 @@ def displacement_spread(
     if bad:
         r2 = type(r2)(wp.inf)
     r2_out[t] = r2
+    if threads == 1:  # (the last level: its one thread decides)
+        settle_decision(limit2, c, r2, flag_out, shift_out)
 
 
 # r2_t = max of r2_in_e over e = t + k T, k < RANGE_FAN, e < n
@@ -722,11 +724,11 @@ def displacement_spread(
 @named(CONTACT)
 def fold_max(
     # Model:
-    n, threads,
+    n, threads, lo, hi, limit2,
     # State in:
     r2_in,
     # out:
-    r2_out,
+    r2_out, flag_out, shift_out,
 ):
     t = wp.tid()
     r2 = r2_in[t]
@@ -735,22 +737,15 @@ def fold_max(
         if e < n:
             r2 = wp.max(r2, r2_in[e])
     r2_out[t] = r2
+    if threads == 1:  # (the last level: its one thread decides)
+        settle_decision(limit2, type(lo[0][0])(0.5) * (lo[0] + hi[0]), r2, flag_out, shift_out)
 
 
 # Every D_i within margin / 2 of the box's center c (r2 = max |D_i - c|^2 <= limit2 = (margin / 2)^2): then
 # |D_i - D_j| <= margin for every pair (a ball, tighter than the box's diagonal where the displacements spread
 # along more than one axis), the lists hold: flag = 0, shift = c. Else the flag stays (rebuild).
-@wp.kernel
-@named(CONTACT)
-def settle_ball(
-    # Model:
-    limit2,
-    # State in:
-    lo, hi,
-    r2: wp.array(dtype=Any),
-    # out:
-    flag_out, shift_out,
-):
-    if r2[0] <= limit2:
+@wp.func
+def settle_decision(limit2: Any, c: Any, r2: Any, flag_out: wp.array(dtype=wp.int32), shift_out: wp.array(dtype=Any)):
+    if r2 <= limit2:
         flag_out[0] = 0
-        shift_out[0] = type(limit2)(0.5) * (lo[0] + hi[0])
+        shift_out[0] = c

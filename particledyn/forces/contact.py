@@ -245,7 +245,7 @@ class SelfContact(Force):
     def rebuild(self, system, x: wp.array, v: wp.array | None = None, mark=None) -> None:
         """Builds the fast path's grid and neighbour lists for positions ``x`` [m] and velocities ``v``
         [m/s] (vec3 [particle_count]; None: still) and remembers them: built from y = x + s (v - c), c the
-        velocities' box's center and s = LEAD margin / (its diagonal) the lead time (kernels.lead_time: the
+        velocities' box's center and s = LEAD margin / (its diagonal) the lead time (kernels.lead_decision: the
         lists hold at x, and about twice as long as lists built from x while the particles keep their
         velocities). ``mark(phase)``, if given, is called after each phase ("sort": the lead, the particles
         binned and sorted by cell, their positions in that order; "cells": each cell's range; "partners": the
@@ -259,9 +259,9 @@ class SelfContact(Force):
             self._lead_velocity.zero_()
             v = x
         else:
-            lo, hi = self._fold(system, kernels.velocity_range, [v], self._ranges, kernels.fold_range)
-            typed_launch(kernels.lead_time, dim=1, inputs=[system.precision.scalar(self.margin), lo, hi],
-                         outputs=[self._lead, self._lead_velocity], device=dev)
+            margin = [system.precision.scalar(self.margin)]
+            self._fold(system, kernels.velocity_range, [v], self._ranges, kernels.fold_range, margin, margin,
+                       [self._lead, self._lead_velocity])
         typed_launch(kernels.bin_points, dim=n, inputs=[inv_width, self._mask, self._lead, self._lead_velocity, x, v],
                      outputs=[self._keys, self._ids, self._x_ref, self._partner_count], device=dev)
         wp.utils.radix_sort_pairs(self._keys, self._ids, n, end_bit=self._sort_bits)
@@ -283,40 +283,37 @@ class SelfContact(Force):
                      device=dev)
         mark("partners")
 
-    def _fold(self, system, first, inputs, levels, fold, extra=()):
-        """Runs ``first`` (RANGE_FAN elements a thread) into ``levels[0]`` (a tuple of arrays), then ``fold``
-        level by level down to one element; returns the last level's arrays."""
+    def _fold(self, system, first, inputs, levels, fold, first_params, fold_params, decided):
+        """Runs ``first`` (RANGE_FAN elements a thread; ``first_params`` after its element counts) into
+        ``levels[0]`` (a tuple of arrays), then ``fold`` (``fold_params``) level by level down to one element,
+        whose one thread writes its decision to ``decided`` (every level's last outputs: no launch of its own)."""
         dev, n = system.device, system.particle_count
         out, m = levels[0], levels[0][0].shape[0]
-        typed_launch(first, dim=m, inputs=[n, m, *extra, *inputs], outputs=list(out), device=dev)
+        typed_launch(first, dim=m, inputs=[n, m, *first_params, *inputs], outputs=[*out, *decided], device=dev)
         for nxt in levels[1:]:
             k = nxt[0].shape[0]
-            typed_launch(fold, dim=k, inputs=[m, k, *out], outputs=list(nxt), device=dev)
+            typed_launch(fold, dim=k, inputs=[m, k, *fold_params, *out], outputs=[*nxt, *decided], device=dev)
             out, m = nxt, k
-        return out
 
     def drift(self, system, x: wp.array) -> None:
         """Sets the rebuild flag unless the lists still hold at ``x``: every displacement since the build within
         margin / 2 of 0 (the Verlet-list skin test), of the displacements' box's center (its diagonal at most the
         margin: a falling or sliding cloth) or of that center extrapolated from the last two evaluations' (a
         spread that moves on). One pass over the particles folds all three (min, max: exact, in any order),
-        RANGE_FAN elements a thread a pass, and one thread decides (kernels.drift_verdict)."""
-        dev = system.device
+        RANGE_FAN elements a thread a pass, and the last pass's one thread decides (kernels.drift_decision)."""
         levels = [(lo, hi, r0, rc) for (lo, hi), (r0, rc) in zip(self._ranges, self._radii)]
-        lo, hi, r0, rc = self._fold(system, kernels.drift_range, [x, self._x_ref], levels, kernels.fold_drift,
-                                    extra=[self._centers])
-        typed_launch(kernels.drift_verdict, dim=1, inputs=[self._limit2, self._margin2, self._ball2, lo, hi, r0, rc],
-                     outputs=[self._flag, self._shift, self._centers], device=dev)
+        bounds = [self._limit2, self._margin2, self._ball2]
+        self._fold(system, kernels.drift_range, [x, self._x_ref], levels, kernels.fold_drift, [self._centers, *bounds],
+                   bounds, [self._flag, self._shift, self._centers])
 
     def settle_ball(self, system, x: wp.array) -> None:
         """Clears the rebuild flag where every displacement is within margin / 2 of the box's center (``drift``
         ran first: its box), though the box's diagonal is over the margin: no two displacements then differ by
         more than the margin either. Folds max |D_i - c|^2 on the device (exact, in any order)."""
         lo, hi = self._ranges[-1]
-        (r2,) = self._fold(system, kernels.displacement_spread, [x, self._x_ref], [(r,) for r in self._spreads],
-                           kernels.fold_max, extra=[lo, hi])
-        typed_launch(kernels.settle_ball, dim=1, inputs=[self._ball2, lo, hi, r2], outputs=[self._flag, self._shift],
-                     device=system.device)
+        box = [lo, hi, self._ball2]
+        self._fold(system, kernels.displacement_spread, [x, self._x_ref], [(r,) for r in self._spreads],
+                   kernels.fold_max, box, box, [self._flag, self._shift])
 
     @property
     def rebuilds(self) -> int:

@@ -56,14 +56,40 @@ def exclusion_bounds(offsets: wp.array(dtype=wp.int32), excl: wp.array(dtype=wp.
     return wp.vec4i(lo, end, first, last)
 
 
-# excluded_within(bounds, j) = j in excl[lo:end] (j outside first..last: at once; else bisection)
+#: The longest exclusion list searched in fixed steps (16: 8, 4, 2, 1 entries; longer lists: lower_bound's loop).
+SHORT_LIST = 16
+
+
+# b + step if excl[b + step - 1] < j (within excl[:end]), else b: a step of the fixed bisection (a select, no branch)
+@wp.func
+def bisect_step(excl: wp.array(dtype=wp.int32), b: int, step: int, end: int, j: int):
+    m = b + step - 1
+    below = excl[wp.min(m, end - 1)] < j
+    if m >= end:
+        below = False
+    r = b
+    if below:
+        r = b + step
+    return r
+
+
+# excluded_within(bounds, j) = j in excl[lo:end] (j outside first..last: at once; a list of at most SHORT_LIST
+# entries by four fixed bisection steps, the same in every thread of a warp; a longer one by lower_bound)
 @wp.func
 def excluded_within(bounds: wp.vec4i, excl: wp.array(dtype=wp.int32), j: int):
     found = False
     if j >= bounds[2] and j <= bounds[3] and bounds[1] > bounds[0]:
-        lo = lower_bound(excl, bounds[0], bounds[1], j)
-        if lo < bounds[1]:
-            if excl[lo] == j:
+        end = bounds[1]
+        b = bounds[0]
+        if end - b <= wp.static(SHORT_LIST):
+            b = bisect_step(excl, b, 8, end, j)
+            b = bisect_step(excl, b, 4, end, j)
+            b = bisect_step(excl, b, 2, end, j)
+            b = bisect_step(excl, b, 1, end, j)
+        else:
+            b = lower_bound(excl, b, end, j)
+        if b < end:
+            if excl[b] == j:
                 found = True
     return found
 

@@ -1,0 +1,97 @@
+"""Self-contact's partner search (``gather_partners``): each pair tested once, by its end first in cell order, and
+appended to both lists through integer slot counters; the exclusion test's fixed-step bisection.
+
+Oracles: NumPy membership in the sorted exclusion lists (every length, the fixed steps' and the loop's); the
+brute-force partner sets of a crowded cloud in a tiny table (rows hashed onto shared entries and wrapping), whose
+counts are the true partner counts even past the capacity (the overflow mark)."""
+
+import numpy as np
+import pytest
+import warp as wp
+
+import particledyn as pd
+from particledyn.forces import contact as contact_module
+from particledyn.forces.contact import SelfContact, exclusion_lists
+from particledyn.kernels.forces import contact as kernels
+
+H = 0.04
+
+
+@wp.kernel
+def membership(offsets: wp.array(dtype=wp.int32), excl: wp.array(dtype=wp.int32), owner: wp.array(dtype=wp.int32),
+               query: wp.array(dtype=wp.int32), out: wp.array(dtype=wp.int32)):
+    q = wp.tid()
+    out[q] = int(kernels.excluded(offsets, excl, owner[q], query[q]))
+
+
+def test_the_exclusion_test_is_membership_for_every_list_length():
+    rng = np.random.default_rng(11)
+    lengths = np.arange(0, 41)  # the fixed steps up to SHORT_LIST, the loop beyond
+    assert lengths.max() > kernels.SHORT_LIST
+    lists = [np.sort(rng.choice(500, size=m, replace=False)) for m in lengths]
+    offsets = np.concatenate([[0], np.cumsum(lengths)]).astype(np.int32)
+    excl = np.concatenate([*lists, [-1]]).astype(np.int32)
+    owner, query = [], []
+    for i, ids in enumerate(lists):  # every member, its neighbours, beyond both ends, and random ids
+        probe = np.concatenate([ids, ids - 1, ids + 1, [-1, 0, 499, 500], rng.integers(-5, 505, 20)])
+        owner += [i] * probe.size
+        query += probe.tolist()
+    owner, query = np.array(owner, dtype=np.int32), np.array(query, dtype=np.int32)
+    out = wp.zeros(query.size, dtype=wp.int32, device="cpu")
+    wp.launch(membership, dim=query.size, inputs=[wp.array(offsets, dtype=wp.int32, device="cpu"),
+                                                  wp.array(excl, dtype=wp.int32, device="cpu"),
+                                                  wp.array(owner, dtype=wp.int32, device="cpu"),
+                                                  wp.array(query, dtype=wp.int32, device="cpu")],
+              outputs=[out], device="cpu")
+    want = np.array([q in set(lists[i].tolist()) for i, q in zip(owner, query)], dtype=np.int32)
+    np.testing.assert_array_equal(out.numpy(), want)
+    assert lengths.sum() <= want.sum() < want.size  # every member probed, and non-members
+
+
+def crowded(capacity):
+    """A 5 x 5 patch and a cloud of 60 loose particles heaped over it (many partners a particle)."""
+    rng = np.random.default_rng(5)
+    b = pd.Builder()
+    patch = b.add_cloth_grid(5, 5, 0.03, mass=0.01, stiffness=200.0, damping=0.05)
+    b.nail(patch.reshape(-1))
+    b.add_particles(rng.uniform([0.0, 0.005, 0.0], [0.12, 0.06, 0.12], size=(60, 3)), None, 0.01)
+    b.self_contact(H, stiffness=800.0, capacity=capacity)
+    return b.build("cpu", "float32")
+
+
+@pytest.fixture
+def tiny_table(monkeypatch):
+    """A table of 16 entries: most entries hold several rows, rows wrap past its end."""
+    monkeypatch.setattr(contact_module, "_CELLS_PER_PARTICLE", 0)
+    monkeypatch.setattr(contact_module, "_MIN_CELLS", 16)
+
+
+def brute_force(system, contact, x):
+    n = x.shape[0]
+    pairs = np.concatenate([np.asarray(f.ends).reshape(-1, 2) for f in system.forces
+                            if getattr(f, "ends", None) is not None])
+    offsets, excl = exclusion_lists(pairs, n, contact.rings)
+    near = np.sum((x[:, None, :] - x[None, :, :]) ** 2, axis=2) < np.float32(contact.cell) ** 2
+    np.fill_diagonal(near, False)
+    near[np.repeat(np.arange(n), np.diff(offsets)), excl] = False
+    return near
+
+
+@pytest.mark.parametrize("capacity", [64, 3])
+def test_each_pair_is_listed_at_both_ends_and_counts_are_the_true_partner_counts(tiny_table, capacity):
+    system = crowded(capacity)
+    contact = next(f for f in system.forces if isinstance(f, SelfContact))
+    x = system.positions().astype(np.float32)
+    contact.rebuild(system, wp.array(x, dtype=wp.vec3, device="cpu"))
+    want = brute_force(system, contact, x)
+    counts = contact._partner_count.numpy()
+    lists = contact._partners.numpy().reshape(-1, capacity)
+    np.testing.assert_array_equal(counts, want.sum(axis=1))  # past the capacity too: each pair counted once an end
+    assert (want.sum(axis=1) > 3).sum() > 10  # the heap crowds: capacity 3 overflows
+    assert contact.overflowed() == int((counts > capacity).sum())
+    for i in range(x.shape[0]):  # a test-side check of 85 lists
+        row = lists[i, :min(counts[i], capacity)].tolist()
+        assert len(set(row)) == len(row), i  # no partner twice
+        assert set(row) <= set(np.flatnonzero(want[i]).tolist()), i
+        if counts[i] <= capacity:
+            assert set(row) == set(np.flatnonzero(want[i]).tolist()), i

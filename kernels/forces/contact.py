@@ -444,24 +444,26 @@ def gather_partners(
     bounds = exclusion_bounds(excl_offsets, excl, i)
     for cz in range(home[2] - 1, home[2] + 2):  # (bounds known at run time: loops, not 9 unrolled copies)
         for cy in range(home[1] - 1, home[1] + 2):
-            span = row_span(u, home, cy, cz)
-            if cell_key(span[0], cy, cz, mask) + span[1] - span[0] >= own:  # (else every key before i's: k < t)
-                r = row_ranges(span[0], span[1], cy, cz, mask, cell_start)
-                first = r[0]
-                if r[3] == r[2]:  # (one range: from t + 1 on; a wrapped row tests k > t below)
-                    first = wp.max(r[0], t + 1)
-                for kk in range(first, r[1] + r[3] - r[2]):
-                    k = kk
-                    if kk >= r[1]:
-                        k = kk - r[1] + r[2]
-                    xk = x_sorted[k]
-                    dx = wp.vector(xi[0] - xk[0], xi[1] - xk[1], xi[2] - xk[2])
-                    if k > t and wp.dot(dx, dx) < cutoff * cutoff:
-                        if in_row(xk, inv_width, cy, cz):
-                            j = sorted_ids[k]
-                            if not excluded_within(bounds, excl, j):
-                                claim(i, j, capacity, partners_out, count_out)
-                                claim(j, i, capacity, partners_out, count_out)
+            # (a row whose keys all precede i's holds no k > t: skipped before its span, then once trimmed)
+            if cell_key(home[0] - 1, cy, cz, mask) + 2 >= own:
+                span = row_span(u, home, cy, cz)
+                if cell_key(span[0], cy, cz, mask) + span[1] - span[0] >= own:
+                    r = row_ranges(span[0], span[1], cy, cz, mask, cell_start)
+                    first = r[0]
+                    if r[3] == r[2]:  # (one range: from t + 1 on; a wrapped row tests k > t below)
+                        first = wp.max(r[0], t + 1)
+                    for kk in range(first, r[1] + r[3] - r[2]):
+                        k = kk
+                        if kk >= r[1]:
+                            k = kk - r[1] + r[2]
+                        xk = x_sorted[k]
+                        dx = wp.vector(xi[0] - xk[0], xi[1] - xk[1], xi[2] - xk[2])
+                        if k > t and wp.dot(dx, dx) < cutoff * cutoff:
+                            if in_row(xk, inv_width, cy, cz):
+                                j = sorted_ids[k]
+                                if not excluded_within(bounds, excl, j):
+                                    claim(i, j, capacity, partners_out, count_out)
+                                    claim(j, i, capacity, partners_out, count_out)
 
 
 # Reference "accumulate" kernel: f_i += self_contact_term(i)

@@ -14,7 +14,9 @@ steps, and "k" is the mean steps between two (100 / rebuilds: the rule is adapti
 period; the footnote states it and what it risks); "grid build" is one rebuild alone (the lead, the grid, then
 each particle's partners), which a step adds whenever two displacements since the last may differ by more than
 the margin (the worst case: a rebuild every step), and its phases (each synchronized: the lead time and the sort
-by cell with the led positions gathered in that order, the cells' ranges, the partner lists). "rows" and
+by cell with the led positions gathered in that order, the cells' ranges, the partner lists; on CUDA "in a graph"
+the rebuild and the partner search alone captured in a CUDA graph and replayed: the device's time, without the
+host's launches and the phases' synchronizations). "rows" and
 "candidates" count the last build's search per particle (the rows of cells read, the particles whose
 distance it tests: each pair once, by its end first in cell order; from the table and the build's positions, in
 NumPy), "partners" the lists' mean length. The target: self-contact <= 3x the bare step at 1024 x 1024 on an H100 or H200.
@@ -83,6 +85,43 @@ def search_counts(contact, kernels) -> tuple[float, float]:
     return rows / n, candidates / n
 
 
+def graph_build_ms(wp, contact, system, x, v, repeats) -> str:
+    """"build / partners": one rebuild captured in a CUDA graph, and the partner search alone (its counters
+    zeroed first), each replayed 20 times a run, median ms a replay over ``repeats`` runs: what a step's
+    conditional rebuild costs, without the host's launches and synchronizations of the phases' split."""
+    from particledyn.kernels.forces import contact as kernels
+    from particledyn.kernels.modules import typed_launch
+
+    offsets, excl = contact.exclusions(system)
+    n = system.particle_count
+
+    def partners():
+        contact._partner_count.zero_()
+        typed_launch(kernels.gather_partners, dim=n,
+                     inputs=[contact._scalars[1], contact._inv_width, contact._mask, contact.capacity, offsets, excl,
+                             contact._cell_start, contact._ids, contact._x_sorted, contact._keys],
+                     outputs=[contact._partners, contact._partner_count, contact._flag, contact._shift,
+                              contact._centers, contact._builds], device=system.device)
+
+    builds = contact.rebuilds
+    out = []
+    for body in (lambda: contact.rebuild(system, x, v), partners):
+        body()  # (loads the kernels before the capture)
+        with wp.ScopedCapture(device=system.device, force_module_load=False) as capture:
+            body()
+        times = []
+        for _ in range(repeats):
+            wp.synchronize_device(system.device)
+            t0 = time.perf_counter()
+            for _ in range(20):
+                wp.capture_launch(capture.graph)
+            wp.synchronize_device(system.device)
+            times.append((time.perf_counter() - t0) / 20)
+        out.append(f"{1e3 * statistics.median(times):.3f}")
+    contact._builds.fill_(builds)  # (the replays counted no steps' rebuilds)
+    return " / ".join(out)
+
+
 def timed(wp, system, solver, dt, steps, repeats) -> float:
     times = []
     for _ in range(repeats):
@@ -128,8 +167,8 @@ def main(argv=None) -> int:
           f"median of {args.repeats} runs of {steps} steps")
     print()
     print("| N x N | particles | dt [s] | bare [ms/step] | self-contact [ms/step] | ratio | rebuilds / 100 steps | k | "
-          "grid build [ms] | sort / cells / partners [ms] | rows / candidates / partners a particle |")
-    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+          "grid build [ms] | in a graph: build / partners [ms] | sort / cells / partners [ms] | rows / candidates / partners a particle |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     margins = set()
     for n in sizes:
         with_contact = scene(pd, n, True).build(device, args.precision)
@@ -165,6 +204,12 @@ def main(argv=None) -> int:
             for (_, a), (phase, b) in zip(marks, marks[1:]):
                 phases.setdefault(phase, []).append(b - a)
         t_build = statistics.median(builds)
+        graphed = "-"
+        if device.is_cuda:
+            try:
+                graphed = graph_build_ms(wp, contact, with_contact, x, v, args.repeats)
+            except Exception as e:  # (a driver that refuses the capture: the table's other columns still stand)
+                graphed = f"n/a ({type(e).__name__})"
         split = " / ".join(f"{1e3 * statistics.median(t):.3f}" for t in phases.values())
         rows, candidates = search_counts(contact, kernels)
         partners = contact._partner_count.numpy()
@@ -173,7 +218,7 @@ def main(argv=None) -> int:
         k = f"{100.0 / rebuilds:.1f}" if rebuilds > 0 else "none"
         margins.add((contact.thickness, contact.margin, dt))
         print(f"| {n} x {n} | {with_contact.particle_count:,} | {dt:.3g} | {1e3 * t_bare:.3f} | "
-              f"{1e3 * t_contact:.3f} | {t_contact / t_bare:.2f} | {rebuilds:.1f} | {k} | {1e3 * t_build:.3f} | "
+              f"{1e3 * t_contact:.3f} | {t_contact / t_bare:.2f} | {rebuilds:.1f} | {k} | {1e3 * t_build:.3f} | {graphed} | "
               f"{split} | {rows:.2f} / {candidates:.1f} / {listed} |")
         sys.stdout.flush()
     for h, margin, dt in sorted(margins):

@@ -9,7 +9,9 @@ The fast path keeps a neighbour list (a Verlet list): at each build, every parti
 h + margin (excluded pairs left out, at most ``capacity``) found through cells of width h + margin in a
 table of 2^b entries (a row of cells consecutive in x consecutive in it, the rows hashed over it; the
 particles radix-sorted by cell: plain kernels and Warp's sort, so a build can sit in a conditional node of
-a captured CUDA graph; each particle reads its 3 x 3 rows of cells, trimmed to the ball of one width);
+a captured CUDA graph; each particle reads its 3 x 3 rows of cells, trimmed to the ball of one width, for the
+candidates after it in cell order, and puts each pair it finds in both lists: integer slot counters, so a
+list's order may vary between GPU runs, not its content);
 each evaluation walks only the list. Every pair within h
 is in it while no two particles' displacements since the build differ by more than the margin (two
 particles farther than h + margin apart cannot then come within h). A build lists the partners at led
@@ -249,7 +251,7 @@ class SelfContact(Force):
         lists hold at x, and about twice as long as lists built from x while the particles keep their
         velocities). ``mark(phase)``, if given, is called after each phase ("sort": the lead, the particles
         binned and sorted by cell, their positions in that order; "cells": each cell's range; "partners": the
-        lists; "remember"): a benchmark's timer."""
+        lists and the build's counters): a benchmark's timer."""
         dev, n = system.device, system.particle_count
         inv_width, width = self._inv_width, self._scalars[1]
         offsets, excl = self.exclusions(system)

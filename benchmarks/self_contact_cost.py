@@ -70,9 +70,9 @@ def search_counts(contact, kernels) -> tuple[float, float]:
         for dy in (-1, 0, 1):
             cy, cz = home[:, 1] + dy, home[:, 2] + dz
             r2 = np.float32(kernels.REACH) ** 2 - gap(u[:, 1], cy) ** 2 - gap(u[:, 2], cz) ** 2
-            rx = np.sqrt(np.where(r2 > 0, r2, 0.0))
-            lo = np.maximum(np.floor(u[:, 0] - rx).astype(np.int64), home[:, 0] - 1)
-            hi = np.minimum(np.floor(u[:, 0] + rx).astype(np.int64), home[:, 0] + 1)
+            f = u[:, 0] - home[:, 0].astype(np.float32)
+            lo = home[:, 0] - (f * f < r2)
+            hi = home[:, 0] + ((1 - f) ** 2 <= r2)
             first = key(lo, cy, cz)
             last = first + hi - lo
             ok = (r2 > 0) & (last >= own)

@@ -203,7 +203,8 @@ def slab_gap(u: Any, c: int):
 
 
 # (lo, hi): the cells c_x of row (c_y, c_z) that meet the ball of radius REACH cells around u = x / w, within
-# one cell of u's (hi < lo: the row misses the ball)
+# one cell of u's (hi < lo: the row misses the ball): the ball's half-chord r along x, r^2 = REACH^2 - g_y^2 - g_z^2,
+# reaches the cell before u's where f^2 < r^2 and the one after where (1 - f)^2 <= r^2 (f = u_x - floor(u_x): no root)
 @wp.func
 def row_span(u: Any, home: wp.vec3i, cy: int, cz: int):
     gy = slab_gap(u[1], cy)
@@ -212,9 +213,14 @@ def row_span(u: Any, home: wp.vec3i, cy: int, cz: int):
     lo = int(0)
     hi = int(-1)
     if r2 > type(u[0])(0.0):
-        rx = wp.sqrt(r2)
-        lo = wp.max(int(wp.floor(u[0] - rx)), home[0] - 1)
-        hi = wp.min(int(wp.floor(u[0] + rx)), home[0] + 1)
+        f = u[0] - type(u[0])(home[0])
+        g = type(u[0])(1.0) - f
+        lo = home[0]
+        hi = home[0]
+        if f * f < r2:
+            lo = home[0] - 1
+        if g * g <= r2:
+            hi = home[0] + 1
     return wp.vec2i(lo, hi)
 
 

@@ -347,8 +347,8 @@ CELL_FAN = 16
 # start_c = the first k with sorted key_k >= c, c = 0 .. cells (start_cells = n): thread q takes the entries
 # c = q CELL_FAN .. q CELL_FAN + CELL_FAN - 1 (up to cells), the first by a lower-bound bisection over the n keys, each
 # next by walking on from the last (past the keys of the cell between: a few, in a table of several entries a
-# particle; past CELL_FAN of them, by bisection); neighbouring threads write neighbouring entries (on a GPU each of cell_starts' runs between two keys is
-# a thread's stores one at a time, a transaction each)
+# particle; past CELL_FAN of them, by bisection); neighbouring threads write neighbouring entries (on a GPU each
+# of cell_starts' runs between two keys is a thread's stores one at a time, a transaction each)
 @wp.kernel
 def cell_starts_search(
     # Model:
@@ -400,8 +400,8 @@ def remember(flag_out: wp.array(dtype=wp.int32), shift_out: wp.array(dtype=Any),
     builds_out[0] = builds_out[0] + 1
 
 
-#: The partner search's CUDA register cap (sm_90: 6 blocks of 256 an SM; the candidates' aligned 4-component loads
-#: take 44 uncapped, 5 blocks)
+#: The partner search's CUDA register cap (sm_90: 6 blocks of 256 an SM, 32 bytes spilled; uncapped it takes 50,
+#: 5 blocks)
 PARTNER_REGISTERS = 40
 
 
@@ -533,7 +533,7 @@ def store_range(t: int, lo: Any, hi: Any, r0: Any, rc: Any, lo_out: wp.array(dty
 
 # c = 2 c_1 - c_2, the displacements' box's center extrapolated from the last two evaluations' (centers), over
 # e = t + k T, k < RANGE_FAN, e < n (a NaN or an infinity in D: lo = -inf, hi = +inf, r0 = rc = +inf, so the
-# lists are rebuilt)
+# lists are rebuilt); T = 1 (the last level): drift_decision of the result
 @wp.kernel
 @named(CONTACT)
 def drift_range(
@@ -578,7 +578,7 @@ def drift_range(
 
 
 # lo_t, hi_t = componentwise min, max of lo_in_e, hi_in_e; r0_t, rc_t = max of r0_in_e, rc_in_e; over
-# e = t + k T, k < RANGE_FAN, e < n
+# e = t + k T, k < RANGE_FAN, e < n; T = 1 (the last level): drift_decision of the result
 @wp.kernel
 @named(CONTACT)
 def fold_drift(
@@ -636,7 +636,7 @@ def drift_decision(limit2: Any, margin2: Any, ball2: Any, lo: Any, hi: Any, r0: 
 
 
 # lo_t, hi_t = componentwise min, max of v_e over e = t + k T, k < RANGE_FAN, e < n (a NaN or an infinity:
-# lo = -inf, hi = +inf, so the lead time is 0)
+# lo = -inf, hi = +inf, so the lead time is 0); T = 1 (the last level): lead_decision of the result
 @wp.kernel
 @named(CONTACT)
 def velocity_range(
@@ -691,7 +691,8 @@ def lead_decision(margin: Any, lo: Any, hi: Any, lead_out: wp.array(dtype=Any), 
     lead_velocity_out[0] = c
 
 
-# lo_t, hi_t = componentwise min, max of lo_in_e, hi_in_e over e = t + k T, k < RANGE_FAN, e < n
+# lo_t, hi_t = componentwise min, max of lo_in_e, hi_in_e over e = t + k T, k < RANGE_FAN, e < n; T = 1 (the last
+# level): lead_decision of the result
 @wp.kernel
 @named(CONTACT)
 def fold_range(
@@ -721,7 +722,8 @@ def fold_range(
 
 
 # r2_t = max of |D_e - c|^2, D_e = x_e - x_ref_e, c = (lo + hi) / 2 the center of the displacements' box, over
-# e = t + k T, k < RANGE_FAN, e < n (a NaN or an infinity: +inf, so the lists are rebuilt)
+# e = t + k T, k < RANGE_FAN, e < n (a NaN or an infinity: +inf, so the lists are rebuilt); T = 1 (the last
+# level): settle_decision of the result
 @wp.kernel
 @named(CONTACT)
 def displacement_spread(
@@ -753,7 +755,8 @@ def displacement_spread(
         settle_decision(limit2, c, r2, flag_out, shift_out)
 
 
-# r2_t = max of r2_in_e over e = t + k T, k < RANGE_FAN, e < n
+# r2_t = max of r2_in_e over e = t + k T, k < RANGE_FAN, e < n; T = 1 (the last level): settle_decision of the
+# result about the box's center (lo + hi) / 2
 @wp.kernel
 @named(CONTACT)
 def fold_max(

@@ -270,7 +270,7 @@ class SelfContact(Force):
         # the positions in cell order: a cell's candidates read side by side, not through the ids
         typed_launch(kernels.gather_sorted, dim=n, inputs=[self._ids, self._x_ref], outputs=[self._x_sorted], device=dev)
         mark("sort")
-        if dev.is_cuda:  # a thread CELL_FAN table entries: stores side by side (each run between two keys a thread's is slow)
+        if dev.is_cuda:  # a thread CELL_FAN table entries: stores side by side (a run between two keys a thread: slow)
             typed_launch(kernels.cell_starts_search, dim=-(-(self._mask + 2) // kernels.CELL_FAN),
                          inputs=[n, self._mask + 1, self._keys],
                          outputs=[self._cell_start], device=dev)

@@ -5,6 +5,8 @@ Oracles: NumPy membership in the sorted exclusion lists (every length, the fixed
 brute-force partner sets of a crowded cloud in a tiny table (rows hashed onto shared entries and wrapping), whose
 counts are the true partner counts even past the capacity (the overflow mark)."""
 
+import os
+
 import numpy as np
 import pytest
 import warp as wp
@@ -95,3 +97,23 @@ def test_each_pair_is_listed_at_both_ends_and_counts_are_the_true_partner_counts
         assert set(row) <= set(np.flatnonzero(want[i]).tolist()), i
         if counts[i] <= capacity:
             assert set(row) == set(np.flatnonzero(want[i]).tolist()), i
+
+
+@pytest.mark.cuda
+@pytest.mark.skipif(not (wp.is_cuda_available() or os.environ.get("PD_CUDA_COMPILE") == "1"),
+                    reason="no CUDA device (PD_CUDA_COMPILE=1 compiles with NVRTC alone)")
+def test_the_partner_search_compiles_for_sm90_under_its_register_cap(tmp_path):
+    from particledyn.kernels.modules import overload
+
+    system = crowded(24)
+    contact = next(f for f in system.forces if isinstance(f, SelfContact))
+    contact.rebuild(system, wp.array(system.positions(), dtype=wp.vec3, device="cpu"))
+    offsets, excl = contact.exclusions(system)
+    kernel = overload(kernels.gather_partners,
+                      [contact._scalars[1], contact._inv_width, contact._mask, contact.capacity, offsets, excl,
+                       contact._cell_start, contact._ids, contact._x_sorted, contact._keys, contact._partners,
+                       contact._partner_count, contact._flag, contact._shift, contact._centers, contact._builds])
+    wp.compile_aot_module(kernel.module, arch=90, module_dir=tmp_path / "partners", use_ptx=True)
+    ptx = "".join(p.read_text() for p in (tmp_path / "partners").rglob("*.ptx"))
+    assert "gather_partners" in ptx
+    assert f".maxnreg {kernels.PARTNER_REGISTERS}" in ptx

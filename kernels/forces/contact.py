@@ -414,6 +414,22 @@ def claim(i: int, j: int, capacity: int, partners_out: wp.array(dtype=wp.int32),
         partners_out[i * capacity + slot] = j
 
 
+# candidate k (sorted) of particle i: put in both lists if |x_i - x_k| < cutoff, found through its own row (c_y, c_z)
+# and not excluded
+@wp.func
+def pair_candidate(i: int, k: int, xi: Any, cutoff: Any, inv_width: Any, cy: int, cz: int, bounds: wp.vec4i,
+                   excl: wp.array(dtype=wp.int32), sorted_ids: wp.array(dtype=wp.int32), x_sorted: wp.array(dtype=Any),
+                   capacity: int, partners_out: wp.array(dtype=wp.int32), count_out: wp.array(dtype=wp.int32)):
+    xk = x_sorted[k]
+    dx = wp.vector(xi[0] - xk[0], xi[1] - xk[1], xi[2] - xk[2])
+    if wp.dot(dx, dx) < cutoff * cutoff:
+        if in_row(xk, inv_width, cy, cz):
+            j = sorted_ids[k]
+            if not excluded_within(bounds, excl, j):
+                claim(i, j, capacity, partners_out, count_out)
+                claim(j, i, capacity, partners_out, count_out)
+
+
 # Each pair i, j != i, not excluded, with |x_i - x_j| < cutoff (= the cell width) appended to both lists by the one
 # of them first in cell order: thread t (the t-th particle in cell order, i = sorted_ids[t]) tests the candidates k > t
 # in the cells of the 3 x 3 rows around x_i that meet the ball of REACH cells (each row one or two contiguous ranges
@@ -455,21 +471,12 @@ def gather_partners(
                 span = row_span(u, home, cy, cz)
                 if cell_key(span[0], cy, cz, mask) + span[1] - span[0] >= own:
                     r = row_ranges(span[0], span[1], cy, cz, mask, cell_start)
-                    first = r[0]
-                    if r[3] == r[2]:  # (one range: from t + 1 on; a wrapped row tests k > t below)
-                        first = wp.max(r[0], t + 1)
-                    for kk in range(first, r[1] + r[3] - r[2]):
-                        k = kk
-                        if kk >= r[1]:
-                            k = kk - r[1] + r[2]
-                        xk = x_sorted[k]
-                        dx = wp.vector(xi[0] - xk[0], xi[1] - xk[1], xi[2] - xk[2])
-                        if k > t and wp.dot(dx, dx) < cutoff * cutoff:
-                            if in_row(xk, inv_width, cy, cz):
-                                j = sorted_ids[k]
-                                if not excluded_within(bounds, excl, j):
-                                    claim(i, j, capacity, partners_out, count_out)
-                                    claim(j, i, capacity, partners_out, count_out)
+                    for k in range(wp.max(r[0], t + 1), r[1]):
+                        pair_candidate(i, k, xi, cutoff, inv_width, cy, cz, bounds, excl, sorted_ids, x_sorted,
+                                       capacity, partners_out, count_out)
+                    for k in range(wp.max(r[2], t + 1), r[3]):  # (the part of a row wrapped past the table's end)
+                        pair_candidate(i, k, xi, cutoff, inv_width, cy, cz, bounds, excl, sorted_ids, x_sorted,
+                                       capacity, partners_out, count_out)
 
 
 # Reference "accumulate" kernel: f_i += self_contact_term(i)

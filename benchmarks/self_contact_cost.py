@@ -93,13 +93,14 @@ def graph_build_ms(wp, contact, system, x, v, repeats) -> str:
     from particledyn.kernels.modules import typed_launch
 
     offsets, excl = contact.exclusions(system)
+    heads, hashed = contact.hashed_exclusions(system)
     n = system.particle_count
 
     def partners():
         contact._partner_count.zero_()
         typed_launch(kernels.gather_partners, dim=n,
                      inputs=[contact._scalars[1], contact._inv_width, contact._mask, contact.capacity, offsets, excl,
-                             contact._cell_start, contact._ids, contact._x_sorted, contact._keys],
+                             heads, hashed, contact._cell_start, contact._ids, contact._x_sorted, contact._keys],
                      outputs=[contact._partners, contact._partner_count, contact._flag, contact._shift,
                               contact._centers, contact._builds], device=system.device)
 

@@ -1,7 +1,7 @@
 """Self-contact's partner search (``gather_partners``): each pair tested once, by its end first in cell order, and
-appended to both lists through integer slot counters; the exclusion test's fixed-step bisection.
+appended to both lists through integer slot counters; the build's hashed exclusion test.
 
-Oracles: NumPy membership in the sorted exclusion lists (every length, the fixed steps' and the loop's); the
+Oracles: NumPy membership in the sorted exclusion lists (every length: the hashed test's and the bisection's); the
 brute-force partner sets of a crowded cloud in a tiny table (rows hashed onto shared entries and wrapping), whose
 counts are the true partner counts even past the capacity (the overflow mark)."""
 
@@ -20,30 +20,39 @@ H = 0.04
 
 
 @wp.kernel
-def membership(offsets: wp.array(dtype=wp.int32), excl: wp.array(dtype=wp.int32), owner: wp.array(dtype=wp.int32),
-               query: wp.array(dtype=wp.int32), out: wp.array(dtype=wp.int32)):
+def membership(heads: wp.array(dtype=wp.vec4i), hashed: wp.array(dtype=wp.int32), offsets: wp.array(dtype=wp.int32),
+               excl: wp.array(dtype=wp.int32), owner: wp.array(dtype=wp.int32), query: wp.array(dtype=wp.int32),
+               out: wp.array(dtype=wp.int32)):
     q = wp.tid()
-    out[q] = int(kernels.excluded(offsets, excl, owner[q], query[q]))
+    i = owner[q]
+    out[q] = int(kernels.excluded_hashed(heads[i], hashed, offsets, excl, i, query[q]))
 
 
-def test_the_exclusion_test_is_membership_for_every_list_length():
+def test_the_hashed_exclusion_test_is_membership_for_every_list_length():
     rng = np.random.default_rng(11)
-    lengths = np.arange(0, 41)  # the fixed steps up to SHORT_LIST, the loop beyond
-    assert lengths.max() > kernels.SHORT_LIST
-    lists = [np.sort(rng.choice(500, size=m, replace=False)) for m in lengths]
+    lengths = np.r_[np.arange(0, 41), np.full(200, 12)]  # hashed up to _HASHED_MAX, bisection beyond
+    lists = [np.sort(rng.choice(2**31 - 1, size=m, replace=False)) if m % 3 else np.sort(rng.choice(500, size=m, replace=False))
+             for m in lengths]  # ids spread over the int32 range and packed near 0
     offsets = np.concatenate([[0], np.cumsum(lengths)]).astype(np.int32)
     excl = np.concatenate([*lists, [-1]]).astype(np.int32)
+    heads, hashed = contact_module.hashed_exclusions(offsets, excl)
+    fallback = heads[:, 0] == 0
+    assert fallback[lengths > contact_module._HASHED_MAX].all() and not fallback[(lengths > 0) & (lengths <= 12)].any()
+    for i, ids in enumerate(lists):  # each hashed list: its ids, reordered
+        assert sorted(hashed[offsets[i]:offsets[i + 1]].tolist()) == ids.tolist()
     owner, query = [], []
     for i, ids in enumerate(lists):  # every member, its neighbours, beyond both ends, and random ids
-        probe = np.concatenate([ids, ids - 1, ids + 1, [-1, 0, 499, 500], rng.integers(-5, 505, 20)])
+        probe = np.concatenate([ids, ids - 1, ids + 1, [0, 1, 499, 500, 2**31 - 1], rng.integers(0, 2**31 - 1, 40)])
         owner += [i] * probe.size
         query += probe.tolist()
     owner, query = np.array(owner, dtype=np.int32), np.array(query, dtype=np.int32)
+
+    def device(a, dtype=wp.int32):
+        return wp.array(a, dtype=dtype, device="cpu")
+
     out = wp.zeros(query.size, dtype=wp.int32, device="cpu")
-    wp.launch(membership, dim=query.size, inputs=[wp.array(offsets, dtype=wp.int32, device="cpu"),
-                                                  wp.array(excl, dtype=wp.int32, device="cpu"),
-                                                  wp.array(owner, dtype=wp.int32, device="cpu"),
-                                                  wp.array(query, dtype=wp.int32, device="cpu")],
+    wp.launch(membership, dim=query.size, inputs=[device(heads, wp.vec4i), device(np.append(hashed, -1)),
+                                                  device(offsets), device(excl), device(owner), device(query)],
               outputs=[out], device="cpu")
     want = np.array([q in set(lists[i].tolist()) for i, q in zip(owner, query)], dtype=np.int32)
     np.testing.assert_array_equal(out.numpy(), want)
@@ -111,7 +120,7 @@ def test_the_partner_search_compiles_for_sm90_under_its_register_cap(tmp_path):
     offsets, excl = contact.exclusions(system)
     kernel = overload(kernels.gather_partners,
                       [contact._scalars[1], contact._inv_width, contact._mask, contact.capacity, offsets, excl,
-                       contact._cell_start, contact._ids, contact._x_sorted, contact._keys, contact._partners,
+                       *contact.hashed_exclusions(system), contact._cell_start, contact._ids, contact._x_sorted, contact._keys, contact._partners,
                        contact._partner_count, contact._flag, contact._shift, contact._centers, contact._builds])
     wp.compile_aot_module(kernel.module, arch=90, module_dir=tmp_path / "partners", use_ptx=True)
     ptx = "".join(p.read_text() for p in (tmp_path / "partners").rglob("*.ptx"))

@@ -56,38 +56,37 @@ def exclusion_bounds(offsets: wp.array(dtype=wp.int32), excl: wp.array(dtype=wp.
     return wp.vec4i(lo, end, first, last)
 
 
-#: The longest exclusion list searched in fixed steps (16: 8, 4, 2, 1 entries; longer lists: lower_bound's loop).
-SHORT_LIST = 16
-
-
-# b + step if excl[b + step - 1] < j (within excl[:end]), else b: a step of the fixed bisection (a select, no branch)
-@wp.func
-def bisect_step(excl: wp.array(dtype=wp.int32), b: int, step: int, end: int, j: int):
-    m = b + step - 1
-    below = excl[wp.min(m, end - 1)] < j
-    if m >= end:
-        below = False
-    r = b
-    if below:
-        r = b + step
-    return r
-
-
-# excluded_within(bounds, j) = j in excl[lo:end] (j outside first..last: at once; a list of at most SHORT_LIST
-# entries by four fixed bisection steps, the same in every thread of a warp; a longer one by lower_bound)
+# excluded_within(bounds, j) = j in excl[lo:end] (j outside first..last: at once; else bisection)
 @wp.func
 def excluded_within(bounds: wp.vec4i, excl: wp.array(dtype=wp.int32), j: int):
     found = False
     if j >= bounds[2] and j <= bounds[3] and bounds[1] > bounds[0]:
-        end = bounds[1]
-        b = bounds[0]
-        if end - b <= wp.static(SHORT_LIST):
-            b = bisect_step(excl, b, 8, end, j)
-            b = bisect_step(excl, b, 4, end, j)
-            b = bisect_step(excl, b, 2, end, j)
-            b = bisect_step(excl, b, 1, end, j)
-        else:
-            b = lower_bound(excl, b, end, j)
+        lo = lower_bound(excl, bounds[0], bounds[1], j)
+        if lo < bounds[1]:
+            if excl[lo] == j:
+                found = True
+    return found
+
+
+# excluded_hashed(head, j) = j in i's exclusion list, head = (a, mask low, mask high, o) (SelfContact's
+# hashed_exclusions): slot s = the top 6 bits of the 32-bit product j a; j is excluded iff bit s of the mask is set
+# and hashed[o + the mask's bits below s] = j (one load at most, none for most candidates that are not excluded);
+# a = 0: bisection of the sorted list excl[o : offsets[i + 1]]
+@wp.func
+def excluded_hashed(head: wp.vec4i, hashed: wp.array(dtype=wp.int32), offsets: wp.array(dtype=wp.int32),
+                    excl: wp.array(dtype=wp.int32), i: int, j: int):
+    found = False
+    a = wp.uint32(head[0])
+    if a != wp.uint32(0):
+        s = (wp.uint32(j) * a) >> wp.uint32(26)
+        mask = (wp.uint64(wp.uint32(head[2])) << wp.uint64(32)) | wp.uint64(wp.uint32(head[1]))
+        bit = wp.uint64(1) << wp.uint64(s)
+        if (mask & bit) != wp.uint64(0):
+            if hashed[head[3] + wp.bit_count(mask & (bit - wp.uint64(1)))] == j:
+                found = True
+    else:
+        end = offsets[i + 1]
+        b = lower_bound(excl, head[3], end, j)
         if b < end:
             if excl[b] == j:
                 found = True
@@ -417,15 +416,16 @@ def claim(i: int, j: int, capacity: int, partners_out: wp.array(dtype=wp.int32),
 # candidate k (sorted) of particle i: put in both lists if |x_i - x_k| < cutoff, found through its own row (c_y, c_z)
 # and not excluded
 @wp.func
-def pair_candidate(i: int, k: int, xi: Any, cutoff: Any, inv_width: Any, cy: int, cz: int, bounds: wp.vec4i,
-                   excl: wp.array(dtype=wp.int32), sorted_ids: wp.array(dtype=wp.int32), x_sorted: wp.array(dtype=Any),
-                   capacity: int, partners_out: wp.array(dtype=wp.int32), count_out: wp.array(dtype=wp.int32)):
+def pair_candidate(i: int, k: int, xi: Any, cutoff: Any, inv_width: Any, cy: int, cz: int, head: wp.vec4i,
+                   hashed: wp.array(dtype=wp.int32), offsets: wp.array(dtype=wp.int32), excl: wp.array(dtype=wp.int32),
+                   sorted_ids: wp.array(dtype=wp.int32), x_sorted: wp.array(dtype=Any), capacity: int,
+                   partners_out: wp.array(dtype=wp.int32), count_out: wp.array(dtype=wp.int32)):
     xk = x_sorted[k]
     dx = wp.vector(xi[0] - xk[0], xi[1] - xk[1], xi[2] - xk[2])
     if wp.dot(dx, dx) < cutoff * cutoff:
         if in_row(xk, inv_width, cy, cz):
             j = sorted_ids[k]
-            if not excluded_within(bounds, excl, j):
+            if not excluded_hashed(head, hashed, offsets, excl, i, j):
                 claim(i, j, capacity, partners_out, count_out)
                 claim(j, i, capacity, partners_out, count_out)
 
@@ -444,7 +444,10 @@ def pair_candidate(i: int, k: int, xi: Any, cutoff: Any, inv_width: Any, cy: int
 def gather_partners(
     # Model:
     cutoff: Any,
-    inv_width, mask, capacity, excl_offsets, excl, cell_start, sorted_ids,
+    inv_width, mask, capacity, excl_offsets, excl,
+    excl_heads: wp.array(dtype=wp.vec4i),
+    excl_hashed: wp.array(dtype=wp.int32),
+    cell_start, sorted_ids,
     # State in (x_sorted[k] = (x[sorted_ids[k]], 0)):
     x_sorted,
     keys: wp.array(dtype=wp.int32),
@@ -463,7 +466,7 @@ def gather_partners(
     own = keys[t]
     u = xi * inv_width
     home = wp.vec3i(int(wp.floor(u[0])), int(wp.floor(u[1])), int(wp.floor(u[2])))
-    bounds = exclusion_bounds(excl_offsets, excl, i)
+    head = excl_heads[i]
     for cz in range(home[2] - 1, home[2] + 2):  # (bounds known at run time: loops, not 9 unrolled copies)
         for cy in range(home[1] - 1, home[1] + 2):
             # (a row whose keys all precede i's holds no k > t: skipped before its span, then once trimmed)
@@ -472,11 +475,11 @@ def gather_partners(
                 if cell_key(span[0], cy, cz, mask) + span[1] - span[0] >= own:
                     r = row_ranges(span[0], span[1], cy, cz, mask, cell_start)
                     for k in range(wp.max(r[0], t + 1), r[1]):
-                        pair_candidate(i, k, xi, cutoff, inv_width, cy, cz, bounds, excl, sorted_ids, x_sorted,
-                                       capacity, partners_out, count_out)
+                        pair_candidate(i, k, xi, cutoff, inv_width, cy, cz, head, excl_hashed, excl_offsets, excl,
+                                       sorted_ids, x_sorted, capacity, partners_out, count_out)
                     for k in range(wp.max(r[2], t + 1), r[3]):  # (the part of a row wrapped past the table's end)
-                        pair_candidate(i, k, xi, cutoff, inv_width, cy, cz, bounds, excl, sorted_ids, x_sorted,
-                                       capacity, partners_out, count_out)
+                        pair_candidate(i, k, xi, cutoff, inv_width, cy, cz, head, excl_hashed, excl_offsets, excl,
+                                       sorted_ids, x_sorted, capacity, partners_out, count_out)
 
 
 # Reference "accumulate" kernel: f_i += self_contact_term(i)

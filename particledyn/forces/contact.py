@@ -48,7 +48,7 @@ from .base import Force
 
 _INT32_MAX = 2**31 - 1
 
-__all__ = ["SelfContact", "exclusion_lists"]
+__all__ = ["SelfContact", "exclusion_lists", "hashed_exclusions"]
 
 #: Cells per particle at most of the reference path's hash grid (8 bytes a cell), and at least; the fast path's
 #: table has the power of two at least this many entries (4 bytes each).
@@ -111,6 +111,54 @@ def exclusion_lists(pairs: np.ndarray, particle_count: int, rings: int) -> tuple
     offsets = np.zeros(n + 1, dtype=np.int64)
     np.cumsum(np.bincount(reach // n, minlength=n), out=offsets[1:])
     return offsets.astype(np.int32), (reach % n).astype(np.int32)
+
+
+#: The longest exclusion list that the build's test hashes (longer ones, or one no multiplier spreads: bisection).
+_HASHED_MAX = 24
+#: The multipliers tried per particle (odd, fixed: the same tables every run), the first that spreads its list wins.
+_MULTIPLIERS = (np.random.default_rng(20261224).integers(0, 2**31, 32, dtype=np.uint64) * 2 + 1).astype(np.uint64)
+
+
+def hashed_exclusions(offsets: np.ndarray, excluded: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each particle's exclusion list hashed for the build's test (kernels.excluded_hashed): slot(j) = the top 6 bits
+    of the 32-bit product j * a_i, a_i the first of ``_MULTIPLIERS`` that gives the particle's ids distinct slots.
+
+    Args:
+        offsets, excluded: ``exclusion_lists``' CSR lists (int [n + 1], int [m], each list sorted).
+
+    Returns:
+        (heads int32 [n, 4], hashed int32 [m]): heads[i] = (a_i's bits, the 64-bit mask of i's slots (low, high
+        word), offsets[i]); hashed = each list reordered by slot, so j's place is offsets[i] + the mask's bits below
+        slot(j). a_i = 0 where the list is longer than ``_HASHED_MAX`` or no multiplier spreads it: the test then
+        bisects the sorted list.
+    """
+    offsets = np.asarray(offsets, dtype=np.int64)
+    excluded = np.asarray(excluded, dtype=np.int64)[:int(offsets[-1])]
+    n, counts = offsets.size - 1, np.diff(offsets)
+    owner = np.repeat(np.arange(n), counts)
+    ids = excluded.astype(np.uint64) & np.uint64(0xFFFFFFFF)
+    mult = np.zeros(n, dtype=np.uint64)
+    todo = (counts > 0) & (counts <= _HASHED_MAX)
+    for a in _MULTIPLIERS:
+        if not todo.any():
+            break
+        pick = todo[owner]
+        slot = ((ids[pick] * a) & np.uint64(0xFFFFFFFF)) >> np.uint64(26)
+        key = owner[pick].astype(np.uint64) * np.uint64(64) + slot
+        key.sort()
+        clash = np.zeros(n, dtype=bool)
+        clash[(key[1:][key[1:] == key[:-1]] // np.uint64(64)).astype(np.int64)] = True
+        won = todo & ~clash
+        mult[won] = a
+        todo &= clash
+    slot = ((ids * mult[owner]) & np.uint64(0xFFFFFFFF)) >> np.uint64(26)
+    hashed_owner = mult[owner] != 0
+    mask = np.zeros(n, dtype=np.uint64)
+    np.add.at(mask, owner[hashed_owner], np.uint64(1) << slot[hashed_owner])  # (distinct slots: the sum is the or)
+    order = np.lexsort((np.where(hashed_owner, slot, np.uint64(0)), np.arange(owner.size) * ~hashed_owner, owner))
+    hashed = excluded[order].astype(np.int32)
+    heads = np.stack([mult, mask & np.uint64(0xFFFFFFFF), mask >> np.uint64(32), offsets[:-1].astype(np.uint64)], axis=1)
+    return heads.astype(np.uint32).view(np.int32).reshape(n, 4), hashed
 
 
 class SelfContact(Force):
@@ -194,6 +242,7 @@ class SelfContact(Force):
         self._radii = [(wp.empty(m, dtype=p.scalar, device=dev), wp.empty(m, dtype=p.scalar, device=dev)) for m in sizes]
         self._spreads = [wp.empty(m, dtype=p.scalar, device=dev) for m in sizes]  # max |D - c|^2, folded
         self._exclusions = None  # (model version, offsets, excluded) made on first use
+        self._hashed = None  # (model version, heads, hashed): the build's hashed exclusion lists
         self._prepared = {}
         self._conditional = dev.is_cpu or wp.is_conditional_graph_supported()
         self._builds = wp.zeros(1, dtype=wp.int32, device=dev)  # the lists' builds, counted on the device
@@ -242,6 +291,18 @@ class SelfContact(Force):
                                       wp.array(np.append(excl, -1).astype(np.int32), dtype=wp.int32, device=dev))
         return got[1], got[2]
 
+    def hashed_exclusions(self, system) -> tuple[wp.array, wp.array]:
+        """(heads vec4i [n], hashed int32) on the device: ``hashed_exclusions`` of ``exclusions``, once per model
+        version (the build's exclusion test)."""
+        got = self._hashed
+        if got is None or got[0] != system.model_version:
+            offsets, excl = (a.numpy() for a in self.exclusions(system))
+            heads, hashed = hashed_exclusions(offsets, excl)
+            dev = system.device
+            got = self._hashed = (system.model_version, wp.array(heads, dtype=wp.vec4i, device=dev),
+                                  wp.array(np.append(hashed, -1).astype(np.int32), dtype=wp.int32, device=dev))
+        return got[1], got[2]
+
     # --- the grid ------------------------------------------------------------------------------
 
     def rebuild(self, system, x: wp.array, v: wp.array | None = None, mark=None) -> None:
@@ -278,9 +339,10 @@ class SelfContact(Force):
             typed_launch(kernels.cell_starts, dim=n, inputs=[n, self._mask + 1, self._keys],
                          outputs=[self._cell_start], device=dev)
         mark("cells")
+        heads, hashed = self.hashed_exclusions(system)
         typed_launch(kernels.gather_partners, dim=n,
-                     inputs=[width, inv_width, self._mask, self.capacity, offsets, excl, self._cell_start, self._ids,
-                             self._x_sorted, self._keys],
+                     inputs=[width, inv_width, self._mask, self.capacity, offsets, excl, heads, hashed, self._cell_start,
+                             self._ids, self._x_sorted, self._keys],
                      outputs=[self._partners, self._partner_count, self._flag, self._shift, self._centers, self._builds],
                      device=dev)
         mark("partners")

@@ -116,7 +116,7 @@ def exclusion_lists(pairs: np.ndarray, particle_count: int, rings: int) -> tuple
 #: The longest exclusion list that the build's test hashes (longer ones, or one no multiplier spreads: bisection).
 _HASHED_MAX = 24
 #: The multipliers tried per particle (odd, fixed: the same tables every run), the first that spreads its list wins.
-_MULTIPLIERS = (np.random.default_rng(20261224).integers(0, 2**31, 32, dtype=np.uint64) * 2 + 1).astype(np.uint64)
+_MULTIPLIERS = (np.random.default_rng(20261224).integers(0, 2**31, 32, dtype=np.uint64) * 2 + 1).astype(np.uint32)
 
 
 def hashed_exclusions(offsets: np.ndarray, excluded: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -136,28 +136,31 @@ def hashed_exclusions(offsets: np.ndarray, excluded: np.ndarray) -> tuple[np.nda
     excluded = np.asarray(excluded, dtype=np.int64)[:int(offsets[-1])]
     n, counts = offsets.size - 1, np.diff(offsets)
     owner = np.repeat(np.arange(n), counts)
-    ids = excluded.astype(np.uint64) & np.uint64(0xFFFFFFFF)
-    mult = np.zeros(n, dtype=np.uint64)
-    todo = (counts > 0) & (counts <= _HASHED_MAX)
-    for a in _MULTIPLIERS:
-        if not todo.any():
-            break
-        pick = todo[owner]
-        slot = ((ids[pick] * a) & np.uint64(0xFFFFFFFF)) >> np.uint64(26)
-        key = owner[pick].astype(np.uint64) * np.uint64(64) + slot
-        key.sort()
-        clash = np.zeros(n, dtype=bool)
-        clash[(key[1:][key[1:] == key[:-1]] // np.uint64(64)).astype(np.int64)] = True
-        won = todo & ~clash
-        mult[won] = a
-        todo &= clash
-    slot = ((ids * mult[owner]) & np.uint64(0xFFFFFFFF)) >> np.uint64(26)
-    hashed_owner = mult[owner] != 0
+    ids = excluded.astype(np.uint32)  # (32-bit products: the kernel's)
+    mult = np.zeros(n, dtype=np.uint32)
     mask = np.zeros(n, dtype=np.uint64)
-    np.add.at(mask, owner[hashed_owner], np.uint64(1) << slot[hashed_owner])  # (distinct slots: the sum is the or)
-    order = np.lexsort((np.where(hashed_owner, slot, np.uint64(0)), np.arange(owner.size) * ~hashed_owner, owner))
-    hashed = excluded[order].astype(np.int32)
-    heads = np.stack([mult, mask & np.uint64(0xFFFFFFFF), mask >> np.uint64(32), offsets[:-1].astype(np.uint64)], axis=1)
+    one = np.uint64(1)
+    todo = np.flatnonzero((counts > 0) & (counts <= _HASHED_MAX))
+    for a in _MULTIPLIERS:
+        if todo.size == 0:
+            break
+        if todo.size == n:  # (every list: its entries as they lie)
+            first, entries = offsets[:-1], slice(None)
+        else:  # (the unspread lists' entries, list by list)
+            first = np.cumsum(counts[todo]) - counts[todo]
+            entries = np.repeat(offsets[todo] - first, counts[todo]) + np.arange(int(counts[todo].sum()))
+        bits = one << ((ids[entries] * a) >> np.uint32(26)).astype(np.uint64)
+        spread = np.bitwise_or.reduceat(bits, first)
+        won = np.bitwise_count(spread) == counts[todo]  # (distinct slots: as many bits as ids)
+        mult[todo[won]], mask[todo[won]] = a, spread[won]
+        todo = todo[~won]
+    bit = one << ((ids * mult[owner]) >> np.uint32(26)).astype(np.uint64)
+    rank = np.bitwise_count(mask[owner] & (bit - one)).astype(np.int64)  # (a spread list's place by slot)
+    place = np.where(mult[owner] != 0, offsets[owner] + rank, np.arange(owner.size))
+    hashed = np.empty(owner.size, dtype=np.int32)
+    hashed[place] = excluded
+    heads = np.stack([mult.astype(np.uint64), mask & np.uint64(0xFFFFFFFF), mask >> np.uint64(32),
+                      offsets[:-1].astype(np.uint64)], axis=1)
     return heads.astype(np.uint32).view(np.int32).reshape(n, 4), hashed
 
 

@@ -399,7 +399,7 @@ def remember(flag_out: wp.array(dtype=wp.int32), shift_out: wp.array(dtype=Any),
     builds_out[0] = builds_out[0] + 1
 
 
-#: The partner search's CUDA register cap (sm_90: 6 blocks of 256 an SM, 32 bytes spilled; uncapped it takes 50,
+#: The partner search's CUDA register cap (sm_90: 6 blocks of 256 an SM, 20 bytes spilled; uncapped it takes 48,
 #: 5 blocks)
 PARTNER_REGISTERS = 40
 

@@ -13,8 +13,9 @@ import warp as wp
 
 import particledyn as pd
 from particledyn.forces import contact as contact_module
-from particledyn.forces.contact import SelfContact, exclusion_lists
+from particledyn.forces.contact import SelfContact
 from particledyn.kernels.forces import contact as kernels
+from test_contact_table import brute_force_lists, tiny_table  # noqa: F401 (the 16-entry table fixture)
 
 H = 0.04
 
@@ -70,31 +71,13 @@ def crowded(capacity):
     return b.build("cpu", "float32")
 
 
-@pytest.fixture
-def tiny_table(monkeypatch):
-    """A table of 16 entries: most entries hold several rows, rows wrap past its end."""
-    monkeypatch.setattr(contact_module, "_CELLS_PER_PARTICLE", 0)
-    monkeypatch.setattr(contact_module, "_MIN_CELLS", 16)
-
-
-def brute_force(system, contact, x):
-    n = x.shape[0]
-    pairs = np.concatenate([np.asarray(f.ends).reshape(-1, 2) for f in system.forces
-                            if getattr(f, "ends", None) is not None])
-    offsets, excl = exclusion_lists(pairs, n, contact.rings)
-    near = np.sum((x[:, None, :] - x[None, :, :]) ** 2, axis=2) < np.float32(contact.cell) ** 2
-    np.fill_diagonal(near, False)
-    near[np.repeat(np.arange(n), np.diff(offsets)), excl] = False
-    return near
-
-
 @pytest.mark.parametrize("capacity", [64, 3])
 def test_each_pair_is_listed_at_both_ends_and_counts_are_the_true_partner_counts(tiny_table, capacity):
     system = crowded(capacity)
     contact = next(f for f in system.forces if isinstance(f, SelfContact))
     x = system.positions().astype(np.float32)
     contact.rebuild(system, wp.array(x, dtype=wp.vec3, device="cpu"))
-    want = brute_force(system, contact, x)
+    want = brute_force_lists(system, contact, x)
     counts = contact._partner_count.numpy()
     lists = contact._partners.numpy().reshape(-1, capacity)
     np.testing.assert_array_equal(counts, want.sum(axis=1))  # past the capacity too: each pair counted once an end

@@ -18,6 +18,7 @@
 # cloth in the same process; not in the default set), batchpeer
 # (the same beside Newton's replicated worlds; not in the default set), stiff (implicit Euler's
 # iterations over the first 1 s of the motion from rest and step time with the multigrid, 128-1024;
+# stiff2048: the same at 2048 over its first 60 steps (not in the default set);
 # stiffjacobi: the same with block Jacobi, at most 120 steps a row; stiffprofile: one multigrid
 # step's launches and GPU time by kernel and level at 512 and 1024, rigid modes (one thread, then a
 # warp a coarse row) and translations; stiffmixed: the rigid modes' motion at 1024 with the refresh
@@ -93,6 +94,8 @@ run_part() {
                  --configs 64x32,512x32,4096x32 --repeats 3 ;;
     stiff) part stiff 240 python3 benchmarks/stiff_scale.py --device cuda:0 --motion --sizes 128 256 512 1024 \
              --omega-dt 200 --preconditioners multigrid --max-steps 600 ;;
+    stiff2048) part stiff2048 200 python3 benchmarks/stiff_scale.py --device cuda:0 --motion --sizes 2048 \
+             --omega-dt 200 --preconditioners multigrid --max-steps 60 ;;
     stiffjacobi) part stiffjacobi 150 python3 benchmarks/stiff_scale.py --device cuda:0 --motion --sizes 128 256 512 1024 \
              --omega-dt 200 --preconditioners jacobi --max-steps 120 ;;
     stiffprofile) part stiffprofile 300 bash -c 'for mg in "row_threads=1" "row_threads=32"; do python3 benchmarks/stiff_scale.py \

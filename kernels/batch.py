@@ -268,12 +268,12 @@ def shared_address(vec3, particles: int):
 
 
 def shared_block_dim(particles: int, cpu: bool) -> int:
-    """Threads a block (one block a world) of the shared-memory symplectic step: on CUDA half the world's
-    particles rounded up to whole warps (each thread at least two particles: with one a thread the block's tile
-    copies are not hidden; docs/performance.md), at most
+    """Threads a block (one block a world) of the shared-memory symplectic step: on CUDA a quarter of the world's
+    particles rounded up to whole warps (four particles a thread: at one or two the block's tile copies are not
+    hidden, at eight or more too few threads run; docs/performance.md), at most
     :data:`SHARED_BLOCK_DIM` (a thread then advances particles k, k + block, ..., k its index in the block); on
     the CPU 1 (Warp's CPU tiles: one thread a block)."""
-    return 1 if cpu else max(32, min(SHARED_BLOCK_DIM, -(-int(particles) // 64) * 32))
+    return 1 if cpu else max(32, min(SHARED_BLOCK_DIM, -(-int(particles) // 128) * 32))
 
 
 def make_symplectic_euler_step(ev: BatchEvaluation, max_registers: int = 0, shared_particles: int = 0,

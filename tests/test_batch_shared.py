@@ -83,10 +83,10 @@ def test_the_form_is_chosen_by_the_state_that_fits():
     assert not bk.shared_state_default(4096, need, f32, Card)
     assert not pd.Batch(cloth(), 2, device=DEVICE).shards[0].shared_state
     assert pd.Batch(cloth(), 2, device=DEVICE, shared_state=True).shards[0].shared_state
-    # a block a world: half the world's particles (two a thread) in whole warps, at most SHARED_BLOCK_DIM; one on
-    # the CPU
-    assert bk.shared_block_dim(12, cpu=False) == 32 and bk.shared_block_dim(256, cpu=False) == 128
-    assert bk.shared_block_dim(65, cpu=False) == 64 and bk.shared_block_dim(512, cpu=False) == 256
+    # a block a world: a quarter of the world's particles (four a thread) in whole warps, at most SHARED_BLOCK_DIM;
+    # one on the CPU
+    assert bk.shared_block_dim(12, cpu=False) == 32 and bk.shared_block_dim(256, cpu=False) == 64
+    assert bk.shared_block_dim(129, cpu=False) == 64 and bk.shared_block_dim(512, cpu=False) == 128
     assert bk.shared_block_dim(1024, cpu=False) == bk.SHARED_BLOCK_DIM and bk.shared_block_dim(1024, cpu=True) == 1
 
 

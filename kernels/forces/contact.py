@@ -677,10 +677,7 @@ def velocity_range(
         big = type(lo[0])(wp.inf)
         lo = type(lo)(-big, -big, -big)
         hi = type(lo)(big, big, big)
-    lo_out[t] = lo
-    hi_out[t] = hi
-    if threads == 1:  # (the last level: its one thread sets the lead)
-        lead_decision(margin, lo, hi, lead_out, lead_velocity_out)
+    store_velocity_range(t, threads, margin, lo, hi, lo_out, hi_out, lead_out, lead_velocity_out)
 
 
 # s = LEAD margin / |hi - lo| (0 where the velocities' box [lo, hi] is a point or not finite), c = (lo + hi) / 2:
@@ -699,6 +696,18 @@ def lead_decision(margin: Any, lo: Any, hi: Any, lead_out: wp.array(dtype=Any), 
         c = type(margin)(0.5) * (lo + hi)
     lead_out[0] = s
     lead_velocity_out[0] = c
+
+
+# (lo, hi)_out[t] = lo, hi: a velocity range stored at thread t; T = 1 (the last level): its one thread sets the
+# lead (lead_decision)
+@wp.func
+def store_velocity_range(t: int, threads: int, margin: Any, lo: Any, hi: Any, lo_out: wp.array(dtype=Any),
+                         hi_out: wp.array(dtype=Any), lead_out: wp.array(dtype=Any),
+                         lead_velocity_out: wp.array(dtype=Any)):
+    lo_out[t] = lo
+    hi_out[t] = hi
+    if threads == 1:
+        lead_decision(margin, lo, hi, lead_out, lead_velocity_out)
 
 
 # lo_t, hi_t = componentwise min, max of lo_in_e, hi_in_e over e = t + k T, k < RANGE_FAN, e < n; T = 1 (the last
@@ -725,10 +734,7 @@ def fold_range(
         if e < n:
             lo = wp.min(lo, lo_in[e])
             hi = wp.max(hi, hi_in[e])
-    lo_out[t] = lo
-    hi_out[t] = hi
-    if threads == 1:  # (the last level: its one thread sets the lead)
-        lead_decision(margin, lo, hi, lead_out, lead_velocity_out)
+    store_velocity_range(t, threads, margin, lo, hi, lo_out, hi_out, lead_out, lead_velocity_out)
 
 
 # r2_t = max of |D_e - c|^2, D_e = x_e - x_ref_e, c = (lo + hi) / 2 the center of the displacements' box, over

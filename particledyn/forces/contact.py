@@ -244,7 +244,7 @@ class SelfContact(Force):
         # max |D|^2 and max |D - c'|^2 (c' the extrapolated center), folded
         self._radii = [(wp.empty(m, dtype=p.scalar, device=dev), wp.empty(m, dtype=p.scalar, device=dev)) for m in sizes]
         self._spreads = [wp.empty(m, dtype=p.scalar, device=dev) for m in sizes]  # max |D - c|^2, folded
-        self._exclusions = None  # (model version, offsets, excluded) made on first use
+        self._exclusions = None  # (model version, offsets, excluded, their host arrays) made on first use
         self._hashed = None  # (model version, heads, hashed): the build's hashed exclusion lists
         self._prepared = {}
         self._conditional = dev.is_cpu or wp.is_conditional_graph_supported()
@@ -291,7 +291,8 @@ class SelfContact(Force):
             offsets, excl = exclusion_lists(np.concatenate(pairs), system.particle_count, self.rings)
             dev = system.device
             got = self._exclusions = (system.model_version, wp.array(offsets, dtype=wp.int32, device=dev),
-                                      wp.array(np.append(excl, -1).astype(np.int32), dtype=wp.int32, device=dev))
+                                      wp.array(np.append(excl, -1).astype(np.int32), dtype=wp.int32, device=dev),
+                                      (offsets, excl))
         return got[1], got[2]
 
     def hashed_exclusions(self, system) -> tuple[wp.array, wp.array]:
@@ -299,8 +300,8 @@ class SelfContact(Force):
         version (the build's exclusion test)."""
         got = self._hashed
         if got is None or got[0] != system.model_version:
-            offsets, excl = (a.numpy() for a in self.exclusions(system))
-            heads, hashed = hashed_exclusions(offsets, excl)
+            self.exclusions(system)
+            heads, hashed = hashed_exclusions(*self._exclusions[3])  # (the host's lists: no copy back)
             dev = system.device
             got = self._hashed = (system.model_version, wp.array(heads, dtype=wp.vec4i, device=dev),
                                   wp.array(np.append(hashed, -1).astype(np.int32), dtype=wp.int32, device=dev))

@@ -199,6 +199,12 @@ def bvh_ray(mesh: wp.uint64, p0: wp.vec3f, u: wp.vec3f, length: wp.float32):
     return q.result, q.t, q.normal
 
 
+# (ab . q, ac . q): the two edges' projections of q = p - a corner, the tests' operands in Ericson's closest point
+@wp.func
+def edge_dots(ab: wp.vec3f, ac: wp.vec3f, q: wp.vec3f):
+    return wp.dot(ab, q), wp.dot(ac, q)
+
+
 # Ericson's closest point of triangle (a, b, c) to p, as barycentric (u, v): closest = u a + v b + (1 - u - v) c
 # (the regions tested in Warp's own order, so the grid and the BVH agree)
 @wp.func
@@ -207,23 +213,17 @@ def triangle_closest(a: wp.vec3f, b: wp.vec3f, c: wp.vec3f, p: wp.vec3f):
     one = wp.float32(1.0)
     ab = b - a
     ac = c - a
-    ap = p - a
-    d1 = wp.dot(ab, ap)
-    d2 = wp.dot(ac, ap)
+    d1, d2 = edge_dots(ab, ac, p - a)
     if d1 <= zero and d2 <= zero:
         return one, zero
-    bp = p - b
-    d3 = wp.dot(ab, bp)
-    d4 = wp.dot(ac, bp)
+    d3, d4 = edge_dots(ab, ac, p - b)
     if d3 >= zero and d4 <= d3:
         return zero, one
     vc = d1 * d4 - d3 * d2
     if vc <= zero and d1 >= zero and d3 <= zero:
         v = d1 / (d1 - d3)
         return one - v, v
-    cp = p - c
-    d5 = wp.dot(ab, cp)
-    d6 = wp.dot(ac, cp)
+    d5, d6 = edge_dots(ab, ac, p - c)
     if d6 >= zero and d5 <= d6:
         return zero, zero
     vb = d5 * d2 - d1 * d6

@@ -1,5 +1,5 @@
-"""Self-contact's cell table: both ways of writing each cell's first particle (one pass over the sorted keys, the
-CPU's; a binary search every CELL_FAN table entries and a walk between, the GPU's) give NumPy's lower bound of every cell in the sorted keys."""
+"""Self-contact's cell table: each cell's first particle (a binary search every CELL_FAN table entries and a walk
+between) is NumPy's lower bound of every cell in the sorted keys."""
 
 import os
 
@@ -11,7 +11,7 @@ from particledyn.kernels.forces import contact as kernels
 
 
 @pytest.mark.parametrize("case", ["spread", "clustered", "one-cell", "first-and-last"])
-def test_both_cell_tables_are_the_lower_bound_of_every_cell(case):
+def test_the_cell_table_is_the_lower_bound_of_every_cell(case):
     cells, n = 1 << 12, 3000
     rng = np.random.default_rng(7)
     if case == "spread":
@@ -26,12 +26,9 @@ def test_both_cell_tables_are_the_lower_bound_of_every_cell(case):
     keys = np.sort(keys).astype(np.int32)
     expect = np.searchsorted(keys, np.arange(cells + 1), side="left").astype(np.int32)
     k = wp.array(keys, dtype=wp.int32, device="cpu")
-    one_pass = wp.full(cells + 1, -7, dtype=wp.int32, device="cpu")
-    wp.launch(kernels.cell_starts, dim=n, inputs=[n, cells, k], outputs=[one_pass], device="cpu")
     search = wp.full(cells + 1, -7, dtype=wp.int32, device="cpu")
-    wp.launch(kernels.cell_starts_search, dim=-(-(cells + 1) // kernels.CELL_FAN), inputs=[n, cells, k],
+    wp.launch(kernels.cell_starts, dim=-(-(cells + 1) // kernels.CELL_FAN), inputs=[n, cells, k],
               outputs=[search], device="cpu")
-    np.testing.assert_array_equal(one_pass.numpy(), expect)
     np.testing.assert_array_equal(search.numpy(), expect)
 
 
@@ -39,7 +36,7 @@ def test_both_cell_tables_are_the_lower_bound_of_every_cell(case):
 @pytest.mark.skipif(not (wp.is_cuda_available() or os.environ.get("PD_CUDA_COMPILE") == "1"),
                     reason="no CUDA device (PD_CUDA_COMPILE=1 compiles with NVRTC alone)")
 def test_the_gpu_cell_table_compiles_for_sm90(tmp_path):
-    module = kernels.cell_starts_search.module
+    module = kernels.cell_starts.module
     wp.compile_aot_module(module, arch=90, module_dir=tmp_path / "cells", use_ptx=True)
     ptx = "".join(p.read_text() for p in (tmp_path / "cells").rglob("*.ptx"))
-    assert "cell_starts_search" in ptx
+    assert "cell_starts" in ptx

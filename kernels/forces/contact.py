@@ -315,41 +315,17 @@ def bin_points(
     x_ref_out[i] = y
 
 
-# start_c = the first k with sorted key_k >= c, c = 0 .. cells (start_cells = n): thread k writes the cells
-# (key_{k-1}, key_k], the last thread also those after its key (each entry written once: no clearing)
-@wp.kernel
-def cell_starts(
-    # Model:
-    n: int,
-    cells: int,
-    # State in:
-    keys: wp.array(dtype=wp.int32),
-    # out:
-    start_out: wp.array(dtype=wp.int32),
-):
-    k = wp.tid()
-    c = keys[k]
-    prev = int(-1)
-    if k > 0:
-        prev = keys[k - 1]
-    for e in range(prev + 1, c + 1):
-        start_out[e] = k
-    if k == n - 1:
-        for e in range(c + 1, cells + 1):
-            start_out[e] = n
-
-
-#: Table entries a thread of cell_starts_search writes (one bisection, then a walk over the keys).
+#: Table entries a thread of cell_starts writes (one bisection, then a walk over the keys).
 CELL_FAN = 16
 
 
 # start_c = the first k with sorted key_k >= c, c = 0 .. cells (start_cells = n): thread q takes the entries
 # c = q CELL_FAN .. q CELL_FAN + CELL_FAN - 1 (up to cells), the first by a lower-bound bisection over the n keys, each
 # next by walking on from the last (past the keys of the cell between: a few, in a table of several entries a
-# particle; past CELL_FAN of them, by bisection); neighbouring threads write neighbouring entries (on a GPU each
-# of cell_starts' runs between two keys is a thread's stores one at a time, a transaction each)
+# particle; past CELL_FAN of them, by bisection); neighbouring threads write neighbouring entries (on a GPU a
+# thread a key, writing the run of entries up to its key, would store one at a time, a transaction each)
 @wp.kernel
-def cell_starts_search(
+def cell_starts(
     # Model:
     n: int,
     cells: int,

@@ -28,6 +28,7 @@ import warp as wp
 
 from .springs import (_EPS_LENGTH, spring_direction, spring_force, spring_force_with_rest,
                       spring_jacobian, spring_jacobian_matrix, spring_jacobian_times, spring_law, spring_unit)
+from ..fused import generated_functions
 from ..signatures import (DIAGONAL_STATE, JACOBIAN_SCATTER_OUT, JACOBIAN_SCATTER_STATE, PARTICLE_STATE,
                           PRODUCT_DIAGONAL_STATE, PRODUCT_STATE, SCATTER_OUT, SCATTER_STATE, signature)
 
@@ -107,45 +108,31 @@ def spring_share(ends: wp.array(dtype=Any), params: wp.array(dtype=Any), e: int,
         _EPS_LENGTH)
 
 
+def _group_term(size: int):
+    """The scatter term of a spring set without a zero rest length on the CPU, ``size`` springs an element
+    (generated: the group written out, the straight-line code that is the measured gain)."""
+    shares = "".join(f"        a{k}, b{k}, f{k}, ok{k} = spring_share(ends, params, e + {k}, x, v)\n" for k in range(size))
+    adds = "".join(f"            f[a{k}] = f[a{k}] + f{k}\n            f[b{k}] = f[b{k}] - f{k}\n" for k in range(size))
+    source = (f"def spring_scatter_group(count, ends, params, g, x, v, t, f):\n"
+              f"    e = g * {size}\n"
+              f"    if e + {size} <= count:\n{shares}"
+              f"        if {' and '.join(f'ok{k}' for k in range(size))}:\n{adds}"
+              f"            return\n"
+              f"    for k in range(e, wp.min(e + {size}, count)):\n"
+              f"        spring_scatter_with_rest(ends, params, k, x, v, t, f)\n")
+    group, = generated_functions(source, ("spring_scatter_group",), {
+        "spring_share": spring_share, "spring_scatter_with_rest": spring_scatter_with_rest}, "spring-group", size)
+    return wp.func(signature(model={"count": int, **SCATTER_SPRINGS}, state={
+        "g": int, "x": wp.array(dtype=Any), "v": wp.array(dtype=Any), "t": Any}, out=SCATTER_OUT)(group))
+
+
 # The scatter term of a spring set without a zero rest length on the CPU, SCATTER_GROUP springs an
-# element: the group's forces in straight-line code (the compiler computes them side by side, in
-# SIMD lanes where it can), then added to both ends in spring order, so spring_scatter_with_rest's
-# sums, bit for bit; a group with a spring at the fallback's length (or the last, short group)
-# goes spring by spring (faster than spring by spring throughout: docs/performance.md)
-@wp.func
-@signature(model={"count": int, **SCATTER_SPRINGS}, state={"g": int, "x": wp.array(dtype=Any),
-                                                          "v": wp.array(dtype=Any), "t": Any}, out=SCATTER_OUT)
-def spring_scatter_group(count, ends, params, g, x, v, t, f):
-    e = g * wp.static(SCATTER_GROUP)
-    if e + wp.static(SCATTER_GROUP) <= count:
-        a0, b0, f0, ok0 = spring_share(ends, params, e, x, v)
-        a1, b1, f1, ok1 = spring_share(ends, params, e + 1, x, v)
-        a2, b2, f2, ok2 = spring_share(ends, params, e + 2, x, v)
-        a3, b3, f3, ok3 = spring_share(ends, params, e + 3, x, v)
-        a4, b4, f4, ok4 = spring_share(ends, params, e + 4, x, v)
-        a5, b5, f5, ok5 = spring_share(ends, params, e + 5, x, v)
-        a6, b6, f6, ok6 = spring_share(ends, params, e + 6, x, v)
-        a7, b7, f7, ok7 = spring_share(ends, params, e + 7, x, v)
-        if ok0 and ok1 and ok2 and ok3 and ok4 and ok5 and ok6 and ok7:
-            f[a0] = f[a0] + f0
-            f[b0] = f[b0] - f0
-            f[a1] = f[a1] + f1
-            f[b1] = f[b1] - f1
-            f[a2] = f[a2] + f2
-            f[b2] = f[b2] - f2
-            f[a3] = f[a3] + f3
-            f[b3] = f[b3] - f3
-            f[a4] = f[a4] + f4
-            f[b4] = f[b4] - f4
-            f[a5] = f[a5] + f5
-            f[b5] = f[b5] - f5
-            f[a6] = f[a6] + f6
-            f[b6] = f[b6] - f6
-            f[a7] = f[a7] + f7
-            f[b7] = f[b7] - f7
-            return
-    for k in range(e, wp.min(e + wp.static(SCATTER_GROUP), count)):
-        spring_scatter_with_rest(ends, params, k, x, v, t, f)
+# element: the group's forces (spring_share) in straight-line code (the compiler computes them side by
+# side, in SIMD lanes where it can), then, if every length is above the fallback's, added to both ends
+# in spring order, so spring_scatter_with_rest's sums, bit for bit; a group with a spring at the
+# fallback's length (or the last, short group) goes spring by spring (faster than spring by spring
+# throughout: docs/performance.md)
+spring_scatter_group = _group_term(SCATTER_GROUP)
 
 
 # Jacobian scatter term (CPU, whose launches run one thread at a time, in order): spring e computed

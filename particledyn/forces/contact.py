@@ -335,13 +335,10 @@ class SelfContact(Force):
         # the positions in cell order: a cell's candidates read side by side, not through the ids
         typed_launch(kernels.gather_sorted, dim=n, inputs=[self._ids, self._x_ref], outputs=[self._x_sorted], device=dev)
         mark("sort")
-        if dev.is_cuda:  # a thread CELL_FAN table entries: stores side by side (a run between two keys a thread: slow)
-            typed_launch(kernels.cell_starts_search, dim=-(-(self._mask + 2) // kernels.CELL_FAN),
-                         inputs=[n, self._mask + 1, self._keys],
-                         outputs=[self._cell_start], device=dev)
-        else:  # one pass over the keys (a binary search an entry is ~20x the work on one CPU thread)
-            typed_launch(kernels.cell_starts, dim=n, inputs=[n, self._mask + 1, self._keys],
-                         outputs=[self._cell_start], device=dev)
+        # a thread CELL_FAN table entries: on a GPU stores side by side; on the CPU about twice the work of one
+        # pass over the keys, a small part of a build
+        typed_launch(kernels.cell_starts, dim=-(-(self._mask + 2) // kernels.CELL_FAN),
+                     inputs=[n, self._mask + 1, self._keys], outputs=[self._cell_start], device=dev)
         mark("cells")
         heads, hashed = self.hashed_exclusions(system)
         typed_launch(kernels.gather_partners, dim=n,

@@ -563,6 +563,31 @@ def drift_range(
         drift_decision(limit2, margin2, ball2, lo, hi, r0, rc, flag_out, shift_out, centers_out)
 
 
+# (min, max) componentwise of lo_in_e, hi_in_e over e = t + k T, k < RANGE_FAN, e < n: a box folded (a level of the
+# range passes)
+@wp.func
+def folded_box(lo_in: wp.array(dtype=Any), hi_in: wp.array(dtype=Any), t: int, threads: int, n: int):
+    lo = lo_in[t]
+    hi = hi_in[t]
+    for k in range(1, wp.static(RANGE_FAN)):
+        e = t + k * threads
+        if e < n:
+            lo = wp.min(lo, lo_in[e])
+            hi = wp.max(hi, hi_in[e])
+    return lo, hi
+
+
+# max of r_in_e over e = t + k T, k < RANGE_FAN, e < n: a largest value folded (a level of the range passes)
+@wp.func
+def folded_max(r_in: wp.array(dtype=Any), t: int, threads: int, n: int):
+    r = r_in[t]
+    for k in range(1, wp.static(RANGE_FAN)):
+        e = t + k * threads
+        if e < n:
+            r = wp.max(r, r_in[e])
+    return r
+
+
 # lo_t, hi_t = componentwise min, max of lo_in_e, hi_in_e; r0_t, rc_t = max of r0_in_e, rc_in_e; over
 # e = t + k T, k < RANGE_FAN, e < n; T = 1 (the last level): drift_decision of the result
 @wp.kernel
@@ -578,17 +603,9 @@ def fold_drift(
     lo_out, hi_out, r0_out, rc_out, flag_out, shift_out, centers_out,
 ):
     t = wp.tid()
-    lo = lo_in[t]
-    hi = hi_in[t]
-    r0 = r0_in[t]
-    rc = rc_in[t]
-    for k in range(1, wp.static(RANGE_FAN)):
-        e = t + k * threads
-        if e < n:
-            lo = wp.min(lo, lo_in[e])
-            hi = wp.max(hi, hi_in[e])
-            r0 = wp.max(r0, r0_in[e])
-            rc = wp.max(rc, rc_in[e])
+    lo, hi = folded_box(lo_in, hi_in, t, threads, n)
+    r0 = folded_max(r0_in, t, threads, n)
+    rc = folded_max(rc_in, t, threads, n)
     store_range(t, lo, hi, r0, rc, lo_out, hi_out, r0_out, rc_out)
     if threads == 1:  # (the last level: its one thread decides)
         drift_decision(limit2, margin2, ball2, lo, hi, r0, rc, flag_out, shift_out, centers_out)
@@ -703,13 +720,7 @@ def fold_range(
     lead_velocity_out: wp.array(dtype=Any),
 ):
     t = wp.tid()
-    lo = lo_in[t]
-    hi = hi_in[t]
-    for k in range(1, wp.static(RANGE_FAN)):
-        e = t + k * threads
-        if e < n:
-            lo = wp.min(lo, lo_in[e])
-            hi = wp.max(hi, hi_in[e])
+    lo, hi = folded_box(lo_in, hi_in, t, threads, n)
     store_velocity_range(t, threads, margin, lo, hi, lo_out, hi_out, lead_out, lead_velocity_out)
 
 
@@ -760,11 +771,7 @@ def fold_max(
     r2_out, flag_out, shift_out,
 ):
     t = wp.tid()
-    r2 = r2_in[t]
-    for k in range(1, wp.static(RANGE_FAN)):
-        e = t + k * threads
-        if e < n:
-            r2 = wp.max(r2, r2_in[e])
+    r2 = folded_max(r2_in, t, threads, n)
     r2_out[t] = r2
     if threads == 1:  # (the last level: its one thread decides)
         settle_decision(limit2, type(lo[0][0])(0.5) * (lo[0] + hi[0]), r2, flag_out, shift_out)

@@ -177,6 +177,13 @@ def ell_slot_ends(s: int):
     return wp.where(full, s & 0xFFFFFF, 0), wp.where(full, s >> 24, 0)
 
 
+# Slot k of particle i: its place a = k n + i in the slots' layout and the slot's int s (-1: no spring)
+@wp.func
+def ell_slot(slots: wp.array(dtype=wp.int32), n: int, i: int, k: int):
+    a = k * n + i
+    return a, slots[a]
+
+
 # Both of a spring (ks, kd, r) = (sk, sd, r) to j, the geometry once: (J_s (p_i - p_j) with kx, kv; J_s
 # with dkx, dkv), the two functions' bits (the same expressions as spring_jacobian's)
 @wp.func
@@ -236,90 +243,113 @@ def _ell_walks(rest_at, product_share, suffix: str):
     time, by the share ``product_share`` (``ell_[rest_]product_share``: its loads in the order its
     measured code has them)."""
 
-    # The force on i of a spring of class c in slot a = (k + u) n + i to j (x_j, v_j loaded), r = rest_at(rest,
-    # c, a)
+    # The force on i of a spring of class c in slot (k + u) n + i to j (x_j, then v_j loaded), r = rest_at(rest, c,
+    # (k + u) n + i) (the grouped walk's share: p, pi, kx, kv unused)
     @wp.func(name=f"ell_force_share{suffix}")
-    def force_share(i: int, j: int, c: int, k: int, u: int, n: int, xi: Any, vi: Any, xj: Any, vj: Any,
-                    ks: wp.array(dtype=Any), kd: wp.array(dtype=Any), rest: wp.array(dtype=Any)):
-        return spring_force(i, j, xi - xj, vi - vj, ks[c], kd[c], rest_at(rest, c, (k + u) * n + i))
+    def force_share(i: int, j: int, c: int, k: int, u: int, n: int, xi: Any, vi: Any, pi: Any, x: wp.array(dtype=Any),
+                    p: wp.array(dtype=Any), v: wp.array(dtype=Any), ks: wp.array(dtype=Any), kd: wp.array(dtype=Any),
+                    rest: wp.array(dtype=Any), kx: Any, kv: Any):
+        return spring_force(i, j, xi - x[j], vi - v[j], ks[c], kd[c], rest_at(rest, c, (k + u) * n + i))
 
-    # J_s = c I + (a - c) lh lh^T of a spring of class c in slot a to j (x_j loaded)
+    # (0, J_s = c I + (a - c) lh lh^T) of a spring of class c in slot a to j, (dkx, dkv) its weights (x_j loaded
+    # first; the one-slot walk's share: no product)
     @wp.func(name=f"ell_diagonal_share{suffix}")
-    def diagonal_share(i: int, j: int, c: int, a: int, xi: Any, vi: Any, xj: Any, v: wp.array(dtype=Any),
-                       ks: wp.array(dtype=Any), kd: wp.array(dtype=Any), rest: wp.array(dtype=Any), kx: Any,
-                       kv: Any):
-        lh, sa, sc = spring_jacobian(i, j, xi - xj, vi, v, ks[c], kd[c], rest_at(rest, c, a), kx, kv)
-        return spring_jacobian_matrix(lh, sa, sc)
+    def diagonal_share(i: int, j: int, c: int, a: int, xi: Any, vi: Any, pi: Any, x: wp.array(dtype=Any),
+                       p: wp.array(dtype=Any), v: wp.array(dtype=Any), ks: wp.array(dtype=Any),
+                       kd: wp.array(dtype=Any), rest: wp.array(dtype=Any), kx: Any, kv: Any, dkx: Any, dkv: Any):
+        lh, sa, sc = spring_jacobian(i, j, xi - x[j], vi, v, ks[c], kd[c], rest_at(rest, c, a), dkx, dkv)
+        return type(xi)(), spring_jacobian_matrix(lh, sa, sc)
+
+    # (J_s (p_i - p_j) with kx, kv; J_s with dkx, dkv) of a spring of class c in slot a to j (x_j, p_j loaded first)
+    @wp.func(name=f"ell_product_diagonal_share{suffix}")
+    def product_diagonal_share(i: int, j: int, c: int, a: int, xi: Any, vi: Any, pi: Any, x: wp.array(dtype=Any),
+                               p: wp.array(dtype=Any), v: wp.array(dtype=Any), ks: wp.array(dtype=Any),
+                               kd: wp.array(dtype=Any), rest: wp.array(dtype=Any), kx: Any, kv: Any, dkx: Any,
+                               dkv: Any):
+        return spring_product_diagonal(i, j, xi, vi, pi, x[j], p[j], v, ks[c], kd[c], rest_at(rest, c, a), kx, kv,
+                                       dkx, dkv)
+
+    def one_by_one(share, name: str):
+        """(sum of the vectors, sum of the matrices) of ``share`` over i's ELL slots, a slot at a time."""
+
+        # (sum, sum) over i's ELL slots of share(i, j, c, a, ...) = (vector, matrix), a slot at a time, in slot
+        # (spring) order, up to the first empty slot
+        @wp.func(name=name)
+        def walk(width: int, slots: wp.array(dtype=wp.int32), ks: wp.array(dtype=Any), kd: wp.array(dtype=Any),
+                 rest: wp.array(dtype=Any), i: int, x: wp.array(dtype=Any), v: wp.array(dtype=Any),
+                 p: wp.array(dtype=Any), xi: Any, vi: Any, pi: Any, kx: Any, kv: Any, dkx: Any, dkv: Any):
+            n = x.shape[0]
+            acc = type(xi)()
+            diag = wp.diag(type(xi)())
+            for k in range(width):
+                a, s = ell_slot(slots, n, i, k)
+                if s < 0:
+                    break
+                j, c = ell_slot_ends(s)
+                q, d = share(i, j, c, a, xi, vi, pi, x, p, v, ks, kd, rest, kx, kv, dkx, dkv)
+                acc = acc + q
+                diag = diag + d
+            return acc, diag
+
+        return walk
+
+    def grouped(share, name: str):
+        """sum over i's ELL slots of ``share`` (a vector), the slots loaded a group at a time."""
+
+        # sum over i's ELL slots of share(i, j, c, k, u, ...), the slots loaded ELL_GROUP at a time (-1: no
+        # spring), in slot (spring) order
+        @wp.func(name=name)
+        def walk(width: int, slots: wp.array(dtype=wp.int32), ks: wp.array(dtype=Any), kd: wp.array(dtype=Any),
+                 rest: wp.array(dtype=Any), i: int, x: wp.array(dtype=Any), v: wp.array(dtype=Any),
+                 p: wp.array(dtype=Any), xi: Any, vi: Any, pi: Any, kx: Any, kv: Any):
+            n = x.shape[0]
+            acc = type(xi)()
+            for k in range(0, width, wp.static(ELL_GROUP)):
+                s = ell_group(slots, n, i, k)
+                for u in range(wp.static(ELL_GROUP)):
+                    if s[u] >= 0:
+                        j, c = ell_slot_ends(s[u])
+                        acc = acc + share(i, j, c, k, u, n, xi, vi, pi, x, p, v, ks, kd, rest, kx, kv)
+                if s[wp.static(ELL_GROUP - 1)] < 0:
+                    break
+            return acc
+
+        return walk
+
+    forces = grouped(force_share, f"ell_forces{suffix}")
+    products = grouped(product_share, f"ell_products{suffix}")
 
     # Fast-path particle term on a GPU: f_i = sum over i's ELL slots of the spring's force, the slots
     # loaded a group at a time (-1: no spring); spring_gather's sums, in its (spring) order
     @wp.func(name=f"spring_gather_ell{suffix}")
     @signature(model=ELL_SPRINGS, state=PARTICLE_STATE)
     def gather(width, slots, ks, kd, rest, i, x, v, xi, vi, m, t):
-        n = x.shape[0]
-        acc = type(xi)()
-        for k in range(0, width, wp.static(ELL_GROUP)):
-            s = ell_group(slots, n, i, k)
-            for u in range(wp.static(ELL_GROUP)):
-                if s[u] >= 0:
-                    j, c = ell_slot_ends(s[u])
-                    acc = acc + force_share(i, j, c, k, u, n, xi, vi, x[j], v[j], ks, kd, rest)
-            if s[wp.static(ELL_GROUP - 1)] < 0:
-                break
-        return acc
+        return forces(width, slots, ks, kd, rest, i, x, v, x, xi, vi, xi, m, m)
 
     # The Jacobian product term on a GPU: sum over i's ELL slots of J_s (p_i - p_j), the slots loaded
     # a group at a time; spring_jacobian_product's sums, in its order
     @wp.func(name=f"spring_jacobian_product_ell{suffix}")
     @signature(model=ELL_SPRINGS, state=PRODUCT_STATE)
     def product(width, slots, ks, kd, rest, i, x, v, p, xi, vi, pi, kx, kv):
-        n = x.shape[0]
-        acc = type(xi)()
-        for k in range(0, width, wp.static(ELL_GROUP)):
-            s = ell_group(slots, n, i, k)
-            for u in range(wp.static(ELL_GROUP)):
-                if s[u] >= 0:
-                    j, c = ell_slot_ends(s[u])
-                    acc = acc + product_share(i, j, c, k, u, n, xi, vi, pi, x, p, v, ks, kd, rest, kx, kv)
-            if s[wp.static(ELL_GROUP - 1)] < 0:
-                break
-        return acc
+        return products(width, slots, ks, kd, rest, i, x, v, p, xi, vi, pi, kx, kv)
+
+    diagonals = one_by_one(diagonal_share, f"ell_diagonals{suffix}")
+    products_diagonals = one_by_one(product_diagonal_share, f"ell_products_diagonals{suffix}")
 
     # The Jacobian diagonal term on a GPU: sum over i's ELL slots of J_s, one slot at a time;
     # spring_jacobian_diagonal's sums, in its order
     @wp.func(name=f"spring_jacobian_diagonal_ell{suffix}")
     @signature(model=ELL_SPRINGS, state=DIAGONAL_STATE)
     def diagonal(width, slots, ks, kd, rest, i, x, v, xi, vi, kx, kv):
-        n = x.shape[0]
-        acc = wp.diag(type(xi)())
-        for k in range(width):
-            a = k * n + i
-            s = slots[a]
-            if s < 0:
-                break
-            j, c = ell_slot_ends(s)
-            acc = acc + diagonal_share(i, j, c, a, xi, vi, x[j], v, ks, kd, rest, kx, kv)
-        return acc
+        unused, d = diagonals(width, slots, ks, kd, rest, i, x, v, x, xi, vi, xi, kx, kv, kx, kv)
+        return d
 
     # The product (kx, kv) and diagonal (dkx, dkv) terms in one walk over i's ELL slots, one slot at
     # a time: the two terms' bits
     @wp.func(name=f"spring_jacobian_product_diagonal_ell{suffix}")
     @signature(model=ELL_SPRINGS, state=PRODUCT_DIAGONAL_STATE)
     def product_diagonal(width, slots, ks, kd, rest, i, x, v, p, xi, vi, pi, kx, kv, dkx, dkv):
-        n = x.shape[0]
-        acc = type(xi)()
-        diag = wp.diag(type(xi)())
-        for k in range(width):
-            a = k * n + i
-            s = slots[a]
-            if s < 0:
-                break
-            j, c = ell_slot_ends(s)
-            q, d = spring_product_diagonal(i, j, xi, vi, pi, x[j], p[j], v, ks[c], kd[c], rest_at(rest, c, a), kx,
-                                           kv, dkx, dkv)
-            acc = acc + q
-            diag = diag + d
-        return acc, diag
+        return products_diagonals(width, slots, ks, kd, rest, i, x, v, p, xi, vi, pi, kx, kv, dkx, dkv)
 
     return gather, product, diagonal, product_diagonal
 

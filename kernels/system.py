@@ -77,7 +77,10 @@ def zero_at(
 @wp.kernel
 @named(REFERENCE)
 def find_nonfinite(
-    y, limit,
+    # Model:
+    limit,
+    # State in:
+    y,
     # out:
     bad_out: wp.array(dtype=wp.int32),
 ):

@@ -450,7 +450,7 @@ def finite_state(state, what: str, particle_count: int, precision=None) -> None:
         flat = state.flatten() if state.ndim > 1 else state
         bad = wp.full(1, 2**31 - 1, dtype=wp.int32, device=flat.device)
         big = flat.dtype(float(np.finfo(np.float32 if flat.dtype is wp.float32 else np.float64).max))
-        typed_launch(kernels.find_nonfinite, dim=flat.size, inputs=[flat, big], outputs=[bad], device=flat.device)
+        typed_launch(kernels.find_nonfinite, dim=flat.size, inputs=[big, flat], outputs=[bad], device=flat.device)
         k = int(bad.numpy()[0])
         if k == 2**31 - 1:
             return

@@ -205,6 +205,21 @@ def edge_dots(ab: wp.vec3f, ac: wp.vec3f, q: wp.vec3f):
     return wp.dot(ab, q), wp.dot(ac, q)
 
 
+# Corner x of a triangle or its edge from corner a, given p - a's projections on the edge a-x (a_own) and on the other
+# edge from a (a_other) and p - x's (x_own, x_other): (near, t, w): near where p's closest point is x (t = 1) or on
+# the edge a-x at t = a_own / (a_own - x_own) from a; w = a_own x_other - x_own a_other (the opposite corner's
+# interior weight); Ericson's tests of corner b and edge ab (or of c and ac, the edges' roles swapped)
+@wp.func
+def corner_or_edge(a_own: wp.float32, a_other: wp.float32, x_own: wp.float32, x_other: wp.float32):
+    zero = wp.float32(0.0)
+    if x_own >= zero and x_other <= x_own:
+        return True, wp.float32(1.0), zero
+    w = a_own * x_other - x_own * a_other
+    if w <= zero and a_own >= zero and x_own <= zero:
+        return True, a_own / (a_own - x_own), w
+    return False, zero, w
+
+
 # Ericson's closest point of triangle (a, b, c) to p, as barycentric (u, v): closest = u a + v b + (1 - u - v) c
 # (the regions tested in Warp's own order, so the grid and the BVH agree)
 @wp.func
@@ -217,18 +232,12 @@ def triangle_closest(a: wp.vec3f, b: wp.vec3f, c: wp.vec3f, p: wp.vec3f):
     if d1 <= zero and d2 <= zero:
         return one, zero
     d3, d4 = edge_dots(ab, ac, p - b)
-    if d3 >= zero and d4 <= d3:
-        return zero, one
-    vc = d1 * d4 - d3 * d2
-    if vc <= zero and d1 >= zero and d3 <= zero:
-        v = d1 / (d1 - d3)
+    near, v, vc = corner_or_edge(d1, d2, d3, d4)  # corner b, or the edge ab
+    if near:
         return one - v, v
     d5, d6 = edge_dots(ab, ac, p - c)
-    if d6 >= zero and d5 <= d6:
-        return zero, zero
-    vb = d5 * d2 - d1 * d6
-    if vb <= zero and d2 >= zero and d6 <= zero:
-        w = d2 / (d2 - d6)
+    near, w, vb = corner_or_edge(d2, d1, d6, d5)  # corner c, or the edge ac
+    if near:
         return one - w, zero
     va = d3 * d6 - d5 * d4
     if va <= zero and (d4 - d3) >= zero and (d5 - d6) >= zero:

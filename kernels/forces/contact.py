@@ -603,9 +603,17 @@ def fold_drift(
     lo_out, hi_out, r0_out, rc_out, flag_out, shift_out, centers_out,
 ):
     t = wp.tid()
-    lo, hi = folded_box(lo_in, hi_in, t, threads, n)
-    r0 = folded_max(r0_in, t, threads, n)
-    rc = folded_max(rc_in, t, threads, n)
+    lo = lo_in[t]
+    hi = hi_in[t]
+    r0 = r0_in[t]
+    rc = rc_in[t]
+    for k in range(1, wp.static(RANGE_FAN)):  # (the four in one loop: three loops were 3 % slower a step)
+        e = t + k * threads
+        if e < n:
+            lo = wp.min(lo, lo_in[e])
+            hi = wp.max(hi, hi_in[e])
+            r0 = wp.max(r0, r0_in[e])
+            rc = wp.max(rc, rc_in[e])
     store_range(t, lo, hi, r0, rc, lo_out, hi_out, r0_out, rc_out)
     if threads == 1:  # (the last level: its one thread decides)
         drift_decision(limit2, margin2, ball2, lo, hi, r0, rc, flag_out, shift_out, centers_out)

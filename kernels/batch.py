@@ -16,6 +16,7 @@ import warp as wp
 
 from . import fused  # (the fused kernels' shared pieces)
 from .modules import factory_kernel
+from .solvers import symplectic
 from .forces.gravity import gravity_potential
 from .forces.springs import spring_potential
 from .signatures import named
@@ -156,7 +157,21 @@ class BatchEvaluation:
                 return w
             return 0
 
+        # applied with the solo evaluation's external forces' argument (a batch has none: ext unused)
+        @wp.func
+        def world_applied(F: S, w: int, i: int, x: wp.array(dtype=vec3), v: wp.array(dtype=vec3), m: scalar,
+                          t: scalar, ext: Any, acc: wp.array(dtype=vec3)):
+            return applied(F, w, i, x, v, m, t, acc)
+
         self.applied, self.contact, self.respond, self.discard = applied, contact, respond, discard
+        #: Whether the functions take a world index: True (``F, w, i, ...``).
+        self.world = True
+        #: World w's row and the watchdog's store of world w ([worlds, ...] arrays): ``row(a, w)`` = a[w] (a
+        #: view), ``store_checked`` = fused.store_world_checked (the solo evaluation's forms).
+        self.row, self.store_checked = fused.world_row, fused.store_world_checked
+        #: The solo evaluation's world-indexed forms (kernels/fused.py): ``world_applied(F, w, i, x, v, m, t,
+        #: ext, acc)`` (ext unused), ``world_contact`` = contact, ``world_respond`` = respond.
+        self.world_applied, self.world_contact, self.world_respond = world_applied, contact, respond
         #: ``applied`` with the staged tables (None where the composition stages none).
         self.applied_staged = applied_staged
         self.derivative = derivative
@@ -406,14 +421,15 @@ def make_symplectic_euler_step(ev: BatchEvaluation, max_registers: int = 0, shar
 
 
 def make_verlet_steps(ev: BatchEvaluation):
-    """Velocity Verlet for every world in two launches (kick-drift, then evaluate-kick), the solo
-    fused step's arithmetic: a0 is the last step's end acceleration, or evaluated afresh (fresh[w]:
-    the world's first step after a reset; every step with colliders).
+    """Velocity Verlet for every world in two launches (kick-drift, then evaluate-kick): thread (w, i)
+    runs the solo fused step's per-particle functions (kernels/solvers/symplectic.py's
+    ``verlet_particle_funcs``) on world w's rows; a0 is the last step's end acceleration, or evaluated
+    afresh (fresh[w]: the world's first step after a reset; every step with colliders).
 
     Returns:
         (begin, end) kernels.
     """
-    vec3, scalar = ev.vec3, ev.scalar
+    begin_at, end_at = symplectic.verlet_particle_funcs(ev)
 
     # particle i of world w (h its step): v_half = v0 + h/2 a0; x1 = x0 + h v_half; v_pred = v_half + h/2 a0
     @ev.kernel()
@@ -428,34 +444,10 @@ def make_verlet_steps(ev: BatchEvaluation):
         w, i = wp.tid()
         if flag[w, 0] != NO_BLOWUP:
             return
-        h = ev.step_value(h_one, h_world, w)
-        hh = ev.step_value(hh_one, hh_world, w)
         mrow = ev.mass_row(w)
-        x_in = x_all[w]
-        v_in = v_all[w]
-        acc = acc_all[w]
-        xi = x_in[i]
-        vi = v_in[i]
-        if free[i] == scalar(0.0):
-            if fresh[w] != 0 or wp.static(ev.has_respond):
-                ev.discard(i, acc)
-            x_pred[w, i] = xi
-            v_pred[w, i] = vi
-            v_out[w, i] = vi
-            return
-        a = vec3()
-        if fresh[w] != 0 or wp.static(ev.has_respond):
-            im = inv_mass[mrow, i]
-            f0 = ev.applied(F, w, i, x_in, v_in, mass[mrow, i], scalar(clock_in[w, 0]), acc)
-            if wp.static(ev.has_respond):
-                a0_out[w, i] = f0 * (im * free[i])
-            a = ev.contact(F, w, i, xi, vi, f0, im, free[i], scalar(clock_in[w, 0])) * im
-        else:
-            a = a_cache[w, i]
-        vh = vi + hh * a
-        x_pred[w, i] = xi + h * vh
-        v_pred[w, i] = vh + hh * a
-        v_out[w, i] = vh
+        begin_at(F, w, mrow, i, mass, inv_mass, free, x_all[w], v_all[w], clock_in, 0, fresh[w],
+                 ev.step_value(h_one, h_world, w), ev.step_value(hh_one, hh_world, w), acc_all[w], a_cache, a0_out,
+                 x_pred, v_pred, v_out)
 
     # particle i of world w: a1 = f(x1, v_pred)/m; v1 = v_half + h/2 a1; collisions; the world's watchdog
     @ev.kernel()
@@ -464,8 +456,8 @@ def make_verlet_steps(ev: BatchEvaluation):
         F, mass, inv_mass, free,
         # State in:
         x_all, v_all, clock_in,
-        x_pred_all: wp.array2d(dtype=vec3),
-        v_pred_all: wp.array2d(dtype=vec3),
+        x_pred_all: wp.array2d(dtype=ev.vec3),
+        v_pred_all: wp.array2d(dtype=ev.vec3),
         a0, h_one, hh_one, dt_one, h_world, hh_world, dt_world, limit,
         # out:
         acc_all, a_cache, fresh, flag, x_out, v_out, clock_out,
@@ -474,27 +466,12 @@ def make_verlet_steps(ev: BatchEvaluation):
         dt = ev.step_value(dt_one, dt_world, w)
         if not fused.step_goes_on(i, flag[w], clock_in[w], dt, clock_out[w]):
             return
-        h = ev.step_value(h_one, h_world, w)
-        hh = ev.step_value(hh_one, hh_world, w)
-        mrow = ev.mass_row(w)
-        acc = acc_all[w]
         if i == 0:
             fresh[w] = 0
-        x1 = x_pred_all[w, i]
-        if free[i] == scalar(0.0):
-            ev.discard(i, acc)
-            x_out[w, i] = x1
-            a_cache[w, i] = vec3()
-            return
-        vp = v_pred_all[w, i]
-        im = inv_mass[mrow, i]
-        f0 = ev.applied(F, w, i, x_pred_all[w], v_pred_all[w], mass[mrow, i], scalar(clock_in[w, 0] + dt), acc)
-        a1 = ev.contact(F, w, i, x1, vp, f0, im, free[i], scalar(clock_in[w, 0] + dt)) * im
-        v1 = v_out[w, i] + hh * a1
-        a_cache[w, i] = a1
-        if wp.static(ev.has_respond):
-            x1, v1 = ev.respond(F, w, i, x_all[w, i], v_all[w, i], a0[w, i], x1, v1, free[i], h, scalar(clock_in[w, 0]))
-        fused.store_world_checked(w, i, x1, v1, limit, clock_in, flag, x_out, v_out)
+        mrow = ev.mass_row(w)
+        end_at(F, w, mrow, i, mass, inv_mass, free, x_all, v_all, clock_in, 0, x_pred_all[w], v_pred_all[w], a0,
+               ev.step_value(h_one, h_world, w), ev.step_value(hh_one, hh_world, w), dt, limit, acc_all[w], a_cache,
+               flag, x_out, v_out)
 
     return batch_verlet_begin, batch_verlet_end
 

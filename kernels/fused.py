@@ -21,6 +21,7 @@ before the bad step stays intact for the host to restore.
 import hashlib
 import itertools
 import linecache
+from typing import Any
 
 import warp as wp
 
@@ -39,6 +40,29 @@ KERNEL_OPTIONS = modules.KERNEL_OPTIONS
 
 
 _serial = itertools.count()
+
+
+# --- one system's and a batch's element access, for the per-particle functions the solo and batched kernels
+# share: (w, i) names element i of world w; one system's arrays are 1-D (w unused), a batch's [worlds, ...]
+
+
+# a (one system's array: w unused)
+@wp.func
+def flat_row(a: wp.array(dtype=Any), w: int):
+    return a
+
+
+# a[w] (a batch's row w, a 1-D view)
+@wp.func
+def world_row(a: wp.array2d(dtype=Any), w: int):
+    return a[w]
+
+
+# store_checked(i, ...) with a world index (unused: one system), as store_world_checked
+@wp.func
+def flat_store_checked(w: int, i: int, x1: Any, v1: Any, limit: Any, clock: wp.array(dtype=wp.float64),
+                       flag: wp.array(dtype=wp.int32), x_out: wp.array(dtype=Any), v_out: wp.array(dtype=Any)):
+    store_checked(i, x1, v1, limit, clock, flag, x_out, v_out)
 
 
 def compile_generated(source: str, funcs: tuple, digest: str, namespace: dict, tag: str, struct: str | None = None):
@@ -170,8 +194,34 @@ class Evaluation:
             f0 = applied(F, i, x, v, mass[i], t, ext, acc)
             return v[i], contact(F, i, x[i], v[i], f0, inv_mass[i], free[i], t) * inv_mass[i]
 
+        # applied, contact and respond with a world index w (unused: one system), as the batched
+        # evaluation's: the per-particle functions that a solo and a batched kernel share call these
+        @wp.func
+        def world_applied(F: S, w: int, i: int, x: wp.array(dtype=vec3), v: wp.array(dtype=vec3), m: scalar,
+                          t: scalar, ext: wp.array(dtype=vec3), acc: wp.array(dtype=vec3)):
+            return applied(F, i, x, v, m, t, ext, acc)
+
+        # contact(F, i, ...) of world w (unused)
+        @wp.func
+        def world_contact(F: S, w: int, i: int, xi: vec3, vi: vec3, f: vec3, inv_m: scalar, free: scalar, t: scalar):
+            return contact(F, i, xi, vi, f, inv_m, free, t)
+
+        # respond(F, i, ...) of world w (unused)
+        @wp.func
+        def world_respond(F: S, w: int, i: int, x0: vec3, v0: vec3, a0: vec3, xi: vec3, vi: vec3, free: scalar,
+                          dt: scalar, t: scalar):
+            return respond(F, i, x0, v0, a0, xi, vi, free, dt, t)
+
         self.applied, self.contact, self.respond, self.discard = applied, contact, respond, discard
         self.derivative = derivative
+        #: Whether the functions take a world index (a batch's): False.
+        self.world = False
+        #: World w's row and the watchdog's store with a world index (unused), as a batch's: ``row(a, w)`` = a,
+        #: ``store_checked(w, i, x1, v1, limit, clock, flag, x_out, v_out)``.
+        self.row, self.store_checked = flat_row, flat_store_checked
+        #: ``applied``, ``contact``, ``respond`` taking a world index after ``F`` (ignored), as
+        #: kernels/batch.py's BatchEvaluation: ``world_applied(F, w, i, x, v, m, t, ext, acc)``.
+        self.world_applied, self.world_contact, self.world_respond = world_applied, world_contact, world_respond
         #: The fused kernels' argument types by name (:func:`fused_arg_types`).
         self.arg_types = fused_arg_types(S, vec3, scalar)
 

@@ -24,7 +24,7 @@ import warp as wp
 
 from . import fused
 from .solvers.cg import CONVERGED, DONE, ITER, RUNNING
-from .solvers.implicit import block_jacobi_at, launch_bounds, step_acceleration
+from .solvers.implicit import launch_bounds, prepare_row_func, step_acceleration
 
 # Forward kernels only: no adjoints are compiled (particledyn does not differentiate through them).
 wp.set_module_options({"enable_backward": False})
@@ -57,10 +57,10 @@ def make_batch_implicit_kernels(ev, jac, pcg):
     Returns:
         A dict of kernels: prepare, start, product, alpha, update, beta, direction, finish, scatter.
     """
-    J, vec3, scalar, mat33 = jac.struct, ev.vec3, ev.scalar, jac.mat33
-    product_diagonal, product, jacobian_scatter = jac.product_diagonal, jac.product, jac.scatter
-    partial_sum, filter_init, sym33 = pcg.partial_sum, pcg.filter_init, pcg.sym33
-    store_start, residual_sums = pcg.store_start, pcg.residual_sums
+    J, vec3, scalar = jac.struct, ev.vec3, ev.scalar
+    product, jacobian_scatter = jac.product, jac.scatter
+    partial_sum, sym33, residual_sums = pcg.partial_sum, pcg.sym33, pcg.residual_sums
+    prepare_row = prepare_row_func(ev, jac, pcg)
     start_solve, alpha_step, update_at, beta_step, direction_at = (pcg.start_solve, pcg.alpha_step, pcg.update_at,
                                                                    pcg.beta_step, pcg.direction_at)
     reduce_block = pcg.reduce_block
@@ -91,35 +91,13 @@ def make_batch_implicit_kernels(ev, jac, pcg):
             cond[0] = 0
         if flag[w, 0] != NO_BLOWUP:  # a frozen world: its last solve kept for the report
             return
-        h = ev.step_value(h_one, h_world, w)
-        hh = ev.step_value(hh_one, hh_world, w)
         mrow = ev.mass_row(w)
         rz = scalar(0.0)
         rr = scalar(0.0)
         if i < n:
-            r = vec3()
-            z = vec3()
-            pinv = sym33()
-            acc = acc_all[w]
-            if free[i] != scalar(0.0):  # nailed rows are filtered out: r = z = 0, P = 0
-                x = x_all[w]
-                v = v_all[w]
-                xi = x[i]
-                vi = v[i]
-                m = mass[mrow, i]
-                im = inv_mass[mrow, i]
-                f0 = ev.applied(F, w, i, x, v, m, scalar(clock[w, 0]), acc)
-                a = ev.contact(F, w, i, xi, vi, f0, im, free[i], scalar(clock[w, 0])) * im
-                if wp.static(ev.has_respond):  # a0 - a: the finish adds dv / h (step_acceleration)
-                    a0_out[w, i] = f0 * (im * free[i]) - a
-                b, d = product_diagonal(jacobians, w, i, x, v, v, xi, vi, vi, hh, scalar(0.0), h * (m * a), -hh,
-                                        -h, mat33())
-                pinv = block_jacobi_at(m, free[i], d)
-                r, z = filter_init(free[i], pinv, b)
-            else:
-                ev.discard(i, acc)
-            pinv_out[w, i] = pinv
-            rz, rr = store_start(i, r, z, dv_out[w], r_out[w], z_out[w], p_out[w])
+            rz, rr = prepare_row(F, jacobians, w, mrow, i, mass, inv_mass, free, x_all[w], v_all[w], clock, 0,
+                                 ev.step_value(h_one, h_world, w), ev.step_value(hh_one, hh_world, w), acc_all[w],
+                                 a0_out, pinv_out, dv_out, r_out, z_out, p_out)
         residual_sums(rz, rr, g, rz_part, rr_part)
 
     # world w's start_solve (a frozen world's solve is left as it ended);  cond = 1 while it runs

@@ -109,12 +109,80 @@ def launch_bounds(ev, pcg):
     return None if pcg.block == 1 or ev.scalar is not wp.float32 else (pcg.block, BLOCKS_PER_SM)
 
 
+def world_product_diagonal(ev, jac):
+    """``jac.product_diagonal`` with a world index after the struct: a batched composition's own (``J, w,
+    i, ...``); for one system's (``J, i, ...``) a function that takes w and leaves it unused."""
+    product_diagonal = jac.product_diagonal
+    if ev.world:
+        return product_diagonal
+    J, vec3, scalar, mat33 = jac.struct, ev.vec3, ev.scalar, jac.mat33
+    vectors = wp.array(dtype=vec3)
+
+    # product_diagonal(J, i, ...) of world w (unused)
+    @wp.func
+    def product_diagonal_at(J: J, w: int, i: int, x: vectors, v: vectors, p: vectors, xi: vec3, vi: vec3, pi: vec3,
+                            kx: scalar, kv: scalar, q0: vec3, dkx: scalar, dkv: scalar, d0: mat33):
+        return product_diagonal(J, i, x, v, p, xi, vi, pi, kx, kv, q0, dkx, dkv, d0)
+
+    return product_diagonal_at
+
+
+def prepare_row_func(ev, jac, pcg):
+    """The start of a step's per-row block for an evaluation ``ev``, solo (kernels/fused.py) or batched
+    (kernels/batch.py; ``jac`` its Jacobian composition): the solo kernel calls it on the system's arrays
+    (w = mrow = 0, unused), the batched kernel on world w's (mass row mrow; x, v, acc its rows, the rest
+    [worlds, ...] arrays reached through ``ev.row``).
+
+    Returns:
+        ``prepare_row(F, J, w, mrow, i, mass, inv_mass, free, x, v, clock, ext, h, hh, acc, a0_out,
+        pinv_out, dv_out, r_out, z_out, p_out) -> (r . z, r . r)`` (``@wp.func``).
+    """
+    J, vec3, scalar, mat33 = jac.struct, ev.vec3, ev.scalar, jac.mat33
+    S, vectors, scalars = ev.comp.struct, wp.array(dtype=vec3), wp.array(dtype=scalar)
+    applied, contact, discard, row = ev.world_applied, ev.world_contact, ev.discard, ev.row
+    product_diagonal = world_product_diagonal(ev, jac)
+    filter_init, store_start, sym33 = pcg.filter_init, pcg.store_start, pcg.sym33
+
+    # row i (of world w): b = h m a + h^2 df/dx v0 (a = contact(f0)/m);  P_i = block_jacobi_at(m, free, D_i);
+    # r = S b, z = P r (filter_init), p = z, dv = 0;  a0_out = f0/m - a for the colliders;  returns r . z, r . r
+    # (a nailed row: r = z = 0, P = 0, its scatter sum dropped)
+    @wp.func
+    def prepare_row(F: S, jacobians: J, w: int, mrow: int, i: int, mass: Any, inv_mass: Any, free: scalars,
+                    x: vectors, v: vectors, clock: Any, ext: Any, h: scalar, hh: scalar, acc: vectors, a0_out: Any,
+                    pinv_out: Any, dv_out: Any, r_out: Any, z_out: Any, p_out: Any):
+        r = vec3()
+        z = vec3()
+        pinv = sym33()
+        if free[i] != scalar(0.0):  # nailed rows are filtered out: r = z = 0, P = 0
+            xi = x[i]
+            vi = v[i]
+            m = row(mass, mrow)[i]
+            im = row(inv_mass, mrow)
+            c = row(clock, w)
+            f0 = applied(F, w, i, x, v, m, scalar(c[0]), ext, acc)
+            a = contact(F, w, i, xi, vi, f0, im[i], free[i], scalar(c[0])) * im[i]
+            if wp.static(ev.has_respond):  # a0 - a: the finish adds dv / h (step_acceleration)
+                a0 = row(a0_out, w)
+                a0[i] = f0 * (im[i] * free[i]) - a
+            b, d = product_diagonal(jacobians, w, i, x, v, v, xi, vi, vi, hh, scalar(0.0), h * (m * a), -hh, -h,
+                                    mat33())
+            pinv = block_jacobi_at(m, free[i], d)
+            r, z = filter_init(free[i], pinv, b)
+        else:
+            discard(i, acc)
+        P = row(pinv_out, w)
+        P[i] = pinv
+        return store_start(i, r, z, row(dv_out, w), row(r_out, w), row(z_out, w), row(p_out, w))
+
+    return prepare_row
+
+
 def make_implicit_prepare(ev, jac, pcg):
     """The start of a step in one launch: the forces f0 (and a0 - a for the colliders), b, the
-    preconditioner, and the PCG's first residual with its partial sums."""
-    J, vec3, scalar, mat33 = jac.struct, ev.vec3, ev.scalar, jac.mat33
-    product_diagonal = jac.product_diagonal
-    filter_init, store_start, residual_sums, sym33 = pcg.filter_init, pcg.store_start, pcg.residual_sums, pcg.sym33
+    preconditioner, and the PCG's first residual with its partial sums (:func:`prepare_row`'s per row,
+    shared with the batched kernel)."""
+    scalar, sym33, residual_sums = ev.scalar, pcg.sym33, pcg.residual_sums
+    prepare_row = prepare_row_func(ev, jac, pcg)
 
     # b = h m a + h^2 df/dx v0  (a = contact(f0)/m);  P = (M - h df/dv - h^2 df/dx)_ii^-1;
     # r = S b, z = P r, p = z, dv = 0;  partial sums of r . z, r . r
@@ -122,7 +190,7 @@ def make_implicit_prepare(ev, jac, pcg):
     def implicit_prepare(
         # Model:
         F, mass, inv_mass, free,
-        jacobians: J,
+        jacobians: jac.struct,
         n,
         # State in:
         x, v, clock, ext, h, hh,
@@ -137,25 +205,8 @@ def make_implicit_prepare(ev, jac, pcg):
         rz = scalar(0.0)
         rr = scalar(0.0)
         if i < n:
-            r = vec3()
-            z = vec3()
-            pinv = sym33()
-            if free[i] != scalar(0.0):  # nailed rows are filtered out: r = z = 0, P = 0
-                xi = x[i]
-                vi = v[i]
-                m = mass[i]
-                f0 = ev.applied(F, i, x, v, m, scalar(clock[0]), ext, acc)
-                a = ev.contact(F, i, xi, vi, f0, inv_mass[i], free[i], scalar(clock[0])) * inv_mass[i]
-                if wp.static(ev.has_respond):  # a0 - a: the finish adds dv / h (step_acceleration)
-                    a0_out[i] = f0 * (inv_mass[i] * free[i]) - a
-                b, d = product_diagonal(jacobians, i, x, v, v, xi, vi, vi, hh, scalar(0.0), h * (m * a), -hh, -h,
-                                        mat33())
-                pinv = block_jacobi_at(m, free[i], d)
-                r, z = filter_init(free[i], pinv, b)
-            else:
-                ev.discard(i, acc)
-            pinv_out[i] = pinv
-            rz, rr = store_start(i, r, z, dv_out, r_out, z_out, p_out)
+            rz, rr = prepare_row(F, jacobians, 0, 0, i, mass, inv_mass, free, x, v, clock, ext, h, hh, acc, a0_out,
+                                 pinv_out, dv_out, r_out, z_out, p_out)
         residual_sums(rz, rr, i, rz_part, rr_part)
 
     return implicit_prepare

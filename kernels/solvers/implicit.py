@@ -157,9 +157,9 @@ def prepare_row_func(ev, jac, pcg):
             xi = x[i]
             vi = v[i]
             m = row(mass, mrow)[i]
-            im = row(inv_mass, mrow)
             c = row(clock, w)
             f0 = applied(F, w, i, x, v, m, scalar(c[0]), ext, acc)
+            im = row(inv_mass, mrow)
             a = contact(F, w, i, xi, vi, f0, im[i], free[i], scalar(c[0])) * im[i]
             if wp.static(ev.has_respond):  # a0 - a: the finish adds dv / h (step_acceleration)
                 a0 = row(a0_out, w)

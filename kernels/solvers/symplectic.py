@@ -145,8 +145,9 @@ def verlet_particle_funcs(ev):
             ac[i] = vec3()
             return 0
         vp = v_pred[i]
-        m, im, c = row(mass, mrow), row(inv_mass, mrow), row(clock, w)
-        f0 = applied(F, w, i, x_pred, v_pred, m[i], scalar(c[0] + dt), ext, acc)
+        c = row(clock, w)
+        f0 = applied(F, w, i, x_pred, v_pred, row(mass, mrow)[i], scalar(c[0] + dt), ext, acc)
+        im = row(inv_mass, mrow)
         a1 = contact(F, w, i, x1, vp, f0, im[i], free[i], scalar(c[0] + dt)) * im[i]
         v1 = verlet_kick(row(v_out, w)[i], a1, hh)
         ac = row(a_cache, w)

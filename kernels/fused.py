@@ -9,6 +9,9 @@ functions); :func:`make_evaluation` gives it the functions below, made for the s
   plus the particle terms;
 - ``contact(F, i, xi, vi, f, inv_m, free, t)``: the force after the colliders' contact forces at t;
 - ``respond(F, i, x0, v0, a0, xi, vi, free, dt, t)``: the colliders' response after a step from t;
+- ``world_applied``, ``world_contact``, ``world_respond``, ``row``, ``store_checked``: the same with a world
+  index (unused), the batched evaluation's (kernels/batch.py) calling form, for the per-particle functions
+  that a solo and a batched kernel share (kernels/solvers/symplectic.py's Verlet steps, the implicit start);
 - on the CPU, :func:`make_scatter_kernel`'s pass runs before each evaluation (one launch per
   scatter term over its elements: each spring computed once).
 
@@ -42,8 +45,8 @@ KERNEL_OPTIONS = modules.KERNEL_OPTIONS
 _serial = itertools.count()
 
 
-# --- one system's and a batch's element access, for the per-particle functions the solo and batched kernels
-# share: (w, i) names element i of world w; one system's arrays are 1-D (w unused), a batch's [worlds, ...]
+# --- one system's and a batch's rows, for the per-particle functions that the solo and batched kernels share:
+# (w, i) names element i of world w; one system's arrays are 1-D (w unused), a batch's [worlds, ...]
 
 
 # a (one system's array: w unused)

@@ -86,9 +86,9 @@ def verlet_particle_funcs(ev):
     """Velocity Verlet's two per-particle steps for an evaluation ``ev``, solo (kernels/fused.py) or
     batched (kernels/batch.py), called by the solo kernels on the system's arrays (w = mrow = 0, unused)
     and by the batched kernels on world w's (mass row mrow): the arrays the force walk reads (x_in, v_in,
-    acc; Verlet's end: x_pred, v_pred) are the world's rows (1-D views), the others indexed through
-    ``ev.at`` / ``ev.put`` / ``ev.store_checked`` ([w, i] in a batch: no view held across the walk), the
-    forces through ``ev.world_applied``, ``world_contact``, ``world_respond``.
+    acc; Verlet's end: x_pred, v_pred) are passed as the world's rows (1-D views), the others whole and
+    reached through ``ev.row`` and ``ev.store_checked`` where used (in a batch the row's view is made there:
+    none held across the walk), the forces through ``ev.world_applied``, ``world_contact``, ``world_respond``.
 
     Returns:
         (begin_at, end_at) ``@wp.func``.

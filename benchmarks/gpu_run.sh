@@ -15,10 +15,11 @@
 # batched solver's world against its solo run on the device, implicit batches; not in the default set),
 # batchtune (4096 x 32^2 and 16384 x 16^2 by the batched symplectic step's form (a thread a particle;
 # one block a world, its state in shared memory), register cap and block size, against the 2048^2
-# cloth in the same process; not in the default set), batchpeer
+# cloth in the same process; not in the default set), batchab (the shared form's default at 4096 x 32^2 and
+# 16384 x 16^2 without its staged tables, STAGE_MAX_SCALARS = 0, then with them; not in the default set), batchpeer
 # (the same beside Newton's replicated worlds; not in the default set), stiff (implicit Euler's
 # iterations over the first 1 s of the motion from rest and step time with the multigrid, 128-1024;
-# stiff2048: the same at 2048 over its first 60 steps (not in the default set);
+# stiff2048: the same at 2048 over its first 1 s, 1,187 steps (~4 minutes; not in the default set);
 # stiffjacobi: the same with block Jacobi, at most 120 steps a row; stiffprofile: one multigrid
 # step's launches and GPU time by kernel and level at 512 and 1024, rigid modes (one thread, then a
 # warp a coarse row) and translations; stiffmixed: the rigid modes' motion at 1024 with the refresh
@@ -90,12 +91,16 @@ run_part() {
                  tests/test_batch_implicit.py ;;
     batchtune) part batch-tune 200 python3 benchmarks/batch_scale.py --device cuda:0 --configs 4096x32,16384x16 \
                  --variants particle/64/256,shared/0/256,shared/0/128,shared/0/64 ;;
+    batchab) part batch-nostage 120 python3 -c "import sys; sys.path.insert(0, 'benchmarks'); import particledyn.batch as b
+b.STAGE_MAX_SCALARS = 0
+import batch_scale; batch_scale.main(['--device', 'cuda:0', '--configs', '4096x32,16384x16'])"
+             part batch-stage 120 python3 benchmarks/batch_scale.py --device cuda:0 --configs 4096x32,16384x16 ;;
     batchpeer) part batch-newton 300 python3 benchmarks/batch_scale.py --device cuda:0 --newton \
                  --configs 64x32,512x32,4096x32 --repeats 3 ;;
     stiff) part stiff 240 python3 benchmarks/stiff_scale.py --device cuda:0 --motion --sizes 128 256 512 1024 \
              --omega-dt 200 --preconditioners multigrid --max-steps 600 ;;
-    stiff2048) part stiff2048 200 python3 benchmarks/stiff_scale.py --device cuda:0 --motion --sizes 2048 \
-             --omega-dt 200 --preconditioners multigrid --max-steps 60 ;;
+    stiff2048) part stiff2048 330 python3 benchmarks/stiff_scale.py --device cuda:0 --motion --sizes 2048 \
+             --omega-dt 200 --preconditioners multigrid --max-steps 1200 ;;
     stiffjacobi) part stiffjacobi 150 python3 benchmarks/stiff_scale.py --device cuda:0 --motion --sizes 128 256 512 1024 \
              --omega-dt 200 --preconditioners jacobi --max-steps 120 ;;
     stiffprofile) part stiffprofile 300 bash -c 'for mg in "row_threads=1" "row_threads=32"; do python3 benchmarks/stiff_scale.py \
@@ -135,7 +140,7 @@ run_part() {
              --problems "hanging-cloth-$n" --out "$OUT/accuracy-$n" --force; done ;;
     sensitivity) part sensitivity256 120 python3 benchmarks/hanging_cloth_sensitivity.py --device cuda:0 --size 256 \
              --duration 1 ;;
-    *) echo "== $1: no such part (peer, tests, alltests, bench, implicit, run64, batch, batchcuda, batchtune, batchpeer, stiff, stiffjacobi, stiffprofile, stiffmixed, stiffframe, stiffframejacobi, stiffscale, run1024, run2048, contact, contactab, selfcontact, meshcontact, selfcontact1024, stiffpeer, stiffpeer1024, accuracyscale, sensitivity)" ;;
+    *) echo "== $1: no such part (peer, tests, alltests, bench, implicit, run64, batch, batchcuda, batchtune, batchab, batchpeer, stiff, stiffjacobi, stiffprofile, stiffmixed, stiffframe, stiffframejacobi, stiffscale, run1024, run2048, contact, contactab, selfcontact, meshcontact, selfcontact1024, stiffpeer, stiffpeer1024, accuracyscale, sensitivity)" ;;
   esac
 }
 parts=("$@")

@@ -88,7 +88,8 @@ def compile_generated(source: str, funcs: tuple, digest: str, namespace: dict, t
 
 def generated_functions(source: str, funcs: tuple, namespace: dict, tag: str, key) -> tuple:
     """:func:`compile_generated` named by ``key``'s content (stable from run to run: Warp's kernel cache
-    on disk finds the kernels again), for generated code whose functions hold no outside objects."""
+    on disk finds the kernels again), for generated code whose functions hold no outside objects beyond
+    the module-level functions in ``namespace``."""
     digest = hashlib.sha1(repr(key).encode()).hexdigest()[:12]
     return compile_generated(source, funcs, digest, namespace, tag)
 

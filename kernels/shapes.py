@@ -205,10 +205,8 @@ def edge_dots(ab: wp.vec3f, ac: wp.vec3f, q: wp.vec3f):
     return wp.dot(ab, q), wp.dot(ac, q)
 
 
-# Corner x of a triangle or its edge from corner a, given p - a's projections on the edge a-x (a_own) and on the other
-# edge from a (a_other) and p - x's (x_own, x_other): (near, t, w): near where p's closest point is x (t = 1) or on
-# the edge a-x at t = a_own / (a_own - x_own) from a; w = a_own x_other - x_own a_other (the opposite corner's
-# interior weight); Ericson's tests of corner b and edge ab (or of c and ac, the edges' roles swapped)
+# (near, t, w): p's closest point is corner x (t = 1, w = 0) or on edge a-x at t = a_own / (a_own - x_own), else not
+# near; w = a_own x_other - x_own a_other (p - a's and p - x's projections on edge a-x (own) and the other edge from a)
 @wp.func
 def corner_or_edge(a_own: wp.float32, a_other: wp.float32, x_own: wp.float32, x_other: wp.float32):
     zero = wp.float32(0.0)

@@ -607,7 +607,7 @@ def fold_drift(
     hi = hi_in[t]
     r0 = r0_in[t]
     rc = rc_in[t]
-    for k in range(1, wp.static(RANGE_FAN)):  # (the four in one loop: three loops were 3 % slower a step)
+    for k in range(1, wp.static(RANGE_FAN)):  # (the four in one loop: 3 % of a step faster than a loop each)
         e = t + k * threads
         if e < n:
             lo = wp.min(lo, lo_in[e])

@@ -111,7 +111,8 @@ def spring_share(ends: wp.array(dtype=Any), params: wp.array(dtype=Any), e: int,
 def _group_term(size: int):
     """The scatter term of a spring set without a zero rest length on the CPU, ``size`` springs an element
     (generated: the group written out, the straight-line code that is the measured gain)."""
-    shares = "".join(f"        a{k}, b{k}, f{k}, ok{k} = spring_share(ends, params, e + {k}, x, v)\n" for k in range(size))
+    shares = "".join(f"        a{k}, b{k}, f{k}, ok{k} = spring_share(ends, params, {f'e + {k}' if k else 'e'}, x, v)\n"
+                     for k in range(size))
     adds = "".join(f"            f[a{k}] = f[a{k}] + f{k}\n            f[b{k}] = f[b{k}] - f{k}\n" for k in range(size))
     source = (f"def spring_scatter_group(count, ends, params, g, x, v, t, f):\n"
               f"    e = g * {size}\n"

@@ -179,8 +179,8 @@ def prepare_row_func(ev, jac, pcg):
 
 def make_implicit_prepare(ev, jac, pcg):
     """The start of a step in one launch: the forces f0 (and a0 - a for the colliders), b, the
-    preconditioner, and the PCG's first residual with its partial sums (:func:`prepare_row`'s per row,
-    shared with the batched kernel)."""
+    preconditioner, and the PCG's first residual with its partial sums (the per-row block of
+    :func:`prepare_row_func`, shared with the batched kernel)."""
     scalar, sym33, residual_sums = ev.scalar, pcg.sym33, pcg.residual_sums
     prepare_row = prepare_row_func(ev, jac, pcg)
 

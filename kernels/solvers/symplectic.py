@@ -87,8 +87,9 @@ def verlet_particle_funcs(ev):
     batched (kernels/batch.py), called by the solo kernels on the system's arrays (w = mrow = 0, unused)
     and by the batched kernels on world w's (mass row mrow): the arrays the force walk reads (x_in, v_in,
     acc; Verlet's end: x_pred, v_pred) are passed as the world's rows (1-D views), the others whole and
-    reached through ``ev.row`` and ``ev.store_checked`` where used (in a batch the row's view is made there:
-    none held across the walk), the forces through ``ev.world_applied``, ``world_contact``, ``world_respond``.
+    reached through ``ev.row`` and ``ev.store_checked`` (in a batch a row's view is made where it is first
+    read: the clock's and the inverse masses' before the force walk, the rest after it), the forces through
+    ``ev.world_applied``, ``world_contact``, ``world_respond``.
 
     Returns:
         (begin_at, end_at) ``@wp.func``.

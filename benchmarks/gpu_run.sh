@@ -20,6 +20,7 @@
 # (the same beside Newton's replicated worlds; not in the default set), stiff (implicit Euler's
 # iterations over the first 1 s of the motion from rest and step time with the multigrid, 128-1024;
 # stiff2048: the same at 2048 over its first 1 s, 1,187 steps (~4 minutes; not in the default set);
+# stiff2048sweeps: the same with three finest-level sweeps, every step's iterations traced (not in the default set);
 # stiffjacobi: the same with block Jacobi, at most 120 steps a row; stiffprofile: one multigrid
 # step's launches and GPU time by kernel and level at 512 and 1024, rigid modes (one thread, then a
 # warp a coarse row) and translations; stiffmixed: the rigid modes' motion at 1024 with the refresh
@@ -101,6 +102,8 @@ import batch_scale; batch_scale.main(['--device', 'cuda:0', '--configs', '4096x3
              --omega-dt 200 --preconditioners multigrid --max-steps 600 ;;
     stiff2048) part stiff2048 330 python3 benchmarks/stiff_scale.py --device cuda:0 --motion --sizes 2048 \
              --omega-dt 200 --preconditioners multigrid --max-steps 1200 ;;
+    stiff2048sweeps) part stiff2048sweeps 420 python3 benchmarks/stiff_scale.py --device cuda:0 --motion --trace \
+             --sizes 2048 --omega-dt 200 --preconditioners multigrid --max-steps 1200 --mg sweeps=3 max_sweeps=3 ;;
     stiffjacobi) part stiffjacobi 150 python3 benchmarks/stiff_scale.py --device cuda:0 --motion --sizes 128 256 512 1024 \
              --omega-dt 200 --preconditioners jacobi --max-steps 120 ;;
     stiffprofile) part stiffprofile 300 bash -c 'for mg in "row_threads=1" "row_threads=32"; do python3 benchmarks/stiff_scale.py \
@@ -140,7 +143,7 @@ import batch_scale; batch_scale.main(['--device', 'cuda:0', '--configs', '4096x3
              --problems "hanging-cloth-$n" --out "$OUT/accuracy-$n" --force; done ;;
     sensitivity) part sensitivity256 120 python3 benchmarks/hanging_cloth_sensitivity.py --device cuda:0 --size 256 \
              --duration 1 ;;
-    *) echo "== $1: no such part (peer, tests, alltests, bench, implicit, run64, batch, batchcuda, batchtune, batchab, batchpeer, stiff, stiffjacobi, stiffprofile, stiffmixed, stiffframe, stiffframejacobi, stiffscale, run1024, run2048, contact, contactab, selfcontact, meshcontact, selfcontact1024, stiffpeer, stiffpeer1024, accuracyscale, sensitivity)" ;;
+    *) echo "== $1: no such part (peer, tests, alltests, bench, implicit, run64, batch, batchcuda, batchtune, batchab, batchpeer, stiff, stiff2048, stiff2048sweeps, stiffjacobi, stiffprofile, stiffmixed, stiffframe, stiffframejacobi, stiffscale, run1024, run2048, contact, contactab, selfcontact, meshcontact, selfcontact1024, stiffpeer, stiffpeer1024, accuracyscale, sensitivity)" ;;
   esac
 }
 parts=("$@")

@@ -15,8 +15,10 @@ period; the footnote states it and what it risks); "grid build" is one rebuild a
 each particle's partners), which a step adds whenever two displacements since the last may differ by more than
 the margin (the worst case: a rebuild every step), and its phases (each synchronized: the lead time and the sort
 by cell with the led positions gathered in that order, the cells' ranges, the partner lists; on CUDA "in a graph"
-the rebuild and the partner search alone captured in a CUDA graph and replayed: the device's time, without the
-host's launches and the phases' synchronizations). "rows" and
+the rebuild, the partner search alone and the check before each evaluation (the drift pass and its conditional
+nodes, no rebuild) captured in CUDA graphs and replayed: the device's time, without the host's launches and the
+phases' synchronizations; the step's list walk is then what the self-contact step adds beyond the check and its
+share of the rebuilds). "rows" and
 "candidates" count the last build's search per particle (the rows of cells read, the particles whose
 distance it tests: each pair once, by its end first in cell order; from the table and the build's positions, in
 NumPy), "partners" the lists' mean length. The target: self-contact <= 3x the bare step at 1024 x 1024 on an H100 or H200.
@@ -85,10 +87,12 @@ def search_counts(contact, kernels) -> tuple[float, float]:
     return rows / n, candidates / n
 
 
-def graph_build_ms(wp, contact, system, x, v, repeats) -> str:
-    """"build / partners": one rebuild captured in a CUDA graph, and the partner search alone (its counters
-    zeroed first), each replayed 20 times a run, median ms a replay over ``repeats`` runs: what a step's
-    conditional rebuild costs, without the host's launches and synchronizations of the phases' split."""
+def graph_build_ms(wp, contact, system, x, v, repeats) -> list:
+    """"build / partners / check": one rebuild captured in a CUDA graph, the partner search alone (its counters
+    zeroed first), and the check that runs before every evaluation (``SelfContact.prepare``: the drift pass and
+    the two conditional nodes, at x just after the build: no rebuild), each replayed 20 times a run, median ms
+    a replay over ``repeats`` runs: what a step's conditional rebuild and its check cost, without the host's
+    launches and synchronizations of the phases' split. Returns the three, ms."""
     from particledyn.kernels.forces import contact as kernels
     from particledyn.kernels.modules import typed_launch
 
@@ -105,8 +109,9 @@ def graph_build_ms(wp, contact, system, x, v, repeats) -> str:
                               contact._centers, contact._builds], device=system.device)
 
     builds = contact.rebuilds
+    check = contact.prepare(system, x, v)[0]
     out = []
-    for body in (lambda: contact.rebuild(system, x, v), partners):
+    for body in (lambda: contact.rebuild(system, x, v), partners, check):  # (the check last: the lists just built at x)
         body()  # (loads the kernels before the capture)
         with wp.ScopedCapture(device=system.device, force_module_load=False) as capture:
             body()
@@ -118,9 +123,9 @@ def graph_build_ms(wp, contact, system, x, v, repeats) -> str:
                 wp.capture_launch(capture.graph)
             wp.synchronize_device(system.device)
             times.append((time.perf_counter() - t0) / 20)
-        out.append(f"{1e3 * statistics.median(times):.3f}")
+        out.append(1e3 * statistics.median(times))
     contact._builds.fill_(builds)  # (the replays counted no steps' rebuilds)
-    return " / ".join(out)
+    return out
 
 
 def timed(wp, system, solver, dt, steps, repeats) -> float:
@@ -168,7 +173,7 @@ def main(argv=None) -> int:
           f"median of {args.repeats} runs of {steps} steps")
     print()
     print("| N x N | particles | dt [s] | bare [ms/step] | self-contact [ms/step] | ratio | rebuilds / 100 steps | k | "
-          "grid build [ms] | in a graph: build / partners [ms] | sort / cells / partners [ms] | rows / candidates / partners a particle |")
+          "grid build [ms] | in a graph: build / partners / check [ms] (the step's list walk: the rest) | sort / cells / partners [ms] | rows / candidates / partners a particle |")
     print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     margins = set()
     for n in sizes:
@@ -208,7 +213,9 @@ def main(argv=None) -> int:
         graphed = "-"
         if device.is_cuda:
             try:
-                graphed = graph_build_ms(wp, contact, with_contact, x, v, args.repeats)
+                build_ms, partners_ms, check_ms = graph_build_ms(wp, contact, with_contact, x, v, args.repeats)
+                walk_ms = 1e3 * (t_contact - t_bare) - check_ms - rebuilds / 100.0 * build_ms
+                graphed = f"{build_ms:.3f} / {partners_ms:.3f} / {check_ms:.3f} (list walk ~{walk_ms:.3f})"
             except Exception as e:  # (a driver that refuses the capture: the table's other columns still stand)
                 graphed = f"n/a ({type(e).__name__})"
         split = " / ".join(f"{1e3 * statistics.median(t):.3f}" for t in phases.values())

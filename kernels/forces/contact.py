@@ -42,10 +42,10 @@ CONTACT = {**PARTICLE_STATE, "f_out": REFERENCE["f_out"], **ENERGY_OUT,
            **dict.fromkeys(("n", "threads", "mask", "capacity"), int)}
 
 
-# (lo, end, first, last) of i's sorted exclusion list excl[lo:end] (first = last = -1 when empty): what a
-# thread testing many candidates against one particle's list reads once
+# excluded(i, j) = j in excl[offsets[i] : offsets[i+1]] (a sorted list: outside its first..last at once,
+# else bisection)
 @wp.func
-def exclusion_bounds(offsets: wp.array(dtype=wp.int32), excl: wp.array(dtype=wp.int32), i: int):
+def excluded(offsets: wp.array(dtype=wp.int32), excl: wp.array(dtype=wp.int32), i: int, j: int):
     lo = offsets[i]
     end = offsets[i + 1]
     first = int(-1)
@@ -53,17 +53,11 @@ def exclusion_bounds(offsets: wp.array(dtype=wp.int32), excl: wp.array(dtype=wp.
     if end > lo:
         first = excl[lo]
         last = excl[end - 1]
-    return wp.vec4i(lo, end, first, last)
-
-
-# excluded_within(bounds, j) = j in excl[lo:end] (j outside first..last: at once; else bisection)
-@wp.func
-def excluded_within(bounds: wp.vec4i, excl: wp.array(dtype=wp.int32), j: int):
     found = False
-    if j >= bounds[2] and j <= bounds[3] and bounds[1] > bounds[0]:
-        lo = lower_bound(excl, bounds[0], bounds[1], j)
-        if lo < bounds[1]:
-            if excl[lo] == j:
+    if j >= first and j <= last and end > lo:
+        b = lower_bound(excl, lo, end, j)
+        if b < end:
+            if excl[b] == j:
                 found = True
     return found
 
@@ -84,20 +78,13 @@ def excluded_hashed(head: wp.vec4i, hashed: wp.array(dtype=wp.int32), offsets: w
         if (mask & bit) != wp.uint64(0):
             if hashed[head[3] + wp.bit_count(mask & (bit - wp.uint64(1)))] == j:
                 found = True
-    else:
+    else:  # (the list's start from the head, not offsets[i] again: fewer registers under the search's cap)
         end = offsets[i + 1]
         b = lower_bound(excl, head[3], end, j)
         if b < end:
             if excl[b] == j:
                 found = True
     return found
-
-
-# excluded(i, j) = j in excl[offsets[i] : offsets[i+1]] (a sorted list: outside its first..last at once,
-# else bisection)
-@wp.func
-def excluded(offsets: wp.array(dtype=wp.int32), excl: wp.array(dtype=wp.int32), i: int, j: int):
-    return excluded_within(exclusion_bounds(offsets, excl, i), excl, j)
 
 
 # f_ij = [k (h - d) - c (v_ij . n)] n,  n = (x_i - x_j)/d,  d = |x_i - x_j| < h  (coincident: n = +-y by index)

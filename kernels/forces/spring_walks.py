@@ -271,14 +271,14 @@ def _ell_walks(rest_at, product_share, suffix: str):
                                        dkx, dkv)
 
     def one_by_one(share, name: str):
-        """(sum of the vectors, sum of the matrices) of ``share`` over i's ELL slots, a slot at a time."""
+        """(sum of the vectors, sum of the matrices) of ``share`` over i's ELL slots, a slot at a time (the
+        product-diagonal term's arguments)."""
 
         # (sum, sum) over i's ELL slots of share(i, j, c, a, ...) = (vector, matrix), a slot at a time, in slot
         # (spring) order, up to the first empty slot
         @wp.func(name=name)
-        def walk(width: int, slots: wp.array(dtype=wp.int32), ks: wp.array(dtype=Any), kd: wp.array(dtype=Any),
-                 rest: wp.array(dtype=Any), i: int, x: wp.array(dtype=Any), v: wp.array(dtype=Any),
-                 p: wp.array(dtype=Any), xi: Any, vi: Any, pi: Any, kx: Any, kv: Any, dkx: Any, dkv: Any):
+        @signature(model=ELL_SPRINGS, state=PRODUCT_DIAGONAL_STATE)
+        def walk(width, slots, ks, kd, rest, i, x, v, p, xi, vi, pi, kx, kv, dkx, dkv):
             n = x.shape[0]
             acc = type(xi)()
             diag = wp.diag(type(xi)())
@@ -295,14 +295,14 @@ def _ell_walks(rest_at, product_share, suffix: str):
         return walk
 
     def grouped(share, name: str):
-        """sum over i's ELL slots of ``share`` (a vector), the slots loaded a group at a time."""
+        """sum over i's ELL slots of ``share`` (a vector), the slots loaded a group at a time (the product term's
+        arguments)."""
 
         # sum over i's ELL slots of share(i, j, c, k, u, ...), the slots loaded ELL_GROUP at a time (-1: no
         # spring), in slot (spring) order
         @wp.func(name=name)
-        def walk(width: int, slots: wp.array(dtype=wp.int32), ks: wp.array(dtype=Any), kd: wp.array(dtype=Any),
-                 rest: wp.array(dtype=Any), i: int, x: wp.array(dtype=Any), v: wp.array(dtype=Any),
-                 p: wp.array(dtype=Any), xi: Any, vi: Any, pi: Any, kx: Any, kv: Any):
+        @signature(model=ELL_SPRINGS, state=PRODUCT_STATE)
+        def walk(width, slots, ks, kd, rest, i, x, v, p, xi, vi, pi, kx, kv):
             n = x.shape[0]
             acc = type(xi)()
             for k in range(0, width, wp.static(ELL_GROUP)):
@@ -318,7 +318,9 @@ def _ell_walks(rest_at, product_share, suffix: str):
         return walk
 
     forces = grouped(force_share, f"ell_forces{suffix}")
-    products = grouped(product_share, f"ell_products{suffix}")
+    # The Jacobian product term on a GPU: sum over i's ELL slots of J_s (p_i - p_j), the slots loaded
+    # a group at a time; spring_jacobian_product's sums, in its order
+    product = grouped(product_share, f"spring_jacobian_product_ell{suffix}")
 
     # Fast-path particle term on a GPU: f_i = sum over i's ELL slots of the spring's force, the slots
     # loaded a group at a time (-1: no spring); spring_gather's sums, in its (spring) order
@@ -327,15 +329,10 @@ def _ell_walks(rest_at, product_share, suffix: str):
     def gather(width, slots, ks, kd, rest, i, x, v, xi, vi, m, t):
         return forces(width, slots, ks, kd, rest, i, x, v, x, xi, vi, xi, m, m)
 
-    # The Jacobian product term on a GPU: sum over i's ELL slots of J_s (p_i - p_j), the slots loaded
-    # a group at a time; spring_jacobian_product's sums, in its order
-    @wp.func(name=f"spring_jacobian_product_ell{suffix}")
-    @signature(model=ELL_SPRINGS, state=PRODUCT_STATE)
-    def product(width, slots, ks, kd, rest, i, x, v, p, xi, vi, pi, kx, kv):
-        return products(width, slots, ks, kd, rest, i, x, v, p, xi, vi, pi, kx, kv)
-
     diagonals = one_by_one(diagonal_share, f"ell_diagonals{suffix}")
-    products_diagonals = one_by_one(product_diagonal_share, f"ell_products_diagonals{suffix}")
+    # The product (kx, kv) and diagonal (dkx, dkv) terms in one walk over i's ELL slots, one slot at
+    # a time: the two terms' bits
+    product_diagonal = one_by_one(product_diagonal_share, f"spring_jacobian_product_diagonal_ell{suffix}")
 
     # The Jacobian diagonal term on a GPU: sum over i's ELL slots of J_s, one slot at a time;
     # spring_jacobian_diagonal's sums, in its order
@@ -344,13 +341,6 @@ def _ell_walks(rest_at, product_share, suffix: str):
     def diagonal(width, slots, ks, kd, rest, i, x, v, xi, vi, kx, kv):
         unused, d = diagonals(width, slots, ks, kd, rest, i, x, v, x, xi, vi, xi, kx, kv, kx, kv)
         return d
-
-    # The product (kx, kv) and diagonal (dkx, dkv) terms in one walk over i's ELL slots, one slot at
-    # a time: the two terms' bits
-    @wp.func(name=f"spring_jacobian_product_diagonal_ell{suffix}")
-    @signature(model=ELL_SPRINGS, state=PRODUCT_DIAGONAL_STATE)
-    def product_diagonal(width, slots, ks, kd, rest, i, x, v, p, xi, vi, pi, kx, kv, dkx, dkv):
-        return products_diagonals(width, slots, ks, kd, rest, i, x, v, p, xi, vi, pi, kx, kv, dkx, dkv)
 
     return gather, product, diagonal, product_diagonal
 

@@ -48,7 +48,9 @@
 # beside its float32 twin (the same method and step in float32), under the default wall-time budgets
 # of 100 s and 130 s (logs accuracy256, accuracy1024; files in OUT/accuracy-N). sensitivity (not in the
 # default set): the hanging cloth at 256 x 256 over 1 s, RK4 float64 at dt, dt/2, dt/4, perturbed by
-# 1e-12 m and in float32 (benchmarks/hanging_cloth_sensitivity.py; log sensitivity256).
+# 1e-12 m and in float32 (benchmarks/hanging_cloth_sensitivity.py; log sensitivity256). profile (not in the default
+# set): Nsight Compute's sections for the kernels of benchmarks/kernel_profile.py's windows (4,096 x 32^2 batch,
+# the 2048^2 cloth, self-contact at 1024^2; logs ncu-CASE).
 set -uo pipefail
 repo=$(cd "$(dirname "$0")/.." && pwd)
 OUT=${OUT:-$PWD/gpu-results}
@@ -141,9 +143,16 @@ import batch_scale; batch_scale.main(['--device', 'cuda:0', '--configs', '4096x3
              if (( n == 256 )); then span=1; limit=140; else span=0.5; limit=200; fi
              part "accuracy$n" $limit python3 -m particledyn bench accuracy --device cuda:0 --duration $span \
              --problems "hanging-cloth-$n" --out "$OUT/accuracy-$n" --force; done ;;
+    profile) ncu=$(command -v ncu || ls /opt/nvidia/nsight-compute/*/ncu 2>/dev/null | head -1)
+             if [[ -z $ncu ]]; then echo "== profile: skipped (no ncu)"; return; fi
+             for c in batch32 cloth2048 selfcontact1024; do
+               part "ncu-$c" 200 "$ncu" --profile-from-start off --clock-control none --section SpeedOfLight \
+                 --section LaunchStats --section Occupancy --section SchedulerStats --section WarpStateStats \
+                 --section MemoryWorkloadAnalysis --section MemoryWorkloadAnalysis_Tables --section SourceCounters \
+                 python3 benchmarks/kernel_profile.py --case "$c"; done ;;
     sensitivity) part sensitivity256 120 python3 benchmarks/hanging_cloth_sensitivity.py --device cuda:0 --size 256 \
              --duration 1 ;;
-    *) echo "== $1: no such part (peer, tests, alltests, bench, implicit, run64, batch, batchcuda, batchtune, batchab, batchpeer, stiff, stiff2048, stiff2048sweeps, stiffjacobi, stiffprofile, stiffmixed, stiffframe, stiffframejacobi, stiffscale, run1024, run2048, contact, contactab, selfcontact, meshcontact, selfcontact1024, stiffpeer, stiffpeer1024, accuracyscale, sensitivity)" ;;
+    *) echo "== $1: no such part (peer, tests, alltests, bench, implicit, run64, batch, batchcuda, batchtune, batchab, batchpeer, stiff, stiff2048, stiff2048sweeps, stiffjacobi, stiffprofile, stiffmixed, stiffframe, stiffframejacobi, stiffscale, run1024, run2048, contact, contactab, selfcontact, meshcontact, selfcontact1024, stiffpeer, stiffpeer1024, accuracyscale, sensitivity, profile)" ;;
   esac
 }
 parts=("$@")

@@ -293,7 +293,7 @@ class Multigrid:
         smoothing_weight: w / rho(D^-1 A) is the smoother's weight w at each level (4/3: the usual
             choice for Jacobi smoothing; rho estimated at set-up).
         coarse_sweep_growth: Each coarser level smooths this many times more (:meth:`level_sweeps`) ...
-        max_sweeps: ... up to this many sweeps.
+        max_sweeps: ... up to this many sweeps (the coarser levels' cap: the finest takes ``sweeps``).
         smoother: "chebyshev" (at the ``chebyshev_levels`` finest levels with 2 sweeps or more: the
             sweeps' factors of :meth:`sweep_factors`, a Chebyshev polynomial of D^-1 A of that
             degree on [a rho, rho], the same launches and bytes as the Jacobi sweeps) or "jacobi"
@@ -679,9 +679,13 @@ class Multigrid:
         _launch(kernel, dim, inputs, outputs, block_dim, device=self.device)
 
     def level_sweeps(self, l: int) -> int:
-        """Smoothing sweeps before (and after) the coarse correction at level l: ``sweeps`` times
-        ``coarse_sweep_growth``^l, at most ``max_sweeps`` (a coarse level is ~10x smaller: more sweeps
-        cost little bandwidth, but each is a launch)."""
+        """Smoothing sweeps before (and after) the coarse correction at level l: ``sweeps`` at the
+        finest, then ``sweeps`` times ``coarse_sweep_growth``^l, at most ``max_sweeps`` (a coarse level
+        is ~10x smaller in blocks, but its 6 x 6 blocks of ~30 neighbours make a row heavier than the
+        finest level's matrix-free one: each sweep is a launch and, at level 1, a large share of the
+        V-cycle's bytes)."""
+        if l == 0:
+            return int(self.sweeps)
         return int(min(self.max_sweeps, self.sweeps * self.growth ** l))
 
     def sweep_factors(self, l: int) -> tuple:

@@ -34,22 +34,13 @@ _EPS_LENGTH = 1.0e-9
 def fallback_direction(i: int, j: int, ldot: Any):
     # Coincident ends i, j: push apart along the relative velocity if there is one, else along a
     # pseudo-random direction that depends only on the pair (deterministic), as seen from the
-    # lower-indexed end (the other end negates it): three uniform components in [-1, 1), normalized
-    # (not uniform on the sphere, which needs no more than a direction; sample_unit_sphere_surface's
-    # sine and cosine bring their large-argument reduction, a stack frame and registers into every
-    # spring walk: 79 -> 64 registers in the 32 x 32 batch's shared step, ptxas sm_90).
+    # lower-indexed end (the other end negates it).
     speed = wp.length(ldot)
     if speed > type(speed)(_EPS_LENGTH):
         return ldot / speed
     state = wp.rand_init(wp.min(i, j) * 7919 + 1234567, wp.max(i, j))
-    one = type(speed)(1.0)
-    lh = type(ldot)(type(speed)(2.0) * type(speed)(wp.randf(state)) - one, type(speed)(2.0) * type(speed)(wp.randf(state)) - one,
-                    type(speed)(2.0) * type(speed)(wp.randf(state)) - one)
-    norm = wp.length(lh)
-    if norm > type(speed)(0.0):
-        lh = lh / norm
-    else:
-        lh = type(ldot)(one, type(speed)(0.0), type(speed)(0.0))
+    d = wp.sample_unit_sphere_surface(state)
+    lh = type(ldot)(type(speed)(d[0]), type(speed)(d[1]), type(speed)(d[2]))
     if i > j:
         lh = -lh
     return lh

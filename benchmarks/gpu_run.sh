@@ -149,7 +149,7 @@ import batch_scale; batch_scale.main(['--device', 'cuda:0', '--configs', '4096x3
                part "ncu-$c" 200 "$ncu" --profile-from-start off --clock-control none --section SpeedOfLight \
                  --section LaunchStats --section Occupancy --section SchedulerStats --section WarpStateStats \
                  --section MemoryWorkloadAnalysis --section MemoryWorkloadAnalysis_Tables --section SourceCounters \
-                 python3 benchmarks/kernel_profile.py --case "$c"; done ;;
+                 --print-details all python3 benchmarks/kernel_profile.py --case "$c"; done ;;
     sensitivity) part sensitivity256 120 python3 benchmarks/hanging_cloth_sensitivity.py --device cuda:0 --size 256 \
              --duration 1 ;;
     *) echo "== $1: no such part (peer, tests, alltests, bench, implicit, run64, batch, batchcuda, batchtune, batchab, batchpeer, stiff, stiff2048, stiff2048sweeps, stiffjacobi, stiffprofile, stiffmixed, stiffframe, stiffframejacobi, stiffscale, run1024, run2048, contact, contactab, selfcontact, meshcontact, selfcontact1024, stiffpeer, stiffpeer1024, accuracyscale, sensitivity, profile)" ;;

@@ -50,7 +50,8 @@
 # default set): the hanging cloth at 256 x 256 over 1 s, RK4 float64 at dt, dt/2, dt/4, perturbed by
 # 1e-12 m and in float32 (benchmarks/hanging_cloth_sensitivity.py; log sensitivity256). profile (not in the default
 # set): Nsight Compute's sections for the kernels of benchmarks/kernel_profile.py's windows (4,096 x 32^2 batch,
-# the 2048^2 cloth, self-contact at 1024^2; logs ncu-CASE).
+# the 2048^2 cloth, self-contact at 1024^2; logs ncu-CASE). sweepsab (not in the default set): the main job at 1024 and
+# Newton's stiffness at 512 with the finest level smoothed twice (the default) and three times, alternating.
 set -uo pipefail
 repo=$(cd "$(dirname "$0")/.." && pwd)
 OUT=${OUT:-$PWD/gpu-results}
@@ -150,9 +151,18 @@ import batch_scale; batch_scale.main(['--device', 'cuda:0', '--configs', '4096x3
                  --section LaunchStats --section Occupancy --section SchedulerStats --section WarpStateStats \
                  --section MemoryWorkloadAnalysis --section MemoryWorkloadAnalysis_Tables --section SourceCounters \
                  --print-details all python3 benchmarks/kernel_profile.py --case "$c"; done ;;
+    sweepsab) for sw in 2 3 2 3; do  # the finest level's sweeps (the coarser levels keep 2), alternating, one process each
+               part "run1024-sweeps$sw" 90 python3 -c "import sys; import particledyn.solvers.multigrid as m
+m.OPTIONS['sweeps'] = $sw
+from particledyn.cli import main; sys.exit(main(['run', 'hanging-cloth', '--size', '1024', '--device', 'cuda:0']))"; done
+             for sw in 2 3 2 3; do part "peer512-sweeps$sw" 60 python3 -c "import sys; sys.path.insert(0, 'benchmarks')
+import particledyn.solvers.multigrid as m
+m.OPTIONS['sweeps'] = $sw
+import stiff_peer; sys.exit(stiff_peer.main(['--device', 'cuda:0', '--sizes', '512', '--cases', 'edge:newton',
+    '--no-semi-implicit', '--no-newton', '--check-sizes', '0', '--ref-max-s', '0']))"; done ;;
     sensitivity) part sensitivity256 120 python3 benchmarks/hanging_cloth_sensitivity.py --device cuda:0 --size 256 \
              --duration 1 ;;
-    *) echo "== $1: no such part (peer, tests, alltests, bench, implicit, run64, batch, batchcuda, batchtune, batchab, batchpeer, stiff, stiff2048, stiff2048sweeps, stiffjacobi, stiffprofile, stiffmixed, stiffframe, stiffframejacobi, stiffscale, run1024, run2048, contact, contactab, selfcontact, meshcontact, selfcontact1024, stiffpeer, stiffpeer1024, accuracyscale, sensitivity, profile)" ;;
+    *) echo "== $1: no such part (peer, tests, alltests, bench, implicit, run64, batch, batchcuda, batchtune, batchab, batchpeer, stiff, stiff2048, stiff2048sweeps, stiffjacobi, stiffprofile, stiffmixed, stiffframe, stiffframejacobi, stiffscale, run1024, run2048, contact, contactab, selfcontact, meshcontact, selfcontact1024, stiffpeer, stiffpeer1024, accuracyscale, sensitivity, profile, sweepsab)" ;;
   esac
 }
 parts=("$@")

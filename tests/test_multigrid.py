@@ -49,8 +49,8 @@ def _positions(system, state):
 
 @pytest.mark.parametrize("near_null", ["rigid", "translations"])
 @pytest.mark.parametrize("deformed", [False, True])
-@pytest.mark.parametrize("sweeps", [1, 2])
-def test_vcycle_is_symmetric_positive_definite(near_null, deformed, sweeps):
+@pytest.mark.parametrize("sweeps, max_sweeps", [(1, 8), (2, 8), (3, 2)])
+def test_vcycle_is_symmetric_positive_definite(near_null, deformed, sweeps, max_sweeps):
     system = _cloth(32, "float64")
     h = 200.0 / system.omega_max()
     if deformed:  # a cloth that has swung down and folded: the rotations about moved centroids
@@ -58,8 +58,11 @@ def test_vcycle_is_symmetric_positive_definite(near_null, deformed, sweeps):
     state = system.get_state()
     # (2 sweeps: the finest level's Chebyshev smoother, the default)
     mg = Multigrid(system.system_matrix(state, -h * h, -h), system.free, _positions(system, state),
-                   near_null=near_null, sweeps=sweeps)
+                   near_null=near_null, sweeps=sweeps, max_sweeps=max_sweeps)
     assert len(mg.levels) >= 2
+    # (the finest level takes sweeps, the coarser ones sweeps 2^l up to max_sweeps)
+    assert [mg.level_sweeps(l) for l in range(len(mg.levels))] == \
+        [sweeps] + [min(max_sweeps, sweeps * 2 ** l) for l in range(1, len(mg.levels))]
     assert mg.block_sizes[1] == (6 if near_null == "rigid" else 3)
     n = system.particle_count
     free = system.free.numpy()[:, None]

@@ -358,6 +358,21 @@ def transposed_product(offsets, rows, blocks, p_values, y, x):
     x[j] = acc
 
 
+# x_J = sum over P's rows i (in order) of P_(i, J)^T y_i   (the restriction as one thread's scatter over P's
+# rows: the CPU's form, where a launch is one thread anyway; x_J takes the same terms in the same order as
+# transposed_product's gather, rows ascending from zero, so the same bits, without its indirect loads)
+@wp.kernel
+@signature(model={"n": int, "nc": int, **BSR}, state=_values("y"), out=_values("x"))
+def scattered_transposed_product(n, nc, offsets, columns, values, y, x):
+    for j in range(nc):
+        x[j] = type(x[j])()
+    for i in range(n):
+        yi = y[i]
+        for k in range(offsets[i], offsets[i + 1]):
+            c = columns[k]
+            x[c] = x[c] + wp.transpose(values[k]) * yi
+
+
 def make_fine_kernels(ev, jac):
     """The finest level's smoother sweep and residual by the system's matrix-free product (the
     product of the fused implicit step, ``jac.product``: the forces' Jacobian terms and the mass

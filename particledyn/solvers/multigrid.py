@@ -246,7 +246,7 @@ class _Prolongator:
     ``t_ptr``, ``t_cols``, its blocks ``t_values``: fixed for the translations, refilled from the
     positions at each refresh for the rigid-body modes; W = w D^-1 of the level), recomputed on the
     device at each refresh (kernel smoothed_prolongator_blocks), and the plan of its transpose for
-    the restriction (kernel transposed_product)."""
+    the GPU's restriction (kernel transposed_product; the CPU's scatters over P's rows)."""
 
     def __init__(self, a_offsets, a_columns, t_ptr, t_cols, t_values, nc, device):
         n = len(t_ptr) - 1
@@ -270,11 +270,6 @@ class _Prolongator:
         m = self.matrix
         launch(kernels.smoothed_prolongator_blocks, self.nnz,
                [self.rows, m.columns, *self.a, self.t[0], self.t[1], a_values, self.t[2], winv], [m.values])
-
-    def restrict(self, y: wp.array, out: wp.array) -> None:
-        """out = P^T y."""
-        _launch(kernels.transposed_product, dim=self.nc, inputs=[*self.transpose, self.matrix.values, y],
-                  outputs=[out], device=y.device)
 
 
 class Multigrid:
@@ -738,13 +733,20 @@ class Multigrid:
         residual(x, level.r)
         P = level.P_cycle
         pro = level.prolongator
+
+        def restrict(dst):  # dst = P^T r: on the CPU one thread's scatter over P's rows (the same bits)
+            if self.device.is_cpu:
+                launch(kernels.scattered_transposed_product, 1,
+                       [n, pro.nc, P.offsets, P.columns, level.restrict_values, level.r], [dst])
+            else:
+                launch(K.transposed_product, pro.nc, [*pro.transpose, level.restrict_values, level.r], [dst], **tiled)
+
         if level.to_coarse is None:
-            launch(K.transposed_product, pro.nc, [*pro.transpose, level.restrict_values, level.r], [nxt.b], **tiled)
+            restrict(nxt.b)
             self._cycle(l + 1, nxt.b, nxt.e, launch)
             launch(kernels.product, n, [P.offsets, P.columns, P.values, nxt.e, s(1.0), s(1.0)], [x])
         else:  # (mixed precision) R r and P e in this level's precision, cast to and from the next level's
-            launch(K.transposed_product, pro.nc, [*pro.transpose, level.restrict_values, level.r],
-                   [level.to_coarse], **tiled)
+            restrict(level.to_coarse)
             launch(kernels.cast, pro.nc, [level.to_coarse], [nxt.b])
             self._cycle(l + 1, nxt.b, nxt.e, launch)
             launch(kernels.cast, pro.nc, [nxt.e], [level.from_coarse])

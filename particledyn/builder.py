@@ -163,7 +163,8 @@ class Builder:
         if rest_angle is not None:
             rest = validate.reals(rest_angle, m, "add_angle_springs: rest_angle")
             validate.each(rest, "angle spring", "rest angle", first=first, maximum=np.pi)
-        self._angle.append((e, k, kd, rest))
+        if m:  # (an empty block would make a force of no elements)
+            self._angle.append((e, k, kd, rest))
 
     # --- cloth -----------------------------------------------------------------------------
 

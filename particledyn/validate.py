@@ -323,7 +323,10 @@ def elements(elems: np.ndarray, particle_count: int, item: str, *, first: int = 
     """Refuses elements (springs: shape [m, 2]; angle springs: [m, 3]) that use a particle that does
     not exist or one particle twice, naming the element: ``spring 17 joins particle 3 to particle 3``.
     ``first`` is the index of the first element."""
-    e = np.asarray(elems).reshape(len(elems), -1)
+    e = np.asarray(elems)
+    if e.size == 0:  # no elements (add_springs([], [], k)): nothing to refuse
+        return
+    e = e.reshape(len(e), -1)
 
     def name(k: int) -> str:
         if e.shape[1] == 2:

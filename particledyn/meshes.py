@@ -326,11 +326,16 @@ def _load_ply(path: str) -> tuple[np.ndarray, np.ndarray]:
                 verts = table[:, [names.index(c) for c in "xyz"]]
             elif name == "face":
                 rows = []
-                for _ in range(count):  # a text file: read in order
+                for k in range(count):  # a text file: read in order
                     row = None
                     for prop in props:
                         if len(prop) == 4:
+                            if pos >= len(tokens):
+                                raise SceneError(f"{path}: the file ends before face {k} (the header has {count} faces)")
                             m = int(tokens[pos])
+                            if pos + 1 + m > len(tokens):  # (a slice would give the corners left, in silence)
+                                raise SceneError(f"{path}: face {k} has {m} corners, but the file ends after "
+                                                 f"{len(tokens) - pos - 1} of them (a truncated file)")
                             row = [int(t) for t in tokens[pos + 1:pos + 1 + m]]
                             pos += 1 + m
                         else:

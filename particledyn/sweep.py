@@ -112,12 +112,10 @@ def sweep_values(specs: list, worlds: int, grid: bool) -> dict:
 
 def _recorded(args, worlds: int) -> list:
     if args.record is not None:
-        try:
-            chosen = [int(t) for t in args.record.split(",") if t.strip()]
+        try:  # every item an index: an empty one ("0,,1", "0,1,") is a typo, not skipped
+            chosen = [int(t) for t in args.record.split(",")]
         except ValueError:
             raise SceneError(f"--record {args.record!r}: expected world indices such as 0,5,17") from None
-        if not chosen:  # (an empty list recorded nothing, silently)
-            raise SceneError(f"--record {args.record!r}: expected world indices such as 0,5,17")
         bad = [i for i in chosen if not 0 <= i < worlds]
         if bad:
             raise SceneError(f"--record: world {bad[0]} out of range (the sweep has {worlds} worlds)")
@@ -129,7 +127,10 @@ def _recorded(args, worlds: int) -> list:
         r, _, c = args.record_grid.lower().partition("x")
         if not (r.isdigit() and c.isdigit()) or int(r) * int(c) < 1:
             raise SceneError(f"--record-grid {args.record_grid!r}: expected RxC such as 4x4")
-        return list(range(min(int(r) * int(c), worlds)))
+        if int(r) * int(c) > worlds:  # (was clamped to the worlds there are, in silence)
+            raise SceneError(f"--record-grid {args.record_grid}: {int(r) * int(c)} worlds, but the sweep has "
+                             f"{worlds}")
+        return list(range(int(r) * int(c)))
     return []
 
 

@@ -245,6 +245,9 @@ def run_sweep(args) -> int:
     from .quiet import init_warp
 
     init_warp(args.verbose)
+    from .cli.inputs import check_device
+
+    check_device(args.device, args.verbose)  # one line, before Warp looks the device up (and prints its errors)
     scene = resolve_scene(args.scene)
     builder = scene.builder(args.size, args.seed)
     values = sweep_values(args.vary, args.worlds, args.grid)

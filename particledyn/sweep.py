@@ -256,16 +256,28 @@ def run_sweep(args) -> int:
     solver = args.solver or (scene.solver if scene.solver in BATCH_SOLVERS else "symplectic-euler")
     if solver not in BATCH_SOLVERS:
         raise SceneError(f"--solver {solver!r}: a sweep runs {', '.join(BATCH_SOLVERS)}")
+    from .cli.inputs import check_dt
+    from .precision import resolve_precision
+
+    precision = resolve_precision(args.precision)
     if "dt" in vary:
         if args.dt is not None:
             raise SceneError("--dt and --vary dt=... exclude each other")
         if args.steps is None:
             raise SceneError("--vary dt=... needs --steps (the worlds' common step count)")
+        info = np.finfo(precision.np_dtype)  # (as --dt: a step the precision holds, never rounded to 0 or inf)
+        lost = np.flatnonzero((vary["dt"] < float(info.tiny)) | (vary["dt"] > float(info.max)))
+        if lost.size:
+            try:
+                check_dt(float(vary["dt"][lost[0]]), precision)
+            except SceneError as e:
+                raise SceneError(f"--vary dt: world {int(lost[0])}: {str(e).removeprefix('--dt ')}") from None
         dt, steps = None, args.steps
     else:
         dt = float(args.dt if args.dt is not None else scene.dt)
         if not (math.isfinite(dt) and dt > 0):
             raise SceneError(f"--dt must be finite and > 0, got {dt!r}")
+        check_dt(dt, precision)  # (as run: below the precision's smallest normal number, or beyond its range)
         if args.steps is not None:
             steps = args.steps
         else:

@@ -138,6 +138,23 @@ def _world_count(worlds) -> int:
     return int(worlds)
 
 
+#: Scalars of the precision a batch keeps per particle of each world, at least: x and v double
+#: buffered, and the initial x0 and v0 (an estimate from below, for :func:`check_memory`).
+WORLD_PARTICLE_SCALARS = 18
+
+
+def check_memory(builder, worlds: int, precision="float32") -> None:
+    """Refuses, before anything is allocated, ``worlds`` copies of ``builder``'s particles whose
+    states alone would not fit in this machine's memory (SceneError naming the count; it was
+    NumPy's "Maximum allowed size exceeded" or Warp's failed allocation)."""
+    from .precision import resolve_precision
+
+    itemsize = np.dtype(resolve_precision(precision).np_dtype).itemsize
+    n = builder.particle_count
+    validate.memory(f"{int(worlds):,} worlds of {n:,} particles", int(worlds) * n,
+                    particle_bytes=WORLD_PARTICLE_SCALARS * itemsize)
+
+
 # --- the generated code of a batch --------------------------------------------------------------
 
 
@@ -1137,6 +1154,7 @@ class Batch:
     def __init__(self, builder, worlds: int, vary: dict | None = None, *, device="cpu", precision="float32",
                  devices=None, engine: str = "local", graph_steps: int = 64, shared_state: bool | None = None):
         self.world_count = _world_count(worlds)
+        check_memory(builder, self.world_count, precision)
         self.vary = parse_vary(vary, self.world_count, builder)
         self.builder = builder
         if devices is None:

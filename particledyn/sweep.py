@@ -250,6 +250,10 @@ def run_sweep(args) -> int:
     check_device(args.device, args.verbose)  # one line, before Warp looks the device up (and prints its errors)
     scene = resolve_scene(args.scene)
     builder = scene.builder(args.size, args.seed)
+    from .batch import check_memory
+
+    if isinstance(args.worlds, int) and args.worlds >= 1:  # (before the per-world values are allocated)
+        check_memory(builder, args.worlds, args.precision)
     values = sweep_values(args.vary, args.worlds, args.grid)
     worlds = len(next(iter(values.values()))) if values else args.worlds
     vary = {k: v for k, v in values.items()}

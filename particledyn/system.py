@@ -128,8 +128,17 @@ class ParticleSystem:
         wp.copy(out, self._y)
         return out
 
+    def _check_layout(self, shape: tuple) -> None:
+        """Refuses a state of the right size in another layout than flat [dim], [2n, 3] or [2, n, 3]
+        (rows [x_i, v_i] of shape (n, 6) would be read as [x_2i, x_2i+1], in silence)."""
+        n = self.particle_count
+        if len(shape) > 1 and tuple(shape) not in ((2 * n, 3), (2, n, 3)):
+            raise SceneError(f"set_state: state has shape {tuple(shape)}; the layout is flat [dim] = [{self.dim}], "
+                             f"[2n, 3] = [{2 * n}, 3] or [2, n, 3]: positions, then velocities")
+
     def set_state(self, state) -> None:
-        """Sets the phase-space state from a Warp or NumPy array, flat [dim] or [2n, 3].
+        """Sets the phase-space state from a Warp or NumPy array, flat [dim], [2n, 3] or [2, n, 3]
+        (positions, then velocities; another shape of dim values is refused).
 
         Nailed particles keep a zero velocity. A state with a NaN, an infinity or a value beyond the
         precision's range is refused (SceneError); inside a solver's step (between ``begin_step``
@@ -139,6 +148,7 @@ class ParticleSystem:
             values = state.size * getattr(state.dtype, "_length_", 1)
             if values != self.dim:
                 raise SceneError(f"set_state: state has {values} values, the system needs dim = {self.dim}")
+            self._check_layout(state.shape + ((3,) if getattr(state.dtype, "_length_", 1) == 3 else ()))
             if state.dtype is self.precision.scalar and state.device == self.device and state.is_contiguous:
                 if state.ptr != self._y.ptr:
                     if not self._in_step:
@@ -152,6 +162,7 @@ class ParticleSystem:
             a = validate.state_values(state, "set_state: state")
             if a.size != self.dim:
                 raise SceneError(f"set_state: state has {a.size} values, the system needs dim = {self.dim}")
+            self._check_layout(a.shape)
             validate.finite_state(a, "set_state", self.particle_count, self.precision)
             self._y.assign(a.reshape(-1).astype(self.precision.np_dtype))
         if self._nailed_idx.size:

@@ -1153,6 +1153,11 @@ class Batch:
 
     def __init__(self, builder, worlds: int, vary: dict | None = None, *, device="cpu", precision="float32",
                  devices=None, engine: str = "local", graph_steps: int = 64, shared_state: bool | None = None):
+        from .builder import Builder
+
+        if not isinstance(builder, Builder):  # (a built system, None: an AttributeError further on)
+            hint = " (pass the scene's pd.Builder, not the system it built)" if hasattr(builder, "deriv_eval") else ""
+            raise SceneError(f"Batch: builder must be a pd.Builder{hint}, got {validate.short(builder)}")
         self.world_count = _world_count(worlds)
         check_memory(builder, self.world_count, precision)
         self.vary = parse_vary(vary, self.world_count, builder)
@@ -1201,7 +1206,9 @@ class Batch:
                 raise SceneError(f"reset: a mask needs shape ({self.world_count},), got {a.shape}")
             return a
         idx = a.reshape(-1)
-        if idx.size and (not np.issubdtype(idx.dtype, np.integer) or idx.min() < 0 or idx.max() >= self.world_count):
+        if not idx.size:  # ([] is float64 to NumPy: no worlds)
+            return np.zeros(self.world_count, dtype=bool)
+        if not np.issubdtype(idx.dtype, np.integer) or idx.min() < 0 or idx.max() >= self.world_count:
             raise SceneError(f"reset: world indices must be integers in [0, {self.world_count}), got {mask!r}")
         out = np.zeros(self.world_count, dtype=bool)
         out[idx] = True

@@ -147,6 +147,12 @@ class Recorder:
             path = validate.path(path, "Recorder: path")
         if system is not None:
             validate.system(system, "Recorder: system")
+        # flags are booleans: overwrite="no" is truthy (it replaced the file), never parsed or coerced
+        overwrite = validate.boolean(overwrite, "Recorder: overwrite")
+        spawn = validate.boolean(spawn, "Recorder: spawn")
+        energy = validate.boolean(energy, "Recorder: energy")
+        if springs is not None:
+            springs = validate.boolean(springs, "Recorder: springs")
         if path is None and not spawn and not connect:
             raise SceneError("Recorder needs a path, spawn=True or a connect URL")
         if color_by is not None and color_by not in COLOR_BY:

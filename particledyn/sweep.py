@@ -21,9 +21,11 @@ DIR/worlds.rrd with the chosen worlds side by side, world i under ``/world/i``.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import itertools
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -380,16 +382,35 @@ def _table(batch, values: dict, strain, speed) -> dict:
     return columns
 
 
+def _replace_whole(path: Path, write) -> None:
+    """``write(temporary path)``, then the temporary file renamed to ``path``: a table is there whole
+    or not at all (a full disk or a Ctrl-C while writing left a truncated table under the final
+    name); the temporary file is removed if writing fails."""
+    partial = path.with_name(f".{path.name}.partial")
+    try:
+        write(partial)
+        os.replace(partial, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            partial.unlink()
+        raise
+
+
 def _write(out: Path, columns: dict) -> None:
     names = list(columns)
     rows = zip(*[np.asarray(columns[k]).tolist() for k in names])
-    with open(out / "worlds.csv", "w", newline="") as f:
-        writer = csv.writer(f)
-        writer.writerow(names)
-        writer.writerows(rows)
+
+    def write_csv(path: Path) -> None:
+        with open(path, "w", newline="") as f:
+            writer = csv.writer(f)
+            writer.writerow(names)
+            writer.writerows(rows)
+
+    _replace_whole(out / "worlds.csv", write_csv)
     try:
         import pyarrow as pa
         import pyarrow.parquet as pq
     except ImportError:
         return
-    pq.write_table(pa.table({k: np.asarray(v) for k, v in columns.items()}), out / "worlds.parquet")
+    table = pa.table({k: np.asarray(v) for k, v in columns.items()})
+    _replace_whole(out / "worlds.parquet", lambda path: pq.write_table(table, path))

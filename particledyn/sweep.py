@@ -142,9 +142,18 @@ class _Recording:
     def __init__(self, path: Path, worlds: list, batch, columns: int):
         import rerun as rr
 
+        from .recorder.sink import FileWriter
+
         self.rr = rr
+        self.path = str(path)
+        self.closed = False
         self.rec = rr.RecordingStream("particledyn-sweep")
-        self.rec.save(str(path))
+        self.writer = None
+        if FileWriter.available():  # the file written here: a failed write comes back with its cause (Rerun's
+            self.writer = FileWriter(self.path)  # own file sink blocked for ever on a full disk)
+            self.rec.set_sinks(rr.FileSink(self.writer.sink_path))
+        else:
+            self.rec.save(self.path)
         self.worlds = worlds
         x = batch.positions(worlds[0])
         extent = float(np.ptp(x, axis=0).max()) if len(x) > 1 else 1.0
@@ -163,8 +172,30 @@ class _Recording:
             if self.ends is not None:
                 self.rec.log(f"world/{w}/springs", rr.LineStrips3D(x[self.ends], radii=0.001))
 
+    def failure(self) -> str | None:
+        """What went wrong writing the file (a full disk), naming it and the cause; None if nothing."""
+        if self.writer is None or self.writer.error is None:
+            return None
+        from .recorder.sink import describe
+
+        return f"cannot write the recording {self.path}: {describe(self.writer.error)}"
+
+    def check(self, where: str) -> None:
+        """SceneError if writing the file has failed, saying where the sweep stopped."""
+        failed = self.failure()
+        if failed is not None:
+            raise SceneError(f"{failed}; the sweep stopped {where}")
+
     def close(self) -> None:
-        self.rec.flush()
+        """Closes the recording (its footer) and waits for the file to be complete."""
+        if self.closed:
+            return
+        self.closed = True
+        try:
+            self.rec.disconnect()
+        finally:
+            if self.writer is not None:
+                self.writer.finish()
 
 
 #: What a sweep file's [sweep] table may set (the command line's options win), and their defaults.
@@ -314,34 +345,41 @@ def run_sweep(args) -> int:
     if recorded:
         columns = int(args.record_grid.lower().partition("x")[2]) if args.record_grid else len(recorded)
         recording = _Recording(out / "worlds.rrd", recorded, batch, columns)
-        recording.frame(batch, 0.0)
-    d = batch.diagnostics()
-    strain, speed = d[:, 3], d[:, 4]
     progress = None
-    if not args.quiet and sys.stderr.isatty():
-        try:
-            from tqdm import tqdm
-
-            progress = tqdm(total=steps * worlds, unit="world-step", unit_scale=True, file=sys.stderr, leave=False)
-        except ImportError:
-            progress = None
-    t1 = time.perf_counter()
-    done = 0
-    for k in range(samples):
-        chunk = (steps * (k + 1)) // samples - done
-        batch.run(solver, dt, chunk)
-        done += chunk
-        d = batch.diagnostics()
-        strain, speed = np.maximum(strain, d[:, 3]), np.maximum(speed, d[:, 4])
+    try:  # (a Ctrl-C, a failed write: the recording is closed all the same, with its footer)
         if recording is not None:
-            recording.frame(batch, float(batch.times()[recorded[0]]))
+            recording.frame(batch, 0.0)
+            recording.check("before the first step")
+        d = batch.diagnostics()
+        strain, speed = d[:, 3], d[:, 4]
+        if not args.quiet and sys.stderr.isatty():
+            try:
+                from tqdm import tqdm
+
+                progress = tqdm(total=steps * worlds, unit="world-step", unit_scale=True, file=sys.stderr,
+                                leave=False)
+            except ImportError:
+                progress = None
+        t1 = time.perf_counter()
+        done = 0
+        for k in range(samples):
+            chunk = (steps * (k + 1)) // samples - done
+            batch.run(solver, dt, chunk)
+            done += chunk
+            d = batch.diagnostics()
+            strain, speed = np.maximum(strain, d[:, 3]), np.maximum(speed, d[:, 4])
+            if recording is not None:
+                recording.frame(batch, float(batch.times()[recorded[0]]))
+                recording.check(f"at step {done:,} of {steps:,}")
+            if progress is not None:
+                progress.update(chunk * worlds)
+        ran = time.perf_counter() - t1
+    finally:
         if progress is not None:
-            progress.update(chunk * worlds)
-    ran = time.perf_counter() - t1
-    if progress is not None:
-        progress.close()
-    if recording is not None:
-        recording.close()
+            progress.close()
+        if recording is not None:
+            recording.close()
+    failed = None if recording is None else recording.failure()  # (at its close: the tables are still written)
     columns = _table(batch, values, strain, speed)
     if solver in ("rk45", "dop853"):  # each world's own internal steps
         counts = batch.internal_steps()
@@ -350,6 +388,8 @@ def run_sweep(args) -> int:
         _write(out, columns)
     except OSError as e:  # a full disk, a file that became a folder
         raise SceneError(f"--out {out}: cannot write the table ({e.strerror or e}: {e.filename or out})") from None
+    if failed is not None:
+        raise SceneError(f"{failed}; the sweep ran its {steps:,} steps and {out / 'worlds.csv'} holds its table")
     if not args.quiet:
         bad = batch.blown_up()
         print(f"{_count(worlds, 'world')} x {_count(steps, 'step')} of {solver} in {ran:.3g} s with compilation "

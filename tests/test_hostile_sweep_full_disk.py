@@ -1,0 +1,45 @@
+"""``particledyn sweep --record`` onto a disk that fills: one line naming the file and the cause and
+exit status 2, the recording closed (Rerun's own file sink used to block for ever in its flush: the
+sweep never ended)."""
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _tiny_filesystem_runner():
+    """A prefix running a shell in a private mount namespace (a tmpfs mounted there touches nothing
+    else), or None where that is not allowed."""
+    unshare = shutil.which("unshare")
+    if unshare is None or not sys.platform.startswith("linux"):
+        return None
+    for prefix in ([unshare, "-m"], [unshare, "-rm"]):
+        probe = subprocess.run([*prefix, "sh", "-c", "mount -t tmpfs -o size=64k tmpfs /mnt"], capture_output=True)
+        if probe.returncode == 0:
+            return prefix
+    return None
+
+
+TINY_FS = _tiny_filesystem_runner()
+
+
+@pytest.mark.skipif(TINY_FS is None, reason="cannot mount a private tmpfs here (needs unshare and mount rights)")
+def test_a_full_disk_ends_a_recorded_sweep_with_one_line(tmp_path):
+    mnt = tmp_path / "tiny"
+    mnt.mkdir()
+    out = mnt / "s"
+    command = (f"mount -t tmpfs -o size=64k tmpfs {mnt} && exec {sys.executable} -m particledyn sweep hanging-cloth "
+               f"--size 8 --worlds 4 --vary stiffness_scale=1:2 --steps 200 --samples 50 --record 0,1,2,3 "
+               f"--quiet --out {out}")
+    r = subprocess.run([*TINY_FS, "sh", "-c", command], capture_output=True, text=True, cwd=ROOT, timeout=60,
+                       env={**os.environ, "PYTHONPATH": str(ROOT)})
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and len(lines) == 1, r.stderr
+    assert lines[0].startswith(f"particledyn: error: cannot write the recording {out / 'worlds.rrd'}: "
+                               f"No space left on device; the sweep "), lines[0]

@@ -38,7 +38,7 @@ class _Table:
     def __init__(self, data, where: str, file: str):
         self.file, self.where = file, where
         if not isinstance(data, dict):
-            self.fail(f"{where} must be a table", key=None)
+            self.fail("must be a table", key=None)
         self.data = data
 
     def fail(self, message: str, key: str | None = None):

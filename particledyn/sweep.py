@@ -293,7 +293,7 @@ def run_sweep(args) -> int:
     solver = args.solver or (scene.solver if scene.solver in BATCH_SOLVERS else "symplectic-euler")
     if solver not in BATCH_SOLVERS:
         raise SceneError(f"--solver {solver!r}: a sweep runs {', '.join(BATCH_SOLVERS)}")
-    from .cli.inputs import check_dt
+    from .cli.inputs import check_dt, scene_dt_name
     from .precision import resolve_precision
 
     precision = resolve_precision(args.precision)
@@ -314,7 +314,8 @@ def run_sweep(args) -> int:
         dt = float(args.dt if args.dt is not None else scene.dt)
         if not (math.isfinite(dt) and dt > 0):
             raise SceneError(f"--dt must be finite and > 0, got {dt!r}")
-        check_dt(dt, precision)  # (as run: below the precision's smallest normal number, or beyond its range)
+        # (as run: below the precision's smallest normal number, or beyond its range)
+        check_dt(dt, precision, "--dt" if args.dt is not None else scene_dt_name(scene))
         if args.steps is not None:
             steps = args.steps
         else:

@@ -14,7 +14,7 @@ from ..errors import InstabilityError, SceneError
 from ..quiet import silenced_stderr
 
 __all__ = ["MAX_STEPS", "resolve_scene", "is_scene_file", "check_size", "build", "check_device", "make_solver",
-           "check_dt", "step_count", "preflight", "check_spawn", "quiet_rerun"]
+           "check_dt", "scene_dt_name", "step_count", "preflight", "check_spawn", "quiet_rerun"]
 
 #: Most steps one run may take: simulated time (a float64 sum of steps) stops advancing near 2**53 steps.
 MAX_STEPS = 2**52
@@ -158,16 +158,22 @@ def make_solver(name: str, rtol: float | None, atol: float | None, scene=None, p
     return make(key, **options)
 
 
-def check_dt(dt: float, precision) -> None:
-    """Refuses a step that the precision cannot hold (below its smallest normal number or above its range)."""
+def check_dt(dt: float, precision, what: str = "--dt") -> None:
+    """Refuses a step that the precision cannot hold (below its smallest normal number or above its
+    range), naming it as ``what`` (the option, or where the step came from)."""
     import numpy as np
 
     info = np.finfo(precision.np_dtype)
     if dt < float(info.tiny):
-        raise SceneError(f"--dt {dt:.3g} s is below the smallest normal {precision.name} number "
+        raise SceneError(f"{what} {dt:.3g} s is below the smallest normal {precision.name} number "
                          f"({float(info.tiny):.3g}): the step would be lost to rounding")
     if dt > float(info.max):
-        raise SceneError(f"--dt {dt:.3g} s is beyond the {precision.name} range ({float(info.max):.3g})")
+        raise SceneError(f"{what} {dt:.3g} s is beyond the {precision.name} range ({float(info.max):.3g})")
+
+
+def scene_dt_name(scene) -> str:
+    """Where a step that no ``--dt`` gave comes from, for messages: a scene file's ``[scene].dt``."""
+    return f"{Path(str(scene.source)).name}: [scene].dt" if not scene.sized else f"{scene.name}'s dt"
 
 
 def step_count(args, scene, dt: float) -> int:

@@ -12,7 +12,7 @@ from ..errors import InstabilityError, SceneError
 from ..loop import RunStats, simulate
 from ..quiet import init_warp
 from .inputs import (build, check_device, check_dt, check_size, check_spawn, is_scene_file, make_solver, preflight,
-                     resolve_scene, step_count)
+                     resolve_scene, scene_dt_name, step_count)
 from .paths import check_output_path
 from .recording import Recording
 from .signals import Interrupted, SignalGuard
@@ -75,7 +75,7 @@ def cmd_run(args, signals: SignalGuard) -> int:
     fixed = args.steps if args.steps is not None else (scene.steps if args.duration is None else None)
     solver, dt, reason, predicted = choose_run(scene, system, solver, keep_solver=keep, dt=args.dt, steps=fixed,
                                                duration=args.duration)
-    check_dt(dt, precision)
+    check_dt(dt, precision, "--dt" if args.dt is not None else scene_dt_name(scene))
     steps = step_count(args, scene, dt)
     every = min(args.every or default_every(scene, dt), steps)
     preflight(system, solver, dt, check=not args.no_stability_check)

@@ -319,6 +319,18 @@ class SDFCollider(Shape):
     def _funcs(self):
         return kernels.make_terms("sdf", False, None, _sdf_wrapper(self.fn))
 
+    def _bind(self, system) -> None:
+        x_type = self.fn.input_types.get("x", next(iter(self.fn.input_types.values())))
+        p = system.precision
+        vec_t, scalar_t = (p.vec3, p.scalar) if x_type is typing.Any else \
+            (x_type, wp.float32 if x_type is wp.vec3f else wp.float64)
+        returned = validate.returned_types(self.fn, [vec_t, scalar_t])
+        if returned is not None and not (len(returned) == 2 and getattr(returned[0], "_shape_", None) is None
+                                         and getattr(returned[1], "_shape_", None) == (3,)):
+            raise SceneError(f"{self.label}: function {self.fn.key!r} must return (distance, normal: vec3), it "
+                             f"returns {validate.type_names(returned)}")
+        super()._bind(system)
+
 
 #: (face, cell) pairs of a face grid at most: faces times this, plus the constant.
 _GRID_PAIRS_PER_FACE = 64

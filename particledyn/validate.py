@@ -470,3 +470,22 @@ def finite_state(state, what: str, particle_count: int, precision=None) -> None:
     beyond = "" if not math.isfinite(value) else f" in {precision.name}" if precision is not None else ""
     raise SceneError(f"{what}: component {k} (the {'position' if k < n3 else 'velocity'} of particle "
                      f"{(k % n3) // 3}) is not finite{beyond}, got {value!r}")
+
+
+def returned_types(fn, arg_types: list) -> list | None:
+    """The types a user ``@wp.func`` returns for ``arg_types`` (Warp's own inference, on the copy of
+    the function those arguments make), or None where it cannot tell before a kernel is built."""
+    try:
+        overload = fn.get_overload(list(arg_types), {})
+        if overload is None:
+            return None
+        overload.adj.build(None)
+        ret = overload.adj.return_var
+        return None if ret is None else [v.type for v in ret]
+    except Exception:  # (an error of the function's own: the kernel's build reports it)
+        return None
+
+
+def type_names(types: list) -> str:
+    """``float32, vec3f``: the names of returned types (or "nothing")."""
+    return ", ".join(getattr(t, "__name__", str(t)) for t in types) or "nothing"

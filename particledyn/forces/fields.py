@@ -38,20 +38,6 @@ def _written_for(fn) -> tuple | None:
 _FIELD_TERMS: dict = {}
 
 
-def _returned_types(fn, arg_types: list) -> list | None:
-    """The types a user ``@wp.func`` returns for ``arg_types`` (Warp's own inference, on the copy of
-    the function those arguments make), or None where it cannot tell before a kernel is built."""
-    try:
-        overload = fn.get_overload(list(arg_types), {})
-        if overload is None:
-            return None
-        overload.adj.build(None)
-        ret = overload.adj.return_var
-        return None if ret is None else [v.type for v in ret]
-    except Exception:  # (an error of the function's own: the kernel's build reports it)
-        return None
-
-
 class Field(Force):
     """A user force field: ``fn`` is a ``@wp.func (x, v, t) -> vec3`` giving the force [N].
 
@@ -83,10 +69,10 @@ class Field(Force):
         written = _written_for(self.fn)
         cast = None if written is None or written[0] is system.precision.vec3 else written
         vec_t, scalar_t = written or (system.precision.vec3, system.precision.scalar)
-        returned = _returned_types(self.fn, [vec_t, vec_t, scalar_t])  # (a scalar would be broadcast to 3 components)
+        returned = validate.returned_types(self.fn, [vec_t, vec_t, scalar_t])  # (a scalar would be broadcast to 3 components)
         if returned is not None and not (len(returned) == 1 and getattr(returned[0], "_shape_", None) == (3,)):
-            names = ", ".join(getattr(t, "__name__", str(t)) for t in returned) or "nothing"
-            raise SceneError(f"field function {self.fn.key!r} must return a vec3 force [N], it returns {names}")
+            raise SceneError(f"field function {self.fn.key!r} must return a vec3 force [N], it returns "
+                             f"{validate.type_names(returned)}")
         key = (self.fn, cast)
         if key not in _FIELD_TERMS:  # one term per (function, cast), for every Field of it
             _FIELD_TERMS[key] = kernels.make_field_term(self.fn, cast)

@@ -4,7 +4,6 @@ recording that cannot be written stops the run at once with one line naming the 
 import contextlib
 import os
 import re
-import shutil
 import socket
 import subprocess
 import sys
@@ -12,6 +11,7 @@ import threading
 from pathlib import Path
 
 import pytest
+from hostile import TINY_FS
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV = dict(os.environ, RERUN_ANALYTICS="0")
@@ -131,20 +131,6 @@ def test_rerun_logs_reach_the_terminal_only_with_verbose():
     assert any("ERROR" in line or "WARN" in line for line in loud.stderr.splitlines() if line not in ours), loud.stderr
 
 
-def _tiny_filesystem_runner():
-    """A command prefix that runs a shell in a private mount namespace (so a tiny tmpfs can be mounted
-    without touching the machine), or None where that is not allowed."""
-    unshare = shutil.which("unshare")
-    if unshare is None or not sys.platform.startswith("linux"):
-        return None
-    for prefix in ([unshare, "-m"], [unshare, "-rm"]):
-        probe = subprocess.run([*prefix, "sh", "-c", "mount -t tmpfs -o size=64k tmpfs /mnt"], capture_output=True)
-        if probe.returncode == 0:
-            return prefix
-    return None
-
-
-TINY_FS = _tiny_filesystem_runner()
 
 
 @pytest.mark.skipif(TINY_FS is None, reason="cannot mount a private tmpfs here (needs unshare and mount rights)")

@@ -6,14 +6,8 @@ import pytest
 
 import particledyn as pd
 from particledyn import cli
+from hostile import small_cloth as cloth
 
-
-def cloth() -> pd.Builder:
-    b = pd.Builder()
-    g = b.add_cloth_grid(3, 3, 0.1, mass=0.01, stiffness=100.0, damping=0.01)
-    b.nail(g[0])
-    b.add_force(pd.Gravity((0.0, -9.81, 0.0)))
-    return b
 
 
 @pytest.mark.parametrize("worlds", [10**13, 10**23])

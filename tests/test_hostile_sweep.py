@@ -7,16 +7,11 @@ from pathlib import Path
 import pytest
 
 from particledyn import cli
+from hostile import one_error_line
 
 ARGS = ["sweep", "hanging-cloth", "--size", "4", "--worlds", "2", "--vary", "stiffness_scale=1:2", "--steps", "2",
         "--solver", "symplectic-euler", "--quiet"]
 
-
-def one_error_line(capsys) -> str:
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1, err
-    assert "internal error" not in err[0], err[0]
-    return err[0]
 
 
 @pytest.mark.parametrize("force", [False, True])

@@ -6,16 +6,11 @@ to zero, in silence, and dt = 1e300 as an infinite one)."""
 import pytest
 
 from particledyn import cli
+from hostile import one_error_line
 
 BASE = ["sweep", "hanging-cloth", "--size", "4", "--worlds", "2", "--steps", "2", "--solver", "symplectic-euler",
         "--quiet"]
 
-
-def one_error_line(capsys) -> str:
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1, err
-    assert "internal error" not in err[0], err[0]
-    return err[0]
 
 
 @pytest.mark.parametrize("extra,match", [

@@ -3,30 +3,16 @@ exit status 2, at the first frame after the failed write (Rerun's own file sink 
 sweep never ended)."""
 
 import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+from hostile import TINY_FS
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _tiny_filesystem_runner():
-    """A prefix running a shell in a private mount namespace (a tmpfs mounted there touches nothing
-    else), or None where that is not allowed."""
-    unshare = shutil.which("unshare")
-    if unshare is None or not sys.platform.startswith("linux"):
-        return None
-    for prefix in ([unshare, "-m"], [unshare, "-rm"]):
-        probe = subprocess.run([*prefix, "sh", "-c", "mount -t tmpfs -o size=64k tmpfs /mnt"], capture_output=True)
-        if probe.returncode == 0:
-            return prefix
-    return None
-
-
-TINY_FS = _tiny_filesystem_runner()
 
 
 @pytest.mark.skipif(TINY_FS is None, reason="cannot mount a private tmpfs here (needs unshare and mount rights)")

@@ -77,8 +77,7 @@ class ParticleSystem:
         self.step_count = 0
         #: Counts calls of deriv_eval (force evaluations).
         self.eval_count = 0
-        #: Check the state for NaN/Inf every this many steps (0 disables the watchdog).
-        self.watchdog_every = 1
+        self.watchdog_every = 1  # (a property: checked)
         self.blowup_limit = 1.0e12  # (a property: checked)
         self._version = 0
         #: Changes when forces, colliders or their arrays are replaced (the fast path rebuilds).
@@ -90,8 +89,7 @@ class ParticleSystem:
         self._param_version = 0
         self._bounds = {}
         self._preflights = {}
-        #: Refuse, before the first step, a dt beyond the solver's estimated stability limit.
-        self.check_stability = True
+        self.check_stability = True  # (a property: checked)
         self._in_step = False  # between begin_step and end_step: the watchdog checks set_state
         self._good: GoodState | None = None  # the state at the last passed watchdog check
 
@@ -100,6 +98,24 @@ class ParticleSystem:
         # The start of the current step, for the colliders' response: x0, v0 and the applied
         # (non-contact) acceleration a0 (allocated only for scenes with colliders).
         self._start = ([wp.empty(n, dtype=p.vec3, device=device) for _ in range(3)] if self.colliders else None)
+
+    @property
+    def watchdog_every(self) -> int:
+        """Check the state for NaN/Inf every this many steps (an integer >= 0; 0 disables the watchdog)."""
+        return self._watchdog_every
+
+    @watchdog_every.setter
+    def watchdog_every(self, value) -> None:
+        self._watchdog_every = validate.count(value, "watchdog_every")  # (-1 or 1.5 ran unchecked)
+
+    @property
+    def check_stability(self) -> bool:
+        """Refuse, before the first step, a dt beyond the solver's estimated stability limit (True or False)."""
+        return self._check_stability
+
+    @check_stability.setter
+    def check_stability(self, value) -> None:
+        self._check_stability = validate.boolean(value, "check_stability")  # ("no" was truthy)
 
     @property
     def blowup_limit(self) -> float:

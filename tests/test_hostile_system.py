@@ -1,6 +1,7 @@
 """``system.set_state`` with the right number of values in another layout than flat [dim] or
 [2n, 3]: rows [x_i, v_i] of shape (n, 6) (NumPy or Warp) are refused by shape (they used to be
-read as [x_2i, x_2i+1]: positions and velocities scrambled, in silence); [2, n, 3] still reads."""
+read as [x_2i, x_2i+1]: positions and velocities scrambled, in silence); [2, n, 3] still reads. The
+watchdog's period and the stability check take only what they mean (-1, 1.5 and "no" were kept, unchecked)."""
 
 import numpy as np
 import pytest
@@ -35,3 +36,20 @@ def test_the_documented_layouts_set_positions_then_velocities():
         system.set_state(state)
         assert np.array_equal(system.positions(), y[:9].reshape(3, 3))
         assert np.array_equal(system.velocities(), y[9:].reshape(3, 3))
+
+
+@pytest.mark.parametrize("value", [-1, 1.5, "10", True, None])
+def test_a_watchdog_period_that_is_not_a_count_is_refused(value):
+    system = three()
+    with pytest.raises(pd.SceneError, match="watchdog_every"):
+        system.watchdog_every = value
+    assert system.watchdog_every == 1
+
+
+@pytest.mark.parametrize("value", ["no", 0, 1, None])
+def test_check_stability_takes_true_or_false_only(value):
+    system = three()
+    with pytest.raises(pd.SceneError, match="check_stability must be true or false"):
+        system.check_stability = value
+    system.check_stability = np.bool_(False)
+    assert system.check_stability is False

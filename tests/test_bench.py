@@ -184,6 +184,8 @@ def test_bench_cli_prints_a_table(tmp_path):
 
 @pytest.mark.parametrize("argv, says", [
     (["throughput", "--sizes", "1"], "--sizes"),
+    (["throughput", "--sizes", "4,"], "--sizes"),              # (an empty item was skipped)
+    (["accuracy", "--tolerances", "1e-3,,1e-6"], "--tolerances"),
     (["throughput", "--repeats", "0"], "--repeats"),
     (["accuracy", "--levels", "0"], "--levels"),
     (["stability", "--bisections", "-1"], "--bisections"),

@@ -86,10 +86,10 @@ def _number(kind):
 
 def _csv_list(item, what):
     def parse(text):
-        values = [item(v.strip()) for v in str(text).split(",") if v.strip()]
-        if not values:
+        items = [v.strip() for v in str(text).split(",")]
+        if not all(items):  # (an empty item, "4," or "4,,8", is a typo: it used to be skipped)
             raise argparse.ArgumentTypeError(f"expected a comma-separated list of {what}, got {text!r}")
-        return values
+        return [item(v) for v in items]
     return parse
 
 

@@ -320,10 +320,7 @@ class SDFCollider(Shape):
         return kernels.make_terms("sdf", False, None, _sdf_wrapper(self.fn))
 
     def _bind(self, system) -> None:
-        x_type = self.fn.input_types.get("x", next(iter(self.fn.input_types.values())))
-        p = system.precision
-        vec_t, scalar_t = (p.vec3, p.scalar) if x_type is typing.Any else \
-            (x_type, wp.float32 if x_type is wp.vec3f else wp.float64)
+        vec_t, scalar_t = _sdf_written_for(self.fn) or (system.precision.vec3, system.precision.scalar)
         returned = validate.returned_types(self.fn, [vec_t, scalar_t])
         if returned is not None and not (len(returned) == 2 and getattr(returned[0], "_shape_", None) is None
                                          and getattr(returned[1], "_shape_", None) == (3,)):
@@ -489,21 +486,29 @@ def pseudo_normals(tri: np.ndarray, faces: np.ndarray) -> np.ndarray:
 _WRAPPERS: dict = {}
 
 
+def _sdf_written_for(fn) -> tuple | None:
+    """The (vec3, scalar) types a user SDF function was annotated with, or None for ``typing.Any``."""
+    x_type = fn.input_types.get("x", next(iter(fn.input_types.values())))
+    if x_type is typing.Any:
+        return None
+    if x_type in (wp.vec3f, wp.vec3d):
+        return (wp.vec3f, wp.float32) if x_type is wp.vec3f else (wp.vec3d, wp.float64)
+    raise SceneError(f"sdf function {fn.key!r} must take (x: vec3, t: float) or typing.Any arguments, got {x_type}")
+
+
 def _sdf_wrapper(fn):
     """The user's SDF as a generic ``(x, t) -> (d, n)`` (casting for a float32-typed function)."""
     if fn in _WRAPPERS:
         return _WRAPPERS[fn]
-    x_type = fn.input_types.get("x", next(iter(fn.input_types.values())))
-    if x_type is typing.Any:
+    written = _sdf_written_for(fn)
+    if written is None:
         wrapped = fn
-    elif x_type in (wp.vec3f, wp.vec3d):
-        vec_t, scalar_t = (wp.vec3f, wp.float32) if x_type is wp.vec3f else (wp.vec3d, wp.float64)
+    else:
+        vec_t, scalar_t = written
 
         @wp.func
         def wrapped(x: typing.Any, t: typing.Any):
             d, n = fn(vec_t(x), scalar_t(t))
             return d, n
-    else:
-        raise SceneError(f"sdf function {fn.key!r} must take (x: vec3, t: float) or typing.Any arguments, got {x_type}")
     _WRAPPERS[fn] = wrapped
     return wrapped

@@ -305,10 +305,7 @@ def run_sweep(args) -> int:
         info = np.finfo(precision.np_dtype)  # (as --dt: a step the precision holds, never rounded to 0 or inf)
         lost = np.flatnonzero((vary["dt"] < float(info.tiny)) | (vary["dt"] > float(info.max)))
         if lost.size:
-            try:
-                check_dt(float(vary["dt"][lost[0]]), precision)
-            except SceneError as e:
-                raise SceneError(f"--vary dt: world {int(lost[0])}: {str(e).removeprefix('--dt ')}") from None
+            check_dt(float(vary["dt"][lost[0]]), precision, f"--vary dt: world {int(lost[0])}:")
         dt, steps = None, args.steps
     else:
         dt = float(args.dt if args.dt is not None else scene.dt)

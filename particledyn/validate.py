@@ -472,11 +472,22 @@ def finite_state(state, what: str, particle_count: int, precision=None) -> None:
                      f"{(k % n3) // 3}) is not finite{beyond}, got {value!r}")
 
 
+_RETURNED: dict = {}
+
+
 def returned_types(fn, arg_types: list) -> list | None:
     """The types a user ``@wp.func`` returns for ``arg_types`` (Warp's own inference, on the copy of
-    the function those arguments make), or None where it cannot tell before a kernel is built."""
+    the function those arguments make, once per function and types), or None where it cannot tell
+    before a kernel is built."""
+    key = (fn, tuple(arg_types))
+    if key not in _RETURNED:
+        _RETURNED[key] = _infer_returned(fn, list(arg_types))
+    return _RETURNED[key]
+
+
+def _infer_returned(fn, arg_types: list) -> list | None:
     try:
-        overload = fn.get_overload(list(arg_types), {})
+        overload = fn.get_overload(arg_types, {})
         if overload is None:
             return None
         overload.adj.build(None)

@@ -69,7 +69,7 @@ class Field(Force):
         written = _written_for(self.fn)
         cast = None if written is None or written[0] is system.precision.vec3 else written
         vec_t, scalar_t = written or (system.precision.vec3, system.precision.scalar)
-        returned = validate.returned_types(self.fn, [vec_t, vec_t, scalar_t])  # (a scalar would be broadcast to 3 components)
+        returned = validate.returned_types(self.fn, [vec_t, vec_t, scalar_t])  # (a scalar: broadcast to 3)
         if returned is not None and not (len(returned) == 1 and getattr(returned[0], "_shape_", None) == (3,)):
             raise SceneError(f"field function {self.fn.key!r} must return a vec3 force [N], it returns "
                              f"{validate.type_names(returned)}")

@@ -226,9 +226,13 @@ def overload(kernel: wp.Kernel, args) -> wp.Kernel:
     return k
 
 
-def typed_launch(kernel: wp.Kernel, dim, inputs=(), outputs=(), **options):
-    """``wp.launch`` of ``kernel`` (a generic one: its copy's overload for these arguments, :func:`overload`)."""
-    return wp.launch(overload(kernel, [*inputs, *outputs]), dim=dim, inputs=inputs, outputs=outputs, **options)
+def typed_launch(kernel: wp.Kernel, dim, inputs=(), outputs=(), block_dim: int | None = None, **options):
+    """``wp.launch`` of ``kernel`` (a generic one: its copy's overload for these arguments, :func:`overload`);
+    ``block_dim``: a tiled launch (``wp.launch_tiled``) of ``dim`` blocks of that many threads."""
+    kernel = overload(kernel, [*inputs, *outputs])
+    if block_dim is None:
+        return wp.launch(kernel, dim=dim, inputs=inputs, outputs=outputs, **options)
+    return wp.launch_tiled(kernel, dim=[dim], inputs=inputs, outputs=outputs, block_dim=block_dim, **options)
 
 
 def _word(t) -> str:

@@ -203,11 +203,11 @@ def test_galerkin_kernels_by_block_and_by_row_give_the_same_bits():
         by_row = gal.ap_values.numpy().copy(), c.values.numpy().copy()
         gal.ap_values.zero_()
         c.values.zero_()
-        mgmod._launch(K.sparse_product_blocks, len(gal.ap_values), inputs=[gal.ap_rows, gal.ap[1], *gal.a, m.offsets,
-                                                                           m.columns, A.values, m.values],
-                      outputs=[gal.ap_values], device="cpu")
-        mgmod._launch(K.sparse_transposed_product_blocks, len(gal.c_rows),
-                      inputs=[gal.c_rows, c.columns, *pro.transpose, *gal.ap, m.values, gal.ap_values],
-                      outputs=[c.values], device="cpu")
+        mgmod.typed_launch(K.sparse_product_blocks, len(gal.ap_values), inputs=[gal.ap_rows, gal.ap[1], *gal.a, m.offsets,
+                                                                                m.columns, A.values, m.values],
+                           outputs=[gal.ap_values], device="cpu")
+        mgmod.typed_launch(K.sparse_transposed_product_blocks, len(gal.c_rows),
+                           inputs=[gal.c_rows, c.columns, *pro.transpose, *gal.ap, m.values, gal.ap_values],
+                           outputs=[c.values], device="cpu")
         assert np.array_equal(by_row[0], gal.ap_values.numpy()) and np.array_equal(by_row[1], c.values.numpy())
         assert np.abs(by_row[1]).max() > 0.0

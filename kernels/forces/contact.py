@@ -486,15 +486,46 @@ def self_contact_energy(
     e_out[i] = e
 
 
-#: Elements each thread of a displacement-range pass folds (strided: side by side across threads).
+#: Elements each thread of a range pass's first launch folds (strided: side by side across threads).
 RANGE_FAN = 16
+#: Threads a block of the range passes on CUDA (each block's values folded by tile reductions, so a fold is two
+#: launches whatever the particle count: the blocks' partial values, then one block folds those; on the CPU a
+#: block is one thread).
+RANGE_BLOCK = 256
 #: The lead time's share of the margin: a build's positions are the particles' led by at most LEAD * margin / 2
 #: from the velocities' box's center (a little under 1: the lists hold at the build whatever the rounding).
 LEAD = 0.9
 
 
-# lo_t, hi_t = componentwise min, max of D_e = x_e - x_ref_e; r0_t = max |D_e|^2; rc_t = max |D_e - c|^2 about
-# (lo, hi, r0, rc)_out[t] = lo, hi, r0, rc: a drift range's four parts stored at thread t
+# A block's componentwise (min lo, max hi) (every thread of the block reaches it: a tile reduction; exact, in
+# any order)
+@wp.func
+def block_box(lo: Any, hi: Any):
+    return (wp.tile_reduce(wp.min, wp.tile(lo, preserve_type=True))[0],
+            wp.tile_reduce(wp.max, wp.tile(hi, preserve_type=True))[0])
+
+
+# A block's largest r (as block_box; r >= 0 or +inf: no NaN reaches it)
+@wp.func
+def block_max(r: Any):
+    return wp.tile_max(wp.tile(r))[0]
+
+
+# The empty box (lo = +inf, hi = -inf: min / max's identities) of vectors like d
+@wp.func
+def empty_box(d: Any):
+    big = type(d[0])(wp.inf)
+    return type(d)(big, big, big), type(d)(-big, -big, -big)
+
+
+# The box of everything (a NaN or an infinity seen: the lists are rebuilt, the lead is 0)
+@wp.func
+def whole_box(d: Any):
+    big = type(d[0])(wp.inf)
+    return type(d)(-big, -big, -big), type(d)(big, big, big)
+
+
+# (lo, hi, r0, rc)_out[t] = lo, hi, r0, rc: a drift range's four parts stored at t
 @wp.func
 def store_range(t: int, lo: Any, hi: Any, r0: Any, rc: Any, lo_out: wp.array(dtype=Any), hi_out: wp.array(dtype=Any),
                 r0_out: wp.array(dtype=Any), rc_out: wp.array(dtype=Any)):
@@ -504,9 +535,12 @@ def store_range(t: int, lo: Any, hi: Any, r0: Any, rc: Any, lo_out: wp.array(dty
     rc_out[t] = rc
 
 
-# c = 2 c_1 - c_2, the displacements' box's center extrapolated from the last two evaluations' (centers), over
-# e = t + k T, k < RANGE_FAN, e < n (a NaN or an infinity in D: lo = -inf, hi = +inf, r0 = rc = +inf, so the
-# lists are rebuilt); T = 1 (the last level): drift_decision of the result
+# Block b of the drift pass (a tiled launch, ``threads`` threads in all): thread t = b B + lane folds D_e = x_e -
+# x_ref_e over e = t + k threads, k < RANGE_FAN, e < n: lo, hi = componentwise min, max; r0 = max |D_e|^2; rc =
+# max |D_e - c|^2 about c = 2 c_1 - c_2, the displacements' box's center extrapolated from the last two
+# evaluations' (centers) (a NaN or an infinity in D: lo = -inf, hi = +inf, r0 = rc = +inf, so the lists are
+# rebuilt); the block's values folded (block_box, block_max) and stored at b; one block (the launch's only):
+# drift_decision of the result
 @wp.kernel
 @named(CONTACT)
 def drift_range(
@@ -519,16 +553,15 @@ def drift_range(
     # out:
     lo_out, hi_out, r0_out, rc_out, flag_out, shift_out, centers_out,
 ):
-    t = wp.tid()
+    b, lane = wp.tid()
+    t = b * wp.block_dim() + lane
     c = type(centers[0][0])(2.0) * centers[0] - centers[1]
-    d = x[t] - x_ref[t]
-    r0 = wp.dot(d, d)
+    lo, hi = empty_box(c)
+    r0 = type(c[0])(0.0)
+    rc = r0
     bound2 = type(r0)(1.0e30)
-    bad = not (r0 <= bound2)
-    lo = d
-    hi = d
-    rc = wp.dot(d - c, d - c)
-    for k in range(1, wp.static(RANGE_FAN)):
+    bad = False
+    for k in range(wp.static(RANGE_FAN)):
         e = t + k * threads
         if e < n:
             d = x[e] - x_ref[e]
@@ -540,48 +573,25 @@ def drift_range(
             r0 = wp.max(r0, d2)
             rc = wp.max(rc, wp.dot(d - c, d - c))
     if bad:
-        big = type(r0)(wp.inf)
-        lo = type(d)(-big, -big, -big)
-        hi = type(d)(big, big, big)
-        r0 = big
-        rc = big
-    store_range(t, lo, hi, r0, rc, lo_out, hi_out, r0_out, rc_out)
-    if threads == 1:  # (the last level: its one thread decides)
-        drift_decision(limit2, margin2, ball2, lo, hi, r0, rc, flag_out, shift_out, centers_out)
+        lo, hi = whole_box(c)
+        r0 = type(r0)(wp.inf)
+        rc = r0
+    lo, hi = block_box(lo, hi)
+    r0 = block_max(r0)
+    rc = block_max(rc)
+    if lane == 0:
+        store_range(b, lo, hi, r0, rc, lo_out, hi_out, r0_out, rc_out)
+        if threads == wp.block_dim():  # (one block: it decides)
+            drift_decision(limit2, margin2, ball2, lo, hi, r0, rc, flag_out, shift_out, centers_out)
 
 
-# (min, max) componentwise of lo_in_e, hi_in_e over e = t + k T, k < RANGE_FAN, e < n: a box folded (a level of the
-# range passes)
-@wp.func
-def folded_box(lo_in: wp.array(dtype=Any), hi_in: wp.array(dtype=Any), t: int, threads: int, n: int):
-    lo = lo_in[t]
-    hi = hi_in[t]
-    for k in range(1, wp.static(RANGE_FAN)):
-        e = t + k * threads
-        if e < n:
-            lo = wp.min(lo, lo_in[e])
-            hi = wp.max(hi, hi_in[e])
-    return lo, hi
-
-
-# max of r_in_e over e = t + k T, k < RANGE_FAN, e < n: a largest value folded (a level of the range passes)
-@wp.func
-def folded_max(r_in: wp.array(dtype=Any), t: int, threads: int, n: int):
-    r = r_in[t]
-    for k in range(1, wp.static(RANGE_FAN)):
-        e = t + k * threads
-        if e < n:
-            r = wp.max(r, r_in[e])
-    return r
-
-
-# lo_t, hi_t = componentwise min, max of lo_in_e, hi_in_e; r0_t, rc_t = max of r0_in_e, rc_in_e; over
-# e = t + k T, k < RANGE_FAN, e < n; T = 1 (the last level): drift_decision of the result
+# One block folds the n blocks' drift ranges (componentwise min of lo_in, max of hi_in, max of r0_in, rc_in),
+# stores the result at 0 and decides (drift_decision)
 @wp.kernel
 @named(CONTACT)
 def fold_drift(
     # Model:
-    n, threads, limit2,
+    n, limit2,
     margin2: Any,
     ball2: Any,
     # State in:
@@ -589,20 +599,20 @@ def fold_drift(
     # out:
     lo_out, hi_out, r0_out, rc_out, flag_out, shift_out, centers_out,
 ):
-    t = wp.tid()
-    lo = lo_in[t]
-    hi = hi_in[t]
-    r0 = r0_in[t]
-    rc = rc_in[t]
-    for k in range(1, wp.static(RANGE_FAN)):  # (the four in one loop: 3 % of a step faster than a loop each)
-        e = t + k * threads
-        if e < n:
-            lo = wp.min(lo, lo_in[e])
-            hi = wp.max(hi, hi_in[e])
-            r0 = wp.max(r0, r0_in[e])
-            rc = wp.max(rc, rc_in[e])
-    store_range(t, lo, hi, r0, rc, lo_out, hi_out, r0_out, rc_out)
-    if threads == 1:  # (the last level: its one thread decides)
+    _b, lane = wp.tid()
+    lo, hi = empty_box(lo_in[0])
+    r0 = type(lo[0])(0.0)
+    rc = r0
+    for e in range(lane, n, wp.block_dim()):  # (the four in one loop: 3 % of a step faster than a loop each)
+        lo = wp.min(lo, lo_in[e])
+        hi = wp.max(hi, hi_in[e])
+        r0 = wp.max(r0, r0_in[e])
+        rc = wp.max(rc, rc_in[e])
+    lo, hi = block_box(lo, hi)
+    r0 = block_max(r0)
+    rc = block_max(rc)
+    if lane == 0:
+        store_range(0, lo, hi, r0, rc, lo_out, hi_out, r0_out, rc_out)
         drift_decision(limit2, margin2, ball2, lo, hi, r0, rc, flag_out, shift_out, centers_out)
 
 
@@ -633,8 +643,9 @@ def drift_decision(limit2: Any, margin2: Any, ball2: Any, lo: Any, hi: Any, r0: 
     centers_out[0] = c
 
 
-# lo_t, hi_t = componentwise min, max of v_e over e = t + k T, k < RANGE_FAN, e < n (a NaN or an infinity:
-# lo = -inf, hi = +inf, so the lead time is 0); T = 1 (the last level): lead_decision of the result
+# Block b of the velocity pass (as drift_range): lo, hi = componentwise min, max of v_e over e = t + k threads,
+# k < RANGE_FAN, e < n (a NaN or an infinity: lo = -inf, hi = +inf, so the lead time is 0), the block's folded
+# and stored at b; one block: lead_decision of the result
 @wp.kernel
 @named(CONTACT)
 def velocity_range(
@@ -648,12 +659,12 @@ def velocity_range(
     lead_out: wp.array(dtype=Any),
     lead_velocity_out: wp.array(dtype=Any),
 ):
-    t = wp.tid()
-    lo = v[t]
-    hi = v[t]
-    bound2 = type(lo[0])(1.0e30)
-    bad = not (wp.dot(lo, lo) <= bound2)
-    for k in range(1, wp.static(RANGE_FAN)):
+    b, lane = wp.tid()
+    t = b * wp.block_dim() + lane
+    lo, hi = empty_box(v[0])
+    bound2 = type(margin)(1.0e30)
+    bad = False
+    for k in range(wp.static(RANGE_FAN)):
         e = t + k * threads
         if e < n:
             u = v[e]
@@ -662,10 +673,13 @@ def velocity_range(
             lo = wp.min(lo, u)
             hi = wp.max(hi, u)
     if bad:
-        big = type(lo[0])(wp.inf)
-        lo = type(lo)(-big, -big, -big)
-        hi = type(lo)(big, big, big)
-    store_velocity_range(t, threads, margin, lo, hi, lo_out, hi_out, lead_out, lead_velocity_out)
+        lo, hi = whole_box(lo)
+    lo, hi = block_box(lo, hi)
+    if lane == 0:
+        lo_out[b] = lo
+        hi_out[b] = hi
+        if threads == wp.block_dim():
+            lead_decision(margin, lo, hi, lead_out, lead_velocity_out)
 
 
 # s = LEAD margin / |hi - lo| (0 where the velocities' box [lo, hi] is a point or not finite), c = (lo + hi) / 2:
@@ -686,25 +700,12 @@ def lead_decision(margin: Any, lo: Any, hi: Any, lead_out: wp.array(dtype=Any), 
     lead_velocity_out[0] = c
 
 
-# (lo, hi)_out[t] = lo, hi: a velocity range stored at thread t; T = 1 (the last level): its one thread sets the
-# lead (lead_decision)
-@wp.func
-def store_velocity_range(t: int, threads: int, margin: Any, lo: Any, hi: Any, lo_out: wp.array(dtype=Any),
-                         hi_out: wp.array(dtype=Any), lead_out: wp.array(dtype=Any),
-                         lead_velocity_out: wp.array(dtype=Any)):
-    lo_out[t] = lo
-    hi_out[t] = hi
-    if threads == 1:
-        lead_decision(margin, lo, hi, lead_out, lead_velocity_out)
-
-
-# lo_t, hi_t = componentwise min, max of lo_in_e, hi_in_e over e = t + k T, k < RANGE_FAN, e < n; T = 1 (the last
-# level): lead_decision of the result
+# One block folds the n blocks' velocity boxes, stores the result at 0 and sets the lead (lead_decision)
 @wp.kernel
 @named(CONTACT)
 def fold_range(
     # Model:
-    n, threads,
+    n,
     margin: Any,
     # State in:
     lo_in,
@@ -714,14 +715,21 @@ def fold_range(
     lead_out: wp.array(dtype=Any),
     lead_velocity_out: wp.array(dtype=Any),
 ):
-    t = wp.tid()
-    lo, hi = folded_box(lo_in, hi_in, t, threads, n)
-    store_velocity_range(t, threads, margin, lo, hi, lo_out, hi_out, lead_out, lead_velocity_out)
+    _b, lane = wp.tid()
+    lo, hi = empty_box(lo_in[0])
+    for e in range(lane, n, wp.block_dim()):
+        lo = wp.min(lo, lo_in[e])
+        hi = wp.max(hi, hi_in[e])
+    lo, hi = block_box(lo, hi)
+    if lane == 0:
+        lo_out[0] = lo
+        hi_out[0] = hi
+        lead_decision(margin, lo, hi, lead_out, lead_velocity_out)
 
 
-# r2_t = max of |D_e - c|^2, D_e = x_e - x_ref_e, c = (lo + hi) / 2 the center of the displacements' box, over
-# e = t + k T, k < RANGE_FAN, e < n (a NaN or an infinity: +inf, so the lists are rebuilt); T = 1 (the last
-# level): settle_decision of the result
+# Block b of the spread pass (as drift_range): r2 = max of |D_e - c|^2, D_e = x_e - x_ref_e, c = (lo + hi) / 2
+# the center of the displacements' box, over e = t + k threads, k < RANGE_FAN, e < n (a NaN or an infinity:
+# +inf, so the lists are rebuilt), the block's folded and stored at b; one block: settle_decision of the result
 @wp.kernel
 @named(CONTACT)
 def displacement_spread(
@@ -732,13 +740,13 @@ def displacement_spread(
     # out:
     r2_out, flag_out, shift_out,
 ):
-    t = wp.tid()
+    b, lane = wp.tid()
+    t = b * wp.block_dim() + lane
     half = type(lo[0][0])(0.5)
     c = half * (lo[0] + hi[0])
-    d = x[t] - x_ref[t] - c
-    r2 = wp.dot(d, d)
-    bad = not (r2 <= type(r2)(1.0e30))
-    for k in range(1, wp.static(RANGE_FAN)):
+    r2 = type(half)(0.0)
+    bad = False
+    for k in range(wp.static(RANGE_FAN)):
         e = t + k * threads
         if e < n:
             d = x[e] - x_ref[e] - c
@@ -748,27 +756,32 @@ def displacement_spread(
             r2 = wp.max(r2, d2)
     if bad:
         r2 = type(r2)(wp.inf)
-    r2_out[t] = r2
-    if threads == 1:  # (the last level: its one thread decides)
-        settle_decision(limit2, c, r2, flag_out, shift_out)
+    r2 = block_max(r2)
+    if lane == 0:
+        r2_out[b] = r2
+        if threads == wp.block_dim():
+            settle_decision(limit2, c, r2, flag_out, shift_out)
 
 
-# r2_t = max of r2_in_e over e = t + k T, k < RANGE_FAN, e < n; T = 1 (the last level): settle_decision of the
-# result about the box's center (lo + hi) / 2
+# One block folds the n blocks' largest r2_in, stores it at 0 and decides (settle_decision about the box's center
+# (lo + hi) / 2)
 @wp.kernel
 @named(CONTACT)
 def fold_max(
     # Model:
-    n, threads, lo, hi, limit2,
+    n, lo, hi, limit2,
     # State in:
     r2_in,
     # out:
     r2_out, flag_out, shift_out,
 ):
-    t = wp.tid()
-    r2 = folded_max(r2_in, t, threads, n)
-    r2_out[t] = r2
-    if threads == 1:  # (the last level: its one thread decides)
+    _b, lane = wp.tid()
+    r2 = type(limit2)(0.0)
+    for e in range(lane, n, wp.block_dim()):
+        r2 = wp.max(r2, r2_in[e])
+    r2 = block_max(r2)
+    if lane == 0:
+        r2_out[0] = r2
         settle_decision(limit2, type(lo[0][0])(0.5) * (lo[0] + hi[0]), r2, flag_out, shift_out)
 
 

@@ -234,12 +234,12 @@ class SelfContact(Force):
         self._centers = wp.zeros(2, dtype=p.vec3, device=dev)  # the displacements' box's centers, last two evaluations
         self._lead = wp.zeros(1, dtype=p.scalar, device=dev)  # the last build's lead time [s]
         self._lead_velocity = wp.zeros(1, dtype=p.vec3, device=dev)  # and the center it led from [m/s]
-        sizes, m = [], n  # the range passes' outputs, n -> n / RANGE_FAN -> ... -> 1
-        while True:
-            m = -(-m // kernels.RANGE_FAN)
-            sizes.append(m)
-            if m == 1:
-                break
+        # the range passes' outputs: a value a block (RANGE_BLOCK threads on CUDA, one on the CPU, each folding
+        # RANGE_FAN elements), then the one value one block folds from those (the first launch's alone where it
+        # is one block)
+        self._range_block = 1 if dev.is_cpu else kernels.RANGE_BLOCK
+        blocks = -(-n // (self._range_block * kernels.RANGE_FAN))
+        sizes = [blocks, 1] if blocks > 1 else [1]
         self._ranges = [(wp.empty(m, dtype=p.vec3, device=dev), wp.empty(m, dtype=p.vec3, device=dev)) for m in sizes]
         # max |D|^2 and max |D - c'|^2 (c' the extrapolated center), folded
         self._radii = [(wp.empty(m, dtype=p.scalar, device=dev), wp.empty(m, dtype=p.scalar, device=dev)) for m in sizes]
@@ -349,23 +349,25 @@ class SelfContact(Force):
         mark("partners")
 
     def _fold(self, system, first, inputs, levels, fold, first_params, fold_params, decided):
-        """Runs ``first`` (RANGE_FAN elements a thread; ``first_params`` after its element counts) into
-        ``levels[0]`` (a tuple of arrays), then ``fold`` (``fold_params``) level by level down to one element,
-        whose one thread writes its decision to ``decided`` (every level's last outputs: no launch of its own)."""
-        dev, n = system.device, system.particle_count
-        out, m = levels[0], levels[0][0].shape[0]
-        typed_launch(first, dim=m, inputs=[n, m, *first_params, *inputs], outputs=[*out, *decided], device=dev)
-        for nxt in levels[1:]:
-            k = nxt[0].shape[0]
-            typed_launch(fold, dim=k, inputs=[m, k, *fold_params, *out], outputs=[*nxt, *decided], device=dev)
-            out, m = nxt, k
+        """Runs ``first`` (a tiled launch, RANGE_FAN elements a thread; ``first_params`` after its element and
+        thread counts) into ``levels[0]`` (a tuple of arrays, a value a block), then, where that is more than one
+        block, ``fold`` (one block; ``fold_params`` after the blocks' count) into ``levels[1]``: the launch that
+        ends with one value writes its decision to ``decided`` (its outputs after the level's)."""
+        dev, n, block = system.device, system.particle_count, self._range_block
+        blocks = levels[0][0].shape[0]
+        typed_launch(first, blocks, inputs=[n, blocks * block, *first_params, *inputs], outputs=[*levels[0], *decided],
+                     block_dim=block, device=dev)
+        if len(levels) > 1:
+            typed_launch(fold, 1, inputs=[blocks, *fold_params, *levels[0]], outputs=[*levels[1], *decided],
+                         block_dim=block, device=dev)
 
     def drift(self, system, x: wp.array) -> None:
         """Sets the rebuild flag unless the lists still hold at ``x``: every displacement since the build within
         margin / 2 of 0 (the Verlet-list skin test), of the displacements' box's center (its diagonal at most the
         margin: a falling or sliding cloth) or of that center extrapolated from the last two evaluations' (a
         spread that moves on). One pass over the particles folds all three (min, max: exact, in any order),
-        RANGE_FAN elements a thread a pass, and the last pass's one thread decides (kernels.drift_decision)."""
+        RANGE_FAN elements a thread, a block's values by tile reductions; one block folds the blocks' and decides
+        (kernels.drift_decision): two launches."""
         levels = [(lo, hi, r0, rc) for (lo, hi), (r0, rc) in zip(self._ranges, self._radii)]
         bounds = [self._limit2, self._margin2, self._ball2]
         self._fold(system, kernels.drift_range, [x, self._x_ref], levels, kernels.fold_drift, [self._centers, *bounds],
@@ -407,9 +409,13 @@ class SelfContact(Force):
                     self.rebuild(system, x, v)
                     return
                 self.drift(system, x)
-                try:
-                    wp.capture_if(self._flag, on_true=lambda: self.settle_ball(system, x))
+
+                def unsettled():  # (nested: where the drift test holds, as at most steps, one conditional node)
+                    self.settle_ball(system, x)
                     wp.capture_if(self._flag, on_true=lambda: self.rebuild(system, x, v))
+
+                try:
+                    wp.capture_if(self._flag, on_true=unsettled)
                 except RuntimeError:  # a driver that refuses the build's sort in a conditional body
                     if not dev.is_capturing:
                         raise

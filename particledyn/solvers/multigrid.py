@@ -36,18 +36,9 @@ import numpy as np
 import warp as wp
 import warp.sparse as sparse
 
-from ..kernels.modules import made_once, one_module, overload, typed_launch
+from ..kernels.modules import made_once, one_module, typed_launch
 from ..kernels.solvers.cg import pcg_kernels
 from ..kernels.solvers import multigrid as kernels
-
-
-def _launch(kernel, dim, inputs, outputs, block_dim: int | None = None, **options):
-    """:func:`typed_launch` (a generic kernel's copy's overload for these arguments); ``block_dim``: a
-    tiled launch of ``dim`` blocks of that many threads."""
-    if block_dim is None:
-        return typed_launch(kernel, dim, inputs, outputs, **options)
-    return wp.launch_tiled(overload(kernel, [*inputs, *outputs]), dim=[dim], inputs=inputs, outputs=outputs,
-                           block_dim=block_dim, **options)
 
 
 __all__ = ["FINE_LEVEL", "FineLevel", "Multigrid", "auto_fine_level", "auto_near_null", "auto_coarse_precision",
@@ -507,7 +498,7 @@ class Multigrid:
             if level0.positions.dtype == positions.dtype:
                 wp.copy(level0.positions, positions)
             else:
-                _launch(kernels.cast, dim=positions.shape[0], inputs=[positions], outputs=[level0.positions],
+                typed_launch(kernels.cast, dim=positions.shape[0], inputs=[positions], outputs=[level0.positions],
                         device=self.device)
         if estimate:
             self._device_refresh(self._run, estimate=True)
@@ -583,7 +574,7 @@ class Multigrid:
             if kernel is None:
                 launches.append(inputs[0].zero_)
                 return
-            launches.append(_launch(kernel, dim, inputs, outputs, block_dim, device=self.device, record_cmd=True).launch)
+            launches.append(typed_launch(kernel, dim, inputs, outputs, block_dim, device=self.device, record_cmd=True).launch)
 
         return record
 
@@ -630,9 +621,9 @@ class Multigrid:
                 x = level.x.numpy().astype(np.float64)
                 norm = max(float(np.linalg.norm(x)), 1e-300)
                 level.x.assign((x / norm).astype(level.precision.np_dtype))
-            _launch(kernels.product, dim=n, inputs=[A.offsets, A.columns, A.values, level.x, s(1.0), s(0.0)],
+            typed_launch(kernels.product, dim=n, inputs=[A.offsets, A.columns, A.values, level.x, s(1.0), s(0.0)],
                       outputs=[level.y], device=dev)
-            _launch(kernels.smooth_from_zero, dim=n, inputs=[level.winv, level.y, s(1.0)], outputs=[level.x], device=dev)
+            typed_launch(kernels.smooth_from_zero, dim=n, inputs=[level.winv, level.y, s(1.0)], outputs=[level.x], device=dev)
             if last:
                 lam = float(np.linalg.norm(level.x.numpy().astype(np.float64)))
         level.x.zero_()
@@ -671,7 +662,7 @@ class Multigrid:
         if kernel is None:
             inputs[0].zero_()
             return
-        _launch(kernel, dim, inputs, outputs, block_dim, device=self.device)
+        typed_launch(kernel, dim, inputs, outputs, block_dim, device=self.device)
 
     def level_sweeps(self, l: int) -> int:
         """Smoothing sweeps before (and after) the coarse correction at level l: ``sweeps`` at the

@@ -120,7 +120,7 @@ import batch_scale; batch_scale.main(['--device', 'cuda:0', '--configs', '4096x3
     run1024) part run1024 240 python3 -m particledyn run hanging-cloth --size 1024 --device cuda:0 ;;
     contact) part contact 150 python3 benchmarks/contact_cost.py --device cuda:0 --sizes 256,1024 --newton ;;
     contactab) cols=none,sphere-grid,box,mesh,sphere before=$(before_tree)
-           if [[ -n $before ]]; then part contact-before 85 env PYTHONPATH="$before" python3 benchmarks/contact_cost.py \
+           if [[ -n $before ]]; then part contact-before 85 env PYTHONPATH="$before${PYTHONPATH:+:$PYTHONPATH}" python3 benchmarks/contact_cost.py \
                --device cuda:0 --sizes 1024 --colliders $cols --no-cloth-bare
            else echo "== contact-before: skipped (no earlier tree: BEFORE=DIR or BEFORE_REV=REV)"; fi
            part contact-after 115 python3 benchmarks/contact_cost.py --device cuda:0 --sizes 1024 --newton \
@@ -148,7 +148,7 @@ import batch_scale; batch_scale.main(['--device', 'cuda:0', '--configs', '4096x3
              --problems "hanging-cloth-$n" --out "$OUT/accuracy-$n" --force; done ;;
     profile) ncu=$(command -v ncu || ls /opt/nvidia/nsight-compute/*/ncu 2>/dev/null | head -1)
              if [[ -z $ncu ]]; then echo "== profile: skipped (no ncu)"; return; fi
-             for c in batch32 cloth2048 selfcontact1024; do
+             for c in ${PROFILE_CASES:-batch32 cloth2048 selfcontact1024}; do  # (PROFILE_CASES: some of them)
                part "ncu-$c" 200 "$ncu" --profile-from-start off --clock-control none --section SpeedOfLight \
                  --section LaunchStats --section Occupancy --section SchedulerStats --section WarpStateStats \
                  --section MemoryWorkloadAnalysis --section MemoryWorkloadAnalysis_Tables --section SourceCounters \
@@ -156,7 +156,7 @@ import batch_scale; batch_scale.main(['--device', 'cuda:0', '--configs', '4096x3
     selfcontactab) before=$(before_tree)
            if [[ -z $before ]]; then echo "== selfcontactab: skipped (no earlier tree: BEFORE=DIR or BEFORE_REV=REV)"; return; fi
            for k in 1 2; do
-             part "selfcontact-before$k" 70 env PYTHONPATH="$before" python3 benchmarks/self_contact_cost.py --device cuda:0 \
+             part "selfcontact-before$k" 70 env PYTHONPATH="$before${PYTHONPATH:+:$PYTHONPATH}" python3 benchmarks/self_contact_cost.py --device cuda:0 \
                --sizes 1024 --settle 600
              part "selfcontact-after$k" 70 python3 benchmarks/self_contact_cost.py --device cuda:0 --sizes 1024 --settle 600
            done ;;

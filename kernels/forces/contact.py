@@ -336,6 +336,38 @@ def cell_starts(
             start_out[c] = s
 
 
+#: Threads a block of cell_starts_windowed (its block's entries: CELL_FAN a thread).
+CELL_BLOCK = 256
+
+
+# cell_starts on a GPU: block b takes the CELL_BLOCK CELL_FAN entries from c_b = b CELL_BLOCK CELL_FAN; every thread
+# finds the block's window of keys [lower bound of c_b, lower bound of c_b + CELL_BLOCK CELL_FAN) (the same
+# bisections in every thread of the block: broadcast loads), then entry c = c_b + e CELL_BLOCK + lane, e <
+# CELL_FAN, by bisection in the window: a store instruction writes 32 neighbouring entries (cell_starts' walk
+# writes a thread's own run: 32 sectors an instruction), each bisection over the window's few keys (a crowded
+# cell: log n steps at most)
+@wp.kernel
+def cell_starts_windowed(
+    # Model:
+    n: int,
+    cells: int,
+    # State in:
+    keys: wp.array(dtype=wp.int32),
+    # out:
+    start_out: wp.array(dtype=wp.int32),
+):
+    t = wp.tid()
+    span = wp.static(CELL_BLOCK * CELL_FAN)
+    base = (t // wp.static(CELL_BLOCK)) * span
+    lane = t - (t // wp.static(CELL_BLOCK)) * wp.static(CELL_BLOCK)
+    lo = lower_bound(keys, 0, n, base)
+    hi = lower_bound(keys, lo, n, base + span)
+    for e in range(wp.static(CELL_FAN)):
+        c = base + e * wp.static(CELL_BLOCK) + lane
+        if c <= cells:
+            start_out[c] = lower_bound(keys, lo, hi, c)
+
+
 # x_sorted_k = (x[ids_k], 0) (the build's positions in the cells' order, 4 components: one aligned load each)
 @wp.kernel
 def gather_sorted(

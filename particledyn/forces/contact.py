@@ -50,6 +50,10 @@ _INT32_MAX = 2**31 - 1
 
 __all__ = ["SelfContact", "exclusion_lists", "hashed_exclusions"]
 
+#: The cell table's kernel on a GPU: "window" (kernels.cell_starts_windowed: a bisection an entry in its block's
+#: window of keys, stores side by side) or "walk" (kernels.cell_starts, the CPU's: a bisection every CELL_FAN entries
+#: and a walk between; docs/performance.md has both's times).
+GPU_CELL_TABLE = "window"
 #: Cells per particle at most of the reference path's hash grid (8 bytes a cell), and at least; the fast path's
 #: table has the power of two at least this many entries (4 bytes each).
 _CELLS_PER_PARTICLE = 4
@@ -335,10 +339,17 @@ class SelfContact(Force):
         # the positions in cell order: a cell's candidates read side by side, not through the ids
         typed_launch(kernels.gather_sorted, dim=n, inputs=[self._ids, self._x_ref], outputs=[self._x_sorted], device=dev)
         mark("sort")
-        # a thread CELL_FAN table entries: on a GPU stores side by side; on the CPU about twice the work of one
-        # pass over the keys, a small part of a build
-        typed_launch(kernels.cell_starts, dim=-(-(self._mask + 2) // kernels.CELL_FAN),
-                     inputs=[n, self._mask + 1, self._keys], outputs=[self._cell_start], device=dev)
+        # a thread CELL_FAN table entries: on the CPU a walk over the keys between bisections (about twice the work
+        # of one pass over them, a small part of a build); on a GPU a bisection an entry in the block's window of
+        # keys, the stores side by side
+        entries = self._mask + 2
+        if dev.is_cpu or GPU_CELL_TABLE == "walk":
+            typed_launch(kernels.cell_starts, dim=-(-entries // kernels.CELL_FAN), inputs=[n, self._mask + 1, self._keys],
+                         outputs=[self._cell_start], device=dev)
+        else:
+            span = kernels.CELL_BLOCK * kernels.CELL_FAN
+            typed_launch(kernels.cell_starts_windowed, dim=-(-entries // span) * kernels.CELL_BLOCK,
+                         inputs=[n, self._mask + 1, self._keys], outputs=[self._cell_start], device=dev)
         mark("cells")
         heads, hashed = self.hashed_exclusions(system)
         typed_launch(kernels.gather_partners, dim=n,

@@ -53,8 +53,7 @@
 # the 2048^2 cloth, self-contact at 1024^2; logs ncu-CASE). sweepsab (not in the default set): the main job at 1024 and
 # Newton's stiffness at 512 with the finest level smoothed twice (the default) and three times, alternating.
 # selfcontactab (not in the default set): self-contact at 1024 x 1024 with the library of an earlier tree (BEFORE=DIR
-# or BEFORE_REV=REV) and of this one, alternating twice, under this tree's benchmark script. selfcontactcells (not in the
-# default set): the same with the GPU's cell table by its kernel (GPU_CELL_TABLE walk, then window).
+# or BEFORE_REV=REV) and of this one, alternating twice, under this tree's benchmark script.
 set -uo pipefail
 repo=$(cd "$(dirname "$0")/.." && pwd)
 OUT=${OUT:-$PWD/gpu-results}
@@ -161,11 +160,6 @@ import batch_scale; batch_scale.main(['--device', 'cuda:0', '--configs', '4096x3
                --sizes 1024 --settle 600
              part "selfcontact-after$k" 70 python3 benchmarks/self_contact_cost.py --device cuda:0 --sizes 1024 --settle 600
            done ;;
-    selfcontactcells) for table in walk window; do  # self-contact's GPU cell table by kernel (GPU_CELL_TABLE), one process each
-               part "selfcontact-cells-$table" 70 python3 -c "import sys; sys.path.insert(0, 'benchmarks')
-import particledyn.forces.contact as c
-c.GPU_CELL_TABLE = '$table'
-import self_contact_cost; sys.exit(self_contact_cost.main(['--device', 'cuda:0', '--sizes', '1024', '--settle', '600']))"; done ;;
     sweepsab) for sw in 2 3 2 3; do  # the finest level's sweeps (the coarser levels keep 2), alternating, one process each
                part "run1024-sweeps$sw" 90 python3 -c "import sys; import particledyn.solvers.multigrid as m
 m.OPTIONS['sweeps'] = $sw
@@ -177,7 +171,7 @@ import stiff_peer; sys.exit(stiff_peer.main(['--device', 'cuda:0', '--sizes', '5
     '--no-semi-implicit', '--no-newton', '--check-sizes', '0', '--ref-max-s', '0']))"; done ;;
     sensitivity) part sensitivity256 120 python3 benchmarks/hanging_cloth_sensitivity.py --device cuda:0 --size 256 \
              --duration 1 ;;
-    *) echo "== $1: no such part (peer, tests, alltests, bench, implicit, run64, batch, batchcuda, batchtune, batchab, batchpeer, stiff, stiff2048, stiff2048sweeps, stiffjacobi, stiffprofile, stiffmixed, stiffframe, stiffframejacobi, stiffscale, run1024, run2048, contact, contactab, selfcontact, meshcontact, selfcontact1024, stiffpeer, stiffpeer1024, accuracyscale, sensitivity, profile, sweepsab, selfcontactab, selfcontactcells)" ;;
+    *) echo "== $1: no such part (peer, tests, alltests, bench, implicit, run64, batch, batchcuda, batchtune, batchab, batchpeer, stiff, stiff2048, stiff2048sweeps, stiffjacobi, stiffprofile, stiffmixed, stiffframe, stiffframejacobi, stiffscale, run1024, run2048, contact, contactab, selfcontact, meshcontact, selfcontact1024, stiffpeer, stiffpeer1024, accuracyscale, sensitivity, profile, sweepsab, selfcontactab)" ;;
   esac
 }
 parts=("$@")

@@ -274,8 +274,9 @@ def self_contact_list_term(
 
 
 # y_i = x_i + s (v_i - c) (the build's positions: x led by s, the lead time, along the velocity's departure from
-# c, the velocities' box's center), key_i = cell_key(floor(y_i / w)), id_i = i (the pairs that a radix sort by
-# cell groups); count_i = 0 (the partner search's counters)
+# c, the velocities' box's center), key_i = cell_key(floor(y_i / w)), rank_i = particle i's place among its cell's
+# (an integer atomic on the cell's count, zeroed before: a counting sort's first pass; on a GPU the order within a
+# cell may vary between runs, the cells' counts not); count_i = 0 (the partner search's counters)
 @wp.kernel
 @named(CONTACT)
 def bin_points(
@@ -287,7 +288,8 @@ def bin_points(
     x, v,
     # out:
     keys_out: wp.array(dtype=wp.int32),
-    ids_out: wp.array(dtype=wp.int32),
+    rank_out: wp.array(dtype=wp.int32),
+    cell_count_out: wp.array(dtype=wp.int32),
     x_ref_out: wp.array(dtype=Any),
     count_out: wp.array(dtype=wp.int32),
 ):
@@ -297,89 +299,34 @@ def bin_points(
     if lead[0] != type(lead[0])(0.0):  # (s = 0: y = x exactly, whatever v holds)
         y = y + lead[0] * (v[i] - lead_velocity[0])
     home = home_cell(y, inv_width)
-    keys_out[i] = cell_key(home[0], home[1], home[2], mask)
-    ids_out[i] = i
+    key = cell_key(home[0], home[1], home[2], mask)
+    keys_out[i] = key
+    rank_out[i] = wp.atomic_add(cell_count_out, key, 1)
     x_ref_out[i] = y
 
 
-#: Table entries a thread of cell_starts writes (one bisection, then a walk over the keys).
-CELL_FAN = 16
-
-
-# start_c = the first k with sorted key_k >= c, c = 0 .. cells (start_cells = n): thread q takes the entries
-# c = q CELL_FAN .. q CELL_FAN + CELL_FAN - 1 (up to cells), the first by a lower-bound bisection over the n keys, each
-# next by walking on from the last (past the keys of the cell between: a few, in a table of several entries a
-# particle; past CELL_FAN of them, by bisection); neighbouring threads write neighbouring entries (on a GPU a
-# thread a key, writing the run of entries up to its key, would store one at a time, a transaction each)
+# The counting sort's last pass (cell_start = the exclusive scan of the cells' counts: cell c's particles from
+# start_c, start_cells = n): particle i to place k = start[key_i] + rank_i in cell order, its id, key and position
+# (x_sorted_k = (y_i, 0), 4 components: a candidate's one aligned load) stored there
 @wp.kernel
-def cell_starts(
+def scatter_sorted(
     # Model:
-    n: int,
-    cells: int,
-    # State in:
     keys: wp.array(dtype=wp.int32),
-    # out:
-    start_out: wp.array(dtype=wp.int32),
-):
-    c0 = wp.tid() * wp.static(CELL_FAN)
-    s = lower_bound(keys, 0, n, c0)
-    start_out[c0] = s
-    for e in range(1, wp.static(CELL_FAN)):
-        c = c0 + e
-        if c <= cells:
-            walked = int(0)
-            while s < n and keys[s] < c and walked < wp.static(CELL_FAN):
-                s = s + 1
-                walked = walked + 1
-            if walked == wp.static(CELL_FAN):  # (a crowded cell: the rest by bisection)
-                s = lower_bound(keys, s, n, c)
-            start_out[c] = s
-
-
-#: Threads a block of cell_starts_windowed (its block's entries: CELL_FAN a thread).
-CELL_BLOCK = 256
-
-
-# cell_starts on a GPU: block b takes the CELL_BLOCK CELL_FAN entries from c_b = b CELL_BLOCK CELL_FAN; every thread
-# finds the block's window of keys [lower bound of c_b, lower bound of c_b + CELL_BLOCK CELL_FAN) (the same
-# bisections in every thread of the block: broadcast loads), then entry c = c_b + e CELL_BLOCK + lane, e <
-# CELL_FAN, by bisection in the window: a store instruction writes 32 neighbouring entries (cell_starts' walk
-# writes a thread's own run: 32 sectors an instruction), each bisection over the window's few keys (a crowded
-# cell: log n steps at most)
-@wp.kernel
-def cell_starts_windowed(
-    # Model:
-    n: int,
-    cells: int,
-    # State in:
-    keys: wp.array(dtype=wp.int32),
-    # out:
-    start_out: wp.array(dtype=wp.int32),
-):
-    t = wp.tid()
-    span = wp.static(CELL_BLOCK * CELL_FAN)
-    base = (t // wp.static(CELL_BLOCK)) * span
-    lane = t - (t // wp.static(CELL_BLOCK)) * wp.static(CELL_BLOCK)
-    lo = lower_bound(keys, 0, n, base)
-    hi = lower_bound(keys, lo, n, base + span)
-    for e in range(wp.static(CELL_FAN)):
-        c = base + e * wp.static(CELL_BLOCK) + lane
-        if c <= cells:
-            start_out[c] = lower_bound(keys, lo, hi, c)
-
-
-# x_sorted_k = (x[ids_k], 0) (the build's positions in the cells' order, 4 components: one aligned load each)
-@wp.kernel
-def gather_sorted(
-    # Model:
-    ids: wp.array(dtype=wp.int32),
+    rank: wp.array(dtype=wp.int32),
+    cell_start: wp.array(dtype=wp.int32),
     # State in:
     x: wp.array(dtype=Any),
     # out:
+    ids_out: wp.array(dtype=wp.int32),
+    keys_out: wp.array(dtype=wp.int32),
     x_sorted_out: wp.array(dtype=Any),
 ):
-    k = wp.tid()
-    y = x[ids[k]]
+    i = wp.tid()
+    key = keys[i]
+    k = cell_start[key] + rank[i]
+    ids_out[k] = i
+    keys_out[k] = key
+    y = x[i]
     x_sorted_out[k] = type(x_sorted_out[0])(y[0], y[1], y[2], type(y[0])(0.0))
 
 

@@ -8,10 +8,11 @@ grid's visiting order: see kernels/forces/contact.py).
 The fast path keeps a neighbour list (a Verlet list): at each build, every particle's partners within
 h + margin (excluded pairs left out, at most ``capacity``) found through cells of width h + margin in a
 table of 2^b entries (a row of cells consecutive in x consecutive in it, the rows hashed over it; the
-particles radix-sorted by cell: plain kernels and Warp's sort, so a build can sit in a conditional node of
-a captured CUDA graph; each particle reads its 3 x 3 rows of cells, trimmed to the ball of one width, for the
-candidates after it in cell order, and puts each pair it finds in both lists: integer slot counters, so a
-list's order may vary between GPU runs, not its content);
+particles sorted by cell by counting: integer atomics for their places within a cell, Warp's scan for the
+cells' starts, plain kernels, so a build can sit in a conditional node of a captured CUDA graph; each particle
+reads its 3 x 3 rows of cells, trimmed to the ball of one width, for the candidates after it in cell order, and
+puts each pair it finds in both lists: integer slot counters, so on a GPU a cell's order and a list's may vary
+between runs, not a list's content);
 each evaluation walks only the list. Every pair within h
 is in it while no two particles' displacements since the build differ by more than the margin (two
 particles farther than h + margin apart cannot then come within h). A build lists the partners at led
@@ -50,10 +51,6 @@ _INT32_MAX = 2**31 - 1
 
 __all__ = ["SelfContact", "exclusion_lists", "hashed_exclusions"]
 
-#: The cell table's kernel on a GPU: "window" (kernels.cell_starts_windowed: a bisection an entry in its block's
-#: window of keys, stores side by side) or "walk" (kernels.cell_starts, the CPU's: a bisection every CELL_FAN entries
-#: and a walk between; docs/performance.md has both's times).
-GPU_CELL_TABLE = "window"
 #: Cells per particle at most of the reference path's hash grid (8 bytes a cell), and at least; the fast path's
 #: table has the power of two at least this many entries (4 bytes each).
 _CELLS_PER_PARTICLE = 4
@@ -219,10 +216,16 @@ class SelfContact(Force):
         # consecutive in x stays consecutive; the rows are hashed over it), the particles sorted by cell.
         cells = _table_size(n)
         self._mask = cells - 1
-        self._sort_bits = max(int(cells - 1).bit_length(), 1)
-        self._keys = wp.empty(2 * n, dtype=wp.int32, device=dev)
-        self._ids = wp.empty(2 * n, dtype=wp.int32, device=dev)
-        self._cell_start = wp.zeros(cells + 1, dtype=wp.int32, device=dev)  # dense: cell c's particles from start_c
+        # a counting sort: each particle's cell and place among its cell's (bin_points), the cells' counts, their
+        # exclusive scan (the dense starts: cell c's particles from start_c), then ids, keys and positions placed
+        self._cell_of = wp.empty(n, dtype=wp.int32, device=dev)
+        self._rank = wp.empty(n, dtype=wp.int32, device=dev)
+        self._cell_count = wp.zeros(cells + 1, dtype=wp.int32, device=dev)
+        self._cell_start = wp.zeros(cells + 1, dtype=wp.int32, device=dev)
+        self._scan_storage = wp.empty(max(wp.utils.array_scan_temp_storage_size(cells + 1, wp.int32, dev), 1),
+                                      dtype=wp.uint8, device=dev)  # (the scan's, kept: a captured graph refers to it)
+        self._keys = wp.empty(n, dtype=wp.int32, device=dev)  # in cell order
+        self._ids = wp.empty(n, dtype=wp.int32, device=dev)
         self._partners = wp.zeros(n * self.capacity, dtype=wp.int32, device=dev)
         self._partner_count = wp.zeros(n, dtype=wp.int32, device=dev)
         self._inv_width = p.scalar(1.0 / self.cell)  # the width itself is _scalars[1]
@@ -319,8 +322,8 @@ class SelfContact(Force):
         velocities' box's center and s = LEAD margin / (its diagonal) the lead time (kernels.lead_decision: the
         lists hold at x, and about twice as long as lists built from x while the particles keep their
         velocities). ``mark(phase)``, if given, is called after each phase ("sort": the lead, the particles
-        binned and sorted by cell, their positions in that order; "cells": each cell's range; "partners": the
-        lists and the build's counters): a benchmark's timer."""
+        binned and counted by cell; "cells": each cell's range (the counts' scan) and the particles, their keys and
+        positions placed in cell order; "partners": the lists and the build's counters): a benchmark's timer."""
         dev, n = system.device, system.particle_count
         inv_width, width = self._inv_width, self._scalars[1]
         offsets, excl = self.exclusions(system)
@@ -333,23 +336,14 @@ class SelfContact(Force):
             margin = [system.precision.scalar(self.margin)]
             self._fold(system, kernels.velocity_range, [v], self._ranges, kernels.fold_range, margin, margin,
                        [self._lead, self._lead_velocity])
+        self._cell_count.zero_()
         typed_launch(kernels.bin_points, dim=n, inputs=[inv_width, self._mask, self._lead, self._lead_velocity, x, v],
-                     outputs=[self._keys, self._ids, self._x_ref, self._partner_count], device=dev)
-        wp.utils.radix_sort_pairs(self._keys, self._ids, n, end_bit=self._sort_bits)
-        # the positions in cell order: a cell's candidates read side by side, not through the ids
-        typed_launch(kernels.gather_sorted, dim=n, inputs=[self._ids, self._x_ref], outputs=[self._x_sorted], device=dev)
+                     outputs=[self._cell_of, self._rank, self._cell_count, self._x_ref, self._partner_count], device=dev)
         mark("sort")
-        # a thread CELL_FAN table entries: on the CPU a walk over the keys between bisections (about twice the work
-        # of one pass over them, a small part of a build); on a GPU a bisection an entry in the block's window of
-        # keys, the stores side by side
-        entries = self._mask + 2
-        if dev.is_cpu or GPU_CELL_TABLE == "walk":
-            typed_launch(kernels.cell_starts, dim=-(-entries // kernels.CELL_FAN), inputs=[n, self._mask + 1, self._keys],
-                         outputs=[self._cell_start], device=dev)
-        else:
-            span = kernels.CELL_BLOCK * kernels.CELL_FAN
-            typed_launch(kernels.cell_starts_windowed, dim=-(-entries // span) * kernels.CELL_BLOCK,
-                         inputs=[n, self._mask + 1, self._keys], outputs=[self._cell_start], device=dev)
+        wp.utils.array_scan(self._cell_count, self._cell_start, inclusive=False, temp_storage=self._scan_storage)
+        # the ids, keys and positions in cell order: a cell's candidates read side by side, not through the ids
+        typed_launch(kernels.scatter_sorted, dim=n, inputs=[self._cell_of, self._rank, self._cell_start, self._x_ref],
+                     outputs=[self._ids, self._keys, self._x_sorted], device=dev)
         mark("cells")
         heads, hashed = self.hashed_exclusions(system)
         typed_launch(kernels.gather_partners, dim=n,

@@ -514,7 +514,7 @@ def store_range(t: int, lo: Any, hi: Any, r0: Any, rc: Any, lo_out: wp.array(dty
     rc_out[t] = rc
 
 
-# Block b of the drift pass (a tiled launch, ``threads`` threads in all): thread t = b B + lane folds D_e = x_e -
+# Block b of the drift pass (a tiled launch, ``threads`` threads in all): thread t = b B + j folds D_e = x_e -
 # x_ref_e over e = t + k threads, k < RANGE_FAN, e < n: lo, hi = componentwise min, max; r0 = max |D_e|^2; rc =
 # max |D_e - c|^2 about c = 2 c_1 - c_2, the displacements' box's center extrapolated from the last two
 # evaluations' (centers) (a NaN or an infinity in D: lo = -inf, hi = +inf, r0 = rc = +inf, so the lists are
@@ -532,8 +532,8 @@ def drift_range(
     # out:
     lo_out, hi_out, r0_out, rc_out, flag_out, shift_out, centers_out,
 ):
-    b, lane = wp.tid()
-    t = b * wp.block_dim() + lane
+    b, j = wp.tid()
+    t = b * wp.block_dim() + j
     c = type(centers[0][0])(2.0) * centers[0] - centers[1]
     lo, hi = empty_box(c)
     r0 = type(c[0])(0.0)
@@ -558,7 +558,7 @@ def drift_range(
     lo, hi = block_box(lo, hi)
     r0 = block_max(r0)
     rc = block_max(rc)
-    if lane == 0:
+    if j == 0:
         store_range(b, lo, hi, r0, rc, lo_out, hi_out, r0_out, rc_out)
         if threads == wp.block_dim():  # (one block: it decides)
             drift_decision(limit2, margin2, ball2, lo, hi, r0, rc, flag_out, shift_out, centers_out)
@@ -578,11 +578,11 @@ def fold_drift(
     # out:
     lo_out, hi_out, r0_out, rc_out, flag_out, shift_out, centers_out,
 ):
-    _b, lane = wp.tid()
+    _b, j = wp.tid()
     lo, hi = empty_box(lo_in[0])
     r0 = type(lo[0])(0.0)
     rc = r0
-    for e in range(lane, n, wp.block_dim()):  # (the four in one loop: 3 % of a step faster than a loop each)
+    for e in range(j, n, wp.block_dim()):  # (the four in one loop: 3 % of a step faster than a loop each)
         lo = wp.min(lo, lo_in[e])
         hi = wp.max(hi, hi_in[e])
         r0 = wp.max(r0, r0_in[e])
@@ -590,7 +590,7 @@ def fold_drift(
     lo, hi = block_box(lo, hi)
     r0 = block_max(r0)
     rc = block_max(rc)
-    if lane == 0:
+    if j == 0:
         store_range(0, lo, hi, r0, rc, lo_out, hi_out, r0_out, rc_out)
         drift_decision(limit2, margin2, ball2, lo, hi, r0, rc, flag_out, shift_out, centers_out)
 
@@ -638,8 +638,8 @@ def velocity_range(
     lead_out: wp.array(dtype=Any),
     lead_velocity_out: wp.array(dtype=Any),
 ):
-    b, lane = wp.tid()
-    t = b * wp.block_dim() + lane
+    b, j = wp.tid()
+    t = b * wp.block_dim() + j
     lo, hi = empty_box(v[0])
     bound2 = type(margin)(1.0e30)
     bad = False
@@ -654,7 +654,7 @@ def velocity_range(
     if bad:
         lo, hi = whole_box(lo)
     lo, hi = block_box(lo, hi)
-    if lane == 0:
+    if j == 0:
         lo_out[b] = lo
         hi_out[b] = hi
         if threads == wp.block_dim():
@@ -694,13 +694,13 @@ def fold_range(
     lead_out: wp.array(dtype=Any),
     lead_velocity_out: wp.array(dtype=Any),
 ):
-    _b, lane = wp.tid()
+    _b, j = wp.tid()
     lo, hi = empty_box(lo_in[0])
-    for e in range(lane, n, wp.block_dim()):
+    for e in range(j, n, wp.block_dim()):
         lo = wp.min(lo, lo_in[e])
         hi = wp.max(hi, hi_in[e])
     lo, hi = block_box(lo, hi)
-    if lane == 0:
+    if j == 0:
         lo_out[0] = lo
         hi_out[0] = hi
         lead_decision(margin, lo, hi, lead_out, lead_velocity_out)
@@ -719,8 +719,8 @@ def displacement_spread(
     # out:
     r2_out, flag_out, shift_out,
 ):
-    b, lane = wp.tid()
-    t = b * wp.block_dim() + lane
+    b, j = wp.tid()
+    t = b * wp.block_dim() + j
     half = type(lo[0][0])(0.5)
     c = half * (lo[0] + hi[0])
     r2 = type(half)(0.0)
@@ -736,7 +736,7 @@ def displacement_spread(
     if bad:
         r2 = type(r2)(wp.inf)
     r2 = block_max(r2)
-    if lane == 0:
+    if j == 0:
         r2_out[b] = r2
         if threads == wp.block_dim():
             settle_decision(limit2, c, r2, flag_out, shift_out)
@@ -754,12 +754,12 @@ def fold_max(
     # out:
     r2_out, flag_out, shift_out,
 ):
-    _b, lane = wp.tid()
+    _b, j = wp.tid()
     r2 = type(limit2)(0.0)
-    for e in range(lane, n, wp.block_dim()):
+    for e in range(j, n, wp.block_dim()):
         r2 = wp.max(r2, r2_in[e])
     r2 = block_max(r2)
-    if lane == 0:
+    if j == 0:
         r2_out[0] = r2
         settle_decision(limit2, type(lo[0][0])(0.5) * (lo[0] + hi[0]), r2, flag_out, shift_out)
 

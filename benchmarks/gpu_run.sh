@@ -160,11 +160,11 @@ import batch_scale; batch_scale.main(['--device', 'cuda:0', '--configs', '4096x3
                --sizes 1024 --settle 600
              part "selfcontact-after$k" 70 python3 benchmarks/self_contact_cost.py --device cuda:0 --sizes 1024 --settle 600
            done ;;
-    sweepsab) for sw in 2 3 2 3; do  # the finest level's sweeps (the coarser levels keep 2), alternating, one process each
+    sweepsab) for sw in ${SWEEPS:-2 3 2 3}; do  # the finest level's sweeps (the coarser levels keep 2), alternating, one process each
                part "run1024-sweeps$sw" 90 python3 -c "import sys; import particledyn.solvers.multigrid as m
 m.OPTIONS['sweeps'] = $sw
 from particledyn.cli import main; sys.exit(main(['run', 'hanging-cloth', '--size', '1024', '--device', 'cuda:0']))"; done
-             for sw in 2 3 2 3; do part "peer512-sweeps$sw" 60 python3 -c "import sys; sys.path.insert(0, 'benchmarks')
+             for sw in ${SWEEPS:-2 3 2 3}; do part "peer512-sweeps$sw" 60 python3 -c "import sys; sys.path.insert(0, 'benchmarks')
 import particledyn.solvers.multigrid as m
 m.OPTIONS['sweeps'] = $sw
 import stiff_peer; sys.exit(stiff_peer.main(['--device', 'cuda:0', '--sizes', '512', '--cases', 'edge:newton',

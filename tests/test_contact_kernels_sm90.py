@@ -1,6 +1,6 @@
-"""The self-contact kernels a GPU runs (the drift test's, the spread's and the velocities' tiled range passes, the
-counting sort, the partner search) compile for sm_90 as the scene's CPU run typed them, blocks of RANGE_BLOCK threads
-(the tile reductions' size), with the range passes' block barriers and the last block's memory fence in the code. Runs where a CUDA device is present, or
+"""The self-contact kernels a GPU runs (the drift test's and the velocities' tiled range passes, the counting sort,
+the partner search) compile for sm_90 as the scene's CPU run typed them, blocks of RANGE_BLOCK threads (the tile
+reductions' size), and the range passes' tile reductions are in the code. Runs where a CUDA device is present, or
 with ``PD_CUDA_COMPILE=1`` (NVRTC alone)."""
 
 from __future__ import annotations
@@ -32,8 +32,9 @@ def test_the_self_contact_kernels_compile_for_sm90(precision, tmp_path):
     contact.rebuild(system, x, v)  # (the velocities' range passes, the sort, the partner search)
     contact.drift(system, x)
     contact.settle_ball(system, x)
-    wanted = {k.key for k in (kernels.drift_range, kernels.velocity_range, kernels.displacement_spread,
-                              kernels.bin_points, kernels.scatter_sorted, kernels.gather_partners)}
+    wanted = {k.key for k in (kernels.drift_range, kernels.fold_drift, kernels.velocity_range, kernels.fold_range,
+                              kernels.displacement_spread, kernels.fold_max, kernels.bin_points, kernels.scatter_sorted,
+                              kernels.gather_partners)}
     compiled, ptx = set(), ""
     for key, k in list(modules._overloads.items()):
         if key[0].key in wanted and k.module.name not in compiled:
@@ -42,6 +43,5 @@ def test_the_self_contact_kernels_compile_for_sm90(precision, tmp_path):
             out = tmp_path / f"m{len(compiled)}"
             wp.compile_aot_module(k.module, arch=90, module_dir=out, use_ptx=True)
             ptx += "".join(p.read_text() for p in out.rglob("*.ptx"))
-    assert compiled and "scatter_sorted" in ptx and "drift_range" in ptx and "displacement_spread" in ptx
+    assert compiled and "scatter_sorted" in ptx and "drift_range" in ptx and "fold_drift" in ptx
     assert "bar.sync" in ptx or "barrier.sync" in ptx  # (the block's tile reductions)
-    assert "membar.gl" in ptx or "fence.sc.gpu" in ptx or "fence.acq_rel.gpu" in ptx  # (the last block's fence)

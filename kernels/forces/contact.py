@@ -465,11 +465,11 @@ def self_contact_energy(
     e_out[i] = e
 
 
-#: Elements each thread of a range pass folds (strided: side by side across threads).
-RANGE_FAN = 4
-#: Threads a block of the range passes on CUDA: each block's values folded by tile reductions and stored, and the
-#: block that finishes last (an integer ticket) folds the blocks' and decides: one launch a fold, whatever the
-#: particle count. On the CPU a block is one thread.
+#: Elements each thread of a range pass's first launch folds (strided: side by side across threads).
+RANGE_FAN = 16
+#: Threads a block of the range passes on CUDA (each block's values folded by tile reductions, so a fold is two
+#: launches whatever the particle count: the blocks' partial values, then one block folds those; on the CPU a
+#: block is one thread).
 RANGE_BLOCK = 256
 #: The lead time's share of the margin: a build's positions are the particles' led by at most LEAD * margin / 2
 #: from the velocities' box's center (a little under 1: the lists hold at the build whatever the rounding).
@@ -488,31 +488,6 @@ def block_box(lo: Any, hi: Any):
 @wp.func
 def block_max(r: Any):
     return wp.tile_max(wp.tile(r))[0]
-
-
-# A device-wide memory fence on a GPU (the block's stores seen by every block before its ticket is taken); nothing
-# on the CPU (its blocks run one after another)
-@wp.func_native("""
-#if defined(__CUDA_ARCH__)
-__threadfence();
-#endif
-""")
-def memory_fence(): ...
-
-
-# Whether this block (its thread j = 0 having stored its values) is the last of ``blocks`` to finish: thread 0
-# fences and takes a ticket (an integer atomic on tickets[0]), the block learns it by a tile reduction; the last one
-# resets the ticket for the next launch (every thread of the block reaches it)
-@wp.func
-def last_block(j: int, blocks: int, tickets: wp.array(dtype=wp.int32)):
-    ticket = int(-1)
-    if j == 0:
-        memory_fence()
-        ticket = wp.atomic_add(tickets, 0, 1)
-    last = wp.tile_max(wp.tile(ticket))[0] == blocks - 1
-    if last and j == 0:
-        tickets[0] = 0
-    return last
 
 
 # The empty box (lo = +inf, hi = -inf: min / max's identities) of vectors like d
@@ -539,29 +514,12 @@ def store_range(t: int, lo: Any, hi: Any, r0: Any, rc: Any, lo_out: wp.array(dty
     rc_out[t] = rc
 
 
-# The blocks' drift ranges folded by one block (componentwise min of lo_in, max of hi_in, max of r0_in, rc_in over
-# the n blocks', thread j taking e = j, j + B, ...)
-@wp.func
-def folded_drift(n: int, j: int, lo_in: wp.array(dtype=Any), hi_in: wp.array(dtype=Any), r0_in: wp.array(dtype=Any),
-                 rc_in: wp.array(dtype=Any)):
-    lo, hi = empty_box(lo_in[0])
-    r0 = type(lo[0])(0.0)
-    rc = r0
-    for e in range(j, n, wp.block_dim()):  # (the four in one loop: 3 % of a step faster than a loop each)
-        lo = wp.min(lo, lo_in[e])
-        hi = wp.max(hi, hi_in[e])
-        r0 = wp.max(r0, r0_in[e])
-        rc = wp.max(rc, rc_in[e])
-    lo, hi = block_box(lo, hi)
-    return lo, hi, block_max(r0), block_max(rc)
-
-
-# Block b of the drift pass (a tiled launch of ``blocks`` blocks, ``threads`` threads in all): thread t = b B + j
-# folds D_e = x_e - x_ref_e over e = t + k threads, k < RANGE_FAN, e < n: lo, hi = componentwise min, max; r0 = max
-# |D_e|^2; rc = max |D_e - c|^2 about c = 2 c_1 - c_2, the displacements' box's center extrapolated from the last
-# two evaluations' (centers) (a NaN or an infinity in D: lo = -inf, hi = +inf, r0 = rc = +inf, so the lists are
-# rebuilt); the block's values folded (block_box, block_max) and stored at b; the last block to finish folds the
-# blocks' (folded_drift), stores the result at 0 and decides (drift_decision)
+# Block b of the drift pass (a tiled launch, ``threads`` threads in all): thread t = b B + j folds D_e = x_e -
+# x_ref_e over e = t + k threads, k < RANGE_FAN, e < n: lo, hi = componentwise min, max; r0 = max |D_e|^2; rc =
+# max |D_e - c|^2 about c = 2 c_1 - c_2, the displacements' box's center extrapolated from the last two
+# evaluations' (centers) (a NaN or an infinity in D: lo = -inf, hi = +inf, r0 = rc = +inf, so the lists are
+# rebuilt); the block's values folded (block_box, block_max) and stored at b; one block (the launch's only):
+# drift_decision of the result
 @wp.kernel
 @named(CONTACT)
 def drift_range(
@@ -569,7 +527,6 @@ def drift_range(
     n, threads, centers, limit2,
     margin2: Any,
     ball2: Any,
-    tickets: wp.array(dtype=wp.int32),
     # State in:
     x, x_ref,
     # out:
@@ -601,17 +558,40 @@ def drift_range(
     lo, hi = block_box(lo, hi)
     r0 = block_max(r0)
     rc = block_max(rc)
-    blocks = threads // wp.block_dim()
     if j == 0:
         store_range(b, lo, hi, r0, rc, lo_out, hi_out, r0_out, rc_out)
-    last = blocks == 1
-    if not last:
-        last = last_block(j, blocks, tickets)
-        if last:
-            lo, hi, r0, rc = folded_drift(blocks, j, lo_out, hi_out, r0_out, rc_out)
-            if j == 0:
-                store_range(0, lo, hi, r0, rc, lo_out, hi_out, r0_out, rc_out)
-    if last and j == 0:
+        if threads == wp.block_dim():  # (one block: it decides)
+            drift_decision(limit2, margin2, ball2, lo, hi, r0, rc, flag_out, shift_out, centers_out)
+
+
+# One block folds the n blocks' drift ranges (componentwise min of lo_in, max of hi_in, max of r0_in, rc_in),
+# stores the result at 0 and decides (drift_decision)
+@wp.kernel
+@named(CONTACT)
+def fold_drift(
+    # Model:
+    n, limit2,
+    margin2: Any,
+    ball2: Any,
+    # State in:
+    lo_in, hi_in, r0_in, rc_in,
+    # out:
+    lo_out, hi_out, r0_out, rc_out, flag_out, shift_out, centers_out,
+):
+    _b, j = wp.tid()
+    lo, hi = empty_box(lo_in[0])
+    r0 = type(lo[0])(0.0)
+    rc = r0
+    for e in range(j, n, wp.block_dim()):  # (the four in one loop: 3 % of a step faster than a loop each)
+        lo = wp.min(lo, lo_in[e])
+        hi = wp.max(hi, hi_in[e])
+        r0 = wp.max(r0, r0_in[e])
+        rc = wp.max(rc, rc_in[e])
+    lo, hi = block_box(lo, hi)
+    r0 = block_max(r0)
+    rc = block_max(rc)
+    if j == 0:
+        store_range(0, lo, hi, r0, rc, lo_out, hi_out, r0_out, rc_out)
         drift_decision(limit2, margin2, ball2, lo, hi, r0, rc, flag_out, shift_out, centers_out)
 
 
@@ -642,27 +622,15 @@ def drift_decision(limit2: Any, margin2: Any, ball2: Any, lo: Any, hi: Any, r0: 
     centers_out[0] = c
 
 
-# The blocks' velocity boxes folded by one block (as folded_drift)
-@wp.func
-def folded_box(n: int, j: int, lo_in: wp.array(dtype=Any), hi_in: wp.array(dtype=Any)):
-    lo, hi = empty_box(lo_in[0])
-    for e in range(j, n, wp.block_dim()):
-        lo = wp.min(lo, lo_in[e])
-        hi = wp.max(hi, hi_in[e])
-    return block_box(lo, hi)
-
-
 # Block b of the velocity pass (as drift_range): lo, hi = componentwise min, max of v_e over e = t + k threads,
 # k < RANGE_FAN, e < n (a NaN or an infinity: lo = -inf, hi = +inf, so the lead time is 0), the block's folded
-# and stored at b; the last block to finish folds the blocks' (folded_box), stores the result at 0 and sets the lead
-# (lead_decision)
+# and stored at b; one block: lead_decision of the result
 @wp.kernel
 @named(CONTACT)
 def velocity_range(
     # Model:
     n, threads,
     margin: Any,
-    tickets: wp.array(dtype=wp.int32),
     # State in:
     v,
     # out:
@@ -686,20 +654,11 @@ def velocity_range(
     if bad:
         lo, hi = whole_box(lo)
     lo, hi = block_box(lo, hi)
-    blocks = threads // wp.block_dim()
     if j == 0:
         lo_out[b] = lo
         hi_out[b] = hi
-    last = blocks == 1
-    if not last:
-        last = last_block(j, blocks, tickets)
-        if last:
-            lo, hi = folded_box(blocks, j, lo_out, hi_out)
-            if j == 0:
-                lo_out[0] = lo
-                hi_out[0] = hi
-    if last and j == 0:
-        lead_decision(margin, lo, hi, lead_out, lead_velocity_out)
+        if threads == wp.block_dim():
+            lead_decision(margin, lo, hi, lead_out, lead_velocity_out)
 
 
 # s = LEAD margin / |hi - lo| (0 where the velocities' box [lo, hi] is a point or not finite), c = (lo + hi) / 2:
@@ -720,25 +679,41 @@ def lead_decision(margin: Any, lo: Any, hi: Any, lead_out: wp.array(dtype=Any), 
     lead_velocity_out[0] = c
 
 
-# The blocks' largest r2_in folded by one block (as folded_drift)
-@wp.func
-def folded_max(n: int, j: int, r2_in: wp.array(dtype=Any)):
-    r2 = type(r2_in[0])(0.0)
+# One block folds the n blocks' velocity boxes, stores the result at 0 and sets the lead (lead_decision)
+@wp.kernel
+@named(CONTACT)
+def fold_range(
+    # Model:
+    n,
+    margin: Any,
+    # State in:
+    lo_in,
+    hi_in,
+    # out:
+    lo_out, hi_out,
+    lead_out: wp.array(dtype=Any),
+    lead_velocity_out: wp.array(dtype=Any),
+):
+    _b, j = wp.tid()
+    lo, hi = empty_box(lo_in[0])
     for e in range(j, n, wp.block_dim()):
-        r2 = wp.max(r2, r2_in[e])
-    return block_max(r2)
+        lo = wp.min(lo, lo_in[e])
+        hi = wp.max(hi, hi_in[e])
+    lo, hi = block_box(lo, hi)
+    if j == 0:
+        lo_out[0] = lo
+        hi_out[0] = hi
+        lead_decision(margin, lo, hi, lead_out, lead_velocity_out)
 
 
 # Block b of the spread pass (as drift_range): r2 = max of |D_e - c|^2, D_e = x_e - x_ref_e, c = (lo + hi) / 2
-# the center of the displacements' box (its first entry: the drift pass's result), over e = t + k threads, k <
-# RANGE_FAN, e < n (a NaN or an infinity: +inf, so the lists are rebuilt), the block's folded and stored at b; the
-# last block to finish folds the blocks' (folded_max), stores the result at 0 and decides (settle_decision)
+# the center of the displacements' box, over e = t + k threads, k < RANGE_FAN, e < n (a NaN or an infinity:
+# +inf, so the lists are rebuilt), the block's folded and stored at b; one block: settle_decision of the result
 @wp.kernel
 @named(CONTACT)
 def displacement_spread(
     # Model:
     n, threads, lo, hi, limit2,
-    tickets: wp.array(dtype=wp.int32),
     # State in:
     x, x_ref,
     # out:
@@ -761,18 +736,32 @@ def displacement_spread(
     if bad:
         r2 = type(r2)(wp.inf)
     r2 = block_max(r2)
-    blocks = threads // wp.block_dim()
     if j == 0:
         r2_out[b] = r2
-    last = blocks == 1
-    if not last:
-        last = last_block(j, blocks, tickets)
-        if last:
-            r2 = folded_max(blocks, j, r2_out)
-            if j == 0:
-                r2_out[0] = r2
-    if last and j == 0:
-        settle_decision(limit2, c, r2, flag_out, shift_out)
+        if threads == wp.block_dim():
+            settle_decision(limit2, c, r2, flag_out, shift_out)
+
+
+# One block folds the n blocks' largest r2_in, stores it at 0 and decides (settle_decision about the box's center
+# (lo + hi) / 2)
+@wp.kernel
+@named(CONTACT)
+def fold_max(
+    # Model:
+    n, lo, hi, limit2,
+    # State in:
+    r2_in,
+    # out:
+    r2_out, flag_out, shift_out,
+):
+    _b, j = wp.tid()
+    r2 = type(limit2)(0.0)
+    for e in range(j, n, wp.block_dim()):
+        r2 = wp.max(r2, r2_in[e])
+    r2 = block_max(r2)
+    if j == 0:
+        r2_out[0] = r2
+        settle_decision(limit2, type(lo[0][0])(0.5) * (lo[0] + hi[0]), r2, flag_out, shift_out)
 
 
 # Every D_i within margin / 2 of the box's center c (r2 = max |D_i - c|^2 <= limit2 = (margin / 2)^2): then

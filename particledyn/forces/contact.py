@@ -242,14 +242,15 @@ class SelfContact(Force):
         self._lead = wp.zeros(1, dtype=p.scalar, device=dev)  # the last build's lead time [s]
         self._lead_velocity = wp.zeros(1, dtype=p.vec3, device=dev)  # and the center it led from [m/s]
         # the range passes' outputs: a value a block (RANGE_BLOCK threads on CUDA, one on the CPU, each folding
-        # RANGE_FAN elements), the last block's fold of them at 0; the blocks' ticket (0 between launches)
+        # RANGE_FAN elements), then the one value one block folds from those (the first launch's alone where it
+        # is one block)
         self._range_block = 1 if dev.is_cpu else kernels.RANGE_BLOCK
         blocks = -(-n // (self._range_block * kernels.RANGE_FAN))
-        self._ranges = (wp.empty(blocks, dtype=p.vec3, device=dev), wp.empty(blocks, dtype=p.vec3, device=dev))
+        sizes = [blocks, 1] if blocks > 1 else [1]
+        self._ranges = [(wp.empty(m, dtype=p.vec3, device=dev), wp.empty(m, dtype=p.vec3, device=dev)) for m in sizes]
         # max |D|^2 and max |D - c'|^2 (c' the extrapolated center), folded
-        self._radii = (wp.empty(blocks, dtype=p.scalar, device=dev), wp.empty(blocks, dtype=p.scalar, device=dev))
-        self._spreads = wp.empty(blocks, dtype=p.scalar, device=dev)  # max |D - c|^2, folded
-        self._tickets = wp.zeros(1, dtype=wp.int32, device=dev)
+        self._radii = [(wp.empty(m, dtype=p.scalar, device=dev), wp.empty(m, dtype=p.scalar, device=dev)) for m in sizes]
+        self._spreads = [wp.empty(m, dtype=p.scalar, device=dev) for m in sizes]  # max |D - c|^2, folded
         self._exclusions = None  # (model version, offsets, excluded, their host arrays) made on first use
         self._hashed = None  # (model version, heads, hashed): the build's hashed exclusion lists
         self._prepared = {}
@@ -333,7 +334,8 @@ class SelfContact(Force):
             v = x
         else:
             margin = [system.precision.scalar(self.margin)]
-            self._fold(system, kernels.velocity_range, margin, [v], self._ranges, [self._lead, self._lead_velocity])
+            self._fold(system, kernels.velocity_range, [v], self._ranges, kernels.fold_range, margin, margin,
+                       [self._lead, self._lead_velocity])
         self._cell_count.zero_()
         typed_launch(kernels.bin_points, dim=n, inputs=[inv_width, self._mask, self._lead, self._lead_velocity, x, v],
                      outputs=[self._cell_of, self._rank, self._cell_count, self._x_ref, self._partner_count], device=dev)
@@ -351,31 +353,39 @@ class SelfContact(Force):
                      device=dev)
         mark("partners")
 
-    def _fold(self, system, kernel, params, inputs, outputs, decided):
-        """Launches ``kernel`` (a range pass: tiled, RANGE_FAN elements a thread; ``params`` after its element and
-        thread counts, then the blocks' ticket), a value a block into ``outputs`` (arrays of a value a block), the
-        last block's fold of them at 0 and its decision into ``decided`` (after the outputs)."""
+    def _fold(self, system, first, inputs, levels, fold, first_params, fold_params, decided):
+        """Runs ``first`` (a tiled launch, RANGE_FAN elements a thread; ``first_params`` after its element and
+        thread counts) into ``levels[0]`` (a tuple of arrays, a value a block), then, where that is more than one
+        block, ``fold`` (one block; ``fold_params`` after the blocks' count) into ``levels[1]``: the launch that
+        ends with one value writes its decision to ``decided`` (its outputs after the level's)."""
         dev, n, block = system.device, system.particle_count, self._range_block
-        blocks = outputs[0].shape[0]
-        typed_launch(kernel, blocks, inputs=[n, blocks * block, *params, self._tickets, *inputs],
-                     outputs=[*outputs, *decided], block_dim=block, device=dev)
+        blocks = levels[0][0].shape[0]
+        typed_launch(first, blocks, inputs=[n, blocks * block, *first_params, *inputs], outputs=[*levels[0], *decided],
+                     block_dim=block, device=dev)
+        if len(levels) > 1:
+            typed_launch(fold, 1, inputs=[blocks, *fold_params, *levels[0]], outputs=[*levels[1], *decided],
+                         block_dim=block, device=dev)
 
     def drift(self, system, x: wp.array) -> None:
         """Sets the rebuild flag unless the lists still hold at ``x``: every displacement since the build within
         margin / 2 of 0 (the Verlet-list skin test), of the displacements' box's center (its diagonal at most the
         margin: a falling or sliding cloth) or of that center extrapolated from the last two evaluations' (a
         spread that moves on). One pass over the particles folds all three (min, max: exact, in any order),
-        RANGE_FAN elements a thread, a block's values by tile reductions; the last block to finish folds the blocks'
-        and decides (kernels.drift_decision): one launch."""
-        self._fold(system, kernels.drift_range, [self._centers, self._limit2, self._margin2, self._ball2],
-                   [x, self._x_ref], [*self._ranges, *self._radii], [self._flag, self._shift, self._centers])
+        RANGE_FAN elements a thread, a block's values by tile reductions; one block folds the blocks' and decides
+        (kernels.drift_decision): two launches."""
+        levels = [(lo, hi, r0, rc) for (lo, hi), (r0, rc) in zip(self._ranges, self._radii)]
+        bounds = [self._limit2, self._margin2, self._ball2]
+        self._fold(system, kernels.drift_range, [x, self._x_ref], levels, kernels.fold_drift, [self._centers, *bounds],
+                   bounds, [self._flag, self._shift, self._centers])
 
     def settle_ball(self, system, x: wp.array) -> None:
         """Clears the rebuild flag where every displacement is within margin / 2 of the box's center (``drift``
         ran first: its box), though the box's diagonal is over the margin: no two displacements then differ by
         more than the margin either. Folds max |D_i - c|^2 on the device (exact, in any order)."""
-        self._fold(system, kernels.displacement_spread, [*self._ranges, self._ball2], [x, self._x_ref], [self._spreads],
-                   [self._flag, self._shift])
+        lo, hi = self._ranges[-1]
+        box = [lo, hi, self._ball2]
+        self._fold(system, kernels.displacement_spread, [x, self._x_ref], [(r,) for r in self._spreads],
+                   kernels.fold_max, box, box, [self._flag, self._shift])
 
     @property
     def rebuilds(self) -> int:

@@ -42,7 +42,8 @@ def test_the_counting_sort_is_numpys_stable_sort_and_its_lower_bounds(case):
     ids, sorted_keys = (wp.full(n, -7, dtype=wp.int32, device="cpu") for _ in range(2))
     x_sorted = wp.zeros(n, dtype=wp.vec4, device="cpu")
     wp.launch(kernels.scatter_sorted, dim=n, inputs=[k, rank, start, wp.array(x, dtype=wp.vec3, device="cpu")],
-              outputs=[ids, sorted_keys, x_sorted], device="cpu")
+              outputs=[ids, sorted_keys, x_sorted, count], device="cpu")
+    assert not count.numpy().any()  # (every count back to 0 for the next build)
     order = np.argsort(keys, kind="stable")
     np.testing.assert_array_equal(start.numpy(), np.searchsorted(keys[order], np.arange(cells + 1), side="left"))
     np.testing.assert_array_equal(sorted_keys.numpy(), keys[order])
@@ -60,7 +61,8 @@ def test_a_rebuild_places_every_particle_in_the_cell_of_its_build_position():
     contact = system.forces[-1]
     rng = np.random.default_rng(3)
     v = wp.array(rng.normal(size=(system.particle_count, 3)), dtype=system.precision.vec3, device="cpu")
-    contact.rebuild(system, wp.array(system.positions(), dtype=system.precision.vec3, device="cpu"), v)
+    for _ in range(2):  # (the second build's counts start from the first's zeroed counts)
+        contact.rebuild(system, wp.array(system.positions(), dtype=system.precision.vec3, device="cpu"), v)
     keys, ids = contact._keys.numpy(), contact._ids.numpy()
     start = contact._cell_start.numpy()
     np.testing.assert_array_equal(np.sort(ids), np.arange(system.particle_count))

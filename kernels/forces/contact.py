@@ -307,7 +307,8 @@ def bin_points(
 
 # The counting sort's last pass (cell_start = the exclusive scan of the cells' counts: cell c's particles from
 # start_c, start_cells = n): particle i to place k = start[key_i] + rank_i in cell order, its id, key and position
-# (x_sorted_k = (y_i, 0), 4 components: a candidate's one aligned load) stored there
+# (x_sorted_k = (y_i, 0), 4 components: a candidate's one aligned load) stored there; its cell's count back to 0
+# for the next build (the same 0 from each of the cell's particles: every count is 0 again, no pass over the table)
 @wp.kernel
 def scatter_sorted(
     # Model:
@@ -320,9 +321,11 @@ def scatter_sorted(
     ids_out: wp.array(dtype=wp.int32),
     keys_out: wp.array(dtype=wp.int32),
     x_sorted_out: wp.array(dtype=Any),
+    cell_count_out: wp.array(dtype=wp.int32),
 ):
     i = wp.tid()
     key = keys[i]
+    cell_count_out[key] = 0
     k = cell_start[key] + rank[i]
     ids_out[k] = i
     keys_out[k] = key

@@ -220,7 +220,7 @@ class SelfContact(Force):
         # exclusive scan (the dense starts: cell c's particles from start_c), then ids, keys and positions placed
         self._cell_of = wp.empty(n, dtype=wp.int32, device=dev)
         self._rank = wp.empty(n, dtype=wp.int32, device=dev)
-        self._cell_count = wp.zeros(cells + 1, dtype=wp.int32, device=dev)
+        self._cell_count = wp.zeros(cells + 1, dtype=wp.int32, device=dev)  # (0 between builds: scatter_sorted)
         self._cell_start = wp.zeros(cells + 1, dtype=wp.int32, device=dev)
         self._scan_storage = wp.empty(max(wp.utils.array_scan_temp_storage_size(cells + 1, wp.int32, dev), 1),
                                       dtype=wp.uint8, device=dev)  # (the scan's, kept: a captured graph refers to it)
@@ -336,14 +336,13 @@ class SelfContact(Force):
             margin = [system.precision.scalar(self.margin)]
             self._fold(system, kernels.velocity_range, [v], self._ranges, kernels.fold_range, margin, margin,
                        [self._lead, self._lead_velocity])
-        self._cell_count.zero_()
         typed_launch(kernels.bin_points, dim=n, inputs=[inv_width, self._mask, self._lead, self._lead_velocity, x, v],
                      outputs=[self._cell_of, self._rank, self._cell_count, self._x_ref, self._partner_count], device=dev)
         mark("sort")
         wp.utils.array_scan(self._cell_count, self._cell_start, inclusive=False, temp_storage=self._scan_storage)
         # the ids, keys and positions in cell order: a cell's candidates read side by side, not through the ids
         typed_launch(kernels.scatter_sorted, dim=n, inputs=[self._cell_of, self._rank, self._cell_start, self._x_ref],
-                     outputs=[self._ids, self._keys, self._x_sorted], device=dev)
+                     outputs=[self._ids, self._keys, self._x_sorted, self._cell_count], device=dev)
         mark("cells")
         heads, hashed = self.hashed_exclusions(system)
         typed_launch(kernels.gather_partners, dim=n,

@@ -331,10 +331,9 @@ class AdaptiveRungeKutta(Solver):
                  adaptive: bool = True):
         super().__init__()
         self._given = check_tolerances(self.name, rtol, atol)
-        if int(max_steps) < 1:
-            raise SceneError(f"{self.name}: max_steps must be >= 1, got {max_steps!r}")
-        self.max_steps = int(max_steps)
-        self.adaptive = bool(adaptive)
+        # (int() ran 1.5 as 1 step and bool() took "no" as True, in silence)
+        self.max_steps = validate.count(max_steps, f"{self.name}: max_steps", minimum=1)
+        self.adaptive = validate.boolean(adaptive, f"{self.name}: adaptive")
         if not self.adaptive:  # the method's own stability region (|R(z)| <= 1 on the axes)
             self.stability_limit, self.damping_limit = self.fixed_limits
         self.rtol, self.atol = self._given

@@ -71,8 +71,7 @@ class ParticleSystem:
         self._diagnostics_lock = threading.RLock()
         self._bad = wp.zeros(1, dtype=wp.int32, device=device)
 
-        #: Simulated time [s].
-        self.time = 0.0
+        self.time = 0.0  # (a property: checked)
         #: Steps taken by solvers.
         self.step_count = 0
         #: Counts calls of deriv_eval (force evaluations).
@@ -98,6 +97,15 @@ class ParticleSystem:
         # The start of the current step, for the colliders' response: x0, v0 and the applied
         # (non-contact) acceleration a0 (allocated only for scenes with colliders).
         self._start = ([wp.empty(n, dtype=p.vec3, device=device) for _ in range(3)] if self.colliders else None)
+
+    @property
+    def time(self) -> float:
+        """Simulated time [s] (a finite number; the solvers advance it)."""
+        return self._time
+
+    @time.setter
+    def time(self, value) -> None:
+        self._time = validate.finite(value, "time")  # (a NaN, inf or "5" was kept: the clock NaN, in silence)
 
     @property
     def watchdog_every(self) -> int:
@@ -590,7 +598,7 @@ class ParticleSystem:
         if self._start is not None:  # at the step's start time (a moving shape's pose at t and t + dt)
             for collider in self.colliders:
                 collider.respond(self, *self._start, dt)
-        self.time += dt
+        self._time += dt
         self.step_count += 1
         if self.colliders:
             self._version += 1
@@ -666,7 +674,7 @@ class ParticleSystem:
         """
         self.views(y)  # (checks its shape, precision and device)
         self._y = y
-        self.time, self.step_count = float(time), int(step_count)
+        self._time, self.step_count = float(time), int(step_count)
         if restored:
             self.mark_state_changed()
 

@@ -134,7 +134,8 @@ class Recorder:
     Raises:
         RecordingError: the file exists (without ``overwrite``) or cannot be created, no viewer
             can be spawned (no display) or none listens at ``connect``.
-        ValueError: no destination, or an unknown ``color_by`` or ``shading``.
+        SceneError: an option of the wrong type or value, named (no destination, an unknown ``color_by`` or
+            ``shading``, ``queue_size=0``, ``body=None`` ...), before any file is touched.
     """
 
     def __init__(self, path=None, system=None, *, body: str = "body", spawn: bool = False,
@@ -155,16 +156,25 @@ class Recorder:
             springs = validate.boolean(springs, "Recorder: springs")
         if path is None and not spawn and not connect:
             raise SceneError("Recorder needs a path, spawn=True or a connect URL")
+        # counts and names are checked, never coerced (int() clamped or truncated them, or failed inside)
+        queue_size = validate.count(queue_size, "Recorder: queue_size", minimum=1)
+        flush_every = validate.count(flush_every, "Recorder: flush_every", minimum=1)
+        max_springs = validate.count(max_springs, "Recorder: max_springs")
+        if not isinstance(body, str):
+            raise SceneError(f"Recorder: body must be a name (a string), got {validate.short(body)}")
+        for name, value in (("application_id", application_id), ("recording_id", recording_id)):
+            if value is not None and not isinstance(value, str):
+                raise SceneError(f"Recorder: {name} must be a string, got {validate.short(value)}")
         if color_by is not None and color_by not in COLOR_BY:
-            raise ValueError(f"Recorder: color_by must be one of {COLOR_BY} or None, got {color_by!r}")
+            raise SceneError(f"Recorder: color_by must be one of {COLOR_BY} or None, got {color_by!r}")
         if shading not in ("baked", "normals", None):
-            raise ValueError(f"Recorder: shading must be 'baked', 'normals' or None, got {shading!r}")
+            raise SceneError(f"Recorder: shading must be 'baked', 'normals' or None, got {shading!r}")
         if color_range is not None:
-            lo, hi = (float(v) for v in color_range)
+            lo, hi = validate.reals(color_range, 2, "Recorder: color_range")  # (a number is read as (c, c): refused)
             if not (np.isfinite(lo) and np.isfinite(hi) and hi > lo):
-                raise ValueError(f"Recorder: color_range must be finite (low, high) with high > low, "
+                raise SceneError(f"Recorder: color_range must be finite (low, high) with high > low, "
                                  f"got {color_range!r}")
-            color_range = (lo, hi)
+            color_range = (float(lo), float(hi))
         if path is not None and not overwrite and os.path.isfile(path):  # a device (/dev/null) is written to
             raise RecordingError(f"the recording {path} already exists: pass overwrite=True to replace it",
                                  path=str(path), cause=FileExistsError(str(path)))
@@ -177,9 +187,9 @@ class Recorder:
         self.springs = springs
         self.shading = shading
         self.energy = energy
-        self.max_springs = int(max_springs)
-        self.flush_every = max(1, int(flush_every))
-        self.queue_size = max(1, int(queue_size))
+        self.max_springs = max_springs
+        self.flush_every = flush_every
+        self.queue_size = queue_size
         #: The system being recorded (set by :meth:`open`).
         self.system = None
         #: Frames logged so far (the next frame's index on the "frame" timeline).
@@ -301,6 +311,7 @@ class Recorder:
     def open(self, system, *, log_first_frame: bool = True) -> "Recorder":
         """Logs static data (view coordinates, topology, colliders, the blueprint) and, by default,
         frame 0 (the current state); starts the logging thread. Returns the recorder."""
+        validate.system(system, "Recorder.open: system")
         if self.system is not None:
             raise RuntimeError("Recorder.open: this recording is already open")
         if self.closed:

@@ -1,0 +1,64 @@
+"""``pd.Recorder``'s remaining options given the wrong type or value: ``queue_size=0`` or ``-3`` and
+``flush_every=0`` were clamped to 1 and ``queue_size=1.5`` truncated (in silence), ``queue_size="a"`` and
+``flush_every=nan`` were ValueErrors from ``int()``, ``max_springs=-1`` was kept, ``color_range=5`` a
+TypeError, ``body=None`` recorded under ``/world/None``, ``application_id=5`` a TypeError from Rerun
+(and an ``Exception ignored`` traceback), ``open("x")`` an AttributeError. Each is now a SceneError
+naming the option, before any file is touched."""
+
+import math
+
+import pytest
+
+import particledyn as pd
+
+
+def system():
+    b = pd.Builder()
+    b.add_particles([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0]])
+    b.add_springs([0], [1], 10.0)
+    return b.build(device="cpu")
+
+
+@pytest.mark.parametrize("option,value,message", [
+    ("queue_size", 0, "queue_size must be >= 1, got 0"),
+    ("queue_size", -3, "queue_size must be >= 1, got -3"),
+    ("queue_size", 1.5, "queue_size must be an integer, got 1.5"),
+    ("queue_size", "a", "queue_size must be an integer, got 'a'"),
+    ("flush_every", 0, "flush_every must be >= 1, got 0"),
+    ("flush_every", math.nan, "flush_every must be an integer, got nan"),
+    ("max_springs", -1, "max_springs must be >= 0, got -1"),
+    ("max_springs", True, "max_springs must be an integer, got True"),
+    ("color_range", 5, "color_range must be"),
+    ("color_range", ("a", "b"), "color_range must be"),
+    ("color_range", (0.0, math.inf), "color_range must be"),
+    ("color_range", (1.0, 0.0), "color_range must be"),
+    ("color_by", "mass", "color_by must be one of"),
+    ("shading", "phong", "shading must be"),
+    ("body", None, "body must be a name"),
+    ("body", 5, "body must be a name"),
+    ("application_id", 5, "application_id must be a string, got 5"),
+    ("recording_id", 5, "recording_id must be a string, got 5"),
+])
+def test_an_option_of_the_wrong_type_or_value_is_refused_and_no_file_made(tmp_path, option, value, message):
+    path = tmp_path / "run.rrd"
+    with pytest.raises(pd.SceneError, match=rf"^Recorder: {message}"):
+        pd.Recorder(path, system(), **{option: value})
+    assert not path.exists()
+
+
+def test_open_refuses_what_is_not_a_system(tmp_path):
+    rec = pd.Recorder(tmp_path / "run.rrd")
+    with pytest.raises(pd.SceneError, match="Recorder.open: system must be a ParticleSystem"):
+        rec.open("x")
+    rec.open(system())
+    rec.log()
+    rec.close()
+
+
+def test_good_options_still_record(tmp_path):
+    path = tmp_path / "run.rrd"
+    import numpy as np
+    with pd.Recorder(path, system(), queue_size=np.int64(2), flush_every=1, max_springs=0, color_by="speed",
+                     color_range=(0, 1), body="rope", application_id="app", recording_id="r1") as rec:
+        rec.log()
+    assert rec.frame_count == 2 and path.read_bytes()[:4] == b"RRF2"

@@ -62,6 +62,7 @@ def throughput(args) -> list[dict]:
                 system.model_version += 1  # composed again with that layout
                 system.set_state(start)
                 system.time, system.step_count = 0.0, 0
+                system.watchdog_every = args.watchdog_every  # every mode of every solver alike (--watchdog-every)
                 solver = make_solver(name)
                 limit = system.max_stable_dt(solver)
                 system.check_stability = limit > 0.0
@@ -70,8 +71,6 @@ def throughput(args) -> list[dict]:
                 dt = 0.5 * min(limit, 1e-3)
                 steps = max(2, int(args.steps))
                 if mode == "reference":
-                    system.watchdog_every = 50
-
                     def run(k, system=system, solver=solver, dt=dt):
                         for _ in range(k):
                             solver.step(system, dt)

@@ -33,3 +33,50 @@ def test_every_timed_run_checks_at_the_interval_given(monkeypatch, every):
     rows = throughput_module.throughput(args)
     assert len(rows) == len(seen) == 4  # two solvers, eager and reference each (the CPU)
     assert seen == [every] * 4
+
+
+# --- an option of another benchmark -----------------------------------------------------------------------------
+
+from particledyn.cli import main as cli_main  # noqa: E402
+
+
+@pytest.mark.parametrize("argv,says", [
+    (["throughput", "--tolerances", "1e-3"], "bench throughput: --tolerances applies to bench accuracy"),
+    (["throughput", "--size", "64"], "bench throughput: --size applies to bench accuracy, stability"),
+    (["throughput", "--max-steps", "10"], "bench throughput: --max-steps applies to bench stability"),
+    (["throughput", "--no-peer"], "bench throughput: --no-peer applies to bench accuracy"),
+    (["stability", "--sizes", "1024"], "bench stability: --sizes applies to bench throughput"),
+    (["stability", "--steps", "5"], "bench stability: --steps applies to bench throughput"),
+    (["stability", "--repeats", "3"], "bench stability: --repeats applies to bench throughput, accuracy"),
+    (["stability", "--clock", "cpu"], "bench stability: --clock applies to bench accuracy"),
+    (["accuracy", "--quick", "--stiffnesses", "1e3"], "bench accuracy: --stiffnesses applies to bench stability"),
+    (["accuracy", "--quick", "--watchdog-every", "3"], "bench accuracy: --watchdog-every applies to bench throughput"),
+])
+def test_an_option_of_another_benchmark_is_refused_in_one_line(argv, says, capsys, monkeypatch):
+    import particledyn.bench as bench
+    monkeypatch.setattr(bench, "_defaults", lambda args: pytest.fail("the benchmark started"))
+    status = cli_main(["bench", *argv])
+    err = capsys.readouterr().err
+    assert status == 2 and err.count("\n") == 1 and says in err, err
+    with pytest.raises(bench.SceneError, match=says):  # bench.run from Python too
+        bench.run(build_parser().parse_args(argv))
+
+
+class Started(Exception):
+    pass
+
+
+@pytest.mark.parametrize("argv", [
+    ["throughput", "--sizes", "4", "--steps", "20", "--watchdog-every", "50", "--repeats", "2", "--quick"],
+    ["stability", "--size", "4", "--max-steps", "400", "--bisections", "8", "--duration", "0.1", "--solvers", "rk4"],
+    ["accuracy", "--quick", "--size", "4", "--tolerances", "1e-3", "--clock", "wall", "--repeats", "1", "--no-peer"],
+])
+def test_the_options_of_each_benchmark_and_their_defaults_pass(monkeypatch, argv):
+    import particledyn.bench as bench
+
+    def started(args):
+        raise Started(args.kind)
+
+    monkeypatch.setattr(bench, "_defaults", started)
+    with pytest.raises(Started):
+        bench.run(build_parser().parse_args(argv))

@@ -99,8 +99,23 @@ _MINIMA = {"repeats": 1, "steps": 1, "size": 2, "sizes": 2, "levels": 1, "max_st
 _POSITIVE = ("stiffness", "duration", "stiffnesses", "tolerances", "max_run_seconds", "budget")
 
 
+#: The benchmarks that read each option of only some of them, and the option's default: another benchmark given
+#: it would ignore it in silence (``bench stability --sizes 1024`` ran its own size), so it is refused.
+_READ_BY = {"sizes": (("throughput",), None), "steps": (("throughput",), 20), "watchdog_every": (("throughput",), 50),
+            "repeats": (("throughput", "accuracy"), None), "problems": (("accuracy",), None),
+            "size": (("accuracy", "stability"), None), "stiffness": (("accuracy",), None),
+            "duration": (("accuracy", "stability"), None), "levels": (("accuracy",), None),
+            "tolerances": (("accuracy",), None), "budget": (("accuracy",), None), "no_peer": (("accuracy",), False),
+            "clock": (("accuracy",), "wall"), "max_run_seconds": (("accuracy", "stability"), None),
+            "stiffnesses": (("stability",), None), "max_steps": (("stability",), 400), "bisections": (("stability",), 8)}
+
+
 def _validate(args) -> None:
-    """Raises SceneError (one line) for an option value no benchmark can use."""
+    """Raises SceneError (one line) for an option value no benchmark can use, or an option this benchmark
+    does not read."""
+    for name, (kinds, default) in _READ_BY.items():
+        if args.kind not in kinds and getattr(args, name, default) not in (None, default):
+            raise SceneError(f"bench {args.kind}: --{name.replace('_', '-')} applies to bench {', '.join(kinds)}")
     for name, least in _MINIMA.items():
         value = getattr(args, name, None)
         for v in value if isinstance(value, list) else [value]:

@@ -319,31 +319,45 @@ def _load_ply(path: str) -> tuple[np.ndarray, np.ndarray]:
         pos = 0
         for name, count, props in elements:
             if name == "vertex":
+                listed = [q[0] for q in props if len(q) == 4]
+                if listed:  # (the vertex table is read as rows of one token per property)
+                    raise SceneError(f"{path}: the vertex element's list property {listed[0]!r} is not supported")
                 width = len(props)
                 table = np.asarray(tokens[pos:pos + count * width], dtype=np.float64).reshape(count, width)
                 pos += count * width
                 names = [q[0] for q in props]
                 verts = table[:, [names.index(c) for c in "xyz"]]
             elif name == "face":
+                # the faces are the vertex_indices list (any other list, MeshLab's texcoord: skipped by its count)
+                lists = [q for q in props if len(q) == 4]
+                index = next((q for q in lists if q[0] in ("vertex_indices", "vertex_index")),
+                             lists[0] if len(lists) == 1 else None)
+                if index is None:
+                    raise SceneError(f"{path}: the face element has no vertex_indices list")
                 rows = []
                 for k in range(count):  # a text file: read in order
                     row = None
                     for prop in props:
-                        if len(prop) == 4:
-                            if pos >= len(tokens):
-                                raise SceneError(f"{path}: the file ends before face {k} (the header has {count} faces)")
-                            m = int(tokens[pos])
+                        if len(prop) != 4:
+                            pos += 1
+                            continue
+                        if pos >= len(tokens):
+                            raise SceneError(f"{path}: the file ends before face {k} (the header has {count} faces)")
+                        m = int(tokens[pos])
+                        if prop is index:
                             if pos + 1 + m > len(tokens):  # (a slice would give the corners left, in silence)
                                 raise SceneError(f"{path}: face {k} has {m} corners, but the file ends after "
                                                  f"{len(tokens) - pos - 1} of them (a truncated file)")
                             row = [int(t) for t in tokens[pos + 1:pos + 1 + m]]
-                            pos += 1 + m
-                        else:
-                            pos += 1
+                        pos += 1 + m
                     rows.append(row)
                 faces = _polygons(rows, path)
+            elif any(len(q) == 4 for q in props):  # another element's lists: skipped row by row, each by its count
+                for _ in range(count):
+                    for prop in props:
+                        pos += 1 + int(tokens[pos]) if len(prop) == 4 else 1
             else:
-                pos += count * len(props)  # (lists in other elements are not supported)
+                pos += count * len(props)
     else:
         order = "<" if fmt == "binary_little_endian" else ">"
         offset = body_start

@@ -11,6 +11,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 
 from .cli.types import positive_float  # (an argparse type: a finite number > 0)
@@ -61,7 +62,7 @@ def run(make_example, args):
     from . import InstabilityError, SceneError
     from .loop import frame_loop
     from .precision import resolve_device
-    from .quiet import init_warp
+    from .quiet import init_warp, silenced_stderr
     from .recorder import RecordingError
 
     def advance(frames: int) -> None:
@@ -71,7 +72,9 @@ def run(make_example, args):
     init_warp(verbose=args.verbose)
     try:
         if args.device is not None:  # (a name Warp does not know was its ValueError traceback)
-            resolve_device(args.device)
+            # quiet unless --verbose: Warp's CUDA lookup without a GPU printed its own error lines first
+            with contextlib.nullcontext() if args.verbose else silenced_stderr():
+                resolve_device(args.device)
         with wp.ScopedDevice(args.device):
             example = make_example()
             try:

@@ -137,7 +137,9 @@ def weld_vertices(vertices, faces, tol: float) -> tuple[np.ndarray, np.ndarray]:
 
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces)
-    if v.ndim != 2 or v.shape[1] != 3 or not np.isfinite(v).all():
+    # (the faces are renumbered by indexing: -1 would wrap round to the last vertex, in silence)
+    if v.ndim != 2 or v.shape[1] != 3 or not np.isfinite(v).all() or f.ndim != 2 or f.dtype.kind not in "iu" \
+            or ((f < 0) | (f >= len(v))).any():
         check_mesh(v, f, "weld")  # names the problem
     pairs = cKDTree(v).query_pairs(tol, output_type="ndarray") if tol > 0 else np.zeros((0, 2), dtype=np.int64)
     n = len(v)
@@ -148,7 +150,7 @@ def weld_vertices(vertices, faces, tol: float) -> tuple[np.ndarray, np.ndarray]:
     keep = np.sort(first)  # the kept vertices, in their original order
     new_index = np.empty(label.max() + 1, dtype=np.int64)
     new_index[label[keep]] = np.arange(len(keep))
-    return v[keep], new_index[label[f]] if f.dtype.kind in "iu" else f
+    return v[keep], new_index[label[f]]
 
 
 # --- the spring network of a cloth mesh -----------------------------------------------------------

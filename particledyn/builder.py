@@ -196,6 +196,9 @@ class Builder:
         bend = validate.boolean(bend, "cloth grid bend")
         if not isinstance(plane, str) or plane not in _PLANES:
             raise SceneError(f"cloth grid plane must be one of {sorted(_PLANES)}, got {plane!r}")
+        for family, on, k in (("shear", shear, shear_stiffness), ("bend", bend, bend_stiffness)):
+            if k is not None and not on:  # (the stiffness was dropped with the springs, in silence)
+                raise SceneError(f"cloth grid {family}_stiffness applies to {family} springs, but {family} is False")
         ks = {"stiffness": stiffness, "shear_stiffness": stiffness if shear_stiffness is None else shear_stiffness,
               "bend_stiffness": stiffness if bend_stiffness is None else bend_stiffness, "damping": damping}
         ks = {key: validate.non_negative(value, f"cloth grid {key}") for key, value in ks.items()}

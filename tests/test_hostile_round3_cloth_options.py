@@ -1,0 +1,39 @@
+"""A stiffness given for springs the same call leaves out: ``add_cloth_grid(shear=False, shear_stiffness=5)``
+(``bend=False, bend_stiffness=5``; a scene file's grid likewise) built no shear (bend) springs and dropped the
+stiffness in silence, and a scene file's ``chain = {..., bend_damping = 0.1}`` without ``bend_stiffness`` dropped
+the damping. Each is now a SceneError naming the key, as ``rtol`` with a fixed-step solver is."""
+
+import pytest
+
+import particledyn as pd
+from particledyn.scenefile import load_scene
+
+
+@pytest.mark.parametrize("family", ["shear", "bend"])
+def test_a_stiffness_for_springs_left_out_is_refused(family):
+    with pytest.raises(pd.SceneError, match=rf"cloth grid {family}_stiffness applies to {family} springs, but "
+                                            rf"{family} is False"):
+        pd.Builder().add_cloth_grid(3, 3, 0.1, **{family: False, f"{family}_stiffness": 5.0})
+
+
+@pytest.mark.parametrize("family", ["shear", "bend"])
+def test_the_springs_asked_for_still_build(family):
+    b = pd.Builder()
+    b.add_cloth_grid(3, 3, 0.1, **{family: True, f"{family}_stiffness": 5.0})
+    assert len(b.spring_families()[family]) == (8 if family == "shear" else 6)  # 2 x 2 cells x 2; 3 rows + 3 columns
+    b = pd.Builder()
+    b.add_cloth_grid(3, 3, 0.1, **{family: False})
+    assert family not in b.spring_families()
+
+
+@pytest.mark.parametrize("block,named", [
+    ("[[grids]]\nnx = 3\nny = 3\nspacing = 0.1\nshear = false\nshear_stiffness = 5.0\n",
+     r"s.toml: \[\[grids\]\]\[0\].*shear_stiffness applies to shear springs"),
+    ("[[particles]]\nline = { start = [0, 0, 0], end = [1, 0, 0], count = 4 }\n"
+     "chain = { stiffness = 10.0, bend_damping = 0.1 }\n",
+     r"s.toml: \[\[particles\]\]\[0\].chain.bend_damping applies to the angle springs: give bend_stiffness"),
+])
+def test_scene_files_name_the_key(tmp_path, block, named):
+    (tmp_path / "s.toml").write_text(block)
+    with pytest.raises(pd.SceneError, match=named):
+        load_scene(tmp_path / "s.toml").builder(seed=0)

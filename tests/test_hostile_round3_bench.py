@@ -80,3 +80,22 @@ def test_the_options_of_each_benchmark_and_their_defaults_pass(monkeypatch, argv
     monkeypatch.setattr(bench, "_defaults", started)
     with pytest.raises(Started):
         bench.run(build_parser().parse_args(argv))
+
+
+# --- an item given twice ------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("argv,says", [
+    (["throughput", "--solvers", "verlet,verlet"], "argument --solvers: 'verlet' is given twice in 'verlet,verlet'"),
+    (["throughput", "--solvers", "Verlet,verlet"], "argument --solvers: 'verlet' is given twice in 'Verlet,verlet'"),
+    (["throughput", "--sizes", "4,8,4"], "argument --sizes: 4 is given twice in '4,8,4'"),
+    (["accuracy", "--problems", "spring,spring"], "argument --problems: 'spring' is given twice in 'spring,spring'"),
+    (["stability", "--stiffnesses", "1e2,100"], "argument --stiffnesses: 100.0 is given twice in '1e2,100'"),
+])
+def test_an_item_given_twice_is_refused_in_one_line(argv, says, capsys):
+    try:
+        status = cli_main(["bench", *argv])
+    except SystemExit as e:  # (argparse's own exit)
+        status = e.code
+    err = capsys.readouterr().err
+    assert status == 2 and err.count("\n") == 1 and says in err, err

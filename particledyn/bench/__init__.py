@@ -89,7 +89,11 @@ def _csv_list(item, what):
         items = [v.strip() for v in str(text).split(",")]
         if not all(items):  # (an empty item, "4," or "4,,8", is a typo: it used to be skipped)
             raise argparse.ArgumentTypeError(f"expected a comma-separated list of {what}, got {text!r}")
-        return [item(v) for v in items]
+        values = [item(v) for v in items]
+        twice = next((v for k, v in enumerate(values) if v in values[:k]), None)
+        if twice is not None:  # (a repeated item ran its benchmark twice: duplicate rows)
+            raise argparse.ArgumentTypeError(f"{twice!r} is given twice in {text!r}")
+        return values
     return parse
 
 

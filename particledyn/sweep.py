@@ -253,6 +253,8 @@ def apply_sweep_file(args) -> None:
             args.vary = [f"{k}={v}" for k, v in vary.items()]
         for key, value in table.items():  # typed as the command line's options (never coerced)
             _check_file_value(f"{path}: [sweep].{key}", key, value)
+        if "steps" in table and "duration" in table:  # (as [scene]: the steps won, the duration was dropped)
+            raise SceneError(f"{path}: [sweep] takes duration or steps, not both")
         if not args.grid:
             args.grid = bool(table.get("grid", False))
         for key in ("worlds", "steps", "duration", "solver", "dt", "device", "precision", "size", "seed", "out",

@@ -450,11 +450,12 @@ def parse_scene(data: dict, file: str = "<scene>", base=None) -> Scene:
     meta = _Table(data.get("scene", {}), "[scene]", file)
     meta.check_keys(_SCENE_KEYS)
     stem = Path(file).stem
-    solver = meta.string("solver", "verlet")
+    spelt = meta.string("solver", "verlet")
     from .solvers import SOLVERS
 
-    if solver.strip().lower().replace("_", "-") not in SOLVERS:
-        meta.fail(f"names no solver (choose from: {', '.join(SOLVERS)}), got {solver!r}", "solver")
+    solver = spelt.strip().lower().replace("_", "-")  # the CLI name ("Verlet" as spelt found no batched form)
+    if solver not in SOLVERS:
+        meta.fail(f"names no solver (choose from: {', '.join(SOLVERS)}), got {spelt!r}", "solver")
     options = _solver_options(meta, solver)
     if meta.has("duration") and meta.has("steps"):
         meta.fail("takes duration or steps, not both")

@@ -292,9 +292,10 @@ def run_sweep(args) -> int:
     values = sweep_values(args.vary, args.worlds, args.grid)
     worlds = len(next(iter(values.values()))) if values else args.worlds
     vary = {k: v for k, v in values.items()}
-    solver = args.solver or (scene.solver if scene.solver in BATCH_SOLVERS else "symplectic-euler")
+    asked = args.solver or (scene.solver if scene.solver in BATCH_SOLVERS else "symplectic-euler")
+    solver = asked.strip().lower().replace("_", "-")  # (the names run takes: Verlet, implicit_euler)
     if solver not in BATCH_SOLVERS:
-        raise SceneError(f"--solver {solver!r}: a sweep runs {', '.join(BATCH_SOLVERS)}")
+        raise SceneError(f"--solver {asked!r}: a sweep runs {', '.join(BATCH_SOLVERS)}")
     from .cli.inputs import check_dt, scene_dt_name
     from .precision import resolve_precision
 

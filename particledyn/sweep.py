@@ -72,24 +72,26 @@ def build_parser(p) -> None:
     p.add_argument("--verbose", action="store_true", help="show Warp's messages")
 
 
-def parse_range(spec: str) -> tuple[str, float, float, bool]:
-    """``NAME=LO:HI[:log]`` -> (name, lo, hi, log); SceneError naming the spec."""
+def parse_range(spec: str, what: str | None = None) -> tuple[str, float, float, bool]:
+    """``NAME=LO:HI[:log]`` -> (name, lo, hi, log); SceneError naming the spec as ``what`` (default: the
+    ``--vary`` option that gave it)."""
+    what = what or f"--vary {spec!r}"
     name, eq, rest = str(spec).partition("=")
     name = name.strip()
     parts = rest.split(":")
     if not eq or len(parts) not in (2, 3) or (len(parts) == 3 and parts[2].strip().lower() != "log"):
-        raise SceneError(f"--vary {spec!r}: expected NAME=LO:HI or NAME=LO:HI:log")
+        raise SceneError(f"{what}: expected NAME=LO:HI or NAME=LO:HI:log")
     if name.partition(".")[0] not in CLI_KEYS:
-        raise SceneError(f"--vary {spec!r}: unknown parameter {name!r} (known: {', '.join(CLI_KEYS)})")
+        raise SceneError(f"{what}: unknown parameter {name!r} (known: {', '.join(CLI_KEYS)})")
     try:
         lo, hi = float(parts[0]), float(parts[1])
     except ValueError:
-        raise SceneError(f"--vary {spec!r}: LO and HI must be numbers") from None
+        raise SceneError(f"{what}: LO and HI must be numbers") from None
     if not (math.isfinite(lo) and math.isfinite(hi)):
-        raise SceneError(f"--vary {spec!r}: LO and HI must be finite")
+        raise SceneError(f"{what}: LO and HI must be finite")
     log = len(parts) == 3
     if log and not (lo > 0 and hi > 0):
-        raise SceneError(f"--vary {spec!r}: a log range needs LO and HI > 0")
+        raise SceneError(f"{what}: a log range needs LO and HI > 0")
     return name, lo, hi, log
 
 
@@ -247,10 +249,17 @@ def apply_sweep_file(args) -> None:
             scene = str(path.parent / scene)
         args.scene = scene
         vary = table.get("vary", {})
-        if not isinstance(vary, dict) or not all(isinstance(v, str) for v in vary.values()):
+        if not isinstance(vary, dict):
             raise SceneError(f"{path}: [sweep.vary] must be a table of NAME = \"LO:HI[:log]\"")
+        specs = []  # (a family's scale as a dotted key, stiffness_scale.bend = "1:2", is a table in TOML)
+        for name, value in vary.items():
+            for key, spec in ((f"{name}.{k}", v) for k, v in value.items()) if isinstance(value, dict) else [(name, value)]:
+                if not isinstance(spec, str):
+                    raise SceneError(f'{path}: [sweep.vary].{key} must be a string "LO:HI[:log]", got {spec!r}')
+                parse_range(f"{key}={spec}", f"{path}: [sweep.vary].{key} = {spec!r}")  # (named by its key)
+                specs.append(f"{key}={spec}")
         if not args.vary:
-            args.vary = [f"{k}={v}" for k, v in vary.items()]
+            args.vary = specs
         for key, value in table.items():  # typed as the command line's options (never coerced)
             _check_file_value(f"{path}: [sweep].{key}", key, value)
         if "steps" in table and "duration" in table:  # (as [scene]: the steps won, the duration was dropped)

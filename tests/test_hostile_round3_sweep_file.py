@@ -1,6 +1,9 @@
 """Sweep files (a ``[sweep]`` table) with both ``steps`` and ``duration``: the steps won and the duration was
 dropped, in silence (a scene file's ``[scene]`` refuses the pair). Now it is refused, naming the file; the command
-line's ``--steps`` or ``--duration`` still wins over the file's other one."""
+line's ``--steps`` or ``--duration`` still wins over the file's other one. Its ``[sweep.vary]`` entries: a family's
+scale written as a TOML dotted key (``stiffness_scale.shear = "1:2"``, a nested table) was refused, and a bad entry
+was named as ``--vary 'foo=1:2'``, an option not given; now the dotted key is that family's scale and an entry is
+named by its key."""
 
 import csv
 
@@ -32,3 +35,32 @@ def test_the_command_line_still_wins_over_the_files_other_one(tmp_path, monkeypa
     (tmp_path / "s.toml").write_text(HEAD + f"dt = 0.0005\n{file}\n")
     assert cli.main(["sweep", "s.toml", "--out", "o", "--quiet", *option]) == 0
     assert [int(r["steps"]) for r in rows(tmp_path / "o" / "worlds.csv")] == [steps, steps]
+
+
+# --- [sweep.vary] -----------------------------------------------------------------------------------------------
+
+def test_a_family_written_as_a_dotted_key_is_that_familys_scale(tmp_path, monkeypatch):
+    # TOML reads `stiffness_scale.shear = "1:2"` as a table {stiffness_scale: {shear: "1:2"}}: it was refused as
+    # "[sweep.vary] must be a table of NAME = ..." (only the quoted key "stiffness_scale.shear" passed)
+    monkeypatch.chdir(tmp_path)
+    for name, line in (("dotted", 'stiffness_scale.shear = "1:2"'), ("quoted", '"stiffness_scale.shear" = "1:2"')):
+        (tmp_path / f"{name}.toml").write_text(HEAD + f"steps = 3\n[sweep.vary]\n{line}\n")
+        assert cli.main(["sweep", f"{name}.toml", "--out", name, "--quiet"]) == 0
+    assert rows(tmp_path / "dotted" / "worlds.csv") == rows(tmp_path / "quoted" / "worlds.csv")
+    assert [float(r["stiffness_scale.shear"]) for r in rows(tmp_path / "dotted" / "worlds.csv")] == [1.0, 2.0]
+
+
+@pytest.mark.parametrize("line,says", [
+    ('foo = "1:2"', "s.toml: [sweep.vary].foo = '1:2': unknown parameter 'foo'"),
+    ('gravity = "-5"', "s.toml: [sweep.vary].gravity = '-5': expected NAME=LO:HI or NAME=LO:HI:log"),
+    ('mass_scale = "-1:1:log"', "s.toml: [sweep.vary].mass_scale = '-1:1:log': a log range needs LO and HI > 0"),
+    ('gravity = 5', 's.toml: [sweep.vary].gravity must be a string "LO:HI[:log]", got 5'),
+])
+def test_a_bad_vary_entry_is_named_by_its_key_not_as_an_option(tmp_path, capsys, monkeypatch, line, says):
+    # (the messages named --vary 'foo=1:2', an option not given)
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "s.toml").write_text(HEAD + f"steps = 3\n[sweep.vary]\n{line}\n")
+    assert cli.main(["sweep", "s.toml", "--out", "o", "--quiet"]) == 2
+    err = one_error_line(capsys)
+    assert says in err and "--vary" not in err, err
+    assert not (tmp_path / "o").exists()

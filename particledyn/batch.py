@@ -107,8 +107,11 @@ def parse_vary(vary: dict | None, worlds: int, builder) -> dict:
             a = validate.state_values(values, f"vary {key!r}")
         except SceneError:
             raise SceneError(f"vary {key!r}: values must be numbers, got {validate.short(values)}") from None
-        if base == "gravity" and a.ndim == 1:
-            a = np.stack([np.zeros_like(a), a, np.zeros_like(a)], axis=1)
+        if base == "gravity" and a.ndim == 1:  # the y part: x and z stay the template's (they were set to 0)
+            from .forces import Gravity
+
+            g = next((f.g for f in builder._forces if isinstance(f, Gravity)), np.zeros(3))
+            a = np.stack([np.full_like(a, g[0]), a, np.full_like(a, g[2])], axis=1)
         shape = {"gravity": (worlds, 3), "x0": (worlds, n, 3), "v0": (worlds, n, 3)}.get(base, (worlds,))
         if a.shape != shape:
             raise SceneError(f"vary {key!r} has shape {a.shape}; {worlds} worlds need shape {shape}")

@@ -13,6 +13,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from . import validate
 from .errors import SceneError
 from .sorting import unique
 
@@ -399,7 +400,7 @@ def load_mesh(path) -> tuple[np.ndarray, np.ndarray]:
     Raises:
         SceneError: for a missing file, an unknown extension or a malformed file.
     """
-    path = os.fspath(path)
+    path = validate.path(path, "load_mesh: path")  # (5 and None were TypeErrors; bytes an "unknown format")
     if os.path.isdir(path):
         raise SceneError(f"mesh file {path!r} is a folder, not a mesh file")
     if not os.path.isfile(path):

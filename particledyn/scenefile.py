@@ -485,7 +485,7 @@ MAX_SCENE_BYTES = 64 * 2**20
 
 def load_scene(path) -> Scene:
     """Reads a TOML scene file; raises SceneError naming the file and the key at fault."""
-    path = Path(path)
+    path = Path(validate.path(path, "load_scene: path"))  # ("" read the current folder; 5 was a TypeError)
     name = path.name
     try:
         chunks, size = [], 0

@@ -341,13 +341,21 @@ def _add_plane(b: Builder, t: _Table) -> None:
                 t.number("friction", 0.0, minimum=0.0))
 
 
+def _mesh_file(t: _Table, base: Path) -> Path:
+    """A table's ``file``, relative to the scene file's folder (an empty name was that folder)."""
+    name = t.string("file")
+    if not name.strip():
+        t.fail(f"must name a mesh file, got {name!r}", "file")
+    return base / name
+
+
 def _add_mesh(b: Builder, t: _Table, blocks: _Blocks, base: Path) -> None:
     """A [[meshes]] table: a cloth from an OBJ / PLY file (relative to the scene file's folder)."""
     t.check_keys(("name", "file", "origin", "scale", "density", "stiffness", "damping", "bend_stiffness",
                   "shear_stiffness", "weld"))
     from .meshes import load_mesh
 
-    vertices, faces = load_mesh(base / t.string("file"))
+    vertices, faces = load_mesh(_mesh_file(t, base))
     vertices = vertices * t.number("scale", 1.0, positive=True) + t.vec3("origin", (0.0, 0.0, 0.0))
     options = {key: t.number(key, minimum=0.0) for key in ("bend_stiffness", "shear_stiffness", "weld") if t.has(key)}
     first = b.particle_count
@@ -380,7 +388,7 @@ def _add_collider(b: Builder, t: _Table, base: Path) -> None:
     else:
         from .meshes import load_mesh
 
-        vertices, faces = load_mesh(base / t.string("file"))
+        vertices, faces = load_mesh(_mesh_file(t, base))
         vertices = vertices * t.number("scale", 1.0, positive=True) + t.vec3("origin", (0.0, 0.0, 0.0))
         b.add_mesh_collider(vertices, faces, **options)
 

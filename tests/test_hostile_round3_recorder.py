@@ -62,3 +62,19 @@ def test_good_options_still_record(tmp_path):
                      color_range=(0, 1), body="rope", application_id="app", recording_id="r1") as rec:
         rec.log()
     assert rec.frame_count == 2 and path.read_bytes()[:4] == b"RRF2"
+
+
+def test_a_system_the_recording_cannot_show_is_refused_before_the_file_is_touched(tmp_path):
+    # color_by="strain" on a system without springs: the refusal came from open(), after the file was made, so
+    # overwrite=True replaced an earlier recording with an empty one, and a new name was left as a stray file
+    b = pd.Builder()
+    b.add_particle((0.0, 0.0, 0.0))
+    lone = b.build(device="cpu")
+    kept = tmp_path / "kept.rrd"
+    kept.write_bytes(b"an earlier recording")
+    with pytest.raises(pd.SceneError, match="Recorder: color_by='strain' needs springs, and the system has none"):
+        pd.Recorder(kept, lone, overwrite=True, color_by="strain")
+    assert kept.read_bytes() == b"an earlier recording"
+    with pytest.raises(pd.SceneError, match="color_by='strain' needs springs"):
+        pd.Recorder(tmp_path / "new.rrd", lone, color_by="strain")
+    assert not (tmp_path / "new.rrd").exists()

@@ -102,6 +102,13 @@ class _Message(NamedTuple):
     text: str
 
 
+def _check_system(system, color_by, what: str) -> None:
+    """Refuses a system the recording cannot show (``color_by="strain"`` without springs), before any file is made."""
+    validate.system(system, what)
+    if color_by == "strain" and not any(isinstance(f, Springs) and f.spring_count for f in system.forces):
+        raise SceneError("Recorder: color_by='strain' needs springs, and the system has none")
+
+
 class Recorder:
     """Writes a simulation into a Rerun recording: a file, a live viewer, or both.
 
@@ -147,7 +154,7 @@ class Recorder:
         if path is not None:
             path = validate.path(path, "Recorder: path")
         if system is not None:
-            validate.system(system, "Recorder: system")
+            _check_system(system, color_by, "Recorder: system")  # (before the file is touched)
         # flags are booleans: overwrite="no" is truthy (it replaced the file), never parsed or coerced
         overwrite = validate.boolean(overwrite, "Recorder: overwrite")
         spawn = validate.boolean(spawn, "Recorder: spawn")
@@ -311,14 +318,12 @@ class Recorder:
     def open(self, system, *, log_first_frame: bool = True) -> "Recorder":
         """Logs static data (view coordinates, topology, colliders, the blueprint) and, by default,
         frame 0 (the current state); starts the logging thread. Returns the recorder."""
-        validate.system(system, "Recorder.open: system")
+        _check_system(system, self.color_by, "Recorder.open: system")
         if self.system is not None:
             raise RuntimeError("Recorder.open: this recording is already open")
         if self.closed:
             raise RecordingError(f"the recording {self.path} is closed", path=self.path)
         spring_forces = [f for f in system.forces if isinstance(f, Springs) and f.spring_count]
-        if self.color_by == "strain" and not spring_forces:
-            raise ValueError("Recorder: color_by='strain' needs springs, and the system has none")
         rr, rec = self._rr, self.rec
         t0 = time.perf_counter()
         self.system = system

@@ -311,7 +311,8 @@ class AdaptiveRungeKutta(Solver):
     ``_worst_particle``.
     Attributes:
         accepted_steps, rejected_steps: Internal step counts so far.
-        step_size: The internal step size [s] the next step starts from (None before the first).
+        step_size: The internal step size [s] the next step starts from, on the system and at the time the last step
+            ended (None before the first; elsewhere the first step is estimated afresh).
         rtol, atol: The tolerances in use (None before the first step when not given).
     """
 
@@ -341,6 +342,7 @@ class AdaptiveRungeKutta(Solver):
         self.accepted_steps = 0
         self.rejected_steps = 0
         self.step_size = None
+        self._step_for = None  # (system uid, the time [s] its last step ended): where step_size carries over
         self._cache = None   # (system id, state_version, time, fused steps) for which f0 holds f(y)
         self._coeffs = None  # (device, precision) -> the tableau's device arrays
         self._fast = None    # (system and tolerances, FusedSteps or None): the fast path's internal steps
@@ -439,7 +441,10 @@ class AdaptiveRungeKutta(Solver):
             run.accept()
             self.accepted_steps += 1
         else:
-            h = self.step_size if self.step_size is not None else run.first(t0, dt)
+            # the step size carries over only where this solver left this system (another system, or one set back,
+            # starts from the first step's estimate, as a fresh solver: it carried the other run's size, other bits)
+            resumed = self.step_size is not None and self._step_for == (system.uid, t0)
+            h = self.step_size if resumed else run.first(t0, dt)
             control = self.controller(system)
             elapsed, attempts, rejected = 0.0, 0, False
             while elapsed < dt:
@@ -461,7 +466,7 @@ class AdaptiveRungeKutta(Solver):
                 if elapsed < dt and (attempts >= self.max_steps
                                      or h <= 4.0 * np.finfo(np.float64).eps * max(abs(t), dt)):
                     self._fail(system, run.w, attempts, h, t)
-            self.step_size = h
+            self.step_size, self._step_for = h, (system.uid, t0 + dt)
         system.set_state(run.y())
         self._cache = (id(system), system.state_version, t0 + dt, fast)
 

@@ -31,6 +31,7 @@ class Example:
         # RK45 at cloth-visual accuracy: in float32, much tighter tolerances only chase rounding noise
         options = {"rtol": 1e-4, "atol": 1e-6} if solver == "rk45" else {}
         self.solver = pd.make_solver(solver, **options)
+        pd.validate.step_in_range(dt, self.system.precision)  # a step the precision holds (SceneError), before any file
         self.dt = dt
         self.frame = 0
 

@@ -480,6 +480,11 @@ class Shard:
             self.x0.assign(x0.astype(p.np_dtype))
             self.v0.assign(v0.astype(p.np_dtype))
         dt = vary.get("dt")
+        if dt is not None:  # a step the precision holds (1e-300 in float32 stepped by zero, 1e300 by inf)
+            info = np.finfo(p.np_dtype)
+            lost = np.flatnonzero((dt < float(info.tiny)) | (dt > float(info.max)))
+            if lost.size:
+                validate.step_in_range(float(dt[lost[0]]), p, f"vary 'dt': world {int(lost[0])}:")
         if allocate:
             self.h_world = wp.array(dt if dt is not None else [0.0], dtype=p.scalar, device=dev)
             self.dt_world = wp.array(dt if dt is not None else [0.0], dtype=wp.float64, device=dev)
@@ -676,6 +681,7 @@ class Shard:
             dt = float(dt)
             if not math.isfinite(dt) or dt <= 0.0:
                 raise SceneError(f"time step dt must be finite and > 0, got {dt!r}")
+            validate.step_in_range(dt, self.precision)
         name = self._solver_name(solver)
         if name == "verlet" and self._last_solver != "verlet":  # the cached accelerations are another's
             self.fresh.fill_(1)

@@ -68,6 +68,7 @@ class Stepper:
 
     def __init__(self, system, solver, dt: float, *, graph_steps: int = 64):
         dt = validate.time_step(dt)
+        validate.step_in_range(dt, system.precision)  # (1e-300 in float32 stepped by zero, 1e39 by inf)
         validate.solver(solver, "run: solver")
         self.system, self.solver, self.dt = system, solver, dt
         self.graph_steps = max(0, int(graph_steps) // 2 * 2)

@@ -44,7 +44,7 @@ from .errors import SceneError
 __all__ = ["short", "number", "finite", "scalar", "non_negative", "positive", "boolean", "count", "vec3", "vec3s",
            "reals", "element_table", "each", "indices", "elements", "in_range", "resolution", "RESOLUTION", "memory", "physical_memory",
            "PARTICLE_BYTES", "SPRING_BYTES", "DEVICE_PARTICLE_SCALARS", "DEVICE_SPRING_BYTES", "finite_state",
-           "time_step", "instance", "solver", "system", "collider", "path", "state_values"]
+           "time_step", "step_in_range", "instance", "solver", "system", "collider", "path", "state_values"]
 
 _INT64 = np.iinfo(np.int64)
 
@@ -140,6 +140,17 @@ def time_step(value, what: str = "time step dt") -> float:
     if not math.isfinite(x) or x <= 0.0:
         _fail(what, f"must be finite and > 0, got {short(value)}")
     return x
+
+
+def step_in_range(dt: float, precision, what: str = "time step dt") -> None:
+    """Refuses a time step [s] the precision cannot hold: below its smallest normal number (the step is lost to
+    rounding: the state stays while the clock, a float64, moves on) or beyond its range (an infinite step)."""
+    info = np.finfo(precision.np_dtype)
+    if dt < float(info.tiny):
+        _fail(what, f"{dt:.3g} s is below the smallest normal {precision.name} number ({float(info.tiny):.3g}): "
+                    f"the step would be lost to rounding")
+    if dt > float(info.max):
+        _fail(what, f"{dt:.3g} s is beyond the {precision.name} range ({float(info.max):.3g})")
 
 
 # --- objects ------------------------------------------------------------------------------------

@@ -161,14 +161,9 @@ def make_solver(name: str, rtol: float | None, atol: float | None, scene=None, p
 def check_dt(dt: float, precision, what: str = "--dt") -> None:
     """Refuses a step that the precision cannot hold (below its smallest normal number or above its
     range), naming it as ``what`` (the option, or where the step came from)."""
-    import numpy as np
+    from .. import validate
 
-    info = np.finfo(precision.np_dtype)
-    if dt < float(info.tiny):
-        raise SceneError(f"{what} {dt:.3g} s is below the smallest normal {precision.name} number "
-                         f"({float(info.tiny):.3g}): the step would be lost to rounding")
-    if dt > float(info.max):
-        raise SceneError(f"{what} {dt:.3g} s is beyond the {precision.name} range ({float(info.max):.3g})")
+    validate.step_in_range(dt, precision, what)
 
 
 def scene_dt_name(scene) -> str:

@@ -86,6 +86,7 @@ class Solver:
         """
         dt = validate.time_step(dt)
         validate.system(system, f"{self.name}.step: system")
+        validate.step_in_range(dt, system.precision)  # (1e-300 in float32 stepped by zero, 1e39 by inf)
         system.preflight(self, dt)
         system.begin_step()
         self._evaluate = system.derivative if fast else system.deriv_eval

@@ -557,7 +557,7 @@ _BUILTINS = (
      shape_scenes.drape, "symplectic-euler", 4.0e-4, 3.0, 24, _CLOTH),
     ("napkin", "a round napkin (a cloth from a mesh file) drops onto a ball (a mesh collider)",
      shape_scenes.napkin, "symplectic-euler", 5.0e-4, 2.5, 1,
-     ("unused (the mesh file sets the resolution)", 1, "cloth")),
+     ("1 only (the mesh file sets the resolution)", 1, "cloth")),
 )
 
 

@@ -8,6 +8,7 @@ from importlib import resources
 import numpy as np
 
 from ..builder import Builder
+from ..errors import SceneError
 from ..forces import Drag, Gravity
 from ..forces.gravity import GRAVITY
 from ..meshes import load_mesh
@@ -68,17 +69,18 @@ def napkin(size: int = 1, seed: int = 0, *, density: float = 0.2, stiffness: flo
 
     The napkin is ``meshes/napkin.obj`` (a disc of radius 0.5 m, 217 vertices, 384 triangles) dropped
     from 0.9 m onto ``meshes/ball.obj`` (an icosphere of radius 0.35 m, 320 triangles) on the floor.
-    The mesh files fix the resolution: ``size`` (>= 1) is not used.
+    The mesh files fix the resolution: ``size`` must be 1 (another was ignored, in silence).
 
     Args:
-        size: Not used (the mesh file sets the resolution).
+        size: 1 (the mesh file sets the resolution).
         seed: Seed of the starting shift (up to 2 cm).
         density: Areal density [kg/m^2].
         stiffness, damping: Structural springs' ks [N/m] and kd [N s/m].
         bend_stiffness: The flip springs' ks [N/m].
         friction: Coulomb coefficient of the ball and the floor.
     """
-    check_size(size, 1, "size", "napkin")
+    if check_size(size, 1, "size", "napkin") != 1:
+        raise SceneError(f"napkin: the mesh file sets the resolution: size must be 1, got {size}")
     check_non_negative("napkin", friction=friction)
     rng = np.random.default_rng(seed)
     vertices, faces = load_mesh(mesh_path("napkin.obj"))

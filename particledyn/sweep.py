@@ -100,6 +100,8 @@ def sweep_values(specs: list, worlds: int, grid: bool) -> dict:
     ``worlds`` values per axis (``grid``). Returns name -> array [world count]."""
     if isinstance(worlds, bool) or not isinstance(worlds, int) or worlds < 1:
         raise SceneError(f"--worlds must be an integer >= 1, got {worlds!r}")
+    if grid and not specs:  # (it was ignored: N identical worlds)
+        raise SceneError("--grid takes the product of the --vary ranges, but none is given")
     ranges = [parse_range(s) for s in specs]
     names = [r[0] for r in ranges]
     if len(set(names)) != len(names):

@@ -64,3 +64,16 @@ def test_a_bad_vary_entry_is_named_by_its_key_not_as_an_option(tmp_path, capsys,
     err = one_error_line(capsys)
     assert says in err and "--vary" not in err, err
     assert not (tmp_path / "o").exists()
+
+
+# --- --grid without --vary --------------------------------------------------------------------------------------
+
+def test_grid_without_a_vary_is_refused(tmp_path, capsys):
+    # (it was ignored: N identical worlds, not the product of anything)
+    argv = ["sweep", "hanging-cloth", "--size", "3", "--worlds", "3", "--grid", "--steps", "2",
+            "--out", str(tmp_path / "o"), "--quiet"]
+    assert cli.main(argv) == 2
+    assert "--grid takes the product of the --vary ranges, but none is given" in one_error_line(capsys)
+    assert not (tmp_path / "o").exists()
+    assert cli.main(argv + ["--vary", "gravity=-5:-15"]) == 0  # one range: its 3 values
+    assert [float(r["gravity"]) for r in rows(tmp_path / "o" / "worlds.csv")] == [-5.0, -10.0, -15.0]

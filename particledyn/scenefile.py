@@ -504,7 +504,7 @@ def load_scene(path) -> Scene:
                     raise SceneError(f"{path}: the scene file is larger than {MAX_SCENE_BYTES // 2**20} MiB (a "
                                      f"scene file is text; large point sets belong in a [[meshes]] file)")
                 chunks.append(chunk)
-        text = b"".join(chunks).decode("utf-8")
+        text = b"".join(chunks).decode("utf-8-sig")  # (-sig: a byte-order mark is no text; TOML saw "Invalid statement")
     except FileNotFoundError:
         raise SceneError(f"{path}: no such scene file") from None
     except (OSError, UnicodeDecodeError) as e:

@@ -234,7 +234,7 @@ def apply_sweep_file(args) -> None:
         import tomllib
 
         try:
-            data = tomllib.loads(path.read_text())
+            data = tomllib.loads(path.read_text(encoding="utf-8-sig"))  # (as scene files: a byte-order mark is no text)
         except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as e:
             raise SceneError(f"{path}: not a readable TOML file ({e})") from None
         table = data.get("sweep")

@@ -167,10 +167,12 @@ class _Recording:
         got = batch.shards[0].spring_arrays()
         self.ends = None if got is None else got[0]
 
-    def frame(self, batch, t: float) -> None:
+    def frame(self, batch) -> None:
+        """One frame of the chosen worlds, each at its own time (worlds varying dt are at other times)."""
         rr = self.rr
-        self.rec.set_time("sim_time", duration=float(t))
+        times = batch.times()
         for k, w in enumerate(self.worlds):
+            self.rec.set_time("sim_time", duration=float(times[w]))  # (all were stamped with the first world's)
             x = batch.positions(w) + self.offsets[k]
             self.rec.log(f"world/{w}/particles", rr.Points3D(x, radii=0.005))
             if self.ends is not None:
@@ -360,7 +362,7 @@ def run_sweep(args) -> int:
     progress = None
     try:  # (a Ctrl-C, a failed write: the recording is closed all the same, with its footer)
         if recording is not None:
-            recording.frame(batch, 0.0)
+            recording.frame(batch)
             recording.check("before the first step")
         d = batch.diagnostics()
         strain, speed = d[:, 3], d[:, 4]
@@ -381,7 +383,7 @@ def run_sweep(args) -> int:
             d = batch.diagnostics()
             strain, speed = np.maximum(strain, d[:, 3]), np.maximum(speed, d[:, 4])
             if recording is not None:
-                recording.frame(batch, float(batch.times()[recorded[0]]))
+                recording.frame(batch)
                 recording.check(f"at step {done:,} of {steps:,}")
             if progress is not None:
                 progress.update(chunk * worlds)

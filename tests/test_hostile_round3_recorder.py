@@ -78,3 +78,19 @@ def test_a_system_the_recording_cannot_show_is_refused_before_the_file_is_touche
     with pytest.raises(pd.SceneError, match="color_by='strain' needs springs"):
         pd.Recorder(tmp_path / "new.rrd", lone, color_by="strain")
     assert not (tmp_path / "new.rrd").exists()
+
+
+@pytest.mark.parametrize("steps,every,says", [(2.5, 1, "Recorder.run: steps must be an integer, got 2.5"),
+                                              (-1, 1, "Recorder.run: steps must be >= 0, got -1"),
+                                              (4, 1.5, "Recorder.run: every must be an integer, got 1.5"),
+                                              (4, "2", "Recorder.run: every must be an integer, got '2'"),
+                                              (4, 0, "Recorder.run: every must be >= 1, got 0")])
+def test_recorder_run_takes_counts_only(tmp_path, steps, every, says):
+    # (int() ran 2.5 steps as 2 and every=1.5 as 1, in silence; "2" and every=0 were ValueErrors)
+    s = system()
+    with pd.Recorder(tmp_path / "run.rrd", s) as rec:
+        with pytest.raises(pd.SceneError, match=rf"^{says}"):
+            rec.run(pd.Verlet(), 1e-3, steps, every=every)
+        assert s.step_count == 0 and rec.frame_count == 1  # nothing stepped, only frame 0
+        rec.run(pd.Verlet(), 1e-3, 5, every=2)
+    assert s.step_count == 5 and rec.frame_count == 4  # frame 0, after 2, 4 and 5 steps

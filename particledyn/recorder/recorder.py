@@ -434,12 +434,11 @@ class Recorder:
         :func:`particledyn.loop.simulate`, as the command line runs it)."""
         if self.system is None:
             raise RuntimeError("Recorder.run: call open(system) first (or pass the system to Recorder)")
-        every = int(every)
-        if every < 1:
-            raise ValueError(f"Recorder.run: every must be >= 1, got {every}")
+        steps = validate.count(steps, "Recorder.run: steps")  # (int() ran 2.5 steps as 2, every=1.5 as 1)
+        every = validate.count(every, "Recorder.run: every", minimum=1)
         from ..loop import simulate
 
-        simulate(self.system, solver, dt, int(steps), every=every, recorder=self, energies=False)
+        simulate(self.system, solver, dt, steps, every=every, recorder=self, energies=False)
 
     def log_error(self, message: str) -> None:
         """Logs an error message (e.g. an InstabilityError) under ``/log``, at the last frame's time."""

@@ -1171,8 +1171,17 @@ class Batch:
         check_memory(builder, self.world_count, precision)
         self.vary = parse_vary(vary, self.world_count, builder)
         self.builder = builder
+        # (checked, never coerced: shared_state="no" is truthy, graph_steps=3 ran as 2, devices="cpu" as 'c', 'p', 'u')
+        if shared_state is not None:
+            shared_state = validate.boolean(shared_state, "Batch: shared_state")
+        graph_steps = validate.count(graph_steps, "Batch: graph_steps")
+        if graph_steps % 2:
+            raise SceneError(f"Batch: graph_steps must be even (the state's two buffers), got {graph_steps}")
         if devices is None:
             devices = [device]
+        if isinstance(devices, str):
+            raise SceneError(f"Batch: devices must be a list of device names, got {devices!r} "
+                             f"(one device: device={devices!r})")
         devices = list(devices)
         if not devices:
             raise SceneError("devices must name at least one device")

@@ -454,6 +454,8 @@ def parse_scene(data: dict, file: str = "<scene>", base=None) -> Scene:
     mesh files are found relative to the folder ``base`` (the current folder if None)."""
     base = Path(".") if base is None else Path(base)
     root = _Table(data, "", file)
+    if "sweep" in data:  # (the unknown key's hint was "did you mean 'scene'?")
+        root.fail(f"[sweep] makes this a sweep file: run it with particledyn sweep {file}")
     root.check_keys(_TOP_KEYS)
     meta = _Table(data.get("scene", {}), "[scene]", file)
     meta.check_keys(_SCENE_KEYS)

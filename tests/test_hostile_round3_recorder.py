@@ -94,3 +94,11 @@ def test_recorder_run_takes_counts_only(tmp_path, steps, every, says):
         assert s.step_count == 0 and rec.frame_count == 1  # nothing stepped, only frame 0
         rec.run(pd.Verlet(), 1e-3, 5, every=2)
     assert s.step_count == 5 and rec.frame_count == 4  # frame 0, after 2, 4 and 5 steps
+
+
+def test_a_color_range_without_color_by_is_refused(tmp_path):
+    # (the scale was dropped, in silence: fixed colours)
+    with pytest.raises(pd.SceneError, match=r"^Recorder: color_range sets the scale of color_by \('strain' or "
+                                            r"'speed'\), and color_by is None"):
+        pd.Recorder(tmp_path / "run.rrd", system(), color_range=(0.0, 1.0))
+    assert not (tmp_path / "run.rrd").exists()

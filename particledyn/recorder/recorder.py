@@ -181,6 +181,9 @@ class Recorder:
             if not (np.isfinite(lo) and np.isfinite(hi) and hi > lo):
                 raise SceneError(f"Recorder: color_range must be finite (low, high) with high > low, "
                                  f"got {color_range!r}")
+            if color_by is None:  # (the scale was dropped, in silence)
+                raise SceneError("Recorder: color_range sets the scale of color_by ('strain' or 'speed'), and "
+                                 "color_by is None")
             color_range = (float(lo), float(hi))
         if path is not None and not overwrite and os.path.isfile(path):  # a device (/dev/null) is written to
             raise RecordingError(f"the recording {path} already exists: pass overwrite=True to replace it",

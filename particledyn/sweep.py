@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import contextlib
 import csv
-import itertools
 import math
 import os
 import sys
@@ -112,8 +111,8 @@ def sweep_values(specs: list, worlds: int, grid: bool) -> dict:
     total = worlds ** len(axes)
     if total > 1 << 24:
         raise SceneError(f"--grid: {worlds}^{len(axes)} = {total} worlds is too many")
-    product = np.array(list(itertools.product(*axes)), dtype=np.float64)
-    return {name: product[:, k] for k, name in enumerate(names)}
+    grids = np.meshgrid(*axes, indexing="ij")  # (the product's order: the first range slowest; no tuple per world)
+    return {name: g.reshape(-1) for name, g in zip(names, grids)}
 
 
 def _recorded(args, worlds: int) -> list:
@@ -301,7 +300,10 @@ def run_sweep(args) -> int:
     from .batch import check_memory
 
     if isinstance(args.worlds, int) and args.worlds >= 1:  # (before the per-world values are allocated)
-        check_memory(builder, args.worlds, args.precision)
+        grid = args.grid and args.vary
+        total = args.worlds ** len(args.vary) if grid else args.worlds  # (a grid's product)
+        if not grid or total <= 1 << 24:  # (a larger grid: sweep_values refuses it by its count)
+            check_memory(builder, total, args.precision)
     values = sweep_values(args.vary, args.worlds, args.grid)
     worlds = len(next(iter(values.values()))) if values else args.worlds
     vary = {k: v for k, v in values.items()}

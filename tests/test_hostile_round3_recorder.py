@@ -102,3 +102,21 @@ def test_a_color_range_without_color_by_is_refused(tmp_path):
                                             r"'speed'\), and color_by is None"):
         pd.Recorder(tmp_path / "run.rrd", system(), color_range=(0.0, 1.0))
     assert not (tmp_path / "run.rrd").exists()
+
+
+def test_pd_record_refused_before_the_first_step_touches_no_file(tmp_path):
+    # (the recording was opened first: a refused dt left a frame-0 recording, or replaced an earlier one with it)
+    from hostile import small_cloth
+    s = small_cloth().build(device="cpu")
+    with pytest.raises(pd.InstabilityError, match="refused before the first step"):
+        pd.record(s, pd.Euler(), 0.5, 10, tmp_path / "new.rrd")
+    with pytest.raises(pd.SceneError, match="record: time step dt 1e-300 s is below the smallest normal float32"):
+        pd.record(s, pd.Euler(), 1e-300, 10, tmp_path / "new.rrd")
+    assert not (tmp_path / "new.rrd").exists()
+    kept = tmp_path / "kept.rrd"
+    kept.write_bytes(b"an earlier recording")
+    with pytest.raises(pd.InstabilityError):
+        pd.record(s, pd.Euler(), 0.5, 10, kept, overwrite=True)
+    assert kept.read_bytes() == b"an earlier recording"
+    rec = pd.record(s, pd.Verlet(), 1e-3, 4, kept, every=2, overwrite=True)
+    assert rec.frame_count == 3 and kept.read_bytes()[:4] == b"RRF2"

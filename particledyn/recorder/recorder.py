@@ -715,6 +715,9 @@ def record(system, solver, dt: float, steps: int, path=None, *, every: int = 1, 
     validate.system(system, "record: system"), validate.solver(solver, "record: solver")
     validate.time_step(dt, "record: time step dt"), validate.count(steps, "record: steps")
     validate.count(every, "record: every", minimum=1)
+    # a step refused before the first one (its precision, its stability) touches no file, as on the command line
+    validate.step_in_range(dt, system.precision, "record: time step dt")
+    system.preflight(solver, dt)
     with Recorder(path, system, **options) as rec:
         rec.run(solver, dt, steps, every=every)
     return rec

@@ -17,6 +17,7 @@ import time
 from dataclasses import dataclass
 from typing import Callable
 
+from . import validate
 from .errors import InstabilityError
 
 __all__ = ["frame_loop", "simulate", "RunStats"]
@@ -49,8 +50,8 @@ def frame_loop(advance: Callable[[int], None], steps: int, *, every: int = 1, fr
     Returns:
         The wall time of the first step [s] (0 when ``steps`` < 1).
     """
-    every = max(1, int(every))
-    steps = int(steps)
+    steps = validate.count(steps, "frame_loop: steps")  # (int() ran 2.5 as 2; every 1.5 as 1 and 0 as 1)
+    every = validate.count(every, "frame_loop: every", minimum=1)
     calls_of = 1  # frames per call, without frames to log
     first = 0.0
     done = 0

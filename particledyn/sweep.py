@@ -231,6 +231,7 @@ def apply_sweep_file(args) -> None:
     left to the scene loader. Then the defaults."""
     path = Path(str(args.scene))
     table = None
+    args.named = {}  # option -> how messages name it where the sweep file gave it
     if path.suffix.lower() == ".toml" and path.is_file():
         import tomllib
 
@@ -275,6 +276,7 @@ def apply_sweep_file(args) -> None:
                 if args.steps is not None and key == "duration" or args.duration is not None and key == "steps":
                     continue  # the command line chose the other one
                 setattr(args, key, table[key])
+                args.named[key] = f"{path}: [sweep].{key}"  # (the messages named --solver, --dt: options not given)
     for key, default in _FILE_KEYS.items():
         if key not in ("scene", "vary", "grid") and getattr(args, key) is None:
             setattr(args, key, default)
@@ -294,7 +296,9 @@ def run_sweep(args) -> int:
     init_warp(args.verbose)
     from .cli.inputs import check_device
 
-    check_device(args.device, args.verbose)  # one line, before Warp looks the device up (and prints its errors)
+    named = getattr(args, "named", {})
+    # one line, before Warp looks the device up (and prints its errors)
+    check_device(args.device, args.verbose, named.get("device", "--device"))
     scene = resolve_scene(args.scene)
     builder = scene.builder(args.size, args.seed)
     from .batch import check_memory
@@ -310,7 +314,7 @@ def run_sweep(args) -> int:
     asked = args.solver or (scene.solver if scene.solver in BATCH_SOLVERS else "symplectic-euler")
     solver = asked.strip().lower().replace("_", "-")  # (the names run takes: Verlet, implicit_euler)
     if solver not in BATCH_SOLVERS:
-        raise SceneError(f"--solver {asked!r}: a sweep runs {', '.join(BATCH_SOLVERS)}")
+        raise SceneError(f"{named.get('solver', '--solver')} {asked!r}: a sweep runs {', '.join(BATCH_SOLVERS)}")
     from .cli.inputs import check_dt, scene_dt_name
     from .precision import resolve_precision
 
@@ -330,7 +334,7 @@ def run_sweep(args) -> int:
         if not (math.isfinite(dt) and dt > 0):
             raise SceneError(f"--dt must be finite and > 0, got {dt!r}")
         # (as run: below the precision's smallest normal number, or beyond its range)
-        check_dt(dt, precision, "--dt" if args.dt is not None else scene_dt_name(scene))
+        check_dt(dt, precision, named.get("dt", "--dt") if args.dt is not None else scene_dt_name(scene))
         if args.steps is not None:
             steps = args.steps
         else:

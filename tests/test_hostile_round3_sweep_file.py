@@ -77,3 +77,29 @@ def test_grid_without_a_vary_is_refused(tmp_path, capsys):
     assert not (tmp_path / "o").exists()
     assert cli.main(argv + ["--vary", "gravity=-5:-15"]) == 0  # one range: its 3 values
     assert [float(r["gravity"]) for r in rows(tmp_path / "o" / "worlds.csv")] == [-5.0, -10.0, -15.0]
+
+
+# --- a file's solver, dt and device named by their keys ----------------------------------------------------------
+
+@pytest.mark.parametrize("line,says", [
+    ('solver = "bdf2"', "s.toml: [sweep].solver 'bdf2': a sweep runs"),
+    ("dt = 1e-300", "s.toml: [sweep].dt 1e-300 s is below the smallest normal float32 number"),
+    ('device = "gpu"', "s.toml: [sweep].device 'gpu' is not a device: use cpu, cuda or cuda:N"),
+])
+def test_a_files_solver_dt_and_device_are_named_by_their_keys(tmp_path, capsys, monkeypatch, line, says):
+    # (the messages named --solver, --dt and --device, options not given)
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "s.toml").write_text(HEAD + f"steps = 2\n{line}\n")
+    assert cli.main(["sweep", "s.toml", "--out", "o", "--quiet"]) == 2
+    err = one_error_line(capsys)
+    assert says in err, err
+    assert not (tmp_path / "o").exists()
+
+
+def test_the_command_lines_options_are_still_named_as_options(tmp_path, capsys):
+    argv = ["sweep", "hanging-cloth", "--size", "3", "--worlds", "2", "--steps", "2", "--out", str(tmp_path / "o"),
+            "--quiet"]
+    assert cli.main(argv + ["--solver", "bdf2"]) == 2
+    assert "--solver 'bdf2': a sweep runs" in one_error_line(capsys)
+    assert cli.main(argv + ["--device", "gpu"]) == 2
+    assert "--device 'gpu' is not a device" in one_error_line(capsys)

@@ -90,20 +90,21 @@ def build(scene, size, seed, device, precision):
         raise SceneError(f"{where} is too large to build ({e}); try a smaller --size") from None
 
 
-def check_device(name: str, verbose: bool) -> None:
-    """Refuses a device that is not there in one line, before Warp looks it up (and prints its own errors)."""
+def check_device(name: str, verbose: bool, what: str = "--device") -> None:
+    """Refuses a device that is not there in one line, before Warp looks it up (and prints its own errors);
+    ``what`` names where it came from (the option, or a file's key)."""
     import warp as wp
 
     text = str(name).strip()
     kind, _, index = text.partition(":")
     if kind == "cuda":
         if not wp.is_cuda_available():
-            raise SceneError(f"--device {text}: no CUDA device is available on this machine (use --device cpu)")
+            raise SceneError(f"{what} {text}: no CUDA device is available on this machine (use --device cpu)")
         count = wp.get_cuda_device_count()
         if index and (not index.isdigit() or int(index) >= count):
-            raise SceneError(f"--device {text}: no such CUDA device (this machine has cuda:0 .. cuda:{count - 1})")
+            raise SceneError(f"{what} {text}: no such CUDA device (this machine has cuda:0 .. cuda:{count - 1})")
     elif text != "cpu":
-        raise SceneError(f"--device {text!r} is not a device: use cpu, cuda or cuda:N")
+        raise SceneError(f"{what} {text!r} is not a device: use cpu, cuda or cuda:N")
     from ..precision import resolve_device
 
     if verbose:

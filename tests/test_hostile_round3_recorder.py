@@ -3,13 +3,17 @@
 ``flush_every=nan`` were ValueErrors from ``int()``, ``max_springs=-1`` was kept, ``color_range=5`` a
 TypeError, ``body=None`` recorded under ``/world/None``, ``application_id=5`` a TypeError from Rerun
 (and an ``Exception ignored`` traceback), ``open("x")`` an AttributeError. Each is now a SceneError
-naming the option, before any file is touched."""
+naming the option, before any file is touched. Also refused before the file: a system the recording cannot show
+(``color_by="strain"`` without springs), a ``color_range`` without ``color_by``, and ``pd.record``'s step refused
+before the first one; ``Recorder.run`` takes counts."""
 
 import math
 
+import numpy as np
 import pytest
 
 import particledyn as pd
+from hostile import small_cloth
 
 
 def system():
@@ -57,7 +61,6 @@ def test_open_refuses_what_is_not_a_system(tmp_path):
 
 def test_good_options_still_record(tmp_path):
     path = tmp_path / "run.rrd"
-    import numpy as np
     with pd.Recorder(path, system(), queue_size=np.int64(2), flush_every=1, max_springs=0, color_by="speed",
                      color_range=(0, 1), body="rope", application_id="app", recording_id="r1") as rec:
         rec.log()
@@ -106,7 +109,6 @@ def test_a_color_range_without_color_by_is_refused(tmp_path):
 
 def test_pd_record_refused_before_the_first_step_touches_no_file(tmp_path):
     # (the recording was opened first: a refused dt left a frame-0 recording, or replaced an earlier one with it)
-    from hostile import small_cloth
     s = small_cloth().build(device="cpu")
     with pytest.raises(pd.InstabilityError, match="refused before the first step"):
         pd.record(s, pd.Euler(), 0.5, 10, tmp_path / "new.rrd")

@@ -328,6 +328,9 @@ class Builder:
             vertices, faces = weld_vertices(vertices, faces, validate.non_negative(weld, "cloth mesh weld"))
         vertices, faces = check_mesh(vertices, faces, "cloth mesh")
         net = cloth_springs(vertices, faces)
+        if shear_stiffness is not None and kq > 0 and not len(net.shear):  # (it was dropped, in silence)
+            raise SceneError("cloth mesh shear_stiffness applies to the shear springs across quads, but the mesh has "
+                             "no quads")
         validate.memory("cloth mesh", self._count + len(vertices), self._spring_count + len(net.structural)
                         + len(net.shear) + len(net.bend))
         idx = self.add_particles(vertices, None, density * net.area)

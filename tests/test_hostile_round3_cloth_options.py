@@ -1,7 +1,8 @@
 """A stiffness given for springs the same call leaves out: ``add_cloth_grid(shear=False, shear_stiffness=5)``
 (``bend=False, bend_stiffness=5``; a scene file's grid likewise) built no shear (bend) springs and dropped the
 stiffness in silence, and a scene file's ``chain = {..., bend_damping = 0.1}`` without ``bend_stiffness`` dropped
-the damping. Each is now a SceneError naming the key, as ``rtol`` with a fixed-step solver is."""
+the damping; ``add_cloth_mesh(..., shear_stiffness=50)`` on a mesh without quads (no shear springs) dropped it too.
+Each is now a SceneError naming the key, as ``rtol`` with a fixed-step solver is."""
 
 import pytest
 
@@ -37,3 +38,15 @@ def test_scene_files_name_the_key(tmp_path, block, named):
     (tmp_path / "s.toml").write_text(block)
     with pytest.raises(pd.SceneError, match=named):
         load_scene(tmp_path / "s.toml").builder(seed=0)
+
+
+def test_a_shear_stiffness_for_a_mesh_without_quads_is_refused():
+    # a triangle mesh has no shear springs (they cross quads): the stiffness was dropped, in silence
+    tri = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0.0, 1.0, 0.0]]
+    with pytest.raises(pd.SceneError, match=r"cloth mesh shear_stiffness applies to the shear springs across quads, "
+                                            r"but the mesh has no quads"):
+        pd.Builder().add_cloth_mesh(tri, [[0, 1, 2], [0, 2, 3]], shear_stiffness=50.0)
+    b = pd.Builder()
+    b.add_cloth_mesh(tri, [[0, 1, 2], [0, 2, 3]], shear_stiffness=0.0)  # (0 leaves out what there is not: fine)
+    b.add_cloth_mesh(tri, [[0, 1, 2, 3]], shear_stiffness=50.0)  # a quad: its two diagonals at 50 N/m
+    assert b.spring_count == 5 + 1 + 4 + 2  # triangles: 5 edges, 1 flip spring; the quad: 4 sides, 2 diagonals

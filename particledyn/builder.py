@@ -331,6 +331,9 @@ class Builder:
         if shear_stiffness is not None and kq > 0 and not len(net.shear):  # (it was dropped, in silence)
             raise SceneError("cloth mesh shear_stiffness applies to the shear springs across quads, but the mesh has "
                              "no quads")
+        if bend_stiffness is not None and kb > 0 and not len(net.bend):
+            raise SceneError("cloth mesh bend_stiffness applies to the flip springs across interior edges, but the mesh "
+                             "has none")
         validate.memory("cloth mesh", self._count + len(vertices), self._spring_count + len(net.structural)
                         + len(net.shear) + len(net.bend))
         idx = self.add_particles(vertices, None, density * net.area)

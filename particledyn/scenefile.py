@@ -252,7 +252,9 @@ def _add_particles(b: Builder, t: _Table, rng, blocks: _Blocks) -> None:
         b.add_springs(idx[:-1], idx[1:], c.number("stiffness", minimum=0.0), c.number("damping", 0.0, minimum=0.0))
         if c.has("bend_damping") and not c.has("bend_stiffness"):  # (it was dropped, in silence)
             c.fail("applies to the angle springs: give bend_stiffness", "bend_damping")
-        if c.has("bend_stiffness") and n >= 3:
+        if c.has("bend_stiffness") and n < 3:  # (it was dropped, in silence)
+            c.fail(f"needs at least 3 particles (an angle spring at each inner one), the block has {n}", "bend_stiffness")
+        if c.has("bend_stiffness"):
             b.add_angle_springs(idx[:-2], idx[1:-1], idx[2:], c.number("bend_stiffness", minimum=0.0),
                                 c.number("bend_damping", 0.0, minimum=0.0))
 

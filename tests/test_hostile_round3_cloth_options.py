@@ -50,3 +50,19 @@ def test_a_shear_stiffness_for_a_mesh_without_quads_is_refused():
     b.add_cloth_mesh(tri, [[0, 1, 2], [0, 2, 3]], shear_stiffness=0.0)  # (0 leaves out what there is not: fine)
     b.add_cloth_mesh(tri, [[0, 1, 2, 3]], shear_stiffness=50.0)  # a quad: its two diagonals at 50 N/m
     assert b.spring_count == 5 + 1 + 4 + 2  # triangles: 5 edges, 1 flip spring; the quad: 4 sides, 2 diagonals
+
+
+def test_bending_given_where_there_is_nothing_to_bend_is_refused(tmp_path):
+    # a chain of 2 particles has no inner particle for an angle spring, a lone triangle no interior edge for a flip
+    # spring: the bend stiffness was dropped, in silence
+    (tmp_path / "s.toml").write_text("[[particles]]\npositions = [[0, 0, 0], [1, 0, 0]]\n"
+                                     "chain = { stiffness = 10.0, bend_stiffness = 1.0 }\n")
+    with pytest.raises(pd.SceneError, match=r"s.toml: \[\[particles\]\]\[0\].chain.bend_stiffness needs at least 3 "
+                                            r"particles \(an angle spring at each inner one\), the block has 2"):
+        load_scene(tmp_path / "s.toml")
+    lone = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]
+    with pytest.raises(pd.SceneError, match=r"cloth mesh bend_stiffness applies to the flip springs across interior "
+                                            r"edges, but the mesh has none"):
+        pd.Builder().add_cloth_mesh(lone, [[0, 1, 2]], bend_stiffness=2.0)
+    pd.Builder().add_cloth_mesh(lone, [[0, 1, 2]])  # (the default, and 0, leave out what there is not)
+    pd.Builder().add_cloth_mesh(lone, [[0, 1, 2]], bend_stiffness=0.0)

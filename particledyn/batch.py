@@ -107,8 +107,11 @@ def parse_vary(vary: dict | None, worlds: int, builder) -> dict:
             a = validate.state_values(values, f"vary {key!r}")
         except SceneError:
             raise SceneError(f"vary {key!r}: values must be numbers, got {validate.short(values)}") from None
-        if base == "gravity" and a.ndim == 1:
-            a = np.stack([np.zeros_like(a), a, np.zeros_like(a)], axis=1)
+        if base == "gravity" and a.ndim == 1:  # the y part: x and z stay the template's (they were set to 0)
+            from .forces import Gravity
+
+            g = next((f.g for f in builder._forces if isinstance(f, Gravity)), np.zeros(3))
+            a = np.stack([np.full_like(a, g[0]), a, np.full_like(a, g[2])], axis=1)
         shape = {"gravity": (worlds, 3), "x0": (worlds, n, 3), "v0": (worlds, n, 3)}.get(base, (worlds,))
         if a.shape != shape:
             raise SceneError(f"vary {key!r} has shape {a.shape}; {worlds} worlds need shape {shape}")
@@ -477,6 +480,11 @@ class Shard:
             self.x0.assign(x0.astype(p.np_dtype))
             self.v0.assign(v0.astype(p.np_dtype))
         dt = vary.get("dt")
+        if dt is not None:  # a step the precision holds (1e-300 in float32 stepped by zero, 1e300 by inf)
+            info = np.finfo(p.np_dtype)
+            lost = np.flatnonzero((dt < float(info.tiny)) | (dt > float(info.max)))
+            if lost.size:
+                validate.step_in_range(float(dt[lost[0]]), p, f"vary 'dt': world {int(lost[0])}:")
         if allocate:
             self.h_world = wp.array(dt if dt is not None else [0.0], dtype=p.scalar, device=dev)
             self.dt_world = wp.array(dt if dt is not None else [0.0], dtype=wp.float64, device=dev)
@@ -673,6 +681,7 @@ class Shard:
             dt = float(dt)
             if not math.isfinite(dt) or dt <= 0.0:
                 raise SceneError(f"time step dt must be finite and > 0, got {dt!r}")
+            validate.step_in_range(dt, self.precision)
         name = self._solver_name(solver)
         if name == "verlet" and self._last_solver != "verlet":  # the cached accelerations are another's
             self.fresh.fill_(1)
@@ -1162,8 +1171,17 @@ class Batch:
         check_memory(builder, self.world_count, precision)
         self.vary = parse_vary(vary, self.world_count, builder)
         self.builder = builder
+        # (checked, never coerced: shared_state="no" is truthy, graph_steps=3 ran as 2, devices="cpu" as 'c', 'p', 'u')
+        if shared_state is not None:
+            shared_state = validate.boolean(shared_state, "Batch: shared_state")
+        graph_steps = validate.count(graph_steps, "Batch: graph_steps")
+        if graph_steps % 2:
+            raise SceneError(f"Batch: graph_steps must be even (the state's two buffers), got {graph_steps}")
         if devices is None:
             devices = [device]
+        if isinstance(devices, str):
+            raise SceneError(f"Batch: devices must be a list of device names, got {devices!r} "
+                             f"(one device: device={devices!r})")
         devices = list(devices)
         if not devices:
             raise SceneError("devices must name at least one device")

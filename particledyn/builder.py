@@ -196,6 +196,9 @@ class Builder:
         bend = validate.boolean(bend, "cloth grid bend")
         if not isinstance(plane, str) or plane not in _PLANES:
             raise SceneError(f"cloth grid plane must be one of {sorted(_PLANES)}, got {plane!r}")
+        for family, on, k in (("shear", shear, shear_stiffness), ("bend", bend, bend_stiffness)):
+            if k is not None and not on:  # (the stiffness was dropped with the springs, in silence)
+                raise SceneError(f"cloth grid {family}_stiffness applies to {family} springs, but {family} is False")
         ks = {"stiffness": stiffness, "shear_stiffness": stiffness if shear_stiffness is None else shear_stiffness,
               "bend_stiffness": stiffness if bend_stiffness is None else bend_stiffness, "damping": damping}
         ks = {key: validate.non_negative(value, f"cloth grid {key}") for key, value in ks.items()}
@@ -325,6 +328,12 @@ class Builder:
             vertices, faces = weld_vertices(vertices, faces, validate.non_negative(weld, "cloth mesh weld"))
         vertices, faces = check_mesh(vertices, faces, "cloth mesh")
         net = cloth_springs(vertices, faces)
+        if shear_stiffness is not None and kq > 0 and not len(net.shear):  # (it was dropped, in silence)
+            raise SceneError("cloth mesh shear_stiffness applies to the shear springs across quads, but the mesh has "
+                             "no quads")
+        if bend_stiffness is not None and kb > 0 and not len(net.bend):
+            raise SceneError("cloth mesh bend_stiffness applies to the flip springs across interior edges, but the mesh "
+                             "has none")
         validate.memory("cloth mesh", self._count + len(vertices), self._spring_count + len(net.structural)
                         + len(net.shear) + len(net.bend))
         idx = self.add_particles(vertices, None, density * net.area)

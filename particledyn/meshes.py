@@ -13,6 +13,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from . import validate
 from .errors import SceneError
 from .sorting import unique
 
@@ -137,7 +138,9 @@ def weld_vertices(vertices, faces, tol: float) -> tuple[np.ndarray, np.ndarray]:
 
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces)
-    if v.ndim != 2 or v.shape[1] != 3 or not np.isfinite(v).all():
+    # (the faces are renumbered by indexing: -1 would wrap round to the last vertex, in silence)
+    if v.ndim != 2 or v.shape[1] != 3 or not np.isfinite(v).all() or f.ndim != 2 or f.dtype.kind not in "iu" \
+            or ((f < 0) | (f >= len(v))).any():
         check_mesh(v, f, "weld")  # names the problem
     pairs = cKDTree(v).query_pairs(tol, output_type="ndarray") if tol > 0 else np.zeros((0, 2), dtype=np.int64)
     n = len(v)
@@ -148,7 +151,7 @@ def weld_vertices(vertices, faces, tol: float) -> tuple[np.ndarray, np.ndarray]:
     keep = np.sort(first)  # the kept vertices, in their original order
     new_index = np.empty(label.max() + 1, dtype=np.int64)
     new_index[label[keep]] = np.arange(len(keep))
-    return v[keep], new_index[label[f]] if f.dtype.kind in "iu" else f
+    return v[keep], new_index[label[f]]
 
 
 # --- the spring network of a cloth mesh -----------------------------------------------------------
@@ -319,31 +322,45 @@ def _load_ply(path: str) -> tuple[np.ndarray, np.ndarray]:
         pos = 0
         for name, count, props in elements:
             if name == "vertex":
+                listed = [q[0] for q in props if len(q) == 4]
+                if listed:  # (the vertex table is read as rows of one token per property)
+                    raise SceneError(f"{path}: the vertex element's list property {listed[0]!r} is not supported")
                 width = len(props)
                 table = np.asarray(tokens[pos:pos + count * width], dtype=np.float64).reshape(count, width)
                 pos += count * width
                 names = [q[0] for q in props]
                 verts = table[:, [names.index(c) for c in "xyz"]]
             elif name == "face":
+                # the faces are the vertex_indices list (any other list, MeshLab's texcoord: skipped by its count)
+                lists = [q for q in props if len(q) == 4]
+                index = next((q for q in lists if q[0] in ("vertex_indices", "vertex_index")),
+                             lists[0] if len(lists) == 1 else None)
+                if index is None:
+                    raise SceneError(f"{path}: the face element has no vertex_indices list")
                 rows = []
                 for k in range(count):  # a text file: read in order
                     row = None
                     for prop in props:
-                        if len(prop) == 4:
-                            if pos >= len(tokens):
-                                raise SceneError(f"{path}: the file ends before face {k} (the header has {count} faces)")
-                            m = int(tokens[pos])
+                        if len(prop) != 4:
+                            pos += 1
+                            continue
+                        if pos >= len(tokens):
+                            raise SceneError(f"{path}: the file ends before face {k} (the header has {count} faces)")
+                        m = int(tokens[pos])
+                        if prop is index:
                             if pos + 1 + m > len(tokens):  # (a slice would give the corners left, in silence)
                                 raise SceneError(f"{path}: face {k} has {m} corners, but the file ends after "
                                                  f"{len(tokens) - pos - 1} of them (a truncated file)")
                             row = [int(t) for t in tokens[pos + 1:pos + 1 + m]]
-                            pos += 1 + m
-                        else:
-                            pos += 1
+                        pos += 1 + m
                     rows.append(row)
                 faces = _polygons(rows, path)
+            elif any(len(q) == 4 for q in props):  # another element's lists: skipped row by row, each by its count
+                for _ in range(count):
+                    for prop in props:
+                        pos += 1 + int(tokens[pos]) if len(prop) == 4 else 1
             else:
-                pos += count * len(props)  # (lists in other elements are not supported)
+                pos += count * len(props)
     else:
         order = "<" if fmt == "binary_little_endian" else ">"
         offset = body_start
@@ -383,7 +400,7 @@ def load_mesh(path) -> tuple[np.ndarray, np.ndarray]:
     Raises:
         SceneError: for a missing file, an unknown extension or a malformed file.
     """
-    path = os.fspath(path)
+    path = validate.path(path, "load_mesh: path")  # (5 and None were TypeErrors; bytes an "unknown format")
     if os.path.isdir(path):
         raise SceneError(f"mesh file {path!r} is a folder, not a mesh file")
     if not os.path.isfile(path):

@@ -250,7 +250,11 @@ def _add_particles(b: Builder, t: _Table, rng, blocks: _Blocks) -> None:
         if n < 2:
             c.fail("needs at least 2 particles")
         b.add_springs(idx[:-1], idx[1:], c.number("stiffness", minimum=0.0), c.number("damping", 0.0, minimum=0.0))
-        if c.has("bend_stiffness") and n >= 3:
+        if c.has("bend_damping") and not c.has("bend_stiffness"):  # (it was dropped, in silence)
+            c.fail("applies to the angle springs: give bend_stiffness", "bend_damping")
+        if c.has("bend_stiffness") and n < 3:  # (it was dropped, in silence)
+            c.fail(f"needs at least 3 particles (an angle spring at each inner one), the block has {n}", "bend_stiffness")
+        if c.has("bend_stiffness"):
             b.add_angle_springs(idx[:-2], idx[1:-1], idx[2:], c.number("bend_stiffness", minimum=0.0),
                                 c.number("bend_damping", 0.0, minimum=0.0))
 
@@ -339,13 +343,21 @@ def _add_plane(b: Builder, t: _Table) -> None:
                 t.number("friction", 0.0, minimum=0.0))
 
 
+def _mesh_file(t: _Table, base: Path) -> Path:
+    """A table's ``file``, relative to the scene file's folder (an empty name was that folder)."""
+    name = t.string("file")
+    if not name.strip():
+        t.fail(f"must name a mesh file, got {name!r}", "file")
+    return base / name
+
+
 def _add_mesh(b: Builder, t: _Table, blocks: _Blocks, base: Path) -> None:
     """A [[meshes]] table: a cloth from an OBJ / PLY file (relative to the scene file's folder)."""
     t.check_keys(("name", "file", "origin", "scale", "density", "stiffness", "damping", "bend_stiffness",
                   "shear_stiffness", "weld"))
     from .meshes import load_mesh
 
-    vertices, faces = load_mesh(base / t.string("file"))
+    vertices, faces = load_mesh(_mesh_file(t, base))
     vertices = vertices * t.number("scale", 1.0, positive=True) + t.vec3("origin", (0.0, 0.0, 0.0))
     options = {key: t.number(key, minimum=0.0) for key in ("bend_stiffness", "shear_stiffness", "weld") if t.has(key)}
     first = b.particle_count
@@ -378,7 +390,7 @@ def _add_collider(b: Builder, t: _Table, base: Path) -> None:
     else:
         from .meshes import load_mesh
 
-        vertices, faces = load_mesh(base / t.string("file"))
+        vertices, faces = load_mesh(_mesh_file(t, base))
         vertices = vertices * t.number("scale", 1.0, positive=True) + t.vec3("origin", (0.0, 0.0, 0.0))
         b.add_mesh_collider(vertices, faces, **options)
 
@@ -444,15 +456,18 @@ def parse_scene(data: dict, file: str = "<scene>", base=None) -> Scene:
     mesh files are found relative to the folder ``base`` (the current folder if None)."""
     base = Path(".") if base is None else Path(base)
     root = _Table(data, "", file)
+    if "sweep" in data:  # (the unknown key's hint was "did you mean 'scene'?")
+        root.fail(f"[sweep] makes this a sweep file: run it with particledyn sweep {file}")
     root.check_keys(_TOP_KEYS)
     meta = _Table(data.get("scene", {}), "[scene]", file)
     meta.check_keys(_SCENE_KEYS)
     stem = Path(file).stem
-    solver = meta.string("solver", "verlet")
+    spelt = meta.string("solver", "verlet")
     from .solvers import SOLVERS
 
-    if solver.strip().lower().replace("_", "-") not in SOLVERS:
-        meta.fail(f"names no solver (choose from: {', '.join(SOLVERS)}), got {solver!r}", "solver")
+    solver = spelt.strip().lower().replace("_", "-")  # the CLI name ("Verlet" as spelt found no batched form)
+    if solver not in SOLVERS:
+        meta.fail(f"names no solver (choose from: {', '.join(SOLVERS)}), got {spelt!r}", "solver")
     options = _solver_options(meta, solver)
     if meta.has("duration") and meta.has("steps"):
         meta.fail("takes duration or steps, not both")
@@ -482,7 +497,7 @@ MAX_SCENE_BYTES = 64 * 2**20
 
 def load_scene(path) -> Scene:
     """Reads a TOML scene file; raises SceneError naming the file and the key at fault."""
-    path = Path(path)
+    path = Path(validate.path(path, "load_scene: path"))  # ("" read the current folder; 5 was a TypeError)
     name = path.name
     try:
         chunks, size = [], 0
@@ -493,7 +508,7 @@ def load_scene(path) -> Scene:
                     raise SceneError(f"{path}: the scene file is larger than {MAX_SCENE_BYTES // 2**20} MiB (a "
                                      f"scene file is text; large point sets belong in a [[meshes]] file)")
                 chunks.append(chunk)
-        text = b"".join(chunks).decode("utf-8")
+        text = b"".join(chunks).decode("utf-8-sig")  # (-sig: a byte-order mark is no text; TOML saw "Invalid statement")
     except FileNotFoundError:
         raise SceneError(f"{path}: no such scene file") from None
     except (OSError, UnicodeDecodeError) as e:

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import contextlib
 import csv
-import itertools
 import math
 import os
 import sys
@@ -72,24 +71,26 @@ def build_parser(p) -> None:
     p.add_argument("--verbose", action="store_true", help="show Warp's messages")
 
 
-def parse_range(spec: str) -> tuple[str, float, float, bool]:
-    """``NAME=LO:HI[:log]`` -> (name, lo, hi, log); SceneError naming the spec."""
+def parse_range(spec: str, what: str | None = None) -> tuple[str, float, float, bool]:
+    """``NAME=LO:HI[:log]`` -> (name, lo, hi, log); SceneError naming the spec as ``what`` (default: the
+    ``--vary`` option that gave it)."""
+    what = what or f"--vary {spec!r}"
     name, eq, rest = str(spec).partition("=")
     name = name.strip()
     parts = rest.split(":")
     if not eq or len(parts) not in (2, 3) or (len(parts) == 3 and parts[2].strip().lower() != "log"):
-        raise SceneError(f"--vary {spec!r}: expected NAME=LO:HI or NAME=LO:HI:log")
+        raise SceneError(f"{what}: expected NAME=LO:HI or NAME=LO:HI:log")
     if name.partition(".")[0] not in CLI_KEYS:
-        raise SceneError(f"--vary {spec!r}: unknown parameter {name!r} (known: {', '.join(CLI_KEYS)})")
+        raise SceneError(f"{what}: unknown parameter {name!r} (known: {', '.join(CLI_KEYS)})")
     try:
         lo, hi = float(parts[0]), float(parts[1])
     except ValueError:
-        raise SceneError(f"--vary {spec!r}: LO and HI must be numbers") from None
+        raise SceneError(f"{what}: LO and HI must be numbers") from None
     if not (math.isfinite(lo) and math.isfinite(hi)):
-        raise SceneError(f"--vary {spec!r}: LO and HI must be finite")
+        raise SceneError(f"{what}: LO and HI must be finite")
     log = len(parts) == 3
     if log and not (lo > 0 and hi > 0):
-        raise SceneError(f"--vary {spec!r}: a log range needs LO and HI > 0")
+        raise SceneError(f"{what}: a log range needs LO and HI > 0")
     return name, lo, hi, log
 
 
@@ -98,6 +99,8 @@ def sweep_values(specs: list, worlds: int, grid: bool) -> dict:
     ``worlds`` values per axis (``grid``). Returns name -> array [world count]."""
     if isinstance(worlds, bool) or not isinstance(worlds, int) or worlds < 1:
         raise SceneError(f"--worlds must be an integer >= 1, got {worlds!r}")
+    if grid and not specs:  # (it was ignored: N identical worlds)
+        raise SceneError("--grid takes the product of the --vary ranges, but none is given")
     ranges = [parse_range(s) for s in specs]
     names = [r[0] for r in ranges]
     if len(set(names)) != len(names):
@@ -108,8 +111,8 @@ def sweep_values(specs: list, worlds: int, grid: bool) -> dict:
     total = worlds ** len(axes)
     if total > 1 << 24:
         raise SceneError(f"--grid: {worlds}^{len(axes)} = {total} worlds is too many")
-    product = np.array(list(itertools.product(*axes)), dtype=np.float64)
-    return {name: product[:, k] for k, name in enumerate(names)}
+    grids = np.meshgrid(*axes, indexing="ij")  # (the product's order: the first range slowest; no tuple per world)
+    return {name: g.reshape(-1) for name, g in zip(names, grids)}
 
 
 def _recorded(args, worlds: int) -> list:
@@ -163,10 +166,12 @@ class _Recording:
         got = batch.shards[0].spring_arrays()
         self.ends = None if got is None else got[0]
 
-    def frame(self, batch, t: float) -> None:
+    def frame(self, batch) -> None:
+        """One frame of the chosen worlds, each at its own time (worlds varying dt are at other times)."""
         rr = self.rr
-        self.rec.set_time("sim_time", duration=float(t))
+        times = batch.times()
         for k, w in enumerate(self.worlds):
+            self.rec.set_time("sim_time", duration=float(times[w]))  # (all were stamped with the first world's)
             x = batch.positions(w) + self.offsets[k]
             self.rec.log(f"world/{w}/particles", rr.Points3D(x, radii=0.005))
             if self.ends is not None:
@@ -226,11 +231,12 @@ def apply_sweep_file(args) -> None:
     left to the scene loader. Then the defaults."""
     path = Path(str(args.scene))
     table = None
+    args.named = {}  # option -> how messages name it where the sweep file gave it
     if path.suffix.lower() == ".toml" and path.is_file():
         import tomllib
 
         try:
-            data = tomllib.loads(path.read_text())
+            data = tomllib.loads(path.read_text(encoding="utf-8-sig"))  # (as scene files: a byte-order mark is no text)
         except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as e:
             raise SceneError(f"{path}: not a readable TOML file ({e})") from None
         table = data.get("sweep")
@@ -247,12 +253,21 @@ def apply_sweep_file(args) -> None:
             scene = str(path.parent / scene)
         args.scene = scene
         vary = table.get("vary", {})
-        if not isinstance(vary, dict) or not all(isinstance(v, str) for v in vary.values()):
+        if not isinstance(vary, dict):
             raise SceneError(f"{path}: [sweep.vary] must be a table of NAME = \"LO:HI[:log]\"")
+        specs = []  # (a family's scale as a dotted key, stiffness_scale.bend = "1:2", is a table in TOML)
+        for name, value in vary.items():
+            for key, spec in ((f"{name}.{k}", v) for k, v in value.items()) if isinstance(value, dict) else [(name, value)]:
+                if not isinstance(spec, str):
+                    raise SceneError(f'{path}: [sweep.vary].{key} must be a string "LO:HI[:log]", got {spec!r}')
+                parse_range(f"{key}={spec}", f"{path}: [sweep.vary].{key} = {spec!r}")  # (named by its key)
+                specs.append(f"{key}={spec}")
         if not args.vary:
-            args.vary = [f"{k}={v}" for k, v in vary.items()]
+            args.vary = specs
         for key, value in table.items():  # typed as the command line's options (never coerced)
             _check_file_value(f"{path}: [sweep].{key}", key, value)
+        if "steps" in table and "duration" in table:  # (as [scene]: the steps won, the duration was dropped)
+            raise SceneError(f"{path}: [sweep] takes duration or steps, not both")
         if not args.grid:
             args.grid = bool(table.get("grid", False))
         for key in ("worlds", "steps", "duration", "solver", "dt", "device", "precision", "size", "seed", "out",
@@ -261,6 +276,7 @@ def apply_sweep_file(args) -> None:
                 if args.steps is not None and key == "duration" or args.duration is not None and key == "steps":
                     continue  # the command line chose the other one
                 setattr(args, key, table[key])
+                args.named[key] = f"{path}: [sweep].{key}"  # (the messages named --solver, --dt: options not given)
     for key, default in _FILE_KEYS.items():
         if key not in ("scene", "vary", "grid") and getattr(args, key) is None:
             setattr(args, key, default)
@@ -280,19 +296,25 @@ def run_sweep(args) -> int:
     init_warp(args.verbose)
     from .cli.inputs import check_device
 
-    check_device(args.device, args.verbose)  # one line, before Warp looks the device up (and prints its errors)
+    named = getattr(args, "named", {})
+    # one line, before Warp looks the device up (and prints its errors)
+    check_device(args.device, args.verbose, named.get("device", "--device"))
     scene = resolve_scene(args.scene)
     builder = scene.builder(args.size, args.seed)
     from .batch import check_memory
 
     if isinstance(args.worlds, int) and args.worlds >= 1:  # (before the per-world values are allocated)
-        check_memory(builder, args.worlds, args.precision)
+        grid = args.grid and args.vary
+        total = args.worlds ** len(args.vary) if grid else args.worlds  # (a grid's product)
+        if not grid or total <= 1 << 24:  # (a larger grid: sweep_values refuses it by its count)
+            check_memory(builder, total, args.precision)
     values = sweep_values(args.vary, args.worlds, args.grid)
     worlds = len(next(iter(values.values()))) if values else args.worlds
     vary = {k: v for k, v in values.items()}
-    solver = args.solver or (scene.solver if scene.solver in BATCH_SOLVERS else "symplectic-euler")
+    asked = args.solver or (scene.solver if scene.solver in BATCH_SOLVERS else "symplectic-euler")
+    solver = asked.strip().lower().replace("_", "-")  # (the names run takes: Verlet, implicit_euler)
     if solver not in BATCH_SOLVERS:
-        raise SceneError(f"--solver {solver!r}: a sweep runs {', '.join(BATCH_SOLVERS)}")
+        raise SceneError(f"{named.get('solver', '--solver')} {asked!r}: a sweep runs {', '.join(BATCH_SOLVERS)}")
     from .cli.inputs import check_dt, scene_dt_name
     from .precision import resolve_precision
 
@@ -312,7 +334,7 @@ def run_sweep(args) -> int:
         if not (math.isfinite(dt) and dt > 0):
             raise SceneError(f"--dt must be finite and > 0, got {dt!r}")
         # (as run: below the precision's smallest normal number, or beyond its range)
-        check_dt(dt, precision, "--dt" if args.dt is not None else scene_dt_name(scene))
+        check_dt(dt, precision, named.get("dt", "--dt") if args.dt is not None else scene_dt_name(scene))
         if args.steps is not None:
             steps = args.steps
         else:
@@ -346,7 +368,7 @@ def run_sweep(args) -> int:
     progress = None
     try:  # (a Ctrl-C, a failed write: the recording is closed all the same, with its footer)
         if recording is not None:
-            recording.frame(batch, 0.0)
+            recording.frame(batch)
             recording.check("before the first step")
         d = batch.diagnostics()
         strain, speed = d[:, 3], d[:, 4]
@@ -367,7 +389,7 @@ def run_sweep(args) -> int:
             d = batch.diagnostics()
             strain, speed = np.maximum(strain, d[:, 3]), np.maximum(speed, d[:, 4])
             if recording is not None:
-                recording.frame(batch, float(batch.times()[recorded[0]]))
+                recording.frame(batch)
                 recording.check(f"at step {done:,} of {steps:,}")
             if progress is not None:
                 progress.update(chunk * worlds)

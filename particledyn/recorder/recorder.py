@@ -102,6 +102,13 @@ class _Message(NamedTuple):
     text: str
 
 
+def _check_system(system, color_by, what: str) -> None:
+    """Refuses a system the recording cannot show (``color_by="strain"`` without springs), before any file is made."""
+    validate.system(system, what)
+    if color_by == "strain" and not any(isinstance(f, Springs) and f.spring_count for f in system.forces):
+        raise SceneError("Recorder: color_by='strain' needs springs, and the system has none")
+
+
 class Recorder:
     """Writes a simulation into a Rerun recording: a file, a live viewer, or both.
 
@@ -134,7 +141,8 @@ class Recorder:
     Raises:
         RecordingError: the file exists (without ``overwrite``) or cannot be created, no viewer
             can be spawned (no display) or none listens at ``connect``.
-        ValueError: no destination, or an unknown ``color_by`` or ``shading``.
+        SceneError: an option of the wrong type or value, named (no destination, an unknown ``color_by`` or
+            ``shading``, ``queue_size=0``, ``body=None`` ...), before any file is touched.
     """
 
     def __init__(self, path=None, system=None, *, body: str = "body", spawn: bool = False,
@@ -146,7 +154,7 @@ class Recorder:
         if path is not None:
             path = validate.path(path, "Recorder: path")
         if system is not None:
-            validate.system(system, "Recorder: system")
+            _check_system(system, color_by, "Recorder: system")  # (before the file is touched)
         # flags are booleans: overwrite="no" is truthy (it replaced the file), never parsed or coerced
         overwrite = validate.boolean(overwrite, "Recorder: overwrite")
         spawn = validate.boolean(spawn, "Recorder: spawn")
@@ -155,16 +163,28 @@ class Recorder:
             springs = validate.boolean(springs, "Recorder: springs")
         if path is None and not spawn and not connect:
             raise SceneError("Recorder needs a path, spawn=True or a connect URL")
+        # counts and names are checked, never coerced (int() clamped or truncated them, or failed inside)
+        queue_size = validate.count(queue_size, "Recorder: queue_size", minimum=1)
+        flush_every = validate.count(flush_every, "Recorder: flush_every", minimum=1)
+        max_springs = validate.count(max_springs, "Recorder: max_springs")
+        if not isinstance(body, str):
+            raise SceneError(f"Recorder: body must be a name (a string), got {validate.short(body)}")
+        for name, value in (("application_id", application_id), ("recording_id", recording_id)):
+            if value is not None and not isinstance(value, str):
+                raise SceneError(f"Recorder: {name} must be a string, got {validate.short(value)}")
         if color_by is not None and color_by not in COLOR_BY:
-            raise ValueError(f"Recorder: color_by must be one of {COLOR_BY} or None, got {color_by!r}")
+            raise SceneError(f"Recorder: color_by must be one of {COLOR_BY} or None, got {color_by!r}")
         if shading not in ("baked", "normals", None):
-            raise ValueError(f"Recorder: shading must be 'baked', 'normals' or None, got {shading!r}")
+            raise SceneError(f"Recorder: shading must be 'baked', 'normals' or None, got {shading!r}")
         if color_range is not None:
-            lo, hi = (float(v) for v in color_range)
+            lo, hi = validate.reals(color_range, 2, "Recorder: color_range")  # (a number is read as (c, c): refused)
             if not (np.isfinite(lo) and np.isfinite(hi) and hi > lo):
-                raise ValueError(f"Recorder: color_range must be finite (low, high) with high > low, "
+                raise SceneError(f"Recorder: color_range must be finite (low, high) with high > low, "
                                  f"got {color_range!r}")
-            color_range = (lo, hi)
+            if color_by is None:  # (the scale was dropped, in silence)
+                raise SceneError("Recorder: color_range sets the scale of color_by ('strain' or 'speed'), and "
+                                 "color_by is None")
+            color_range = (float(lo), float(hi))
         if path is not None and not overwrite and os.path.isfile(path):  # a device (/dev/null) is written to
             raise RecordingError(f"the recording {path} already exists: pass overwrite=True to replace it",
                                  path=str(path), cause=FileExistsError(str(path)))
@@ -177,9 +197,9 @@ class Recorder:
         self.springs = springs
         self.shading = shading
         self.energy = energy
-        self.max_springs = int(max_springs)
-        self.flush_every = max(1, int(flush_every))
-        self.queue_size = max(1, int(queue_size))
+        self.max_springs = max_springs
+        self.flush_every = flush_every
+        self.queue_size = queue_size
         #: The system being recorded (set by :meth:`open`).
         self.system = None
         #: Frames logged so far (the next frame's index on the "frame" timeline).
@@ -301,13 +321,12 @@ class Recorder:
     def open(self, system, *, log_first_frame: bool = True) -> "Recorder":
         """Logs static data (view coordinates, topology, colliders, the blueprint) and, by default,
         frame 0 (the current state); starts the logging thread. Returns the recorder."""
+        _check_system(system, self.color_by, "Recorder.open: system")
         if self.system is not None:
             raise RuntimeError("Recorder.open: this recording is already open")
         if self.closed:
             raise RecordingError(f"the recording {self.path} is closed", path=self.path)
         spring_forces = [f for f in system.forces if isinstance(f, Springs) and f.spring_count]
-        if self.color_by == "strain" and not spring_forces:
-            raise ValueError("Recorder: color_by='strain' needs springs, and the system has none")
         rr, rec = self._rr, self.rec
         t0 = time.perf_counter()
         self.system = system
@@ -418,12 +437,11 @@ class Recorder:
         :func:`particledyn.loop.simulate`, as the command line runs it)."""
         if self.system is None:
             raise RuntimeError("Recorder.run: call open(system) first (or pass the system to Recorder)")
-        every = int(every)
-        if every < 1:
-            raise ValueError(f"Recorder.run: every must be >= 1, got {every}")
+        steps = validate.count(steps, "Recorder.run: steps")  # (int() ran 2.5 steps as 2, every=1.5 as 1)
+        every = validate.count(every, "Recorder.run: every", minimum=1)
         from ..loop import simulate
 
-        simulate(self.system, solver, dt, int(steps), every=every, recorder=self, energies=False)
+        simulate(self.system, solver, dt, steps, every=every, recorder=self, energies=False)
 
     def log_error(self, message: str) -> None:
         """Logs an error message (e.g. an InstabilityError) under ``/log``, at the last frame's time."""
@@ -697,6 +715,9 @@ def record(system, solver, dt: float, steps: int, path=None, *, every: int = 1, 
     validate.system(system, "record: system"), validate.solver(solver, "record: solver")
     validate.time_step(dt, "record: time step dt"), validate.count(steps, "record: steps")
     validate.count(every, "record: every", minimum=1)
+    # a step refused before the first one (its precision, its stability) touches no file, as on the command line
+    validate.step_in_range(dt, system.precision, "record: time step dt")
+    system.preflight(solver, dt)
     with Recorder(path, system, **options) as rec:
         rec.run(solver, dt, steps, every=every)
     return rec

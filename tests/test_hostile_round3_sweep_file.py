@@ -51,18 +51,22 @@ def test_a_family_written_as_a_dotted_key_is_that_familys_scale(tmp_path, monkey
 
 
 @pytest.mark.parametrize("line,says", [
-    ('foo = "1:2"', "s.toml: [sweep.vary].foo = '1:2': unknown parameter 'foo'"),
-    ('gravity = "-5"', "s.toml: [sweep.vary].gravity = '-5': expected NAME=LO:HI or NAME=LO:HI:log"),
-    ('mass_scale = "-1:1:log"', "s.toml: [sweep.vary].mass_scale = '-1:1:log': a log range needs LO and HI > 0"),
-    ('gravity = 5', 's.toml: [sweep.vary].gravity must be a string "LO:HI[:log]", got 5'),
+    # [sweep.vary]'s entries (the messages named --vary 'foo=1:2', an option not given)
+    ('[sweep.vary]\nfoo = "1:2"', "s.toml: [sweep.vary].foo = '1:2': unknown parameter 'foo'"),
+    ('[sweep.vary]\ngravity = "-5"', "s.toml: [sweep.vary].gravity = '-5': expected NAME=LO:HI or NAME=LO:HI:log"),
+    ('[sweep.vary]\nmass_scale = "-1:1:log"', "s.toml: [sweep.vary].mass_scale = '-1:1:log': a log range needs LO and HI > 0"),
+    ('[sweep.vary]\ngravity = 5', 's.toml: [sweep.vary].gravity must be a string "LO:HI[:log]", got 5'),
+    # the file's solver, dt and device (the messages named --solver, --dt and --device)
+    ('solver = "bdf2"', "s.toml: [sweep].solver 'bdf2': a sweep runs"),
+    ("dt = 1e-300", "s.toml: [sweep].dt 1e-300 s is below the smallest normal float32 number"),
+    ('device = "gpu"', "s.toml: [sweep].device 'gpu' is not a device: use cpu, cuda or cuda:N"),
 ])
-def test_a_bad_vary_entry_is_named_by_its_key_not_as_an_option(tmp_path, capsys, monkeypatch, line, says):
-    # (the messages named --vary 'foo=1:2', an option not given)
+def test_a_files_bad_entry_is_named_by_its_key_not_as_an_option(tmp_path, capsys, monkeypatch, line, says):
     monkeypatch.chdir(tmp_path)
-    (tmp_path / "s.toml").write_text(HEAD + f"steps = 3\n[sweep.vary]\n{line}\n")
+    (tmp_path / "s.toml").write_text(HEAD + f"steps = 3\n{line}\n")
     assert cli.main(["sweep", "s.toml", "--out", "o", "--quiet"]) == 2
     err = one_error_line(capsys)
-    assert says in err and "--vary" not in err, err
+    assert says in err and "--vary" not in err and "--solver" not in err and "--dt" not in err, err
     assert not (tmp_path / "o").exists()
 
 
@@ -77,23 +81,6 @@ def test_grid_without_a_vary_is_refused(tmp_path, capsys):
     assert not (tmp_path / "o").exists()
     assert cli.main(argv + ["--vary", "gravity=-5:-15"]) == 0  # one range: its 3 values
     assert [float(r["gravity"]) for r in rows(tmp_path / "o" / "worlds.csv")] == [-5.0, -10.0, -15.0]
-
-
-# --- a file's solver, dt and device named by their keys ----------------------------------------------------------
-
-@pytest.mark.parametrize("line,says", [
-    ('solver = "bdf2"', "s.toml: [sweep].solver 'bdf2': a sweep runs"),
-    ("dt = 1e-300", "s.toml: [sweep].dt 1e-300 s is below the smallest normal float32 number"),
-    ('device = "gpu"', "s.toml: [sweep].device 'gpu' is not a device: use cpu, cuda or cuda:N"),
-])
-def test_a_files_solver_dt_and_device_are_named_by_their_keys(tmp_path, capsys, monkeypatch, line, says):
-    # (the messages named --solver, --dt and --device, options not given)
-    monkeypatch.chdir(tmp_path)
-    (tmp_path / "s.toml").write_text(HEAD + f"steps = 2\n{line}\n")
-    assert cli.main(["sweep", "s.toml", "--out", "o", "--quiet"]) == 2
-    err = one_error_line(capsys)
-    assert says in err, err
-    assert not (tmp_path / "o").exists()
 
 
 def test_the_command_lines_options_are_still_named_as_options(tmp_path, capsys):

@@ -52,7 +52,6 @@ def _areas(vertices: np.ndarray, tris: np.ndarray) -> np.ndarray:
 
 def _edges(faces: np.ndarray) -> np.ndarray:
     """Every face's sides (face-major, side k from corner k to k + 1), each sorted, shape [F * n, 2]."""
-    n = faces.shape[1]
     sides = np.stack([faces, np.roll(faces, -1, axis=1)], axis=2).reshape(-1, 2)
     return np.sort(sides, axis=1)
 

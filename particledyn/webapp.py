@@ -841,10 +841,13 @@ def _handler(app: SandboxServer):
 
 def serve(*, port: int = 8765, device="cpu", precision="float32", solver: str = "symplectic-euler",
           duration: float | None = None, max_frames: int | None = None, open_browser: bool = False,
-          out=None) -> int:
+          out=None, check=None) -> int:
     """Runs ``particledyn interact``: serves until Ctrl-C, ``duration`` wall seconds or ``max_frames`` frames.
 
     Prints the address to open, ``http://127.0.0.1:PORT/?token=...`` (a fresh token each launch).
+    ``check()``, if given, is called every WAIT_SLICE seconds while serving and may raise to stop it (the
+    command line's signal guard: a signal that landed where Python swallows exceptions, a finalizer during
+    the start-up, ends the serving too).
     """
     out = sys.stdout if out is None else out
     sandbox = Sandbox(device=device, precision=precision, solver=solver)
@@ -865,9 +868,18 @@ def serve(*, port: int = 8765, device="cpu", precision="float32", solver: str = 
         webbrowser.open(server.url)
     server.start(max_frames=max_frames)
     try:
-        server.wait(duration)
+        deadline = math.inf if duration is None else time.monotonic() + duration
+        while not server.wait(max(0.0, min(WAIT_SLICE, deadline - time.monotonic()))):
+            if check is not None:
+                check()
+            if time.monotonic() >= deadline:
+                break
     except KeyboardInterrupt:
         pass
     finally:
         server.stop()
     return 0
+
+
+#: Seconds between two calls of serve's ``check`` while it serves.
+WAIT_SLICE = 0.25

@@ -117,7 +117,7 @@ def _main(argv, signals: SignalGuard) -> int:
             elif args.command == "bench":
                 code = cmd_bench(args)
             elif args.command == "interact":
-                code = cmd_interact(args)
+                code = cmd_interact(args, signals)
             elif args.command == "sweep":
                 from ..sweep import run_sweep
 

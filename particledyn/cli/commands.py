@@ -61,7 +61,7 @@ def cmd_bench(args) -> int:
     return bench.run(args)
 
 
-def cmd_interact(args) -> int:
+def cmd_interact(args, signals=None) -> int:
     from ..webapp import serve
 
     make_solver(args.solver, None, None)
@@ -70,7 +70,8 @@ def cmd_interact(args) -> int:
     global served
     served = True
     return serve(port=args.port, device=args.device, precision=args.precision, solver=args.solver,
-                 duration=args.duration, max_frames=args.max_frames, open_browser=args.open)
+                 duration=args.duration, max_frames=args.max_frames, open_browser=args.open,
+                 check=None if signals is None else signals.check)
 
 
 #: Whether this process served ``interact`` (the program then leaves without Python's slow teardown).

@@ -13,8 +13,9 @@ synchronized. "rebuilds" counts the neighbour lists' builds in the timed (graph-
 steps, and "k" is the mean steps between two (100 / rebuilds: the rule is adaptive, not a fixed
 period; the footnote states it and what it risks); "grid build" is one rebuild alone (the lead, the grid, then
 each particle's partners), which a step adds whenever two displacements since the last may differ by more than
-the margin (the worst case: a rebuild every step), and its phases (each synchronized: the lead time and the sort
-by cell with the led positions gathered in that order, the cells' ranges, the partner lists; on CUDA "in a graph"
+the margin (the worst case: a rebuild every step), and its phases (each synchronized: the lead time and the led
+positions binned and counted by cell, the cells' ranges (the counts' scan) with the particles placed in cell order,
+the partner lists; on CUDA "in a graph"
 the rebuild, the partner search alone and the check before each evaluation (the drift pass and its conditional
 nodes, no rebuild) captured in CUDA graphs and replayed: the device's time, without the host's launches and the
 phases' synchronizations; the step's list walk is then what the self-contact step adds beyond the check and its

@@ -55,6 +55,8 @@ __all__ = ["SelfContact", "exclusion_lists", "hashed_exclusions"]
 #: table has the power of two at least this many entries (4 bytes each).
 _CELLS_PER_PARTICLE = 4
 _MIN_CELLS = 4096
+#: cells from the origin the int32 cell coordinates hold, with room to move (see SelfContact._check_cells)
+_CELL_COORDINATE_MAX = 2**30
 
 
 def _table_size(n: int) -> int:
@@ -201,6 +203,7 @@ class SelfContact(Force):
 
     def _bind(self, system):
         p, dev, n = system.precision, system.device, system.particle_count
+        self._check_cells(system)
         if n * self.capacity > _INT32_MAX:  # the lists are indexed by int32 (before allocating them)
             raise SceneError(
                 f"self_contact: capacity {self.capacity} x {n} particles = {n * self.capacity:,} partner slots, "
@@ -269,6 +272,20 @@ class SelfContact(Force):
             self._descriptor = wp.empty(size, dtype=wp.uint8, device=dev)
             wp.copy(self._descriptor, self._descriptor_view)
         self._flag.fill_(1)  # no lists yet: the first evaluation builds them
+
+    def _check_cells(self, system) -> None:
+        """Refuses cells so small against the scene's reach that the kernels' int32 cell coordinates,
+        floor(x / (h + margin)), overflow (before allocating): at most 2^30 cells from the origin, a
+        factor 2 left for the particles to move."""
+        x = system.positions().astype(np.float64)
+        reach = float(np.abs(x).max()) if x.size else 0.0
+        cell = self.thickness + self.margin
+        if reach / cell >= _CELL_COORDINATE_MAX:
+            raise SceneError(
+                f"self_contact: thickness {self.thickness:g} m + margin {self.margin:g} m = cells of {cell:g} m, "
+                f"but the scene reaches {reach:g} m from the origin: {reach / cell:.3g} cells, beyond the "
+                f"{_CELL_COORDINATE_MAX:,} its int32 cell coordinates hold (give thickness + margin >= "
+                f"{reach / _CELL_COORDINATE_MAX:.3g} m, or move the scene nearer the origin)")
 
     def _grid_dims(self, system) -> tuple[int, int, int]:
         """Cells per axis from the scene's extent at build, at most ~4 cells a particle (hashing wraps

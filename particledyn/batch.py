@@ -155,7 +155,7 @@ def check_memory(builder, worlds: int, precision="float32") -> None:
     itemsize = np.dtype(resolve_precision(precision).np_dtype).itemsize
     n = builder.particle_count
     validate.memory(f"{int(worlds):,} worlds of {n:,} particles", int(worlds) * n,
-                    particle_bytes=WORLD_PARTICLE_SCALARS * itemsize)
+                    particle_bytes=WORLD_PARTICLE_SCALARS * itemsize, check_counts=False)  # ((W, n) arrays)
 
 
 # --- the generated code of a batch --------------------------------------------------------------

@@ -429,9 +429,26 @@ def physical_memory() -> int | None:
         return None
 
 
+#: The most particles and springs a system holds: Warp's array shapes and the kernels' indices are int32
+#: (below 2^31), and a system's state and its derivative are 6 scalars a particle, a spring's lists 2 end slots.
+MAX_PARTICLES = (2**31 - 1) // 6
+MAX_SPRINGS = (2**31 - 1) // 2
+
+
+def counts(what: str, particles: int, springs: int = 0) -> None:
+    """Refuses, before allocation, more particles or springs than int32 array shapes and indices hold."""
+    for count, limit, name, why in ((int(particles), MAX_PARTICLES, "particles", "6 state scalars a particle"),
+                                    (int(springs), MAX_SPRINGS, "springs", "2 end slots a spring")):
+        if count > limit:
+            raise SceneError(f"{what}: {count:,} {name}, more than the {limit:,} a system holds (Warp's array "
+                             f"shapes and the kernels' indices are 32-bit: {why} below 2^31)")
+
+
 def memory(what: str, particles: int, springs: int = 0, *, limit: int | None = None,
-           particle_bytes: int = PARTICLE_BYTES, spring_bytes: int = SPRING_BYTES, where: str = "memory") -> None:
-    """Refuses, before allocation, a size whose memory estimate exceeds ``limit`` [bytes].
+           particle_bytes: int = PARTICLE_BYTES, spring_bytes: int = SPRING_BYTES, where: str = "memory",
+           check_counts: bool = True) -> None:
+    """Refuses, before allocation, a size whose memory estimate exceeds ``limit`` [bytes], then (unless
+    ``check_counts`` is false) one beyond :func:`counts`.
 
     The estimate is ``particles * particle_bytes + springs * spring_bytes`` in Python integers
     (exact at any size).
@@ -447,6 +464,8 @@ def memory(what: str, particles: int, springs: int = 0, *, limit: int | None = N
     if limit is not None and need > limit:
         raise SceneError(f"{what}: {int(particles):,} particles and {int(springs):,} springs need about "
                          f"{need / 1e9:.3g} GB, more than the {limit / 1e9:.3g} GB of {where} available")
+    if check_counts:
+        counts(what, particles, springs)
 
 
 # --- states -------------------------------------------------------------------------------------

@@ -36,6 +36,8 @@ from .errors import SceneError
 __all__ = ["build_parser", "run_sweep", "parse_range", "sweep_values"]
 
 #: ``--vary`` names (one number per world).
+#: The files a sweep writes in its --out folder (worlds.parquet where pyarrow is installed, worlds.rrd with --record).
+OUTPUTS = ("worlds.csv", "worlds.parquet", "worlds.rrd")
 CLI_KEYS = ("gravity", "stiffness_scale", "damping_scale", "mass_scale", "drag", "restitution", "friction", "dt")
 
 
@@ -351,7 +353,7 @@ def run_sweep(args) -> int:
     from .cli.paths import check_output_folder
 
     # a writable folder, its tables not there unless --force: before any work
-    check_output_folder(args.out, ["worlds.csv", "worlds.parquet", "worlds.rrd"], force=args.force)
+    check_output_folder(args.out, OUTPUTS, force=args.force)
     recorded = _recorded(args, worlds)
 
     t0 = time.perf_counter()
@@ -405,7 +407,11 @@ def run_sweep(args) -> int:
         counts = batch.internal_steps()
         columns["accepted_steps"], columns["rejected_steps"] = counts[:, 0], counts[:, 1]
     try:
-        _write(out, columns)
+        written = _write(out, columns) + (["worlds.rrd"] if recording is not None else [])
+        if args.force:  # an earlier sweep's outputs that this one does not write are not left beside its own
+            for name in OUTPUTS:
+                if name not in written and ((out / name).is_file() or (out / name).is_symlink()):
+                    (out / name).unlink()
     except OSError as e:  # a full disk, a file that became a folder
         raise SceneError(f"--out {out}: cannot write the table ({e.strerror or e}: {e.filename or out})") from None
     if failed is not None:
@@ -456,7 +462,8 @@ def _replace_whole(path: Path, write) -> None:
         raise
 
 
-def _write(out: Path, columns: dict) -> None:
+def _write(out: Path, columns: dict) -> list[str]:
+    """Writes the tables; returns the names written (worlds.parquet only where pyarrow is installed)."""
     names = list(columns)
     rows = zip(*[np.asarray(columns[k]).tolist() for k in names])
 
@@ -471,6 +478,7 @@ def _write(out: Path, columns: dict) -> None:
         import pyarrow as pa
         import pyarrow.parquet as pq
     except ImportError:
-        return
+        return ["worlds.csv"]
     table = pa.table({k: np.asarray(v) for k, v in columns.items()})
     _replace_whole(out / "worlds.parquet", lambda path: pq.write_table(table, path))
+    return ["worlds.csv", "worlds.parquet"]

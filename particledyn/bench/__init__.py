@@ -28,7 +28,7 @@ import warp as wp
 from ..errors import SceneError
 from ..precision import resolve_device
 from ..solvers import SOLVERS
-from .accuracy import output_files, print_summary, work_precision, write_outputs
+from .accuracy import earlier_outputs, output_files, print_summary, work_precision, write_outputs
 from .common import cloth_scene, device_name, newton_peer
 from .problems import DEFAULT_PROBLEMS, PROBLEMS, check_problem_name
 from .stability import stability_limits
@@ -280,8 +280,13 @@ def run(args) -> int:
         study = work_precision(args)
         print_summary(study)
         if args.out:
-            for path in write_outputs(study, args.out):
+            written = write_outputs(study, args.out)
+            for path in written:
                 print(f"wrote {path}")
+            if args.force:  # an earlier study's plots (other problems; or none drawn now) are not left beside these
+                for path in earlier_outputs(args.out, written):
+                    os.remove(path)
+                    print(f"removed {path} (an earlier study's)")
         return 0
     _check_out(args, [f"{args.kind}.csv"])
     rows = {"throughput": throughput, "stability": stability_limits}[args.kind](args)

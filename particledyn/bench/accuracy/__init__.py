@@ -38,13 +38,13 @@ from .. import scipy_peer
 from ..common import device_name
 from ..problems import problems as make_problems
 from .curves import _orders, _summary, fit_order, time_to_reach
-from .report import output_files, print_summary, summary_markdown, write_outputs
+from .report import earlier_outputs, output_files, print_summary, summary_markdown, write_outputs
 from .scale import ReusingBuilder, run_scale_problem
 from .sweeps import (ADAPTIVE, LEVELS, _eval_costs, _fixed_sweep, _log, _numpy_cost_per_eval, _peer_sweep, _reference,
                      _tolerance_sweep)
 
-__all__ = ["work_precision", "write_outputs", "print_summary", "summary_markdown", "output_files", "fit_order",
-           "time_to_reach", "LEVELS"]
+__all__ = ["work_precision", "write_outputs", "print_summary", "summary_markdown", "output_files", "earlier_outputs",
+           "fit_order", "time_to_reach", "LEVELS"]
 
 
 def _options(args) -> dict:

@@ -9,6 +9,7 @@ import os
 
 import numpy as np
 
+from ...errors import SceneError
 from .sweeps import ORDERS, _label, _log
 
 def _g(v, spec=".3g"):
@@ -221,6 +222,29 @@ def _jsonable(v):
 def output_files(problem_names) -> list[str]:
     """The files ``write_outputs`` writes under --out."""
     return ["accuracy.csv", "accuracy.json", "accuracy.md"] + [f"accuracy_{n}.png" for n in problem_names]
+
+
+def earlier_outputs(out_dir: str, written) -> list[str]:
+    """The files under ``out_dir`` that an accuracy study names (``output_files`` of any problem:
+    accuracy.csv, .json, .md, accuracy_<problem>.png) but that are not in ``written``: an earlier
+    study's, which ``bench accuracy --force`` removes so that none is taken for this study's."""
+    from ..problems import check_problem_name
+
+    kept = {os.path.abspath(path) for path in written}
+    found = []
+    for name in sorted(os.listdir(out_dir)):
+        stem = name[len("accuracy_"):-len(".png")] if name.startswith("accuracy_") and name.endswith(".png") else None
+        if name not in output_files([]) and stem is None:
+            continue
+        if stem is not None:
+            try:
+                check_problem_name(stem)
+            except SceneError:
+                continue  # (not a name the study writes)
+        path = os.path.join(out_dir, name)
+        if os.path.abspath(path) not in kept and os.path.isfile(path):
+            found.append(path)
+    return found
 
 
 def write_outputs(study, out_dir: str, log=_log) -> list[str]:

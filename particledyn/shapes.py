@@ -230,6 +230,28 @@ class Capsule(Shape):
 CLOSED_MESH_MAX_REGISTERS = 80
 
 
+def _check_float32_faces(vertices: np.ndarray, faces: np.ndarray, what: str) -> None:
+    """Refuses a mesh collider whose float32 corners (its Warp mesh's and face grid's) leave float32's range or
+    collapse a face: its edges' squared lengths summing below float32's smallest normal number (a mesh ~1e-19 m
+    across or smaller, or corners that round to one point), which no query would find."""
+    big = np.abs(vertices).max(axis=1) > float(np.finfo(np.float32).max)
+    if big.any():
+        k = int(np.argmax(big))
+        raise SceneError(f"{what}: vertex {k} {tuple(float(c) for c in vertices[k])} is beyond float32's range "
+                         f"(mesh colliders are float32): use other units")
+    tri = vertices.astype(np.float32)[faces]
+    edges = tri[:, [1, 2, 0]] - tri
+    tiny = np.finfo(np.float32).tiny
+    collapsed = ~((edges * edges).sum(axis=(1, 2)) >= tiny)
+    if collapsed.any():
+        k = int(np.argmax(collapsed))
+        apart = float(np.abs(vertices[faces[k]][[1, 2, 0]] - vertices[faces[k]]).max())
+        raise SceneError(f"{what}: face {k} {tuple(int(i) for i in faces[k])} collapses in float32 (mesh colliders "
+                         f"are float32): its corners are {apart:.3g} m apart, so its edges' squared lengths sum to "
+                         f"below float32's smallest normal number ({tiny:.3g} m^2): scale the mesh up or use other "
+                         f"units")
+
+
 class MeshCollider(Shape):
     """A static triangle mesh (``wp.Mesh``); inside and outside by winding number, so the mesh need
     not be watertight. Faces are wound counter-clockwise seen from outside (outward normals).
@@ -249,6 +271,7 @@ class MeshCollider(Shape):
         from .meshes import check_mesh, triangles
         vertices, faces = check_mesh(vertices, faces, self.label, isolated=False, manifold=False)
         self.vertices, self.faces = vertices, triangles(faces).astype(np.int32)  # quads split in two
+        _check_float32_faces(self.vertices, self.faces, self.label)
         #: Every edge shared by exactly two faces wound opposite ways: the fused kernels then query the face grid
         #: alone (signs from pseudo-normals, the swept ray through the grid's cells), no BVH.
         self.closed = closed_mesh(self.faces)

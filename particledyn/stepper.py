@@ -32,7 +32,7 @@ from .errors import SceneError
 from .fused import NotFusable
 from .kernels import fused as kernels
 from .kernels.modules import one_module
-from .watchdog import NO_BLOWUP, beyond_at_start, blowup_error, blown_up_component
+from .watchdog import NO_BLOWUP, beyond_at_start, blowup_error, blown_up_component, singular_field
 
 __all__ = ["Stepper", "Buffers"]
 
@@ -257,4 +257,5 @@ class Stepper:
         component = blown_up_component(broken.x, broken.v, particle, system.blowup_limit)
         raise blowup_error(component, particle, step=bad + 1, time=system.time + self.dt,
                            good=f"step {bad}, t = {system.time:.6g} s", limit=system.blowup_limit,
-                           start=beyond_at_start(system.x, system.v, particle, system.blowup_limit))
+                           start=beyond_at_start(system.x, system.v, particle, system.blowup_limit),
+                           singular=singular_field(system.forces, system._position(particle)))

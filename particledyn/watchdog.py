@@ -19,7 +19,8 @@ from .errors import InstabilityError
 from .kernels import watchdog as kernels
 from .kernels.modules import typed_launch
 
-__all__ = ["NO_BLOWUP", "GoodState", "beyond_at_start", "blown_up_component", "blowup_error", "first_blown_up"]
+__all__ = ["NO_BLOWUP", "GoodState", "beyond_at_start", "blown_up_component", "blowup_error", "first_blown_up",
+           "singular_field"]
 
 #: The watchdog flag's value while nothing blew up.
 NO_BLOWUP = kernels.NO_BLOWUP
@@ -76,8 +77,19 @@ def beyond_at_start(x: wp.array, v: wp.array, particle: int, limit: float) -> tu
     return (what, value) if math.isfinite(value) and not abs(value) <= limit else None
 
 
+def singular_field(forces, position) -> str | None:
+    """What the first force singular near ``position`` [m] (a blown-up particle's last good position) says
+    of it (a field with softening 0: ``Force.singularity``), or None."""
+    for force in forces:
+        said = getattr(force, "singularity", lambda x: None)(position)
+        if said is not None:
+            return said
+    return None
+
+
 def blowup_error(component: tuple[str, float], particle: int, *, step: int, time: float,
-                 good: str, start: tuple[str, float] | None = None, limit: float | None = None) -> InstabilityError:
+                 good: str, start: tuple[str, float] | None = None, limit: float | None = None,
+                 singular: str | None = None) -> InstabilityError:
     """The error of a blow-up found after step ``step`` at ``time`` [s] in particle ``particle``.
 
     Args:
@@ -85,12 +97,15 @@ def blowup_error(component: tuple[str, float], particle: int, *, step: int, time
         good: The last good state the system now holds, in words ("step k, t = ... s").
         start: :func:`beyond_at_start` of that state: the particle was beyond ``limit`` (the
             system's ``blowup_limit``) before the step, so a smaller dt cannot help.
+        singular: :func:`singular_field` at the particle's last good position: a field singular there.
     """
     what, value = component
     if start is not None:
         advice = (f"its {start[0]} was already {start[1]!r} before the step, beyond system.blowup_limit = "
                   f"{limit:g} (a state beyond it counts as a blow-up): start the particle within it, use other "
                   f"units, or raise system.blowup_limit")
+    elif singular is not None:
+        advice = singular
     else:
         advice = "reduce dt (see system.max_stable_dt(solver)) or use a more stable solver"
     return InstabilityError(

@@ -116,6 +116,16 @@ class Wind(ViscousForce):
                                          Param("coeff", wp.array(dtype=p.scalar), self._c)))]
 
 
+def _singular(where: str, point, distance: float, name: str, law: str) -> str:
+    """The watchdog's advice for a blow-up near a field's singular point or axis (softening 0)."""
+    at = f"{where} {tuple(float(c) for c in point)}, where its field is singular (softening = 0: f ~ {law})"
+    if distance == 0.0:
+        return (f"the particle was on {at}: the force there is 0/0, which no dt avoids: give the {name} a "
+                f"softening > 0")
+    return (f"the particle was {distance:.3g} m from {at}: give the {name} a softening > 0, or reduce dt (see "
+            f"system.max_stable_dt(solver))")
+
+
 class Attractor(Force):
     """A point attractor (softened inverse square): f = s (c - x) / (|c - x|^2 + eps^2)^(3/2).
 
@@ -143,6 +153,14 @@ class Attractor(Force):
         return [Term(kernels.attractor_term, (Param("center", wp.array(dtype=p.vec3), self._c),
                                               Param("strength", wp.array(dtype=p.scalar), self._s),
                                               Param("softening", wp.array(dtype=p.scalar), self._eps)))]
+
+    def singularity(self, x) -> str | None:
+        """With softening 0, what a blow-up of a particle last at ``x`` [m] owes to the field's singular
+        center (for the watchdog's message); None when softened."""
+        if self.softening != 0.0:
+            return None
+        return _singular("the attractor's center", self.center, float(np.linalg.norm(np.subtract(x, self.center))),
+                         "attractor", "1/r^2")
 
     def potential_energy(self, system, x):
         # E = -s / sqrt(|c - x|^2 + eps^2): the attractor is conservative
@@ -181,6 +199,15 @@ class Vortex(Force):
         self._a = wp.array([self.axis], dtype=p.vec3, device=dev)
         self._s = wp.array([self.strength], dtype=p.scalar, device=dev)
         self._eps = wp.array([self.softening], dtype=p.scalar, device=dev)
+
+    def singularity(self, x) -> str | None:
+        """With softening 0, what a blow-up of a particle last at ``x`` [m] owes to the field's singular
+        axis (for the watchdog's message); None when softened."""
+        if self.softening != 0.0:
+            return None
+        r = np.subtract(x, self.center)
+        off_axis = float(np.linalg.norm(r - np.dot(r, self.axis) * self.axis))
+        return _singular("the vortex's axis through", self.center, off_axis, "vortex", "1/r")
 
     def particle_terms(self, system):
         p = system.precision

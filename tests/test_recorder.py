@@ -653,17 +653,8 @@ def _run_script(tmp_path, setup="", finish="rec.close()"):
                           timeout=300, cwd=tmp_path), out
 
 
-def test_a_file_that_cannot_grow_stops_the_run_with_one_clear_error(tmp_path):
-    """A write failure in mid-run (RLIMIT_FSIZE: "File too large") is raised by a log() long before
-    the run's end, names the file and the cause, and Rerun prints nothing."""
-    setup = ("signal.signal(signal.SIGXFSZ, signal.SIG_IGN)\n"
-             "resource.setrlimit(resource.RLIMIT_FSIZE, (200_000, 200_000))")
-    r, out = _run_script(tmp_path, setup=setup)
-    assert r.returncode == 3, r.stdout + r.stderr
-    assert f"RecordingError: cannot write the recording {out}: File too large" in r.stdout
-    frames = int(r.stdout.split("frames")[1])
-    assert frames < 400  # stopped in mid-run
-    assert "WARN" not in r.stderr and "ERROR" not in r.stderr and "rerun" not in r.stderr.lower(), r.stderr
+# A file that cannot grow (RLIMIT_FSIZE) in mid-run: tests/test_hostile_round4_recorder_growth.py (logged until
+# the failure comes: a fixed 400 frames raced Rerun's writer threads under CPU load).
 
 
 def test_an_unclosed_recording_is_complete_at_exit_and_rerun_stays_quiet(tmp_path):

@@ -538,11 +538,7 @@ class ParticleSystem:
         good = self._restore_good()
         start = beyond_at_start(self.x, self.v, particle, self.blowup_limit)  # (the restored state)
         raise blowup_error(component, particle, step=step, time=time, good=good, start=start,
-                           limit=self.blowup_limit, singular=singular_field(self.forces, self._position(particle)))
-
-    def _position(self, i: int) -> np.ndarray:
-        """Particle i's position [m] (float64 [3]): one element read back."""
-        return self.x[i : i + 1].numpy()[0].astype(np.float64)
+                           limit=self.blowup_limit, singular=singular_field(self.forces, self.x, particle))
 
     def _good_key(self) -> tuple:
         return (self.state_version, self.step_count, self.time)

@@ -77,9 +77,10 @@ def beyond_at_start(x: wp.array, v: wp.array, particle: int, limit: float) -> tu
     return (what, value) if math.isfinite(value) and not abs(value) <= limit else None
 
 
-def singular_field(forces, position) -> str | None:
-    """What the first force singular near ``position`` [m] (a blown-up particle's last good position) says
-    of it (a field with softening 0: ``Force.singularity``), or None."""
+def singular_field(forces, x: wp.array, particle: int) -> str | None:
+    """What the first force singular near ``particle``'s position in ``x`` (its last good state) says of
+    it (a field with softening 0: ``Force.singularity``), or None."""
+    position = [float(c) for c in x[particle : particle + 1].numpy()[0]]
     for force in forces:
         said = getattr(force, "singularity", lambda x: None)(position)
         if said is not None:

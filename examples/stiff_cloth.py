@@ -53,11 +53,12 @@ class Example:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--device", default="cpu", help='"cpu" or "cuda:0"')
-    parser.add_argument("--num-frames", type=int, default=120, help="frames to simulate (one step each)")
+    parser.add_argument("--num-frames", type=pd.examples.at_least(0, "--num-frames"), default=120,
+                        help="frames to simulate (one step each)")
     parser.add_argument("--out", default=None, help="optional .rrd recording to write")
     parser.add_argument("--force", action="store_true", help="let --out replace an existing file")
     parser.add_argument("--solver", default="implicit-euler", choices=sorted(pd.SOLVERS), help="solver (CLI name)")
-    parser.add_argument("--size", type=int, default=32, help="particles per cloth side")
+    parser.add_argument("--size", type=pd.examples.at_least(2, "--size"), default=32, help="particles per cloth side")
     parser.add_argument("--dt", type=pd.examples.positive_float, default=1.0 / 60.0, help="step [s] (one per frame)")
     parser.add_argument("--precision", default="float32", choices=["float32", "float64"])
     parser.add_argument("--allow-unstable", action="store_true",

@@ -14,7 +14,7 @@ import argparse
 import contextlib
 import sys
 
-from .cli.types import positive_float  # (an argparse type: a finite number > 0)
+from .cli.types import integer, positive_float  # (argparse types: an integer, a finite number > 0)
 
 __all__ = ["at_least", "positive_float", "create_parser", "run"]
 
@@ -23,7 +23,7 @@ def at_least(least: int, what: str):
     """An argparse type: an integer >= ``least`` (``what`` names the option in the error)."""
 
     def parse(text):
-        value = int(text)
+        value = integer(text)  # (ASCII digits: int() took "5_0" as 50)
         if value < least:
             raise argparse.ArgumentTypeError(f"{what} must be >= {least}, got {value}")
         return value

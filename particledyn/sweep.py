@@ -43,11 +43,11 @@ CLI_KEYS = ("gravity", "stiffness_scale", "damping_scale", "mass_scale", "drag",
 
 def build_parser(p) -> None:
     """Adds the sweep command's arguments to its argparse (sub)parser ``p``."""
-    from .cli.types import positive_float, positive_int, seed
+    from .cli.types import integer, positive_float, positive_int, seed
 
     p.add_argument("scene", metavar="SCENE_OR_TOML", help="a built-in scene name, a .toml scene file, or a .toml "
                    "sweep file (a [sweep] table: scene, worlds, vary, grid, steps, ...)")
-    p.add_argument("--worlds", type=int, help="number of worlds (with --grid: values per axis)")
+    p.add_argument("--worlds", type=integer, help="number of worlds (with --grid: values per axis)")
     p.add_argument("--vary", action="append", default=[], metavar="NAME=LO:HI[:log]",
                    help="a parameter from LO to HI over the worlds: " + ", ".join(CLI_KEYS)
                    + " (stiffness_scale.FAMILY, damping_scale.FAMILY for a spring family: structural, shear, bend)")
@@ -118,10 +118,14 @@ def sweep_values(specs: list, worlds: int, grid: bool) -> dict:
 
 
 def _recorded(args, worlds: int) -> list:
+    import argparse
+
+    from .cli.types import integer
+
     if args.record is not None:
         try:  # every item an index: an empty one ("0,,1", "0,1,") is a typo, not skipped
-            chosen = [int(t) for t in args.record.split(",")]
-        except ValueError:
+            chosen = [integer(t) for t in args.record.split(",")]
+        except argparse.ArgumentTypeError:
             raise SceneError(f"--record {args.record!r}: expected world indices such as 0,5,17") from None
         bad = [i for i in chosen if not 0 <= i < worlds]
         if bad:
@@ -132,7 +136,7 @@ def _recorded(args, worlds: int) -> list:
         return chosen
     if args.record_grid:
         r, _, c = args.record_grid.lower().partition("x")
-        if not (r.isdigit() and c.isdigit()) or int(r) * int(c) < 1:
+        if not (r.isascii() and r.isdigit() and c.isascii() and c.isdigit()) or int(r) * int(c) < 1:
             raise SceneError(f"--record-grid {args.record_grid!r}: expected RxC such as 4x4")
         if int(r) * int(c) > worlds:  # (was clamped to the worlds there are, in silence)
             raise SceneError(f"--record-grid {args.record_grid}: {int(r) * int(c)} worlds, but the sweep has "

@@ -25,6 +25,7 @@ import tempfile
 
 import warp as wp
 
+from ..cli.types import integer
 from ..errors import SceneError
 from ..precision import resolve_device
 from ..solvers import SOLVERS
@@ -76,6 +77,8 @@ def _number(kind):
     what = "an integer" if kind is int else "a number"
 
     def parse(text):
+        if kind is int:
+            return integer(text)  # (ASCII digits: int() took "5_0" as 50)
         try:
             return kind(text)
         except ValueError:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 
 __all__ = ["number", "integer", "positive_float", "nonnegative_float", "positive_int", "seed", "port"]
 
@@ -35,8 +36,16 @@ def nonnegative_float(text: str) -> float:
     return value
 
 
+#: An integer as the command line takes it: ASCII digits, a sign (Python's int() also takes "5_0" as 50 and
+#: other scripts' digits, "５", in silence)
+_INTEGER = re.compile(r"\s*[+-]?[0-9]+\s*")
+
+
 def integer(text: str) -> int:
-    return _parsed(text, int, "an integer")
+    if not _INTEGER.fullmatch(str(text)):
+        hint = " (digits only: no '_' between them)" if "_" in str(text) else ""
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer{hint}")
+    return int(text)
 
 
 def positive_int(text: str) -> int:

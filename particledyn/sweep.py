@@ -466,10 +466,19 @@ def _replace_whole(path: Path, write) -> None:
         raise
 
 
+#: Columns whose NaN means "none" (a world that did not blow up): an empty CSV cell, a Parquet null.
+_MISSING_AS_NAN = ("blowup_time",)
+
+
 def _write(out: Path, columns: dict) -> list[str]:
     """Writes the tables; returns the names written (worlds.parquet only where pyarrow is installed)."""
     names = list(columns)
-    rows = zip(*[np.asarray(columns[k]).tolist() for k in names])
+
+    def cells(name):
+        values = np.asarray(columns[name]).tolist()
+        return ["" if v != v else v for v in values] if name in _MISSING_AS_NAN else values  # (v != v: NaN)
+
+    rows = zip(*[cells(k) for k in names])
 
     def write_csv(path: Path) -> None:
         with open(path, "w", newline="") as f:
@@ -483,6 +492,6 @@ def _write(out: Path, columns: dict) -> list[str]:
         import pyarrow.parquet as pq
     except ImportError:
         return ["worlds.csv"]
-    table = pa.table({k: np.asarray(v) for k, v in columns.items()})
+    table = pa.table({k: pa.array(np.asarray(v), from_pandas=k in _MISSING_AS_NAN) for k, v in columns.items()})
     _replace_whole(out / "worlds.parquet", lambda path: pq.write_table(table, path))
     return ["worlds.csv", "worlds.parquet"]

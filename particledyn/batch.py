@@ -53,6 +53,7 @@ from .kernels.modules import one_module
 from .kernels.solvers import cg as cg_kernels
 from .kernels.modules import typed_launch
 from .solvers.embedded import StepControl
+from .watchdog import singular_field
 
 __all__ = ["Batch", "VARY_KEYS", "parse_vary"]
 
@@ -1056,9 +1057,12 @@ class Shard:
             return InstabilityError(f"world {w} at step {step} (t = {t:.6g} s): {what}; the world holds its last "
                                     f"good state (step {step_good}, t = {t_good:.6g} s)",
                                     step=step, time=t, particle=particle)
+        # (a field singular where the particle was, in the world's last good state: the cause, named)
+        singular = singular_field(self.template.forces, self._x[self.cur][int(w)], particle)
         return InstabilityError(
             f"world {w} blew up at step {step} (t = {t:.6g} s): particle {particle} has {what} component {value!r}; "
-            f"the world holds its last good state (step {step_good}, t = {t_good:.6g} s)",
+            f"the world holds its last good state (step {step_good}, t = {t_good:.6g} s)"
+            + (f"; {singular}" if singular is not None else ""),
             step=step, time=t, particle=particle)
 
     # --- diagnostics ------------------------------------------------------------------------------

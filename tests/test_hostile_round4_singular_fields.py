@@ -58,3 +58,17 @@ def test_a_softened_field_keeps_the_usual_advice():
     with pytest.raises(pd.InstabilityError) as got:
         run(s, 1e-3)
     assert "reduce dt (see system.max_stable_dt(solver))" in str(got.value) and "singular" not in str(got.value)
+
+
+def test_a_batch_world_names_the_field_too():
+    b = pd.Builder()
+    b.add_particle((0.5, 0.0, 0.0))
+    b.add_particle((1.0, 1.0, 1.0))
+    b.add_force(pd.Attractor((0.5, 0.0, 0.0), 1.0, softening=0.0))
+    batch = pd.Batch(b, 2)
+    batch.run("symplectic-euler", 1e-3, 3)
+    assert list(batch.blown_up()) == [0, 1]
+    said = str(batch.failure(1))
+    assert said.startswith("world 1 blew up at step 1") and said.endswith(
+        "the particle was on the attractor's center (0.5, 0.0, 0.0), where its field is singular (softening = 0: "
+        "f ~ 1/r^2): the force there is 0/0, which no dt avoids: give the attractor a softening > 0")

@@ -40,3 +40,15 @@ def test_both_sides_of_the_limit():
     assert np.array_equal(system.positions(), np.array([[0.0, 0.0, 0.0], [REACH, 0.0, 0.0], [0.0, -0.5, 0.0]],
                                                        dtype=np.float32))
 
+
+
+def test_cells_beyond_the_precisions_range_are_refused_even_at_the_origin():
+    b = pd.Builder()
+    b.add_particles(np.zeros((2, 3)))  # the reach is 0: any cell fits the coordinates, not float32's range
+    b.self_contact(1e-45)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(pd.SceneError, match=r"self_contact: thickness 1e-45 m \+ margin 1e-45 m = cells of 2e-45 m, "
+                                                r"beyond float32's range"):
+            b.build()
+    b.build(precision="float64")  # float64 holds them

@@ -281,11 +281,17 @@ class SelfContact(Force):
         reach = float(np.abs(x).max()) if x.size else 0.0
         cell = self.thickness + self.margin
         if reach / cell >= _CELL_COORDINATE_MAX:
+            extent = float((x.max(axis=0) - x.min(axis=0)).max())
             raise SceneError(
                 f"self_contact: thickness {self.thickness:g} m + margin {self.margin:g} m = cells of {cell:g} m, "
-                f"but the scene reaches {reach:g} m from the origin: {reach / cell:.3g} cells, beyond the "
-                f"{_CELL_COORDINATE_MAX:,} its int32 cell coordinates hold (give thickness + margin >= "
+                f"but the scene (extent {extent:g} m) reaches {reach:g} m from the origin: {reach / cell:.3g} cells, "
+                f"beyond the {_CELL_COORDINATE_MAX:,} its int32 cell coordinates hold (give thickness + margin >= "
                 f"{reach / _CELL_COORDINATE_MAX:.3g} m, or move the scene nearer the origin)")
+        fin = np.finfo(system.precision.np_dtype)
+        if 1.0 / cell > float(fin.max) or self.thickness < float(fin.tiny):  # (the kernels' h and 1 / cell)
+            raise SceneError(f"self_contact: thickness {self.thickness:g} m + margin {self.margin:g} m = cells of "
+                             f"{cell:g} m, beyond {system.precision.name}'s range (h below its smallest normal "
+                             f"number or 1 / (h + margin) beyond its largest): use other units")
 
     def _grid_dims(self, system) -> tuple[int, int, int]:
         """Cells per axis from the scene's extent at build, at most ~4 cells a particle (hashing wraps

@@ -43,7 +43,7 @@ from .errors import SceneError
 
 __all__ = ["short", "number", "finite", "scalar", "non_negative", "positive", "boolean", "count", "vec3", "vec3s",
            "reals", "element_table", "each", "indices", "elements", "in_range", "resolution", "RESOLUTION", "memory", "physical_memory",
-           "PARTICLE_BYTES", "SPRING_BYTES", "DEVICE_PARTICLE_SCALARS", "DEVICE_SPRING_BYTES", "finite_state",
+           "counts", "MAX_PARTICLES", "MAX_SPRINGS", "PARTICLE_BYTES", "SPRING_BYTES", "DEVICE_PARTICLE_SCALARS", "DEVICE_SPRING_BYTES", "finite_state",
            "time_step", "step_in_range", "instance", "solver", "system", "collider", "path", "state_values"]
 
 _INT64 = np.iinfo(np.int64)

@@ -36,16 +36,18 @@ from .errors import SceneError
 __all__ = ["build_parser", "run_sweep", "parse_range", "sweep_values"]
 
 #: ``--vary`` names (one number per world).
+#: The files a sweep writes in its --out folder (worlds.parquet where pyarrow is installed, worlds.rrd with --record).
+OUTPUTS = ("worlds.csv", "worlds.parquet", "worlds.rrd")
 CLI_KEYS = ("gravity", "stiffness_scale", "damping_scale", "mass_scale", "drag", "restitution", "friction", "dt")
 
 
 def build_parser(p) -> None:
     """Adds the sweep command's arguments to its argparse (sub)parser ``p``."""
-    from .cli.types import positive_float, positive_int, seed
+    from .cli.types import integer, positive_float, positive_int, seed
 
     p.add_argument("scene", metavar="SCENE_OR_TOML", help="a built-in scene name, a .toml scene file, or a .toml "
                    "sweep file (a [sweep] table: scene, worlds, vary, grid, steps, ...)")
-    p.add_argument("--worlds", type=int, help="number of worlds (with --grid: values per axis)")
+    p.add_argument("--worlds", type=integer, help="number of worlds (with --grid: values per axis)")
     p.add_argument("--vary", action="append", default=[], metavar="NAME=LO:HI[:log]",
                    help="a parameter from LO to HI over the worlds: " + ", ".join(CLI_KEYS)
                    + " (stiffness_scale.FAMILY, damping_scale.FAMILY for a spring family: structural, shear, bend)")
@@ -116,10 +118,14 @@ def sweep_values(specs: list, worlds: int, grid: bool) -> dict:
 
 
 def _recorded(args, worlds: int) -> list:
+    import argparse
+
+    from .cli.types import integer
+
     if args.record is not None:
         try:  # every item an index: an empty one ("0,,1", "0,1,") is a typo, not skipped
-            chosen = [int(t) for t in args.record.split(",")]
-        except ValueError:
+            chosen = [integer(t) for t in args.record.split(",")]
+        except argparse.ArgumentTypeError:
             raise SceneError(f"--record {args.record!r}: expected world indices such as 0,5,17") from None
         bad = [i for i in chosen if not 0 <= i < worlds]
         if bad:
@@ -130,7 +136,7 @@ def _recorded(args, worlds: int) -> list:
         return chosen
     if args.record_grid:
         r, _, c = args.record_grid.lower().partition("x")
-        if not (r.isdigit() and c.isdigit()) or int(r) * int(c) < 1:
+        if not (r.isascii() and r.isdigit() and c.isascii() and c.isdigit()) or int(r) * int(c) < 1:
             raise SceneError(f"--record-grid {args.record_grid!r}: expected RxC such as 4x4")
         if int(r) * int(c) > worlds:  # (was clamped to the worlds there are, in silence)
             raise SceneError(f"--record-grid {args.record_grid}: {int(r) * int(c)} worlds, but the sweep has "
@@ -351,7 +357,7 @@ def run_sweep(args) -> int:
     from .cli.paths import check_output_folder
 
     # a writable folder, its tables not there unless --force: before any work
-    check_output_folder(args.out, ["worlds.csv", "worlds.parquet", "worlds.rrd"], force=args.force)
+    check_output_folder(args.out, OUTPUTS, force=args.force)
     recorded = _recorded(args, worlds)
 
     t0 = time.perf_counter()
@@ -405,7 +411,11 @@ def run_sweep(args) -> int:
         counts = batch.internal_steps()
         columns["accepted_steps"], columns["rejected_steps"] = counts[:, 0], counts[:, 1]
     try:
-        _write(out, columns)
+        written = _write(out, columns) + (["worlds.rrd"] if recording is not None else [])
+        if args.force:  # an earlier sweep's outputs that this one does not write are not left beside its own
+            for name in OUTPUTS:
+                if name not in written and ((out / name).is_file() or (out / name).is_symlink()):
+                    (out / name).unlink()
     except OSError as e:  # a full disk, a file that became a folder
         raise SceneError(f"--out {out}: cannot write the table ({e.strerror or e}: {e.filename or out})") from None
     if failed is not None:
@@ -456,9 +466,19 @@ def _replace_whole(path: Path, write) -> None:
         raise
 
 
-def _write(out: Path, columns: dict) -> None:
+#: Columns whose NaN means "none" (a world that did not blow up): an empty CSV cell, a Parquet null.
+_MISSING_AS_NAN = ("blowup_time",)
+
+
+def _write(out: Path, columns: dict) -> list[str]:
+    """Writes the tables; returns the names written (worlds.parquet only where pyarrow is installed)."""
     names = list(columns)
-    rows = zip(*[np.asarray(columns[k]).tolist() for k in names])
+
+    def cells(name):
+        values = np.asarray(columns[name]).tolist()
+        return ["" if v != v else v for v in values] if name in _MISSING_AS_NAN else values  # (v != v: NaN)
+
+    rows = zip(*[cells(k) for k in names])
 
     def write_csv(path: Path) -> None:
         with open(path, "w", newline="") as f:
@@ -471,6 +491,7 @@ def _write(out: Path, columns: dict) -> None:
         import pyarrow as pa
         import pyarrow.parquet as pq
     except ImportError:
-        return
-    table = pa.table({k: np.asarray(v) for k, v in columns.items()})
+        return ["worlds.csv"]
+    table = pa.table({k: pa.array(np.asarray(v), from_pandas=k in _MISSING_AS_NAN) for k, v in columns.items()})
     _replace_whole(out / "worlds.parquet", lambda path: pq.write_table(table, path))
+    return ["worlds.csv", "worlds.parquet"]

@@ -58,6 +58,7 @@ class MouseSpring(Force):
         self._target = wp.array([self.target], dtype=p.vec3, device=dev)
         self._ks_kd = wp.array([self.stiffness, self.damping], dtype=p.scalar, device=dev)
         self._vec3_dtype = p.np_dtype
+        self._precision = p
 
     # --- edits between steps (bound copy only) ---------------------------------------------------
 
@@ -66,15 +67,23 @@ class MouseSpring(Force):
         if self._count is None:
             raise SceneError("mouse spring: grab needs the bound copy from system.forces")
         i = int(validate.indices(validate.count(i, "mouse spring: grab"), "mouse spring: grab", self._count)[0])
+        c = self._checked(target)  # before anything changes
         self.particle = i
         self._particle.assign(np.array([i], dtype=np.int32))
-        self.move(target)
+        self.move(c)
 
     def move(self, target) -> None:
         """Moves the cursor end of the spring to ``target`` [m] (a 3-vector)."""
-        c = validate.vec3(target, "mouse spring target")
+        c = self._checked(target)
         self.target = c
         self._target.assign(c.reshape(1, 3).astype(self._vec3_dtype))
+
+    def _checked(self, target) -> np.ndarray:
+        """``target`` as a finite 3-vector that the system's precision holds (1e39 is inf in float32)."""
+        c = validate.vec3(target, "mouse spring target")
+        if self._count is not None:
+            validate.in_range(c, self._precision, None, "mouse spring target")
+        return c
 
     def release(self) -> None:
         """Lets go: the spring adds no force (and no kernel is launched) until the next grab."""

@@ -149,8 +149,23 @@ class ParticleSystem:
         """
         if out is None:
             return wp.clone(self._y)
+        self._check_flat(out, "get_state: out")
         wp.copy(out, self._y)
         return out
+
+    def _check_flat(self, flat, what: str) -> None:
+        """Refuses anything but a contiguous Warp array of dim scalars in the precision, on the device
+        (a strided slice was read and written through its pointer as if contiguous: other memory, in
+        silence; a longer ``out`` was filled only in part)."""
+        if not isinstance(flat, wp.array):
+            raise SceneError(f"{what}: expected a Warp array (a {self.precision.name} state of length {self.dim} "
+                             f"on {self.device}), got {type(flat).__name__}")
+        if flat.size != self.dim or flat.dtype is not self.precision.scalar or flat.device != self.device:
+            raise SceneError(f"{what}: expected a {self.precision.name} state of length {self.dim} on {self.device}, "
+                             f"got {getattr(flat.dtype, '__name__', flat.dtype)}[{flat.size}] on {flat.device}")
+        if not flat.is_contiguous:
+            raise SceneError(f"{what}: the array is not contiguous (strides {flat.strides}): "
+                             f"pass a copy (wp.clone) or a contiguous array")
 
     def _check_layout(self, shape: tuple) -> None:
         """Refuses a state of the right size in another layout than flat [dim], [2n, 3] or [2, n, 3]
@@ -207,12 +222,12 @@ class ParticleSystem:
             out: Array of shape [dim] to write into; an internal buffer if None (overwritten by
                 the next call).
         """
-        x, v = self.views(self._y if state is None else state)
+        x, v = self.views(self._y if state is None else state, "deriv_eval: state")
         t = self.time if t is None else t
         out = self._ydot if out is None else out
+        xdot, vdot = self.views(out, "deriv_eval: out")  # checked before any force runs
         self.clear_forces()
         self.accumulate_forces(x, v, t)
-        xdot, vdot = self.views(out)
         self.gather(v, xdot, vdot)
         self.eval_count += 1
         return out
@@ -232,8 +247,8 @@ class ParticleSystem:
         state = self._y if state is None else state
         t = self.time if t is None else t
         out = self._ydot if out is None else out
-        x, v = self.views(state)
-        xdot, vdot = self.views(out)
+        x, v = self.views(state, "derivative: state")
+        xdot, vdot = self.views(out, "derivative: out")
         fast(x, v, t, xdot, vdot)
         self.eval_count += 1
         return out
@@ -341,15 +356,13 @@ class ParticleSystem:
 
     # --- views and helpers -------------------------------------------------------------------
 
-    def views(self, flat: wp.array) -> tuple[wp.array, wp.array]:
+    def views(self, flat: wp.array, what: str = "state") -> tuple[wp.array, wp.array]:
         """(x, v) views of a flat phase-space array: two vec3 arrays of shape [particle_count]."""
-        key = (flat.ptr, flat.size)
+        key = (getattr(flat, "ptr", None), getattr(flat, "size", None))
         hit = self._views.get(key)
         if hit is not None and hit[0] is flat and flat.size == self.dim:  # (checked when it was cached)
             return hit[1], hit[2]
-        if flat.size != self.dim or flat.dtype is not self.precision.scalar or flat.device != self.device:
-            raise SceneError(f"expected a {self.precision.name} state of length {self.dim} on {self.device}, "
-                             f"got {flat.dtype.__name__}[{flat.size}] on {flat.device}")
+        self._check_flat(flat, what)
         n = self.particle_count
         both = wp.array(ptr=flat.ptr, dtype=self.precision.vec3, shape=(2 * n,), device=self.device, copy=False)
         if len(self._views) > 32:

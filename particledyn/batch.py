@@ -1262,10 +1262,13 @@ class Batch:
 
     def set(self, key: str, values) -> None:
         """Updates a parameter varied at build for every world (as ``vary``; between runs)."""
+        if key not in self.vary:  # (the shards refuse it too, Ray's among them; checked here before any change)
+            raise SceneError(f"batch.set({key!r}): the batch was built without varying {key!r} (its kernels read the "
+                             f"template's value); build it with vary={{{key!r}: ...}}")
         checked = parse_vary({key: values}, self.world_count, self.builder)[key]
-        self.vary[key] = checked
         for k, s in enumerate(self.shards):
             s.set(key, checked[self.offsets[k]:self.offsets[k + 1]])
+        self.vary[key] = checked  # (kept first, a refused key stayed here: max_stable_dt, world_builder used it)
 
     # --- results ----------------------------------------------------------------------------------
 

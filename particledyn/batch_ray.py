@@ -131,8 +131,8 @@ class RayShard:
 
     def set(self, key, values) -> None:
         self._cache.clear()
-        self.vary = dict(self.vary, **{key: values})
         self._call("set", key, values)
+        self.vary = dict(self.vary, **{key: values})  # once the actor took it
 
     def failure(self, w: int):
         got = self._ray.get(self.actor.failure.remote(int(w)))

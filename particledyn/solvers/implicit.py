@@ -114,21 +114,21 @@ class ImplicitEuler(Solver):
     def __init__(self, *, tol: float = 1e-6, max_iter: int = 1000, check_every: int | None = None,
                  preconditioner: str = "auto", refresh_every: int = 1):
         super().__init__()
-        self.preconditioner = _check_preconditioner(preconditioner)
-        self.refresh_every = validate.count(refresh_every, "implicit-euler: refresh_every", minimum=1)
+        self.preconditioner = _check_preconditioner(preconditioner, self.name)
+        self.refresh_every = validate.count(refresh_every, f"{self.name}: refresh_every", minimum=1)
         self._mg = None
         self._fine = None
         self._mg_loop = None
-        tol = validate.finite(tol, "implicit-euler: tol")
-        max_iter = validate.count(max_iter, "implicit-euler: max_iter", minimum=1)
+        tol = validate.finite(tol, f"{self.name}: tol")
+        max_iter = validate.count(max_iter, f"{self.name}: max_iter", minimum=1)
         if check_every is not None:
-            check_every = validate.count(check_every, "implicit-euler: check_every", minimum=1)
+            check_every = validate.count(check_every, f"{self.name}: check_every", minimum=1)
         if not (math.isfinite(tol) and 0.0 < tol < 1.0):
-            raise SceneError(f"implicit-euler: tol must be in (0, 1), got {tol!r}")
+            raise SceneError(f"{self.name}: tol must be in (0, 1), got {tol!r}")
         if int(max_iter) < 1:
-            raise SceneError(f"implicit-euler: max_iter must be >= 1, got {max_iter!r}")
+            raise SceneError(f"{self.name}: max_iter must be >= 1, got {max_iter!r}")
         if check_every is not None and int(check_every) < 1:
-            raise SceneError(f"implicit-euler: check_every must be >= 1, got {check_every!r}")
+            raise SceneError(f"{self.name}: check_every must be >= 1, got {check_every!r}")
         self.tol = tol
         self.max_iter = int(max_iter)
         self.check_every = None if check_every is None else int(check_every)
@@ -200,7 +200,7 @@ class ImplicitEuler(Solver):
 
         if SystemMatrix.couplings(system) is None:
             if self.preconditioner == "multigrid":
-                raise SceneError("implicit-euler: preconditioner 'multigrid' needs every force with a Jacobian to "
+                raise SceneError(f"{self.name}: preconditioner 'multigrid' needs every force with a Jacobian to "
                                  "give its couplings (Force.jacobian_couplings); use 'jacobi'")
             return False
         return True
@@ -358,7 +358,7 @@ class ImplicitEuler(Solver):
             why = (f"relative residual {residual:.3g} > tol {self.tol:g} after {iterations} iterations "
                    f"(max_iter = {self.max_iter})")
         return ConvergenceError(
-            f"implicit-euler: conjugate gradients did not converge at {where}: {why}; largest residual at "
+            f"{self.name}: conjugate gradients did not converge at {where}: {why}; largest residual at "
             f"particle {particle}; raise max_iter, loosen tol or reduce dt",
             step=system.step_count, time=system.time, particle=particle, iterations=iterations, residual=residual)
 
@@ -377,9 +377,9 @@ class ImplicitEuler(Solver):
 PRECONDITIONERS = ("auto", "multigrid", "jacobi")
 
 
-def _check_preconditioner(name) -> str:
+def _check_preconditioner(name, solver: str = "implicit-euler") -> str:
     if not isinstance(name, str) or name.strip().lower() not in PRECONDITIONERS:
-        raise SceneError(f"implicit-euler: preconditioner must be one of {', '.join(PRECONDITIONERS)}, got {name!r}")
+        raise SceneError(f"{solver}: preconditioner must be one of {', '.join(PRECONDITIONERS)}, got {name!r}")
     return name.strip().lower()
 
 

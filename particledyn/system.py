@@ -45,6 +45,7 @@ class ParticleSystem:
                  triangles: np.ndarray | None = None):
         self.device = device
         self.precision = precision
+        self._time_max = float(np.finfo(precision.np_dtype).max)  # (deriv_eval: t checked against it)
         #: A number no other system of this process has (caches key on it: an id() can be reused).
         self.uid = next(_uids)
         n = len(positions)
@@ -223,7 +224,7 @@ class ParticleSystem:
                 the next call).
         """
         x, v = self.views(self._y if state is None else state, "deriv_eval: state")
-        t = self.time if t is None else t
+        t = self.time if t is None else self._check_time(t, "deriv_eval")
         out = self._ydot if out is None else out
         xdot, vdot = self.views(out, "deriv_eval: out")  # checked before any force runs
         self.clear_forces()
@@ -231,6 +232,15 @@ class ParticleSystem:
         self.gather(v, xdot, vdot)
         self.eval_count += 1
         return out
+
+    def _check_time(self, t, what: str) -> float:
+        """``t`` if a finite number the precision holds (a NaN, inf or 1e39 in float32 made every
+        time-dependent force NaN, in silence; "1.0" was a RuntimeError or coerced)."""
+        if type(t) is float and -self._time_max <= t <= self._time_max:
+            return t
+        t = validate.finite(t, f"{what}: t")
+        validate.in_range(t, self.precision, None, f"{what}: t")
+        return t
 
     def derivative(self, state: wp.array | None = None, t: float | None = None,
                    out: wp.array | None = None) -> wp.array:
@@ -245,7 +255,7 @@ class ParticleSystem:
         if fast is None:  # a collider without fused terms: the Witkin loop
             return self.deriv_eval(state, t, out)
         state = self._y if state is None else state
-        t = self.time if t is None else t
+        t = self.time if t is None else self._check_time(t, "derivative")
         out = self._ydot if out is None else out
         x, v = self.views(state, "derivative: state")
         xdot, vdot = self.views(out, "derivative: out")

@@ -106,7 +106,10 @@ class ParticleSystem:
 
     @time.setter
     def time(self, value) -> None:
-        self._time = validate.finite(value, "time")  # (a NaN, inf or "5" was kept: the clock NaN, in silence)
+        t = validate.finite(value, "time")  # (a NaN, inf or "5" was kept: the clock NaN, in silence)
+        if not -self._time_max <= t <= self._time_max:  # (1e39 in float32: every kernel's t inf, forces of t NaN)
+            validate.in_range(t, self.precision, None, "time")
+        self._time = t
 
     @property
     def watchdog_every(self) -> int:

@@ -330,16 +330,29 @@ class ParticleSystem:
                 step of h uses kx = -h^2, kv = -h).
             out: Accumulator, shape [particle_count] of vec3; only added to (returned).
         """
-        x, v = self.views(state)
+        x, v = self.views(state, "jacobian_product: state")
+        self._check_rows(p, self.precision.vec3, "jacobian_product: p")
+        self._check_rows(out, self.precision.vec3, "jacobian_product: out")
         for force in self.forces:
             if force.has_jacobian:
                 force.add_jacobian_product(self, x, v, p, kx, kv, out)
         return out
 
+    def _check_rows(self, a, dtype, what: str) -> None:
+        """Refuses anything but a Warp array of ``dtype``, shape [particle_count], on the device (a
+        shorter one was read beyond its end by the kernels: garbage, or as ``out`` the heap corrupted)."""
+        if not isinstance(a, wp.array) or a.dtype is not dtype or a.shape != (self.particle_count,) \
+                or a.device != self.device:
+            got = (f"{getattr(a.dtype, '__name__', a.dtype)}{list(a.shape)} on {a.device}" if isinstance(a, wp.array)
+                   else type(a).__name__)
+            raise SceneError(f"{what}: expected a Warp array of {dtype.__name__}, shape [{self.particle_count}] "
+                             f"(particle_count), on {self.device}; got {got}")
+
     def jacobian_diagonal(self, state: wp.array, kx: float, kv: float, out: wp.array) -> wp.array:
         """Adds the particles' 3x3 diagonal blocks of (kx df/dx + kv df/dv) at ``state`` to ``out``,
         shape [particle_count] of mat33 (for block-Jacobi preconditioners); returns ``out``."""
-        x, v = self.views(state)
+        x, v = self.views(state, "jacobian_diagonal: state")
+        self._check_rows(out, self.precision.mat33, "jacobian_diagonal: out")
         for force in self.forces:
             if force.has_jacobian:
                 force.add_jacobian_diagonal(self, x, v, kx, kv, out)

@@ -455,7 +455,10 @@ class ParticleSystem:
     def kinetic_energy(self, v: wp.array | None = None) -> float:
         """Kinetic energy [J] of the free particles, at velocities ``v`` (vec3 [particle_count] on the
         system's device; the current ones if None)."""
-        v = self._v_view() if v is None else v
+        if v is None:
+            v = self._v_view()
+        else:
+            self._check_rows(v, self.precision.vec3, "kinetic_energy: v")
         with self._diagnostics_lock:
             e = self.scratch_scalars("energy", self.particle_count)
             typed_launch(kernels.kinetic_energy, dim=self.particle_count, inputs=[self.mass, self.free, v],
@@ -465,7 +468,10 @@ class ParticleSystem:
     def potential_energy(self, x: wp.array | None = None) -> float:
         """Potential energy [J] of the conservative forces (gravity, springs, angle springs, attractors),
         at positions ``x`` (vec3 [particle_count] on the system's device; the current ones if None)."""
-        x = self._x_view() if x is None else x
+        if x is None:
+            x = self._x_view()
+        else:
+            self._check_rows(x, self.precision.vec3, "potential_energy: x")
         with self._diagnostics_lock:
             return float(sum(f.potential_energy(self, x) for f in self.forces))
 

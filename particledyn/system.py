@@ -686,6 +686,11 @@ class ParticleSystem:
             if len(self._steppers) >= 4:
                 self._steppers.pop(next(iter(self._steppers)))
             stepper = self._steppers[key] = Stepper(self, solver, dt)
+        end = self._time + steps * stepper.dt
+        if not -self._time_max <= end <= self._time_max:  # (the clock went on to 1e39 in float32: kernels' t inf)
+            raise SceneError(f"run: {steps} steps of {stepper.dt:g} s from t = {self._time:g} s end at t = {end:.3g} s, "
+                             f"beyond {self.precision.name}'s range (|t| <= {self._time_max:.3g}): the forces' and "
+                             f"colliders' clock would be inf; use precision='float64' or other units")
         stepper.run(steps)
 
     def stepper(self, solver, dt: float):

@@ -173,12 +173,11 @@ class Sandbox:
         a = np.asarray(idx)
         if a.dtype.kind not in "iu" and not (a.size == 0 and a.dtype.kind == "f"):
             raise SceneError(f"{what}: particle index must be an integer, got {idx!r}")
-        a = a.astype(np.int64)
-        bad = (a < 0) | (a >= self.particle_count)
+        bad = (a < 0) | (a >= self.particle_count)  # before the cast (uint64 2**64 - 1 wrapped to -1: named as -1)
         if bad.any():
             k = int(a.reshape(-1)[np.argmax(bad.reshape(-1))])
             raise SceneError(f"{what}: particle {k} does not exist (particle_count = {self.particle_count})")
-        return a
+        return a.astype(np.int64)
 
     def _check_particle(self, i, what: str) -> int:
         if isinstance(i, (bool, np.bool_)) or not isinstance(i, (int, np.integer)):

@@ -1,6 +1,5 @@
 """Hostile round 5: a mouse-spring target beyond the precision's range (1e39 is inf in float32)."""
 
-import numpy as np
 import pytest
 
 import particledyn as pd

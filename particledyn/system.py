@@ -230,11 +230,21 @@ class ParticleSystem:
         t = self.time if t is None else self._check_time(t, "deriv_eval")
         out = self._ydot if out is None else out
         xdot, vdot = self.views(out, "deriv_eval: out")  # checked before any force runs
+        self._check_apart(out, state, "deriv_eval")
         self.clear_forces()
         self.accumulate_forces(x, v, t)
         self.gather(v, xdot, vdot)
         self.eval_count += 1
         return out
+
+    def _check_apart(self, out: wp.array, state: wp.array | None, what: str) -> None:
+        """Refuses an ``out`` whose memory overlaps the system's state or ``state`` (both flat [dim],
+        checked by ``views``): the derivative was written over the state, in silence."""
+        span = self.dim * wp.types.type_size_in_bytes(self.precision.scalar)
+        for other, name in ((self._y, "the system's own state"), (state, "state")):
+            if other is not None and abs(out.ptr - other.ptr) < span:
+                raise SceneError(f"{what}: out overlaps {name} (the derivative would overwrite it): "
+                                 f"pass a separate array, or out=None for the internal buffer")
 
     def _check_time(self, t, what: str) -> float:
         """``t`` if a finite number the precision holds (a NaN, inf or 1e39 in float32 made every
@@ -262,6 +272,7 @@ class ParticleSystem:
         out = self._ydot if out is None else out
         x, v = self.views(state, "derivative: state")
         xdot, vdot = self.views(out, "derivative: out")
+        self._check_apart(out, state, "derivative")
         fast(x, v, t, xdot, vdot)
         self.eval_count += 1
         return out

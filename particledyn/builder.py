@@ -18,6 +18,13 @@ from . import validate
 
 __all__ = ["Builder"]
 
+
+def _shape_options():
+    """The keywords every collider shape takes (the ``**options`` of ``add_sphere`` and its kin)."""
+    from .shapes import Shape
+    return Shape.__init__
+
+
 _PLANES = {"xz": (0, 2), "xy": (0, 1), "yz": (1, 2)}
 
 
@@ -70,12 +77,14 @@ class Builder:
     def spring_count(self) -> int:
         return self._spring_count
 
+    @validate.keywords()
     def add_particle(self, position=(0.0, 0.0, 0.0), velocity=(0.0, 0.0, 0.0), mass: float = 1.0) -> int:
         """Adds one particle; returns its index. Position [m], velocity [m/s], mass [kg]."""
         x = validate.vec3s(position, 1, "add_particle: position", finite=False)
         v = validate.vec3s(velocity, 1, "add_particle: velocity", finite=False)
         return int(self.add_particles(x, v, validate.number(mass, "add_particle: mass"))[0])
 
+    @validate.keywords()
     def add_particles(self, positions, velocities=None, masses=1.0) -> np.ndarray:
         """Adds particles from arrays of shape (n, 3); returns their indices, shape (n,)."""
         x = validate.vec3s(positions, None, "add_particles: positions", finite=False)
@@ -96,12 +105,14 @@ class Builder:
         shape [count]; the cloth grids record theirs (``pd.Batch`` varies a family's stiffness)."""
         return {name: np.concatenate(parts) for name, parts in self._spring_families.items()}
 
+    @validate.keywords()
     def nail(self, i) -> None:
         """Pins particle(s) in place: an index or an index array."""
         self._nails.append(validate.indices(i, "nail", self._count))
 
     # --- springs ---------------------------------------------------------------------------
 
+    @validate.keywords()
     def add_spring(self, i: int, j: int, stiffness: float, damping: float = 0.0, rest_length=None) -> int:
         """Adds a damped spring between particles i and j; returns its index.
 
@@ -114,6 +125,7 @@ class Builder:
                                     validate.number(stiffness, "add_spring: stiffness"),
                                     validate.number(damping, "add_spring: damping"), rest)[0])
 
+    @validate.keywords()
     def add_springs(self, i, j, stiffness, damping=0.0, rest_length=None) -> np.ndarray:
         """Adds springs between particle arrays i and j; parameters are scalars or arrays.
 
@@ -141,6 +153,7 @@ class Builder:
         self._spring_count += m
         return np.arange(first, first + m, dtype=np.int64)
 
+    @validate.keywords()
     def add_angle_springs(self, a, b, c, stiffness, damping=0.0, rest_angle=None) -> None:
         """Adds angle springs on triples (a, b, c), b the vertex (an n-ary bending force).
 
@@ -168,6 +181,7 @@ class Builder:
 
     # --- cloth -----------------------------------------------------------------------------
 
+    @validate.keywords()
     def add_cloth_grid(self, nx: int, ny: int, spacing: float, origin=(0.0, 0.0, 0.0), *, mass: float = 0.01,
                        stiffness: float = 1000.0, damping: float = 0.1, shear: bool = True, bend: bool = True,
                        shear_stiffness: float | None = None, bend_stiffness: float | None = None,
@@ -232,6 +246,7 @@ class Builder:
 
     # --- forces and colliders --------------------------------------------------------------
 
+    @validate.keywords()
     def add_force(self, force: Force) -> Force:
         """Adds a force object (Gravity, Drag, Field, ...); returns it."""
         if not isinstance(force, Force):
@@ -239,11 +254,13 @@ class Builder:
         self._forces.append(force)
         return force
 
+    @validate.keywords()
     def add_collider(self, collider):
         """Adds a collider object (see ``add_plane``); returns it."""
         self._colliders.append(validate.collider(collider, "add_collider"))
         return collider
 
+    @validate.keywords()
     def add_plane(self, point, normal, restitution: float = 0.5, friction: float = 0.0) -> int:
         """Adds an infinite plane collider; returns its index among the scene's planes.
 
@@ -269,6 +286,7 @@ class Builder:
         options.setdefault("label", f"{kind.kind} {count}")
         return self.add_collider(kind(*args, **options))
 
+    @validate.keywords(passes_to=_shape_options)
     def add_sphere(self, center, radius: float, restitution: float = 0.5, friction: float = 0.0, **options):
         """Adds a sphere collider of ``radius`` [m] about ``center`` [m]; returns it.
 
@@ -278,24 +296,29 @@ class Builder:
         """
         return self._add_shape("Sphere", center, radius, restitution=restitution, friction=friction, **options)
 
+    @validate.keywords(passes_to=_shape_options)
     def add_box(self, center, half_extents, restitution: float = 0.5, friction: float = 0.0, **options):
         """Adds a box collider (axis-aligned at t = 0) of ``half_extents`` [m] about ``center`` [m]; returns it."""
         return self._add_shape("Box", center, half_extents, restitution=restitution, friction=friction, **options)
 
+    @validate.keywords(passes_to=_shape_options)
     def add_capsule(self, a, b_end, radius: float, restitution: float = 0.5, friction: float = 0.0, **options):
         """Adds a capsule collider: the points within ``radius`` [m] of the segment ``a`` .. ``b_end`` [m]."""
         return self._add_shape("Capsule", a, b_end, radius, restitution=restitution, friction=friction, **options)
 
+    @validate.keywords(passes_to=_shape_options)
     def add_mesh_collider(self, vertices, faces, restitution: float = 0.5, friction: float = 0.0, **options):
         """Adds a static triangle-mesh collider: ``vertices`` [V, 3] [m], ``faces`` [F, 3] (counter-clockwise
         seen from outside); inside by winding number (need not be watertight). Returns it."""
         return self._add_shape("MeshCollider", vertices, faces, restitution=restitution, friction=friction,
                                **options)
 
+    @validate.keywords(passes_to=_shape_options)
     def add_sdf_collider(self, fn, restitution: float = 0.5, friction: float = 0.0, **options):
         """Adds a user signed-distance collider: ``fn`` a ``@wp.func (x, t) -> (distance [m], normal)``."""
         return self._add_shape("SDFCollider", fn, restitution=restitution, friction=friction, **options)
 
+    @validate.keywords()
     def add_cloth_mesh(self, vertices, faces, *, density: float = 0.1, stiffness: float = 1000.0,
                        damping: float = 0.1, bend_stiffness: float | None = None,
                        shear_stiffness: float | None = None, weld: float | None = None) -> np.ndarray:
@@ -346,6 +369,7 @@ class Builder:
 
     # --- build -----------------------------------------------------------------------------
 
+    @validate.keywords()
     def build(self, device="cpu", precision="float32") -> ParticleSystem:
         """Validates the scene and returns a :class:`ParticleSystem` on ``device`` in ``precision``.
 
@@ -425,6 +449,7 @@ class Builder:
 
     # --- self-contact ----------------------------------------------------------------------
 
+    @validate.keywords()
     def self_contact(self, thickness: float, *, stiffness: float = 1000.0, damping: float = 0.0, rings: int = 1,
                      margin: float | None = None, capacity: int = 24):
         """Turns on self-contact (opt-in: it costs neighbour lists, rebuilt as particles move, walked

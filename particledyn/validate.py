@@ -34,6 +34,9 @@ Which layer checks what (so that no message is written twice):
 
 from __future__ import annotations
 
+import difflib
+import functools
+import inspect
 import math
 import os
 
@@ -44,9 +47,41 @@ from .errors import SceneError
 __all__ = ["short", "number", "finite", "scalar", "non_negative", "positive", "boolean", "count", "vec3", "vec3s",
            "reals", "element_table", "each", "indices", "elements", "in_range", "resolution", "RESOLUTION", "memory", "physical_memory",
            "counts", "MAX_PARTICLES", "MAX_SPRINGS", "PARTICLE_BYTES", "SPRING_BYTES", "DEVICE_PARTICLE_SCALARS", "DEVICE_SPRING_BYTES", "finite_state",
-           "time_step", "step_in_range", "instance", "solver", "system", "collider", "path", "state_values"]
+           "time_step", "step_in_range", "instance", "solver", "system", "collider", "path", "state_values",
+           "keywords"]
 
 _INT64 = np.iinfo(np.int64)
+
+
+def _keyword_names(fn) -> list[str]:
+    return [p.name for p in inspect.signature(fn).parameters.values()
+            if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY) and p.name != "self"]
+
+
+def keywords(passes_to=None):
+    """Decorator: a keyword argument the function does not take is a SceneError naming the function,
+    the keyword (with a near miss) and the accepted ones (was Python's TypeError, naming whichever
+    ``__init__`` the ``**options`` reached). ``passes_to``: a callable returning the function that the
+    decorated one's ``**options`` go on to (looked up at the first call: no import cycle)."""
+    def wrap(fn):
+        name = fn.__qualname__.removesuffix(".__init__")
+        accepted = None
+
+        @functools.wraps(fn)
+        def checked(*args, **kwargs):
+            nonlocal accepted
+            if accepted is None:
+                names = _keyword_names(fn) + (_keyword_names(passes_to()) if passes_to else [])
+                accepted = list(dict.fromkeys(names))
+            unknown = [k for k in kwargs if k not in accepted]
+            if unknown:
+                near = difflib.get_close_matches(unknown[0], accepted, n=1)
+                hint = f" (did you mean {near[0]!r}?)" if near else ""
+                raise SceneError(f"{name}: unknown keyword argument {unknown[0]!r}{hint}; "
+                                 f"accepted: {', '.join(accepted)}")
+            return fn(*args, **kwargs)
+        return checked
+    return wrap
 
 
 def short(value) -> str:

@@ -7,6 +7,7 @@ import warp as wp
 
 from ..kernels.solvers import bdf2 as kernels
 from ..kernels.modules import typed_launch
+from .. import validate
 from .implicit import ImplicitEuler
 
 __all__ = ["BDF2"]
@@ -41,6 +42,7 @@ class BDF2(ImplicitEuler):
     name = "bdf2"
     order = 2
 
+    @validate.keywords(passes_to=lambda: ImplicitEuler.__init__)
     def __init__(self, **options):
         super().__init__(**options)
         self._history = None  # (system uid, state version after the step, dt, the state before it)

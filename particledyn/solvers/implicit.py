@@ -111,6 +111,7 @@ class ImplicitEuler(Solver):
     #: (:func:`cg.conditional_graphs`); False: the host loop, reading the convergence flag.
     graph_loop = True
 
+    @validate.keywords()
     def __init__(self, *, tol: float = 1e-6, max_iter: int = 1000, check_every: int | None = None,
                  preconditioner: str = "auto", refresh_every: int = 1):
         super().__init__()

@@ -164,9 +164,11 @@ class Builder:
         abc = [validate.indices(q, f"add_angle_springs: {name}") for q, name in ((a, "a"), (b, "b"), (c, "c"))]
         if not (len(abc[0]) == len(abc[1]) == len(abc[2])):
             raise SceneError(f"add_angle_springs: a, b and c have {len(abc[0])}, {len(abc[1])} and {len(abc[2])} indices")
-        e = np.stack(abc, axis=1)
-        m = len(e)
+        m = len(abc[0])
         first = sum(len(chunk[0]) for chunk in self._angle)
+        validate.counts(f"add_angle_springs: {m:,} angle springs", self._count,
+                        elements=((first + m, 3, "angle springs"),))
+        e = np.stack(abc, axis=1)
         validate.elements(e, self._count, "angle spring", first=first)
         k = validate.reals(stiffness, m, "add_angle_springs: stiffness")
         kd = validate.reals(damping, m, "add_angle_springs: damping")

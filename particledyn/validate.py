@@ -46,7 +46,7 @@ from .errors import SceneError
 
 __all__ = ["short", "number", "finite", "scalar", "non_negative", "positive", "boolean", "count", "vec3", "vec3s",
            "reals", "element_table", "each", "indices", "elements", "in_range", "resolution", "RESOLUTION", "memory", "physical_memory",
-           "counts", "MAX_PARTICLES", "MAX_SPRINGS", "PARTICLE_BYTES", "SPRING_BYTES", "DEVICE_PARTICLE_SCALARS", "DEVICE_SPRING_BYTES", "finite_state",
+           "counts", "MAX_PARTICLES", "MAX_SPRINGS", "MAX_SLOTS", "PARTICLE_BYTES", "SPRING_BYTES", "DEVICE_PARTICLE_SCALARS", "DEVICE_SPRING_BYTES", "finite_state",
            "time_step", "step_in_range", "instance", "solver", "system", "collider", "path", "state_values",
            "keywords"]
 
@@ -311,7 +311,9 @@ def element_table(what: str, name: str, elems, arity: int, **columns) -> tuple:
     their per-element parameters: (elements as int32, shape [m, arity], then each column of
     ``columns`` as m float64 numbers, in order), checked by :func:`indices` and :func:`reals`
     under ``"<what>: <name>"``."""
-    e = indices(elems, f"{what}: {name}", shape=(-1, arity)).astype(np.int32)
+    e = indices(elems, f"{what}: {name}", shape=(-1, arity))
+    counts(f"{what}: {name}", 0, elements=((len(e), arity, what),))
+    e = e.astype(np.int32)
     return (e, *(reals(values, len(e), f"{what}: {key}") for key, values in columns.items()))
 
 
@@ -468,12 +470,16 @@ def physical_memory() -> int | None:
 #: (below 2^31), and a system's state and its derivative are 6 scalars a particle, a spring's lists 2 end slots.
 MAX_PARTICLES = (2**31 - 1) // 6
 MAX_SPRINGS = (2**31 - 1) // 2
+MAX_SLOTS = 2**31 - 1  # an n-ary element table's index slots (count x arity)
 
 
-def counts(what: str, particles: int, springs: int = 0) -> None:
-    """Refuses, before allocation, more particles or springs than int32 array shapes and indices hold."""
+def counts(what: str, particles: int, springs: int = 0, elements=()) -> None:
+    """Refuses, before allocation, more particles or springs than int32 array shapes and indices hold;
+    ``elements``: (count, arity, name) of n-ary elements (angle springs: 3 index slots each)."""
     for count, limit, name, why in ((int(particles), MAX_PARTICLES, "particles", "6 state scalars a particle"),
-                                    (int(springs), MAX_SPRINGS, "springs", "2 end slots a spring")):
+                                    (int(springs), MAX_SPRINGS, "springs", "2 end slots a spring"),
+                                    *((int(m), MAX_SLOTS // arity, name, f"{arity} index slots an element")
+                                      for m, arity, name in elements)):
         if count > limit:
             raise SceneError(f"{what}: {count:,} {name}, more than the {limit:,} a system holds (Warp's array "
                              f"shapes and the kernels' indices are 32-bit: {why} below 2^31)")

@@ -482,10 +482,7 @@ class Shard:
             self.v0.assign(v0.astype(p.np_dtype))
         dt = vary.get("dt")
         if dt is not None:  # a step the precision holds (1e-300 in float32 stepped by zero, 1e300 by inf)
-            info = np.finfo(p.np_dtype)
-            lost = np.flatnonzero((dt < float(info.tiny)) | (dt > float(info.max)))
-            if lost.size:
-                validate.step_in_range(float(dt[lost[0]]), p, f"vary 'dt': world {int(lost[0])}:")
+            validate.steps_in_range(dt, p, "vary 'dt'")
         if allocate:
             self.h_world = wp.array(dt if dt is not None else [0.0], dtype=p.scalar, device=dev)
             self.dt_world = wp.array(dt if dt is not None else [0.0], dtype=wp.float64, device=dev)

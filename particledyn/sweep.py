@@ -31,13 +31,14 @@ from pathlib import Path
 
 import numpy as np
 
+from . import validate
 from .errors import SceneError
 
 __all__ = ["build_parser", "run_sweep", "parse_range", "sweep_values"]
 
-#: ``--vary`` names (one number per world).
 #: The files a sweep writes in its --out folder (worlds.parquet where pyarrow is installed, worlds.rrd with --record).
 OUTPUTS = ("worlds.csv", "worlds.parquet", "worlds.rrd")
+#: ``--vary`` names (one number per world).
 CLI_KEYS = ("gravity", "stiffness_scale", "damping_scale", "mass_scale", "drag", "restitution", "friction", "dt")
 
 
@@ -330,10 +331,7 @@ def run_sweep(args) -> int:
             raise SceneError("--dt and --vary dt=... exclude each other")
         if args.steps is None:
             raise SceneError("--vary dt=... needs --steps (the worlds' common step count)")
-        info = np.finfo(precision.np_dtype)  # (as --dt: a step the precision holds, never rounded to 0 or inf)
-        lost = np.flatnonzero((vary["dt"] < float(info.tiny)) | (vary["dt"] > float(info.max)))
-        if lost.size:
-            check_dt(float(vary["dt"][lost[0]]), precision, f"--vary dt: world {int(lost[0])}:")
+        validate.steps_in_range(vary["dt"], precision, "--vary dt")  # (as --dt: never rounded to 0 or inf)
         dt, steps = None, args.steps
     else:
         dt = float(args.dt if args.dt is not None else scene.dt)

@@ -106,10 +106,7 @@ class ParticleSystem:
 
     @time.setter
     def time(self, value) -> None:
-        t = validate.finite(value, "time")  # (a NaN, inf or "5" was kept: the clock NaN, in silence)
-        if not -self._time_max <= t <= self._time_max:  # (1e39 in float32: every kernel's t inf, forces of t NaN)
-            validate.in_range(t, self.precision, None, "time")
-        self._time = t
+        self._time = self._check_time(value, "time")  # (a NaN, inf, "5" or 1e39 in float32 was kept: the clock NaN)
 
     @property
     def watchdog_every(self) -> int:
@@ -227,7 +224,7 @@ class ParticleSystem:
                 the next call).
         """
         x, v = self.views(self._y if state is None else state, "deriv_eval: state")
-        t = self.time if t is None else self._check_time(t, "deriv_eval")
+        t = self.time if t is None else self._check_time(t, "deriv_eval: t")
         out = self._ydot if out is None else out
         xdot, vdot = self.views(out, "deriv_eval: out")  # checked before any force runs
         self._check_apart(out, state, "deriv_eval")
@@ -247,12 +244,12 @@ class ParticleSystem:
                                  f"pass a separate array, or out=None for the internal buffer")
 
     def _check_time(self, t, what: str) -> float:
-        """``t`` if a finite number the precision holds (a NaN, inf or 1e39 in float32 made every
-        time-dependent force NaN, in silence; "1.0" was a RuntimeError or coerced)."""
+        """``t`` if a finite number the precision holds, named ``what`` if not (a NaN, inf or 1e39 in float32
+        made every time-dependent force NaN, in silence; "1.0" was a RuntimeError or coerced)."""
         if type(t) is float and -self._time_max <= t <= self._time_max:
             return t
-        t = validate.finite(t, f"{what}: t")
-        validate.in_range(t, self.precision, None, f"{what}: t")
+        t = validate.finite(t, what)
+        validate.in_range(t, self.precision, None, what)
         return t
 
     def derivative(self, state: wp.array | None = None, t: float | None = None,
@@ -268,7 +265,7 @@ class ParticleSystem:
         if fast is None:  # a collider without fused terms: the Witkin loop
             return self.deriv_eval(state, t, out)
         state = self._y if state is None else state
-        t = self.time if t is None else self._check_time(t, "derivative")
+        t = self.time if t is None else self._check_time(t, "derivative: t")
         out = self._ydot if out is None else out
         x, v = self.views(state, "derivative: state")
         xdot, vdot = self.views(out, "derivative: out")

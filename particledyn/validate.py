@@ -47,7 +47,7 @@ from .errors import SceneError
 __all__ = ["short", "number", "finite", "scalar", "non_negative", "positive", "boolean", "count", "vec3", "vec3s",
            "reals", "element_table", "each", "indices", "elements", "in_range", "resolution", "RESOLUTION", "memory", "physical_memory",
            "counts", "MAX_PARTICLES", "MAX_SPRINGS", "MAX_SLOTS", "PARTICLE_BYTES", "SPRING_BYTES", "DEVICE_PARTICLE_SCALARS", "DEVICE_SPRING_BYTES", "finite_state",
-           "time_step", "step_in_range", "instance", "solver", "system", "collider", "path", "state_values",
+           "time_step", "step_in_range", "steps_in_range", "instance", "solver", "system", "collider", "path", "state_values",
            "keywords"]
 
 _INT64 = np.iinfo(np.int64)
@@ -186,6 +186,16 @@ def step_in_range(dt: float, precision, what: str = "time step dt") -> None:
                     f"the step would be lost to rounding")
     if dt > float(info.max):
         _fail(what, f"{dt:.3g} s is beyond the {precision.name} range ({float(info.max):.3g})")
+
+
+def steps_in_range(dts, precision, what: str) -> None:
+    """:func:`step_in_range` for a step per world (an array), naming the first world out of range as
+    ``"<what>: world <w>:"`` (one pass over the array: no loop over the worlds)."""
+    info = np.finfo(precision.np_dtype)
+    dts = np.asarray(dts, dtype=np.float64)
+    lost = np.flatnonzero((dts < float(info.tiny)) | (dts > float(info.max)))
+    if lost.size:
+        step_in_range(float(dts[lost[0]]), precision, f"{what}: world {int(lost[0])}:")
 
 
 # --- objects ------------------------------------------------------------------------------------

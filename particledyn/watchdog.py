@@ -82,7 +82,7 @@ def singular_field(forces, x: wp.array, particle: int) -> str | None:
     it (a field with softening 0: ``Force.singularity``), or None."""
     position = [float(c) for c in x[particle : particle + 1].numpy()[0]]
     for force in forces:
-        said = getattr(force, "singularity", lambda x: None)(position)
+        said = force.singularity(position)
         if said is not None:
             return said
     return None

@@ -86,6 +86,11 @@ class Force(Bindable):
         """Potential energy [J] of the conservative part of the force at positions ``x``."""
         return 0.0
 
+    def singularity(self, x) -> str | None:
+        """What a blow-up of a particle last at ``x`` [m] owes to a point or axis where this force is singular
+        (the watchdog's advice: a field with softening 0), or None (the default: nowhere singular)."""
+        return None
+
     def dissipates(self, system) -> list[str]:
         """What this force changes the mechanical energy by, besides the integrator's error, in words
         (a run's summary names them): none for a force with a potential, "work by <name>" for one

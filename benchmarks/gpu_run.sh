@@ -52,6 +52,8 @@
 # set): Nsight Compute's sections for the kernels of benchmarks/kernel_profile.py's windows (4,096 x 32^2 batch,
 # the 2048^2 cloth, self-contact at 1024^2; logs ncu-CASE). sweepsab (not in the default set): the main job at 1024 and
 # Newton's stiffness at 512 with the finest level smoothed twice (the default) and three times, alternating.
+# selfcontactfan (not in the default set): self-contact at 1024 x 1024 with the range passes folding FANS="16 8 4"
+# elements a thread (kernels.RANGE_FAN), one process each.
 # selfcontactab (not in the default set): self-contact at 1024 x 1024 with the library of an earlier tree (BEFORE=DIR
 # or BEFORE_REV=REV) and of this one, alternating twice, under this tree's benchmark script.
 set -uo pipefail
@@ -160,6 +162,12 @@ import batch_scale; batch_scale.main(['--device', 'cuda:0', '--configs', '4096x3
                --sizes 1024 --settle 600
              part "selfcontact-after$k" 70 python3 benchmarks/self_contact_cost.py --device cuda:0 --sizes 1024 --settle 600
            done ;;
+    selfcontactfan) for f in ${FANS:-16 8 4}; do  # the range passes' elements a thread (RANGE_FAN), one process each
+             part "selfcontact-fan$f" 70 python3 -c "import sys; sys.path.insert(0, 'benchmarks')
+import particledyn.kernels.forces.contact as k
+k.RANGE_FAN = $f
+import self_contact_cost; sys.exit(self_contact_cost.main(['--device', 'cuda:0', '--sizes', '1024', '--settle', '600']))"
+           done ;;
     sweepsab) for sw in ${SWEEPS:-2 3 2 3}; do  # the finest level's sweeps (the coarser levels keep 2), alternating, one process each
                part "run1024-sweeps$sw" 90 python3 -c "import sys; import particledyn.solvers.multigrid as m
 m.OPTIONS['sweeps'] = $sw
@@ -171,7 +179,7 @@ import stiff_peer; sys.exit(stiff_peer.main(['--device', 'cuda:0', '--sizes', '5
     '--no-semi-implicit', '--no-newton', '--check-sizes', '0', '--ref-max-s', '0']))"; done ;;
     sensitivity) part sensitivity256 120 python3 benchmarks/hanging_cloth_sensitivity.py --device cuda:0 --size 256 \
              --duration 1 ;;
-    *) echo "== $1: no such part (peer, tests, alltests, bench, implicit, run64, batch, batchcuda, batchtune, batchab, batchpeer, stiff, stiff2048, stiff2048sweeps, stiffjacobi, stiffprofile, stiffmixed, stiffframe, stiffframejacobi, stiffscale, run1024, run2048, contact, contactab, selfcontact, meshcontact, selfcontact1024, stiffpeer, stiffpeer1024, accuracyscale, sensitivity, profile, sweepsab, selfcontactab)" ;;
+    *) echo "== $1: no such part (peer, tests, alltests, bench, implicit, run64, batch, batchcuda, batchtune, batchab, batchpeer, stiff, stiff2048, stiff2048sweeps, stiffjacobi, stiffprofile, stiffmixed, stiffframe, stiffframejacobi, stiffscale, run1024, run2048, contact, contactab, selfcontact, meshcontact, selfcontact1024, stiffpeer, stiffpeer1024, accuracyscale, sensitivity, profile, sweepsab, selfcontactab, selfcontactfan)" ;;
   esac
 }
 parts=("$@")

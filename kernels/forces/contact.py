@@ -349,13 +349,17 @@ def remember(flag_out: wp.array(dtype=wp.int32), shift_out: wp.array(dtype=Any),
 PARTNER_REGISTERS = 40
 
 
-# claim(i, j): j appended to i's list (slot = count_i, counted by an integer atomic; beyond capacity only counted:
-# count_i > capacity marks the overflow)
+# claim(i, j): j appended to i's list and i to j's (each slot = the list's count, counted by an integer atomic;
+# beyond capacity only counted: count > capacity marks the overflow); both atomics issued before either slot is
+# used (two round trips overlapped, not one after the other)
 @wp.func
 def claim(i: int, j: int, capacity: int, partners_out: wp.array(dtype=wp.int32), count_out: wp.array(dtype=wp.int32)):
-    slot = wp.atomic_add(count_out, i, 1)
-    if slot < capacity:
-        partners_out[i * capacity + slot] = j
+    slot_i = wp.atomic_add(count_out, i, 1)
+    slot_j = wp.atomic_add(count_out, j, 1)
+    if slot_i < capacity:
+        partners_out[i * capacity + slot_i] = j
+    if slot_j < capacity:
+        partners_out[j * capacity + slot_j] = i
 
 
 # candidate k (sorted) of particle i: put in both lists if |x_i - x_k| < cutoff, found through its own row (c_y, c_z)
@@ -372,7 +376,6 @@ def pair_candidate(i: int, k: int, xi: Any, cutoff: Any, inv_width: Any, cy: int
             j = sorted_ids[k]
             if not excluded_hashed(head, hashed, offsets, excl, i, j):
                 claim(i, j, capacity, partners_out, count_out)
-                claim(j, i, capacity, partners_out, count_out)
 
 
 # Each pair i, j != i, not excluded, with |x_i - x_j| < cutoff (= the cell width) appended to both lists by the one
@@ -469,7 +472,7 @@ def self_contact_energy(
 
 
 #: Elements each thread of a range pass's first launch folds (strided: side by side across threads).
-RANGE_FAN = 16
+RANGE_FAN = 8
 #: Threads a block of the range passes on CUDA (each block's values folded by tile reductions, so a fold is two
 #: launches whatever the particle count: the blocks' partial values, then one block folds those; on the CPU a
 #: block is one thread).
@@ -477,6 +480,13 @@ RANGE_BLOCK = 256
 #: The lead time's share of the margin: a build's positions are the particles' led by at most LEAD * margin / 2
 #: from the velocities' box's center (a little under 1: the lists hold at the build whatever the rounding).
 LEAD = 0.9
+
+
+# The element thread t of a range pass folds k-th: e = t + k threads, clamped to the last, n - 1 (n >= 1: a
+# fold of min and max takes an element twice as once, so the loads need no bounds test and are issued ahead)
+@wp.func
+def fan_element(t: int, k: int, threads: int, n: int):
+    return wp.min(t + k * threads, n - 1)
 
 
 # A block's componentwise (min lo, max hi) (every thread of the block reaches it: a tile reduction; exact, in
@@ -518,7 +528,7 @@ def store_range(t: int, lo: Any, hi: Any, r0: Any, rc: Any, lo_out: wp.array(dty
 
 
 # Block b of the drift pass (a tiled launch, ``threads`` threads in all): thread t = b B + j folds D_e = x_e -
-# x_ref_e over e = t + k threads, k < RANGE_FAN, e < n: lo, hi = componentwise min, max; r0 = max |D_e|^2; rc =
+# x_ref_e over e = fan_element(t, k), k < RANGE_FAN: lo, hi = componentwise min, max; r0 = max |D_e|^2; rc =
 # max |D_e - c|^2 about c = 2 c_1 - c_2, the displacements' box's center extrapolated from the last two
 # evaluations' (centers) (a NaN or an infinity in D: lo = -inf, hi = +inf, r0 = rc = +inf, so the lists are
 # rebuilt); the block's values folded (block_box, block_max) and stored at b; one block (the launch's only):
@@ -544,16 +554,15 @@ def drift_range(
     bound2 = type(r0)(1.0e30)
     bad = False
     for k in range(wp.static(RANGE_FAN)):
-        e = t + k * threads
-        if e < n:
-            d = x[e] - x_ref[e]
-            d2 = wp.dot(d, d)
-            if not (d2 <= bound2):
-                bad = True
-            lo = wp.min(lo, d)
-            hi = wp.max(hi, d)
-            r0 = wp.max(r0, d2)
-            rc = wp.max(rc, wp.dot(d - c, d - c))
+        e = fan_element(t, k, threads, n)
+        d = x[e] - x_ref[e]
+        d2 = wp.dot(d, d)
+        if not (d2 <= bound2):
+            bad = True
+        lo = wp.min(lo, d)
+        hi = wp.max(hi, d)
+        r0 = wp.max(r0, d2)
+        rc = wp.max(rc, wp.dot(d - c, d - c))
     if bad:
         lo, hi = whole_box(c)
         r0 = type(r0)(wp.inf)
@@ -625,9 +634,9 @@ def drift_decision(limit2: Any, margin2: Any, ball2: Any, lo: Any, hi: Any, r0: 
     centers_out[0] = c
 
 
-# Block b of the velocity pass (as drift_range): lo, hi = componentwise min, max of v_e over e = t + k threads,
-# k < RANGE_FAN, e < n (a NaN or an infinity: lo = -inf, hi = +inf, so the lead time is 0), the block's folded
-# and stored at b; one block: lead_decision of the result
+# Block b of the velocity pass (as drift_range): lo, hi = componentwise min, max of v_e over e = fan_element(t, k),
+# k < RANGE_FAN (a NaN or an infinity: lo = -inf, hi = +inf, so the lead time is 0), the block's folded and stored
+# at b; one block: lead_decision of the result
 @wp.kernel
 @named(CONTACT)
 def velocity_range(
@@ -647,13 +656,11 @@ def velocity_range(
     bound2 = type(margin)(1.0e30)
     bad = False
     for k in range(wp.static(RANGE_FAN)):
-        e = t + k * threads
-        if e < n:
-            u = v[e]
-            if not (wp.dot(u, u) <= bound2):
-                bad = True
-            lo = wp.min(lo, u)
-            hi = wp.max(hi, u)
+        u = v[fan_element(t, k, threads, n)]
+        if not (wp.dot(u, u) <= bound2):
+            bad = True
+        lo = wp.min(lo, u)
+        hi = wp.max(hi, u)
     if bad:
         lo, hi = whole_box(lo)
     lo, hi = block_box(lo, hi)
@@ -710,7 +717,7 @@ def fold_range(
 
 
 # Block b of the spread pass (as drift_range): r2 = max of |D_e - c|^2, D_e = x_e - x_ref_e, c = (lo + hi) / 2
-# the center of the displacements' box, over e = t + k threads, k < RANGE_FAN, e < n (a NaN or an infinity:
+# the center of the displacements' box, over e = fan_element(t, k), k < RANGE_FAN (a NaN or an infinity:
 # +inf, so the lists are rebuilt), the block's folded and stored at b; one block: settle_decision of the result
 @wp.kernel
 @named(CONTACT)
@@ -729,13 +736,12 @@ def displacement_spread(
     r2 = type(half)(0.0)
     bad = False
     for k in range(wp.static(RANGE_FAN)):
-        e = t + k * threads
-        if e < n:
-            d = x[e] - x_ref[e] - c
-            d2 = wp.dot(d, d)
-            if not (d2 <= type(r2)(1.0e30)):
-                bad = True
-            r2 = wp.max(r2, d2)
+        e = fan_element(t, k, threads, n)
+        d = x[e] - x_ref[e] - c
+        d2 = wp.dot(d, d)
+        if not (d2 <= type(r2)(1.0e30)):
+            bad = True
+        r2 = wp.max(r2, d2)
     if bad:
         r2 = type(r2)(wp.inf)
     r2 = block_max(r2)

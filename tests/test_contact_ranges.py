@@ -57,7 +57,7 @@ def test_the_range_passes_fold_every_particle_as_numpy_does(n, device):
         dd = x - x_ref  # the kernels' own differences (the same float64 subtraction)
         np.testing.assert_array_equal(lo, dd.min(axis=0))
         np.testing.assert_array_equal(hi, dd.max(axis=0))
-        assert r0 == np.max(np.sum(dd * dd, axis=1))
+        np.testing.assert_allclose(r0, np.max(np.sum(dd * dd, axis=1)), rtol=1e-14)  # (a GPU's dot fuses)
         np.testing.assert_allclose(rc, np.max(np.sum((dd - c) ** 2, axis=1)), rtol=1e-14)
 
         contact.settle_ball(system, wp.array(x, dtype=vec3, device=device))

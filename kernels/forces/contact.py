@@ -255,9 +255,14 @@ def self_contact_list_term(
     count = partner_count[i]
     if count <= capacity:
         base = i * capacity
-        for c in range(count):
-            q = q + pair_quanta(i, partners[base + c], xi, vi, x, v, thickness, stiffness, damping, to_fixed,
-                                False, excl_offsets, excl)
+        if count > 0:  # (each partner's id loaded one ahead: the next load overlaps this pair's)
+            ahead = partners[base]
+            for c in range(count):
+                j = ahead
+                if c + 1 < count:
+                    ahead = partners[base + c + 1]
+                q = q + pair_quanta(i, j, xi, vi, x, v, thickness, stiffness, damping, to_fixed, False, excl_offsets,
+                                    excl)
     else:
         home = home_cell(xi - shift[0], inv_width)
         for cz in range(home[2] - 1, home[2] + 2):  # (bounds known at run time: loops, not 9 unrolled copies)

@@ -119,7 +119,7 @@ def random_network(seed=3, n=9, springs=22):
 
 
 def dense_backward_euler(x, v, ends, ks, kd, rest, m, nailed, k_drag, g, h):
-    """v1 from (M - h D - h^2 K) dv = h (f0 + h K v0), assembled densely from numerics.md."""
+    """v1 from (M - h D - h^2 K) dv = h (f0 + h K v0), assembled densely (Baraff and Witkin's linearized implicit Euler)."""
     n = len(x)
     v = np.where(nailed[:, None], 0.0, v)  # nailed particles do not move
     a, b = ends[:, 0], ends[:, 1]

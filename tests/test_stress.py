@@ -1,4 +1,4 @@
-"""Stiff and extreme cases (numerics.md): survive them or refuse clearly."""
+"""Stiff and extreme cases: survive them or refuse clearly."""
 
 import numpy as np
 import pytest

@@ -5,7 +5,7 @@ and ``system.damping_floor()``); a solver turns them into its largest stable ste
 functions here. The model is the damped oscillator of each mode, x'' = -omega^2 x - c(omega) x',
 with the modal damping of a Rayleigh-damped network, c(omega) = c + r omega^2 (c: viscous damping
 per mass, drag and wind; r = kd/ks, the springs' damping per stiffness), and its eigenvalues
-lambda = -c(omega)/2 +- sqrt(c(omega)^2/4 - omega^2) (numerics.md).
+lambda = -c(omega)/2 +- sqrt(c(omega)^2/4 - omega^2) (the roots of lambda^2 + c(omega) lambda + omega^2 = 0).
 """
 
 from __future__ import annotations
@@ -64,8 +64,8 @@ def rk_max_stable_dt(coefficients, omega_max: float, damping_floor: tuple[float,
 def symplectic_max_stable_dt(theta: float, omega_max: float, damping_max: float, damping_limit: float) -> float:
     """Symplectic Euler and Verlet: omega h < theta (2) undamped; with damping c on the top mode,
     (omega h / theta)^2 + c h / damping_limit < 1, i.e. omega h < theta (sqrt(1 + z^2) - z) with
-    z = theta c / (2 damping_limit omega) (numerics.md): symplectic Euler's h^2 omega^2 + 2 h c < 4
-    (z = zeta = c / (2 omega)); Verlet's h^2 omega^2 + 4 h c < 4 (z = 2 zeta: its acceleration at
+    z = theta c / (2 damping_limit omega) (the damped oscillator's step map, its eigenvalues in the
+    unit disc): symplectic Euler's h^2 omega^2 + 2 h c < 4 (z = zeta = c / (2 omega)); Verlet's h^2 omega^2 + 4 h c < 4 (z = 2 zeta: its acceleration at
     the predicted velocity halves its damping limit); and c h < damping_limit on a purely damped mode."""
     limits = [damping_limit / damping_max if damping_max > 0.0 else math.inf]
     if omega_max > 0.0:

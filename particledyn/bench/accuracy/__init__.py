@@ -1,6 +1,6 @@
 """Work-precision: error against run time (and against evaluations) for every solver, with SciPy.
 
-The method of ``shared/notes/numerics.md`` (SciML's DiffEqDevTools, Hairer-Norsett-Wanner):
+The method of docs/accuracy/README.md (SciML's DiffEqDevTools, Hairer-Norsett-Wanner):
 
 - Problems (:mod:`.problems`): a damped spring and a projectile with drag against their closed
   forms; a non-stiff and a stiff cloth against a float64 DOP853 reference at rtol 1e-12, whose own

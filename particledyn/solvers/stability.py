@@ -65,8 +65,9 @@ def symplectic_max_stable_dt(theta: float, omega_max: float, damping_max: float,
     """Symplectic Euler and Verlet: omega h < theta (2) undamped; with damping c on the top mode,
     (omega h / theta)^2 + c h / damping_limit < 1, i.e. omega h < theta (sqrt(1 + z^2) - z) with
     z = theta c / (2 damping_limit omega) (the damped oscillator's step map, its eigenvalues in the
-    unit disc): symplectic Euler's h^2 omega^2 + 2 h c < 4 (z = zeta = c / (2 omega)); Verlet's h^2 omega^2 + 4 h c < 4 (z = 2 zeta: its acceleration at
-    the predicted velocity halves its damping limit); and c h < damping_limit on a purely damped mode."""
+    unit disc): symplectic Euler's h^2 omega^2 + 2 h c < 4 (z = zeta = c / (2 omega)); Verlet's
+    h^2 omega^2 + 4 h c < 4 (z = 2 zeta: its acceleration at the predicted velocity halves its
+    damping limit); and c h < damping_limit on a purely damped mode."""
     limits = [damping_limit / damping_max if damping_max > 0.0 else math.inf]
     if omega_max > 0.0:
         zeta = theta * damping_max / (2.0 * damping_limit * omega_max)

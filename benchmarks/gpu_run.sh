@@ -144,7 +144,7 @@ import batch_scale; batch_scale.main(['--device', 'cuda:0', '--configs', '4096x3
     stiffscale) part stiffscale 420 python3 benchmarks/stiff_scale.py --device cuda:0 --sizes 64 128 256 512 1024 2048 \
              --omega-dt 200 --steps 5 --max-iter 1500 ;;
     run2048) part run2048 300 python3 -m particledyn run hanging-cloth --size 2048 --device cuda:0 --duration 1 ;;
-    accuracyscale) for n in 256 1024; do
+    accuracyscale) for n in ${ACCURACY_SIZES:-256 1024}; do  # (ACCURACY_SIZES: one of them)
              if (( n == 256 )); then span=1; limit=140; else span=0.5; limit=200; fi
              part "accuracy$n" $limit python3 -m particledyn bench accuracy --device cuda:0 --duration $span \
              --problems "hanging-cloth-$n" --out "$OUT/accuracy-$n" --force; done ;;

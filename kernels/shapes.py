@@ -641,6 +641,16 @@ def shape_params(vec3, scalar, mesh_type=wp.uint64):
     return _structs[key]
 
 
+# a user SDF's normal made unit; one with no direction (zero, NaN or inf: no contact plane) is NaN, so a particle
+# touching the shape there is a blow-up that the watchdog names the shape for (not a contact pushing nowhere)
+@wp.func
+def user_normal(n: Any):
+    length = wp.length(n)
+    if length > type(length)(0.0) and wp.isfinite(length):
+        return n / length
+    return n * type(length)(wp.nan)
+
+
 def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
     """The ``contact`` and ``respond`` terms of a shape kind and their reference kernels.
 
@@ -689,7 +699,7 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
                  reach: Any):
         if wp.static(user):
             d, n = sdf(x, t)
-            return type(radius)(d) - radius, wp.normalize(type(x)(n))
+            return type(radius)(d) - radius, user_normal(type(x)(n))
         if wp.static(moving):
             c, vel = pose(center, velocity, t)
             k, cs, sn = rotation(omega, t)
@@ -735,7 +745,7 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
             d, n = sdf(hit, t)
             d = type(radius)(d) - radius
             if d <= type(radius)(0.5) * eps:
-                nn = wp.normalize(type(x0)(n))
+                nn = user_normal(type(x0)(n))
                 return int(1), hit - d * nn, nn
         return int(0), x0, u
 
@@ -904,3 +914,22 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
     made = (shape_contact, shape_respond, contact_forces, respond_kernel)
     _made[key] = made
     return made
+
+
+_probes: dict = {}
+
+
+def make_sdf_probe(sdf):
+    """A kernel writing a user SDF's distance and normal at points [m] at time t (as the SDF gives them, before
+    :func:`user_normal`): ``probe(points, t, d_out, n_out)``, for the watchdog's account of a blow-up."""
+    if sdf not in _probes:
+
+        @wp.kernel(enable_backward=False, module="unique")
+        def probe(points: wp.array(dtype=Any), t: Any, d_out: wp.array(dtype=Any), n_out: wp.array(dtype=Any)):
+            i = wp.tid()
+            d, n = sdf(points[i], t)
+            d_out[i] = type(t)(d)
+            n_out[i] = type(points[i])(n)
+
+        _probes[sdf] = probe
+    return _probes[sdf]

@@ -1055,7 +1055,8 @@ class Shard:
                                     f"good state (step {step_good}, t = {t_good:.6g} s)",
                                     step=step, time=t, particle=particle)
         # (a field singular where the particle was, in the world's last good state: the cause, named)
-        singular = singular_field(self.template.forces, self._x[self.cur][int(w)], particle)
+        singular = singular_field(self.template.forces, self._x[self.cur][int(w)], particle, self.template.colliders,
+                                  self._v[self.cur][int(w)], t_good, t - t_good)
         return InstabilityError(
             f"world {w} blew up at step {step} (t = {t:.6g} s): particle {particle} has {what} component {value!r}; "
             f"the world holds its last good state (step {step_good}, t = {t_good:.6g} s)"

@@ -68,6 +68,12 @@ class Collider(Bindable):
         ``f_out`` [N] (shape [particle_count] of vec3, holding every force object's forces). None
         by default."""
 
+    def singularity(self, x, v, t: float, dt: float) -> str | None:
+        """What a blow-up of a particle last at ``x`` [m] with velocity ``v`` [m/s] at time ``t`` [s],
+        in a step of ``dt`` [s], owes to this collider (the watchdog's advice: a user SDF without a
+        normal there), or None (the default)."""
+        return None
+
     def respond(self, system, x0: wp.array, v0: wp.array, a0: wp.array, dt: float) -> None:
         """Collision response after a step of ``dt`` [s] that started at positions ``x0`` [m] and
         velocities ``v0`` [m/s] with applied (non-contact) accelerations ``a0`` [m/s^2] (each shape

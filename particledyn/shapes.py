@@ -349,7 +349,40 @@ class SDFCollider(Shape):
                                          and getattr(returned[1], "_shape_", None) == (3,)):
             raise SceneError(f"{self.label}: function {self.fn.key!r} must return (distance, normal: vec3), it "
                              f"returns {validate.type_names(returned)}")
+        self._precision = system.precision
         super()._bind(system)
+
+    def singularity(self, x, v, t: float, dt: float) -> str | None:
+        """The function's value where it gives no contact plane (a normal that is zero, NaN or inf, or
+        a NaN distance) at the particle's last good position ``x`` or at ``x + v dt``, at ``t`` or ``t + dt``
+        (the kernels make such a normal NaN: the particle touching it blows up), or None."""
+        prec = getattr(self, "_precision", None)
+        if prec is None:
+            return None
+        x, v = np.asarray(x, dtype=np.float64), np.asarray(v, dtype=np.float64)
+        with np.errstate(all="ignore"):
+            ahead = x + v * dt
+        points = np.stack([x, ahead, x, ahead]).astype(prec.np_dtype)
+        times = (t, t, t + dt, t + dt)
+        probe = kernels.make_sdf_probe(_sdf_wrapper(self.fn))
+        for k in range(2):  # (two launches: the function's time is one scalar a launch)
+            pts = wp.array(points[2 * k:2 * k + 2], dtype=prec.vec3, device="cpu")
+            d = wp.empty(2, dtype=prec.scalar, device="cpu")
+            n = wp.empty(2, dtype=prec.vec3, device="cpu")
+            typed_launch(probe, dim=2, inputs=[pts, prec.scalar(times[2 * k])], outputs=[d, n], device="cpu")
+            d, n = d.numpy(), n.numpy().astype(np.float64)
+            with np.errstate(all="ignore"):
+                length = np.sqrt((n * n).sum(axis=1))
+            bad = ~((length > 0.0) & np.isfinite(length)) | np.isnan(d)
+            if bad.any():
+                j = int(np.argmax(bad))
+                at = ", ".join(f"{c:.6g}" for c in points[2 * k + j])
+                normal = ", ".join(f"{c:.6g}" for c in n[j])
+                return (f"{self.label} returned distance {float(d[j]):.6g} and normal "
+                        f"({normal}) at x = ({at}) m, t = {times[2 * k + j]:.6g} s: a normal with no direction "
+                        f"gives no contact plane; return a non-zero normal pointing out of the shape wherever "
+                        f"particles can touch it (a smaller dt cannot help)")
+        return None
 
 
 #: (face, cell) pairs of a face grid at most: faces times this, plus the constant.

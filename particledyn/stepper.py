@@ -258,4 +258,5 @@ class Stepper:
         raise blowup_error(component, particle, step=bad + 1, time=system.time + self.dt,
                            good=f"step {bad}, t = {system.time:.6g} s", limit=system.blowup_limit,
                            start=beyond_at_start(system.x, system.v, particle, system.blowup_limit),
-                           singular=singular_field(system.forces, system.x, particle))
+                           singular=singular_field(system.forces, system.x, particle, system.colliders, system.v,
+                                                   system.time, self.dt))

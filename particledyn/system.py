@@ -71,6 +71,7 @@ class ParticleSystem:
         # the diagnostics' scratch arrays are shared: a recorder's logging thread computes energies too
         self._diagnostics_lock = threading.RLock()
         self._bad = wp.zeros(1, dtype=wp.int32, device=device)
+        self._last_dt = 0.0
 
         self.time = 0.0  # (a property: checked)
         #: Steps taken by solvers.
@@ -591,7 +592,8 @@ class ParticleSystem:
         good = self._restore_good()
         start = beyond_at_start(self.x, self.v, particle, self.blowup_limit)  # (the restored state)
         raise blowup_error(component, particle, step=step, time=time, good=good, start=start,
-                           limit=self.blowup_limit, singular=singular_field(self.forces, self.x, particle))
+                           limit=self.blowup_limit, singular=singular_field(self.forces, self.x, particle, self.colliders, self.v,
+                                                   self.time, self._last_dt))
 
     def _good_key(self) -> tuple:
         return (self.state_version, self.step_count, self.time)
@@ -652,6 +654,7 @@ class ParticleSystem:
             for collider in self.colliders:
                 collider.respond(self, *self._start, dt)
         self._time += dt
+        self._last_dt = float(dt)  # (the watchdog's account of a blow-up: the step from the last good state)
         self.step_count += 1
         if self.colliders:
             self._version += 1

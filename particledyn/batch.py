@@ -157,6 +157,7 @@ def check_memory(builder, worlds: int, precision="float32") -> None:
     n = builder.particle_count
     validate.memory(f"{int(worlds):,} worlds of {n:,} particles", int(worlds) * n,
                     particle_bytes=WORLD_PARTICLE_SCALARS * itemsize, check_counts=False)  # ((W, n) arrays)
+    validate.world_counts(f"{int(worlds):,} worlds of {n:,} particles", worlds, n, builder.spring_count)
 
 
 # --- the generated code of a batch --------------------------------------------------------------

@@ -20,6 +20,7 @@ import math
 import numpy as np
 import warp as wp
 
+from . import validate
 from .errors import SceneError
 from .fused import row_fields
 from .kernels import batch_implicit as kernels
@@ -92,6 +93,8 @@ class BatchImplicit:
         self.block = k.block
         blocks = max(1, -(-n // k.block))
         self.threads = blocks * k.block
+        validate.world_counts(f"implicit-euler over {W:,} worlds of {n:,} particles (threads of {k.block})", W,
+                              self.threads)  # (its flat thread g = w T + t, T: the particles rounded up to blocks)
         vec3 = p.vec3
         for name in ("dv", "r", "z", "p", "q"):
             setattr(self, name, wp.zeros((W, n), dtype=vec3, device=dev))

@@ -46,7 +46,7 @@ from .errors import SceneError
 
 __all__ = ["short", "number", "finite", "scalar", "non_negative", "positive", "boolean", "count", "vec3", "vec3s",
            "reals", "element_table", "each", "indices", "elements", "in_range", "resolution", "RESOLUTION", "memory", "physical_memory",
-           "counts", "MAX_PARTICLES", "MAX_SPRINGS", "MAX_SLOTS", "PARTICLE_BYTES", "SPRING_BYTES", "DEVICE_PARTICLE_SCALARS", "DEVICE_SPRING_BYTES", "finite_state",
+           "counts", "world_counts", "MAX_PARTICLES", "MAX_SPRINGS", "MAX_SLOTS", "PARTICLE_BYTES", "SPRING_BYTES", "DEVICE_PARTICLE_SCALARS", "DEVICE_SPRING_BYTES", "finite_state",
            "time_step", "step_in_range", "steps_in_range", "instance", "solver", "system", "collider", "path", "state_values",
            "keywords"]
 
@@ -493,6 +493,18 @@ def counts(what: str, particles: int, springs: int = 0, elements=()) -> None:
         if count > limit:
             raise SceneError(f"{what}: {count:,} {name}, more than the {limit:,} a system holds (Warp's array "
                              f"shapes and the kernels' indices are 32-bit: {why} below 2^31)")
+
+
+def world_counts(what: str, worlds: int, particles: int, springs: int = 0) -> None:
+    """Refuses, before allocation, a batch whose totals over its worlds exceed the 32-bit indices that
+    its kernels and Warp's launches use: ``worlds * particles`` (a world's particle w n + i, the
+    threads a step launches) or ``worlds * springs`` (a world's spring slots) above :data:`MAX_SLOTS`."""
+    for count, name in ((int(particles), "particles"), (int(springs), "springs")):
+        total = int(worlds) * count
+        if total > MAX_SLOTS:
+            raise SceneError(f"{what}: {int(worlds):,} worlds x {count:,} {name} = {total:,} {name} in all, more than "
+                             f"the {MAX_SLOTS:,} a batch holds (its kernels index a world's {name[:-1]} by a 32-bit "
+                             f"w x {name} + i): use fewer worlds, or split them over devices=[...] or several batches")
 
 
 def memory(what: str, particles: int, springs: int = 0, *, limit: int | None = None,

@@ -147,17 +147,20 @@ def _world_count(worlds) -> int:
 WORLD_PARTICLE_SCALARS = 18
 
 
-def check_memory(builder, worlds: int, precision="float32") -> None:
+def check_memory(builder, worlds: int, precision="float32", check_counts: bool = True) -> None:
     """Refuses, before anything is allocated, ``worlds`` copies of ``builder``'s particles whose
     states alone would not fit in this machine's memory (SceneError naming the count; it was
-    NumPy's "Maximum allowed size exceeded" or Warp's failed allocation)."""
+    NumPy's "Maximum allowed size exceeded" or Warp's failed allocation), then (unless
+    ``check_counts`` is false: a batch split over devices checks each shard's) totals beyond
+    32-bit indices (``validate.world_counts``)."""
     from .precision import resolve_precision
 
     itemsize = np.dtype(resolve_precision(precision).np_dtype).itemsize
     n = builder.particle_count
     validate.memory(f"{int(worlds):,} worlds of {n:,} particles", int(worlds) * n,
                     particle_bytes=WORLD_PARTICLE_SCALARS * itemsize, check_counts=False)  # ((W, n) arrays)
-    validate.world_counts(f"{int(worlds):,} worlds of {n:,} particles", worlds, n, builder.spring_count)
+    if check_counts:
+        validate.world_counts(f"{int(worlds):,} worlds of {n:,} particles", worlds, n, builder.spring_count)
 
 
 # --- the generated code of a batch --------------------------------------------------------------
@@ -1171,7 +1174,7 @@ class Batch:
             hint = " (pass the scene's pd.Builder, not the system it built)" if hasattr(builder, "deriv_eval") else ""
             raise SceneError(f"Batch: builder must be a pd.Builder{hint}, got {validate.short(builder)}")
         self.world_count = _world_count(worlds)
-        check_memory(builder, self.world_count, precision)
+        check_memory(builder, self.world_count, precision, check_counts=False)
         self.vary = parse_vary(vary, self.world_count, builder)
         self.builder = builder
         # (checked, never coerced: shared_state="no" is truthy, graph_steps=3 ran as 2, devices="cpu" as 'c', 'p', 'u')
@@ -1191,6 +1194,10 @@ class Batch:
         if len(devices) > self.world_count:
             raise SceneError(f"{len(devices)} devices for {self.world_count} worlds: at most one device per world")
         blocks = np.array_split(np.arange(self.world_count), len(devices))
+        most = -(-self.world_count // len(devices))  # (the largest shard's worlds: each shard's arrays and indices)
+        validate.world_counts(f"{most:,} worlds of {builder.particle_count:,} particles"
+                              + (f" (a shard of {self.world_count:,} on {len(devices)} devices)" if len(devices) > 1 else ""),
+                              most, builder.particle_count, builder.spring_count)
         #: First world of each shard, and the end.
         self.offsets = np.array([b[0] for b in blocks] + [self.world_count])
         if engine == "local":

@@ -61,3 +61,10 @@ def test_the_sweep_refuses_it_in_one_line(small_limits, capsys, tmp_path):
     assert len(err) == 1 and not (tmp_path / "out").exists()
     assert "30 worlds x 16 particles = 480 particles in all" in err[0]
 
+
+
+def test_split_over_devices_each_shard_is_counted(small_limits):
+    with pytest.raises(pd.SceneError, match=r"26 worlds of 16 particles \(a shard of 51 on 2 devices\): 26 worlds x 16"):
+        pd.Batch(_cloth(), 51, devices=["cpu", "cpu"])
+    batch = pd.Batch(_cloth(), 32, devices=["cpu", "cpu"])  # 16 a shard: 256 particles, 384 springs each
+    assert [s.world_count for s in batch.shards] == [16, 16]

@@ -392,12 +392,14 @@ class Builder:
             bad = ~np.isfinite(arr).all(axis=1)
             if bad.any():
                 k = _first_bad(bad)
-                raise SceneError(f"particle {k} has a non-finite {what} {tuple(float(c) for c in arr[k])}")
+                raise validate.item_error(f"particle {k} has a non-finite {what} {tuple(float(c) for c in arr[k])}",
+                                          "particle", k)
             validate.in_range(arr, prec, "particle", what)
         bad = np.isnan(m) | (m < 0) | (~nailed & ~(np.isfinite(m) & (m > 0)))
         if bad.any():
             k = _first_bad(bad)
-            raise SceneError(f"particle {k} has mass {float(m[k])!r} (must be finite and > 0, or the particle nailed)")
+            raise validate.item_error(f"particle {k} has mass {float(m[k])!r} (must be finite and > 0, or the particle "
+                                      f"nailed)", "particle", k)
         free = np.where(nailed, 1.0, m)
         validate.in_range(free, prec, "particle", "mass")
         validate.in_range(1.0 / free, prec, "particle", "inverse mass")
@@ -430,21 +432,24 @@ class Builder:
                 k = _first_bad(bad)
                 a, vertex, c = (int(i) for i in elems[k])
                 other = a if (arms[k, 0] == 0.0).all() else c
-                raise SceneError(f"angle spring {k} ({a}, {vertex}, {c}): particle {other} is at the vertex {vertex}'s "
-                                 f"position, so its rest angle is undefined: separate them or give rest_angle")
+                raise validate.item_error(f"angle spring {k} ({a}, {vertex}, {c}): particle {other} is at the vertex "
+                                          f"{vertex}'s position, so its rest angle is undefined: separate them or give "
+                                          f"rest_angle", "angle spring", k)
             rest = np.concatenate([angles_of(x, e) if r is None else r for e, _, _, r in self._angle])
             k, kd = np.concatenate([k for _, k, _, _ in self._angle]), np.concatenate([kd for _, _, kd, _ in self._angle])
             for values, name in ((k, "stiffness"), (kd, "damping")):
                 validate.in_range(values, prec, "angle spring", name)
             forces.append(AngleSprings(elems, k, kd, rest))
         validate.resolution(x, shortest, prec)
-        for force in self._forces:  # the springs made here were checked as they were added
-            force.validate(self._count)
+        for part in self._forces + self._colliders:  # (the springs made here were checked as they were added)
+            try:
+                part.validate(self._count)
+                _parameters_in_range(part, prec)
+            except SceneError as e:  # (which part: a scene file names the table that added it)
+                if getattr(e, "part", None) is None:
+                    e.part = part
+                raise
         forces += self._forces
-        for collider in self._colliders:
-            collider.validate(self._count)
-        for part in self._forces + self._colliders:
-            _parameters_in_range(part, prec)
         triangles = np.concatenate(self._triangles).astype(np.int32) if self._triangles else None
         return ParticleSystem(positions=x, velocities=v, masses=m, nailed=nailed, forces=forces,
                               colliders=list(self._colliders), device=dev, precision=prec, triangles=triangles)

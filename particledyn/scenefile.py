@@ -19,6 +19,7 @@ import numpy as np
 
 from . import validate
 from .builder import Builder
+from .colliders import Planes
 from .errors import SceneError
 from .forces import Attractor, Drag, Gravity, Vortex, Wind
 from .scenes import Scene
@@ -395,30 +396,80 @@ def _add_collider(b: Builder, t: _Table, base: Path) -> None:
         b.add_mesh_collider(vertices, faces, **options)
 
 
+class _FileBuilder(Builder):
+    """The Builder of a scene file: an error of ``build`` (a value the precision cannot hold, a scene too far
+    from the origin) gets the file and the table that made the item it names in front."""
+
+    def __init__(self, file: str):
+        super().__init__()
+        self._file = file
+        #: (table, counts before, counts after) of each table added: (particles, springs, angle springs)
+        #: and the force and collider objects it added or extended.
+        self._origins: list[tuple[_Table, tuple, tuple, list]] = []
+
+    def _counts(self) -> tuple:
+        return self.particle_count, self.spring_count, sum(len(e) for e, *_ in self._angle)
+
+    def _add(self, t: _Table, fn, *args) -> None:
+        before, parts = self._counts(), self._forces + self._colliders
+        _guard(t, fn, *args)
+        grown = [p for p in self._forces + self._colliders if all(p is not q for q in parts)]
+        if t.where.startswith("[[planes]]"):  # (every plane is in the one Planes collider)
+            grown += [c for c in self._colliders if isinstance(c, Planes)]
+        self._origins.append((t, before, self._counts(), grown))
+
+    def _origin(self, error: SceneError) -> str | None:
+        """Where in the file the item that ``error`` names came from (``[[grids]][0]``), or None."""
+        item, part = getattr(error, "item", None), getattr(error, "part", None)
+        if item is not None:
+            slot = {"particle": 0, "spring": 1, "angle spring": 2}.get(item[0])
+            if slot is None:
+                return None
+            found = [f"{t.where} (the table's {item[0]} {item[1] - before[slot]})"
+                     for t, before, after, _ in self._origins if before[slot] <= item[1] < after[slot]]
+        elif part is not None:
+            found = [t.where for t, _, _, grown in self._origins if any(p is part for p in grown)]
+        else:
+            return None
+        if len(found) > 1:  # (planes from several tables: the table array, "[[planes]]")
+            return found[0][:found[0].index("]]") + 2] if "]]" in found[0] else None
+        return found[0] if found else None
+
+    def build(self, device="cpu", precision="float32"):
+        try:
+            return super().build(device, precision)
+        except SceneError as e:
+            text = str(e)
+            if text.startswith(f"{self._file}: "):
+                raise
+            where = self._origin(e)
+            raise SceneError(f"{self._file}: {where}: {text}" if where else f"{self._file}: {text}") from None
+
+
 def _build(root: _Table, seed: int, base: Path = Path(".")) -> Builder:
     """A Builder holding the file's scene; particles first, then grids, then everything that refers to them."""
-    b = Builder()
+    b = _FileBuilder(root.file)
     rng = np.random.default_rng(seed)
     blocks = _Blocks()
     for t in _tables(root, "particles"):
-        _guard(t, _add_particles, b, t, rng, blocks)
+        b._add(t, _add_particles, b, t, rng, blocks)
     for t in _tables(root, "grids"):
-        _guard(t, _add_grid, b, t, blocks)
+        b._add(t, _add_grid, b, t, blocks)
     for t in _tables(root, "meshes"):
-        _guard(t, _add_mesh, b, t, blocks, base)
+        b._add(t, _add_mesh, b, t, blocks, base)
     if b.particle_count == 0:
         root.fail("the scene has no particles: add a [[particles]], [[grids]] or [[meshes]] table")
     for t in _tables(root, "springs"):
-        _guard(t, _add_springs, b, t, blocks)
+        b._add(t, _add_springs, b, t, blocks)
     for t in _tables(root, "nails"):
         t.check_keys(("i", "of"))
-        _guard(t, lambda: b.nail(blocks.resolve(t, "i", b)))
+        b._add(t, lambda: b.nail(blocks.resolve(t, "i", b)))
     for t in _tables(root, "forces"):
-        _guard(t, _add_force, b, t)
+        b._add(t, _add_force, b, t)
     for t in _tables(root, "planes"):
-        _guard(t, _add_plane, b, t)
+        b._add(t, _add_plane, b, t)
     for t in _tables(root, "colliders"):
-        _guard(t, _add_collider, b, t, base)
+        b._add(t, _add_collider, b, t, base)
     return b
 
 

@@ -46,7 +46,7 @@ from .errors import SceneError
 
 __all__ = ["short", "number", "finite", "scalar", "non_negative", "positive", "boolean", "count", "vec3", "vec3s",
            "reals", "element_table", "each", "indices", "elements", "in_range", "resolution", "RESOLUTION", "memory", "physical_memory",
-           "counts", "world_counts", "MAX_PARTICLES", "MAX_SPRINGS", "MAX_SLOTS", "PARTICLE_BYTES", "SPRING_BYTES", "DEVICE_PARTICLE_SCALARS", "DEVICE_SPRING_BYTES", "finite_state",
+           "counts", "world_counts", "item_error", "MAX_PARTICLES", "MAX_SPRINGS", "MAX_SLOTS", "PARTICLE_BYTES", "SPRING_BYTES", "DEVICE_PARTICLE_SCALARS", "DEVICE_SPRING_BYTES", "finite_state",
            "time_step", "step_in_range", "steps_in_range", "instance", "solver", "system", "collider", "path", "state_values",
            "keywords"]
 
@@ -416,9 +416,21 @@ def in_range(values, precision, item: str | None, name: str) -> None:
     if bad.any():
         flat = int(np.argmax(bad.reshape(-1)))
         value = float(a.reshape(-1)[flat])
-        where = f"{item} {np.unravel_index(flat, a.shape)[0]} has {name}" if item and a.ndim else name
+        index = int(np.unravel_index(flat, a.shape)[0]) if item and a.ndim else None
+        where = f"{item} {index} has {name}" if index is not None else name
         advice = "other units" if precision.np_dtype == np.float64 else "precision='float64' or other units"
-        raise SceneError(f"{where} {value!r}, beyond {precision.name}'s range (|value| <= {big:.3g}): use {advice}")
+        raise item_error(f"{where} {value!r}, beyond {precision.name}'s range (|value| <= {big:.3g}): use {advice}",
+                         item, index)
+
+
+def item_error(message: str, item: str | None = None, index: int | None = None, part=None) -> SceneError:
+    """A SceneError that also tells which item it names, for a caller that knows where the item came from
+    (a scene file names its table): ``item`` ("particle", "spring", "angle spring") and ``index``, or
+    ``part`` (the force or collider object)."""
+    error = SceneError(message)
+    error.item = (item, index) if item is not None and index is not None else None
+    error.part = part
+    return error
 
 
 #: Coordinates must resolve this fraction of the shortest spring: the precision's spacing at the
@@ -445,10 +457,10 @@ def resolution(positions: np.ndarray, length: float, precision) -> None:
     k = int(np.argmax(far))
     step = float(np.spacing(precision.np_dtype(far[k])))
     if step > RESOLUTION * length:
-        raise SceneError(
+        raise item_error(
             f"particle {k} is {float(far[k]):.3g} m from the origin, where {precision.name} resolves only "
             f"{step:.3g} m, more than {RESOLUTION:g} of the shortest spring ({length:.3g} m): "
-            f"use precision='float64' or move the origin closer to the scene")
+            f"use precision='float64' or move the origin closer to the scene", "particle", k)
 
 
 # --- sizes --------------------------------------------------------------------------------------

@@ -133,6 +133,9 @@ class Shape(Collider):
 
     def _bind(self, system) -> None:
         """Makes (or reuses) the shape kind's functions and reference kernels."""
+        if self.motion is not None:  # (t: float in a float64 system was Warp's code-generation traceback)
+            validate.argument_types(self.motion, [system.precision.scalar], f"{self.label}: motion", system.precision,
+                                    "annotate t typing.Any (the system's precision)")
         self._contact, self._respond, self._contact_kernel, self._respond_kernel = self._funcs()
 
     def _params(self, system):
@@ -344,6 +347,7 @@ class SDFCollider(Shape):
 
     def _bind(self, system) -> None:
         vec_t, scalar_t = _sdf_written_for(self.fn) or (system.precision.vec3, system.precision.scalar)
+        validate.argument_types(self.fn, [vec_t, scalar_t], f"{self.label}: function", system.precision)
         returned = validate.returned_types(self.fn, [vec_t, scalar_t])
         if returned is not None and not (len(returned) == 2 and getattr(returned[0], "_shape_", None) is None
                                          and getattr(returned[1], "_shape_", None) == (3,)):

@@ -46,7 +46,7 @@ from .errors import SceneError
 
 __all__ = ["short", "number", "finite", "scalar", "non_negative", "positive", "boolean", "count", "vec3", "vec3s",
            "reals", "element_table", "each", "indices", "elements", "in_range", "resolution", "RESOLUTION", "memory", "physical_memory",
-           "counts", "world_counts", "item_error", "MAX_PARTICLES", "MAX_SPRINGS", "MAX_SLOTS", "PARTICLE_BYTES", "SPRING_BYTES", "DEVICE_PARTICLE_SCALARS", "DEVICE_SPRING_BYTES", "finite_state",
+           "counts", "world_counts", "item_error", "argument_types", "MAX_PARTICLES", "MAX_SPRINGS", "MAX_SLOTS", "PARTICLE_BYTES", "SPRING_BYTES", "DEVICE_PARTICLE_SCALARS", "DEVICE_SPRING_BYTES", "finite_state",
            "time_step", "step_in_range", "steps_in_range", "instance", "solver", "system", "collider", "path", "state_values",
            "keywords"]
 
@@ -600,6 +600,24 @@ def _infer_returned(fn, arg_types: list) -> list | None:
         return None if ret is None else [v.type for v in ret]
     except Exception:  # (an error of the function's own: the kernel's build reports it)
         return None
+
+
+def argument_types(fn, given: list, what: str, precision,
+                   advice: str = "annotate every argument typing.Any (the system's precision), or all with one "
+                                 "precision's types (wp.vec3 and float: float32, cast)") -> None:
+    """Refuses a user ``@wp.func`` whose annotated arguments are not the types it is given (``given``, in
+    order: the system's precision, or the one its ``x`` annotation names): ``x: typing.Any, t: float`` in
+    a float64 system (its time would be cut to float32; it was Warp's code-generation traceback)."""
+    import typing
+
+    import warp as wp
+
+    for (name, declared), type_ in zip(fn.input_types.items(), given):
+        declared = {float: wp.float32, int: wp.int32}.get(declared, declared)  # (Warp's own reading of them)
+        if declared is not typing.Any and declared is not type_:
+            raise SceneError(
+                f"{what} {fn.key!r} takes {name}: {type_names([declared])}, but in this {precision.name} system it is "
+                f"given {type_names([type_])}: {advice}")
 
 
 def type_names(types: list) -> str:

@@ -43,7 +43,8 @@ class Field(Force):
 
     Annotate the arguments with ``typing.Any`` for a field that runs in the system's precision
     (float32 or float64); a function annotated ``wp.vec3`` / ``float`` computes in float32, and in
-    a float64 system its inputs and result are cast.
+    a float64 system its inputs and result are cast. Mixed annotations (``x: typing.Any, t: float``)
+    are refused in a system whose precision they do not match (the time would be cut to float32).
 
     Example::
 
@@ -69,6 +70,7 @@ class Field(Force):
         written = _written_for(self.fn)
         cast = None if written is None or written[0] is system.precision.vec3 else written
         vec_t, scalar_t = written or (system.precision.vec3, system.precision.scalar)
+        validate.argument_types(self.fn, [vec_t, vec_t, scalar_t], "field function", system.precision)
         returned = validate.returned_types(self.fn, [vec_t, vec_t, scalar_t])  # (a scalar: broadcast to 3)
         if returned is not None and not (len(returned) == 1 and getattr(returned[0], "_shape_", None) == (3,)):
             raise SceneError(f"field function {self.fn.key!r} must return a vec3 force [N], it returns "

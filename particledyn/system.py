@@ -561,6 +561,8 @@ class ParticleSystem:
         Raises:
             InstabilityError: ``solver.refusal``'s, naming dt, omega_max and the largest stable dt (or,
                 when no dt is stable, the solvers that can run the scene).
+            SceneError: a free particle so far from the origin that a step of dt would not move it
+                (``validate.step_resolution``).
         """
         if not self.check_stability:
             return
@@ -568,6 +570,8 @@ class ParticleSystem:
                self._nail_version, self._param_version)
         if key in self._preflights:
             return
+        # (a particle too far from the origin for its step to move it: SceneError, the scene's fault)
+        validate.step_resolution(self.positions(), self.velocities(), ~self._nailed, float(dt), self.precision)
         limit = self.max_stable_dt(solver)
         if dt > limit:
             raise solver.refusal(self, dt, limit)

@@ -45,7 +45,7 @@ import numpy as np
 from .errors import SceneError
 
 __all__ = ["short", "number", "finite", "scalar", "non_negative", "positive", "boolean", "count", "vec3", "vec3s",
-           "reals", "element_table", "each", "indices", "elements", "in_range", "resolution", "RESOLUTION", "memory", "physical_memory",
+           "reals", "element_table", "each", "indices", "elements", "in_range", "resolution", "step_resolution", "RESOLUTION", "memory", "physical_memory",
            "counts", "world_counts", "item_error", "argument_types", "MAX_PARTICLES", "MAX_SPRINGS", "MAX_SLOTS", "PARTICLE_BYTES", "SPRING_BYTES", "DEVICE_PARTICLE_SCALARS", "DEVICE_SPRING_BYTES", "finite_state",
            "time_step", "step_in_range", "steps_in_range", "instance", "solver", "system", "collider", "path", "state_values",
            "keywords"]
@@ -461,6 +461,44 @@ def resolution(positions: np.ndarray, length: float, precision) -> None:
             f"particle {k} is {float(far[k]):.3g} m from the origin, where {precision.name} resolves only "
             f"{step:.3g} m, more than {RESOLUTION:g} of the shortest spring ({length:.3g} m): "
             f"use precision='float64' or move the origin closer to the scene", "particle", k)
+
+
+def step_resolution(positions: np.ndarray, velocities: np.ndarray, free: np.ndarray, dt: float, precision) -> None:
+    """Refuses a step ``dt`` [s] that moves a free particle by less than the precision resolves at its
+    place, though the scene's own size would resolve it: a particle so far from the origin that its
+    motion is lost (float32 at x = 1e7 m, where numbers are 1 m apart, at 1 m/s along x with dt =
+    1e-3 s: x + v dt rounds back to x, and it never moves).
+
+    Criterion, the counterpart of :func:`resolution` for what moves, along each axis a: a free
+    particle's step there, ``s = |v_a| dt`` (from its velocity at the start), if not 0, is refused where
+    ``s < spacing(|x_a|)`` (the step moves it by nothing or by a whole spacing: its motion is not
+    represented) while ``spacing(extent) <= RESOLUTION * s``, ``extent`` the scene's size (the largest
+    side of the particles' bounding box): the same step would be resolved to RESOLUTION were the origin
+    at the scene, so the distance from the origin is the cause. A scene whose velocities are below the
+    resolution at its own size (a settled cloth's rounding noise) passes; so does a particle far along
+    x that moves along y. Not caught: a particle that starts at rest there (its first steps under
+    gravity are lost too, until its speed grows).
+
+    Args:
+        positions, velocities: [m], [m/s], shape [n, 3]. free: Shape [n], True for free particles.
+        dt: The step [s]. precision: The :class:`~particledyn.precision.Precision`.
+    """
+    dtype = precision.np_dtype
+    with np.errstate(all="ignore"):
+        step = np.abs(velocities) * float(dt)  # [n, 3] [m]
+        place = np.spacing(np.abs(positions).astype(dtype)).astype(np.float64)
+        extent = float((positions.max(axis=0) - positions.min(axis=0)).max())
+    at_scene = float(np.spacing(dtype(extent)))
+    bad = free[:, None] & (step > 0.0) & (step < place) & (at_scene <= RESOLUTION * step)
+    if bad.any():
+        k, a = (int(i) for i in np.argwhere(bad)[0])
+        axis = "xyz"[a]
+        raise item_error(
+            f"particle {k} is at {axis} = {float(positions[k, a]):.3g} m, where {precision.name} resolves only "
+            f"{place[k, a]:.3g} m, more than a step moves it along {axis} ({step[k, a]:.3g} m: v_{axis} = "
+            f"{float(velocities[k, a]):.3g} m/s, dt = {dt:g} s): x + v dt rounds to x or to its neighbour, not "
+            f"moved as its velocity says; use precision='float64', move the origin closer to the scene, or a "
+            f"larger dt (or set system.check_stability = False to run anyway)", "particle", k)
 
 
 # --- sizes --------------------------------------------------------------------------------------

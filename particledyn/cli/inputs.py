@@ -197,13 +197,17 @@ def preflight(system, solver, dt: float, *, check: bool) -> None:
     system.check_stability = check
     if not check:
         return
+    api = "(or set system.check_stability = False to run anyway)"
     try:
         system.preflight(solver, dt)
     except InstabilityError as e:
-        api = "(or set system.check_stability = False to run anyway)"
         text = str(e).replace(api, "") if api in str(e) else str(e)
         raise InstabilityError(f"{text.rstrip()} (or --no-stability-check to run anyway)", step=e.step, time=e.time,
                                particle=e.particle) from None
+    except SceneError as e:  # (a particle too far from the origin for its step)
+        if api not in str(e):
+            raise
+        raise SceneError(str(e).replace(api, "(or --no-stability-check to run anyway)")) from None
 
 
 def check_spawn() -> None:

@@ -39,8 +39,10 @@ list of batches.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import math
+import re
 
 import numpy as np
 import warp as wp
@@ -476,6 +478,7 @@ class Shard:
         v0 = np.where(nailed[None, :, None], 0.0, v0)
         if "x0" in vary:
             validate.in_range(x0.reshape(-1, 3), p, "vary 'x0' particle", "position")
+            self._check_resolution(x0)
         if "v0" in vary:
             validate.in_range(v0.reshape(-1, 3), p, "vary 'v0' particle", "velocity")
         if allocate:
@@ -493,6 +496,25 @@ class Shard:
         elif dt is not None:
             self.h_world.assign(dt.astype(p.np_dtype))
             self.dt_world.assign(dt)
+
+    def _check_resolution(self, x0: np.ndarray) -> None:
+        """Refuses worlds' initial positions ``x0`` [W, n, 3] so far from the origin that the precision
+        cannot resolve the scene's shortest spring (``validate.resolution``, as the template's build
+        checks its own positions), naming the world and its particle."""
+        from .forces import Springs
+
+        rests = [f.rest_length for f in self.template.forces if isinstance(f, Springs)]
+        r = np.concatenate(rests) if rests else np.zeros(0)
+        shortest = float(r[r > 0].min()) if (r > 0).any() else 0.0
+        try:
+            validate.resolution(x0.reshape(-1, 3), shortest, self.precision)  # (the furthest particle of any world)
+        except SceneError as e:
+            w = e.item[1] // x0.shape[1]
+            try:
+                validate.resolution(x0[w], shortest, self.precision)
+            except SceneError as in_world:
+                raise SceneError(f"vary 'x0': world {w}: {in_world}") from None
+            raise
 
     def set(self, key: str, values) -> None:
         """Replaces the per-world values of a parameter varied at build (checked values, see
@@ -1142,6 +1164,19 @@ class _Bounds:
 # --- the batch ------------------------------------------------------------------------------------
 
 
+@contextlib.contextmanager
+def _worlds_from(first: int):
+    """A shard's SceneError naming one of its worlds (``vary 'x0': world 1: ...``) names the batch's world
+    (that shard's worlds start at ``first``)."""
+    try:
+        yield
+    except SceneError as e:
+        m = re.match(r"(vary '[^']*': world )(\d+)", str(e))
+        if m is None or not first:
+            raise
+        raise SceneError(f"{m.group(1)}{int(m.group(2)) + int(first)}{str(e)[m.end():]}") from None
+
+
 class Batch:
     """``worlds`` independent copies of ``builder``'s scene, stepped together (module docstring).
 
@@ -1201,8 +1236,11 @@ class Batch:
         #: First world of each shard, and the end.
         self.offsets = np.array([b[0] for b in blocks] + [self.world_count])
         if engine == "local":
-            self.shards = [Shard(builder, self._slice(b), len(b), device=d, precision=precision,
-                                 graph_steps=graph_steps, shared_state=shared_state) for b, d in zip(blocks, devices)]
+            self.shards = []
+            for b, d in zip(blocks, devices):
+                with _worlds_from(b[0]):
+                    self.shards.append(Shard(builder, self._slice(b), len(b), device=d, precision=precision,
+                                             graph_steps=graph_steps, shared_state=shared_state))
         elif engine == "ray":
             from .batch_ray import RayShard
 
@@ -1273,7 +1311,8 @@ class Batch:
                              f"template's value); build it with vary={{{key!r}: ...}}")
         checked = parse_vary({key: values}, self.world_count, self.builder)[key]
         for k, s in enumerate(self.shards):
-            s.set(key, checked[self.offsets[k]:self.offsets[k + 1]])
+            with _worlds_from(self.offsets[k]):
+                s.set(key, checked[self.offsets[k]:self.offsets[k + 1]])
         self.vary[key] = checked  # (kept first, a refused key stayed here: max_stable_dt, world_builder used it)
 
     # --- results ----------------------------------------------------------------------------------

@@ -79,17 +79,18 @@ def beyond_at_start(x: wp.array, v: wp.array, particle: int, limit: float) -> tu
 
 def singular_field(forces, x: wp.array, particle: int, colliders=(), v: wp.array | None = None,
                    t: float = 0.0, dt: float = 0.0) -> str | None:
-    """What the first force singular near ``particle``'s position in ``x`` (its last good state) says of
-    it (a field with softening 0: ``Force.singularity``), else the first collider that has no contact
+    """What the first force singular near ``particle``'s position in ``x`` (its last good state, with the
+    velocity in ``v`` at time ``t``) says of it (a field with softening 0, a user field not finite there:
+    ``Force.singularity``), else the first collider that has no contact
     plane on the step from there (a user SDF without a normal: ``Collider.singularity``, given the
     velocity in ``v``, the time ``t`` [s] and step ``dt`` [s]), or None."""
     position = [float(c) for c in x[particle : particle + 1].numpy()[0]]
+    velocity = [0.0] * 3 if v is None else [float(c) for c in v[particle : particle + 1].numpy()[0]]
     for force in forces:
-        said = force.singularity(position)
+        said = force.singularity(position, velocity, float(t))
         if said is not None:
             return said
     if colliders:
-        velocity = [0.0] * 3 if v is None else [float(c) for c in v[particle : particle + 1].numpy()[0]]
         for collider in colliders:
             said = collider.singularity(position, velocity, float(t), float(dt))
             if said is not None:

@@ -87,3 +87,20 @@ def make_field_term(fn, cast_to=None):
 
     return field_term_cast
 
+
+
+_probes: dict = {}
+
+
+def field_probe(term):
+    """A kernel writing a field term's force at points and velocities at time t: ``probe(x, v, t, f_out)``
+    (the watchdog's account of a blow-up)."""
+    if term not in _probes:
+
+        @wp.kernel(enable_backward=False, module="unique")
+        def probe(x: wp.array(dtype=Any), v: wp.array(dtype=Any), t: Any, f_out: wp.array(dtype=Any)):
+            i = wp.tid()
+            f_out[i] = term(i, x, v, x[i], v[i], t, t)
+
+        _probes[term] = probe
+    return _probes[term]

@@ -86,9 +86,10 @@ class Force(Bindable):
         """Potential energy [J] of the conservative part of the force at positions ``x``."""
         return 0.0
 
-    def singularity(self, x) -> str | None:
-        """What a blow-up of a particle last at ``x`` [m] owes to a point or axis where this force is singular
-        (the watchdog's advice: a field with softening 0), or None (the default: nowhere singular)."""
+    def singularity(self, x, v=None, t: float = 0.0) -> str | None:
+        """What a blow-up of a particle last at ``x`` [m] (velocity ``v`` [m/s], time ``t`` [s]) owes to a
+        point or axis where this force is singular (the watchdog's advice: a field with softening 0, a
+        user field that is not finite there), or None (the default: nowhere singular)."""
         return None
 
     def dissipates(self, system) -> list[str]:

@@ -79,6 +79,30 @@ class Field(Force):
         if key not in _FIELD_TERMS:  # one term per (function, cast), for every Field of it
             _FIELD_TERMS[key] = kernels.make_field_term(self.fn, cast)
         self._term = _FIELD_TERMS[key]
+        self._precision = system.precision
+
+    def singularity(self, x, v=None, t: float = 0.0) -> str | None:
+        """The function's force where it is not finite (NaN or inf: ``x / |x|`` at the origin) at the
+        particle's last good position ``x`` [m], velocity ``v`` and time ``t`` (its force made the particle's
+        state NaN there, which no dt avoids), or None."""
+        prec = getattr(self, "_precision", None)
+        if prec is None:
+            return None
+        v = np.zeros(3) if v is None else v
+        with np.errstate(all="ignore"):
+            xs = np.asarray([x], dtype=np.float64).astype(prec.np_dtype)
+            vs = np.asarray([v], dtype=np.float64).astype(prec.np_dtype)
+        force = wp.empty(1, dtype=prec.vec3, device="cpu")
+        typed_launch(kernels.field_probe(self._term), dim=1,
+                     inputs=[wp.array(xs, dtype=prec.vec3, device="cpu"), wp.array(vs, dtype=prec.vec3, device="cpu"),
+                             prec.scalar(t)], outputs=[force], device="cpu")
+        f = force.numpy()[0].astype(np.float64)
+        if np.isfinite(f).all():
+            return None
+        at = ", ".join(f"{c:.6g}" for c in xs[0])
+        return (f"{self.name} returned the force ({', '.join(f'{c:.6g}' for c in f)}) N at x = ({at}) m, t = {t:.6g} s: "
+                f"a force that is not finite there makes the particle's state NaN, which no dt avoids; make the "
+                f"field finite wherever particles can be (a softening, a guard at its singular points)")
 
     def particle_terms(self, system):
         return [Term(self._term)]
@@ -156,7 +180,7 @@ class Attractor(Force):
                                               Param("strength", wp.array(dtype=p.scalar), self._s),
                                               Param("softening", wp.array(dtype=p.scalar), self._eps)))]
 
-    def singularity(self, x) -> str | None:
+    def singularity(self, x, v=None, t: float = 0.0) -> str | None:
         """With softening 0, what a blow-up of a particle last at ``x`` [m] owes to the field's singular
         center (for the watchdog's message); None when softened."""
         if self.softening != 0.0:
@@ -202,7 +226,7 @@ class Vortex(Force):
         self._s = wp.array([self.strength], dtype=p.scalar, device=dev)
         self._eps = wp.array([self.softening], dtype=p.scalar, device=dev)
 
-    def singularity(self, x) -> str | None:
+    def singularity(self, x, v=None, t: float = 0.0) -> str | None:
         """With softening 0, what a blow-up of a particle last at ``x`` [m] owes to the field's singular
         axis (for the watchdog's message); None when softened."""
         if self.softening != 0.0:

@@ -62,6 +62,9 @@ class Collider(Bindable):
 
     #: Short name used in logs and summaries.
     name = "collider"
+    #: Whether the collider's pose reads the time (a moving shape, a user SDF of x and t): in float32
+    #: its kernels get the clock in float32, which must resolve a step (``validate.clock_resolution``).
+    reads_time = False
 
     def apply_contact(self, system, x: wp.array, v: wp.array, t: float, f_out: wp.array) -> None:
         """Contact forces at positions ``x`` [m], velocities ``v`` [m/s] and time ``t`` [s]: may change

@@ -124,6 +124,11 @@ class Shape(Collider):
         """Whether the shape moves (a velocity, an angular velocity or a motion function)."""
         return bool(self.motion is not None or self.velocity.any() or self.angular_velocity.any())
 
+    @property
+    def reads_time(self) -> bool:
+        """Whether its pose reads the time: a moving shape, a user SDF (its t argument)."""
+        return self.moving or self.kind == "sdf"
+
     def _funcs(self):
         return kernels.make_terms(self.kind, self.moving, self.motion)
 

@@ -706,6 +706,8 @@ class ParticleSystem:
             raise SceneError(f"run: {steps} steps of {stepper.dt:g} s from t = {self._time:g} s end at t = {end:.3g} s, "
                              f"beyond {self.precision.name}'s range (|t| <= {self._time_max:.3g}): the forces' and "
                              f"colliders' clock would be inf; use precision='float64' or other units")
+        validate.clock_resolution(end, stepper.dt, self.precision, f"run: {steps} steps of {stepper.dt:g} s",
+                                  [p.name for p in self.forces + self.colliders if p.reads_time])
         stepper.run(steps)
 
     def stepper(self, solver, dt: float):

@@ -45,7 +45,7 @@ import numpy as np
 from .errors import SceneError
 
 __all__ = ["short", "number", "finite", "scalar", "non_negative", "positive", "boolean", "count", "vec3", "vec3s",
-           "reals", "element_table", "each", "indices", "elements", "in_range", "resolution", "step_resolution", "RESOLUTION", "memory", "physical_memory",
+           "reals", "element_table", "each", "indices", "elements", "in_range", "resolution", "step_resolution", "clock_resolution", "RESOLUTION", "memory", "physical_memory",
            "counts", "world_counts", "item_error", "argument_types", "MAX_PARTICLES", "MAX_SPRINGS", "MAX_SLOTS", "PARTICLE_BYTES", "SPRING_BYTES", "DEVICE_PARTICLE_SCALARS", "DEVICE_SPRING_BYTES", "finite_state",
            "time_step", "step_in_range", "steps_in_range", "instance", "solver", "system", "collider", "path", "state_values",
            "keywords"]
@@ -499,6 +499,21 @@ def step_resolution(positions: np.ndarray, velocities: np.ndarray, free: np.ndar
             f"{float(velocities[k, a]):.3g} m/s, dt = {dt:g} s): x + v dt rounds to x or to its neighbour, not "
             f"moved as its velocity says; use precision='float64', move the origin closer to the scene, or a "
             f"larger dt (or set system.check_stability = False to run anyway)", "particle", k)
+
+
+def clock_resolution(end: float, dt: float, precision, what: str, readers: list) -> None:
+    """Refuses a run whose clock, as its kernels get it in ``precision``, cannot advance by a step ``dt``
+    [s] by its end time ``end`` [s]: ``spacing(|end|) > dt`` (float32 at t = 8389 s with dt = 1e-3 s: a
+    field's or a moving shape's time stands still for steps, then jumps), where ``readers`` (the names
+    of the forces and colliders that read the time) is not empty. The host's clock is float64."""
+    if not readers:
+        return
+    step = float(np.spacing(precision.np_dtype(abs(end))))
+    if step > dt:
+        raise SceneError(
+            f"{what}: the run ends at t = {end:.6g} s, where {precision.name} resolves only {step:.3g} s, more than "
+            f"a step (dt = {dt:g} s): the time that {', '.join(readers)} read{'s' if len(readers) == 1 else ''} "
+            f"would stand still, then jump; use precision='float64', a larger dt, or set system.time back")
 
 
 # --- sizes --------------------------------------------------------------------------------------

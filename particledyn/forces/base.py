@@ -86,6 +86,10 @@ class Force(Bindable):
         """Potential energy [J] of the conservative part of the force at positions ``x``."""
         return 0.0
 
+    #: Whether the force's law reads the time (a user field): in float32 its kernels get the clock in
+    #: float32, which must resolve a step (``validate.clock_resolution``).
+    reads_time = False
+
     def singularity(self, x, v=None, t: float = 0.0) -> str | None:
         """What a blow-up of a particle last at ``x`` [m] (velocity ``v`` [m/s], time ``t`` [s]) owes to a
         point or axis where this force is singular (the watchdog's advice: a field with softening 0, a

@@ -56,6 +56,7 @@ class Field(Force):
     """
 
     name = "field"
+    reads_time = True  # (its function's t)
 
     def __init__(self, fn):
         if not isinstance(fn, wp.Function):

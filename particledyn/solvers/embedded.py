@@ -445,6 +445,12 @@ class AdaptiveRungeKutta(Solver):
             # starts from the first step's estimate, as a fresh solver: it carried the other run's size, other bits)
             resumed = self.step_size is not None and self._step_for == (system.uid, t0)
             h = self.step_size if resumed else run.first(t0, dt)
+            given = getattr(self, "first_step", None)
+            floor = 4.0 * np.finfo(np.float64).eps * max(abs(t0), dt)  # (the smallest step it takes: below)
+            if not resumed and given is not None and given <= floor:  # (it failed, blaming the tolerances)
+                raise SceneError(f"{self.name}: first_step = {given:g} s is at or below the smallest internal step it "
+                                 f"takes at t = {t0:g} s with dt = {dt:g} s ({floor:.3g} s: 4 float64 eps of "
+                                 f"max(|t|, dt)): give a larger first_step, or None to let it choose")
             control = self.controller(system)
             elapsed, attempts, rejected = 0.0, 0, False
             while elapsed < dt:

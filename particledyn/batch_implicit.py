@@ -84,6 +84,7 @@ class BatchImplicit:
         if self.jac is None:
             raise SceneError("pd.Batch: implicit-euler needs the Jacobian terms of every force with a Jacobian "
                              "(a force here has none)")
+        solver.check_tol(shard.precision)
         self.shard, self.tol, self.max_iter = shard, float(solver.tol), int(solver.max_iter)
         self.check_every = solver.check_every
         p, dev, W, n = shard.precision, shard.device, shard.world_count, shard.particle_count

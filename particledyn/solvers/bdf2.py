@@ -69,6 +69,7 @@ class BDF2(ImplicitEuler):
             self._history = (system.uid, system.state_version, float(dt), hist[3], hist[4])
 
     def advance(self, system, dt):
+        self.check_tol(system.precision)
         hist = self._history
         prev = hist[3] if hist is not None and hist[0] == system.uid else None
         if prev is None or prev.size != system.dim:

@@ -206,7 +206,17 @@ class ImplicitEuler(Solver):
             return False
         return True
 
+    def check_tol(self, precision) -> None:
+        """Refuses a tol below the precision's machine epsilon: a relative residual the solve's arithmetic
+        cannot reach (tol = 1e-30 in float32 ran to max_iter at every step, and the error advised raising
+        max_iter)."""
+        if self.tol < precision.eps:
+            raise SceneError(f"{self.name}: tol = {self.tol:g} is below {precision.name}'s machine epsilon "
+                             f"({precision.eps:.3g}): a relative residual its arithmetic cannot reach; use tol >= "
+                             f"{precision.eps:.2g}" + (" or precision float64" if precision.name == "float32" else ""))
+
     def advance(self, system, dt):
+        self.check_tol(system.precision)
         multigrid = self.uses_multigrid(system, dt)
         (y,) = self.buffers(system, 1)
         pcg, _ = self._workspace(system)
@@ -366,6 +376,7 @@ class ImplicitEuler(Solver):
     # --- the fast path -------------------------------------------------------------------------------
 
     def fused_step(self, stepper):
+        self.check_tol(stepper.system.precision)
         if self.uses_multigrid(stepper.system, stepper.dt):  # the host-driven multigrid solve: the reference step
             return None
         jac = compose_jacobians(stepper.system)

@@ -257,6 +257,14 @@ class Sandbox:
         if n:
             xs, vs, nailed = self._current()
             pad = np.zeros((n, 1))
+            # (its stability check is off: a particle so far out that its step rounds away is refused here)
+            everything = np.concatenate([xs, np.hstack([p, pad])])
+            new = np.concatenate([np.zeros(len(xs), dtype=bool), np.ones(n, dtype=bool)])
+            try:
+                validate.step_resolution(everything, np.concatenate([vs, np.hstack([u, pad])]), new, self.dt,
+                                         resolve_precision(self.precision))
+            except SceneError as e:
+                raise SceneError(f"create: {str(e).split(' (or set system.check_stability')[0]}") from None
             self._rebuild(np.concatenate([xs, np.hstack([p, pad])]), np.concatenate([vs, np.hstack([u, pad])]),
                           np.concatenate([nailed, np.zeros(n, dtype=bool)]), np.concatenate([self._mass, m]),
                           self._ends, self._ks, self._kd, self._rest)
@@ -323,6 +331,10 @@ class Sandbox:
         """
         i = self._check_particle(i, "drag")
         target = (_finite(x, "drag: x"), _finite(y, "drag: y"), 0.0)
+        limit = self.system.blowup_limit
+        if max(abs(target[0]), abs(target[1])) > limit:  # (the mouse spring threw the particle there: a blow-up
+            raise SceneError(f"drag: the cursor ({target[0]:g}, {target[1]:g}) is beyond system.blowup_limit = "
+                             f"{limit:g} m: a particle pulled there counts as a blow-up")  # blamed on dt)
         if self._mouse.particle == i:
             self._mouse.move(target)
         else:

@@ -465,19 +465,18 @@ def resolution(positions: np.ndarray, length: float, precision) -> None:
 
 def step_resolution(positions: np.ndarray, velocities: np.ndarray, free: np.ndarray, dt: float, precision) -> None:
     """Refuses a step ``dt`` [s] that moves a free particle by less than the precision resolves at its
-    place, though the scene's own size would resolve it: a particle so far from the origin that its
-    motion is lost (float32 at x = 1e7 m, where numbers are 1 m apart, at 1 m/s along x with dt =
-    1e-3 s: x + v dt rounds back to x, and it never moves).
+    place, though it would move it near the origin: a particle so far out that its motion is lost
+    (float32 at x = 1e7 m, where numbers are 1 m apart, at 1 m/s along x with dt = 1e-3 s: x + v dt
+    rounds back to x, and it never moves).
 
     Criterion, the counterpart of :func:`resolution` for what moves, along each axis a: a free
-    particle's step there, ``s = |v_a| dt`` (from its velocity at the start), if not 0, is refused where
+    particle's step there, ``s = |v_a| dt`` (from its velocity at the start), is refused where
     ``s < spacing(|x_a|)`` (the step moves it by nothing or by a whole spacing: its motion is not
-    represented) while ``spacing(extent) <= RESOLUTION * s``, ``extent`` the scene's size (the largest
-    side of the particles' bounding box): the same step would be resolved to RESOLUTION were the origin
-    at the scene, so the distance from the origin is the cause. A scene whose velocities are below the
-    resolution at its own size (a settled cloth's rounding noise) passes; so does a particle far along
-    x that moves along y. Not caught: a particle that starts at rest there (its first steps under
-    gravity are lost too, until its speed grows).
+    represented) while ``s >= spacing(1 m)`` (the same step would be resolved at 1 m from the origin:
+    the distance from the origin is the cause). Velocities that float32 cannot resolve even at 1 m (a
+    settled cloth's rounding noise) pass; so does a particle far along x that moves along y. Not
+    caught: a particle that starts at rest there (its first steps under gravity are lost too, until
+    its speed grows).
 
     Args:
         positions, velocities: [m], [m/s], shape [n, 3]. free: Shape [n], True for free particles.
@@ -487,9 +486,8 @@ def step_resolution(positions: np.ndarray, velocities: np.ndarray, free: np.ndar
     with np.errstate(all="ignore"):
         step = np.abs(velocities) * float(dt)  # [n, 3] [m]
         place = np.spacing(np.abs(positions).astype(dtype)).astype(np.float64)
-        extent = float((positions.max(axis=0) - positions.min(axis=0)).max())
-    at_scene = float(np.spacing(dtype(extent)))
-    bad = free[:, None] & (step > 0.0) & (step < place) & (at_scene <= RESOLUTION * step)
+    near = float(np.spacing(dtype(1.0)))
+    bad = free[:, None] & (step >= near) & (step < place)
     if bad.any():
         k, a = (int(i) for i in np.argwhere(bad)[0])
         axis = "xyz"[a]

@@ -81,3 +81,10 @@ def test_the_command_line_says_it_in_one_line(tmp_path, capsys):
     assert len(err) == 1 and "particle 0 is at x = 1e+07 m" in err[0] and "--no-stability-check" in err[0]
     assert cli.main(["run", str(path), "--solver", "verlet", "--dt", "1e-3", "--steps", "10", "--quiet",
                      "--no-stability-check"]) == 0
+
+
+def test_a_particle_near_the_origin_does_not_hide_a_far_one():
+    # (the scene's bounding box spans 1e7 m: the far particle's motion is lost all the same)
+    s = _particle((1e7, 0.0, 0.0), (1.0, 0.0, 0.0), (0.0, 0.0, 0.0)).build(precision="float32")
+    with pytest.raises(pd.SceneError, match="particle 0 is at x = 1e\\+07 m"):
+        s.run(pd.SymplecticEuler(), 1e-3, 10)

@@ -331,10 +331,6 @@ class Sandbox:
         """
         i = self._check_particle(i, "drag")
         target = (_finite(x, "drag: x"), _finite(y, "drag: y"), 0.0)
-        limit = self.system.blowup_limit
-        if max(abs(target[0]), abs(target[1])) > limit:  # (the mouse spring threw the particle there: a blow-up
-            raise SceneError(f"drag: the cursor ({target[0]:g}, {target[1]:g}) is beyond system.blowup_limit = "
-                             f"{limit:g} m: a particle pulled there counts as a blow-up")  # blamed on dt)
         if self._mouse.particle == i:
             self._mouse.move(target)
         else:

@@ -472,9 +472,10 @@ def step_resolution(positions: np.ndarray, velocities: np.ndarray, free: np.ndar
     Criterion, the counterpart of :func:`resolution` for what moves, along each axis a: a free
     particle's step there, ``s = |v_a| dt`` (from its velocity at the start), is refused where
     ``s < spacing(|x_a|)`` (the step moves it by nothing or by a whole spacing: its motion is not
-    represented) while ``s >= spacing(1 m)`` (the same step would be resolved at 1 m from the origin:
-    the distance from the origin is the cause). Velocities that float32 cannot resolve even at 1 m (a
-    settled cloth's rounding noise) pass; so does a particle far along x that moves along y. Not
+    represented) while ``RESOLUTION * s >= spacing(1 m)`` (the same step would be resolved to RESOLUTION
+    at 1 m from the origin: the distance from the origin is the cause; in float32, steps from 0.12 mm,
+    lost beyond about 1000 m). Slower motion (a settled cloth's rounding noise, a particle at 2 m
+    creeping at 20 um/s) passes; so does a particle far along x that moves along y. Not
     caught: a particle that starts at rest there (its first steps under gravity are lost too, until
     its speed grows).
 
@@ -486,7 +487,7 @@ def step_resolution(positions: np.ndarray, velocities: np.ndarray, free: np.ndar
     with np.errstate(all="ignore"):
         step = np.abs(velocities) * float(dt)  # [n, 3] [m]
         place = np.spacing(np.abs(positions).astype(dtype)).astype(np.float64)
-    near = float(np.spacing(dtype(1.0)))
+    near = float(np.spacing(dtype(1.0))) / RESOLUTION  # (a step resolved to RESOLUTION at 1 m: 1.19e-4 m in float32)
     bad = free[:, None] & (step >= near) & (step < place)
     if bad.any():
         k, a = (int(i) for i in np.argwhere(bad)[0])

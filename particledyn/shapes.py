@@ -574,6 +574,6 @@ def _sdf_wrapper(fn):
         @wp.func
         def wrapped(x: typing.Any, t: typing.Any):
             d, n = fn(vec_t(x), scalar_t(t))
-            return d, n
+            return type(t)(d), type(x)(n)  # (back in the system's types: float32's d was a float64 system's error)
     _WRAPPERS[fn] = wrapped
     return wrapped

@@ -39,8 +39,10 @@ list of batches.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import math
+import re
 
 import numpy as np
 import warp as wp
@@ -147,16 +149,20 @@ def _world_count(worlds) -> int:
 WORLD_PARTICLE_SCALARS = 18
 
 
-def check_memory(builder, worlds: int, precision="float32") -> None:
+def check_memory(builder, worlds: int, precision="float32", check_counts: bool = True) -> None:
     """Refuses, before anything is allocated, ``worlds`` copies of ``builder``'s particles whose
     states alone would not fit in this machine's memory (SceneError naming the count; it was
-    NumPy's "Maximum allowed size exceeded" or Warp's failed allocation)."""
+    NumPy's "Maximum allowed size exceeded" or Warp's failed allocation), then (unless
+    ``check_counts`` is false: a batch split over devices checks each shard's) totals beyond
+    32-bit indices (``validate.world_counts``)."""
     from .precision import resolve_precision
 
     itemsize = np.dtype(resolve_precision(precision).np_dtype).itemsize
     n = builder.particle_count
     validate.memory(f"{int(worlds):,} worlds of {n:,} particles", int(worlds) * n,
                     particle_bytes=WORLD_PARTICLE_SCALARS * itemsize, check_counts=False)  # ((W, n) arrays)
+    if check_counts:
+        validate.world_counts(f"{int(worlds):,} worlds of {n:,} particles", worlds, n, builder.spring_count)
 
 
 # --- the generated code of a batch --------------------------------------------------------------
@@ -472,6 +478,7 @@ class Shard:
         v0 = np.where(nailed[None, :, None], 0.0, v0)
         if "x0" in vary:
             validate.in_range(x0.reshape(-1, 3), p, "vary 'x0' particle", "position")
+            self._check_resolution(x0)
         if "v0" in vary:
             validate.in_range(v0.reshape(-1, 3), p, "vary 'v0' particle", "velocity")
         if allocate:
@@ -489,6 +496,25 @@ class Shard:
         elif dt is not None:
             self.h_world.assign(dt.astype(p.np_dtype))
             self.dt_world.assign(dt)
+
+    def _check_resolution(self, x0: np.ndarray) -> None:
+        """Refuses worlds' initial positions ``x0`` [W, n, 3] so far from the origin that the precision
+        cannot resolve the scene's shortest spring (``validate.resolution``, as the template's build
+        checks its own positions), naming the world and its particle."""
+        from .forces import Springs
+
+        rests = [f.rest_length for f in self.template.forces if isinstance(f, Springs)]
+        r = np.concatenate(rests) if rests else np.zeros(0)
+        shortest = float(r[r > 0].min()) if (r > 0).any() else 0.0
+        try:
+            validate.resolution(x0.reshape(-1, 3), shortest, self.precision)  # (the furthest particle of any world)
+        except SceneError as e:
+            w = e.item[1] // x0.shape[1]
+            try:
+                validate.resolution(x0[w], shortest, self.precision)
+            except SceneError as in_world:
+                raise SceneError(f"vary 'x0': world {w}: {in_world}") from None
+            raise
 
     def set(self, key: str, values) -> None:
         """Replaces the per-world values of a parameter varied at build (checked values, see
@@ -1055,7 +1081,8 @@ class Shard:
                                     f"good state (step {step_good}, t = {t_good:.6g} s)",
                                     step=step, time=t, particle=particle)
         # (a field singular where the particle was, in the world's last good state: the cause, named)
-        singular = singular_field(self.template.forces, self._x[self.cur][int(w)], particle)
+        singular = singular_field(self.template.forces, self._x[self.cur][int(w)], particle, self.template.colliders,
+                                  self._v[self.cur][int(w)], t_good, t - t_good)
         return InstabilityError(
             f"world {w} blew up at step {step} (t = {t:.6g} s): particle {particle} has {what} component {value!r}; "
             f"the world holds its last good state (step {step_good}, t = {t_good:.6g} s)"
@@ -1137,6 +1164,19 @@ class _Bounds:
 # --- the batch ------------------------------------------------------------------------------------
 
 
+@contextlib.contextmanager
+def _worlds_from(first: int):
+    """A shard's SceneError naming one of its worlds (``vary 'x0': world 1: ...``) names the batch's world
+    (that shard's worlds start at ``first``)."""
+    try:
+        yield
+    except SceneError as e:
+        m = re.match(r"(vary '[^']*': world )(\d+)", str(e))
+        if m is None or not first:
+            raise
+        raise SceneError(f"{m.group(1)}{int(m.group(2)) + int(first)}{str(e)[m.end():]}") from None
+
+
 class Batch:
     """``worlds`` independent copies of ``builder``'s scene, stepped together (module docstring).
 
@@ -1169,7 +1209,7 @@ class Batch:
             hint = " (pass the scene's pd.Builder, not the system it built)" if hasattr(builder, "deriv_eval") else ""
             raise SceneError(f"Batch: builder must be a pd.Builder{hint}, got {validate.short(builder)}")
         self.world_count = _world_count(worlds)
-        check_memory(builder, self.world_count, precision)
+        check_memory(builder, self.world_count, precision, check_counts=False)
         self.vary = parse_vary(vary, self.world_count, builder)
         self.builder = builder
         # (checked, never coerced: shared_state="no" is truthy, graph_steps=3 ran as 2, devices="cpu" as 'c', 'p', 'u')
@@ -1189,11 +1229,18 @@ class Batch:
         if len(devices) > self.world_count:
             raise SceneError(f"{len(devices)} devices for {self.world_count} worlds: at most one device per world")
         blocks = np.array_split(np.arange(self.world_count), len(devices))
+        most = -(-self.world_count // len(devices))  # (the largest shard's worlds: each shard's arrays and indices)
+        validate.world_counts(f"{most:,} worlds of {builder.particle_count:,} particles"
+                              + (f" (a shard of {self.world_count:,} on {len(devices)} devices)" if len(devices) > 1 else ""),
+                              most, builder.particle_count, builder.spring_count)
         #: First world of each shard, and the end.
         self.offsets = np.array([b[0] for b in blocks] + [self.world_count])
         if engine == "local":
-            self.shards = [Shard(builder, self._slice(b), len(b), device=d, precision=precision,
-                                 graph_steps=graph_steps, shared_state=shared_state) for b, d in zip(blocks, devices)]
+            self.shards = []
+            for b, d in zip(blocks, devices):
+                with _worlds_from(b[0]):
+                    self.shards.append(Shard(builder, self._slice(b), len(b), device=d, precision=precision,
+                                             graph_steps=graph_steps, shared_state=shared_state))
         elif engine == "ray":
             from .batch_ray import RayShard
 
@@ -1264,7 +1311,8 @@ class Batch:
                              f"template's value); build it with vary={{{key!r}: ...}}")
         checked = parse_vary({key: values}, self.world_count, self.builder)[key]
         for k, s in enumerate(self.shards):
-            s.set(key, checked[self.offsets[k]:self.offsets[k + 1]])
+            with _worlds_from(self.offsets[k]):
+                s.set(key, checked[self.offsets[k]:self.offsets[k + 1]])
         self.vary[key] = checked  # (kept first, a refused key stayed here: max_stable_dt, world_builder used it)
 
     # --- results ----------------------------------------------------------------------------------

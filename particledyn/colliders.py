@@ -62,11 +62,20 @@ class Collider(Bindable):
 
     #: Short name used in logs and summaries.
     name = "collider"
+    #: Whether the collider's pose reads the time (a moving shape, a user SDF of x and t): in float32
+    #: its kernels get the clock in float32, which must resolve a step (``validate.clock_resolution``).
+    reads_time = False
 
     def apply_contact(self, system, x: wp.array, v: wp.array, t: float, f_out: wp.array) -> None:
         """Contact forces at positions ``x`` [m], velocities ``v`` [m/s] and time ``t`` [s]: may change
         ``f_out`` [N] (shape [particle_count] of vec3, holding every force object's forces). None
         by default."""
+
+    def singularity(self, x, v, t: float, dt: float) -> str | None:
+        """What a blow-up of a particle last at ``x`` [m] with velocity ``v`` [m/s] at time ``t`` [s],
+        in a step of ``dt`` [s], owes to this collider (the watchdog's advice: a user SDF without a
+        normal there), or None (the default)."""
+        return None
 
     def respond(self, system, x0: wp.array, v0: wp.array, a0: wp.array, dt: float) -> None:
         """Collision response after a step of ``dt`` [s] that started at positions ``x0`` [m] and

@@ -124,6 +124,11 @@ class Shape(Collider):
         """Whether the shape moves (a velocity, an angular velocity or a motion function)."""
         return bool(self.motion is not None or self.velocity.any() or self.angular_velocity.any())
 
+    @property
+    def reads_time(self) -> bool:
+        """Whether its pose reads the time: a moving shape, a user SDF (its t argument)."""
+        return self.moving or self.kind == "sdf"
+
     def _funcs(self):
         return kernels.make_terms(self.kind, self.moving, self.motion)
 
@@ -133,6 +138,9 @@ class Shape(Collider):
 
     def _bind(self, system) -> None:
         """Makes (or reuses) the shape kind's functions and reference kernels."""
+        if self.motion is not None:  # (t: float in a float64 system was Warp's code-generation traceback)
+            validate.argument_types(self.motion, [system.precision.scalar], f"{self.label}: motion", system.precision,
+                                    "annotate t typing.Any (the system's precision)")
         self._contact, self._respond, self._contact_kernel, self._respond_kernel = self._funcs()
 
     def _params(self, system):
@@ -344,12 +352,46 @@ class SDFCollider(Shape):
 
     def _bind(self, system) -> None:
         vec_t, scalar_t = _sdf_written_for(self.fn) or (system.precision.vec3, system.precision.scalar)
+        validate.argument_types(self.fn, [vec_t, scalar_t], f"{self.label}: function", system.precision)
         returned = validate.returned_types(self.fn, [vec_t, scalar_t])
         if returned is not None and not (len(returned) == 2 and getattr(returned[0], "_shape_", None) is None
                                          and getattr(returned[1], "_shape_", None) == (3,)):
             raise SceneError(f"{self.label}: function {self.fn.key!r} must return (distance, normal: vec3), it "
                              f"returns {validate.type_names(returned)}")
+        self._precision = system.precision
         super()._bind(system)
+
+    def singularity(self, x, v, t: float, dt: float) -> str | None:
+        """The function's value where it gives no contact plane (a normal that is zero, NaN or inf, or
+        a NaN distance) at the particle's last good position ``x`` or at ``x + v dt``, at ``t`` or ``t + dt``
+        (the kernels make such a normal NaN: the particle touching it blows up), or None."""
+        prec = getattr(self, "_precision", None)
+        if prec is None:
+            return None
+        x, v = np.asarray(x, dtype=np.float64), np.asarray(v, dtype=np.float64)
+        with np.errstate(all="ignore"):
+            ahead = x + v * dt
+        points = np.stack([x, ahead, x, ahead]).astype(prec.np_dtype)
+        times = (t, t, t + dt, t + dt)
+        probe = kernels.make_sdf_probe(_sdf_wrapper(self.fn))
+        for k in range(2):  # (two launches: the function's time is one scalar a launch)
+            pts = wp.array(points[2 * k:2 * k + 2], dtype=prec.vec3, device="cpu")
+            d = wp.empty(2, dtype=prec.scalar, device="cpu")
+            n = wp.empty(2, dtype=prec.vec3, device="cpu")
+            typed_launch(probe, dim=2, inputs=[pts, prec.scalar(times[2 * k])], outputs=[d, n], device="cpu")
+            d, n = d.numpy(), n.numpy().astype(np.float64)
+            with np.errstate(all="ignore"):
+                length = np.sqrt((n * n).sum(axis=1))
+            bad = ~((length > 0.0) & np.isfinite(length)) | np.isnan(d)
+            if bad.any():
+                j = int(np.argmax(bad))
+                at = ", ".join(f"{c:.6g}" for c in points[2 * k + j])
+                normal = ", ".join(f"{c:.6g}" for c in n[j])
+                return (f"{self.label} returned distance {float(d[j]):.6g} and normal "
+                        f"({normal}) at x = ({at}) m, t = {times[2 * k + j]:.6g} s: a normal with no direction "
+                        f"gives no contact plane; return a non-zero normal pointing out of the shape wherever "
+                        f"particles can touch it (a smaller dt cannot help)")
+        return None
 
 
 #: (face, cell) pairs of a face grid at most: faces times this, plus the constant.
@@ -532,6 +574,6 @@ def _sdf_wrapper(fn):
         @wp.func
         def wrapped(x: typing.Any, t: typing.Any):
             d, n = fn(vec_t(x), scalar_t(t))
-            return d, n
+            return type(t)(d), type(x)(n)  # (back in the system's types: float32's d was a float64 system's error)
     _WRAPPERS[fn] = wrapped
     return wrapped

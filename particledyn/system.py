@@ -71,6 +71,7 @@ class ParticleSystem:
         # the diagnostics' scratch arrays are shared: a recorder's logging thread computes energies too
         self._diagnostics_lock = threading.RLock()
         self._bad = wp.zeros(1, dtype=wp.int32, device=device)
+        self._last_dt = 0.0
 
         self.time = 0.0  # (a property: checked)
         #: Steps taken by solvers.
@@ -560,6 +561,8 @@ class ParticleSystem:
         Raises:
             InstabilityError: ``solver.refusal``'s, naming dt, omega_max and the largest stable dt (or,
                 when no dt is stable, the solvers that can run the scene).
+            SceneError: a free particle so far from the origin that a step of dt would not move it
+                (``validate.step_resolution``).
         """
         if not self.check_stability:
             return
@@ -567,6 +570,8 @@ class ParticleSystem:
                self._nail_version, self._param_version)
         if key in self._preflights:
             return
+        # (a particle too far from the origin for its step to move it: SceneError, the scene's fault)
+        validate.step_resolution(self.positions(), self.velocities(), ~self._nailed, float(dt), self.precision)
         limit = self.max_stable_dt(solver)
         if dt > limit:
             raise solver.refusal(self, dt, limit)
@@ -591,7 +596,8 @@ class ParticleSystem:
         good = self._restore_good()
         start = beyond_at_start(self.x, self.v, particle, self.blowup_limit)  # (the restored state)
         raise blowup_error(component, particle, step=step, time=time, good=good, start=start,
-                           limit=self.blowup_limit, singular=singular_field(self.forces, self.x, particle))
+                           limit=self.blowup_limit, singular=singular_field(self.forces, self.x, particle, self.colliders, self.v,
+                                                   self.time, self._last_dt))
 
     def _good_key(self) -> tuple:
         return (self.state_version, self.step_count, self.time)
@@ -652,6 +658,7 @@ class ParticleSystem:
             for collider in self.colliders:
                 collider.respond(self, *self._start, dt)
         self._time += dt
+        self._last_dt = float(dt)  # (the watchdog's account of a blow-up: the step from the last good state)
         self.step_count += 1
         if self.colliders:
             self._version += 1
@@ -699,6 +706,8 @@ class ParticleSystem:
             raise SceneError(f"run: {steps} steps of {stepper.dt:g} s from t = {self._time:g} s end at t = {end:.3g} s, "
                              f"beyond {self.precision.name}'s range (|t| <= {self._time_max:.3g}): the forces' and "
                              f"colliders' clock would be inf; use precision='float64' or other units")
+        validate.clock_resolution(end, stepper.dt, self.precision, f"run: {steps} steps of {stepper.dt:g} s",
+                                  [p.name for p in self.forces + self.colliders if p.reads_time])
         stepper.run(steps)
 
     def stepper(self, solver, dt: float):

@@ -45,8 +45,8 @@ import numpy as np
 from .errors import SceneError
 
 __all__ = ["short", "number", "finite", "scalar", "non_negative", "positive", "boolean", "count", "vec3", "vec3s",
-           "reals", "element_table", "each", "indices", "elements", "in_range", "resolution", "RESOLUTION", "memory", "physical_memory",
-           "counts", "MAX_PARTICLES", "MAX_SPRINGS", "MAX_SLOTS", "PARTICLE_BYTES", "SPRING_BYTES", "DEVICE_PARTICLE_SCALARS", "DEVICE_SPRING_BYTES", "finite_state",
+           "reals", "element_table", "each", "indices", "elements", "in_range", "resolution", "step_resolution", "clock_resolution", "RESOLUTION", "memory", "physical_memory",
+           "counts", "world_counts", "item_error", "argument_types", "MAX_PARTICLES", "MAX_SPRINGS", "MAX_SLOTS", "PARTICLE_BYTES", "SPRING_BYTES", "DEVICE_PARTICLE_SCALARS", "DEVICE_SPRING_BYTES", "finite_state",
            "time_step", "step_in_range", "steps_in_range", "instance", "solver", "system", "collider", "path", "state_values",
            "keywords"]
 
@@ -416,9 +416,21 @@ def in_range(values, precision, item: str | None, name: str) -> None:
     if bad.any():
         flat = int(np.argmax(bad.reshape(-1)))
         value = float(a.reshape(-1)[flat])
-        where = f"{item} {np.unravel_index(flat, a.shape)[0]} has {name}" if item and a.ndim else name
+        index = int(np.unravel_index(flat, a.shape)[0]) if item and a.ndim else None
+        where = f"{item} {index} has {name}" if index is not None else name
         advice = "other units" if precision.np_dtype == np.float64 else "precision='float64' or other units"
-        raise SceneError(f"{where} {value!r}, beyond {precision.name}'s range (|value| <= {big:.3g}): use {advice}")
+        raise item_error(f"{where} {value!r}, beyond {precision.name}'s range (|value| <= {big:.3g}): use {advice}",
+                         item, index)
+
+
+def item_error(message: str, item: str | None = None, index: int | None = None, part=None) -> SceneError:
+    """A SceneError that also tells which item it names, for a caller that knows where the item came from
+    (a scene file names its table): ``item`` ("particle", "spring", "angle spring") and ``index``, or
+    ``part`` (the force or collider object)."""
+    error = SceneError(message)
+    error.item = (item, index) if item is not None and index is not None else None
+    error.part = part
+    return error
 
 
 #: Coordinates must resolve this fraction of the shortest spring: the precision's spacing at the
@@ -445,10 +457,62 @@ def resolution(positions: np.ndarray, length: float, precision) -> None:
     k = int(np.argmax(far))
     step = float(np.spacing(precision.np_dtype(far[k])))
     if step > RESOLUTION * length:
-        raise SceneError(
+        raise item_error(
             f"particle {k} is {float(far[k]):.3g} m from the origin, where {precision.name} resolves only "
             f"{step:.3g} m, more than {RESOLUTION:g} of the shortest spring ({length:.3g} m): "
-            f"use precision='float64' or move the origin closer to the scene")
+            f"use precision='float64' or move the origin closer to the scene", "particle", k)
+
+
+def step_resolution(positions: np.ndarray, velocities: np.ndarray, free: np.ndarray, dt: float, precision) -> None:
+    """Refuses a step ``dt`` [s] that moves a free particle by less than the precision resolves at its
+    place, though it would move it near the origin: a particle so far out that its motion is lost
+    (float32 at x = 1e7 m, where numbers are 1 m apart, at 1 m/s along x with dt = 1e-3 s: x + v dt
+    rounds back to x, and it never moves).
+
+    Criterion, the counterpart of :func:`resolution` for what moves, along each axis a: a free
+    particle's step there, ``s = |v_a| dt`` (from its velocity at the start), is refused where
+    ``s < spacing(|x_a|)`` (the step moves it by nothing or by a whole spacing: its motion is not
+    represented) while ``RESOLUTION * s >= spacing(1 m)`` (the same step would be resolved to RESOLUTION
+    at 1 m from the origin: the distance from the origin is the cause; in float32, steps from 0.12 mm,
+    lost beyond about 1000 m). Slower motion (a settled cloth's rounding noise, a particle at 2 m
+    creeping at 20 um/s) passes; so does a particle far along x that moves along y. Not
+    caught: a particle that starts at rest there (its first steps under gravity are lost too, until
+    its speed grows).
+
+    Args:
+        positions, velocities: [m], [m/s], shape [n, 3]. free: Shape [n], True for free particles.
+        dt: The step [s]. precision: The :class:`~particledyn.precision.Precision`.
+    """
+    dtype = precision.np_dtype
+    with np.errstate(all="ignore"):
+        step = np.abs(velocities) * float(dt)  # [n, 3] [m]
+        place = np.spacing(np.abs(positions).astype(dtype)).astype(np.float64)
+    near = float(np.spacing(dtype(1.0))) / RESOLUTION  # (a step resolved to RESOLUTION at 1 m: 1.19e-4 m in float32)
+    bad = free[:, None] & (step >= near) & (step < place)
+    if bad.any():
+        k, a = (int(i) for i in np.argwhere(bad)[0])
+        axis = "xyz"[a]
+        raise item_error(
+            f"particle {k} is at {axis} = {float(positions[k, a]):.3g} m, where {precision.name} resolves only "
+            f"{place[k, a]:.3g} m, more than a step moves it along {axis} ({step[k, a]:.3g} m: v_{axis} = "
+            f"{float(velocities[k, a]):.3g} m/s, dt = {dt:g} s): x + v dt rounds to x or to its neighbour, not "
+            f"moved as its velocity says; use precision='float64', move the origin closer to the scene, or a "
+            f"larger dt (or set system.check_stability = False to run anyway)", "particle", k)
+
+
+def clock_resolution(end: float, dt: float, precision, what: str, readers: list) -> None:
+    """Refuses a run whose clock, as its kernels get it in ``precision``, cannot advance by a step ``dt``
+    [s] by its end time ``end`` [s]: ``spacing(|end|) > dt`` (float32 at t = 8389 s with dt = 1e-3 s: a
+    field's or a moving shape's time stands still for steps, then jumps), where ``readers`` (the names
+    of the forces and colliders that read the time) is not empty. The host's clock is float64."""
+    if not readers:
+        return
+    step = float(np.spacing(precision.np_dtype(abs(end))))
+    if step > dt:
+        raise SceneError(
+            f"{what}: the run ends at t = {end:.6g} s, where {precision.name} resolves only {step:.3g} s, more than "
+            f"a step (dt = {dt:g} s): the time that {', '.join(readers)} read{'s' if len(readers) == 1 else ''} "
+            f"would stand still, then jump; use precision='float64', a larger dt, or set system.time back")
 
 
 # --- sizes --------------------------------------------------------------------------------------
@@ -493,6 +557,18 @@ def counts(what: str, particles: int, springs: int = 0, elements=()) -> None:
         if count > limit:
             raise SceneError(f"{what}: {count:,} {name}, more than the {limit:,} a system holds (Warp's array "
                              f"shapes and the kernels' indices are 32-bit: {why} below 2^31)")
+
+
+def world_counts(what: str, worlds: int, particles: int, springs: int = 0) -> None:
+    """Refuses, before allocation, a batch whose totals over its worlds exceed the 32-bit indices that
+    its kernels and Warp's launches use: ``worlds * particles`` (a world's particle w n + i, the
+    threads a step launches) or ``worlds * springs`` (a world's spring slots) above :data:`MAX_SLOTS`."""
+    for count, name in ((int(particles), "particles"), (int(springs), "springs")):
+        total = int(worlds) * count
+        if total > MAX_SLOTS:
+            raise SceneError(f"{what}: {int(worlds):,} worlds x {count:,} {name} = {total:,} {name} in all, more than "
+                             f"the {MAX_SLOTS:,} a batch holds (its kernels index a world's {name[:-1]} by a 32-bit "
+                             f"w x {name} + i): use fewer worlds, or split them over devices=[...] or several batches")
 
 
 def memory(what: str, particles: int, springs: int = 0, *, limit: int | None = None,
@@ -576,6 +652,24 @@ def _infer_returned(fn, arg_types: list) -> list | None:
         return None if ret is None else [v.type for v in ret]
     except Exception:  # (an error of the function's own: the kernel's build reports it)
         return None
+
+
+def argument_types(fn, given: list, what: str, precision,
+                   advice: str = "annotate every argument typing.Any (the system's precision), or all with one "
+                                 "precision's types (wp.vec3 and float: float32, cast)") -> None:
+    """Refuses a user ``@wp.func`` whose annotated arguments are not the types it is given (``given``, in
+    order: the system's precision, or the one its ``x`` annotation names): ``x: typing.Any, t: float`` in
+    a float64 system (its time would be cut to float32; it was Warp's code-generation traceback)."""
+    import typing
+
+    import warp as wp
+
+    for (name, declared), type_ in zip(fn.input_types.items(), given):
+        declared = {float: wp.float32, int: wp.int32}.get(declared, declared)  # (Warp's own reading of them)
+        if declared is not typing.Any and declared is not type_:
+            raise SceneError(
+                f"{what} {fn.key!r} takes {name}: {type_names([declared])}, but in this {precision.name} system it is "
+                f"given {type_names([type_])}: {advice}")
 
 
 def type_names(types: list) -> str:

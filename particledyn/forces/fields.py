@@ -43,7 +43,8 @@ class Field(Force):
 
     Annotate the arguments with ``typing.Any`` for a field that runs in the system's precision
     (float32 or float64); a function annotated ``wp.vec3`` / ``float`` computes in float32, and in
-    a float64 system its inputs and result are cast.
+    a float64 system its inputs and result are cast. Mixed annotations (``x: typing.Any, t: float``)
+    are refused in a system whose precision they do not match (the time would be cut to float32).
 
     Example::
 
@@ -55,6 +56,7 @@ class Field(Force):
     """
 
     name = "field"
+    reads_time = True  # (its function's t)
 
     def __init__(self, fn):
         if not isinstance(fn, wp.Function):
@@ -69,6 +71,7 @@ class Field(Force):
         written = _written_for(self.fn)
         cast = None if written is None or written[0] is system.precision.vec3 else written
         vec_t, scalar_t = written or (system.precision.vec3, system.precision.scalar)
+        validate.argument_types(self.fn, [vec_t, vec_t, scalar_t], "field function", system.precision)
         returned = validate.returned_types(self.fn, [vec_t, vec_t, scalar_t])  # (a scalar: broadcast to 3)
         if returned is not None and not (len(returned) == 1 and getattr(returned[0], "_shape_", None) == (3,)):
             raise SceneError(f"field function {self.fn.key!r} must return a vec3 force [N], it returns "
@@ -77,6 +80,30 @@ class Field(Force):
         if key not in _FIELD_TERMS:  # one term per (function, cast), for every Field of it
             _FIELD_TERMS[key] = kernels.make_field_term(self.fn, cast)
         self._term = _FIELD_TERMS[key]
+        self._precision = system.precision
+
+    def singularity(self, x, v=None, t: float = 0.0) -> str | None:
+        """The function's force where it is not finite (NaN or inf: ``x / |x|`` at the origin) at the
+        particle's last good position ``x`` [m], velocity ``v`` and time ``t`` (its force made the particle's
+        state NaN there, which no dt avoids), or None."""
+        prec = getattr(self, "_precision", None)
+        if prec is None:
+            return None
+        v = np.zeros(3) if v is None else v
+        with np.errstate(all="ignore"):
+            xs = np.asarray([x], dtype=np.float64).astype(prec.np_dtype)
+            vs = np.asarray([v], dtype=np.float64).astype(prec.np_dtype)
+        force = wp.empty(1, dtype=prec.vec3, device="cpu")
+        typed_launch(kernels.field_probe(self._term), dim=1,
+                     inputs=[wp.array(xs, dtype=prec.vec3, device="cpu"), wp.array(vs, dtype=prec.vec3, device="cpu"),
+                             prec.scalar(t)], outputs=[force], device="cpu")
+        f = force.numpy()[0].astype(np.float64)
+        if np.isfinite(f).all():
+            return None
+        at = ", ".join(f"{c:.6g}" for c in xs[0])
+        return (f"{self.name} returned the force ({', '.join(f'{c:.6g}' for c in f)}) N at x = ({at}) m, t = {t:.6g} s: "
+                f"a force that is not finite there makes the particle's state NaN, which no dt avoids; make the "
+                f"field finite wherever particles can be (a softening, a guard at its singular points)")
 
     def particle_terms(self, system):
         return [Term(self._term)]
@@ -154,7 +181,7 @@ class Attractor(Force):
                                               Param("strength", wp.array(dtype=p.scalar), self._s),
                                               Param("softening", wp.array(dtype=p.scalar), self._eps)))]
 
-    def singularity(self, x) -> str | None:
+    def singularity(self, x, v=None, t: float = 0.0) -> str | None:
         """With softening 0, what a blow-up of a particle last at ``x`` [m] owes to the field's singular
         center (for the watchdog's message); None when softened."""
         if self.softening != 0.0:
@@ -200,7 +227,7 @@ class Vortex(Force):
         self._s = wp.array([self.strength], dtype=p.scalar, device=dev)
         self._eps = wp.array([self.softening], dtype=p.scalar, device=dev)
 
-    def singularity(self, x) -> str | None:
+    def singularity(self, x, v=None, t: float = 0.0) -> str | None:
         """With softening 0, what a blow-up of a particle last at ``x`` [m] owes to the field's singular
         axis (for the watchdog's message); None when softened."""
         if self.softening != 0.0:

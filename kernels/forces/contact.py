@@ -255,14 +255,9 @@ def self_contact_list_term(
     count = partner_count[i]
     if count <= capacity:
         base = i * capacity
-        if count > 0:  # (each partner's id loaded one ahead: the next load overlaps this pair's)
-            ahead = partners[base]
-            for c in range(count):
-                j = ahead
-                if c + 1 < count:
-                    ahead = partners[base + c + 1]
-                q = q + pair_quanta(i, j, xi, vi, x, v, thickness, stiffness, damping, to_fixed, False, excl_offsets,
-                                    excl)
+        for c in range(count):
+            q = q + pair_quanta(i, partners[base + c], xi, vi, x, v, thickness, stiffness, damping, to_fixed,
+                                False, excl_offsets, excl)
     else:
         home = home_cell(xi - shift[0], inv_width)
         for cz in range(home[2] - 1, home[2] + 2):  # (bounds known at run time: loops, not 9 unrolled copies)
@@ -367,29 +362,20 @@ def claim(i: int, j: int, capacity: int, partners_out: wp.array(dtype=wp.int32),
         partners_out[j * capacity + slot_j] = i
 
 
-# candidate k (sorted; xk = x_sorted[k]) of particle i: put in both lists if |x_i - x_k| < cutoff, found through its
-# own row (c_y, c_z) and not excluded
+# candidate k (sorted) of particle i: put in both lists if |x_i - x_k| < cutoff, found through its own row (c_y, c_z)
+# and not excluded
 @wp.func
-def pair_candidate(i: int, k: int, xk: Any, xi: Any, cutoff: Any, inv_width: Any, cy: int, cz: int, head: wp.vec4i,
+def pair_candidate(i: int, k: int, xi: Any, cutoff: Any, inv_width: Any, cy: int, cz: int, head: wp.vec4i,
                    hashed: wp.array(dtype=wp.int32), offsets: wp.array(dtype=wp.int32), excl: wp.array(dtype=wp.int32),
-                   sorted_ids: wp.array(dtype=wp.int32), capacity: int, partners_out: wp.array(dtype=wp.int32),
-                   count_out: wp.array(dtype=wp.int32)):
+                   sorted_ids: wp.array(dtype=wp.int32), x_sorted: wp.array(dtype=Any), capacity: int,
+                   partners_out: wp.array(dtype=wp.int32), count_out: wp.array(dtype=wp.int32)):
+    xk = x_sorted[k]
     dx = wp.vector(xi[0] - xk[0], xi[1] - xk[1], xi[2] - xk[2])
     if wp.dot(dx, dx) < cutoff * cutoff:
         if in_row(xk, inv_width, cy, cz):
             j = sorted_ids[k]
             if not excluded_hashed(head, hashed, offsets, excl, i, j):
                 claim(i, j, capacity, partners_out, count_out)
-
-
-# The c-th of a row's candidates: k = a + c in its first range (na of them), else b + c - na in the part wrapped past
-# the table's end
-@wp.func
-def row_candidate(c: int, a: int, na: int, b: int):
-    k = a + c
-    if c >= na:
-        k = b + c - na
-    return k
 
 
 # Each pair i, j != i, not excluded, with |x_i - x_j| < cutoff (= the cell width) appended to both lists by the one
@@ -436,19 +422,12 @@ def gather_partners(
                 span = row_span(u, home, cy, cz)
                 if cell_key(span[0], cy, cz, mask) + span[1] - span[0] >= own:
                     r = row_ranges(span[0], span[1], cy, cz, mask, cell_start)
-                    a = wp.max(r[0], t + 1)
-                    b = wp.max(r[2], t + 1)
-                    na = wp.max(r[1] - a, 0)
-                    total = na + wp.max(r[3] - b, 0)
-                    if total > 0:  # (each candidate's position loaded one ahead: the next load overlaps the test)
-                        ahead = x_sorted[row_candidate(0, a, na, b)]
-                        for c in range(total):
-                            xk = ahead
-                            if c + 1 < total:
-                                ahead = x_sorted[row_candidate(c + 1, a, na, b)]
-                            pair_candidate(i, row_candidate(c, a, na, b), xk, xi, cutoff, inv_width, cy, cz, head,
-                                           excl_hashed, excl_offsets, excl, sorted_ids, capacity, partners_out,
-                                           count_out)
+                    for k in range(wp.max(r[0], t + 1), r[1]):
+                        pair_candidate(i, k, xi, cutoff, inv_width, cy, cz, head, excl_hashed, excl_offsets, excl,
+                                       sorted_ids, x_sorted, capacity, partners_out, count_out)
+                    for k in range(wp.max(r[2], t + 1), r[3]):  # (the part of a row wrapped past the table's end)
+                        pair_candidate(i, k, xi, cutoff, inv_width, cy, cz, head, excl_hashed, excl_offsets, excl,
+                                       sorted_ids, x_sorted, capacity, partners_out, count_out)
 
 
 # Reference "accumulate" kernel: f_i += self_contact_term(i)

@@ -266,6 +266,10 @@ class _Prolongator:
 class Multigrid:
     """The smoothed-aggregation hierarchy of one system matrix and its V-cycle.
 
+    The implicit solvers build it with :data:`OPTIONS` (``sweeps="auto"``, ``max_coarse=16``,
+    ``max_sweeps=2``, the Chebyshev smoother, ...), the settings docs/solvers.md describes; the
+    defaults below are the plain hierarchy's, for direct use and the tests.
+
     Args:
         matrix: The :class:`particledyn.assembly.SystemMatrix` (filled at the state the hierarchy is
             built from); level 0's operator is its ``matrix``, read in place at each refresh.

@@ -40,7 +40,7 @@ def create_parser(doc: str, *, frames: int, out: str, size: int, size_help: str,
 
     parser = argparse.ArgumentParser(description=doc.strip().splitlines()[0],
                                      formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    parser.add_argument("--device", default=None, help="Warp device (default: Warp's default device)")
+    parser.add_argument("--device", default=None, help="Warp device, e.g. cpu or cuda:0 (None: Warp's default)")
     parser.add_argument("--num-frames", type=at_least(0, "--num-frames"), default=frames,
                         help="frames of 1/60 s to simulate")
     parser.add_argument("--out", default=out, help="Rerun recording to write ('' for none)")

@@ -13,7 +13,9 @@ finer model of the same object, for a laptop (the default size) or a GPU (a larg
 
 The modules, named by what they hold: :mod:`.cloth` (hanging cloth, and the square cloth the
 cloth scenes share), :mod:`.rope`, :mod:`.network` (the random spring network, ``knn_pairs``),
-:mod:`.contact` (cloth-drop, bouncing-balls), :mod:`.stiff` (the stiff cloth).
+:mod:`.contact` (cloth-drop, bouncing-balls), :mod:`.stiff` (the stiff cloth), :mod:`.drape` (the drape over a
+sphere and a table, the napkin from a shipped mesh file), :mod:`.material` (the spring constants of a fixed
+material at any resolution).
 
 Choosing the solver and step (the API that the command line calls, after building the system):
 

@@ -256,7 +256,17 @@ def _load_obj(path: str) -> tuple[np.ndarray, np.ndarray]:
         lines = fh.read().splitlines()
     verts, faces = [], []
     highest = (0, 0)  # the largest positive index and its line
+    pending, start = "", 0  # a line ending in a backslash goes on over the next one (named by its first line)
     for number, line in enumerate(lines, 1):  # reading a text file: one pass over its lines
+        if not pending:
+            start = number
+        stripped = line.rstrip()
+        if stripped.endswith("\\"):
+            pending += stripped[:-1] + " "
+            if number == len(lines):
+                raise SceneError(f"{path}:{start}: the file ends in a backslash (a line continued onto no line)")
+            continue
+        line, pending, number = pending + line, "", start
         parts = line.split()
         if not parts:
             continue

@@ -9,6 +9,7 @@ not tear there. ``cloth_springs`` turns triangles or quads into the springs of
 from __future__ import annotations
 
 import os
+import re
 from typing import NamedTuple
 
 import numpy as np
@@ -301,12 +302,17 @@ _PLY_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short":
               "float": "f4", "float32": "f4", "double": "f8", "float64": "f8"}
 
 
+_PLY_END = re.compile(rb"^end_header[ \t]*\r?$", re.MULTILINE)
+
+
 def _load_ply(path: str) -> tuple[np.ndarray, np.ndarray]:
     with open(path, "rb") as fh:
         data = fh.read()
-    end = data.find(b"end_header")
-    if not data.startswith(b"ply") or end < 0:
+    # the header ends at the first line that is end_header itself (a comment may hold the words)
+    found = _PLY_END.search(data)
+    if not data.startswith(b"ply") or found is None:
         raise SceneError(f"{path}: not a PLY file (no 'ply' ... 'end_header')")
+    end = found.start()
     body_start = data.index(b"\n", end) + 1
     header = data[:end].decode("ascii", errors="replace").splitlines()
     fmt, elements = None, []

@@ -324,6 +324,8 @@ def _load_ply(path: str) -> tuple[np.ndarray, np.ndarray]:
             fmt = p[1]
         elif p[0] == "element":
             elements.append([p[1], int(p[2]), []])
+            if elements[-1][1] < 0:  # (a binary count of -1 went to np.frombuffer as "every byte left")
+                raise SceneError(f"{path}: element {p[1]} has count {p[2]} (a count is 0 or more)")
         elif p[0] == "property" and elements:
             if p[1] == "list":
                 elements[-1][2].append((p[4], "list", _PLY_TYPES[p[2]], _PLY_TYPES[p[3]]))

@@ -139,7 +139,7 @@ def parse_vary(vary: dict | None, worlds: int, builder) -> dict:
 
 
 def _world_count(worlds) -> int:
-    if isinstance(worlds, bool) or not isinstance(worlds, (int, np.integer)) or worlds < 1:
+    if not validate.is_integer(worlds) or worlds < 1:  # (np.timedelta64 is an np.integer)
         raise SceneError(f"worlds must be an integer >= 1, got {worlds!r}")
     return int(worlds)
 
@@ -1260,7 +1260,7 @@ class Batch:
         return {k: v[block[0]:block[-1] + 1] for k, v in self.vary.items()}
 
     def _locate(self, i) -> tuple:
-        if isinstance(i, bool) or not isinstance(i, (int, np.integer)) or not 0 <= i < self.world_count:
+        if not validate.is_integer(i) or not 0 <= i < self.world_count:
             raise SceneError(f"world {i!r} out of range (the batch has {self.world_count} worlds)")
         k = int(np.searchsorted(self.offsets, i, side="right") - 1)
         return self.shards[k], int(i - self.offsets[k])

@@ -124,10 +124,9 @@ class Planes(Collider):
 
     def __init__(self, *, contact_distance: float = 1.0e-5, contact_speed: float = 1.0e-3, sweeps: int = 8):
         for what, value in (("contact_distance", contact_distance), ("contact_speed", contact_speed)):
-            if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
-                    or not np.isfinite(value) or value <= 0.0:
+            if not validate.is_number(value) or not np.isfinite(value) or value <= 0.0:
                 raise SceneError(f"planes: {what} must be finite and > 0, got {value!r}")
-        if isinstance(sweeps, bool) or not isinstance(sweeps, (int, np.integer)) or not 1 <= sweeps <= 2**31 - 1:
+        if not validate.is_integer(sweeps) or not 1 <= sweeps <= 2**31 - 1:
             raise SceneError(f"planes: sweeps must be an integer >= 1, got {sweeps!r}")
         self.contact_distance = float(contact_distance)
         self.contact_speed = float(contact_speed)

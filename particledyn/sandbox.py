@@ -120,7 +120,7 @@ class Sandbox:
         self.stiffness = _positive(stiffness, "stiffness")
         self.damping = _non_negative(damping, "damping")
         self.frame_dt = _positive(frame_dt, "frame_dt")
-        if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
+        if not validate.is_integer(substeps) or substeps < 1:
             raise SceneError(f"substeps must be an integer >= 1, got {substeps!r}")
         self.substeps = int(substeps)
         #: Solver step [s].
@@ -180,7 +180,7 @@ class Sandbox:
         return a.astype(np.int64)
 
     def _check_particle(self, i, what: str) -> int:
-        if isinstance(i, (bool, np.bool_)) or not isinstance(i, (int, np.integer)):
+        if not validate.is_integer(i):
             raise SceneError(f"{what}: particle index must be an integer, got {i!r}")
         if not 0 <= i < self.particle_count:
             raise SceneError(f"{what}: particle {i} does not exist (particle_count = {self.particle_count})")

@@ -97,6 +97,18 @@ def _is_bool(value) -> bool:
     return isinstance(value, (bool, np.bool_))
 
 
+def is_number(value) -> bool:
+    """An int or float, Python or NumPy; bools refused, and ``np.timedelta64`` (an ``np.signedinteger``
+    to NumPy: a duration taken as a count, in silence, or a TypeError from ``float()``)."""
+    return (isinstance(value, (int, float, np.integer, np.floating)) and not _is_bool(value)
+            and not isinstance(value, np.timedelta64))
+
+
+def is_integer(value) -> bool:
+    """An int, Python or NumPy (bools and ``np.timedelta64`` refused, see :func:`is_number`)."""
+    return isinstance(value, (int, np.integer)) and is_number(value)
+
+
 def _item(value):
     """A 0-d array's element; anything else unchanged."""
     return value[()] if isinstance(value, np.ndarray) and value.ndim == 0 else value
@@ -107,7 +119,7 @@ def _item(value):
 def number(value, what: str) -> float:
     """``value`` as a float: an int or float (Python or NumPy); bools, strings and None refused."""
     value = _item(value)
-    if _is_bool(value) or not isinstance(value, (int, float, np.integer, np.floating)):
+    if not is_number(value):
         _fail(what, f"must be a number, got {short(value)}")
     try:
         return float(value)
@@ -157,7 +169,7 @@ def boolean(value, what: str) -> bool:
 def count(value, what: str, minimum: int = 0, maximum: int | None = None) -> int:
     """An integer count (Python or NumPy int, within int64) >= ``minimum``; floats and bools refused."""
     value = _item(value)
-    if _is_bool(value) or not isinstance(value, (int, np.integer)):
+    if not is_integer(value):
         _fail(what, f"must be an integer, got {short(value)}")
     n = int(value)
     if not _INT64.min <= n <= _INT64.max:

@@ -122,9 +122,13 @@ def number(value, what: str) -> float:
     if not is_number(value):
         _fail(what, f"must be a number, got {short(value)}")
     try:
-        return float(value)
+        with np.errstate(over="ignore"):
+            x = float(value)
     except OverflowError:
         _fail(what, f"must be a finite number, got {short(value)}")
+    if math.isinf(x) and isinstance(value, np.floating) and np.isfinite(value):  # (a long double beyond float64)
+        _fail(what, f"must be a finite number in float64's range, got {short(value)}")
+    return x
 
 
 def finite(value, what: str) -> float:
@@ -282,6 +286,12 @@ def _array(values, what: str, words: str) -> np.ndarray:
         _fail(what, f"must be {words}, got {short(values)}")
     if a.dtype.kind not in "iuf" or _has_bools(values):
         _fail(what, f"must be {words}, got {short(values)}")
+    if a.dtype.kind == "f" and a.dtype.itemsize > 8:  # long doubles: finite as given, inf once cast
+        with np.errstate(over="ignore"):
+            lost = np.isinf(a.astype(np.float64)) & np.isfinite(a)
+        if lost.any():
+            _fail(what, f"has {a.reshape(-1)[int(np.argmax(lost.reshape(-1)))]!r}, beyond float64's range "
+                        f"(the largest is {np.finfo(np.float64).max:.4g})")
     return a
 
 

@@ -278,8 +278,17 @@ def _has_bools(values) -> bool:
     return bool(np.frompyfunc(_is_bool, 1, 1)(objects).astype(bool).any())
 
 
+def _unmasked(values, what: str) -> None:
+    """Refuses a NumPy masked array with masked entries (``np.asarray`` drops the mask: the values
+    under it were used, in silence)."""
+    if isinstance(values, np.ma.MaskedArray) and np.ma.is_masked(values):
+        _fail(what, f"has masked entries ({int(np.ma.count_masked(values))} of {values.size}): fill them first "
+                    f"(a.filled(value)) or give a plain array")
+
+
 def _array(values, what: str, words: str) -> np.ndarray:
     """``values`` as an array of ints or floats; bools, strings, objects and ragged lists refused."""
+    _unmasked(values, what)
     try:
         a = np.asarray(values)
     except (TypeError, ValueError):  # ragged nesting
@@ -373,6 +382,7 @@ def indices(values, what: str, count: int | None = None, *, item: str = "particl
     strings are refused. An out-of-range index gives ``<what>: particle 9 does not exist
     (particle_count = 3)``.
     """
+    _unmasked(values, what)
     try:
         a = np.asarray(values)
     except (TypeError, ValueError):  # ragged nesting

@@ -390,17 +390,33 @@ def _load_ply(path: str) -> tuple[np.ndarray, np.ndarray]:
                 if name == "vertex":
                     verts = np.stack([table[c].astype(np.float64) for c in "xyz"], axis=1)
                 continue
-            if name != "face" or len(props) != 1:
+            if name != "face":
                 raise SceneError(f"{path}: binary PLY element {name!r} with list properties is not supported")
-            _, _, count_t, index_t = props[0]
-            first = int(np.frombuffer(data, dtype=order + count_t, count=1, offset=offset)[0])
-            if first < 3:  # (as the ASCII faces: a face has at least 3 corners)
-                raise SceneError(f"{path}: face 0 has {first} corners (at least 3)")
-            dtype = np.dtype([("n", order + count_t), ("i", order + index_t, (first,))])
+            # the faces are the vertex_indices list (as in ASCII files); the row layout, every list's
+            # length included, is the first face's, and every row must have it (one table, no loop)
+            index = next((q for q in lists if q[0] in ("vertex_indices", "vertex_index")),
+                         lists[0] if len(lists) == 1 else None)
+            if index is None:
+                raise SceneError(f"{path}: the face element has no vertex_indices list")
+            fields, lengths, at = [], {}, offset
+            for k, q in enumerate(props):
+                if len(q) != 4:
+                    fields.append((f"s{k}", order + q[1]))
+                    at += np.dtype(q[1]).itemsize
+                    continue
+                n = int(np.frombuffer(data, dtype=order + q[2], count=1, offset=at)[0])
+                if q is index and n < 3:  # (as the ASCII faces: a face has at least 3 corners)
+                    raise SceneError(f"{path}: face 0 has {n} corners (at least 3)")
+                fields += [(f"n{k}", order + q[2]), (f"l{k}", order + q[3], (n,))]
+                lengths[k] = n
+                at += np.dtype(q[2]).itemsize + n * np.dtype(q[3]).itemsize
+            dtype = np.dtype(fields)
             table = np.frombuffer(data, dtype=dtype, count=count, offset=offset)
-            if (table["n"] != first).any():
-                raise SceneError(f"{path}: binary PLY faces of mixed sizes are not supported (save triangles or quads)")
-            faces = table["i"].astype(np.int64)
+            for k, n in lengths.items():
+                if (table[f"n{k}"] != n).any():
+                    raise SceneError(f"{path}: binary PLY faces of mixed sizes are not supported (the face element's "
+                                     f"{props[k][0]!r} lists: save triangles or quads)")
+            faces = table[f"l{props.index(index)}"].astype(np.int64)
             offset += dtype.itemsize * count
     if verts is None or faces is None:
         raise SceneError(f"{path}: a PLY mesh needs 'vertex' and 'face' elements")

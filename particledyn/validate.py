@@ -77,8 +77,10 @@ def keywords(passes_to=None):
             if unknown:
                 near = difflib.get_close_matches(unknown[0], accepted, n=1)
                 hint = f" (did you mean {near[0]!r}?)" if near else ""
-                raise SceneError(f"{name}: unknown keyword argument {unknown[0]!r}{hint}; "
-                                 f"accepted: {', '.join(accepted)}")
+                # an inherited __init__ is named by the class called (RK45, not AdaptiveRungeKutta)
+                called = type(args[0]).__name__ if fn.__name__ == "__init__" and args else name
+                raise SceneError(f"{called}: unknown keyword argument {unknown[0]!r}{hint}; "
+                                 f"accepted: {', '.join(accepted) or 'none'}")
             return fn(*args, **kwargs)
         return checked
     return wrap

@@ -33,6 +33,7 @@ class Solver:
     #: CLI name -> solver class: the solvers a refusal may suggest (``particledyn.solvers`` fills it).
     registry: dict = {}
 
+    @validate.keywords()
     def __init__(self):
         self._evaluate = None
         self._buffer_key = None

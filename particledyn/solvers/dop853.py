@@ -7,6 +7,7 @@ import math
 import numpy as np
 import warp as wp
 
+from .. import validate
 from ..errors import SceneError
 from ..kernels.solvers import embedded as kernels
 from ..kernels.modules import typed_launch
@@ -153,6 +154,7 @@ class DOP853(AdaptiveRungeKutta):
     fixed_limits = (5.96, 6.39)
     control_kernel = kernels.dop853_control
 
+    @validate.keywords()
     def __init__(self, *, rtol: float | None = None, atol: float | None = None, max_steps: int = 100_000,
                  first_step: float | None = None, adaptive: bool = True):
         super().__init__(rtol=rtol, atol=atol, max_steps=max_steps, adaptive=adaptive)

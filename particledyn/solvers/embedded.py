@@ -328,6 +328,7 @@ class AdaptiveRungeKutta(Solver):
     #: (rtol, atol) per precision when not given.
     default_tolerances = DEFAULT_TOLERANCES
 
+    @validate.keywords()
     def __init__(self, *, rtol: float | None = None, atol: float | None = None, max_steps: int = 100_000,
                  adaptive: bool = True):
         super().__init__()

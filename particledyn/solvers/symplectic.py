@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import warp as wp
 
+from .. import validate
 from ..kernels.solvers import symplectic as kernels
 from ..kernels.solvers.explicit import axpy
 from ..kernels.fused import cached_kernel
@@ -73,6 +74,7 @@ class Verlet(_Symplectic):
     # step map's trace 1 - 1.5 h c and determinant -h c / 2: stable for h c < 1, not 2.
     damping_limit = 1.0
 
+    @validate.keywords()
     def __init__(self):
         super().__init__()
         # The acceleration that starts the next step, shared by the reference step and the fast

@@ -8,7 +8,6 @@ import numpy as np
 import warp as wp
 
 from .. import validate
-from ..errors import SceneError
 from ..kernels.solvers import embedded as kernels
 from ..kernels.modules import typed_launch
 from .embedded import AdaptiveRungeKutta, FusedSteps, _Internal, free_components, stability_polynomial
@@ -158,9 +157,8 @@ class DOP853(AdaptiveRungeKutta):
     def __init__(self, *, rtol: float | None = None, atol: float | None = None, max_steps: int = 100_000,
                  first_step: float | None = None, adaptive: bool = True):
         super().__init__(rtol=rtol, atol=atol, max_steps=max_steps, adaptive=adaptive)
-        if first_step is not None and not (math.isfinite(float(first_step)) and float(first_step) > 0.0):
-            raise SceneError(f"{self.name}: first_step must be finite and > 0, got {first_step!r}")
-        self.first_step = None if first_step is None else float(first_step)
+        # (float() took True as 1 s and "1e-3" as 1 ms, in silence)
+        self.first_step = None if first_step is None else validate.positive(first_step, f"{self.name}: first_step")
         self._errors = None     # (system id, dim, precision) -> the reference path's error terms and sum
 
     def max_stable_dt(self, system) -> float:

@@ -703,10 +703,8 @@ class Shard:
             raise SceneError("run: dt is None, but the batch does not vary 'dt'")
         if dt is not None and "dt" in self.vary:
             raise SceneError("run: the batch varies 'dt' per world; pass dt=None")
-        if dt is not None:
-            dt = float(dt)
-            if not math.isfinite(dt) or dt <= 0.0:
-                raise SceneError(f"time step dt must be finite and > 0, got {dt!r}")
+        if dt is not None:  # (float() took True as 1 s and "1e-3" as 1 ms, in silence)
+            dt = validate.time_step(dt, "run: time step dt")
             validate.step_in_range(dt, self.precision)
         name = self._solver_name(solver)
         if name == "verlet" and self._last_solver != "verlet":  # the cached accelerations are another's

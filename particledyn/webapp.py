@@ -65,6 +65,7 @@ from urllib.parse import parse_qs, urlsplit
 
 import numpy as np
 
+from . import validate
 from .errors import SceneError
 from .sandbox import Sandbox
 
@@ -125,7 +126,9 @@ class SandboxServer:
                  max_waiting: int = MAX_WAITING, log=None):
         self.sandbox = sandbox if sandbox is not None else Sandbox()
         self.lock = threading.Lock()
-        self.fps = float(fps)
+        # (fps = 0 killed the simulation thread at its first line, in silence; True ran at 1 fps)
+        self.fps = validate.positive(fps, "interact: fps")
+        port = validate.count(port, "interact: port", maximum=65535)  # (True bound port 1, 1.9 too)
         if token is not None and (not isinstance(token, str) or not token or not token.isascii()):
             raise SceneError("interact: token must be a non-empty ASCII string")
         #: The per-launch secret of the API.

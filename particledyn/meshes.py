@@ -378,6 +378,9 @@ def _load_ply(path: str) -> tuple[np.ndarray, np.ndarray]:
                         pos += 1 + int(tokens[pos]) if len(prop) == 4 else 1
             else:
                 pos += count * len(props)
+        if pos < len(tokens):  # (the rest was dropped, in silence: a face added without raising the count)
+            raise SceneError(f"{path}: {len(tokens) - pos} values after the last element (the header's element "
+                             f"counts read fewer than the file holds: raise them, or remove the rest)")
     else:
         order = "<" if fmt == "binary_little_endian" else ">"
         offset = body_start

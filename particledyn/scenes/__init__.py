@@ -173,7 +173,9 @@ class Scene:
             size = self.size
         else:
             size = check_size(size, self.min_size, self.size_help or "size", f"scene {self.name!r}")
-        return self.build(int(size), int(seed))
+        # (int() built seed 1.5, True and "1" as seed 1, in silence; -1 was NumPy's ValueError)
+        seed = validate.count(seed, f"scene {self.name!r}: seed")
+        return self.build(int(size), seed)
 
     def make_solver(self):
         """A new solver object of the scene's default kind (``solver``), with default options."""

@@ -28,7 +28,6 @@ import numpy as np
 import warp as wp
 
 from . import validate
-from .errors import SceneError
 from .fused import NotFusable
 from .kernels import fused as kernels
 from .kernels.modules import one_module
@@ -163,9 +162,7 @@ class Stepper:
     def run(self, steps: int) -> None:
         """Advances ``steps`` steps; raises InstabilityError (the system at its last good state)."""
         system = self.system
-        steps = int(steps)
-        if steps < 0:
-            raise SceneError(f"run: steps must be >= 0, got {steps}")
+        steps = validate.count(steps, "stepper.run: steps")  # (int() ran 2.7 as 2 steps and True as 1, in silence)
         system.preflight(self.solver, self.dt)
         if self._model_version != system.model_version:
             self._build()

@@ -111,6 +111,11 @@ def is_integer(value) -> bool:
     return isinstance(value, (int, np.integer)) and is_number(value)
 
 
+def _plain(value):
+    """A NumPy scalar as its Python value (for messages)."""
+    return value.item() if isinstance(value, np.generic) else value
+
+
 def _item(value):
     """A 0-d array's element; anything else unchanged."""
     return value[()] if isinstance(value, np.ndarray) and value.ndim == 0 else value
@@ -390,6 +395,17 @@ def indices(values, what: str, count: int | None = None, *, item: str = "particl
     except (TypeError, ValueError):  # ragged nesting
         _fail(what, f"must be integers, got {short(values)}")
     flat = a.reshape(-1)
+    if a.dtype.kind == "f" and flat.size and isinstance(values, (list, tuple)):
+        # signed NumPy integers with np.uint64 items: NumPy has no integer type for both and made floats
+        objects = np.asarray(values, dtype=object).reshape(-1)
+        whole = np.frompyfunc(is_integer, 1, 1)(objects).astype(bool)
+        if not whole.all():  # (name the float given, not the first item as NumPy's float)
+            _fail(what, f"must be integers, got {short(_plain(objects[int(np.argmax(~whole))]))}")
+        ints = np.frompyfunc(int, 1, 1)(objects)
+        if ints.max() > _INT64.max or ints.min() < _INT64.min:
+            _fail(what, f"are beyond the 64-bit integer range, got {int(ints.max())}")
+        a = ints.astype(np.int64).reshape(a.shape)
+        flat = a.reshape(-1)
     if a.dtype.kind == "O" and flat.size and all(type(v) is int for v in flat):  # (error path only)
         _fail(what, f"are beyond the 64-bit integer range, got {short(values)}")
     if a.dtype.kind not in "iu" and flat.size:

@@ -261,6 +261,7 @@ def _load_obj(path: str) -> tuple[np.ndarray, np.ndarray]:
     for number, line in enumerate(lines, 1):  # reading a text file: one pass over its lines
         if not pending:
             start = number
+        line = line.split("#", 1)[0]  # a comment runs from '#' to the line's end (after data too)
         stripped = line.rstrip()
         if stripped.endswith("\\"):
             pending += stripped[:-1] + " "

@@ -108,7 +108,9 @@ def parse_vary(vary: dict | None, worlds: int, builder) -> dict:
             raise SceneError(f"vary {key!r}: the scene has no spring family {family!r} (families: {known})")
         try:  # ints or floats: a bool, a complex number, a string or an object is refused (never coerced)
             a = validate.state_values(values, f"vary {key!r}")
-        except SceneError:
+        except SceneError as e:
+            if "beyond float64's range" in str(e):  # (numbers, but long doubles float64 cannot hold)
+                raise
             raise SceneError(f"vary {key!r}: values must be numbers, got {validate.short(values)}") from None
         if base == "gravity" and a.ndim == 1:  # the y part: x and z stay the template's (they were set to 0)
             from .forces import Gravity
@@ -139,7 +141,7 @@ def parse_vary(vary: dict | None, worlds: int, builder) -> dict:
 
 
 def _world_count(worlds) -> int:
-    if isinstance(worlds, bool) or not isinstance(worlds, (int, np.integer)) or worlds < 1:
+    if not validate.is_integer(worlds) or worlds < 1:  # (np.timedelta64 is an np.integer)
         raise SceneError(f"worlds must be an integer >= 1, got {worlds!r}")
     return int(worlds)
 
@@ -701,10 +703,8 @@ class Shard:
             raise SceneError("run: dt is None, but the batch does not vary 'dt'")
         if dt is not None and "dt" in self.vary:
             raise SceneError("run: the batch varies 'dt' per world; pass dt=None")
-        if dt is not None:
-            dt = float(dt)
-            if not math.isfinite(dt) or dt <= 0.0:
-                raise SceneError(f"time step dt must be finite and > 0, got {dt!r}")
+        if dt is not None:  # (float() took True as 1 s and "1e-3" as 1 ms, in silence)
+            dt = validate.time_step(dt, "run: time step dt")
             validate.step_in_range(dt, self.precision)
         name = self._solver_name(solver)
         if name == "verlet" and self._last_solver != "verlet":  # the cached accelerations are another's
@@ -1260,7 +1260,7 @@ class Batch:
         return {k: v[block[0]:block[-1] + 1] for k, v in self.vary.items()}
 
     def _locate(self, i) -> tuple:
-        if isinstance(i, bool) or not isinstance(i, (int, np.integer)) or not 0 <= i < self.world_count:
+        if not validate.is_integer(i) or not 0 <= i < self.world_count:
             raise SceneError(f"world {i!r} out of range (the batch has {self.world_count} worlds)")
         k = int(np.searchsorted(self.offsets, i, side="right") - 1)
         return self.shards[k], int(i - self.offsets[k])

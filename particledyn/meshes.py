@@ -9,6 +9,7 @@ not tear there. ``cloth_springs`` turns triangles or quads into the springs of
 from __future__ import annotations
 
 import os
+import re
 from typing import NamedTuple
 
 import numpy as np
@@ -256,7 +257,18 @@ def _load_obj(path: str) -> tuple[np.ndarray, np.ndarray]:
         lines = fh.read().splitlines()
     verts, faces = [], []
     highest = (0, 0)  # the largest positive index and its line
+    pending, start = "", 0  # a line ending in a backslash goes on over the next one (named by its first line)
     for number, line in enumerate(lines, 1):  # reading a text file: one pass over its lines
+        if not pending:
+            start = number
+        line = line.split("#", 1)[0]  # a comment runs from '#' to the line's end (after data too)
+        stripped = line.rstrip()
+        if stripped.endswith("\\"):
+            pending += stripped[:-1] + " "
+            if number == len(lines):
+                raise SceneError(f"{path}:{start}: the file ends in a backslash (a line continued onto no line)")
+            continue
+        line, pending, number = pending + line, "", start
         parts = line.split()
         if not parts:
             continue
@@ -291,12 +303,17 @@ _PLY_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short":
               "float": "f4", "float32": "f4", "double": "f8", "float64": "f8"}
 
 
+_PLY_END = re.compile(rb"^end_header[ \t]*\r?$", re.MULTILINE)
+
+
 def _load_ply(path: str) -> tuple[np.ndarray, np.ndarray]:
     with open(path, "rb") as fh:
         data = fh.read()
-    end = data.find(b"end_header")
-    if not data.startswith(b"ply") or end < 0:
+    # the header ends at the first line that is end_header itself (a comment may hold the words)
+    found = _PLY_END.search(data)
+    if not data.startswith(b"ply") or found is None:
         raise SceneError(f"{path}: not a PLY file (no 'ply' ... 'end_header')")
+    end = found.start()
     body_start = data.index(b"\n", end) + 1
     header = data[:end].decode("ascii", errors="replace").splitlines()
     fmt, elements = None, []
@@ -308,6 +325,8 @@ def _load_ply(path: str) -> tuple[np.ndarray, np.ndarray]:
             fmt = p[1]
         elif p[0] == "element":
             elements.append([p[1], int(p[2]), []])
+            if elements[-1][1] < 0:  # (a binary count of -1 went to np.frombuffer as "every byte left")
+                raise SceneError(f"{path}: element {p[1]} has count {p[2]} (a count is 0 or more)")
         elif p[0] == "property" and elements:
             if p[1] == "list":
                 elements[-1][2].append((p[4], "list", _PLY_TYPES[p[2]], _PLY_TYPES[p[3]]))
@@ -360,6 +379,9 @@ def _load_ply(path: str) -> tuple[np.ndarray, np.ndarray]:
                         pos += 1 + int(tokens[pos]) if len(prop) == 4 else 1
             else:
                 pos += count * len(props)
+        if pos < len(tokens):  # (the rest was dropped, in silence: a face added without raising the count)
+            raise SceneError(f"{path}: {len(tokens) - pos} values after the last element (the header's element "
+                             f"counts read fewer than the file holds: raise them, or remove the rest)")
     else:
         order = "<" if fmt == "binary_little_endian" else ">"
         offset = body_start
@@ -372,17 +394,33 @@ def _load_ply(path: str) -> tuple[np.ndarray, np.ndarray]:
                 if name == "vertex":
                     verts = np.stack([table[c].astype(np.float64) for c in "xyz"], axis=1)
                 continue
-            if name != "face" or len(props) != 1:
+            if name != "face":
                 raise SceneError(f"{path}: binary PLY element {name!r} with list properties is not supported")
-            _, _, count_t, index_t = props[0]
-            first = int(np.frombuffer(data, dtype=order + count_t, count=1, offset=offset)[0])
-            if first < 3:  # (as the ASCII faces: a face has at least 3 corners)
-                raise SceneError(f"{path}: face 0 has {first} corners (at least 3)")
-            dtype = np.dtype([("n", order + count_t), ("i", order + index_t, (first,))])
+            # the faces are the vertex_indices list (as in ASCII files); the row layout, every list's
+            # length included, is the first face's, and every row must have it (one table, no loop)
+            index = next((q for q in lists if q[0] in ("vertex_indices", "vertex_index")),
+                         lists[0] if len(lists) == 1 else None)
+            if index is None:
+                raise SceneError(f"{path}: the face element has no vertex_indices list")
+            fields, lengths, at = [], {}, offset
+            for k, q in enumerate(props):
+                if len(q) != 4:
+                    fields.append((f"s{k}", order + q[1]))
+                    at += np.dtype(q[1]).itemsize
+                    continue
+                n = int(np.frombuffer(data, dtype=order + q[2], count=1, offset=at)[0])
+                if q is index and n < 3:  # (as the ASCII faces: a face has at least 3 corners)
+                    raise SceneError(f"{path}: face 0 has {n} corners (at least 3)")
+                fields += [(f"n{k}", order + q[2]), (f"l{k}", order + q[3], (n,))]
+                lengths[k] = n
+                at += np.dtype(q[2]).itemsize + n * np.dtype(q[3]).itemsize
+            dtype = np.dtype(fields)
             table = np.frombuffer(data, dtype=dtype, count=count, offset=offset)
-            if (table["n"] != first).any():
-                raise SceneError(f"{path}: binary PLY faces of mixed sizes are not supported (save triangles or quads)")
-            faces = table["i"].astype(np.int64)
+            for k, n in lengths.items():
+                if (table[f"n{k}"] != n).any():
+                    raise SceneError(f"{path}: binary PLY faces of mixed sizes are not supported (the face element's "
+                                     f"{props[k][0]!r} lists: save triangles or quads)")
+            faces = table[f"l{props.index(index)}"].astype(np.int64)
             offset += dtype.itemsize * count
     if verts is None or faces is None:
         raise SceneError(f"{path}: a PLY mesh needs 'vertex' and 'face' elements")

@@ -77,8 +77,10 @@ def keywords(passes_to=None):
             if unknown:
                 near = difflib.get_close_matches(unknown[0], accepted, n=1)
                 hint = f" (did you mean {near[0]!r}?)" if near else ""
-                raise SceneError(f"{name}: unknown keyword argument {unknown[0]!r}{hint}; "
-                                 f"accepted: {', '.join(accepted)}")
+                # an inherited __init__ is named by the class called (RK45, not AdaptiveRungeKutta)
+                called = type(args[0]).__name__ if fn.__name__ == "__init__" and args else name
+                raise SceneError(f"{called}: unknown keyword argument {unknown[0]!r}{hint}; "
+                                 f"accepted: {', '.join(accepted) or 'none'}")
             return fn(*args, **kwargs)
         return checked
     return wrap
@@ -97,6 +99,23 @@ def _is_bool(value) -> bool:
     return isinstance(value, (bool, np.bool_))
 
 
+def is_number(value) -> bool:
+    """An int or float, Python or NumPy; bools refused, and ``np.timedelta64`` (an ``np.signedinteger``
+    to NumPy: a duration taken as a count, in silence, or a TypeError from ``float()``)."""
+    return (isinstance(value, (int, float, np.integer, np.floating)) and not _is_bool(value)
+            and not isinstance(value, np.timedelta64))
+
+
+def is_integer(value) -> bool:
+    """An int, Python or NumPy (bools and ``np.timedelta64`` refused, see :func:`is_number`)."""
+    return isinstance(value, (int, np.integer)) and is_number(value)
+
+
+def _plain(value):
+    """A NumPy scalar as its Python value (for messages)."""
+    return value.item() if isinstance(value, np.generic) else value
+
+
 def _item(value):
     """A 0-d array's element; anything else unchanged."""
     return value[()] if isinstance(value, np.ndarray) and value.ndim == 0 else value
@@ -107,12 +126,16 @@ def _item(value):
 def number(value, what: str) -> float:
     """``value`` as a float: an int or float (Python or NumPy); bools, strings and None refused."""
     value = _item(value)
-    if _is_bool(value) or not isinstance(value, (int, float, np.integer, np.floating)):
+    if not is_number(value):
         _fail(what, f"must be a number, got {short(value)}")
     try:
-        return float(value)
+        with np.errstate(over="ignore"):
+            x = float(value)
     except OverflowError:
         _fail(what, f"must be a finite number, got {short(value)}")
+    if math.isinf(x) and isinstance(value, np.floating) and np.isfinite(value):  # (a long double beyond float64)
+        _fail(what, f"must be a finite number in float64's range, got {short(value)}")
+    return x
 
 
 def finite(value, what: str) -> float:
@@ -157,7 +180,7 @@ def boolean(value, what: str) -> bool:
 def count(value, what: str, minimum: int = 0, maximum: int | None = None) -> int:
     """An integer count (Python or NumPy int, within int64) >= ``minimum``; floats and bools refused."""
     value = _item(value)
-    if _is_bool(value) or not isinstance(value, (int, np.integer)):
+    if not is_integer(value):
         _fail(what, f"must be an integer, got {short(value)}")
     n = int(value)
     if not _INT64.min <= n <= _INT64.max:
@@ -262,14 +285,29 @@ def _has_bools(values) -> bool:
     return bool(np.frompyfunc(_is_bool, 1, 1)(objects).astype(bool).any())
 
 
+def _unmasked(values, what: str) -> None:
+    """Refuses a NumPy masked array with masked entries (``np.asarray`` drops the mask: the values
+    under it were used, in silence)."""
+    if isinstance(values, np.ma.MaskedArray) and np.ma.is_masked(values):
+        _fail(what, f"has masked entries ({int(np.ma.count_masked(values))} of {values.size}): fill them first "
+                    f"(a.filled(value)) or give a plain array")
+
+
 def _array(values, what: str, words: str) -> np.ndarray:
     """``values`` as an array of ints or floats; bools, strings, objects and ragged lists refused."""
+    _unmasked(values, what)
     try:
         a = np.asarray(values)
     except (TypeError, ValueError):  # ragged nesting
         _fail(what, f"must be {words}, got {short(values)}")
     if a.dtype.kind not in "iuf" or _has_bools(values):
         _fail(what, f"must be {words}, got {short(values)}")
+    if a.dtype.kind == "f" and a.dtype.itemsize > 8:  # long doubles: finite as given, inf once cast
+        with np.errstate(over="ignore"):
+            lost = np.isinf(a.astype(np.float64)) & np.isfinite(a)
+        if lost.any():
+            _fail(what, f"has {a.reshape(-1)[int(np.argmax(lost.reshape(-1)))]!r}, beyond float64's range "
+                        f"(the largest is {np.finfo(np.float64).max:.4g})")
     return a
 
 
@@ -351,11 +389,23 @@ def indices(values, what: str, count: int | None = None, *, item: str = "particl
     strings are refused. An out-of-range index gives ``<what>: particle 9 does not exist
     (particle_count = 3)``.
     """
+    _unmasked(values, what)
     try:
         a = np.asarray(values)
     except (TypeError, ValueError):  # ragged nesting
         _fail(what, f"must be integers, got {short(values)}")
     flat = a.reshape(-1)
+    if a.dtype.kind == "f" and flat.size and isinstance(values, (list, tuple)):
+        # signed NumPy integers with np.uint64 items: NumPy has no integer type for both and made floats
+        objects = np.asarray(values, dtype=object).reshape(-1)
+        whole = np.frompyfunc(is_integer, 1, 1)(objects).astype(bool)
+        if not whole.all():  # (name the float given, not the first item as NumPy's float)
+            _fail(what, f"must be integers, got {short(_plain(objects[int(np.argmax(~whole))]))}")
+        ints = np.frompyfunc(int, 1, 1)(objects)
+        if ints.max() > _INT64.max or ints.min() < _INT64.min:
+            _fail(what, f"are beyond the 64-bit integer range, got {int(ints.max())}")
+        a = ints.astype(np.int64).reshape(a.shape)
+        flat = a.reshape(-1)
     if a.dtype.kind == "O" and flat.size and all(type(v) is int for v in flat):  # (error path only)
         _fail(what, f"are beyond the 64-bit integer range, got {short(values)}")
     if a.dtype.kind not in "iu" and flat.size:

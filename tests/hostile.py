@@ -40,3 +40,11 @@ def small_cloth() -> pd.Builder:
     b.nail(g[0])
     b.add_force(pd.Gravity((0.0, -9.81, 0.0)))
     return b
+
+
+def two_particles() -> pd.Builder:
+    """Two free particles 1 m apart, 1 kg each, nothing else: a builder the refusals' tests start from."""
+    b = pd.Builder()
+    b.add_particle((0, 0, 0), mass=1.0)
+    b.add_particle((1, 0, 0), mass=1.0)
+    return b

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 import particledyn as pd
+from hostile import two_particles
 
 BIG = np.longdouble(10) ** 400
 
@@ -18,19 +19,12 @@ if not np.isfinite(BIG):
     pytest.skip("np.longdouble is float64 on this platform", allow_module_level=True)
 
 
-def one():
-    b = pd.Builder()
-    b.add_particle((0, 0, 0), mass=1.0)
-    b.add_particle((1, 0, 0), mass=1.0)
-    return b
-
-
 @pytest.mark.parametrize("call,match", [
     (lambda: pd.Gravity(np.array([0, -BIG, 0])), r"beyond float64's range"),
     (lambda: pd.Builder().add_particle(np.array([BIG, 0, 0]), mass=1.0), r"add_particle: position .*beyond float64's range"),
     (lambda: pd.Builder().add_particle((0, 0, 0), mass=BIG), r"add_particle: mass must be a finite number"),
-    (lambda: one().add_springs([0], [1], np.array([BIG])), r"add_springs: stiffness .*beyond float64's range"),
-    (lambda: pd.Batch(one(), 2, vary={"drag": np.array([0, BIG])}), r"vary 'drag'.*beyond float64's range"),
+    (lambda: two_particles().add_springs([0], [1], np.array([BIG])), r"add_springs: stiffness .*beyond float64's range"),
+    (lambda: pd.Batch(two_particles(), 2, vary={"drag": np.array([0, BIG])}), r"vary 'drag'.*beyond float64's range"),
 ])
 def test_a_long_double_beyond_float64_is_refused_where_given(call, match):
     with warnings.catch_warnings():

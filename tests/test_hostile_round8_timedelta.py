@@ -9,26 +9,20 @@ import numpy as np
 import pytest
 
 import particledyn as pd
+from hostile import two_particles
 
 TD = np.timedelta64(3, "s")
-
-
-def two():
-    b = pd.Builder()
-    b.add_particle((0, 0, 0), mass=1.0)
-    b.add_particle((1, 0, 0), mass=1.0)
-    return b
 
 
 @pytest.mark.parametrize("call,match", [
     (lambda: pd.Builder().add_cloth_grid(TD, 3, spacing=0.1), r"cloth grid nx must be an integer, got"),
     (lambda: pd.Builder().add_cloth_grid(3, np.timedelta64(3), spacing=0.1), r"cloth grid ny must be an integer"),
     (lambda: pd.Builder().add_particle((0, 0, 0), mass=TD), r"add_particle: mass must be a number, got"),
-    (lambda: two().add_spring(0, 1, TD), r"add_spring: stiffness must be a number, got"),
-    (lambda: two().add_spring(np.timedelta64(0, "s"), 1, 5.0), r"add_spring: i must be an integer, got"),
-    (lambda: two().add_spring(0, 1, 5.0, rest_length=TD), r"add_spring: rest_length must be a number"),
-    (lambda: two().nail(np.timedelta64(0, "s")), r"nail must be integers, got"),
-    (lambda: pd.Batch(two(), np.timedelta64(2)), r"worlds must be an integer >= 1, got"),
+    (lambda: two_particles().add_spring(0, 1, TD), r"add_spring: stiffness must be a number, got"),
+    (lambda: two_particles().add_spring(np.timedelta64(0, "s"), 1, 5.0), r"add_spring: i must be an integer, got"),
+    (lambda: two_particles().add_spring(0, 1, 5.0, rest_length=TD), r"add_spring: rest_length must be a number"),
+    (lambda: two_particles().nail(np.timedelta64(0, "s")), r"nail must be integers, got"),
+    (lambda: pd.Batch(two_particles(), np.timedelta64(2)), r"worlds must be an integer >= 1, got"),
     (lambda: pd.Drag(TD), r"must be a number, got"),
 ])
 def test_a_timedelta_is_refused_by_name(call, match):
@@ -39,5 +33,5 @@ def test_a_timedelta_is_refused_by_name(call, match):
 def test_numpy_integers_and_floats_still_pass():
     b = pd.Builder()
     assert b.add_cloth_grid(np.int64(3), np.uint8(2), spacing=np.float32(0.1)).shape == (2, 3)
-    c = two()
+    c = two_particles()
     assert c.add_spring(np.int32(0), np.uint64(1), np.float64(5.0)) == 0

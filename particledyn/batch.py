@@ -39,10 +39,7 @@ list of batches.
 
 from __future__ import annotations
 
-import contextlib
 import copy
-import math
-import re
 
 import numpy as np
 import warp as wp
@@ -316,9 +313,11 @@ class Shard:
     """
 
     def __init__(self, builder, vary: dict, world_count: int, *, device="cpu", precision="float32",
-                 graph_steps: int = 64, shared_state: bool | None = None):
+                 graph_steps: int = 64, shared_state: bool | None = None, first_world: int = 0):
         self.template = system = builder.build(device=device, precision=precision)
         self.world_count = world_count
+        #: The batch's index of this shard's world 0 (the shard's messages name the batch's worlds).
+        self.first_world = int(first_world)
         self.device, self.precision = system.device, system.precision
         self.particle_count = n = system.particle_count
         self.cpu = self.device.is_cpu
@@ -491,7 +490,7 @@ class Shard:
             self.v0.assign(v0.astype(p.np_dtype))
         dt = vary.get("dt")
         if dt is not None:  # a step the precision holds (1e-300 in float32 stepped by zero, 1e300 by inf)
-            validate.steps_in_range(dt, p, "vary 'dt'")
+            validate.steps_in_range(dt, p, "vary 'dt'", first=self.first_world)
         if allocate:
             self.h_world = wp.array(dt if dt is not None else [0.0], dtype=p.scalar, device=dev)
             self.dt_world = wp.array(dt if dt is not None else [0.0], dtype=wp.float64, device=dev)
@@ -515,7 +514,7 @@ class Shard:
             try:
                 validate.resolution(x0[w], shortest, self.precision)
             except SceneError as in_world:
-                raise SceneError(f"vary 'x0': world {w}: {in_world}") from None
+                raise SceneError(f"vary 'x0': world {self.first_world + w}: {in_world}") from None
             raise
 
     def set(self, key: str, values) -> None:
@@ -1061,6 +1060,7 @@ class Shard:
         if got is None:
             return None
         step, t, particle, what, value, step_good, t_good = got
+        world = self.first_world + int(w)  # (the batch's index)
         if isinstance(what, tuple):  # an implicit step whose solve did not converge
             from .solvers.implicit import ConvergenceError
 
@@ -1072,19 +1072,19 @@ class Shard:
                 why = (f"relative residual {residual:.3g} > tol {solver.tol:g} after {iterations} iterations "
                        f"(max_iter = {solver.max_iter})")
             return ConvergenceError(
-                f"world {w} at step {step} (t = {t:.6g} s): implicit-euler's conjugate gradients did not converge: "
+                f"world {world} at step {step} (t = {t:.6g} s): implicit-euler's conjugate gradients did not converge: "
                 f"{why}; largest residual at particle {particle}; the world holds its last good state (step "
                 f"{step_good}, t = {t_good:.6g} s); raise max_iter, loosen tol or reduce dt",
                 step=step, time=t, particle=particle, iterations=iterations, residual=residual)
         if value is None:  # an adaptive world that could not meet its tolerances
-            return InstabilityError(f"world {w} at step {step} (t = {t:.6g} s): {what}; the world holds its last "
+            return InstabilityError(f"world {world} at step {step} (t = {t:.6g} s): {what}; the world holds its last "
                                     f"good state (step {step_good}, t = {t_good:.6g} s)",
                                     step=step, time=t, particle=particle)
         # (a field singular where the particle was, in the world's last good state: the cause, named)
         singular = singular_field(self.template.forces, self._x[self.cur][int(w)], particle, self.template.colliders,
                                   self._v[self.cur][int(w)], t_good, t - t_good)
         return InstabilityError(
-            f"world {w} blew up at step {step} (t = {t:.6g} s): particle {particle} has {what} component {value!r}; "
+            f"world {world} blew up at step {step} (t = {t:.6g} s): particle {particle} has {what} component {value!r}; "
             f"the world holds its last good state (step {step_good}, t = {t_good:.6g} s)"
             + (f"; {singular}" if singular is not None else ""),
             step=step, time=t, particle=particle)
@@ -1164,19 +1164,6 @@ class _Bounds:
 # --- the batch ------------------------------------------------------------------------------------
 
 
-@contextlib.contextmanager
-def _worlds_from(first: int):
-    """A shard's SceneError naming one of its worlds (``vary 'x0': world 1: ...``) names the batch's world
-    (that shard's worlds start at ``first``)."""
-    try:
-        yield
-    except SceneError as e:
-        m = re.match(r"(vary '[^']*': world )(\d+)", str(e))
-        if m is None or not first:
-            raise
-        raise SceneError(f"{m.group(1)}{int(m.group(2)) + int(first)}{str(e)[m.end():]}") from None
-
-
 class Batch:
     """``worlds`` independent copies of ``builder``'s scene, stepped together (module docstring).
 
@@ -1236,16 +1223,14 @@ class Batch:
         #: First world of each shard, and the end.
         self.offsets = np.array([b[0] for b in blocks] + [self.world_count])
         if engine == "local":
-            self.shards = []
-            for b, d in zip(blocks, devices):
-                with _worlds_from(b[0]):
-                    self.shards.append(Shard(builder, self._slice(b), len(b), device=d, precision=precision,
-                                             graph_steps=graph_steps, shared_state=shared_state))
+            self.shards = [Shard(builder, self._slice(b), len(b), device=d, precision=precision,
+                                 graph_steps=graph_steps, shared_state=shared_state, first_world=b[0])
+                           for b, d in zip(blocks, devices)]
         elif engine == "ray":
             from .batch_ray import RayShard
 
             self.shards = [RayShard(Shard, builder, self._slice(b), len(b), device=d, precision=precision,
-                                    graph_steps=graph_steps, shared_state=shared_state)
+                                    graph_steps=graph_steps, shared_state=shared_state, first_world=b[0])
                            for b, d in zip(blocks, devices)]
         else:
             raise SceneError(f"engine must be 'local' or 'ray', got {engine!r}")
@@ -1311,8 +1296,7 @@ class Batch:
                              f"template's value); build it with vary={{{key!r}: ...}}")
         checked = parse_vary({key: values}, self.world_count, self.builder)[key]
         for k, s in enumerate(self.shards):
-            with _worlds_from(self.offsets[k]):
-                s.set(key, checked[self.offsets[k]:self.offsets[k + 1]])
+            s.set(key, checked[self.offsets[k]:self.offsets[k + 1]])
         self.vary[key] = checked  # (kept first, a refused key stayed here: max_stable_dt, world_builder used it)
 
     # --- results ----------------------------------------------------------------------------------
@@ -1359,9 +1343,8 @@ class Batch:
     def failure(self, i: int) -> InstabilityError | None:
         """World ``i``'s blow-up as an InstabilityError (step, time, particle; not raised), or None."""
         s, j = self._locate(i)
-        got = s.failure(j)
+        got = s.failure(j)  # (its message names the batch's world i)
         if got is not None:
-            got.args = (str(got).replace(f"world {j} ", f"world {i} ", 1),)
             got.world = i
         return got
 

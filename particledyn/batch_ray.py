@@ -40,12 +40,12 @@ def _actor():
             """A :class:`particledyn.batch.Shard` living in its own process."""
 
             def __init__(self, shard_class, builder, vary, world_count, device, precision, graph_steps,
-                         shared_state=None):
+                         shared_state=None, first_world=0):
                 import warp as wp
 
                 wp.config.quiet = True
                 self.shard = shard_class(builder, vary, world_count, device=device, precision=precision,
-                                   graph_steps=graph_steps, shared_state=shared_state)
+                                   graph_steps=graph_steps, shared_state=shared_state, first_world=first_world)
 
             def run(self, solver, dt, steps, options=None):
                 from .solvers import make_solver
@@ -70,7 +70,7 @@ class RayShard:
     passed in by the batch, so that this module does not import it back)."""
 
     def __init__(self, shard_class, builder, vary: dict, world_count: int, *, device="cpu", precision="float32",
-                 graph_steps: int = 64, shared_state: bool | None = None):
+                 graph_steps: int = 64, shared_state: bool | None = None, first_world: int = 0):
         ray = self._ray = _ray()
         if not ray.is_initialized():
             raise SceneError("engine='ray' needs a Ray cluster started by the caller (ray.init(...) before the "
@@ -84,7 +84,7 @@ class RayShard:
         self.world_count = world_count
         self.vary = vary
         self.actor = _actor().options(**options).remote(shard_class, builder, vary, world_count, device, precision,
-                                                        graph_steps, shared_state)
+                                                        graph_steps, shared_state, int(first_world))
         self._cache = {}
         ray.get(self.actor.call.remote("blown_up"))  # built (errors surface here)
 

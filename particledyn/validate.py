@@ -44,10 +44,12 @@ import numpy as np
 
 from .errors import SceneError
 
-__all__ = ["short", "number", "finite", "scalar", "non_negative", "positive", "boolean", "count", "vec3", "vec3s",
-           "reals", "element_table", "each", "indices", "elements", "in_range", "resolution", "step_resolution", "clock_resolution", "RESOLUTION", "memory", "physical_memory",
-           "counts", "world_counts", "item_error", "argument_types", "MAX_PARTICLES", "MAX_SPRINGS", "MAX_SLOTS", "PARTICLE_BYTES", "SPRING_BYTES", "DEVICE_PARTICLE_SCALARS", "DEVICE_SPRING_BYTES", "finite_state",
-           "time_step", "step_in_range", "steps_in_range", "instance", "solver", "system", "collider", "path", "state_values",
+__all__ = ["short", "is_number", "is_integer", "number", "finite", "scalar", "non_negative", "positive", "boolean",
+           "count", "vec3", "vec3s", "reals", "element_table", "each", "indices", "elements", "in_range", "item_error",
+           "resolution", "step_resolution", "clock_resolution", "RESOLUTION", "counts", "world_counts",
+           "MAX_PARTICLES", "MAX_SPRINGS", "MAX_SLOTS", "memory", "physical_memory", "PARTICLE_BYTES", "SPRING_BYTES",
+           "DEVICE_PARTICLE_SCALARS", "DEVICE_SPRING_BYTES", "finite_state", "time_step", "step_in_range",
+           "steps_in_range", "instance", "solver", "system", "collider", "path", "state_values", "argument_types",
            "keywords"]
 
 _INT64 = np.iinfo(np.int64)
@@ -211,14 +213,15 @@ def step_in_range(dt: float, precision, what: str = "time step dt") -> None:
         _fail(what, f"{dt:.3g} s is beyond the {precision.name} range ({float(info.max):.3g})")
 
 
-def steps_in_range(dts, precision, what: str) -> None:
+def steps_in_range(dts, precision, what: str, first: int = 0) -> None:
     """:func:`step_in_range` for a step per world (an array), naming the first world out of range as
-    ``"<what>: world <w>:"`` (one pass over the array: no loop over the worlds)."""
+    ``"<what>: world <first + w>:"`` (``first``: the index of the array's world 0; one pass over the
+    array: no loop over the worlds)."""
     info = np.finfo(precision.np_dtype)
     dts = np.asarray(dts, dtype=np.float64)
     lost = np.flatnonzero((dts < float(info.tiny)) | (dts > float(info.max)))
     if lost.size:
-        step_in_range(float(dts[lost[0]]), precision, f"{what}: world {int(lost[0])}:")
+        step_in_range(float(dts[lost[0]]), precision, f"{what}: world {first + int(lost[0])}:")
 
 
 # --- objects ------------------------------------------------------------------------------------

@@ -90,11 +90,10 @@ def singular_field(forces, x: wp.array, particle: int, colliders=(), v: wp.array
         said = force.singularity(position, velocity, float(t))
         if said is not None:
             return said
-    if colliders:
-        for collider in colliders:
-            said = collider.singularity(position, velocity, float(t), float(dt))
-            if said is not None:
-                return said
+    for collider in colliders:
+        said = collider.singularity(position, velocity, float(t), float(dt))
+        if said is not None:
+            return said
     return None
 
 

@@ -88,7 +88,6 @@ def make_field_term(fn, cast_to=None):
     return field_term_cast
 
 
-
 _probes: dict = {}
 
 

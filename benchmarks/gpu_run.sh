@@ -46,7 +46,7 @@
 # accuracyscale (not in the default set): the work-precision study of the hanging cloth at 256 x 256 over
 # 1 s and 1024 x 1024 over 0.5 s, every solver against a float64 reference whose own error is measured,
 # beside its float32 twin (the same method and step in float32), under the default wall-time budgets
-# of 100 s and 130 s (logs accuracy256, accuracy1024; files in OUT/accuracy-N). sensitivity (not in the
+# of 100 s and 430 s (logs accuracy256, accuracy1024; files in OUT/accuracy-N; 1024 alone in a call: ~300 s). sensitivity (not in the
 # default set): the hanging cloth at 256 x 256 over 1 s, RK4 float64 at dt, dt/2, dt/4, perturbed by
 # 1e-12 m and in float32 (benchmarks/hanging_cloth_sensitivity.py; log sensitivity256). profile (not in the default
 # set): Nsight Compute's sections for the kernels of benchmarks/kernel_profile.py's windows (4,096 x 32^2 batch,
@@ -145,7 +145,7 @@ import batch_scale; batch_scale.main(['--device', 'cuda:0', '--configs', '4096x3
              --omega-dt 200 --steps 5 --max-iter 1500 ;;
     run2048) part run2048 300 python3 -m particledyn run hanging-cloth --size 2048 --device cuda:0 --duration 1 ;;
     accuracyscale) for n in ${ACCURACY_SIZES:-256 1024}; do  # (ACCURACY_SIZES: one of them)
-             if (( n == 256 )); then span=1; limit=140; else span=0.5; limit=200; fi
+             if (( n == 256 )); then span=1; limit=140; else span=0.5; limit=480; fi
              part "accuracy$n" $limit python3 -m particledyn bench accuracy --device cuda:0 --duration $span \
              --problems "hanging-cloth-$n" --out "$OUT/accuracy-$n" --force; done ;;
     profile) ncu=$(command -v ncu || ls /opt/nvidia/nsight-compute/*/ncu 2>/dev/null | head -1)

@@ -197,7 +197,7 @@ def build_parser(parser: argparse.ArgumentParser | None = None) -> argparse.Argu
                    help="rtol values of the tolerance sweeps (accuracy; default 1e-2 .. 1e-10)")
     p.add_argument("--budget", type=_number(float), default=None,
                    help="wall-time budget [s] of each hanging cloth's study, its reference included (accuracy; "
-                   "default 150 s at 64, 240 s at 128, 100 s at 256, 130 s from 512 on; what does not fit is listed as "
+                   "default 150 s at 64, 240 s at 128, 100 s at 256, 430 s from 512 on; what does not fit is listed as "
                    "skipped, with why)")
     p.add_argument("--no-peer", action="store_true", help="skip the SciPy peers (accuracy)")
     p.add_argument("--clock", choices=["wall", "cpu"], default="wall",

@@ -193,15 +193,16 @@ REFERENCE_CANDIDATES = (("rk4", 0.125), ("rk4", 0.25), ("rk4", 0.5), ("rk4", 0.8
 
 def _hanging_budget(size: int) -> float:
     """The default wall-time budget [s] of the hanging cloth's study at ``size``: 100 s at 256 and
-    130 s from 512 on (a GPU's 256 over 1 s and 1024 over 0.5 s in ~250 s with their set-up); 150 s
-    at 64 and 240 s at 128 (a CPU's)."""
+    430 s from 512 on (a GPU's: on an H200 the 256 study over 1 s took 93 s; at 1024 over 0.5 s the
+    float64 reference alone is 34 s, its check 67 s, its float32 twin 25 s: the study took 299 s at 430);
+    150 s at 64 and 240 s at 128 (a CPU's)."""
     if size <= 64:
         return 150.0
     if size <= 128:
         return 240.0
     if size <= 256:
         return 100.0
-    return 130.0
+    return 430.0
 
 
 def hanging_cloth(size: int = 64, duration: float = 0.05, budget: float | None = None) -> Problem:

@@ -31,5 +31,6 @@ def test_moving_the_cursor_beyond_float32_keeps_the_old_target():
 def test_float64_holds_the_same_target():
     s = Sandbox(precision="float64")
     s.create(0.0, 1.0)
+    s.system.blowup_limit = 1e40  # (within the watchdog's limit: tests/test_hostile_round9_mouse_far.py)
     s.drag(0, 1e39, 0.0)
     assert s.state()["drag"]["target"] == [1e39, 0.0]

@@ -59,6 +59,7 @@ class MouseSpring(Force):
         self._ks_kd = wp.array([self.stiffness, self.damping], dtype=p.scalar, device=dev)
         self._vec3_dtype = p.np_dtype
         self._precision = p
+        self._system = system  # (its blowup_limit, read at each grab and move)
 
     # --- edits between steps (bound copy only) ---------------------------------------------------
 
@@ -79,10 +80,18 @@ class MouseSpring(Force):
         self._target.assign(c.reshape(1, 3).astype(self._vec3_dtype))
 
     def _checked(self, target) -> np.ndarray:
-        """``target`` as a finite 3-vector that the system's precision holds (1e39 is inf in float32)."""
+        """``target`` as a finite 3-vector that the system's precision holds (1e39 is inf in float32) and
+        within the system's ``blowup_limit`` (a cursor 1e30 m away blew up at the first step, the error
+        advising a smaller dt)."""
         c = validate.vec3(target, "mouse spring target")
         if self._count is not None:
             validate.in_range(c, self._precision, None, "mouse spring target")
+            limit = self._system.blowup_limit
+            far = next((float(x) for x in c if not abs(x) <= limit), None)
+            if far is not None:  # the particle is pulled there: the watchdog would take it for a blow-up
+                raise SceneError(f"mouse spring target {far:g} is beyond system.blowup_limit = {limit:g} (a particle "
+                                 f"pulled there counts as a blow-up): keep the cursor within it or raise "
+                                 f"system.blowup_limit")
         return c
 
     def release(self) -> None:

@@ -262,7 +262,7 @@ class Sandbox:
             new = np.concatenate([np.zeros(len(xs), dtype=bool), np.ones(n, dtype=bool)])
             try:
                 validate.step_resolution(everything, np.concatenate([vs, np.hstack([u, pad])]), new, self.dt,
-                                         resolve_precision(self.precision))
+                                         resolve_precision(self.precision), (0.0, -self.gravity, 0.0))
             except SceneError as e:
                 raise SceneError(f"create: {str(e).split(' (or set system.check_stability')[0]}") from None
             self._rebuild(np.concatenate([xs, np.hstack([p, pad])]), np.concatenate([vs, np.hstack([u, pad])]),

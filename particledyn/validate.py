@@ -516,7 +516,8 @@ def resolution(positions: np.ndarray, length: float, precision) -> None:
             f"use precision='float64' or move the origin closer to the scene", "particle", k)
 
 
-def step_resolution(positions: np.ndarray, velocities: np.ndarray, free: np.ndarray, dt: float, precision) -> None:
+def step_resolution(positions: np.ndarray, velocities: np.ndarray, free: np.ndarray, dt: float, precision,
+                    accel=None) -> None:
     """Refuses a step ``dt`` [s] that moves a free particle by less than the precision resolves at its
     place, though it would move it near the origin: a particle so far out that its motion is lost
     (float32 at x = 1e7 m, where numbers are 1 m apart, at 1 m/s along x with dt = 1e-3 s: x + v dt
@@ -528,17 +529,25 @@ def step_resolution(positions: np.ndarray, velocities: np.ndarray, free: np.ndar
     represented) while ``RESOLUTION * s >= spacing(1 m)`` (the same step would be resolved to RESOLUTION
     at 1 m from the origin: the distance from the origin is the cause; in float32, steps from 0.12 mm,
     lost beyond about 1000 m). Slower motion (a settled cloth's rounding noise, a particle at 2 m
-    creeping at 20 um/s) passes; so does a particle far along x that moves along y. Not
-    caught: a particle that starts at rest there (its first steps under gravity are lost too, until
-    its speed grows).
+    creeping at 20 um/s) passes; so does a particle far along x that moves along y. With ``accel``
+    (the scene's constant acceleration, gravity), the step is also taken from the velocity after one
+    step, ``|v_a + accel_a dt| dt``, the larger of the two: a particle at rest there under gravity,
+    whose first steps (``g dt^2``) are lost, is refused as well.
 
     Args:
         positions, velocities: [m], [m/s], shape [n, 3]. free: Shape [n], True for free particles.
         dt: The step [s]. precision: The :class:`~particledyn.precision.Precision`.
+        accel: A constant acceleration [m/s^2] on every free particle, shape [3] (None: none).
     """
     dtype = precision.np_dtype
     with np.errstate(all="ignore"):
         step = np.abs(velocities) * float(dt)  # [n, 3] [m]
+        later = np.zeros(step.shape, dtype=bool)
+        if accel is not None:  # (the velocity after a step of constant acceleration: exact)
+            v1 = velocities + np.asarray(accel, dtype=np.float64) * float(dt)
+            later = np.abs(v1) * float(dt) > step
+            velocities = np.where(later, v1, velocities)
+            step = np.where(later, np.abs(v1) * float(dt), step)
         place = np.spacing(np.abs(positions).astype(dtype)).astype(np.float64)
     near = float(np.spacing(dtype(1.0))) / RESOLUTION  # (a step resolved to RESOLUTION at 1 m: 1.19e-4 m in float32)
     bad = free[:, None] & (step >= near) & (step < place)
@@ -548,8 +557,8 @@ def step_resolution(positions: np.ndarray, velocities: np.ndarray, free: np.ndar
         raise item_error(
             f"particle {k} is at {axis} = {float(positions[k, a]):.3g} m, where {precision.name} resolves only "
             f"{place[k, a]:.3g} m, more than a step moves it along {axis} ({step[k, a]:.3g} m: v_{axis} = "
-            f"{float(velocities[k, a]):.3g} m/s, dt = {dt:g} s): x + v dt rounds to x or to its neighbour, not "
-            f"moved as its velocity says; use precision='float64', move the origin closer to the scene, or a "
+            f"{float(velocities[k, a]):.3g} m/s{' after one step of gravity' if later[k, a] else ''}, dt = {dt:g} s): "
+            f"x + v dt rounds to x or to its neighbour, not moved as its velocity says; use precision='float64', move the origin closer to the scene, or a "
             f"larger dt (or set system.check_stability = False to run anyway)", "particle", k)
 
 

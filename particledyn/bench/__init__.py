@@ -23,6 +23,7 @@ import os
 import sys
 import tempfile
 
+import numpy as np
 import warp as wp
 
 from ..cli.types import integer
@@ -133,6 +134,28 @@ def _validate(args) -> None:
         for v in value if isinstance(value, list) else [value]:
             if v is not None and not (math.isfinite(v) and v > 0):
                 raise SceneError(f"bench --{name.replace('_', '-')} must be finite and > 0, got {v}")
+    if args.kind in ("accuracy", "stability") and getattr(args, "duration", None) is not None:
+        _check_sweep_steps(args)
+
+
+def _check_sweep_steps(args) -> None:
+    """Refuses a ``--duration`` whose steps the precision cannot hold, before any work (``bench accuracy
+    --duration 1e-300`` ran the other problems and the cloth's reference for minutes, then the cloth's first
+    step was refused; ``bench stability`` ran the fixed-step solvers first): an accuracy sweep's steps go
+    from a save interval (T / 10 at the most saves) down by 2^(levels - 1) at the most; the stability
+    bench's adaptive solvers step by T / 10. Each must be a normal number of every precision run."""
+    levels = 1
+    if args.kind == "accuracy":
+        levels = args.levels if args.levels is not None else (6 if getattr(args, "quick", False) else 12)
+    finest = args.duration / 10 / 2.0 ** (levels - 1)
+    how = f"T / 10 over 2^{levels - 1}" if levels > 1 else "T / 10"
+    both = args.kind == "accuracy" and args.precision in (None, "both")
+    for name in ["float32", "float64"] if both else [args.precision or "float32"]:
+        tiny = float(np.finfo(name).tiny)
+        if not finest >= tiny:
+            raise SceneError(f"bench {args.kind} --duration {args.duration:g}: its steps go down to {finest:.3g} s "
+                             f"({how}), below the smallest normal {name} number ({tiny:.3g}): the steps would be "
+                             f"lost to rounding; give a longer --duration")
 
 
 def _solver_name(text):

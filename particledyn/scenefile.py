@@ -523,6 +523,7 @@ def parse_scene(data: dict, file: str = "<scene>", base=None) -> Scene:
     if meta.has("duration") and meta.has("steps"):
         meta.fail("takes duration or steps, not both")
     seed = meta.integer("seed", 0, minimum=0)
+    body = validate.entity_name(meta.string("body", "body"), meta.name("body"))
     _build(root, seed, base)  # validate the whole file now, so errors surface at load time
     return Scene(
         name=meta.string("name", stem),
@@ -535,7 +536,7 @@ def parse_scene(data: dict, file: str = "<scene>", base=None) -> Scene:
         steps=meta.integer("steps", minimum=1) if meta.has("steps") else None,
         every=meta.integer("every", minimum=1) if meta.has("every") else None,
         seed=seed,
-        body=meta.string("body", "body"),
+        body=body,
         size=1,
         sized=False,
         source=str(file),

@@ -39,6 +39,7 @@ import functools
 import inspect
 import math
 import os
+import re
 
 import numpy as np
 
@@ -49,8 +50,8 @@ __all__ = ["short", "is_number", "is_integer", "number", "finite", "scalar", "no
            "resolution", "step_resolution", "clock_resolution", "RESOLUTION", "counts", "world_counts",
            "MAX_PARTICLES", "MAX_SPRINGS", "MAX_SLOTS", "memory", "physical_memory", "PARTICLE_BYTES", "SPRING_BYTES",
            "DEVICE_PARTICLE_SCALARS", "DEVICE_SPRING_BYTES", "finite_state", "time_step", "step_in_range",
-           "steps_in_range", "instance", "solver", "system", "collider", "path", "state_values", "argument_types",
-           "keywords"]
+           "steps_in_range", "instance", "solver", "system", "collider", "entity_name", "path", "state_values",
+           "argument_types", "keywords"]
 
 _INT64 = np.iinfo(np.int64)
 
@@ -261,6 +262,17 @@ def collider(value, what: str):
     if isinstance(value, type) or not all(callable(getattr(value, name, None))
                                           for name in ("bind", "apply_contact", "respond", "fused_terms")):
         _fail(what, f"must be a collider object such as pd.Planes(), got {short(value)}")
+    return value
+
+
+def entity_name(value, what: str) -> str:
+    """A name a recording puts an entity under (``/world/<name>/``): one Rerun path part of letters, digits,
+    ``_``, ``-`` and ``.``, not ``.`` or ``..`` (``""`` was recorded as "body", ``".."`` as an entity named
+    ``..``, ``"a b"`` and ``"a\\b"`` rewritten by Rerun with a warning, ``"a/b"`` nested)."""
+    if not isinstance(value, str):
+        _fail(what, f"must be a name (a string), got {short(value)}")
+    if value in (".", "..") or not re.fullmatch(r"[\w.-]+", value):
+        _fail(what, f"must be a name of letters, digits, '_', '-' and '.' (not '.' or '..'), got {short(value)}")
     return value
 
 

@@ -116,7 +116,8 @@ class Recorder:
         path: ``.rrd`` file to write, or None (then ``spawn`` or ``connect``).
         system: The system to record. Given here, the recording opens at once (static data and
             frame 0: see :meth:`open`); otherwise call :meth:`open` before logging.
-        body: Name of the simulated body: entities go under ``/world/<body>/``.
+        body: Name of the simulated body: entities go under ``/world/<body>/`` (letters, digits, ``_``,
+            ``-`` and ``.``: one path part, not ``.`` or ``..``).
         spawn: Also stream to a newly spawned Rerun viewer (needs a display).
         connect: Also stream to a running viewer at this gRPC URL
             (e.g. ``rerun+http://127.0.0.1:9876/proxy``).
@@ -167,8 +168,7 @@ class Recorder:
         queue_size = validate.count(queue_size, "Recorder: queue_size", minimum=1)
         flush_every = validate.count(flush_every, "Recorder: flush_every", minimum=1)
         max_springs = validate.count(max_springs, "Recorder: max_springs")
-        if not isinstance(body, str):
-            raise SceneError(f"Recorder: body must be a name (a string), got {validate.short(body)}")
+        validate.entity_name(body, "Recorder: body")  # (one path part: "" and ".." made odd entity paths)
         for name, value in (("application_id", application_id), ("recording_id", recording_id)):
             if value is not None and not isinstance(value, str):
                 raise SceneError(f"Recorder: {name} must be a string, got {validate.short(value)}")
@@ -191,7 +191,7 @@ class Recorder:
         rr = _import_rerun()
         self._rr = rr
         self.path = None if path is None else str(path)
-        self.body = str(body).strip("/") or "body"
+        self.body = body
         self.color_by = color_by
         self.color_range = color_range
         self.springs = springs

@@ -570,8 +570,9 @@ def step_resolution(positions: np.ndarray, velocities: np.ndarray, free: np.ndar
             f"particle {k} is at {axis} = {float(positions[k, a]):.3g} m, where {precision.name} resolves only "
             f"{place[k, a]:.3g} m, more than a step moves it along {axis} ({step[k, a]:.3g} m: v_{axis} = "
             f"{float(velocities[k, a]):.3g} m/s{' after one step of gravity' if later[k, a] else ''}, dt = {dt:g} s): "
-            f"x + v dt rounds to x or to its neighbour, not moved as its velocity says; use precision='float64', move the origin closer to the scene, or a "
-            f"larger dt (or set system.check_stability = False to run anyway)", "particle", k)
+            f"x + v dt rounds to x or to its neighbour, not moved as its velocity says; use precision='float64', "
+            f"move the origin closer to the scene, or a larger dt (or set system.check_stability = False to run "
+            f"anyway)", "particle", k)
 
 
 def clock_resolution(end: float, dt: float, precision, what: str, readers: list) -> None:

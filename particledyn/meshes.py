@@ -304,6 +304,47 @@ _PLY_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short":
 
 
 _PLY_END = re.compile(rb"^end_header[ \t]*\r?$", re.MULTILINE)
+_PLY_INTEGER = re.compile(rb"[+-]?[0-9]+")
+
+
+def _ply_int(token: bytes, code: str, path: str, where: str) -> int:
+    """An ASCII PLY token of integer type ``code`` ("u1", "i4" ...): digits only, within the type's range
+    (``int()`` took ``300`` as a uchar, ``0_2`` as 2, and a float literal was its ValueError)."""
+    if _PLY_INTEGER.fullmatch(token) is None:
+        raise SceneError(f"{path}: {where}: {token.decode(errors='replace')!r} is not an integer (the header "
+                         f"declares {np.dtype(code).name})")
+    value, info = int(token), np.iinfo(code)
+    if not info.min <= value <= info.max:
+        raise SceneError(f"{path}: {where}: {value} is beyond {np.dtype(code).name}'s range ({info.min} .. "
+                         f"{info.max}), the type the header declares")
+    return value
+
+
+def _ply_column(tokens, code: str, path: str, where) -> None:
+    """Refuses an ASCII PLY column (``tokens``, one per row, read as float64 already) that its type ``code``
+    cannot hold: an integer type's non-integer token (``0.5`` or ``1e3``) or value beyond its range, a float
+    type's finite value beyond it (``1e39`` as float); NumPy's, no loop over the rows. ``where(row)`` names
+    the column's row in errors."""
+    text = np.asarray(tokens, dtype=bytes)
+    if np.dtype(code).kind in "iu":
+        digits = np.char.isdigit(np.char.lstrip(text, b"+-")) if text.size else np.zeros(0, dtype=bool)
+        k = int(np.argmin(digits)) if text.size and not digits.all() else None
+        if k is not None:
+            _ply_int(text[k], code, path, where(k))
+        values = np.asarray(text, dtype=np.float64)
+        info = np.iinfo(code)
+        out = (values < info.min) | (values > info.max)
+    else:
+        values = np.asarray(text, dtype=np.float64)
+        with np.errstate(over="ignore"):
+            out = np.isfinite(values) & ~np.isfinite(values.astype(code))
+    if out.any():
+        k = int(np.argmax(out))
+        if np.dtype(code).kind in "iu":
+            _ply_int(text[k], code, path, where(k))
+        raise SceneError(f"{path}: {where(k)}: {text[k].decode(errors='replace')} is beyond "
+                         f"{np.dtype(code).name}'s range, the type the header declares")
+
 
 
 def _load_ply(path: str) -> tuple[np.ndarray, np.ndarray]:
@@ -345,6 +386,9 @@ def _load_ply(path: str) -> tuple[np.ndarray, np.ndarray]:
                     raise SceneError(f"{path}: the vertex element's list property {listed[0]!r} is not supported")
                 width = len(props)
                 table = np.asarray(tokens[pos:pos + count * width], dtype=np.float64).reshape(count, width)
+                for j, (prop, code) in enumerate(props):  # (each property's type, as a binary file reads it)
+                    _ply_column(tokens[pos + j:pos + count * width:width], code, path,
+                                lambda row, prop=prop: f"vertex {row}: property {prop!r}")
                 pos += count * width
                 names = [q[0] for q in props]
                 verts = table[:, [names.index(c) for c in "xyz"]]
@@ -359,17 +403,24 @@ def _load_ply(path: str) -> tuple[np.ndarray, np.ndarray]:
                 for k in range(count):  # a text file: read in order
                     row = None
                     for prop in props:
-                        if len(prop) != 4:
-                            pos += 1
-                            continue
                         if pos >= len(tokens):
                             raise SceneError(f"{path}: the file ends before face {k} (the header has {count} faces)")
-                        m = int(tokens[pos])
+                        if len(prop) != 4:  # (a scalar: checked as its type, then skipped)
+                            _ply_column(tokens[pos:pos + 1], prop[1], path,
+                                        lambda _, k=k, prop=prop: f"face {k}: property {prop[0]!r}")
+                            pos += 1
+                            continue
+                        m = _ply_int(tokens[pos], prop[2], path, f"face {k}: the count of {prop[0]!r}")
+                        if pos + 1 + m > len(tokens):  # (a slice would give the items left, in silence)
+                            raise SceneError(f"{path}: face {k} has {m} {'corners' if prop is index else 'items'}, "
+                                             f"but the file ends after {len(tokens) - pos - 1} of them (a truncated "
+                                             f"file)")
                         if prop is index:
-                            if pos + 1 + m > len(tokens):  # (a slice would give the corners left, in silence)
-                                raise SceneError(f"{path}: face {k} has {m} corners, but the file ends after "
-                                                 f"{len(tokens) - pos - 1} of them (a truncated file)")
-                            row = [int(t) for t in tokens[pos + 1:pos + 1 + m]]
+                            row = [_ply_int(t, prop[3], path, f"face {k}: corner {c}")
+                                   for c, t in enumerate(tokens[pos + 1:pos + 1 + m])]
+                        else:
+                            _ply_column(tokens[pos + 1:pos + 1 + m], prop[3], path,
+                                        lambda row, k=k, prop=prop: f"face {k}: {prop[0]!r} item {row}")
                         pos += 1 + m
                     rows.append(row)
                 faces = _polygons(rows, path)

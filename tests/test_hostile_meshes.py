@@ -58,7 +58,8 @@ def test_an_ascii_ply_index_beyond_int64_is_a_scene_error(tmp_path):
     path.write_bytes(b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
                      b"property float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n"
                      b"0 0 0\n1 0 0\n0 1 0\n3 0 1 99999999999999999999999\n")
-    with pytest.raises(pd.SceneError, match=r"huge.ply: a face index is beyond the 64-bit integer range"):
+    # (beyond the int the header declares, before the 64-bit range: tests/test_hostile_round9_ply_types.py)
+    with pytest.raises(pd.SceneError, match=r"huge.ply: face 0: corner 2: 99999999999999999999999 is beyond int32's"):
         pd.load_mesh(path)
 
 

@@ -13,7 +13,7 @@ HEADER = ("ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty f
 
 @pytest.mark.parametrize("faces,match", [
     ("3 0 1 2\n4 0 2 3", r"quad.ply: face 1 has 4 corners, but the file ends after 3 of them"),
-    ("3 0 1 2\n300 0 2 3", r"quad.ply: face 1 has 300 corners, but the file ends after 3 of them"),
+    ("3 0 1 2\n255 0 2 3", r"quad.ply: face 1 has 255 corners, but the file ends after 3 of them"),
     ("3 0 1 2\n", r"quad.ply: the file ends before face 1 \(the header has 2 faces\)"),
 ])
 def test_a_truncated_ascii_face_list_is_named(tmp_path, faces, match):

@@ -305,18 +305,24 @@ _PLY_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short":
 
 _PLY_END = re.compile(rb"^end_header[ \t]*\r?$", re.MULTILINE)
 _PLY_INTEGER = re.compile(rb"[+-]?[0-9]+")
+#: The integer types' ranges (a float type as a count or an index: no range, refused).
+_PLY_RANGES = {code: (int(np.iinfo(code).min), int(np.iinfo(code).max)) for code in set(_PLY_TYPES.values())
+               if np.dtype(code).kind in "iu"}
 
 
 def _ply_int(token: bytes, code: str, path: str, where: str) -> int:
     """An ASCII PLY token of integer type ``code`` ("u1", "i4" ...): digits only, within the type's range
     (``int()`` took ``300`` as a uchar, ``0_2`` as 2, and a float literal was its ValueError)."""
+    low, high = _PLY_RANGES.get(code, (None, None))
+    if low is None:
+        raise SceneError(f"{path}: {where}: the header declares {np.dtype(code).name}, where an integer type goes")
     if _PLY_INTEGER.fullmatch(token) is None:
         raise SceneError(f"{path}: {where}: {token.decode(errors='replace')!r} is not an integer (the header "
                          f"declares {np.dtype(code).name})")
-    value, info = int(token), np.iinfo(code)
-    if not info.min <= value <= info.max:
-        raise SceneError(f"{path}: {where}: {value} is beyond {np.dtype(code).name}'s range ({info.min} .. "
-                         f"{info.max}), the type the header declares")
+    value = int(token)
+    if not low <= value <= high:
+        raise SceneError(f"{path}: {where}: {value} is beyond {np.dtype(code).name}'s range ({low} .. {high}), "
+                         f"the type the header declares")
     return value
 
 

@@ -43,6 +43,7 @@ PLAIN = "0 0 0\n1 0 0\n0 1 0\n1 1 0\n3 0 1 2\n3 1 3 2\n"
     (dict(index="uint"), "0 0 0\n1 0 0\n0 1 0\n1 1 0\n3 0 1 2\n3 1 3 -1\n", r"face 1: corner 2: -1 is beyond uint32's"),
     (dict(extra_face="property uchar red\n"), "0 0 0\n1 0 0\n0 1 0\n1 1 0\n3 0 1 2 7\n3 1 3 2 256\n",
      r"face 1: property 'red': 256 is beyond uint8's range"),
+    (dict(index="float"), PLAIN, r"face 0: corner 0: the header declares float32, where an integer type goes"),
 ])
 def test_a_value_its_declared_type_cannot_hold_is_refused_by_name(tmp_path, options, body, says):
     with pytest.raises(pd.SceneError, match=says):

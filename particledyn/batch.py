@@ -103,12 +103,9 @@ def parse_vary(vary: dict | None, worlds: int, builder) -> dict:
         if family and family not in families:
             known = ", ".join(sorted(families)) or "none: the scene has no named spring families"
             raise SceneError(f"vary {key!r}: the scene has no spring family {family!r} (families: {known})")
-        try:  # ints or floats: a bool, a complex number, a string or an object is refused (never coerced)
-            a = validate.state_values(values, f"vary {key!r}")
-        except SceneError as e:
-            if "beyond float64's range" in str(e):  # (numbers, but long doubles float64 cannot hold)
-                raise
-            raise SceneError(f"vary {key!r}: values must be numbers, got {validate.short(values)}") from None
+        # ints or floats: a bool, a complex number, a string or an object is refused (never coerced); a long
+        # double float64 cannot hold and a masked entry are named as such
+        a = validate.state_values(values, f"vary {key!r}: values", "numbers")
         if base == "gravity" and a.ndim == 1:  # the y part: x and z stay the template's (they were set to 0)
             from .forces import Gravity
 

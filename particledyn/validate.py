@@ -326,9 +326,10 @@ def _array(values, what: str, words: str) -> np.ndarray:
     return a
 
 
-def state_values(values, what: str) -> np.ndarray:
-    """A state given as numbers (any shape; the caller checks the size) as float64."""
-    return _array(values, what, "an array of numbers").astype(np.float64)
+def state_values(values, what: str, words: str = "an array of numbers") -> np.ndarray:
+    """A state given as numbers (any shape; the caller checks the size) as float64; ``words``: what they
+    must be, in the message refusing others."""
+    return _array(values, what, words).astype(np.float64)
 
 
 def vec3(value, what: str, *, nonzero: bool = False) -> np.ndarray:

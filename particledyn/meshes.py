@@ -252,6 +252,12 @@ def _polygons(rows: list, where: str) -> np.ndarray:
     return np.stack([flat[base], flat[base + k + 1], flat[base + k + 2]], axis=1)
 
 
+def _plain_numbers(text: str) -> bool:
+    """Whether ``text`` holds numbers as C reads them: ASCII, no ``_`` (Python's ``float()`` and ``int()``
+    also read ``1_0`` as 10 and other scripts' digits, ``\u0663`` as 3)."""
+    return text.isascii() and "_" not in text
+
+
 def _load_obj(path: str) -> tuple[np.ndarray, np.ndarray]:
     with open(path, "r", encoding="utf-8-sig", errors="replace") as fh:  # (-sig: a byte-order mark is no text)
         lines = fh.read().splitlines()
@@ -272,6 +278,9 @@ def _load_obj(path: str) -> tuple[np.ndarray, np.ndarray]:
         parts = line.split()
         if not parts:
             continue
+        if parts[0] in ("v", "f") and not _plain_numbers(line):  # (Python's float() and int() read "1_0" as 10)
+            raise SceneError(f"{path}:{number}: bad {'vertex' if parts[0] == 'v' else 'face'} {line.strip()!r} "
+                             f"(a number is ASCII digits, no '_')")
         if parts[0] == "v":
             try:
                 verts.append([float(c) for c in parts[1:4]])
@@ -332,6 +341,10 @@ def _ply_column(tokens, code: str, path: str, where) -> None:
     type's finite value beyond it (``1e39`` as float); NumPy's, no loop over the rows. ``where(row)`` names
     the column's row in errors."""
     text = np.asarray(tokens, dtype=bytes)
+    under = np.char.find(text, b"_") >= 0 if text.size else np.zeros(0, dtype=bool)
+    if under.any():  # (NumPy reads b"1_0" as 10, as Python's float() does)
+        k = int(np.argmax(under))
+        raise SceneError(f"{path}: {where(k)}: {text[k].decode(errors='replace')!r} is not a number (no '_' in one)")
     if np.dtype(code).kind in "iu":
         digits = np.char.isdigit(np.char.lstrip(text, b"+-")) if text.size else np.zeros(0, dtype=bool)
         k = int(np.argmin(digits)) if text.size and not digits.all() else None
@@ -431,9 +444,10 @@ def _load_ply(path: str) -> tuple[np.ndarray, np.ndarray]:
                     rows.append(row)
                 faces = _polygons(rows, path)
             elif any(len(q) == 4 for q in props):  # another element's lists: skipped row by row, each by its count
-                for _ in range(count):
+                for k in range(count):
                     for prop in props:
-                        pos += 1 + int(tokens[pos]) if len(prop) == 4 else 1
+                        pos += 1 + _ply_int(tokens[pos], prop[2], path, f"{name} {k}: the count of {prop[0]!r}") \
+                            if len(prop) == 4 else 1
             else:
                 pos += count * len(props)
         if pos < len(tokens):  # (the rest was dropped, in silence: a face added without raising the count)

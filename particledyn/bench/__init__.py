@@ -134,8 +134,25 @@ def _validate(args) -> None:
         for v in value if isinstance(value, list) else [value]:
             if v is not None and not (math.isfinite(v) and v > 0):
                 raise SceneError(f"bench --{name.replace('_', '-')} must be finite and > 0, got {v}")
+    if args.kind == "accuracy":
+        _check_problem_options(args)
     if args.kind in ("accuracy", "stability") and getattr(args, "duration", None) is not None:
         _check_sweep_steps(args)
+
+
+#: The accuracy options that only some problems read, and which (``bench accuracy --problems spring
+#: --duration 3`` ran the spring's own 5 s, in silence).
+_PROBLEM_OPTIONS = {"duration": ("cloth", "stiff-cloth", "hanging-cloth-N"), "size": ("cloth",),
+                    "stiffness": ("cloth",), "budget": ("hanging-cloth-N",)}
+
+
+def _check_problem_options(args) -> None:
+    names = args.problems or list(DEFAULT_PROBLEMS)
+    kinds = {"hanging-cloth-N" if name.startswith("hanging-cloth-") else name for name in names}
+    for option, readers in _PROBLEM_OPTIONS.items():
+        if getattr(args, option, None) is not None and not kinds & set(readers):
+            raise SceneError(f"bench accuracy: --{option} applies to the problem{'s' if len(readers) > 1 else ''} "
+                             f"{', '.join(readers)}; the problems run ({', '.join(names)}) read none of it")
 
 
 def _check_sweep_steps(args) -> None:

@@ -933,10 +933,10 @@ class Shard:
                 y = np.concatenate([xb[par[w], w], vb[par[w], w]]).reshape(-1).astype(np.float64)
                 f = kb[w, r0[w]].reshape(-1).astype(np.float64)
                 scale = atol + np.abs(y[mask]) * rtol
-                d0 = float(np.sqrt(np.mean((y[mask] / scale) ** 2)))
-                d1 = float(np.sqrt(np.mean((f[mask] / scale) ** 2)))
-                h0 = 1e-6 if d0 < 1e-5 or d1 < 1e-5 else 0.01 * d0 / d1
-                h0 = min(h0, float(dts[w]))
+                with np.errstate(over="ignore"):  # (a tiny atol: inf, taken by first_trial and first_size)
+                    d0 = float(np.sqrt(np.mean((y[mask] / scale) ** 2)))
+                    d1 = float(np.sqrt(np.mean((f[mask] / scale) ** 2)))
+                h0 = dop.first_trial(d0, d1, float(dts[w]))
                 arg = (y + h0 * f).astype(p.np_dtype).reshape(2 * n, 3)
                 stage_x[w], stage_v[w] = arg[:n], arg[n:]
                 y0[w], h0s[w] = (y, f, scale, d1), h0
@@ -960,12 +960,9 @@ class Shard:
                 y, f, scale, d1 = y0[w]
                 h0 = h0s[w]
                 f1 = f1_all[w].reshape(-1).astype(np.float64)
-                d2 = float(np.sqrt(np.mean(((f1[mask] - f[mask]) / scale) ** 2))) / h0
-                if d1 <= 1e-15 and d2 <= 1e-15:
-                    h1 = max(1e-6, h0 * 1e-3)
-                else:
-                    h1 = (0.01 / max(d1, d2)) ** (1.0 / (solver.error_order + 1))
-                out[w] = min(100.0 * h0, h1, float(dts[w]))
+                with np.errstate(over="ignore"):
+                    d2 = float(np.sqrt(np.mean(((f1[mask] - f[mask]) / scale) ** 2))) / h0
+                out[w] = dop.first_size(h0, d1, d2, float(dts[w]), solver.error_order)
             return out
 
         def attempt(t, hs, going):

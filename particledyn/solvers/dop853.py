@@ -100,6 +100,28 @@ def pattern() -> tuple:
     return (rows,) + tuple(tuple(int(j) for j in np.flatnonzero(e[r, 1:]) + 1) for r in range(2))
 
 
+def first_trial(d0: float, d1: float, interval: float) -> float:
+    """Hairer's trial step h0 [s] from the RMS norms of y and f over the tolerances: 0.01 d0 / d1, 1e-6
+    where either is tiny, and 1e-6 too where a norm overflowed (atol = 1e-200 over |f| ~ 10: d1 = inf
+    made h0 = 0, and the next norm's division by it a ZeroDivisionError); at most ``interval``."""
+    h0 = 1e-6 if d0 < 1e-5 or d1 < 1e-5 else 0.01 * d0 / d1
+    if not (h0 > 0.0 and math.isfinite(h0)):
+        h0 = 1e-6
+    return min(h0, interval)
+
+
+def first_size(h0: float, d1: float, d2: float, interval: float, order: int) -> float:
+    """Hairer's first step [s]: min(100 h0, (0.01 / max(d1, d2))^(1 / (order + 1)), interval), with
+    d2 = |f(y + h0 f) - f| / h0 normed; h0 itself where an overflowed norm made that 0 (the step
+    controller takes it from there)."""
+    if d1 <= 1e-15 and d2 <= 1e-15:
+        h1 = max(1e-6, h0 * 1e-3)
+    else:
+        h1 = (0.01 / max(d1, d2)) ** (1.0 / (order + 1))
+    h = min(100.0 * h0, h1, interval)
+    return h if h > 0.0 and math.isfinite(h) else h0
+
+
 class DOP853(AdaptiveRungeKutta):
     """Dormand-Prince 8(5,3): adaptive explicit Runge-Kutta of order 8 (Hairer's DOP853).
 
@@ -211,19 +233,14 @@ class DOP853(AdaptiveRungeKutta):
         scale = atol + np.abs(y0[mask]) * rtol
 
         def rms(v):
-            return float(np.sqrt(np.mean((v / scale) ** 2)))
+            with np.errstate(over="ignore"):  # (a tiny atol: inf, taken by first_trial and first_size)
+                return float(np.sqrt(np.mean((v / scale) ** 2)))
 
         d0, d1 = rms(y0[mask]), rms(f[mask])
-        h0 = 1e-6 if d0 < 1e-5 or d1 < 1e-5 else 0.01 * d0 / d1
-        h0 = min(h0, interval)
+        h0 = first_trial(d0, d1, interval)
         arg.assign((y0 + h0 * f).astype(system.precision.np_dtype))
         f1 = self.evaluate(system, arg, t + h0, out).numpy().astype(np.float64)
-        d2 = rms(f1[mask] - f[mask]) / h0
-        if d1 <= 1e-15 and d2 <= 1e-15:
-            h1 = max(1e-6, h0 * 1e-3)
-        else:
-            h1 = (0.01 / max(d1, d2)) ** (1.0 / (self.error_order + 1))
-        return min(100.0 * h0, h1, interval)
+        return first_size(h0, d1, rms(f1[mask] - f[mask]) / h0, interval, self.error_order)
 
     def _make_fused(self, system, rtol, atol) -> FusedSteps:
         a, e = self._coefficients(system)

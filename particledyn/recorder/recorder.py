@@ -402,10 +402,16 @@ class Recorder:
             raise RuntimeError("Recorder.log: call open(system) first (or pass the system to Recorder)")
         if self.closed:
             raise RecordingError(f"the recording {self.path} is closed", path=self.path)
-        system = self.system if system is None else system
+        system = self.system if system is None else validate.system(system, "Recorder.log: system")
         if system.particle_count != self._count:
-            raise ValueError(f"Recorder.log: the system has {system.particle_count} particles, the recording "
+            raise SceneError(f"Recorder.log: the system has {system.particle_count} particles, the recording "
                              f"{self._count}; start a new recording for a changed scene")
+        mine = self.system
+        if (system.precision.name, str(system.device)) != (mine.precision.name, str(mine.device)):
+            # (the copy into the recording's buffers failed inside Warp, and held one of them for good: a few
+            # such calls and log() waited for ever)
+            raise SceneError(f"Recorder.log: the system is {system.precision.name} on {system.device}, the "
+                             f"recording's {mine.precision.name} on {mine.device}; start a new recording for it")
         now = time.perf_counter()
         frame = self.frame_count
         steps = system.step_count - self._last_step

@@ -134,7 +134,9 @@ class ParticleSystem:
 
     @blowup_limit.setter
     def blowup_limit(self, value) -> None:
-        self._blowup_limit = validate.positive(value, "blowup_limit")  # (a NaN made every state a blow-up)
+        limit = validate.positive(value, "blowup_limit")  # (a NaN made every state a blow-up)
+        validate.in_range(limit, self.precision, None, "blowup_limit")  # (1e39 was inf in float32: inf passed)
+        self._blowup_limit = limit
 
     # --- Witkin's solver interface ---------------------------------------------------------
 

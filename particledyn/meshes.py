@@ -527,9 +527,24 @@ def load_mesh(path) -> tuple[np.ndarray, np.ndarray]:
 
 
 def save_obj(path, vertices, faces) -> None:
-    """Writes vertices [V, 3] and faces [F, k] (0-based) as an OBJ file."""
-    v = np.asarray(vertices, dtype=np.float64)
-    f = np.asarray(faces, dtype=np.int64) + 1
+    """Writes vertices [V, 3] and faces [F, k] (0-based, k >= 3) as an OBJ file.
+
+    Raises:
+        SceneError: before the file is opened, for vertices that are not finite 3-vectors, or faces
+            that are not integer indices of those vertices (a float index was truncated, -1 and 2.7
+            written as 0 and 3, ``True`` as 1: a file naming other vertices or none), ragged or of
+            fewer than 3 corners.
+    """
+    path = validate.path(path, "save_obj: path")
+    v = validate.vec3s(vertices, None, "save_obj: vertices")
+    try:
+        shape = np.shape(faces)
+    except ValueError:  # (ragged rows)
+        shape = None
+    if shape is None or len(shape) != 2 or shape[0] == 0 or shape[1] < 3:
+        raise SceneError(f"save_obj: faces must be a non-empty table of shape (F, k), k >= 3, got "
+                         f"{validate.short(faces)}")
+    f = validate.indices(faces, "save_obj: faces", len(v), item="vertex", shape=(-1, shape[1])) + 1
     with open(path, "w", encoding="utf-8") as fh:
         np.savetxt(fh, v, fmt="v %.17g %.17g %.17g")
         np.savetxt(fh, f, fmt="f" + " %d" * f.shape[1])

@@ -439,7 +439,8 @@ def indices(values, what: str, count: int | None = None, *, item: str = "particl
     if count is not None:
         out = (idx < 0) | (idx >= count)
         if out.any():
-            raise SceneError(f"{what}: {item} {idx[int(np.argmax(out))]} does not exist ({item}_count = {count})")
+            bad = int(idx.reshape(-1)[int(np.argmax(out))])  # (a flat position: idx may be a table)
+            raise SceneError(f"{what}: {item} {bad} does not exist ({item}_count = {count})")
     return idx
 
 

@@ -479,6 +479,12 @@ def _load_ply(path: str) -> tuple[np.ndarray, np.ndarray]:
                     fields.append((f"s{k}", order + q[1]))
                     at += np.dtype(q[1]).itemsize
                     continue
+                # a list's count, and the corner indices, are integers (a float index 1.7 was read as 1)
+                integers = ((q[2], f"the count of {q[0]!r}"),) + (((q[3], f"{q[0]!r}"),) if q is index else ())
+                for code, what in integers:
+                    if code not in _PLY_RANGES:
+                        raise SceneError(f"{path}: face element: {what}: the header declares {np.dtype(code).name}, "
+                                         f"where an integer type goes")
                 n = int(np.frombuffer(data, dtype=order + q[2], count=1, offset=at)[0])
                 if q is index and n < 3:  # (as the ASCII faces: a face has at least 3 corners)
                     raise SceneError(f"{path}: face 0 has {n} corners (at least 3)")

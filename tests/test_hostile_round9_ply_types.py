@@ -4,7 +4,10 @@ float64 and every face count and index through Python's ``int()``: a ``uchar red
 65538 too, and ``int()`` read the index ``0_2`` as 2; a float literal as a count or an index was
 "malformed PLY (invalid literal for int() ...)". Now each is refused by name (the element, its row and
 property, the type declared), as a binary file's types bound its values; values the types hold read as
-before (``+2`` is an integer, as C's ``strtol`` reads it)."""
+before (``+2`` is an integer, as C's ``strtol`` reads it). A binary file's float type for a list's count
+or the corner indices is refused too (a float index 1.7 was read as vertex 1)."""
+
+import struct
 
 import numpy as np
 import pytest
@@ -62,3 +65,34 @@ def test_values_the_types_hold_read_as_written(tmp_path, options, body):
     want = np.array([[float(t) for t in row.split()[:3]] for row in body.splitlines()[:4]])
     assert v.tolist() == want.tolist()
     assert f.tolist() == FACES
+
+
+# --- binary files: a float type where an integer goes ---------------------------------------------------------
+
+
+BINARY_VERTICES = struct.pack("<9f", 0, 0, 0, 1, 0, 0, 0, 1, 0)
+
+
+def binary(tmp_path, count, index, faces, extra=""):
+    path = tmp_path / "mesh.ply"
+    path.write_bytes((f"ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+                      f"property float z\nelement face 1\nproperty list {count} {index} vertex_indices\n{extra}"
+                      f"end_header\n").encode() + BINARY_VERTICES + faces)
+    return path
+
+
+@pytest.mark.parametrize("count,index,faces,says", [
+    ("uchar", "float", struct.pack("<B3f", 3, 0, 1, 1.7), r"face element: 'vertex_indices': the header declares float32"),
+    ("float", "int", struct.pack("<f3i", 3.0, 0, 1, 2), r"face element: the count of 'vertex_indices': the header "
+                                                         r"declares float32, where an integer type goes"),
+])
+def test_a_binary_float_index_or_count_is_refused(tmp_path, count, index, faces, says):
+    """(A float index 1.7 was read as vertex 1, in silence.)"""
+    with pytest.raises(pd.SceneError, match=says):
+        pd.load_mesh(binary(tmp_path, count, index, faces))
+
+
+def test_a_binary_float_list_beside_the_indices_reads(tmp_path):
+    faces = struct.pack("<B3iB6f", 3, 0, 1, 2, 6, 0, 0, 1, 0, 0, 1)
+    v, f = pd.load_mesh(binary(tmp_path, "uchar", "int", faces, "property list uchar float texcoord\n"))
+    assert f.tolist() == [[0, 1, 2]] and v.tolist() == [[0, 0, 0], [1, 0, 0], [0, 1, 0]]

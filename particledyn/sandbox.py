@@ -214,6 +214,9 @@ class Sandbox:
         system.check_stability = False  # interactive edits can make any dt unstable: the watchdog pauses it
         if old is not None:
             system.time, system.step_count = old.time, old.step_count
+            # the watchdog's settings carry over (a raised blowup_limit went back to 1e12 at the next edit,
+            # and a cursor held within it was then a blow-up advising a smaller dt)
+            system.blowup_limit, system.watchdog_every = old.blowup_limit, old.watchdog_every
         else:
             system.time, system.step_count = self._time, self._steps
         self.system = system

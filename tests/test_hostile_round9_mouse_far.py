@@ -56,3 +56,17 @@ def test_a_cursor_within_the_limit_steps():
     s.step_frame()
     x = s.state()["positions"][0][0]
     assert 0.0 < x < 1e3  # pulled toward the cursor, finite
+
+
+def test_a_raised_limit_outlives_the_sandbox_s_edits():
+    """(Each create or attach builds a new system: the limit went back to 1e12, and the cursor held within
+    the raised one was a blow-up at the next frame, advising a smaller dt.)"""
+    s = fresh()
+    s.system.blowup_limit = 1e31
+    s.system.watchdog_every = 3
+    s.drag(0, 1e30, 0.0)
+    s.create(1.0, 1.0)
+    s.attach(0, 1)
+    assert (s.system.blowup_limit, s.system.watchdog_every) == (1e31, 3)
+    s.release()
+    s.step_frame()

@@ -1229,6 +1229,11 @@ class Batch:
         else:
             raise SceneError(f"engine must be 'local' or 'ray', got {engine!r}")
         self.particle_count = builder.particle_count
+        #: The steps (None: the worlds' own) whose resolution the worlds' states passed (:meth:`_check_motion`).
+        self._motion_checked = set()
+        from .precision import resolve_precision
+
+        self._precision = resolve_precision(precision)
 
     def __repr__(self) -> str:
         keys = ", ".join(self.vary) or "nothing"
@@ -1272,13 +1277,51 @@ class Batch:
         steps = validate.count(steps, "run: steps")  # (1.5 is refused, as by system.run)
         if steps == 0:
             return
+        if dt is not None:
+            dt = validate.time_step(dt, "run: time step dt")
+        if dt not in self._motion_checked:  # (once per step, until a set or a reset changes the worlds)
+            self._check_motion(dt)
+            self._motion_checked.add(dt)
         started = [s.launch(solver, dt, steps) for s in self.shards]
         for s, got in zip(self.shards, started):
             s.finish(got)
 
+    def _check_motion(self, dt) -> None:
+        """Refuses worlds with a free particle so far from the origin that a step of ``dt`` (None: each
+        world's ``vary["dt"]``) is lost to rounding, as ``system.run`` refuses the scene
+        (``validate.step_resolution``, with each world's gravity), naming the world and the particle (a
+        world at x = 1e7 m in float32 at 1 m/s ran, its particle never moving, in silence)."""
+        from .forces import Gravity
+
+        W, n = self.world_count, self.particle_count
+        dts = self.vary.get("dt") if dt is None else np.full(W, dt)
+        if dts is None or n == 0:
+            return  # (no step to check: the shards refuse the run)
+        nailed = np.zeros(n, dtype=bool)
+        if self.builder._nails:
+            nailed[np.concatenate(self.builder._nails)] = True
+        gravity = self.vary.get("gravity")
+        if gravity is None:
+            gs = [f.g for f in self.builder._forces if isinstance(f, Gravity)]
+            gravity = np.broadcast_to(np.sum(gs, axis=0) if gs else np.zeros(3), (W, 3))
+        x, v = self.positions().reshape(W * n, 3), self.velocities().reshape(W * n, 3)
+        rows = np.repeat(np.arange(W), n)  # (a particle row per world's particle: no loop over worlds)
+        try:
+            validate.step_resolution(x, v, np.tile(~nailed, W), dts[rows], self._precision, gravity[rows],
+                                     opt_out=None)
+        except SceneError as e:
+            w, k = divmod(e.item[1], n)
+            try:  # (the world alone: its particle's own index)
+                validate.step_resolution(x[w * n:(w + 1) * n], v[w * n:(w + 1) * n], ~nailed, dts[w], self._precision,
+                                         gravity[w], opt_out=None)
+            except SceneError as in_world:
+                raise SceneError(f"run: world {w}: {in_world}") from None
+            raise
+
     def reset(self, mask) -> None:
         """The worlds of ``mask`` (bool [world_count] or world indices) back to their initial state
         (positions, velocities, time 0, step 0, watchdog cleared); the others are untouched."""
+        self._motion_checked.clear()
         mask = self._mask(mask)
         for k, s in enumerate(self.shards):
             s.reset(mask[self.offsets[k]:self.offsets[k + 1]])
@@ -1289,6 +1332,7 @@ class Batch:
             raise SceneError(f"batch.set({key!r}): the batch was built without varying {key!r} (its kernels read the "
                              f"template's value); build it with vary={{{key!r}: ...}}")
         checked = parse_vary({key: values}, self.world_count, self.builder)[key]
+        self._motion_checked.clear()
         for k, s in enumerate(self.shards):
             s.set(key, checked[self.offsets[k]:self.offsets[k + 1]])
         self.vary[key] = checked  # (kept first, a refused key stayed here: max_stable_dt, world_builder used it)

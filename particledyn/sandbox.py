@@ -265,9 +265,9 @@ class Sandbox:
             new = np.concatenate([np.zeros(len(xs), dtype=bool), np.ones(n, dtype=bool)])
             try:
                 validate.step_resolution(everything, np.concatenate([vs, np.hstack([u, pad])]), new, self.dt,
-                                         resolve_precision(self.precision), (0.0, -self.gravity, 0.0))
+                                         resolve_precision(self.precision), (0.0, -self.gravity, 0.0), opt_out=None)
             except SceneError as e:
-                raise SceneError(f"create: {str(e).split(' (or set system.check_stability')[0]}") from None
+                raise SceneError(f"create: {e}") from None
             self._rebuild(np.concatenate([xs, np.hstack([p, pad])]), np.concatenate([vs, np.hstack([u, pad])]),
                           np.concatenate([nailed, np.zeros(n, dtype=bool)]), np.concatenate([self._mass, m]),
                           self._ends, self._ks, self._kd, self._rest)

@@ -530,8 +530,8 @@ def resolution(positions: np.ndarray, length: float, precision) -> None:
             f"use precision='float64' or move the origin closer to the scene", "particle", k)
 
 
-def step_resolution(positions: np.ndarray, velocities: np.ndarray, free: np.ndarray, dt: float, precision,
-                    accel=None) -> None:
+def step_resolution(positions: np.ndarray, velocities: np.ndarray, free: np.ndarray, dt, precision,
+                    accel=None, *, opt_out: str | None = "set system.check_stability = False") -> None:
     """Refuses a step ``dt`` [s] that moves a free particle by less than the precision resolves at its
     place, though it would move it near the origin: a particle so far out that its motion is lost
     (float32 at x = 1e7 m, where numbers are 1 m apart, at 1 m/s along x with dt = 1e-3 s: x + v dt
@@ -550,18 +550,21 @@ def step_resolution(positions: np.ndarray, velocities: np.ndarray, free: np.ndar
 
     Args:
         positions, velocities: [m], [m/s], shape [n, 3]. free: Shape [n], True for free particles.
-        dt: The step [s]. precision: The :class:`~particledyn.precision.Precision`.
-        accel: A constant acceleration [m/s^2] on every free particle, shape [3] (None: none).
+        dt: The step [s], or a step per particle, shape [n] (a batch's worlds).
+        precision: The :class:`~particledyn.precision.Precision`.
+        accel: A constant acceleration [m/s^2] on every free particle, shape [3] or [n, 3] (None: none).
+        opt_out: How to run anyway, named in the message (None: nothing named).
     """
     dtype = precision.np_dtype
+    h = np.broadcast_to(np.asarray(dt, dtype=np.float64), (len(positions),))[:, None]  # [n, 1] [s]
     with np.errstate(all="ignore"):
-        step = np.abs(velocities) * float(dt)  # [n, 3] [m]
+        step = np.abs(velocities) * h  # [n, 3] [m]
         later = np.zeros(step.shape, dtype=bool)
         if accel is not None:  # (the velocity after a step of constant acceleration: exact)
-            v1 = velocities + np.asarray(accel, dtype=np.float64) * float(dt)
-            later = np.abs(v1) * float(dt) > step
+            v1 = velocities + np.asarray(accel, dtype=np.float64) * h
+            later = np.abs(v1) * h > step
             velocities = np.where(later, v1, velocities)
-            step = np.where(later, np.abs(v1) * float(dt), step)
+            step = np.where(later, np.abs(v1) * h, step)
         place = np.spacing(np.abs(positions).astype(dtype)).astype(np.float64)
     near = float(np.spacing(dtype(1.0))) / RESOLUTION  # (a step resolved to RESOLUTION at 1 m: 1.19e-4 m in float32)
     bad = free[:, None] & (step >= near) & (step < place)
@@ -571,10 +574,10 @@ def step_resolution(positions: np.ndarray, velocities: np.ndarray, free: np.ndar
         raise item_error(
             f"particle {k} is at {axis} = {float(positions[k, a]):.3g} m, where {precision.name} resolves only "
             f"{place[k, a]:.3g} m, more than a step moves it along {axis} ({step[k, a]:.3g} m: v_{axis} = "
-            f"{float(velocities[k, a]):.3g} m/s{' after one step of gravity' if later[k, a] else ''}, dt = {dt:g} s): "
-            f"x + v dt rounds to x or to its neighbour, not moved as its velocity says; use precision='float64', "
-            f"move the origin closer to the scene, or a larger dt (or set system.check_stability = False to run "
-            f"anyway)", "particle", k)
+            f"{float(velocities[k, a]):.3g} m/s{' after one step of gravity' if later[k, a] else ''}, "
+            f"dt = {float(h[k, 0]):g} s): x + v dt rounds to x or to its neighbour, not moved as its velocity says; "
+            f"use precision='float64', move the origin closer to the scene, or a larger dt"
+            + (f" (or {opt_out} to run anyway)" if opt_out else ""), "particle", k)
 
 
 def clock_resolution(end: float, dt: float, precision, what: str, readers: list) -> None:

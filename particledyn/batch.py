@@ -1291,8 +1291,6 @@ class Batch:
         world's ``vary["dt"]``) is lost to rounding, as ``system.run`` refuses the scene
         (``validate.step_resolution``, with each world's gravity), naming the world and the particle (a
         world at x = 1e7 m in float32 at 1 m/s ran, its particle never moving, in silence)."""
-        from .forces import Gravity
-
         W, n = self.world_count, self.particle_count
         dts = self.vary.get("dt") if dt is None else np.full(W, dt)
         if dts is None or n == 0:
@@ -1302,7 +1300,7 @@ class Batch:
             nailed[np.concatenate(self.builder._nails)] = True
         gravity = self.vary.get("gravity")
         if gravity is None:
-            gs = [f.g for f in self.builder._forces if isinstance(f, Gravity)]
+            gs = [a for a in (f.constant_acceleration() for f in self.builder._forces) if a is not None]
             gravity = np.broadcast_to(np.sum(gs, axis=0) if gs else np.zeros(3), (W, 3))
         x, v = self.positions().reshape(W * n, 3), self.velocities().reshape(W * n, 3)
         rows = np.repeat(np.arange(W), n)  # (a particle row per world's particle: no loop over worlds)

@@ -573,11 +573,10 @@ class ParticleSystem:
         if key in self._preflights:
             return
         # (a particle too far from the origin for its step to move it: SceneError, the scene's fault)
-        from .forces.gravity import Gravity  # (no cycle at import)
-
-        gravity = [f.g for f in self.forces if isinstance(f, Gravity)]  # (constant: the first step's exact)
+        # (gravity: constant, so the first step's velocity change is exact)
+        accel = [a for a in (f.constant_acceleration() for f in self.forces) if a is not None]
         validate.step_resolution(self.positions(), self.velocities(), ~self._nailed, float(dt), self.precision,
-                                 np.sum(gravity, axis=0) if gravity else None)
+                                 np.sum(accel, axis=0) if accel else None)
         limit = self.max_stable_dt(solver)
         if dt > limit:
             raise solver.refusal(self, dt, limit)

@@ -90,6 +90,12 @@ class Force(Bindable):
     #: float32, which must resolve a step (``validate.clock_resolution``).
     reads_time = False
 
+    def constant_acceleration(self):
+        """The acceleration [m/s^2] (a 3-vector) this force gives every free particle, where it is one
+        constant for all (gravity), else None (the default): the first step's velocity change that
+        ``validate.step_resolution`` adds to a particle's (a particle at rest far out under gravity)."""
+        return None
+
     def singularity(self, x, v=None, t: float = 0.0) -> str | None:
         """What a blow-up of a particle last at ``x`` [m] (velocity ``v`` [m/s], time ``t`` [s]) owes to a
         point or axis where this force is singular (the watchdog's advice: a field with softening 0, a

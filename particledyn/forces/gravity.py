@@ -33,6 +33,9 @@ class Gravity(Force):
     def _bind(self, system):
         self._g = wp.array([self.g], dtype=system.precision.vec3, device=system.device)
 
+    def constant_acceleration(self):
+        return self.g
+
     def particle_terms(self, system):
         return [Term(kernels.gravity_term, (Param("g", wp.array(dtype=system.precision.vec3), self._g),))]
 

@@ -343,7 +343,11 @@ def run_sweep(args) -> int:
             steps = args.steps
         else:
             duration = args.duration if args.duration is not None else scene.duration
-            steps = max(1, round(duration / dt))
+            if duration / dt < 0.5:  # (as run: one step of dt was taken for any shorter duration)
+                source = "--duration" if args.duration is not None else "the scene's duration"
+                raise SceneError(f"{source} {duration:g} s is under half a step (dt = {dt:g} s): a run takes whole "
+                                 f"steps; give a duration of at least {dt:g} s or a smaller --dt")
+            steps = round(duration / dt)
     if steps < 1:
         raise SceneError(f"--steps must be >= 1, got {steps}")
     from .cli.inputs import MAX_STEPS

@@ -172,8 +172,9 @@ def scene_dt_name(scene) -> str:
     return f"{Path(str(scene.source)).name}: [scene].dt" if not scene.sized else f"{scene.name}'s dt"
 
 
-def step_count(args, scene, dt: float) -> int:
-    """Steps to take: ``--steps``, else ``--duration`` (or the scene's) over dt; at most MAX_STEPS."""
+def step_count(args, scene, dt: float, *, final: bool = True) -> int:
+    """Steps to take: ``--steps``, else ``--duration`` (or the scene's) over dt; at most MAX_STEPS; with
+    ``final`` (dt is the run's, not a guess before the chooser's), a duration under half a step is refused."""
     if args.steps is not None:
         steps, asked = args.steps, f"--steps {args.steps}"
     elif args.duration is None and scene.steps is not None:
@@ -185,6 +186,10 @@ def step_count(args, scene, dt: float) -> int:
         if not math.isfinite(ratio) or ratio > MAX_STEPS:
             raise SceneError(f"{asked} would take {ratio:.3g} steps; at most 2^52 = {MAX_STEPS:.3g} "
                              f"(simulated time stops advancing beyond that)")
+        if final and ratio < 0.5:  # (it ran one step: dt simulated, 1e296 times the 1e-300 s asked, in the summary alone)
+            source = "--duration" if args.duration is not None else "the scene's duration"
+            raise SceneError(f"{source} {duration:g} s is under half a step (dt = {dt:g} s): a run takes whole "
+                             f"steps; give a duration of at least {dt:g} s or a smaller --dt")
         steps = max(1, round(ratio))
     if steps > MAX_STEPS:
         raise SceneError(f"{asked}: at most 2^52 = {MAX_STEPS:.3g} steps (simulated time stops advancing "

@@ -66,7 +66,7 @@ def cmd_run(args, signals: SignalGuard) -> int:
     init_warp(args.verbose)
     check_device(args.device, args.verbose)
 
-    step_count(args, scene, args.dt or scene.dt)  # a step count or duration beyond any run, before the chooser sees it
+    step_count(args, scene, args.dt or scene.dt, final=False)  # a count or duration beyond any run, before the chooser
     started = time.perf_counter()
     system = build(scene, args.size, seed, args.device, precision.name)
     build_seconds = time.perf_counter() - started

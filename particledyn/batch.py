@@ -566,7 +566,8 @@ class Shard:
     def _solver_name(self, solver) -> str:
         name = getattr(solver, "name", None)
         if name not in BATCH_SOLVERS:
-            raise SceneError(f"pd.Batch steps {', '.join(BATCH_SOLVERS)}; got {name!r}")
+            got = repr(name) if name is not None else f"{validate.short(solver)}, which is no solver"  # (was "None")
+            raise SceneError(f"pd.Batch steps {', '.join(BATCH_SOLVERS)}; got {got}")
         return name
 
     def _zeros(self, name: str, per_particle: bool = True):

@@ -109,6 +109,11 @@ def _check_system(system, color_by, what: str) -> None:
         raise SceneError("Recorder: color_by='strain' needs springs, and the system has none")
 
 
+#: The most frames a recording keeps in flight (``queue_size``): each holds a copy of the state and of its
+#: drawing, allocated when the recording opens.
+MAX_QUEUE = 1024
+
+
 class Recorder:
     """Writes a simulation into a Rerun recording: a file, a live viewer, or both.
 
@@ -132,7 +137,8 @@ class Recorder:
             vertex and frame), ``"normals"`` (vertex normals for the viewer's lighting, 12 bytes),
             or None (flat).
         energy: Log kinetic, potential and total energy each frame (a few kernels per frame).
-        queue_size: Frames that may wait for the logging thread before ``log()`` waits.
+        queue_size: Frames that may wait for the logging thread before ``log()`` waits (1 to
+            :data:`MAX_QUEUE`; each holds a copy of the state).
         max_springs: Limit for ``springs=None``.
         flush_every: Send the buffered time series every this many frames.
         overwrite: Replace ``path`` if it exists (by default an existing file is refused, as the
@@ -165,7 +171,8 @@ class Recorder:
         if path is None and not spawn and not connect:
             raise SceneError("Recorder needs a path, spawn=True or a connect URL")
         # counts and names are checked, never coerced (int() clamped or truncated them, or failed inside)
-        queue_size = validate.count(queue_size, "Recorder: queue_size", minimum=1)
+        # (each frame in flight holds a copy of the state, allocated at open: 10**9 of them exhausted the memory)
+        queue_size = validate.count(queue_size, "Recorder: queue_size", minimum=1, maximum=MAX_QUEUE)
         flush_every = validate.count(flush_every, "Recorder: flush_every", minimum=1)
         max_springs = validate.count(max_springs, "Recorder: max_springs")
         validate.entity_name(body, "Recorder: body")  # (one path part: "" and ".." made odd entity paths)
@@ -376,7 +383,14 @@ class Recorder:
         drawing = Drawing(system, triangles=self._triangles, segments=self._segments, springs=spring_forces,
                            color_by=self.color_by, color_range=self.color_range, shading=self.shading,
                            lut=_colormap(_COOLWARM if self.color_by == "strain" else _VIRIDIS))
-        self._copies = HostCopies(system, drawing, slots=self.queue_size + 1)
+        slots = self.queue_size + 1
+        need = slots * (HostCopies.slot_bytes(system, drawing) + 4096)  # (and each array's own overhead)
+        available = validate.physical_memory()
+        if available is not None and need > available // 2:  # (before the copies: an allocation past it was killed)
+            raise SceneError(f"Recorder: queue_size = {self.queue_size}: {slots} copies of the state and its drawing "
+                             f"need about {need / 1e9:.3g} GB, more than half of the {available / 1e9:.3g} GB of "
+                             f"memory; give a smaller queue_size")
+        self._copies = HostCopies(system, drawing, slots=slots)
         self._cuda = self._copies.device.is_cuda
         self._queue = queue.Queue(maxsize=self.queue_size)
         self._worker = threading.Thread(target=self._work, name=f"particledyn-recorder:{self.path}", daemon=True)

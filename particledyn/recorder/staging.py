@@ -72,6 +72,13 @@ class HostCopies:
             host = {name: wp.empty(shape, dtype=dtype, device="cpu", pinned=True) for name, (dtype, shape) in fields.items()}
             self._free.put(_Slot(dev, host, wp.Event(self.device)))
 
+    @staticmethod
+    def slot_bytes(system, drawing: Drawing) -> int:
+        """Bytes of one slot's arrays (the state's copy and the drawing's fields) [B], before allocating them."""
+        state = 2 * system.particle_count * wp.types.type_size_in_bytes(system.precision.vec3)
+        fields = sum(int(np.prod(shape)) * wp.types.type_size_in_bytes(dtype) for dtype, shape in drawing.fields.values())
+        return state + fields
+
     @property
     def deferred(self) -> bool:
         """Whether the next ``take`` leaves the drawing (and the energies) to the logging thread."""

@@ -103,12 +103,9 @@ def parse_vary(vary: dict | None, worlds: int, builder) -> dict:
         if family and family not in families:
             known = ", ".join(sorted(families)) or "none: the scene has no named spring families"
             raise SceneError(f"vary {key!r}: the scene has no spring family {family!r} (families: {known})")
-        try:  # ints or floats: a bool, a complex number, a string or an object is refused (never coerced)
-            a = validate.state_values(values, f"vary {key!r}")
-        except SceneError as e:
-            if "beyond float64's range" in str(e):  # (numbers, but long doubles float64 cannot hold)
-                raise
-            raise SceneError(f"vary {key!r}: values must be numbers, got {validate.short(values)}") from None
+        # ints or floats: a bool, a complex number, a string or an object is refused (never coerced); a long
+        # double float64 cannot hold and a masked entry are named as such
+        a = validate.state_values(values, f"vary {key!r}: values", "numbers")
         if base == "gravity" and a.ndim == 1:  # the y part: x and z stay the template's (they were set to 0)
             from .forces import Gravity
 
@@ -569,7 +566,8 @@ class Shard:
     def _solver_name(self, solver) -> str:
         name = getattr(solver, "name", None)
         if name not in BATCH_SOLVERS:
-            raise SceneError(f"pd.Batch steps {', '.join(BATCH_SOLVERS)}; got {name!r}")
+            got = repr(name) if name is not None else f"{validate.short(solver)}, which is no solver"  # (was "None")
+            raise SceneError(f"pd.Batch steps {', '.join(BATCH_SOLVERS)}; got {got}")
         return name
 
     def _zeros(self, name: str, per_particle: bool = True):
@@ -936,10 +934,10 @@ class Shard:
                 y = np.concatenate([xb[par[w], w], vb[par[w], w]]).reshape(-1).astype(np.float64)
                 f = kb[w, r0[w]].reshape(-1).astype(np.float64)
                 scale = atol + np.abs(y[mask]) * rtol
-                d0 = float(np.sqrt(np.mean((y[mask] / scale) ** 2)))
-                d1 = float(np.sqrt(np.mean((f[mask] / scale) ** 2)))
-                h0 = 1e-6 if d0 < 1e-5 or d1 < 1e-5 else 0.01 * d0 / d1
-                h0 = min(h0, float(dts[w]))
+                with np.errstate(over="ignore"):  # (a tiny atol: inf, taken by first_trial and first_size)
+                    d0 = float(np.sqrt(np.mean((y[mask] / scale) ** 2)))
+                    d1 = float(np.sqrt(np.mean((f[mask] / scale) ** 2)))
+                h0 = dop.first_trial(d0, d1, float(dts[w]))
                 arg = (y + h0 * f).astype(p.np_dtype).reshape(2 * n, 3)
                 stage_x[w], stage_v[w] = arg[:n], arg[n:]
                 y0[w], h0s[w] = (y, f, scale, d1), h0
@@ -963,12 +961,9 @@ class Shard:
                 y, f, scale, d1 = y0[w]
                 h0 = h0s[w]
                 f1 = f1_all[w].reshape(-1).astype(np.float64)
-                d2 = float(np.sqrt(np.mean(((f1[mask] - f[mask]) / scale) ** 2))) / h0
-                if d1 <= 1e-15 and d2 <= 1e-15:
-                    h1 = max(1e-6, h0 * 1e-3)
-                else:
-                    h1 = (0.01 / max(d1, d2)) ** (1.0 / (solver.error_order + 1))
-                out[w] = min(100.0 * h0, h1, float(dts[w]))
+                with np.errstate(over="ignore"):
+                    d2 = float(np.sqrt(np.mean(((f1[mask] - f[mask]) / scale) ** 2))) / h0
+                out[w] = dop.first_size(h0, d1, d2, float(dts[w]), solver.error_order)
             return out
 
         def attempt(t, hs, going):
@@ -1235,6 +1230,11 @@ class Batch:
         else:
             raise SceneError(f"engine must be 'local' or 'ray', got {engine!r}")
         self.particle_count = builder.particle_count
+        #: The steps (None: the worlds' own) whose resolution the worlds' states passed (:meth:`_check_motion`).
+        self._motion_checked = set()
+        from .precision import resolve_precision
+
+        self._precision = resolve_precision(precision)
 
     def __repr__(self) -> str:
         keys = ", ".join(self.vary) or "nothing"
@@ -1278,13 +1278,49 @@ class Batch:
         steps = validate.count(steps, "run: steps")  # (1.5 is refused, as by system.run)
         if steps == 0:
             return
+        if dt is not None:
+            dt = validate.time_step(dt, "run: time step dt")
+        if dt not in self._motion_checked:  # (once per step, until a set or a reset changes the worlds)
+            self._check_motion(dt)
+            self._motion_checked.add(dt)
         started = [s.launch(solver, dt, steps) for s in self.shards]
         for s, got in zip(self.shards, started):
             s.finish(got)
 
+    def _check_motion(self, dt) -> None:
+        """Refuses worlds with a free particle so far from the origin that a step of ``dt`` (None: each
+        world's ``vary["dt"]``) is lost to rounding, as ``system.run`` refuses the scene
+        (``validate.step_resolution``, with each world's gravity), naming the world and the particle (a
+        world at x = 1e7 m in float32 at 1 m/s ran, its particle never moving, in silence)."""
+        W, n = self.world_count, self.particle_count
+        dts = self.vary.get("dt") if dt is None else np.full(W, dt)
+        if dts is None or n == 0:
+            return  # (no step to check: the shards refuse the run)
+        nailed = np.zeros(n, dtype=bool)
+        if self.builder._nails:
+            nailed[np.concatenate(self.builder._nails)] = True
+        gravity = self.vary.get("gravity")
+        if gravity is None:
+            gs = [a for a in (f.constant_acceleration() for f in self.builder._forces) if a is not None]
+            gravity = np.broadcast_to(np.sum(gs, axis=0) if gs else np.zeros(3), (W, 3))
+        x, v = self.positions().reshape(W * n, 3), self.velocities().reshape(W * n, 3)
+        rows = np.repeat(np.arange(W), n)  # (a particle row per world's particle: no loop over worlds)
+        try:
+            validate.step_resolution(x, v, np.tile(~nailed, W), dts[rows], self._precision, gravity[rows],
+                                     opt_out=None)
+        except SceneError as e:
+            w, k = divmod(e.item[1], n)
+            try:  # (the world alone: its particle's own index)
+                validate.step_resolution(x[w * n:(w + 1) * n], v[w * n:(w + 1) * n], ~nailed, dts[w], self._precision,
+                                         gravity[w], opt_out=None)
+            except SceneError as in_world:
+                raise SceneError(f"run: world {w}: {in_world}") from None
+            raise
+
     def reset(self, mask) -> None:
         """The worlds of ``mask`` (bool [world_count] or world indices) back to their initial state
         (positions, velocities, time 0, step 0, watchdog cleared); the others are untouched."""
+        self._motion_checked.clear()
         mask = self._mask(mask)
         for k, s in enumerate(self.shards):
             s.reset(mask[self.offsets[k]:self.offsets[k + 1]])
@@ -1295,6 +1331,7 @@ class Batch:
             raise SceneError(f"batch.set({key!r}): the batch was built without varying {key!r} (its kernels read the "
                              f"template's value); build it with vary={{{key!r}: ...}}")
         checked = parse_vary({key: values}, self.world_count, self.builder)[key]
+        self._motion_checked.clear()
         for k, s in enumerate(self.shards):
             s.set(key, checked[self.offsets[k]:self.offsets[k + 1]])
         self.vary[key] = checked  # (kept first, a refused key stayed here: max_stable_dt, world_builder used it)

@@ -252,6 +252,12 @@ def _polygons(rows: list, where: str) -> np.ndarray:
     return np.stack([flat[base], flat[base + k + 1], flat[base + k + 2]], axis=1)
 
 
+def _plain_numbers(text: str) -> bool:
+    """Whether ``text`` holds numbers as C reads them: ASCII, no ``_`` (Python's ``float()`` and ``int()``
+    also read ``1_0`` as 10 and other scripts' digits, ``\u0663`` as 3)."""
+    return text.isascii() and "_" not in text
+
+
 def _load_obj(path: str) -> tuple[np.ndarray, np.ndarray]:
     with open(path, "r", encoding="utf-8-sig", errors="replace") as fh:  # (-sig: a byte-order mark is no text)
         lines = fh.read().splitlines()
@@ -272,6 +278,9 @@ def _load_obj(path: str) -> tuple[np.ndarray, np.ndarray]:
         parts = line.split()
         if not parts:
             continue
+        if parts[0] in ("v", "f") and not _plain_numbers(line):  # (Python's float() and int() read "1_0" as 10)
+            raise SceneError(f"{path}:{number}: bad {'vertex' if parts[0] == 'v' else 'face'} {line.strip()!r} "
+                             f"(a number is ASCII digits, no '_')")
         if parts[0] == "v":
             try:
                 verts.append([float(c) for c in parts[1:4]])
@@ -304,6 +313,57 @@ _PLY_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short":
 
 
 _PLY_END = re.compile(rb"^end_header[ \t]*\r?$", re.MULTILINE)
+_PLY_INTEGER = re.compile(rb"[+-]?[0-9]+")
+#: The integer types' ranges (a float type as a count or an index: no range, refused).
+_PLY_RANGES = {code: (int(np.iinfo(code).min), int(np.iinfo(code).max)) for code in set(_PLY_TYPES.values())
+               if np.dtype(code).kind in "iu"}
+
+
+def _ply_int(token: bytes, code: str, path: str, where: str) -> int:
+    """An ASCII PLY token of integer type ``code`` ("u1", "i4" ...): digits only, within the type's range
+    (``int()`` took ``300`` as a uchar, ``0_2`` as 2, and a float literal was its ValueError)."""
+    low, high = _PLY_RANGES.get(code, (None, None))
+    if low is None:
+        raise SceneError(f"{path}: {where}: the header declares {np.dtype(code).name}, where an integer type goes")
+    if _PLY_INTEGER.fullmatch(token) is None:
+        raise SceneError(f"{path}: {where}: {token.decode(errors='replace')!r} is not an integer (the header "
+                         f"declares {np.dtype(code).name})")
+    value = int(token)
+    if not low <= value <= high:
+        raise SceneError(f"{path}: {where}: {value} is beyond {np.dtype(code).name}'s range ({low} .. {high}), "
+                         f"the type the header declares")
+    return value
+
+
+def _ply_column(tokens, code: str, path: str, where) -> None:
+    """Refuses an ASCII PLY column (``tokens``, one per row, read as float64 already) that its type ``code``
+    cannot hold: an integer type's non-integer token (``0.5`` or ``1e3``) or value beyond its range, a float
+    type's finite value beyond it (``1e39`` as float); NumPy's, no loop over the rows. ``where(row)`` names
+    the column's row in errors."""
+    text = np.asarray(tokens, dtype=bytes)
+    under = np.char.find(text, b"_") >= 0 if text.size else np.zeros(0, dtype=bool)
+    if under.any():  # (NumPy reads b"1_0" as 10, as Python's float() does)
+        k = int(np.argmax(under))
+        raise SceneError(f"{path}: {where(k)}: {text[k].decode(errors='replace')!r} is not a number (no '_' in one)")
+    if np.dtype(code).kind in "iu":
+        digits = np.char.isdigit(np.char.lstrip(text, b"+-")) if text.size else np.zeros(0, dtype=bool)
+        k = int(np.argmin(digits)) if text.size and not digits.all() else None
+        if k is not None:
+            _ply_int(text[k], code, path, where(k))
+        values = np.asarray(text, dtype=np.float64)
+        info = np.iinfo(code)
+        out = (values < info.min) | (values > info.max)
+    else:
+        values = np.asarray(text, dtype=np.float64)
+        with np.errstate(over="ignore"):
+            out = np.isfinite(values) & ~np.isfinite(values.astype(code))
+    if out.any():
+        k = int(np.argmax(out))
+        if np.dtype(code).kind in "iu":
+            _ply_int(text[k], code, path, where(k))
+        raise SceneError(f"{path}: {where(k)}: {text[k].decode(errors='replace')} is beyond "
+                         f"{np.dtype(code).name}'s range, the type the header declares")
+
 
 
 def _load_ply(path: str) -> tuple[np.ndarray, np.ndarray]:
@@ -345,6 +405,9 @@ def _load_ply(path: str) -> tuple[np.ndarray, np.ndarray]:
                     raise SceneError(f"{path}: the vertex element's list property {listed[0]!r} is not supported")
                 width = len(props)
                 table = np.asarray(tokens[pos:pos + count * width], dtype=np.float64).reshape(count, width)
+                for j, (prop, code) in enumerate(props):  # (each property's type, as a binary file reads it)
+                    _ply_column(tokens[pos + j:pos + count * width:width], code, path,
+                                lambda row, prop=prop: f"vertex {row}: property {prop!r}")
                 pos += count * width
                 names = [q[0] for q in props]
                 verts = table[:, [names.index(c) for c in "xyz"]]
@@ -359,24 +422,32 @@ def _load_ply(path: str) -> tuple[np.ndarray, np.ndarray]:
                 for k in range(count):  # a text file: read in order
                     row = None
                     for prop in props:
-                        if len(prop) != 4:
-                            pos += 1
-                            continue
                         if pos >= len(tokens):
                             raise SceneError(f"{path}: the file ends before face {k} (the header has {count} faces)")
-                        m = int(tokens[pos])
+                        if len(prop) != 4:  # (a scalar: checked as its type, then skipped)
+                            _ply_column(tokens[pos:pos + 1], prop[1], path,
+                                        lambda _, k=k, prop=prop: f"face {k}: property {prop[0]!r}")
+                            pos += 1
+                            continue
+                        m = _ply_int(tokens[pos], prop[2], path, f"face {k}: the count of {prop[0]!r}")
+                        if pos + 1 + m > len(tokens):  # (a slice would give the items left, in silence)
+                            raise SceneError(f"{path}: face {k} has {m} {'corners' if prop is index else 'items'}, "
+                                             f"but the file ends after {len(tokens) - pos - 1} of them (a truncated "
+                                             f"file)")
                         if prop is index:
-                            if pos + 1 + m > len(tokens):  # (a slice would give the corners left, in silence)
-                                raise SceneError(f"{path}: face {k} has {m} corners, but the file ends after "
-                                                 f"{len(tokens) - pos - 1} of them (a truncated file)")
-                            row = [int(t) for t in tokens[pos + 1:pos + 1 + m]]
+                            row = [_ply_int(t, prop[3], path, f"face {k}: corner {c}")
+                                   for c, t in enumerate(tokens[pos + 1:pos + 1 + m])]
+                        else:
+                            _ply_column(tokens[pos + 1:pos + 1 + m], prop[3], path,
+                                        lambda row, k=k, prop=prop: f"face {k}: {prop[0]!r} item {row}")
                         pos += 1 + m
                     rows.append(row)
                 faces = _polygons(rows, path)
             elif any(len(q) == 4 for q in props):  # another element's lists: skipped row by row, each by its count
-                for _ in range(count):
+                for k in range(count):
                     for prop in props:
-                        pos += 1 + int(tokens[pos]) if len(prop) == 4 else 1
+                        pos += 1 + _ply_int(tokens[pos], prop[2], path, f"{name} {k}: the count of {prop[0]!r}") \
+                            if len(prop) == 4 else 1
             else:
                 pos += count * len(props)
         if pos < len(tokens):  # (the rest was dropped, in silence: a face added without raising the count)
@@ -408,6 +479,12 @@ def _load_ply(path: str) -> tuple[np.ndarray, np.ndarray]:
                     fields.append((f"s{k}", order + q[1]))
                     at += np.dtype(q[1]).itemsize
                     continue
+                # a list's count, and the corner indices, are integers (a float index 1.7 was read as 1)
+                integers = ((q[2], f"the count of {q[0]!r}"),) + (((q[3], f"{q[0]!r}"),) if q is index else ())
+                for code, what in integers:
+                    if code not in _PLY_RANGES:
+                        raise SceneError(f"{path}: face element: {what}: the header declares {np.dtype(code).name}, "
+                                         f"where an integer type goes")
                 n = int(np.frombuffer(data, dtype=order + q[2], count=1, offset=at)[0])
                 if q is index and n < 3:  # (as the ASCII faces: a face has at least 3 corners)
                     raise SceneError(f"{path}: face 0 has {n} corners (at least 3)")
@@ -456,9 +533,24 @@ def load_mesh(path) -> tuple[np.ndarray, np.ndarray]:
 
 
 def save_obj(path, vertices, faces) -> None:
-    """Writes vertices [V, 3] and faces [F, k] (0-based) as an OBJ file."""
-    v = np.asarray(vertices, dtype=np.float64)
-    f = np.asarray(faces, dtype=np.int64) + 1
+    """Writes vertices [V, 3] and faces [F, k] (0-based, k >= 3) as an OBJ file.
+
+    Raises:
+        SceneError: before the file is opened, for vertices that are not finite 3-vectors, or faces
+            that are not integer indices of those vertices (a float index was truncated, -1 and 2.7
+            written as 0 and 3, ``True`` as 1: a file naming other vertices or none), ragged or of
+            fewer than 3 corners.
+    """
+    path = validate.path(path, "save_obj: path")
+    v = validate.vec3s(vertices, None, "save_obj: vertices")
+    try:
+        shape = np.shape(faces)
+    except ValueError:  # (ragged rows)
+        shape = None
+    if shape is None or len(shape) != 2 or shape[0] == 0 or shape[1] < 3:
+        raise SceneError(f"save_obj: faces must be a non-empty table of shape (F, k), k >= 3, got "
+                         f"{validate.short(faces)}")
+    f = validate.indices(faces, "save_obj: faces", len(v), item="vertex", shape=(-1, shape[1])) + 1
     with open(path, "w", encoding="utf-8") as fh:
         np.savetxt(fh, v, fmt="v %.17g %.17g %.17g")
         np.savetxt(fh, f, fmt="f" + " %d" * f.shape[1])

@@ -134,7 +134,9 @@ class ParticleSystem:
 
     @blowup_limit.setter
     def blowup_limit(self, value) -> None:
-        self._blowup_limit = validate.positive(value, "blowup_limit")  # (a NaN made every state a blow-up)
+        limit = validate.positive(value, "blowup_limit")  # (a NaN made every state a blow-up)
+        validate.in_range(limit, self.precision, None, "blowup_limit")  # (1e39 was inf in float32: inf passed)
+        self._blowup_limit = limit
 
     # --- Witkin's solver interface ---------------------------------------------------------
 
@@ -571,7 +573,10 @@ class ParticleSystem:
         if key in self._preflights:
             return
         # (a particle too far from the origin for its step to move it: SceneError, the scene's fault)
-        validate.step_resolution(self.positions(), self.velocities(), ~self._nailed, float(dt), self.precision)
+        # (gravity: constant, so the first step's velocity change is exact)
+        accel = [a for a in (f.constant_acceleration() for f in self.forces) if a is not None]
+        validate.step_resolution(self.positions(), self.velocities(), ~self._nailed, float(dt), self.precision,
+                                 np.sum(accel, axis=0) if accel else None)
         limit = self.max_stable_dt(solver)
         if dt > limit:
             raise solver.refusal(self, dt, limit)

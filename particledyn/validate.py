@@ -39,6 +39,7 @@ import functools
 import inspect
 import math
 import os
+import re
 
 import numpy as np
 
@@ -49,8 +50,8 @@ __all__ = ["short", "is_number", "is_integer", "number", "finite", "scalar", "no
            "resolution", "step_resolution", "clock_resolution", "RESOLUTION", "counts", "world_counts",
            "MAX_PARTICLES", "MAX_SPRINGS", "MAX_SLOTS", "memory", "physical_memory", "PARTICLE_BYTES", "SPRING_BYTES",
            "DEVICE_PARTICLE_SCALARS", "DEVICE_SPRING_BYTES", "finite_state", "time_step", "step_in_range",
-           "steps_in_range", "instance", "solver", "system", "collider", "path", "state_values", "argument_types",
-           "keywords"]
+           "steps_in_range", "instance", "solver", "system", "collider", "entity_name", "path", "state_values",
+           "argument_types", "keywords"]
 
 _INT64 = np.iinfo(np.int64)
 
@@ -264,6 +265,17 @@ def collider(value, what: str):
     return value
 
 
+def entity_name(value, what: str) -> str:
+    """A name a recording puts an entity under (``/world/<name>/``): one Rerun path part of letters, digits,
+    ``_``, ``-`` and ``.``, not ``.`` or ``..`` (``""`` was recorded as "body", ``".."`` as an entity named
+    ``..``, ``"a b"`` and ``"a\\b"`` rewritten by Rerun with a warning, ``"a/b"`` nested)."""
+    if not isinstance(value, str):
+        _fail(what, f"must be a name (a string), got {short(value)}")
+    if value in (".", "..") or not re.fullmatch(r"[\w.-]+", value):
+        _fail(what, f"must be a name of letters, digits, '_', '-' and '.' (not '.' or '..'), got {short(value)}")
+    return value
+
+
 def path(value, what: str) -> str:
     """A file name: a non-empty ``str`` or ``os.PathLike`` (a number, bytes or None is refused,
     never turned into a file named ``123``)."""
@@ -314,9 +326,10 @@ def _array(values, what: str, words: str) -> np.ndarray:
     return a
 
 
-def state_values(values, what: str) -> np.ndarray:
-    """A state given as numbers (any shape; the caller checks the size) as float64."""
-    return _array(values, what, "an array of numbers").astype(np.float64)
+def state_values(values, what: str, words: str = "an array of numbers") -> np.ndarray:
+    """A state given as numbers (any shape; the caller checks the size) as float64; ``words``: what they
+    must be, in the message refusing others."""
+    return _array(values, what, words).astype(np.float64)
 
 
 def vec3(value, what: str, *, nonzero: bool = False) -> np.ndarray:
@@ -426,7 +439,8 @@ def indices(values, what: str, count: int | None = None, *, item: str = "particl
     if count is not None:
         out = (idx < 0) | (idx >= count)
         if out.any():
-            raise SceneError(f"{what}: {item} {idx[int(np.argmax(out))]} does not exist ({item}_count = {count})")
+            bad = int(idx.reshape(-1)[int(np.argmax(out))])  # (a flat position: idx may be a table)
+            raise SceneError(f"{what}: {item} {bad} does not exist ({item}_count = {count})")
     return idx
 
 
@@ -516,7 +530,8 @@ def resolution(positions: np.ndarray, length: float, precision) -> None:
             f"use precision='float64' or move the origin closer to the scene", "particle", k)
 
 
-def step_resolution(positions: np.ndarray, velocities: np.ndarray, free: np.ndarray, dt: float, precision) -> None:
+def step_resolution(positions: np.ndarray, velocities: np.ndarray, free: np.ndarray, dt, precision,
+                    accel=None, *, opt_out: str | None = "set system.check_stability = False") -> None:
     """Refuses a step ``dt`` [s] that moves a free particle by less than the precision resolves at its
     place, though it would move it near the origin: a particle so far out that its motion is lost
     (float32 at x = 1e7 m, where numbers are 1 m apart, at 1 m/s along x with dt = 1e-3 s: x + v dt
@@ -528,17 +543,28 @@ def step_resolution(positions: np.ndarray, velocities: np.ndarray, free: np.ndar
     represented) while ``RESOLUTION * s >= spacing(1 m)`` (the same step would be resolved to RESOLUTION
     at 1 m from the origin: the distance from the origin is the cause; in float32, steps from 0.12 mm,
     lost beyond about 1000 m). Slower motion (a settled cloth's rounding noise, a particle at 2 m
-    creeping at 20 um/s) passes; so does a particle far along x that moves along y. Not
-    caught: a particle that starts at rest there (its first steps under gravity are lost too, until
-    its speed grows).
+    creeping at 20 um/s) passes; so does a particle far along x that moves along y. With ``accel``
+    (the scene's constant acceleration, gravity), the step is also taken from the velocity after one
+    step, ``|v_a + accel_a dt| dt``, the larger of the two: a particle at rest there under gravity,
+    whose first steps (``g dt^2``) are lost, is refused as well.
 
     Args:
         positions, velocities: [m], [m/s], shape [n, 3]. free: Shape [n], True for free particles.
-        dt: The step [s]. precision: The :class:`~particledyn.precision.Precision`.
+        dt: The step [s], or a step per particle, shape [n] (a batch's worlds).
+        precision: The :class:`~particledyn.precision.Precision`.
+        accel: A constant acceleration [m/s^2] on every free particle, shape [3] or [n, 3] (None: none).
+        opt_out: How to run anyway, named in the message (None: nothing named).
     """
     dtype = precision.np_dtype
+    h = np.broadcast_to(np.asarray(dt, dtype=np.float64), (len(positions),))[:, None]  # [n, 1] [s]
     with np.errstate(all="ignore"):
-        step = np.abs(velocities) * float(dt)  # [n, 3] [m]
+        step = np.abs(velocities) * h  # [n, 3] [m]
+        later = np.zeros(step.shape, dtype=bool)
+        if accel is not None:  # (the velocity after a step of constant acceleration: exact)
+            v1 = velocities + np.asarray(accel, dtype=np.float64) * h
+            later = np.abs(v1) * h > step
+            velocities = np.where(later, v1, velocities)
+            step = np.where(later, np.abs(v1) * h, step)
         place = np.spacing(np.abs(positions).astype(dtype)).astype(np.float64)
     near = float(np.spacing(dtype(1.0))) / RESOLUTION  # (a step resolved to RESOLUTION at 1 m: 1.19e-4 m in float32)
     bad = free[:, None] & (step >= near) & (step < place)
@@ -548,9 +574,10 @@ def step_resolution(positions: np.ndarray, velocities: np.ndarray, free: np.ndar
         raise item_error(
             f"particle {k} is at {axis} = {float(positions[k, a]):.3g} m, where {precision.name} resolves only "
             f"{place[k, a]:.3g} m, more than a step moves it along {axis} ({step[k, a]:.3g} m: v_{axis} = "
-            f"{float(velocities[k, a]):.3g} m/s, dt = {dt:g} s): x + v dt rounds to x or to its neighbour, not "
-            f"moved as its velocity says; use precision='float64', move the origin closer to the scene, or a "
-            f"larger dt (or set system.check_stability = False to run anyway)", "particle", k)
+            f"{float(velocities[k, a]):.3g} m/s{' after one step of gravity' if later[k, a] else ''}, "
+            f"dt = {float(h[k, 0]):g} s): x + v dt rounds to x or to its neighbour, not moved as its velocity says; "
+            f"use precision='float64', move the origin closer to the scene, or a larger dt"
+            + (f" (or {opt_out} to run anyway)" if opt_out else ""), "particle", k)
 
 
 def clock_resolution(end: float, dt: float, precision, what: str, readers: list) -> None:

@@ -109,6 +109,11 @@ def _check_system(system, color_by, what: str) -> None:
         raise SceneError("Recorder: color_by='strain' needs springs, and the system has none")
 
 
+#: The most frames a recording keeps in flight (``queue_size``): each holds a copy of the state and of its
+#: drawing, allocated when the recording opens.
+MAX_QUEUE = 1024
+
+
 class Recorder:
     """Writes a simulation into a Rerun recording: a file, a live viewer, or both.
 
@@ -116,7 +121,8 @@ class Recorder:
         path: ``.rrd`` file to write, or None (then ``spawn`` or ``connect``).
         system: The system to record. Given here, the recording opens at once (static data and
             frame 0: see :meth:`open`); otherwise call :meth:`open` before logging.
-        body: Name of the simulated body: entities go under ``/world/<body>/``.
+        body: Name of the simulated body: entities go under ``/world/<body>/`` (letters, digits, ``_``,
+            ``-`` and ``.``: one path part, not ``.`` or ``..``).
         spawn: Also stream to a newly spawned Rerun viewer (needs a display).
         connect: Also stream to a running viewer at this gRPC URL
             (e.g. ``rerun+http://127.0.0.1:9876/proxy``).
@@ -131,7 +137,8 @@ class Recorder:
             vertex and frame), ``"normals"`` (vertex normals for the viewer's lighting, 12 bytes),
             or None (flat).
         energy: Log kinetic, potential and total energy each frame (a few kernels per frame).
-        queue_size: Frames that may wait for the logging thread before ``log()`` waits.
+        queue_size: Frames that may wait for the logging thread before ``log()`` waits (1 to
+            :data:`MAX_QUEUE`; each holds a copy of the state).
         max_springs: Limit for ``springs=None``.
         flush_every: Send the buffered time series every this many frames.
         overwrite: Replace ``path`` if it exists (by default an existing file is refused, as the
@@ -164,11 +171,11 @@ class Recorder:
         if path is None and not spawn and not connect:
             raise SceneError("Recorder needs a path, spawn=True or a connect URL")
         # counts and names are checked, never coerced (int() clamped or truncated them, or failed inside)
-        queue_size = validate.count(queue_size, "Recorder: queue_size", minimum=1)
+        # (each frame in flight holds a copy of the state, allocated at open: 10**9 of them exhausted the memory)
+        queue_size = validate.count(queue_size, "Recorder: queue_size", minimum=1, maximum=MAX_QUEUE)
         flush_every = validate.count(flush_every, "Recorder: flush_every", minimum=1)
         max_springs = validate.count(max_springs, "Recorder: max_springs")
-        if not isinstance(body, str):
-            raise SceneError(f"Recorder: body must be a name (a string), got {validate.short(body)}")
+        validate.entity_name(body, "Recorder: body")  # (one path part: "" and ".." made odd entity paths)
         for name, value in (("application_id", application_id), ("recording_id", recording_id)):
             if value is not None and not isinstance(value, str):
                 raise SceneError(f"Recorder: {name} must be a string, got {validate.short(value)}")
@@ -191,7 +198,7 @@ class Recorder:
         rr = _import_rerun()
         self._rr = rr
         self.path = None if path is None else str(path)
-        self.body = str(body).strip("/") or "body"
+        self.body = body
         self.color_by = color_by
         self.color_range = color_range
         self.springs = springs
@@ -376,7 +383,14 @@ class Recorder:
         drawing = Drawing(system, triangles=self._triangles, segments=self._segments, springs=spring_forces,
                            color_by=self.color_by, color_range=self.color_range, shading=self.shading,
                            lut=_colormap(_COOLWARM if self.color_by == "strain" else _VIRIDIS))
-        self._copies = HostCopies(system, drawing, slots=self.queue_size + 1)
+        slots = self.queue_size + 1
+        need = slots * (HostCopies.slot_bytes(system, drawing) + 4096)  # (and each array's own overhead)
+        available = validate.physical_memory()
+        if available is not None and need > available // 2:  # (before the copies: an allocation past it was killed)
+            raise SceneError(f"Recorder: queue_size = {self.queue_size}: {slots} copies of the state and its drawing "
+                             f"need about {need / 1e9:.3g} GB, more than half of the {available / 1e9:.3g} GB of "
+                             f"memory; give a smaller queue_size")
+        self._copies = HostCopies(system, drawing, slots=slots)
         self._cuda = self._copies.device.is_cuda
         self._queue = queue.Queue(maxsize=self.queue_size)
         self._worker = threading.Thread(target=self._work, name=f"particledyn-recorder:{self.path}", daemon=True)
@@ -402,10 +416,16 @@ class Recorder:
             raise RuntimeError("Recorder.log: call open(system) first (or pass the system to Recorder)")
         if self.closed:
             raise RecordingError(f"the recording {self.path} is closed", path=self.path)
-        system = self.system if system is None else system
+        system = self.system if system is None else validate.system(system, "Recorder.log: system")
         if system.particle_count != self._count:
-            raise ValueError(f"Recorder.log: the system has {system.particle_count} particles, the recording "
+            raise SceneError(f"Recorder.log: the system has {system.particle_count} particles, the recording "
                              f"{self._count}; start a new recording for a changed scene")
+        mine = self.system
+        if (system.precision.name, str(system.device)) != (mine.precision.name, str(mine.device)):
+            # (the copy into the recording's buffers failed inside Warp, and held one of them for good: a few
+            # such calls and log() waited for ever)
+            raise SceneError(f"Recorder.log: the system is {system.precision.name} on {system.device}, the "
+                             f"recording's {mine.precision.name} on {mine.device}; start a new recording for it")
         now = time.perf_counter()
         frame = self.frame_count
         steps = system.step_count - self._last_step

@@ -1394,9 +1394,11 @@ class Batch:
                 for end in (0, 1):
                     np.add.at(stiff, (rows, force.ends[None, :, end]), ks)
                     np.add.at(damp, (rows, force.ends[None, :, end]), 2.0 * kd)
-                elastic = force.stiffness > 0
-                if elastic.any():
-                    ratios.append(np.min(kd[:, elastic] / ks[:, elastic], axis=1))
+                # kd / ks over each world's elastic springs (its scaled ks > 0: a spring scaled to 0 is
+                # none, as in the solo bound; 0 / 0 was NaN, read as an undamped world)
+                elastic = ks > 0
+                ratios.append(np.min(np.divide(kd, ks, out=np.full(ks.shape, np.inf), where=elastic), axis=1,
+                                     initial=np.inf))
                 continue
             k = self.vary["drag"][:, None] if isinstance(force, Drag) and "drag" in self.vary else None
             for total, method in ((stiff, "stiffness_bound"), (damp, "damping_bound"), (viscous, "viscous_damping")):

@@ -995,9 +995,23 @@ class Shard:
 
         control = st["control"]
         steps_done = np.zeros(W, dtype=np.int64)
+        if "kept" not in st:  # each world's state at the start of its outer step (a failed step leaves it there)
+            st["kept"] = (wp.zeros(W, dtype=wp.int32, device=dev), wp.zeros((W, n), dtype=p.vec3, device=dev),
+                          wp.zeros((W, n), dtype=p.vec3, device=dev), wp.zeros((W, 2), dtype=wp.float64, device=dev))
+        keep, x_kept, v_kept, clock_kept = st["kept"]
+        was_live = live.copy()
+
+        def keep_step_start():
+            for slot in (0, 1):  # the state is bank slot par[w] of each world
+                keep.assign((live & (par == slot)).astype(np.int32))
+                typed_launch(kernels.take_rows, dim=(W, n),
+                             inputs=[keep, st["xb"][slot], st["vb"][slot], self._clock[self.cur]],
+                             outputs=[x_kept, v_kept, clock_kept], device=dev)
+
         for _ in range(steps):
             if free_count == 0:
                 break
+            keep_step_start()
             t0 = t_world.copy()
             h = np.where(np.isnan(self._step_size), dts, self._step_size)
             starting = live & np.isnan(self._step_size)
@@ -1030,9 +1044,16 @@ class Shard:
                 fail = going & ((attempts >= solver.max_steps)
                                 | (h <= 4.0 * np.finfo(np.float64).eps * np.maximum(np.abs(t), dts)))
                 for w in np.flatnonzero(fail):  # only the worlds that failed
-                    self._failures[int(w)] = (int(clock[w, 1] + steps_done[w]) + 1, float(t[w]), -1,
+                    # (as the solo solver's error: the steps taken, the time reached, the largest error term's
+                    # particle in the last attempt)
+                    if eight:
+                        worst = int(np.argmax(np.nan_to_num(st["w"][int(w)].numpy()[: 2 * n, 0], nan=np.inf))) % n
+                    else:
+                        worst = int(np.argmax(np.nan_to_num(terms[int(w)].numpy(), nan=np.inf))) % (3 * n) // 3
+                    self._failures[int(w)] = (int(clock[w, 1] + steps_done[w]), float(t[w]), worst,
                                               f"{name}: could not meet rtol={rtol:g}, atol={atol:g} "
-                                              f"({int(attempts[w])} internal steps, step size down to {h[w]:.3g} s)",
+                                              f"({int(attempts[w])} internal steps, step size down to {h[w]:.3g} s; "
+                                              f"largest error at particle {worst})",
                                               None, int(clock[w, 1] + steps_done[w]), float(t_world[w]))
                 live &= ~fail
                 going &= ~fail
@@ -1043,8 +1064,12 @@ class Shard:
         self._frozen |= ~live
         x_b, v_b = st["xb"].numpy(), st["vb"].numpy()
         rows = np.arange(W)
-        self._x[self.cur].assign(x_b[par, rows])
-        self._v[self.cur].assign(v_b[par, rows])
+        x_new, v_new = x_b[par, rows], v_b[par, rows]
+        failed = was_live & ~live  # (their banks hold the failed step's last accepted internal state, not a step's end)
+        if failed.any():
+            x_new[failed], v_new[failed] = x_kept.numpy()[failed], v_kept.numpy()[failed]
+        self._x[self.cur].assign(x_new)
+        self._v[self.cur].assign(v_new)
         clock[:, 0] = t_world
         clock[:, 1] = clock[:, 1] + steps_done
         self._clock[self.cur].assign(clock)

@@ -324,7 +324,8 @@ class Builder:
     def add_cloth_mesh(self, vertices, faces, *, density: float = 0.1, stiffness: float = 1000.0,
                        damping: float = 0.1, bend_stiffness: float | None = None,
                        shear_stiffness: float | None = None, weld: float | None = None) -> np.ndarray:
-        """Adds a cloth from a triangle or quad mesh; returns the particle indices of its vertices, shape [V].
+        """Adds a cloth from a triangle or quad mesh; returns the particle indices of its vertices, shape [V]
+        (with ``weld``, vertex k's particle: merged vertices share one).
 
         Structural springs on the unique edges, shear springs across each quad's diagonals, bending as
         flip springs (between the two vertices opposite each interior edge); masses from the area
@@ -349,8 +350,10 @@ class Builder:
         kd = validate.non_negative(damping, "cloth mesh damping")
         kb = ks if bend_stiffness is None else validate.non_negative(bend_stiffness, "cloth mesh bend_stiffness")
         kq = ks if shear_stiffness is None else validate.non_negative(shear_stiffness, "cloth mesh shear_stiffness")
+        where = None  # with weld: each given vertex's index among the kept ones
         if weld is not None:
-            vertices, faces = weld_vertices(vertices, faces, validate.non_negative(weld, "cloth mesh weld"))
+            vertices, faces, where = weld_vertices(vertices, faces, validate.non_negative(weld, "cloth mesh weld"),
+                                                   index=True)
         vertices, faces = check_mesh(vertices, faces, "cloth mesh")
         net = cloth_springs(vertices, faces)
         if shear_stiffness is not None and kq > 0 and not len(net.shear):  # (it was dropped, in silence)
@@ -367,7 +370,9 @@ class Builder:
                 self.add_springs(idx[pairs[:, 0]], idx[pairs[:, 1]], k, kd,
                                  np.linalg.norm(vertices[pairs[:, 0]] - vertices[pairs[:, 1]], axis=1))
         self._triangles.append(idx[net.triangles])
-        return idx
+        # (the particle of every given vertex: the welded mesh's own indices were returned, so idx[k] named
+        # another vertex's particle past the first merged one)
+        return idx if where is None else idx[where]
 
     # --- build -----------------------------------------------------------------------------
 

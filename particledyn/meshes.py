@@ -129,9 +129,10 @@ def check_mesh(vertices, faces, what: str = "mesh", *, only_triangles: bool = Fa
     return v, f
 
 
-def weld_vertices(vertices, faces, tol: float) -> tuple[np.ndarray, np.ndarray]:
+def weld_vertices(vertices, faces, tol: float, *, index: bool = False) -> tuple:
     """Merges vertices closer than ``tol`` [m] (sewn panels): each group becomes its first vertex;
-    returns (vertices [V', 3], faces), faces renumbered. Vertex order is kept (first occurrences)."""
+    returns (vertices [V', 3], faces), faces renumbered, and with ``index`` also each given vertex's
+    index among the kept ones, int64 [V]. Vertex order is kept (first occurrences)."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
     from scipy.spatial import cKDTree
@@ -151,6 +152,8 @@ def weld_vertices(vertices, faces, tol: float) -> tuple[np.ndarray, np.ndarray]:
     keep = np.sort(first)  # the kept vertices, in their original order
     new_index = np.empty(label.max() + 1, dtype=np.int64)
     new_index[label[keep]] = np.arange(len(keep))
+    if index:
+        return v[keep], new_index[label[f]], new_index[label]
     return v[keep], new_index[label[f]]
 
 

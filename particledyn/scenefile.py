@@ -149,17 +149,18 @@ def _tables(root: _Table, key: str) -> list[_Table]:
 
 
 class _Blocks:
-    """Named blocks of particles: name -> (first index, count, grid shape or None)."""
+    """Named blocks of particles: name -> (first index, count, grid shape or None, the particle of each
+    block index or None: first + index)."""
 
     def __init__(self):
-        self.by_name: dict[str, tuple[int, int, tuple | None]] = {}
+        self.by_name: dict[str, tuple[int, int, tuple | None, np.ndarray | None]] = {}
 
-    def add(self, t: _Table, first: int, count: int, shape=None) -> None:
+    def add(self, t: _Table, first: int, count: int, shape=None, particles=None) -> None:
         if t.has("name"):
             name = t.string("name")
             if name in self.by_name:
                 t.fail(f"{name!r} is already the name of another block", "name")
-            self.by_name[name] = (first, count, shape)
+            self.by_name[name] = (first, count, shape, particles)
 
     def resolve(self, t: _Table, key: str, builder: Builder) -> np.ndarray:
         """Global particle indices for ``key`` (relative to block ``of`` when given), range-checked."""
@@ -168,11 +169,12 @@ class _Blocks:
             name = t.string("of")
             if name not in self.by_name:
                 t.fail(f"names no particle block (known: {', '.join(self.by_name) or 'none'})", "of")
-            first, count, _ = self.by_name[name]
+            first, count, _, particles = self.by_name[name]
             bad = (idx < 0) | (idx >= count)
             if bad.any():
-                t.fail(f"index {idx[np.argmax(bad)]} is outside block {name!r} of {count} particles", key)
-            return idx + first
+                t.fail(f"index {idx[np.argmax(bad)]} is outside block {name!r} of {count} "
+                       + ("particles" if particles is None else "vertices"), key)
+            return idx + first if particles is None else particles[idx]
         bad = (idx < 0) | (idx >= builder.particle_count)
         if bad.any():
             t.fail(f"particle {idx[np.argmax(bad)]} does not exist (the scene has {builder.particle_count} "
@@ -365,7 +367,8 @@ def _add_mesh(b: Builder, t: _Table, blocks: _Blocks, base: Path) -> None:
     idx = b.add_cloth_mesh(vertices, faces, density=t.number("density", 0.1, positive=True),
                            stiffness=t.number("stiffness", 1000.0, minimum=0.0),
                            damping=t.number("damping", 0.1, minimum=0.0), **options)
-    blocks.add(t, first, len(idx))
+    # (vertex k of the file is block index k: with weld, merged vertices share a particle)
+    blocks.add(t, first, len(idx), particles=idx if "weld" in options else None)
 
 
 _COLLIDER_KEYS = {"sphere": ("center", "radius"), "box": ("center", "half_extents"), "capsule": ("a", "b", "radius"),

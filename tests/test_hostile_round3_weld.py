@@ -36,4 +36,6 @@ def test_welding_still_merges_the_sewn_vertices():
     faces = [[0, 1, 2], [0, 2, 3], [4, 6, 7], [4, 7, 5]]  # the second panel's left side sewn to the first's right
     b = pd.Builder()
     idx = b.add_cloth_mesh(panels, faces, weld=1e-3)
-    assert len(idx) == 6 and b.build().triangles.tolist() == [[0, 1, 2], [0, 2, 3], [1, 4, 5], [1, 5, 2]]
+    # (one index per given vertex: the sewn ones share their particles, tests/test_hostile_round9b_weld_indices.py)
+    assert idx.tolist() == [0, 1, 2, 3, 1, 2, 4, 5]
+    assert b.particle_count == 6 and b.build().triangles.tolist() == [[0, 1, 2], [0, 2, 3], [1, 4, 5], [1, 5, 2]]

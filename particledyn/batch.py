@@ -1009,8 +1009,10 @@ class Shard:
                              outputs=[x_kept, v_kept, clock_kept], device=dev)
 
         for _ in range(steps):
-            if free_count == 0:
-                break
+            if free_count == 0:  # nothing moves, but the clocks run, as alone (they stayed at 0)
+                t_world = np.where(live, t_world + dts, t_world)
+                steps_done += live
+                continue
             keep_step_start()
             t0 = t_world.copy()
             h = np.where(np.isnan(self._step_size), dts, self._step_size)

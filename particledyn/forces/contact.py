@@ -497,14 +497,34 @@ class SelfContact(Force):
         """["self-contact damping"] for a damping c > 0."""
         return ["self-contact damping"] if self.damping > 0.0 else []
 
-    def stiffness_bound(self, system):
-        """k times the contacts a particle can have against a layer of the scene's spacing s (its
-        shortest spring): 1 + pi (h / s)^2, per particle."""
+    def contacts(self, system) -> np.ndarray:
+        """The contacts each particle is counted for in the stability bounds, per particle: those it can
+        have against a layer of the scene's spacing s (its shortest spring), 1 + pi (h / s)^2; in a scene
+        without springs (no spacing), its partners within h at the current positions (excluded pairs
+        aside), at least 1 (it was 1: a packed cloud of particles, each in contact with 18 others, ran at
+        0.9 times that limit with its energy doubled)."""
+        n = system.particle_count
         rest = [np.asarray(f.rest_length) for f in system.forces if getattr(f, "rest_length", None) is not None]
         rest = np.concatenate(rest) if rest else np.zeros(0)
         rest = rest[rest > 0]
-        contacts = 1.0 + (math.pi * (self.thickness / float(rest.min())) ** 2 if rest.size else 0.0)
-        return np.full(system.particle_count, self.stiffness * contacts)
+        if rest.size:
+            return np.full(n, 1.0 + math.pi * (self.thickness / float(rest.min())) ** 2)
+        from scipy.spatial import cKDTree
+
+        x = system.positions().astype(np.float64)
+        pairs = cKDTree(x).query_pairs(self.thickness, output_type="ndarray").astype(np.int64)
+        self.exclusions(system)
+        offsets, excl = self._exclusions[3]
+        if len(excl) and len(pairs):  # (the pairs the springs' graph joins do not touch)
+            owner = np.repeat(np.arange(n, dtype=np.int64), np.diff(np.asarray(offsets, dtype=np.int64)))
+            joined = np.isin(pairs[:, 0] * n + pairs[:, 1], owner * n + np.asarray(excl, dtype=np.int64))
+            pairs = pairs[~joined]
+        counts = np.bincount(pairs.reshape(-1), minlength=n).astype(np.float64)
+        return np.maximum(counts, 1.0)
+
+    def stiffness_bound(self, system):
+        """k times :meth:`contacts`, per particle."""
+        return self.stiffness * self.contacts(system)
 
     def damping_bound(self, system):
-        return np.full(system.particle_count, 2.0 * self.damping) if self.damping > 0.0 else None
+        return 2.0 * self.damping * self.contacts(system) if self.damping > 0.0 else None

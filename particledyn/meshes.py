@@ -255,6 +255,15 @@ def _polygons(rows: list, where: str) -> np.ndarray:
     return np.stack([flat[base], flat[base + k + 1], flat[base + k + 2]], axis=1)
 
 
+def _plain(token: str) -> str:
+    """``token`` if it is written in ASCII without '_' (a number as the file formats write them), else
+    ValueError: Python's float() and int() read '1_0' as 10 and another script's digits ('３') as 3,
+    in silence."""
+    if not token.isascii() or "_" in token:
+        raise ValueError(token)
+    return token
+
+
 def _load_obj(path: str) -> tuple[np.ndarray, np.ndarray]:
     with open(path, "r", encoding="utf-8-sig", errors="replace") as fh:  # (-sig: a byte-order mark is no text)
         lines = fh.read().splitlines()
@@ -277,14 +286,14 @@ def _load_obj(path: str) -> tuple[np.ndarray, np.ndarray]:
             continue
         if parts[0] == "v":
             try:
-                verts.append([float(c) for c in parts[1:4]])
+                verts.append([float(_plain(c)) for c in parts[1:4]])
             except ValueError:
                 raise SceneError(f"{path}:{number}: bad vertex {line.strip()!r}") from None
             if len(verts[-1]) != 3:
                 raise SceneError(f"{path}:{number}: a vertex needs 3 coordinates, got {line.strip()!r}")
         elif parts[0] == "f":
             try:  # 'i', 'i/t', 'i//n', 'i/t/n': the position index only (vertex identity kept)
-                ids = [int(p.split("/")[0]) for p in parts[1:]]
+                ids = [int(_plain(p.split("/")[0])) for p in parts[1:]]
             except ValueError:
                 raise SceneError(f"{path}:{number}: bad face {line.strip()!r}") from None
             for i in ids:  # 1-based; negative: relative to the vertices read so far
@@ -327,6 +336,8 @@ def _load_ply(path: str) -> tuple[np.ndarray, np.ndarray]:
         if p[0] == "format":
             fmt = p[1]
         elif p[0] == "element":
+            if "_" in p[2]:  # (int() read a count of 0_1 as 1)
+                raise SceneError(f"{path}: element {p[1]} has count {p[2]!r} (a count is digits only)")
             elements.append([p[1], int(p[2]), []])
             if elements[-1][1] < 0:  # (a binary count of -1 went to np.frombuffer as "every byte left")
                 raise SceneError(f"{path}: element {p[1]} has count {p[2]} (a count is 0 or more)")
@@ -340,6 +351,10 @@ def _load_ply(path: str) -> tuple[np.ndarray, np.ndarray]:
     verts = faces = None
     if fmt == "ascii":
         tokens = data[body_start:].split()
+        if b"_" in data[body_start:]:  # (float() and int() read 1_0 as 10, in silence; no number holds a '_')
+            bad = next(t for t in tokens if b"_" in t)
+            raise SceneError(f"{path}: {bad.decode('ascii', errors='replace')!r} is not a number (no '_' in a "
+                             "number)")
         pos = 0
         for name, count, props in elements:
             if name == "vertex":

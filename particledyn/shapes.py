@@ -260,6 +260,29 @@ def _check_float32_faces(vertices: np.ndarray, faces: np.ndarray, what: str) -> 
                          f"units")
 
 
+def _check_coincident_faces(vertices: np.ndarray, faces: np.ndarray, given: np.ndarray, what: str) -> None:
+    """Refuses two faces on the same three corners (in float32, the mesh's precision; either winding): a
+    double-sided sheet (a face and its reverse) has no inside the kernels can tell, and the closest of two
+    coincident faces is either (about half the particles dropped onto such a sheet fell through it). ``faces``:
+    the triangles (quads split in two), ``given``: the faces as given, named in the message."""
+    corners = vertices.astype(np.float32)[faces].astype(np.float64)  # [T, 3 corners, xyz]
+    order = np.lexsort((corners[..., 2], corners[..., 1], corners[..., 0]), axis=-1)  # each face's corners sorted
+    key = np.take_along_axis(corners, order[..., None], axis=1).reshape(len(faces), 9)
+    _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    same = first[inverse.reshape(-1)]
+    twice = same != np.arange(len(faces))
+    if twice.any():
+        k = int(np.argmax(twice))
+        j = int(same[k])
+        normal = [np.cross(c[1] - c[0], c[2] - c[0]) for c in (corners[j], corners[k])]
+        how = "wound the other way: a double-sided sheet" if normal[0] @ normal[1] < 0 else "a face given twice"
+        n = len(given)
+        kk, jj = sorted((k % n, j % n), reverse=True)  # (a quad's second half is triangle n + q)
+        raise SceneError(f"{what}: face {kk} {tuple(int(i) for i in given[kk])} lies on face {jj} "
+                         f"{tuple(int(i) for i in given[jj])} ({how}): a one-sided surface has one face there, "
+                         f"wound counter-clockwise seen from outside")
+
+
 class MeshCollider(Shape):
     """A static triangle mesh (``wp.Mesh``); inside and outside by winding number, so the mesh need
     not be watertight. Faces are wound counter-clockwise seen from outside (outward normals).
@@ -280,6 +303,7 @@ class MeshCollider(Shape):
         vertices, faces = check_mesh(vertices, faces, self.label, isolated=False, manifold=False)
         self.vertices, self.faces = vertices, triangles(faces).astype(np.int32)  # quads split in two
         _check_float32_faces(self.vertices, self.faces, self.label)
+        _check_coincident_faces(self.vertices, self.faces, faces, self.label)
         #: Every edge shared by exactly two faces wound opposite ways: the fused kernels then query the face grid
         #: alone (signs from pseudo-normals, the swept ray through the grid's cells), no BVH.
         self.closed = closed_mesh(self.faces)

@@ -7,8 +7,6 @@ and letting go are array writes between steps: no rebuild and no recompile.
 
 from __future__ import annotations
 
-import weakref
-
 import numpy as np
 import warp as wp
 
@@ -30,9 +28,10 @@ class MouseSpring(Force):
 
     The bound copy (in ``system.forces``) is driven with :meth:`grab`, :meth:`move` and
     :meth:`release`; its host-side ``particle`` (-1 when released) and ``target`` carry over when
-    a system is rebuilt from it. Each edit tells its system (``system.mark_changed()``), so nothing
-    cached from the steps before it (Verlet's and RK45's last derivative, BDF2's history, the
-    stability bounds) is reused.
+    a system is rebuilt from it. An edit is an array write that the steps (and their captured graphs)
+    read; call ``system.mark_changed()`` after it where nothing cached from the steps before it may be
+    reused (Verlet's and RK45's last derivative, BDF2's history, the stability bounds), as the
+    interactive sandbox does.
     """
 
     name = "mouse-spring"
@@ -63,14 +62,6 @@ class MouseSpring(Force):
         self._ks_kd = wp.array([self.stiffness, self.damping], dtype=p.scalar, device=dev)
         self._vec3_dtype = p.np_dtype
         self._precision = p
-        self._system = weakref.ref(system)
-
-    def _changed(self) -> None:
-        # (the force changed between steps: a grab without system.mark_changed() stepped Verlet on with the
-        # acceleration from before it, RK45 with its stale last derivative)
-        system = self._system() if getattr(self, "_system", None) is not None else None
-        if system is not None:
-            system.mark_changed()
 
     # --- edits between steps (bound copy only) ---------------------------------------------------
 
@@ -90,7 +81,6 @@ class MouseSpring(Force):
         self.target = c
         if self._count is not None:  # (the unbound object keeps it for the systems built from it)
             self._target.assign(c.reshape(1, 3).astype(self._vec3_dtype))
-            self._changed()
 
     def _checked(self, target) -> np.ndarray:
         """``target`` as a finite 3-vector that the system's precision holds (1e39 is inf in float32)."""
@@ -104,7 +94,6 @@ class MouseSpring(Force):
         self.particle = -1
         if self._count is not None:
             self._particle.assign(np.array([-1], dtype=np.int32))
-            self._changed()
 
     # --- the force -------------------------------------------------------------------------------
 

@@ -271,6 +271,7 @@ def apply_sweep_file(args) -> None:
                 specs.append(f"{key}={spec}")
         if not args.vary:
             args.vary = specs
+            args.named["vary"] = f"{path}: [sweep.vary]"  # (messages named --vary: an option not given)
         for key, value in table.items():  # typed as the command line's options (never coerced)
             _check_file_value(f"{path}: [sweep].{key}", key, value)
         if "steps" in table and "duration" in table:  # (as [scene]: the steps won, the duration was dropped)
@@ -327,11 +328,14 @@ def run_sweep(args) -> int:
 
     precision = resolve_precision(args.precision)
     if "dt" in vary:
+        varied = f"{named['vary']}.dt" if "vary" in named else "--vary dt=..."
         if args.dt is not None:
-            raise SceneError("--dt and --vary dt=... exclude each other")
+            raise SceneError(f"{named.get('dt', '--dt')} and {varied} exclude each other")
         if args.steps is None:
-            raise SceneError("--vary dt=... needs --steps (the worlds' common step count)")
-        validate.steps_in_range(vary["dt"], precision, "--vary dt")  # (as --dt: never rounded to 0 or inf)
+            steps_from = "--steps or [sweep].steps" if "vary" in named else "--steps"
+            raise SceneError(f"{varied} needs {steps_from} (the worlds' common step count)")
+        # (as --dt: never rounded to 0 or inf)
+        validate.steps_in_range(vary["dt"], precision, varied if "vary" in named else "--vary dt")
         dt, steps = None, args.steps
     else:
         dt = float(args.dt if args.dt is not None else scene.dt)

@@ -131,6 +131,9 @@ def parse_vary(vary: dict | None, worlds: int, builder) -> dict:
             need = "finite"
         if bad.any():
             w = int(np.flatnonzero(bad)[0])
+            if a.ndim == 3:  # x0, v0: the particle (the message held all of the world's rows: megabytes)
+                i = int(np.argmax(~np.isfinite(a[w]).all(axis=1)))
+                raise SceneError(f"vary {key!r}: world {w}, particle {i} has {a[w, i].tolist()!r} (must be {need})")
             shown = a[w].tolist() if a.ndim > 1 else float(a[w])
             raise SceneError(f"vary {key!r}: world {w} has {shown!r} (must be {need})")
         out[str(key)] = a

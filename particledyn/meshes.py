@@ -342,6 +342,9 @@ def _load_ply(path: str) -> tuple[np.ndarray, np.ndarray]:
             if elements[-1][1] < 0:  # (a binary count of -1 went to np.frombuffer as "every byte left")
                 raise SceneError(f"{path}: element {p[1]} has count {p[2]} (a count is 0 or more)")
         elif p[0] == "property" and elements:
+            name = p[4] if p[1] == "list" else p[2]
+            if any(q[0] == name for q in elements[-1][2]):  # (an ASCII table read the first one, in silence)
+                raise SceneError(f"{path}: element {elements[-1][0]} has property {name!r} twice")
             if p[1] == "list":
                 elements[-1][2].append((p[4], "list", _PLY_TYPES[p[2]], _PLY_TYPES[p[3]]))
             else:

@@ -1,7 +1,8 @@
 """Numbers in mesh files that Python reads but no OBJ or PLY writer writes: ``1_0`` (float() and int()
 take it as 10) and, in OBJ text, another script's digits (``３`` as 3). ``v 1_0 0 0`` put a vertex at
 x = 10 m, ``f 1 2 1_0`` took vertex 10, a PLY body's ``1_0`` was 10.0 and a PLY header's ``element face
-0_1`` a count of 1, all in silence. Now each is refused, naming the line or the token; plain numbers
+0_1`` a count of 1, all in silence. Now each is refused, naming the line or the token (and a PLY property
+given twice, whose ASCII table read the first column, in silence); plain numbers
 (signs, exponents, OBJ's ``i/t/n`` corners) read as before."""
 
 import numpy as np
@@ -46,3 +47,19 @@ def test_plain_numbers_still_read(tmp_path):
     v, f = pd.load_mesh(tmp_path / "m.ply")
     np.testing.assert_array_equal(v, [[0, 0, 0], [1, 0, 0], [0, 1, 0]])
     assert f.tolist() == [[0, 1, 2]]
+
+
+@pytest.mark.parametrize("binary", [False, True])
+def test_a_ply_property_given_twice_is_refused(tmp_path, binary):
+    # (an ASCII vertex table read the first x, in silence; a binary one was NumPy's "field 'x' occurs more than once")
+    head = PLY.replace("property float x\n", "property float x\nproperty float x\n")
+    if binary:
+        import struct
+
+        head = head.replace("format ascii 1.0", "format binary_little_endian 1.0")
+        body = struct.pack("<12f", 0, 5, 0, 0, 1, 6, 0, 0, 0, 7, 1, 0) + struct.pack("<Biii", 3, 0, 1, 2)
+        (tmp_path / "m.ply").write_bytes(head.encode() + body)
+    else:
+        (tmp_path / "m.ply").write_text(head + "0 5 0 0\n1 6 0 0\n0 7 1 0\n3 0 1 2\n")
+    with pytest.raises(pd.SceneError, match=r"m.ply: element vertex has property 'x' twice"):
+        pd.load_mesh(tmp_path / "m.ply")

@@ -25,5 +25,18 @@ class Bindable:
     def _bind(self, system) -> None:
         """Uploads the parameters to ``system``'s device (on the copy that :meth:`bind` made)."""
 
+    def __deepcopy__(self, memo):
+        """A copy sharing the Warp functions (a shape's ``motion``, a user SDF, a Field's function: immutable,
+        not copyable; ``copy.deepcopy`` of a builder holding a Field, as ``Batch.world_builder`` makes, was a
+        TypeError)."""
+        import warp as wp
+
+        clone = copy.copy(self)
+        memo[id(self)] = clone
+        for key, value in self.__dict__.items():
+            if not isinstance(value, wp.Function):
+                setattr(clone, key, copy.deepcopy(value, memo))
+        return clone
+
     def validate(self, particle_count: int) -> None:
         """Raises SceneError if the object refers to particles that do not exist or has bad parameters."""

@@ -108,16 +108,6 @@ class Shape(Collider):
     def name(self) -> str:
         return self.label
 
-    def __deepcopy__(self, memo):
-        """A copy sharing the Warp functions (a ``motion``, a user SDF: immutable, not copyable)."""
-        import copy
-
-        clone = copy.copy(self)
-        memo[id(self)] = clone
-        for key, value in self.__dict__.items():
-            if not isinstance(value, wp.Function):
-                setattr(clone, key, copy.deepcopy(value, memo))
-        return clone
 
     @property
     def moving(self) -> bool:

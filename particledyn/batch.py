@@ -571,8 +571,9 @@ class Shard:
 
     def _solver_name(self, solver) -> str:
         name = getattr(solver, "name", None)
-        if name not in BATCH_SOLVERS:
-            raise SceneError(f"pd.Batch steps {', '.join(BATCH_SOLVERS)}; got {name!r}")
+        if name not in BATCH_SOLVERS:  # (a solver by its name, anything else as given: run(5, ...) said "got None")
+            got = repr(name) if isinstance(name, str) else validate.short(solver)
+            raise SceneError(f"pd.Batch steps {', '.join(BATCH_SOLVERS)}; got {got}")
         return name
 
     def _zeros(self, name: str, per_particle: bool = True):

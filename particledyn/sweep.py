@@ -269,9 +269,13 @@ def apply_sweep_file(args) -> None:
                     raise SceneError(f'{path}: [sweep.vary].{key} must be a string "LO:HI[:log]", got {spec!r}')
                 parse_range(f"{key}={spec}", f"{path}: [sweep.vary].{key} = {spec!r}")  # (named by its key)
                 specs.append(f"{key}={spec}")
-        if not args.vary:
-            args.vary = specs
-            args.named["vary"] = f"{path}: [sweep.vary]"  # (messages named --vary: an option not given)
+        # the command line's --vary replaces the file's range of that name; the file's others are kept (they
+        # were all dropped, in silence, by any --vary)
+        given = {parse_range(spec)[0] for spec in args.vary}
+        kept = [spec for spec in specs if spec.partition("=")[0] not in given]
+        args.vary = list(args.vary) + kept
+        for spec in kept:  # (messages named --vary: an option not given)
+            args.named[f"vary.{spec.partition('=')[0]}"] = f"{path}: [sweep.vary].{spec.partition('=')[0]}"
         for key, value in table.items():  # typed as the command line's options (never coerced)
             _check_file_value(f"{path}: [sweep].{key}", key, value)
         if "steps" in table and "duration" in table:  # (as [scene]: the steps won, the duration was dropped)
@@ -328,14 +332,14 @@ def run_sweep(args) -> int:
 
     precision = resolve_precision(args.precision)
     if "dt" in vary:
-        varied = f"{named['vary']}.dt" if "vary" in named else "--vary dt=..."
+        in_file = "vary.dt" in named  # (the sweep file's [sweep.vary].dt)
+        varied = named["vary.dt"] if in_file else "--vary dt=..."
         if args.dt is not None:
             raise SceneError(f"{named.get('dt', '--dt')} and {varied} exclude each other")
         if args.steps is None:
-            steps_from = "--steps or [sweep].steps" if "vary" in named else "--steps"
-            raise SceneError(f"{varied} needs {steps_from} (the worlds' common step count)")
-        # (as --dt: never rounded to 0 or inf)
-        validate.steps_in_range(vary["dt"], precision, varied if "vary" in named else "--vary dt")
+            raise SceneError(f"{varied} needs {'--steps or [sweep].steps' if in_file else '--steps'} (the worlds' "
+                             "common step count)")
+        validate.steps_in_range(vary["dt"], precision, varied if in_file else "--vary dt")  # (as --dt: never 0 or inf)
         dt, steps = None, args.steps
     else:
         dt = float(args.dt if args.dt is not None else scene.dt)

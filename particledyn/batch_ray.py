@@ -97,6 +97,11 @@ class RayShard:
         if solver.name == "implicit-euler":  # (its settings travel with the name)
             options = {"tol": solver.tol, "max_iter": solver.max_iter, "check_every": solver.check_every,
                        "preconditioner": solver.preconditioner}
+        elif solver.name in ("rk45", "dop853"):  # (the actors ran the defaults: rtol, atol, max_steps dropped)
+            rtol, atol = solver._given  # (as given: None resolves per precision in the actor, as here)
+            options = {"rtol": rtol, "atol": atol, "max_steps": solver.max_steps, "adaptive": solver.adaptive}
+            if solver.name == "dop853":
+                options["first_step"] = solver.first_step
         return self.actor.run.remote(solver.name, dt, int(steps), options)
 
     def finish(self, started) -> None:

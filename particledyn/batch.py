@@ -1080,6 +1080,23 @@ class Shard:
         clock[:, 1] = clock[:, 1] + steps_done
         self._clock[self.cur].assign(clock)
 
+    def check_first_step(self, name: str, given, dt) -> None:
+        """Refuses, before any step, a ``first_step`` [s] at or below the smallest internal step
+        (4 float64 eps of max(|t|, dt)) of a world that starts its adaptive steps afresh, as the solo solver
+        does (the batch took it, and its worlds failed blaming the tolerances, or ran on)."""
+        if given is None:
+            return
+        dts = self.vary["dt"] if dt is None else np.full(self.world_count, float(dt))
+        t = self.clocks()[:, 0]
+        fresh = np.isnan(self._step_size) | (self._adaptive_solver != name)
+        floor = 4.0 * np.finfo(np.float64).eps * np.maximum(np.abs(t), dts)
+        low = ~self._frozen & fresh & (float(given) <= floor)
+        if low.any():
+            w = int(np.argmax(low))
+            raise SceneError(f"world {self.first_world + w}: {name}: first_step = {float(given):g} s is at or below the "
+                             f"smallest internal step it takes at t = {t[w]:g} s with dt = {dts[w]:g} s ({floor[w]:.3g} "
+                             f"s: 4 float64 eps of max(|t|, dt)): give a larger first_step, or None to let it choose")
+
     def internal_counts(self) -> np.ndarray:
         return self.internal_steps.copy()
 
@@ -1309,6 +1326,9 @@ class Batch:
         steps = validate.count(steps, "run: steps")  # (1.5 is refused, as by system.run)
         if steps == 0:
             return
+        if getattr(solver, "name", None) == "dop853" and getattr(solver, "first_step", None) is not None:
+            for s in self.shards:  # (every shard before any steps: a refusal leaves every world as it was)
+                s.check_first_step(solver.name, solver.first_step, dt)
         started = [s.launch(solver, dt, steps) for s in self.shards]
         for s, got in zip(self.shards, started):
             s.finish(got)

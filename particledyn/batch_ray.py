@@ -104,6 +104,9 @@ class RayShard:
                 options["first_step"] = solver.first_step
         return self.actor.run.remote(solver.name, dt, int(steps), options)
 
+    def check_first_step(self, name, given, dt) -> None:
+        self._call("check_first_step", name, given, dt)
+
     def finish(self, started) -> None:
         self._ray.get(started)
 

@@ -500,9 +500,10 @@ class SelfContact(Force):
     def contacts(self, system) -> np.ndarray:
         """The contacts each particle is counted for in the stability bounds, per particle: those it can
         have against a layer of the scene's spacing s (its shortest spring), 1 + pi (h / s)^2; in a scene
-        without springs (no spacing), its partners within h at the current positions (excluded pairs
-        aside), at least 1 (it was 1: a packed cloud of particles, each in contact with 18 others, ran at
-        0.9 times that limit with its energy doubled)."""
+        without springs (no spacing), its partners within h at the system's current positions (excluded
+        pairs aside), at least 1 (it was 1: a packed cloud of particles, each in contact with 18 others, ran
+        at 0.9 times that limit with its energy doubled). The system keeps the bounds it takes until its
+        parameters or nails change (the pre-flight check's: those of the initial state)."""
         n = system.particle_count
         rest = [np.asarray(f.rest_length) for f in system.forces if getattr(f, "rest_length", None) is not None]
         rest = np.concatenate(rest) if rest else np.zeros(0)

@@ -128,6 +128,9 @@ def parse_vary(vary: dict | None, worlds: int, builder) -> dict:
             need = "finite"
         if bad.any():
             w = int(np.flatnonzero(bad)[0])
+            if a.ndim == 3:  # x0, v0: the particle (the message held all of the world's rows: megabytes)
+                i = int(np.argmax(~np.isfinite(a[w]).all(axis=1)))
+                raise SceneError(f"vary {key!r}: world {w}, particle {i} has {a[w, i].tolist()!r} (must be {need})")
             shown = a[w].tolist() if a.ndim > 1 else float(a[w])
             raise SceneError(f"vary {key!r}: world {w} has {shown!r} (must be {need})")
         out[str(key)] = a
@@ -990,9 +993,25 @@ class Shard:
 
         control = st["control"]
         steps_done = np.zeros(W, dtype=np.int64)
+        if "kept" not in st:  # each world's state at the start of its outer step (a failed step leaves it there)
+            st["kept"] = (wp.zeros(W, dtype=wp.int32, device=dev), wp.zeros((W, n), dtype=p.vec3, device=dev),
+                          wp.zeros((W, n), dtype=p.vec3, device=dev), wp.zeros((W, 2), dtype=wp.float64, device=dev))
+        keep, x_kept, v_kept, clock_kept = st["kept"]
+        was_live = live.copy()
+
+        def keep_step_start():
+            for slot in (0, 1):  # the state is bank slot par[w] of each world
+                keep.assign((live & (par == slot)).astype(np.int32))
+                typed_launch(kernels.take_rows, dim=(W, n),
+                             inputs=[keep, st["xb"][slot], st["vb"][slot], self._clock[self.cur]],
+                             outputs=[x_kept, v_kept, clock_kept], device=dev)
+
         for _ in range(steps):
-            if free_count == 0:
-                break
+            if free_count == 0:  # nothing moves, but the clocks run, as alone (they stayed at 0)
+                t_world = np.where(live, t_world + dts, t_world)
+                steps_done += live
+                continue
+            keep_step_start()
             t0 = t_world.copy()
             h = np.where(np.isnan(self._step_size), dts, self._step_size)
             starting = live & np.isnan(self._step_size)
@@ -1025,9 +1044,16 @@ class Shard:
                 fail = going & ((attempts >= solver.max_steps)
                                 | (h <= 4.0 * np.finfo(np.float64).eps * np.maximum(np.abs(t), dts)))
                 for w in np.flatnonzero(fail):  # only the worlds that failed
-                    self._failures[int(w)] = (int(clock[w, 1] + steps_done[w]) + 1, float(t[w]), -1,
+                    # (as the solo solver's error: the steps taken, the time reached, the largest error term's
+                    # particle in the last attempt)
+                    if eight:
+                        worst = int(np.argmax(np.nan_to_num(st["w"][int(w)].numpy()[: 2 * n, 0], nan=np.inf))) % n
+                    else:
+                        worst = int(np.argmax(np.nan_to_num(terms[int(w)].numpy(), nan=np.inf))) % (3 * n) // 3
+                    self._failures[int(w)] = (int(clock[w, 1] + steps_done[w]), float(t[w]), worst,
                                               f"{name}: could not meet rtol={rtol:g}, atol={atol:g} "
-                                              f"({int(attempts[w])} internal steps, step size down to {h[w]:.3g} s)",
+                                              f"({int(attempts[w])} internal steps, step size down to {h[w]:.3g} s; "
+                                              f"largest error at particle {worst})",
                                               None, int(clock[w, 1] + steps_done[w]), float(t_world[w]))
                 live &= ~fail
                 going &= ~fail
@@ -1038,11 +1064,32 @@ class Shard:
         self._frozen |= ~live
         x_b, v_b = st["xb"].numpy(), st["vb"].numpy()
         rows = np.arange(W)
-        self._x[self.cur].assign(x_b[par, rows])
-        self._v[self.cur].assign(v_b[par, rows])
+        x_new, v_new = x_b[par, rows], v_b[par, rows]
+        failed = was_live & ~live  # (their banks hold the failed step's last accepted internal state, not a step's end)
+        if failed.any():
+            x_new[failed], v_new[failed] = x_kept.numpy()[failed], v_kept.numpy()[failed]
+        self._x[self.cur].assign(x_new)
+        self._v[self.cur].assign(v_new)
         clock[:, 0] = t_world
         clock[:, 1] = clock[:, 1] + steps_done
         self._clock[self.cur].assign(clock)
+
+    def check_first_step(self, name: str, given, dt) -> None:
+        """Refuses, before any step, a ``first_step`` [s] at or below the smallest internal step
+        (4 float64 eps of max(|t|, dt)) of a world that starts its adaptive steps afresh, as the solo solver
+        does (the batch took it, and its worlds failed blaming the tolerances, or ran on)."""
+        if given is None:
+            return
+        dts = self.vary["dt"] if dt is None else np.full(self.world_count, float(dt))
+        t = self.clocks()[:, 0]
+        fresh = np.isnan(self._step_size) | (self._adaptive_solver != name)
+        floor = 4.0 * np.finfo(np.float64).eps * np.maximum(np.abs(t), dts)
+        low = ~self._frozen & fresh & (float(given) <= floor)
+        if low.any():
+            w = int(np.argmax(low))
+            raise SceneError(f"world {self.first_world + w}: {name}: first_step = {float(given):g} s is at or below the "
+                             f"smallest internal step it takes at t = {t[w]:g} s with dt = {dts[w]:g} s ({floor[w]:.3g} "
+                             f"s: 4 float64 eps of max(|t|, dt)): give a larger first_step, or None to let it choose")
 
     def internal_counts(self) -> np.ndarray:
         return self.internal_steps.copy()
@@ -1283,6 +1330,9 @@ class Batch:
         if dt not in self._motion_checked:  # (once per step, until a set or a reset changes the worlds)
             self._check_motion(dt)
             self._motion_checked.add(dt)
+        if getattr(solver, "name", None) == "dop853" and getattr(solver, "first_step", None) is not None:
+            for s in self.shards:  # (every shard before any steps: a refusal leaves every world as it was)
+                s.check_first_step(solver.name, solver.first_step, dt)
         started = [s.launch(solver, dt, steps) for s in self.shards]
         for s, got in zip(self.shards, started):
             s.finish(got)
@@ -1431,9 +1481,11 @@ class Batch:
                 for end in (0, 1):
                     np.add.at(stiff, (rows, force.ends[None, :, end]), ks)
                     np.add.at(damp, (rows, force.ends[None, :, end]), 2.0 * kd)
-                elastic = force.stiffness > 0
-                if elastic.any():
-                    ratios.append(np.min(kd[:, elastic] / ks[:, elastic], axis=1))
+                # kd / ks over each world's elastic springs (its scaled ks > 0: a spring scaled to 0 is
+                # none, as in the solo bound; 0 / 0 was NaN, read as an undamped world)
+                elastic = ks > 0
+                ratios.append(np.min(np.divide(kd, ks, out=np.full(ks.shape, np.inf), where=elastic), axis=1,
+                                     initial=np.inf))
                 continue
             k = self.vary["drag"][:, None] if isinstance(force, Drag) and "drag" in self.vary else None
             for total, method in ((stiff, "stiffness_bound"), (damp, "damping_bound"), (viscous, "viscous_damping")):

@@ -129,9 +129,10 @@ def check_mesh(vertices, faces, what: str = "mesh", *, only_triangles: bool = Fa
     return v, f
 
 
-def weld_vertices(vertices, faces, tol: float) -> tuple[np.ndarray, np.ndarray]:
+def weld_vertices(vertices, faces, tol: float, *, index: bool = False) -> tuple:
     """Merges vertices closer than ``tol`` [m] (sewn panels): each group becomes its first vertex;
-    returns (vertices [V', 3], faces), faces renumbered. Vertex order is kept (first occurrences)."""
+    returns (vertices [V', 3], faces), faces renumbered, and with ``index`` also each given vertex's
+    index among the kept ones, int64 [V]. Vertex order is kept (first occurrences)."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
     from scipy.spatial import cKDTree
@@ -151,6 +152,8 @@ def weld_vertices(vertices, faces, tol: float) -> tuple[np.ndarray, np.ndarray]:
     keep = np.sort(first)  # the kept vertices, in their original order
     new_index = np.empty(label.max() + 1, dtype=np.int64)
     new_index[label[keep]] = np.arange(len(keep))
+    if index:
+        return v[keep], new_index[label[f]], new_index[label]
     return v[keep], new_index[label[f]]
 
 
@@ -384,10 +387,15 @@ def _load_ply(path: str) -> tuple[np.ndarray, np.ndarray]:
         if p[0] == "format":
             fmt = p[1]
         elif p[0] == "element":
+            if "_" in p[2]:  # (int() read a count of 0_1 as 1)
+                raise SceneError(f"{path}: element {p[1]} has count {p[2]!r} (a count is digits only)")
             elements.append([p[1], int(p[2]), []])
             if elements[-1][1] < 0:  # (a binary count of -1 went to np.frombuffer as "every byte left")
                 raise SceneError(f"{path}: element {p[1]} has count {p[2]} (a count is 0 or more)")
         elif p[0] == "property" and elements:
+            name = p[4] if p[1] == "list" else p[2]
+            if any(q[0] == name for q in elements[-1][2]):  # (an ASCII table read the first one, in silence)
+                raise SceneError(f"{path}: element {elements[-1][0]} has property {name!r} twice")
             if p[1] == "list":
                 elements[-1][2].append((p[4], "list", _PLY_TYPES[p[2]], _PLY_TYPES[p[3]]))
             else:

@@ -28,7 +28,10 @@ class MouseSpring(Force):
 
     The bound copy (in ``system.forces``) is driven with :meth:`grab`, :meth:`move` and
     :meth:`release`; its host-side ``particle`` (-1 when released) and ``target`` carry over when
-    a system is rebuilt from it.
+    a system is rebuilt from it. An edit is an array write that the steps (and their captured graphs)
+    read; call ``system.mark_changed()`` after it where nothing cached from the steps before it may be
+    reused (Verlet's and RK45's last derivative, BDF2's history, the stability bounds), as the
+    interactive sandbox does.
     """
 
     name = "mouse-spring"
@@ -77,7 +80,8 @@ class MouseSpring(Force):
         """Moves the cursor end of the spring to ``target`` [m] (a 3-vector)."""
         c = self._checked(target)
         self.target = c
-        self._target.assign(c.reshape(1, 3).astype(self._vec3_dtype))
+        if self._count is not None:  # (the unbound object keeps it for the systems built from it)
+            self._target.assign(c.reshape(1, 3).astype(self._vec3_dtype))
 
     def _checked(self, target) -> np.ndarray:
         """``target`` as a finite 3-vector that the system's precision holds (1e39 is inf in float32) and

@@ -6,7 +6,8 @@ refused by name (the file and its key; the Recorder's option), before any run; a
 under ``/world/<body>/``."""
 
 import pytest
-from rerun.chunk import RrdReader
+
+RrdReader = pytest.importorskip("rerun.chunk").RrdReader  # (Rerun: where the recorder's tests run)
 
 import particledyn as pd
 from hostile import one_error_line

@@ -9,7 +9,8 @@ import threading
 
 import numpy as np
 import pytest
-from rerun.chunk import RrdReader
+
+RrdReader = pytest.importorskip("rerun.chunk").RrdReader  # (Rerun: where the recorder's tests run)
 
 import particledyn as pd
 from hostile import small_cloth

@@ -49,14 +49,14 @@ def _finite(value, what: str) -> float:
 def _positive(value, what: str) -> float:
     f = _finite(value, what)
     if f <= 0.0:
-        raise SceneError(f"{what} must be > 0, got {value!r}")
+        raise SceneError(f"{what} must be > 0, got {validate.short(value)}")
     return f
 
 
 def _non_negative(value, what: str) -> float:
     f = _finite(value, what)
     if f < 0.0:
-        raise SceneError(f"{what} must be >= 0, got {value!r}")
+        raise SceneError(f"{what} must be >= 0, got {validate.short(value)}")
     return f
 
 
@@ -77,7 +77,7 @@ def _finite_array(value, what: str, shape: tuple) -> np.ndarray:
     bad = ~np.isfinite(a)
     if bad.any():
         k = np.unravel_index(int(np.argmax(bad)), a.shape)
-        raise SceneError(f"{what}: item {k[0] if k else 0} is not finite ({a[k]!r})")
+        raise SceneError(f"{what}: item {k[0] if k else 0} is not finite ({validate.short(a[k])})")
     return a
 
 
@@ -87,7 +87,7 @@ def _representable(a: np.ndarray, dtype, what: str) -> np.ndarray:
         bad = ~np.isfinite(a.astype(dtype))
     if bad.any():
         k = np.unravel_index(int(np.argmax(bad)), a.shape)
-        raise SceneError(f"{what}: item {k[0] if k else 0} is beyond {np.dtype(dtype).name}'s range ({a[k]!r})")
+        raise SceneError(f"{what}: item {k[0] if k else 0} is beyond {np.dtype(dtype).name}'s range ({validate.short(a[k])})")
     return a
 
 
@@ -254,7 +254,7 @@ class Sandbox:
             m = np.broadcast_to(_finite_array(masses, "create: masses", (n,) if np.ndim(masses) else ()), (n,)).copy()
             if (m <= 0.0).any():
                 k = int(np.argmax(m <= 0.0))
-                raise SceneError(f"create: mass of particle {k} must be > 0, got {m[k]!r}")
+                raise SceneError(f"create: mass of particle {k} must be > 0, got {validate.short(m[k])}")
             _representable(m, self._dtype, "create: masses")
         start = self.particle_count
         if n:

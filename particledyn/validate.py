@@ -90,7 +90,8 @@ def keywords(passes_to=None):
 
 
 def short(value) -> str:
-    text = repr(value)
+    """``value``'s repr, at most 60 characters; a NumPy scalar as its Python value (``0.0``, not ``np.float64(0.0)``)."""
+    text = repr(_plain(value))
     return text if len(text) <= 60 else text[:57] + "..."
 
 

@@ -524,8 +524,10 @@ def test_every_command_steps_through_system_run(monkeypatch, tmp_path, capsys):
     assert main(["run", "rope", "--size", "4", "--steps", "23", "--every", "5", "--out", str(out)]) == 0
     assert calls == [1, 4, 5, 5, 5, 3]  # the first step alone, then one call per frame
     assert "(6 frames ->" in capsys.readouterr().out  # frame 0, after 5, 10, 15, 20 and 23 steps
-    calls.clear()
-    assert main(["run", "rope", "--size", "4", "--steps", "400", "--every", "5", "-q"]) == 0
+    calls.clear()  # (the command line refuses --every without a recording: the library's loop groups the steps)
+    from particledyn.loop import simulate
+    system = get_scene("rope").builder(4).build(device="cpu")
+    simulate(system, pd.Verlet(), 1e-4, 400, every=5)
     ends = np.cumsum(calls)
     assert ends[-1] == 400 and all(e % 5 == 0 for e in ends[1:-1])  # whole frames per call without a recorder
 

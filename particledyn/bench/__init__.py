@@ -265,6 +265,8 @@ def _check_out(args, files: list[str]) -> None:
     """Refuses an --out folder that cannot be created or written, or that holds result files
     already (without --force), before any benchmark runs."""
     if args.out is None:
+        if getattr(args, "force", False):  # (an option that changes nothing is refused, never dropped in silence)
+            raise SceneError("bench: --force lets --out replace existing result files: give it with --out DIR")
         return
     if args.out == "":
         raise SceneError("bench: --out is empty (give a folder)")

@@ -49,6 +49,11 @@ def cmd_run(args, signals: SignalGuard) -> int:
     from ..scenes import default_every
 
     # Everything that can be checked without building the scene, first.
+    if args.force and args.out is None:  # (an option that changes nothing is refused, never dropped in silence)
+        raise SceneError("--force lets --out replace an existing file: give it with --out FILE.rrd")
+    if args.every is not None and args.out is None and not args.spawn and args.connect is None:
+        raise SceneError(f"--every {args.every} sets the steps between recorded frames, and nothing is recorded: "
+                         "give it with --out FILE.rrd, --spawn or --connect URL")
     if args.out is not None:
         inputs = [args.scene] if is_scene_file(args.scene) and Path(args.scene).exists() else []
         check_output_path(args.out, force=args.force, inputs=inputs, suffix=".rrd")

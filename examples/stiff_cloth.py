@@ -65,6 +65,8 @@ def main(argv=None) -> int:
                         help="run an explicit solver beyond its stable step anyway (to watch it blow up)")
     parser.add_argument("--verbose", action="store_true", help="show Warp's messages (initialization, module loads)")
     args = parser.parse_args(argv)
+    if args.force and not args.out:  # (it did nothing, in silence)
+        parser.error("--force lets --out replace an existing file: give it with --out FILE.rrd")
     pd.init_warp(verbose=args.verbose)
 
     try:
@@ -83,6 +85,8 @@ def main(argv=None) -> int:
         print(f"error: {args.solver} is unstable at dt = {args.dt:.3g} s (its limit here is {limit:.3g} s); "
               f"use --solver implicit-euler (or --allow-unstable to watch it blow up)", file=sys.stderr)
         return 2
+    if args.dt > limit:  # --allow-unstable: the system's own check off too (it refused the first step); the
+        system.check_stability = False  # watchdog still stops the blow-up
 
     try:
         recorder = pd.Recorder(args.out, system, body="cloth", overwrite=args.force) if args.out else None

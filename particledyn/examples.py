@@ -69,6 +69,8 @@ def run(make_example, args):
         for _ in range(frames):  # a loop over frames, each a call of system.run
             example.step()
 
+    if getattr(args, "force", False) and not args.out:  # (it did nothing, in silence)
+        sys.exit("error: --force lets --out replace an existing file, but --out is '' (nothing is recorded)")
     init_warp(verbose=args.verbose)
     try:
         if args.device is not None:  # (a name Warp does not know was its ValueError traceback)

@@ -64,7 +64,9 @@ def cmd_bench(args) -> int:
 def cmd_interact(args, signals=None) -> int:
     from ..webapp import serve
 
-    make_solver(args.solver, None, None)
+    if make_solver(args.solver, None, None).name == "bdf2":  # (it ran backward Euler, under bdf2's name)
+        raise SceneError(f"interact --solver {args.solver}: the sandbox's floor is a collider, and in a scene with "
+                         "colliders every bdf2 step is a backward Euler step: use --solver implicit-euler")
     init_warp(args.verbose)
     check_device(args.device, args.verbose)
     global served

@@ -122,6 +122,12 @@ def print_summary(scene, system, solver, dt, stats: RunStats, args, recorder, re
     solve = solve_line(system, solver, dt, stats.steps, predicted)
     if solve:
         lines.append(f"linear solve     {solve}")
+    restarts = getattr(solver, "restarts", None)  # (bdf2: its steps that were backward Euler steps)
+    if restarts is not None and restarts > 1 and stats.steps > 0:
+        why = (": the scene's colliders restart the two-step history every step" if system.colliders
+               else " (a restart of the two-step history)")
+        lines.append(f"bdf2 history     {min(restarts, stats.steps):,} of {stats.steps:,} steps were backward Euler "
+                     f"steps{why}")
     lines += [
         f"steps            {stats.steps:,}",
         f"simulated time   {stats.sim_time:.4g} s",

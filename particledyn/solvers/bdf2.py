@@ -51,7 +51,9 @@ class BDF2(ImplicitEuler):
     def dissipates(self, system) -> list[str]:
         """What the method itself takes from the mechanical energy: an undamped oscillation of
         frequency omega loses about (omega h)^4 / 8 of its amplitude a step (backward Euler's first
-        steps after a restart: (omega h)^2 / 2)."""
+        steps after a restart: (omega h)^2 / 2). With colliders every step is a backward Euler step."""
+        if system.colliders:  # (it said BDF2's, whose damping is far less, of a run that took none of its steps)
+            return ["implicit Euler's numerical damping (bdf2 takes backward Euler steps in a scene with colliders)"]
         return ["BDF2's numerical damping"]
 
     def __repr__(self) -> str:

@@ -298,6 +298,7 @@ def apply_sweep_file(args) -> None:
 
 def run_sweep(args) -> int:
     """The sweep command (arguments from :func:`build_parser`); returns the exit status."""
+    seed_given = getattr(args, "seed", None) is not None
     apply_sweep_file(args)
     from .batch import BATCH_SOLVERS, Batch
 
@@ -312,6 +313,10 @@ def run_sweep(args) -> int:
     # one line, before Warp looks the device up (and prints its errors)
     check_device(args.device, args.verbose, named.get("device", "--device"))
     scene = resolve_scene(args.scene)
+    if seed_given or "seed" in named:  # (a scene without randomness ignored it, in silence)
+        from .cli.inputs import check_seed
+
+        check_seed(scene, args.seed, named.get("seed", "--seed"))
     builder = scene.builder(args.size, args.seed)
     from .batch import check_memory
 

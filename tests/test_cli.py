@@ -336,7 +336,7 @@ def test_run_summary_and_recording(tmp_path):
 
 def test_run_options_reach_the_simulation(capsys):
     assert main(["run", "rope", "--size", "5", "--solver", "rk4", "--dt", "2e-4", "--duration", "0.002",
-                 "--precision", "float64", "--device", "cpu", "--seed", "3"]) == 0
+                 "--precision", "float64", "--device", "cpu"]) == 0  # (--seed: rope has no randomness, refused)
     out = capsys.readouterr().out
     assert "rk4, dt = 0.0002 s, cpu, float64" in out and "steps            10" in out
 

@@ -71,6 +71,28 @@ def check_size(scene, size: int | None, seed: int) -> None:
             raise SceneError(f"--size {size} is too small for {scene.name}: the smallest is --size {smallest}{what}")
 
 
+def check_seed(scene, seed: int, what: str = "--seed") -> None:
+    """Refuses a seed given to a scene without randomness (rope, hanging-cloth, stiff-cloth, a scene file
+    without ``random`` tables), which builds the same at any seed: the option would change nothing. Told
+    by building the scene at its smallest size at two seeds (the arrays only, no system)."""
+    import numpy as np
+
+    size = getattr(scene, "min_size", None) if scene.sized else None
+    try:
+        a, b = (scene.builder(size, s) for s in (seed, seed ^ 1))
+    except SceneError:
+        return  # (the run's own build says what is wrong)
+
+    def arrays(builder) -> list:
+        return [np.asarray(v, dtype=np.float64).reshape(-1) for name in ("_pos", "_vel", "_mass")
+                for v in getattr(builder, name)]
+
+    first, second = arrays(a), arrays(b)
+    same = len(first) == len(second) and all(np.array_equal(u, v) for u, v in zip(first, second))
+    if same:
+        raise SceneError(f"{what} {seed}: the scene {scene.name} has no randomness (it is the same at any seed)")
+
+
 def build(scene, size, seed, device, precision):
     """The scene's system; a size too large for memory or for NumPy is one SceneError."""
     where = f"{scene.name}" + (f" at --size {size}" if size is not None else "")

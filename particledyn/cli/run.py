@@ -11,8 +11,8 @@ from pathlib import Path
 from ..errors import InstabilityError, SceneError
 from ..loop import RunStats, simulate
 from ..quiet import init_warp
-from .inputs import (build, check_device, check_dt, check_size, check_spawn, is_scene_file, make_solver, preflight,
-                     resolve_scene, scene_dt_name, step_count)
+from .inputs import (build, check_device, check_dt, check_seed, check_size, check_spawn, is_scene_file, make_solver,
+                     preflight, resolve_scene, scene_dt_name, step_count)
 from .paths import check_output_path
 from .recording import Recording
 from .signals import Interrupted, SignalGuard
@@ -67,6 +67,8 @@ def cmd_run(args, signals: SignalGuard) -> int:
     scene = resolve_scene(args.scene)
     seed = scene.seed if args.seed is None else args.seed
     check_size(scene, args.size, seed)
+    if args.seed is not None:  # (a scene without randomness ignored it, in silence)
+        check_seed(scene, seed)
     solver = make_solver(args.solver or scene.solver, args.rtol, args.atol, scene, args.preconditioner)
     init_warp(args.verbose)
     check_device(args.device, args.verbose)

@@ -38,6 +38,8 @@ API (JSON bodies; replies are JSON objects, errors ``{"error": message}`` with a
     POST /api/pause    {"paused"?: bool}    -> {"paused"}   (toggles without "paused")
     POST /api/clear    {}                   remove everything
 
+Any other field, or fields of both forms of one endpoint, is a 400 naming it (never dropped).
+
 Statuses: 400 bad input (the message names the field), 403 no or wrong token, foreign Host or
 Origin, 404 no such endpoint, 408 body too slow, 411 chunked body, 413 body too large, 415 not
 JSON, 422 over the particle or spring limit (the message names the limit; ``"limit"`` holds it).
@@ -279,6 +281,7 @@ class SandboxServer:
                 return 200, state
             if method != "POST":
                 return 404, {"error": f"no such endpoint: {method} {path}"}
+            _check_fields(path, body)
             if path == "/api/create":
                 if "points" in body:
                     points = _array(body, "points", float)
@@ -328,6 +331,29 @@ class SandboxServer:
 
 
 # --- the fields of a JSON body ---------------------------------------------------------------------
+
+#: Each endpoint's fields, in the groups that exclude each other (one particle or many, one spring or many).
+_FIELDS = {"/api/create": (("x", "y", "vx", "vy"), ("points", "velocities")), "/api/attach": (("i", "j"), ("pairs",)),
+           "/api/nail": (("i", "nailed"),), "/api/drag": (("i", "x", "y"),), "/api/release": ((),),
+           "/api/pick": (("x", "y", "radius"),), "/api/pause": (("paused",),), "/api/clear": ((),)}
+
+
+def _check_fields(path: str, body: dict) -> None:
+    """SceneError for a field the endpoint does not read (``"mass"`` on create was dropped, in silence: a
+    particle of the default mass), or for fields of both its forms (``"x"`` beside ``"points"``)."""
+    groups = _FIELDS.get(path)
+    if groups is None:
+        return
+    known = [key for group in groups for key in group]
+    unknown = [key for key in body if key not in known]
+    if unknown:
+        allowed = ", ".join(known) or "none"
+        raise SceneError(f"{path}: unknown field {str(unknown[0])[:40]!r} (fields: {allowed})")
+    used = [group for group in groups if any(key in body for key in group)]
+    if len(used) > 1:
+        raise SceneError(f"{path}: give {', '.join(used[0])} or {', '.join(used[1])}, not fields of both")
+    if path == "/api/create" and "velocities" in body and "points" not in body:
+        raise SceneError("/api/create: velocities needs points")
 
 
 def _get(body: dict, key: str):

@@ -528,7 +528,7 @@ def parse_scene(data: dict, file: str = "<scene>", base=None) -> Scene:
     seed = meta.integer("seed", 0, minimum=0)
     body = validate.entity_name(meta.string("body", "body"), meta.name("body"))
     _build(root, seed, base)  # validate the whole file now, so errors surface at load time
-    return Scene(
+    scene = Scene(
         name=meta.string("name", stem),
         description=meta.string("description", f"scene file {Path(file).name}"),
         build=lambda size, seed: _build(root, seed, base),
@@ -544,6 +544,10 @@ def parse_scene(data: dict, file: str = "<scene>", base=None) -> Scene:
         sized=False,
         source=str(file),
     )
+    if meta.has("seed") and not scene.has_randomness():  # (it changed nothing, in silence)
+        meta.fail(f"is {seed}, but the scene has no random tables (random, random_velocity): the seed changes "
+                  "nothing", "seed")
+    return scene
 
 
 #: The largest scene file read [bytes] (more is refused, never read on).

@@ -51,3 +51,16 @@ def test_a_scene_with_randomness_takes_its_seed(name):
     assert cli.main(["run", name, "--size", "3", "--steps", "1", "--seed", "7", "-q"]) == 0
     a, b = (get_scene(name).builder(3, seed).build(device="cpu").get_state().numpy() for seed in (0, 7))
     assert not np.array_equal(a, b)
+
+
+def test_a_scene_files_own_seed_without_random_tables_is_refused(tmp_path):
+    from particledyn import SceneError
+    from particledyn.scenefile import load_scene
+
+    path = tmp_path / "fixed.toml"
+    path.write_text("[scene]\nseed = 3\n[[particles]]\npositions = [[0, 0, 0], [1, 0, 0]]\n")
+    with pytest.raises(SceneError, match=r"fixed\.toml: \[scene\]\.seed is 3, but the scene has no random tables"):
+        load_scene(path)
+    path.write_text("[scene]\nseed = 3\n[[particles]]\npositions = [[0, 0, 0]]\n"
+                    "random_velocity = { low = [0, 0, 0], high = [1, 1, 1] }\n")
+    assert load_scene(path).seed == 3

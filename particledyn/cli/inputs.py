@@ -73,23 +73,13 @@ def check_size(scene, size: int | None, seed: int) -> None:
 
 def check_seed(scene, seed: int, what: str = "--seed") -> None:
     """Refuses a seed given to a scene without randomness (rope, hanging-cloth, stiff-cloth, a scene file
-    without ``random`` tables), which builds the same at any seed: the option would change nothing. Told
-    by building the scene at its smallest size at two seeds (the arrays only, no system)."""
-    import numpy as np
-
-    size = getattr(scene, "min_size", None) if scene.sized else None
+    without ``random`` tables), which builds the same at any seed: the option would change nothing
+    (:meth:`Scene.has_randomness`)."""
     try:
-        a, b = (scene.builder(size, s) for s in (seed, seed ^ 1))
+        random = scene.has_randomness()
     except SceneError:
         return  # (the run's own build says what is wrong)
-
-    def arrays(builder) -> list:
-        return [np.asarray(v, dtype=np.float64).reshape(-1) for name in ("_pos", "_vel", "_mass")
-                for v in getattr(builder, name)]
-
-    first, second = arrays(a), arrays(b)
-    same = len(first) == len(second) and all(np.array_equal(u, v) for u, v in zip(first, second))
-    if same:
+    if not random:
         raise SceneError(f"{what} {seed}: the scene {scene.name} has no randomness (it is the same at any seed)")
 
 

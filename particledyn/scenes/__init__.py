@@ -179,6 +179,20 @@ class Scene:
         seed = validate.count(seed, f"scene {self.name!r}: seed")
         return self.build(int(size), seed)
 
+    def has_randomness(self) -> bool:
+        """Whether the seed changes the scene: its particles' positions, velocities or masses differ
+        between two seeds at the smallest size (the arrays only, no system). False for rope,
+        hanging-cloth, stiff-cloth and a scene file without ``random`` tables."""
+        size = self.min_size if self.sized else None
+        a, b = (self.builder(size, s) for s in (self.seed, self.seed ^ 1))
+
+        def arrays(builder) -> list:
+            return [np.asarray(v, dtype=np.float64).reshape(-1) for name in ("_pos", "_vel", "_mass")
+                    for v in getattr(builder, name)]
+
+        first, second = arrays(a), arrays(b)
+        return len(first) != len(second) or not all(np.array_equal(u, v) for u, v in zip(first, second))
+
     def make_solver(self):
         """A new solver object of the scene's default kind (``solver``), with default options."""
         from ..solvers import make_solver

@@ -385,7 +385,8 @@ class Shard:
                 what = {"springs": "springs", "gravity": "Gravity force", "drag": "Drag force", "planes": "planes"}[kind]
                 raise SceneError(f"vary {key!r}: the scene has {'more than one' if got else 'no'} {what} to vary")
             if kind == "planes":  # (the shapes kept their own, in silence: drape's table and sphere)
-                others = [c.name for c in self.template.colliders if type(c) is not type(got[0]) and hasattr(c, key)]
+                others = [c.name for c in self.template.colliders
+                          if type(c) is not type(got[0]) and hasattr(c, key)]
                 if others:
                     raise SceneError(f"vary {key!r} varies the planes' {key} only, and the scene's other colliders "
                                      f"({', '.join(others)}) would keep theirs: vary a scene whose only colliders "

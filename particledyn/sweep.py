@@ -299,6 +299,7 @@ def apply_sweep_file(args) -> None:
 def run_sweep(args) -> int:
     """The sweep command (arguments from :func:`build_parser`); returns the exit status."""
     seed_given = getattr(args, "seed", None) is not None
+    samples_given = getattr(args, "samples", None) is not None  # (the default 20 is cut to the steps; a given one not)
     apply_sweep_file(args)
     from .batch import BATCH_SOLVERS, Batch
 
@@ -367,6 +368,9 @@ def run_sweep(args) -> int:
 
     if steps > MAX_STEPS:  # (as `particledyn run`: simulated time stops advancing beyond that)
         raise SceneError(f"the sweep would take {steps:.3g} steps: at most 2^52 = {MAX_STEPS:.3g}")
+    if (samples_given or "samples" in named) and args.samples > steps:  # (it was cut to the steps, in silence)
+        raise SceneError(f"{named.get('samples', '--samples')} {args.samples} is more than the {steps:,} steps: a "
+                         f"sample is taken after a step; give at most {steps:,}")
     samples = max(1, min(int(args.samples), steps))
     out = Path(args.out)
     from .cli.paths import check_output_folder

@@ -56,6 +56,8 @@ if __name__ == "__main__":
     parser.add_argument("--color-by", choices=["strain", "speed"], default=None,
                         help="colour the cloth by spring strain or particle speed")
     args = parser.parse_args()
+    if args.color_by and not args.out:  # (the colours are the recording's: it did nothing, in silence)
+        parser.error(f"--color-by {args.color_by} colours the recording, and --out is '' (nothing is recorded)")
     example = pd.examples.run(
         lambda: Example(size=args.size, device=args.device, out=args.out or None, overwrite=args.force,
                         color_by=args.color_by), args)

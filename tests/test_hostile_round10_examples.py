@@ -39,3 +39,8 @@ def test_force_without_a_recording_is_refused(tmp_path):
     r = _run("rope.py", "--force", "--out", "", "--num-frames", "1", cwd=tmp_path)
     assert r.returncode != 0 and "--force lets --out replace" in r.stderr, r.stderr
     assert list(tmp_path.iterdir()) == []
+
+
+def test_color_by_without_a_recording_is_refused(tmp_path):
+    r = _run("hanging_cloth.py", "--color-by", "strain", "--out", "", "--num-frames", "1", "--size", "3", cwd=tmp_path)
+    assert r.returncode == 2 and "--color-by strain colours the recording, and --out is ''" in r.stderr, r.stderr

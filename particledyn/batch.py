@@ -1193,6 +1193,21 @@ class Shard:
         """Which particles are nailed, shape (P,) bool."""
         return self.template.nailed
 
+    def other_potentials(self) -> np.ndarray:
+        """Each world's potential energy [J] of the forces :meth:`diagnostics` leaves out (angle springs,
+        attractors: they run with the template's values in every world), at its positions, shape (W,)."""
+        from .forces import Gravity, Springs
+        from .forces.base import Force
+
+        others = [f for f in self.template.forces if type(f) not in (Springs, Gravity)
+                  and type(f).potential_energy is not Force.potential_energy]
+        out = np.zeros(self.world_count)
+        if others:
+            x = self._x[self.cur]
+            for j in range(self.world_count):  # a loop over worlds (a launch or two each), not particles
+                out[j] = sum(f.potential_energy(self.template, x[j]) for f in others)
+        return out
+
 
 class _Bounds:
     """One world's stability bounds, in the shape solvers read them from a system."""
@@ -1448,10 +1463,16 @@ class Batch:
         order (deterministic); only this table leaves the device."""
         return np.concatenate([s.diagnostics() for s in self.shards])
 
+    def other_potentials(self) -> np.ndarray:
+        """Each world's potential energy [J] of the forces :meth:`energies` leaves out (angle springs,
+        attractors), shape (N,): ``energies()["total"] + other_potentials()`` is each world's mechanical
+        energy, as ``system.energy()`` of the world run alone."""
+        return np.concatenate([s.other_potentials() for s in self.shards])
+
     def energies(self) -> dict:
         """Per-world energies [J], each shape (N,), float64: ``kinetic`` (free particles),
         ``gravity``, ``springs`` (the Springs force), ``total`` (their sum; other forces' potentials
-        are not included)."""
+        are not included: :meth:`other_potentials`)."""
         d = self.diagnostics()
         return {"kinetic": d[:, 0], "gravity": d[:, 1], "springs": d[:, 2], "total": d[:, 0] + d[:, 1] + d[:, 2]}
 

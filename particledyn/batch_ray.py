@@ -124,6 +124,9 @@ class RayShard:
     def clocks(self) -> np.ndarray:
         return self._cached("clocks")
 
+    def other_potentials(self) -> np.ndarray:
+        return self._call("other_potentials")
+
     def blown_up(self) -> np.ndarray:
         return self._cached("blown_up")
 

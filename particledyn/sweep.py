@@ -425,7 +425,7 @@ def run_sweep(args) -> int:
         if recording is not None:
             recording.close()
     failed = None if recording is None else recording.failure()  # (at its close: the tables are still written)
-    columns = _table(batch, values, strain, speed, _other_potentials(builder, batch, args.precision))
+    columns = _table(batch, values, strain, speed, batch.other_potentials())
     if solver in ("rk45", "dop853"):  # each world's own internal steps
         counts = batch.internal_steps()
         columns["accepted_steps"], columns["rejected_steps"] = counts[:, 0], counts[:, 1]
@@ -451,30 +451,9 @@ def _count(n: int, noun: str) -> str:
     return f"{n} {noun}" + ("" if n == 1 else "s")
 
 
-def _other_potentials(builder, batch, precision) -> np.ndarray | None:
-    """Each world's potential energy [J] of the forces ``Batch.energies`` leaves out (angle springs,
-    attractors: they run with the template's values in every world) at the world's positions, or None
-    where the scene has none. (The table's energy left them out, in silence: a rope's bending energy.)"""
-    import warp as wp
-
-    from .forces import Gravity, Springs
-    from .forces.base import Force
-
-    system = builder.build(device="cpu", precision=precision)
-    others = [f for f in system.forces if type(f) not in (Springs, Gravity)
-              and type(f).potential_energy is not Force.potential_energy]
-    if not others:
-        return None
-    x = batch.positions().astype(system.precision.np_dtype)  # (worlds, particles, 3)
-    out = np.zeros(len(x))
-    for w in range(len(x)):  # a loop over worlds (a kernel launch or two each), not particles
-        xw = wp.array(x[w], dtype=system.precision.vec3, device="cpu")
-        out[w] = sum(f.potential_energy(system, xw) for f in others)
-    return out
-
-
 def _table(batch, values: dict, strain, speed, others=None) -> dict:
-    """The per-world columns (name -> list); ``others``: the potentials :func:`_other_potentials` adds."""
+    """The per-world columns (name -> list); ``others``: the potentials ``Batch.energies`` leaves out
+    (``Batch.other_potentials``: the table's energy left them out, in silence: a rope's bending energy)."""
     n = batch.world_count
     e = batch.energies()
     if others is not None:

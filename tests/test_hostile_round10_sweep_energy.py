@@ -47,3 +47,14 @@ def test_an_attractors_potential_is_in_the_table(tmp_path):
         solo = _solo_energy(load_scene(path).builder(), {"drag": np.array([0.0, 0.5])}, w, 1e-3, 100)
         assert solo < -0.5  # (mostly the attractor's potential: what the table left out)
         assert float(rows[w]["energy"]) == pytest.approx(solo, rel=1e-12)
+
+
+def test_batch_other_potentials_completes_the_energy():
+    scene = get_scene("rope")
+    vary = {"drag": np.array([0.0, 0.1])}
+    batch = pd.Batch(scene.builder(6, 0), 2, vary=vary, device="cpu", precision="float64")
+    batch.run("verlet", scene.dt, 300)
+    whole = batch.energies()["total"] + batch.other_potentials()
+    for w in range(2):
+        assert whole[w] == pytest.approx(_solo_energy(scene.builder(6, 0), vary, w, scene.dt, 300), rel=1e-12)
+    assert np.all(batch.other_potentials() > 0)  # the rope's bending energy (what energies() leaves out)

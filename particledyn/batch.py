@@ -384,6 +384,13 @@ class Shard:
             if len(got) != 1:
                 what = {"springs": "springs", "gravity": "Gravity force", "drag": "Drag force", "planes": "planes"}[kind]
                 raise SceneError(f"vary {key!r}: the scene has {'more than one' if got else 'no'} {what} to vary")
+            if kind == "planes":  # (the shapes kept their own, in silence: drape's table and sphere)
+                others = [c.name for c in self.template.colliders
+                          if type(c) is not type(got[0]) and hasattr(c, key)]
+                if others:
+                    raise SceneError(f"vary {key!r} varies the planes' {key} only, and the scene's other colliders "
+                                     f"({', '.join(others)}) would keep theirs: vary a scene whose only colliders "
+                                     "are planes")
 
     def _spring_scales(self, vary: dict, base: str, springs, index) -> np.ndarray | None:
         """The per-world factor of each spring (``index`` None) or class (``index``: the class's
@@ -1186,6 +1193,21 @@ class Shard:
         """Which particles are nailed, shape (P,) bool."""
         return self.template.nailed
 
+    def other_potentials(self) -> np.ndarray:
+        """Each world's potential energy [J] of the forces :meth:`diagnostics` leaves out (angle springs,
+        attractors: they run with the template's values in every world), at its positions, shape (W,)."""
+        from .forces import Gravity, Springs
+        from .forces.base import Force
+
+        others = [f for f in self.template.forces if type(f) not in (Springs, Gravity)
+                  and type(f).potential_energy is not Force.potential_energy]
+        out = np.zeros(self.world_count)
+        if others:
+            x = self._x[self.cur]
+            for j in range(self.world_count):  # a loop over worlds (a launch or two each), not particles
+                out[j] = sum(f.potential_energy(self.template, x[j]) for f in others)
+        return out
+
 
 class _Bounds:
     """One world's stability bounds, in the shape solvers read them from a system."""
@@ -1441,10 +1463,16 @@ class Batch:
         order (deterministic); only this table leaves the device."""
         return np.concatenate([s.diagnostics() for s in self.shards])
 
+    def other_potentials(self) -> np.ndarray:
+        """Each world's potential energy [J] of the forces :meth:`energies` leaves out (angle springs,
+        attractors), shape (N,): ``energies()["total"] + other_potentials()`` is each world's mechanical
+        energy, as ``system.energy()`` of the world run alone."""
+        return np.concatenate([s.other_potentials() for s in self.shards])
+
     def energies(self) -> dict:
         """Per-world energies [J], each shape (N,), float64: ``kinetic`` (free particles),
         ``gravity``, ``springs`` (the Springs force), ``total`` (their sum; other forces' potentials
-        are not included)."""
+        are not included: :meth:`other_potentials`)."""
         d = self.diagnostics()
         return {"kinetic": d[:, 0], "gravity": d[:, 1], "springs": d[:, 2], "total": d[:, 0] + d[:, 1] + d[:, 2]}
 

@@ -298,6 +298,8 @@ def apply_sweep_file(args) -> None:
 
 def run_sweep(args) -> int:
     """The sweep command (arguments from :func:`build_parser`); returns the exit status."""
+    seed_given = getattr(args, "seed", None) is not None
+    samples_given = getattr(args, "samples", None) is not None  # (the default 20 is cut to the steps; a given one not)
     apply_sweep_file(args)
     from .batch import BATCH_SOLVERS, Batch
 
@@ -312,6 +314,10 @@ def run_sweep(args) -> int:
     # one line, before Warp looks the device up (and prints its errors)
     check_device(args.device, args.verbose, named.get("device", "--device"))
     scene = resolve_scene(args.scene)
+    if seed_given or "seed" in named:  # (a scene without randomness ignored it, in silence)
+        from .cli.inputs import check_seed
+
+        check_seed(scene, args.seed, named.get("seed", "--seed"))
     builder = scene.builder(args.size, args.seed)
     from .batch import check_memory
 
@@ -362,6 +368,9 @@ def run_sweep(args) -> int:
 
     if steps > MAX_STEPS:  # (as `particledyn run`: simulated time stops advancing beyond that)
         raise SceneError(f"the sweep would take {steps:.3g} steps: at most 2^52 = {MAX_STEPS:.3g}")
+    if (samples_given or "samples" in named) and args.samples > steps:  # (it was cut to the steps, in silence)
+        raise SceneError(f"{named.get('samples', '--samples')} {args.samples} is more than the {steps:,} steps: a "
+                         f"sample is taken after a step; give at most {steps:,}")
     samples = max(1, min(int(args.samples), steps))
     out = Path(args.out)
     from .cli.paths import check_output_folder
@@ -416,7 +425,7 @@ def run_sweep(args) -> int:
         if recording is not None:
             recording.close()
     failed = None if recording is None else recording.failure()  # (at its close: the tables are still written)
-    columns = _table(batch, values, strain, speed)
+    columns = _table(batch, values, strain, speed, batch.other_potentials())
     if solver in ("rk45", "dop853"):  # each world's own internal steps
         counts = batch.internal_steps()
         columns["accepted_steps"], columns["rejected_steps"] = counts[:, 0], counts[:, 1]
@@ -442,10 +451,13 @@ def _count(n: int, noun: str) -> str:
     return f"{n} {noun}" + ("" if n == 1 else "s")
 
 
-def _table(batch, values: dict, strain, speed) -> dict:
-    """The per-world columns (name -> list)."""
+def _table(batch, values: dict, strain, speed, others=None) -> dict:
+    """The per-world columns (name -> list); ``others``: the potentials ``Batch.energies`` leaves out
+    (``Batch.other_potentials``: the table's energy left them out, in silence: a rope's bending energy)."""
     n = batch.world_count
     e = batch.energies()
+    if others is not None:
+        e = dict(e, total=e["total"] + others)
     bad = np.zeros(n, dtype=bool)
     bad[batch.blown_up()] = True
     step = np.full(n, -1, dtype=np.int64)

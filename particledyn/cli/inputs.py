@@ -71,6 +71,18 @@ def check_size(scene, size: int | None, seed: int) -> None:
             raise SceneError(f"--size {size} is too small for {scene.name}: the smallest is --size {smallest}{what}")
 
 
+def check_seed(scene, seed: int, what: str = "--seed") -> None:
+    """Refuses a seed given to a scene without randomness (rope, hanging-cloth, stiff-cloth, a scene file
+    without ``random`` tables), which builds the same at any seed: the option would change nothing
+    (:meth:`Scene.has_randomness`)."""
+    try:
+        random = scene.has_randomness()
+    except SceneError:
+        return  # (the run's own build says what is wrong)
+    if not random:
+        raise SceneError(f"{what} {seed}: the scene {scene.name} has no randomness (it is the same at any seed)")
+
+
 def build(scene, size, seed, device, precision):
     """The scene's system; a size too large for memory or for NumPy is one SceneError."""
     where = f"{scene.name}" + (f" at --size {size}" if size is not None else "")

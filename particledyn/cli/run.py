@@ -11,8 +11,8 @@ from pathlib import Path
 from ..errors import InstabilityError, SceneError
 from ..loop import RunStats, simulate
 from ..quiet import init_warp
-from .inputs import (build, check_device, check_dt, check_size, check_spawn, is_scene_file, make_solver, preflight,
-                     resolve_scene, scene_dt_name, step_count)
+from .inputs import (build, check_device, check_dt, check_seed, check_size, check_spawn, is_scene_file, make_solver,
+                     preflight, resolve_scene, scene_dt_name, step_count)
 from .paths import check_output_path
 from .recording import Recording
 from .signals import Interrupted, SignalGuard
@@ -49,6 +49,11 @@ def cmd_run(args, signals: SignalGuard) -> int:
     from ..scenes import default_every
 
     # Everything that can be checked without building the scene, first.
+    if args.force and args.out is None:  # (an option that changes nothing is refused, never dropped in silence)
+        raise SceneError("--force lets --out replace an existing file: give it with --out FILE.rrd")
+    if args.every is not None and args.out is None and not args.spawn and args.connect is None:
+        raise SceneError(f"--every {args.every} sets the steps between recorded frames, and nothing is recorded: "
+                         "give it with --out FILE.rrd, --spawn or --connect URL")
     if args.out is not None:
         inputs = [args.scene] if is_scene_file(args.scene) and Path(args.scene).exists() else []
         check_output_path(args.out, force=args.force, inputs=inputs, suffix=".rrd")
@@ -62,6 +67,8 @@ def cmd_run(args, signals: SignalGuard) -> int:
     scene = resolve_scene(args.scene)
     seed = scene.seed if args.seed is None else args.seed
     check_size(scene, args.size, seed)
+    if args.seed is not None:  # (a scene without randomness ignored it, in silence)
+        check_seed(scene, seed)
     solver = make_solver(args.solver or scene.solver, args.rtol, args.atol, scene, args.preconditioner)
     init_warp(args.verbose)
     check_device(args.device, args.verbose)

@@ -76,19 +76,36 @@ def _descriptor_size(scalar) -> int:
     return ctypes.sizeof(Descriptor)
 
 
-def exclusion_lists(pairs: np.ndarray, particle_count: int, rings: int) -> tuple[np.ndarray, np.ndarray]:
+#: The most excluded (particle, partner) entries the lists may hold (int32 each on the device, int64 keys while
+#: built): beyond, ``exclusion_lists`` refuses, naming the rings, before the memory is taken.
+MAX_EXCLUDED = 2**24
+#: Below this many possible pairs (n^2) the walk marks the pairs reached in a flat table of bools (n^2 bytes);
+#: above, it keeps the pairs sorted and merges each ring's into them.
+_DENSE_PAIRS = 2**27
+#: Candidate pairs one pass of a ring's walk makes at most (the frontier split into pieces beyond).
+_CHUNK = 2**22
+
+
+def exclusion_lists(pairs: np.ndarray, particle_count: int, rings: int,
+                    what: str = "self_contact") -> tuple[np.ndarray, np.ndarray]:
     """The particles within ``rings`` hops of each particle in the graph of ``pairs``, as CSR.
 
     Args:
         pairs: Joined particle pairs (springs' ends), shape [m, 2] of ints.
         particle_count: n.
         rings: Hops (>= 1: directly joined particles; 2: their neighbours too ...).
+        what: The name a refusal starts with.
 
     Returns:
         (offsets int32 [n + 1], excluded int32 [offsets[-1]]): particle i's excluded particles are
         ``excluded[offsets[i]:offsets[i+1]]``, sorted ascending, never i itself.
+
+    Raises:
+        SceneError: the lists would hold more than ``MAX_EXCLUDED`` entries (each particle's partners within
+            ``rings`` hops: a whole connected cloth once the rings span it).
     """
     n = int(particle_count)
+    rings = int(rings)
     pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
     a = np.concatenate([pairs[:, 0], pairs[:, 1]])
     b = np.concatenate([pairs[:, 1], pairs[:, 0]])
@@ -97,20 +114,62 @@ def exclusion_lists(pairs: np.ndarray, particle_count: int, rings: int) -> tuple
     adj_dst = edges % n
     adj_off = np.zeros(n + 1, dtype=np.int64)
     np.cumsum(np.bincount(edges // n, minlength=n), out=adj_off[1:])
-    reach, frontier = edges, edges
-    for _ in range(int(rings) - 1):
+    dense = n * n <= _DENSE_PAIRS
+    if dense:  # (the pairs reached, marked: a lookup per candidate, no merge)
+        seen = np.zeros(n * n, dtype=bool)
+        seen[edges] = True
+    reach, frontier, count = edges, edges, len(edges)
+
+    def refuse(hops: int, at_least: int):
+        raise SceneError(f"{what}: rings={rings} excludes at least {at_least} (particle, partner) pairs (each "
+                         f"particle's partners within {hops} spring hops), more than the {MAX_EXCLUDED} the lists "
+                         f"hold ({n} particles): give fewer rings (a few cover the partners that the springs keep "
+                         f"within the thickness; each more ring lengthens every list)")
+
+    if count > MAX_EXCLUDED:
+        refuse(1, count)
+    for hop in range(2, rings + 1):
         src, mid = frontier // n, frontier % n
         degree = adj_off[mid + 1] - adj_off[mid]
-        total = int(degree.sum())
-        if total == 0:
+        if int(degree.sum()) == 0:
             break
-        start = np.repeat(adj_off[mid], degree)
-        rank = np.arange(total) - np.repeat(np.cumsum(degree) - degree, degree)
-        new_src, new_dst = np.repeat(src, degree), adj_dst[start + rank]
-        keep = new_src != new_dst
-        grown = np.union1d(reach, new_src[keep] * n + new_dst[keep])
-        frontier = np.setdiff1d(grown, reach, assume_unique=True)
-        reach = grown
+        ends = np.cumsum(degree)
+        cuts = np.searchsorted(ends, np.arange(_CHUNK, int(ends[-1]), _CHUNK), side="right")
+        found, pending = [], 0
+        for lo, hi in zip(np.concatenate([[0], cuts]), np.concatenate([cuts, [len(frontier)]])):
+            d = degree[lo:hi]
+            total = int(d.sum())
+            if total == 0:
+                continue
+            start = np.repeat(adj_off[mid[lo:hi]], d)
+            rank = np.arange(total) - np.repeat(np.cumsum(d) - d, d)
+            new_src, new_dst = np.repeat(src[lo:hi], d), adj_dst[start + rank]
+            keys = new_src * n + new_dst
+            keys = keys[new_src != new_dst]
+            if dense:
+                keys = unique(keys[~seen[keys]])
+                seen[keys] = True
+            else:
+                keys = unique(keys)
+                at = np.minimum(np.searchsorted(reach, keys), len(reach) - 1)
+                keys = keys[reach[at] != keys]  # (pieces may share keys: counted once below)
+            found.append(keys)
+            pending += len(keys)
+            if count + pending > MAX_EXCLUDED and not dense:  # (the pieces' keys counted once)
+                found = [unique(np.concatenate(found))]
+                pending = len(found[0])
+            if count + pending > MAX_EXCLUDED:
+                refuse(hop, count + pending)
+        frontier = unique(np.concatenate(found)) if len(found) > 1 else found[0] if found else edges[:0]
+        count += len(frontier)
+        if count > MAX_EXCLUDED:
+            refuse(hop, count)
+        if not dense:
+            reach = np.sort(np.concatenate([reach, frontier]), kind="stable")  # (two sorted runs: a merge)
+        if len(frontier) == 0:
+            break
+    if dense:
+        reach = np.flatnonzero(seen)
     offsets = np.zeros(n + 1, dtype=np.int64)
     np.cumsum(np.bincount(reach // n, minlength=n), out=offsets[1:])
     return offsets.astype(np.int32), (reach % n).astype(np.int32)

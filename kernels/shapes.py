@@ -684,6 +684,11 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
     # root and its normal; one far beyond its step's reach skips the response)
     cheap = kind in _FAR and not moving
     with_motion = motion is not None
+    # a moving sphere: turned about its center it is the same sphere, so its swept test follows the step's straight
+    # path in the frame moving with its center (the turning frame's chord of the path cut into it), its curvature
+    # test the motion relative to that frame, and its spin acts through friction alone (the response's change of
+    # velocity turned back to the world, the surface's velocity taken where the step ended)
+    spun = moving and kind == "sphere"
 
     # the shape's center and velocity at time t
     @wp.func
@@ -786,6 +791,10 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
         bend = zero
         if wp.static(not user):
             w_t = w - wn * n
+            if wp.static(spun):  # (the motion relative to the frame moving with the center: v_t^2 / r)
+                c_s, vel_s = pose(center, velocity, t)
+                u = vi - vel_s
+                w_t = u - wp.dot(u, n) * n
             if wp.static(moving):
                 w_t = turn(w_t, k, cs, -sn)
             bend = shape_bend(size, s.curvature, p, w_t)
@@ -845,7 +854,20 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
         found = int(0)
         plane_p = p1 - d1 * n1
         plane_n = n1
-        if length > zero and (d1 < -eps or (d1 >= eps and length > d1)):  # in deep, or could have crossed
+        if wp.static(spun):  # the straight path x0 -> x1 about the moving center, then turned as p1 is
+            c0_s, vel0_s = pose(center, velocity, t0)
+            q0 = x0 - c0_s
+            q_seg = (xi - c1) - q0
+            q_length = wp.length(q_seg)
+            if q_length > zero and (d1 < -eps or (d1 >= eps and q_length > d1)):
+                d0, n0 = shape_sdf(size, radius, mesh, q0, reach)
+                if d0 > zero:
+                    found, plane_p, plane_n = entry(size, radius, mesh, q0, q_seg / q_length, q_length, eps)
+                    plane_p = turn(plane_p, k1, cs1, -sn1)
+                    plane_n = turn(plane_n, k1, cs1, -sn1)
+                    if found == 1:  # (relative to the surface where it entered: its velocity there is along the plane)
+                        w1 = turn(vi - vel1 - wp.cross(omega, turn(plane_p, k1, cs1, sn1)), k1, cs1, -sn1)
+        elif length > zero and (d1 < -eps or (d1 >= eps and length > d1)):  # in deep, or could have crossed
             d0, n0 = frame_distance(center, velocity, omega, size, radius, mesh, p0, t0, reach)
             if d0 > zero:  # it started outside: where it entered
                 u = seg / length
@@ -865,7 +887,15 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
             a_n = wp.dot(a, plane_n)
             w_n = wp.dot(w1, plane_n)
             if found == 0 and a_n < zero and wp.abs(w_n) < eps_v - a_n * dt:
-                a = a + shape_bend(size, s.curvature, plane_p, w1 - w_n * plane_n) * plane_n
+                w_t = w1 - w_n * plane_n
+                if wp.static(spun):  # (relative to the frame moving with the center)
+                    u1 = turn(vi - vel1, k1, cs1, -sn1)
+                    w_t = u1 - wp.dot(u1, plane_n) * plane_n
+                a = a + shape_bend(size, s.curvature, plane_p, w_t) * plane_n
+        if wp.static(spun):  # the start's height over the plane: its own distance from the sphere (p0 lies where the
+            # turning frame took it, off the tangent plane by the turn; its place along the plane kept, for friction)
+            d0_s, n0_s = shape_sdf(size, radius, mesh, p0, reach)
+            p0 = p0 + (d0_s - wp.dot(p0 - plane_p, plane_n)) * plane_n
         p, w = plane_response(p1, w1, p0, w0, a, plane_p, plane_n, restitution, friction, eps, eps_v, dt)
         if wp.static(not convex) and (found == 1 or d1 < -eps):  # non-convex: still inside after it -> onto it
             d2, n2 = frame_distance(center, velocity, omega, size, radius, mesh, p, t1, eps)
@@ -876,6 +906,8 @@ def make_terms(kind: str, moving: bool = False, motion=None, sdf=None):
                     w = w - wn * n2
         if wp.static(user):
             return p, w
+        if wp.static(spun):  # back to the world: x = c + R p, v = v1 + R (w - w1) (the response's change alone)
+            return c1 + turn(p, k1, cs1, sn1), vi + turn(w - w1, k1, cs1, sn1)
         if wp.static(moving):  # back to the world: x = c + R p, v = R w + v_body(x)
             x = c1 + turn(p, k1, cs1, sn1)
             return x, turn(w, k1, cs1, sn1) + vel1 + wp.cross(omega, x - c1)

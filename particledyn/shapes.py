@@ -128,6 +128,23 @@ class Shape(Collider):
 
     def _bind(self, system) -> None:
         """Makes (or reuses) the shape kind's functions and reference kernels."""
+        spin = float(np.sqrt(np.dot(self.angular_velocity, self.angular_velocity)))
+        largest = float(np.finfo(system.precision.np_dtype).max)
+        if spin > np.sqrt(largest):  # (the kernels' |w| = sqrt(w . w): w . w beyond the range is inf, the turn NaN)
+            w = ", ".join(f"{c:g}" for c in self.angular_velocity)
+            raise SceneError(f"{self.label}: angular_velocity ({w}) rad/s is beyond what {system.precision.name} turns "
+                             f"(|w|^2 overflows: at most {np.sqrt(largest):.3g} rad/s)")
+        speed = spin * self.extent() + float(np.linalg.norm(self.velocity))
+        blur = speed * float(np.finfo(system.precision.np_dtype).eps)
+        if blur > self.contact_speed:  # (a velocity relative to the surface is rounding beyond it)
+            w = ", ".join(f"{c:g}" for c in self.angular_velocity)
+            vel = ", ".join(f"{c:g}" for c in self.velocity)
+            raise SceneError(f"{self.label}: its surface moves at up to {speed:.3g} m/s (angular_velocity ({w}) rad/s, "
+                             f"velocity ({vel}) m/s), where {system.precision.name} resolves a velocity only to "
+                             f"{blur:.3g} m/s, coarser than its contact_speed ({self.contact_speed:g} m/s) that tells "
+                             f"a particle resting on it from one leaving: contact with it would be rounding; move it "
+                             f"more slowly" + (", use float64" if system.precision.name == "float32" else "") +
+                             " or give it a larger contact_speed")
         if self.motion is not None:  # (t: float in a float64 system was Warp's code-generation traceback)
             validate.argument_types(self.motion, [system.precision.scalar], f"{self.label}: motion", system.precision,
                                     "annotate t typing.Any (the system's precision)")
@@ -147,8 +164,37 @@ class Shape(Collider):
         params.eps, params.eps_v = s(self.contact_distance), s(self.contact_speed)
         return params
 
+    def extent(self) -> float:
+        """The farthest the surface lies from the center [m] (thickness included)."""
+        far = self.radius if self.kind == "sphere" else float(np.linalg.norm(self.size)) + self.radius
+        return far + self.thickness
+
     def validate(self, particle_count: int) -> None:
         """Shapes refer to no particles; parameters were checked when made."""
+
+    def singularity(self, x, v, t: float, dt: float) -> str | None:
+        """The shape's own motion, where its surface near the particle (last at ``x``, velocity ``v``) moves more
+        than the shape's size in the step (its spin's |w| r dt plus its velocity's): the contact cannot follow a
+        surface that jumps past the particle within a step, whatever else the step does. None otherwise (or for a
+        motion function: its speed is not known here)."""
+        if not self.moving or self.motion is not None:
+            return None
+        x, v = np.asarray(x, dtype=np.float64), np.asarray(v, dtype=np.float64)
+        with np.errstate(all="ignore"):
+            center = self.center + self.velocity * t
+            r = float(np.linalg.norm(x - center))
+            size = max(self.extent(), 1e-300)  # (a ball about the shape)
+            spin = float(np.linalg.norm(self.angular_velocity))
+            speed = spin * r + float(np.linalg.norm(self.velocity))
+            reach = size + (float(np.linalg.norm(v)) + speed) * dt
+            if not (r <= reach) or speed * dt <= size:
+                return None
+        w = ", ".join(f"{c:g}" for c in self.angular_velocity)
+        vel = ", ".join(f"{c:g}" for c in self.velocity)
+        return (f"the cause is {self.label}'s motion (angular_velocity ({w}) rad/s, velocity ({vel}) m/s): its surface "
+                f"by the particle moves {speed * dt:.3g} m in the step (dt = {dt:g} s), more than its size "
+                f"({size:g} m), so contact cannot follow it; move the shape more slowly, or take steps in which "
+                f"its surface moves less than its size")
 
     def apply_contact(self, system, x, v, t, f_out) -> None:
         """Contact force: F' = F_T for particles on the surface, moving along it and pushed into it."""

@@ -44,3 +44,17 @@ def test_friction_drags_a_particle_along_without_throwing_it(spin):
     assert np.linalg.norm(v) <= 1.5 * 9.81 * 0.1 + 1e-6, v
     xs, vs = drop(spin, friction=0.5, steps=100, path="step")
     assert np.array_equal(x, xs) and np.array_equal(v, vs)
+
+
+@pytest.mark.parametrize("spin", [5.0, 1000.0])
+def test_friction_drags_a_resting_particle_at_mu_g(spin):
+    """Resting on top, the surface sliding under it faster than it moves: kinetic friction accelerates it at
+    mu g along the surface's motion (at 5 rad/s it took the particle for one flying off: its curvature test read the
+    velocity relative to the turning surface, (w r)^2 / r = 12.5 m/s^2 > g, and friction never acted)."""
+    b = pd.Builder()
+    b.add_particle((0.0, 0.5, 0.0), mass=1.0)
+    b.add_force(pd.Gravity((0.0, -9.81, 0.0)))
+    b.add_sphere((0.0, 0.0, 0.0), 0.5, restitution=0.0, friction=1.0, angular_velocity=(0.0, 0.0, spin))
+    s = b.build(precision="float64")
+    s.run(pd.SymplecticEuler(), 1e-3, 20)
+    assert s.velocities()[0][0] == pytest.approx(-9.81 * 0.02, rel=0.01)  # (the top moves along -x: w x r)

@@ -702,10 +702,16 @@ class ParticleSystem:
         if stepper is None:
             key = (validate.solver(solver, "run: solver"), validate.time_step(dt, "run: time step dt"))
             stepper = self._steppers.get(key)
+        settings = getattr(solver, "settings", tuple)()
+        if stepper is not None and stepper.settings != settings:  # (the solver's options changed since it was made)
+            stepper = None
+            key = (solver, float(dt))
+            self._steppers.pop(key, None)
         if stepper is None:
             if len(self._steppers) >= 4:
                 self._steppers.pop(next(iter(self._steppers)))
             stepper = self._steppers[key] = Stepper(self, solver, dt)
+            stepper.settings = settings
         end = self._time + steps * stepper.dt
         if not -self._time_max <= end <= self._time_max:  # (the clock went on to 1e39 in float32: kernels' t inf)
             raise SceneError(f"run: {steps} steps of {stepper.dt:g} s from t = {self._time:g} s end at t = {end:.3g} s, "

@@ -39,6 +39,10 @@ class Solver:
         self._buffer_key = None
         self._buffers = []
 
+    def settings(self) -> tuple:
+        """The options a stepper of this solver is made with (``system.run`` makes a new one when they change)."""
+        return ()
+
     def dissipates(self, system) -> list[str]:
         """What the method itself takes from the energy (its numerical damping), in words; a solver
         that adds no damping of its own says nothing."""

@@ -115,24 +115,14 @@ class ImplicitEuler(Solver):
     def __init__(self, *, tol: float = 1e-6, max_iter: int = 1000, check_every: int | None = None,
                  preconditioner: str = "auto", refresh_every: int = 1):
         super().__init__()
-        self.preconditioner = _check_preconditioner(preconditioner, self.name)
-        self.refresh_every = validate.count(refresh_every, f"{self.name}: refresh_every", minimum=1)
+        self.preconditioner = preconditioner
+        self.refresh_every = refresh_every
         self._mg = None
         self._fine = None
         self._mg_loop = None
-        tol = validate.finite(tol, f"{self.name}: tol")
-        max_iter = validate.count(max_iter, f"{self.name}: max_iter", minimum=1)
-        if check_every is not None:
-            check_every = validate.count(check_every, f"{self.name}: check_every", minimum=1)
-        if not (math.isfinite(tol) and 0.0 < tol < 1.0):
-            raise SceneError(f"{self.name}: tol must be in (0, 1), got {tol!r}")
-        if int(max_iter) < 1:
-            raise SceneError(f"{self.name}: max_iter must be >= 1, got {max_iter!r}")
-        if check_every is not None and int(check_every) < 1:
-            raise SceneError(f"{self.name}: check_every must be >= 1, got {check_every!r}")
         self.tol = tol
-        self.max_iter = int(max_iter)
-        self.check_every = None if check_every is None else int(check_every)
+        self.max_iter = max_iter
+        self.check_every = check_every
         self._last_iterations = 0
         self._last_residual = 0.0
         self._total_iterations = 0
@@ -143,6 +133,60 @@ class ImplicitEuler(Solver):
 
     def __repr__(self) -> str:
         return f"ImplicitEuler(tol={self.tol:g}, max_iter={self.max_iter})"
+
+    # (checked when set, also after construction: the steppers and workspaces made with the earlier values are
+    # made again, ``settings`` naming what they were made with)
+    @property
+    def tol(self) -> float:
+        """Relative residual at which the solve stops, in (0, 1)."""
+        return self._tol
+
+    @tol.setter
+    def tol(self, value) -> None:
+        tol = validate.finite(value, f"{self.name}: tol")
+        if not 0.0 < tol < 1.0:
+            raise SceneError(f"{self.name}: tol must be in (0, 1), got {tol!r}")
+        self._tol = tol
+
+    @property
+    def max_iter(self) -> int:
+        """Most conjugate-gradient iterations a step (>= 1)."""
+        return self._max_iter
+
+    @max_iter.setter
+    def max_iter(self, value) -> None:
+        self._max_iter = validate.count(value, f"{self.name}: max_iter", minimum=1)
+
+    @property
+    def check_every(self) -> int | None:
+        """Iterations between convergence checks on a GPU (None: the default)."""
+        return self._check_every
+
+    @check_every.setter
+    def check_every(self, value) -> None:
+        self._check_every = None if value is None else validate.count(value, f"{self.name}: check_every", minimum=1)
+
+    @property
+    def preconditioner(self) -> str:
+        """"auto", "jacobi" or "multigrid"."""
+        return self._preconditioner
+
+    @preconditioner.setter
+    def preconditioner(self, value) -> None:
+        self._preconditioner = _check_preconditioner(value, self.name)
+
+    @property
+    def refresh_every(self) -> int:
+        """Steps between refreshes of the multigrid's coarse operators (>= 1)."""
+        return self._refresh_every
+
+    @refresh_every.setter
+    def refresh_every(self, value) -> None:
+        self._refresh_every = validate.count(value, f"{self.name}: refresh_every", minimum=1)
+
+    def settings(self) -> tuple:
+        """What the solve's steppers and workspaces are made with: one made with other settings is stale."""
+        return self.tol, self.max_iter, self.check_every, self.preconditioner, self.refresh_every
 
     # --- reporting ---------------------------------------------------------------------------------
 
@@ -274,11 +318,11 @@ class ImplicitEuler(Solver):
 
     def _workspace(self, system) -> tuple[PCG, wp.array]:
         w = self._work
-        if w is None or w[0]() is not system or w[1] != (system.particle_count, system.precision.name):
+        if w is None or w[0]() is not system or w[1] != (system.particle_count, system.precision.name, self.settings()):
             p, n = system.precision, system.particle_count
             pcg = PCG(n, system.device, p, free=system.free, tol=self.tol, max_iter=self.max_iter)
             diag = wp.zeros(n, dtype=p.mat33, device=system.device)
-            w = self._work = (weakref.ref(system), (n, p.name), pcg, diag)
+            w = self._work = (weakref.ref(system), (n, p.name, self.settings()), pcg, diag)
         return w[2], w[3]
 
     def _solve_multigrid(self, system, y, h, pcg):

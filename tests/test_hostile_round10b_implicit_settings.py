@@ -66,3 +66,31 @@ def test_options_set_after_construction_are_checked(name, value, match):
     solver = pd.ImplicitEuler()
     with pytest.raises(pd.SceneError, match=match):
         setattr(solver, name, value)
+
+
+def spring():
+    b = pd.Builder()
+    b.add_particle((0, 0, 0), mass=1.0)
+    b.add_particle((1.2, 0, 0), mass=1.0)
+    b.add_spring(0, 1, stiffness=100.0)
+    return b.build(precision="float64")
+
+
+@pytest.mark.parametrize("solver", [pd.RK45, pd.DOP853])
+def test_an_adaptive_tolerance_set_after_construction_holds_on_every_system(solver):
+    """The adaptive solvers' rtol set after a run held on that system, but the next system (and pd.Batch) resolved
+    the constructor's again, in silence (rtol went back to 1e-3); ``rtol = nan`` ran until the step control gave up."""
+    a = solver(rtol=1e-3, atol=1e-6)
+    spring().run(a, 0.01, 2)
+    a.rtol = 1e-10
+    other = spring()
+    other.run(a, 0.01, 10)
+    assert a.rtol == 1e-10
+    fresh = spring()
+    fresh.run(solver(rtol=1e-10, atol=1e-6), 0.01, 10)
+    assert np.array_equal(other.positions(), fresh.positions())
+    for bad in (math.nan, -1.0, "1e-3"):
+        with pytest.raises(pd.SceneError, match=f"{a.name}: rtol"):
+            a.rtol = bad
+    with pytest.raises(pd.SceneError, match="rtol and atol must not both be 0"):
+        a.rtol, a.atol = 0.0, 0.0

@@ -338,7 +338,7 @@ class AdaptiveRungeKutta(Solver):
         self.adaptive = validate.boolean(adaptive, f"{self.name}: adaptive")
         if not self.adaptive:  # the method's own stability region (|R(z)| <= 1 on the axes)
             self.stability_limit, self.damping_limit = self.fixed_limits
-        self.rtol, self.atol = self._given
+        self._rtol, self._atol = self._given
         self._resolved_for = None
         self.accepted_steps = 0
         self.rejected_steps = 0
@@ -355,12 +355,38 @@ class AdaptiveRungeKutta(Solver):
                                                                                         ("atol", self.atol)))
         return f"{type(self).__name__}({tol}{'' if self.adaptive else ', adaptive=False'})"
 
+    # (set after construction: checked as the constructor checks them, and given: every system and pd.Batch then
+    # resolves them again, the fast path's steps made again)
+    @property
+    def rtol(self) -> float | None:
+        """The relative tolerance: as given (None: the precision's default) until resolved for a system."""
+        return self._rtol
+
+    @rtol.setter
+    def rtol(self, value) -> None:
+        self._given = check_tolerances(self.name, value, self._given[1])
+        self._rtol, self._resolved_for = self._given[0], None
+
+    @property
+    def atol(self) -> float | None:
+        """The absolute tolerance [state units]: as given (None: the precision's default) until resolved."""
+        return self._atol
+
+    @atol.setter
+    def atol(self, value) -> None:
+        self._given = check_tolerances(self.name, self._given[0], value)
+        self._atol, self._resolved_for = self._given[1], None
+
+    def settings(self) -> tuple:
+        """The tolerances as given, max_steps and adaptive: a stepper made with others is made again."""
+        return (*self._given, self.max_steps, self.adaptive)
+
     def tolerances(self, system) -> tuple[float, float]:
         """The (rtol, atol) used on ``system``: resolved for its precision on first meeting it."""
         key = (id(system), system.precision.name)
         if self._resolved_for != key:
             y = np.abs(system.get_state().numpy())[free_components(system)]
-            self.rtol, self.atol = resolve_tolerances(self.name, *self._given, system.precision,
+            self._rtol, self._atol = resolve_tolerances(self.name, *self._given, system.precision,
                                                       float(y.max()) if y.size else 1.0, self.default_tolerances)
             self._resolved_for = key
         return self.rtol, self.atol

@@ -57,7 +57,9 @@ def test_a_softened_field_keeps_the_usual_advice():
     s = system(pd.Attractor((0.0, 0.0, 0.0), 1e30, softening=1e-3), (1e-3, 0.0, 0.0))
     with pytest.raises(pd.InstabilityError) as got:
         run(s, 1e-3)
-    assert "reduce dt (see system.max_stable_dt(solver))" in str(got.value) and "singular" not in str(got.value)
+    # (the softened core's stiffness, s / eps^3, now bounds the step: refused before the first one, naming the dt)
+    said = str(got.value)
+    assert ("reduce dt (see system.max_stable_dt(solver))" in said or "use dt <=" in said) and "singular" not in said
 
 
 def test_a_batch_world_names_the_field_too():

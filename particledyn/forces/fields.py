@@ -189,6 +189,21 @@ class Attractor(Force):
         return _singular("the attractor's center", self.center, float(np.linalg.norm(np.subtract(x, self.center))),
                          "attractor", "1/r^2")
 
+    def stiffness_bound(self, system):
+        """|s| / (2 eps^3) a particle: the Hessian of the softened potential has no eigenvalue beyond |s| / eps^3 (its
+        value at the center; the radial one, s (eps^2 - 2 r^2) / (r^2 + eps^2)^(5/2), and the tangential ones,
+        s / (r^2 + eps^2)^(3/2), are smaller elsewhere), halved as the system's 2 S_i / m_i doubles it. Softening 0:
+        None (no bound: the field is singular, which the watchdog names when a particle meets it)."""
+        s = abs(self.strength)
+        if s == 0.0 or self.softening == 0.0:
+            return None
+        with np.errstate(over="ignore"):
+            return np.full(system.particle_count, s / (2.0 * self.softening ** 3))
+
+    def stiffness_damping_ratio(self, system):
+        """0: the field's modes are undamped (softened; an unsoftened one reports no stiffness)."""
+        return None if self.strength == 0.0 or self.softening == 0.0 else 0.0
+
     def potential_energy(self, system, x):
         # E = -s / sqrt(|c - x|^2 + eps^2): the attractor is conservative
         e = system.scratch_scalars("energy", system.particle_count)

@@ -48,3 +48,19 @@ def two_particles() -> pd.Builder:
     b.add_particle((0, 0, 0), mass=1.0)
     b.add_particle((1, 0, 0), mass=1.0)
     return b
+
+
+class BenchStarted(Exception):
+    """Raised where a bench command would have started its work (:func:`stop_bench_work`)."""
+
+
+def stop_bench_work(monkeypatch) -> None:
+    """``particledyn bench`` raises :class:`BenchStarted` where its studies would start (the work-precision
+    study and the stability limits), so a test sees whether a command got that far without the work."""
+    import particledyn.bench as bench
+
+    def started(*_args, **_kwargs):
+        raise BenchStarted
+
+    monkeypatch.setattr(bench, "work_precision", started)
+    monkeypatch.setattr(bench, "stability_limits", started)

@@ -12,20 +12,14 @@ import particledyn.bench as bench
 from particledyn.bench import build_parser
 from particledyn.cli import main as cli_main
 
+from hostile import BenchStarted, stop_bench_work
+
 TINY32 = float(np.finfo(np.float32).tiny)
-
-
-class Started(Exception):
-    pass
 
 
 @pytest.fixture
 def no_work(monkeypatch):
-    def started(*_args, **_kwargs):
-        raise Started
-
-    monkeypatch.setattr(bench, "work_precision", started)
-    monkeypatch.setattr(bench, "stability_limits", started)
+    stop_bench_work(monkeypatch)
 
 
 @pytest.mark.parametrize("argv,says", [
@@ -50,5 +44,5 @@ def test_a_duration_whose_steps_are_lost_is_refused_before_any_work(argv, says, 
     ["stability", "--precision", "float64", "--duration", "1e-300"],
 ])
 def test_a_duration_the_precision_holds_starts(argv, no_work):
-    with pytest.raises(Started):
+    with pytest.raises(BenchStarted):
         bench.run(build_parser().parse_args(argv))

@@ -11,17 +11,12 @@ from particledyn.bench import build_parser
 from particledyn.bench.problems import problems
 from particledyn.cli import main as cli_main
 
-
-class Started(Exception):
-    pass
+from hostile import BenchStarted, stop_bench_work
 
 
 @pytest.fixture
 def no_work(monkeypatch):
-    def started(*_args, **_kwargs):
-        raise Started
-
-    monkeypatch.setattr(bench, "work_precision", started)
+    stop_bench_work(monkeypatch)
 
 
 @pytest.mark.parametrize("argv,says", [
@@ -45,7 +40,7 @@ def test_an_option_no_problem_run_reads_is_refused(argv, says, capsys, no_work):
     ["--quick"],
 ])
 def test_an_option_a_problem_reads_is_taken(argv, no_work):
-    with pytest.raises(Started):
+    with pytest.raises(BenchStarted):
         bench.run(build_parser().parse_args(["accuracy", *argv]))
 
 

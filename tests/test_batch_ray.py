@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 import particledyn as pd
+from hostile import small_cloth
 
 ray = pytest.importorskip("ray")
 
@@ -68,20 +69,12 @@ def test_implicit_worlds_in_ray_actors_give_the_in_process_bits(local_ray):
 # their names alone, at the default tolerances: other internal steps and other states than the same batch in
 # process, in silence (and a ``max_steps`` that froze a world in process did not there). Now the adaptive
 # solvers' settings travel too, and the actors give the in-process bits.
-def adaptive_scene() -> pd.Builder:
-    b = pd.Builder()
-    g = b.add_cloth_grid(3, 3, 0.1, mass=0.01, stiffness=100.0, damping=0.01)
-    b.nail(g[0])
-    b.add_force(pd.Gravity((0.0, -9.81, 0.0)))
-    return b
-
-
 @pytest.mark.parametrize("solver", [pd.RK45(rtol=1e-3, atol=1e-3, max_steps=3),
                                     pd.DOP853(rtol=1e-3, atol=1e-4, first_step=1e-5, max_steps=5)])
 def test_the_adaptive_solvers_settings_reach_the_actors(local_ray, solver):
     vary = {"stiffness_scale": [1.0, 2.0, 50.0, 4.0]}
-    here = pd.Batch(adaptive_scene(), 4, vary)
-    there = pd.Batch(adaptive_scene(), 4, vary, devices=["cpu", "cpu"], engine="ray")
+    here = pd.Batch(small_cloth(), 4, vary)
+    there = pd.Batch(small_cloth(), 4, vary, devices=["cpu", "cpu"], engine="ray")
     for b in (here, there):
         b.run(solver, 1e-2, 4)
     np.testing.assert_array_equal(here.internal_steps(), there.internal_steps())

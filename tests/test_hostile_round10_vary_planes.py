@@ -4,7 +4,6 @@ table box and a sphere) kept the shapes' own, in silence, so every world slid of
 table's friction the sweep seemed to vary never changed. Now it is refused, naming the shapes; a scene
 whose only colliders are planes varies as before."""
 
-import numpy as np
 import pytest
 
 import particledyn as pd

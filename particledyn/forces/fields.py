@@ -251,6 +251,22 @@ class Vortex(Force):
         off_axis = float(np.linalg.norm(r - np.dot(r, self.axis) * self.axis))
         return _singular("the vortex's axis through", self.center, off_axis, "vortex", "1/r")
 
+    def stiffness_bound(self, system):
+        """|s| / (2 eps^2) a particle: the Jacobian of f = s (a x r) / (rho^2 + eps^2) (rho: the distance from the
+        axis) is s [a x] / D - 2 s (a x r) r_perp^T / D^2, D = rho^2 + eps^2, whose singular values are |s| / D and
+        |s (eps^2 - rho^2)| / D^2 <= |s| / D (and 0 along the axis): its norm is at most |s| / eps^2, on the axis,
+        halved as the system's 2 S_i / m_i doubles it. Softening 0: None (no bound: the axis is singular, which the
+        watchdog names when a particle meets it)."""
+        s = abs(self.strength)
+        if s == 0.0 or self.softening == 0.0:
+            return None
+        with np.errstate(over="ignore"):
+            return np.full(system.particle_count, s / (2.0 * self.softening ** 2))
+
+    def stiffness_damping_ratio(self, system):
+        """0: the field's modes are undamped (softened; an unsoftened one reports no stiffness)."""
+        return None if self.strength == 0.0 or self.softening == 0.0 else 0.0
+
     def particle_terms(self, system):
         p = system.precision
         return [Term(kernels.vortex_term, (Param("center", wp.array(dtype=p.vec3), self._c),

@@ -153,6 +153,22 @@ def _singular(where: str, point, distance: float, name: str, law: str) -> str:
             f"system.max_stable_dt(solver))")
 
 
+def _core_stiffness(field, system, power: int):
+    """|s| / (2 eps^power) a particle: the stiffness bound of a softened field whose largest curvature (or
+    Jacobian norm) is |s| / eps^power, halved as the system's 2 S_i / m_i doubles it; None for a field of
+    strength 0 or softening 0 (singular: the watchdog names it when a particle meets it)."""
+    s = abs(field.strength)
+    if s == 0.0 or field.softening == 0.0:
+        return None
+    with np.errstate(over="ignore"):
+        return np.full(system.particle_count, s / (2.0 * field.softening ** power))
+
+
+def _core_damping_ratio(field):
+    """0 for a softened field of some strength (its modes are undamped), None otherwise (no stiffness)."""
+    return None if field.strength == 0.0 or field.softening == 0.0 else 0.0
+
+
 class Attractor(Force):
     """A point attractor (softened inverse square): f = s (c - x) / (|c - x|^2 + eps^2)^(3/2).
 
@@ -194,15 +210,11 @@ class Attractor(Force):
         value at the center; the radial one, s (eps^2 - 2 r^2) / (r^2 + eps^2)^(5/2), and the tangential ones,
         s / (r^2 + eps^2)^(3/2), are smaller elsewhere), halved as the system's 2 S_i / m_i doubles it. Softening 0:
         None (no bound: the field is singular, which the watchdog names when a particle meets it)."""
-        s = abs(self.strength)
-        if s == 0.0 or self.softening == 0.0:
-            return None
-        with np.errstate(over="ignore"):
-            return np.full(system.particle_count, s / (2.0 * self.softening ** 3))
+        return _core_stiffness(self, system, 3)
 
     def stiffness_damping_ratio(self, system):
         """0: the field's modes are undamped (softened; an unsoftened one reports no stiffness)."""
-        return None if self.strength == 0.0 or self.softening == 0.0 else 0.0
+        return _core_damping_ratio(self)
 
     def potential_energy(self, system, x):
         # E = -s / sqrt(|c - x|^2 + eps^2): the attractor is conservative
@@ -257,15 +269,11 @@ class Vortex(Force):
         |s (eps^2 - rho^2)| / D^2 <= |s| / D (and 0 along the axis): its norm is at most |s| / eps^2, on the axis,
         halved as the system's 2 S_i / m_i doubles it. Softening 0: None (no bound: the axis is singular, which the
         watchdog names when a particle meets it)."""
-        s = abs(self.strength)
-        if s == 0.0 or self.softening == 0.0:
-            return None
-        with np.errstate(over="ignore"):
-            return np.full(system.particle_count, s / (2.0 * self.softening ** 2))
+        return _core_stiffness(self, system, 2)
 
     def stiffness_damping_ratio(self, system):
         """0: the field's modes are undamped (softened; an unsoftened one reports no stiffness)."""
-        return None if self.strength == 0.0 or self.softening == 0.0 else 0.0
+        return _core_damping_ratio(self)
 
     def particle_terms(self, system):
         p = system.precision

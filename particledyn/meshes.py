@@ -338,11 +338,11 @@ def _ply_int(token: bytes, code: str, path: str, where: str) -> int:
     return value
 
 
-def _ply_column(tokens, code: str, path: str, where) -> None:
-    """Refuses an ASCII PLY column (``tokens``, one per row, read as float64 already) that its type ``code``
-    cannot hold: an integer type's non-integer token (``0.5`` or ``1e3``) or value beyond its range, a float
-    type's finite value beyond it (``1e39`` as float); NumPy's, no loop over the rows. ``where(row)`` names
-    the column's row in errors."""
+def _ply_column(tokens, code: str, path: str, where, values=None) -> None:
+    """Refuses an ASCII PLY column (``tokens``, one per row) that its type ``code`` cannot hold: an integer
+    type's non-integer token (``0.5`` or ``1e3``) or value beyond its range, a float type's finite value
+    beyond it (``1e39`` as float); NumPy's, no loop over the rows. ``where(row)`` names the column's row in
+    errors; ``values``: the tokens already read as float64 (else they are read here)."""
     text = np.asarray(tokens, dtype=bytes)
     under = np.char.find(text, b"_") >= 0 if text.size else np.zeros(0, dtype=bool)
     if under.any():  # (NumPy reads b"1_0" as 10, as Python's float() does)
@@ -353,11 +353,11 @@ def _ply_column(tokens, code: str, path: str, where) -> None:
         k = int(np.argmin(digits)) if text.size and not digits.all() else None
         if k is not None:
             _ply_int(text[k], code, path, where(k))
-        values = np.asarray(text, dtype=np.float64)
+        values = np.asarray(text, dtype=np.float64) if values is None else values
         info = np.iinfo(code)
         out = (values < info.min) | (values > info.max)
     else:
-        values = np.asarray(text, dtype=np.float64)
+        values = np.asarray(text, dtype=np.float64) if values is None else values
         with np.errstate(over="ignore"):
             out = np.isfinite(values) & ~np.isfinite(values.astype(code))
     if out.any():
@@ -415,7 +415,7 @@ def _load_ply(path: str) -> tuple[np.ndarray, np.ndarray]:
                 table = np.asarray(tokens[pos:pos + count * width], dtype=np.float64).reshape(count, width)
                 for j, (prop, code) in enumerate(props):  # (each property's type, as a binary file reads it)
                     _ply_column(tokens[pos + j:pos + count * width:width], code, path,
-                                lambda row, prop=prop: f"vertex {row}: property {prop!r}")
+                                lambda row, prop=prop: f"vertex {row}: property {prop!r}", table[:, j])
                 pos += count * width
                 names = [q[0] for q in props]
                 verts = table[:, [names.index(c) for c in "xyz"]]

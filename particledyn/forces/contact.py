@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+import weakref
 
 import numpy as np
 import warp as wp
@@ -572,6 +573,9 @@ class SelfContact(Force):
         from scipy.spatial import cKDTree
 
         x = system.positions().astype(np.float64)
+        got = getattr(self, "_contacts_at", None)  # (the stiffness and damping bounds ask at the same positions)
+        if got is not None and got[0]() is system and got[1] == self.thickness and np.array_equal(got[2], x):
+            return got[3]
         pairs = cKDTree(x).query_pairs(self.thickness, output_type="ndarray").astype(np.int64)
         self.exclusions(system)
         offsets, excl = self._exclusions[3]
@@ -579,8 +583,9 @@ class SelfContact(Force):
             owner = np.repeat(np.arange(n, dtype=np.int64), np.diff(np.asarray(offsets, dtype=np.int64)))
             joined = np.isin(pairs[:, 0] * n + pairs[:, 1], owner * n + np.asarray(excl, dtype=np.int64))
             pairs = pairs[~joined]
-        counts = np.bincount(pairs.reshape(-1), minlength=n).astype(np.float64)
-        return np.maximum(counts, 1.0)
+        counts = np.maximum(np.bincount(pairs.reshape(-1), minlength=n).astype(np.float64), 1.0)
+        self._contacts_at = (weakref.ref(system), self.thickness, x, counts)
+        return counts
 
     def stiffness_bound(self, system):
         """k times :meth:`contacts`, per particle."""
